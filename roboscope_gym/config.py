@@ -1,0 +1,299 @@
+"""Every number with a unit, in one place.
+
+Units: metres, radians, seconds, kilograms, newtons. Frames: ``world`` is the table frame (origin on
+the table top at the centre of the training box's footprint, x to the trainee's right, y away from
+the trainee, z up). The ``box`` frame is the world frame (the box sits at the origin, axis-aligned),
+so box coordinates and world coordinates coincide; the code still names which one it means.
+
+Sources are given next to each figure. The safety thresholds are data: `SafetyConfig` is what the
+guard reads, and a user can pass another one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# ---------------------------------------------------------------------------------------------
+# UR3 (CB3) kinematics and limits
+# ---------------------------------------------------------------------------------------------
+
+#: UR's own joint names, in chain order.
+JOINT_NAMES: tuple[str, ...] = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+ARM_NAMES: tuple[str, str] = ("left", "right")
+
+
+@dataclass(frozen=True)
+class DH:
+    """Standard Denavit-Hartenberg table, T_i = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i) (m, rad)."""
+
+    d: tuple[float, ...]
+    a: tuple[float, ...]
+    alpha: tuple[float, ...]
+
+
+#: UR3 CB3, from UR's "Parameters for calculations of kinematics and dynamics" (REFERENCE.md).
+UR3_DH = DH(
+    d=(0.1519, 0.0, 0.0, 0.11235, 0.08535, 0.0819),
+    a=(0.0, -0.24365, -0.21325, 0.0, 0.0, 0.0),
+    alpha=(math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0),
+)
+#: UR3e, kept for the e-Series option (REFERENCE.md); the twin builds the CB3.
+UR3E_DH = DH(
+    d=(0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921),
+    a=(0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0),
+    alpha=(math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0),
+)
+
+#: Joint position limits (rad). UR allows +-2 pi on every joint; the elbow is limited to +-pi
+#: (a common setting, and the only way to stop the forearm passing through the upper arm).
+#: Wrist 3 may turn without limit on the robot; the twin keeps +-2 pi so roll stays unambiguous.
+JOINT_LOWER = np.array([-2 * math.pi, -2 * math.pi, -math.pi, -2 * math.pi, -2 * math.pi, -2 * math.pi])
+JOINT_UPPER = -JOINT_LOWER
+#: Joint speed limits (rad/s): pi for base, shoulder, elbow; 2 pi for the wrists (UR3 data sheet).
+JOINT_SPEED_LIMIT = np.array([math.pi, math.pi, math.pi, 2 * math.pi, 2 * math.pi, 2 * math.pi])
+
+#: Link masses (kg) and centres of mass in the DH frame of each link (m), UR3 CB3, from UR's
+#: dynamics parameters page. UR publishes no inertia tensors for the CB3: the twin uses solid
+#: cylinders of the link's size (a named simplification).
+UR3_LINK_MASS = (2.0, 3.42, 1.26, 0.8, 0.8, 0.35)
+UR3_LINK_COM = (
+    (0.0, -0.02, 0.0),
+    (0.13, 0.0, 0.1157),
+    (0.05, 0.0, 0.0238),
+    (0.0, 0.0, 0.01),
+    (0.0, 0.0, 0.01),
+    (0.0, 0.0, -0.02),
+)
+#: Collision/visual radii of the link primitives (m), from the UR3's outer dimensions.
+UR3_LINK_RADIUS = (0.045, 0.045, 0.038, 0.032, 0.032, 0.032)
+UR3_PAYLOAD_MAX = 3.0  # kg
+
+#: Reflected rotor inertia of each joint (kg m^2). Harmonic-drive joints with ratio ~101 make the
+#: motor side dominate the inertia; values of this order are used for UR3 models in the
+#: literature. They set how the simulated servo follows its commands.
+UR3_ARMATURE = (0.35, 0.35, 0.2, 0.06, 0.06, 0.06)
+UR3_JOINT_DAMPING = (1.0, 1.0, 0.6, 0.2, 0.2, 0.2)  # N m s / rad, joint friction
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """The simulated joint servo: PD with velocity feed-forward and model gravity compensation,
+    which is how the UR controller follows servoJ targets. Bandwidth is set per joint from its
+    inertia so every joint follows with the same time constant (m, rad, s)."""
+
+    bandwidth_hz: float = 25.0
+    damping_ratio: float = 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+# The forceps end-effector (flange frame: z along the flange axis, away from the arm)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ToolConfig:
+    """Laparoscopic forceps on the flange, as in the paper's final end-effector design: a housing
+    with the jaw servo, a 5 mm shaft on the wrist-3 axis (so wrist 3 rolls the tool), and a
+    double-action jaw at the end. Lengths along the flange z axis (m)."""
+
+    housing_length: float = 0.06  # servo box, flange to shaft root
+    housing_half_width: float = 0.025
+    housing_mass: float = 0.30  # kg: servo, gears, 3D-printed housing
+    shaft_length: float = 0.22  # shaft root to jaw hinge
+    shaft_radius: float = 0.0025  # 5 mm instrument
+    shaft_mass: float = 0.04  # kg: stainless tube
+    jaw_length: float = 0.015  # hinge to jaw tip
+    jaw_mass: float = 0.004  # kg each
+    jaw_open: float = 0.6  # rad per jaw, fully open (tip opening ~ 2 * 15 mm * sin 0.6 = 17 mm)
+    jaw_torque: float = 0.06  # N m, servo torque limit at the jaw (~5 N at mid-jaw)
+    jaw_kp: float = 1.0  # N m / rad, servo stiffness
+    jaw_close_time: float = 0.5  # s, full open -> closed at full speed
+
+    @property
+    def shaft_root(self) -> float:
+        return self.housing_length
+
+    @property
+    def hinge(self) -> float:
+        return self.housing_length + self.shaft_length
+
+    @property
+    def tip_offset(self) -> float:
+        """Flange origin to the TCP (the jaw tip, on the axis), m."""
+        return self.hinge + self.jaw_length
+
+    @property
+    def payload(self) -> float:
+        return self.housing_mass + self.shaft_mass + 2 * self.jaw_mass
+
+
+# ---------------------------------------------------------------------------------------------
+# The training box and its ports (world = box frame)
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BoxConfig:
+    """Laparoscopy training box: a 30 x 20 x 15 cm interior workspace (the paper), acrylic walls,
+    a top plate with ports. Each port is an 8 mm hole in a thin rigid ring (the grommet); the
+    5 mm shaft has 1.5 mm radial clearance in it."""
+
+    interior: tuple[float, float, float] = (0.30, 0.20, 0.15)  # x, y, z extents, m
+    wall: float = 0.005  # acrylic wall thickness, m
+    top_thickness: float = 0.003  # top plate, m
+    port_opening: float = 0.024  # square opening in the top plate around each port, m
+    port_radius: float = 0.004  # 8 mm hole
+    rim_thickness: float = 0.001  # grommet ring thickness (sets the tilt a shaft can take)
+    rim_segments: int = 16  # polygonal hole, inscribed radius = port_radius
+    #: Ports (x, y) on the top, m. The working ports sit either side of the centre line,
+    #: the auxiliary ones further back, as on common FLS boxes.
+    ports: tuple[tuple[str, float, float], ...] = (
+        ("left", -0.05, -0.03),
+        ("right", 0.05, -0.03),
+        ("left_aux", -0.05, 0.05),
+        ("right_aux", 0.05, 0.05),
+    )
+
+    @property
+    def top_z(self) -> float:
+        """Height of the underside of the top plate (= top of the workspace), m."""
+        return self.interior[2]
+
+    @property
+    def port_z(self) -> float:
+        """Height of the pivot point: the centre of the rim ring, m."""
+        return self.interior[2] + self.top_thickness - self.rim_thickness / 2
+
+    def port_position(self, name: str) -> np.ndarray:
+        for n, x, y in self.ports:
+            if n == name:
+                return np.array([x, y, self.port_z])
+        raise KeyError(f"unknown port {name!r}; the box has {[p[0] for p in self.ports]}")
+
+    @property
+    def workspace_lo(self) -> np.ndarray:
+        return np.array([-self.interior[0] / 2, -self.interior[1] / 2, 0.0])
+
+    @property
+    def workspace_hi(self) -> np.ndarray:
+        return np.array([self.interior[0] / 2, self.interior[1] / 2, self.interior[2]])
+
+
+# ---------------------------------------------------------------------------------------------
+# Arm placement
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ArmMount:
+    """Where an arm's base stands (world frame, m, rad), its port and its home configuration."""
+
+    name: str
+    base_pos: tuple[float, float, float]
+    base_yaw: float
+    port: str
+    #: home joint configuration (rad): the tool through its port, tip 6 cm below the pivot
+    home: tuple[float, ...]
+
+
+# Bases stand behind the ports' line, either side of the box (x = +-0.30 m, y = +0.10 m), chosen by
+# a reachability scan (`roboscope model reach`): from there each arm reaches 98 % of the in-cone
+# workspace grid of its port; what it misses is the shallowest insertion tilted furthest away.
+# `home` is the seed of the home configuration (tool through the port, tip 6 cm below the pivot,
+# shaft tilted 20 degrees toward the arm, elbow up); `placement.home_configuration` refines it.
+ARM_MOUNTS: tuple[ArmMount, ArmMount] = (
+    ArmMount("left", (-0.30, 0.10, 0.0), 0.0, "left", (-0.119, -1.015, -1.83, -1.519, 1.611, -1.682)),
+    ArmMount("right", (0.30, 0.10, 0.0), 0.0, "right", (0.119, -2.126, 1.83, -1.623, -1.611, 1.682)),
+)
+
+# ---------------------------------------------------------------------------------------------
+# Commands and control
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CommandScale:
+    """Physical rates of a full-scale (|a| = 1) tool command at speed setting 1.0."""
+
+    linear: float = 0.03  # m/s of the tool tip
+    roll: float = 1.5  # rad/s about the shaft
+    speed_min: float = 0.1  # the speed slider's range (the paper's speed keys step it)
+    speed_max: float = 1.0
+    speed_step: float = 0.1
+    speed_default: float = 0.5
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """RCM control loop settings."""
+
+    rate_hz: float = 125.0  # UR3 CB3; the e-Series runs 500 Hz
+    min_insertion: float = 0.02  # m of shaft beyond the pivot: jaws stay inside the box
+    max_insertion: float = 0.205  # m: keeps the housing 3 cm above the port
+    max_tilt: float = math.radians(40.0)  # shaft angle from vertical the port ring lets through
+    workspace_margin: float = 0.005  # m kept from box walls and floor by the tip target
+    #: improved controller
+    gain: float = 1.0  # fraction of the remaining task error removed each tick (1 = Newton)
+    newton_tol: float = 1e-8  # m: a second Newton step runs when the residual exceeds this
+    damping_max: float = 0.02  # m, the damping of damped least squares deep in a singularity
+    singular_margin: float = 0.08  # normalized singularity factor where damping starts
+    speed_fraction: float = 0.9  # of the UR joint speed limits the controller may use
+    roll_weight: float = 0.05  # m per rad: weight of the roll row against the tip rows
+    rcm_weight: float = 10.0  # RCM rows outrank tip rows when not everything can be met
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Thresholds of the safety guard (the paper's list). `warn` reports; `stop` refuses."""
+
+    rcm_warn: float = 0.0005  # m; the shaft has 1.5 mm radial clearance in the port
+    rcm_stop: float = 0.0012  # m
+    joint_limit_margin: float = math.radians(3.0)  # warn this close to a joint limit
+    speed_limit_fraction: float = 1.0  # of the UR joint speed limits
+    singular_warn: float = 0.05  # normalized factor (see safety.singularity)
+    singular_stop: float = 0.015
+    collision_warn: float = 0.010  # m, distance between bodies that should never touch
+    collision_stop: float = 0.002  # m
+    reach_margin: float = 0.001  # m outside the box workspace before the tip is refused
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    timestep: float = 0.002  # s, physics step (500 Hz)
+
+
+@dataclass(frozen=True)
+class RoboScopeConfig:
+    """Everything the twin and the controllers are built from."""
+
+    tool: ToolConfig = field(default_factory=ToolConfig)
+    box: BoxConfig = field(default_factory=BoxConfig)
+    mounts: tuple[ArmMount, ArmMount] = ARM_MOUNTS
+    command: CommandScale = field(default_factory=CommandScale)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def mount(self, arm: str) -> ArmMount:
+        for m in self.mounts:
+            if m.name == arm:
+                return m
+        raise KeyError(f"unknown arm {arm!r}; choose one of {ARM_NAMES}")
+
+
+DEFAULT = RoboScopeConfig()

@@ -1,0 +1,95 @@
+"""The shared action: 5 numbers per tool in [-1, 1], 10 for the two tools (left first).
+
+| index | meaning (tool tip)                                   | keys left / right |
+|-------|------------------------------------------------------|-------------------|
+| 0     | in (+) / out (-) along the shaft                     | W / S  ·  I / K   |
+| 1     | right (+) / left (-): box x, made perpendicular to the shaft | D / A · L / J |
+| 2     | up (+) / down (-): the third direction, shaft x left/right | Q / E · U / O |
+| 3     | roll CW (+) / CCW (-) about the shaft, seen from behind the tool | C / X · M / N |
+| 4     | grasp (+, close) / release (-, open) the jaws        | R / F  ·  Y / H   |
+
+Indices 0-2 are the paper's spherical coordinates about the port (radius, longitude, latitude)
+made into a tip velocity: the tip moves along the shaft or across it, which is what a tool through
+a fixed port can do. With the shaft in the box's x-z plane, "up" is +y of the box (away from the
+trainee), which the endoscope shows as up the screen. Every number is a *rate*: holding a key
+moves continuously, releasing stops. The speed setting (the paper's speed keys and slider) scales
+linear and roll rates; it is not an action dimension.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from roboscope_gym.config import DEFAULT, CommandScale
+
+TOOL_DOF = 5
+N_TOOLS = 2
+ACTION_DIM = TOOL_DOF * N_TOOLS
+IN_OUT, LEFT_RIGHT, UP_DOWN, ROLL, GRASP = range(TOOL_DOF)
+DOF_NAMES = ("in_out", "left_right", "up_down", "roll", "grasp")
+ACTION_NAMES = tuple(f"{arm}.{n}" for arm in ("left", "right") for n in DOF_NAMES)
+_X = np.array([1.0, 0.0, 0.0])
+
+
+class ActionError(ValueError):
+    """An action that cannot be executed (wrong shape, NaN or infinite elements)."""
+
+
+def check_action(action, dim: int = ACTION_DIM, strict: bool = False) -> tuple[np.ndarray, list[str]]:
+    """Validate an action; returns (float64 copy clipped to [-1, 1], notes on clipped elements).
+
+    Wrong shapes and non-finite elements raise `ActionError` naming the element. Elements outside
+    [-1, 1] are clipped (and named in the notes), or raise when `strict`.
+    """
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ActionError(f"action must be {dim} numbers in [-1, 1]; could not read {action!r}: {e}") from None
+    if a.shape != (dim,):
+        raise ActionError(
+            f"action must have shape ({dim},) = 5 per tool {list(ACTION_NAMES[:dim])}; got shape {a.shape}"
+        )
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        names = ", ".join(f"{ACTION_NAMES[i]} (index {i}) = {a[i]}" for i in bad)
+        raise ActionError(f"action has non-finite elements: {names}; each must be a number in [-1, 1]")
+    out = np.flatnonzero(np.abs(a) > 1.0)
+    notes = [f"{ACTION_NAMES[i]} (index {i}) = {a[i]:.4g} clipped to [-1, 1]" for i in out]
+    if out.size and strict:
+        raise ActionError("action out of range: " + "; ".join(notes))
+    return np.clip(a, -1.0, 1.0), notes
+
+
+def tip_basis(shaft_axis: np.ndarray) -> np.ndarray:
+    """Columns: the in, right and up directions of the tip for a shaft along `shaft_axis`
+    (unit vector from the port toward the tip, world frame)."""
+    e_in = shaft_axis
+    e_lr = _X - (_X @ e_in) * e_in
+    e_lr = e_lr / np.linalg.norm(e_lr)
+    e_ud = np.cross(e_lr, e_in)
+    return np.column_stack([e_in, e_lr, e_ud])
+
+
+@dataclass
+class SpeedSetting:
+    """The speed slider: a factor in [speed_min, speed_max], stepped by the speed keys."""
+
+    value: float = DEFAULT.command.speed_default
+    scale: CommandScale = DEFAULT.command
+
+    def __post_init__(self) -> None:
+        self.set(self.value)
+
+    def set(self, value: float) -> float:
+        if not np.isfinite(value):
+            raise ValueError(f"speed must be a number in [{self.scale.speed_min}, {self.scale.speed_max}], got {value}")
+        self.value = float(np.clip(value, self.scale.speed_min, self.scale.speed_max))
+        return self.value
+
+    def increase(self) -> float:
+        return self.set(round(self.value + self.scale.speed_step, 6))
+
+    def decrease(self) -> float:
+        return self.set(round(self.value - self.scale.speed_step, 6))

@@ -1,0 +1,95 @@
+"""Port geometry: RCM error, tool roll, and the paper's spherical coordinates (world frame, m, rad).
+
+The tool frame is the flange frame: z along the shaft (toward the tip), the tip at ``L`` along z.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+_X = np.array([1.0, 0.0, 0.0])
+
+
+def rcm_error_vector(R: np.ndarray, p_flange: np.ndarray, port: np.ndarray) -> np.ndarray:
+    """Port offset from the shaft axis, in the tool's x and y axes (m). Zero when the axis passes
+    through the port; its norm is the RCM error."""
+    w = port - p_flange
+    return np.array([R[0, 0] * w[0] + R[1, 0] * w[1] + R[2, 0] * w[2], R[0, 1] * w[0] + R[1, 1] * w[1] + R[2, 1] * w[2]])
+
+
+def rcm_error(R: np.ndarray, p_flange: np.ndarray, port: np.ndarray) -> float:
+    """Distance of the port from the shaft axis (m)."""
+    e = rcm_error_vector(R, p_flange, port)
+    return math.hypot(e[0], e[1])
+
+
+def insertion(R: np.ndarray, p_flange: np.ndarray, port: np.ndarray, tip_offset: float) -> float:
+    """Length of shaft beyond the port, flange-side distance subtracted from the tip offset (m)."""
+    return tip_offset - float(R[:, 2] @ (port - p_flange))
+
+
+def roll_angle(R: np.ndarray) -> float:
+    """Tool roll (rad): angle of the tool x axis from box x made perpendicular to the shaft,
+    measured about the shaft (right-handed about z)."""
+    z = R[:, 2]
+    x_ref = _X - (_X @ z) * z
+    x_ref /= np.linalg.norm(x_ref)
+    y_ref = np.cross(z, x_ref)
+    return math.atan2(float(R[:, 0] @ y_ref), float(R[:, 0] @ x_ref))
+
+
+def wrap(a: float) -> float:
+    """Angle wrapped to (-pi, pi]."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def tilt(axis: np.ndarray) -> float:
+    """Angle of the shaft from straight down (rad)."""
+    return math.acos(max(-1.0, min(1.0, -float(axis[2]) / float(np.linalg.norm(axis)))))
+
+
+# --- the paper's spherical coordinates (eqs. 1-3) ---------------------------------------------
+
+
+def flange_spherical(p_flange: np.ndarray, port: np.ndarray) -> tuple[float, float, float]:
+    """(theta latitude, phi longitude, r) of the flange about the port (eq. 2 inverted)."""
+    d = p_flange - port
+    r = float(np.linalg.norm(d))
+    return math.asin(float(d[2]) / r), math.atan2(float(d[1]), float(d[0])), r
+
+
+def spherical_flange(theta: float, phi: float, r: float, port: np.ndarray) -> np.ndarray:
+    """Eq. (2): flange position from the spherical coordinates about the port."""
+    ct = math.cos(theta)
+    return port + r * np.array([ct * math.cos(phi), ct * math.sin(phi), math.sin(theta)])
+
+
+def tip_to_spherical(tip: np.ndarray, port: np.ndarray, tip_offset: float) -> tuple[float, float, float]:
+    """Spherical coordinates of the flange that puts the tip at `tip` with the shaft through the port."""
+    v = tip - port
+    depth = float(np.linalg.norm(v))
+    return flange_spherical(port - (tip_offset - depth) * v / depth, port)
+
+
+def rpy_zyx(R: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) with R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    return (
+        math.atan2(R[2, 1], R[2, 2]),
+        -math.asin(max(-1.0, min(1.0, R[2, 0]))),
+        math.atan2(R[1, 0], R[0, 0]),
+    )
+
+
+def matrix_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )

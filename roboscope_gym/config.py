@@ -244,12 +244,12 @@ class ControlConfig:
     workspace_margin: float = 0.005  # m kept from box walls and floor by the tip target
     #: improved controller
     gain: float = 1.0  # fraction of the remaining task error removed each tick (1 = Newton)
-    newton_tol: float = 1e-8  # m: a second Newton step runs when the residual exceeds this
+    newton_tol: float = 2e-7  # m: a second Newton step runs when the residual exceeds this
     damping_max: float = 0.02  # m, the damping of damped least squares deep in a singularity
     singular_margin: float = 0.08  # normalized singularity factor where damping starts
     speed_fraction: float = 0.9  # of the UR joint speed limits the controller may use
     roll_weight: float = 0.05  # m per rad: weight of the roll row against the tip rows
-    rcm_weight: float = 10.0  # RCM rows outrank tip rows when not everything can be met
+    rcm_weight: float = 100.0  # RCM rows over tip rows in the bounded QP (joint-limit case)
 
     @property
     def dt(self) -> float:

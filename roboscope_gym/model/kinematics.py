@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from roboscope_gym.config import DEFAULT, JOINT_NAMES, UR3_DH, DH, RoboScopeConfig
 from roboscope_gym.model import mjcf
+from roboscope_gym import kernels
 
 
 @functools.lru_cache(maxsize=4)
@@ -122,10 +123,7 @@ def singularity_factors(q: np.ndarray, dh: DH = UR3_DH) -> np.ndarray:
     - ``wrist``: sin(q5) (zero: wrist-1 and wrist-3 axes aligned).
     Each one's sign is a configuration (shoulder left/right, elbow up/down, wrist flip).
     """
-    q2, q3, q4, q5 = q[1], q[2], q[3], q[4]
-    a2, a3, d5 = dh.a[1], dh.a[2], dh.d[4]
-    reach = a2 * math.cos(q2) + a3 * math.cos(q2 + q3) + d5 * math.sin(q2 + q3 + q4)
-    return np.array([reach / (abs(a2) + abs(a3)), math.sin(q3), math.sin(q5)])
+    return kernels.singularity_factors(np.asarray(q, dtype=float), dh.a[1], dh.a[2], dh.d[4])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -212,7 +212,7 @@ def arm_xml(cfg: RoboScopeConfig = DEFAULT) -> str:
 """
 
 
-def _box_xml(cfg: RoboScopeConfig) -> str:
+def _box_xml(cfg: RoboScopeConfig, rims: bool = True) -> str:
     """Training box: floor, four walls and a top plate with square openings holding the port rims."""
     b = cfg.box
     X, Y, Z = b.interior
@@ -252,7 +252,7 @@ def _box_xml(cfg: RoboScopeConfig) -> str:
     zr = b.port_z
     for name, x, y in b.ports:
         g.append(f'<site name="port/{name}" pos="{x} {y} {zr}" size="0.0015" rgba="1 0.9 0 1"/>')
-        for s in range(n):
+        for s in range(n if rims else 0):
             ang = 2 * math.pi * s / n
             rc = b.port_radius + depth / 2
             cx, cy = x + rc * math.cos(ang), y + rc * math.sin(ang)
@@ -263,11 +263,14 @@ def _box_xml(cfg: RoboScopeConfig) -> str:
     return "\n      ".join(g)
 
 
-def scene_xml(cfg: RoboScopeConfig = DEFAULT, gains: dict[str, tuple[float, float]] | None = None) -> str:
+def scene_xml(
+    cfg: RoboScopeConfig = DEFAULT, gains: dict[str, tuple[float, float]] | None = None, rims: bool = True
+) -> str:
     """The whole twin: table, box, both arms with forceps, cameras, servos.
 
     `gains` maps joint name to (kp, kv) of its servo; `roboscope_gym.model.scene` fills it from
-    the joint inertias so every joint follows its command with the same bandwidth.
+    the joint inertias so every joint follows its command with the same bandwidth. `rims=False`
+    leaves out the port rims (the safety guard's collision copy, where the RCM rule covers them).
     """
     b = cfg.box
     arms, acts, eqs, excludes = [], [], [], []
@@ -322,7 +325,7 @@ def scene_xml(cfg: RoboScopeConfig = DEFAULT, gains: dict[str, tuple[float, floa
            attenuation="1 0 0"/>
     <geom name="table" class="static" type="box" size="0.9 0.5 0.02" pos="0 0 -0.025" rgba="0.55 0.5 0.45 1"/>
     <body name="box">
-      {_box_xml(cfg)}
+      {_box_xml(cfg, rims)}
     </body>
     <camera name="endoscope" pos="{_v(endo_eye)}" xyaxes="{look_at_xyaxes(endo_eye, endo_target)}" fovy="95"/>
     {"".join(stereo)}

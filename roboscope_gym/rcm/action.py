@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from roboscope_gym.config import DEFAULT, CommandScale
+from roboscope_gym import kernels
 
 TOOL_DOF = 5
 N_TOOLS = 2
@@ -30,7 +31,6 @@ ACTION_DIM = TOOL_DOF * N_TOOLS
 IN_OUT, LEFT_RIGHT, UP_DOWN, ROLL, GRASP = range(TOOL_DOF)
 DOF_NAMES = ("in_out", "left_right", "up_down", "roll", "grasp")
 ACTION_NAMES = tuple(f"{arm}.{n}" for arm in ("left", "right") for n in DOF_NAMES)
-_X = np.array([1.0, 0.0, 0.0])
 
 
 class ActionError(ValueError):
@@ -43,6 +43,10 @@ def check_action(action, dim: int = ACTION_DIM, strict: bool = False) -> tuple[n
     Wrong shapes and non-finite elements raise `ActionError` naming the element. Elements outside
     [-1, 1] are clipped (and named in the notes), or raise when `strict`.
     """
+    if type(action) is np.ndarray and action.shape == (dim,) and action.dtype == np.float64:
+        a = action
+        if float(np.max(np.abs(a))) <= 1.0:  # the common case: finite and in range (NaN fails <=)
+            return a.copy(), []
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError) as e:
@@ -65,11 +69,7 @@ def check_action(action, dim: int = ACTION_DIM, strict: bool = False) -> tuple[n
 def tip_basis(shaft_axis: np.ndarray) -> np.ndarray:
     """Columns: the in, right and up directions of the tip for a shaft along `shaft_axis`
     (unit vector from the port toward the tip, world frame)."""
-    e_in = shaft_axis
-    e_lr = _X - (_X @ e_in) * e_in
-    e_lr = e_lr / np.linalg.norm(e_lr)
-    e_ud = np.cross(e_lr, e_in)
-    return np.column_stack([e_in, e_lr, e_ud])
+    return kernels.tip_basis(np.asarray(shaft_axis, dtype=float))
 
 
 @dataclass

@@ -9,40 +9,18 @@ import math
 
 import numpy as np
 
-_X = np.array([1.0, 0.0, 0.0])
+from roboscope_gym import kernels
 
 
-def rcm_error_vector(R: np.ndarray, p_flange: np.ndarray, port: np.ndarray) -> np.ndarray:
-    """Port offset from the shaft axis, in the tool's x and y axes (m). Zero when the axis passes
-    through the port; its norm is the RCM error."""
-    w = port - p_flange
-    return np.array([R[0, 0] * w[0] + R[1, 0] * w[1] + R[2, 0] * w[2], R[0, 1] * w[0] + R[1, 1] * w[1] + R[2, 1] * w[2]])
-
-
-def rcm_error(R: np.ndarray, p_flange: np.ndarray, port: np.ndarray) -> float:
-    """Distance of the port from the shaft axis (m)."""
-    e = rcm_error_vector(R, p_flange, port)
-    return math.hypot(e[0], e[1])
+rcm_error_vector = kernels.rcm_error_vector  # (R, p_flange, port) -> port offset in tool x, y (m)
+rcm_error = kernels.rcm_error  # (R, p_flange, port) -> distance of the port from the shaft axis (m)
+roll_angle = kernels.roll_angle  # R -> tool roll about the shaft from box x made perpendicular (rad)
+wrap = kernels.wrap  # angle -> (-pi, pi]
 
 
 def insertion(R: np.ndarray, p_flange: np.ndarray, port: np.ndarray, tip_offset: float) -> float:
     """Length of shaft beyond the port, flange-side distance subtracted from the tip offset (m)."""
     return tip_offset - float(R[:, 2] @ (port - p_flange))
-
-
-def roll_angle(R: np.ndarray) -> float:
-    """Tool roll (rad): angle of the tool x axis from box x made perpendicular to the shaft,
-    measured about the shaft (right-handed about z)."""
-    z = R[:, 2]
-    x_ref = _X - (_X @ z) * z
-    x_ref /= np.linalg.norm(x_ref)
-    y_ref = np.cross(z, x_ref)
-    return math.atan2(float(R[:, 0] @ y_ref), float(R[:, 0] @ x_ref))
-
-
-def wrap(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def tilt(axis: np.ndarray) -> float:

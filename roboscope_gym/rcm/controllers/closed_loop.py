@@ -11,39 +11,22 @@ q_dot = J^-1 v scheme. A second Newton step runs when the residual exceeds `newt
   tip   e = tip_target - (p + L z),   rows = J_v - [L z]x J_w
   roll  e = wrap(roll_target - roll), row = (z - z0 / sqrt(1 - z0^2) x_ref)^T J_w
   (all exact: each row is minus the derivative of its error, so A dq = e is Newton's step)
-- Weighted damped least squares: dq = (A^T W A + l^2 I)^-1 A^T W e, W ranks the RCM rows first, l grows
-  from 0 as the smallest UR singularity factor (`kinematics.singularity_factors`) falls below
-  `singular_margin`; away from singularities the solve is exact and the weights do not matter.
-- Limits: if the step would cross a joint position limit, a bounded QP (DAQP) solves the same
-  weighted problem with the joint bounds; if it only exceeds a speed limit, the whole step is
+- Away from singularities the step is the exact solve A dq = e. Near one (the smallest UR
+  singularity factor, `kinematics.singularity_factors`, below `singular_margin`) the RCM rows keep
+  strict priority and the tip and roll rows are solved by damped least squares in their null
+  space, the damping growing as the factor falls: the tip slows, the tool stays on its pivot.
+- Limits: if the step would cross a joint position limit, a bounded QP (DAQP) solves the task
+  with the joint bounds, the RCM rows weighted `rcm_weight` above the others; if it only exceeds a speed limit, the whole step is
   scaled down (time scaling: the tip lags its target, the tool stays on the pivot).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from roboscope_gym.config import JOINT_SPEED_LIMIT
-from roboscope_gym.model.kinematics import singularity_factors
+from roboscope_gym import kernels
+from roboscope_gym.config import JOINT_SPEED_LIMIT, UR3_DH
 from roboscope_gym.rcm.controllers.base import ArmController, register
-from roboscope_gym.rcm.geometry import wrap
-
-
-_X = np.array([1.0, 0.0, 0.0])
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    x, y, z = float(v[0]), float(v[1]), float(v[2])
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """3-vector cross product without np.cross's overhead (it costs ~15 us on small arrays)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 @register
@@ -53,75 +36,43 @@ class ClosedLoopController(ArmController):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         c = self.cfg.control
-        self.w = np.array([c.rcm_weight, c.rcm_weight, 1.0, 1.0, 1.0, c.roll_weight]) ** 2
+        self.weights = np.array([1.0, 1.0, 1.0, c.roll_weight]) ** 2  # tip x, y, z, roll
         self.qd_max = JOINT_SPEED_LIMIT * c.speed_fraction
+        self._dh = (UR3_DH.a[1], UR3_DH.a[2], UR3_DH.d[4])
         self.last_damping = 0.0
         self.last_limited = ""  # "", "speed" or "position": what bounded the last step
+        self.iterations = 0
         self.qp_solves = 0
+        self._at = None
 
     def task(self, q: np.ndarray, tip: np.ndarray, roll: float) -> tuple[np.ndarray, np.ndarray]:
-        """(A, e): task Jacobian (6 x 6) and task error (6) at joints q."""
+        """(A, e): task Jacobian (6 x 6) and task error (6) at joints q (see `kernels.closed_loop_task`)."""
         J, R, p = self.kin.flange_jacobian(q)
-        L = self.kin.tip_offset
-        w = self.port - p
-        z = R[:, 2]
-        Jv, Jw = J[:3], J[3:]
-        A = np.empty((6, 6))
-        e = np.empty(6)
-        # rows are minus the error's derivative, so A dq = e is Newton's step.
-        # RCM: e = [x_t . w, y_t . w]; the port-coincident point of the shaft moves at Jv - [w]x Jw
-        A[0:2] = R[:, :2].T @ (Jv - _skew(w) @ Jw)
-        e[0:2] = w @ R[:, :2]
-        # tip: e = target - (p + L z); the tip moves at Jv - [L z]x Jw
-        A[2:5] = Jv - _skew(L * z) @ Jw
-        e[2:5] = tip - p - L * z
-        # roll, measured against box x made perpendicular to the shaft; that reference turns about
-        # z as the shaft tilts, at z0 (w . x_ref) / sqrt(1 - z0^2)
-        z0 = float(z[0])
-        n2 = 1.0 - z0 * z0
-        x_ref = (_X - z0 * z) / n2**0.5
-        A[5] = (z - (z0 / n2) * (_X - z0 * z)) @ Jw
-        y_ref = _cross(z, x_ref)
-        x_t = R[:, 0]
-        e[5] = wrap(roll - math.atan2(float(x_t @ y_ref), float(x_t @ x_ref)))
-        return A, e
+        return kernels.closed_loop_task(J, R, p, self.port, self.kin.tip_offset, tip, roll)
 
-    def _damping(self, q: np.ndarray) -> float:
+    def damping(self, q: np.ndarray) -> float:
+        """Damping (m) of the least-squares solve: 0 away from singularities, rising linearly to
+        `damping_max` as the smallest singularity factor falls from `singular_margin` to 0."""
         c = self.cfg.control
-        m = float(np.abs(singularity_factors(q)).min())
-        if m >= c.singular_margin:
-            return 0.0
-        return c.damping_max * (1.0 - m / c.singular_margin)
+        m = float(np.abs(kernels.singularity_factors(q, *self._dh)).min())
+        return 0.0 if m >= c.singular_margin else c.damping_max * (1.0 - m / c.singular_margin)
 
-    def _solve(self, q: np.ndarray, A: np.ndarray, e: np.ndarray, dt: float) -> np.ndarray:
-        lam = self._damping(q)
+    def _solve(self, q: np.ndarray, A: np.ndarray, e: np.ndarray, dt: float, rcm_only: bool = False) -> np.ndarray:
+        """Joint step toward the targets; `rcm_only` takes the RCM correction alone."""
+        lam = self.damping(q)
         self.last_damping = lam
-        if lam == 0.0:  # square and well conditioned: the exact solve, weights irrelevant
-            H = g = None
-            dq = np.linalg.solve(A, e)
-        else:
-            AtW = A.T * self.w
-            H = AtW @ A
-            H[np.diag_indices(6)] += lam * lam
-            g = AtW @ e
-            dq = np.linalg.solve(H, g)
-        q_next = q + dq
         step_max = self.qd_max * dt
-        in_range = bool(np.all((q_next >= self.kin.lower) & (q_next <= self.kin.upper)))
-        ratio = float(np.max(np.abs(dq) / step_max))
-        if in_range and ratio <= 1.0:
-            self.last_limited = ""
+        dq, status = kernels.closed_loop_step(A, e, self.weights, lam, q, self.kin.lower, self.kin.upper, step_max, rcm_only)
+        self.last_limited = ("", "speed", "position")[status]
+        if status != kernels.STEP_POSITION:
             return dq
-        if in_range:
-            self.last_limited = "speed"
-            return dq / ratio
-        self.last_limited = "position"
-        if H is None:
-            AtW = A.T * self.w
-            H, g = AtW @ A, AtW @ e
+        # the bounded QP weighs the RCM rows far above the others instead of a strict priority
+        w = np.concatenate([np.full(2, self.cfg.control.rcm_weight**2), self.weights])
+        AtW = A.T * w
+        H = AtW @ A + lam * lam * np.eye(6)
         lo = np.maximum(self.kin.lower - q, -step_max)
         hi = np.minimum(self.kin.upper - q, step_max)
-        return self._bounded(H, g, lo, hi)
+        return self._bounded(H, AtW @ e, lo, hi)
 
     def _bounded(self, H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """The same weighted problem with joint bounds lo <= dq <= hi, solved by DAQP."""
@@ -152,21 +103,31 @@ class ClosedLoopController(ArmController):
         A, e, tip_pos, roll_meas = self._at
         e = e.copy()
         e[2:5] = tip - tip_pos
-        e[5] = wrap(roll - roll_meas)
+        e[5] = kernels.wrap(roll - roll_meas)
         return A, e
 
     def step(self, tip: np.ndarray, roll: float, dt: float) -> np.ndarray:
+        """Newton steps on the task at the commanded joints. The first step goes for all targets;
+        up to two more follow while the residual exceeds `newton_tol`. These are full steps when
+        the first was neither damped nor speed-limited, RCM-only corrections otherwise: a damped or
+        speed-limited step is large and leaves a second-order RCM error that must not wait a tick."""
         gain, tol = self.cfg.control.gain, self.cfg.control.newton_tol
-        q = self.q
+        q0 = self.q
         A, e = self._task_cached(tip, roll)
-        self.iterations = 0
-        for _ in range(3):
-            q = q + gain * self._solve(q, A, e, dt)
-            self.iterations += 1
-            A, e = self.task(q, tip, roll)
-            if self.last_limited or float(np.abs(e[:5]).max()) <= tol:
+        q = q0 + gain * self._solve(q0, A, e, dt)
+        A, e = self.task(q, tip, roll)
+        exact = not (self.last_limited or self.last_damping)
+        limited = self.last_limited
+        self.iterations = 1
+        while self.iterations < 3:
+            residual = float(np.abs(e[:5] if exact else e[:2]).max())
+            if residual <= tol:
                 break
+            q = q + self._solve(q, A, e, dt, rcm_only=not exact)
+            A, e = self.task(q, tip, roll)
+            self.iterations += 1
+        self.last_limited = limited or self.last_limited
         # what the next tick needs at q: A, the RCM error, the tip and the measured roll
-        self._at = (A, e, tip - e[2:5], wrap(roll - e[5]))
+        self._at = (A, e, tip - e[2:5], kernels.wrap(roll - e[5]))
         self.q = q
         return q.copy()

@@ -227,6 +227,10 @@ class CommandScale:
 
     linear: float = 0.03  # m/s of the tool tip
     roll: float = 1.5  # rad/s about the shaft
+    #: command ramps: a key press reaches full rate in rate / accel seconds (0.15 s for the tip at
+    #: speed 0.5); smooth starts and stops keep the servos on the pivot
+    linear_accel: float = 0.1  # m/s^2
+    roll_accel: float = 10.0  # rad/s^2
     speed_min: float = 0.1  # the speed slider's range (the paper's speed keys step it)
     speed_max: float = 1.0
     speed_step: float = 0.1
@@ -242,11 +246,12 @@ class ControlConfig:
     max_insertion: float = 0.205  # m: keeps the housing 3 cm above the port
     max_tilt: float = math.radians(40.0)  # shaft angle from vertical the port ring lets through
     workspace_margin: float = 0.005  # m kept from box walls and floor by the tip target
+    max_lead: float = 0.002  # m the tip target may run ahead of the commanded tip (anti-windup)
     #: improved controller
     gain: float = 1.0  # fraction of the remaining task error removed each tick (1 = Newton)
     newton_tol: float = 2e-7  # m: a second Newton step runs when the residual exceeds this
     damping_max: float = 0.02  # m, the damping of damped least squares deep in a singularity
-    singular_margin: float = 0.08  # normalized singularity factor where damping starts
+    singular_margin: float = 0.25  # normalized singularity factor where damping and slowing start
     speed_fraction: float = 0.9  # of the UR joint speed limits the controller may use
     roll_weight: float = 0.05  # m per rad: weight of the roll row against the tip rows
     rcm_weight: float = 100.0  # RCM rows over tip rows in the bounded QP (joint-limit case)

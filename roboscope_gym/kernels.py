@@ -111,14 +111,25 @@ def constrain_tip(tip, port, lo, hi, margin, max_tilt, min_ins, max_ins):
 
 
 @njit(cache=True)
-def advance_tip(tip, port, cmd, gain, lo, hi, margin, max_tilt, min_ins, max_ins):
-    """Tip target after a command: `cmd` = (in, right, up) in [-1, 1], `gain` = m per unit command
-    this period. Returns (tip, clip flags)."""
+def advance_tip(tip, vel, port, cmd, v_max, dv_max, dt, lo, hi, margin, max_tilt, min_ins, max_ins):
+    """Tip target after one period `dt` (s) of the command `cmd` = (in, right, up) in [-1, 1].
+
+    The tip velocity `vel` (m/s, world) moves toward the commanded one (`v_max` m/s per unit
+    command) by at most `dv_max` m/s per period, so a key press ramps up and a release ramps down.
+    Returns (tip, velocity actually realized, clip flags)."""
     v = tip - port
     axis = v / math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     B = tip_basis(axis)
-    moved = tip + gain * (B[:, 0] * cmd[0] + B[:, 1] * cmd[1] + B[:, 2] * cmd[2])
-    return constrain_tip(moved, port, lo, hi, margin, max_tilt, min_ins, max_ins)
+    want = v_max * (B[:, 0] * cmd[0] + B[:, 1] * cmd[1] + B[:, 2] * cmd[2])
+    dv = want - vel
+    n = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
+    if n > dv_max:
+        dv *= dv_max / n
+    new_vel = vel + dv
+    moved, flags = constrain_tip(tip + new_vel * dt, port, lo, hi, margin, max_tilt, min_ins, max_ins)
+    if flags:
+        new_vel = (moved - tip) / dt
+    return moved, new_vel, flags
 
 
 @njit(cache=True)
@@ -163,34 +174,35 @@ def closed_loop_task(J, R, p, port, L, tip, roll):
 
 
 @njit(cache=True)
-def _speed_scale(a, b, step_max):
-    """Largest s in [0, 1] with |a + s b| <= step_max elementwise (a: the RCM correction, b: the
-    tracking step). Returns (s, k): k < 1 when even a alone is too fast and must be scaled by k."""
+def _bounded_scale(a, b, lo, hi):
+    """Largest s in [0, 1] with lo <= a + s b <= hi elementwise (a: the RCM correction, b: the
+    tracking step). A joint where a alone is out of bounds only forbids b from making it worse."""
     s = 1.0
-    k = 1.0
     for i in range(a.shape[0]):
-        m = step_max[i]
-        if abs(a[i]) >= m:
-            k = min(k, m / abs(a[i]))
-            s = 0.0
-            continue
-        if b[i] > 0.0:
-            s = min(s, (m - a[i]) / b[i])
+        if a[i] > hi[i]:
+            if b[i] > 0.0:
+                s = 0.0
+        elif a[i] < lo[i]:
+            if b[i] < 0.0:
+                s = 0.0
+        elif b[i] > 0.0:
+            s = min(s, (hi[i] - a[i]) / b[i])
         elif b[i] < 0.0:
-            s = min(s, (-m - a[i]) / b[i])
-    return max(s, 0.0), k
+            s = min(s, (lo[i] - a[i]) / b[i])
+    return max(s, 0.0)
 
 
 @njit(cache=True)
-def closed_loop_step(A, e, weights, lam, q, lower, upper, step_max, rcm_only=False):
+def closed_loop_step(A, e, weights, lam, q, lower, upper, lo, hi, rcm_only=False):
     """One Newton step of the task, damped near singularities, within joint speed limits.
 
     The step is split into an RCM correction and a tracking part. Undamped (lam = 0) the two are
     the exact solves of A dq = [e_rcm, 0] and A dq = [0, e_task]. Damped, the RCM rows (0-1) keep
     strict priority: they are solved exactly, and the tip and roll rows (2-5, weighted by `weights`)
     by damped least squares in their null space, so the tool stays on its pivot however close the
-    arm comes to a singularity. A step faster than `step_max` keeps the whole RCM correction and
-    as much of the tracking part as the speed limits allow (the tip lags, the pivot holds).
+    arm comes to a singularity. A step outside [lo, hi] (the joint speed and acceleration limits
+    of this period, rad) keeps the whole RCM correction and as much of the tracking part as the
+    limits allow (the tip lags, the pivot holds).
     `rcm_only` drops the tracking part (a corrective Newton step near a singularity).
 
     Returns (dq, status): STEP_FREE, STEP_SPEED (tracking scaled down) or STEP_POSITION (would
@@ -207,23 +219,25 @@ def closed_loop_step(A, e, weights, lam, q, lower, upper, step_max, rcm_only=Fal
         dq_rcm = A1p @ e[:2]
         A2n = A2 @ (np.eye(6) - A1p @ A1)
         AtW = A2n.T * weights
-        H = AtW @ A2n
+        # + A1^T A1 fills the two directions A2n cannot see (those the RCM rows own); it leaves the
+        # minimizer unchanged and keeps H well conditioned however small the damping is
+        H = AtW @ A2n + A1.T @ A1
         for i in range(6):
             H[i, i] += lam * lam
         dq_track = np.linalg.solve(H, AtW @ (e[2:] - A2 @ dq_rcm))
     if rcm_only:
         dq_track[:] = 0.0
     dq = dq_rcm + dq_track
-    ratio = 0.0
+    inside = True
     for i in range(6):
         qn = q[i] + dq[i]
         if qn < lower[i] or qn > upper[i]:
             return dq, STEP_POSITION
-        ratio = max(ratio, abs(dq[i]) / step_max[i])
-    if ratio <= 1.0:
+        if dq[i] < lo[i] or dq[i] > hi[i]:
+            inside = False
+    if inside:
         return dq, STEP_FREE
-    s, k = _speed_scale(dq_rcm, dq_track, step_max)
-    return k * dq_rcm + s * dq_track, STEP_SPEED
+    return dq_rcm + _bounded_scale(dq_rcm, dq_track, lo, hi) * dq_track, STEP_SPEED
 
 
 @njit(cache=True)

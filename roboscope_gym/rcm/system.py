@@ -77,16 +77,45 @@ class RCMSystem:
         a, notes = check_action(action, ACTION_DIM)
         events = [SafetyEvent("action", "both", "clip", 1.0, 1.0, n) for n in notes]
         s = self.speed.value if speed is None else self.speed.set(speed)
+        for i, tgt in enumerate(self.targets):
+            tgt.clipped.clear()
+            tgt.apply(a[i * TOOL_DOF : (i + 1) * TOOL_DOF], s, self.dt)
+            if tgt.clipped:
+                events.append(SafetyEvent("reach", self.arms[i], "clip", 0.0, 0.0,
+                                          f"tip target kept inside the {', '.join(sorted(set(tgt.clipped)))} limit"))
+        return self._solve(events)
+
+    def track(self, tips: np.ndarray, rolls: np.ndarray | None = None) -> TickResult:
+        """One control period toward given tip targets (2 x 3, world, m) and rolls (2,, rad):
+        the trajectory tests' entry, through the same controller and guard as `tick`."""
+        events: list[SafetyEvent] = []
+        for i, tgt in enumerate(self.targets):
+            tgt.clipped.clear()
+            tgt.tip = tgt.constrain(np.asarray(tips[i], dtype=float))
+            tgt.velocity[:] = 0.0
+            if rolls is not None:
+                tgt.roll = float(rolls[i])
+            if tgt.clipped:
+                events.append(SafetyEvent("reach", self.arms[i], "clip", 0.0, 0.0,
+                                          f"tip target kept inside the {', '.join(sorted(set(tgt.clipped)))} limit"))
+        return self._solve(events)
+
+    def _limit_lead(self, i: int, q: np.ndarray) -> None:
+        """Anti-windup: when the arm cannot keep up (speed limits, near a singularity), the tip
+        target waits for it instead of running on, so releasing a key stops the tool promptly."""
+        tgt = self.targets[i]
+        pulled = _lead_limited(tgt.tip, self.kin[i].tip(q), self.cfg.control.max_lead)
+        if pulled is not None:
+            tgt.tip = pulled
+            tgt.velocity[:] = 0.0
+
+    def _solve(self, events: list[SafetyEvent]) -> TickResult:
         dt = self.dt
         q_prev = self.q
         q_new = np.empty((2, 6))
         for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets)):
-            tgt.clipped.clear()
-            tgt.apply(a[i * TOOL_DOF : (i + 1) * TOOL_DOF], s, dt)
-            if tgt.clipped:
-                events.append(SafetyEvent("reach", self.arms[i], "clip", 0.0, 0.0,
-                                          f"tip target kept inside the {', '.join(sorted(set(tgt.clipped)))} limit"))
             q_new[i] = ctl.step(tgt.tip, tgt.roll, dt)
+            self._limit_lead(i, q_new[i])
         held = np.zeros(2, bool)
         if self.guard is None:
             rcm = np.array([_rcm_error(k, qn, p) for k, qn, p in zip(self.kin, q_new, self.ports)])
@@ -110,6 +139,13 @@ class RCMSystem:
             rcm_error=rcm,
             events=events,
         )
+
+
+def _lead_limited(target: np.ndarray, tip: np.ndarray, max_lead: float) -> np.ndarray | None:
+    """The target pulled back to `max_lead` from the tip, or None if it is that close already."""
+    gap = target - tip
+    d = float(np.sqrt(gap @ gap))
+    return None if d <= max_lead else tip + gap * (max_lead / d)
 
 
 def _rcm_error(kin: ArmKinematics, q: np.ndarray, port: np.ndarray) -> float:

@@ -26,7 +26,9 @@ class ToolTarget:
     port: np.ndarray
     cfg: RoboScopeConfig = DEFAULT
     tip: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))  # tip target rate (m/s)
     roll: float = 0.0
+    roll_rate: float = 0.0  # rad/s
     opening: float = 0.0
     clipped: list[str] = field(default_factory=list)
 
@@ -36,8 +38,11 @@ class ToolTarget:
         self._limits = (b.workspace_lo, b.workspace_hi, c.workspace_margin, c.max_tilt, c.min_insertion, c.max_insertion)
 
     def reset(self, tip: np.ndarray, roll: float, opening: float = 0.0) -> None:
+        """Targets at rest at the given tip (m), roll (rad) and jaw opening [0, 1]."""
         self.tip = np.array(tip, dtype=float)
+        self.velocity = np.zeros(3)
         self.roll = float(roll)
+        self.roll_rate = 0.0
         self.opening = float(opening)
 
     @property
@@ -46,13 +51,19 @@ class ToolTarget:
         return v / np.linalg.norm(v)
 
     def apply(self, cmd: np.ndarray, speed: float, dt: float) -> None:
-        """Advance the targets by one period `dt` (s) of the 5-number command `cmd`."""
+        """Advance the targets by one period `dt` (s) of the 5-number command `cmd`; linear and roll
+        rates ramp toward the commanded ones within `CommandScale`'s accelerations."""
         s = self.cfg.command
-        if cmd[IN_OUT] or cmd[LEFT_RIGHT] or cmd[UP_DOWN]:
-            self.tip, flags = kernels.advance_tip(self.tip, self.port, cmd[:3], s.linear * speed * dt, *self._limits)
+        if cmd[IN_OUT] or cmd[LEFT_RIGHT] or cmd[UP_DOWN] or self.velocity.any():
+            self.tip, self.velocity, flags = kernels.advance_tip(
+                self.tip, self.velocity, self.port, cmd[:3], s.linear * speed, s.linear_accel * dt, dt, *self._limits
+            )
             self._note(flags)
-        if cmd[ROLL]:
-            self.roll += float(cmd[ROLL]) * s.roll * speed * dt
+        want = float(cmd[ROLL]) * s.roll * speed
+        if want or self.roll_rate:
+            dw = s.roll_accel * dt
+            self.roll_rate += min(dw, max(-dw, want - self.roll_rate))
+            self.roll += self.roll_rate * dt
         if cmd[GRASP]:
             self.opening = min(1.0, max(0.0, self.opening - float(cmd[GRASP]) * dt / self.cfg.tool.jaw_close_time))
 

@@ -14,7 +14,8 @@ q_dot = J^-1 v scheme. A second Newton step runs when the residual exceeds `newt
 - Away from singularities the step is the exact solve A dq = e. Near one (the smallest UR
   singularity factor, `kinematics.singularity_factors`, below `singular_margin`) the RCM rows keep
   strict priority and the tip and roll rows are solved by damped least squares in their null
-  space, the damping growing as the factor falls: the tip slows, the tool stays on its pivot.
+  space, the damping growing as the factor falls, and the joint speed limit shrinking with it:
+  the tip slows, the tool stays on its pivot.
 - Limits: if the step would cross a joint position limit, a bounded QP (DAQP) solves the task
   with the joint bounds, the RCM rows weighted `rcm_weight` above the others; if it only exceeds a speed limit, the whole step is
   scaled down (time scaling: the tip lags its target, the tool stays on the pivot).
@@ -50,19 +51,27 @@ class ClosedLoopController(ArmController):
         J, R, p = self.kin.flange_jacobian(q)
         return kernels.closed_loop_task(J, R, p, self.port, self.kin.tip_offset, tip, roll)
 
-    def damping(self, q: np.ndarray) -> float:
-        """Damping (m) of the least-squares solve: 0 away from singularities, rising linearly to
-        `damping_max` as the smallest singularity factor falls from `singular_margin` to 0."""
+    def damping(self, q: np.ndarray) -> tuple[float, float]:
+        """(damping (m), speed factor) near singularities. Below `singular_margin` of the smallest
+        singularity factor m, the damping rises as damping_max (1 - m/margin)^2 and the joint speed
+        limit shrinks in proportion to m (to 10 % at most), so the tip slows smoothly into it."""
         c = self.cfg.control
         m = float(np.abs(kernels.singularity_factors(q, *self._dh)).min())
-        return 0.0 if m >= c.singular_margin else c.damping_max * (1.0 - m / c.singular_margin)
+        if m >= c.singular_margin:
+            return 0.0, 1.0
+        r = m / c.singular_margin
+        return c.damping_max * (1.0 - r) ** 2, max(0.1, r)
 
-    def _solve(self, q: np.ndarray, A: np.ndarray, e: np.ndarray, dt: float, rcm_only: bool = False) -> np.ndarray:
-        """Joint step toward the targets; `rcm_only` takes the RCM correction alone."""
-        lam = self.damping(q)
+    def _solve(
+        self, q: np.ndarray, A: np.ndarray, e: np.ndarray, dt: float, rcm_only: bool = False, taken: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Joint step toward the targets; `rcm_only` takes the RCM correction alone; `taken` is the
+        step already made this tick (the speed limits bound the tick's whole step)."""
+        lam, slow = self.damping(q)
         self.last_damping = lam
-        step_max = self.qd_max * dt
-        dq, status = kernels.closed_loop_step(A, e, self.weights, lam, q, self.kin.lower, self.kin.upper, step_max, rcm_only)
+        step_max = self.qd_max * (slow * dt)
+        lo, hi = (-step_max, step_max) if taken is None else (-step_max - taken, step_max - taken)
+        dq, status = kernels.closed_loop_step(A, e, self.weights, lam, q, self.kin.lower, self.kin.upper, lo, hi, rcm_only)
         self.last_limited = ("", "speed", "position")[status]
         if status != kernels.STEP_POSITION:
             return dq
@@ -123,7 +132,7 @@ class ClosedLoopController(ArmController):
             residual = float(np.abs(e[:5] if exact else e[:2]).max())
             if residual <= tol:
                 break
-            q = q + self._solve(q, A, e, dt, rcm_only=not exact)
+            q = q + self._solve(q, A, e, dt, rcm_only=not exact, taken=q - q0)
             A, e = self.task(q, tip, roll)
             self.iterations += 1
         self.last_limited = limited or self.last_limited

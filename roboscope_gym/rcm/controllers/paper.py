@@ -63,9 +63,13 @@ class PaperController(ArmController):
         self.roll0, self.pitch0, self.yaw0 = g.rpy_zyx(R)
         self.theta0, self.phi0 = theta, phi
         self.user_roll0 = float(roll)
-        self.R_prev, self.p_prev = R, p
         self.sync(q)
         return self.q.copy()
+
+    def sync(self, q: np.ndarray) -> None:
+        """Re-seed at joints q: the open-loop integration restarts from their pose."""
+        super().sync(q)
+        self.R_prev, self.p_prev = self.kin.flange(self.q)
 
     def target_pose(self, tip: np.ndarray, roll: float) -> tuple[np.ndarray, np.ndarray]:
         """Eqs. (1)-(3): the flange pose for a tip target and a user roll (world frame)."""

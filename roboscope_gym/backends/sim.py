@@ -1,0 +1,83 @@
+"""The MuJoCo backend: the digital twin following joint commands as the UR controller would.
+
+Each control period the position target of every joint's servo moves linearly from the previous
+command to the new one over the period's physics steps (servoJ interpolates its targets likewise),
+with the command's joint velocity as feed-forward; model-based gravity compensation carries the
+links and the forceps (the payload set on the wrist, as in the paper).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
+from roboscope_gym.backends.base import BackendState
+from roboscope_gym.model.scene import ArmIndex, build_model
+
+
+class SimBackend:
+    def __init__(self, cfg: RoboScopeConfig = DEFAULT, control_rate_hz: float | None = None, model: mujoco.MjModel | None = None):
+        self.cfg = cfg
+        self.model = model if model is not None else build_model(cfg)
+        self.data = mujoco.MjData(self.model)
+        self.control_dt = 1.0 / (control_rate_hz or cfg.control.rate_hz)
+        self.substeps = max(1, round(self.control_dt / self.model.opt.timestep))
+        if abs(self.substeps * self.model.opt.timestep - self.control_dt) > 1e-9:
+            raise ValueError(
+                f"control period {self.control_dt} s is not a whole number of physics steps of "
+                f"{self.model.opt.timestep} s; pick a rate that divides {1 / self.model.opt.timestep:.0f} Hz"
+            )
+        self.index = [ArmIndex.of(self.model, a) for a in ARM_NAMES]
+        self._q_cmd = np.zeros((2, 6))
+
+    def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> BackendState:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        jaw = np.zeros(2) if jaw is None else np.asarray(jaw, float)
+        for k, idx in enumerate(self.index):
+            d.qpos[idx.qpos] = q[k]
+            d.qpos[idx.jaw_qpos] = max(jaw[k], 0.0)
+            d.ctrl[idx.act_pos] = q[k]
+            d.ctrl[idx.act_vel] = 0.0
+            d.ctrl[idx.act_jaw] = jaw[k]
+        mujoco.mj_forward(m, d)
+        self._q_cmd = np.array(q, dtype=float)
+        return self.read()
+
+    def read(self) -> BackendState:
+        d = self.data
+        return BackendState(
+            q=np.array([d.qpos[i.qpos] for i in self.index]),
+            qd=np.array([d.qvel[i.dof] for i in self.index]),
+            jaw=np.array([d.qpos[i.jaw_qpos[0]] for i in self.index]),
+            time=float(d.time),
+        )
+
+    def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
+        """Run one control period of physics toward the command (q, qd) and jaw targets."""
+        m, d = self.model, self.data
+        q = np.asarray(q, dtype=float)
+        start = self._q_cmd
+        for k, idx in enumerate(self.index):
+            d.ctrl[idx.act_vel] = qd[k]
+            d.ctrl[idx.act_jaw] = jaw[k]
+        n = self.substeps
+        for j in range(1, n + 1):
+            target = start + (q - start) * (j / n)
+            for k, idx in enumerate(self.index):
+                d.ctrl[idx.act_pos] = target[k]
+            mujoco.mj_step(m, d)
+        self._q_cmd = q.copy()
+
+    def stop(self) -> None:
+        """Servo to where the arms are, with zero velocity feed-forward."""
+        state = self.read()
+        for k, idx in enumerate(self.index):
+            self.data.ctrl[idx.act_pos] = state.q[k]
+            self.data.ctrl[idx.act_vel] = 0.0
+        self._q_cmd = state.q.copy()
+
+    def site_pose(self, site: int) -> tuple[np.ndarray, np.ndarray]:
+        """(R, p) of a site in the world frame, from MuJoCo's own kinematics."""
+        return self.data.site_xmat[site].reshape(3, 3).copy(), self.data.site_xpos[site].copy()

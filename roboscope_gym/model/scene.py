@@ -51,11 +51,15 @@ class ArmIndex:
         )
 
 
-def home_qpos(model: mujoco.MjModel, cfg: RoboScopeConfig = DEFAULT) -> np.ndarray:
+def home_qpos(model: mujoco.MjModel, cfg: RoboScopeConfig = DEFAULT, exact: bool = True) -> np.ndarray:
+    """qpos with both arms at home (`exact`: refined so the tools pass exactly through their
+    ports; else the rounded seeds of the config) and the jaws closed."""
+    from roboscope_gym.model.placement import home_configuration
+
     q = model.qpos0.copy()
     for m in cfg.mounts:
         idx = ArmIndex.of(model, m.name)
-        q[idx.qpos] = m.home
+        q[idx.qpos] = home_configuration(m.name, cfg) if exact else m.home
         q[idx.jaw_qpos] = 0.0
     return q
 
@@ -64,7 +68,7 @@ def _servo_gains(cfg: RoboScopeConfig) -> dict[str, tuple[float, float]]:
     """Per-joint (kp, kv) from the joint-space inertia at home (diagonal, armature included)."""
     model = mujoco.MjModel.from_xml_string(mjcf.scene_xml(cfg))
     data = mujoco.MjData(model)
-    data.qpos[:] = home_qpos(model, cfg)
+    data.qpos[:] = home_qpos(model, cfg, exact=False)
     mujoco.mj_forward(model, data)
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
@@ -95,7 +99,7 @@ def reset_home(model: mujoco.MjModel, data: mujoco.MjData, cfg: RoboScopeConfig 
     data.qpos[:] = home_qpos(model, cfg)
     for m in cfg.mounts:
         idx = ArmIndex.of(model, m.name)
-        data.ctrl[idx.act_pos] = m.home
+        data.ctrl[idx.act_pos] = data.qpos[idx.qpos]
         data.ctrl[idx.act_vel] = 0.0
         data.ctrl[idx.act_jaw] = 0.0
     mujoco.mj_forward(model, data)

@@ -14,15 +14,16 @@ class ConfigurationRule(SafetyRule):
     name = "configuration"
 
     def __init__(self) -> None:
-        self.reference: dict[str, np.ndarray] = {}
+        self.reference: dict[str, np.ndarray] = {}  # per arm: which factors are positive
 
     def check(self, ctx: GuardContext) -> None:
         for a in ctx.arms:
             ref = self.reference.get(a.name)
             if ref is None:
                 continue
-            flipped = [FACTORS[k] for k in range(3) if (a.factors[k] > 0) != (ref[k] > 0)]
-            if flipped:
+            changed = (a.factors > 0) != ref
+            if changed.any():
+                flipped = [FACTORS[k] for k in np.flatnonzero(changed)]
                 ctx.report(self.name, a.name, "stop", float(a.factors[FACTORS.index(flipped[0])]), 0.0,
                            f"command would change the {', '.join(flipped)} configuration; arm held")
 
@@ -31,4 +32,4 @@ class ConfigurationRule(SafetyRule):
 
     def accept(self, ctx: GuardContext) -> None:
         for a in ctx.arms:  # the first command accepted sets the reference
-            self.reference.setdefault(a.name, np.sign(a.factors))
+            self.reference.setdefault(a.name, a.factors > 0)

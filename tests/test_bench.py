@@ -1,0 +1,68 @@
+"""The RCM bench on short runs: the default controller meets the issue's targets, the paper's
+method does not, and the command line writes its results."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from roboscope_gym.bench.rcm import TARGETS, run_path, run_teleop, teleop_actions
+from roboscope_gym.cli import app
+from roboscope_gym.trajectories import PathSpec, path_points, trajectory
+
+
+def test_paths_have_their_documented_shape():
+    for shape in ("cone", "pyramid"):
+        spec = PathSpec(shape)
+        pts = path_points(spec, np.zeros(3))
+        assert pts[:, 2].min() == pytest.approx(0.0) and pts[:, 2].max() == pytest.approx(spec.height)
+        bottom = pts[np.isclose(pts[:, 2], 0.0)]
+        r = np.linalg.norm(bottom[:, :2], axis=1) if shape == "cone" else np.abs(bottom[:, :2]).max(axis=1)
+        assert np.allclose(r, spec.bottom, atol=1e-9)
+        t, begin = trajectory(spec, np.zeros(3), 0.008, start=np.array([0, 0, 0.1]))
+        steps = np.linalg.norm(np.diff(t[begin:], axis=0), axis=1)
+        assert steps.max() <= spec.speed * 0.008 + 1e-12
+    with pytest.raises(ValueError, match="unknown path shape"):
+        PathSpec("sphere")
+
+
+@pytest.mark.parametrize("shape", ["cone", "pyramid"])
+def test_default_controller_meets_the_targets(shape):
+    run = run_path("closed_loop", PathSpec(shape, speed=0.02))
+    for kind, limits in TARGETS.items():
+        errs = getattr(run, kind)
+        for key, limit in limits.items():
+            assert getattr(errs, key) <= limit, f"{kind} {key} = {getattr(errs, key):.3g} mm > {limit} mm"
+    assert run.guard_stops == 0
+
+
+def test_paper_method_drifts_where_the_default_does_not():
+    spec = PathSpec("cone", speed=0.02)
+    paper, ours = run_path("paper", spec), run_path("closed_loop", spec)
+    assert paper.kinematic.rcm_max > 100 * ours.kinematic.rcm_max
+    assert paper.kinematic.tracking_rmse > 10 * ours.kinematic.tracking_rmse
+
+
+def test_teleoperation_keeps_the_pivot():
+    actions = teleop_actions(5.0, 125.0, seed=3)
+    assert set(np.unique(actions)) <= {-1.0, 0.0, 1.0}
+    run = run_teleop("closed_loop", seconds=5.0, seed=3)
+    assert run.kinematic.rcm_max < 1e-3  # mm: under a micrometre from the commanded joints
+    assert run.sim.rcm_max < 0.2
+
+
+def test_cli_bench_rcm_quick(tmp_path):
+    result = CliRunner().invoke(app, ["bench", "rcm", "--quick", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    data = json.loads((tmp_path / "rcm_bench.json").read_text())
+    assert all(data["default_controller_targets_met"].values())
+    assert {r["controller"] for r in data["runs"]} == {"paper", "closed_loop"}
+    assert (tmp_path / "rcm_bench.png").stat().st_size > 10_000
+
+
+def test_cli_rejects_bad_options(tmp_path):
+    result = CliRunner().invoke(app, ["bench", "rcm", "--speed", "-1", "--out", str(tmp_path)])
+    assert result.exit_code != 0 and "speed must be in" in result.output
+    result = CliRunner().invoke(app, ["--help"])
+    assert result.exit_code == 0 and "bench" in result.output

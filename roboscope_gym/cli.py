@@ -26,14 +26,14 @@ def bench_rcm(
     out: Path = OUT,
     teleop_seconds: float = typer.Option(60.0, help="Length of the random teleoperation run (s)."),
     speed: float = typer.Option(0.01, help="Tool-tip speed along the cone and pyramid (m/s)."),
-    quick: bool = typer.Option(False, help="Shorter runs (20 mm/s paths, 10 s teleoperation) for a fast check."),
+    quick: bool = typer.Option(False, help="A 10 s teleoperation run instead of 60 s, for a fast check."),
 ) -> None:
     """Reproduce the paper's Table II: tip tracking and RCM error on a truncated cone and pyramid,
     for both controllers, (a) from the commanded joints and (b) on the simulated robot."""
     from roboscope_gym.bench import rcm
 
     if quick:
-        speed, teleop_seconds = 0.02, 10.0
+        teleop_seconds = 10.0
     if not (0.0 < speed <= 0.05):
         raise typer.BadParameter(f"speed must be in (0, 0.05] m/s, got {speed}", param_hint="--speed")
     if teleop_seconds <= 0:

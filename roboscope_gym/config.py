@@ -226,6 +226,7 @@ class CommandScale:
     """Physical rates of a full-scale (|a| = 1) tool command at speed setting 1.0."""
 
     linear: float = 0.03  # m/s of the tool tip
+    pivot_rate: float = 0.5  # rad/s: lateral tip speed is at most this times the insertion depth
     roll: float = 1.5  # rad/s about the shaft
     #: command ramps: a key press reaches full rate in rate / accel seconds (0.15 s for the tip at
     #: speed 0.5); smooth starts and stops keep the servos on the pivot
@@ -249,10 +250,13 @@ class ControlConfig:
     max_lead: float = 0.002  # m the tip target may run ahead of the commanded tip (anti-windup)
     #: improved controller
     gain: float = 1.0  # fraction of the remaining task error removed each tick (1 = Newton)
+    catch_up_speed: float = 0.04  # m/s: a tip left behind its target (after a hold) returns no faster
+    catch_up_roll: float = 2.0  # rad/s, likewise for roll
     newton_tol: float = 2e-7  # m: a second Newton step runs when the residual exceeds this
     damping_max: float = 0.02  # m, the damping of damped least squares deep in a singularity
     singular_margin: float = 0.25  # normalized singularity factor where damping and slowing start
     speed_fraction: float = 0.9  # of the UR joint speed limits the controller may use
+    joint_accel: float = 20.0  # rad/s^2, joint acceleration limit of the commands
     roll_weight: float = 0.05  # m per rad: weight of the roll row against the tip rows
     rcm_weight: float = 100.0  # RCM rows over tip rows in the bounded QP (joint-limit case)
 

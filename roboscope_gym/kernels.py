@@ -16,7 +16,7 @@ from numba import njit
 # tool-target clip flags
 CLIP_WORKSPACE, CLIP_TILT, CLIP_INSERTION = 1, 2, 4
 # step status
-STEP_FREE, STEP_SPEED, STEP_POSITION = 0, 1, 2
+STEP_FREE, STEP_SPEED, STEP_BOUNDED = 0, 1, 2
 
 
 @njit(cache=True)
@@ -111,16 +111,20 @@ def constrain_tip(tip, port, lo, hi, margin, max_tilt, min_ins, max_ins):
 
 
 @njit(cache=True)
-def advance_tip(tip, vel, port, cmd, v_max, dv_max, dt, lo, hi, margin, max_tilt, min_ins, max_ins):
+def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, lo, hi, margin, max_tilt, min_ins, max_ins):
     """Tip target after one period `dt` (s) of the command `cmd` = (in, right, up) in [-1, 1].
 
-    The tip velocity `vel` (m/s, world) moves toward the commanded one (`v_max` m/s per unit
-    command) by at most `dv_max` m/s per period, so a key press ramps up and a release ramps down.
-    Returns (tip, velocity actually realized, clip flags)."""
+    Full command moves the tip at `v_max` m/s along the shaft; across it, at `v_max` or the pivot
+    rate `w_max` (rad/s) times the insertion depth, whichever is less: the tool turns about the
+    port no faster than `w_max` however shallow it is (the paper's spherical coordinates make
+    lateral commands angular rates likewise). The tip velocity `vel` (m/s, world) moves toward the
+    commanded one by at most `dv_max` m/s per period, so a key press ramps up and a release ramps
+    down. Returns (tip, velocity actually realized, clip flags)."""
     v = tip - port
-    axis = v / math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    B = tip_basis(axis)
-    want = v_max * (B[:, 0] * cmd[0] + B[:, 1] * cmd[1] + B[:, 2] * cmd[2])
+    depth = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    B = tip_basis(v / depth)
+    v_lat = min(v_max, w_max * depth)
+    want = v_max * B[:, 0] * cmd[0] + v_lat * (B[:, 1] * cmd[1] + B[:, 2] * cmd[2])
     dv = want - vel
     n = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
     if n > dv_max:
@@ -176,7 +180,7 @@ def closed_loop_task(J, R, p, port, L, tip, roll):
 @njit(cache=True)
 def _bounded_scale(a, b, lo, hi):
     """Largest s in [0, 1] with lo <= a + s b <= hi elementwise (a: the RCM correction, b: the
-    tracking step). A joint where a alone is out of bounds only forbids b from making it worse."""
+    tracking step); 0 when no s fits (the caller checks)."""
     s = 1.0
     for i in range(a.shape[0]):
         if a[i] > hi[i]:
@@ -205,8 +209,9 @@ def closed_loop_step(A, e, weights, lam, q, lower, upper, lo, hi, rcm_only=False
     limits allow (the tip lags, the pivot holds).
     `rcm_only` drops the tracking part (a corrective Newton step near a singularity).
 
-    Returns (dq, status): STEP_FREE, STEP_SPEED (tracking scaled down) or STEP_POSITION (would
-    cross a joint limit: the caller solves the bounded QP)."""
+    Returns (dq, status): STEP_FREE, STEP_SPEED (tracking scaled down) or STEP_BOUNDED (it would
+    cross a joint limit, or no scaling of the tracking part fits [lo, hi], as when an acceleration
+    limit forbids stopping at once: the caller solves the bounded QP)."""
     if lam == 0.0:
         E = np.zeros((6, 2))
         E[0, 0], E[1, 0] = e[0], e[1]
@@ -232,12 +237,16 @@ def closed_loop_step(A, e, weights, lam, q, lower, upper, lo, hi, rcm_only=False
     for i in range(6):
         qn = q[i] + dq[i]
         if qn < lower[i] or qn > upper[i]:
-            return dq, STEP_POSITION
+            return dq, STEP_BOUNDED
         if dq[i] < lo[i] or dq[i] > hi[i]:
             inside = False
     if inside:
         return dq, STEP_FREE
-    return dq_rcm + _bounded_scale(dq_rcm, dq_track, lo, hi) * dq_track, STEP_SPEED
+    dq = dq_rcm + _bounded_scale(dq_rcm, dq_track, lo, hi) * dq_track
+    for i in range(6):
+        if dq[i] < lo[i] - 1e-12 or dq[i] > hi[i] + 1e-12:
+            return dq, STEP_BOUNDED
+    return dq, STEP_SPEED
 
 
 @njit(cache=True)

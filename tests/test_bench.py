@@ -29,7 +29,7 @@ def test_paths_have_their_documented_shape():
 
 @pytest.mark.parametrize("shape", ["cone", "pyramid"])
 def test_default_controller_meets_the_targets(shape):
-    run = run_path("closed_loop", PathSpec(shape, speed=0.02))
+    run = run_path("closed_loop", PathSpec(shape))  # the documented 10 mm/s
     for kind, limits in TARGETS.items():
         errs = getattr(run, kind)
         for key, limit in limits.items():

@@ -56,7 +56,8 @@ class ToolTarget:
         s = self.cfg.command
         if cmd[IN_OUT] or cmd[LEFT_RIGHT] or cmd[UP_DOWN] or self.velocity.any():
             self.tip, self.velocity, flags = kernels.advance_tip(
-                self.tip, self.velocity, self.port, cmd[:3], s.linear * speed, s.linear_accel * dt, dt, *self._limits
+                self.tip, self.velocity, self.port, cmd[:3], s.linear * speed, s.pivot_rate * speed,
+                s.linear_accel * dt, dt, *self._limits
             )
             self._note(flags)
         want = float(cmd[ROLL]) * s.roll * speed

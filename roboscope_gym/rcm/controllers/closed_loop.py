@@ -16,8 +16,11 @@ q_dot = J^-1 v scheme. A second Newton step runs when the residual exceeds `newt
   strict priority and the tip and roll rows are solved by damped least squares in their null
   space, the damping growing as the factor falls, and the joint speed limit shrinking with it:
   the tip slows, the tool stays on its pivot.
-- Limits: if the step would cross a joint position limit, a bounded QP (DAQP) solves the task
-  with the joint bounds, the RCM rows weighted `rcm_weight` above the others; if it only exceeds a speed limit, the whole step is
+- Joint accelerations are limited (`joint_accel`): the servos never see a velocity step, not even
+  when a target stops dead at the workspace's edge.
+- Limits: if the step would cross a joint position limit, or the acceleration limit cannot be met
+  by slowing the tracking part, a bounded QP (DAQP) solves the task with all the joint bounds, the
+  RCM rows weighted `rcm_weight` above the others; if it only exceeds a speed limit, the whole step is
   scaled down (time scaling: the tip lags its target, the tool stays on the pivot).
 """
 
@@ -41,10 +44,11 @@ class ClosedLoopController(ArmController):
         self.qd_max = JOINT_SPEED_LIMIT * c.speed_fraction
         self._dh = (UR3_DH.a[1], UR3_DH.a[2], UR3_DH.d[4])
         self.last_damping = 0.0
-        self.last_limited = ""  # "", "speed" or "position": what bounded the last step
+        self.last_limited = ""  # "", "speed" or "bounded": what limited the last step
         self.iterations = 0
         self.qp_solves = 0
         self._at = None
+        self._dq_prev = np.zeros(6)  # the last tick's joint step (rad)
 
     def task(self, q: np.ndarray, tip: np.ndarray, roll: float) -> tuple[np.ndarray, np.ndarray]:
         """(A, e): task Jacobian (6 x 6) and task error (6) at joints q (see `kernels.closed_loop_task`)."""
@@ -66,21 +70,29 @@ class ClosedLoopController(ArmController):
         self, q: np.ndarray, A: np.ndarray, e: np.ndarray, dt: float, rcm_only: bool = False, taken: np.ndarray | None = None
     ) -> np.ndarray:
         """Joint step toward the targets; `rcm_only` takes the RCM correction alone; `taken` is the
-        step already made this tick (the speed limits bound the tick's whole step)."""
+        step already made this tick (the speed and acceleration limits bound the tick's whole step)."""
         lam, slow = self.damping(q)
         self.last_damping = lam
         step_max = self.qd_max * (slow * dt)
-        lo, hi = (-step_max, step_max) if taken is None else (-step_max - taken, step_max - taken)
+        dv = self.cfg.control.joint_accel * dt * dt  # the step may change this much from the last tick's
+        lo = np.maximum(-step_max, self._dq_prev - dv)
+        hi = np.minimum(step_max, self._dq_prev + dv)
+        if taken is not None:
+            lo, hi = lo - taken, hi - taken
         dq, status = kernels.closed_loop_step(A, e, self.weights, lam, q, self.kin.lower, self.kin.upper, lo, hi, rcm_only)
-        self.last_limited = ("", "speed", "position")[status]
-        if status != kernels.STEP_POSITION:
+        self.last_limited = ("", "speed", "bounded")[status]
+        if status != kernels.STEP_BOUNDED:
             return dq
         # the bounded QP weighs the RCM rows far above the others instead of a strict priority
         w = np.concatenate([np.full(2, self.cfg.control.rcm_weight**2), self.weights])
+        if rcm_only:
+            w[2:] = 0.0
         AtW = A.T * w
-        H = AtW @ A + lam * lam * np.eye(6)
-        lo = np.maximum(self.kin.lower - q, -step_max)
-        hi = np.minimum(self.kin.upper - q, step_max)
+        H = AtW @ A + (lam * lam + 1e-10) * np.eye(6)
+        # joint position limits win over the acceleration limit
+        pl, ph = self.kin.lower - q, self.kin.upper - q
+        lo, hi = np.clip(lo, pl, ph), np.clip(hi, pl, ph)
+        lo = np.minimum(lo, hi)
         return self._bounded(H, AtW @ e, lo, hi)
 
     def _bounded(self, H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -89,7 +101,7 @@ class ClosedLoopController(ArmController):
 
         self.qp_solves += 1
         x, _, exitflag, _ = daqp.solve(
-            np.ascontiguousarray(H + 1e-9 * np.eye(6)),
+            np.ascontiguousarray(H),
             np.ascontiguousarray(-g),
             np.zeros((0, 6)),
             np.ascontiguousarray(hi, dtype=float),
@@ -103,6 +115,7 @@ class ClosedLoopController(ArmController):
     def sync(self, q: np.ndarray) -> None:
         super().sync(q)
         self._at = None  # (q, A, e-parts) cached from the last evaluation
+        self._dq_prev = np.zeros(6)
 
     def _task_cached(self, tip: np.ndarray, roll: float) -> tuple[np.ndarray, np.ndarray]:
         """Task at self.q, reusing the Jacobian and pose computed at the end of the last tick
@@ -120,9 +133,18 @@ class ClosedLoopController(ArmController):
         up to two more follow while the residual exceeds `newton_tol`. These are full steps when
         the first was neither damped nor speed-limited, RCM-only corrections otherwise: a damped or
         speed-limited step is large and leaves a second-order RCM error that must not wait a tick."""
-        gain, tol = self.cfg.control.gain, self.cfg.control.newton_tol
+        c = self.cfg.control
+        gain, tol = c.gain, c.newton_tol
         q0 = self.q
         A, e = self._task_cached(tip, roll)
+        # a large tracking error (the arm was held or slowed) is closed at a bounded speed, not in one tick
+        n = float(np.sqrt(e[2:5] @ e[2:5]))
+        if n > c.catch_up_speed * dt:
+            e = e.copy()
+            e[2:5] *= c.catch_up_speed * dt / n
+        if abs(e[5]) > c.catch_up_roll * dt:
+            e = e.copy()
+            e[5] = np.copysign(c.catch_up_roll * dt, e[5])
         q = q0 + gain * self._solve(q0, A, e, dt)
         A, e = self.task(q, tip, roll)
         exact = not (self.last_limited or self.last_damping)
@@ -136,6 +158,7 @@ class ClosedLoopController(ArmController):
             A, e = self.task(q, tip, roll)
             self.iterations += 1
         self.last_limited = limited or self.last_limited
+        self._dq_prev = q - q0
         # what the next tick needs at q: A, the RCM error, the tip and the measured roll
         self._at = (A, e, tip - e[2:5], kernels.wrap(roll - e[5]))
         self.q = q

@@ -249,7 +249,6 @@ class ControlConfig:
     workspace_margin: float = 0.005  # m kept from box walls and floor by the tip target
     max_lead: float = 0.002  # m the tip target may run ahead of the commanded tip (anti-windup)
     #: improved controller
-    gain: float = 1.0  # fraction of the remaining task error removed each tick (1 = Newton)
     catch_up_speed: float = 0.04  # m/s: a tip left behind its target (after a hold) returns no faster
     catch_up_roll: float = 2.0  # rad/s, likewise for roll
     newton_tol: float = 2e-7  # m: a second Newton step runs when the residual exceeds this

@@ -249,6 +249,50 @@ def closed_loop_step(A, e, weights, lam, q, lower, upper, lo, hi, rcm_only=False
     return dq, STEP_SPEED
 
 
+# closed_loop_solve parameter vector layout
+P_DT, P_A2, P_A3, P_D5, P_MARGIN, P_DAMPING, P_ACCEL, P_CATCH_LIN, P_CATCH_ROLL = range(9)
+
+
+@njit(cache=True)
+def closed_loop_solve(A, e, q, taken, dq_prev, lower, upper, qd_max, weights, params, rcm_only, first):
+    """One iteration of the closed-loop controller, limits and damping included.
+
+    `params` holds (dt, a2, a3, d5, singular_margin, damping_max, joint_accel, catch_up_speed,
+    catch_up_roll), see P_*. On the `first` iteration of a tick a large tracking error (the arm was
+    held or slowed) is cut to what the catch-up speeds close in one period. Near a singularity
+    (smallest factor m below the margin) the damping is damping_max (1 - m/margin)^2 and the joint
+    speed limit shrinks in proportion to m (10 % at least). The tick's whole step stays within the
+    speed limits and within joint_accel of the last tick's step (`dq_prev`); `taken` is what earlier
+    iterations of this tick already moved. Returns (dq, status, damping, lo, hi) with the bounds
+    used, for the caller's QP when status is STEP_BOUNDED."""
+    dt = params[P_DT]
+    if first:
+        e = e.copy()
+        n = math.sqrt(e[2] * e[2] + e[3] * e[3] + e[4] * e[4])
+        cap = params[P_CATCH_LIN] * dt
+        if n > cap:
+            e[2:5] *= cap / n
+        cap = params[P_CATCH_ROLL] * dt
+        if abs(e[5]) > cap:
+            e[5] = cap if e[5] > 0 else -cap
+    f = singularity_factors(q, params[P_A2], params[P_A3], params[P_D5])
+    m = min(abs(f[0]), abs(f[1]), abs(f[2]))
+    lam, slow = 0.0, 1.0
+    if m < params[P_MARGIN]:
+        r = m / params[P_MARGIN]
+        lam = params[P_DAMPING] * (1.0 - r) * (1.0 - r)
+        slow = max(0.1, r)
+    dv = params[P_ACCEL] * dt * dt
+    lo = np.empty(6)
+    hi = np.empty(6)
+    for i in range(6):
+        sm = qd_max[i] * slow * dt
+        lo[i] = max(-sm, dq_prev[i] - dv) - taken[i]
+        hi[i] = min(sm, dq_prev[i] + dv) - taken[i]
+    dq, status = closed_loop_step(A, e, weights, lam, q, lower, upper, lo, hi, rcm_only)
+    return dq, status, lam, lo, hi
+
+
 @njit(cache=True)
 def arm_metrics(R, p, port, L, lo, hi, q, a2, a3, d5):
     """What the guard judges a command by: (tip, RCM error, distance outside the workspace

@@ -100,11 +100,11 @@ class RCMSystem:
                                           f"tip target kept inside the {', '.join(sorted(set(tgt.clipped)))} limit"))
         return self._solve(events)
 
-    def _limit_lead(self, i: int, q: np.ndarray) -> None:
+    def _limit_lead(self, i: int) -> None:
         """Anti-windup: when the arm cannot keep up (speed limits, near a singularity), the tip
         target waits for it instead of running on, so releasing a key stops the tool promptly."""
         tgt = self.targets[i]
-        pulled = _lead_limited(tgt.tip, self.kin[i].tip(q), self.cfg.control.max_lead)
+        pulled = _lead_limited(tgt.tip, self.controllers[i].tip, self.cfg.control.max_lead)
         if pulled is not None:
             tgt.tip = pulled
             tgt.velocity[:] = 0.0
@@ -115,7 +115,7 @@ class RCMSystem:
         q_new = np.empty((2, 6))
         for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets)):
             q_new[i] = ctl.step(tgt.tip, tgt.roll, dt)
-            self._limit_lead(i, q_new[i])
+            self._limit_lead(i)
         held = np.zeros(2, bool)
         if self.guard is None:
             rcm = np.array([_rcm_error(k, qn, p) for k, qn, p in zip(self.kin, q_new, self.ports)])

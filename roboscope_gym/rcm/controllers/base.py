@@ -34,6 +34,11 @@ class ArmController(ABC):
     def sync(self, q: np.ndarray) -> None:
         self.q = np.array(q, dtype=float)
 
+    @property
+    def tip(self) -> np.ndarray:
+        """Tool-tip position (world, m) of the last command."""
+        return self.kin.tip(self.q)
+
     @abstractmethod
     def step(self, tip: np.ndarray, roll: float, dt: float) -> np.ndarray:
         """Next joint command (rad) for tip target `tip` (world, m) and roll `roll` (rad) after `dt` s."""

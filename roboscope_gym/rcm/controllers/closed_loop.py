@@ -43,6 +43,8 @@ class ClosedLoopController(ArmController):
         self.weights = np.array([1.0, 1.0, 1.0, c.roll_weight]) ** 2  # tip x, y, z, roll
         self.qd_max = JOINT_SPEED_LIMIT * c.speed_fraction
         self._dh = (UR3_DH.a[1], UR3_DH.a[2], UR3_DH.d[4])
+        self._params = np.array([0.0, *self._dh, c.singular_margin, c.damping_max, c.joint_accel,
+                                 c.catch_up_speed, c.catch_up_roll])
         self.last_damping = 0.0
         self.last_limited = ""  # "", "speed" or "bounded": what limited the last step
         self.iterations = 0
@@ -56,9 +58,7 @@ class ClosedLoopController(ArmController):
         return kernels.closed_loop_task(J, R, p, self.port, self.kin.tip_offset, tip, roll)
 
     def damping(self, q: np.ndarray) -> tuple[float, float]:
-        """(damping (m), speed factor) near singularities. Below `singular_margin` of the smallest
-        singularity factor m, the damping rises as damping_max (1 - m/margin)^2 and the joint speed
-        limit shrinks in proportion to m (to 10 % at most), so the tip slows smoothly into it."""
+        """(damping (m), speed factor) near singularities; see `kernels.closed_loop_solve`."""
         c = self.cfg.control
         m = float(np.abs(kernels.singularity_factors(q, *self._dh)).min())
         if m >= c.singular_margin:
@@ -66,20 +66,14 @@ class ClosedLoopController(ArmController):
         r = m / c.singular_margin
         return c.damping_max * (1.0 - r) ** 2, max(0.1, r)
 
-    def _solve(
-        self, q: np.ndarray, A: np.ndarray, e: np.ndarray, dt: float, rcm_only: bool = False, taken: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Joint step toward the targets; `rcm_only` takes the RCM correction alone; `taken` is the
-        step already made this tick (the speed and acceleration limits bound the tick's whole step)."""
-        lam, slow = self.damping(q)
+    def _solve(self, q: np.ndarray, A: np.ndarray, e: np.ndarray, taken: np.ndarray, rcm_only: bool, first: bool) -> np.ndarray:
+        """One iteration: joint step toward the targets within every limit (`kernels.closed_loop_solve`);
+        a bounded QP when no scaling of the tracking part fits them."""
+        dq, status, lam, lo, hi = kernels.closed_loop_solve(
+            A, e, q, taken, self._dq_prev, self.kin.lower, self.kin.upper, self.qd_max, self.weights,
+            self._params, rcm_only, first,
+        )
         self.last_damping = lam
-        step_max = self.qd_max * (slow * dt)
-        dv = self.cfg.control.joint_accel * dt * dt  # the step may change this much from the last tick's
-        lo = np.maximum(-step_max, self._dq_prev - dv)
-        hi = np.minimum(step_max, self._dq_prev + dv)
-        if taken is not None:
-            lo, hi = lo - taken, hi - taken
-        dq, status = kernels.closed_loop_step(A, e, self.weights, lam, q, self.kin.lower, self.kin.upper, lo, hi, rcm_only)
         self.last_limited = ("", "speed", "bounded")[status]
         if status != kernels.STEP_BOUNDED:
             return dq
@@ -110,7 +104,7 @@ class ClosedLoopController(ArmController):
         )
         if exitflag < 1:  # infeasible or failed: stand still rather than guess
             return np.zeros(6)
-        return np.asarray(x, dtype=float)
+        return np.clip(np.asarray(x, dtype=float), lo, hi)  # DAQP meets bounds to its 1e-6 tolerance
 
     def sync(self, q: np.ndarray) -> None:
         super().sync(q)
@@ -131,21 +125,13 @@ class ClosedLoopController(ArmController):
     def step(self, tip: np.ndarray, roll: float, dt: float) -> np.ndarray:
         """Newton steps on the task at the commanded joints. The first step goes for all targets;
         up to two more follow while the residual exceeds `newton_tol`. These are full steps when
-        the first was neither damped nor speed-limited, RCM-only corrections otherwise: a damped or
-        speed-limited step is large and leaves a second-order RCM error that must not wait a tick."""
-        c = self.cfg.control
-        gain, tol = c.gain, c.newton_tol
+        the first was neither damped nor limited, RCM-only corrections otherwise: a damped or
+        limited step is large and leaves a second-order RCM error that must not wait a tick."""
+        tol = self.cfg.control.newton_tol
+        self._params[kernels.P_DT] = dt
         q0 = self.q
         A, e = self._task_cached(tip, roll)
-        # a large tracking error (the arm was held or slowed) is closed at a bounded speed, not in one tick
-        n = float(np.sqrt(e[2:5] @ e[2:5]))
-        if n > c.catch_up_speed * dt:
-            e = e.copy()
-            e[2:5] *= c.catch_up_speed * dt / n
-        if abs(e[5]) > c.catch_up_roll * dt:
-            e = e.copy()
-            e[5] = np.copysign(c.catch_up_roll * dt, e[5])
-        q = q0 + gain * self._solve(q0, A, e, dt)
+        q = q0 + self._solve(q0, A, e, _ZERO6, False, True)
         A, e = self.task(q, tip, roll)
         exact = not (self.last_limited or self.last_damping)
         limited = self.last_limited
@@ -154,7 +140,7 @@ class ClosedLoopController(ArmController):
             residual = float(np.abs(e[:5] if exact else e[:2]).max())
             if residual <= tol:
                 break
-            q = q + self._solve(q, A, e, dt, rcm_only=not exact, taken=q - q0)
+            q = q + self._solve(q, A, e, q - q0, not exact, False)
             A, e = self.task(q, tip, roll)
             self.iterations += 1
         self.last_limited = limited or self.last_limited
@@ -163,3 +149,13 @@ class ClosedLoopController(ArmController):
         self._at = (A, e, tip - e[2:5], kernels.wrap(roll - e[5]))
         self.q = q
         return q.copy()
+
+    @property
+    def tip(self) -> np.ndarray:
+        """Tool-tip position (m) of the last command, from the step's own kinematics."""
+        if self._at is None:
+            return self.kin.tip(self.q)
+        return self._at[2]
+
+
+_ZERO6 = np.zeros(6)

@@ -123,7 +123,7 @@ class RCMSystem:
             res = self.guard.check(q_prev, q_new, dt)
             events.extend(res.events)
             held = res.held
-            for i in np.flatnonzero(res.held | res.clipped):
+            for i in np.flatnonzero(res.held | res.clipped) if res.events else ():
                 # the arm did not go where its controller asked: re-seed controller and targets there
                 self.controllers[i].sync(res.q_cmd[i])
                 if res.held[i]:

@@ -49,13 +49,14 @@ class ArmCheck:
     tip: np.ndarray | None = None
     rcm_error: float = 0.0
     outside: float = 0.0  # how far the tip is outside the box workspace (<= 0: inside)
-    factors: np.ndarray | None = None  # UR singularity factors (shoulder, elbow, wrist)
+    factors: tuple[float, float, float] = (1.0, 1.0, 1.0)  # UR singularity factors (shoulder, elbow, wrist)
 
     def evaluate(self, q: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> None:
         self.R, self.p = self.kin.flange(q)
-        self.tip, self.rcm_error, self.outside, self.factors = kernels.arm_metrics(
+        self.tip, self.rcm_error, self.outside, f = kernels.arm_metrics(
             self.R, self.p, self.port, self.kin.tip_offset, box_lo, box_hi, q, *_DH
         )
+        self.factors = (float(f[0]), float(f[1]), float(f[2]))  # plain floats: the rules compare them
 
 
 @dataclass
@@ -70,10 +71,13 @@ class GuardContext:
     previous: dict[tuple[str, str], float]
     events: list[SafetyEvent] = field(default_factory=list)
     held: set[str] = field(default_factory=set)
+    clipped: set[str] = field(default_factory=set)  # arms whose command a clip rule changed
 
     def report(self, rule: str, arm: str, level: Level, value: float, limit: float, message: str) -> None:
         self.events.append(SafetyEvent(rule, arm, level, float(value), float(limit), message))
-        if level == "stop":
+        if level == "clip":
+            self.clipped.add(arm)
+        elif level == "stop":
             if arm == "both":
                 self.held.update(self.names)
             else:

@@ -84,7 +84,6 @@ class SafetyGuard:
     def check(self, q_prev: np.ndarray, q_cmd: np.ndarray, dt: float) -> GuardResult:
         """Decide on the proposed command `q_cmd` (n_arms x 6, rad) after `q_prev`, `dt` s apart."""
         ctx = GuardContext(self.names, q_prev, np.array(q_cmd, dtype=float), dt, self.cfg, self.arms, self.previous)
-        proposed = ctx.q_cmd.copy()
         for rule in self._clip_rules:
             rule.check(ctx)
         for i, a in enumerate(self.arms):
@@ -101,7 +100,7 @@ class SafetyGuard:
         return GuardResult(
             q_cmd=ctx.q_cmd,
             held=held,
-            clipped=~held & np.any(proposed != ctx.q_cmd, axis=1),
+            clipped=np.array([n in ctx.clipped and n not in ctx.held for n in self.names]),
             rcm_error=np.array([a.rcm_error for a in self.arms]),
             events=ctx.events,
         )

@@ -1,7 +1,5 @@
 from __future__ import annotations
 
-import numpy as np
-
 from roboscope_gym.safety.base import GuardContext, SafetyRule
 
 FACTORS = ("shoulder", "elbow", "wrist")
@@ -14,16 +12,16 @@ class ConfigurationRule(SafetyRule):
     name = "configuration"
 
     def __init__(self) -> None:
-        self.reference: dict[str, np.ndarray] = {}  # per arm: which factors are positive
+        self.reference: dict[str, tuple[bool, bool, bool]] = {}  # per arm: which factors are positive
 
     def check(self, ctx: GuardContext) -> None:
         for a in ctx.arms:
             ref = self.reference.get(a.name)
             if ref is None:
                 continue
-            changed = (a.factors > 0) != ref
-            if changed.any():
-                flipped = [FACTORS[k] for k in np.flatnonzero(changed)]
+            f = a.factors
+            if (f[0] > 0) != ref[0] or (f[1] > 0) != ref[1] or (f[2] > 0) != ref[2]:
+                flipped = [FACTORS[k] for k in range(3) if (f[k] > 0) != ref[k]]
                 ctx.report(self.name, a.name, "stop", float(a.factors[FACTORS.index(flipped[0])]), 0.0,
                            f"command would change the {', '.join(flipped)} configuration; arm held")
 
@@ -32,4 +30,5 @@ class ConfigurationRule(SafetyRule):
 
     def accept(self, ctx: GuardContext) -> None:
         for a in ctx.arms:  # the first command accepted sets the reference
-            self.reference.setdefault(a.name, a.factors > 0)
+            if a.name not in self.reference:
+                self.reference[a.name] = tuple(v > 0 for v in a.factors)

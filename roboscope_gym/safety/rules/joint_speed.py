@@ -16,7 +16,7 @@ class JointSpeedRule(SafetyRule):
     def check(self, ctx: GuardContext) -> None:
         vmax = JOINT_SPEED_LIMIT * ctx.cfg.safety.speed_limit_fraction
         step = ctx.q_cmd - ctx.q_prev
-        if np.abs(step).max() <= vmax.min() * ctx.dt:  # fast path: slower than the slowest joint's limit
+        if max(step.max(), -step.min()) <= float(vmax.min()) * ctx.dt:  # fast path: slower than the slowest limit
             return
         ratio = np.abs(step) / (vmax * ctx.dt)
         worst = ratio.max(axis=1)

@@ -13,7 +13,7 @@ class SingularityRule(SafetyRule):
     def check(self, ctx: GuardContext) -> None:
         s = ctx.cfg.safety
         for a in ctx.arms:
-            f = [abs(float(v)) for v in a.factors]
+            f = [abs(v) for v in a.factors]
             m = min(f)
             if m >= s.singular_warn:
                 continue
@@ -26,4 +26,5 @@ class SingularityRule(SafetyRule):
 
     def accept(self, ctx: GuardContext) -> None:
         for a in ctx.arms:
-            ctx.previous[(self.name, a.name)] = float(min(abs(float(v)) for v in a.factors))
+            f0, f1, f2 = a.factors
+            ctx.previous[(self.name, a.name)] = min(abs(f0), abs(f1), abs(f2))

@@ -47,13 +47,6 @@ UR3_DH = DH(
     a=(0.0, -0.24365, -0.21325, 0.0, 0.0, 0.0),
     alpha=(math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0),
 )
-#: UR3e, kept for the e-Series option (REFERENCE.md); the twin builds the CB3.
-UR3E_DH = DH(
-    d=(0.15185, 0.0, 0.0, 0.13105, 0.08535, 0.0921),
-    a=(0.0, -0.24355, -0.2132, 0.0, 0.0, 0.0),
-    alpha=(math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0),
-)
-
 #: Joint position limits (rad). UR allows +-2 pi on every joint; the elbow is limited to +-pi
 #: (a common setting, and the only way to stop the forearm passing through the upper arm).
 #: Wrist 3 may turn without limit on the robot; the twin keeps +-2 pi so roll stays unambiguous.

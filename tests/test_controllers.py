@@ -70,7 +70,7 @@ def test_closed_loop_tracks_exactly_on_the_pivot(arm):
 
 
 def test_task_jacobian_matches_finite_differences(rng):
-    kin, port, ctl, q, roll = _setup("closed_loop")
+    kin, _port, ctl, q, roll = _setup("closed_loop")
     tip = kin.tip(q) + np.array([0.003, -0.002, -0.01])
     for _ in range(5):
         qr = q + rng.normal(0, 0.05, 6)
@@ -87,9 +87,9 @@ def test_task_jacobian_matches_finite_differences(rng):
 def test_paper_controller_is_exact_in_its_targets_and_drifts_open_loop():
     kin, port, ctl, q, roll = _setup("paper")
     R, p = kin.flange(q)
-    r, pitch, y = geo.rpy_zyx(R)
+    r, pitch, _y = geo.rpy_zyx(R)
     assert abs(pitch) < 1e-9  # wrist 3 turned to zero pitch at start
-    theta, phi, _ = geo.flange_spherical(p, port)
+    theta, _phi, _ = geo.flange_spherical(p, port)
     assert geo.wrap(r - (theta + math.pi / 2)) == pytest.approx(0.0, abs=1e-9)
     # eqs. (1)-(3) put the tool exactly through the port for any tip target
     for d in ([0.01, 0, 0], [0, 0.02, -0.03], [-0.01, 0.01, -0.02]):
@@ -113,7 +113,7 @@ def test_near_singularity_the_pivot_holds_and_the_tip_slows():
     tip0 = kin.tip(q)
     goal = tip0 + np.array([-0.06, 0.0, 0.02])  # toward the arm side, shallower
     targets = [tip0 + (goal - tip0) * min(1.0, k / 400) for k in range(700)]
-    rcm, track, qs = _run(ctl, kin, port, targets, roll)
+    rcm, _track, qs = _run(ctl, kin, port, targets, roll)
     f = np.array([np.abs(singularity_factors(x)).min() for x in qs])
     assert f.min() < DEFAULT.control.singular_margin  # it did get close
     assert rcm.max() < 1e-6

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, JOINT_SPEED_LIMIT
+from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, JOINT_SPEED_LIMIT, UR3_PAYLOAD_MAX
 from roboscope_gym.model.scene import ArmIndex, build_model, reset_home
 
 
@@ -57,7 +57,7 @@ def test_payload_and_masses(model):
               ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link"))
     assert arm == pytest.approx(2.0 + 3.42 + 1.26 + 0.8 + 0.8 + 0.35)
     tool = sum(model.body_mass[model.body(f"left/{n}").id] for n in ("forceps", "jaw_a", "jaw_b"))
-    assert 0.2 < tool < 3.0  # realistic, within the UR3's 3 kg payload
+    assert 0.2 < tool < UR3_PAYLOAD_MAX  # realistic, within the UR3's 3 kg payload
     assert tool == pytest.approx(DEFAULT.tool.payload)
 
 

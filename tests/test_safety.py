@@ -181,7 +181,7 @@ def test_collision_warns_before_it_stops(homes):
     rule = CollisionRule(DEFAULT, ARM_NAMES)
     g = guard(rule)
     g.reset(homes)
-    best, pair = rule.distances(homes)
+    best, _pair = rule.distances(homes)
     assert np.isinf(best).all()  # at home nothing is within the warn distance
 
 

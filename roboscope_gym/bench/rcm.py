@@ -13,7 +13,6 @@ the RCM error under human-like input (the paper: 0.02 mm max).
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -53,7 +52,7 @@ class Errors:
     rcm_rmse: float
 
     @staticmethod
-    def of(rcm: np.ndarray, tracking: np.ndarray | None = None) -> "Errors":
+    def of(rcm: np.ndarray, tracking: np.ndarray | None = None) -> Errors:
         def rmse(x):
             return float(np.sqrt(np.mean(np.square(x)))) * 1e3
 
@@ -214,16 +213,18 @@ def plot(runs: list[Run], path: Path) -> None:
         ax2.set_xlabel("time on path (s)")
         ax2.set_ylabel("RCM error, left tool (mm)")
         ax2.legend(fontsize=7)
-    ax3 = fig.add_subplot(2, len(shapes) + 1, len(shapes) + 1)
-    for r in runs:
-        if r.path == "teleoperation":
-            t = np.arange(len(r.rcm_sim)) * DEFAULT.control.dt
-            ax3.semilogy(t, np.maximum(r.rcm_sim.max(axis=1), 1e-12) * 1e3, lw=0.8, label=f"{r.controller} (b) sim")
-    ax3.axhline(PAPER_TABLE_II["teleoperation"]["rcm_max"], color="k", ls=":", label="paper teleop max")
-    ax3.set_title("random teleoperation: RCM error, both tools")
-    ax3.set_xlabel("time (s)")
-    ax3.set_ylabel("mm")
-    ax3.legend(fontsize=7)
+    for row, kind in enumerate(("sim", "kinematic")):
+        ax = fig.add_subplot(2, len(shapes) + 1, (row + 1) * (len(shapes) + 1))
+        for r in runs:
+            if r.path == "teleoperation":
+                err = getattr(r, f"rcm_{kind}").max(axis=1)
+                t = np.arange(len(err)) * DEFAULT.control.dt
+                ax.semilogy(t, np.maximum(err, 1e-12) * 1e3, lw=0.8, label=f"{r.controller}")
+        ax.axhline(PAPER_TABLE_II["teleoperation"]["rcm_max"], color="k", ls=":", label="paper teleop max")
+        ax.set_title(f"random teleoperation: RCM error {'(b) sim' if kind == 'sim' else '(a) kinematic'}, both tools")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("mm")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -245,16 +246,16 @@ def run_all(out_dir: Path, cfg: RoboScopeConfig = DEFAULT, teleop_seconds: float
         for ctl in controllers:
             for spec in specs:
                 task = bar.add_task(f"{ctl}: truncated {spec.shape}", total=None)
-                runs.append(run_path(ctl, spec, cfg, progress=lambda: bar.advance(task)))
+                runs.append(run_path(ctl, spec, cfg, progress=lambda t=task: bar.advance(t)))
                 bar.update(task, visible=False)
             task = bar.add_task(f"{ctl}: teleoperation {teleop_seconds:.0f} s", total=int(teleop_seconds * cfg.control.rate_hz))
-            runs.append(run_teleop(ctl, cfg, teleop_seconds, progress=lambda: bar.advance(task)))
+            runs.append(run_teleop(ctl, cfg, teleop_seconds, progress=lambda t=task: bar.advance(t)))
             bar.update(task, visible=False)
 
     table = Table(title="Tool-tip tracking and RCM error (mm); both tools; (a) kinematic from the commanded joints, (b) MuJoCo servos")
     for col in ("controller", "path", "kind", "track max", "track RMSE", "RCM max", "RCM RMSE", "guard stops"):
         table.add_column(col, justify="right")
-    f = lambda v: "-" if v is None else (f"{v:.4f}" if v >= 1e-3 else f"{v:.2e}")  # noqa: E731
+    f = lambda v: "-" if v is None else (f"{v:.4f}" if v >= 1e-3 else f"{v:.2e}")
     for shape, ref in PAPER_TABLE_II.items():
         table.add_row("paper (real UR3)", shape, "(a)", f(ref.get("tracking_max")), f(ref.get("tracking_rmse")), f(ref["rcm_max"]), f(ref["rcm_rmse"]), "")
     for r in runs:

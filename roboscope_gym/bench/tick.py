@@ -101,7 +101,7 @@ def run_all(out_dir: Path, seconds: float = 30.0, console=None) -> dict:
     with Progress(console=console, transient=True) as bar:
         for ctl in ("closed_loop", "paper"):
             task = bar.add_task(f"timing {ctl}", total=int(seconds * DEFAULT.control.rate_hz))
-            runs.append(time_ticks(ctl, seconds, progress=lambda: bar.advance(task)))
+            runs.append(time_ticks(ctl, seconds, progress=lambda t=task: bar.advance(t)))
     table = Table(title="One control tick, both arms (controller + safety guard), this machine")
     for col in ("what", "median (us)", "p99 (us)"):
         table.add_column(col, justify="right")

@@ -17,9 +17,9 @@ import tempfile
 import numpy as np
 import pinocchio as pin
 
-from roboscope_gym.config import DEFAULT, JOINT_NAMES, UR3_DH, DH, RoboScopeConfig
-from roboscope_gym.model import mjcf
 from roboscope_gym import kernels
+from roboscope_gym.config import DEFAULT, DH, JOINT_NAMES, UR3_DH, RoboScopeConfig
+from roboscope_gym.model import mjcf
 
 
 @functools.lru_cache(maxsize=4)
@@ -162,7 +162,10 @@ def solve_pose(
     return q, err
 
 
-def tool_axis_rotation(axis: np.ndarray, roll_ref: np.ndarray = np.array([1.0, 0.0, 0.0])) -> np.ndarray:
+_BOX_X = np.array([1.0, 0.0, 0.0])
+
+
+def tool_axis_rotation(axis: np.ndarray, roll_ref: np.ndarray = _BOX_X) -> np.ndarray:
     """A flange orientation whose z axis is `axis` and whose x axis is `roll_ref` made
     perpendicular to it (the tool's zero roll)."""
     z = axis / np.linalg.norm(axis)

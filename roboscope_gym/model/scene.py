@@ -34,7 +34,7 @@ class ArmIndex:
     shaft_geom: int
 
     @staticmethod
-    def of(model: mujoco.MjModel, arm: str) -> "ArmIndex":
+    def of(model: mujoco.MjModel, arm: str) -> ArmIndex:
         p = f"{arm}/"
         jid = [model.joint(p + j).id for j in JOINT_NAMES]
         return ArmIndex(
@@ -88,7 +88,7 @@ def scene_xml_with_gains(cfg: RoboScopeConfig = DEFAULT) -> str:
 
 
 def build_model(cfg: RoboScopeConfig = DEFAULT) -> mujoco.MjModel:
-    """The compiled twin, servos tuned, with a ``home`` keyframe as qpos0's companion."""
+    """The compiled twin with its servos tuned; `reset_home` puts it at home."""
     model = mujoco.MjModel.from_xml_string(scene_xml_with_gains(cfg))
     return model
 

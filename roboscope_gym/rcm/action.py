@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roboscope_gym.config import DEFAULT, CommandScale
 from roboscope_gym import kernels
+from roboscope_gym.config import DEFAULT, CommandScale
 
 TOOL_DOF = 5
 N_TOOLS = 2

@@ -11,21 +11,10 @@ import numpy as np
 
 from roboscope_gym import kernels
 
-
 rcm_error_vector = kernels.rcm_error_vector  # (R, p_flange, port) -> port offset in tool x, y (m)
 rcm_error = kernels.rcm_error  # (R, p_flange, port) -> distance of the port from the shaft axis (m)
 roll_angle = kernels.roll_angle  # R -> tool roll about the shaft from box x made perpendicular (rad)
 wrap = kernels.wrap  # angle -> (-pi, pi]
-
-
-def insertion(R: np.ndarray, p_flange: np.ndarray, port: np.ndarray, tip_offset: float) -> float:
-    """Length of shaft beyond the port, flange-side distance subtracted from the tip offset (m)."""
-    return tip_offset - float(R[:, 2] @ (port - p_flange))
-
-
-def tilt(axis: np.ndarray) -> float:
-    """Angle of the shaft from straight down (rad)."""
-    return math.acos(max(-1.0, min(1.0, -float(axis[2]) / float(np.linalg.norm(axis)))))
 
 
 # --- the paper's spherical coordinates (eqs. 1-3) ---------------------------------------------

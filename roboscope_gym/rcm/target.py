@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from roboscope_gym.config import DEFAULT, RoboScopeConfig
 from roboscope_gym import kernels
+from roboscope_gym.config import DEFAULT, RoboScopeConfig
 from roboscope_gym.rcm.action import GRASP, IN_OUT, LEFT_RIGHT, ROLL, UP_DOWN
 
 #: jaw servo target at opening 0: a little past closed, so a closed grasp presses (rad)

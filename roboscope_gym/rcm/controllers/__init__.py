@@ -6,4 +6,4 @@ from roboscope_gym.rcm.controllers.paper import PaperController
 
 DEFAULT_CONTROLLER = ClosedLoopController.name
 
-__all__ = ["ArmController", "ClosedLoopController", "PaperController", "DEFAULT_CONTROLLER", "controller_names", "make_controller"]
+__all__ = ["DEFAULT_CONTROLLER", "ArmController", "ClosedLoopController", "PaperController", "controller_names", "make_controller"]

@@ -52,7 +52,7 @@ class PaperController(ArmController):
         delta = math.atan2(-x[2], y[2])
         for cand in (delta, delta + math.pi):
             Rc = R @ _rot_z(cand)
-            r0, p0, _ = g.rpy_zyx(Rc)
+            r0, _p0, _ = g.rpy_zyx(Rc)
             if abs(g.wrap(r0 - (theta + math.pi / 2))) < 1e-6:
                 delta = g.wrap(cand)
                 break

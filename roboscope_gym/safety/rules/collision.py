@@ -91,7 +91,7 @@ class CollisionRule(SafetyRule):
 
     def check(self, ctx: GuardContext) -> None:
         s = ctx.cfg.safety
-        best, pair = self.distances(ctx.q_cmd)
+        _best, pair = self.distances(ctx.q_cmd)
         for k, a in enumerate(ctx.arms):
             if pair[k] is None:
                 continue

@@ -108,3 +108,48 @@ def test_shaft_hits_the_rim_when_pushed_off_the_pivot(model):
     w = d.site("port/left").xpos - d.site("left/flange").xpos
     off = np.linalg.norm(w - (w @ R[:, 2]) * R[:, 2])
     assert off < 0.0015 + 0.001  # held by the rim (plus contact softness), not passed through it
+
+
+def test_jaws_grasp_and_lift_a_block_by_friction():
+    """A 2 g block on the box floor: the left tool comes down over it, closes its jaws and lifts
+    3 cm. The block rises with the jaws, held only by contact forces (no weld, no attachment)."""
+    from roboscope_gym.backends.sim import SimBackend
+    from roboscope_gym.rcm.system import RCMSystem
+
+    port = DEFAULT.box.port_position("left")
+    below = np.array([port[0], port[1], 0.012])
+    block = (f'<body name="block" pos="{below[0]} {below[1]} 0.0101"><freejoint/>'
+             f'<geom name="block" class="object" type="box" size="0.003 0.003 0.01" mass="0.002"/></body>')
+    m = build_model(objects=block)
+    assert m.neq == 2  # only the two jaw couplings: nothing ties the block to a tool
+    sim = SimBackend(model=m)
+    s = RCMSystem()
+    q0 = s.reset()
+    s.targets[0].opening = 1.0
+    sim.reset(q0, jaw=np.array([DEFAULT.tool.jaw_open, 0.0]))
+    rolls = np.array([t.roll for t in s.targets])
+    right = s.targets[1].tip.copy()
+
+    def move(goal, seconds):
+        start = s.targets[0].tip.copy()
+        n = int(seconds / s.dt)
+        for k in range(n):
+            r = s.track(np.array([start + (goal - start) * (k + 1) / n, right]), rolls)
+            sim.send(r.q, r.qd, r.jaw)
+
+    move(below + [0, 0, 0.025], 2.0)
+    move(below, 1.0)
+    close = np.zeros(10)
+    close[4] = 1.0
+    for _ in range(100):
+        r = s.tick(close)
+        sim.send(r.q, r.qd, r.jaw)
+    z0 = sim.data.body("block").xpos[2]
+    move(below + [0, 0, 0.03], 1.5)
+    for _ in range(60):  # hold up there
+        r = s.track(np.array([s.targets[0].tip, right]), rolls)
+        sim.send(r.q, r.qd, r.jaw)
+    assert sim.data.body("block").xpos[2] - z0 > 0.02
+    touching = {m.geom(g).name for c in sim.data.contact[: sim.data.ncon] for g in (c.geom1, c.geom2)}
+    assert {"left/jaw_a", "left/jaw_b", "block"} <= touching
+    assert not any(n.startswith("box/") for n in touching)  # off the floor, in the jaws

@@ -40,6 +40,8 @@ _INERTIA_SHAPE = (("z", 0.15), ("x", 0.244), ("x", 0.213), ("z", 0.09), ("z", 0.
 
 #: Collision groups (contype / conaffinity bits).
 STATIC_BIT, ARM_BIT, TOOL_BIT, OBJECT_BIT = 1, 2, 4, 8
+#: Default class for task objects: they touch the box, the arms, the tools and each other.
+OBJECT_CLASS = "object"
 
 
 def _v(x) -> str:
@@ -188,6 +190,10 @@ def _defaults(cfg: RoboScopeConfig) -> str:
       <geom contype="{TOOL_BIT}" conaffinity="{STATIC_BIT | ARM_BIT | OBJECT_BIT}" rgba="0.3 0.3 0.32 1"
             friction="1.2 0.02 0.001" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" group="1"/>
     </default>
+    <default class="object">
+      <geom contype="{OBJECT_BIT}" conaffinity="{STATIC_BIT | ARM_BIT | TOOL_BIT | OBJECT_BIT}" friction="0.9 0.01 0.001"
+            condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.95 0.55 0.1 1" group="0"/>
+    </default>
     <default class="static">
       <geom contype="{STATIC_BIT}" conaffinity="{ARM_BIT | TOOL_BIT | OBJECT_BIT}" group="2"/>
     </default>
@@ -264,13 +270,17 @@ def _box_xml(cfg: RoboScopeConfig, rims: bool = True) -> str:
 
 
 def scene_xml(
-    cfg: RoboScopeConfig = DEFAULT, gains: dict[str, tuple[float, float]] | None = None, rims: bool = True
+    cfg: RoboScopeConfig = DEFAULT,
+    gains: dict[str, tuple[float, float]] | None = None,
+    rims: bool = True,
+    objects: str = "",
 ) -> str:
     """The whole twin: table, box, both arms with forceps, cameras, servos.
 
     `gains` maps joint name to (kp, kv) of its servo; `roboscope_gym.model.scene` fills it from
     the joint inertias so every joint follows its command with the same bandwidth. `rims=False`
     leaves out the port rims (the safety guard's collision copy, where the RCM rule covers them).
+    `objects` is MJCF placed in the world body: a task's objects (use `OBJECT_CLASS` for contact).
     """
     b = cfg.box
     arms, acts, eqs, excludes = [], [], [], []
@@ -331,6 +341,7 @@ def scene_xml(
     {"".join(stereo)}
     <camera name="overview" pos="{_v(ov_eye)}" xyaxes="{look_at_xyaxes(ov_eye, ov_tgt)}" fovy="50"/>
     {"".join(arms)}
+    {objects}
   </worldbody>
   <contact>{"".join(excludes)}</contact>
   <equality>{"".join(eqs)}</equality>

@@ -64,6 +64,7 @@ def home_qpos(model: mujoco.MjModel, cfg: RoboScopeConfig = DEFAULT, exact: bool
     return q
 
 
+@functools.lru_cache(maxsize=4)
 def _servo_gains(cfg: RoboScopeConfig) -> dict[str, tuple[float, float]]:
     """Per-joint (kp, kv) from the joint-space inertia at home (diagonal, armature included)."""
     model = mujoco.MjModel.from_xml_string(mjcf.scene_xml(cfg))
@@ -82,15 +83,14 @@ def _servo_gains(cfg: RoboScopeConfig) -> dict[str, tuple[float, float]]:
     return gains
 
 
-@functools.lru_cache(maxsize=4)
-def scene_xml_with_gains(cfg: RoboScopeConfig = DEFAULT) -> str:
-    return mjcf.scene_xml(cfg, gains=_servo_gains(cfg))
+def scene_xml_with_gains(cfg: RoboScopeConfig = DEFAULT, objects: str = "") -> str:
+    """The scene MJCF with tuned servos and a task's `objects` (MJCF of world-body children)."""
+    return mjcf.scene_xml(cfg, gains=_servo_gains(cfg), objects=objects)
 
 
-def build_model(cfg: RoboScopeConfig = DEFAULT) -> mujoco.MjModel:
-    """The compiled twin with its servos tuned; `reset_home` puts it at home."""
-    model = mujoco.MjModel.from_xml_string(scene_xml_with_gains(cfg))
-    return model
+def build_model(cfg: RoboScopeConfig = DEFAULT, objects: str = "") -> mujoco.MjModel:
+    """The compiled twin with its servos tuned (and a task's objects); `reset_home` puts it at home."""
+    return mujoco.MjModel.from_xml_string(scene_xml_with_gains(cfg, objects))
 
 
 def reset_home(model: mujoco.MjModel, data: mujoco.MjData, cfg: RoboScopeConfig = DEFAULT) -> None:

@@ -18,10 +18,13 @@ q_dot = J^-1 v scheme. A second Newton step runs when the residual exceeds `newt
   the tip slows, the tool stays on its pivot.
 - Joint accelerations are limited (`joint_accel`): the servos never see a velocity step, not even
   when a target stops dead at the workspace's edge.
-- Limits: if the step would cross a joint position limit, or the acceleration limit cannot be met
-  by slowing the tracking part, a bounded QP (DAQP) solves the task with all the joint bounds, the
-  RCM rows weighted `rcm_weight` above the others; if it only exceeds a speed limit, the whole step is
-  scaled down (time scaling: the tip lags its target, the tool stays on the pivot).
+- Limits: a step faster than the speed or acceleration limits keeps its whole RCM correction and
+  as much of its tracking part as the limits allow (the tip lags its target, the tool stays on
+  the pivot). If the step would cross a joint position limit, or no such scaling fits the limits
+  (an acceleration limit that forbids stopping at once), a bounded QP (DAQP) solves the task with
+  all the joint bounds, the RCM rows weighted `rcm_weight` above the others.
+- Damping, limits and the catch-up after a hold are one compiled kernel,
+  `kernels.closed_loop_solve`; this class adds Pinocchio's kinematics and the QP.
 """
 
 from __future__ import annotations
@@ -56,15 +59,6 @@ class ClosedLoopController(ArmController):
         """(A, e): task Jacobian (6 x 6) and task error (6) at joints q (see `kernels.closed_loop_task`)."""
         J, R, p = self.kin.flange_jacobian(q)
         return kernels.closed_loop_task(J, R, p, self.port, self.kin.tip_offset, tip, roll)
-
-    def damping(self, q: np.ndarray) -> tuple[float, float]:
-        """(damping (m), speed factor) near singularities; see `kernels.closed_loop_solve`."""
-        c = self.cfg.control
-        m = float(np.abs(kernels.singularity_factors(q, *self._dh)).min())
-        if m >= c.singular_margin:
-            return 0.0, 1.0
-        r = m / c.singular_margin
-        return c.damping_max * (1.0 - r) ** 2, max(0.1, r)
 
     def _solve(self, q: np.ndarray, A: np.ndarray, e: np.ndarray, taken: np.ndarray, rcm_only: bool, first: bool) -> np.ndarray:
         """One iteration: joint step toward the targets within every limit (`kernels.closed_loop_solve`);

@@ -1,4 +1,21 @@
-"""Standardized training tasks (peg transfer, pattern tracing, ...): one module per task.
+"""Standardized training tasks, one module each; `make_task(name)` builds one by name."""
 
-Empty until the environment-suite issue; the layout is the design card's.
-"""
+from __future__ import annotations
+
+from tasks.base import Task
+from tasks.trajectory_tracking import TrajectoryTracking
+
+TASKS: dict[str, type[Task]] = {
+    TrajectoryTracking.name: TrajectoryTracking,
+}
+
+
+def make_task(name: str, **kwargs) -> Task:
+    try:
+        cls = TASKS[name]
+    except KeyError:
+        raise ValueError(f"unknown task {name!r}; choose one of {sorted(TASKS)}") from None
+    return cls(**kwargs)
+
+
+__all__ = ["TASKS", "Task", "make_task"]

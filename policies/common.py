@@ -1,0 +1,31 @@
+"""What every scripted expert shares: turning a wanted tip motion into the shared command."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from roboscope_gym.rcm.action import tip_basis
+
+
+def tip_command(env, arm: int, velocity: np.ndarray) -> np.ndarray:
+    """The (in, right, up) command in [-1, 1] that asks tool `arm` for tip `velocity` (world, m/s),
+    given the command scales at the env's speed (lateral rates are capped by the pivot rate)."""
+    port = env.system.ports[arm]
+    tip = env.system.targets[arm].tip
+    v = tip - port
+    depth = float(np.linalg.norm(v))
+    B = tip_basis(v / depth)
+    s = env.cfg.command
+    along = s.linear * env.speed
+    lateral = min(s.linear, s.pivot_rate * depth) * env.speed
+    c = B.T @ np.asarray(velocity, dtype=float)
+    return np.clip(c / np.array([along, lateral, lateral]), -1.0, 1.0)
+
+
+def goto_velocity(tip: np.ndarray, goal: np.ndarray, gain: float, v_max: float, feedforward=None) -> np.ndarray:
+    """P-law tip velocity toward `goal` (m/s), at most `v_max`."""
+    v = gain * (np.asarray(goal) - np.asarray(tip))
+    if feedforward is not None:
+        v = v + feedforward
+    n = float(np.linalg.norm(v))
+    return v if n <= v_max else v * (v_max / n)

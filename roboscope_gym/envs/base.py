@@ -1,0 +1,229 @@
+"""The Gymnasium environment over the RoboScope twin, one class for every task.
+
+The action is the shared 10-number tool command (`rcm.action`), normalised to [-1, 1]; each
+environment step runs `ticks_per_step` control ticks (5 at 125 Hz in a 25 Hz step by default)
+through the RCM controller and the safety guard, each followed by its share of MuJoCo physics.
+The environment never knows what produced the action.
+
+Observations follow LeRobot's conventions (as gym-aloha does): ``agent_pos`` is the float32 joint
+positions of both arms (12, rad) and both jaws (2, rad); ``environment_state`` is the task's
+object state; ``pixels`` is a dict of uint8 H x W x 3 camera images. `obs_type`:
+``state`` -> {agent_pos, environment_state}; ``pixels`` -> {pixels}; ``pixels_agent_pos`` ->
+{pixels, agent_pos}. In simulation ``env.unwrapped.model`` / ``.data`` are MuJoCo's.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import EzPickle
+
+from roboscope_gym.backends.sim import SimBackend
+from roboscope_gym.config import DEFAULT, RoboScopeConfig
+from roboscope_gym.model.scene import build_model
+from roboscope_gym.rcm.action import ACTION_DIM, check_action
+from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
+from roboscope_gym.rcm.system import RCMSystem
+
+OBS_TYPES = ("state", "pixels", "pixels_agent_pos")
+CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview")
+#: a simulation this far out of bounds is unstable (rad/s, m/s)
+_MAX_QVEL = 1e3
+
+
+class RoboScopeEnv(gym.Env, EzPickle):
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
+
+    def __init__(
+        self,
+        task: str = "trajectory_tracking",
+        obs_type: str = "state",
+        render_mode: str | None = None,
+        cameras: tuple[str, ...] | list[str] = ("endoscope",),
+        image_size: tuple[int, int] = (240, 320),
+        controller: str = DEFAULT_CONTROLLER,
+        env_rate_hz: float = 25.0,
+        control_rate_hz: float = 125.0,
+        speed: float = 1.0,
+        task_kwargs: dict[str, Any] | None = None,
+        cfg: RoboScopeConfig = DEFAULT,
+    ):
+        EzPickle.__init__(self, task, obs_type, render_mode, tuple(cameras), tuple(image_size), controller,
+                          env_rate_hz, control_rate_hz, speed, task_kwargs, cfg)
+        from tasks import make_task  # the task registry (top-level package `tasks`)
+
+        if obs_type not in OBS_TYPES:
+            raise ValueError(f"unknown obs_type {obs_type!r}; choose one of {list(OBS_TYPES)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; choose one of {self.metadata['render_modes']} or None")
+        cameras = tuple(cameras)
+        bad = [c for c in cameras if c not in CAMERAS]
+        if bad or not cameras:
+            raise ValueError(f"unknown camera(s) {bad}; the twin has {list(CAMERAS)}")
+        ticks = control_rate_hz / env_rate_hz
+        if abs(ticks - round(ticks)) > 1e-9 or ticks < 1:
+            raise ValueError(f"control rate {control_rate_hz} Hz must be a whole multiple of the env rate {env_rate_hz} Hz")
+        if not 0.0 < speed <= 1.0:
+            raise ValueError(f"speed must be in (0, 1], got {speed}")
+        self.task = make_task(task, **(task_kwargs or {}))
+        self.cfg = cfg
+        self.obs_type = obs_type
+        self.render_mode = render_mode
+        self.cameras = cameras
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.speed = float(speed)
+        self.ticks_per_step = int(round(ticks))
+        self.dt = 1.0 / env_rate_hz
+        self.metadata = {**self.metadata, "render_fps": env_rate_hz}
+        self.sim = SimBackend(cfg, control_rate_hz, build_model(cfg, objects=self.task.objects_xml()))
+        self.system = RCMSystem(controller, cfg, rate_hz=control_rate_hz)
+        self.description = self.task.description
+        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        agent = spaces.Box(-np.inf, np.inf, (14,), np.float32)
+        env_state = spaces.Box(-np.inf, np.inf, (self.task.state_size(),), np.float32)
+        h, w = self.image_size
+        pixels = spaces.Dict({c: spaces.Box(0, 255, (h, w, 3), np.uint8) for c in cameras})
+        self.observation_space = spaces.Dict(
+            {"state": {"agent_pos": agent, "environment_state": env_state},
+             "pixels": {"pixels": pixels},
+             "pixels_agent_pos": {"pixels": pixels, "agent_pos": agent}}[obs_type]
+        )
+        self._renderer: mujoco.Renderer | None = None
+        self._viewer = None
+        self.elapsed = 0.0
+        self.events: list[str] = []
+
+    # --- views for tasks and users ---------------------------------------------------------------
+
+    @property
+    def task_description(self) -> str:
+        return self.task.description
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self.sim.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self.sim.data
+
+    def tool_tip(self, arm: int) -> np.ndarray:
+        """Simulated tool-tip position of arm 0 (left) or 1 (right), world frame (m)."""
+        return self.sim.data.site_xpos[self.sim.index[arm].tip_site].copy()
+
+    def tool_axis(self, arm: int) -> np.ndarray:
+        """Unit vector along the simulated shaft, toward the tip (world)."""
+        return self.sim.data.site_xmat[self.sim.index[arm].flange_site].reshape(3, 3)[:, 2].copy()
+
+    def jaw_angle(self, arm: int) -> float:
+        return float(self.sim.data.qpos[self.sim.index[arm].jaw_qpos[0]])
+
+    # --- Gymnasium API -------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        q0 = self.system.reset()
+        for t in self.system.targets:
+            t.opening = 0.0
+        self.sim.reset(q0)
+        self.task.reset(self, self.np_random)
+        mujoco.mj_forward(self.model, self.data)
+        self.elapsed = 0.0
+        self.events = []
+        return self._observation(), self._info(False)
+
+    def step(self, action):
+        a, notes = check_action(action, ACTION_DIM)
+        self.events = list(notes)
+        unstable = ""
+        for _ in range(self.ticks_per_step):
+            res = self.system.tick(a, self.speed)
+            self.events.extend(str(e) for e in res.events if e.level != "warn")
+            self.sim.send(res.q, res.qd, res.jaw)
+            unstable = self._instability()
+            if unstable:
+                break
+        self.elapsed += self.dt
+        if unstable:
+            # end the episode cleanly: a finite observation, no reward, the reason in info
+            self.sim.reset(self.system.q)
+            obs = self._observation()
+            info = self._info(False)
+            info["instability"] = unstable
+            return obs, 0.0, False, True, info
+        reward = float(self.task.update(self))
+        success = bool(self.task.success(self))
+        terminated = bool(self.task.done(self))
+        return self._observation(), reward, terminated, False, self._info(success)
+
+    def _instability(self) -> str:
+        d = self.data
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            return "non-finite simulation state"
+        if np.abs(d.qvel).max() > _MAX_QVEL:
+            return f"simulation velocity {np.abs(d.qvel).max():.3g} exceeds {_MAX_QVEL:g} (exploding contact)"
+        return ""
+
+    def _info(self, success: bool) -> dict:
+        return {
+            "is_success": success,
+            "rcm_error": np.array([self._sim_rcm(k) for k in range(2)]),
+            "safety_events": list(self.events),
+            "metrics": self.task.metrics(self),
+            "time": self.elapsed,
+        }
+
+    def _sim_rcm(self, arm: int) -> float:
+        from roboscope_gym.rcm import geometry as geo
+
+        idx = self.sim.index[arm]
+        R = self.data.site_xmat[idx.flange_site].reshape(3, 3)
+        port = self.system.ports[arm]
+        return float(geo.rcm_error(R, self.data.site_xpos[idx.flange_site], port))
+
+    def agent_pos(self) -> np.ndarray:
+        s = self.sim.read()
+        return np.concatenate([s.q.ravel(), s.jaw]).astype(np.float32)
+
+    def _observation(self) -> dict:
+        obs: dict[str, Any] = {}
+        if self.obs_type in ("state", "pixels_agent_pos"):
+            obs["agent_pos"] = self.agent_pos()
+        if self.obs_type == "state":
+            obs["environment_state"] = np.asarray(self.task.observe(self), dtype=np.float32)
+        if self.obs_type in ("pixels", "pixels_agent_pos"):
+            obs["pixels"] = {c: self._render_camera(c) for c in self.cameras}
+        return obs
+
+    def _render_camera(self, camera: str) -> np.ndarray:
+        if self._renderer is None:
+            os.environ.setdefault("MUJOCO_GL", "egl")
+            h, w = self.image_size
+            self._renderer = mujoco.Renderer(self.model, h, w)
+        self._renderer.update_scene(self.data, camera=camera)
+        return self._renderer.render().copy()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._render_camera(self.cameras[0])
+        if self.render_mode == "human":
+            if self._viewer is None:
+                import mujoco.viewer
+
+                self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+            self._viewer.sync()
+        return None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+

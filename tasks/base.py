@@ -1,0 +1,61 @@
+"""What a training task is: its objects, reset randomisation, observation, reward, success, metrics.
+
+A task never touches the environment's internals beyond the read-only views of `TaskView` and the
+MuJoCo model and data (for its own objects). Adding a task means adding a module here and a line
+in `tasks/__init__.py`; the environment base does not change.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from roboscope_gym.envs.base import RoboScopeEnv
+
+
+class Task(ABC):
+    #: registry name (``RoboScope/<Id>-v0`` is registered for each)
+    name: ClassVar[str]
+    gym_id: ClassVar[str]
+    #: the instruction given to a trainee or a language-conditioned policy
+    description: ClassVar[str]
+    #: FLS-style cut-off (s), where one exists; episodes are truncated there
+    cutoff_time: ClassVar[float]
+
+    def objects_xml(self) -> str:
+        """MJCF of the task's objects (world-body children); none by default."""
+        return ""
+
+    @property
+    def max_episode_steps(self) -> int:
+        return int(round(self.cutoff_time * 25.0))
+
+    @abstractmethod
+    def state_size(self) -> int:
+        """Length of the task's `environment_state` vector."""
+
+    @abstractmethod
+    def reset(self, env: "RoboScopeEnv", rng: np.random.Generator) -> None:
+        """Randomise the episode (object poses, targets); the arms are at home already."""
+
+    @abstractmethod
+    def observe(self, env: "RoboScopeEnv") -> np.ndarray:
+        """The `environment_state` vector (float32)."""
+
+    @abstractmethod
+    def update(self, env: "RoboScopeEnv") -> float:
+        """Called once per environment step after the physics: update running metrics, return the reward."""
+
+    @abstractmethod
+    def success(self, env: "RoboScopeEnv") -> bool: ...
+
+    def done(self, env: "RoboScopeEnv") -> bool:
+        """The task has ended (success, or nothing more to do): the episode terminates."""
+        return self.success(env)
+
+    @abstractmethod
+    def metrics(self, env: "RoboScopeEnv") -> dict[str, float]:
+        """The task's running metrics (SI units in the key names)."""

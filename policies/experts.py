@@ -31,8 +31,57 @@ class TrajectoryTrackingExpert:
         return a
 
 
+class TargetTouchExpert:
+    """Over the active target at 15 mm, then down to 1.5 mm above it: a touch without pressing."""
+
+    HOVER, CLEARANCE = 0.015, 0.0015
+
+    def __init__(self, gain: float = 3.0, v_max: float = 0.025):
+        self.gain, self.v_max = gain, v_max
+        self._descending = -1
+
+    def reset(self, env) -> None:
+        self._descending = -1
+        self._park = [env.tool_tip(0), env.tool_tip(1)]  # where each tool waits for its turn
+
+    def __call__(self, env, obs=None) -> np.ndarray:
+        t = env.task
+        a = np.zeros(10)
+        if t.active >= t.n:
+            return a
+        arm = t.arm_of(t.active)
+        other = 1 - arm
+        v = goto_velocity(env.tool_tip(other), self._park[other], self.gain, self.v_max)
+        a[5 * other : 5 * other + 3] = tip_command(env, other, v)
+        target = t.targets[t.active]
+        tip = env.tool_tip(arm)
+        above = target + np.array([0.0, 0.0, self.HOVER])
+        if self._descending != t.active and np.linalg.norm(tip - above) < 0.002:
+            self._descending = t.active
+        goal = target + np.array([0.0, 0.0, self.CLEARANCE]) if self._descending == t.active else above
+        v = goto_velocity(tip, goal, self.gain, self.v_max)
+        a[5 * arm : 5 * arm + 3] = tip_command(env, arm, v)
+        return a
+
+
+class TargetReachExpert:
+    def __init__(self, gain: float = 3.0, v_max: float = 0.03):
+        self.gain, self.v_max = gain, v_max
+
+    def reset(self, env) -> None:
+        pass
+
+    def __call__(self, env, obs=None) -> np.ndarray:
+        a = np.zeros(10)
+        v = goto_velocity(env.tool_tip(0), env.task.goal, self.gain, self.v_max)
+        a[0:3] = tip_command(env, 0, v)
+        return a
+
+
 EXPERTS = {
     "trajectory_tracking": TrajectoryTrackingExpert,
+    "target_touch": TargetTouchExpert,
+    "target_reach": TargetReachExpert,
 }
 
 

@@ -239,7 +239,7 @@ class ControlConfig:
     min_insertion: float = 0.02  # m of shaft beyond the pivot: jaws stay inside the box
     max_insertion: float = 0.205  # m: keeps the housing 3 cm above the port
     max_tilt: float = math.radians(40.0)  # shaft angle from vertical the port ring lets through
-    workspace_margin: float = 0.005  # m kept from box walls and floor by the tip target
+    workspace_margin: float = 0.001  # m kept from box walls and floor by the tip target
     max_lead: float = 0.002  # m the tip target may run ahead of the commanded tip (anti-windup)
     #: improved controller
     catch_up_speed: float = 0.04  # m/s: a tip left behind its target (after a hold) returns no faster

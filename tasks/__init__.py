@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 from tasks.base import Task
+from tasks.target_touch import TargetReach, TargetTouch
 from tasks.trajectory_tracking import TrajectoryTracking
 
-TASKS: dict[str, type[Task]] = {
-    TrajectoryTracking.name: TrajectoryTracking,
-}
+TASKS: dict[str, type[Task]] = {cls.name: cls for cls in (TrajectoryTracking, TargetTouch, TargetReach)}
 
 
 def make_task(name: str, **kwargs) -> Task:

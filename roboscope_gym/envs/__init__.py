@@ -12,10 +12,11 @@ def register_all() -> list[str]:
 
     ids = []
     for name, cls in TASKS.items():
+        goal = hasattr(cls, "compute_reward")
         if cls.gym_id not in gym.registry:
             gym.register(
                 id=cls.gym_id,
-                entry_point="roboscope_gym.envs.base:RoboScopeEnv",
+                entry_point="roboscope_gym.envs.goal:RoboScopeGoalEnv" if goal else "roboscope_gym.envs.base:RoboScopeEnv",
                 max_episode_steps=int(round(cls.cutoff_time * 25.0)),
                 kwargs={"task": name},
             )

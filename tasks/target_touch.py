@@ -1,0 +1,189 @@
+"""Touch a sequence of targets on the box floor with the tool tips, gently; and a goal-conditioned
+single-target variant for HER.
+
+TargetTouch
+- Reset: `n_targets` (4) discs on the box floor, alternately for the left and the right tool, each
+  inside its tool's port cone (at most 35 degrees from the port's vertical), 2 cm from the walls
+  and at most 4 cm outward of its port (so the two arms' wrists keep clear of each other).
+- A target is touched when the active tool's tip is within `TOUCH_RADIUS` (3 mm) of it. Touching
+  is gentle when the jaws push on the floor with at most `FORCE_LIMIT` (2 N).
+- environment_state (11): active target (3, m), active tip (3, m), other tip (3, m), active tool
+  (0 left, 1 right), fraction of targets touched.
+- Reward: dense (default): -distance / 5 cm per step, +1 per target touched, -1 per newton above
+  the force limit; ``reward_type="sparse"``: +1 per target touched only.
+- Success: every target touched and the peak floor force within the limit.
+
+TargetReach (goal-conditioned, ``RoboScope/TargetTouchGoal-v0``)
+- One target point in the left tool's reachable space, free space; achieved goal = tip, desired
+  goal = target; sparse reward -1 until within 3 mm (vectorised `compute_reward`, HER-ready).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from roboscope_gym.config import DEFAULT
+from tasks.base import Task
+
+TOUCH_RADIUS = 0.003  # m
+FORCE_LIMIT = 2.0  # N
+MAX_TILT = math.radians(35.0)
+
+
+def sample_in_cone(rng: np.random.Generator, port: np.ndarray, z_range: tuple[float, float], tilt: float = MAX_TILT,
+                   wall_margin: float = 0.02, inward: float | None = None) -> np.ndarray:
+    """A point of the box workspace (wall_margin from the walls, z in z_range) inside the port's
+    tilt cone, by rejection. `inward` (m): keep to the box centre's side of the port, at most this
+    far beyond it outward (a tool reaching far outward swings its flange toward the other arm)."""
+    lo = DEFAULT.box.workspace_lo + wall_margin
+    hi = DEFAULT.box.workspace_hi - wall_margin
+    if inward is not None:
+        if port[0] < 0:
+            lo[0] = max(lo[0], port[0] - inward)
+        else:
+            hi[0] = min(hi[0], port[0] + inward)
+    for _ in range(1000):
+        p = np.array([rng.uniform(lo[0], hi[0]), rng.uniform(lo[1], hi[1]), rng.uniform(*z_range)])
+        v = p - port
+        if math.atan2(math.hypot(v[0], v[1]), -v[2]) <= tilt and 0.04 <= np.linalg.norm(v) <= 0.19:
+            return p
+    raise RuntimeError("no target found in the port's cone")  # pragma: no cover
+
+
+def contact_force(model: mujoco.MjModel, data: mujoco.MjData, geoms_a: set[int], geoms_b: set[int]) -> float:
+    """Total normal contact force (N) between any geom of `geoms_a` and any of `geoms_b`."""
+    total = 0.0
+    f = np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        if (c.geom1 in geoms_a and c.geom2 in geoms_b) or (c.geom2 in geoms_a and c.geom1 in geoms_b):
+            mujoco.mj_contactForce(model, data, i, f)
+            total += abs(f[0])
+    return total
+
+
+def jaw_geoms(model: mujoco.MjModel, arm: str) -> set[int]:
+    return {model.geom(f"{arm}/jaw_a").id, model.geom(f"{arm}/jaw_b").id}
+
+
+class TargetTouch(Task):
+    name = "target_touch"
+    gym_id = "RoboScope/TargetTouch-v0"
+    description = "Touch each highlighted target on the floor of the box with the tool tip, gently."
+    cutoff_time = 60.0
+
+    def __init__(self, n_targets: int = 4, reward_type: str = "dense"):
+        if reward_type not in ("dense", "sparse"):
+            raise ValueError(f"reward_type must be 'dense' or 'sparse', got {reward_type!r}")
+        if n_targets < 1:
+            raise ValueError(f"n_targets must be at least 1, got {n_targets}")
+        self.n, self.reward_type = n_targets, reward_type
+        self.targets = np.zeros((n_targets, 3))
+        self.active = 0
+        self.peak_force = 0.0
+        self.path_length = 0.0
+
+    def objects_xml(self) -> str:
+        return "".join(
+            f'<body name="target_{k}" mocap="true" pos="0 0 -1"><geom name="target_{k}" type="cylinder" '
+            f'size="{TOUCH_RADIUS} 0.0004" contype="0" conaffinity="0" rgba="0.1 0.9 0.2 1"/></body>'
+            for k in range(self.n)
+        )
+
+    def state_size(self) -> int:
+        return 11
+
+    def arm_of(self, k: int) -> int:
+        return k % 2
+
+    def reset(self, env, rng) -> None:
+        ports = env.system.ports
+        self.targets = np.array([sample_in_cone(rng, ports[self.arm_of(k)], (0.0005, 0.0005), inward=0.04) for k in range(self.n)])
+        self.active = 0
+        self.peak_force = 0.0
+        self.path_length = 0.0
+        self._last_tips = [env.tool_tip(0), env.tool_tip(1)]
+        self._mocap = [env.model.body(f"target_{k}").mocapid[0] for k in range(self.n)]
+        self._jaws = [jaw_geoms(env.model, a) for a in ("left", "right")]
+        self._floor = {env.model.geom("box/floor").id}
+        self._show(env)
+
+    def _show(self, env) -> None:
+        for k, mid in enumerate(self._mocap):
+            env.data.mocap_pos[mid] = self.targets[k] if k >= self.active else np.array([0.0, 0.0, -1.0])
+
+    def observe(self, env) -> np.ndarray:
+        k = min(self.active, self.n - 1)
+        arm = self.arm_of(k)
+        return np.concatenate([self.targets[k], env.tool_tip(arm), env.tool_tip(1 - arm), [arm, self.active / self.n]])
+
+    def update(self, env) -> float:
+        tips = [env.tool_tip(0), env.tool_tip(1)]
+        self.path_length += sum(float(np.linalg.norm(t - s)) for t, s in zip(tips, self._last_tips))
+        self._last_tips = tips
+        force = max(contact_force(env.model, env.data, jaws, self._floor) for jaws in self._jaws)
+        self.peak_force = max(self.peak_force, force)
+        reward = -max(0.0, force - FORCE_LIMIT) if self.reward_type == "dense" else 0.0
+        if self.active >= self.n:
+            return reward
+        arm = self.arm_of(self.active)
+        dist = float(np.linalg.norm(tips[arm] - self.targets[self.active]))
+        if self.reward_type == "dense":
+            reward -= dist / 0.05
+        if dist <= TOUCH_RADIUS:
+            self.active += 1
+            reward += 1.0
+            self._show(env)
+        return reward
+
+    def done(self, env) -> bool:
+        return self.active >= self.n
+
+    def success(self, env) -> bool:
+        return self.done(env) and self.peak_force <= FORCE_LIMIT
+
+    def metrics(self, env) -> dict[str, float]:
+        return {"targets_touched": float(self.active), "peak_floor_force_N": self.peak_force,
+                "path_length_m": self.path_length}
+
+
+class TargetReach(Task):
+    name = "target_reach"
+    gym_id = "RoboScope/TargetTouchGoal-v0"
+    description = "Bring the left tool tip to the target point."
+    cutoff_time = 10.0
+
+    def __init__(self):
+        self.goal = np.zeros(3)
+
+    def objects_xml(self) -> str:
+        return ('<body name="goal" mocap="true" pos="0 0 -1"><geom name="goal" type="sphere" size="0.003" '
+                'contype="0" conaffinity="0" rgba="0.1 0.9 0.2 0.6"/></body>')
+
+    def state_size(self) -> int:
+        return 3
+
+    def reset(self, env, rng) -> None:
+        # deep enough that the flange does not swing into the other arm (at 4 cm depth it moves 6 x the tip)
+        self.goal = sample_in_cone(rng, env.system.ports[0], (0.02, 0.08), tilt=math.radians(30.0))
+        env.data.mocap_pos[env.model.body("goal").mocapid[0]] = self.goal
+
+    def observe(self, env) -> np.ndarray:
+        return env.tool_tip(0)
+
+    def update(self, env) -> float:
+        return float(self.compute_reward(env.tool_tip(0), self.goal, None))
+
+    @staticmethod
+    def compute_reward(achieved: np.ndarray, desired: np.ndarray, info) -> np.ndarray:
+        d = np.linalg.norm(np.asarray(achieved) - np.asarray(desired), axis=-1)
+        return -(d > TOUCH_RADIUS).astype(np.float32)
+
+    def success(self, env) -> bool:
+        return float(np.linalg.norm(env.tool_tip(0) - self.goal)) <= TOUCH_RADIUS
+
+    def metrics(self, env) -> dict[str, float]:
+        return {"distance_m": float(np.linalg.norm(env.tool_tip(0) - self.goal))}

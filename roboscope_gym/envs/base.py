@@ -34,6 +34,8 @@ OBS_TYPES = ("state", "pixels", "pixels_agent_pos")
 CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview")
 #: a simulation this far out of bounds is unstable (rad/s, m/s)
 _MAX_QVEL = 1e3
+_BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQVEL),
+                 int(mujoco.mjtWarning.mjWARN_BADQPOS))
 
 
 class RoboScopeEnv(gym.Env, EzPickle):
@@ -163,6 +165,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
 
     def _instability(self) -> str:
         d = self.data
+        for w in _BAD_WARNINGS:  # MuJoCo resets a diverged simulation and counts it here
+            if d.warning[w].number > 0:
+                return f"MuJoCo reported {mujoco.mjtWarning(w).name} (the simulation diverged)"
         if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             return "non-finite simulation state"
         if np.abs(d.qvel).max() > _MAX_QVEL:

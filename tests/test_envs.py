@@ -1,0 +1,150 @@
+"""The Gymnasium layer: registration, spaces, checkers, determinism, vector envs, bad input."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import roboscope_gym.envs  # noqa: F401  (registers the environments)
+from policies.experts import make_expert
+from roboscope_gym.envs import ENV_IDS
+from roboscope_gym.envs.wrappers import make_flat
+from roboscope_gym.rcm.action import ActionError
+
+STATE_IDS = [i for i in ENV_IDS if not i.endswith("Goal-v0")]
+
+
+def test_every_task_is_registered_with_a_time_limit():
+    assert {"RoboScope/TrajectoryTracking-v0", "RoboScope/TargetTouch-v0", "RoboScope/TargetTouchGoal-v0"} <= set(ENV_IDS)
+    for env_id in ENV_IDS:
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps and spec.max_episode_steps > 0
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_check_env(env_id):
+    env = gym.make(env_id)
+    check_env(env.unwrapped, skip_render_check=True)
+    u = env.unwrapped
+    assert u.metadata["render_fps"] == 25
+    assert isinstance(u.task_description, str) and u.task_description
+    assert u.model.nq > 0 and u.data.qpos.shape == (u.model.nq,)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", STATE_IDS)
+def test_sb3_check_env_on_the_flat_view(env_id):
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    sb3_check(make_flat(env_id), warn=True)
+
+
+def test_goal_env_works_with_her():
+    from stable_baselines3 import HerReplayBuffer, SAC
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = gym.make("RoboScope/TargetTouchGoal-v0")
+    sb3_check(env.unwrapped, warn=True)  # Gymnasium 1.x wrappers do not forward compute_reward to the checker
+    obs, _ = env.reset(seed=0)
+    # vectorised compute_reward, as HER calls it
+    a = np.stack([obs["achieved_goal"]] * 5)
+    d = np.stack([obs["desired_goal"]] * 5)
+    d[0] = a[0]
+    r = env.unwrapped.compute_reward(a, d, [{}] * 5)
+    assert r.shape == (5,) and r[0] == 0.0 and (r[1:] == -1.0).all()
+    short = gym.make("RoboScope/TargetTouchGoal-v0", max_episode_steps=10)
+    model = SAC("MultiInputPolicy", short, replay_buffer_class=HerReplayBuffer, learning_starts=25,
+                replay_buffer_kwargs={"n_sampled_goal": 2}, batch_size=8, train_freq=1, verbose=0)
+    model.learn(40)  # trains: HER relabels goals with the env's compute_reward
+
+
+def test_seeded_resets_and_steps_are_deterministic():
+    def rollout(seed):
+        env = gym.make("RoboScope/TargetTouch-v0")
+        obs, _ = env.reset(seed=seed)
+        rng = np.random.default_rng(7)
+        out = [np.concatenate([obs["agent_pos"], obs["environment_state"]])]
+        for _ in range(20):
+            obs, *_ = env.step(rng.uniform(-1, 1, 10).astype(np.float32))
+            out.append(np.concatenate([obs["agent_pos"], obs["environment_state"]]))
+        return np.array(out)
+
+    a, b, c = rollout(3), rollout(3), rollout(4)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a[0], c[0])  # a different seed places different targets
+
+
+def test_vector_envs_run():
+    for vec in (gym.vector.SyncVectorEnv, gym.vector.AsyncVectorEnv):
+        envs = vec([lambda: gym.make("RoboScope/TrajectoryTracking-v0") for _ in range(2)])
+        obs, _ = envs.reset(seed=0)
+        assert obs["agent_pos"].shape == (2, 14)
+        for _ in range(3):
+            obs, r, term, trunc, info = envs.step(envs.action_space.sample())
+        assert r.shape == (2,)
+        envs.close()
+
+
+def test_sb3_subproc_vec_env_runs():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    envs = SubprocVecEnv([lambda: make_flat("RoboScope/TrajectoryTracking-v0") for _ in range(2)])
+    envs.reset()
+    obs, r, done, info = envs.step(np.zeros((2, 10), np.float32))
+    assert obs.shape[0] == 2 and np.isfinite(obs).all()
+    envs.close()
+
+
+def test_bad_input_is_named():
+    with pytest.raises(ValueError, match="unknown task 'peg'; choose one of"):
+        gym.make("RoboScope/TargetTouch-v0", task="peg")
+    with pytest.raises(ValueError, match="unknown obs_type 'rgb'; choose one of"):
+        gym.make("RoboScope/TargetTouch-v0", obs_type="rgb")
+    with pytest.raises(ValueError, match="unknown camera"):
+        gym.make("RoboScope/TargetTouch-v0", obs_type="pixels", cameras=("ceiling",))
+    env = gym.make("RoboScope/TargetTouch-v0")
+    env.reset(seed=0)
+    with pytest.raises(ActionError, match=r"shape \(10,\)"):
+        env.step(np.zeros(7))
+    bad = np.zeros(10)
+    bad[6] = np.nan
+    with pytest.raises(ActionError, match=r"right\.left_right \(index 6\)"):
+        env.step(bad)
+
+
+def test_instability_truncates_with_a_reason():
+    env = gym.make("RoboScope/TargetTouch-v0")
+    env.reset(seed=0)
+    env.unwrapped.data.qvel[0] = 1e6  # an exploding contact, simulated
+    obs, r, term, trunc, info = env.step(np.zeros(10))
+    assert trunc and not term and "instability" in info
+    assert np.isfinite(obs["agent_pos"]).all() and np.isfinite(obs["environment_state"]).all()
+
+
+def test_pixels_observation():
+    env = gym.make("RoboScope/TargetTouch-v0", obs_type="pixels_agent_pos", cameras=("endoscope", "overview"),
+                   image_size=(48, 64), render_mode="rgb_array")
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == {"pixels", "agent_pos"}
+    assert obs["pixels"]["endoscope"].shape == (48, 64, 3) and obs["pixels"]["endoscope"].dtype == np.uint8
+    assert obs["pixels"]["endoscope"].std() > 1.0  # a picture, not a blank
+    assert env.render().shape == (48, 64, 3)
+    env.close()
+
+
+@pytest.mark.parametrize("task, env_id, episodes", [
+    ("trajectory_tracking", "RoboScope/TrajectoryTracking-v0", 2),
+    ("target_touch", "RoboScope/TargetTouch-v0", 3),
+    ("target_reach", "RoboScope/TargetTouchGoal-v0", 3),
+])
+def test_experts_succeed(task, env_id, episodes):
+    env = gym.make(env_id)
+    expert = make_expert(task)
+    for ep in range(episodes):
+        obs, info = env.reset(seed=100 + ep)
+        expert.reset(env.unwrapped)
+        while True:
+            obs, r, term, trunc, info = env.step(expert(env.unwrapped, obs))
+            if term or trunc:
+                break
+        assert info["is_success"], (task, ep, info["metrics"], info["safety_events"][:3])

@@ -54,6 +54,23 @@ def bench_tick(
     tick.run_all(out, seconds=seconds)
 
 
+@app.command("eval")
+def eval_cmd(
+    task: str = typer.Option(..., "--task", "-t", help="Task name (trajectory_tracking, target_touch, target_reach, ...)."),
+    policy: str = typer.Option("expert", "--policy", "-p", help="Policy to run: 'expert' (the task's scripted oracle)."),
+    episodes: int = typer.Option(10, "--episodes", "-n", min=1, help="Seeded episodes to run."),
+    seed: int = typer.Option(0, help="Seed of the first episode."),
+    out: Path = typer.Option(None, "--out", "-o", help="Folder for a JSON of every episode (optional)."),
+) -> None:
+    """Run a policy on a task and report success rate, mean time and the task's metrics."""
+    from policies import evaluate
+
+    try:
+        evaluate.run(task, policy, episodes, seed, out)
+    except ValueError as e:
+        raise typer.BadParameter(str(e)) from None
+
+
 @model.command("export")
 def model_export(out: Path = typer.Option(Path("results/model"), "--out", "-o", help="Folder to write into.")) -> None:
     """Write the scene MJCF (with tuned servos) and the single-arm MJCF that Pinocchio reads."""

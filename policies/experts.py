@@ -78,7 +78,71 @@ class TargetReachExpert:
         return a
 
 
+class TissuePressExpert:
+    """Over the foam's centre, then to each target depth in turn, and hold."""
+
+    def __init__(self, gain: float = 4.0, v_max: float = 0.02):
+        self.gain, self.v_max = gain, v_max
+
+    def reset(self, env) -> None:
+        pass
+
+    def __call__(self, env, obs=None) -> np.ndarray:
+        t = env.task
+        a = np.zeros(10)
+        tip = env.tool_tip(t.arm)
+        if t.done_presses >= t.n:
+            goal = t.centre + np.array([0.0, 0.0, 0.01])
+        elif np.linalg.norm((tip - t.centre)[:2]) > 0.002 and tip[2] > t.surface:
+            goal = t.centre + np.array([0.0, 0.0, 0.005])  # over the centre first
+        else:
+            goal = t.centre - np.array([0.0, 0.0, t.depths[t.done_presses]])
+        v = goto_velocity(tip, goal, self.gain, self.v_max)
+        a[5 * t.arm : 5 * t.arm + 3] = tip_command(env, t.arm, v)
+        return a
+
+
+class PatternTraceExpert:
+    """Down onto the circle's line at its +x point, 0.5 mm into the gauze, then round at 8 mm/s."""
+
+    DEPTH, SPEED = 0.0005, 0.008
+
+    def __init__(self, gain: float = 3.0):
+        self.gain = gain
+
+    def reset(self, env) -> None:
+        self.angle = 0.0
+        self.phase = "approach"
+
+    def __call__(self, env, obs=None) -> np.ndarray:
+        from tasks.pattern_trace import RADIUS
+
+        t = env.task
+        a = np.zeros(10)
+        tip = env.tool_tip(t.arm)
+        on_line = t.centre + RADIUS * np.array([np.cos(self.angle), np.sin(self.angle), 0.0])
+        ff = None
+        if self.phase == "approach":
+            goal = on_line + np.array([0.0, 0.0, 0.004])
+            if np.linalg.norm(tip - goal) < 0.001:
+                self.phase = "descend"
+        elif self.phase == "descend":
+            goal = on_line - np.array([0.0, 0.0, self.DEPTH])
+            if np.linalg.norm(tip - goal) < 0.0005:
+                self.phase = "trace"
+        if self.phase == "trace":
+            w = self.SPEED / RADIUS
+            self.angle += w * env.dt
+            goal = t.centre + np.array([RADIUS * np.cos(self.angle), RADIUS * np.sin(self.angle), -self.DEPTH])
+            ff = self.SPEED * np.array([-np.sin(self.angle), np.cos(self.angle), 0.0])
+        v = goto_velocity(tip, goal, self.gain, 0.02, feedforward=ff)
+        a[5 * t.arm : 5 * t.arm + 3] = tip_command(env, t.arm, v)
+        return a
+
+
 EXPERTS = {
+    "pattern_trace": PatternTraceExpert,
+    "tissue_press": TissuePressExpert,
     "trajectory_tracking": TrajectoryTrackingExpert,
     "target_touch": TargetTouchExpert,
     "target_reach": TargetReachExpert,

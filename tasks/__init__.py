@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from tasks.base import Task
+from tasks.pattern_trace import PatternTrace
 from tasks.target_touch import TargetReach, TargetTouch
+from tasks.tissue_press import TissuePress
 from tasks.trajectory_tracking import TrajectoryTracking
 
-TASKS: dict[str, type[Task]] = {cls.name: cls for cls in (TrajectoryTracking, TargetTouch, TargetReach)}
+TASKS: dict[str, type[Task]] = {cls.name: cls for cls in (TrajectoryTracking, TargetTouch, TargetReach, PatternTrace, TissuePress)}
 
 
 def make_task(name: str, **kwargs) -> Task:

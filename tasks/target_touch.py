@@ -62,7 +62,7 @@ def contact_force(model: mujoco.MjModel, data: mujoco.MjData, geoms_a: set[int],
         if (c.geom1 in geoms_a and c.geom2 in geoms_b) or (c.geom2 in geoms_a and c.geom1 in geoms_b):
             mujoco.mj_contactForce(model, data, i, f)
             total += abs(f[0])
-    return total
+    return float(total)
 
 
 def jaw_geoms(model: mujoco.MjModel, arm: str) -> set[int]:

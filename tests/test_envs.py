@@ -15,7 +15,8 @@ STATE_IDS = [i for i in ENV_IDS if not i.endswith("Goal-v0")]
 
 
 def test_every_task_is_registered_with_a_time_limit():
-    assert {"RoboScope/TrajectoryTracking-v0", "RoboScope/TargetTouch-v0", "RoboScope/TargetTouchGoal-v0"} <= set(ENV_IDS)
+    assert {"RoboScope/TrajectoryTracking-v0", "RoboScope/TargetTouch-v0", "RoboScope/TargetTouchGoal-v0",
+            "RoboScope/PatternTrace-v0", "RoboScope/TissuePress-v0"} <= set(ENV_IDS)
     for env_id in ENV_IDS:
         spec = gym.spec(env_id)
         assert spec.max_episode_steps and spec.max_episode_steps > 0
@@ -136,6 +137,8 @@ def test_pixels_observation():
     ("trajectory_tracking", "RoboScope/TrajectoryTracking-v0", 2),
     ("target_touch", "RoboScope/TargetTouch-v0", 3),
     ("target_reach", "RoboScope/TargetTouchGoal-v0", 3),
+    ("pattern_trace", "RoboScope/PatternTrace-v0", 1),
+    ("tissue_press", "RoboScope/TissuePress-v0", 2),
 ])
 def test_experts_succeed(task, env_id, episodes):
     env = gym.make(env_id)

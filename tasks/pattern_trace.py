@@ -1,0 +1,122 @@
+"""The FLS pattern-cutting analogue, as tracing (nothing is cut): follow a 5 cm circle marked by two
+lines 2 mm apart on a gauze pad with the tool tip in light contact.
+
+The gauze is a penalty-contact pad (solref = -500 N/m, -20 N s/m; a named simplification of a
+cloth): the tip pressing 0.5 mm into it feels about 0.3 N.
+
+- Reset: gauze pad (10 x 10 cm, 2 mm) on the box floor under the chosen tool, circle centre
+  jittered +-5 mm; the circle has radius 25 mm, the band is 24-26 mm.
+- Light contact: the jaws' force on the gauze between `FORCE_MIN` (0.05 N) and `FORCE_MAX` (1.5 N).
+- environment_state (9): circle centre (3, m), tip (3, m), radial error (m), gauze force (N),
+  coverage (0-1).
+- Coverage: fraction of 72 five-degree sectors of the circle the tip has passed while in the band
+  and in light contact. Scores: coverage, in-band fraction of the contact samples, RMS radial
+  deviation. Reward: +1 per newly covered sector, -|radial error| / 5 mm while in contact.
+- Success: coverage >= 95 % with at least 90 % of the contact samples in the band. The episode
+  ends at success or at the FLS cut-off (300 s).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tasks.base import Task
+from tasks.target_touch import contact_force, jaw_geoms
+
+RADIUS = 0.025
+BAND = 0.001  # half-width of the band (lines 2 mm apart)
+PAD_HALF = (0.05, 0.05, 0.001)
+FORCE_MIN, FORCE_MAX = 0.05, 1.5
+SECTORS = 72
+
+
+def _ring(name: str, r: float, n: int = 64, z: float = 0.0021) -> str:
+    seg = 2 * math.pi * r / n
+    out = []
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        qw, qz = math.cos(a / 2), math.sin(a / 2)
+        out.append(f'<geom name="{name}_{k}" type="box" size="0.00025 {seg / 2 + 0.0001} 0.0001" '
+                   f'pos="{r * math.cos(a):.6f} {r * math.sin(a):.6f} {z - PAD_HALF[2]}" quat="{qw:.6f} 0 0 {qz:.6f}" '
+                   f'contype="0" conaffinity="0" rgba="0.1 0.1 0.6 1"/>')
+    return "".join(out)
+
+
+class PatternTrace(Task):
+    name = "pattern_trace"
+    gym_id = "RoboScope/PatternTrace-v0"
+    description = "Trace the circle between its two lines with the tool tip, lightly touching the gauze."
+    cutoff_time = 300.0
+
+    def __init__(self, arm: int | None = None):
+        self.fixed_arm = arm
+        self.arm = 0
+        self.covered = np.zeros(SECTORS, bool)
+
+    def objects_xml(self) -> str:
+        hx, hy, hz = PAD_HALF
+        return (f'<body name="gauze" mocap="true" pos="0 0 {hz}"><geom name="gauze" type="box" size="{hx} {hy} {hz}" '
+                f'solref="-500 -20" solimp="0 0.99 0.05" friction="0.6 0.005 0.0001" rgba="0.95 0.95 0.92 1" '
+                f'contype="1" conaffinity="14"/>'
+                f'{_ring("line_in", RADIUS - BAND)}{_ring("line_out", RADIUS + BAND)}</body>')
+
+    def state_size(self) -> int:
+        return 9
+
+    def reset(self, env, rng) -> None:
+        self.arm = int(rng.integers(2)) if self.fixed_arm is None else self.fixed_arm
+        port = env.system.ports[self.arm]
+        inward = -np.sign(port[0])
+        cx = port[0] + inward * 0.02 + rng.uniform(-0.005, 0.005)
+        cy = port[1] + 0.025 + rng.uniform(-0.005, 0.005)
+        env.data.mocap_pos[env.model.body("gauze").mocapid[0]] = [cx, cy, PAD_HALF[2]]
+        self.centre = np.array([cx, cy, 2 * PAD_HALF[2]])  # on the gauze's surface
+        self.covered = np.zeros(SECTORS, bool)
+        self.contact_samples = 0
+        self.in_band_samples = 0
+        self.sq_dev = 0.0
+        self._jaws = jaw_geoms(env.model, ("left", "right")[self.arm])
+        self._gauze = {env.model.geom("gauze").id}
+        self._force = 0.0
+        self._radial = 0.0
+
+    def observe(self, env) -> np.ndarray:
+        return np.concatenate([self.centre, env.tool_tip(self.arm), [self._radial, self._force, self.coverage]])
+
+    @property
+    def coverage(self) -> float:
+        return float(self.covered.mean())
+
+    def update(self, env) -> float:
+        tip = env.tool_tip(self.arm)
+        d = tip[:2] - self.centre[:2]
+        self._radial = float(np.hypot(*d)) - RADIUS
+        self._force = contact_force(env.model, env.data, self._jaws, self._gauze)
+        reward = 0.0
+        if FORCE_MIN <= self._force <= FORCE_MAX:
+            self.contact_samples += 1
+            self.sq_dev += self._radial**2
+            reward -= abs(self._radial) / 0.005
+            if abs(self._radial) <= BAND:
+                self.in_band_samples += 1
+                sector = int((math.atan2(d[1], d[0]) % (2 * math.pi)) / (2 * math.pi) * SECTORS) % SECTORS
+                if not self.covered[sector]:
+                    self.covered[sector] = True
+                    reward += 1.0
+        return reward
+
+    def in_band_fraction(self) -> float:
+        return self.in_band_samples / self.contact_samples if self.contact_samples else 0.0
+
+    def success(self, env) -> bool:
+        return self.coverage >= 0.95 and self.in_band_fraction() >= 0.9
+
+    def metrics(self, env) -> dict[str, float]:
+        return {
+            "coverage": self.coverage,
+            "in_band_fraction": self.in_band_fraction(),
+            "rms_deviation_m": math.sqrt(self.sq_dev / self.contact_samples) if self.contact_samples else 0.0,
+            "gauze_force_N": self._force,
+        }

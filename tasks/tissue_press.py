@@ -1,0 +1,115 @@
+"""The paper's foam experiment as a task: press the tool tip into a foam block to target depths
+and hold each.
+
+The foam is a penalty-contact block (a named simplification, "an equivalent soft model" rather
+than a MuJoCo flex): its contact stiffness is set directly (solref = -400 N/m, -30 N s/m), so the
+jaws sink into it with a force that grows with depth (about 1 N at 2 mm, 3 N at 5 mm, 12 N at
+10 mm, stiffening as more of the jaws goes in).
+
+- Reset: foam block (6 x 6 x 3 cm) under the chosen tool (left or right), centre jittered +-5 mm;
+  `n_presses` (3) target depths drawn from 3-8 mm.
+- environment_state (8): target depth (m), current depth of the tip below the foam's surface (m),
+  hold progress (0-1), foam force (N), tip position (3, m), presses done (fraction).
+- A press counts when the depth stays within `TOLERANCE` (1 mm) of the target for `HOLD` (1 s).
+- Reward: -|depth - target| / 5 mm per step (while a press is pending), +1 per completed press.
+- Success: every press held. Metrics: presses done, peak force, RMS depth error while holding, and
+  the displacement trace (the paper's figure) is `task.trace` (time s, depth m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tasks.base import Task
+from tasks.target_touch import contact_force, jaw_geoms
+
+FOAM_HALF = (0.03, 0.03, 0.015)  # m
+TOLERANCE = 0.001  # m
+HOLD = 1.0  # s
+
+
+class TissuePress(Task):
+    name = "tissue_press"
+    gym_id = "RoboScope/TissuePress-v0"
+    description = "Press the tool tip into the foam to each target depth and hold it there."
+    cutoff_time = 60.0
+
+    def __init__(self, n_presses: int = 3, arm: int | None = None):
+        if n_presses < 1:
+            raise ValueError(f"n_presses must be at least 1, got {n_presses}")
+        self.n, self.fixed_arm = n_presses, arm
+        self.depths = np.zeros(n_presses)
+        self.arm = 0
+        self.done_presses = 0
+        self.held = 0.0
+        self.trace: list[tuple[float, float]] = []
+
+    def objects_xml(self) -> str:
+        hx, hy, hz = FOAM_HALF
+        return (f'<body name="foam" mocap="true" pos="0 0 {hz}"><geom name="foam" type="box" size="{hx} {hy} {hz}" '
+                f'solref="-400 -30" solimp="0 0.99 0.05" rgba="0.92 0.82 0.35 1" contype="1" conaffinity="14"/></body>')
+
+    def state_size(self) -> int:
+        return 8
+
+    def reset(self, env, rng) -> None:
+        self.arm = int(rng.integers(2)) if self.fixed_arm is None else self.fixed_arm
+        port = env.system.ports[self.arm]
+        inward = -np.sign(port[0])
+        centre = np.array([port[0] + inward * 0.015 + rng.uniform(-0.005, 0.005), port[1] + rng.uniform(-0.005, 0.005)])
+        env.data.mocap_pos[env.model.body("foam").mocapid[0]] = [centre[0], centre[1], FOAM_HALF[2]]
+        self.centre = np.array([centre[0], centre[1], 2 * FOAM_HALF[2]])  # the middle of the top face
+        self.depths = rng.uniform(0.003, 0.008, self.n)
+        self.done_presses = 0
+        self.held = 0.0
+        self.errors: list[float] = []
+        self.peak_force = 0.0
+        self.trace = []
+        self._jaws = jaw_geoms(env.model, ("left", "right")[self.arm])
+        self._foam = {env.model.geom("foam").id}
+        self._force = 0.0
+
+    @property
+    def surface(self) -> float:
+        return float(self.centre[2])
+
+    def depth(self, env) -> float:
+        return self.surface - float(env.tool_tip(self.arm)[2])
+
+    def observe(self, env) -> np.ndarray:
+        k = min(self.done_presses, self.n - 1)
+        return np.concatenate([[self.depths[k], self.depth(env), self.held / HOLD, self._force],
+                               env.tool_tip(self.arm), [self.done_presses / self.n]])
+
+    def update(self, env) -> float:
+        depth = self.depth(env)
+        self._force = contact_force(env.model, env.data, self._jaws, self._foam)
+        self.peak_force = max(self.peak_force, self._force)
+        self.trace.append((env.elapsed, depth))
+        if self.done_presses >= self.n:
+            return 0.0
+        err = abs(depth - self.depths[self.done_presses])
+        reward = -err / 0.005
+        if err <= TOLERANCE:
+            self.held += env.dt
+            self.errors.append(err)
+            if self.held >= HOLD - 1e-9:
+                self.done_presses += 1
+                self.held = 0.0
+                reward += 1.0
+        else:
+            self.held = 0.0
+        return reward
+
+    def done(self, env) -> bool:
+        return self.done_presses >= self.n
+
+    def success(self, env) -> bool:
+        return self.done(env)
+
+    def metrics(self, env) -> dict[str, float]:
+        return {
+            "presses_done": float(self.done_presses),
+            "peak_force_N": self.peak_force,
+            "hold_depth_rmse_m": float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else 0.0,
+        }

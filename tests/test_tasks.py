@@ -1,0 +1,79 @@
+"""Task rewards, success detection and metrics, driven by hand-made situations."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import roboscope_gym.envs  # noqa: F401
+from tasks import TASKS, make_task
+
+
+def test_make_task_names_the_choices():
+    with pytest.raises(ValueError, match="unknown task 'suture'; choose one of"):
+        make_task("suture")
+    assert set(TASKS) >= {"trajectory_tracking", "target_touch", "target_reach", "pattern_trace", "tissue_press"}
+
+
+def test_target_touch_counts_a_touch_only_within_the_radius():
+    env = gym.make("RoboScope/TargetTouch-v0", task_kwargs={"reward_type": "sparse"})
+    env.reset(seed=5)
+    t = env.unwrapped.task
+    assert t.active == 0
+    r = t.update(env.unwrapped)  # the tool is at home, far from the target
+    assert r == 0.0 and t.active == 0 and not t.success(env.unwrapped)
+    # move the first target under the left tip: the next update counts it
+    t.targets[0] = env.unwrapped.tool_tip(0) + np.array([0.0, 0.0, -0.002])
+    assert t.update(env.unwrapped) == 1.0 and t.active == 1
+    with pytest.raises(ValueError, match="reward_type"):
+        make_task("target_touch", reward_type="shaped")
+
+
+def test_target_touch_dense_reward_grows_as_the_tip_nears():
+    env = gym.make("RoboScope/TargetTouch-v0")
+    env.reset(seed=1)
+    u = env.unwrapped
+    t = u.task
+    far = t.update(u)
+    t.targets[0] = u.tool_tip(0) + np.array([0.0, 0.0, -0.02])
+    near = t.update(u)
+    assert near > far
+
+
+def test_trajectory_tracking_success_needs_a_small_rmse():
+    env = gym.make("RoboScope/TrajectoryTracking-v0")
+    env.reset(seed=0)
+    u = env.unwrapped
+    t = u.task
+    t.k = len(t.targets)  # at the end of the path
+    t.errors = [0.001] * 10
+    assert t.done(u) and t.success(u)
+    t.errors = [0.003] * 10
+    assert not t.success(u)
+
+
+def test_goal_reward_is_vectorised():
+    r = TASKS["target_reach"].compute_reward(np.zeros((4, 3)), np.array([[0, 0, 0], [0, 0, 0.002], [0, 0, 0.01], [1, 0, 0]]), None)
+    assert r.tolist() == [0.0, 0.0, -1.0, -1.0]
+
+
+def test_tissue_press_hold_and_trace():
+    env = gym.make("RoboScope/TissuePress-v0", task_kwargs={"n_presses": 1, "arm": 0})
+    env.reset(seed=0)
+    u = env.unwrapped
+    t = u.task
+    assert t.depth(u) < 0  # the tip starts above the foam
+    t.update(u)
+    assert t.held == 0.0 and len(t.trace) == 1
+    t.depths[0] = t.depth(u)  # pretend the target is where the tip is: holding counts
+    for _ in range(int(1.0 / u.dt)):
+        t.update(u)
+    assert t.done_presses == 1 and t.success(u)
+
+
+def test_pattern_trace_scores_only_contact_in_the_band():
+    env = gym.make("RoboScope/PatternTrace-v0", task_kwargs={"arm": 0})
+    env.reset(seed=0)
+    u = env.unwrapped
+    t = u.task
+    t.update(u)  # the tip is in the air: nothing counts
+    assert t.contact_samples == 0 and t.coverage == 0.0 and not t.success(u)

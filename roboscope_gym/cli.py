@@ -71,6 +71,19 @@ def eval_cmd(
         raise typer.BadParameter(str(e)) from None
 
 
+@bench.command("env")
+def bench_env(
+    out: Path = OUT,
+    steps: int = typer.Option(1500, min=100, help="Environment steps to time per configuration."),
+) -> None:
+    """Environment steps per second: state observations, the 240 x 320 endoscope, a 2-worker async
+    vector env; and what a step is made of (physics, control, rendering, Python)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from roboscope_gym.bench import env
+
+    env.run_all(out, steps=steps)
+
+
 @model.command("export")
 def model_export(out: Path = typer.Option(Path("results/model"), "--out", "-o", help="Folder to write into.")) -> None:
     """Write the scene MJCF (with tuned servos) and the single-arm MJCF that Pinocchio reads."""

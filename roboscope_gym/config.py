@@ -147,7 +147,7 @@ class BoxConfig:
     port_opening: float = 0.024  # square opening in the top plate around each port, m
     port_radius: float = 0.004  # 8 mm hole
     rim_thickness: float = 0.001  # grommet ring thickness (sets the tilt a shaft can take)
-    rim_segments: int = 16  # polygonal hole, inscribed radius = port_radius
+    rim_segments: int = 8  # octagonal hole, inscribed radius = port_radius (circumscribed 4.3 mm)
     #: Ports (x, y) on the top, m. The working ports sit either side of the centre line,
     #: the auxiliary ones further back, as on common FLS boxes.
     ports: tuple[tuple[str, float, float], ...] = (

@@ -59,7 +59,7 @@ class PatternTrace(Task):
         hx, hy, hz = PAD_HALF
         return (f'<body name="gauze" mocap="true" pos="0 0 {hz}"><geom name="gauze" type="box" size="{hx} {hy} {hz}" '
                 f'solref="-500 -20" solimp="0 0.99 0.05" friction="0.6 0.005 0.0001" rgba="0.95 0.95 0.92 1" '
-                f'contype="1" conaffinity="14"/>'
+                f'class="static"/>'
                 f'{_ring("line_in", RADIUS - BAND)}{_ring("line_out", RADIUS + BAND)}</body>')
 
     def state_size(self) -> int:

@@ -47,7 +47,7 @@ class TissuePress(Task):
     def objects_xml(self) -> str:
         hx, hy, hz = FOAM_HALF
         return (f'<body name="foam" mocap="true" pos="0 0 {hz}"><geom name="foam" type="box" size="{hx} {hy} {hz}" '
-                f'solref="-400 -30" solimp="0 0.99 0.05" rgba="0.92 0.82 0.35 1" contype="1" conaffinity="14"/></body>')
+                f'solref="-400 -30" solimp="0 0.99 0.05" rgba="0.92 0.82 0.35 1" class="static"/></body>')
 
     def state_size(self) -> int:
         return 8

@@ -29,6 +29,10 @@ class SimBackend:
                 f"{self.model.opt.timestep} s; pick a rate that divides {1 / self.model.opt.timestep:.0f} Hz"
             )
         self.index = [ArmIndex.of(self.model, a) for a in ARM_NAMES]
+        # all arms' actuators at once, in (arm, joint) order, for one fancy-index write per step
+        self._act_pos = np.concatenate([i.act_pos for i in self.index])
+        self._act_vel = np.concatenate([i.act_vel for i in self.index])
+        self._act_jaw = np.array([i.act_jaw for i in self.index])
         self._q_cmd = np.zeros((2, 6))
 
     def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> BackendState:
@@ -57,18 +61,16 @@ class SimBackend:
     def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
         """Run one control period of physics toward the command (q, qd) and jaw targets."""
         m, d = self.model, self.data
-        q = np.asarray(q, dtype=float)
-        start = self._q_cmd
-        for k, idx in enumerate(self.index):
-            d.ctrl[idx.act_vel] = qd[k]
-            d.ctrl[idx.act_jaw] = jaw[k]
+        q = np.asarray(q, dtype=float).ravel()
+        start = self._q_cmd.ravel()
+        d.ctrl[self._act_vel] = np.ravel(qd)
+        d.ctrl[self._act_jaw] = jaw
         n = self.substeps
+        step = (q - start) / n
         for j in range(1, n + 1):
-            target = start + (q - start) * (j / n)
-            for k, idx in enumerate(self.index):
-                d.ctrl[idx.act_pos] = target[k]
+            d.ctrl[self._act_pos] = start + step * j
             mujoco.mj_step(m, d)
-        self._q_cmd = q.copy()
+        self._q_cmd = q.reshape(2, 6).copy()
 
     def stop(self) -> None:
         """Servo to where the arms are, with zero velocity feed-forward."""

@@ -168,10 +168,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
         for w in _BAD_WARNINGS:  # MuJoCo resets a diverged simulation and counts it here
             if d.warning[w].number > 0:
                 return f"MuJoCo reported {mujoco.mjtWarning(w).name} (the simulation diverged)"
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
-            return "non-finite simulation state"
-        if np.abs(d.qvel).max() > _MAX_QVEL:
-            return f"simulation velocity {np.abs(d.qvel).max():.3g} exceeds {_MAX_QVEL:g} (exploding contact)"
+        v = float(np.abs(d.qvel).max())  # NaN fails the comparison below
+        if not v <= _MAX_QVEL or not np.isfinite(d.qpos).all():
+            return f"simulation state not finite or too fast (|qvel| max {v:.3g}): an exploding contact"
         return ""
 
     def _info(self, success: bool) -> dict:

@@ -38,8 +38,28 @@ JOINT_TORQUE = (56.0, 56.0, 28.0, 12.0, 12.0, 12.0)
 #: Long axis and length (m) of each link's inertia cylinder, in the body frame.
 _INERTIA_SHAPE = (("z", 0.15), ("x", 0.244), ("x", 0.213), ("z", 0.09), ("z", 0.085), ("z", 0.08))
 
-#: Collision groups (contype / conaffinity bits).
-STATIC_BIT, ARM_BIT, TOOL_BIT, OBJECT_BIT = 1, 2, 4, 8
+#: Collision bits (contype / conaffinity). Each arm and each tool has its own bit, so an arm's links
+#: do not collide with each other or with their own forceps in the physics (a named simplification
+#: that saves most of the narrow-phase work; the safety guard checks those pairs on its own copy).
+STATIC_BIT, OBJECT_BIT = 1, 32
+ARM_BITS, TOOL_BITS = (2, 4), (8, 16)
+
+
+def _side(prefix: str) -> int:
+    return 1 if prefix.startswith("right") else 0
+
+
+def _bits(prefix: str, own: int) -> str:
+    o = 1 - _side(prefix)
+    return f'contype="{own}" conaffinity="{STATIC_BIT | ARM_BITS[o] | TOOL_BITS[o] | OBJECT_BIT}"'
+
+
+def _arm_bits(prefix: str) -> str:
+    return _bits(prefix, ARM_BITS[_side(prefix)])
+
+
+def _tool_bits(prefix: str) -> str:
+    return _bits(prefix, TOOL_BITS[_side(prefix)])
 #: Default class for task objects: they touch the box, the arms, the tools and each other.
 OBJECT_CLASS = "object"
 
@@ -81,7 +101,7 @@ def _link_geoms(i: int, p: str) -> str:
     """Primitive shapes of link i (body frame: joint i about z at the origin)."""
     r = UR3_LINK_RADIUS[i]
     a, d = UR3_DH.a, UR3_DH.d
-    cls = 'class="arm"'
+    cls = f'class="arm" {_arm_bits(p)}'
     if i == 0:  # shoulder: a cylinder about the pan axis up to the shoulder-lift axis
         return (
             f'<geom name="{p}shoulder" {cls} type="capsule" size="{r}" fromto="0 0 0.02 0 0 {d[0]}"/>'
@@ -127,16 +147,16 @@ def _tool_xml(cfg: RoboScopeConfig, p: str) -> str:
         jaws.append(
             f'<body name="{p}{name}" pos="0 0 {t.hinge}" gravcomp="1">'
             f'<joint name="{p}{name}_joint" class="jaw" axis="0 {sign} 0"/>'
-            f'<geom name="{p}{name}" class="jaw" type="box" size="{_v(jaw_half)}" '
+            f'<geom name="{p}{name}" class="jaw" {_tool_bits(p)} type="box" size="{_v(jaw_half)}" '
             f'pos="{sign * jaw_half[0]} 0 {jaw_half[2]}" mass="{t.jaw_mass}"/>'
             f"</body>"
         )
     return (
         f'<body name="{p}forceps" pos="0 0 {UR3_DH.d[5]}" gravcomp="1">'
         f'<site name="{p}flange" size="0.004" rgba="1 0.5 0 1"/>'
-        f'<geom name="{p}housing" class="tool" type="box" size="{hw} {hw} {t.housing_length / 2}" '
+        f'<geom name="{p}housing" class="tool" {_tool_bits(p)} type="box" size="{hw} {hw} {t.housing_length / 2}" '
         f'pos="0 0 {t.housing_length / 2}" mass="{t.housing_mass}" rgba="0.25 0.3 0.35 1"/>'
-        f'<geom name="{p}shaft" class="tool" type="capsule" size="{t.shaft_radius}" '
+        f'<geom name="{p}shaft" class="tool" {_tool_bits(p)} type="capsule" size="{t.shaft_radius}" '
         f'fromto="0 0 {t.shaft_root + t.shaft_radius} 0 0 {t.hinge}" mass="{t.shaft_mass}"/>'
         f'<site name="{p}tool_tip" pos="0 0 {t.tip_offset}" size="0.0015" rgba="0 1 0 1"/>'
         + "".join(jaws)
@@ -150,7 +170,7 @@ def arm_body_xml(cfg: RoboScopeConfig, prefix: str, pos, yaw: float) -> str:
     dh = UR3_DH
     out = [
         f'<body name="{p}base" pos="{_v(pos)}" quat="{_v(quat_from_matrix(rot_z(yaw)))}">',
-        f'<geom name="{p}base" class="arm" type="cylinder" size="0.064 0.043" pos="0 0 0.043"/>',
+        f'<geom name="{p}base" class="arm" {_arm_bits(p)} type="cylinder" size="0.064 0.043" pos="0 0 0.043"/>',
     ]
     closing = ["</body>"]
     parent_tf = (np.zeros(3), np.eye(3))  # transform of body i relative to body i-1
@@ -179,23 +199,23 @@ def _defaults(cfg: RoboScopeConfig) -> str:
     return f"""
   <default>
     <default class="arm">
-      <geom contype="{ARM_BIT}" conaffinity="{STATIC_BIT | ARM_BIT | TOOL_BIT | OBJECT_BIT}" rgba="0.62 0.66 0.72 1" group="1"/>
+      <geom rgba="0.62 0.66 0.72 1" group="1"/>
     </default>
     <default class="tool">
-      <geom contype="{TOOL_BIT}" conaffinity="{STATIC_BIT | ARM_BIT | TOOL_BIT | OBJECT_BIT}" rgba="0.75 0.75 0.78 1"
+      <geom rgba="0.75 0.75 0.78 1"
             friction="0.3 0.005 0.0001" group="1"/>
     </default>
     <default class="jaw">
       <joint range="0 {t.jaw_open}" damping="0.002" armature="1e-5"/>
-      <geom contype="{TOOL_BIT}" conaffinity="{STATIC_BIT | ARM_BIT | OBJECT_BIT}" rgba="0.3 0.3 0.32 1"
+      <geom rgba="0.3 0.3 0.32 1"
             friction="1.2 0.02 0.001" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" group="1"/>
     </default>
     <default class="object">
-      <geom contype="{OBJECT_BIT}" conaffinity="{STATIC_BIT | ARM_BIT | TOOL_BIT | OBJECT_BIT}" friction="0.9 0.01 0.001"
+      <geom contype="{OBJECT_BIT}" conaffinity="{STATIC_BIT | sum(ARM_BITS) | sum(TOOL_BITS) | OBJECT_BIT}" friction="0.9 0.01 0.001"
             condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.95 0.55 0.1 1" group="0"/>
     </default>
     <default class="static">
-      <geom contype="{STATIC_BIT}" conaffinity="{ARM_BIT | TOOL_BIT | OBJECT_BIT}" group="2"/>
+      <geom contype="{STATIC_BIT}" conaffinity="{sum(ARM_BITS) | sum(TOOL_BITS) | OBJECT_BIT}" group="2"/>
     </default>
   </default>"""
 
@@ -333,7 +353,7 @@ def scene_xml(
     <light name="top" pos="0 0 1.5" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.4 0.4 0.4"/>
     <light name="inbox" pos="0 0 {Z - 0.01}" dir="0 0 -1" castshadow="false" diffuse="0.5 0.5 0.45"
            attenuation="1 0 0"/>
-    <geom name="table" class="static" type="box" size="0.9 0.5 0.02" pos="0 0 -0.025" rgba="0.55 0.5 0.45 1"/>
+    <geom name="table" class="static" type="plane" size="0.9 0.5 0.01" pos="0 0 -0.005" rgba="0.55 0.5 0.45 1"/>
     <body name="box">
       {_box_xml(cfg, rims)}
     </body>

@@ -140,7 +140,126 @@ class PatternTraceExpert:
         return a
 
 
+class PegTransferExpert:
+    """Scripted peg transfer, leg by leg (object, from peg, to peg, giver, taker): both tools roll
+    90 degrees so their jaws close across the objects' fins; the giver lifts the object by its fin,
+    carries it to the hand-off point over the board's centre, the taker grips the other fin, the
+    giver lets go, the taker lowers the object's hole over the target peg and opens. Positions of
+    the objects come from the simulation (an oracle); actions are the shared command only."""
+
+    SAFE = 0.018  # m above the peg tops for carrying
+    HANDOFF = np.array([0.0, 0.0, 0.06])  # object centre at the hand-off (world, m)
+
+    def __init__(self, gain: float = 5.0, v_max: float = 0.03):
+        self.gain, self.v_max = gain, v_max
+
+    def reset(self, env) -> None:
+        self.gen = self._script(env)
+
+    def __call__(self, env, obs=None) -> np.ndarray:
+        try:
+            return next(self.gen)
+        except StopIteration:
+            return np.zeros(10)
+
+    # --- motion primitives (generators of actions) --------------------------------------------------
+
+    def _act(self, env, goals: dict, jaws: dict, roll: dict | None = None) -> np.ndarray:
+        """One action toward `goals` (arm -> point, or a callable giving the point now)."""
+        a = np.zeros(10)
+        for arm, goal in goals.items():
+            goal = goal() if callable(goal) else goal
+            v = goto_velocity(env.tool_tip(arm), goal, self.gain, self.v_max)
+            a[5 * arm : 5 * arm + 3] = tip_command(env, arm, v)
+        for arm, g in jaws.items():
+            a[5 * arm + 4] = g
+        for arm, r in (roll or {}).items():
+            a[5 * arm + 3] = r
+        return a
+
+    def _move(self, env, goals: dict, jaws: dict | None = None, tol: float = 0.001, limit: int = 400):
+        for _ in range(limit):
+            if all(np.linalg.norm(env.tool_tip(a) - (g() if callable(g) else g)) < tol for a, g in goals.items()):
+                return
+            yield self._act(env, goals, jaws or {})
+
+    def _hold(self, env, goals: dict, jaws: dict, steps: int):
+        for _ in range(steps):
+            yield self._act(env, goals, jaws)
+
+    # --- geometry ------------------------------------------------------------------------------
+
+    @staticmethod
+    def _fin(env, k: int, arm: int, up: float = 0.0) -> np.ndarray:
+        """Where tool `arm`'s jaw tip goes to grip object k's fin (`up` m higher)."""
+        from tasks.peg_transfer import FIN_HALF, FIN_X, RING_THICK
+
+        t = env.task
+        R = env.data.xmat[t.body[k]].reshape(3, 3)
+        local = np.array([(-1.0 if arm == 0 else 1.0) * FIN_X, 0.0, RING_THICK / 2 + 0.0015])
+        return env.data.xpos[t.body[k]] + R @ local + np.array([0.0, 0.0, up])
+
+    # --- the script -------------------------------------------------------------------------------
+
+    def _script(self, env):
+        from tasks.peg_transfer import peg_top
+
+        t = env.task
+        park = {0: env.tool_tip(0), 1: env.tool_tip(1)}
+        # roll both tools by +90 degrees and open the jaws
+        want = [env.system.targets[a].roll + np.pi / 2 for a in (0, 1)]
+        for _ in range(200):
+            err = [want[a] - env.system.targets[a].roll for a in (0, 1)]
+            if max(abs(e) for e in err) < 0.01:
+                break
+            roll = {a: float(np.clip(err[a] * 4.0, -1.0, 1.0)) for a in (0, 1)}
+            yield self._act(env, park, {0: -1.0, 1: -1.0}, roll)
+        yield from self._hold(env, park, {0: -1.0, 1: -1.0}, 10)
+        safe_z = peg_top() + self.SAFE
+        for k, _src, dst, g, r in t.legs:
+            open_, close = -1.0, 1.0
+            # the giver: over the fin, down, grip, lift
+            above = self._fin(env, k, g) + np.array([0, 0, 0.015])
+            yield from self._move(env, {g: above, r: park[r]}, {g: open_})
+            yield from self._move(env, {g: self._fin(env, k, g), r: park[r]}, {g: open_}, tol=0.0005)
+            yield from self._hold(env, {g: self._fin(env, k, g), r: park[r]}, {g: close}, 10)
+            lift = env.tool_tip(g).copy()
+            lift[2] = safe_z + 0.01
+            yield from self._move(env, {g: lift, r: park[r]}, {g: close})
+            # carry the object's centre to the hand-off point
+            offset = env.tool_tip(g) - env.data.xpos[t.body[k]]
+            yield from self._move(env, {g: self.HANDOFF + offset, r: park[r]}, {g: close}, tol=0.0005)
+            yield from self._hold(env, {g: self.HANDOFF + offset}, {g: close}, 5)
+            # the taker grips its fin; the giver lets go and backs off
+            hold_g = env.tool_tip(g).copy()
+            yield from self._move(env, {r: self._fin(env, k, r, up=0.012), g: hold_g}, {r: open_, g: close})
+            yield from self._move(env, {r: self._fin(env, k, r), g: hold_g}, {r: open_, g: close}, tol=0.0005)
+            yield from self._hold(env, {r: self._fin(env, k, r), g: hold_g}, {r: close, g: close}, 10)
+            hold_r = env.tool_tip(r).copy()
+            yield from self._hold(env, {r: hold_r, g: hold_g}, {r: close, g: open_}, 10)
+            yield from self._move(env, {g: park[g], r: hold_r}, {r: close, g: open_})
+            # over the target peg, down the peg, open, up: the goal follows the object as it sits in
+            # the jaws now (it may have turned a little), so its hole stays on the peg's axis
+            def over(z, k=k, r=r, dst=dst):
+                return np.array([*t.pegs[dst], z]) + env.tool_tip(r) - env.data.xpos[t.body[k]]
+
+            yield from self._move(env, {r: lambda: over(safe_z), g: park[g]}, {r: close}, tol=0.0004)
+            for _ in range(100):  # let the object stop swinging over the peg before going down
+                centred = np.linalg.norm(env.data.xpos[t.body[k]][:2] - t.pegs[dst]) < 0.0007
+                if centred and np.linalg.norm(env.data.cvel[t.body[k]]) < 0.05:
+                    break
+                yield self._act(env, {r: over(safe_z), g: park[g]}, {r: close})
+            self.v_max, fast = 0.008, self.v_max
+            yield from self._move(env, {r: lambda: over(peg_top() - 0.004), g: park[g]}, {r: close}, tol=0.0005)
+            self.v_max = fast
+            yield from self._hold(env, {r: env.tool_tip(r).copy(), g: park[g]}, {r: open_}, 10)
+            up = env.tool_tip(r).copy()
+            up[2] = safe_z + 0.01
+            yield from self._move(env, {r: up, g: park[g]}, {r: open_})
+
+
 EXPERTS = {
+    "peg_transfer": lambda: PegTransferExpert(),
     "pattern_trace": PatternTraceExpert,
     "tissue_press": TissuePressExpert,
     "trajectory_tracking": TrajectoryTrackingExpert,

@@ -208,7 +208,7 @@ def _defaults(cfg: RoboScopeConfig) -> str:
     <default class="jaw">
       <joint range="0 {t.jaw_open}" damping="0.002" armature="1e-5"/>
       <geom rgba="0.3 0.3 0.32 1"
-            friction="1.2 0.02 0.001" condim="4" solref="0.004 1" solimp="0.95 0.99 0.001" group="1"/>
+            friction="1.2 0.02 0.002" condim="6" solref="0.004 1" solimp="0.95 0.99 0.001" group="1"/>
     </default>
     <default class="object">
       <geom contype="{OBJECT_BIT}" conaffinity="{STATIC_BIT | sum(ARM_BITS) | sum(TOOL_BITS) | OBJECT_BIT}" friction="0.9 0.01 0.001"

@@ -1,0 +1,201 @@
+"""FLS task 1, peg transfer: lift each object off a peg with one tool, hand it mid-air to the other
+tool, place it on a peg on the other side; then back.
+
+- Scene: a pegboard (14 x 8 cm) on the box floor with 12 pegs (4 mm thick, 25 mm tall), 6 each
+  side of the centre line; `n_objects` (6) objects, each a square ring (14 mm, 7 mm hole, 3 mm
+  thick) with two upright fins, thin across y, on its -x side (the left tool grips it) and on its
+  +x side (the right tool's); the tools grip them with their jaws rolled 90 degrees, closing
+  along y. Objects start on the left pegs (random pegs, yaw jittered +-8 degrees) and go to
+  random free pegs on the right, then back when `round_trip`. Grasping is by contact and friction
+  only: nothing attaches an object to a jaw.
+- Object states each step: on a peg (the peg passes through its hole), held (touching the jaws of a
+  tool and off the board), or free. A drop is an object that leaves the jaws and comes to rest on
+  the board or floor, not on a peg; it counts as outside the field of view when the endoscope
+  camera does not see where it landed.
+- environment_state (7 per object + 6): each object's position (3, m) and orientation quaternion
+  (4), then both tool tips (6, m).
+- Reward: +1 for each object placed on a target peg, -1 per drop (-5 outside the view), and a small
+  shaping term: -distance of the next object to its target peg / 10 cm per step.
+- Success: every object on a peg of its final side, no drop outside the field of view. FLS cut-off
+  300 s; proficiency 48 s for the full task (REFERENCE.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from tasks.base import Task
+from tasks.target_touch import contact_force, jaw_geoms
+
+BOARD_HALF = (0.07, 0.04, 0.003)  # m
+BOARD_CENTRE = (0.0, 0.0)
+PEG_RADIUS, PEG_HEIGHT = 0.002, 0.025  # above the board
+RING_HALF, HOLE_HALF, RING_THICK = 0.007, 0.0035, 0.003
+FIN_HALF = (0.0025, 0.0006, 0.004)  # x, y (gripped across), z
+FIN_X = 0.006  # fin centres' offset from the ring centre along x, m
+LEFT_PEGS = [(x, y) for x in (-0.06, -0.035) for y in (-0.025, 0.0, 0.025)]
+RIGHT_PEGS = [(-x, y) for x, y in LEFT_PEGS]
+ON_PEG_RADIUS = HOLE_HALF  # the peg's axis inside the hole
+
+
+def board_top() -> float:
+    return 2 * BOARD_HALF[2]
+
+
+def peg_top() -> float:
+    return board_top() + PEG_HEIGHT
+
+
+def _object_xml(k: int) -> str:
+    h, i, t = RING_HALF, HOLE_HALF, RING_THICK / 2
+    w = (h - i) / 2  # half-width of a ring side
+    sides = [((0.0, i + w), (h, w)), ((0.0, -(i + w)), (h, w)), ((i + w, 0.0), (w, i)), ((-(i + w), 0.0), (w, i))]
+    geoms = "".join(
+        f'<geom name="obj{k}_ring{j}" class="object" type="box" size="{sx} {sy} {t}" pos="{px} {py} 0" mass="0.00015"/>'
+        for j, ((px, py), (sx, sy)) in enumerate(sides)
+    )
+    fx, fy, fz = FIN_HALF
+    for name, sign in (("a", -1.0), ("b", 1.0)):  # a: the left tool's side, b: the right tool's
+        geoms += (f'<geom name="obj{k}_fin_{name}" class="object" type="box" size="{fx} {fy} {fz}" '
+                  f'pos="{sign * FIN_X} 0 {t + fz}" mass="0.00005" rgba="0.95 0.35 0.1 1"/>')
+    return f'<body name="obj{k}" pos="0 0 -1"><freejoint name="obj{k}"/>{geoms}</body>'
+
+
+class PegTransfer(Task):
+    name = "peg_transfer"
+    gym_id = "RoboScope/PegTransfer-v0"
+    description = ("Lift each object with the left grasper, hand it mid-air to the right grasper, place it on a "
+                   "peg on the right side; then bring every object back the same way.")
+    cutoff_time = 300.0
+
+    def __init__(self, n_objects: int = 6, round_trip: bool = True):
+        if not 1 <= n_objects <= 6:
+            raise ValueError(f"n_objects must be 1 to 6, got {n_objects}")
+        self.n, self.round_trip = n_objects, round_trip
+
+    def objects_xml(self) -> str:
+        bx, by, bz = BOARD_HALF
+        board = (f'<body name="pegboard" pos="{BOARD_CENTRE[0]} {BOARD_CENTRE[1]} {bz}">'
+                 f'<geom name="pegboard" class="static" type="box" size="{bx} {by} {bz}" rgba="0.25 0.45 0.3 1"/>')
+        for j, (x, y) in enumerate(LEFT_PEGS + RIGHT_PEGS):
+            board += (f'<geom name="peg{j}" class="static" type="cylinder" size="{PEG_RADIUS} {PEG_HEIGHT / 2}" '
+                      f'pos="{x - BOARD_CENTRE[0]} {y - BOARD_CENTRE[1]} {bz + PEG_HEIGHT / 2}" rgba="0.85 0.85 0.8 1"/>')
+        board += "</body>"
+        return board + "".join(_object_xml(k) for k in range(self.n))
+
+    def state_size(self) -> int:
+        return 7 * self.n + 6
+
+    def reset(self, env, rng) -> None:
+        m, d = env.model, env.data
+        self.pegs = np.array(LEFT_PEGS + RIGHT_PEGS)
+        start = rng.choice(6, self.n, replace=False)
+        dest = rng.choice(6, self.n, replace=False) + 6
+        # legs of the protocol: (object, from peg, to peg, giver arm, taker arm)
+        self.legs = [(k, int(start[k]), int(dest[k]), 0, 1) for k in range(self.n)]
+        if self.round_trip:
+            back = rng.choice(6, self.n, replace=False)
+            self.legs += [(k, int(dest[k]), int(back[k]), 1, 0) for k in range(self.n)]
+        self.leg = 0
+        self.qadr = [m.jnt_qposadr[m.joint(f"obj{k}").id] for k in range(self.n)]
+        self.vadr = [m.jnt_dofadr[m.joint(f"obj{k}").id] for k in range(self.n)]
+        z = board_top() + RING_THICK / 2 + 0.0002
+        for k in range(self.n):
+            x, y = self.pegs[start[k]]
+            yaw = rng.uniform(-math.radians(8), math.radians(8))
+            d.qpos[self.qadr[k] : self.qadr[k] + 7] = [x, y, z, math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]
+            d.qvel[self.vadr[k] : self.vadr[k] + 6] = 0.0
+        self.body = [m.body(f"obj{k}").id for k in range(self.n)]
+        self.obj_geoms = [{g for g in range(m.ngeom) if m.geom_bodyid[g] == b} for b in self.body]
+        self.jaws = [jaw_geoms(m, "left"), jaw_geoms(m, "right")]
+        self.support = {m.geom("pegboard").id, m.geom("box/floor").id}
+        self.was_held = [False] * self.n
+        self.drops = 0
+        self.drops_outside_view = 0
+        self.placed = 0
+        self._cam = m.camera("endoscope").id
+
+    # --- object state ------------------------------------------------------------------------------
+
+    def position(self, env, k: int) -> np.ndarray:
+        return env.data.xpos[self.body[k]].copy()
+
+    def on_peg(self, env, k: int) -> int:
+        """The peg through object k's hole, or -1."""
+        p = self.position(env, k)
+        if p[2] > peg_top():
+            return -1
+        dist = np.linalg.norm(self.pegs - p[:2], axis=1)
+        j = int(np.argmin(dist))
+        return j if dist[j] < ON_PEG_RADIUS else -1
+
+    def held_by(self, env, k: int) -> int:
+        """The tool (0, 1) whose jaws touch object k, or -1 (the left one if both do)."""
+        for arm in (0, 1):
+            if contact_force(env.model, env.data, self.jaws[arm], self.obj_geoms[k]) > 0.0:
+                return arm
+        return -1
+
+    def resting_off_peg(self, env, k: int) -> bool:
+        d = env.data
+        speed = float(np.linalg.norm(d.qvel[self.vadr[k] : self.vadr[k] + 3]))
+        return speed < 0.01 and self.on_peg(env, k) < 0 and contact_force(env.model, d, self.obj_geoms[k], self.support) > 0.0
+
+    def in_view(self, env, point: np.ndarray) -> bool:
+        """Whether the endoscope camera sees `point` (inside its image, in front of it)."""
+        m, d = env.model, env.data
+        R = d.cam_xmat[self._cam].reshape(3, 3)
+        v = R.T @ (point - d.cam_xpos[self._cam])  # camera frame: looks along -z
+        if v[2] >= 0:
+            return False
+        fovy = math.radians(m.cam_fovy[self._cam])
+        h, w = env.image_size
+        ty = math.tan(fovy / 2)
+        tx = ty * w / h
+        return abs(v[0] / -v[2]) <= tx and abs(v[1] / -v[2]) <= ty
+
+    # --- Task API ----------------------------------------------------------------------------------
+
+    def observe(self, env) -> np.ndarray:
+        parts = [env.data.qpos[a : a + 7] for a in self.qadr]
+        return np.concatenate(parts + [env.tool_tip(0), env.tool_tip(1)])
+
+    def update(self, env) -> float:
+        reward = 0.0
+        for k in range(self.n):
+            held = self.held_by(env, k) >= 0
+            if held:
+                self.was_held[k] = True
+            elif self.was_held[k] and self.resting_off_peg(env, k):
+                self.was_held[k] = False
+                self.drops += 1
+                outside = not self.in_view(env, self.position(env, k))
+                self.drops_outside_view += int(outside)
+                reward -= 5.0 if outside else 1.0
+            elif self.was_held[k] and self.on_peg(env, k) >= 0:
+                self.was_held[k] = False
+        # advance the protocol: the current leg is done when its object rests on its target peg
+        while self.leg < len(self.legs):
+            k, _, to, _, _ = self.legs[self.leg]
+            if self.on_peg(env, k) == to and self.held_by(env, k) < 0:
+                self.leg += 1
+                self.placed += 1
+                reward += 1.0
+            else:
+                target = np.array([*self.pegs[to], board_top()])
+                reward -= 0.01 * float(np.linalg.norm(self.position(env, k) - target)) / 0.1
+                break
+        return reward
+
+    def done(self, env) -> bool:
+        return self.leg >= len(self.legs) or self.drops_outside_view > 0
+
+    def success(self, env) -> bool:
+        return self.leg >= len(self.legs) and self.drops_outside_view == 0
+
+    def metrics(self, env) -> dict[str, float]:
+        return {"transfers_done": float(self.placed), "transfers_total": float(len(self.legs)),
+                "drops": float(self.drops), "drops_outside_view": float(self.drops_outside_view)}

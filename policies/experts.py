@@ -53,6 +53,8 @@ class TargetTouchExpert:
         other = 1 - arm
         v = goto_velocity(env.tool_tip(other), self._park[other], self.gain, self.v_max)
         a[5 * other : 5 * other + 3] = tip_command(env, other, v)
+        if np.linalg.norm(env.tool_tip(other) - self._park[other]) > 0.005:
+            return a  # the other tool gets out of the way first
         target = t.targets[t.active]
         tip = env.tool_tip(arm)
         above = target + np.array([0.0, 0.0, self.HOVER])

@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from tasks.base import Task
-from tasks.target_touch import contact_force, jaw_geoms
+from tasks.target_touch import jaw_geoms
 
 BOARD_HALF = (0.07, 0.04, 0.003)  # m
 BOARD_CENTRE = (0.0, 0.0)
@@ -109,9 +109,15 @@ class PegTransfer(Task):
             d.qpos[self.qadr[k] : self.qadr[k] + 7] = [x, y, z, math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]
             d.qvel[self.vadr[k] : self.vadr[k] + 6] = 0.0
         self.body = [m.body(f"obj{k}").id for k in range(self.n)]
-        self.obj_geoms = [{g for g in range(m.ngeom) if m.geom_bodyid[g] == b} for b in self.body]
-        self.jaws = [jaw_geoms(m, "left"), jaw_geoms(m, "right")]
-        self.support = {m.geom("pegboard").id, m.geom("box/floor").id}
+        # geom -> object index, geom -> tool whose jaw it is, geom -> is a support (board, floor)
+        self.geom_obj = np.full(m.ngeom, -1)
+        for k, b in enumerate(self.body):
+            self.geom_obj[m.geom_bodyid == b] = k
+        self.geom_jaw = np.full(m.ngeom, -1)
+        for arm, name in enumerate(("left", "right")):
+            self.geom_jaw[list(jaw_geoms(m, name))] = arm
+        self.geom_support = np.zeros(m.ngeom, bool)
+        self.geom_support[[m.geom("pegboard").id, m.geom("box/floor").id]] = True
         self.was_held = [False] * self.n
         self.drops = 0
         self.drops_outside_view = 0
@@ -132,17 +138,28 @@ class PegTransfer(Task):
         j = int(np.argmin(dist))
         return j if dist[j] < ON_PEG_RADIUS else -1
 
+    def _contacts(self, env) -> tuple[np.ndarray, np.ndarray]:
+        """Per object: the tool touching it (-1 none, the left if both) and whether it touches the
+        board or floor, from one pass over MuJoCo's contact list."""
+        d = env.data
+        held = np.full(self.n, -1)
+        supported = np.zeros(self.n, bool)
+        if d.ncon:
+            g = d.contact.geom[: d.ncon]
+            for a, b in ((g[:, 0], g[:, 1]), (g[:, 1], g[:, 0])):
+                k, jaw, sup = self.geom_obj[a], self.geom_jaw[b], self.geom_support[b]
+                for kk, jj in zip(k[(k >= 0) & (jaw >= 0)], jaw[(k >= 0) & (jaw >= 0)]):
+                    held[kk] = jj if held[kk] < 0 else min(held[kk], jj)
+                supported[k[(k >= 0) & sup]] = True
+        return held, supported
+
     def held_by(self, env, k: int) -> int:
         """The tool (0, 1) whose jaws touch object k, or -1 (the left one if both do)."""
-        for arm in (0, 1):
-            if contact_force(env.model, env.data, self.jaws[arm], self.obj_geoms[k]) > 0.0:
-                return arm
-        return -1
+        return int(self._contacts(env)[0][k])
 
-    def resting_off_peg(self, env, k: int) -> bool:
-        d = env.data
-        speed = float(np.linalg.norm(d.qvel[self.vadr[k] : self.vadr[k] + 3]))
-        return speed < 0.01 and self.on_peg(env, k) < 0 and contact_force(env.model, d, self.obj_geoms[k], self.support) > 0.0
+    def _still(self, env, k: int) -> bool:
+        v = env.data.qvel[self.vadr[k] : self.vadr[k] + 3]
+        return float(v @ v) < 1e-4  # slower than 1 cm/s
 
     def in_view(self, env, point: np.ndarray) -> bool:
         """Whether the endoscope camera sees `point` (inside its image, in front of it)."""
@@ -165,11 +182,11 @@ class PegTransfer(Task):
 
     def update(self, env) -> float:
         reward = 0.0
+        holder, supported = self._contacts(env)
         for k in range(self.n):
-            held = self.held_by(env, k) >= 0
-            if held:
+            if holder[k] >= 0:
                 self.was_held[k] = True
-            elif self.was_held[k] and self.resting_off_peg(env, k):
+            elif self.was_held[k] and supported[k] and self._still(env, k) and self.on_peg(env, k) < 0:
                 self.was_held[k] = False
                 self.drops += 1
                 outside = not self.in_view(env, self.position(env, k))
@@ -180,7 +197,7 @@ class PegTransfer(Task):
         # advance the protocol: the current leg is done when its object rests on its target peg
         while self.leg < len(self.legs):
             k, _, to, _, _ = self.legs[self.leg]
-            if self.on_peg(env, k) == to and self.held_by(env, k) < 0:
+            if self.on_peg(env, k) == to and holder[k] < 0:
                 self.leg += 1
                 self.placed += 1
                 reward += 1.0

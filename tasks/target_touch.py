@@ -3,8 +3,9 @@ single-target variant for HER.
 
 TargetTouch
 - Reset: `n_targets` (4) discs on the box floor, alternately for the left and the right tool, each
-  inside its tool's port cone (at most 35 degrees from the port's vertical), 2 cm from the walls
-  and at most 4 cm outward of its port (so the two arms' wrists keep clear of each other).
+  inside its tool's port cone (at most 35 degrees from the port's vertical), 2 cm from the walls,
+  at most 4 cm outward of its port and 2 cm past the centre line (so the two tools and wrists
+  keep clear of each other).
 - A target is touched when the active tool's tip is within `TOUCH_RADIUS` (3 mm) of it. Touching
   is gentle when the jaws push on the floor with at most `FORCE_LIMIT` (2 N).
 - environment_state (11): active target (3, m), active tip (3, m), other tip (3, m), active tool
@@ -34,17 +35,24 @@ MAX_TILT = math.radians(35.0)
 
 
 def sample_in_cone(rng: np.random.Generator, port: np.ndarray, z_range: tuple[float, float], tilt: float = MAX_TILT,
-                   wall_margin: float = 0.02, inward: float | None = None) -> np.ndarray:
+                   wall_margin: float = 0.02, inward: float | None = None, across: float | None = None) -> np.ndarray:
     """A point of the box workspace (wall_margin from the walls, z in z_range) inside the port's
-    tilt cone, by rejection. `inward` (m): keep to the box centre's side of the port, at most this
-    far beyond it outward (a tool reaching far outward swings its flange toward the other arm)."""
+    tilt cone, by rejection. `inward` (m): at most this far outward of the port (a tool reaching far
+    outward swings its flange toward the other arm); `across` (m): at most this far past the box's
+    centre line into the other tool's half."""
     lo = DEFAULT.box.workspace_lo + wall_margin
     hi = DEFAULT.box.workspace_hi - wall_margin
+    left = port[0] < 0
     if inward is not None:
-        if port[0] < 0:
+        if left:
             lo[0] = max(lo[0], port[0] - inward)
         else:
             hi[0] = min(hi[0], port[0] + inward)
+    if across is not None:
+        if left:
+            hi[0] = min(hi[0], across)
+        else:
+            lo[0] = max(lo[0], -across)
     for _ in range(1000):
         p = np.array([rng.uniform(lo[0], hi[0]), rng.uniform(lo[1], hi[1]), rng.uniform(*z_range)])
         v = p - port
@@ -101,7 +109,8 @@ class TargetTouch(Task):
 
     def reset(self, env, rng) -> None:
         ports = env.system.ports
-        self.targets = np.array([sample_in_cone(rng, ports[self.arm_of(k)], (0.0005, 0.0005), inward=0.04) for k in range(self.n)])
+        self.targets = np.array([sample_in_cone(rng, ports[self.arm_of(k)], (0.0005, 0.0005), inward=0.04, across=0.02)
+                                 for k in range(self.n)])
         self.active = 0
         self.peak_force = 0.0
         self.path_length = 0.0

@@ -151,3 +151,18 @@ def test_experts_succeed(task, env_id, episodes):
             if term or trunc:
                 break
         assert info["is_success"], (task, ep, info["metrics"], info["safety_events"][:3])
+
+
+def test_peg_transfer_expert_hands_off_and_places():
+    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False})
+    expert = make_expert("peg_transfer")
+    obs, info = env.reset(seed=3)
+    expert.reset(env.unwrapped)
+    while True:
+        obs, r, term, trunc, info = env.step(expert(env.unwrapped, obs))
+        if term or trunc:
+            break
+    assert info["is_success"] and info["metrics"]["drops"] == 0, info["metrics"]
+    t = env.unwrapped.task
+    assert t.on_peg(env.unwrapped, 0) == t.legs[0][2]  # on its target peg, on the right side
+    assert t.legs[0][2] >= 6

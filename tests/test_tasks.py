@@ -77,3 +77,24 @@ def test_pattern_trace_scores_only_contact_in_the_band():
     t = u.task
     t.update(u)  # the tip is in the air: nothing counts
     assert t.contact_samples == 0 and t.coverage == 0.0 and not t.success(u)
+
+
+def test_peg_transfer_scene_and_drop_detection():
+    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 2, "round_trip": False})
+    env.reset(seed=0)
+    u = env.unwrapped
+    t = u.task
+    assert len(t.legs) == 2 and all(t.on_peg(u, k) == t.legs[k][1] for k in range(2))  # on their start pegs
+    assert t.in_view(u, np.array([0.0, 0.0, 0.01]))  # the board's centre is in the endoscope's view
+    assert not t.in_view(u, np.array([0.0, -0.5, 0.01]))  # far in front of the box is not
+    # lift object 0 off its peg by hand (as if a jaw had it), then let it fall onto the board
+    k = 0
+    t.was_held[k] = True
+    adr = t.qadr[k]
+    u.data.qpos[adr : adr + 3] = [0.0, 0.035, 0.02]  # over the board, away from every peg
+    for _ in range(50):
+        env.step(np.zeros(10))
+    assert t.drops == 1 and t.drops_outside_view == 0
+    assert not t.success(u)
+    with pytest.raises(ValueError, match="n_objects"):
+        make_task("peg_transfer", n_objects=7)

@@ -340,7 +340,10 @@ def scene_xml(
     ov_eye, ov_tgt = (0.0, -1.05, 0.75), (0.0, 0.0, 0.12)
     return f"""<mujoco model="roboscope">
   {_compiler()}
-  <option timestep="{cfg.sim.timestep}" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  <option timestep="{cfg.sim.timestep}" integrator="implicitfast" cone="elliptic" impratio="10">
+    <!-- bodies at rest (objects lying on the board) sleep until touched: most of the contact work -->
+    <flag sleep="enable"/>
+  </option>
   <size memory="20M"/>
   <visual>
     <global offwidth="1280" offheight="960"/>

@@ -347,7 +347,8 @@ def scene_xml(
   <size memory="20M"/>
   <visual>
     <global offwidth="1280" offheight="960"/>
-    <quality shadowsize="0"/>
+    <!-- no shadows and no multisampling: CPU rendering (EGL on Mesa) runs about twice as fast -->
+    <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
   </visual>
   <statistic center="0 0 0.15" extent="0.9"/>

@@ -22,16 +22,13 @@ class Task(ABC):
     gym_id: ClassVar[str]
     #: the instruction given to a trainee or a language-conditioned policy
     description: ClassVar[str]
-    #: FLS-style cut-off (s), where one exists; episodes are truncated there
+    #: FLS-style cut-off (s), where one exists; episodes are truncated there (the registered
+    #: max_episode_steps is this at the default 25 Hz)
     cutoff_time: ClassVar[float]
 
     def objects_xml(self) -> str:
         """MJCF of the task's objects (world-body children); none by default."""
         return ""
-
-    @property
-    def max_episode_steps(self) -> int:
-        return int(round(self.cutoff_time * 25.0))
 
     @abstractmethod
     def state_size(self) -> int:

@@ -26,6 +26,7 @@ from gymnasium.utils import EzPickle
 from roboscope_gym.backends.sim import SimBackend
 from roboscope_gym.config import DEFAULT, RoboScopeConfig
 from roboscope_gym.model.scene import build_model
+from roboscope_gym.rcm import geometry as geo
 from roboscope_gym.rcm.action import ACTION_DIM, check_action
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
 from roboscope_gym.rcm.system import RCMSystem
@@ -183,8 +184,6 @@ class RoboScopeEnv(gym.Env, EzPickle):
         }
 
     def _sim_rcm(self, arm: int) -> float:
-        from roboscope_gym.rcm import geometry as geo
-
         idx = self.sim.index[arm]
         R = self.data.site_xmat[idx.flange_site].reshape(3, 3)
         port = self.system.ports[arm]

@@ -22,7 +22,7 @@ class TrajectoryTrackingExpert:
         pass
 
     def __call__(self, env, obs=None) -> np.ndarray:
-        t = env.task
+        t = env.exercise
         a = np.zeros(10)
         # the target this step's end is scored against
         ahead = t.targets[min(t.k, len(t.targets) - 1)]
@@ -45,7 +45,7 @@ class TargetTouchExpert:
         self._park = [env.tool_tip(0), env.tool_tip(1)]  # where each tool waits for its turn
 
     def __call__(self, env, obs=None) -> np.ndarray:
-        t = env.task
+        t = env.exercise
         a = np.zeros(10)
         if t.active >= t.n:
             return a
@@ -75,7 +75,7 @@ class TargetReachExpert:
 
     def __call__(self, env, obs=None) -> np.ndarray:
         a = np.zeros(10)
-        v = goto_velocity(env.tool_tip(0), env.task.goal, self.gain, self.v_max)
+        v = goto_velocity(env.tool_tip(0), env.exercise.goal, self.gain, self.v_max)
         a[0:3] = tip_command(env, 0, v)
         return a
 
@@ -90,7 +90,7 @@ class TissuePressExpert:
         pass
 
     def __call__(self, env, obs=None) -> np.ndarray:
-        t = env.task
+        t = env.exercise
         a = np.zeros(10)
         tip = env.tool_tip(t.arm)
         if t.done_presses >= t.n:
@@ -119,7 +119,7 @@ class PatternTraceExpert:
     def __call__(self, env, obs=None) -> np.ndarray:
         from tasks.pattern_trace import RADIUS
 
-        t = env.task
+        t = env.exercise
         a = np.zeros(10)
         tip = env.tool_tip(t.arm)
         on_line = t.centre + RADIUS * np.array([np.cos(self.angle), np.sin(self.angle), 0.0])
@@ -196,7 +196,7 @@ class PegTransferExpert:
         """Where tool `arm`'s jaw tip goes to grip object k's fin (`up` m higher)."""
         from tasks.peg_transfer import FIN_HALF, FIN_X, RING_THICK
 
-        t = env.task
+        t = env.exercise
         R = env.data.xmat[t.body[k]].reshape(3, 3)
         local = np.array([(-1.0 if arm == 0 else 1.0) * FIN_X, 0.0, RING_THICK / 2 + 0.0015])
         return env.data.xpos[t.body[k]] + R @ local + np.array([0.0, 0.0, up])
@@ -206,7 +206,7 @@ class PegTransferExpert:
     def _script(self, env):
         from tasks.peg_transfer import peg_top
 
-        t = env.task
+        t = env.exercise
         park = {0: env.tool_tip(0), 1: env.tool_tip(1)}
         # roll both tools by +90 degrees and open the jaws
         want = [env.system.targets[a].roll + np.pi / 2 for a in (0, 1)]

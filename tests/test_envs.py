@@ -163,6 +163,20 @@ def test_peg_transfer_expert_hands_off_and_places():
         if term or trunc:
             break
     assert info["is_success"] and info["metrics"]["drops"] == 0, info["metrics"]
-    t = env.unwrapped.task
+    t = env.unwrapped.exercise
     assert t.on_peg(env.unwrapped, 0) == t.legs[0][2]  # on its target peg, on the right side
     assert t.legs[0][2] >= 6
+
+
+def test_lerobot_style_task_attributes():
+    env = gym.make("RoboScope/PegTransfer-v0")
+    u = env.unwrapped
+    assert u.task == "peg_transfer" and "peg" in u.task_description
+    from lerobot.envs.utils import check_env_attributes_and_types
+    import warnings
+
+    envs = gym.vector.SyncVectorEnv([lambda: gym.make("RoboScope/TissuePress-v0")])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # LeRobot warns if 'task' or 'task_description' is missing
+        check_env_attributes_and_types(envs)
+    envs.close()

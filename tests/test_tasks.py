@@ -17,7 +17,7 @@ def test_make_task_names_the_choices():
 def test_target_touch_counts_a_touch_only_within_the_radius():
     env = gym.make("RoboScope/TargetTouch-v0", task_kwargs={"reward_type": "sparse"})
     env.reset(seed=5)
-    t = env.unwrapped.task
+    t = env.unwrapped.exercise
     assert t.active == 0
     r = t.update(env.unwrapped)  # the tool is at home, far from the target
     assert r == 0.0 and t.active == 0 and not t.success(env.unwrapped)
@@ -32,7 +32,7 @@ def test_target_touch_dense_reward_grows_as_the_tip_nears():
     env = gym.make("RoboScope/TargetTouch-v0")
     env.reset(seed=1)
     u = env.unwrapped
-    t = u.task
+    t = u.exercise
     far = t.update(u)
     t.targets[0] = u.tool_tip(0) + np.array([0.0, 0.0, -0.02])
     near = t.update(u)
@@ -43,7 +43,7 @@ def test_trajectory_tracking_success_needs_a_small_rmse():
     env = gym.make("RoboScope/TrajectoryTracking-v0")
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.task
+    t = u.exercise
     t.k = len(t.targets)  # at the end of the path
     t.errors = [0.001] * 10
     assert t.done(u) and t.success(u)
@@ -60,7 +60,7 @@ def test_tissue_press_hold_and_trace():
     env = gym.make("RoboScope/TissuePress-v0", task_kwargs={"n_presses": 1, "arm": 0})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.task
+    t = u.exercise
     assert t.depth(u) < 0  # the tip starts above the foam
     t.update(u)
     assert t.held == 0.0 and len(t.trace) == 1
@@ -74,7 +74,7 @@ def test_pattern_trace_scores_only_contact_in_the_band():
     env = gym.make("RoboScope/PatternTrace-v0", task_kwargs={"arm": 0})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.task
+    t = u.exercise
     t.update(u)  # the tip is in the air: nothing counts
     assert t.contact_samples == 0 and t.coverage == 0.0 and not t.success(u)
 
@@ -83,7 +83,7 @@ def test_peg_transfer_scene_and_drop_detection():
     env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 2, "round_trip": False})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.task
+    t = u.exercise
     assert len(t.legs) == 2 and all(t.on_peg(u, k) == t.legs[k][1] for k in range(2))  # on their start pegs
     assert t.in_view(u, np.array([0.0, 0.0, 0.01]))  # the board's centre is in the endoscope's view
     assert not t.in_view(u, np.array([0.0, -0.5, 0.01]))  # far in front of the box is not

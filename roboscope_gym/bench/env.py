@@ -29,7 +29,7 @@ def _single(env_id: str, steps: int, **kwargs) -> dict:
 
     env = gym.make(env_id, **kwargs)
     u = env.unwrapped
-    expert = make_expert(u.task.name)
+    expert = make_expert(u.exercise.name)
     obs, _ = env.reset(seed=0)
     expert.reset(u)
     for _ in range(50):  # warm up: kernels compiled, renderer made

@@ -73,7 +73,10 @@ class RoboScopeEnv(gym.Env, EzPickle):
             raise ValueError(f"control rate {control_rate_hz} Hz must be a whole multiple of the env rate {env_rate_hz} Hz")
         if not 0.0 < speed <= 1.0:
             raise ValueError(f"speed must be in (0, 1], got {speed}")
-        self.task = make_task(task, **(task_kwargs or {}))
+        #: the training task's logic (objects, reward, success); `task` is its name and
+        #: `task_description` its instruction, as LeRobot's environments have them
+        self.exercise = make_task(task, **(task_kwargs or {}))
+        self.task = self.exercise.name
         self.cfg = cfg
         self.obs_type = obs_type
         self.render_mode = render_mode
@@ -83,12 +86,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.ticks_per_step = int(round(ticks))
         self.dt = 1.0 / env_rate_hz
         self.metadata = {**self.metadata, "render_fps": env_rate_hz}
-        self.sim = SimBackend(cfg, control_rate_hz, build_model(cfg, objects=self.task.objects_xml()))
+        self.sim = SimBackend(cfg, control_rate_hz, build_model(cfg, objects=self.exercise.objects_xml()))
         self.system = RCMSystem(controller, cfg, rate_hz=control_rate_hz)
-        self.description = self.task.description
         self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         agent = spaces.Box(-np.inf, np.inf, (14,), np.float32)
-        env_state = spaces.Box(-np.inf, np.inf, (self.task.state_size(),), np.float32)
+        env_state = spaces.Box(-np.inf, np.inf, (self.exercise.state_size(),), np.float32)
         h, w = self.image_size
         pixels = spaces.Dict({c: spaces.Box(0, 255, (h, w, 3), np.uint8) for c in cameras})
         self.observation_space = spaces.Dict(
@@ -105,7 +107,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
 
     @property
     def task_description(self) -> str:
-        return self.task.description
+        """The instruction for a trainee or a language-conditioned policy."""
+        return self.exercise.description
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -134,7 +137,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         for t in self.system.targets:
             t.opening = 0.0
         self.sim.reset(q0)
-        self.task.reset(self, self.np_random)
+        self.exercise.reset(self, self.np_random)
         mujoco.mj_forward(self.model, self.data)
         self.elapsed = 0.0
         self.events = []
@@ -159,9 +162,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
             info = self._info(False)
             info["instability"] = unstable
             return obs, 0.0, False, True, info
-        reward = float(self.task.update(self))
-        success = bool(self.task.success(self))
-        terminated = bool(self.task.done(self))
+        reward = float(self.exercise.update(self))
+        success = bool(self.exercise.success(self))
+        terminated = bool(self.exercise.done(self))
         return self._observation(), reward, terminated, False, self._info(success)
 
     def _instability(self) -> str:
@@ -179,7 +182,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
             "is_success": success,
             "rcm_error": np.array([self._sim_rcm(k) for k in range(2)]),
             "safety_events": list(self.events),
-            "metrics": self.task.metrics(self),
+            "metrics": self.exercise.metrics(self),
             "time": self.elapsed,
         }
 
@@ -198,7 +201,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         if self.obs_type in ("state", "pixels_agent_pos"):
             obs["agent_pos"] = self.agent_pos()
         if self.obs_type == "state":
-            obs["environment_state"] = np.asarray(self.task.observe(self), dtype=np.float32)
+            obs["environment_state"] = np.asarray(self.exercise.observe(self), dtype=np.float32)
         if self.obs_type in ("pixels", "pixels_agent_pos"):
             obs["pixels"] = {c: self._render_camera(c) for c in self.cameras}
         return obs

@@ -15,7 +15,7 @@ class RoboScopeGoalEnv(RoboScopeEnv):
 
     def __init__(self, task: str = "target_reach", **kwargs):
         super().__init__(task=task, obs_type="state", **kwargs)
-        if not hasattr(self.task, "compute_reward"):
+        if not hasattr(self.exercise, "compute_reward"):
             raise ValueError(f"task {task!r} has no goal: use RoboScopeEnv for it")
         goal = spaces.Box(-np.inf, np.inf, (3,), np.float32)
         self.observation_space = spaces.Dict(
@@ -23,12 +23,12 @@ class RoboScopeGoalEnv(RoboScopeEnv):
         )
 
     def _observation(self) -> dict:
-        tip = self.task.observe(self).astype(np.float32)
+        tip = self.exercise.observe(self).astype(np.float32)
         return {
             "observation": np.concatenate([self.agent_pos(), tip]).astype(np.float32),
             "achieved_goal": tip,
-            "desired_goal": self.task.goal.astype(np.float32),
+            "desired_goal": self.exercise.goal.astype(np.float32),
         }
 
     def compute_reward(self, achieved_goal, desired_goal, info):
-        return self.task.compute_reward(achieved_goal, desired_goal, info)
+        return self.exercise.compute_reward(achieved_goal, desired_goal, info)

@@ -194,7 +194,7 @@ class PegTransferExpert:
     @staticmethod
     def _fin(env, k: int, arm: int, up: float = 0.0) -> np.ndarray:
         """Where tool `arm`'s jaw tip goes to grip object k's fin (`up` m higher)."""
-        from tasks.peg_transfer import FIN_HALF, FIN_X, RING_THICK
+        from tasks.peg_transfer import FIN_X, RING_THICK
 
         t = env.exercise
         R = env.data.xmat[t.body[k]].reshape(3, 3)

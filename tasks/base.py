@@ -35,24 +35,24 @@ class Task(ABC):
         """Length of the task's `environment_state` vector."""
 
     @abstractmethod
-    def reset(self, env: "RoboScopeEnv", rng: np.random.Generator) -> None:
+    def reset(self, env: RoboScopeEnv, rng: np.random.Generator) -> None:
         """Randomise the episode (object poses, targets); the arms are at home already."""
 
     @abstractmethod
-    def observe(self, env: "RoboScopeEnv") -> np.ndarray:
+    def observe(self, env: RoboScopeEnv) -> np.ndarray:
         """The `environment_state` vector (float32)."""
 
     @abstractmethod
-    def update(self, env: "RoboScopeEnv") -> float:
+    def update(self, env: RoboScopeEnv) -> float:
         """Called once per environment step after the physics: update running metrics, return the reward."""
 
     @abstractmethod
-    def success(self, env: "RoboScopeEnv") -> bool: ...
+    def success(self, env: RoboScopeEnv) -> bool: ...
 
-    def done(self, env: "RoboScopeEnv") -> bool:
+    def done(self, env: RoboScopeEnv) -> bool:
         """The task has ended (success, or nothing more to do): the episode terminates."""
         return self.success(env)
 
     @abstractmethod
-    def metrics(self, env: "RoboScopeEnv") -> dict[str, float]:
+    def metrics(self, env: RoboScopeEnv) -> dict[str, float]:
         """The task's running metrics (SI units in the key names)."""

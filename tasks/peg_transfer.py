@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
 from tasks.base import Task

@@ -41,7 +41,7 @@ def test_sb3_check_env_on_the_flat_view(env_id):
 
 
 def test_goal_env_works_with_her():
-    from stable_baselines3 import HerReplayBuffer, SAC
+    from stable_baselines3 import SAC, HerReplayBuffer
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
     env = gym.make("RoboScope/TargetTouchGoal-v0")
@@ -172,8 +172,9 @@ def test_lerobot_style_task_attributes():
     env = gym.make("RoboScope/PegTransfer-v0")
     u = env.unwrapped
     assert u.task == "peg_transfer" and "peg" in u.task_description
-    from lerobot.envs.utils import check_env_attributes_and_types
     import warnings
+
+    from lerobot.envs.utils import check_env_attributes_and_types
 
     envs = gym.vector.SyncVectorEnv([lambda: gym.make("RoboScope/TissuePress-v0")])
     with warnings.catch_warnings():

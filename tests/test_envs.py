@@ -103,6 +103,8 @@ def test_bad_input_is_named():
         gym.make("RoboScope/TargetTouch-v0", obs_type="rgb")
     with pytest.raises(ValueError, match="unknown camera"):
         gym.make("RoboScope/TargetTouch-v0", obs_type="pixels", cameras=("ceiling",))
+    with pytest.raises(ValueError, match="image_size"):
+        gym.make("RoboScope/TargetTouch-v0", obs_type="pixels", image_size=(2000, 2000))
     env = gym.make("RoboScope/TargetTouch-v0")
     env.reset(seed=0)
     with pytest.raises(ActionError, match=r"shape \(10,\)"):
@@ -166,6 +168,16 @@ def test_peg_transfer_expert_hands_off_and_places():
     t = env.unwrapped.exercise
     assert t.on_peg(env.unwrapped, 0) == t.legs[0][2]  # on its target peg, on the right side
     assert t.legs[0][2] >= 6
+
+
+def test_envs_pickle():
+    import pickle
+
+    for env_id in ("RoboScope/TissuePress-v0", "RoboScope/TargetTouchGoal-v0"):
+        env = gym.make(env_id).unwrapped
+        clone = pickle.loads(pickle.dumps(env))
+        assert type(clone) is type(env) and clone.task == env.task
+        clone.reset(seed=0)
 
 
 def test_lerobot_style_task_attributes():

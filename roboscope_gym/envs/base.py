@@ -73,6 +73,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
             raise ValueError(f"control rate {control_rate_hz} Hz must be a whole multiple of the env rate {env_rate_hz} Hz")
         if not 0.0 < speed <= 1.0:
             raise ValueError(f"speed must be in (0, 1], got {speed}")
+        if not (16 <= image_size[0] <= 960 and 16 <= image_size[1] <= 1280):
+            raise ValueError(f"image_size (height, width) must be within (16..960, 16..1280), got {tuple(image_size)}")
         #: the training task's logic (objects, reward, success); `task` is its name and
         #: `task_description` its instruction, as LeRobot's environments have them
         self.exercise = make_task(task, **(task_kwargs or {}))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import EzPickle
 
 from roboscope_gym.envs.base import RoboScopeEnv
 
@@ -15,6 +16,7 @@ class RoboScopeGoalEnv(RoboScopeEnv):
 
     def __init__(self, task: str = "target_reach", **kwargs):
         super().__init__(task=task, obs_type="state", **kwargs)
+        EzPickle.__init__(self, task, **kwargs)  # pickles as this class, with its own arguments
         if not hasattr(self.exercise, "compute_reward"):
             raise ValueError(f"task {task!r} has no goal: use RoboScopeEnv for it")
         goal = spaces.Box(-np.inf, np.inf, (3,), np.float32)

@@ -193,3 +193,19 @@ def test_lerobot_style_task_attributes():
         warnings.simplefilter("error")  # LeRobot warns if 'task' or 'task_description' is missing
         check_env_attributes_and_types(envs)
     envs.close()
+
+
+def test_e_series_control_rate():
+    env = gym.make("RoboScope/TissuePress-v0", control_rate_hz=500.0)
+    u = env.unwrapped
+    assert u.ticks_per_step == 20 and u.sim.substeps == 1 and u.metadata["render_fps"] == 25
+    expert = make_expert("tissue_press")
+    obs, _ = env.reset(seed=0)
+    expert.reset(u)
+    while True:
+        obs, _, term, trunc, info = env.step(expert(u, obs))
+        if term or trunc:
+            break
+    assert info["is_success"]
+    with pytest.raises(ValueError, match="whole multiple"):
+        gym.make("RoboScope/TissuePress-v0", control_rate_hz=130.0)

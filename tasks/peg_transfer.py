@@ -152,10 +152,6 @@ class PegTransfer(Task):
                 supported[k[(k >= 0) & sup]] = True
         return held, supported
 
-    def held_by(self, env, k: int) -> int:
-        """The tool (0, 1) whose jaws touch object k, or -1 (the left one if both do)."""
-        return int(self._contacts(env)[0][k])
-
     def _still(self, env, k: int) -> bool:
         v = env.data.qvel[self.vadr[k] : self.vadr[k] + 3]
         return float(v @ v) < 1e-4  # slower than 1 cm/s

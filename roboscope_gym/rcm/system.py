@@ -53,10 +53,6 @@ class RCMSystem:
         self.speed = SpeedSetting(cfg.command.speed_default, cfg.command)
         self.q = np.zeros((2, 6))
 
-    @property
-    def controller_name(self) -> str:
-        return self.controllers[0].name
-
     def reset(self, q: np.ndarray | None = None) -> np.ndarray:
         """Start from joints `q` (2 x 6, default: home); returns the joints control starts from."""
         if q is None:

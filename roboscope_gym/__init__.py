@@ -12,6 +12,14 @@ __version__ = "0.1.0"
 if "MUJOCO_GL" not in _os.environ and not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY")):
     _os.environ["MUJOCO_GL"] = "egl"
 
+# Mesa's CPU rasterizer (llvmpipe) starts worker threads with its first context, and threads do not
+# survive fork(): a process forked after its parent rendered (Gymnasium's AsyncVectorEnv and SB3's
+# SubprocVecEnv fork by default on Linux) then hangs in its first render. With LP_NUM_THREADS=0
+# llvmpipe rasterizes in the calling thread, which is fork-safe; on a 2-core machine it gave the
+# same frame rate (the other core runs the simulation or a second worker). Ignored by GPU drivers.
+# Set it yourself to let llvmpipe use more threads (then vector envs must use context="spawn").
+_os.environ.setdefault("LP_NUM_THREADS", "0")
+
 
 def __getattr__(name):  # lazy: `import roboscope_gym.config` stays light
     if name == "envs":

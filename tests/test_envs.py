@@ -86,6 +86,33 @@ def test_vector_envs_run():
         envs.close()
 
 
+_FORK_AFTER_RENDER = """
+import gymnasium as gym, numpy as np
+import roboscope_gym.envs
+kw = dict(obs_type="pixels_agent_pos", cameras=("endoscope",), image_size=(48, 64))
+one = gym.make("RoboScope/TrajectoryTracking-v0", **kw)
+obs, _ = one.reset(seed=0)  # the parent renders first: Mesa's state exists before the fork
+envs = gym.vector.AsyncVectorEnv([lambda: gym.make("RoboScope/TrajectoryTracking-v0", **kw)] * 2)  # fork
+vobs, _ = envs.reset(seed=0)
+vobs, *_ = envs.step(np.zeros((2, 10), np.float32))
+assert vobs["pixels"]["endoscope"].shape == (2, 48, 64, 3) and vobs["pixels"]["endoscope"].any()
+envs.close()
+print("ok")
+"""
+
+
+def test_pixel_vector_env_forked_after_the_parent_rendered():
+    """Forked workers used to hang in their first render once the parent had rendered (Mesa's
+    llvmpipe threads do not survive fork); the package now makes llvmpipe single-threaded."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", _FORK_AFTER_RENDER], capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+
+
 def test_sb3_subproc_vec_env_runs():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 

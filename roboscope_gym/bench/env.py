@@ -17,6 +17,9 @@ import roboscope_gym.envs  # noqa: F401
 from roboscope_gym.bench.rcm import teleop_actions
 
 
+PIXELS = {"obs_type": "pixels_agent_pos", "cameras": ("endoscope",), "image_size": (240, 320)}
+
+
 def _actions(n: int) -> np.ndarray:
     # keyboard-like commands at the env rate, like a trainee's (see bench.rcm.teleop_actions)
     return teleop_actions(n / 25.0 + 1.0, 25.0, seed=2)[:n].astype(np.float32)
@@ -81,19 +84,52 @@ def _single(env_id: str, steps: int, **kwargs) -> dict:
     }
 
 
-def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5) -> dict:
+class _StepClock(gym.Wrapper):
+    """Records when each `step` (or autoreset) of the wrapped env starts and ends (perf_counter: one clock for
+    all processes), so the vector bench can split a vector step into the workers' steps and the
+    exchange around them."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.log: list[tuple[float, float]] = []
+
+    def step(self, action):
+        t0 = time.perf_counter()
+        out = self.env.step(action)
+        self.log.append((t0, time.perf_counter()))
+        return out
+
+    def reset(self, **kwargs):  # an autoreset takes a vector step's place: log it as that step
+        t0 = time.perf_counter()
+        out = self.env.reset(**kwargs)
+        self.log.append((t0, time.perf_counter()))
+        return out
+
+    def take_log(self) -> list[tuple[float, float]]:
+        log, self.log = self.log, []
+        return log
+
+
+def _clocked(env_id: str, kwargs: dict):
+    return lambda: _StepClock(gym.make(env_id, **kwargs))
+
+
+def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, **kwargs) -> dict:
     """Async vector env of `workers` against one process, on the same keyboard-like commands,
     in alternating rounds: this machine's speed drifts by tens of percent within a minute, so the
-    speed-up quoted is the median of the per-round ratios, each from back-to-back timings."""
+    speed-up quoted is the median of the per-round ratios, each from back-to-back timings.
+    Also: what a vector step is made of (the slower worker's env step, the wait for the other one,
+    and the exchange: sending actions, waking workers, returning observations and infos)."""
     acts = _actions(steps)
-    envs = gym.vector.AsyncVectorEnv([lambda: gym.make(env_id) for _ in range(workers)])
-    one = gym.make(env_id)
+    envs = gym.vector.AsyncVectorEnv([_clocked(env_id, kwargs) for _ in range(workers)])
+    one = gym.make(env_id, **kwargs)
     envs.reset(seed=0)
     one.reset(seed=0)
     for a in acts[:20]:
         envs.step(np.stack([a] * workers))
         one.step(a)
-    ratios, vec_rates, one_rates = [], [], []
+    envs.call("take_log")
+    ratios, vec_rates, one_rates, calls = [], [], [], []
     for _ in range(rounds):
         t0 = time.perf_counter()
         for a in acts:
@@ -103,16 +139,68 @@ def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5) -> dict:
         one_rate = steps / (time.perf_counter() - t0)
         t0 = time.perf_counter()
         for a in acts:
+            s0 = time.perf_counter()
             envs.step(np.stack([a] * workers))  # sub-envs reset themselves (autoreset)
+            calls.append((s0, time.perf_counter()))
         vec_rate = steps * workers / (time.perf_counter() - t0)
         one_rates.append(one_rate)
         vec_rates.append(vec_rate)
         ratios.append(vec_rate / one_rate)
+    logs = [np.array(w) for w in envs.call("take_log")]
     envs.close()
     one.close()
-    return {"env": env_id, "workers": workers, "rounds": rounds, "steps_per_round": steps * workers,
-            "steps_per_s": float(np.median(vec_rates)), "one_process_steps_per_s": float(np.median(one_rates)),
-            "speedup_vs_one_process": float(np.median(ratios)), "speedup_per_round": [round(r, 3) for r in ratios]}
+    n = len(calls)
+    assert all(len(w) == n for w in logs), "a worker's log does not match the vector steps"
+    calls_a = np.array(calls[:n])
+    start = np.stack([w[:n, 0] for w in logs])
+    end = np.stack([w[:n, 1] for w in logs])
+    med = lambda x: float(1e3 * np.median(x))  # noqa: E731
+    vstep = calls_a[:, 1] - calls_a[:, 0]
+    slower = (end - start).max(axis=0)
+    parts = {
+        "vector_step": med(vstep),
+        "slower_worker_step": med(slower),
+        "faster_worker_idle": med(np.abs(end[0] - end[1]) if workers == 2 else np.zeros(n)),
+        "exchange": med(vstep - slower),
+    }
+    return {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "workers": workers, "rounds": rounds,
+            "steps_per_round": steps * workers, "steps_per_s": float(np.median(vec_rates)),
+            "one_process_steps_per_s": float(np.median(one_rates)),
+            "speedup_vs_one_process": float(np.median(ratios)), "speedup_per_round": [round(r, 3) for r in ratios],
+            "vector_step_ms": parts}
+
+
+def _idle_penalty(env_id: str, steps: int = 300, gap_s: float = 0.0005, rounds: int = 4) -> dict:
+    """One process, stepping with and without a sleep of `gap_s` between steps (a vector worker
+    sleeps that long each step while the exchange runs): the step's own time, medians, and the ratio
+    slept / not slept (median of alternating rounds). On this VM a step after a sleep is markedly
+    slower: an idle CPU comes back with cold caches."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    acts = _actions(steps)
+    for a in acts[:30]:
+        env.step(a)
+
+    def run(gap: float) -> float:
+        ts = []
+        for a in acts:
+            if gap:
+                time.sleep(gap)
+            t0 = time.perf_counter()
+            _, _, term, trunc, _ = env.step(a)
+            ts.append(time.perf_counter() - t0)
+            if term or trunc:
+                env.reset()
+        return float(np.median(ts))
+
+    awake, slept = [], []
+    for _ in range(rounds):
+        awake.append(run(0.0))
+        slept.append(run(gap_s))
+    env.close()
+    return {"env": env_id, "gap_ms": 1e3 * gap_s, "step_ms_awake": 1e3 * float(np.median(awake)),
+            "step_ms_after_sleep": 1e3 * float(np.median(slept)),
+            "ratio": float(np.median(np.array(slept) / np.array(awake)))}
 
 
 def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, console=None) -> dict:
@@ -130,9 +218,13 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
             rows.append(_single(env_id, steps))
         main = env_ids[0]
         status.update(f"{main}: endoscope 240 x 320")
-        rows.append(_single(main, steps // 2, obs_type="pixels_agent_pos", cameras=("endoscope",), image_size=(240, 320)))
-        status.update(f"{main}: async vector env, 2 workers")
-        vec = _vector(main, max(100, steps // 5))
+        rows.append(_single(main, steps // 2, **PIXELS))
+        status.update(f"{main}: async vector env, 2 workers, state")
+        vecs = [_vector(main, max(100, steps // 5))]
+        status.update(f"{main}: async vector env, 2 workers, endoscope 240 x 320")
+        vecs.append(_vector(main, max(50, steps // 15), **PIXELS))
+        status.update(f"{main}: a step after a 0.5 ms sleep")
+        idle = _idle_penalty(main, max(100, steps // 5))
     table = Table(title="Environment steps per second (25 Hz steps, 5 control ticks and 10 physics steps of 4 ms each), this machine")
     for col in ("env", "observation", "steps/s", "ms/step", "physics", "control", "obs/render", "Python rest"):
         table.add_column(col, justify="right")
@@ -141,10 +233,17 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
         table.add_row(r["env"].split("/")[1], r["kwargs"].get("obs_type", "state"), f"{r['steps_per_s']:.0f}", f"{p['total']:.2f}",
                       f"{p['physics']:.2f}", f"{p['control']:.2f}", f"{p['observation']:.2f}", f"{p['python_rest']:.2f}")
     console.print(table)
-    console.print(f"async vector env, 2 workers, {main.split('/')[1]}: {vec['steps_per_s']:.0f} steps/s = "
-                  f"{vec['speedup_vs_one_process']:.2f} x one process (median of {vec['rounds']} alternating rounds: "
-                  f"{', '.join(f'{r:.2f}' for r in vec['speedup_per_round'])})")
-    result = {"single": rows, "vector": vec}
+    for vec in vecs:
+        p = vec["vector_step_ms"]
+        console.print(f"async vector env, 2 workers, {main.split('/')[1]} {vec['kwargs'].get('obs_type', 'state')}: "
+                      f"{vec['steps_per_s']:.0f} steps/s = {vec['speedup_vs_one_process']:.2f} x one process (median of "
+                      f"{vec['rounds']} alternating rounds: {', '.join(f'{r:.2f}' for r in vec['speedup_per_round'])}); "
+                      f"a vector step {p['vector_step']:.2f} ms = slower worker's step {p['slower_worker_step']:.2f} + "
+                      f"exchange {p['exchange']:.2f} (the faster worker idles {p['faster_worker_idle']:.2f})")
+    console.print(f"one process, {main.split('/')[1]}: a step takes {idle['step_ms_awake']:.2f} ms back to back and "
+                  f"{idle['step_ms_after_sleep']:.2f} ms after a {idle['gap_ms']:.1f} ms sleep ({idle['ratio']:.2f} x): "
+                  "what a vector worker pays for waiting on the exchange")
+    result = {"single": rows, "vector": vecs, "idle_penalty": idle}
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "env_bench.json").write_text(json.dumps(result, indent=2))
     console.print(f"wrote {out_dir / 'env_bench.json'}")

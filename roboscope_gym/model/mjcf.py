@@ -354,8 +354,12 @@ def scene_xml(
   <size memory="20M"/>
   <visual>
     <global offwidth="1280" offheight="960"/>
-    <!-- no shadows and no multisampling: CPU rendering (EGL on Mesa) runs about twice as fast -->
-    <quality shadowsize="0" offsamples="0"/>
+    <!-- no shadows and no multisampling: CPU rendering (EGL on Mesa) runs about twice as fast.
+         Capsules and cylinders in 16 slices x 8 stacks (MuJoCo's default 28 x 16): Mesa's vertex
+         work falls and a 240 x 320 endoscope frame renders in 0.75x the time (PegTransfer, median of
+         6 interleaved rounds); the tool shafts are then 16-gons, not visible at these sizes. Box faces
+         keep 4 x 4 quads, which the per-vertex lighting needs for the in-box light's pool. -->
+    <quality shadowsize="0" offsamples="0" numslices="16" numstacks="8"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
   </visual>
   <statistic center="0 0 0.15" extent="0.9"/>

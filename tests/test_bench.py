@@ -66,3 +66,16 @@ def test_cli_rejects_bad_options(tmp_path):
     assert result.exit_code != 0 and "speed must be in" in result.output
     result = CliRunner().invoke(app, ["--help"])
     assert result.exit_code == 0 and "bench" in result.output
+
+
+def test_vector_bench_splits_a_vector_step_even_across_autoresets():
+    """The env bench's vector figures on a tiny run: episodes of 5 steps, so the workers reset
+    themselves inside the timed steps and the step logs must still line up with the vector steps."""
+    from roboscope_gym.bench.env import _idle_penalty, _vector
+
+    vec = _vector("RoboScope/TrajectoryTracking-v0", 12, rounds=1, max_episode_steps=5)
+    p = vec["vector_step_ms"]
+    assert vec["speedup_vs_one_process"] > 0 and len(vec["speedup_per_round"]) == 1
+    assert 0 < p["slower_worker_step"] < p["vector_step"] and p["exchange"] > 0
+    idle = _idle_penalty("RoboScope/TrajectoryTracking-v0", steps=10, rounds=1)
+    assert idle["step_ms_awake"] > 0 and idle["step_ms_after_sleep"] > 0 and idle["gap_ms"] == 0.5

@@ -236,9 +236,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
         return self._observation(render), reward, terminated, False, self._info(success)
 
     def _diverged(self) -> str:
-        warning = self.data.warning
+        counts = self.data.warning.number  # a view of MjData's counters (every tick: kept cheap)
         for w in _BAD_WARNINGS:  # MuJoCo resets a diverged simulation and counts it here
-            if warning[w].number > 0:
+            if counts[w] > 0:
                 return f"MuJoCo reported {mujoco.mjtWarning(w).name} (the simulation diverged)"
         return ""
 

@@ -18,6 +18,7 @@ linear and roll rates; it is not an action dimension.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,9 +84,10 @@ class SpeedSetting:
         self.set(self.value)
 
     def set(self, value: float) -> float:
-        if not np.isfinite(value):
+        value = float(value)  # plain floats: called every control tick
+        if not math.isfinite(value):
             raise ValueError(f"speed must be a number in [{self.scale.speed_min}, {self.scale.speed_max}], got {value}")
-        self.value = float(np.clip(value, self.scale.speed_min, self.scale.speed_max))
+        self.value = min(max(value, self.scale.speed_min), self.scale.speed_max)
         return self.value
 
     def increase(self) -> float:

@@ -6,6 +6,9 @@ from roboscope_gym.config import JOINT_NAMES, JOINT_SPEED_LIMIT
 from roboscope_gym.safety.base import GuardContext, SafetyRule
 
 
+_SLOWEST = float(JOINT_SPEED_LIMIT.min())
+
+
 class JointSpeedRule(SafetyRule):
     """Joint speeds within the UR3's limits: a faster step is scaled down as a whole (clip), which
     keeps its direction and so the tool on its pivot."""
@@ -16,8 +19,8 @@ class JointSpeedRule(SafetyRule):
     def check(self, ctx: GuardContext) -> None:
         vmax = JOINT_SPEED_LIMIT * ctx.cfg.safety.speed_limit_fraction
         step = ctx.q_cmd - ctx.q_prev
-        if max(step.max(), -step.min()) <= float(vmax.min()) * ctx.dt:  # fast path: slower than the slowest limit
-            return
+        if float(np.abs(step).max()) <= _SLOWEST * ctx.cfg.safety.speed_limit_fraction * ctx.dt:
+            return  # fast path: slower than the slowest joint's limit (NaN fails the comparison)
         ratio = np.abs(step) / (vmax * ctx.dt)
         worst = ratio.max(axis=1)
         if worst.max() <= 1.0:

@@ -237,3 +237,27 @@ def test_e_series_control_rate():
     assert info["is_success"]
     with pytest.raises(ValueError, match="whole multiple"):
         gym.make("RoboScope/TissuePress-v0", control_rate_hz=130.0)
+
+
+def test_renderer_sized_to_its_image_draws_the_same_pixels_and_leaves_the_model_alone():
+    import mujoco
+
+    from roboscope_gym.envs.base import make_renderer, render_cameras
+
+    env = gym.make("RoboScope/PegTransfer-v0", obs_type="pixels_agent_pos", cameras=("endoscope", "overview"),
+                   image_size=(120, 160))
+    obs, _ = env.reset(seed=1)
+    u = env.unwrapped
+    before = (u.model.vis.global_.offwidth, u.model.vis.global_.offheight)
+    small = make_renderer(u.model, 120, 160)
+    assert (u.model.vis.global_.offwidth, u.model.vis.global_.offheight) == before == (1280, 960)
+    full = mujoco.Renderer(u.model, 120, 160)  # the model's 1280 x 960 framebuffer
+    state = u.scene_state()
+    a = render_cameras(small, u.model, mujoco.MjData(u.model), state, u.cameras)
+    b = render_cameras(full, u.model, mujoco.MjData(u.model), state, u.cameras)
+    for cam in u.cameras:
+        assert a[cam].std() > 5  # a picture, not a blank
+        assert np.array_equal(a[cam], b[cam]) and np.array_equal(a[cam], obs["pixels"][cam])
+    small.close()
+    full.close()
+    env.close()

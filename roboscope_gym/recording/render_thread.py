@@ -14,7 +14,7 @@ import threading
 import mujoco
 import numpy as np
 
-from roboscope_gym.envs.base import render_cameras
+from roboscope_gym.envs.base import make_renderer, render_cameras
 
 
 class RenderThread:
@@ -30,7 +30,7 @@ class RenderThread:
     def _run(self) -> None:
         try:
             # the OpenGL (EGL) context belongs to the thread that makes it: everything GL lives here
-            renderer = mujoco.Renderer(self.model, *self.size)
+            renderer = make_renderer(self.model, *self.size)
             data = mujoco.MjData(self.model)
         except BaseException as e:  # reported to the caller at the next result()
             with self._cv:

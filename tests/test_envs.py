@@ -261,3 +261,43 @@ def test_renderer_sized_to_its_image_draws_the_same_pixels_and_leaves_the_model_
     small.close()
     full.close()
     env.close()
+
+
+def test_spinning_workers_give_the_default_workers_results():
+    """envs.vector: the same observations, rewards and autoresets as Gymnasium's own worker."""
+    from roboscope_gym.envs.vector import make_async_vector_env
+
+    def run(spin_s):
+        envs = make_async_vector_env("RoboScope/TrajectoryTracking-v0", 2, spin_s=spin_s, max_episode_steps=4)
+        obs, _ = envs.reset(seed=5)
+        out = [obs["agent_pos"]]
+        rng = np.random.default_rng(0)
+        for _ in range(7):  # past a truncation and its autoreset
+            obs, r, term, trunc, _ = envs.step(rng.uniform(-1, 1, (2, 10)).astype(np.float32))
+            out += [obs["agent_pos"], r, trunc]
+        envs.close()
+        return out
+
+    a, b = run(0.0), run(0.002)
+    assert any(x.any() for x in a[3::3])  # a truncation happened
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_spinning_pipe_waits_awake_then_blocks():
+    import multiprocessing as mp
+    import threading
+    import time
+
+    from roboscope_gym.envs.vector import SpinningPipe, SpinWorker, make_async_vector_env
+
+    ours, theirs = mp.Pipe()
+    pipe = SpinningPipe(ours, spin_s=0.01)
+    threading.Timer(0.05, lambda: theirs.send("late")).start()  # after the spin: recv must block for it
+    t0 = time.perf_counter()
+    assert pipe.recv() == "late" and time.perf_counter() - t0 >= 0.04
+    theirs.send("now")
+    assert pipe.recv() == "now" and pipe.poll(0) is False  # other methods are the pipe's
+    with pytest.raises(ValueError, match="spin_s must be"):
+        SpinWorker(-1)
+    with pytest.raises(ValueError, match="num_envs must be a positive integer"):
+        make_async_vector_env("RoboScope/TrajectoryTracking-v0", 0)

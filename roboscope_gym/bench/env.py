@@ -15,6 +15,7 @@ import numpy as np
 
 import roboscope_gym.envs  # noqa: F401
 from roboscope_gym.bench.rcm import teleop_actions
+from roboscope_gym.envs.vector import DEFAULT_SPIN_S, SpinWorker
 
 
 PIXELS = {"obs_type": "pixels_agent_pos", "cameras": ("endoscope",), "image_size": (240, 320)}
@@ -114,14 +115,16 @@ def _clocked(env_id: str, kwargs: dict):
     return lambda: _StepClock(gym.make(env_id, **kwargs))
 
 
-def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, **kwargs) -> dict:
+def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, spin_s: float = 0.0, **kwargs) -> dict:
     """Async vector env of `workers` against one process, on the same keyboard-like commands,
     in alternating rounds: this machine's speed drifts by tens of percent within a minute, so the
     speed-up quoted is the median of the per-round ratios, each from back-to-back timings.
     Also: what a vector step is made of (the slower worker's env step, the wait for the other one,
-    and the exchange: sending actions, waking workers, returning observations and infos)."""
+    and the exchange: sending actions, waking workers, returning observations and infos).
+    `spin_s` > 0: the workers wait awake that long (`envs.vector.SpinWorker`)."""
     acts = _actions(steps)
-    envs = gym.vector.AsyncVectorEnv([_clocked(env_id, kwargs) for _ in range(workers)])
+    envs = gym.vector.AsyncVectorEnv([_clocked(env_id, kwargs) for _ in range(workers)],
+                                     worker=SpinWorker(spin_s) if spin_s else None)
     one = gym.make(env_id, **kwargs)
     envs.reset(seed=0)
     one.reset(seed=0)
@@ -163,7 +166,7 @@ def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, **kwargs
         "faster_worker_idle": med(np.abs(end[0] - end[1]) if workers == 2 else np.zeros(n)),
         "exchange": med(vstep - slower),
     }
-    return {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "workers": workers, "rounds": rounds,
+    return {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "workers": workers, "spin_s": spin_s, "rounds": rounds,
             "steps_per_round": steps * workers, "steps_per_s": float(np.median(vec_rates)),
             "one_process_steps_per_s": float(np.median(one_rates)),
             "speedup_vs_one_process": float(np.median(ratios)), "speedup_per_round": [round(r, 3) for r in ratios],
@@ -219,10 +222,13 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
         main = env_ids[0]
         status.update(f"{main}: endoscope 240 x 320")
         rows.append(_single(main, steps // 2, **PIXELS))
-        status.update(f"{main}: async vector env, 2 workers, state")
-        vecs = [_vector(main, max(100, steps // 5))]
-        status.update(f"{main}: async vector env, 2 workers, endoscope 240 x 320")
-        vecs.append(_vector(main, max(50, steps // 15), **PIXELS))
+        vecs = []
+        for spin in (0.0, DEFAULT_SPIN_S):
+            worker = f"{'spinning' if spin else 'default'} workers"
+            status.update(f"{main}: async vector env, 2 {worker}, state")
+            vecs.append(_vector(main, max(100, steps // 5), spin_s=spin))
+            status.update(f"{main}: async vector env, 2 {worker}, endoscope 240 x 320")
+            vecs.append(_vector(main, max(50, steps // 15), spin_s=spin, **PIXELS))
         status.update(f"{main}: a step after a 0.5 ms sleep")
         idle = _idle_penalty(main, max(100, steps // 5))
     table = Table(title="Environment steps per second (25 Hz steps, 5 control ticks and 10 physics steps of 4 ms each), this machine")
@@ -235,7 +241,8 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
     console.print(table)
     for vec in vecs:
         p = vec["vector_step_ms"]
-        console.print(f"async vector env, 2 workers, {main.split('/')[1]} {vec['kwargs'].get('obs_type', 'state')}: "
+        worker = f"spinning {1e3 * vec['spin_s']:.0f} ms" if vec["spin_s"] else "default"
+        console.print(f"async vector env, 2 workers ({worker}), {main.split('/')[1]} {vec['kwargs'].get('obs_type', 'state')}: "
                       f"{vec['steps_per_s']:.0f} steps/s = {vec['speedup_vs_one_process']:.2f} x one process (median of "
                       f"{vec['rounds']} alternating rounds: {', '.join(f'{r:.2f}' for r in vec['speedup_per_round'])}); "
                       f"a vector step {p['vector_step']:.2f} ms = slower worker's step {p['slower_worker_step']:.2f} + "

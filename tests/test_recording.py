@@ -167,9 +167,10 @@ class ScriptedEvents(InputDevice):
         return inp
 
 
-def test_rerecord_next_and_stop(tmp_path):
+def test_rerecord_next_and_stop(tmp_path, capfd):
     root = tmp_path / "ctl"
-    cfg = SessionConfig(task=TASK, root=root, episodes=5, device="expert", realtime=False, episode_time_s=1.0, image_size=SMALL)
+    cfg = SessionConfig(task=TASK, root=root, episodes=5, device="expert", realtime=False, episode_time_s=1.0,
+                        image_size=SMALL, vcodec="h264")
     env = make_env(cfg)
     # attempt 0: thrown away at frame 5 and recorded again (attempt 1, same seed) up to a NEXT at
     # frame 10; attempt 2 (episode 1) runs to the time limit; attempt 3 (episode 2) stops at frame 3
@@ -183,6 +184,10 @@ def test_rerecord_next_and_stop(tmp_path):
     ds = _load(root)
     assert ds.meta.total_episodes == 3 and ds.meta.total_frames == 40
     assert replay_episode(root, 0)["max_joint_error_rad"] <= 1e-6  # the re-recorded one
+    # three videos later, neither libx264's per-file statistics nor the datasets library's "Map"
+    # bars reached the terminal (LeRobot turns both back on after each episode)
+    err = capfd.readouterr().err
+    assert "libx264" not in err and "Map:" not in err, err[-1000:]
 
 
 class Unplugged(InputDevice):

@@ -79,19 +79,24 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
                   + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, Esc = stop"))
     with Progress(*columns, console=console) as progress:
         ep_bar = progress.add_task("episodes", total=episodes)
-        fr_bar = progress.add_task("frames (episode 1)", total=max_frames)
+        fr_bar = progress.add_task(f"frames (episode 1 of {episodes})", total=max_frames)
+        saved = [0]
 
         def on_frame(k, n, f):
             if n % 5 == 0:
-                progress.update(fr_bar, completed=n, description=f"frames (episode {k + 1})")
+                progress.update(fr_bar, completed=n, description=f"frames (episode {saved[0] + 1} of {episodes})")
             if twin:
                 env.render()
 
         def on_episode(info):
+            saved[0] += 1
             progress.advance(ep_bar)
-            progress.update(fr_bar, completed=0)
-            progress.console.print(f"episode {info.episode_index}: {'success' if info.success else 'no success'} "
-                                   f"in {info.duration_s:.1f} s ({info.end_reason}); metrics {json.dumps(info.metrics)}")
+            # the frame bar starts over for the next episode, and goes away after the last
+            progress.update(fr_bar, completed=0, visible=saved[0] < episodes,
+                            description=f"frames (episode {saved[0] + 1} of {episodes})")
+            progress.console.print(f"episode {saved[0]} of {episodes} (dataset episode {info.episode_index}): "
+                                   f"{'success' if info.success else 'no success'} in {info.duration_s:.1f} s "
+                                   f"({info.end_reason}); metrics {json.dumps(info.metrics)}")
 
         try:
             summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)

@@ -118,14 +118,10 @@ class DemoWriter:
 
     def __init__(self, root: Path, repo_id: str, env, vcodec: str = "libsvtav1", resume: bool = False):
         """Record `env`'s cameras (the env has checked them against the twin's)."""
-        import av
         from lerobot.configs.video import RGBEncoderConfig
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        import datasets
-
-        datasets.disable_progress_bars()  # save_episode's "Map" bars: ours shows the recording
-        av.logging.set_level(av.logging.ERROR)  # the encoders' per-file statistics are not news
+        _quiet_libraries()
         os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1: errors only
 
         self.root, self.repo_id, self.cameras = Path(root), repo_id, tuple(env.cameras)
@@ -186,6 +182,7 @@ class DemoWriter:
             os.fsync(f.fileno())
         self.ds = LeRobotDataset.resume(self.repo_id, root=self.root, **self._kw)
         self.frames = 0
+        _quiet_libraries()
 
     def close(self) -> None:
         """Finalize (idempotent); an episode in progress is discarded, never half-saved."""
@@ -195,6 +192,21 @@ class DemoWriter:
         finally:
             self.ds.finalize()
         _remove_temp(self.root)
+
+
+def _quiet_libraries() -> None:
+    """Our progress bars show the recording; the libraries' own output is not news there:
+    - FFmpeg at ERROR and above (no per-file encoder statistics). LeRobot's video code switches
+      between PyAV's logger and FFmpeg's own printer (`av.logging.restore_default_callback()`),
+      so both levels are set.
+    - the `datasets` library's "Map" bars of save_episode. LeRobot's `SuppressProgressBars`
+      turns them back on when it is done, so this runs again after every saved episode."""
+    import av
+    import datasets
+
+    av.logging.set_level(av.logging.ERROR)
+    av.logging.set_libav_level(av.logging.ERROR)
+    datasets.disable_progress_bars()
 
 
 def _remove_temp(root: Path) -> list[Path]:

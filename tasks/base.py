@@ -56,3 +56,16 @@ class Task(ABC):
     @abstractmethod
     def metrics(self, env: RoboScopeEnv) -> dict[str, float]:
         """The task's running metrics (SI units in the key names)."""
+
+
+def soft_pad_xml(name: str, half: tuple[float, float, float], solref: tuple[float, float], rgba: str,
+                 friction: str | None = None, children: str = "") -> str:
+    """A soft pad on the box floor, placed by its mocap body at reset: one static box whose contact
+    is a spring-damper set directly (MuJoCo's negative solref: stiffness N/m, damping N s/m), with
+    the impedance (solimp "0 0.99 0.05") the tasks' force-depth figures were measured with. The
+    gauze and the foam are this: a named simplification of cloth and foam, not deformable meshes."""
+    hx, hy, hz = half
+    fr = f'friction="{friction}" ' if friction else ""
+    return (f'<body name="{name}" mocap="true" pos="0 0 {hz}"><geom name="{name}" type="box" size="{hx} {hy} {hz}" '
+            f'solref="{solref[0]:g} {solref[1]:g}" solimp="0 0.99 0.05" {fr}rgba="{rgba}" class="static"/>'
+            f'{children}</body>')

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from tasks.base import Task
+from tasks.base import Task, soft_pad_xml
 from tasks.target_touch import contact_force, jaw_geoms
 
 RADIUS = 0.025
@@ -56,11 +56,8 @@ class PatternTrace(Task):
         self.covered = np.zeros(SECTORS, bool)
 
     def objects_xml(self) -> str:
-        hx, hy, hz = PAD_HALF
-        return (f'<body name="gauze" mocap="true" pos="0 0 {hz}"><geom name="gauze" type="box" size="{hx} {hy} {hz}" '
-                f'solref="-500 -20" solimp="0 0.99 0.05" friction="0.6 0.005 0.0001" rgba="0.95 0.95 0.92 1" '
-                f'class="static"/>'
-                f'{_ring("line_in", RADIUS - BAND)}{_ring("line_out", RADIUS + BAND)}</body>')
+        return soft_pad_xml("gauze", PAD_HALF, (-500, -20), "0.95 0.95 0.92 1", friction="0.6 0.005 0.0001",
+                            children=_ring("line_in", RADIUS - BAND) + _ring("line_out", RADIUS + BAND))
 
     def state_size(self) -> int:
         return 9

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tasks.base import Task
+from tasks.base import Task, soft_pad_xml
 from tasks.target_touch import contact_force, jaw_geoms
 
 FOAM_HALF = (0.03, 0.03, 0.015)  # m
@@ -45,9 +45,7 @@ class TissuePress(Task):
         self.trace: list[tuple[float, float]] = []
 
     def objects_xml(self) -> str:
-        hx, hy, hz = FOAM_HALF
-        return (f'<body name="foam" mocap="true" pos="0 0 {hz}"><geom name="foam" type="box" size="{hx} {hy} {hz}" '
-                f'solref="-400 -30" solimp="0 0.99 0.05" rgba="0.92 0.82 0.35 1" class="static"/></body>')
+        return soft_pad_xml("foam", FOAM_HALF, (-400, -30), "0.92 0.82 0.35 1")
 
     def state_size(self) -> int:
         return 8

@@ -281,6 +281,13 @@ def test_spinning_workers_give_the_default_workers_results():
     a, b = run(0.0), run(0.002)
     assert any(x.any() for x in a[3::3])  # a truncation happened
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    # the worker pickles: spawned processes (a fresh interpreter each) run it too
+    envs = make_async_vector_env("RoboScope/TrajectoryTracking-v0", 2, vector_kwargs={"context": "spawn"})
+    obs, _ = envs.reset(seed=5)
+    assert np.array_equal(obs["agent_pos"], a[0])
+    obs, *_ = envs.step(np.zeros((2, 10), np.float32))
+    assert np.isfinite(obs["agent_pos"]).all()
+    envs.close()
 
 
 def test_spinning_pipe_waits_awake_then_blocks():

@@ -153,8 +153,9 @@ def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, spin_s: 
     envs.close()
     one.close()
     n = len(calls)
-    assert all(len(w) == n for w in logs), "a worker's log does not match the vector steps"
-    calls_a = np.array(calls[:n])
+    if any(len(w) != n for w in logs):
+        raise RuntimeError(f"the workers logged {[len(w) for w in logs]} steps for {n} vector steps")
+    calls_a = np.array(calls)
     start = np.stack([w[:n, 0] for w in logs])
     end = np.stack([w[:n, 1] for w in logs])
     med = lambda x: float(1e3 * np.median(x))  # noqa: E731
@@ -177,7 +178,7 @@ def _idle_penalty(env_id: str, steps: int = 300, gap_s: float = 0.0005, rounds: 
     """One process, stepping with and without a sleep of `gap_s` between steps (a vector worker
     sleeps that long each step while the exchange runs): the step's own time, medians, and the ratio
     slept / not slept (median of alternating rounds). On this VM a step after a sleep is markedly
-    slower: an idle CPU comes back with cold caches."""
+    slower: an idle CPU comes back slow."""
     env = gym.make(env_id)
     env.reset(seed=0)
     acts = _actions(steps)

@@ -1,5 +1,7 @@
 """The Gymnasium layer: registration, spaces, checkers, determinism, vector envs, bad input."""
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -23,13 +25,34 @@ def test_every_task_is_registered_with_a_time_limit():
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_gymnasium_check_env(env_id):
-    env = gym.make(env_id)
-    check_env(env.unwrapped, skip_render_check=True)
+def test_gymnasium_check_env(env_id, monkeypatch):
+    # with its render check: rgb_array here, and each of metadata's render modes on a fresh env
+    # ("human" without a display: a warning and no window, see the next test)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = gym.make(env_id, render_mode="rgb_array", image_size=(48, 64))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "render_mode='human' opens MuJoCo's viewer")
+        check_env(env.unwrapped)
     u = env.unwrapped
     assert u.metadata["render_fps"] == 25
     assert isinstance(u.task_description, str) and u.task_description
     assert u.model.nq > 0 and u.data.qpos.shape == (u.model.nq,)
+    env.close()
+
+
+def test_human_render_without_a_display_warns_instead_of_ending_the_process(monkeypatch):
+    # MuJoCo's viewer exits the whole process when GLFW finds no display
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = gym.make("RoboScope/TargetTouch-v0", render_mode="human")
+    env.reset(seed=0)
+    with pytest.warns(RuntimeWarning, match="needs a display"):
+        assert env.render() is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # said once, not every frame
+        env.step(np.zeros(10, np.float32))
+        assert env.render() is None
     env.close()
 
 

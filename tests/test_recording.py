@@ -394,3 +394,16 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
     assert loop["ticks"] == 80 and loop["jitter_ms"]["median"] < 8.0  # it ran on the wall clock
     assert shown.std() > 5  # the window shows the endoscope image, not a blank
     assert replay_episode(root, 0)["max_joint_error_rad"] <= 1e-6
+
+
+def test_twin_viewer_without_a_display_is_refused_before_writing(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from roboscope_gym.cli import app
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    root = tmp_path / "twin"
+    result = CliRunner().invoke(app, ["record", "--task", TASK, "--device", "expert", "--root", str(root), "--twin"])
+    assert result.exit_code == 2 and "needs a display" in result.output
+    assert not root.exists()

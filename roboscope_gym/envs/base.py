@@ -15,6 +15,8 @@ object state; ``pixels`` is a dict of uint8 H x W x 3 camera images. `obs_type`:
 from __future__ import annotations
 
 import os
+import sys
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -45,6 +47,13 @@ def pose_scene(model: mujoco.MjModel, data: mujoco.MjData, state: tuple[np.ndarr
     data.qpos[:], data.mocap_pos[:], data.mocap_quat[:] = state
     mujoco.mj_kinematics(model, data)
     mujoco.mj_camlight(model, data)
+
+
+def display_available() -> bool:
+    """Whether a window can open: on Linux an X11 or Wayland display must be named."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
@@ -135,6 +144,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         )
         self._renderer: mujoco.Renderer | None = None
         self._viewer = None
+        self._warned_no_display = False
         self.elapsed = 0.0
         self.events: list[str] = []
         self._jaw_owner: dict[int, int] | None = None
@@ -318,6 +328,14 @@ class RoboScopeEnv(gym.Env, EzPickle):
         if self.render_mode == "rgb_array":
             return self.render_scene(self.scene_state())[self.cameras[0]]
         if self.render_mode == "human":
+            if self._viewer is None and not display_available():
+                # MuJoCo's viewer would end the whole process ("could not initialize GLFW")
+                if not self._warned_no_display:
+                    warnings.warn("render_mode='human' opens MuJoCo's viewer, which needs a display (none here: "
+                                  "DISPLAY and WAYLAND_DISPLAY are unset); nothing is shown. Use "
+                                  "render_mode='rgb_array' for images.", RuntimeWarning, stacklevel=2)
+                    self._warned_no_display = True
+                return None
             if self._viewer is None:
                 import mujoco.viewer
 

@@ -54,6 +54,12 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
         from roboscope_gym.recording.dataset import check_destination
 
         check_destination(Path(root))
+    if twin:
+        from roboscope_gym.envs.base import display_available
+
+        if not display_available():
+            raise DeviceUnavailable("--twin opens MuJoCo's viewer, which needs a display (DISPLAY and WAYLAND_DISPLAY "
+                                    "are unset); record without --twin, or where there is a display")
     env = make_env(cfg)
     if cfg.speed is None and person:
         cfg.speed = env.cfg.command.speed_default

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import typer
@@ -94,7 +93,6 @@ def bench_env(
 ) -> None:
     """Environment steps per second: state observations, the 240 x 320 endoscope, a 2-worker async
     vector env; and what a step is made of (physics, control, rendering, Python)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     from roboscope_gym.bench import env
 
     env.run_all(out, steps=steps)
@@ -190,7 +188,6 @@ def model_render(
     height: int = typer.Option(360, min=48, max=960),
 ) -> None:
     """Render every camera of the twin at home into one PNG (headless: MUJOCO_GL=egl)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
     import matplotlib
 
     matplotlib.use("Agg")

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roboscope_gym.recording.dataset import EPISODE_META, RecordingError, read_episode_info, recover
+from roboscope_gym.recording.dataset import RecordingError, read_episode_info, recover
 from roboscope_gym.recording.replay import replay_episode
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, InputDevice

@@ -319,7 +319,6 @@ class RoboScopeEnv(gym.Env, EzPickle):
         start of the step, one physics step behind `qpos`; here they are computed from `qpos`, so
         the images show the joints of `agent_pos`."""
         if self._renderer is None:
-            os.environ.setdefault("MUJOCO_GL", "egl")
             self._renderer = make_renderer(self.model, *self.image_size)
             self._scene_data = mujoco.MjData(self.model)
         return render_cameras(self._renderer, self.model, self._scene_data, state, self.cameras)

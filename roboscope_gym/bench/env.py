@@ -227,9 +227,9 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
         for spin in (0.0, DEFAULT_SPIN_S):
             worker = f"{'spinning' if spin else 'default'} workers"
             status.update(f"{main}: async vector env, 2 {worker}, state")
-            vecs.append(_vector(main, max(100, steps // 5), spin_s=spin))
+            vecs.append(_vector(main, max(100, steps // 5), rounds=9, spin_s=spin))
             status.update(f"{main}: async vector env, 2 {worker}, endoscope 240 x 320")
-            vecs.append(_vector(main, max(50, steps // 15), spin_s=spin, **PIXELS))
+            vecs.append(_vector(main, max(50, steps // 15), rounds=9, spin_s=spin, **PIXELS))
         status.update(f"{main}: a step after a 0.5 ms sleep")
         idle = _idle_penalty(main, max(100, steps // 5))
     table = Table(title="Environment steps per second (25 Hz steps, 5 control ticks and 10 physics steps of 4 ms each), this machine")

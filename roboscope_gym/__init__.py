@@ -8,11 +8,19 @@ import sys as _sys
 
 __version__ = "0.1.0"
 
+
+
+def display_available() -> bool:
+    """Whether a window can open: on Linux an X11 or Wayland display must be named (macOS and
+    Windows have no such variable and always have a screen)."""
+    if not _sys.platform.startswith("linux"):
+        return True
+    return bool(_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY"))
+
+
 # MuJoCo picks its OpenGL platform when it is first imported: on Linux with no display, offscreen
-# rendering needs EGL (Mesa runs it on the CPU). macOS and Windows render without a DISPLAY variable,
-# so they keep MuJoCo's default. A MUJOCO_GL the user set wins.
-if ("MUJOCO_GL" not in _os.environ and _sys.platform.startswith("linux")
-        and not (_os.environ.get("DISPLAY") or _os.environ.get("WAYLAND_DISPLAY"))):
+# rendering needs EGL (Mesa runs it on the CPU). A MUJOCO_GL the user set wins.
+if "MUJOCO_GL" not in _os.environ and not display_available():
     _os.environ["MUJOCO_GL"] = "egl"
 
 # Mesa's CPU rasterizer (llvmpipe) starts worker threads with its first context, and threads do not

@@ -14,8 +14,6 @@ object state; ``pixels`` is a dict of uint8 H x W x 3 camera images. `obs_type`:
 
 from __future__ import annotations
 
-import os
-import sys
 import warnings
 from typing import Any
 
@@ -25,6 +23,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from roboscope_gym import display_available
 from roboscope_gym.backends.sim import SimBackend
 from roboscope_gym.config import DEFAULT, RoboScopeConfig
 from roboscope_gym.model.scene import build_model
@@ -47,13 +46,6 @@ def pose_scene(model: mujoco.MjModel, data: mujoco.MjData, state: tuple[np.ndarr
     data.qpos[:], data.mocap_pos[:], data.mocap_quat[:] = state
     mujoco.mj_kinematics(model, data)
     mujoco.mj_camlight(model, data)
-
-
-def display_available() -> bool:
-    """Whether a window can open: on Linux an X11 or Wayland display must be named."""
-    if not sys.platform.startswith("linux"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
@@ -304,7 +296,6 @@ class RoboScopeEnv(gym.Env, EzPickle):
         if self.obs_type in ("pixels", "pixels_agent_pos") and render:
             obs["pixels"] = self.render_scene(self.scene_state())
         return obs
-
 
     def scene_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """What the cameras see, as a copy: (qpos, mocap_pos, mocap_quat). Everything else a

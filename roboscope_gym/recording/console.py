@@ -55,7 +55,7 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
 
         check_destination(Path(root))
     if twin:
-        from roboscope_gym.envs.base import display_available
+        from roboscope_gym import display_available
 
         if not display_available():
             raise DeviceUnavailable("--twin opens MuJoCo's viewer, which needs a display (DISPLAY and WAYLAND_DISPLAY "

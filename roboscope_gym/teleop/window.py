@@ -24,6 +24,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from roboscope_gym import display_available
 from roboscope_gym.teleop.device import DeviceUnavailable
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
@@ -161,8 +162,7 @@ class ConsoleWindow:
         except pygame.error as e:
             if _open_windows == 0:
                 pygame.display.quit()
-            hint = "DISPLAY is not set" if os.name == "posix" and not (
-                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) else "SDL could not open a window"
+            hint = "SDL could not open a window" if display_available() else "DISPLAY is not set"
             raise DisplayUnavailable(
                 f"no display for the pygame window ({hint}; SDL says: {e}). Run where there is a "
                 "screen; SDL_VIDEODRIVER=dummy gives an off-screen window for tests"

@@ -139,7 +139,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self._warned_no_display = False
         self.elapsed = 0.0
         self.events: list[str] = []
-        self._jaw_owner: dict[int, int] | None = None
+        self._jaw_owner: np.ndarray | None = None
         self._scene_data: mujoco.MjData | None = None
 
     # --- views for tasks and users ---------------------------------------------------------------
@@ -169,21 +169,24 @@ class RoboScopeEnv(gym.Env, EzPickle):
         """(2, 3) contact force (N, world frame) that everything else exerts on each tool's jaws:
         what a Touch device renders as force feedback."""
         m, d = self.model, self.data
-        if self._jaw_owner is None:
-            self._jaw_owner = {m.geom(f"{a}/{j}").id: k for k, a in enumerate(self.system.arms) for j in ("jaw_a", "jaw_b")}
+        if self._jaw_owner is None:  # per geom: the tool whose jaw it is, or -1
+            self._jaw_owner = np.full(m.ngeom, -1)
+            for k, a in enumerate(self.system.arms):
+                for j in ("jaw_a", "jaw_b"):
+                    self._jaw_owner[m.geom(f"{a}/{j}").id] = k
         out = np.zeros((2, 3))
+        if not d.ncon:
+            return out
+        owners = self._jaw_owner[d.contact.geom[: d.ncon]]  # (ncon, 2)
         f = np.zeros(6)
-        owner = self._jaw_owner
-        for i in range(d.ncon):
-            c = d.contact[i]
-            k1, k2 = owner.get(int(c.geom1)), owner.get(int(c.geom2))
-            if k1 is None and k2 is None or k1 == k2:
-                continue  # not a jaw, or the tool's own two jaws
+        # contacts with a jaw on one side only: not the tool's own two jaws, not two other bodies
+        for i in np.flatnonzero(owners[:, 0] != owners[:, 1]):
+            k1, k2 = owners[i]
             mujoco.mj_contactForce(m, d, i, f)
-            world = c.frame.reshape(3, 3).T @ f[:3]  # force on geom2, from the contact frame
-            if k2 is not None:
+            world = d.contact.frame[i].reshape(3, 3).T @ f[:3]  # force on geom2, from the contact frame
+            if k2 >= 0:
                 out[k2] += world
-            if k1 is not None:
+            if k1 >= 0:
                 out[k1] -= world
         return out
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -38,8 +38,6 @@ class ToolView:
     basis: np.ndarray
     #: (2, 3): tool-tip positions (m)
     tips: np.ndarray
-    #: (2, 3): contact force on each tool's jaws (N, world frame), for force feedback
-    forces: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
 
 
 @dataclass
@@ -84,7 +82,8 @@ class InputDevice(ABC):
         """The environment's observation after each step (and after reset): policies act on it."""
 
     def feedback(self, forces: np.ndarray) -> None:
-        """Render tool contact forces (2, 3; N, world frame) on the device, if it can."""
+        """Render tool contact forces (2, 3; N, world frame) on the device, if it can. The loop
+        computes the forces every tick only for devices that override this."""
 
     def reset(self) -> None:
         """Forget held state between episodes (keys, clutch anchors)."""

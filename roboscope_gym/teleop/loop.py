@@ -97,6 +97,8 @@ class TeleopLoop:
         self._deadline: float | None = None
         self._last_event = -np.inf
         self._stopped = False  # the watchdog holds the tools until fresh input
+        # the jaws' contact forces cost a pass over the contacts: only for devices that render them
+        self._haptic = type(device).feedback is not InputDevice.feedback
 
     def start(self) -> None:
         """Anchor the schedule: the next tick is due now (call after a reset)."""
@@ -107,7 +109,7 @@ class TeleopLoop:
     def view(self) -> ToolView:
         env = self.env
         axes = [env.tool_axis(k) for k in range(2)]
-        return ToolView(np.array([tip_basis(a) for a in axes]), np.array([env.tool_tip(k) for k in range(2)]), env.tool_forces())
+        return ToolView(np.array([tip_basis(a) for a in axes]), np.array([env.tool_tip(k) for k in range(2)]))
 
     def _wait(self) -> None:
         if self._deadline is None:
@@ -148,7 +150,8 @@ class TeleopLoop:
         self._stopped = stale
         unstable = env.control_tick(action, stop=stop)
         t1 = self.clock()
-        self.device.feedback(env.tool_forces())  # haptics at the control rate (their servo runs at 1 kHz)
+        if self._haptic:
+            self.device.feedback(env.tool_forces())  # haptics at the control rate (their servo runs at 1 kHz)
         if self.realtime:
             self.stats.tick_time.append(t1 - t0)
             if inp.event_time > self._last_event and np.isfinite(inp.event_time) and inp.event_time > 0:

@@ -77,7 +77,7 @@ def latency(task: str, seconds: float, rate_hz: float = 125.0) -> dict:
     with dev:
         for _ in range(5):  # warm up
             loop.run_step()
-        loop.stats = type(loop.stats)(loop.period)
+        loop.reset_stats()
         loop.start()
         for _ in range(int(seconds / env.dt)):
             f = loop.run_step()
@@ -125,9 +125,9 @@ def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h
 
 
 def _frames_of(root: Path) -> np.ndarray:
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from roboscope_gym.recording.dataset import open_dataset
 
-    ds = LeRobotDataset(f"local/{root.name}", root=root, video_backend="pyav")
+    ds = open_dataset(root)
     n = min(len(ds), 250)
     return np.stack([(ds[i]["observation.images.endoscope"].permute(1, 2, 0).numpy() * 255).astype(np.uint8) for i in range(n)])
 

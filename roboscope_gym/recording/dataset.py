@@ -40,6 +40,27 @@ class RecordingError(RuntimeError):
     """A recording that cannot start or go on; nothing saved has been touched."""
 
 
+def default_repo_id(root: Path) -> str:
+    """The dataset id used when none is given: ``local/<folder name>``."""
+    return f"local/{Path(root).name}"
+
+
+def require_dataset(root: Path, hint: str = "") -> Path:
+    """`root` if it holds a LeRobot dataset (meta/info.json), else a RecordingError (+ `hint`)."""
+    root = Path(root)
+    if not (root / "meta" / "info.json").exists():
+        raise RecordingError(f"{root} is not a LeRobot dataset (no meta/info.json){hint}")
+    return root
+
+
+def open_dataset(root: Path, repo_id: str | None = None, hint: str = ""):
+    """A recorded dataset for reading (`LeRobotDataset`, videos decoded with PyAV)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = require_dataset(root, hint)
+    return LeRobotDataset(repo_id or default_repo_id(root), root=root, video_backend="pyav")
+
+
 def state_names() -> list[str]:
     return [f"{a}.{j}" for a in ARM_NAMES for j in JOINT_NAMES] + [f"{a}.jaw" for a in ARM_NAMES]
 
@@ -133,8 +154,7 @@ class DemoWriter:
         self._kw = dict(rgb_encoder=self._encoder, streaming_encoding=True, video_backend="pyav")
         self.features = dataset_features(env, self.cameras)
         if resume:
-            if not (self.root / "meta" / "info.json").exists():
-                raise RecordingError(f"--resume: {self.root} holds no LeRobot dataset to add to")
+            require_dataset(self.root, "; --resume adds episodes to an existing dataset")
             recover(self.root)
             self.ds = LeRobotDataset.resume(repo_id, root=self.root, **self._kw)
             mine = {k: v for k, v in self.ds.features.items() if k in self.features}
@@ -146,7 +166,6 @@ class DemoWriter:
             check_destination(self.root)
             self.ds = LeRobotDataset.create(repo_id, fps=int(round(1.0 / env.dt)), features=self.features, root=self.root,
                                             robot_type="roboscope_dual_ur3", use_videos=True, **self._kw)
-        self.frames = 0
 
     @property
     def num_episodes(self) -> int:
@@ -155,7 +174,6 @@ class DemoWriter:
     def add(self, frame: dict) -> None:
         """One frame: the feature values (see `dataset_features`) plus "task"."""
         self.ds.add_frame(frame)
-        self.frames += 1
 
     def dropped_frames(self) -> int:
         """Frames the streaming video encoder had to drop (its queue was full)."""
@@ -166,7 +184,6 @@ class DemoWriter:
         """Throw away the episode in progress (re-record)."""
         if self.ds.has_pending_frames():
             self.ds.clear_episode_buffer()
-        self.frames = 0
 
     def save(self, info: EpisodeInfo) -> None:
         """Save the episode in progress and make it durable: finalize, note its metadata, reopen."""
@@ -181,7 +198,6 @@ class DemoWriter:
             f.flush()
             os.fsync(f.fileno())
         self.ds = LeRobotDataset.resume(self.repo_id, root=self.root, **self._kw)
-        self.frames = 0
         _quiet_libraries()
 
     def close(self) -> None:
@@ -240,13 +256,9 @@ def recover(root: Path) -> dict:
     """Tidy a dataset whose recording was killed: remove the temporary files of the episode that was
     in progress, drop metadata lines of episodes LeRobot did not save, and check the rest loads.
     Returns what was found and done."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    root = Path(root)
-    if not (root / "meta" / "info.json").exists():
-        raise RecordingError(f"{root} is not a LeRobot dataset (no meta/info.json)")
+    root = require_dataset(root)
     removed = [str(p.relative_to(root)) for p in _remove_temp(root)]
-    ds = LeRobotDataset(root.name, root=root, video_backend="pyav")
+    ds = open_dataset(root)
     n = ds.meta.total_episodes
     infos = read_episode_info(root)
     kept = [i for i in infos if i.get("episode_index", n) < n]

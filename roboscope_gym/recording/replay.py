@@ -13,19 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.recording.dataset import RecordingError, read_episode_info
+from roboscope_gym.recording.dataset import RecordingError, open_dataset, read_episode_info
 from roboscope_gym.teleop.loop import replay_ticks
 
 
 def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[dict, dict]:
     """(columns, metadata) of one episode: ``observation.state`` (T, 14), ``tick_commands``
     (T, ticks, 12), ``action`` (T, 10), ``next.success`` (T,); no video is decoded."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
+    ds = open_dataset(root, repo_id, "; give the folder passed to --root when recording")
     root = Path(root)
-    if not (root / "meta" / "info.json").exists():
-        raise RecordingError(f"{root} is not a LeRobot dataset (no meta/info.json); give the folder passed to --root when recording")
-    ds = LeRobotDataset(repo_id or f"local/{root.name}", root=root, video_backend="pyav")
     n = ds.meta.total_episodes
     if not 0 <= episode < n:
         raise RecordingError(f"episode {episode} is not in {root}: it holds episodes 0..{n - 1}")

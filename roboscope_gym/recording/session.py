@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.recording.dataset import DemoWriter, EpisodeInfo
+from roboscope_gym.recording.dataset import DemoWriter, EpisodeInfo, default_repo_id
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, finish_jobs
 
@@ -39,11 +39,10 @@ class SessionConfig:
     control_rate_hz: float = 125.0
     vcodec: str = "libsvtav1"
     resume: bool = False
-    extra: dict = field(default_factory=dict)
 
     @property
     def dataset_repo_id(self) -> str:
-        return self.repo_id or f"local/{Path(self.root).name}"
+        return self.repo_id or default_repo_id(self.root)
 
 
 def make_env(cfg: SessionConfig):
@@ -105,8 +104,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env=None, window=Non
             device.observe(obs)
             env_state = np.asarray(env.exercise.observe(env), dtype=np.float32)
             if cfg.realtime and cfg.reset_time_s > 0 and window is not None:
-                _reset_phase(cfg, env, device, window, k)
-            loop.stats = type(loop.stats)(loop.period)
+                _reset_phase(cfg, env, device, window, len(saved))
+            loop.reset_stats()
             loop.start()
             reason, pending = "", []
             frames = 0
@@ -138,7 +137,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env=None, window=Non
                     writer.add(row)
                     pending = []
                 if window is not None:
-                    pending.append(lambda f=f, k=k: show(window, f.obs["pixels"], _overlay(env, f, k, cfg)))
+                    pending.append(lambda f=f, n=len(saved): show(window, f.obs["pixels"], _overlay(env, f, n, cfg)))
                 obs, env_state = f.obs, f.env_state
                 if on_frame is not None:
                     on_frame(k, frames, f)
@@ -183,6 +182,7 @@ def _help(device_name: str) -> tuple[str, ...]:
 
 
 def _overlay(env, f: Frame, episode: int, cfg: SessionConfig) -> dict:
+    """The window's text; `episode` counts this session's episodes from 0 (not the dataset's index)."""
     return {
         "episode": f"{episode + 1}/{cfg.episodes}",
         "time": env.elapsed,

@@ -100,6 +100,10 @@ class TeleopLoop:
         # the jaws' contact forces cost a pass over the contacts: only for devices that render them
         self._haptic = type(device).feedback is not InputDevice.feedback
 
+    def reset_stats(self) -> None:
+        """Forget what the loop measured so far (a new episode, or after a warm-up)."""
+        self.stats = LoopStats(self.period)
+
     def start(self) -> None:
         """Anchor the schedule: the next tick is due now (call after a reset)."""
         self._deadline = self.clock()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 import typer
@@ -98,6 +99,16 @@ def bench_env(
     env.run_all(out, steps=steps)
 
 
+@contextmanager
+def _user_errors(errors: tuple[type[BaseException], ...]):
+    """Errors a user can act on: their message in red on stderr and exit status 2, no traceback."""
+    try:
+        yield
+    except errors as e:
+        typer.secho(f"error: {e}", fg="red", err=True)
+        raise typer.Exit(2) from None
+
+
 @app.command("record")
 def record_cmd(
     task: str = typer.Option(..., "--task", "-t", help="Task name (peg_transfer, trajectory_tracking, target_touch, ...)."),
@@ -129,14 +140,11 @@ def record_cmd(
     from roboscope_gym.recording import console
 
     cameras = tuple(camera) + (("stereo_left", "stereo_right") if stereo else ())
-    try:
+    with _user_errors(console.USER_ERRORS):
         console.record(task=task, root=root, device=device, episodes=episodes, repo_id=repo_id, cameras=tuple(dict.fromkeys(cameras)),
                        trainee=trainee, seed=seed, reset_time=reset_time, episode_time=episode_time, speed=speed,
                        rate=rate, vcodec=vcodec, realtime=realtime, window=window, twin=twin, resume=resume,
                        policy_path=policy_path)
-    except console.USER_ERRORS as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
-        raise typer.Exit(2) from None
 
 
 @app.command("replay")
@@ -150,11 +158,8 @@ def replay_cmd(
     reproduces the recorded joints."""
     from roboscope_gym.recording import console
 
-    try:
+    with _user_errors(console.USER_ERRORS):
         console.replay(root, episode, repo_id, out)
-    except console.USER_ERRORS as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
-        raise typer.Exit(2) from None
 
 
 @app.command("recover")
@@ -163,11 +168,8 @@ def recover_cmd(root: Path = typer.Option(..., "--root", help="The dataset folde
     that every saved episode loads."""
     from roboscope_gym.recording import console
 
-    try:
+    with _user_errors(console.USER_ERRORS):
         console.recover(root)
-    except console.USER_ERRORS as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
-        raise typer.Exit(2) from None
 
 
 @model.command("export")

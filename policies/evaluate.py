@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 import roboscope_gym.envs  # noqa: F401  (registers the environments)
-from policies.experts import make_expert
+from roboscope_gym.teleop.devices.policy import expert_device, lerobot_policy_device
 
 
 def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 0, progress=None) -> dict:
@@ -22,8 +22,8 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
         raise ValueError(f"episodes must be at least 1, got {episodes}")
     if policy == "expert":
         env = gym.make(TASKS[task].gym_id)
-        expert = make_expert(task)
-        act, reset = (lambda obs: expert(env.unwrapped, obs)), (lambda: expert.reset(env.unwrapped))
+        agent = expert_device(env.unwrapped)
+        act, reset = agent.policy, agent.reset
     else:
         env, act, reset = _checkpoint_agent(TASKS[task].gym_id, Path(policy))
     rows = []
@@ -66,8 +66,6 @@ def _checkpoint_agent(gym_id: str, path: Path):
     shape = features[f"observation.images.{cams[0]}"]["shape"] if cams else (3, 240, 320)
     env = gym.make(gym_id, obs_type="pixels_agent_pos", cameras=tuple(cams) or ("endoscope",),
                    image_size=(int(shape[1]), int(shape[2])))
-    from roboscope_gym.teleop.devices.policy import lerobot_policy_device
-
     dev = lerobot_policy_device(env.unwrapped, path)
     return env, dev.policy, dev.reset
 

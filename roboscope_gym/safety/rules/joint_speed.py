@@ -17,10 +17,11 @@ class JointSpeedRule(SafetyRule):
     clips = True
 
     def check(self, ctx: GuardContext) -> None:
-        vmax = JOINT_SPEED_LIMIT * ctx.cfg.safety.speed_limit_fraction
+        fraction = ctx.cfg.safety.speed_limit_fraction
         step = ctx.q_cmd - ctx.q_prev
-        if float(np.abs(step).max()) <= _SLOWEST * ctx.cfg.safety.speed_limit_fraction * ctx.dt:
+        if float(np.abs(step).max()) <= _SLOWEST * fraction * ctx.dt:
             return  # fast path: slower than the slowest joint's limit (NaN fails the comparison)
+        vmax = JOINT_SPEED_LIMIT * fraction
         ratio = np.abs(step) / (vmax * ctx.dt)
         worst = ratio.max(axis=1)
         if worst.max() <= 1.0:

@@ -25,6 +25,14 @@ NEXT, RERECORD, STOP = "next", "rerecord", "stop"
 EPISODE_EVENTS = (NEXT, RERECORD, STOP)
 
 
+def dead_zone(v: float, dz: float) -> float:
+    """A deflection in [-1, 1] with a symmetric dead zone `dz`, rescaled to start from 0 at its
+    edge and reach 1 at full deflection (sticks, triggers, SpaceMouse axes)."""
+    v = float(v)
+    m = abs(v)
+    return 0.0 if m <= dz else float(np.copysign(min(1.0, (m - dz) / (1.0 - dz)), v))
+
+
 class DeviceUnavailable(RuntimeError):
     """The device or its library is not there. The message names what is missing and how to get
     it; the keyboard works without any extra."""

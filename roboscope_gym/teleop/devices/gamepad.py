@@ -36,6 +36,7 @@ import numpy as np
 from roboscope_gym.config import DEFAULT, TeleopConfig
 from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, DeviceUnavailable, InputDevice, ToolView
+from roboscope_gym.teleop.device import dead_zone as rescale  # the parameters below are called dead_zone
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
@@ -82,14 +83,13 @@ def stick(x: float, y: float, dead_zone: float) -> tuple[float, float]:
     r = float(np.hypot(x, up))
     if r <= dead_zone:
         return 0.0, 0.0
-    s = min(1.0, (r - dead_zone) / (1.0 - dead_zone)) / r
+    s = rescale(r, dead_zone) / r
     return x * s, up * s
 
 
 def trigger(raw: float, dead_zone: float) -> float:
     """An analog trigger (rest -1, full +1) -> [0, 1] with a dead zone at the rest end."""
-    t = (float(raw) + 1.0) / 2.0
-    return 0.0 if t <= dead_zone else min(1.0, (t - dead_zone) / (1.0 - dead_zone))
+    return max(0.0, rescale((float(raw) + 1.0) / 2.0, dead_zone))
 
 
 def gamepad_to_action(axes: Sequence[float], buttons: Sequence[int], hats: Sequence[tuple[int, int]],

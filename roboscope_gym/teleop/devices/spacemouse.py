@@ -29,19 +29,12 @@ import numpy as np
 
 from roboscope_gym.config import ARM_NAMES, DEFAULT, TeleopConfig
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
-from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView
+from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView, dead_zone
 
 MISSING_MESSAGE = (
     "the 3Dconnexion SpaceMouse needs `pip install roboscope-gym[spacemouse]` (pyspacemouse) and the "
     "hidapi library (Debian/Ubuntu: `apt install libhidapi-dev`); the keyboard works without it"
 )
-
-
-def dead_zone(v: float, dz: float) -> float:
-    """A deflection in [-1, 1] with a symmetric dead zone, rescaled to start from 0 at its edge."""
-    v = float(v)
-    m = abs(v)
-    return 0.0 if m <= dz else float(np.copysign(min(1.0, (m - dz) / (1.0 - dz)), v))
 
 
 def spacemouse_to_action(state, tool: str = "left", cfg: TeleopConfig = DEFAULT.teleop) -> np.ndarray:

@@ -56,6 +56,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from roboscope_gym.config import ARM_NAMES, DEFAULT, TeleopConfig
+from roboscope_gym.kernels import wrap
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF, tip_basis
 from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView
 
@@ -101,10 +102,6 @@ def is_free(buttons: int) -> bool:
     return bool(buttons & HD_DEVICE_BUTTON_1) and bool(buttons & HD_DEVICE_BUTTON_2)
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def touch_to_tool_command(state: TouchState, anchor: TouchAnchor, basis: np.ndarray,
                           cfg: TeleopConfig = DEFAULT.teleop) -> tuple[np.ndarray, bool]:
     """One stylus -> (the tool's 5 rates in [-1, 1], free state).
@@ -122,7 +119,7 @@ def touch_to_tool_command(state: TouchState, anchor: TouchAnchor, basis: np.ndar
         rate = min(1.0, cfg.touch_rate_gain * (r - cfg.touch_dead_zone))
         cmd[0:3] = np.asarray(basis, dtype=float).T @ (d * (rate / r))
     else:
-        dth = _wrap(float(state.roll) - anchor.roll)
+        dth = wrap(float(state.roll) - anchor.roll)
         if abs(dth) > cfg.touch_roll_dead_zone:
             cmd[3] = cfg.touch_roll_sign * math.copysign(
                 min(1.0, cfg.touch_roll_gain * (abs(dth) - cfg.touch_roll_dead_zone)), dth)

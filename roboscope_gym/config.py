@@ -107,6 +107,8 @@ class ToolConfig:
     shaft_radius: float = 0.0025  # 5 mm instrument
     shaft_mass: float = 0.04  # kg: stainless tube
     jaw_length: float = 0.015  # hinge to jaw tip
+    jaw_thickness: float = 0.0024  # m, each jaw's plate, hinge line to outer face
+    jaw_width: float = 0.0044  # m, across the jaw
     jaw_mass: float = 0.004  # kg each
     jaw_open: float = 0.6  # rad per jaw, fully open (tip opening ~ 2 * 15 mm * sin 0.6 = 17 mm)
     jaw_torque: float = 0.06  # N m, servo torque limit at the jaw (~5 N at mid-jaw)
@@ -125,6 +127,16 @@ class ToolConfig:
     def tip_offset(self) -> float:
         """Flange origin to the TCP (the jaw tip, on the axis), m."""
         return self.hinge + self.jaw_length
+
+    @property
+    def jaw_reach(self) -> float:
+        """Farthest any point of the jaws gets from the tip point (`tip_offset`, on the axis) at
+        any opening up to `jaw_open` (m): the outer corner of a jaw's tip, fully open. What the
+        tip target keeps from the box walls on top of its clearance."""
+        phi = self.jaw_open
+        along = self.jaw_length * (math.cos(phi) - 1.0) - self.jaw_thickness * math.sin(phi)
+        out = self.jaw_length * math.sin(phi) + self.jaw_thickness * math.cos(phi)
+        return math.sqrt(along * along + out * out + (self.jaw_width / 2) ** 2)
 
     @property
     def payload(self) -> float:
@@ -243,7 +255,18 @@ class ControlConfig:
     min_insertion: float = 0.02  # m of shaft beyond the pivot: jaws stay inside the box
     max_insertion: float = 0.205  # m: keeps the housing 3 cm above the port
     max_tilt: float = math.radians(40.0)  # shaft angle from vertical the port ring lets through
-    workspace_margin: float = 0.001  # m kept from box walls and floor by the tip target
+    #: m of clearance the tip target keeps from the box: from the walls this plus the jaws'
+    #: reach (`ToolConfig.jaw_reach`, so not even fully open jaws touch a wall); from the floor
+    #: this alone, so the jaws may rest on it (TargetTouch touches the floor; how hard they may
+    #: press is the measured force rule's business, `SafetyConfig.force_*`)
+    workspace_margin: float = 0.001
+    #: the floor approach: within this height (m) above its lowest allowed point the tip target
+    #: descends no faster than `floor_approach_speed` (m/s), so rigid jaws meeting the rigid
+    #: floor press little before the measured force rule (one control period later) can act
+    floor_approach_zone: float = 0.005
+    floor_approach_speed: float = 0.005
+    #: rad the roll target keeps wrist 3 from its joint limits (beyond the guard's warn margin)
+    roll_clearance: float = math.radians(5.0)
     max_lead: float = 0.002  # m the tip target may run ahead of the commanded tip (anti-windup)
     #: improved controller
     catch_up_speed: float = 0.04  # m/s: a tip left behind its target (after a hold) returns no faster
@@ -309,6 +332,27 @@ class SafetyConfig:
     collision_warn: float = 0.010  # m, distance between bodies that should never touch
     collision_stop: float = 0.002  # m
     reach_margin: float = 0.001  # m outside the box workspace before the tip is refused
+    #: rad past `control.max_tilt` before a command is refused (safety.rules.tilt): at 41 deg the
+    #: shaft still fits the hole with 0.26 mm to spare; at 48 deg it jams on both sides
+    tilt_margin: float = math.radians(1.0)
+    # --- the measured state (safety.measured), judged one control period after each command ---
+    #: m, the actual shaft's distance from its port. The port leaves 1.5 mm radial clearance
+    #: about an upright shaft, 0.3 mm at the 40 degree tilt limit (8 mm hole, 5 mm shaft, 1 mm
+    #: grommet); the stop sits under the 1 mm the shaft may ever be off its axis
+    rcm_measured_warn: float = 0.0005
+    rcm_measured_stop: float = 0.0008
+    #: rad, the largest joint following error (command sent minus actual). At the joints' top
+    #: speeds the servo lags about 0.012 rad (base) and 0.024 rad (wrists): beyond these the arm
+    #: is blocked (docs/safety.md)
+    following_warn: float = 0.03
+    following_stop: float = 0.06
+    #: N, the external force on a tool (tool–tissue). Warn above what box-trainer novices apply
+    #: (4.7 N peak, Horeman et al. 2010); stop motion into the contact at 10 N, under the lowest
+    #: tissue-damage thresholds of strong tissue (fascia 11.4 N, Rodrigues et al. 2012); stop the
+    #: tools when an impact overshoots the limit by half (docs/safety.md)
+    force_warn: float = 5.0
+    force_limit: float = 10.0
+    force_stop: float = 15.0
 
 
 @dataclass(frozen=True)

@@ -111,7 +111,7 @@ def constrain_tip(tip, port, lo, hi, margin, max_tilt, min_ins, max_ins):
 
 
 @njit(cache=True)
-def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, lo, hi, margin, max_tilt, min_ins, max_ins):
+def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, slow_z, slow_v, lo, hi, margin, max_tilt, min_ins, max_ins):
     """Tip target after one period `dt` (s) of the command `cmd` = (in, right, up) in [-1, 1].
 
     Full command moves the tip at `v_max` m/s along the shaft; across it, at `v_max` or the pivot
@@ -119,7 +119,9 @@ def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, lo, hi, margin, m
     port no faster than `w_max` however shallow it is (the paper's spherical coordinates make
     lateral commands angular rates likewise). The tip velocity `vel` (m/s, world) moves toward the
     commanded one by at most `dv_max` m/s per period, so a key press ramps up and a release ramps
-    down. Returns (tip, velocity actually realized, clip flags)."""
+    down. Below the height `slow_z` (m, world) the tip descends no faster than `slow_v` m/s (the
+    floor approach: the jaws meet the floor slowly enough for the force rule to act in time).
+    Returns (tip, velocity actually realized, clip flags)."""
     v = tip - port
     depth = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     B = tip_basis(v / depth)
@@ -130,6 +132,9 @@ def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, lo, hi, margin, m
     if n > dv_max:
         dv *= dv_max / n
     new_vel = vel + dv
+    fastest = max(tip[2] - slow_z, 0.0) / dt + slow_v  # descent allowed this period (m/s)
+    if new_vel[2] < -fastest:
+        new_vel[2] = -fastest
     moved, flags = constrain_tip(tip + new_vel * dt, port, lo, hi, margin, max_tilt, min_ins, max_ins)
     if flags:
         new_vel = (moved - tip) / dt

@@ -493,7 +493,10 @@ class _TipBelow(__import__("roboscope_gym.safety", fromlist=["SafetyRule"]).Safe
 def test_a_users_rule_plugs_in_without_touching_the_env_or_the_guard():
     env = gym.make("RoboScope/TargetTouch-v0", safety_rules=[_TipBelow(0.2)])  # every tip is below 20 cm
     u = env.unwrapped
-    assert u.safety_rules[-2:] == ("tip_below", "watchdog") and "rcm" in u.safety_rules
+    rules = u.safety_rules
+    assert rules[-1] == "watchdog" and "rcm" in rules and "tip_below" in rules
+    # the user's rule runs with the command guard's, before the measured-state rules
+    assert rules.index("collision") < rules.index("tip_below") < rules.index("rcm_measured")
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.zeros(10))
     mine = [e for e in info["safety_events"] if e.rule == "tip_below"]

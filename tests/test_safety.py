@@ -188,4 +188,4 @@ def test_collision_warns_before_it_stops(homes):
 def test_full_guard_runs_every_rule(homes):
     g = guard()
     names = {r.name for r in g.rules}
-    assert names == {"finite", "joint_speed", "joint_limit", "rcm", "reach", "singularity", "configuration", "collision"}
+    assert names == {"finite", "joint_speed", "joint_limit", "rcm", "reach", "tilt", "singularity", "configuration", "collision"}

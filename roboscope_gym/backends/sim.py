@@ -39,6 +39,15 @@ class SimBackend:
         self._act_vel = np.concatenate([i.act_vel for i in self.index])
         self._act_jaw = np.array([i.act_jaw for i in self.index])
         self._q_cmd = np.zeros((2, 6))
+        self._qpos = np.array([i.qpos for i in self.index])  # (2, 6) qpos addresses of the joints
+        self._dof = np.array([i.dof for i in self.index])
+        #: per geom: the arm whose forceps (housing, shaft, jaws) it belongs to, or -1
+        self.tool_owner = geom_owners(self.model, ("housing", "shaft", "jaw_a", "jaw_b"))
+
+    @property
+    def q_cmd(self) -> np.ndarray:
+        """(2, 6) the joint command the servos are following (the last one sent), rad."""
+        return self._q_cmd.copy()
 
     def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> BackendState:
         m, d = self.model, self.data
@@ -57,10 +66,11 @@ class SimBackend:
     def read(self) -> BackendState:
         d = self.data
         return BackendState(
-            q=np.array([d.qpos[i.qpos] for i in self.index]),
-            qd=np.array([d.qvel[i.dof] for i in self.index]),
+            q=d.qpos[self._qpos],
+            qd=d.qvel[self._dof],
             jaw=np.array([d.qpos[i.jaw_qpos[0]] for i in self.index]),
             time=float(d.time),
+            force=contact_forces(self.model, d, self.tool_owner),
         )
 
     def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
@@ -88,3 +98,32 @@ class SimBackend:
     def site_pose(self, site: int) -> tuple[np.ndarray, np.ndarray]:
         """(R, p) of a site in the world frame, from MuJoCo's own kinematics."""
         return self.data.site_xmat[site].reshape(3, 3).copy(), self.data.site_xpos[site].copy()
+
+
+def geom_owners(model: mujoco.MjModel, parts: tuple[str, ...]) -> np.ndarray:
+    """Per geom: the index (in `ARM_NAMES`) of the arm whose ``<arm>/<part>`` geom it is, or -1."""
+    owner = np.full(model.ngeom, -1)
+    for k, a in enumerate(ARM_NAMES):
+        for part in parts:
+            owner[model.geom(f"{a}/{part}").id] = k
+    return owner
+
+
+def contact_forces(model: mujoco.MjModel, data: mujoco.MjData, owner: np.ndarray) -> np.ndarray:
+    """(n_arms, 3) total contact force (N, world frame) that everything else exerts on each arm's
+    geoms of `owner` (see `geom_owners`): contacts between two geoms of one arm's set do not count."""
+    out = np.zeros((2, 3))
+    n = data.ncon
+    if not n:
+        return out
+    owners = owner[data.contact.geom[:n]]  # (ncon, 2)
+    f = np.zeros(6)
+    for i in np.flatnonzero(owners[:, 0] != owners[:, 1]):
+        k1, k2 = owners[i]
+        mujoco.mj_contactForce(model, data, i, f)
+        world = data.contact.frame[i].reshape(3, 3).T @ f[:3]  # force on geom2, from the contact frame
+        if k2 >= 0:
+            out[k2] += world
+        if k1 >= 0:
+            out[k1] -= world
+    return out

@@ -25,7 +25,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from roboscope_gym.display import display_available
-from roboscope_gym.backends.sim import SimBackend
+from roboscope_gym.backends.sim import SimBackend, contact_forces, geom_owners
 from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.model.cameras import LENS_SOURCE, SceneRenderer, camera_groups, scene_option, set_groups
 from roboscope_gym.model.scene import build_model
@@ -47,6 +47,8 @@ OBS_TYPES = tuple(OBS_KEYS)
 #: names of `agent_pos`: both arms' joints (UR's names, rad), then both jaws (rad per jaw)
 AGENT_POS_NAMES: tuple[str, ...] = (*(f"{a}.{j}" for a in ARM_NAMES for j in JOINT_NAMES), *(f"{a}.jaw" for a in ARM_NAMES))
 AGENT_POS_DIM = len(AGENT_POS_NAMES)
+#: what a measured safety stop does to the episode: end it (truncated), or go on with a penalty
+SAFETY_STOP_MODES = ("truncate", "penalty")
 CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview", "endoscope_fisheye")
 #: a simulation this far out of bounds is unstable (rad/s, m/s)
 _MAX_QVEL = 1e3
@@ -135,7 +137,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
     ticks per step (`ticks_per_step`), the step (`dt`), `metadata["render_fps"]` and the cut-off in
     steps (`max_episode_steps`). `speed` is the tools' starting speed setting (one number, or a
     (left, right) pair, in the slider's range). `safety_rules` are extra `SafetyRule`s the guard
-    runs after its own."""
+    runs after its own. Every control tick the measured state is judged too (`safety.measured`:
+    the actual shaft's RCM error, following error, joint limits, the force on each tool); a
+    measured stop halts the tools and, by `safety_stop`, ends the episode ("truncate", the
+    default) or costs `safety_penalty` reward ("penalty"), with the event in
+    ``info["safety_stop"]``."""
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": DEFAULT.control.fps}
 
@@ -153,11 +159,17 @@ class RoboScopeEnv(gym.Env, EzPickle):
         task_kwargs: dict[str, Any] | None = None,
         cfg: RoboScopeConfig = DEFAULT,
         safety_rules: Sequence[SafetyRule] = (),
+        safety_stop: str = "truncate",
+        safety_penalty: float = 1.0,
     ):
         EzPickle.__init__(self, task=task, obs_type=obs_type, render_mode=render_mode, cameras=cameras,
                           image_size=image_size, controller=controller, env_rate_hz=env_rate_hz,
                           control_rate_hz=control_rate_hz, speed=speed, task_kwargs=task_kwargs, cfg=cfg,
-                          safety_rules=tuple(safety_rules))
+                          safety_rules=tuple(safety_rules), safety_stop=safety_stop, safety_penalty=safety_penalty)
+        if safety_stop not in SAFETY_STOP_MODES:
+            raise ValueError(f"unknown safety_stop {safety_stop!r}; choose one of {list(SAFETY_STOP_MODES)}")
+        if not (isinstance(safety_penalty, int | float) and np.isfinite(safety_penalty) and safety_penalty >= 0):
+            raise ValueError(f"safety_penalty must be a finite number >= 0 (subtracted from the reward), got {safety_penalty!r}")
         if obs_type not in OBS_TYPES:
             raise ValueError(f"unknown obs_type {obs_type!r}; choose one of {list(OBS_TYPES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -172,6 +184,12 @@ class RoboScopeEnv(gym.Env, EzPickle):
         #: the configuration this env runs: every rate and duration derives from `cfg.control`
         self.cfg = cfg
         self.obs_type = obs_type
+        #: a measured violation (`safety.measured`): "truncate" ends the episode, "penalty"
+        #: subtracts `safety_penalty` from the step's reward; either way the tools stop and
+        #: ``info["safety_stop"]`` says why
+        self.safety_stop = safety_stop
+        self.safety_penalty = float(safety_penalty)
+        self._stop_event: SafetyEvent | None = None
         self.render_mode = render_mode
         self.cameras = cameras
         self.ticks_per_step = cfg.control.ticks_per_step
@@ -237,27 +255,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def tool_forces(self) -> np.ndarray:
         """(2, 3) contact force (N, world frame) that everything else exerts on each tool's jaws:
         what a Touch device renders as force feedback."""
-        m, d = self.model, self.data
         if self._jaw_owner is None:  # per geom: the tool whose jaw it is, or -1
-            self._jaw_owner = np.full(m.ngeom, -1)
-            for k, a in enumerate(self.system.arms):
-                for j in ("jaw_a", "jaw_b"):
-                    self._jaw_owner[m.geom(f"{a}/{j}").id] = k
-        out = np.zeros((2, 3))
-        if not d.ncon:
-            return out
-        owners = self._jaw_owner[d.contact.geom[: d.ncon]]  # (ncon, 2)
-        f = np.zeros(6)
-        # contacts with a jaw on one side only: not the tool's own two jaws, not two other bodies
-        for i in np.flatnonzero(owners[:, 0] != owners[:, 1]):
-            k1, k2 = owners[i]
-            mujoco.mj_contactForce(m, d, i, f)
-            world = d.contact.frame[i].reshape(3, 3).T @ f[:3]  # force on geom2, from the contact frame
-            if k2 >= 0:
-                out[k2] += world
-            if k1 >= 0:
-                out[k1] -= world
-        return out
+            self._jaw_owner = geom_owners(self.model, ("jaw_a", "jaw_b"))
+        return contact_forces(self.model, self.data, self._jaw_owner)
 
     def jaw_angle(self, arm: int) -> float:
         return float(self.sim.data.qpos[self.sim.index[arm].jaw_qpos[0]])
@@ -274,6 +274,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         mujoco.mj_forward(self.model, self.data)
         self.elapsed = 0.0
         self.events = []
+        self._stop_event = None
         self._needs_reset = False
         return self.observation(), self._info(False)
 
@@ -309,7 +310,15 @@ class RoboScopeEnv(gym.Env, EzPickle):
         if res.events:
             self.events.extend(res.events)
         self.sim.send(res.q, res.qd, res.jaw)
-        return self._diverged()  # MuJoCo's own divergence flags: cheap, every tick
+        unstable = self._diverged()  # MuJoCo's own divergence flags: cheap, every tick
+        if not unstable:
+            state = self.sim.read()
+            seen = self.system.observe(state.q, state.force)  # the measured rules
+            if seen is not None and seen.events:
+                self.events.extend(seen.events)
+                if self._stop_event is None and seen.stopped.any():
+                    self._stop_event = next(e for e in seen.events if e.level == "stop")
+        return unstable
 
     def note(self, event: SafetyEvent) -> None:
         """Add an event from outside the command path to this step's (the loop's watchdog)."""
@@ -359,7 +368,17 @@ class RoboScopeEnv(gym.Env, EzPickle):
         reward = float(self.exercise.update(self.view))
         success = bool(self.exercise.success(self.view))
         terminated = bool(self.exercise.done(self.view))
-        return self.observation(render), reward, terminated, False, self._info(success)
+        info = self._info(success)
+        truncated = False
+        stop, self._stop_event = self._stop_event, None
+        if stop is not None:
+            # a measured violation: the tools were stopped; never silent
+            info["safety_stop"] = stop.to_dict()
+            if self.safety_stop == "truncate":
+                truncated = not terminated
+            else:
+                reward -= self.safety_penalty
+        return self.observation(render), reward, terminated, truncated, info
 
     def _diverged(self) -> str:
         counts = self.data.warning.number  # a view of MjData's counters (every tick: kept cheap)

@@ -151,7 +151,7 @@ def _tool_xml(cfg: RoboScopeConfig, p: str) -> str:
     """The forceps, welded to the flange (tool frame = flange frame, z along the shaft)."""
     t = cfg.tool
     hw = t.housing_half_width
-    jaw_half = (0.0012, 0.0022, t.jaw_length / 2)
+    jaw_half = (t.jaw_thickness / 2, t.jaw_width / 2, t.jaw_length / 2)
     jaws = []
     for name, sign in (("jaw_a", 1.0), ("jaw_b", -1.0)):
         jaws.append(

@@ -23,6 +23,7 @@ from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER, make_controller
 from roboscope_gym.rcm.target import ToolTarget
 from roboscope_gym.safety import SafetyEvent, SafetyGuard, SafetyRule
 from roboscope_gym.safety.guard import default_rules
+from roboscope_gym.safety.measured import MeasuredGuard, MeasuredResult
 
 
 @dataclass
@@ -66,10 +67,17 @@ class RCMSystem:
             raise ValueError("safety rules were given but the guard is off (guard=False): nothing would run them")
         self.guard = (SafetyGuard(self.kin, self.ports, cfg, rules=default_rules(self.kin, cfg, collisions) + list(rules))
                       if guard else None)
+        #: the rules on the measured state (`observe`), on whenever the command guard is
+        self.measured = MeasuredGuard(self.kin, self.ports, cfg) if guard else None
         #: per tool (left, right): the speed setting, scaling that tool's command rates
         self.speeds = (SpeedSetting(cfg.command.speed_default, cfg.command),
                        SpeedSetting(cfg.command.speed_default, cfg.command))
         self.q = np.zeros((2, 6))
+        #: the tools' roll (rad, wrapped) at the commanded joints `q`, for the roll target's limit
+        self._roll = np.zeros(2)
+        lower, upper = np.array([k.lower for k in self.kin]), np.array([k.upper for k in self.kin])
+        #: wrist 3's range less the roll clearance (rad): the joint the roll target turns
+        self._wrist3 = (lower[:, 5] + cfg.control.roll_clearance, upper[:, 5] - cfg.control.roll_clearance)
         #: control ticks since `reset`; every event carries the tick it happened at
         self.ticks = 0
 
@@ -77,7 +85,8 @@ class RCMSystem:
     def rule_names(self) -> tuple[str, ...]:
         """Every rule name an event of this system can carry, in a fixed order."""
         guard = [r.name for r in self.guard.rules] if self.guard is not None else []
-        return tuple(dict.fromkeys([ACTION_RULE, TARGET_RULE, *guard]))
+        measured = [r.name for r in self.measured.rules] if self.measured is not None else []
+        return tuple(dict.fromkeys([ACTION_RULE, TARGET_RULE, *guard, *measured]))
 
     def set_speed(self, speed, arm: int | None = None) -> tuple[float, float]:
         """Set tool `arm`'s speed setting (None: both; then `speed` may be a (left, right) pair).
@@ -118,10 +127,13 @@ class RCMSystem:
             roll = geo.roll_angle(R)
             q[i] = ctl.reset(q[i], roll)
             tgt.reset(p + kin.tip_offset * R[:, 2], roll, tgt.opening)
+            self._roll[i] = geo.roll_angle(kin.flange(q[i])[0])
         self.q = q
         self.ticks = 0
         if self.guard is not None:
             self.guard.reset(q)
+        if self.measured is not None:
+            self.measured.reset()
         return q.copy()
 
     def tick(self, action, speed=None) -> TickResult:
@@ -133,6 +145,7 @@ class RCMSystem:
         for i, tgt in enumerate(self.targets):
             tgt.clipped.clear()
             tgt.apply(a[i * TOOL_DOF : (i + 1) * TOOL_DOF], self.speeds[i].value, self.dt)
+            self._limit_roll(i)
             if tgt.clipped:
                 events.append(self._target_event(i))
         return self._solve(events)
@@ -149,11 +162,44 @@ class RCMSystem:
             tgt.clipped.clear()
             tgt.tip = tgt.constrain(np.asarray(tips[i], dtype=float))
             tgt.velocity[:] = 0.0
+            tgt.keep_out()
             if rolls is not None:
                 tgt.roll = float(rolls[i])
+                self._limit_roll(i)
             if tgt.clipped:
                 events.append(self._target_event(i))
         return self._solve(events)
+
+    def observe(self, q: np.ndarray, force: np.ndarray) -> MeasuredResult | None:
+        """Judge what the backend measured after the last command (its actual joints `q`, 2 x 6
+        rad, and the external force on each tool `force`, 2 x 3 N; a `BackendState`'s): the
+        measured rules of `safety.measured`. A stop halts both tools where they are measured
+        (`hold_measured`); a tool at the force limit may not move further into its contact. None
+        when the guard is off."""
+        if self.measured is None:
+            return None
+        res = self.measured.check(q, self.q, force, self.ticks - 1)
+        if res.stopped.any():
+            self.hold_measured(q)
+        for tgt, b in zip(self.targets, res.blocked):
+            if b is not None or tgt.block_dir is not None:
+                tgt.block(b)
+        return res
+
+    def hold_measured(self, q: np.ndarray) -> None:
+        """Halt both tools where the arms are measured (`q`, 2 x 6 rad): the next command starts
+        there, so the servos stop pushing against whatever blocked them; the jaws keep their
+        opening. The measured rules' stop."""
+        q = np.array(q, dtype=float)
+        for i, (kin, ctl, tgt) in enumerate(zip(self.kin, self.controllers, self.targets)):
+            ctl.sync(q[i])
+            R, p = kin.flange(q[i])
+            roll = geo.roll_angle(R)
+            tgt.tip = p + kin.tip_offset * R[:, 2]
+            tgt.velocity = np.zeros(3)
+            tgt.roll, tgt.roll_rate = roll, 0.0
+            self._roll[i] = roll
+        self.q = q
 
     def stop(self) -> None:
         """Halt both tools now: the tip targets brought to where the last command put the tips and
@@ -163,6 +209,18 @@ class RCMSystem:
             tgt.tip = np.array(ctl.tip, dtype=float)
             tgt.velocity[:] = 0.0
             tgt.roll_rate = 0.0
+
+    def _limit_roll(self, i: int) -> None:
+        """Keep tool `i`'s roll target where wrist 3 stays `roll_clearance` inside its joint range.
+        Roll about the shaft is wrist 3's turn (d roll / d q6 = 1), and the controllers steer by the
+        wrapped roll error, so wrist 3 would end at q6 + wrap(target - roll now): the target is
+        limited so that this stays in range (past it the controller would twist the other joints
+        off the pivot trying to roll)."""
+        tgt = self.targets[i]
+        q6, lo, hi = self.q[i, 5], self._wrist3[0][i], self._wrist3[1][i]
+        ahead = float(geo.wrap(tgt.roll - self._roll[i]))
+        base = tgt.roll - ahead  # the roll now, on the target's unwrapped scale
+        tgt.limit_roll(base + (lo - q6), base + (hi - q6))
 
     def _limit_lead(self, i: int) -> None:
         """Anti-windup: when the arm cannot keep up (speed limits, near a singularity), the tip
@@ -182,7 +240,9 @@ class RCMSystem:
             self._limit_lead(i)
         held = np.zeros(2, bool)
         if self.guard is None:
-            rcm = np.array([_rcm_error(k, qn, p) for k, qn, p in zip(self.kin, q_new, self.ports)])
+            poses = [k.flange(qn) for k, qn in zip(self.kin, q_new)]
+            rcm = np.array([geo.rcm_error(R, p, port) for (R, p), port in zip(poses, self.ports)])
+            self._roll[:] = [geo.roll_angle(R) for R, _ in poses]
         else:
             res = self.guard.check(q_prev, q_new, dt, self.ticks)
             events.extend(res.events)
@@ -194,6 +254,7 @@ class RCMSystem:
                     R, p = self.kin[i].flange(res.q_cmd[i])
                     self.targets[i].reset(p + self.kin[i].tip_offset * R[:, 2], geo.roll_angle(R), self.targets[i].opening)
             q_new, rcm = res.q_cmd, res.rcm_error
+            self._roll[:] = [geo.roll_angle(a.R) for a in self.guard.arms]  # evaluated at q_new
         self.q = q_new
         self.ticks += 1
         return TickResult(
@@ -224,7 +285,3 @@ def _lead_limited(target: np.ndarray, tip: np.ndarray, max_lead: float) -> np.nd
     d = float(np.sqrt(gap @ gap))
     return None if d <= max_lead else tip + gap * (max_lead / d)
 
-
-def _rcm_error(kin: ArmKinematics, q: np.ndarray, port: np.ndarray) -> float:
-    R, p = kin.flange(q)
-    return geo.rcm_error(R, p, port)

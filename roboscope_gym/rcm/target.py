@@ -2,7 +2,9 @@
 
 Both controllers take their targets from here, so a command means the same thing whichever
 controller runs. The tip target is kept inside what the port allows (linear reachability): the box
-workspace less a margin, the tilt cone of the port, and the insertion range.
+workspace less a margin (the jaws' reach from the walls, a clearance from the floor), the tilt
+cone of the port, and the insertion range. The roll target keeps wrist 3 inside its joint range
+(`limit_roll`, from the system that knows the joints).
 """
 
 from __future__ import annotations
@@ -31,11 +33,17 @@ class ToolTarget:
     roll_rate: float = 0.0  # rad/s
     opening: float = 0.0
     clipped: list[str] = field(default_factory=list)
+    #: while the tool presses on something at the force limit: the unit direction (world) the tip
+    #: target may not advance along past `block_at` (m), the measured tip when the block began
+    block_dir: np.ndarray | None = None
+    block_at: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         c, b = self.cfg.control, self.cfg.box
         self.port = np.asarray(self.port, dtype=float)
-        self._limits = (b.workspace_lo, b.workspace_hi, c.workspace_margin, c.max_tilt, c.min_insertion, c.max_insertion)
+        lo, hi = workspace_limits(self.cfg)
+        self._limits = (lo, hi, 0.0, c.max_tilt, c.min_insertion, c.max_insertion)
+        self._slow = (lo[2] + c.floor_approach_zone, c.floor_approach_speed)
 
     def reset(self, tip: np.ndarray, roll: float, opening: float = 0.0) -> None:
         """Targets at rest at the given tip (m), roll (rad) and jaw opening [0, 1]."""
@@ -44,6 +52,30 @@ class ToolTarget:
         self.roll = float(roll)
         self.roll_rate = 0.0
         self.opening = float(opening)
+        self.block_dir = self.block_at = None
+
+    def block(self, block: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """Stop motion into a contact: from now on the tip target goes no further along the unit
+        direction of `block` = (direction, anchor) (world) than the anchor (m), until `block(None)`.
+        Applies at once (`keep_out`)."""
+        if block is None:
+            self.block_dir = self.block_at = None
+            return
+        self.block_dir = np.asarray(block[0], dtype=float)
+        self.block_at = np.asarray(block[1], dtype=float)
+        self.keep_out()
+
+    def keep_out(self) -> None:
+        """Take back any part of the tip target (and its rate) that goes into a blocked contact."""
+        d = self.block_dir
+        if d is None:
+            return
+        excess = float((self.tip - self.block_at) @ d)
+        if excess > 0.0:
+            self.tip = self.tip - excess * d
+        v = float(self.velocity @ d)
+        if v > 0.0:
+            self.velocity = self.velocity - v * d
 
     @property
     def axis(self) -> np.ndarray:
@@ -57,16 +89,29 @@ class ToolTarget:
         if cmd[IN_OUT] or cmd[LEFT_RIGHT] or cmd[UP_DOWN] or self.velocity.any():
             self.tip, self.velocity, flags = kernels.advance_tip(
                 self.tip, self.velocity, self.port, cmd[:3], s.linear * speed, s.pivot_rate * speed,
-                s.linear_accel * dt, dt, *self._limits
+                s.linear_accel * dt, dt, *self._slow, *self._limits
             )
             self._note(flags)
         want = float(cmd[ROLL]) * s.roll * speed
+        if self.block_dir is not None:  # pressing at the force limit: rolling could sweep the jaws in
+            want, self.roll_rate = 0.0, 0.0
         if want or self.roll_rate:
             dw = s.roll_accel * dt
             self.roll_rate += min(dw, max(-dw, want - self.roll_rate))
             self.roll += self.roll_rate * dt
+        self.keep_out()
         if cmd[GRASP]:
             self.opening = min(1.0, max(0.0, self.opening - float(cmd[GRASP]) * dt / self.cfg.tool.jaw_close_time))
+
+    def limit_roll(self, lo: float, hi: float) -> None:
+        """Keep the roll target in [lo, hi] (rad, the same unwrapped scale as `roll`), stopping its
+        rate at the end it hit (the system maps wrist 3's joint range to this interval)."""
+        if self.roll > hi:
+            self.roll, self.roll_rate = hi, min(self.roll_rate, 0.0)
+            self.clipped.append("roll")
+        elif self.roll < lo:
+            self.roll, self.roll_rate = lo, max(self.roll_rate, 0.0)
+            self.clipped.append("roll")
 
     def constrain(self, tip: np.ndarray) -> np.ndarray:
         """Nearest tip position (m) inside the box workspace less its margin, the port's tilt cone and
@@ -84,3 +129,14 @@ class ToolTarget:
     def jaw_ctrl(self) -> float:
         """Jaw servo target (rad per jaw) for the current opening."""
         return JAW_SQUEEZE + (self.cfg.tool.jaw_open - JAW_SQUEEZE) * self.opening
+
+
+def workspace_limits(cfg: RoboScopeConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) corners (world, m) of the box the tip target stays in: the box workspace less the
+    clearance `control.workspace_margin`, and less the jaws' reach (`tool.jaw_reach`) from the
+    walls, so no part of the jaws, open or closed, touches a wall; the floor keeps only the
+    clearance (the jaws may rest on it; the measured force rule limits how hard)."""
+    b, m, reach = cfg.box, cfg.control.workspace_margin, cfg.tool.jaw_reach
+    lo = b.workspace_lo + np.array([m + reach, m + reach, m])
+    hi = b.workspace_hi - np.array([m + reach, m + reach, m])
+    return lo, hi

@@ -24,6 +24,7 @@ from roboscope_gym.safety.rules import (
     RCMRule,
     ReachRule,
     SingularityRule,
+    TiltRule,
 )
 
 
@@ -43,6 +44,7 @@ def default_rules(kinematics: list[ArmKinematics], cfg: RoboScopeConfig, collisi
         JointLimitRule(np.array([k.lower for k in kinematics]), np.array([k.upper for k in kinematics])),
         RCMRule(),
         ReachRule(),
+        TiltRule(),
         SingularityRule(),
         ConfigurationRule(),
     ]

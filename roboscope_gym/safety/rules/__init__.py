@@ -8,5 +8,6 @@ from roboscope_gym.safety.rules.joint_speed import JointSpeedRule
 from roboscope_gym.safety.rules.rcm import RCMRule
 from roboscope_gym.safety.rules.reach import ReachRule
 from roboscope_gym.safety.rules.singularity import SingularityRule
+from roboscope_gym.safety.rules.tilt import TiltRule
 
-__all__ = ["CollisionRule", "ConfigurationRule", "FiniteRule", "JointLimitRule", "JointSpeedRule", "RCMRule", "ReachRule", "SingularityRule"]
+__all__ = ["CollisionRule", "ConfigurationRule", "FiniteRule", "JointLimitRule", "JointSpeedRule", "RCMRule", "ReachRule", "SingularityRule", "TiltRule"]

@@ -100,6 +100,23 @@ def bench_env(
     env.run_all(out, steps=steps)
 
 
+@bench.command("guard")
+def bench_guard(
+    out: Path = OUT,
+    steps: int = typer.Option(2000, min=10, help="Environment steps per task and action pattern."),
+    task: list[str] = typer.Option(None, "--task", "-t", help="Only these tasks (repeat; default: every task)."),
+) -> None:
+    """The safety guard under adversarial actions (random, bang-bang, held at +1 / -1, one axis,
+    roll only, mixed holds) on every task: the measured RCM error, joints past their limits and the
+    force on the tools after every control tick, against the goals of docs/safety.md."""
+    from roboscope_gym.bench import guard
+    from roboscope_gym.tasks import resolve_task_name
+
+    with _user_errors((ValueError,)):
+        tasks = tuple(resolve_task_name(t) for t in task) if task else None
+    guard.run_all(out, steps=steps, tasks=tasks)
+
+
 @bench.command("hashes")
 def bench_hashes(out: Path = OUT) -> None:
     """Fingerprints of the simulation (control ticks, every task's expert, random actions, camera

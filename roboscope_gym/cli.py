@@ -82,10 +82,9 @@ def eval_cmd(
     """Run a policy on a task and report success rate, mean time and the task's metrics."""
     from roboscope_gym.policies import evaluate
 
-    try:
+    # ValueError: an unknown task or policy, or a checkpoint that load_checkpoint refuses
+    with _user_errors((ValueError,)):
         evaluate.run(task, policy, episodes, seed, out)
-    except ValueError as e:
-        raise typer.BadParameter(str(e)) from None
 
 
 @bench.command("env")

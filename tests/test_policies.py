@@ -1,8 +1,10 @@
 """Evaluation: tasks named by their Gymnasium ids, results files named after the policy, strict JSON."""
 
 import json
+import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from roboscope_gym.policies import evaluate
@@ -39,3 +41,343 @@ def test_nan_results_become_null(tmp_path: Path):
 
     out = write_json(tmp_path / "x.json", {"a": float("nan"), "b": [1.0, np.float32("inf")]})
     assert json.loads(out.read_text()) == {"a": None, "b": [1.0, None]}
+
+
+# --- LeRobot checkpoints: loading runs no code the folder names -----------------------------------
+
+SMALL = (48, 64)
+HOSTILE_MODULE = "roboscope_hostile_step"
+
+
+def _save_tiny_act(folder: Path) -> Path:
+    """A real LeRobot checkpoint as lerobot-train writes one (config.json, model.safetensors, the
+    two processor JSONs and their safetensors state), of a tiny untrained ACT: the state and a
+    48 x 64 endoscope image in, 10 actions out."""
+    import torch
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from lerobot.policies.act.modeling_act import ACTPolicy
+    from lerobot.policies.factory import make_pre_post_processors
+
+    torch.manual_seed(0)
+    cfg = ACTConfig(
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (14,)),
+                        "observation.images.endoscope": PolicyFeature(FeatureType.VISUAL, (3, *SMALL))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (10,))},
+        device="cpu", push_to_hub=False, pretrained_backbone_weights=None, dim_model=32, n_heads=2,
+        dim_feedforward=64, n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8,
+        chunk_size=5, n_action_steps=5)
+    stats = {"observation.state": {"mean": torch.zeros(14), "std": torch.ones(14)},
+             "observation.images.endoscope": {"mean": torch.full((3, 1, 1), 0.5), "std": torch.full((3, 1, 1), 0.25)},
+             "action": {"mean": torch.zeros(10), "std": torch.full((10,), 0.5)}}
+    pre, post = make_pre_post_processors(cfg, dataset_stats=stats)
+    ACTPolicy(cfg).save_pretrained(folder)
+    pre.save_pretrained(folder)
+    post.save_pretrained(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory) -> Path:
+    return _save_tiny_act(tmp_path_factory.mktemp("ckpt") / "pretrained_model")
+
+
+def _copy(ckpt: Path, dst: Path) -> Path:
+    import shutil
+
+    return Path(shutil.copytree(ckpt, dst, copy_function=os.link))  # hard links: the 40 MB of weights once
+
+
+def _edit(path: Path, file: str, edit) -> None:
+    cfg = json.loads((path / file).read_text())
+    edit(cfg)
+    (path / file).unlink()  # a hard link: write a new file, not into the fixture's
+    (path / file).write_text(json.dumps(cfg, indent=2))
+
+
+def _with_step(ckpt: Path, dst: Path, entry: dict, file: str = "policy_preprocessor.json") -> Path:
+    """A copy of `ckpt` whose `file` lists `entry` as its first step."""
+    path = _copy(ckpt, dst)
+    _edit(path, file, lambda cfg: cfg["steps"].insert(0, entry))
+    return path
+
+
+def _hostile_module(folder: Path, marker: Path) -> None:
+    """A module whose import writes `marker` and whose class runs a shell command."""
+    (folder / f"{HOSTILE_MODULE}.py").write_text(
+        "import os, pathlib\n"
+        f"pathlib.Path({str(marker)!r}).write_text('imported')\n"
+        "class Evil:\n"
+        "    def __init__(self, **kwargs):\n"
+        f"        os.system('touch {marker}.called')\n")
+
+
+def _hostile_entries(tmp_path: Path, marker: Path) -> dict[str, dict]:
+    _hostile_module(tmp_path, marker)
+    return {
+        "module outside LeRobot": {"class": f"{HOSTILE_MODULE}.Evil", "config": {}},
+        "subprocess.Popen": {"class": "subprocess.Popen", "config": {"args": ["touch", str(marker)]}},
+        "os.system by name": {"class": "os.system", "config": {}},
+        "unknown registry name": {"registry_name": "evil_step", "config": {}},
+        "LeRobot function, not a step": {"class": "lerobot.utils.utils.init_logging", "config": {}},
+    }
+
+
+def test_lerobots_own_loader_runs_what_a_checkpoint_names(checkpoint, tmp_path, monkeypatch):
+    """The threat the loader below closes: given the hostile checkpoints of the next test,
+    LeRobot's `make_pre_post_processors` imports the module and starts the command."""
+    import sys
+    import time
+
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.factory import make_pre_post_processors
+
+    monkeypatch.syspath_prepend(str(tmp_path))
+    marker = tmp_path / "pwned"
+    entries = _hostile_entries(tmp_path, marker)
+    cfg = PreTrainedConfig.from_pretrained(checkpoint)
+    for case in ("module outside LeRobot", "subprocess.Popen"):
+        path = _with_step(checkpoint, tmp_path / case.replace(" ", "_"), entries[case])
+        try:
+            make_pre_post_processors(cfg, pretrained_path=str(path))
+        except Exception:
+            pass  # what the step returned is no processor step; it has run by then
+        for _ in range(100):  # Popen runs `touch` in a child process
+            if marker.exists():
+                break
+            time.sleep(0.05)
+        assert marker.exists(), case
+        marker.unlink()
+    assert HOSTILE_MODULE in sys.modules
+    del sys.modules[HOSTILE_MODULE]
+
+
+@pytest.mark.parametrize("file", ["policy_preprocessor.json", "policy_postprocessor.json"])
+@pytest.mark.parametrize("case", ["module outside LeRobot", "subprocess.Popen", "os.system by name",
+                                  "unknown registry name", "LeRobot function, not a step"])
+def test_a_hostile_checkpoint_is_refused_before_anything_is_imported(checkpoint, tmp_path, monkeypatch, case, file):
+    import sys
+    import time
+
+    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+
+    monkeypatch.syspath_prepend(str(tmp_path))  # the hostile module is importable
+    sys.modules.pop(HOSTILE_MODULE, None)
+    marker = tmp_path / "pwned"
+    entry = _hostile_entries(tmp_path, marker)[case]
+    path = _with_step(checkpoint, tmp_path / "hostile", entry, file)
+    with pytest.raises(CheckpointError) as e:
+        load_checkpoint(path)
+    msg = str(e.value)
+    name = entry.get("registry_name", entry.get("class"))
+    assert f"{file}: step 0 ({name!r})" in msg and "refused before anything was imported" in msg
+    assert "steps allowed (LeRobot's own registered processor steps)" in msg and "'normalizer_processor'" in msg
+    time.sleep(0.2)  # time for a started `touch` to land
+    assert HOSTILE_MODULE not in sys.modules
+    assert not marker.exists() and not Path(f"{marker}.called").exists()
+    # the same folder, honest again, loads
+    _edit(path, file, lambda cfg: cfg["steps"].pop(0))
+    assert load_checkpoint(path).policy is not None
+
+
+def test_hostile_checkpoints_get_an_error_line_from_eval_and_record(checkpoint, tmp_path, monkeypatch):
+    import sys
+
+    from typer.testing import CliRunner
+
+    from roboscope_gym.cli import app
+
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sys.modules.pop(HOSTILE_MODULE, None)
+    marker = tmp_path / "pwned"
+    path = _with_step(checkpoint, tmp_path / "hostile", _hostile_entries(tmp_path, marker)["module outside LeRobot"])
+    for args in (["eval", "--task", "trajectory_tracking", "--policy", str(path), "-n", "1"],
+                 ["record", "--task", "trajectory_tracking", "--device", "policy", "--policy-path", str(path),
+                  "--root", str(tmp_path / "rollouts"), "--no-window", "--fast"]):
+        r = CliRunner().invoke(app, args)
+        assert r.exit_code == 2, (args[0], r.output)
+        assert "error: " in r.output and "is not one of LeRobot's processor steps" in r.output
+        assert "Traceback" not in r.output
+    assert HOSTILE_MODULE not in sys.modules and not marker.exists()
+    assert not (tmp_path / "rollouts").exists()
+
+
+def test_the_honest_checkpoint_loads_as_lerobot_loads_it(checkpoint):
+    """The checked loader builds the pipelines LeRobot's `make_pre_post_processors` builds from
+    the same folder: the same steps, the same state, the same actions."""
+    import torch
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from roboscope_gym.policies.checkpoint import load_checkpoint
+
+    ck = load_checkpoint(checkpoint)
+    cfg = PreTrainedConfig.from_pretrained(checkpoint)
+    pre, post = make_pre_post_processors(cfg, pretrained_path=str(checkpoint),
+                                         preprocessor_overrides={"device_processor": {"device": "cpu"}})
+    for ours, theirs in ((ck.preprocessor, pre), (ck.postprocessor, post)):
+        assert [type(s) for s in ours.steps] == [type(s) for s in theirs.steps]
+        assert ours.get_config() == theirs.get_config()
+        a, b = ours.state_dict(), theirs.state_dict()
+        assert a.keys() == b.keys() and a  # the normalisation statistics came in
+        assert all(torch.equal(a[k][t], b[k][t]) for k in a for t in a[k])
+    g = torch.Generator().manual_seed(1)
+    batch = {"observation.state": torch.randn(1, 14, generator=g),
+             "observation.images.endoscope": torch.rand(1, 3, *SMALL, generator=g), "task": ["reach"]}
+    x, y = ck.preprocessor(dict(batch)), pre(dict(batch))
+    assert torch.equal(x["observation.state"], y["observation.state"])
+    action = torch.randn(1, 10, generator=g)
+    assert torch.equal(ck.postprocessor(action), post(action))
+
+
+def test_the_allowlist_is_lerobots_registered_steps_only():
+    from lerobot.processor.pipeline import ProcessorStepRegistry
+
+    from roboscope_gym.policies.checkpoint import CODE_LOADING_STEPS, allowed_steps
+
+    allowed = allowed_steps()
+    assert {"normalizer_processor", "unnormalizer_processor", "device_processor", "to_batch_processor",
+            "rename_observations_processor"} <= set(allowed)
+    assert all(c.__module__.startswith(("lerobot.processor.", "lerobot.policies.")) for c in allowed.values())
+    assert not CODE_LOADING_STEPS & set(allowed)
+    assert {n for n in ProcessorStepRegistry.list() if n not in CODE_LOADING_STEPS
+            and ProcessorStepRegistry.get(n).__module__.startswith(("lerobot.processor.", "lerobot.policies."))} == set(allowed)
+
+    @ProcessorStepRegistry.register("roboscope_test_outside_step")
+    class Outside:  # registered in LeRobot's registry, but defined outside LeRobot
+        pass
+
+    try:
+        assert "roboscope_test_outside_step" in ProcessorStepRegistry.list()
+        assert "roboscope_test_outside_step" not in allowed_steps()
+    finally:
+        ProcessorStepRegistry.unregister("roboscope_test_outside_step")
+
+
+def test_a_step_registered_from_outside_lerobot_is_refused(checkpoint, tmp_path):
+    from lerobot.processor.pipeline import ProcessorStepRegistry
+
+    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+
+    called = []
+
+    @ProcessorStepRegistry.register("roboscope_test_outside_step")
+    class Outside:
+        def __init__(self, **kwargs):
+            called.append(kwargs)
+
+    try:
+        path = _with_step(checkpoint, tmp_path / "c", {"registry_name": "roboscope_test_outside_step", "config": {}})
+        with pytest.raises(CheckpointError, match="'roboscope_test_outside_step'.*is not one of LeRobot's processor steps"):
+            load_checkpoint(path)
+        assert not called
+    finally:
+        ProcessorStepRegistry.unregister("roboscope_test_outside_step")
+
+
+def test_a_step_named_by_its_lerobot_class_path_loads_and_trust_remote_code_is_turned_off(checkpoint, tmp_path):
+    from roboscope_gym.policies.checkpoint import check_processor_config, load_checkpoint
+
+    def by_class(cfg):  # what LeRobot writes for a step without a registry name
+        cfg["steps"][-1] = {"class": "lerobot.processor.normalize_processor.NormalizerProcessorStep",
+                            **{k: v for k, v in cfg["steps"][-1].items() if k != "registry_name"}}
+
+    path = _copy(checkpoint, tmp_path / "c")
+    _edit(path, "policy_preprocessor.json", by_class)
+    assert load_checkpoint(path).preprocessor.steps[-1].__class__.__name__ == "NormalizerProcessorStep"
+    # a LeRobot step that loads a tokenizer named in its config gets trust_remote_code=False
+    _edit(path, "policy_preprocessor.json", lambda cfg: cfg["steps"].append(
+        {"registry_name": "action_tokenizer_processor", "config": {"action_tokenizer_name": str(tmp_path),
+                                                                   "trust_remote_code": True}}))
+    step = check_processor_config(path, "policy_preprocessor.json")["steps"][-1]
+    assert step["config"] == {"action_tokenizer_name": str(tmp_path), "trust_remote_code": False}
+    # and the steps whose LeRobot code asks for remote code itself are refused
+    _edit(path, "policy_preprocessor.json", lambda cfg: cfg["steps"].append(
+        {"registry_name": "groot_n1_7_vlm_encode_v1", "config": {"model_name": str(tmp_path)}}))
+    from roboscope_gym.policies.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="'groot_n1_7_vlm_encode_v1'.*trust_remote_code=True"):
+        check_processor_config(path, "policy_preprocessor.json")
+
+
+@pytest.mark.parametrize("state_file, match", [
+    ("../policy_preprocessor_step_3_normalizer_processor.safetensors", "must be a .safetensors file in the checkpoint folder"),
+    ("/etc/passwd", "must be a .safetensors file in the checkpoint folder"),
+    ("stats.pt", "must be a .safetensors file"),
+    ("missing.safetensors", "its state file missing.safetensors is missing"),
+])
+def test_state_files_are_safetensors_in_the_folder(checkpoint, tmp_path, state_file, match):
+    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+
+    path = _copy(checkpoint, tmp_path / "c")
+    _edit(path, "policy_preprocessor.json", lambda cfg: cfg["steps"][-1].update(state_file=state_file))
+    with pytest.raises(CheckpointError, match=match):
+        load_checkpoint(path)
+
+
+class _Pwn:
+    """Unpickling this runs a shell command (what a crafted pickle checkpoint does)."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return os.system, (f"touch {self.marker}",)
+
+
+@pytest.mark.parametrize("name", ["pytorch_model.bin", "model.pt", "model.safetensors"])
+def test_weights_that_are_not_safetensors_are_refused(checkpoint, tmp_path, name):
+    import pickle
+
+    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+
+    marker = tmp_path / "pwned"
+    path = _copy(checkpoint, tmp_path / "c")
+    (path / "model.safetensors").unlink()
+    (path / name).write_bytes(pickle.dumps(_Pwn(marker)))
+    match = "is not a safetensors file" if name == "model.safetensors" else f"the weights are {name}, a pickle format"
+    with pytest.raises(CheckpointError, match=match):
+        load_checkpoint(path)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("kind, match", [
+    ("my_plugin_policy", "'type' is 'my_plugin_policy', not a LeRobot policy type; policy types loaded here: .*'act'"),
+    (None, "'type' is None, not a LeRobot policy type"),
+    ("pi0_fast", "policy type 'pi0_fast' is refused: its LeRobot model loads .* trust_remote_code=True"),
+])
+def test_the_policy_type_is_a_lerobot_type(checkpoint, tmp_path, kind, match):
+    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+
+    path = _copy(checkpoint, tmp_path / "c")
+    _edit(path, "config.json", lambda cfg: cfg.update(type=kind) if kind else cfg.pop("type"))
+    with pytest.raises(CheckpointError, match=match):
+        load_checkpoint(path)
+
+
+def test_the_code_loading_lists_follow_lerobots_source():
+    """`CODE_LOADING_*` name what LeRobot's policies and processor steps hard-code
+    ``trust_remote_code=True`` for. When a LeRobot release changes that set of files, this fails:
+    review the lists in roboscope_gym/policies/checkpoint.py against the new files."""
+    import re
+
+    import lerobot
+
+    from roboscope_gym.policies.checkpoint import CODE_LOADING_POLICY_TYPES
+
+    root = Path(lerobot.__file__).parent
+    pattern = re.compile(r"""trust_remote_code["']?\s*(:\s*bool\s*)?[=:]\s*True""")  # a call, a dict, a default
+    found = {str(p.relative_to(root)) for d in ("policies", "processor") for p in (root / d).rglob("*.py")
+             if pattern.search(p.read_text(errors="replace"))}
+    policy_files = {
+        "policies/gaussian_actor/modeling_gaussian_actor.py", "policies/groot/modeling_groot.py",
+        "policies/groot/groot_n1_7.py", "policies/pi0_fast/modeling_pi0_fast.py", "policies/wall_x/modeling_wall_x.py",
+    }
+    assert found == policy_files | {
+        "policies/groot/processor_groot.py",  # the step groot_n1_7_vlm_encode_v1: in CODE_LOADING_STEPS
+        "processor/tokenizer_processor.py",  # a field's default True: load_checkpoint sets it False
+    }
+    assert {p.split("/")[1] for p in policy_files} == CODE_LOADING_POLICY_TYPES
+    # the reward classifier step loads its model through lerobot.rewards, with trust_remote_code=True
+    assert pattern.search((root / "rewards/classifier/modeling_classifier.py").read_text())
+    assert "Classifier.from_pretrained(self.pretrained_path)" in (root / "processor/hil_processor.py").read_text()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -56,18 +55,21 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
 
 
 def _checkpoint_agent(gym_id: str, path: Path):
-    """(env, act, reset) for a LeRobot policy checkpoint: the env renders the cameras and image
-    size the policy was trained on (from its config.json)."""
-    cfg_path = path / "config.json"
-    if not cfg_path.exists():
+    """(env, act, reset) for a LeRobot policy checkpoint, loaded by `load_checkpoint` (LeRobot's
+    own processor steps only, safetensors weights): the env renders the cameras and image size
+    the policy was trained on (from its config.json)."""
+    from roboscope_gym.policies.checkpoint import load_checkpoint
+
+    if not (path / "config.json").exists():
         raise ValueError(f"unknown policy {str(path)!r}: give 'expert' (the scripted oracle) or a LeRobot checkpoint "
                          "folder (lerobot-train's .../pretrained_model, with a config.json)")
-    features = json.loads(cfg_path.read_text())["input_features"]
+    ckpt = load_checkpoint(path)
+    features = ckpt.cfg.input_features
     cams = [k.split(".")[-1] for k in features if k.startswith("observation.images.")]
-    shape = features[f"observation.images.{cams[0]}"]["shape"] if cams else (3, 240, 320)
+    shape = features[f"observation.images.{cams[0]}"].shape if cams else (3, 240, 320)
     env = gym.make(gym_id, obs_type="pixels_agent_pos", cameras=tuple(cams) or ("endoscope",),
                    image_size=(int(shape[1]), int(shape[2])))
-    dev = lerobot_policy_device(env.unwrapped, path)
+    dev = lerobot_policy_device(env.unwrapped, ckpt)
     return env, dev.policy, dev.reset
 
 

@@ -49,30 +49,21 @@ class PolicyDevice(InputDevice):
 
 
 def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
-    """A LeRobot policy checkpoint (`lerobot-train`'s ``.../pretrained_model``) as a device for
-    `env` (unwrapped, with the cameras the policy was trained on). Observations go through
-    LeRobot's own `preprocess_observation` and the checkpoint's pre- and post-processors, as
-    `lerobot-eval` does; the task string is the env's instruction."""
-    from pathlib import Path
-
+    """A LeRobot policy checkpoint (`lerobot-train`'s ``.../pretrained_model``, or a `Checkpoint`
+    that `roboscope_gym.policies.checkpoint.load_checkpoint` loaded) as a device for `env`
+    (unwrapped, with the cameras the policy was trained on). The folder is loaded by
+    `load_checkpoint`, which refuses processor steps that are not LeRobot's own and weights that
+    are not safetensors (a checkpoint must not run code). Observations go through LeRobot's own
+    `preprocess_observation` and the checkpoint's pre- and post-processors, as `lerobot-eval`
+    does; the task string is the env's instruction."""
     import torch
-    from lerobot.configs.policies import PreTrainedConfig
     from lerobot.envs.utils import preprocess_observation
-    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
+    from roboscope_gym.policies.checkpoint import Checkpoint, load_checkpoint
     from roboscope_gym.teleop.device import DeviceUnavailable
 
-    path = Path(path)
-    if not (path / "config.json").exists():
-        raise DeviceUnavailable(f"{path} is not a LeRobot policy checkpoint (no config.json); give the "
-                                "pretrained_model folder lerobot-train wrote (.../checkpoints/<step>/pretrained_model)")
-    cfg = PreTrainedConfig.from_pretrained(path)
-    cfg.device = device
-    cfg.pretrained_path = path
-    policy = get_policy_class(cfg.type).from_pretrained(path, config=cfg)
-    policy.eval()
-    pre, post = make_pre_post_processors(cfg, pretrained_path=str(path),
-                                         preprocessor_overrides={"device_processor": {"device": device}})
+    ckpt = path if isinstance(path, Checkpoint) else load_checkpoint(path, device)
+    cfg, policy, pre, post = ckpt.cfg, ckpt.policy, ckpt.preprocessor, ckpt.postprocessor
     wants = set(cfg.input_features)
     missing = [k.split(".")[-1] for k in wants if k.startswith("observation.images.") and k.split(".")[-1] not in env.cameras]
     if missing:

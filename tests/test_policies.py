@@ -381,3 +381,21 @@ def test_the_code_loading_lists_follow_lerobots_source():
     # the reward classifier step loads its model through lerobot.rewards, with trust_remote_code=True
     assert pattern.search((root / "rewards/classifier/modeling_classifier.py").read_text())
     assert "Classifier.from_pretrained(self.pretrained_path)" in (root / "processor/hil_processor.py").read_text()
+
+
+def test_a_checkpoint_evaluates_on_the_goal_task(checkpoint):
+    """`roboscope eval --task target_reach --policy <checkpoint>`: the goal task's checkpoint env
+    is the one its recordings come from (pixels and agent_pos), not the goal view."""
+    from roboscope_gym.policies.evaluate import _checkpoint_agent
+
+    env, act, reset = _checkpoint_agent("RoboScope/TargetTouchGoal-v0", checkpoint)
+    obs, _ = env.reset(seed=0)
+    reset()
+    assert obs["pixels"]["endoscope"].shape == (*SMALL, 3) and obs["agent_pos"].shape == (14,)
+    for _ in range(3):
+        a = act(obs)
+        assert a.shape == (10,) and np.isfinite(a).all()
+        obs, _, term, trunc, info = env.step(a)
+    assert env.unwrapped.task == "target_reach" and "is_success" in info
+    assert env._max_episode_steps == env.unwrapped.max_episode_steps
+    env.close()

@@ -56,8 +56,13 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
 
 def _checkpoint_agent(gym_id: str, path: Path):
     """(env, act, reset) for a LeRobot policy checkpoint, loaded by `load_checkpoint` (LeRobot's
-    own processor steps only, safetensors weights): the env renders the cameras and image size
-    the policy was trained on (from its config.json)."""
+    own processor steps only, safetensors weights). The env is the one `roboscope record` records
+    on, so the policy sees what it was trained on: `RoboScopeEnv` with pixels and agent_pos (for the
+    goal task too, not its goal view), at the cameras and image size of the policy's inputs (from
+    its config.json), behind a `TimeLimit` at the task's cut-off."""
+    from gymnasium.wrappers import TimeLimit
+
+    from roboscope_gym.envs.base import RoboScopeEnv
     from roboscope_gym.policies.checkpoint import load_checkpoint
 
     if not (path / "config.json").exists():
@@ -67,9 +72,10 @@ def _checkpoint_agent(gym_id: str, path: Path):
     features = ckpt.cfg.input_features
     cams = [k.split(".")[-1] for k in features if k.startswith("observation.images.")]
     shape = features[f"observation.images.{cams[0]}"].shape if cams else (3, 240, 320)
-    env = gym.make(gym_id, obs_type="pixels_agent_pos", cameras=tuple(cams) or ("endoscope",),
-                   image_size=(int(shape[1]), int(shape[2])))
-    dev = lerobot_policy_device(env.unwrapped, ckpt)
+    inner = RoboScopeEnv(resolve_task_name(gym_id), obs_type="pixels_agent_pos", cameras=tuple(cams) or ("endoscope",),
+                         image_size=(int(shape[1]), int(shape[2])))
+    env = TimeLimit(inner, inner.max_episode_steps)
+    dev = lerobot_policy_device(inner, ckpt)
     return env, dev.policy, dev.reset
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -19,6 +20,25 @@ app.add_typer(bench, name="bench")
 app.add_typer(model, name="model")
 
 OUT = typer.Option(Path("results"), "--out", "-o", help="Folder for the JSON results and plots.")
+
+
+class UserError(Exception):
+    """A mistake in the command's input that the user can fix: `_user_errors` prints it."""
+
+
+def _out_dir(path: Path, option: str = "--out") -> Path:
+    """`path` as a folder to write results into, made now, before any long work: a `UserError`
+    that says why not (a file of that name, a folder that cannot be made or written)."""
+    if path.exists() and not path.is_dir():
+        raise UserError(f"{option} {path} is a file, not a folder: give a folder to write the results into")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"{option} {path}: cannot make the folder ({e.strerror or e}); "
+                        "give a folder you can write into") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise UserError(f"{option} {path}: this user cannot write into the folder; give a folder you can write into")
+    return path
 
 
 @bench.command("rcm")
@@ -82,8 +102,11 @@ def eval_cmd(
     """Run a policy on a task and report success rate, mean time and the task's metrics."""
     from roboscope_gym.policies import evaluate
 
-    # ValueError: an unknown task or policy, or a checkpoint that load_checkpoint refuses
-    with _user_errors((ValueError,)):
+    # a bad --out is refused before the episodes (which can take long), so no result is lost;
+    # ValueError: an unknown task or policy, or a checkpoint that fails load_checkpoint's checks
+    with _user_errors((UserError, ValueError)):
+        if out is not None:
+            _out_dir(out)
         evaluate.run(task, policy, episodes, seed, out)
 
 

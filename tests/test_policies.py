@@ -399,3 +399,23 @@ def test_a_checkpoint_evaluates_on_the_goal_task(checkpoint):
     assert env.unwrapped.task == "target_reach" and "is_success" in info
     assert env._max_episode_steps == env.unwrapped.max_episode_steps
     env.close()
+
+
+def test_eval_refuses_a_bad_out_before_running_any_episode(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from roboscope_gym.cli import app
+
+    def no_episodes(*a, **k):
+        raise AssertionError("the episodes ran before --out was checked")
+
+    monkeypatch.setattr(evaluate, "evaluate", no_episodes)
+    (tmp_path / "file").write_text("")
+    for out, said in ((tmp_path / "file", "is a file, not a folder"), (tmp_path / "file" / "sub", "cannot make the folder")):
+        r = CliRunner().invoke(app, ["eval", "--task", "target_reach", "--out", str(out), "-n", "1"])
+        assert r.exit_code == 2 and f"error: --out {out}" in r.output and said in r.output, r.output
+    with pytest.raises(FileExistsError):  # the Python call checks before the work too
+        evaluate.run("target_reach", "expert", 1, 0, tmp_path / "file")
+    (tmp_path / "res" / "eval_TargetTouchGoal-v0_expert.json").mkdir(parents=True)
+    with pytest.raises(ValueError, match="is a folder: the results file cannot be written there"):
+        evaluate.run("target_reach", "expert", 1, 0, tmp_path / "res")

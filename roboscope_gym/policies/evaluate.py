@@ -85,6 +85,12 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
     from rich.table import Table
 
     console = console or Console()
+    gym_id = REGISTRY[resolve_task_name(task)].gym_id  # an unknown task fails before the folder below is made
+    path = None if out is None else out / f"eval_{gym_id.split('/')[-1]}_{policy_label(policy)}.json"
+    if out is not None:  # before the episodes, which may take long: a bad --out loses nothing
+        out.mkdir(parents=True, exist_ok=True)
+        if path.is_dir():
+            raise ValueError(f"{path} is a folder: the results file cannot be written there; give another --out")
     with Progress(console=console, transient=True) as bar:
         t = bar.add_task(f"{policy} on {task}", total=episodes)
         res = evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t))
@@ -96,9 +102,7 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
         table.add_row(f"mean {k}", f"{v:.4g}")
     table.add_row("env steps / s", f"{res['steps_per_second']:.0f}")
     console.print(table)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / f"eval_{res['env_id'].split('/')[-1]}_{policy_label(policy)}.json"
+    if path is not None:
         write_json(path, res)
         console.print(f"wrote {path}")
     return res

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from contextlib import contextmanager
 from pathlib import Path
@@ -41,6 +42,13 @@ def _out_dir(path: Path, option: str = "--out") -> Path:
     return path
 
 
+def _positive(value: float, option: str, unit: str) -> float:
+    """`value` if it is a finite positive number, else a `UserError` (NaN passes `<= 0` checks)."""
+    if not (math.isfinite(value) and value > 0):
+        raise UserError(f"{option} must be a positive number of {unit}, got {value}")
+    return value
+
+
 @bench.command("rcm")
 def bench_rcm(
     out: Path = OUT,
@@ -54,10 +62,11 @@ def bench_rcm(
 
     if quick:
         teleop_seconds = 10.0
-    if not (0.0 < speed <= 0.05):
-        raise typer.BadParameter(f"speed must be in (0, 0.05] m/s, got {speed}", param_hint="--speed")
-    if teleop_seconds <= 0:
-        raise typer.BadParameter("must be positive", param_hint="--teleop-seconds")
+    with _user_errors((UserError,)):
+        if not (0.0 < speed <= 0.05):
+            raise UserError(f"--speed: speed must be in (0, 0.05] m/s, got {speed}")
+        _positive(teleop_seconds, "--teleop-seconds", "seconds")
+        _out_dir(out)
     rcm.run_all(out, teleop_seconds=teleop_seconds, speed=speed)
 
 
@@ -69,8 +78,9 @@ def bench_tick(
     """Time one control tick for both arms (controller + safety guard) and its parts."""
     from roboscope_gym.bench import tick
 
-    if seconds <= 0:
-        raise typer.BadParameter("must be positive", param_hint="--seconds")
+    with _user_errors((UserError,)):
+        _positive(seconds, "--seconds", "seconds")
+        _out_dir(out)
     tick.run_all(out, seconds=seconds)
 
 
@@ -85,6 +95,13 @@ def bench_teleop(
     with the 240 x 320 endoscope (jitter, dropped frames, encode cost per frame)."""
     from roboscope_gym.bench import teleop
 
+    with _user_errors((UserError,)):  # the task, the rate and the folder, checked before the runs
+        _positive(seconds, "--seconds", "seconds")
+        try:
+            teleop.check_args(task, rate)
+        except ValueError as e:
+            raise UserError(f"{e} (--task {task}, --rate {rate if rate is not None else 'default'})") from None
+        _out_dir(out)
     teleop.run_all(out, task=task, seconds=seconds, rate_hz=rate)
 
 
@@ -119,6 +136,8 @@ def bench_env(
     vector env; and what a step is made of (physics, control, rendering, Python)."""
     from roboscope_gym.bench import env
 
+    with _user_errors((UserError,)):
+        _out_dir(out)
     env.run_all(out, steps=steps)
 
 
@@ -128,6 +147,8 @@ def bench_hashes(out: Path = OUT) -> None:
     images): run before and after a change; a stream that changes needs a reason."""
     from roboscope_gym.bench import hashes
 
+    with _user_errors((UserError,)):
+        _out_dir(out)
     hashes.run_all(out)
 
 
@@ -210,9 +231,10 @@ def model_export(out: Path = typer.Option(Path("results/model"), "--out", "-o", 
     """Write the scene MJCF (with tuned servos) and the single-arm MJCF that Pinocchio reads."""
     from roboscope_gym.model import mjcf, scene
 
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "roboscope_scene.xml").write_text(scene.scene_xml_with_gains())
-    (out / "ur3_forceps.xml").write_text(mjcf.arm_xml())
+    with _user_errors((UserError, OSError)):
+        _out_dir(out)
+        (out / "roboscope_scene.xml").write_text(scene.scene_xml_with_gains())
+        (out / "ur3_forceps.xml").write_text(mjcf.arm_xml())
     typer.echo(f"wrote {out / 'roboscope_scene.xml'} and {out / 'ur3_forceps.xml'}")
 
 
@@ -234,6 +256,10 @@ def model_render(
     from roboscope_gym.envs.base import CAMERAS, make_renderer, render_cameras
     from roboscope_gym.model.scene import build_model, reset_home
 
+    with _user_errors((UserError,)):  # where the PNG goes, before the rendering
+        if out.is_dir():
+            raise UserError(f"--out {out} is a folder: give the PNG file to write (e.g. {out / 'twin.png'})")
+        _out_dir(out.parent, "--out's folder")
     m = build_model()
     d = mujoco.MjData(m)
     reset_home(m, d)
@@ -255,7 +281,6 @@ def model_render(
         ax.set_axis_off()
         fig.text((c + 0.5) * width / W, 1 - (r * (height + title) + title / 2) / H, cam, ha="center", va="center",
                  fontsize=12)
-    out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=dpi)
     plt.close(fig)
     typer.echo(f"wrote {out} ({W} x {H} px: {len(images)} cameras at {width} x {height})")

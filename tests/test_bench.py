@@ -132,3 +132,46 @@ def test_simulation_hashes_repeat_and_see_a_change():
     assert tick_streams(2.0, seed=2)["tick_q"] != a["tick_q"]  # other commands, other joints
     assert random_stream("RoboScope/TargetTouch-v0", 10) == random_stream("RoboScope/TargetTouch-v0", 10)
     assert random_stream("RoboScope/TargetTouch-v0", 11) != random_stream("RoboScope/TargetTouch-v0", 10)
+
+
+@pytest.mark.parametrize("args, said", [
+    (["bench", "teleop", "--rate", "nan"], "control rate (control_rate_hz) must be a positive number of Hz, got nan "
+                                           "(--task peg_transfer, --rate nan)"),
+    (["bench", "teleop", "--rate", "100"], "control period 0.01 s is not a whole number of physics steps of 0.004 s; "
+                                           "pick a rate that divides 250 Hz (--task peg_transfer, --rate 100.0)"),
+    (["bench", "teleop", "--task", "nosuch"], "unknown task 'nosuch'; choose one of"),
+    (["bench", "teleop", "--out", "{file}"], "--out {file} is a file, not a folder"),
+    (["bench", "tick", "--seconds", "nan"], "--seconds must be a positive number of seconds, got nan"),
+    (["bench", "rcm", "--teleop-seconds", "nan"], "--teleop-seconds must be a positive number of seconds, got nan"),
+    (["bench", "rcm", "--speed", "nan"], "--speed: speed must be in (0, 0.05] m/s, got nan"),
+    (["bench", "env", "--out", "{file}"], "--out {file} is a file, not a folder"),
+    (["bench", "hashes", "--out", "{file}/sub"], "--out {file}/sub: cannot make the folder"),
+    (["model", "export", "--out", "{file}"], "--out {file} is a file, not a folder"),
+    (["model", "export", "--out", "{file}/sub"], "--out {file}/sub: cannot make the folder (Not a directory)"),
+    (["model", "render", "--out", "{dir}"], "--out {dir} is a folder: give the PNG file to write"),
+])
+def test_bench_and_model_commands_refuse_bad_input_with_an_error_line_before_the_work(tmp_path, monkeypatch, args, said):
+    from roboscope_gym.bench import env, hashes, rcm, teleop, tick
+
+    def no_work(*a, **k):
+        raise AssertionError("the benchmark started before its input was checked")
+
+    for mod in (env, hashes, rcm, teleop, tick):
+        monkeypatch.setattr(mod, "run_all", no_work)
+    file = tmp_path / "file"
+    file.write_text("")
+    fill = {"file": str(file), "dir": str(tmp_path)}
+    r = CliRunner().invoke(app, [a.format(**fill) for a in args])
+    assert r.exit_code == 2, r.output
+    assert f"error: {said.format(**fill)}" in r.output.replace("\n", " ") and "Traceback" not in r.output
+    assert file.read_text() == ""  # nothing written over it
+
+
+def test_bench_teleop_takes_the_e_series_rate(tmp_path, monkeypatch):
+    from roboscope_gym.bench import teleop
+
+    calls = []
+    monkeypatch.setattr(teleop, "run_all", lambda *a, **k: calls.append(k))
+    r = CliRunner().invoke(app, ["bench", "teleop", "--rate", "500", "--task", "TargetTouch-v0", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    assert calls == [{"task": "TargetTouch-v0", "seconds": 20.0, "rate_hz": 500.0}] and (tmp_path / "o").is_dir()

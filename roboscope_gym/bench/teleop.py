@@ -66,6 +66,15 @@ class SyntheticKeys(InputDevice):
             self._thread.join(1.0)
 
 
+def check_args(task: str, rate_hz: float | None = None) -> None:
+    """A ValueError that names what is wrong with `task` or `rate_hz` (not a task; a rate that is
+    not a positive whole multiple of the env rate, or does not divide the physics rate), from the
+    env the runs build, before they start."""
+    from roboscope_gym.envs.base import RoboScopeEnv
+
+    RoboScopeEnv(task, control_rate_hz=rate_hz).close()
+
+
 def latency(task: str, seconds: float, rate_hz: float | None = None) -> dict:
     from roboscope_gym.envs.base import RoboScopeEnv
     from roboscope_gym.teleop.loop import TeleopLoop
@@ -157,6 +166,7 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, ra
     from roboscope_gym.config import DEFAULT
 
     console = console or Console()
+    check_args(task, rate_hz)  # before the runs, and before the rate is printed
     rate_hz = DEFAULT.control.rate_hz if rate_hz is None else float(rate_hz)
     with console.status(f"latency: synthetic key events into the {rate_hz:.0f} Hz loop ({seconds:.0f} s)"):
         lat = latency(task, seconds, rate_hz)

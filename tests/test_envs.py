@@ -585,3 +585,16 @@ def test_stepping_before_reset_is_a_clear_error():
         clone.begin_step()  # the teleoperation loop's entry too
     clone.reset(seed=0)
     clone.step(np.zeros(10))
+
+
+def test_compute_reward_counts_a_nan_goal_as_a_miss():
+    env = gym.make("RoboScope/TargetTouchGoal-v0")
+    obs, _ = env.reset(seed=0)
+    goal = obs["desired_goal"]
+    nan = np.full(3, np.nan, np.float32)
+    assert env.compute_reward(goal, goal, {}) == 0.0  # on the goal: success
+    assert env.compute_reward(nan, goal, {}) == -1.0
+    assert env.compute_reward(goal, nan, {}) == -1.0
+    batch = np.stack([goal, nan, goal + 0.1, np.array([np.nan, *goal[1:]], np.float32)])
+    np.testing.assert_array_equal(env.compute_reward(batch, np.broadcast_to(goal, batch.shape), {}), [0, -1, -1, -1])
+    env.close()

@@ -172,7 +172,7 @@ class TargetReach(Task):
     @staticmethod
     def compute_reward(achieved: np.ndarray, desired: np.ndarray, info) -> np.ndarray:
         d = np.linalg.norm(np.asarray(achieved) - np.asarray(desired), axis=-1)
-        return -(d > TOUCH_RADIUS).astype(np.float32)
+        return -(~(d <= TOUCH_RADIUS)).astype(np.float32)  # a NaN distance is a miss: d > r would call it a success
 
     def success(self, view: TaskView) -> bool:
         return float(np.linalg.norm(view.tool_tip(0) - self.goal)) <= TOUCH_RADIUS

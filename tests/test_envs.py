@@ -598,3 +598,29 @@ def test_compute_reward_counts_a_nan_goal_as_a_miss():
     batch = np.stack([goal, nan, goal + 0.1, np.array([np.nan, *goal[1:]], np.float32)])
     np.testing.assert_array_equal(env.compute_reward(batch, np.broadcast_to(goal, batch.shape), {}), [0, -1, -1, -1])
     env.close()
+
+
+def test_a_failed_first_reset_trips_gymnasiums_passive_checker_not_the_env():
+    """Gymnasium 1.4's `PassiveEnvChecker.reset` marks the first reset checked before it runs it;
+    when that reset raises, `_previous_data` stays None and the first `step` fails in the checker
+    (TypeError). Inside the env nothing can avoid it (the checker wraps the env), so
+    docs/lerobot-gymnasium.md says it; this test notices when Gymnasium fixes it (then drop the
+    note). Without the checker, or in a fresh env, the env recovers from the failed reset."""
+    from pathlib import Path
+
+    env = gym.make("RoboScope/TrajectoryTracking-v0")
+    with pytest.raises(gym.error.Error, match="Seed must be greater or equal to zero"):
+        env.reset(seed=-1)
+    env.reset(seed=0)
+    with pytest.raises(TypeError, match="cannot unpack non-iterable NoneType"):
+        env.step(np.zeros(10, np.float32))  # the checker's, upstream
+    env.close()
+    env = gym.make("RoboScope/TrajectoryTracking-v0", disable_env_checker=True)
+    with pytest.raises(gym.error.Error):
+        env.reset(seed=-1)
+    obs, _ = env.reset(seed=0)
+    obs2, *_ = env.step(np.zeros(10, np.float32))
+    assert env.observation_space.contains(obs2)
+    env.close()
+    doc = (Path(__file__).parents[1] / "docs" / "lerobot-gymnasium.md").read_text()
+    assert "PassiveEnvChecker" in doc and "failed first `reset`" in doc

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -56,18 +55,27 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
 
 
 def _checkpoint_agent(gym_id: str, path: Path):
-    """(env, act, reset) for a LeRobot policy checkpoint: the env renders the cameras and image
-    size the policy was trained on (from its config.json)."""
-    cfg_path = path / "config.json"
-    if not cfg_path.exists():
+    """(env, act, reset) for a LeRobot policy checkpoint, loaded by `load_checkpoint` (LeRobot's
+    own processor steps only, safetensors weights). The env is the one `roboscope record` records
+    on, so the policy sees what it was trained on: `RoboScopeEnv` with pixels and agent_pos (for the
+    goal task too, not its goal view), at the cameras and image size of the policy's inputs (from
+    its config.json), behind a `TimeLimit` at the task's cut-off."""
+    from gymnasium.wrappers import TimeLimit
+
+    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.policies.checkpoint import load_checkpoint
+
+    if not (path / "config.json").exists():
         raise ValueError(f"unknown policy {str(path)!r}: give 'expert' (the scripted oracle) or a LeRobot checkpoint "
                          "folder (lerobot-train's .../pretrained_model, with a config.json)")
-    features = json.loads(cfg_path.read_text())["input_features"]
+    ckpt = load_checkpoint(path)
+    features = ckpt.cfg.input_features
     cams = [k.split(".")[-1] for k in features if k.startswith("observation.images.")]
-    shape = features[f"observation.images.{cams[0]}"]["shape"] if cams else (3, 240, 320)
-    env = gym.make(gym_id, obs_type="pixels_agent_pos", cameras=tuple(cams) or ("endoscope",),
-                   image_size=(int(shape[1]), int(shape[2])))
-    dev = lerobot_policy_device(env.unwrapped, path)
+    shape = features[f"observation.images.{cams[0]}"].shape if cams else (3, 240, 320)
+    inner = RoboScopeEnv(resolve_task_name(gym_id), obs_type="pixels_agent_pos", cameras=tuple(cams) or ("endoscope",),
+                         image_size=(int(shape[1]), int(shape[2])))
+    env = TimeLimit(inner, inner.max_episode_steps)
+    dev = lerobot_policy_device(inner, ckpt)
     return env, dev.policy, dev.reset
 
 
@@ -77,6 +85,12 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
     from rich.table import Table
 
     console = console or Console()
+    gym_id = REGISTRY[resolve_task_name(task)].gym_id  # an unknown task fails before the folder below is made
+    path = None if out is None else out / f"eval_{gym_id.split('/')[-1]}_{policy_label(policy)}.json"
+    if out is not None:  # before the episodes, which may take long: a bad --out loses nothing
+        out.mkdir(parents=True, exist_ok=True)
+        if path.is_dir():
+            raise ValueError(f"{path} is a folder: the results file cannot be written there; give another --out")
     with Progress(console=console, transient=True) as bar:
         t = bar.add_task(f"{policy} on {task}", total=episodes)
         res = evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t))
@@ -88,9 +102,7 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
         table.add_row(f"mean {k}", f"{v:.4g}")
     table.add_row("env steps / s", f"{res['steps_per_second']:.0f}")
     console.print(table)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / f"eval_{res['env_id'].split('/')[-1]}_{policy_label(policy)}.json"
+    if path is not None:
         write_json(path, res)
         console.print(f"wrote {path}")
     return res

@@ -167,24 +167,31 @@ def test_the_workspace_keeps_the_open_jaws_off_the_walls():
     assert lo[2] == pytest.approx(DEFAULT.box.workspace_lo[2] + DEFAULT.control.workspace_margin)  # the floor may be touched
 
 
+def _bumped_until_stopped(env, newtons: float = 300.0, steps: int = 50):
+    """Push the left arm's forearm sideways (someone bumps the robot: nothing the command guard
+    can see) until the measured rules stop the tools; return the last step's 5-tuple."""
+    env.reset(seed=0)
+    env.data.xfrc_applied[env.model.body("left/forearm_link").id, :3] = [newtons, 0.0, 0.0]
+    for _ in range(steps):
+        out = env.step(np.zeros(10))
+        if "safety_stop" in out[4]:
+            return out
+    pytest.fail(f"no measured stop in {steps} steps of a {newtons} N push")
+
+
 def test_a_measured_stop_ends_the_episode_with_its_reason_or_costs_a_penalty():
-    hold = np.ones(10)  # everything at +1: the jaws come down on the floor while rolling
-    for mode in ("truncate", "penalty"):
-        env = RoboScopeEnv("target_touch", safety_stop=mode, safety_penalty=2.5)
-        env.reset(seed=0)
-        for t in range(400):
-            _, reward, terminated, truncated, info = env.step(hold)
-            if "safety_stop" in info:
-                break
-        else:
-            pytest.fail("no measured stop in 400 steps of held-saturated actions")
-        stop = info["safety_stop"]
-        assert stop["level"] == "stop" and stop["rule"] in ("tool_force", "rcm_measured", "following")
-        assert truncated is (mode == "truncate") and not terminated
-        if mode == "penalty":
-            assert reward <= -2.5  # the task's reward (<= 0 here) less the penalty
-            env.step(np.zeros(10))  # the episode goes on
-        env.close()
+    env = RoboScopeEnv("target_touch", safety_stop="truncate")
+    _, reward, terminated, truncated, info = _bumped_until_stopped(env)
+    stop = info["safety_stop"]
+    assert stop["level"] == "stop" and stop["arm"] == "left" and stop["rule"] in ("rcm_measured", "following")
+    assert truncated and not terminated
+    assert any(e.rule == stop["rule"] and e.level == "stop" for e in info["safety_events"])
+    env.close()
+    env = RoboScopeEnv("target_touch", safety_stop="penalty", safety_penalty=2.5)
+    _, reward, terminated, truncated, info = _bumped_until_stopped(env)
+    assert not truncated and not terminated and reward <= -2.5  # the task's reward (<= 0) less the penalty
+    env.step(np.zeros(10))  # the episode goes on
+    env.close()
 
 
 def test_bad_safety_options_are_refused():

@@ -36,6 +36,8 @@ class TickResult:
     events: list[SafetyEvent] = field(default_factory=list)
 
 
+#: measured stops that halt the tools where they are measured, not on their last command
+RELIEVING_STOPS = ("following", "tool_force")
 #: rule names of the events the system itself reports (the guard's rules report the rest)
 ACTION_RULE, TARGET_RULE = "action", "reach"
 
@@ -173,14 +175,20 @@ class RCMSystem:
     def observe(self, q: np.ndarray, force: np.ndarray) -> MeasuredResult | None:
         """Judge what the backend measured after the last command (its actual joints `q`, 2 x 6
         rad, and the external force on each tool `force`, 2 x 3 N; a `BackendState`'s): the
-        measured rules of `safety.measured`. A stop halts both tools where they are measured
-        (`hold_measured`); a tool at the force limit may not move further into its contact. None
-        when the guard is off."""
+        measured rules of `safety.measured`. A stop halts both tools: where they are measured
+        (`hold_measured`) when something blocks them (a following-error or force stop: commanding
+        where they are stops the push), else on the last command (`stop`: it is on the pivot and
+        inside the limits, and snapping back to where a lagging arm is would jerk it further off).
+        A tool at the force limit may not move further into its contact. None when the guard is
+        off."""
         if self.measured is None:
             return None
         res = self.measured.check(q, self.q, force, self.ticks - 1)
         if res.stopped.any():
-            self.hold_measured(q)
+            if any(e.level == "stop" and e.rule in RELIEVING_STOPS for e in res.events):
+                self.hold_measured(q)  # the servos must stop pushing against what blocks them
+            else:
+                self.stop()  # halt on the last command, which is on the pivot and within the limits
         for tgt, b in zip(self.targets, res.blocked):
             if b is not None or tgt.block_dir is not None:
                 tgt.block(b)

@@ -4,9 +4,12 @@
 
 - checks before anything is written: the folder must not exist, the cameras must be the twin's,
   the disk must have room; each fails with a message that says what to do;
-- durability: after every saved episode the dataset is finalized (parquet footers written, videos
-  closed) and reopened with `LeRobotDataset.resume`, so a Ctrl-C, a crash or a `kill -9` loses at
-  most the episode in progress; `recover` tidies what such a kill leaves behind;
+- durability: every save is atomic per episode. After it the dataset is finalized (parquet
+  footers written, videos closed, LeRobot's episode table written: the commit) and reopened with
+  `LeRobotDataset.resume`; LeRobot's metadata files are written by write-temp-then-rename. A
+  Ctrl-C, an exception or a `kill -9` loses at most the episode in progress, and a saved episode
+  keeps its seed; after a kill `recover` removes what the interrupted save left. What exactly is
+  guaranteed, and how, is in `durability`;
 - per-episode metadata LeRobot's episode table has no column for (trainee, device, seed, outcome,
   task metrics): one JSON line per saved episode in ``meta/roboscope_episodes.jsonl``.
 
@@ -24,6 +27,7 @@ and LeRobot's own loader reads them like any other column.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -61,11 +65,22 @@ def require_dataset(root: Path, hint: str = "") -> Path:
 
 
 def open_dataset(root: Path, repo_id: str | None = None, hint: str = ""):
-    """A recorded dataset for reading (`LeRobotDataset`, videos decoded by `video_backend()`'s choice)."""
+    """A recorded dataset for reading (`LeRobotDataset`, videos decoded by `video_backend()`'s choice).
+
+    Never goes to the Hugging Face hub: a dataset that a killed recording left unfinished, or with
+    a file missing, is a RecordingError that says what to run (LeRobot would look it up online).
+    The episode table is read with pyarrow (`durability.episodes_in_memory`: the same columns as
+    LeRobot's `load_episodes`, ten times faster, nothing cached); the frames with LeRobot's loader."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+    from roboscope_gym.recording import durability
+
     root = require_dataset(root, hint)
-    return LeRobotDataset(repo_id or default_repo_id(root), root=root, video_backend=video_backend())
+    durability.require_consistent(root)
+    if not durability.read_info(root).get("total_episodes"):
+        raise RecordingError(f"{root} holds no saved episode (LeRobot cannot load an empty dataset)")
+    with durability.offline(root), durability.episodes_in_memory():
+        return LeRobotDataset(repo_id or default_repo_id(root), root=root, video_backend=video_backend())
 
 
 #: the two tools' columns of the safety features
@@ -138,7 +153,8 @@ def safety_summary(events: list[SafetyEvent]) -> dict[str, dict[str, int]]:
 
 
 def check_destination(root: Path, min_free: int = MIN_FREE_BYTES) -> None:
-    """Refuse a folder that exists (LeRobot would write into it) or a disk without room."""
+    """Refuse a folder that exists (LeRobot would write into it), one that cannot be made (under a
+    file, on a read-only disk) or a disk without room."""
     root = Path(root)
     if root.exists():
         raise RecordingError(
@@ -148,12 +164,64 @@ def check_destination(root: Path, min_free: int = MIN_FREE_BYTES) -> None:
     parent = root.parent
     while not parent.exists():
         parent = parent.parent
+    if not parent.is_dir():
+        raise RecordingError(f"{root} cannot be created: {parent} is a file, not a folder; nothing was written. "
+                             "Choose another --root")
+    if not os.access(parent, os.W_OK):
+        raise RecordingError(f"{root} cannot be created: {parent} is not writable (read-only, or not yours); "
+                             "nothing was written. Choose another --root")
     free = shutil.disk_usage(parent).free
     if free < min_free:
         raise RecordingError(
             f"only {free / 2**20:.0f} MiB free on the disk of {root} (a recording needs {min_free / 2**20:.0f} MiB); "
             "free some space or record elsewhere (--root)"
         )
+
+
+#: the columns LeRobot adds to every dataset (not the recorder's features)
+LEROBOT_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+
+
+def check_resumable(root: Path, features: dict, fps: int, task: str | None = None) -> None:
+    """Refuse to add episodes with `features` (see `dataset_features`) at `fps` (of `task`) to the
+    dataset at `root` unless they are what it was recorded with: the same cameras at the same image
+    size, the same task and frame rate. Reads only ``meta/info.json`` and our episode lines; raises
+    a RecordingError that names each difference, before anything is written."""
+    from roboscope_gym.recording import durability
+
+    root = Path(root)
+    if not os.access(root / "meta", os.W_OK):
+        raise RecordingError(f"--resume: {root} is not writable (read-only, or not yours); nothing was written")
+    info = durability.read_info(root)
+    recorded = {k: v for k, v in info["features"].items() if k not in LEROBOT_COLUMNS}
+    prefix = "observation.images."
+    cams = {name: [k[len(prefix):] for k, v in feats.items() if v.get("dtype") == "video"]
+            for name, feats in (("recorded", recorded), ("now", features))}
+    problems, hints = [], []
+    if sorted(cams["recorded"]) != sorted(cams["now"]):
+        problems.append(f"it was recorded with the camera(s) {', '.join(cams['recorded']) or 'none'}, this session "
+                        f"has {', '.join(cams['now']) or 'none'}")
+        hints.append("--camera " + " --camera ".join(cams["recorded"]))
+    sizes = {(tuple(recorded[k]["shape"][:2]), tuple(features[k]["shape"][:2]))
+             for k in recorded if k in features and recorded[k].get("dtype") == "video"}
+    for was, now in sorted(sizes):
+        if was != now:
+            problems.append(f"its images are {was[0]} x {was[1]} px, this session's {now[0]} x {now[1]}")
+    if int(info["fps"]) != int(fps):
+        problems.append(f"it was recorded at {info['fps']} frames per second, this session runs at {fps}")
+    tasks = {i.get("task") for i in read_episode_info(root)} - {None}
+    if task is not None and tasks and tasks != {task}:
+        problems.append(f"it holds {', '.join(sorted(tasks))} episodes, this session records {task}")
+    others = {k for k in set(recorded) | set(features) if not k.startswith(prefix)}
+    differ = sorted(k for k in others if k not in recorded or k not in features
+                    or tuple(recorded[k]["shape"]) != tuple(features[k]["shape"])
+                    or recorded[k].get("dtype") != features[k].get("dtype"))
+    if differ and not tasks - {task}:
+        problems.append(f"its features differ from this session's: {', '.join(differ)} (another task or control rate?)")
+    if problems:
+        raise RecordingError(f"--resume: {root} does not match this session: {'; '.join(problems)}. Nothing was "
+                             "written; resume with the settings it was recorded with"
+                             + (f" ({'; '.join(hints)})" if hints else "") + ", or record into a new folder")
 
 
 @dataclass
@@ -178,17 +246,25 @@ class EpisodeInfo:
 
 
 class DemoWriter:
-    """A LeRobot dataset being recorded; every saved episode is on disk for good."""
+    """A LeRobot dataset being recorded; every saved episode is on disk for good.
+
+    A save (`save`) is atomic per episode: after it returns, the episode is in the dataset with
+    its seed; if it is interrupted (an exception, Ctrl-C, `kill -9`, power loss), the dataset
+    holds exactly the episodes saved before, once `recover` has run (an exception or Ctrl-C runs
+    it at once; after a kill, `roboscope recover` or `--resume` does). See `durability`."""
 
     def __init__(self, root: Path, repo_id: str, env, vcodec: str = "libsvtav1", resume: bool = False):
         """Record `env`'s cameras (the env has checked them against the twin's)."""
         from lerobot.configs.video import RGBEncoderConfig
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+        from roboscope_gym.recording import durability
+
         _quiet_libraries()
         os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1: errors only
 
         self.root, self.repo_id, self.cameras = Path(root), repo_id, tuple(env.cameras)
+        self._broken = False  # a save failed: the LeRobot object is spent (see `_roll_back`)
         try:
             self._encoder = RGBEncoderConfig(vcodec=vcodec)
         except (ValueError, RuntimeError) as e:
@@ -198,25 +274,61 @@ class DemoWriter:
         self.features = dataset_features(env, self.cameras)
         if resume:
             require_dataset(self.root, "; --resume adds episodes to an existing dataset")
-            recover(self.root)
-            self.ds = LeRobotDataset.resume(repo_id, root=self.root, **self._kw)
-            mine = {k: v for k, v in self.ds.features.items() if k in self.features}
-            if set(mine) != set(self.features) or any(tuple(mine[k]["shape"]) != tuple(v["shape"]) for k, v in self.features.items()):
-                self.ds.finalize()
-                raise RecordingError(f"--resume: {self.root} was recorded with other features (task, cameras or "
-                                     "image size differ); record into a new folder")
+            # before anything is touched: a session that does not match the recording is refused
+            check_resumable(self.root, self.features, env.cfg.control.fps, env.task)
+            durability.recover(self.root)
+            _quiet_libraries()  # reading the dataset back turned the datasets library's bars on again
+            self.ds = self._reopen()
         else:
             check_destination(self.root)
-            self.ds = LeRobotDataset.create(repo_id, fps=env.cfg.control.fps, features=self.features, root=self.root,
-                                            robot_type="roboscope_dual_ur3", use_videos=True, **self._kw)
+            try:
+                with durability.atomic_lerobot_metadata():
+                    self.ds = LeRobotDataset.create(repo_id, fps=env.cfg.control.fps, features=self.features,
+                                                    root=self.root, robot_type="roboscope_dual_ur3", use_videos=True,
+                                                    **self._kw)
+            except OSError as e:
+                shutil.rmtree(self.root, ignore_errors=True)  # it did not exist (check_destination): nothing lost
+                raise RecordingError(f"cannot create the dataset {self.root}: {durability.os_error_text(e)}; "
+                                     "record into a folder you can write to (--root)") from e
+
+    def _reopen(self):
+        """A fresh LeRobot writer on the dataset as it is on disk (`LeRobotDataset.resume`), with
+        its episode table read into memory (no cache files) and no way to the hub."""
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        from roboscope_gym.recording import durability
+
+        try:
+            with durability.episodes_in_memory(), durability.offline(self.root):
+                return LeRobotDataset.resume(self.repo_id, root=self.root, **self._kw)
+        except OSError as e:
+            raise RecordingError(f"cannot open {self.root} for writing: {durability.os_error_text(e)}; "
+                                 f"the {self._saved_on_disk()} episode(s) saved are intact") from e
 
     @property
     def num_episodes(self) -> int:
         return self.ds.meta.total_episodes
 
+    def _saved_on_disk(self) -> int:
+        from roboscope_gym.recording import durability
+
+        return durability.saved_episodes(self.root)
+
     def add(self, frame: dict) -> None:
         """One frame: the feature values (see `dataset_features`) plus "task"."""
-        self.ds.add_frame(frame)
+        from roboscope_gym.recording import durability
+
+        try:
+            self.ds.add_frame(frame)
+        except Exception as e:
+            if not durability.is_write_failure(e):
+                raise
+            with contextlib.suppress(Exception):
+                self.discard()
+            raise RecordingError(
+                f"could not write the episode in progress to {self.root} ({durability.failure_text(e)}); it is lost, "
+                f"the {self.num_episodes} episode(s) saved before are intact. {durability.failure_hint(e)}, then add "
+                "more with --resume") from e
 
     def dropped_frames(self) -> int:
         """Frames the streaming video encoder had to drop (its queue was full)."""
@@ -229,22 +341,57 @@ class DemoWriter:
             self.ds.clear_episode_buffer()
 
     def save(self, info: EpisodeInfo) -> None:
-        """Save the episode in progress and make it durable: finalize, note its metadata, reopen."""
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+        """Save the episode in progress, atomically (see `durability` for the order of the writes):
+        its metadata line, then LeRobot's files, then LeRobot's episode table, which commits it;
+        then reopen for the next episode. A Ctrl-C meanwhile is held until the save is done."""
+        from roboscope_gym.recording import durability
 
+        k = self.num_episodes
+        if info.episode_index != k:
+            raise ValueError(f"episode_index {info.episode_index} given for the dataset's episode {k}")
         dropped = self.dropped_frames()
-        self.ds.save_episode()
-        self.ds.finalize()
         line = json.dumps(jsonable({**info.__dict__, "dropped_video_frames": dropped}), allow_nan=False)
-        with open(self.root / EPISODE_META, "a") as f:
-            f.write(line + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        self.ds = LeRobotDataset.resume(self.repo_id, root=self.root, **self._kw)
+        with durability.sigint_held():
+            try:
+                durability.write_episode_line(self.root, k, line)
+                with durability.atomic_lerobot_metadata():
+                    self.ds.save_episode()
+                    self.ds.writer.close_writer()  # the data file's footer
+                    durability.fsync_episode_files(self.root, self.ds.meta, data=True, videos=True)
+                    self.ds.finalize()  # LeRobot's episode table: the commit
+                    durability.fsync_episode_files(self.root, self.ds.meta, episodes=True)
+            except BaseException as e:
+                recovered = self._roll_back()
+                if durability.is_write_failure(e):
+                    n = self._saved_on_disk()
+                    raise RecordingError(
+                        f"could not save episode {k} to {self.root} ({durability.failure_text(e)}); "
+                        + (f"the {n} episode(s) saved before are intact. " if recovered else
+                           f"the episodes saved before are intact once `roboscope recover --root {self.root}` has run. ")
+                        + f"{durability.failure_hint(e)}, then add more with --resume") from e
+                raise
+            self.ds = self._reopen()
         _quiet_libraries()
+
+    def _roll_back(self) -> bool:
+        """After a failed save: stop the spent LeRobot object writing anything more (its encoder,
+        its parquet writers, its finalizer) and put the folder back to the episodes committed
+        (`recover`). False if that could not be done (the folder then needs `roboscope recover`)."""
+        from roboscope_gym.recording import durability
+
+        self._broken = True
+        durability.disarm(self.ds)
+        try:
+            durability.recover(self.root, verify=False)
+        except BaseException:  # noqa: BLE001 - the first failure is the one to report
+            return False
+        return True
 
     def close(self) -> None:
         """Finalize (idempotent); an episode in progress is discarded, never half-saved."""
+        if self._broken:
+            _remove_temp(self.root)
+            return
         try:
             if self.ds.has_pending_frames():
                 self.ds.clear_episode_buffer()
@@ -283,6 +430,7 @@ def _remove_temp(root: Path) -> list[Path]:
 
 
 def read_episode_info(root: Path) -> list[dict]:
+    """The lines of ``meta/roboscope_episodes.jsonl`` (a line that does not parse is skipped)."""
     path = Path(root) / EPISODE_META
     if not path.exists():
         return []
@@ -291,22 +439,13 @@ def read_episode_info(root: Path) -> list[dict]:
         try:
             out.append(json.loads(line))
         except json.JSONDecodeError:
-            continue  # a line cut by a kill mid-write: that episode's extras are lost, not the episode
+            continue  # not written by this version (its writes are atomic): skipped, and `recover` drops it
     return out
 
 
 def recover(root: Path) -> dict:
-    """Tidy a dataset whose recording was killed: remove the temporary files of the episode that was
-    in progress, drop metadata lines of episodes LeRobot did not save, and check the rest loads.
-    Returns what was found and done."""
-    root = require_dataset(root)
-    removed = [str(p.relative_to(root)) for p in _remove_temp(root)]
-    ds = open_dataset(root)
-    n = ds.meta.total_episodes
-    infos = read_episode_info(root)
-    kept = [i for i in infos if i.get("episode_index", n) < n]
-    if len(kept) != len(infos) or (root / EPISODE_META).exists():
-        (root / EPISODE_META).write_text("".join(json.dumps(i) + "\n" for i in kept))
-    return {"episodes": n, "frames": ds.meta.total_frames, "removed": removed,
-            "metadata_lines_dropped": len(infos) - len(kept),
-            "episodes_without_metadata": sorted(set(range(n)) - {i["episode_index"] for i in kept})}
+    """Put a dataset whose recording was interrupted back to the episodes it had saved, and check
+    that each of them loads and decodes; see `durability.recover`."""
+    from roboscope_gym.recording import durability
+
+    return durability.recover(root)

@@ -13,23 +13,20 @@ from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.recording.dataset import RecordingError, open_dataset, read_episode_info
+from roboscope_gym.recording.dataset import RecordingError, read_episode_info, require_dataset
 from roboscope_gym.teleop.loop import replay_ticks
 
 
 def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[dict, dict]:
     """(columns, metadata) of one episode: ``observation.state`` (T, 14), ``tick_commands``
-    (T, ticks, 13; 12 in recordings from before per-tool speeds), ``action`` (T, 10), ``next.success`` (T,); no video is decoded."""
-    ds = open_dataset(root, repo_id, "; give the folder passed to --root when recording")
-    root = Path(root)
-    n = ds.meta.total_episodes
-    if not 0 <= episode < n:
-        raise RecordingError(f"episode {episode} is not in {root}: it holds episodes 0..{n - 1}")
-    if "tick_commands" not in ds.features:
-        raise RecordingError(f"{root} has no tick_commands feature: it was not recorded by roboscope record")
-    ep = ds.meta.episodes[episode]
-    rows = ds.hf_dataset.select(range(ep["dataset_from_index"], ep["dataset_to_index"]))
-    cols = {k: np.stack([np.asarray(x) for x in rows[k]]) for k in ("observation.state", "tick_commands", "action", "next.success")}
+    (T, ticks, 13; 12 in recordings from before per-tool speeds), ``action`` (T, 10), ``next.success`` (T,).
+    Read from the episode's data file with pyarrow: no video is decoded, nothing is cached, and a
+    folder that needs `recover` says so. (`repo_id` is not needed to read a local folder; it is
+    accepted for the command line's sake.)"""
+    from roboscope_gym.recording.durability import episode_columns
+
+    root = require_dataset(Path(root), "; give the folder passed to --root when recording")
+    cols = episode_columns(root, episode, ("observation.state", "tick_commands", "action", "next.success"))
     meta = next((i for i in read_episode_info(root) if i["episode_index"] == episode), None)
     if meta is None:
         raise RecordingError(f"episode {episode} of {root} has no entry in meta/roboscope_episodes.jsonl (its seed is unknown); "

@@ -3,8 +3,9 @@
 Episode control follows LeRobot's recorder: NEXT ends the episode early and saves it, RERECORD
 throws it away and records it again (same seed), STOP saves it and ends the session. Between
 episodes a reset phase (`reset_time_s`, real-time sessions) shows the new scene while the tools
-are held. Ctrl-C, a crash or an unplugged device loses at most the episode in progress: every saved
-episode was finalized when it was saved (`DemoWriter.save`), and `finally:` finalizes the rest.
+are held. Ctrl-C, a crash, a full disk or an unplugged device loses at most the episode in
+progress: every save is atomic per episode (`DemoWriter.save`; what is guaranteed is in
+`durability`), and `finally:` discards the episode in progress and finalizes the rest.
 """
 
 from __future__ import annotations

@@ -1,0 +1,704 @@
+"""How a recording survives being interrupted: the order of a save's writes, atomic metadata,
+`recover`, and reading a dataset without side effects (no hub, no growing cache).
+
+**What is guaranteed** (each case is a test in tests/test_recording_kill.py):
+
+- An episode saved stays saved, with its line in ``meta/roboscope_episodes.jsonl`` (its seed:
+  it replays), whatever comes after; an episode interrupted while it is recorded is dropped.
+- Ctrl-C while an episode is being saved: the save finishes first (the episode is kept), then the
+  recording stops. A second Ctrl-C, or an exception (a full disk, a folder that turned
+  read-only), stops the save at once: the recorder stops LeRobot's writer from writing more
+  (`disarm`) and runs `recover` itself. The folder then loads as it is, with the episodes saved
+  before; the interrupted one is dropped, unless LeRobot had written its episode table's rows
+  (then closing that table completes it). A full disk is an error that says so, not a traceback.
+- `kill -9` (or a crash of the interpreter) at any point of the save: the folder may hold a
+  half-saved episode, which LeRobot's loader fails on, until `recover` runs (`roboscope recover
+  --root ...`; `--resume` runs it first; our own readers refuse such a folder and say to run it).
+  `recover` removes that episode and leaves every episode saved before loadable with LeRobot's
+  own loader, its video decoding, its line in place. The writes are fsync'd in the commit's
+  order, so a power cut should be the same as a kill (no test cuts the power).
+- A file of a saved episode that is missing or damaged later (not something a kill does) is not
+  repaired: `recover` names it and removes nothing saved. `recover` never goes online.
+
+**The save** (`DemoWriter.save`) of episode k, a fresh LeRobot writer per episode (so every
+episode has its own data, video and episode-table files; LeRobot's other writes in brackets):
+
+1. our line for episode k in ``meta/roboscope_episodes.jsonl`` (the file rewritten with the lines
+   of episodes 0..k-1 and this one: write-temp, fsync, rename);
+2. LeRobot's ``save_episode``: [``meta/tasks.parquet`` if the task is new], the episode's data
+   file ``data/chunk-*/file-*.parquet`` (no footer yet), its video moved from LeRobot's ``tmp*``
+   folder into ``videos/<camera>/chunk-*/file-*.mp4``, [``meta/info.json`` with the video's
+   encoding, episode 0 only], ``meta/info.json`` counting k + 1 episodes, ``meta/stats.json``
+   with them; the JSON and tasks files by write-temp-then-rename here, fsync'd
+   (`atomic_lerobot_metadata`), where LeRobot rewrites them in place;
+3. the data file's footer, then fsync of the data and video files;
+4. LeRobot's episode table for episode k, ``meta/episodes/chunk-*/file-*.parquet``, footer
+   included, fsync'd: **the commit**. An episode is saved exactly when its episode table is
+   complete;
+5. a new LeRobot writer (`LeRobotDataset.resume`) for the next episode, reading the episode
+   table into memory (`episodes_in_memory`: LeRobot's loader would cache it again under the
+   Hugging Face cache at every save, a cache that grew as the square of the episode count).
+
+A kill before step 4 completes leaves files that no complete episode table lists, and totals
+that count an episode too many; `recover` deletes the first, recounts the second (and recomputes
+``meta/stats.json`` from the per-episode statistics of the episode table) and drops lines of
+episodes that were not saved. A kill after step 4 loses nothing.
+"""
+
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import json
+import os
+import shutil
+import signal
+import tempfile
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from roboscope_gym.recording.dataset import (
+    EPISODE_META,
+    RecordingError,
+    default_repo_id,
+    read_episode_info,
+    require_dataset,
+)
+from roboscope_gym.recording.video import video_backend
+from roboscope_gym.serialize import jsonable
+
+#: the suffix of our temporary files (a write in progress); `recover` removes any it finds
+TMP_SUFFIX = ".roboscope-tmp"
+EPISODES_DIR = "meta/episodes"
+
+
+# --- errors a user can act on -------------------------------------------------------------------
+
+
+def os_error_text(e: OSError) -> str:
+    """An OSError in words: "No space left on device: '/data/x'"."""
+    if e.strerror and e.filename:
+        return f"{e.strerror}: {e.filename}"
+    return e.strerror or str(e) or type(e).__name__
+
+
+def is_write_failure(e: BaseException) -> bool:
+    """Whether `e` is the disk refusing a write: an OSError, or LeRobot's video encoder thread
+    failing (it reports its OSError as a RuntimeError)."""
+    return isinstance(e, OSError) or (isinstance(e, RuntimeError) and str(e).startswith("Encoder thread for"))
+
+
+def failure_text(e: BaseException) -> str:
+    return os_error_text(e) if isinstance(e, OSError) else str(e)
+
+
+def failure_hint(e: BaseException) -> str:
+    """What to do about a write failure."""
+    code, text = getattr(e, "errno", None), failure_text(e)
+    if code == errno.ENOSPC or "No space left" in text:
+        return "Free some space on that disk"
+    if code in (errno.EROFS, errno.EACCES, errno.EPERM) or "Read-only" in text or "Permission denied" in text:
+        return "Make the folder writable"
+    return "Check the disk"
+
+
+# --- atomic writes ------------------------------------------------------------------------------
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):  # not every filesystem lets a directory be opened
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _tmp_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}{TMP_SUFFIX}")
+
+
+@contextlib.contextmanager
+def _replacing(path: Path) -> Iterator[Path]:
+    """Write to the yielded temporary path; on success it is fsync'd and renamed over `path`
+    (and the folder fsync'd), so `path` holds the old content or the new, never a part."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tmp_path(path)
+    try:
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    _fsync_dir(path.parent)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """`path` holds `text`, or what it held before: never a part."""
+    with _replacing(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+
+
+def _write_json_atomic(data, fpath: Path) -> None:
+    """LeRobot's `write_json` (same format), by write-temp-then-rename."""
+    with _replacing(Path(fpath)) as tmp, open(tmp, "w", encoding="utf-8") as f:
+        json.dump(data, f, indent=4, ensure_ascii=False)
+
+
+def _write_tasks_atomic(tasks, local_dir: Path) -> None:
+    """LeRobot's `write_tasks`, by write-temp-then-rename."""
+    from lerobot.datasets.utils import DEFAULT_TASKS_PATH
+
+    with _replacing(Path(local_dir) / DEFAULT_TASKS_PATH) as tmp:
+        tasks.to_parquet(tmp)
+
+
+@contextlib.contextmanager
+def _patched(*changes: tuple[object, str, object]) -> Iterator[None]:
+    """Set attributes for the duration (restored in reverse order, also on an exception)."""
+    old = [(obj, name, getattr(obj, name)) for obj, name, _ in changes]
+    try:
+        for obj, name, value in changes:
+            setattr(obj, name, value)
+        yield
+    finally:
+        for obj, name, value in reversed(old):
+            setattr(obj, name, value)
+
+
+@contextlib.contextmanager
+def atomic_lerobot_metadata() -> Iterator[None]:
+    """LeRobot's writes of ``meta/info.json``, ``meta/stats.json`` and ``meta/tasks.parquet`` go
+    through write-temp-fsync-rename while this is active (LeRobot rewrites them in place: a kill
+    mid-write left a cut-off ``info.json``)."""
+    from lerobot.datasets import dataset_metadata, io_utils
+
+    with _patched((io_utils, "write_json", _write_json_atomic), (io_utils, "write_tasks", _write_tasks_atomic),
+                  (dataset_metadata, "write_tasks", _write_tasks_atomic)):
+        yield
+
+
+def fsync_episode_files(root: Path, meta, *, data: bool = False, videos: bool = False, episodes: bool = False) -> None:
+    """fsync the files of the episode LeRobot is saving (`meta.latest_episode`) and their folders."""
+    ep = meta.latest_episode
+    if ep is None:
+        return
+
+    def v(key):
+        x = ep[key]
+        return x[0] if isinstance(x, list) else x
+
+    paths = []
+    if data:
+        paths.append(root / meta.data_path.format(chunk_index=v("data/chunk_index"), file_index=v("data/file_index")))
+    if videos:
+        for key in meta.video_keys:
+            paths.append(root / meta.video_path.format(video_key=key, chunk_index=v(f"videos/{key}/chunk_index"),
+                                                       file_index=v(f"videos/{key}/file_index")))
+    if episodes:
+        paths.append(root / EPISODES_DIR / f"chunk-{v('meta/episodes/chunk_index'):03d}" /
+                     f"file-{v('meta/episodes/file_index'):03d}.parquet")
+    folders = set()
+    for p in paths:
+        fd = os.open(p, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        d = p.parent
+        while d != root.parent and d not in folders:
+            folders.add(d)
+            d = d.parent
+    for d in sorted(folders, key=lambda d: -len(d.parts)):
+        _fsync_dir(d)
+
+
+def write_episode_line(root: Path, k: int, line: str) -> None:
+    """Our metadata file with the lines of episodes 0..k-1 as they are and `line` for episode k
+    (a line of an episode k or later, left by a save that did not commit, is dropped)."""
+    path = Path(root) / EPISODE_META
+    kept = []
+    if path.exists():
+        for raw in path.read_text().splitlines():
+            try:
+                idx = json.loads(raw).get("episode_index")
+            except (json.JSONDecodeError, AttributeError):
+                continue
+            if isinstance(idx, int) and 0 <= idx < k:
+                kept.append(raw)
+    write_atomic(path, "".join(f"{x}\n" for x in [*kept, line]))
+
+
+# --- reading without side effects ---------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def offline(root: Path) -> Iterator[None]:
+    """LeRobot may not go to the Hugging Face hub while this is active: where it would (a file it
+    expects is not on disk), a RecordingError says so instead of a download or, offline, a
+    traceback."""
+    from lerobot.datasets import dataset_metadata, lerobot_dataset
+
+    def refuse(*args, **kwargs):
+        raise RecordingError(
+            f"{root}: LeRobot did not find all of the dataset on disk and would look it up on the Hugging Face hub; "
+            f"nothing was downloaded. Run `roboscope recover --root {root}`: it says what is missing")
+
+    with _patched(*((mod, name, refuse) for mod in (lerobot_dataset, dataset_metadata)
+                    for name in ("snapshot_download", "get_safe_version"))):
+        yield
+
+
+@contextlib.contextmanager
+def scratch_datasets_cache() -> Iterator[Path]:
+    """The `datasets` library caches every parquet file set it loads (LeRobot's loader goes
+    through it) under the Hugging Face cache, once per state of the dataset, and never removes
+    them. While this is active it caches into a temporary folder, removed at the end: for reads
+    whose result does not outlive them (`recover`)."""
+    import datasets
+
+    tmp = Path(tempfile.mkdtemp(prefix="roboscope-datasets-cache-"))
+    try:
+        with _patched((datasets.config, "HF_DATASETS_CACHE", tmp)):
+            yield tmp
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _load_episodes_in_memory(local_dir: Path):
+    """LeRobot's `load_episodes` (the episode table without its statistics columns), read with
+    pyarrow into memory: no cache files."""
+    import datasets
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from datasets.table import InMemoryTable
+
+    paths = sorted((Path(local_dir) / EPISODES_DIR).glob("*/*.parquet"))
+    if not paths:
+        raise FileNotFoundError(f"no episode table under {Path(local_dir) / EPISODES_DIR}")
+    tables = []
+    for p in paths:
+        f = pq.ParquetFile(p)
+        tables.append(f.read(columns=[c for c in f.schema_arrow.names if not c.startswith("stats/")]))
+    return datasets.Dataset(InMemoryTable(pa.concat_tables(tables, promote_options="default")))
+
+
+@contextlib.contextmanager
+def episodes_in_memory() -> Iterator[None]:
+    """LeRobot's metadata reads its episode table into memory while this is active."""
+    from lerobot.datasets import dataset_metadata
+
+    with _patched((dataset_metadata, "load_episodes", _load_episodes_in_memory)):
+        yield
+
+
+def read_info(root: Path) -> dict:
+    """``meta/info.json``, or a RecordingError saying it is damaged."""
+    path = Path(root) / "meta" / "info.json"
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise RecordingError(
+            f"{path} is damaged ({e}): it was cut off while being written (by an older roboscope, which rewrote it in "
+            "place, or by another program). It holds the dataset's features and cannot be rebuilt from the rest; "
+            "restore it from a backup") from None
+
+
+# --- Ctrl-C during a save -----------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def sigint_held() -> Iterator[None]:
+    """A Ctrl-C while this is active waits until it ends (the episode being saved is kept), then
+    raises KeyboardInterrupt; a second Ctrl-C raises at once. Only in the main thread, and only
+    where Python's own handler is installed."""
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield
+        return
+    held = []
+
+    def hold(signum, frame):
+        held.append(signum)
+        if len(held) > 1:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, hold)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if held:
+        raise KeyboardInterrupt
+
+
+def disarm(ds) -> None:
+    """Make a LeRobot dataset whose save failed write nothing more: cancel its video encoder, drop
+    its buffered episode metadata, close its parquet writers (a data file without an episode table
+    that lists it is deleted by `recover`) and mark it finalized, so that its finalizer (run when
+    it is garbage-collected) does not write the interrupted episode's table after `recover`."""
+    writer, meta = getattr(ds, "writer", None), ds.meta
+    enc = getattr(writer, "_streaming_encoder", None)
+    if enc is not None:
+        with contextlib.suppress(Exception):
+            enc.cancel_episode()
+        with contextlib.suppress(Exception):
+            enc.close()
+    with contextlib.suppress(Exception):
+        meta._metadata_buffer.clear()
+    for owner in (writer, meta):
+        pq_writer = getattr(owner, "_pq_writer", None)
+        if pq_writer is not None:
+            with contextlib.suppress(Exception):
+                pq_writer.close()
+            owner._pq_writer = None
+    for owner in (writer, meta):
+        if owner is not None:
+            owner._finalized = True
+    ds._is_finalized = True
+
+
+# --- what is on disk, and recover ---------------------------------------------------------------
+
+
+@dataclass
+class _Survey:
+    info: dict
+    #: the rows of the complete episode tables, episodes 0..n-1 in order
+    episodes: list[dict]
+    #: temporary folders and files: an episode in progress (LeRobot's ``tmp*`` and ``images/``)
+    #: or a write of ours that did not finish; loading does not see them
+    temp: list[Path] = field(default_factory=list)
+    #: files of a save that did not commit (no complete episode table lists them)
+    leftovers: list[Path] = field(default_factory=list)
+    #: what was found inconsistent, in words
+    repairs: list[str] = field(default_factory=list)
+    new_info: dict | None = None
+    new_stats: dict | None = None
+    remove_stats: bool = False
+    new_lines: str | None = None
+    lines_dropped: int = 0
+
+    @property
+    def frames(self) -> int:
+        return int(self.episodes[-1]["dataset_to_index"]) if self.episodes else 0
+
+    @property
+    def unfinished(self) -> bool:
+        """Whether LeRobot's loader would fail (or miscount) on the folder as it is."""
+        return bool(self.leftovers or self.new_info)
+
+
+def _rel(root: Path, p: Path) -> str:
+    return str(p.relative_to(root))
+
+
+def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    files = sorted((root / EPISODES_DIR).glob("*/*.parquet"))
+    for i, path in enumerate(files):
+        try:
+            f = pq.ParquetFile(path)
+            cols = None if with_stats else [c for c in f.schema_arrow.names if not c.startswith("stats/")]
+            table = f.read(columns=cols)
+        except (pa.ArrowException, OSError, ValueError) as e:
+            if i < len(files) - 1:
+                raise RecordingError(
+                    f"{path} is damaged ({e}) while the episode tables after it are not: that is not what an "
+                    "interrupted save leaves, and roboscope does not repair it. Restore it from a backup") from None
+            s.leftovers.append(path)
+            s.repairs.append(f"{_rel(root, path)} was cut off while being written (the episode it was saving is dropped)")
+            continue
+        if table.num_rows == 0:
+            s.leftovers.append(path)
+            s.repairs.append(f"{_rel(root, path)} lists no episode (an interrupted save)")
+            continue
+        s.episodes.extend(table.to_pylist())
+    idx = [int(e["episode_index"]) for e in s.episodes]
+    chained = all(int(a["dataset_to_index"]) == int(b["dataset_from_index"])
+                  for a, b in zip(s.episodes, s.episodes[1:], strict=False))
+    if idx != list(range(len(idx))) or not chained or (s.episodes and int(s.episodes[0]["dataset_from_index"]) != 0):
+        raise RecordingError(f"{root / EPISODES_DIR} does not list episodes 0..{len(idx) - 1} in order ({idx[:20]}...): "
+                             "not what an interrupted save leaves; roboscope does not repair it")
+
+
+def _data_and_videos(root: Path, s: _Survey) -> None:
+    import pyarrow.parquet as pq
+
+    info = s.info
+    data: dict[Path, list[int]] = {}
+    for e in s.episodes:
+        p = root / info["data_path"].format(chunk_index=e["data/chunk_index"], file_index=e["data/file_index"])
+        data.setdefault(p, []).append(int(e["episode_index"]))
+    for p in sorted((root / "data").glob("*/*.parquet")):
+        if p not in data:
+            s.leftovers.append(p)
+            s.repairs.append(f"{_rel(root, p)} belongs to no saved episode (the data of the one being saved)")
+    for p, eps in data.items():
+        try:
+            rows = pq.ParquetFile(p).metadata.num_rows
+        except Exception as e:  # noqa: BLE001 - missing, cut off or not parquet: all the same to the user
+            raise RecordingError(f"{p}, the data of episode(s) {eps}, is missing or damaged ({e}); that is not what an "
+                                 "interrupted save leaves (the episodes were saved). Restore it from a backup") from None
+        want = sum(int(e["length"]) for e in s.episodes if int(e["episode_index"]) in eps)
+        if rows != want:
+            raise RecordingError(f"{p} holds {rows} frames where the episode table lists {want} (episodes {eps}); "
+                                 "roboscope does not repair that")
+    for key in [k for k, v in info["features"].items() if v.get("dtype") == "video"]:
+        videos: dict[Path, list[int]] = {}
+        for e in s.episodes:
+            p = root / info["video_path"].format(video_key=key, chunk_index=e[f"videos/{key}/chunk_index"],
+                                                 file_index=e[f"videos/{key}/file_index"])
+            videos.setdefault(p, []).append(int(e["episode_index"]))
+        for p in sorted((root / "videos" / key).glob("*/*.mp4")):
+            if p not in videos:
+                s.leftovers.append(p)
+                s.repairs.append(f"{_rel(root, p)} belongs to no saved episode (the video of the one being saved)")
+        for p, eps in videos.items():
+            if not p.is_file():
+                raise RecordingError(
+                    f"{p}, the {key} video of episode(s) {eps}, is missing; without it the dataset does not load (LeRobot "
+                    "would look the dataset up on the Hugging Face hub for it; roboscope does not). Put the file back "
+                    "from a backup")
+
+
+def _episode_stats(episodes: list[dict]) -> list[dict]:
+    """The per-episode statistics of the episode table (``stats/<feature>/<stat>`` columns)."""
+    import numpy as np
+
+    out = []
+    for e in episodes:
+        st: dict[str, dict] = {}
+        for key, value in e.items():
+            if key.startswith("stats/") and value is not None:
+                feature, stat = key[len("stats/"):].rsplit("/", 1)
+                st.setdefault(feature, {})[stat] = np.asarray(value, dtype=np.float64)
+        out.append(st)
+    return out
+
+
+def _counts(stats: dict) -> dict[str, int]:
+    import numpy as np
+
+    return {k: int(np.asarray(v.get("count", 0)).sum()) for k, v in stats.items() if isinstance(v, dict)}
+
+
+def _totals_and_stats(root: Path, s: _Survey, with_stats: bool) -> None:
+    import pyarrow.parquet as pq
+
+    info, n = s.info, len(s.episodes)
+    tasks = root / "meta" / "tasks.parquet"
+    if n:
+        try:
+            total_tasks = pq.ParquetFile(tasks).metadata.num_rows
+        except Exception as e:  # noqa: BLE001
+            raise RecordingError(f"{tasks} is missing or damaged ({e}); roboscope does not repair it") from None
+    else:
+        total_tasks = 0
+        if tasks.exists():
+            s.leftovers.append(tasks)  # only the interrupted first episode's task
+    want = {**info, "total_episodes": n, "total_frames": s.frames, "total_tasks": total_tasks,
+            "splits": {"train": f"0:{n}"} if n else {}}
+    if want != info:
+        s.new_info = want
+        s.repairs.append(f"meta/info.json counted {info.get('total_episodes')} episode(s) and {info.get('total_frames')} "
+                         f"frames, the episode table lists {n} and {s.frames}: recounted")
+    if not with_stats:
+        return
+    path = root / "meta" / "stats.json"
+    if not n:
+        if path.exists():
+            s.remove_stats = True
+            s.repairs.append("meta/stats.json held the statistics of an episode that was not saved: removed")
+        return
+    from lerobot.datasets.compute_stats import aggregate_stats
+
+    fresh = aggregate_stats(_episode_stats(s.episodes))
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        stored = None
+    if stored is None or _counts(stored) != _counts(fresh):
+        s.new_stats = fresh
+        s.repairs.append("meta/stats.json did not match the episodes saved: recomputed from their per-episode statistics")
+
+
+def _metadata_lines(root: Path, s: _Survey) -> None:
+    path, n = root / EPISODE_META, len(s.episodes)
+    if not path.exists():
+        return
+    text = path.read_text()
+    lines = read_episode_info(root)
+    by_index = {}
+    for i in lines:
+        idx = i.get("episode_index") if isinstance(i, dict) else None
+        if isinstance(idx, int) and 0 <= idx < n:
+            by_index[idx] = i
+    want = "".join(json.dumps(jsonable(by_index[k]), allow_nan=False) + "\n" for k in sorted(by_index))
+    if want != text:
+        s.new_lines = want
+        s.lines_dropped = len(text.splitlines()) - len(by_index)
+        s.repairs.append(f"{EPISODE_META}: {s.lines_dropped} line(s) of episodes that were not saved (or cut off) dropped")
+
+
+def _survey(root: Path, with_stats: bool = True) -> _Survey:
+    """What is on disk at `root`, and what `recover` would change (nothing is written)."""
+    root = require_dataset(root)
+    s = _Survey(info=read_info(root), episodes=[])
+    s.temp = [p for p in sorted(root.glob("tmp*")) if p.is_dir()]
+    if (root / "images").is_dir():
+        s.temp.append(root / "images")
+    s.temp += sorted((root / "meta").rglob(f"*{TMP_SUFFIX}"))
+    _episode_tables(root, s, with_stats)
+    _data_and_videos(root, s)
+    _totals_and_stats(root, s, with_stats)
+    _metadata_lines(root, s)
+    return s
+
+
+def episode_columns(root: Path, episode: int, columns: tuple[str, ...]) -> dict:
+    """Some columns of one saved episode, as numpy arrays (frames first), read with pyarrow from
+    its data file: for replay, which needs four columns of one episode and no video. A
+    RecordingError if the folder needs `recover` or the episode is not there."""
+    import numpy as np
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    s = _survey(Path(root), with_stats=False)
+    if s.unfinished:
+        raise RecordingError(_unfinished_text(root, s))
+    n = len(s.episodes)
+    if not 0 <= episode < n:
+        raise RecordingError(f"episode {episode} is not in {root}: it holds "
+                             + (f"episodes 0..{n - 1}" if n else "no saved episode"))
+    missing = [c for c in columns if c not in s.info["features"]]
+    if missing:
+        raise RecordingError(f"{root} has no {', '.join(missing)} feature: it was not recorded by roboscope record")
+    e = s.episodes[episode]
+    path = Path(root) / s.info["data_path"].format(chunk_index=e["data/chunk_index"], file_index=e["data/file_index"])
+    table = pq.read_table(path, columns=[*columns, "episode_index", "frame_index"])
+    table = table.filter(pc.equal(table["episode_index"], episode)).sort_by("frame_index")
+    dtypes = {c: s.info["features"][c]["dtype"] for c in columns}
+    return {c: np.array(table[c].to_pylist(), dtype=np.dtype(dtypes[c]) if dtypes[c] != "bool" else bool)
+            for c in columns}
+
+
+def _unfinished_text(root: Path, s: _Survey) -> str:
+    return (f"{root} was left unfinished by a recording stopped while it saved an episode "
+            f"({'; '.join(s.repairs)}). Run `roboscope recover --root {root}`: it keeps every episode saved before")
+
+
+def require_consistent(root: Path) -> None:
+    """A RecordingError if LeRobot's loader would fail on `root` because a save was interrupted
+    (it says to run `roboscope recover`), or if a saved episode's file is missing or damaged."""
+    s = _survey(Path(root), with_stats=False)
+    if s.unfinished:
+        raise RecordingError(_unfinished_text(root, s))
+
+
+def saved_episodes(root: Path) -> int:
+    """How many episodes are saved at `root` (committed), for messages."""
+    try:
+        return len(_survey(Path(root), with_stats=False).episodes)
+    except Exception:  # noqa: BLE001 - a count for a message: the dataset's own count will do
+        try:
+            return int(read_info(Path(root)).get("total_episodes", 0))
+        except Exception:  # noqa: BLE001
+            return 0
+
+
+def _apply(root: Path, s: _Survey) -> None:
+    """Make the folder what `s` says it should be. Each step is idempotent and each file write
+    atomic, so an interrupted `recover` is finished by running it again."""
+    from lerobot.datasets.io_utils import write_stats
+
+    if s.new_info is not None:
+        _write_json_atomic(s.new_info, root / "meta" / "info.json")
+    if s.new_stats is not None:
+        with atomic_lerobot_metadata():
+            write_stats(s.new_stats, root)
+    if s.remove_stats:
+        (root / "meta" / "stats.json").unlink(missing_ok=True)
+    if s.new_lines is not None:
+        write_atomic(root / EPISODE_META, s.new_lines)
+    for p in [*s.leftovers, *s.temp]:
+        if p.is_dir():
+            shutil.rmtree(p)
+        else:
+            p.unlink(missing_ok=True)
+
+
+def _verify(root: Path, s: _Survey) -> int:
+    """Load the dataset with LeRobot's own loader and decode the first and last frame of every
+    episode from each camera's video; a RecordingError names the episode that fails. Returns the
+    number of video frames decoded."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    if not s.episodes:
+        return 0
+    decoded = 0
+    with scratch_datasets_cache(), offline(root), episodes_in_memory():
+        try:
+            ds = LeRobotDataset(default_repo_id(root), root=root, video_backend=video_backend())
+        except RecordingError:
+            raise
+        except Exception as e:  # noqa: BLE001
+            raise RecordingError(f"{root} does not load with LeRobot's loader ({type(e).__name__}: {e})") from e
+        keys = ds.meta.video_keys
+        for e in s.episodes:
+            first, last = int(e["dataset_from_index"]), int(e["dataset_to_index"]) - 1
+            for idx in sorted({first, last}):
+                try:
+                    item = ds[idx]
+                    missing = [k for k in keys if k not in item]
+                    if missing:
+                        raise KeyError(f"no frame for {missing}")
+                except Exception as err:  # noqa: BLE001
+                    files = [str(root / s.info["video_path"].format(video_key=k, chunk_index=e[f"videos/{k}/chunk_index"],
+                                                                   file_index=e[f"videos/{k}/file_index"])) for k in keys]
+                    why = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+                    raise RecordingError(
+                        f"episode {e['episode_index']} of {root} does not load: its frame {idx - first} failed to decode "
+                        f"({type(err).__name__}: {why}). Its video file(s) {', '.join(files)} are damaged (not what an "
+                        "interrupted save leaves); restore them from a backup") from err
+                decoded += len(keys)
+        del ds
+    return decoded
+
+
+def recover(root: Path, verify: bool = True) -> dict:
+    """Put a dataset whose recording was interrupted back to the episodes it had saved (see the
+    module docstring), then check them (`verify`): every episode loads with LeRobot's loader and
+    the first and last frame of each of its videos decode. Never goes online, and caches nothing.
+    (The recorder's own roll-back after a failed save runs it with ``verify=False``: the episodes
+    before were checked when the session began, or saved by it.)
+
+    Returns what was found and done: ``episodes``, ``frames``, ``removed`` (paths, relative to
+    `root`), ``repaired`` (what was inconsistent, in words), ``decoded_frames``,
+    ``metadata_lines_dropped`` and ``episodes_without_metadata`` (episodes saved by a version
+    that wrote their line after LeRobot's files: no seed, they cannot be replayed)."""
+    root = require_dataset(Path(root))
+    s = _survey(root)
+    try:
+        _apply(root, s)
+    except OSError as e:
+        raise RecordingError(f"recover could not tidy {root}: {os_error_text(e)}. Nothing saved was removed; run it again "
+                             f"once the folder is writable and its disk has room") from e
+    decoded = _verify(root, s) if verify else 0
+    with_line = {i.get("episode_index") for i in read_episode_info(root)}
+    return {"episodes": len(s.episodes), "frames": s.frames,
+            "removed": [_rel(root, p) for p in [*s.leftovers, *s.temp]], "repaired": s.repairs,
+            "decoded_frames": decoded, "metadata_lines_dropped": s.lines_dropped,
+            "episodes_without_metadata": [k for k in range(len(s.episodes)) if k not in with_line]}

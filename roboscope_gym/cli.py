@@ -115,7 +115,8 @@ def _user_errors(errors: tuple[type[BaseException], ...]):
     try:
         yield
     except errors as e:
-        typer.secho(f"error: {e}", fg="red", err=True)
+        text = f"{e.strerror}: {e.filename}" if isinstance(e, OSError) and e.strerror and e.filename else str(e)
+        typer.secho(f"error: {text}", fg="red", err=True)
         raise typer.Exit(2) from None
 
 

@@ -15,7 +15,10 @@ from roboscope_gym.recording.dataset import RecordingError, recover as recover_d
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.device import DeviceUnavailable
 
-USER_ERRORS = (RecordingError, DeviceUnavailable, ValueError, FileExistsError)
+#: errors a user can act on: `roboscope` prints them as one "error:" line (cli.py). OSError last: the
+#: recorder turns the ones it expects (a full disk, a read-only folder) into RecordingErrors that
+#: say what was kept; any other (a file it cannot read) is still the disk's, not a bug
+USER_ERRORS = (RecordingError, DeviceUnavailable, ValueError, FileExistsError, OSError)
 POLICY_DEVICES = ("expert", "policy")
 
 
@@ -51,9 +54,12 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
         speed=speed, control_rate_hz=rate, vcodec=vcodec,
         resume=resume,
     )
-    if not resume and Path(root).exists():  # before the env is built: a quick, clear refusal
-        from roboscope_gym.recording.dataset import check_destination
+    # before the env is built: a quick, clear refusal (DemoWriter checks again, with the env's features)
+    from roboscope_gym.recording.dataset import check_destination, require_dataset
 
+    if resume:
+        require_dataset(Path(root), "; --resume adds episodes to an existing dataset")
+    else:
         check_destination(Path(root))
     if twin:
         from roboscope_gym.display import display_available
@@ -108,11 +114,10 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
         try:
             summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)
         except KeyboardInterrupt:
-            from roboscope_gym.recording.dataset import read_episode_info
+            from roboscope_gym.recording.durability import saved_episodes
 
-            n = len(read_episode_info(Path(root)))
-            console.print(f"[yellow]interrupted: the episode in progress was discarded; {n} saved episode(s) in {root} "
-                          "load as they are (add more with --resume)")
+            console.print(f"[yellow]interrupted: {saved_episodes(Path(root))} saved episode(s) in {root} load as they are; "
+                          "an episode still being recorded was discarded (add more with --resume)")
             raise SystemExit(130) from None
         finally:
             env.close()  # MuJoCo's EGL renderer before SDL's display: SDL tears down EGL state
@@ -164,9 +169,12 @@ def replay(root: Path, episode: int, repo_id: str | None, out: Path | None) -> d
 def recover(root: Path) -> dict:
     r = recover_dataset(Path(root))
     console = Console()
-    console.print(f"{root}: {r['episodes']} saved episode(s), {r['frames']} frames, all load")
+    for line in r["repaired"]:
+        console.print(f"[yellow]{line}")
     if r["removed"]:
-        console.print(f"removed the unfinished episode's temporary files: {', '.join(r['removed'])}")
+        console.print(f"removed what no saved episode uses: {', '.join(r['removed'])}")
+    console.print(f"{root}: {r['episodes']} saved episode(s), {r['frames']} frames; each loads with LeRobot's loader and "
+                  f"the first and last frame of each of its videos decode ({r['decoded_frames']} frames decoded)")
     if r["episodes_without_metadata"]:
         console.print(f"[yellow]episodes without roboscope metadata (seed unknown, cannot replay): {r['episodes_without_metadata']}")
     return r

@@ -37,31 +37,22 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES
+from roboscope_gym.recording import durability
+from roboscope_gym.recording.durability import (  # noqa: F401 - re-exported: the recording's public names
+    EPISODE_META,
+    RecordingError,
+    default_repo_id,
+    read_episode_info,
+    recover,
+    require_dataset,
+)
 from roboscope_gym.recording.video import video_backend
 from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.serialize import jsonable
 
-EPISODE_META = "meta/roboscope_episodes.jsonl"
 #: free space a recording needs before it starts (bytes); an hour of 240 x 320 AV1 video and its
 #: PNG-free streaming buffers fit well inside
 MIN_FREE_BYTES = 500 * 2**20
-
-
-class RecordingError(RuntimeError):
-    """A recording that cannot start or go on; nothing saved has been touched."""
-
-
-def default_repo_id(root: Path) -> str:
-    """The dataset id used when none is given: ``local/<folder name>``."""
-    return f"local/{Path(root).name}"
-
-
-def require_dataset(root: Path, hint: str = "") -> Path:
-    """`root` if it holds a LeRobot dataset (meta/info.json), else a RecordingError (+ `hint`)."""
-    root = Path(root)
-    if not (root / "meta" / "info.json").exists():
-        raise RecordingError(f"{root} is not a LeRobot dataset (no meta/info.json){hint}")
-    return root
 
 
 def open_dataset(root: Path, repo_id: str | None = None, hint: str = ""):
@@ -72,8 +63,6 @@ def open_dataset(root: Path, repo_id: str | None = None, hint: str = ""):
     The episode table is read with pyarrow (`durability.episodes_in_memory`: the same columns as
     LeRobot's `load_episodes`, ten times faster, nothing cached); the frames with LeRobot's loader."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    from roboscope_gym.recording import durability
 
     root = require_dataset(root, hint)
     durability.require_consistent(root)
@@ -187,8 +176,6 @@ def check_resumable(root: Path, features: dict, fps: int, task: str | None = Non
     dataset at `root` unless they are what it was recorded with: the same cameras at the same image
     size, the same task and frame rate. Reads only ``meta/info.json`` and our episode lines; raises
     a RecordingError that names each difference, before anything is written."""
-    from roboscope_gym.recording import durability
-
     root = Path(root)
     if not os.access(root / "meta", os.W_OK):
         raise RecordingError(f"--resume: {root} is not writable (read-only, or not yours); nothing was written")
@@ -258,8 +245,6 @@ class DemoWriter:
         from lerobot.configs.video import RGBEncoderConfig
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        from roboscope_gym.recording import durability
-
         _quiet_libraries()
         os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1: errors only
 
@@ -296,8 +281,6 @@ class DemoWriter:
         its episode table read into memory (no cache files) and no way to the hub."""
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        from roboscope_gym.recording import durability
-
         try:
             with durability.episodes_in_memory(), durability.offline(self.root):
                 return LeRobotDataset.resume(self.repo_id, root=self.root, **self._kw)
@@ -310,14 +293,10 @@ class DemoWriter:
         return self.ds.meta.total_episodes
 
     def _saved_on_disk(self) -> int:
-        from roboscope_gym.recording import durability
-
         return durability.saved_episodes(self.root)
 
     def add(self, frame: dict) -> None:
         """One frame: the feature values (see `dataset_features`) plus "task"."""
-        from roboscope_gym.recording import durability
-
         try:
             self.ds.add_frame(frame)
         except Exception as e:
@@ -344,8 +323,6 @@ class DemoWriter:
         """Save the episode in progress, atomically (see `durability` for the order of the writes):
         its metadata line, then LeRobot's files, then LeRobot's episode table, which commits it;
         then reopen for the next episode. A Ctrl-C meanwhile is held until the save is done."""
-        from roboscope_gym.recording import durability
-
         k = self.num_episodes
         if info.episode_index != k:
             raise ValueError(f"episode_index {info.episode_index} given for the dataset's episode {k}")
@@ -377,8 +354,6 @@ class DemoWriter:
         """After a failed save: stop the spent LeRobot object writing anything more (its encoder,
         its parquet writers, its finalizer) and put the folder back to the episodes committed
         (`recover`). False if that could not be done (the folder then needs `roboscope recover`)."""
-        from roboscope_gym.recording import durability
-
         self._broken = True
         durability.disarm(self.ds)
         try:
@@ -427,25 +402,3 @@ def _remove_temp(root: Path) -> list[Path]:
             shutil.rmtree(p, ignore_errors=True)
             gone.append(p)
     return gone
-
-
-def read_episode_info(root: Path) -> list[dict]:
-    """The lines of ``meta/roboscope_episodes.jsonl`` (a line that does not parse is skipped)."""
-    path = Path(root) / EPISODE_META
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue  # not written by this version (its writes are atomic): skipped, and `recover` drops it
-    return out
-
-
-def recover(root: Path) -> dict:
-    """Put a dataset whose recording was interrupted back to the episodes it had saved, and check
-    that each of them loads and decodes; see `durability.recover`."""
-    from roboscope_gym.recording import durability
-
-    return durability.recover(root)

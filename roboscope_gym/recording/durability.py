@@ -1,5 +1,7 @@
 """How a recording survives being interrupted: the order of a save's writes, atomic metadata,
-`recover`, and reading a dataset without side effects (no hub, no growing cache).
+`recover`, and reading a dataset without side effects (no hub, no growing cache). It also holds
+the few names the rest of the recorder builds on (`RecordingError`, `require_dataset`, the
+metadata file and its reader; `dataset` re-exports them), so that it imports nothing of it.
 
 **What is guaranteed** (each case is a test in tests/test_recording_kill.py):
 
@@ -60,19 +62,44 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from roboscope_gym.recording.dataset import (
-    EPISODE_META,
-    RecordingError,
-    default_repo_id,
-    read_episode_info,
-    require_dataset,
-)
 from roboscope_gym.recording.video import video_backend
 from roboscope_gym.serialize import jsonable
 
+EPISODE_META = "meta/roboscope_episodes.jsonl"
 #: the suffix of our temporary files (a write in progress); `recover` removes any it finds
 TMP_SUFFIX = ".roboscope-tmp"
 EPISODES_DIR = "meta/episodes"
+
+
+class RecordingError(RuntimeError):
+    """A recording that cannot start or go on; nothing saved has been touched."""
+
+
+def default_repo_id(root: Path) -> str:
+    """The dataset id used when none is given: ``local/<folder name>``."""
+    return f"local/{Path(root).name}"
+
+
+def require_dataset(root: Path, hint: str = "") -> Path:
+    """`root` if it holds a LeRobot dataset (meta/info.json), else a RecordingError (+ `hint`)."""
+    root = Path(root)
+    if not (root / "meta" / "info.json").exists():
+        raise RecordingError(f"{root} is not a LeRobot dataset (no meta/info.json){hint}")
+    return root
+
+
+def read_episode_info(root: Path) -> list[dict]:
+    """The lines of ``meta/roboscope_episodes.jsonl`` (a line that does not parse is skipped)."""
+    path = Path(root) / EPISODE_META
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue  # not written by this version (its writes are atomic): skipped, and `recover` drops it
+    return out
 
 
 # --- errors a user can act on -------------------------------------------------------------------

@@ -218,3 +218,23 @@ def test_adversarial_actions_keep_the_shaft_on_its_pivot_joints_in_range_and_for
         assert r["joint_past_limit_max_rad"] <= 0.0, (name, r)
         assert r["unreported_over_limit"] == 0, (name, r)  # every tick over the limit is a clip or stop
         assert r["force_max_N"] <= TRANSIENT_BOUND, (name, r)
+
+
+def test_a_recorded_episode_a_safety_stop_ended_says_so(tmp_path):
+    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.recording.session import SessionConfig, make_env, record_session
+
+    cfg = SessionConfig(task="trajectory_tracking", root=tmp_path / "ds", episodes=1, device="expert", realtime=False,
+                        episode_time_s=4.0, image_size=(48, 64))
+    env = make_env(cfg)
+
+    def bump(episode, n, frame):  # someone knocks the left arm a few frames in
+        if n == 3:
+            env.data.xfrc_applied[env.model.body("left/forearm_link").id, :3] = [300.0, 0.0, 0.0]
+
+    out = record_session(cfg, expert_device(env), env=env, on_frame=bump)
+    (ep,) = out["episodes"]
+    assert ep["end_reason"] == "safety_stop" and ep["frames"] < 4.0 / env.dt
+    assert read_episode_info(cfg.root)[0]["end_reason"] == "safety_stop"
+    assert sum(ep["safety"].get("rcm_measured", {}).values()) + sum(ep["safety"].get("following", {}).values()) > 0

@@ -17,6 +17,8 @@ def test_eval_takes_the_gym_id_and_writes_strict_json(tmp_path):
     path = tmp_path / "eval_TargetTouchGoal-v0_expert.json"
     data = json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"{c}: not JSON"))
     assert data["episodes"] == 1 and data["episodes_detail"][0]["success"] is True
+    # the expert never trips the measured safety rules; each episode says whether a stop ended it
+    assert data["safety_stops"] == {} and data["episodes_detail"][0]["safety_stop"] == ""
     # the name, the namespaced id and the registry name are one task
     assert evaluate.evaluate("RoboScope/TargetTouchGoal-v0", episodes=1)["task"] == "target_reach"
     with pytest.raises(ValueError, match="unknown task 'Peg'; choose one of"):

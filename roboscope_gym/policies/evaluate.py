@@ -37,17 +37,21 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
             if term or trunc:
                 break
         rows.append({"seed": seed + ep, "success": bool(info["is_success"]), "time_s": info["time"],
-                     "truncated": bool(trunc), **info["metrics"]})
+                     "truncated": bool(trunc), "safety_stop": info.get("safety_stop", {}).get("rule", ""),
+                     **info["metrics"]})
         if progress is not None:
             progress()
     env.close()
-    keys = [k for k in rows[0] if k not in ("seed", "success", "truncated")]
+    keys = [k for k in rows[0] if k not in ("seed", "success", "truncated", "safety_stop")]
     return {
         "task": task,
         "env_id": REGISTRY[task].gym_id,
         "policy": policy,
         "episodes": episodes,
         "success_rate": float(np.mean([r["success"] for r in rows])),
+        #: episodes a measured violation ended (safety.measured), by rule
+        "safety_stops": {rule: sum(r["safety_stop"] == rule for r in rows)
+                         for rule in sorted({r["safety_stop"] for r in rows} - {""})},
         "mean": {k: float(np.mean([r[k] for r in rows])) for k in keys},
         "episodes_detail": rows,
         "steps_per_second": steps / (time.perf_counter() - t0),
@@ -98,6 +102,8 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
     table.add_column("metric")
     table.add_column("value", justify="right")
     table.add_row("success rate", f"{res['success_rate']:.1%}")
+    stops = sum(res["safety_stops"].values())
+    table.add_row("ended by a safety stop", f"{stops}" + (f" ({', '.join(f'{k} {n}' for k, n in res['safety_stops'].items())})" if stops else ""))
     for k, v in res["mean"].items():
         table.add_row(f"mean {k}", f"{v:.4g}")
     table.add_row("env steps / s", f"{res['steps_per_second']:.0f}")

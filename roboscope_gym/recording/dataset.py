@@ -224,7 +224,9 @@ class EpisodeInfo:
     duration_s: float
     frames: int
     control_rate_hz: float
-    end_reason: str  # "done" (task finished), "time" (cut-off), "next" (trainee ended it), "stop", "truncated"
+    #: "done" (task finished), "time" (cut-off), "next" (trainee ended it), "stop", "safety_stop"
+    #: (a measured violation stopped the tools), "truncated" (the simulation became unstable)
+    end_reason: str
     metrics: dict
     loop: dict | None = None  # the loop's jitter / latency summary (real-time sessions)
     env_rate_hz: float = 25.0  # environment steps (frames) per second

@@ -130,7 +130,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 elif NEXT in f.events:
                     reason = "next"
                 elif f.truncated:
-                    reason = "truncated"
+                    # a measured safety stop (safety.measured) or an unstable simulation
+                    reason = "safety_stop" if "safety_stop" in f.info else "truncated"
                 elif f.terminated:
                     reason = "done"
                 elif frames >= max_frames:

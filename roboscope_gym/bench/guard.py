@@ -168,14 +168,14 @@ def _plot(results: list[dict], path: Path, steps: int) -> None:
         for k, task in enumerate(tasks):
             vals = [value(next(r for r in results if r["task"] == task and r["pattern"] == p)) for p in pats]
             ax.barh(np.arange(len(pats)) + k * height, vals, height, label=task)
-        for x, label in lines:
+        for j, (x, label) in enumerate(lines):
             ax.axvline(x, color="red" if label.startswith(("goal", "limit")) else "black", ls="--", lw=1)
-            ax.text(x, -0.9, f" {label}", fontsize=8, va="bottom")
+            ax.text(x, -0.6 - 0.45 * j, f" {label}", fontsize=8, va="bottom")
         ax.set_yticks(np.arange(len(pats)) + 0.4 - height / 2, pats)
         ax.invert_yaxis()
         ax.set_title(title)
         ax.grid(axis="x", alpha=0.3)
-    axes[1].legend(fontsize=8, loc="lower right")
+    axes[0].legend(fontsize=8, loc="center right")
     fig.suptitle(f"safety guard under adversarial actions ({steps} steps each, MuJoCo state after every control tick)")
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -170,9 +170,9 @@ def _plot(results: list[dict], path: Path, steps: int) -> None:
             ax.barh(np.arange(len(pats)) + k * height, vals, height, label=task)
         for j, (x, label) in enumerate(lines):
             ax.axvline(x, color="red" if label.startswith(("goal", "limit")) else "black", ls="--", lw=1)
-            ax.text(x, -0.6 - 0.45 * j, f" {label}", fontsize=8, va="bottom")
+            ax.text(x, len(pats) - 0.1 + 0.45 * j, f" {label}", fontsize=8, va="bottom")  # under the bars
         ax.set_yticks(np.arange(len(pats)) + 0.4 - height / 2, pats)
-        ax.invert_yaxis()
+        ax.set_ylim(len(pats) + 0.9, -0.3)  # top to bottom, room for the line labels
         ax.set_title(title)
         ax.grid(axis="x", alpha=0.3)
     axes[0].legend(fontsize=8, loc="center right")

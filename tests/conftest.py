@@ -2,6 +2,12 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -22,3 +28,24 @@ def rng() -> np.random.Generator:
 @pytest.fixture(scope="session")
 def cfg():
     return DEFAULT
+
+
+def kill_9_at_marker(script: Path, args: list[str], marker: Path, what: str, timeout: float = 240.0,
+                     env: dict | None = None) -> None:
+    """Run `script` with `args` in a fresh Python, wait until it writes `marker` (the point to kill
+    it at), then `kill -9` it: what a crash or a pulled plug leaves behind. `what` names the point
+    in the failure message if it is never reached."""
+    proc = subprocess.Popen([sys.executable, str(script), *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            env={**os.environ, **(env or {})})
+    try:
+        deadline = time.monotonic() + timeout
+        while not marker.exists():
+            if proc.poll() is not None:
+                raise AssertionError(f"recorder exited early: {proc.stderr.read().decode()[-2000:]}")
+            assert time.monotonic() < deadline, f"recorder never reached {what}"
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()

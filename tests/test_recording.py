@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import textwrap
 import time
 from pathlib import Path
+
+from conftest import kill_9_at_marker
 
 import numpy as np
 import pytest
@@ -273,20 +274,7 @@ def test_kill_9_mid_episode_keeps_every_saved_episode(tmp_path):
     root, marker = tmp_path / "crash", tmp_path / "marker"
     script = tmp_path / "rec.py"
     script.write_text(_CRASH_SCRIPT)
-    proc = subprocess.Popen([sys.executable, str(script), str(root), str(marker)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env={**os.environ})
-    try:
-        deadline = time.monotonic() + 240
-        while not marker.exists():
-            if proc.poll() is not None:
-                raise AssertionError(f"recorder exited early: {proc.stderr.read().decode()[-2000:]}")
-            assert time.monotonic() < deadline, "recorder never reached episode 2"
-            time.sleep(0.1)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    kill_9_at_marker(script, [str(root), str(marker)], marker, "episode 2")
     assert list(root.glob("tmp*")), "expected the killed episode's temporary video (the test would not test recovery)"
     report = recover(root)
     assert report["episodes"] == 2 and report["frames"] == 50 and report["removed"]

@@ -14,12 +14,13 @@ import os
 import shutil
 import signal
 import socket
-import subprocess
 import sys
 import tempfile
 import textwrap
 import time
 from pathlib import Path
+
+from conftest import kill_9_at_marker
 
 import pytest
 
@@ -488,20 +489,8 @@ def test_kill_9_while_saving_the_second_episode(tmp_path, env, replay_env, monke
     # the recorder runs this checkout's code (the one under test), offline
     src = str(Path(__file__).resolve().parents[1])
     path = os.pathsep.join(x for x in (src, os.environ.get("PYTHONPATH")) if x)
-    proc = subprocess.Popen([sys.executable, str(script), str(root), str(marker)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, env={**os.environ, "HF_HUB_OFFLINE": "1", "PYTHONPATH": path})
-    try:
-        deadline = time.monotonic() + 300
-        while not marker.exists():
-            if proc.poll() is not None:
-                raise AssertionError(f"recorder exited early: {proc.stderr.read().decode()[-2000:]}")
-            assert time.monotonic() < deadline, "recorder never reached the second save"
-            time.sleep(0.1)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    kill_9_at_marker(script, [str(root), str(marker)], marker, "the second save", timeout=300,
+                     env={"HF_HUB_OFFLINE": "1", "PYTHONPATH": path})
     # what the kill left: a data file without a footer (LeRobot's loader fails on it)
     assert (root / "data" / "chunk-000" / "file-001.parquet").exists()
     with pytest.raises(RecordingError, match="roboscope recover"):

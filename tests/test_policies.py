@@ -161,7 +161,7 @@ def test_a_hostile_checkpoint_is_refused_before_anything_is_imported(checkpoint,
     import sys
     import time
 
-    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+    from roboscope_gym.checkpoint import CheckpointError, load_checkpoint
 
     monkeypatch.syspath_prepend(str(tmp_path))  # the hostile module is importable
     sys.modules.pop(HOSTILE_MODULE, None)
@@ -211,7 +211,7 @@ def test_the_honest_checkpoint_loads_as_lerobot_loads_it(checkpoint):
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import make_pre_post_processors
 
-    from roboscope_gym.policies.checkpoint import load_checkpoint
+    from roboscope_gym.checkpoint import load_checkpoint
 
     ck = load_checkpoint(checkpoint)
     cfg = PreTrainedConfig.from_pretrained(checkpoint)
@@ -235,7 +235,7 @@ def test_the_honest_checkpoint_loads_as_lerobot_loads_it(checkpoint):
 def test_the_allowlist_is_lerobots_registered_steps_only():
     from lerobot.processor.pipeline import ProcessorStepRegistry
 
-    from roboscope_gym.policies.checkpoint import CODE_LOADING_STEPS, allowed_steps
+    from roboscope_gym.checkpoint import CODE_LOADING_STEPS, allowed_steps
 
     allowed = allowed_steps()
     assert {"normalizer_processor", "unnormalizer_processor", "device_processor", "to_batch_processor",
@@ -259,7 +259,7 @@ def test_the_allowlist_is_lerobots_registered_steps_only():
 def test_a_step_registered_from_outside_lerobot_is_refused(checkpoint, tmp_path):
     from lerobot.processor.pipeline import ProcessorStepRegistry
 
-    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+    from roboscope_gym.checkpoint import CheckpointError, load_checkpoint
 
     called = []
 
@@ -278,7 +278,7 @@ def test_a_step_registered_from_outside_lerobot_is_refused(checkpoint, tmp_path)
 
 
 def test_a_step_named_by_its_lerobot_class_path_loads_and_trust_remote_code_is_turned_off(checkpoint, tmp_path):
-    from roboscope_gym.policies.checkpoint import check_processor_config, load_checkpoint
+    from roboscope_gym.checkpoint import check_processor_config, load_checkpoint
 
     def by_class(cfg):  # what LeRobot writes for a step without a registry name
         cfg["steps"][-1] = {"class": "lerobot.processor.normalize_processor.NormalizerProcessorStep",
@@ -296,7 +296,7 @@ def test_a_step_named_by_its_lerobot_class_path_loads_and_trust_remote_code_is_t
     # and the steps whose LeRobot code asks for remote code itself are refused
     _edit(path, "policy_preprocessor.json", lambda cfg: cfg["steps"].append(
         {"registry_name": "groot_n1_7_vlm_encode_v1", "config": {"model_name": str(tmp_path)}}))
-    from roboscope_gym.policies.checkpoint import CheckpointError
+    from roboscope_gym.checkpoint import CheckpointError
 
     with pytest.raises(CheckpointError, match="'groot_n1_7_vlm_encode_v1'.*trust_remote_code=True"):
         check_processor_config(path, "policy_preprocessor.json")
@@ -309,7 +309,7 @@ def test_a_step_named_by_its_lerobot_class_path_loads_and_trust_remote_code_is_t
     ("missing.safetensors", "its state file missing.safetensors is missing"),
 ])
 def test_state_files_are_safetensors_in_the_folder(checkpoint, tmp_path, state_file, match):
-    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+    from roboscope_gym.checkpoint import CheckpointError, load_checkpoint
 
     path = _copy(checkpoint, tmp_path / "c")
     _edit(path, "policy_preprocessor.json", lambda cfg: cfg["steps"][-1].update(state_file=state_file))
@@ -331,7 +331,7 @@ class _Pwn:
 def test_weights_that_are_not_safetensors_are_refused(checkpoint, tmp_path, name):
     import pickle
 
-    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+    from roboscope_gym.checkpoint import CheckpointError, load_checkpoint
 
     marker = tmp_path / "pwned"
     path = _copy(checkpoint, tmp_path / "c")
@@ -349,7 +349,7 @@ def test_weights_that_are_not_safetensors_are_refused(checkpoint, tmp_path, name
     ("pi0_fast", "policy type 'pi0_fast' is refused: its LeRobot model loads .* trust_remote_code=True"),
 ])
 def test_the_policy_type_is_a_lerobot_type(checkpoint, tmp_path, kind, match):
-    from roboscope_gym.policies.checkpoint import CheckpointError, load_checkpoint
+    from roboscope_gym.checkpoint import CheckpointError, load_checkpoint
 
     path = _copy(checkpoint, tmp_path / "c")
     _edit(path, "config.json", lambda cfg: cfg.update(type=kind) if kind else cfg.pop("type"))
@@ -360,12 +360,12 @@ def test_the_policy_type_is_a_lerobot_type(checkpoint, tmp_path, kind, match):
 def test_the_code_loading_lists_follow_lerobots_source():
     """`CODE_LOADING_*` name what LeRobot's policies and processor steps hard-code
     ``trust_remote_code=True`` for. When a LeRobot release changes that set of files, this fails:
-    review the lists in roboscope_gym/policies/checkpoint.py against the new files."""
+    review the lists in roboscope_gym/checkpoint.py against the new files."""
     import re
 
     import lerobot
 
-    from roboscope_gym.policies.checkpoint import CODE_LOADING_POLICY_TYPES
+    from roboscope_gym.checkpoint import CODE_LOADING_POLICY_TYPES
 
     root = Path(lerobot.__file__).parent
     pattern = re.compile(r"""trust_remote_code["']?\s*(:\s*bool\s*)?[=:]\s*True""")  # a call, a dict, a default

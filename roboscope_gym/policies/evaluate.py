@@ -67,7 +67,7 @@ def _checkpoint_agent(gym_id: str, path: Path):
     from gymnasium.wrappers import TimeLimit
 
     from roboscope_gym.envs.base import RoboScopeEnv
-    from roboscope_gym.policies.checkpoint import load_checkpoint
+    from roboscope_gym.checkpoint import load_checkpoint
 
     if not (path / "config.json").exists():
         raise ValueError(f"unknown policy {str(path)!r}: give 'expert' (the scripted oracle) or a LeRobot checkpoint "

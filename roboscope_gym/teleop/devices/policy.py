@@ -50,7 +50,7 @@ class PolicyDevice(InputDevice):
 
 def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     """A LeRobot policy checkpoint (`lerobot-train`'s ``.../pretrained_model``, or a `Checkpoint`
-    that `roboscope_gym.policies.checkpoint.load_checkpoint` loaded) as a device for `env`
+    that `roboscope_gym.checkpoint.load_checkpoint` loaded) as a device for `env`
     (unwrapped, with the cameras the policy was trained on). The folder is loaded by
     `load_checkpoint`, which refuses processor steps that are not LeRobot's own and weights that
     are not safetensors (a checkpoint must not run code). Observations go through LeRobot's own
@@ -59,7 +59,7 @@ def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     import torch
     from lerobot.envs.utils import preprocess_observation
 
-    from roboscope_gym.policies.checkpoint import Checkpoint, load_checkpoint
+    from roboscope_gym.checkpoint import Checkpoint, load_checkpoint
     from roboscope_gym.teleop.device import DeviceUnavailable
 
     ckpt = path if isinstance(path, Checkpoint) else load_checkpoint(path, device)

@@ -265,12 +265,6 @@ class ControlConfig:
     #: floor press little before the measured force rule (one control period later) can act
     floor_approach_zone: float = 0.005
     floor_approach_speed: float = 0.005
-    #: the tilt approach: within this angle (rad) of `max_tilt` the shaft pivots at no more than
-    #: `tilt_approach_rate` (rad/s, against `CommandScale.pivot_rate`'s 0.5): near the limit the
-    #: port leaves the shaft 0.3 mm of clearance, less than its dynamic RCM error at full pivot
-    #: rate (docs/safety.md)
-    tilt_approach_zone: float = math.radians(5.0)
-    tilt_approach_rate: float = 0.15
     #: rad the roll target keeps wrist 3 from its joint limits (beyond the guard's warn margin)
     roll_clearance: float = math.radians(5.0)
     max_lead: float = 0.002  # m the tip target may run ahead of the commanded tip (anti-windup)
@@ -336,7 +330,7 @@ class SafetyConfig:
     singular_warn: float = 0.05  # normalized factor (see safety.singularity)
     singular_stop: float = 0.015
     collision_warn: float = 0.010  # m, distance between bodies that should never touch
-    collision_stop: float = 0.005  # m: the actual arm may lag its command by a few mm (docs/safety.md)
+    collision_stop: float = 0.002  # m: the actual arm may lag its command by a few mm (docs/safety.md)
     reach_margin: float = 0.001  # m outside the box workspace before the tip is refused
     #: rad past `control.max_tilt` before a command is refused (safety.rules.tilt): at 41 deg the
     #: shaft still fits the hole with 0.26 mm to spare; at 48 deg it jams on both sides

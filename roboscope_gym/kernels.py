@@ -111,15 +111,7 @@ def constrain_tip(tip, port, lo, hi, margin, max_tilt, min_ins, max_ins):
 
 
 @njit(cache=True)
-def _tilt(tip, port):
-    """Angle (rad) of the port-to-tip direction from straight down."""
-    vx, vy, down = tip[0] - port[0], tip[1] - port[1], port[2] - tip[2]
-    return math.atan2(math.sqrt(vx * vx + vy * vy), down)
-
-
-@njit(cache=True)
-def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, slow_z, slow_v, tilt_zone, tilt_rate,
-                lo, hi, margin, max_tilt, min_ins, max_ins):
+def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, slow_z, slow_v, lo, hi, margin, max_tilt, min_ins, max_ins):
     """Tip target after one period `dt` (s) of the command `cmd` = (in, right, up) in [-1, 1].
 
     Full command moves the tip at `v_max` m/s along the shaft; across it, at `v_max` or the pivot
@@ -129,8 +121,6 @@ def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, slow_z, slow_v, t
     commanded one by at most `dv_max` m/s per period, so a key press ramps up and a release ramps
     down. Below the height `slow_z` (m, world) the tip descends no faster than `slow_v` m/s (the
     floor approach: the jaws meet the floor slowly enough for the force rule to act in time).
-    Within `tilt_zone` (rad) of `max_tilt` the shaft pivots at no more than `tilt_rate` rad/s
-    (the port's grommet leaves the shaft little clearance there).
     Returns (tip, velocity actually realized, clip flags)."""
     v = tip - port
     depth = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
@@ -145,13 +135,6 @@ def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, slow_z, slow_v, t
     fastest = max(tip[2] - slow_z, 0.0) / dt + slow_v  # descent allowed this period (m/s)
     if new_vel[2] < -fastest:
         new_vel[2] = -fastest
-    if _tilt(tip, port) > max_tilt - tilt_zone:  # near the tilt limit: pivot slowly
-        u = v / depth
-        along = new_vel[0] * u[0] + new_vel[1] * u[1] + new_vel[2] * u[2]
-        perp = new_vel - along * u
-        rate = math.sqrt(perp[0] * perp[0] + perp[1] * perp[1] + perp[2] * perp[2]) / depth
-        if rate > tilt_rate:
-            new_vel = along * u + perp * (tilt_rate / rate)
     moved, flags = constrain_tip(tip + new_vel * dt, port, lo, hi, margin, max_tilt, min_ins, max_ins)
     if flags:
         new_vel = (moved - tip) / dt

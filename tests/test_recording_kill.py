@@ -433,7 +433,14 @@ def test_a_ctrl_c_during_the_save_waits_for_it(one_episode, tmp_path, env, repla
     """A real SIGINT while the data file is half written: the save finishes (the trainee's episode
     is kept, with its seed), then the recording stops with KeyboardInterrupt."""
     root = _copy(one_episode, tmp_path / "demo")
-    _, raised = _interrupt(root, "signal", parquet("data", "rows"), env, monkeypatch, tmp_path / "unused")
+    # Python's own Ctrl-C handler, as `roboscope record` at a terminal runs with: a test run started
+    # in the background by a non-interactive shell (a CI runner) inherits SIGINT ignored, and then
+    # the hold rightly steps aside and the signal never arrives
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _, raised = _interrupt(root, "signal", parquet("data", "rows"), env, monkeypatch, tmp_path / "unused")
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert isinstance(raised, KeyboardInterrupt), repr(raised)
     check_loads(root, 2, _quick_load)
     assert replay_episode(root, 1, env=replay_env)["max_joint_error_rad"] <= 1e-6

@@ -43,7 +43,7 @@ class ToolTarget:
         self.port = np.asarray(self.port, dtype=float)
         lo, hi = workspace_limits(self.cfg)
         self._limits = (lo, hi, 0.0, c.max_tilt, c.min_insertion, c.max_insertion)
-        self._slow = (lo[2] + c.floor_approach_zone, c.floor_approach_speed, c.tilt_approach_zone, c.tilt_approach_rate)
+        self._slow = (lo[2] + c.floor_approach_zone, c.floor_approach_speed)
 
     def reset(self, tip: np.ndarray, roll: float, opening: float = 0.0) -> None:
         """Targets at rest at the given tip (m), roll (rad) and jaw opening [0, 1]."""

@@ -330,7 +330,7 @@ class SafetyConfig:
     singular_warn: float = 0.05  # normalized factor (see safety.singularity)
     singular_stop: float = 0.015
     collision_warn: float = 0.010  # m, distance between bodies that should never touch
-    collision_stop: float = 0.002  # m: the actual arm may lag its command by a few mm (docs/safety.md)
+    collision_stop: float = 0.005  # m: the actual arm may lag its command by a few mm (docs/safety.md)
     reach_margin: float = 0.001  # m outside the box workspace before the tip is refused
     #: rad past `control.max_tilt` before a command is refused (safety.rules.tilt): at 41 deg the
     #: shaft still fits the hole with 0.26 mm to spare; at 48 deg it jams on both sides

@@ -197,10 +197,13 @@ class PegTransferExpert:
 
     @staticmethod
     def _fin(view: TaskView, t, k: int, arm: int, up: float = 0.0) -> np.ndarray:
-        """Where tool `arm`'s jaw tip goes to grip object k's fin (`up` m higher)."""
+        """Where tool `arm`'s jaw tip goes to grip object k's fin (`up` m higher): 1 mm out from
+        the fin's centre. The shaft leans from the fin toward its port, over the peg when the fin is
+        on the far side; gripped at the centre it passed 4.4 mm from the peg's axis, 0.1 mm too
+        close for the 2 mm peg and the 2.5 mm shaft, and struck the peg (54-60 N) on the way down."""
         from roboscope_gym.tasks.peg_transfer import FIN_X, RING_THICK
 
-        local = np.array([(-1.0 if arm == 0 else 1.0) * FIN_X, 0.0, RING_THICK / 2 + 0.0015])
+        local = np.array([(-1.0 if arm == 0 else 1.0) * (FIN_X + 0.001), 0.0, RING_THICK / 2 + 0.0015])
         return t.position(view, k) + t.rotation(view, k) @ local + np.array([0.0, 0.0, up])
 
     # --- the script -------------------------------------------------------------------------------

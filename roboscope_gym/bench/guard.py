@@ -136,7 +136,7 @@ def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, 
                       ", ".join(f"{k} {v}" for k, v in r["safety_stops"].items()) or "-")
     console.print(table)
     console.print(f"worst: shaft {summary['rcm_max_m'] * 1e3:.2f} mm off its port (goal <= {RCM_GOAL * 1e3:.1f}), "
-                  f"joints {summary['joint_past_limit_max_rad'] * 1e3:.1f} mrad from past their limits (goal <= 0), "
+                  f"{_joints(summary['joint_past_limit_max_rad'])}, "
                   f"force {summary['force_max_N']:.1f} N; {summary['ticks_over_force_limit']} of {summary['ticks']} ticks "
                   f"over the {s.force_limit:.0f} N limit, {summary['unreported_over_limit']} of them unreported. "
                   f"Goals {'met' if summary['met'] else 'NOT met'}.")
@@ -145,6 +145,13 @@ def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, 
     _plot(results, out / "guard.png", steps)
     console.print(f"wrote {out / 'guard.json'} and {out / 'guard.png'}")
     return data
+
+
+def _joints(past: float) -> str:
+    """How close the joints came to their limits, in words (`past` > 0: beyond them, rad)."""
+    if past > 0:
+        return f"a joint {past * 1e3:.1f} mrad PAST its limit (goal: none)"
+    return f"every joint at least {-past * 1e3:.1f} mrad inside its limits"
 
 
 def _plot(results: list[dict], path: Path, steps: int) -> None:

@@ -41,13 +41,9 @@ class SimBackend:
         self._q_cmd = np.zeros((2, 6))
         self._qpos = np.array([i.qpos for i in self.index])  # (2, 6) qpos addresses of the joints
         self._dof = np.array([i.dof for i in self.index])
+        self._jaw = np.array([i.jaw_qpos[0] for i in self.index])  # one jaw of each tool (the other mirrors it)
         #: per geom: the arm whose forceps (housing, shaft, jaws) it belongs to, or -1
         self.tool_owner = geom_owners(self.model, ("housing", "shaft", "jaw_a", "jaw_b"))
-
-    @property
-    def q_cmd(self) -> np.ndarray:
-        """(2, 6) the joint command the servos are following (the last one sent), rad."""
-        return self._q_cmd.copy()
 
     def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> BackendState:
         m, d = self.model, self.data
@@ -68,7 +64,7 @@ class SimBackend:
         return BackendState(
             q=d.qpos[self._qpos],
             qd=d.qvel[self._dof],
-            jaw=np.array([d.qpos[i.jaw_qpos[0]] for i in self.index]),
+            jaw=d.qpos[self._jaw],
             time=float(d.time),
             force=contact_forces(self.model, d, self.tool_owner),
         )

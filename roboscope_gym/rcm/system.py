@@ -124,12 +124,11 @@ class RCMSystem:
         if q is None:
             q = np.array([home_configuration(a, self.cfg) for a in self.arms])
         q = np.array(q, dtype=float)
-        for i, (kin, ctl, tgt) in enumerate(zip(self.kin, self.controllers, self.targets)):
-            R, p = kin.flange(q[i])
-            roll = geo.roll_angle(R)
+        for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets)):
+            tip, roll = self._tool_at(i, q[i])
             q[i] = ctl.reset(q[i], roll)
-            tgt.reset(p + kin.tip_offset * R[:, 2], roll, tgt.opening)
-            self._roll[i] = geo.roll_angle(kin.flange(q[i])[0])
+            tgt.reset(tip, roll, tgt.opening)
+            self._roll[i] = self._tool_at(i, q[i])[1]  # the controller may have turned wrist 3
         self.q = q
         self.ticks = 0
         if self.guard is not None:
@@ -199,15 +198,19 @@ class RCMSystem:
         there, so the servos stop pushing against whatever blocked them; the jaws keep their
         opening. The measured rules' stop."""
         q = np.array(q, dtype=float)
-        for i, (kin, ctl, tgt) in enumerate(zip(self.kin, self.controllers, self.targets)):
+        for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets)):
             ctl.sync(q[i])
-            R, p = kin.flange(q[i])
-            roll = geo.roll_angle(R)
-            tgt.tip = p + kin.tip_offset * R[:, 2]
+            tgt.tip, roll = self._tool_at(i, q[i])
             tgt.velocity = np.zeros(3)
-            tgt.roll, tgt.roll_rate = roll, 0.0
+            tgt.roll, tgt.roll_rate = roll, 0.0  # a force block, if any, stays
             self._roll[i] = roll
         self.q = q
+
+    def _tool_at(self, i: int, q: np.ndarray) -> tuple[np.ndarray, float]:
+        """Tool `i`'s tip (world, m) and roll (rad) at its arm's joints `q`."""
+        kin = self.kin[i]
+        R, p = kin.flange(q)
+        return p + kin.tip_offset * R[:, 2], geo.roll_angle(R)
 
     def stop(self) -> None:
         """Halt both tools now: the tip targets brought to where the last command put the tips and
@@ -259,8 +262,7 @@ class RCMSystem:
                 # the arm did not go where its controller asked: re-seed controller and targets there
                 self.controllers[i].sync(res.q_cmd[i])
                 if res.held[i]:
-                    R, p = self.kin[i].flange(res.q_cmd[i])
-                    self.targets[i].reset(p + self.kin[i].tip_offset * R[:, 2], geo.roll_angle(R), self.targets[i].opening)
+                    self.targets[i].reset(*self._tool_at(i, res.q_cmd[i]), self.targets[i].opening)
             q_new, rcm = res.q_cmd, res.rcm_error
             self._roll[:] = [geo.roll_angle(a.R) for a in self.guard.arms]  # evaluated at q_new
         self.q = q_new

@@ -96,7 +96,7 @@ class FollowingRule(MeasuredRule):
         s = ctx.cfg.safety
         err = np.abs(ctx.q_cmd - ctx.q)
         worst = err.max(axis=1)
-        if worst.max() <= s.following_warn:  # fast path (NaN fails it and is reported)
+        if worst.max() <= s.following_warn:  # fast path; a NaN state is the env's instability check's
             return
         for i, name in enumerate(ctx.names):
             e = float(worst[i])
@@ -191,7 +191,6 @@ class MeasuredResult:
     stopped: np.ndarray  # (n_arms,) bool: a rule stopped this arm
     blocked: list[tuple[np.ndarray, np.ndarray] | None]  # per arm: (direction, anchor) of a block
     tips: np.ndarray  # (n_arms, 3) measured tip positions (world, m)
-    rcm_error: np.ndarray  # (n_arms,) measured RCM error (m)
 
 
 class MeasuredGuard:
@@ -222,5 +221,4 @@ class MeasuredGuard:
             stopped=np.array([n in ctx.stopped for n in self.names]),
             blocked=[ctx.blocked.get(n) for n in self.names],
             tips=np.array([a.tip for a in self.arms]),
-            rcm_error=np.array([a.rcm_error for a in self.arms]),
         )

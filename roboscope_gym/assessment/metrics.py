@@ -5,14 +5,22 @@ frames) and returns one number whose unit is in its name or docstring. Sources a
 docs/fls.md ("Kinematic skill metrics"): the metric list of the laparoscopic skill literature,
 SPARC and LDLJ with the parameters of their authors' reference implementation.
 
-Not here yet (issue 11): the force, RCM, drop, grasp and safety-event metrics from a LeRobot
-dataset, the bimanual metrics beyond `bimanual_correlation`, and the task scores.
+`episode_metrics(episode)` computes every metric of an `assessment.episode.Episode` (from a
+recording or live): per tool (``<metric>.left``, ``<metric>.right``) and bimanual, with the
+forces, RCM errors, task events (drops, grasps, placements, touches) and safety events. `METRICS`
+describes each: unit, what it measures, whether lower is better, and its source.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy.signal import find_peaks
+
+if TYPE_CHECKING:  # pragma: no cover
+    from roboscope_gym.assessment.episode import Episode
 
 #: SPARC's published defaults (Balasubramanian et al. 2015, the reference implementation's `sparc()`)
 SPARC_FC_HZ = 10.0
@@ -128,3 +136,203 @@ def bimanual_correlation(speed_left, speed_right) -> float:
     if a.std() == 0.0 or b.std() == 0.0:
         return 0.0
     return float(np.corrcoef(a, b)[0, 1])
+
+
+def moving_fraction(speed_left, speed_right, threshold: float = IDLE_SPEED) -> float:
+    """Of the time at least one tool moves (faster than `threshold`, m/s), the fraction in which
+    both do (0..1): the two hands working at once. 0 when neither moves."""
+    a = np.asarray(speed_left, dtype=float) >= threshold
+    b = np.asarray(speed_right, dtype=float) >= threshold
+    either = np.count_nonzero(a | b)
+    return float(np.count_nonzero(a & b) / either) if either else 0.0
+
+
+def movement_economy(p, speed, threshold: float = IDLE_SPEED) -> float:
+    """Economy of motion of a whole episode (dimensionless, (0, 1]; 1 = every movement straight):
+    the path is cut into movements where the tip is idle (slower than `threshold`, m/s), and the
+    movements' straight start-to-end distances are summed over their path lengths. (A whole
+    episode's start-to-end distance, `economy_of_motion`, says nothing of a task that returns to
+    where it began.) NaN when the tip never moves."""
+    p = _path(p)
+    moving = np.asarray(speed, dtype=float) >= threshold
+    chord = length = 0.0
+    edges = np.flatnonzero(np.diff(np.r_[0, moving.astype(np.int8), 0]))
+    for a, b in zip(edges[::2], edges[1::2]):
+        seg = p[max(a - 1, 0) : b + 1]  # from the last idle sample to the first idle one
+        if len(seg) >= 2:
+            chord += float(np.linalg.norm(seg[-1] - seg[0]))
+            length += path_length_m(seg)
+    return chord / length if length > 0 else float("nan")
+
+
+def depth_along_axis_m(p, axis) -> float:
+    """Motion along the shaft (m): the summed magnitude of each step's displacement projected on
+    the shaft's direction (`axis`, (n, 3) unit vectors). Through a fixed pivot this is the change
+    of insertion depth, the literature's "depth perception", without needing the pivot."""
+    p = _path(p)
+    a = np.asarray(axis, dtype=float)
+    if a.shape != p.shape:
+        raise ValueError(f"axis must match the path's shape {p.shape}; got {a.shape}")
+    mid = a[1:] + a[:-1]
+    mid /= np.maximum(np.linalg.norm(mid, axis=1, keepdims=True), 1e-12)
+    return float(np.abs(np.einsum("ij,ij->i", np.diff(p, axis=0), mid)).sum())
+
+
+def rms(x) -> float:
+    """Root mean square of `x` (its unit); NaN samples are left out, NaN if none is finite."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
+
+
+def peak(x) -> float:
+    """Largest finite value of `x` (its unit), NaN if none is finite."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(x.max()) if len(x) else float("nan")
+
+
+def time_over_s(x, dt: float, threshold: float) -> float:
+    """Time (s) the sampled signal `x` is above `threshold` (NaN samples do not count)."""
+    x = np.asarray(x, dtype=float)
+    return float(np.count_nonzero(np.nan_to_num(x, nan=-np.inf) > threshold) * _rate(dt))
+
+
+def onsets(active) -> int:
+    """Number of runs of True in a boolean sequence: separate events, not samples."""
+    a = np.asarray(active, dtype=bool).astype(np.int8)
+    return int(np.count_nonzero(np.diff(np.r_[0, a]) == 1))
+
+
+@dataclass(frozen=True)
+class Metric:
+    """What a metric of `episode_metrics` is: its unit, its meaning, which way is better, where it
+    comes from (docs/assessment.md)."""
+
+    unit: str
+    what: str
+    lower_is_better: bool = True
+    source: str = "ours"
+
+
+TOOLS = ("left", "right")
+#: a tool whose tip travelled less than this (m) was not used in the episode: its shape metrics
+#: (economy, smoothness) are NaN, not the shape of noise (ours)
+USED_PATH = 0.005
+#: the force above which time is counted ("time over threshold", N): the measured guard's
+#: `tool_force` warning (`SafetyConfig.force_warn`, docs/safety.md), for the port and for tissue
+FORCE_THRESHOLD_N = 5.0
+
+#: every metric's description, by name (per-tool ones without the ``.left``/``.right`` suffix)
+METRICS: dict[str, Metric] = {
+    "completion_time_s": Metric("s", "time from the start to the end of the episode", source="FLS-guide"),
+    "success": Metric("-", "1 if the task's success test passed", lower_is_better=False),
+    "path_length_m": Metric("m", "distance travelled by the tool tip", source="literature (docs/fls.md)"),
+    "economy_of_motion": Metric("-", "each movement's straight start-to-end distance over its path length, summed "
+                                "(1 = every movement straight)", lower_is_better=False,
+                                source="literature (docs/fls.md); per movement: ours"),
+    "depth_m": Metric("m", "motion along the shaft, in and out", source="literature (docs/fls.md)"),
+    "mean_speed_m_s": Metric("m/s", "path length over the time the tool moved", lower_is_better=False),
+    "idle_time_s": Metric("s", "time with the tip slower than 2 mm/s", source="literature; threshold ours"),
+    "submovements": Metric("-", "number of speed peaks (sub-movements)", source="literature (docs/fls.md)"),
+    "ldlj": Metric("-", "log dimensionless jerk of the whole episode's tip speed (closer to 0 is smoother)",
+                   lower_is_better=False, source="LDLJ 2012"),
+    "sparc": Metric("-", "spectral arc length of the tip speed (closer to 0 is smoother)", lower_is_better=False,
+                    source="SPARC 2015"),
+    "bimanual_correlation": Metric("-", "correlation of the two tools' speed profiles", lower_is_better=False,
+                                   source="literature; our reading"),
+    "bimanual_moving_fraction": Metric("-", "of the time a tool moves, the fraction both move",
+                                       lower_is_better=False, source="ours"),
+    "rcm_error_max_m": Metric("m", "largest distance of the shaft from its port's pivot", source="the paper (RCM)"),
+    "rcm_error_rms_m": Metric("m", "RMS distance of the shaft from its port's pivot", source="the paper (RCM)"),
+    "force_port_peak_N": Metric("N", "peak force from the port on the tool (the abdominal wall's share)"),
+    "force_port_over_s": Metric("s", "time the port force exceeds 5 N"),
+    "force_tissue_peak_N": Metric("N", "peak force on the tool from tissue, objects and the floor",
+                                  source="Horeman 2010 (docs/safety.md)"),
+    "force_tissue_over_s": Metric("s", "time the tissue force exceeds 5 N", source="threshold: docs/safety.md"),
+    "drops": Metric("-", "objects dropped (not on a peg)", source="FLS-guide"),
+    "drops_outside_view": Metric("-", "drops outside the endoscope's view (an FLS error)", source="FLS-guide"),
+    "grasp_attempts": Metric("-", "jaw closures (grasps and failed grasps)"),
+    "failed_grasps": Metric("-", "jaw closures that caught nothing"),
+    "placements": Metric("-", "objects placed on their target peg", lower_is_better=False),
+    "touches": Metric("-", "targets touched", lower_is_better=False),
+    "presses": Metric("-", "presses held at their depth", lower_is_better=False),
+    "band_exits": Metric("-", "times the tip left the pattern's band while in contact"),
+    "safety_warnings": Metric("-", "safety-guard warnings (separate events, every rule)"),
+    "safety_clips": Metric("-", "commands the guard limited (separate events)"),
+    "safety_stops": Metric("-", "safety stops"),
+}
+PER_TOOL = ("path_length_m", "economy_of_motion", "depth_m", "mean_speed_m_s", "idle_time_s", "submovements",
+            "ldlj", "sparc", "rcm_error_max_m", "rcm_error_rms_m", "force_port_peak_N", "force_port_over_s",
+            "force_tissue_peak_N", "force_tissue_over_s", "grasp_attempts", "failed_grasps")
+#: task event kind -> the metric that counts it
+EVENT_METRICS = {"drop": "drops", "drop_outside_view": "drops_outside_view", "place": "placements",
+                 "touch": "touches", "press": "presses", "band_exit": "band_exits"}
+
+
+def describe(name: str) -> Metric:
+    """The `Metric` of a metric name (with or without its ``.left``/``.right`` suffix)."""
+    base = name.rsplit(".", 1)[0] if name.endswith((".left", ".right")) else name
+    return METRICS[base]
+
+
+def _smoothness(fn, speed, dt: float) -> float:
+    try:
+        return fn(speed, dt)
+    except ValueError:  # a tool that never moved has no smoothness
+        return float("nan")
+
+
+def episode_metrics(ep: Episode) -> dict[str, float]:
+    """Every metric of one episode, by name: per tool ``<metric>.left`` / ``<metric>.right`` (see
+    `PER_TOOL`) and for both tools (the others in `METRICS`); counts as floats. A tool that never
+    was not used (its tip travelled under `USED_PATH`) has NaN economy and smoothness. An episode of fewer than 2 frames is a ValueError."""
+    if ep.frames < 2:
+        raise ValueError(f"episode {ep.key} has {ep.frames} frame(s); the metrics need at least 2")
+    dt = ep.dt
+    out: dict[str, float] = {"completion_time_s": ep.duration_s, "success": float(ep.success)}
+    speeds = []
+    for k, tool in enumerate(TOOLS):
+        p = ep.tip[:, k]
+        v = tip_speed(p, dt)
+        speeds.append(v)
+        moving = np.count_nonzero(v >= IDLE_SPEED) * dt
+        length = path_length_m(p)
+        used = length >= USED_PATH
+        out[f"path_length_m.{tool}"] = length
+        out[f"economy_of_motion.{tool}"] = movement_economy(p, v) if used else float("nan")
+        out[f"depth_m.{tool}"] = depth_along_axis_m(p, ep.axis[:, k])
+        out[f"mean_speed_m_s.{tool}"] = length / moving if moving else 0.0
+        out[f"idle_time_s.{tool}"] = idle_time_s(v, dt)
+        out[f"submovements.{tool}"] = float(submovements(v, dt))
+        out[f"ldlj.{tool}"] = _smoothness(ldlj, v, dt) if used else float("nan")
+        out[f"sparc.{tool}"] = _smoothness(sparc, v, dt) if used else float("nan")
+        out[f"rcm_error_max_m.{tool}"] = peak(ep.rcm_error[:, k])
+        out[f"rcm_error_rms_m.{tool}"] = rms(ep.rcm_error[:, k])
+        out[f"force_port_peak_N.{tool}"] = peak(ep.force_port[:, k])
+        out[f"force_port_over_s.{tool}"] = time_over_s(ep.force_port[:, k], dt, FORCE_THRESHOLD_N)
+        out[f"force_tissue_peak_N.{tool}"] = peak(ep.force_tissue[:, k])
+        out[f"force_tissue_over_s.{tool}"] = time_over_s(ep.force_tissue[:, k], dt, FORCE_THRESHOLD_N)
+        grasp = ep.task_events.get("grasp")
+        fail = ep.task_events.get("grasp_fail")
+        if grasp is not None and fail is not None:
+            out[f"grasp_attempts.{tool}"] = float(grasp[:, k].sum() + fail[:, k].sum())
+            out[f"failed_grasps.{tool}"] = float(fail[:, k].sum())
+    out["bimanual_correlation"] = bimanual_correlation(*speeds)
+    out["bimanual_moving_fraction"] = moving_fraction(*speeds)
+    for kind, counts in ep.task_events.items():
+        if kind in EVENT_METRICS:
+            out[EVENT_METRICS[kind]] = float(counts.sum())
+    for tool in TOOLS:
+        if f"grasp_attempts.{tool}" in out:
+            out["grasp_attempts"] = out.get("grasp_attempts", 0.0) + out[f"grasp_attempts.{tool}"]
+            out["failed_grasps"] = out.get("failed_grasps", 0.0) + out[f"failed_grasps.{tool}"]
+    warn = clip = stop = 0
+    for levels in ep.safety.values():
+        for k in range(2):
+            col = levels[:, k]
+            warn += onsets(col == 1)
+            clip += onsets(col == 2)
+            stop += onsets(col == 3)
+    out["safety_warnings"], out["safety_clips"], out["safety_stops"] = float(warn), float(clip), float(stop)
+    return out

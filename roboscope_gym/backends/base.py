@@ -22,6 +22,10 @@ class BackendState:
     #: the forceps (housing, shaft, jaws) less its own weight. The simulation sums MuJoCo's contact
     #: forces on the tool's geoms; a UR3 gives its TCP force estimate, less its value at reset
     force: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    #: (2, 3) the part of `force` that the port rims and the box's top plate exert (N, world): the
+    #: force on the trainee's port (the abdominal wall in surgery). The simulation tells it apart
+    #: by the geoms touched; a wrist sensor cannot (the `ur` backend gives NaN)
+    force_port: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
 
 
 class Backend(Protocol):

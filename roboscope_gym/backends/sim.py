@@ -44,6 +44,8 @@ class SimBackend:
         self._jaw = np.array([i.jaw_qpos[0] for i in self.index])  # one jaw of each tool (the other mirrors it)
         #: per geom: the arm whose forceps (housing, shaft, jaws) it belongs to, or -1
         self.tool_owner = geom_owners(self.model, ("housing", "shaft", "jaw_a", "jaw_b"))
+        #: per geom: whether it is part of a port (its rim) or the box's top plate
+        self.port_geoms = port_geoms(self.model)
 
     def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> BackendState:
         m, d = self.model, self.data
@@ -61,12 +63,14 @@ class SimBackend:
 
     def read(self) -> BackendState:
         d = self.data
+        force, force_port = contact_forces(self.model, d, self.tool_owner, self.port_geoms)
         return BackendState(
             q=d.qpos[self._qpos],
             qd=d.qvel[self._dof],
             jaw=d.qpos[self._jaw],
             time=float(d.time),
-            force=contact_forces(self.model, d, self.tool_owner),
+            force=force,
+            force_port=force_port,
         )
 
     def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
@@ -105,13 +109,23 @@ def geom_owners(model: mujoco.MjModel, parts: tuple[str, ...]) -> np.ndarray:
     return owner
 
 
-def contact_forces(model: mujoco.MjModel, data: mujoco.MjData, owner: np.ndarray) -> np.ndarray:
+def port_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Per geom: True for the geoms of the ports (``port/<name>`` bodies) and the box's top plate
+    (``box_top``), where a shaft rests on the port's rim."""
+    names = [model.body(b).name for b in model.geom_bodyid]
+    return np.array([n == "box_top" or n.startswith("port/") for n in names], bool)
+
+
+def contact_forces(model: mujoco.MjModel, data: mujoco.MjData, owner: np.ndarray, split: np.ndarray | None = None):
     """(n_arms, 3) total contact force (N, world frame) that everything else exerts on each arm's
-    geoms of `owner` (see `geom_owners`): contacts between two geoms of one arm's set do not count."""
+    geoms of `owner` (see `geom_owners`): contacts between two geoms of one arm's set do not count.
+    With `split` (a per-geom mask, e.g. `port_geoms`), a pair: the total and the part of it exerted
+    by the geoms of the mask."""
     out = np.zeros((2, 3))
+    part = np.zeros((2, 3)) if split is not None else None
     n = data.ncon
     if not n:
-        return out
+        return out if split is None else (out, part)
     owners = owner[data.contact.geom[:n]]  # (ncon, 2)
     f = np.zeros(6)
     for i in np.flatnonzero(owners[:, 0] != owners[:, 1]):
@@ -120,6 +134,10 @@ def contact_forces(model: mujoco.MjModel, data: mujoco.MjData, owner: np.ndarray
         world = data.contact.frame[i].reshape(3, 3).T @ f[:3]  # force on geom2, from the contact frame
         if k2 >= 0:
             out[k2] += world
+            if split is not None and split[data.contact.geom[i, 0]]:
+                part[k2] += world
         if k1 >= 0:
             out[k1] -= world
-    return out
+            if split is not None and split[data.contact.geom[i, 1]]:
+                part[k1] -= world
+    return out if split is None else (out, part)

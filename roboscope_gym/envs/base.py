@@ -211,6 +211,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.elapsed = 0.0
         #: this step's safety events (every warning, clip and stop, as `SafetyEvent`s)
         self.events: list[SafetyEvent] = []
+        #: this step's peak force on each tool (N): row 0 from the port, row 1 from everything else
+        self._force_peak = np.zeros((2, 2))
         self._jaw_owner: np.ndarray | None = None
         self._scene_data: mujoco.MjData | None = None
         self._needs_reset = True
@@ -274,6 +276,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         mujoco.mj_forward(self.model, self.data)
         self.elapsed = 0.0
         self.events = []
+        self._force_peak[:] = 0.0
         self._stop_event = None
         self._needs_reset = False
         return self.observation(), self._info(False)
@@ -297,6 +300,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
             raise ResetNeeded(f"call reset() before stepping this {type(self).__name__} ({self.task}): a new or "
                               "unpickled environment has no episode yet")
         self.events = list(events)
+        self._force_peak[:] = 0.0
 
     def control_tick(self, action: np.ndarray, speed=None, stop: bool = False) -> str:
         """One control tick (the controller, the guard and the period's physics) for the 10-D
@@ -313,6 +317,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
         unstable = self._diverged()  # MuJoCo's own divergence flags: cheap, every tick
         if not unstable:
             state = self.sim.read()
+            # the step's force peaks per tool, on the port and on everything else (`assessment`)
+            port = np.sqrt(np.einsum("ij,ij->i", state.force_port, state.force_port))
+            rest = state.force - state.force_port
+            np.maximum(self._force_peak[0], port, out=self._force_peak[0])
+            np.maximum(self._force_peak[1], np.sqrt(np.einsum("ij,ij->i", rest, rest)), out=self._force_peak[1])
             seen = self.system.observe(state.q, state.force)  # the measured rules
             if seen is not None and seen.events:
                 self.events.extend(seen.events)
@@ -328,6 +337,12 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def ticks(self) -> int:
         """Control ticks since the episode's reset."""
         return self.system.ticks
+
+    @property
+    def task_event_kinds(self) -> tuple[str, ...]:
+        """The kinds of task event (``info["task_events"]``: drops, placements, touches...) this
+        env's task reports (`Task.event_kinds`)."""
+        return tuple(self.exercise.event_kinds)
 
     @property
     def safety_rules(self) -> tuple[str, ...]:
@@ -396,12 +411,31 @@ class RoboScopeEnv(gym.Env, EzPickle):
         return ""
 
     def _info(self, success: bool) -> dict:
+        rcm = np.array([self._sim_rcm(k) for k in range(2)])
         return {
             "is_success": success,
-            "rcm_error": np.array([self._sim_rcm(k) for k in range(2)]),
+            "rcm_error": rcm,
             "safety_events": list(self.events),
             "metrics": self.exercise.metrics(self.view),
             "time": self.elapsed,
+            "assess": self.assessment_sample(rcm),
+            "task_events": self.exercise.take_events(),
+        }
+
+    def assessment_sample(self, rcm: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """What the skill metrics need of this step, measured after it (`roboscope_gym.assessment`):
+        both tools' tips and shaft axes (2 x 3, world, m), jaw angles (2, rad), RCM errors (2, m)
+        and the step's peak force on each tool from its port and from everything else (2 each, N,
+        the maximum over the step's control ticks). The recorder stores them per frame."""
+        if rcm is None:
+            rcm = np.array([self._sim_rcm(k) for k in range(2)])
+        return {
+            "tip": np.array([self.tool_tip(0), self.tool_tip(1)]),
+            "axis": np.array([self.tool_axis(0), self.tool_axis(1)]),
+            "jaw": np.array([self.jaw_angle(0), self.jaw_angle(1)]),
+            "rcm_error": rcm,
+            "force_port": self._force_peak[0].copy(),
+            "force_tissue": self._force_peak[1].copy(),
         }
 
     def _sim_rcm(self, arm: int) -> float:

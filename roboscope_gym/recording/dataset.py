@@ -22,7 +22,12 @@ what replay feeds back), ``next.reward``, ``next.success``, ``next.done``, one
 of the env (`env.safety_rules`), ``safety.<rule>.level`` (uint8, ticks x 2 tools: 0 none, 1 warn,
 2 clip, 3 stop, the most severe of the tick) and ``safety.<rule>.value`` (float32, the same shape:
 that event's value, SI units, NaN where none). So every event is stored with its tick and tool,
-and LeRobot's own loader reads them like any other column.
+and LeRobot's own loader reads them like any other column. For the skill metrics
+(`roboscope_gym.assessment`), measured after each step: ``assess.tip`` and ``assess.axis`` (2 x 3:
+both tools' tips, m, and shaft directions, world frame), ``assess.jaw`` (2, rad),
+``assess.rcm_error`` (2, m), ``assess.force_port`` and ``assess.force_tissue`` (2, N: the step's
+peak force on each tool from its port, and from everything else), and for each of the task's
+event kinds (`Task.event_kinds`) ``task_event.<kind>`` (2, uint8: that step's count per tool).
 """
 
 from __future__ import annotations
@@ -81,6 +86,27 @@ def safety_feature(rule: str, part: str) -> str:
     return f"safety.{rule}.{part}"
 
 
+#: the per-frame measurements of `RoboScopeEnv.assessment_sample` a recording stores (as
+#: ``assess.<name>``), with their shapes
+ASSESS_FEATURES = {"tip": (2, 3), "axis": (2, 3), "jaw": (2,), "rcm_error": (2,), "force_port": (2,),
+                   "force_tissue": (2,)}
+
+
+def task_event_feature(kind: str) -> str:
+    """The feature name of a task event kind's per-tool counts."""
+    return f"task_event.{kind}"
+
+
+def assessment_arrays(assess: dict, task_events: list[tuple[str, int]], kinds: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """One step's ``info["assess"]`` and ``info["task_events"]`` as the recording's features."""
+    out = {f"assess.{k}": np.asarray(assess[k], np.float32).reshape(shape) for k, shape in ASSESS_FEATURES.items()}
+    counts = {k: np.zeros(len(TOOLS), np.uint8) for k in kinds}
+    for kind, arm in task_events:
+        counts[kind][arm] += 1
+    out.update({task_event_feature(k): v for k, v in counts.items()})
+    return out
+
+
 def dataset_features(env, cameras: tuple[str, ...]) -> dict:
     """LeRobot feature spec for recordings of `env` (a `TeleopEnv`) with `cameras`."""
     from roboscope_gym.teleop.loop import TICK_COMMAND_DIM
@@ -98,6 +124,10 @@ def dataset_features(env, cameras: tuple[str, ...]) -> dict:
         "next.success": {"dtype": "bool", "shape": (1,), "names": None},
         "next.done": {"dtype": "bool", "shape": (1,), "names": None},
     }
+    for name, shape in ASSESS_FEATURES.items():
+        feats[f"assess.{name}"] = {"dtype": "float32", "shape": shape, "names": None}
+    for kind in env.task_event_kinds:
+        feats[task_event_feature(kind)] = {"dtype": "uint8", "shape": (len(TOOLS),), "names": list(TOOLS)}
     for rule in env.safety_rules:
         feats[safety_feature(rule, "level")] = {"dtype": "uint8", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
         feats[safety_feature(rule, "value")] = {"dtype": "float32", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
@@ -232,6 +262,8 @@ class EpisodeInfo:
     env_rate_hz: float = 25.0  # environment steps (frames) per second
     #: rule -> {level: count} of the episode's safety events (every event is in the frames)
     safety: dict | None = None
+    #: when the episode started (ISO 8601, UTC): the report's sessions and days
+    recorded_at: str | None = None
 
 
 class DemoWriter:

@@ -11,13 +11,21 @@ progress: every save is atomic per episode (`DemoWriter.save`; what is guarantee
 from __future__ import annotations
 
 import time
+from datetime import UTC, datetime
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.recording.dataset import DemoWriter, EpisodeInfo, default_repo_id, safety_arrays, safety_summary
+from roboscope_gym.recording.dataset import (
+    DemoWriter,
+    EpisodeInfo,
+    assessment_arrays,
+    default_repo_id,
+    safety_arrays,
+    safety_summary,
+)
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
@@ -70,6 +78,7 @@ def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done
         "next.done": np.array([done]),
         "task": env.task_description,
         **safety_arrays(f.info["safety_events"], env.safety_rules, f.first_tick, env.ticks_per_step),
+        **assessment_arrays(f.info["assess"], f.info["task_events"], env.task_event_kinds),
     }
     for cam, img in obs["pixels"].items():
         out[f"observation.images.{cam}"] = img
@@ -116,6 +125,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     stopped = True
                     break
             loop.reset_stats()
+            started = datetime.now(UTC).isoformat(timespec="seconds")
             episode_events = []
             loop.start()
             reason, pending = "", []
@@ -164,7 +174,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 success=bool(f.info["is_success"]), duration_s=frames * env.dt, frames=frames,
                 control_rate_hz=env.cfg.control.rate_hz, end_reason=reason, metrics=dict(f.info["metrics"]),
                 loop=loop.stats.summary() if cfg.realtime else None, env_rate_hz=env.cfg.control.env_rate_hz,
-                safety=safety_summary(episode_events),
+                safety=safety_summary(episode_events), recorded_at=started,
             )
             writer.save(info)
             saved.append(info)

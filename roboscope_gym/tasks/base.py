@@ -80,6 +80,23 @@ class Task(ABC):
     #: FLS-style cut-off (s), where one exists; episodes made with `gym.make` are truncated there
     #: (the env's `max_episode_steps` is this times its step rate)
     cutoff_time: ClassVar[float]
+    #: the kinds of task event this task reports (`emit`): what a recording stores per frame
+    #: (``task_event.<kind>``, a count per tool) and the skill metrics count
+    event_kinds: ClassVar[tuple[str, ...]] = ()
+
+    def emit(self, kind: str, arm: int) -> None:
+        """Report a task event of `kind` (one of `event_kinds`) by tool `arm` (0 left, 1 right)
+        in this step; `take_events` hands them over."""
+        if kind not in self.event_kinds:
+            raise ValueError(f"{type(self).__name__} has no task event {kind!r}; its kinds are {list(self.event_kinds)}")
+        self.__dict__.setdefault("_pending_events", []).append((kind, int(arm)))
+
+    def take_events(self) -> list[tuple[str, int]]:
+        """The (kind, tool) task events since the last call (the environment calls it once per
+        step and puts them in ``info["task_events"]``)."""
+        out = self.__dict__.get("_pending_events") or []
+        self._pending_events = []
+        return out
 
     def objects_xml(self) -> str:
         """MJCF of the task's objects (world-body children); none by default."""

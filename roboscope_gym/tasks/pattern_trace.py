@@ -47,6 +47,7 @@ class PatternTrace(Task):
     name = "pattern_trace"
     description = "Trace the circle between its two lines with the tool tip, lightly touching the gauze."
     cutoff_time = 300.0
+    event_kinds = ("band_exit",)  # per tool (`Task.emit`)
 
     def __init__(self, arm: int | None = None):
         self.fixed_arm = arm
@@ -76,6 +77,7 @@ class PatternTrace(Task):
         self._gauze = {view.model.geom("gauze").id}
         self._force = 0.0
         self._radial = 0.0
+        self._in_band = False  # the tip was in the band, in contact, at the last sample
 
     def observe(self, view: TaskView) -> np.ndarray:
         return np.concatenate([self.centre, view.tool_tip(self.arm), [self._radial, self._force, self.coverage]])
@@ -90,11 +92,16 @@ class PatternTrace(Task):
         self._radial = float(np.hypot(*d)) - RADIUS
         self._force = contact_force(view.model, view.data, self._jaws, self._gauze)
         reward = 0.0
-        if FORCE_MIN <= self._force <= FORCE_MAX:
+        if not FORCE_MIN <= self._force <= FORCE_MAX:
+            self._in_band = False  # a band exit counts only while the tip stays in contact
+        else:
             self.contact_samples += 1
             self.sq_dev += self._radial**2
             reward -= abs(self._radial) / 0.005
-            if abs(self._radial) <= BAND:
+            if abs(self._radial) > BAND and self._in_band:
+                self.emit("band_exit", self.arm)
+            self._in_band = abs(self._radial) <= BAND
+            if self._in_band:
                 self.in_band_samples += 1
                 sector = int((math.atan2(d[1], d[0]) % (2 * math.pi)) / (2 * math.pi) * SECTORS) % SECTORS
                 if not self.covered[sector]:

@@ -67,6 +67,14 @@ class PegTransfer(Task):
     description = ("Lift each object with the left grasper, hand it mid-air to the right grasper, place it on a "
                    "peg on the right side; then bring every object back the same way.")
     cutoff_time = 300.0
+    #: task events (`Task.emit`), per tool: a grasp attempt that closed on an object ("grasp") or
+    #: on nothing ("grasp_fail"), a drop (and whether outside the endoscope's view), an object
+    #: placed on its target peg
+    event_kinds = ("grasp", "grasp_fail", "drop", "drop_outside_view", "place")
+    #: a grasp attempt starts when a jaw closes past this angle (rad per jaw; fully open 0.6) and
+    #: is judged `GRASP_SETTLE_S` later, or when the jaw opens past it again sooner
+    GRASP_ANGLE = 0.3
+    GRASP_SETTLE_S = 0.4
 
     def __init__(self, n_objects: int = 6, round_trip: bool = True):
         if not 1 <= n_objects <= 6:
@@ -117,6 +125,11 @@ class PegTransfer(Task):
         self.geom_support = np.zeros(m.ngeom, bool)
         self.geom_support[[m.geom("pegboard").id, m.geom("box/floor").id]] = True
         self.was_held = [False] * self.n
+        self.last_holder = [-1] * self.n  # the tool that held each object last
+        self._attempt = [None, None]  # per tool: the time its jaw closed past GRASP_ANGLE, or None
+        self._jaw_was_open = [True, True]
+        self.grasps = 0
+        self.failed_grasps = 0
         self.drops = 0
         self.drops_outside_view = 0
         self.placed = 0
@@ -145,20 +158,45 @@ class PegTransfer(Task):
         j = int(np.argmin(dist))
         return j if dist[j] < ON_PEG_RADIUS else -1
 
-    def _contacts(self, view: TaskView) -> tuple[np.ndarray, np.ndarray]:
-        """Per object: the tool touching it (-1 none, the left if both) and whether it touches the
-        board or floor, from one pass over MuJoCo's contact list."""
+    def _contacts(self, view: TaskView) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per object: the tool touching it (-1 none, the left if both), whether it touches the
+        board or floor, and (n x 2) which tools' jaws touch it, from one pass over MuJoCo's
+        contact list."""
         d = view.data
         held = np.full(self.n, -1)
         supported = np.zeros(self.n, bool)
+        touch = np.zeros((self.n, 2), bool)
         if d.ncon:
             g = d.contact.geom[: d.ncon]
             for a, b in ((g[:, 0], g[:, 1]), (g[:, 1], g[:, 0])):
                 k, jaw, sup = self.geom_obj[a], self.geom_jaw[b], self.geom_support[b]
                 for kk, jj in zip(k[(k >= 0) & (jaw >= 0)], jaw[(k >= 0) & (jaw >= 0)]):
                     held[kk] = jj if held[kk] < 0 else min(held[kk], jj)
+                    touch[kk, jj] = True
                 supported[k[(k >= 0) & sup]] = True
-        return held, supported
+        return held, supported, touch
+
+    def _grasp_attempts(self, view: TaskView, touch: np.ndarray) -> None:
+        """Count grasp attempts per tool: a jaw closing past `GRASP_ANGLE` starts one; it is a
+        grasp if the jaws touch an object `GRASP_SETTLE_S` later, a failed grasp if they touch
+        none then, or open again before."""
+        for arm in (0, 1):
+            angle = view.jaw_angle(arm)
+            start = self._attempt[arm]
+            if start is None:
+                if self._jaw_was_open[arm] and angle < self.GRASP_ANGLE:
+                    self._attempt[arm] = view.time
+            elif angle >= self.GRASP_ANGLE:  # opened again before it was judged
+                self._attempt[arm] = None
+                self.failed_grasps += 1
+                self.emit("grasp_fail", arm)
+            elif view.time - start >= self.GRASP_SETTLE_S - 1e-9:
+                self._attempt[arm] = None
+                ok = bool(touch[:, arm].any())
+                self.grasps += ok
+                self.failed_grasps += not ok
+                self.emit("grasp" if ok else "grasp_fail", arm)
+            self._jaw_was_open[arm] = angle >= self.GRASP_ANGLE
 
     def _still(self, view: TaskView, k: int) -> bool:
         v = view.data.qvel[self.vadr[k] : self.vadr[k] + 3]
@@ -185,16 +223,21 @@ class PegTransfer(Task):
 
     def update(self, view: TaskView) -> float:
         reward = 0.0
-        holder, supported = self._contacts(view)
+        holder, supported, touch = self._contacts(view)
+        self._grasp_attempts(view, touch)
         for k in range(self.n):
             if holder[k] >= 0:
                 self.was_held[k] = True
+                self.last_holder[k] = int(touch[k, 1]) if not touch[k, 0] else 0
             elif self.was_held[k] and supported[k] and self._still(view, k) and self.on_peg(view, k) < 0:
                 self.was_held[k] = False
                 self.drops += 1
                 outside = not self.in_view(view, self.position(view, k))
                 self.drops_outside_view += int(outside)
                 reward -= 5.0 if outside else 1.0
+                self.emit("drop", self.last_holder[k])
+                if outside:
+                    self.emit("drop_outside_view", self.last_holder[k])
             elif self.was_held[k] and self.on_peg(view, k) >= 0:
                 self.was_held[k] = False
         # advance the protocol: the current leg is done when its object rests on its target peg
@@ -204,6 +247,7 @@ class PegTransfer(Task):
                 self.leg += 1
                 self.placed += 1
                 reward += 1.0
+                self.emit("place", self.legs[self.leg - 1][4])
             else:
                 target = np.array([*self.pegs[to], board_top()])
                 reward -= 0.01 * float(np.linalg.norm(self.position(view, k) - target)) / 0.1
@@ -218,4 +262,5 @@ class PegTransfer(Task):
 
     def metrics(self, view: TaskView) -> dict[str, float]:
         return {"transfers_done": float(self.placed), "transfers_total": float(len(self.legs)),
-                "drops": float(self.drops), "drops_outside_view": float(self.drops_outside_view)}
+                "drops": float(self.drops), "drops_outside_view": float(self.drops_outside_view),
+                "grasps": float(self.grasps), "failed_grasps": float(self.failed_grasps)}

@@ -66,6 +66,7 @@ class TargetTouch(Task):
     name = "target_touch"
     description = "Touch each highlighted target on the floor of the box with the tool tip, gently."
     cutoff_time = 60.0
+    event_kinds = ("touch",)  # per tool (`Task.emit`)
 
     def __init__(self, n_targets: int = 4, reward_type: str = "dense"):
         if reward_type not in ("dense", "sparse"):
@@ -127,6 +128,7 @@ class TargetTouch(Task):
         if self.reward_type == "dense":
             reward -= dist / 0.05
         if dist <= TOUCH_RADIUS:
+            self.emit("touch", arm)
             self.active += 1
             reward += 1.0
             self._show(view)

@@ -38,6 +38,7 @@ class TissuePress(Task):
     name = "tissue_press"
     description = "Press the tool tip into the foam to each target depth and hold it there."
     cutoff_time = 60.0
+    event_kinds = ("press",)  # per tool (`Task.emit`)
 
     def __init__(self, n_presses: int = 3, arm: int | None = None):
         if n_presses < 1:
@@ -111,6 +112,7 @@ class TissuePress(Task):
             self.errors.append(err)
             if self.held >= HOLD - 1e-9:
                 self.done_presses += 1
+                self.emit("press", self.arm)
                 self.held = 0.0
                 reward += 1.0
                 self._show(view)

@@ -40,6 +40,10 @@ class TeleopEnv(Protocol):
         """Control ticks since the episode's reset."""
 
     @property
+    def task_event_kinds(self) -> tuple[str, ...]:
+        """The kinds of task event (``info["task_events"]``) this env's task reports."""
+
+    @property
     def safety_rules(self) -> tuple[str, ...]:
         """Every rule name this env's events can carry, in a fixed order."""
 

@@ -1,0 +1,27 @@
+"""The scripted experts' references (`reference/<task>.json`): made by `roboscope score reference`
+(`make_reference`), reproducible from the seeds each file records."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from roboscope_gym.assessment.scores import REFERENCE_DIR, Reference, expert_episodes, reference_from_episodes
+
+#: seeds of the shipped references: 8 episodes per task
+DEFAULT_SEEDS = tuple(range(7331, 7339))
+
+
+def make_reference(task: str, seeds=DEFAULT_SEEDS, out: Path | None = None, progress=None) -> tuple[Reference, Path]:
+    """Run the task's scripted expert on `seeds`, compute its reference and write it to `out`
+    (default: the package's `reference/<task>.json`, which `load_reference` reads)."""
+    from roboscope_gym.tasks import resolve_task_name
+
+    task = resolve_task_name(task)
+    eps = expert_episodes(task, seeds, progress=progress)
+    ref = reference_from_episodes(eps, "scripted experts", synthetic=True)
+    out = Path(out) if out is not None else REFERENCE_DIR / f"{task}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".json.tmp")
+    tmp.write_text(ref.to_json() + "\n")
+    tmp.replace(out)
+    return ref, out

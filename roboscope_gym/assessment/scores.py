@@ -1,0 +1,255 @@
+"""Task scores: FLS-style (cut-off minus time minus penalties), MISTELS-style normalisation against
+an expert reference, and pass / fail against a proficiency target.
+
+- **Raw score** (s) = cut-off − completion time − penalties; 0 when the task was not finished
+  (success false, or the cut-off reached) — both as FLS scores a task (docs/fls.md).
+- **Normalised score** = raw / the expert reference's raw score × 100 (MISTELS: each task's score
+  is divided by a reference's so that every task counts equally); 100 = the reference's median.
+- **Penalties** (s): FLS names the errors (a drop outside the view for the peg transfer, deviation
+  from the line for the pattern cut) but not, in what we read, seconds for each; the seconds
+  below (`PENALTIES`) are ours, chosen so that an error costs about what it costs a trainee to
+  redo it, and stated in docs/assessment.md.
+- **Proficiency**: FLS's 48 s peg transfer is for hands; this trainer's tools are speed-limited
+  (a full PegTransfer cannot be done in much under the bound of `assessment.bounds`), so the
+  robot trainer's target is derived from the expert reference: `PROFICIENCY_MARGIN` × the
+  reference's median time, with no error that FLS counts (`proficiency`). FLS's own hand
+  figures are shown beside it, for context only.
+
+The reference (`Reference`) comes from recordings of experts: by default the scripted experts'
+(`reference/<task>.json`, made by `roboscope score reference`), or any dataset of expert
+recordings (`reference_from_episodes`, the report's ``--reference`` option).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from roboscope_gym.assessment.episode import AssessmentError, Episode
+from roboscope_gym.assessment.metrics import describe, episode_metrics
+
+#: the robot trainer's proficiency time is this times the expert reference's median time (ours:
+#: the scripted expert knows every pose exactly and drives at the speed limit, without the
+#: trainee's perception and reaction; 25 % leeway, as a first figure to be replaced by one
+#: measured on expert surgeons on the real trainer)
+PROFICIENCY_MARGIN = 1.25
+
+#: FLS's figures by hand, for context (docs/fls.md): task -> (cut-off s, proficiency s)
+FLS_HAND = {"peg_transfer": (300.0, 48.0), "pattern_trace": (300.0, 98.0)}
+
+#: penalty seconds per unit of each metric (ours; docs/assessment.md)
+PENALTIES: dict[str, float] = {
+    "drops": 10.0,  # per object dropped on the board (picked up again: the time it costs)
+    "drops_outside_view": 30.0,  # per object lost outside the view (an FLS error: no pass)
+    "failed_grasps": 2.0,  # per jaw closure that caught nothing
+    "band_exits": 2.0,  # per exit from the pattern's band while in contact
+    "band_deviation": 100.0,  # times (1 - the task's in-band fraction), pattern_trace
+    "rcm_warnings": 10.0,  # per RCM warning (shaft 0.5 mm off its pivot, measured)
+    "force_over_s": 10.0,  # per second of tool force over 5 N (port or tissue)
+    "safety_stops": 30.0,  # per safety stop
+}
+#: errors that fail a proficiency attempt whatever the time (FLS: a drop outside the view)
+FAIL_ON = ("drops_outside_view", "safety_stops")
+
+
+@dataclass
+class Reference:
+    """The expert yardstick of one task: the reference episodes' median time and raw score, and
+    each metric's band (the 10th to 90th percentile of the reference episodes)."""
+
+    task: str
+    source: str  # "scripted experts" or the dataset(s) it was computed from
+    episodes: int
+    time_s: float  # median completion time of the reference episodes
+    raw_score: float  # median raw score
+    bands: dict[str, tuple[float, float]] = field(default_factory=dict)
+    medians: dict[str, float] = field(default_factory=dict)
+    seeds: list[int] = field(default_factory=list)
+    synthetic: bool = False  # a reference of scripted experts (or synthetic trainees), not of people
+
+    @property
+    def proficiency_time_s(self) -> float:
+        return PROFICIENCY_MARGIN * self.time_s
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=1, allow_nan=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> Reference:
+        d = json.loads(text)
+        d["bands"] = {k: tuple(v) for k, v in d.get("bands", {}).items()}
+        return cls(**d)
+
+
+REFERENCE_DIR = Path(__file__).with_name("reference")
+
+
+def cutoff_of(task: str) -> float:
+    from roboscope_gym.tasks import task_class
+
+    return float(task_class(task).cutoff_time)
+
+
+def penalties(task: str, m: dict[str, float], ep: Episode | None = None) -> dict[str, float]:
+    """The penalty seconds of an episode's metrics `m` (`episode_metrics`), by cause."""
+    p = {}
+    for name in ("drops", "drops_outside_view", "failed_grasps", "band_exits", "safety_stops"):
+        if m.get(name):
+            p[name] = PENALTIES[name] * m[name]
+    if task == "pattern_trace" and ep is not None and "in_band_fraction" in ep.task_metrics:
+        p["band_deviation"] = PENALTIES["band_deviation"] * (1.0 - float(ep.task_metrics["in_band_fraction"]))
+    rcm = _rule_onsets(ep, "rcm_measured", 1) if ep is not None else 0
+    if rcm:
+        p["rcm_warnings"] = PENALTIES["rcm_warnings"] * rcm
+    over = sum(m.get(f"{f}.{t}", 0.0) for f in ("force_port_over_s", "force_tissue_over_s") for t in ("left", "right"))
+    if over:
+        p["force_over_s"] = PENALTIES["force_over_s"] * over
+    return p
+
+
+def _rule_onsets(ep: Episode, rule: str, level: int) -> int:
+    from roboscope_gym.assessment.metrics import onsets
+
+    lv = ep.safety.get(rule)
+    return 0 if lv is None else sum(onsets(lv[:, k] == level) for k in range(lv.shape[1]))
+
+
+def raw_score(ep: Episode, m: dict[str, float] | None = None) -> tuple[float, dict[str, float]]:
+    """(raw score s, penalties by cause): cut-off − time − penalties, floored at 0; 0 when the
+    task was not finished."""
+    m = m if m is not None else episode_metrics(ep)
+    pen = penalties(ep.task, m, ep)
+    cutoff = cutoff_of(ep.task)
+    if not ep.success or ep.duration_s >= cutoff:
+        return 0.0, pen
+    return max(0.0, cutoff - ep.duration_s - sum(pen.values())), pen
+
+
+@dataclass
+class Score:
+    """One episode's score against a reference."""
+
+    task: str
+    trainee: str
+    episode: str  # dataset#index
+    success: bool
+    time_s: float
+    cutoff_s: float
+    raw: float  # s
+    normalised: float  # % of the reference's raw score
+    penalties: dict[str, float]
+    proficiency_time_s: float
+    passed: bool  # finished within the proficiency time with no failing error
+    failing_errors: list[str]
+    fls_hand: tuple[float, float] | None  # FLS's (cut-off, proficiency) by hand, for context
+    #: metric -> (value, reference band lo, hi, "in" / "better" / "worse")
+    against_band: dict[str, tuple[float, float, float, str]]
+    metrics: dict[str, float]
+    recorded_at: str | None = None
+    synthetic_reference: bool = False
+
+
+def band_verdict(name: str, value: float, band: tuple[float, float]) -> str:
+    """"in" the band, or outside it on the "better" or the "worse" side (NaN: "n/a")."""
+    lo, hi = band
+    if not (math.isfinite(value) and math.isfinite(lo) and math.isfinite(hi)):
+        return "n/a"
+    if lo <= value <= hi:
+        return "in"
+    low_good = describe(name).lower_is_better
+    return "better" if (value < lo) == low_good else "worse"
+
+
+def score_episode(ep: Episode, ref: Reference, m: dict[str, float] | None = None) -> Score:
+    if ref.task != ep.task:
+        raise AssessmentError(f"the reference is for {ref.task}; episode {ep.key} is a {ep.task} episode")
+    m = m if m is not None else episode_metrics(ep)
+    raw, pen = raw_score(ep, m)
+    norm = 100.0 * raw / ref.raw_score if ref.raw_score > 0 else float("nan")
+    failing = [e for e in FAIL_ON if m.get(e)]
+    passed = bool(ep.success and ep.duration_s <= ref.proficiency_time_s and not failing)
+    bands = {k: (float(m[k]), lo, hi, band_verdict(k, float(m[k]), (lo, hi)))
+             for k, (lo, hi) in ref.bands.items() if k in m}
+    return Score(task=ep.task, trainee=ep.trainee, episode=ep.key, success=ep.success, time_s=ep.duration_s,
+                 cutoff_s=cutoff_of(ep.task), raw=raw, normalised=norm, penalties=pen,
+                 proficiency_time_s=ref.proficiency_time_s, passed=passed, failing_errors=failing,
+                 fls_hand=FLS_HAND.get(ep.task), against_band=bands, metrics=m, recorded_at=ep.recorded_at,
+                 synthetic_reference=ref.synthetic)
+
+
+def reference_from_episodes(episodes: list[Episode], source: str, synthetic: bool = False) -> Reference:
+    """The reference of expert `episodes` (one task): medians over the successful ones, bands
+    from their 10th to 90th percentiles. Refuses episodes of several tasks, or none successful."""
+    tasks = {e.task for e in episodes}
+    if len(tasks) != 1:
+        raise AssessmentError(f"a reference is of one task; these episodes are of {sorted(tasks)}")
+    ok = [e for e in episodes if e.success]
+    if not ok:
+        raise AssessmentError(f"none of the {len(episodes)} reference episode(s) of {source} succeeded: an expert "
+                              "reference needs successful episodes")
+    ms = [episode_metrics(e) for e in ok]
+    raws = [raw_score(e, m)[0] for e, m in zip(ok, ms)]
+    names = sorted({k for m in ms for k in m} - {"success", "completion_time_s"})
+    bands, medians = {}, {}
+    for k in names:
+        vals = np.array([m.get(k, np.nan) for m in ms], float)
+        vals = vals[np.isfinite(vals)]
+        if len(vals):
+            lo, hi = np.percentile(vals, [10, 90])
+            bands[k] = (float(lo), float(hi))
+            medians[k] = float(np.median(vals))
+    times = np.array([e.duration_s for e in ok])
+    bands["completion_time_s"] = tuple(float(x) for x in np.percentile(times, [10, 90]))
+    return Reference(task=ok[0].task, source=source, episodes=len(ok), time_s=float(np.median(times)),
+                     raw_score=float(np.median(raws)), bands=bands, medians=medians,
+                     seeds=[int(e.seed) for e in ok if e.seed is not None], synthetic=synthetic)
+
+
+def load_reference(task: str, path: Path | None = None) -> Reference:
+    """The reference of `task`: from `path` (a JSON written by `roboscope score reference`), or
+    the scripted experts' that ships with the package."""
+    from roboscope_gym.tasks import resolve_task_name
+
+    task = resolve_task_name(task)
+    p = Path(path) if path is not None else REFERENCE_DIR / f"{task}.json"
+    if not p.is_file():
+        raise AssessmentError(f"no expert reference for {task} at {p}; make one with "
+                              f"`roboscope score reference --task {task}` (scripted experts) or from expert recordings "
+                              "(`--reference DATASET`)")
+    ref = Reference.from_json(p.read_text())
+    if ref.task != task:
+        raise AssessmentError(f"{p} is the reference of {ref.task}, not {task}")
+    return ref
+
+
+def expert_episodes(task: str, seeds, progress=None) -> list[Episode]:
+    """Run the task's scripted expert for each seed (state only, no camera) and keep each
+    episode's measurements, as a recording of it would hold them."""
+    from roboscope_gym.assessment.episode import LiveEpisode
+    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.policies.experts import make_expert
+
+    env = RoboScopeEnv(task, obs_type="state")
+    expert = make_expert(env.exercise.name)
+    out = []
+    for seed in seeds:
+        env.reset(seed=int(seed))
+        expert.reset(env.view, env.exercise)
+        live = LiveEpisode(env, trainee="scripted-expert", seed=int(seed))
+        for _ in range(env.max_episode_steps):
+            a = expert(env.view, env.exercise, None)
+            _, _, term, trunc, info = env.step(a)
+            live.add(a, info)
+            if term or trunc:
+                break
+        ep = live.episode("done" if term else ("safety_stop" if trunc else "time"))
+        ep.device = "expert"
+        out.append(ep)
+        if progress is not None:
+            progress(ep)
+    env.close()
+    return out

@@ -1,0 +1,363 @@
+"""A learned skill scorer: a small torch model that reads an episode's kinematics and predicts a
+skill level (novice / intermediate / expert) and a continuous score (0..1).
+
+- **Input**: per frame (25 Hz), each tool's tip speed, acceleration, motion along the shaft, jaw
+  angle, tissue force and RCM error (12 channels, `CHANNELS`), from an `Episode` (a recording or
+  live); plus the episode's duration. Not the endoscope images (a named omission: the kinematic
+  channels carry what the skill factors change; an image encoder would need the GPU this project
+  cannot require).
+- **Model**: a 1-D convolutional network over time (three dilated convolution blocks), average
+  and max pooled over the episode, so episodes of any length fit; two heads: the level's logits
+  and the score (sigmoid). Loss: cross-entropy + mean squared error of the score.
+- **Labels**: the episodes' ``labels`` in ``meta/roboscope_episodes.jsonl`` (``skill_level``,
+  ``skill``); the synthetic trainees of `assessment.synthetic` carry them, and so can real
+  recordings (the same command trains on them).
+- **Evaluation**: leave-one-subject-out (`loso`): for each subject, a model trained on every
+  other subject's episodes predicts that subject's; against the metric-based baseline (the
+  normalised task score of `assessment.scores`, cut into levels at thresholds fitted on the same
+  training folds).
+
+Checkpoints are a folder: ``model.safetensors`` (weights only: loading never runs code),
+``config.json`` (channels, normalisation, levels) and ``card.json`` (the model card: training
+data, whether it is synthetic, the LOSO figures).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from roboscope_gym.assessment.episode import AssessmentError, Episode
+
+LEVELS = ("novice", "intermediate", "expert")
+CHANNELS = tuple(f"{c}.{t}" for c in ("speed_m_s", "accel_m_s2", "axial_speed_m_s", "jaw_rad", "force_tissue_N",
+                                         "rcm_error_m") for t in ("left", "right"))
+#: the model sees at most this many frames (longer episodes are subsampled evenly)
+MAX_FRAMES = 4096
+
+
+def episode_channels(ep: Episode) -> np.ndarray:
+    """(T, 12) float32: the model's input channels of one episode (`CHANNELS`, SI units)."""
+    dt = ep.dt
+    vel = np.gradient(ep.tip, dt, axis=0)  # (T, 2, 3)
+    speed = np.linalg.norm(vel, axis=2)
+    accel = np.linalg.norm(np.gradient(vel, dt, axis=0), axis=2)
+    axial = np.einsum("tij,tij->ti", vel, ep.axis)
+    force = np.nan_to_num(ep.force_tissue)
+    cols = [speed, accel, axial, ep.jaw, force, ep.rcm_error]
+    x = np.concatenate(cols, axis=1).astype(np.float32)
+    if len(x) > MAX_FRAMES:
+        x = x[np.linspace(0, len(x) - 1, MAX_FRAMES).round().astype(int)]
+    return x
+
+
+def labels_of(ep: Episode) -> tuple[int, float, str]:
+    """(level index, skill 0..1, subject) of a labelled episode; an AssessmentError if it has none."""
+    lab = ep.labels or {}
+    if lab.get("skill_level") not in LEVELS or "skill" not in lab:
+        raise AssessmentError(f"episode {ep.key} carries no skill labels (labels.skill_level, labels.skill); "
+                              "a scorer trains on labelled episodes, e.g. `roboscope score generate`'s synthetic trainees")
+    return LEVELS.index(lab["skill_level"]), float(lab["skill"]), str(lab.get("subject", ep.trainee))
+
+
+@dataclass
+class ScorerConfig:
+    channels: tuple[str, ...] = CHANNELS
+    hidden: int = 32
+    epochs: int = 60
+    lr: float = 3e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+    #: per-channel mean and std of the training data (set by `train`)
+    mean: list[float] = field(default_factory=list)
+    std: list[float] = field(default_factory=list)
+    duration_mean: float = 0.0
+    duration_std: float = 1.0
+    task: str = ""
+
+
+def _net(cfg: ScorerConfig):
+    import torch
+    from torch import nn
+
+    class Net(nn.Module):
+        def __init__(self):
+            super().__init__()
+            c, h = len(cfg.channels), cfg.hidden
+            layers, cin = [], c
+            for d in (1, 2, 4):
+                layers += [nn.Conv1d(cin, h, 5, padding=2 * d, dilation=d), nn.GELU(), nn.MaxPool1d(2)]
+                cin = h
+            self.conv = nn.Sequential(*layers)
+            self.head = nn.Sequential(nn.Linear(2 * h + 1, h), nn.GELU(), nn.Linear(h, len(LEVELS) + 1))
+
+        def forward(self, x, mask, duration):
+            # x (B, C, T), mask (B, T) True on real frames, duration (B, 1) normalised
+            z = self.conv(x)
+            m = torch.nn.functional.interpolate(mask[:, None].float(), size=z.shape[-1], mode="nearest")
+            mean = (z * m).sum(-1) / m.sum(-1).clamp_min(1.0)
+            mx = z.masked_fill(m == 0, -1e4).amax(-1)
+            out = self.head(torch.cat([mean, mx, duration], dim=1))
+            return out[:, : len(LEVELS)], torch.sigmoid(out[:, -1])
+
+    torch.manual_seed(cfg.seed)
+    return Net()
+
+
+def _batch(xs: Sequence[np.ndarray], durations: Sequence[float], cfg: ScorerConfig):
+    import torch
+
+    n = max(len(x) for x in xs)
+    n = max(8, int(math.ceil(n / 8) * 8))
+    mean, std = np.asarray(cfg.mean, np.float32), np.asarray(cfg.std, np.float32)
+    x = np.zeros((len(xs), len(cfg.channels), n), np.float32)
+    mask = np.zeros((len(xs), n), bool)
+    for i, a in enumerate(xs):
+        x[i, :, : len(a)] = ((a - mean) / std).T
+        mask[i, : len(a)] = True
+    d = (np.log(np.asarray(durations, np.float32)) - cfg.duration_mean) / cfg.duration_std
+    return torch.from_numpy(x), torch.from_numpy(mask), torch.from_numpy(d[:, None].astype(np.float32))
+
+
+class Scorer:
+    """A trained scorer: `predict(episodes)` gives per episode its level, score and level
+    probabilities; `card` is its model card."""
+
+    def __init__(self, cfg: ScorerConfig, net, card: dict | None = None):
+        self.cfg, self.net, self.card = cfg, net, dict(card or {})
+
+    def predict(self, episodes: Sequence[Episode]) -> list[dict]:
+        import torch
+
+        if not episodes:
+            return []
+        wrong = sorted({e.task for e in episodes} - {self.cfg.task})
+        if wrong:
+            raise AssessmentError(f"this scorer was trained on {self.cfg.task} episodes; it cannot judge {', '.join(wrong)}")
+        self.net.eval()
+        out = []
+        with torch.inference_mode():
+            for i in range(0, len(episodes), 16):
+                chunk = episodes[i : i + 16]
+                x, mask, d = _batch([episode_channels(e) for e in chunk], [e.duration_s for e in chunk], self.cfg)
+                logits, score = self.net(x, mask, d)
+                p = torch.softmax(logits, 1).numpy()
+                for k in range(len(chunk)):
+                    out.append({"level": LEVELS[int(p[k].argmax())], "score": float(score[k]),
+                                "probs": {lv: float(p[k, j]) for j, lv in enumerate(LEVELS)}})
+        return out
+
+    def save(self, folder: Path) -> Path:
+        from safetensors.torch import save_file
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / "model.safetensors.tmp"
+        save_file({k: v.contiguous() for k, v in self.net.state_dict().items()}, str(tmp))
+        tmp.replace(folder / "model.safetensors")
+        for name, obj in (("config.json", asdict(self.cfg)), ("card.json", self.card)):
+            t = folder / (name + ".tmp")
+            t.write_text(json.dumps(obj, indent=1, allow_nan=True) + "\n")
+            t.replace(folder / name)
+        return folder
+
+
+def load_scorer(folder: Path) -> Scorer:
+    """A scorer saved by `Scorer.save` (weights from safetensors only)."""
+    from safetensors.torch import load_file
+
+    folder = Path(folder)
+    need = [n for n in ("model.safetensors", "config.json") if not (folder / n).is_file()]
+    if need:
+        raise AssessmentError(f"{folder} is not a skill scorer (no {', '.join(need)}); train one with `roboscope score train`")
+    d = json.loads((folder / "config.json").read_text())
+    d["channels"] = tuple(d["channels"])
+    cfg = ScorerConfig(**d)
+    net = _net(cfg)
+    net.load_state_dict(load_file(str(folder / "model.safetensors")))
+    card = json.loads((folder / "card.json").read_text()) if (folder / "card.json").is_file() else {}
+    return Scorer(cfg, net, card)
+
+
+def train(episodes: Sequence[Episode], cfg: ScorerConfig | None = None,
+          progress: Callable[[int, float], None] | None = None) -> Scorer:
+    """Train a scorer on labelled `episodes` (one task). `progress(epoch, loss)` after each epoch."""
+    import torch
+
+    cfg = ScorerConfig(**asdict(cfg)) if cfg is not None else ScorerConfig()
+    if not episodes:
+        raise AssessmentError("no episode to train on")
+    tasks = {e.task for e in episodes}
+    if len(tasks) != 1:
+        raise AssessmentError(f"a scorer is trained per task; these episodes are of {sorted(tasks)} (pick one with --task)")
+    cfg.task = tasks.pop()
+    labels = [labels_of(e) for e in episodes]
+    xs = [episode_channels(e) for e in episodes]
+    allx = np.concatenate(xs)
+    cfg.mean = allx.mean(0).tolist()
+    cfg.std = np.maximum(allx.std(0), 1e-6).tolist()
+    logd = np.log([e.duration_s for e in episodes])
+    cfg.duration_mean, cfg.duration_std = float(logd.mean()), float(max(logd.std(), 1e-3))
+    net = _net(cfg)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    y = torch.tensor([lv for lv, _, _ in labels])
+    s = torch.tensor([sk for _, sk, _ in labels], dtype=torch.float32)
+    rng = np.random.default_rng(cfg.seed)
+    durations = [e.duration_s for e in episodes]
+    bs = 16
+    for epoch in range(cfg.epochs):
+        net.train()
+        order = rng.permutation(len(xs))
+        total = 0.0
+        for i in range(0, len(order), bs):
+            idx = order[i : i + bs]
+            x, mask, d = _batch([xs[j] for j in idx], [durations[j] for j in idx], cfg)
+            logits, score = net(x, mask, d)
+            loss = torch.nn.functional.cross_entropy(logits, y[idx]) + 4.0 * torch.mean((score - s[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+        if progress is not None:
+            progress(epoch, total / len(xs))
+    return Scorer(cfg, net, {"task": cfg.task, "episodes": len(episodes),
+                             "subjects": len({sub for _, _, sub in labels}),
+                             "synthetic": all(bool((e.labels or {}).get("synthetic")) for e in episodes)})
+
+
+# --- the metric-based baseline -------------------------------------------------------------------
+
+
+def metric_scores(episodes: Sequence[Episode], reference) -> np.ndarray:
+    """The baseline's continuous score per episode: the normalised task score (% of the expert
+    reference's; `assessment.scores`)."""
+    from roboscope_gym.assessment.scores import score_episode
+
+    return np.array([score_episode(e, reference).normalised for e in episodes], float)
+
+
+def fit_thresholds(values: np.ndarray, levels: np.ndarray) -> tuple[float, float]:
+    """The two cut points on `values` that sort the most training episodes into their level
+    (novice below the first, expert above the second): the baseline's classifier."""
+    cands = np.unique(np.r_[values, values.min() - 1, values.max() + 1])
+    mids = (cands[:-1] + cands[1:]) / 2
+    best, cut = -1, (float(mids[0]), float(mids[-1]))
+    for i, a in enumerate(mids):
+        for b in mids[i:]:
+            acc = int(np.sum(np.digitize(values, [a, b]) == levels))
+            if acc > best:
+                best, cut = acc, (float(a), float(b))
+    return cut
+
+
+# --- leave-one-subject-out ------------------------------------------------------------------------
+
+
+@dataclass
+class LosoResult:
+    task: str
+    subjects: list[str]
+    true_level: list[int]
+    true_skill: list[float]
+    subject_of: list[str]
+    pred_level: list[int]
+    pred_score: list[float]
+    base_level: list[int]
+    base_score: list[float]
+    wall_s: float
+    seed: int
+    epochs: int
+
+    def figures(self) -> dict:
+        from scipy.stats import spearmanr
+
+        t, p, b = (np.asarray(v) for v in (self.true_level, self.pred_level, self.base_level))
+        def conf(pred):
+            m = np.zeros((3, 3), int)
+            for a, c in zip(t, pred):
+                m[a, c] += 1
+            return m.tolist()
+        return {
+            "episodes": len(t), "subjects": len(self.subjects),
+            "scorer": {"accuracy": float(np.mean(p == t)), "confusion": conf(p),
+                       "spearman_vs_skill": float(spearmanr(self.pred_score, self.true_skill).statistic)},
+            "baseline": {"accuracy": float(np.mean(b == t)), "confusion": conf(b),
+                         "spearman_vs_skill": float(spearmanr(self.base_score, self.true_skill).statistic)},
+            "wall_s": self.wall_s, "seed": self.seed, "epochs": self.epochs, "task": self.task,
+        }
+
+
+def loso(episodes: Sequence[Episode], reference, cfg: ScorerConfig | None = None,
+         progress: Callable[[str], None] | None = None) -> LosoResult:
+    """Leave-one-subject-out: for each subject, the scorer trained on every other subject and the
+    baseline's thresholds fitted on them judge that subject's episodes."""
+    t0 = time.perf_counter()
+    cfg = cfg or ScorerConfig()
+    labels = [labels_of(e) for e in episodes]
+    subjects = sorted({sub for _, _, sub in labels})
+    if len(subjects) < 3:
+        raise AssessmentError(f"leave-one-subject-out needs at least 3 subjects; the data has {len(subjects)}")
+    base_all = metric_scores(episodes, reference)
+    n = len(episodes)
+    pred_level, pred_score, base_level = [0] * n, [0.0] * n, [0] * n
+    for sub in subjects:
+        test = [i for i in range(n) if labels[i][2] == sub]
+        trainset = [i for i in range(n) if labels[i][2] != sub]
+        model = train([episodes[i] for i in trainset], cfg)
+        for i, r in zip(test, model.predict([episodes[i] for i in test])):
+            pred_level[i], pred_score[i] = LEVELS.index(r["level"]), r["score"]
+        lv = np.array([labels[i][0] for i in trainset])
+        cut = fit_thresholds(base_all[trainset], lv)
+        for i in test:
+            base_level[i] = int(np.digitize(base_all[i], cut))
+        if progress is not None:
+            progress(sub)
+    return LosoResult(task=episodes[0].task, subjects=subjects, true_level=[lv for lv, _, _ in labels],
+                      true_skill=[sk for _, sk, _ in labels], subject_of=[sub for _, _, sub in labels],
+                      pred_level=pred_level, pred_score=pred_score, base_level=base_level,
+                      base_score=base_all.tolist(), wall_s=time.perf_counter() - t0, seed=cfg.seed, epochs=cfg.epochs)
+
+
+def plot_loso(result: LosoResult, out: Path) -> Path:
+    """Confusion matrices of the scorer and the baseline, and predicted against true skill (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = result.figures()
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4))
+    for k, (name, d) in enumerate((("learned scorer", f["scorer"]), ("metric-score baseline", f["baseline"]))):
+        m = np.array(d["confusion"])
+        ax[k].imshow(m, cmap="Blues")
+        for i in range(3):
+            for j in range(3):
+                ax[k].text(j, i, str(m[i, j]), ha="center", va="center", color="black" if m[i, j] < m.max() / 2 else "white")
+        ax[k].set_xticks(range(3), LEVELS)
+        ax[k].set_yticks(range(3), LEVELS)
+        ax[k].set_xlabel("predicted")
+        ax[k].set_ylabel("true")
+        ax[k].set_title(f"{name}: accuracy {d['accuracy']:.2f}")
+    sk = np.array(result.true_skill)
+    ax[2].scatter(sk, result.pred_score, s=14, label=f"scorer (Spearman {f['scorer']['spearman_vs_skill']:.2f})")
+    b = np.array(result.base_score)
+    span = np.nanmax(b) - np.nanmin(b) if np.isfinite(b).any() else 1.0
+    ax[2].scatter(sk, (b - np.nanmin(b)) / (span or 1.0), s=14, marker="x",
+                  label=f"baseline, rescaled (Spearman {f['baseline']['spearman_vs_skill']:.2f})")
+    ax[2].set_xlabel("true skill (synthetic)")
+    ax[2].set_ylabel("predicted score")
+    ax[2].legend(fontsize=8)
+    ax[2].set_title("score against true skill")
+    fig.suptitle(f"{result.task}: leave-one-subject-out over {f['subjects']} synthetic subjects, {f['episodes']} episodes")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -313,3 +313,13 @@ def test_bad_inputs_name_what_is_missing(recorded, tmp_path):
     (old / "meta/info.json").write_text(json.dumps(info))
     with pytest.raises(AssessmentError, match="recorded before the recorder stored what the skill metrics need"):
         load_episodes(old)
+
+
+def test_docs_name_every_metric_and_every_task_event():
+    from roboscope_gym.tasks import REGISTRY, task_class
+
+    doc = (Path(__file__).parents[1] / "docs" / "assessment.md").read_text()
+    missing = [k for k in M.METRICS if f"`{k}`" not in doc]
+    assert not missing, missing
+    kinds = {k for name in REGISTRY for k in task_class(name).event_kinds}
+    assert kinds and not [k for k in kinds if f"`{k}`" not in doc]

@@ -244,6 +244,38 @@ def recover_cmd(root: Path = typer.Option(..., "--root", help="The dataset folde
         console.recover(root)
 
 
+@app.command("report")
+def report_cmd(
+    datasets: list[Path] = typer.Argument(..., help="Dataset folders that `roboscope record` wrote (one or more)."),
+    trainee: str = typer.Option(None, "--trainee", help="Only this trainee's episodes."),
+    task: str = typer.Option(None, "--task", "-t", help="Only this task's episodes (name or Gymnasium id)."),
+    reference: Path = typer.Option(None, "--reference",
+                                   help="Expert reference: a JSON that `roboscope score reference` wrote, or a dataset of "
+                                        "expert recordings (default: the scripted experts' that ship with the package)."),
+    scorer: Path = typer.Option(None, "--scorer", help="A trained learned scorer; its verdict is shown beside the score."),
+    out: Path = typer.Option(None, "--out", "-o", help="HTML file to write (one self-contained page; opens offline)."),
+    text: bool = typer.Option(False, "--text", help="Print a summary per trainee and task in the terminal."),
+) -> None:
+    """The instructor's report of recorded episodes: scores and pass / fail, metrics against the
+    expert band, tool paths, RCM error, forces and events, progress across days, the class view."""
+    from roboscope_gym.assessment import report
+    from roboscope_gym.recording.dataset import RecordingError
+
+    with _user_errors((UserError, RecordingError)):
+        if out is None and not text:
+            raise UserError("give --out report.html for the page, or --text for a summary in the terminal")
+        if out is not None:  # checked before the datasets are read; nothing is made or written on an error
+            if out.is_dir():
+                raise UserError(f"--out {out} is a folder: give the HTML file to write (e.g. {out / 'report.html'})")
+            if not out.parent.is_dir():
+                raise UserError(f"--out {out}: the folder {out.parent} does not exist; make it, or give another path")
+            if not os.access(out.parent, os.W_OK | os.X_OK):
+                raise UserError(f"--out {out}: this user cannot write into {out.parent}; give a folder you can write into")
+        report.report(datasets, out=out, text=text, trainee=trainee, task=task, reference=reference, scorer=scorer)
+    if out is not None:
+        typer.echo(f"wrote {out}")
+
+
 @model.command("export")
 def model_export(out: Path = typer.Option(Path("results/model"), "--out", "-o", help="Folder to write into.")) -> None:
     """Write the scene MJCF (with tuned servos) and the single-arm MJCF that Pinocchio reads."""

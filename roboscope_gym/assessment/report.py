@@ -457,8 +457,10 @@ def fig_progress(g: Group):
                              line=dict(color="#e8590c", dash="dot"), text=hover,
                              hovertemplate="%{text}<br>time %{y:.2f} s<extra></extra>"), secondary_y=True)
     if g.ref is not None:
-        fig.add_hline(y=g.ref.proficiency_time_s, line=dict(color="#e8590c", width=1), secondary_y=True,
-                      annotation_text=f"proficiency {g.ref.proficiency_time_s:.1f} s", annotation_position="bottom right")
+        fig.add_hline(y=g.ref.proficiency_time_s, line=dict(color="#e8590c", width=1), secondary_y=True)
+        fig.add_annotation(x=1, xref="paper", y=g.ref.proficiency_time_s, yref="y2", xanchor="right", yanchor="bottom",
+                           text=f"proficiency time {g.ref.proficiency_time_s:.1f} s", showarrow=False,
+                           font=dict(size=11, color="#e8590c"))
     days: dict[str, list[int]] = defaultdict(list)
     for a in g.attempts:
         days[a.day].append(a.number)
@@ -517,7 +519,7 @@ th{background:#f1f3f5} td.num{text-align:right;font-variant-numeric:tabular-nums
 .note{background:#fff3bf;border-left:4px solid #fab005;padding:6px 10px;margin:8px 0;font-size:14px}
 .warnnote{background:#ffe3e3;border-left:4px solid #fa5252;padding:6px 10px;margin:8px 0;font-size:14px}
 .pass{color:#2b8a3e;font-weight:600} .fail{color:#c92a2a;font-weight:600}
-.v-in{color:#495057} .v-better{color:#1971c2;font-weight:600} .v-worse{color:#c92a2a;font-weight:600}
+.v-in{color:#495057} .v-not-finished{color:#c92a2a} .v-better{color:#1971c2;font-weight:600} .v-worse{color:#c92a2a;font-weight:600}
 .plot{background:#fff;border:1px solid #e9ecef;border-radius:6px;margin:10px 0}
 details summary{cursor:pointer;margin:6px 0;font-weight:600} code{font-size:13px}
 nav a{margin-right:12px} .what{color:#6c757d;font-size:12px}
@@ -605,13 +607,15 @@ def _bands_table(g: Group, a: Attempt) -> str:
     rows = []
     items = sorted(a.score.against_band.items(), key=lambda kv: (VERDICT_ORDER.get(kv[1][3], 9), kv[0]))
     for name, (value, lo, hi, verdict) in items:
+        if name == "completion_time_s" and not a.ep.success:
+            verdict = "not finished"  # a shorter time than the experts' is no better when the task was not done
         unit, k = display_unit(name)
         d = describe(name)
         rows.append(f'<tr data-metric="{_e(name)}" title="{_e(d.what)} (source: {_e(d.source)})">'
                     f'<td><code>{_e(name)}</code></td>'
                     + _cell(fmt_metric(value * k), "num value", fmt_metric(value * k))
                     + _cell(f"{fmt_metric(lo * k)} – {fmt_metric(hi * k)}", "num band")
-                    + _cell(verdict, f"v-{verdict.replace('/', '')}") + _cell(unit)
+                    + _cell(verdict, f"v-{verdict.replace('/', '').replace(' ', '-')}") + _cell(unit)
                     + _cell(("lower" if d.lower_is_better else "higher") + " is better", "what")
                     + f'<td class="what">{_e(d.what)}</td></tr>')
     return (f'<table class="bands" id="bands-{g.slug}-{a.number}"><tr><th>metric</th><th>value</th>'

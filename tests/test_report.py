@@ -217,7 +217,7 @@ def test_text_prints_the_trainee_table(datasets):
     want = expected(datasets)
     assert "tissue_press" in alice and "2/2" in alice and want["alice#1"]["norm"] in alice and "pass" in alice
     assert "0/1" in bob and "fail" in bob and "4.00 / 8.8 s" in bob
-    assert "scripted experts (synthetic)" in r.output and "no scorer given" in r.output
+    assert "reference is synthetic (scripted experts, 8 episodes)" in r.output and "no scorer given" in r.output
 
 
 def test_the_cli_writes_the_page_with_a_scorer(datasets, tmp_path, monkeypatch):

@@ -537,8 +537,8 @@ def _plot(fig, div_id: str, kind: str, **data) -> str:
     return f'<div class="plot" data-plot="{kind}" {attrs}>{body}</div>'
 
 
-def _cell(text: str, cls: str = "", value=None, **data) -> str:
-    attrs = "".join(f' data-{k}="{_e(v)}"' for k, v in data.items())
+def _cell(text: str, cls: str = "", value=None, title: str = "", **data) -> str:
+    attrs = "".join(f' data-{k}="{_e(v)}"' for k, v in data.items()) + (f' title="{_e(title)}"' if title else "")
     if value is not None:
         attrs += f' data-value="{_e(value)}"'
     return f'<td class="{cls}"{attrs}>{_e(text)}</td>'
@@ -552,13 +552,13 @@ def _reference_html(task: str, ref: Reference | None, note: str, short: bool = F
     out = (f'<p class="muted">Reference for {_e(task)}: {_e(ref.source)}, {ref.episodes} episodes, median time '
            f'{ref.time_s:.2f} s, median raw score {ref.raw_score:.1f} s.</p>')
     if ref.synthetic and short:
-        out += (f'<p class="note" data-synthetic="{_e(task)}"><b>Synthetic reference</b>: scripted experts, not surgeons '
-                '(see the note at the top).</p>')
+        out += (f'<p class="note" data-synthetic="{_e(task)}"><b>Synthetic reference</b> ({_e(ref.source)}): software, '
+                'not surgeons (see the note at the top).</p>')
     elif ref.synthetic:
         out += (f'<p class="note" data-synthetic="{_e(task)}"><b>Synthetic reference:</b> the expert yardstick of '
-                f'{_e(task)} is the scripted experts (software, not surgeons): they know every pose exactly and drive at '
-                'the speed limit. Read the bands and the proficiency time as this trainer\'s first figures, to be '
-                'replaced by ones measured on expert surgeons.</p>')
+                f'{_e(task)} ({_e(ref.source)}) is software, not surgeons: scripted experts know every pose exactly and '
+                'drive at the speed limit. Read the bands and the proficiency time as this trainer\'s first figures, to '
+                'be replaced by ones measured on expert surgeons.</p>')
     return out
 
 
@@ -594,7 +594,7 @@ def _scores_table(g: Group) -> str:
                            f"verdict {pt}", pt, episode=key))
         v = a.verdict
         title = "" if v is None else ", ".join(f"{k} {float(p):.2f}" for k, p in (v.get("probs") or {}).items())
-        cells.append(_cell(verdict_text(v), "scorer", "" if v is None else v["level"], episode=key,
+        cells.append(_cell(verdict_text(v), "scorer", "" if v is None else v["level"], title=title, episode=key,
                            probs=title))
         rows.append(f'<tr data-episode="{_e(key)}">' + "".join(cells) + "</tr>")
     return (f'<table class="scores" id="scores-{g.slug}"><tr>' + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>"
@@ -770,7 +770,7 @@ def text_tables(rep: Report):
         if ref is None:
             notes.append(f"[yellow]{task}: no expert reference[/]: {rep.ref_notes.get(task, '')}")
         elif ref.synthetic:
-            notes.append(f"{task}: the reference is of scripted experts (synthetic), {ref.episodes} episodes")
+            notes.append(f"{task}: the reference is synthetic ({ref.source}, {ref.episodes} episodes), not surgeons")
     if not scorer:
         notes.append(f"learned scorer: {NO_SCORER} (--scorer)")
     return t, notes
@@ -783,7 +783,7 @@ def print_text(rep: Report, console=None) -> None:
     table, notes = text_tables(rep)
     console.print(table)
     for n in notes:
-        console.print(n)
+        console.print(n, soft_wrap=True)
 
 
 def report(roots, out: Path | None = None, text: bool = False, **kw) -> Report:

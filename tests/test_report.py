@@ -209,7 +209,7 @@ def _run(*args):
 
 
 def test_text_prints_the_trainee_table(datasets):
-    r = _run(*datasets, "--text")
+    r = _run(*datasets, datasets[0], "--text")  # a dataset named twice counts once
     assert r.exit_code == 0, r.output
     lines = r.output.splitlines()
     alice = next(x for x in lines if "alice" in x)

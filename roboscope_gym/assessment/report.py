@@ -237,7 +237,13 @@ def build_report(roots, trainee: str | None = None, task: str | None = None, ref
             raise AssessmentError(f"--task: {e}") from None
     if scorer is not None and isinstance(scorer, (str, Path)):
         scorer = load_scorer_at(scorer)
-    eps = _read(roots, trainee, task)
+    seen, unique = set(), []
+    for r in roots:  # a dataset named twice (a shell glob and a path) counts once
+        key = Path(r).resolve()
+        if key not in seen:
+            seen.add(key)
+            unique.append(Path(r))
+    eps = _read(unique, trainee, task)
     tasks = sorted({e.task for e in eps})
     refs, notes = _references(tasks, reference)
     verdicts = _verdicts(scorer, eps) if scorer is not None else [None] * len(eps)

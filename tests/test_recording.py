@@ -417,7 +417,7 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
                           {3: (pygame.K_w, True), 40: (pygame.K_w, False), 41: (pygame.K_i, True), 80: (pygame.K_RIGHT, True)})
         root = tmp_path / "kb"
         cfg = SessionConfig(task=TASK, root=root, episodes=1, device="keyboard", realtime=True, episode_time_s=5.0,
-                            image_size=SMALL, trainee="t02")
+                            image_size=SMALL, trainee="t02", scorecard_s=0.0)  # the scorecard: test_scorecard
         env = make_env(cfg)
         env.set_speed(0.5)
         out = record_session(cfg, dev, env=env, window=view)

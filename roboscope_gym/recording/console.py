@@ -39,6 +39,22 @@ def open_device(name: str, env, window=None, policy_path: Path | None = None):
     return make_device(name, window=window) if name == "keyboard" else make_device(name)
 
 
+def episode_line(n: int, episodes: int, info) -> str:
+    """The terminal's line for a saved episode (an `EpisodeInfo`): outcome, time, score and pass
+    or fail (`info.assessment`, the scorecard's figures), and the task's metrics."""
+    a = info.assessment or {}
+    if a.get("normalised") is not None:
+        score = (f"; score {a['normalised']:.1f} (raw {a['raw']:.1f} s), "
+                 + ("[green]passed[/]" if a.get("passed") else "[red]not passed[/]"))
+    elif a:
+        score = "; no expert reference for this task yet"
+    else:
+        score = ""
+    return (f"episode {n} of {episodes} (dataset episode {info.episode_index}): "
+            f"{'success' if info.success else 'no success'} in {info.duration_s:.1f} s ({info.end_reason}){score}; "
+            f"metrics {json.dumps(jsonable(info.metrics))}")
+
+
 def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | None, cameras: tuple[str, ...],
            trainee: str, seed: int, reset_time: float | None, episode_time: float | None, speed: float | None,
            rate: float, vcodec: str, realtime: bool | None, window: bool, twin: bool, resume: bool,
@@ -107,9 +123,7 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
             # the frame bar starts over for the next episode, and goes away after the last
             progress.update(fr_bar, completed=0, visible=saved[0] < episodes,
                             description=f"frames (episode {saved[0] + 1} of {episodes})")
-            progress.console.print(f"episode {saved[0]} of {episodes} (dataset episode {info.episode_index}): "
-                                   f"{'success' if info.success else 'no success'} in {info.duration_s:.1f} s "
-                                   f"({info.end_reason}); metrics {json.dumps(jsonable(info.metrics))}")
+            progress.console.print(episode_line(saved[0], episodes, info))
 
         try:
             summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)

@@ -264,6 +264,9 @@ class EpisodeInfo:
     safety: dict | None = None
     #: when the episode started (ISO 8601, UTC): the report's sessions and days
     recorded_at: str | None = None
+    #: the episode's score and counts (`assessment.scorecard.Scorecard.assessment`): raw, normalised,
+    #: passed, time_s, drops, warnings; the next attempt's scorecard compares against it
+    assessment: dict | None = None
 
 
 class DemoWriter:

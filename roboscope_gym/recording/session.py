@@ -6,6 +6,12 @@ episodes a reset phase (`reset_time_s`, real-time sessions) shows the new scene 
 are held. Ctrl-C, a crash, a full disk or an unplugged device loses at most the episode in
 progress: every save is atomic per episode (`DemoWriter.save`; what is guaranteed is in
 `durability`), and `finally:` discards the episode in progress and finalizes the rest.
+
+The trainee's scorecard: each saved episode is scored as it is recorded (a `LiveEpisode` filled
+from the frames' infos; `assessment.scorecard`), the score goes into its metadata line
+(``assessment``), and the window (one with ``show_scorecard``) shows the card for
+`scorecard_s`; during the episode its overlay counts down to the episode's limit (the task's
+cut-off by default) beside the proficiency target.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
+from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_attempt, scorecard
 from roboscope_gym.recording.dataset import (
     DemoWriter,
     EpisodeInfo,
@@ -52,10 +60,23 @@ class SessionConfig:
     control_rate_hz: float | None = None  # default: the configuration's (125 Hz, UR3 CB3)
     vcodec: str = "libsvtav1"
     resume: bool = False
+    #: how long the window shows the scorecard after each episode (s; the Right arrow dismisses
+    #: it, Esc stops); default: 5 s in real-time sessions, none otherwise
+    scorecard_s: float | None = None
 
     @property
     def dataset_repo_id(self) -> str:
         return self.repo_id or default_repo_id(self.root)
+
+    @property
+    def scorecard_hold_s(self) -> float:
+        if self.scorecard_s is not None:
+            return max(0.0, float(self.scorecard_s))
+        return SCORECARD_S if self.realtime else 0.0
+
+
+#: the scorecard's default time on screen in real-time sessions (s)
+SCORECARD_S = 5.0
 
 
 def make_env(cfg: SessionConfig) -> TeleopEnv:
@@ -107,6 +128,9 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     t_start = time.perf_counter()
     renders = None
     panel = SafetyPanel()
+    reference = _reference(env.task)
+    limit_s = max_frames * env.dt
+    target_s = reference.proficiency_time_s if reference is not None else None
     if cfg.realtime:
         from roboscope_gym.recording.render_thread import RenderThread
 
@@ -127,6 +151,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             loop.reset_stats()
             started = datetime.now(UTC).isoformat(timespec="seconds")
             episode_events = []
+            live = LiveEpisode(env, trainee=cfg.trainee, seed=seed)
             loop.start()
             reason, pending = "", []
             frames = 0
@@ -149,6 +174,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 if reason == RERECORD:
                     break
                 episode_events.extend(f.info["safety_events"])
+                live.add(f.action, f.info)
                 row = _frame_dict(env, obs, env_state, f, bool(reason))
                 if renders is not None:
                     # this step's images (the next frame's observation) render in their own thread;
@@ -161,7 +187,9 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     pending = []
                 if window is not None:
                     panel.add(f.info["safety_events"], env.elapsed)
-                    pending.append(lambda f=f, n=len(saved): _draw(window, env, f.obs["pixels"], _overlay(env, f, n, cfg, panel)))
+                    clock = countdown(env.elapsed, limit_s, target_s)
+                    pending.append(lambda f=f, n=len(saved), c=clock: _draw(
+                        window, env, f.obs["pixels"], {**_overlay(env, f, n, cfg, panel), "countdown": c}))
                 obs, env_state = f.obs, f.env_state
                 if on_frame is not None:
                     on_frame(k, frames, f)
@@ -169,17 +197,23 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 writer.discard()
                 continue
             finish_jobs(pending)  # the last frame's saving (and drawing) that no next step will run
+            card = _scorecard(live, reason, reference, cfg.root, k)
             info = EpisodeInfo(
                 episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task,
                 success=bool(f.info["is_success"]), duration_s=frames * env.dt, frames=frames,
                 control_rate_hz=env.cfg.control.rate_hz, end_reason=reason, metrics=dict(f.info["metrics"]),
                 loop=loop.stats.summary() if cfg.realtime else None, env_rate_hz=env.cfg.control.env_rate_hz,
                 safety=safety_summary(episode_events), recorded_at=started,
+                assessment=card.assessment() if card is not None else None,
             )
             writer.save(info)
             saved.append(info)
             if on_episode is not None:
                 on_episode(info)
+            if (card is not None and cfg.scorecard_hold_s > 0 and hasattr(window, "show_scorecard")
+                    and not getattr(window, "quit_requested", False)):
+                if _scorecard_phase(cfg.scorecard_hold_s, env, device, window, f.obs["pixels"], card) == STOP:
+                    stopped = True
     finally:
         # whatever happened: the episode in progress is discarded, everything saved stays loadable
         try:
@@ -190,6 +224,46 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 renders.close()
     return {"root": str(cfg.root), "repo_id": cfg.dataset_repo_id, "episodes": [i.__dict__ for i in saved],
             "stopped": stopped, "wall_s": time.perf_counter() - t_start}
+
+
+def _reference(task: str):
+    """The task's expert reference, or None when none ships yet (the card says so)."""
+    from roboscope_gym.assessment.scores import load_reference
+
+    try:
+        return load_reference(task)
+    except AssessmentError:
+        return None
+
+
+def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int) -> Scorecard | None:
+    """The episode's scorecard against the trainee's last attempt in the dataset (before episode
+    `index`, this session's included); None for an episode too short to score."""
+    from roboscope_gym.recording.dataset import read_episode_info
+
+    try:
+        ep = live.episode(reason)
+        previous = previous_attempt(read_episode_info(root), ep.trainee, ep.task, before=index)
+        return scorecard(ep, reference, previous)
+    except (AssessmentError, ValueError):  # fewer than 2 frames: no metrics
+        return None
+
+
+def _scorecard_phase(hold_s: float, env: TeleopEnv, device: InputDevice, window, pixels: dict, card) -> str:
+    """Show `card` over the episode's last image for `hold_s`, keeping the device's events flowing:
+    the Right arrow (NEXT) dismisses it, Esc (STOP) or closing the window stops the session.
+    Returns STOP, NEXT or "" (time ran out)."""
+    t_end = time.perf_counter() + hold_s
+    while time.perf_counter() < t_end:
+        inp = device.poll(None)
+        apply_speed_input(env, inp)
+        if STOP in inp.events or getattr(window, "quit_requested", False):
+            return STOP
+        if NEXT in inp.events:
+            return NEXT
+        window.show_scorecard(pixels, card)
+        time.sleep(0.04)
+    return ""
 
 
 def _pick_up(renders, key: int, f: Frame) -> bool:

@@ -6,7 +6,8 @@ recent safety events coloured by level (`SafetyPanel`: warn yellow, clip orange,
 progress and metrics, episode and time; and, at the bottom, one speed slider per tool (the
 paper's on-screen slider: click or drag to set that tool's speed). `show_stereo(left, right)`
 draws the two eye images side by side (`stereo_side_by_side`) for a VR headset, the overlay once
-per eye.
+per eye. `show_scorecard(images, card)` draws the end-of-episode scorecard
+(`assessment.scorecard`) on a panel over the last image.
 
 Who pumps pygame events: while a `PygameKeyboard` is open it reads the events, once per control
 tick, and claims them (`claim_events`, process-wide: pygame has one display and one event queue);
@@ -113,6 +114,7 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
     """The overlay's text lines with their colours. Known keys:
 
     - "episode" (int), "time" (s), "status" (str): one line
+    - "countdown" (str): the time left and the proficiency target (`assessment.scorecard.countdown`)
     - "speeds": (left, right) speed settings (0.1-1.0)
     - "rcm_error_mm": (left, right) RCM error, mm
     - "progress": float in [0, 1] (shown as %) or str; "metrics": mapping name -> value
@@ -134,6 +136,8 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
         head.append(str(o.pop("status")))
     if head:
         lines.append(("   ".join(head), WHITE))
+    if "countdown" in o:
+        lines.append((str(o.pop("countdown")), WHITE))
     if "speeds" in o:
         left, right = (float(v) for v in o.pop("speeds"))
         lines.append((f"speed  L {left:.1f}  R {right:.1f}", WHITE))
@@ -190,6 +194,9 @@ class ConsoleWindow:
         self._sliders: list[tuple[int, tuple[int, int, int, int]]] = []  # (tool, track rect) as last drawn
         self._dragging: int | None = None
         self._speed_requests: dict[int, float] = {}
+        self._card_font = None  # (size, font, title font, hint font) of the scorecard
+        #: the text lines of the scorecard last drawn (`show_scorecard`)
+        self.scorecard_lines: list[str] = []
 
     @property
     def is_open(self) -> bool:
@@ -350,6 +357,49 @@ class ConsoleWindow:
             self._sliders = []
         self._pg.display.flip()
 
+    def show_scorecard(self, images: Mapping[str, np.ndarray], card) -> None:
+        """Draw the end-of-episode scorecard (`card.lines()`: (text, colour), the first the title)
+        on a dark panel over `images` (dimmed). Reads the window's events like `show`; what was
+        drawn is in `scorecard_lines`."""
+        if self.surface is None:
+            raise RuntimeError("ConsoleWindow.show_scorecard before open()")
+        pg = self._pg
+        self.pump()
+        self.surface = pg.display.get_surface()
+        self.surface.fill((0, 0, 0))
+        W, H = self.surface.get_size()
+        imgs = list(images.values())
+        n = max(1, len(imgs))
+        for i, img in enumerate(imgs):
+            self._blit_image(img, (i * W // n, 0, W // n, H))
+        shade = pg.Surface((W, H), pg.SRCALPHA)
+        shade.fill((0, 0, 0, 140))
+        self.surface.blit(shade, (0, 0))
+        lines = list(card.lines())
+        size = max(self.font_size + 4, min(W // 26, H // 16))
+        if self._card_font is None or self._card_font[0] != size:
+            self._card_font = (size, pg.font.Font(None, size), pg.font.Font(None, int(size * 1.35)),
+                               pg.font.Font(None, int(size * 0.75)))
+        _, font, title_font, _ = self._card_font
+        rendered = [(title_font if i == 0 else font).render(text, True, color) for i, (text, color) in enumerate(lines)]
+        gap = size // 3
+        pw = min(W - 16, max(s.get_width() for s in rendered) + 2 * size)
+        ph = sum(s.get_height() for s in rendered) + gap * (len(rendered) - 1) + 2 * gap + size
+        px, py = (W - pw) // 2, max(8, (H - ph) // 2)
+        panel = pg.Surface((pw, ph), pg.SRCALPHA)
+        panel.fill((16, 18, 24, 225))
+        self.surface.blit(panel, (px, py))
+        pg.draw.rect(self.surface, GREY, (px, py, pw, ph), 2)
+        y = py + size // 2
+        for i, s in enumerate(rendered):
+            self.surface.blit(s, (px + (pw - s.get_width()) // 2 if i == 0 else px + size, y))
+            y += s.get_height() + (2 * gap if i == 0 else gap)
+        hint = self._card_font[3].render("Right arrow: next   Esc: stop", True, GREY)
+        self.surface.blit(hint, ((W - hint.get_width()) // 2, min(H - hint.get_height() - 4, py + ph + 6)))
+        self.scorecard_lines = [text for text, _ in lines]
+        self._sliders = []
+        pg.display.flip()
+
     def show_stereo(self, left: np.ndarray, right: np.ndarray, overlay: Mapping | None = None) -> None:
         """Draw a side-by-side stereo frame (VR headset mode); the overlay is drawn in each eye."""
         if self.surface is None:
@@ -374,6 +424,7 @@ class ConsoleWindow:
                 self._pg.display.quit()
         self.surface = None
         self._font = None
+        self._card_font = None
         self._text_cache.clear()
 
     def __enter__(self) -> "ConsoleWindow":

@@ -1,0 +1,276 @@
+"""The trainee's scorecard: its figures against the assessment library's, the change since the
+trainee's last attempt, the countdown in the overlay, and the card drawn in the pygame window."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from roboscope_gym.assessment import scorecard as SC
+from roboscope_gym.assessment.episode import Episode, load_episodes
+from roboscope_gym.assessment.metrics import episode_metrics, onsets
+from roboscope_gym.assessment.scores import load_reference, raw_score, score_episode
+from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.recording.dataset import EpisodeInfo, read_episode_info
+from roboscope_gym.recording.session import SessionConfig, make_env, record_session
+from roboscope_gym.serialize import jsonable
+from roboscope_gym.teleop.window import overlay_lines
+
+TASK = "target_reach"  # the scripted expert finishes it in about 2 s (cut-off 10 s): real scores
+SMALL = (96, 128)
+
+
+class CardSpy:
+    """A window that keeps what the recorder showed: each frame's overlay (with the number of
+    scorecards shown before it, i.e. the episode) and each episode's scorecard."""
+
+    def __init__(self):
+        self.quit_requested = False
+        self.overlays: list[tuple[int, dict]] = []
+        self.cards: list = []
+
+    def show(self, images, overlay):
+        self.overlays.append((len(self.cards), overlay))
+
+    def show_scorecard(self, images, card):
+        if not self.cards or self.cards[-1] is not card:
+            self.cards.append(card)
+
+
+@pytest.fixture(scope="module")
+def history(tmp_path_factory):
+    """One dataset: trainee t1 twice, then t2 once, then t1 again (each a session, --resume)."""
+    root = tmp_path_factory.mktemp("card") / "trainees"
+    cfg0 = SessionConfig(task=TASK, root=root, device="expert", realtime=False, image_size=SMALL, scorecard_s=0.05)
+    env = make_env(cfg0)
+    spy = CardSpy()
+    for trainee, n, resume in (("t1", 2, False), ("t2", 1, True), ("t1", 1, True)):
+        cfg = SessionConfig(task=TASK, root=root, episodes=n, device="expert", realtime=False, image_size=SMALL,
+                            trainee=trainee, resume=resume, scorecard_s=0.05)
+        record_session(cfg, expert_device(env), env=env, window=spy)
+    env.close()
+    assert len(spy.cards) == 4
+    return root, spy
+
+
+def _warnings(ep: Episode, rules) -> int:
+    """Warning events as the card counts them, computed here from the loaded levels."""
+    total = 0
+    for k in range(2):
+        active = np.zeros(len(next(iter(ep.safety.values()))), bool)
+        for r in rules:
+            if r in ep.safety:
+                active |= ep.safety[r][:, k] >= 1
+        total += onsets(active)
+    return total
+
+
+def test_scorecard_figures_equal_the_librarys_on_the_saved_episodes(history):
+    root, spy = history
+    ref = load_reference(TASK)
+    eps = load_episodes(root)
+    lines = {m["episode_index"]: m for m in read_episode_info(root)}
+    assert [e.index for e in eps] == [0, 1, 2, 3]
+    for ep, card in zip(eps, spy.cards):
+        s = score_episode(ep, ref)
+        m = episode_metrics(ep)
+        assert card.trainee == ep.trainee and card.success == ep.success
+        assert card.time_s == pytest.approx(ep.duration_s) and card.cutoff_s == s.cutoff_s
+        assert card.raw == pytest.approx(s.raw) and card.normalised == pytest.approx(s.normalised)
+        assert card.passed == s.passed and card.proficiency_time_s == pytest.approx(s.proficiency_time_s)
+        assert card.penalties == pytest.approx(s.penalties) and card.failing_errors == s.failing_errors
+        assert card.drops == m.get("drops", 0) and card.drops_outside_view == m.get("drops_outside_view", 0)
+        assert card.failed_grasps is None and "failed_grasps" not in m  # no grasping in this task
+        assert card.safety_stops == m["safety_stops"]
+        assert card.force_warnings == _warnings(ep, ("tool_force",))
+        assert card.rcm_warnings == _warnings(ep, ("rcm_measured", "rcm"))
+        # what the metadata line keeps is the card's figures
+        assert lines[ep.index]["assessment"] == jsonable(card.assessment())
+        assert card.reference == ref.source
+    assert any(c.success and c.raw > 0 for c in spy.cards)  # real scores, not a row of zeros
+    for card in spy.cards:
+        text = [t for t, _ in card.lines()]
+        assert f"score {card.normalised:.1f}  (raw {card.raw:.1f} s)   {'PASSED' if card.passed else 'not passed'}" in text
+        assert text[1].startswith(f"time {SC.clock(card.time_s, True)} of 0:10")
+
+
+def test_change_since_the_last_attempt_counts_only_the_same_trainee(history):
+    root, spy = history
+    c0, c1, c2, c3 = spy.cards
+    s = [score_episode(e, load_reference(TASK)) for e in load_episodes(root)]
+    assert c0.previous_index is None and ("first attempt", SC.WHITE) in c0.lines()
+    assert c1.previous_index == 0
+    assert c1.normalised_delta == pytest.approx(s[1].normalised - s[0].normalised)
+    assert c1.raw_delta == pytest.approx(s[1].raw - s[0].raw)
+    assert c1.time_delta_s == pytest.approx(s[1].time_s - s[0].time_s)
+    # t2's first episode: t1's two earlier ones do not count
+    assert c2.trainee == "t2" and c2.previous_index is None
+    assert "first attempt" in [t for t, _ in c2.lines()]
+    # t1's third attempt is compared with t1's second (episode 1), not with t2's (episode 2)
+    assert c3.trainee == "t1" and c3.previous_index == 1
+    assert c3.normalised_delta == pytest.approx(s[3].normalised - s[1].normalised)
+    assert c3.time_delta_s == pytest.approx(s[3].time_s - s[1].time_s)
+    delta_line = next(t for t, _ in c3.lines() if t.startswith("vs last attempt"))
+    assert f"score {c3.normalised_delta:+.1f}" in delta_line and f"time {c3.time_delta_s:+.1f} s" in delta_line
+
+
+def test_countdown_in_the_overlay_shows_the_time_left(history):
+    _, spy = history
+    ref = load_reference(TASK)
+    first = [o for k, o in spy.overlays if k == 0]  # episode 0's frames, in order
+    assert len(first) == round(spy.cards[0].time_s * 25)
+    assert first[0]["countdown"] == "0:10 left of 0:10   target 0:02"  # 10 s cut-off, 1.25 x 1.84 s
+    for i, o in enumerate(first):  # frame i+1 is drawn at (i + 1) / 25 s
+        assert o["countdown"] == SC.countdown((i + 1) / 25, 10.0, ref.proficiency_time_s)
+    assert (first[0]["countdown"], SC.WHITE) in overlay_lines(first[0])
+    assert SC.countdown(0.0, 300.0, 134.0) == "5:00 left of 5:00   target 2:14"
+    assert SC.countdown(216.5, 300.0) == "1:24 left of 5:00"  # 83.5 s left: shown rounded up
+    assert SC.countdown(300.0, 300.0) == "0:00 left of 5:00"
+
+
+# --- the library on synthetic episodes --------------------------------------------------------------
+
+
+def synthetic(n: int, success=True, trainee="t", safety=None) -> Episode:
+    t = np.arange(n) / 25
+    tip = np.zeros((n, 2, 3))
+    tip[:, 0, 0], tip[:, 1, 0] = 0.02 * t, -0.02 * t
+    return Episode(source="synthetic", index=0, task=TASK, trainee=trainee, fps=25.0, ticks_per_step=5, tip=tip,
+                   axis=np.tile([0.0, 0.0, -1.0], (n, 2, 1)), jaw=np.zeros((n, 2)), rcm_error=np.zeros((n, 2)),
+                   force_port=np.zeros((n, 2)), force_tissue=np.zeros((n, 2)), action=np.zeros((n, 10)),
+                   success=success, end_reason="done" if success else "time", safety=safety or {})
+
+
+def test_deltas_and_the_previous_attempt_on_synthetic_episodes():
+    ref = load_reference(TASK)
+    a, b = SC.scorecard(synthetic(75), ref), synthetic(50)  # 3 s, then 2 s
+    lines = [
+        {"episode_index": 0, "trainee": "t", "task": TASK, "assessment": jsonable(a.assessment())},
+        {"episode_index": 1, "trainee": "other", "task": TASK, "duration_s": 1.0},
+        {"episode_index": 2, "trainee": "t", "task": "tissue_press", "duration_s": 1.0},
+    ]
+    prev = SC.previous_attempt(lines, "t", TASK, before=3)
+    assert prev["episode_index"] == 0
+    assert SC.previous_attempt(lines, "t", TASK, before=0) is None
+    assert SC.previous_attempt(lines, "nobody", TASK) is None
+    card = SC.scorecard(b, ref, prev)
+    assert card.raw - a.raw == pytest.approx(1.0) == card.raw_delta  # one second faster: one more point
+    assert card.normalised_delta == pytest.approx(card.normalised - a.normalised) and card.normalised_delta > 0
+    assert card.time_delta_s == pytest.approx(-1.0)
+    assert ("vs last attempt: score " + f"{card.normalised_delta:+.1f}   time -1.0 s", SC.GREEN) in card.lines()
+    # a line from before the scorecard existed: the time from duration_s, no score to compare
+    old = SC.scorecard(b, ref, {"episode_index": 0, "trainee": "t", "task": TASK, "duration_s": 2.5})
+    assert old.normalised_delta is None and old.time_delta_s == pytest.approx(-0.5)
+    assert "vs last attempt: time -0.5 s" in [t for t, _ in old.lines()]
+
+
+def test_warnings_are_events_per_tool_and_rcm_rules_count_together():
+    n, ticks = 20, 5
+    force = np.zeros((n * ticks, 2), np.uint8)
+    force[3:9, 0] = 1  # one warning, then worse (a clip) in the same event
+    force[6:9, 0] = 2
+    force[30:31, 0] = 1  # a second event on the left
+    force[40:45, 1] = 1  # one on the right
+    rcm_m, rcm_c = np.zeros_like(force), np.zeros_like(force)
+    rcm_m[10:20, 0] = 1
+    rcm_c[15:25, 0] = 1  # overlaps the measured one: the same event
+    rcm_c[50:52, 1] = 1
+    ep = synthetic(n, safety={"tool_force": force, "rcm_measured": rcm_m, "rcm": rcm_c})
+    card = SC.scorecard(ep, load_reference(TASK))
+    assert card.force_warnings == 3 and card.rcm_warnings == 2
+    assert "drops 0   force warnings 3   RCM warnings 2" in [t for t, _ in card.lines()]
+
+
+def test_without_a_reference_the_card_says_so_instead_of_the_score():
+    from roboscope_gym.recording.session import _reference
+
+    assert _reference("peg_transfer") is None  # none ships yet
+    ep = synthetic(50)
+    card = SC.scorecard(ep, None)
+    text = [t for t, _ in card.lines()]
+    assert SC.NO_REFERENCE in text and not any(t.startswith("score") for t in text)
+    assert text[1] == "time 0:02.0 of 0:10"  # no target without a reference
+    a = card.assessment()
+    assert a["normalised"] is None and a["passed"] is None and a["reference"] is None
+    assert a["raw"] == pytest.approx(raw_score(ep)[0]) and a["time_s"] == pytest.approx(2.0)
+    assert SC.countdown(1.0, 10.0, None) == "0:09 left of 0:10"
+
+
+def test_the_terminal_line_has_the_score_and_pass_or_fail():
+    from roboscope_gym.recording.console import episode_line
+
+    base = dict(episode_index=3, seed=3, trainee="t", device="expert", task=TASK, success=True, duration_s=2.0,
+                frames=50, control_rate_hz=125.0, end_reason="done", metrics={})
+    passed = EpisodeInfo(**base, assessment={"raw": 8.0, "normalised": 98.04, "passed": True})
+    failed = EpisodeInfo(**base, assessment={"raw": 7.0, "normalised": 85.8, "passed": False})
+    none = EpisodeInfo(**base, assessment={"raw": 8.0, "normalised": None, "passed": None})
+    assert "score 98.0 (raw 8.0 s), [green]passed[/]" in episode_line(1, 2, passed)
+    assert "score 85.8 (raw 7.0 s), [red]not passed[/]" in episode_line(1, 2, failed)
+    assert "no expert reference for this task yet" in episode_line(1, 2, none)
+    assert "score" not in episode_line(1, 2, EpisodeInfo(**base))
+
+
+# --- the card in the window ---------------------------------------------------------------------------
+
+
+def test_the_window_shows_the_scorecard_and_the_right_arrow_dismisses_it(tmp_path, monkeypatch):
+    """Real time, the pygame keyboard and window (dummy video driver): after a 0.6 s episode the
+    window shows the card over the last image; its drawn lines are `Scorecard.lines()`; the
+    Right arrow ends it before its 4 s are up. The screenshot is saved (and copied to
+    $ROBOSCOPE_ARTEFACTS when set)."""
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    import pygame
+
+    from roboscope_gym.teleop import window as win
+    from roboscope_gym.teleop.devices.keyboard import PygameKeyboard
+
+    view = win.ConsoleWindow(size=(640, 480))
+    view.open()
+    shot = tmp_path / "scorecard.png"
+    seen = {"calls": 0, "times": []}
+    draw = view.show_scorecard
+
+    def show_scorecard(images, card):
+        draw(images, card)
+        seen["calls"] += 1
+        seen["times"].append(time.perf_counter())
+        if seen["calls"] == 3:
+            seen["card"], seen["drawn"] = card, list(view.scorecard_lines)
+            surface = pygame.display.get_surface()
+            seen["pixels"] = pygame.surfarray.array3d(surface)
+            pygame.image.save(surface, str(shot))
+            pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_RIGHT, mod=0))
+
+    view.show_scorecard = show_scorecard
+    try:
+        root = tmp_path / "live"
+        cfg = SessionConfig(task=TASK, root=root, episodes=1, device="keyboard", realtime=True, episode_time_s=0.6,
+                            image_size=SMALL, trainee="t9", scorecard_s=4.0)
+        env = make_env(cfg)
+        out = record_session(cfg, PygameKeyboard(window=view), env=env, window=view)
+        env.close()
+    finally:
+        view.close()
+        win._open_windows = win._event_claims = 0
+    assert out["episodes"][0]["end_reason"] == "time" and not out["stopped"]
+    card = seen["card"]
+    assert seen["drawn"] == [t for t, _ in card.lines()]
+    assert card.raw == 0.0 and card.passed is False and card.previous_index is None  # nothing was done
+    assert out["episodes"][0]["assessment"] == card.assessment()
+    # dismissed at once, not after 4 s (a frame or two after the key)
+    assert seen["calls"] <= 5 and seen["times"][-1] - seen["times"][0] < 2.0
+    px = seen["pixels"].reshape(-1, 3).astype(int)
+    assert px.std() > 5  # the endoscope image under the panel
+    assert np.count_nonzero(np.all(np.abs(px - SC.RED) <= 2, axis=1)) > 50  # "not passed" in red
+    assert shot.stat().st_size > 1000
+    if os.environ.get("ROBOSCOPE_ARTEFACTS"):
+        dest = Path(os.environ["ROBOSCOPE_ARTEFACTS"])
+        dest.mkdir(parents=True, exist_ok=True)
+        shutil.copy(shot, dest / "scorecard.png")
+    json.dumps(card.assessment())  # strict JSON as stored

@@ -274,3 +274,22 @@ def test_the_window_shows_the_scorecard_and_the_right_arrow_dismisses_it(tmp_pat
         dest.mkdir(parents=True, exist_ok=True)
         shutil.copy(shot, dest / "scorecard.png")
     json.dumps(card.assessment())  # strict JSON as stored
+
+
+def test_a_scoring_failure_saves_the_episode_without_its_card(tmp_path, monkeypatch):
+    from roboscope_gym.recording import session as sess
+
+    def broken(*a, **k):
+        raise RuntimeError("a bug in the scorer")
+
+    monkeypatch.setattr(sess, "scorecard", broken)
+    root = tmp_path / "unscored"
+    cfg = SessionConfig(task=TASK, root=root, device="expert", realtime=False, image_size=SMALL, episode_time_s=0.2,
+                        scorecard_s=0.05)
+    env = make_env(cfg)
+    spy = CardSpy()
+    with pytest.warns(RuntimeWarning, match="not scored"):
+        out = record_session(cfg, expert_device(env), env=env, window=spy)
+    env.close()
+    assert len(out["episodes"]) == 1 and out["episodes"][0]["assessment"] is None and spy.cards == []
+    assert read_episode_info(root)[0]["assessment"] is None

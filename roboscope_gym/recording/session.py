@@ -17,6 +17,7 @@ cut-off by default) beside the proficiency target.
 from __future__ import annotations
 
 import time
+import warnings
 from datetime import UTC, datetime
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -110,7 +111,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                    on_frame: Callable[[int, int, Frame], None] | None = None,
                    on_episode: Callable[[EpisodeInfo], None] | None = None) -> dict:
     """Record `cfg.episodes` episodes; returns a summary. `window` (optional) has
-    ``show(images, overlay)``; `on_frame(episode, frame_index, frame)` and `on_episode(info)` are
+    ``show(images, overlay)``, and ``show_scorecard(images, card)`` to show the scorecard; `on_frame(episode, frame_index, frame)` and `on_episode(info)` are
     progress hooks."""
     env = env or make_env(cfg)
     device.open()  # an unavailable device fails here, before anything is written
@@ -241,11 +242,15 @@ def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int
     `index`, this session's included); None for an episode too short to score."""
     from roboscope_gym.recording.dataset import read_episode_info
 
+    if len(live.rows) < 2:  # the metrics need two frames
+        return None
     try:
         ep = live.episode(reason)
         previous = previous_attempt(read_episode_info(root), ep.trainee, ep.task, before=index)
         return scorecard(ep, reference, previous)
-    except (AssessmentError, ValueError):  # fewer than 2 frames: no metrics
+    except Exception as e:  # noqa: BLE001 - scoring never costs the trainee the episode being saved
+        warnings.warn(f"episode {index} was not scored ({type(e).__name__}: {e}); it is saved without its scorecard",
+                      RuntimeWarning, stacklevel=2)
         return None
 
 

@@ -184,7 +184,7 @@ def test_warnings_are_events_per_tool_and_rcm_rules_count_together():
     ep = synthetic(n, safety={"tool_force": force, "rcm_measured": rcm_m, "rcm": rcm_c})
     card = SC.scorecard(ep, load_reference(TASK))
     assert card.force_warnings == 3 and card.rcm_warnings == 2
-    assert "drops 0   force warnings 3   RCM warnings 2" in [t for t, _ in card.lines()]
+    assert ("force warnings 3   RCM warnings 2", SC.YELLOW) in card.lines() and ("drops 0", SC.WHITE) in card.lines()
 
 
 def test_without_a_reference_the_card_says_so_instead_of_the_score():

@@ -137,11 +137,11 @@ class Scorecard:
         drops = f"drops {self.drops}"
         if self.drops_outside_view:
             drops += f" ({self.drops_outside_view} outside view)"
-        counts = [drops, f"force warnings {self.force_warnings}", f"RCM warnings {self.rcm_warnings}"]
         if self.failed_grasps is not None:
-            counts.append(f"failed grasps {self.failed_grasps}")
-        bad = self.drops or self.force_warnings or self.rcm_warnings or self.failed_grasps
-        out.append(("   ".join(counts), YELLOW if bad else WHITE))
+            drops += f"   failed grasps {self.failed_grasps}"
+        out.append((drops, YELLOW if self.drops or self.failed_grasps else WHITE))
+        out.append((f"force warnings {self.force_warnings}   RCM warnings {self.rcm_warnings}",
+                    YELLOW if self.force_warnings or self.rcm_warnings else WHITE))
         if self.safety_stops:
             out.append((f"safety stops {self.safety_stops}", RED))
         if self.previous_index is None:

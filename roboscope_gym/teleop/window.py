@@ -376,15 +376,22 @@ class ConsoleWindow:
         shade.fill((0, 0, 0, 140))
         self.surface.blit(shade, (0, 0))
         lines = list(card.lines())
-        size = max(self.font_size + 4, min(W // 26, H // 16))
-        if self._card_font is None or self._card_font[0] != size:
-            self._card_font = (size, pg.font.Font(None, size), pg.font.Font(None, int(size * 1.35)),
-                               pg.font.Font(None, int(size * 0.75)))
-        _, font, title_font, _ = self._card_font
-        rendered = [(title_font if i == 0 else font).render(text, True, color) for i, (text, color) in enumerate(lines)]
+        size = max(12, min(W // 26, H // 16))
+        for _ in range(3):  # a size whose widest line fits the window
+            if self._card_font is None or self._card_font[0] != size:
+                self._card_font = (size, pg.font.Font(None, size), pg.font.Font(None, int(size * 1.35)),
+                                   pg.font.Font(None, int(size * 0.75)))
+            _, font, title_font, _ = self._card_font
+            rendered = [(title_font if i == 0 else font).render(text, True, color)
+                        for i, (text, color) in enumerate(lines)]
+            need = max(s.get_width() for s in rendered) + 2 * size
+            if need <= W - 16 or size <= 12:
+                break
+            size = max(12, int(size * (W - 16) / need))
         gap = size // 3
+        hint = self._card_font[3].render("Right arrow: next   Esc: stop", True, GREY)
         pw = min(W - 16, max(s.get_width() for s in rendered) + 2 * size)
-        ph = sum(s.get_height() for s in rendered) + gap * (len(rendered) - 1) + 2 * gap + size
+        ph = sum(s.get_height() for s in rendered) + gap * len(rendered) + 2 * gap + size + hint.get_height()
         px, py = (W - pw) // 2, max(8, (H - ph) // 2)
         panel = pg.Surface((pw, ph), pg.SRCALPHA)
         panel.fill((16, 18, 24, 225))
@@ -394,8 +401,7 @@ class ConsoleWindow:
         for i, s in enumerate(rendered):
             self.surface.blit(s, (px + (pw - s.get_width()) // 2 if i == 0 else px + size, y))
             y += s.get_height() + (2 * gap if i == 0 else gap)
-        hint = self._card_font[3].render("Right arrow: next   Esc: stop", True, GREY)
-        self.surface.blit(hint, ((W - hint.get_width()) // 2, min(H - hint.get_height() - 4, py + ph + 6)))
+        self.surface.blit(hint, (px + (pw - hint.get_width()) // 2, py + ph - hint.get_height() - size // 2))
         self.scorecard_lines = [text for text, _ in lines]
         self._sliders = []
         pg.display.flip()

@@ -174,6 +174,9 @@ def score_episode(ep: Episode, ref: Reference, m: dict[str, float] | None = None
     passed = bool(ep.success and ep.duration_s <= ref.proficiency_time_s and not failing)
     bands = {k: (float(m[k]), lo, hi, band_verdict(k, float(m[k]), (lo, hi)))
              for k, (lo, hi) in ref.bands.items() if k in m}
+    if "completion_time_s" in bands and not ep.success:
+        # a time shorter than the experts' is no better when the task was not done
+        bands["completion_time_s"] = (*bands["completion_time_s"][:3], "not finished")
     return Score(task=ep.task, trainee=ep.trainee, episode=ep.key, success=ep.success, time_s=ep.duration_s,
                  cutoff_s=cutoff_of(ep.task), raw=raw, normalised=norm, penalties=pen,
                  proficiency_time_s=ref.proficiency_time_s, passed=passed, failing_errors=failing,

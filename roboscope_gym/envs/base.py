@@ -98,8 +98,9 @@ class ResetNeeded(RuntimeError):
     """The environment was stepped before its first `reset` (a fresh or unpickled env)."""
 
 
-def _cameras(cameras) -> tuple[str, ...]:
-    """Camera names as a tuple: one name, or a sequence of names, each one of the twin's."""
+def _cameras(cameras, allow_none: bool = False) -> tuple[str, ...]:
+    """Camera names as a tuple: one name, or a sequence of names, each one of the twin's; no
+    camera at all only where `allow_none` (an observation without pixels)."""
     if isinstance(cameras, str):
         cameras = (cameras,)
     try:
@@ -108,8 +109,9 @@ def _cameras(cameras) -> tuple[str, ...]:
         raise ValueError(f"cameras must be a camera name or a list of them (the twin has {list(CAMERAS)}); "
                          f"got {cameras!r}") from None
     bad = [c for c in cameras if c not in CAMERAS]
-    if bad or not cameras:
-        raise ValueError(f"unknown camera(s) {bad}; the twin has {list(CAMERAS)}")
+    if bad or not (cameras or allow_none):
+        raise ValueError(f"unknown camera(s) {bad}; the twin has {list(CAMERAS)}"
+                         + ("" if bad else " (no camera at all only with an obs_type without pixels)"))
     if len(set(cameras)) != len(cameras):
         raise ValueError(f"cameras named twice: {list(cameras)}")
     return cameras
@@ -174,7 +176,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
             raise ValueError(f"unknown obs_type {obs_type!r}; choose one of {list(OBS_TYPES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; choose one of {self.metadata['render_modes']} or None")
-        cameras = _cameras(cameras)
+        cameras = _cameras(cameras, allow_none="pixels" not in OBS_KEYS[obs_type])
         self.image_size = _image_size(image_size)
         cfg = cfg.with_rates(control_rate_hz, env_rate_hz)  # checks the rates
         #: the training task's logic (objects, reward, success); `task` is its name and

@@ -232,6 +232,8 @@ class EpisodeInfo:
     env_rate_hz: float = 25.0  # environment steps (frames) per second
     #: rule -> {level: count} of the episode's safety events (every event is in the frames)
     safety: dict | None = None
+    #: ground truth for assessment, where one exists (synthetic trainees: `assessment.synthetic`)
+    labels: dict | None = None
 
 
 class DemoWriter:

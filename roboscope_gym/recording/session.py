@@ -44,6 +44,11 @@ class SessionConfig:
     control_rate_hz: float | None = None  # default: the configuration's (125 Hz, UR3 CB3)
     vcodec: str = "libsvtav1"
     resume: bool = False
+    #: the task's arguments (e.g. {"n_objects": 2, "round_trip": False} for peg_transfer)
+    task_kwargs: dict | None = None
+    #: stored with every episode (`EpisodeInfo.labels`): a dict, or `labels(episode_index, seed)`
+    #: giving each episode's (e.g. a synthetic trainee's true skill); None: no labels
+    labels: dict | Callable[[int, int], dict | None] | None = None
 
     @property
     def dataset_repo_id(self) -> str:
@@ -53,8 +58,9 @@ class SessionConfig:
 def make_env(cfg: SessionConfig) -> TeleopEnv:
     from roboscope_gym.envs.base import RoboScopeEnv
 
-    return RoboScopeEnv(cfg.task, obs_type="pixels_agent_pos", cameras=cfg.cameras, image_size=cfg.image_size,
-                        control_rate_hz=cfg.control_rate_hz)
+    # no camera: kinematics only (the state observation, nothing rendered)
+    return RoboScopeEnv(cfg.task, obs_type="pixels_agent_pos" if cfg.cameras else "state", cameras=cfg.cameras,
+                        image_size=cfg.image_size, control_rate_hz=cfg.control_rate_hz, task_kwargs=cfg.task_kwargs)
 
 
 def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done: bool) -> dict:
@@ -71,7 +77,7 @@ def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done
         "task": env.task_description,
         **safety_arrays(f.info["safety_events"], env.safety_rules, f.first_tick, env.ticks_per_step),
     }
-    for cam, img in obs["pixels"].items():
+    for cam, img in obs.get("pixels", {}).items():
         out[f"observation.images.{cam}"] = img
     return out
 
@@ -165,6 +171,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 control_rate_hz=env.cfg.control.rate_hz, end_reason=reason, metrics=dict(f.info["metrics"]),
                 loop=loop.stats.summary() if cfg.realtime else None, env_rate_hz=env.cfg.control.env_rate_hz,
                 safety=safety_summary(episode_events),
+                labels=cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels,
             )
             writer.save(info)
             saved.append(info)

@@ -19,6 +19,8 @@ bench = typer.Typer(help="Benchmarks that print their figures and write them to 
 model = typer.Typer(help="The digital twin's model: export, render, reachability.", no_args_is_help=True)
 app.add_typer(bench, name="bench")
 app.add_typer(model, name="model")
+score_app = typer.Typer(help="Skill assessment: labelled synthetic trainees (generate).", no_args_is_help=True)
+app.add_typer(score_app, name="score")
 
 OUT = typer.Option(Path("results"), "--out", "-o", help="Folder for the JSON results and plots.")
 
@@ -242,6 +244,53 @@ def recover_cmd(root: Path = typer.Option(..., "--root", help="The dataset folde
 
     with _user_errors(console.USER_ERRORS):
         console.recover(root)
+
+
+@score_app.command("generate")
+def score_generate(
+    task: str = typer.Option(..., "--task", "-t", help="Task: its name (target_touch, peg_transfer, ...) or its Gymnasium id."),
+    subjects_per_level: int = typer.Option(2, min=1, help="Synthetic subjects of each level (novice, intermediate, expert)."),
+    episodes_per_subject: int = typer.Option(2, min=1, help="Episodes each subject records (the same scenes for every subject)."),
+    root: Path = typer.Option(..., "--root", help="New folder for the LeRobot dataset."),
+    seed: int = typer.Option(0, min=0, help="Seed of the first subject of each level and of the first scene."),
+    camera: list[str] = typer.Option([], "--camera", "-c", help="Camera to record (repeat for several; default: none, kinematics only)."),
+    task_kwargs: str = typer.Option(None, help='The task\'s arguments as JSON, e.g. \'{"n_objects": 2, "round_trip": false}\'.'),
+    objects: int = typer.Option(None, min=1, max=6, help="peg_transfer: objects to transfer, one way (n_objects=N, round_trip=false)."),
+    episode_time: float = typer.Option(None, min=0.1, help="Longest episode (s); default: the task's cut-off."),
+    vcodec: str = typer.Option("h264", help="Video codec, with --camera."),
+) -> None:
+    """Record synthetic trainees (the scripted expert degraded by per-subject skill factors) of
+    every level into one LeRobot dataset, with each episode's true skill and factors in
+    meta/roboscope_episodes.jsonl; print the subjects and per-level figures."""
+    import json
+
+    from roboscope_gym.assessment import synthetic
+    from roboscope_gym.recording import console
+    from roboscope_gym.tasks import resolve_task_name
+
+    with _user_errors(console.USER_ERRORS + (UserError,)):
+        name = resolve_task_name(task)
+        kwargs = {}
+        if task_kwargs:
+            try:
+                kwargs = json.loads(task_kwargs)
+            except json.JSONDecodeError as e:
+                raise UserError(f"--task-kwargs is not JSON ({e}): give an object, e.g. '{{\"n_objects\": 2}}'") from None
+            if not isinstance(kwargs, dict):
+                raise UserError(f"--task-kwargs must be a JSON object, got {task_kwargs}")
+        if objects is not None:
+            if name != "peg_transfer":
+                raise UserError(f"--objects is peg_transfer's; {name} has none (use --task-kwargs)")
+            kwargs.update(n_objects=objects, round_trip=False)
+        from roboscope_gym.tasks import task_class
+
+        try:
+            task_class(name)(**kwargs)  # its arguments, checked before anything is written
+        except TypeError as e:
+            raise UserError(f"--task-kwargs {kwargs}: {e}") from None
+        synthetic.run_generate(name, root, subjects_per_level, episodes_per_subject, seed=seed,
+                               cameras=tuple(dict.fromkeys(camera)), task_kwargs=kwargs or None,
+                               episode_time_s=episode_time, vcodec=vcodec)
 
 
 @model.command("export")

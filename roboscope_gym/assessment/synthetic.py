@@ -262,13 +262,12 @@ class SyntheticTrainee:
         self._detour_ou = r[1].standard_normal((2, 3))  # started in the steady state
         self._detour = self._detour_ou / math.sqrt(2.0)
         self._pause_left = 0
-        self._last = np.zeros(ACTION_DIM)
         self._push = np.zeros(2)
         self._grasp_prev = np.zeros(2)  # the expert's last grasp command
         self._grasp_out = np.zeros(2)  # what was sent
         self._late = [0, 0]  # steps the close is still held back
         self._slip = [None, None]  # (steps until the slip, steps it lasts)
-        self._drop = [None, None]  # steps of carrying before the jaw opens, or None
+        self._drop = [None, None]  # tip travel (m) with the jaws closed before they open, or None
         self._drop_open = [0, 0]
         self._tips = [np.asarray(view.tool_tip(t), dtype=float) for t in (0, 1)]
         self.events: list[tuple[int, str, int]] = []  # (step, what, arm): what the trainee did
@@ -378,8 +377,7 @@ class SyntheticTrainee:
         r2[:, MOTION] = m
         r2[:, ROLL] = roll
         r2[:, GRASP] = out
-        self._last = np.clip(res, -1.0, 1.0)
-        return self._last.copy()
+        return np.clip(res, -1.0, 1.0)
 
 
 def synthetic_device(env, subject: SyntheticSubject, episode_seed_fn: Callable[[], int] | None = None):
@@ -432,6 +430,7 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
     `on_episode(row)` is called after each saved episode."""
     from roboscope_gym.assessment.metrics import path_length_m, sparc, tip_speed
     from roboscope_gym.recording.dataset import check_destination
+    from roboscope_gym.recording.durability import skip_empty_image_embedding
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     if episodes_per_subject < 1:
@@ -478,7 +477,8 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
                 if on_episode is not None:
                     on_episode(row)
 
-            record_session(cfg, dev, env=env, on_frame=on_frame, on_episode=saved)
+            with skip_empty_image_embedding():  # the same files, ten times faster (durability)
+                record_session(cfg, dev, env=env, on_frame=on_frame, on_episode=saved)
     finally:
         env.close()
     return {"root": str(root), "task": task, "subjects": subjects, "episodes": rows, "wall_s": time.perf_counter() - t0}

@@ -329,6 +329,30 @@ def episodes_in_memory() -> Iterator[None]:
         yield
 
 
+def _embed_images_when_needed(dataset):
+    """LeRobot's `embed_images` (before an episode's parquet is written) only where a column holds
+    images to embed. Without one, its per-frame `datasets.map(embed_table_storage)` rebuilds each
+    row unchanged (`embed_table_storage` passes through every column that does not
+    `require_storage_embed`) at about 45 ms a frame with the recorder's features: most of a
+    kinematics-only recording's time."""
+    from datasets.features.features import require_storage_embed
+    from lerobot.datasets import io_utils
+
+    if any(require_storage_embed(f) for f in dataset.features.values()):
+        return io_utils.embed_images(dataset)
+    return dataset
+
+
+@contextlib.contextmanager
+def skip_empty_image_embedding() -> Iterator[None]:
+    """While active, LeRobot's episode save skips `embed_images` where there is no image column
+    (the recorder's cameras are videos, never parquet images): the same files, written faster."""
+    from lerobot.datasets import dataset_writer
+
+    with _patched((dataset_writer, "embed_images", _embed_images_when_needed)):
+        yield
+
+
 def read_info(root: Path) -> dict:
     """``meta/info.json``, or a RecordingError saying it is damaged."""
     path = Path(root) / "meta" / "info.json"

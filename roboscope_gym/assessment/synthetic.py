@@ -408,6 +408,18 @@ def make_subjects(subjects_per_level: int, seed: int = 0, levels: tuple[str, ...
     return [sample_subject(level, seed + i) for level in levels for i in range(subjects_per_level)]
 
 
+def band_rms(tips: np.ndarray, dt: float, band: tuple[float, float] = TREMOR_BAND_HZ) -> float:
+    """RMS (mm/s) of the tool tips' velocity within `band` (Hz), the larger of the two tools:
+    tremor in the tip motion (tips: frames x 2 tools x 3, m)."""
+    v = np.diff(np.asarray(tips, dtype=float), axis=0) / dt
+    v = v - v.mean(axis=0)
+    f = np.fft.rfftfreq(len(v), dt)
+    spec = np.fft.rfft(v, axis=0)
+    spec[(f < band[0]) | (f > band[1])] = 0
+    vb = np.fft.irfft(spec, n=len(v), axis=0)
+    return float(1e3 * np.sqrt((vb**2).sum(axis=2).mean(axis=0)).max())
+
+
 def _safety_counts(safety: dict | None) -> dict[str, int]:
     out = {"warn": 0, "clip": 0, "stop": 0}
     for levels in (safety or {}).values():
@@ -428,7 +440,7 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
     `SyntheticSubject.labels()`. Returns {"root", "subjects", "episodes": one row per episode
     (outcome, tip path length, smoothness, safety counts, wall time), "wall_s"};
     `on_episode(row)` is called after each saved episode."""
-    from roboscope_gym.assessment.metrics import path_length_m, sparc, tip_speed
+    from roboscope_gym.assessment.metrics import ldlj, path_length_m, sparc, tip_speed
     from roboscope_gym.recording.dataset import check_destination
     from roboscope_gym.recording.durability import skip_empty_image_embedding
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
@@ -466,6 +478,8 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
                        "path_length_m": sum(path_length_m(p[:, a]) for a in (0, 1)) if len(p) > 1 else 0.0,
                        # the smoothness of the busier tool's tip speed (SPARC: nearer 0 is smoother)
                        "sparc": float(sparc(max(speeds, key=lambda s: float(np.sum(s))), env.dt)) if speeds else math.nan,
+                       "ldlj": float(ldlj(max(speeds, key=lambda s: float(np.sum(s))), env.dt)) if speeds else math.nan,
+                       "tremor_mm_s": band_rms(p, env.dt) if len(p) > 8 else math.nan,
                        "drops": float(info.metrics.get("drops", 0.0)),
                        "pauses": sum(e[1] == "pause" for e in dev.trainee.events),
                        "grasp_faults": sum(e[1] in ("late_close", "slip") for e in dev.trainee.events),
@@ -498,6 +512,9 @@ def level_summary(rows: list[dict], levels: tuple[str, ...] = SKILL_LEVELS) -> d
             "success_rate": float(np.mean([r["success"] for r in rs])),
             "median_path_length_m": float(np.median([r["path_length_m"] for r in rs])),
             "median_sparc": float(np.nanmedian([r["sparc"] for r in rs])),
+            "median_ldlj": float(np.nanmedian([r["ldlj"] for r in rs])),
+            "median_tremor_mm_s": float(np.nanmedian([r["tremor_mm_s"] for r in rs])),
+            "end_reasons": {e: sum(r["end_reason"] == e for r in rs) for e in sorted({r["end_reason"] for r in rs})},
             "drops": float(sum(r["drops"] for r in rs)),
             "pauses": int(sum(r["pauses"] for r in rs)),
             "grasp_faults": int(sum(r["grasp_faults"] for r in rs)),
@@ -520,7 +537,7 @@ def run_generate(task: str, root: Path, subjects_per_level: int, episodes_per_su
 
     console = Console()
     if not console.is_terminal:  # piped or captured: wide enough for the tables
-        console = Console(width=max(console.width, 120))
+        console = Console(width=max(console.width, 150))
     subjects = make_subjects(subjects_per_level, seed)
     total = len(subjects) * episodes_per_subject
     console.print(f"recording {len(subjects)} synthetic subjects x {episodes_per_subject} episode(s) of [bold]{task}[/]"
@@ -548,16 +565,20 @@ def run_generate(task: str, root: Path, subjects_per_level: int, episodes_per_su
     console.print(t)
     levels = level_summary(summary["episodes"])
     t = Table(title=f"per level ({task})")
-    cols = ("level", "episodes", "time (s)", "success", "path (m)", "SPARC", "drops", "safety w/c/s", "wall (s)")
+    cols = ("level", "episodes", "time (s)", "success", "path (m)", "SPARC", "LDLJ", "tremor", "drops", "safety w/c/s",
+            "stopped", "wall (s)")
     for c in cols:
         t.add_column(c, justify="left" if c == "level" else "right", no_wrap=True)
     for level, v in levels.items():
         t.add_row(level, str(v["episodes"]), f"{v['median_duration_s']:.1f}", f"{v['success_rate']:.0%}",
-                  f"{v['median_path_length_m']:.3f}", f"{v['median_sparc']:.2f}", f"{v['drops']:.0f}",
-                  f"{v['safety_warn']}/{v['safety_clip']}/{v['safety_stop']}", f"{v['median_wall_s']:.1f}")
+                  f"{v['median_path_length_m']:.3f}", f"{v['median_sparc']:.2f}", f"{v['median_ldlj']:.1f}",
+                  f"{v['median_tremor_mm_s']:.2f}", f"{v['drops']:.0f}",
+                  f"{v['safety_warn']}/{v['safety_clip']}/{v['safety_stop']}",
+                  str(v["end_reasons"].get("safety_stop", 0)), f"{v['median_wall_s']:.1f}")
     console.print(t)
-    console.print("time, path (both tools' tips) and SPARC (the busier tool's tip speed): medians per episode; "
-                  "drops (the task's), safety events (warn/clip/stop) and episodes: totals; wall: median per episode")
+    console.print("time, path (both tools' tips), SPARC and LDLJ (the busier tool's tip speed; nearer 0 is smoother), "
+                  "tremor (RMS tip velocity in 6-12 Hz, mm/s): medians per episode; drops (the task's), safety events "
+                  "(warn/clip/stop per tick) and episodes stopped by a measured violation: totals; wall: median per episode")
     console.print(f"saved {len(summary['episodes'])} episode(s) to {root} in {summary['wall_s']:.0f} s; labels in "
                   f"{Path(root) / 'meta' / 'roboscope_episodes.jsonl'} (field 'labels')")
     summary["levels"] = levels

@@ -267,6 +267,8 @@ class EpisodeInfo:
     #: the episode's score and counts (`assessment.scorecard.Scorecard.assessment`): raw, normalised,
     #: passed, time_s, drops, warnings; the next attempt's scorecard compares against it
     assessment: dict | None = None
+    #: ground truth for assessment, where one exists (synthetic trainees: `assessment.synthetic`)
+    labels: dict | None = None
 
 
 class DemoWriter:

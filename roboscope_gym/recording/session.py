@@ -64,6 +64,11 @@ class SessionConfig:
     #: how long the window shows the scorecard after each episode (s; the Right arrow dismisses
     #: it, Esc stops); default: 5 s in real-time sessions, none otherwise
     scorecard_s: float | None = None
+    #: the task's arguments (e.g. {"n_objects": 2, "round_trip": False} for peg_transfer)
+    task_kwargs: dict | None = None
+    #: stored with every episode (`EpisodeInfo.labels`): a dict, or `labels(episode_index, seed)`
+    #: giving each episode's (e.g. a synthetic trainee's true skill); None: no labels
+    labels: dict | Callable[[int, int], dict | None] | None = None
 
     @property
     def dataset_repo_id(self) -> str:
@@ -83,8 +88,9 @@ SCORECARD_S = 5.0
 def make_env(cfg: SessionConfig) -> TeleopEnv:
     from roboscope_gym.envs.base import RoboScopeEnv
 
-    return RoboScopeEnv(cfg.task, obs_type="pixels_agent_pos", cameras=cfg.cameras, image_size=cfg.image_size,
-                        control_rate_hz=cfg.control_rate_hz)
+    # no camera: kinematics only (the state observation, nothing rendered)
+    return RoboScopeEnv(cfg.task, obs_type="pixels_agent_pos" if cfg.cameras else "state", cameras=cfg.cameras,
+                        image_size=cfg.image_size, control_rate_hz=cfg.control_rate_hz, task_kwargs=cfg.task_kwargs)
 
 
 def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done: bool) -> dict:
@@ -102,7 +108,7 @@ def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done
         **safety_arrays(f.info["safety_events"], env.safety_rules, f.first_tick, env.ticks_per_step),
         **assessment_arrays(f.info["assess"], f.info["task_events"], env.task_event_kinds),
     }
-    for cam, img in obs["pixels"].items():
+    for cam, img in obs.get("pixels", {}).items():
         out[f"observation.images.{cam}"] = img
     return out
 
@@ -206,6 +212,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 loop=loop.stats.summary() if cfg.realtime else None, env_rate_hz=env.cfg.control.env_rate_hz,
                 safety=safety_summary(episode_events), recorded_at=started,
                 assessment=card.assessment() if card is not None else None,
+                labels=cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels,
             )
             writer.save(info)
             saved.append(info)

@@ -19,7 +19,8 @@ bench = typer.Typer(help="Benchmarks that print their figures and write them to 
 model = typer.Typer(help="The digital twin's model: export, render, reachability.", no_args_is_help=True)
 app.add_typer(bench, name="bench")
 app.add_typer(model, name="model")
-score_app = typer.Typer(help="Skill assessment: labelled synthetic trainees (generate).", no_args_is_help=True)
+score_app = typer.Typer(help="Skill assessment: expert references, synthetic trainees, the learned scorer.",
+                        no_args_is_help=True)
 app.add_typer(score_app, name="score")
 
 OUT = typer.Option(Path("results"), "--out", "-o", help="Folder for the JSON results and plots.")
@@ -276,6 +277,8 @@ def report_cmd(
         report.report(datasets, out=out, text=text, trainee=trainee, task=task, reference=reference, scorer=scorer)
     if out is not None:
         typer.echo(f"wrote {out}")
+
+
 @score_app.command("generate")
 def score_generate(
     task: str = typer.Option(..., "--task", "-t", help="Task: its name (target_touch, peg_transfer, ...) or its Gymnasium id."),
@@ -321,6 +324,67 @@ def score_generate(
         synthetic.run_generate(name, root, subjects_per_level, episodes_per_subject, seed=seed,
                                cameras=tuple(dict.fromkeys(camera)), task_kwargs=kwargs or None,
                                episode_time_s=episode_time, vcodec=vcodec)
+
+
+DATA = typer.Argument(..., help="Dataset folders that `roboscope record` or `roboscope score generate` wrote.")
+
+
+@score_app.command("reference")
+def score_reference(
+    task: str = typer.Option(..., "--task", "-t", help="Task: its name or its Gymnasium id."),
+    episodes: int = typer.Option(8, min=1, help="Scripted-expert episodes (seeds from --seed)."),
+    seed: int = typer.Option(7331, help="First seed."),
+    data: list[Path] = typer.Option(None, "--data", help="Expert recordings to take the reference from instead "
+                                    "(repeat for several datasets)."),
+    out: Path = typer.Option(None, "--out", "-o", help="JSON to write (default: the package's reference for the task, "
+                             "which the scores and the report use)."),
+) -> None:
+    """The expert reference of a task (median time and score, each metric's 10th-90th percentile
+    band): from the scripted experts by default, or from recordings of real experts (--data)."""
+    from roboscope_gym.assessment import console
+    from roboscope_gym.recording.console import USER_ERRORS
+
+    with _user_errors(USER_ERRORS + (UserError,)):
+        if out is not None and out.is_dir():
+            raise UserError(f"--out {out} is a folder: give the JSON file to write")
+        console.reference(task, episodes, seed, out, data or None)
+
+
+@score_app.command("train")
+def score_train(
+    data: list[Path] = DATA,
+    task: str = typer.Option(None, "--task", "-t", help="The task to train on, when the data holds several."),
+    out: Path = typer.Option(..., "--out", "-o", help="New folder for the scorer (weights, config, model card)."),
+    epochs: int = typer.Option(60, min=1, help="Training epochs."),
+    seed: int = typer.Option(0, help="Seed of the initial weights and the batch order."),
+) -> None:
+    """Train the learned skill scorer on labelled episodes (synthetic trainees, or real recordings
+    with skill labels)."""
+    from roboscope_gym.assessment import console
+    from roboscope_gym.recording.console import USER_ERRORS
+
+    with _user_errors(USER_ERRORS + (UserError,)):
+        console.train(data, task, out, epochs, seed)
+
+
+@score_app.command("eval")
+def score_eval(
+    data: list[Path] = DATA,
+    task: str = typer.Option(None, "--task", "-t", help="The task, when the data holds several."),
+    out: Path = OUT,
+    epochs: int = typer.Option(60, min=1, help="Training epochs of each fold's scorer."),
+    seed: int = typer.Option(0, help="Seed of each fold's initial weights and batch order."),
+    reference: Path = typer.Option(None, "--reference", help="Reference JSON of the baseline's score (default: the package's)."),
+) -> None:
+    """Leave-one-subject-out: a scorer trained without each subject judges that subject's episodes,
+    against the metric-score baseline; prints accuracy and rank correlation, writes loso.json and
+    loso.png."""
+    from roboscope_gym.assessment import console
+    from roboscope_gym.recording.console import USER_ERRORS
+
+    with _user_errors(USER_ERRORS + (UserError,)):
+        _out_dir(out)
+        console.evaluate(data, task, out, epochs, seed, reference)
 
 
 @model.command("export")

@@ -34,10 +34,21 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, Episode
+from roboscope_gym.rcm.action import ACTION_NAMES
 
 LEVELS = ("novice", "intermediate", "expert")
 CHANNELS = tuple(f"{c}.{t}" for c in ("speed_m_s", "accel_m_s2", "axial_speed_m_s", "jaw_rad", "force_tissue_N",
-                                         "rcm_error_m") for t in ("left", "right"))
+                                         "rcm_error_m") for t in ("left", "right")) + tuple(f"action.{n}" for n in ACTION_NAMES)
+#: the episode-level inputs: skill metrics (`episode_metrics`) and two of the command's
+#: (`command_features`), per tool where the metric is per tool
+SUMMARY_METRICS = ("path_length_m", "idle_time_s", "submovements", "ldlj", "sparc", "mean_speed_m_s",
+                   "economy_of_motion", "force_tissue_peak_N", "force_tissue_over_s", "rcm_error_max_m")
+SUMMARY_EVENTS = ("failed_grasps", "drops", "safety_warnings", "safety_clips", "safety_stops")
+SUMMARY = (("log_time_s", "success", "raw_score_s") + tuple(f"{m}.{t}" for m in SUMMARY_METRICS for t in ("left", "right")) + SUMMARY_EVENTS
+           + tuple(f"{c}.{t}" for c in ("command_tremor", "command_pause_fraction") for t in ("left", "right")))
+#: the physiological tremor band the command's power is measured in (Hz; the synthetic trainees'
+#: and the literature's 8-12 Hz, widened to 6 Hz for a tense hand)
+TREMOR_BAND = (6.0, 12.0)
 #: the model sees at most this many frames (longer episodes are subsampled evenly)
 MAX_FRAMES = 4096
 
@@ -50,11 +61,40 @@ def episode_channels(ep: Episode) -> np.ndarray:
     accel = np.linalg.norm(np.gradient(vel, dt, axis=0), axis=2)
     axial = np.einsum("tij,tij->ti", vel, ep.axis)
     force = np.nan_to_num(ep.force_tissue)
-    cols = [speed, accel, axial, ep.jaw, force, ep.rcm_error]
+    cols = [speed, accel, axial, ep.jaw, force, ep.rcm_error, ep.action]
     x = np.concatenate(cols, axis=1).astype(np.float32)
     if len(x) > MAX_FRAMES:
         x = x[np.linspace(0, len(x) - 1, MAX_FRAMES).round().astype(int)]
     return x
+
+
+def command_features(ep: Episode) -> dict[str, float]:
+    """Of each tool's motion command (the action's in/out, left/right, up/down): the RMS power in
+    `TREMOR_BAND` relative to all its power (tremor), and the fraction of steps it is zero while
+    the episode goes on (pauses)."""
+    out = {}
+    freqs = np.fft.rfftfreq(ep.frames, ep.dt)
+    band = (freqs >= TREMOR_BAND[0]) & (freqs <= TREMOR_BAND[1])
+    for k, tool in enumerate(("left", "right")):
+        motion = ep.action[:, 5 * k : 5 * k + 3]
+        spec = np.abs(np.fft.rfft(motion - motion.mean(0), axis=0)) ** 2
+        total = spec[1:].sum()
+        out[f"command_tremor.{tool}"] = float(spec[band].sum() / total) if total > 0 else 0.0
+        out[f"command_pause_fraction.{tool}"] = float(np.mean(np.abs(motion).max(1) < 1e-6))
+    return out
+
+
+def episode_summary(ep: Episode, m: dict[str, float] | None = None) -> np.ndarray:
+    """The episode-level inputs (`SUMMARY`), NaN where a metric does not apply."""
+    from roboscope_gym.assessment.metrics import episode_metrics
+
+    m = dict(m if m is not None else episode_metrics(ep))
+    m["log_time_s"] = math.log(max(ep.duration_s, 1e-3))
+    from roboscope_gym.assessment.scores import raw_score
+
+    m["raw_score_s"] = raw_score(ep, m)[0]  # the FLS-style score: the baseline's input is the model's too
+    m.update(command_features(ep))
+    return np.array([m.get(k, np.nan) for k in SUMMARY], np.float64)
 
 
 def labels_of(ep: Episode) -> tuple[int, float, str]:
@@ -77,8 +117,10 @@ class ScorerConfig:
     #: per-channel mean and std of the training data (set by `train`)
     mean: list[float] = field(default_factory=list)
     std: list[float] = field(default_factory=list)
-    duration_mean: float = 0.0
-    duration_std: float = 1.0
+    summary: tuple[str, ...] = SUMMARY
+    #: the summary inputs' mean and std over the training data (NaN entries left out)
+    summary_mean: list[float] = field(default_factory=list)
+    summary_std: list[float] = field(default_factory=list)
     task: str = ""
 
 
@@ -95,22 +137,23 @@ def _net(cfg: ScorerConfig):
                 layers += [nn.Conv1d(cin, h, 5, padding=2 * d, dilation=d), nn.GELU(), nn.MaxPool1d(2)]
                 cin = h
             self.conv = nn.Sequential(*layers)
-            self.head = nn.Sequential(nn.Linear(2 * h + 1, h), nn.GELU(), nn.Linear(h, len(LEVELS) + 1))
+            s = len(cfg.summary)
+            self.head = nn.Sequential(nn.Linear(2 * h + s, h), nn.GELU(), nn.Dropout(0.1), nn.Linear(h, len(LEVELS) + 1))
 
-        def forward(self, x, mask, duration):
-            # x (B, C, T), mask (B, T) True on real frames, duration (B, 1) normalised
+        def forward(self, x, mask, summary):
+            # x (B, C, T), mask (B, T) True on real frames, summary (B, S) normalised
             z = self.conv(x)
             m = torch.nn.functional.interpolate(mask[:, None].float(), size=z.shape[-1], mode="nearest")
             mean = (z * m).sum(-1) / m.sum(-1).clamp_min(1.0)
             mx = z.masked_fill(m == 0, -1e4).amax(-1)
-            out = self.head(torch.cat([mean, mx, duration], dim=1))
+            out = self.head(torch.cat([mean, mx, summary], dim=1))
             return out[:, : len(LEVELS)], torch.sigmoid(out[:, -1])
 
     torch.manual_seed(cfg.seed)
     return Net()
 
 
-def _batch(xs: Sequence[np.ndarray], durations: Sequence[float], cfg: ScorerConfig):
+def _batch(xs: Sequence[np.ndarray], summaries: Sequence[np.ndarray], cfg: ScorerConfig):
     import torch
 
     n = max(len(x) for x in xs)
@@ -121,8 +164,9 @@ def _batch(xs: Sequence[np.ndarray], durations: Sequence[float], cfg: ScorerConf
     for i, a in enumerate(xs):
         x[i, :, : len(a)] = ((a - mean) / std).T
         mask[i, : len(a)] = True
-    d = (np.log(np.asarray(durations, np.float32)) - cfg.duration_mean) / cfg.duration_std
-    return torch.from_numpy(x), torch.from_numpy(mask), torch.from_numpy(d[:, None].astype(np.float32))
+    s = (np.asarray(summaries, np.float64) - np.asarray(cfg.summary_mean)) / np.asarray(cfg.summary_std)
+    s = np.nan_to_num(np.clip(s, -10, 10), nan=0.0).astype(np.float32)  # a metric that does not apply: the mean
+    return torch.from_numpy(x), torch.from_numpy(mask), torch.from_numpy(s)
 
 
 class Scorer:
@@ -145,7 +189,7 @@ class Scorer:
         with torch.inference_mode():
             for i in range(0, len(episodes), 16):
                 chunk = episodes[i : i + 16]
-                x, mask, d = _batch([episode_channels(e) for e in chunk], [e.duration_s for e in chunk], self.cfg)
+                x, mask, d = _batch([episode_channels(e) for e in chunk], [episode_summary(e) for e in chunk], self.cfg)
                 logits, score = self.net(x, mask, d)
                 p = torch.softmax(logits, 1).numpy()
                 for k in range(len(chunk)):
@@ -178,6 +222,7 @@ def load_scorer(folder: Path) -> Scorer:
         raise AssessmentError(f"{folder} is not a skill scorer (no {', '.join(need)}); train one with `roboscope score train`")
     d = json.loads((folder / "config.json").read_text())
     d["channels"] = tuple(d["channels"])
+    d["summary"] = tuple(d["summary"])
     cfg = ScorerConfig(**d)
     net = _net(cfg)
     net.load_state_dict(load_file(str(folder / "model.safetensors")))
@@ -202,14 +247,17 @@ def train(episodes: Sequence[Episode], cfg: ScorerConfig | None = None,
     allx = np.concatenate(xs)
     cfg.mean = allx.mean(0).tolist()
     cfg.std = np.maximum(allx.std(0), 1e-6).tolist()
-    logd = np.log([e.duration_s for e in episodes])
-    cfg.duration_mean, cfg.duration_std = float(logd.mean()), float(max(logd.std(), 1e-3))
+    summaries = [episode_summary(e) for e in episodes]
+    sm = np.array(summaries)
+    with np.errstate(all="ignore"):
+        mu, sd = np.nanmean(sm, 0), np.nanstd(sm, 0)
+    cfg.summary_mean = np.nan_to_num(mu).tolist()
+    cfg.summary_std = np.where(np.isfinite(sd) & (sd > 1e-9), sd, 1.0).tolist()
     net = _net(cfg)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     y = torch.tensor([lv for lv, _, _ in labels])
     s = torch.tensor([sk for _, sk, _ in labels], dtype=torch.float32)
     rng = np.random.default_rng(cfg.seed)
-    durations = [e.duration_s for e in episodes]
     bs = 16
     for epoch in range(cfg.epochs):
         net.train()
@@ -217,7 +265,7 @@ def train(episodes: Sequence[Episode], cfg: ScorerConfig | None = None,
         total = 0.0
         for i in range(0, len(order), bs):
             idx = order[i : i + bs]
-            x, mask, d = _batch([xs[j] for j in idx], [durations[j] for j in idx], cfg)
+            x, mask, d = _batch([xs[j] for j in idx], [summaries[j] for j in idx], cfg)
             logits, score = net(x, mask, d)
             loss = torch.nn.functional.cross_entropy(logits, y[idx]) + 4.0 * torch.mean((score - s[idx]) ** 2)
             opt.zero_grad()

@@ -160,6 +160,8 @@ class PegTransferExpert:
         self.gain, self.v_max = gain, v_max
 
     def reset(self, view: TaskView, task) -> None:
+        #: the script's current phase, in words (for profiling; actions do not depend on it)
+        self.phase = ""
         self.gen = self._script(view, task)
 
     def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
@@ -212,6 +214,7 @@ class PegTransferExpert:
         from roboscope_gym.tasks.peg_transfer import peg_top
 
         park = {0: view.tool_tip(0), 1: view.tool_tip(1)}
+        self.phase = "roll-in"
         # roll both tools by +90 degrees and open the jaws
         want = [view.roll_target(a) + np.pi / 2 for a in (0, 1)]
         for _ in range(200):
@@ -226,41 +229,57 @@ class PegTransferExpert:
             open_, close = -1.0, 1.0
             # the giver: over the fin, down, grip, lift
             above = self._fin(view, t, k, g) + np.array([0, 0, 0.015])
+            self.phase = "approach"
             yield from self._move(view, {g: above, r: park[r]}, {g: open_})
+            self.phase = "descend to fin"
             yield from self._move(view, {g: self._fin(view, t, k, g), r: park[r]}, {g: open_}, tol=0.0005)
+            self.phase = "grip"
             yield from self._hold(view, {g: self._fin(view, t, k, g), r: park[r]}, {g: close}, 10)
             lift = view.tool_tip(g).copy()
             lift[2] = safe_z + 0.01
+            self.phase = "lift"
             yield from self._move(view, {g: lift, r: park[r]}, {g: close})
             # carry the object's centre to the hand-off point
             offset = view.tool_tip(g) - t.position(view, k)
+            self.phase = "carry to hand-off"
             yield from self._move(view, {g: self.HANDOFF + offset, r: park[r]}, {g: close}, tol=0.0005)
+            self.phase = "hand-off hold"
             yield from self._hold(view, {g: self.HANDOFF + offset}, {g: close}, 5)
             # the taker grips its fin; the giver lets go and backs off
             hold_g = view.tool_tip(g).copy()
+            self.phase = "taker approach"
             yield from self._move(view, {r: self._fin(view, t, k, r, up=0.012), g: hold_g}, {r: open_, g: close})
+            self.phase = "taker descend"
             yield from self._move(view, {r: self._fin(view, t, k, r), g: hold_g}, {r: open_, g: close}, tol=0.0005)
+            self.phase = "regrip"
             yield from self._hold(view, {r: self._fin(view, t, k, r), g: hold_g}, {r: close, g: close}, 10)
             hold_r = view.tool_tip(r).copy()
+            self.phase = "release"
             yield from self._hold(view, {r: hold_r, g: hold_g}, {r: close, g: open_}, 10)
+            self.phase = "giver back off"
             yield from self._move(view, {g: park[g], r: hold_r}, {r: close, g: open_})
             # over the target peg, down the peg, open, up: the goal follows the object as it sits in
             # the jaws now (it may have turned a little), so its hole stays on the peg's axis
             def over(z, k=k, r=r, dst=dst):
                 return np.array([*t.pegs[dst], z]) + view.tool_tip(r) - t.position(view, k)
 
+            self.phase = "carry to peg"
             yield from self._move(view, {r: lambda: over(safe_z), g: park[g]}, {r: close}, tol=0.0004)
+            self.phase = "settle"
             for _ in range(100):  # let the object stop swinging over the peg before going down
                 centred = np.linalg.norm(t.position(view, k)[:2] - t.pegs[dst]) < 0.0007
                 if centred and t.speed(view, k) < 0.05:
                     break
                 yield self._act(view, {r: over(safe_z), g: park[g]}, {r: close})
+            self.phase = "descend onto peg"
             self.v_max, fast = 0.008, self.v_max
             yield from self._move(view, {r: lambda: over(peg_top() - 0.004), g: park[g]}, {r: close}, tol=0.0005)
             self.v_max = fast
+            self.phase = "open"
             yield from self._hold(view, {r: view.tool_tip(r).copy(), g: park[g]}, {r: open_}, 10)
             up = view.tool_tip(r).copy()
             up[2] = safe_z + 0.01
+            self.phase = "lift off peg"
             yield from self._move(view, {r: up, g: park[g]}, {r: open_})
 
 

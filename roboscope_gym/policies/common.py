@@ -8,10 +8,12 @@ from roboscope_gym.rcm.action import tip_basis
 from roboscope_gym.tasks.base import TaskView
 
 
-def tip_command(view: TaskView, arm: int, velocity: np.ndarray) -> np.ndarray:
+def tip_command(view: TaskView, arm: int, velocity: np.ndarray, keep_direction: bool = False) -> np.ndarray:
     """The (in, right, up) command in [-1, 1] that asks tool `arm` for tip `velocity` (world, m/s),
     given the command scales at the tool's speed setting (lateral rates are capped by the pivot
-    rate)."""
+    rate). A velocity beyond what the command can ask is clipped per element, or, with
+    `keep_direction`, scaled down as a whole so that its largest element is 1 (the same direction,
+    at the fastest rate the command allows in that direction)."""
     v = view.tip_target(arm) - view.port(arm)
     depth = float(np.linalg.norm(v))
     B = tip_basis(v / depth)
@@ -19,8 +21,11 @@ def tip_command(view: TaskView, arm: int, velocity: np.ndarray) -> np.ndarray:
     speed = view.speed(arm)
     along = s.linear * speed
     lateral = min(s.linear, s.pivot_rate * depth) * speed
-    c = B.T @ np.asarray(velocity, dtype=float)
-    return np.clip(c / np.array([along, lateral, lateral]), -1.0, 1.0)
+    c = B.T @ np.asarray(velocity, dtype=float) / np.array([along, lateral, lateral])
+    if keep_direction:
+        top = float(np.max(np.abs(c)))
+        return c / top if top > 1.0 else c
+    return np.clip(c, -1.0, 1.0)
 
 
 def goto_velocity(tip: np.ndarray, goal: np.ndarray, gain: float, v_max: float, feedforward=None) -> np.ndarray:

@@ -172,9 +172,16 @@ class PegTransferExpert:
     TILTED = np.radians(5.0)
     PEG_SPEED = 0.008  # m/s, the object's hole meeting its peg's top
     #: m of the object's underside above (+) and below (-) the peg's top where `PEG_SPEED` holds
-    PEG_ZONE = (0.002, -0.003)
+    PEG_ZONE = (0.001, -0.002)
     #: m the taker waits above the fin it will grip at the hand-off
-    READY_UP = 0.02
+    READY_UP = 0.015
+    #: m over the fin where the giver waits for its turn (the fin's top is 6.5 mm over the grip point)
+    HOVER = 0.009
+    #: m: a waypoint counts as passed this close (the move goes on to the next without stopping)
+    VIA = 0.004
+    #: env steps the jaws get to close on a fin (0.2 s: from `OPENING` to 0.15, where the grip
+    #: reaches the servo's torque limit on a 1.2 mm fin; they go on closing after) or to open
+    GRIP = 5
 
     def __init__(self, gain: float = 6.0, brake: float = 0.8):
         #: P gain (1/s) near a goal; `brake` is the fraction of the command's ramp deceleration a
@@ -274,7 +281,9 @@ class PegTransferExpert:
         side = -1.0 if arm == 0 else 1.0
         return self.HANDOFF + np.array([side * (FIN_X + 0.001), 0.0, RING_THICK / 2 + 0.0015 + self.READY_UP])
 
-    FLANGE_CLEAR = 0.10  # m between the flanges: closer, the two wrists come within 10 mm
+    #: m between the flanges: at 78.5 mm the wrists came within 5 mm (a stop), at about 83.5 mm
+    #: they come within the 10 mm that warns
+    FLANGE_CLEAR = 0.09
 
     @classmethod
     def _flanges_apart(cls, view: TaskView, tips: dict) -> bool:
@@ -306,6 +315,15 @@ class PegTransferExpert:
         def fin(k, arm):
             return lambda: self._fin(view, t, k, arm)
 
+        def hover(k, arm):  # just over the fin, the jaws clear of it
+            return lambda: self._fin(view, t, k, arm, up=self.HOVER)
+
+        def to_hover(k, arm):  # over the pegs to over the fin, then down to `hover`, unless under it already
+            tip, f = view.tool_tip(arm), self._fin(view, t, k, arm)
+            if np.linalg.norm((tip - f)[:2]) < self.VIA and tip[2] < clear_z + self.VIA:
+                return hover(k, arm)
+            return self._route(view, arm, [over_fin(k, arm), hover(k, arm)], tol=self.VIA)
+
         def opening(k):  # a tilted object's fin leans across the jaws: open them fully for it
             return op if t.rotation(view, k)[2, 2] > np.cos(self.TILTED) else 1.0
 
@@ -326,33 +344,33 @@ class PegTransferExpert:
             closed = 0.0
             # the giver: over the fin, down, grip, lift (the taker goes to wait over the hand-off)
             self.phase = "approach"
-            yield from self._move(view, {g: over_fin(k, g), **idle}, {g: opening(k)}, tol=0.002, lead=(g,))
+            yield from self._move(view, {g: to_hover(k, g), **idle}, {g: opening(k)}, tol=self.VIA, lead=(g,))
             self.phase = "descend to fin"
             yield from self._move(view, {g: fin(k, g), **idle}, {g: opening(k)}, tol=0.0005, lead=(g,))
             self.phase = "grip"
-            yield from self._hold(view, {g: fin(k, g), **idle}, {g: closed}, 6)
+            yield from self._hold(view, {g: fin(k, g), **idle}, {g: closed}, self.GRIP)
             lift = view.tool_tip(g).copy()
             lift[2] = safe_z + (lift[2] - t.position(view, k)[2])
             self.phase = "lift"
-            yield from self._move(view, {g: lift, **idle}, {g: closed}, tol=0.002, lead=(g,))
+            yield from self._move(view, {g: lift, **idle}, {g: closed}, tol=self.VIA, lead=(g,))
             # carry the object's centre to the hand-off point
             offset = view.tool_tip(g) - t.position(view, k)
             self.phase = "carry to hand-off"
             yield from self._move(view, {g: self.HANDOFF + offset, **idle}, {g: closed}, tol=0.0005, lead=(g,))
             self.phase = "hand-off hold"
-            yield from self._hold(view, {g: self.HANDOFF + offset, **idle}, {g: closed}, 5)
+            yield from self._hold(view, {g: self.HANDOFF + offset, **idle}, {g: closed}, 2)
             # the taker grips its fin; the giver lets go and backs off
             hold_g = view.tool_tip(g).copy()
             self.phase = "taker approach"
             yield from self._move(view, {r: lambda k=k, r=r: self._fin(view, t, k, r, up=0.006), g: hold_g},
-                                  {r: op, g: closed}, tol=0.001)
+                                  {r: op, g: closed}, tol=self.VIA)
             self.phase = "taker descend"
             yield from self._move(view, {r: fin(k, r), g: hold_g}, {r: op, g: closed}, tol=0.0005)
             self.phase = "regrip"
-            yield from self._hold(view, {r: fin(k, r), g: hold_g}, {r: closed, g: closed}, 6)
+            yield from self._hold(view, {r: fin(k, r), g: hold_g}, {r: closed, g: closed}, self.GRIP)
             hold_r = view.tool_tip(r).copy()
             self.phase = "release"
-            yield from self._hold(view, {r: hold_r, g: hold_g}, {r: closed, g: op}, 6)
+            yield from self._hold(view, {r: hold_r, g: hold_g}, {r: closed, g: op}, self.GRIP)
             # the giver backs off up and out, then goes on to its next pose while the taker works
             side = -1.0 if g == 0 else 1.0
             back = hold_g + np.array([side * 0.004, 0.0, 0.006])
@@ -360,25 +378,28 @@ class PegTransferExpert:
             then = self._ready(g)
             if nxt is not None and nxt[3] == g:
                 place = np.array([*t.pegs[dst], safe_z]) + view.tool_tip(r) - t.position(view, k)
-                if self._flanges_apart(view, {g: over_fin(nxt[0], g)(), r: place}):
-                    then = over_fin(nxt[0], g)
+                if all(self._flanges_apart(view, {g: p(), r: place}) for p in (over_fin(nxt[0], g), hover(nxt[0], g))):
+                    then = to_hover(nxt[0], g)
             idle = {g: self._route(view, g, [back, then])}
             jaws_g = {g: op}
             self.phase = "giver back off"
-            yield from self._move(view, {g: back, r: hold_r}, {r: closed, g: op}, tol=0.002)
+            yield from self._move(view, {g: back, r: hold_r}, {r: closed, g: op}, tol=self.VIA)
             # over the target peg, down the peg, open, up: the goal follows the object as it sits in
             # the jaws now (it may have turned a little), so its hole stays on the peg's axis
             def over(z, k=k, r=r, dst=dst):
                 return np.array([*t.pegs[dst], z]) + view.tool_tip(r) - t.position(view, k)
 
+            # straight down to just over the peg (the object's underside 3 mm over its top; on
+            # the way it stays higher than the pegs and objects it passes over)
+            low = top + RING_THICK / 2 + 0.003
             self.phase = "carry to peg"
-            yield from self._move(view, {r: lambda: over(safe_z), **idle}, {r: closed, **jaws_g}, tol=0.0004, lead=(r,))
+            yield from self._move(view, {r: lambda: over(low), **idle}, {r: closed, **jaws_g}, tol=0.0004, lead=(r,))
             self.phase = "settle"
             for _ in range(100):  # let the object stop swinging over the peg before going down
                 centred = np.linalg.norm(t.position(view, k)[:2] - t.pegs[dst]) < 0.0007
                 if centred and t.speed(view, k) < 0.05:
                     break
-                yield self._act(view, {r: over(safe_z), **idle}, {r: closed, **jaws_g})
+                yield self._act(view, {r: over(low), **idle}, {r: closed, **jaws_g})
             self.phase = "descend onto peg"
 
             def descent_cap(k=k, r=r):
@@ -390,20 +411,25 @@ class PegTransferExpert:
                 a = view.cfg.command.linear_accel * self.brake
                 return {r: self.PEG_SPEED + float(np.sqrt(2.0 * a * max(under - hi, 0.0)))}
 
-            yield from self._move(view, {r: lambda: over(top - 0.004), **idle}, {r: closed, **jaws_g}, tol=0.0005,
+            yield from self._move(view, {r: lambda: over(top - 0.003), **idle}, {r: closed, **jaws_g}, tol=0.0005,
                                   lead=(r,), caps=descent_cap)
+            # open; then the taker lifts off on its way to wait over the hand-off point while the
+            # next leg begins, or, giving next, lifts off before it goes over its next object
+            gives_next = nxt is not None and nxt[3] == r
             self.phase = "open"
-            yield from self._hold(view, {r: view.tool_tip(r).copy(), **idle}, {r: op, **jaws_g}, 6)
+            steps = self.GRIP if gives_next else int(np.ceil(op / (view.dt / view.cfg.tool.jaw_close_time)))
+            yield from self._hold(view, {r: view.tool_tip(r).copy(), **idle}, {r: op, **jaws_g}, steps)
             up = view.tool_tip(r).copy()
             up[2] = clear_z
-            self.phase = "lift off peg"
-            yield from self._move(view, {r: up, **idle}, {r: op, **jaws_g}, tol=0.002, lead=(r,))
+            if gives_next:
+                self.phase = "lift off peg"
+                yield from self._move(view, {r: up, **idle}, {r: op, **jaws_g}, tol=0.002, lead=(r,))
             # the taker of this leg is idle next unless it gives next (the last leg's giver is
             # then the next taker, gone to wait over the hand-off point already)
             if nxt is not None:
                 idle = {a: goal for a, goal in idle.items() if a != nxt[3]}
-                if r != nxt[3]:
-                    idle[r] = self._route(view, r, [up, self._ready(r)])
+                if not gives_next:
+                    idle[r] = self._route(view, r, [up, self._ready(r)], tol=0.002)
         self.phase = "done"
 
 

@@ -43,7 +43,8 @@ CHANNELS = tuple(f"{c}.{t}" for c in ("speed_m_s", "accel_m_s2", "axial_speed_m_
 #: (`command_features`), per tool where the metric is per tool
 SUMMARY_METRICS = ("path_length_m", "idle_time_s", "submovements", "ldlj", "sparc", "mean_speed_m_s",
                    "economy_of_motion", "force_tissue_peak_N", "force_tissue_over_s", "rcm_error_max_m")
-SUMMARY_EVENTS = ("failed_grasps", "drops", "safety_warnings", "safety_clips", "safety_stops")
+SUMMARY_EVENTS = ("failed_grasps", "drops", "placements", "touches", "presses", "safety_warnings", "safety_clips",
+                  "safety_stops")
 SUMMARY = (("log_time_s", "success", "raw_score_s") + tuple(f"{m}.{t}" for m in SUMMARY_METRICS for t in ("left", "right")) + SUMMARY_EVENTS
            + tuple(f"{c}.{t}" for c in ("command_tremor", "command_pause_fraction") for t in ("left", "right")))
 #: the physiological tremor band the command's power is measured in (Hz; the synthetic trainees'
@@ -110,6 +111,8 @@ def labels_of(ep: Episode) -> tuple[int, float, str]:
 class ScorerConfig:
     channels: tuple[str, ...] = CHANNELS
     hidden: int = 32
+    #: read the per-frame sequence with the convolutions (False: the episode-level inputs only)
+    sequence: bool = True
     epochs: int = 60
     lr: float = 3e-3
     weight_decay: float = 1e-4
@@ -138,10 +141,13 @@ def _net(cfg: ScorerConfig):
                 cin = h
             self.conv = nn.Sequential(*layers)
             s = len(cfg.summary)
-            self.head = nn.Sequential(nn.Linear(2 * h + s, h), nn.GELU(), nn.Dropout(0.1), nn.Linear(h, len(LEVELS) + 1))
+            self.head = nn.Sequential(nn.Linear((2 * h if cfg.sequence else 0) + s, h), nn.GELU(), nn.Dropout(0.1), nn.Linear(h, len(LEVELS) + 1))
 
         def forward(self, x, mask, summary):
             # x (B, C, T), mask (B, T) True on real frames, summary (B, S) normalised
+            if not cfg.sequence:
+                out = self.head(summary)
+                return out[:, : len(LEVELS)], torch.sigmoid(out[:, -1])
             z = self.conv(x)
             m = torch.nn.functional.interpolate(mask[:, None].float(), size=z.shape[-1], mode="nearest")
             mean = (z * m).sum(-1) / m.sum(-1).clamp_min(1.0)

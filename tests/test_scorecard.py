@@ -187,10 +187,13 @@ def test_warnings_are_events_per_tool_and_rcm_rules_count_together():
     assert ("force warnings 3   RCM warnings 2", SC.YELLOW) in card.lines() and ("drops 0", SC.WHITE) in card.lines()
 
 
-def test_without_a_reference_the_card_says_so_instead_of_the_score():
+def test_without_a_reference_the_card_says_so_instead_of_the_score(tmp_path, monkeypatch):
+    from roboscope_gym.assessment import scores
     from roboscope_gym.recording.session import _reference
 
-    assert _reference("peg_transfer") is None  # none ships yet
+    assert _reference("peg_transfer") is not None
+    monkeypatch.setattr(scores, "REFERENCE_DIR", tmp_path)  # a task whose reference is not made yet
+    assert _reference("peg_transfer") is None
     ep = synthetic(50)
     card = SC.scorecard(ep, None)
     text = [t for t, _ in card.lines()]

@@ -355,7 +355,7 @@ def score_train(
     data: list[Path] = DATA,
     task: str = typer.Option(None, "--task", "-t", help="The task to train on, when the data holds several."),
     out: Path = typer.Option(..., "--out", "-o", help="New folder for the scorer (weights, config, model card)."),
-    epochs: int = typer.Option(60, min=1, help="Training epochs."),
+    epochs: int = typer.Option(100, min=1, help="Training epochs."),
     seed: int = typer.Option(0, help="Seed of the initial weights and the batch order."),
 ) -> None:
     """Train the learned skill scorer on labelled episodes (synthetic trainees, or real recordings
@@ -372,7 +372,7 @@ def score_eval(
     data: list[Path] = DATA,
     task: str = typer.Option(None, "--task", "-t", help="The task, when the data holds several."),
     out: Path = OUT,
-    epochs: int = typer.Option(60, min=1, help="Training epochs of each fold's scorer."),
+    epochs: int = typer.Option(100, min=1, help="Training epochs of each fold's scorer."),
     seed: int = typer.Option(0, help="Seed of each fold's initial weights and batch order."),
     reference: Path = typer.Option(None, "--reference", help="Reference JSON of the baseline's score (default: the package's)."),
 ) -> None:

@@ -2,13 +2,15 @@
 skill level (novice / intermediate / expert) and a continuous score (0..1).
 
 - **Input**: per frame (25 Hz), each tool's tip speed, acceleration, motion along the shaft, jaw
-  angle, tissue force and RCM error (12 channels, `CHANNELS`), from an `Episode` (a recording or
-  live); plus the episode's duration. Not the endoscope images (a named omission: the kinematic
-  channels carry what the skill factors change; an image encoder would need the GPU this project
-  cannot require).
+  angle, tissue force and RCM error, and the recorded 10-D command (22 channels, `CHANNELS`), from
+  an `Episode` (a recording or live); and per episode (`SUMMARY`) its skill metrics, the FLS-style
+  raw score and success, the counts of its events, and the command's tremor-band power and pause
+  fraction. Not the endoscope images (a named omission: the kinematic channels carry what the
+  skill factors change; an image encoder would need the GPU this project cannot require).
 - **Model**: a 1-D convolutional network over time (three dilated convolution blocks), average
-  and max pooled over the episode, so episodes of any length fit; two heads: the level's logits
-  and the score (sigmoid). Loss: cross-entropy + mean squared error of the score.
+  and max pooled over the episode, so episodes of any length fit, joined with the episode-level
+  inputs; two heads: the level's logits and the score (sigmoid). Loss: cross-entropy + 4 x the
+  mean squared error of the score.
 - **Labels**: the episodes' ``labels`` in ``meta/roboscope_episodes.jsonl`` (``skill_level``,
   ``skill``); the synthetic trainees of `assessment.synthetic` carry them, and so can real
   recordings (the same command trains on them).
@@ -113,7 +115,7 @@ class ScorerConfig:
     hidden: int = 32
     #: read the per-frame sequence with the convolutions (False: the episode-level inputs only)
     sequence: bool = True
-    epochs: int = 60
+    epochs: int = 100
     lr: float = 3e-3
     weight_decay: float = 1e-4
     seed: int = 0

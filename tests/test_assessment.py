@@ -323,3 +323,19 @@ def test_docs_name_every_metric_and_every_task_event():
     assert not missing, missing
     kinds = {k for name in REGISTRY for k in task_class(name).event_kinds}
     assert kinds and not [k for k in kinds if f"`{k}`" not in doc]
+
+
+def test_safety_stops_are_the_measured_rules_stops_and_refusals_the_others():
+    from roboscope_gym.envs.base import RoboScopeEnv
+
+    env = RoboScopeEnv("target_touch")
+    assert set(M.MEASURED_RULES) == {r.name for r in env.system.measured.rules}
+    env.close()
+    n = 20
+    measured = np.zeros((n * 5, 2), np.uint8)
+    measured[40:45, 0] = 3
+    command = np.zeros((n * 5, 2), np.uint8)
+    command[10:30, 1] = 3  # one refusal lasting 20 ticks
+    command[50, 1] = 3
+    m = M.episode_metrics(synthetic(n=n, safety={"tool_force": measured, "collision": command}))
+    assert m["safety_stops"] == 1 and m["commands_refused"] == 2

@@ -260,11 +260,17 @@ METRICS: dict[str, Metric] = {
     "band_exits": Metric("-", "times the tip left the pattern's band while in contact"),
     "safety_warnings": Metric("-", "safety-guard warnings (separate events, every rule)"),
     "safety_clips": Metric("-", "commands the guard limited (separate events)"),
-    "safety_stops": Metric("-", "safety stops"),
+    "safety_stops": Metric("-", "safety stops: the measured state broke a limit and the tools were halted "
+                           "(separate events per tool)"),
+    "commands_refused": Metric("-", "commands the guard refused before they were sent (a stop-level event of a "
+                               "command-side rule: collision, tilt, reach...; separate events per tool)"),
 }
 PER_TOOL = ("path_length_m", "economy_of_motion", "depth_m", "mean_speed_m_s", "idle_time_s", "submovements",
             "ldlj", "sparc", "rcm_error_max_m", "rcm_error_rms_m", "force_port_peak_N", "force_port_over_s",
             "force_tissue_peak_N", "force_tissue_over_s", "grasp_attempts", "failed_grasps")
+#: the rules that judge the measured state (`safety.measured`): their stop halts the tools; a
+#: stop of any other rule refuses one command before it is sent
+MEASURED_RULES = ("rcm_measured", "following", "joint_limit_measured", "tool_force")
 #: task event kind -> the metric that counts it
 EVENT_METRICS = {"drop": "drops", "drop_outside_view": "drops_outside_view", "place": "placements",
                  "touch": "touches", "press": "presses", "band_exit": "band_exits"}
@@ -327,12 +333,16 @@ def episode_metrics(ep: Episode) -> dict[str, float]:
         if f"grasp_attempts.{tool}" in out:
             out["grasp_attempts"] = out.get("grasp_attempts", 0.0) + out[f"grasp_attempts.{tool}"]
             out["failed_grasps"] = out.get("failed_grasps", 0.0) + out[f"failed_grasps.{tool}"]
-    warn = clip = stop = 0
-    for levels in ep.safety.values():
+    warn = clip = stop = refused = 0
+    for rule, levels in ep.safety.items():
         for k in range(2):
             col = levels[:, k]
             warn += onsets(col == 1)
             clip += onsets(col == 2)
-            stop += onsets(col == 3)
-    out["safety_warnings"], out["safety_clips"], out["safety_stops"] = float(warn), float(clip), float(stop)
+            if rule in MEASURED_RULES:
+                stop += onsets(col == 3)
+            else:
+                refused += onsets(col == 3)
+    out["safety_warnings"], out["safety_clips"] = float(warn), float(clip)
+    out["safety_stops"], out["commands_refused"] = float(stop), float(refused)
     return out

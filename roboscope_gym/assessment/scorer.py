@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -257,7 +258,8 @@ def train(episodes: Sequence[Episode], cfg: ScorerConfig | None = None,
     cfg.std = np.maximum(allx.std(0), 1e-6).tolist()
     summaries = [episode_summary(e) for e in episodes]
     sm = np.array(summaries)
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings():  # a metric that applies to no episode (NaN throughout): mean 0, std 1
+        warnings.simplefilter("ignore", RuntimeWarning)
         mu, sd = np.nanmean(sm, 0), np.nanstd(sm, 0)
     cfg.summary_mean = np.nan_to_num(mu).tolist()
     cfg.summary_std = np.where(np.isfinite(sd) & (sd > 1e-9), sd, 1.0).tolist()

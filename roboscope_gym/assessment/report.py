@@ -785,7 +785,10 @@ def text_tables(rep: Report):
 def print_text(rep: Report, console=None) -> None:
     from rich.console import Console
 
-    console = console or Console()
+    if console is None:
+        console = Console()
+        if not console.is_terminal:  # piped or redirected: rich's 80 columns would cut the table's cells
+            console = Console(width=160)
     table, notes = text_tables(rep)
     console.print(table)
     for n in notes:

@@ -338,6 +338,8 @@ def score_reference(
                                     "(repeat for several datasets)."),
     out: Path = typer.Option(None, "--out", "-o", help="JSON to write (default: the package's reference for the task, "
                              "which the scores and the report use)."),
+    task_kwargs: str = typer.Option(None, help='The task\'s options as JSON, e.g. \'{"n_objects": 2, "round_trip": false}\' '
+                                    "(with --out: the package's references are of the defaults)."),
 ) -> None:
     """The expert reference of a task (median time and score, each metric's 10th-90th percentile
     band): from the scripted experts by default, or from recordings of real experts (--data)."""
@@ -347,7 +349,17 @@ def score_reference(
     with _user_errors(USER_ERRORS + (UserError,)):
         if out is not None and out.is_dir():
             raise UserError(f"--out {out} is a folder: give the JSON file to write")
-        console.reference(task, episodes, seed, out, data or None)
+        kwargs = None
+        if task_kwargs:
+            import json
+
+            try:
+                kwargs = json.loads(task_kwargs)
+            except json.JSONDecodeError as e:
+                raise UserError(f"--task-kwargs is not JSON ({e}): give an object, e.g. '{{\"n_objects\": 2}}'") from None
+            if not isinstance(kwargs, dict):
+                raise UserError(f"--task-kwargs must be a JSON object, got {task_kwargs}")
+        console.reference(task, episodes, seed, out, data or None, kwargs)
 
 
 @score_app.command("train")

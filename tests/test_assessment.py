@@ -339,3 +339,18 @@ def test_safety_stops_are_the_measured_rules_stops_and_refusals_the_others():
     command[50, 1] = 3
     m = M.episode_metrics(synthetic(n=n, safety={"tool_force": measured, "collision": command}))
     assert m["safety_stops"] == 1 and m["commands_refused"] == 2
+
+
+def test_episodes_compare_only_with_a_reference_of_the_same_task_options(tmp_path):
+    reduced = {"n_objects": 1, "round_trip": False}
+    eps = S.expert_episodes("peg_transfer", [0, 1], task_kwargs=reduced)
+    assert all(e.success and e.task_kwargs == reduced for e in eps)
+    with pytest.raises(AssessmentError, match="task options .*do not compare"):
+        S.score_episode(eps[0], S.load_reference("peg_transfer"))  # the package's: the full task
+    from roboscope_gym.assessment.reference import make_reference
+
+    ref, path = make_reference("peg_transfer", [0, 1], tmp_path / "one.json", task_kwargs=reduced)
+    assert S.load_reference("peg_transfer", path).task_kwargs == reduced
+    assert S.score_episode(eps[1], ref).normalised > 0
+    with pytest.raises(ValueError, match="give it a file"):
+        make_reference("peg_transfer", [0], task_kwargs=reduced)

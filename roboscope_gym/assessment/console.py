@@ -18,7 +18,8 @@ def _progress(console: Console) -> Progress:
                     TimeRemainingColumn(), console=console, transient=False)
 
 
-def reference(task: str, episodes: int, first_seed: int, out: Path | None, data: list[Path] | None = None) -> dict:
+def reference(task: str, episodes: int, first_seed: int, out: Path | None, data: list[Path] | None = None,
+              task_kwargs: dict | None = None) -> dict:
     """The expert reference of `task`: from the scripted experts (`episodes` seeds from
     `first_seed`) or from expert recordings `data`; written to `out` (default: the package's)."""
     from roboscope_gym.assessment.reference import make_reference
@@ -41,7 +42,7 @@ def reference(task: str, episodes: int, first_seed: int, out: Path | None, data:
         with _progress(console) as bar:
             job = bar.add_task(f"{task}: scripted expert", total=episodes)
             ref, path = make_reference(task, range(first_seed, first_seed + episodes), out,
-                                       progress=lambda ep: bar.advance(job))
+                                       progress=lambda ep: bar.advance(job), task_kwargs=task_kwargs)
     t = Table(title=f"expert reference: {task}")
     for c in ("episodes", "median time (s)", "proficiency (s)", "median raw score (s)", "source"):
         t.add_column(c)

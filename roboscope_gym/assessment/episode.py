@@ -59,6 +59,7 @@ class Episode:
     recorded_at: str | None = None
     task_metrics: dict = field(default_factory=dict)
     labels: dict | None = None
+    task_kwargs: dict | None = None  # the task's options (None: its defaults)
 
     @property
     def frames(self) -> int:
@@ -148,7 +149,7 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
             safety={r: _frames(t, f"safety.{r}.level", np.uint8).reshape(-1, 2) for r in rules},
             success=bool(m.get("success", False)), end_reason=m.get("end_reason", ""), seed=m.get("seed"),
             device=m.get("device", ""), recorded_at=m.get("recorded_at"), task_metrics=dict(m.get("metrics") or {}),
-            labels=m.get("labels"),
+            labels=m.get("labels"), task_kwargs=m.get("task_kwargs") or None,
         ))
     return out
 
@@ -179,8 +180,8 @@ class LiveEpisode:
     ``add(action, info)`` after every step with the step's ``info``; `episode()` gives what the
     metrics take, at any point."""
 
-    def __init__(self, env, trainee: str = "anonymous", seed: int | None = None):
-        self.env, self.trainee, self.seed = env, trainee, seed
+    def __init__(self, env, trainee: str = "anonymous", seed: int | None = None, task_kwargs: dict | None = None):
+        self.env, self.trainee, self.seed, self.task_kwargs = env, trainee, seed, task_kwargs or None
         self.rows: list[tuple[np.ndarray, dict, list]] = []  # (action, info["assess"], info["task_events"])
         self.events: list = []
         self.info: dict = {}
@@ -214,7 +215,7 @@ class LiveEpisode:
             tip=a["tip"].reshape(n, 2, 3), axis=a["axis"].reshape(n, 2, 3), jaw=a["jaw"], rcm_error=a["rcm_error"],
             force_port=a["force_port"], force_tissue=a["force_tissue"], action=np.array([r[0] for r in self.rows]),
             task_events=ev, safety=safety, success=bool(self.info.get("is_success", False)), end_reason=end_reason,
-            seed=self.seed, task_metrics=dict(self.info.get("metrics", {})),
+            seed=self.seed, task_metrics=dict(self.info.get("metrics", {})), task_kwargs=self.task_kwargs,
         )
 
 

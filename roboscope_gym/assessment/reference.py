@@ -11,14 +11,17 @@ from roboscope_gym.assessment.scores import REFERENCE_DIR, Reference, expert_epi
 DEFAULT_SEEDS = tuple(range(7331, 7339))
 
 
-def make_reference(task: str, seeds=DEFAULT_SEEDS, out: Path | None = None, progress=None) -> tuple[Reference, Path]:
+def make_reference(task: str, seeds=DEFAULT_SEEDS, out: Path | None = None, progress=None,
+                   task_kwargs: dict | None = None) -> tuple[Reference, Path]:
     """Run the task's scripted expert on `seeds`, compute its reference and write it to `out`
     (default: the package's `reference/<task>.json`, which `load_reference` reads)."""
     from roboscope_gym.tasks import resolve_task_name
 
     task = resolve_task_name(task)
-    eps = expert_episodes(task, seeds, progress=progress)
+    eps = expert_episodes(task, seeds, progress=progress, task_kwargs=task_kwargs)
     ref = reference_from_episodes(eps, "scripted experts", synthetic=True)
+    if out is None and task_kwargs:
+        raise ValueError("a reference with task options is not the package's default: give it a file (--out)")
     out = Path(out) if out is not None else REFERENCE_DIR / f"{task}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".json.tmp")

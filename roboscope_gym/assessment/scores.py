@@ -70,6 +70,7 @@ class Reference:
     medians: dict[str, float] = field(default_factory=dict)
     seeds: list[int] = field(default_factory=list)
     synthetic: bool = False  # a reference of scripted experts (or synthetic trainees), not of people
+    task_kwargs: dict | None = None  # the task's options of its episodes (None: the defaults)
 
     @property
     def proficiency_time_s(self) -> float:
@@ -167,6 +168,12 @@ def band_verdict(name: str, value: float, band: tuple[float, float]) -> str:
 def score_episode(ep: Episode, ref: Reference, m: dict[str, float] | None = None) -> Score:
     if ref.task != ep.task:
         raise AssessmentError(f"the reference is for {ref.task}; episode {ep.key} is a {ep.task} episode")
+    if (ep.task_kwargs or {}) != (ref.task_kwargs or {}):
+        raise AssessmentError(
+            f"episode {ep.key} was recorded with the task options {ep.task_kwargs or 'the defaults'}, the {ep.task} "
+            f"reference with {ref.task_kwargs or 'the defaults'}: their times do not compare. Make a reference with the "
+            f"episode's options (`roboscope score reference --task {ep.task} --task-kwargs '...' --out ref.json`) and "
+            "give it with --reference")
     m = m if m is not None else episode_metrics(ep)
     raw, pen = raw_score(ep, m)
     norm = 100.0 * raw / ref.raw_score if ref.raw_score > 0 else float("nan")
@@ -190,6 +197,9 @@ def reference_from_episodes(episodes: list[Episode], source: str, synthetic: boo
     tasks = {e.task for e in episodes}
     if len(tasks) != 1:
         raise AssessmentError(f"a reference is of one task; these episodes are of {sorted(tasks)}")
+    options = {json.dumps(e.task_kwargs or {}, sort_keys=True) for e in episodes}
+    if len(options) != 1:
+        raise AssessmentError(f"a reference is of one set of task options; these episodes have {sorted(options)}")
     ok = [e for e in episodes if e.success]
     if not ok:
         raise AssessmentError(f"none of the {len(episodes)} reference episode(s) of {source} succeeded: an expert "
@@ -209,7 +219,8 @@ def reference_from_episodes(episodes: list[Episode], source: str, synthetic: boo
     bands["completion_time_s"] = tuple(float(x) for x in np.percentile(times, [10, 90]))
     return Reference(task=ok[0].task, source=source, episodes=len(ok), time_s=float(np.median(times)),
                      raw_score=float(np.median(raws)), bands=bands, medians=medians,
-                     seeds=[int(e.seed) for e in ok if e.seed is not None], synthetic=synthetic)
+                     seeds=[int(e.seed) for e in ok if e.seed is not None], synthetic=synthetic,
+                     task_kwargs=ok[0].task_kwargs or None)
 
 
 def load_reference(task: str, path: Path | None = None) -> Reference:
@@ -229,20 +240,20 @@ def load_reference(task: str, path: Path | None = None) -> Reference:
     return ref
 
 
-def expert_episodes(task: str, seeds, progress=None) -> list[Episode]:
+def expert_episodes(task: str, seeds, progress=None, task_kwargs: dict | None = None) -> list[Episode]:
     """Run the task's scripted expert for each seed (state only, no camera) and keep each
     episode's measurements, as a recording of it would hold them."""
     from roboscope_gym.assessment.episode import LiveEpisode
     from roboscope_gym.envs.base import RoboScopeEnv
     from roboscope_gym.policies.experts import make_expert
 
-    env = RoboScopeEnv(task, obs_type="state")
+    env = RoboScopeEnv(task, obs_type="state", task_kwargs=task_kwargs)
     expert = make_expert(env.exercise.name)
     out = []
     for seed in seeds:
         env.reset(seed=int(seed))
         expert.reset(env.view, env.exercise)
-        live = LiveEpisode(env, trainee="scripted-expert", seed=int(seed))
+        live = LiveEpisode(env, trainee="scripted-expert", seed=int(seed), task_kwargs=task_kwargs)
         for _ in range(env.max_episode_steps):
             a = expert(env.view, env.exercise, None)
             _, _, term, trunc, info = env.step(a)

@@ -269,6 +269,9 @@ class EpisodeInfo:
     assessment: dict | None = None
     #: ground truth for assessment, where one exists (synthetic trainees: `assessment.synthetic`)
     labels: dict | None = None
+    #: the task's options it was recorded with (`SessionConfig.task_kwargs`; None: the defaults):
+    #: scores compare only episodes of one set of options
+    task_kwargs: dict | None = None
 
 
 class DemoWriter:

@@ -135,7 +135,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     t_start = time.perf_counter()
     renders = None
     panel = SafetyPanel()
-    reference = _reference(env.task)
+    # the package's references are of the tasks' default options: none for other options (the card says so)
+    reference = None if cfg.task_kwargs else _reference(env.task)
     limit_s = max_frames * env.dt
     target_s = reference.proficiency_time_s if reference is not None else None
     if cfg.realtime:
@@ -158,7 +159,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             loop.reset_stats()
             started = datetime.now(UTC).isoformat(timespec="seconds")
             episode_events = []
-            live = LiveEpisode(env, trainee=cfg.trainee, seed=seed)
+            live = LiveEpisode(env, trainee=cfg.trainee, seed=seed, task_kwargs=cfg.task_kwargs)
             loop.start()
             reason, pending = "", []
             frames = 0
@@ -212,7 +213,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 loop=loop.stats.summary() if cfg.realtime else None, env_rate_hz=env.cfg.control.env_rate_hz,
                 safety=safety_summary(episode_events), recorded_at=started,
                 assessment=card.assessment() if card is not None else None,
-                labels=cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels,
+                labels=cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels, task_kwargs=cfg.task_kwargs or None,
             )
             writer.save(info)
             saved.append(info)

@@ -66,5 +66,5 @@ def test_speed_setting_steps_and_clamps():
     for _ in range(20):
         s.decrease()
     assert s.value == pytest.approx(0.1)
-    with pytest.raises(ValueError, match="speed must be a number in \[0.1, 1.0\]"):
+    with pytest.raises(ValueError, match=r"speed must be a number in \[0.1, 1.0\]"):
         s.set(math.nan)

@@ -321,7 +321,7 @@ class SyntheticTrainee:
             touching = np.zeros(2, bool)
             if self.forces is not None:
                 touching = np.linalg.norm(np.asarray(self.forces(), dtype=float).reshape(2, -1), axis=1) > CONTACT_N
-            trigger = ((raw_in > 0.02) & ~paused) | touching
+            trigger = ((raw_in > 0.02) & (not paused)) | touching
             self._push = np.maximum(trigger.astype(float), self._push * math.exp(-dt / PUSH_FADE_S))
             m[:, 0] += f.excess_force * self._push
         # 6. tremor

@@ -45,6 +45,21 @@ def _out_dir(path: Path, option: str = "--out") -> Path:
     return path
 
 
+def _task_kwargs(text: str | None) -> dict:
+    """--task-kwargs: a JSON object of the task's options ({} when not given), or a `UserError`."""
+    import json
+
+    if not text:
+        return {}
+    try:
+        kwargs = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise UserError(f"--task-kwargs is not JSON ({e}): give an object, e.g. '{{\"n_objects\": 2}}'") from None
+    if not isinstance(kwargs, dict):
+        raise UserError(f"--task-kwargs must be a JSON object, got {text}")
+    return kwargs
+
+
 def _positive(value: float, option: str, unit: str) -> float:
     """`value` if it is a finite positive number, else a `UserError` (NaN passes `<= 0` checks)."""
     if not (math.isfinite(value) and value > 0):
@@ -295,22 +310,13 @@ def score_generate(
     """Record synthetic trainees (the scripted expert degraded by per-subject skill factors) of
     every level into one LeRobot dataset, with each episode's true skill and factors in
     meta/roboscope_episodes.jsonl; print the subjects and per-level figures."""
-    import json
-
     from roboscope_gym.assessment import synthetic
     from roboscope_gym.recording import console
     from roboscope_gym.tasks import resolve_task_name
 
     with _user_errors(console.USER_ERRORS + (UserError,)):
         name = resolve_task_name(task)
-        kwargs = {}
-        if task_kwargs:
-            try:
-                kwargs = json.loads(task_kwargs)
-            except json.JSONDecodeError as e:
-                raise UserError(f"--task-kwargs is not JSON ({e}): give an object, e.g. '{{\"n_objects\": 2}}'") from None
-            if not isinstance(kwargs, dict):
-                raise UserError(f"--task-kwargs must be a JSON object, got {task_kwargs}")
+        kwargs = _task_kwargs(task_kwargs)
         if objects is not None:
             if name != "peg_transfer":
                 raise UserError(f"--objects is peg_transfer's; {name} has none (use --task-kwargs)")
@@ -349,17 +355,7 @@ def score_reference(
     with _user_errors(USER_ERRORS + (UserError,)):
         if out is not None and out.is_dir():
             raise UserError(f"--out {out} is a folder: give the JSON file to write")
-        kwargs = None
-        if task_kwargs:
-            import json
-
-            try:
-                kwargs = json.loads(task_kwargs)
-            except json.JSONDecodeError as e:
-                raise UserError(f"--task-kwargs is not JSON ({e}): give an object, e.g. '{{\"n_objects\": 2}}'") from None
-            if not isinstance(kwargs, dict):
-                raise UserError(f"--task-kwargs must be a JSON object, got {task_kwargs}")
-        console.reference(task, episodes, seed, out, data or None, kwargs)
+        console.reference(task, episodes, seed, out, data or None, _task_kwargs(task_kwargs) or None)
 
 
 @score_app.command("train")

@@ -354,3 +354,14 @@ def test_episodes_compare_only_with_a_reference_of_the_same_task_options(tmp_pat
     assert S.score_episode(eps[1], ref).normalised > 0
     with pytest.raises(ValueError, match="give it a file"):
         make_reference("peg_transfer", [0], task_kwargs=reduced)
+
+
+def test_datasets_of_one_folder_name_keep_their_episode_keys_apart(recorded, tmp_path):
+    import shutil
+
+    root, _ = recorded
+    for side in ("a", "b"):
+        shutil.copytree(root, tmp_path / side / "alice")
+    eps = load_many([tmp_path / "a" / "alice", tmp_path / "b" / "alice"])
+    assert [e.key for e in eps] == ["a/alice#0", "a/alice#1", "b/alice#0", "b/alice#1"]
+    assert [e.key for e in load_many([root])] == ["demo#0", "demo#1"]  # a name of its own stays short

@@ -60,6 +60,8 @@ class Episode:
     task_metrics: dict = field(default_factory=dict)
     labels: dict | None = None
     task_kwargs: dict | None = None  # the task's options (None: its defaults)
+    #: how the dataset is named in `key` (its folder's name; `load_many` makes names that clash longer)
+    label: str = ""
 
     @property
     def frames(self) -> int:
@@ -75,7 +77,7 @@ class Episode:
 
     @property
     def key(self) -> str:
-        return f"{Path(self.source).name}#{self.index}"
+        return f"{self.label or Path(self.source).name}#{self.index}"
 
 
 #: what the metrics need of a recording, beyond LeRobot's own columns
@@ -171,7 +173,24 @@ def load_many(roots, trainee: str | None = None, task: str | None = None) -> lis
             raise
     if not out:
         raise AssessmentError("; ".join(misses))
+    _label_sources(out)
     return out
+
+
+def _label_sources(episodes: list[Episode]) -> None:
+    """Name each dataset by its folder's name, or, where two folders share a name (``a/alice``,
+    ``b/alice``), by as many trailing path parts as tell them apart, so that episode keys stay unique."""
+    roots = sorted({str(Path(e.source).resolve()) for e in episodes})
+    parts = {r: Path(r).parts for r in roots}
+    depth = 1
+    while depth < max(len(p) for p in parts.values()):
+        names = [Path(*parts[r][-depth:]).as_posix() for r in roots]
+        if len(set(names)) == len(names):
+            break
+        depth += 1
+    label = {r: Path(*parts[r][-depth:]).as_posix() for r in roots}
+    for e in episodes:
+        e.label = label[str(Path(e.source).resolve())]
 
 
 class LiveEpisode:

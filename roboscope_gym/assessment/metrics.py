@@ -204,6 +204,15 @@ def onsets(active) -> int:
     return int(np.count_nonzero(np.diff(np.r_[0, a]) == 1))
 
 
+def warning_events(ep: Episode, rules) -> int:
+    """Separate warning events (runs of ticks at warn or worse, per tool) of `rules` together."""
+    levels = [ep.safety[r] for r in rules if r in ep.safety]
+    if not levels:
+        return 0
+    active = np.any([lv >= 1 for lv in levels], axis=0)
+    return sum(onsets(active[:, k]) for k in range(active.shape[1]))
+
+
 @dataclass(frozen=True)
 class Metric:
     """What a metric of `episode_metrics` is: its unit, its meaning, which way is better, where it

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from roboscope_gym.assessment.episode import Episode
-from roboscope_gym.assessment.metrics import episode_metrics, onsets
+from roboscope_gym.assessment.metrics import episode_metrics, warning_events
 from roboscope_gym.assessment.scores import Reference, cutoff_of, raw_score, score_episode
 
 Color = tuple[int, int, int]
@@ -53,15 +53,6 @@ def countdown(elapsed_s: float, limit_s: float, target_s: float | None = None) -
     left = max(0.0, float(limit_s) - float(elapsed_s))
     text = f"{clock(math.ceil(left - 1e-9))} left of {clock(limit_s)}"
     return text if target_s is None else f"{text}   target {clock(target_s)}"
-
-
-def warning_events(ep: Episode, rules) -> int:
-    """Separate warning events (runs of ticks at warn or worse, per tool) of `rules` together."""
-    levels = [ep.safety[r] for r in rules if r in ep.safety]
-    if not levels:
-        return 0
-    active = np.any([lv >= 1 for lv in levels], axis=0)
-    return sum(onsets(active[:, k]) for k in range(active.shape[1]))
 
 
 def previous_attempt(lines, trainee: str, task: str, before: int | None = None) -> dict | None:

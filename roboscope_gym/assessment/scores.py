@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, Episode
-from roboscope_gym.assessment.metrics import describe, episode_metrics
+from roboscope_gym.assessment.metrics import describe, episode_metrics, warning_events
 
 #: the robot trainer's proficiency time is this times the expert reference's median time (ours:
 #: the scripted expert knows every pose exactly and drives at the speed limit, without the
@@ -103,20 +103,13 @@ def penalties(task: str, m: dict[str, float], ep: Episode | None = None) -> dict
             p[name] = PENALTIES[name] * m[name]
     if task == "pattern_trace" and ep is not None and "in_band_fraction" in ep.task_metrics:
         p["band_deviation"] = PENALTIES["band_deviation"] * (1.0 - float(ep.task_metrics["in_band_fraction"]))
-    rcm = _rule_onsets(ep, "rcm_measured", 1) if ep is not None else 0
+    rcm = warning_events(ep, ("rcm_measured",)) if ep is not None else 0
     if rcm:
         p["rcm_warnings"] = PENALTIES["rcm_warnings"] * rcm
     over = sum(m.get(f"{f}.{t}", 0.0) for f in ("force_port_over_s", "force_tissue_over_s") for t in ("left", "right"))
     if over:
         p["force_over_s"] = PENALTIES["force_over_s"] * over
     return p
-
-
-def _rule_onsets(ep: Episode, rule: str, level: int) -> int:
-    from roboscope_gym.assessment.metrics import onsets
-
-    lv = ep.safety.get(rule)
-    return 0 if lv is None else sum(onsets(lv[:, k] == level) for k in range(lv.shape[1]))
 
 
 def raw_score(ep: Episode, m: dict[str, float] | None = None) -> tuple[float, dict[str, float]]:

@@ -213,7 +213,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.elapsed = 0.0
         #: this step's safety events (every warning, clip and stop, as `SafetyEvent`s)
         self.events: list[SafetyEvent] = []
-        #: this step's peak force on each tool (N): row 0 from the port, row 1 from everything else
+        #: this step's peak squared force on each tool (N^2): row 0 from the port, row 1 from everything else
         self._force_peak = np.zeros((2, 2))
         self._jaw_owner: np.ndarray | None = None
         self._scene_data: mujoco.MjData | None = None
@@ -319,11 +319,12 @@ class RoboScopeEnv(gym.Env, EzPickle):
         unstable = self._diverged()  # MuJoCo's own divergence flags: cheap, every tick
         if not unstable:
             state = self.sim.read()
-            # the step's force peaks per tool, on the port and on everything else (`assessment`)
-            port = np.sqrt(np.einsum("ij,ij->i", state.force_port, state.force_port))
+            # the step's force peaks per tool, on the port and on everything else (`assessment`),
+            # kept squared: the root is taken once per step, in `assessment_sample`
             rest = state.force - state.force_port
-            np.maximum(self._force_peak[0], port, out=self._force_peak[0])
-            np.maximum(self._force_peak[1], np.sqrt(np.einsum("ij,ij->i", rest, rest)), out=self._force_peak[1])
+            np.maximum(self._force_peak[0], np.einsum("ij,ij->i", state.force_port, state.force_port),
+                       out=self._force_peak[0])
+            np.maximum(self._force_peak[1], np.einsum("ij,ij->i", rest, rest), out=self._force_peak[1])
             seen = self.system.observe(state.q, state.force)  # the measured rules
             if seen is not None and seen.events:
                 self.events.extend(seen.events)
@@ -436,8 +437,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
             "axis": np.array([self.tool_axis(0), self.tool_axis(1)]),
             "jaw": np.array([self.jaw_angle(0), self.jaw_angle(1)]),
             "rcm_error": rcm,
-            "force_port": self._force_peak[0].copy(),
-            "force_tissue": self._force_peak[1].copy(),
+            "force_port": np.sqrt(self._force_peak[0]),
+            "force_tissue": np.sqrt(self._force_peak[1]),
         }
 
     def _sim_rcm(self, arm: int) -> float:

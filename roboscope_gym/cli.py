@@ -128,8 +128,9 @@ def eval_cmd(
     task: str = typer.Option(..., "--task", "-t", help="Task: its Gymnasium id (PegTransfer-v0, RoboScope/TargetTouch-v0, ...) "
                                                          "or its name (peg_transfer, target_touch, ...)."),
     policy: str = typer.Option("expert", "--policy", "-p",
-                               help="Policy to run: 'expert' (the task's scripted oracle) or a LeRobot checkpoint folder "
-                                    "(lerobot-train's .../pretrained_model)."),
+                               help="Policy to run: 'expert' (the task's scripted oracle), a LeRobot checkpoint folder "
+                                    "(lerobot-train's .../pretrained_model) or a stable-baselines3 baseline's folder "
+                                    "(a policies/ script's output: baseline.json + policy.safetensors)."),
     episodes: int = typer.Option(10, "--episodes", "-n", min=1, help="Seeded episodes to run."),
     seed: int = typer.Option(0, help="Seed of the first episode."),
     out: Path = typer.Option(None, "--out", "-o", help="Folder for a JSON of every episode (optional)."),

@@ -52,8 +52,14 @@ def test_trajectory_tracking_success_needs_a_small_rmse():
 
 
 def test_goal_reward_is_vectorised():
-    r = task_class("target_reach").compute_reward(np.zeros((4, 3)), np.array([[0, 0, 0], [0, 0, 0.002], [0, 0, 0.01], [1, 0, 0]]), None)
+    goals = np.array([[0, 0, 0], [0, 0, 0.002], [0, 0, 0.01], [1, 0, 0]])
+    r = task_class("target_reach")().compute_reward(np.zeros((4, 3)), goals, None)
     assert r.tolist() == [0.0, 0.0, -1.0, -1.0]
+    # the curriculum knob moves the sparse reward's radius; the dense reward is -distance / 5 cm
+    wide = task_class("target_reach")(success_radius=0.012).compute_reward(np.zeros((4, 3)), goals, None)
+    assert wide.tolist() == [0.0, 0.0, 0.0, -1.0]
+    dense = task_class("target_reach")(reward_type="dense").compute_reward(np.zeros((2, 4, 3)), np.stack([goals, goals]), None)
+    assert dense.shape == (2, 4) and np.allclose(dense[0], [0.0, -0.04, -0.2, -20.0])
 
 
 def test_tissue_press_hold_and_trace():

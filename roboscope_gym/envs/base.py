@@ -10,6 +10,11 @@ positions of both arms (12, rad) and both jaws (2, rad); ``environment_state`` i
 object state; ``pixels`` is a dict of uint8 H x W x 3 camera images. `obs_type`:
 ``state`` -> {agent_pos, environment_state}; ``pixels`` -> {pixels}; ``pixels_agent_pos`` ->
 {pixels, agent_pos}. In simulation ``env.unwrapped.model`` / ``.data`` are MuJoCo's.
+
+For learners: ``tools="left"`` / ``"right"`` / ``"task"`` exposes only some tools (a 5-number
+action per tool, their joints in `agent_pos`; the others hold still), ``velocities=True`` adds
+joint and tip velocities to `agent_pos`, and ``info["reward_terms"]`` has the reward by component.
+The defaults (both tools, positions only) are what `roboscope record` records.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, RoboScopeConfi
 from roboscope_gym.model.cameras import LENS_SOURCE, SceneRenderer, camera_groups, scene_option, set_groups
 from roboscope_gym.model.scene import build_model
 from roboscope_gym.rcm import geometry as geo
-from roboscope_gym.rcm.action import ACTION_DIM
+from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES, TOOL_DOF, ActionError
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
 from roboscope_gym.rcm.system import RCMSystem, checked_action
 from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent, SafetyRule
@@ -44,9 +49,36 @@ OBS_KEYS: dict[str, tuple[str, ...]] = {
     "pixels_agent_pos_state": ("pixels", "agent_pos", "environment_state"),
 }
 OBS_TYPES = tuple(OBS_KEYS)
-#: names of `agent_pos`: both arms' joints (UR's names, rad), then both jaws (rad per jaw)
-AGENT_POS_NAMES: tuple[str, ...] = (*(f"{a}.{j}" for a in ARM_NAMES for j in JOINT_NAMES), *(f"{a}.jaw" for a in ARM_NAMES))
+#: which tools an env exposes (`tools=`): both (the default, the shared 10-number action), one of
+#: them, or the ones its task uses (`Task.tools`)
+TOOL_CHOICES = ("both", "left", "right", "task")
+
+
+def agent_pos_names(tools: tuple[int, ...] = (0, 1), velocities: bool = False) -> tuple[str, ...]:
+    """Names of `agent_pos` for the exposed `tools` (0 left, 1 right): their arms' joints (UR's
+    names, rad), then their jaws (rad per jaw); with `velocities`, then the joints' velocities
+    (rad/s, MuJoCo's) and each tip's velocity over the last step (m/s, world)."""
+    arms = [ARM_NAMES[k] for k in tools]
+    names = [*(f"{a}.{j}" for a in arms for j in JOINT_NAMES), *(f"{a}.jaw" for a in arms)]
+    if velocities:
+        names += [*(f"{a}.{j}.vel" for a in arms for j in JOINT_NAMES), *(f"{a}.tip_vel.{c}" for a in arms for c in "xyz")]
+    return tuple(names)
+
+
+#: names of the default `agent_pos`: both arms' joints (UR's names, rad), then both jaws (rad per jaw)
+AGENT_POS_NAMES: tuple[str, ...] = agent_pos_names()
 AGENT_POS_DIM = len(AGENT_POS_NAMES)
+
+
+def resolve_tools(tools: str, task) -> tuple[int, ...]:
+    """The tool indices an env with ``tools=`` exposes (see `TOOL_CHOICES`)."""
+    if tools == "both":
+        return (0, 1)
+    if tools in ARM_NAMES:
+        return (ARM_NAMES.index(tools),)
+    if tools == "task":
+        return tuple(sorted(task.tools()))
+    raise ValueError(f"unknown tools {tools!r}; choose one of {list(TOOL_CHOICES)}")
 #: what a measured safety stop does to the episode: end it (truncated), or go on with a penalty
 SAFETY_STOP_MODES = ("truncate", "penalty")
 CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview", "endoscope_fisheye")
@@ -163,11 +195,16 @@ class RoboScopeEnv(gym.Env, EzPickle):
         safety_rules: Sequence[SafetyRule] = (),
         safety_stop: str = "truncate",
         safety_penalty: float = 1.0,
+        tools: str = "both",
+        velocities: bool = False,
     ):
         EzPickle.__init__(self, task=task, obs_type=obs_type, render_mode=render_mode, cameras=cameras,
                           image_size=image_size, controller=controller, env_rate_hz=env_rate_hz,
                           control_rate_hz=control_rate_hz, speed=speed, task_kwargs=task_kwargs, cfg=cfg,
-                          safety_rules=tuple(safety_rules), safety_stop=safety_stop, safety_penalty=safety_penalty)
+                          safety_rules=tuple(safety_rules), safety_stop=safety_stop, safety_penalty=safety_penalty,
+                          tools=tools, velocities=velocities)
+        if not isinstance(velocities, bool):
+            raise ValueError(f"velocities must be True or False, got {velocities!r}")
         if safety_stop not in SAFETY_STOP_MODES:
             raise ValueError(f"unknown safety_stop {safety_stop!r}; choose one of {list(SAFETY_STOP_MODES)}")
         if not (isinstance(safety_penalty, int | float) and np.isfinite(safety_penalty) and safety_penalty >= 0):
@@ -183,6 +220,12 @@ class RoboScopeEnv(gym.Env, EzPickle):
         #: `task_description` its instruction, as LeRobot's environments have them
         self.exercise = make_task(task, **(task_kwargs or {}))
         self.task = self.exercise.name
+        #: the tools this env exposes (0 left, 1 right): its action is 5 numbers per tool, in this
+        #: order, and `agent_pos` holds these tools' joints; a tool left out holds still (its
+        #: command is zero)
+        self.tool_ids = resolve_tools(tools, self.exercise)
+        #: `agent_pos` also holds the joints' and tips' velocities
+        self.velocities = velocities
         #: the configuration this env runs: every rate and duration derives from `cfg.control`
         self.cfg = cfg
         self.obs_type = obs_type
@@ -200,8 +243,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.system = RCMSystem(controller, cfg, rules=safety_rules)
         self.system.set_speed(speed)  # one owner of speed: the system's per-tool settings
         self.sim = SimBackend(cfg, build_model(cfg, objects=self.exercise.objects_xml()))
-        self.action_space = spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
-        agent = spaces.Box(-np.inf, np.inf, (AGENT_POS_DIM,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (TOOL_DOF * len(self.tool_ids),), np.float32)
+        self._agent_names = agent_pos_names(self.tool_ids, velocities)
+        self._tip_vel = np.zeros((2, 3))
+        self._step_tips = np.zeros((2, 3))
+        agent = spaces.Box(-np.inf, np.inf, (len(self._agent_names),), np.float32)
         env_state = spaces.Box(-np.inf, np.inf, (self.exercise.state_size(),), np.float32)
         h, w = self.image_size
         pixels = spaces.Dict({c: spaces.Box(0, 255, (h, w, 3), np.uint8) for c in cameras})
@@ -227,7 +273,28 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def observation_names(self) -> dict[str, tuple[str, ...]]:
         """Element names of the vector observations (Gymnasium's Box has no names): `agent_pos`
         and the task's `environment_state`; units in docs/tasks.md."""
-        return {"agent_pos": AGENT_POS_NAMES, "environment_state": tuple(self.exercise.state_names())}
+        return {"agent_pos": self._agent_names, "environment_state": tuple(self.exercise.state_names())}
+
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        """Names of the action's elements (`rcm.action.ACTION_NAMES`, for the exposed tools)."""
+        return tuple(ACTION_NAMES[TOOL_DOF * k + j] for k in self.tool_ids for j in range(TOOL_DOF))
+
+    def full_action(self, action) -> np.ndarray:
+        """The shared 10-number command for an action of the exposed tools (`tool_ids`): the tools
+        left out get zeros (they hold still). The 10-number action itself passes unchanged."""
+        if self.tool_ids == (0, 1):
+            return action
+        n = TOOL_DOF * len(self.tool_ids)
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (n,):
+            raise ActionError(f"this env exposes only the {' and '.join(ARM_NAMES[k] for k in self.tool_ids)} tool "
+                              f"(tools={[ARM_NAMES[k] for k in self.tool_ids]}): its action is {n} numbers "
+                              f"{list(self.action_names)}; got shape {a.shape}")
+        full = np.zeros(ACTION_DIM)
+        for j, k in enumerate(self.tool_ids):
+            full[TOOL_DOF * k : TOOL_DOF * (k + 1)] = a[TOOL_DOF * j : TOOL_DOF * (j + 1)]
+        return full
 
     @property
     def max_episode_steps(self) -> int:
@@ -279,12 +346,14 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.elapsed = 0.0
         self.events = []
         self._force_peak[:] = 0.0
+        self._tip_vel[:] = 0.0
         self._stop_event = None
         self._needs_reset = False
+        self.exercise.reward_terms = {}
         return self.observation(), self._info(False)
 
     def step(self, action):
-        a, clips = checked_action(action, self.system.ticks)
+        a, clips = checked_action(self.full_action(action), self.system.ticks)
         self.begin_step(clips)
         unstable = ""
         for _ in range(self.ticks_per_step):
@@ -303,6 +372,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
                               "unpickled environment has no episode yet")
         self.events = list(events)
         self._force_peak[:] = 0.0
+        if self.velocities:
+            self._step_tips[:] = (self.tool_tip(0), self.tool_tip(1))
 
     def control_tick(self, action: np.ndarray, speed=None, stop: bool = False) -> str:
         """One control tick (the controller, the guard and the period's physics) for the 10-D
@@ -376,6 +447,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
         leaves the cameras out of the observation (see `observation`)."""
         unstable = unstable or self._instability()  # the state itself: once per step
         self.elapsed += self.dt
+        if self.velocities:
+            self._tip_vel[:] = ((self.tool_tip(0), self.tool_tip(1)) - self._step_tips) / self.dt
         if unstable:
             # end the episode cleanly: a finite observation, no reward, the reason in info
             self.sim.reset(self.system.q)
@@ -423,6 +496,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
             "time": self.elapsed,
             "assess": self.assessment_sample(rcm),
             "task_events": self.exercise.take_events(),
+            #: the step's reward by component (`Task.reward`; empty after a reset)
+            "reward_terms": dict(self.exercise.reward_terms),
         }
 
     def assessment_sample(self, rcm: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -448,8 +523,16 @@ class RoboScopeEnv(gym.Env, EzPickle):
         return float(geo.rcm_error(R, self.data.site_xpos[idx.flange_site], port))
 
     def agent_pos(self) -> np.ndarray:
+        """The exposed tools' joints and jaws (and, with `velocities`, joint and tip velocities),
+        float32, named by `observation_names["agent_pos"]`."""
         s = self.sim.read()
-        return np.concatenate([s.q.ravel(), s.jaw]).astype(np.float32)
+        if self.tool_ids == (0, 1) and not self.velocities:
+            return np.concatenate([s.q.ravel(), s.jaw]).astype(np.float32)
+        k = list(self.tool_ids)
+        parts = [s.q[k].ravel(), s.jaw[k]]
+        if self.velocities:
+            parts += [s.qd[k].ravel(), self._tip_vel[k].ravel()]
+        return np.concatenate(parts).astype(np.float32)
 
     def environment_state(self) -> np.ndarray:
         """The task's object state (float32, `environment_state` of the observation)."""

@@ -7,15 +7,16 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from roboscope_gym.envs.base import AGENT_POS_DIM, RoboScopeEnv
+from roboscope_gym.envs.base import RoboScopeEnv
 
 #: obs_type of the goal env -> what its observation holds besides the three goal keys
 GOAL_OBS_TYPES = ("state", "pixels")
 
 
 class RoboScopeGoalEnv(RoboScopeEnv):
-    """For tasks with `goal` and `compute_reward` (TargetReach): observation = agent_pos (14) and
-    the tip (3); achieved goal = the tip (m); desired goal = the target (m).
+    """For tasks with `goal` and `compute_reward` (TargetReach): observation = agent_pos (14, or
+    what `tools` and `velocities` make it) and the tip (3); achieved goal = the tip (m); desired
+    goal = the target (m).
 
     ``obs_type="pixels"`` adds each camera's image as a top-level key ``pixels_<camera>``
     (uint8 H x W x 3): stable-baselines3's `MultiInputPolicy` (and HER's replay buffer) takes
@@ -31,7 +32,7 @@ class RoboScopeGoalEnv(RoboScopeEnv):
         self.goal_obs_type = obs_type
         n = self.exercise.state_size()
         goal = spaces.Box(-np.inf, np.inf, (n,), np.float32)
-        parts = {"observation": spaces.Box(-np.inf, np.inf, (AGENT_POS_DIM + n,), np.float32),
+        parts = {"observation": spaces.Box(-np.inf, np.inf, (len(self.observation_names["agent_pos"]) + n,), np.float32),
                  "achieved_goal": goal, "desired_goal": goal}
         if obs_type == "pixels":
             h, w = self.image_size

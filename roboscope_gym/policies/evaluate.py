@@ -12,6 +12,7 @@ import roboscope_gym  # noqa: F401  (registers the environments)
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
 from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy
 from roboscope_gym.teleop.devices.policy import lerobot_policy_device
 
 
@@ -23,6 +24,8 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
         env = gym.make(REGISTRY[task].gym_id)
         agent = expert_device(env.unwrapped)
         act, reset = agent.policy, agent.reset
+    elif is_saved_baseline(policy):
+        env, act, reset = _baseline_agent(task, Path(policy))
     else:
         env, act, reset = _checkpoint_agent(REGISTRY[task].gym_id, Path(policy))
     rows = []
@@ -58,6 +61,17 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
     }
 
 
+def _baseline_agent(task: str, path: Path):
+    """(env, act, reset) for a stable-baselines3 baseline saved by `policies.sb3.train`: its own env
+    (the tools, velocities and task options it was trained with), the weights from safetensors."""
+    loaded = load_policy(path)
+    trained_on = resolve_task_name(loaded.spec["env_id"])
+    if trained_on != task:
+        raise ValueError(f"{path} was trained on {loaded.spec['env_id']} ({trained_on}), not on {task}: "
+                         f"give --task {trained_on}")
+    return loaded.env(), loaded.act, loaded.reset
+
+
 def _checkpoint_agent(gym_id: str, path: Path):
     """(env, act, reset) for a LeRobot policy checkpoint, loaded by `load_checkpoint` (LeRobot's
     own processor steps only, safetensors weights). The env is the one `roboscope record` records
@@ -70,8 +84,9 @@ def _checkpoint_agent(gym_id: str, path: Path):
     from roboscope_gym.checkpoint import load_checkpoint
 
     if not (path / "config.json").exists():
-        raise ValueError(f"unknown policy {str(path)!r}: give 'expert' (the scripted oracle) or a LeRobot checkpoint "
-                         "folder (lerobot-train's .../pretrained_model, with a config.json)")
+        raise ValueError(f"unknown policy {str(path)!r}: give 'expert' (the scripted oracle), a LeRobot checkpoint "
+                         "folder (lerobot-train's .../pretrained_model, with a config.json) or a baseline's folder "
+                         "(baseline.json and policy.safetensors, from a script in policies/)")
     ckpt = load_checkpoint(path)
     features = ckpt.cfg.input_features
     cams = [k.split(".")[-1] for k in features if k.startswith("observation.images.")]

@@ -102,6 +102,21 @@ class Task(ABC):
         """MJCF of the task's objects (world-body children); none by default."""
         return ""
 
+    def tools(self) -> tuple[int, ...]:
+        """The tools this task, as configured, uses (0 left, 1 right): what an env made with
+        ``tools="task"`` exposes in its action and `agent_pos`. Both by default; a task that picks
+        its tool per episode uses both unless its tool is fixed (``arm=``)."""
+        return (0, 1)
+
+    def reward(self, **terms: float) -> float:
+        """The step's reward as the sum of its named `terms` (in the order given), which
+        `reward_terms` keeps for ``info["reward_terms"]``; what each term is, is in docs/tasks.md."""
+        self.reward_terms = {k: float(v) for k, v in terms.items()}
+        return float(sum(self.reward_terms.values()))
+
+    #: the last step's reward by component (`reward`); empty before the first step
+    reward_terms: dict[str, float] = {}
+
     @abstractmethod
     def state_names(self) -> list[str]:
         """Names of the `environment_state` vector's elements, in order (units: docs/tasks.md)."""

@@ -11,7 +11,10 @@ cloth): the tip pressing 0.5 mm into it feels about 0.3 N.
   coverage (0-1).
 - Coverage: fraction of 72 five-degree sectors of the circle the tip has passed while in the band
   and in light contact. Scores: coverage, in-band fraction of the contact samples, RMS radial
-  deviation. Reward: +1 per newly covered sector, -|radial error| / 5 mm while in contact.
+  deviation. Reward (terms in ``info["reward_terms"]``): ``coverage`` = +1 per newly covered
+  sector, ``radial`` = -|radial error| / 5 mm while in light contact, and ``approach`` = -0.1 x the
+  tip's distance to the circle on the gauze's surface / 5 cm while not in light contact (so a
+  learner away from the gauze is drawn to it).
 - Success: coverage >= 95 % with at least 90 % of the contact samples in the band. The episode
   ends at success or at the FLS cut-off (300 s).
 """
@@ -58,6 +61,9 @@ class PatternTrace(Task):
         return soft_pad_xml("gauze", PAD_HALF, (-500, -20), "0.95 0.95 0.92 1", friction="0.6 0.005 0.0001",
                             children=_ring("line_in", RADIUS - BAND) + _ring("line_out", RADIUS + BAND))
 
+    def tools(self) -> tuple[int, ...]:
+        return (0, 1) if self.fixed_arm is None else (self.fixed_arm,)
+
     def state_names(self) -> list[str]:
         return xyz("centre") + xyz("tip") + ["radial_error", "gauze_force", "coverage"]
 
@@ -91,13 +97,14 @@ class PatternTrace(Task):
         d = tip[:2] - self.centre[:2]
         self._radial = float(np.hypot(*d)) - RADIUS
         self._force = contact_force(view.model, view.data, self._jaws, self._gauze)
-        reward = 0.0
+        radial = coverage = approach = 0.0
         if not FORCE_MIN <= self._force <= FORCE_MAX:
             self._in_band = False  # a band exit counts only while the tip stays in contact
+            approach = -0.1 * math.hypot(self._radial, float(tip[2] - self.centre[2])) / 0.05
         else:
             self.contact_samples += 1
             self.sq_dev += self._radial**2
-            reward -= abs(self._radial) / 0.005
+            radial = -abs(self._radial) / 0.005
             if abs(self._radial) > BAND and self._in_band:
                 self.emit("band_exit", self.arm)
             self._in_band = abs(self._radial) <= BAND
@@ -106,8 +113,8 @@ class PatternTrace(Task):
                 sector = int((math.atan2(d[1], d[0]) % (2 * math.pi)) / (2 * math.pi) * SECTORS) % SECTORS
                 if not self.covered[sector]:
                     self.covered[sector] = True
-                    reward += 1.0
-        return reward
+                    coverage = 1.0
+        return self.reward(radial=radial, coverage=coverage, approach=approach)
 
     def in_band_fraction(self) -> float:
         return self.in_band_samples / self.contact_samples if self.contact_samples else 0.0

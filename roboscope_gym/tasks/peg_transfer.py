@@ -14,8 +14,12 @@ tool, place it on a peg on the other side; then back.
   camera does not see where it landed.
 - environment_state (7 per object + 6): each object's position (3, m) and orientation quaternion
   (4), then both tool tips (6, m).
-- Reward: +1 for each object placed on a target peg, -1 per drop (-5 outside the view), and a small
-  shaping term: -0.01 x the distance of the next object to its target peg / 10 cm, per step.
+- Reward (terms in ``info["reward_terms"]``): ``place`` = +1 for each object placed on a target peg,
+  ``drop`` = -1 per drop (-5 outside the view), and two small shaping terms per step: ``transport``
+  = -0.01 x the distance of the next object to its target peg / 10 cm, and ``reach`` = -0.01 x the
+  distance from the tip of the tool that takes the next object next (the lifter until it holds it,
+  then the placer until it does) to the object / 10 cm. `n_objects` (1 to 6) and `round_trip` are
+  the curriculum knobs.
 - Success: every object on a peg of its final side, no drop outside the field of view. FLS cut-off
   300 s; proficiency 48 s for the full task (docs/fls.md).
 """
@@ -222,7 +226,8 @@ class PegTransfer(Task):
         return np.concatenate(parts + [view.tool_tip(0), view.tool_tip(1)])
 
     def update(self, view: TaskView) -> float:
-        reward = 0.0
+        drop = transport = reach = 0.0
+        place = 0.0
         holder, supported, touch = self._contacts(view)
         self._grasp_attempts(view, touch)
         for k in range(self.n):
@@ -234,7 +239,7 @@ class PegTransfer(Task):
                 self.drops += 1
                 outside = not self.in_view(view, self.position(view, k))
                 self.drops_outside_view += int(outside)
-                reward -= 5.0 if outside else 1.0
+                drop -= 5.0 if outside else 1.0
                 self.emit("drop", self.last_holder[k])
                 if outside:
                     self.emit("drop_outside_view", self.last_holder[k])
@@ -242,17 +247,21 @@ class PegTransfer(Task):
                 self.was_held[k] = False
         # advance the protocol: the current leg is done when its object rests on its target peg
         while self.leg < len(self.legs):
-            k, _, to, _, _ = self.legs[self.leg]
+            k, _, to, lifter, placer = self.legs[self.leg]
             if self.on_peg(view, k) == to and holder[k] < 0:
                 self.leg += 1
                 self.placed += 1
-                reward += 1.0
-                self.emit("place", self.legs[self.leg - 1][4])
+                place += 1.0
+                self.emit("place", placer)
             else:
+                p = self.position(view, k)
                 target = np.array([*self.pegs[to], board_top()])
-                reward -= 0.01 * float(np.linalg.norm(self.position(view, k) - target)) / 0.1
+                transport = -0.01 * float(np.linalg.norm(p - target)) / 0.1
+                taker = placer if touch[k, lifter] else lifter
+                if not touch[k, placer]:
+                    reach = -0.01 * float(np.linalg.norm(view.tool_tip(taker) - p)) / 0.1
                 break
-        return reward
+        return self.reward(drop=drop, place=place, transport=transport, reach=reach)
 
     def done(self, view: TaskView) -> bool:
         return self.leg >= len(self.legs) or self.drops_outside_view > 0

@@ -10,13 +10,17 @@ TargetTouch
   is gentle when the jaws push on the floor with at most `FORCE_LIMIT` (2 N).
 - environment_state (11): active target (3, m), active tip (3, m), other tip (3, m), active tool
   (0 left, 1 right), fraction of targets touched.
-- Reward: dense (default): -distance / 5 cm per step, +1 per target touched, -1 per newton above
-  the force limit; ``reward_type="sparse"``: +1 per target touched only.
+- Reward (terms in ``info["reward_terms"]``): dense (default): ``force`` = -1 per newton above the
+  force limit, ``distance`` = -distance / 5 cm per step, ``touch`` = +1 per target touched;
+  ``reward_type="sparse"``: ``touch`` only.
 - Success: every target touched and the peak floor force within the limit.
 
 TargetReach (goal-conditioned, ``RoboScope/TargetTouchGoal-v0``)
 - One target point in the left tool's reachable space, free space; achieved goal = tip, desired
-  goal = target; sparse reward -1 until within 3 mm (vectorised `compute_reward`, HER-ready).
+  goal = target; vectorised `compute_reward` (HER-ready). ``reward_type="sparse"`` (the default):
+  ``reached`` = -1 until within `success_radius` (3 mm), 0 there; ``"dense"``: ``distance`` =
+  -distance / 5 cm. `success_radius` is the curriculum knob (success, termination and the sparse
+  reward follow it; the default 3 mm is the task's).
 """
 
 from __future__ import annotations
@@ -69,7 +73,7 @@ class TargetTouch(Task):
     event_kinds = ("touch",)  # per tool (`Task.emit`)
 
     def __init__(self, n_targets: int = 4, reward_type: str = "dense"):
-        if reward_type not in ("dense", "sparse"):
+        if reward_type not in ("dense", "sparse"):  # n_targets is the curriculum knob (1 to ...)
             raise ValueError(f"reward_type must be 'dense' or 'sparse', got {reward_type!r}")
         if n_targets < 1:
             raise ValueError(f"n_targets must be at least 1, got {n_targets}")
@@ -120,19 +124,20 @@ class TargetTouch(Task):
         self._last_tips = tips
         force = max(contact_force(view.model, view.data, jaws, self._floor) for jaws in self._jaws)
         self.peak_force = max(self.peak_force, force)
-        reward = -max(0.0, force - FORCE_LIMIT) if self.reward_type == "dense" else 0.0
+        dense = self.reward_type == "dense"
+        terms = {"force": -max(0.0, force - FORCE_LIMIT)} if dense else {}
         if self.active >= self.n:
-            return reward
+            return self.reward(**terms, touch=0.0)
         arm = self.arm_of(self.active)
         dist = float(np.linalg.norm(tips[arm] - self.targets[self.active]))
-        if self.reward_type == "dense":
-            reward -= dist / 0.05
-        if dist <= TOUCH_RADIUS:
+        if dense:
+            terms["distance"] = -dist / 0.05
+        touched = dist <= TOUCH_RADIUS
+        if touched:
             self.emit("touch", arm)
             self.active += 1
-            reward += 1.0
             self._show(view)
-        return reward
+        return self.reward(**terms, touch=float(touched))
 
     def done(self, view: TaskView) -> bool:
         return self.active >= self.n
@@ -150,12 +155,22 @@ class TargetReach(Task):
     description = "Bring the left tool tip to the target point."
     cutoff_time = 10.0
 
-    def __init__(self):
+    REWARD_TYPES = ("sparse", "dense")
+
+    def __init__(self, reward_type: str = "sparse", success_radius: float = TOUCH_RADIUS):
+        if reward_type not in self.REWARD_TYPES:
+            raise ValueError(f"reward_type must be one of {list(self.REWARD_TYPES)}, got {reward_type!r}")
+        if not (isinstance(success_radius, int | float) and 0.0005 <= success_radius <= 0.05):
+            raise ValueError(f"success_radius must be 0.0005 to 0.05 m, got {success_radius!r}")
+        self.reward_type, self.success_radius = reward_type, float(success_radius)
         self.goal = np.zeros(3)
 
     def objects_xml(self) -> str:
-        return ('<body name="goal" mocap="true" pos="0 0 -1"><geom name="goal" type="sphere" size="0.003" '
+        return (f'<body name="goal" mocap="true" pos="0 0 -1"><geom name="goal" type="sphere" size="{self.success_radius:g}" '
                 'contype="0" conaffinity="0" rgba="0.1 0.9 0.2 0.6"/></body>')
+
+    def tools(self) -> tuple[int, ...]:
+        return (0,)
 
     def state_names(self) -> list[str]:
         return xyz("left_tip")
@@ -169,15 +184,19 @@ class TargetReach(Task):
         return view.tool_tip(0)
 
     def update(self, view: TaskView) -> float:
-        return float(self.compute_reward(view.tool_tip(0), self.goal, None))
+        r = float(self.compute_reward(view.tool_tip(0), self.goal, None))
+        return self.reward(**{"reached" if self.reward_type == "sparse" else "distance": r})
 
-    @staticmethod
-    def compute_reward(achieved: np.ndarray, desired: np.ndarray, info) -> np.ndarray:
+    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info) -> np.ndarray:
+        """The reward for achieved / desired goals (any leading batch shape), as `update` gives it:
+        HER recomputes rewards for relabelled goals with this."""
         d = np.linalg.norm(np.asarray(achieved) - np.asarray(desired), axis=-1)
-        return -(~(d <= TOUCH_RADIUS)).astype(np.float32)  # a NaN distance is a miss: d > r would call it a success
+        if self.reward_type == "dense":
+            return (-d / 0.05).astype(np.float32)
+        return -(~(d <= self.success_radius)).astype(np.float32)  # a NaN distance is a miss: d > r would call it a success
 
     def success(self, view: TaskView) -> bool:
-        return float(np.linalg.norm(view.tool_tip(0) - self.goal)) <= TOUCH_RADIUS
+        return float(np.linalg.norm(view.tool_tip(0) - self.goal)) <= self.success_radius
 
     def metrics(self, view: TaskView) -> dict[str, float]:
         return {"distance_m": float(np.linalg.norm(view.tool_tip(0) - self.goal))}

@@ -11,7 +11,8 @@ jaws sink into it with a force that grows with depth (about 1 N at 2 mm, 3 N at 
 - environment_state (8): target depth (m), current depth of the tip below the foam's surface (m),
   hold progress (0-1), foam force (N), tip position (3, m), presses done (fraction).
 - A press counts when the depth stays within `TOLERANCE` (1 mm) of the target for `HOLD` (1 s).
-- Reward: -|depth - target| / 5 mm per step (while a press is pending), +1 per completed press.
+- Reward (terms in ``info["reward_terms"]``): ``depth`` = -|depth - target| / 5 mm per step while a
+  press is pending, ``press`` = +1 per completed press.
 - Success: every press held. Metrics: presses done, peak force, RMS depth error while holding, and
   the displacement trace (the paper's figure) is `task.trace` (time s, depth m).
 - Marker (drawn, never touched: no contact, so no physics): a thin blue band round the foam at the
@@ -56,6 +57,9 @@ class TissuePress(Task):
                 f'type="box" size="{hx:g} {hy:g} {TOLERANCE:g}" contype="0" conaffinity="0" mass="0" '
                 f'rgba="0.15 0.35 0.95 1"/></body>')
         return soft_pad_xml("foam", FOAM_HALF, (-400, -30), "0.92 0.82 0.35 1") + band
+
+    def tools(self) -> tuple[int, ...]:
+        return (0, 1) if self.fixed_arm is None else (self.fixed_arm,)
 
     def state_names(self) -> list[str]:
         return ["target_depth", "depth", "hold_progress", "foam_force"] + xyz("tip") + ["presses_done"]
@@ -104,9 +108,9 @@ class TissuePress(Task):
         self.peak_force = max(self.peak_force, self._force)
         self.trace.append((view.time, depth))
         if self.done_presses >= self.n:
-            return 0.0
+            return self.reward(depth=0.0, press=0.0)
         err = abs(depth - self.depths[self.done_presses])
-        reward = -err / 0.005
+        pressed = False
         if err <= TOLERANCE:
             self.held += view.dt
             self.errors.append(err)
@@ -114,11 +118,11 @@ class TissuePress(Task):
                 self.done_presses += 1
                 self.emit("press", self.arm)
                 self.held = 0.0
-                reward += 1.0
+                pressed = True
                 self._show(view)
         else:
             self.held = 0.0
-        return reward
+        return self.reward(depth=-err / 0.005, press=float(pressed))
 
     def done(self, view: TaskView) -> bool:
         return self.done_presses >= self.n

@@ -6,7 +6,11 @@ cone or pyramid (`roboscope_gym.trajectories`).
   the path, at the path speed.
 - environment_state (10): target position (3, m), tool-tip position (3, m), target velocity (3,
   m/s), fraction of the path done (1).
-- Reward: 1 - tanh(error / 5 mm) each step, error = |tip - target|.
+- Reward (`reward_type`), error = |tip - target| each step:
+  ``"dense"`` (the default): ``distance`` = 1 - error / `DISTANCE_SCALE` (2 cm; linear, so it still
+  points back at 6 cm, where it is -2) plus ``precision`` = exp(-error / `SUCCESS_RMSE`) (1 on the
+  target, 0.37 at the success threshold); ``"tanh"``: ``tracking`` = 1 - tanh(error / 5 mm), the
+  reward before issue 12 (about 1e-10 at 6 cm: a learner far from the target gets no signal).
 - Success: at the end of the path, tracking RMSE over the path (the approach excluded) below
   `SUCCESS_RMSE` (1.5 mm). The episode terminates when the target reaches the path's end.
 - Markers (drawn, never touched: no contact, so no physics): the target is a translucent cyan
@@ -26,6 +30,8 @@ from roboscope_gym.trajectories import PathSpec, trajectory
 from roboscope_gym.tasks.base import Task, TaskView, xyz
 
 SUCCESS_RMSE = 0.0015  # m
+DISTANCE_SCALE = 0.02  # m: the dense reward's distance term is 0 this far from the target
+REWARD_TYPES = ("dense", "tanh")
 PATH_SPEED = 0.015  # m/s
 LEFT_CENTRE = np.array([-0.03, 0.0, 0.04])
 SHAPES = ("cone", "pyramid")
@@ -72,8 +78,18 @@ class TrajectoryTracking(Task):
     description = "Follow the moving target with the tool tip along the truncated cone or pyramid."
     cutoff_time = 60.0
 
-    def __init__(self, shape: str | None = None, arm: int | None = None, speed: float = PATH_SPEED):
-        self.fixed_shape, self.fixed_arm, self.path_speed = shape, arm, speed
+    def __init__(self, shape: str | None = None, arm: int | None = None, speed: float = PATH_SPEED,
+                 reward_type: str = "dense"):
+        if shape is not None and shape not in SHAPES:
+            raise ValueError(f"shape must be one of {list(SHAPES)} or None (random per episode), got {shape!r}")
+        if arm not in (None, 0, 1):
+            raise ValueError(f"arm must be 0 (left), 1 (right) or None (random per episode), got {arm!r}")
+        if reward_type not in REWARD_TYPES:
+            raise ValueError(f"reward_type must be one of {list(REWARD_TYPES)}, got {reward_type!r}")
+        if not (isinstance(speed, int | float) and 0 < speed <= 0.05):
+            raise ValueError(f"speed (the path speed, m/s) must be in (0, 0.05], got {speed!r}")
+        self.fixed_shape, self.fixed_arm, self.path_speed = shape, arm, float(speed)
+        self.reward_type = reward_type
         self.targets = np.zeros((1, 3))
         self.begin = 0
         self.arm = 0
@@ -86,6 +102,9 @@ class TrajectoryTracking(Task):
                   f'size="{MARKER_RADIUS}" contype="0" conaffinity="0" mass="0" rgba="0.2 0.85 1 0.7"/></body>')
         shapes = SHAPES if self.fixed_shape is None else (self.fixed_shape,)
         return target + "".join(path_marker_xml(s) for s in shapes)
+
+    def tools(self) -> tuple[int, ...]:
+        return (0, 1) if self.fixed_arm is None else (self.fixed_arm,)
 
     def state_names(self) -> list[str]:
         return xyz("target") + xyz("tip") + xyz("target_velocity") + ["path_done"]
@@ -128,7 +147,9 @@ class TrajectoryTracking(Task):
             self.errors.append(err)
         self.k += 1
         self._show(view)
-        return 1.0 - math.tanh(err / 0.005)
+        if self.reward_type == "tanh":
+            return self.reward(tracking=1.0 - math.tanh(err / 0.005))
+        return self.reward(distance=1.0 - err / DISTANCE_SCALE, precision=math.exp(-err / SUCCESS_RMSE))
 
     def rmse(self) -> float:
         return float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else float("nan")

@@ -1,0 +1,393 @@
+"""Stable-Baselines3 baselines: a `Baseline` names the env (id and options), the algorithm, its
+hyper-parameters and the budget; `train` runs it with a progress bar, TensorBoard logs and a
+learning curve (a seeded evaluation every `eval_every` steps), then evaluates the final policy
+over `eval_episodes` seeded episodes and saves it.
+
+What is saved (``<out>/``): ``policy.safetensors`` (the weights a prediction needs: SAC's actor,
+PPO's whole actor-critic; tensors only, so loading one runs no code, unlike SB3's own ``.zip``,
+which unpickles), ``baseline.json`` (the env, algorithm, policy architecture, seeds, steps, wall
+time and the final evaluation), ``curve.json`` and ``curve.png`` (the learning curve) and ``tb/``
+(TensorBoard: ``uv run tensorboard --logdir <out>/tb``). `load_policy` rebuilds the policy from
+the first two; `roboscope eval --policy <out>` evaluates it like any other policy.
+
+The scripts in the repository's ``policies/`` folder are the baselines, one per file.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import roboscope_gym  # noqa: F401  (registers the environments)
+from roboscope_gym.serialize import write_json
+
+ALGOS = ("sac", "ppo")
+WEIGHTS = "policy.safetensors"
+SPEC = "baseline.json"
+#: evaluation seeds start here: never a training episode's seed (SB3 seeds its training env from
+#: the run's seed, 0, 1, ...)
+EVAL_SEED = 1_000_000
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """One baseline: everything that makes its run reproducible."""
+
+    name: str
+    env_id: str
+    env_kwargs: dict[str, Any]
+    algo: str
+    steps: int
+    #: SB3 hyper-parameters of the algorithm (its constructor's keywords)
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    #: the policy network (SB3's ``policy_kwargs["net_arch"]``)
+    net_arch: tuple[int, ...] = (256, 256)
+    #: hindsight experience replay (goal envs only)
+    her: bool = False
+    #: normalise observations by their running mean and variance (SB3's `VecNormalize`; the
+    #: statistics are saved with the weights): positions in metres and velocities in m/s are
+    #: numbers far below 1, which a network fed as they are learns slowly
+    normalize: bool = False
+    n_envs: int = 1
+    eval_every: int = 10_000
+    curve_episodes: int = 10
+    eval_episodes: int = 50
+    seed: int = 0
+    #: what the baseline's figure is about, for its table and plot
+    goal: str = ""
+
+    def __post_init__(self):
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; choose one of {list(ALGOS)}")
+        if self.her and self.algo != "sac":
+            raise ValueError("HER needs an off-policy algorithm: use algo='sac'")
+        if self.steps < 1 or self.eval_every < 1 or self.eval_episodes < 1 or self.curve_episodes < 1:
+            raise ValueError("steps, eval_every, eval_episodes and curve_episodes must be at least 1")
+
+    def replace(self, **changes) -> Baseline:
+        return type(self)(**{**asdict(self), **changes})
+
+
+def is_goal_env(env_id: str) -> bool:
+    from roboscope_gym.tasks import REGISTRY, resolve_task_name
+
+    return REGISTRY[resolve_task_name(env_id)].kind == "goal"
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
+    """The env a baseline acts in: the goal env as it is (a Dict with the goal keys, for HER), any
+    other with its state observation flattened into one Box (`envs.wrappers.make_flat`)."""
+    from roboscope_gym.envs.wrappers import make_flat
+
+    if is_goal_env(env_id):
+        return gym.make(env_id, **env_kwargs)
+    return make_flat(env_id, **env_kwargs)
+
+
+def _policy_class(algo: str, goal: bool):
+    if algo == "sac":
+        from stable_baselines3.sac.policies import MlpPolicy, MultiInputPolicy
+    else:
+        from stable_baselines3.ppo.policies import MlpPolicy, MultiInputPolicy
+    return MultiInputPolicy if goal else MlpPolicy
+
+
+def _algo_class(algo: str):
+    from stable_baselines3 import PPO, SAC
+
+    return {"sac": SAC, "ppo": PPO}[algo]
+
+
+def _prediction_weights(algo: str, policy) -> dict:
+    """The tensors a deterministic prediction needs (SAC: the actor, not the four critics)."""
+    sd = policy.state_dict()
+    keep = {k: v for k, v in sd.items() if k.startswith("actor.")} if algo == "sac" else sd
+    return {k: v.detach().cpu().contiguous() for k, v in keep.items()}
+
+
+def run_episodes(env: gym.Env, act: Callable[[Any], np.ndarray], episodes: int, seed: int,
+                 progress: Callable[[], None] | None = None) -> list[dict]:
+    """Seeded episodes (`seed`, `seed + 1`, ...) of `act`; one row per episode: seed, success,
+    return, steps, time and the task's final metrics."""
+    rows = []
+    for ep in range(episodes):
+        obs, info = env.reset(seed=seed + ep)
+        ret, steps = 0.0, 0
+        while True:
+            obs, r, term, trunc, info = env.step(act(obs))
+            ret += float(r)
+            steps += 1
+            if term or trunc:
+                break
+        rows.append({"seed": seed + ep, "success": bool(info["is_success"]), "return": ret, "episode_steps": steps,
+                     "time_s": float(info["time"]), **info["metrics"]})
+        if progress is not None:
+            progress()
+    return rows
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Success rate with its 95 % Wilson interval, and the means of the rows' numbers."""
+    n = len(rows)
+    k = sum(r["success"] for r in rows)
+    lo, hi = wilson(k, n)
+    keys = [key for key, v in rows[0].items() if key not in ("seed", "success") and isinstance(v, int | float)]
+    return {"episodes": n, "successes": k, "success_rate": k / n, "success_ci95": [lo, hi],
+            "mean": {key: float(np.mean([r[key] for r in rows])) for key in keys}}
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a success rate k / n (95 % for z = 1.96)."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, float(c - h)), min(1.0, float(c + h)))
+
+
+OBS_NORM = "obs_norm"  # the saved statistics' tensor names: obs_norm.<key>.mean / .var ("obs" for a Box)
+NORM_EPS, NORM_CLIP = 1e-8, 10.0  # VecNormalize's defaults
+
+
+def _norm_tensors(venv) -> dict:
+    import torch
+
+    rms = venv.obs_rms if isinstance(venv.obs_rms, dict) else {"obs": venv.obs_rms}
+    return {f"{OBS_NORM}.{k}.{part}": torch.as_tensor(np.asarray(getattr(r, part)), dtype=torch.float64)
+            for k, r in rms.items() for part in ("mean", "var")}
+
+
+def _normalizer(state: dict) -> Callable[[Any], Any] | None:
+    """obs -> the normalised obs, as `VecNormalize.normalize_obs` computes it, from saved tensors."""
+    keys = sorted({k.split(".")[1] for k in state if k.startswith(OBS_NORM + ".")})
+    if not keys:
+        return None
+    stats = {k: (state[f"{OBS_NORM}.{k}.mean"].numpy(), state[f"{OBS_NORM}.{k}.var"].numpy()) for k in keys}
+
+    def norm(x, mean, var):
+        return np.clip((np.asarray(x) - mean) / np.sqrt(var + NORM_EPS), -NORM_CLIP, NORM_CLIP).astype(np.float32)
+
+    if keys == ["obs"]:
+        return lambda obs: norm(obs, *stats["obs"])
+    return lambda obs: {k: norm(v, *stats[k]) if k in stats else v for k, v in obs.items()}
+
+
+class LoadedPolicy:
+    """A saved baseline's policy: ``act(obs)`` is SB3's deterministic prediction; `env()` makes the
+    env it acts in (the baseline's, its observation flattened where SB3 saw it flattened)."""
+
+    def __init__(self, spec: dict, policy, normalize: Callable[[Any], Any] | None = None):
+        self.spec, self.policy, self._normalize = spec, policy, normalize
+
+    def env(self, **overrides) -> gym.Env:
+        return make_env(self.spec["env_id"], {**self.spec["env_kwargs"], **overrides})
+
+    def act(self, obs) -> np.ndarray:
+        if self._normalize is not None:
+            obs = self._normalize(obs)
+        action, _ = self.policy.predict(obs, deterministic=True)
+        return action
+
+    def reset(self) -> None:  # SB3's MLP policies keep no state between steps
+        pass
+
+
+def load_policy(path: Path | str) -> LoadedPolicy:
+    """The policy saved by `train` in folder `path` (``baseline.json`` + ``policy.safetensors``),
+    rebuilt from its architecture; its weights are tensors only (no pickle is loaded)."""
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    spec_file, weights = path / SPEC, path / WEIGHTS
+    if not spec_file.is_file() or not weights.is_file():
+        raise ValueError(f"{path} is not a saved baseline: it needs {SPEC} and {WEIGHTS} (written by the "
+                         "scripts in policies/, e.g. `uv run python policies/sac_her_target_reach.py`)")
+    spec = json.loads(spec_file.read_text())
+    if spec.get("algo") not in ALGOS:
+        raise ValueError(f"{spec_file}: unknown algorithm {spec.get('algo')!r}; expected one of {list(ALGOS)}")
+    env = make_env(spec["env_id"], spec["env_kwargs"])
+    cls = _policy_class(spec["algo"], is_goal_env(spec["env_id"]))
+    policy = cls(env.observation_space, env.action_space, lambda _: 0.0, net_arch=list(spec["net_arch"]))
+    env.close()
+    state = load_file(str(weights))
+    normalize = _normalizer(state)
+    state = {k: v for k, v in state.items() if not k.startswith(OBS_NORM + ".")}
+    missing, unexpected = policy.load_state_dict(state, strict=False)
+    needed = [k for k in missing if spec["algo"] != "sac" or k.startswith("actor.")]
+    if needed or unexpected:
+        raise ValueError(f"{weights} does not fit the policy of {spec_file} (missing {needed[:4]}, unexpected "
+                         f"{list(unexpected)[:4]}): the two files are from different runs")
+    policy.set_training_mode(False)
+    return LoadedPolicy(spec, policy, normalize)
+
+
+def is_saved_baseline(path: Path | str) -> bool:
+    p = Path(path)
+    return (p / SPEC).is_file() and (p / WEIGHTS).is_file()
+
+
+def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int | None = None,
+          progress: bool = True, log: Callable[[str], None] = print) -> dict:
+    """Train baseline `b` (for `steps`, default its own) into folder `out`, evaluate it over
+    `eval_episodes` (default its own) seeded episodes, save it, and return its record (what
+    ``baseline.json`` holds). The learning curve is a deterministic evaluation over
+    `curve_episodes` fixed seeds every `eval_every` steps (and at the start and the end)."""
+    import torch
+    from safetensors.torch import save_file
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    steps = b.steps if steps is None else int(steps)
+    eval_episodes = b.eval_episodes if eval_episodes is None else int(eval_episodes)
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise ValueError(f"{out} exists and is not empty: give a new --out (nothing there is overwritten)")
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)  # a small MLP: one thread is faster than two fighting the simulation
+
+    goal = is_goal_env(b.env_id)
+    env = make_vec_env(lambda: make_env(b.env_id, b.env_kwargs), n_envs=b.n_envs, seed=b.seed)
+    if b.normalize:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        env = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=NORM_CLIP, epsilon=NORM_EPS,
+                           gamma=kwargs_gamma(b))
+    kwargs = dict(b.algo_kwargs)
+    if b.her:
+        from stable_baselines3 import HerReplayBuffer
+
+        kwargs.setdefault("replay_buffer_class", HerReplayBuffer)
+        kwargs.setdefault("replay_buffer_kwargs", {"n_sampled_goal": 4, "goal_selection_strategy": "future"})
+    model = _algo_class(b.algo)("MultiInputPolicy" if goal else "MlpPolicy", env, seed=b.seed, device="cpu",
+                                tensorboard_log=str(out / "tb"), policy_kwargs={"net_arch": list(b.net_arch)},
+                                verbose=0, **kwargs)
+    eval_env = make_env(b.env_id, b.env_kwargs)
+    curve: list[dict] = []
+    t0 = time.perf_counter()
+    eval_time = 0.0  # the curve's evaluations: not training time
+
+    def evaluate_now(n_steps: int, logger=None) -> None:
+        nonlocal eval_time
+        t = time.perf_counter()
+        norm = env.normalize_obs if b.normalize else (lambda o: o)
+        rows = run_episodes(eval_env, lambda o: model.predict(norm(o), deterministic=True)[0], b.curve_episodes, EVAL_SEED)
+        s = summarise(rows)
+        curve.append({"steps": n_steps, "wall_s": t - t0 - eval_time, "success_rate": s["success_rate"],
+                      "return": s["mean"]["return"], **{k: v for k, v in s["mean"].items() if k != "return"}})
+        if logger is not None:
+            logger.record("eval/success_rate", s["success_rate"])
+            logger.record("eval/return", s["mean"]["return"])
+        write_json(out / "curve.json", curve)
+        eval_time += time.perf_counter() - t
+
+    class Curve(BaseCallback):
+        def _on_training_start(self) -> None:
+            evaluate_now(0)
+
+        def _on_step(self) -> bool:
+            n, k = self.num_timesteps, self.training_env.num_envs
+            if n // b.eval_every > (n - k) // b.eval_every:
+                evaluate_now(n, self.logger)
+            return True
+
+    model.learn(steps, callback=Curve(), progress_bar=progress, tb_log_name=b.name)
+    if curve[-1]["steps"] != model.num_timesteps:
+        evaluate_now(model.num_timesteps)
+    wall = time.perf_counter() - t0
+    tensors = _prediction_weights(b.algo, model.policy)
+    if b.normalize:
+        tensors |= _norm_tensors(env)
+    save_file(tensors, str(out / WEIGHTS))
+    env.close()
+
+    log(f"evaluating over {eval_episodes} seeded episodes (seeds {EVAL_SEED + 10_000}..)")
+    loaded = load_policy_from(out, b)
+    final = summarise(run_episodes(eval_env, loaded.act, eval_episodes, EVAL_SEED + 10_000))
+    eval_env.close()
+    record = {**asdict(b), "steps": model.num_timesteps, "train_wall_s": wall - eval_time,
+              "wall_s_with_curve": wall, "eval_seed": EVAL_SEED + 10_000, "evaluation": final,
+              "torch_threads": torch.get_num_threads()}
+    write_json(out / SPEC, record)
+    plot_curve(curve, out / "curve.png", f"{b.name}: {b.algo.upper()}{' + HER' if b.her else ''} on {b.env_id}",
+               goal=b.goal)
+    return record
+
+
+def kwargs_gamma(b: Baseline) -> float:
+    return float(b.algo_kwargs.get("gamma", 0.99))
+
+
+def load_policy_from(out: Path, b: Baseline) -> LoadedPolicy:
+    """The policy just saved in `out`, loaded back the way users load it (the evaluation uses the
+    saved weights, not the training's objects)."""
+    write_json(out / SPEC, asdict(b))  # the spec first: load_policy reads it
+    return load_policy(out)
+
+
+def plot_curve(curve: list[dict], path: Path, title: str, goal: str = "", metric: str | None = None) -> None:
+    """The learning curve as a PNG: success rate (and the mean return) against training steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [p["steps"] for p in curve]
+    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)
+    ax.plot(steps, [100 * p["success_rate"] for p in curve], "o-", color="tab:blue", label="success rate")
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("success (%)", color="tab:blue")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax2 = ax.twinx()
+    ax2.plot(steps, [p["return"] for p in curve], "s--", color="tab:orange", ms=3, label="mean return")
+    ax2.set_ylabel("mean return", color="tab:orange")
+    ax.set_title(title + (f"\n{goal}" if goal else ""), fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(b: Baseline, argv: list[str] | None = None) -> dict:
+    """The command line of a baseline script: ``--steps``, ``--out``, ``--eval-episodes``."""
+    import argparse
+
+    from rich.console import Console
+    from rich.table import Table
+
+    p = argparse.ArgumentParser(description=f"Train and evaluate the {b.name} baseline ({b.algo.upper()}"
+                                            f"{' + HER' if b.her else ''} on {b.env_id}). {b.goal}")
+    p.add_argument("--steps", type=int, default=b.steps, help=f"training steps (default {b.steps})")
+    p.add_argument("--out", type=Path, default=Path("outputs") / b.name, help="a new folder for the run")
+    p.add_argument("--eval-episodes", type=int, default=b.eval_episodes, help="seeded evaluation episodes")
+    p.add_argument("--eval-every", type=int, default=b.eval_every, help="steps between the curve's points")
+    p.add_argument("--curve-episodes", type=int, default=b.curve_episodes, help="episodes per curve point")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (logs, CI)")
+    a = p.parse_args(argv)
+    console = Console()
+    try:
+        b = b.replace(eval_every=a.eval_every, curve_episodes=a.curve_episodes)
+        rec = train(b, a.out, steps=a.steps, eval_episodes=a.eval_episodes, progress=not a.no_progress,
+                    log=console.print)
+    except ValueError as e:
+        console.print(f"[red]error:[/red] {e}")
+        raise SystemExit(2) from None
+    ev = rec["evaluation"]
+    t = Table(title=f"{b.name}: {rec['steps']} steps, {rec['train_wall_s'] / 60:.1f} min of training")
+    t.add_column("metric")
+    t.add_column("value", justify="right")
+    lo, hi = ev["success_ci95"]
+    t.add_row("success rate", f"{ev['success_rate']:.1%} ({ev['successes']}/{ev['episodes']}; 95 % CI {lo:.0%}-{hi:.0%})")
+    for k, v in ev["mean"].items():
+        t.add_row(f"mean {k}", f"{v:.4g}")
+    console.print(t)
+    console.print(f"wrote {a.out}/ ({WEIGHTS}, {SPEC}, curve.png, tb/)")
+    return rec

@@ -115,3 +115,17 @@ def test_reach_success_radius_is_the_curriculum_knob():
     assert env.unwrapped.model.geom("goal").size[0] == pytest.approx(0.05)  # the marker shows the radius
     with pytest.raises(ValueError, match="success_radius must be"):
         gym.make("RoboScope/TargetTouchGoal-v0", task_kwargs={"success_radius": 0.0})
+
+
+def test_an_unpickled_env_views_itself():
+    """EzPickle rebuilds an env as a second object and takes its attributes: the task's view used
+    to read that other object, whose clock never moved (async vector envs' workers; the assistance's
+    forecast copy). The view is the env's own after unpickling."""
+    import pickle
+
+    env = pickle.loads(pickle.dumps(RoboScopeEnv("peg_transfer")))
+    assert env.view._env is env
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.zeros(10, np.float32))
+    assert env.view.time == pytest.approx(5 * env.dt)

@@ -87,6 +87,12 @@ class SimBackend:
             mujoco.mj_step(m, d)
         self._q_cmd = q.reshape(2, 6).copy()
 
+    def copy_state(self, other: "SimBackend") -> None:
+        """Take `other`'s whole simulation state (MuJoCo's data and the last joint command, which
+        the next period's ramp starts from): `other` must run the same model (a forecast's copy)."""
+        mujoco.mj_copyData(self.data, other.model, other.data)
+        self._q_cmd = other._q_cmd.copy()
+
     def stop(self) -> None:
         """Servo to where the arms are, with zero velocity feed-forward."""
         state = self.read()

@@ -267,6 +267,13 @@ class RoboScopeEnv(gym.Env, EzPickle):
         #: what the task and the scripted experts see of this env (`tasks.base.TaskView`)
         self.view = EnvView(self)
 
+    def __setstate__(self, state: dict) -> None:
+        """Unpickle (`EzPickle`: rebuilt from the constructor's arguments). EzPickle builds a second
+        env and takes its attributes, so the view would read that other object (whose clock never
+        moves: `TaskView.time` stayed 0 in async vector envs' workers); it is made this env's."""
+        EzPickle.__setstate__(self, state)
+        self.view = EnvView(self)
+
     # --- views for tasks and users ---------------------------------------------------------------
 
     @property
@@ -372,8 +379,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
                               "unpickled environment has no episode yet")
         self.events = list(events)
         self._force_peak[:] = 0.0
-        if self.velocities:
-            self._step_tips[:] = (self.tool_tip(0), self.tool_tip(1))
+        self._step_tips[:] = (self.tool_tip(0), self.tool_tip(1))  # for the tips' velocities (a few us)
 
     def control_tick(self, action: np.ndarray, speed=None, stop: bool = False) -> str:
         """One control tick (the controller, the guard and the period's physics) for the 10-D
@@ -447,8 +453,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         leaves the cameras out of the observation (see `observation`)."""
         unstable = unstable or self._instability()  # the state itself: once per step
         self.elapsed += self.dt
-        if self.velocities:
-            self._tip_vel[:] = ((self.tool_tip(0), self.tool_tip(1)) - self._step_tips) / self.dt
+        self._tip_vel[:] = ((self.tool_tip(0), self.tool_tip(1)) - self._step_tips) / self.dt
         if unstable:
             # end the episode cleanly: a finite observation, no reward, the reason in info
             self.sim.reset(self.system.q)
@@ -525,12 +530,17 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def agent_pos(self) -> np.ndarray:
         """The exposed tools' joints and jaws (and, with `velocities`, joint and tip velocities),
         float32, named by `observation_names["agent_pos"]`."""
+        return self.agent_pos_for(self.tool_ids, self.velocities)
+
+    def agent_pos_for(self, tool_ids: tuple[int, ...] = (0, 1), velocities: bool = False) -> np.ndarray:
+        """`agent_pos` as an env with these options would give it now (`agent_pos_names`): what a
+        policy trained on other options than this env's sees (the learned assistance)."""
         s = self.sim.read()
-        if self.tool_ids == (0, 1) and not self.velocities:
+        if tuple(tool_ids) == (0, 1) and not velocities:
             return np.concatenate([s.q.ravel(), s.jaw]).astype(np.float32)
-        k = list(self.tool_ids)
+        k = list(tool_ids)
         parts = [s.q[k].ravel(), s.jaw[k]]
-        if self.velocities:
+        if velocities:
             parts += [s.qd[k].ravel(), self._tip_vel[k].ravel()]
         return np.concatenate(parts).astype(np.float32)
 

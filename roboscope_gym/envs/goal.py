@@ -13,6 +13,17 @@ from roboscope_gym.envs.base import RoboScopeEnv
 GOAL_OBS_TYPES = ("state", "pixels")
 
 
+def goal_observation(env: RoboScopeEnv, agent_pos: np.ndarray) -> dict[str, np.ndarray]:
+    """The goal view's observation of `env` (a goal task's env, this class or the plain one) with
+    the given `agent_pos`: {observation, achieved_goal, desired_goal}."""
+    tip = env.environment_state()
+    return {
+        "observation": np.concatenate([agent_pos, tip]).astype(np.float32),
+        "achieved_goal": tip,
+        "desired_goal": env.exercise.goal.astype(np.float32),
+    }
+
+
 class RoboScopeGoalEnv(RoboScopeEnv):
     """For tasks with `goal` and `compute_reward` (TargetReach): observation = agent_pos (14, or
     what `tools` and `velocities` make it) and the tip (3); achieved goal = the tip (m); desired
@@ -40,12 +51,7 @@ class RoboScopeGoalEnv(RoboScopeEnv):
         self.observation_space = spaces.Dict(parts)
 
     def observation(self, render: bool = True) -> dict:
-        tip = self.environment_state()
-        obs = {
-            "observation": np.concatenate([self.agent_pos(), tip]).astype(np.float32),
-            "achieved_goal": tip,
-            "desired_goal": self.exercise.goal.astype(np.float32),
-        }
+        obs = goal_observation(self, self.agent_pos())
         if self.goal_obs_type == "pixels" and render:
             obs |= {f"pixels_{c}": img for c, img in self.render_scene(self.scene_state()).items()}
         return obs

@@ -187,6 +187,8 @@ class LoadedPolicy:
 
     def __init__(self, spec: dict, policy, normalize: Callable[[Any], Any] | None = None):
         self.spec, self.policy, self._normalize = spec, policy, normalize
+        self._tools: tuple[int, ...] | None = None
+        self._space = None
 
     def env(self, **overrides) -> gym.Env:
         return make_env(self.spec["env_id"], {**self.spec["env_kwargs"], **overrides})
@@ -199,6 +201,44 @@ class LoadedPolicy:
 
     def reset(self) -> None:  # SB3's MLP policies keep no state between steps
         pass
+
+    @property
+    def tool_ids(self) -> tuple[int, ...]:
+        """The tools this policy commands (0 left, 1 right), in its action's order."""
+        if self._tools is None:
+            from roboscope_gym.envs.base import resolve_tools
+            from roboscope_gym.tasks import make_task, resolve_task_name
+
+            kw = self.spec["env_kwargs"]
+            task = make_task(resolve_task_name(self.spec["env_id"]), **kw.get("task_kwargs", {}))
+            self._tools = resolve_tools(kw.get("tools", "both"), task)
+        return self._tools
+
+    def observe(self, env) -> Any:
+        """The observation this policy was trained on, computed from `env` (unwrapped, a
+        `RoboScopeEnv` of the same task with any options: the trainee's env)."""
+        from roboscope_gym.envs.goal import goal_observation
+
+        kw = self.spec["env_kwargs"]
+        agent = env.agent_pos_for(self.tool_ids, bool(kw.get("velocities", False)))
+        if is_goal_env(self.spec["env_id"]):
+            return goal_observation(env, agent)
+        if self._space is None:
+            probe = self.env()
+            self._space = probe.unwrapped.observation_space
+            probe.close()
+        return gym.spaces.flatten(self._space, {"agent_pos": agent, "environment_state": env.environment_state()})
+
+    def command(self, env) -> np.ndarray:
+        """The policy's shared 10-number command for the state of `env` (unwrapped, the same task):
+        its action for its own tools, zeros for a tool it does not command."""
+        from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
+
+        a = np.asarray(self.act(self.observe(env)), dtype=float)
+        full = np.zeros(ACTION_DIM)
+        for j, k in enumerate(self.tool_ids):
+            full[TOOL_DOF * k : TOOL_DOF * (k + 1)] = a[TOOL_DOF * j : TOOL_DOF * (j + 1)]
+        return full
 
 
 def load_policy(path: Path | str) -> LoadedPolicy:
@@ -221,11 +261,14 @@ def load_policy(path: Path | str) -> LoadedPolicy:
     state = load_file(str(weights))
     normalize = _normalizer(state)
     state = {k: v for k, v in state.items() if not k.startswith(OBS_NORM + ".")}
-    missing, unexpected = policy.load_state_dict(state, strict=False)
+    unfit = f"{weights} does not fit the policy of {spec_file}: the two files are from different runs"
+    try:
+        missing, unexpected = policy.load_state_dict(state, strict=False)
+    except RuntimeError as e:  # tensors of other shapes
+        raise ValueError(f"{unfit} ({str(e).splitlines()[1].strip() if chr(10) in str(e) else e})") from None
     needed = [k for k in missing if spec["algo"] != "sac" or k.startswith("actor.")]
     if needed or unexpected:
-        raise ValueError(f"{weights} does not fit the policy of {spec_file} (missing {needed[:4]}, unexpected "
-                         f"{list(unexpected)[:4]}): the two files are from different runs")
+        raise ValueError(f"{unfit} (missing {needed[:4]}, unexpected {list(unexpected)[:4]})")
     policy.set_training_mode(False)
     return LoadedPolicy(spec, policy, normalize)
 
@@ -272,22 +315,24 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
                                 verbose=0, **kwargs)
     eval_env = make_env(b.env_id, b.env_kwargs)
     curve: list[dict] = []
-    t0 = time.perf_counter()
-    eval_time = 0.0  # the curve's evaluations: not training time
+    t0, c0 = time.perf_counter(), time.process_time()
+    eval_time = eval_cpu = 0.0  # the curve's evaluations: not training time
 
     def evaluate_now(n_steps: int, logger=None) -> None:
-        nonlocal eval_time
-        t = time.perf_counter()
+        nonlocal eval_time, eval_cpu
+        t, c = time.perf_counter(), time.process_time()
         norm = env.normalize_obs if b.normalize else (lambda o: o)
         rows = run_episodes(eval_env, lambda o: model.predict(norm(o), deterministic=True)[0], b.curve_episodes, EVAL_SEED)
         s = summarise(rows)
-        curve.append({"steps": n_steps, "wall_s": t - t0 - eval_time, "success_rate": s["success_rate"],
+        curve.append({"steps": n_steps, "wall_s": t - t0 - eval_time, "cpu_s": c - c0 - eval_cpu,
+                      "success_rate": s["success_rate"],
                       "return": s["mean"]["return"], **{k: v for k, v in s["mean"].items() if k != "return"}})
         if logger is not None:
             logger.record("eval/success_rate", s["success_rate"])
             logger.record("eval/return", s["mean"]["return"])
         write_json(out / "curve.json", curve)
         eval_time += time.perf_counter() - t
+        eval_cpu += time.process_time() - c
 
     class Curve(BaseCallback):
         def _on_training_start(self) -> None:
@@ -302,7 +347,7 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     model.learn(steps, callback=Curve(), progress_bar=progress, tb_log_name=b.name)
     if curve[-1]["steps"] != model.num_timesteps:
         evaluate_now(model.num_timesteps)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     tensors = _prediction_weights(b.algo, model.policy)
     if b.normalize:
         tensors |= _norm_tensors(env)
@@ -313,7 +358,10 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     loaded = load_policy_from(out, b)
     final = summarise(run_episodes(eval_env, loaded.act, eval_episodes, EVAL_SEED + 10_000))
     eval_env.close()
+    #: training time without the curve's evaluations: wall clock, and this process's CPU time (on a
+    #: shared machine the wall clock says more about the neighbours than about the run)
     record = {**asdict(b), "steps": model.num_timesteps, "train_wall_s": wall - eval_time,
+              "train_cpu_s": cpu - eval_cpu,
               "wall_s_with_curve": wall, "eval_seed": EVAL_SEED + 10_000, "evaluation": final,
               "torch_threads": torch.get_num_threads()}
     write_json(out / SPEC, record)
@@ -381,7 +429,8 @@ def main(b: Baseline, argv: list[str] | None = None) -> dict:
         console.print(f"[red]error:[/red] {e}")
         raise SystemExit(2) from None
     ev = rec["evaluation"]
-    t = Table(title=f"{b.name}: {rec['steps']} steps, {rec['train_wall_s'] / 60:.1f} min of training")
+    t = Table(title=f"{b.name}: {rec['steps']} steps, {rec['train_wall_s'] / 60:.1f} min of training "
+                    f"({rec['train_cpu_s'] / 60:.1f} min of CPU)")
     t.add_column("metric")
     t.add_column("value", justify="right")
     lo, hi = ev["success_ci95"]

@@ -1,0 +1,397 @@
+"""Learned assistance for trainees, on a trained policy: shared control, haptic guidance, a ghost tool.
+
+The assistant runs a policy (a stable-baselines3 baseline's folder, a LeRobot checkpoint, or the
+scripted ``expert`` as an oracle reference) on the trainee's own env, whatever options that env has
+(`LoadedPolicy.observe` builds the policy's observation from it). Each env step:
+
+- ``shared`` (shared control): the command sent is the trainee's blended with the policy's,
+  ``(1 - authority) * trainee + authority * policy`` on the motion and roll of each tool, with one
+  rule: **the trainee always wins when pushing against the assistant**. A tool whose trainee motion
+  command is above `OPPOSE_MIN` and points against the policy's (negative dot product of the
+  in / right / up parts) gets the trainee's command alone, unblended. The jaws are the trainee's:
+  the assistant never opens or closes them.
+- ``haptic`` (haptic guidance on the Touch): a force on the stylus toward the policy's predicted
+  path (the point `lookahead_s` ahead on the `forecast`), ``gain * distance`` in the box frame,
+  clamped to `haptic_limit` (at most the Touch's continuous force); the command is the trainee's.
+  The Touch device renders it added to the contact force (`TouchDevice.feedback`).
+- ``ghost``: the policy's next `horizon_s` (1 s) of tool-tip positions (`forecast`: the policy
+  rolled out on a private copy of the simulation, refreshed every `refresh_s`), drawn in the
+  endoscope view; the command is the trainee's.
+- ``off``: nothing: the trainee's command passes as it came, and the policy is never asked (an env
+  with assistance off is bit-identical to one without it; a test holds it).
+
+How a trainee takes guidance or a ghost cannot be known from a scripted trainee; the benefit bench
+(`bench_assistance`) models it, named as a model: the hand on the stylus is a spring
+(`HAND_STIFFNESS`), so a guidance force moves it by force / stiffness, which the Touch's rate
+control turns into a command change; a trainee who sees the ghost turns a fraction `GHOST_UPTAKE` of
+their motion command toward it. Shared control needs no model: the blend is the command.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from roboscope_gym.config import DEFAULT
+from roboscope_gym.rcm.action import ACTION_DIM, GRASP, TOOL_DOF, tip_basis
+from roboscope_gym.rcm.system import checked_action
+
+MODES = ("off", "shared", "haptic", "ghost")
+#: the code a recording stores per frame for each mode (``assist.mode``)
+MODE_CODE = {m: i for i, m in enumerate(MODES)}
+#: a trainee motion command (norm of in / right / up, full scale 1) above this that points against
+#: the policy's is the trainee pushing against the assistant: it wins outright
+OPPOSE_MIN = 0.15
+#: the benefit bench's model of a trainee's response (not measured: see the module docstring)
+HAND_STIFFNESS = 300.0  # N/m: a relaxed grip on a stylus
+GHOST_UPTAKE = 0.3  # fraction of the motion command turned toward the ghost's direction
+MOTION = slice(0, 3)
+
+
+@dataclass(frozen=True)
+class Assistance:
+    """What assistance is on: `mode` (`MODES`), the `authority` of shared control (0 = the trainee
+    alone, 1 = the policy alone), and the guidance's and the ghost's settings."""
+
+    mode: str = "off"
+    authority: float = 0.5
+    horizon_s: float = 1.0
+    refresh_s: float = 0.2
+    lookahead_s: float = 0.3
+    haptic_gain: float = 100.0  # N/m of distance from the predicted path
+    haptic_limit: float = 0.5  # N on the stylus (the Touch's continuous force is 0.88 N)
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"unknown assistance mode {self.mode!r}; choose one of {list(MODES)}")
+        if not (isinstance(self.authority, int | float) and 0.0 <= self.authority <= 1.0):
+            raise ValueError(f"authority must be a number in [0, 1] (0: the trainee alone, 1: the policy alone), "
+                             f"got {self.authority!r}")
+        limit = DEFAULT.teleop.touch_force_limit
+        if not 0.0 < self.haptic_limit <= limit:
+            raise ValueError(f"haptic_limit must be in (0, {limit}] N (the Touch's continuous force), got {self.haptic_limit}")
+        for name in ("horizon_s", "refresh_s", "lookahead_s", "haptic_gain"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.lookahead_s > self.horizon_s:
+            raise ValueError(f"lookahead_s ({self.lookahead_s}) must be within horizon_s ({self.horizon_s})")
+
+    def with_mode(self, mode: str) -> Assistance:
+        return type(self)(**{**asdict(self), "mode": mode})
+
+    def with_authority(self, authority: float) -> Assistance:
+        return type(self)(**{**asdict(self), "authority": float(min(1.0, max(0.0, authority)))})
+
+
+def blend(trainee: np.ndarray, policy: np.ndarray, authority: float) -> tuple[np.ndarray, np.ndarray]:
+    """Shared control: (the command sent, which tools the trainee won outright). Motion and roll
+    are blended, the jaws are the trainee's; a tool whose trainee pushes against the policy
+    (`OPPOSE_MIN`) gets the trainee's command unchanged."""
+    t = np.asarray(trainee, dtype=float).reshape(2, TOOL_DOF)
+    p = np.asarray(policy, dtype=float).reshape(2, TOOL_DOF)
+    out = (1.0 - authority) * t + authority * p
+    out[:, GRASP] = t[:, GRASP]
+    won = np.array([np.linalg.norm(t[k, MOTION]) > OPPOSE_MIN and float(t[k, MOTION] @ p[k, MOTION]) < 0.0
+                    for k in range(2)])
+    out[won] = t[won]
+    return np.clip(out.reshape(ACTION_DIM), -1.0, 1.0), won
+
+
+def guidance_force(path: np.ndarray, tips: np.ndarray, lookahead: int, gain: float, limit: float) -> np.ndarray:
+    """(2, 3) force (N, box frame) pulling each tool toward its predicted path: toward the point
+    `lookahead` steps ahead on `path` ((steps, 2, 3), m), `gain` N/m, clamped to `limit` N."""
+    k = min(lookahead, len(path)) - 1
+    f = gain * (path[k] - tips)
+    n = np.linalg.norm(f, axis=1, keepdims=True)
+    return np.where(n > limit, f * (limit / np.maximum(n, 1e-12)), f)
+
+
+# --- the policy behind the assistant -----------------------------------------------------------------
+
+
+class ExpertPolicy:
+    """The task's scripted expert as the assistant's policy: an oracle (it reads the task's ground
+    truth), for tests and as the reference a learned policy is compared with."""
+
+    name = "expert"
+
+    def __init__(self, task: str):
+        from roboscope_gym.policies.experts import make_expert
+
+        self.expert = make_expert(task)
+        self._ready = False
+
+    def command(self, env) -> np.ndarray:
+        if not self._ready:  # the script starts at the episode's first command
+            self.expert.reset(env.view, env.exercise)
+            self._ready = True
+        return np.asarray(self.expert(env.view, env.exercise, None), dtype=float).reshape(ACTION_DIM)
+
+    def reset(self) -> None:
+        self._ready = False
+
+    def fork(self):
+        """A copy for a forecast's private simulation: the script's state copied (the experts keep
+        numbers, never the env), so the copy goes on where this one is."""
+        c = copy.copy(self)
+        c.expert = copy.deepcopy(self.expert)
+        return c
+
+
+class BaselinePolicy:
+    """A stable-baselines3 baseline (`policies.sb3.load_policy`) as the assistant's policy."""
+
+    def __init__(self, path: Path | str):
+        from roboscope_gym.policies.sb3 import load_policy
+
+        self.loaded = load_policy(path)
+        self.name = Path(path).name
+
+    def command(self, env) -> np.ndarray:
+        return self.loaded.command(env)
+
+    def reset(self) -> None:
+        self.loaded.reset()
+
+    def fork(self):
+        return self  # stateless
+
+
+def load_policy(source: str | Path, task: str):
+    """The assistant's policy: ``"expert"`` (the scripted oracle) or a stable-baselines3 baseline's
+    folder (``baseline.json`` + ``policy.safetensors``) trained on `task`."""
+    from roboscope_gym.policies.sb3 import is_saved_baseline
+    from roboscope_gym.tasks import resolve_task_name
+
+    task = resolve_task_name(task)
+    if str(source) == "expert":
+        return ExpertPolicy(task)
+    if is_saved_baseline(source):
+        pol = BaselinePolicy(source)
+        trained_on = resolve_task_name(pol.loaded.spec["env_id"])
+        if trained_on != task:
+            raise ValueError(f"the assistant's policy {source} was trained on {trained_on}, not on {task}")
+        return pol
+    raise ValueError(f"unknown assistant policy {str(source)!r}: give 'expert' or a baseline's folder (baseline.json "
+                     "and policy.safetensors, from a script in policies/)")
+
+
+# --- forecasting the policy's next second -------------------------------------------------------------
+
+
+class Forecaster:
+    """The policy's next steps on a private copy of the simulation: the physics state (MuJoCo's
+    data), the command path (controller, targets, speeds) and the task are copied from the trainee's
+    env, then the policy drives the copy. Nothing of the trainee's env is touched."""
+
+    def __init__(self, env):
+        import pickle
+
+        self.scratch = pickle.loads(pickle.dumps(env))  # EzPickle: the same env, built afresh
+        self.scratch.reset(seed=0)
+        self.scratch.render_mode = None
+
+    def forecast(self, env, policy, steps: int) -> np.ndarray:
+        """(steps, 2, 3) tool tips (m) over the next `steps` env steps of `policy` from `env`'s state."""
+        s = self.scratch
+        s.sim.copy_state(env.sim)
+        s.system = copy.deepcopy(env.system)
+        s.exercise = copy.deepcopy(env.exercise)
+        s.elapsed, s._needs_reset = env.elapsed, False
+        s._tip_vel[:] = env._tip_vel
+        pol = policy.fork()
+        out = np.zeros((steps, 2, 3))
+        for i in range(steps):
+            a, clips = checked_action(pol.command(s), s.system.ticks)
+            s.begin_step(clips)
+            for _ in range(s.ticks_per_step):
+                if s.control_tick(a):
+                    break
+            s.end_step(render=False)  # no camera is rendered in a forecast
+            out[i] = (s.tool_tip(0), s.tool_tip(1))
+        return out
+
+
+# --- the assistant ------------------------------------------------------------------------------------
+
+
+class Assistant:
+    """Assistance for one env (unwrapped `RoboScopeEnv`): `apply(trainee_action)` once per env step
+    gives the command to send and what the assistance did (for ``info["assist"]``). The mode and
+    authority can change at any step (`set`)."""
+
+    def __init__(self, env, policy, settings: Assistance = Assistance()):
+        self.env, self.policy, self.settings = env, policy, settings
+        self._forecaster: Forecaster | None = None
+        self.path: np.ndarray | None = None  # the last forecast, (steps, 2, 3)
+        self.force = np.zeros((2, 3))  # the guidance force now (N, box frame)
+        self._age = math.inf
+
+    def set(self, settings: Assistance) -> None:
+        self.settings = settings
+        if settings.mode not in ("haptic", "ghost"):
+            self.path, self.force = None, np.zeros((2, 3))
+
+    def reset(self) -> None:
+        self.policy.reset()
+        self.path, self.force, self._age = None, np.zeros((2, 3)), math.inf
+
+    @property
+    def horizon_steps(self) -> int:
+        return max(1, int(round(self.settings.horizon_s / self.env.dt)))
+
+    def apply(self, trainee: np.ndarray) -> tuple[np.ndarray, dict]:
+        s = self.settings
+        if s.mode == "off":
+            return trainee, {"mode": "off", "authority": s.authority}
+        info: dict = {"mode": s.mode, "authority": s.authority}
+        if s.mode == "shared":
+            suggestion = self.policy.command(self.env)
+            action, won = blend(trainee, suggestion, s.authority)
+            info |= {"policy_action": suggestion, "trainee_won": won}
+            return action, info
+        # haptic and ghost: the forecast, refreshed every refresh_s
+        self._age += self.env.dt
+        if self.path is None or self._age >= s.refresh_s - 1e-9:
+            if self._forecaster is None:
+                self._forecaster = Forecaster(self.env)
+            self.path = self._forecaster.forecast(self.env, self.policy, self.horizon_steps)
+            self._age = 0.0
+        info["path"] = self.path
+        if s.mode == "haptic":
+            tips = np.array([self.env.tool_tip(0), self.env.tool_tip(1)])
+            look = max(1, int(round(s.lookahead_s / self.env.dt)))
+            self.force = guidance_force(self.path, tips, look, s.haptic_gain, s.haptic_limit)
+            info["force"] = self.force.copy()
+        return trainee, info
+
+
+# --- the bench's models of a trainee's response ---------------------------------------------------------
+
+
+def hand_response(action: np.ndarray, force: np.ndarray, env, stiffness: float = HAND_STIFFNESS) -> np.ndarray:
+    """A modelled trainee on a Touch feeling guidance force `force` ((2, 3) N, box frame): the hand
+    is a spring of `stiffness` N/m, so the stylus moves by force / stiffness, which the Touch's rate
+    control (`touch_rate_gain` per metre) adds to the tip-rate command, in the tool's in / right / up
+    directions. A model, not a measurement (see the module docstring)."""
+    a = np.asarray(action, dtype=float).reshape(2, TOOL_DOF).copy()
+    gain = env.cfg.teleop.touch_rate_gain
+    for k in range(2):
+        axis = env.tool_axis(k)
+        dv = gain * force[k] / stiffness  # box frame, in full-rate units
+        a[k, MOTION] += tip_basis(axis).T @ dv
+    return np.clip(a.reshape(ACTION_DIM), -1.0, 1.0)
+
+
+def ghost_response(action: np.ndarray, path: np.ndarray, env, uptake: float = GHOST_UPTAKE,
+                   lookahead: int = 8) -> np.ndarray:
+    """A modelled trainee who sees the ghost: each tool's motion command keeps its size and turns a
+    fraction `uptake` toward the direction from its tip to the ghost `lookahead` steps ahead. A
+    model, not a measurement (see the module docstring)."""
+    a = np.asarray(action, dtype=float).reshape(2, TOOL_DOF).copy()
+    k = min(lookahead, len(path)) - 1
+    for t in range(2):
+        m = a[t, MOTION]
+        size = float(np.linalg.norm(m))
+        to = tip_basis(env.tool_axis(t)).T @ (path[k, t] - env.tool_tip(t))
+        d = float(np.linalg.norm(to))
+        if size < 1e-9 or d < 1e-4:  # the trainee is not moving this tool, or is on the ghost
+            continue
+        turned = (1.0 - uptake) * m / size + uptake * to / d
+        a[t, MOTION] = size * turned / max(float(np.linalg.norm(turned)), 1e-12)
+    return np.clip(a.reshape(ACTION_DIM), -1.0, 1.0)
+
+
+
+
+# --- drawing the ghost -----------------------------------------------------------------------------------
+
+
+def project(env, camera: str, points: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Pixel coordinates (n, 2: column, row; NaN behind the camera) of world `points` (n, 3) in the
+    pinhole `camera` of `env`'s scene at image `size` (height, width), as MuJoCo renders it."""
+    m, d = env.model, env.data
+    cam = m.camera(camera).id
+    R = d.cam_xmat[cam].reshape(3, 3)
+    v = (np.asarray(points, float) - d.cam_xpos[cam]) @ R  # camera frame: x right, y up, looking along -z
+    h, w = size
+    f = 0.5 * h / math.tan(math.radians(m.cam_fovy[cam]) / 2)
+    z = -v[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = np.where(z[:, None] > 1e-6, np.column_stack([w / 2 + f * v[:, 0] / z, h / 2 - f * v[:, 1] / z]), np.nan)
+    return px
+
+
+#: the ghost's colour per tool (RGB): the left tool's orange, the right tool's violet
+GHOST_RGB = ((255, 170, 40), (200, 120, 255))
+
+
+def draw_ghost(image: np.ndarray, env, camera: str, path: np.ndarray) -> np.ndarray:
+    """`image` (H x W x 3 uint8, of `camera`) with the forecast `path` ((steps, 2, 3)) drawn on it: a
+    line per tool that moves, ending in a ring where the policy's tip will be in `horizon_s`."""
+    import cv2
+
+    out = np.ascontiguousarray(image).copy()
+    size = out.shape[:2]
+    for k in range(2):
+        pts = project(env, camera, np.vstack([env.tool_tip(k), path[:, k]]), size)
+        ok = np.isfinite(pts).all(axis=1)
+        if ok.sum() < 2 or float(np.linalg.norm(path[-1, k] - env.tool_tip(k))) < 5e-4:
+            continue  # behind the camera, or the policy keeps this tool still
+        poly = np.round(pts[ok]).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(out, [poly], False, GHOST_RGB[k], 2, cv2.LINE_AA)
+        cv2.circle(out, tuple(int(c) for c in poly[-1, 0]), 6, GHOST_RGB[k], 2, cv2.LINE_AA)
+    return out
+
+
+# --- the env wrapper -----------------------------------------------------------------------------------
+
+
+class AssistedEnv(gym.Wrapper):
+    """A RoboScope env with learned assistance: ``step(trainee_action)`` sends the assistant's
+    command (`Assistant.apply`) and adds ``info["assist"]`` (mode, authority and what the
+    assistance did); with mode ``off`` it is the env itself, step for step. The ghost is drawn on
+    the observation's endoscope image when the mode is ``ghost``. `set_assistance` switches the
+    mode or the authority between steps. `policy`: ``"expert"``, a baseline's folder, or an object
+    with ``command(env)``, ``reset()`` and ``fork()``."""
+
+    def __init__(self, env: gym.Env, policy="expert", assistance: Assistance = Assistance()):
+        super().__init__(env)
+        base = env.unwrapped
+        if base.tool_ids != (0, 1):
+            raise ValueError("assistance takes the trainee's full 10-number command: make the env with "
+                             "tools='both' (the default)")
+        pol = load_policy(policy, base.task) if isinstance(policy, str | Path) else policy
+        self.assistant = Assistant(base, pol, assistance)
+
+    @property
+    def assistance(self) -> Assistance:
+        return self.assistant.settings
+
+    def set_assistance(self, assistance: Assistance) -> None:
+        self.assistant.set(assistance)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.assistant.reset()
+        info["assist"] = {"mode": self.assistance.mode, "authority": self.assistance.authority}
+        return obs, info
+
+    def step(self, action):
+        cmd, ainfo = self.assistant.apply(action)
+        obs, r, term, trunc, info = self.env.step(cmd)
+        info["assist"] = ainfo
+        if ainfo["mode"] == "ghost" and isinstance(obs, dict) and "endoscope" in obs.get("pixels", {}):
+            obs["pixels"]["endoscope"] = draw_ghost(obs["pixels"]["endoscope"], self.env.unwrapped, "endoscope",
+                                                    ainfo["path"])
+        return obs, r, term, trunc, info
+
+
+__all__ = ["AssistedEnv", "Assistance", "Assistant", "BaselinePolicy", "ExpertPolicy", "Forecaster", "GHOST_UPTAKE",
+           "HAND_STIFFNESS", "MODES", "MODE_CODE", "OPPOSE_MIN", "blend", "ghost_response", "guidance_force",
+           "hand_response", "load_policy", "draw_ghost", "project"]

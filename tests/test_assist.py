@@ -1,0 +1,131 @@
+"""Learned assistance (`roboscope_gym.policies.assist`): shared control's blend and its trainee-wins
+rule, haptic guidance's force and its limits, the ghost's forecast and drawing, the env wrapper,
+and assistance off being bit-identical to no assistance."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import roboscope_gym  # noqa: F401
+from roboscope_gym.assessment.synthetic import SyntheticTrainee, sample_subject
+from roboscope_gym.policies.assist import (
+    OPPOSE_MIN, AssistedEnv, Assistance, ExpertPolicy, Forecaster, blend, ghost_response, guidance_force,
+    hand_response, project)
+
+
+def _trainee(env, seed):
+    base = env.unwrapped
+    tr = SyntheticTrainee(sample_subject("novice", 4))
+    tr.reset(base.view, base.exercise, seed)
+    return lambda: tr(base.view, base.exercise, None)
+
+
+def test_assistance_off_is_bit_identical_to_no_assistance():
+    plain = gym.make("RoboScope/TargetTouch-v0")
+    assisted = AssistedEnv(gym.make("RoboScope/TargetTouch-v0"), "expert", Assistance(mode="off"))
+    o1, i1 = plain.reset(seed=9)
+    o2, i2 = assisted.reset(seed=9)
+    t1, t2 = _trainee(plain, 9), _trainee(assisted, 9)
+    for _ in range(60):
+        a1, a2 = t1(), t2()
+        assert np.array_equal(a1, a2)
+        o1, r1, te1, tr1, i1 = plain.step(a1)
+        o2, r2, te2, tr2, i2 = assisted.step(a2)
+        assert r1 == r2 and te1 == te2 and tr1 == tr2
+        assert all(np.array_equal(o1[k], o2[k]) for k in o1)
+        assert np.array_equal(plain.unwrapped.data.qpos, assisted.unwrapped.data.qpos)
+        assert np.array_equal(plain.unwrapped.data.qvel, assisted.unwrapped.data.qvel)
+        assert i2["assist"] == {"mode": "off", "authority": 0.5}
+        assert i1["metrics"] == i2["metrics"] and i1["reward_terms"] == i2["reward_terms"]
+    assert assisted.assistant._forecaster is None  # the policy was never asked
+
+
+def test_blend_and_the_trainee_wins_when_pushing_against():
+    trainee = np.zeros(10)
+    policy = np.zeros(10)
+    trainee[0:5] = (0.6, 0.0, 0.0, 0.2, 1.0)  # left: in, some roll, closing the jaws
+    policy[0:5] = (0.2, 0.4, 0.0, 0.0, -1.0)  # the policy would open them
+    out, won = blend(trainee, policy, 0.5)
+    assert np.allclose(out[0:4], [0.4, 0.2, 0.0, 0.1]) and out[4] == 1.0 and not won.any()  # jaws: the trainee's
+    assert np.array_equal(blend(trainee, policy, 0.0)[0], trainee)
+    assert np.allclose(blend(trainee, policy, 1.0)[0][:4], policy[:4])
+    # pushing against: the trainee's motion opposes the policy's -> the trainee's command, unblended
+    trainee[5:8] = (0.0, -0.5, 0.0)
+    policy[5:8] = (0.0, 0.8, 0.1)
+    out, won = blend(trainee, policy, 0.9)
+    assert won.tolist() == [False, True] and np.array_equal(out[5:10], trainee[5:10])
+    # a trainee barely touching the keys does not override (below OPPOSE_MIN): the assistant helps
+    trainee[5:8] = (0.0, -0.5 * OPPOSE_MIN, 0.0)
+    assert not blend(trainee, policy, 0.9)[1][1]
+
+
+def test_guidance_force_points_at_the_path_within_the_touch_limit():
+    path = np.zeros((25, 2, 3))
+    path[:, 0] = [0.01, 0.0, 0.0]
+    path[:, 1] = [0.0, 0.001, 0.0]
+    f = guidance_force(path, np.zeros((2, 3)), 8, gain=100.0, limit=0.5)
+    assert np.allclose(f[0], [0.5, 0.0, 0.0])  # 1 N asked, clamped to 0.5 N
+    assert np.allclose(f[1], [0.0, 0.1, 0.0])  # 100 N/m x 1 mm
+    with pytest.raises(ValueError, match="Touch's continuous force"):
+        Assistance(mode="haptic", haptic_limit=2.0)
+    with pytest.raises(ValueError, match="unknown assistance mode 'autopilot'"):
+        Assistance(mode="autopilot")
+    with pytest.raises(ValueError, match="authority must be a number in"):
+        Assistance(mode="shared", authority=1.5)
+
+
+def test_forecast_is_the_policy_run_ahead_and_touches_nothing():
+    env = gym.make("RoboScope/TargetTouchGoal-v0").unwrapped
+    env.reset(seed=4)
+    pol = ExpertPolicy("target_reach")
+    for _ in range(3):
+        env.step(pol.command(env))
+    qpos, t = env.data.qpos.copy(), env.elapsed
+    path = Forecaster(env).forecast(env, pol, 25)
+    assert np.array_equal(env.data.qpos, qpos) and env.elapsed == t  # the trainee's env untouched
+    real = []
+    for _ in range(25):
+        env.step(pol.command(env))
+        real.append([env.tool_tip(0), env.tool_tip(1)])
+    assert np.abs(np.array(real) - path).max() < 1e-5  # m: the same run, on a copy
+
+
+def test_projection_lands_on_the_goal_marker():
+    env = gym.make("RoboScope/TargetTouchGoal-v0", obs_type="pixels", image_size=(240, 320)).unwrapped
+    obs, _ = env.reset(seed=2)
+    img = obs["pixels_endoscope"]
+    col, row = np.round(project(env, "endoscope", env.exercise.goal[None], (240, 320))[0]).astype(int)
+    r, g, b = img[row, col].astype(int)
+    assert g > r + 40 and g > b + 40  # the green goal sphere is where the projection says
+
+
+def test_modes_switch_during_an_episode_and_info_says_which():
+    env = AssistedEnv(gym.make("RoboScope/TargetTouchGoal-v0", obs_type="pixels", image_size=(96, 128)),
+                      "expert", Assistance(mode="shared", authority=0.7))
+    env.reset(seed=1)
+    act = _trainee(env, 1)
+    _, _, _, _, info = env.step(act())
+    assert info["assist"]["mode"] == "shared" and info["assist"]["policy_action"].shape == (10,)
+    env.set_assistance(env.assistance.with_mode("haptic"))
+    _, _, _, _, info = env.step(act())
+    assert info["assist"]["force"].shape == (2, 3) and np.linalg.norm(info["assist"]["force"], axis=1).max() <= 0.5 + 1e-12
+    env.set_assistance(env.assistance.with_mode("ghost"))
+    obs, _, _, _, info = env.step(act())
+    assert info["assist"]["path"].shape == (25, 2, 3)
+    with pytest.raises(ValueError, match="tools='both'"):
+        AssistedEnv(gym.make("RoboScope/TargetTouch-v0", tools="left"))
+
+
+def test_response_models():
+    env = gym.make("RoboScope/TargetTouch-v0").unwrapped
+    env.reset(seed=0)
+    a = np.zeros(10)
+    a[0:3] = (0.0, 0.5, 0.0)
+    assert np.array_equal(hand_response(a, np.zeros((2, 3)), env), a)
+    pushed = hand_response(a, np.array([[0.5, 0.0, 0.0], [0.0, 0.0, 0.0]]), env)
+    assert pushed[1] > a[1] and np.array_equal(pushed[5:], a[5:])  # box +x: the left tool's "right"
+    path = np.repeat(np.array([[env.tool_tip(0) + [0.0, 0.0, -0.01], env.tool_tip(1)]]), 25, axis=0)
+    turned = ghost_response(a, path, env, uptake=0.5)
+    assert np.isclose(np.linalg.norm(turned[0:3]), 0.5) and not np.allclose(turned[0:3], a[0:3])

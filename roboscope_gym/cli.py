@@ -177,6 +177,31 @@ def bench_guard(
     guard.run_all(out, steps=steps, tasks=tasks)
 
 
+@bench.command("assist")
+def bench_assist(
+    task: str = typer.Option("target_reach", "--task", "-t", help="Task (name or Gymnasium id)."),
+    policy: str = typer.Option(..., "--policy", "-p", help="The assistant's policy: a baseline's folder (a policies/ "
+                                                          "script's output) or 'expert' (the scripted oracle)."),
+    subjects: int = typer.Option(10, min=1, help="Synthetic subjects per skill level."),
+    episodes: int = typer.Option(10, min=1, help="Episodes per subject (seeded; the same in every condition)."),
+    level: list[str] = typer.Option(["novice", "intermediate", "expert"], "--level", help="Skill levels (repeat)."),
+    authority: float = typer.Option(0.5, help="Shared control's authority (0 = the trainee alone, 1 = the policy)."),
+    seed: int = typer.Option(0, help="Seed of the subjects and episodes."),
+    out: Path = OUT,
+) -> None:
+    """The learned assistance's benefit on synthetic trainees: success, time, path length, RCM error
+    and force with each mode against none, per skill level, with 95 % intervals (JSON and PNG)."""
+    from roboscope_gym.assessment.synthetic import SKILL_LEVELS
+    from roboscope_gym.bench import assist
+
+    with _user_errors((UserError, ValueError)):
+        bad = [lv for lv in level if lv not in SKILL_LEVELS]
+        if bad:
+            raise UserError(f"unknown skill level(s) {bad}; choose from {list(SKILL_LEVELS)}")
+        _out_dir(out)
+        assist.run(task, policy, out, tuple(level), subjects, episodes, authority, seed)
+
+
 @bench.command("hashes")
 def bench_hashes(out: Path = OUT) -> None:
     """Fingerprints of the simulation (control ticks, every task's expert, random actions, camera

@@ -230,6 +230,7 @@ class Assistant:
         self._forecaster: Forecaster | None = None
         self.path: np.ndarray | None = None  # the last forecast, (steps, 2, 3)
         self.force = np.zeros((2, 3))  # the guidance force now (N, box frame)
+        self.suggestion: np.ndarray | None = None  # the policy's command this step (shared control)
         self._age = math.inf
 
     def set(self, settings: Assistance) -> None:
@@ -245,30 +246,54 @@ class Assistant:
     def horizon_steps(self) -> int:
         return max(1, int(round(self.settings.horizon_s / self.env.dt)))
 
+    def update(self) -> None:
+        """Once per env step, at its start: the policy's suggestion (shared control) or the
+        forecast (haptic guidance, ghost; refreshed every `refresh_s`). Nothing when off."""
+        s = self.settings
+        self.suggestion = None
+        if s.mode == "shared":
+            self.suggestion = self.policy.command(self.env)
+        elif s.mode in ("haptic", "ghost"):
+            self._age += self.env.dt
+            if self.path is None or self._age >= s.refresh_s - 1e-9:
+                if self._forecaster is None:
+                    self._forecaster = Forecaster(self.env)
+                self.path = self._forecaster.forecast(self.env, self.policy, self.horizon_steps)
+                self._age = 0.0
+
+    def command(self, trainee: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The command to send for the trainee's `trainee` (every control tick): blended in shared
+        control (and which tools the trainee won outright), the trainee's own otherwise."""
+        if self.settings.mode == "shared" and self.suggestion is not None:
+            return blend(trainee, self.suggestion, self.settings.authority)
+        return trainee, None
+
+    def guidance(self) -> np.ndarray:
+        """The haptic guidance force now ((2, 3) N, box frame; zeros unless the mode is haptic)."""
+        s = self.settings
+        if s.mode != "haptic" or self.path is None:
+            return np.zeros((2, 3))
+        tips = np.array([self.env.tool_tip(0), self.env.tool_tip(1)])
+        look = max(1, int(round(s.lookahead_s / self.env.dt)))
+        self.force = guidance_force(self.path, tips, look, s.haptic_gain, s.haptic_limit)
+        return self.force
+
     def apply(self, trainee: np.ndarray) -> tuple[np.ndarray, dict]:
+        """`update`, then `command` for one env step's trainee action (the env wrapper's step):
+        (the command, what the assistance did, for ``info["assist"]``)."""
         s = self.settings
         if s.mode == "off":
             return trainee, {"mode": "off", "authority": s.authority}
+        self.update()
         info: dict = {"mode": s.mode, "authority": s.authority}
+        action, won = self.command(trainee)
         if s.mode == "shared":
-            suggestion = self.policy.command(self.env)
-            action, won = blend(trainee, suggestion, s.authority)
-            info |= {"policy_action": suggestion, "trainee_won": won}
-            return action, info
-        # haptic and ghost: the forecast, refreshed every refresh_s
-        self._age += self.env.dt
-        if self.path is None or self._age >= s.refresh_s - 1e-9:
-            if self._forecaster is None:
-                self._forecaster = Forecaster(self.env)
-            self.path = self._forecaster.forecast(self.env, self.policy, self.horizon_steps)
-            self._age = 0.0
-        info["path"] = self.path
-        if s.mode == "haptic":
-            tips = np.array([self.env.tool_tip(0), self.env.tool_tip(1)])
-            look = max(1, int(round(s.lookahead_s / self.env.dt)))
-            self.force = guidance_force(self.path, tips, look, s.haptic_gain, s.haptic_limit)
-            info["force"] = self.force.copy()
-        return trainee, info
+            info |= {"policy_action": self.suggestion, "trainee_won": won}
+        else:
+            info["path"] = self.path
+            if s.mode == "haptic":
+                info["force"] = self.guidance().copy()
+        return action, info
 
 
 # --- the bench's models of a trainee's response ---------------------------------------------------------

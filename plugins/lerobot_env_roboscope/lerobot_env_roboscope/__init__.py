@@ -1,0 +1,177 @@
+"""LeRobot env plugin for roboscope-gym: ``--env.type=roboscope`` in lerobot-train and lerobot-eval.
+
+LeRobot's CLIs import every installed distribution whose name starts with ``lerobot_env_``
+(`lerobot/utils/import_utils.py`, `register_third_party_plugins`); importing this one registers
+`RoboScopeEnvConfig` as the env type "roboscope" (`lerobot/envs/configs.py`, `EnvConfig`). The
+config only maps LeRobot's options onto roboscope-gym's Gymnasium ids (``RoboScope/<Task>-v0``)
+and the keyword arguments of `roboscope_gym.envs.RoboScopeEnv`; LeRobot's own
+`EnvConfig.create_envs` makes the envs with ``gym.make(cfg.gym_id, **cfg.gym_kwargs)``.
+
+`features` and `features_map` are read from the env itself (made once when the config is made):
+its observation and action spaces, so they describe exactly what it returns, and what
+`lerobot/envs/utils.py` (`preprocess_observation`) turns them into: ``agent_pos`` ->
+``observation.state``, ``environment_state`` -> ``observation.environment_state``,
+``pixels[<camera>]`` -> ``observation.images.<camera>``, the 10-number tool command -> ``action``.
+These are the keys `roboscope record` writes (`roboscope_gym/recording/dataset.py`), so a policy
+trained on a recording runs in the env with the same cameras and image size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, OBS_STR
+
+# Registers RoboScope/<Task>-v0 (cheap: no env is loaded). Also where the envs are made in a worker
+# of lerobot-eval's AsyncVectorEnv (forkserver): the worker imports this module to unpickle the
+# config that its env factory holds, so the ids are registered there before `gym.make`.
+import roboscope_gym  # noqa: F401
+from roboscope_gym.tasks import REGISTRY, resolve_task_name
+
+__version__ = "0.1.0"
+
+#: the Gymnasium namespace of every roboscope-gym task
+NAMESPACE = "RoboScope"
+#: what the config's own fields set; `env_kwargs` may not set them a second time
+OWN_KWARGS = {
+    "task": "task", "obs_type": "obs_type", "render_mode": "render_mode", "cameras": "cameras",
+    "image_size": "observation_height and observation_width", "max_episode_steps": "episode_length",
+    "disable_env_checker": "disable_env_checker",
+}
+
+
+def _task_name(task: str | None) -> str:
+    """The registry name of `task`, or a ValueError that says what to give instead."""
+    if task is None:
+        raise ValueError(f"env.task is required: one of {_choices()}")
+    try:
+        name = resolve_task_name(task)
+    except ValueError:
+        raise ValueError(f"unknown env.task {task!r}; choose one of {_choices()} (with or without "
+                         f"'{NAMESPACE}/', or a registry name: {sorted(REGISTRY)})") from None
+    if REGISTRY[name].kind == "goal":
+        raise ValueError(
+            f"env.task {task!r} is the goal-conditioned view of the reach task ({REGISTRY[name].gym_id}: "
+            "observation / achieved_goal / desired_goal, for HER), which LeRobot's policies do not read. "
+            "Use --env.task=TargetTouch-v0 (the touch task, LeRobot's observation), or evaluate a checkpoint "
+            "on the reach task with `roboscope eval --task target_reach --policy <pretrained_model>`, which runs "
+            "it in the plain env (pixels and agent_pos)")
+    return name
+
+
+def _choices() -> list[str]:
+    return [e.gym_id.split("/", 1)[1] for e in REGISTRY.values() if e.kind != "goal"]
+
+
+@EnvConfig.register_subclass("roboscope")
+@dataclass
+class RoboScopeEnvConfig(EnvConfig):
+    """One roboscope-gym task as a LeRobot env (``--env.type=roboscope``).
+
+    - `task`: ``PegTransfer-v0``, ``RoboScope/PegTransfer-v0`` or ``peg_transfer`` (any task but the
+      goal view ``TargetTouchGoal-v0``); stored as the Gymnasium id without the namespace.
+    - `fps`: the env's step rate (25 Hz by default), read from the env (``metadata["render_fps"]``):
+      left unset it is filled in; given, it must be that rate (change the rate with
+      ``env_kwargs: {env_rate_hz: ...}``).
+    - `obs_type`: one of `roboscope_gym.envs.base.OBS_TYPES`. The default,
+      ``pixels_agent_pos_state``, gives everything a recording holds (images, joints, the task's
+      object state): a policy trained on a recording may read any of them (ACT and diffusion read
+      ``observation.environment_state`` when the dataset has it), and ignores what it does not read.
+    - `cameras`, `observation_height`, `observation_width`: the images (the env's `cameras` and
+      `image_size`); the first camera is also what `render()` returns, lerobot-eval's videos.
+    - `episode_length`: steps before the episode is truncated; None: the task's cut-off.
+    - `env_kwargs`: any other keyword arguments of `RoboScopeEnv` (``task_kwargs``, ``speed``,
+      ``controller``, ``env_rate_hz``, ...), passed to ``gym.make`` as they are.
+    """
+
+    task: str | None = "PegTransfer-v0"
+    fps: int | None = None
+    episode_length: int | None = None
+    obs_type: str = "pixels_agent_pos_state"
+    cameras: list[str] = field(default_factory=lambda: ["endoscope"])
+    observation_height: int = 240
+    observation_width: int = 320
+    render_mode: str = "rgb_array"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        name = _task_name(self.task)
+        self.task = REGISTRY[name].gym_id.split("/", 1)[1]
+        if isinstance(self.cameras, str):
+            self.cameras = [self.cameras]
+        self.cameras = list(self.cameras)
+        if not self.cameras:
+            raise ValueError("env.cameras needs at least one camera: lerobot-eval's videos are the first camera's")
+        if self.episode_length is not None and (isinstance(self.episode_length, bool) or not isinstance(self.episode_length, int)
+                                                or self.episode_length < 1):
+            raise ValueError(f"env.episode_length must be a whole number of steps > 0 (or null: the task's cut-off), "
+                             f"got {self.episode_length!r}")
+        if not isinstance(self.env_kwargs, dict):
+            raise ValueError(f"env.env_kwargs must be a dict of RoboScopeEnv's keyword arguments, got {self.env_kwargs!r}")
+        twice = sorted(k for k in self.env_kwargs if k in OWN_KWARGS)
+        if twice:
+            raise ValueError(f"env.env_kwargs sets {twice}, which the config's own fields set: use "
+                             + ", ".join(f"env.{OWN_KWARGS[k]}" for k in twice))
+        self._describe()
+
+    def _describe(self) -> None:
+        """`fps`, `features` and `features_map` from the env itself: made once as `create_envs`
+        makes it (the options are checked by the env on the way), its spaces read, closed."""
+        env = gym.make(self.gym_id, disable_env_checker=True, **self.gym_kwargs)
+        try:
+            fps = env.unwrapped.metadata["render_fps"]
+            obs_space, act_space = env.observation_space, env.action_space
+        finally:
+            env.close()
+        if self.fps is None:
+            self.fps = int(fps)
+        elif self.fps != fps:
+            raise ValueError(f"env.fps={self.fps} is not the env's rate ({fps} steps/s): leave it unset, or change the "
+                             "rate with env.env_kwargs: {env_rate_hz: ...}")
+        features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=tuple(act_space.shape))}
+        features_map = {ACTION: ACTION}
+        for key, space in obs_space.spaces.items():
+            if key == "pixels":
+                for cam, box in space.spaces.items():
+                    features[f"pixels/{cam}"] = PolicyFeature(type=FeatureType.VISUAL, shape=tuple(box.shape))
+                    features_map[f"pixels/{cam}"] = f"{OBS_IMAGES}.{cam}"
+            else:
+                kind = FeatureType.ENV if key == "environment_state" else FeatureType.STATE
+                features[key] = PolicyFeature(type=kind, shape=tuple(space.shape))
+                # preprocess_observation's names; any other vector key passes through as observation.<key>
+                features_map[key] = {"agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}.get(key, f"{OBS_STR}.{key}")
+        self.features, self.features_map = features, features_map
+
+    @property
+    def task_name(self) -> str:
+        """The task's registry name (``peg_transfer``)."""
+        return resolve_task_name(self.task)
+
+    @property
+    def package_name(self) -> str:
+        """What `create_envs` imports when `gym_id` is not registered: importing it registers them."""
+        return "roboscope_gym"
+
+    @property
+    def gym_id(self) -> str:
+        return REGISTRY[self.task_name].gym_id
+
+    @property
+    def gym_kwargs(self) -> dict:
+        kwargs: dict[str, Any] = {
+            "obs_type": self.obs_type,
+            "render_mode": self.render_mode,
+            "cameras": tuple(self.cameras),
+            "image_size": (self.observation_height, self.observation_width),
+            **self.env_kwargs,
+        }
+        if self.episode_length is not None:
+            kwargs["max_episode_steps"] = self.episode_length
+        return kwargs
+
+
+__all__ = ["NAMESPACE", "RoboScopeEnvConfig"]

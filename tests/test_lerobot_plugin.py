@@ -299,3 +299,45 @@ def test_lerobot_train_evaluates_in_the_env_and_lerobot_eval_runs_the_checkpoint
     assert np.isfinite(task["metrics"]["sum_rewards"]).all()
     (video,) = task["metrics"]["video_paths"]
     assert Path(video).is_file() and Path(video).is_relative_to(ev) and _video_frame_shape(Path(video))[:2] == SMALL
+
+
+def _readme_commands(prefix: str) -> list[list[str]]:
+    """Every README shell command that starts with `prefix`, its continuation lines joined, as words."""
+    lines = (ROOT / "README.md").read_text().splitlines()
+    out = []
+    for i, line in enumerate(lines):
+        if line.startswith(prefix):
+            words = []
+            for cont in lines[i:]:
+                words += cont.rstrip("\\ ").split()
+                if not cont.rstrip().endswith("\\"):
+                    break
+            out.append(words)
+    return out
+
+
+def test_readme_commands_are_the_tested_ones():
+    """The README's lerobot-train and lerobot-eval commands with the env: the offline flags of the
+    test above, --env options that make a config, and lerobot-eval runs what lerobot-train writes."""
+    import draccus
+
+    from roboscope_gym.recording.session import SessionConfig
+
+    @dataclass
+    class Cli:
+        env: EnvConfig
+
+    (train,) = [c for c in _readme_commands("uv run lerobot-train") if "--env.type=roboscope" in c]
+    (evaluate,) = _readme_commands("uv run lerobot-eval")
+    flags = {w.split("=", 1)[0]: w.split("=", 1)[1] for w in train[3:]}
+    assert len(flags) == len(train) - 3 and all(w.startswith("--") for w in train[3:])
+    assert {k: v for k, v in flags.items() if not k.startswith(("--env", "--eval", "--dataset.r", "--output"))} == \
+        dict(f.split("=", 1) for f in TRAIN_FLAGS[:6])
+    assert "--env_eval_freq" in flags and "--eval.n_episodes" in flags
+    ev = dict(w.split("=", 1) for w in evaluate[3:])
+    assert ev["--policy.path"] == f"{flags['--output_dir']}/checkpoints/last/pretrained_model"
+    for words in (train, evaluate):
+        env = draccus.parse(Cli, args=[w for w in words if w.startswith("--env.")]).env
+        assert isinstance(env, Config) and env.task == "PegTransfer-v0"
+        rec = SessionConfig(task="peg_transfer", root=Path("unused"))  # what `roboscope record` records by default
+        assert (tuple(env.cameras), (env.observation_height, env.observation_width)) == (rec.cameras, rec.image_size)

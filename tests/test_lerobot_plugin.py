@@ -107,6 +107,9 @@ def test_fields_become_the_gym_kwargs_and_env_kwargs_reach_the_env():
     # the task's own arguments change what the env returns, and the features follow
     two = small(task="peg_transfer", obs_type="state", env_kwargs={"task_kwargs": {"n_objects": 2}})
     assert two.features["environment_state"].shape < small(task="peg_transfer", obs_type="state").features["environment_state"].shape
+    # the learner's options: one tool (a 5-number action) with velocities in the state
+    one = small(task="TrajectoryTracking-v0", obs_type="state", env_kwargs={"tools": "left", "velocities": True})
+    assert one.features["action"].shape == (5,) and one.features["agent_pos"].shape == (6 + 1 + 6 + 3,)
     # whatever else RoboScopeEnv takes goes to gym.make as it is (its own error for an unknown one)
     with pytest.raises(TypeError, match="no_such_option"):
         small(env_kwargs={"no_such_option": 1})

@@ -248,11 +248,18 @@ def record_cmd(
     resume: bool = typer.Option(False, "--resume", help="Add episodes to an existing dataset at --root."),
     stereo: bool = typer.Option(False, "--stereo", help="Also record the stereo pair and show it side by side (VR headset)."),
     policy_path: Path = typer.Option(None, help="With --device policy: a LeRobot checkpoint (lerobot-train's pretrained_model folder)."),
+    assist: str = typer.Option(None, "--assist", help="Learned assistance to start with: off, shared (shared control), "
+                                                      "haptic (guidance force on the Touch) or ghost (the policy's next "
+                                                      "second drawn); F5 / F6 / F7 switch mode and authority in the window."),
+    assist_policy: str = typer.Option(None, "--assist-policy", help="The assistant's policy: a baseline's folder "
+                                                                    "(a policies/ script's output) or 'expert'."),
+    authority: float = typer.Option(0.5, "--authority", help="Shared control's authority: 0 = the trainee alone, 1 = the policy."),
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
     Keys during an episode (as in LeRobot's recorder): Right arrow = next episode (save this one),
-    Left arrow = re-record this one, Esc = stop (save and finish)."""
+    Left arrow = re-record this one, Esc = stop (save and finish); with --assist, F5 cycles the
+    assistance's mode and F6 / F7 lower / raise shared control's authority."""
     from roboscope_gym.recording import console
 
     cameras = tuple(camera) + (("stereo_left", "stereo_right") if stereo else ())
@@ -260,7 +267,7 @@ def record_cmd(
         console.record(task=task, root=root, device=device, episodes=episodes, repo_id=repo_id, cameras=tuple(dict.fromkeys(cameras)),
                        trainee=trainee, seed=seed, reset_time=reset_time, episode_time=episode_time, speed=speed,
                        rate=rate, vcodec=vcodec, realtime=realtime, window=window, twin=twin, resume=resume,
-                       policy_path=policy_path)
+                       policy_path=policy_path, assist=assist, assist_policy=assist_policy, authority=authority)
 
 
 @app.command("replay")

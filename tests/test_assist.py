@@ -129,3 +129,77 @@ def test_response_models():
     path = np.repeat(np.array([[env.tool_tip(0) + [0.0, 0.0, -0.01], env.tool_tip(1)]]), 25, axis=0)
     turned = ghost_response(a, path, env, uptake=0.5)
     assert np.isclose(np.linalg.norm(turned[0:3]), 0.5) and not np.allclose(turned[0:3], a[0:3])
+
+
+class _Keys:
+    """A device that holds one command and raises the given events on its first poll."""
+
+    def __new__(cls, action, events):
+        from roboscope_gym.teleop.device import DeviceInput, InputDevice
+
+        class Keys(InputDevice):
+            name = "keyboard"
+
+            def __init__(self):
+                self.events = list(events)
+
+            def poll(self, view=None):
+                import time
+
+                ev, self.events = tuple(self.events), []
+                return DeviceInput(np.asarray(action, float), time.perf_counter(), 0.0, events=ev)
+
+        return Keys()
+
+
+def test_assisted_device_switches_on_its_keys_and_keeps_the_trainees_command():
+    from roboscope_gym.policies.assist import ASSIST_MODE, AUTHORITY_UP, AssistedDevice
+
+    env = gym.make("RoboScope/TargetTouchGoal-v0").unwrapped
+    env.reset(seed=0)
+    a = np.zeros(10)
+    a[0:3] = (0.0, 0.6, 0.0)
+    dev = AssistedDevice(_Keys(a, [ASSIST_MODE, AUTHORITY_UP, AUTHORITY_UP, "next"]), env, "expert",
+                         Assistance(mode="off", authority=0.5))
+    dev.observe({})
+    inp = dev.poll()
+    assert dev.settings.mode == "shared" and dev.settings.authority == pytest.approx(0.7)
+    assert inp.events == ("next",)  # the recorder's own events pass, the assistance's are taken
+    assert np.array_equal(dev.trainee_action, a)
+    dev.observe({})  # the next env step: the policy's suggestion for it
+    inp = dev.poll()
+    suggestion = dev.assistant.suggestion
+    expected, _ = blend(a, suggestion, 0.7)
+    assert np.allclose(inp.action, expected) and np.array_equal(dev.trainee_action, a)
+
+
+def test_an_assisted_recording_stores_the_mode_authority_and_trainee_command(tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.recording.session import SessionConfig, make_env, record_session
+
+    root = tmp_path / "assisted"
+    cfg = SessionConfig(task="target_reach", root=root, episodes=1, device="expert", realtime=False, cameras=(),
+                        vcodec="h264", episode_time_s=1.2, assistance=Assistance(mode="shared", authority=0.25),
+                        assist_policy="expert")
+    env = make_env(cfg)
+    record_session(cfg, expert_device(env), env=env)
+    from roboscope_gym.recording.video import video_backend
+
+    ds = LeRobotDataset("local/assisted", root=root, video_backend=video_backend())
+    assert {"assist.mode", "assist.authority", "assist.trainee_action"} <= set(ds.features)
+    f = ds[3]
+    assert int(f["assist.mode"].reshape(-1)[0]) == 1 and float(f["assist.authority"].reshape(-1)[0]) == pytest.approx(0.25)
+    assert f["assist.trainee_action"].shape == (10,)
+    line = read_episode_info(root)[0]
+    assert line["assistance"]["policy"] == "expert" and line["assistance"]["frames_by_mode"] == {"shared": 30}
+    # an unassisted recording has none of it
+    plain = SessionConfig(task="target_reach", root=tmp_path / "plain", episodes=1, device="expert", realtime=False,
+                          cameras=(), vcodec="h264", episode_time_s=0.4)
+    env = make_env(plain)
+    record_session(plain, expert_device(env), env=env)
+    assert not any(k.startswith("assist.mode") for k in LeRobotDataset("local/plain", root=tmp_path / "plain",
+                                                                          video_backend=video_backend()).features)
+    assert read_episode_info(tmp_path / "plain")[0]["assistance"] is None

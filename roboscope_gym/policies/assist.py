@@ -40,6 +40,7 @@ import numpy as np
 from roboscope_gym.config import DEFAULT
 from roboscope_gym.rcm.action import ACTION_DIM, GRASP, TOOL_DOF, tip_basis
 from roboscope_gym.rcm.system import checked_action
+from roboscope_gym.teleop.device import InputDevice
 
 MODES = ("off", "shared", "haptic", "ghost")
 #: the code a recording stores per frame for each mode (``assist.mode``)
@@ -296,6 +297,80 @@ class Assistant:
         return action, info
 
 
+# --- the assistant between a trainee's device and the command path (teleoperation, recording) -------------
+
+#: episode-control events that switch the assistance (the keyboard's F5, F6 and F7)
+ASSIST_MODE, AUTHORITY_DOWN, AUTHORITY_UP = "assist_mode", "authority_down", "authority_up"
+ASSIST_EVENTS = (ASSIST_MODE, AUTHORITY_DOWN, AUTHORITY_UP)
+AUTHORITY_STEP = 0.1
+
+
+class AssistedDevice(InputDevice):
+    """A trainee's input device with the assistant between it and the command path, for the
+    teleoperation loop and the recorder (which see an ordinary device): every tick the trainee's
+    command is passed through `Assistant.command` (the blend in shared control), once per env step
+    the assistant updates (on `observe`), and the Touch's force is the contact force plus the
+    guidance (`feedback`, within the device's limits). The events `ASSIST_MODE` (cycle the
+    modes), `AUTHORITY_DOWN` and `AUTHORITY_UP` (by `AUTHORITY_STEP`) switch it during a session.
+    `trainee_action` is the trainee's own command at the last tick: what the recorder stores."""
+
+    def __init__(self, inner, env, policy, settings: Assistance = Assistance()):
+        if not isinstance(inner, InputDevice):
+            raise TypeError(f"AssistedDevice wraps an InputDevice, got {type(inner).__name__}")
+        self.inner = inner
+        self.name = inner.name
+        pol = load_policy(policy, env.task) if isinstance(policy, str | Path) else policy
+        self.policy_name = str(policy) if isinstance(policy, str | Path) else getattr(policy, "name", "policy")
+        self.assistant = Assistant(env, pol, settings)
+        self.trainee_action = np.zeros(ACTION_DIM)
+
+    @property
+    def settings(self) -> Assistance:
+        return self.assistant.settings
+
+    def open(self) -> None:
+        self.inner.open()
+
+    def close(self) -> None:
+        self.inner.close()
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.assistant.reset()
+        self.trainee_action = np.zeros(ACTION_DIM)
+
+    def observe(self, obs: dict) -> None:
+        self.inner.observe(obs)
+        self.assistant.update()  # the start of the next env step
+
+    def poll(self, view=None):
+        from dataclasses import replace
+
+        inp = self.inner.poll(view)
+        if inp.events:
+            mine = [e for e in inp.events if e in ASSIST_EVENTS]
+            for e in mine:
+                s = self.settings
+                if e == ASSIST_MODE:
+                    self.assistant.set(s.with_mode(MODES[(MODES.index(s.mode) + 1) % len(MODES)]))
+                else:
+                    step = AUTHORITY_STEP if e == AUTHORITY_UP else -AUTHORITY_STEP
+                    self.assistant.set(s.with_authority(round(s.authority + step, 6)))
+            if mine:
+                inp = replace(inp, events=tuple(e for e in inp.events if e not in ASSIST_EVENTS))
+        self.trainee_action = np.asarray(inp.action, dtype=float)
+        if self.settings.mode != "shared":
+            return inp
+        cmd, _ = self.assistant.command(self.trainee_action)
+        return replace(inp, action=cmd)
+
+    def feedback(self, forces: np.ndarray) -> None:
+        scale = self.assistant.env.cfg.teleop.touch_force_scale
+        # the guidance is a stylus force; the device scales contact forces by touch_force_scale
+        self.inner.feedback(np.asarray(forces) + self.assistant.guidance() / scale)
+
+
+
 # --- the bench's models of a trainee's response ---------------------------------------------------------
 
 
@@ -417,6 +492,6 @@ class AssistedEnv(gym.Wrapper):
         return obs, r, term, trunc, info
 
 
-__all__ = ["AssistedEnv", "Assistance", "Assistant", "BaselinePolicy", "ExpertPolicy", "Forecaster", "GHOST_UPTAKE",
+__all__ = ["ASSIST_EVENTS", "ASSIST_MODE", "AUTHORITY_DOWN", "AUTHORITY_UP", "AssistedDevice", "AssistedEnv", "Assistance", "Assistant", "BaselinePolicy", "ExpertPolicy", "Forecaster", "GHOST_UPTAKE",
            "HAND_STIFFNESS", "MODES", "MODE_CODE", "OPPOSE_MIN", "blend", "ghost_response", "guidance_force",
            "hand_response", "load_policy", "draw_ghost", "project"]

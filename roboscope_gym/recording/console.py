@@ -58,17 +58,26 @@ def episode_line(n: int, episodes: int, info) -> str:
 def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | None, cameras: tuple[str, ...],
            trainee: str, seed: int, reset_time: float | None, episode_time: float | None, speed: float | None,
            rate: float, vcodec: str, realtime: bool | None, window: bool, twin: bool, resume: bool,
-           policy_path: Path | None = None) -> dict:
+           policy_path: Path | None = None, assist: str | None = None, assist_policy: str | None = None,
+           authority: float = 0.5) -> dict:
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     console = Console()
     person = device not in POLICY_DEVICES
+    assistance = None
+    if assist is not None:  # checked before anything is built or written
+        from roboscope_gym.policies.assist import Assistance
+
+        assistance = Assistance(mode=assist, authority=authority)
+        if assist_policy is None:
+            raise ValueError("--assist needs --assist-policy: a baseline's folder (a policies/ script's output) or "
+                             "'expert' (the scripted oracle)")
     cfg = SessionConfig(
         task=task, root=Path(root), episodes=episodes, device=device, repo_id=repo_id, cameras=cameras, trainee=trainee,
         seed=seed, realtime=person if realtime is None else realtime,
         reset_time_s=(5.0 if person else 0.0) if reset_time is None else reset_time, episode_time_s=episode_time,
         speed=speed, control_rate_hz=rate, vcodec=vcodec,
-        resume=resume,
+        resume=resume, assistance=assistance, assist_policy=None if assist_policy is None else str(assist_policy),
     )
     # before the env is built: a quick, clear refusal (DemoWriter checks again, with the env's features)
     from roboscope_gym.recording.dataset import check_destination, require_dataset

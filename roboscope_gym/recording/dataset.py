@@ -107,8 +107,16 @@ def assessment_arrays(assess: dict, task_events: list[tuple[str, int]], kinds: t
     return out
 
 
-def dataset_features(env, cameras: tuple[str, ...]) -> dict:
-    """LeRobot feature spec for recordings of `env` (a `TeleopEnv`) with `cameras`."""
+#: an assisted session's per-frame features: the mode (`policies.assist.MODE_CODE`: 0 off, 1
+#: shared, 2 haptic, 3 ghost), shared control's authority, and the trainee's own command (the
+#: ``action`` is what was sent: the blend in shared control)
+ASSIST_FEATURES = {"assist.mode": ("uint8", (1,)), "assist.authority": ("float32", (1,)),
+                   "assist.trainee_action": ("float32", (ACTION_DIM,))}
+
+
+def dataset_features(env, cameras: tuple[str, ...], assisted: bool = False) -> dict:
+    """LeRobot feature spec for recordings of `env` (a `TeleopEnv`) with `cameras` (and, for an
+    assisted session, `ASSIST_FEATURES`)."""
     from roboscope_gym.teleop.loop import TICK_COMMAND_DIM
 
     h, w = env.image_size
@@ -131,6 +139,9 @@ def dataset_features(env, cameras: tuple[str, ...]) -> dict:
     for rule in env.safety_rules:
         feats[safety_feature(rule, "level")] = {"dtype": "uint8", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
         feats[safety_feature(rule, "value")] = {"dtype": "float32", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
+    if assisted:
+        for name, (dtype, shape) in ASSIST_FEATURES.items():
+            feats[name] = {"dtype": dtype, "shape": shape, "names": list(ACTION_NAMES) if name.endswith("action") else None}
     for cam in cameras:
         feats[f"observation.images.{cam}"] = {"dtype": "video", "shape": (h, w, 3),
                                               "names": ["height", "width", "channels"]}
@@ -272,6 +283,9 @@ class EpisodeInfo:
     #: the task's options it was recorded with (`SessionConfig.task_kwargs`; None: the defaults):
     #: scores compare only episodes of one set of options
     task_kwargs: dict | None = None
+    #: the learned assistance of an assisted session (`policies.assist`; None: none): its policy,
+    #: the frames spent in each mode and the mean authority while in shared control
+    assistance: dict | None = None
 
 
 class DemoWriter:
@@ -282,7 +296,8 @@ class DemoWriter:
     holds exactly the episodes saved before, once `recover` has run (an exception or Ctrl-C runs
     it at once; after a kill, `roboscope recover` or `--resume` does). See `durability`."""
 
-    def __init__(self, root: Path, repo_id: str, env, vcodec: str = "libsvtav1", resume: bool = False):
+    def __init__(self, root: Path, repo_id: str, env, vcodec: str = "libsvtav1", resume: bool = False,
+                 assisted: bool = False):
         """Record `env`'s cameras (the env has checked them against the twin's)."""
         from lerobot.configs.video import RGBEncoderConfig
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -298,7 +313,7 @@ class DemoWriter:
             raise RecordingError(f"video codec {vcodec!r} cannot be used here: {e}; try --vcodec libsvtav1 or h264") from None
         # the decoder for reading back: torchcodec where it loads, else PyAV (recording/video.py)
         self._kw = dict(rgb_encoder=self._encoder, streaming_encoding=True, video_backend=video_backend())
-        self.features = dataset_features(env, self.cameras)
+        self.features = dataset_features(env, self.cameras, assisted)
         if resume:
             require_dataset(self.root, "; --resume adds episodes to an existing dataset")
             # before anything is touched: a session that does not match the recording is refused

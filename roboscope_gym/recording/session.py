@@ -30,6 +30,7 @@ from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_at
 from roboscope_gym.recording.dataset import (
     DemoWriter,
     EpisodeInfo,
+    RecordingError,
     assessment_arrays,
     default_repo_id,
     safety_arrays,
@@ -69,6 +70,12 @@ class SessionConfig:
     #: stored with every episode (`EpisodeInfo.labels`): a dict, or `labels(episode_index, seed)`
     #: giving each episode's (e.g. a synthetic trainee's true skill); None: no labels
     labels: dict | Callable[[int, int], dict | None] | None = None
+    #: learned assistance (`policies.assist.Assistance`: the starting mode and authority; F5 / F6 /
+    #: F7 switch them in the window) with `assist_policy` (a baseline's folder, or "expert"); None:
+    #: no assistant at all. An assisted session stores the mode, authority and the trainee's own
+    #: command per frame (`ASSIST_FEATURES`) and a summary per episode (`EpisodeInfo.assistance`)
+    assistance: object | None = None
+    assist_policy: str | None = None
 
     @property
     def dataset_repo_id(self) -> str:
@@ -120,9 +127,18 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     ``show(images, overlay)``, and ``show_scorecard(images, card)`` to show the scorecard; `on_frame(episode, frame_index, frame)` and `on_episode(info)` are
     progress hooks."""
     env = env or make_env(cfg)
+    assisted = cfg.assistance is not None
+    if assisted:
+        from roboscope_gym.policies.assist import AssistedDevice
+
+        if cfg.assist_policy is None:
+            raise RecordingError("assistance needs its policy: give assist_policy (--assist-policy), a baseline's "
+                                 "folder or 'expert'")
+        device = AssistedDevice(device, env, cfg.assist_policy, cfg.assistance)
     device.open()  # an unavailable device fails here, before anything is written
     try:
-        writer = DemoWriter(Path(cfg.root), cfg.dataset_repo_id, env, vcodec=cfg.vcodec, resume=cfg.resume)
+        writer = DemoWriter(Path(cfg.root), cfg.dataset_repo_id, env, vcodec=cfg.vcodec, resume=cfg.resume,
+                            assisted=assisted)
     except BaseException:
         device.close()
         raise
@@ -160,6 +176,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             started = datetime.now(UTC).isoformat(timespec="seconds")
             episode_events = []
             live = LiveEpisode(env, trainee=cfg.trainee, seed=seed, task_kwargs=cfg.task_kwargs)
+            modes: dict[str, int] = {}
+            authority: list[float] = []
             loop.start()
             reason, pending = "", []
             frames = 0
@@ -184,6 +202,11 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 episode_events.extend(f.info["safety_events"])
                 live.add(f.action, f.info)
                 row = _frame_dict(env, obs, env_state, f, bool(reason))
+                if assisted:
+                    row |= _assist_arrays(device)
+                    modes[device.settings.mode] = modes.get(device.settings.mode, 0) + 1
+                    if device.settings.mode == "shared":
+                        authority.append(device.settings.authority)
                 if renders is not None:
                     # this step's images (the next frame's observation) render in their own thread;
                     # in the next step's tick slack, one job per slot: pick them up, save the frame
@@ -197,7 +220,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     panel.add(f.info["safety_events"], env.elapsed)
                     clock = countdown(env.elapsed, limit_s, target_s)
                     pending.append(lambda f=f, n=len(saved), c=clock: _draw(
-                        window, env, f.obs["pixels"], {**_overlay(env, f, n, cfg, panel), "countdown": c}))
+                        window, env, _with_ghost(device, env, f.obs["pixels"]),
+                        {**_overlay(env, f, n, cfg, panel, device), "countdown": c}))
                 obs, env_state = f.obs, f.env_state
                 if on_frame is not None:
                     on_frame(k, frames, f)
@@ -214,6 +238,9 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 safety=safety_summary(episode_events), recorded_at=started,
                 assessment=card.assessment() if card is not None else None,
                 labels=cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels, task_kwargs=cfg.task_kwargs or None,
+                assistance=None if not assisted else {
+                    "policy": device.policy_name, "frames_by_mode": modes,
+                    "shared_authority_mean": float(np.mean(authority)) if authority else None},
             )
             writer.save(info)
             saved.append(info)
@@ -233,6 +260,17 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 renders.close()
     return {"root": str(cfg.root), "repo_id": cfg.dataset_repo_id, "episodes": [i.__dict__ for i in saved],
             "stopped": stopped, "wall_s": time.perf_counter() - t_start}
+
+
+def _assist_arrays(device) -> dict:
+    """An assisted frame's `ASSIST_FEATURES`: the mode and authority on at the step's end, and the
+    trainee's own command at its last tick."""
+    from roboscope_gym.policies.assist import MODE_CODE
+
+    s = device.settings
+    return {"assist.mode": np.array([MODE_CODE[s.mode]], np.uint8),
+            "assist.authority": np.array([s.authority], np.float32),
+            "assist.trainee_action": np.asarray(device.trainee_action, np.float32)}
 
 
 def _reference(task: str):
@@ -293,8 +331,24 @@ def _help(device_name: str) -> tuple[str, ...]:
     return KEY_HELP if device_name == "keyboard" else KEY_HELP[-1:]  # the episode keys for everyone
 
 
-def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: SafetyPanel) -> dict:
+def _with_ghost(device, env: TeleopEnv, pixels: dict) -> dict:
+    """The frame's images with the assistant's ghost drawn in the endoscope view (mode ghost)."""
+    a = getattr(device, "assistant", None)
+    if a is None or a.settings.mode != "ghost" or a.path is None or "endoscope" not in pixels:
+        return pixels
+    from roboscope_gym.policies.assist import draw_ghost
+
+    return {**pixels, "endoscope": draw_ghost(pixels["endoscope"], env, "endoscope", a.path)}
+
+
+def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: SafetyPanel, device=None) -> dict:
     """The window's text; `episode` counts this session's episodes from 0 (not the dataset's index)."""
+    help_lines = _help(cfg.device)
+    s = getattr(device, "settings", None)
+    if s is not None:  # an assisted session: what is on, and the keys that switch it
+        on = {"off": "off", "shared": f"shared control, authority {s.authority:.1f}", "haptic": "haptic guidance",
+              "ghost": "ghost tool"}[s.mode]
+        help_lines = (*help_lines, f"assistance: {on}   F5: mode   F6/F7: authority -/+")
     return {
         "episode": f"{episode + 1}/{cfg.episodes}",
         "time": env.elapsed,
@@ -303,7 +357,7 @@ def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: 
         "rcm_error_mm": 1e3 * np.asarray(f.info["rcm_error"]),
         "metrics": f.info["metrics"],
         "safety": panel.lines(env.elapsed),
-        "help": _help(cfg.device),
+        "help": help_lines,
     }
 
 

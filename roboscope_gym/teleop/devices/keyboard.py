@@ -65,8 +65,10 @@ SPEED_KEYS: dict[str, tuple[int, int]] = {"lctrl": (1, 0), "lalt": (-1, 0), "rct
 #: tools with + (or =) and -, the left tool alone with [ and ], the right tool alone with { and }
 TERMINAL_SPEED_KEYS: dict[str, tuple[int, int]] = {"+": (1, 1), "=": (1, 1), "-": (-1, -1), "]": (1, 0), "[": (-1, 0),
                                                    "}": (0, 1), "{": (0, -1)}
-#: episode control, as LeRobot's recorder
-EVENT_KEYS: dict[str, str] = {"right": NEXT, "left": RERECORD, "escape": STOP}
+#: episode control, as LeRobot's recorder; F5 / F6 / F7 switch the learned assistance's mode and
+#: authority in an assisted session (`policies.assist.AssistedDevice`; ignored otherwise)
+EVENT_KEYS: dict[str, str] = {"right": NEXT, "left": RERECORD, "escape": STOP, "f5": "assist_mode",
+                              "f6": "authority_down", "f7": "authority_up"}
 
 KEY_HELP = (
     "left tool: W/S in/out  A/D left/right  Q/E up/down  C/X roll CW/CCW  R/F grasp/release  LCtrl/LAlt speed +/-",
@@ -184,6 +186,9 @@ def pygame_key_names() -> dict[int, str]:
             pygame.K_RIGHT: "right",
             pygame.K_LEFT: "left",
             pygame.K_ESCAPE: "escape",
+            pygame.K_F5: "f5",
+            pygame.K_F6: "f6",
+            pygame.K_F7: "f7",
         }
     )
     return names

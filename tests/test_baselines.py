@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from roboscope_gym.policies import sb3
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = {"sac_her_target_reach": "RoboScope/TargetTouchGoal-v0", "ppo_trajectory_tracking": "RoboScope/TrajectoryTracking-v0"}
+SCRIPTS = {"sac_her_target_reach": "RoboScope/TargetTouchGoal-v0", "sac_trajectory_tracking": "RoboScope/TrajectoryTracking-v0"}
 
 
 def script_baseline(name: str) -> sb3.Baseline:
@@ -84,11 +84,7 @@ def test_normalisation_matches_vecnormalize(tmp_path):
 def test_each_script_runs_on_a_tiny_budget(name, tmp_path, monkeypatch):
     """The script itself, as a user runs it (its command line, its own baseline)."""
     out = tmp_path / "run"
-    steps = 64 if name.startswith("sac") else 4 * 16
-    if name.startswith("ppo"):  # a PPO rollout is n_steps x n_envs: shrink it for the test
-        b = script_baseline(name)
-        monkeypatch.setattr(sb3.Baseline, "replace", lambda self, **ch: sb3.Baseline(
-            **{**sb3.asdict(b), "algo_kwargs": {**b.algo_kwargs, "n_steps": 16, "batch_size": 32}, **ch}))
+    steps = 64
     monkeypatch.setattr("sys.argv", [name, "--steps", str(steps), "--eval-every", str(steps), "--curve-episodes", "1",
                                      "--eval-episodes", "1", "--out", str(out), "--no-progress"])
     runpy.run_path(str(ROOT / "policies" / f"{name}.py"), run_name="__main__")
@@ -108,7 +104,7 @@ def test_refusals(her_run, tmp_path):
     with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
         script_baseline("sac_her_target_reach").replace(algo="dqn")
     with pytest.raises(ValueError, match="HER needs an off-policy"):
-        script_baseline("ppo_trajectory_tracking").replace(her=True)
+        script_baseline("sac_trajectory_tracking").replace(algo="ppo", her=True)
     bad = tmp_path / "bad"
     bad.mkdir()
     spec = json.loads((out / "baseline.json").read_text())
@@ -155,3 +151,18 @@ def test_policy_observes_a_default_env_as_its_own(her_run):
     assert set(seen) == set(o_own) and all(np.array_equal(seen[k], o_own[k]) for k in seen)
     cmd = pol.command(trainee.unwrapped)
     assert cmd.shape == (10,) and np.array_equal(cmd[:5], pol.act(o_own)) and not cmd[5:].any()
+
+
+def test_ppo_trains_saves_and_loads(tmp_path):
+    """PPO's path (the whole actor-critic saved, a flat observation): the saved policy predicts
+    what the trained one would."""
+    b = sb3.Baseline(name="ppo_tiny", env_id="RoboScope/TargetTouch-v0", env_kwargs={"tools": "left"}, algo="ppo",
+                     steps=64, net_arch=(16,), normalize=True, eval_every=64, curve_episodes=1, eval_episodes=1,
+                     algo_kwargs={"n_steps": 32, "batch_size": 32, "n_epochs": 1})
+    rec = sb3.train(b, tmp_path / "ppo", eval_episodes=1, progress=False, log=lambda s: None)
+    assert rec["algo"] == "ppo" and rec["steps"] == 64 and not rec["stopped_early"]
+    pol = sb3.load_policy(tmp_path / "ppo")
+    env = pol.env()
+    obs, _ = env.reset(seed=0)
+    assert obs.ndim == 1 and pol.act(obs).shape == (5,)
+    assert pol.command(env.unwrapped).shape == (10,)

@@ -344,7 +344,12 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
                 evaluate_now(n, self.logger)
             return True
 
-    model.learn(steps, callback=Curve(), progress_bar=progress, tb_log_name=b.name)
+    stopped_early = False
+    try:
+        model.learn(steps, callback=Curve(), progress_bar=progress, tb_log_name=b.name)
+    except KeyboardInterrupt:  # Ctrl-C: keep what was learned; it is saved and evaluated as it is
+        stopped_early = True
+        log(f"interrupted at {model.num_timesteps} steps: saving and evaluating the policy as it is")
     if curve[-1]["steps"] != model.num_timesteps:
         evaluate_now(model.num_timesteps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -361,7 +366,7 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     #: training time without the curve's evaluations: wall clock, and this process's CPU time (on a
     #: shared machine the wall clock says more about the neighbours than about the run)
     record = {**asdict(b), "steps": model.num_timesteps, "train_wall_s": wall - eval_time,
-              "train_cpu_s": cpu - eval_cpu,
+              "train_cpu_s": cpu - eval_cpu, "steps_asked": steps, "stopped_early": stopped_early,
               "wall_s_with_curve": wall, "eval_seed": EVAL_SEED + 10_000, "evaluation": final,
               "torch_threads": torch.get_num_threads()}
     write_json(out / SPEC, record)

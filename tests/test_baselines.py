@@ -24,11 +24,11 @@ def script_baseline(name: str) -> sb3.Baseline:
 
 @pytest.fixture(scope="module")
 def her_run(tmp_path_factory):
-    """The SAC + HER baseline for 400 steps, learning from step 260 (after the first 250-step
-    episode: HER samples whole episodes), so gradient steps run."""
+    """The SAC + HER baseline for 400 steps of 100-step episodes, learning from step 110 (after
+    the first episode: HER samples whole episodes), so gradient steps run."""
     b = script_baseline("sac_her_target_reach")
-    b = b.replace(algo_kwargs={**b.algo_kwargs, "learning_starts": 260, "batch_size": 32}, eval_every=200,
-                  curve_episodes=1)
+    b = b.replace(algo_kwargs={**b.algo_kwargs, "learning_starts": 110, "batch_size": 32}, eval_every=200,
+                  curve_episodes=1, env_kwargs={**b.env_kwargs, "max_episode_steps": 100})
     out = tmp_path_factory.mktemp("her") / "run"
     rec = sb3.train(b, out, steps=400, eval_episodes=2, progress=False, log=lambda s: None)
     return out, rec
@@ -156,7 +156,8 @@ def test_policy_observes_a_default_env_as_its_own(her_run):
 def test_ppo_trains_saves_and_loads(tmp_path):
     """PPO's path (the whole actor-critic saved, a flat observation): the saved policy predicts
     what the trained one would."""
-    b = sb3.Baseline(name="ppo_tiny", env_id="RoboScope/TargetTouch-v0", env_kwargs={"tools": "left"}, algo="ppo",
+    b = sb3.Baseline(name="ppo_tiny", env_id="RoboScope/TargetTouch-v0",
+                     env_kwargs={"tools": "left", "max_episode_steps": 60}, algo="ppo",
                      steps=64, net_arch=(16,), normalize=True, eval_every=64, curve_episodes=1, eval_episodes=1,
                      algo_kwargs={"n_steps": 32, "batch_size": 32, "n_epochs": 1})
     rec = sb3.train(b, tmp_path / "ppo", eval_episodes=1, progress=False, log=lambda s: None)

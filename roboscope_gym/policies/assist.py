@@ -11,7 +11,8 @@ scripted ``expert`` as an oracle reference) on the trainee's own env, whatever o
   in / right / up parts) gets the trainee's command alone, unblended. The jaws are the trainee's:
   the assistant never opens or closes them.
 - ``haptic`` (haptic guidance on the Touch): a force on the stylus toward the policy's predicted
-  path (the point `lookahead_s` ahead on the `forecast`), ``gain * distance`` in the box frame,
+  path (the point `lookahead_s` ahead on its `forecast`, refreshed every `refresh_s`), ``gain *
+  distance`` in the box frame,
   clamped to `haptic_limit` (at most the Touch's continuous force); the command is the trainee's.
   The Touch device renders it added to the contact force (`TouchDevice.feedback`).
 - ``ghost``: the policy's next `horizon_s` (1 s) of tool-tip positions (`forecast`: the policy
@@ -235,9 +236,9 @@ class Assistant:
         self._age = math.inf
 
     def set(self, settings: Assistance) -> None:
+        if settings.mode != self.settings.mode:  # a new mode forecasts afresh (the horizons differ)
+            self.path, self.force, self._age = None, np.zeros((2, 3)), math.inf
         self.settings = settings
-        if settings.mode not in ("haptic", "ghost"):
-            self.path, self.force = None, np.zeros((2, 3))
 
     def reset(self) -> None:
         self.policy.reset()
@@ -246,6 +247,10 @@ class Assistant:
     @property
     def horizon_steps(self) -> int:
         return max(1, int(round(self.settings.horizon_s / self.env.dt)))
+
+    @property
+    def lookahead_steps(self) -> int:
+        return max(1, int(round(self.settings.lookahead_s / self.env.dt)))
 
     def update(self) -> None:
         """Once per env step, at its start: the policy's suggestion (shared control) or the
@@ -259,7 +264,9 @@ class Assistant:
             if self.path is None or self._age >= s.refresh_s - 1e-9:
                 if self._forecaster is None:
                     self._forecaster = Forecaster(self.env)
-                self.path = self._forecaster.forecast(self.env, self.policy, self.horizon_steps)
+                # the guidance pulls toward the point lookahead_s ahead: no need to forecast further
+                steps = self.horizon_steps if s.mode == "ghost" else self.lookahead_steps
+                self.path = self._forecaster.forecast(self.env, self.policy, steps)
                 self._age = 0.0
 
     def command(self, trainee: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -275,8 +282,7 @@ class Assistant:
         if s.mode != "haptic" or self.path is None:
             return np.zeros((2, 3))
         tips = np.array([self.env.tool_tip(0), self.env.tool_tip(1)])
-        look = max(1, int(round(s.lookahead_s / self.env.dt)))
-        self.force = guidance_force(self.path, tips, look, s.haptic_gain, s.haptic_limit)
+        self.force = guidance_force(self.path, tips, self.lookahead_steps, s.haptic_gain, s.haptic_limit)
         return self.force
 
     def apply(self, trainee: np.ndarray) -> tuple[np.ndarray, dict]:

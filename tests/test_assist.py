@@ -203,3 +203,11 @@ def test_an_assisted_recording_stores_the_mode_authority_and_trainee_command(tmp
     assert not any(k.startswith("assist.mode") for k in LeRobotDataset("local/plain", root=tmp_path / "plain",
                                                                           video_backend=video_backend()).features)
     assert read_episode_info(tmp_path / "plain")[0]["assistance"] is None
+    # the assessment scores assisted work apart from the trainee's own
+    from roboscope_gym.assessment.episode import load_many
+    from roboscope_gym.assessment.report import build_report
+
+    eps = {e.source: e for e in load_many([root, tmp_path / "plain"])}
+    assert eps[str(root)].assisted and not eps[str(tmp_path / "plain")].assisted
+    groups = {g.trainee for g in build_report([root, tmp_path / "plain"]).groups}
+    assert groups == {"anonymous", "anonymous (assisted)"}

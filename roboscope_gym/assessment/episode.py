@@ -60,8 +60,16 @@ class Episode:
     task_metrics: dict = field(default_factory=dict)
     labels: dict | None = None
     task_kwargs: dict | None = None  # the task's options (None: its defaults)
+    #: an assisted episode's assistance (`EpisodeInfo.assistance`: policy, frames per mode); None: none
+    assistance: dict | None = None
     #: how the dataset is named in `key` (its folder's name; `load_many` makes names that clash longer)
     label: str = ""
+
+    @property
+    def assisted(self) -> bool:
+        """Whether any of the episode's frames had learned assistance on (a mode other than off)."""
+        modes = (self.assistance or {}).get("frames_by_mode") or {}
+        return any(n > 0 for m, n in modes.items() if m != "off")
 
     @property
     def frames(self) -> int:
@@ -151,7 +159,7 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
             safety={r: _frames(t, f"safety.{r}.level", np.uint8).reshape(-1, 2) for r in rules},
             success=bool(m.get("success", False)), end_reason=m.get("end_reason", ""), seed=m.get("seed"),
             device=m.get("device", ""), recorded_at=m.get("recorded_at"), task_metrics=dict(m.get("metrics") or {}),
-            labels=m.get("labels"), task_kwargs=m.get("task_kwargs") or None,
+            labels=m.get("labels"), task_kwargs=m.get("task_kwargs") or None, assistance=m.get("assistance"),
         ))
     return out
 

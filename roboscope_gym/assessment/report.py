@@ -249,7 +249,8 @@ def build_report(roots, trainee: str | None = None, task: str | None = None, ref
     verdicts = _verdicts(scorer, eps) if scorer is not None else [None] * len(eps)
     groups: dict[tuple[str, str], list[tuple[Episode, dict | None]]] = defaultdict(list)
     for e, v in zip(eps, verdicts):
-        groups[(e.trainee, e.task)].append((e, v))
+        # assisted work is scored apart from the trainee's own: its own rows, plots and progress
+        groups[(f"{e.trainee} (assisted)" if e.assisted else e.trainee, e.task)].append((e, v))
     out = []
     for (who, t), items in sorted(groups.items()):
         items.sort(key=lambda x: (x[0].recorded_at or "", x[0].source, x[0].index))

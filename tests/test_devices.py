@@ -53,7 +53,10 @@ def test_table_i_is_complete():
     assert {k: (i, int(s)) for k, (i, s) in kbd.MOTION_KEYS.items()} == TABLE_I
     # Table I's last row: each tool its own speed keys
     assert kbd.SPEED_KEYS == {"lctrl": (1, 0), "lalt": (-1, 0), "rctrl": (0, 1), "ralt": (0, -1)}
-    assert kbd.EVENT_KEYS == {"right": NEXT, "left": RERECORD, "escape": STOP}
+    from roboscope_gym.policies.assist import ASSIST_MODE, AUTHORITY_DOWN, AUTHORITY_UP
+
+    assert kbd.EVENT_KEYS == {"right": NEXT, "left": RERECORD, "escape": STOP,  # LeRobot's recorder's keys
+                              "f5": ASSIST_MODE, "f6": AUTHORITY_DOWN, "f7": AUTHORITY_UP}  # the assistance's
 
 
 @pytest.mark.parametrize("plus,minus", PAIRS)

@@ -167,3 +167,14 @@ def test_ppo_trains_saves_and_loads(tmp_path):
     obs, _ = env.reset(seed=0)
     assert obs.ndim == 1 and pol.act(obs).shape == (5,)
     assert pol.command(env.unwrapped).shape == (10,)
+
+
+def test_the_shipped_reach_baseline_reaches():
+    """The SAC + HER policy shipped in policies/checkpoints (96 % of 50 seeded episodes when it was
+    trained): loaded from its safetensors, it still reaches on unseen seeds."""
+    from roboscope_gym.policies.evaluate import evaluate
+
+    res = evaluate("TargetTouchGoal-v0", str(ROOT / "policies" / "checkpoints" / "sac_her_target_reach"), episodes=5,
+                   seed=2_000_000)
+    assert res["success_rate"] >= 0.6, res["success_rate"]
+    assert res["mean"]["distance_m"] < 0.01

@@ -178,3 +178,35 @@ def test_the_shipped_reach_baseline_reaches():
                    seed=2_000_000)
     assert res["success_rate"] >= 0.6, res["success_rate"]
     assert res["mean"]["distance_m"] < 0.01
+
+
+def test_kill_stops_training_and_keeps_the_policy(tmp_path):
+    """`kill` (SIGTERM) stops a run like Ctrl-C: what was learned is saved and evaluated."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, str(ROOT / "policies" / "sac_her_target_reach.py"), "--steps", "100000",
+                          "--eval-every", "100", "--curve-episodes", "1", "--eval-episodes", "1", "--out", str(out),
+                          "--no-progress"], env={**os.environ, "MUJOCO_GL": "egl"}, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True)
+    def points() -> int:  # the curve's points so far (a file being written counts as none yet)
+        try:
+            return len(json.loads((out / "curve.json").read_text()))
+        except (OSError, ValueError):
+            return 0
+
+    t0 = time.time()
+    while points() < 2:
+        assert p.poll() is None and time.time() - t0 < 240, p.stdout.read() if p.poll() is not None else "too slow"
+        time.sleep(0.5)
+    p.send_signal(signal.SIGTERM)
+    log, _ = p.communicate(timeout=240)
+    assert p.returncode == 0, log
+    rec = json.loads((out / "baseline.json").read_text())
+    assert rec["stopped_early"] and 100 <= rec["steps"] < 100_000 and rec["evaluation"]["episodes"] == 1
+    assert "interrupted at" in log
+    assert sb3.load_policy(out).act(sb3.load_policy(out).env().reset(seed=0)[0]).shape == (5,)

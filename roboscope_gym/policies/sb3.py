@@ -345,11 +345,19 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
             return True
 
     stopped_early = False
+    import signal
+
+    def _stop(signum, frame):  # `kill` (SIGTERM) stops like Ctrl-C: a background run ignores SIGINT
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _stop)
     try:
         model.learn(steps, callback=Curve(), progress_bar=progress, tb_log_name=b.name)
-    except KeyboardInterrupt:  # Ctrl-C: keep what was learned; it is saved and evaluated as it is
+    except KeyboardInterrupt:  # Ctrl-C or kill: keep what was learned; it is saved and evaluated as it is
         stopped_early = True
         log(f"interrupted at {model.num_timesteps} steps: saving and evaluating the policy as it is")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     if curve[-1]["steps"] != model.num_timesteps:
         evaluate_now(model.num_timesteps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0

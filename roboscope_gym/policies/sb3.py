@@ -394,6 +394,10 @@ def load_policy_from(out: Path, b: Baseline) -> LoadedPolicy:
     return load_policy(out)
 
 
+#: task figures a learning curve shows beside the success rate: name -> (axis label, success threshold, m)
+CURVE_METRICS = {"tracking_rmse_m": ("mean path RMSE (mm)", 0.0015)}
+
+
 def plot_curve(curve: list[dict], path: Path, title: str, goal: str = "", metric: str | None = None) -> None:
     """The learning curve as a PNG: success rate (and the mean return) against training steps."""
     import matplotlib
@@ -409,8 +413,17 @@ def plot_curve(curve: list[dict], path: Path, title: str, goal: str = "", metric
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
     ax2 = ax.twinx()
-    ax2.plot(steps, [p["return"] for p in curve], "s--", color="tab:orange", ms=3, label="mean return")
-    ax2.set_ylabel("mean return", color="tab:orange")
+    metric = metric or next((k for k in CURVE_METRICS if k in curve[0]), None)
+    if metric is None:
+        ax2.plot(steps, [p["return"] for p in curve], "s--", color="tab:orange", ms=3, label="mean return")
+        ax2.set_ylabel("mean return", color="tab:orange")
+    else:  # the task's own figure, in mm, with its success threshold
+        label, threshold = CURVE_METRICS[metric]
+        ax2.semilogy(steps, [1000 * p[metric] for p in curve], "s--", color="tab:orange", ms=3)
+        ax2.axhline(1000 * threshold, color="tab:red", lw=0.8, ls=":")
+        ax2.text(steps[-1], 1000 * threshold, " success threshold", color="tab:red", fontsize=7, va="bottom", ha="right")
+        ax2.set_ylim(bottom=500 * threshold)
+        ax2.set_ylabel(label, color="tab:orange")
     ax.set_title(title + (f"\n{goal}" if goal else ""), fontsize=9)
     fig.tight_layout()
     fig.savefig(path)

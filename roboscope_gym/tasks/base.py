@@ -112,7 +112,8 @@ class Task(ABC):
         """The step's reward as the sum of its named `terms` (in the order given), which
         `reward_terms` keeps for ``info["reward_terms"]``; what each term is, is in docs/tasks.md."""
         self.reward_terms = {k: float(v) for k, v in terms.items()}
-        return float(sum(self.reward_terms.values()))
+        # summed from -0.0, so one term comes back exactly as it went in (its sign of zero too)
+        return float(sum(self.reward_terms.values(), -0.0))
 
     #: the last step's reward by component (`reward`); empty before the first step
     reward_terms: dict[str, float] = {}

@@ -4,6 +4,8 @@ and assistance off being bit-identical to no assistance."""
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -211,3 +213,23 @@ def test_an_assisted_recording_stores_the_mode_authority_and_trainee_command(tmp
     assert eps[str(root)].assisted and not eps[str(tmp_path / "plain")].assisted
     groups = {g.trainee for g in build_report([root, tmp_path / "plain"]).groups}
     assert groups == {"anonymous", "anonymous (assisted)"}
+
+
+def test_the_benefit_bench_on_a_tiny_budget(tmp_path):
+    """`roboscope bench assist`'s core: paired episodes per condition, figures with intervals,
+    differences from off, the plot and the partial file after each level."""
+    from roboscope_gym.bench import assist
+
+    res = assist.bench_assistance("target_reach", "expert", ("novice",), subjects=1, episodes_per_subject=2,
+                                  partial=tmp_path / "p.json")
+    s = res["levels"]["novice"]["summary"]
+    assert set(s) == set(assist.CONDITIONS) and all(s[c]["episodes"] == 2 for c in s)
+    assert "diff_vs_off" not in s["off"]["time_s"] and "diff_vs_off" in s["shared"]["time_s"]
+    rows = res["levels"]["novice"]["episodes"]
+    assert [r["seed"] for r in rows["off"]] == [r["seed"] for r in rows["ghost"]]  # paired: the same episodes
+    d = np.array([r["time_s"] for r in rows["shared"]]) - np.array([r["time_s"] for r in rows["off"]])
+    assert s["shared"]["time_s"]["diff_vs_off"]["mean"] == pytest.approx(d.mean())
+    assert all(0.0 <= r["success"] <= 1.0 and r["path_m"] > 0 for c in rows for r in rows[c])
+    assert json.loads((tmp_path / "p.json").read_text())["partial"] is True
+    assist.plot(res, tmp_path / "b.png")
+    assert (tmp_path / "b.png").stat().st_size > 5000

@@ -100,8 +100,9 @@ def summarise(rows: dict[str, list[dict]]) -> dict:
 
 def bench_assistance(task: str, policy: str, levels: tuple[str, ...], subjects: int, episodes_per_subject: int,
                      authority: float = 0.5, seed: int = 0, conditions: tuple[str, ...] = CONDITIONS,
-                     progress: Callable[[], None] | None = None) -> dict:
-    """The whole bench: every level x subject x episode seed under every condition."""
+                     progress: Callable[[], None] | None = None, partial: Path | None = None) -> dict:
+    """The whole bench: every level x subject x episode seed under every condition. With
+    `partial`, the result so far is written there after each level (a long run keeps its levels)."""
     from roboscope_gym.assessment.synthetic import SyntheticTrainee, make_subjects
     from roboscope_gym.policies.assist import Assistance, Assistant, load_policy
     from roboscope_gym.tasks import REGISTRY, resolve_task_name
@@ -126,6 +127,8 @@ def bench_assistance(task: str, policy: str, levels: tuple[str, ...], subjects: 
                     if progress is not None:
                         progress()
         result["levels"][level] = {"summary": summarise(rows), "episodes": rows}
+        if partial is not None:
+            write_json(partial, {**result, "wall_s": time.perf_counter() - t0, "partial": True})
     result["wall_s"] = time.perf_counter() - t0
     env.close()
     return result
@@ -173,14 +176,16 @@ def run(task: str, policy: str, out: Path, levels: tuple[str, ...], subjects: in
     from rich.progress import Progress
     from rich.table import Table
 
+    from roboscope_gym.tasks import REGISTRY, resolve_task_name
+
     console = console or Console()
     out.mkdir(parents=True, exist_ok=True)
     total = len(levels) * subjects * episodes_per_subject * len(CONDITIONS)
     with Progress(console=console, transient=True) as bar:
         t = bar.add_task(f"assistance bench on {task}", total=total)
+        name = f"assist_{REGISTRY[resolve_task_name(task)].gym_id.split('/')[-1]}"
         res = bench_assistance(task, policy, levels, subjects, episodes_per_subject, authority, seed,
-                               progress=lambda: bar.advance(t))
-    name = f"assist_{res['env_id'].split('/')[-1]}"
+                               progress=lambda: bar.advance(t), partial=out / f"{name}.partial.json")
     write_json(out / f"{name}.json", res)
     plot(res, out / f"{name}.png")
     table = Table(title=f"assistance on {res['env_id']} (policy {policy}, authority {authority}): "

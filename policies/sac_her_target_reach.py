@@ -8,7 +8,7 @@ running statistics (saved with the weights). Goal (issue 12): at least 90 % succ
 over 50 seeded evaluation episodes within an hour of a 2-core CPU.
 
     uv run python policies/sac_her_target_reach.py            # the full run, into outputs/sac_her_target_reach
-    uv run python policies/sac_her_target_reach.py --steps 300 --eval-episodes 2 --out /tmp/tiny
+    uv run python policies/sac_her_target_reach.py --steps 300 --eval-episodes 2 --out outputs/tiny
 """
 
 from roboscope_gym.policies.sb3 import Baseline, main

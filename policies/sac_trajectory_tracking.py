@@ -10,7 +10,7 @@ success threshold (1.5 mm) in at least 50 % of 50 seeded evaluation episodes, wi
 2-core CPU. Ctrl-C stops training early and still saves and evaluates the policy.
 
     uv run python policies/sac_trajectory_tracking.py          # the full run, into outputs/sac_trajectory_tracking
-    uv run python policies/sac_trajectory_tracking.py --steps 300 --eval-episodes 1 --out /tmp/tiny
+    uv run python policies/sac_trajectory_tracking.py --steps 300 --eval-episodes 1 --out outputs/tiny
 """
 
 from roboscope_gym.policies.sb3 import Baseline, main

@@ -303,7 +303,7 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
         from stable_baselines3.common.vec_env import VecNormalize
 
         env = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=NORM_CLIP, epsilon=NORM_EPS,
-                           gamma=kwargs_gamma(b))
+                           gamma=float(b.algo_kwargs.get("gamma", 0.99)))
     kwargs = dict(b.algo_kwargs)
     if b.her:
         from stable_baselines3 import HerReplayBuffer
@@ -368,7 +368,10 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     env.close()
 
     log(f"evaluating over {eval_episodes} seeded episodes (seeds {EVAL_SEED + 10_000}..)")
-    loaded = load_policy_from(out, b)
+    # the evaluation runs the policy as users load it (the saved weights, not the training's objects):
+    # the spec is written first, since load_policy reads it; the record below replaces it
+    write_json(out / SPEC, asdict(b))
+    loaded = load_policy(out)
     final = summarise(run_episodes(eval_env, loaded.act, eval_episodes, EVAL_SEED + 10_000))
     eval_env.close()
     #: training time without the curve's evaluations: wall clock, and this process's CPU time (on a
@@ -381,17 +384,6 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     plot_curve(curve, out / "curve.png", f"{b.name}: {b.algo.upper()}{' + HER' if b.her else ''} on {b.env_id}",
                goal=b.goal)
     return record
-
-
-def kwargs_gamma(b: Baseline) -> float:
-    return float(b.algo_kwargs.get("gamma", 0.99))
-
-
-def load_policy_from(out: Path, b: Baseline) -> LoadedPolicy:
-    """The policy just saved in `out`, loaded back the way users load it (the evaluation uses the
-    saved weights, not the training's objects)."""
-    write_json(out / SPEC, asdict(b))  # the spec first: load_policy reads it
-    return load_policy(out)
 
 
 #: task figures a learning curve shows beside the success rate: name -> (axis label, success threshold, m)

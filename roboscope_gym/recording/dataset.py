@@ -218,7 +218,7 @@ def check_resumable(root: Path, features: dict, fps: int, task: str | None = Non
     if sorted(cams["recorded"]) != sorted(cams["now"]):
         problems.append(f"it was recorded with the camera(s) {', '.join(cams['recorded']) or 'none'}, this session "
                         f"has {', '.join(cams['now']) or 'none'}")
-        hints.append("--camera " + " --camera ".join(cams["recorded"]))
+        hints.append("--camera " + " --camera ".join(cams["recorded"]) if cams["recorded"] else "--no-camera")
     sizes = {(tuple(recorded[k]["shape"][:2]), tuple(features[k]["shape"][:2]))
              for k in recorded if k in features and recorded[k].get("dtype") == "video"}
     for was, now in sorted(sizes):
@@ -373,7 +373,7 @@ class DemoWriter:
         with durability.sigint_held():
             try:
                 durability.write_episode_line(self.root, k, line)
-                with durability.atomic_lerobot_metadata():
+                with durability.atomic_lerobot_metadata(), _no_idle_embedding():
                     self.ds.save_episode()
                     self.ds.writer.close_writer()  # the data file's footer
                     durability.fsync_episode_files(self.root, self.ds.meta, data=True, videos=True)
@@ -444,3 +444,24 @@ def _remove_temp(root: Path) -> list[Path]:
             shutil.rmtree(p, ignore_errors=True)
             gone.append(p)
     return gone
+
+
+@contextlib.contextmanager
+def _no_idle_embedding():
+    """LeRobot's `save_episode` passes each episode's table through `embed_images`, a row-by-row
+    `datasets.map` of `embed_table_storage` that only changes image or audio columns stored as
+    files; these recordings have none (their images are videos, outside the table), and the map
+    over their ~50 columns cost about 0.1 s a frame, most of a state-only recording's time. While
+    this is active it is skipped for a table that has no such column, and runs as before otherwise."""
+    from datasets.features.features import require_storage_embed
+    from lerobot.datasets import dataset_writer
+
+    embed = dataset_writer.embed_images
+
+    def embed_if_needed(dataset):
+        if any(require_storage_embed(f) for f in dataset.features.values()):
+            return embed(dataset)
+        return dataset
+
+    with durability._patched((dataset_writer, "embed_images", embed_if_needed)):
+        yield

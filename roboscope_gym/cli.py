@@ -60,6 +60,20 @@ def _task_kwargs(text: str | None) -> dict:
     return kwargs
 
 
+def _checked_task_kwargs(task: str, text: str | None) -> dict:
+    """--task-kwargs for `task` (a name or a Gymnasium id), checked by building the task with them
+    before anything is written or run: a `UserError` naming what the task does not take."""
+    from roboscope_gym.tasks import resolve_task_name, task_class
+
+    kwargs = _task_kwargs(text)
+    if kwargs:
+        try:
+            task_class(resolve_task_name(task))(**kwargs)
+        except (TypeError, ValueError) as e:
+            raise UserError(f"--task-kwargs {text}: {e}") from None
+    return kwargs
+
+
 def _positive(value: float, option: str, unit: str) -> float:
     """`value` if it is a finite positive number, else a `UserError` (NaN passes `<= 0` checks)."""
     if not (math.isfinite(value) and value > 0):
@@ -134,6 +148,11 @@ def eval_cmd(
     episodes: int = typer.Option(10, "--episodes", "-n", min=1, help="Seeded episodes to run."),
     seed: int = typer.Option(0, help="Seed of the first episode."),
     out: Path = typer.Option(None, "--out", "-o", help="Folder for a JSON of every episode (optional)."),
+    task_kwargs: str = typer.Option(None, help='The task\'s options as JSON, e.g. \'{"n_objects": 1, "round_trip": false}\' '
+                                    "(default: the task's own); a LeRobot checkpoint's must be those of the recording "
+                                    "it was trained on, which is checked where that recording is on disk."),
+    episode_time: float = typer.Option(None, help="End each episode after this many seconds if it has not ended "
+                                       "(default: the task's cut-off, which a failed episode runs to)."),
 ) -> None:
     """Run a policy on a task and report success rate, mean time and the task's metrics."""
     from roboscope_gym.policies import evaluate
@@ -141,9 +160,12 @@ def eval_cmd(
     # a bad --out is refused before the episodes (which can take long), so no result is lost;
     # ValueError: an unknown task or policy, or a checkpoint that fails load_checkpoint's checks
     with _user_errors((UserError, ValueError)):
+        kwargs = _checked_task_kwargs(task, task_kwargs)
+        if episode_time is not None:
+            _positive(episode_time, "--episode-time", "seconds")
         if out is not None:
             _out_dir(out)
-        evaluate.run(task, policy, episodes, seed, out)
+        evaluate.run(task, policy, episodes, seed, out, task_kwargs=kwargs or None, episode_time_s=episode_time)
 
 
 @bench.command("env")
@@ -209,7 +231,11 @@ def record_cmd(
                                     "expert (the task's scripted expert, headless) or policy (a trained LeRobot policy, --policy-path)."),
     episodes: int = typer.Option(1, "--episodes", "-n", min=1, help="Episodes to save."),
     repo_id: str = typer.Option(None, help="Dataset id (default: local/<folder name>)."),
-    camera: list[str] = typer.Option(["endoscope"], "--camera", "-c", help="Camera to record (repeat for several)."),
+    camera: list[str] = typer.Option(None, "--camera", "-c", help="Camera to record (repeat for several; default: endoscope)."),
+    no_camera: bool = typer.Option(False, "--no-camera", help="Record no camera: the state and the environment state only, "
+                                   "nothing rendered (state-based policies; with --device expert or policy)."),
+    task_kwargs: str = typer.Option(None, help='The task\'s options as JSON, e.g. \'{"n_objects": 1, "round_trip": false}\' '
+                                    "(stored with every episode; replay and --resume use them)."),
     trainee: str = typer.Option("anonymous", help="Trainee id stored with every episode."),
     seed: int = typer.Option(0, help="Seed of the first episode (episode k uses seed + k)."),
     reset_time: float = typer.Option(None, min=0.0, help="Seconds to get ready before each episode (default 5 for people, 0 for experts)."),
@@ -230,12 +256,17 @@ def record_cmd(
     Left arrow = re-record this one, Esc = stop (save and finish)."""
     from roboscope_gym.recording import console
 
-    cameras = tuple(camera) + (("stereo_left", "stereo_right") if stereo else ())
-    with _user_errors(console.USER_ERRORS):
+    with _user_errors(console.USER_ERRORS + (UserError,)):
+        if no_camera and (camera or stereo):
+            raise UserError("--no-camera records no camera: leave out --camera and --stereo")
+        if no_camera and device not in console.POLICY_DEVICES:
+            raise UserError(f"--no-camera is for --device expert or policy: a person at --device {device} needs the endoscope")
+        cameras = () if no_camera else tuple(camera or ["endoscope"]) + (("stereo_left", "stereo_right") if stereo else ())
+        kwargs = _checked_task_kwargs(task, task_kwargs)
         console.record(task=task, root=root, device=device, episodes=episodes, repo_id=repo_id, cameras=tuple(dict.fromkeys(cameras)),
                        trainee=trainee, seed=seed, reset_time=reset_time, episode_time=episode_time, speed=speed,
                        rate=rate, vcodec=vcodec, realtime=realtime, window=window, twin=twin, resume=resume,
-                       policy_path=policy_path)
+                       policy_path=policy_path, task_kwargs=kwargs or None)
 
 
 @app.command("replay")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -16,27 +17,41 @@ from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy
 from roboscope_gym.teleop.devices.policy import lerobot_policy_device
 
 
-def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 0, progress=None) -> dict:
+def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 0, progress=None,
+             task_kwargs: dict | None = None, episode_time_s: float | None = None) -> dict:
+    """`policy` on `task` over `episodes` seeded episodes (seeds `seed`, `seed` + 1, ...).
+    `task_kwargs`: the task's options (None: its defaults; a checkpoint's are checked against the
+    recording it was trained on, where that is on disk); `episode_time_s`: end each episode after
+    that long (s) if it has not ended before (None: the task's cut-off), which a failed episode
+    otherwise runs to."""
     task = resolve_task_name(task)  # a name or a Gymnasium id
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
+    if episode_time_s is not None and not (np.isfinite(episode_time_s) and episode_time_s > 0):
+        raise ValueError(f"episode_time_s must be a positive number of seconds, got {episode_time_s}")
+    task_kwargs = dict(task_kwargs or {})
     if policy == "expert":
-        env = gym.make(REGISTRY[task].gym_id)
+        env = gym.make(REGISTRY[task].gym_id, task_kwargs=task_kwargs or None)
         agent = expert_device(env.unwrapped)
         act, reset = agent.policy, agent.reset
     elif is_saved_baseline(policy):
-        env, act, reset = _baseline_agent(task, Path(policy))
+        env, act, reset = _baseline_agent(task, Path(policy), task_kwargs)
     else:
-        env, act, reset = _checkpoint_agent(REGISTRY[task].gym_id, Path(policy))
+        env, act, reset = _checkpoint_agent(REGISTRY[task].gym_id, Path(policy), task_kwargs)
+    max_steps = None if episode_time_s is None else max(1, int(round(episode_time_s / env.unwrapped.dt)))
     rows = []
     t0 = time.perf_counter()
     steps = 0
     for ep in range(episodes):
         obs, info = env.reset(seed=seed + ep)
         reset()
+        n = 0
         while True:
             obs, _, term, trunc, info = env.step(act(obs))
             steps += 1
+            n += 1
+            if max_steps is not None and n >= max_steps and not term:
+                trunc = True  # --episode-time: cut off here, as the task's TimeLimit would at its cut-off
             if term or trunc:
                 break
         rows.append({"seed": seed + ep, "success": bool(info["is_success"]), "time_s": info["time"],
@@ -50,6 +65,9 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
         "task": task,
         "env_id": REGISTRY[task].gym_id,
         "policy": policy,
+        "task_kwargs": task_kwargs,
+        "episode_time_s": episode_time_s,
+        "seed": seed,
         "episodes": episodes,
         "success_rate": float(np.mean([r["success"] for r in rows])),
         #: episodes a measured violation ended (safety.measured), by rule
@@ -61,7 +79,7 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
     }
 
 
-def _baseline_agent(task: str, path: Path):
+def _baseline_agent(task: str, path: Path, task_kwargs: dict | None = None):
     """(env, act, reset) for a stable-baselines3 baseline saved by `policies.sb3.train`: its own env
     (the tools, velocities and task options it was trained with), the weights from safetensors."""
     loaded = load_policy(path)
@@ -69,15 +87,58 @@ def _baseline_agent(task: str, path: Path):
     if trained_on != task:
         raise ValueError(f"{path} was trained on {loaded.spec['env_id']} ({trained_on}), not on {task}: "
                          f"give --task {trained_on}")
+    own = loaded.spec["env_kwargs"].get("task_kwargs") or {}
+    if task_kwargs and task_kwargs != own:
+        raise ValueError(f"{path} was trained with the task options {json.dumps(own)}, not {json.dumps(task_kwargs)}: "
+                         "a baseline runs on its own env; leave out --task-kwargs")
     return loaded.env(), loaded.act, loaded.reset
 
 
-def _checkpoint_agent(gym_id: str, path: Path):
+def trained_on(path: Path) -> dict | None:
+    """What the recording a LeRobot checkpoint was trained on says about its task, where
+    lerobot-train's ``train_config.json`` (read as data) names a dataset root that is on disk with
+    ``meta/roboscope_episodes.jsonl``: ``{"root", "tasks", "task_kwargs"}`` (the sets of task names
+    and of task options, as JSON text, of its episodes); None where there is no such recording."""
+    from roboscope_gym.recording.dataset import read_episode_info
+
+    try:
+        cfg = json.loads((path / "train_config.json").read_text())
+        root = cfg["dataset"]["root"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(root, str) or not (Path(root) / "meta" / "roboscope_episodes.jsonl").is_file():
+        return None
+    info = read_episode_info(Path(root))
+    return {"root": root, "tasks": sorted({i.get("task") for i in info} - {None}),
+            "task_kwargs": sorted({json.dumps(i.get("task_kwargs") or {}, sort_keys=True) for i in info})}
+
+
+def check_trained_on(path: Path, task: str, task_kwargs: dict) -> None:
+    """A `ValueError` when the recording `path` was trained on (`trained_on`) is of another task,
+    or of other task options, than the env it is about to be evaluated on."""
+    rec = trained_on(path)
+    if rec is None:
+        return
+    if rec["tasks"] and rec["tasks"] != [task]:
+        raise ValueError(f"{path} was trained on {rec['root']}, a recording of {', '.join(rec['tasks'])}, not {task}: "
+                         f"give --task {rec['tasks'][0]}")
+    given = json.dumps(task_kwargs, sort_keys=True)
+    if rec["task_kwargs"] and rec["task_kwargs"] != [given]:
+        hint = ("its episodes differ" if len(rec["task_kwargs"]) > 1 else "leave out --task-kwargs"
+                if rec["task_kwargs"] == ["{}"] else f"give --task-kwargs '{rec['task_kwargs'][0]}'")
+        raise ValueError(f"{path} was trained on {rec['root']}, recorded with the task options "
+                         f"{' / '.join(rec['task_kwargs'])}, not {given}: {hint}")
+
+
+def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
     """(env, act, reset) for a LeRobot policy checkpoint, loaded by `load_checkpoint` (LeRobot's
     own processor steps only, safetensors weights). The env is the one `roboscope record` records
     on, so the policy sees what it was trained on: `RoboScopeEnv` with pixels and agent_pos (for the
     goal task too, not its goal view), at the cameras and image size of the policy's inputs (from
-    its config.json), behind a `TimeLimit` at the task's cut-off."""
+    its config.json), or, for a policy with no image input, the state observation (nothing
+    rendered); with `task_kwargs` (the task's options), behind a `TimeLimit` at the task's cut-off.
+    Where the recording the checkpoint was trained on is on disk, its task and task options must
+    be these (`check_trained_on`)."""
     from gymnasium.wrappers import TimeLimit
 
     from roboscope_gym.envs.base import RoboScopeEnv
@@ -87,18 +148,25 @@ def _checkpoint_agent(gym_id: str, path: Path):
         raise ValueError(f"unknown policy {str(path)!r}: give 'expert' (the scripted oracle), a LeRobot checkpoint "
                          "folder (lerobot-train's .../pretrained_model, with a config.json) or a baseline's folder "
                          "(baseline.json and policy.safetensors, from a script in policies/)")
+    task = resolve_task_name(gym_id)
+    task_kwargs = dict(task_kwargs or {})
     ckpt = load_checkpoint(path)
+    check_trained_on(path, task, task_kwargs)
     features = ckpt.cfg.input_features
     cams = [k.split(".")[-1] for k in features if k.startswith("observation.images.")]
-    shape = features[f"observation.images.{cams[0]}"].shape if cams else (3, 240, 320)
-    inner = RoboScopeEnv(resolve_task_name(gym_id), obs_type="pixels_agent_pos", cameras=tuple(cams) or ("endoscope",),
-                         image_size=(int(shape[1]), int(shape[2])))
+    if cams:
+        shape = features[f"observation.images.{cams[0]}"].shape
+        inner = RoboScopeEnv(task, obs_type="pixels_agent_pos", cameras=tuple(cams), image_size=(int(shape[1]), int(shape[2])),
+                             task_kwargs=task_kwargs or None)
+    else:  # a state-based policy: no camera to render
+        inner = RoboScopeEnv(task, obs_type="state", cameras=(), task_kwargs=task_kwargs or None)
     env = TimeLimit(inner, inner.max_episode_steps)
     dev = lerobot_policy_device(inner, ckpt)
     return env, dev.policy, dev.reset
 
 
-def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, console=None) -> dict:
+def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, console=None,
+        task_kwargs: dict | None = None, episode_time_s: float | None = None) -> dict:
     from rich.console import Console
     from rich.progress import Progress
     from rich.table import Table
@@ -112,8 +180,12 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
             raise ValueError(f"{path} is a folder: the results file cannot be written there; give another --out")
     with Progress(console=console, transient=True) as bar:
         t = bar.add_task(f"{policy} on {task}", total=episodes)
-        res = evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t))
-    table = Table(title=f"{policy_label(policy)} on {res['env_id']}: {episodes} seeded episodes (seeds {seed}..{seed + episodes - 1})")
+        res = evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t), task_kwargs=task_kwargs,
+                       episode_time_s=episode_time_s)
+    options = (f", task options {json.dumps(res['task_kwargs'])}" if res["task_kwargs"] else "") + (
+        f", episodes cut off at {episode_time_s:g} s" if episode_time_s is not None else "")
+    table = Table(title=f"{policy_label(policy)} on {res['env_id']}{options}: {episodes} seeded episodes "
+                        f"(seeds {seed}..{seed + episodes - 1})")
     table.add_column("metric")
     table.add_column("value", justify="right")
     table.add_row("success rate", f"{res['success_rate']:.1%}")

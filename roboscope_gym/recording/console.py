@@ -58,7 +58,7 @@ def episode_line(n: int, episodes: int, info) -> str:
 def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | None, cameras: tuple[str, ...],
            trainee: str, seed: int, reset_time: float | None, episode_time: float | None, speed: float | None,
            rate: float, vcodec: str, realtime: bool | None, window: bool, twin: bool, resume: bool,
-           policy_path: Path | None = None) -> dict:
+           policy_path: Path | None = None, task_kwargs: dict | None = None) -> dict:
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     console = Console()
@@ -68,7 +68,7 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
         seed=seed, realtime=person if realtime is None else realtime,
         reset_time_s=(5.0 if person else 0.0) if reset_time is None else reset_time, episode_time_s=episode_time,
         speed=speed, control_rate_hz=rate, vcodec=vcodec,
-        resume=resume,
+        resume=resume, task_kwargs=task_kwargs or None,
     )
     # before the env is built: a quick, clear refusal (DemoWriter checks again, with the env's features)
     from roboscope_gym.recording.dataset import check_destination, require_dataset
@@ -103,8 +103,10 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
         env.render_mode = "human"
     max_frames = env.max_episode_steps if episode_time is None else int(round(episode_time / env.dt))
     columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+    options = f"task options {json.dumps(task_kwargs)}, " if task_kwargs else ""
     console.print(f"recording [bold]{env.task}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
-                  f"cameras {', '.join(cameras)}, {env.cfg.control.rate_hz:.0f} Hz control, {env.cfg.control.fps} fps"
+                  f"cameras {', '.join(cameras) or 'none (state only)'}, {options}"
+                  f"{env.cfg.control.rate_hz:.0f} Hz control, {env.cfg.control.fps} fps"
                   + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, Esc = stop"))
     with Progress(*columns, console=console) as progress:
         ep_bar = progress.add_task("episodes", total=episodes)

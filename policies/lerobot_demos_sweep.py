@@ -1,0 +1,410 @@
+"""LeRobot ACT and diffusion baselines trained on the scripted expert's recordings: success rate
+against the number of demonstrations.
+
+For one task (and its options) and one policy type, for each demonstration count N:
+
+1. the expert's recording (`roboscope record --device expert --no-camera`, state only: the
+   observation.state and observation.environment_state a state-based policy reads) is made once,
+   or reused, or topped up with `--resume` to the largest N;
+2. a training copy of it with only the columns a policy reads (observation.state,
+   observation.environment_state, action; LeRobot's `remove_feature`) is made once: LeRobot's
+   loader reads every column of a frame it samples, and the recordings' ~50 (safety events per
+   tick, assessment figures) made each training sample ~0.3 s instead of ~7 ms here;
+3. `lerobot-train` trains on its first N episodes (`--dataset.episodes='[0,...,N-1]'`), offline on
+   the CPU, a model sized for it; its log is ``<run>/train.log`` and its checkpoint
+   ``<run>/train/checkpoints/last/pretrained_model``;
+4. `roboscope eval` runs the checkpoint over `--eval-episodes` seeded episodes, seeds from
+   `--eval-seed` (1 000 000: disjoint from the recording's 0, 1, ...), into ``<run>/eval/``.
+
+Then ``<out>/table.json`` and ``<out>/success_vs_demos.png`` are written from every run's eval
+JSON under `--out` (several calls, one per task and policy, add up into one table and plot):
+success rate with its 95 % Wilson interval against N, one line per policy and task.
+
+    uv run python policies/lerobot_demos_sweep.py --task TargetTouch-v0 --policy act --demos 10 25 50 100 --steps 1000
+
+Normalisation statistics: lerobot-train takes them from the dataset's ``meta/stats.json``, which
+covers all its recorded episodes, also those left out by ``--dataset.episodes``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+POLICIES = ("act", "diffusion")
+#: training and evaluation seeds: the recording's episodes use 0, 1, ..., the evaluation these on
+EVAL_SEED = 1_000_000
+#: the offline flags of the README's recipe (no download, no Weights & Biases, no upload, CPU)
+OFFLINE = ["--policy.device=cpu", "--policy.push_to_hub=false", "--wandb.enable=false"]
+#: small models for the CPU. ACT: no VAE (the expert is deterministic), no backbone (no image).
+#: Diffusion: a 2-level U-Net, 16-step horizon, DDIM with 10 denoising steps at inference.
+#: Both: the environment state normalised too. LeRobot's default `normalization_mapping` names
+#: VISUAL, STATE and ACTION only, so an ENV feature passes as it is (IDENTITY): target and tip
+#: positions in metres, whose millimetre differences the policy must tell apart.
+POLICY_FLAGS = {
+    "act": ["--policy.type=act", "--policy.pretrained_backbone_weights=null", "--policy.dim_model=128",
+            "--policy.n_heads=4", "--policy.dim_feedforward=512", "--policy.n_encoder_layers=2",
+            "--policy.n_decoder_layers=1", "--policy.chunk_size=20", "--policy.n_action_steps=20",
+            "--policy.use_vae=false",
+            '--policy.normalization_mapping={"VISUAL":"MEAN_STD","STATE":"MEAN_STD","ENV":"MEAN_STD","ACTION":"MEAN_STD"}'],
+    "diffusion": ["--policy.type=diffusion", "--policy.down_dims=[64,128]", "--policy.diffusion_step_embed_dim=64",
+                  "--policy.n_obs_steps=2", "--policy.horizon=16", "--policy.n_action_steps=8",
+                  "--policy.drop_n_last_frames=7", "--policy.noise_scheduler_type=DDIM",
+                  "--policy.num_inference_steps=10",
+                  '--policy.normalization_mapping={"VISUAL":"MEAN_STD","STATE":"MIN_MAX","ENV":"MIN_MAX","ACTION":"MIN_MAX"}'],
+}
+#: the columns a state-based policy reads (LeRobot adds its index columns)
+TRAIN_COLUMNS = ("observation.state", "observation.environment_state", "action")
+LEROBOT_COLUMNS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+#: the metric that shows partial progress, per task (the table keeps every mean metric)
+PROGRESS_METRIC = {"target_touch": "targets_touched", "peg_transfer": "transfers_done"}
+
+
+def exe(name: str) -> str:
+    """An executable of this Python's environment (roboscope, lerobot-train)."""
+    path = Path(sys.executable).with_name(name)
+    return str(path) if path.exists() else name
+
+
+def slug(task: str, task_kwargs: dict) -> str:
+    """A folder name for a task and its options: ``target_touch``, ``peg_transfer_n_objects-1_round_trip-False``."""
+    from roboscope_gym.tasks import resolve_task_name
+
+    extra = "_".join(f"{k}-{v}" for k, v in sorted(task_kwargs.items()))
+    return resolve_task_name(task) + (f"_{extra}" if extra else "")
+
+
+def child_env() -> dict:
+    """The environment of the commands run here: offline, headless, and one thread each (this
+    runs beside other work on few cores: more threads than cores only wait for each other)."""
+    return {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled",
+            "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+
+
+def run_logged(cmd: list[str], log: Path, on_line=None) -> float:
+    """Run `cmd`, its output into `log` (and each line to `on_line`); its wall time (s). A failure
+    raises with the log's tail."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    with open(log, "w") as f:
+        f.write("$ " + shlex.join(cmd) + "\n")
+        f.flush()
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=child_env(), text=True,
+                                bufsize=1)
+        for line in proc.stdout:
+            f.write(line)
+            if on_line is not None:
+                on_line(line)
+        rc = proc.wait()
+    wall = time.perf_counter() - t0
+    if rc != 0:
+        tail = log.read_text()[-3000:]
+        raise RuntimeError(f"{cmd[0]} failed (exit {rc}); its log is {log}:\n{tail}")
+    return wall
+
+
+# --- 1, 2: the recording and its training copy ------------------------------------------------------
+
+def record_command(task: str, task_kwargs: dict, root: Path, episodes: int, resume: bool) -> list[str]:
+    cmd = [exe("roboscope"), "record", "--task", task, "--device", "expert", "--episodes", str(episodes),
+           "--no-camera", "--root", str(root)]
+    if task_kwargs:
+        cmd += ["--task-kwargs", json.dumps(task_kwargs)]
+    return cmd + (["--resume"] if resume else [])
+
+
+def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, say) -> dict:
+    """The expert's recording at `root` with at least `episodes` episodes of `task` with
+    `task_kwargs`: recorded, or topped up, or reused as it is. Returns what was done."""
+    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.tasks import resolve_task_name
+
+    name = resolve_task_name(task)
+    have = 0
+    if root.exists():
+        info = read_episode_info(root)
+        tasks = {i.get("task") for i in info}
+        options = {json.dumps(i.get("task_kwargs") or {}, sort_keys=True) for i in info}
+        if info and (tasks != {name} or options != {json.dumps(task_kwargs, sort_keys=True)}):
+            raise SystemExit(f"{root} holds {sorted(tasks)} episodes with the options {sorted(options)}, not {name} "
+                             f"with {json.dumps(task_kwargs)}: give another --data")
+        if any(i.get("device") != "expert" for i in info):
+            raise SystemExit(f"{root} holds episodes that are not the scripted expert's: give another --data")
+        have = len(info)
+    if have >= episodes:
+        say(f"reusing {root}: {have} expert episodes (seeds {info[0]['seed']}..{info[-1]['seed']})")
+        return {"root": str(root), "recorded_now": 0, "episodes": have, "wall_s": 0.0}
+    cmd = record_command(task, task_kwargs, root, episodes - have, resume=have > 0)
+    say(f"recording {episodes - have} expert episode(s) into {root}" + (f" (after its {have})" if have else "")
+        + f": {shlex.join(cmd)}")
+    from roboscope_gym.recording import console
+
+    t0 = time.perf_counter()  # what `roboscope record` runs for that command, in this process
+    console.record(task=task, root=root, device="expert", episodes=episodes - have, repo_id=None, cameras=(),
+                   trainee="anonymous", seed=0, reset_time=None, episode_time=None, speed=None, rate=None,
+                   vcodec="h264", realtime=None, window=False, twin=False, resume=have > 0,
+                   task_kwargs=task_kwargs or None)
+    return {"root": str(root), "recorded_now": episodes - have, "episodes": episodes,
+            "wall_s": round(time.perf_counter() - t0, 1), "command": shlex.join(cmd)}
+
+
+def training_copy(root: Path, say) -> Path:
+    """``<root>_train``: `root` with only `TRAIN_COLUMNS` (and LeRobot's index columns), made with
+    LeRobot's `remove_feature`, plus the recording's ``meta/roboscope_episodes.jsonl`` (the task and
+    its options: `roboscope eval` checks a checkpoint against them). Remade when `root` has more
+    episodes than the copy."""
+    from lerobot.datasets.dataset_tools import remove_feature
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.recording.video import video_backend
+
+    dst = root.with_name(root.name + "_train")
+    n = len(read_episode_info(root))
+    if dst.exists():
+        info = json.loads((dst / "meta" / "info.json").read_text())
+        if info.get("total_episodes") == n:
+            return dst
+        shutil.rmtree(dst)
+    say(f"making {dst}: {root}'s {n} episodes with the columns {', '.join(TRAIN_COLUMNS)} only")
+    src = LeRobotDataset(f"local/{root.name}", root=root, video_backend=video_backend())
+    drop = [k for k in src.meta.features if k not in TRAIN_COLUMNS + LEROBOT_COLUMNS]
+    remove_feature(src, drop, output_dir=dst, repo_id=f"local/{dst.name}")
+    shutil.copy2(root / "meta" / "roboscope_episodes.jsonl", dst / "meta" / "roboscope_episodes.jsonl")
+    return dst
+
+
+# --- 3, 4: training and evaluation -------------------------------------------------------------------
+
+def train_command(policy: str, data: Path, demos: int, steps: int, batch_size: int, lr: float | None, seed: int,
+                  out: Path) -> list[str]:
+    cmd = [exe("lerobot-train"), f"--dataset.repo_id=local/{data.name}", f"--dataset.root={data}",
+           "--dataset.video_backend=pyav", f"--dataset.episodes={json.dumps(list(range(demos)), separators=(',', ':'))}",
+           *POLICY_FLAGS[policy], *OFFLINE, f"--steps={steps}", f"--batch_size={batch_size}", "--num_workers=0",
+           f"--log_freq={max(1, steps // 20)}", f"--save_freq={steps}", f"--seed={seed}", f"--output_dir={out}"]
+    if lr is not None:
+        cmd.append(f"--policy.optimizer_lr={lr}")
+    return cmd
+
+
+def eval_command(task: str, task_kwargs: dict, ckpt: Path, episodes: int, seed: int, episode_time: float | None,
+                 out: Path) -> list[str]:
+    cmd = [exe("roboscope"), "eval", "--task", task, "--policy", str(ckpt), "--episodes", str(episodes),
+           "--seed", str(seed), "--out", str(out)]
+    if task_kwargs:
+        cmd += ["--task-kwargs", json.dumps(task_kwargs)]
+    if episode_time is not None:
+        cmd += ["--episode-time", f"{episode_time:g}"]
+    return cmd
+
+
+def wilson(k: int, n: int) -> tuple[float, float]:
+    from roboscope_gym.policies.sb3 import wilson as w
+
+    return w(k, n)
+
+
+def run_one(args, policy: str, demos: int, data: Path, run_dir: Path, progress, bar) -> dict:
+    """Train and evaluate one (policy, N); a finished run (its ``run.json``) with the same commands is reused."""
+    train_out = run_dir / "train"
+    ckpt = train_out / "checkpoints" / "last" / "pretrained_model"
+    tcmd = train_command(policy, data, demos, args.steps, args.batch_size, args.lr, args.train_seed, train_out)
+    ecmd = eval_command(args.task, args.task_kwargs, ckpt, args.eval_episodes, args.eval_seed, args.episode_time,
+                        run_dir / "eval")
+    record = run_dir / "run.json"
+    if record.exists():
+        old = json.loads(record.read_text())
+        if old.get("train_command") == shlex.join(tcmd) and old.get("eval_command") == shlex.join(ecmd):
+            progress.update(bar, completed=2, description=f"{policy} N={demos}: reused {record}")
+            return old
+    if train_out.exists():
+        shutil.rmtree(train_out)  # an unfinished or different run: lerobot-train refuses an existing folder
+    progress.update(bar, description=f"{policy} N={demos}: training", completed=0)
+
+    def on_line(line: str) -> None:
+        m = re.search(r"\bstep:(\d+)(K?)\b", line)
+        if m:
+            step = int(m.group(1)) * (1000 if m.group(2) else 1)
+            progress.update(bar, completed=min(step / args.steps, 1.0),
+                            description=f"{policy} N={demos}: training, step {step}/{args.steps}")
+
+    train_wall = run_logged(tcmd, run_dir / "train.log", on_line)
+    progress.update(bar, completed=1, description=f"{policy} N={demos}: {args.eval_episodes} eval episodes")
+    from roboscope_gym.policies import evaluate
+
+    t0 = time.perf_counter()  # what `roboscope eval` runs for `ecmd`, in this process (its own progress bar)
+    if (run_dir / "eval").exists():
+        shutil.rmtree(run_dir / "eval")
+    (run_dir / "eval").mkdir(parents=True)
+    evaluate.run(args.task, str(ckpt), args.eval_episodes, args.eval_seed, run_dir / "eval", console=progress.console,
+                 task_kwargs=args.task_kwargs or None, episode_time_s=args.episode_time)
+    eval_wall = time.perf_counter() - t0
+    files = sorted((run_dir / "eval").glob("eval_*.json"))
+    if len(files) != 1:
+        raise RuntimeError(f"expected one eval JSON in {run_dir / 'eval'}, found {[f.name for f in files]}")
+    res = {"policy": policy, "demos": demos, "steps": args.steps, "batch_size": args.batch_size, "lr": args.lr,
+           "train_seed": args.train_seed, "train_wall_s": round(train_wall, 1), "eval_wall_s": round(eval_wall, 1),
+           "checkpoint": str(ckpt), "eval_json": str(files[0]), "train_log": str(run_dir / "train.log"),
+           "train_command": shlex.join(tcmd), "eval_command": shlex.join(ecmd)}
+    record.write_text(json.dumps(res, indent=2))
+    progress.update(bar, completed=2, description=f"{policy} N={demos}: done")
+    return res
+
+
+# --- the table and the plot -------------------------------------------------------------------------
+
+def collect(out: Path) -> list[dict]:
+    """One row per run under `out` (``*/*/n*/run.json``), its figures read from its eval JSON."""
+    rows = []
+    for record in sorted(out.glob("*/*/n*/run.json")):
+        run = json.loads(record.read_text())
+        ev = json.loads(Path(run["eval_json"]).read_text())
+        n = ev["episodes"]
+        k = sum(bool(e["success"]) for e in ev["episodes_detail"])
+        lo, hi = wilson(k, n)
+        progress_key = PROGRESS_METRIC.get(ev["task"])
+        rows.append({
+            "task": ev["task"], "env_id": ev["env_id"], "task_kwargs": ev.get("task_kwargs") or {},
+            "policy": run["policy"], "demos": run["demos"], "steps": run["steps"], "batch_size": run["batch_size"],
+            "lr": run.get("lr"), "eval_episodes": n, "eval_seeds": [ev["seed"], ev["seed"] + n - 1],
+            "episode_time_s": ev.get("episode_time_s"), "successes": k, "success_rate": ev["success_rate"],
+            "ci95": [lo, hi], "progress_metric": progress_key,
+            "progress_mean": ev["mean"].get(progress_key) if progress_key else None, "mean": ev["mean"],
+            "train_wall_s": run["train_wall_s"], "eval_wall_s": run["eval_wall_s"], "checkpoint": run["checkpoint"],
+            "eval_json": run["eval_json"], "train_log": run["train_log"], "train_command": run["train_command"],
+            "eval_command": run["eval_command"]})
+    rows.sort(key=lambda r: (r["task"], json.dumps(r["task_kwargs"], sort_keys=True), r["policy"], r["demos"]))
+    return rows
+
+
+def curve_label(row: dict) -> str:
+    opts = ", ".join(f"{k}={v}" for k, v in sorted(row["task_kwargs"].items()))
+    return f"{row['policy']} on {row['env_id'].split('/')[-1]}" + (f" ({opts})" if opts else "")
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    curves: dict[str, list[dict]] = {}
+    for r in rows:
+        curves.setdefault(curve_label(r), []).append(r)
+    for label, rs in curves.items():
+        rs = sorted(rs, key=lambda r: r["demos"])
+        x = [r["demos"] for r in rs]
+        y = [r["success_rate"] for r in rs]
+        err = [[r["success_rate"] - r["ci95"][0] for r in rs], [r["ci95"][1] - r["success_rate"] for r in rs]]
+        steps = sorted({r["steps"] for r in rs})
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=4, label=f"{label}, {'/'.join(map(str, steps))} steps")
+    ax.set_xscale("log")
+    xs = sorted({r["demos"] for r in rows})
+    ax.set_xticks(xs, [str(v) for v in xs])
+    ax.minorticks_off()
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_xlabel("expert demonstrations trained on")
+    ax.set_ylabel("success rate (95 % Wilson interval)")
+    n = sorted({r["eval_episodes"] for r in rows})
+    ax.set_title(f"LeRobot policies, state only, CPU: {'/'.join(map(str, n))} seeded episodes each", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def write_table(out: Path) -> list[dict]:
+    rows = collect(out)
+    (out / "table.json").write_text(json.dumps({"rows": rows}, indent=2))
+    if rows:
+        plot(rows, out / "success_vs_demos.png")
+    return rows
+
+
+# --- the command line -------------------------------------------------------------------------------
+
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", required=True, help="the task: its Gymnasium id or name (TargetTouch-v0, peg_transfer)")
+    p.add_argument("--task-kwargs", type=json.loads, default={},
+                   help='the task\'s options as JSON, e.g. \'{"n_objects": 1, "round_trip": false}\'')
+    p.add_argument("--policy", choices=POLICIES, nargs="+", default=["act"], help="policy type(s), run one after the other")
+    p.add_argument("--demos", type=int, nargs="+", default=[10, 25, 50, 100], help="demonstration counts")
+    p.add_argument("--steps", type=int, default=1000, help="lerobot-train steps per run")
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=1e-4, help="the policy's optimizer_lr (ACT's default is 1e-5)")
+    p.add_argument("--train-seed", type=int, default=1000, help="lerobot-train's --seed")
+    p.add_argument("--eval-episodes", type=int, default=50)
+    p.add_argument("--eval-seed", type=int, default=EVAL_SEED, help="seed of the first evaluation episode")
+    p.add_argument("--episode-time", type=float, default=None,
+                   help="end each evaluation episode after this many seconds (default: the task's cut-off)")
+    p.add_argument("--data", type=Path, default=None,
+                   help="the expert recording (default: datasets/expert_state_<task>[_<options>])")
+    p.add_argument("--out", type=Path, default=Path("results/lerobot_demos"))
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (logs only)")
+    args = p.parse_args(argv)
+    if not isinstance(args.task_kwargs, dict):
+        p.error("--task-kwargs must be a JSON object")
+    if min(args.demos) < 1 or args.steps < 1 or args.eval_episodes < 1:
+        p.error("--demos, --steps and --eval-episodes must be at least 1")
+    return args
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    import torch
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    args = parse(argv)
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))  # the in-process evaluation's
+    console = Console()
+    name = slug(args.task, args.task_kwargs)
+    data = args.data or Path("datasets") / f"expert_state_{name}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rec = ensure_recording(args.task, args.task_kwargs, data, max(args.demos), console.print)
+    train_data = training_copy(data, console.print)
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed:.2f}/{task.total:.0f}"),
+               TimeElapsedColumn())
+    runs = []
+    with Progress(*columns, console=console, disable=args.no_progress) as progress:
+        todo = [(policy, demos) for policy in dict.fromkeys(args.policy) for demos in sorted(set(args.demos))]
+        overall = progress.add_task(f"{'+'.join(dict.fromkeys(args.policy))} on {name}", total=len(todo))
+        for policy, demos in todo:
+            bar = progress.add_task(f"{policy} N={demos}", total=2)
+            res = run_one(args, policy, demos, train_data, args.out / name / policy / f"n{demos:03d}", progress, bar)
+            runs.append(res)
+            progress.advance(overall)
+            console.print(f"{policy} N={demos}: trained in {res['train_wall_s']:.0f} s, evaluated in "
+                          f"{res['eval_wall_s']:.0f} s; training log {res['train_log']}")
+    rows = write_table(args.out)
+    summary = {"task": args.task, "task_kwargs": args.task_kwargs, "policies": list(args.policy), "recording": rec,
+               "wall_s": round(time.perf_counter() - t0, 1), "runs": runs}
+    (args.out / f"sweep_{name}_{'+'.join(dict.fromkeys(args.policy))}.json").write_text(json.dumps(summary, indent=2))
+    from rich.table import Table
+
+    table = Table(title=f"success rate against demonstrations ({args.out / 'table.json'})")
+    for c in ("task", "policy", "demos", "steps", "success", "95 % CI", "train s", "eval s"):
+        table.add_column(c)
+    for r in rows:
+        table.add_row(curve_label(r).split(" on ", 1)[1], r["policy"], str(r["demos"]), str(r["steps"]),
+                      f"{r['successes']}/{r['eval_episodes']}", f"{r['ci95'][0]:.2f}-{r['ci95'][1]:.2f}",
+                      f"{r['train_wall_s']:.0f}", f"{r['eval_wall_s']:.0f}")
+    console.print(table)
+    console.print(f"wrote {args.out / 'table.json'} and {args.out / 'success_vs_demos.png'} "
+                  f"({summary['wall_s']:.0f} s in all)")
+    return rows
+
+
+if __name__ == "__main__":
+    main()

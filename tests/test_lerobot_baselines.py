@@ -1,0 +1,190 @@
+"""LeRobot baselines on the experts' recordings: state-only recording with task options, a
+state-only checkpoint evaluated on the env it was trained for, the demonstrations sweep
+(policies/lerobot_demos_sweep.py) on a tiny budget, and the shipped checkpoint."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from roboscope_gym.cli import app
+
+REPO = Path(__file__).parents[1]
+PEG1 = {"n_objects": 1, "round_trip": False}
+
+
+def _sweep():
+    spec = importlib.util.spec_from_file_location("lerobot_demos_sweep", REPO / "policies" / "lerobot_demos_sweep.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_record_state_only_with_task_options(tmp_path):
+    from roboscope_gym.recording.dataset import read_episode_info
+
+    root = tmp_path / "peg1"
+    r = CliRunner().invoke(app, ["record", "--task", "peg_transfer", "--device", "expert", "--no-camera",
+                                 "--task-kwargs", json.dumps(PEG1), "--episode-time", "0.4", "--root", str(root)])
+    assert r.exit_code == 0, r.output
+    said = r.output.replace("\n", " ")
+    assert "cameras none (state only)" in said and '"n_objects": 1' in said
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert not [k for k, v in info["features"].items() if v["dtype"] in ("video", "image")]
+    assert info["features"]["observation.environment_state"]["shape"] == [13]  # one object: 7 + two tips
+    assert info["total_frames"] == 10
+    [ep] = read_episode_info(root)
+    assert ep["task_kwargs"] == PEG1 and ep["task"] == "peg_transfer"
+    # refused before anything is written
+    for args, said in ((["--task-kwargs", '{"n_object": 1}'], "unexpected keyword argument 'n_object'"),
+                       (["--task-kwargs", "[1]"], "must be a JSON object"),
+                       (["--camera", "overview"], "--no-camera records no camera"),
+                       (["--device", "keyboard"], "--no-camera is for --device expert or policy")):
+        cmd = ["record", "--task", "peg_transfer", "--device", "expert", "--no-camera", "--root", str(tmp_path / "x")]
+        r = CliRunner().invoke(app, cmd + args)
+        assert r.exit_code == 2 and said in r.output.replace("\n", " "), (args, r.output)
+        assert not (tmp_path / "x").exists()
+
+
+def _state_act(folder: Path, env_dim: int) -> Path:
+    """A tiny untrained state-only ACT checkpoint (observation.state + environment_state), saved
+    as lerobot-train saves one."""
+    import torch
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from lerobot.policies.act.modeling_act import ACTPolicy
+    from lerobot.policies.factory import make_pre_post_processors
+
+    torch.manual_seed(0)
+    cfg = ACTConfig(
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (14,)),
+                        "observation.environment_state": PolicyFeature(FeatureType.ENV, (env_dim,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (10,))},
+        device="cpu", push_to_hub=False, pretrained_backbone_weights=None, dim_model=32, n_heads=2,
+        dim_feedforward=64, n_encoder_layers=1, n_decoder_layers=1, use_vae=False, chunk_size=5, n_action_steps=5)
+    stats = {"observation.state": {"mean": torch.zeros(14), "std": torch.ones(14)},
+             "observation.environment_state": {"mean": torch.zeros(env_dim), "std": torch.ones(env_dim)},
+             "action": {"mean": torch.zeros(10), "std": torch.full((10,), 0.5)}}
+    pre, post = make_pre_post_processors(cfg, dataset_stats=stats)
+    ACTPolicy(cfg).save_pretrained(folder)
+    pre.save_pretrained(folder)
+    post.save_pretrained(folder)
+    return folder
+
+
+def test_a_state_only_checkpoint_evaluates_on_the_state_env_with_the_task_options(tmp_path):
+    from roboscope_gym.policies.evaluate import _checkpoint_agent, evaluate
+
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    env, act, reset = _checkpoint_agent("RoboScope/PegTransfer-v0", ckpt, PEG1)
+    obs, _ = env.reset(seed=3)
+    reset()
+    assert set(obs) == {"agent_pos", "environment_state"}  # nothing rendered
+    assert env.unwrapped.cameras == () and obs["environment_state"].shape == (13,)
+    assert env.unwrapped.exercise.n == 1 and not env.unwrapped.exercise.round_trip
+    a = act(obs)
+    assert a.shape == (10,) and np.isfinite(a).all()
+    env.close()
+    res = evaluate("peg_transfer", str(ckpt), episodes=2, seed=1_000_000, task_kwargs=PEG1, episode_time_s=0.4)
+    assert res["task_kwargs"] == PEG1 and res["seed"] == 1_000_000 and res["episode_time_s"] == 0.4
+    assert [r["seed"] for r in res["episodes_detail"]] == [1_000_000, 1_000_001]
+    assert all(r["truncated"] and r["time_s"] == pytest.approx(0.4) for r in res["episodes_detail"])
+
+
+def test_eval_checks_the_task_options_against_the_training_recording(tmp_path):
+    """A checkpoint whose train_config.json names a recording on disk is evaluated only with that
+    recording's task and task options."""
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    data = tmp_path / "data"
+    (data / "meta").mkdir(parents=True)
+    (data / "meta" / "roboscope_episodes.jsonl").write_text(
+        json.dumps({"episode_index": 0, "seed": 0, "task": "peg_transfer", "task_kwargs": PEG1}) + "\n")
+    (ckpt / "train_config.json").write_text(json.dumps({"dataset": {"root": str(data)}}))
+    runner = CliRunner()
+    base = ["eval", "--policy", str(ckpt), "-n", "1", "--episode-time", "0.2"]
+    r = runner.invoke(app, base + ["--task", "peg_transfer"])
+    assert r.exit_code == 2 and "recorded with the task options" in r.output.replace("\n", " "), r.output
+    assert "give --task-kwargs '{\"n_objects\": 1, \"round_trip\": false}'" in r.output.replace("\n", " ")
+    r = runner.invoke(app, base + ["--task", "target_touch"])
+    assert r.exit_code == 2 and "a recording of peg_transfer, not target_touch" in r.output.replace("\n", " "), r.output
+    r = runner.invoke(app, base + ["--task", "peg_transfer", "--task-kwargs", json.dumps(PEG1), "--out", str(tmp_path / "ev")])
+    assert r.exit_code == 0, r.output
+    [out] = (tmp_path / "ev").glob("eval_PegTransfer-v0_*.json")
+    assert json.loads(out.read_text())["task_kwargs"] == PEG1
+    for bad, said in ((["--episode-time", "0"], "--episode-time must be a positive number"),
+                      (["--task-kwargs", '{"n_objects": 9}'], "--task-kwargs")):
+        r = runner.invoke(app, ["eval", "--task", "peg_transfer", "--policy", str(ckpt), "-n", "1", *bad])
+        assert r.exit_code == 2 and said in r.output.replace("\n", " "), r.output
+
+
+def test_the_sweep_on_a_tiny_budget(tmp_path, monkeypatch):
+    """The short goal task: ACT trained for 2 steps on 1 recorded episode, then diffusion on 2 (the
+    recording topped up with --resume), each evaluated for 1 short episode; the table's figures
+    are those of the eval JSONs, and a finished run is reused."""
+    sweep = _sweep()
+    monkeypatch.chdir(tmp_path)
+    out, data = tmp_path / "out", tmp_path / "data" / "reach"
+    common = ["--task", "target_reach", "--steps", "2", "--batch-size", "4", "--eval-episodes", "1",
+              "--episode-time", "0.4", "--data", str(data), "--out", str(out), "--no-progress"]
+    rows = sweep.main([*common, "--policy", "act", "--demos", "1"])
+    assert [(r["policy"], r["demos"]) for r in rows] == [("act", 1)]
+    from roboscope_gym.recording.dataset import read_episode_info
+
+    assert [i["seed"] for i in read_episode_info(data)] == [0]
+    if importlib.util.find_spec("diffusers") is not None:  # LeRobot's diffusion policy needs it
+        rows = sweep.main([*common, "--policy", "diffusion", "--demos", "2"])
+        assert [(r["policy"], r["demos"]) for r in rows] == [("act", 1), ("diffusion", 2)]
+        assert [i["seed"] for i in read_episode_info(data)] == [0, 1]
+    table = json.loads((out / "table.json").read_text())["rows"]
+    assert table == json.loads(json.dumps(rows))
+    assert (out / "success_vs_demos.png").stat().st_size > 5_000
+    for row in table:
+        ev = json.loads(Path(row["eval_json"]).read_text())
+        assert row["success_rate"] == ev["success_rate"] and row["eval_episodes"] == ev["episodes"] == 1
+        assert row["successes"] == sum(e["success"] for e in ev["episodes_detail"])
+        assert row["ci95"] == list(sweep.wilson(row["successes"], 1))
+        assert row["eval_seeds"] == [sweep.EVAL_SEED, sweep.EVAL_SEED] and row["steps"] == 2
+        assert f"--dataset.episodes={json.dumps(list(range(row['demos'])), separators=(',', ':'))}" in row["train_command"]
+        assert "step:" in Path(row["train_log"]).read_text()
+        cfg = json.loads((Path(row["checkpoint"]) / "config.json").read_text())
+        assert not [k for k in cfg["input_features"] if k.startswith("observation.images")]
+        assert {"observation.state", "observation.environment_state"} <= set(cfg["input_features"])
+        assert cfg["normalization_mapping"]["ENV"] != "IDENTITY"  # LeRobot's default leaves it out
+    # the training copy has only the columns a policy reads; a second call reuses the finished run
+    feats = json.loads((tmp_path / "data" / "reach_train" / "meta" / "info.json").read_text())["features"]
+    assert set(feats) == set(sweep.TRAIN_COLUMNS + sweep.LEROBOT_COLUMNS)
+    again = sweep.main([*common, "--policy", "act", "--demos", "1"])
+    assert again == rows
+
+
+SHIPPED = sorted(p for p in (REPO / "policies" / "checkpoints").glob("*") if (p / "config.json").is_file())
+
+
+@pytest.mark.parametrize("ckpt", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_a_shipped_checkpoint_evaluates(ckpt):
+    """`roboscope eval --policy policies/checkpoints/<name>` works from a fresh clone: the folder
+    holds what the safe loader needs and nothing machine-specific."""
+    files = {p.name for p in ckpt.iterdir()}
+    assert {"config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json"} <= files
+    assert sum(p.stat().st_size for p in ckpt.iterdir()) < 3_200_000
+    card = json.loads((ckpt / "roboscope.json").read_text())
+    r = CliRunner().invoke(app, ["eval", "--task", card["task"], "--policy", str(ckpt), "-n", "1", "--episode-time", "1",
+                                 *(["--task-kwargs", json.dumps(card["task_kwargs"])] if card["task_kwargs"] else [])])
+    assert r.exit_code == 0, r.output
+    assert "success rate" in r.output
+
+
+def test_the_shipped_checkpoints_are_not_ignored():
+    import subprocess
+
+    for ckpt in SHIPPED:
+        for f in ckpt.iterdir():
+            ignored = subprocess.run(["git", "check-ignore", "-q", str(f)], cwd=REPO).returncode == 0
+            assert not ignored, f

@@ -298,15 +298,15 @@ def plot(rows: list[dict], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     curves: dict[str, list[dict]] = {}
-    for r in rows:
-        curves.setdefault(curve_label(r), []).append(r)
-    for label, rs in curves.items():
+    for r in rows:  # one curve per policy, task and training budget
+        curves.setdefault(f"{curve_label(r)}, {r['steps']} steps", []).append(r)
+    for i, (label, rs) in enumerate(curves.items()):
         rs = sorted(rs, key=lambda r: r["demos"])
-        x = [r["demos"] for r in rs]
+        dodge = 1 + 0.04 * (i - (len(curves) - 1) / 2)  # side by side, so that the intervals do not hide each other
+        x = [r["demos"] * dodge for r in rs]
         y = [r["success_rate"] for r in rs]
         err = [[r["success_rate"] - r["ci95"][0] for r in rs], [r["ci95"][1] - r["success_rate"] for r in rs]]
-        steps = sorted({r["steps"] for r in rs})
-        ax.errorbar(x, y, yerr=err, marker="o", capsize=4, label=f"{label}, {'/'.join(map(str, steps))} steps")
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=4, label=label)
     ax.set_xscale("log")
     xs = sorted({r["demos"] for r in rows})
     ax.set_xticks(xs, [str(v) for v in xs])
@@ -323,9 +323,25 @@ def plot(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def write_table(out: Path) -> list[dict]:
-    rows = collect(out)
+def markdown(rows: list[dict]) -> str:
+    """The table as Markdown (policies/README.md's)."""
+    lines = ["| task | policy | demos | steps | success | rate (95 % CI) | progress | train | eval |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        prog = f"{r['progress_metric']} {r['progress_mean']:.2f}" if r["progress_metric"] else ""
+        lines.append(f"| {curve_label(r).split(' on ', 1)[1]} | {r['policy']} | {r['demos']} | {r['steps']} | "
+                     f"{r['successes']}/{r['eval_episodes']} | {r['success_rate']:.0%} ({r['ci95'][0]:.0%}-{r['ci95'][1]:.0%}) | "
+                     f"{prog} | {r['train_wall_s'] / 60:.1f} min | {r['eval_wall_s'] / 60:.1f} min |")
+    return "\n".join(lines) + "\n"
+
+
+def write_table(out: Path, also: list[Path] = ()) -> list[dict]:
+    """`out`'s table.json, table.md and success_vs_demos.png, from the runs under `out` and the
+    folders `also` (other sweeps' --out, e.g. another training budget)."""
+    rows = collect(out) + [r for a in also for r in collect(a)]
+    rows.sort(key=lambda r: (r["task"], json.dumps(r["task_kwargs"], sort_keys=True), r["policy"], r["steps"], r["demos"]))
     (out / "table.json").write_text(json.dumps({"rows": rows}, indent=2))
+    (out / "table.md").write_text(markdown(rows))
     if rows:
         plot(rows, out / "success_vs_demos.png")
     return rows
@@ -335,7 +351,7 @@ def write_table(out: Path) -> list[dict]:
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", required=True, help="the task: its Gymnasium id or name (TargetTouch-v0, peg_transfer)")
+    p.add_argument("--task", help="the task: its Gymnasium id or name (TargetTouch-v0, peg_transfer)")
     p.add_argument("--task-kwargs", type=json.loads, default={},
                    help='the task\'s options as JSON, e.g. \'{"n_objects": 1, "round_trip": false}\'')
     p.add_argument("--policy", choices=POLICIES, nargs="+", default=["act"], help="policy type(s), run one after the other")
@@ -352,7 +368,12 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                    help="the expert recording (default: datasets/expert_state_<task>[_<options>])")
     p.add_argument("--out", type=Path, default=Path("results/lerobot_demos"))
     p.add_argument("--no-progress", action="store_true", help="no progress bar (logs only)")
+    p.add_argument("--also", type=Path, nargs="*", default=[],
+                   help="other sweeps' --out folders whose runs join the table and plot (another training budget)")
+    p.add_argument("--table-only", action="store_true", help="only write the table and plot from the runs there are")
     args = p.parse_args(argv)
+    if not args.table_only and not args.task:
+        p.error("--task is required (unless --table-only)")
     if not isinstance(args.task_kwargs, dict):
         p.error("--task-kwargs must be a JSON object")
     if min(args.demos) < 1 or args.steps < 1 or args.eval_episodes < 1:
@@ -366,6 +387,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     args = parse(argv)
+    if args.table_only:
+        rows = write_table(args.out, args.also)
+        print(f"wrote {args.out / 'table.json'}, {args.out / 'table.md'} and {args.out / 'success_vs_demos.png'} "
+              f"({len(rows)} runs)")
+        return rows
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))  # the in-process evaluation's
     console = Console()
     name = slug(args.task, args.task_kwargs)
@@ -387,7 +413,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
             progress.advance(overall)
             console.print(f"{policy} N={demos}: trained in {res['train_wall_s']:.0f} s, evaluated in "
                           f"{res['eval_wall_s']:.0f} s; training log {res['train_log']}")
-    rows = write_table(args.out)
+    rows = write_table(args.out, args.also)
     summary = {"task": args.task, "task_kwargs": args.task_kwargs, "policies": list(args.policy), "recording": rec,
                "wall_s": round(time.perf_counter() - t0, 1), "runs": runs}
     (args.out / f"sweep_{name}_{'+'.join(dict.fromkeys(args.policy))}.json").write_text(json.dumps(summary, indent=2))

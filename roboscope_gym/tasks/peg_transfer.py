@@ -75,9 +75,13 @@ class PegTransfer(Task):
     #: on nothing ("grasp_fail"), a drop (and whether outside the endoscope's view), an object
     #: placed on its target peg
     event_kinds = ("grasp", "grasp_fail", "drop", "drop_outside_view", "place")
-    #: a grasp attempt starts when a jaw closes past this angle (rad per jaw; fully open 0.6) and
-    #: is judged `GRASP_SETTLE_S` later, or when the jaw opens past it again sooner
-    GRASP_ANGLE = 0.3
+    #: a jaw is open at or above `OPEN_ANGLE` (rad per jaw; fully open 0.6; the expert opens to 0.26
+    #: for a fin) and closed below `GRASP_ANGLE` (a jaw closed on a 1.2 mm fin reads ~0.02); a grasp
+    #: attempt starts when an open jaw closes past `GRASP_ANGLE` and is judged `GRASP_SETTLE_S`
+    #: later, or when the jaw opens past `OPEN_ANGLE` again sooner (the band between the two keeps
+    #: a jaw's jitter from counting as attempts)
+    OPEN_ANGLE = 0.15
+    GRASP_ANGLE = 0.1
     GRASP_SETTLE_S = 0.4
 
     def __init__(self, n_objects: int = 6, round_trip: bool = True):
@@ -131,7 +135,7 @@ class PegTransfer(Task):
         self.was_held = [False] * self.n
         self.last_holder = [-1] * self.n  # the tool that held each object last
         self._attempt = [None, None]  # per tool: the time its jaw closed past GRASP_ANGLE, or None
-        self._jaw_was_open = [True, True]
+        self._jaw_was_open = [view.jaw_angle(arm) >= self.OPEN_ANGLE for arm in (0, 1)]  # the jaws start closed
         self.grasps = 0
         self.failed_grasps = 0
         self.drops = 0
@@ -190,7 +194,7 @@ class PegTransfer(Task):
             if start is None:
                 if self._jaw_was_open[arm] and angle < self.GRASP_ANGLE:
                     self._attempt[arm] = view.time
-            elif angle >= self.GRASP_ANGLE:  # opened again before it was judged
+            elif angle >= self.OPEN_ANGLE:  # opened again before it was judged
                 self._attempt[arm] = None
                 self.failed_grasps += 1
                 self.emit("grasp_fail", arm)
@@ -200,7 +204,8 @@ class PegTransfer(Task):
                 self.grasps += ok
                 self.failed_grasps += not ok
                 self.emit("grasp" if ok else "grasp_fail", arm)
-            self._jaw_was_open[arm] = angle >= self.GRASP_ANGLE
+            if angle >= self.OPEN_ANGLE or angle < self.GRASP_ANGLE:
+                self._jaw_was_open[arm] = angle >= self.OPEN_ANGLE
 
     def _still(self, view: TaskView, k: int) -> bool:
         v = view.data.qvel[self.vadr[k] : self.vadr[k] + 3]

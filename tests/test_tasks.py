@@ -106,6 +106,33 @@ def test_peg_transfer_scene_and_drop_detection():
         make_task("peg_transfer", n_objects=7)
 
 
+def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
+    """The expert opens its jaws only to 0.26 rad for a fin and the jaws start closed: the single
+    transfer is one grasp by each tool and no failed grasp (the start is not an attempt)."""
+    from roboscope_gym.policies.experts import make_expert
+
+    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False})
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    t, expert = u.exercise, make_expert("peg_transfer")
+    expert.reset(u.view, t)
+    for _ in range(400):
+        obs, _, term, trunc, _ = env.step(expert(u.view, t, obs))
+        if term or trunc:
+            break
+    assert t.success(u.view)
+    assert (t.grasps, t.failed_grasps) == (2, 0)
+    # a jaw closing on nothing, from open, is one failed grasp once judged
+    u2 = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False}).unwrapped
+    u2.reset(seed=0)
+    a = np.zeros(10)
+    for grasp, steps in ((-1.0, 15), (1.0, 25)):  # open (jaw command -1), then close (+1), in free space
+        a[4] = grasp
+        for _ in range(steps):
+            u2.step(a)
+    assert (u2.exercise.grasps, u2.exercise.failed_grasps) == (0, 1)
+
+
 def test_the_docs_table_names_every_state_element_in_order():
     """docs/tasks.md is the one table of the observations: it must name what the code names."""
     import re

@@ -44,7 +44,11 @@ POLICIES = ("act", "diffusion")
 EVAL_SEED = 1_000_000
 #: the offline flags of the README's recipe (no download, no Weights & Biases, no upload, CPU)
 OFFLINE = ["--policy.device=cpu", "--policy.push_to_hub=false", "--wandb.enable=false"]
-#: small models for the CPU. ACT: no VAE (the expert is deterministic), no backbone (no image).
+#: small models for the CPU. ACT: no VAE (the expert is deterministic), no backbone (no image), a
+#: chunk of 20 actions predicted and the first executed, re-planned every step (n_action_steps=1:
+#: on 10 selection episodes, seeds 2 000 000-2 000 009, a 5000-step policy touched 1.8 targets per
+#: episode this way and succeeded in 1, against 1.7 and 0 with 5 steps executed per chunk and 0.3 and
+#: 0 with all 20; see policies/README.md).
 #: Diffusion: a 2-level U-Net, 16-step horizon, DDIM with 10 denoising steps at inference.
 #: Both: the environment state normalised too. LeRobot's default `normalization_mapping` names
 #: VISUAL, STATE and ACTION only, so an ENV feature passes as it is (IDENTITY): target and tip
@@ -52,7 +56,7 @@ OFFLINE = ["--policy.device=cpu", "--policy.push_to_hub=false", "--wandb.enable=
 POLICY_FLAGS = {
     "act": ["--policy.type=act", "--policy.pretrained_backbone_weights=null", "--policy.dim_model=128",
             "--policy.n_heads=4", "--policy.dim_feedforward=512", "--policy.n_encoder_layers=2",
-            "--policy.n_decoder_layers=1", "--policy.chunk_size=20", "--policy.n_action_steps=20",
+            "--policy.n_decoder_layers=1", "--policy.chunk_size=20", "--policy.n_action_steps=1",
             "--policy.use_vae=false",
             '--policy.normalization_mapping={"VISUAL":"MEAN_STD","STATE":"MEAN_STD","ENV":"MEAN_STD","ACTION":"MEAN_STD"}'],
     "diffusion": ["--policy.type=diffusion", "--policy.down_dims=[64,128]", "--policy.diffusion_step_embed_dim=64",

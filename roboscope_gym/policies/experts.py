@@ -36,17 +36,20 @@ class TrajectoryTrackingExpert:
 
 
 class TargetTouchExpert:
-    """Over the active target at 15 mm, then down to 1.5 mm above it: a touch without pressing."""
+    """Over the active target at 15 mm, then down to 1.5 mm above it: a touch without pressing.
 
-    HOVER, CLEARANCE = 0.015, 0.0015
+    The action is a function of what the state observation holds (the tips, the active target and
+    the tools' fixed start): the tip descends while it is within `DESCEND_XY` (2 mm) of the target
+    horizontally and goes to the hover point otherwise, with no phase kept between steps, so that
+    a policy cloned from the state can tell from its input what the expert would do."""
+
+    HOVER, CLEARANCE, DESCEND_XY = 0.015, 0.0015, 0.002
 
     def __init__(self, gain: float = 3.0, v_max: float = 0.025):
         self.gain, self.v_max = gain, v_max
-        self._descending = -1
 
     def reset(self, view: TaskView, task) -> None:
-        self._descending = -1
-        self._park = [view.tool_tip(0), view.tool_tip(1)]  # where each tool waits for its turn
+        self._park = [view.tool_tip(0), view.tool_tip(1)]  # where each tool waits for its turn (the reset pose)
 
     def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
         t = task
@@ -61,10 +64,8 @@ class TargetTouchExpert:
             return a  # the other tool gets out of the way first
         target = t.targets[t.active]
         tip = view.tool_tip(arm)
-        above = target + np.array([0.0, 0.0, self.HOVER])
-        if self._descending != t.active and np.linalg.norm(tip - above) < 0.002:
-            self._descending = t.active
-        goal = target + np.array([0.0, 0.0, self.CLEARANCE]) if self._descending == t.active else above
+        over = np.linalg.norm(tip[:2] - target[:2]) < self.DESCEND_XY
+        goal = target + np.array([0.0, 0.0, self.CLEARANCE if over else self.HOVER])
         v = goto_velocity(tip, goal, self.gain, self.v_max)
         a[5 * arm : 5 * arm + 3] = tip_command(view, arm, v)
         return a

@@ -8,8 +8,10 @@ TargetTouch
   keep clear of each other).
 - A target is touched when the active tool's tip is within `TOUCH_RADIUS` (3 mm) of it. Touching
   is gentle when the jaws push on the floor with at most `FORCE_LIMIT` (2 N).
-- environment_state (11): active target (3, m), active tip (3, m), other tip (3, m), active tool
-  (0 left, 1 right), fraction of targets touched.
+- environment_state (14): active target (3, m), active tip (3, m), other tip (3, m), active tool
+  (0 left, 1 right), fraction of targets touched, the active target from the active tip (3, m:
+  target - tip, the difference a policy must resolve to the millimetre, given directly so that a
+  learner need not subtract two normalised positions to that precision).
 - Reward (terms in ``info["reward_terms"]``): dense (default): ``force`` = -1 per newton above the
   force limit, ``distance`` = -distance / 5 cm per step, ``touch`` = +1 per target touched;
   ``reward_type="sparse"``: ``touch`` only.
@@ -91,7 +93,7 @@ class TargetTouch(Task):
         )
 
     def state_names(self) -> list[str]:
-        return xyz("target") + xyz("active_tip") + xyz("other_tip") + ["active_tool", "targets_done"]
+        return xyz("target") + xyz("active_tip") + xyz("other_tip") + ["active_tool", "targets_done"] + xyz("to_target")
 
     def arm_of(self, k: int) -> int:
         return k % 2
@@ -116,7 +118,9 @@ class TargetTouch(Task):
     def observe(self, view: TaskView) -> np.ndarray:
         k = min(self.active, self.n - 1)
         arm = self.arm_of(k)
-        return np.concatenate([self.targets[k], view.tool_tip(arm), view.tool_tip(1 - arm), [arm, self.active / self.n]])
+        tip = view.tool_tip(arm)
+        return np.concatenate([self.targets[k], tip, view.tool_tip(1 - arm), [arm, self.active / self.n],
+                               self.targets[k] - tip])
 
     def update(self, view: TaskView) -> float:
         tips = [view.tool_tip(0), view.tool_tip(1)]

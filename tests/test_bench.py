@@ -114,14 +114,16 @@ def test_env_bench_table_fits_80_columns():
 
     from roboscope_gym.bench.env import env_table
 
-    rows = [{"env": f"RoboScope/{name}-v0", "kwargs": kw, "steps_per_s": 612.3,
+    rows = [{"env": f"RoboScope/{name}-v0", "kwargs": kw, "actions": act, "steps_per_s": 612.3, "physics_ratio": 4.61,
              "per_step_ms": {"total": 1.63, "physics": 0.59, "control": 0.86, "observation": 3.13, "python_rest": 0.13}}
-            for name, kw in (("TrajectoryTracking", {}), ("PatternTrace", {}), ("PegTransfer", {}),
-                             ("TrajectoryTracking", {"obs_type": "pixels_agent_pos"}))]
+            for name, kw, act in (("TrajectoryTracking", {}, "expert"), ("PatternTrace", {}, "random"),
+                                  ("PegTransfer", {}, "random"),
+                                  ("TrajectoryTracking", {"obs_type": "pixels_agent_pos"}, "expert"))]
     console = Console(width=80, record=True)
     console.print(env_table(rows))
     text = console.export_text()
     assert "…" not in text and "TrajectoryTracking" in text and "endo " in text and "612" in text
+    assert "4.61" in text and "rand" in text and "x phys" in text
 
 
 def test_simulation_hashes_repeat_and_see_a_change():

@@ -46,6 +46,9 @@ class SimBackend:
         self.tool_owner = geom_owners(self.model, ("housing", "shaft", "jaw_a", "jaw_b"))
         #: per geom: whether it is part of a port (its rim) or the box's top plate
         self.port_geoms = port_geoms(self.model)
+        #: the physics step `send` calls (MuJoCo's `mj_step`): an attribute so that a benchmark can
+        #: time the physics in place (`bench.env`), inside the env, on the env's own states
+        self.physics_step = mujoco.mj_step
 
     def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> BackendState:
         m, d = self.model, self.data
@@ -80,11 +83,11 @@ class SimBackend:
         start = self._q_cmd.ravel()
         d.ctrl[self._act_vel] = np.ravel(qd)
         d.ctrl[self._act_jaw] = jaw
-        n = self.substeps
+        n, physics = self.substeps, self.physics_step
         step = (q - start) / n
         for j in range(1, n + 1):
             d.ctrl[self._act_pos] = start + step * j
-            mujoco.mj_step(m, d)
+            physics(m, d)
         self._q_cmd = q.reshape(2, 6).copy()
 
     def copy_state(self, other: "SimBackend") -> None:

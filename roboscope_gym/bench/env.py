@@ -30,23 +30,36 @@ def _actions(n: int) -> np.ndarray:
     return teleop_actions(n / rate + 1.0, rate, seed=2)[:n].astype(np.float32)
 
 
-def _single(env_id: str, steps: int, **kwargs) -> dict:
+def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
     """Steps/s of one env driven by its task's scripted expert (realistic motion: no flailing into
-    the guard's limits), episodes restarted as they end."""
+    the guard's limits) or by uniform random actions (``actions="random"``, seeded: the guard's
+    limits and the contacts), episodes restarted as they end; the expert's own time is excluded.
+
+    The physics is MuJoCo's `mj_step` timed in place (the backend's `physics_step`): the same
+    model, states and contacts as the env's own, so ``physics_ratio`` (a step's time over the
+    physics inside it) is what the rest of a step costs, in units of its physics. It is the median
+    of the ratios of 100-step chunks (their 10th and 90th percentiles beside it), which this
+    machine's drifting speed moves far less than it moves steps/s."""
     from roboscope_gym.policies.experts import expert_device
 
+    if actions not in ("expert", "random"):
+        raise ValueError(f"actions must be 'expert' or 'random', got {actions!r}")
     env = gym.make(env_id, **kwargs)
     u = env.unwrapped
-    agent = expert_device(u)
-    expert = agent.policy
+    if actions == "expert":
+        agent = expert_device(u)
+        policy, restart = agent.policy, agent.reset
+    else:
+        rng = np.random.default_rng(3)
+        shape = env.action_space.shape
+        policy, restart = (lambda _obs: rng.uniform(-1.0, 1.0, shape).astype(np.float32)), (lambda: None)
     obs, _ = env.reset(seed=0)
-    agent.reset()
+    restart()
     for _ in range(50):  # warm up: kernels compiled, renderer made
-        obs, *_ = env.step(expert(obs))
+        obs, *_ = env.step(policy(obs))
     obs, _ = env.reset(seed=0)
-    agent.reset()
-    phys = ctl = ren = 0.0
-    send, tick, obs_fn = u.sim.send, u.system.tick, u.observation
+    restart()
+    timers = {"physics": 0.0, "control": 0.0, "observation": 0.0}
 
     def timed(fn, acc):
         def wrapper(*a, **k):
@@ -56,35 +69,42 @@ def _single(env_id: str, steps: int, **kwargs) -> dict:
             return out
         return wrapper
 
-    timers = {"physics": 0.0, "control": 0.0, "observation": 0.0}
-    u.sim.send, u.system.tick, u.observation = timed(send, "physics"), timed(tick, "control"), timed(obs_fn, "observation")
-    t_expert = 0.0
-    chunk, chunk_rates, c_expert = 100, [], 0.0
+    physics, tick, obs_fn = u.sim.physics_step, u.system.tick, u.observation
+    u.sim.physics_step, u.system.tick, u.observation = (timed(physics, "physics"), timed(tick, "control"),
+                                                        timed(obs_fn, "observation"))
+    t_policy = 0.0
+    chunk, chunk_rates, chunk_ratios, c_policy, c_phys = 100, [], [], 0.0, 0.0
     t0 = c0 = time.perf_counter()
     for i in range(steps):
         s0 = time.perf_counter()
-        a = expert(obs)
-        dt_expert = time.perf_counter() - s0
-        t_expert += dt_expert
-        c_expert += dt_expert
+        a = policy(obs)
+        dt_policy = time.perf_counter() - s0
+        t_policy += dt_policy
+        c_policy += dt_policy
         obs, _, term, trunc, _ = env.step(a)
         if term or trunc:
             obs, _ = env.reset()
-            agent.reset()
+            restart()
         if (i + 1) % chunk == 0:
             now = time.perf_counter()
-            chunk_rates.append(chunk / (now - c0 - c_expert))
-            c0, c_expert = now, 0.0
-    total = time.perf_counter() - t0 - t_expert
-    u.sim.send, u.system.tick, u.observation = send, tick, obs_fn
+            chunk_rates.append(chunk / (now - c0 - c_policy))
+            chunk_ratios.append((now - c0 - c_policy) / (timers["physics"] - c_phys))
+            c0, c_policy, c_phys = now, 0.0, timers["physics"]
+    total = time.perf_counter() - t0 - t_policy
+    u.sim.physics_step, u.system.tick, u.observation = physics, tick, obs_fn
     env.close()
     phys, ctl, ren = timers["physics"], timers["control"], timers["observation"]
     return {
-        "env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "steps": steps,
-        "expert_ms_per_step": 1e3 * t_expert / steps,
+        "env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "actions": actions, "steps": steps,
+        "policy_ms_per_step": 1e3 * t_policy / steps,
         # median over 100-step chunks (this machine's speed drifts); the mean rate beside it
         "steps_per_s": float(np.median(chunk_rates)),
         "mean_steps_per_s": steps / total,
+        "physics_ratio": float(np.median(chunk_ratios)),
+        "physics_ratio_p10_p90": [float(np.percentile(chunk_ratios, 10)), float(np.percentile(chunk_ratios, 90))],
+        # physics: mj_step alone; control: `RCMSystem.tick` (targets, controllers, command guard);
+        # observation: the env's observation (and cameras); the rest: everything else (the
+        # measured guard, the servo ramp, contact forces, the task's update, Gymnasium's wrappers)
         "per_step_ms": {"total": 1e3 * total / steps, "physics": 1e3 * phys / steps, "control": 1e3 * ctl / steps,
                         "observation": 1e3 * ren / steps, "python_rest": 1e3 * (total - phys - ctl - ren) / steps},
     }
@@ -213,19 +233,23 @@ def _idle_penalty(env_id: str, steps: int = 300, gap_s: float = 0.0005, rounds: 
 
 
 def env_table(rows: list[dict]) -> Table:
-    """The single-env figures as a table that fits an 80-column terminal (ms per step)."""
+    """The single-env figures as a table that fits an 80-column terminal (ms per step; x phys: a
+    step's time over the physics inside it)."""
     c = DEFAULT.control
     table = Table(title=f"Env steps/s ({c.env_rate_hz:.0f} Hz, {c.ticks_per_step} ticks a step); parts in ms per step",
-                  caption="endo: the 240 x 320 endoscope; this machine", box=box.SIMPLE_HEAD, pad_edge=False,
-                  collapse_padding=True)
-    for col in ("env", "obs", "steps/s", "step", "physics", "control", "render", "rest"):
-        left = col in ("env", "obs")
+                  caption="endo: the 240 x 320 endoscope; act: expert or random actions; x phys: step / physics; "
+                  "phys: mj_step; ctrl: RCM ticks",
+                  box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
+    for col in ("env", "obs", "act", "steps/s", "x phys", "phys", "ctrl", "render", "rest"):
+        left = col in ("env", "obs", "act")
         table.add_column(col, justify="left" if left else "right", no_wrap=True, min_width=18 if col == "env" else None)
     for r in rows:
         p = r["per_step_ms"]
         obs = "state" if r["kwargs"].get("obs_type", "state") == "state" else "endo"  # the 240 x 320 endoscope
-        table.add_row(r["env"].split("/")[1].removesuffix("-v0"), obs, f"{r['steps_per_s']:.0f}", f"{p['total']:.2f}",
-                      f"{p['physics']:.2f}", f"{p['control']:.2f}", f"{p['observation']:.2f}", f"{p['python_rest']:.2f}")
+        act = {"expert": "exp", "random": "rand"}[r.get("actions", "expert")]
+        table.add_row(r["env"].split("/")[1].removesuffix("-v0"), obs, act, f"{r['steps_per_s']:.0f}",
+                      f"{r['physics_ratio']:.2f}", f"{p['physics']:.2f}", f"{p['control']:.2f}",
+                      f"{p['observation']:.2f}", f"{p['python_rest']:.2f}")
     return table
 
 
@@ -240,8 +264,9 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
     rows = []
     with console.status("timing environments") as status:
         for env_id in env_ids:
-            status.update(f"{env_id}: state")
-            rows.append(_single(env_id, steps))
+            for actions in ("expert", "random"):
+                status.update(f"{env_id}: state, {actions} actions")
+                rows.append(_single(env_id, steps, actions))
         main = env_ids[0]
         status.update(f"{main}: endoscope 240 x 320")
         rows.append(_single(main, steps // 2, **PIXELS))

@@ -235,6 +235,23 @@ def bench_hashes(out: Path = OUT) -> None:
     hashes.run_all(out)
 
 
+@bench.command("mjwarp")
+def bench_mjwarp(
+    out: Path = OUT,
+    device: str = typer.Option("cpu", help="Warp device: cuda (a GPU) or cpu (Warp's CPU back end: slow, a check)."),
+    worlds: list[int] = typer.Option([1, 8, 64], "--worlds", "-w", min=1, help="World counts to time (repeat)."),
+    steps: int = typer.Option(20, min=1, help="Batched steps to time per world count."),
+) -> None:
+    """Physics only, batched: PegTransfer's model stepped as many worlds at once by MuJoCo Warp
+    (the prototype of docs/gpu_batched_envs.md), against MuJoCo's mj_step on one core. Needs the
+    mjwarp extra (uv sync --extra mjwarp)."""
+    from roboscope_gym.bench import batched_physics
+
+    with _user_errors((UserError, ValueError, batched_physics.MissingMujocoWarp)):
+        _out_dir(out)
+        batched_physics.run(out, worlds, device=device, steps=steps)
+
+
 @contextmanager
 def _user_errors(errors: tuple[type[BaseException], ...]):
     """Errors a user can act on: their message in red on stderr and exit status 2, no traceback."""

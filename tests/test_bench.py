@@ -177,3 +177,23 @@ def test_bench_teleop_takes_the_e_series_rate(tmp_path, monkeypatch):
     r = CliRunner().invoke(app, ["bench", "teleop", "--rate", "500", "--task", "TargetTouch-v0", "--out", str(tmp_path / "o")])
     assert r.exit_code == 0, r.output
     assert calls == [{"task": "TargetTouch-v0", "seconds": 20.0, "rate_hz": 500.0}] and (tmp_path / "o").is_dir()
+
+
+def test_bench_mjwarp_without_mujoco_warp_says_how_to_install_it(tmp_path, monkeypatch):
+    """The batched-physics prototype is an optional extra: without MuJoCo Warp the command says
+    what to install, before any work, with exit status 2 and no traceback."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "mujoco_warp", None)  # `import mujoco_warp` raises ImportError
+    r = CliRunner().invoke(app, ["bench", "mjwarp", "--out", str(tmp_path / "o"), "--worlds", "2"])
+    assert r.exit_code == 2, r.output
+    text = r.output.replace("\n", " ")
+    assert "error: MuJoCo Warp is not installed" in text and "uv sync --extra mjwarp" in text
+    assert "Traceback" not in r.output and not (tmp_path / "o" / "mjwarp_bench.json").exists()
+
+
+def test_bench_mjwarp_refuses_bad_world_counts(tmp_path):
+    from roboscope_gym.bench import batched_physics
+
+    with pytest.raises(ValueError, match="worlds must be positive world counts"):
+        batched_physics.run(tmp_path, [4, 0])

@@ -308,3 +308,34 @@ def arm_metrics(R, p, port, L, lo, hi, q, a2, a3, d5):
         tip[k] = p[k] + L * R[k, 2]
         out = max(out, lo[k] - tip[k], tip[k] - hi[k])
     return tip, rcm_error(R, p, port), out, singularity_factors(q, a2, a3, d5)
+
+
+# the guard's per-arm metrics row (`guard_metrics`), what the compiled rules read
+M_TIP, M_RCM, M_OUT, M_F, M_TILT, M_DIST, M_G1, M_G2 = 0, 3, 4, 5, 8, 9, 10, 11
+M_SIZE = 12
+# the per-arm geometry row `guard_metrics` reads: port (3), tip offset, workspace lo (3) and hi (3), DH a2 a3 d5
+G_PORT, G_L, G_LO, G_HI, G_DH = 0, 3, 4, 7, 10
+G_SIZE = 13
+
+
+@njit(cache=True)
+def tilt_angle(R):
+    """Angle (rad) of the shaft (flange z, pointing into the box) from straight down."""
+    c = -R[2, 2]
+    c = c if c < 1.0 else 1.0  # as min(1, c) and max(-1, c) clamp (a NaN becomes 1)
+    c = c if c > -1.0 else -1.0
+    return math.acos(c)
+
+
+@njit(cache=True)
+def guard_metrics(R, p, q, G, M, i):
+    """Fill row `i` of the metrics `M` (see M_*) for arm `i` at joints `q[i]` with flange pose
+    (R, p): `arm_metrics` and the shaft's tilt; the collision columns are left as they are."""
+    g = G[i]
+    tip, err, out, f = arm_metrics(R, p, g[G_PORT:G_PORT + 3], g[G_L], g[G_LO:G_LO + 3], g[G_HI:G_HI + 3], q[i],
+                                   g[G_DH], g[G_DH + 1], g[G_DH + 2])
+    row = M[i]
+    row[M_TIP], row[M_TIP + 1], row[M_TIP + 2] = tip[0], tip[1], tip[2]
+    row[M_RCM], row[M_OUT] = err, out
+    row[M_F], row[M_F + 1], row[M_F + 2] = f[0], f[1], f[2]
+    row[M_TILT] = tilt_angle(R)

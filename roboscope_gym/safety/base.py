@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar, Literal
 
 import numpy as np
+from numba import njit
 
 from roboscope_gym import kernels
 from roboscope_gym.config import UR3_DH, RoboScopeConfig
@@ -54,26 +55,54 @@ class SafetyEvent:
                 "message": self.message, "tick": self.tick}
 
 
-@dataclass
 class ArmCheck:
-    """What the rules judge one arm's command by, from `evaluate` (world frame, m, rad)."""
+    """What the rules judge one arm's command by, from `evaluate` (world frame, m, rad): the flange
+    pose (R, p) and the metrics row `row` (`kernels.M_*`), which the guard shares with its
+    compiled rules (a view of the guard's metrics array); `tip`, `rcm_error`, `outside`,
+    `factors` and `tilt` read it."""
 
-    name: str
-    kin: ArmKinematics
-    port: np.ndarray
-    R: np.ndarray | None = None
-    p: np.ndarray | None = None
-    tip: np.ndarray | None = None
-    rcm_error: float = 0.0
-    outside: float = 0.0  # how far the tip is outside the box workspace (<= 0: inside)
-    factors: tuple[float, float, float] = (1.0, 1.0, 1.0)  # UR singularity factors (shoulder, elbow, wrist)
+    def __init__(self, name: str, kin: ArmKinematics, port: np.ndarray, row: np.ndarray | None = None):
+        self.name, self.kin, self.port = name, kin, np.asarray(port, float)
+        self.row = np.zeros(kernels.M_SIZE) if row is None else row
+        self.R: np.ndarray | None = None
+        self.p: np.ndarray | None = None
+        self._geometry: dict[bytes, np.ndarray] = {}
+
+    def geometry(self, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
+        """The row `kernels.guard_metrics` reads (port, tip offset, workspace box, DH lengths)."""
+        return np.r_[self.port, self.kin.tip_offset, box_lo, box_hi, _DH].reshape(1, kernels.G_SIZE)
 
     def evaluate(self, q: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> None:
         self.R, self.p = self.kin.flange(q)
-        self.tip, self.rcm_error, self.outside, f = kernels.arm_metrics(
-            self.R, self.p, self.port, self.kin.tip_offset, box_lo, box_hi, q, *_DH
-        )
-        self.factors = (float(f[0]), float(f[1]), float(f[2]))  # plain floats: the rules compare them
+        key = np.r_[box_lo, box_hi].tobytes()
+        g = self._geometry.get(key)
+        if g is None:
+            g = self._geometry[key] = self.geometry(box_lo, box_hi)
+        kernels.guard_metrics(self.R, self.p, np.asarray(q, float).reshape(1, 6), g, self.row.reshape(1, -1), 0)
+
+    @property
+    def tip(self) -> np.ndarray:
+        return self.row[kernels.M_TIP : kernels.M_TIP + 3].copy()
+
+    @property
+    def rcm_error(self) -> float:
+        return float(self.row[kernels.M_RCM])
+
+    @property
+    def outside(self) -> float:
+        """How far the tip is outside the box workspace (m; <= 0: inside)."""
+        return float(self.row[kernels.M_OUT])
+
+    @property
+    def factors(self) -> tuple[float, float, float]:
+        """The UR singularity factors (shoulder, elbow, wrist)."""
+        f = self.row
+        return float(f[kernels.M_F]), float(f[kernels.M_F + 1]), float(f[kernels.M_F + 2])
+
+    @property
+    def tilt(self) -> float:
+        """The shaft's tilt from straight down (rad)."""
+        return float(self.row[kernels.M_TILT])
 
 
 @dataclass
@@ -124,3 +153,49 @@ class SafetyRule(ABC):
 
     def reset(self) -> None:
         """Forget what was remembered of earlier commands."""
+
+
+# --- compiled rules ---------------------------------------------------------------------------
+
+#: the kernel codes of the compiled rules (`CompiledRule.code`), dispatched by `safety.program`
+(CODE_FINITE, CODE_JOINT_SPEED, CODE_JOINT_LIMIT, CODE_RCM, CODE_REACH, CODE_TILT, CODE_SINGULARITY,
+ CODE_CONFIGURATION, CODE_COLLISION) = range(1, 10)
+#: level codes of a compiled decision (0: no event), as `LEVEL_CODE`
+NONE, WARN, CLIP, STOP = 0, 1, 2, 3
+# the columns of one compiled event row: rule slot, arm, level, value, limit, two detail
+# integers and a detail number (what the rule's `message` needs)
+E_SLOT, E_ARM, E_LEVEL, E_VALUE, E_LIMIT, E_I0, E_I1, E_X = range(8)
+E_SIZE = 8
+# per-arm flags the compiled passes set
+F_CLIPPED, F_HELD = 1, 2
+
+
+@njit(cache=True)
+def worse(value, prev, has, larger_is_worse):
+    """True unless `value` improves on (or equals) the last accepted command's value `prev`
+    (`has`: there is one); `GuardContext.worse` for compiled rules."""
+    if not has:
+        return True
+    return value > prev if larger_is_worse else value < prev
+
+
+class CompiledRule(SafetyRule):
+    """A default rule whose decision is compiled (numba): its file holds the kernel the guard's
+    compiled pass (`safety.program`) calls, its `code`, the numbers it needs (`params`) and how its
+    events read (`message`). It runs only inside `SafetyGuard` (its state lives in the guard's
+    arrays, not in `GuardContext.previous`), in the rules' order among any Python rules."""
+
+    code: ClassVar[int]
+    #: what it remembers of the accepted command: the kernel's accepted value (False: nothing)
+    remembers: ClassVar[bool] = False
+
+    def params(self, cfg: RoboScopeConfig, n_arms: int) -> np.ndarray:
+        """The limits and other numbers its kernel reads (float64 vector)."""
+        return np.zeros(0)
+
+    @abstractmethod
+    def message(self, level: int, value: float, limit: float, i0: int, i1: int, x: float) -> str:
+        """The text of one event, from the kernel's decision (level code, value, limit, details)."""
+
+    def check(self, ctx: GuardContext) -> None:
+        raise TypeError(f"the {self.name!r} rule is compiled: it runs inside SafetyGuard, not on a GuardContext")

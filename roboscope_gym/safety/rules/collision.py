@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
 
+from roboscope_gym import kernels
 from roboscope_gym.config import RoboScopeConfig
 from roboscope_gym.model.mjcf import scene_xml
 from roboscope_gym.model.scene import ArmIndex
-from roboscope_gym.safety.base import GuardContext, SafetyRule
+from roboscope_gym.safety.base import CODE_COLLISION, NONE, STOP, WARN, CompiledRule, worse
 
 _ARM, _HOUSING, _SHAFT, _JAW = 0, 1, 2, 3  # bit = 1 << (4 * side + part)
 _STATIC = 1 << 8
@@ -35,8 +37,44 @@ def _affinity(side: int, part: int) -> int:
     return _bit(other, _ARM) | _bit(other, _HOUSING) | _bit(other, _SHAFT) | _bit(other, _JAW)
 
 
-class CollisionRule(SafetyRule):
+@njit(cache=True)
+def nearest_pairs(geom, dist, owner, best, pairs):
+    """Per arm, the nearest of the contacts (geom pairs `geom`, distances `dist`, m) that involve
+    one of its geoms (`owner`: the arm of each geom, -1 none): `best` (inf: none) and the pair's
+    geoms `pairs` (-1: none), the first of equals in contact order."""
+    best[:] = np.inf
+    pairs[:] = -1
+    for c in range(dist.shape[0]):
+        g1, g2, dd = geom[c, 0], geom[c, 1], dist[c]
+        for side in (owner[g1], owner[g2]):
+            if side >= 0 and dd < best[side]:
+                best[side] = dd
+                pairs[side, 0], pairs[side, 1] = g1, g2
+
+
+@njit(cache=True)
+def collision_check(row, prev, has, P):
+    """Arm's nearest pair within the warn distance (the row's M_DIST, M_G1, M_G2): stop closer
+    than P[1] unless it is no closer than for the accepted command, else warn (limit P[0]).
+    Returns (level, distance, limit, geom, geom, 0.0)."""
+    g1 = int(row[kernels.M_G1])
+    if g1 < 0:
+        return NONE, 0.0, 0.0, 0, 0, 0.0
+    dd, g2 = row[kernels.M_DIST], int(row[kernels.M_G2])
+    if dd < P[1] and worse(dd, prev, has, False):
+        return STOP, dd, P[1], g1, g2, 0.0
+    return WARN, dd, P[0], g1, g2, 0.0
+
+
+@njit(cache=True)
+def collision_accept(row, prev, has):
+    return row[kernels.M_DIST]
+
+
+class CollisionRule(CompiledRule):
     name = "collision"
+    code = CODE_COLLISION
+    remembers = True
 
     def __init__(self, cfg: RoboScopeConfig, arms: tuple[str, ...]):
         self.arms = arms
@@ -65,44 +103,40 @@ class CollisionRule(SafetyRule):
         m.geom_gap[:] = 0.0
         self.owner = owner
         self.names = names
-        self._cache: tuple[bytes, np.ndarray, list] | None = None
+        self._best = np.full(len(arms), np.inf)
+        self._pairs = np.full((len(arms), 2), -1, dtype=np.int64)
+        self._key: bytes | None = None  # the joints `_best` and `_pairs` are for
 
-    def distances(self, q: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int, float] | None]]:
+    def nearest(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per arm, for joints q (n_arms x 6): the smallest distance (m) to anything it must not
-        touch (inf beyond the warn distance), and that pair (geom, geom, distance)."""
+        touch (inf beyond the warn distance) and that pair's geoms (-1: none). Arrays the rule
+        reuses: read them before the next call."""
         key = q.tobytes()
-        if self._cache is not None and self._cache[0] == key:
-            return self._cache[1], self._cache[2]
+        if self._key == key:
+            return self._best, self._pairs
         d = self.data
         for k, start in enumerate(self._qpos_start):
             d.qpos[start : start + 6] = q[k]
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_collision(self.model, d)
-        best = np.full(len(self.arms), np.inf)
-        pair: list[tuple[int, int, float] | None] = [None] * len(self.arms)
         n = d.ncon
         if n:
-            for (g1, g2), dd in zip(d.contact.geom[:n], d.contact.dist[:n]):
-                for side in {int(self.owner[g1]), int(self.owner[g2])} - {-1}:
-                    if dd < best[side]:
-                        best[side], pair[side] = dd, (int(g1), int(g2), float(dd))
-        self._cache = (key, best, pair)
-        return best, pair
+            nearest_pairs(d.contact.geom[:n], d.contact.dist[:n], self.owner, self._best, self._pairs)
+        else:
+            self._best[:] = np.inf
+            self._pairs[:] = -1
+        self._key = key
+        return self._best, self._pairs
 
-    def check(self, ctx: GuardContext) -> None:
-        s = ctx.cfg.safety
-        _best, pair = self.distances(ctx.q_cmd)
-        for k, a in enumerate(ctx.arms):
-            if pair[k] is None:
-                continue
-            g1, g2, dd = pair[k]
-            what = f"{self.names[g1]} and {self.names[g2]} {dd * 1e3:.1f} mm apart"
-            if dd < s.collision_stop and ctx.worse(self.name, a.name, dd, larger_is_worse=False):
-                ctx.report(self.name, a.name, "stop", dd, s.collision_stop, what + f" (stop at {s.collision_stop * 1e3:.0f} mm); arm held")
-            else:
-                ctx.report(self.name, a.name, "warn", dd, s.collision_warn, what)
+    def distances(self, q: np.ndarray) -> tuple[np.ndarray, list[tuple[int, int, float] | None]]:
+        """Per arm, for joints q (n_arms x 6): the smallest distance (m) to anything it must not
+        touch (inf beyond the warn distance), and that pair (geom, geom, distance)."""
+        best, pairs = self.nearest(q)
+        return best.copy(), [None if g1 < 0 else (int(g1), int(g2), float(dd)) for (g1, g2), dd in zip(pairs, best)]
 
-    def accept(self, ctx: GuardContext) -> None:
-        best, _ = self.distances(ctx.q_cmd)
-        for k, a in enumerate(ctx.arms):
-            ctx.previous[(self.name, a.name)] = float(best[k])
+    def params(self, cfg, n_arms):
+        return np.array([cfg.safety.collision_warn, cfg.safety.collision_stop])
+
+    def message(self, level, value, limit, i0, i1, x):
+        what = f"{self.names[i0]} and {self.names[i1]} {value * 1e3:.1f} mm apart"
+        return what + f" (stop at {limit * 1e3:.0f} mm); arm held" if level == STOP else what

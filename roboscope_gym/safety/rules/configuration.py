@@ -1,34 +1,46 @@
 from __future__ import annotations
 
-from roboscope_gym.safety.base import GuardContext, SafetyRule
+from numba import njit
+
+from roboscope_gym import kernels
+from roboscope_gym.safety.base import CODE_CONFIGURATION, NONE, STOP, CompiledRule
 
 FACTORS = ("shoulder", "elbow", "wrist")
 
 
-class ConfigurationRule(SafetyRule):
+@njit(cache=True)
+def _signs(row):
+    """Bit k set: factor k (shoulder, elbow, wrist) is positive."""
+    return (1 if row[kernels.M_F] > 0 else 0) | (2 if row[kernels.M_F + 1] > 0 else 0) | (4 if row[kernels.M_F + 2] > 0 else 0)
+
+
+@njit(cache=True)
+def configuration_check(row, prev, has, P):
+    """Stop a command whose factor signs differ from the reference `prev` (bits, see `_signs`;
+    `has`: taken). Returns (level, first flipped factor's value, 0.0, flipped bits, 0, 0.0)."""
+    if not has:
+        return NONE, 0.0, 0.0, 0, 0, 0.0
+    flipped = _signs(row) ^ int(prev)
+    if flipped == 0:
+        return NONE, 0.0, 0.0, 0, 0, 0.0
+    k = 0 if flipped & 1 else (1 if flipped & 2 else 2)
+    return STOP, row[kernels.M_F + k], 0.0, flipped, 0, 0.0
+
+
+@njit(cache=True)
+def configuration_accept(row, prev, has):
+    """The first command accepted sets the reference."""
+    return prev if has else float(_signs(row))
+
+
+class ConfigurationRule(CompiledRule):
     """No configuration change: the signs of the shoulder, elbow and wrist factors stay those the
     arm had at reset (crossing zero would flip the arm through a singularity)."""
 
     name = "configuration"
+    code = CODE_CONFIGURATION
+    remembers = True
 
-    def __init__(self) -> None:
-        self.reference: dict[str, tuple[bool, bool, bool]] = {}  # per arm: which factors are positive
-
-    def check(self, ctx: GuardContext) -> None:
-        for a in ctx.arms:
-            ref = self.reference.get(a.name)
-            if ref is None:
-                continue
-            f = a.factors
-            if (f[0] > 0) != ref[0] or (f[1] > 0) != ref[1] or (f[2] > 0) != ref[2]:
-                flipped = [FACTORS[k] for k in range(3) if (f[k] > 0) != ref[k]]
-                ctx.report(self.name, a.name, "stop", float(a.factors[FACTORS.index(flipped[0])]), 0.0,
-                           f"command would change the {', '.join(flipped)} configuration; arm held")
-
-    def reset(self) -> None:
-        self.reference.clear()
-
-    def accept(self, ctx: GuardContext) -> None:
-        for a in ctx.arms:  # the first command accepted sets the reference
-            if a.name not in self.reference:
-                self.reference[a.name] = tuple(v > 0 for v in a.factors)
+    def message(self, level, value, limit, i0, i1, x):
+        flipped = [FACTORS[k] for k in range(3) if i0 & (1 << k)]
+        return f"command would change the {', '.join(flipped)} configuration; arm held"

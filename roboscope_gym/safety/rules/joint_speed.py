@@ -1,34 +1,43 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from roboscope_gym.config import JOINT_NAMES, JOINT_SPEED_LIMIT
-from roboscope_gym.safety.base import GuardContext, SafetyRule
+from roboscope_gym.safety.base import CLIP, CODE_JOINT_SPEED, NONE, CompiledRule
 
 
-_SLOWEST = float(JOINT_SPEED_LIMIT.min())
+@njit(cache=True)
+def joint_speed_clip(q_prev, q, i, dt, P):
+    """Arm `i`'s step faster than the joint speed limits P[0:6] (rad/s) is scaled down as a whole
+    (NaN never clips). Returns (level, the fastest joint's speed, its limit, that joint, 0,
+    the step's ratio to the limits)."""
+    n = q.shape[1]
+    worst, k = -np.inf, 0
+    for j in range(n):
+        r = abs(q[i, j] - q_prev[i, j]) / (P[j] * dt)
+        if r > worst or r != r:  # as ndarray.max and argmax: the first largest, a NaN wins
+            if worst != worst:
+                continue
+            worst, k = r, j
+    if not worst > 1.0:
+        return NONE, 0.0, 0.0, 0, 0, 0.0
+    value = abs(q[i, k] - q_prev[i, k]) / dt
+    for j in range(n):
+        q[i, j] = q_prev[i, j] + (q[i, j] - q_prev[i, j]) / worst
+    return CLIP, value, P[k], k, 0, worst
 
 
-class JointSpeedRule(SafetyRule):
+class JointSpeedRule(CompiledRule):
     """Joint speeds within the UR3's limits: a faster step is scaled down as a whole (clip), which
     keeps its direction and so the tool on its pivot."""
 
     name = "joint_speed"
     clips = True
+    code = CODE_JOINT_SPEED
 
-    def check(self, ctx: GuardContext) -> None:
-        fraction = ctx.cfg.safety.speed_limit_fraction
-        step = ctx.q_cmd - ctx.q_prev
-        if float(np.abs(step).max()) <= _SLOWEST * fraction * ctx.dt:
-            return  # fast path: slower than the slowest joint's limit (NaN fails the comparison)
-        vmax = JOINT_SPEED_LIMIT * fraction
-        ratio = np.abs(step) / (vmax * ctx.dt)
-        worst = ratio.max(axis=1)
-        if worst.max() <= 1.0:
-            return
-        for i in np.flatnonzero(worst > 1.0):
-            k = int(np.argmax(ratio[i]))
-            ctx.q_cmd[i] = ctx.q_prev[i] + step[i] / worst[i]
-            ctx.report(self.name, ctx.names[i], "clip", abs(step[i, k]) / ctx.dt, vmax[k],
-                       f"{JOINT_NAMES[k]} asked {abs(step[i, k]) / ctx.dt:.3f} rad/s, limit {vmax[k]:.3f}: "
-                       f"step scaled by {1 / worst[i]:.3f}")
+    def params(self, cfg, n_arms):
+        return JOINT_SPEED_LIMIT * cfg.safety.speed_limit_fraction  # rad/s per joint
+
+    def message(self, level, value, limit, i0, i1, x):
+        return f"{JOINT_NAMES[i0]} asked {value:.3f} rad/s, limit {limit:.3f}: step scaled by {1 / x:.3f}"

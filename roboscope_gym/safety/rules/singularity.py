@@ -1,30 +1,53 @@
 from __future__ import annotations
 
-from roboscope_gym.safety.base import GuardContext, SafetyRule
+import numpy as np
+from numba import njit
+
+from roboscope_gym import kernels
+from roboscope_gym.safety.base import CODE_SINGULARITY, NONE, STOP, WARN, CompiledRule, worse
 
 FACTORS = ("shoulder", "elbow", "wrist")
 
 
-class SingularityRule(SafetyRule):
+@njit(cache=True)
+def _smallest(row):
+    """(smallest |factor|, its index): the first of equals, as Python's min and list.index."""
+    m, k = abs(row[kernels.M_F]), 0
+    for j in (1, 2):
+        v = abs(row[kernels.M_F + j])
+        if v < m:
+            m, k = v, j
+    return m, k
+
+
+@njit(cache=True)
+def singularity_check(row, prev, has, P):
+    """Warn below the factor P[0]; stop below P[1] unless it improves on the accepted command.
+    Returns (level, value, limit, factor index, 0, 0.0)."""
+    m, k = _smallest(row)
+    if m >= P[0]:
+        return NONE, 0.0, 0.0, 0, 0, 0.0
+    if m < P[1] and worse(m, prev, has, False):
+        return STOP, m, P[1], k, 0, 0.0
+    return WARN, m, P[0], k, 0, 0.0
+
+
+@njit(cache=True)
+def singularity_accept(row, prev, has):
+    return _smallest(row)[0]
+
+
+class SingularityRule(CompiledRule):
     """Distance from the UR3's three singularities (the factors of det J, normalized)."""
 
     name = "singularity"
+    code = CODE_SINGULARITY
+    remembers = True
 
-    def check(self, ctx: GuardContext) -> None:
-        s = ctx.cfg.safety
-        for a in ctx.arms:
-            f = [abs(v) for v in a.factors]
-            m = min(f)
-            if m >= s.singular_warn:
-                continue
-            which = FACTORS[f.index(m)]
-            if m < s.singular_stop and ctx.worse(self.name, a.name, m, larger_is_worse=False):
-                ctx.report(self.name, a.name, "stop", m, s.singular_stop,
-                           f"{which} singularity factor {m:.4f} below {s.singular_stop}; arm held")
-            else:
-                ctx.report(self.name, a.name, "warn", m, s.singular_warn, f"near the {which} singularity (factor {m:.4f})")
+    def params(self, cfg, n_arms):
+        return np.array([cfg.safety.singular_warn, cfg.safety.singular_stop])
 
-    def accept(self, ctx: GuardContext) -> None:
-        for a in ctx.arms:
-            f0, f1, f2 = a.factors
-            ctx.previous[(self.name, a.name)] = min(abs(f0), abs(f1), abs(f2))
+    def message(self, level, value, limit, i0, i1, x):
+        if level == STOP:
+            return f"{FACTORS[i0]} singularity factor {value:.4f} below {limit}; arm held"
+        return f"near the {FACTORS[i0]} singularity (factor {value:.4f})"

@@ -2,10 +2,29 @@ from __future__ import annotations
 
 import math
 
-from roboscope_gym.safety.base import GuardContext, SafetyRule
+import numpy as np
+from numba import njit
+
+from roboscope_gym import kernels
+from roboscope_gym.safety.base import CODE_TILT, NONE, STOP, CompiledRule, worse
 
 
-class TiltRule(SafetyRule):
+@njit(cache=True)
+def tilt_check(row, prev, has, P):
+    """Stop a shaft tilted past P[0] from straight down, unless it improves on the accepted
+    command. Returns (level, value, limit, 0, 0, 0.0)."""
+    tilt = row[kernels.M_TILT]
+    if tilt > P[0] and worse(tilt, prev, has, True):
+        return STOP, tilt, P[0], 0, 0, 0.0
+    return NONE, 0.0, 0.0, 0, 0, 0.0
+
+
+@njit(cache=True)
+def tilt_accept(row, prev, has):
+    return row[kernels.M_TILT]
+
+
+class TiltRule(CompiledRule):
     """The shaft's tilt from vertical stays within what the port lets through: the tip target keeps
     `control.max_tilt`, but an arm that lags its target (damped near a singularity, held by
     another rule) can be commanded past it; beyond `max_tilt + safety.tilt_margin` the tilted
@@ -13,21 +32,12 @@ class TiltRule(SafetyRule):
     is refused."""
 
     name = "tilt"
+    code = CODE_TILT
+    remembers = True
 
-    def check(self, ctx: GuardContext) -> None:
-        limit = ctx.cfg.control.max_tilt + ctx.cfg.safety.tilt_margin
-        for a in ctx.arms:
-            tilt = _tilt(a.R)
-            if tilt > limit and ctx.worse(self.name, a.name, tilt):
-                ctx.report(self.name, a.name, "stop", tilt, limit,
-                           f"shaft tilted {math.degrees(tilt):.1f} deg from vertical, past the port's "
-                           f"{math.degrees(limit):.1f} deg; arm held")
+    def params(self, cfg, n_arms):
+        return np.array([cfg.control.max_tilt + cfg.safety.tilt_margin])
 
-    def accept(self, ctx: GuardContext) -> None:
-        for a in ctx.arms:
-            ctx.previous[(self.name, a.name)] = _tilt(a.R)
-
-
-def _tilt(R) -> float:
-    """Angle (rad) of the shaft (flange z, pointing into the box) from straight down."""
-    return math.acos(max(-1.0, min(1.0, -float(R[2, 2]))))
+    def message(self, level, value, limit, i0, i1, x):
+        return (f"shaft tilted {math.degrees(value):.1f} deg from vertical, past the port's "
+                f"{math.degrees(limit):.1f} deg; arm held")

@@ -19,19 +19,35 @@ A ``stop`` here is a measured violation: the system halts both tools where they 
 environment ends the episode (truncated, with the reason in ``info["safety_stop"]``) or, as an
 option, penalizes it. Thresholds are `SafetyConfig`'s ``rcm_measured_*``, ``following_*`` and
 ``force_*``, with their sources in docs/safety.md.
+
+The default rules are compiled (numba) like the command guard's (`safety.guard`): one kernel each,
+run in order by one pass (`measured_pass`), with the force rule's block in an array; a user's
+Python `MeasuredRule` runs in its place in the rules' order on a `MeasuredContext`.
 """
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
+from numba import njit
 
+from roboscope_gym import kernels
 from roboscope_gym.config import JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.model.kinematics import ArmKinematics
-from roboscope_gym.safety.base import ArmCheck, Level, SafetyEvent
+from roboscope_gym.safety import base, program
+from roboscope_gym.safety.base import CLIP, E_SIZE, LEVELS, NONE, STOP, WARN, ArmCheck, Level, SafetyEvent
+from roboscope_gym.safety.rules import joint_limit
+
+# kernel codes of the compiled measured rules
+CODE_RCM_MEASURED, CODE_FOLLOWING, CODE_JOINT_LIMIT_MEASURED, CODE_TOOL_FORCE = range(1, 5)
+F_STOPPED, F_BLOCKED = 2, 4  # per-arm flags of the measured pass
+# the force rule's state per arm: holding (0/1), the blocked direction (3), the anchor (3)
+H_ON, H_DIR, H_AT = 0, 1, 4
+H_SIZE = 7
 
 
 @dataclass
@@ -70,68 +86,144 @@ class MeasuredRule(ABC):
         """Forget what was remembered of earlier ticks."""
 
 
-class MeasuredRCMRule(MeasuredRule):
+class CompiledMeasuredRule(MeasuredRule):
+    """A default measured rule whose decision is compiled: its kernel (run by `measured_pass`),
+    its `code`, the numbers it reads (`params`) and its events' text (`message`); as
+    `base.CompiledRule`, it runs only inside `MeasuredGuard`."""
+
+    code: ClassVar[int]
+
+    def params(self, cfg: RoboScopeConfig, n_arms: int) -> np.ndarray:
+        return np.zeros(0)
+
+    @abstractmethod
+    def message(self, level: int, value: float, limit: float, i0: int, x: float) -> str: ...
+
+    def check(self, ctx: MeasuredContext) -> None:
+        raise TypeError(f"the {self.name!r} rule is compiled: it runs inside MeasuredGuard, not on a MeasuredContext")
+
+
+@njit(cache=True)
+def rcm_measured_check(row, P):
+    """The measured shaft's distance from its port: stop past P[1], warn past P[0].
+    Returns (level, value, limit, 0, 0.0)."""
+    err = row[kernels.M_RCM]
+    if err > P[1]:
+        return STOP, err, P[1], 0, 0.0
+    if err > P[0]:
+        return WARN, err, P[0], 0, 0.0
+    return NONE, 0.0, 0.0, 0, 0.0
+
+
+class MeasuredRCMRule(CompiledMeasuredRule):
     """The actual shaft stays on its pivot."""
 
     name = "rcm_measured"
+    code = CODE_RCM_MEASURED
 
-    def check(self, ctx: MeasuredContext) -> None:
-        s = ctx.cfg.safety
-        for a in ctx.arms:
-            err = a.rcm_error
-            if err > s.rcm_measured_stop:
-                ctx.report(self.name, a.name, "stop", err, s.rcm_measured_stop,
-                           f"measured shaft {err * 1e3:.2f} mm off its port (stop at {s.rcm_measured_stop * 1e3:.2f} mm); tools stopped")
-            elif err > s.rcm_measured_warn:
-                ctx.report(self.name, a.name, "warn", err, s.rcm_measured_warn,
-                           f"measured shaft {err * 1e3:.2f} mm off its port (warn at {s.rcm_measured_warn * 1e3:.2f} mm)")
+    def params(self, cfg, n_arms):
+        return np.array([cfg.safety.rcm_measured_warn, cfg.safety.rcm_measured_stop])
+
+    def message(self, level, value, limit, i0, x):
+        if level == STOP:
+            return f"measured shaft {value * 1e3:.2f} mm off its port (stop at {limit * 1e3:.2f} mm); tools stopped"
+        return f"measured shaft {value * 1e3:.2f} mm off its port (warn at {limit * 1e3:.2f} mm)"
 
 
-class FollowingRule(MeasuredRule):
+@njit(cache=True)
+def following_check(q, q_cmd, i, P):
+    """Arm i's largest following error |q_cmd - q|: warn past P[0], stop past P[1] or when
+    infinite (a NaN is the env's instability check's). Returns (level, error, limit, joint, 0.0)."""
+    e, k = abs(q_cmd[i, 0] - q[i, 0]), 0
+    for j in range(1, q.shape[1]):
+        if e != e:
+            break
+        v = abs(q_cmd[i, j] - q[i, j])
+        if v > e or v != v:  # as ndarray.max and argmax: the first largest, a NaN wins
+            e, k = v, j
+    if not e > P[0]:
+        return NONE, 0.0, 0.0, 0, 0.0
+    if e > P[1] or not math.isfinite(e):
+        return STOP, e, P[1], k, 0.0
+    return WARN, e, P[0], k, 0.0
+
+
+class FollowingRule(CompiledMeasuredRule):
     """Every joint follows its command: a large following error means the arm is blocked."""
 
     name = "following"
+    code = CODE_FOLLOWING
 
-    def check(self, ctx: MeasuredContext) -> None:
-        s = ctx.cfg.safety
-        err = np.abs(ctx.q_cmd - ctx.q)
-        worst = err.max(axis=1)
-        if worst.max() <= s.following_warn:  # fast path; a NaN state is the env's instability check's
-            return
-        for i, name in enumerate(ctx.names):
-            e = float(worst[i])
-            if not e > s.following_warn:
-                continue
-            k = int(np.argmax(err[i]))
-            if e > s.following_stop or not np.isfinite(e):
-                ctx.report(self.name, name, "stop", e, s.following_stop,
-                           f"{JOINT_NAMES[k]} {e:.3f} rad behind its command (stop at {s.following_stop:.3f}); tools stopped")
-            else:
-                ctx.report(self.name, name, "warn", e, s.following_warn,
-                           f"{JOINT_NAMES[k]} {e:.3f} rad behind its command (warn at {s.following_warn:.3f})")
+    def params(self, cfg, n_arms):
+        return np.array([cfg.safety.following_warn, cfg.safety.following_stop])
+
+    def message(self, level, value, limit, i0, x):
+        if level == STOP:
+            return f"{JOINT_NAMES[i0]} {value:.3f} rad behind its command (stop at {limit:.3f}); tools stopped"
+        return f"{JOINT_NAMES[i0]} {value:.3f} rad behind its command (warn at {limit:.3f})"
 
 
-class MeasuredJointLimitRule(MeasuredRule):
+@njit(cache=True)
+def joint_limit_measured_check(q, i, P):
+    """Stop an actual joint past its limit (P: the lower then the upper limits, n_arms x 6 each).
+    Returns (level, joint position, its limit, joint, how far past)."""
+    n, arms = q.shape[1], q.shape[0]
+    lower = P[i * n : (i + 1) * n]
+    upper = P[(arms + i) * n : (arms + i + 1) * n]
+    o, k = joint_limit.furthest_past(q, i, lower, upper)
+    if o > 0.0:
+        return STOP, q[i, k], upper[k] if q[i, k] > 0 else lower[k], k, o
+    return NONE, 0.0, 0.0, 0, 0.0
+
+
+class MeasuredJointLimitRule(CompiledMeasuredRule):
     """No actual joint past its position limit."""
 
     name = "joint_limit_measured"
+    code = CODE_JOINT_LIMIT_MEASURED
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray):
         self.lower, self.upper = lower, upper  # (n_arms, 6) rad
 
-    def check(self, ctx: MeasuredContext) -> None:
-        over = np.maximum(self.lower - ctx.q, ctx.q - self.upper)
-        if over.max() <= 0.0:
-            return
-        for i, name in enumerate(ctx.names):
-            k = int(np.argmax(over[i]))
-            if over[i, k] > 0.0:
-                limit = self.upper[i, k] if ctx.q[i, k] > 0 else self.lower[i, k]
-                ctx.report(self.name, name, "stop", ctx.q[i, k], limit,
-                           f"{JOINT_NAMES[k]} measured {over[i, k] * 1e3:.1f} mrad past its limit; tools stopped")
+    def params(self, cfg, n_arms):
+        return np.r_[np.asarray(self.lower, float).ravel(), np.asarray(self.upper, float).ravel()]
+
+    def message(self, level, value, limit, i0, x):
+        return f"{JOINT_NAMES[i0]} measured {x * 1e3:.1f} mrad past its limit; tools stopped"
 
 
-class ToolForceRule(MeasuredRule):
+@njit(cache=True)
+def tool_force_check(force, row, hold, i, P):
+    """Arm i's external force (P: warn, limit, stop in N, the release distance in m) against its
+    block `hold[i]` (H_*): at the limit the direction the tool pushes in is blocked at the tip
+    (the anchor kept while the block holds); the block is released once the force is under the
+    warn level and the tool has backed off the release distance. Returns (level, force, limit,
+    0, 0.0)."""
+    fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
+    f = math.sqrt((fx * fx + fy * fy) + fz * fz)
+    h = hold[i]
+    if f >= P[1]:
+        if h[H_ON] == 0.0:
+            h[H_AT], h[H_AT + 1], h[H_AT + 2] = row[kernels.M_TIP], row[kernels.M_TIP + 1], row[kernels.M_TIP + 2]
+        h[H_ON] = 1.0
+        for k in range(3):
+            h[H_DIR + k] = -force[i, k] / f  # the tool pushes opposite to the force it feels
+    elif h[H_ON] != 0.0 and f < P[0]:
+        back = np.empty(3)
+        for k in range(3):
+            back[k] = row[kernels.M_TIP + k] - h[H_AT + k]
+        if np.dot(back, h[H_DIR : H_DIR + 3].copy()) < -P[3]:
+            h[H_ON] = 0.0
+    if f > P[2]:
+        return STOP, f, P[2], 0, 0.0
+    if f >= P[1]:
+        return CLIP, f, P[1], 0, 0.0
+    if f >= P[0]:
+        return WARN, f, P[0], 0, 0.0
+    return NONE, 0.0, 0.0, 0, 0.0
+
+
+class ToolForceRule(CompiledMeasuredRule):
     """The external force on each tool: warn, then no motion into the contact, then stop.
 
     At the limit the rule blocks the direction the tool pushes in (opposite to the force it feels)
@@ -140,40 +232,54 @@ class ToolForceRule(MeasuredRule):
     block began (a tool held against the floor stays blocked, however lightly it then presses)."""
 
     name = "tool_force"
+    code = CODE_TOOL_FORCE
     #: m the tool must back off (against the blocked direction) before the block is released
     RELEASE = 0.0005
 
-    def __init__(self) -> None:
-        self._holding: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # arm -> (direction, anchor)
+    def params(self, cfg, n_arms):
+        s = cfg.safety
+        return np.array([s.force_warn, s.force_limit, s.force_stop, self.RELEASE])
 
-    def reset(self) -> None:
-        self._holding.clear()
+    def message(self, level, value, limit, i0, x):
+        if level == STOP:
+            return f"{value:.1f} N on the tool (stop at {limit:.0f} N); tools stopped"
+        if level == CLIP:
+            return f"{value:.1f} N on the tool (limit {limit:.0f} N): no further motion into the contact"
+        return f"{value:.1f} N on the tool (warn at {limit:.0f} N)"
 
-    def check(self, ctx: MeasuredContext) -> None:
-        s = ctx.cfg.safety
-        mags = np.sqrt((ctx.force * ctx.force).sum(axis=1))
-        if not self._holding and not mags.max() >= s.force_warn:
-            return
-        for i, (name, a) in enumerate(zip(ctx.names, ctx.arms)):
-            f = float(mags[i])
-            held = self._holding.get(name)
-            if f >= s.force_limit:
-                into = -ctx.force[i] / f  # the tool pushes opposite to the force it feels
-                held = (into, held[1] if held is not None else a.tip.copy())
-                self._holding[name] = held
-            elif held is not None and f < s.force_warn and float((a.tip - held[1]) @ held[0]) < -self.RELEASE:
-                del self._holding[name]
-                held = None
-            if held is not None:
-                ctx.blocked[name] = held
-            if f > s.force_stop:
-                ctx.report(self.name, name, "stop", f, s.force_stop,
-                           f"{f:.1f} N on the tool (stop at {s.force_stop:.0f} N); tools stopped")
-            elif f >= s.force_limit:
-                ctx.report(self.name, name, "clip", f, s.force_limit,
-                           f"{f:.1f} N on the tool (limit {s.force_limit:.0f} N): no further motion into the contact")
-            elif f >= s.force_warn:
-                ctx.report(self.name, name, "warn", f, s.force_warn, f"{f:.1f} N on the tool (warn at {s.force_warn:.0f} N)")
+
+@njit(cache=True)
+def measured_pass(prog, P, M, q, q_cmd, force, hold, ev, n, flags):
+    """Run the measured rules of `prog` ((code, slot) rows) for every arm, in order; events as
+    rows of `ev` (`base.E_*`, no second detail); returns the event count."""
+    for r in range(prog.shape[0]):
+        code, s = prog[r, 0], prog[r, 1]
+        for i in range(q.shape[0]):
+            if code == CODE_RCM_MEASURED:
+                d = rcm_measured_check(M[i], P[s])
+            elif code == CODE_FOLLOWING:
+                d = following_check(q, q_cmd, i, P[s])
+            elif code == CODE_JOINT_LIMIT_MEASURED:
+                d = joint_limit_measured_check(q, i, P[s])
+            elif code == CODE_TOOL_FORCE:
+                d = tool_force_check(force, M[i], hold, i, P[s])
+                if hold[i, H_ON] != 0.0:
+                    flags[i] |= F_BLOCKED
+                else:
+                    flags[i] &= ~F_BLOCKED
+            else:
+                d = (NONE, 0.0, 0.0, 0, 0.0)
+            lv, value, limit, i0, x = d
+            if lv != NONE:
+                e = ev[n]
+                e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7] = s, i, lv, value, limit, i0, 0, x
+                n += 1
+                if lv == STOP:
+                    flags[i] |= F_STOPPED
+    return n
+
+
+program.stamp_with((measured_pass,), [__file__, base.__file__, kernels.__file__, joint_limit.__file__])
 
 
 def default_measured_rules(kinematics: list[ArmKinematics]) -> list[MeasuredRule]:
@@ -193,6 +299,10 @@ class MeasuredResult:
     tips: np.ndarray  # (n_arms, 3) measured tip positions (world, m)
 
 
+def _compiled(rule: MeasuredRule) -> bool:
+    return isinstance(rule, CompiledMeasuredRule) and type(rule).check is CompiledMeasuredRule.check
+
+
 class MeasuredGuard:
     """Runs the measured rules on each `BackendState` (see the module docstring)."""
 
@@ -200,25 +310,89 @@ class MeasuredGuard:
                  rules: list[MeasuredRule] | None = None):
         self.cfg = cfg
         self.names = tuple(k.arm for k in kinematics)
-        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float)) for k, p in zip(kinematics, ports)]
+        n_arms = len(self.names)
+        self.metrics = np.zeros((n_arms, kernels.M_SIZE))
+        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i]) for i, (k, p) in enumerate(zip(kinematics, ports))]
         self.rules = default_measured_rules(kinematics) if rules is None else list(rules)
         self.box_lo, self.box_hi = cfg.box.workspace_lo, cfg.box.workspace_hi
+        self._geometry = np.concatenate([a.geometry(self.box_lo, self.box_hi) for a in self.arms])
+        self._R = np.zeros((n_arms, 3, 3))
+        self._p = np.zeros((n_arms, 3))
+        self._compiled = [r for r in self.rules if _compiled(r)]
+        params = [np.asarray(r.params(cfg, n_arms), float) for r in self._compiled]
+        self._params = np.zeros((len(params), max([len(p) for p in params], default=0)))
+        for k, p in enumerate(params):
+            self._params[k, : len(p)] = p
+        #: the force rule's block per arm (H_*)
+        self._hold = np.zeros((n_arms, H_SIZE))
+        self._events = np.zeros((max(1, len(self._compiled) * n_arms), E_SIZE))
+        self._flags = np.zeros(n_arms, dtype=np.int64)
+        slot = {id(r): k for k, r in enumerate(self._compiled)}
+        self._steps: list = []
+        run: list[tuple[int, int]] = []
+        for r in self.rules:
+            if id(r) in slot:
+                run.append((r.code, slot[id(r)]))
+                continue
+            if run:
+                self._steps.append(np.array(run, dtype=np.int64))
+                run = []
+            self._steps.append(r)
+        if run:
+            self._steps.append(np.array(run, dtype=np.int64))
+        self._fast = len(self._compiled) == len(self.rules) and len(self._steps) <= 1
 
     def reset(self) -> None:
+        self._hold[:] = 0.0
         for r in self.rules:
             r.reset()
+
+    def _made(self, n: int, tick: int) -> list[SafetyEvent]:
+        out = []
+        for slot, arm, lv, value, limit, i0, _i1, x in self._events[:n].tolist():
+            rule = self._compiled[int(slot)]
+            lv = int(lv)
+            out.append(SafetyEvent(rule.name, self.names[int(arm)], LEVELS[lv - 1], value, limit,
+                                   rule.message(lv, value, limit, int(i0), x), tick))
+        return out
+
+    def _block(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        h = self._hold[i]
+        return h[H_DIR : H_DIR + 3].copy(), h[H_AT : H_AT + 3].copy()
 
     def check(self, q: np.ndarray, q_cmd: np.ndarray, force: np.ndarray, tick: int = -1) -> MeasuredResult:
         """Judge the measured joints `q` (n_arms x 6, rad) against the command they follow `q_cmd`,
         with the external force on each tool `force` (n_arms x 3, N)."""
+        q, q_cmd, force = (np.asarray(a, dtype=float) for a in (q, q_cmd, force))
         for i, a in enumerate(self.arms):
-            a.evaluate(q[i], self.box_lo, self.box_hi)
-        ctx = MeasuredContext(self.names, self.cfg, q, q_cmd, force, self.arms, tick)
-        for rule in self.rules:
-            rule.check(ctx)
-        return MeasuredResult(
-            events=ctx.events,
-            stopped=np.array([n in ctx.stopped for n in self.names]),
-            blocked=[ctx.blocked.get(n) for n in self.names],
-            tips=np.array([a.tip for a in self.arms]),
-        )
+            a.R, a.p = a.kin.flange(q[i])
+            self._R[i] = a.R
+            self._p[i] = a.p
+        program.metrics(self._R, self._p, q, self._geometry, self.metrics)
+        flags = self._flags
+        flags[:] = 0
+        if self._fast:
+            n = measured_pass(self._steps[0], self._params, self.metrics, q, q_cmd, force, self._hold, self._events, 0,
+                              flags) if self._steps else 0
+            events = self._made(n, tick) if n else []
+            blocked = [self._block(i) if f & F_BLOCKED else None for i, f in enumerate(flags.tolist())]
+            stopped = (flags & F_STOPPED) != 0
+        else:
+            ctx = MeasuredContext(self.names, self.cfg, q, q_cmd, force, self.arms, tick)
+            for step in self._steps:
+                if isinstance(step, MeasuredRule):
+                    step.check(ctx)
+                    continue
+                flags[:] = 0
+                n = measured_pass(step, self._params, self.metrics, q, q_cmd, force, self._hold, self._events, 0, flags)
+                ctx.events.extend(self._made(n, tick))
+                for i, f in enumerate(flags.tolist()):
+                    if f & F_STOPPED:
+                        ctx.stopped.add(self.names[i])
+                    if f & F_BLOCKED:
+                        ctx.blocked[self.names[i]] = self._block(i)
+            events = ctx.events
+            blocked = [ctx.blocked.get(n) for n in self.names]
+            stopped = np.array([n in ctx.stopped for n in self.names])
+        return MeasuredResult(events=events, stopped=stopped, blocked=blocked,
+                              tips=self.metrics[:, kernels.M_TIP : kernels.M_TIP + 3].copy())

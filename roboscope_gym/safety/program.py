@@ -145,21 +145,22 @@ def metrics(Rs, ps, q, G, M):
         kernels.guard_metrics(Rs[i], ps[i], q, G, M, i)
 
 
-def _stamp_with_dependencies() -> None:
-    """numba's disk cache knows only this file's date: make it also depend on the files whose
-    kernels these passes call (a rule edited must not leave a stale pass compiled)."""
-    files = [__file__, base.__file__, kernels.__file__] + [m.__file__ for m in (
-        collision, configuration, finite, joint_limit, joint_speed, rcm, reach, singularity, tilt)]
+def stamp_with(functions, files) -> None:
+    """numba's disk cache knows only the date of a function's own file: make `functions` depend
+    on every one of `files` too (the files whose kernels they call), so that a rule edited does
+    not leave a stale pass compiled."""
     try:
         stats = [os.stat(f) for f in files]
     except OSError:
         return
     stamp = (max(st.st_mtime for st in stats), sum(st.st_size for st in stats))
-    for fn in (_record, clip_pass, _decide, accept_pass, check_pass, metrics):
+    for fn in functions:
         try:
             fn._cache._cache_file._source_stamp = stamp
-        except AttributeError:  # another numba: its own stamp (edit this file after a rule)
+        except AttributeError:  # another numba: its own stamp (touch this file after editing a rule)
             pass
 
 
-_stamp_with_dependencies()
+stamp_with((_record, clip_pass, _decide, accept_pass, check_pass, metrics),
+           [__file__, base.__file__, kernels.__file__] + [m.__file__ for m in (
+               collision, configuration, finite, joint_limit, joint_speed, rcm, reach, singularity, tilt)])

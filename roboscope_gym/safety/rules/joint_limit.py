@@ -15,6 +15,20 @@ def _past(q, i, k, lower, upper):
 
 
 @njit(cache=True)
+def furthest_past(q, i, lower, upper):
+    """(how far, joint) of arm i's joint furthest past its limit (< 0: inside by that much), as
+    np.argmax of np.maximum(lower - q, q - upper): the first largest, a NaN wins."""
+    o, k = _past(q, i, 0, lower, upper), 0
+    for j in range(1, q.shape[1]):
+        if o != o:
+            break
+        v = _past(q, i, j, lower, upper)
+        if v > o or v != v:
+            o, k = v, j
+    return o, k
+
+
+@njit(cache=True)
 def joint_limit_check(q_prev, q, i, P):
     """Arm `i`'s joint furthest past (or nearest to) its limit: stop past the limit unless it is
     less far past than the last command `q_prev`, warn within the margin P[0]; P[1:] the lower then
@@ -24,13 +38,7 @@ def joint_limit_check(q_prev, q, i, P):
     arms = q.shape[0]
     lower = P[1 + i * n : 1 + (i + 1) * n]
     upper = P[1 + (arms + i) * n : 1 + (arms + i + 1) * n]
-    o, k = _past(q, i, 0, lower, upper), 0
-    for j in range(1, n):
-        v = _past(q, i, j, lower, upper)
-        if o != o:
-            break
-        if v > o or v != v:  # as argmax: the first largest, a NaN wins
-            o, k = v, j
+    o, k = furthest_past(q, i, lower, upper)
     qv = q[i, k]
     limit = upper[k] if qv > 0 else lower[k]
     if o > 0 and o > _past(q_prev, i, k, lower, upper):

@@ -2,7 +2,7 @@
 
 Runs the keyboard-like teleoperation sequence of the RCM bench through `RCMSystem.tick` and times
 every tick; then times the parts on the same states: the targets, each controller step, the
-guard's arm kinematics, each rule. Medians and p99 of one run; the machine is shared, so compare
+guard's arm kinematics, its collision query and its compiled rule passes. Medians and p99 of one run; the machine is shared, so compare
 figures from the same run only.
 """
 
@@ -18,7 +18,7 @@ from roboscope_gym.bench.rcm import teleop_actions
 from roboscope_gym.config import DEFAULT, RoboScopeConfig
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
 from roboscope_gym.rcm.system import RCMSystem
-from roboscope_gym.safety.base import GuardContext
+from roboscope_gym.safety import program
 from roboscope_gym.serialize import write_json
 
 
@@ -36,8 +36,9 @@ def time_ticks(controller: str = DEFAULT_CONTROLLER, seconds: float = 30.0, cfg:
         system.tick(a)
     system.reset()
     total, targets, ctl, guard = [], [], [], []
-    rules: dict[str, list[float]] = {r.name: [] for r in system.guard.rules}
-    evaluate: list[float] = []
+    g = system.guard
+    parts_s: dict[str, list[float]] = {"arm kinematics + metrics": [], "collision query": [], "compiled clip pass": [],
+                                       "compiled check pass": []}
     pc = time.perf_counter
     for a in actions:
         t0 = pc()
@@ -55,28 +56,27 @@ def time_ticks(controller: str = DEFAULT_CONTROLLER, seconds: float = 30.0, cfg:
         t1 = pc()
         q_new = np.array([c.step(t.tip, t.roll, system.dt) for c, t in zip(system.controllers, system.targets)])
         t2 = pc()
-        res = system.guard.check(q_prev, q_new, system.dt)
+        # the guard's parts on copies of its state (the compiled rules run as one pass each phase)
+        prev, has, q = g._prev.copy(), g._has.copy(), q_new.copy()
+        flags = np.zeros_like(g._flags)
+        s0 = pc()
+        program.clip_pass(g._fast_clip, g._params, q_prev, q, system.dt, g._events, 0, flags)
+        s1 = pc()
+        g._evaluate(q, collisions=False)
+        s2 = pc()
+        if g._collision is not None:
+            g._collision._key = None  # time the real collision query, not the cached answer
+        g._nearest(q)
+        s3 = pc()
+        program.check_pass(g._fast_check, g._params, g.metrics, prev, has, q_prev, q, g._events, 0, flags, g._accept)
+        s4 = pc()
+        for k, v in zip(parts_s, (s2 - s1, s3 - s2, s1 - s0, s4 - s3)):
+            parts_s[k].append(v)
         t3 = pc()
+        res = g.check(q_prev, q_new, system.dt)
+        guard.append(pc() - t3)
         targets.append(t1 - t0)
         ctl.append(t2 - t1)
-        guard.append(t3 - t2)
-        ctx = GuardContext(system.guard.names, q_prev, q_new.copy(), system.dt, cfg, system.guard.arms, dict(system.guard.previous))
-        for rule in system.guard.rules:
-            if rule.clips:
-                s0 = pc()
-                rule.check(ctx)
-                rules[rule.name].append(pc() - s0)
-        s0 = pc()
-        for i, arm in enumerate(system.guard.arms):
-            arm.evaluate(ctx.q_cmd[i], system.guard.box_lo, system.guard.box_hi)
-        evaluate.append(pc() - s0)
-        for rule in system.guard.rules:
-            if not rule.clips:
-                if rule.name == "collision":
-                    rule._cache = None  # time the real collision query, not the cached answer
-                s0 = pc()
-                rule.check(ctx)
-                rules[rule.name].append(pc() - s0)
         # keep the system consistent with what the guard decided
         for i in range(2):
             system.controllers[i].sync(res.q_cmd[i])
@@ -85,8 +85,7 @@ def time_ticks(controller: str = DEFAULT_CONTROLLER, seconds: float = 30.0, cfg:
         "targets (both tools)": _stats(targets),
         f"controller {controller} (both arms)": _stats(ctl),
         "guard (all rules, both arms)": _stats(guard),
-        "guard: arm kinematics + metrics": _stats(evaluate),
-        **{f"guard rule: {k}": _stats(v) for k, v in rules.items()},
+        **{f"guard: {k}": _stats(v) for k, v in parts_s.items()},
     }
     return {"controller": controller, "ticks": len(total), "tick": _stats(total), "parts": parts}
 
@@ -111,7 +110,7 @@ def run_all(out_dir: Path, seconds: float = 30.0, console=None) -> dict:
             table.add_row(f"  {name}", f"{st['median_us']:.1f}", f"{st['p99_us']:.1f}")
     console.print(table)
     main = runs[0]
-    dominant = max((k for k in main["parts"] if not k.startswith("guard rule") and "metrics" not in k),
+    dominant = max((k for k in main["parts"] if not k.startswith("guard:")),
                    key=lambda k: main["parts"][k]["median_us"])
     ok_med = main["tick"]["median_us"] <= 200.0
     ok_p99 = main["tick"]["p99_us"] <= 1000.0

@@ -66,7 +66,7 @@ class ArmCheck:
         self.row = np.zeros(kernels.M_SIZE) if row is None else row
         self.R: np.ndarray | None = None
         self.p: np.ndarray | None = None
-        self._geometry: dict[bytes, np.ndarray] = {}
+        self._box: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (lo, hi, geometry row)
 
     def geometry(self, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
         """The row `kernels.guard_metrics` reads (port, tip offset, workspace box, DH lengths)."""
@@ -74,11 +74,10 @@ class ArmCheck:
 
     def evaluate(self, q: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> None:
         self.R, self.p = self.kin.flange(q)
-        key = np.r_[box_lo, box_hi].tobytes()
-        g = self._geometry.get(key)
-        if g is None:
-            g = self._geometry[key] = self.geometry(box_lo, box_hi)
-        kernels.guard_metrics(self.R, self.p, np.asarray(q, float).reshape(1, 6), g, self.row.reshape(1, -1), 0)
+        box = self._box
+        if box is None or box[0] is not box_lo or box[1] is not box_hi:
+            box = self._box = (box_lo, box_hi, self.geometry(box_lo, box_hi))
+        kernels.guard_metrics(self.R, self.p, np.asarray(q, float).reshape(1, 6), box[2], self.row.reshape(1, -1), 0)
 
     @property
     def tip(self) -> np.ndarray:

@@ -147,14 +147,15 @@ class SafetyGuard:
         self._fast_clip = self._clip_steps[0] if self._clip_steps else _NO_PROGRAM
         self._fast_check = self._check_steps[0] if self._check_steps else _NO_PROGRAM
 
-    def _evaluate(self, q: np.ndarray) -> None:
+    def _evaluate(self, q: np.ndarray, collisions: bool = True) -> None:
         """Every arm's pose and metrics at the joints q (and the collision columns)."""
         for i, a in enumerate(self.arms):
             a.R, a.p = a.kin.flange(q[i])
             self._R[i] = a.R
             self._p[i] = a.p
         program.metrics(self._R, self._p, q, self._geometry, self.metrics)
-        self._nearest(q)
+        if collisions:
+            self._nearest(q)
 
     def _nearest(self, q: np.ndarray) -> None:
         if self._collision is not None:

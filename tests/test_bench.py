@@ -197,3 +197,19 @@ def test_bench_mjwarp_refuses_bad_world_counts(tmp_path):
 
     with pytest.raises(ValueError, match="worlds must be positive world counts"):
         batched_physics.run(tmp_path, [4, 0])
+
+
+def test_tick_budget_times_every_part_of_the_tick():
+    """The tick budget times every part of the command path (each part's timer ran: a positive
+    time), counts the ticks it divides by, and states physics as 1.00 x physics."""
+    from roboscope_gym.bench.env import TICK_PARTS, budget_table, tick_budget
+
+    b = tick_budget("RoboScope/PegTransfer-v0", steps=8, actions="random")
+    assert b["ticks"] == 8 * 5 and set(b["parts_us"]) == set(TICK_PARTS)
+    assert all(b["parts_us"][k] > 0 for k in TICK_PARTS[:-1]), b["parts_us"]
+    assert b["parts_x_physics"]["physics"] == pytest.approx(1.0)
+    from rich.console import Console
+
+    console = Console(width=80, record=True)
+    console.print(budget_table(b))
+    assert "measured guard" in console.export_text() and "whole tick" in console.export_text()

@@ -110,6 +110,98 @@ def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
     }
 
 
+#: the parts of a control tick `tick_budget` times, in the order of the command path
+TICK_PARTS = ("action check + targets", "controllers", "command guard", "servo ramp", "physics", "state + forces",
+              "measured guard", "task, reward, observation", "the rest")
+
+
+def tick_budget(env_id: str = "RoboScope/PegTransfer-v0", steps: int = 600, actions: str = "random") -> dict:
+    """What a control tick costs, part by part, in us per tick and as multiples of its physics:
+    the env's own methods timed in place (each part's time less the parts inside it) while it runs
+    `steps` steps of seeded uniform random actions (or its expert: ``actions="expert"``). The
+    timers add about 0.3 us a part to every tick, so the parts sum to a little more than the
+    untimed step (`_single`); "the rest" is the step's time outside every part (the Python of the
+    command path between them, Gymnasium's wrappers)."""
+    from roboscope_gym.policies.experts import expert_device
+
+    env = gym.make(env_id)
+    u = env.unwrapped
+    s = u.system
+    if actions == "expert":
+        agent = expert_device(u)
+        policy, restart = agent.policy, agent.reset
+    else:
+        rng = np.random.default_rng(3)
+        shape = env.action_space.shape
+        policy, restart = (lambda _obs: rng.uniform(-1.0, 1.0, shape).astype(np.float32)), (lambda: None)
+    acc = dict.fromkeys(TICK_PARTS[:-1], 0.0)
+    stack: list[float] = []  # the time of the parts running inside the one being timed
+
+    def timed(obj, name: str, part: str) -> None:
+        fn = getattr(obj, name)
+
+        def wrapper(*a, **k):
+            stack.append(0.0)
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            dt = time.perf_counter() - t0
+            inner = stack.pop()
+            acc[part] += dt - inner
+            if stack:
+                stack[-1] += dt
+            return out
+        setattr(obj, name, wrapper)
+
+    obs, _ = env.reset(seed=0)
+    restart()
+    for _ in range(50):
+        obs, *_ = env.step(policy(obs))
+    for tgt in s.targets:
+        timed(tgt, "apply", "action check + targets")
+    timed(s, "_limit_roll", "action check + targets")
+    for c in s.controllers:
+        timed(c, "step", "controllers")
+    if s.guard is not None:
+        timed(s.guard, "check", "command guard")
+        timed(s.measured, "check", "measured guard")
+    timed(u.sim, "send", "servo ramp")
+    timed(u.sim, "physics_step", "physics")
+    timed(u.sim, "read", "state + forces")
+    timed(u, "end_step", "task, reward, observation")
+    obs, _ = env.reset(seed=0)
+    restart()
+    ticks0, total = u.ticks, 0.0
+    done_ticks = 0
+    for _ in range(steps):
+        a = policy(obs)
+        t0 = time.perf_counter()
+        obs, _, term, trunc, _ = env.step(a)
+        total += time.perf_counter() - t0
+        done_ticks += u.ticks - ticks0
+        if term or trunc:
+            obs, _ = env.reset()
+            restart()
+        ticks0 = u.ticks
+    env.close()
+    us = {k: 1e6 * v / done_ticks for k, v in acc.items()}
+    us["the rest"] = 1e6 * total / done_ticks - sum(us.values())
+    phys = us["physics"]
+    return {"env": env_id, "actions": actions, "steps": steps, "ticks": done_ticks,
+            "tick_us": 1e6 * total / done_ticks, "parts_us": us, "parts_x_physics": {k: v / phys for k, v in us.items()}}
+
+
+def budget_table(b: dict) -> Table:
+    """`tick_budget`'s parts as a table (us a tick, x physics)."""
+    table = Table(title=f"A control tick of {b['env'].split('/')[1]} ({b['actions']} actions), part by part",
+                  box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True)
+    for col in ("part", "us a tick", "x physics"):
+        table.add_column(col, justify="left" if col == "part" else "right", no_wrap=True)
+    for k in TICK_PARTS:
+        table.add_row(k, f"{b['parts_us'][k]:.1f}", f"{b['parts_x_physics'][k]:.2f}")
+    table.add_row("whole tick", f"{b['tick_us']:.1f}", f"{b['tick_us'] / b['parts_us']['physics']:.2f}")
+    return table
+
+
 class _StepClock(gym.Wrapper):
     """Records when each `step` (or autoreset) of the wrapped env starts and ends (perf_counter: one clock for
     all processes), so the vector bench can split a vector step into the workers' steps and the
@@ -279,7 +371,13 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
             vecs.append(_vector(main, max(50, steps // 15), rounds=9, spin_s=spin, **PIXELS))
         status.update(f"{main}: a step after a 0.5 ms sleep")
         idle = _idle_penalty(main, max(100, steps // 5))
+        budgets = []
+        for actions in ("random", "expert"):
+            status.update(f"PegTransfer: a control tick part by part, {actions} actions")
+            budgets.append(tick_budget("RoboScope/PegTransfer-v0", max(100, steps // 2), actions))
     console.print(env_table(rows))
+    for b in budgets:
+        console.print(budget_table(b))
     for vec in vecs:
         p = vec["vector_step_ms"]
         worker = f"spinning {1e3 * vec['spin_s']:.0f} ms" if vec["spin_s"] else "default"
@@ -291,7 +389,7 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
     console.print(f"one process, {main.split('/')[1]}: a step takes {idle['step_ms_awake']:.2f} ms back to back and "
                   f"{idle['step_ms_after_sleep']:.2f} ms after a {idle['gap_ms']:.1f} ms sleep ({idle['ratio']:.2f} x): "
                   "what a vector worker pays for waiting on the exchange")
-    result = {"single": rows, "vector": vecs, "idle_penalty": idle}
+    result = {"single": rows, "vector": vecs, "idle_penalty": idle, "tick_budget": budgets}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "env_bench.json", result)
     console.print(f"wrote {out_dir / 'env_bench.json'}")

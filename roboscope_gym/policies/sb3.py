@@ -339,25 +339,38 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
             evaluate_now(0)
 
         def _on_step(self) -> bool:
+            if stop_asked:
+                return False  # Ctrl-C or kill: SB3 ends `learn` here, between two steps
             n, k = self.num_timesteps, self.training_env.num_envs
             if n // b.eval_every > (n - k) // b.eval_every:
                 evaluate_now(n, self.logger)
             return True
 
-    stopped_early = False
+    stopped_early = stop_asked = False
     import signal
 
-    def _stop(signum, frame):  # `kill` (SIGTERM) stops like Ctrl-C: a background run ignores SIGINT
-        raise KeyboardInterrupt
+    def _stop(signum, frame):
+        # Ctrl-C and `kill` (SIGTERM; a background run ignores SIGINT) ask the training to stop at
+        # its next step: an exception raised from a signal handler lands wherever the interpreter
+        # is, and inside numba's or torch's C calls it comes out as a SystemError instead. A second
+        # signal stops at once.
+        nonlocal stop_asked
+        if stop_asked:
+            raise KeyboardInterrupt
+        stop_asked = True
 
-    previous = signal.signal(signal.SIGTERM, _stop)
+    handled = [signal.SIGTERM] + ([signal.SIGINT] if signal.getsignal(signal.SIGINT) is signal.default_int_handler else [])
+    previous = {sig: signal.signal(sig, _stop) for sig in handled}
     try:
         model.learn(steps, callback=Curve(), progress_bar=progress, tb_log_name=b.name)
-    except KeyboardInterrupt:  # Ctrl-C or kill: keep what was learned; it is saved and evaluated as it is
+    except KeyboardInterrupt:  # a second Ctrl-C or kill: keep what was learned all the same
+        stop_asked = True
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if stop_asked:  # keep what was learned: it is saved and evaluated as it is
         stopped_early = True
         log(f"interrupted at {model.num_timesteps} steps: saving and evaluating the policy as it is")
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     if curve[-1]["steps"] != model.num_timesteps:
         evaluate_now(model.num_timesteps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0

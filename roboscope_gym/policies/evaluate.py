@@ -23,43 +23,79 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
     `task_kwargs`: the task's options (None: its defaults; a checkpoint's are checked against the
     recording it was trained on, where that is on disk); `episode_time_s`: end each episode after
     that long (s) if it has not ended before (None: the task's cut-off), which a failed episode
-    otherwise runs to."""
-    task = resolve_task_name(task)  # a name or a Gymnasium id
+    otherwise runs to. The episodes run in this process, one after the other (`run_episode`);
+    `roboscope_gym.distributed.evaluate` runs the same episodes over Ray workers."""
+    task, task_kwargs = check_args(task, episodes, episode_time_s, task_kwargs)
+    env, act, reset = make_agent(task, policy, task_kwargs)
+    max_steps = episode_steps(env, episode_time_s)
+    rows = []
+    t0 = time.perf_counter()
+    steps = 0
+    try:
+        for ep in range(episodes):
+            row, n = run_episode(env, act, reset, seed + ep, max_steps)
+            rows.append(row)
+            steps += n
+            if progress is not None:
+                progress()
+    finally:
+        env.close()
+    return summarize(task, policy, task_kwargs, episode_time_s, seed, rows, steps / (time.perf_counter() - t0))
+
+
+def check_args(task: str, episodes: int, episode_time_s: float | None, task_kwargs: dict | None) -> tuple[str, dict]:
+    """The task's name (from a name or a Gymnasium id) and its options, or a `ValueError`."""
+    task = resolve_task_name(task)
     if episodes < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes}")
     if episode_time_s is not None and not (np.isfinite(episode_time_s) and episode_time_s > 0):
         raise ValueError(f"episode_time_s must be a positive number of seconds, got {episode_time_s}")
+    return task, dict(task_kwargs or {})
+
+
+def make_agent(task: str, policy: str, task_kwargs: dict | None = None):
+    """(env, act, reset) of `policy` ("expert", a baseline's folder or a LeRobot checkpoint) on `task`."""
     task_kwargs = dict(task_kwargs or {})
     if policy == "expert":
         env = gym.make(REGISTRY[task].gym_id, task_kwargs=task_kwargs or None)
         agent = expert_device(env.unwrapped)
-        act, reset = agent.policy, agent.reset
-    elif is_saved_baseline(policy):
-        env, act, reset = _baseline_agent(task, Path(policy), task_kwargs)
-    else:
-        env, act, reset = _checkpoint_agent(REGISTRY[task].gym_id, Path(policy), task_kwargs)
-    max_steps = None if episode_time_s is None else max(1, int(round(episode_time_s / env.unwrapped.dt)))
-    rows = []
-    t0 = time.perf_counter()
-    steps = 0
-    for ep in range(episodes):
-        obs, info = env.reset(seed=seed + ep)
-        reset()
-        n = 0
-        while True:
-            obs, _, term, trunc, info = env.step(act(obs))
-            steps += 1
-            n += 1
-            if max_steps is not None and n >= max_steps and not term:
-                trunc = True  # --episode-time: cut off here, as the task's TimeLimit would at its cut-off
-            if term or trunc:
-                break
-        rows.append({"seed": seed + ep, "success": bool(info["is_success"]), "time_s": info["time"],
-                     "truncated": bool(trunc), "safety_stop": info.get("safety_stop", {}).get("rule", ""),
-                     **info["metrics"]})
-        if progress is not None:
-            progress()
-    env.close()
+        return env, agent.policy, agent.reset
+    if is_saved_baseline(policy):
+        return _baseline_agent(task, Path(policy), task_kwargs)
+    return _checkpoint_agent(REGISTRY[task].gym_id, Path(policy), task_kwargs)
+
+
+def episode_steps(env, episode_time_s: float | None) -> int | None:
+    """The steps an episode is cut off at for `episode_time_s` (None: the task's own cut-off)."""
+    return None if episode_time_s is None else max(1, int(round(episode_time_s / env.unwrapped.dt)))
+
+
+def run_episode(env, act, reset, seed: int, max_steps: int | None = None, on_step=None) -> tuple[dict, int]:
+    """One evaluation episode with seed `seed`: its row of `evaluate`'s ``episodes_detail`` and its
+    steps. Every episode, in one process or on a Ray worker, is run by this function; `on_step(n)`
+    (optional) is called after each step."""
+    obs, info = env.reset(seed=seed)
+    reset()
+    n = 0
+    while True:
+        obs, _, term, trunc, info = env.step(act(obs))
+        n += 1
+        if on_step is not None:
+            on_step(n)
+        if max_steps is not None and n >= max_steps and not term:
+            trunc = True  # --episode-time: cut off here, as the task's TimeLimit would at its cut-off
+        if term or trunc:
+            break
+    row = {"seed": seed, "success": bool(info["is_success"]), "time_s": info["time"],
+           "truncated": bool(trunc), "safety_stop": info.get("safety_stop", {}).get("rule", ""),
+           **info["metrics"]}
+    return row, n
+
+
+def summarize(task: str, policy: str, task_kwargs: dict, episode_time_s: float | None, seed: int, rows: list[dict],
+              steps_per_second: float) -> dict:
+    """`evaluate`'s result from its episodes' rows (in seed order); everything in it but
+    ``steps_per_second`` follows from the rows, wherever they were run."""
     keys = [k for k in rows[0] if k not in ("seed", "success", "truncated", "safety_stop")]
     return {
         "task": task,
@@ -68,14 +104,14 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
         "task_kwargs": task_kwargs,
         "episode_time_s": episode_time_s,
         "seed": seed,
-        "episodes": episodes,
+        "episodes": len(rows),
         "success_rate": float(np.mean([r["success"] for r in rows])),
         #: episodes a measured violation ended (safety.measured), by rule
         "safety_stops": {rule: sum(r["safety_stop"] == rule for r in rows)
                          for rule in sorted({r["safety_stop"] for r in rows} - {""})},
         "mean": {k: float(np.mean([r[k] for r in rows])) for k in keys},
         "episodes_detail": rows,
-        "steps_per_second": steps / (time.perf_counter() - t0),
+        "steps_per_second": steps_per_second,
     }
 
 

@@ -74,6 +74,34 @@ def _checked_task_kwargs(task: str, text: str | None) -> dict:
     return kwargs
 
 
+RAY = typer.Option(False, "--ray", help="Shard the episodes over Ray workers: a local Ray instance on this machine, "
+                   "or the cluster at --ray-address (needs the ray extra: pip install 'roboscope-gym[ray]').")
+RAY_ADDRESS = typer.Option(None, "--ray-address", metavar="ADDRESS",
+                           help="With --ray (implied): a running Ray cluster to join, HOST:6379 (`ray start --head` "
+                                "on HOST), ray://HOST:10001 or auto; default: start a local instance.")
+WORKERS = typer.Option(None, "--workers", "-w", min=1, help="With --ray: Ray workers running episodes at once "
+                       "(one CPU each; default: every CPU of the local instance or the cluster).")
+#: fault injection for the tests: the first attempt at this episode (0-based) kills its Ray worker
+RAY_KILL = typer.Option(None, "--ray-kill-episode", hidden=True)
+
+
+def _ray_options(ray: bool, address: str | None, workers: int | None, kill_episode: int | None):
+    """The `distributed.RayOptions` of --ray / --ray-address / --workers, or None (one process)."""
+    if not ray and address is None:
+        if workers is not None or kill_episode is not None:
+            raise UserError("--workers is for --ray: add --ray (a local Ray instance) or --ray-address HOST:6379")
+        return None
+    from roboscope_gym.distributed import RayOptions
+
+    return RayOptions(address=address, workers=workers, kill_episode=kill_episode)
+
+
+def _ray_errors() -> tuple[type[BaseException], ...]:
+    from roboscope_gym.distributed import RayUnavailable
+
+    return (RayUnavailable,)
+
+
 def _positive(value: float, option: str, unit: str) -> float:
     """`value` if it is a finite positive number, else a `UserError` (NaN passes `<= 0` checks)."""
     if not (math.isfinite(value) and value > 0):
@@ -153,19 +181,26 @@ def eval_cmd(
                                     "it was trained on, which is checked where that recording is on disk."),
     episode_time: float = typer.Option(None, help="End each episode after this many seconds if it has not ended "
                                        "(default: the task's cut-off, which a failed episode runs to)."),
+    ray: bool = RAY,
+    ray_address: str = RAY_ADDRESS,
+    workers: int = WORKERS,
+    ray_kill_episode: int = RAY_KILL,
 ) -> None:
-    """Run a policy on a task and report success rate, mean time and the task's metrics."""
+    """Run a policy on a task and report success rate, mean time and the task's metrics
+    (with --ray: the episodes shared out over Ray workers, the same figures)."""
     from roboscope_gym.policies import evaluate
 
     # a bad --out is refused before the episodes (which can take long), so no result is lost;
     # ValueError: an unknown task or policy, or a checkpoint that fails load_checkpoint's checks
-    with _user_errors((UserError, ValueError)):
+    with _user_errors((UserError, ValueError) + _ray_errors()):
+        options = _ray_options(ray, ray_address, workers, ray_kill_episode)
         kwargs = _checked_task_kwargs(task, task_kwargs)
         if episode_time is not None:
             _positive(episode_time, "--episode-time", "seconds")
         if out is not None:
             _out_dir(out)
-        evaluate.run(task, policy, episodes, seed, out, task_kwargs=kwargs or None, episode_time_s=episode_time)
+        evaluate.run(task, policy, episodes, seed, out, task_kwargs=kwargs or None, episode_time_s=episode_time,
+                     ray=options)
 
 
 @bench.command("env")

@@ -202,7 +202,9 @@ def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
 
 
 def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, console=None,
-        task_kwargs: dict | None = None, episode_time_s: float | None = None) -> dict:
+        task_kwargs: dict | None = None, episode_time_s: float | None = None, ray=None) -> dict:
+    """Evaluate, show a progress bar over the episodes, print the summary and write the JSON;
+    `ray` (a `distributed.RayOptions`): the episodes run on Ray workers (same result)."""
     from rich.console import Console
     from rich.progress import Progress
     from rich.table import Table
@@ -216,8 +218,14 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
             raise ValueError(f"{path} is a folder: the results file cannot be written there; give another --out")
     with Progress(console=console, transient=True) as bar:
         t = bar.add_task(f"{policy} on {task}", total=episodes)
-        res = evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t), task_kwargs=task_kwargs,
-                       episode_time_s=episode_time_s)
+        if ray is None:
+            res = evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t), task_kwargs=task_kwargs,
+                           episode_time_s=episode_time_s)
+        else:
+            from roboscope_gym.distributed import evaluate as distributed
+
+            res = distributed.evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t),
+                                       task_kwargs=task_kwargs, episode_time_s=episode_time_s, options=ray)
     options = (f", task options {json.dumps(res['task_kwargs'])}" if res["task_kwargs"] else "") + (
         f", episodes cut off at {episode_time_s:g} s" if episode_time_s is not None else "")
     table = Table(title=f"{policy_label(policy)} on {res['env_id']}{options}: {episodes} seeded episodes "
@@ -230,7 +238,11 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
     for k, v in res["mean"].items():
         table.add_row(f"mean {k}", f"{v:.4g}")
     table.add_row("env steps / s", f"{res['steps_per_second']:.0f}")
+    if "ray" in res:
+        table.add_row("Ray workers", f"{res['ray']['workers']} ({res['ray']['address']})")
     console.print(table)
+    if "ray" in res:
+        console.print(res["ray"]["retry_text"])
     if path is not None:
         write_json(path, res)
         console.print(f"wrote {path}")

@@ -315,6 +315,12 @@ def record_cmd(
     assist_policy: str = typer.Option(None, "--assist-policy", help="The assistant's policy: a baseline's folder "
                                                                     "(a policies/ script's output) or 'expert'."),
     authority: float = typer.Option(0.5, "--authority", help="Shared control's authority: 0 = the trainee alone, 1 = the policy."),
+    ray: bool = typer.Option(False, "--ray", help="With --device expert or policy: record the episodes on Ray workers (a "
+                             "local Ray instance, or the cluster at --ray-address), one dataset per episode, merged with "
+                             "LeRobot's aggregate_datasets into --root (needs the ray extra: pip install 'roboscope-gym[ray]')."),
+    ray_address: str = RAY_ADDRESS,
+    workers: int = WORKERS,
+    ray_kill_episode: int = RAY_KILL,
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
@@ -323,7 +329,8 @@ def record_cmd(
     assistance's mode and F6 / F7 lower / raise shared control's authority."""
     from roboscope_gym.recording import console
 
-    with _user_errors(console.USER_ERRORS + (UserError,)):
+    with _user_errors(console.USER_ERRORS + (UserError,) + _ray_errors()):
+        options = _ray_options(ray, ray_address, workers, ray_kill_episode)
         if no_camera and (camera or stereo):
             raise UserError("--no-camera records no camera: leave out --camera and --stereo")
         if no_camera and device not in console.POLICY_DEVICES:
@@ -334,7 +341,7 @@ def record_cmd(
                        trainee=trainee, seed=seed, reset_time=reset_time, episode_time=episode_time, speed=speed,
                        rate=rate, vcodec=vcodec, realtime=realtime, window=window, twin=twin, resume=resume,
                        policy_path=policy_path, assist=assist, assist_policy=assist_policy, authority=authority,
-                       task_kwargs=kwargs or None)
+                       task_kwargs=kwargs or None, ray=options)
 
 
 @app.command("replay")

@@ -59,7 +59,9 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
            trainee: str, seed: int, reset_time: float | None, episode_time: float | None, speed: float | None,
            rate: float, vcodec: str, realtime: bool | None, window: bool, twin: bool, resume: bool,
            policy_path: Path | None = None, assist: str | None = None, assist_policy: str | None = None,
-           authority: float = 0.5, task_kwargs: dict | None = None) -> dict:
+           authority: float = 0.5, task_kwargs: dict | None = None, ray=None) -> dict:
+    """`ray` (a `distributed.RayOptions`, with --device expert or policy): the episodes are recorded
+    on Ray workers and merged into one dataset (`distributed.record`)."""
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     console = Console()
@@ -83,10 +85,20 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
     # before the env is built: a quick, clear refusal (DemoWriter checks again, with the env's features)
     from roboscope_gym.recording.dataset import check_destination, require_dataset
 
+    if ray is not None:
+        if person:
+            raise ValueError(f"--ray records the scripted expert or a policy (--device expert or policy), "
+                             f"not a person at --device {device}")
+        if resume or twin:
+            raise ValueError("--ray records into a new dataset, headless: leave out " + ("--resume" if resume else "--twin"))
+        if device == "policy" and policy_path is None:
+            raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")
     if resume:
         require_dataset(Path(root), "; --resume adds episodes to an existing dataset")
     else:
         check_destination(Path(root))
+    if ray is not None:
+        return _record_on_ray(cfg, device, policy_path, ray, console)
     if twin:
         from roboscope_gym.display import display_available
 
@@ -154,6 +166,37 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
 
     console.print(f"saved {n} episode(s) to {root}; load with LeRobotDataset({cfg.dataset_repo_id!r}, root={str(root)!r}, "
                   f"video_backend={video_backend()!r})")
+    return summary
+
+
+def _record_on_ray(cfg, device: str, policy_path: Path | None, options, console: Console) -> dict:
+    """`record` with the episodes on Ray workers: a progress bar over the episodes as they come
+    back (in any order), each one's line, then the merge and the retry line."""
+    from roboscope_gym.distributed import record as distributed
+
+    where = options.address or "a local Ray instance"
+    options_text = f", task options {json.dumps(cfg.task_kwargs)}" if cfg.task_kwargs else ""
+    console.print(f"recording [bold]{cfg.task}[/] from [bold]{device}[/] into {cfg.root} on {where}: {cfg.episodes} "
+                  f"episode(s) (seeds {cfg.seed}..{cfg.seed + cfg.episodes - 1}), cameras "
+                  f"{', '.join(cfg.cameras) or 'none (state only)'}{options_text}")
+    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TimeRemainingColumn())
+    with Progress(*columns, console=console) as progress:
+        bar = progress.add_task("episodes", total=cfg.episodes)
+        done = [0]
+
+        def on_episode(k, info):
+            done[0] += 1
+            progress.advance(bar)
+            progress.console.print(episode_line(done[0], cfg.episodes, info))
+
+        summary = distributed.record(cfg, device, policy_path, options, on_episode=on_episode)
+    ray = summary["ray"]
+    from roboscope_gym.recording.video import video_backend
+
+    console.print(f"saved {len(summary['episodes'])} episode(s) to {cfg.root}, merged from one shard per episode "
+                  f"recorded on {ray['workers']} Ray worker(s); {ray['retry_text']}; load with "
+                  f"LeRobotDataset({cfg.dataset_repo_id!r}, root={str(cfg.root)!r}, video_backend={video_backend()!r})")
     return summary
 
 

@@ -1,0 +1,229 @@
+"""`roboscope record --device expert|policy --ray`: demonstrations recorded on Ray workers, one
+LeRobot dataset per episode (a shard), merged with LeRobot's own `aggregate_datasets`.
+
+Each episode k is recorded by `recording.session.record_session`, the recorder of the
+one-process path, with one episode and seed ``seed + k``, into a fresh dataset in the worker's
+temporary folder. When that session returns, the shard is finalized (LeRobot's files closed, its
+episode table written); the worker packs it into a tar archive and returns it as the task's
+result, so the workers need no disk shared with the driver. The driver unpacks the shards as
+they come, in a staging folder beside ``--root`` (``.<name>.ray-shards``), and when every episode
+is in, merges them in episode order with `aggregate_datasets` (each shard's data and video files
+kept as they are, one per episode, as the one-process recorder writes them) and writes our
+per-episode metadata (``meta/roboscope_episodes.jsonl``, each line's ``episode_index`` set to
+the merged dataset's); then moves the merged dataset to ``--root`` in one rename.
+
+The trade-off, one shard per episode: a worker killed mid-episode loses only its unfinished
+shard, never a finalized one (a shard is finalized before it leaves the worker, and the driver
+only ever reads finalized shards); the episode is recorded again from its start by a fresh
+worker. The price is LeRobot's per-dataset overhead once per episode (creating and finalizing a
+dataset, a tar of its files through Ray's object store, the merge's copy), small against an
+episode's simulation. A shard per worker holding many episodes would cost less but could be
+left half-written by a kill (`recording.durability` says what `recover` would then do); this
+path never has to recover anything. A dead worker's unfinished shard stays in that machine's
+temporary folder (``roboscope-shard-*``) until its temp folder is cleaned. The driver dying
+loses the run (the staging folder is removed by the next run into the same ``--root``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import os
+import shutil
+import tarfile
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from roboscope_gym.distributed import PoolResult, RayOptions, kill_hook, ray_session, run_pool
+
+
+def shard_name(index: int) -> str:
+    return f"episode_{index:06d}"
+
+
+class RecordWorker:
+    """A Ray actor's state: one env and one device (the expert, or a loaded policy), built on its
+    first episode; each episode a new shard."""
+
+    def __init__(self, cfg, device: str, policy_path: str | None, kill_episode: int | None = None):
+        self.cfg, self.device, self.policy_path, self.kill_episode = cfg, device, policy_path, kill_episode
+        self.env = self.dev = None
+
+    def run(self, index: int, seed: int, attempt: int) -> dict:
+        from roboscope_gym.recording.console import open_device
+        from roboscope_gym.recording.session import make_env, record_session
+
+        if self.env is None:
+            self.env = make_env(self.cfg)
+            self.dev = open_device(self.device, self.env, None, None if self.policy_path is None else Path(self.policy_path))
+        tmp = Path(tempfile.mkdtemp(prefix="roboscope-shard-"))
+        try:
+            shard = tmp / shard_name(index)
+            cfg = dataclasses.replace(self.cfg, root=shard, seed=seed, episodes=1, resume=False,
+                                      repo_id=f"local/{shard_name(index)}")
+            summary = record_session(cfg, self.dev, env=self.env,
+                                     on_frame=kill_hook(self.kill_episode, index, attempt))
+            return {"tar": _pack(shard), "episodes": summary["episodes"], "wall_s": summary["wall_s"]}
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _pack(folder: Path) -> bytes:
+    """`folder` as an uncompressed tar archive (its parquet and mp4 files are compressed already)."""
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w") as tar:
+        tar.add(folder, arcname=folder.name)
+    return buf.getvalue()
+
+
+def _unpack(data: bytes, into: Path) -> Path:
+    """A shard from `_pack` under `into`; returns its folder."""
+    with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
+        names = {m.name.split("/", 1)[0] for m in tar.getmembers()}
+        tar.extractall(into, filter="data")
+    (name,) = names
+    return into / name
+
+
+def staging_folder(root: Path) -> Path:
+    """Where a Ray recording into `root` keeps its shards until they are merged."""
+    return root.parent / f".{root.name}.ray-shards"
+
+
+@contextmanager
+def _quiet_tqdm():
+    """`aggregate_datasets` shows tqdm bars; the command shows its own."""
+    import functools
+
+    import tqdm
+
+    from roboscope_gym.recording.durability import _patched
+
+    with _patched((tqdm, "tqdm", functools.partial(tqdm.tqdm, disable=True))):
+        yield
+
+
+def _arrow_table(df, schema):
+    """`df` (a data file read back by pandas with the `datasets` library loaded: its 2-D features,
+    e.g. ``tick_commands``, as `datasets`' Array2D extension columns) as an Arrow table of
+    `schema`, the shard's own data file schema, extension types and metadata included."""
+    import numpy as np
+    import pyarrow as pa
+
+    arrays = []
+    for f in schema:
+        col = df[f.name]
+        if isinstance(f.type, pa.ExtensionType):
+            storage = pa.array([np.asarray(x).tolist() for x in col], type=f.type.storage_type)
+            arrays.append(pa.ExtensionArray.from_storage(f.type, storage))
+        else:
+            arrays.append(pa.array(col, type=f.type, from_pandas=True))
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+@contextmanager
+def _multidimensional_features_written(schema_of: Path):
+    """LeRobot 0.6.1's `aggregate_datasets` reads each data file with pandas and writes it back
+    with ``pa.Table.from_pandas``, which fails on the Array2D columns the recordings have
+    (``tick_commands``, the safety and assessment features: "Did not pass numpy.dtype object").
+    While this is active its writer converts with the source file's schema (`_arrow_table`); the
+    rows, one row group per episode, are written by LeRobot's own function as before."""
+    import pyarrow.parquet as pq
+    from lerobot.datasets import aggregate
+    from lerobot.datasets.io_utils import write_table_one_row_group_per_episode
+
+    from roboscope_gym.recording.durability import _patched
+
+    schema = pq.read_schema(schema_of)
+
+    def write(df, path):
+        write_table_one_row_group_per_episode(_arrow_table(df, schema), path)
+
+    with _patched((aggregate, "to_parquet_one_row_group_per_episode", write)):
+        yield
+
+
+def _restate_stats(root: Path) -> None:
+    """``meta/stats.json`` from the merged episode table's per-episode statistics, as `recover`
+    computes it: `aggregate_datasets` aggregates the shards' own files, in which every shard's
+    ``index`` and ``episode_index`` start at 0 (its episode table's statistics were re-indexed)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from lerobot.datasets.compute_stats import aggregate_stats
+    from lerobot.datasets.io_utils import write_stats
+
+    from roboscope_gym.recording import durability
+
+    tables = [pq.read_table(p) for p in sorted((root / durability.EPISODES_DIR).glob("*/*.parquet"))]
+    rows = pa.concat_tables(tables, promote_options="default").sort_by("episode_index").to_pylist()
+    with durability.atomic_lerobot_metadata():
+        write_stats(aggregate_stats(durability._episode_stats(rows)), root)
+
+
+def merge_shards(shards: list[Path], root: Path, repo_id: str, staging: Path) -> None:
+    """Merge the finalized shards (one episode each, in episode order) into a new dataset at
+    `root` with LeRobot's `aggregate_datasets`, plus our metadata lines; written under `staging`
+    and moved to `root` in one rename, so `root` is either absent or complete."""
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    from roboscope_gym.recording import durability
+    from roboscope_gym.serialize import jsonable
+
+    merged = staging / "merged"
+    shutil.rmtree(merged, ignore_errors=True)
+    first_data = next(iter(sorted((shards[0] / "data").rglob("*.parquet"))))
+    with durability.episodes_in_memory(), durability.offline(staging), _quiet_tqdm(), \
+            _multidimensional_features_written(first_data):
+        aggregate_datasets(repo_ids=[durability.default_repo_id(s) for s in shards], aggr_repo_id=repo_id,
+                           roots=shards, aggr_root=merged, concatenate_videos=False, concatenate_data=False)
+    _restate_stats(merged)
+    lines = []
+    for k, shard in enumerate(shards):
+        (line,) = durability.read_episode_info(shard)  # one episode per shard
+        lines.append(json.dumps(jsonable({**line, "episode_index": k}), allow_nan=False) + "\n")
+    durability.write_atomic(merged / durability.EPISODE_META, "".join(lines))
+    root.parent.mkdir(parents=True, exist_ok=True)
+    os.rename(merged, root)
+
+
+def record(cfg, device: str, policy_path: Path | None = None, options: RayOptions | None = None,
+           on_episode=None) -> dict:
+    """Record `cfg.episodes` episodes (seeds ``cfg.seed + k``) of `device` ("expert" or "policy")
+    into a new dataset at `cfg.root`, on Ray workers; `on_episode(k, info)` is called as each
+    comes back (in completion order; `info` an `EpisodeInfo` with the merged dataset's index).
+    Returns `record_session`'s summary (the episodes in order) with a ``ray`` entry."""
+    from roboscope_gym.recording.dataset import EpisodeInfo, check_destination
+
+    options = options or RayOptions()
+    root = Path(cfg.root)
+    check_destination(root)
+    if cfg.resume:
+        raise ValueError("--ray records into a new dataset: --resume is for one process")
+    staging = staging_folder(root)
+    shutil.rmtree(staging, ignore_errors=True)  # a driver that died before merging left it; it is nothing else's
+    staging.mkdir(parents=True)
+    t0 = time.perf_counter()
+    shards: dict[int, Path] = {}
+
+    def arrived(k: int, result: dict) -> None:
+        shards[k] = _unpack(result.pop("tar"), staging)  # unpacked at once: the driver holds no archives
+        if on_episode is not None:
+            on_episode(k, EpisodeInfo(**{**result["episodes"][0], "episode_index": k}))
+
+    base = dataclasses.replace(cfg, root=staging / "worker", episodes=1, resume=False)
+    seeds = [cfg.seed + k for k in range(cfg.episodes)]
+    try:
+        with ray_session(options) as workers:
+            pool: PoolResult = run_pool(RecordWorker, (base, device, None if policy_path is None else str(policy_path),
+                                                       options.kill_episode), seeds, workers, on_result=arrived)
+        merge_shards([shards[k] for k in range(cfg.episodes)], root, cfg.dataset_repo_id, staging)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    episodes = [{**r["episodes"][0], "episode_index": k} for k, r in enumerate(pool.results)]
+    return {"root": str(root), "repo_id": cfg.dataset_repo_id, "episodes": episodes, "stopped": False,
+            "wall_s": time.perf_counter() - t0,
+            "ray": {"address": options.address or "local", "workers": pool.workers, "retried": pool.retried,
+                    "retry_text": pool.retry_text(), "episodes_wall_s": pool.wall_s}}

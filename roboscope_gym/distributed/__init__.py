@@ -9,8 +9,9 @@ the last one came back. An episode is run by the same function as in one process
 (`policies.evaluate.run_episode`, `recording.session.record_session` with one episode), with the
 episode's own seed, so where it runs does not change what it does. A worker that dies (killed,
 out of memory, its machine gone) takes with it only the episode it was running: the driver sees
-the actor die, starts a fresh one in its place and runs that episode again from its start; the
-result says which episodes were retried. Results are put back in episode order, whatever order
+the actor die, puts that episode back at the head of the queue, where the first worker free runs
+it again from its start, and starts a fresh worker in the dead one's place; the result says which
+episodes were retried. Results are put back in episode order, whatever order
 they finished in.
 
 The fault-injection hook (`KILL_AT_STEP`, the hidden ``--ray-kill-episode`` option of the
@@ -115,20 +116,22 @@ def ray_session(options: RayOptions) -> Iterator[int]:
     if options.workers is not None and options.workers < 1:
         raise RayUnavailable(f"--workers must be at least 1, got {options.workers}")
     started = False
+    if options.address is not None:
+        check_reachable(options.address)
     if not ray.is_initialized():
         quiet = dict(include_dashboard=False, log_to_driver=False, logging_level="ERROR")
         if options.address is None:
             ray.init(address="local", num_cpus=options.workers or os.cpu_count() or 1, **quiet)
         else:
-            check_reachable(options.address)
             try:
                 ray.init(address=options.address, **quiet)
             except (ConnectionError, RuntimeError, TimeoutError, ValueError) as e:
                 raise RayUnavailable(f"cannot join the Ray cluster at {options.address}: {e}") from None
         started = True
     try:
-        cpus = int(ray.cluster_resources().get("CPU", 1))
-        yield options.workers or max(1, cpus)
+        # each worker holds one CPU for its life: more workers than CPUs would wait for ever
+        cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        yield min(options.workers or cpus, cpus)
     finally:
         if started:
             ray.shutdown()
@@ -152,10 +155,13 @@ def kill_hook(kill_episode: int | None, index: int, attempt: int) -> Callable[..
 def run_pool(worker_cls: type, worker_args: tuple, items: Sequence, workers: int,
              on_result: Callable[[int, object], None] | None = None, max_attempts: int = MAX_ATTEMPTS) -> PoolResult:
     """Run ``worker_cls(*worker_args).run(index, item, attempt)`` for every item on up to `workers`
-    Ray actors (one CPU each), one item per actor at a time; a dead actor's item is run again
-    on a fresh actor (at most `max_attempts` times in all). `on_result(index, result)` is called
-    in the driver as each item completes (in completion order). An exception raised by `run`
-    itself (not a dead worker) stops the run and is raised here as it was raised there."""
+    Ray actors (one CPU each), one item per actor at a time. Each actor first runs
+    ``ready()`` (building its env and policy: the imports and loading of a fresh process) and is
+    given items once that returns. A dead actor's item goes back to the head of the queue, for
+    whichever actor is free first (at most `max_attempts` attempts in all), and a fresh actor
+    starts in the dead one's place. `on_result(index, result)` is called in the driver as each
+    item completes (in completion order). An exception raised by the worker's own code (not a
+    dead worker) stops the run and is raised here as it was raised there."""
     ray = import_ray()
     from ray.exceptions import RayActorError, RayTaskError
 
@@ -163,45 +169,72 @@ def run_pool(worker_cls: type, worker_args: tuple, items: Sequence, workers: int
     pending = deque(range(len(items)))
     attempts = [0] * len(items)
     out = PoolResult(results=[None] * len(items), workers=min(workers, len(items)))
-    inflight: dict = {}
-    actors = [actor.remote(*worker_args) for _ in range(out.workers)]
+    warming: dict = {}  # ready() in flight -> actor
+    inflight: dict = {}  # run() in flight -> (actor, item index)
+    idle: list = []
+    actors: list = []
+    starts_lost = 0
     t0 = time.perf_counter()
 
-    def submit(a) -> None:
-        i = pending.popleft()
-        inflight[a.run.remote(i, items[i], attempts[i])] = (a, i)
+    def start() -> None:
+        a = actor.remote(*worker_args)
+        actors.append(a)
+        warming[a.ready.remote()] = a
+
+    def free(a) -> None:
+        if pending:
+            i = pending.popleft()
+            inflight[a.run.remote(i, items[i], attempts[i])] = (a, i)
+        else:
+            idle.append(a)
+
+    def unwrapped(e: BaseException) -> BaseException:
+        cause = getattr(e, "cause", None)
+        return cause if isinstance(cause, Exception) else e
 
     try:
-        for a in actors:
-            submit(a)
-        while inflight:
-            (ref,), _ = ray.wait(list(inflight), num_returns=1)
+        for _ in range(out.workers):
+            start()
+        done = 0
+        while done < len(items):
+            (ref,), _ = ray.wait([*inflight, *warming], num_returns=1)
+            if ref in warming:
+                a = warming.pop(ref)
+                try:
+                    ray.get(ref)
+                except RayActorError:  # died before it ran anything: nothing lost; start another
+                    starts_lost += 1
+                    if starts_lost > max_attempts * out.workers:
+                        raise RuntimeError("Ray workers keep dying as they start: look at the Ray logs") from None
+                    start()
+                    continue
+                except RayTaskError as e:  # building the env or the policy failed: the same error here
+                    raise unwrapped(e) from None
+                free(a)
+                continue
             a, i = inflight.pop(ref)
             try:
                 result = ray.get(ref)
             except RayActorError:
-                # the worker died with episode i in progress: that episode only is lost; it runs
-                # again from its start on a fresh worker (the others' episodes are untouched)
+                # the worker died with item i in progress: that item only is lost, and runs again
+                # from its start; the other workers' items are untouched
                 attempts[i] += 1
                 out.retried.append(i)
                 if attempts[i] >= max_attempts:
-                    raise RuntimeError(f"item {i} lost its worker {attempts[i]} times in a row; giving up "
-                                       "(a worker that dies on every attempt: look at the Ray logs)") from None
-                actors.remove(a)
-                a = actor.remote(*worker_args)
-                actors.append(a)
+                    raise RuntimeError(f"item {i} lost its worker {attempts[i]} times; giving up (a worker that "
+                                       "dies on every attempt: look at the Ray logs)") from None
                 pending.appendleft(i)
-            except RayTaskError as e:  # `run` raised: the same error here, without Ray's wrapping
-                cause = getattr(e, "cause", None)
-                if isinstance(cause, Exception):
-                    raise cause from None
-                raise
-            else:
-                out.results[i] = result
-                if on_result is not None:
-                    on_result(i, result)
-            if pending:
-                submit(a)
+                if idle:
+                    free(idle.pop())
+                start()
+                continue
+            except RayTaskError as e:
+                raise unwrapped(e) from None
+            out.results[i] = result
+            done += 1
+            if on_result is not None:
+                on_result(i, result)
+            free(a)
         out.wall_s = time.perf_counter() - t0
         return out
     finally:

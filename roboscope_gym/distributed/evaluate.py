@@ -13,8 +13,8 @@ from roboscope_gym.distributed import PoolResult, RayOptions, kill_hook, ray_ses
 
 
 class EvalWorker:
-    """A Ray actor's state: one agent, built on its first episode (so that an error building it
-    comes back as that error, not as a dead actor)."""
+    """A Ray actor's state: one agent, built by `ready` (`run_pool` calls it first), so that an
+    error building it comes back as that error, not as a dead actor."""
 
     def __init__(self, task: str, policy: str, task_kwargs: dict, episode_time_s: float | None,
                  kill_episode: int | None = None):
@@ -23,12 +23,17 @@ class EvalWorker:
         self.kill_episode = kill_episode
         self.agent = None
 
-    def run(self, index: int, seed: int, attempt: int) -> tuple[dict, int]:
-        from roboscope_gym.policies.evaluate import episode_steps, make_agent, run_episode
+    def ready(self) -> None:
+        from roboscope_gym.policies.evaluate import episode_steps, make_agent
 
         if self.agent is None:
             env, act, reset = make_agent(*self.args)
             self.agent = (env, act, reset, episode_steps(env, self.episode_time_s))
+
+    def run(self, index: int, seed: int, attempt: int) -> tuple[dict, int]:
+        from roboscope_gym.policies.evaluate import run_episode
+
+        self.ready()
         env, act, reset, max_steps = self.agent
         return run_episode(env, act, reset, seed, max_steps, on_step=kill_hook(self.kill_episode, index, attempt))
 

@@ -45,20 +45,28 @@ def shard_name(index: int) -> str:
 
 
 class RecordWorker:
-    """A Ray actor's state: one env and one device (the expert, or a loaded policy), built on its
-    first episode; each episode a new shard."""
+    """A Ray actor's state: one env and one device (the expert, or a loaded policy), built by
+    `ready`; each episode a new shard."""
 
     def __init__(self, cfg, device: str, policy_path: str | None, kill_episode: int | None = None):
         self.cfg, self.device, self.policy_path, self.kill_episode = cfg, device, policy_path, kill_episode
         self.env = self.dev = None
 
-    def run(self, index: int, seed: int, attempt: int) -> dict:
+    def ready(self) -> None:
+        """Build the env and the device, and import what recording needs (LeRobot: seconds)."""
+        import lerobot.datasets.lerobot_dataset  # noqa: F401
+
         from roboscope_gym.recording.console import open_device
-        from roboscope_gym.recording.session import make_env, record_session
+        from roboscope_gym.recording.session import make_env
 
         if self.env is None:
             self.env = make_env(self.cfg)
             self.dev = open_device(self.device, self.env, None, None if self.policy_path is None else Path(self.policy_path))
+
+    def run(self, index: int, seed: int, attempt: int) -> dict:
+        from roboscope_gym.recording.session import record_session
+
+        self.ready()
         tmp = Path(tempfile.mkdtemp(prefix="roboscope-shard-"))
         try:
             shard = tmp / shard_name(index)

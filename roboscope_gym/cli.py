@@ -217,6 +217,25 @@ def bench_env(
     env.run_all(out, steps=steps)
 
 
+@bench.command("ray")
+def bench_ray(
+    out: Path = OUT,
+    task: str = typer.Option("target_touch", "--task", "-t", help="Task whose scripted expert is evaluated."),
+    episodes: int = typer.Option(8, "--episodes", "-n", min=2, help="Seeded episodes per run."),
+    rounds: int = typer.Option(3, min=1, help="Rounds (each runs every configuration once, alternating)."),
+    workers: list[int] = typer.Option([1, 2], "--workers", "-w", help="Ray worker counts to time (repeat)."),
+) -> None:
+    """Episodes and env steps per second of `roboscope eval` in one process and with --ray on a
+    local Ray instance of 1, 2, ... workers (the same seeds; the results checked equal), medians."""
+    from roboscope_gym.bench import ray_scaling
+
+    with _user_errors((UserError, ValueError) + _ray_errors()):
+        if any(w < 1 for w in workers):
+            raise UserError(f"--workers must be at least 1, got {workers}")
+        _out_dir(out)
+        ray_scaling.run_all(out, task=task, episodes=episodes, rounds=rounds, workers=tuple(workers))
+
+
 @bench.command("guard")
 def bench_guard(
     out: Path = OUT,

@@ -74,6 +74,34 @@ def _checked_task_kwargs(task: str, text: str | None) -> dict:
     return kwargs
 
 
+RAY = typer.Option(False, "--ray", help="Shard the episodes over Ray workers: a local Ray instance on this machine, "
+                   "or the cluster at --ray-address (needs the ray extra: pip install 'roboscope-gym[ray]').")
+RAY_ADDRESS = typer.Option(None, "--ray-address", metavar="ADDRESS",
+                           help="With --ray (implied): a running Ray cluster to join, HOST:6379 (`ray start --head` "
+                                "on HOST), ray://HOST:10001 or auto; default: start a local instance.")
+WORKERS = typer.Option(None, "--workers", "-w", min=1, help="With --ray: Ray workers running episodes at once "
+                       "(one CPU each; default: every CPU of the local instance or the cluster).")
+#: fault injection for the tests: the first attempt at this episode (0-based) kills its Ray worker
+RAY_KILL = typer.Option(None, "--ray-kill-episode", hidden=True)
+
+
+def _ray_options(ray: bool, address: str | None, workers: int | None, kill_episode: int | None):
+    """The `distributed.RayOptions` of --ray / --ray-address / --workers, or None (one process)."""
+    if not ray and address is None:
+        if workers is not None or kill_episode is not None:
+            raise UserError("--workers is for --ray: add --ray (a local Ray instance) or --ray-address HOST:6379")
+        return None
+    from roboscope_gym.distributed import RayOptions
+
+    return RayOptions(address=address, workers=workers, kill_episode=kill_episode)
+
+
+def _ray_errors() -> tuple[type[BaseException], ...]:
+    from roboscope_gym.distributed import RayUnavailable
+
+    return (RayUnavailable,)
+
+
 def _positive(value: float, option: str, unit: str) -> float:
     """`value` if it is a finite positive number, else a `UserError` (NaN passes `<= 0` checks)."""
     if not (math.isfinite(value) and value > 0):
@@ -153,19 +181,26 @@ def eval_cmd(
                                     "it was trained on, which is checked where that recording is on disk."),
     episode_time: float = typer.Option(None, help="End each episode after this many seconds if it has not ended "
                                        "(default: the task's cut-off, which a failed episode runs to)."),
+    ray: bool = RAY,
+    ray_address: str = RAY_ADDRESS,
+    workers: int = WORKERS,
+    ray_kill_episode: int = RAY_KILL,
 ) -> None:
-    """Run a policy on a task and report success rate, mean time and the task's metrics."""
+    """Run a policy on a task and report success rate, mean time and the task's metrics
+    (with --ray: the episodes shared out over Ray workers, the same figures)."""
     from roboscope_gym.policies import evaluate
 
     # a bad --out is refused before the episodes (which can take long), so no result is lost;
     # ValueError: an unknown task or policy, or a checkpoint that fails load_checkpoint's checks
-    with _user_errors((UserError, ValueError)):
+    with _user_errors((UserError, ValueError) + _ray_errors()):
+        options = _ray_options(ray, ray_address, workers, ray_kill_episode)
         kwargs = _checked_task_kwargs(task, task_kwargs)
         if episode_time is not None:
             _positive(episode_time, "--episode-time", "seconds")
         if out is not None:
             _out_dir(out)
-        evaluate.run(task, policy, episodes, seed, out, task_kwargs=kwargs or None, episode_time_s=episode_time)
+        evaluate.run(task, policy, episodes, seed, out, task_kwargs=kwargs or None, episode_time_s=episode_time,
+                     ray=options)
 
 
 @bench.command("env")
@@ -180,6 +215,25 @@ def bench_env(
     with _user_errors((UserError,)):
         _out_dir(out)
     env.run_all(out, steps=steps)
+
+
+@bench.command("ray")
+def bench_ray(
+    out: Path = OUT,
+    task: str = typer.Option("target_touch", "--task", "-t", help="Task whose scripted expert is evaluated."),
+    episodes: int = typer.Option(8, "--episodes", "-n", min=2, help="Seeded episodes per run."),
+    rounds: int = typer.Option(3, min=1, help="Rounds (each runs every configuration once, alternating)."),
+    workers: list[int] = typer.Option([1, 2], "--workers", "-w", help="Ray worker counts to time (repeat)."),
+) -> None:
+    """Episodes and env steps per second of `roboscope eval` in one process and with --ray on a
+    local Ray instance of 1, 2, ... workers (the same seeds; the results checked equal), medians."""
+    from roboscope_gym.bench import ray_scaling
+
+    with _user_errors((UserError, ValueError) + _ray_errors()):
+        if any(w < 1 for w in workers):
+            raise UserError(f"--workers must be at least 1, got {workers}")
+        _out_dir(out)
+        ray_scaling.run_all(out, task=task, episodes=episodes, rounds=rounds, workers=tuple(workers))
 
 
 @bench.command("guard")
@@ -297,6 +351,12 @@ def record_cmd(
     assist_policy: str = typer.Option(None, "--assist-policy", help="The assistant's policy: a baseline's folder "
                                                                     "(a policies/ script's output) or 'expert'."),
     authority: float = typer.Option(0.5, "--authority", help="Shared control's authority: 0 = the trainee alone, 1 = the policy."),
+    ray: bool = typer.Option(False, "--ray", help="With --device expert or policy: record the episodes on Ray workers (a "
+                             "local Ray instance, or the cluster at --ray-address), one dataset per episode, merged with "
+                             "LeRobot's aggregate_datasets into --root (needs the ray extra: pip install 'roboscope-gym[ray]')."),
+    ray_address: str = RAY_ADDRESS,
+    workers: int = WORKERS,
+    ray_kill_episode: int = RAY_KILL,
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
@@ -305,7 +365,8 @@ def record_cmd(
     assistance's mode and F6 / F7 lower / raise shared control's authority."""
     from roboscope_gym.recording import console
 
-    with _user_errors(console.USER_ERRORS + (UserError,)):
+    with _user_errors(console.USER_ERRORS + (UserError,) + _ray_errors()):
+        options = _ray_options(ray, ray_address, workers, ray_kill_episode)
         if no_camera and (camera or stereo):
             raise UserError("--no-camera records no camera: leave out --camera and --stereo")
         if no_camera and device not in console.POLICY_DEVICES:
@@ -316,7 +377,7 @@ def record_cmd(
                        trainee=trainee, seed=seed, reset_time=reset_time, episode_time=episode_time, speed=speed,
                        rate=rate, vcodec=vcodec, realtime=realtime, window=window, twin=twin, resume=resume,
                        policy_path=policy_path, assist=assist, assist_policy=assist_policy, authority=authority,
-                       task_kwargs=kwargs or None)
+                       task_kwargs=kwargs or None, ray=options)
 
 
 @app.command("replay")

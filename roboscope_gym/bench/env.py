@@ -179,6 +179,103 @@ def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, spin_s: 
             "vector_step_ms": parts}
 
 
+SCALING_CONFIGS = (
+    # (name, label, workers, envs per worker)
+    ("one_process", "one process, 8 envs (SyncVectorEnv)", 1, 8),
+    ("async_2x1", "2 workers x 1 env (AsyncVectorEnv, spinning workers)", 2, 1),
+    ("batched_2x4", "2 workers x 4 envs (BatchedVectorEnv)", 2, 4),
+)
+
+
+def _scaling(env_id: str, steps: int, rounds: int = 7, **kwargs) -> dict:
+    """Env steps/s of the same env in one process (8 envs in a SyncVectorEnv), in 2 workers of one
+    env each (AsyncVectorEnv with `SpinWorker`s) and in 2 workers of 4 envs each
+    (`BatchedVectorEnv`), on the same keyboard-like commands, in alternating rounds (the order
+    rotates from round to round): each round times `steps` env steps a configuration
+    (`steps` / 8 vector steps of 8 envs, `steps` / 2 of 2). This machine's speed drifts and other
+    processes share its cores, so each configuration's ratio to one process is taken in every
+    round, and the medians and spread (min, max) of the per-round figures are quoted."""
+    import os
+
+    from roboscope_gym.envs.vector import BatchedVectorEnv
+
+    fns = _fns(env_id, kwargs)
+    envs = {
+        "one_process": gym.vector.SyncVectorEnv([fns] * 8),
+        "async_2x1": gym.vector.AsyncVectorEnv([fns] * 2, worker=SpinWorker(DEFAULT_SPIN_S)),
+        "batched_2x4": BatchedVectorEnv([fns] * 8, num_workers=2),
+    }
+    acts = _actions(steps // 2 + 20)
+    batches = {name: [np.stack([a] * e.num_envs) for a in acts] for name, e in envs.items()}
+    for name, e in envs.items():
+        e.reset(seed=0)
+        for a in batches[name][:20]:  # warm up: renderers made, caches filled
+            e.step(a)
+    rates = {name: [] for name in envs}
+    load = [os.getloadavg()[0]]
+    for r in range(rounds):
+        names = list(envs)
+        names = names[r % len(names):] + names[:r % len(names)]
+        for name in names:
+            e = envs[name]
+            todo = batches[name][20:20 + steps // e.num_envs]  # sub-envs reset themselves (autoreset)
+            t0 = time.perf_counter()
+            for a in todo:
+                e.step(a)
+            rates[name].append(len(todo) * e.num_envs / (time.perf_counter() - t0))
+    load.append(os.getloadavg()[0])
+    for e in envs.values():
+        e.close()
+    one = np.array(rates["one_process"])
+    out = {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "rounds": rounds,
+           "env_steps_per_round": steps, "load_average_1min": [round(x, 2) for x in load], "configs": {}}
+    for name, label, workers, per in SCALING_CONFIGS:
+        x = np.array(rates[name])
+        ratio = x / one
+        out["configs"][name] = {
+            "label": label, "workers": workers, "envs_per_worker": per,
+            "steps_per_s": float(np.median(x)), "steps_per_s_min": float(x.min()), "steps_per_s_max": float(x.max()),
+            "steps_per_s_per_round": [round(float(v), 1) for v in x],
+            "ratio_vs_one_process": float(np.median(ratio)), "ratio_min": float(ratio.min()),
+            "ratio_max": float(ratio.max()), "ratio_per_round": [round(float(v), 3) for v in ratio],
+        }
+    return out
+
+
+def _fns(env_id: str, kwargs: dict):
+    return lambda: gym.make(env_id, **kwargs)
+
+
+def scaling_plot(results: list[dict], path: Path) -> Path:
+    """Bars of env steps/s (median of the rounds, whiskers min to max) for each configuration,
+    state and endoscope side by side, each bar labelled with its ratio to one process."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(5 * len(results), 4), squeeze=False)
+    for ax, res in zip(axes[0], results):
+        cfgs = [res["configs"][name] for name, *_ in SCALING_CONFIGS]
+        med = np.array([c["steps_per_s"] for c in cfgs])
+        err = np.array([[m - c["steps_per_s_min"], c["steps_per_s_max"] - m] for m, c in zip(med, cfgs)]).T
+        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange"])
+        for b, c in zip(bars, cfgs):
+            ax.text(b.get_x() + b.get_width() / 2, b.get_height() * 0.5,
+                    f"{c['ratio_vs_one_process']:.2f} x\n({c['ratio_min']:.2f}-{c['ratio_max']:.2f})",
+                    ha="center", va="center", fontsize=9)
+        ax.set_xticks(range(len(cfgs)), ["one process\n8 envs", "2 workers\nx 1 env", "2 workers\nx 4 envs"])
+        obs = "state" if res["kwargs"].get("obs_type", "state") == "state" else "endoscope 240 x 320"
+        ax.set_title(f"{res['env'].split('/')[1]}, {obs}")
+        ax.set_ylabel("env steps/s (median of rounds, min-max)")
+    fig.suptitle(f"Vector envs on this machine ({results[0]['rounds']} alternating rounds; x: ratio to one process)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def _idle_penalty(env_id: str, steps: int = 300, gap_s: float = 0.0005, rounds: int = 4) -> dict:
     """One process, stepping with and without a sleep of `gap_s` between steps (a vector worker
     sleeps that long each step while the exchange runs): the step's own time, medians, and the ratio
@@ -252,6 +349,10 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
             vecs.append(_vector(main, max(100, steps // 5), rounds=9, spin_s=spin))
             status.update(f"{main}: async vector env, 2 {worker}, endoscope 240 x 320")
             vecs.append(_vector(main, max(50, steps // 15), rounds=9, spin_s=spin, **PIXELS))
+        scaling = []
+        for kw, label, n in (({}, "state", steps), (PIXELS, "endoscope 240 x 320", steps // 3)):
+            status.update(f"{main}: one process / 2 x 1 / 2 x 4 envs, {label}")
+            scaling.append(_scaling(main, max(80, n - n % 8), **kw))
         status.update(f"{main}: a step after a 0.5 ms sleep")
         idle = _idle_penalty(main, max(100, steps // 5))
     console.print(env_table(rows))
@@ -266,7 +367,17 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
     console.print(f"one process, {main.split('/')[1]}: a step takes {idle['step_ms_awake']:.2f} ms back to back and "
                   f"{idle['step_ms_after_sleep']:.2f} ms after a {idle['gap_ms']:.1f} ms sleep ({idle['ratio']:.2f} x): "
                   "what a vector worker pays for waiting on the exchange")
-    result = {"single": rows, "vector": vecs, "idle_penalty": idle}
+    for sc in scaling:
+        obs = sc["kwargs"].get("obs_type", "state")
+        parts = [f"{c['label']}: {c['steps_per_s']:.0f} env steps/s ({c['steps_per_s_min']:.0f}-{c['steps_per_s_max']:.0f})"
+                 + ("" if name == "one_process" else f" = {c['ratio_vs_one_process']:.2f} x one process "
+                    f"({c['ratio_min']:.2f}-{c['ratio_max']:.2f})")
+                 for name, c in sc["configs"].items()]
+        console.print(f"{main.split('/')[1]} {obs}, medians of {sc['rounds']} alternating rounds (min-max; load average "
+                      f"{sc['load_average_1min'][0]:.2f} -> {sc['load_average_1min'][1]:.2f}): " + "; ".join(parts))
+    plot = scaling_plot(scaling, out_dir / "env_bench_scaling.png")
+    console.print(f"wrote {plot}")
+    result = {"single": rows, "vector": vecs, "scaling": scaling, "idle_penalty": idle}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "env_bench.json", result)
     console.print(f"wrote {out_dir / 'env_bench.json'}")

@@ -10,6 +10,7 @@ from gymnasium.wrappers import TimeLimit
 
 from roboscope_gym.envs.base import OBS_TYPES, RoboScopeEnv
 from roboscope_gym.envs.goal import RoboScopeGoalEnv
+from roboscope_gym.envs.vector import BatchedVectorEnv, make_batched_vector_env
 from roboscope_gym.registration import ENV_IDS, register_envs
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
@@ -33,4 +34,4 @@ def make_env(task: str = "trajectory_tracking", **kwargs) -> gym.Env:
     return TimeLimit(env, env.max_episode_steps)
 
 
-__all__ = ["ENV_IDS", "OBS_TYPES", "GoalTimeLimit", "RoboScopeEnv", "RoboScopeGoalEnv", "make_env", "register_envs"]
+__all__ = ["ENV_IDS", "OBS_TYPES", "BatchedVectorEnv", "GoalTimeLimit", "RoboScopeEnv", "RoboScopeGoalEnv", "make_batched_vector_env", "make_env", "register_envs"]

@@ -146,10 +146,13 @@ def _batched_worker(index, env_fns, pipe, parent_pipe, shm, start, stop, num_env
             elif cmd == "reset":
                 envs.records = []
                 seeds, options = data
-                if options is not None and "reset_mask" in options and not options["reset_mask"].any():
+                if isinstance(options, list):  # one options dict per env: a masked reset per distinct one
+                    obs = _reset_each(envs, seeds, options)
+                elif options is not None and "reset_mask" in options and not options["reset_mask"].any():
                     pipe.send((True, ([], None)))  # none of this worker's envs resets (as in one SyncVectorEnv)
                     continue
-                obs, _ = envs.reset(seed=seeds, options=options)
+                else:
+                    obs, _ = envs.reset(seed=seeds, options=options)
                 pipe.send((True, (envs.records, None if shm is not None else obs)))
             elif cmd == "map":
                 fn, local, args, kwargs = data
@@ -166,6 +169,25 @@ def _batched_worker(index, env_fns, pipe, parent_pipe, shm, start, stop, num_env
         except (KeyboardInterrupt, Exception) as exc:
             pipe.send((False, _error_payload(exc)))
     pipe.close()
+
+
+def _reset_each(envs, seeds, options: list):
+    """Reset every env of a SyncVectorEnv with its own options: one masked reset (Gymnasium's
+    `reset_mask`) per distinct options dict."""
+    groups: list[tuple[dict, list[int]]] = []
+    for i, opts in enumerate(options):
+        for o, members in groups:
+            if o == opts:
+                members.append(i)
+                break
+        else:
+            groups.append((opts, [i]))
+    obs = None
+    for opts, members in groups:
+        mask = np.zeros(len(options), np.bool_)
+        mask[members] = True
+        obs, _ = envs.reset(seed=seeds, options={**(opts or {}), "reset_mask": mask})
+    return obs
 
 
 def _call_env(env, name, *args, **kwargs):  # SyncVectorEnv.call on one env
@@ -313,7 +335,10 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
     def _send(self, cmd, data_for):
         self._check_open()
         for w, pipe in enumerate(self._pipes):
-            pipe.send((cmd, data_for(w)))
+            try:
+                pipe.send((cmd, data_for(w)))
+            except (BrokenPipeError, ConnectionResetError):
+                pass  # a dead worker: its recv in _gather says so, once the others have answered
 
     def _check_open(self):
         if self.closed:
@@ -427,8 +452,16 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         self._gather(take)
         return self._output_obs(local_obs), rewards, terms, truncs, records_all
 
-    def _reset_records(self, seeds):
-        self._send("reset", lambda w: (list(seeds[self.slices[w][0]:self.slices[w][1]]), None))
+    def _reset_records(self, seeds, options: list[dict] | None = None):
+        """`reset` with one seed and one options dict per env, the infos as (env index, info)
+        records (for the stable-baselines3 adapter)."""
+        if options is not None and not any(options):
+            options = None
+
+        def data(w):
+            start, stop = self.slices[w]
+            return list(seeds[start:stop]), None if options is None else list(options[start:stop])
+        self._send("reset", data)
         records_all, local_obs = [], []
 
         def take(w, result):

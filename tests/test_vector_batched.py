@@ -80,6 +80,21 @@ def test_batched_without_shared_memory_and_one_worker_per_env():
     assert ends >= 6
 
 
+def test_batched_with_the_main_process_stepping_one_batch():
+    ends = _run_both([_fn(max_episode_steps=2)] * 4, 2, gym.vector.AutoresetMode.SAME_STEP, steps=5, step_in_main=True)
+    assert ends >= 8
+    envs = BatchedVectorEnv([_boom_fn] * 2, 2, step_in_main=True)
+    assert envs._processes[0] is None and envs._processes[1].is_alive()
+    envs.reset(seed=0)
+    envs.set_attr("boom", ["value", None])
+    with pytest.raises(ValueError, match="boom in step") as info:
+        envs.step(np.zeros((2, 10), np.float32))
+    assert "raised in the main process's batch of BatchedVectorEnv (envs 0 to 0)" in info.value.__notes__[0]
+    proc = envs._processes[1]
+    envs.close()
+    assert not proc.is_alive() and proc.exitcode == 0
+
+
 def test_batched_endoscope_images_equal_sync_vector_env():
     kw = {"obs_type": "pixels_agent_pos", "cameras": ("endoscope",), "image_size": (48, 64), "max_episode_steps": 2}
     ends = _run_both([_fn(**kw)] * 4, 2, gym.vector.AutoresetMode.NEXT_STEP, steps=5)

@@ -112,6 +112,39 @@ def _error_payload(exc: BaseException) -> tuple:
     return type(exc).__qualname__, str(exc), tb, blob
 
 
+def _make_batch(env_fns, shm, start, stop, num_envs, space, autoreset_mode):
+    envs = _RecordingSyncVectorEnv(env_fns, copy=False, autoreset_mode=autoreset_mode)
+    if shm is not None:
+        from gymnasium.vector.utils import read_from_shared_memory
+
+        envs._observations = _tree_slice(read_from_shared_memory(space, shm, n=num_envs), start, stop)
+    return envs
+
+
+def _run_command(envs, cmd, data, shm_used: bool):
+    """What a batch does for one command from the main process; its answer."""
+    if cmd == "step":
+        envs.records = []
+        obs, rew, term, trunc, _ = envs.step(data)
+        return rew, term, trunc, envs.records, None if shm_used else obs
+    if cmd == "reset":
+        envs.records = []
+        seeds, options = data
+        if isinstance(options, list):  # one options dict per env: a masked reset per distinct one
+            obs = _reset_each(envs, seeds, options)
+        elif options is not None and "reset_mask" in options and not options["reset_mask"].any():
+            return [], None  # none of this batch's envs resets (as in one SyncVectorEnv)
+        else:
+            obs, _ = envs.reset(seed=seeds, options=options)
+        return envs.records, None if shm_used else obs
+    if cmd == "map":
+        fn, local, args, kwargs = data
+        return [fn(envs.envs[i], *args, **kwargs) for i in local]
+    if cmd == "render":
+        return envs.render()
+    raise RuntimeError(f"unknown command {cmd!r}")
+
+
 def _batched_worker(index, env_fns, pipe, parent_pipe, shm, start, stop, num_envs, space,
                     autoreset_mode, spin_s):
     """One worker process: a SyncVectorEnv over envs [start, stop) of the batched env, commands
@@ -122,11 +155,7 @@ def _batched_worker(index, env_fns, pipe, parent_pipe, shm, start, stop, num_env
     pipe = SpinningPipe(pipe, spin_s)
     envs = None
     try:
-        envs = _RecordingSyncVectorEnv([fn.fn for fn in env_fns], copy=False, autoreset_mode=autoreset_mode)
-        if shm is not None:
-            from gymnasium.vector.utils import read_from_shared_memory
-
-            envs._observations = _tree_slice(read_from_shared_memory(space, shm, n=num_envs), start, stop)
+        envs = _make_batch([fn.fn for fn in env_fns], shm, start, stop, num_envs, space, autoreset_mode)
         pipe.send((True, None))
     except (KeyboardInterrupt, Exception) as exc:
         pipe.send((False, _error_payload(exc)))
@@ -136,39 +165,48 @@ def _batched_worker(index, env_fns, pipe, parent_pipe, shm, start, stop, num_env
             cmd, data = pipe.recv()
         except (EOFError, OSError):  # the main process went away
             break
+        if cmd == "close":
+            if envs is not None:
+                envs.close()
+            pipe.send((True, None))
+            break
         try:
-            if envs is None and cmd != "close":
+            if envs is None:
                 raise RuntimeError("this worker's envs could not be made (see the first error)")
-            if cmd == "step":
-                envs.records = []
-                obs, rew, term, trunc, _ = envs.step(data)
-                pipe.send((True, (rew, term, trunc, envs.records, None if shm is not None else obs)))
-            elif cmd == "reset":
-                envs.records = []
-                seeds, options = data
-                if isinstance(options, list):  # one options dict per env: a masked reset per distinct one
-                    obs = _reset_each(envs, seeds, options)
-                elif options is not None and "reset_mask" in options and not options["reset_mask"].any():
-                    pipe.send((True, ([], None)))  # none of this worker's envs resets (as in one SyncVectorEnv)
-                    continue
-                else:
-                    obs, _ = envs.reset(seed=seeds, options=options)
-                pipe.send((True, (envs.records, None if shm is not None else obs)))
-            elif cmd == "map":
-                fn, local, args, kwargs = data
-                pipe.send((True, [fn(envs.envs[i], *args, **kwargs) for i in local]))
-            elif cmd == "render":
-                pipe.send((True, envs.render()))
-            elif cmd == "close":
-                if envs is not None:
-                    envs.close()
-                pipe.send((True, None))
-                break
-            else:
-                raise RuntimeError(f"unknown command {cmd!r}")
+            pipe.send((True, _run_command(envs, cmd, data, shm is not None)))
         except (KeyboardInterrupt, Exception) as exc:
             pipe.send((False, _error_payload(exc)))
     pipe.close()
+
+
+class _MainBatch:
+    """The batch that the main process steps itself (`step_in_main=True`), behind a pipe's
+    interface: `send` keeps the command, `recv` runs it. The main process sends to every worker
+    first and receives from this batch first, so it steps its envs while the workers step theirs."""
+
+    def __init__(self, envs, shm_used: bool):
+        self.envs, self.shm_used, self.closed, self._cmd = envs, shm_used, False, None
+
+    def send(self, msg):
+        self._cmd = msg
+
+    def recv(self):
+        if self._cmd is None:  # the constructor's "are your envs made?"
+            return True, None
+        (cmd, data), self._cmd = self._cmd, None
+        try:
+            if cmd == "close":
+                self.envs.close()
+                return True, None
+            return True, _run_command(self.envs, cmd, data, self.shm_used)
+        except (KeyboardInterrupt, Exception) as exc:
+            return False, _error_payload(exc)
+
+    def poll(self, timeout=0):
+        return self._cmd is not None
+
+    def close(self):
+        self.closed = True
 
 
 def _reset_each(envs, seeds, options: list):
@@ -216,6 +254,9 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
     tested), at a fraction of the exchanges of an `AsyncVectorEnv` with one env per worker: on few
     cores, where waking a worker costs more than the step it runs, batching is what scales.
     Workers wait for their next command awake for up to `spin_s` (see `SpinningPipe`).
+    `step_in_main=True`: the first batch is stepped by the main process itself, while the other
+    workers step theirs (one process fewer to wake each step; the main process is then busy for
+    the step, as with a SyncVectorEnv).
 
     An exception raised in a worker is raised again in the main process as itself, with a note
     naming the worker and its envs and carrying the worker's traceback (`WorkerError` if it does
@@ -227,7 +268,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
 
     def __init__(self, env_fns, num_workers: int = 2, *, copy: bool = True, shared_memory: bool = True,
                  autoreset_mode: str | gym.vector.AutoresetMode = gym.vector.AutoresetMode.NEXT_STEP,
-                 spin_s: float = DEFAULT_SPIN_S, context: str | None = None, daemon: bool = True):
+                 spin_s: float = DEFAULT_SPIN_S, step_in_main: bool = False, context: str | None = None,
+                 daemon: bool = True):
         import multiprocessing as mp
 
         from gymnasium.vector.utils import (
@@ -248,6 +290,7 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         self.autoreset_mode = (autoreset_mode if isinstance(autoreset_mode, gym.vector.AutoresetMode)
                                else gym.vector.AutoresetMode(autoreset_mode))
         self.env_fns, self.copy, self.shared_memory, self.spin_s = env_fns, copy, shared_memory, float(spin_s)
+        self.step_in_main = bool(step_in_main)
         self.num_envs, self.num_workers = n, int(num_workers)
         sizes = [n // self.num_workers + (w < n % self.num_workers) for w in range(self.num_workers)]
         bounds = np.concatenate([[0], np.cumsum(sizes)]).tolist()
@@ -280,6 +323,10 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         self.closed = False
         with clear_mpi_env_vars():
             for w, (start, stop) in enumerate(self.slices):
+                if w == 0 and step_in_main:
+                    self._pipes.append(None)  # made below, once the workers are forked (no GL context to fork)
+                    self._processes.append(None)
+                    continue
                 parent, child = ctx.Pipe()
                 proc = ctx.Process(target=_batched_worker, name=f"Worker<{type(self).__name__}>-{w}", daemon=daemon,
                                    args=(w, [CloudpickleWrapper(f) for f in env_fns[start:stop]], child, parent, shm,
@@ -289,6 +336,15 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
                 self._processes.append(proc)
                 proc.start()
                 child.close()  # the worker's end lives in the worker only: its death reads as EOF here
+        if step_in_main:
+            self._pipes[0] = _MainBatch(None, shm is not None)
+            try:
+                start, stop = self.slices[0]
+                self._pipes[0].envs = _make_batch(env_fns[start:stop], shm, start, stop, n,
+                                                  self.single_observation_space, self.autoreset_mode)
+            except BaseException:
+                self.close(terminate=True)
+                raise
         try:
             self._gather(lambda w, r: None)  # the envs are made (or their errors raised)
         except BaseException:
@@ -305,7 +361,7 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
             try:
                 ok, result = pipe.recv()
             except (EOFError, OSError):
-                code = self._processes[w].exitcode
+                code = self._processes[w].exitcode if self._processes[w] is not None else None
                 ok, result = False, ("EOFError", f"the worker process died (exit code {code})", "", None)
             if ok:
                 if error is None:
@@ -320,7 +376,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
 
         name, msg, tb, blob = payload
         start, stop = self.slices[w]
-        where = f"raised in worker {w} of {type(self).__name__} (envs {start} to {stop - 1})"
+        who = "the main process's batch" if self._processes[w] is None else f"worker {w}"
+        where = f"raised in {who} of {type(self).__name__} (envs {start} to {stop - 1})"
         exc = None
         if blob is not None:
             try:
@@ -521,13 +578,20 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
     def close_extras(self, timeout: float = 10.0, terminate: bool = False) -> None:
         """Close the envs in their workers and join the workers; a worker that does not exit
         within `timeout` s (or every worker, with `terminate`) is terminated."""
-        pipes, procs = getattr(self, "_pipes", []), getattr(self, "_processes", [])
+        pipes = [p for p in getattr(self, "_pipes", []) if p is not None and not isinstance(p, _MainBatch)]
+        procs = [p for p in getattr(self, "_processes", []) if p is not None]
+        local = [p for p in getattr(self, "_pipes", []) if isinstance(p, _MainBatch)]
         if not terminate:
             for pipe in pipes:
                 try:
                     pipe.send(("close", None))
                 except (BrokenPipeError, OSError):
                     pass
+        for batch in local:  # the main process's own envs, while the workers close theirs
+            if batch.envs is not None:
+                batch.envs.close()
+                batch.envs = None
+        if not terminate:
             for pipe in pipes:
                 try:
                     if pipe.poll(timeout):

@@ -175,3 +175,16 @@ def test_bench_teleop_takes_the_e_series_rate(tmp_path, monkeypatch):
     r = CliRunner().invoke(app, ["bench", "teleop", "--rate", "500", "--task", "TargetTouch-v0", "--out", str(tmp_path / "o")])
     assert r.exit_code == 0, r.output
     assert calls == [{"task": "TargetTouch-v0", "seconds": 20.0, "rate_hz": 500.0}] and (tmp_path / "o").is_dir()
+
+
+def test_scaling_bench_times_every_configuration_in_each_round(tmp_path):
+    """The env bench's scaling rounds on a tiny run (episodes of 5 steps: autoresets inside)."""
+    from roboscope_gym.bench.env import SCALING_CONFIGS, _scaling, scaling_plot
+
+    res = _scaling("RoboScope/TrajectoryTracking-v0", 16, rounds=2, max_episode_steps=5)
+    assert list(res["configs"]) == [name for name, *_ in SCALING_CONFIGS]
+    for c in res["configs"].values():
+        assert len(c["steps_per_s_per_round"]) == 2 and c["steps_per_s"] > 0
+        assert c["ratio_min"] <= c["ratio_vs_one_process"] <= c["ratio_max"]
+    assert res["configs"]["one_process"]["ratio_per_round"] == [1.0, 1.0]
+    assert scaling_plot([res], tmp_path / "s.png").stat().st_size > 1000

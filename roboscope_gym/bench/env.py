@@ -184,13 +184,14 @@ SCALING_CONFIGS = (
     ("one_process", "one process, 8 envs (SyncVectorEnv)", 1, 8),
     ("async_2x1", "2 workers x 1 env (AsyncVectorEnv, spinning workers)", 2, 1),
     ("batched_2x4", "2 workers x 4 envs (BatchedVectorEnv)", 2, 4),
+    ("batched_main_2x4", "main + 1 worker x 4 envs (BatchedVectorEnv, step_in_main)", 2, 4),
 )
 
 
 def _scaling(env_id: str, steps: int, rounds: int = 7, **kwargs) -> dict:
     """Env steps/s of the same env in one process (8 envs in a SyncVectorEnv), in 2 workers of one
-    env each (AsyncVectorEnv with `SpinWorker`s) and in 2 workers of 4 envs each
-    (`BatchedVectorEnv`), on the same keyboard-like commands, in alternating rounds (the order
+    env each (AsyncVectorEnv with `SpinWorker`s), in 2 workers of 4 envs each (`BatchedVectorEnv`)
+    and in the main process and 1 worker of 4 envs each (`BatchedVectorEnv(step_in_main=True)`), on the same keyboard-like commands, in alternating rounds (the order
     rotates from round to round): each round times `steps` env steps a configuration
     (`steps` / 8 vector steps of 8 envs, `steps` / 2 of 2). This machine's speed drifts and other
     processes share its cores, so each configuration's ratio to one process is taken in every
@@ -204,6 +205,7 @@ def _scaling(env_id: str, steps: int, rounds: int = 7, **kwargs) -> dict:
         "one_process": gym.vector.SyncVectorEnv([fns] * 8),
         "async_2x1": gym.vector.AsyncVectorEnv([fns] * 2, worker=SpinWorker(DEFAULT_SPIN_S)),
         "batched_2x4": BatchedVectorEnv([fns] * 8, num_workers=2),
+        "batched_main_2x4": BatchedVectorEnv([fns] * 8, num_workers=2, step_in_main=True),
     }
     acts = _actions(steps // 2 + 20)
     batches = {name: [np.stack([a] * e.num_envs) for a in acts] for name, e in envs.items()}
@@ -259,12 +261,13 @@ def scaling_plot(results: list[dict], path: Path) -> Path:
         cfgs = [res["configs"][name] for name, *_ in SCALING_CONFIGS]
         med = np.array([c["steps_per_s"] for c in cfgs])
         err = np.array([[m - c["steps_per_s_min"], c["steps_per_s_max"] - m] for m, c in zip(med, cfgs)]).T
-        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange"])
+        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange", "tab:green"])
         for b, c in zip(bars, cfgs):
             ax.text(b.get_x() + b.get_width() / 2, b.get_height() * 0.5,
                     f"{c['ratio_vs_one_process']:.2f} x\n({c['ratio_min']:.2f}-{c['ratio_max']:.2f})",
                     ha="center", va="center", fontsize=9)
-        ax.set_xticks(range(len(cfgs)), ["one process\n8 envs", "2 workers\nx 1 env", "2 workers\nx 4 envs"])
+        ax.set_xticks(range(len(cfgs)), ["one process\n8 envs", "2 workers\nx 1 env", "2 workers\nx 4 envs",
+                                         "main + 1 worker\nx 4 envs"])
         obs = "state" if res["kwargs"].get("obs_type", "state") == "state" else "endoscope 240 x 320"
         ax.set_title(f"{res['env'].split('/')[1]}, {obs}")
         ax.set_ylabel("env steps/s (median of rounds, min-max)")

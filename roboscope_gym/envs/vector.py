@@ -293,6 +293,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         self.step_in_main = bool(step_in_main)
         self.num_envs, self.num_workers = n, int(num_workers)
         sizes = [n // self.num_workers + (w < n % self.num_workers) for w in range(self.num_workers)]
+        if step_in_main:  # the main process also runs the exchange: give it the smaller batch
+            sizes = sizes[::-1]
         bounds = np.concatenate([[0], np.cumsum(sizes)]).tolist()
         self.slices = [(bounds[w], bounds[w + 1]) for w in range(self.num_workers)]
 

@@ -174,7 +174,8 @@ def bench_env(
     steps: int = typer.Option(1500, min=100, help="Environment steps to time per configuration."),
 ) -> None:
     """Environment steps per second: state observations, the 240 x 320 endoscope, a 2-worker async
-    vector env; and what a step is made of (physics, control, rendering, Python)."""
+    vector env; and what a step is made of (physics, control, rendering, Python). Then 8 envs in one
+    process against 2 workers x 1 env and 2 workers x 4 envs (BatchedVectorEnv), alternating rounds."""
     from roboscope_gym.bench import env
 
     with _user_errors((UserError,)):

@@ -2,6 +2,8 @@
 an asynchronous vector env of 2 workers; and what a step is made of (physics, control, rendering,
 the rest: Python). Single envs run their task's scripted expert (its own time is excluded); the
 vector env runs keyboard-like commands. One run; compare figures from the same run only.
+The scaling rounds (`_scaling`): 8 envs in one process against the same envs in 2 worker
+processes of 1 env (AsyncVectorEnv) and of 4 envs (`envs.vector.BatchedVectorEnv`).
 """
 
 from __future__ import annotations
@@ -185,17 +187,31 @@ SCALING_CONFIGS = (
     ("async_2x1", "2 workers x 1 env (AsyncVectorEnv, spinning workers)", 2, 1),
     ("batched_2x4", "2 workers x 4 envs (BatchedVectorEnv)", 2, 4),
     ("batched_main_2x4", "main + 1 worker x 4 envs (BatchedVectorEnv, step_in_main)", 2, 4),
+    # the ceiling of the moment: the 2 x 4 workers step their envs with no exchange at all
+    ("free_2x4", "2 workers x 4 envs, no exchange (the ceiling)", 2, 4),
 )
 
 
-def _scaling(env_id: str, steps: int, rounds: int = 7, **kwargs) -> dict:
+def _free_run(env, actions) -> int:
+    """Step one env through `actions` with no vector env around it (resetting it as episodes end)."""
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return len(actions)
+
+
+def _scaling(env_id: str, steps: int, rounds: int = 15, **kwargs) -> dict:
     """Env steps/s of the same env in one process (8 envs in a SyncVectorEnv), in 2 workers of one
     env each (AsyncVectorEnv with `SpinWorker`s), in 2 workers of 4 envs each (`BatchedVectorEnv`)
     and in the main process and 1 worker of 4 envs each (`BatchedVectorEnv(step_in_main=True)`), on the same keyboard-like commands, in alternating rounds (the order
     rotates from round to round): each round times `steps` env steps a configuration
     (`steps` / 8 vector steps of 8 envs, `steps` / 2 of 2). This machine's speed drifts and other
     processes share its cores, so each configuration's ratio to one process is taken in every
-    round, and the medians and spread (min, max) of the per-round figures are quoted."""
+    round, and the medians and spread (min, max) of the per-round figures are quoted; short rounds,
+    many of them, so that the timings compared are seconds apart. The last configuration is the
+    ceiling of the moment: the same 2 workers stepping their envs with no exchange (one message a
+    round), what the cores allow while other processes run."""
     import os
 
     from roboscope_gym.envs.vector import BatchedVectorEnv
@@ -213,12 +229,18 @@ def _scaling(env_id: str, steps: int, rounds: int = 7, **kwargs) -> dict:
         e.reset(seed=0)
         for a in batches[name][:20]:  # warm up: renderers made, caches filled
             e.step(a)
-    rates = {name: [] for name in envs}
+    rates = {name: [] for name, *_ in SCALING_CONFIGS}
     load = [os.getloadavg()[0]]
     for r in range(rounds):
-        names = list(envs)
+        names = list(rates)
         names = names[r % len(names):] + names[:r % len(names)]
         for name in names:
+            if name == "free_2x4":  # each worker steps its 4 envs one after the other, one message a round
+                e = envs["batched_2x4"]
+                t0 = time.perf_counter()
+                done = sum(e.map_envs(_free_run, acts[20:20 + steps // 8]))
+                rates[name].append(done / (time.perf_counter() - t0))
+                continue
             e = envs[name]
             todo = batches[name][20:20 + steps // e.num_envs]  # sub-envs reset themselves (autoreset)
             t0 = time.perf_counter()
@@ -240,6 +262,8 @@ def _scaling(env_id: str, steps: int, rounds: int = 7, **kwargs) -> dict:
             "steps_per_s_per_round": [round(float(v), 1) for v in x],
             "ratio_vs_one_process": float(np.median(ratio)), "ratio_min": float(ratio.min()),
             "ratio_max": float(ratio.max()), "ratio_per_round": [round(float(v), 3) for v in ratio],
+            # how much of what the cores allowed in the same round it got (1: all of it)
+            "ratio_vs_ceiling": float(np.median(x / np.array(rates["free_2x4"]))),
         }
     return out
 
@@ -256,18 +280,18 @@ def scaling_plot(results: list[dict], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(results), figsize=(5 * len(results), 4), squeeze=False)
+    fig, axes = plt.subplots(1, len(results), figsize=(6.5 * len(results), 4.5), squeeze=False)
     for ax, res in zip(axes[0], results):
         cfgs = [res["configs"][name] for name, *_ in SCALING_CONFIGS]
         med = np.array([c["steps_per_s"] for c in cfgs])
         err = np.array([[m - c["steps_per_s_min"], c["steps_per_s_max"] - m] for m, c in zip(med, cfgs)]).T
-        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange", "tab:green"])
+        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange", "tab:green", "0.85"])
         for b, c in zip(bars, cfgs):
             ax.text(b.get_x() + b.get_width() / 2, b.get_height() * 0.5,
                     f"{c['ratio_vs_one_process']:.2f} x\n({c['ratio_min']:.2f}-{c['ratio_max']:.2f})",
                     ha="center", va="center", fontsize=9)
         ax.set_xticks(range(len(cfgs)), ["one process\n8 envs", "2 workers\nx 1 env", "2 workers\nx 4 envs",
-                                         "main + 1 worker\nx 4 envs"])
+                                         "main + 1 worker\nx 4 envs", "no exchange\n(ceiling)"])
         obs = "state" if res["kwargs"].get("obs_type", "state") == "state" else "endoscope 240 x 320"
         ax.set_title(f"{res['env'].split('/')[1]}, {obs}")
         ax.set_ylabel("env steps/s (median of rounds, min-max)")
@@ -353,7 +377,7 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
             status.update(f"{main}: async vector env, 2 {worker}, endoscope 240 x 320")
             vecs.append(_vector(main, max(50, steps // 15), rounds=9, spin_s=spin, **PIXELS))
         scaling = []
-        for kw, label, n in (({}, "state", steps), (PIXELS, "endoscope 240 x 320", steps // 3)):
+        for kw, label, n in (({}, "state", steps // 3), (PIXELS, "endoscope 240 x 320", steps // 9)):
             status.update(f"{main}: one process / 2 x 1 / 2 x 4 envs, {label}")
             scaling.append(_scaling(main, max(80, n - n % 8), **kw))
         status.update(f"{main}: a step after a 0.5 ms sleep")

@@ -192,6 +192,10 @@ SCALING_CONFIGS = (
 )
 
 
+_SHORT = {"one_process": "one process\n8 envs", "async_2x1": "2 workers\nx 1 env", "batched_2x4": "2 workers\nx 4 envs",
+          "batched_main_2x4": "main + 1 worker\nx 4 envs", "free_2x4": "no exchange\n(ceiling)"}
+
+
 def _free_run(env, actions) -> int:
     """Step one env through `actions` with no vector env around it (resetting it as episodes end)."""
     for a in actions:
@@ -285,15 +289,16 @@ def scaling_plot(results: list[dict], path: Path) -> Path:
         cfgs = [res["configs"][name] for name, *_ in SCALING_CONFIGS]
         med = np.array([c["steps_per_s"] for c in cfgs])
         err = np.array([[m - c["steps_per_s_min"], c["steps_per_s_max"] - m] for m, c in zip(med, cfgs)]).T
-        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange", "tab:green", "0.85"])
+        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange", "tab:green", "0.85"][:len(cfgs)])
         for b, c in zip(bars, cfgs):
-            ax.text(b.get_x() + b.get_width() / 2, b.get_height() * 0.5,
-                    f"{c['ratio_vs_one_process']:.2f} x\n({c['ratio_min']:.2f}-{c['ratio_max']:.2f})",
-                    ha="center", va="center", fontsize=9)
-        ax.set_xticks(range(len(cfgs)), ["one process\n8 envs", "2 workers\nx 1 env", "2 workers\nx 4 envs",
-                                         "main + 1 worker\nx 4 envs", "no exchange\n(ceiling)"])
+            ax.text(b.get_x() + b.get_width() / 2, 0.03 * med.max(),
+                    f"{c['ratio_vs_one_process']:.2f} x\n({c['ratio_min']:.2f}-\n{c['ratio_max']:.2f})",
+                    ha="center", va="bottom", fontsize=8, bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+        ax.set_xticks(range(len(cfgs)), [_SHORT[name] for name, *_ in SCALING_CONFIGS])
         obs = "state" if res["kwargs"].get("obs_type", "state") == "state" else "endoscope 240 x 320"
-        ax.set_title(f"{res['env'].split('/')[1]}, {obs}")
+        load = res["load_average_1min"]
+        ax.set_title(f"{res['env'].split('/')[1]}, {obs} (load average {load[0]:.1f} -> {load[1]:.1f})", fontsize=10)
+        ax.tick_params(axis="x", labelsize=8)
         ax.set_ylabel("env steps/s (median of rounds, min-max)")
     fig.suptitle(f"Vector envs on this machine ({results[0]['rounds']} alternating rounds; x: ratio to one process)")
     fig.tight_layout()

@@ -212,4 +212,18 @@ def test_tick_budget_times_every_part_of_the_tick():
 
     console = Console(width=80, record=True)
     console.print(budget_table(b))
-    assert "measured guard" in console.export_text() and "whole tick" in console.export_text()
+    text = console.export_text()
+    assert "measured guard" in text and "whole tick" in text
+
+
+def test_scaling_bench_times_every_configuration_in_each_round(tmp_path):
+    """The env bench's scaling rounds on a tiny run (episodes of 5 steps: autoresets inside)."""
+    from roboscope_gym.bench.env import SCALING_CONFIGS, _scaling, scaling_plot
+
+    res = _scaling("RoboScope/TrajectoryTracking-v0", 16, rounds=2, max_episode_steps=5)
+    assert list(res["configs"]) == [name for name, *_ in SCALING_CONFIGS]
+    for c in res["configs"].values():
+        assert len(c["steps_per_s_per_round"]) == 2 and c["steps_per_s"] > 0
+        assert c["ratio_min"] <= c["ratio_vs_one_process"] <= c["ratio_max"]
+    assert res["configs"]["one_process"]["ratio_per_round"] == [1.0, 1.0]
+    assert scaling_plot([res], tmp_path / "s.png").stat().st_size > 1000

@@ -2,6 +2,8 @@
 an asynchronous vector env of 2 workers; and what a step is made of (physics, control, rendering,
 the rest: Python). Single envs run their task's scripted expert (its own time is excluded); the
 vector env runs keyboard-like commands. One run; compare figures from the same run only.
+The scaling rounds (`_scaling`): 8 envs in one process against the same envs in 2 worker
+processes of 1 env (AsyncVectorEnv) and of 4 envs (`envs.vector.BatchedVectorEnv`).
 """
 
 from __future__ import annotations
@@ -291,6 +293,133 @@ def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, spin_s: 
             "vector_step_ms": parts}
 
 
+SCALING_CONFIGS = (
+    # (name, label, workers, envs per worker)
+    ("one_process", "one process, 8 envs (SyncVectorEnv)", 1, 8),
+    ("async_2x1", "2 workers x 1 env (AsyncVectorEnv, spinning workers)", 2, 1),
+    ("batched_2x4", "2 workers x 4 envs (BatchedVectorEnv)", 2, 4),
+    ("batched_main_2x4", "main + 1 worker x 4 envs (BatchedVectorEnv, step_in_main)", 2, 4),
+    # the ceiling of the moment: the 2 x 4 workers step their envs with no exchange at all
+    ("free_2x4", "2 workers x 4 envs, no exchange (the ceiling)", 2, 4),
+)
+
+
+_SHORT = {"one_process": "one process\n8 envs", "async_2x1": "2 workers\nx 1 env", "batched_2x4": "2 workers\nx 4 envs",
+          "batched_main_2x4": "main + 1 worker\nx 4 envs", "free_2x4": "no exchange\n(ceiling)"}
+
+
+def _free_run(env, actions) -> int:
+    """Step one env through `actions` with no vector env around it (resetting it as episodes end)."""
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return len(actions)
+
+
+def _scaling(env_id: str, steps: int, rounds: int = 15, **kwargs) -> dict:
+    """Env steps/s of the same env in one process (8 envs in a SyncVectorEnv), in 2 workers of one
+    env each (AsyncVectorEnv with `SpinWorker`s), in 2 workers of 4 envs each (`BatchedVectorEnv`)
+    and in the main process and 1 worker of 4 envs each (`BatchedVectorEnv(step_in_main=True)`), on the same keyboard-like commands, in alternating rounds (the order
+    rotates from round to round): each round times `steps` env steps a configuration
+    (`steps` / 8 vector steps of 8 envs, `steps` / 2 of 2). This machine's speed drifts and other
+    processes share its cores, so each configuration's ratio to one process is taken in every
+    round, and the medians and spread (min, max) of the per-round figures are quoted; short rounds,
+    many of them, so that the timings compared are seconds apart. The last configuration is the
+    ceiling of the moment: the same 2 workers stepping their envs with no exchange (one message a
+    round), what the cores allow while other processes run."""
+    import os
+
+    from roboscope_gym.envs.vector import BatchedVectorEnv
+
+    fns = _fns(env_id, kwargs)
+    envs = {
+        "one_process": gym.vector.SyncVectorEnv([fns] * 8),
+        "async_2x1": gym.vector.AsyncVectorEnv([fns] * 2, worker=SpinWorker(DEFAULT_SPIN_S)),
+        "batched_2x4": BatchedVectorEnv([fns] * 8, num_workers=2),
+        "batched_main_2x4": BatchedVectorEnv([fns] * 8, num_workers=2, step_in_main=True),
+    }
+    acts = _actions(steps // 2 + 20)
+    batches = {name: [np.stack([a] * e.num_envs) for a in acts] for name, e in envs.items()}
+    for name, e in envs.items():
+        e.reset(seed=0)
+        for a in batches[name][:20]:  # warm up: renderers made, caches filled
+            e.step(a)
+    rates = {name: [] for name, *_ in SCALING_CONFIGS}
+    load = [os.getloadavg()[0]]
+    for r in range(rounds):
+        names = list(rates)
+        names = names[r % len(names):] + names[:r % len(names)]
+        for name in names:
+            if name == "free_2x4":  # each worker steps its 4 envs one after the other, one message a round
+                e = envs["batched_2x4"]
+                t0 = time.perf_counter()
+                done = sum(e.map_envs(_free_run, acts[20:20 + steps // 8]))
+                rates[name].append(done / (time.perf_counter() - t0))
+                continue
+            e = envs[name]
+            todo = batches[name][20:20 + steps // e.num_envs]  # sub-envs reset themselves (autoreset)
+            t0 = time.perf_counter()
+            for a in todo:
+                e.step(a)
+            rates[name].append(len(todo) * e.num_envs / (time.perf_counter() - t0))
+    load.append(os.getloadavg()[0])
+    for e in envs.values():
+        e.close()
+    one = np.array(rates["one_process"])
+    out = {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "rounds": rounds,
+           "env_steps_per_round": steps, "load_average_1min": [round(x, 2) for x in load], "configs": {}}
+    for name, label, workers, per in SCALING_CONFIGS:
+        x = np.array(rates[name])
+        ratio = x / one
+        out["configs"][name] = {
+            "label": label, "workers": workers, "envs_per_worker": per,
+            "steps_per_s": float(np.median(x)), "steps_per_s_min": float(x.min()), "steps_per_s_max": float(x.max()),
+            "steps_per_s_per_round": [round(float(v), 1) for v in x],
+            "ratio_vs_one_process": float(np.median(ratio)), "ratio_min": float(ratio.min()),
+            "ratio_max": float(ratio.max()), "ratio_per_round": [round(float(v), 3) for v in ratio],
+            # how much of what the cores allowed in the same round it got (1: all of it)
+            "ratio_vs_ceiling": float(np.median(x / np.array(rates["free_2x4"]))),
+        }
+    return out
+
+
+def _fns(env_id: str, kwargs: dict):
+    return lambda: gym.make(env_id, **kwargs)
+
+
+def scaling_plot(results: list[dict], path: Path) -> Path:
+    """Bars of env steps/s (median of the rounds, whiskers min to max) for each configuration,
+    state and endoscope side by side, each bar labelled with its ratio to one process."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(6.5 * len(results), 4.5), squeeze=False)
+    for ax, res in zip(axes[0], results):
+        cfgs = [res["configs"][name] for name, *_ in SCALING_CONFIGS]
+        med = np.array([c["steps_per_s"] for c in cfgs])
+        err = np.array([[m - c["steps_per_s_min"], c["steps_per_s_max"] - m] for m, c in zip(med, cfgs)]).T
+        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange", "tab:green", "0.85"][:len(cfgs)])
+        for b, c in zip(bars, cfgs):
+            ax.text(b.get_x() + b.get_width() / 2, 0.03 * med.max(),
+                    f"{c['ratio_vs_one_process']:.2f} x\n({c['ratio_min']:.2f}-\n{c['ratio_max']:.2f})",
+                    ha="center", va="bottom", fontsize=8, bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+        ax.set_xticks(range(len(cfgs)), [_SHORT[name] for name, *_ in SCALING_CONFIGS])
+        obs = "state" if res["kwargs"].get("obs_type", "state") == "state" else "endoscope 240 x 320"
+        load = res["load_average_1min"]
+        ax.set_title(f"{res['env'].split('/')[1]}, {obs} (load average {load[0]:.1f} -> {load[1]:.1f})", fontsize=10)
+        ax.tick_params(axis="x", labelsize=8)
+        ax.set_ylabel("env steps/s (median of rounds, min-max)")
+    fig.suptitle(f"Vector envs on this machine ({results[0]['rounds']} alternating rounds; x: ratio to one process)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def _idle_penalty(env_id: str, steps: int = 300, gap_s: float = 0.0005, rounds: int = 4) -> dict:
     """One process, stepping with and without a sleep of `gap_s` between steps (a vector worker
     sleeps that long each step while the exchange runs): the step's own time, medians, and the ratio
@@ -369,6 +498,10 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
             vecs.append(_vector(main, max(100, steps // 5), rounds=9, spin_s=spin))
             status.update(f"{main}: async vector env, 2 {worker}, endoscope 240 x 320")
             vecs.append(_vector(main, max(50, steps // 15), rounds=9, spin_s=spin, **PIXELS))
+        scaling = []
+        for kw, label, n in (({}, "state", steps // 3), (PIXELS, "endoscope 240 x 320", steps // 9)):
+            status.update(f"{main}: one process / 2 x 1 / 2 x 4 envs, {label}")
+            scaling.append(_scaling(main, max(80, n - n % 8), **kw))
         status.update(f"{main}: a step after a 0.5 ms sleep")
         idle = _idle_penalty(main, max(100, steps // 5))
         budgets = []
@@ -389,7 +522,17 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
     console.print(f"one process, {main.split('/')[1]}: a step takes {idle['step_ms_awake']:.2f} ms back to back and "
                   f"{idle['step_ms_after_sleep']:.2f} ms after a {idle['gap_ms']:.1f} ms sleep ({idle['ratio']:.2f} x): "
                   "what a vector worker pays for waiting on the exchange")
-    result = {"single": rows, "vector": vecs, "idle_penalty": idle, "tick_budget": budgets}
+    for sc in scaling:
+        obs = sc["kwargs"].get("obs_type", "state")
+        parts = [f"{c['label']}: {c['steps_per_s']:.0f} env steps/s ({c['steps_per_s_min']:.0f}-{c['steps_per_s_max']:.0f})"
+                 + ("" if name == "one_process" else f" = {c['ratio_vs_one_process']:.2f} x one process "
+                    f"({c['ratio_min']:.2f}-{c['ratio_max']:.2f})")
+                 for name, c in sc["configs"].items()]
+        console.print(f"{main.split('/')[1]} {obs}, medians of {sc['rounds']} alternating rounds (min-max; load average "
+                      f"{sc['load_average_1min'][0]:.2f} -> {sc['load_average_1min'][1]:.2f}): " + "; ".join(parts))
+    plot = scaling_plot(scaling, out_dir / "env_bench_scaling.png")
+    console.print(f"wrote {plot}")
+    result = {"single": rows, "vector": vecs, "scaling": scaling, "idle_penalty": idle, "tick_budget": budgets}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "env_bench.json", result)
     console.print(f"wrote {out_dir / 'env_bench.json'}")

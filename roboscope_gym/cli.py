@@ -199,8 +199,15 @@ def eval_cmd(
             _positive(episode_time, "--episode-time", "seconds")
         if out is not None:
             _out_dir(out)
+        evaluator = None
+        if options is not None:
+            from functools import partial
+
+            from roboscope_gym.distributed import evaluate as distributed
+
+            evaluator = partial(distributed.evaluate, options=options)
         evaluate.run(task, policy, episodes, seed, out, task_kwargs=kwargs or None, episode_time_s=episode_time,
-                     ray=options)
+                     evaluator=evaluator)
 
 
 @bench.command("env")

@@ -202,9 +202,11 @@ def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
 
 
 def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, console=None,
-        task_kwargs: dict | None = None, episode_time_s: float | None = None, ray=None) -> dict:
-    """Evaluate, show a progress bar over the episodes, print the summary and write the JSON;
-    `ray` (a `distributed.RayOptions`): the episodes run on Ray workers (same result)."""
+        task_kwargs: dict | None = None, episode_time_s: float | None = None, evaluator=None) -> dict:
+    """Evaluate, show a progress bar over the episodes, print the summary and write the JSON.
+    `evaluator`: what runs the episodes, with `evaluate`'s arguments and result (default: `evaluate`,
+    in this process; `roboscope eval --ray` passes `distributed.evaluate.evaluate`, which runs them on
+    Ray workers with the same result)."""
     from rich.console import Console
     from rich.progress import Progress
     from rich.table import Table
@@ -218,14 +220,8 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
             raise ValueError(f"{path} is a folder: the results file cannot be written there; give another --out")
     with Progress(console=console, transient=True) as bar:
         t = bar.add_task(f"{policy} on {task}", total=episodes)
-        if ray is None:
-            res = evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t), task_kwargs=task_kwargs,
-                           episode_time_s=episode_time_s)
-        else:
-            from roboscope_gym.distributed import evaluate as distributed
-
-            res = distributed.evaluate(task, policy, episodes, seed, progress=lambda: bar.advance(t),
-                                       task_kwargs=task_kwargs, episode_time_s=episode_time_s, options=ray)
+        res = (evaluator or evaluate)(task, policy, episodes, seed, progress=lambda: bar.advance(t),
+                                      task_kwargs=task_kwargs, episode_time_s=episode_time_s)
     options = (f", task options {json.dumps(res['task_kwargs'])}" if res["task_kwargs"] else "") + (
         f", episodes cut off at {episode_time_s:g} s" if episode_time_s is not None else "")
     table = Table(title=f"{policy_label(policy)} on {res['env_id']}{options}: {episodes} seeded episodes "

@@ -12,6 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from roboscope_gym.recording.dataset import RecordingError, recover as recover_dataset
+from roboscope_gym.recording.session import open_device
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.device import DeviceUnavailable
 
@@ -20,23 +21,6 @@ from roboscope_gym.teleop.device import DeviceUnavailable
 #: say what was kept; any other (a file it cannot read) is still the disk's, not a bug
 USER_ERRORS = (RecordingError, DeviceUnavailable, ValueError, FileExistsError, OSError)
 POLICY_DEVICES = ("expert", "policy")
-
-
-def open_device(name: str, env, window=None, policy_path: Path | None = None):
-    """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys."""
-    if name == "expert":
-        from roboscope_gym.policies.experts import expert_device
-
-        return expert_device(env)
-    if name == "policy":
-        from roboscope_gym.teleop.devices.policy import lerobot_policy_device
-
-        if policy_path is None:
-            raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")
-        return lerobot_policy_device(env, policy_path)
-    from roboscope_gym.teleop.devices import make_device
-
-    return make_device(name, window=window) if name == "keyboard" else make_device(name)
 
 
 def episode_line(n: int, episodes: int, info) -> str:

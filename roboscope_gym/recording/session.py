@@ -398,3 +398,20 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
             "speeds": env.speeds, "help": (env.task_description, *_help(cfg.device))})
         time.sleep(0.04)
     return ""
+
+
+def open_device(name: str, env, window=None, policy_path: Path | None = None):
+    """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys."""
+    if name == "expert":
+        from roboscope_gym.policies.experts import expert_device
+
+        return expert_device(env)
+    if name == "policy":
+        from roboscope_gym.teleop.devices.policy import lerobot_policy_device
+
+        if policy_path is None:
+            raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")
+        return lerobot_policy_device(env, policy_path)
+    from roboscope_gym.teleop.devices import make_device
+
+    return make_device(name, window=window) if name == "keyboard" else make_device(name)

@@ -135,18 +135,22 @@ def contact_forces(model: mujoco.MjModel, data: mujoco.MjData, owner: np.ndarray
     n = data.ncon
     if not n:
         return out if split is None else (out, part)
-    owners = owner[data.contact.geom[:n]]  # (ncon, 2)
+    contact = data.contact  # (each `data.contact` makes a new accessor: taken once)
+    geoms = contact.geom[:n]
+    frames = contact.frame[:n].reshape(n, 3, 3)
+    owners = owner[geoms]  # (ncon, 2)
     f = np.zeros(6)
-    for i in np.flatnonzero(owners[:, 0] != owners[:, 1]):
-        k1, k2 = owners[i]
-        mujoco.mj_contactForce(model, data, i, f)
-        world = data.contact.frame[i].reshape(3, 3).T @ f[:3]  # force on geom2, from the contact frame
+    force = mujoco.mj_contactForce
+    for i in np.flatnonzero(owners[:, 0] != owners[:, 1]).tolist():
+        k1, k2 = owners[i].tolist()
+        force(model, data, i, f)
+        world = frames[i].T @ f[:3]  # force on geom2, from the contact frame
         if k2 >= 0:
             out[k2] += world
-            if split is not None and split[data.contact.geom[i, 0]]:
+            if split is not None and split[geoms[i, 0]]:
                 part[k2] += world
         if k1 >= 0:
             out[k1] -= world
-            if split is not None and split[data.contact.geom[i, 1]]:
+            if split is not None and split[geoms[i, 1]]:
                 part[k1] -= world
     return out if split is None else (out, part)

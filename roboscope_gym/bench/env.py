@@ -32,6 +32,21 @@ def _actions(n: int) -> np.ndarray:
     return teleop_actions(n / rate + 1.0, rate, seed=2)[:n].astype(np.float32)
 
 
+def _driver(env, actions: str):
+    """(policy(obs) -> action, restart()) for `env`: its task's scripted expert, or seeded uniform
+    random actions (``"random"``)."""
+    if actions == "expert":
+        from roboscope_gym.policies.experts import expert_device
+
+        agent = expert_device(env.unwrapped)
+        return agent.policy, agent.reset
+    if actions == "random":
+        rng = np.random.default_rng(3)
+        shape = env.action_space.shape
+        return (lambda _obs: rng.uniform(-1.0, 1.0, shape).astype(np.float32)), (lambda: None)
+    raise ValueError(f"actions must be 'expert' or 'random', got {actions!r}")
+
+
 def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
     """Steps/s of one env driven by its task's scripted expert (realistic motion: no flailing into
     the guard's limits) or by uniform random actions (``actions="random"``, seeded: the guard's
@@ -42,19 +57,9 @@ def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
     physics inside it) is what the rest of a step costs, in units of its physics. It is the median
     of the ratios of 100-step chunks (their 10th and 90th percentiles beside it), which this
     machine's drifting speed moves far less than it moves steps/s."""
-    from roboscope_gym.policies.experts import expert_device
-
-    if actions not in ("expert", "random"):
-        raise ValueError(f"actions must be 'expert' or 'random', got {actions!r}")
     env = gym.make(env_id, **kwargs)
     u = env.unwrapped
-    if actions == "expert":
-        agent = expert_device(u)
-        policy, restart = agent.policy, agent.reset
-    else:
-        rng = np.random.default_rng(3)
-        shape = env.action_space.shape
-        policy, restart = (lambda _obs: rng.uniform(-1.0, 1.0, shape).astype(np.float32)), (lambda: None)
+    policy, restart = _driver(env, actions)
     obs, _ = env.reset(seed=0)
     restart()
     for _ in range(50):  # warm up: kernels compiled, renderer made
@@ -124,18 +129,10 @@ def tick_budget(env_id: str = "RoboScope/PegTransfer-v0", steps: int = 600, acti
     timers add about 0.3 us a part to every tick, so the parts sum to a little more than the
     untimed step (`_single`); "the rest" is the step's time outside every part (the Python of the
     command path between them, Gymnasium's wrappers)."""
-    from roboscope_gym.policies.experts import expert_device
-
     env = gym.make(env_id)
     u = env.unwrapped
     s = u.system
-    if actions == "expert":
-        agent = expert_device(u)
-        policy, restart = agent.policy, agent.reset
-    else:
-        rng = np.random.default_rng(3)
-        shape = env.action_space.shape
-        policy, restart = (lambda _obs: rng.uniform(-1.0, 1.0, shape).astype(np.float32)), (lambda: None)
+    policy, restart = _driver(env, actions)
     acc = dict.fromkeys(TICK_PARTS[:-1], 0.0)
     stack: list[float] = []  # the time of the parts running inside the one being timed
 

@@ -122,7 +122,8 @@ def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h
     gaps = np.diff(stamps)
     frames = _frames_of(root)
     out = {
-        "task": task, "seconds": seconds, "frames": info["frames"], "image_size": list(image_size), "vcodec": vcodec,
+        "task": task, "seconds": seconds, "frames": info["frames"], "end_reason": info["end_reason"],
+        "image_size": list(image_size), "vcodec": vcodec,
         "loop": info["loop"], "dropped_video_frames": info["dropped_video_frames"],
         "frame_interval_ms": {"median": 1e3 * float(np.median(gaps)), "p99": 1e3 * float(np.percentile(gaps, 99)),
                               "max": 1e3 * float(gaps.max())},
@@ -185,7 +186,8 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, ra
     F = rec["frame_interval_ms"]
     t.add_row(f"frame interval while recording ({1e3 / DEFAULT.control.env_rate_hz:.0f} due)", f"{F['median']:.2f}", f"{F['p99']:.2f}", f"{F['max']:.2f}")
     console.print(t)
-    console.print(f"period {lat['period_ms']:.0f} ms; latency bound: one period + tick compute. Recording: {rec['frames']} frames, "
+    console.print(f"period {lat['period_ms']:.0f} ms; latency bound: one period + tick compute. Recording: {rec['frames']} frames "
+                  f"(the episode ended by {rec['end_reason']}: 'time' is the full run), "
                   f"{rec['loop']['overruns']} loop overruns, {rec['dropped_video_frames']} video frames dropped; "
                   f"encode ({rec['vcodec']}, 240 x 320) {rec['encode']['cpu_ms_per_frame']:.1f} ms CPU per frame; "
                   f"whole session {rec['cpu_per_frame_ms']:.1f} ms CPU per frame of the {1e3 / DEFAULT.control.env_rate_hz:.0f} ms frame period")

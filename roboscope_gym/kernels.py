@@ -20,6 +20,27 @@ STEP_FREE, STEP_SPEED, STEP_BOUNDED = 0, 1, 2
 
 
 @njit(cache=True)
+def max_abs(x, n):
+    """The largest |x[k]| of the first `n` elements (exact: what ``np.abs(x[:n]).max()`` gives; NaN
+    if any of them is NaN), without numpy's per-call overhead of a few us on a 10-vector."""
+    m = 0.0
+    for k in range(n):
+        v = abs(x[k])
+        if v > m or v != v:
+            m = v
+            if v != v:
+                return v
+    return m
+
+
+@njit(cache=True)
+def lead_gap(target, tip):
+    """|target - tip| (m) of two 3-vectors: the tip target's lead over the commanded tip."""
+    g0, g1, g2 = target[0] - tip[0], target[1] - tip[1], target[2] - tip[2]
+    return math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+
+
+@njit(cache=True)
 def rcm_error_vector(R, p, port):
     """Port offset from the shaft axis in the tool's x and y axes (m)."""
     w0, w1, w2 = port[0] - p[0], port[1] - p[1], port[2] - p[2]

@@ -68,3 +68,28 @@ def test_speed_setting_steps_and_clamps():
     assert s.value == pytest.approx(0.1)
     with pytest.raises(ValueError, match=r"speed must be a number in \[0.1, 1.0\]"):
         s.set(math.nan)
+
+
+def test_the_action_checks_small_kernels_match_numpy():
+    """`kernels.max_abs` (the action check's and the controller's residual) is numpy's
+    ``np.abs(x[:n]).max()`` exactly, NaN and inf included, over the first n elements only;
+    `kernels.lead_gap` is the 3-vector distance."""
+    from roboscope_gym import kernels
+
+    rng = np.random.default_rng(4)
+    for _ in range(2000):
+        x = rng.normal(size=10) * 10.0 ** rng.uniform(-8, 3)
+        n = int(rng.integers(1, 11))
+        if rng.random() < 0.1:
+            x[rng.integers(10)] = rng.choice([np.nan, np.inf, -np.inf])
+        want = float(np.abs(x[:n]).max())
+        got = kernels.max_abs(x, n)
+        assert got == want or (np.isnan(got) and np.isnan(want)), (x, n, got, want)
+    a, b = rng.normal(size=3), rng.normal(size=3)
+    assert kernels.lead_gap(a, b) == pytest.approx(np.linalg.norm(a - b), rel=1e-15)
+    # an out-of-range or non-finite action still takes the checking path (clip note, or the error)
+    big = np.zeros(10)
+    big[3] = 1.5
+    assert check_action(big)[1] and check_action(big)[0][3] == 1.0
+    with pytest.raises(ActionError, match="non-finite"):
+        check_action(np.full(10, np.nan))

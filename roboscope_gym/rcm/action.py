@@ -46,7 +46,7 @@ def check_action(action, dim: int = ACTION_DIM, strict: bool = False) -> tuple[n
     """
     if type(action) is np.ndarray and action.shape == (dim,) and action.dtype == np.float64:
         a = action
-        if float(np.max(np.abs(a))) <= 1.0:  # the common case: finite and in range (NaN fails <=)
+        if kernels.max_abs(a, dim) <= 1.0:  # the common case: finite and in range (NaN, inf fail <=)
             return a.copy(), []
     try:
         a = np.asarray(action, dtype=np.float64)

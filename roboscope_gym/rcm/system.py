@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from roboscope_gym import kernels
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 from roboscope_gym.model.kinematics import ArmKinematics
 from roboscope_gym.model.placement import home_configuration
@@ -291,7 +292,6 @@ def checked_action(action, tick: int) -> tuple[np.ndarray, list[SafetyEvent]]:
 
 def _lead_limited(target: np.ndarray, tip: np.ndarray, max_lead: float) -> np.ndarray | None:
     """The target pulled back to `max_lead` from the tip, or None if it is that close already."""
-    gap = target - tip
-    d = float(np.sqrt(gap @ gap))
-    return None if d <= max_lead else tip + gap * (max_lead / d)
+    d = kernels.lead_gap(target, tip)
+    return None if d <= max_lead else tip + (target - tip) * (max_lead / d)
 

@@ -131,7 +131,7 @@ class ClosedLoopController(ArmController):
         limited = self.last_limited
         self.iterations = 1
         while self.iterations < 3:
-            residual = float(np.abs(e[:5] if exact else e[:2]).max())
+            residual = kernels.max_abs(e, 5 if exact else 2)
             if residual <= tol:
                 break
             q = q + self._solve(q, A, e, q - q0, not exact, False)

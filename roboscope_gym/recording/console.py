@@ -23,6 +23,12 @@ USER_ERRORS = (RecordingError, DeviceUnavailable, ValueError, FileExistsError, O
 POLICY_DEVICES = ("expert", "policy")
 
 
+def episode_columns() -> tuple:
+    """The progress bar's columns over a recording's episodes (new ones for each bar)."""
+    return (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            TimeRemainingColumn())
+
+
 def episode_line(n: int, episodes: int, info) -> str:
     """The terminal's line for a saved episode (an `EpisodeInfo`): outcome, time, score and pass
     or fail (`info.assessment`, the scorecard's figures), and the task's metrics."""
@@ -108,7 +114,7 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
     if twin:
         env.render_mode = "human"
     max_frames = env.max_episode_steps if episode_time is None else int(round(episode_time / env.dt))
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+    columns = episode_columns()
     options = f"task options {json.dumps(task_kwargs)}, " if task_kwargs else ""
     console.print(f"recording [bold]{env.task}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
                   f"cameras {', '.join(cameras) or 'none (state only)'}, {options}"
@@ -163,9 +169,7 @@ def _record_on_ray(cfg, device: str, policy_path: Path | None, options, console:
     console.print(f"recording [bold]{cfg.task}[/] from [bold]{device}[/] into {cfg.root} on {where}: {cfg.episodes} "
                   f"episode(s) (seeds {cfg.seed}..{cfg.seed + cfg.episodes - 1}), cameras "
                   f"{', '.join(cfg.cameras) or 'none (state only)'}{options_text}")
-    columns = (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-               TimeRemainingColumn())
-    with Progress(*columns, console=console) as progress:
+    with Progress(*episode_columns(), console=console) as progress:
         bar = progress.add_task("episodes", total=cfg.episodes)
         done = [0]
 

@@ -38,6 +38,7 @@ from roboscope_gym.rcm import geometry as geo
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES, TOOL_DOF, ActionError
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
 from roboscope_gym.rcm.system import RCMSystem, checked_action
+from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent, SafetyRule
 from roboscope_gym.tasks import make_task
 
@@ -79,6 +80,28 @@ def resolve_tools(tools: str, task) -> tuple[int, ...]:
     if tools == "task":
         return tuple(sorted(task.tools()))
     raise ValueError(f"unknown tools {tools!r}; choose one of {list(TOOL_CHOICES)}")
+#: backends: the MuJoCo simulation, or the real UR3s through ur_rtde (`backends.ur`, a rig file)
+BACKENDS = ("sim", "ur")
+#: rule names of the ur backend's own events: the twin's check of a command before it is sent, and
+#: a hardware stop (fault, stale link, divergence)
+TWIN_RULE, HARDWARE_RULE = "twin", "hardware"
+
+
+def _rig(backend: str, rig):
+    """The rig (`roboscope_gym.rig.Rig`, loaded from a path) the ur backend needs, None on sim."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
+    if backend == "sim":
+        if rig is not None:
+            raise ValueError("rig= is for backend='ur' (the real arms); the sim backend builds the twin from cfg")
+        return None
+    if rig is None:
+        raise ValueError("backend='ur' needs rig=: the trainer's rig file (a template: `roboscope rig init rig.toml`)")
+    from roboscope_gym.rig import Rig, load_rig
+
+    return rig if isinstance(rig, Rig) else load_rig(rig)
+
+
 #: what a measured safety stop does to the episode: end it (truncated), or go on with a penalty
 SAFETY_STOP_MODES = ("truncate", "penalty")
 CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview", "endoscope_fisheye")
@@ -197,12 +220,15 @@ class RoboScopeEnv(gym.Env, EzPickle):
         safety_penalty: float = 1.0,
         tools: str = "both",
         velocities: bool = False,
+        backend: str = "sim",
+        rig=None,
     ):
         EzPickle.__init__(self, task=task, obs_type=obs_type, render_mode=render_mode, cameras=cameras,
                           image_size=image_size, controller=controller, env_rate_hz=env_rate_hz,
                           control_rate_hz=control_rate_hz, speed=speed, task_kwargs=task_kwargs, cfg=cfg,
                           safety_rules=tuple(safety_rules), safety_stop=safety_stop, safety_penalty=safety_penalty,
-                          tools=tools, velocities=velocities)
+                          tools=tools, velocities=velocities, backend=backend,
+                          rig=str(rig.path) if getattr(rig, "path", None) is not None else rig)
         if not isinstance(velocities, bool):
             raise ValueError(f"velocities must be True or False, got {velocities!r}")
         if safety_stop not in SAFETY_STOP_MODES:
@@ -215,6 +241,13 @@ class RoboScopeEnv(gym.Env, EzPickle):
             raise ValueError(f"unknown render_mode {render_mode!r}; choose one of {self.metadata['render_modes']} or None")
         cameras = _cameras(cameras, allow_none="pixels" not in OBS_KEYS[obs_type])
         self.image_size = _image_size(image_size)
+        rig = _rig(backend, rig)
+        if rig is not None:
+            # the twin is built where the rig says things are; the rig sets the servo rate
+            if control_rate_hz is not None and control_rate_hz != rig.robot.rate_hz:
+                raise ValueError(f"control_rate_hz={control_rate_hz} but the rig's controllers servo at "
+                                 f"{rig.robot.rate_hz:g} Hz ([robot] rate_hz): leave control_rate_hz out on the ur backend")
+            cfg = rig.config(cfg)
         cfg = cfg.with_rates(control_rate_hz, env_rate_hz)  # checks the rates
         #: the training task's logic (objects, reward, success); `task` is its name and
         #: `task_description` its instruction, as LeRobot's environments have them
@@ -242,7 +275,21 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.metadata = {**self.metadata, "render_fps": cfg.control.fps}
         self.system = RCMSystem(controller, cfg, rules=safety_rules)
         self.system.set_speed(speed)  # one owner of speed: the system's per-tool settings
+        #: the MuJoCo twin: the simulation itself on the sim backend; on the ur backend the twin
+        #: that mirrors the real arms' actual joints and predicts each command before it is sent
         self.sim = SimBackend(cfg, build_model(cfg, objects=self.exercise.objects_xml()))
+        #: "sim" or "ur"; on "ur", `robot` is the `UrBackend` (the real arms, or the stand-in)
+        self.backend = backend
+        self.rig = rig
+        self.robot = None
+        #: the hardware fault that stopped the tools this episode (`HardwareError`), or None
+        self.hardware_fault = None
+        #: per tick on the ur backend: the largest |predicted - actual| joint difference (rad)
+        self.divergence = 0.0
+        if rig is not None:
+            from roboscope_gym.backends.ur import UrBackend
+
+            self.robot = UrBackend(rig, cfg, objects_xml=self.exercise.objects_xml())
         self.action_space = spaces.Box(-1.0, 1.0, (TOOL_DOF * len(self.tool_ids),), np.float32)
         self._agent_names = agent_pos_names(self.tool_ids, velocities)
         self._tip_vel = np.zeros((2, 3))
@@ -347,6 +394,10 @@ class RoboScopeEnv(gym.Env, EzPickle):
         q0 = self.system.reset()
         for t in self.system.targets:
             t.opening = 0.0
+        if self.robot is not None:
+            # the arms move to the start (servoStop, then moveJ); control starts from where they are
+            q0 = self.system.reset(self.robot.reset(q0).q)
+            self.hardware_fault = None
         self.sim.reset(q0)
         self.exercise.reset(self.view, self.np_random)
         mujoco.mj_forward(self.model, self.data)
@@ -387,6 +438,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
         which becomes the setting: replay). `stop` first halts both tools where they are (the
         teleoperation watchdog). Returns the instability reason, or "" when all is well. A step is
         `begin_step`, `ticks_per_step` of these, then `end_step`."""
+        if self.robot is not None:
+            return self._robot_tick(action, speed, stop)
         if stop:
             self.system.stop()
         res = self.system.tick(action, speed)
@@ -409,6 +462,94 @@ class RoboScopeEnv(gym.Env, EzPickle):
                     self._stop_event = next(e for e in seen.events if e.level == "stop")
         return unstable
 
+    def _robot_tick(self, action: np.ndarray, speed, stop: bool) -> str:
+        """`control_tick` on the ur backend. The period starts (`begin_period`: ur_rtde's
+        waitPeriod / initPeriod); the command path runs as on the sim (its guard checks the command
+        on the twin's geometry: collisions, limits, RCM, reach, tilt); the twin then predicts the
+        period and its predicted tool forces are judged before anything is sent; the command goes
+        to both arms; their actual state is read back, compared with the twin's prediction (the
+        divergence), and the twin is set to it (it mirrors the real arms); the measured rules
+        judge the actual state. A hardware fault or a divergence stops both tools and ends the
+        episode (`end_step`: truncated, ``info["hardware_stop"]``)."""
+        robot = self.robot
+        try:
+            robot.begin_period()
+        except HardwareError as e:
+            self._hardware_stop(e)
+            return ""
+        if self.hardware_fault is not None:
+            return ""  # stopped: the rest of the step's periods pass with the tools held
+        if stop:
+            self.system.stop()
+        res = self.system.tick(action, speed)
+        if res.events:
+            self.events.extend(res.events)
+        self.sim.send(res.q, res.qd, res.jaw)  # the twin's prediction of this period
+        pred = self.sim.read()
+        q_cmd = res.q
+        worst = np.einsum("ij,ij->i", pred.force, pred.force)
+        limit = self.cfg.safety.force_stop
+        if (worst > limit * limit).any():
+            k = int(np.argmax(worst))
+            self.system.stop()  # the command is not sent: both tools hold their last sent command
+            q_cmd = robot.last_sent
+            self.events.append(SafetyEvent(TWIN_RULE, ARM_NAMES[k], "stop", float(np.sqrt(worst[k])), limit,
+                                           f"the twin predicts {np.sqrt(worst[k]):.1f} N on the {ARM_NAMES[k]} tool (> "
+                                           f"{limit:g} N): the command was not sent; both tools held", self.system.ticks))
+        try:
+            robot.send(q_cmd, res.qd, res.jaw)
+            state = robot.read()
+        except HardwareError as e:
+            self._hardware_stop(e)
+            return ""
+        gap = np.abs(pred.q - state.q)
+        self.divergence = float(gap.max())
+        if self.divergence > robot.settings.divergence_rad:
+            k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
+            self._hardware_stop(HardwareError(
+                f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the twin predicted "
+                f"(at most {robot.settings.divergence_rad:g} rad, [robot] divergence_rad); both tools stopped. Something the "
+                "twin does not know of may block the arm, or the rig file's base or TCP is off.", "divergence", ARM_NAMES[k]))
+            return ""
+        self._mirror(state)
+        # the wrist force cannot tell the port's part from the rest: the port's peak is unknown (NaN)
+        np.maximum(self._force_peak[1], np.einsum("ij,ij->i", state.force, state.force), out=self._force_peak[1])
+        self._force_peak[0] = np.nan
+        seen = self.system.observe(state.q, state.force)
+        if seen is not None and seen.events:
+            self.events.extend(seen.events)
+            if self._stop_event is None and seen.stopped.any():
+                self._stop_event = next(e for e in seen.events if e.level == "stop")
+        return ""
+
+    def _mirror(self, state) -> None:
+        """Set the twin's arms to the real arms' actual joints (the task's objects move on in the
+        twin's physics; its jaws follow their commands there)."""
+        d = self.sim.data
+        d.qpos[self.sim._qpos] = state.q
+        d.qvel[self.sim._dof] = state.qd
+        mujoco.mj_forward(self.model, d)
+
+    def _hardware_stop(self, e: HardwareError) -> None:
+        """Stop both tools now (`UrBackend.halt`) and keep the fault for `end_step`."""
+        self.robot.halt()
+        self.robot.fault = e
+        self.system.stop()
+        if self.hardware_fault is None:
+            self.hardware_fault = e
+            self.events.append(SafetyEvent(HARDWARE_RULE, e.arm or "both", "stop", float("nan"), float("nan"), str(e),
+                                           self.system.ticks))
+
+    def recover(self, guide=None) -> None:
+        """The guided recovery after a hardware stop (`UrBackend.recover`); `guide` shows each
+        step and waits for the user (default: the terminal). Then `reset` works again."""
+        if self.robot is None:
+            raise RuntimeError("recover() is for the ur backend: the simulation has no hardware to recover")
+        from roboscope_gym.hardware.recovery import TerminalGuide
+
+        self.robot.recover(guide or TerminalGuide())
+        self.hardware_fault = None
+
     def note(self, event: SafetyEvent) -> None:
         """Add an event from outside the command path to this step's (the loop's watchdog)."""
         self.events.append(event)
@@ -428,7 +569,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def safety_rules(self) -> tuple[str, ...]:
         """Names of every rule this env's events can come from (the guard's, the system's own and
         the teleoperation loop's watchdog), in a fixed order: what a recording stores per tick."""
-        return (*self.system.rule_names, WATCHDOG_RULE)
+        extra = (TWIN_RULE, HARDWARE_RULE) if self.robot is not None else ()
+        return (*self.system.rule_names, WATCHDOG_RULE, *extra)
 
     # --- speed: one setting per tool, owned by the system --------------------------------------
 
@@ -454,6 +596,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
         unstable = unstable or self._instability()  # the state itself: once per step
         self.elapsed += self.dt
         self._tip_vel[:] = ((self.tool_tip(0), self.tool_tip(1)) - self._step_tips) / self.dt
+        if unstable and self.robot is not None:
+            self._hardware_stop(HardwareError(f"the twin became unstable ({unstable}): it can check no command; both tools "
+                                              "stopped", "twin_unstable"))
         if unstable:
             # end the episode cleanly: a finite observation, no reward, the reason in info
             self.sim.reset(self.system.q)
@@ -467,6 +612,10 @@ class RoboScopeEnv(gym.Env, EzPickle):
         info = self._info(success)
         truncated = False
         stop, self._stop_event = self._stop_event, None
+        if self.hardware_fault is not None:
+            # the real arms stopped (a fault, a stale link, a divergence): the episode ends here
+            info["hardware_stop"] = self.hardware_fault.to_dict()
+            truncated = not terminated
         if stop is not None:
             # a measured violation: the tools were stopped; never silent
             info["safety_stop"] = stop.to_dict()
@@ -601,6 +750,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
         return None
 
     def close(self):
+        if self.robot is not None:
+            self.robot.close()
+            self.robot = None
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -1,0 +1,365 @@
+"""The `ur` backend: both UR3s through ur_rtde (the real arms, URSim, or the stand-in).
+
+Per arm an `RTDEControlInterface` and an `RTDEReceiveInterface` by the rig file's IP. The servo loop
+is ur_rtde's: `initPeriod` at the start of each control tick (`begin_period`, which first waits out
+the previous period with `waitPeriod`), `servoJ(q, 0, 0, period, lookahead_time, gain)` and
+`kickWatchdog` in `send`, the state read back in `read` (actual joints and velocities, the TCP
+force less its value at the episode's start, low-passed, in the world frame). The controller-side
+watchdog (`setWatchdog`) stops an arm whose host goes silent.
+
+Every tick `read` also checks each arm's connection, safety status bits (protective stop,
+emergency stops, violation, fault), robot mode (running) and the age of its state (the controller
+timestamp must advance within `stale_s`): anything wrong raises `HardwareError` with the reason and
+what to do; the env then stops both tools (`halt`: servoStop on both arms, the jaws held), ends the
+episode as truncated with ``info["hardware_stop"]``, and refuses the next reset until `recover`
+(a guided recovery: reconnect, the operator's steps at the teach pendant, the control script
+uploaded again, the watchdog, TCP and payload set again).
+
+`servoStop` comes before any other motion: `reset` stops servoing, then moves to the episode's
+start with a blocking `moveJ` at `reset_speed` (slow, rad/s).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from roboscope_gym.backends.base import BackendState
+from roboscope_gym.config import ARM_NAMES, RoboScopeConfig
+from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.model.mjcf import rot_z
+
+#: RTDE safety status bits (getSafetyStatusBits): bit -> what it means
+SAFETY_BITS = {0: "normal", 1: "reduced", 2: "protective stop", 3: "recovery", 4: "safeguard stop",
+               5: "system emergency stop", 6: "robot emergency stop", 7: "emergency stop", 8: "violation",
+               9: "fault", 10: "stopped due to safety"}
+_OK_BITS = (1 << 0) | (1 << 1)  # normal or reduced mode
+_ESTOP_BITS = (1 << 5) | (1 << 6) | (1 << 7)
+#: RTDE robot modes (getRobotMode)
+ROBOT_MODES = {-1: "no controller", 0: "disconnected", 1: "confirm safety", 2: "booting", 3: "power off",
+               4: "power on", 5: "idle", 6: "backdrive", 7: "running", 8: "updating firmware"}
+ROBOT_MODE_RUNNING = 7
+
+
+def import_ur_rtde():
+    """The real `rtde_control` and `rtde_receive` modules, or a clear error."""
+    try:
+        import rtde_control
+        import rtde_receive
+    except ImportError as e:
+        raise HardwareError(f"the ur backend needs ur_rtde ({e}): pip install 'roboscope-gym[ur]' "
+                            "(or set interface = \"standin\" in the rig file to run without a robot)", "import") from None
+    return rtde_control, rtde_receive
+
+
+class _CommandedJaw:
+    """No jaw servo (driver "none"): the jaw reads as commanded."""
+
+    def __init__(self):
+        self.angle = 0.0
+
+    def connect(self):
+        pass
+
+    def command(self, angle: float) -> None:
+        self.angle = float(angle)
+
+    def read(self) -> float:
+        return max(self.angle, 0.0)
+
+    def hold(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def make_jaws(rig, world=None) -> list:
+    """The rig's jaw drivers (`hardware.jaw.make_jaw`), or commanded stand-ins where none is wired."""
+    out = []
+    for a in ARM_NAMES:
+        spec = rig.jaws.get(a, {"driver": "none"})
+        if spec.get("driver", "none") == "none":
+            out.append(_CommandedJaw())
+            continue
+        from roboscope_gym.hardware.jaw import make_jaw
+
+        out.append(make_jaw(spec, a, **({"world": world} if world is not None and spec["driver"].startswith("standin") else {})))
+    return out
+
+
+class UrBackend:
+    """Both UR3s of `rig` (a `roboscope_gym.rig.Rig`) at `cfg`'s control rate (`rig.config()`).
+    `objects_xml`: the task's objects, for the stand-in's simulated world. `modules`: a
+    (rtde_control, rtde_receive) pair to use instead of the rig's interface (tests)."""
+
+    def __init__(self, rig, cfg: RoboScopeConfig, objects_xml: str = "", modules=None, jaws=None):
+        self.rig, self.cfg = rig, cfg
+        self.settings = rig.robot
+        self.control_dt = cfg.control.dt
+        #: the stand-in's simulated controllers (interface = "standin"), else None
+        self.world = None
+        if modules is None:
+            if self.settings.interface == "standin":
+                from roboscope_gym.hardware.standins.ur_rtde import StandInWorld
+
+                self.world = StandInWorld(cfg, rig.standin, tuple(a.ip for a in rig.arms), objects_xml)
+                modules = self.world.modules()
+            else:
+                modules = import_ur_rtde()
+        self._control_mod, self._receive_mod = modules
+        #: the host's clock (s): the stand-in's own where it plays the robots
+        self.clock: Callable[[], float] = self.world.now if self.world is not None else time.monotonic
+        self._R_base = [rot_z(a.base_yaw) for a in rig.arms]
+        self.ctrl: list = [None, None]
+        self.recv: list = [None, None]
+        self.jaws = jaws if jaws is not None else make_jaws(rig, self.world)
+        self._t_start = None
+        self._force0 = np.zeros((2, 3))
+        self._force = np.zeros((2, 3))
+        fc = self.settings.force_cutoff_hz
+        self._alpha = 1.0 - math.exp(-2 * math.pi * fc * self.control_dt)  # one-pole low-pass per tick
+        self._last_ts = [math.nan, math.nan]
+        self._ts_seen = [0.0, 0.0]
+        self._t0 = 0.0
+        self._q_sent: np.ndarray | None = None
+        #: the fault that stopped the tools, until `recover`
+        self.fault: HardwareError | None = None
+        #: host times of the last `halt` (the tests check the tools stop within one period)
+        self.halted_at: float | None = None
+        self.connect()
+
+    # --- connection and set-up -------------------------------------------------------------------
+
+    def connect(self) -> None:
+        """Connect both arms and set them up (watchdog, TCP, payload) and the jaw servos; a refused
+        connection is a `HardwareError` ("connect") that names the arm and its IP."""
+        rate = self.settings.rate_hz
+        for k, arm in enumerate(self.rig.arms):
+            try:
+                self.ctrl[k] = self._control_mod.RTDEControlInterface(arm.ip, rate)
+                self.recv[k] = self._receive_mod.RTDEReceiveInterface(arm.ip, rate)
+            except RuntimeError as e:
+                self._disconnect_all()
+                raise HardwareError(
+                    f"could not connect to the {arm.name} UR3 at {arm.ip} ({e}). Check that the arm is powered on, "
+                    f"its brakes released and in remote control; that [arms.{arm.name}] ip in "
+                    f"{self.rig.path or 'the rig file'} is its address; the network cable; and that no other "
+                    "program holds its RTDE connection.", "connect", arm.name) from None
+            self._setup(k)
+        for k, jaw in enumerate(self.jaws):
+            jaw.connect()
+
+    def _setup(self, k: int) -> None:
+        arm, c = self.rig.arms[k], self.ctrl[k]
+        steps = (("setWatchdog", lambda: c.setWatchdog(self.settings.watchdog_hz)),
+                 ("setTcp", lambda: c.setTcp([*arm.tcp, 0.0, 0.0, 0.0])),
+                 ("setPayload", lambda: c.setPayload(arm.payload_mass, list(arm.payload_cog))))
+        for name, call in steps:
+            if not call():
+                raise self._diagnose(k, f"{name} was refused")
+
+    def _disconnect_all(self) -> None:
+        for objs in (self.ctrl, self.recv):
+            for o in objs:
+                if o is not None:
+                    try:
+                        o.disconnect()
+                    except Exception:  # noqa: BLE001 (closing what may already be gone)
+                        pass
+
+    # --- the Backend protocol ---------------------------------------------------------------------
+
+    def reset(self, q: np.ndarray) -> BackendState:
+        """servoStop, then a blocking moveJ of each arm to `q` (2 x 6) at `reset_speed`; the TCP
+        force is zeroed at the start pose. Refused while a fault is not recovered."""
+        if self.fault is not None:
+            raise HardwareError(f"{self.fault} — the tools are stopped until the fault is cleared: run the guided "
+                                "recovery (env.unwrapped.recover(), or answer the recorder's prompt)",
+                                self.fault.reason, self.fault.arm)
+        s = self.settings
+        for k in range(2):
+            self._check(k)
+            self.ctrl[k].servoStop()
+        for k in range(2):
+            if not self.ctrl[k].moveJ([float(x) for x in q[k]], s.reset_speed, s.reset_accel):
+                raise self._diagnose(k, "the move to the episode's start (moveJ) did not complete")
+        self._t_start = None
+        self._last_ts = [math.nan, math.nan]
+        self._t0 = self.clock()
+        self._force0 = self._raw_force()
+        self._force[:] = 0.0
+        state = self.read()
+        self._q_sent = state.q.copy()
+        return state
+
+    def begin_period(self) -> None:
+        """Start a control period: wait out the last one (`waitPeriod`), then `initPeriod`."""
+        c = self.ctrl[0]
+        if self._t_start is not None:
+            c.waitPeriod(self._t_start)
+        self._t_start = c.initPeriod()
+
+    def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
+        """servoJ both arms to `q` for one period (`qd` is not sent: servoJ takes positions) and
+        command the jaws; a refused command is a `HardwareError` with its cause."""
+        s, dt = self.settings, self.control_dt
+        for k in range(2):
+            if not self.ctrl[k].servoJ([float(x) for x in q[k]], 0.0, 0.0, dt, s.lookahead_time, s.gain):
+                raise self._diagnose(k, "servoJ was refused")
+            self.ctrl[k].kickWatchdog()
+        for k, j in enumerate(self.jaws):
+            j.command(float(jaw[k]))
+        self._q_sent = np.asarray(q, float).copy()
+
+    def read(self) -> BackendState:
+        now = self.clock()
+        q = np.zeros((2, 6))
+        qd = np.zeros((2, 6))
+        for k in range(2):
+            self._check(k, now)
+            r = self.recv[k]
+            q[k] = r.getActualQ()
+            qd[k] = r.getActualQd()
+        raw = self._raw_force() - self._force0
+        self._force += self._alpha * (raw - self._force)
+        jaw = np.array([j.read() for j in self.jaws])
+        return BackendState(q=q, qd=qd, jaw=jaw, time=now - self._t0, force=self._force.copy(),
+                            force_port=np.full((2, 3), np.nan))
+
+    @property
+    def last_sent(self) -> np.ndarray:
+        """The joints last sent (2 x 6; after a reset, where the arms are): holding them holds still."""
+        return self._q_sent.copy()
+
+    def stop(self) -> None:
+        """Hold still: servoStop on both arms (the jaws keep their opening)."""
+        for c in self.ctrl:
+            c.servoStop()
+
+    # --- faults ------------------------------------------------------------------------------------
+
+    def _raw_force(self) -> np.ndarray:
+        return np.array([self._R_base[k] @ np.asarray(self.recv[k].getActualTCPForce()[:3], float) for k in range(2)])
+
+    def _check(self, k: int, now: float | None = None) -> None:
+        """Arm `k`'s connection, safety status, robot mode and the age of its state."""
+        arm = self.rig.arms[k].name
+        r = self.recv[k]
+        if not (r.isConnected() and self.ctrl[k].isConnected()):
+            raise HardwareError(f"lost the connection to the {arm} UR3 ({self.rig.arms[k].ip}); both tools stopped. "
+                                "Check the network cable and the robot's power; the recovery reconnects.",
+                                "connection_lost", arm)
+        bits = int(r.getSafetyStatusBits())
+        if bits & ~_OK_BITS:
+            names = [n for b, n in SAFETY_BITS.items() if bits & (1 << b) and b > 1]
+            if bits & _ESTOP_BITS:
+                raise HardwareError(f"the {arm} UR3 is emergency-stopped ({', '.join(names)}); both tools stopped. "
+                                    "Find out why it was pressed; release the button, then power the arm on and release its "
+                                    "brakes on the teach pendant.", "emergency_stop", arm)
+            if bits & (1 << 2):
+                raise HardwareError(f"the {arm} UR3 is in a protective stop; both tools stopped. Look at what it hit or which "
+                                    "limit it met (the teach pendant says), clear it, then unlock the protective stop on the "
+                                    "teach pendant.", "protective_stop", arm)
+            raise HardwareError(f"the {arm} UR3 reports {', '.join(names)} (safety status bits {bits:#x}); both tools "
+                                "stopped. Read the teach pendant's message and clear it there.", "safety", arm)
+        mode = int(r.getRobotMode())
+        if mode != ROBOT_MODE_RUNNING:
+            raise HardwareError(f"the {arm} UR3's robot mode is '{ROBOT_MODES.get(mode, mode)}', not running; both tools "
+                                "stopped. Power it on and release the brakes on the teach pendant.", "robot_mode", arm)
+        if now is not None:
+            ts = float(r.getTimestamp())
+            if ts != self._last_ts[k]:
+                self._last_ts[k], self._ts_seen[k] = ts, now
+            elif now - self._ts_seen[k] > self.settings.stale_s:
+                raise HardwareError(f"the {arm} UR3's state is {1e3 * (now - self._ts_seen[k]):.0f} ms old (its controller "
+                                    f"timestamp stopped at {ts:.3f} s; at most {1e3 * self.settings.stale_s:.0f} ms, "
+                                    "[robot] stale_s); both tools stopped. The link stalls or drops packets: check the "
+                                    "cable and that nothing else loads the network or this computer.", "stale_state", arm)
+
+    def _diagnose(self, k: int, what: str) -> HardwareError:
+        """Why arm `k` refused a command: its status, or the refusal itself."""
+        try:
+            self._check(k)
+        except HardwareError as e:
+            return e
+        arm = self.rig.arms[k].name
+        running = self.ctrl[k].isProgramRunning()
+        return HardwareError(f"{what} on the {arm} UR3" + ("" if running else " (its control script is not running: the "
+                             "controller's watchdog stopped it, or another program took over)") + "; both tools stopped.",
+                             "script_stopped" if not running else "refused", arm)
+
+    def halt(self) -> None:
+        """Stop both tools now, whatever state the link is in: servoStop each arm that answers, the
+        jaws held where they are."""
+        for c in self.ctrl:
+            try:
+                c.servoStop()
+            except Exception:  # noqa: BLE001 (the other arm must stop even if this one's link is gone)
+                pass
+        for j in self.jaws:
+            try:
+                j.hold()
+            except Exception:  # noqa: BLE001
+                pass
+        self.halted_at = self.clock()
+        self._t_start = None
+
+    def recover(self, guide) -> None:
+        """Guided recovery after `fault`: `guide.step(text)` shows an instruction and waits for the
+        user's confirmation (it raises to abort), `guide.info(text)` reports. Reconnects, waits for
+        the operator to clear stops at the teach pendant, uploads the control script again, sets
+        the watchdog, TCP and payload again, reconnects the jaws. Raises `HardwareError` if the
+        arms are still not ready after the steps."""
+        fault = self.fault
+        if fault is not None:
+            guide.info(f"Stopped: {fault}")
+            if fault.reason == "divergence":
+                guide.step("Check that nothing blocks the arm and that the rig file's bases and TCPs are right "
+                           "(roboscope rig check); confirm to continue.")
+        for k, arm in enumerate(self.rig.arms):
+            c, r = self.ctrl[k], self.recv[k]
+            for _ in range(3):
+                if c.isConnected() and r.isConnected():
+                    break
+                guide.info(f"Reconnecting to the {arm.name} UR3 at {arm.ip} ...")
+                if not (c.reconnect() and r.reconnect()):
+                    guide.step(f"The {arm.name} UR3 at {arm.ip} does not answer: check its power and network cable, "
+                               "then confirm to try again.")
+            for _ in range(3):
+                if r.isEmergencyStopped():
+                    guide.step(f"The {arm.name} UR3 is emergency-stopped: find out why, release the e-stop button, then "
+                               "power the arm on and release its brakes on the teach pendant. Confirm when done.")
+                elif r.isProtectiveStopped():
+                    guide.step(f"The {arm.name} UR3 is in a protective stop: look at what it hit, clear the workspace, then "
+                               "unlock the protective stop on the teach pendant. Confirm when done.")
+                else:
+                    break
+            if not c.isProgramRunning():
+                guide.info(f"Uploading the control script to the {arm.name} UR3 again ...")
+                c.reuploadScript()
+            self._setup(k)
+            self._check(k)
+        for j in self.jaws:
+            j.connect()
+        self.fault = None
+        self._t_start = None
+        guide.info("Both arms are ready.")
+
+    def close(self) -> None:
+        for c in self.ctrl:
+            if c is not None:
+                try:
+                    c.servoStop()
+                    c.stopScript()
+                except Exception:  # noqa: BLE001 (closing)
+                    pass
+        for j in self.jaws:
+            try:
+                j.close()
+            except Exception:  # noqa: BLE001
+                pass
+        self._disconnect_all()

@@ -26,6 +26,17 @@ app.add_typer(score_app, name="score")
 OUT = typer.Option(Path("results"), "--out", "-o", help="Folder for the JSON results and plots.")
 
 
+BACKEND = typer.Option("sim", "--backend", help="sim (the MuJoCo twin) or ur (the real UR3s through ur_rtde, or "
+                                                  "their stand-in; needs --rig).")
+RIG = typer.Option(None, "--rig", help="With --backend ur: the trainer's rig file (roboscope rig init writes a template).")
+
+
+def _backend(name: str) -> str:
+    if name not in ("sim", "ur"):
+        raise UserError(f"unknown --backend {name!r}: sim (the MuJoCo twin) or ur (the real arms, --rig)")
+    return name
+
+
 class UserError(Exception):
     """A mistake in the command's input that the user can fix: `_user_errors` prints it."""
 
@@ -365,6 +376,8 @@ def record_cmd(
     ray_address: str = RAY_ADDRESS,
     workers: int = WORKERS,
     ray_kill_episode: int = RAY_KILL,
+    backend: str = BACKEND,
+    rig: Path = RIG,
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
@@ -385,7 +398,7 @@ def record_cmd(
                        trainee=trainee, seed=seed, reset_time=reset_time, episode_time=episode_time, speed=speed,
                        rate=rate, vcodec=vcodec, realtime=realtime, window=window, twin=twin, resume=resume,
                        policy_path=policy_path, assist=assist, assist_policy=assist_policy, authority=authority,
-                       task_kwargs=kwargs or None, ray=options)
+                       task_kwargs=kwargs or None, ray=options, backend=_backend(backend), rig=rig)
 
 
 @app.command("replay")

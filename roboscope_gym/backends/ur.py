@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from datetime import timedelta
 from collections.abc import Callable
 
 import numpy as np
@@ -42,6 +43,8 @@ _ESTOP_BITS = (1 << 5) | (1 << 6) | (1 << 7)
 ROBOT_MODES = {-1: "no controller", 0: "disconnected", 1: "confirm safety", 2: "booting", 3: "power off",
                4: "power on", 5: "idle", 6: "backdrive", 7: "running", 8: "updating firmware"}
 ROBOT_MODE_RUNNING = 7
+#: how long the recovery waits for a cleared stop to show in the arm's state after the user confirms (s)
+RECOVER_WAIT_S = 3.0
 
 
 def import_ur_rtde():
@@ -118,12 +121,14 @@ class UrBackend:
         self.recv: list = [None, None]
         self.jaws = jaws if jaws is not None else make_jaws(rig, self.world)
         self._t_start = None
+        self._period = timedelta(seconds=self.control_dt)
         self._force0 = np.zeros((2, 3))
         self._force = np.zeros((2, 3))
         fc = self.settings.force_cutoff_hz
         self._alpha = 1.0 - math.exp(-2 * math.pi * fc * self.control_dt)  # one-pole low-pass per tick
-        self._last_ts = [math.nan, math.nan]
-        self._ts_seen = [0.0, 0.0]
+        #: per arm: the smallest host-minus-controller clock offset seen (s): the link's best
+        #: latency; a state older than that by more than `stale_s` is stale
+        self._offset = [math.inf, math.inf]
         self._t0 = 0.0
         self._q_sent: np.ndarray | None = None
         #: the fault that stopped the tools, until `recover`
@@ -188,7 +193,7 @@ class UrBackend:
             if not self.ctrl[k].moveJ([float(x) for x in q[k]], s.reset_speed, s.reset_accel):
                 raise self._diagnose(k, "the move to the episode's start (moveJ) did not complete")
         self._t_start = None
-        self._last_ts = [math.nan, math.nan]
+        self._offset = [math.inf, math.inf]
         self._t0 = self.clock()
         self._force0 = self._raw_force()
         self._force[:] = 0.0
@@ -197,11 +202,18 @@ class UrBackend:
         return state
 
     def begin_period(self) -> None:
-        """Start a control period: wait out the last one (`waitPeriod`), then `initPeriod`."""
+        """Start a control period: wait out the last one (`waitPeriod`). The periods keep a fixed
+        schedule (each starts one period after the last one's start, not after its `initPeriod`,
+        which would drift by the call's own time every period); one that starts more than a period
+        late re-anchors the schedule on `initPeriod` (a stall is skipped, never caught up)."""
         c = self.ctrl[0]
-        if self._t_start is not None:
-            c.waitPeriod(self._t_start)
-        self._t_start = c.initPeriod()
+        if self._t_start is None:
+            self._t_start = c.initPeriod()
+            return
+        c.waitPeriod(self._t_start)
+        due = self._t_start + self._period
+        now = c.initPeriod()
+        self._t_start = due if now - due < self._period else now
 
     def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
         """servoJ both arms to `q` for one period (`qd` is not sent: servoJ takes positions) and
@@ -213,6 +225,8 @@ class UrBackend:
             self.ctrl[k].kickWatchdog()
         for k, j in enumerate(self.jaws):
             j.command(float(jaw[k]))
+        if self.world is not None:
+            self.world.jaw_target = np.array(jaw, float)  # the stand-in's forceps close as commanded
         self._q_sent = np.asarray(q, float).copy()
 
     def read(self) -> BackendState:
@@ -271,14 +285,17 @@ class UrBackend:
             raise HardwareError(f"the {arm} UR3's robot mode is '{ROBOT_MODES.get(mode, mode)}', not running; both tools "
                                 "stopped. Power it on and release the brakes on the teach pendant.", "robot_mode", arm)
         if now is not None:
-            ts = float(r.getTimestamp())
-            if ts != self._last_ts[k]:
-                self._last_ts[k], self._ts_seen[k] = ts, now
-            elif now - self._ts_seen[k] > self.settings.stale_s:
-                raise HardwareError(f"the {arm} UR3's state is {1e3 * (now - self._ts_seen[k]):.0f} ms old (its controller "
-                                    f"timestamp stopped at {ts:.3f} s; at most {1e3 * self.settings.stale_s:.0f} ms, "
-                                    "[robot] stale_s); both tools stopped. The link stalls or drops packets: check the "
-                                    "cable and that nothing else loads the network or this computer.", "stale_state", arm)
+            # the state's age: host time less the controller's timestamp, beyond the best seen (the
+            # two clocks' offset plus the link's least latency); a stream that stops, or a link
+            # that slows, ages it
+            offset = now - float(r.getTimestamp())
+            self._offset[k] = min(self._offset[k], offset)
+            age = offset - self._offset[k]
+            if age > self.settings.stale_s:
+                raise HardwareError(f"the {arm} UR3's state is {1e3 * age:.0f} ms older than its link delivers (at most "
+                                    f"{1e3 * self.settings.stale_s:.0f} ms: stale_s in the rig file); both tools stopped. The link "
+                                    "stalls, drops packets or slowed down: check the cable and that nothing else loads the "
+                                    "network or this computer.", "stale_state", arm)
 
     def _diagnose(self, k: int, what: str) -> HardwareError:
         """Why arm `k` refused a command: its status, or the refusal itself."""
@@ -338,6 +355,8 @@ class UrBackend:
                                "unlock the protective stop on the teach pendant. Confirm when done.")
                 else:
                     break
+                # the pendant's action reaches the RTDE state within a few periods: wait for it
+                self._wait_for(lambda: not (r.isEmergencyStopped() or r.isProtectiveStopped()), RECOVER_WAIT_S)
             if not c.isProgramRunning():
                 guide.info(f"Uploading the control script to the {arm.name} UR3 again ...")
                 c.reuploadScript()
@@ -348,6 +367,18 @@ class UrBackend:
         self.fault = None
         self._t_start = None
         guide.info("Both arms are ready.")
+
+    def _wait_for(self, ready, timeout_s: float) -> bool:
+        """Poll `ready()` every 50 ms for up to `timeout_s` (on the stand-in's clock where it plays)."""
+        end = self.clock() + timeout_s
+        while not ready():
+            if self.clock() >= end:
+                return False
+            if self.world is not None:
+                self.world.sleep_until(self.world.now() + 0.05)
+            else:
+                time.sleep(0.05)
+        return True
 
     def close(self) -> None:
         for c in self.ctrl:

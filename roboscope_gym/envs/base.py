@@ -463,30 +463,53 @@ class RoboScopeEnv(gym.Env, EzPickle):
         return unstable
 
     def _robot_tick(self, action: np.ndarray, speed, stop: bool) -> str:
-        """`control_tick` on the ur backend. The period starts (`begin_period`: ur_rtde's
-        waitPeriod / initPeriod); the command path runs as on the sim (its guard checks the command
-        on the twin's geometry: collisions, limits, RCM, reach, tilt); the twin then predicts the
-        period and its predicted tool forces are judged before anything is sent; the command goes
-        to both arms; their actual state is read back, compared with the twin's prediction (the
-        divergence), and the twin is set to it (it mirrors the real arms); the measured rules
-        judge the actual state. A hardware fault or a divergence stops both tools and ends the
-        episode (`end_step`: truncated, ``info["hardware_stop"]``)."""
+        """`control_tick` on the ur backend, in the order of a real-time loop: the period starts
+        (`begin_period`: ur_rtde's waitPeriod / initPeriod); the arms' actual state is read (it
+        reflects the commands up to the last period's: a state packet is one controller period
+        old) and compared with what the twin predicted for it (the divergence); the twin is set to
+        it (it mirrors the real arms) and the measured rules judge it; then the command path runs
+        as on the sim (its guard checks the command on the twin's geometry: collisions, limits,
+        RCM, reach, tilt), the twin predicts the period and its predicted tool forces are judged
+        before anything is sent, and the command goes to both arms. A hardware fault or a
+        divergence stops both tools and ends the episode (`end_step`: truncated,
+        ``info["hardware_stop"]``)."""
         robot = self.robot
+        if self.hardware_fault is not None:
+            robot.begin_period()  # stopped: the rest of the step's periods pass with the tools held
+            return ""
         try:
             robot.begin_period()
+            state = robot.read()
         except HardwareError as e:
             self._hardware_stop(e)
             return ""
-        if self.hardware_fault is not None:
-            return ""  # stopped: the rest of the step's periods pass with the tools held
+        gap = np.abs(self.sim.data.qpos[self.sim._qpos] - state.q)  # the twin's prediction of this state
+        self.divergence = float(gap.max())
+        if self.divergence > robot.settings.divergence_rad:
+            k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
+            self._hardware_stop(HardwareError(
+                f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the twin predicted "
+                f"(at most {robot.settings.divergence_rad:g} rad: divergence_rad in the rig file); both tools stopped. "
+                "Something the twin does not know of may block the arm, or the rig file's base or TCP is off.",
+                "divergence", ARM_NAMES[k]))
+            return ""
+        self._mirror(state)
+        # the wrist force cannot tell the port's part from the rest: the port's peak is unknown (NaN)
+        np.maximum(self._force_peak[1], np.einsum("ij,ij->i", state.force, state.force), out=self._force_peak[1])
+        self._force_peak[0] = np.nan
+        seen = self.system.observe(state.q, state.force)
+        if seen is not None and seen.events:
+            self.events.extend(seen.events)
+            if self._stop_event is None and seen.stopped.any():
+                self._stop_event = next(e for e in seen.events if e.level == "stop")
         if stop:
             self.system.stop()
         res = self.system.tick(action, speed)
         if res.events:
             self.events.extend(res.events)
         self.sim.send(res.q, res.qd, res.jaw)  # the twin's prediction of this period
-        pred = self.sim.read()
         q_cmd = res.q
+        pred = self.sim.read()
         worst = np.einsum("ij,ij->i", pred.force, pred.force)
         limit = self.cfg.safety.force_stop
         if (worst > limit * limit).any():
@@ -498,28 +521,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
                                            f"{limit:g} N): the command was not sent; both tools held", self.system.ticks))
         try:
             robot.send(q_cmd, res.qd, res.jaw)
-            state = robot.read()
         except HardwareError as e:
             self._hardware_stop(e)
-            return ""
-        gap = np.abs(pred.q - state.q)
-        self.divergence = float(gap.max())
-        if self.divergence > robot.settings.divergence_rad:
-            k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
-            self._hardware_stop(HardwareError(
-                f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the twin predicted "
-                f"(at most {robot.settings.divergence_rad:g} rad, [robot] divergence_rad); both tools stopped. Something the "
-                "twin does not know of may block the arm, or the rig file's base or TCP is off.", "divergence", ARM_NAMES[k]))
-            return ""
-        self._mirror(state)
-        # the wrist force cannot tell the port's part from the rest: the port's peak is unknown (NaN)
-        np.maximum(self._force_peak[1], np.einsum("ij,ij->i", state.force, state.force), out=self._force_peak[1])
-        self._force_peak[0] = np.nan
-        seen = self.system.observe(state.q, state.force)
-        if seen is not None and seen.events:
-            self.events.extend(seen.events)
-            if self._stop_event is None and seen.stopped.any():
-                self._stop_event = next(e for e in seen.events if e.level == "stop")
         return ""
 
     def _mirror(self, state) -> None:

@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.recording.dataset import RecordingError, recover as recover_dataset
 from roboscope_gym.recording.session import open_device
 from roboscope_gym.serialize import jsonable
@@ -19,7 +20,7 @@ from roboscope_gym.teleop.device import DeviceUnavailable
 #: errors a user can act on: `roboscope` prints them as one "error:" line (cli.py). OSError last: the
 #: recorder turns the ones it expects (a full disk, a read-only folder) into RecordingErrors that
 #: say what was kept; any other (a file it cannot read) is still the disk's, not a bug
-USER_ERRORS = (RecordingError, DeviceUnavailable, ValueError, FileExistsError, OSError)
+USER_ERRORS = (RecordingError, DeviceUnavailable, ValueError, FileExistsError, OSError, HardwareError)
 POLICY_DEVICES = ("expert", "policy")
 
 
@@ -45,13 +46,41 @@ def episode_line(n: int, episodes: int, info) -> str:
             f"metrics {json.dumps(jsonable(info.metrics))}")
 
 
+def _terminal_recovery(console: Console, input_fn):
+    """The recorder's guided recovery on the terminal: the fault, then each step of
+    `UrBackend.recover`; True to go on recording, False (q, or no terminal) to stop."""
+    from roboscope_gym.hardware.errors import HardwareError
+    from rich.markup import escape
+
+    from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
+
+    def recover(env, stop: dict, episode: int | None) -> bool:
+        saved = (f"episode {episode} was saved (truncated)" if episode is not None
+                 else "the next episode could not start")
+        console.print(f"[red]hardware stop[/] ({stop.get('reason')}, {stop.get('arm') or 'both'} arm): "
+                      f"{escape(str(stop.get('message')))}\n{saved}; the recovery guides you through getting the arms ready")
+        guide = TerminalGuide(input_fn=input_fn, print_fn=lambda text: console.print(escape(text)))
+        try:
+            guide.step("Recover the arms and go on recording?")
+            env.recover(guide)
+        except (RecoveryAborted, HardwareError) as e:
+            console.print(f"[yellow]recording stopped: {escape(str(e))}; every saved episode stays (add more with --resume)")
+            return False
+        return True
+
+    return recover
+
+
 def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | None, cameras: tuple[str, ...],
            trainee: str, seed: int, reset_time: float | None, episode_time: float | None, speed: float | None,
            rate: float, vcodec: str, realtime: bool | None, window: bool, twin: bool, resume: bool,
            policy_path: Path | None = None, assist: str | None = None, assist_policy: str | None = None,
-           authority: float = 0.5, task_kwargs: dict | None = None, ray=None) -> dict:
+           authority: float = 0.5, task_kwargs: dict | None = None, ray=None, backend: str = "sim",
+           rig: Path | None = None, recovery_input=input) -> dict:
     """`ray` (a `distributed.RayOptions`, with --device expert or policy): the episodes are recorded
-    on Ray workers and merged into one dataset (`distributed.record`)."""
+    on Ray workers and merged into one dataset (`distributed.record`). `backend` "ur" drives the
+    real arms of the `rig` file (or their stand-in); after a hardware stop the episode is saved and
+    the guided recovery asks on the terminal (`recovery_input`) whether to go on."""
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     console = Console()
@@ -64,9 +93,20 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
         if assist_policy is None:
             raise ValueError("--assist needs --assist-policy: a baseline's folder (a policies/ script's output) or "
                              "'expert' (the scripted oracle)")
+    if backend == "ur":
+        if rig is None:
+            raise ValueError("--backend ur needs --rig: the trainer's rig file (a template: roboscope rig init rig.toml)")
+        if ray is not None:
+            raise ValueError("--ray records on simulated workers: leave it out with --backend ur (one trainer, one session)")
+        if realtime is False:
+            raise ValueError("--fast is for the simulation: the real arms run in real time (leave out --fast with --backend ur)")
+        realtime = True
+    elif rig is not None:
+        raise ValueError("--rig is for --backend ur (the real arms); the simulation needs no rig file")
     cfg = SessionConfig(
         task=task, root=Path(root), episodes=episodes, device=device, repo_id=repo_id, cameras=cameras, trainee=trainee,
-        seed=seed, realtime=person if realtime is None else realtime,
+        seed=seed, realtime=person if realtime is None else realtime, backend=backend, rig=rig,
+        recovery=_terminal_recovery(console, recovery_input) if backend == "ur" else None,
         reset_time_s=(5.0 if person else 0.0) if reset_time is None else reset_time, episode_time_s=episode_time,
         speed=speed, control_rate_hz=rate, vcodec=vcodec,
         resume=resume, assistance=assistance, assist_policy=None if assist_policy is None else str(assist_policy),

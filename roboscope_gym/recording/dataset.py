@@ -266,7 +266,8 @@ class EpisodeInfo:
     frames: int
     control_rate_hz: float
     #: "done" (task finished), "time" (cut-off), "next" (trainee ended it), "stop", "safety_stop"
-    #: (a measured violation stopped the tools), "truncated" (the simulation became unstable)
+    #: (a measured violation stopped the tools), "hardware_stop" (the real arms stopped: a fault,
+    #: a stale link, a divergence from the twin), "truncated" (the simulation became unstable)
     end_reason: str
     metrics: dict
     loop: dict | None = None  # the loop's jitter / latency summary (real-time sessions)
@@ -286,6 +287,10 @@ class EpisodeInfo:
     #: the learned assistance of an assisted session (`policies.assist`; None: none): its policy,
     #: the frames spent in each mode and the mean authority while in shared control
     assistance: dict | None = None
+    #: "sim" or "ur" (the real arms, or their stand-in)
+    backend: str = "sim"
+    #: the hardware stop that ended the episode (`HardwareError.to_dict`: reason, arm, message)
+    hardware_stop: dict | None = None
 
 
 class DemoWriter:

@@ -37,6 +37,7 @@ from roboscope_gym.recording.dataset import (
     safety_summary,
 )
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
+from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
@@ -76,6 +77,15 @@ class SessionConfig:
     #: command per frame (`ASSIST_FEATURES`) and a summary per episode (`EpisodeInfo.assistance`)
     assistance: object | None = None
     assist_policy: str | None = None
+    #: "sim" (the twin) or "ur" (the real arms through ur_rtde, or their stand-in: `rig`)
+    backend: str = "sim"
+    #: the rig file (path) of the ur backend
+    rig: str | Path | None = None
+    #: after a hardware stop (the episode it ended is saved, truncated; or the reset before an
+    #: episode refused): `recovery(env, stop, episode)` (the `HardwareError.to_dict()`, the saved
+    #: episode's index or None) runs the guided recovery and returns True to go on recording,
+    #: False to stop (everything saved stays). None: the session stops
+    recovery: Callable | None = None
 
     @property
     def dataset_repo_id(self) -> str:
@@ -97,7 +107,8 @@ def make_env(cfg: SessionConfig) -> TeleopEnv:
 
     # no camera: kinematics only (the state observation, nothing rendered)
     return RoboScopeEnv(cfg.task, obs_type="pixels_agent_pos" if cfg.cameras else "state", cameras=cfg.cameras,
-                        image_size=cfg.image_size, control_rate_hz=cfg.control_rate_hz, task_kwargs=cfg.task_kwargs)
+                        image_size=cfg.image_size, control_rate_hz=cfg.control_rate_hz, task_kwargs=cfg.task_kwargs,
+                        backend=cfg.backend, rig=cfg.rig)
 
 
 def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done: bool) -> dict:
@@ -163,7 +174,16 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
         while len(saved) < cfg.episodes and not stopped:
             k = writer.num_episodes
             seed = cfg.seed + k
-            obs, _ = env.reset(seed=seed)
+            try:
+                obs, _ = env.reset(seed=seed)
+            except HardwareError as e:
+                # the arms cannot start the episode (a stop not cleared, a fault while moving to the start)
+                if cfg.recovery is None:
+                    raise
+                if cfg.recovery(env, e.to_dict(), None):
+                    continue
+                stopped = True  # given up: the session ends, every saved episode stays
+                break
             device.reset()
             device.observe(obs)
             env_state = env.environment_state()
@@ -191,8 +211,10 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 elif NEXT in f.events:
                     reason = "next"
                 elif f.truncated:
-                    # a measured safety stop (safety.measured) or an unstable simulation
-                    reason = "safety_stop" if "safety_stop" in f.info else "truncated"
+                    # a hardware stop (ur backend), a measured safety stop (safety.measured) or an
+                    # unstable simulation
+                    reason = ("hardware_stop" if "hardware_stop" in f.info else
+                              "safety_stop" if "safety_stop" in f.info else "truncated")
                 elif f.terminated:
                     reason = "done"
                 elif frames >= max_frames:
@@ -241,6 +263,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 assistance=None if not assisted else {
                     "policy": device.policy_name, "frames_by_mode": modes,
                     "shared_authority_mean": float(np.mean(authority)) if authority else None},
+                backend=getattr(env, "backend", "sim"), hardware_stop=f.info.get("hardware_stop"),
             )
             writer.save(info)
             saved.append(info)
@@ -250,6 +273,9 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     and not getattr(window, "quit_requested", False)):
                 if _scorecard_phase(cfg.scorecard_hold_s, env, device, window, f.obs["pixels"], card) == STOP:
                     stopped = True
+            if reason == "hardware_stop" and not stopped:
+                # the arms stopped; the episode is saved: recover and go on, or stop here
+                stopped = cfg.recovery is None or not cfg.recovery(env, info.hardware_stop, k)
     finally:
         # whatever happened: the episode in progress is discarded, everything saved stays loadable
         try:

@@ -95,12 +95,14 @@ class ArmRig:
 
 @dataclass(frozen=True)
 class StandInFault:
-    """One fault the stand-in plays at `at_s` s after the arms were connected (controller time)."""
+    """One fault the stand-in plays `at_s` s (controller time) after the first servoJ command."""
 
     kind: str
     arm: str = "left"
     at_s: float = 0.0
-    #: how long a stall lasts (s); how many state packets a `drop_packets` loses
+    #: how long a stall or a dropped connection lasts (s); for a protective or emergency stop, when
+    #: the operator clears it at the pendant (0: never, a test's operator does it); how many state
+    #: packets a `drop_packets` loses
     duration_s: float = 0.0
     count: int = 1
     #: `block_joint`: which joint stops moving (0 base ... 5 wrist 3)

@@ -98,10 +98,16 @@ class StandInWorld:
         q0 = np.array([home_configuration(a, cfg) for a in ARM_NAMES])
         self.sim.reset(q0)
         self._q_cmd = q0.copy()
+        #: the jaw servos' targets (rad per jaw): the world's forceps follow what the jaws are sent
+        self.jaw_target = np.zeros(2)
         self.t = 0.0  # controller time (s), in whole periods
         self._vt = 0.0
         self._wall0 = time.monotonic()
         self._faults = sorted(settings.faults, key=lambda f: f.at_s)
+        #: (controller time, arm, what): the operator's actions at the pendant, scheduled by a fault's duration_s
+        self._clear: list[tuple[float, int, str]] = []
+        #: controller time of the first servoJ: scheduled faults count their `at_s` from it
+        self.t_origin: float | None = None
         self._inbox: list[tuple[float, int, str, object]] = []  # (deliver at, arm, kind, payload)
         #: published state packets per arm: (visible at, packet); the newest visible is what reads see
         self._packets = [deque(maxlen=256), deque(maxlen=256)]
@@ -141,9 +147,13 @@ class StandInWorld:
         if kind == "protective_stop":
             a.protective, a.program = True, False
             self._stop_arm(k)
+            if duration_s > 0:  # the operator at the pendant clears it after duration_s
+                self._clear.append((self.t + duration_s, k, "operator:unlock"))
         elif kind == "emergency_stop":
             a.estop, a.program = True, False
             self._stop_arm(k)
+            if duration_s > 0:
+                self._clear.append((self.t + duration_s, k, "operator:estop_released"))
         elif kind == "drop_connection":
             a.link_up, a.link_back_at = False, self.t + duration_s
         elif kind == "drop_packets":
@@ -188,12 +198,18 @@ class StandInWorld:
 
     def _cycle(self) -> None:
         t1 = self.t + self.period
-        while self._faults and self._faults[0].at_s <= t1 + 1e-12:
+        while self._faults and self.t_origin is not None and self.t_origin + self._faults[0].at_s <= t1 + 1e-12:
             f = self._faults.pop(0)
             self._fire(f.kind, ARM_NAMES.index(f.arm), f.duration_s, f.count, f.joint)
         for k, a in enumerate(self.arms):
             if not a.link_up and t1 >= a.link_back_at:
                 a.link_up = True
+        for item in [c for c in self._clear if c[0] <= t1 + 1e-12]:
+            self._clear.remove(item)
+            _, k, what = item
+            self.arms[k].protective = self.arms[k].protective and what != "operator:unlock"
+            self.arms[k].estop = self.arms[k].estop and what != "operator:estop_released"
+            self.arms[k].log.append((t1, what))
         keep = []
         for item in self._inbox:
             deliver, k, kind, payload = item
@@ -208,7 +224,7 @@ class StandInWorld:
         for k, a in enumerate(self.arms):
             if a.program and a.watchdog_hz and t1 - a.last_input > 1.0 / a.watchdog_hz and a.servo_target is not None:
                 a.program = False  # the watchdog: no input in time, the control script shuts down
-                a.log.append((t1, "watchdog"))
+                a.log.append((t1, "watchdog_stop"))
                 self._stop_arm(k)
             if a.move is not None:
                 t0, T, q0, qg = a.move
@@ -225,7 +241,7 @@ class StandInWorld:
             if a.blocked is not None:
                 q[k, a.blocked] = a.blocked_at
         qd = (q - self._q_cmd) / self.period
-        self.sim.send(q, qd, np.zeros(2))
+        self.sim.send(q, qd, self.jaw_target)
         if any(a.blocked is not None for a in self.arms):  # the obstacle holds the joint where it is
             d = self.sim.data
             for k, a in enumerate(self.arms):
@@ -241,6 +257,8 @@ class StandInWorld:
         a = self.arms[k]
         a.log.append((t, kind))
         if kind == "servoJ":
+            if self.t_origin is None:
+                self.t_origin = t
             if a.program and not (a.protective or a.estop or a.teach):
                 a.servo_target, a.move = np.asarray(payload, float), None
             a.last_input = t

@@ -176,6 +176,22 @@ def bench_teleop(
     teleop.run_all(out, task=task, seconds=seconds, rate_hz=rate)
 
 
+@bench.command("standin")
+def bench_standin(
+    out: Path = OUT,
+    task: str = typer.Option("peg_transfer", help="Task to drive."),
+    seconds: float = typer.Option(10.0, min=2.0, help="Seconds of each real-time run."),
+    rounds: int = typer.Option(2, min=1, help="Alternating rounds (simulation, stand-in) in this one run."),
+) -> None:
+    """The teleoperation loop's period jitter against the ur_rtde stand-in (MuJoCo playing both UR3s,
+    paced by initPeriod / waitPeriod), beside the same loop on the simulation."""
+    from roboscope_gym.bench import standin
+
+    with _user_errors((UserError, ValueError)):
+        _out_dir(out)
+        standin.run_all(out, task=task, seconds=seconds, rounds=rounds)
+
+
 @app.command("eval")
 def eval_cmd(
     task: str = typer.Option(..., "--task", "-t", help="Task: its Gymnasium id (PegTransfer-v0, RoboScope/TargetTouch-v0, ...) "

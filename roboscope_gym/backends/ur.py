@@ -288,7 +288,8 @@ class UrBackend:
             # the state's age: host time less the controller's timestamp, beyond the best seen (the
             # two clocks' offset plus the link's least latency); a stream that stops, or a link
             # that slows, ages it
-            offset = now - float(r.getTimestamp())
+            ts = float(r.getTimestamp())
+            offset = self.clock() - ts  # the host's clock read after the packet's
             self._offset[k] = min(self._offset[k], offset)
             age = offset - self._offset[k]
             if age > self.settings.stale_s:

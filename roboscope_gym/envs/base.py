@@ -284,8 +284,10 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.robot = None
         #: the hardware fault that stopped the tools this episode (`HardwareError`), or None
         self.hardware_fault = None
-        #: per tick on the ur backend: the largest |predicted - actual| joint difference (rad)
+        #: per tick on the ur backend: the largest joint difference between the twin's prediction and
+        #: the actual state beyond the last period's commanded motion (rad; `_robot_tick`)
         self.divergence = 0.0
+        self._cmd_step = np.zeros((2, 6))
         if rig is not None:
             from roboscope_gym.backends.ur import UrBackend
 
@@ -398,6 +400,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
             # the arms move to the start (servoStop, then moveJ); control starts from where they are
             q0 = self.system.reset(self.robot.reset(q0).q)
             self.hardware_fault = None
+            self._cmd_step = np.zeros((2, 6))
         self.sim.reset(q0)
         self.exercise.reset(self.view, self.np_random)
         mujoco.mj_forward(self.model, self.data)
@@ -483,8 +486,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
         except HardwareError as e:
             self._hardware_stop(e)
             return ""
-        gap = np.abs(self.sim.data.qpos[self.sim._qpos] - state.q)  # the twin's prediction of this state
-        self.divergence = float(gap.max())
+        # the twin's prediction of this state, less the last period's commanded motion: the state
+        # packet may reflect any part of that period (the controller's cycle and the host's are not
+        # in phase), so up to that much lag is no divergence
+        gap = np.abs(self.sim.data.qpos[self.sim._qpos] - state.q) - self._cmd_step
+        self.divergence = float(max(gap.max(), 0.0))
         if self.divergence > robot.settings.divergence_rad:
             k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
             self._hardware_stop(HardwareError(
@@ -519,11 +525,18 @@ class RoboScopeEnv(gym.Env, EzPickle):
             self.events.append(SafetyEvent(TWIN_RULE, ARM_NAMES[k], "stop", float(np.sqrt(worst[k])), limit,
                                            f"the twin predicts {np.sqrt(worst[k]):.1f} N on the {ARM_NAMES[k]} tool (> "
                                            f"{limit:g} N): the command was not sent; both tools held", self.system.ticks))
+        self._cmd_step = np.abs(q_cmd - robot.last_sent)
         try:
             robot.send(q_cmd, res.qd, res.jaw)
         except HardwareError as e:
             self._hardware_stop(e)
         return ""
+
+    def restart_periods(self) -> None:
+        """On the ur backend: the next control period starts the periods' schedule afresh (the
+        teleoperation loop anchors its own schedule and calls this, so the two agree)."""
+        if self.robot is not None:
+            self.robot._t_start = None
 
     def _mirror(self, state) -> None:
         """Set the twin's arms to the real arms' actual joints (the task's objects move on in the

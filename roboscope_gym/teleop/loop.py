@@ -120,6 +120,10 @@ class TeleopLoop:
         self._deadline = self.clock()
         self._last_event = self._deadline  # input from before the start is not this run's latency
         self._stopped = False
+        # a backend that paces its own periods (the ur backend's waitPeriod) starts its schedule here too
+        restart = getattr(self.env, "restart_periods", None)
+        if restart is not None:
+            restart()
 
     def view(self) -> ToolView:
         env = self.env

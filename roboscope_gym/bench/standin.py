@@ -1,0 +1,108 @@
+"""The teleoperation loop against the ur_rtde stand-in, beside the same loop on the simulation.
+
+Synthetic key events (as `bench.teleop`) drive the 125 Hz loop of a `backend="ur"` env whose rig is
+the stand-in on the wall clock (MuJoCo plays both UR3s behind ur_rtde's interfaces; the periods are
+paced by `initPeriod` / `waitPeriod`), and of a `backend="sim"` env, in alternating rounds of one
+run: the loop's period jitter (each tick's start minus its deadline), its tick compute time (which
+on the ur path includes the twin's prediction, the stand-in's own physics and the status reads),
+overruns and the twin's divergence. What a real UR3 adds (the network, the controller) is not
+measured here: the README says how to run this against URSim or the arms.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from roboscope_gym.serialize import write_json
+
+
+def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -> dict:
+    from roboscope_gym.bench.teleop import SyntheticKeys
+    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.teleop.loop import TeleopLoop
+
+    env = RoboScopeEnv(task, backend=backend, rig=rig)
+    try:
+        env.reset(seed=0)
+        dev = SyntheticKeys()
+        loop = TeleopLoop(env, dev, realtime=True)
+        divergence = []
+        with dev:
+            for _ in range(5):  # warm up
+                loop.run_step()
+            loop.reset_stats()
+            loop.start()
+            for _ in range(int(seconds / env.dt)):
+                f = loop.run_step()
+                divergence.append(env.divergence)
+                if f.terminated or f.truncated:
+                    if "hardware_stop" in f.info:
+                        raise RuntimeError(f"the stand-in stopped: {f.info['hardware_stop']['message']}")
+                    env.reset()
+                    loop.start()
+        out = loop.stats.summary()
+        out["jitter_samples_ms"] = (1e3 * np.asarray(loop.stats.jitter)).tolist()
+        if backend == "ur":
+            out["divergence_mrad"] = {"median": 1e3 * float(np.median(divergence)), "max": 1e3 * float(np.max(divergence))}
+        return out
+    finally:
+        env.close()
+
+
+def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 10.0, rounds: int = 2, console=None) -> dict:
+    from rich.console import Console
+    from rich.table import Table
+
+    from roboscope_gym.rig.file import template
+
+    console = console or Console()
+    tmp = Path(tempfile.mkdtemp(prefix="roboscope_standin_"))
+    rig = tmp / "standin_rig.toml"
+    rig.write_text(template("standin"))
+    runs: dict[str, list[dict]] = {"sim": [], "ur": []}
+    for r in range(rounds):
+        for backend in ("sim", "ur"):
+            with console.status(f"round {r + 1} of {rounds}: {seconds:.0f} s of the loop on backend {backend}"):
+                runs[backend].append(loop_run(task, seconds, backend, rig if backend == "ur" else None))
+    t = Table(title=f"Teleoperation loop, {task}: the simulation against the ur_rtde stand-in (ms; {rounds} rounds)")
+    for c in ("backend", "round", "jitter median", "jitter p99", "jitter max", "tick median", "tick p99", "overruns"):
+        t.add_column(c, justify="right")
+    for backend, rs in runs.items():
+        for i, s in enumerate(rs):
+            J, T = s["jitter_ms"], s["tick_ms"]
+            t.add_row(backend, str(i + 1), f"{J['median']:.3f}", f"{J['p99']:.3f}", f"{J['max']:.3f}",
+                      f"{T['median']:.3f}", f"{T['p99']:.3f}", str(s["overruns"]))
+    console.print(t)
+    div = [s["divergence_mrad"] for s in runs["ur"]]
+    console.print("twin's divergence from the stand-in (mrad): " + ", ".join(f"median {d['median']:.3f}, max {d['max']:.3f}" for d in div))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "standin_bench.json", {"task": task, "seconds": seconds, "runs": runs})
+    _plot(out_dir / "standin_bench.png", runs, runs["ur"][0]["period_ms"])
+    console.print(f"wrote {out_dir / 'standin_bench.json'} and {out_dir / 'standin_bench.png'}")
+    return runs
+
+
+def _plot(path: Path, runs: dict, period_ms: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 3.2))
+    for backend, color in (("sim", "tab:blue"), ("ur", "tab:orange")):
+        for i, s in enumerate(runs[backend]):
+            x = np.sort(s["jitter_samples_ms"])
+            ax.plot(x, np.linspace(0, 1, len(x)), color=color, alpha=1.0 if i == 0 else 0.5,
+                    label=f"{'simulation' if backend == 'sim' else 'ur_rtde stand-in'}" if i == 0 else None)
+    ax.axvline(2.0, color="r", ls=":", lw=1, label="jitter target 2 ms")
+    ax.set_xscale("symlog", linthresh=0.1)
+    ax.set_xlabel(f"tick start minus deadline (ms; the period is {period_ms:.0f} ms)")
+    ax.set_ylabel("fraction of ticks")
+    ax.set_title("Loop period jitter: simulation vs. the ur_rtde stand-in")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -673,3 +673,97 @@ def test_the_serial_standin_has_pyserials_names_and_signatures():
     with pytest.raises(fake.SerialException) as f:
         fake.Serial("/dev/roboscope-no-such-jaw", 115200, timeout=0.01)
     assert str(e.value) == str(f.value) and e.value.errno == f.value.errno == errno.ENOENT
+
+
+@pytest.fixture
+def real_sdk(monkeypatch):
+    """The real dynamixel_sdk, its PortHandler's pyserial replaced by the stand-in, on whose port the
+    bytes of Protocol 2.0 reach simulated servos (standin.DynamixelWire)."""
+    real = pytest.importorskip("dynamixel_sdk")
+    import dynamixel_sdk.port_handler
+
+    clock = Clock()
+    bus = standin.StandinDynamixelSDK(clock=clock)
+    ser = standin.StandinSerialModule(sleep=lambda s: None)
+    monkeypatch.setattr(dynamixel_sdk.port_handler, "serial", ser)
+
+    def servo(closed=CLOSED_T, opened=OPEN_T, **kw):
+        s = bus.add_jaw_servo("/dev/ttyUSB0", 1, closed_ticks=closed, open_ticks=opened, **kw)
+        ser.attach("/dev/ttyUSB0", standin.DynamixelWire(bus.devices["/dev/ttyUSB0"]))
+        return s
+
+    return real, servo, clock
+
+
+def test_the_crc_is_the_sdks():
+    real = pytest.importorskip("dynamixel_sdk")
+    import random
+
+    rng = random.Random(7)
+    ph = real.PacketHandler(2.0)
+    for n in (1, 5, 14, 40):
+        data = [rng.randrange(256) for _ in range(n)]
+        assert standin.crc16(data) == ph.updateCRC(0, data, n)
+
+
+def test_the_driver_on_the_real_sdk_down_to_the_bytes(real_sdk):
+    real, make_servo, clock = real_sdk
+    servo = make_servo(position=2500)
+    jaw = DynamixelJaw("/dev/ttyUSB0", closed_ticks=CLOSED_T, open_ticks=OPEN_T, current_limit=150, arm="left",
+                       read_period_s=0.0, sdk=real, clock=clock)
+    jaw.connect()
+    assert jaw.model_number == 1200
+    assert servo.table[ADDR_OPERATING_MODE] == 5 and servo.value(ADDR_CURRENT_LIMIT) == 150 and servo.torque_on
+    assert servo.value(ADDR_GOAL_POSITION) == 2500
+    jaw.command(OPEN)
+    clock.advance(1.0)
+    assert jaw.read() == pytest.approx(OPEN)
+    jaw.command(JAW_SQUEEZE)
+    clock.advance(1.0)
+    assert servo.value(ADDR_GOAL_POSITION) == CLOSED_T - 200
+    assert jaw.read() == pytest.approx(-(150 / 4) * OPEN / 800, abs=1e-3)  # the current bound, ticks rounded
+    jaw.hold()
+    assert servo.value(ADDR_GOAL_POSITION) == CLOSED_T - 200  # the grasp keeps pressing
+    servo.inject_hardware_error(standin.HW_OVERLOAD)
+    with pytest.raises(JawError) as e:
+        jaw.command(0.2)
+    assert e.value.reason == "jaw_hardware_error" and "overload" in e.value.message
+    jaw.reboot()
+    jaw.connect()
+    servo.not_answering = True
+    with pytest.raises(JawError) as e:
+        jaw.read()
+    assert e.value.reason == "jaw_no_answer"
+    jaw.close()
+    with pytest.raises(JawError) as e:
+        jaw.connect()
+    assert e.value.reason == "jaw_connect" and "id 1" in e.value.message
+
+
+def test_negative_ticks_on_the_real_sdk(real_sdk):
+    real, make_servo, clock = real_sdk
+    servo = make_servo(closed=100, opened=900, position=100)
+    servo.obstacle = None
+    jaw = DynamixelJaw("/dev/ttyUSB0", closed_ticks=100, open_ticks=900, current_limit=200, read_period_s=0.0,
+                       sdk=real, clock=clock)
+    jaw.connect()
+    jaw.command(JAW_SQUEEZE)
+    assert servo.value(ADDR_GOAL_POSITION) == -100
+    clock.advance(1.0)
+    assert jaw.read() == pytest.approx(JAW_SQUEEZE)
+
+
+def test_status_packets_byte_stuffing_on_the_real_sdk(real_sdk):
+    # the servo stuffs FF FF FD in a status packet's data (FF FF FD FD) and the SDK removes it. The
+    # other way, dynamixel_sdk 4.1.0 sends the data unstuffed (txPacket drops addStuffing's longer
+    # list); the wire reads a packet by its length, so it takes it. No jaw goal comes near such a
+    # value (it needs ticks of the form 0x..FDFFFF).
+    real, make_servo, clock = real_sdk
+    servo = make_servo()
+    port, ph = real.PortHandler("/dev/ttyUSB0"), real.PacketHandler(2.0)
+    assert port.openPort() and port.setBaudRate(57600)
+    value = -131073  # little-endian FF FF FD FF: the header's bytes inside the data
+    assert ph.write4ByteTxRx(port, 1, ADDR_GOAL_POSITION, value & 0xFFFFFFFF) == (real.COMM_SUCCESS, 0)
+    assert servo.value(ADDR_GOAL_POSITION) == value
+    assert ph.read4ByteTxRx(port, 1, ADDR_GOAL_POSITION) == (value & 0xFFFFFFFF, real.COMM_SUCCESS, 0)
+    port.closePort()

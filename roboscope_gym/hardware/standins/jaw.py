@@ -14,13 +14,16 @@ are importable). Behind them a simulated device answers:
 - `StandinSerialModule`: ``Serial(port, baudrate, timeout=...)`` with `SimArduinoJaw` boards that
   play the sketch of docs/jaw_servo.md (the ``J <us>`` / ``Q`` line protocol), with faults: a board
   that does not answer, one that answers garbage, a port that cannot be opened, a pulled cable.
+- `DynamixelWire`: the bytes of Protocol 2.0 (header, CRC, stuffing) to and from the servos of a
+  `SimDevice`, as a board of `StandinSerialModule`: with it in place of the pyserial that
+  dynamixel_sdk's PortHandler opens, the *real* SDK runs on the simulated servos.
 
 What is simplified: a timed-out packet or line returns at once in the Dynamixel stand-in (the real
 SDK waits its packet timeout, ~36 ms at 57600 baud; the time the real one would have waited is
 added up in `SimDevice.waited_s`); the Serial stand-in does wait its timeout (with the module's
 ``sleep``). The servo moves at a constant speed (no acceleration profile); an object is a linear
-spring; nothing is modelled below the packet level (no bytes, CRC or stuffing), except that a host
-at another baud rate than the servo's gets no answer.
+spring; `StandinDynamixelSDK` models nothing below the packet (no bytes: `DynamixelWire` does),
+and a host at another baud rate than the servo's simply gets no answer.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import math
 import os
 import time
 from collections.abc import Callable
+from typing import Any
 
 # ---------------------------------------------------------------------------------------------
 # dynamixel_sdk's constants (robotis_def.py, protocol2_packet_handler.py; same values in 3.x and 4.x)
@@ -347,6 +351,93 @@ class SimDevice:
         self.waited_s = 0.0
 
 
+def crc16(data: bytes | list[int]) -> int:
+    """Protocol 2.0's CRC-16 (polynomial 0x8005, initial 0, not reflected): the SDK's updateCRC."""
+    crc = 0
+    for b in data:
+        crc ^= (b & 0xFF) << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x8005) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def _stuff(payload: bytes) -> bytes:
+    # after the header, FF FF FD in a packet's body is sent as FF FF FD FD
+    out = bytearray()
+    for b in payload:
+        out.append(b)
+        if b == 0xFD and out[-3:-1] == b"\xff\xff" and len(out) >= 3:
+            out.append(0xFD)
+    return bytes(out)
+
+
+class DynamixelWire:
+    """The bytes of Protocol 2.0 on a `SimDevice`: a board for `StandinSerialModule` that parses
+    instruction packets (header, CRC, byte stuffing; PING, READ, WRITE, REBOOT) and answers status
+    packets from the device's servos, so the real dynamixel_sdk can run on simulated servos
+    (``dynamixel_sdk.port_handler.serial`` replaced by a `StandinSerialModule`). A packet with a
+    bad CRC, to a missing servo, or at another baud rate gets no answer; a broadcast is not
+    answered (no broadcast ping). A packet is taken by its length field: dynamixel_sdk 4.1.0 sends
+    instruction data unstuffed (txPacket drops the longer list addStuffing makes), so FF FF FD FD
+    is unstuffed when it comes and an unstuffed FF FF FD is taken as data."""
+
+    def __init__(self, device: SimDevice):
+        self.device = device
+        self.output = bytearray()
+        self.not_answering = False
+        self._input = bytearray()
+
+    @property
+    def open_error(self) -> int | None:
+        return self.device.open_error
+
+    @property
+    def unplugged(self) -> bool:
+        return self.device.unplugged
+
+    def reset(self) -> None:  # a USB adapter does not reset the servos when its port opens
+        self.output.clear()
+
+    def feed(self, data: bytes, baudrate: int) -> None:
+        self._input += data
+        while True:
+            start = self._input.find(b"\xff\xff\xfd\x00")
+            if start < 0 or len(self._input) < start + 7:
+                return
+            del self._input[:start]
+            length = self._input[5] | self._input[6] << 8
+            if len(self._input) < 7 + length:
+                return
+            packet = bytes(self._input[:7 + length])
+            del self._input[:7 + length]
+            if crc16(packet[:-2]) == (packet[-2] | packet[-1] << 8):
+                self._handle(packet[4], packet[7], packet[8:-2].replace(b"\xff\xff\xfd\xfd", b"\xff\xff\xfd"),
+                             baudrate)
+
+    def _handle(self, dxl_id: int, instruction: int, params: bytes, baudrate: int) -> None:
+        self.device.packets += 1
+        servo = self.device.servos.get(dxl_id)
+        if servo is None or servo.not_answering or servo.baudrate != baudrate or self.not_answering:
+            return
+        data: bytes = b""
+        if instruction == 1:  # PING
+            data, error = bytes(servo.table[0:2]) + bytes([servo.table[6]]), servo._status(0)
+        elif instruction == 2 and len(params) == 4:  # READ
+            values, error = servo.read(params[0] | params[1] << 8, params[2] | params[3] << 8)
+            data = bytes(values)
+        elif instruction == 3 and len(params) >= 3:  # WRITE
+            error = servo.write(params[0] | params[1] << 8, list(params[2:]))
+        elif instruction == 8:  # REBOOT
+            servo.reboot()
+            error = 0
+        else:
+            error = servo._status(ERRNUM_INSTRUCTION)
+        body = _stuff(bytes([0x55, error]) + data)
+        head = bytes([0xFF, 0xFF, 0xFD, 0x00, dxl_id]) + (len(body) + 2).to_bytes(2, "little")
+        crc = crc16(head + body)
+        self.output += head + body + crc.to_bytes(2, "little")
+
+
 class StandinPortHandler:
     """dynamixel_sdk's PortHandler (port_handler.py): the same methods, attributes and return
     values, on a `SimDevice` of the stand-in module. `openPort` opens at the SDK's default 1 Mbps,
@@ -595,10 +686,12 @@ class StandinDynamixelSDK:
         return self.devices[device].servos[servo_id]
 
     def add_jaw_servo(self, device: str, servo_id: int = 1, *, closed_ticks: int, open_ticks: int,
-                      baudrate: int = 57600, stiffness: float = JAW_STIFFNESS, **kwargs) -> SimXServo:
-        """A servo on a forceps: at rest with the jaws closed, and the jaws meet at `closed_ticks`,
-        so a squeeze past it presses them together with `stiffness` (current units a tick)."""
-        servo = self.add_servo(device, servo_id, baudrate=baudrate, position=closed_ticks, **kwargs)
+                      baudrate: int = 57600, stiffness: float = JAW_STIFFNESS, position: int | None = None,
+                      **kwargs) -> SimXServo:
+        """A servo on a forceps whose jaws meet at `closed_ticks`, so a squeeze past it presses them
+        together with `stiffness` (current units a tick); at rest at `position` (default: closed)."""
+        servo = self.add_servo(device, servo_id, baudrate=baudrate,
+                               position=closed_ticks if position is None else position, **kwargs)
         servo.press_on(closed_ticks, 1 if closed_ticks > open_ticks else -1, stiffness)
         return servo
 
@@ -691,7 +784,7 @@ class StandinSerial:
         self.bytesize, self.parity, self.stopbits = bytesize, parity, stopbits
         self._timeout = timeout
         self.write_timeout = write_timeout
-        self._board: SimArduinoJaw | None = None
+        self._board: Any = None
         if port is not None:
             self.open()
 
@@ -722,7 +815,7 @@ class StandinSerial:
     def close(self):
         self.is_open = False
 
-    def _live(self) -> SimArduinoJaw:
+    def _live(self):
         if not self.is_open or self._board is None:
             raise PortNotOpenError()
         return self._board
@@ -801,7 +894,7 @@ class StandinSerialModule:
 
     def __init__(self, sleep: Callable[[float], None] = time.sleep):
         self.sleep = sleep
-        self.boards: dict[str, SimArduinoJaw] = {}
+        self.boards: dict[str, Any] = {}  # SimArduinoJaw, or what `attach` put there
         #: a class, like the real module's: ``Serial(port, baudrate, timeout=...)``
         self.Serial = type("Serial", (StandinSerial,), {"_module": self})
 
@@ -812,6 +905,12 @@ class StandinSerialModule:
 
     def board(self, port: str) -> SimArduinoJaw:
         return self.boards[port]
+
+    def attach(self, port: str, board):
+        """Put another board on `port`: anything with `reset()`, `feed(data, baudrate)`, an `output`
+        bytearray, `open_error` and `unplugged` (a `DynamixelWire`, say)."""
+        self.boards[port] = board
+        return board
 
     def add_jaw_board(self, port: str, *, closed_us: int, open_us: int, squeeze_us: int = 0,
                       baudrate: int = 115200) -> SimArduinoJaw:

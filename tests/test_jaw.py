@@ -767,3 +767,49 @@ def test_status_packets_byte_stuffing_on_the_real_sdk(real_sdk):
     assert servo.value(ADDR_GOAL_POSITION) == value
     assert ph.read4ByteTxRx(port, 1, ADDR_GOAL_POSITION) == (value & 0xFFFFFFFF, real.COMM_SUCCESS, 0)
     port.closePort()
+
+
+def test_the_arduino_driver_on_real_pyserial_over_a_pseudo_terminal():
+    serial = pytest.importorskip("serial")
+    if not hasattr(serial, "Serial") or not sys.platform.startswith("linux"):
+        pytest.skip("needs pyserial and a Linux pseudo-terminal")
+    import os
+    import threading
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    board = standin.SimArduinoJaw(min_us=750, max_us=2000)
+    board.reset()
+    stop = threading.Event()
+
+    def sketch():  # the board's side of the USB serial line
+        import select
+
+        while not stop.is_set():
+            if board.output:
+                os.write(master, bytes(board.output))
+                board.output.clear()
+            if select.select([master], [], [], 0.005)[0]:
+                board.feed(os.read(master, 256), board.baudrate)
+
+    t = threading.Thread(target=sketch, daemon=True)
+    t.start()
+    try:
+        jaw = ArduinoJaw(os.ttyname(slave), closed_us=1000, open_us=2000, timeout_s=0.3, boot_s=0.5,
+                         serial_module=serial)
+        jaw.connect()
+        jaw.command(OPEN / 2)
+        assert board.pulse == 1500 and jaw.read() == pytest.approx(OPEN / 2)
+        jaw.command(JAW_SQUEEZE)
+        assert board.pulse == 750
+        board.not_answering = True
+        with pytest.raises(JawError) as e:
+            jaw.command(0.0)
+        assert e.value.reason == "jaw_no_answer"
+        jaw.close()
+    finally:
+        stop.set()
+        t.join(2)
+        os.close(master)
+        os.close(slave)

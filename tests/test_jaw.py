@@ -199,6 +199,11 @@ def test_the_standin_servo_keeps_the_control_tables_rules():
     assert ph.read1ByteTxRx(port, 3, 70) == (standin.HW_OVERLOAD, standin.COMM_SUCCESS, standin.ERRBIT_ALERT)
     assert ph.write1ByteTxRx(port, 3, 64, 1) == (standin.COMM_SUCCESS,
                                                  standin.ERRBIT_ALERT | standin.ERRNUM_RESULT_FAIL)
+    assert ph.reboot(port, 3) == (standin.COMM_SUCCESS, 0)
+    assert servo.hardware_error == 0 and not servo.torque_on
+    servo.turn_by_hand(-100)  # past tick 0 with the torque off: after a reboot it reads within the turn
+    assert ph.reboot(port, 3) == (standin.COMM_SUCCESS, 0)
+    assert ph.read4ByteTxRx(port, 3, 132)[0] == 3996
     port.closePort()
     with pytest.raises(standin.SerialException, match="could not open port /dev/ttyUSB1"):
         sdk.PortHandler("/dev/ttyUSB1").openPort()

@@ -107,10 +107,11 @@ HW_MOTOR_ENCODER = 0x08
 HW_ELECTRICAL_SHOCK = 0x10
 HW_OVERLOAD = 0x20
 
-#: the models the stand-in plays: model number, the Current Limit's maximum (and factory value)
+#: the models the stand-in plays: model number, the Current Limit's maximum (and factory value),
+#: the factory Shutdown bits, the largest Baud Rate code
 MODELS = {
-    "XL330-M288": {"model_number": 1200, "max_current": 1750},  # 1 mA a unit
-    "XM430-W350": {"model_number": 1020, "max_current": 1193},  # 2.69 mA a unit
+    "XL330-M288": {"model_number": 1200, "max_current": 1750, "shutdown": 53, "max_baud": 6},  # 1 mA a unit
+    "XM430-W350": {"model_number": 1020, "max_current": 1193, "shutdown": 52, "max_baud": 7},  # 2.69 mA a unit
 }
 #: Baud Rate (8) value -> bit/s
 BAUD_CODES = {0: 9600, 1: 57600, 2: 115200, 3: 1000000, 4: 2000000, 5: 3000000, 6: 4000000, 7: 4500000}
@@ -181,7 +182,7 @@ class SimXServo:
                  position: int = 2048, speed: float = 1600.0, clock: Callable[[], float] = time.monotonic):
         if model not in MODELS:
             raise ValueError(f"stand-in servo model {model!r}: one of {sorted(MODELS)}")
-        codes = {v: k for k, v in BAUD_CODES.items()}
+        codes = {v: k for k, v in BAUD_CODES.items() if k <= MODELS[model]["max_baud"]}
         if baudrate not in codes:
             raise ValueError(f"stand-in servo baud rate {baudrate}: one of {sorted(codes)}")
         self.model = model
@@ -196,7 +197,7 @@ class SimXServo:
         self._store(9, 250)
         self._store(11, 3)  # factory setting: position control
         self._store(38, self.max_current)
-        self._store(63, HW_OVERHEATING | HW_ELECTRICAL_SHOCK | HW_OVERLOAD)
+        self._store(63, MODELS[model]["shutdown"])
         self._store(102, self.max_current)
         #: object between the jaws: (contact tick, direction +1/-1 into it, stiffness in current units a tick)
         self.obstacle: tuple[float, int, float] | None = None
@@ -248,9 +249,13 @@ class SimXServo:
             self.table[64] = 0
 
     def reboot(self) -> None:
-        """The Reboot instruction (or a power cycle): errors cleared, torque off, RAM reset."""
+        """The Reboot instruction (or a power cycle): errors cleared, torque off, RAM reset, and
+        Present Position back within one turn (0..4095)."""
+        self._advance()
         self.table[70] = 0
         self.table[64] = 0
+        self.pos %= 4096
+        self._update_outputs(self.pos)
         self._store(102, self._load(38))
         self._store(116, int(round(self.pos)))
         self.reboots += 1
@@ -321,7 +326,9 @@ class SimXServo:
         if not writable or (address < _EEPROM_END and self.torque_on):
             return self._status(ERRNUM_ACCESS)
         value = int.from_bytes(bytes(b & 0xFF for b in data), "little", signed=signed)
-        if address == 38:
+        if address == 8:
+            hi = MODELS[self.model]["max_baud"]
+        elif address == 38:
             hi = self.max_current
         elif address == 102:
             lo, hi = -self._load(38), self._load(38)

@@ -653,7 +653,7 @@ def _check_dynamixel(where: str, s: dict) -> None:
     closed = _int(where, s, "closed_ticks", 0, TICKS_PER_TURN - 1, "Present Position with the jaws just closed")
     opened = _int(where, s, "open_ticks", 0, TICKS_PER_TURN - 1, "Present Position with the jaws fully open")
     if closed == opened:
-        raise _bad(where, "open_ticks", opened, f"equals closed_ticks: the jaws need two different positions "
+        raise _bad(where, "open_ticks", opened, "equals closed_ticks: the jaws need two different positions "
                    "(calibrate them: docs/jaw_servo.md)")
     reach = round(JawCalibration(closed, opened).to_device(JAW_SQUEEZE))
     if not 0 <= reach <= TICKS_PER_TURN - 1:

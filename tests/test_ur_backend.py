@@ -203,8 +203,8 @@ FAULTS = {
     "drop_connection": ({"duration_s": 0.3}, "connection_lost", PERIOD),
     "stall": ({"duration_s": 0.3}, "stale_state", 0.024 + PERIOD),
     "drop_packets": ({"count": 10}, "stale_state", 0.024 + PERIOD),
-    # wrist 3 blocked while the tool rolls (the shaft stays on its pivot: no measured rule sees it)
-    "block_joint": ({"joint": 5}, "divergence", 4 * PERIOD),
+    # something knocks wrist 3 (the shaft stays on its pivot: no measured rule sees it)
+    "push_joint": ({"joint": 5}, "divergence", PERIOD),
 }
 
 
@@ -217,7 +217,7 @@ def test_every_fault_stops_both_tools_and_recovers(tmp_path, kind):
         env.reset(seed=0)
         u = env.unwrapped
         w = u.robot.world
-        i, info = run_until_stop(env, action=ROLL if kind == "block_joint" else MOVE)
+        i, info = run_until_stop(env)
         assert i is not None, f"{kind}: no stop"
         stop = info["hardware_stop"]
         assert stop["reason"] == reason and stop["arm"] == "left", stop
@@ -247,13 +247,51 @@ def test_every_fault_stops_both_tools_and_recovers(tmp_path, kind):
             elif "does not answer" in text:
                 w.sleep_until(w.now() + 0.3)  # the cable is back
             elif "blocks the arm" in text:
-                w.arms[0].blocked = None  # the obstacle removed
+                pass  # nothing does any more
         guide = ScriptedGuide(operator)
         u.recover(guide)
         assert guide.lines[-1] == "Both arms are ready."
         env.reset(seed=1)
         i, info = run_until_stop(env, steps=10)
         assert i is None and "hardware_stop" not in info
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("driver", ["standin_dynamixel", "standin_arduino"])
+def test_a_jaw_servo_that_stops_answering_stops_both_tools(tmp_path, driver):
+    path = write_rig(tmp_path, faults=[{"kind": "jaw_no_answer", "arm": "right", "at_s": 0.3}])
+    spec = {"standin_dynamixel": 'driver = "standin_dynamixel"\ndevice = "/dev/ttyUSB1"\nclosed_ticks = 2000\nopen_ticks = 2600\nread_period_s = 0.0',
+            "standin_arduino": 'driver = "standin_arduino"\ndevice = "/dev/ttyACM1"\nclosed_us = 1000\nopen_us = 1800'}[driver]
+    path.write_text(path.read_text().replace('[jaws.right]\ndriver = "none"', "[jaws.right]\n" + spec))
+    env = make(path)
+    try:
+        env.reset(seed=0)
+        u = env.unwrapped
+        opening = MOVE.copy()
+        opening[9] = -1.0  # the right jaws open: a new target every tick
+        i, info = run_until_stop(env, action=opening)
+        stop = info["hardware_stop"]
+        assert stop["reason"] == "jaw_no_answer" and stop["arm"] == "right", stop
+        t_fault = next(t for t, what in u.robot.world.arms[1].log if what == "fault:jaw_no_answer")
+        assert u.robot.halted_at - t_fault <= PERIOD + 1e-9
+        env.step(MOVE)
+        stops = [t for t, what in u.robot.world.arms[0].log if what == "servoStop" and t >= t_fault]
+        assert stops, "the left arm was not stopped"
+    finally:
+        env.close()
+
+
+def test_a_blocked_joint_is_stopped_by_the_measured_following_rule(tmp_path):
+    """Wrist 3 blocked while the tool rolls: the twin's one-period prediction moves little more than
+    the command, so the measured following error (command minus actual) is what stops it."""
+    env = make(write_rig(tmp_path, faults=[{"kind": "block_joint", "arm": "left", "at_s": 0.3, "joint": 5}]))
+    try:
+        env.reset(seed=0)
+        i, info = run_until_stop(env, action=ROLL)
+        assert i is not None
+        stop = info.get("hardware_stop") or info["safety_stop"]
+        assert stop.get("reason", stop.get("rule")) in ("divergence", "following"), stop
     finally:
         env.close()
 
@@ -356,8 +394,10 @@ def test_record_backend_ur_keeps_every_finished_episode_and_recovers(tmp_path):
     from roboscope_gym.cli import app
     from roboscope_gym.recording.durability import saved_episodes
 
-    path = write_rig(tmp_path, clock="real",
-                     faults=[{"kind": "protective_stop", "arm": "right", "at_s": 3.0, "duration_s": 0.5}])
+    # the stand-in's virtual clock (its periods pass as the host waits them out): the fault falls in
+    # the second episode whatever this machine's load (the first one and the move back take ~2.6 s)
+    path = write_rig(tmp_path, clock="virtual",
+                     faults=[{"kind": "protective_stop", "arm": "right", "at_s": 3.5, "duration_s": 0.5}])
     root = tmp_path / "ds"
     result = CliRunner().invoke(app, ["record", "--task", "target_touch", "--root", str(root), "--device", "expert",
                                       "-n", "3", "--episode-time", "2.0", "--no-camera", "--backend", "ur",
@@ -381,7 +421,7 @@ def test_a_recovery_given_up_ends_the_recording_keeping_what_was_saved(tmp_path)
     from roboscope_gym.recording import console
     from roboscope_gym.recording.durability import saved_episodes
 
-    path = write_rig(tmp_path, clock="real", faults=[{"kind": "emergency_stop", "arm": "left", "at_s": 1.0}])
+    path = write_rig(tmp_path, clock="virtual", faults=[{"kind": "emergency_stop", "arm": "left", "at_s": 1.0}])
     root = tmp_path / "ds"
     answers = iter(["", "q"])
     summary = console.record(task="target_touch", root=root, device="expert", episodes=3, repo_id=None, cameras=(),

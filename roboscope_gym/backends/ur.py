@@ -53,45 +53,31 @@ def import_ur_rtde():
         import rtde_control
         import rtde_receive
     except ImportError as e:
-        raise HardwareError(f"the ur backend needs ur_rtde ({e}): pip install 'roboscope-gym[ur]' "
-                            "(or set interface = \"standin\" in the rig file to run without a robot)", "import") from None
+        raise HardwareError("import", f"the ur backend needs ur_rtde ({e}): pip install 'roboscope-gym[ur]' "
+                            "(or set interface = \"standin\" in the rig file to run without a robot)") from None
     return rtde_control, rtde_receive
 
 
-class _CommandedJaw:
-    """No jaw servo (driver "none"): the jaw reads as commanded."""
+def make_jaws(rig) -> list:
+    """The rig's jaw drivers (`hardware.jaw.make_jaw`: a Dynamixel, the Arduino, their stand-ins, or
+    none), one per arm, not yet connected."""
+    from roboscope_gym.hardware.jaw import make_jaw
 
-    def __init__(self):
-        self.angle = 0.0
-
-    def connect(self):
-        pass
-
-    def command(self, angle: float) -> None:
-        self.angle = float(angle)
-
-    def read(self) -> float:
-        return max(self.angle, 0.0)
-
-    def hold(self) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
+    return [make_jaw(rig.jaws.get(a, {"driver": "none"}), a) for a in ARM_NAMES]
 
 
-def make_jaws(rig, world=None) -> list:
-    """The rig's jaw drivers (`hardware.jaw.make_jaw`), or commanded stand-ins where none is wired."""
-    out = []
-    for a in ARM_NAMES:
-        spec = rig.jaws.get(a, {"driver": "none"})
-        if spec.get("driver", "none") == "none":
-            out.append(_CommandedJaw())
-            continue
-        from roboscope_gym.hardware.jaw import make_jaw
+def silence_standin_jaw(jaw) -> bool:
+    """Make a stand-in jaw servo stop answering (the stand-in's `jaw_no_answer` fault); False
+    where the driver is not on a stand-in."""
+    from roboscope_gym.hardware.standins.jaw import StandinDynamixelSDK, StandinSerialModule
 
-        out.append(make_jaw(spec, a, **({"world": world} if world is not None and spec["driver"].startswith("standin") else {})))
-    return out
+    if isinstance(getattr(jaw, "sdk", None), StandinDynamixelSDK):
+        jaw.sdk.servo(jaw.device, jaw.servo_id).not_answering = True
+        return True
+    if isinstance(getattr(jaw, "serial", None), StandinSerialModule):
+        jaw.serial.board(jaw.device).not_answering = True
+        return True
+    return False
 
 
 class UrBackend:
@@ -119,7 +105,9 @@ class UrBackend:
         self._R_base = [rot_z(a.base_yaw) for a in rig.arms]
         self.ctrl: list = [None, None]
         self.recv: list = [None, None]
-        self.jaws = jaws if jaws is not None else make_jaws(rig, self.world)
+        self.jaws = jaws if jaws is not None else make_jaws(rig)
+        if self.world is not None:  # the stand-in's jaw fault silences the arm's stand-in jaw servo
+            self.world.on_jaw_fault = lambda k: silence_standin_jaw(self.jaws[k])
         self._t_start = None
         self._period = timedelta(seconds=self.control_dt)
         self._force0 = np.zeros((2, 3))
@@ -149,11 +137,10 @@ class UrBackend:
                 self.recv[k] = self._receive_mod.RTDEReceiveInterface(arm.ip, rate)
             except RuntimeError as e:
                 self._disconnect_all()
-                raise HardwareError(
-                    f"could not connect to the {arm.name} UR3 at {arm.ip} ({e}). Check that the arm is powered on, "
+                raise HardwareError("connect", f"could not connect to the {arm.name} UR3 at {arm.ip} ({e}). Check that the arm is powered on, "
                     f"its brakes released and in remote control; that [arms.{arm.name}] ip in "
                     f"{self.rig.path or 'the rig file'} is its address; the network cable; and that no other "
-                    "program holds its RTDE connection.", "connect", arm.name) from None
+                    "program holds its RTDE connection.", arm.name) from None
             self._setup(k)
         for k, jaw in enumerate(self.jaws):
             jaw.connect()
@@ -182,13 +169,18 @@ class UrBackend:
         """servoStop, then a blocking moveJ of each arm to `q` (2 x 6) at `reset_speed`; the TCP
         force is zeroed at the start pose. Refused while a fault is not recovered."""
         if self.fault is not None:
-            raise HardwareError(f"{self.fault} — the tools are stopped until the fault is cleared: run the guided "
-                                "recovery (env.unwrapped.recover(), or answer the recorder's prompt)",
-                                self.fault.reason, self.fault.arm)
+            raise HardwareError(self.fault.reason, f"{self.fault.message} — the tools are stopped until the fault is "
+                                "cleared: run the guided recovery (env.unwrapped.recover(), or answer the recorder's "
+                                "prompt)", self.fault.arm)
         s = self.settings
         for k in range(2):
             self._check(k)
             self.ctrl[k].servoStop()
+            if not self.ctrl[k].isProgramRunning():
+                # the host paused between episodes while servoing, and the controller's watchdog
+                # stopped the script (as it should): start it again before the move to the start
+                self.ctrl[k].reuploadScript()
+                self._setup(k)
         for k in range(2):
             if not self.ctrl[k].moveJ([float(x) for x in q[k]], s.reset_speed, s.reset_accel):
                 raise self._diagnose(k, "the move to the episode's start (moveJ) did not complete")
@@ -264,26 +256,25 @@ class UrBackend:
         arm = self.rig.arms[k].name
         r = self.recv[k]
         if not (r.isConnected() and self.ctrl[k].isConnected()):
-            raise HardwareError(f"lost the connection to the {arm} UR3 ({self.rig.arms[k].ip}); both tools stopped. "
-                                "Check the network cable and the robot's power; the recovery reconnects.",
-                                "connection_lost", arm)
+            raise HardwareError("connection_lost", f"lost the connection to the {arm} UR3 ({self.rig.arms[k].ip}); both tools stopped. "
+                                "Check the network cable and the robot's power; the recovery reconnects.", arm)
         bits = int(r.getSafetyStatusBits())
         if bits & ~_OK_BITS:
             names = [n for b, n in SAFETY_BITS.items() if bits & (1 << b) and b > 1]
             if bits & _ESTOP_BITS:
-                raise HardwareError(f"the {arm} UR3 is emergency-stopped ({', '.join(names)}); both tools stopped. "
+                raise HardwareError("emergency_stop", f"the {arm} UR3 is emergency-stopped ({', '.join(names)}); both tools stopped. "
                                     "Find out why it was pressed; release the button, then power the arm on and release its "
-                                    "brakes on the teach pendant.", "emergency_stop", arm)
+                                    "brakes on the teach pendant.", arm)
             if bits & (1 << 2):
-                raise HardwareError(f"the {arm} UR3 is in a protective stop; both tools stopped. Look at what it hit or which "
+                raise HardwareError("protective_stop", f"the {arm} UR3 is in a protective stop; both tools stopped. Look at what it hit or which "
                                     "limit it met (the teach pendant says), clear it, then unlock the protective stop on the "
-                                    "teach pendant.", "protective_stop", arm)
-            raise HardwareError(f"the {arm} UR3 reports {', '.join(names)} (safety status bits {bits:#x}); both tools "
-                                "stopped. Read the teach pendant's message and clear it there.", "safety", arm)
+                                    "teach pendant.", arm)
+            raise HardwareError("safety", f"the {arm} UR3 reports {', '.join(names)} (safety status bits {bits:#x}); both tools "
+                                "stopped. Read the teach pendant's message and clear it there.", arm)
         mode = int(r.getRobotMode())
         if mode != ROBOT_MODE_RUNNING:
-            raise HardwareError(f"the {arm} UR3's robot mode is '{ROBOT_MODES.get(mode, mode)}', not running; both tools "
-                                "stopped. Power it on and release the brakes on the teach pendant.", "robot_mode", arm)
+            raise HardwareError("robot_mode", f"the {arm} UR3's robot mode is '{ROBOT_MODES.get(mode, mode)}', not running; both tools "
+                                "stopped. Power it on and release the brakes on the teach pendant.", arm)
         if now is not None:
             # the state's age: host time less the controller's timestamp, beyond the best seen (the
             # two clocks' offset plus the link's least latency); a stream that stops, or a link
@@ -293,10 +284,10 @@ class UrBackend:
             self._offset[k] = min(self._offset[k], offset)
             age = offset - self._offset[k]
             if age > self.settings.stale_s:
-                raise HardwareError(f"the {arm} UR3's state is {1e3 * age:.0f} ms older than its link delivers (at most "
+                raise HardwareError("stale_state", f"the {arm} UR3's state is {1e3 * age:.0f} ms older than its link delivers (at most "
                                     f"{1e3 * self.settings.stale_s:.0f} ms: stale_s in the rig file); both tools stopped. The link "
                                     "stalls, drops packets or slowed down: check the cable and that nothing else loads the "
-                                    "network or this computer.", "stale_state", arm)
+                                    "network or this computer.", arm)
 
     def _diagnose(self, k: int, what: str) -> HardwareError:
         """Why arm `k` refused a command: its status, or the refusal itself."""
@@ -306,9 +297,10 @@ class UrBackend:
             return e
         arm = self.rig.arms[k].name
         running = self.ctrl[k].isProgramRunning()
-        return HardwareError(f"{what} on the {arm} UR3" + ("" if running else " (its control script is not running: the "
+        return HardwareError("script_stopped" if not running else "refused",
+                             f"{what} on the {arm} UR3" + ("" if running else " (its control script is not running: the "
                              "controller's watchdog stopped it, or another program took over)") + "; both tools stopped.",
-                             "script_stopped" if not running else "refused", arm)
+                             arm)
 
     def halt(self) -> None:
         """Stop both tools now, whatever state the link is in: servoStop each arm that answers, the
@@ -334,7 +326,7 @@ class UrBackend:
         arms are still not ready after the steps."""
         fault = self.fault
         if fault is not None:
-            guide.info(f"Stopped: {fault}")
+            guide.info(f"Stopped: {fault.message}")
             if fault.reason == "divergence":
                 guide.step("Check that nothing blocks the arm and that the rig file's bases and TCPs are right "
                            "(roboscope rig check); confirm to continue.")

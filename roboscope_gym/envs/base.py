@@ -493,11 +493,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.divergence = float(max(gap.max(), 0.0))
         if self.divergence > robot.settings.divergence_rad:
             k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
-            self._hardware_stop(HardwareError(
-                f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the twin predicted "
+            self._hardware_stop(HardwareError("divergence", f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the twin predicted "
                 f"(at most {robot.settings.divergence_rad:g} rad: divergence_rad in the rig file); both tools stopped. "
-                "Something the twin does not know of may block the arm, or the rig file's base or TCP is off.",
-                "divergence", ARM_NAMES[k]))
+                "Something the twin does not know of may block the arm, or the rig file's base or TCP is off.", ARM_NAMES[k]))
             return ""
         self._mirror(state)
         # the wrist force cannot tell the port's part from the rest: the port's peak is unknown (NaN)
@@ -553,7 +551,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.system.stop()
         if self.hardware_fault is None:
             self.hardware_fault = e
-            self.events.append(SafetyEvent(HARDWARE_RULE, e.arm or "both", "stop", float("nan"), float("nan"), str(e),
+            self.events.append(SafetyEvent(HARDWARE_RULE, e.arm or "both", "stop", float("nan"), float("nan"), e.message,
                                            self.system.ticks))
 
     def recover(self, guide=None) -> None:
@@ -613,8 +611,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.elapsed += self.dt
         self._tip_vel[:] = ((self.tool_tip(0), self.tool_tip(1)) - self._step_tips) / self.dt
         if unstable and self.robot is not None:
-            self._hardware_stop(HardwareError(f"the twin became unstable ({unstable}): it can check no command; both tools "
-                                              "stopped", "twin_unstable"))
+            self._hardware_stop(HardwareError("twin_unstable", f"the twin became unstable ({unstable}): it can check no command; both tools "
+                                              "stopped"))
         if unstable:
             # end the episode cleanly: a finite observation, no reward, the reason in info
             self.sim.reset(self.system.q)

@@ -48,7 +48,7 @@ SERVO_RATES = (125.0, 500.0)
 INTERFACES = ("ur_rtde", "standin")
 #: what the stand-in can be told to do wrong (`roboscope_gym.hardware.standins.ur_rtde`)
 FAULT_KINDS = ("protective_stop", "emergency_stop", "drop_connection", "drop_packets", "stall", "block_joint",
-               "jaw_no_answer")
+               "push_joint", "jaw_no_answer")
 #: a UR3's rated payload (kg)
 UR3_PAYLOAD_MAX = 3.0
 #: how far (m) the registered pivots may sit from the twin's flat top plate, and the calibrated TCP

@@ -1,2 +1,3 @@
-"""Stand-ins that honour the real hardware libraries' interfaces (ur_rtde, dynamixel_sdk, pyserial),
-with a simulation behind them and faults on demand: the `ur` path runs without a robot."""
+"""Stand-ins for the hardware libraries: objects with the real libraries' names, signatures and
+return conventions, behind which a simulated device answers (with faults to inject), so the drivers
+run and are tested without hardware."""

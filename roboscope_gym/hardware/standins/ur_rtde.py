@@ -106,6 +106,9 @@ class StandInWorld:
         self._faults = sorted(settings.faults, key=lambda f: f.at_s)
         #: (controller time, arm, what): the operator's actions at the pendant, scheduled by a fault's duration_s
         self._clear: list[tuple[float, int, str]] = []
+        #: called with the arm's index when a `jaw_no_answer` fault fires (the backend silences that
+        #: arm's stand-in jaw servo: the jaw servos are not the robot's)
+        self.on_jaw_fault = None
         #: controller time of the first servoJ: scheduled faults count their `at_s` from it
         self.t_origin: float | None = None
         self._inbox: list[tuple[float, int, str, object]] = []  # (deliver at, arm, kind, payload)
@@ -160,10 +163,15 @@ class StandInWorld:
             a.drop_state += count
         elif kind == "stall":
             a.stall_until = self.t + duration_s
+        elif kind == "push_joint":  # something the twin does not know of knocks the joint by 0.03 rad
+            j = self.sim.index[k]
+            self.sim.data.qpos[j.qpos[joint]] += 0.03
         elif kind == "block_joint":
             a.blocked, a.blocked_at = joint, float(self.sim.read().q[k, joint])
         elif kind == "jaw_no_answer":
             a.jaw_silent = True
+            if self.on_jaw_fault is not None:
+                self.on_jaw_fault(k)
         else:
             raise ValueError(f"unknown stand-in fault {kind!r}")
 

@@ -5,6 +5,7 @@ refusals), the real arm's wrapper against a fake ur_rtde pair, and the `roboscop
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -145,3 +146,394 @@ def test_payload_noise_and_ill_conditioning(rng):
     with pytest.raises(ValueError, match="at least 3"):
         payload_from_wrenches(Rs[:2], W[:2])
     assert payload_from_wrenches(Rs[:2], [gravity_wrench(R, m, cog) for R in Rs[:2]], bias=False).mass == pytest.approx(m)
+
+
+# ---------------------------------------------------------------------------------------------
+# The procedures on the twin
+# ---------------------------------------------------------------------------------------------
+
+from roboscope_gym.config import ARM_NAMES, DEFAULT  # noqa: E402
+from roboscope_gym.rig.procedures import (  # noqa: E402
+    Aborted,
+    Action,
+    Refused,
+    RigArm,
+    RigArmError,
+    SimGuide,
+    SimNoise,
+    SimRigArm,
+    UrRigArm,
+    calibrate_tcp,
+    check_tcp,
+    connect_arm,
+    estimate_payload,
+    register_port,
+    set_payload,
+    tool_payload,
+    validate_payload,
+)
+
+EXACT = SimNoise(touch=0.0, force=0.0, torque=0.0)
+
+
+def _guide(arm: SimRigArm, log: list | None = None) -> SimGuide:
+    return SimGuide(arm.operator, echo=(log.append if log is not None else (lambda _text: None)))
+
+
+def test_sim_tool_payload_is_the_twins_forceps():
+    m, cog = tool_payload(DEFAULT, "left")
+    t = DEFAULT.tool
+    assert m == pytest.approx(t.payload)  # housing, shaft, two jaws
+    com_z = (t.housing_mass * t.housing_length / 2 + t.shaft_mass * (t.shaft_root + t.shaft_radius + t.hinge) / 2
+             + 2 * t.jaw_mass * (t.hinge + t.jaw_length / 2)) / t.payload
+    assert np.allclose(cog, [0.0, 0.0, com_z], atol=1e-4)
+
+
+@pytest.mark.parametrize("arm", ARM_NAMES)
+def test_sim_procedures_exact_without_noise(arm):
+    """Noise-free, each procedure recovers the sim's truth to the IK's precision: the flange read
+    back from MuJoCo in the base frame, the base frame to the world, the TCP, the wrench."""
+    a = SimRigArm(arm, DEFAULT, true_tcp=TRUE_TCP, noise=EXACT, seed=3)
+    assert isinstance(a, RigArm)
+    g = _guide(a)
+    r = calibrate_tcp(a, g, n=4)
+    assert np.allclose(r.tcp, TRUE_TCP, atol=1e-7) and r.max < 1e-7
+    assert np.allclose(a.kin.base.act(r.point), a.operator.point, atol=1e-7)  # the point, base -> world
+    assert a.calls[-1] == ("set_tcp", pytest.approx([*TRUE_TCP, 0.0, 0.0, 0.0], abs=1e-7))
+    m = DEFAULT.mount(arm)
+    p = register_port(a, g, r.tcp, m.base_pos, m.base_yaw)
+    assert np.allclose(p.point, DEFAULT.box.port_position(m.port), atol=1e-7) and p.max < 1e-7
+    w = estimate_payload(a, g, r.tcp)
+    assert w.mass == pytest.approx(a.true_mass, abs=1e-9) and np.allclose(w.cog, a.true_cog, atol=1e-8)
+    assert a.calls[-1] == ("set_payload", pytest.approx(a.true_mass), pytest.approx(a.true_cog.tolist(), abs=1e-8))
+    assert np.allclose(a.wrench(), 0.0, atol=1e-9)  # with the payload set, the wrist reads nothing
+    assert not a.freedrive_on
+
+
+def test_sim_tcp_recovers_the_truth_from_noisy_touches():
+    """0.2 mm touch noise, 4 (and 6) touches tilted 15-35 degrees: over 10 runs each TCP within
+    1 mm of the truth and their median within 0.4 mm. Measured (`python -m
+    roboscope_gym.rig.accuracy --seeds 200`, 400 runs each; docs/rig.md): 4 touches median 0.28 mm,
+    95 % 0.57 mm, max 0.82 mm; 6 touches median 0.24 mm, 95 % 0.45 mm, max 0.72 mm."""
+    for n in (4, 6):
+        errs = []
+        for k, arm in enumerate(ARM_NAMES):
+            for seed in range(5):
+                a = SimRigArm(arm, DEFAULT, true_tcp=TRUE_TCP, seed=7000 + 100 * k + seed + 10 * n)
+                errs.append(np.linalg.norm(calibrate_tcp(a, _guide(a), n=n).tcp - TRUE_TCP))
+        assert max(errs) < 0.001 and np.median(errs) < 0.0004, (n, np.round(1e3 * np.array(errs), 3))
+
+
+def test_sim_port_and_payload_recover_the_truth():
+    """The pivot (3 touches, the sim's TCP) within 0.5 mm of the twin's port; the payload (6
+    orientations, 0.05 N / 0.005 N m noise) within 5 % and 5 mm, the cog's median error within
+    2.5 mm. Measured over 400 runs (docs/rig.md): pivot max 0.44 mm; mass max 2.2 %; cog median
+    1.5 mm, 95 % 2.8 mm, max 4.6 mm."""
+    cog_errs = []
+    for k, arm in enumerate(ARM_NAMES):
+        m = DEFAULT.mount(arm)
+        for seed in range(4):
+            a = SimRigArm(arm, DEFAULT, true_tcp=TRUE_TCP, seed=500 + 10 * k + seed)
+            p = register_port(a, _guide(a), TRUE_TCP, m.base_pos, m.base_yaw, n=3)
+            assert np.linalg.norm(p.point - DEFAULT.box.port_position(m.port)) < 0.0005
+            w = estimate_payload(a, _guide(a), TRUE_TCP, n=6)
+            cog_errs.append(np.linalg.norm(w.cog - a.true_cog))
+            assert abs(w.mass / a.true_mass - 1) < 0.05 and cog_errs[-1] < 0.005
+    assert np.median(cog_errs) < 0.0025
+
+
+def test_sim_tcp_refused_when_touches_disagree():
+    # the hand shakes: 1.5 mm per touch
+    a = SimRigArm("left", DEFAULT, noise=SimNoise(touch=0.0015), seed=1)
+    with pytest.raises(Refused, match="the touches disagree") as e:
+        calibrate_tcp(a, _guide(a), n=4)
+    assert e.value.result.max > 0.001
+    assert not any(c[0] == "set_tcp" for c in a.calls) and not a.freedrive_on
+    # one touch of another point, 5 mm away
+    a = SimRigArm("right", DEFAULT, noise=SimNoise(touch=0.0001), seed=2, operator=dict(misses={2: (0.005, 0.0, 0.0)}))
+    with pytest.raises(Refused, match=r"the touches disagree.*\(touch \d\)"):
+        calibrate_tcp(a, _guide(a), n=5)
+    # the threshold is the option's: a 1.2 mm residual passes at 1.5 mm
+    ok = replace(e.value.result, tcp=TRUE_TCP, max=0.0012, condition=0.3)
+    with pytest.raises(Refused, match="max 1.20 mm"):
+        check_tcp(ok, max_residual=0.001)
+    check_tcp(ok, max_residual=0.0015)
+    with pytest.raises(Refused, match="off the flange axis"):
+        check_tcp(replace(ok, tcp=np.array([0.0025, 0.0, 0.29])), max_residual=0.0015)
+    with pytest.raises(Refused, match="100 to 500 mm"):
+        check_tcp(replace(ok, tcp=np.array([0.0, 0.0, 0.05])), max_residual=0.0015)
+
+
+def test_sim_tcp_refused_when_orientations_too_alike():
+    a = SimRigArm("left", DEFAULT, seed=4, operator=dict(tilt=(0.0, math.radians(1.0)), roll=(0.0, math.radians(1.0))))
+    with pytest.raises(Refused, match="touch from more different angles") as e:
+        calibrate_tcp(a, _guide(a), n=4)
+    assert e.value.result.condition < math.radians(2.0)
+    assert not any(c[0] == "set_tcp" for c in a.calls)
+
+
+def test_sim_operator_moves_the_arm_only_in_freedrive():
+    a = SimRigArm("left", DEFAULT, seed=0)
+    q = a.q
+    with pytest.raises(RuntimeError, match="freedrive is off"):
+        a.operator.act(Action("touch", 0))
+    assert np.array_equal(a.q, q)
+    log = []
+    calibrate_tcp(a, _guide(a, log), n=4)
+    assert [c for c in a.calls if c[0] == "freedrive"] == [("freedrive", True), ("freedrive", False)]
+    assert sum("Touch" in t for t in log) == 4 and not np.array_equal(a.q, q)
+
+
+def test_sim_payload_refusals_restore_the_rigs_payload():
+    rig_payload = (0.348, [0.0, 0.0, 0.05])
+    # only wrist 3 turned with the tool hanging down: ill-conditioned
+    a = SimRigArm("left", DEFAULT, seed=0, operator=dict(orient_tilt=(0.0, math.radians(0.5))))
+    with pytest.raises(Refused, match="too alike"):
+        estimate_payload(a, _guide(a), TRUE_TCP, n=4, restore=rig_payload)
+    assert a.calls[-1] == ("set_payload", 0.348, [0.0, 0.0, 0.05])
+    assert ("set_payload", 0.0, [0.0, 0.0, 0.0]) in a.calls  # zero while it ran
+
+    # a hand on the tool in one orientation: 3 N the payload cannot explain
+    class Pushed(SimRigArm):
+        reads = 0
+
+        def wrench(self):
+            self.reads += 1
+            return super().wrench() + (np.array([3.0, 0, 0, 0, 0, 0]) if self.reads == 3 else 0.0)
+
+    a = Pushed("right", DEFAULT, seed=0)
+    with pytest.raises(Refused, match="do not fit one payload"):
+        estimate_payload(a, _guide(a), TRUE_TCP, n=6, restore=rig_payload)
+    assert a.calls[-1] == ("set_payload", 0.348, [0.0, 0.0, 0.05]) and not a.freedrive_on
+    # a dry run (apply=False) also puts the rig's payload back
+    a = SimRigArm("left", DEFAULT, seed=0)
+    estimate_payload(a, _guide(a), TRUE_TCP, restore=rig_payload, apply=False)
+    assert a.calls[-1] == ("set_payload", 0.348, [0.0, 0.0, 0.05])
+
+
+def test_payload_estimate_waits_for_the_arm_to_be_still():
+    """A flange that moves between the two reads around the wrench is read again, then refused."""
+
+    class Drifting(SimRigArm):
+        drift = 2
+
+        def flange_pose(self):
+            R, p = super().flange_pose()
+            if self.drift > 0 and not self.freedrive_on:
+                self.drift -= 1
+                p = p + 0.002 * self.drift
+            return R, p
+
+    a = Drifting("left", DEFAULT, noise=EXACT, seed=0)
+    log = []
+    r = estimate_payload(a, _guide(a, log), TRUE_TCP, n=4)
+    assert any("moved while" in t for t in log) and r.mass == pytest.approx(a.true_mass, abs=1e-9)
+    a = Drifting("left", DEFAULT, seed=0)
+    a.drift = 100
+    with pytest.raises(Refused, match="kept moving"):
+        estimate_payload(a, _guide(a), TRUE_TCP, n=4)
+
+
+def test_given_payload_validated_and_sent():
+    a = SimRigArm("left", DEFAULT, seed=0)
+    assert set_payload(a, 0.4, [0.0, 0.001, 0.06])[0] == 0.4
+    assert a.calls[-1] == ("set_payload", 0.4, [0.0, 0.001, 0.06])
+    for mass, cog, msg in ((0.0, (0, 0, 0.05), "more than 0"), (-1.0, (0, 0, 0.05), "more than 0"),
+                           (3.5, (0, 0, 0.05), "rated payload"), (float("nan"), (0, 0, 0.05), "more than 0"),
+                           (0.4, (0, 0, 0.6), "from the flange"), (0.4, (0, 0), "3 numbers")):
+        with pytest.raises(ValueError, match=msg):
+            validate_payload(mass, cog)
+    with pytest.raises(ValueError):
+        set_payload(a, 3.5, [0.0, 0.0, 0.05])
+    assert a.calls[-1] == ("set_payload", 0.4, [0.0, 0.001, 0.06])  # nothing sent
+
+
+# ---------------------------------------------------------------------------------------------
+# The real arm's wrapper, against a fake ur_rtde pair
+# ---------------------------------------------------------------------------------------------
+
+
+class FakeUR:
+    """A UR arm's control and receive interfaces as ur_rtde names them: the flange at `poses[k]`
+    (advanced by `advance`), the tool's weight (mass, cog) less the declared payload as its TCP
+    wrench; every call recorded."""
+
+    def __init__(self, poses, mass=0.348, cog=(0.0, 0.0, 0.052), ok=True):
+        self.poses, self.k, self.mass, self.cog, self.ok = list(poses), 0, mass, np.array(cog), ok
+        self.calls: list[tuple] = []
+        self.tcp, self.payload = np.zeros(6), (0.0, np.zeros(3))
+        outer = self
+
+        class Control:
+            def getActualToolFlangePose(self):
+                outer.calls.append(("getActualToolFlangePose",))
+                return list(outer.poses[outer.k])
+
+            def teachMode(self):
+                outer.calls.append(("teachMode",))
+                return outer.ok
+
+            def endTeachMode(self):
+                outer.calls.append(("endTeachMode",))
+                return True
+
+            def setTcp(self, pose):
+                outer.calls.append(("setTcp", list(pose)))
+                outer.tcp = np.array(pose)
+                return True
+
+            def setPayload(self, mass, cog):
+                outer.calls.append(("setPayload", mass, list(cog)))
+                outer.payload = (mass, np.array(cog))
+                return True
+
+            def disconnect(self):
+                outer.calls.append(("control.disconnect",))
+
+        class Receive:
+            def getActualTCPForce(self):
+                R, _ = pose_to_rt(outer.poses[outer.k])
+                t = outer.tcp[:3]
+                return list(gravity_wrench(R, outer.mass, outer.cog, t) - gravity_wrench(R, *outer.payload, t))
+
+            def disconnect(self):
+                outer.calls.append(("receive.disconnect",))
+
+        self.control, self.receive = Control(), Receive()
+
+    def advance(self, _action=None):
+        self.k = min(self.k + 1, len(self.poses) - 1)
+
+    def names(self):
+        return [c[0] for c in self.calls]
+
+
+def _touch_poses(rng, n, point=(0.25, -0.1, 0.0)):
+    """UR poses (base frame) whose TRUE_TCP tip sits on `point`, tilted toward n sides."""
+    Rs = _tilted(rng, n)
+    return [rt_to_pose(R, np.asarray(point) - R @ TRUE_TCP) for R in Rs]
+
+
+class ScriptedGuide:
+    """A user who does each step at once: `on_step(action)` plays what their hands do."""
+
+    def __init__(self, on_step=None, abort_at: int | None = None):
+        self.on_step, self.abort_at, self.texts, self.steps = on_step, abort_at, [], 0
+
+    def step(self, text, action=None):
+        self.texts.append(text)
+        if self.abort_at is not None and self.steps == self.abort_at:
+            raise Aborted()
+        self.steps += 1
+        if self.on_step is not None:
+            self.on_step(action)
+
+    def info(self, text):
+        self.texts.append(text)
+
+    result = info
+
+
+def test_ur_rig_arm_tcp_calibration_sends_the_tcp(rng):
+    poses = _touch_poses(rng, 4)
+    fake = FakeUR([poses[0]] + poses)  # the first step moves it to touch 1
+    arm = UrRigArm(fake.control, fake.receive, name="left", sleep=lambda _s: None)
+    assert isinstance(arm, RigArm)
+    r = calibrate_tcp(arm, ScriptedGuide(on_step=fake.advance), n=4)
+    assert np.allclose(r.tcp, TRUE_TCP, atol=1e-9)
+    names = fake.names()
+    assert names[0] == "teachMode" and names.count("getActualToolFlangePose") == 4
+    assert names.index("endTeachMode") > names.index("getActualToolFlangePose") and names[-1] == "setTcp"
+    assert fake.calls[-1][1] == pytest.approx([*TRUE_TCP, 0.0, 0.0, 0.0], abs=1e-9) and len(fake.calls[-1][1]) == 6
+    arm.close()
+    assert names[-1] == "setTcp" and fake.names()[-2:] == ["control.disconnect", "receive.disconnect"]
+
+
+def test_ur_rig_arm_abort_and_refusals(rng):
+    fake = FakeUR(_touch_poses(rng, 4))
+    arm = UrRigArm(fake.control, fake.receive, name="left", sleep=lambda _s: None)
+    with pytest.raises(Aborted):
+        calibrate_tcp(arm, ScriptedGuide(on_step=fake.advance, abort_at=2), n=4)
+    assert fake.names()[-1] == "endTeachMode" and "setTcp" not in fake.names()
+    # the controller says no (not in remote control, protective stop)
+    fake = FakeUR(_touch_poses(rng, 4), ok=False)
+    arm = UrRigArm(fake.control, fake.receive, name="right")
+    with pytest.raises(RigArmError, match="the right arm refused teachMode"):
+        calibrate_tcp(arm, ScriptedGuide(on_step=fake.advance), n=4)
+    # close() leaves freedrive when it was left on
+    fake = FakeUR(_touch_poses(rng, 1))
+    arm = UrRigArm(fake.control, fake.receive)
+    arm.freedrive(True)
+    arm.close()
+    assert fake.names() == ["teachMode", "endTeachMode", "control.disconnect", "receive.disconnect"]
+
+
+def test_ur_rig_arm_payload_estimate_sends_mass_and_cog(rng):
+    Rs = _tilted(rng, 6, tilt=(0.8, 1.5))
+    poses = [rt_to_pose(R, [0.2, -0.1, 0.3]) for R in Rs]
+    fake = FakeUR([poses[0]] + poses, mass=0.41, cog=(0.002, -0.001, 0.061))
+    arm = UrRigArm(fake.control, fake.receive, name="left", samples=5, sleep=lambda _s: None)
+    moves = lambda action: fake.advance() if action.kind == "orient" else None  # noqa: E731
+    r = estimate_payload(arm, ScriptedGuide(on_step=moves), TRUE_TCP, n=6, restore=(0.348, [0, 0, 0.05]))
+    assert r.mass == pytest.approx(0.41, abs=1e-9) and np.allclose(r.cog, [0.002, -0.001, 0.061], atol=1e-9)
+    sent = [c for c in fake.calls if c[0] in ("setTcp", "setPayload")]
+    assert sent[0] == ("setTcp", pytest.approx([*TRUE_TCP, 0, 0, 0]))
+    assert sent[1] == ("setPayload", 0.0, [0.0, 0.0, 0.0])
+    assert sent[-1] == ("setPayload", pytest.approx(0.41), pytest.approx([0.002, -0.001, 0.061], abs=1e-9))
+    assert fake.names().count("teachMode") == 6 and fake.names()[-1] == "setPayload"
+    assert fake.names().count("endTeachMode") == 6  # each orientation read out of freedrive
+
+
+def test_ur_rig_arm_wrench_averages_and_checks(rng):
+    fake = FakeUR(_touch_poses(rng, 1))
+    readings = iter([[1.0, 0, 0, 0, 0, 0], [3.0, 0, 0, 0, 0, 0.2]])
+    fake.receive.getActualTCPForce = lambda: next(readings)
+    slept = []
+    arm = UrRigArm(fake.control, fake.receive, samples=2, sample_dt=0.01, sleep=slept.append)
+    assert np.allclose(arm.wrench(), [2.0, 0, 0, 0, 0, 0.1]) and slept == [0.01]
+    fake.receive.getActualTCPForce = lambda: [1.0, 2.0]
+    with pytest.raises(RigArmError, match="not 6 numbers"):
+        arm.wrench()
+
+    def boom():
+        raise RuntimeError("RTDE connection lost")
+
+    fake.control.getActualToolFlangePose = boom
+    with pytest.raises(RigArmError, match="getActualToolFlangePose failed .RTDE connection lost"):
+        arm.flange_pose()
+
+
+def _modules(monkeypatch, control_factory, receive_factory=None):
+    import types
+
+    monkeypatch.setitem(__import__("sys").modules, "rtde_control",
+                        types.SimpleNamespace(RTDEControlInterface=control_factory))
+    monkeypatch.setitem(__import__("sys").modules, "rtde_receive",
+                        types.SimpleNamespace(RTDEReceiveInterface=receive_factory or (lambda ip: object())))
+
+
+def test_connect_arm(monkeypatch, tmp_path):
+    from roboscope_gym.rig.file import load_rig, template
+
+    path = tmp_path / "rig.toml"
+    path.write_text(template())
+    rig = load_rig(path)
+    monkeypatch.setitem(__import__("sys").modules, "rtde_control", None)  # ur_rtde not installed
+    with pytest.raises(RigArmError, match=r"pip install 'roboscope-gym\[ur\]'"):
+        connect_arm(rig, "left")
+
+    def refuse(ip):
+        raise RuntimeError("Could not connect to robot")
+
+    _modules(monkeypatch, refuse)
+    with pytest.raises(RigArmError, match=r"could not connect to the right arm at 192\.168\.1\.102 \(Could not connect"):
+        connect_arm(rig, "right")
+    fake = FakeUR([[0.1, 0.2, 0.3, 0.0, 0.0, 0.0]])
+    seen = []
+    _modules(monkeypatch, lambda ip: seen.append(ip) or fake.control, lambda ip: seen.append(ip) or fake.receive)
+    a = connect_arm(rig, "left")
+    assert isinstance(a, UrRigArm) and a.name == "left" and seen == ["192.168.1.101"] * 2
+    assert np.allclose(a.flange_pose()[1], [0.1, 0.2, 0.3])
+    path.write_text(template("standin"))
+    with pytest.raises(NotImplementedError, match="the stand-in arm"):
+        connect_arm(load_rig(path), "left")

@@ -537,3 +537,178 @@ def test_connect_arm(monkeypatch, tmp_path):
     path.write_text(template("standin"))
     with pytest.raises(NotImplementedError, match="the stand-in arm"):
         connect_arm(load_rig(path), "left")
+
+
+# ---------------------------------------------------------------------------------------------
+# The commands
+# ---------------------------------------------------------------------------------------------
+
+import typer  # noqa: E402
+from typer.testing import CliRunner  # noqa: E402
+
+from roboscope_gym.rig.cli import rig_app  # noqa: E402
+from roboscope_gym.rig.file import load_rig, template  # noqa: E402
+
+app = typer.Typer()
+app.add_typer(rig_app, name="rig")
+
+
+def _run(*args, input=None):
+    return CliRunner().invoke(app, ["rig", *map(str, args)], input=input)
+
+
+@pytest.fixture
+def rig_path(tmp_path):
+    path = tmp_path / "rig.toml"
+    assert _run("init", path).exit_code == 0
+    return path
+
+
+def test_cli_init_and_check(tmp_path, rig_path):
+    assert rig_path.read_text() == template()
+    r = _run("check", rig_path)
+    assert r.exit_code == 0 and "valid" in r.output and "192.168.1.101" in r.output and "295.00" in r.output
+    # init refuses to overwrite; --force keeps the old file as .bak
+    rig_path.write_text(rig_path.read_text().replace("192.168.1.101", "10.0.0.5"))
+    edited = rig_path.read_bytes()
+    r = _run("init", rig_path)
+    assert r.exit_code == 1 and "exists" in r.output and "--force" in r.output and rig_path.read_bytes() == edited
+    r = _run("init", rig_path, "--force", "--standin")
+    assert r.exit_code == 0 and load_rig(rig_path).robot.interface == "standin"
+    assert rig_path.with_name("rig.toml.bak").read_bytes() == edited
+    # a bad file: exit 1 and the RigError's message
+    bad = tmp_path / "bad.toml"
+    bad.write_text(template().replace('ip = "192.168.1.102"', 'ip = ""'))
+    r = _run("check", bad)
+    assert r.exit_code == 1 and "[arms.right] ip must be" in r.output
+    r = _run("check", tmp_path / "missing.toml")
+    assert r.exit_code == 1 and "not found" in r.output
+
+
+def test_cli_tcp_on_the_sim_writes_and_keeps_the_rest(rig_path):
+    original = rig_path.read_bytes()
+    r = _run("tcp", rig_path, "--arm", "left", "--backend", "sim", "--sim-tcp", *TRUE_TCP, "--seed", "3")
+    assert r.exit_code == 0, r.output
+    assert "simulation" in r.output and "TCP = [" in r.output and "wrote arms.left.tcp" in r.output
+    rig = load_rig(rig_path)
+    assert np.linalg.norm(np.array(rig.arm("left").tcp) - TRUE_TCP) < 0.001
+    assert rig.arm("right").tcp == (0.0, 0.0, round(DEFAULT.tool.tip_offset, 4))  # the other arm untouched
+    text = rig_path.read_text()
+    assert "# roboscope rig tcp" in text and "# The RoboScope trainer's rig file" in text  # comments kept
+    assert rig_path.with_name("rig.toml.bak").read_bytes() == original
+    # a dry run writes nothing
+    before = rig_path.read_bytes()
+    r = _run("tcp", rig_path, "--arm", "right", "--backend", "sim", "--dry-run")
+    assert r.exit_code == 0 and "not written" in r.output and rig_path.read_bytes() == before
+
+
+def test_cli_refusals_leave_the_file_byte_identical(rig_path):
+    _run("tcp", rig_path, "--arm", "left", "--backend", "sim", "--seed", "1")  # a .bak to compare with
+    before, bak = rig_path.read_bytes(), rig_path.with_name("rig.toml.bak").read_bytes()
+    cases = [
+        (("tcp", "--arm", "left", "--sim-noise-mm", "3"), "the touches disagree"),
+        (("tcp", "--arm", "left", "--max-residual-mm", "0.05"), "the touches disagree"),
+        (("tcp", "--arm", "left", "--min-condition-deg", "60"), "touch from more different angles"),
+        (("port", "--arm", "right", "--sim-noise-mm", "3"), "spread"),
+    ]
+    for args, why in cases:
+        r = _run(args[0], rig_path, *args[1:], "--backend", "sim")
+        assert r.exit_code == 1 and why in r.output and "nothing was written" in r.output, (args, r.output)
+        assert rig_path.read_bytes() == before and rig_path.with_name("rig.toml.bak").read_bytes() == bak
+    for args in (("--mass", "4", "--cog", "0", "0", "0.05"), ("--mass", "0.3"), (), ("--estimate", "--mass", "0.3"),
+                 ("--mass", "0.3", "--cog", "0", "0", "0.9")):
+        r = _run("payload", rig_path, "--arm", "left", "--backend", "sim", *args)
+        assert r.exit_code == 2 and rig_path.read_bytes() == before, (args, r.output)
+    r = _run("tcp", rig_path, "--arm", "middle", "--backend", "sim")
+    assert r.exit_code == 2 and "not an arm" in r.output and rig_path.read_bytes() == before
+
+
+def test_cli_port_and_payload_on_the_sim(rig_path):
+    r = _run("port", rig_path, "--arm", "right", "--backend", "sim", "--seed", "2")
+    assert r.exit_code == 0 and "pivot = [" in r.output and "wrote arms.right.port" in r.output, r.output
+    port = np.array(load_rig(rig_path).arm("right").port)
+    assert np.linalg.norm(port - DEFAULT.box.port_position("right")) < 0.0005
+    r = _run("payload", rig_path, "--arm", "left", "--backend", "sim", "--estimate", "--seed", "5")
+    assert r.exit_code == 0 and "payload = " in r.output, r.output
+    a = load_rig(rig_path).arm("left")
+    m, cog = tool_payload(DEFAULT, "left")
+    assert abs(a.payload_mass / m - 1) < 0.05 and np.linalg.norm(np.array(a.payload_cog) - cog) < 0.005
+    r = _run("payload", rig_path, "--arm", "right", "--backend", "sim", "--mass", "0.41", "--cog", "0", "0.001", "0.06")
+    assert r.exit_code == 0, r.output
+    a = load_rig(rig_path).arm("right")
+    assert a.payload_mass == 0.41 and a.payload_cog == (0.0, 0.001, 0.06)
+    assert np.allclose(a.port, port)  # the port written before is still there
+
+
+def test_cli_refuses_a_result_the_rig_file_cannot_take(rig_path):
+    """A pivot that would leave the two ports more than 2 mm apart in height: Rig.update refuses,
+    the file stays as it was."""
+    text = rig_path.read_text().replace("0.1525]", "0.1550]")  # both ports 2.5 mm above the twin's
+    rig_path.write_text(text)
+    load_rig(rig_path)
+    before = rig_path.read_bytes()
+    r = _run("port", rig_path, "--arm", "left", "--backend", "sim", "--sim-noise-mm", "0")
+    assert r.exit_code == 1 and "differ in height" in r.output and "not changed" in r.output, r.output
+    assert rig_path.read_bytes() == before and not rig_path.with_name("rig.toml.bak").exists()
+
+
+def test_cli_real_arm_through_ur_rtde(monkeypatch, rig_path, rng):
+    """The default backend of an ur_rtde rig is the real arm: the terminal guide prompts, Enter per
+    touch; q aborts with nothing written; a failed connection names the arm and its IP."""
+    poses = _touch_poses(rng, 4)
+    fakes = []
+
+    def control(ip):
+        fakes.append(FakeUR(poses))
+        fakes[-1].ip = ip
+        return fakes[-1].control
+
+    _modules(monkeypatch, control, lambda ip: fakes[-1].receive)
+    original = rig_path.read_bytes()
+    r = _run("tcp", rig_path, "--arm", "left", input="q\n")
+    assert r.exit_code == 1 and "aborted" in r.output and "Press Enter when the tip touches the point" in r.output
+    assert rig_path.read_bytes() == original
+    f = fakes[-1]
+    assert f.ip == "192.168.1.101" and f.names()[-3:] == ["endTeachMode", "control.disconnect", "receive.disconnect"]
+
+    # each Enter: the user has moved to the next touch (the fake's pose advances on each read)
+    class Advancing(FakeUR):
+        def __init__(self, poses):
+            super().__init__(poses)
+            get = self.control.getActualToolFlangePose
+
+            def read():
+                pose = get()
+                self.advance()
+                return pose
+
+            self.control.getActualToolFlangePose = read
+
+    def control2(ip):
+        fakes.append(Advancing(poses))
+        return fakes[-1].control
+
+    _modules(monkeypatch, control2, lambda ip: fakes[-1].receive)
+    r = _run("tcp", rig_path, "--arm", "left", input="\n\n\n\n")
+    assert r.exit_code == 0, r.output
+    assert np.allclose(load_rig(rig_path).arm("left").tcp, TRUE_TCP, atol=1e-6)
+    assert ("setTcp", pytest.approx([*TRUE_TCP, 0, 0, 0], abs=1e-6)) in fakes[-1].calls
+    r = _run("payload", rig_path, "--arm", "right", "--backend", "ur", "--mass", "0.5", "--cog", "0", "0", "0.07")
+    assert r.exit_code == 0 and ("setPayload", 0.5, [0.0, 0.0, 0.07]) in fakes[-1].calls
+
+    def refuse(ip):
+        raise RuntimeError("Could not connect to robot")
+
+    _modules(monkeypatch, refuse)
+    before = rig_path.read_bytes()
+    r = _run("port", rig_path, "--arm", "right")
+    assert r.exit_code == 1 and "could not connect to the right arm at 192.168.1.102" in r.output
+    assert rig_path.read_bytes() == before
+
+
+def test_cli_standin_rig_is_the_hook(tmp_path):
+    path = tmp_path / "rig.toml"
+    _run("init", path, "--standin")
+    r = _run("tcp", path, "--arm", "left")
+    assert r.exit_code == 1 and "the stand-in arm" in r.output
+    assert _run("tcp", path, "--arm", "left", "--backend", "sim").exit_code == 0  # the sim needs no stand-in

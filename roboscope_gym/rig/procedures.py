@@ -362,18 +362,21 @@ def _roll(R: np.ndarray, angle: float) -> np.ndarray:
 
 
 class SimOperator:
-    """The simulated user moving a `SimRigArm` by hand in freedrive: asked to touch a world point
-    from a new orientation it tilts the shaft by `tilt` (rad, a range) about the point, toward a
-    new direction each time (azimuths spread round the point), rolls it by `roll` (a range), solves
-    the arm's IK (`solve_pose`) so that the sim's TRUE tip lands on the point plus touch noise, and
-    leaves the arm there. Only reachable poses are used (IK converged within the joint limits).
+    """The simulated user moving a `SimRigArm` by hand in freedrive (it refuses to move the arm
+    otherwise). Asked to touch a world point from a new orientation it tilts the shaft by `tilt`
+    (rad, a range) about the point toward the next side (front, right, back, left, then between
+    them), rolls the wrist to alternate sides by `roll` (a range), solves the arm's IK
+    (`solve_pose`) so that the sim's TRUE tip lands on the point plus touch noise, and leaves the
+    arm there. Only reachable poses are used (IK converged within the joint limits); no collision
+    is checked.
 
-    point: the calibration point (world; default a mark on the box's top plate 3 cm in front of
-    the arm's port). misses: {touch index: (dx, dy, dz)} touches that land that far off the point
-    (a touch of another point). Pivot touches: the tip at the port's pivot, tilted by
-    `pivot_tilt`. Wrist orientations for the payload: the flange `height` m above the table, three
-    quarters of the way from the arm's base to its port (where a UR3 turns its wrist every way), the tool hanging straight down first, then tilted by
-    `orient_tilt` toward spread directions, the wrist rolled up to 90 degrees either way."""
+    point: the calibration point (world; default a mark on the table 4.5 cm in front of the box,
+    midway between the arm's base and its port). misses: {touch index: (dx, dy, dz)} touches that
+    land that far off the point (a touch of another point). Pivot touches: the tip at the port's
+    pivot, tilted by `pivot_tilt`. Wrist orientations for the payload: the flange `height` m above
+    the table, three quarters of the way from the arm's base to its port (where a UR3 turns its
+    wrist every way), the tool hanging straight down first, then tilted by `orient_tilt` toward
+    spread directions, the wrist rolled up to 90 degrees either way."""
 
     def __init__(self, arm: SimRigArm, point=None, tilt=(math.radians(15), math.radians(35)),
                  roll=(math.radians(20), math.radians(60)), pivot_tilt=(0.0, math.radians(15)),

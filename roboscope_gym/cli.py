@@ -22,6 +22,9 @@ app.add_typer(model, name="model")
 score_app = typer.Typer(help="Skill assessment: expert references, synthetic trainees, the learned scorer.",
                         no_args_is_help=True)
 app.add_typer(score_app, name="score")
+from roboscope_gym.rig.cli import rig_app  # noqa: E402 (the set-up procedures' commands)
+
+app.add_typer(rig_app, name="rig")
 
 OUT = typer.Option(Path("results"), "--out", "-o", help="Folder for the JSON results and plots.")
 

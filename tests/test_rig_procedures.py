@@ -535,7 +535,7 @@ def test_connect_arm(monkeypatch, tmp_path):
     assert isinstance(a, UrRigArm) and a.name == "left" and seen == ["192.168.1.101"] * 2
     assert np.allclose(a.flange_pose()[1], [0.1, 0.2, 0.3])
     path.write_text(template("standin"))
-    with pytest.raises(NotImplementedError, match="the stand-in arm"):
+    with pytest.raises(RigArmError, match="the stand-in arm"):
         connect_arm(load_rig(path), "left")
 
 

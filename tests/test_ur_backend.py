@@ -85,6 +85,21 @@ def test_ur_env_has_the_sims_spaces_and_follows_the_twin(tmp_path):
         sim.close()
 
 
+def test_the_touchs_force_feedback_is_the_wrist_force_reading(tmp_path):
+    env = make(write_rig(tmp_path))
+    try:
+        env.reset(seed=0)
+        u = env.unwrapped
+        u.robot._force0[:] = 0.0  # as if the wrist had read 2 N at rest less than now, on the left tool
+        u.robot._raw_force = lambda: np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        for _ in range(3):
+            env.step(np.zeros(10, np.float32))
+        f = u.tool_forces()
+        assert f[0, 0] == pytest.approx(2.0, abs=0.05) and np.abs(f[1]).max() == 0  # low-passed, settled
+    finally:
+        env.close()
+
+
 def test_the_servo_loop_is_ur_rtdes_at_the_rigs_rate(tmp_path):
     env = make(write_rig(tmp_path))
     try:

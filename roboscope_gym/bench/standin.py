@@ -99,6 +99,7 @@ def _plot(path: Path, runs: dict, period_ms: float) -> None:
                     label=f"{'simulation' if backend == 'sim' else 'ur_rtde stand-in'}" if i == 0 else None)
     ax.axvline(2.0, color="r", ls=":", lw=1, label="jitter target 2 ms")
     ax.set_xscale("symlog", linthresh=0.1)
+    ax.set_xlim(left=0)
     ax.set_xlabel(f"tick start minus deadline (ms; the period is {period_ms:.0f} ms)")
     ax.set_ylabel("fraction of ticks")
     ax.set_title("Loop period jitter: simulation vs. the ur_rtde stand-in")

@@ -288,6 +288,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         #: the actual state beyond the last period's commanded motion (rad; `_robot_tick`)
         self.divergence = 0.0
         self._cmd_step = np.zeros((2, 6))
+        self._wrist_force = np.zeros((2, 3))
         if rig is not None:
             from roboscope_gym.backends.ur import UrBackend
 
@@ -382,6 +383,10 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def tool_forces(self) -> np.ndarray:
         """(2, 3) contact force (N, world frame) that everything else exerts on each tool's jaws:
         what a Touch device renders as force feedback."""
+        if self.robot is not None:
+            # the real arms: the wrist's force reading (the TCP force, less its value at the episode's
+            # start, low-passed; world frame), which the Touch device scales and clamps as in the sim
+            return self._wrist_force.copy()
         if self._jaw_owner is None:  # per geom: the tool whose jaw it is, or -1
             self._jaw_owner = geom_owners(self.model, ("jaw_a", "jaw_b"))
         return contact_forces(self.model, self.data, self._jaw_owner)
@@ -498,6 +503,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
                 "Something the twin does not know of may block the arm, or the rig file's base or TCP is off.", ARM_NAMES[k]))
             return ""
         self._mirror(state)
+        self._wrist_force = state.force
         # the wrist force cannot tell the port's part from the rest: the port's peak is unknown (NaN)
         np.maximum(self._force_peak[1], np.einsum("ij,ij->i", state.force, state.force), out=self._force_peak[1])
         self._force_peak[0] = np.nan

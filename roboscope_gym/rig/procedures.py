@@ -223,10 +223,11 @@ def connect_arm(rig: Rig, arm: str) -> RigArm:
     the real arm (or URSim) at its `ip`; "standin" is the MuJoCo stand-in of ur_rtde."""
     a = rig.arm(arm)
     if rig.robot.interface == "standin":
-        # hook: the stand-in of ur_rtde (roboscope_gym.hardware.standins.ur_rtde) plugs in here
-        raise NotImplementedError(
-            "the stand-in arm (robot.interface = \"standin\") is not wired into the set-up procedures yet: "
-            "practise with --backend sim, or use the real arms (interface = \"ur_rtde\")")
+        # the ur_rtde stand-in cannot be moved by hand (no freedrive) and its wrist force has no
+        # gravity in it: the procedures' practice run is the twin's (--backend sim)
+        raise RigArmError(
+            "the stand-in arm (robot.interface = \"standin\") cannot be guided by hand: practise the procedure with "
+            "--backend sim, or run it on the real arms (interface = \"ur_rtde\")")
     return connect_ur(a.ip, arm)
 
 

@@ -206,6 +206,21 @@ def test_rerecord_next_and_stop(tmp_path, capfd):
     assert "libx264" not in err and "Map:" not in err, err[-1000:]
 
 
+def test_an_episode_ended_in_its_first_step_is_not_kept_and_the_dataset_stays_loadable(tmp_path):
+    """LeRobot 0.6's statistics of a (5, 2) feature are (5, 2) for a one-frame episode and (2,) for
+    longer ones, and then the dataset's aggregate fails: such an episode is discarded, and said so."""
+    root = tmp_path / "short"
+    cfg = SessionConfig(task=TASK, root=root, episodes=2, device="expert", realtime=False, episode_time_s=1.0,
+                        image_size=SMALL, vcodec="h264", cameras=())
+    env = make_env(cfg)
+    dev = ScriptedEvents(expert_device(env), {(0, 10): NEXT, (1, 0): NEXT, (2, 3): NEXT})
+    out = record_session(cfg, dev, env=env)
+    assert [e["frames"] for e in out["episodes"]] == [11, 4]
+    assert [e["seed"] for e in out["episodes"]] == [0, 1]  # the one-frame attempt's seed is recorded again
+    assert out["discarded_one_frame"] == ["next"]
+    assert _load(root).meta.total_frames == 15
+
+
 class Unplugged(InputDevice):
     """A device that fails mid-episode, as an unplugged stylus does."""
 

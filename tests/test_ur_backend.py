@@ -188,9 +188,11 @@ def test_the_standin_honours_the_real_libraries_methods():
             if name.startswith("_") or not callable(fn):
                 continue
             doc = getattr(real, name).__doc__.strip().splitlines()
-            line = next(x for x in doc if x.startswith(name + "("))
-            theirs = _signature(line)
             mine = [(p.name, p.default) for p in list(inspect.signature(fn).parameters.values())[1:]]
+            # an overloaded method lists each overload as "1. name(...)": the one with our parameters
+            lines = [re.sub(r"^\d+\. ", "", x) for x in doc if re.match(rf"(\d+\. )?{name}\(self", x)]
+            line = next((x for x in lines if len(_signature(x)) == len(mine)), lines[0])
+            theirs = _signature(line)
             assert len(mine) == len(theirs), (name, mine, theirs)
             for (m, md), (t, td) in zip(mine, theirs):
                 if not t.startswith("arg"):

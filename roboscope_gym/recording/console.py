@@ -192,6 +192,9 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
             if view is not None:
                 view.close()
     n = len(summary["episodes"])
+    if summary.get("discarded_one_frame"):
+        console.print(f"[yellow]{len(summary['discarded_one_frame'])} episode(s) ended in their first step "
+                      f"({', '.join(summary['discarded_one_frame'])}) and were not kept: LeRobot's statistics need two frames")
     from roboscope_gym.recording.video import video_backend
 
     console.print(f"saved {n} episode(s) to {root}; load with LeRobotDataset({cfg.dataset_repo_id!r}, root={str(root)!r}, "

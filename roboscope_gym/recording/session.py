@@ -98,6 +98,8 @@ class SessionConfig:
         return SCORECARD_S if self.realtime else 0.0
 
 
+#: the shortest episode kept (frames): see `record_session`
+MIN_EPISODE_FRAMES = 2
 #: the scorecard's default time on screen in real-time sessions (s)
 SCORECARD_S = 5.0
 
@@ -158,6 +160,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     max_frames = env.max_episode_steps if cfg.episode_time_s is None else int(round(cfg.episode_time_s / env.dt))
     loop = TeleopLoop(env, device, realtime=cfg.realtime)
     saved: list[EpisodeInfo] = []
+    short: list[str] = []  # the end reasons of episodes too short to keep (one frame)
     stopped = False
     t_start = time.perf_counter()
     renders = None
@@ -251,6 +254,18 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 writer.discard()
                 continue
             finish_jobs(pending)  # the last frame's saving (and drawing) that no next step will run
+            if frames < MIN_EPISODE_FRAMES:
+                # LeRobot 0.6's statistics of a multi-dimensional feature have another shape for a
+                # one-frame episode than for longer ones, and the dataset's aggregate then fails:
+                # such an episode (ended in its first step) is not kept, and said so
+                writer.discard()
+                short.append(reason)
+                if reason == "hardware_stop" and not (cfg.recovery is not None
+                                                      and cfg.recovery(env, f.info["hardware_stop"], None)):
+                    stopped = True
+                if stopped:
+                    break
+                continue
             card = _scorecard(live, reason, reference, cfg.root, k)
             info = EpisodeInfo(
                 episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task,
@@ -285,7 +300,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             if renders is not None:
                 renders.close()
     return {"root": str(cfg.root), "repo_id": cfg.dataset_repo_id, "episodes": [i.__dict__ for i in saved],
-            "stopped": stopped, "wall_s": time.perf_counter() - t_start}
+            "stopped": stopped, "wall_s": time.perf_counter() - t_start, "discarded_one_frame": short}
 
 
 def _assist_arrays(device) -> dict:

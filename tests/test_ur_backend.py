@@ -121,6 +121,47 @@ def test_the_servo_loop_is_ur_rtdes_at_the_rigs_rate(tmp_path):
         env.close()
 
 
+def test_reset_returns_the_tools_through_their_ports_never_by_a_joint_move(tmp_path):
+    """Between episodes the tools go back to the start through the ports (servoJ through the RCM
+    controller): the actual shafts stay on their pivots all the way; a tool out of its port is refused."""
+    from roboscope_gym.rcm import geometry as geo
+
+    env = make(write_rig(tmp_path))
+    try:
+        env.reset(seed=0)
+        u = env.unwrapped
+        w = u.robot.world
+        home_tips = [u.tool_tip(k) for k in range(2)]
+        for _ in range(40):
+            env.step(MOVE)
+        moved = max(np.linalg.norm(u.tool_tip(k) - home_tips[k]) for k in range(2))
+        assert moved > 0.01
+        worst = []
+        orig = w._publish
+
+        def watch():  # the RCM error of the stand-in's actual shafts, every controller period
+            orig()
+            for k in range(2):
+                R, p = w.sim.site_pose(w.sim.index[k].flange_site)
+                worst.append(float(geo.rcm_error(R, p, u.system.ports[k])))
+        w._publish = watch
+        env.reset(seed=1)
+        w._publish = orig
+        assert len(worst) > 100 and max(worst) < 5e-4  # on the pivot (the port leaves 1.5 mm)
+        assert max(np.linalg.norm(u.tool_tip(k) - home_tips[k]) for k in range(2)) < 1e-3
+        assert not any(what == "moveJ" for a in w.arms for _, what in a.log)
+        # a tool taken out of its port (by hand, between sessions) is refused with what to do
+        j = w.sim.index[0]
+        w.sim.data.qpos[j.qpos[1]] -= 0.3
+        w.arms[0].hold = w.sim.data.qpos[j.qpos].copy()
+        w.sleep_until(w.now() + 0.1)
+        with pytest.raises(HardwareError, match="not through the port") as e:
+            env.reset()
+        assert e.value.reason == "not_in_port" and e.value.arm == "left"
+    finally:
+        env.close()
+
+
 def test_backend_option_errors_name_the_problem(tmp_path):
     with pytest.raises(ValueError, match="needs rig="):
         gym.make("RoboScope/TargetTouch-v0", backend="ur")
@@ -412,9 +453,10 @@ def test_record_backend_ur_keeps_every_finished_episode_and_recovers(tmp_path):
     from roboscope_gym.recording.durability import saved_episodes
 
     # the stand-in's virtual clock (its periods pass as the host waits them out): the fault falls in
-    # the second episode whatever this machine's load (the first one and the move back take ~2.6 s)
+    # the second episode whatever this machine's load (it runs from 4.7 to 6.7 s: the first one
+    # and the tools' return through the ports before it)
     path = write_rig(tmp_path, clock="virtual",
-                     faults=[{"kind": "protective_stop", "arm": "right", "at_s": 3.5, "duration_s": 0.5}])
+                     faults=[{"kind": "protective_stop", "arm": "right", "at_s": 5.5, "duration_s": 0.5}])
     root = tmp_path / "ds"
     result = CliRunner().invoke(app, ["record", "--task", "target_touch", "--root", str(root), "--device", "expert",
                                       "-n", "3", "--episode-time", "2.0", "--no-camera", "--backend", "ur",

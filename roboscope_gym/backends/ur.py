@@ -15,8 +15,11 @@ episode as truncated with ``info["hardware_stop"]``, and refuses the next reset 
 (a guided recovery: reconnect, the operator's steps at the teach pendant, the control script
 uploaded again, the watchdog, TCP and payload set again).
 
-`servoStop` comes before any other motion: `reset` stops servoing, then moves to the episode's
-start with a blocking `moveJ` at `reset_speed` (slow, rad/s).
+An episode starts where the tools are (`home`): the arms never make a joint-space move (moveJ)
+with the tools through the ports, which would drag each shaft across its port; the return to the
+start pose streams servoJ through the RCM controller and the guard (`home`: the tip first retracts
+along its shaft to the start's depth, then goes in a straight line to the start tip, the roll
+turning meanwhile, at `home_speed`), with every check of a period on.
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ _ESTOP_BITS = (1 << 5) | (1 << 6) | (1 << 7)
 ROBOT_MODES = {-1: "no controller", 0: "disconnected", 1: "confirm safety", 2: "booting", 3: "power off",
                4: "power on", 5: "idle", 6: "backdrive", 7: "running", 8: "updating firmware"}
 ROBOT_MODE_RUNNING = 7
+#: how close (m) both tips must come to the start tips before an episode starts
+HOME_TOL = 5e-4
 #: how long the recovery waits for a cleared stop to show in the arm's state after the user confirms (s)
 RECOVER_WAIT_S = 3.0
 
@@ -165,33 +170,96 @@ class UrBackend:
 
     # --- the Backend protocol ---------------------------------------------------------------------
 
-    def reset(self, q: np.ndarray) -> BackendState:
-        """servoStop, then a blocking moveJ of each arm to `q` (2 x 6) at `reset_speed`; the TCP
-        force is zeroed at the start pose. Refused while a fault is not recovered."""
+    def prepare(self) -> None:
+        """Before an episode: refused while a fault is not recovered; each arm's status checked,
+        servoStop, and the control script started again where the controller's watchdog stopped it
+        (the host pauses between episodes while the arms are still servoing)."""
         if self.fault is not None:
             raise HardwareError(self.fault.reason, f"{self.fault.message} — the tools are stopped until the fault is "
                                 "cleared: run the guided recovery (env.unwrapped.recover(), or answer the recorder's "
                                 "prompt)", self.fault.arm)
-        s = self.settings
         for k in range(2):
             self._check(k)
             self.ctrl[k].servoStop()
             if not self.ctrl[k].isProgramRunning():
-                # the host paused between episodes while servoing, and the controller's watchdog
-                # stopped the script (as it should): start it again before the move to the start
                 self.ctrl[k].reuploadScript()
                 self._setup(k)
-        for k in range(2):
-            if not self.ctrl[k].moveJ([float(x) for x in q[k]], s.reset_speed, s.reset_accel):
-                raise self._diagnose(k, "the move to the episode's start (moveJ) did not complete")
         self._t_start = None
         self._offset = [math.inf, math.inf]
         self._t0 = self.clock()
+
+    def reset(self, q: np.ndarray) -> BackendState:
+        """The Backend protocol's reset: `prepare`, then the state where the arms are (the ur
+        backend does not move them: `home` brings the tools to a start pose through their ports).
+        The TCP force is zeroed here."""
+        self.prepare()
         self._force0 = self._raw_force()
         self._force[:] = 0.0
         state = self.read()
         self._q_sent = state.q.copy()
         return state
+
+    def home(self, system, q_home: np.ndarray) -> BackendState:
+        """Bring both tools to the start pose `q_home` (2 x 6) through their ports and return the
+        state there. `system` (an `RCMSystem` on this rig's configuration) is reset to the actual
+        joints and streams servoJ each period toward the start tips and rolls: each tip first
+        retracts along its shaft to the start's insertion depth (if deeper), then moves in a
+        straight line to the start tip (inside the box, a convex space), at `home_speed`, the roll
+        turning at `home_roll_rate`. The measured rules and every period's checks run; a tool not
+        through its port (its shaft more than 2 mm from the pivot) is refused with what to do."""
+        from roboscope_gym.rcm import geometry as geo
+
+        s = self.settings
+        state = self.reset(q_home)
+        for i in range(2):
+            R, p = system.kin[i].flange(state.q[i])
+            err = float(geo.rcm_error(R, p, system.ports[i]))
+            if err > 0.002:
+                arm = self.rig.arms[i].name
+                raise HardwareError("not_in_port", f"the {arm} tool's shaft passes {1e3 * err:.1f} mm from its port's pivot: it "
+                                    "is not through the port. Put it through by hand (freedrive on the teach pendant), "
+                                    f"or check [arms.{arm}] port and base_pos in the rig file; then reset again.", arm)
+        system.reset(state.q)
+        goal = [system._tool_at(i, q_home[i]) for i in range(2)]
+        tips = [t.tip.copy() for t in system.targets]
+        rolls = [float(t.roll) for t in system.targets]
+        ports = system.ports
+        waypoints = []
+        for i in range(2):
+            axis = (tips[i] - ports[i]) / max(np.linalg.norm(tips[i] - ports[i]), 1e-9)
+            depth = min(float(np.linalg.norm(tips[i] - ports[i])), float(np.linalg.norm(goal[i][0] - ports[i])))
+            waypoints.append([ports[i] + depth * axis, goal[i][0]])
+        step, roll_step = s.home_speed * self.control_dt, s.home_roll_rate * self.control_dt
+        end = self.clock() + s.home_timeout_s
+        while True:
+            done = True
+            for i in range(2):
+                while waypoints[i] and np.linalg.norm(waypoints[i][0] - tips[i]) <= 1e-9:
+                    waypoints[i].pop(0)
+                if waypoints[i]:
+                    gap = waypoints[i][0] - tips[i]
+                    tips[i] = tips[i] + gap * min(1.0, step / float(np.linalg.norm(gap)))
+                    done = False
+                dr = (goal[i][1] - rolls[i] + math.pi) % (2 * math.pi) - math.pi
+                rolls[i] += max(-roll_step, min(roll_step, dr))
+                done = done and abs(dr) <= roll_step
+            self.begin_period()
+            state = self.read()
+            seen = system.observe(state.q, state.force)
+            if seen is not None and seen.stopped.any():
+                e = next(e for e in seen.events if e.level == "stop")
+                self.halt()
+                raise HardwareError("homing", f"the move back to the start pose was stopped: {e.message}. Clear the box "
+                                    "(a task object in the way?), then reset again.", e.arm)
+            actual = np.array([system.kin[i].tip(state.q[i]) for i in range(2)])
+            if done and np.abs(actual - np.array([g[0] for g in goal])).max() < HOME_TOL and np.abs(state.qd).max() < 1e-3:
+                return state
+            if self.clock() > end:
+                self.halt()
+                raise HardwareError("homing", f"the tools did not reach the start pose within {s.home_timeout_s:g} s "
+                                    "(home_timeout_s in the rig file); both tools stopped.")
+            res = system.track(np.array(tips), np.array(rolls))
+            self.send(res.q, res.qd, res.jaw)
 
     def begin_period(self) -> None:
         """Start a control period: wait out the last one (`waitPeriod`). The periods keep a fixed
@@ -350,6 +418,11 @@ class UrBackend:
                     break
                 # the pendant's action reaches the RTDE state within a few periods: wait for it
                 self._wait_for(lambda: not (r.isEmergencyStopped() or r.isProtectiveStopped()), RECOVER_WAIT_S)
+            for _ in range(3):  # the state must arrive again (a stalled link, dropped packets)
+                if self._wait_for(lambda: self._fresh(k), RECOVER_WAIT_S):
+                    break
+                guide.step(f"The {arm.name} UR3's state does not arrive ({arm.ip}): check the network cable and "
+                           "that nothing else loads the network or this computer, then confirm to try again.")
             if not c.isProgramRunning():
                 guide.info(f"Uploading the control script to the {arm.name} UR3 again ...")
                 c.reuploadScript()
@@ -360,6 +433,12 @@ class UrBackend:
         self.fault = None
         self._t_start = None
         guide.info("Both arms are ready.")
+
+    def _fresh(self, k: int) -> bool:
+        """Arm `k`'s state advances: its controller timestamp moves within three periods."""
+        r = self.recv[k]
+        t0 = float(r.getTimestamp())
+        return self._wait_for(lambda: float(r.getTimestamp()) > t0, 3 * self.control_dt)
 
     def _wait_for(self, ready, timeout_s: float) -> bool:
         """Poll `ready()` every 50 ms for up to `timeout_s` (on the stand-in's clock where it plays)."""

@@ -402,8 +402,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
         for t in self.system.targets:
             t.opening = 0.0
         if self.robot is not None:
-            # the arms move to the start (servoStop, then moveJ); control starts from where they are
-            q0 = self.system.reset(self.robot.reset(q0).q)
+            # the tools return to the start through their ports (servoJ through the RCM controller);
+            # control starts from where they are
+            q0 = self.system.reset(self.robot.home(self.system, q0).q)
             self.hardware_fault = None
             self._cmd_step = np.zeros((2, 6))
         self.sim.reset(q0)

@@ -74,9 +74,11 @@ class RobotSettings:
     stale_s: float = 0.024
     #: predicted (twin) against actual joints, any joint, beyond this stops the tools (rad)
     divergence_rad: float = 0.01
-    #: moveJ to an episode's start pose (servoStop first): leading joint's speed and acceleration
-    reset_speed: float = 0.3  # rad/s
-    reset_accel: float = 0.5  # rad/s^2
+    #: the return to an episode's start pose through the ports (`UrBackend.home`): the tips' speed
+    #: (m/s), the roll's rate (rad/s), and how long it may take (s)
+    home_speed: float = 0.02
+    home_roll_rate: float = 0.5
+    home_timeout_s: float = 20.0
     #: TCP force estimate low-pass (the Touch's haptic feedback and the force rule read it), Hz
     force_cutoff_hz: float = 20.0
 
@@ -252,8 +254,9 @@ def parse_rig(raw: dict, path: Path | None = None) -> Rig:
         watchdog_hz=_number(r, "watchdog_hz", d.watchdog_hz, "robot", path, 1.0, rate),
         stale_s=_number(r, "stale_s", d.stale_s, "robot", path, 1.5 / rate, 0.5),
         divergence_rad=_number(r, "divergence_rad", d.divergence_rad, "robot", path, 1e-4, 0.5),
-        reset_speed=_number(r, "reset_speed", d.reset_speed, "robot", path, 0.01, 1.05),
-        reset_accel=_number(r, "reset_accel", d.reset_accel, "robot", path, 0.01, 1.4),
+        home_speed=_number(r, "home_speed", d.home_speed, "robot", path, 0.001, 0.05),
+        home_roll_rate=_number(r, "home_roll_rate", d.home_roll_rate, "robot", path, 0.01, 1.5),
+        home_timeout_s=_number(r, "home_timeout_s", d.home_timeout_s, "robot", path, 1.0, 120.0),
         force_cutoff_hz=_number(r, "force_cutoff_hz", d.force_cutoff_hz, "robot", path, 0.1, rate / 2),
     )
     arms_raw = raw.get("arms")

@@ -558,7 +558,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.system.stop()
         if self.hardware_fault is None:
             self.hardware_fault = e
-            self.events.append(SafetyEvent(HARDWARE_RULE, e.arm or "both", "stop", float("nan"), float("nan"), e.message,
+            # the event's message is short (the window's line); info["hardware_stop"] has it whole
+            where = f"the {e.arm} arm" if e.arm else "the arms"
+            self.events.append(SafetyEvent(HARDWARE_RULE, e.arm or "both", "stop", float("nan"), float("nan"),
+                                           f"{e.reason.replace('_', ' ')} on {where}: both tools stopped "
+                                           "(what to do: the recorder's prompt, or info['hardware_stop'])",
                                            self.system.ticks))
 
     def recover(self, guide=None) -> None:

@@ -599,3 +599,17 @@ def test_terminal_guide_confirms_and_aborts():
     with pytest.raises(RecoveryAborted, match="no terminal"):
         TerminalGuide(input_fn=lambda p: (_ for _ in ()).throw(EOFError()), print_fn=lines.append).step("x")
     assert math.isfinite(PERIOD)
+
+
+def test_bench_standin_measures_both_loops_and_writes_its_figures(tmp_path):
+    from rich.console import Console
+
+    from roboscope_gym.bench import standin
+
+    runs = standin.run_all(tmp_path, task="target_touch", seconds=2.0, rounds=1, console=Console(quiet=True))
+    for backend in ("sim", "ur"):
+        s = runs[backend][0]
+        assert s["ticks"] == 250 and len(s["jitter_samples_ms"]) == 250
+        assert 0 <= s["jitter_ms"]["median"] < 8.0  # it ran on the wall clock, period by period
+    assert runs["ur"][0]["divergence_mrad"]["max"] < 10.0
+    assert (tmp_path / "standin_bench.json").is_file() and (tmp_path / "standin_bench.png").stat().st_size > 10_000

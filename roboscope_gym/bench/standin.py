@@ -20,36 +20,26 @@ from roboscope_gym.serialize import write_json
 
 
 def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -> dict:
-    from roboscope_gym.bench.teleop import SyntheticKeys
+    from roboscope_gym.bench.teleop import synthetic_run
     from roboscope_gym.envs.base import RoboScopeEnv
-    from roboscope_gym.teleop.loop import TeleopLoop
 
     env = RoboScopeEnv(task, backend=backend, rig=rig)
+    divergence = []
+
+    def on_frame(f):
+        if "hardware_stop" in f.info:
+            raise RuntimeError(f"the stand-in stopped: {f.info['hardware_stop']['message']}")
+        divergence.append(env.divergence)
+
     try:
-        env.reset(seed=0)
-        dev = SyntheticKeys()
-        loop = TeleopLoop(env, dev, realtime=True)
-        divergence = []
-        with dev:
-            for _ in range(5):  # warm up
-                loop.run_step()
-            loop.reset_stats()
-            loop.start()
-            for _ in range(int(seconds / env.dt)):
-                f = loop.run_step()
-                divergence.append(env.divergence)
-                if f.terminated or f.truncated:
-                    if "hardware_stop" in f.info:
-                        raise RuntimeError(f"the stand-in stopped: {f.info['hardware_stop']['message']}")
-                    env.reset()
-                    loop.start()
-        out = loop.stats.summary()
-        out["jitter_samples_ms"] = (1e3 * np.asarray(loop.stats.jitter)).tolist()
-        if backend == "ur":
-            out["divergence_mrad"] = {"median": 1e3 * float(np.median(divergence)), "max": 1e3 * float(np.max(divergence))}
-        return out
+        stats = synthetic_run(env, seconds, on_frame)
     finally:
         env.close()
+    out = stats.summary()
+    out["jitter_samples_ms"] = (1e3 * np.asarray(stats.jitter)).tolist()
+    if backend == "ur":
+        out["divergence_mrad"] = {"median": 1e3 * float(np.median(divergence)), "max": 1e3 * float(np.max(divergence))}
+    return out
 
 
 def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 10.0, rounds: int = 2, console=None) -> dict:

@@ -77,9 +77,20 @@ def check_args(task: str, rate_hz: float | None = None) -> None:
 
 def latency(task: str, seconds: float, rate_hz: float | None = None) -> dict:
     from roboscope_gym.envs.base import RoboScopeEnv
-    from roboscope_gym.teleop.loop import TeleopLoop
 
     env = RoboScopeEnv(task, control_rate_hz=rate_hz)
+    try:
+        return synthetic_run(env, seconds).summary()
+    finally:
+        env.close()
+
+
+def synthetic_run(env, seconds: float, on_frame=None):
+    """`seconds` of the real-time teleoperation loop on `env` driven by `SyntheticKeys`, after five
+    warm-up steps; an episode that ends starts again. `on_frame(frame)` sees every step. Returns
+    the loop's `LoopStats`."""
+    from roboscope_gym.teleop.loop import TeleopLoop
+
     env.reset(seed=0)
     dev = SyntheticKeys()
     loop = TeleopLoop(env, dev, realtime=True)
@@ -90,10 +101,12 @@ def latency(task: str, seconds: float, rate_hz: float | None = None) -> dict:
         loop.start()
         for _ in range(int(seconds / env.dt)):
             f = loop.run_step()
+            if on_frame is not None:
+                on_frame(f)
             if f.terminated or f.truncated:
                 env.reset()
-    env.close()
-    return loop.stats.summary()
+                loop.start()
+    return loop.stats
 
 
 def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h264", rate_hz: float | None = None) -> dict:

@@ -613,3 +613,62 @@ def test_bench_standin_measures_both_loops_and_writes_its_figures(tmp_path):
         assert 0 <= s["jitter_ms"]["median"] < 8.0  # it ran on the wall clock, period by period
     assert runs["ur"][0]["divergence_mrad"]["max"] < 10.0
     assert (tmp_path / "standin_bench.json").is_file() and (tmp_path / "standin_bench.png").stat().st_size > 10_000
+
+
+RECORDED_FAULTS = {  # fault -> (its options, the reason the saved episode carries)
+    "protective_stop": ({}, "protective_stop"),
+    "emergency_stop": ({}, "emergency_stop"),
+    "drop_connection": ({"duration_s": 0.3}, "connection_lost"),
+    "stall": ({"duration_s": 0.3}, "stale_state"),
+    "drop_packets": ({"count": 10}, "stale_state"),
+    "push_joint": ({"joint": 5}, "divergence"),
+    "jaw_no_answer": ({}, "jaw_no_answer"),
+}
+
+
+@pytest.mark.parametrize("kind", list(RECORDED_FAULTS))
+def test_a_recording_keeps_every_finished_episode_through_each_fault(tmp_path, kind):
+    """Each fault in the first episode of a two-episode recording: that episode is saved, truncated,
+    with the reason; the operator's recovery lets the second one record; the dataset loads."""
+    from roboscope_gym.recording.session import SessionConfig, make_env, open_device, record_session
+
+    options, reason = RECORDED_FAULTS[kind]
+    path = write_rig(tmp_path, faults=[{"kind": kind, "arm": "left", "at_s": 1.0, **options}])
+    if kind == "jaw_no_answer":
+        # a Dynamixel read every period (the Arduino's hobby servo answers only when sent a new target)
+        path.write_text(path.read_text().replace('[jaws.left]\ndriver = "none"', '[jaws.left]\ndriver = "standin_dynamixel"\n'
+                                                 'device = "/dev/ttyUSB0"\nclosed_ticks = 2000\nopen_ticks = 2600\n'
+                                                 'read_period_s = 0.0'))
+    calls = []
+
+    def recovery(env, stop, episode):
+        calls.append((stop["reason"], episode))
+        w = env.robot.world
+
+        def operator(text):
+            if "protective stop" in text:
+                w.operator_unlock("left")
+            elif "emergency-stopped" in text:
+                w.operator_release_estop("left")
+            elif "does not answer" in text or "does not arrive" in text:
+                w.sleep_until(w.now() + 0.3)
+        if kind == "jaw_no_answer":  # the operator plugs the jaw's cable back in
+            jaw = env.robot.jaws[0]
+            jaw.sdk.servo(jaw.device, jaw.servo_id).not_answering = False
+        env.recover(ScriptedGuide(operator))
+        return True
+
+    cfg = SessionConfig(task="target_touch", root=tmp_path / "ds", episodes=2, device="expert", realtime=True,
+                        episode_time_s=2.0, cameras=(), backend="ur", rig=path, recovery=recovery)
+    env = make_env(cfg)
+    try:
+        out = record_session(cfg, open_device("expert", env), env=env)
+    finally:
+        env.close()
+    eps = out["episodes"]
+    assert [e["end_reason"] for e in eps] == ["hardware_stop", "time"], eps
+    assert eps[0]["hardware_stop"]["reason"] == reason and calls == [(reason, 0)]
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    ds = LeRobotDataset("local/ds", root=tmp_path / "ds")
+    assert ds.num_episodes == 2 and ds.meta.total_frames == eps[0]["frames"] + eps[1]["frames"]

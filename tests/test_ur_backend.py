@@ -150,6 +150,16 @@ def test_reset_returns_the_tools_through_their_ports_never_by_a_joint_move(tmp_p
         assert len(worst) > 100 and max(worst) < 5e-4  # on the pivot (the port leaves 1.5 mm)
         assert max(np.linalg.norm(u.tool_tip(k) - home_tips[k]) for k in range(2)) < 1e-3
         assert not any(what == "moveJ" for a in w.arms for _, what in a.log)
+        # an episode that ended with a shaft off its pivot (an RCM stop): the return brings it back
+        j = w.sim.index[0]
+        w.sim.data.qpos[j.qpos[1]] += 0.012
+        w.arms[0].hold, w.arms[0].servo_target = w.sim.data.qpos[j.qpos].copy(), None
+        w.sleep_until(w.now() + 0.1)
+        R, p = w.sim.site_pose(j.flange_site)
+        assert geo.rcm_error(R, p, u.system.ports[0]) > 8e-4
+        env.reset(seed=2)
+        R, p = w.sim.site_pose(j.flange_site)
+        assert geo.rcm_error(R, p, u.system.ports[0]) < 2e-4
         # a tool taken out of its port (by hand, between sessions) is refused with what to do
         j = w.sim.index[0]
         w.sim.data.qpos[j.qpos[1]] -= 0.3

@@ -211,9 +211,13 @@ class UrBackend:
 
         s = self.settings
         state = self.reset(q_home)
+
+        def rcm(q):
+            return [float(geo.rcm_error(*system.kin[i].flange(q[i]), system.ports[i])) for i in range(2)]
+
+        start_rcm = rcm(state.q)
         for i in range(2):
-            R, p = system.kin[i].flange(state.q[i])
-            err = float(geo.rcm_error(R, p, system.ports[i]))
+            err = start_rcm[i]
             if err > 0.002:
                 arm = self.rig.arms[i].name
                 raise HardwareError("not_in_port", f"the {arm} tool's shaft passes {1e3 * err:.1f} mm from its port's pivot: it "
@@ -248,6 +252,13 @@ class UrBackend:
             seen = system.observe(state.q, state.force)
             if seen is not None and seen.stopped.any():
                 e = next(e for e in seen.events if e.level == "stop")
+                now_rcm = rcm(state.q)
+                if all(x.rule == "rcm_measured" for x in seen.events if x.level == "stop") and all(
+                        now_rcm[i] <= start_rcm[i] + 2e-4 for i in range(2)):
+                    # the episode ended with a shaft off its pivot (an RCM stop): the first periods
+                    # bring it back; the stop acts only if the error grows past where it started
+                    e = None
+            if seen is not None and seen.stopped.any() and e is not None:
                 self.halt()
                 raise HardwareError("homing", f"the move back to the start pose was stopped: {e.message}. Clear the box "
                                     "(a task object in the way?), then reset again.", e.arm)

@@ -63,6 +63,9 @@ class _Arm:
     watchdog_hz: float | None = None
     last_input: float = 0.0
     servo_target: np.ndarray | None = None  # the latest delivered servoJ target
+    servo_velocity: np.ndarray | None = None  # its rate from the one before (rad/s)
+    servo_at: float = 0.0  # when it arrived (controller time)
+    fresh: bool = False  # a target arrived in this period
     hold: np.ndarray | None = None  # where a stop holds the arm
     move: tuple | None = None  # moveJ: (t0, T, q0, q1)
     blocked: int | None = None  # a joint blocked by an obstacle the twin does not know of
@@ -194,15 +197,16 @@ class StandInWorld:
     # --- the controllers' cycle -------------------------------------------------------------------
 
     def advance(self) -> None:
-        """Run every controller period that has passed on the clock."""
-        target = self.now()
-        while self.t + self.period <= target + 1e-9:
+        """Run every controller period that has passed on the clock, including those that pass
+        while catching up (a real controller keeps publishing: the newest state is never older than
+        a period when the call returns)."""
+        while self.t + self.period <= self.now() + 1e-9:
             self._cycle()
 
     def _stop_arm(self, k: int) -> None:
         a = self.arms[k]
         a.hold = self.sim.read().q[k].copy()
-        a.servo_target, a.move = None, None
+        a.servo_target, a.servo_velocity, a.move = None, None, None
 
     def _cycle(self) -> None:
         t1 = self.t + self.period
@@ -242,10 +246,15 @@ class StandInWorld:
                     a.move, a.hold = None, qg.copy()
             elif a.servo_target is not None and a.program:
                 q[k] = a.servo_target
+                if not a.fresh and a.servo_velocity is not None:
+                    # no command this period (the host was late): the target goes on at its last rate,
+                    # for at most one period (what servoJ's lookahead smooths; a named simplification)
+                    q[k] = a.servo_target + a.servo_velocity * min(t1 - a.servo_at, self.period)
             elif a.hold is not None:
                 q[k] = a.hold
             else:
                 q[k] = q_now[k]
+            a.fresh = False
             if a.blocked is not None:
                 q[k, a.blocked] = a.blocked_at
         qd = (q - self._q_cmd) / self.period
@@ -268,7 +277,10 @@ class StandInWorld:
             if self.t_origin is None:
                 self.t_origin = t
             if a.program and not (a.protective or a.estop or a.teach):
-                a.servo_target, a.move = np.asarray(payload, float), None
+                new = np.asarray(payload, float)
+                if a.servo_target is not None and t > a.servo_at:
+                    a.servo_velocity = (new - a.servo_target) / max(t - a.servo_at, self.period)
+                a.servo_target, a.servo_at, a.fresh, a.move = new, t, True, None
             a.last_input = t
         elif kind == "kick":
             a.last_input = t

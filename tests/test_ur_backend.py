@@ -67,6 +67,14 @@ def test_ur_env_has_the_sims_spaces_and_follows_the_twin(tmp_path):
         obs, _ = env.reset(seed=0)
         assert env.observation_space.contains(obs)
         u = env.unwrapped
+        # the stand-in's box is set up as the twin's task placed it (a person does it on the trainer)
+        import mujoco
+
+        m = u.sim.model
+        free = [m.jnt_qposadr[j] for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+        assert len(free) == 6  # the six pegs
+        for a in free:
+            np.testing.assert_allclose(u.robot.world.sim.data.qpos[a:a + 7], u.sim.data.qpos[a:a + 7], atol=1e-9)
         div = []
         for _ in range(25):  # one second of the arms moving
             obs, r, term, trunc, info = env.step(MOVE)

@@ -20,23 +20,46 @@ from roboscope_gym.serialize import write_json
 
 
 def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -> dict:
+    """One run of the loop; on the stand-in every stop is counted by its cause (a measured safety
+    stop, a hardware stop, a refused return to the start), the recovery runs and the loop goes on."""
     from roboscope_gym.bench.teleop import synthetic_run
     from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.hardware.errors import HardwareError
+    from roboscope_gym.hardware.recovery import ScriptedGuide
 
     env = RoboScopeEnv(task, backend=backend, rig=rig)
-    divergence = []
+    divergence: list[float] = []
+    stops: dict[str, int] = {}
+
+    def count(key: str) -> None:
+        stops[key] = stops.get(key, 0) + 1
 
     def on_frame(f):
-        if "hardware_stop" in f.info:
-            raise RuntimeError(f"the stand-in stopped: {f.info['hardware_stop']['message']}")
         divergence.append(env.divergence)
+        if "hardware_stop" in f.info:
+            count(f"hardware: {f.info['hardware_stop']['reason']}")
+        elif "safety_stop" in f.info:
+            count(f"safety: {f.info['safety_stop']['rule']}")
+
+    def reset(e):
+        for _ in range(3):
+            try:
+                if e.hardware_fault is not None or (e.robot is not None and e.robot.fault is not None):
+                    e.recover(ScriptedGuide())
+                e.reset()
+                return
+            except HardwareError as err:
+                count(f"reset refused: {err.reason}")
+                e.robot.fault = err
+        raise RuntimeError(f"the stand-in could not start an episode: {stops}")
 
     try:
-        stats = synthetic_run(env, seconds, on_frame)
+        stats = synthetic_run(env, seconds, on_frame, reset if backend == "ur" else None)
     finally:
         env.close()
     out = stats.summary()
     out["jitter_samples_ms"] = (1e3 * np.asarray(stats.jitter)).tolist()
+    out["stops"] = stops
     if backend == "ur":
         out["divergence_mrad"] = {"median": 1e3 * float(np.median(divergence)), "max": 1e3 * float(np.max(divergence))}
     return out
@@ -58,13 +81,15 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 10.0, ro
             with console.status(f"round {r + 1} of {rounds}: {seconds:.0f} s of the loop on backend {backend}"):
                 runs[backend].append(loop_run(task, seconds, backend, rig if backend == "ur" else None))
     t = Table(title=f"Teleoperation loop, {task}: the simulation against the ur_rtde stand-in (ms; {rounds} rounds)")
-    for c in ("backend", "round", "jitter median", "jitter p99", "jitter max", "tick median", "tick p99", "overruns"):
+    for c in ("backend", "round", "jitter median", "jitter p99", "jitter max", "tick median", "tick p99", "overruns",
+              "stops"):
         t.add_column(c, justify="right")
     for backend, rs in runs.items():
         for i, s in enumerate(rs):
             J, T = s["jitter_ms"], s["tick_ms"]
             t.add_row(backend, str(i + 1), f"{J['median']:.3f}", f"{J['p99']:.3f}", f"{J['max']:.3f}",
-                      f"{T['median']:.3f}", f"{T['p99']:.3f}", str(s["overruns"]))
+                      f"{T['median']:.3f}", f"{T['p99']:.3f}", str(s["overruns"]),
+                      ", ".join(f"{k} x{v}" for k, v in s["stops"].items()) or "none")
     console.print(t)
     div = [s["divergence_mrad"] for s in runs["ur"]]
     console.print("twin's divergence from the stand-in (mrad): " + ", ".join(f"median {d['median']:.3f}, max {d['max']:.3f}" for d in div))

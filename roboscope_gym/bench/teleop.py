@@ -85,10 +85,10 @@ def latency(task: str, seconds: float, rate_hz: float | None = None) -> dict:
         env.close()
 
 
-def synthetic_run(env, seconds: float, on_frame=None):
+def synthetic_run(env, seconds: float, on_frame=None, reset=None):
     """`seconds` of the real-time teleoperation loop on `env` driven by `SyntheticKeys`, after five
-    warm-up steps; an episode that ends starts again. `on_frame(frame)` sees every step. Returns
-    the loop's `LoopStats`."""
+    warm-up steps; an episode that ends starts again (`reset(env)` if given, else `env.reset()`).
+    `on_frame(frame)` sees every step. Returns the loop's `LoopStats`."""
     from roboscope_gym.teleop.loop import TeleopLoop
 
     env.reset(seed=0)
@@ -104,7 +104,7 @@ def synthetic_run(env, seconds: float, on_frame=None):
             if on_frame is not None:
                 on_frame(f)
             if f.terminated or f.truncated:
-                env.reset()
+                (reset or (lambda e: e.reset()))(env)
                 loop.start()
     return loop.stats
 

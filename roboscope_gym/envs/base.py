@@ -410,6 +410,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.sim.reset(q0)
         self.exercise.reset(self.view, self.np_random)
         mujoco.mj_forward(self.model, self.data)
+        if self.robot is not None and self.robot.world is not None:
+            self.robot.world.set_up_like(self.sim)  # the stand-in's box set up as the task's layout
         self.elapsed = 0.0
         self.events = []
         self._force_peak[:] = 0.0
@@ -492,10 +494,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
         except HardwareError as e:
             self._hardware_stop(e)
             return ""
-        # the twin's prediction of this state, less the last period's commanded motion: the state
-        # packet may reflect any part of that period (the controller's cycle and the host's are not
-        # in phase), so up to that much lag is no divergence
-        gap = np.abs(self.sim.data.qpos[self.sim._qpos] - state.q) - self._cmd_step
+        # the twin's prediction of this state, less twice the last period's commanded motion: the
+        # state packet may reflect anything from before that command to a period past it (the
+        # controller's cycle and the host's are not in phase, and a controller that gets no new
+        # target in a period goes on at the last rate, as servoJ's lookahead does): no divergence
+        gap = np.abs(self.sim.data.qpos[self.sim._qpos] - state.q) - 2.0 * self._cmd_step
         self.divergence = float(max(gap.max(), 0.0))
         if self.divergence > robot.settings.divergence_rad:
             k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)

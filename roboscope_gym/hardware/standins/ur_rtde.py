@@ -140,6 +140,30 @@ class StandInWorld:
     def _delay(self) -> float:
         return self.latency + (self.jitter * float(self.rng.random()) if self.jitter else 0.0)
 
+    def set_up_like(self, twin) -> None:
+        """The person at the trainer sets the box up for an episode as the twin's task placed it:
+        every object's pose (and velocity zero) copied from `twin` (a `SimBackend` of the same
+        scene); the arms are left where they are. The real box does not reset itself: without
+        this the stand-in's objects stay where the last episode left them."""
+        self.advance()
+        m, d, td = self.sim.model, self.sim.data, twin.data
+        arms = np.zeros(m.nq, bool)
+        for j in self.sim.index:
+            arms[j.qpos] = True
+            arms[j.jaw_qpos] = True
+        dof_arm = np.zeros(m.nv, bool)
+        for j in self.sim.index:
+            dof_arm[j.dof] = True
+        d.qpos[~arms] = td.qpos[~arms]
+        d.mocap_pos[:], d.mocap_quat[:] = td.mocap_pos, td.mocap_quat
+        jaw_dofs = [m.jnt_dofadr[jid] for jid in range(m.njnt) if m.jnt_qposadr[jid] in
+                    {int(a) for j in self.sim.index for a in j.jaw_qpos}]
+        dof_arm[jaw_dofs] = True
+        d.qvel[~dof_arm] = 0.0
+        import mujoco
+
+        mujoco.mj_forward(m, d)
+
     # --- faults ---------------------------------------------------------------------------------
 
     def inject(self, kind: str, arm: str = "left", duration_s: float = 0.0, count: int = 1, joint: int = 1) -> None:

@@ -306,15 +306,12 @@ def parse_rig(raw: dict, path: Path | None = None) -> Rig:
 def _jaws(raw: dict, path) -> dict[str, dict]:
     if not isinstance(raw, dict):
         raise _err(path, "jaws", f"must be the tables [jaws.left] and [jaws.right], got {raw!r}")
+    from roboscope_gym.hardware.jaw import validate_jaw_spec  # imports no hardware library
+
     _unknown(raw, ARM_NAMES, "jaws", path)
     out = {}
     for name in ARM_NAMES:
         spec = dict(raw.get(name, {"driver": "none"}))
-        try:
-            from roboscope_gym.hardware.jaw import validate_jaw_spec
-        except ImportError:  # the jaw drivers' module is optional at load time
-            out[name] = spec
-            continue
         try:
             out[name] = validate_jaw_spec(spec, name)
         except ValueError as e:

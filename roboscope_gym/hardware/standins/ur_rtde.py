@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from datetime import timedelta
 from types import SimpleNamespace
 
+import mujoco
 import numpy as np
 
 from roboscope_gym.config import ARM_NAMES, RoboScopeConfig
@@ -43,6 +44,8 @@ _GAIN = (100.0, 2000.0)
 ROBOT_MODE_POWER_OFF, ROBOT_MODE_RUNNING = 3, 7
 SAFETY_NORMAL, SAFETY_PROTECTIVE_STOP, SAFETY_ROBOT_EMERGENCY_STOP = 1, 3, 7
 BIT_NORMAL, BIT_PROTECTIVE, BIT_ROBOT_ESTOP, BIT_ESTOP = 1 << 0, 1 << 2, 1 << 6, 1 << 7
+#: MuJoCo joint type -> (qpos, qvel) sizes: free, ball, slide, hinge
+_JOINT_SIZE = {0: (7, 6), 1: (4, 3), 2: (1, 1), 3: (1, 1)}
 
 
 def _refused(hostname: str) -> RuntimeError:
@@ -75,7 +78,6 @@ class _Arm:
     teach: bool = False
     tcp: list = field(default_factory=lambda: [0.0] * 6)
     payload: tuple = (0.0, (0.0, 0.0, 0.0))
-    jaw_silent: bool = False
     log: list = field(default_factory=list)  # (controller time, what arrived): the tests read it
 
 
@@ -142,26 +144,20 @@ class StandInWorld:
 
     def set_up_like(self, twin) -> None:
         """The person at the trainer sets the box up for an episode as the twin's task placed it:
-        every object's pose (and velocity zero) copied from `twin` (a `SimBackend` of the same
-        scene); the arms are left where they are. The real box does not reset itself: without
-        this the stand-in's objects stay where the last episode left them."""
+        every object's pose copied from `twin` (a `SimBackend` of the same scene), at rest; the arms
+        and jaws are left where they are. The real box does not reset itself: without this the
+        stand-in's objects stay where the last episode left them."""
         self.advance()
         m, d, td = self.sim.model, self.sim.data, twin.data
-        arms = np.zeros(m.nq, bool)
-        for j in self.sim.index:
-            arms[j.qpos] = True
-            arms[j.jaw_qpos] = True
-        dof_arm = np.zeros(m.nv, bool)
-        for j in self.sim.index:
-            dof_arm[j.dof] = True
-        d.qpos[~arms] = td.qpos[~arms]
+        tool = {int(a) for j in self.sim.index for a in (*j.qpos, *j.jaw_qpos)}
+        for jid in range(m.njnt):
+            qa, va = m.jnt_qposadr[jid], m.jnt_dofadr[jid]
+            if qa in tool:
+                continue
+            nq, nv = _JOINT_SIZE[int(m.jnt_type[jid])]
+            d.qpos[qa:qa + nq] = td.qpos[qa:qa + nq]
+            d.qvel[va:va + nv] = 0.0
         d.mocap_pos[:], d.mocap_quat[:] = td.mocap_pos, td.mocap_quat
-        jaw_dofs = [m.jnt_dofadr[jid] for jid in range(m.njnt) if m.jnt_qposadr[jid] in
-                    {int(a) for j in self.sim.index for a in j.jaw_qpos}]
-        dof_arm[jaw_dofs] = True
-        d.qvel[~dof_arm] = 0.0
-        import mujoco
-
         mujoco.mj_forward(m, d)
 
     # --- faults ---------------------------------------------------------------------------------
@@ -196,7 +192,6 @@ class StandInWorld:
         elif kind == "block_joint":
             a.blocked, a.blocked_at = joint, float(self.sim.read().q[k, joint])
         elif kind == "jaw_no_answer":
-            a.jaw_silent = True
             if self.on_jaw_fault is not None:
                 self.on_jaw_fault(k)
         else:

@@ -90,6 +90,17 @@ class SimBackend:
             physics(m, d)
         self._q_cmd = q.reshape(2, 6).copy()
 
+    def arm_q(self) -> np.ndarray:
+        """(2, 6) the arms' joints now (a view: read only)."""
+        return self.data.qpos[self._qpos]
+
+    def set_arms(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Put the arms at joints `q` with velocities `qd` (2 x 6), everything else as it is, and
+        recompute the kinematics (the twin mirroring the real arms' actual state)."""
+        self.data.qpos[self._qpos] = q
+        self.data.qvel[self._dof] = qd
+        mujoco.mj_forward(self.model, self.data)
+
     def copy_state(self, other: "SimBackend") -> None:
         """Take `other`'s whole simulation state (MuJoCo's data and the last joint command, which
         the next period's ramp starts from): `other` must run the same model (a forecast's copy)."""

@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import math
 import time
-from datetime import timedelta
 from collections.abc import Callable
+from datetime import timedelta
 
 import numpy as np
 
@@ -142,10 +142,11 @@ class UrBackend:
                 self.recv[k] = self._receive_mod.RTDEReceiveInterface(arm.ip, rate)
             except RuntimeError as e:
                 self._disconnect_all()
-                raise HardwareError("connect", f"could not connect to the {arm.name} UR3 at {arm.ip} ({e}). Check that the arm is powered on, "
-                    f"its brakes released and in remote control; that [arms.{arm.name}] ip in "
-                    f"{self.rig.path or 'the rig file'} is its address; the network cable; and that no other "
-                    "program holds its RTDE connection.", arm.name) from None
+                raise HardwareError("connect", f"could not connect to the {arm.name} UR3 at {arm.ip} ({e}). Check that "
+                                    "the arm is powered on, its brakes released and in remote control; that "
+                                    f"[arms.{arm.name}] ip in {self.rig.path or 'the rig file'} is its address; the "
+                                    "network cable; and that no other program holds its RTDE connection.",
+                                    arm.name) from None
             self._setup(k)
         for k, jaw in enumerate(self.jaws):
             jaw.connect()
@@ -216,23 +217,23 @@ class UrBackend:
             return [float(geo.rcm_error(*system.kin[i].flange(q[i]), system.ports[i])) for i in range(2)]
 
         start_rcm = rcm(state.q)
-        for i in range(2):
-            err = start_rcm[i]
+        for i, err in enumerate(start_rcm):
             if err > 0.002:
                 arm = self.rig.arms[i].name
-                raise HardwareError("not_in_port", f"the {arm} tool's shaft passes {1e3 * err:.1f} mm from its port's pivot: it "
-                                    "is not through the port. Put it through by hand (freedrive on the teach pendant), "
-                                    f"or check [arms.{arm}] port and base_pos in the rig file; then reset again.", arm)
+                raise HardwareError("not_in_port", f"the {arm} tool's shaft passes {1e3 * err:.1f} mm from its port's "
+                                    "pivot: it is not through the port. Put it through by hand (freedrive on the teach "
+                                    f"pendant), or check [arms.{arm}] port and base_pos in the rig file; then reset "
+                                    "again.", arm)
         system.reset(state.q)
         goal = [system._tool_at(i, q_home[i]) for i in range(2)]
+        goal_tips = np.array([tip for tip, _ in goal])
         tips = [t.tip.copy() for t in system.targets]
         rolls = [float(t.roll) for t in system.targets]
-        ports = system.ports
-        waypoints = []
-        for i in range(2):
-            axis = (tips[i] - ports[i]) / max(np.linalg.norm(tips[i] - ports[i]), 1e-9)
-            depth = min(float(np.linalg.norm(tips[i] - ports[i])), float(np.linalg.norm(goal[i][0] - ports[i])))
-            waypoints.append([ports[i] + depth * axis, goal[i][0]])
+        waypoints = []  # per tool: retracted along its shaft to the start's depth, then the start tip
+        for i, port in enumerate(system.ports):
+            out = tips[i] - port
+            depth = min(float(np.linalg.norm(out)), float(np.linalg.norm(goal_tips[i] - port)))
+            waypoints.append([port + depth * out / max(float(np.linalg.norm(out)), 1e-9), goal_tips[i]])
         step, roll_step = s.home_speed * self.control_dt, s.home_roll_rate * self.control_dt
         end = self.clock() + s.home_timeout_s
         while True:
@@ -250,20 +251,17 @@ class UrBackend:
             self.begin_period()
             state = self.read()
             seen = system.observe(state.q, state.force)
-            if seen is not None and seen.stopped.any():
-                e = next(e for e in seen.events if e.level == "stop")
-                now_rcm = rcm(state.q)
-                if all(x.rule == "rcm_measured" for x in seen.events if x.level == "stop") and all(
-                        now_rcm[i] <= start_rcm[i] + 2e-4 for i in range(2)):
-                    # the episode ended with a shaft off its pivot (an RCM stop): the first periods
-                    # bring it back; the stop acts only if the error grows past where it started
-                    e = None
-            if seen is not None and seen.stopped.any() and e is not None:
+            stops = [] if seen is None else [e for e in seen.events if e.level == "stop"]
+            # an episode that ended with a shaft off its pivot (an RCM stop) starts the return there:
+            # the first periods bring it back, and the RCM stop acts only if the error grows past its start
+            recentring = all(e.rule == "rcm_measured" for e in stops) and all(
+                now <= start + 2e-4 for now, start in zip(rcm(state.q), start_rcm))
+            if stops and not recentring:
                 self.halt()
-                raise HardwareError("homing", f"the move back to the start pose was stopped: {e.message}. Clear the box "
-                                    "(a task object in the way?), then reset again.", e.arm)
+                raise HardwareError("homing", f"the move back to the start pose was stopped: {stops[0].message}. Clear "
+                                    "the box (a task object in the way?), then reset again.", stops[0].arm)
             actual = np.array([system.kin[i].tip(state.q[i]) for i in range(2)])
-            if done and np.abs(actual - np.array([g[0] for g in goal])).max() < HOME_TOL and np.abs(state.qd).max() < 1e-3:
+            if done and np.abs(actual - goal_tips).max() < HOME_TOL and np.abs(state.qd).max() < 1e-3:
                 return state
             if self.clock() > end:
                 self.halt()
@@ -305,7 +303,7 @@ class UrBackend:
         q = np.zeros((2, 6))
         qd = np.zeros((2, 6))
         for k in range(2):
-            self._check(k, now)
+            self._check(k, age=True)
             r = self.recv[k]
             q[k] = r.getActualQ()
             qd[k] = r.getActualQd()
@@ -330,43 +328,45 @@ class UrBackend:
     def _raw_force(self) -> np.ndarray:
         return np.array([self._R_base[k] @ np.asarray(self.recv[k].getActualTCPForce()[:3], float) for k in range(2)])
 
-    def _check(self, k: int, now: float | None = None) -> None:
-        """Arm `k`'s connection, safety status, robot mode and the age of its state."""
+    def _check(self, k: int, age: bool = False) -> None:
+        """Arm `k`'s connection, safety status, robot mode and (`age`) the age of its state."""
         arm = self.rig.arms[k].name
         r = self.recv[k]
         if not (r.isConnected() and self.ctrl[k].isConnected()):
-            raise HardwareError("connection_lost", f"lost the connection to the {arm} UR3 ({self.rig.arms[k].ip}); both tools stopped. "
-                                "Check the network cable and the robot's power; the recovery reconnects.", arm)
+            raise HardwareError("connection_lost", f"lost the connection to the {arm} UR3 ({self.rig.arms[k].ip}); both "
+                                "tools stopped. Check the network cable and the robot's power; the recovery reconnects.",
+                                arm)
         bits = int(r.getSafetyStatusBits())
         if bits & ~_OK_BITS:
             names = [n for b, n in SAFETY_BITS.items() if bits & (1 << b) and b > 1]
             if bits & _ESTOP_BITS:
-                raise HardwareError("emergency_stop", f"the {arm} UR3 is emergency-stopped ({', '.join(names)}); both tools stopped. "
-                                    "Find out why it was pressed; release the button, then power the arm on and release its "
-                                    "brakes on the teach pendant.", arm)
+                raise HardwareError("emergency_stop", f"the {arm} UR3 is emergency-stopped ({', '.join(names)}); both "
+                                    "tools stopped. Find out why it was pressed; release the button, then power the arm "
+                                    "on and release its brakes on the teach pendant.", arm)
             if bits & (1 << 2):
-                raise HardwareError("protective_stop", f"the {arm} UR3 is in a protective stop; both tools stopped. Look at what it hit or which "
-                                    "limit it met (the teach pendant says), clear it, then unlock the protective stop on the "
-                                    "teach pendant.", arm)
-            raise HardwareError("safety", f"the {arm} UR3 reports {', '.join(names)} (safety status bits {bits:#x}); both tools "
-                                "stopped. Read the teach pendant's message and clear it there.", arm)
+                raise HardwareError("protective_stop", f"the {arm} UR3 is in a protective stop; both tools stopped. Look "
+                                    "at what it hit or which limit it met (the teach pendant says), clear it, then unlock "
+                                    "the protective stop on the teach pendant.", arm)
+            raise HardwareError("safety", f"the {arm} UR3 reports {', '.join(names)} (safety status bits {bits:#x}); "
+                                "both tools stopped. Read the teach pendant's message and clear it there.", arm)
         mode = int(r.getRobotMode())
         if mode != ROBOT_MODE_RUNNING:
-            raise HardwareError("robot_mode", f"the {arm} UR3's robot mode is '{ROBOT_MODES.get(mode, mode)}', not running; both tools "
-                                "stopped. Power it on and release the brakes on the teach pendant.", arm)
-        if now is not None:
+            raise HardwareError("robot_mode", f"the {arm} UR3's robot mode is '{ROBOT_MODES.get(mode, mode)}', not "
+                                "running; both tools stopped. Power it on and release the brakes on the teach pendant.",
+                                arm)
+        if age:
             # the state's age: host time less the controller's timestamp, beyond the best seen (the
             # two clocks' offset plus the link's least latency); a stream that stops, or a link
             # that slows, ages it
             ts = float(r.getTimestamp())
             offset = self.clock() - ts  # the host's clock read after the packet's
             self._offset[k] = min(self._offset[k], offset)
-            age = offset - self._offset[k]
-            if age > self.settings.stale_s:
-                raise HardwareError("stale_state", f"the {arm} UR3's state is {1e3 * age:.0f} ms older than its link delivers (at most "
-                                    f"{1e3 * self.settings.stale_s:.0f} ms: stale_s in the rig file); both tools stopped. The link "
-                                    "stalls, drops packets or slowed down: check the cable and that nothing else loads the "
-                                    "network or this computer.", arm)
+            old = offset - self._offset[k]
+            if old > self.settings.stale_s:
+                raise HardwareError("stale_state", f"the {arm} UR3's state is {1e3 * old:.0f} ms older than its link "
+                                    f"delivers (at most {1e3 * self.settings.stale_s:.0f} ms: stale_s in the rig file); "
+                                    "both tools stopped. The link stalls, drops packets or slowed down: check the cable "
+                                    "and that nothing else loads the network or this computer.", arm)
 
     def _diagnose(self, k: int, what: str) -> HardwareError:
         """Why arm `k` refused a command: its status, or the refusal itself."""
@@ -381,9 +381,15 @@ class UrBackend:
                              "controller's watchdog stopped it, or another program took over)") + "; both tools stopped.",
                              arm)
 
-    def halt(self) -> None:
+    def restart_periods(self) -> None:
+        """The next `begin_period` anchors the periods' schedule afresh."""
+        self._t_start = None
+
+    def halt(self, fault: HardwareError | None = None) -> None:
         """Stop both tools now, whatever state the link is in: servoStop each arm that answers, the
-        jaws held where they are."""
+        jaws held where they are. A `fault` is kept (`fault`): the next episode waits for `recover`."""
+        if fault is not None:
+            self.fault = fault
         for c in self.ctrl:
             try:
                 c.servoStop()

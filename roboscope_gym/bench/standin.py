@@ -44,13 +44,13 @@ def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -
     def reset(e):
         for _ in range(3):
             try:
-                if e.hardware_fault is not None or (e.robot is not None and e.robot.fault is not None):
+                if e.hardware_fault is not None:
                     e.recover(ScriptedGuide())
                 e.reset()
                 return
-            except HardwareError as err:
+            except HardwareError as err:  # the return to the start was stopped: recover, try again
                 count(f"reset refused: {err.reason}")
-                e.robot.fault = err
+                e.recover(ScriptedGuide())
         raise RuntimeError(f"the stand-in could not start an episode: {stops}")
 
     try:

@@ -91,6 +91,7 @@ def synthetic_run(env, seconds: float, on_frame=None, reset=None):
     `on_frame(frame)` sees every step. Returns the loop's `LoopStats`."""
     from roboscope_gym.teleop.loop import TeleopLoop
 
+    reset = reset or (lambda e: e.reset())
     env.reset(seed=0)
     dev = SyntheticKeys()
     loop = TeleopLoop(env, dev, realtime=True)
@@ -104,7 +105,7 @@ def synthetic_run(env, seconds: float, on_frame=None, reset=None):
             if on_frame is not None:
                 on_frame(f)
             if f.terminated or f.truncated:
-                (reset or (lambda e: e.reset()))(env)
+                reset(env)
                 loop.start()
     return loop.stats
 

@@ -32,13 +32,13 @@ from gymnasium.utils import EzPickle
 from roboscope_gym.display import display_available
 from roboscope_gym.backends.sim import SimBackend, contact_forces, geom_owners
 from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, RoboScopeConfig
+from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.model.cameras import LENS_SOURCE, SceneRenderer, camera_groups, scene_option, set_groups
 from roboscope_gym.model.scene import build_model
 from roboscope_gym.rcm import geometry as geo
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES, TOOL_DOF, ActionError
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
 from roboscope_gym.rcm.system import RCMSystem, checked_action
-from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent, SafetyRule
 from roboscope_gym.tasks import make_task
 
@@ -80,6 +80,8 @@ def resolve_tools(tools: str, task) -> tuple[int, ...]:
     if tools == "task":
         return tuple(sorted(task.tools()))
     raise ValueError(f"unknown tools {tools!r}; choose one of {list(TOOL_CHOICES)}")
+
+
 #: backends: the MuJoCo simulation, or the real UR3s through ur_rtde (`backends.ur`, a rig file)
 BACKENDS = ("sim", "ur")
 #: rule names of the ur backend's own events: the twin's check of a command before it is sent, and
@@ -406,7 +408,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
             # control starts from where they are
             q0 = self.system.reset(self.robot.home(self.system, q0).q)
             self.hardware_fault = None
-            self._cmd_step = np.zeros((2, 6))
+            self._cmd_step[:] = 0.0
+            self._wrist_force[:] = 0.0
         self.sim.reset(q0)
         self.exercise.reset(self.view, self.np_random)
         mujoco.mj_forward(self.model, self.data)
@@ -466,12 +469,17 @@ class RoboScopeEnv(gym.Env, EzPickle):
             np.maximum(self._force_peak[0], np.einsum("ij,ij->i", state.force_port, state.force_port),
                        out=self._force_peak[0])
             np.maximum(self._force_peak[1], np.einsum("ij,ij->i", rest, rest), out=self._force_peak[1])
-            seen = self.system.observe(state.q, state.force)  # the measured rules
-            if seen is not None and seen.events:
-                self.events.extend(seen.events)
-                if self._stop_event is None and seen.stopped.any():
-                    self._stop_event = next(e for e in seen.events if e.level == "stop")
+            self._judge_measured(state.q, state.force)
         return unstable
+
+    def _judge_measured(self, q: np.ndarray, force: np.ndarray) -> None:
+        """The measured rules on the actual state (`RCMSystem.observe`): their events join the
+        step's, the first stop is kept for `end_step`."""
+        seen = self.system.observe(q, force)
+        if seen is not None and seen.events:
+            self.events.extend(seen.events)
+            if self._stop_event is None and seen.stopped.any():
+                self._stop_event = next(e for e in seen.events if e.level == "stop")
 
     def _robot_tick(self, action: np.ndarray, speed, stop: bool) -> str:
         """`control_tick` on the ur backend, in the order of a real-time loop: the period starts
@@ -498,24 +506,22 @@ class RoboScopeEnv(gym.Env, EzPickle):
         # state packet may reflect anything from before that command to a period past it (the
         # controller's cycle and the host's are not in phase, and a controller that gets no new
         # target in a period goes on at the last rate, as servoJ's lookahead does): no divergence
-        gap = np.abs(self.sim.data.qpos[self.sim._qpos] - state.q) - 2.0 * self._cmd_step
+        gap = np.abs(self.sim.arm_q() - state.q) - 2.0 * self._cmd_step
         self.divergence = float(max(gap.max(), 0.0))
         if self.divergence > robot.settings.divergence_rad:
             k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
-            self._hardware_stop(HardwareError("divergence", f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the twin predicted "
-                f"(at most {robot.settings.divergence_rad:g} rad: divergence_rad in the rig file); both tools stopped. "
-                "Something the twin does not know of may block the arm, or the rig file's base or TCP is off.", ARM_NAMES[k]))
+            self._hardware_stop(HardwareError(
+                "divergence", f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the "
+                f"twin predicted (at most {robot.settings.divergence_rad:g} rad: divergence_rad in the rig file); both "
+                "tools stopped. Something the twin does not know of may block the arm, or the rig file's base or TCP "
+                "is off.", ARM_NAMES[k]))
             return ""
-        self._mirror(state)
+        self.sim.set_arms(state.q, state.qd)  # the twin mirrors the real arms
         self._wrist_force = state.force
         # the wrist force cannot tell the port's part from the rest: the port's peak is unknown (NaN)
         np.maximum(self._force_peak[1], np.einsum("ij,ij->i", state.force, state.force), out=self._force_peak[1])
         self._force_peak[0] = np.nan
-        seen = self.system.observe(state.q, state.force)
-        if seen is not None and seen.events:
-            self.events.extend(seen.events)
-            if self._stop_event is None and seen.stopped.any():
-                self._stop_event = next(e for e in seen.events if e.level == "stop")
+        self._judge_measured(state.q, state.force)
         if stop:
             self.system.stop()
         res = self.system.tick(action, speed)
@@ -544,20 +550,12 @@ class RoboScopeEnv(gym.Env, EzPickle):
         """On the ur backend: the next control period starts the periods' schedule afresh (the
         teleoperation loop anchors its own schedule and calls this, so the two agree)."""
         if self.robot is not None:
-            self.robot._t_start = None
-
-    def _mirror(self, state) -> None:
-        """Set the twin's arms to the real arms' actual joints (the task's objects move on in the
-        twin's physics; its jaws follow their commands there)."""
-        d = self.sim.data
-        d.qpos[self.sim._qpos] = state.q
-        d.qvel[self.sim._dof] = state.qd
-        mujoco.mj_forward(self.model, d)
+            self.robot.restart_periods()
 
     def _hardware_stop(self, e: HardwareError) -> None:
-        """Stop both tools now (`UrBackend.halt`) and keep the fault for `end_step`."""
-        self.robot.halt()
-        self.robot.fault = e
+        """Stop both tools now (`UrBackend.halt`, which keeps the fault until the recovery) and keep
+        the fault for `end_step`."""
+        self.robot.halt(e)
         self.system.stop()
         if self.hardware_fault is None:
             self.hardware_fault = e
@@ -625,8 +623,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.elapsed += self.dt
         self._tip_vel[:] = ((self.tool_tip(0), self.tool_tip(1)) - self._step_tips) / self.dt
         if unstable and self.robot is not None:
-            self._hardware_stop(HardwareError("twin_unstable", f"the twin became unstable ({unstable}): it can check no command; both tools "
-                                              "stopped"))
+            self._hardware_stop(HardwareError("twin_unstable", f"the twin became unstable ({unstable}): it can check "
+                                              "no command; both tools stopped"))
         if unstable:
             # end the episode cleanly: a finite observation, no reward, the reason in info
             self.sim.reset(self.system.q)

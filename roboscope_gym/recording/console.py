@@ -49,7 +49,6 @@ def episode_line(n: int, episodes: int, info) -> str:
 def _terminal_recovery(console: Console, input_fn):
     """The recorder's guided recovery on the terminal: the fault, then each step of
     `UrBackend.recover`; True to go on recording, False (q, or no terminal) to stop."""
-    from roboscope_gym.hardware.errors import HardwareError
     from rich.markup import escape
 
     from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide

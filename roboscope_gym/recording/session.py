@@ -27,6 +27,7 @@ import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
 from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_attempt, scorecard
+from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.recording.dataset import (
     DemoWriter,
     EpisodeInfo,
@@ -37,7 +38,6 @@ from roboscope_gym.recording.dataset import (
     safety_summary,
 )
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
-from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
@@ -183,7 +183,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 # the arms cannot start the episode (a stop not cleared, a fault while moving to the start)
                 if cfg.recovery is None:
                     raise
-                if cfg.recovery(env, e.to_dict(), None):
+                if _recovered(cfg, env, e.to_dict(), None):
                     continue
                 stopped = True  # given up: the session ends, every saved episode stays
                 break
@@ -260,8 +260,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 # such an episode (ended in its first step) is not kept, and said so
                 writer.discard()
                 short.append(reason)
-                if reason == "hardware_stop" and not (cfg.recovery is not None
-                                                      and cfg.recovery(env, f.info["hardware_stop"], None)):
+                if reason == "hardware_stop" and not _recovered(cfg, env, f.info["hardware_stop"], None):
                     stopped = True
                 if stopped:
                     break
@@ -290,7 +289,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     stopped = True
             if reason == "hardware_stop" and not stopped:
                 # the arms stopped; the episode is saved: recover and go on, or stop here
-                stopped = cfg.recovery is None or not cfg.recovery(env, info.hardware_stop, k)
+                stopped = not _recovered(cfg, env, info.hardware_stop, k)
     finally:
         # whatever happened: the episode in progress is discarded, everything saved stays loadable
         try:
@@ -301,6 +300,12 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 renders.close()
     return {"root": str(cfg.root), "repo_id": cfg.dataset_repo_id, "episodes": [i.__dict__ for i in saved],
             "stopped": stopped, "wall_s": time.perf_counter() - t_start, "discarded_one_frame": short}
+
+
+def _recovered(cfg: SessionConfig, env: TeleopEnv, stop: dict, episode: int | None) -> bool:
+    """After a hardware stop: the session's guided recovery (`SessionConfig.recovery`); True to go
+    on recording, False to stop (no recovery given, or the user gave it up)."""
+    return cfg.recovery is not None and bool(cfg.recovery(env, stop, episode))
 
 
 def _assist_arrays(device) -> dict:

@@ -195,6 +195,24 @@ def bench_standin(
         standin.run_all(out, task=task, seconds=seconds, rounds=rounds)
 
 
+@bench.command("serve")
+def bench_serve(
+    out: Path = OUT,
+    task: str = typer.Option("peg_transfer", help="Task to drive."),
+    seconds: float = typer.Option(20.0, min=2.0, help="Seconds of key presses measured."),
+    client: list[str] = typer.Option(None, "--client", help="browser (Debian's Chromium through Playwright, the real "
+                                     "page) and/or python (a websocket client, no browser); default: both, in turn."),
+    twin_fps: float = typer.Option(5.0, min=1.0, max=30.0, help="The twin view's frame rate during the run."),
+) -> None:
+    """The off-site console's latency over loopback: key-down to the simulated tool's motion, the input
+    round trip, frame capture to display and the endoscope's frame rate, median and p99."""
+    from roboscope_gym.bench import serve
+
+    with _user_errors((UserError, ValueError, TimeoutError)):
+        _out_dir(out)
+        serve.run_all(out, task=task, seconds=seconds, clients=tuple(client or ("browser", "python")), twin_fps=twin_fps)
+
+
 @app.command("eval")
 def eval_cmd(
     task: str = typer.Option(..., "--task", "-t", help="Task: its Gymnasium id (PegTransfer-v0, RoboScope/TargetTouch-v0, ...) "
@@ -418,6 +436,51 @@ def record_cmd(
                        rate=rate, vcodec=vcodec, realtime=realtime, window=window, twin=twin, resume=resume,
                        policy_path=policy_path, assist=assist, assist_policy=assist_policy, authority=authority,
                        task_kwargs=kwargs or None, ray=options, backend=_backend(backend), rig=rig)
+
+
+@app.command("serve")
+def serve_cmd(
+    task: str = typer.Option("peg_transfer", "--task", "-t", help="Task: its name (peg_transfer, trajectory_tracking, ...) "
+                                                                     "or its Gymnasium id (PegTransfer-v0)."),
+    backend: str = BACKEND,
+    rig: Path = RIG,
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on: loopback by default (put a reverse proxy "
+                                                          "with TLS in front for a remote trainee; see the README)."),
+    port: int = typer.Option(8765, "--port", help="Port to listen on (0: any free one)."),
+    allow_remote: bool = typer.Option(False, "--allow-remote", help="Allow a --host other than loopback (other machines "
+                                                                     "then reach the console directly, without TLS)."),
+    allow_origin: list[str] = typer.Option(None, "--allow-origin", help="A page origin allowed besides the server's own, "
+                                           "e.g. the reverse proxy's https://trainer.example.org (repeat for several)."),
+    root: Path = typer.Option(None, "--root", help="New folder for the session's LeRobot dataset (default: "
+                                                   "recordings/<task>-<UTC time>)."),
+    trainee: str = typer.Option("anonymous", help="Trainee id stored with every episode."),
+    episodes: int = typer.Option(10, "--episodes", "-n", min=1, help="Episodes to record in this session."),
+    seed: int = typer.Option(0, help="Seed of the first episode (episode k uses seed + k)."),
+    episode_time: float = typer.Option(None, min=0.1, help="Longest episode (s); default: the task's cut-off."),
+    task_kwargs: str = typer.Option(None, help="The task's options as JSON (stored with every episode)."),
+    rate: float = typer.Option(None, help="Control rate (Hz): 125 (UR3 CB3, the default) or 500 (e-Series)."),
+    twin_fps: float = typer.Option(5.0, min=1.0, max=30.0, help="Frames per second of each page's twin view "
+                                   "(rendered on the server: on a machine without a GPU each one costs CPU)."),
+    resume: bool = typer.Option(False, "--resume", help="Add episodes to an existing dataset at --root."),
+) -> None:
+    """The off-site console: a web page that drives the trainer with the keyboard (Table I), with
+    the live endoscope, the digital twin, the safety status and the scorecard; sessions are recorded
+    like on-site ones (mode remote). Prints one URL per role (operator, supervisor, observer,
+    instructor), each with its own token; Ctrl-C saves the episode in progress and stops."""
+    from roboscope_gym.remote.settings import ServeConfig, ServeError
+
+    with _user_errors((UserError, ServeError)):  # a refused setting is refused at once, before any import
+        cfg = ServeConfig(task=task, backend=_backend(backend), rig=rig, host=host, port=port, allow_remote=allow_remote,
+                          allow_origins=tuple(allow_origin or ()), root=root, trainee=trainee, episodes=episodes,
+                          seed=seed, episode_time_s=episode_time, control_rate_hz=rate, twin_fps=twin_fps,
+                          resume=resume).checked()
+    from roboscope_gym.recording import console
+
+    with _user_errors(console.USER_ERRORS + (UserError, ServeError)):
+        from roboscope_gym.remote import cli as remote_cli
+
+        cfg.task_kwargs = _checked_task_kwargs(task, task_kwargs) or None
+        remote_cli.serve(cfg)
 
 
 @app.command("replay")

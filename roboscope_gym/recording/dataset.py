@@ -291,6 +291,8 @@ class EpisodeInfo:
     backend: str = "sim"
     #: the hardware stop that ended the episode (`HardwareError.to_dict`: reason, arm, message)
     hardware_stop: dict | None = None
+    #: "onsite" (the window beside the trainer) or "remote" (the browser console of `roboscope serve`)
+    mode: str = "onsite"
 
 
 class DemoWriter:

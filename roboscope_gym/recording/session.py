@@ -86,6 +86,12 @@ class SessionConfig:
     #: episode's index or None) runs the guided recovery and returns True to go on recording,
     #: False to stop (everything saved stays). None: the session stops
     recovery: Callable | None = None
+    #: "onsite" (the window beside the trainer) or "remote" (the browser console, `roboscope serve`):
+    #: stored with every episode (`EpisodeInfo.mode`)
+    mode: str = "onsite"
+    #: the reset phase before each episode lasts until the device sends NEXT (the remote console's
+    #: Start button or Right arrow) instead of `reset_time_s`: nobody may be at the keys yet
+    wait_for_start: bool = False
 
     @property
     def dataset_repo_id(self) -> str:
@@ -190,7 +196,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             device.reset()
             device.observe(obs)
             env_state = env.environment_state()
-            if cfg.realtime and cfg.reset_time_s > 0 and window is not None:
+            if cfg.realtime and (cfg.reset_time_s > 0 or cfg.wait_for_start) and window is not None:
                 start = _reset_phase(cfg, env, device, window, len(saved))
                 if start == STOP:
                     stopped = True
@@ -232,21 +238,23 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     modes[device.settings.mode] = modes.get(device.settings.mode, 0) + 1
                     if device.settings.mode == "shared":
                         authority.append(device.settings.authority)
-                if renders is not None:
-                    # this step's images (the next frame's observation) render in their own thread;
-                    # in the next step's tick slack, one job per slot: pick them up, save the frame
-                    # before this one, draw the window
-                    renders.submit(frames, f.scene)
-                    pending = [lambda f=f, key=frames: _pick_up(renders, key, f), lambda row=row: writer.add(row)]
-                else:
-                    writer.add(row)
-                    pending = []
+                draw = []
                 if window is not None:
                     panel.add(f.info["safety_events"], env.elapsed)
                     clock = countdown(env.elapsed, limit_s, target_s)
-                    pending.append(lambda f=f, n=len(saved), c=clock: _draw(
+                    draw = [lambda f=f, n=len(saved), c=clock: _draw(
                         window, env, _with_ghost(device, env, f.obs["pixels"]),
-                        {**_overlay(env, f, n, cfg, panel, device), "countdown": c}))
+                        {**_overlay(env, f, n, cfg, panel, device), "countdown": c, "captured_s": f.time})]
+                if renders is not None:
+                    # this step's images (the next frame's observation) render in their own thread;
+                    # in the next step's tick slack, one job per slot: pick them up, draw the window
+                    # (as soon as they are there: what the trainee sees is not delayed by the saving),
+                    # save the frame before this one
+                    renders.submit(frames, f.scene)
+                    pending = [lambda f=f, key=frames: _pick_up(renders, key, f), *draw, lambda row=row: writer.add(row)]
+                else:
+                    writer.add(row)
+                    pending = draw
                 obs, env_state = f.obs, f.env_state
                 if on_frame is not None:
                     on_frame(k, frames, f)
@@ -277,7 +285,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 assistance=None if not assisted else {
                     "policy": device.policy_name, "frames_by_mode": modes,
                     "shared_authority_mean": float(np.mean(authority)) if authority else None},
-                backend=getattr(env, "backend", "sim"), hardware_stop=f.info.get("hardware_stop"),
+                backend=getattr(env, "backend", "sim"), hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
             )
             writer.save(info)
             saved.append(info)
@@ -431,7 +439,7 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
     device's input counts: its speed keys and slider set the speeds, Esc (STOP) ends the session
     and the Right arrow (NEXT) starts the episode now. Returns STOP, NEXT or "" (time ran out)."""
     obs = env.observation()
-    t_end = time.perf_counter() + cfg.reset_time_s
+    t_end = time.perf_counter() + (float("inf") if cfg.wait_for_start else cfg.reset_time_s)
     while (left := t_end - time.perf_counter()) > 0:
         inp = device.poll(None)  # keep the device's events flowing (the window stays responsive)
         apply_speed_input(env, inp)
@@ -440,7 +448,9 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
         if NEXT in inp.events:
             return NEXT
         _draw(window, env, obs["pixels"], {
-            "episode": f"{episode + 1}/{cfg.episodes}", "status": f"starting in {left:.0f} s (Right arrow: start now)",
+            "episode": f"{episode + 1}/{cfg.episodes}",
+            "status": ("ready: press Start (or the Right arrow) to begin" if cfg.wait_for_start
+                       else f"starting in {left:.0f} s (Right arrow: start now)"),
             "speeds": env.speeds, "help": (env.task_description, *_help(cfg.device))})
         time.sleep(0.04)
     return ""

@@ -69,6 +69,10 @@ class DeviceInput:
     clutch: tuple[bool, bool] = (False, False)
     #: episode control events since the last poll (NEXT, RERECORD, STOP)
     events: tuple[str, ...] = ()
+    #: why the device holds both tools now, or "": the remote console's emergency stop, its
+    #: operator's dropped connection, the lock taken back. The loop stops the tools as its watchdog
+    #: does (one stop event, then zero rates) for as long as it is set
+    hold: str = ""
 
     @staticmethod
     def idle(now: float | None = None) -> "DeviceInput":
@@ -95,6 +99,11 @@ class InputDevice(ABC):
     def feedback(self, forces: np.ndarray) -> None:
         """Render tool contact forces (2, 3; N, world frame) on the device, if it can. The loop
         computes the forces every tick only for devices that override this."""
+
+    def commanded(self, t: float) -> None:
+        """Called by the loop after each tick whose command went out (`t`: perf_counter after the
+        tick's physics or servoJ), for devices that override it: the remote console acknowledges
+        each key to the browser that pressed it, with the time the tool moved."""
 
     def reset(self) -> None:
         """Forget held state between episodes (keys, clutch anchors)."""

@@ -8,7 +8,9 @@ recorder and the on-site window run at the environment rate (25 Hz) between tick
 
 The **watchdog** stops both tools (`RCMSystem.stop`: targets where the tools are, no ramp) when the
 device's newest sample is older than `watchdog_s` (100 ms): a frozen window, an unplugged stylus,
-a stalled network client. The tools stay stopped until fresh input arrives.
+a stalled network client; and while the device holds them (`DeviceInput.hold`: the remote
+console's emergency stop, its operator's dropped connection). The tools stay stopped until fresh
+input arrives.
 
 Each tick's exact command (the 10-D action as float32, both tools' speeds, the watchdog flag) is kept
 in the frame, so a recorded episode replays through the same path tick for tick (`recording.replay`).
@@ -59,6 +61,9 @@ class Frame:
     scene: tuple | None = None
     #: the control tick (since reset) the step started at: `info["safety_events"]` carry ticks
     first_tick: int = 0
+    #: perf_counter time (s) the step ended: the scene its images show was taken then (the remote
+    #: console's frame age counts from here)
+    time: float = 0.0
 
 
 @dataclass
@@ -110,6 +115,7 @@ class TeleopLoop:
         self._stopped = False  # the watchdog holds the tools until fresh input
         # the jaws' contact forces cost a pass over the contacts: only for devices that render them
         self._haptic = type(device).feedback is not InputDevice.feedback
+        self._acks = type(device).commanded is not InputDevice.commanded
 
     def reset_stats(self) -> None:
         """Forget what the loop measured so far (a new episode, or after a warm-up)."""
@@ -150,8 +156,10 @@ class TeleopLoop:
         self._wait()
         t0 = self.clock()
         inp = self.device.poll(view)
-        # the watchdog judges input age in wall time; a loop that is not real time has no stale input
-        stale = self.realtime and (t0 - inp.sample_time) > self.watchdog_s
+        # the watchdog judges input age in wall time; a loop that is not real time has no stale input;
+        # a device that holds the tools (`DeviceInput.hold`) is stopped the same way
+        age = t0 - inp.sample_time
+        stale = (self.realtime and age > self.watchdog_s) or bool(inp.hold)
         env = self.env
         apply_speed_input(env, inp)
         stop = stale and not self._stopped
@@ -159,10 +167,9 @@ class TeleopLoop:
             action = np.zeros(ACTION_DIM)
             if stop:
                 self.stats.watchdog_stops += 1
-                age = t0 - inp.sample_time
+                why = inp.hold or f"input {1e3 * age:.0f} ms old (> {1e3 * self.watchdog_s:.0f} ms)"
                 env.note(SafetyEvent(WATCHDOG_RULE, "both", "stop", age, self.watchdog_s,
-                                     f"input {1e3 * age:.0f} ms old (> {1e3 * self.watchdog_s:.0f} ms); both tools stopped",
-                                     env.ticks))
+                                     f"{why}; both tools stopped", env.ticks))
         else:
             # the command as recorded (float32), so that replay feeds exactly the same numbers
             action, clips = checked_action(inp.action, env.ticks)
@@ -174,6 +181,8 @@ class TeleopLoop:
         t1 = self.clock()
         if self._haptic:
             self.device.feedback(env.tool_forces())  # haptics at the control rate (their servo runs at 1 kHz)
+        if self._acks:
+            self.device.commanded(t1)
         if self.realtime:
             self.stats.tick_time.append(t1 - t0)
             if inp.event_time > self._last_event and np.isfinite(inp.event_time) and inp.event_time > 0:
@@ -213,7 +222,7 @@ class TeleopLoop:
         self.device.observe(obs)
         state = env.environment_state()
         return Frame(obs, cmds[last, :ACTION_DIM].copy(), cmds, reward, term, trunc, info, tuple(events), state,
-                     None if render else env.scene_state(), first_tick)
+                     None if render else env.scene_state(), first_tick, self.clock())
 
 
 def apply_speed_input(env: TeleopEnv, inp: DeviceInput) -> None:

@@ -126,6 +126,7 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
     if not overlay:
         return []
     o = dict(overlay)
+    o.pop("captured_s", None)  # when the frame's scene was taken (the remote console's frame age)
     lines: list[tuple[str, Color]] = []
     head = []
     if "episode" in o:

@@ -1,0 +1,292 @@
+"""`roboscope bench serve`: the off-site console's latency over loopback.
+
+It starts the console (`remote.serve.RemoteConsole`) over the simulation, opens its page as the
+operator and, for `seconds`, presses and releases Table I keys in turn (the left tool in / out, a
+key-down every `press_s`), while the page measures what it measures for its user:
+
+- **key-down to motion**: from the browser's key-down event to the end of the control tick whose
+  command carried the key (the tool moved in that tick's physics), one way, through the page's
+  clock offset to the server (the best of its pings);
+- **input round trip**: key-down to the page receiving the server's acknowledgement of that motion;
+- **frame capture to display**: from the end of the step whose scene the endoscope frame shows to
+  the browser painting it (decoded, drawn, the next animation frame);
+- **ping** round trip and the endoscope's **frame rate** at the page.
+
+`client="browser"` (the default) drives Debian's Chromium with Playwright, the real page;
+`client="python"` is a websocket client in this process (the `websockets` library) that does what
+the page does without a browser (frames decoded with Pillow, no painting): the same machine then
+carries no browser, so the two together show what the browser's own work costs on it. Both share
+the machine with the server: on a 2-core machine the browser competes with the control loop.
+
+Writes ``serve_latency_<client>.json`` and ``serve_latency_<client>.png`` (the distributions) into
+`out` for each client, and the browser's screenshot ``serve_console.png``; `run_all` prints a table.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from roboscope_gym.remote import protocol as P
+
+CHROMIUM = "/usr/bin/chromium"
+BROWSER_ARGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                "--disable-extensions", "--no-first-run", "--disable-dev-shm-usage", "--mute-audio")
+#: the keys the benchmark presses: the left tool in / out (W / S) alternately
+KEYS = ("w", "s")
+
+
+def _q(xs, p) -> float:
+    return float(np.percentile(xs, p)) if len(xs) else float("nan")
+
+
+def summary(samples: dict[str, list[float]]) -> dict:
+    return {k: {"n": len(v), "median_ms": _q(v, 50), "p99_ms": _q(v, 99), "max_ms": float(max(v)) if v else float("nan")}
+            for k, v in samples.items()}
+
+
+def _console(task: str, seconds: float, root: Path, twin_fps: float):
+    from roboscope_gym.remote.serve import RemoteConsole, ServeConfig
+
+    cfg = ServeConfig(task=task, port=0, root=root, episodes=1, episode_time_s=seconds + 30.0, twin_fps=twin_fps,
+                      scorecard_s=0.0)
+    return RemoteConsole(cfg).start()
+
+
+def run_browser(rc, seconds: float, press_s: float, warmup_s: float, screenshot: Path | None) -> dict:
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=list(BROWSER_ARGS))
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            errors: list[str] = []
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(rc.urls["operator"])
+            wait_for(page, "window.roboscope.status && window.roboscope.status.phase === 'ready'", 120)
+            page.click("#start")
+            wait_for(page, "window.roboscope.status.phase === 'running'", 60)
+            time.sleep(warmup_s)
+            page.evaluate("(() => { const s = window.roboscope.stats; for (const k of ['rtt','input_motion','input_rtt',"
+                          "'frame_age']) s[k].length = 0; s.frames = 0; })()")
+            t0 = time.perf_counter()
+            i = 0
+            while time.perf_counter() - t0 < seconds:
+                key = KEYS[i % 2]
+                page.keyboard.down(key)
+                time.sleep(press_s / 2)
+                page.keyboard.up(key)
+                time.sleep(press_s / 2)
+                i += 1
+            wall = time.perf_counter() - t0
+            time.sleep(0.3)
+            stats = page.evaluate("window.roboscope.stats")
+            if screenshot is not None:
+                page.screenshot(path=str(screenshot))
+        finally:
+            browser.close()
+    return {"samples": {k: stats[k] for k in ("input_motion", "input_rtt", "frame_age", "rtt")},
+            "frames": stats["frames"], "wall_s": wall, "presses": i, "console_errors": errors}
+
+
+def wait_for(page, expr: str, timeout: float) -> None:
+    """Poll a JavaScript expression (the page's CSP forbids Playwright's own eval-based waits)."""
+    t_end = time.monotonic() + timeout
+    while not page.evaluate(expr):
+        if time.monotonic() > t_end:
+            raise TimeoutError(f"the page did not reach {expr!r} within {timeout} s")
+        time.sleep(0.05)
+
+
+def run_python(rc, seconds: float, press_s: float, warmup_s: float) -> dict:
+    """The page's measurements from a websocket client in this process (no browser)."""
+    import io
+    import threading
+
+    from PIL import Image
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    url = rc.urls["operator"].replace("http://", "ws://").replace("/?token=", "/ws?token=")
+    t_origin = time.perf_counter()
+
+    def now_ms() -> float:  # the client's clock: ms since it started, as the page's performance.now()
+        return 1e3 * (time.perf_counter() - t_origin)
+
+    samples = {"input_motion": [], "input_rtt": [], "frame_age": [], "rtt": []}
+    pings: list[tuple[float, float]] = []
+    pending: dict[int, float] = {}
+    frames = [0]
+    state = {"offset": None, "phase": None, "measure": False}
+    lock = threading.Lock()
+    with connect(url, origin=rc.base_url, max_size=2**24) as ws:
+        stop = threading.Event()
+
+        def reader() -> None:
+            while not stop.is_set():
+                try:
+                    msg = ws.recv(timeout=0.5)
+                except TimeoutError:
+                    continue
+                except ConnectionClosed:
+                    return
+                t = now_ms()
+                if isinstance(msg, bytes):
+                    kind, captured, _ = P.read_frame_header(msg)
+                    if kind == P.ENDOSCOPE:
+                        Image.open(io.BytesIO(msg[P.FRAME_HEADER_BYTES:])).load()
+                        if state["offset"] is not None and state["measure"]:
+                            samples["frame_age"].append(now_ms() - (captured - state["offset"]))
+                            frames[0] += 1
+                    continue
+                m = json.loads(msg)
+                if m["type"] == "pong":
+                    rtt = t - m["t"]
+                    pings.append((rtt, m["server"] - (m["t"] + t) / 2))
+                    del pings[:-20]
+                    state["offset"] = min(pings)[1]
+                    if state["measure"]:
+                        samples["rtt"].append(rtt)
+                elif m["type"] == "ack":
+                    with lock:
+                        t0 = pending.pop(m["id"], None)
+                    if t0 is not None and state["measure"]:
+                        samples["input_rtt"].append(t - t0)
+                        samples["input_motion"].append(m["moved"] - state["offset"] - t0)
+                elif m["type"] == "status":
+                    state["phase"] = m.get("phase")
+
+        def beat() -> None:
+            k = 0
+            while not stop.is_set():
+                ws.send(json.dumps({"type": "hb", "t": now_ms()}))
+                if k % 20 == 0:
+                    ws.send(json.dumps({"type": "ping", "t": now_ms()}))
+                k += 1
+                time.sleep(0.025)
+
+        threads = [threading.Thread(target=reader, daemon=True), threading.Thread(target=beat, daemon=True)]
+        for t in threads:
+            t.start()
+        for phase in ("ready", "running"):
+            t_end = time.monotonic() + 120
+            while state.get("phase") != phase:
+                if time.monotonic() > t_end:
+                    raise TimeoutError(f"the console did not reach its {phase!r} phase within 120 s")
+                time.sleep(0.05)
+            if phase == "ready":
+                ws.send(json.dumps({"type": "episode", "event": "next"}))
+        time.sleep(warmup_s)
+        state["measure"] = True
+        t0 = time.perf_counter()
+        i = seq = 0
+        while time.perf_counter() - t0 < seconds:
+            key = KEYS[i % 2]
+            for down in (True, False):
+                seq += 1
+                t = now_ms()
+                if down:
+                    with lock:
+                        pending[seq] = t
+                ws.send(json.dumps({"type": "key", "key": key, "down": down, "t": t, "id": seq}))
+                time.sleep(press_s / 2)
+            i += 1
+        wall = time.perf_counter() - t0
+        time.sleep(0.3)
+        stop.set()
+        for t in threads:
+            t.join(2.0)
+    return {"samples": samples, "frames": frames[0], "wall_s": wall, "presses": i, "console_errors": []}
+
+
+def run(out: Path, task: str = "peg_transfer", seconds: float = 20.0, press_s: float = 0.25, warmup_s: float = 2.0,
+        client: str = "browser", twin_fps: float = 5.0) -> dict:
+    if client not in ("browser", "python"):
+        raise ValueError(f"client {client!r}: browser (Debian's Chromium through Playwright) or python (a websocket client)")
+    if client == "browser" and not Path(CHROMIUM).exists():
+        raise ValueError(f"client browser needs Debian's Chromium at {CHROMIUM} (apt-get install chromium); "
+                         "or measure without a browser: --client python")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        rc = _console(task, seconds + warmup_s, Path(tmp) / "session", twin_fps)
+        try:
+            if client == "browser":
+                r = run_browser(rc, seconds, press_s, warmup_s, out / "serve_console.png")
+            else:
+                r = run_python(rc, seconds, press_s, warmup_s)
+        finally:
+            rc.stop()
+        loop = rc.summary["episodes"][0]["loop"] if rc.summary and rc.summary["episodes"] else None
+    res = {"client": client, "task": task, "seconds": r["wall_s"], "presses": r["presses"],
+           "fps": r["frames"] / r["wall_s"], "image": [240, 320], "twin_fps": twin_fps,
+           "latency": summary(r["samples"]), "samples_ms": r["samples"], "console_errors": r["console_errors"], "loop": loop,
+           "goal": {"fps": 25.0, "input_motion_ms": "10 ms (the paper's latency) + one round trip"}}
+    rtt = res["latency"]["rtt"]["median_ms"]
+    res["goal"]["input_motion_limit_ms"] = 10.0 + rtt
+    res["goal"]["input_motion_met"] = bool(res["latency"]["input_motion"]["median_ms"] <= 10.0 + rtt)
+    (out / f"serve_latency_{client}.json").write_text(json.dumps(res, indent=2, allow_nan=True))
+    _plot(r["samples"], res, out / f"serve_latency_{client}.png")
+    return res
+
+
+def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, clients=("browser", "python"),
+            twin_fps: float = 5.0) -> list[dict]:
+    """`run` for each client in turn (one console each), then one table of medians and p99s."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    results = []
+    for client in clients:
+        with console.status(f"roboscope serve over loopback, {client} client: {seconds:.0f} s of key presses "
+                            "(the console takes a while to start)"):
+            results.append(run(out, task=task, seconds=seconds, client=client, twin_fps=twin_fps))
+    t = Table(title=f"roboscope serve over loopback ({task}; ms: median / p99)")
+    for col in ("client", "key-down to motion", "input round trip", "frame capture to display", "ping", "endoscope fps",
+                "loop overruns"):
+        t.add_column(col, justify="right")
+    for r in results:
+        lat = r["latency"]
+        cell = lambda k: f"{lat[k]['median_ms']:.1f} / {lat[k]['p99_ms']:.1f}"  # noqa: E731
+        loop = r["loop"] or {}
+        t.add_row(r["client"], cell("input_motion"), cell("input_rtt"), cell("frame_age"), cell("rtt"), f"{r['fps']:.1f}",
+                  f"{loop.get('overruns', '?')} of {loop.get('ticks', '?')}")
+    console.print(t)
+    for r in results:
+        g = r["goal"]
+        console.print(f"{r['client']}: key-down to motion median {r['latency']['input_motion']['median_ms']:.1f} ms against "
+                      f"10 ms + one round trip = {g['input_motion_limit_ms']:.1f} ms: "
+                      + ("[green]met[/]" if g["input_motion_met"] else "[red]not met[/]")
+                      + f"; endoscope {r['fps']:.1f} fps (goal 25)"
+                      + (f"; [red]console errors: {r['console_errors']}" if r["console_errors"] else ""))
+    console.print(f"wrote {out}/serve_latency_<client>.json and .png" + (", serve_console.png" if "browser" in clients else ""))
+    return results
+
+
+def _plot(samples: dict, res: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = {"input_motion": "key-down to motion", "input_rtt": "input round trip", "frame_age": "frame capture to display",
+             "rtt": "ping round trip"}
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    data = [samples[k] or [np.nan] for k in names]
+    ax.boxplot(data, vert=False, whis=(1, 99), showfliers=False)
+    ax.set_yticks(range(1, len(names) + 1), [f"{v}\n(n={len(samples[k])})" for k, v in names.items()])
+    ax.axvline(res["goal"]["input_motion_limit_ms"], color="r", ls="--", lw=1,
+               label=f"goal for key-down to motion: 10 ms + ping ({res['goal']['input_motion_limit_ms']:.1f} ms)")
+    ax.set_xlabel("ms (box: quartiles, whiskers: 1st-99th percentile)")
+    ax.set_title(f"roboscope serve over loopback, {res['client']} client\nendoscope at {res['fps']:.1f} fps (goal 25)",
+                 fontsize=10)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

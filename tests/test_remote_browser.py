@@ -1,0 +1,417 @@
+"""The off-site console end to end: `RemoteConsole` over the simulation on loopback, its page in
+Debian's Chromium driven by Playwright (the system browser; Playwright's own download is never
+used), and plain HTTP and websocket clients for what a browser would not send.
+
+The tools' motion is checked in the twin's state (`env.tool_tip`), read from this thread while the
+console's loop runs. Images are small (120 x 160) to keep the loop's CPU on a 2-core machine; the
+benchmark (`roboscope bench serve`) measures the real size. One console serves the whole module:
+each test opens and closes its own pages, and leaves the lock free and the emergency stop off.
+"""
+
+import json
+import os
+import shutil
+import tempfile
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-extensions",
+        "--no-first-run", "--disable-dev-shm-usage", "--mute-audio"]
+WATCHDOG_S = 0.1
+
+
+def _browser_or_skip():
+    if not CHROMIUM.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{CHROMIUM} is missing on CI: .ci/run installs Debian's chromium for the browser tests")
+        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); CI runs this test")
+    return pytest.importorskip("playwright.sync_api")
+
+
+@pytest.fixture(scope="module")
+def console():
+    from roboscope_gym.remote.serve import RemoteConsole, ServeConfig
+
+    tmp = Path(tempfile.mkdtemp(prefix="roboscope-console-"))
+    cfg = ServeConfig(task="peg_transfer", port=0, root=tmp / "session", trainee="remote-test", episodes=3,
+                      episode_time_s=600.0, image_size=(120, 160), twin_size=(120, 160), twin_fps=2.0,
+                      scorecard_s=1.0)
+    rc = RemoteConsole(cfg).start()
+    yield rc
+    rc.stop()
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def browser(console):
+    pw = _browser_or_skip()
+    with pw.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
+        yield b
+        b.close()
+
+
+class Page:
+    """One console page in the browser, with its console errors."""
+
+    def __init__(self, browser, url: str):
+        self.ctx = browser.new_context(viewport={"width": 1400, "height": 900})
+        self.tab = self.ctx.new_page()
+        self.errors: list[str] = []
+        self.tab.on("console", lambda m: self.errors.append(f"{m.type}: {m.text}") if m.type == "error" else None)
+        self.tab.on("pageerror", lambda e: self.errors.append(f"page error: {e}"))
+        self.tab.goto(url)
+
+    def js(self, expr: str):
+        return self.tab.evaluate(expr)
+
+    def wait(self, expr: str, timeout: float = 60.0) -> None:
+        # polled from here: the page's Content-Security-Policy forbids Playwright's eval-based waits
+        t_end = time.monotonic() + timeout
+        while not self.js(expr):
+            assert time.monotonic() < t_end, f"the page never reached {expr!r}"
+            time.sleep(0.03)
+
+    def close(self) -> None:
+        self.ctx.close()
+
+
+@pytest.fixture
+def pages(browser, console):
+    opened: list[Page] = []
+
+    def open_page(role: str) -> Page:
+        p = Page(browser, console.urls[role])
+        opened.append(p)
+        return p
+
+    yield open_page
+    for p in opened:
+        p.close()
+    # every page gone: the lock is free again for the next test
+    t_end = time.monotonic() + 10
+    while console.hub.pages and time.monotonic() < t_end:
+        time.sleep(0.05)
+    assert not console.hub.estop_by
+
+
+def _running(console, page: Page) -> None:
+    """The episode runs (pressing Start if the console waits for it)."""
+    page.wait("window.roboscope.status && ['ready', 'running'].includes(window.roboscope.status.phase)", 120)
+    if page.js("window.roboscope.status.phase") == "ready":
+        page.tab.click("#start")
+    page.wait("window.roboscope.status.phase === 'running'", 60)
+    page.wait("window.roboscope.status.driver === window.roboscope.page", 10)
+
+
+def _tips(console) -> np.ndarray:
+    env = console.env
+    return np.array([env.tool_tip(0), env.tool_tip(1)])
+
+
+def _track(console, seconds: float, dt: float = 0.002) -> list[tuple[float, np.ndarray]]:
+    out = []
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end:
+        out.append((time.perf_counter(), _tips(console)))
+        time.sleep(dt)
+    return out
+
+
+def _stopped_at(track, tool: int = 0, tol_m: float = 5e-5) -> float:
+    """The first sampled time after which the tool's tip moved less than `tol_m` (m) till the end."""
+    last = track[-1][1][tool]
+    for t, tips in track:
+        if all(np.linalg.norm(p[tool] - last) < tol_m for _, p in track if _ >= t):
+            return t
+    return track[-1][0]
+
+
+def _ticks(console, n: int, timeout: float = 30.0) -> None:
+    """Wait until the loop ran `n` more control ticks (motion is in the loop's time: on a loaded
+    machine it may run slower than the wall clock)."""
+    start = console.env.ticks
+    t_end = time.monotonic() + timeout
+    while console.env.ticks - start < n:
+        assert time.monotonic() < t_end, f"the loop ran {console.env.ticks - start} of {n} ticks in {timeout} s"
+        time.sleep(0.005)
+
+
+def _hold_key(page: Page, console, key: str, ticks: int = 40) -> np.ndarray:
+    """Hold `key` for `ticks` control ticks (0.32 s at 125 Hz); the tips' displacement (m)."""
+    # the page that types has the focus (clicking in another page's window takes it, and the page
+    # that loses it releases its keys, as it must)
+    page.tab.bring_to_front()
+    time.sleep(0.05)
+    a = _tips(console)
+    page.tab.keyboard.down(key)
+    time.sleep(0.05)  # the key-down's way to the server
+    _ticks(console, ticks)
+    page.tab.keyboard.up(key)
+    time.sleep(0.05)
+    _ticks(console, 10)
+    return _tips(console) - a
+
+
+# --- loading, keys, the twin -------------------------------------------------------------------
+
+
+def test_the_page_loads_without_errors_streams_both_views_and_moves_the_tool_the_right_way(console, pages, tmp_path):
+    op = pages("operator")
+    op.wait("window.roboscope.hello !== null && window.roboscope.stats.frames > 5 && window.roboscope.stats.twin_frames > 1")
+    assert op.js("window.roboscope.role") == "operator"
+    _running(console, op)
+    env = console.env
+    axis0, axis1 = env.tool_axis(0).copy(), env.tool_axis(1).copy()
+    d = _hold_key(op, console, "w", 60)  # W: the left tool in (along its shaft, into the box)
+    assert float(d[0] @ axis0) > 2e-3, d  # mm of insertion
+    assert np.linalg.norm(d[0] - (d[0] @ axis0) * axis0) < 0.2 * abs(d[0] @ axis0)  # along the shaft, not sideways
+    assert np.linalg.norm(d[1]) < 1e-4  # the right tool stayed
+    d = _hold_key(op, console, "k", 60)  # K: the right tool out
+    assert float(d[1] @ axis1) < -2e-3 and np.linalg.norm(d[0]) < 1e-4
+    # the page measured the key to the motion and back
+    op.wait("window.roboscope.stats.acks >= 2 && window.roboscope.stats.input_motion.length >= 2", 10)
+    stats = op.js("window.roboscope.stats")
+    assert all(0 < x < 1000 for x in stats["input_motion"]), stats["input_motion"]
+    assert all(r >= m for r, m in zip(stats["input_rtt"], stats["input_motion"]))
+    op.wait("document.getElementById('latency').textContent.includes('fps')", 5)
+    shot = tmp_path / "console.png"
+    op.tab.screenshot(path=str(shot))
+    if os.environ.get("ROBOSCOPE_ARTEFACTS"):
+        dest = Path(os.environ["ROBOSCOPE_ARTEFACTS"])
+        dest.mkdir(parents=True, exist_ok=True)
+        shutil.copy(shot, dest / "console.png")
+    assert shot.stat().st_size > 20_000
+    assert op.errors == []
+
+
+def test_turning_the_twin_changes_its_picture(console, pages):
+    obs = pages("observer")
+    obs.wait("window.roboscope.stats.twin_frames > 1")
+    before = obs.js("document.getElementById('twin').toDataURL()")
+    box = obs.tab.locator("#twin").bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    obs.tab.mouse.move(x, y)
+    obs.tab.mouse.down()
+    obs.tab.mouse.move(x + 150, y + 40, steps=5)
+    obs.tab.mouse.up()
+    n = obs.js("window.roboscope.stats.twin_frames")
+    obs.wait(f"window.roboscope.stats.twin_frames > {n + 2}", 20)
+    assert obs.js("document.getElementById('twin').toDataURL()") != before
+    page = console.hub.pages[obs.js("window.roboscope.page")]
+    assert page.camera.azimuth != 90.0
+    assert obs.errors == []
+
+
+# --- roles ---------------------------------------------------------------------------------------
+
+
+def test_a_second_operator_is_refused(console, pages):
+    op = pages("operator")
+    op.wait("window.roboscope.status && window.roboscope.status.driver === window.roboscope.page")
+    second = pages("operator")
+    second.wait("document.getElementById('banner').textContent.includes('refused')", 20)
+    assert "one operator at a time" in second.js("document.getElementById('banner').textContent")
+    assert console.hub.pages[console.device.driver].role == "operator"
+    assert sum(p.role == "operator" for p in console.hub.pages.values()) == 1
+
+
+def test_the_supervisor_takes_the_lock_back_and_hands_it_back(console, pages):
+    op = pages("operator")
+    sup = pages("supervisor")
+    _running(console, op)
+    sup.wait("window.roboscope.status !== null")
+    sup.tab.click("#take-lock")
+    op.wait("window.roboscope.status.lock === 'supervisor'", 10)
+    d = _hold_key(op, console, "w")  # the operator's keys are not heard
+    assert np.linalg.norm(d) < 1e-4
+    op.wait("[...document.querySelectorAll('#notices li')].some(li => li.textContent.includes('supervisor'))", 5)
+    d = _hold_key(sup, console, "w")  # the supervisor drives
+    assert float(d[0] @ console.env.tool_axis(0)) > 1e-3
+    sup.tab.click("#hand-back")
+    op.wait("window.roboscope.status.driver === window.roboscope.page", 10)
+    d = _hold_key(op, console, "s")
+    assert float(d[0] @ console.env.tool_axis(0)) < -1e-3, console.hub.overlay.get("safety")
+
+
+def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(console, pages):
+    op = pages("operator")
+    sup = pages("supervisor")
+    _running(console, op)
+    op.tab.bring_to_front()
+    op.tab.keyboard.down("d")
+    _ticks(console, 20)
+    op.tab.click("#estop")
+    op.wait("window.roboscope.status.estop === 'operator'", 5)
+    _ticks(console, 3)
+    a = _tips(console)
+    op.tab.keyboard.up("d")
+    d = _hold_key(op, console, "a")  # nothing moves while it is on
+    assert np.linalg.norm(_tips(console) - a) < 1e-4 and np.linalg.norm(d) < 1e-4
+    assert op.tab.locator("#release").is_hidden()  # the operator has no release button
+    op.js("window.roboscope.send({type: 'release_estop'})")  # nor may it send one
+    op.wait("[...document.querySelectorAll('#notices li')].some(li => li.textContent.includes('only the supervisor'))", 5)
+    assert console.hub.estop_by == "operator"
+    assert "EMERGENCY STOP" in op.js("document.getElementById('banner').textContent")
+    sup.tab.click("#release")
+    op.wait("window.roboscope.status.estop === ''", 5)
+    d = _hold_key(op, console, "a")  # a fresh key-down moves again
+    assert np.linalg.norm(d[0]) > 1e-3, (d, console.hub.overlay.get("safety"), [(e.rule, e.level, e.message) for e in console.env.events])
+
+
+# --- the watchdog ------------------------------------------------------------------------------
+
+
+def test_a_dropped_socket_stops_the_tools_within_the_watchdog_period(console, pages):
+    op = pages("operator")
+    _running(console, op)
+    op.tab.bring_to_front()
+    op.tab.keyboard.down("w")
+    _ticks(console, 30)
+    assert console.device.driver is not None
+    t_drop = time.perf_counter()
+    op.js("window.roboscope.ws.close()")  # the network goes (the page reconnects a second later)
+    track = _track(console, 0.6)
+    op.tab.keyboard.up("w")
+    moved = np.linalg.norm(track[-1][1][0] - track[0][1][0])
+    stopped = _stopped_at(track)
+    assert stopped - t_drop < WATCHDOG_S, (stopped - t_drop, moved)
+    op.wait("(window.roboscope.status.overlay.safety || []).some(([lv, t]) => t.includes('connection dropped'))", 5)
+
+
+def test_stale_input_stops_the_tools_and_only_a_fresh_key_down_moves_them(console, pages):
+    op = pages("operator")
+    _running(console, op)
+    op.tab.bring_to_front()
+    op.tab.keyboard.down("w")
+    _ticks(console, 30)
+    # the page freezes for 400 ms (a stalled tab or network): no heartbeat, the key still held
+    op.tab.evaluate("setTimeout(() => { const t = performance.now(); while (performance.now() - t < 400) {} }, 0)")
+    t_freeze = time.perf_counter()
+    track = _track(console, 0.6)
+    stopped = _stopped_at(track)
+    assert stopped - t_freeze < WATCHDOG_S + 0.05, stopped - t_freeze
+    a = _tips(console)  # heartbeats are back and W is still down in the page: no motion without a new key-down
+    _ticks(console, 40)
+    assert np.linalg.norm(_tips(console) - a) < 1e-4
+    op.tab.keyboard.up("w")
+    d = _hold_key(op, console, "w")
+    assert float(d[0] @ console.env.tool_axis(0)) > 1e-3
+
+
+def test_losing_focus_releases_every_key(console, pages):
+    op = pages("operator")
+    _running(console, op)
+    op.tab.bring_to_front()
+    op.tab.keyboard.down("w")
+    _ticks(console, 20)
+    op.js("window.dispatchEvent(new Event('blur'))")
+    t_end = time.monotonic() + 5
+    while console.device.state.down:  # the page's blur reached the server: every key is up
+        assert time.monotonic() < t_end, console.device.state.down
+        time.sleep(0.005)
+    _ticks(console, 30)  # a released key ramps down (CommandScale.linear_accel: 0.15 s from full rate)
+    a = _tips(console)
+    _ticks(console, 40)
+    assert np.linalg.norm(_tips(console) - a) < 1e-4
+    op.tab.keyboard.up("w")
+
+
+# --- security ----------------------------------------------------------------------------------
+
+
+def _status(url: str, headers=None) -> int:
+    try:
+        with urllib.request.urlopen(urllib.request.Request(url, headers=headers or {}), timeout=10) as r:
+            return r.status
+    except urllib.error.HTTPError as e:
+        return e.code
+
+
+def test_a_wrong_or_missing_token_gets_403_everywhere(console):
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    base = console.base_url
+    good = console.cfg.tokens["observer"]
+    assert _status(f"{base}/?token={good}") == 200
+    assert _status(f"{base}/static/console.js?token={good}") == 200
+    assert _status(f"{base}/api/state", {"Authorization": f"Bearer {good}"}) == 200
+    for path in ("/", "/?token=", f"/?token={good[:-1]}", f"/?token={good}x", "/static/console.js", "/api/state",
+                 "/static/console.css?token=nope", "/nothing-here", "/docs", "/openapi.json"):
+        assert _status(base + path) == 403, path
+    ws = base.replace("http://", "ws://")
+    for token in ("", "nope", good[:-1]):
+        with pytest.raises(InvalidStatus) as e:
+            connect(f"{ws}/ws?token={token}", origin=base, open_timeout=10)
+        assert e.value.response.status_code == 403
+    for origin in (None, "http://evil.example", "null"):  # the right token from another site's page
+        with pytest.raises(InvalidStatus) as e:
+            connect(f"{ws}/ws?token={good}", origin=origin, open_timeout=10)
+        assert e.value.response.status_code == 403
+    with connect(f"{ws}/ws?token={good}", origin=base, open_timeout=10) as c:
+        assert json.loads(c.recv(timeout=10))["type"] == "hello"
+
+
+def test_malformed_and_flooding_messages_are_survived(console, pages):
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    op = pages("operator")
+    _running(console, op)
+    before = console.hub.dropped_total
+    ws = console.base_url.replace("http://", "ws://") + f"/ws?token={console.cfg.tokens['observer']}"
+    junk = ["{bad", '{"type": "key", "key": "w", "down": true, "t": 1, "id": 1}', '{"type": "take_lock"}',
+            '{"type": "hb", "t": NaN}', "[]", '{"type": "speed", "tool": 0, "value": 99}', "\x00" * 300]
+    with connect(ws, origin=console.base_url, open_timeout=10) as c:
+        for i in range(3000):  # a bounded flood from an observer
+            c.send(junk[i % len(junk)])
+        c.send(b"\x00\x01\x02")
+        with pytest.raises(ConnectionClosed):  # a message beyond uvicorn's size limit closes that socket only
+            c.send("x" * 20000)
+            for _ in range(200):
+                c.recv(timeout=5)
+    # the operator's page floods too, from inside the browser
+    op.js("for (let i = 0; i < 1000; i++) window.roboscope.ws.send(i % 2 ? '{\"type\":\"nope\"}' : 'garbage')")
+    time.sleep(0.5)
+    assert console.hub.dropped_total - before > 1000
+    # the console is still there: the state answers, the page streams, the operator still drives
+    assert _status(f"{console.base_url}/api/state?token={console.cfg.tokens['instructor']}") == 200
+    n = op.js("window.roboscope.stats.frames")
+    op.wait(f"window.roboscope.stats.frames > {n + 5}", 20)
+    d = _hold_key(op, console, "w")
+    assert float(d[0] @ console.env.tool_axis(0)) > 1e-3
+    assert op.errors == []
+
+
+# --- the episode's end: the scorecard, the scores, the dataset --------------------------------------
+
+
+def test_an_ended_episode_is_saved_as_remote_and_scored_for_the_trainee_and_the_instructor(console, pages):
+    op = pages("operator")
+    sup = pages("supervisor")
+    ins = pages("instructor")
+    _running(console, op)
+    _hold_key(op, console, "w")
+    saved = len(console.hub.scores)
+    sup.tab.click("#start")  # the supervisor ends the episode (saved, as the Right arrow)
+    op.wait("window.roboscope.scorecard !== undefined", 60)
+    assert "peg_transfer" in op.js("document.getElementById('card-lines').textContent")
+    ins.wait(f"document.querySelectorAll('#scores tbody tr').length > {saved}", 30)
+    assert ins.js("window.roboscope.scorecard") is not None
+    assert ins.tab.locator("#estop").is_hidden() and ins.tab.locator("#take-lock").is_hidden()  # read-only
+    obs = pages("observer")
+    obs.wait("window.roboscope.status !== null")
+    assert obs.tab.locator("#scores-box").is_hidden()
+    from roboscope_gym.recording.durability import read_episode_info
+
+    meta = read_episode_info(console.cfg.root)
+    assert meta and meta[-1]["mode"] == "remote" and meta[-1]["device"] == "keyboard"
+    assert meta[-1]["trainee"] == "remote-test" and meta[-1]["end_reason"] == "next"
+    assert op.errors == [] and ins.errors == []

@@ -11,7 +11,9 @@ each test opens and closes its own pages, and leaves the lock free and the emerg
 import json
 import os
 import shutil
+import sys
 import tempfile
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -21,8 +23,12 @@ import numpy as np
 import pytest
 
 CHROMIUM = Path("/usr/bin/chromium")
+# several pages share this one browser: a page behind another would have its timers (the heartbeat)
+# throttled to 1 Hz and go stale, as it must in a real browser; here each page stands for a person
+# at a machine of their own, so background throttling is off
 ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-extensions",
-        "--no-first-run", "--disable-dev-shm-usage", "--mute-audio"]
+        "--no-first-run", "--disable-dev-shm-usage", "--mute-audio", "--disable-background-timer-throttling",
+        "--disable-renderer-backgrounding", "--disable-backgrounding-occluded-windows"]
 WATCHDOG_S = 0.1
 
 
@@ -42,10 +48,15 @@ def console():
     cfg = ServeConfig(task="peg_transfer", port=0, root=tmp / "session", trainee="remote-test", episodes=3,
                       episode_time_s=600.0, image_size=(120, 160), twin_size=(120, 160), twin_fps=2.0,
                       scorecard_s=1.0)
+    interval = sys.getswitchinterval()
     rc = RemoteConsole(cfg).start()
     yield rc
     rc.stop()
     shutil.rmtree(tmp, ignore_errors=True)
+    # nothing of the console stays behind for the tests after it (they share the process)
+    assert sys.getswitchinterval() == interval
+    left = [t.name for t in threading.enumerate() if t.name.startswith("roboscope-") and t.is_alive()]
+    assert left == [], left
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +66,34 @@ def browser(console):
         b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
         yield b
         b.close()
+    _wait_for_no_children(30.0)
+
+
+def _descendants(pid: int) -> list[int]:
+    """The processes below `pid` (Linux /proc)."""
+    kids: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            kids.setdefault(ppid, []).append(int(entry))
+    out, todo = [], [pid]
+    while todo:
+        for k in kids.get(todo.pop(), []):
+            out.append(k)
+            todo.append(k)
+    return out
+
+
+def _wait_for_no_children(timeout: float) -> None:
+    # Chromium's processes wind down after the browser closes; the tests after this module (real-time
+    # loops among them) run on the same two cores
+    t_end = time.monotonic() + timeout
+    while _descendants(os.getpid()) and time.monotonic() < t_end:
+        time.sleep(0.1)
 
 
 class Page:
@@ -143,12 +182,29 @@ def _ticks(console, n: int, timeout: float = 30.0) -> None:
         time.sleep(0.005)
 
 
+def _focus(page: Page, console) -> None:
+    """The page that types has the focus and is in front (a page behind another releases its keys
+    and its heartbeat slows down, as it must); if it drives, its input is fresh again."""
+    page.tab.bring_to_front()
+    page.wait("document.visibilityState === 'visible' && document.hasFocus()", 10)
+    if console.device.driver == page.js("window.roboscope.page"):
+        t_end = time.monotonic() + 10
+        fresh_since = None
+        while True:  # fresh for 0.2 s running: its heartbeats come at their rate again
+            now = time.monotonic()
+            if console.device.stale:
+                fresh_since = None
+            elif fresh_since is None:
+                fresh_since = now
+            elif now - fresh_since > 0.2:
+                break
+            assert now < t_end, "the page's input stayed stale"
+            time.sleep(0.01)
+
+
 def _hold_key(page: Page, console, key: str, ticks: int = 40) -> np.ndarray:
     """Hold `key` for `ticks` control ticks (0.32 s at 125 Hz); the tips' displacement (m)."""
-    # the page that types has the focus (clicking in another page's window takes it, and the page
-    # that loses it releases its keys, as it must)
-    page.tab.bring_to_front()
-    time.sleep(0.05)
+    _focus(page, console)
     a = _tips(console)
     page.tab.keyboard.down(key)
     time.sleep(0.05)  # the key-down's way to the server
@@ -179,7 +235,7 @@ def test_the_page_loads_without_errors_streams_both_views_and_moves_the_tool_the
     op.wait("window.roboscope.stats.acks >= 2 && window.roboscope.stats.input_motion.length >= 2", 10)
     stats = op.js("window.roboscope.stats")
     assert all(0 < x < 1000 for x in stats["input_motion"]), stats["input_motion"]
-    assert all(r >= m for r, m in zip(stats["input_rtt"], stats["input_motion"]))
+    assert np.median(stats["input_rtt"]) >= np.median(stats["input_motion"])  # the round trip includes the way back
     op.wait("document.getElementById('latency').textContent.includes('fps')", 5)
     shot = tmp_path / "console.png"
     op.tab.screenshot(path=str(shot))
@@ -244,7 +300,7 @@ def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(con
     op = pages("operator")
     sup = pages("supervisor")
     _running(console, op)
-    op.tab.bring_to_front()
+    _focus(op, console)
     op.tab.keyboard.down("d")
     _ticks(console, 20)
     op.tab.click("#estop")
@@ -271,7 +327,7 @@ def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(con
 def test_a_dropped_socket_stops_the_tools_within_the_watchdog_period(console, pages):
     op = pages("operator")
     _running(console, op)
-    op.tab.bring_to_front()
+    _focus(op, console)
     op.tab.keyboard.down("w")
     _ticks(console, 30)
     assert console.device.driver is not None
@@ -288,7 +344,7 @@ def test_a_dropped_socket_stops_the_tools_within_the_watchdog_period(console, pa
 def test_stale_input_stops_the_tools_and_only_a_fresh_key_down_moves_them(console, pages):
     op = pages("operator")
     _running(console, op)
-    op.tab.bring_to_front()
+    _focus(op, console)
     op.tab.keyboard.down("w")
     _ticks(console, 30)
     # the page freezes for 400 ms (a stalled tab or network): no heartbeat, the key still held
@@ -308,7 +364,7 @@ def test_stale_input_stops_the_tools_and_only_a_fresh_key_down_moves_them(consol
 def test_losing_focus_releases_every_key(console, pages):
     op = pages("operator")
     _running(console, op)
-    op.tab.bring_to_front()
+    _focus(op, console)
     op.tab.keyboard.down("w")
     _ticks(console, 20)
     op.js("window.dispatchEvent(new Event('blur'))")

@@ -131,6 +131,13 @@ class RemoteConsole:
             for part in (hub.encoder, hub.twin):
                 if part is not None:
                     part.close()
+            self._close_env()  # here: the env's renderers belong to this thread's OpenGL context
+
+    def _close_env(self) -> None:
+        try:
+            self.env.close()
+        except Exception:  # noqa: BLE001 - closing what is left; the session's own error is kept
+            log.exception("closing the environment failed")
 
     # --- running -------------------------------------------------------------------------------
 
@@ -150,14 +157,21 @@ class RemoteConsole:
 
         asyncio.run(main())
 
-    @staticmethod
-    def _share_the_gil() -> None:
+    def _share_the_gil(self) -> None:
         # the control loop shares the interpreter with the web server and the picture threads: a
         # thread waiting for the GIL gets it after at most this long (CPython's default is 5 ms,
-        # most of a 125 Hz period). Process-wide; measured in `roboscope bench serve`
+        # most of a 125 Hz period). Process-wide, so `stop` puts the old value back
         import sys
 
-        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_S))
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch_interval, GIL_SWITCH_S))
+
+    def _restore_the_gil(self) -> None:
+        import sys
+
+        if getattr(self, "_switch_interval", None) is not None:
+            sys.setswitchinterval(self._switch_interval)
+            self._switch_interval = None
 
     def start(self, timeout: float = 30.0) -> "RemoteConsole":
         """Serve in a background thread; returns once the server answers."""
@@ -181,6 +195,7 @@ class RemoteConsole:
             pass  # uvicorn re-raises the Ctrl-C it handled: the server has stopped, as asked
         finally:
             self._end_session()
+            self._restore_the_gil()
 
     def _end_session(self, timeout: float = 60.0) -> None:
         if self.window is not None:
@@ -188,10 +203,8 @@ class RemoteConsole:
         for t in self._threads:
             if t.name == "roboscope-session":
                 t.join(timeout)
-        try:
-            self.env.close()
-        except Exception:  # noqa: BLE001
-            pass
+        if not any(t.name == "roboscope-session" for t in self._threads):
+            self._close_env()  # the session never started (it closes the env itself)
 
     def stop(self, timeout: float = 60.0) -> None:
         """End the session (the episode in progress is saved, as with Esc) and the server."""
@@ -201,6 +214,7 @@ class RemoteConsole:
         for t in self._threads:
             t.join(timeout)
         self.socket.close()
+        self._restore_the_gil()
 
     def __enter__(self) -> "RemoteConsole":
         return self.start()

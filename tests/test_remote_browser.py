@@ -63,10 +63,11 @@ def console():
 def browser(console):
     pw = _browser_or_skip()
     with pw.sync_playwright() as p:
+        before = set(_descendants(os.getpid()))  # e.g. multiprocessing's resource tracker: it stays
         b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
         yield b
         b.close()
-    _wait_for_no_children(30.0)
+    _wait_for_no_new_children(before, 30.0)
 
 
 def _descendants(pid: int) -> list[int]:
@@ -88,11 +89,12 @@ def _descendants(pid: int) -> list[int]:
     return out
 
 
-def _wait_for_no_children(timeout: float) -> None:
+def _wait_for_no_new_children(before: set[int], timeout: float) -> None:
     # Chromium's processes wind down after the browser closes; the tests after this module (real-time
     # loops among them) run on the same two cores
     t_end = time.monotonic() + timeout
-    while _descendants(os.getpid()) and time.monotonic() < t_end:
+    while set(_descendants(os.getpid())) - before:
+        assert time.monotonic() < t_end, f"Chromium's processes outlived the browser: {set(_descendants(os.getpid())) - before}"
         time.sleep(0.1)
 
 

@@ -171,7 +171,7 @@
     document.querySelectorAll("button.sup").forEach((b) => b.classList.toggle("hidden", hello.role !== "supervisor"));
     document.querySelectorAll(".sliders input").forEach((s) => { s.disabled = !drives; });
     $("scores-box").classList.toggle("hidden", !["operator", "supervisor", "instructor"].includes(hello.role));
-    document.querySelector("footer").classList.toggle("hidden", !drives);
+    $("keyhelp").classList.toggle("hidden", !drives);
   }
 
   function renderStatus(s) {

@@ -49,3 +49,17 @@ def kill_9_at_marker(script: Path, args: list[str], marker: Path, what: str, tim
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+CHROMIUM = Path("/usr/bin/chromium")  # Debian's chromium, which Playwright drives (its own download is never used)
+
+
+def playwright_or_skip(what: str):
+    """Playwright's sync API for a browser test, with Debian's Chromium there: missing, the test
+    skips on a developer's machine and fails on CI (`.ci/run` installs it). `what` names the test's
+    subject in the failure."""
+    if not CHROMIUM.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{CHROMIUM} is missing on CI: .ci/run installs Debian's chromium for {what}")
+        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); CI runs this test")
+    return pytest.importorskip("playwright.sync_api")

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import CHROMIUM, playwright_or_skip
 
-CHROMIUM = Path("/usr/bin/chromium")
 # several pages share this one browser: a page behind another would have its timers (the heartbeat)
 # throttled to 1 Hz and go stale, as it must in a real browser; here each page stands for a person
 # at a machine of their own, so background throttling is off
@@ -30,14 +30,6 @@ ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background
         "--no-first-run", "--disable-dev-shm-usage", "--mute-audio", "--disable-background-timer-throttling",
         "--disable-renderer-backgrounding", "--disable-backgrounding-occluded-windows"]
 WATCHDOG_S = 0.1
-
-
-def _browser_or_skip():
-    if not CHROMIUM.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{CHROMIUM} is missing on CI: .ci/run installs Debian's chromium for the browser tests")
-        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); CI runs this test")
-    return pytest.importorskip("playwright.sync_api")
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +53,7 @@ def console():
 
 @pytest.fixture(scope="module")
 def browser(console):
-    pw = _browser_or_skip()
+    pw = playwright_or_skip("the browser tests")
     with pw.sync_playwright() as p:
         before = set(_descendants(os.getpid()))  # e.g. multiprocessing's resource tracker: it stays
         b = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
@@ -204,6 +196,14 @@ def _focus(page: Page, console) -> None:
             time.sleep(0.01)
 
 
+def _driving(page: Page, console, key: str, ticks: int) -> None:
+    """The episode runs and `page` has held `key` down for `ticks` control ticks (and still does)."""
+    _running(console, page)
+    _focus(page, console)
+    page.tab.keyboard.down(key)
+    _ticks(console, ticks)
+
+
 def _hold_key(page: Page, console, key: str, ticks: int = 40) -> np.ndarray:
     """Hold `key` for `ticks` control ticks (0.32 s at 125 Hz); the tips' displacement (m)."""
     _focus(page, console)
@@ -301,10 +301,7 @@ def test_the_supervisor_takes_the_lock_back_and_hands_it_back(console, pages):
 def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(console, pages):
     op = pages("operator")
     sup = pages("supervisor")
-    _running(console, op)
-    _focus(op, console)
-    op.tab.keyboard.down("d")
-    _ticks(console, 20)
+    _driving(op, console, "d", 20)
     op.tab.click("#estop")
     op.wait("window.roboscope.status.estop === 'operator'", 5)
     _ticks(console, 3)
@@ -328,10 +325,7 @@ def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(con
 
 def test_a_dropped_socket_stops_the_tools_within_the_watchdog_period(console, pages):
     op = pages("operator")
-    _running(console, op)
-    _focus(op, console)
-    op.tab.keyboard.down("w")
-    _ticks(console, 30)
+    _driving(op, console, "w", 30)
     assert console.device.driver is not None
     t_drop = time.perf_counter()
     op.js("window.roboscope.ws.close()")  # the network goes (the page reconnects a second later)
@@ -345,10 +339,7 @@ def test_a_dropped_socket_stops_the_tools_within_the_watchdog_period(console, pa
 
 def test_stale_input_stops_the_tools_and_only_a_fresh_key_down_moves_them(console, pages):
     op = pages("operator")
-    _running(console, op)
-    _focus(op, console)
-    op.tab.keyboard.down("w")
-    _ticks(console, 30)
+    _driving(op, console, "w", 30)
     # the page freezes for 400 ms (a stalled tab or network): no heartbeat, the key still held
     op.tab.evaluate("setTimeout(() => { const t = performance.now(); while (performance.now() - t < 400) {} }, 0)")
     t_freeze = time.perf_counter()
@@ -365,10 +356,7 @@ def test_stale_input_stops_the_tools_and_only_a_fresh_key_down_moves_them(consol
 
 def test_losing_focus_releases_every_key(console, pages):
     op = pages("operator")
-    _running(console, op)
-    _focus(op, console)
-    op.tab.keyboard.down("w")
-    _ticks(console, 20)
+    _driving(op, console, "w", 20)
     op.js("window.dispatchEvent(new Event('blur'))")
     t_end = time.monotonic() + 5
     while console.device.state.down:  # the page's blur reached the server: every key is up

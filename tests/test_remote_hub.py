@@ -9,7 +9,8 @@ import pytest
 
 from roboscope_gym.remote import protocol as P
 from roboscope_gym.remote.device import WebKeyboard
-from roboscope_gym.remote.hub import ROLES, Hub, new_tokens, to_json
+from roboscope_gym.remote.hub import ROLES, Hub, to_json
+from roboscope_gym.remote.settings import new_tokens
 from roboscope_gym.teleop.device import NEXT
 
 

@@ -13,6 +13,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+from conftest import CHROMIUM, playwright_or_skip
 
 from roboscope_gym.assessment import report as R
 from roboscope_gym.assessment import scores as S
@@ -20,7 +21,6 @@ from roboscope_gym.assessment.episode import load_episodes
 from roboscope_gym.policies.experts import expert_device
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
-CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
@@ -139,16 +139,8 @@ def test_a_task_without_a_reference_shows_raw_scores_and_says_why(datasets, tmp_
     assert _cell(p, "raw", "alice#0") == f"{raw:.1f}"
 
 
-def _browser_or_skip():
-    if not CHROMIUM.exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{CHROMIUM} is missing on CI: .ci/run installs Debian's chromium for the report's browser test")
-        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); CI runs this test")
-    return pytest.importorskip("playwright.sync_api")
-
-
 def test_the_page_in_a_real_browser_draws_every_plot_with_no_error_and_no_network(datasets, page, tmp_path):
-    pw = _browser_or_skip()
+    pw = playwright_or_skip("the report's browser test")
     want = expected(datasets)
     errors, requests = [], []
 

@@ -251,11 +251,13 @@ def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, client
     for col in ("client", "key-down to motion", "input round trip", "frame capture to display", "ping", "endoscope fps",
                 "loop overruns"):
         t.add_column(col, justify="right")
+
+    def cell(lat: dict, k: str) -> str:
+        return f"{lat[k]['median_ms']:.1f} / {lat[k]['p99_ms']:.1f}"
+
     for r in results:
-        lat = r["latency"]
-        cell = lambda k: f"{lat[k]['median_ms']:.1f} / {lat[k]['p99_ms']:.1f}"  # noqa: E731
-        loop = r["loop"] or {}
-        t.add_row(r["client"], cell("input_motion"), cell("input_rtt"), cell("frame_age"), cell("rtt"), f"{r['fps']:.1f}",
+        lat, loop = r["latency"], r["loop"] or {}
+        t.add_row(r["client"], *(cell(lat, k) for k in ("input_motion", "input_rtt", "frame_age", "rtt")), f"{r['fps']:.1f}",
                   f"{loop.get('overruns', '?')} of {loop.get('ticks', '?')}")
     console.print(t)
     for r in results:

@@ -26,7 +26,6 @@ import asyncio
 import itertools
 import logging
 import secrets
-import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -36,7 +35,7 @@ import numpy as np
 from roboscope_gym.remote import protocol as P
 from roboscope_gym.remote.device import WebKeyboard
 from roboscope_gym.remote.frames import FrameEncoder, TwinCamera, TwinRenderer
-from roboscope_gym.remote.settings import ROLES, new_tokens  # noqa: F401 - new_tokens: the hub's callers
+from roboscope_gym.remote.settings import ROLES
 from roboscope_gym.serialize import jsonable
 
 log = logging.getLogger("roboscope.remote")
@@ -191,11 +190,6 @@ class Hub:
     def _drive(self, page_id: int | None) -> None:
         self.device.set_driver(page_id)
 
-    @property
-    def driver_role(self) -> str | None:
-        p = self.pages.get(self.device.driver) if self.device.driver is not None else None
-        return p.role if p else None
-
     # --- messages from pages -------------------------------------------------------------------
 
     def _drop(self, page: Page, why: str) -> None:
@@ -284,10 +278,12 @@ class Hub:
     # --- to pages ------------------------------------------------------------------------------
 
     def notice_all(self, text: str, level: str = "info", roles: tuple[str, ...] = ROLES) -> None:
-        msg = to_json({"type": "notice", "level": level, "text": text})
+        self._push_to(roles, to_json({"type": "notice", "level": level, "text": text}))
+
+    def _push_to(self, roles: tuple[str, ...], text: str) -> None:
         for p in list(self.pages.values()):
             if p.role in roles:
-                p.push(msg)
+                p.push(text)
 
     def status(self) -> dict:
         dev = self.device
@@ -337,11 +333,7 @@ class Hub:
             p.wake.set()
 
     def frame_from_thread(self, kind: int, jpeg: bytes, captured_s: float, page_ids=None) -> None:
-        if self.loop is not None and not self.loop.is_closed():
-            try:
-                self.loop.call_soon_threadsafe(self.offer_frame, kind, jpeg, captured_s, page_ids)
-            except RuntimeError:  # the event loop closed meanwhile (the server is stopping)
-                pass
+        self.from_thread(self.offer_frame, kind, jpeg, captured_s, page_ids)
 
     def cameras(self) -> dict[int, TwinCamera]:
         return dict(self._cameras)
@@ -351,7 +343,7 @@ class Hub:
         if self.loop is not None and not self.loop.is_closed():
             try:
                 self.loop.call_soon_threadsafe(fn, *args)
-            except RuntimeError:
+            except RuntimeError:  # the event loop closed meanwhile (the server is stopping)
                 pass
 
     async def pump(self, page: Page) -> None:
@@ -377,17 +369,11 @@ class Hub:
 
     def set_scorecard(self, card: dict) -> None:
         self.scorecard = card
-        msg = to_json(card)
-        for p in self.pages.values():
-            if p.role in SCORE_ROLES:
-                p.push(msg)
+        self._push_to(SCORE_ROLES, to_json(card))
 
     def add_score(self, episode: dict) -> None:
         self.scores.append(episode)
-        msg = to_json({"type": "scores", "episodes": self.scores})
-        for p in self.pages.values():
-            if p.role in SCORE_ROLES:
-                p.push(msg)
+        self._push_to(SCORE_ROLES, to_json({"type": "scores", "episodes": self.scores}))
 
     def set_session(self, state: str, message: str = "") -> None:
         self.session_state, self.session_message = state, message
@@ -409,7 +395,6 @@ class RemoteWindow:
         self.hub, self.env, self.encoder, self.twin = hub, env, encoder, twin
         self.quit_requested = False
         self._card = None
-        self._lock = threading.Lock()
 
     def show(self, images: dict, overlay: dict | None = None) -> None:
         o = dict(overlay or {})

@@ -23,10 +23,9 @@ from roboscope_gym.remote import protocol as P
 from roboscope_gym.remote.device import WebKeyboard
 from roboscope_gym.remote.frames import FrameEncoder, TwinRenderer
 from roboscope_gym.remote.hub import Hub, RemoteWindow
-from roboscope_gym.remote.settings import GIL_SWITCH_S, ROLES, ServeConfig, ServeError, is_loopback  # noqa: F401
+from roboscope_gym.remote.settings import GIL_SWITCH_S, ROLES, ServeConfig, ServeError
 
 log = logging.getLogger("roboscope.remote")
-
 
 
 class RemoteConsole:
@@ -96,6 +95,7 @@ class RemoteConsole:
 
         hub = self.hub
         hub.loop = asyncio.get_running_loop()
+        # kept: the event loop holds only a weak reference to a task
         self._status_task = hub.loop.create_task(hub.status_task())
         hub.encoder = FrameEncoder(lambda jpeg, t: hub.frame_from_thread(P.ENDOSCOPE, jpeg, t), self.cfg.jpeg_quality)
         hub.twin = TwinRenderer(self.env.model, self.cfg.twin_size, hub.cameras,

@@ -429,7 +429,10 @@ def test_the_controllers_watchdog_stops_an_arm_whose_host_goes_silent(tmp_path):
 
 def test_a_command_the_twin_predicts_too_forceful_is_not_sent(tmp_path):
     """The twin checks each command before it goes to the arms: the TargetTouch floor pressed with a
-    force limit lowered to 0.05 N; the command the twin predicts over it is held, and said so."""
+    force limit lowered to 0.05 N while the tool rolls at full speed; the command the twin predicts
+    over it is held, and said so; the twin's prediction is then of the held command (what the arms
+    do), so the next periods find no divergence (it once predicted the command it did not send: a
+    roll's 11 mrad a period read as a divergence and stopped both arms)."""
     from dataclasses import replace
 
     from roboscope_gym.config import DEFAULT
@@ -442,7 +445,7 @@ def test_a_command_the_twin_predicts_too_forceful_is_not_sent(tmp_path):
         env.reset(seed=0)
         u = env.unwrapped
         down = np.zeros(10, np.float32)
-        down[0] = 1.0  # the left tool in, down to the floor
+        down[0] = down[3] = 1.0  # the left tool in, down to the floor, rolling
         held = None
         for _ in range(150):
             sent = u.robot.last_sent
@@ -454,6 +457,14 @@ def test_a_command_the_twin_predicts_too_forceful_is_not_sent(tmp_path):
         assert held is not None and held.level == "stop" and "was not sent" in held.message
         assert held.value > 0.05
         assert np.abs(u.robot.last_sent - sent).max() < 0.05
+        divergence = [u.divergence]
+        for _ in range(10):  # pressing on until the measured force stops the tools (it is 0.05 N too)
+            assert "hardware_stop" not in info, info["hardware_stop"]
+            if any(e.rule == "tool_force" for e in info["safety_events"]):
+                break
+            *_, info = env.step(down)
+            divergence.append(u.divergence)
+        assert max(divergence) < 1e-3
     finally:
         env.close()
 

@@ -49,6 +49,10 @@ class SimBackend:
         #: the physics step `send` calls (MuJoCo's `mj_step`): an attribute so that a benchmark can
         #: time the physics in place (`bench.env`), inside the env, on the env's own states
         self.physics_step = mujoco.mj_step
+        #: `keep` / `take_back`: MuJoCo's integration state (what the next step starts from) and the command
+        self._kept_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._kept = np.empty(mujoco.mj_stateSize(self.model, self._kept_spec))
+        self._kept_q_cmd = self._q_cmd.copy()
 
     def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> BackendState:
         m, d = self.model, self.data
@@ -106,6 +110,18 @@ class SimBackend:
         the next period's ramp starts from): `other` must run the same model (a forecast's copy)."""
         mujoco.mj_copyData(self.data, other.model, other.data)
         self._q_cmd = other._q_cmd.copy()
+
+    def keep(self) -> None:
+        """Keep the state a `send` would start from (MuJoCo's integration state: time, joints,
+        velocities, controls, warm start; and the last joint command, which the next period's ramp
+        starts from), so that `take_back` can undo a prediction that is not acted on."""
+        mujoco.mj_getState(self.model, self.data, self._kept, self._kept_spec)
+        self._kept_q_cmd = self._q_cmd.copy()
+
+    def take_back(self) -> None:
+        """Back to the state `keep` kept (the kinematics are recomputed by the next `send`'s step)."""
+        mujoco.mj_setState(self.model, self.data, self._kept, self._kept_spec)
+        self._q_cmd = self._kept_q_cmd.copy()
 
     def stop(self) -> None:
         """Servo to where the arms are, with zero velocity feed-forward."""

@@ -289,7 +289,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
         #: per tick on the ur backend: the largest joint difference between the twin's prediction and
         #: the actual state beyond the last period's commanded motion (rad; `_robot_tick`)
         self.divergence = 0.0
-        self._cmd_step = np.zeros((2, 6))
+        self._cmd_step = np.zeros((2, 6))  # |this period's command - the last|, per joint (rad)
+        self._cmd_step_before = np.zeros((2, 6))  # the period before's
         self._wrist_force = np.zeros((2, 3))
         if rig is not None:
             from roboscope_gym.backends.ur import UrBackend
@@ -409,6 +410,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
             q0 = self.system.reset(self.robot.home(self.system, q0).q)
             self.hardware_fault = None
             self._cmd_step[:] = 0.0
+            self._cmd_step_before[:] = 0.0
             self._wrist_force[:] = 0.0
         self.sim.reset(q0)
         self.exercise.reset(self.view, self.np_random)
@@ -502,11 +504,12 @@ class RoboScopeEnv(gym.Env, EzPickle):
         except HardwareError as e:
             self._hardware_stop(e)
             return ""
-        # the twin's prediction of this state, less twice the last period's commanded motion: the
-        # state packet may reflect anything from before that command to a period past it (the
-        # controller's cycle and the host's are not in phase, and a controller that gets no new
-        # target in a period goes on at the last rate, as servoJ's lookahead does): no divergence
-        gap = np.abs(self.sim.arm_q() - state.q) - 2.0 * self._cmd_step
+        # the twin's prediction of this state, less twice the commanded motion of the last two
+        # periods: the state packet may reflect anything from before the last command to a period
+        # past it (the controller's cycle and the host's are not in phase, and a controller that
+        # gets no new target in a period goes on at the last rate, as servoJ's lookahead does; an
+        # arm told to hold is still slowing from the period before): no divergence
+        gap = np.abs(self.sim.arm_q() - state.q) - 2.0 * np.maximum(self._cmd_step, self._cmd_step_before)
         self.divergence = float(max(gap.max(), 0.0))
         if self.divergence > robot.settings.divergence_rad:
             k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
@@ -527,21 +530,27 @@ class RoboScopeEnv(gym.Env, EzPickle):
         res = self.system.tick(action, speed)
         if res.events:
             self.events.extend(res.events)
+        self.sim.keep()
         self.sim.send(res.q, res.qd, res.jaw)  # the twin's prediction of this period
-        q_cmd = res.q
+        q_cmd, qd_cmd = res.q, res.qd
         pred = self.sim.read()
         worst = np.einsum("ij,ij->i", pred.force, pred.force)
         limit = self.cfg.safety.force_stop
         if (worst > limit * limit).any():
             k = int(np.argmax(worst))
-            self.system.stop()  # the command is not sent: both tools hold their last sent command
-            q_cmd = robot.last_sent
+            q_cmd, qd_cmd = robot.last_sent, np.zeros_like(res.qd)
+            self.system.hold_at(q_cmd)  # the command is not sent: both tools hold their last sent command
+            # the twin predicts what the arms will do instead (the next period's divergence is
+            # measured against it: the prediction of the command not sent would read as one)
+            self.sim.take_back()
+            self.sim.send(q_cmd, qd_cmd, res.jaw)
             self.events.append(SafetyEvent(TWIN_RULE, ARM_NAMES[k], "stop", float(np.sqrt(worst[k])), limit,
                                            f"the twin predicts {np.sqrt(worst[k]):.1f} N on the {ARM_NAMES[k]} tool (> "
                                            f"{limit:g} N): the command was not sent; both tools held", self.system.ticks))
+        self._cmd_step_before = self._cmd_step
         self._cmd_step = np.abs(q_cmd - robot.last_sent)
         try:
-            robot.send(q_cmd, res.qd, res.jaw)
+            robot.send(q_cmd, qd_cmd, res.jaw)
         except HardwareError as e:
             self._hardware_stop(e)
         return ""

@@ -176,7 +176,7 @@ class RCMSystem:
         """Judge what the backend measured after the last command (its actual joints `q`, 2 x 6
         rad, and the external force on each tool `force`, 2 x 3 N; a `BackendState`'s): the
         measured rules of `safety.measured`. A stop halts both tools: where they are measured
-        (`hold_measured`) when something blocks them (a following-error or force stop: commanding
+        (`hold_at`) when something blocks them (a following-error or force stop: commanding
         where they are stops the push), else on the last command (`stop`: it is on the pivot and
         inside the limits, and snapping back to where a lagging arm is would jerk it further off).
         A tool at the force limit may not move further into its contact. None when the guard is
@@ -186,7 +186,7 @@ class RCMSystem:
         res = self.measured.check(q, self.q, force, self.ticks - 1)
         if res.stopped.any():
             if any(e.level == "stop" and e.rule in RELIEVING_STOPS for e in res.events):
-                self.hold_measured(q)  # the servos must stop pushing against what blocks them
+                self.hold_at(q)  # the servos must stop pushing against what blocks them
             else:
                 self.stop()  # halt on the last command, which is on the pivot and within the limits
         for tgt, b in zip(self.targets, res.blocked):
@@ -194,10 +194,11 @@ class RCMSystem:
                 tgt.block(b)
         return res
 
-    def hold_measured(self, q: np.ndarray) -> None:
-        """Halt both tools where the arms are measured (`q`, 2 x 6 rad): the next command starts
-        there, so the servos stop pushing against whatever blocked them; the jaws keep their
-        opening. The measured rules' stop."""
+    def hold_at(self, q: np.ndarray) -> None:
+        """Halt both tools at joints `q` (2 x 6 rad): the next command starts there; the jaws keep
+        their opening. The measured rules' stop (at the measured joints, so the servos stop pushing
+        against whatever blocked them) and the twin's (at the last command sent, which the arms
+        hold: the command path goes on from what was sent, not from the command held back)."""
         q = np.array(q, dtype=float)
         for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets)):
             ctl.sync(q[i])

@@ -287,7 +287,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         #: the hardware fault that stopped the tools this episode (`HardwareError`), or None
         self.hardware_fault = None
         #: per tick on the ur backend: the largest joint difference between the twin's prediction and
-        #: the actual state beyond the last period's commanded motion (rad; `_robot_tick`)
+        #: the actual state beyond the last two periods' commanded motion (rad; `_robot_tick`)
         self.divergence = 0.0
         self._cmd_step = np.zeros((2, 6))  # |this period's command - the last|, per joint (rad)
         self._cmd_step_before = np.zeros((2, 6))  # the period before's

@@ -668,7 +668,7 @@ def model_render(
     import matplotlib.pyplot as plt
     import mujoco
 
-    from roboscope_gym.envs.base import CAMERAS, make_renderer, render_cameras
+    from roboscope_gym.model.cameras import CAMERAS, make_renderer, render_cameras
     from roboscope_gym.model.scene import build_model, reset_home
 
     with _user_errors((UserError,)):  # where the PNG goes, before the rendering

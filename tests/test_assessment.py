@@ -329,7 +329,7 @@ def test_safety_stops_are_the_measured_rules_stops_and_refusals_the_others():
     from roboscope_gym.envs.base import RoboScopeEnv
 
     env = RoboScopeEnv("target_touch")
-    assert set(M.MEASURED_RULES) == {r.name for r in env.system.measured.rules}
+    assert set(M.MEASURED_RULES) == {r.name for r in env.runtime.system.measured.rules}
     env.close()
     n = 20
     measured = np.zeros((n * 5, 2), np.uint8)

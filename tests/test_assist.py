@@ -20,8 +20,8 @@ from roboscope_gym.policies.assist import (
 def _trainee(env, seed):
     base = env.unwrapped
     tr = SyntheticTrainee(sample_subject("novice", 4))
-    tr.reset(base.view, base.exercise, seed)
-    return lambda: tr(base.view, base.exercise, None)
+    tr.reset(base.view, base.task, seed)
+    return lambda: tr(base.view, base.task, None)
 
 
 def test_assistance_off_is_bit_identical_to_no_assistance():
@@ -84,9 +84,9 @@ def test_forecast_is_the_policy_run_ahead_and_touches_nothing():
     pol = ExpertPolicy("target_reach")
     for _ in range(3):
         env.step(pol.command(env))
-    qpos, t = env.data.qpos.copy(), env.elapsed
+    qpos, t = env.data.qpos.copy(), env.runtime.elapsed
     path = Forecaster(env).forecast(env, pol, 25)
-    assert np.array_equal(env.data.qpos, qpos) and env.elapsed == t  # the trainee's env untouched
+    assert np.array_equal(env.data.qpos, qpos) and env.runtime.elapsed == t  # the trainee's env untouched
     real = []
     for _ in range(25):
         env.step(pol.command(env))
@@ -98,7 +98,7 @@ def test_projection_lands_on_the_goal_marker():
     env = gym.make("RoboScope/TargetTouchGoal-v0", obs_type="pixels", image_size=(240, 320)).unwrapped
     obs, _ = env.reset(seed=2)
     img = obs["pixels_endoscope"]
-    col, row = np.round(project(env, "endoscope", env.exercise.goal[None], (240, 320))[0]).astype(int)
+    col, row = np.round(project(env, "endoscope", env.task.goal[None], (240, 320))[0]).astype(int)
     r, g, b = img[row, col].astype(int)
     assert g > r + 40 and g > b + 40  # the green goal sphere is where the projection says
 

@@ -50,10 +50,10 @@ def test_the_expert_takes_longer_than_the_bound():
     expert = make_expert("peg_transfer")
     u = env.unwrapped
     obs, info = env.reset(seed=7331)
-    expert.reset(u.view, u.exercise)
+    expert.reset(u.view, u.task)
     steps = 0
     while True:
-        obs, r, term, trunc, info = env.step(expert(u.view, u.exercise, obs))
+        obs, r, term, trunc, info = env.step(expert(u.view, u.task, obs))
         steps += 1
         if term or trunc:
             break

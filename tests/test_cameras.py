@@ -10,7 +10,7 @@ import pytest
 
 import roboscope_gym  # noqa: F401  (registers the envs)
 from roboscope_gym.config import DEFAULT
-from roboscope_gym.envs.base import CAMERAS, make_renderer, render_cameras
+from roboscope_gym.model.cameras import CAMERAS, make_renderer, render_cameras
 from roboscope_gym.model import mjcf
 from roboscope_gym.model.cameras import IN_BOX, LENS_SOURCE, FisheyeLens, camera_groups
 from roboscope_gym.model.scene import build_model, reset_home
@@ -176,7 +176,7 @@ def test_trajectory_target_and_path_markers(monkeypatch):
 
     env = gym.make("RoboScope/TrajectoryTracking-v0", obs_type="pixels_agent_pos", cameras=("endoscope",))
     u = env.unwrapped
-    task, m, d = u.exercise, u.model, u.data
+    task, m, d = u.task, u.model, u.data
     for g in range(m.ngeom):
         if m.body(m.geom_bodyid[g]).name in ("target", "path_cone", "path_pyramid"):
             assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
@@ -222,12 +222,12 @@ def test_moving_markers_leave_the_physics_alone(monkeypatch):
     def run(task_id):
         env = gym.make(task_id, obs_type="state")
         u = env.unwrapped
-        expert = make_expert(u.exercise.name)
+        expert = make_expert(u.task_name)
         obs, _ = env.reset(seed=4)
-        expert.reset(u.view, u.exercise)
+        expert.reset(u.view, u.task)
         out = []
         for _ in range(120):
-            obs, *_ = env.step(expert(u.view, u.exercise, obs))
+            obs, *_ = env.step(expert(u.view, u.task, obs))
             out.append(np.concatenate([u.data.qpos, u.data.qvel]))
         mocap = u.data.mocap_pos.copy()
         env.close()
@@ -258,7 +258,7 @@ def test_tissue_press_depth_band_marks_each_pending_depth():
 
     env = gym.make("RoboScope/TissuePress-v0", obs_type="pixels_agent_pos", cameras=("endoscope", "stereo_left"))
     u = env.unwrapped
-    task, m, d = u.exercise, u.model, u.data
+    task, m, d = u.task, u.model, u.data
     band = m.geom("depth_band").id
     assert m.geom_contype[band] == 0 and m.geom_conaffinity[band] == 0
     assert m.geom_size[band][2] == tp.TOLERANCE  # 2 x TOLERANCE thick: the depths that count

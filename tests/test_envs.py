@@ -200,9 +200,9 @@ def test_experts_succeed(task, env_id, episodes):
     expert = make_expert(task)
     for ep in range(episodes):
         obs, info = env.reset(seed=100 + ep)
-        expert.reset(env.unwrapped.view, env.unwrapped.exercise)
+        expert.reset(env.unwrapped.view, env.unwrapped.task)
         while True:
-            obs, r, term, trunc, info = env.step(expert(env.unwrapped.view, env.unwrapped.exercise, obs))
+            obs, r, term, trunc, info = env.step(expert(env.unwrapped.view, env.unwrapped.task, obs))
             if term or trunc:
                 break
         assert info["is_success"], (task, ep, info["metrics"], info["safety_events"][:3])
@@ -212,13 +212,13 @@ def test_peg_transfer_expert_hands_off_and_places():
     env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False})
     expert = make_expert("peg_transfer")
     obs, info = env.reset(seed=3)
-    expert.reset(env.unwrapped.view, env.unwrapped.exercise)
+    expert.reset(env.unwrapped.view, env.unwrapped.task)
     while True:
-        obs, r, term, trunc, info = env.step(expert(env.unwrapped.view, env.unwrapped.exercise, obs))
+        obs, r, term, trunc, info = env.step(expert(env.unwrapped.view, env.unwrapped.task, obs))
         if term or trunc:
             break
     assert info["is_success"] and info["metrics"]["drops"] == 0, info["metrics"]
-    t = env.unwrapped.exercise
+    t = env.unwrapped.task
     assert t.on_peg(env.unwrapped.view, 0) == t.legs[0][2]  # on its target peg, on the right side
     assert t.legs[0][2] >= 6
 
@@ -229,14 +229,14 @@ def test_envs_pickle():
     for env_id in ("RoboScope/TissuePress-v0", "RoboScope/TargetTouchGoal-v0"):
         env = gym.make(env_id).unwrapped
         clone = pickle.loads(pickle.dumps(env))
-        assert type(clone) is type(env) and clone.task == env.task
+        assert type(clone) is type(env) and clone.task_name == env.task_name
         clone.reset(seed=0)
 
 
 def test_lerobot_style_task_attributes():
     env = gym.make("RoboScope/PegTransfer-v0")
     u = env.unwrapped
-    assert u.task == "peg_transfer" and "peg" in u.task_description
+    assert u.task_name == "peg_transfer" and "peg" in u.task_description
     import warnings
 
     from lerobot.envs.utils import check_env_attributes_and_types
@@ -251,13 +251,13 @@ def test_lerobot_style_task_attributes():
 def test_e_series_control_rate():
     env = gym.make("RoboScope/TissuePress-v0", control_rate_hz=500.0)
     u = env.unwrapped
-    assert u.ticks_per_step == 20 and u.sim.substeps == 1 and u.metadata["render_fps"] == 25
+    assert u.ticks_per_step == 20 and u.twin.substeps == 1 and u.metadata["render_fps"] == 25
     assert u.model.opt.timestep == pytest.approx(0.002)  # physics follows the 2 ms control period
     expert = make_expert("tissue_press")
     obs, _ = env.reset(seed=0)
-    expert.reset(u.view, u.exercise)
+    expert.reset(u.view, u.task)
     while True:
-        obs, _, term, trunc, info = env.step(expert(u.view, u.exercise, obs))
+        obs, _, term, trunc, info = env.step(expert(u.view, u.task, obs))
         if term or trunc:
             break
     assert info["is_success"]
@@ -268,7 +268,7 @@ def test_e_series_control_rate():
 def test_renderer_sized_to_its_image_draws_the_same_pixels_and_leaves_the_model_alone():
     import mujoco
 
-    from roboscope_gym.envs.base import make_renderer, render_cameras
+    from roboscope_gym.model.cameras import make_renderer, render_cameras
 
     env = gym.make("RoboScope/PegTransfer-v0", obs_type="pixels_agent_pos", cameras=("endoscope", "overview"),
                    image_size=(120, 160))
@@ -344,7 +344,7 @@ def test_the_cut_off_is_in_seconds_at_every_rate(control_hz, env_hz):
     env = gym.make("RoboScope/TargetTouchGoal-v0", control_rate_hz=control_hz, env_rate_hz=env_hz)
     u = env.unwrapped
     assert u.ticks_per_step == round(control_hz / env_hz) and u.dt == pytest.approx(1 / env_hz)
-    assert u.sim.control_dt == pytest.approx(1 / control_hz) and u.system.dt == pytest.approx(1 / control_hz)
+    assert u.twin.control_dt == pytest.approx(1 / control_hz) and u.runtime.system.dt == pytest.approx(1 / control_hz)
     assert type(u.metadata["render_fps"]) is int and u.metadata["render_fps"] == env_hz
     assert env.spec.max_episode_steps == u.max_episode_steps == round(10.0 * env_hz)  # TargetReach: 10 s
     env.reset(seed=0)
@@ -354,7 +354,7 @@ def test_the_cut_off_is_in_seconds_at_every_rate(control_hz, env_hz):
         steps += 1
         assert not term
     assert steps == round(10.0 * env_hz) and info["time"] == pytest.approx(10.0)
-    assert u.sim.data.time == pytest.approx(10.0)  # the simulated time agrees
+    assert u.twin.data.time == pytest.approx(10.0)  # the simulated time agrees
     env.close()
 
 
@@ -365,7 +365,7 @@ def test_a_config_at_500_hz_runs_at_500_hz():
     cfg = DEFAULT.with_rates(control_rate_hz=500.0)
     env = gym.make("RoboScope/TissuePress-v0", cfg=cfg)
     u = env.unwrapped
-    assert u.cfg.control.rate_hz == 500.0 and u.ticks_per_step == 20 and u.sim.control_dt == pytest.approx(0.002)
+    assert u.cfg.control.rate_hz == 500.0 and u.ticks_per_step == 20 and u.twin.control_dt == pytest.approx(0.002)
     assert u.max_episode_steps == 60 * 25
     env.close()
 
@@ -375,7 +375,7 @@ def test_trajectory_tracking_keeps_its_timing_at_another_env_rate():
     for hz in (25.0, 125.0):
         env = gym.make("RoboScope/TrajectoryTracking-v0", env_rate_hz=hz, task_kwargs={"shape": "cone", "arm": 0})
         env.reset(seed=0)
-        t = env.unwrapped.exercise
+        t = env.unwrapped.task
         durations.append(len(t.targets) * env.unwrapped.dt)
         env.close()
     assert durations[0] == pytest.approx(durations[1], abs=2 / 25)  # as long at either rate (to 2 of the slow steps)
@@ -401,14 +401,14 @@ def test_bad_rates_are_named(kwargs, match):
 def test_speed_has_one_owner_and_one_range():
     env = gym.make("RoboScope/TargetTouch-v0", speed=(0.3, 0.8))
     u = env.unwrapped
-    assert u.speeds == (np.float32(0.3), np.float32(0.8))
-    assert (u.view.speed(0), u.view.speed(1)) == u.speeds == (u.system.speeds[0].value, u.system.speeds[1].value)
+    assert u.runtime.speeds == (np.float32(0.3), np.float32(0.8))
+    assert (u.view.speed(0), u.view.speed(1)) == u.runtime.speeds == (u.runtime.system.speeds[0].value, u.runtime.system.speeds[1].value)
     for bad in (0.05, 1.5, (0.5, 0.0), float("nan"), (0.5, 0.5, 0.5), "slow"):
         with pytest.raises(ValueError, match=r"speed must be"):
             gym.make("RoboScope/TargetTouch-v0", speed=bad)
     with pytest.raises(ValueError, match=r"\[0.1, 1.0\]"):
-        u.set_speed(0.05)
-    assert u.step_speed((20, -20)) == (1.0, np.float32(0.1))  # the speed keys stop at the range's ends
+        u.runtime.set_speed(0.05)
+    assert u.runtime.step_speed((20, -20)) == (1.0, np.float32(0.1))  # the speed keys stop at the range's ends
     env.close()
 
 
@@ -435,9 +435,9 @@ def test_an_expert_succeeds_at_a_lower_speed_setting():
     expert = make_expert("target_reach")
     obs, _ = env.reset(seed=3)
     u = env.unwrapped
-    expert.reset(u.view, u.exercise)
+    expert.reset(u.view, u.task)
     for _ in range(u.max_episode_steps):
-        obs, r, term, trunc, info = env.step(expert(u.view, u.exercise, obs))
+        obs, r, term, trunc, info = env.step(expert(u.view, u.task, obs))
         if term or trunc:
             break
     assert info["is_success"]
@@ -493,7 +493,7 @@ class _TipBelow(__import__("roboscope_gym.safety", fromlist=["SafetyRule"]).Safe
 def test_a_users_rule_plugs_in_without_touching_the_env_or_the_guard():
     env = gym.make("RoboScope/TargetTouch-v0", safety_rules=[_TipBelow(0.2)])  # every tip is below 20 cm
     u = env.unwrapped
-    rules = u.safety_rules
+    rules = u.runtime.safety_rules
     assert rules[-1] == "watchdog" and "rcm" in rules and "tip_below" in rules
     # the user's rule runs with the command guard's, before the measured-state rules
     assert rules.index("collision") < rules.index("tip_below") < rules.index("rcm_measured")
@@ -503,7 +503,7 @@ def test_a_users_rule_plugs_in_without_touching_the_env_or_the_guard():
     assert {e.arm for e in mine} == {"left", "right"} and len(mine) == 2 * u.ticks_per_step
     assert all(e.level == "warn" and e.limit == 0.2 for e in mine)
     clone = __import__("pickle").loads(__import__("pickle").dumps(u))  # vector envs pickle the rules along
-    assert clone.safety_rules == u.safety_rules
+    assert clone.runtime.safety_rules == u.runtime.safety_rules
     env.close()
     from roboscope_gym.safety.rules import RCMRule
 
@@ -574,7 +574,7 @@ def test_bad_env_arguments_get_a_clear_error(kwargs, match):
 def test_stepping_before_reset_is_a_clear_error():
     import pickle
 
-    from roboscope_gym.envs.base import ResetNeeded
+    from roboscope_gym.runtime import ResetNeeded
 
     u = gym.make("RoboScope/TargetTouch-v0").unwrapped
     with pytest.raises(ResetNeeded, match=r"call reset\(\) before stepping"):
@@ -585,7 +585,7 @@ def test_stepping_before_reset_is_a_clear_error():
     with pytest.raises(ResetNeeded):
         clone.step(np.zeros(10))
     with pytest.raises(ResetNeeded):
-        clone.begin_step()  # the teleoperation loop's entry too
+        clone.runtime.begin_step()  # the teleoperation loop's entry too
     clone.reset(seed=0)
     clone.step(np.zeros(10))
 

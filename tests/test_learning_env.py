@@ -24,14 +24,14 @@ def test_one_tool_is_the_shared_action_with_the_other_tool_at_rest():
     o1, _ = one.reset(seed=3)
     o2, _ = full.reset(seed=3)
     assert np.array_equal(o1["agent_pos"], np.r_[o2["agent_pos"][:6], o2["agent_pos"][12]])
-    right0 = full.data.qpos[full.sim._qpos[1]].copy()
+    right0 = full.data.qpos[full.twin._qpos[1]].copy()
     rng = np.random.default_rng(0)
     for _ in range(15):
         a = rng.uniform(-1, 1, 5).astype(np.float32)
         o1, r1, *_ = one.step(a)
         o2, r2, *_ = full.step(np.r_[a, np.zeros(5, np.float32)])
         assert np.array_equal(one.data.qpos, full.data.qpos) and r1 == r2
-    assert np.allclose(full.data.qpos[full.sim._qpos[1]], right0, atol=1e-3)  # the right tool held still
+    assert np.allclose(full.data.qpos[full.twin._qpos[1]], right0, atol=1e-3)  # the right tool held still
     with pytest.raises(ActionError, match=r"exposes only the left tool.*5 numbers"):
         one.step(np.zeros(10))
 
@@ -64,7 +64,7 @@ def test_velocities_are_the_joints_and_the_tips_over_the_step():
         v = (info["assess"]["tip"] - tips) / env.dt
         tips = info["assess"]["tip"]
         assert np.allclose(obs["agent_pos"][26:], v.ravel(), atol=1e-6)
-        qd = env.data.qvel[env.sim._dof]
+        qd = env.data.qvel[env.twin._dof]
         assert np.allclose(obs["agent_pos"][14:26], qd.ravel(), atol=1e-5)
     assert np.linalg.norm(v[0]) > 0.005  # the left tip moves (m/s)
 
@@ -92,7 +92,7 @@ def test_tracking_reward_still_points_at_the_target_far_away():
 
     env = RoboScopeEnv("trajectory_tracking", task_kwargs={"arm": 0, "shape": "cone"})
     env.reset(seed=0)
-    task = env.exercise
+    task = env.task
     rewards = {}
     for err in (0.059, 0.060):
         task.k, task.errors = 0, []
@@ -108,7 +108,7 @@ def test_tracking_reward_still_points_at_the_target_far_away():
 def test_reach_success_radius_is_the_curriculum_knob():
     env = gym.make("RoboScope/TargetTouchGoal-v0", task_kwargs={"success_radius": 0.05})
     _, info = env.reset(seed=0)
-    task = env.unwrapped.exercise
+    task = env.unwrapped.task
     d = float(np.linalg.norm(env.unwrapped.tool_tip(0) - task.goal))
     _, r, term, _, info = env.step(np.zeros(10, np.float32))
     assert (d <= 0.05) == term == info["is_success"] and r == (0.0 if term else -1.0)

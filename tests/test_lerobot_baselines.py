@@ -88,7 +88,7 @@ def test_a_state_only_checkpoint_evaluates_on_the_state_env_with_the_task_option
     reset()
     assert set(obs) == {"agent_pos", "environment_state"}  # nothing rendered
     assert env.unwrapped.cameras == () and obs["environment_state"].shape == (13,)
-    assert env.unwrapped.exercise.n == 1 and not env.unwrapped.exercise.round_trip
+    assert env.unwrapped.task.n == 1 and not env.unwrapped.task.round_trip
     a = act(obs)
     assert a.shape == (10,) and np.isfinite(a).all()
     env.close()

@@ -101,8 +101,8 @@ def test_fields_become_the_gym_kwargs_and_env_kwargs_reach_the_env():
     inner = env.unwrapped
     assert (inner.obs_type, inner.cameras, inner.image_size, inner.render_mode) == (
         "pixels_agent_pos", ("endoscope", "overview"), (32, 40), "rgb_array")
-    assert inner.safety_stop == "penalty" and [s.value for s in inner.system.speeds] == [0.5, 0.5]
-    assert [c.name for c in inner.system.controllers] == ["paper", "paper"]
+    assert inner.safety_stop == "penalty" and [s.value for s in inner.runtime.system.speeds] == [0.5, 0.5]
+    assert [c.name for c in inner.runtime.system.controllers] == ["paper", "paper"]
     env.close()
     # the task's own arguments change what the env returns, and the features follow
     two = small(task="peg_transfer", obs_type="state", env_kwargs={"task_kwargs": {"n_objects": 2}})

@@ -55,7 +55,7 @@ def env():
 
 
 def _tip(env, k=0):
-    return np.array(env.system.controllers[k].tip)
+    return np.array(env.runtime.system.controllers[k].tip)
 
 
 def test_watchdog_stops_both_tools_on_stale_input_and_resumes(env):
@@ -136,7 +136,7 @@ def test_schedule_is_fixed_rate_and_overruns_are_not_bursts(env):
 
 def test_speed_steps_change_each_tools_speed_and_are_recorded(env):
     env.reset(seed=0)
-    env.set_speed(0.5)
+    env.runtime.set_speed(0.5)
     clock = FakeClock()
     # the left tool's keys at polls 3, 4 and 8 (LCtrl, LCtrl, 3 x LAlt), the right tool's at 4 and 9
     dev = Scripted(clock, keys_to_action({"w", "i"}), speed_steps={3: (1, 0), 4: (1, 1), 8: (-3, 0), 9: (0, 9)})
@@ -146,14 +146,14 @@ def test_speed_steps_change_each_tools_speed_and_are_recorded(env):
     speeds = np.concatenate([f1.tick_commands[:, SPEED_COLUMNS], f2.tick_commands[:, SPEED_COLUMNS]])
     np.testing.assert_allclose(speeds[:, 0], np.float32([0.5, 0.5, 0.6, 0.7, 0.7, 0.7, 0.7, 0.4, 0.4, 0.4]), atol=1e-7)
     np.testing.assert_allclose(speeds[:, 1], np.float32([0.5, 0.5, 0.5, 0.6, 0.6, 0.6, 0.6, 0.6, 1.0, 1.0]), atol=1e-7)
-    assert env.speeds == (np.float32(0.4), 1.0)  # the slider's range stops the right tool at 1.0
+    assert env.runtime.speeds == (np.float32(0.4), 1.0)  # the slider's range stops the right tool at 1.0
     env2 = RoboScopeEnv("trajectory_tracking")  # replay runs each tool at its recorded speed
     env2.reset(seed=0)
     replay_ticks(env2, f1.tick_commands)
     obs2 = replay_ticks(env2, f2.tick_commands)[0]
-    assert env2.speeds == env.speeds and np.array_equal(obs2["agent_pos"], f2.obs["agent_pos"])
+    assert env2.runtime.speeds == env.runtime.speeds and np.array_equal(obs2["agent_pos"], f2.obs["agent_pos"])
     env2.close()
-    env.set_speed(1.0)
+    env.runtime.set_speed(1.0)
 
 
 def test_recordings_from_before_per_tool_speeds_replay(env):
@@ -167,10 +167,10 @@ def test_recordings_from_before_per_tool_speeds_replay(env):
     for rows in (old, new):
         env.reset(seed=4)
         out.append(replay_ticks(env, rows)[0]["agent_pos"])
-    assert np.array_equal(out[0], out[1]) and env.speeds == (np.float32(0.7), np.float32(0.7))
+    assert np.array_equal(out[0], out[1]) and env.runtime.speeds == (np.float32(0.7), np.float32(0.7))
     with pytest.raises(ValueError, match=r"tick commands must be \(ticks, 13\)"):
         replay_ticks(env, np.zeros((5, 11), np.float32))
-    env.set_speed(1.0)
+    env.runtime.set_speed(1.0)
 
 
 def test_jobs_run_in_the_slack_between_ticks(env):
@@ -236,12 +236,12 @@ def test_tool_forces_for_haptic_feedback_follow_the_contact():
     env = RoboScopeEnv("tissue_press")
     expert = make_expert("tissue_press")
     obs, _ = env.reset(seed=0)
-    expert.reset(env.view, env.exercise)
-    assert np.all(env.tool_forces() == 0.0)  # nothing touched
+    expert.reset(env.view, env.task)
+    assert np.all(env.runtime.tool_forces() == 0.0)  # nothing touched
     pressing = None
     for _ in range(160):
-        obs, _, _, _, info = env.step(expert(env.view, env.exercise, obs))
-        f = env.tool_forces()
+        obs, _, _, _, info = env.step(expert(env.view, env.task, obs))
+        f = env.runtime.tool_forces()
         if np.linalg.norm(f[1]) > 3.0:
             pressing = f
             break

@@ -113,7 +113,7 @@ def test_shaft_hits_the_rim_when_pushed_off_the_pivot(model):
 def test_jaws_grasp_and_lift_a_block_by_friction():
     """A 2 g block on the box floor: the left tool comes down over it, closes its jaws and lifts
     3 cm. The block rises with the jaws, held only by contact forces (no weld, no attachment)."""
-    from roboscope_gym.backends.sim import SimBackend
+    from roboscope_gym.model.twin import Twin
     from roboscope_gym.rcm.system import RCMSystem
 
     port = DEFAULT.box.port_position("left")
@@ -122,7 +122,7 @@ def test_jaws_grasp_and_lift_a_block_by_friction():
              f'<geom name="block" class="object" type="box" size="0.003 0.003 0.01" mass="0.002"/></body>')
     m = build_model(objects=block)
     assert m.neq == 2  # only the two jaw couplings: nothing ties the block to a tool
-    sim = SimBackend(model=m)
+    sim = Twin(model=m)
     s = RCMSystem()
     q0 = s.reset()
     s.targets[0].opening = 1.0

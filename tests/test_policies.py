@@ -398,7 +398,7 @@ def test_a_checkpoint_evaluates_on_the_goal_task(checkpoint):
         a = act(obs)
         assert a.shape == (10,) and np.isfinite(a).all()
         obs, _, term, trunc, info = env.step(a)
-    assert env.unwrapped.task == "target_reach" and "is_success" in info
+    assert env.unwrapped.task_name == "target_reach" and "is_success" in info
     assert env._max_episode_steps == env.unwrapped.max_episode_steps
     env.close()
 

@@ -434,7 +434,7 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
         cfg = SessionConfig(task=TASK, root=root, episodes=1, device="keyboard", realtime=True, episode_time_s=5.0,
                             image_size=SMALL, trainee="t02", scorecard_s=0.0)  # the scorecard: test_scorecard
         env = make_env(cfg)
-        env.set_speed(0.5)
+        env.runtime.set_speed(0.5)
         out = record_session(cfg, dev, env=env, window=view)
         shown = pygame.surfarray.array3d(view.surface)
     finally:
@@ -574,13 +574,13 @@ def test_keys_during_the_start_countdown_count(tmp_path, key, outcome):
     cfg = SessionConfig(task=TASK, root=root, episodes=1, device="keyboard", realtime=True, reset_time_s=30.0,
                         episode_time_s=0.2, image_size=SMALL, vcodec="h264")
     env = make_env(cfg)
-    env.set_speed(0.5)
+    env.runtime.set_speed(0.5)
     window = _Window()
     t0 = _time.perf_counter()
     result = sess._reset_phase(cfg, env, _Countdown(key), window, 0)
     assert _time.perf_counter() - t0 < 5.0  # not the 30 s countdown
     assert result == key
-    assert env.speeds == (np.float32(0.6), np.float32(0.3))
+    assert env.runtime.speeds == (np.float32(0.6), np.float32(0.3))
     assert window.shown and "starting in" in window.shown[0]["status"]
     if key == STOP:
         out = record_session(cfg, _Countdown(STOP), env=env, window=window)

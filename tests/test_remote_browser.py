@@ -169,10 +169,10 @@ def _stopped_at(track, tool: int = 0, tol_m: float = 5e-5) -> float:
 def _ticks(console, n: int, timeout: float = 30.0) -> None:
     """Wait until the loop ran `n` more control ticks (motion is in the loop's time: on a loaded
     machine it may run slower than the wall clock)."""
-    start = console.env.ticks
+    start = console.env.runtime.ticks
     t_end = time.monotonic() + timeout
-    while console.env.ticks - start < n:
-        assert time.monotonic() < t_end, f"the loop ran {console.env.ticks - start} of {n} ticks in {timeout} s"
+    while console.env.runtime.ticks - start < n:
+        assert time.monotonic() < t_end, f"the loop ran {console.env.runtime.ticks - start} of {n} ticks in {timeout} s"
         time.sleep(0.005)
 
 
@@ -317,7 +317,7 @@ def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(con
     sup.tab.click("#release")
     op.wait("window.roboscope.status.estop === ''", 5)
     d = _hold_key(op, console, "a")  # a fresh key-down moves again
-    assert np.linalg.norm(d[0]) > 1e-3, (d, console.hub.overlay.get("safety"), [(e.rule, e.level, e.message) for e in console.env.events])
+    assert np.linalg.norm(d[0]) > 1e-3, (d, console.hub.overlay.get("safety"), [(e.rule, e.level, e.message) for e in console.env.runtime.events])
 
 
 # --- the watchdog ------------------------------------------------------------------------------

@@ -207,12 +207,12 @@ def test_a_trainee_is_deterministic_in_its_seeds_on_the_env():
     subject = sample_subject("novice", 1)
 
     def actions(episode_seed, subject=subject):
-        tr = SyntheticTrainee(subject, forces=env.tool_forces)
+        tr = SyntheticTrainee(subject, forces=env.runtime.tool_forces)
         obs, _ = env.reset(seed=0)
-        tr.reset(env.view, env.exercise, episode_seed)
+        tr.reset(env.view, env.task, episode_seed)
         out = []
         for _ in range(60):
-            a = tr(env.view, env.exercise, obs)
+            a = tr(env.view, env.task, obs)
             out.append(a)
             obs, *_ = env.step(a)
         return np.array(out)

@@ -17,7 +17,7 @@ def test_make_task_names_the_choices():
 def test_target_touch_counts_a_touch_only_within_the_radius():
     env = gym.make("RoboScope/TargetTouch-v0", task_kwargs={"reward_type": "sparse"})
     env.reset(seed=5)
-    t = env.unwrapped.exercise
+    t = env.unwrapped.task
     assert t.active == 0
     r = t.update(env.unwrapped.view)  # the tool is at home, far from the target
     assert r == 0.0 and t.active == 0 and not t.success(env.unwrapped.view)
@@ -32,7 +32,7 @@ def test_target_touch_dense_reward_grows_as_the_tip_nears():
     env = gym.make("RoboScope/TargetTouch-v0")
     env.reset(seed=1)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     far = t.update(u.view)
     t.targets[0] = u.tool_tip(0) + np.array([0.0, 0.0, -0.02])
     near = t.update(u.view)
@@ -43,7 +43,7 @@ def test_trajectory_tracking_success_needs_a_small_rmse():
     env = gym.make("RoboScope/TrajectoryTracking-v0")
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     t.k = len(t.targets)  # at the end of the path
     t.errors = [0.001] * 10
     assert t.done(u.view) and t.success(u.view)
@@ -66,7 +66,7 @@ def test_tissue_press_hold_and_trace():
     env = gym.make("RoboScope/TissuePress-v0", task_kwargs={"n_presses": 1, "arm": 0})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     assert t.depth(u.view) < 0  # the tip starts above the foam
     t.update(u.view)
     assert t.held == 0.0 and len(t.trace) == 1
@@ -80,7 +80,7 @@ def test_pattern_trace_scores_only_contact_in_the_band():
     env = gym.make("RoboScope/PatternTrace-v0", task_kwargs={"arm": 0})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     t.update(u.view)  # the tip is in the air: nothing counts
     assert t.contact_samples == 0 and t.coverage == 0.0 and not t.success(u.view)
 
@@ -89,7 +89,7 @@ def test_peg_transfer_scene_and_drop_detection():
     env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 2, "round_trip": False})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     assert len(t.legs) == 2 and all(t.on_peg(u.view, k) == t.legs[k][1] for k in range(2))  # on their start pegs
     assert t.in_view(u.view, np.array([0.0, 0.0, 0.01]))  # the board's centre is in the endoscope's view
     assert not t.in_view(u.view, np.array([0.0, -0.5, 0.01]))  # far in front of the box is not
@@ -114,7 +114,7 @@ def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
     env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False})
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
-    t, expert = u.exercise, make_expert("peg_transfer")
+    t, expert = u.task, make_expert("peg_transfer")
     expert.reset(u.view, t)
     for _ in range(400):
         obs, _, term, trunc, _ = env.step(expert(u.view, t, obs))
@@ -130,7 +130,7 @@ def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
         a[4] = grasp
         for _ in range(steps):
             u2.step(a)
-    assert (u2.exercise.grasps, u2.exercise.failed_grasps) == (0, 1)
+    assert (u2.task.grasps, u2.task.failed_grasps) == (0, 1)
 
 
 def test_the_docs_table_names_every_state_element_in_order():

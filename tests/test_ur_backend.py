@@ -70,23 +70,23 @@ def test_ur_env_has_the_sims_spaces_and_follows_the_twin(tmp_path):
         # the stand-in's box is set up as the twin's task placed it (a person does it on the trainer)
         import mujoco
 
-        m = u.sim.model
+        m = u.twin.model
         free = [m.jnt_qposadr[j] for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
         assert len(free) == 6  # the six pegs
         for a in free:
-            np.testing.assert_allclose(u.robot.world.sim.data.qpos[a:a + 7], u.sim.data.qpos[a:a + 7], atol=1e-9)
+            np.testing.assert_allclose(u.runtime.backend.world.sim.data.qpos[a:a + 7], u.twin.data.qpos[a:a + 7], atol=1e-9)
         div = []
         for _ in range(25):  # one second of the arms moving
             obs, r, term, trunc, info = env.step(MOVE)
-            div.append(u.divergence)
+            div.append(u.runtime.backend.divergence)
             assert not trunc and "hardware_stop" not in info
         # the twin mirrors the actual joints: agent_pos is within a period's motion of the robot's
-        actual = np.array([u.robot.recv[k].getActualQ() for k in range(2)]).ravel()
+        actual = np.array([u.runtime.backend.recv[k].getActualQ() for k in range(2)]).ravel()
         assert np.abs(obs["agent_pos"][:12] - actual).max() < 0.01
-        assert np.abs(actual - np.array(u.robot.world.sim.read().q).ravel()).max() < 1e-9
+        assert np.abs(actual - np.array(u.runtime.backend.world.sim.read().q).ravel()).max() < 1e-9
         assert max(div) < 2e-3  # the stand-in runs the twin's own servo: prediction within 2 mrad
         assert np.all(info["rcm_error"] < 5e-4)
-        assert "twin" in u.safety_rules and "hardware" in u.safety_rules
+        assert "twin" in u.runtime.safety_rules and "hardware" in u.runtime.safety_rules
         assert np.isnan(info["assess"]["force_port"]).all()  # a wrist sensor cannot tell the port's part
     finally:
         env.close()
@@ -98,11 +98,11 @@ def test_the_touchs_force_feedback_is_the_wrist_force_reading(tmp_path):
     try:
         env.reset(seed=0)
         u = env.unwrapped
-        u.robot._force0[:] = 0.0  # as if the wrist had read 2 N at rest less than now, on the left tool
-        u.robot._raw_force = lambda: np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        u.runtime.backend._force0[:] = 0.0  # as if the wrist had read 2 N at rest less than now, on the left tool
+        u.runtime.backend._raw_force = lambda: np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
         for _ in range(3):
             env.step(np.zeros(10, np.float32))
-        f = u.tool_forces()
+        f = u.runtime.tool_forces()
         assert f[0, 0] == pytest.approx(2.0, abs=0.05) and np.abs(f[1]).max() == 0  # low-passed, settled
     finally:
         env.close()
@@ -113,7 +113,7 @@ def test_the_servo_loop_is_ur_rtdes_at_the_rigs_rate(tmp_path):
     try:
         env.reset(seed=0)
         u = env.unwrapped
-        w = u.robot.world
+        w = u.runtime.backend.world
         env.step(MOVE)
         t0 = w.now()
         env.step(MOVE)
@@ -138,7 +138,7 @@ def test_reset_returns_the_tools_through_their_ports_never_by_a_joint_move(tmp_p
     try:
         env.reset(seed=0)
         u = env.unwrapped
-        w = u.robot.world
+        w = u.runtime.backend.world
         home_tips = [u.tool_tip(k) for k in range(2)]
         for _ in range(40):
             env.step(MOVE)
@@ -151,7 +151,7 @@ def test_reset_returns_the_tools_through_their_ports_never_by_a_joint_move(tmp_p
             orig()
             for k in range(2):
                 R, p = w.sim.site_pose(w.sim.index[k].flange_site)
-                worst.append(float(geo.rcm_error(R, p, u.system.ports[k])))
+                worst.append(float(geo.rcm_error(R, p, u.runtime.system.ports[k])))
         w._publish = watch
         env.reset(seed=1)
         w._publish = orig
@@ -164,10 +164,10 @@ def test_reset_returns_the_tools_through_their_ports_never_by_a_joint_move(tmp_p
         w.arms[0].hold, w.arms[0].servo_target = w.sim.data.qpos[j.qpos].copy(), None
         w.sleep_until(w.now() + 0.1)
         R, p = w.sim.site_pose(j.flange_site)
-        assert geo.rcm_error(R, p, u.system.ports[0]) > 8e-4
+        assert geo.rcm_error(R, p, u.runtime.system.ports[0]) > 8e-4
         env.reset(seed=2)
         R, p = w.sim.site_pose(j.flange_site)
-        assert geo.rcm_error(R, p, u.system.ports[0]) < 2e-4
+        assert geo.rcm_error(R, p, u.runtime.system.ports[0]) < 2e-4
         # a tool taken out of its port (by hand, between sessions) is refused with what to do
         j = w.sim.index[0]
         w.sim.data.qpos[j.qpos[1]] -= 0.3
@@ -218,7 +218,7 @@ def test_the_real_ur_rtde_refuses_a_closed_port_as_the_standin_does():
     # the backend over the real library: the same clear error
     raw = tomllib.loads(template("ur_rtde").replace('"192.168.1.101"', '"127.0.0.1"'))
     with pytest.raises(HardwareError, match="left UR3 at 127.0.0.1") as e:
-        UrBackend(parse_rig(raw), parse_rig(raw).config(), modules=(rtde_control, rtde_receive))
+        UrBackend(None, parse_rig(raw).config(), parse_rig(raw), modules=(rtde_control, rtde_receive))
     assert e.value.reason == "connect"
 
 
@@ -292,14 +292,14 @@ def test_every_fault_stops_both_tools_and_recovers(tmp_path, kind):
     try:
         env.reset(seed=0)
         u = env.unwrapped
-        w = u.robot.world
+        w = u.runtime.backend.world
         i, info = run_until_stop(env)
         assert i is not None, f"{kind}: no stop"
         stop = info["hardware_stop"]
         assert stop["reason"] == reason and stop["arm"] == "left", stop
         assert "both tools stopped" in stop["message"]
         t_fault = next(t for t, what in w.arms[0].log if what == f"fault:{kind}")
-        assert 0 <= u.robot.halted_at - t_fault <= within + 1e-9, (u.robot.halted_at, t_fault)
+        assert 0 <= u.runtime.backend.halted_at - t_fault <= within + 1e-9, (u.runtime.backend.halted_at, t_fault)
         assert any(e.rule == "hardware" and e.level == "stop" for e in info["safety_events"])
         # nothing moves after the stop
         q = w.sim.read().q.copy()
@@ -310,7 +310,7 @@ def test_every_fault_stops_both_tools_and_recovers(tmp_path, kind):
             if kind in ("drop_connection", "stall") and k == 0:
                 continue  # the faulty link delivers nothing
             stops = [t for t, what in w.arms[k].log if what == "servoStop" and t >= t_fault]
-            assert stops and stops[0] - u.robot.halted_at <= PERIOD + 1e-9, (k, stops)
+            assert stops and stops[0] - u.runtime.backend.halted_at <= PERIOD + 1e-9, (k, stops)
         # the next episode is refused until the recovery
         with pytest.raises(HardwareError, match="recovery"):
             env.reset()
@@ -325,7 +325,7 @@ def test_every_fault_stops_both_tools_and_recovers(tmp_path, kind):
             elif "blocks the arm" in text:
                 pass  # nothing does any more
         guide = ScriptedGuide(operator)
-        u.recover(guide)
+        u.runtime.recover(guide)
         assert guide.lines[-1] == "Both arms are ready."
         env.reset(seed=1)
         i, info = run_until_stop(env, steps=10)
@@ -349,10 +349,10 @@ def test_a_jaw_servo_that_stops_answering_stops_both_tools(tmp_path, driver):
         i, info = run_until_stop(env, action=opening)
         stop = info["hardware_stop"]
         assert stop["reason"] == "jaw_no_answer" and stop["arm"] == "right", stop
-        t_fault = next(t for t, what in u.robot.world.arms[1].log if what == "fault:jaw_no_answer")
-        assert u.robot.halted_at - t_fault <= PERIOD + 1e-9
+        t_fault = next(t for t, what in u.runtime.backend.world.arms[1].log if what == "fault:jaw_no_answer")
+        assert u.runtime.backend.halted_at - t_fault <= PERIOD + 1e-9
         env.step(MOVE)
-        stops = [t for t, what in u.robot.world.arms[0].log if what == "servoStop" and t >= t_fault]
+        stops = [t for t, what in u.runtime.backend.world.arms[0].log if what == "servoStop" and t >= t_fault]
         assert stops, "the left arm was not stopped"
     finally:
         env.close()
@@ -379,7 +379,7 @@ def test_one_dropped_packet_is_ridden_through(tmp_path):
         env.reset(seed=0)
         i, info = run_until_stop(env, steps=20)
         assert i is None
-        assert any(what == "fault:drop_packets" for _, what in env.unwrapped.robot.world.arms[1].log)
+        assert any(what == "fault:drop_packets" for _, what in env.unwrapped.runtime.backend.world.arms[1].log)
     finally:
         env.close()
 
@@ -393,15 +393,15 @@ def test_latency_and_jitter_run_and_a_slowing_link_stops(tmp_path):
         div = []
         for _ in range(25):
             *_, trunc, info = env.step(MOVE)
-            div.append(u.divergence)
+            div.append(u.runtime.backend.divergence)
             assert not trunc
-        assert max(div) < u.robot.settings.divergence_rad
-        w = u.robot.world
+        assert max(div) < u.runtime.backend.settings.divergence_rad
+        w = u.runtime.backend.world
         w.latency = 0.1  # the link slows to 100 ms
         t_slow = w.now()
         i, info = run_until_stop(env, steps=10)
         assert info["hardware_stop"]["reason"] == "stale_state"
-        assert u.robot.halted_at - t_slow <= 0.024 + 2 * PERIOD + 1e-9
+        assert u.runtime.backend.halted_at - t_slow <= 0.024 + 2 * PERIOD + 1e-9
     finally:
         env.close()
 
@@ -412,16 +412,16 @@ def test_the_controllers_watchdog_stops_an_arm_whose_host_goes_silent(tmp_path):
         env.reset(seed=0)
         env.step(MOVE)
         u = env.unwrapped
-        w = u.robot.world
+        w = u.runtime.backend.world
         t_last = max(t for t, what in w.arms[0].log if what == "kick")
         w.sleep_until(w.now() + 0.3)  # the host stalls for 300 ms
         t_dog = next(t for t, what in w.arms[0].log if what == "watchdog_stop")
         # the last kick, still in flight, arrives a period after the last one logged
-        assert 1 / u.robot.settings.watchdog_hz < t_dog - t_last <= 1 / u.robot.settings.watchdog_hz + 2 * PERIOD + 1e-9
+        assert 1 / u.runtime.backend.settings.watchdog_hz < t_dog - t_last <= 1 / u.runtime.backend.settings.watchdog_hz + 2 * PERIOD + 1e-9
         *_, trunc, info = env.step(MOVE)
         assert trunc and info["hardware_stop"]["reason"] == "script_stopped"
         assert "watchdog" in info["hardware_stop"]["message"]
-        u.recover(ScriptedGuide())
+        u.runtime.recover(ScriptedGuide())
         assert any(what == "reupload" for _, what in w.arms[0].log)
     finally:
         env.close()
@@ -448,7 +448,7 @@ def test_a_command_the_twin_predicts_too_forceful_is_not_sent(tmp_path):
         down[0] = down[3] = 1.0  # the left tool in, down to the floor, rolling
         held = None
         for _ in range(150):
-            sent = u.robot.last_sent
+            sent = u.runtime.backend.last_sent
             *_, info = env.step(down)
             twin = [e for e in info["safety_events"] if e.rule == "twin"]
             if twin:
@@ -456,14 +456,14 @@ def test_a_command_the_twin_predicts_too_forceful_is_not_sent(tmp_path):
                 break
         assert held is not None and held.level == "stop" and "was not sent" in held.message
         assert held.value > 0.05
-        assert np.abs(u.robot.last_sent - sent).max() < 0.05
-        divergence = [u.divergence]
+        assert np.abs(u.runtime.backend.last_sent - sent).max() < 0.05
+        divergence = [u.runtime.backend.divergence]
         for _ in range(10):  # pressing on until the measured force stops the tools (it is 0.05 N too)
             assert "hardware_stop" not in info, info["hardware_stop"]
             if any(e.rule == "tool_force" for e in info["safety_events"]):
                 break
             *_, info = env.step(down)
-            divergence.append(u.divergence)
+            divergence.append(u.runtime.backend.divergence)
         assert max(divergence) < 1e-3
     finally:
         env.close()
@@ -544,7 +544,7 @@ def test_keyboard_window_drives_the_ur_standin_in_real_time(tmp_path, monkeypatc
         env = make_env(cfg)
         try:
             out = record_session(cfg, dev, env=env, window=view)
-            q = env.robot.world.sim.read().q
+            q = env.runtime.backend.world.sim.read().q
         finally:
             env.close()
         shown = pygame.surfarray.array3d(view.surface)
@@ -610,7 +610,7 @@ def test_rig_config_places_the_twin_where_the_rig_says(tmp_path):
     env = make(path)
     try:
         env.reset(seed=0)
-        np.testing.assert_allclose(env.unwrapped.system.ports[0], [-0.052, -0.029, 0.153], atol=1e-9)
+        np.testing.assert_allclose(env.unwrapped.runtime.system.ports[0], [-0.052, -0.029, 0.153], atol=1e-9)
         *_, info = env.step(np.zeros(10, np.float32))
         assert np.all(info["rcm_error"] < 5e-4)  # the home pose is solved about the rig's pivots
     finally:
@@ -672,7 +672,7 @@ def test_a_recording_keeps_every_finished_episode_through_each_fault(tmp_path, k
 
     def recovery(env, stop, episode):
         calls.append((stop["reason"], episode))
-        w = env.robot.world
+        w = env.runtime.backend.world
 
         def operator(text):
             if "protective stop" in text:
@@ -682,9 +682,9 @@ def test_a_recording_keeps_every_finished_episode_through_each_fault(tmp_path, k
             elif "does not answer" in text or "does not arrive" in text:
                 w.sleep_until(w.now() + 0.3)
         if kind == "jaw_no_answer":  # the operator plugs the jaw's cable back in
-            jaw = env.robot.jaws[0]
+            jaw = env.runtime.backend.jaws[0]
             jaw.sdk.servo(jaw.device, jaw.servo_id).not_answering = False
-        env.recover(ScriptedGuide(operator))
+        env.runtime.recover(ScriptedGuide(operator))
         return True
 
     cfg = SessionConfig(task="target_touch", root=tmp_path / "ds", episodes=2, device="expert", realtime=True,

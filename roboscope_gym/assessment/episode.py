@@ -224,13 +224,13 @@ class LiveEpisode:
             raise AssessmentError("the episode has no steps yet: nothing to assess")
         n = len(self.rows)
         a = {k: np.array([r[1][k] for r in self.rows], float) for k in ASSESS_FEATURES}
-        kinds = env.task_event_kinds
+        kinds = env.task.event_kinds
         ev = {k: np.zeros((n, 2), np.int64) for k in kinds}
         for t, (_, _, events) in enumerate(self.rows):
             for kind, arm in events:
                 ev[kind][t, arm] += 1
         ticks = env.ticks_per_step
-        safety = {r: np.zeros((n * ticks, 2), np.uint8) for r in env.safety_rules}
+        safety = {r: np.zeros((n * ticks, 2), np.uint8) for r in env.runtime.safety_rules}
         for e in self.events:
             t = e.tick  # ticks count from the episode's reset
             if e.rule in safety and 0 <= t < n * ticks:
@@ -238,7 +238,7 @@ class LiveEpisode:
                 for c in cols:
                     safety[e.rule][t, c] = max(safety[e.rule][t, c], LEVEL_CODE[e.level])
         return Episode(
-            source="live", index=0, task=env.task, trainee=self.trainee, fps=1.0 / env.dt, ticks_per_step=ticks,
+            source="live", index=0, task=env.task_name, trainee=self.trainee, fps=1.0 / env.dt, ticks_per_step=ticks,
             tip=a["tip"].reshape(n, 2, 3), axis=a["axis"].reshape(n, 2, 3), jaw=a["jaw"], rcm_error=a["rcm_error"],
             force_port=a["force_port"], force_tissue=a["force_tissue"], action=np.array([r[0] for r in self.rows]),
             task_events=ev, safety=safety, success=bool(self.info.get("is_success", False)), end_reason=end_reason,

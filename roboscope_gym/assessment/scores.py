@@ -241,14 +241,14 @@ def expert_episodes(task: str, seeds, progress=None, task_kwargs: dict | None = 
     from roboscope_gym.policies.experts import make_expert
 
     env = RoboScopeEnv(task, obs_type="state", task_kwargs=task_kwargs)
-    expert = make_expert(env.exercise.name)
+    expert = make_expert(env.task_name)
     out = []
     for seed in seeds:
         env.reset(seed=int(seed))
-        expert.reset(env.view, env.exercise)
+        expert.reset(env.view, env.task)
         live = LiveEpisode(env, trainee="scripted-expert", seed=int(seed), task_kwargs=task_kwargs)
         for _ in range(env.max_episode_steps):
-            a = expert(env.view, env.exercise, None)
+            a = expert(env.view, env.task, None)
             _, _, term, trunc, info = env.step(a)
             live.add(a, info)
             if term or trunc:

@@ -234,7 +234,7 @@ class SyntheticTrainee:
     ``trainee(view, task, obs) -> action`` (10 numbers in [-1, 1]) once per env step.
 
     `expert`: the expert to degrade (default: `make_expert(task.name)` at each reset). `forces`:
-    optional, ``forces() -> (2, 3)`` contact force on each tool's jaws (N; `RoboScopeEnv.tool_forces`)
+    optional, ``forces() -> (2, 3)`` contact force on each tool's jaws (N; `TrainerRuntime.tool_forces`)
     for `excess_force`'s "in contact". The randomness of an episode comes from (the subject's level
     and seed, `episode_seed`), one independent stream per factor: the same seeds give the same
     actions on the same states, and changing one factor does not change another's noise."""
@@ -386,8 +386,8 @@ def synthetic_device(env, subject: SyntheticSubject, episode_seed_fn: Callable[[
     `episode_seed_fn()` (default: the seed the env was just reset with)."""
     from roboscope_gym.teleop.devices.policy import PolicyDevice
 
-    trainee = SyntheticTrainee(subject, forces=env.tool_forces)
-    view, task = env.view, env.exercise
+    trainee = SyntheticTrainee(subject, forces=env.runtime.tool_forces)
+    view, task = env.view, env.task
     seed_fn = episode_seed_fn or (lambda: env.np_random_seed)
 
     def on_reset():

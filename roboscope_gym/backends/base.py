@@ -1,44 +1,107 @@
-"""The backend protocol: what the controller loop needs of a robot, simulated or real.
+"""The backend protocol: where one control period's joint commands go, simulated or real.
 
-Joint arrays are (2, 6) in the order of `config.ARM_NAMES` (left, right), rad and rad/s; jaw
-targets are (2,) rad per jaw; forces are (2, 3) N in the world frame.
+A backend is one class in one module of this package (`roboscope_gym.backends.<name>`, which names
+it in its module-level ``BACKEND``). The trainer runtime (`roboscope_gym.runtime`) owns one and
+calls it once per control period with the RCM system (`rcm.system.RCMSystem`: the command path,
+controller and guard, which never know the backend) and the period's action; the backend runs the
+command path, sends what it allows, judges what it measured (the measured rules,
+`RCMSystem.observe`) and returns everything that happened as a `TickOutcome`: nothing calls back
+into the runtime or the environment.
+
+Every backend works on the MuJoCo twin (`model.twin.Twin`, ``backend.twin``): the sim backend is
+the twin alone; the ur backend mirrors the real arms into it and checks each command on it.
+Joint arrays are (2, 6) in the order of `config.ARM_NAMES` (left, right), rad and rad/s; forces
+are (2, 3) N in the world frame.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, ClassVar, Protocol
 
 import numpy as np
 
+from roboscope_gym.config import RoboScopeConfig
+from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.model.twin import MeasuredState, Twin
+from roboscope_gym.safety import SafetyEvent
+
+if TYPE_CHECKING:  # pragma: no cover (types only: the command path sits above this protocol's data)
+    from roboscope_gym.rcm.system import RCMSystem
+
+__all__ = ["Backend", "MeasuredState", "TickOutcome", "judge"]
+
 
 @dataclass
-class BackendState:
-    q: np.ndarray  # (2, 6) measured joint positions (rad)
-    qd: np.ndarray  # (2, 6) measured joint velocities (rad/s)
-    jaw: np.ndarray  # (2,) measured jaw angle (rad per jaw)
-    time: float  # s since reset
-    #: (2, 3) external force on each tool (N, world frame): what a wrist force sensor measures of
-    #: the forceps (housing, shaft, jaws) less its own weight. The simulation sums MuJoCo's contact
-    #: forces on the tool's geoms; a UR3 gives its TCP force estimate, less its value at reset
-    force: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
-    #: (2, 3) the part of `force` that the port rims and the box's top plate exert (N, world): the
-    #: force on the trainee's port (the abdominal wall in surgery). The simulation tells it apart
-    #: by the geoms touched; a wrist sensor cannot (the `ur` backend gives NaN)
-    force_port: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+class TickOutcome:
+    """What one control period did, as the backend reports it to the runtime."""
+
+    #: the period's safety events in order: the command path's (guard, targets), the measured
+    #: rules', the backend's own (a twin check, a hardware stop)
+    events: list[SafetyEvent] = field(default_factory=list)
+    #: the period's measured stop (the first stop-level event of the measured rules), if any
+    stop: SafetyEvent | None = None
+    #: a hardware fault that stopped both tools in this period (kept by the backend until `recover`)
+    fault: HardwareError | None = None
+    #: why the twin became unstable in this period ("" when all is well): the step ends there
+    unstable: str = ""
+    #: (2,) the squared force (N^2) on each tool from its port, and (2,) from everything else, as
+    #: measured in this period (NaN where the backend cannot tell); None when nothing was measured
+    port_sq: np.ndarray | None = None
+    other_sq: np.ndarray | None = None
 
 
 class Backend(Protocol):
-    control_dt: float
+    """See the module docstring. Made as ``cls(twin, cfg, rig, objects_xml)`` after
+    ``cls.configure``."""
 
-    def reset(self, q: np.ndarray) -> BackendState: ...
+    #: the backend's name: the ``backend=`` an environment is made with
+    name: ClassVar[str]
+    #: the rule names of the backend's own events (beyond the command path's and measured rules')
+    rule_names: ClassVar[tuple[str, ...]]
+    #: the MuJoCo twin: the simulation itself, or the model the real arms are mirrored into
+    twin: Twin
 
-    def read(self) -> BackendState:
-        """The measured state now: actual joints, jaws and the external force on each tool (the
-        safety guard's measured rules judge it every control period)."""
+    @classmethod
+    def configure(cls, cfg: RoboScopeConfig, rig, control_rate_hz: float | None) -> tuple[RoboScopeConfig, object]:
+        """(cfg, rig) this backend runs: `rig` (a path or a `roboscope_gym.rig.Rig`) checked and loaded,
+        and the configuration it implies (the ur backend's rig sets the servo rate and where things
+        are); a `ValueError` that says what to give where the backend needs a rig or takes none."""
 
-    def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
-        """Stream one period's joint targets (and their velocity) and jaw targets."""
+    def start(self, system: RCMSystem, q0: np.ndarray) -> np.ndarray:
+        """Bring both tools to the episode's start `q0` (2 x 6 rad) and return the joints control
+        starts from (`system` is reset to them by the runtime)."""
 
-    def stop(self) -> None:
-        """Hold still where the arms are now."""
+    def placed(self) -> None:
+        """The task has placed its objects in the twin (after `start`): a backend with a world of
+        its own sets it up the same way."""
+
+    def tick(self, system: RCMSystem, action: np.ndarray, speed=None, stop: bool = False) -> TickOutcome:
+        """One control period: the command path for `action` (at `speed`, see `RCMSystem.tick`;
+        `stop` first halts both tools), the command sent, the measured state judged."""
+
+    def tool_forces(self) -> np.ndarray:
+        """(2, 3) the force (N, world) on each tool that a haptic device renders as feedback."""
+
+    def twin_unstable(self, system: RCMSystem, reason: str) -> TickOutcome | None:
+        """The twin became unstable (`reason`): what that means for the arms (a fault that stopped
+        them, with its event), or None where the twin is all there is."""
+
+    def restart_periods(self) -> None:
+        """The next period starts the periods' schedule afresh (a backend that paces itself)."""
+
+    def recover(self, guide) -> None:
+        """The guided recovery after a hardware fault; then the next episode may start."""
+
+    def close(self) -> None: ...
+
+
+def judge(system: RCMSystem, state: MeasuredState, out: TickOutcome) -> None:
+    """The measured rules on the measured state (`RCMSystem.observe`): their events join the
+    period's in `out`, with its stop, if any."""
+    seen = system.observe(state.q, state.force)
+    if seen is not None and seen.events:
+        out.events.extend(seen.events)
+        if seen.stopped.any():
+            out.stop = next(e for e in seen.events if e.level == "stop")
+

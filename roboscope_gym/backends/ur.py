@@ -10,10 +10,15 @@ watchdog (`setWatchdog`) stops an arm whose host goes silent.
 Every tick `read` also checks each arm's connection, safety status bits (protective stop,
 emergency stops, violation, fault), robot mode (running) and the age of its state (the controller
 timestamp must advance within `stale_s`): anything wrong raises `HardwareError` with the reason and
-what to do; the env then stops both tools (`halt`: servoStop on both arms, the jaws held), ends the
-episode as truncated with ``info["hardware_stop"]``, and refuses the next reset until `recover`
-(a guided recovery: reconnect, the operator's steps at the teach pendant, the control script
-uploaded again, the watchdog, TCP and payload set again).
+what to do; the period (`tick`) then stops both tools (`halt`: servoStop on both arms, the jaws
+held) and returns the fault in its outcome (the environment ends the episode as truncated with
+``info["hardware_stop"]``), and the next episode is refused until `recover` (a guided recovery:
+reconnect, the operator's steps at the teach pendant, the control script uploaded again, the
+watchdog, TCP and payload set again).
+
+The twin (`model.twin.Twin`) mirrors the arms' measured joints every period and predicts each
+command before it is sent: a command it predicts too forceful is held back, and an arm that
+leaves the twin's prediction (something the twin does not know of) is a divergence stop.
 
 An episode starts where the tools are (`home`): the arms never make a joint-space move (moveJ)
 with the tools through the ports, which would drag each shaft across its port; the return to the
@@ -28,13 +33,18 @@ import math
 import time
 from collections.abc import Callable
 from datetime import timedelta
+from typing import ClassVar
 
 import numpy as np
 
-from roboscope_gym.backends.base import BackendState
-from roboscope_gym.config import ARM_NAMES, RoboScopeConfig
+from roboscope_gym.backends.base import TickOutcome, judge
+from roboscope_gym.config import ARM_NAMES, JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.model.mjcf import rot_z
+from roboscope_gym.model.scene import build_model
+from roboscope_gym.model.twin import MeasuredState, Twin
+from roboscope_gym.rcm import geometry as geo
+from roboscope_gym.safety import SafetyEvent
 
 #: RTDE safety status bits (getSafetyStatusBits): bit -> what it means
 SAFETY_BITS = {0: "normal", 1: "reduced", 2: "protective stop", 3: "recovery", 4: "safeguard stop",
@@ -50,6 +60,9 @@ ROBOT_MODE_RUNNING = 7
 HOME_TOL = 5e-4
 #: how long the recovery waits for a cleared stop to show in the arm's state after the user confirms (s)
 RECOVER_WAIT_S = 3.0
+#: rule names of the ur backend's own events: the twin's check of a command before it is sent, and
+#: a hardware stop (fault, stale link, divergence)
+TWIN_RULE, HARDWARE_RULE = "twin", "hardware"
 
 
 def import_ur_rtde():
@@ -86,12 +99,25 @@ def silence_standin_jaw(jaw) -> bool:
 
 
 class UrBackend:
-    """Both UR3s of `rig` (a `roboscope_gym.rig.Rig`) at `cfg`'s control rate (`rig.config()`).
-    `objects_xml`: the task's objects, for the stand-in's simulated world. `modules`: a
-    (rtde_control, rtde_receive) pair to use instead of the rig's interface (tests)."""
+    """Both UR3s of `rig` (a `roboscope_gym.rig.Rig`) at `cfg`'s control rate (`rig.config()`),
+    mirrored into `twin` (the task's twin; None: the bare scene of `cfg`). `objects_xml`: the task's
+    objects, for the stand-in's simulated world. `modules`: a (rtde_control, rtde_receive) pair to
+    use instead of the rig's interface (tests)."""
 
-    def __init__(self, rig, cfg: RoboScopeConfig, objects_xml: str = "", modules=None, jaws=None):
+    name: ClassVar[str] = "ur"
+    rule_names: ClassVar[tuple[str, ...]] = (TWIN_RULE, HARDWARE_RULE)
+
+    def __init__(self, twin: Twin | None, cfg: RoboScopeConfig, rig, objects_xml: str = "", modules=None, jaws=None):
         self.rig, self.cfg = rig, cfg
+        #: the MuJoCo twin that mirrors the real arms' actual joints and predicts each command
+        #: before it is sent
+        self.twin = twin if twin is not None else Twin(cfg, build_model(cfg, objects=objects_xml))
+        #: per tick: the largest joint difference between the twin's prediction and the actual
+        #: state beyond the last two periods' commanded motion (rad; `tick`)
+        self.divergence = 0.0
+        self._cmd_step = np.zeros((2, 6))  # |this period's command - the last|, per joint (rad)
+        self._cmd_step_before = np.zeros((2, 6))  # the period before's
+        self._wrist_force = np.zeros((2, 3))
         self.settings = rig.robot
         self.control_dt = cfg.control.dt
         #: the stand-in's simulated controllers (interface = "standin"), else None
@@ -171,13 +197,136 @@ class UrBackend:
 
     # --- the Backend protocol ---------------------------------------------------------------------
 
+    @classmethod
+    def configure(cls, cfg: RoboScopeConfig, rig, control_rate_hz: float | None):
+        """The rig (loaded from a path) and the configuration it implies: the twin is built where
+        the rig says things are, and the rig sets the servo rate."""
+        if rig is None:
+            raise ValueError("backend='ur' needs rig=: the trainer's rig file (a template: `roboscope rig init rig.toml`)")
+        from roboscope_gym.rig import Rig, load_rig  # the rig package sits above the backends (it drives them)
+
+        rig = rig if isinstance(rig, Rig) else load_rig(rig)
+        if control_rate_hz is not None and control_rate_hz != rig.robot.rate_hz:
+            raise ValueError(f"control_rate_hz={control_rate_hz} but the rig's controllers servo at "
+                             f"{rig.robot.rate_hz:g} Hz ([robot] rate_hz): leave control_rate_hz out on the ur backend")
+        return rig.config(cfg), rig
+
+    def start(self, system, q0: np.ndarray) -> np.ndarray:
+        """The tools return to the start through their ports (`home`: servoJ through the RCM
+        controller); control starts from where they are."""
+        q = system.reset(self.home(system, q0).q)
+        self._cmd_step[:] = 0.0
+        self._cmd_step_before[:] = 0.0
+        self._wrist_force[:] = 0.0
+        return q
+
+    def placed(self) -> None:
+        if self.world is not None:
+            self.world.set_up_like(self.twin)  # the stand-in's box set up as the task's layout
+
+    def tick(self, system, action: np.ndarray, speed=None, stop: bool = False) -> TickOutcome:
+        """One control period in the order of a real-time loop: the period starts
+        (`begin_period`: ur_rtde's waitPeriod / initPeriod); the arms' actual state is read (it
+        reflects the commands up to the last period's: a state packet is one controller period
+        old) and compared with what the twin predicted for it (the divergence); the twin is set to
+        it (it mirrors the real arms) and the measured rules judge it; then the command path runs
+        as on the sim (its guard checks the command on the twin's geometry: collisions, limits,
+        RCM, reach, tilt), the twin predicts the period and its predicted tool forces are judged
+        before anything is sent, and the command goes to both arms. A hardware fault or a
+        divergence stops both tools (the outcome's `fault`; the episode ends: truncated,
+        ``info["hardware_stop"]``)."""
+        out = TickOutcome()
+        if self.fault is not None:
+            self.begin_period()  # stopped: the rest of the step's periods pass with the tools held
+            return out
+        try:
+            self.begin_period()
+            state = self.read()
+        except HardwareError as e:
+            return self._stopped(system, e, out)
+        # the twin's prediction of this state, less twice the commanded motion of the last two
+        # periods: the state packet may reflect anything from before the last command to a period
+        # past it (the controller's cycle and the host's are not in phase, and a controller that
+        # gets no new target in a period goes on at the last rate, as servoJ's lookahead does; an
+        # arm told to hold is still slowing from the period before): no divergence
+        twin = self.twin
+        gap = np.abs(twin.arm_q() - state.q) - 2.0 * np.maximum(self._cmd_step, self._cmd_step_before)
+        self.divergence = float(max(gap.max(), 0.0))
+        if self.divergence > self.settings.divergence_rad:
+            k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
+            return self._stopped(system, HardwareError(
+                "divergence", f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the "
+                f"twin predicted (at most {self.settings.divergence_rad:g} rad: divergence_rad in the rig file); both "
+                "tools stopped. Something the twin does not know of may block the arm, or the rig file's base or TCP "
+                "is off.", ARM_NAMES[k]), out)
+        twin.set_arms(state.q, state.qd)  # the twin mirrors the real arms
+        self._wrist_force = state.force
+        # the wrist force cannot tell the port's part from the rest: the port's part is unknown (NaN)
+        out.other_sq = np.einsum("ij,ij->i", state.force, state.force)
+        out.port_sq = np.full(2, np.nan)
+        judge(system, state, out)
+        if stop:
+            system.stop()
+        res = system.tick(action, speed)
+        out.events.extend(res.events)
+        twin.keep()
+        twin.send(res.q, res.qd, res.jaw)  # the twin's prediction of this period
+        q_cmd, qd_cmd = res.q, res.qd
+        pred = twin.read()
+        worst = np.einsum("ij,ij->i", pred.force, pred.force)
+        limit = self.cfg.safety.force_stop
+        if (worst > limit * limit).any():
+            k = int(np.argmax(worst))
+            q_cmd, qd_cmd = self.last_sent, np.zeros_like(res.qd)
+            system.hold_at(q_cmd)  # the command is not sent: both tools hold their last sent command
+            # the twin predicts what the arms will do instead (the next period's divergence is
+            # measured against it: the prediction of the command not sent would read as one)
+            twin.take_back()
+            twin.send(q_cmd, qd_cmd, res.jaw)
+            out.events.append(SafetyEvent(TWIN_RULE, ARM_NAMES[k], "stop", float(np.sqrt(worst[k])), limit,
+                                          f"the twin predicts {np.sqrt(worst[k]):.1f} N on the {ARM_NAMES[k]} tool (> "
+                                          f"{limit:g} N): the command was not sent; both tools held", system.ticks))
+        self._cmd_step_before = self._cmd_step
+        self._cmd_step = np.abs(q_cmd - self.last_sent)
+        try:
+            self.send(q_cmd, qd_cmd, res.jaw)
+        except HardwareError as e:
+            self._stopped(system, e, out)
+        return out
+
+    def _stopped(self, system, e: HardwareError, out: TickOutcome) -> TickOutcome:
+        """Stop both tools now (`halt`, which keeps the fault until the recovery) and report it in
+        `out`: the fault, and an event with a short message (the window's line; the whole message
+        is in ``info['hardware_stop']``)."""
+        first = self.fault is None
+        self.halt(e)
+        system.stop()
+        if first:
+            out.fault = e
+            where = f"the {e.arm} arm" if e.arm else "the arms"
+            out.events.append(SafetyEvent(HARDWARE_RULE, e.arm or "both", "stop", float("nan"), float("nan"),
+                                          f"{e.reason.replace('_', ' ')} on {where}: both tools stopped "
+                                          "(what to do: the recorder's prompt, or info['hardware_stop'])",
+                                          system.ticks))
+        return out
+
+    def twin_unstable(self, system, reason: str) -> TickOutcome:
+        """The twin can check no command: both tools stop (a `twin_unstable` fault)."""
+        return self._stopped(system, HardwareError("twin_unstable", f"the twin became unstable ({reason}): it can "
+                                                   "check no command; both tools stopped"), TickOutcome())
+
+    def tool_forces(self) -> np.ndarray:
+        """The wrist's force reading (the TCP force, less its value at the episode's start,
+        low-passed; world frame), which the Touch device scales and clamps as in the sim."""
+        return self._wrist_force.copy()
+
     def prepare(self) -> None:
         """Before an episode: refused while a fault is not recovered; each arm's status checked,
         servoStop, and the control script started again where the controller's watchdog stopped it
         (the host pauses between episodes while the arms are still servoing)."""
         if self.fault is not None:
             raise HardwareError(self.fault.reason, f"{self.fault.message} — the tools are stopped until the fault is "
-                                "cleared: run the guided recovery (env.unwrapped.recover(), or answer the recorder's "
+                                "cleared: run the guided recovery (env.unwrapped.runtime.recover(), or answer the recorder's "
                                 "prompt)", self.fault.arm)
         for k in range(2):
             self._check(k)
@@ -189,7 +338,7 @@ class UrBackend:
         self._offset = [math.inf, math.inf]
         self._t0 = self.clock()
 
-    def reset(self, q: np.ndarray) -> BackendState:
+    def reset(self, q: np.ndarray) -> MeasuredState:
         """The Backend protocol's reset: `prepare`, then the state where the arms are (the ur
         backend does not move them: `home` brings the tools to a start pose through their ports).
         The TCP force is zeroed here."""
@@ -200,7 +349,7 @@ class UrBackend:
         self._q_sent = state.q.copy()
         return state
 
-    def home(self, system, q_home: np.ndarray) -> BackendState:
+    def home(self, system, q_home: np.ndarray) -> MeasuredState:
         """Bring both tools to the start pose `q_home` (2 x 6) through their ports and return the
         state there. `system` (an `RCMSystem` on this rig's configuration) is reset to the actual
         joints and streams servoJ each period toward the start tips and rolls: each tip first
@@ -208,8 +357,6 @@ class UrBackend:
         straight line to the start tip (inside the box, a convex space), at `home_speed`, the roll
         turning at `home_roll_rate`. The measured rules and every period's checks run; a tool not
         through its port (its shaft more than 2 mm from the pivot) is refused with what to do."""
-        from roboscope_gym.rcm import geometry as geo
-
         s = self.settings
         state = self.reset(q_home)
 
@@ -298,7 +445,7 @@ class UrBackend:
             self.world.jaw_target = np.array(jaw, float)  # the stand-in's forceps close as commanded
         self._q_sent = np.asarray(q, float).copy()
 
-    def read(self) -> BackendState:
+    def read(self) -> MeasuredState:
         now = self.clock()
         q = np.zeros((2, 6))
         qd = np.zeros((2, 6))
@@ -310,7 +457,7 @@ class UrBackend:
         raw = self._raw_force() - self._force0
         self._force += self._alpha * (raw - self._force)
         jaw = np.array([j.read() for j in self.jaws])
-        return BackendState(q=q, qd=qd, jaw=jaw, time=now - self._t0, force=self._force.copy(),
+        return MeasuredState(q=q, qd=qd, jaw=jaw, time=now - self._t0, force=self._force.copy(),
                             force_port=np.full((2, 3), np.nan))
 
     @property
@@ -387,8 +534,8 @@ class UrBackend:
 
     def halt(self, fault: HardwareError | None = None) -> None:
         """Stop both tools now, whatever state the link is in: servoStop each arm that answers, the
-        jaws held where they are. A `fault` is kept (`fault`): the next episode waits for `recover`."""
-        if fault is not None:
+        jaws held where they are. A `fault` is kept (`fault`, the first until `recover`): the next episode waits for `recover`."""
+        if fault is not None and self.fault is None:
             self.fault = fault
         for c in self.ctrl:
             try:
@@ -403,12 +550,16 @@ class UrBackend:
         self.halted_at = self.clock()
         self._t_start = None
 
-    def recover(self, guide) -> None:
+    def recover(self, guide=None) -> None:
         """Guided recovery after `fault`: `guide.step(text)` shows an instruction and waits for the
         user's confirmation (it raises to abort), `guide.info(text)` reports. Reconnects, waits for
         the operator to clear stops at the teach pendant, uploads the control script again, sets
         the watchdog, TCP and payload again, reconnects the jaws. Raises `HardwareError` if the
-        arms are still not ready after the steps."""
+        arms are still not ready after the steps. `guide` defaults to the terminal's."""
+        if guide is None:
+            from roboscope_gym.hardware.recovery import TerminalGuide  # the terminal's prompts: only for a recovery
+
+            guide = TerminalGuide()
         fault = self.fault
         if fault is not None:
             guide.info(f"Stopped: {fault.message}")
@@ -483,3 +634,6 @@ class UrBackend:
             except Exception:  # noqa: BLE001
                 pass
         self._disconnect_all()
+
+
+BACKEND = UrBackend

@@ -50,10 +50,10 @@ def run_episode(env, trainee, assistant, mode: str, seed: int) -> dict[str, floa
     env.reset(seed=seed)
     assistant.set(assistant.settings.with_mode(mode))
     assistant.reset()
-    trainee.reset(base.view, base.exercise, seed)
+    trainee.reset(base.view, base.task, seed)
     live = LiveEpisode(base, seed=seed)
     while True:
-        a = trainee(base.view, base.exercise, None)
+        a = trainee(base.view, base.task, None)
         cmd, info = assistant.apply(a)
         if mode == "haptic":
             cmd = hand_response(a, info["force"], base)
@@ -118,7 +118,7 @@ def bench_assistance(task: str, policy: str, levels: tuple[str, ...], subjects: 
     for level in levels:
         rows: dict[str, list[dict]] = {c: [] for c in conditions}
         for subject in make_subjects(subjects, seed=seed, levels=(level,)):
-            trainee = SyntheticTrainee(subject, forces=base.tool_forces)
+            trainee = SyntheticTrainee(subject, forces=base.runtime.tool_forces)
             for e in range(episodes_per_subject):
                 ep_seed = seed * 1_000_000 + subject.seed * 1000 + e
                 for c in conditions:

@@ -76,9 +76,10 @@ def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
             return out
         return wrapper
 
-    physics, tick, obs_fn = u.sim.physics_step, u.system.tick, u.observation
-    u.sim.physics_step, u.system.tick, u.observation = (timed(physics, "physics"), timed(tick, "control"),
-                                                        timed(obs_fn, "observation"))
+    twin, system = u.twin, u.runtime.system
+    physics, tick, obs_fn = twin.physics_step, system.tick, u.observation
+    twin.physics_step, system.tick, u.observation = (timed(physics, "physics"), timed(tick, "control"),
+                                                     timed(obs_fn, "observation"))
     t_policy = 0.0
     chunk, chunk_rates, chunk_ratios, c_policy, c_phys = 100, [], [], 0.0, 0.0
     t0 = c0 = time.perf_counter()
@@ -98,7 +99,7 @@ def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
             chunk_ratios.append((now - c0 - c_policy) / (timers["physics"] - c_phys))
             c0, c_policy, c_phys = now, 0.0, timers["physics"]
     total = time.perf_counter() - t0 - t_policy
-    u.sim.physics_step, u.system.tick, u.observation = physics, tick, obs_fn
+    twin.physics_step, system.tick, u.observation = physics, tick, obs_fn
     env.close()
     phys, ctl, ren = timers["physics"], timers["control"], timers["observation"]
     return {
@@ -131,7 +132,7 @@ def tick_budget(env_id: str = "RoboScope/PegTransfer-v0", steps: int = 600, acti
     command path between them, Gymnasium's wrappers)."""
     env = gym.make(env_id)
     u = env.unwrapped
-    s = u.system
+    s = u.runtime.system
     policy, restart = _driver(env, actions)
     acc = dict.fromkeys(TICK_PARTS[:-1], 0.0)
     stack: list[float] = []  # the time of the parts running inside the one being timed
@@ -163,24 +164,24 @@ def tick_budget(env_id: str = "RoboScope/PegTransfer-v0", steps: int = 600, acti
     if s.guard is not None:
         timed(s.guard, "check", "command guard")
         timed(s.measured, "check", "measured guard")
-    timed(u.sim, "send", "servo ramp")
-    timed(u.sim, "physics_step", "physics")
-    timed(u.sim, "read", "state + forces")
-    timed(u, "end_step", "task, reward, observation")
+    timed(u.twin, "send", "servo ramp")
+    timed(u.twin, "physics_step", "physics")
+    timed(u.twin, "read", "state + forces")
+    timed(u, "step_result", "task, reward, observation")
     obs, _ = env.reset(seed=0)
     restart()
-    ticks0, total = u.ticks, 0.0
+    ticks0, total = u.runtime.ticks, 0.0
     done_ticks = 0
     for _ in range(steps):
         a = policy(obs)
         t0 = time.perf_counter()
         obs, _, term, trunc, _ = env.step(a)
         total += time.perf_counter() - t0
-        done_ticks += u.ticks - ticks0
+        done_ticks += u.runtime.ticks - ticks0
         if term or trunc:
             obs, _ = env.reset()
             restart()
-        ticks0 = u.ticks
+        ticks0 = u.runtime.ticks
     env.close()
     us = {k: 1e6 * v / done_ticks for k, v in acc.items()}
     us["the rest"] = 1e6 * total / done_ticks - sum(us.values())

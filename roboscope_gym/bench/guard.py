@@ -51,33 +51,34 @@ def stress(task: str, actions: np.ndarray, seed: int = 0) -> dict:
     from roboscope_gym.envs.base import RoboScopeEnv
 
     env = RoboScopeEnv(task)
-    lower = np.array([k.lower for k in env.system.kin])
-    upper = np.array([k.upper for k in env.system.kin])
+    rt = env.runtime
+    lower = np.array([k.lower for k in rt.system.kin])
+    upper = np.array([k.upper for k in rt.system.kin])
     limit = env.cfg.safety.force_limit
     env.reset(seed=seed)
     out = {"task": task, "steps": len(actions), "ticks": 0, "rcm_max_m": 0.0, "joint_past_limit_max_rad": -np.inf,
            "force_max_N": 0.0, "ticks_over_force_limit": 0, "unreported_over_limit": 0, "episodes_ended": 0,
            "safety_stops": {}, "measured_events": {}}
     for t, a in enumerate(actions):
-        env.begin_step()
-        for _ in range(env.ticks_per_step):
-            n_before = len(env.events)
-            unstable = env.control_tick(a)
-            s = env.sim.read()
+        rt.begin_step()
+        for _ in range(rt.ticks_per_step):
+            n_before = len(rt.events)
+            unstable = rt.tick(a)
+            s = rt.twin.read()
             out["ticks"] += 1
-            out["rcm_max_m"] = max(out["rcm_max_m"], env._sim_rcm(0), env._sim_rcm(1))
+            out["rcm_max_m"] = max(out["rcm_max_m"], rt.rcm_error(0), rt.rcm_error(1))
             out["joint_past_limit_max_rad"] = max(out["joint_past_limit_max_rad"],
                                                   float(np.max(np.maximum(lower - s.q, s.q - upper))))
             f = float(np.sqrt((s.force * s.force).sum(axis=1)).max())
             out["force_max_N"] = max(out["force_max_N"], f)
             if f > limit:
                 out["ticks_over_force_limit"] += 1
-                tick_events = env.events[n_before:]
+                tick_events = rt.events[n_before:]
                 if not any(e.rule == "tool_force" and e.level in ("clip", "stop") for e in tick_events):
                     out["unreported_over_limit"] += 1
             if unstable:
                 break
-        _, _, terminated, truncated, info = env.end_step(render=False)
+        _, _, terminated, truncated, info = env.step_result(render=False)
         for e in info["safety_events"]:
             if e.rule in MEASURED_RULES:
                 key = f"{e.rule}.{e.level}"

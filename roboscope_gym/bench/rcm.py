@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.backends.sim import SimBackend
+from roboscope_gym.model.twin import Twin
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 from roboscope_gym.rcm import geometry as geo
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
@@ -79,7 +79,7 @@ class Run:
     rcm_sim: np.ndarray
 
 
-def _sim_measure(sim: SimBackend) -> tuple[np.ndarray, np.ndarray]:
+def _sim_measure(sim: Twin) -> tuple[np.ndarray, np.ndarray]:
     """Tips (2, 3) and RCM errors (2,) of the simulated arms, from MuJoCo's sites."""
     tips, rcm = np.empty((2, 3)), np.empty(2)
     for k, idx in enumerate(sim.index):
@@ -89,7 +89,7 @@ def _sim_measure(sim: SimBackend) -> tuple[np.ndarray, np.ndarray]:
     return tips, rcm
 
 
-def _run(system: RCMSystem, sim: SimBackend, n: int, step, progress=None) -> dict[str, np.ndarray]:
+def _run(system: RCMSystem, sim: Twin, n: int, step, progress=None) -> dict[str, np.ndarray]:
     """Drive system and sim for n ticks; `step(k)` returns the TickResult of tick k."""
     out = {k: [] for k in ("tip_a", "rcm_a", "tip_b", "rcm_b")}
     stops = 0
@@ -112,7 +112,7 @@ def _run(system: RCMSystem, sim: SimBackend, n: int, step, progress=None) -> dic
 def run_path(controller: str, spec: PathSpec, cfg: RoboScopeConfig = DEFAULT, guard: bool = True, progress=None) -> Run:
     system = RCMSystem(controller, cfg, guard=guard)
     q0 = system.reset()
-    sim = SimBackend(cfg)
+    sim = Twin(cfg)
     sim.reset(q0)
     starts = [t.tip.copy() for t in system.targets]
     centres = [LEFT_CENTRE, LEFT_CENTRE * np.array([-1.0, 1.0, 1.0])]
@@ -158,7 +158,7 @@ def teleop_actions(seconds: float, rate_hz: float, seed: int = 0) -> np.ndarray:
 def run_teleop(controller: str, cfg: RoboScopeConfig = DEFAULT, seconds: float = 60.0, seed: int = 0, progress=None) -> Run:
     system = RCMSystem(controller, cfg, guard=True)
     q0 = system.reset()
-    sim = SimBackend(cfg)
+    sim = Twin(cfg)
     sim.reset(q0)
     actions = teleop_actions(seconds, 1.0 / system.dt, seed)
     data = _run(system, sim, len(actions), lambda k: system.tick(actions[k]), progress)

@@ -35,7 +35,8 @@ def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -
         stops[key] = stops.get(key, 0) + 1
 
     def on_frame(f):
-        divergence.append(env.divergence)
+        # the ur backend's twin's prediction against the arms (the sim backend's twin is the arms)
+        divergence.append(env.runtime.backend.divergence if backend == "ur" else 0.0)
         if "hardware_stop" in f.info:
             count(f"hardware: {f.info['hardware_stop']['reason']}")
         elif "safety_stop" in f.info:
@@ -44,13 +45,13 @@ def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -
     def reset(e):
         for _ in range(3):
             try:
-                if e.hardware_fault is not None:
-                    e.recover(ScriptedGuide())
+                if e.runtime.fault is not None:
+                    e.runtime.recover(ScriptedGuide())
                 e.reset()
                 return
             except HardwareError as err:  # the return to the start was stopped: recover, try again
                 count(f"reset refused: {err.reason}")
-                e.recover(ScriptedGuide())
+                e.runtime.recover(ScriptedGuide())
         raise RuntimeError(f"the stand-in could not start an episode: {stops}")
 
     try:

@@ -9,7 +9,7 @@ Observations follow LeRobot's conventions (as gym-aloha does): ``agent_pos`` is 
 positions of both arms (12, rad) and both jaws (2, rad); ``environment_state`` is the task's
 object state; ``pixels`` is a dict of uint8 H x W x 3 camera images. `obs_type`:
 ``state`` -> {agent_pos, environment_state}; ``pixels`` -> {pixels}; ``pixels_agent_pos`` ->
-{pixels, agent_pos}. In simulation ``env.unwrapped.model`` / ``.data`` are MuJoCo's.
+{pixels, agent_pos}. ``env.unwrapped.model`` / ``.data`` are the MuJoCo twin's.
 
 For learners: ``tools="left"`` / ``"right"`` / ``"task"`` exposes only some tools (a 5-number
 action per tool, their joints in `agent_pos`; the others hold still), ``velocities=True`` adds
@@ -29,18 +29,17 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from roboscope_gym.display import display_available
-from roboscope_gym.backends.sim import SimBackend, contact_forces, geom_owners
 from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, RoboScopeConfig
-from roboscope_gym.hardware.errors import HardwareError
-from roboscope_gym.model.cameras import LENS_SOURCE, SceneRenderer, camera_groups, scene_option, set_groups
-from roboscope_gym.model.scene import build_model
-from roboscope_gym.rcm import geometry as geo
+from roboscope_gym.display import display_available
+from roboscope_gym.model.cameras import CAMERAS, SceneRenderer, camera_groups, make_renderer, render_cameras, set_groups
+from roboscope_gym.model.twin import Twin
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES, TOOL_DOF, ActionError
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
-from roboscope_gym.rcm.system import RCMSystem, checked_action
-from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent, SafetyRule
+from roboscope_gym.rcm.system import checked_action
+from roboscope_gym.runtime import TrainerRuntime
+from roboscope_gym.safety import SafetyRule
 from roboscope_gym.tasks import make_task
+from roboscope_gym.tasks.base import Task
 
 #: obs_type -> the observation's keys
 OBS_KEYS: dict[str, tuple[str, ...]] = {
@@ -68,7 +67,6 @@ def agent_pos_names(tools: tuple[int, ...] = (0, 1), velocities: bool = False) -
 
 #: names of the default `agent_pos`: both arms' joints (UR's names, rad), then both jaws (rad per jaw)
 AGENT_POS_NAMES: tuple[str, ...] = agent_pos_names()
-AGENT_POS_DIM = len(AGENT_POS_NAMES)
 
 
 def resolve_tools(tools: str, task) -> tuple[int, ...]:
@@ -82,77 +80,8 @@ def resolve_tools(tools: str, task) -> tuple[int, ...]:
     raise ValueError(f"unknown tools {tools!r}; choose one of {list(TOOL_CHOICES)}")
 
 
-#: backends: the MuJoCo simulation, or the real UR3s through ur_rtde (`backends.ur`, a rig file)
-BACKENDS = ("sim", "ur")
-#: rule names of the ur backend's own events: the twin's check of a command before it is sent, and
-#: a hardware stop (fault, stale link, divergence)
-TWIN_RULE, HARDWARE_RULE = "twin", "hardware"
-
-
-def _rig(backend: str, rig):
-    """The rig (`roboscope_gym.rig.Rig`, loaded from a path) the ur backend needs, None on sim."""
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; choose one of {list(BACKENDS)}")
-    if backend == "sim":
-        if rig is not None:
-            raise ValueError("rig= is for backend='ur' (the real arms); the sim backend builds the twin from cfg")
-        return None
-    if rig is None:
-        raise ValueError("backend='ur' needs rig=: the trainer's rig file (a template: `roboscope rig init rig.toml`)")
-    from roboscope_gym.rig import Rig, load_rig
-
-    return rig if isinstance(rig, Rig) else load_rig(rig)
-
-
 #: what a measured safety stop does to the episode: end it (truncated), or go on with a penalty
 SAFETY_STOP_MODES = ("truncate", "penalty")
-CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview", "endoscope_fisheye")
-#: a simulation this far out of bounds is unstable (rad/s, m/s)
-_MAX_QVEL = 1e3
-_BAD_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQVEL),
-                 int(mujoco.mjtWarning.mjWARN_BADQPOS))
-
-
-def pose_scene(model: mujoco.MjModel, data: mujoco.MjData, state: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
-    """Pose `data` as a `RoboScopeEnv.scene_state()` for rendering: what the cameras see follows
-    from qpos and the mocap bodies by kinematics."""
-    data.qpos[:], data.mocap_pos[:], data.mocap_quat[:] = state
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_camlight(model, data)
-
-
-def make_renderer(model: mujoco.MjModel, height: int, width: int) -> SceneRenderer:
-    """A renderer for `render_cameras` whose offscreen framebuffer is just its image size
-    (`roboscope_gym.model.cameras.SceneRenderer`: faster on Mesa; it also draws the fisheye)."""
-    return SceneRenderer(model, height, width)
-
-
-def render_cameras(renderer: mujoco.Renderer, model: mujoco.MjModel, data: mujoco.MjData, state: tuple,
-                   cameras: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """The `cameras`' images (uint8 H x W x 3) of a scene state, posed into `data` and drawn by
-    `renderer` (both owned by the caller's thread). Each camera draws its own geom groups
-    (`roboscope_gym.model.cameras.scene_option`: the box is opaque from the cameras inside it and
-    see-through from the overview). A lens camera (``endoscope_fisheye``) renders its wide source
-    pinhole with the renderer's lens renderer and remaps it; that needs a `make_renderer` renderer."""
-    pose_scene(model, data, state)
-    images = {}
-    for cam in cameras:
-        source = LENS_SOURCE.get(cam)
-        if source is None:
-            renderer.update_scene(data, camera=cam, scene_option=scene_option(cam))
-            images[cam] = renderer.render().copy()
-            continue
-        if not isinstance(renderer, SceneRenderer):
-            raise TypeError(f"camera {cam!r} needs a renderer from make_renderer, got {type(renderer).__name__}")
-        lens, wide = renderer.lens(cam)
-        wide.update_scene(data, camera=source, scene_option=scene_option(cam))
-        lens.set_frustum(wide.scene)
-        images[cam] = lens.apply(wide.render())
-    return images
-
-
-class ResetNeeded(RuntimeError):
-    """The environment was stepped before its first `reset` (a fresh or unpickled env)."""
 
 
 def _cameras(cameras, allow_none: bool = False) -> tuple[str, ...]:
@@ -189,7 +118,9 @@ def _image_size(size) -> tuple[int, int]:
 
 
 class RoboScopeEnv(gym.Env, EzPickle):
-    """One training task on the twin; see the module docstring and `docs/tasks.md`.
+    """One training task on the trainer: the Gymnasium facade (spaces, observation, reward,
+    termination, rendering) over a `runtime.TrainerRuntime` (the RCM system and one backend); see
+    the module docstring and `docs/tasks.md`.
 
     Rates: `control_rate_hz` and `env_rate_hz` (default: `cfg.control`'s 125 and 25 Hz) replace
     those of `cfg`, and everything derives from the result (`self.cfg`): the control period, the
@@ -200,7 +131,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
     the actual shaft's RCM error, following error, joint limits, the force on each tool); a
     measured stop halts the tools and, by `safety_stop`, ends the episode ("truncate", the
     default) or costs `safety_penalty` reward ("penalty"), with the event in
-    ``info["safety_stop"]``."""
+    ``info["safety_stop"]``. `backend` is "sim" (the MuJoCo twin) or "ur" (the real UR3s through
+    ur_rtde, with `rig`: the trainer's rig file)."""
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": DEFAULT.control.fps}
 
@@ -243,80 +175,47 @@ class RoboScopeEnv(gym.Env, EzPickle):
             raise ValueError(f"unknown render_mode {render_mode!r}; choose one of {self.metadata['render_modes']} or None")
         cameras = _cameras(cameras, allow_none="pixels" not in OBS_KEYS[obs_type])
         self.image_size = _image_size(image_size)
-        rig = _rig(backend, rig)
-        if rig is not None:
-            # the twin is built where the rig says things are; the rig sets the servo rate
-            if control_rate_hz is not None and control_rate_hz != rig.robot.rate_hz:
-                raise ValueError(f"control_rate_hz={control_rate_hz} but the rig's controllers servo at "
-                                 f"{rig.robot.rate_hz:g} Hz ([robot] rate_hz): leave control_rate_hz out on the ur backend")
-            cfg = rig.config(cfg)
-        cfg = cfg.with_rates(control_rate_hz, env_rate_hz)  # checks the rates
-        #: the training task's logic (objects, reward, success); `task` is its name and
-        #: `task_description` its instruction, as LeRobot's environments have them
-        self.exercise = make_task(task, **(task_kwargs or {}))
-        self.task = self.exercise.name
+        #: the training task (objects, randomisation, reward, success, metrics: `tasks.base.Task`);
+        #: `task_name` is its registry name and `task_description` its instruction, as LeRobot's
+        #: environments have them
+        self.task: Task = make_task(task, **(task_kwargs or {}))
+        self.task_name: str = self.task.name
+        #: the trainer under this facade: the RCM system, one backend and the step's safety record
+        self.runtime = TrainerRuntime(cfg, controller=controller, objects_xml=self.task.objects_xml(),
+                                      safety_rules=safety_rules, speed=speed, backend=backend, rig=rig,
+                                      control_rate_hz=control_rate_hz, env_rate_hz=env_rate_hz,
+                                      label=f"{type(self).__name__} ({self.task_name})")
+        #: the configuration this env runs: every rate and duration derives from `cfg.control`
+        self.cfg = self.runtime.cfg
         #: the tools this env exposes (0 left, 1 right): its action is 5 numbers per tool, in this
         #: order, and `agent_pos` holds these tools' joints; a tool left out holds still (its
         #: command is zero)
-        self.tool_ids = resolve_tools(tools, self.exercise)
+        self.tool_ids = resolve_tools(tools, self.task)
         #: `agent_pos` also holds the joints' and tips' velocities
         self.velocities = velocities
-        #: the configuration this env runs: every rate and duration derives from `cfg.control`
-        self.cfg = cfg
         self.obs_type = obs_type
         #: a measured violation (`safety.measured`): "truncate" ends the episode, "penalty"
         #: subtracts `safety_penalty` from the step's reward; either way the tools stop and
         #: ``info["safety_stop"]`` says why
         self.safety_stop = safety_stop
         self.safety_penalty = float(safety_penalty)
-        self._stop_event: SafetyEvent | None = None
         self.render_mode = render_mode
         self.cameras = cameras
-        self.ticks_per_step = cfg.control.ticks_per_step
-        self.dt = cfg.control.env_dt
-        self.metadata = {**self.metadata, "render_fps": cfg.control.fps}
-        self.system = RCMSystem(controller, cfg, rules=safety_rules)
-        self.system.set_speed(speed)  # one owner of speed: the system's per-tool settings
-        #: the MuJoCo twin: the simulation itself on the sim backend; on the ur backend the twin
-        #: that mirrors the real arms' actual joints and predicts each command before it is sent
-        self.sim = SimBackend(cfg, build_model(cfg, objects=self.exercise.objects_xml()))
-        #: "sim" or "ur"; on "ur", `robot` is the `UrBackend` (the real arms, or the stand-in)
-        self.backend = backend
-        self.rig = rig
-        self.robot = None
-        #: the hardware fault that stopped the tools this episode (`HardwareError`), or None
-        self.hardware_fault = None
-        #: per tick on the ur backend: the largest joint difference between the twin's prediction and
-        #: the actual state beyond the last two periods' commanded motion (rad; `_robot_tick`)
-        self.divergence = 0.0
-        self._cmd_step = np.zeros((2, 6))  # |this period's command - the last|, per joint (rad)
-        self._cmd_step_before = np.zeros((2, 6))  # the period before's
-        self._wrist_force = np.zeros((2, 3))
-        if rig is not None:
-            from roboscope_gym.backends.ur import UrBackend
-
-            self.robot = UrBackend(rig, cfg, objects_xml=self.exercise.objects_xml())
+        self.ticks_per_step = self.runtime.ticks_per_step
+        self.dt = self.runtime.dt
+        self.metadata = {**self.metadata, "render_fps": self.cfg.control.fps}
         self.action_space = spaces.Box(-1.0, 1.0, (TOOL_DOF * len(self.tool_ids),), np.float32)
         self._agent_names = agent_pos_names(self.tool_ids, velocities)
-        self._tip_vel = np.zeros((2, 3))
-        self._step_tips = np.zeros((2, 3))
         agent = spaces.Box(-np.inf, np.inf, (len(self._agent_names),), np.float32)
-        env_state = spaces.Box(-np.inf, np.inf, (self.exercise.state_size(),), np.float32)
+        env_state = spaces.Box(-np.inf, np.inf, (self.task.state_size(),), np.float32)
         h, w = self.image_size
         pixels = spaces.Dict({c: spaces.Box(0, 255, (h, w, 3), np.uint8) for c in cameras})
         parts = {"agent_pos": agent, "environment_state": env_state, "pixels": pixels}
         self.observation_space = spaces.Dict({k: parts[k] for k in OBS_KEYS[obs_type]})
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer: SceneRenderer | None = None
         self._viewer = None
         self._warned_no_display = False
-        self.elapsed = 0.0
-        #: this step's safety events (every warning, clip and stop, as `SafetyEvent`s)
-        self.events: list[SafetyEvent] = []
-        #: this step's peak squared force on each tool (N^2): row 0 from the port, row 1 from everything else
-        self._force_peak = np.zeros((2, 2))
-        self._jaw_owner: np.ndarray | None = None
         self._scene_data: mujoco.MjData | None = None
-        self._needs_reset = True
         #: what the task and the scripted experts see of this env (`tasks.base.TaskView`)
         self.view = EnvView(self)
 
@@ -330,10 +229,24 @@ class RoboScopeEnv(gym.Env, EzPickle):
     # --- views for tasks and users ---------------------------------------------------------------
 
     @property
+    def twin(self) -> Twin:
+        """The MuJoCo twin: the simulation itself on the sim backend; on the ur backend the model
+        the real arms' measured joints are mirrored into."""
+        return self.runtime.twin
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self.runtime.twin.model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self.runtime.twin.data
+
+    @property
     def observation_names(self) -> dict[str, tuple[str, ...]]:
         """Element names of the vector observations (Gymnasium's Box has no names): `agent_pos`
         and the task's `environment_state`; units in docs/tasks.md."""
-        return {"agent_pos": self._agent_names, "environment_state": tuple(self.exercise.state_names())}
+        return {"agent_pos": self._agent_names, "environment_state": tuple(self.task.state_names())}
 
     @property
     def action_names(self) -> tuple[str, ...]:
@@ -360,333 +273,84 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def max_episode_steps(self) -> int:
         """Steps to the task's cut-off (s) at this env's step rate: what `gym.make`'s `TimeLimit`
         truncates at."""
-        return int(round(self.exercise.cutoff_time / self.dt))
+        return int(round(self.task.cutoff_time / self.dt))
 
     @property
     def task_description(self) -> str:
         """The instruction for a trainee or a language-conditioned policy."""
-        return self.exercise.description
-
-    @property
-    def model(self) -> mujoco.MjModel:
-        return self.sim.model
-
-    @property
-    def data(self) -> mujoco.MjData:
-        return self.sim.data
+        return self.task.description
 
     def tool_tip(self, arm: int) -> np.ndarray:
-        """Simulated tool-tip position of arm 0 (left) or 1 (right), world frame (m)."""
-        return self.sim.data.site_xpos[self.sim.index[arm].tip_site].copy()
+        """Tool-tip position of arm 0 (left) or 1 (right) in the twin, world frame (m)."""
+        return self.runtime.tool_tip(arm)
 
     def tool_axis(self, arm: int) -> np.ndarray:
-        """Unit vector along the simulated shaft, toward the tip (world)."""
-        return self.sim.data.site_xmat[self.sim.index[arm].flange_site].reshape(3, 3)[:, 2].copy()
-
-    def tool_forces(self) -> np.ndarray:
-        """(2, 3) contact force (N, world frame) that everything else exerts on each tool's jaws:
-        what a Touch device renders as force feedback."""
-        if self.robot is not None:
-            # the real arms: the wrist's force reading (the TCP force, less its value at the episode's
-            # start, low-passed; world frame), which the Touch device scales and clamps as in the sim
-            return self._wrist_force.copy()
-        if self._jaw_owner is None:  # per geom: the tool whose jaw it is, or -1
-            self._jaw_owner = geom_owners(self.model, ("jaw_a", "jaw_b"))
-        return contact_forces(self.model, self.data, self._jaw_owner)
+        """Unit vector along the twin's shaft, toward the tip (world)."""
+        return self.runtime.tool_axis(arm)
 
     def jaw_angle(self, arm: int) -> float:
-        return float(self.sim.data.qpos[self.sim.index[arm].jaw_qpos[0]])
+        return self.runtime.jaw_angle(arm)
 
     # --- Gymnasium API -------------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        q0 = self.system.reset()
-        for t in self.system.targets:
-            t.opening = 0.0
-        if self.robot is not None:
-            # the tools return to the start through their ports (servoJ through the RCM controller);
-            # control starts from where they are
-            q0 = self.system.reset(self.robot.home(self.system, q0).q)
-            self.hardware_fault = None
-            self._cmd_step[:] = 0.0
-            self._cmd_step_before[:] = 0.0
-            self._wrist_force[:] = 0.0
-        self.sim.reset(q0)
-        self.exercise.reset(self.view, self.np_random)
-        mujoco.mj_forward(self.model, self.data)
-        if self.robot is not None and self.robot.world is not None:
-            self.robot.world.set_up_like(self.sim)  # the stand-in's box set up as the task's layout
-        self.elapsed = 0.0
-        self.events = []
-        self._force_peak[:] = 0.0
-        self._tip_vel[:] = 0.0
-        self._stop_event = None
-        self._needs_reset = False
-        self.exercise.reward_terms = {}
+        self.runtime.reset(place=lambda: self.task.reset(self.view, self.np_random))
+        self.task.reward_terms = {}
         return self.observation(), self._info(False)
 
     def step(self, action):
-        a, clips = checked_action(self.full_action(action), self.system.ticks)
-        self.begin_step(clips)
-        unstable = ""
-        for _ in range(self.ticks_per_step):
-            unstable = self.control_tick(a)
-            if unstable:
+        rt = self.runtime
+        a, clips = checked_action(self.full_action(action), rt.ticks)
+        rt.begin_step(clips)
+        for _ in range(rt.ticks_per_step):
+            if rt.tick(a):
                 break
-        return self.end_step(unstable)
+        return self.step_result()
 
-    # --- the per-tick entry of the teleoperation loop (`step` is these three) -----------------
-
-    def begin_step(self, events: Sequence[SafetyEvent] = ()) -> None:
-        """Start an environment step: its safety events start with `events` (e.g. the action's
-        clips)."""
-        if self._needs_reset:
-            raise ResetNeeded(f"call reset() before stepping this {type(self).__name__} ({self.task}): a new or "
-                              "unpickled environment has no episode yet")
-        self.events = list(events)
-        self._force_peak[:] = 0.0
-        self._step_tips[:] = (self.tool_tip(0), self.tool_tip(1))  # for the tips' velocities (a few us)
-
-    def control_tick(self, action: np.ndarray, speed=None, stop: bool = False) -> str:
-        """One control tick (the controller, the guard and the period's physics) for the 10-D
-        `action` at the tools' speed settings, or at `speed` (one number or a (left, right) pair,
-        which becomes the setting: replay). `stop` first halts both tools where they are (the
-        teleoperation watchdog). Returns the instability reason, or "" when all is well. A step is
-        `begin_step`, `ticks_per_step` of these, then `end_step`."""
-        if self.robot is not None:
-            return self._robot_tick(action, speed, stop)
-        if stop:
-            self.system.stop()
-        res = self.system.tick(action, speed)
-        if res.events:
-            self.events.extend(res.events)
-        self.sim.send(res.q, res.qd, res.jaw)
-        unstable = self._diverged()  # MuJoCo's own divergence flags: cheap, every tick
-        if not unstable:
-            state = self.sim.read()
-            # the step's force peaks per tool, on the port and on everything else (`assessment`),
-            # kept squared: the root is taken once per step, in `assessment_sample`
-            rest = state.force - state.force_port
-            np.maximum(self._force_peak[0], np.einsum("ij,ij->i", state.force_port, state.force_port),
-                       out=self._force_peak[0])
-            np.maximum(self._force_peak[1], np.einsum("ij,ij->i", rest, rest), out=self._force_peak[1])
-            self._judge_measured(state.q, state.force)
-        return unstable
-
-    def _judge_measured(self, q: np.ndarray, force: np.ndarray) -> None:
-        """The measured rules on the actual state (`RCMSystem.observe`): their events join the
-        step's, the first stop is kept for `end_step`."""
-        seen = self.system.observe(q, force)
-        if seen is not None and seen.events:
-            self.events.extend(seen.events)
-            if self._stop_event is None and seen.stopped.any():
-                self._stop_event = next(e for e in seen.events if e.level == "stop")
-
-    def _robot_tick(self, action: np.ndarray, speed, stop: bool) -> str:
-        """`control_tick` on the ur backend, in the order of a real-time loop: the period starts
-        (`begin_period`: ur_rtde's waitPeriod / initPeriod); the arms' actual state is read (it
-        reflects the commands up to the last period's: a state packet is one controller period
-        old) and compared with what the twin predicted for it (the divergence); the twin is set to
-        it (it mirrors the real arms) and the measured rules judge it; then the command path runs
-        as on the sim (its guard checks the command on the twin's geometry: collisions, limits,
-        RCM, reach, tilt), the twin predicts the period and its predicted tool forces are judged
-        before anything is sent, and the command goes to both arms. A hardware fault or a
-        divergence stops both tools and ends the episode (`end_step`: truncated,
-        ``info["hardware_stop"]``)."""
-        robot = self.robot
-        if self.hardware_fault is not None:
-            robot.begin_period()  # stopped: the rest of the step's periods pass with the tools held
-            return ""
-        try:
-            robot.begin_period()
-            state = robot.read()
-        except HardwareError as e:
-            self._hardware_stop(e)
-            return ""
-        # the twin's prediction of this state, less twice the commanded motion of the last two
-        # periods: the state packet may reflect anything from before the last command to a period
-        # past it (the controller's cycle and the host's are not in phase, and a controller that
-        # gets no new target in a period goes on at the last rate, as servoJ's lookahead does; an
-        # arm told to hold is still slowing from the period before): no divergence
-        gap = np.abs(self.sim.arm_q() - state.q) - 2.0 * np.maximum(self._cmd_step, self._cmd_step_before)
-        self.divergence = float(max(gap.max(), 0.0))
-        if self.divergence > robot.settings.divergence_rad:
-            k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
-            self._hardware_stop(HardwareError(
-                "divergence", f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the "
-                f"twin predicted (at most {robot.settings.divergence_rad:g} rad: divergence_rad in the rig file); both "
-                "tools stopped. Something the twin does not know of may block the arm, or the rig file's base or TCP "
-                "is off.", ARM_NAMES[k]))
-            return ""
-        self.sim.set_arms(state.q, state.qd)  # the twin mirrors the real arms
-        self._wrist_force = state.force
-        # the wrist force cannot tell the port's part from the rest: the port's peak is unknown (NaN)
-        np.maximum(self._force_peak[1], np.einsum("ij,ij->i", state.force, state.force), out=self._force_peak[1])
-        self._force_peak[0] = np.nan
-        self._judge_measured(state.q, state.force)
-        if stop:
-            self.system.stop()
-        res = self.system.tick(action, speed)
-        if res.events:
-            self.events.extend(res.events)
-        self.sim.keep()
-        self.sim.send(res.q, res.qd, res.jaw)  # the twin's prediction of this period
-        q_cmd, qd_cmd = res.q, res.qd
-        pred = self.sim.read()
-        worst = np.einsum("ij,ij->i", pred.force, pred.force)
-        limit = self.cfg.safety.force_stop
-        if (worst > limit * limit).any():
-            k = int(np.argmax(worst))
-            q_cmd, qd_cmd = robot.last_sent, np.zeros_like(res.qd)
-            self.system.hold_at(q_cmd)  # the command is not sent: both tools hold their last sent command
-            # the twin predicts what the arms will do instead (the next period's divergence is
-            # measured against it: the prediction of the command not sent would read as one)
-            self.sim.take_back()
-            self.sim.send(q_cmd, qd_cmd, res.jaw)
-            self.events.append(SafetyEvent(TWIN_RULE, ARM_NAMES[k], "stop", float(np.sqrt(worst[k])), limit,
-                                           f"the twin predicts {np.sqrt(worst[k]):.1f} N on the {ARM_NAMES[k]} tool (> "
-                                           f"{limit:g} N): the command was not sent; both tools held", self.system.ticks))
-        self._cmd_step_before = self._cmd_step
-        self._cmd_step = np.abs(q_cmd - robot.last_sent)
-        try:
-            robot.send(q_cmd, qd_cmd, res.jaw)
-        except HardwareError as e:
-            self._hardware_stop(e)
-        return ""
-
-    def restart_periods(self) -> None:
-        """On the ur backend: the next control period starts the periods' schedule afresh (the
-        teleoperation loop anchors its own schedule and calls this, so the two agree)."""
-        if self.robot is not None:
-            self.robot.restart_periods()
-
-    def _hardware_stop(self, e: HardwareError) -> None:
-        """Stop both tools now (`UrBackend.halt`, which keeps the fault until the recovery) and keep
-        the fault for `end_step`."""
-        self.robot.halt(e)
-        self.system.stop()
-        if self.hardware_fault is None:
-            self.hardware_fault = e
-            # the event's message is short (the window's line); info["hardware_stop"] has it whole
-            where = f"the {e.arm} arm" if e.arm else "the arms"
-            self.events.append(SafetyEvent(HARDWARE_RULE, e.arm or "both", "stop", float("nan"), float("nan"),
-                                           f"{e.reason.replace('_', ' ')} on {where}: both tools stopped "
-                                           "(what to do: the recorder's prompt, or info['hardware_stop'])",
-                                           self.system.ticks))
-
-    def recover(self, guide=None) -> None:
-        """The guided recovery after a hardware stop (`UrBackend.recover`); `guide` shows each
-        step and waits for the user (default: the terminal). Then `reset` works again."""
-        if self.robot is None:
-            raise RuntimeError("recover() is for the ur backend: the simulation has no hardware to recover")
-        from roboscope_gym.hardware.recovery import TerminalGuide
-
-        self.robot.recover(guide or TerminalGuide())
-        self.hardware_fault = None
-
-    def note(self, event: SafetyEvent) -> None:
-        """Add an event from outside the command path to this step's (the loop's watchdog)."""
-        self.events.append(event)
-
-    @property
-    def ticks(self) -> int:
-        """Control ticks since the episode's reset."""
-        return self.system.ticks
-
-    @property
-    def task_event_kinds(self) -> tuple[str, ...]:
-        """The kinds of task event (``info["task_events"]``: drops, placements, touches...) this
-        env's task reports (`Task.event_kinds`)."""
-        return tuple(self.exercise.event_kinds)
-
-    @property
-    def safety_rules(self) -> tuple[str, ...]:
-        """Names of every rule this env's events can come from (the guard's, the system's own and
-        the teleoperation loop's watchdog), in a fixed order: what a recording stores per tick."""
-        extra = (TWIN_RULE, HARDWARE_RULE) if self.robot is not None else ()
-        return (*self.system.rule_names, WATCHDOG_RULE, *extra)
-
-    # --- speed: one setting per tool, owned by the system --------------------------------------
-
-    @property
-    def speeds(self) -> tuple[float, float]:
-        """The tools' speed settings (left, right), in the slider's range."""
-        return self.system.speed_values()
-
-    def set_speed(self, speed, arm: int | None = None) -> tuple[float, float]:
-        """Set tool `arm`'s speed (None: both, one number or a (left, right) pair); raises
-        `ValueError` outside the slider's range. Returns both settings."""
-        return self.system.set_speed(speed, arm)
-
-    def step_speed(self, steps: tuple[int, int]) -> tuple[float, float]:
-        """Move each tool's speed by whole speed steps (the speed keys), stopping at the range's
-        ends. Returns both settings."""
-        return self.system.step_speed(steps)
-
-    def end_step(self, unstable: str = "", render: bool = True):
-        """Finish the step: reward, success, termination and the observation (the Gymnasium
-        5-tuple), or a clean truncation when the simulation became unstable. `render=False`
-        leaves the cameras out of the observation (see `observation`)."""
-        unstable = unstable or self._instability()  # the state itself: once per step
-        self.elapsed += self.dt
-        self._tip_vel[:] = ((self.tool_tip(0), self.tool_tip(1)) - self._step_tips) / self.dt
-        if unstable and self.robot is not None:
-            self._hardware_stop(HardwareError("twin_unstable", f"the twin became unstable ({unstable}): it can check "
-                                              "no command; both tools stopped"))
-        if unstable:
+    def step_result(self, render: bool = True):
+        """The Gymnasium 5-tuple of the step the runtime has just run (`step` runs one; the
+        teleoperation loop and replay drive the runtime's ticks themselves, then call this):
+        reward, success, termination and the observation, or a clean truncation when the twin
+        became unstable. `render=False` leaves the cameras out of the observation (see
+        `observation`)."""
+        end = self.runtime.finish_step()
+        if end.unstable:
             # end the episode cleanly: a finite observation, no reward, the reason in info
-            self.sim.reset(self.system.q)
             obs = self.observation()
             info = self._info(False)
-            info["instability"] = unstable
+            info["instability"] = end.unstable
             return obs, 0.0, False, True, info
-        reward = float(self.exercise.update(self.view))
-        success = bool(self.exercise.success(self.view))
-        terminated = bool(self.exercise.done(self.view))
+        reward = float(self.task.update(self.view))
+        success = bool(self.task.success(self.view))
+        terminated = bool(self.task.done(self.view))
         info = self._info(success)
         truncated = False
-        stop, self._stop_event = self._stop_event, None
-        if self.hardware_fault is not None:
+        if end.fault is not None:
             # the real arms stopped (a fault, a stale link, a divergence): the episode ends here
-            info["hardware_stop"] = self.hardware_fault.to_dict()
+            info["hardware_stop"] = end.fault.to_dict()
             truncated = not terminated
-        if stop is not None:
+        if end.stop is not None:
             # a measured violation: the tools were stopped; never silent
-            info["safety_stop"] = stop.to_dict()
+            info["safety_stop"] = end.stop.to_dict()
             if self.safety_stop == "truncate":
                 truncated = not terminated
             else:
                 reward -= self.safety_penalty
         return self.observation(render), reward, terminated, truncated, info
 
-    def _diverged(self) -> str:
-        counts = self.data.warning.number  # a view of MjData's counters (every tick: kept cheap)
-        for w in _BAD_WARNINGS:  # MuJoCo resets a diverged simulation and counts it here
-            if counts[w] > 0:
-                return f"MuJoCo reported {mujoco.mjtWarning(w).name} (the simulation diverged)"
-        return ""
-
-    def _instability(self) -> str:
-        """The state itself (MuJoCo's divergence flags are read every tick by `control_tick`)."""
-        d = self.data
-        v = float(np.abs(d.qvel).max())  # NaN fails the comparison below
-        if not v <= _MAX_QVEL or not np.isfinite(d.qpos).all():
-            return f"simulation state not finite or too fast (|qvel| max {v:.3g}): an exploding contact"
-        return ""
-
     def _info(self, success: bool) -> dict:
-        rcm = np.array([self._sim_rcm(k) for k in range(2)])
+        rcm = np.array([self.runtime.rcm_error(k) for k in range(2)])
         return {
             "is_success": success,
             "rcm_error": rcm,
-            "safety_events": list(self.events),
-            "metrics": self.exercise.metrics(self.view),
-            "time": self.elapsed,
+            "safety_events": list(self.runtime.events),
+            "metrics": self.task.metrics(self.view),
+            "time": self.runtime.elapsed,
             "assess": self.assessment_sample(rcm),
-            "task_events": self.exercise.take_events(),
+            "task_events": self.task.take_events(),
             #: the step's reward by component (`Task.reward`; empty after a reset)
-            "reward_terms": dict(self.exercise.reward_terms),
+            "reward_terms": dict(self.task.reward_terms),
         }
 
     def assessment_sample(self, rcm: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -694,22 +358,17 @@ class RoboScopeEnv(gym.Env, EzPickle):
         both tools' tips and shaft axes (2 x 3, world, m), jaw angles (2, rad), RCM errors (2, m)
         and the step's peak force on each tool from its port and from everything else (2 each, N,
         the maximum over the step's control ticks). The recorder stores them per frame."""
+        rt = self.runtime
         if rcm is None:
-            rcm = np.array([self._sim_rcm(k) for k in range(2)])
+            rcm = np.array([rt.rcm_error(k) for k in range(2)])
         return {
-            "tip": np.array([self.tool_tip(0), self.tool_tip(1)]),
-            "axis": np.array([self.tool_axis(0), self.tool_axis(1)]),
-            "jaw": np.array([self.jaw_angle(0), self.jaw_angle(1)]),
+            "tip": np.array([rt.tool_tip(0), rt.tool_tip(1)]),
+            "axis": np.array([rt.tool_axis(0), rt.tool_axis(1)]),
+            "jaw": np.array([rt.jaw_angle(0), rt.jaw_angle(1)]),
             "rcm_error": rcm,
-            "force_port": np.sqrt(self._force_peak[0]),
-            "force_tissue": np.sqrt(self._force_peak[1]),
+            "force_port": np.sqrt(rt.force_peak[0]),
+            "force_tissue": np.sqrt(rt.force_peak[1]),
         }
-
-    def _sim_rcm(self, arm: int) -> float:
-        idx = self.sim.index[arm]
-        R = self.data.site_xmat[idx.flange_site].reshape(3, 3)
-        port = self.system.ports[arm]
-        return float(geo.rcm_error(R, self.data.site_xpos[idx.flange_site], port))
 
     def agent_pos(self) -> np.ndarray:
         """The exposed tools' joints and jaws (and, with `velocities`, joint and tip velocities),
@@ -719,18 +378,18 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def agent_pos_for(self, tool_ids: tuple[int, ...] = (0, 1), velocities: bool = False) -> np.ndarray:
         """`agent_pos` as an env with these options would give it now (`agent_pos_names`): what a
         policy trained on other options than this env's sees (the learned assistance)."""
-        s = self.sim.read()
+        s = self.runtime.twin.read()
         if tuple(tool_ids) == (0, 1) and not velocities:
             return np.concatenate([s.q.ravel(), s.jaw]).astype(np.float32)
         k = list(tool_ids)
         parts = [s.q[k].ravel(), s.jaw[k]]
         if velocities:
-            parts += [s.qd[k].ravel(), self._tip_vel[k].ravel()]
+            parts += [s.qd[k].ravel(), self.runtime.tip_velocity[k].ravel()]
         return np.concatenate(parts).astype(np.float32)
 
     def environment_state(self) -> np.ndarray:
         """The task's object state (float32, `environment_state` of the observation)."""
-        return np.asarray(self.exercise.observe(self.view), dtype=np.float32)
+        return np.asarray(self.task.observe(self.view), dtype=np.float32)
 
     def observation(self, render: bool = True) -> dict:
         """The observation now; with `render=False` the cameras are left out (``pixels`` absent)
@@ -776,7 +435,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
                     self._warned_no_display = True
                 return None
             if self._viewer is None:
-                import mujoco.viewer
+                import mujoco.viewer  # MuJoCo's viewer (GLFW): only where a window is asked for
 
                 self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
                 with self._viewer.lock():  # the box's see-through look, as the overview camera has it
@@ -785,9 +444,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         return None
 
     def close(self):
-        if self.robot is not None:
-            self.robot.close()
-            self.robot = None
+        self.runtime.close()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -806,11 +463,11 @@ class EnvView:
 
     @property
     def model(self) -> mujoco.MjModel:
-        return self._env.sim.model
+        return self._env.runtime.twin.model
 
     @property
     def data(self) -> mujoco.MjData:
-        return self._env.sim.data
+        return self._env.runtime.twin.data
 
     @property
     def cfg(self) -> RoboScopeConfig:
@@ -822,29 +479,29 @@ class EnvView:
 
     @property
     def time(self) -> float:
-        return self._env.elapsed
+        return self._env.runtime.elapsed
 
     @property
     def image_size(self) -> tuple[int, int]:
         return self._env.image_size
 
     def port(self, arm: int) -> np.ndarray:
-        return self._env.system.ports[arm].copy()
+        return self._env.runtime.system.ports[arm].copy()
 
     def tool_tip(self, arm: int) -> np.ndarray:
-        return self._env.tool_tip(arm)
+        return self._env.runtime.tool_tip(arm)
 
     def tool_axis(self, arm: int) -> np.ndarray:
-        return self._env.tool_axis(arm)
+        return self._env.runtime.tool_axis(arm)
 
     def jaw_angle(self, arm: int) -> float:
-        return self._env.jaw_angle(arm)
+        return self._env.runtime.jaw_angle(arm)
 
     def tip_target(self, arm: int) -> np.ndarray:
-        return self._env.system.targets[arm].tip.copy()
+        return self._env.runtime.system.targets[arm].tip.copy()
 
     def roll_target(self, arm: int) -> float:
-        return float(self._env.system.targets[arm].roll)
+        return float(self._env.runtime.system.targets[arm].roll)
 
     def speed(self, arm: int) -> float:
-        return self._env.system.speeds[arm].value
+        return self._env.runtime.system.speeds[arm].value

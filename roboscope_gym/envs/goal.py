@@ -20,7 +20,7 @@ def goal_observation(env: RoboScopeEnv, agent_pos: np.ndarray) -> dict[str, np.n
     return {
         "observation": np.concatenate([agent_pos, tip]).astype(np.float32),
         "achieved_goal": tip,
-        "desired_goal": env.exercise.goal.astype(np.float32),
+        "desired_goal": env.task.goal.astype(np.float32),
     }
 
 
@@ -38,10 +38,10 @@ class RoboScopeGoalEnv(RoboScopeEnv):
             raise ValueError(f"unknown obs_type {obs_type!r} for the goal env; choose one of {list(GOAL_OBS_TYPES)}")
         super().__init__(task=task, obs_type="state" if obs_type == "state" else "pixels_agent_pos_state", **kwargs)
         EzPickle.__init__(self, task=task, obs_type=obs_type, **kwargs)  # pickles as this class, with its arguments
-        if not hasattr(self.exercise, "compute_reward"):
+        if not hasattr(self.task, "compute_reward"):
             raise ValueError(f"task {task!r} has no goal: use RoboScopeEnv for it")
         self.goal_obs_type = obs_type
-        n = self.exercise.state_size()
+        n = self.task.state_size()
         goal = spaces.Box(-np.inf, np.inf, (n,), np.float32)
         parts = {"observation": spaces.Box(-np.inf, np.inf, (len(self.observation_names["agent_pos"]) + n,), np.float32),
                  "achieved_goal": goal, "desired_goal": goal}
@@ -57,4 +57,4 @@ class RoboScopeGoalEnv(RoboScopeEnv):
         return obs
 
     def compute_reward(self, achieved_goal, desired_goal, info):
-        return self.exercise.compute_reward(achieved_goal, desired_goal, info)
+        return self.task.compute_reward(achieved_goal, desired_goal, info)

@@ -30,6 +30,8 @@ from roboscope_gym.model.mjcf import (
     STATIC_GROUP,
 )
 
+#: the twin's cameras (what ``cameras=`` of an environment may name)
+CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview", "endoscope_fisheye")
 #: cameras inside the box: they see its walls and top plate opaque
 IN_BOX = ("endoscope", "stereo_left", "stereo_right", "endoscope_fisheye")
 #: a lens camera -> the MJCF (pinhole) camera it is rendered from
@@ -161,3 +163,41 @@ class SceneRenderer(mujoco.Renderer):
             source.close()
         self._lenses = {}
         super().close()
+
+
+def pose_scene(model: mujoco.MjModel, data: mujoco.MjData, state: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    """Pose `data` as a scene state (qpos, mocap_pos, mocap_quat; `RoboScopeEnv.scene_state()`) for
+    rendering: what the cameras see follows from qpos and the mocap bodies by kinematics."""
+    data.qpos[:], data.mocap_pos[:], data.mocap_quat[:] = state
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+
+
+def make_renderer(model: mujoco.MjModel, height: int, width: int) -> SceneRenderer:
+    """A renderer for `render_cameras` whose offscreen framebuffer is just its image size
+    (`SceneRenderer`: faster on Mesa; it also draws the fisheye)."""
+    return SceneRenderer(model, height, width)
+
+
+def render_cameras(renderer: mujoco.Renderer, model: mujoco.MjModel, data: mujoco.MjData, state: tuple,
+                   cameras: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """The `cameras`' images (uint8 H x W x 3) of a scene state, posed into `data` and drawn by
+    `renderer` (both owned by the caller's thread). Each camera draws its own geom groups
+    (`scene_option`: the box is opaque from the cameras inside it and see-through from the
+    overview). A lens camera (``endoscope_fisheye``) renders its wide source pinhole with the
+    renderer's lens renderer and remaps it; that needs a `make_renderer` renderer."""
+    pose_scene(model, data, state)
+    images = {}
+    for cam in cameras:
+        source = LENS_SOURCE.get(cam)
+        if source is None:
+            renderer.update_scene(data, camera=cam, scene_option=scene_option(cam))
+            images[cam] = renderer.render().copy()
+            continue
+        if not isinstance(renderer, SceneRenderer):
+            raise TypeError(f"camera {cam!r} needs a renderer from make_renderer, got {type(renderer).__name__}")
+        lens, wide = renderer.lens(cam)
+        wide.update_scene(data, camera=source, scene_option=scene_option(cam))
+        lens.set_frustum(wide.scene)
+        images[cam] = lens.apply(wide.render())
+    return images

@@ -130,9 +130,9 @@ class ExpertPolicy:
 
     def command(self, env) -> np.ndarray:
         if not self._ready:  # the script starts at the episode's first command
-            self.expert.reset(env.view, env.exercise)
+            self.expert.reset(env.view, env.task)
             self._ready = True
-        return np.asarray(self.expert(env.view, env.exercise, None), dtype=float).reshape(ACTION_DIM)
+        return np.asarray(self.expert(env.view, env.task, None), dtype=float).reshape(ACTION_DIM)
 
     def reset(self) -> None:
         self._ready = False
@@ -201,21 +201,19 @@ class Forecaster:
     def forecast(self, env, policy, steps: int) -> np.ndarray:
         """(steps, 2, 3) tool tips (m) over the next `steps` env steps of `policy` from `env`'s state."""
         s = self.scratch
-        s.sim.copy_state(env.sim)
-        s.system = copy.deepcopy(env.system)
-        s.exercise = copy.deepcopy(env.exercise)
-        s.elapsed, s._needs_reset = env.elapsed, False
-        s._tip_vel[:] = env._tip_vel
+        s.runtime.copy_from(env.runtime)
+        s.task = copy.deepcopy(env.task)
         pol = policy.fork()
         out = np.zeros((steps, 2, 3))
+        rt = s.runtime
         for i in range(steps):
-            a, clips = checked_action(pol.command(s), s.system.ticks)
-            s.begin_step(clips)
-            for _ in range(s.ticks_per_step):
-                if s.control_tick(a):
+            a, clips = checked_action(pol.command(s), rt.ticks)
+            rt.begin_step(clips)
+            for _ in range(rt.ticks_per_step):
+                if rt.tick(a):
                     break
-            s.end_step(render=False)  # no camera is rendered in a forecast
-            out[i] = (s.tool_tip(0), s.tool_tip(1))
+            s.step_result(render=False)  # no camera is rendered in a forecast
+            out[i] = (rt.tool_tip(0), rt.tool_tip(1))
         return out
 
 
@@ -325,7 +323,7 @@ class AssistedDevice(InputDevice):
             raise TypeError(f"AssistedDevice wraps an InputDevice, got {type(inner).__name__}")
         self.inner = inner
         self.name = inner.name
-        pol = load_policy(policy, env.task) if isinstance(policy, str | Path) else policy
+        pol = load_policy(policy, env.task_name) if isinstance(policy, str | Path) else policy
         self.policy_name = str(policy) if isinstance(policy, str | Path) else getattr(policy, "name", "policy")
         self.assistant = Assistant(env, pol, settings)
         self.trainee_action = np.zeros(ACTION_DIM)
@@ -472,7 +470,7 @@ class AssistedEnv(gym.Wrapper):
         if base.tool_ids != (0, 1):
             raise ValueError("assistance takes the trainee's full 10-number command: make the env with "
                              "tools='both' (the default)")
-        pol = load_policy(policy, base.task) if isinstance(policy, str | Path) else policy
+        pol = load_policy(policy, base.task_name) if isinstance(policy, str | Path) else policy
         self.assistant = Assistant(base, pol, assistance)
 
     @property

@@ -4,7 +4,7 @@ command, like any device or policy: no teleporting, no state writes.
 
 `make_expert(task_name)` gives the expert for a task; an expert is called as
 ``expert(view, task, obs)`` after ``expert.reset(view, task)`` and returns the action
-(`RoboScopeEnv.view` and `RoboScopeEnv.exercise` are the view and the task).
+(`RoboScopeEnv.view` and `RoboScopeEnv.task` are the view and the task).
 """
 
 from __future__ import annotations
@@ -458,6 +458,6 @@ def make_expert(task: str):
 def expert_device(env) -> PolicyDevice:
     """The task's scripted expert as an input device for `env` (unwrapped, a `RoboScopeEnv`): it
     sees the env's `TaskView` and its task, and acts through the command like any device."""
-    expert = make_expert(env.exercise.name)
-    view, task = env.view, env.exercise
+    expert = make_expert(env.task_name)
+    view, task = env.view, env.task
     return PolicyDevice(lambda obs: expert(view, task, obs), name="expert", on_reset=lambda: expert.reset(view, task))

@@ -174,7 +174,7 @@ class RCMSystem:
 
     def observe(self, q: np.ndarray, force: np.ndarray) -> MeasuredResult | None:
         """Judge what the backend measured after the last command (its actual joints `q`, 2 x 6
-        rad, and the external force on each tool `force`, 2 x 3 N; a `BackendState`'s): the
+        rad, and the external force on each tool `force`, 2 x 3 N; a `MeasuredState`'s): the
         measured rules of `safety.measured`. A stop halts both tools: where they are measured
         (`hold_at`) when something blocks them (a following-error or force stop: commanding
         where they are stops the push), else on the last command (`stop`: it is on the pivot and

@@ -61,7 +61,7 @@ def _terminal_recovery(console: Console, input_fn):
         guide = TerminalGuide(input_fn=input_fn, print_fn=lambda text: console.print(escape(text)))
         try:
             guide.step("Recover the arms and go on recording?")
-            env.recover(guide)
+            env.runtime.recover(guide)
         except (RecoveryAborted, HardwareError) as e:
             console.print(f"[yellow]recording stopped: {escape(str(e))}; every saved episode stays (add more with --resume)")
             return False
@@ -141,7 +141,7 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
     if window and person and device != "terminal":
         from roboscope_gym.teleop.window import ConsoleWindow, DisplayUnavailable
 
-        view = ConsoleWindow(title=f"RoboScope: {env.task}")
+        view = ConsoleWindow(title=f"RoboScope: {env.task_name}")
         try:
             view.open()
         except DisplayUnavailable as e:
@@ -155,7 +155,7 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
     max_frames = env.max_episode_steps if episode_time is None else int(round(episode_time / env.dt))
     columns = episode_columns()
     options = f"task options {json.dumps(task_kwargs)}, " if task_kwargs else ""
-    console.print(f"recording [bold]{env.task}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
+    console.print(f"recording [bold]{env.task_name}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
                   f"cameras {', '.join(cameras) or 'none (state only)'}, {options}"
                   f"{env.cfg.control.rate_hz:.0f} Hz control, {env.cfg.control.fps} fps"
                   + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, Esc = stop"))

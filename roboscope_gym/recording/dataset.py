@@ -19,7 +19,7 @@ Features (one frame per environment step, at the env's rate: 25 fps by default):
 step), ``tick_commands`` (every control tick's action, both tools' speeds and the watchdog flag:
 what replay feeds back), ``next.reward``, ``next.success``, ``next.done``, one
 ``observation.images.<camera>`` video per recorded camera, and the safety events: for every rule
-of the env (`env.safety_rules`), ``safety.<rule>.level`` (uint8, ticks x 2 tools: 0 none, 1 warn,
+of the env's runtime (`env.runtime.safety_rules`), ``safety.<rule>.level`` (uint8, ticks x 2 tools: 0 none, 1 warn,
 2 clip, 3 stop, the most severe of the tick) and ``safety.<rule>.value`` (float32, the same shape:
 that event's value, SI units, NaN where none). So every event is stored with its tick and tool,
 and LeRobot's own loader reads them like any other column. For the skill metrics
@@ -134,9 +134,9 @@ def dataset_features(env, cameras: tuple[str, ...], assisted: bool = False) -> d
     }
     for name, shape in ASSESS_FEATURES.items():
         feats[f"assess.{name}"] = {"dtype": "float32", "shape": shape, "names": None}
-    for kind in env.task_event_kinds:
+    for kind in env.task.event_kinds:
         feats[task_event_feature(kind)] = {"dtype": "uint8", "shape": (len(TOOLS),), "names": list(TOOLS)}
-    for rule in env.safety_rules:
+    for rule in env.runtime.safety_rules:
         feats[safety_feature(rule, "level")] = {"dtype": "uint8", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
         feats[safety_feature(rule, "value")] = {"dtype": "float32", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
     if assisted:
@@ -324,7 +324,7 @@ class DemoWriter:
         if resume:
             require_dataset(self.root, "; --resume adds episodes to an existing dataset")
             # before anything is touched: a session that does not match the recording is refused
-            check_resumable(self.root, self.features, env.cfg.control.fps, env.task)
+            check_resumable(self.root, self.features, env.cfg.control.fps, env.task_name)
             durability.recover(self.root)
             _quiet_libraries()  # reading the dataset back turned the datasets library's bars on again
             self.ds = self._reopen()

@@ -14,7 +14,7 @@ import threading
 import mujoco
 import numpy as np
 
-from roboscope_gym.envs.base import make_renderer, render_cameras
+from roboscope_gym.model.cameras import make_renderer, render_cameras
 
 
 class RenderThread:

@@ -2,7 +2,7 @@
 the recorded joints.
 
 The episode's seed (``meta/roboscope_episodes.jsonl``) recreates the scene; each frame's
-``tick_commands`` (every control tick's action, speed and watchdog flag) drive `control_tick` as
+``tick_commands`` (every control tick's action, speed and watchdog flag) drive the runtime's `tick` as
 the teleoperation loop did. The simulation is deterministic, so the joints should match to the
 float32 resolution of ``observation.state`` (about 2e-7 rad at 3 rad).
 """
@@ -40,8 +40,8 @@ def replay_episode(root: Path, episode: int, repo_id: str | None = None, env=Non
 
     cols, meta = load_episode(root, episode, repo_id)
     env = env or RoboScopeEnv(meta["task"], control_rate_hz=meta["control_rate_hz"], env_rate_hz=meta.get("env_rate_hz"))
-    if env.task != meta["task"]:
-        raise RecordingError(f"episode {episode} is a {meta['task']} episode; the env given runs {env.task}")
+    if env.task_name != meta["task"]:
+        raise RecordingError(f"episode {episode} is a {meta['task']} episode; the env given runs {env.task_name}")
     states, ticks = cols["observation.state"], cols["tick_commands"]
     obs, _ = env.reset(seed=int(meta["seed"]))
     err = np.zeros(len(states))

@@ -131,8 +131,8 @@ def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done
         "next.success": np.array([bool(f.info["is_success"])]),
         "next.done": np.array([done]),
         "task": env.task_description,
-        **safety_arrays(f.info["safety_events"], env.safety_rules, f.first_tick, env.ticks_per_step),
-        **assessment_arrays(f.info["assess"], f.info["task_events"], env.task_event_kinds),
+        **safety_arrays(f.info["safety_events"], env.runtime.safety_rules, f.first_tick, env.ticks_per_step),
+        **assessment_arrays(f.info["assess"], f.info["task_events"], env.task.event_kinds),
     }
     for cam, img in obs.get("pixels", {}).items():
         out[f"observation.images.{cam}"] = img
@@ -162,7 +162,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
         device.close()
         raise
     if cfg.speed is not None:
-        env.set_speed(cfg.speed)
+        env.runtime.set_speed(cfg.speed)
     max_frames = env.max_episode_steps if cfg.episode_time_s is None else int(round(cfg.episode_time_s / env.dt))
     loop = TeleopLoop(env, device, realtime=cfg.realtime)
     saved: list[EpisodeInfo] = []
@@ -172,7 +172,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     renders = None
     panel = SafetyPanel()
     # the package's references are of the tasks' default options: none for other options (the card says so)
-    reference = None if cfg.task_kwargs else _reference(env.task)
+    reference = None if cfg.task_kwargs else _reference(env.task_name)
     limit_s = max_frames * env.dt
     target_s = reference.proficiency_time_s if reference is not None else None
     if cfg.realtime:
@@ -240,8 +240,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                         authority.append(device.settings.authority)
                 draw = []
                 if window is not None:
-                    panel.add(f.info["safety_events"], env.elapsed)
-                    clock = countdown(env.elapsed, limit_s, target_s)
+                    panel.add(f.info["safety_events"], env.runtime.elapsed)
+                    clock = countdown(env.runtime.elapsed, limit_s, target_s)
                     draw = [lambda f=f, n=len(saved), c=clock: _draw(
                         window, env, _with_ghost(device, env, f.obs["pixels"]),
                         {**_overlay(env, f, n, cfg, panel, device), "countdown": c, "captured_s": f.time})]
@@ -275,7 +275,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 continue
             card = _scorecard(live, reason, reference, cfg.root, k)
             info = EpisodeInfo(
-                episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task,
+                episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task_name,
                 success=bool(f.info["is_success"]), duration_s=frames * env.dt, frames=frames,
                 control_rate_hz=env.cfg.control.rate_hz, end_reason=reason, metrics=dict(f.info["metrics"]),
                 loop=loop.stats.summary() if cfg.realtime else None, env_rate_hz=env.cfg.control.env_rate_hz,
@@ -285,7 +285,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 assistance=None if not assisted else {
                     "policy": device.policy_name, "frames_by_mode": modes,
                     "shared_authority_mean": float(np.mean(authority)) if authority else None},
-                backend=getattr(env, "backend", "sim"), hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
+                backend=env.runtime.backend.name, hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
             )
             writer.save(info)
             saved.append(info)
@@ -361,7 +361,7 @@ def _scorecard_phase(hold_s: float, env: TeleopEnv, device: InputDevice, window,
     t_end = time.perf_counter() + hold_s
     while time.perf_counter() < t_end:
         inp = device.poll(None)
-        apply_speed_input(env, inp)
+        apply_speed_input(env.runtime, inp)
         if STOP in inp.events or getattr(window, "quit_requested", False):
             return STOP
         if NEXT in inp.events:
@@ -405,12 +405,12 @@ def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: 
         help_lines = (*help_lines, f"assistance: {on}   F5: mode   F6/F7: authority -/+")
     return {
         "episode": f"{episode + 1}/{cfg.episodes}",
-        "time": env.elapsed,
-        "status": "success" if f.info["is_success"] else env.task,
-        "speeds": env.speeds,
+        "time": env.runtime.elapsed,
+        "status": "success" if f.info["is_success"] else env.task_name,
+        "speeds": env.runtime.speeds,
         "rcm_error_mm": 1e3 * np.asarray(f.info["rcm_error"]),
         "metrics": f.info["metrics"],
-        "safety": panel.lines(env.elapsed),
+        "safety": panel.lines(env.runtime.elapsed),
         "help": help_lines,
     }
 
@@ -421,8 +421,8 @@ def _draw(window, env: TeleopEnv, pixels: dict, overlay: dict) -> None:
     take = getattr(window, "take_speed_requests", None)
     if take is not None:
         for tool, value in take():  # the slider's values lie in its range
-            env.set_speed(value, tool)
-        overlay["speeds"] = env.speeds
+            env.runtime.set_speed(value, tool)
+        overlay["speeds"] = env.runtime.speeds
     show(window, pixels, overlay)
 
 
@@ -442,7 +442,7 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
     t_end = time.perf_counter() + (float("inf") if cfg.wait_for_start else cfg.reset_time_s)
     while (left := t_end - time.perf_counter()) > 0:
         inp = device.poll(None)  # keep the device's events flowing (the window stays responsive)
-        apply_speed_input(env, inp)
+        apply_speed_input(env.runtime, inp)
         if STOP in inp.events or getattr(window, "quit_requested", False):
             return STOP
         if NEXT in inp.events:
@@ -451,7 +451,7 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
             "episode": f"{episode + 1}/{cfg.episodes}",
             "status": ("ready: press Start (or the Right arrow) to begin" if cfg.wait_for_start
                        else f"starting in {left:.0f} s (Right arrow: start now)"),
-            "speeds": env.speeds, "help": (env.task_description, *_help(cfg.device))})
+            "speeds": env.runtime.speeds, "help": (env.task_description, *_help(cfg.device))})
         time.sleep(0.04)
     return ""
 

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 from PIL import Image
 
-from roboscope_gym.envs.base import make_renderer, pose_scene
+from roboscope_gym.model.cameras import make_renderer, pose_scene
 from roboscope_gym.model.cameras import scene_option
 
 

@@ -405,7 +405,7 @@ class RemoteWindow:
         if self.twin is not None:
             self.twin.offer(self.env.scene_state(), captured)
         o.pop("help", None)
-        o["speeds"] = list(self.env.speeds)
+        o["speeds"] = list(self.env.runtime.speeds)
         if "rcm_error_mm" in o:
             o["rcm_error_mm"] = [float(x) for x in np.asarray(o["rcm_error_mm"]).ravel()]
         # the recorder's overlay has a countdown only while an episode runs; before it, it waits for Start

@@ -57,7 +57,7 @@ class RemoteConsole:
         self.device = WebKeyboard(self.env.cfg.teleop.watchdog_s)
         from roboscope_gym.teleop.devices.keyboard import KEY_HELP, TABLE_I
 
-        about = {"task": self.env.task, "description": self.env.task_description, "backend": cfg.backend,
+        about = {"task": self.env.task_name, "description": self.env.task_description, "backend": cfg.backend,
                  "table": [[m, list(a), list(b)] for m, a, b in TABLE_I], "help": list(KEY_HELP),
                  "speed": [c.speed_min, c.speed_max, c.speed_step, c.speed_default],
                  "watchdog_ms": 1e3 * self.env.cfg.teleop.watchdog_s, "fps": self.env.cfg.control.fps,

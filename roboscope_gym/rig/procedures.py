@@ -272,7 +272,7 @@ class SimRigArm:
 
     def __init__(self, arm: str = "left", cfg: RoboScopeConfig = DEFAULT, true_tcp=None, true_payload=None,
                  noise: SimNoise | None = None, seed: int = 0, operator: dict | None = None):
-        from roboscope_gym.backends.sim import SimBackend
+        from roboscope_gym.model.twin import Twin
         from roboscope_gym.config import ARM_NAMES
         from roboscope_gym.model.kinematics import ArmKinematics, solve_pose
         from roboscope_gym.model.placement import home_tip, tool_flange_pose
@@ -280,7 +280,7 @@ class SimRigArm:
         self.name, self.cfg = arm, cfg
         self.index = ARM_NAMES.index(arm)
         self.kin = ArmKinematics(arm, cfg)
-        self.sim = SimBackend(cfg)
+        self.sim = Twin(cfg)
         self.true_tcp = np.array(true_tcp if true_tcp is not None else (0.0, 0.0, cfg.tool.tip_offset), dtype=float)
         if true_payload is None:
             true_payload = tool_payload(cfg, arm, self.sim.model)

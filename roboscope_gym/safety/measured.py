@@ -3,7 +3,7 @@
 The command guard (`safety.guard`) judges each joint command before it is sent; it cannot see a
 tool pressed into the box floor, a shaft levered out of its port by a jaw caught on a wall, or an
 arm that stopped following. These rules judge what the backend measured one control period later,
-the same on the simulation and on the real UR3s (a `BackendState`: the actual joints and the
+the same on the simulation and on the real UR3s (a `MeasuredState`: the actual joints and the
 external force on each tool, as a wrist force sensor or UR's TCP force estimate gives it):
 
 - ``rcm_measured``: the measured shaft's distance from its port (forward kinematics of the actual
@@ -304,7 +304,7 @@ def _compiled(rule: MeasuredRule) -> bool:
 
 
 class MeasuredGuard:
-    """Runs the measured rules on each `BackendState` (see the module docstring)."""
+    """Runs the measured rules on each `MeasuredState` (see the module docstring)."""
 
     def __init__(self, kinematics: list[ArmKinematics], ports: list[np.ndarray], cfg: RoboScopeConfig,
                  rules: list[MeasuredRule] | None = None):

@@ -1,8 +1,8 @@
 """The teleoperation loop: a fixed-rate control loop from any input device through the command path.
 
 Every control tick (125 Hz, the UR3 CB3's servoJ rate; 500 Hz for the e-Series) the loop polls the
-device, applies the speed steps, runs one tick of the environment (RCM controller, safety guard,
-the period's physics) and waits for the next tick's deadline. Every `ticks_per_step` ticks it
+device, applies the speed steps, runs one tick of the environment's trainer runtime (RCM controller,
+safety guard, the backend's period) and waits for the next tick's deadline. Every `ticks_per_step` ticks it
 closes an environment step (observation, reward, success) and hands a `Frame` to its caller: the
 recorder and the on-site window run at the environment rate (25 Hz) between ticks.
 
@@ -15,7 +15,8 @@ input arrives.
 Each tick's exact command (the 10-D action as float32, both tools' speeds, the watchdog flag) is kept
 in the frame, so a recorded episode replays through the same path tick for tick (`recording.replay`).
 
-The loop needs of its environment only what `teleop.protocol.TeleopEnv` lists (`RoboScopeEnv` is one).
+The loop needs of its environment only what `teleop.protocol.TeleopEnv` lists (`RoboScopeEnv` is one):
+it drives the env's runtime (``env.runtime``) and asks the env for each step's result.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 
 from roboscope_gym.rcm.action import ACTION_DIM, tip_basis
 from roboscope_gym.rcm.system import checked_action
+from roboscope_gym.runtime import TrainerRuntime
 from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent
 from roboscope_gym.teleop.device import DeviceInput, InputDevice, ToolView
 from roboscope_gym.teleop.protocol import TeleopEnv
@@ -104,6 +106,7 @@ class TeleopLoop:
     def __init__(self, env: TeleopEnv, device: InputDevice, realtime: bool = True, watchdog_s: float | None = None,
                  clock: Callable[[], float] = time.perf_counter, sleep: Callable[[float], None] = time.sleep):
         self.env = env
+        self.runtime = env.runtime
         self.device = device
         self.realtime = realtime
         self.watchdog_s = env.cfg.teleop.watchdog_s if watchdog_s is None else float(watchdog_s)
@@ -127,14 +130,12 @@ class TeleopLoop:
         self._last_event = self._deadline  # input from before the start is not this run's latency
         self._stopped = False
         # a backend that paces its own periods (the ur backend's waitPeriod) starts its schedule here too
-        restart = getattr(self.env, "restart_periods", None)
-        if restart is not None:
-            restart()
+        self.runtime.restart_periods()
 
     def view(self) -> ToolView:
-        env = self.env
-        axes = [env.tool_axis(k) for k in range(2)]
-        return ToolView(np.array([tip_basis(a) for a in axes]), np.array([env.tool_tip(k) for k in range(2)]))
+        rt = self.runtime
+        axes = [rt.tool_axis(k) for k in range(2)]
+        return ToolView(np.array([tip_basis(a) for a in axes]), np.array([rt.tool_tip(k) for k in range(2)]))
 
     def _wait(self) -> None:
         if self._deadline is None:
@@ -160,27 +161,27 @@ class TeleopLoop:
         # a device that holds the tools (`DeviceInput.hold`) is stopped the same way
         age = t0 - inp.sample_time
         stale = (self.realtime and age > self.watchdog_s) or bool(inp.hold)
-        env = self.env
-        apply_speed_input(env, inp)
+        rt = self.runtime
+        apply_speed_input(rt, inp)
         stop = stale and not self._stopped
         if stale:
             action = np.zeros(ACTION_DIM)
             if stop:
                 self.stats.watchdog_stops += 1
                 why = inp.hold or f"input {1e3 * age:.0f} ms old (> {1e3 * self.watchdog_s:.0f} ms)"
-                env.note(SafetyEvent(WATCHDOG_RULE, "both", "stop", age, self.watchdog_s,
-                                     f"{why}; both tools stopped", env.ticks))
+                rt.note(SafetyEvent(WATCHDOG_RULE, "both", "stop", age, self.watchdog_s,
+                                    f"{why}; both tools stopped", rt.ticks))
         else:
             # the command as recorded (float32), so that replay feeds exactly the same numbers
-            action, clips = checked_action(inp.action, env.ticks)
+            action, clips = checked_action(inp.action, rt.ticks)
             action = action.astype(np.float32).astype(np.float64)
             for e in clips:
-                env.note(e)  # a device or policy out of [-1, 1]: clipped, and said so
+                rt.note(e)  # a device or policy out of [-1, 1]: clipped, and said so
         self._stopped = stale
-        unstable = env.control_tick(action, stop=stop)
+        unstable = rt.tick(action, stop=stop)
         t1 = self.clock()
         if self._haptic:
-            self.device.feedback(env.tool_forces())  # haptics at the control rate (their servo runs at 1 kHz)
+            self.device.feedback(rt.tool_forces())  # haptics at the control rate (their servo runs at 1 kHz)
         if self._acks:
             self.device.commanded(t1)
         if self.realtime:
@@ -188,7 +189,7 @@ class TeleopLoop:
             if inp.event_time > self._last_event and np.isfinite(inp.event_time) and inp.event_time > 0:
                 self.stats.latency.append(t1 - inp.event_time)
         self._last_event = max(self._last_event, inp.event_time)
-        cmd = np.concatenate([action, env.speeds, [float(stop)]]).astype(np.float32)
+        cmd = np.concatenate([action, rt.speeds, [float(stop)]]).astype(np.float32)
         return cmd, inp, unstable
 
     def run_step(self, jobs: list[Callable[[], None]] | tuple = (), render: bool = True) -> Frame:
@@ -198,10 +199,10 @@ class TeleopLoop:
         not ready yet and is tried again after the next tick. `render=False` leaves the
         cameras out of `frame.obs` and keeps `frame.scene` instead, for `env.render_scene` in a
         later slot: a 240 x 320 image takes ~5 ms, most of a period."""
-        env = self.env
-        first_tick = env.ticks
-        env.begin_step()
-        n = env.ticks_per_step
+        env, rt = self.env, self.runtime
+        first_tick = rt.ticks
+        rt.begin_step()
+        n = rt.ticks_per_step
         # rows of ticks not run (an instability ended the step) keep a NaN speed: replay stops there
         cmds = np.zeros((n, TICK_COMMAND_DIM), np.float32)
         cmds[:, SPEED_COLUMNS] = np.nan
@@ -218,23 +219,23 @@ class TeleopLoop:
             if ran < len(jobs) and j < n - 1 and jobs[ran]() is not False:
                 ran += 1  # a job that returns False is not ready (it waits on another thread): next slot
         finish_jobs(jobs[ran:])  # what did not fit (more jobs than ticks, or a step cut short)
-        obs, reward, term, trunc, info = env.end_step(unstable, render=render)
+        obs, reward, term, trunc, info = env.step_result(render=render)
         self.device.observe(obs)
         state = env.environment_state()
         return Frame(obs, cmds[last, :ACTION_DIM].copy(), cmds, reward, term, trunc, info, tuple(events), state,
                      None if render else env.scene_state(), first_tick, self.clock())
 
 
-def apply_speed_input(env: TeleopEnv, inp: DeviceInput) -> None:
-    """A device's speed changes: per tool, a slider setting outright (kept within the slider's
-    range), then the speed keys' steps (which stop at its ends)."""
+def apply_speed_input(runtime: TrainerRuntime, inp: DeviceInput) -> None:
+    """A device's speed changes on `runtime`'s tools: per tool, a slider setting outright (kept
+    within the slider's range), then the speed keys' steps (which stop at its ends)."""
     if inp.speed_set != (None, None):
-        c = env.cfg.command
+        c = runtime.cfg.command
         for tool, value in enumerate(inp.speed_set):
             if value is not None:
-                env.set_speed(min(max(float(value), c.speed_min), c.speed_max), tool)
+                runtime.set_speed(min(max(float(value), c.speed_min), c.speed_max), tool)
     if inp.speed_steps != (0, 0):
-        env.step_speed(inp.speed_steps)
+        runtime.step_speed(inp.speed_steps)
 
 
 def finish_jobs(jobs) -> None:
@@ -253,13 +254,12 @@ def replay_ticks(env: TeleopEnv, tick_commands: np.ndarray) -> tuple:
         raise ValueError(f"tick commands must be (ticks, {TICK_COMMAND_DIM}) (or ({LEGACY_TICK_COMMAND_DIM}) from older "
                          f"recordings); got {rows.shape}")
     legacy = rows.shape[1] == LEGACY_TICK_COMMAND_DIM
-    env.begin_step()
-    unstable = ""
+    rt = env.runtime
+    rt.begin_step()
     for row in rows:
         if not np.isfinite(row[ACTION_DIM]):
             break  # ticks the recorded step did not run
         speed = float(row[ACTION_DIM]) if legacy else (float(row[ACTION_DIM]), float(row[ACTION_DIM + 1]))
-        unstable = env.control_tick(row[:ACTION_DIM].astype(np.float64), speed=speed, stop=bool(row[-1]))
-        if unstable:
+        if rt.tick(row[:ACTION_DIM].astype(np.float64), speed=speed, stop=bool(row[-1])):
             break
-    return env.end_step(unstable)
+    return env.step_result()

@@ -9,7 +9,7 @@ control script is not running, as after a protective stop), `initPeriod` returns
 ("Could not connect to: <ip> at 30004"), servoJ's lookahead and gain are range-checked.
 
 Behind them a `StandInWorld`: one simulation of the trainer (the same MuJoCo model as the twin,
-`SimBackend`) plays the controllers. It runs in whole controller periods on its own clock: "real"
+`model.twin.Twin`) plays the controllers. It runs in whole controller periods on its own clock: "real"
 (wall time: the simulation catches up with the clock at every call, so a silent host finds the
 robot moved on, and the watchdog fires) or "virtual" (`waitPeriod` advances the clock: fast and
 deterministic). The link can delay every packet (`latency_s`, plus up to `jitter_s`), and the
@@ -18,7 +18,7 @@ stop, an emergency stop, a dropped connection, dropped state packets, a stalled 
 blocked by something the twin does not know of, a jaw servo that stops answering.
 
 Simplifications (named): servoJ's lookahead and gain are checked but not modelled (the arm follows
-each target with the twin's own servo: `backends.sim`); a stop holds the arm with that servo
+each target with the twin's own servo: `model.twin`); a stop holds the arm with that servo
 (a UR's category 1/2 stop decelerates along its path); the TCP force is the simulated contact
 force on the tool (no estimate noise, no torque); moveJ follows a minimum-jerk joint path.
 """
@@ -36,6 +36,10 @@ import mujoco
 import numpy as np
 
 from roboscope_gym.config import ARM_NAMES, RoboScopeConfig
+from roboscope_gym.model.mjcf import rot_z
+from roboscope_gym.model.placement import home_configuration
+from roboscope_gym.model.scene import build_model
+from roboscope_gym.model.twin import Twin
 
 #: ur_rtde's servoJ ranges (its header's checks)
 _LOOKAHEAD = (0.03, 0.2)
@@ -87,12 +91,9 @@ class StandInWorld:
     `ips` are the arms' addresses in `ARM_NAMES` order; `settings` a `rig.StandInSettings`."""
 
     def __init__(self, cfg: RoboScopeConfig, settings, ips: tuple[str, str], objects_xml: str = ""):
-        from roboscope_gym.backends.sim import SimBackend
-        from roboscope_gym.model.placement import home_configuration
-        from roboscope_gym.model.scene import build_model
-
         self.cfg = cfg
-        self.sim = SimBackend(cfg, build_model(cfg, objects=objects_xml))
+        #: the simulation that plays the real arms (the twin's model: the same scene)
+        self.sim = Twin(cfg, build_model(cfg, objects=objects_xml))
         self.period = cfg.control.dt
         self.virtual = settings.clock == "virtual"
         self.latency, self.jitter = float(settings.latency_s), float(settings.jitter_s)
@@ -119,7 +120,6 @@ class StandInWorld:
         self._inbox: list[tuple[float, int, str, object]] = []  # (deliver at, arm, kind, payload)
         #: published state packets per arm: (visible at, packet); the newest visible is what reads see
         self._packets = [deque(maxlen=256), deque(maxlen=256)]
-        from roboscope_gym.model.mjcf import rot_z
 
         self._base_R = [rot_z(m.base_yaw) for m in cfg.mounts]
         self._base_p = [np.asarray(m.base_pos, float) for m in cfg.mounts]
@@ -144,7 +144,7 @@ class StandInWorld:
 
     def set_up_like(self, twin) -> None:
         """The person at the trainer sets the box up for an episode as the twin's task placed it:
-        every object's pose copied from `twin` (a `SimBackend` of the same scene), at rest; the arms
+        every object's pose copied from `twin` (a `Twin` of the same scene), at rest; the arms
         and jaws are left where they are. The real box does not reset itself: without this the
         stand-in's objects stay where the last episode left them."""
         self.advance()

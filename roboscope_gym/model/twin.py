@@ -1,0 +1,208 @@
+"""The digital twin: MuJoCo's UR3s following joint commands as the UR controller would.
+
+The sim backend (`roboscope_gym.backends.sim`) is this twin alone; the ur backend mirrors the real
+arms' measured joints into one and predicts each command on it before it is sent; the ur_rtde
+stand-in plays the arms with one. Each control period the position target of every joint's servo moves linearly from the previous
+command to the new one over the period's physics steps (servoJ interpolates its targets likewise),
+with the command's joint velocity as feed-forward; model-based gravity compensation carries the
+links and the forceps (the payload set on the wrist, as in the paper).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from dataclasses import dataclass, field
+
+from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
+from roboscope_gym.model.scene import ArmIndex, build_model
+
+
+@dataclass
+class MeasuredState:
+    """What a backend measured of both arms and tools: joint arrays are (2, 6) in the order of
+    `config.ARM_NAMES` (left, right), rad and rad/s; jaws (2,) rad per jaw; forces (2, 3) N in the
+    world frame."""
+
+    q: np.ndarray  # (2, 6) measured joint positions (rad)
+    qd: np.ndarray  # (2, 6) measured joint velocities (rad/s)
+    jaw: np.ndarray  # (2,) measured jaw angle (rad per jaw)
+    time: float  # s since reset
+    #: (2, 3) external force on each tool (N, world frame): what a wrist force sensor measures of
+    #: the forceps (housing, shaft, jaws) less its own weight. The twin sums MuJoCo's contact
+    #: forces on the tool's geoms; a UR3 gives its TCP force estimate, less its value at reset
+    force: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    #: (2, 3) the part of `force` that the port rims and the box's top plate exert (N, world): the
+    #: force on the trainee's port (the abdominal wall in surgery). The twin tells it apart by the
+    #: geoms touched; a wrist sensor cannot (the `ur` backend gives NaN)
+    force_port: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+
+
+class Twin:
+    """Both simulated UR3s with their forceps and the box, stepped one control period at a time."""
+
+    def __init__(self, cfg: RoboScopeConfig = DEFAULT, model: mujoco.MjModel | None = None):
+        """The twin of `cfg` (or a `model` built from it), stepped at `cfg.control`'s rate."""
+        self.cfg = cfg
+        self.model = model if model is not None else build_model(cfg)
+        self.data = mujoco.MjData(self.model)
+        self.control_dt = cfg.control.dt
+        if self.control_dt < self.model.opt.timestep - 1e-12:
+            # a control period shorter than the physics step (500 Hz e-Series rate): one physics
+            # step per period, so every command reaches the servos when it is sent
+            self.model.opt.timestep = self.control_dt
+        self.substeps = max(1, round(self.control_dt / self.model.opt.timestep))
+        if abs(self.substeps * self.model.opt.timestep - self.control_dt) > 1e-9:
+            raise ValueError(
+                f"control period {self.control_dt} s is not a whole number of physics steps of "
+                f"{self.model.opt.timestep} s; pick a rate that divides {1 / self.model.opt.timestep:.0f} Hz"
+            )
+        self.index = [ArmIndex.of(self.model, a) for a in ARM_NAMES]
+        # all arms' actuators at once, in (arm, joint) order, for one fancy-index write per step
+        self._act_pos = np.concatenate([i.act_pos for i in self.index])
+        self._act_vel = np.concatenate([i.act_vel for i in self.index])
+        self._act_jaw = np.array([i.act_jaw for i in self.index])
+        self._q_cmd = np.zeros((2, 6))
+        self._qpos = np.array([i.qpos for i in self.index])  # (2, 6) qpos addresses of the joints
+        self._dof = np.array([i.dof for i in self.index])
+        self._jaw = np.array([i.jaw_qpos[0] for i in self.index])  # one jaw of each tool (the other mirrors it)
+        #: per geom: the arm whose forceps (housing, shaft, jaws) it belongs to, or -1
+        self.tool_owner = geom_owners(self.model, ("housing", "shaft", "jaw_a", "jaw_b"))
+        #: per geom: whether it is part of a port (its rim) or the box's top plate
+        self.port_geoms = port_geoms(self.model)
+        #: the physics step `send` calls (MuJoCo's `mj_step`): an attribute so that a benchmark can
+        #: time the physics in place (`bench.env`), inside the env, on the env's own states
+        self.physics_step = mujoco.mj_step
+        #: `keep` / `take_back`: MuJoCo's integration state (what the next step starts from) and the command
+        self._kept_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._kept = np.empty(mujoco.mj_stateSize(self.model, self._kept_spec))
+        self._kept_q_cmd = self._q_cmd.copy()
+
+    def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> MeasuredState:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        jaw = np.zeros(2) if jaw is None else np.asarray(jaw, float)
+        for k, idx in enumerate(self.index):
+            d.qpos[idx.qpos] = q[k]
+            d.qpos[idx.jaw_qpos] = max(jaw[k], 0.0)
+            d.ctrl[idx.act_pos] = q[k]
+            d.ctrl[idx.act_vel] = 0.0
+            d.ctrl[idx.act_jaw] = jaw[k]
+        mujoco.mj_forward(m, d)
+        self._q_cmd = np.array(q, dtype=float)
+        return self.read()
+
+    def read(self) -> MeasuredState:
+        d = self.data
+        force, force_port = contact_forces(self.model, d, self.tool_owner, self.port_geoms)
+        return MeasuredState(
+            q=d.qpos[self._qpos],
+            qd=d.qvel[self._dof],
+            jaw=d.qpos[self._jaw],
+            time=float(d.time),
+            force=force,
+            force_port=force_port,
+        )
+
+    def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
+        """Run one control period of physics toward the command (q, qd) and jaw targets."""
+        m, d = self.model, self.data
+        q = np.asarray(q, dtype=float).ravel()
+        start = self._q_cmd.ravel()
+        d.ctrl[self._act_vel] = np.ravel(qd)
+        d.ctrl[self._act_jaw] = jaw
+        n, physics = self.substeps, self.physics_step
+        step = (q - start) / n
+        for j in range(1, n + 1):
+            d.ctrl[self._act_pos] = start + step * j
+            physics(m, d)
+        self._q_cmd = q.reshape(2, 6).copy()
+
+    def arm_q(self) -> np.ndarray:
+        """(2, 6) the arms' joints now (a view: read only)."""
+        return self.data.qpos[self._qpos]
+
+    def set_arms(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Put the arms at joints `q` with velocities `qd` (2 x 6), everything else as it is, and
+        recompute the kinematics (the twin mirroring the real arms' actual state)."""
+        self.data.qpos[self._qpos] = q
+        self.data.qvel[self._dof] = qd
+        mujoco.mj_forward(self.model, self.data)
+
+    def copy_state(self, other: "Twin") -> None:
+        """Take `other`'s whole simulation state (MuJoCo's data and the last joint command, which
+        the next period's ramp starts from): `other` must run the same model (a forecast's copy)."""
+        mujoco.mj_copyData(self.data, other.model, other.data)
+        self._q_cmd = other._q_cmd.copy()
+
+    def keep(self) -> None:
+        """Keep the state a `send` would start from (MuJoCo's integration state: time, joints,
+        velocities, controls, warm start; and the last joint command, which the next period's ramp
+        starts from), so that `take_back` can undo a prediction that is not acted on."""
+        mujoco.mj_getState(self.model, self.data, self._kept, self._kept_spec)
+        self._kept_q_cmd = self._q_cmd.copy()
+
+    def take_back(self) -> None:
+        """Back to the state `keep` kept (the kinematics are recomputed by the next `send`'s step)."""
+        mujoco.mj_setState(self.model, self.data, self._kept, self._kept_spec)
+        self._q_cmd = self._kept_q_cmd.copy()
+
+    def stop(self) -> None:
+        """Servo to where the arms are, with zero velocity feed-forward."""
+        state = self.read()
+        for k, idx in enumerate(self.index):
+            self.data.ctrl[idx.act_pos] = state.q[k]
+            self.data.ctrl[idx.act_vel] = 0.0
+        self._q_cmd = state.q.copy()
+
+    def site_pose(self, site: int) -> tuple[np.ndarray, np.ndarray]:
+        """(R, p) of a site in the world frame, from MuJoCo's own kinematics."""
+        return self.data.site_xmat[site].reshape(3, 3).copy(), self.data.site_xpos[site].copy()
+
+
+def geom_owners(model: mujoco.MjModel, parts: tuple[str, ...]) -> np.ndarray:
+    """Per geom: the index (in `ARM_NAMES`) of the arm whose ``<arm>/<part>`` geom it is, or -1."""
+    owner = np.full(model.ngeom, -1)
+    for k, a in enumerate(ARM_NAMES):
+        for part in parts:
+            owner[model.geom(f"{a}/{part}").id] = k
+    return owner
+
+
+def port_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Per geom: True for the geoms of the ports (``port/<name>`` bodies) and the box's top plate
+    (``box_top``), where a shaft rests on the port's rim."""
+    names = [model.body(b).name for b in model.geom_bodyid]
+    return np.array([n == "box_top" or n.startswith("port/") for n in names], bool)
+
+
+def contact_forces(model: mujoco.MjModel, data: mujoco.MjData, owner: np.ndarray, split: np.ndarray | None = None):
+    """(n_arms, 3) total contact force (N, world frame) that everything else exerts on each arm's
+    geoms of `owner` (see `geom_owners`): contacts between two geoms of one arm's set do not count.
+    With `split` (a per-geom mask, e.g. `port_geoms`), a pair: the total and the part of it exerted
+    by the geoms of the mask."""
+    out = np.zeros((2, 3))
+    part = np.zeros((2, 3)) if split is not None else None
+    n = data.ncon
+    if not n:
+        return out if split is None else (out, part)
+    contact = data.contact  # (each `data.contact` makes a new accessor: taken once)
+    geoms = contact.geom[:n]
+    frames = contact.frame[:n].reshape(n, 3, 3)
+    owners = owner[geoms]  # (ncon, 2)
+    f = np.zeros(6)
+    force = mujoco.mj_contactForce
+    for i in np.flatnonzero(owners[:, 0] != owners[:, 1]).tolist():
+        k1, k2 = owners[i].tolist()
+        force(model, data, i, f)
+        world = frames[i].T @ f[:3]  # force on geom2, from the contact frame
+        if k2 >= 0:
+            out[k2] += world
+            if split is not None and split[geoms[i, 0]]:
+                part[k2] += world
+        if k1 >= 0:
+            out[k1] -= world
+            if split is not None and split[geoms[i, 1]]:
+                part[k1] -= world
+    return out if split is None else (out, part)

@@ -31,7 +31,10 @@ class _Torchcodec(importlib.abc.MetaPathFinder, importlib.abc.Loader):
 
 @pytest.fixture
 def torchcodec(monkeypatch):
-    """Install a stand-in torchcodec for one test; the cached choice is forgotten before and after."""
+    """Install a stand-in torchcodec for one test; the cached choice is forgotten before and after,
+    and the stand-in module is not left in sys.modules (the `datasets` library imports
+    ``torchcodec.decoders`` wherever ``torchcodec`` is in sys.modules)."""
+    real = sys.modules.get("torchcodec")
 
     def install(error: BaseException | None):
         monkeypatch.delitem(sys.modules, "torchcodec", raising=False)
@@ -39,6 +42,8 @@ def torchcodec(monkeypatch):
         video.video_backend.cache_clear()
 
     yield install
+    if real is None:
+        sys.modules.pop("torchcodec", None)
     video.video_backend.cache_clear()
 
 

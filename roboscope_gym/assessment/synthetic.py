@@ -442,7 +442,6 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
     `on_episode(row)` is called after each saved episode."""
     from roboscope_gym.assessment.metrics import ldlj, path_length_m, sparc, tip_speed
     from roboscope_gym.recording.dataset import check_destination
-    from roboscope_gym.recording.durability import skip_empty_image_embedding
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     if episodes_per_subject < 1:
@@ -491,8 +490,7 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
                 if on_episode is not None:
                     on_episode(row)
 
-            with skip_empty_image_embedding():  # the same files, ten times faster (durability)
-                record_session(cfg, dev, env=env, on_frame=on_frame, on_episode=saved)
+            record_session(cfg, dev, env=env, on_frame=on_frame, on_episode=saved)
     finally:
         env.close()
     return {"root": str(root), "task": task, "subjects": subjects, "episodes": rows, "wall_s": time.perf_counter() - t0}

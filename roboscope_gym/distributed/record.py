@@ -34,7 +34,6 @@ import shutil
 import tarfile
 import tempfile
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 from roboscope_gym.distributed import PoolResult, RayOptions, kill_hook, ray_session, run_pool
@@ -101,59 +100,6 @@ def staging_folder(root: Path) -> Path:
     return root.parent / f".{root.name}.ray-shards"
 
 
-@contextmanager
-def _quiet_tqdm():
-    """`aggregate_datasets` shows tqdm bars; the command shows its own."""
-    import functools
-
-    import tqdm
-
-    from roboscope_gym.recording.durability import _patched
-
-    with _patched((tqdm, "tqdm", functools.partial(tqdm.tqdm, disable=True))):
-        yield
-
-
-def _arrow_table(df, schema):
-    """`df` (a data file read back by pandas with the `datasets` library loaded: its 2-D features,
-    e.g. ``tick_commands``, as `datasets`' Array2D extension columns) as an Arrow table of
-    `schema`, the shard's own data file schema, extension types and metadata included."""
-    import numpy as np
-    import pyarrow as pa
-
-    arrays = []
-    for f in schema:
-        col = df[f.name]
-        if isinstance(f.type, pa.ExtensionType):
-            storage = pa.array([np.asarray(x).tolist() for x in col], type=f.type.storage_type)
-            arrays.append(pa.ExtensionArray.from_storage(f.type, storage))
-        else:
-            arrays.append(pa.array(col, type=f.type, from_pandas=True))
-    return pa.Table.from_arrays(arrays, schema=schema)
-
-
-@contextmanager
-def _multidimensional_features_written(schema_of: Path):
-    """LeRobot 0.6.1's `aggregate_datasets` reads each data file with pandas and writes it back
-    with ``pa.Table.from_pandas``, which fails on the Array2D columns the recordings have
-    (``tick_commands``, the safety and assessment features: "Did not pass numpy.dtype object").
-    While this is active its writer converts with the source file's schema (`_arrow_table`); the
-    rows, one row group per episode, are written by LeRobot's own function as before."""
-    import pyarrow.parquet as pq
-    from lerobot.datasets import aggregate
-    from lerobot.datasets.io_utils import write_table_one_row_group_per_episode
-
-    from roboscope_gym.recording.durability import _patched
-
-    schema = pq.read_schema(schema_of)
-
-    def write(df, path):
-        write_table_one_row_group_per_episode(_arrow_table(df, schema), path)
-
-    with _patched((aggregate, "to_parquet_one_row_group_per_episode", write)):
-        yield
-
-
 def _restate_stats(root: Path) -> None:
     """``meta/stats.json`` from the merged episode table's per-episode statistics, as `recover`
     computes it: `aggregate_datasets` aggregates the shards' own files, in which every shard's
@@ -175,16 +121,22 @@ def merge_shards(shards: list[Path], root: Path, repo_id: str, staging: Path) ->
     """Merge the finalized shards (one episode each, in episode order) into a new dataset at
     `root` with LeRobot's `aggregate_datasets`, plus our metadata lines; written under `staging`
     and moved to `root` in one rename, so `root` is either absent or complete."""
+    import pyarrow.parquet as pq
     from lerobot.datasets.aggregate import aggregate_datasets
 
+    from roboscope_gym import library_patches
     from roboscope_gym.recording import durability
     from roboscope_gym.serialize import jsonable
 
     merged = staging / "merged"
     shutil.rmtree(merged, ignore_errors=True)
-    first_data = next(iter(sorted((shards[0] / "data").rglob("*.parquet"))))
-    with durability.episodes_in_memory(), durability.offline(staging), _quiet_tqdm(), \
-            _multidimensional_features_written(first_data):
+    # LeRobot's merge writes the data files back from pandas, which loses their Array2D columns
+    # (tick_commands, the safety and assessment features): written with the shards' own schema
+    schema = pq.read_schema(next(iter(sorted((shards[0] / "data").rglob("*.parquet")))))
+    # the command shows its own progress: LeRobot's bars are off
+    with durability.episodes_in_memory(), durability.offline(staging), \
+            library_patches.lerobot_aggregate_without_progress_bars(), \
+            library_patches.lerobot_aggregate_writes_data_with_schema(schema):
         aggregate_datasets(repo_ids=[durability.default_repo_id(s) for s in shards], aggr_repo_id=repo_id,
                            roots=shards, aggr_root=merged, concatenate_videos=False, concatenate_data=False)
     _restate_stats(merged)

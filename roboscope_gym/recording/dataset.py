@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym import library_patches
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES
 from roboscope_gym.recording import durability
 from roboscope_gym.recording.durability import (  # noqa: F401 - re-exported: the recording's public names
@@ -375,8 +376,7 @@ class DemoWriter:
 
     def dropped_frames(self) -> int:
         """Frames the streaming video encoder had to drop (its queue was full)."""
-        enc = getattr(self.ds.writer, "_streaming_encoder", None)
-        return int(sum(getattr(enc, "_dropped_frames", {}).values())) if enc is not None else 0
+        return library_patches.lerobot_dropped_video_frames(self.ds)
 
     def discard(self) -> None:
         """Throw away the episode in progress (re-record)."""
@@ -395,7 +395,7 @@ class DemoWriter:
         with durability.sigint_held():
             try:
                 durability.write_episode_line(self.root, k, line)
-                with durability.atomic_lerobot_metadata(), _no_idle_embedding():
+                with durability.atomic_lerobot_metadata(), library_patches.lerobot_embeds_images_only_when_needed():
                     self.ds.save_episode()
                     self.ds.writer.close_writer()  # the data file's footer
                     durability.fsync_episode_files(self.root, self.ds.meta, data=True, videos=True)
@@ -419,7 +419,7 @@ class DemoWriter:
         its parquet writers, its finalizer) and put the folder back to the episodes committed
         (`recover`). False if that could not be done (the folder then needs `roboscope recover`)."""
         self._broken = True
-        durability.disarm(self.ds)
+        library_patches.lerobot_disarm(self.ds)
         try:
             durability.recover(self.root, verify=False)
         except BaseException:  # noqa: BLE001 - the first failure is the one to report
@@ -466,24 +466,3 @@ def _remove_temp(root: Path) -> list[Path]:
             shutil.rmtree(p, ignore_errors=True)
             gone.append(p)
     return gone
-
-
-@contextlib.contextmanager
-def _no_idle_embedding():
-    """LeRobot's `save_episode` passes each episode's table through `embed_images`, a row-by-row
-    `datasets.map` of `embed_table_storage` that only changes image or audio columns stored as
-    files; these recordings have none (their images are videos, outside the table), and the map
-    over their ~50 columns cost about 0.1 s a frame, most of a state-only recording's time. While
-    this is active it is skipped for a table that has no such column, and runs as before otherwise."""
-    from datasets.features.features import require_storage_embed
-    from lerobot.datasets import dataset_writer
-
-    embed = dataset_writer.embed_images
-
-    def embed_if_needed(dataset):
-        if any(require_storage_embed(f) for f in dataset.features.values()):
-            return embed(dataset)
-        return dataset
-
-    with durability._patched((dataset_writer, "embed_images", embed_if_needed)):
-        yield

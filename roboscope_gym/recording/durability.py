@@ -10,9 +10,10 @@ metadata file and its reader; `dataset` re-exports them), so that it imports not
 - Ctrl-C while an episode is being saved: the save finishes first (the episode is kept), then the
   recording stops. A second Ctrl-C, or an exception (a full disk, a folder that turned
   read-only), stops the save at once: the recorder stops LeRobot's writer from writing more
-  (`disarm`) and runs `recover` itself. The folder then loads as it is, with the episodes saved
-  before; the interrupted one is dropped, unless LeRobot had written its episode table's rows
-  (then closing that table completes it). A full disk is an error that says so, not a traceback.
+  (`library_patches.lerobot_disarm`) and runs `recover` itself. The folder then loads as it is,
+  with the episodes saved before; the interrupted one is dropped, unless LeRobot had written its
+  episode table's rows (then closing that table completes it). A full disk is an error that says
+  so, not a traceback.
 - `kill -9` (or a crash of the interpreter) at any point of the save: the folder may hold a
   half-saved episode, which LeRobot's loader fails on, until `recover` runs (`roboscope recover
   --root ...`; `--resume` runs it first; our own readers refuse such a folder and say to run it).
@@ -62,6 +63,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from roboscope_gym import library_patches
 from roboscope_gym.recording.video import video_backend
 from roboscope_gym.serialize import jsonable
 
@@ -191,27 +193,11 @@ def _write_tasks_atomic(tasks, local_dir: Path) -> None:
 
 
 @contextlib.contextmanager
-def _patched(*changes: tuple[object, str, object]) -> Iterator[None]:
-    """Set attributes for the duration (restored in reverse order, also on an exception)."""
-    old = [(obj, name, getattr(obj, name)) for obj, name, _ in changes]
-    try:
-        for obj, name, value in changes:
-            setattr(obj, name, value)
-        yield
-    finally:
-        for obj, name, value in reversed(old):
-            setattr(obj, name, value)
-
-
-@contextlib.contextmanager
 def atomic_lerobot_metadata() -> Iterator[None]:
     """LeRobot's writes of ``meta/info.json``, ``meta/stats.json`` and ``meta/tasks.parquet`` go
     through write-temp-fsync-rename while this is active (LeRobot rewrites them in place: a kill
-    mid-write left a cut-off ``info.json``)."""
-    from lerobot.datasets import dataset_metadata, io_utils
-
-    with _patched((io_utils, "write_json", _write_json_atomic), (io_utils, "write_tasks", _write_tasks_atomic),
-                  (dataset_metadata, "write_tasks", _write_tasks_atomic)):
+    mid-write left a cut-off ``info.json``; `library_patches.lerobot_metadata_written_by`)."""
+    with library_patches.lerobot_metadata_written_by(_write_json_atomic, _write_tasks_atomic):
         yield
 
 
@@ -273,16 +259,14 @@ def write_episode_line(root: Path, k: int, line: str) -> None:
 def offline(root: Path) -> Iterator[None]:
     """LeRobot may not go to the Hugging Face hub while this is active: where it would (a file it
     expects is not on disk), a RecordingError says so instead of a download or, offline, a
-    traceback."""
-    from lerobot.datasets import dataset_metadata, lerobot_dataset
+    traceback (`library_patches.lerobot_hub_refused`)."""
 
-    def refuse(*args, **kwargs):
-        raise RecordingError(
+    def refusal() -> RecordingError:
+        return RecordingError(
             f"{root}: LeRobot did not find all of the dataset on disk and would look it up on the Hugging Face hub; "
             f"nothing was downloaded. Run `roboscope recover --root {root}`: it says what is missing")
 
-    with _patched(*((mod, name, refuse) for mod in (lerobot_dataset, dataset_metadata)
-                    for name in ("snapshot_download", "get_safe_version"))):
+    with library_patches.lerobot_hub_refused(refusal):
         yield
 
 
@@ -291,12 +275,10 @@ def scratch_datasets_cache() -> Iterator[Path]:
     """The `datasets` library caches every parquet file set it loads (LeRobot's loader goes
     through it) under the Hugging Face cache, once per state of the dataset, and never removes
     them. While this is active it caches into a temporary folder, removed at the end: for reads
-    whose result does not outlive them (`recover`)."""
-    import datasets
-
+    whose result does not outlive them (`recover`; `library_patches.datasets_cache_in`)."""
     tmp = Path(tempfile.mkdtemp(prefix="roboscope-datasets-cache-"))
     try:
-        with _patched((datasets.config, "HF_DATASETS_CACHE", tmp)):
+        with library_patches.datasets_cache_in(tmp):
             yield tmp
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -322,34 +304,9 @@ def _load_episodes_in_memory(local_dir: Path):
 
 @contextlib.contextmanager
 def episodes_in_memory() -> Iterator[None]:
-    """LeRobot's metadata reads its episode table into memory while this is active."""
-    from lerobot.datasets import dataset_metadata
-
-    with _patched((dataset_metadata, "load_episodes", _load_episodes_in_memory)):
-        yield
-
-
-def _embed_images_when_needed(dataset):
-    """LeRobot's `embed_images` (before an episode's parquet is written) only where a column holds
-    images to embed. Without one, its per-frame `datasets.map(embed_table_storage)` rebuilds each
-    row unchanged (`embed_table_storage` passes through every column that does not
-    `require_storage_embed`) at about 45 ms a frame with the recorder's features: most of a
-    kinematics-only recording's time."""
-    from datasets.features.features import require_storage_embed
-    from lerobot.datasets import io_utils
-
-    if any(require_storage_embed(f) for f in dataset.features.values()):
-        return io_utils.embed_images(dataset)
-    return dataset
-
-
-@contextlib.contextmanager
-def skip_empty_image_embedding() -> Iterator[None]:
-    """While active, LeRobot's episode save skips `embed_images` where there is no image column
-    (the recorder's cameras are videos, never parquet images): the same files, written faster."""
-    from lerobot.datasets import dataset_writer
-
-    with _patched((dataset_writer, "embed_images", _embed_images_when_needed)):
+    """LeRobot's metadata reads its episode table into memory while this is active
+    (`library_patches.lerobot_episodes_loaded_by`)."""
+    with library_patches.lerobot_episodes_loaded_by(_load_episodes_in_memory):
         yield
 
 
@@ -391,32 +348,6 @@ def sigint_held() -> Iterator[None]:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if held:
         raise KeyboardInterrupt
-
-
-def disarm(ds) -> None:
-    """Make a LeRobot dataset whose save failed write nothing more: cancel its video encoder, drop
-    its buffered episode metadata, close its parquet writers (a data file without an episode table
-    that lists it is deleted by `recover`) and mark it finalized, so that its finalizer (run when
-    it is garbage-collected) does not write the interrupted episode's table after `recover`."""
-    writer, meta = getattr(ds, "writer", None), ds.meta
-    enc = getattr(writer, "_streaming_encoder", None)
-    if enc is not None:
-        with contextlib.suppress(Exception):
-            enc.cancel_episode()
-        with contextlib.suppress(Exception):
-            enc.close()
-    with contextlib.suppress(Exception):
-        meta._metadata_buffer.clear()
-    for owner in (writer, meta):
-        pq_writer = getattr(owner, "_pq_writer", None)
-        if pq_writer is not None:
-            with contextlib.suppress(Exception):
-                pq_writer.close()
-            owner._pq_writer = None
-    for owner in (writer, meta):
-        if owner is not None:
-            owner._finalized = True
-    ds._is_finalized = True
 
 
 # --- what is on disk, and recover ---------------------------------------------------------------

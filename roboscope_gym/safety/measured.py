@@ -35,7 +35,7 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from roboscope_gym import kernels
+from roboscope_gym import kernels, library_patches
 from roboscope_gym.config import JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.model.kinematics import ArmKinematics
 from roboscope_gym.safety import base, program
@@ -279,7 +279,7 @@ def measured_pass(prog, P, M, q, q_cmd, force, hold, ev, n, flags):
     return n
 
 
-program.stamp_with((measured_pass,), [__file__, base.__file__, kernels.__file__, joint_limit.__file__])
+library_patches.numba_cache_depends_on((measured_pass,), [__file__, base.__file__, kernels.__file__, joint_limit.__file__])
 
 
 def default_measured_rules(kinematics: list[ArmKinematics]) -> list[MeasuredRule]:

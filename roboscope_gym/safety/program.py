@@ -10,12 +10,10 @@ turns into a `SafetyEvent` with the rule's message. The rules' kernels live in t
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from numba import njit
 
-from roboscope_gym import kernels
+from roboscope_gym import kernels, library_patches
 from roboscope_gym.safety import base
 from roboscope_gym.safety.base import (
     CLIP,
@@ -145,22 +143,9 @@ def metrics(Rs, ps, q, G, M):
         kernels.guard_metrics(Rs[i], ps[i], q, G, M, i)
 
 
-def stamp_with(functions, files) -> None:
-    """numba's disk cache knows only the date of a function's own file: make `functions` depend
-    on every one of `files` too (the files whose kernels they call), so that a rule edited does
-    not leave a stale pass compiled."""
-    try:
-        stats = [os.stat(f) for f in files]
-    except OSError:
-        return
-    stamp = (max(st.st_mtime for st in stats), sum(st.st_size for st in stats))
-    for fn in functions:
-        try:
-            fn._cache._cache_file._source_stamp = stamp
-        except AttributeError:  # another numba: its own stamp (touch this file after editing a rule)
-            pass
-
-
-stamp_with((_record, clip_pass, _decide, accept_pass, check_pass, metrics),
-           [__file__, base.__file__, kernels.__file__] + [m.__file__ for m in (
-               collision, configuration, finite, joint_limit, joint_speed, rcm, reach, singularity, tilt)])
+# numba's disk cache knows only a function's own file: the passes depend on the rules' files too,
+# so that a rule edited does not leave a stale pass compiled
+library_patches.numba_cache_depends_on(
+    (_record, clip_pass, _decide, accept_pass, check_pass, metrics),
+    [__file__, base.__file__, kernels.__file__] + [m.__file__ for m in (
+        collision, configuration, finite, joint_limit, joint_speed, rcm, reach, singularity, tilt)])

@@ -20,7 +20,7 @@ Then ``<out>/table.json`` and ``<out>/success_vs_demos.png`` are written from ev
 JSON under `--out` (several calls, one per task and policy, add up into one table and plot):
 success rate with its 95 % Wilson interval against N, one line per policy and task.
 
-    uv run python policies/lerobot_demos_sweep.py --task TargetTouch-v0 --policy act --demos 10 25 50 100 --steps 1000
+    uv run python policies/lerobot_demos_sweep.py --task TargetTouch-v1 --policy act --demos 10 25 50 100 --steps 1000
 
 Normalisation statistics: lerobot-train takes them from the dataset's ``meta/stats.json``, which
 covers all its recorded episodes, also those left out by ``--dataset.episodes``.
@@ -355,7 +355,7 @@ def write_table(out: Path, also: list[Path] = ()) -> list[dict]:
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", help="the task: its Gymnasium id or name (TargetTouch-v0, peg_transfer)")
+    p.add_argument("--task", help="the task: its Gymnasium id or name (TargetTouch-v1, peg_transfer)")
     p.add_argument("--task-kwargs", type=json.loads, default={},
                    help='the task\'s options as JSON, e.g. \'{"n_objects": 1, "round_trip": false}\'')
     p.add_argument("--policy", choices=POLICIES, nargs="+", default=["act"], help="policy type(s), run one after the other")

@@ -1,5 +1,5 @@
 """Baseline: SAC + hindsight experience replay on the goal-conditioned reach
-(``RoboScope/TargetTouchGoal-v0``): bring the left tool's tip within 3 mm of a random point.
+(``RoboScope/TargetTouchGoal-v1``): bring the left tool's tip within 3 mm of a random point.
 
 The env exposes only the tool the task uses (``tools="task"``: a 5-number action, the left arm's
 joints) with joint and tip velocities in the state (``velocities=True``); the reward is the task's
@@ -15,7 +15,7 @@ from roboscope_gym.policies.sb3 import Baseline, main
 
 BASELINE = Baseline(
     name="sac_her_target_reach",
-    env_id="RoboScope/TargetTouchGoal-v0",
+    env_id="RoboScope/TargetTouchGoal-v1",
     env_kwargs={"tools": "task", "velocities": True},
     algo="sac",
     her=True,

@@ -1,4 +1,4 @@
-"""Baseline: SAC on the paper's trajectory test (``RoboScope/TrajectoryTracking-v0``): the left
+"""Baseline: SAC on the paper's trajectory test (``RoboScope/TrajectoryTracking-v1``): the left
 tool's tip follows a target moving along the truncated cone or pyramid (shape and centre drawn per
 episode) at 15 mm/s.
 
@@ -17,7 +17,7 @@ from roboscope_gym.policies.sb3 import Baseline, main
 
 BASELINE = Baseline(
     name="sac_trajectory_tracking",
-    env_id="RoboScope/TrajectoryTracking-v0",
+    env_id="RoboScope/TrajectoryTracking-v1",
     env_kwargs={"tools": "task", "velocities": True, "task_kwargs": {"arm": 0}},
     algo="sac",
     steps=150_000,

@@ -1,8 +1,9 @@
 """roboscope-gym: the RoboScope trainer's digital twin, RCM control, safety and environments.
 
-Importing the package registers the Gymnasium environments (``RoboScope/<Task>-v0``), as gym-aloha
-does, so ``import roboscope_gym; gym.make("RoboScope/PegTransfer-v0")`` works, and so does
-``gym.make("roboscope_gym:RoboScope/PegTransfer-v0")`` with no import at all. Registration is
+Importing the package registers the Gymnasium environments (``RoboScope/<Task>-v<N>``, every task
+folder's spec: `roboscope_gym.tasks`), as gym-aloha does, so ``import roboscope_gym;
+gym.make("RoboScope/PegTransfer-v1")`` works, and so does
+``gym.make("roboscope_gym:RoboScope/PegTransfer-v1")`` with no import at all. Registration is
 cheap: the environments, MuJoCo and the compiled kernels load on the first `gym.make`.
 """
 
@@ -28,7 +29,7 @@ _os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
 # registration last: the settings above must be in place before anything imports MuJoCo
-from roboscope_gym.registration import ENV_IDS  # noqa: E402
+from roboscope_gym.tasks import ENV_IDS  # noqa: E402
 
 __all__ = ["ENV_IDS", "__version__", "display_available"]
 

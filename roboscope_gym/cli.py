@@ -215,7 +215,7 @@ def bench_serve(
 
 @app.command("eval")
 def eval_cmd(
-    task: str = typer.Option(..., "--task", "-t", help="Task: its Gymnasium id (PegTransfer-v0, RoboScope/TargetTouch-v0, ...) "
+    task: str = typer.Option(..., "--task", "-t", help="Task: its Gymnasium id (PegTransfer-v1, RoboScope/TargetTouch-v1, ...) "
                                                          "or its name (peg_transfer, target_touch, ...)."),
     policy: str = typer.Option("expert", "--policy", "-p",
                                help="Policy to run: 'expert' (the task's scripted oracle), a LeRobot checkpoint folder "
@@ -376,7 +376,7 @@ def _user_errors(errors: tuple[type[BaseException], ...]):
 @app.command("record")
 def record_cmd(
     task: str = typer.Option(..., "--task", "-t", help="Task: its name (peg_transfer, trajectory_tracking, target_touch, ...) "
-                                                         "or its Gymnasium id (PegTransfer-v0)."),
+                                                         "or its Gymnasium id (PegTransfer-v1)."),
     root: Path = typer.Option(..., "--root", help="New folder for the LeRobot dataset (e.g. datasets/peg_alice)."),
     device: str = typer.Option("keyboard", "--device", "-d",
                                help="keyboard (window), terminal (keyboard without a window), touch, gamepad, spacemouse, "
@@ -441,7 +441,7 @@ def record_cmd(
 @app.command("serve")
 def serve_cmd(
     task: str = typer.Option("peg_transfer", "--task", "-t", help="Task: its name (peg_transfer, trajectory_tracking, ...) "
-                                                                     "or its Gymnasium id (PegTransfer-v0)."),
+                                                                     "or its Gymnasium id (PegTransfer-v1)."),
     backend: str = BACKEND,
     rig: Path = RIG,
     host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on: loopback by default (put a reverse proxy "

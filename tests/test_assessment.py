@@ -13,7 +13,7 @@ import pytest
 from roboscope_gym.assessment import metrics as M
 from roboscope_gym.assessment import scores as S
 from roboscope_gym.assessment.episode import AssessmentError, Episode, LiveEpisode, load_episodes, load_many
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
 FPS = 25.0

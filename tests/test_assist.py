@@ -25,8 +25,8 @@ def _trainee(env, seed):
 
 
 def test_assistance_off_is_bit_identical_to_no_assistance():
-    plain = gym.make("RoboScope/TargetTouch-v0")
-    assisted = AssistedEnv(gym.make("RoboScope/TargetTouch-v0"), "expert", Assistance(mode="off"))
+    plain = gym.make("RoboScope/TargetTouch-v1")
+    assisted = AssistedEnv(gym.make("RoboScope/TargetTouch-v1"), "expert", Assistance(mode="off"))
     o1, i1 = plain.reset(seed=9)
     o2, i2 = assisted.reset(seed=9)
     t1, t2 = _trainee(plain, 9), _trainee(assisted, 9)
@@ -79,7 +79,7 @@ def test_guidance_force_points_at_the_path_within_the_touch_limit():
 
 
 def test_forecast_is_the_policy_run_ahead_and_touches_nothing():
-    env = gym.make("RoboScope/TargetTouchGoal-v0").unwrapped
+    env = gym.make("RoboScope/TargetTouchGoal-v1").unwrapped
     env.reset(seed=4)
     pol = ExpertPolicy("target_reach")
     for _ in range(3):
@@ -95,7 +95,7 @@ def test_forecast_is_the_policy_run_ahead_and_touches_nothing():
 
 
 def test_projection_lands_on_the_goal_marker():
-    env = gym.make("RoboScope/TargetTouchGoal-v0", obs_type="pixels", image_size=(240, 320)).unwrapped
+    env = gym.make("RoboScope/TargetTouchGoal-v1", obs_type="pixels", image_size=(240, 320)).unwrapped
     obs, _ = env.reset(seed=2)
     img = obs["pixels_endoscope"]
     col, row = np.round(project(env, "endoscope", env.task.goal[None], (240, 320))[0]).astype(int)
@@ -104,7 +104,7 @@ def test_projection_lands_on_the_goal_marker():
 
 
 def test_modes_switch_during_an_episode_and_info_says_which():
-    env = AssistedEnv(gym.make("RoboScope/TargetTouchGoal-v0", obs_type="pixels", image_size=(96, 128)),
+    env = AssistedEnv(gym.make("RoboScope/TargetTouchGoal-v1", obs_type="pixels", image_size=(96, 128)),
                       "expert", Assistance(mode="shared", authority=0.7))
     env.reset(seed=1)
     act = _trainee(env, 1)
@@ -117,11 +117,11 @@ def test_modes_switch_during_an_episode_and_info_says_which():
     obs, _, _, _, info = env.step(act())
     assert info["assist"]["path"].shape == (25, 2, 3)
     with pytest.raises(ValueError, match="tools='both'"):
-        AssistedEnv(gym.make("RoboScope/TargetTouch-v0", tools="left"))
+        AssistedEnv(gym.make("RoboScope/TargetTouch-v1", tools="left"))
 
 
 def test_response_models():
-    env = gym.make("RoboScope/TargetTouch-v0").unwrapped
+    env = gym.make("RoboScope/TargetTouch-v1").unwrapped
     env.reset(seed=0)
     a = np.zeros(10)
     a[0:3] = (0.0, 0.5, 0.0)
@@ -157,7 +157,7 @@ class _Keys:
 def test_assisted_device_switches_on_its_keys_and_keeps_the_trainees_command():
     from roboscope_gym.policies.assist import ASSIST_MODE, AUTHORITY_UP, AssistedDevice
 
-    env = gym.make("RoboScope/TargetTouchGoal-v0").unwrapped
+    env = gym.make("RoboScope/TargetTouchGoal-v1").unwrapped
     env.reset(seed=0)
     a = np.zeros(10)
     a[0:3] = (0.0, 0.6, 0.0)
@@ -178,7 +178,7 @@ def test_assisted_device_switches_on_its_keys_and_keeps_the_trainees_command():
 def test_an_assisted_recording_stores_the_mode_authority_and_trainee_command(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.teleop.devices.policy import expert_device
     from roboscope_gym.recording.dataset import read_episode_info
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from roboscope_gym.policies import sb3
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = {"sac_her_target_reach": "RoboScope/TargetTouchGoal-v0", "sac_trajectory_tracking": "RoboScope/TrajectoryTracking-v0"}
+SCRIPTS = {"sac_her_target_reach": "RoboScope/TargetTouchGoal-v1", "sac_trajectory_tracking": "RoboScope/TrajectoryTracking-v1"}
 
 
 def script_baseline(name: str) -> sb3.Baseline:
@@ -66,7 +66,7 @@ def test_normalisation_matches_vecnormalize(tmp_path):
 
     import roboscope_gym  # noqa: F401
 
-    venv = VecNormalize(DummyVecEnv([lambda: sb3.make_env("RoboScope/TargetTouch-v0", {})]), norm_reward=False)
+    venv = VecNormalize(DummyVecEnv([lambda: sb3.make_env("RoboScope/TargetTouch-v1", {})]), norm_reward=False)
     rng = np.random.default_rng(0)
     venv.reset()
     for _ in range(20):
@@ -118,11 +118,11 @@ def test_roboscope_eval_runs_a_saved_baseline(her_run):
     from roboscope_gym.cli import app
 
     out, _ = her_run
-    r = CliRunner().invoke(app, ["eval", "--task", "TargetTouchGoal-v0", "--policy", str(out), "--episodes", "2"])
+    r = CliRunner().invoke(app, ["eval", "--task", "TargetTouchGoal-v1", "--policy", str(out), "--episodes", "2"])
     assert r.exit_code == 0, r.output
     assert "success rate" in r.output
-    r = CliRunner().invoke(app, ["eval", "--task", "TargetTouch-v0", "--policy", str(out), "--episodes", "1"])
-    assert r.exit_code != 0 and "trained on RoboScope/TargetTouchGoal-v0" in (r.output + str(r.exception))
+    r = CliRunner().invoke(app, ["eval", "--task", "TargetTouch-v1", "--policy", str(out), "--episodes", "1"])
+    assert r.exit_code != 0 and "trained on RoboScope/TargetTouchGoal-v1" in (r.output + str(r.exception))
 
 
 def test_wilson_interval():
@@ -139,7 +139,7 @@ def test_policy_observes_a_default_env_as_its_own(her_run):
     out, _ = her_run
     pol = sb3.load_policy(out)
     own = pol.env()
-    trainee = gym.make("RoboScope/TargetTouchGoal-v0")
+    trainee = gym.make("RoboScope/TargetTouchGoal-v1")
     o_own, _ = own.reset(seed=11)
     trainee.reset(seed=11)
     a = np.zeros(5, np.float32)
@@ -156,7 +156,7 @@ def test_policy_observes_a_default_env_as_its_own(her_run):
 def test_ppo_trains_saves_and_loads(tmp_path):
     """PPO's path (the whole actor-critic saved, a flat observation): the saved policy predicts
     what the trained one would."""
-    b = sb3.Baseline(name="ppo_tiny", env_id="RoboScope/TargetTouch-v0",
+    b = sb3.Baseline(name="ppo_tiny", env_id="RoboScope/TargetTouch-v1",
                      env_kwargs={"tools": "left", "max_episode_steps": 60}, algo="ppo",
                      steps=64, net_arch=(16,), normalize=True, eval_every=64, curve_episodes=1, eval_episodes=1,
                      algo_kwargs={"n_steps": 32, "batch_size": 32, "n_epochs": 1})
@@ -174,7 +174,7 @@ def test_the_shipped_reach_baseline_reaches():
     trained): loaded from its safetensors, it still reaches on unseen seeds."""
     from roboscope_gym.policies.evaluate import evaluate
 
-    res = evaluate("TargetTouchGoal-v0", str(ROOT / "policies" / "checkpoints" / "sac_her_target_reach"), episodes=5,
+    res = evaluate("TargetTouchGoal-v1", str(ROOT / "policies" / "checkpoints" / "sac_her_target_reach"), episodes=5,
                    seed=2_000_000)
     assert res["success_rate"] >= 0.6, res["success_rate"]
     assert res["mean"]["distance_m"] < 0.01
@@ -186,7 +186,7 @@ def test_the_shipped_tracking_baseline_tracks():
     few millimetres (3 episodes here: 2 under the threshold, mean RMSE 1.37 mm when measured)."""
     from roboscope_gym.policies.evaluate import evaluate
 
-    res = evaluate("TrajectoryTracking-v0", str(ROOT / "policies" / "checkpoints" / "sac_trajectory_tracking"),
+    res = evaluate("TrajectoryTracking-v1", str(ROOT / "policies" / "checkpoints" / "sac_trajectory_tracking"),
                    episodes=3, seed=2_000_000)
     assert res["mean"]["path_done"] == 1.0
     assert res["mean"]["tracking_rmse_m"] < 0.0025, res["mean"]

@@ -101,11 +101,11 @@ def test_vector_bench_splits_a_vector_step_even_across_autoresets():
     themselves inside the timed steps and the step logs must still line up with the vector steps."""
     from roboscope_gym.bench.env import _idle_penalty, _vector
 
-    vec = _vector("RoboScope/TrajectoryTracking-v0", 12, rounds=1, max_episode_steps=5)
+    vec = _vector("RoboScope/TrajectoryTracking-v1", 12, rounds=1, max_episode_steps=5)
     p = vec["vector_step_ms"]
     assert vec["speedup_vs_one_process"] > 0 and len(vec["speedup_per_round"]) == 1
     assert 0 < p["slower_worker_step"] < p["vector_step"] and p["exchange"] > 0
-    idle = _idle_penalty("RoboScope/TrajectoryTracking-v0", steps=10, rounds=1)
+    idle = _idle_penalty("RoboScope/TrajectoryTracking-v1", steps=10, rounds=1)
     assert idle["step_ms_awake"] > 0 and idle["step_ms_after_sleep"] > 0 and idle["gap_ms"] == 0.5
 
 
@@ -132,8 +132,8 @@ def test_simulation_hashes_repeat_and_see_a_change():
     a, b = tick_streams(2.0), tick_streams(2.0)
     assert a == b and len(a["tick_q"]) == 16
     assert tick_streams(2.0, seed=2)["tick_q"] != a["tick_q"]  # other commands, other joints
-    assert random_stream("RoboScope/TargetTouch-v0", 10) == random_stream("RoboScope/TargetTouch-v0", 10)
-    assert random_stream("RoboScope/TargetTouch-v0", 11) != random_stream("RoboScope/TargetTouch-v0", 10)
+    assert random_stream("RoboScope/TargetTouch-v1", 10) == random_stream("RoboScope/TargetTouch-v1", 10)
+    assert random_stream("RoboScope/TargetTouch-v1", 11) != random_stream("RoboScope/TargetTouch-v1", 10)
 
 
 @pytest.mark.parametrize("args, said", [
@@ -174,9 +174,9 @@ def test_bench_teleop_takes_the_e_series_rate(tmp_path, monkeypatch):
 
     calls = []
     monkeypatch.setattr(teleop, "run_all", lambda *a, **k: calls.append(k))
-    r = CliRunner().invoke(app, ["bench", "teleop", "--rate", "500", "--task", "TargetTouch-v0", "--out", str(tmp_path / "o")])
+    r = CliRunner().invoke(app, ["bench", "teleop", "--rate", "500", "--task", "TargetTouch-v1", "--out", str(tmp_path / "o")])
     assert r.exit_code == 0, r.output
-    assert calls == [{"task": "TargetTouch-v0", "seconds": 20.0, "rate_hz": 500.0}] and (tmp_path / "o").is_dir()
+    assert calls == [{"task": "TargetTouch-v1", "seconds": 20.0, "rate_hz": 500.0}] and (tmp_path / "o").is_dir()
 
 
 def test_bench_mjwarp_without_mujoco_warp_says_how_to_install_it(tmp_path, monkeypatch):
@@ -204,7 +204,7 @@ def test_tick_budget_times_every_part_of_the_tick():
     time), counts the ticks it divides by, and states physics as 1.00 x physics."""
     from roboscope_gym.bench.env import TICK_PARTS, budget_table, tick_budget
 
-    b = tick_budget("RoboScope/PegTransfer-v0", steps=8, actions="random")
+    b = tick_budget("RoboScope/PegTransfer-v1", steps=8, actions="random")
     assert b["ticks"] == 8 * 5 and set(b["parts_us"]) == set(TICK_PARTS)
     assert all(b["parts_us"][k] > 0 for k in TICK_PARTS[:-1]), b["parts_us"]
     assert b["parts_x_physics"]["physics"] == pytest.approx(1.0)
@@ -220,7 +220,7 @@ def test_scaling_bench_times_every_configuration_in_each_round(tmp_path):
     """The env bench's scaling rounds on a tiny run (episodes of 5 steps: autoresets inside)."""
     from roboscope_gym.bench.env import SCALING_CONFIGS, _scaling, scaling_plot
 
-    res = _scaling("RoboScope/TrajectoryTracking-v0", 16, rounds=2, max_episode_steps=5)
+    res = _scaling("RoboScope/TrajectoryTracking-v1", 16, rounds=2, max_episode_steps=5)
     assert list(res["configs"]) == [name for name, *_ in SCALING_CONFIGS]
     for c in res["configs"].values():
         assert len(c["steps_per_s_per_round"]) == 2 and c["steps_per_s"] > 0

@@ -1,4 +1,4 @@
-"""The peg transfer's time bound (assessment/bounds.py) against a hand calculation, and the scripted
+"""The peg transfer's time bound (tasks/peg_transfer/bounds.py) against a hand calculation, and the scripted
 expert's measured time above it."""
 
 import math
@@ -6,8 +6,8 @@ import math
 import gymnasium as gym
 import pytest
 
-from roboscope_gym.assessment.bounds import jaw_stroke_to_grip, peg_transfer_time_bound, rest_to_rest_time
-from roboscope_gym.policies.experts import make_expert
+from roboscope_gym.tasks.peg_transfer.bounds import jaw_stroke_to_grip, peg_transfer_time_bound, rest_to_rest_time
+from roboscope_gym.tasks import make_expert
 
 
 def test_rest_to_rest_moves():
@@ -46,7 +46,7 @@ def test_the_full_task_adds_the_way_back_and_the_turn():
 
 
 def test_the_expert_takes_longer_than_the_bound():
-    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False})
+    env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 1, "round_trip": False})
     expert = make_expert("peg_transfer")
     u = env.unwrapped
     obs, info = env.reset(seed=7331)

@@ -150,7 +150,7 @@ def test_the_viewer_draws_the_see_through_box(monkeypatch):
     fake = FakeViewer()
     monkeypatch.setattr(base, "display_available", lambda: True)
     monkeypatch.setattr(mujoco.viewer, "launch_passive", lambda model, data: fake)
-    env = gym.make("RoboScope/TissuePress-v0", render_mode="human")
+    env = gym.make("RoboScope/TissuePress-v1", render_mode="human")
     env.reset(seed=0)
     env.render()
     assert fake.synced == 1
@@ -171,10 +171,10 @@ def _marker_pixels(u, body, camera="endoscope"):
 
 
 def test_trajectory_target_and_path_markers(monkeypatch):
-    from roboscope_gym.policies.experts import make_expert
-    from roboscope_gym.tasks import trajectory_tracking as tt
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.tasks.trajectory_tracking import task as tt
 
-    env = gym.make("RoboScope/TrajectoryTracking-v0", obs_type="pixels_agent_pos", cameras=("endoscope",))
+    env = gym.make("RoboScope/TrajectoryTracking-v1", obs_type="pixels_agent_pos", cameras=("endoscope",))
     u = env.unwrapped
     task, m, d = u.task, u.model, u.data
     for g in range(m.ngeom):
@@ -216,8 +216,9 @@ def _to_segment(x, p, q):
 def test_moving_markers_leave_the_physics_alone(monkeypatch):
     """The same episode with the markers moving and with them left where reset put them: the
     same joints, bit for bit."""
-    from roboscope_gym.policies.experts import make_expert
-    from roboscope_gym.tasks import tissue_press, trajectory_tracking
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.tasks.tissue_press.task import TissuePress
+    from roboscope_gym.tasks.trajectory_tracking.task import TrajectoryTracking
 
     def run(task_id):
         env = gym.make(task_id, obs_type="state")
@@ -233,8 +234,8 @@ def test_moving_markers_leave_the_physics_alone(monkeypatch):
         env.close()
         return np.array(out), mocap
 
-    for task_id, cls in (("RoboScope/TrajectoryTracking-v0", trajectory_tracking.TrajectoryTracking),
-                         ("RoboScope/TissuePress-v0", tissue_press.TissuePress)):
+    for task_id, cls in (("RoboScope/TrajectoryTracking-v1", TrajectoryTracking),
+                         ("RoboScope/TissuePress-v1", TissuePress)):
         moving, mocap_a = run(task_id)
         with monkeypatch.context() as mp:
             show = cls._show
@@ -253,10 +254,10 @@ def _then(reset, show):
 
 
 def test_tissue_press_depth_band_marks_each_pending_depth():
-    from roboscope_gym.policies.experts import make_expert
-    from roboscope_gym.tasks import tissue_press as tp
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.tasks.tissue_press import task as tp
 
-    env = gym.make("RoboScope/TissuePress-v0", obs_type="pixels_agent_pos", cameras=("endoscope", "stereo_left"))
+    env = gym.make("RoboScope/TissuePress-v1", obs_type="pixels_agent_pos", cameras=("endoscope", "stereo_left"))
     u = env.unwrapped
     task, m, d = u.task, u.model, u.data
     band = m.geom("depth_band").id
@@ -315,7 +316,7 @@ def test_fisheye_lens_puts_a_ray_theta_off_axis_at_radius_f_theta():
 def test_fisheye_endoscope_renders_through_the_env_and_the_render_thread():
     from roboscope_gym.recording.render_thread import RenderThread
 
-    env = gym.make("RoboScope/TrajectoryTracking-v0", obs_type="pixels", cameras=("endoscope_fisheye", "endoscope"),
+    env = gym.make("RoboScope/TrajectoryTracking-v1", obs_type="pixels", cameras=("endoscope_fisheye", "endoscope"),
                    image_size=(240, 320))
     obs, _ = env.reset(seed=1)
     u = env.unwrapped

@@ -8,12 +8,12 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import roboscope_gym  # noqa: F401  (registers the environments)
-from roboscope_gym.policies.experts import make_expert
+from roboscope_gym.tasks import make_expert
 from roboscope_gym.envs import ENV_IDS
 from roboscope_gym.envs.wrappers import make_flat
 from roboscope_gym.rcm.action import ActionError
 
-STATE_IDS = [i for i in ENV_IDS if not i.endswith("Goal-v0")]
+STATE_IDS = [i for i in ENV_IDS if not i.endswith("Goal-v1")]
 
 
 def test_every_task_is_registered_with_a_time_limit_at_its_cut_off():
@@ -48,7 +48,7 @@ def test_human_render_without_a_display_warns_instead_of_ending_the_process(monk
     # MuJoCo's viewer exits the whole process when GLFW finds no display
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    env = gym.make("RoboScope/TargetTouch-v0", render_mode="human")
+    env = gym.make("RoboScope/TargetTouch-v1", render_mode="human")
     env.reset(seed=0)
     with pytest.warns(RuntimeWarning, match="needs a display"):
         assert env.render() is None
@@ -70,7 +70,7 @@ def test_goal_env_works_with_her():
     from stable_baselines3 import SAC, HerReplayBuffer
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
-    env = gym.make("RoboScope/TargetTouchGoal-v0")
+    env = gym.make("RoboScope/TargetTouchGoal-v1")
     sb3_check(env.unwrapped, warn=True)  # Gymnasium 1.x wrappers do not forward compute_reward to the checker
     obs, _ = env.reset(seed=0)
     # vectorised compute_reward, as HER calls it
@@ -79,7 +79,7 @@ def test_goal_env_works_with_her():
     d[0] = a[0]
     r = env.unwrapped.compute_reward(a, d, [{}] * 5)
     assert r.shape == (5,) and r[0] == 0.0 and (r[1:] == -1.0).all()
-    short = gym.make("RoboScope/TargetTouchGoal-v0", max_episode_steps=10)
+    short = gym.make("RoboScope/TargetTouchGoal-v1", max_episode_steps=10)
     model = SAC("MultiInputPolicy", short, replay_buffer_class=HerReplayBuffer, learning_starts=25,
                 replay_buffer_kwargs={"n_sampled_goal": 2}, batch_size=8, train_freq=1, verbose=0)
     model.learn(40)  # trains: HER relabels goals with the env's compute_reward
@@ -87,7 +87,7 @@ def test_goal_env_works_with_her():
 
 def test_seeded_resets_and_steps_are_deterministic():
     def rollout(seed):
-        env = gym.make("RoboScope/TargetTouch-v0")
+        env = gym.make("RoboScope/TargetTouch-v1")
         obs, _ = env.reset(seed=seed)
         rng = np.random.default_rng(7)
         out = [np.concatenate([obs["agent_pos"], obs["environment_state"]])]
@@ -103,7 +103,7 @@ def test_seeded_resets_and_steps_are_deterministic():
 
 def test_vector_envs_run():
     for vec in (gym.vector.SyncVectorEnv, gym.vector.AsyncVectorEnv):
-        envs = vec([lambda: gym.make("RoboScope/TrajectoryTracking-v0") for _ in range(2)])
+        envs = vec([lambda: gym.make("RoboScope/TrajectoryTracking-v1") for _ in range(2)])
         obs, _ = envs.reset(seed=0)
         assert obs["agent_pos"].shape == (2, 14)
         for _ in range(3):
@@ -116,9 +116,9 @@ _FORK_AFTER_RENDER = """
 import gymnasium as gym, numpy as np
 import roboscope_gym
 kw = dict(obs_type="pixels_agent_pos", cameras=("endoscope",), image_size=(48, 64))
-one = gym.make("RoboScope/TrajectoryTracking-v0", **kw)
+one = gym.make("RoboScope/TrajectoryTracking-v1", **kw)
 obs, _ = one.reset(seed=0)  # the parent renders first: Mesa's state exists before the fork
-envs = gym.vector.AsyncVectorEnv([lambda: gym.make("RoboScope/TrajectoryTracking-v0", **kw)] * 2)  # fork
+envs = gym.vector.AsyncVectorEnv([lambda: gym.make("RoboScope/TrajectoryTracking-v1", **kw)] * 2)  # fork
 vobs, _ = envs.reset(seed=0)
 vobs, *_ = envs.step(np.zeros((2, 10), np.float32))
 assert vobs["pixels"]["endoscope"].shape == (2, 48, 64, 3) and vobs["pixels"]["endoscope"].any()
@@ -142,7 +142,7 @@ def test_pixel_vector_env_forked_after_the_parent_rendered():
 def test_sb3_subproc_vec_env_runs():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    envs = SubprocVecEnv([lambda: make_flat("RoboScope/TrajectoryTracking-v0") for _ in range(2)])
+    envs = SubprocVecEnv([lambda: make_flat("RoboScope/TrajectoryTracking-v1") for _ in range(2)])
     envs.reset()
     obs, r, done, info = envs.step(np.zeros((2, 10), np.float32))
     assert obs.shape[0] == 2 and np.isfinite(obs).all()
@@ -151,14 +151,14 @@ def test_sb3_subproc_vec_env_runs():
 
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="unknown task 'peg'; choose one of"):
-        gym.make("RoboScope/TargetTouch-v0", task="peg")
+        gym.make("RoboScope/TargetTouch-v1", task="peg")
     with pytest.raises(ValueError, match="unknown obs_type 'rgb'; choose one of"):
-        gym.make("RoboScope/TargetTouch-v0", obs_type="rgb")
+        gym.make("RoboScope/TargetTouch-v1", obs_type="rgb")
     with pytest.raises(ValueError, match="unknown camera"):
-        gym.make("RoboScope/TargetTouch-v0", obs_type="pixels", cameras=("ceiling",))
+        gym.make("RoboScope/TargetTouch-v1", obs_type="pixels", cameras=("ceiling",))
     with pytest.raises(ValueError, match="image_size"):
-        gym.make("RoboScope/TargetTouch-v0", obs_type="pixels", image_size=(2000, 2000))
-    env = gym.make("RoboScope/TargetTouch-v0")
+        gym.make("RoboScope/TargetTouch-v1", obs_type="pixels", image_size=(2000, 2000))
+    env = gym.make("RoboScope/TargetTouch-v1")
     env.reset(seed=0)
     with pytest.raises(ActionError, match=r"shape \(10,\)"):
         env.step(np.zeros(7))
@@ -169,7 +169,7 @@ def test_bad_input_is_named():
 
 
 def test_instability_truncates_with_a_reason():
-    env = gym.make("RoboScope/TargetTouch-v0")
+    env = gym.make("RoboScope/TargetTouch-v1")
     env.reset(seed=0)
     env.unwrapped.data.qvel[0] = 1e6  # an exploding contact, simulated
     obs, r, term, trunc, info = env.step(np.zeros(10))
@@ -178,7 +178,7 @@ def test_instability_truncates_with_a_reason():
 
 
 def test_pixels_observation():
-    env = gym.make("RoboScope/TargetTouch-v0", obs_type="pixels_agent_pos", cameras=("endoscope", "overview"),
+    env = gym.make("RoboScope/TargetTouch-v1", obs_type="pixels_agent_pos", cameras=("endoscope", "overview"),
                    image_size=(48, 64), render_mode="rgb_array")
     obs, _ = env.reset(seed=0)
     assert set(obs) == {"pixels", "agent_pos"}
@@ -189,11 +189,11 @@ def test_pixels_observation():
 
 
 @pytest.mark.parametrize("task, env_id, episodes", [
-    ("trajectory_tracking", "RoboScope/TrajectoryTracking-v0", 2),
-    ("target_touch", "RoboScope/TargetTouch-v0", 3),
-    ("target_reach", "RoboScope/TargetTouchGoal-v0", 3),
-    ("pattern_trace", "RoboScope/PatternTrace-v0", 1),
-    ("tissue_press", "RoboScope/TissuePress-v0", 2),
+    ("trajectory_tracking", "RoboScope/TrajectoryTracking-v1", 2),
+    ("target_touch", "RoboScope/TargetTouch-v1", 3),
+    ("target_reach", "RoboScope/TargetTouchGoal-v1", 3),
+    ("pattern_trace", "RoboScope/PatternTrace-v1", 1),
+    ("tissue_press", "RoboScope/TissuePress-v1", 2),
 ])
 def test_experts_succeed(task, env_id, episodes):
     env = gym.make(env_id)
@@ -209,7 +209,7 @@ def test_experts_succeed(task, env_id, episodes):
 
 
 def test_peg_transfer_expert_hands_off_and_places():
-    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False})
+    env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 1, "round_trip": False})
     expert = make_expert("peg_transfer")
     obs, info = env.reset(seed=3)
     expert.reset(env.unwrapped.view, env.unwrapped.task)
@@ -226,7 +226,7 @@ def test_peg_transfer_expert_hands_off_and_places():
 def test_envs_pickle():
     import pickle
 
-    for env_id in ("RoboScope/TissuePress-v0", "RoboScope/TargetTouchGoal-v0"):
+    for env_id in ("RoboScope/TissuePress-v1", "RoboScope/TargetTouchGoal-v1"):
         env = gym.make(env_id).unwrapped
         clone = pickle.loads(pickle.dumps(env))
         assert type(clone) is type(env) and clone.task_name == env.task_name
@@ -234,14 +234,14 @@ def test_envs_pickle():
 
 
 def test_lerobot_style_task_attributes():
-    env = gym.make("RoboScope/PegTransfer-v0")
+    env = gym.make("RoboScope/PegTransfer-v1")
     u = env.unwrapped
     assert u.task_name == "peg_transfer" and "peg" in u.task_description
     import warnings
 
     from lerobot.envs.utils import check_env_attributes_and_types
 
-    envs = gym.vector.SyncVectorEnv([lambda: gym.make("RoboScope/TissuePress-v0")])
+    envs = gym.vector.SyncVectorEnv([lambda: gym.make("RoboScope/TissuePress-v1")])
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # LeRobot warns if 'task' or 'task_description' is missing
         check_env_attributes_and_types(envs)
@@ -249,7 +249,7 @@ def test_lerobot_style_task_attributes():
 
 
 def test_e_series_control_rate():
-    env = gym.make("RoboScope/TissuePress-v0", control_rate_hz=500.0)
+    env = gym.make("RoboScope/TissuePress-v1", control_rate_hz=500.0)
     u = env.unwrapped
     assert u.ticks_per_step == 20 and u.twin.substeps == 1 and u.metadata["render_fps"] == 25
     assert u.model.opt.timestep == pytest.approx(0.002)  # physics follows the 2 ms control period
@@ -262,7 +262,7 @@ def test_e_series_control_rate():
             break
     assert info["is_success"]
     with pytest.raises(ValueError, match="whole multiple"):
-        gym.make("RoboScope/TissuePress-v0", control_rate_hz=130.0)
+        gym.make("RoboScope/TissuePress-v1", control_rate_hz=130.0)
 
 
 def test_renderer_sized_to_its_image_draws_the_same_pixels_and_leaves_the_model_alone():
@@ -270,7 +270,7 @@ def test_renderer_sized_to_its_image_draws_the_same_pixels_and_leaves_the_model_
 
     from roboscope_gym.model.cameras import make_renderer, render_cameras
 
-    env = gym.make("RoboScope/PegTransfer-v0", obs_type="pixels_agent_pos", cameras=("endoscope", "overview"),
+    env = gym.make("RoboScope/PegTransfer-v1", obs_type="pixels_agent_pos", cameras=("endoscope", "overview"),
                    image_size=(120, 160))
     obs, _ = env.reset(seed=1)
     u = env.unwrapped
@@ -294,7 +294,7 @@ def test_spinning_workers_give_the_default_workers_results():
     from roboscope_gym.envs.vector import make_async_vector_env
 
     def run(spin_s):
-        envs = make_async_vector_env("RoboScope/TrajectoryTracking-v0", 2, spin_s=spin_s, max_episode_steps=4)
+        envs = make_async_vector_env("RoboScope/TrajectoryTracking-v1", 2, spin_s=spin_s, max_episode_steps=4)
         obs, _ = envs.reset(seed=5)
         out = [obs["agent_pos"]]
         rng = np.random.default_rng(0)
@@ -308,7 +308,7 @@ def test_spinning_workers_give_the_default_workers_results():
     assert any(x.any() for x in a[3::3])  # a truncation happened
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
     # the worker pickles: spawned processes (a fresh interpreter each) run it too
-    envs = make_async_vector_env("RoboScope/TrajectoryTracking-v0", 2, vector_kwargs={"context": "spawn"})
+    envs = make_async_vector_env("RoboScope/TrajectoryTracking-v1", 2, vector_kwargs={"context": "spawn"})
     obs, _ = envs.reset(seed=5)
     assert np.array_equal(obs["agent_pos"], a[0])
     obs, *_ = envs.step(np.zeros((2, 10), np.float32))
@@ -333,7 +333,7 @@ def test_spinning_pipe_waits_awake_then_blocks():
     with pytest.raises(ValueError, match="spin_s must be"):
         SpinWorker(-1)
     with pytest.raises(ValueError, match="num_envs must be a positive integer"):
-        make_async_vector_env("RoboScope/TrajectoryTracking-v0", 0)
+        make_async_vector_env("RoboScope/TrajectoryTracking-v1", 0)
 
 
 # --- one clock ---------------------------------------------------------------------------------
@@ -341,7 +341,7 @@ def test_spinning_pipe_waits_awake_then_blocks():
 
 @pytest.mark.parametrize("control_hz, env_hz", [(125.0, 25.0), (125.0, 125.0), (500.0, 25.0), (500.0, 50.0)])
 def test_the_cut_off_is_in_seconds_at_every_rate(control_hz, env_hz):
-    env = gym.make("RoboScope/TargetTouchGoal-v0", control_rate_hz=control_hz, env_rate_hz=env_hz)
+    env = gym.make("RoboScope/TargetTouchGoal-v1", control_rate_hz=control_hz, env_rate_hz=env_hz)
     u = env.unwrapped
     assert u.ticks_per_step == round(control_hz / env_hz) and u.dt == pytest.approx(1 / env_hz)
     assert u.twin.control_dt == pytest.approx(1 / control_hz) and u.runtime.system.dt == pytest.approx(1 / control_hz)
@@ -363,7 +363,7 @@ def test_a_config_at_500_hz_runs_at_500_hz():
     from roboscope_gym.config import DEFAULT
 
     cfg = DEFAULT.with_rates(control_rate_hz=500.0)
-    env = gym.make("RoboScope/TissuePress-v0", cfg=cfg)
+    env = gym.make("RoboScope/TissuePress-v1", cfg=cfg)
     u = env.unwrapped
     assert u.cfg.control.rate_hz == 500.0 and u.ticks_per_step == 20 and u.twin.control_dt == pytest.approx(0.002)
     assert u.max_episode_steps == 60 * 25
@@ -373,7 +373,7 @@ def test_a_config_at_500_hz_runs_at_500_hz():
 def test_trajectory_tracking_keeps_its_timing_at_another_env_rate():
     durations = []
     for hz in (25.0, 125.0):
-        env = gym.make("RoboScope/TrajectoryTracking-v0", env_rate_hz=hz, task_kwargs={"shape": "cone", "arm": 0})
+        env = gym.make("RoboScope/TrajectoryTracking-v1", env_rate_hz=hz, task_kwargs={"shape": "cone", "arm": 0})
         env.reset(seed=0)
         t = env.unwrapped.task
         durations.append(len(t.targets) * env.unwrapped.dt)
@@ -392,20 +392,20 @@ def test_trajectory_tracking_keeps_its_timing_at_another_env_rate():
 ])
 def test_bad_rates_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        gym.make("RoboScope/TargetTouch-v0", **kwargs)
+        gym.make("RoboScope/TargetTouch-v1", **kwargs)
 
 
 # --- one speed, per tool -----------------------------------------------------------------------
 
 
 def test_speed_has_one_owner_and_one_range():
-    env = gym.make("RoboScope/TargetTouch-v0", speed=(0.3, 0.8))
+    env = gym.make("RoboScope/TargetTouch-v1", speed=(0.3, 0.8))
     u = env.unwrapped
     assert u.runtime.speeds == (np.float32(0.3), np.float32(0.8))
     assert (u.view.speed(0), u.view.speed(1)) == u.runtime.speeds == (u.runtime.system.speeds[0].value, u.runtime.system.speeds[1].value)
     for bad in (0.05, 1.5, (0.5, 0.0), float("nan"), (0.5, 0.5, 0.5), "slow"):
         with pytest.raises(ValueError, match=r"speed must be"):
-            gym.make("RoboScope/TargetTouch-v0", speed=bad)
+            gym.make("RoboScope/TargetTouch-v1", speed=bad)
     with pytest.raises(ValueError, match=r"\[0.1, 1.0\]"):
         u.runtime.set_speed(0.05)
     assert u.runtime.step_speed((20, -20)) == (1.0, np.float32(0.1))  # the speed keys stop at the range's ends
@@ -415,7 +415,7 @@ def test_speed_has_one_owner_and_one_range():
 def test_each_tool_moves_at_its_own_speed():
     moved = {}
     for speeds in ((0.2, 1.0), (1.0, 0.2)):
-        env = gym.make("RoboScope/TargetTouch-v0", speed=speeds)
+        env = gym.make("RoboScope/TargetTouch-v1", speed=speeds)
         env.reset(seed=0)
         u = env.unwrapped
         start = [u.tool_tip(0), u.tool_tip(1)]
@@ -431,7 +431,7 @@ def test_each_tool_moves_at_its_own_speed():
 
 def test_an_expert_succeeds_at_a_lower_speed_setting():
     """Experts scale their commands by the speed the system really runs at (the view's)."""
-    env = gym.make("RoboScope/TargetTouchGoal-v0", speed=0.5)
+    env = gym.make("RoboScope/TargetTouchGoal-v1", speed=0.5)
     expert = make_expert("target_reach")
     obs, _ = env.reset(seed=3)
     u = env.unwrapped
@@ -449,7 +449,7 @@ def test_an_expert_succeeds_at_a_lower_speed_setting():
 def test_safety_events_keep_their_level_tool_and_tick():
     from roboscope_gym.safety import SafetyEvent
 
-    env = gym.make("RoboScope/TargetTouch-v0")
+    env = gym.make("RoboScope/TargetTouch-v1")
     env.reset(seed=0)
     a = np.zeros(10)
     a[7] = 1.7  # out of range: clipped, and said so
@@ -491,7 +491,7 @@ class _TipBelow(__import__("roboscope_gym.safety", fromlist=["SafetyRule"]).Safe
 
 
 def test_a_users_rule_plugs_in_without_touching_the_env_or_the_guard():
-    env = gym.make("RoboScope/TargetTouch-v0", safety_rules=[_TipBelow(0.2)])  # every tip is below 20 cm
+    env = gym.make("RoboScope/TargetTouch-v1", safety_rules=[_TipBelow(0.2)])  # every tip is below 20 cm
     u = env.unwrapped
     rules = u.runtime.safety_rules
     assert rules[-1] == "watchdog" and "rcm" in rules and "tip_below" in rules
@@ -508,16 +508,16 @@ def test_a_users_rule_plugs_in_without_touching_the_env_or_the_guard():
     from roboscope_gym.safety.rules import RCMRule
 
     with pytest.raises(ValueError, match="distinct names"):
-        gym.make("RoboScope/TargetTouch-v0", safety_rules=[RCMRule()])
+        gym.make("RoboScope/TargetTouch-v1", safety_rules=[RCMRule()])
     with pytest.raises(TypeError, match="must be a SafetyRule"):
-        gym.make("RoboScope/TargetTouch-v0", safety_rules=[lambda ctx: None])
+        gym.make("RoboScope/TargetTouch-v1", safety_rules=[lambda ctx: None])
 
 
 # --- observations ------------------------------------------------------------------------------
 
 
 def test_observation_types_and_names():
-    env = gym.make("RoboScope/PegTransfer-v0", obs_type="pixels_agent_pos_state", image_size=(48, 64),
+    env = gym.make("RoboScope/PegTransfer-v1", obs_type="pixels_agent_pos_state", image_size=(48, 64),
                    cameras="endoscope", task_kwargs={"n_objects": 2})  # one camera by its name
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
@@ -539,17 +539,17 @@ def test_observation_types_and_names():
 def test_goal_env_state_and_pixels_and_sb3_check_on_the_made_env():
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
-    env = gym.make("RoboScope/TargetTouchGoal-v0", obs_type="state")  # used to raise a TypeError
+    env = gym.make("RoboScope/TargetTouchGoal-v1", obs_type="state")  # used to raise a TypeError
     sb3_check(env, warn=True)  # the made env, not env.unwrapped: compute_reward is reachable
     obs, _ = env.reset(seed=0)
     r = env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {})
     assert r == -1.0
-    px = gym.make("RoboScope/TargetTouchGoal-v0", obs_type="pixels", image_size=(48, 64), cameras=("endoscope", "overview"))
+    px = gym.make("RoboScope/TargetTouchGoal-v1", obs_type="pixels", image_size=(48, 64), cameras=("endoscope", "overview"))
     obs, _ = px.reset(seed=0)
     assert set(obs) == {"observation", "achieved_goal", "desired_goal", "pixels_endoscope", "pixels_overview"}
     assert px.observation_space.contains(obs) and obs["pixels_endoscope"].std() > 1
     with pytest.raises(ValueError, match="unknown obs_type 'pixels_agent_pos' for the goal env"):
-        gym.make("RoboScope/TargetTouchGoal-v0", obs_type="pixels_agent_pos")
+        gym.make("RoboScope/TargetTouchGoal-v1", obs_type="pixels_agent_pos")
     px.close()
     env.close()
 
@@ -568,7 +568,7 @@ def test_goal_env_state_and_pixels_and_sb3_check_on_the_made_env():
 ])
 def test_bad_env_arguments_get_a_clear_error(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        gym.make("RoboScope/TargetTouch-v0", obs_type="pixels", **kwargs)
+        gym.make("RoboScope/TargetTouch-v1", obs_type="pixels", **kwargs)
 
 
 def test_stepping_before_reset_is_a_clear_error():
@@ -576,7 +576,7 @@ def test_stepping_before_reset_is_a_clear_error():
 
     from roboscope_gym.runtime import ResetNeeded
 
-    u = gym.make("RoboScope/TargetTouch-v0").unwrapped
+    u = gym.make("RoboScope/TargetTouch-v1").unwrapped
     with pytest.raises(ResetNeeded, match=r"call reset\(\) before stepping"):
         u.step(np.zeros(10))
     u.reset(seed=0)
@@ -591,7 +591,7 @@ def test_stepping_before_reset_is_a_clear_error():
 
 
 def test_compute_reward_counts_a_nan_goal_as_a_miss():
-    env = gym.make("RoboScope/TargetTouchGoal-v0")
+    env = gym.make("RoboScope/TargetTouchGoal-v1")
     obs, _ = env.reset(seed=0)
     goal = obs["desired_goal"]
     nan = np.full(3, np.nan, np.float32)
@@ -611,14 +611,14 @@ def test_a_failed_first_reset_trips_gymnasiums_passive_checker_not_the_env():
     note). Without the checker, or in a fresh env, the env recovers from the failed reset."""
     from pathlib import Path
 
-    env = gym.make("RoboScope/TrajectoryTracking-v0")
+    env = gym.make("RoboScope/TrajectoryTracking-v1")
     with pytest.raises(gym.error.Error, match="Seed must be greater or equal to zero"):
         env.reset(seed=-1)
     env.reset(seed=0)
     with pytest.raises(TypeError, match="cannot unpack non-iterable NoneType"):
         env.step(np.zeros(10, np.float32))  # the checker's, upstream
     env.close()
-    env = gym.make("RoboScope/TrajectoryTracking-v0", disable_env_checker=True)
+    env = gym.make("RoboScope/TrajectoryTracking-v1", disable_env_checker=True)
     with pytest.raises(gym.error.Error):
         env.reset(seed=-1)
     obs, _ = env.reset(seed=0)

@@ -41,7 +41,7 @@ def test_task_tools_follow_the_task():
     assert RoboScopeEnv("trajectory_tracking", tools="task", task_kwargs={"arm": 1}).tool_ids == (1,)
     assert RoboScopeEnv("trajectory_tracking", tools="task").tool_ids == (0, 1)  # the tool is drawn per episode
     assert RoboScopeEnv("peg_transfer", tools="task").tool_ids == (0, 1)
-    goal = gym.make("RoboScope/TargetTouchGoal-v0", tools="task", velocities=True)
+    goal = gym.make("RoboScope/TargetTouchGoal-v1", tools="task", velocities=True)
     obs, _ = goal.reset(seed=0)
     assert goal.action_space.shape == (5,) and obs["observation"].shape == (6 + 1 + 6 + 3 + 3,)
     with pytest.raises(ValueError, match="unknown tools 'third'"):
@@ -88,7 +88,7 @@ def test_reward_is_the_sum_of_its_terms(task):
 
 
 def test_tracking_reward_still_points_at_the_target_far_away():
-    from roboscope_gym.tasks.trajectory_tracking import TrajectoryTracking
+    from roboscope_gym.tasks.trajectory_tracking.task import TrajectoryTracking
 
     env = RoboScopeEnv("trajectory_tracking", task_kwargs={"arm": 0, "shape": "cone"})
     env.reset(seed=0)
@@ -106,7 +106,7 @@ def test_tracking_reward_still_points_at_the_target_far_away():
 
 
 def test_reach_success_radius_is_the_curriculum_knob():
-    env = gym.make("RoboScope/TargetTouchGoal-v0", task_kwargs={"success_radius": 0.05})
+    env = gym.make("RoboScope/TargetTouchGoal-v1", task_kwargs={"success_radius": 0.05})
     _, info = env.reset(seed=0)
     task = env.unwrapped.task
     d = float(np.linalg.norm(env.unwrapped.tool_tip(0) - task.goal))
@@ -114,7 +114,7 @@ def test_reach_success_radius_is_the_curriculum_knob():
     assert (d <= 0.05) == term == info["is_success"] and r == (0.0 if term else -1.0)
     assert env.unwrapped.model.geom("goal").size[0] == pytest.approx(0.05)  # the marker shows the radius
     with pytest.raises(ValueError, match="success_radius must be"):
-        gym.make("RoboScope/TargetTouchGoal-v0", task_kwargs={"success_radius": 0.0})
+        gym.make("RoboScope/TargetTouchGoal-v1", task_kwargs={"success_radius": 0.0})
 
 
 def test_an_unpickled_env_views_itself():

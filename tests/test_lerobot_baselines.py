@@ -83,7 +83,7 @@ def test_a_state_only_checkpoint_evaluates_on_the_state_env_with_the_task_option
     from roboscope_gym.policies.evaluate import _checkpoint_agent, evaluate
 
     ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
-    env, act, reset = _checkpoint_agent("RoboScope/PegTransfer-v0", ckpt, PEG1)
+    env, act, reset = _checkpoint_agent("RoboScope/PegTransfer-v1", ckpt, PEG1)
     obs, _ = env.reset(seed=3)
     reset()
     assert set(obs) == {"agent_pos", "environment_state"}  # nothing rendered
@@ -116,7 +116,7 @@ def test_eval_checks_the_task_options_against_the_training_recording(tmp_path):
     assert r.exit_code == 2 and "a recording of peg_transfer, not target_touch" in r.output.replace("\n", " "), r.output
     r = runner.invoke(app, base + ["--task", "peg_transfer", "--task-kwargs", json.dumps(PEG1), "--out", str(tmp_path / "ev")])
     assert r.exit_code == 0, r.output
-    [out] = (tmp_path / "ev").glob("eval_PegTransfer-v0_*.json")
+    [out] = (tmp_path / "ev").glob("eval_PegTransfer-v1_*.json")
     assert json.loads(out.read_text())["task_kwargs"] == PEG1
     for bad, said in ((["--episode-time", "0"], "--episode-time must be a positive number"),
                       (["--task-kwargs", '{"n_objects": 9}'], "--task-kwargs")):

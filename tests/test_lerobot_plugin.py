@@ -72,26 +72,26 @@ def test_lerobot_discovers_the_installed_plugin_in_a_fresh_interpreter():
 # --- the config ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["PegTransfer-v0", "RoboScope/PegTransfer-v0", "peg_transfer"])
+@pytest.mark.parametrize("name", ["PegTransfer-v1", "RoboScope/PegTransfer-v1", "peg_transfer"])
 def test_a_task_is_named_by_its_id_with_or_without_namespace_or_by_its_registry_name(name):
     cfg = small(task=name, obs_type="state")
-    assert cfg.task == "PegTransfer-v0" and cfg.gym_id == "RoboScope/PegTransfer-v0"
+    assert cfg.task == "PegTransfer-v1" and cfg.gym_id == "RoboScope/PegTransfer-v1"
     assert cfg.task_name == "peg_transfer" and cfg.package_name == "roboscope_gym" and cfg.type == "roboscope"
-    assert Config().task == "PegTransfer-v0"  # the default
+    assert Config().task == "PegTransfer-v1"  # the default
 
 
 def test_unknown_and_goal_tasks_are_refused_with_what_to_give():
-    with pytest.raises(ValueError, match=r"unknown env.task 'Peg'; choose one of .*'PegTransfer-v0'.*peg_transfer"):
+    with pytest.raises(ValueError, match=r"unknown env.task 'Peg'; choose one of .*'PegTransfer-v1'.*peg_transfer"):
         small(task="Peg")
     with pytest.raises(ValueError, match="env.task is required"):
         small(task=None)
-    for goal in ("TargetTouchGoal-v0", "RoboScope/TargetTouchGoal-v0", "target_reach"):
-        with pytest.raises(ValueError, match=r"goal-conditioned.*--env.task=TargetTouch-v0.*roboscope eval --task target_reach"):
+    for goal in ("TargetTouchGoal-v1", "RoboScope/TargetTouchGoal-v1", "target_reach"):
+        with pytest.raises(ValueError, match=r"goal-conditioned.*--env.task=TargetTouch-v1.*roboscope eval --task target_reach"):
             small(task=goal)
 
 
 def test_fields_become_the_gym_kwargs_and_env_kwargs_reach_the_env():
-    cfg = Config(task="TargetTouch-v0", obs_type="pixels_agent_pos", cameras=["endoscope", "overview"],
+    cfg = Config(task="TargetTouch-v1", obs_type="pixels_agent_pos", cameras=["endoscope", "overview"],
                  observation_height=32, observation_width=40, episode_length=7,
                  env_kwargs={"speed": 0.5, "controller": "paper", "safety_stop": "penalty"})
     assert cfg.gym_kwargs == {"obs_type": "pixels_agent_pos", "render_mode": "rgb_array",
@@ -108,7 +108,7 @@ def test_fields_become_the_gym_kwargs_and_env_kwargs_reach_the_env():
     two = small(task="peg_transfer", obs_type="state", env_kwargs={"task_kwargs": {"n_objects": 2}})
     assert two.features["environment_state"].shape < small(task="peg_transfer", obs_type="state").features["environment_state"].shape
     # the learner's options: one tool (a 5-number action) with velocities in the state
-    one = small(task="TrajectoryTracking-v0", obs_type="state", env_kwargs={"tools": "left", "velocities": True})
+    one = small(task="TrajectoryTracking-v1", obs_type="state", env_kwargs={"tools": "left", "velocities": True})
     assert one.features["action"].shape == (5,) and one.features["agent_pos"].shape == (6 + 1 + 6 + 3,)
     # whatever else RoboScopeEnv takes goes to gym.make as it is (its own error for an unknown one)
     with pytest.raises(TypeError, match="no_such_option"):
@@ -123,9 +123,9 @@ def test_fields_become_the_gym_kwargs_and_env_kwargs_reach_the_env():
 
 
 def test_episode_length_is_the_task_cut_off_unless_given():
-    default = small(task="TargetTouch-v0", obs_type="state")
+    default = small(task="TargetTouch-v1", obs_type="state")
     assert "max_episode_steps" not in default.gym_kwargs
-    for cfg, steps in ((default, None), (small(task="TargetTouch-v0", obs_type="state", episode_length=12), 12)):
+    for cfg, steps in ((default, None), (small(task="TargetTouch-v1", obs_type="state", episode_length=12), 12)):
         vec = cfg.create_envs(n_envs=1)["roboscope"][0]
         cut_off = vec.envs[0].unwrapped.max_episode_steps  # the task's cut-off (s) times the step rate
         assert cut_off == 60 * DEFAULT.control.fps
@@ -178,7 +178,7 @@ def test_cli_forms_parse_and_the_config_pickles():
     cfg = draccus.parse(Cli, args=["--env.type=roboscope", "--env.task=target_touch", "--env.cameras=[endoscope,overview]",
                                    "--env.observation_height=48", "--env.observation_width=64",
                                    "--env.env_kwargs={speed: 0.5, task_kwargs: {}}", "--env.episode_length=7"]).env
-    assert isinstance(cfg, Config) and cfg.task == "TargetTouch-v0" and cfg.cameras == ["endoscope", "overview"]
+    assert isinstance(cfg, Config) and cfg.task == "TargetTouch-v1" and cfg.cameras == ["endoscope", "overview"]
     assert cfg.env_kwargs == {"speed": 0.5, "task_kwargs": {}} and cfg.episode_length == 7
     assert pickle.loads(pickle.dumps(cfg)) == cfg
 
@@ -186,7 +186,7 @@ def test_cli_forms_parse_and_the_config_pickles():
 def test_async_vector_envs_run_in_forkserver_workers():
     """lerobot-eval's default for a batch of envs: AsyncVectorEnv with the forkserver start method,
     each worker making its env from the pickled config."""
-    cfg = small(task="TargetTouch-v0", episode_length=3)
+    cfg = small(task="TargetTouch-v1", episode_length=3)
     vec = cfg.create_envs(n_envs=2, use_async_envs=True)["roboscope"][0]
     try:
         assert isinstance(vec, gym.vector.AsyncVectorEnv)
@@ -211,7 +211,7 @@ def test_async_vector_envs_run_in_forkserver_workers():
 def touch_demo(tmp_path_factory) -> Path:
     """Two 1 s expert episodes of TargetTouch, the endoscope at 48 x 64 (as `roboscope record`
     writes them)."""
-    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.teleop.devices.policy import expert_device
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     root = tmp_path_factory.mktemp("plugin") / "touch_demo"
@@ -256,7 +256,7 @@ TRAIN_FLAGS = ["--dataset.video_backend=pyav", "--policy.type=act", "--policy.de
                "--policy.n_action_steps=10", "--steps=2", "--batch_size=2", "--num_workers=0", "--log_freq=1",
                "--save_freq=2"]
 #: the env, at the recording's image size, with short episodes
-ENV_FLAGS = ["--env.type=roboscope", "--env.task=TargetTouch-v0", f"--env.observation_height={SMALL[0]}",
+ENV_FLAGS = ["--env.type=roboscope", "--env.task=TargetTouch-v1", f"--env.observation_height={SMALL[0]}",
              f"--env.observation_width={SMALL[1]}", "--env.episode_length=10"]
 
 
@@ -287,7 +287,7 @@ def test_lerobot_train_evaluates_in_the_env_and_lerobot_eval_runs_the_checkpoint
     assert len(videos) == 1 and _video_frame_shape(videos[0])[:2] == SMALL
     ckpt = out / "checkpoints" / "last" / "pretrained_model"
     train_cfg = json.loads((ckpt / "train_config.json").read_text())
-    assert train_cfg["env"]["type"] == "roboscope" and train_cfg["env"]["task"] == "TargetTouch-v0"
+    assert train_cfg["env"]["type"] == "roboscope" and train_cfg["env"]["task"] == "TargetTouch-v1"
     assert train_cfg["env"]["fps"] == 25
     inputs = json.loads((ckpt / "config.json").read_text())["input_features"]
     assert set(inputs) == {"observation.state", "observation.environment_state", "observation.images.endoscope"}
@@ -341,6 +341,6 @@ def test_readme_commands_are_the_tested_ones():
     assert ev["--policy.path"] == f"{flags['--output_dir']}/checkpoints/last/pretrained_model"
     for words in (train, evaluate):
         env = draccus.parse(Cli, args=[w for w in words if w.startswith("--env.")]).env
-        assert isinstance(env, Config) and env.task == "PegTransfer-v0"
+        assert isinstance(env, Config) and env.task == "PegTransfer-v1"
         rec = SessionConfig(task="peg_transfer", root=Path("unused"))  # what `roboscope record` records by default
         assert (tuple(env.cameras), (env.observation_height, env.observation_width)) == (rec.cameras, rec.image_size)

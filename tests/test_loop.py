@@ -231,7 +231,7 @@ def test_deferred_rendering_matches_rendering_at_the_time():
 
 
 def test_tool_forces_for_haptic_feedback_follow_the_contact():
-    from roboscope_gym.policies.experts import make_expert
+    from roboscope_gym.tasks import make_expert
 
     env = RoboScopeEnv("tissue_press")
     expert = make_expert("tissue_press")

@@ -24,7 +24,7 @@ def test_import_registers_every_env():
 
 _FRESH = """
 import gymnasium as gym
-env = gym.make("roboscope_gym:RoboScope/TargetTouch-v0")  # Gymnasium imports the module named before ':'
+env = gym.make("roboscope_gym:RoboScope/TargetTouch-v1")  # Gymnasium imports the module named before ':'
 obs, _ = env.reset(seed=0)
 assert obs["agent_pos"].shape == (14,)
 import sys
@@ -117,7 +117,7 @@ for env_id in roboscope_gym.ENV_IDS:
     obs, info = env.reset(seed=0)
     obs, r, term, trunc, info = env.step(env.action_space.sample())
     env.close()
-from roboscope_gym.policies.experts import make_expert
+from roboscope_gym.tasks import make_expert
 from roboscope_gym.tasks import make_task
 print("ok", len(roboscope_gym.ENV_IDS))
 """

@@ -11,16 +11,16 @@ from roboscope_gym.policies import evaluate
 
 
 def test_eval_takes_the_gym_id_and_writes_strict_json(tmp_path):
-    res = evaluate.run("TargetTouchGoal-v0", "expert", episodes=1, seed=0, out=tmp_path)
-    assert res["task"] == "target_reach" and res["env_id"] == "RoboScope/TargetTouchGoal-v0"
+    res = evaluate.run("TargetTouchGoal-v1", "expert", episodes=1, seed=0, out=tmp_path)
+    assert res["task"] == "target_reach" and res["env_id"] == "RoboScope/TargetTouchGoal-v1"
     assert res["success_rate"] == 1.0
-    path = tmp_path / "eval_TargetTouchGoal-v0_expert.json"
+    path = tmp_path / "eval_TargetTouchGoal-v1_expert.json"
     data = json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"{c}: not JSON"))
     assert data["episodes"] == 1 and data["episodes_detail"][0]["success"] is True
     # the expert never trips the measured safety rules; each episode says whether a stop ended it
     assert data["safety_stops"] == {} and data["episodes_detail"][0]["safety_stop"] == ""
     # the name, the namespaced id and the registry name are one task
-    assert evaluate.evaluate("RoboScope/TargetTouchGoal-v0", episodes=1)["task"] == "target_reach"
+    assert evaluate.evaluate("RoboScope/TargetTouchGoal-v1", episodes=1)["task"] == "target_reach"
     with pytest.raises(ValueError, match="unknown task 'Peg'; choose one of"):
         evaluate.evaluate("Peg", episodes=1)
 
@@ -390,7 +390,7 @@ def test_a_checkpoint_evaluates_on_the_goal_task(checkpoint):
     is the one its recordings come from (pixels and agent_pos), not the goal view."""
     from roboscope_gym.policies.evaluate import _checkpoint_agent
 
-    env, act, reset = _checkpoint_agent("RoboScope/TargetTouchGoal-v0", checkpoint)
+    env, act, reset = _checkpoint_agent("RoboScope/TargetTouchGoal-v1", checkpoint)
     obs, _ = env.reset(seed=0)
     reset()
     assert obs["pixels"]["endoscope"].shape == (*SMALL, 3) and obs["agent_pos"].shape == (14,)
@@ -418,6 +418,6 @@ def test_eval_refuses_a_bad_out_before_running_any_episode(tmp_path, monkeypatch
         assert r.exit_code == 2 and f"error: --out {out}" in r.output and said in r.output, r.output
     with pytest.raises(FileExistsError):  # the Python call checks before the work too
         evaluate.run("target_reach", "expert", 1, 0, tmp_path / "file")
-    (tmp_path / "res" / "eval_TargetTouchGoal-v0_expert.json").mkdir(parents=True)
+    (tmp_path / "res" / "eval_TargetTouchGoal-v1_expert.json").mkdir(parents=True)
     with pytest.raises(ValueError, match="is a folder: the results file cannot be written there"):
         evaluate.run("target_reach", "expert", 1, 0, tmp_path / "res")

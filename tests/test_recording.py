@@ -20,7 +20,7 @@ from roboscope_gym.recording.replay import replay_episode
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 from roboscope_gym.recording.video import video_backend
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, InputDevice
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 
 TASK = "trajectory_tracking"
 SMALL = (96, 128)
@@ -269,7 +269,7 @@ _CRASH_SCRIPT = textwrap.dedent("""
     import sys, time
     from pathlib import Path
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
-    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.teleop.devices.policy import expert_device
 
     root, marker = Path(sys.argv[1]), Path(sys.argv[2])
     cfg = SessionConfig(task="trajectory_tracking", root=root, episodes=10, device="expert", realtime=False,
@@ -378,7 +378,7 @@ def test_lerobot_train_runs_on_a_recorded_dataset(recorded, tmp_path):
     # `roboscope eval --policy <checkpoint>` builds its env from the checkpoint's inputs
     from roboscope_gym.policies.evaluate import _checkpoint_agent, evaluate
 
-    env, act, reset = _checkpoint_agent("RoboScope/TrajectoryTracking-v0", ckpt)
+    env, act, reset = _checkpoint_agent("RoboScope/TrajectoryTracking-v1", ckpt)
     obs, _ = env.reset(seed=0)
     reset()
     assert obs["pixels"]["endoscope"].shape == (*SMALL, 3)

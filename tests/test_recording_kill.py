@@ -24,7 +24,7 @@ from conftest import kill_9_at_marker
 
 import pytest
 
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.recording.dataset import EPISODE_META, DemoWriter, RecordingError, read_episode_info, recover
 from roboscope_gym.recording.replay import replay_episode
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
@@ -453,7 +453,7 @@ _KILL_SCRIPT = textwrap.dedent("""
     from pathlib import Path
     import pyarrow.parquet as pq
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
-    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.teleop.devices.policy import expert_device
 
     root, marker = Path(sys.argv[1]), Path(sys.argv[2])
     write_table = pq.ParquetWriter.write_table

@@ -13,12 +13,13 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+from dataclasses import replace
 from conftest import CHROMIUM, playwright_or_skip
 
 from roboscope_gym.assessment import report as R
 from roboscope_gym.assessment import scores as S
 from roboscope_gym.assessment.episode import load_episodes
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -127,7 +128,9 @@ def test_the_librarys_numbers_are_on_the_page(datasets, page):
 
 
 def test_a_task_without_a_reference_shows_raw_scores_and_says_why(datasets, tmp_path, monkeypatch):
-    monkeypatch.setattr(S, "REFERENCE_DIR", tmp_path / "none")
+    from roboscope_gym.tasks import REGISTRY
+
+    monkeypatch.setitem(REGISTRY, "tissue_press", replace(REGISTRY["tissue_press"], reference="not_made_yet.json"))
     rep = R.build_report(datasets[:1])
     assert rep.refs == {"tissue_press": None} and "no expert reference for tissue_press" in rep.ref_notes["tissue_press"]
     text = R.render_html(rep)

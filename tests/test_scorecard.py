@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dataclasses import replace
 
 from roboscope_gym.assessment import scorecard as SC
 from roboscope_gym.assessment.episode import Episode, load_episodes
 from roboscope_gym.assessment.metrics import episode_metrics, onsets
 from roboscope_gym.assessment.scores import load_reference, raw_score, score_episode
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.recording.dataset import EpisodeInfo, read_episode_info
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 from roboscope_gym.serialize import jsonable
@@ -85,8 +86,8 @@ def test_scorecard_figures_equal_the_librarys_on_the_saved_episodes(history):
         assert card.raw == pytest.approx(s.raw) and card.normalised == pytest.approx(s.normalised)
         assert card.passed == s.passed and card.proficiency_time_s == pytest.approx(s.proficiency_time_s)
         assert card.penalties == pytest.approx(s.penalties) and card.failing_errors == s.failing_errors
-        assert card.drops == m.get("drops", 0) and card.drops_outside_view == m.get("drops_outside_view", 0)
-        assert card.failed_grasps is None and "failed_grasps" not in m  # no grasping in this task
+        # the reach task adds no event count and no line of its own; no grasping in it
+        assert card.task_counts == {} and card.task_lines == [] and "failed_grasps" not in m
         assert card.safety_stops == m["safety_stops"]
         assert card.force_warnings == _warnings(ep, ("tool_force",))
         assert card.rcm_warnings == _warnings(ep, ("rcm_measured", "rcm"))
@@ -184,15 +185,19 @@ def test_warnings_are_events_per_tool_and_rcm_rules_count_together():
     ep = synthetic(n, safety={"tool_force": force, "rcm_measured": rcm_m, "rcm": rcm_c})
     card = SC.scorecard(ep, load_reference(TASK))
     assert card.force_warnings == 3 and card.rcm_warnings == 2
-    assert ("force warnings 3   RCM warnings 2", SC.YELLOW) in card.lines() and ("drops 0", SC.WHITE) in card.lines()
+    assert ("force warnings 3   RCM warnings 2", SC.YELLOW) in card.lines()
+    assert not any(t.startswith("drops") for t, _ in card.lines())  # the reach task has no drops to show
 
 
 def test_without_a_reference_the_card_says_so_instead_of_the_score(tmp_path, monkeypatch):
     from roboscope_gym.assessment import scores
     from roboscope_gym.recording.session import _reference
 
+    from roboscope_gym.tasks import REGISTRY
+
     assert _reference("peg_transfer") is not None
-    monkeypatch.setattr(scores, "REFERENCE_DIR", tmp_path)  # a task whose reference is not made yet
+    # a task whose reference is not made yet
+    monkeypatch.setitem(REGISTRY, "peg_transfer", replace(REGISTRY["peg_transfer"], reference="not_made_yet.json"))
     assert _reference("peg_transfer") is None
     ep = synthetic(50)
     card = SC.scorecard(ep, None)

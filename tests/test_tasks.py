@@ -15,7 +15,7 @@ def test_make_task_names_the_choices():
 
 
 def test_target_touch_counts_a_touch_only_within_the_radius():
-    env = gym.make("RoboScope/TargetTouch-v0", task_kwargs={"reward_type": "sparse"})
+    env = gym.make("RoboScope/TargetTouch-v1", task_kwargs={"reward_type": "sparse"})
     env.reset(seed=5)
     t = env.unwrapped.task
     assert t.active == 0
@@ -29,7 +29,7 @@ def test_target_touch_counts_a_touch_only_within_the_radius():
 
 
 def test_target_touch_dense_reward_grows_as_the_tip_nears():
-    env = gym.make("RoboScope/TargetTouch-v0")
+    env = gym.make("RoboScope/TargetTouch-v1")
     env.reset(seed=1)
     u = env.unwrapped
     t = u.task
@@ -40,7 +40,7 @@ def test_target_touch_dense_reward_grows_as_the_tip_nears():
 
 
 def test_trajectory_tracking_success_needs_a_small_rmse():
-    env = gym.make("RoboScope/TrajectoryTracking-v0")
+    env = gym.make("RoboScope/TrajectoryTracking-v1")
     env.reset(seed=0)
     u = env.unwrapped
     t = u.task
@@ -63,7 +63,7 @@ def test_goal_reward_is_vectorised():
 
 
 def test_tissue_press_hold_and_trace():
-    env = gym.make("RoboScope/TissuePress-v0", task_kwargs={"n_presses": 1, "arm": 0})
+    env = gym.make("RoboScope/TissuePress-v1", task_kwargs={"n_presses": 1, "arm": 0})
     env.reset(seed=0)
     u = env.unwrapped
     t = u.task
@@ -77,7 +77,7 @@ def test_tissue_press_hold_and_trace():
 
 
 def test_pattern_trace_scores_only_contact_in_the_band():
-    env = gym.make("RoboScope/PatternTrace-v0", task_kwargs={"arm": 0})
+    env = gym.make("RoboScope/PatternTrace-v1", task_kwargs={"arm": 0})
     env.reset(seed=0)
     u = env.unwrapped
     t = u.task
@@ -86,7 +86,7 @@ def test_pattern_trace_scores_only_contact_in_the_band():
 
 
 def test_peg_transfer_scene_and_drop_detection():
-    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 2, "round_trip": False})
+    env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 2, "round_trip": False})
     env.reset(seed=0)
     u = env.unwrapped
     t = u.task
@@ -109,9 +109,9 @@ def test_peg_transfer_scene_and_drop_detection():
 def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
     """The expert opens its jaws only to 0.26 rad for a fin and the jaws start closed: the single
     transfer is one grasp by each tool and no failed grasp (the start is not an attempt)."""
-    from roboscope_gym.policies.experts import make_expert
+    from roboscope_gym.tasks import make_expert
 
-    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False})
+    env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 1, "round_trip": False})
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
     t, expert = u.task, make_expert("peg_transfer")
@@ -123,7 +123,7 @@ def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
     assert t.success(u.view)
     assert (t.grasps, t.failed_grasps) == (2, 0)
     # a jaw closing on nothing, from open, is one failed grasp once judged
-    u2 = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False}).unwrapped
+    u2 = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 1, "round_trip": False}).unwrapped
     u2.reset(seed=0)
     a = np.zeros(10)
     for grasp, steps in ((-1.0, 15), (1.0, 25)):  # open (jaw command -1), then close (+1), in free space

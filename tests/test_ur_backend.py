@@ -36,7 +36,7 @@ def write_rig(tmp_path, name="rig.toml", clock="virtual", faults=(), **standin):
     return path
 
 
-def make(path, task="RoboScope/TargetTouch-v0", **kw):
+def make(path, task="RoboScope/TargetTouch-v1", **kw):
     return gym.make(task, backend="ur", rig=str(path), **kw)
 
 
@@ -60,8 +60,8 @@ def run_until_stop(env, steps=60, action=MOVE):
 
 def test_ur_env_has_the_sims_spaces_and_follows_the_twin(tmp_path):
     path = write_rig(tmp_path)
-    env = make(path, "RoboScope/PegTransfer-v0")
-    sim = gym.make("RoboScope/PegTransfer-v0")
+    env = make(path, "RoboScope/PegTransfer-v1")
+    sim = gym.make("RoboScope/PegTransfer-v1")
     try:
         assert env.action_space == sim.action_space and env.observation_space == sim.observation_space
         obs, _ = env.reset(seed=0)
@@ -182,11 +182,11 @@ def test_reset_returns_the_tools_through_their_ports_never_by_a_joint_move(tmp_p
 
 def test_backend_option_errors_name_the_problem(tmp_path):
     with pytest.raises(ValueError, match="needs rig="):
-        gym.make("RoboScope/TargetTouch-v0", backend="ur")
+        gym.make("RoboScope/TargetTouch-v1", backend="ur")
     with pytest.raises(ValueError, match="unknown backend 'robot'"):
-        gym.make("RoboScope/TargetTouch-v0", backend="robot")
+        gym.make("RoboScope/TargetTouch-v1", backend="robot")
     with pytest.raises(ValueError, match="rig= is for backend='ur'"):
-        gym.make("RoboScope/TargetTouch-v0", rig="rig.toml")
+        gym.make("RoboScope/TargetTouch-v1", rig="rig.toml")
     with pytest.raises(RigError, match="not found"):
         make(tmp_path / "missing.toml")
     with pytest.raises(ValueError, match="servo at 125 Hz"):

@@ -11,7 +11,7 @@ import pytest
 import roboscope_gym  # noqa: F401
 from roboscope_gym.envs.vector import BatchedVectorEnv, WorkerError, make_batched_vector_env
 
-ENV = "RoboScope/TrajectoryTracking-v0"
+ENV = "RoboScope/TrajectoryTracking-v1"
 
 
 def _fn(**kw):

@@ -23,7 +23,7 @@ def reference(task: str, episodes: int, first_seed: int, out: Path | None, data:
     """The expert reference of `task`: from the scripted experts (`episodes` seeds from
     `first_seed`) or from expert recordings `data`; written to `out` (default: the package's)."""
     from roboscope_gym.assessment.reference import make_reference
-    from roboscope_gym.assessment.scores import REFERENCE_DIR, reference_from_episodes
+    from roboscope_gym.assessment.scores import reference_from_episodes, shipped_reference_path
     from roboscope_gym.tasks import resolve_task_name
 
     console = Console()
@@ -32,7 +32,7 @@ def reference(task: str, episodes: int, first_seed: int, out: Path | None, data:
         eps = load_many(data, task=task)
         ref = reference_from_episodes(eps, ", ".join(str(d) for d in data),
                                       synthetic=all(bool((e.labels or {}).get("synthetic")) for e in eps))
-        path = Path(out) if out is not None else REFERENCE_DIR / f"{task}.json"
+        path = Path(out) if out is not None else shipped_reference_path(task)
         tmp = path.with_suffix(".json.tmp")
         tmp.write_text(ref.to_json() + "\n")
         tmp.replace(path)

@@ -7,8 +7,9 @@ SPARC and LDLJ with the parameters of their authors' reference implementation.
 
 `episode_metrics(episode)` computes every metric of an `assessment.episode.Episode` (from a
 recording or live): per tool (``<metric>.left``, ``<metric>.right``) and bimanual, with the
-forces, RCM errors, task events (drops, grasps, placements, touches) and safety events. `METRICS`
-describes each: unit, what it measures, whether lower is better, and its source.
+forces, RCM errors, grasps, safety events, and the counts of the task's own events (each task's
+spec names them: `tasks.spec.TaskSpec.events`). `METRICS` describes the generic ones, `describe`
+any: unit, what it measures, whether lower is better, and its source.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.signal import find_peaks
+
+from roboscope_gym.tasks import REGISTRY
 
 if TYPE_CHECKING:  # pragma: no cover
     from roboscope_gym.assessment.episode import Episode
@@ -259,14 +262,8 @@ METRICS: dict[str, Metric] = {
     "force_tissue_peak_N": Metric("N", "peak force on the tool from tissue, objects and the floor",
                                   source="Horeman 2010 (docs/safety.md)"),
     "force_tissue_over_s": Metric("s", "time the tissue force exceeds 5 N", source="threshold: docs/safety.md"),
-    "drops": Metric("-", "objects dropped (not on a peg)", source="FLS-guide"),
-    "drops_outside_view": Metric("-", "drops outside the endoscope's view (an FLS error)", source="FLS-guide"),
-    "grasp_attempts": Metric("-", "jaw closures (grasps and failed grasps)"),
+    "grasp_attempts": Metric("-", "jaw closures (grasps and failed grasps: the task events grasp and grasp_fail)"),
     "failed_grasps": Metric("-", "jaw closures that caught nothing"),
-    "placements": Metric("-", "objects placed on their target peg", lower_is_better=False),
-    "touches": Metric("-", "targets touched", lower_is_better=False),
-    "presses": Metric("-", "presses held at their depth", lower_is_better=False),
-    "band_exits": Metric("-", "times the tip left the pattern's band while in contact"),
     "safety_warnings": Metric("-", "safety-guard warnings (separate events, every rule)"),
     "safety_clips": Metric("-", "commands the guard limited (separate events)"),
     "safety_stops": Metric("-", "safety stops: the measured state broke a limit and the tools were halted "
@@ -280,15 +277,28 @@ PER_TOOL = ("path_length_m", "economy_of_motion", "depth_m", "mean_speed_m_s", "
 #: the rules that judge the measured state (`safety.measured`): their stop halts the tools; a
 #: stop of any other rule refuses one command before it is sent
 MEASURED_RULES = ("rcm_measured", "following", "joint_limit_measured", "tool_force")
-#: task event kind -> the metric that counts it
-EVENT_METRICS = {"drop": "drops", "drop_outside_view": "drops_outside_view", "place": "placements",
-                 "touch": "touches", "press": "presses", "band_exit": "band_exits"}
 
 
-def describe(name: str) -> Metric:
-    """The `Metric` of a metric name (with or without its ``.left``/``.right`` suffix)."""
+def task_metrics(task: str) -> dict[str, Metric]:
+    """The metrics `task` adds by its spec (`TaskSpec.events`: the count of each of its task
+    events), as `Metric`s; none for a task this package does not know (a dataset of another one)."""
+    spec = REGISTRY.get(task)
+    if spec is None:
+        return {}
+    return {m.name: Metric(m.unit, m.what, m.lower_is_better, m.source) for m in spec.events.values()}
+
+
+def describe(name: str, task: str | None = None) -> Metric:
+    """The `Metric` of a metric name (with or without its ``.left``/``.right`` suffix): a generic
+    one (`METRICS`), or one a task's spec adds (`task`'s, or any registered task's)."""
     base = name.rsplit(".", 1)[0] if name.endswith((".left", ".right")) else name
-    return METRICS[base]
+    if base in METRICS:
+        return METRICS[base]
+    for t in (task,) if task is not None else tuple(REGISTRY):
+        found = task_metrics(t).get(base)
+        if found is not None:
+            return found
+    raise KeyError(f"no metric {name!r} (generic, or of {'task ' + repr(task) if task else 'any task'})")
 
 
 def _smoothness(fn, speed, dt: float) -> float:
@@ -335,9 +345,11 @@ def episode_metrics(ep: Episode) -> dict[str, float]:
             out[f"failed_grasps.{tool}"] = float(fail[:, k].sum())
     out["bimanual_correlation"] = bimanual_correlation(*speeds)
     out["bimanual_moving_fraction"] = moving_fraction(*speeds)
+    spec = REGISTRY.get(ep.task)
+    counted = {kind: m.name for kind, m in spec.events.items()} if spec is not None else {}
     for kind, counts in ep.task_events.items():
-        if kind in EVENT_METRICS:
-            out[EVENT_METRICS[kind]] = float(counts.sum())
+        if kind in counted:
+            out[counted[kind]] = float(counts.sum())
     for tool in TOOLS:
         if f"grasp_attempts.{tool}" in out:
             out["grasp_attempts"] = out.get("grasp_attempts", 0.0) + out[f"grasp_attempts.{tool}"]

@@ -27,17 +27,19 @@ import numpy as np
 from roboscope_gym.assessment.episode import TOOLS, AssessmentError, Episode, load_many
 from roboscope_gym.assessment.metrics import FORCE_THRESHOLD_N, describe, episode_metrics
 from roboscope_gym.assessment.scores import (
-    FAIL_ON,
-    FLS_HAND,
     PROFICIENCY_MARGIN,
     Reference,
     Score,
     cutoff_of,
+    fail_on,
+    fls_hand,
     load_reference,
     raw_score,
     reference_from_episodes,
     score_episode,
 )
+from roboscope_gym.tasks import resolve_task_name, task_spec
+from roboscope_gym.tasks.spec import AttemptFacts, ReportSection, load
 
 LEVEL_NAMES = {1: "warn", 2: "clip", 3: "stop"}
 LEVEL_COLOURS = {1: "#d99a00", 2: "#e8590c", 3: "#c92a2a"}
@@ -45,11 +47,10 @@ TOOL_COLOURS = {"left": "#1f77b4", "right": "#d62728"}
 #: a displayed metric in m or m/s is shown in mm or mm/s
 DISPLAY_UNITS = {"m": ("mm", 1e3), "m/s": ("mm/s", 1e3)}
 NO_SCORER = "no scorer given"
-#: the words for the penalty causes and failing errors of `scores`
-CAUSE_WORDS = {"drops": "drops", "drops_outside_view": "drops outside the view", "failed_grasps": "failed grasps",
-               "band_exits": "band exits", "band_deviation": "off the band", "rcm_warnings": "RCM warnings",
-               "force_over_s": "force over 5 N", "safety_stops": "safety stops"}
-FAIL_WORDS = {"drops_outside_view": "drop outside the view", "safety_stops": "safety stop"}
+#: the words for the generic penalty causes and failing errors of `scores` (a task's own are in its
+#: spec: `TaskSpec.penalty_words`, `fail_words`)
+CAUSE_WORDS = {"rcm_warnings": "RCM warnings", "force_over_s": "force over 5 N", "safety_stops": "safety stops"}
+FAIL_WORDS = {"safety_stops": "safety stop"}
 VERDICT_ORDER = {"worse": 0, "better": 1, "in": 2, "n/a": 3}
 #: the measured RCM warning (SafetyConfig.rcm_measured_warn), drawn on the RCM plot
 RCM_WARN_MM = 0.5
@@ -228,8 +229,6 @@ def build_report(roots, trainee: str | None = None, task: str | None = None, ref
     shipped scripted experts' references); `scorer`: a learned scorer object (with ``predict`` and
     ``card``) or the path of a saved one. Every problem is an `AssessmentError`, raised before
     anything is written."""
-    from roboscope_gym.tasks import resolve_task_name
-
     if task is not None:
         try:
             task = resolve_task_name(task)
@@ -570,22 +569,24 @@ def _reference_html(task: str, ref: Reference | None, note: str, short: bool = F
 
 
 def _proficiency_html(g: Group) -> str:
-    hand = FLS_HAND.get(g.task)
+    hand = fls_hand(g.task)
+    words = {**FAIL_WORDS, **task_spec(g.task).fail_words}
     fls = (f"FLS by hand (for context only): cut-off {hand[0]:.0f} s, proficiency {hand[1]:.0f} s"
            if hand else "FLS by hand: no FLS figure for this task (not an FLS task)")
     if g.ref is None:
         rob = "Robot trainer: no proficiency time without a reference"
     else:
         rob = (f"Robot trainer: proficiency {g.ref.proficiency_time_s:.1f} s ({PROFICIENCY_MARGIN:g} &times; the "
-               f"reference's median {g.ref.time_s:.2f} s), finished with no {' and no '.join(FAIL_WORDS.get(e, e) for e in FAIL_ON)}")
+               f"reference's median {g.ref.time_s:.2f} s), finished with no {' and no '.join(words.get(e, e) for e in fail_on(g.task))}")
     return (f'<p data-proficiency="{_e(g.ref.proficiency_time_s if g.ref else "")}"><b>Pass / fail</b>: {rob}; '
             f'task cut-off {cutoff_of(g.task):.0f} s. <span class="muted">{_e(fls)}.</span></p>')
 
 
 def _scores_table(g: Group) -> str:
     causes = sorted({c for a in g.attempts for c in a.penalties})
+    words = {**CAUSE_WORDS, **task_spec(g.task).penalty_words}
     head = ["#", "episode", "recorded (UTC)", "finished", "time (s)", "raw (s)", "normalised (%)",
-            *[f"penalty: {CAUSE_WORDS.get(c, c)} (s)" for c in causes], "pass / fail", "learned scorer"]
+            *[f"penalty: {words.get(c, c)} (s)" for c in causes], "pass / fail", "learned scorer"]
     rows = []
     for a in g.attempts:
         key = a.ep.key
@@ -643,6 +644,27 @@ def _days_table(g: Group) -> str:
             '</th><th>mean time (s)</th><th>passes</th></tr>' + rows + "</table>")
 
 
+def _task_section_html(g: Group) -> str:
+    """The task's own section (its spec's `report_section` hook), a titled table; "" without one."""
+    hook = task_spec(g.task).report_section
+    if hook is None:
+        return ""
+    facts = [AttemptFacts(number=a.number, recorded_at=a.ep.recorded_at, success=a.ep.success,
+                          end_reason=a.ep.end_reason, task_metrics=dict(a.ep.task_metrics), metrics=dict(a.metrics),
+                          normalised=None if a.score is None else a.score.normalised, passed=a.passed)
+             for a in g.attempts]
+    sec = load(hook)(facts)
+    if not isinstance(sec, ReportSection):
+        raise TypeError(f"{hook} returned {type(sec).__name__}; a report section is a "
+                        "roboscope_gym.tasks.spec.ReportSection")
+    body = "".join("<tr>" + "".join(_cell(fmt(c) if isinstance(c, float) else str(c),
+                                          "num" if isinstance(c, int | float) else "") for c in row) + "</tr>"
+                   for row in sec.rows)
+    return (f'<h3>{_e(sec.title)}</h3><p class="muted">{_e(sec.note)}</p>'
+            f'<table class="task-section" id="task-{g.slug}"><tr>' + "".join(f"<th>{_e(c)}</th>" for c in sec.columns)
+            + "</tr>" + body + "</table>")
+
+
 def _group_html(g: Group) -> str:
     a = g.latest
     parts = [f'<section class="group" id="group-{g.slug}" data-trainee="{_e(g.trainee)}" data-task="{_e(g.task)}">',
@@ -654,7 +676,7 @@ def _group_html(g: Group) -> str:
              "<h3>Scores per attempt</h3>", _scores_table(g),
              "<h3>Progress across sessions and days</h3>",
              _plot(fig_progress(g), f"plot-progress-{g.slug}", "progress", trainee=g.trainee, task=g.task),
-             _days_table(g),
+             _days_table(g), _task_section_html(g),
              f"<h3>Latest attempt in detail: {_e(a.ep.key)} (attempt {a.number})</h3>",
              "<h3>Metrics against the expert band</h3>", _bands_table(g, a)]
     for other in g.attempts[:-1][::-1]:

@@ -3,8 +3,9 @@ during one.
 
 `scorecard(episode, reference, previous)` gives a `Scorecard` with the figures, each computed by
 the library (`episode_metrics`, `raw_score`, `score_episode`): time against the cut-off and the
-proficiency target, the score (raw and normalised, passed or not), drops, force and RCM warnings,
-failed grasps, and the change since the trainee's last attempt at the task. `Scorecard.lines()`
+proficiency target, the score (raw and normalised, passed or not), the task's own lines (its
+spec's `scorecard_lines` hook: the peg transfer's drops and failed grasps), force and RCM
+warnings, safety stops, and the change since the trainee's last attempt at the task. `Scorecard.lines()`
 is what the window draws; `Scorecard.assessment()` is the dict the recorder stores in the
 episode's metadata line (``assessment`` in meta/roboscope_episodes.jsonl), which is where the
 next attempt's card finds this one (`previous_attempt`).
@@ -15,7 +16,7 @@ RCM warnings are the measured ``rcm_measured`` and the command guard's ``rcm`` r
 (a tick with either counts once).
 
 Without an expert reference for the task (`load_reference` raises `AssessmentError`) the card
-still shows the time against the cut-off, drops and warnings, and says so instead of the score.
+still shows the time against the cut-off, the task's lines and the warnings, and says so instead of the score.
 """
 
 from __future__ import annotations
@@ -26,12 +27,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from roboscope_gym.assessment.episode import Episode
-from roboscope_gym.assessment.metrics import episode_metrics, warning_events
+from roboscope_gym.assessment.metrics import episode_metrics, task_metrics, warning_events
 from roboscope_gym.assessment.scores import Reference, cutoff_of, raw_score, score_episode
+from roboscope_gym.tasks import task_spec
+from roboscope_gym.tasks.spec import LINE_LEVELS, load
 
 Color = tuple[int, int, int]
 #: the card's colours (the window's palette, plus green for a pass)
 WHITE, GREY, YELLOW, GREEN, RED = (235, 235, 235), (160, 160, 160), (255, 210, 60), (90, 220, 110), (255, 90, 80)
+#: a task line's level (`TaskSpec.scorecard_lines`) -> its colour
+LEVEL_COLOUR = dict(zip(LINE_LEVELS, (WHITE, YELLOW, RED)))
 
 FORCE_RULES = ("tool_force",)
 RCM_RULES = ("rcm_measured", "rcm")
@@ -75,12 +80,13 @@ class Scorecard:
     cutoff_s: float
     raw: float  # cut-off - time - penalties (s), 0 when not finished (`raw_score`)
     penalties: dict[str, float]
-    drops: int
-    drops_outside_view: int
     force_warnings: int
     rcm_warnings: int
-    failed_grasps: int | None  # None: the task has no grasps
     safety_stops: int
+    #: the task's own lines (text, level: "ok", "warn" or "fail"; its spec's `scorecard_lines`)
+    task_lines: list[tuple[str, str]] = field(default_factory=list)
+    #: the counts of the task's own events (its spec's metrics) and the failed grasps, where it has them
+    task_counts: dict[str, int] = field(default_factory=dict)
     #: against the expert reference; None without one
     normalised: float | None = None
     passed: bool | None = None
@@ -102,9 +108,9 @@ class Scorecard:
         return {
             "raw": self.raw, "normalised": self.normalised, "passed": self.passed, "time_s": self.time_s,
             "cutoff_s": self.cutoff_s, "proficiency_time_s": self.proficiency_time_s, "success": self.success,
-            "penalties": dict(self.penalties), "drops": self.drops, "drops_outside_view": self.drops_outside_view,
+            "penalties": dict(self.penalties), **self.task_counts,
             "force_warnings": self.force_warnings, "rcm_warnings": self.rcm_warnings,
-            "failed_grasps": self.failed_grasps, "safety_stops": self.safety_stops,
+            "safety_stops": self.safety_stops,
             "failing_errors": list(self.failing_errors), "reference": self.reference,
         }
 
@@ -125,12 +131,7 @@ class Scorecard:
                 out.append(("fails on: " + ", ".join(e.replace("_", " ") for e in self.failing_errors), RED))
         else:
             out.append((NO_REFERENCE, GREY))
-        drops = f"drops {self.drops}"
-        if self.drops_outside_view:
-            drops += f" ({self.drops_outside_view} outside view)"
-        if self.failed_grasps is not None:
-            drops += f"   failed grasps {self.failed_grasps}"
-        out.append((drops, YELLOW if self.drops or self.failed_grasps else WHITE))
+        out.extend((text, LEVEL_COLOUR[level]) for text, level in self.task_lines)
         out.append((f"force warnings {self.force_warnings}   RCM warnings {self.rcm_warnings}",
                     YELLOW if self.force_warnings or self.rcm_warnings else WHITE))
         if self.safety_stops:
@@ -161,13 +162,19 @@ def scorecard(episode: Episode, reference: Reference | None, previous: dict | No
     ``assessment`` gives the deltas (the time from ``duration_s`` when it has none)."""
     m = metrics if metrics is not None else episode_metrics(episode)
     raw, pen = raw_score(episode, m)
+    hook = task_spec(episode.task).scorecard_lines
+    lines = [] if hook is None else list(load(hook)(dict(m)))
+    bad = [level for _, level in lines if level not in LINE_LEVELS]
+    if bad:
+        raise ValueError(f"{hook} gave the scorecard line level(s) {bad}; a level is one of {list(LINE_LEVELS)}")
+    counts = {k: int(m.get(k, 0)) for k in task_metrics(episode.task)}
+    if "failed_grasps" in m:
+        counts["failed_grasps"] = int(m["failed_grasps"])
     card = Scorecard(
         task=episode.task, trainee=episode.trainee, end_reason=episode.end_reason, success=episode.success,
         time_s=episode.duration_s, cutoff_s=cutoff_of(episode.task), raw=raw, penalties=pen,
-        drops=int(m.get("drops", 0)), drops_outside_view=int(m.get("drops_outside_view", 0)),
         force_warnings=warning_events(episode, FORCE_RULES), rcm_warnings=warning_events(episode, RCM_RULES),
-        failed_grasps=int(m["failed_grasps"]) if "failed_grasps" in m else None,
-        safety_stops=int(m.get("safety_stops", 0)),
+        safety_stops=int(m.get("safety_stops", 0)), task_lines=lines, task_counts=counts,
     )
     if reference is not None:
         s = score_episode(episode, reference, m)

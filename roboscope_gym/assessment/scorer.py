@@ -37,6 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, Episode
+from roboscope_gym.assessment.metrics import episode_metrics, task_metrics
+from roboscope_gym.assessment.scores import raw_score
 from roboscope_gym.rcm.action import ACTION_NAMES
 
 LEVELS = ("novice", "intermediate", "expert")
@@ -46,10 +48,15 @@ CHANNELS = tuple(f"{c}.{t}" for c in ("speed_m_s", "accel_m_s2", "axial_speed_m_
 #: (`command_features`), per tool where the metric is per tool
 SUMMARY_METRICS = ("path_length_m", "idle_time_s", "submovements", "ldlj", "sparc", "mean_speed_m_s",
                    "economy_of_motion", "force_tissue_peak_N", "force_tissue_over_s", "rcm_error_max_m")
-SUMMARY_EVENTS = ("failed_grasps", "drops", "placements", "touches", "presses", "safety_warnings", "safety_clips",
-                  "safety_stops")
+SUMMARY_EVENTS = ("failed_grasps", "safety_warnings", "safety_clips", "safety_stops")
 SUMMARY = (("log_time_s", "success", "raw_score_s") + tuple(f"{m}.{t}" for m in SUMMARY_METRICS for t in ("left", "right")) + SUMMARY_EVENTS
            + tuple(f"{c}.{t}" for c in ("command_tremor", "command_pause_fraction") for t in ("left", "right")))
+
+
+def summary_names(task: str) -> tuple[str, ...]:
+    """The episode-level inputs of a scorer of `task`: the generic ones (`SUMMARY`), then the counts
+    of the task's own events (its spec's metrics, `assessment.metrics.task_metrics`)."""
+    return SUMMARY + tuple(task_metrics(task))
 #: the physiological tremor band the command's power is measured in (Hz; the synthetic trainees'
 #: and the literature's 8-12 Hz, widened to 6 Hz for a tense hand)
 TREMOR_BAND = (6.0, 12.0)
@@ -88,17 +95,14 @@ def command_features(ep: Episode) -> dict[str, float]:
     return out
 
 
-def episode_summary(ep: Episode, m: dict[str, float] | None = None) -> np.ndarray:
-    """The episode-level inputs (`SUMMARY`), NaN where a metric does not apply."""
-    from roboscope_gym.assessment.metrics import episode_metrics
-
+def episode_summary(ep: Episode, m: dict[str, float] | None = None, names: tuple[str, ...] | None = None) -> np.ndarray:
+    """The episode-level inputs `names` (default: `summary_names` of the episode's task), NaN where
+    a metric does not apply."""
     m = dict(m if m is not None else episode_metrics(ep))
     m["log_time_s"] = math.log(max(ep.duration_s, 1e-3))
-    from roboscope_gym.assessment.scores import raw_score
-
     m["raw_score_s"] = raw_score(ep, m)[0]  # the FLS-style score: the baseline's input is the model's too
     m.update(command_features(ep))
-    return np.array([m.get(k, np.nan) for k in SUMMARY], np.float64)
+    return np.array([m.get(k, np.nan) for k in (names if names is not None else summary_names(ep.task))], np.float64)
 
 
 def labels_of(ep: Episode) -> tuple[int, float, str]:
@@ -198,7 +202,7 @@ class Scorer:
         with torch.inference_mode():
             for i in range(0, len(episodes), 16):
                 chunk = episodes[i : i + 16]
-                x, mask, d = _batch([episode_channels(e) for e in chunk], [episode_summary(e) for e in chunk], self.cfg)
+                x, mask, d = _batch([episode_channels(e) for e in chunk], [episode_summary(e, names=self.cfg.summary) for e in chunk], self.cfg)
                 logits, score = self.net(x, mask, d)
                 p = torch.softmax(logits, 1).numpy()
                 for k in range(len(chunk)):
@@ -251,12 +255,13 @@ def train(episodes: Sequence[Episode], cfg: ScorerConfig | None = None,
     if len(tasks) != 1:
         raise AssessmentError(f"a scorer is trained per task; these episodes are of {sorted(tasks)} (pick one with --task)")
     cfg.task = tasks.pop()
+    cfg.summary = summary_names(cfg.task)
     labels = [labels_of(e) for e in episodes]
     xs = [episode_channels(e) for e in episodes]
     allx = np.concatenate(xs)
     cfg.mean = allx.mean(0).tolist()
     cfg.std = np.maximum(allx.std(0), 1e-6).tolist()
-    summaries = [episode_summary(e) for e in episodes]
+    summaries = [episode_summary(e, names=cfg.summary) for e in episodes]
     sm = np.array(summaries)
     with warnings.catch_warnings():  # a metric that applies to no episode (NaN throughout): mean 0, std 1
         warnings.simplefilter("ignore", RuntimeWarning)

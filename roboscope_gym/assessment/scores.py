@@ -6,11 +6,12 @@ an expert reference, and pass / fail against a proficiency target.
 - **Normalised score** = raw / the expert reference's raw score × 100 (MISTELS: each task's score
   is divided by a reference's so that every task counts equally); 100 = the reference's median.
 - **Penalties** (s): FLS names the errors (a drop outside the view for the peg transfer, deviation
-  from the line for the pattern cut) but not, in what we read, seconds for each; the seconds
-  below (`PENALTIES`) are ours, chosen so that an error costs about what it costs a trainee to
-  redo it, and stated in docs/assessment.md.
+  from the line for the pattern cut) but not, in what we read, seconds for each; the seconds are
+  ours, chosen so that an error costs about what it costs a trainee to redo it, and stated in
+  docs/assessment.md: the generic ones below (`PENALTIES`: RCM warnings, force over 5 N, safety
+  stops), each task's own in its spec (`TaskSpec.penalties`, `extra_penalties`).
 - **Proficiency**: FLS's 48 s peg transfer is for hands; this trainer's tools are speed-limited
-  (a full PegTransfer cannot be done in much under the bound of `assessment.bounds`), so the
+  (a full PegTransfer cannot be done in much under the bound of `tasks.peg_transfer.bounds`), so the
   robot trainer's target is derived from the expert reference: `PROFICIENCY_MARGIN` × the
   reference's median time, with no error that FLS counts (`proficiency`). FLS's own hand
   figures are shown beside it, for context only.
@@ -29,8 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.assessment.episode import AssessmentError, Episode
+from roboscope_gym.assessment.episode import AssessmentError, Episode, LiveEpisode
 from roboscope_gym.assessment.metrics import describe, episode_metrics, warning_events
+from roboscope_gym.tasks import make_expert, resolve_task_name, task_class, task_spec
+from roboscope_gym.tasks.spec import load
 
 #: the robot trainer's proficiency time is this times the expert reference's median time (ours:
 #: the scripted expert knows every pose exactly and drives at the speed limit, without the
@@ -38,22 +41,26 @@ from roboscope_gym.assessment.metrics import describe, episode_metrics, warning_
 #: measured on expert surgeons on the real trainer)
 PROFICIENCY_MARGIN = 1.25
 
-#: FLS's figures by hand, for context (docs/fls.md): task -> (cut-off s, proficiency s)
-FLS_HAND = {"peg_transfer": (300.0, 48.0), "pattern_trace": (300.0, 98.0)}
-
-#: penalty seconds per unit of each metric (ours; docs/assessment.md)
+#: penalty seconds per unit of the generic metrics (ours; docs/assessment.md); a task's own are in
+#: its spec (`TaskSpec.penalties`)
 PENALTIES: dict[str, float] = {
-    "drops": 10.0,  # per object dropped on the board (picked up again: the time it costs)
-    "drops_outside_view": 30.0,  # per object lost outside the view (an FLS error: no pass)
-    "failed_grasps": 2.0,  # per jaw closure that caught nothing
-    "band_exits": 2.0,  # per exit from the pattern's band while in contact
-    "band_deviation": 100.0,  # times (1 - the task's in-band fraction), pattern_trace
     "rcm_warnings": 10.0,  # per RCM warning (shaft 0.5 mm off its pivot, measured)
     "force_over_s": 10.0,  # per second of tool force over 5 N (port or tissue)
     "safety_stops": 30.0,  # per safety stop
 }
-#: errors that fail a proficiency attempt whatever the time (FLS: a drop outside the view)
-FAIL_ON = ("drops_outside_view", "safety_stops")
+#: the generic error that fails a proficiency attempt whatever the time; a task adds its own
+#: (`TaskSpec.fail_on`: FLS's drop outside the view)
+FAIL_ON = ("safety_stops",)
+
+
+def fail_on(task: str) -> tuple[str, ...]:
+    """The errors that fail a proficiency attempt at `task`: the task's own, then the generic."""
+    return (*task_spec(task).fail_on, *FAIL_ON)
+
+
+def fls_hand(task: str) -> tuple[float, float] | None:
+    """FLS's (cut-off s, proficiency s) by hand for `task`, for context (docs/fls.md), or None."""
+    return task_spec(task).fls_hand
 
 
 @dataclass
@@ -86,23 +93,23 @@ class Reference:
         return cls(**d)
 
 
-REFERENCE_DIR = Path(__file__).with_name("reference")
-
-
 def cutoff_of(task: str) -> float:
-    from roboscope_gym.tasks import task_class
-
     return float(task_class(task).cutoff_time)
 
 
 def penalties(task: str, m: dict[str, float], ep: Episode | None = None) -> dict[str, float]:
-    """The penalty seconds of an episode's metrics `m` (`episode_metrics`), by cause."""
+    """The penalty seconds of an episode's metrics `m` (`episode_metrics`), by cause: the task's
+    own (its spec's counts times seconds, then safety stops, then its `extra_penalties` hook on the
+    episode's task metrics), the RCM warnings and the time over the force threshold."""
+    spec = task_spec(task)
     p = {}
-    for name in ("drops", "drops_outside_view", "failed_grasps", "band_exits", "safety_stops"):
+    for name, seconds in spec.penalties.items():
         if m.get(name):
-            p[name] = PENALTIES[name] * m[name]
-    if task == "pattern_trace" and ep is not None and "in_band_fraction" in ep.task_metrics:
-        p["band_deviation"] = PENALTIES["band_deviation"] * (1.0 - float(ep.task_metrics["in_band_fraction"]))
+            p[name] = seconds * m[name]
+    if m.get("safety_stops"):
+        p["safety_stops"] = PENALTIES["safety_stops"] * m["safety_stops"]
+    if spec.extra_penalties is not None and ep is not None:
+        p.update(load(spec.extra_penalties)(dict(m), dict(ep.task_metrics)))
     rcm = warning_events(ep, ("rcm_measured",)) if ep is not None else 0
     if rcm:
         p["rcm_warnings"] = PENALTIES["rcm_warnings"] * rcm
@@ -170,7 +177,7 @@ def score_episode(ep: Episode, ref: Reference, m: dict[str, float] | None = None
     m = m if m is not None else episode_metrics(ep)
     raw, pen = raw_score(ep, m)
     norm = 100.0 * raw / ref.raw_score if ref.raw_score > 0 else float("nan")
-    failing = [e for e in FAIL_ON if m.get(e)]
+    failing = [e for e in fail_on(ep.task) if m.get(e)]
     passed = bool(ep.success and ep.duration_s <= ref.proficiency_time_s and not failing)
     bands = {k: (float(m[k]), lo, hi, band_verdict(k, float(m[k]), (lo, hi)))
              for k, (lo, hi) in ref.bands.items() if k in m}
@@ -180,7 +187,7 @@ def score_episode(ep: Episode, ref: Reference, m: dict[str, float] | None = None
     return Score(task=ep.task, trainee=ep.trainee, episode=ep.key, success=ep.success, time_s=ep.duration_s,
                  cutoff_s=cutoff_of(ep.task), raw=raw, normalised=norm, penalties=pen,
                  proficiency_time_s=ref.proficiency_time_s, passed=passed, failing_errors=failing,
-                 fls_hand=FLS_HAND.get(ep.task), against_band=bands, metrics=m, recorded_at=ep.recorded_at,
+                 fls_hand=fls_hand(ep.task), against_band=bands, metrics=m, recorded_at=ep.recorded_at,
                  synthetic_reference=ref.synthetic)
 
 
@@ -216,13 +223,25 @@ def reference_from_episodes(episodes: list[Episode], source: str, synthetic: boo
                      task_kwargs=ok[0].task_kwargs or None)
 
 
+def shipped_reference_path(task: str) -> Path:
+    """Where `task`'s scripted-expert reference ships (`TaskSpec.reference`, beside its module):
+    what `load_reference` reads and `roboscope score reference` writes by default."""
+    p = task_spec(task).reference_path
+    if p is None:
+        raise AssessmentError(f"task {task} ships no expert reference (its spec's reference is None): give a file "
+                              "to write it to (--out)")
+    return p
+
+
 def load_reference(task: str, path: Path | None = None) -> Reference:
     """The reference of `task`: from `path` (a JSON written by `roboscope score reference`), or
-    the scripted experts' that ships with the package."""
-    from roboscope_gym.tasks import resolve_task_name
-
+    the scripted experts' that ships with the task (`TaskSpec.reference`, beside its module)."""
     task = resolve_task_name(task)
-    p = Path(path) if path is not None else REFERENCE_DIR / f"{task}.json"
+    p = Path(path) if path is not None else task_spec(task).reference_path
+    if p is None:
+        raise AssessmentError(f"no expert reference ships with {task}; make one with `roboscope score reference "
+                              f"--task {task} --out ref.json` (scripted experts) or from expert recordings, and give "
+                              "it with --reference")
     if not p.is_file():
         raise AssessmentError(f"no expert reference for {task} at {p}; make one with "
                               f"`roboscope score reference --task {task}` (scripted experts) or from expert recordings "
@@ -236,9 +255,7 @@ def load_reference(task: str, path: Path | None = None) -> Reference:
 def expert_episodes(task: str, seeds, progress=None, task_kwargs: dict | None = None) -> list[Episode]:
     """Run the task's scripted expert for each seed (state only, no camera) and keep each
     episode's measurements, as a recording of it would hold them."""
-    from roboscope_gym.assessment.episode import LiveEpisode
-    from roboscope_gym.envs.base import RoboScopeEnv
-    from roboscope_gym.policies.experts import make_expert
+    from roboscope_gym.envs.base import RoboScopeEnv  # the environments load only to run an expert
 
     env = RoboScopeEnv(task, obs_type="state", task_kwargs=task_kwargs)
     expert = make_expert(env.task_name)

@@ -3,7 +3,7 @@
 No human recordings exist yet, and a learned skill scorer needs labels. A synthetic subject is a
 seed with a persistent style: a true latent skill in [0, 1] and the `SkillFactors` drawn from it
 (`sample_subject`). A `SyntheticTrainee` wraps a task's scripted expert
-(`roboscope_gym.policies.experts`) and degrades its 10-number command, one factor at a time, before
+(`roboscope_gym.tasks.make_expert`) and degrades its 10-number command, one factor at a time, before
 it reaches the env; it acts only through the command, like any device. `synthetic_device` makes it
 a `PolicyDevice`, so the recorder records it exactly like a trainee, and `generate_dataset` records
 every subject of every level into one LeRobot dataset with the labels in each episode's line of
@@ -247,7 +247,7 @@ class SyntheticTrainee:
         self._ready = False
 
     def reset(self, view, task, episode_seed: int | None = 0) -> None:
-        from roboscope_gym.policies.experts import make_expert
+        from roboscope_gym.tasks import make_expert
 
         self.expert = self._fixed_expert if self._fixed_expert is not None else make_expert(task.name)
         self.expert.reset(view, task)
@@ -440,8 +440,9 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
     `SyntheticSubject.labels()`. Returns {"root", "subjects", "episodes": one row per episode
     (outcome, tip path length, smoothness, safety counts, wall time), "wall_s"};
     `on_episode(row)` is called after each saved episode."""
-    from roboscope_gym.assessment.metrics import ldlj, path_length_m, sparc, tip_speed
+    from roboscope_gym.assessment.metrics import ldlj, path_length_m, sparc, task_metrics, tip_speed
     from roboscope_gym.recording.dataset import check_destination
+    from roboscope_gym.tasks import resolve_task_name
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     if episodes_per_subject < 1:
@@ -453,6 +454,7 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
                          image_size=image_size, realtime=False, reset_time_s=0.0, episode_time_s=episode_time_s,
                          vcodec=vcodec, task_kwargs=task_kwargs)
     env = make_env(base)
+    counted = tuple(task_metrics(resolve_task_name(task)))
     rows: list[dict] = []
     t0 = time.perf_counter()
     try:
@@ -479,7 +481,8 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
                        "sparc": float(sparc(max(speeds, key=lambda s: float(np.sum(s))), env.dt)) if speeds else math.nan,
                        "ldlj": float(ldlj(max(speeds, key=lambda s: float(np.sum(s))), env.dt)) if speeds else math.nan,
                        "tremor_mm_s": band_rms(p, env.dt) if len(p) > 8 else math.nan,
-                       "drops": float(info.metrics.get("drops", 0.0)),
+                       # the task's own event counts (its spec's metrics) where its metrics report them
+                       "task_counts": {n: float(info.metrics[n]) for n in counted if n in info.metrics},
                        "pauses": sum(e[1] == "pause" for e in dev.trainee.events),
                        "grasp_faults": sum(e[1] in ("late_close", "slip") for e in dev.trainee.events),
                        "jaw_drops": sum(e[1] == "drop" for e in dev.trainee.events),
@@ -498,7 +501,8 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
 
 def level_summary(rows: list[dict], levels: tuple[str, ...] = SKILL_LEVELS) -> dict[str, dict]:
     """Per level: episodes, median duration (s), success rate, median tip path length (both tools,
-    m), median SPARC, drops, trainee faults and safety event counts (all episodes together)."""
+    m), median SPARC, the task's own counts (drops...), trainee faults and safety event counts (all
+    episodes together)."""
     out = {}
     for level in levels:
         rs = [r for r in rows if r["level"] == level]
@@ -513,7 +517,8 @@ def level_summary(rows: list[dict], levels: tuple[str, ...] = SKILL_LEVELS) -> d
             "median_ldlj": float(np.nanmedian([r["ldlj"] for r in rs])),
             "median_tremor_mm_s": float(np.nanmedian([r["tremor_mm_s"] for r in rs])),
             "end_reasons": {e: sum(r["end_reason"] == e for r in rs) for e in sorted({r["end_reason"] for r in rs})},
-            "drops": float(sum(r["drops"] for r in rs)),
+            "task_counts": {n: float(sum(r["task_counts"].get(n, 0.0) for r in rs))
+                            for n in dict.fromkeys(n for r in rs for n in r["task_counts"])},
             "pauses": int(sum(r["pauses"] for r in rs)),
             "grasp_faults": int(sum(r["grasp_faults"] for r in rs)),
             "safety_warn": int(sum(r["safety"]["warn"] for r in rs)),
@@ -563,19 +568,20 @@ def run_generate(task: str, root: Path, subjects_per_level: int, episodes_per_su
     console.print(t)
     levels = level_summary(summary["episodes"])
     t = Table(title=f"per level ({task})")
-    cols = ("level", "episodes", "time (s)", "success", "path (m)", "SPARC", "LDLJ", "tremor", "drops", "safety w/c/s",
+    counts = list(dict.fromkeys(n for v in levels.values() for n in v["task_counts"]))
+    cols = ("level", "episodes", "time (s)", "success", "path (m)", "SPARC", "LDLJ", "tremor", *counts, "safety w/c/s",
             "stopped", "wall (s)")
     for c in cols:
-        t.add_column(c, justify="left" if c == "level" else "right", no_wrap=True)
+        t.add_column(c.replace("_", " "), justify="left" if c == "level" else "right", no_wrap=True)
     for level, v in levels.items():
         t.add_row(level, str(v["episodes"]), f"{v['median_duration_s']:.1f}", f"{v['success_rate']:.0%}",
                   f"{v['median_path_length_m']:.3f}", f"{v['median_sparc']:.2f}", f"{v['median_ldlj']:.1f}",
-                  f"{v['median_tremor_mm_s']:.2f}", f"{v['drops']:.0f}",
+                  f"{v['median_tremor_mm_s']:.2f}", *(f"{v['task_counts'].get(n, 0.0):.0f}" for n in counts),
                   f"{v['safety_warn']}/{v['safety_clip']}/{v['safety_stop']}",
                   str(v["end_reasons"].get("safety_stop", 0)), f"{v['median_wall_s']:.1f}")
     console.print(t)
     console.print("time, path (both tools' tips), SPARC and LDLJ (the busier tool's tip speed; nearer 0 is smoother), "
-                  "tremor (RMS tip velocity in 6-12 Hz, mm/s): medians per episode; drops (the task's), safety events "
+                  "tremor (RMS tip velocity in 6-12 Hz, mm/s): medians per episode; the task's own counts, safety events "
                   "(warn/clip/stop per tick) and episodes stopped by a measured violation: totals; wall: median per episode")
     console.print(f"saved {len(summary['episodes'])} episode(s) to {root} in {summary['wall_s']:.0f} s; labels in "
                   f"{Path(root) / 'meta' / 'roboscope_episodes.jsonl'} (field 'labels')")

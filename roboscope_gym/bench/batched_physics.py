@@ -38,13 +38,13 @@ def _warp():
 
 
 def peg_transfer_model(seed: int = 0):
-    """(model, data): PegTransfer-v0's MuJoCo model and its data at the reset of `seed`."""
+    """(model, data): PegTransfer-v1's MuJoCo model and its data at the reset of `seed`."""
     import gymnasium as gym
     import mujoco
 
     import roboscope_gym  # noqa: F401  (registers the environments)
 
-    env = gym.make("RoboScope/PegTransfer-v0")
+    env = gym.make("RoboScope/PegTransfer-v1")
     env.reset(seed=seed)
     u = env.unwrapped
     m = u.model

@@ -36,7 +36,7 @@ def _driver(env, actions: str):
     """(policy(obs) -> action, restart()) for `env`: its task's scripted expert, or seeded uniform
     random actions (``"random"``)."""
     if actions == "expert":
-        from roboscope_gym.policies.experts import expert_device
+        from roboscope_gym.teleop.devices.policy import expert_device
 
         agent = expert_device(env.unwrapped)
         return agent.policy, agent.reset
@@ -123,7 +123,7 @@ TICK_PARTS = ("action check + targets", "controllers", "command guard", "servo r
               "measured guard", "task, reward, observation", "the rest")
 
 
-def tick_budget(env_id: str = "RoboScope/PegTransfer-v0", steps: int = 600, actions: str = "random") -> dict:
+def tick_budget(env_id: str = "RoboScope/PegTransfer-v1", steps: int = 600, actions: str = "random") -> dict:
     """What a control tick costs, part by part, in us per tick and as multiples of its physics:
     the env's own methods timed in place (each part's time less the parts inside it) while it runs
     `steps` steps of seeded uniform random actions (or its expert: ``actions="expert"``). The
@@ -479,7 +479,7 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
     from roboscope_gym.envs import ENV_IDS
 
     console = console or Console()
-    env_ids = env_ids or [i for i in ENV_IDS if not i.endswith("Goal-v0")]
+    env_ids = env_ids or [i for i in ENV_IDS if not i.endswith("Goal-v1")]
     rows = []
     with console.status("timing environments") as status:
         for env_id in env_ids:
@@ -505,7 +505,7 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
         budgets = []
         for actions in ("random", "expert"):
             status.update(f"PegTransfer: a control tick part by part, {actions} actions")
-            budgets.append(tick_budget("RoboScope/PegTransfer-v0", max(100, steps // 2), actions))
+            budgets.append(tick_budget("RoboScope/PegTransfer-v1", max(100, steps // 2), actions))
     console.print(env_table(rows))
     for b in budgets:
         console.print(budget_table(b))

@@ -1,5 +1,8 @@
-"""Gymnasium environments. `import roboscope_gym` registers ``RoboScope/<Task>-v0`` for every task
-(`roboscope_gym.registration`); `make_env` is their entry point."""
+"""Gymnasium environments. `import roboscope_gym` registers every task's Gymnasium id
+(`roboscope_gym.tasks.register_task`); `make_env` is their entry point: the env behind Gymnasium's
+`TimeLimit` at the task's cut-off in *seconds* (`max_episode_steps` is the cut-off times the env's
+own step rate, so an env made with ``env_rate_hz=50`` still ends at its cut-off; a step count fixed
+at registration could not follow the rate). `gym.make(id, max_episode_steps=N)` still cuts shorter."""
 
 from __future__ import annotations
 
@@ -11,8 +14,7 @@ from gymnasium.wrappers import TimeLimit
 from roboscope_gym.envs.base import OBS_TYPES, RoboScopeEnv
 from roboscope_gym.envs.goal import RoboScopeGoalEnv
 from roboscope_gym.envs.vector import BatchedVectorEnv, make_batched_vector_env
-from roboscope_gym.registration import ENV_IDS, register_envs
-from roboscope_gym.tasks import REGISTRY, resolve_task_name
+from roboscope_gym.tasks import ENV_IDS, REGISTRY, resolve_task_name
 
 
 class GoalTimeLimit(TimeLimit):
@@ -34,4 +36,4 @@ def make_env(task: str = "trajectory_tracking", **kwargs) -> gym.Env:
     return TimeLimit(env, env.max_episode_steps)
 
 
-__all__ = ["ENV_IDS", "OBS_TYPES", "BatchedVectorEnv", "GoalTimeLimit", "RoboScopeEnv", "RoboScopeGoalEnv", "make_batched_vector_env", "make_env", "register_envs"]
+__all__ = ["ENV_IDS", "OBS_TYPES", "BatchedVectorEnv", "GoalTimeLimit", "RoboScopeEnv", "RoboScopeGoalEnv", "make_batched_vector_env", "make_env"]

@@ -4,7 +4,7 @@ the same step (its final observation in `infos[i]["terminal_observation"]`, its 
 `reset_infos[i]`), `infos[i]["TimeLimit.truncated"]`, seeds and options taken at the next `reset`.
 
     from stable_baselines3 import PPO
-    venv = make_sb3_batched_vec_env("RoboScope/TargetTouch-v0", 8, num_workers=2)
+    venv = make_sb3_batched_vec_env("RoboScope/TargetTouch-v1", 8, num_workers=2)
     PPO("MultiInputPolicy", venv).learn(100_000)
 
 It is the `BatchedVectorEnv` (in Gymnasium's same-step autoreset mode) underneath, so each env's

@@ -11,8 +11,8 @@ a waiting worker keeps its core busy for at most `spin_s`, then sleeps as before
 that takes longer between steps (a policy update) costs little. Results are identical to the
 default worker's (tested). Use it where cores are few and steps short; elsewhere the default is fine.
 
-    envs = make_async_vector_env("RoboScope/PegTransfer-v0", 2)            # spinning workers
-    envs = gym.make_vec("RoboScope/PegTransfer-v0", 2, vectorization_mode="async",
+    envs = make_async_vector_env("RoboScope/PegTransfer-v1", 2)            # spinning workers
+    envs = gym.make_vec("RoboScope/PegTransfer-v1", 2, vectorization_mode="async",
                         vector_kwargs={"worker": SpinWorker()})            # the same through Gymnasium
 """
 
@@ -262,8 +262,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
     naming the worker and its envs and carrying the worker's traceback (`WorkerError` if it does
     not pickle), once every worker has answered, so the env stays usable (after a `reset`).
 
-        envs = BatchedVectorEnv([lambda: gym.make("RoboScope/PegTransfer-v0")] * 8, num_workers=2)
-        envs = make_batched_vector_env("RoboScope/PegTransfer-v0", 8, num_workers=2)   # the same
+        envs = BatchedVectorEnv([lambda: gym.make("RoboScope/PegTransfer-v1")] * 8, num_workers=2)
+        envs = make_batched_vector_env("RoboScope/PegTransfer-v1", 8, num_workers=2)   # the same
     """
 
     def __init__(self, env_fns, num_workers: int = 2, *, copy: bool = True, shared_memory: bool = True,

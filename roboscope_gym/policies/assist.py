@@ -123,7 +123,7 @@ class ExpertPolicy:
     name = "expert"
 
     def __init__(self, task: str):
-        from roboscope_gym.policies.experts import make_expert
+        from roboscope_gym.tasks import make_expert
 
         self.expert = make_expert(task)
         self._ready = False

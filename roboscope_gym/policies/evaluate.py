@@ -12,7 +12,7 @@ import numpy as np
 import roboscope_gym  # noqa: F401  (registers the environments)
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy
 from roboscope_gym.teleop.devices.policy import lerobot_policy_device
 

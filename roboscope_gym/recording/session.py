@@ -459,7 +459,7 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
 def open_device(name: str, env, window=None, policy_path: Path | None = None):
     """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys."""
     if name == "expert":
-        from roboscope_gym.policies.experts import expert_device
+        from roboscope_gym.teleop.devices.policy import expert_device
 
         return expert_device(env)
     if name == "policy":

@@ -1,63 +1,126 @@
-"""Standardized training tasks, one module each; `make_task(name)` builds one by name.
+"""Standardized training tasks, one folder each, registered by their specs.
 
-`REGISTRY` is the one list of tasks: name -> (Gymnasium id, "module:Class", kind). It names the
-classes as strings so that `import roboscope_gym` (which registers every environment, as
-gym-aloha does) stays light: a task's module is imported when the task is first made. Adding a
-task means adding its module here and one line in `REGISTRY`; the environment does not change.
+A task is one folder (package) of this one, ``<name>/``, whose ``__init__.py`` holds its ``SPEC``
+(`tasks.spec.TaskSpec`: its Gymnasium id, its classes, its assessment hooks, its version history);
+every folder here is found and registered when this package is imported (`import roboscope_gym`
+does, as gym-aloha registers its envs), and a task from elsewhere (a test's, a user's) is added
+with `register_task(spec)`. Registration is cheap: a spec names its classes as strings, so a task's
+code is imported when the task is first made. Adding a task touches nothing outside its folder.
 """
 
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, NamedTuple
+import pkgutil
+from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # pragma: no cover
+import gymnasium as gym
+
+from roboscope_gym.tasks.spec import TaskSpec, load
+
+if TYPE_CHECKING:  # pragma: no cover (types only: the classes load with their task)
     from roboscope_gym.tasks.base import Task
+    from roboscope_gym.tasks.expert import Expert
+
+#: registry name -> its spec, in the order registered
+REGISTRY: dict[str, TaskSpec] = {}
+#: the entry point every task's Gymnasium id is registered with (a string: the environments load on
+#: the first `gym.make`); it puts Gymnasium's `TimeLimit` on the env at the task's cut-off in seconds
+ENTRY_POINT = "roboscope_gym.envs:make_env"
 
 
-class TaskEntry(NamedTuple):
-    gym_id: str
-    cls: str  # "module:Class"
-    #: "plain" -> `RoboScopeEnv`; "goal" -> `RoboScopeGoalEnv` (achieved / desired goal, for HER)
-    kind: str = "plain"
+def register_task(spec: TaskSpec) -> TaskSpec:
+    """Register `spec`: its name for `make_task` and the rest of the package, its Gymnasium id for
+    `gym.make` (the goal kind without the passive checker and order-enforcing wrappers: Gymnasium
+    1.x wrappers do not forward `compute_reward`, which HER and SB3's check_env call). The same
+    spec again is a no-op; another spec of a name or id already taken is a `ValueError`."""
+    if not isinstance(spec, TaskSpec):
+        raise TypeError(f"register_task takes a roboscope_gym.tasks.spec.TaskSpec, got {type(spec).__name__}")
+    old = REGISTRY.get(spec.name)
+    if old is not None:
+        if old == spec:
+            return old
+        raise ValueError(f"a task named {spec.name!r} is registered already ({old.gym_id}, {old.task}); "
+                         "give yours another name")
+    taken = [s.name for s in REGISTRY.values() if _family(s.gym_id) == _family(spec.gym_id)]
+    if taken:
+        raise ValueError(f"Gymnasium id {spec.gym_id} is a version of task {taken[0]!r}'s "
+                         f"{REGISTRY[taken[0]].gym_id}: give the task another id")
+    REGISTRY[spec.name] = spec
+    if spec.gym_id not in gym.registry:
+        goal = spec.kind == "goal"
+        gym.register(id=spec.gym_id, entry_point=ENTRY_POINT, kwargs={"task": spec.name},
+                     disable_env_checker=goal, order_enforce=not goal)
+    return spec
 
 
-REGISTRY: dict[str, TaskEntry] = {
-    "trajectory_tracking": TaskEntry("RoboScope/TrajectoryTracking-v0", "roboscope_gym.tasks.trajectory_tracking:TrajectoryTracking"),
-    "target_touch": TaskEntry("RoboScope/TargetTouch-v0", "roboscope_gym.tasks.target_touch:TargetTouch"),
-    "target_reach": TaskEntry("RoboScope/TargetTouchGoal-v0", "roboscope_gym.tasks.target_touch:TargetReach", "goal"),
-    "pattern_trace": TaskEntry("RoboScope/PatternTrace-v0", "roboscope_gym.tasks.pattern_trace:PatternTrace"),
-    "tissue_press": TaskEntry("RoboScope/TissuePress-v0", "roboscope_gym.tasks.tissue_press:TissuePress"),
-    "peg_transfer": TaskEntry("RoboScope/PegTransfer-v0", "roboscope_gym.tasks.peg_transfer:PegTransfer"),
-}
-#: Gymnasium id (with or without the "RoboScope/" namespace) -> task name
-BY_GYM_ID: dict[str, str] = {e.gym_id: n for n, e in REGISTRY.items()} | {
-    e.gym_id.split("/", 1)[1]: n for n, e in REGISTRY.items()
-}
+def _family(gym_id: str) -> str:
+    """A Gymnasium id without its version ("RoboScope/PegTransfer")."""
+    return gym_id.rsplit("-v", 1)[0]
 
 
-def task_class(name: str) -> type[Task]:
-    """The task class called `name` (a registry name, or its Gymnasium id)."""
-    key = resolve_task_name(name)
-    module, _, attr = REGISTRY[key].cls.partition(":")
-    return getattr(importlib.import_module(module), attr)
+def _register_folders() -> None:
+    """Every task folder of this package, in name order."""
+    for m in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
+        if m.ispkg:
+            register_task(importlib.import_module(f"{__name__}.{m.name}").SPEC)
+
+
+def env_ids() -> list[str]:
+    """Every registered task's Gymnasium id."""
+    return [s.gym_id for s in REGISTRY.values()]
 
 
 def resolve_task_name(name: str) -> str:
-    """A registry name from a name or a Gymnasium id ("peg_transfer", "PegTransfer-v0" and
-    "RoboScope/PegTransfer-v0" are the same task); a clear error for anything else."""
+    """A registry name from a name or a Gymnasium id ("peg_transfer", "PegTransfer-v1" and
+    "RoboScope/PegTransfer-v1" are the same task); a clear error for anything else, and for an
+    older version of a task (with its current id)."""
     if not isinstance(name, str):
         raise ValueError(f"a task is named by a string; got {name!r} ({type(name).__name__})")
     if name in REGISTRY:
         return name
-    if name in BY_GYM_ID:
-        return BY_GYM_ID[name]
+    for spec in REGISTRY.values():
+        if name in (spec.gym_id, spec.gym_id.split("/", 1)[1]):
+            return spec.name
+    for spec in REGISTRY.values():
+        family = _family(spec.gym_id)
+        if _family(name) in (family, family.split("/", 1)[1]):
+            raise ValueError(f"{name} is not this package's version of the task: {spec.name!r} is {spec.gym_id} "
+                             "now (its version history says what changed: the task's docs page)")
     raise ValueError(f"unknown task {name!r}; choose one of {sorted(REGISTRY)} "
-                     f"(or their Gymnasium ids {sorted(e.gym_id for e in REGISTRY.values())})")
+                     f"(or their Gymnasium ids {sorted(s.gym_id for s in REGISTRY.values())})")
+
+
+def task_spec(name: str) -> TaskSpec:
+    """The spec of the task called `name` (a registry name, or its Gymnasium id)."""
+    return REGISTRY[resolve_task_name(name)]
+
+
+def task_class(name: str) -> type[Task]:
+    """The `Task` class of the task called `name` (a registry name, or its Gymnasium id)."""
+    spec = task_spec(name)
+    cls = load(spec.task)
+    if getattr(cls, "name", None) != spec.name:
+        raise ValueError(f"{spec.task} is named {getattr(cls, 'name', None)!r}; its spec names it {spec.name!r}")
+    return cls
 
 
 def make_task(name: str, **kwargs) -> Task:
     return task_class(name)(**kwargs)
 
 
-__all__ = ["BY_GYM_ID", "REGISTRY", "TaskEntry", "make_task", "resolve_task_name", "task_class"]
+def make_expert(name: str) -> Expert:
+    """The scripted expert of the task called `name` (`TaskSpec.expert`), made afresh."""
+    spec = task_spec(name)
+    if spec.expert is None:
+        with_one = sorted(s.name for s in REGISTRY.values() if s.expert is not None)
+        raise ValueError(f"no scripted expert for task {spec.name!r}; experts exist for {with_one}")
+    return load(spec.expert)()
+
+
+_register_folders()
+#: the Gymnasium ids of the package's own tasks
+ENV_IDS: list[str] = env_ids()
+
+__all__ = ["ENV_IDS", "REGISTRY", "TaskSpec", "env_ids", "make_expert", "make_task", "register_task",
+           "resolve_task_name", "task_class", "task_spec"]

@@ -7,8 +7,8 @@ the controller, the guard or the backend. The environment implements the view
 (`roboscope_gym.envs.base.EnvView`); nothing here imports the environment, so the import graph
 has no circle (envs -> tasks -> model, config).
 
-Adding a task means adding a module here and a line in `roboscope_gym.tasks.REGISTRY`; the
-environment does not change.
+A task is one folder of `roboscope_gym.tasks` (its `Task` here, its expert, its assessment hooks
+and reference, registered by its `tasks.spec.TaskSpec`); the environment does not change.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ class TaskView(Protocol):
 
 
 class Task(ABC):
-    #: registry name (`roboscope_gym.tasks.REGISTRY` gives its Gymnasium id)
+    #: registry name (its spec's: `roboscope_gym.tasks.task_spec(name)` gives its Gymnasium id)
     name: ClassVar[str]
     #: the instruction given to a trainee or a language-conditioned policy
     description: ClassVar[str]
@@ -81,7 +81,9 @@ class Task(ABC):
     #: (the env's `max_episode_steps` is this times its step rate)
     cutoff_time: ClassVar[float]
     #: the kinds of task event this task reports (`emit`): what a recording stores per frame
-    #: (``task_event.<kind>``, a count per tool) and the skill metrics count
+    #: (``task_event.<kind>``, a count per tool) and the skill metrics count (the spec's `events`
+    #: name the metric of each kind; a task with jaw grasps reports "grasp" and "grasp_fail", which
+    #: the assessment counts per tool as grasp attempts and failed grasps)
     event_kinds: ClassVar[tuple[str, ...]] = ()
 
     def emit(self, kind: str, arm: int) -> None:

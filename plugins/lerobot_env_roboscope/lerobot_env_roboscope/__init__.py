@@ -57,7 +57,7 @@ def _task_name(task: str | None) -> str:
         raise ValueError(
             f"env.task {task!r} is the goal-conditioned view of the reach task ({REGISTRY[name].gym_id}: "
             "observation / achieved_goal / desired_goal, for HER), which LeRobot's policies do not read. "
-            "Use --env.task=TargetTouch-v0 (the touch task, LeRobot's observation), or evaluate a checkpoint "
+            "Use --env.task=TargetTouch-v1 (the touch task, LeRobot's observation), or evaluate a checkpoint "
             "on the reach task with `roboscope eval --task target_reach --policy <pretrained_model>`, which runs "
             "it in the plain env (pixels and agent_pos)")
     return name
@@ -72,8 +72,8 @@ def _choices() -> list[str]:
 class RoboScopeEnvConfig(EnvConfig):
     """One roboscope-gym task as a LeRobot env (``--env.type=roboscope``).
 
-    - `task`: ``PegTransfer-v0``, ``RoboScope/PegTransfer-v0`` or ``peg_transfer`` (any task but the
-      goal view ``TargetTouchGoal-v0``); stored as the Gymnasium id without the namespace.
+    - `task`: ``PegTransfer-v1``, ``RoboScope/PegTransfer-v1`` or ``peg_transfer`` (any task but the
+      goal view ``TargetTouchGoal-v1``); stored as the Gymnasium id without the namespace.
     - `fps`: the env's step rate (25 Hz by default), read from the env (``metadata["render_fps"]``):
       left unset it is filled in; given, it must be that rate (change the rate with
       ``env_kwargs: {env_rate_hz: ...}``).
@@ -88,7 +88,7 @@ class RoboScopeEnvConfig(EnvConfig):
       ``controller``, ``env_rate_hz``, ...), passed to ``gym.make`` as they are.
     """
 
-    task: str | None = "PegTransfer-v0"
+    task: str | None = "PegTransfer-v1"
     fps: int | None = None
     episode_length: int | None = None
     obs_type: str = "pixels_agent_pos_state"

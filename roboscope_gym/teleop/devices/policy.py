@@ -1,4 +1,5 @@
-"""The policy device: a scripted expert or a trained policy driving the same loop as a trainee.
+"""The policy device: a scripted expert (`expert_device`) or a trained policy (`lerobot_policy_device`)
+driving the same loop as a trainee.
 
 The policy acts at the environment rate (25 Hz) on the observation the loop hands over after each
 step (`InputDevice.observe`); its action is held for the step's control ticks, as `env.step` holds
@@ -13,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from roboscope_gym.rcm.action import ACTION_DIM
+from roboscope_gym.tasks import make_expert
 from roboscope_gym.teleop.device import DeviceInput, InputDevice, ToolView
 
 
@@ -46,6 +48,15 @@ class PolicyDevice(InputDevice):
         self._action = np.zeros(ACTION_DIM)
         if self._on_reset is not None:
             self._on_reset()
+
+
+def expert_device(env) -> PolicyDevice:
+    """The task's scripted expert (`tasks.make_expert`) as an input device for `env` (unwrapped, a
+    `RoboScopeEnv`): it sees the env's `TaskView` and its task, and acts through the command like
+    any device."""
+    expert = make_expert(env.task_name)
+    view, task = env.view, env.task
+    return PolicyDevice(lambda obs: expert(view, task, obs), name="expert", on_reset=lambda: expert.reset(view, task))
 
 
 def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:

@@ -1,7 +1,5 @@
-"""Touch a sequence of targets on the box floor with the tool tips, gently; and a goal-conditioned
-single-target variant for HER.
+"""Touch a sequence of targets on the box floor with the tool tips, gently.
 
-TargetTouch
 - Reset: `n_targets` (4) discs on the box floor, alternately for the left and the right tool, each
   inside its tool's port cone (at most 35 degrees from the port's vertical), 2 cm from the walls,
   at most 4 cm outward of its port and 2 cm past the centre line (so the two tools and wrists
@@ -16,13 +14,6 @@ TargetTouch
   force limit, ``distance`` = -distance / 5 cm per step, ``touch`` = +1 per target touched;
   ``reward_type="sparse"``: ``touch`` only.
 - Success: every target touched and the peak floor force within the limit.
-
-TargetReach (goal-conditioned, ``RoboScope/TargetTouchGoal-v0``)
-- One target point in the left tool's reachable space, free space; achieved goal = tip, desired
-  goal = target; vectorised `compute_reward` (HER-ready). ``reward_type="sparse"`` (the default):
-  ``reached`` = -1 until within `success_radius` (3 mm), 0 there; ``"dense"``: ``distance`` =
-  -distance / 5 cm. `success_radius` is the curriculum knob (success, termination and the sparse
-  reward follow it; the default 3 mm is the task's).
 """
 
 from __future__ import annotations
@@ -153,54 +144,3 @@ class TargetTouch(Task):
         return {"targets_touched": float(self.active), "peak_floor_force_N": self.peak_force,
                 "path_length_m": self.path_length}
 
-
-class TargetReach(Task):
-    name = "target_reach"
-    description = "Bring the left tool tip to the target point."
-    cutoff_time = 10.0
-
-    REWARD_TYPES = ("sparse", "dense")
-
-    def __init__(self, reward_type: str = "sparse", success_radius: float = TOUCH_RADIUS):
-        if reward_type not in self.REWARD_TYPES:
-            raise ValueError(f"reward_type must be one of {list(self.REWARD_TYPES)}, got {reward_type!r}")
-        if not (isinstance(success_radius, int | float) and 0.0005 <= success_radius <= 0.05):
-            raise ValueError(f"success_radius must be 0.0005 to 0.05 m, got {success_radius!r}")
-        self.reward_type, self.success_radius = reward_type, float(success_radius)
-        self.goal = np.zeros(3)
-
-    def objects_xml(self) -> str:
-        return (f'<body name="goal" mocap="true" pos="0 0 -1"><geom name="goal" type="sphere" size="{self.success_radius:g}" '
-                'contype="0" conaffinity="0" rgba="0.1 0.9 0.2 0.6"/></body>')
-
-    def tools(self) -> tuple[int, ...]:
-        return (0,)
-
-    def state_names(self) -> list[str]:
-        return xyz("left_tip")
-
-    def reset(self, view: TaskView, rng: np.random.Generator) -> None:
-        # deep enough that the flange does not swing into the other arm (at 4 cm depth it moves 6 x the tip)
-        self.goal = sample_in_cone(rng, view.cfg.box, view.port(0), (0.02, 0.08), tilt=math.radians(30.0))
-        view.data.mocap_pos[view.model.body("goal").mocapid[0]] = self.goal
-
-    def observe(self, view: TaskView) -> np.ndarray:
-        return view.tool_tip(0)
-
-    def update(self, view: TaskView) -> float:
-        r = float(self.compute_reward(view.tool_tip(0), self.goal, None))
-        return self.reward(**{"reached" if self.reward_type == "sparse" else "distance": r})
-
-    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info) -> np.ndarray:
-        """The reward for achieved / desired goals (any leading batch shape), as `update` gives it:
-        HER recomputes rewards for relabelled goals with this."""
-        d = np.linalg.norm(np.asarray(achieved) - np.asarray(desired), axis=-1)
-        if self.reward_type == "dense":
-            return (-d / 0.05).astype(np.float32)
-        return -(~(d <= self.success_radius)).astype(np.float32)  # a NaN distance is a miss: d > r would call it a success
-
-    def success(self, view: TaskView) -> bool:
-        return float(np.linalg.norm(view.tool_tip(0) - self.goal)) <= self.success_radius
-
-    def metrics(self, view: TaskView) -> dict[str, float]:
-        return {"distance_m": float(np.linalg.norm(view.tool_tip(0) - self.goal))}

@@ -1,11 +1,29 @@
-"""What every scripted expert shares: turning a wanted tip motion into the shared command."""
+"""What a task's scripted expert is, and what every expert shares: turning a wanted tip motion
+into the shared command.
+
+An expert (an oracle) reads the task's ground truth (its public attributes) and the tools through
+the task's `TaskView`, and acts only through the shared 10-number command, like any device or
+policy: no teleporting, no state writes. It lives in its task's folder (``<task>/expert.py``),
+named by the task's spec (`TaskSpec.expert`); `roboscope_gym.tasks.make_expert(name)` makes one.
+"""
 
 from __future__ import annotations
+
+from typing import Protocol
 
 import numpy as np
 
 from roboscope_gym.rcm.action import tip_basis
-from roboscope_gym.tasks.base import TaskView
+from roboscope_gym.tasks.base import Task, TaskView
+
+
+class Expert(Protocol):
+    """Called as ``expert(view, task, obs)`` after ``expert.reset(view, task)`` (each episode);
+    returns the 10-number action."""
+
+    def reset(self, view: TaskView, task: Task) -> None: ...
+
+    def __call__(self, view: TaskView, task: Task, obs=None) -> np.ndarray: ...
 
 
 def tip_command(view: TaskView, arm: int, velocity: np.ndarray, keep_direction: bool = False) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The time the speed limits allow: a lower bound on how fast a task can be done on this trainer.
 
 `peg_transfer_time_bound` bounds the full FLS peg transfer (docs/fls.md, "The robot trainer's
-yardstick") from the task's geometry (`tasks.peg_transfer`) and the tools' limits at the fastest
+yardstick") from the task's geometry (`tasks.peg_transfer.task`) and the tools' limits at the fastest
 speed setting (`config.CommandScale`, `config.ToolConfig`). Whatever moves the tools, through the
 shared command a tool tip goes no faster than the three tip rates together allow and changes its
 velocity no faster than the command's ramp; the jaws close and open no faster than their rated
@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 
 from roboscope_gym.config import DEFAULT, RoboScopeConfig
+from roboscope_gym.rcm.target import JAW_SQUEEZE
+from roboscope_gym.tasks.peg_transfer.task import FIN_HALF, LEFT_PEGS, PEG_HEIGHT, RIGHT_PEGS, RING_THICK
 
 
 def rest_to_rest_time(length: float, v_max: float, a_max: float) -> float:
@@ -43,9 +45,6 @@ def jaw_stroke_to_grip(cfg: RoboScopeConfig = DEFAULT, clearance: float = 0.0005
     """Fraction of the jaws' full stroke (closed with squeeze to fully open, `ToolConfig.jaw_open`)
     a grasp or a release needs: between the jaw tips closed on a fin and the tips `clearance` (m)
     clear of it on each side (our choice: the 0.5 mm to which the expert places a tip)."""
-    from roboscope_gym.rcm.target import JAW_SQUEEZE
-    from roboscope_gym.tasks.peg_transfer import FIN_HALF
-
     L = cfg.tool.jaw_length
     closed = math.asin(FIN_HALF[1] / L)  # rad per jaw: the tips touch the fin
     clear = math.asin((FIN_HALF[1] + clearance) / L)
@@ -57,8 +56,6 @@ def peg_transfer_time_bound(cfg: RoboScopeConfig = DEFAULT, n_objects: int = 6, 
     """A lower bound (s) on the peg transfer's time on this trainer, and its parts (module
     docstring). `jaw_stroke`: the fraction of the jaws' full stroke each grasp and release takes
     (None: `jaw_stroke_to_grip`, what a fin needs; 1.0: fully open to closed each time)."""
-    from roboscope_gym.tasks.peg_transfer import LEFT_PEGS, PEG_HEIGHT, RIGHT_PEGS, RING_THICK
-
     if not 1 <= n_objects <= 6:
         raise ValueError(f"n_objects must be 1 to 6, got {n_objects}")
     s, tool = cfg.command, cfg.tool

@@ -1,150 +1,12 @@
-"""Scripted experts (oracles), one per task. They read the task's ground truth (its public
-attributes) and the tools through the task's `TaskView`, and act only through the shared 10-number
-command, like any device or policy: no teleporting, no state writes.
-
-`make_expert(task_name)` gives the expert for a task; an expert is called as
-``expert(view, task, obs)`` after ``expert.reset(view, task)`` and returns the action
-(`RoboScopeEnv.view` and `RoboScopeEnv.task` are the view and the task).
-"""
+"""The PegTransfer expert: a scripted run of every transfer, with the mid-air hand-off."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from roboscope_gym.policies.common import goto_velocity, tip_command
 from roboscope_gym.tasks.base import TaskView
-from roboscope_gym.teleop.devices.policy import PolicyDevice
-
-
-class TrajectoryTrackingExpert:
-    """Feed-forward of the target's velocity plus a P-law on the tip error."""
-
-    def __init__(self, gain: float = 3.0):
-        self.gain = gain
-
-    def reset(self, view: TaskView, task) -> None:
-        pass
-
-    def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
-        t = task
-        a = np.zeros(10)
-        # the target this step's end is scored against
-        ahead = t.targets[min(t.k, len(t.targets) - 1)]
-        v = goto_velocity(view.tool_tip(t.arm), ahead, self.gain, 0.03, feedforward=t.target_velocity())
-        a[5 * t.arm : 5 * t.arm + 3] = tip_command(view, t.arm, v)
-        return a
-
-
-class TargetTouchExpert:
-    """Over the active target at 15 mm, then down to 1.5 mm above it: a touch without pressing.
-
-    The action is a function of what the state observation holds (the tips, the active target and
-    the tools' fixed start): the tip descends while it is within `DESCEND_XY` (2 mm) of the target
-    horizontally and goes to the hover point otherwise, with no phase kept between steps, so that
-    a policy cloned from the state can tell from its input what the expert would do."""
-
-    HOVER, CLEARANCE, DESCEND_XY = 0.015, 0.0015, 0.002
-
-    def __init__(self, gain: float = 3.0, v_max: float = 0.025):
-        self.gain, self.v_max = gain, v_max
-
-    def reset(self, view: TaskView, task) -> None:
-        self._park = [view.tool_tip(0), view.tool_tip(1)]  # where each tool waits for its turn (the reset pose)
-
-    def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
-        t = task
-        a = np.zeros(10)
-        if t.active >= t.n:
-            return a
-        arm = t.arm_of(t.active)
-        other = 1 - arm
-        v = goto_velocity(view.tool_tip(other), self._park[other], self.gain, self.v_max)
-        a[5 * other : 5 * other + 3] = tip_command(view, other, v)
-        if np.linalg.norm(view.tool_tip(other) - self._park[other]) > 0.005:
-            return a  # the other tool gets out of the way first
-        target = t.targets[t.active]
-        tip = view.tool_tip(arm)
-        over = np.linalg.norm(tip[:2] - target[:2]) < self.DESCEND_XY
-        goal = target + np.array([0.0, 0.0, self.CLEARANCE if over else self.HOVER])
-        v = goto_velocity(tip, goal, self.gain, self.v_max)
-        a[5 * arm : 5 * arm + 3] = tip_command(view, arm, v)
-        return a
-
-
-class TargetReachExpert:
-    def __init__(self, gain: float = 3.0, v_max: float = 0.03):
-        self.gain, self.v_max = gain, v_max
-
-    def reset(self, view: TaskView, task) -> None:
-        pass
-
-    def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
-        a = np.zeros(10)
-        v = goto_velocity(view.tool_tip(0), task.goal, self.gain, self.v_max)
-        a[0:3] = tip_command(view, 0, v)
-        return a
-
-
-class TissuePressExpert:
-    """Over the foam's centre, then to each target depth in turn, and hold."""
-
-    def __init__(self, gain: float = 4.0, v_max: float = 0.02):
-        self.gain, self.v_max = gain, v_max
-
-    def reset(self, view: TaskView, task) -> None:
-        pass
-
-    def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
-        t = task
-        a = np.zeros(10)
-        tip = view.tool_tip(t.arm)
-        if t.done_presses >= t.n:
-            goal = t.centre + np.array([0.0, 0.0, 0.01])
-        elif np.linalg.norm((tip - t.centre)[:2]) > 0.002 and tip[2] > t.surface:
-            goal = t.centre + np.array([0.0, 0.0, 0.005])  # over the centre first
-        else:
-            goal = t.centre - np.array([0.0, 0.0, t.depths[t.done_presses]])
-        v = goto_velocity(tip, goal, self.gain, self.v_max)
-        a[5 * t.arm : 5 * t.arm + 3] = tip_command(view, t.arm, v)
-        return a
-
-
-class PatternTraceExpert:
-    """Down onto the circle's line at its +x point, 0.5 mm into the gauze, then round at 8 mm/s."""
-
-    DEPTH, SPEED = 0.0005, 0.008
-
-    def __init__(self, gain: float = 3.0):
-        self.gain = gain
-
-    def reset(self, view: TaskView, task) -> None:
-        self.angle = 0.0
-        self.phase = "approach"
-
-    def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
-        from roboscope_gym.tasks.pattern_trace import RADIUS
-
-        t = task
-        a = np.zeros(10)
-        tip = view.tool_tip(t.arm)
-        on_line = t.centre + RADIUS * np.array([np.cos(self.angle), np.sin(self.angle), 0.0])
-        ff = None
-        if self.phase == "approach":
-            goal = on_line + np.array([0.0, 0.0, 0.004])
-            if np.linalg.norm(tip - goal) < 0.001:
-                self.phase = "descend"
-        elif self.phase == "descend":
-            goal = on_line - np.array([0.0, 0.0, self.DEPTH])
-            if np.linalg.norm(tip - goal) < 0.0005:
-                self.phase = "trace"
-        if self.phase == "trace":
-            w = self.SPEED / RADIUS
-            self.angle += w * view.dt
-            goal = t.centre + np.array([RADIUS * np.cos(self.angle), RADIUS * np.sin(self.angle), -self.DEPTH])
-            ff = self.SPEED * np.array([-np.sin(self.angle), np.cos(self.angle), 0.0])
-        v = goto_velocity(tip, goal, self.gain, 0.02, feedforward=ff)
-        a[5 * t.arm : 5 * t.arm + 3] = tip_command(view, t.arm, v)
-        return a
+from roboscope_gym.tasks.expert import goto_velocity, tip_command
+from roboscope_gym.tasks.peg_transfer.task import FIN_X, RING_THICK, peg_top
 
 
 class PegTransferExpert:
@@ -269,16 +131,12 @@ class PegTransferExpert:
         the fin's centre. The shaft leans from the fin toward its port, over the peg when the fin is
         on the far side; gripped at the centre it passed 4.4 mm from the peg's axis, 0.1 mm too
         close for the 2 mm peg and the 2.5 mm shaft, and struck the peg (54-60 N) on the way down."""
-        from roboscope_gym.tasks.peg_transfer import FIN_X, RING_THICK
-
         local = np.array([(-1.0 if arm == 0 else 1.0) * (FIN_X + 0.001), 0.0, RING_THICK / 2 + 0.0015])
         return t.position(view, k) + t.rotation(view, k) @ local + np.array([0.0, 0.0, up])
 
     def _ready(self, arm: int) -> np.ndarray:
         """Where the taker waits: `READY_UP` over the fin it will grip once the object is at the
         hand-off point (the object's yaw moves that fin by a millimetre at most)."""
-        from roboscope_gym.tasks.peg_transfer import FIN_X, RING_THICK
-
         side = -1.0 if arm == 0 else 1.0
         return self.HANDOFF + np.array([side * (FIN_X + 0.001), 0.0, RING_THICK / 2 + 0.0015 + self.READY_UP])
 
@@ -301,8 +159,6 @@ class PegTransferExpert:
     # --- the script -------------------------------------------------------------------------------
 
     def _script(self, view: TaskView, t):
-        from roboscope_gym.tasks.peg_transfer import RING_THICK, peg_top
-
         top = peg_top()
         safe_z = top + self.SAFE  # the carried object's centre
         #: a jaw tip this high passes over the pegs and the fins of the objects on them (an object
@@ -436,28 +292,3 @@ class PegTransferExpert:
 
 def _at(goal) -> np.ndarray:
     return goal() if callable(goal) else goal
-
-
-EXPERTS = {
-    "peg_transfer": lambda: PegTransferExpert(),
-    "pattern_trace": PatternTraceExpert,
-    "tissue_press": TissuePressExpert,
-    "trajectory_tracking": TrajectoryTrackingExpert,
-    "target_touch": TargetTouchExpert,
-    "target_reach": TargetReachExpert,
-}
-
-
-def make_expert(task: str):
-    try:
-        return EXPERTS[task]()
-    except KeyError:
-        raise ValueError(f"no scripted expert for task {task!r}; experts exist for {sorted(EXPERTS)}") from None
-
-
-def expert_device(env) -> PolicyDevice:
-    """The task's scripted expert as an input device for `env` (unwrapped, a `RoboScopeEnv`): it
-    sees the env's `TaskView` and its task, and acts through the command like any device."""
-    expert = make_expert(env.task_name)
-    view, task = env.view, env.task
-    return PolicyDevice(lambda obs: expert(view, task, obs), name="expert", on_reset=lambda: expert.reset(view, task))

@@ -1,0 +1,37 @@
+"""PatternTrace's own part of the assessment (hooks of its `SPEC`; plain data in, plain data out)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+from roboscope_gym.tasks.spec import AttemptFacts, ReportSection
+
+#: penalty seconds times the fraction of contact samples outside the band (ours: docs/assessment.md)
+BAND_DEVIATION_S = 100.0
+
+
+def extra_penalties(metrics: Mapping[str, float], task_metrics: Mapping[str, float]) -> dict[str, float]:
+    """FLS scores the pattern cut on the area cut outside the lines: here the tracing's share of
+    contact outside the band, ``band_deviation`` = `BAND_DEVIATION_S` x (1 - the in-band fraction)."""
+    if "in_band_fraction" not in task_metrics:
+        return {}
+    return {"band_deviation": BAND_DEVIATION_S * (1.0 - float(task_metrics["in_band_fraction"]))}
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None or not math.isfinite(float(x)) else f"{100.0 * float(x):.0f} %"
+
+
+def report_section(attempts: Sequence[AttemptFacts]) -> ReportSection:
+    """Per attempt: how much of the circle was traced, how much of the contact stayed in the band,
+    how often the tip left it, and how far from the line it ran."""
+    rows = []
+    for a in attempts:
+        tm = a.task_metrics
+        rms = tm.get("rms_deviation_m")
+        rows.append((a.number, _pct(tm.get("coverage")), _pct(tm.get("in_band_fraction")),
+                     int(a.metrics.get("band_exits", 0)), "n/a" if rms is None else f"{1e3 * float(rms):.2f}"))
+    return ReportSection(
+        title="The trace", note="Success needs 95 % of the circle covered with 90 % of the contact in the 2 mm band.",
+        columns=("attempt", "circle covered", "contact in the band", "band exits", "RMS off the line (mm)"), rows=rows)

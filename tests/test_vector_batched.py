@@ -112,7 +112,7 @@ def test_batched_copy_false_returns_its_shared_buffer():
 def test_call_get_attr_set_attr_render_and_seeds():
     envs = make_batched_vector_env(ENV, 3, num_workers=2, max_episode_steps=7)
     assert envs.num_envs == 3 and envs.slices == [(0, 2), (2, 3)]
-    assert envs.get_attr("task") == ("trajectory_tracking",) * 3
+    assert envs.get_attr("task_name") == ("trajectory_tracking",) * 3
     envs.set_attr("tag", [1, 2, 3])
     assert envs.get_attr("tag") == (1, 2, 3)
     envs.set_attr("tag", "same")
@@ -257,7 +257,7 @@ def test_sb3_adapter_equals_dummy_vec_env():
         assert_same(dummy.reset_infos, ours.reset_infos, f"reset_infos {t}")
         dones += int(a[2].sum())
     assert dones == 6  # each env ended twice (steps 3 and 6), and its infos carried terminal_observation
-    assert ours.get_attr("task", indices=[1]) == ["trajectory_tracking"]
+    assert ours.get_attr("task_name", indices=[1]) == ["trajectory_tracking"]
     ours.set_attr("tag", 5, indices=[0, 2])
     assert ours.env_method("get_wrapper_attr", "tag", indices=[0, 2]) == [5, 5]
     assert ours.env_is_wrapped(gym.wrappers.TimeLimit) == [True] * 3

@@ -149,7 +149,7 @@ def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, sa
     cmd = record_command(task, task_kwargs, root, episodes - have, resume=have > 0)
     say(f"recording {episodes - have} expert episode(s) into {root}" + (f" (after its {have})" if have else "")
         + f": {shlex.join(cmd)}")
-    from roboscope_gym.recording import console
+    from roboscope_gym.cli import record as console
 
     t0 = time.perf_counter()  # what `roboscope record` runs for that command, in this process
     console.record(task=task, root=root, device="expert", episodes=episodes - have, repo_id=None, cameras=(),

@@ -546,7 +546,7 @@ def test_connect_arm(monkeypatch, tmp_path):
 import typer  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
-from roboscope_gym.rig.cli import rig_app  # noqa: E402
+from roboscope_gym.cli.rig import rig_app  # noqa: E402
 from roboscope_gym.rig.file import load_rig, template  # noqa: E402
 
 app = typer.Typer()

@@ -206,7 +206,7 @@ def test_without_a_reference_the_card_says_so_instead_of_the_score(tmp_path, mon
 
 
 def test_the_terminal_line_has_the_score_and_pass_or_fail():
-    from roboscope_gym.recording.console import episode_line
+    from roboscope_gym.cli.record import episode_line
 
     base = dict(episode_index=3, seed=3, trainee="t", device="expert", task=TASK, success=True, duration_s=2.0,
                 frames=50, control_rate_hz=125.0, end_reason="done", metrics={})

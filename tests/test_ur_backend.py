@@ -506,7 +506,7 @@ def test_record_backend_ur_keeps_every_finished_episode_and_recovers(tmp_path):
 
 
 def test_a_recovery_given_up_ends_the_recording_keeping_what_was_saved(tmp_path):
-    from roboscope_gym.recording import console
+    from roboscope_gym.cli import record as console
     from roboscope_gym.recording.durability import saved_episodes
 
     path = write_rig(tmp_path, clock="virtual", faults=[{"kind": "emergency_stop", "arm": "left", "at_s": 1.0}])

@@ -26,7 +26,7 @@ def serve(cfg: ServeConfig) -> dict | None:
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("roboscope.remote").setLevel(logging.INFO)
     if cfg.backend == "ur":
-        from roboscope_gym.recording.console import _terminal_recovery
+        from roboscope_gym.cli.record import _terminal_recovery
 
         cfg.recovery = _terminal_recovery(console, input)
     task, backend, trainee, episodes, host = cfg.task, cfg.backend, cfg.trainee, cfg.episodes, cfg.host

@@ -22,7 +22,7 @@ app.add_typer(model, name="model")
 score_app = typer.Typer(help="Skill assessment: expert references, synthetic trainees, the learned scorer.",
                         no_args_is_help=True)
 app.add_typer(score_app, name="score")
-from roboscope_gym.rig.cli import rig_app  # noqa: E402 (the set-up procedures' commands)
+from roboscope_gym.cli.rig import rig_app  # noqa: E402 (the set-up procedures' commands)
 
 app.add_typer(rig_app, name="rig")
 
@@ -421,7 +421,7 @@ def record_cmd(
     Keys during an episode (as in LeRobot's recorder): Right arrow = next episode (save this one),
     Left arrow = re-record this one, Esc = stop (save and finish); with --assist, F5 cycles the
     assistance's mode and F6 / F7 lower / raise shared control's authority."""
-    from roboscope_gym.recording import console
+    from roboscope_gym.cli import record as console
 
     with _user_errors(console.USER_ERRORS + (UserError,) + _ray_errors()):
         options = _ray_options(ray, ray_address, workers, ray_kill_episode)
@@ -474,10 +474,10 @@ def serve_cmd(
                           allow_origins=tuple(allow_origin or ()), root=root, trainee=trainee, episodes=episodes,
                           seed=seed, episode_time_s=episode_time, control_rate_hz=rate, twin_fps=twin_fps,
                           resume=resume).checked()
-    from roboscope_gym.recording import console
+    from roboscope_gym.cli import record as console
 
     with _user_errors(console.USER_ERRORS + (UserError, ServeError)):
-        from roboscope_gym.remote import cli as remote_cli
+        from roboscope_gym.cli import serve as remote_cli
 
         cfg.task_kwargs = _checked_task_kwargs(task, task_kwargs) or None
         remote_cli.serve(cfg)
@@ -492,7 +492,7 @@ def replay_cmd(
 ) -> None:
     """Replay a recorded episode through the same command path in the sim and report how closely it
     reproduces the recorded joints."""
-    from roboscope_gym.recording import console
+    from roboscope_gym.cli import record as console
 
     with _user_errors(console.USER_ERRORS):
         console.replay(root, episode, repo_id, out)
@@ -502,7 +502,7 @@ def replay_cmd(
 def recover_cmd(root: Path = typer.Option(..., "--root", help="The dataset folder a recording left unfinished.")) -> None:
     """Tidy a dataset whose recording was killed (temporary files of the lost episode) and check
     that every saved episode loads."""
-    from roboscope_gym.recording import console
+    from roboscope_gym.cli import record as console
 
     with _user_errors(console.USER_ERRORS):
         console.recover(root)
@@ -557,7 +557,7 @@ def score_generate(
     every level into one LeRobot dataset, with each episode's true skill and factors in
     meta/roboscope_episodes.jsonl; print the subjects and per-level figures."""
     from roboscope_gym.assessment import synthetic
-    from roboscope_gym.recording import console
+    from roboscope_gym.cli import record as console
     from roboscope_gym.tasks import resolve_task_name
 
     with _user_errors(console.USER_ERRORS + (UserError,)):
@@ -595,8 +595,8 @@ def score_reference(
 ) -> None:
     """The expert reference of a task (median time and score, each metric's 10th-90th percentile
     band): from the scripted experts by default, or from recordings of real experts (--data)."""
-    from roboscope_gym.assessment import console
-    from roboscope_gym.recording.console import USER_ERRORS
+    from roboscope_gym.cli import score as console
+    from roboscope_gym.cli.record import USER_ERRORS
 
     with _user_errors(USER_ERRORS + (UserError,)):
         if out is not None and out.is_dir():
@@ -614,8 +614,8 @@ def score_train(
 ) -> None:
     """Train the learned skill scorer on labelled episodes (synthetic trainees, or real recordings
     with skill labels)."""
-    from roboscope_gym.assessment import console
-    from roboscope_gym.recording.console import USER_ERRORS
+    from roboscope_gym.cli import score as console
+    from roboscope_gym.cli.record import USER_ERRORS
 
     with _user_errors(USER_ERRORS + (UserError,)):
         console.train(data, task, out, epochs, seed)
@@ -633,8 +633,8 @@ def score_eval(
     """Leave-one-subject-out: a scorer trained without each subject judges that subject's episodes,
     against the metric-score baseline; prints accuracy and rank correlation, writes loso.json and
     loso.png."""
-    from roboscope_gym.assessment import console
-    from roboscope_gym.recording.console import USER_ERRORS
+    from roboscope_gym.cli import score as console
+    from roboscope_gym.cli.record import USER_ERRORS
 
     with _user_errors(USER_ERRORS + (UserError,)):
         _out_dir(out)

@@ -20,7 +20,6 @@ import time
 import warnings
 from datetime import UTC, datetime
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,81 +32,18 @@ from roboscope_gym.recording.dataset import (
     EpisodeInfo,
     RecordingError,
     assessment_arrays,
-    default_repo_id,
     safety_arrays,
     safety_summary,
 )
+from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
 
 
-@dataclass
-class SessionConfig:
-    task: str
-    root: Path
-    episodes: int = 1
-    device: str = "keyboard"
-    repo_id: str | None = None  # default: local/<folder name>
-    cameras: tuple[str, ...] = ("endoscope",)
-    image_size: tuple[int, int] = (240, 320)
-    trainee: str = "anonymous"
-    seed: int = 0  # episode k of the dataset uses seed + k
-    realtime: bool = True
-    reset_time_s: float = 0.0
-    episode_time_s: float | None = None  # default: the task's FLS cut-off
-    #: both tools' starting speed (one number or a (left, right) pair); default: the env's (1.0)
-    #: for policies, the slider's default for people
-    speed: float | tuple[float, float] | None = None
-    control_rate_hz: float | None = None  # default: the configuration's (125 Hz, UR3 CB3)
-    vcodec: str = "libsvtav1"
-    resume: bool = False
-    #: how long the window shows the scorecard after each episode (s; the Right arrow dismisses
-    #: it, Esc stops); default: 5 s in real-time sessions, none otherwise
-    scorecard_s: float | None = None
-    #: the task's arguments (e.g. {"n_objects": 2, "round_trip": False} for peg_transfer)
-    task_kwargs: dict | None = None
-    #: stored with every episode (`EpisodeInfo.labels`): a dict, or `labels(episode_index, seed)`
-    #: giving each episode's (e.g. a synthetic trainee's true skill); None: no labels
-    labels: dict | Callable[[int, int], dict | None] | None = None
-    #: learned assistance (`policies.assist.Assistance`: the starting mode and authority; F5 / F6 /
-    #: F7 switch them in the window) with `assist_policy` (a baseline's folder, or "expert"); None:
-    #: no assistant at all. An assisted session stores the mode, authority and the trainee's own
-    #: command per frame (`ASSIST_FEATURES`) and a summary per episode (`EpisodeInfo.assistance`)
-    assistance: object | None = None
-    assist_policy: str | None = None
-    #: "sim" (the twin) or "ur" (the real arms through ur_rtde, or their stand-in: `rig`)
-    backend: str = "sim"
-    #: the rig file (path) of the ur backend
-    rig: str | Path | None = None
-    #: after a hardware stop (the episode it ended is saved, truncated; or the reset before an
-    #: episode refused): `recovery(env, stop, episode)` (the `HardwareError.to_dict()`, the saved
-    #: episode's index or None) runs the guided recovery and returns True to go on recording,
-    #: False to stop (everything saved stays). None: the session stops
-    recovery: Callable | None = None
-    #: "onsite" (the window beside the trainer) or "remote" (the browser console, `roboscope serve`):
-    #: stored with every episode (`EpisodeInfo.mode`)
-    mode: str = "onsite"
-    #: the reset phase before each episode lasts until the device sends NEXT (the remote console's
-    #: Start button or Right arrow) instead of `reset_time_s`: nobody may be at the keys yet
-    wait_for_start: bool = False
-
-    @property
-    def dataset_repo_id(self) -> str:
-        return self.repo_id or default_repo_id(self.root)
-
-    @property
-    def scorecard_hold_s(self) -> float:
-        if self.scorecard_s is not None:
-            return max(0.0, float(self.scorecard_s))
-        return SCORECARD_S if self.realtime else 0.0
-
-
 #: the shortest episode kept (frames): see `record_session`
 MIN_EPISODE_FRAMES = 2
-#: the scorecard's default time on screen in real-time sessions (s)
-SCORECARD_S = 5.0
 
 
 def make_env(cfg: SessionConfig) -> TeleopEnv:

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
+from roboscope_gym.recording.settings import SessionConfig
+
 ROLES = ("operator", "supervisor", "observer", "instructor")
 DEFAULT_PORT = 8765
 #: the interpreter's thread switch interval while the console runs (s)
@@ -35,8 +37,11 @@ def is_loopback(host: str) -> bool:
 
 @dataclass
 class ServeConfig:
+    """`roboscope serve`'s settings: the server's, and those of the session it records (whose
+    defaults are `SessionConfig`'s, but for the task and the number of episodes)."""
+
     task: str = "peg_transfer"
-    backend: str = "sim"
+    backend: str = SessionConfig.backend
     rig: Path | None = None
     host: str = "127.0.0.1"
     port: int = DEFAULT_PORT  # 0: any free port
@@ -46,19 +51,19 @@ class ServeConfig:
     allow_origins: tuple[str, ...] = ()
     #: the dataset folder (default: recordings/<task>-<UTC time>, in the working folder)
     root: Path | None = None
-    trainee: str = "anonymous"
+    trainee: str = SessionConfig.trainee
     episodes: int = 10
-    seed: int = 0
-    episode_time_s: float | None = None
-    image_size: tuple[int, int] = (240, 320)
+    seed: int = SessionConfig.seed
+    episode_time_s: float | None = SessionConfig.episode_time_s
+    image_size: tuple[int, int] = SessionConfig.image_size
     twin_size: tuple[int, int] = (240, 320)
     twin_fps: float = 5.0
     jpeg_quality: int = 80
-    vcodec: str = "h264"
-    control_rate_hz: float | None = None
-    resume: bool = False
-    task_kwargs: dict | None = None
-    scorecard_s: float | None = None
+    vcodec: str = SessionConfig.vcodec
+    control_rate_hz: float | None = SessionConfig.control_rate_hz
+    resume: bool = SessionConfig.resume
+    task_kwargs: dict | None = SessionConfig.task_kwargs
+    scorecard_s: float | None = SessionConfig.scorecard_s
     #: with the ur backend: the guided recovery after a hardware stop (on the server's terminal)
     recovery: object | None = None
     #: the tokens of the roles (default: new random ones)

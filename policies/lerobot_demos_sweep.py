@@ -149,13 +149,12 @@ def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, sa
     cmd = record_command(task, task_kwargs, root, episodes - have, resume=have > 0)
     say(f"recording {episodes - have} expert episode(s) into {root}" + (f" (after its {have})" if have else "")
         + f": {shlex.join(cmd)}")
-    from roboscope_gym.cli import record as console
+    from roboscope_gym.cli import app
 
-    t0 = time.perf_counter()  # what `roboscope record` runs for that command, in this process
-    console.record(task=task, root=root, device="expert", episodes=episodes - have, repo_id=None, cameras=(),
-                   trainee="anonymous", seed=0, reset_time=None, episode_time=None, speed=None, rate=None,
-                   vcodec="h264", realtime=None, window=False, twin=False, resume=have > 0,
-                   task_kwargs=task_kwargs or None)
+    t0 = time.perf_counter()  # that command, run by `roboscope`'s own code in this process
+    code = app(cmd[1:], prog_name="roboscope", standalone_mode=False)
+    if code:  # a refusal, printed on stderr as "error: ..."
+        raise SystemExit(f"`{shlex.join(cmd)}` failed (exit status {code})")
     return {"root": str(root), "recorded_now": episodes - have, "episodes": episodes,
             "wall_s": round(time.perf_counter() - t0, 1), "command": shlex.join(cmd)}
 

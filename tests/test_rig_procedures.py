@@ -546,7 +546,7 @@ def test_connect_arm(monkeypatch, tmp_path):
 import typer  # noqa: E402
 from typer.testing import CliRunner  # noqa: E402
 
-from roboscope_gym.cli.rig import rig_app  # noqa: E402
+from roboscope_gym.cli.rig import app as rig_app  # noqa: E402
 from roboscope_gym.rig.file import load_rig, template  # noqa: E402
 
 app = typer.Typer()
@@ -654,7 +654,7 @@ def test_cli_refuses_a_result_the_rig_file_cannot_take(rig_path):
 
 def test_cli_real_arm_through_ur_rtde(monkeypatch, rig_path, rng):
     """The default backend of an ur_rtde rig is the real arm: the terminal guide prompts, Enter per
-    touch; q aborts with nothing written; a failed connection names the arm and its IP."""
+    touch; q or the end of input aborts with nothing written; a failed connection names the arm and its IP."""
     poses = _touch_poses(rng, 4)
     fakes = []
 
@@ -670,6 +670,10 @@ def test_cli_real_arm_through_ur_rtde(monkeypatch, rig_path, rng):
     assert rig_path.read_bytes() == original
     f = fakes[-1]
     assert f.ip == "192.168.1.101" and f.names()[-3:] == ["endTeachMode", "control.disconnect", "receive.disconnect"]
+    # the end of input (Ctrl-D, or no terminal) aborts the same way, the arm released
+    r = _run("tcp", rig_path, "--arm", "left", input="\n")
+    assert r.exit_code == 1 and "aborted: nothing was written" in r.output, r.output
+    assert rig_path.read_bytes() == original and fakes[-1].names()[-2:] == ["control.disconnect", "receive.disconnect"]
 
     # each Enter: the user has moved to the next touch (the fake's pose advances on each read)
     class Advancing(FakeUR):

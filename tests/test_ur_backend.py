@@ -506,16 +506,16 @@ def test_record_backend_ur_keeps_every_finished_episode_and_recovers(tmp_path):
 
 
 def test_a_recovery_given_up_ends_the_recording_keeping_what_was_saved(tmp_path):
-    from roboscope_gym.cli import record as console
+    from roboscope_gym.cli.record import record
     from roboscope_gym.recording.durability import saved_episodes
+    from roboscope_gym.recording.settings import SessionConfig
 
     path = write_rig(tmp_path, clock="virtual", faults=[{"kind": "emergency_stop", "arm": "left", "at_s": 1.0}])
     root = tmp_path / "ds"
     answers = iter(["", "q"])
-    summary = console.record(task="target_touch", root=root, device="expert", episodes=3, repo_id=None, cameras=(),
-                             trainee="t", seed=0, reset_time=None, episode_time=2.0, speed=None, rate=None,
-                             vcodec="h264", realtime=None, window=False, twin=False, resume=False, backend="ur",
-                             rig=path, recovery_input=lambda prompt: next(answers))
+    cfg = SessionConfig(task="target_touch", root=root, device="expert", episodes=3, cameras=(), trainee="t",
+                        episode_time_s=2.0, realtime=True, backend="ur", rig=path)
+    summary = record(cfg, window=False, recovery_input=lambda prompt: next(answers))
     assert len(summary["episodes"]) == 1 and summary["stopped"]
     assert summary["episodes"][0]["hardware_stop"]["reason"] == "emergency_stop"
     assert summary["episodes"][0]["end_reason"] == "hardware_stop"

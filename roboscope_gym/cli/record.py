@@ -1,27 +1,182 @@
-"""What `roboscope record / replay / recover` do for a person at a terminal: build the device and
-the window, show progress, print what was saved. The work itself is in `session`, `replay` and
-`dataset`."""
+"""`roboscope record / replay / recover`: the options, and what the commands do for a person at a
+terminal: build the device and the window, show progress, print what was saved. The work itself
+is in `recording.session`, `recording.replay` and `recording.dataset`."""
+
+# heavy imports (the env, LeRobot, pygame, Ray) inside the functions: `roboscope --help` stays fast
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
+from typing import Annotated
 
+import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from roboscope_gym.cli.options import (
+    ASSIST_POLICY_HELP,
+    AUTHORITY,
+    RAY_ERRORS,
+    Authority,
+    Backend,
+    Cameras,
+    Dataset,
+    EpisodeTime,
+    Episodes,
+    NewRoot,
+    Ray,
+    RayAddress,
+    RayKillEpisode,
+    Rate,
+    RepoId,
+    Resume,
+    Rig,
+    Seed,
+    Task,
+    TaskKwargs,
+    Trainee,
+    UserError,
+    Vcodec,
+    Workers,
+    backend as checked_backend,
+    checked_task_kwargs,
+    ray_options,
+    recording_errors,
+    user_errors,
+)
+from roboscope_gym.display import display_available
+from roboscope_gym.distributed import record as distributed
 from roboscope_gym.hardware.errors import HardwareError
-from roboscope_gym.recording.dataset import RecordingError, recover as recover_dataset
-from roboscope_gym.recording.session import open_device
+from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
+from roboscope_gym.recording.durability import recover as recover_dataset
+from roboscope_gym.recording.durability import require_dataset, saved_episodes
+from roboscope_gym.recording.settings import SessionConfig
+from roboscope_gym.recording.video import video_backend
 from roboscope_gym.serialize import jsonable
-from roboscope_gym.teleop.device import DeviceUnavailable
 
-#: errors a user can act on: `roboscope` prints them as one "error:" line (cli.py). OSError last: the
-#: recorder turns the ones it expects (a full disk, a read-only folder) into RecordingErrors that
-#: say what was kept; any other (a file it cannot read) is still the disk's, not a bug
-USER_ERRORS = (RecordingError, DeviceUnavailable, ValueError, FileExistsError, OSError, HardwareError)
+#: the devices that are not a person: the scripted expert and a trained policy
 POLICY_DEVICES = ("expert", "policy")
+#: the reset phase before each episode when a person records (s): time to get ready
+PERSON_RESET_S = 5.0
+DEVICE_HELP = ("keyboard (window), terminal (keyboard without a window), touch, gamepad, spacemouse, expert (the task's "
+               "scripted expert, headless) or policy (a trained LeRobot policy, --policy-path).")
+
+
+def record_cmd(
+    ctx: typer.Context,
+    task: Task,
+    root: NewRoot,
+    device: Annotated[str, typer.Option("--device", "-d", help=DEVICE_HELP)] = SessionConfig.device,
+    episodes: Episodes = SessionConfig.episodes,
+    repo_id: RepoId = SessionConfig.repo_id,
+    camera: Cameras = list(SessionConfig.cameras),
+    no_camera: Annotated[bool, typer.Option("--no-camera", help="Record no camera: the state and the environment "
+                                            "state only, nothing rendered (state-based policies; with --device expert "
+                                            "or policy).")] = False,
+    task_kwargs: TaskKwargs = None,
+    trainee: Trainee = SessionConfig.trainee,
+    seed: Seed = SessionConfig.seed,
+    reset_time: Annotated[float | None, typer.Option(
+        min=0.0, help=f"Seconds to get ready before each episode (default {PERSON_RESET_S:g} for people, "
+                      f"{SessionConfig.reset_time_s:g} for experts).")] = None,
+    episode_time: EpisodeTime = SessionConfig.episode_time_s,
+    speed: Annotated[float | None, typer.Option(min=0.1, max=1.0, help="Starting speed setting (default 0.5 for "
+                                                "people, 1.0 for experts).")] = None,
+    rate: Rate = SessionConfig.control_rate_hz,
+    vcodec: Vcodec = SessionConfig.vcodec,
+    realtime: Annotated[bool | None, typer.Option("--realtime/--fast", help="Keep wall-clock time (default for people) "
+                                                  "or run as fast as possible (default for experts).")] = None,
+    window: Annotated[bool, typer.Option("--window/--no-window", help="The on-site window (endoscope view and "
+                                         "overlay).")] = True,
+    twin: Annotated[bool, typer.Option("--twin", help="Also open MuJoCo's viewer on the digital twin (needs a "
+                                       "display).")] = False,
+    resume: Resume = SessionConfig.resume,
+    stereo: Annotated[bool, typer.Option("--stereo", help="Also record the stereo pair and show it side by side (VR "
+                                         "headset).")] = False,
+    policy_path: Annotated[Path | None, typer.Option(help="With --device policy: a LeRobot checkpoint (lerobot-train's "
+                                                     "pretrained_model folder).")] = None,
+    assist: Annotated[str | None, typer.Option(
+        "--assist", help="Learned assistance to start with: off, shared (shared control), haptic (guidance force on "
+        "the Touch) or ghost (the policy's next second drawn); F5 / F6 / F7 switch mode and authority in the "
+        "window.")] = None,
+    assist_policy: Annotated[str | None, typer.Option("--assist-policy", help=ASSIST_POLICY_HELP)] = None,
+    authority: Authority = AUTHORITY,
+    ray: Ray = False,
+    ray_address: RayAddress = None,
+    workers: Workers = None,
+    ray_kill_episode: RayKillEpisode = None,
+    backend: Backend = SessionConfig.backend,
+    rig: Rig = SessionConfig.rig,
+) -> None:
+    """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
+
+    Keys during an episode (as in LeRobot's recorder): Right arrow = next episode (save this one),
+    Left arrow = re-record this one, Esc = stop (save and finish); with --assist, F5 cycles the
+    assistance's mode and F6 / F7 lower / raise shared control's authority. With --ray (--device
+    expert or policy) each episode is recorded on a Ray worker into a dataset of its own, and
+    LeRobot's aggregate_datasets merges them into --root."""
+    with user_errors(*recording_errors(), *RAY_ERRORS):
+        options = ray_options(ray, ray_address, workers, ray_kill_episode)
+        camera_given = ctx.get_parameter_source("camera").name == "COMMANDLINE"
+        if no_camera and (camera_given or stereo):
+            raise UserError("--no-camera records no camera: leave out --camera and --stereo")
+        if no_camera and device not in POLICY_DEVICES:
+            raise UserError(f"--no-camera is for --device expert or policy: a person at --device {device} needs the endoscope")
+        cameras = () if no_camera else tuple(camera) + (("stereo_left", "stereo_right") if stereo else ())
+        person = device not in POLICY_DEVICES
+        backend = checked_backend(backend)
+        if backend == "ur":
+            if rig is None:
+                raise UserError("--backend ur needs --rig: the trainer's rig file (a template: roboscope rig init rig.toml)")
+            if options is not None:
+                raise UserError("--ray records on simulated workers: leave it out with --backend ur (one trainer, one session)")
+            if realtime is False:
+                raise UserError("--fast is for the simulation: the real arms run in real time (leave out --fast with "
+                                "--backend ur)")
+            realtime = True
+        elif rig is not None:
+            raise UserError("--rig is for --backend ur (the real arms); the simulation needs no rig file")
+        assistance = None
+        if assist is not None:  # checked before anything is built or written
+            from roboscope_gym.policies.assist import Assistance
+
+            assistance = Assistance(mode=assist, authority=authority)
+            if assist_policy is None:
+                raise UserError("--assist needs --assist-policy: a baseline's folder (a policies/ script's output) or "
+                                "'expert' (the scripted oracle)")
+        cfg = SessionConfig(
+            task=task, root=root, episodes=episodes, device=device, repo_id=repo_id, cameras=tuple(dict.fromkeys(cameras)),
+            trainee=trainee, seed=seed, realtime=person if realtime is None else realtime, backend=backend, rig=rig,
+            reset_time_s=(PERSON_RESET_S if person else SessionConfig.reset_time_s) if reset_time is None else reset_time,
+            episode_time_s=episode_time, speed=speed, control_rate_hz=rate, vcodec=vcodec, resume=resume,
+            assistance=assistance, assist_policy=assist_policy, task_kwargs=checked_task_kwargs(task, task_kwargs) or None)
+        record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options)
+
+
+def replay_cmd(
+    root: Dataset,
+    episode: Annotated[int, typer.Option("--episode", "-e", min=0, help="Episode index.")] = 0,
+    repo_id: RepoId = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for a plot of the joint error per frame "
+                                             "(optional).")] = None,
+) -> None:
+    """Replay a recorded episode through the same command path in the sim and report how closely it
+    reproduces the recorded joints."""
+    with user_errors(*recording_errors()):
+        replay(root, episode, repo_id, out)
+
+
+def recover_cmd(
+    root: Annotated[Path, typer.Option("--root", help="The dataset folder a recording left unfinished.")],
+) -> None:
+    """Tidy a dataset whose recording was killed (temporary files of the lost episode) and check
+    that every saved episode loads."""
+    with user_errors(*recording_errors()):
+        recover(root)
 
 
 def episode_columns() -> tuple:
@@ -46,12 +201,9 @@ def episode_line(n: int, episodes: int, info) -> str:
             f"metrics {json.dumps(jsonable(info.metrics))}")
 
 
-def _terminal_recovery(console: Console, input_fn):
+def terminal_recovery(console: Console, input_fn=input):
     """The recorder's guided recovery on the terminal: the fault, then each step of
     `UrBackend.recover`; True to go on recording, False (q, or no terminal) to stop."""
-    from rich.markup import escape
-
-    from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
 
     def recover(env, stop: dict, episode: int | None) -> bool:
         saved = (f"episode {episode} was saved (truncated)" if episode is not None
@@ -70,73 +222,45 @@ def _terminal_recovery(console: Console, input_fn):
     return recover
 
 
-def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | None, cameras: tuple[str, ...],
-           trainee: str, seed: int, reset_time: float | None, episode_time: float | None, speed: float | None,
-           rate: float, vcodec: str, realtime: bool | None, window: bool, twin: bool, resume: bool,
-           policy_path: Path | None = None, assist: str | None = None, assist_policy: str | None = None,
-           authority: float = 0.5, task_kwargs: dict | None = None, ray=None, backend: str = "sim",
-           rig: Path | None = None, recovery_input=input) -> dict:
-    """`ray` (a `distributed.RayOptions`, with --device expert or policy): the episodes are recorded
-    on Ray workers and merged into one dataset (`distributed.record`). `backend` "ur" drives the
-    real arms of the `rig` file (or their stand-in); after a hardware stop the episode is saved and
-    the guided recovery asks on the terminal (`recovery_input`) whether to go on."""
-    from roboscope_gym.recording.session import SessionConfig, make_env, record_session
+def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool = True, twin: bool = False,
+           ray=None, recovery_input=input) -> dict:
+    """Record the session `cfg` at a terminal: a progress bar, each episode's line, what was saved.
+    `policy_path`: --device policy's checkpoint; `window`: the on-site window (a person's devices);
+    `twin`: MuJoCo's viewer too. `ray` (a `distributed.RayOptions`, with --device expert or policy):
+    the episodes are recorded on Ray workers and merged into one dataset (`distributed.record`).
+    With the ur backend, after a hardware stop the episode is saved and the guided recovery asks on
+    the terminal (`recovery_input`) whether to go on."""
+    from roboscope_gym.recording.dataset import check_destination
+    from roboscope_gym.recording.session import make_env, open_device, record_session
+    from roboscope_gym.teleop.device import DeviceUnavailable
 
     console = Console()
+    root, device, episodes = Path(cfg.root), cfg.device, cfg.episodes
     person = device not in POLICY_DEVICES
-    assistance = None
-    if assist is not None:  # checked before anything is built or written
-        from roboscope_gym.policies.assist import Assistance
-
-        assistance = Assistance(mode=assist, authority=authority)
-        if assist_policy is None:
-            raise ValueError("--assist needs --assist-policy: a baseline's folder (a policies/ script's output) or "
-                             "'expert' (the scripted oracle)")
-    if backend == "ur":
-        if rig is None:
-            raise ValueError("--backend ur needs --rig: the trainer's rig file (a template: roboscope rig init rig.toml)")
-        if ray is not None:
-            raise ValueError("--ray records on simulated workers: leave it out with --backend ur (one trainer, one session)")
-        if realtime is False:
-            raise ValueError("--fast is for the simulation: the real arms run in real time (leave out --fast with --backend ur)")
-        realtime = True
-    elif rig is not None:
-        raise ValueError("--rig is for --backend ur (the real arms); the simulation needs no rig file")
-    cfg = SessionConfig(
-        task=task, root=Path(root), episodes=episodes, device=device, repo_id=repo_id, cameras=cameras, trainee=trainee,
-        seed=seed, realtime=person if realtime is None else realtime, backend=backend, rig=rig,
-        recovery=_terminal_recovery(console, recovery_input) if backend == "ur" else None,
-        reset_time_s=(5.0 if person else 0.0) if reset_time is None else reset_time, episode_time_s=episode_time,
-        speed=speed, control_rate_hz=rate, vcodec=vcodec,
-        resume=resume, assistance=assistance, assist_policy=None if assist_policy is None else str(assist_policy),
-        task_kwargs=task_kwargs or None,
-    )
+    if cfg.backend == "ur" and cfg.recovery is None:
+        cfg = replace(cfg, recovery=terminal_recovery(console, recovery_input))
     # before the env is built: a quick, clear refusal (DemoWriter checks again, with the env's features)
-    from roboscope_gym.recording.dataset import check_destination, require_dataset
-
     if ray is not None:
         if person:
             raise ValueError(f"--ray records the scripted expert or a policy (--device expert or policy), "
                              f"not a person at --device {device}")
-        if resume or twin:
-            raise ValueError("--ray records into a new dataset, headless: leave out " + ("--resume" if resume else "--twin"))
+        if cfg.resume or twin:
+            raise ValueError("--ray records into a new dataset, headless: leave out " + ("--resume" if cfg.resume else "--twin"))
         if device == "policy" and policy_path is None:
             raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")
-    if resume:
-        require_dataset(Path(root), "; --resume adds episodes to an existing dataset")
+    if cfg.resume:
+        require_dataset(root, "; --resume adds episodes to an existing dataset")
     else:
-        check_destination(Path(root))
+        check_destination(root)
     if ray is not None:
         return _record_on_ray(cfg, device, policy_path, ray, console)
     if twin:
-        from roboscope_gym.display import display_available
-
         if not display_available():
             raise DeviceUnavailable("--twin opens MuJoCo's viewer, which needs a display (DISPLAY and WAYLAND_DISPLAY "
                                     "are unset); record without --twin, or where there is a display")
     env = make_env(cfg)
     if cfg.speed is None and person:
-        cfg.speed = env.cfg.command.speed_default
+        cfg = replace(cfg, speed=env.cfg.command.speed_default)
     view = None
     if window and person and device != "terminal":
         from roboscope_gym.teleop.window import ConsoleWindow, DisplayUnavailable
@@ -152,11 +276,11 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
     dev = open_device(device, env, view, policy_path)
     if twin:
         env.render_mode = "human"
-    max_frames = env.max_episode_steps if episode_time is None else int(round(episode_time / env.dt))
+    max_frames = env.max_episode_steps if cfg.episode_time_s is None else int(round(cfg.episode_time_s / env.dt))
     columns = episode_columns()
-    options = f"task options {json.dumps(task_kwargs)}, " if task_kwargs else ""
+    options = f"task options {json.dumps(cfg.task_kwargs)}, " if cfg.task_kwargs else ""
     console.print(f"recording [bold]{env.task}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
-                  f"cameras {', '.join(cameras) or 'none (state only)'}, {options}"
+                  f"cameras {', '.join(cfg.cameras) or 'none (state only)'}, {options}"
                   f"{env.cfg.control.rate_hz:.0f} Hz control, {env.cfg.control.fps} fps"
                   + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, Esc = stop"))
     with Progress(*columns, console=console) as progress:
@@ -181,8 +305,6 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
         try:
             summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)
         except KeyboardInterrupt:
-            from roboscope_gym.recording.durability import saved_episodes
-
             console.print(f"[yellow]interrupted: {saved_episodes(Path(root))} saved episode(s) in {root} load as they are; "
                           "an episode still being recorded was discarded (add more with --resume)")
             raise SystemExit(130) from None
@@ -194,8 +316,6 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
     if summary.get("discarded_one_frame"):
         console.print(f"[yellow]{len(summary['discarded_one_frame'])} episode(s) ended in their first step "
                       f"({', '.join(summary['discarded_one_frame'])}) and were not kept: LeRobot's statistics need two frames")
-    from roboscope_gym.recording.video import video_backend
-
     console.print(f"saved {n} episode(s) to {root}; load with LeRobotDataset({cfg.dataset_repo_id!r}, root={str(root)!r}, "
                   f"video_backend={video_backend()!r})")
     return summary
@@ -204,8 +324,6 @@ def record(*, task: str, root: Path, device: str, episodes: int, repo_id: str | 
 def _record_on_ray(cfg, device: str, policy_path: Path | None, options, console: Console) -> dict:
     """`record` with the episodes on Ray workers: a progress bar over the episodes as they come
     back (in any order), each one's line, then the merge and the retry line."""
-    from roboscope_gym.distributed import record as distributed
-
     where = options.address or "a local Ray instance"
     options_text = f", task options {json.dumps(cfg.task_kwargs)}" if cfg.task_kwargs else ""
     console.print(f"recording [bold]{cfg.task}[/] from [bold]{device}[/] into {cfg.root} on {where}: {cfg.episodes} "
@@ -222,8 +340,6 @@ def _record_on_ray(cfg, device: str, policy_path: Path | None, options, console:
 
         summary = distributed.record(cfg, device, policy_path, options, on_episode=on_episode)
     ray = summary["ray"]
-    from roboscope_gym.recording.video import video_backend
-
     console.print(f"saved {len(summary['episodes'])} episode(s) to {cfg.root}, merged from one shard per episode "
                   f"recorded on {ray['workers']} Ray worker(s); {ray['retry_text']}; load with "
                   f"LeRobotDataset({cfg.dataset_repo_id!r}, root={str(cfg.root)!r}, video_backend={video_backend()!r})")

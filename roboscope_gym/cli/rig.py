@@ -22,10 +22,12 @@ import shutil
 from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
+from typing import Annotated
 
-import click
 import numpy as np
 import typer
+from rich.console import Console
+from rich.table import Table
 
 from roboscope_gym.config import ARM_NAMES, DEFAULT
 from roboscope_gym.rig.file import Rig, RigError, load_rig, template
@@ -56,7 +58,7 @@ from roboscope_gym.rig.procedures import (
     validate_payload,
 )
 
-rig_app = typer.Typer(
+app = typer.Typer(
     help="The trainer's rig file (arms, TCPs, ports, payloads) and its set-up procedures, on the real arms "
     "or practised on the twin: `init` a template, `check` one, calibrate the TCP (`tcp`, the 4-point method), "
     "register a port's pivot (`port`), set or estimate the payload (`payload`).",
@@ -64,19 +66,22 @@ rig_app = typer.Typer(
 )
 
 BACKENDS = ("ur", "sim")
-PATH = typer.Argument(..., help="The rig file (TOML), e.g. rig.toml.")
-ARM = typer.Option(..., "--arm", "-a", help="Which arm: left or right.")
-BACKEND = typer.Option(None, "--backend", "-b",
-                       help="ur: the real arm at the rig's arms.<arm>.ip (ur_rtde); sim: practise on the twin (a "
-                            "simulated operator moves the arm; the numbers are the twin's). Default: what the rig "
-                            "file's robot.interface says (ur_rtde: the real arm).")
-SEED = typer.Option(0, "--seed", help="--backend sim: the simulated operator's and sensor's seed.")
-SIM_TCP = typer.Option(None, "--sim-tcp", help="--backend sim: the twin's true tool tip, X Y Z m from the flange "
-                       "(default: the twin's forceps, 0 0 0.295).")
-SIM_NOISE = typer.Option(0.2, "--sim-noise-mm", min=0.0, help="--backend sim: each touch's error, mm per axis (Gaussian).")
-DRY_RUN = typer.Option(False, "--dry-run", help="Run the procedure and show the result; write nothing and send no "
-                       "result to the controller (an estimate still zeroes the payload while it runs, then puts the "
-                       "rig file's back).")
+RigFile = Annotated[Path, typer.Argument(help="The rig file (TOML), e.g. rig.toml.")]
+Arm = Annotated[str, typer.Option("--arm", "-a", help="Which arm: left or right.")]
+#: not the shared --backend: here the default is the rig file's, and the twin is only for practice
+RigBackend = Annotated[str | None, typer.Option(
+    "--backend", "-b", help="ur: the real arm at the rig's arms.<arm>.ip (ur_rtde); sim: practise on the twin (a "
+    "simulated operator moves the arm; the numbers are the twin's). Default: what the rig file's robot.interface says "
+    "(ur_rtde: the real arm).")]
+SimSeed = Annotated[int, typer.Option("--seed", help="--backend sim: the simulated operator's and sensor's seed.")]
+SimTcp = Annotated[tuple[float, float, float], typer.Option(  # None when not given
+    "--sim-tcp", help="--backend sim: the twin's true tool tip, X Y Z m from the flange (default: the twin's forceps, "
+    "0 0 0.295).")]
+SimNoiseMm = Annotated[float, typer.Option("--sim-noise-mm", min=0.0, help="--backend sim: each touch's error, mm per "
+                                         "axis (Gaussian).")]
+DryRun = Annotated[bool, typer.Option(
+    "--dry-run", help="Run the procedure and show the result; write nothing and send no result to the controller (an "
+    "estimate still zeroes the payload while it runs, then puts the rig file's back).")]
 
 
 def _fail(text: str, code: int = 1):
@@ -125,7 +130,7 @@ class TerminalGuide:
         prompt = self.PROMPTS.get(action.kind if action else "", "Press Enter when done, q to abort")
         try:
             answer = typer.prompt(prompt, default="", show_default=False, prompt_suffix=": ")
-        except click.exceptions.Abort:  # end of input, Ctrl-C
+        except typer.Abort:  # end of input, Ctrl-C
             raise Aborted() from None
         if answer.strip().lower() in ("q", "quit", "abort"):
             raise Aborted()
@@ -188,11 +193,12 @@ def _write(rig: Rig, arm: str, values: dict, dry_run: bool) -> None:
     typer.echo(f"wrote {keys} to {rig.path} (the previous file: {rig.path.name}.bak)")
 
 
-@rig_app.command("init")
+@app.command("init")
 def init_cmd(
-    path: Path = PATH,
-    standin: bool = typer.Option(False, "--standin", help="A rig whose arms the MuJoCo stand-in plays (robot.interface = \"standin\")."),
-    force: bool = typer.Option(False, "--force", help="Overwrite an existing file (kept as <name>.bak)."),
+    path: RigFile,
+    standin: Annotated[bool, typer.Option("--standin", help="A rig whose arms the MuJoCo stand-in plays "
+                                          "(robot.interface = \"standin\").")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file (kept as <name>.bak).")] = False,
 ) -> None:
     """Write a commented rig file with the twin's own geometry; then set the arms' IPs and bases."""
     if path.exists() and not force:
@@ -206,12 +212,9 @@ def init_cmd(
                "`roboscope rig port` and `roboscope rig payload`")
 
 
-@rig_app.command("check")
-def check_cmd(path: Path = PATH) -> None:
+@app.command("check")
+def check_cmd(path: RigFile) -> None:
     """Validate a rig file and show what it says (exit status 1 and the problem if it is not valid)."""
-    from rich.console import Console
-    from rich.table import Table
-
     rig = _load(path)
     r = rig.robot
     console = Console()
@@ -238,20 +241,22 @@ def check_cmd(path: Path = PATH) -> None:
         console.print(f"stand-in: clock {s.clock}, latency {s.latency_s:g} s, jitter {s.jitter_s:g} s, {len(s.faults)} fault(s)")
 
 
-@rig_app.command("tcp")
+@app.command("tcp")
 def tcp_cmd(
-    path: Path = PATH,
-    arm: str = ARM,
-    backend: str = BACKEND,
-    points: int = typer.Option(4, "--points", "-n", min=4, help="Touches of the point (4 or more)."),
-    max_residual_mm: float = typer.Option(1e3 * TCP_MAX_RESIDUAL, "--max-residual-mm", min=0.0,
-                                          help="Refuse when a touch lies farther than this from the fitted point (mm)."),
-    min_condition_deg: float = typer.Option(round(math.degrees(TCP_MIN_CONDITION), 1), "--min-condition-deg", min=0.0,
-                                            help="Refuse when the touches' orientations differ by less than this (deg)."),
-    seed: int = SEED,
-    sim_tcp: tuple[float, float, float] = SIM_TCP,
-    sim_noise_mm: float = SIM_NOISE,
-    dry_run: bool = DRY_RUN,
+    path: RigFile,
+    arm: Arm,
+    backend: RigBackend = None,
+    points: Annotated[int, typer.Option("--points", "-n", min=4, help="Touches of the point (4 or more).")] = 4,
+    max_residual_mm: Annotated[float, typer.Option(
+        "--max-residual-mm", min=0.0, help="Refuse when a touch lies farther than this from the fitted point "
+        "(mm).")] = 1e3 * TCP_MAX_RESIDUAL,
+    min_condition_deg: Annotated[float, typer.Option(
+        "--min-condition-deg", min=0.0, help="Refuse when the touches' orientations differ by less than this "
+        "(deg).")] = round(math.degrees(TCP_MIN_CONDITION), 1),
+    seed: SimSeed = 0,
+    sim_tcp: SimTcp = None,
+    sim_noise_mm: SimNoiseMm = 0.2,
+    dry_run: DryRun = False,
 ) -> None:
     """Calibrate the TCP (4-point method). Writes arms.<arm>.tcp.
 
@@ -273,18 +278,19 @@ def tcp_cmd(
     _write(rig, arm, {"tcp": res.tcp}, dry_run)
 
 
-@rig_app.command("port")
+@app.command("port")
 def port_cmd(
-    path: Path = PATH,
-    arm: str = ARM,
-    backend: str = BACKEND,
-    touches: int = typer.Option(3, "--touches", "-n", min=1, help="Times the tip is brought to the pivot."),
-    max_spread_mm: float = typer.Option(1e3 * PORT_MAX_SPREAD, "--max-spread-mm", min=0.0,
-                                        help="Refuse when a touch lies farther than this from the touches' mean (mm)."),
-    seed: int = SEED,
-    sim_tcp: tuple[float, float, float] = SIM_TCP,
-    sim_noise_mm: float = SIM_NOISE,
-    dry_run: bool = DRY_RUN,
+    path: RigFile,
+    arm: Arm,
+    backend: RigBackend = None,
+    touches: Annotated[int, typer.Option("--touches", "-n", min=1, help="Times the tip is brought to the pivot.")] = 3,
+    max_spread_mm: Annotated[float, typer.Option(
+        "--max-spread-mm", min=0.0, help="Refuse when a touch lies farther than this from the touches' mean "
+        "(mm).")] = 1e3 * PORT_MAX_SPREAD,
+    seed: SimSeed = 0,
+    sim_tcp: SimTcp = None,
+    sim_noise_mm: SimNoiseMm = 0.2,
+    dry_run: DryRun = False,
 ) -> None:
     """Register the port's pivot. Writes arms.<arm>.port.
 
@@ -309,20 +315,25 @@ def port_cmd(
     _write(rig, arm, {"port": res.point}, dry_run)
 
 
-@rig_app.command("payload")
+@app.command("payload")
 def payload_cmd(
-    path: Path = PATH,
-    arm: str = ARM,
-    backend: str = BACKEND,
-    mass: float = typer.Option(None, "--mass", help="The end effector's mass (kg), with --cog."),
-    cog: tuple[float, float, float] = typer.Option(None, "--cog", help="Its centre of gravity, X Y Z m from the flange (flange frame)."),
-    estimate: bool = typer.Option(False, "--estimate", help="Estimate mass and cog from the wrist's wrench, the arm "
-                                  "held still in several orientations (the payload set to zero meanwhile)."),
-    orientations: int = typer.Option(6, "--orientations", "-n", min=3, help="--estimate: wrist orientations."),
-    max_force_rms: float = typer.Option(PAYLOAD_MAX_FORCE_RMS, "--max-force-rms", min=0.0, help="--estimate: refuse above this force residual (N)."),
-    max_torque_rms: float = typer.Option(PAYLOAD_MAX_TORQUE_RMS, "--max-torque-rms", min=0.0, help="--estimate: refuse above this torque residual (N m)."),
-    seed: int = SEED,
-    dry_run: bool = DRY_RUN,
+    path: RigFile,
+    arm: Arm,
+    backend: RigBackend = None,
+    mass: Annotated[float | None, typer.Option("--mass", help="The end effector's mass (kg), with --cog.")] = None,
+    cog: Annotated[tuple[float, float, float], typer.Option(  # None when not given
+        "--cog", help="Its centre of gravity, X Y Z m from the flange (flange frame).")] = None,
+    estimate: Annotated[bool, typer.Option(
+        "--estimate", help="Estimate mass and cog from the wrist's wrench, the arm held still in several orientations "
+        "(the payload set to zero meanwhile).")] = False,
+    orientations: Annotated[int, typer.Option("--orientations", "-n", min=3, help="--estimate: wrist "
+                                              "orientations.")] = 6,
+    max_force_rms: Annotated[float, typer.Option("--max-force-rms", min=0.0, help="--estimate: refuse above this force "
+                                                 "residual (N).")] = PAYLOAD_MAX_FORCE_RMS,
+    max_torque_rms: Annotated[float, typer.Option("--max-torque-rms", min=0.0, help="--estimate: refuse above this "
+                                                  "torque residual (N m).")] = PAYLOAD_MAX_TORQUE_RMS,
+    seed: SimSeed = 0,
+    dry_run: DryRun = False,
 ) -> None:
     """Set or estimate the payload. Writes arms.<arm>.payload_mass and payload_cog.
 

@@ -1,16 +1,140 @@
-"""What `roboscope score reference / train / eval` do for a person at a terminal: progress bars,
-tables, files written whole or not at all. The work is in `scores`, `reference` and `scorer`."""
+"""`roboscope score ...`: expert references, synthetic trainees and the learned scorer; for a person
+at a terminal, progress bars, tables and files written whole or not at all. The work is in
+`assessment` (`synthetic`, `scores`, `reference`, `scorer`)."""
+
+# heavy imports (the assessment loads MuJoCo, torch) inside the commands: `roboscope --help` stays fast
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Annotated
 
+import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from roboscope_gym.assessment.episode import AssessmentError, load_many
+from roboscope_gym.cli.options import (
+    Cameras,
+    EpisodeTime,
+    Episodes,
+    NewRoot,
+    Out,
+    Seed,
+    Task,
+    TaskKwargs,
+    TaskOfData,
+    UserError,
+    Vcodec,
+    out_dir,
+    parse_task_kwargs,
+    recording_errors,
+    user_errors,
+)
+from roboscope_gym.recording.settings import SessionConfig
+from roboscope_gym.tasks import resolve_task_name, task_class
+
+app = typer.Typer(help="Skill assessment: expert references, synthetic trainees, the learned scorer.",
+                  no_args_is_help=True)
+Data = Annotated[list[Path], typer.Argument(help="Dataset folders that `roboscope record` or `roboscope score "
+                                            "generate` wrote.")]
+
+
+@app.command("generate")
+def generate_cmd(
+    task: Task,
+    subjects_per_level: Annotated[int, typer.Option(min=1, help="Synthetic subjects of each level (novice, "
+                                                    "intermediate, expert).")] = 2,
+    episodes_per_subject: Annotated[int, typer.Option(min=1, help="Episodes each subject records (the same scenes "
+                                                      "for every subject).")] = 2,
+    root: NewRoot = ...,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the first subject of each level and of the first "
+                                      "scene.")] = 0,
+    camera: Cameras = None,
+    task_kwargs: TaskKwargs = None,
+    objects: Annotated[int | None, typer.Option(min=1, max=6, help="peg_transfer: objects to transfer, one way "
+                                                "(n_objects=N, round_trip=false).")] = None,
+    episode_time: EpisodeTime = None,
+    vcodec: Vcodec = SessionConfig.vcodec,
+) -> None:
+    """Record synthetic trainees (the scripted expert degraded by per-subject skill factors) of
+    every level into one LeRobot dataset, with each episode's true skill and factors in
+    meta/roboscope_episodes.jsonl; print the subjects and per-level figures.
+
+    Kinematics only, unless --camera names the cameras to record."""
+    from roboscope_gym.assessment import synthetic
+
+    with user_errors(*recording_errors()):
+        name = resolve_task_name(task)
+        kwargs = parse_task_kwargs(task_kwargs)
+        if objects is not None:
+            if name != "peg_transfer":
+                raise UserError(f"--objects is peg_transfer's; {name} has none (use --task-kwargs)")
+            kwargs.update(n_objects=objects, round_trip=False)
+        try:
+            task_class(name)(**kwargs)  # its arguments, checked before anything is written
+        except TypeError as e:
+            raise UserError(f"--task-kwargs {kwargs}: {e}") from None
+        synthetic.run_generate(name, root, subjects_per_level, episodes_per_subject, seed=seed,
+                               cameras=tuple(dict.fromkeys(camera or ())), task_kwargs=kwargs or None,
+                               episode_time_s=episode_time, vcodec=vcodec)
+
+
+@app.command("reference")
+def reference_cmd(
+    task: Task,
+    episodes: Episodes = 8,
+    seed: Seed = 7331,
+    data: Annotated[list[Path] | None, typer.Option("--data", help="Expert recordings to take the reference from "
+                                                    "instead (repeat for several datasets).")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="JSON to write (default: the package's reference for "
+                                             "the task, which the scores and the report use).")] = None,
+    task_kwargs: TaskKwargs = None,
+) -> None:
+    """The expert reference of a task (median time and score, each metric's 10th-90th percentile
+    band): from the scripted experts by default (--episodes of them, seeds from --seed), or from
+    recordings of real experts (--data).
+
+    The package's references are of the tasks' default options: a reference of other options
+    (--task-kwargs) goes to --out."""
+    with user_errors(*recording_errors()):
+        if out is not None and out.is_dir():
+            raise UserError(f"--out {out} is a folder: give the JSON file to write")
+        reference(task, episodes, seed, out, data or None, parse_task_kwargs(task_kwargs) or None)
+
+
+@app.command("train")
+def train_cmd(
+    data: Data,
+    task: TaskOfData = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="New folder for the scorer (weights, config, model "
+                                      "card).")] = ...,
+    epochs: Annotated[int, typer.Option(min=1, help="Training epochs.")] = 100,
+    seed: Annotated[int, typer.Option(help="Seed of the initial weights and the batch order.")] = 0,
+) -> None:
+    """Train the learned skill scorer on labelled episodes (synthetic trainees, or real recordings
+    with skill labels)."""
+    with user_errors(*recording_errors()):
+        train(data, resolve_task_name(task) if task else None, out, epochs, seed)
+
+
+@app.command("eval")
+def eval_cmd(
+    data: Data,
+    task: TaskOfData = None,
+    out: Out = Path("results"),
+    epochs: Annotated[int, typer.Option(min=1, help="Training epochs of each fold's scorer.")] = 100,
+    seed: Annotated[int, typer.Option(help="Seed of each fold's initial weights and batch order.")] = 0,
+    reference: Annotated[Path | None, typer.Option("--reference", help="Reference JSON of the baseline's score "
+                                                        "(default: the package's).")] = None,
+) -> None:
+    """Leave-one-subject-out: a scorer trained without each subject judges that subject's episodes,
+    against the metric-score baseline; prints accuracy and rank correlation, writes loso.json and
+    loso.png."""
+    with user_errors(*recording_errors()):
+        out_dir(out)
+        evaluate(data, resolve_task_name(task) if task else None, out, epochs, seed, reference)
 
 
 def _progress(console: Console) -> Progress:
@@ -22,9 +146,9 @@ def reference(task: str, episodes: int, first_seed: int, out: Path | None, data:
               task_kwargs: dict | None = None) -> dict:
     """The expert reference of `task`: from the scripted experts (`episodes` seeds from
     `first_seed`) or from expert recordings `data`; written to `out` (default: the package's)."""
+    from roboscope_gym.assessment.episode import AssessmentError, load_many
     from roboscope_gym.assessment.reference import make_reference
     from roboscope_gym.assessment.scores import REFERENCE_DIR, reference_from_episodes
-    from roboscope_gym.tasks import resolve_task_name
 
     console = Console()
     task = resolve_task_name(task)
@@ -53,6 +177,8 @@ def reference(task: str, episodes: int, first_seed: int, out: Path | None, data:
 
 
 def _labelled(data: list[Path], task: str | None):
+    from roboscope_gym.assessment.episode import AssessmentError, load_many
+
     eps = load_many(data, task=task)
     tasks = sorted({e.task for e in eps})
     if task is None and len(tasks) > 1:
@@ -62,6 +188,7 @@ def _labelled(data: list[Path], task: str | None):
 
 def train(data: list[Path], task: str | None, out: Path, epochs: int, seed: int) -> dict:
     """Train a scorer on all labelled episodes of `data` and save it to `out`."""
+    from roboscope_gym.assessment.episode import AssessmentError
     from roboscope_gym.assessment.scorer import ScorerConfig
     from roboscope_gym.assessment.scorer import train as train_scorer
 

@@ -1,0 +1,213 @@
+"""`roboscope bench ...`: the benchmarks, each printing its figures and writing them to --out."""
+
+# heavy imports (MuJoCo, numba, Ray, LeRobot) inside the commands: `roboscope --help` stays fast
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from roboscope_gym.cli.options import Authority, AUTHORITY, ASSIST_POLICY_HELP, Out, Rate, RAY_ERRORS, Task, TwinFps
+from roboscope_gym.cli.options import UserError, out_dir, positive, user_errors
+from roboscope_gym.remote.settings import ServeConfig
+
+app = typer.Typer(help="Benchmarks that print their figures and write them to a results folder.", no_args_is_help=True)
+RESULTS = Path("results")
+
+
+@app.command("rcm")
+def rcm_cmd(
+    out: Out = RESULTS,
+    teleop_seconds: Annotated[float, typer.Option(help="Length of the random teleoperation run (s).")] = 60.0,
+    speed: Annotated[float, typer.Option(help="Tool-tip speed along the cone and pyramid (m/s).")] = 0.01,
+    quick: Annotated[bool, typer.Option(help="A 10 s teleoperation run instead of 60 s, for a fast check.")] = False,
+) -> None:
+    """Reproduce the paper's Table II: tip tracking and RCM error on a truncated cone and pyramid,
+    for both controllers, (a) from the commanded joints and (b) on the simulated robot."""
+    from roboscope_gym.bench import rcm
+
+    if quick:
+        teleop_seconds = 10.0
+    with user_errors():
+        if not (0.0 < speed <= 0.05):
+            raise UserError(f"--speed: speed must be in (0, 0.05] m/s, got {speed}")
+        positive(teleop_seconds, "--teleop-seconds", "seconds")
+        out_dir(out)
+    rcm.run_all(out, teleop_seconds=teleop_seconds, speed=speed)
+
+
+@app.command("tick")
+def tick_cmd(
+    out: Out = RESULTS,
+    seconds: Annotated[float, typer.Option(help="Seconds of teleoperation input to time (125 ticks per second).")] = 30.0,
+) -> None:
+    """Time one control tick for both arms (controller + safety guard) and its parts."""
+    from roboscope_gym.bench import tick
+
+    with user_errors():
+        positive(seconds, "--seconds", "seconds")
+        out_dir(out)
+    tick.run_all(out, seconds=seconds)
+
+
+@app.command("teleop")
+def teleop_cmd(
+    out: Out = RESULTS,
+    task: Task = "peg_transfer",
+    seconds: Annotated[float, typer.Option(min=2.0, help="Seconds of each real-time run.")] = 20.0,
+    rate: Rate = None,
+) -> None:
+    """Input-to-command latency and loop jitter of the teleoperation loop; real-time recording
+    with the 240 x 320 endoscope (jitter, dropped frames, encode cost per frame)."""
+    from roboscope_gym.bench import teleop
+
+    with user_errors():  # the task, the rate and the folder, checked before the runs
+        positive(seconds, "--seconds", "seconds")
+        try:
+            teleop.check_args(task, rate)
+        except ValueError as e:
+            raise UserError(f"{e} (--task {task}, --rate {rate if rate is not None else 'default'})") from None
+        out_dir(out)
+    teleop.run_all(out, task=task, seconds=seconds, rate_hz=rate)
+
+
+@app.command("standin")
+def standin_cmd(
+    out: Out = RESULTS,
+    task: Task = "peg_transfer",
+    seconds: Annotated[float, typer.Option(min=2.0, help="Seconds of each real-time run.")] = 10.0,
+    rounds: Annotated[int, typer.Option(min=1, help="Alternating rounds (simulation, stand-in) in this one run.")] = 2,
+) -> None:
+    """The teleoperation loop's period jitter against the ur_rtde stand-in (MuJoCo playing both UR3s,
+    paced by initPeriod / waitPeriod), beside the same loop on the simulation."""
+    from roboscope_gym.bench import standin
+
+    with user_errors(ValueError):
+        out_dir(out)
+        standin.run_all(out, task=task, seconds=seconds, rounds=rounds)
+
+
+@app.command("serve")
+def serve_cmd(
+    out: Out = RESULTS,
+    task: Task = "peg_transfer",
+    seconds: Annotated[float, typer.Option(min=2.0, help="Seconds of key presses measured.")] = 20.0,
+    client: Annotated[list[str] | None, typer.Option(
+        "--client", help="browser (Debian's Chromium through Playwright, the real page) and/or python (a websocket "
+        "client, no browser); default: both, in turn.")] = None,
+    twin_fps: TwinFps = ServeConfig.twin_fps,
+) -> None:
+    """The remote console's latency over loopback: key-down to the simulated tool's motion, the input
+    round trip, frame capture to display and the endoscope's frame rate, median and p99."""
+    from roboscope_gym.bench import serve
+
+    with user_errors(ValueError, TimeoutError):
+        out_dir(out)
+        serve.run_all(out, task=task, seconds=seconds, clients=tuple(client or ("browser", "python")), twin_fps=twin_fps)
+
+
+@app.command("env")
+def env_cmd(
+    out: Out = RESULTS,
+    steps: Annotated[int, typer.Option(min=100, help="Environment steps to time per configuration.")] = 1500,
+) -> None:
+    """Environment steps per second: state observations, the 240 x 320 endoscope, a 2-worker async
+    vector env; and what a step is made of (physics, control, rendering, Python). Then 8 envs in one
+    process against 2 workers x 1 env and 2 workers x 4 envs (BatchedVectorEnv), alternating rounds."""
+    from roboscope_gym.bench import env
+
+    with user_errors():
+        out_dir(out)
+    env.run_all(out, steps=steps)
+
+
+@app.command("ray")
+def ray_cmd(
+    out: Out = RESULTS,
+    task: Task = "target_touch",
+    episodes: Annotated[int, typer.Option("--episodes", "-n", min=2, help="Seeded episodes per run.")] = 8,
+    rounds: Annotated[int, typer.Option(min=1, help="Rounds (each runs every configuration once, alternating).")] = 3,
+    workers: Annotated[list[int], typer.Option("--workers", "-w", help="Ray worker counts to time (repeat).")] = [1, 2],
+) -> None:
+    """Episodes and env steps per second of `roboscope eval` (the task's scripted expert) in one
+    process and with --ray on a local Ray instance of 1, 2, ... workers (the same seeds; the results
+    checked equal), medians."""
+    from roboscope_gym.bench import ray_scaling
+
+    with user_errors(ValueError, *RAY_ERRORS):
+        if any(w < 1 for w in workers):
+            raise UserError(f"--workers must be at least 1, got {workers}")
+        out_dir(out)
+        ray_scaling.run_all(out, task=task, episodes=episodes, rounds=rounds, workers=tuple(workers))
+
+
+@app.command("guard")
+def guard_cmd(
+    out: Out = RESULTS,
+    steps: Annotated[int, typer.Option(min=10, help="Environment steps per task and action pattern.")] = 2000,
+    task: Annotated[list[str] | None, typer.Option("--task", "-t", help="Only these tasks (repeat; default: every "
+                                                   "task): names or Gymnasium ids.")] = None,
+) -> None:
+    """The safety guard under adversarial actions (random, bang-bang, held at +1 / -1, one axis,
+    roll only, mixed holds) on every task: the measured RCM error, joints past their limits and the
+    force on the tools after every control tick, against the goals of docs/safety.md."""
+    from roboscope_gym.bench import guard
+    from roboscope_gym.tasks import resolve_task_name
+
+    with user_errors(ValueError):
+        tasks = tuple(resolve_task_name(t) for t in task) if task else None
+    guard.run_all(out, steps=steps, tasks=tasks)
+
+
+@app.command("assist")
+def assist_cmd(
+    task: Task = "target_reach",
+    policy: Annotated[str, typer.Option("--policy", "-p", help=ASSIST_POLICY_HELP)] = ...,
+    subjects: Annotated[int, typer.Option(min=1, help="Synthetic subjects per skill level.")] = 10,
+    episodes: Annotated[int, typer.Option(min=1, help="Episodes per subject (seeded; the same in every condition).")] = 10,
+    level: Annotated[list[str], typer.Option("--level", help="Skill levels (repeat).")] = ["novice", "intermediate", "expert"],
+    authority: Authority = AUTHORITY,
+    seed: Annotated[int, typer.Option(help="Seed of the subjects and episodes.")] = 0,
+    out: Out = RESULTS,
+) -> None:
+    """The learned assistance's benefit on synthetic trainees: success, time, path length, RCM error
+    and force with each mode against none, per skill level, with 95 % intervals (JSON and PNG)."""
+    from roboscope_gym.assessment.synthetic import SKILL_LEVELS
+    from roboscope_gym.bench import assist
+
+    with user_errors(ValueError):
+        bad = [lv for lv in level if lv not in SKILL_LEVELS]
+        if bad:
+            raise UserError(f"unknown skill level(s) {bad}; choose from {list(SKILL_LEVELS)}")
+        out_dir(out)
+        assist.run(task, policy, out, tuple(level), subjects, episodes, authority, seed)
+
+
+@app.command("hashes")
+def hashes_cmd(out: Out = RESULTS) -> None:
+    """Fingerprints of the simulation (control ticks, every task's expert, random actions, camera
+    images): run before and after a change; a stream that changes needs a reason."""
+    from roboscope_gym.bench import hashes
+
+    with user_errors():
+        out_dir(out)
+    hashes.run_all(out)
+
+
+@app.command("mjwarp")
+def mjwarp_cmd(
+    out: Out = RESULTS,
+    device: Annotated[str, typer.Option(help="Warp device: cuda (a GPU) or cpu (Warp's CPU back end: slow, a check).")] = "cpu",
+    worlds: Annotated[list[int], typer.Option("--worlds", "-w", min=1, help="World counts to time (repeat).")] = [1, 8, 64],
+    steps: Annotated[int, typer.Option(min=1, help="Batched steps to time per world count.")] = 20,
+) -> None:
+    """Physics only, batched: PegTransfer's model stepped as many worlds at once by MuJoCo Warp
+    (the prototype of docs/gpu_batched_envs.md), against MuJoCo's mj_step on one core. Needs the
+    mjwarp extra (uv sync --extra mjwarp)."""
+    from roboscope_gym.bench import batched_physics
+
+    with user_errors(ValueError, batched_physics.MissingMujocoWarp):
+        out_dir(out)
+        batched_physics.run(out, worlds, device=device, steps=steps)

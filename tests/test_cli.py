@@ -1,0 +1,119 @@
+"""The `roboscope` command line as a whole: fast to start, one definition of each shared option,
+and a recording's defaults taken from `SessionConfig` (the Python API's)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from dataclasses import fields
+
+import pytest
+import typer
+
+from roboscope_gym.cli import app
+from roboscope_gym.recording.settings import SessionConfig
+from roboscope_gym.remote.settings import ServeConfig
+
+HEAVY = ("mujoco", "numba", "torch", "lerobot", "pinocchio", "pygame", "scipy", "ray", "datasets")
+
+
+def _commands(group=None, path=()):
+    """(path, click command) of every command and subcommand."""
+    group = group or typer.main.get_command(app)
+    for name, cmd in group.commands.items():
+        if hasattr(cmd, "commands"):
+            yield from _commands(cmd, (*path, name))
+        else:
+            yield (*path, name), cmd
+
+
+COMMANDS = dict(_commands())
+
+
+def _param(command: tuple[str, ...], option: str):
+    (p,) = [p for p in COMMANDS[command].params if option in p.opts]
+    return p
+
+
+def test_every_command_group_is_there():
+    top = typer.main.get_command(app).commands
+    assert list(top) == ["eval", "record", "serve", "replay", "recover", "report", "bench", "model", "score", "rig"]
+    assert ("bench", "hashes") in COMMANDS and ("rig", "payload") in COMMANDS and ("score", "generate") in COMMANDS
+    assert len(COMMANDS) == 29  # 6 top-level commands, bench 11, model 3, score 4, rig 5
+
+
+def test_help_loads_no_heavy_module():
+    """Building the command line imports no simulation, learning or display library: each command
+    imports those when it runs, so `roboscope --help` (and every refusal of a bad option) is quick."""
+    code = ("import sys\nfrom roboscope_gym.cli import app\n"
+            "try:\n    app(['--help'], prog_name='roboscope')\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+            f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "Commands" in out.stdout and out.stdout.strip().splitlines()[-1] == "[]", out.stdout[-500:]
+
+
+# the options that several commands share, and the commands that take each one (the same help text)
+SHARED = {
+    "--task": [("eval",), ("record",), ("serve",), ("score", "generate"), ("score", "reference"),
+               ("bench", "teleop"), ("bench", "standin"), ("bench", "serve"), ("bench", "ray"), ("bench", "assist")],
+    "--task-kwargs": [("eval",), ("record",), ("serve",), ("score", "generate"), ("score", "reference")],
+    "--backend": [("record",), ("serve",)],
+    "--rig": [("record",), ("serve",)],
+    "--seed": [("eval",), ("record",), ("serve",), ("score", "reference")],
+    "--episodes": [("eval",), ("record",), ("serve",), ("score", "reference")],
+    "--episode-time": [("record",), ("serve",), ("score", "generate")],
+    "--camera": [("record",), ("score", "generate")],
+    "--vcodec": [("record",), ("score", "generate")],
+    "--trainee": [("record",), ("serve",)],
+    "--resume": [("record",), ("serve",)],
+    "--rate": [("record",), ("serve",), ("bench", "teleop")],
+    "--twin-fps": [("serve",), ("bench", "serve")],
+    "--authority": [("record",), ("bench", "assist")],
+    "--ray": [("eval",), ("record",)],
+    "--ray-address": [("eval",), ("record",)],
+    "--workers": [("eval",), ("record",)],
+    "--out": [("score", "eval")] + [c for c in COMMANDS if c[0] == "bench"],
+}
+
+
+@pytest.mark.parametrize("option", sorted(SHARED))
+def test_a_shared_option_is_one_option_everywhere(option):
+    params = [_param(c, option) for c in SHARED[option]]
+    assert len({p.help for p in params}) == 1, {c: p.help for c, p in zip(SHARED[option], params)}
+    assert len({tuple(p.opts) for p in params}) == 1, {c: p.opts for c, p in zip(SHARED[option], params)}
+
+
+def test_the_task_filter_of_the_data_commands_is_one_option():
+    params = [_param(c, "--task") for c in (("report",), ("score", "train"), ("score", "eval"))]
+    assert len({(p.help, tuple(p.opts)) for p in params}) == 1 and params[0].default is None
+
+
+def test_record_and_serve_take_their_defaults_from_the_session_config():
+    """`roboscope record`'s options default to `SessionConfig`'s fields (the Python API), so the two
+    cannot disagree; `roboscope serve`'s to `ServeConfig`'s, whose session fields are `SessionConfig`'s."""
+    session = {f.name: f.default for f in fields(SessionConfig)}
+    record = {"--device": "device", "--episodes": "episodes", "--repo-id": "repo_id", "--trainee": "trainee",
+              "--seed": "seed", "--episode-time": "episode_time_s", "--rate": "control_rate_hz", "--vcodec": "vcodec",
+              "--resume": "resume", "--backend": "backend", "--rig": "rig"}
+    for option, name in record.items():
+        assert _param(("record",), option).default == session[name], option
+    assert tuple(_param(("record",), "--camera").default) == session["cameras"]
+    assert _param(("score", "generate"), "--vcodec").default == session["vcodec"]
+    serve = {f.name: f.default for f in fields(ServeConfig)}
+    for name in ("backend", "trainee", "seed", "episode_time_s", "image_size", "vcodec", "control_rate_hz", "resume",
+                 "task_kwargs", "scorecard_s"):
+        assert serve[name] == session[name], name
+    for option, name in {"--task": "task", "--backend": "backend", "--host": "host", "--port": "port",
+                         "--trainee": "trainee", "--episodes": "episodes", "--seed": "seed", "--rate": "control_rate_hz",
+                         "--twin-fps": "twin_fps", "--resume": "resume"}.items():
+        assert _param(("serve",), option).default == serve[name], option
+    # the user-facing codec: h264 (LeRobot's own default, AV1, plays in fewer players)
+    assert session["vcodec"] == "h264"
+
+
+def test_the_authority_default_is_the_assistance_default():
+    from roboscope_gym.policies.assist import Assistance
+
+    for command in (("record",), ("bench", "assist")):
+        assert _param(command, "--authority").default == Assistance().authority

@@ -798,7 +798,7 @@ def post_key(pygame, key, down=True):
 
 def test_pygame_keyboard_with_the_window(dummy_video):
     pygame = dummy_video
-    window = win.ConsoleWindow(size=(160, 120))
+    window = win.OnsiteWindow(size=(160, 120))
     kb = kbd.PygameKeyboard(window=window)
     kb.open()
     assert window.is_open and win.events_claimed() and not window.pumps_events  # the keyboard pumps
@@ -859,7 +859,7 @@ def test_pygame_keyboard_without_a_display(monkeypatch):
     with pytest.raises(DeviceUnavailable, match="--device terminal"):
         kbd.PygameKeyboard().open()
     with pytest.raises(win.DisplayUnavailable, match="no display"):
-        win.ConsoleWindow().open()
+        win.OnsiteWindow().open()
     pygame.display.quit()
 
 
@@ -867,7 +867,7 @@ def test_window_draws_the_image_scaled(dummy_video):
     img = np.zeros((50, 100, 3), np.uint8)
     img[:, :50] = (255, 0, 0)
     img[:, 50:] = (0, 0, 255)
-    with win.ConsoleWindow(size=(200, 100)) as w:
+    with win.OnsiteWindow(size=(200, 100)) as w:
         w.show({"endoscope": img})
         s = w.surface
         assert tuple(s.get_at((50, 90)))[:3] == (255, 0, 0)
@@ -894,16 +894,16 @@ def test_window_stereo(dummy_video):
     np.testing.assert_array_equal(sbs[:, 30:], right)
     with pytest.raises(ValueError, match="same shape"):
         win.stereo_side_by_side(left, right[:, :20])
-    with win.ConsoleWindow(size=(120, 40)) as w:
+    with win.OnsiteWindow(size=(120, 40)) as w:
         w.show_stereo(left, right, {"speeds": (0.3, 0.3)})
         assert tuple(w.surface.get_at((30, 35)))[:3] == (10, 10, 10)
         assert tuple(w.surface.get_at((90, 35)))[:3] == (240, 240, 240)
 
 
 def test_keyboard_beside_a_separate_window(dummy_video):
-    """make_device("keyboard") and a ConsoleWindow made apart: one display, the keyboard gets the keys."""
+    """make_device("keyboard") and a OnsiteWindow made apart: one display, the keyboard gets the keys."""
     pygame = dummy_video
-    view = win.ConsoleWindow(size=(100, 80))
+    view = win.OnsiteWindow(size=(100, 80))
     with kbd.PygameKeyboard() as kb:
         view.open()
         assert kb.window is not view and not view.pumps_events
@@ -918,7 +918,7 @@ def test_keyboard_beside_a_separate_window(dummy_video):
 
 def test_window_pumps_when_no_keyboard_does(dummy_video):
     pygame = dummy_video
-    with win.ConsoleWindow(size=(80, 60)) as w:
+    with win.OnsiteWindow(size=(80, 60)) as w:
         assert w.pump_events is True
         pygame.event.post(pygame.event.Event(pygame.QUIT))
         w.show({"a": np.zeros((6, 8, 3), np.uint8)})
@@ -960,7 +960,7 @@ def test_safety_panel_holds_events_by_level_and_counts_repeats():
 
 def test_window_speed_sliders_set_each_tools_speed(dummy_video):
     pygame = dummy_video
-    with win.ConsoleWindow(size=(400, 200)) as w:
+    with win.OnsiteWindow(size=(400, 200)) as w:
         img = np.zeros((20, 30, 3), np.uint8)
         w.show({"endoscope": img}, {"speeds": (0.5, 1.0)})
         (t0, (x0, y0, w0, h0)), (t1, (x1, y1, w1, h1)) = w._sliders
@@ -980,7 +980,7 @@ def test_window_speed_sliders_set_each_tools_speed(dummy_video):
 
 def test_keyboard_reads_the_window_sliders_while_it_reads_the_events(dummy_video):
     pygame = dummy_video
-    with win.ConsoleWindow(size=(400, 200)) as w, kbd.PygameKeyboard(window=w) as kb:
+    with win.OnsiteWindow(size=(400, 200)) as w, kbd.PygameKeyboard(window=w) as kb:
         w.show({"endoscope": np.zeros((20, 30, 3), np.uint8)}, {"speeds": (0.5, 0.5)})
         assert not w.pumps_events  # the keyboard has the queue
         (_, (x0, y0, w0, h0)), _ = w._sliders

@@ -425,7 +425,7 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
     from roboscope_gym.teleop import window as win
     from roboscope_gym.teleop.devices.keyboard import PygameKeyboard
 
-    view = win.ConsoleWindow(size=(320, 240))
+    view = win.OnsiteWindow(size=(320, 240))
     view.open()
     try:
         dev = PostingKeys(PygameKeyboard(window=view),

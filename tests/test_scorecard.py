@@ -233,7 +233,7 @@ def test_the_window_shows_the_scorecard_and_the_right_arrow_dismisses_it(tmp_pat
     from roboscope_gym.teleop import window as win
     from roboscope_gym.teleop.devices.keyboard import PygameKeyboard
 
-    view = win.ConsoleWindow(size=(640, 480))
+    view = win.OnsiteWindow(size=(640, 480))
     view.open()
     shot = tmp_path / "scorecard.png"
     seen = {"calls": 0, "times": []}

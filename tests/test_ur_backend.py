@@ -533,7 +533,7 @@ def test_keyboard_window_drives_the_ur_standin_in_real_time(tmp_path, monkeypatc
     from roboscope_gym.teleop.devices.keyboard import PygameKeyboard
     from test_recording import PostingKeys
 
-    view = win.ConsoleWindow(size=(320, 240))
+    view = win.OnsiteWindow(size=(320, 240))
     view.open()
     try:
         dev = PostingKeys(PygameKeyboard(window=view), {3: (pygame.K_w, True), 40: (pygame.K_w, False),

@@ -263,9 +263,9 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
         cfg = replace(cfg, speed=env.cfg.command.speed_default)
     view = None
     if window and person and device != "terminal":
-        from roboscope_gym.teleop.window import ConsoleWindow, DisplayUnavailable
+        from roboscope_gym.teleop.window import OnsiteWindow, DisplayUnavailable
 
-        view = ConsoleWindow(title=f"RoboScope: {env.task}")
+        view = OnsiteWindow(title=f"RoboScope: {env.task}")
         try:
             view.open()
         except DisplayUnavailable as e:

@@ -1,6 +1,6 @@
 """The on-site window (pygame): the endoscope image scaled to the window, with a text overlay.
 
-`ConsoleWindow.show(images, overlay)` draws the images side by side (one image fills the window,
+`OnsiteWindow.show(images, overlay)` draws the images side by side (one image fills the window,
 aspect kept, letterboxed) and the overlay: each tool's speed setting, per-tool RCM error (mm), the
 recent safety events coloured by level (`SafetyPanel`: warn yellow, clip orange, stop red), task
 progress and metrics, episode and time; and, at the bottom, one speed slider per tool (the
@@ -13,7 +13,7 @@ Who pumps pygame events: while a `PygameKeyboard` is open it reads the events, o
 tick, and claims them (`claim_events`, process-wide: pygame has one display and one event queue);
 every window then only draws. With any other device the window reads the events itself in `show`
 and sets `quit_requested` when it is closed. Windows share pygame's one display: the display is
-closed when the last open `ConsoleWindow` closes. Call `show` from the thread that opened the
+closed when the last open `OnsiteWindow` closes. Call `show` from the thread that opened the
 window (pygame's display is not thread-safe).
 
 Drawing is kept cheap for 25 Hz beside a 125 Hz loop: the image goes in through
@@ -45,7 +45,7 @@ class DisplayUnavailable(DeviceUnavailable):
     """No window can be opened (no display, or SDL has no video driver here)."""
 
 
-_open_windows = 0  # ConsoleWindows open in this process (they share pygame's one display)
+_open_windows = 0  # OnsiteWindows open in this process (they share pygame's one display)
 _event_claims = 0  # open PygameKeyboards: they read the event queue, the windows do not
 
 
@@ -171,7 +171,7 @@ def fit_rect(src: tuple[int, int], dst: tuple[int, int, int, int]) -> tuple[int,
     return x + (w - tw) // 2, y + (h - th) // 2, tw, th
 
 
-class ConsoleWindow:
+class OnsiteWindow:
     """The on-site pygame window. `open` raises `DisplayUnavailable` when no window can be opened
     (with SDL_VIDEODRIVER=dummy pygame opens an off-screen one: that is what the tests use).
     `pump_events=False` keeps this window from reading events even when no keyboard claims them."""
@@ -340,7 +340,7 @@ class ConsoleWindow:
     def show(self, images: Mapping[str, np.ndarray], overlay: Mapping | None = None) -> None:
         """Draw `images` (name -> uint8 HWC RGB(A)) side by side in dict order, then the overlay."""
         if self.surface is None:
-            raise RuntimeError("ConsoleWindow.show before open()")
+            raise RuntimeError("OnsiteWindow.show before open()")
         self.pump()
         self.surface = self._pg.display.get_surface()
         self.surface.fill((0, 0, 0))
@@ -363,7 +363,7 @@ class ConsoleWindow:
         on a dark panel over `images` (dimmed). Reads the window's events like `show`; what was
         drawn is in `scorecard_lines`."""
         if self.surface is None:
-            raise RuntimeError("ConsoleWindow.show_scorecard before open()")
+            raise RuntimeError("OnsiteWindow.show_scorecard before open()")
         pg = self._pg
         self.pump()
         self.surface = pg.display.get_surface()
@@ -410,7 +410,7 @@ class ConsoleWindow:
     def show_stereo(self, left: np.ndarray, right: np.ndarray, overlay: Mapping | None = None) -> None:
         """Draw a side-by-side stereo frame (VR headset mode); the overlay is drawn in each eye."""
         if self.surface is None:
-            raise RuntimeError("ConsoleWindow.show_stereo before open()")
+            raise RuntimeError("OnsiteWindow.show_stereo before open()")
         self.pump()
         frame = stereo_side_by_side(left, right)
         self.surface = self._pg.display.get_surface()
@@ -434,7 +434,7 @@ class ConsoleWindow:
         self._card_font = None
         self._text_cache.clear()
 
-    def __enter__(self) -> "ConsoleWindow":
+    def __enter__(self) -> "OnsiteWindow":
         self.open()
         return self
 

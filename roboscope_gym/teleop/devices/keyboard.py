@@ -23,9 +23,9 @@ Backends:
   pumps the pygame events** (`pygame.event.get`, once per `poll`, i.e. once per control tick) and
   windows only draw: while the keyboard is open it claims the event queue
   (`window.claim_events`). Pass the on-site window as `window=`; without one the keyboard opens a
-  `ConsoleWindow` of its own (`keyboard.window`, which the loop may draw on). Another
-  `ConsoleWindow` opened beside it shares the same pygame display. Call `poll` and
-  `ConsoleWindow.show` from the thread that opened the window.
+  `OnsiteWindow` of its own (`keyboard.window`, which the loop may draw on). Another
+  `OnsiteWindow` opened beside it shares the same pygame display. Call `poll` and
+  `OnsiteWindow.show` from the thread that opened the window.
 - `TerminalKeyboard` ("terminal"): stdin in cbreak mode, for machines with no window. A terminal
   sends characters, not key-up events, and cannot see Ctrl or Alt alone: see its docstring.
 """
@@ -197,7 +197,7 @@ def pygame_key_names() -> dict[int, str]:
 class PygameKeyboard(InputDevice):
     """Table I from a pygame window's KEYDOWN / KEYUP events. This object pumps the events.
 
-    `window`: the `ConsoleWindow` to read keys from (it must have focus); None opens one of its own,
+    `window`: the `OnsiteWindow` to read keys from (it must have focus); None opens one of its own,
     exposed as `self.window`. Event times are the pump's time (pygame events carry none): a key is
     seen at most one control tick (8 ms at 125 Hz) after it was pressed.
     """
@@ -213,10 +213,10 @@ class PygameKeyboard(InputDevice):
         self._opened = False
 
     def open(self) -> None:
-        from roboscope_gym.teleop.window import ConsoleWindow, DisplayUnavailable, claim_events
+        from roboscope_gym.teleop.window import OnsiteWindow, DisplayUnavailable, claim_events
 
         if self.window is None:
-            self.window = ConsoleWindow(size=self.size)
+            self.window = OnsiteWindow(size=self.size)
             self._owns_window = True
         try:
             self.window.open()

@@ -1,6 +1,7 @@
 """`roboscope bench ...`: the benchmarks, each printing its figures and writing them to --out."""
 
-# heavy imports (MuJoCo, numba, Ray, LeRobot) inside the commands: `roboscope --help` stays fast
+# the benchmarks that load MuJoCo or numba when imported are imported inside their commands:
+# `roboscope --help` stays fast
 
 from __future__ import annotations
 
@@ -9,9 +10,23 @@ from typing import Annotated
 
 import typer
 
-from roboscope_gym.cli.options import Authority, AUTHORITY, ASSIST_POLICY_HELP, Out, Rate, RAY_ERRORS, Task, TwinFps
-from roboscope_gym.cli.options import UserError, out_dir, positive, user_errors
+from roboscope_gym.bench import assist, batched_physics, guard, ray_scaling, standin
+from roboscope_gym.cli.options import (
+    ASSIST_POLICY_HELP,
+    AUTHORITY,
+    RAY_ERRORS,
+    Authority,
+    Out,
+    Rate,
+    Task,
+    TwinFps,
+    UserError,
+    out_dir,
+    positive,
+    user_errors,
+)
 from roboscope_gym.remote.settings import ServeConfig
+from roboscope_gym.tasks import resolve_task_name
 
 app = typer.Typer(help="Benchmarks that print their figures and write them to a results folder.", no_args_is_help=True)
 RESULTS = Path("results")
@@ -82,7 +97,6 @@ def standin_cmd(
 ) -> None:
     """The teleoperation loop's period jitter against the ur_rtde stand-in (MuJoCo playing both UR3s,
     paced by initPeriod / waitPeriod), beside the same loop on the simulation."""
-    from roboscope_gym.bench import standin
 
     with user_errors(ValueError):
         out_dir(out)
@@ -134,7 +148,6 @@ def ray_cmd(
     """Episodes and env steps per second of `roboscope eval` (the task's scripted expert) in one
     process and with --ray on a local Ray instance of 1, 2, ... workers (the same seeds; the results
     checked equal), medians."""
-    from roboscope_gym.bench import ray_scaling
 
     with user_errors(ValueError, *RAY_ERRORS):
         if any(w < 1 for w in workers):
@@ -153,8 +166,6 @@ def guard_cmd(
     """The safety guard under adversarial actions (random, bang-bang, held at +1 / -1, one axis,
     roll only, mixed holds) on every task: the measured RCM error, joints past their limits and the
     force on the tools after every control tick, against the goals of docs/safety.md."""
-    from roboscope_gym.bench import guard
-    from roboscope_gym.tasks import resolve_task_name
 
     with user_errors(ValueError):
         tasks = tuple(resolve_task_name(t) for t in task) if task else None
@@ -175,7 +186,6 @@ def assist_cmd(
     """The learned assistance's benefit on synthetic trainees: success, time, path length, RCM error
     and force with each mode against none, per skill level, with 95 % intervals (JSON and PNG)."""
     from roboscope_gym.assessment.synthetic import SKILL_LEVELS
-    from roboscope_gym.bench import assist
 
     with user_errors(ValueError):
         bad = [lv for lv in level if lv not in SKILL_LEVELS]
@@ -206,7 +216,6 @@ def mjwarp_cmd(
     """Physics only, batched: PegTransfer's model stepped as many worlds at once by MuJoCo Warp
     (the prototype of docs/gpu_batched_envs.md), against MuJoCo's mj_step on one core. Needs the
     mjwarp extra (uv sync --extra mjwarp)."""
-    from roboscope_gym.bench import batched_physics
 
     with user_errors(ValueError, batched_physics.MissingMujocoWarp):
         out_dir(out)

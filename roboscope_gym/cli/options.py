@@ -18,6 +18,8 @@ from typing import Annotated
 import typer
 
 from roboscope_gym.distributed import RayOptions, RayUnavailable
+from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.recording.durability import RecordingError
 from roboscope_gym.tasks import resolve_task_name, task_class
 
 TASK_HELP = ("Task: its name (peg_transfer, target_touch, trajectory_tracking, ...) or its Gymnasium id "
@@ -96,8 +98,6 @@ def recording_errors() -> tuple[type[BaseException], ...]:
     """The errors of a recording (or of reading one) that a user can act on. OSError last: the
     recorder turns the ones it expects (a full disk, a read-only folder) into RecordingErrors that
     say what was kept; any other (a file it cannot read) is still the disk's, not a bug."""
-    from roboscope_gym.hardware.errors import HardwareError
-    from roboscope_gym.recording.durability import RecordingError
     from roboscope_gym.teleop.device import DeviceUnavailable  # loads numba's kernels: not at `roboscope --help`
 
     return (RecordingError, DeviceUnavailable, ValueError, FileExistsError, OSError, HardwareError)

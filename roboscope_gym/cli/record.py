@@ -263,7 +263,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
         cfg = replace(cfg, speed=env.cfg.command.speed_default)
     view = None
     if window and person and device != "terminal":
-        from roboscope_gym.teleop.window import OnsiteWindow, DisplayUnavailable
+        from roboscope_gym.teleop.window import DisplayUnavailable, OnsiteWindow
 
         view = OnsiteWindow(title=f"RoboScope: {env.task}")
         try:

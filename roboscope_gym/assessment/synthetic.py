@@ -234,7 +234,7 @@ class SyntheticTrainee:
     ``trainee(view, task, obs) -> action`` (10 numbers in [-1, 1]) once per env step.
 
     `expert`: the expert to degrade (default: `make_expert(task.name)` at each reset). `forces`:
-    optional, ``forces() -> (2, 3)`` contact force on each tool's jaws (N; `RoboScopeEnv.tool_forces`)
+    optional, ``forces() -> (2, 3)`` contact force on each tool's jaws (N; `TrainerRuntime.tool_forces`)
     for `excess_force`'s "in contact". The randomness of an episode comes from (the subject's level
     and seed, `episode_seed`), one independent stream per factor: the same seeds give the same
     actions on the same states, and changing one factor does not change another's noise."""
@@ -386,8 +386,8 @@ def synthetic_device(env, subject: SyntheticSubject, episode_seed_fn: Callable[[
     `episode_seed_fn()` (default: the seed the env was just reset with)."""
     from roboscope_gym.teleop.devices.policy import PolicyDevice
 
-    trainee = SyntheticTrainee(subject, forces=env.tool_forces)
-    view, task = env.view, env.exercise
+    trainee = SyntheticTrainee(subject, forces=env.runtime.tool_forces)
+    view, task = env.view, env.task
     seed_fn = episode_seed_fn or (lambda: env.np_random_seed)
 
     def on_reset():
@@ -442,7 +442,6 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
     `on_episode(row)` is called after each saved episode."""
     from roboscope_gym.assessment.metrics import ldlj, path_length_m, sparc, tip_speed
     from roboscope_gym.recording.dataset import check_destination
-    from roboscope_gym.recording.durability import skip_empty_image_embedding
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     if episodes_per_subject < 1:
@@ -491,8 +490,7 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
                 if on_episode is not None:
                     on_episode(row)
 
-            with skip_empty_image_embedding():  # the same files, ten times faster (durability)
-                record_session(cfg, dev, env=env, on_frame=on_frame, on_episode=saved)
+            record_session(cfg, dev, env=env, on_frame=on_frame, on_episode=saved)
     finally:
         env.close()
     return {"root": str(root), "task": task, "subjects": subjects, "episodes": rows, "wall_s": time.perf_counter() - t0}

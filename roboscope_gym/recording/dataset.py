@@ -19,7 +19,7 @@ Features (one frame per environment step, at the env's rate: 25 fps by default):
 step), ``tick_commands`` (every control tick's action, both tools' speeds and the watchdog flag:
 what replay feeds back), ``next.reward``, ``next.success``, ``next.done``, one
 ``observation.images.<camera>`` video per recorded camera, and the safety events: for every rule
-of the env (`env.safety_rules`), ``safety.<rule>.level`` (uint8, ticks x 2 tools: 0 none, 1 warn,
+of the env's runtime (`env.runtime.safety_rules`), ``safety.<rule>.level`` (uint8, ticks x 2 tools: 0 none, 1 warn,
 2 clip, 3 stop, the most severe of the tick) and ``safety.<rule>.value`` (float32, the same shape:
 that event's value, SI units, NaN where none). So every event is stored with its tick and tool,
 and LeRobot's own loader reads them like any other column. For the skill metrics
@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym import library_patches
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES
 from roboscope_gym.recording import durability
 from roboscope_gym.recording.durability import (  # noqa: F401 - re-exported: the recording's public names
@@ -134,9 +135,9 @@ def dataset_features(env, cameras: tuple[str, ...], assisted: bool = False) -> d
     }
     for name, shape in ASSESS_FEATURES.items():
         feats[f"assess.{name}"] = {"dtype": "float32", "shape": shape, "names": None}
-    for kind in env.task_event_kinds:
+    for kind in env.task.event_kinds:
         feats[task_event_feature(kind)] = {"dtype": "uint8", "shape": (len(TOOLS),), "names": list(TOOLS)}
-    for rule in env.safety_rules:
+    for rule in env.runtime.safety_rules:
         feats[safety_feature(rule, "level")] = {"dtype": "uint8", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
         feats[safety_feature(rule, "value")] = {"dtype": "float32", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
     if assisted:
@@ -324,7 +325,7 @@ class DemoWriter:
         if resume:
             require_dataset(self.root, "; --resume adds episodes to an existing dataset")
             # before anything is touched: a session that does not match the recording is refused
-            check_resumable(self.root, self.features, env.cfg.control.fps, env.task)
+            check_resumable(self.root, self.features, env.cfg.control.fps, env.task_name)
             durability.recover(self.root)
             _quiet_libraries()  # reading the dataset back turned the datasets library's bars on again
             self.ds = self._reopen()
@@ -375,8 +376,7 @@ class DemoWriter:
 
     def dropped_frames(self) -> int:
         """Frames the streaming video encoder had to drop (its queue was full)."""
-        enc = getattr(self.ds.writer, "_streaming_encoder", None)
-        return int(sum(getattr(enc, "_dropped_frames", {}).values())) if enc is not None else 0
+        return library_patches.lerobot_dropped_video_frames(self.ds)
 
     def discard(self) -> None:
         """Throw away the episode in progress (re-record)."""
@@ -395,7 +395,7 @@ class DemoWriter:
         with durability.sigint_held():
             try:
                 durability.write_episode_line(self.root, k, line)
-                with durability.atomic_lerobot_metadata(), _no_idle_embedding():
+                with durability.atomic_lerobot_metadata(), library_patches.lerobot_embeds_images_only_when_needed():
                     self.ds.save_episode()
                     self.ds.writer.close_writer()  # the data file's footer
                     durability.fsync_episode_files(self.root, self.ds.meta, data=True, videos=True)
@@ -419,7 +419,7 @@ class DemoWriter:
         its parquet writers, its finalizer) and put the folder back to the episodes committed
         (`recover`). False if that could not be done (the folder then needs `roboscope recover`)."""
         self._broken = True
-        durability.disarm(self.ds)
+        library_patches.lerobot_disarm(self.ds)
         try:
             durability.recover(self.root, verify=False)
         except BaseException:  # noqa: BLE001 - the first failure is the one to report
@@ -466,24 +466,3 @@ def _remove_temp(root: Path) -> list[Path]:
             shutil.rmtree(p, ignore_errors=True)
             gone.append(p)
     return gone
-
-
-@contextlib.contextmanager
-def _no_idle_embedding():
-    """LeRobot's `save_episode` passes each episode's table through `embed_images`, a row-by-row
-    `datasets.map` of `embed_table_storage` that only changes image or audio columns stored as
-    files; these recordings have none (their images are videos, outside the table), and the map
-    over their ~50 columns cost about 0.1 s a frame, most of a state-only recording's time. While
-    this is active it is skipped for a table that has no such column, and runs as before otherwise."""
-    from datasets.features.features import require_storage_embed
-    from lerobot.datasets import dataset_writer
-
-    embed = dataset_writer.embed_images
-
-    def embed_if_needed(dataset):
-        if any(require_storage_embed(f) for f in dataset.features.values()):
-            return embed(dataset)
-        return dataset
-
-    with durability._patched((dataset_writer, "embed_images", embed_if_needed)):
-        yield

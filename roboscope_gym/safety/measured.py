@@ -3,7 +3,7 @@
 The command guard (`safety.guard`) judges each joint command before it is sent; it cannot see a
 tool pressed into the box floor, a shaft levered out of its port by a jaw caught on a wall, or an
 arm that stopped following. These rules judge what the backend measured one control period later,
-the same on the simulation and on the real UR3s (a `BackendState`: the actual joints and the
+the same on the simulation and on the real UR3s (a `MeasuredState`: the actual joints and the
 external force on each tool, as a wrist force sensor or UR's TCP force estimate gives it):
 
 - ``rcm_measured``: the measured shaft's distance from its port (forward kinematics of the actual
@@ -35,7 +35,7 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from roboscope_gym import kernels
+from roboscope_gym import kernels, library_patches
 from roboscope_gym.config import JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.model.kinematics import ArmKinematics
 from roboscope_gym.safety import base, program
@@ -279,7 +279,7 @@ def measured_pass(prog, P, M, q, q_cmd, force, hold, ev, n, flags):
     return n
 
 
-program.stamp_with((measured_pass,), [__file__, base.__file__, kernels.__file__, joint_limit.__file__])
+library_patches.numba_cache_depends_on((measured_pass,), [__file__, base.__file__, kernels.__file__, joint_limit.__file__])
 
 
 def default_measured_rules(kinematics: list[ArmKinematics]) -> list[MeasuredRule]:
@@ -304,7 +304,7 @@ def _compiled(rule: MeasuredRule) -> bool:
 
 
 class MeasuredGuard:
-    """Runs the measured rules on each `BackendState` (see the module docstring)."""
+    """Runs the measured rules on each `MeasuredState` (see the module docstring)."""
 
     def __init__(self, kinematics: list[ArmKinematics], ports: list[np.ndarray], cfg: RoboScopeConfig,
                  rules: list[MeasuredRule] | None = None):

@@ -43,7 +43,7 @@ def render_cmd(
     import matplotlib.pyplot as plt
     import mujoco
 
-    from roboscope_gym.envs.base import CAMERAS, make_renderer, render_cameras
+    from roboscope_gym.model.cameras import CAMERAS, make_renderer, render_cameras
     from roboscope_gym.model.scene import build_model, reset_home
 
     with user_errors():  # where the PNG goes, before the rendering

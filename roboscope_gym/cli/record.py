@@ -14,7 +14,6 @@ from typing import Annotated
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from roboscope_gym.cli.options import (
@@ -179,10 +178,13 @@ def recover_cmd(
         recover(root)
 
 
-def episode_columns() -> tuple:
-    """The progress bar's columns over a recording's episodes (new ones for each bar)."""
-    return (TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-            TimeRemainingColumn())
+def episode_progress(console: Console):
+    """A progress display (`rich.progress.Progress`) for a recording's episodes."""
+    # rich.progress takes 50 ms to import, which `roboscope --help` need not pay
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    TimeRemainingColumn(), console=console)
 
 
 def episode_line(n: int, episodes: int, info) -> str:
@@ -213,7 +215,7 @@ def terminal_recovery(console: Console, input_fn=input):
         guide = TerminalGuide(input_fn=input_fn, print_fn=lambda text: console.print(escape(text)))
         try:
             guide.step("Recover the arms and go on recording?")
-            env.recover(guide)
+            env.runtime.recover(guide)
         except (RecoveryAborted, HardwareError) as e:
             console.print(f"[yellow]recording stopped: {escape(str(e))}; every saved episode stays (add more with --resume)")
             return False
@@ -265,7 +267,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     if window and person and device != "terminal":
         from roboscope_gym.teleop.window import DisplayUnavailable, OnsiteWindow
 
-        view = OnsiteWindow(title=f"RoboScope: {env.task}")
+        view = OnsiteWindow(title=f"RoboScope: {env.task_name}")
         try:
             view.open()
         except DisplayUnavailable as e:
@@ -277,13 +279,12 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     if twin:
         env.render_mode = "human"
     max_frames = env.max_episode_steps if cfg.episode_time_s is None else int(round(cfg.episode_time_s / env.dt))
-    columns = episode_columns()
     options = f"task options {json.dumps(cfg.task_kwargs)}, " if cfg.task_kwargs else ""
-    console.print(f"recording [bold]{env.task}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
+    console.print(f"recording [bold]{env.task_name}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
                   f"cameras {', '.join(cfg.cameras) or 'none (state only)'}, {options}"
                   f"{env.cfg.control.rate_hz:.0f} Hz control, {env.cfg.control.fps} fps"
                   + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, Esc = stop"))
-    with Progress(*columns, console=console) as progress:
+    with episode_progress(console) as progress:
         ep_bar = progress.add_task("episodes", total=episodes)
         fr_bar = progress.add_task(f"frames (episode 1 of {episodes})", total=max_frames)
         saved = [0]
@@ -329,7 +330,7 @@ def _record_on_ray(cfg, device: str, policy_path: Path | None, options, console:
     console.print(f"recording [bold]{cfg.task}[/] from [bold]{device}[/] into {cfg.root} on {where}: {cfg.episodes} "
                   f"episode(s) (seeds {cfg.seed}..{cfg.seed + cfg.episodes - 1}), cameras "
                   f"{', '.join(cfg.cameras) or 'none (state only)'}{options_text}")
-    with Progress(*episode_columns(), console=console) as progress:
+    with episode_progress(console) as progress:
         bar = progress.add_task("episodes", total=cfg.episodes)
         done = [0]
 

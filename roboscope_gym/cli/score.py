@@ -12,7 +12,6 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from roboscope_gym.cli.options import (
@@ -137,7 +136,11 @@ def eval_cmd(
         evaluate(data, resolve_task_name(task) if task else None, out, epochs, seed, reference)
 
 
-def _progress(console: Console) -> Progress:
+def _progress(console: Console):
+    """A progress display (`rich.progress.Progress`) over a job's steps."""
+    # rich.progress takes 50 ms to import, which `roboscope --help` need not pay
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                     TimeRemainingColumn(), console=console, transient=False)
 

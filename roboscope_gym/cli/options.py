@@ -20,10 +20,11 @@ import typer
 from roboscope_gym.distributed import RayOptions, RayUnavailable
 from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.recording.durability import RecordingError
-from roboscope_gym.tasks import resolve_task_name, task_class
+from roboscope_gym.tasks import REGISTRY, resolve_task_name, task_class
 
+# the ids' versions are the registry's
 TASK_HELP = ("Task: its name (peg_transfer, target_touch, trajectory_tracking, ...) or its Gymnasium id "
-             "(PegTransfer-v0, RoboScope/TargetTouch-v0, ...).")
+             f"({REGISTRY['peg_transfer'].gym_id.removeprefix('RoboScope/')}, {REGISTRY['target_touch'].gym_id}, ...).")
 Task = Annotated[str, typer.Option("--task", "-t", help=TASK_HELP)]
 #: --task of the commands that read recorded episodes: a filter
 TaskOfData = Annotated[str | None, typer.Option("--task", "-t", help="Only this task's episodes (its name or its "

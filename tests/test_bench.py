@@ -2,6 +2,9 @@
 method does not, and the command line writes its results."""
 
 import json
+import subprocess
+from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -59,6 +62,12 @@ def test_cli_bench_rcm_quick(tmp_path):
     assert all(data["default_controller_targets_met"].values())
     assert {r["controller"] for r in data["runs"]} == {"paper", "closed_loop"}
     assert (tmp_path / "rcm_bench.png").stat().st_size > 10_000
+    # where and when it ran (the docs' benchmarks page shows them beside every figure)
+    assert data["machine"]["cpus"] >= 1 and data["machine"]["processor"]
+    assert datetime.fromisoformat(data["date"]).tzinfo is not None
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent)
+    if head.returncode == 0:  # a git checkout (a source archive has no commit to name)
+        assert data["commit"].removesuffix("+dirty") == head.stdout.strip()
 
 
 def test_rcm_table_fits_80_columns_in_micrometres():

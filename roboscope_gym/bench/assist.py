@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 import roboscope_gym  # noqa: F401
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 
 CONDITIONS = ("off", "shared", "haptic", "ghost")
@@ -186,7 +187,7 @@ def run(task: str, policy: str, out: Path, levels: tuple[str, ...], subjects: in
         name = f"assist_{REGISTRY[resolve_task_name(task)].gym_id.split('/')[-1]}"
         res = bench_assistance(task, policy, levels, subjects, episodes_per_subject, authority, seed,
                                progress=lambda: bar.advance(t), partial=out / f"{name}.partial.json")
-    write_json(out / f"{name}.json", res)
+    write_json(out / f"{name}.json", stamp(res))
     plot(res, out / f"{name}.png")
     table = Table(title=f"assistance on {res['env_id']} (policy {policy}, authority {authority}): "
                         f"{subjects * episodes_per_subject} episodes per level and condition, {res['wall_s'] / 60:.1f} min")

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 
 
@@ -114,6 +115,6 @@ def run(out_dir: Path, worlds: list[int], device: str = "cpu", steps: int = 20, 
               "model": {"nq": m.nq, "nv": m.nv, "ngeom": m.ngeom, "timestep": m.opt.timestep},
               "batched": rows, "cpu_mj_step_ms": cpu_ms, "check_steps": check_steps, "max_qpos_diff": diff}
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "mjwarp_bench.json", result)
+    write_json(out_dir / "mjwarp_bench.json", stamp(result))
     console.print(f"wrote {out_dir / 'mjwarp_bench.json'}")
     return result

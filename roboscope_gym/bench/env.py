@@ -16,6 +16,7 @@ from rich import box
 from rich.table import Table
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 import roboscope_gym  # noqa: F401  (registers the environments)
 from roboscope_gym.bench.rcm import teleop_actions
 from roboscope_gym.config import DEFAULT
@@ -531,6 +532,6 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
     console.print(f"wrote {plot}")
     result = {"single": rows, "vector": vecs, "scaling": scaling, "idle_penalty": idle, "tick_budget": budgets}
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "env_bench.json", result)
+    write_json(out_dir / "env_bench.json", stamp(result))
     console.print(f"wrote {out_dir / 'env_bench.json'}")
     return result

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.config import DEFAULT
 from roboscope_gym.serialize import write_json
 
@@ -141,7 +142,7 @@ def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, 
                   f"over the {s.force_limit:.0f} N limit, {summary['unreported_over_limit']} of them unreported. "
                   f"Goals {'met' if summary['met'] else 'NOT met'}.")
     data = {"steps": steps, "seed": seed, "machine": platform.platform(), "summary": summary, "runs": results}
-    write_json(out / "guard.json", data)
+    write_json(out / "guard.json", stamp(data))
     _plot(results, out / "guard.png", steps)
     console.print(f"wrote {out / 'guard.json'} and {out / 'guard.png'}")
     return data

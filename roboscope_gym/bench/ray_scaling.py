@@ -14,6 +14,7 @@ import statistics
 import time
 from pathlib import Path
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 
 
@@ -104,6 +105,6 @@ def run_all(out_dir: Path, task: str = "target_touch", episodes: int = 8, rounds
               "cpus": os.cpu_count(), "ray_init_s": init_s, "summary": summary, "runs": runs,
               "same_episodes_in_every_run": True}
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "ray_bench.json", result)
+    write_json(out_dir / "ray_bench.json", stamp(result))
     console.print(f"wrote {out_dir / 'ray_bench.json'}")
     return result

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.backends.sim import SimBackend
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 from roboscope_gym.rcm import geometry as geo
@@ -314,7 +315,7 @@ def run_all(out_dir: Path, cfg: RoboScopeConfig = DEFAULT, teleop_seconds: float
         "wall_time_s": time.perf_counter() - t0,
     }
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "rcm_bench.json").write_text(json.dumps(results, indent=2))
+    (out_dir / "rcm_bench.json").write_text(json.dumps(stamp(results), indent=2))
     plot(runs, out_dir / "rcm_bench.png")
     console.print(f"wrote {out_dir / 'rcm_bench.json'} and {out_dir / 'rcm_bench.png'}")
     return results

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.remote import protocol as P
 
 CHROMIUM = "/usr/bin/chromium"
@@ -230,7 +231,7 @@ def run(out: Path, task: str = "peg_transfer", seconds: float = 20.0, press_s: f
     rtt = res["latency"]["rtt"]["median_ms"]
     res["goal"]["input_motion_limit_ms"] = 10.0 + rtt
     res["goal"]["input_motion_met"] = bool(res["latency"]["input_motion"]["median_ms"] <= 10.0 + rtt)
-    (out / f"serve_latency_{client}.json").write_text(json.dumps(res, indent=2, allow_nan=True))
+    (out / f"serve_latency_{client}.json").write_text(json.dumps(stamp(res), indent=2, allow_nan=True))
     _plot(r["samples"], res, out / f"serve_latency_{client}.png")
     return res
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 
 
@@ -94,7 +95,7 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 10.0, ro
     div = [s["divergence_mrad"] for s in runs["ur"]]
     console.print("twin's divergence from the stand-in (mrad): " + ", ".join(f"median {d['median']:.3f}, max {d['max']:.3f}" for d in div))
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "standin_bench.json", {"task": task, "seconds": seconds, "runs": runs})
+    write_json(out_dir / "standin_bench.json", stamp({"task": task, "seconds": seconds, "runs": runs}))
     _plot(out_dir / "standin_bench.png", runs, runs["ur"][0]["period_ms"])
     console.print(f"wrote {out_dir / 'standin_bench.json'} and {out_dir / 'standin_bench.png'}")
     return runs

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 from roboscope_gym.teleop.device import DeviceInput, InputDevice
 
@@ -208,7 +209,7 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, ra
     result = {"latency": lat, "recording": rec}
     out_dir.mkdir(parents=True, exist_ok=True)
     name = "teleop_bench" if rate_hz == DEFAULT.control.rate_hz else f"teleop_bench_{rate_hz:.0f}hz"
-    write_json(out_dir / f"{name}.json", result)
+    write_json(out_dir / f"{name}.json", stamp(result))
     _plot(out_dir / f"{name}.png", lat, rec)
     console.print(f"wrote {out_dir / (name + '.json')} and {out_dir / (name + '.png')}")
     return result

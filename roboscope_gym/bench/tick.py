@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.bench.rcm import teleop_actions
 from roboscope_gym.config import DEFAULT, RoboScopeConfig
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
@@ -126,6 +127,6 @@ def run_all(out_dir: Path, seconds: float = 30.0, console=None) -> dict:
         "largest_part": dominant,
     }
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "tick_bench.json", result)
+    write_json(out_dir / "tick_bench.json", stamp(result))
     console.print(f"wrote {out_dir / 'tick_bench.json'}")
     return result

@@ -1,0 +1,72 @@
+# The documentation site: `uv run mkdocs build --strict` (CI), `uv run mkdocs serve` (local preview).
+# The task pages, the benchmarks page and the changelog are generated at build time by the hooks.
+site_name: roboscope-gym
+site_description: The RoboScope robotic laparoscopy trainer's software, its digital twin and its Gymnasium tasks
+docs_dir: docs
+site_dir: site
+strict: true
+exclude_docs: |
+  hooks/
+  figures.json
+  task_versions.json
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+hooks:
+  - docs/hooks/docs_hooks.py
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    primary: teal
+markdown_extensions:
+  - admonition
+  - attr_list
+  - md_in_html
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.details
+  - pymdownx.superfences
+nav:
+  - Home: index.md
+  - Tasks:
+      - Overview: tasks.md
+      - TrajectoryTracking: tasks/trajectory_tracking.md
+      - TargetTouch: tasks/target_touch.md
+      - TargetTouchGoal: tasks/target_reach.md
+      - PatternTrace: tasks/pattern_trace.md
+      - TissuePress: tasks/tissue_press.md
+      - PegTransfer: tasks/peg_transfer.md
+  - Using it:
+      - Environments: environments.md
+      - Recording and teleoperation: recording.md
+      - Assessment: assessment.md
+      - The instructor's report: report.md
+      - Learning: learning.md
+      - Past one machine (Ray): distributed.md
+      - The remote console: remote_console.md
+  - The trainer:
+      - The real trainer: real_trainer.md
+      - The rig file: rig.md
+      - Jaw servos: jaw_servo.md
+      - Safety: safety.md
+      - The digital twin: twin.md
+  - Design:
+      - Architecture: architecture.md
+      - Speed, measured: performance.md
+      - Thousands of envs on a GPU: gpu_batched_envs.md
+      - Benchmarks: benchmarks.md
+  - Sources:
+      - Sources: sources.md
+      - The system paper: paper.md
+      - UR3: ur3.md
+      - ur_rtde: ur_rtde.md
+      - FLS: fls.md
+      - LeRobot and Gymnasium: lerobot-gymnasium.md
+  - Changelog: changelog.md

@@ -305,8 +305,9 @@ def test_lerobot_train_evaluates_in_the_env_and_lerobot_eval_runs_the_checkpoint
 
 
 def _readme_commands(prefix: str) -> list[list[str]]:
-    """Every README shell command that starts with `prefix`, its continuation lines joined, as words."""
-    lines = (ROOT / "README.md").read_text().splitlines()
+    """Every shell command of the learning docs (docs/learning.md, where the README points for
+    LeRobot's CLIs on the env) that starts with `prefix`, its continuation lines joined, as words."""
+    lines = (ROOT / "docs" / "learning.md").read_text().splitlines()
     out = []
     for i, line in enumerate(lines):
         if line.startswith(prefix):
@@ -320,7 +321,7 @@ def _readme_commands(prefix: str) -> list[list[str]]:
 
 
 def test_readme_commands_are_the_tested_ones():
-    """The README's lerobot-train and lerobot-eval commands with the env: the offline flags of the
+    """The docs' lerobot-train and lerobot-eval commands with the env: the offline flags of the
     test above, --env options that make a config, and lerobot-eval runs what lerobot-train writes."""
     import draccus
 

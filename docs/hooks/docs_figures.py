@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -115,6 +116,8 @@ def um(mm: float | None) -> str:
     return f"{v:.3f}" if v >= 0.001 else "<0.001"
 
 
+#: where a page quotes a figure: ``<!-- figure: NAME -->`` (not inside `code`)
+MARK = re.compile(r"(?<!`)<!--\s*figure:\s*([\w.]+)\s*-->(?!`)")
 KIND = {"kinematic": "a", "sim": "b"}
 SHORT = {"teleoperation": "teleop"}
 

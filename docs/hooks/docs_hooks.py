@@ -25,7 +25,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, as everywhere i
 
 ROOT = Path(__file__).resolve().parents[2]
 log = logging.getLogger("mkdocs.hooks.roboscope")
-FIGURE = re.compile(r"(?<!`)<!--\s*figure:\s*([\w.]+)\s*-->(?!`)")  # not inside `code`
 
 
 def home_page(readme: str) -> str:
@@ -53,4 +52,4 @@ def on_files(files: Files, config) -> Files:
 
 def on_page_markdown(markdown: str, page, config, files) -> str:
     figures = docs_figures.load()
-    return FIGURE.sub(lambda m: docs_figures.render(m.group(1), figures), markdown)
+    return docs_figures.MARK.sub(lambda m: docs_figures.render(m.group(1), figures), markdown)

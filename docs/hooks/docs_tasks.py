@@ -207,6 +207,10 @@ def meanings(section: str) -> dict[str, tuple[str, str]]:
         unit = cells[col + 2] if col + 2 < len(cells) else ""
         for n in re.findall(r"`([^`]+)`", cells[col]):
             out.setdefault(n, (meaning, unit))
+        if col == 0 and "`" in meaning:  # | `key` | what it is: `a`, `b` | unit |: the names in a key
+            what = re.sub(r"`[^`]+`,?", "", meaning).strip(" :,")
+            for n in re.findall(r"`([^`]+)`", meaning):
+                out.setdefault(n, (what or f"in `{cells[0].strip('`')}`", unit))
     return out
 
 

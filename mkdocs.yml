@@ -18,6 +18,7 @@ hooks:
   - docs/hooks/docs_hooks.py
 theme:
   name: material
+  font: false  # the system's fonts: the site loads nothing from other hosts (it works offline)
   features:
     - navigation.sections
     - navigation.top

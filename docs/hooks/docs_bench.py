@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from docs_figures import um  # errors in µm as `roboscope bench rcm` prints them
+
 
 def _get(d, *keys):
     for k in keys:
@@ -38,7 +40,6 @@ def _table(head: list[str], rows: list[list[str]]) -> str:
 
 
 def _rcm(d: dict) -> str:
-    um = lambda mm: _n(None if mm is None else mm * 1e3, ".3g")  # noqa: E731
     rows = [[r["controller"], r["path"], {"kinematic": "a", "sim": "b"}[k], um(r[k].get("tracking_max")),
              um(r[k].get("tracking_rmse")), um(r[k]["rcm_max"]), um(r[k]["rcm_rmse"])]
             for r in d.get("runs", []) for k in ("kinematic", "sim")]
@@ -188,6 +189,7 @@ def page(results: Path) -> str:
          "run the command beside a missing one to fill it in, then rebuild (`uv run mkdocs build`).",
          "The figures that do not depend on the machine (the RCM table, the reach, the experts' success) are also quoted "
          "on the other pages from `docs/figures.json`, which a test holds to the commands.", ""]
+    count_at = len(L)
     found = 0
     for pattern, title, command, render in SECTIONS:
         files = sorted(results.glob(pattern)) if results.is_dir() else []
@@ -206,5 +208,5 @@ def page(results: Path) -> str:
                 continue
             found += 1
             L += [f"`results/{f.name}` (`{command}`). {_provenance(d)}", "", body, ""]
-    L.insert(6, f"*{found} result file{'s' if found != 1 else ''} found in `results/` at build time.*\n")
+    L.insert(count_at, f"*{found} result file{'s' if found != 1 else ''} found in `results/` at build time.*\n")
     return "\n".join(L)

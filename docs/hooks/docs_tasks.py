@@ -353,7 +353,7 @@ def page(name: str, figures: dict, anim_src: str | None, outcome: dict | None) -
           "(`info[\"safety_stop\"]`, unless `safety_stop=\"penalty\"`); when the simulation becomes unstable "
           "(`info[\"instability\"]`).", ""]
     if "Success" in rule:
-        L += [f"- {rule['Success']}", ""]
+        L += [re.sub(r"^Success:", "- **Success**:", rule["Success"]), ""]
     L += ["## Metrics", "",
           "`info[\"metrics\"]` every step: " + ", ".join(f"`{m}`" for m in f["metrics"]) + ".", ""]
     if "Metrics" in rule and _adds(rule["Metrics"], f["metrics"]):
@@ -369,7 +369,8 @@ def page(name: str, figures: dict, anim_src: str | None, outcome: dict | None) -
     L.append("")
     if "Options" in rule and _adds(rule["Options"], [a["name"] for a in f["arguments"]]):
         L += [rule["Options"], ""]
-    L += ["The environment's, common to every task (`gym.make(id, name=value)`):", "",
+    L += ["The environment's, common to every task (`gym.make(id, name=value)`; what each does: "
+          "[environments](../environments.md)):", "",
           "| argument | default |", "|---|---|"]
     L += [f"| `{a['name']}` | {_fmt_default(a['default'])} |" for a in f["env_arguments"]]
     L += ["", "## The scripted expert", ""]

@@ -111,3 +111,18 @@ def test_the_benchmarks_page_says_what_is_missing(tmp_path):
     assert "a CPU, 2 CPUs, Linux" in page and "2026-01-01" in page and "`abc123`" in page
     assert "closed_loop" in page and "Unreadable" in page and "1 result file found" in page
     assert page.count("Not measured here") == len(docs_bench.SECTIONS) - 2
+
+
+def test_the_learning_page_gives_the_readmes_recipe():
+    """docs/learning.md repeats the README's lerobot-train recipe (which tests/test_recording.py
+    holds to the tested flags): the two must not drift apart."""
+    def first(path, prefix="uv run lerobot-train"):
+        lines = path.read_text().splitlines()
+        i = next(k for k, line in enumerate(lines) if line.startswith(prefix))
+        words = []
+        for line in lines[i:]:
+            words += line.rstrip("\\ ").split()
+            if not line.rstrip().endswith("\\"):
+                return words
+
+    assert first(ROOT / "docs" / "learning.md") == first(ROOT / "README.md")

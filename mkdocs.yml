@@ -8,7 +8,6 @@ strict: true
 exclude_docs: |
   hooks/
   figures.json
-  task_versions.json
 validation:
   omitted_files: warn
   absolute_links: warn
@@ -63,6 +62,7 @@ nav:
       - Speed, measured: performance.md
       - Thousands of envs on a GPU: gpu_batched_envs.md
       - Benchmarks: benchmarks.md
+      - Library patches: library_patches.md
   - Sources:
       - Sources: sources.md
       - The system paper: paper.md

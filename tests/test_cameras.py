@@ -10,7 +10,7 @@ import pytest
 
 import roboscope_gym  # noqa: F401  (registers the envs)
 from roboscope_gym.config import DEFAULT
-from roboscope_gym.envs.base import CAMERAS, make_renderer, render_cameras
+from roboscope_gym.model.cameras import CAMERAS, make_renderer, render_cameras
 from roboscope_gym.model import mjcf
 from roboscope_gym.model.cameras import IN_BOX, LENS_SOURCE, FisheyeLens, camera_groups
 from roboscope_gym.model.scene import build_model, reset_home
@@ -150,7 +150,7 @@ def test_the_viewer_draws_the_see_through_box(monkeypatch):
     fake = FakeViewer()
     monkeypatch.setattr(base, "display_available", lambda: True)
     monkeypatch.setattr(mujoco.viewer, "launch_passive", lambda model, data: fake)
-    env = gym.make("RoboScope/TissuePress-v0", render_mode="human")
+    env = gym.make("RoboScope/TissuePress-v1", render_mode="human")
     env.reset(seed=0)
     env.render()
     assert fake.synced == 1
@@ -171,12 +171,12 @@ def _marker_pixels(u, body, camera="endoscope"):
 
 
 def test_trajectory_target_and_path_markers(monkeypatch):
-    from roboscope_gym.policies.experts import make_expert
-    from roboscope_gym.tasks import trajectory_tracking as tt
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.tasks.trajectory_tracking import task as tt
 
-    env = gym.make("RoboScope/TrajectoryTracking-v0", obs_type="pixels_agent_pos", cameras=("endoscope",))
+    env = gym.make("RoboScope/TrajectoryTracking-v1", obs_type="pixels_agent_pos", cameras=("endoscope",))
     u = env.unwrapped
-    task, m, d = u.exercise, u.model, u.data
+    task, m, d = u.task, u.model, u.data
     for g in range(m.ngeom):
         if m.body(m.geom_bodyid[g]).name in ("target", "path_cone", "path_pyramid"):
             assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
@@ -216,25 +216,26 @@ def _to_segment(x, p, q):
 def test_moving_markers_leave_the_physics_alone(monkeypatch):
     """The same episode with the markers moving and with them left where reset put them: the
     same joints, bit for bit."""
-    from roboscope_gym.policies.experts import make_expert
-    from roboscope_gym.tasks import tissue_press, trajectory_tracking
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.tasks.tissue_press.task import TissuePress
+    from roboscope_gym.tasks.trajectory_tracking.task import TrajectoryTracking
 
     def run(task_id):
         env = gym.make(task_id, obs_type="state")
         u = env.unwrapped
-        expert = make_expert(u.exercise.name)
+        expert = make_expert(u.task_name)
         obs, _ = env.reset(seed=4)
-        expert.reset(u.view, u.exercise)
+        expert.reset(u.view, u.task)
         out = []
         for _ in range(120):
-            obs, *_ = env.step(expert(u.view, u.exercise, obs))
+            obs, *_ = env.step(expert(u.view, u.task, obs))
             out.append(np.concatenate([u.data.qpos, u.data.qvel]))
         mocap = u.data.mocap_pos.copy()
         env.close()
         return np.array(out), mocap
 
-    for task_id, cls in (("RoboScope/TrajectoryTracking-v0", trajectory_tracking.TrajectoryTracking),
-                         ("RoboScope/TissuePress-v0", tissue_press.TissuePress)):
+    for task_id, cls in (("RoboScope/TrajectoryTracking-v1", TrajectoryTracking),
+                         ("RoboScope/TissuePress-v1", TissuePress)):
         moving, mocap_a = run(task_id)
         with monkeypatch.context() as mp:
             show = cls._show
@@ -253,12 +254,12 @@ def _then(reset, show):
 
 
 def test_tissue_press_depth_band_marks_each_pending_depth():
-    from roboscope_gym.policies.experts import make_expert
-    from roboscope_gym.tasks import tissue_press as tp
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.tasks.tissue_press import task as tp
 
-    env = gym.make("RoboScope/TissuePress-v0", obs_type="pixels_agent_pos", cameras=("endoscope", "stereo_left"))
+    env = gym.make("RoboScope/TissuePress-v1", obs_type="pixels_agent_pos", cameras=("endoscope", "stereo_left"))
     u = env.unwrapped
-    task, m, d = u.exercise, u.model, u.data
+    task, m, d = u.task, u.model, u.data
     band = m.geom("depth_band").id
     assert m.geom_contype[band] == 0 and m.geom_conaffinity[band] == 0
     assert m.geom_size[band][2] == tp.TOLERANCE  # 2 x TOLERANCE thick: the depths that count
@@ -315,7 +316,7 @@ def test_fisheye_lens_puts_a_ray_theta_off_axis_at_radius_f_theta():
 def test_fisheye_endoscope_renders_through_the_env_and_the_render_thread():
     from roboscope_gym.recording.render_thread import RenderThread
 
-    env = gym.make("RoboScope/TrajectoryTracking-v0", obs_type="pixels", cameras=("endoscope_fisheye", "endoscope"),
+    env = gym.make("RoboScope/TrajectoryTracking-v1", obs_type="pixels", cameras=("endoscope_fisheye", "endoscope"),
                    image_size=(240, 320))
     obs, _ = env.reset(seed=1)
     u = env.unwrapped

@@ -92,7 +92,7 @@ def test_task_pages_hold_what_the_code_says(figures, task):
     unexplained = [r for r in rows if r.split("|")[3].strip() == ""]
     assert not unexplained, f"docs/tasks.md gives no meaning for: {unexplained}"
     assert f"success {figures['experts']['tasks'][task]['success_rate']:.0%}" in page
-    assert "## Version history" in page and f["versions"], "docs/task_versions.json has the task's history"
+    assert "## Version history" in page and f["versions"], "the task's spec has its version history"
 
 
 def test_the_benchmarks_page_says_what_is_missing(tmp_path):

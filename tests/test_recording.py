@@ -20,7 +20,7 @@ from roboscope_gym.recording.replay import replay_episode
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 from roboscope_gym.recording.video import video_backend
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, InputDevice
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 
 TASK = "trajectory_tracking"
 SMALL = (96, 128)
@@ -269,7 +269,7 @@ _CRASH_SCRIPT = textwrap.dedent("""
     import sys, time
     from pathlib import Path
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
-    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.teleop.devices.policy import expert_device
 
     root, marker = Path(sys.argv[1]), Path(sys.argv[2])
     cfg = SessionConfig(task="trajectory_tracking", root=root, episodes=10, device="expert", realtime=False,
@@ -378,7 +378,7 @@ def test_lerobot_train_runs_on_a_recorded_dataset(recorded, tmp_path):
     # `roboscope eval --policy <checkpoint>` builds its env from the checkpoint's inputs
     from roboscope_gym.policies.evaluate import _checkpoint_agent, evaluate
 
-    env, act, reset = _checkpoint_agent("RoboScope/TrajectoryTracking-v0", ckpt)
+    env, act, reset = _checkpoint_agent("RoboScope/TrajectoryTracking-v1", ckpt)
     obs, _ = env.reset(seed=0)
     reset()
     assert obs["pixels"]["endoscope"].shape == (*SMALL, 3)
@@ -434,7 +434,7 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
         cfg = SessionConfig(task=TASK, root=root, episodes=1, device="keyboard", realtime=True, episode_time_s=5.0,
                             image_size=SMALL, trainee="t02", scorecard_s=0.0)  # the scorecard: test_scorecard
         env = make_env(cfg)
-        env.set_speed(0.5)
+        env.runtime.set_speed(0.5)
         out = record_session(cfg, dev, env=env, window=view)
         shown = pygame.surfarray.array3d(view.surface)
     finally:
@@ -574,13 +574,13 @@ def test_keys_during_the_start_countdown_count(tmp_path, key, outcome):
     cfg = SessionConfig(task=TASK, root=root, episodes=1, device="keyboard", realtime=True, reset_time_s=30.0,
                         episode_time_s=0.2, image_size=SMALL, vcodec="h264")
     env = make_env(cfg)
-    env.set_speed(0.5)
+    env.runtime.set_speed(0.5)
     window = _Window()
     t0 = _time.perf_counter()
     result = sess._reset_phase(cfg, env, _Countdown(key), window, 0)
     assert _time.perf_counter() - t0 < 5.0  # not the 30 s countdown
     assert result == key
-    assert env.speeds == (np.float32(0.6), np.float32(0.3))
+    assert env.runtime.speeds == (np.float32(0.6), np.float32(0.3))
     assert window.shown and "starting in" in window.shown[0]["status"]
     if key == STOP:
         out = record_session(cfg, _Countdown(STOP), env=env, window=window)

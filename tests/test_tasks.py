@@ -15,9 +15,9 @@ def test_make_task_names_the_choices():
 
 
 def test_target_touch_counts_a_touch_only_within_the_radius():
-    env = gym.make("RoboScope/TargetTouch-v0", task_kwargs={"reward_type": "sparse"})
+    env = gym.make("RoboScope/TargetTouch-v1", task_kwargs={"reward_type": "sparse"})
     env.reset(seed=5)
-    t = env.unwrapped.exercise
+    t = env.unwrapped.task
     assert t.active == 0
     r = t.update(env.unwrapped.view)  # the tool is at home, far from the target
     assert r == 0.0 and t.active == 0 and not t.success(env.unwrapped.view)
@@ -29,10 +29,10 @@ def test_target_touch_counts_a_touch_only_within_the_radius():
 
 
 def test_target_touch_dense_reward_grows_as_the_tip_nears():
-    env = gym.make("RoboScope/TargetTouch-v0")
+    env = gym.make("RoboScope/TargetTouch-v1")
     env.reset(seed=1)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     far = t.update(u.view)
     t.targets[0] = u.tool_tip(0) + np.array([0.0, 0.0, -0.02])
     near = t.update(u.view)
@@ -40,10 +40,10 @@ def test_target_touch_dense_reward_grows_as_the_tip_nears():
 
 
 def test_trajectory_tracking_success_needs_a_small_rmse():
-    env = gym.make("RoboScope/TrajectoryTracking-v0")
+    env = gym.make("RoboScope/TrajectoryTracking-v1")
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     t.k = len(t.targets)  # at the end of the path
     t.errors = [0.001] * 10
     assert t.done(u.view) and t.success(u.view)
@@ -63,10 +63,10 @@ def test_goal_reward_is_vectorised():
 
 
 def test_tissue_press_hold_and_trace():
-    env = gym.make("RoboScope/TissuePress-v0", task_kwargs={"n_presses": 1, "arm": 0})
+    env = gym.make("RoboScope/TissuePress-v1", task_kwargs={"n_presses": 1, "arm": 0})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     assert t.depth(u.view) < 0  # the tip starts above the foam
     t.update(u.view)
     assert t.held == 0.0 and len(t.trace) == 1
@@ -77,19 +77,19 @@ def test_tissue_press_hold_and_trace():
 
 
 def test_pattern_trace_scores_only_contact_in_the_band():
-    env = gym.make("RoboScope/PatternTrace-v0", task_kwargs={"arm": 0})
+    env = gym.make("RoboScope/PatternTrace-v1", task_kwargs={"arm": 0})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     t.update(u.view)  # the tip is in the air: nothing counts
     assert t.contact_samples == 0 and t.coverage == 0.0 and not t.success(u.view)
 
 
 def test_peg_transfer_scene_and_drop_detection():
-    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 2, "round_trip": False})
+    env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 2, "round_trip": False})
     env.reset(seed=0)
     u = env.unwrapped
-    t = u.exercise
+    t = u.task
     assert len(t.legs) == 2 and all(t.on_peg(u.view, k) == t.legs[k][1] for k in range(2))  # on their start pegs
     assert t.in_view(u.view, np.array([0.0, 0.0, 0.01]))  # the board's centre is in the endoscope's view
     assert not t.in_view(u.view, np.array([0.0, -0.5, 0.01]))  # far in front of the box is not
@@ -109,12 +109,12 @@ def test_peg_transfer_scene_and_drop_detection():
 def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
     """The expert opens its jaws only to 0.26 rad for a fin and the jaws start closed: the single
     transfer is one grasp by each tool and no failed grasp (the start is not an attempt)."""
-    from roboscope_gym.policies.experts import make_expert
+    from roboscope_gym.tasks import make_expert
 
-    env = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False})
+    env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 1, "round_trip": False})
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
-    t, expert = u.exercise, make_expert("peg_transfer")
+    t, expert = u.task, make_expert("peg_transfer")
     expert.reset(u.view, t)
     for _ in range(400):
         obs, _, term, trunc, _ = env.step(expert(u.view, t, obs))
@@ -123,14 +123,14 @@ def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
     assert t.success(u.view)
     assert (t.grasps, t.failed_grasps) == (2, 0)
     # a jaw closing on nothing, from open, is one failed grasp once judged
-    u2 = gym.make("RoboScope/PegTransfer-v0", task_kwargs={"n_objects": 1, "round_trip": False}).unwrapped
+    u2 = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 1, "round_trip": False}).unwrapped
     u2.reset(seed=0)
     a = np.zeros(10)
     for grasp, steps in ((-1.0, 15), (1.0, 25)):  # open (jaw command -1), then close (+1), in free space
         a[4] = grasp
         for _ in range(steps):
             u2.step(a)
-    assert (u2.exercise.grasps, u2.exercise.failed_grasps) == (0, 1)
+    assert (u2.task.grasps, u2.task.failed_grasps) == (0, 1)
 
 
 def test_the_docs_table_names_every_state_element_in_order():

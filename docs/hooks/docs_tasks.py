@@ -2,8 +2,7 @@
 at docs build time; and an animation of each task's scripted expert, cached in build/docs-cache.
 
 Everything a page says about a task comes through `task_facts(name)`: the one place that reads task
-metadata (the registry, the env made by `gym.make`, the task class), so that it can be pointed at a
-task's registered spec in one place. The hand-written facts (what each observation element means,
+metadata (the task's registered spec, the env made by `gym.make`, the task class). The hand-written facts (what each observation element means,
 its unit, what each reward term is) stay in docs/tasks.md, which a test holds to the code's names;
 the pages quote its sections next to what the code says.
 
@@ -46,18 +45,16 @@ def task_facts(name: str) -> dict:
     the observation's names and spaces; the step (`dt`), the cut-off (s) and `max_episode_steps`;
     the task's constructor arguments (name, default, annotation) and the env's; the reward terms
     (the keys of ``info["reward_terms"]``) and metrics (``info["metrics"]``) of a step; its
-    version history (docs/task_versions.json). THE one function that reads task metadata."""
-    import json
-
+    version history (the spec's `versions`). The one function that reads task metadata."""
     import gymnasium as gym
     import numpy as np
 
     import roboscope_gym  # noqa: F401  (registers the envs)
-    from roboscope_gym.tasks import REGISTRY, task_class
+    from roboscope_gym.tasks import task_class, task_spec
 
-    entry = REGISTRY[name]
+    spec = task_spec(name)
     cls = task_class(name)
-    env = gym.make(entry.gym_id)
+    env = gym.make(spec.gym_id)
     try:
         u = env.unwrapped
         env.reset(seed=0)
@@ -74,11 +71,10 @@ def task_facts(name: str) -> dict:
                     for p in inspect.signature(fn).parameters.values()
                     if p.name not in skip and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
 
-        versions = json.loads((DOCS / "task_versions.json").read_text())
         return {
             "name": name,
-            "gym_id": entry.gym_id,
-            "kind": entry.kind,
+            "gym_id": spec.gym_id,
+            "kind": spec.kind,
             "env_class": f"{type(u).__module__}.{type(u).__qualname__}",
             "task_class": f"{cls.__module__}.{cls.__qualname__}",
             "instruction": u.task_description,
@@ -97,7 +93,7 @@ def task_facts(name: str) -> dict:
             "reward_terms": tuple(info["reward_terms"]),
             "metrics": tuple(info["metrics"]),
             "info_keys": tuple(info),
-            "versions": versions.get(name, []),
+            "versions": [{"version": v, "date": d, "change": c} for v, d, c in spec.versions],
         }
     finally:
         env.close()
@@ -122,7 +118,7 @@ def expert_frames(name: str, size: tuple[int, int] = ANIM_SIZE, frames: int = AN
     (`expert_device`): about `frames` endoscope images evenly over the episode, and its outcome."""
     import gymnasium as gym
 
-    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.teleop.devices.policy import expert_device
 
     env = gym.make(task_facts(name)["gym_id"], render_mode="rgb_array", image_size=size)
     try:
@@ -385,7 +381,7 @@ def page(name: str, figures: dict, anim_src: str | None, outcome: dict | None) -
               "(docs/figures.json; a test re-runs the command and compares.)", ""]
     L += ["## Version history", ""]
     if f["versions"]:
-        L += [f"- **{v['version']}**: {v['change']}" for v in f["versions"]]
+        L += [f"- **{v['version']}** ({v['date']}): {v['change']}" for v in f["versions"]]
     else:
         L.append("- v0: the first version.")
     L.append("")

@@ -128,7 +128,7 @@ def record_command(task: str, task_kwargs: dict, root: Path, episodes: int, resu
 def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, say) -> dict:
     """The expert's recording at `root` with at least `episodes` episodes of `task` with
     `task_kwargs`: recorded, or topped up, or reused as it is. Returns what was done."""
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
     from roboscope_gym.tasks import resolve_task_name
 
     name = resolve_task_name(task)
@@ -167,8 +167,8 @@ def training_copy(root: Path, say) -> Path:
     from lerobot.datasets.dataset_tools import remove_feature
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from roboscope_gym.recording.dataset import read_episode_info
-    from roboscope_gym.recording.video import video_backend
+    from roboscope_gym.dataset.writer import read_episode_info
+    from roboscope_gym.dataset.video import video_backend
 
     dst = root.with_name(root.name + "_train")
     n = len(read_episode_info(root))

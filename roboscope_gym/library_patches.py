@@ -73,7 +73,7 @@ def lerobot_metadata_written_by(write_json: Callable[[Any, Path], None],
     ``lerobot.datasets.dataset_metadata`` (which imports it by name).
     Why: LeRobot rewrites these files in place; a kill mid-write left a cut-off ``info.json``,
     which holds the dataset's features and cannot be rebuilt. The recorder passes
-    write-temp-fsync-rename versions (`recording.durability.atomic_lerobot_metadata`).
+    write-temp-fsync-rename versions (`dataset.durability.atomic_lerobot_metadata`).
     Would be replaced by: LeRobot writing its metadata atomically, or a hook for its writes.
     Checked against LeRobot 0.6.1."""
     from lerobot.datasets import dataset_metadata, io_utils
@@ -169,7 +169,7 @@ def lerobot_hub_refused(error: Callable[[], BaseException]) -> Iterator[None]:
     `LeRobotDataset` and `LeRobotDatasetMetadata` for a dataset given a `root`.
     Why: a recording that a kill left unfinished is not complete on disk, and LeRobot's loader
     then looks it up online; roboscope says to run `roboscope recover` instead
-    (`recording.durability.offline`).
+    (`dataset.durability.offline`).
     Would be replaced by: an "offline" or ``local_files_only`` argument of LeRobot's dataset
     classes (``HF_HUB_OFFLINE`` is read once, when `huggingface_hub` is imported, and holds for
     the whole process).
@@ -195,7 +195,7 @@ def lerobot_episodes_loaded_by(load: Callable[[Path], Any]) -> Iterator[None]:
     Why: LeRobot's `load_episodes` goes through ``datasets.Dataset.from_parquet``, which caches
     the table under the Hugging Face cache once per state of the dataset: the recorder reopens
     the dataset after every episode, and that cache grew as the square of the episode count. The
-    recorder passes a pyarrow read into memory (`recording.durability.episodes_in_memory`).
+    recorder passes a pyarrow read into memory (`dataset.durability.episodes_in_memory`).
     Would be replaced by: a ``cache_dir`` or ``keep_in_memory`` argument of LeRobot's metadata.
     Checked against LeRobot 0.6.1, datasets 4.8.5."""
     from lerobot.datasets import dataset_metadata
@@ -212,7 +212,7 @@ def datasets_cache_in(folder: Path) -> Iterator[None]:
     Patches ``datasets.config.HF_DATASETS_CACHE`` (read by each dataset builder when it is made).
     Why: `datasets` caches every parquet file set it loads, once per state of the dataset, and
     never removes them; `recover` reads into a temporary folder that it removes
-    (`recording.durability.scratch_datasets_cache`).
+    (`dataset.durability.scratch_datasets_cache`).
     Would be replaced by: a ``cache_dir`` argument of LeRobot's `LeRobotDataset` (the
     ``HF_DATASETS_CACHE`` environment variable is read once, when `datasets` is imported).
     Checked against datasets 4.8.5."""

@@ -281,7 +281,7 @@ def test_recorded_measurements_load_and_equal_the_live_ones(recorded):
 def test_lerobots_own_loader_reads_the_assessment_features(recorded):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from roboscope_gym.recording.video import video_backend
+    from roboscope_gym.dataset.video import video_backend
 
     root, _ = recorded
     ds = LeRobotDataset("local/demo", root=root, video_backend=video_backend())

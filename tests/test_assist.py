@@ -179,7 +179,7 @@ def test_an_assisted_recording_stores_the_mode_authority_and_trainee_command(tmp
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from roboscope_gym.teleop.devices.policy import expert_device
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     root = tmp_path / "assisted"
@@ -188,7 +188,7 @@ def test_an_assisted_recording_stores_the_mode_authority_and_trainee_command(tmp
                         assist_policy="expert")
     env = make_env(cfg)
     record_session(cfg, expert_device(env), env=env)
-    from roboscope_gym.recording.video import video_backend
+    from roboscope_gym.dataset.video import video_backend
 
     ds = LeRobotDataset("local/assisted", root=root, video_backend=video_backend())
     assert {"assist.mode", "assist.authority", "assist.trainee_action"} <= set(ds.features)

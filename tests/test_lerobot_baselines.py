@@ -28,7 +28,7 @@ def _sweep():
 
 
 def test_record_state_only_with_task_options(tmp_path):
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
 
     root = tmp_path / "peg1"
     r = CliRunner().invoke(app, ["record", "--task", "peg_transfer", "--device", "expert", "--no-camera",
@@ -135,7 +135,7 @@ def test_the_sweep_on_a_tiny_budget(tmp_path, monkeypatch):
               "--episode-time", "0.4", "--data", str(data), "--out", str(out), "--no-progress"]
     rows = sweep.main([*common, "--policy", "act", "--demos", "1"])
     assert [(r["policy"], r["demos"]) for r in rows] == [("act", 1)]
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
 
     assert [i["seed"] for i in read_episode_info(data)] == [0]
     if importlib.util.find_spec("diffusers") is not None:  # LeRobot's diffusion policy needs it

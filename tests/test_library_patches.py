@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from roboscope_gym import library_patches as lp
-from roboscope_gym.recording import durability
+from roboscope_gym.dataset import durability
 
 ROOT = Path(__file__).resolve().parents[1]
 FEATURES = {

@@ -222,7 +222,7 @@ def test_adversarial_actions_keep_the_shaft_on_its_pivot_joints_in_range_and_for
 
 def test_a_recorded_episode_a_safety_stop_ended_says_so(tmp_path):
     from roboscope_gym.teleop.devices.policy import expert_device
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     cfg = SessionConfig(task="trajectory_tracking", root=tmp_path / "ds", episodes=1, device="expert", realtime=False,

@@ -102,6 +102,49 @@ def test_no_import_circle_between_modules():
             assert not any(d.startswith("roboscope_gym.envs") for d in deps), (m, deps)
 
 
+#: the package's layers, bottom up (docs/architecture.md): a module imports only from its own layer or
+#: the layers below it; a layer's packages (its rooms) do not import each other in a circle either
+LAYERS = (
+    ("config", "serialize", "display", "kernels", "trajectories", "library_patches", "checkpoint"),
+    ("model",), ("safety",), ("rcm",), ("hardware",), ("rig",), ("backends",), ("runtime",), ("tasks",),
+    ("teleop",), ("envs",), ("dataset",), ("policies",), ("assessment",), ("recording",),
+    ("distributed", "remote"), ("bench",), ("cli",),
+)
+
+
+def _room(module: str) -> str:
+    """The top-level room of a package module: "roboscope_gym.tasks.peg_transfer.task" -> "tasks"."""
+    return module.split(".")[1] if module.count(".") else ""
+
+
+def test_every_import_runs_down_the_layers():
+    """No import (at the top of a file, in a function or for types only) runs from a lower layer to a
+    higher one: what the layer below is for does not depend on who uses it."""
+    pkg = ROOT / "roboscope_gym"
+    layer = {room: k for k, rooms in enumerate(LAYERS) for room in rooms}
+    rooms = {p.relative_to(pkg).parts[0].removesuffix(".py") for p in pkg.iterdir()
+             if (p.suffix == ".py" or (p / "__init__.py").is_file()) and p.name != "__init__.py"}
+    assert rooms == set(layer), f"rooms without a layer: {sorted(rooms - set(layer))}; layers without a room: " \
+                                f"{sorted(set(layer) - rooms)}: add them to LAYERS and to docs/architecture.md"
+    up, between = [], {}
+    for p in pkg.rglob("*.py"):
+        mod = ".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        here = _room(mod)
+        if not here:
+            continue  # roboscope_gym/__init__.py: the top, which registers the tasks
+        for dep in _imports(p, pkg):
+            there = _room(dep)
+            if not there or there == here:
+                continue
+            if layer[there] > layer[here]:
+                up.append(f"{mod} -> {dep} ({here}, layer {layer[here]}, imports {there}, layer {layer[there]})")
+            elif layer[there] == layer[here]:
+                between.setdefault(here, set()).add(there)
+    assert not up, "imports running up the layers:\n" + "\n".join(sorted(up))
+    circles = [(a, b) for a, deps in between.items() for b in deps if a in between.get(b, set())]
+    assert not circles, f"rooms of one layer importing each other: {circles}"
+
+
 _INSTALLED = """
 import importlib.util, sys
 import gymnasium as gym

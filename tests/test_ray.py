@@ -87,7 +87,7 @@ def _same(a, b) -> bool:
 
 
 def test_ray_record_merges_into_the_one_process_dataset_after_a_killed_worker(ray_instance, tmp_path):
-    from roboscope_gym.recording.dataset import open_dataset, read_episode_info
+    from roboscope_gym.dataset.writer import open_dataset, read_episode_info
 
     common = ["record", "-t", TASK, "-d", "expert", "-n", "3", "--seed", "5", "--no-camera",
               "--episode-time", str(EPISODE_S)]

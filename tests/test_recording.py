@@ -15,10 +15,10 @@ from conftest import kill_9_at_marker
 import numpy as np
 import pytest
 
-from roboscope_gym.recording.dataset import RecordingError, read_episode_info, recover
+from roboscope_gym.dataset.writer import RecordingError, read_episode_info, recover
 from roboscope_gym.recording.replay import replay_episode
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
-from roboscope_gym.recording.video import video_backend
+from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, InputDevice
 from roboscope_gym.teleop.devices.policy import expert_device
 
@@ -75,7 +75,7 @@ def test_dataset_loads_with_features_video_and_metadata(recorded):
 def test_a_recorded_video_decodes_with_one_line_on_stderr(recorded):
     """Reading a recording in a fresh process, as a user does: the decoder's choice is one line on
     stderr (where torchcodec cannot load, LeRobot left alone prints a traceback per FFmpeg version)."""
-    code = ("import sys; from pathlib import Path; from roboscope_gym.recording.dataset import open_dataset; "
+    code = ("import sys; from pathlib import Path; from roboscope_gym.dataset.writer import open_dataset; "
             "print(tuple(open_dataset(Path(sys.argv[1]))[30]['observation.images.endoscope'].shape))")
     r = subprocess.run([sys.executable, "-c", code, str(recorded)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -471,7 +471,7 @@ def test_twin_viewer_without_a_display_is_refused_before_writing(tmp_path, monke
 
 
 def test_safety_arrays_keep_every_event_with_its_tick_and_tool():
-    from roboscope_gym.recording.dataset import safety_arrays
+    from roboscope_gym.dataset.writer import safety_arrays
     from roboscope_gym.safety import SafetyEvent
 
     rules = ("action", "rcm", "watchdog")
@@ -513,7 +513,7 @@ def test_episode_metadata_is_strict_json_when_no_key_was_pressed(tmp_path):
     """No key pressed: no latency sample, whose figures are NaN; the metadata line is still JSON."""
     import json
 
-    from roboscope_gym.recording.dataset import EPISODE_META
+    from roboscope_gym.dataset.writer import EPISODE_META
 
     root = tmp_path / "idle"
     cfg = SessionConfig(task=TASK, root=root, episodes=1, device="idle", realtime=True, episode_time_s=0.2,

@@ -1,5 +1,5 @@
 """A recording interrupted while it saves an episode, at each write of the save (the order is in
-roboscope_gym/recording/durability.py's docstring): by a simulated SIGKILL, by Ctrl-C and by a
+roboscope_gym/dataset/durability.py's docstring): by a simulated SIGKILL, by Ctrl-C and by a
 full disk; then every episode saved before loads with LeRobot's loader, its video decodes, it
 replays, and --resume goes on. Also: a real `kill -9` mid-save, what `recover` vouches for, the
 caches, OSErrors as error lines and --resume's checks."""
@@ -25,10 +25,10 @@ from conftest import kill_9_at_marker
 import pytest
 
 from roboscope_gym.teleop.devices.policy import expert_device
-from roboscope_gym.recording.dataset import EPISODE_META, DemoWriter, RecordingError, read_episode_info, recover
+from roboscope_gym.dataset.writer import EPISODE_META, DemoWriter, RecordingError, read_episode_info, recover
 from roboscope_gym.recording.replay import replay_episode
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
-from roboscope_gym.recording.video import video_backend
+from roboscope_gym.dataset.video import video_backend
 
 TASK = "trajectory_tracking"
 SMALL = (96, 128)
@@ -103,7 +103,7 @@ def check_loads(root: Path, n: int, loader=None) -> None:
     """`root` holds exactly episodes 0..n-1, as it is: the loader (LeRobot's own by default) reads
     them, the first and last frame of each decode to a real image, each has its line with its seed
     (0..n-1), and nothing is left over (no temporary file, nothing for `recover` to do)."""
-    from roboscope_gym.recording import durability
+    from roboscope_gym.dataset import durability
 
     ds = (loader or _load)(root)
     assert ds.meta.total_episodes == n and ds.meta.total_frames == n * FRAMES
@@ -134,7 +134,7 @@ def assert_same_stats(root: Path, reference: Path) -> None:
 def _quick_load(root: Path):
     """LeRobot's loader with the episode table read by pyarrow (`open_dataset`: the same
     columns, a second faster; it also refuses a folder that needs `recover`)."""
-    from roboscope_gym.recording.dataset import open_dataset
+    from roboscope_gym.dataset.writer import open_dataset
 
     return open_dataset(root)
 
@@ -547,7 +547,7 @@ def test_recover_never_goes_online(one_episode, tmp_path, monkeypatch):
     assert "Traceback" not in r.output
     with pytest.raises(RecordingError, match="is missing"):
         replay_episode(root, 0)
-    from roboscope_gym.recording.dataset import open_dataset
+    from roboscope_gym.dataset.writer import open_dataset
 
     with pytest.raises(RecordingError, match="is missing"):
         open_dataset(root)

@@ -455,7 +455,7 @@ def test_an_ended_episode_is_saved_as_remote_and_scored_for_the_trainee_and_the_
     obs = pages("observer")
     obs.wait("window.roboscope.status !== null")
     assert obs.tab.locator("#scores-box").is_hidden()
-    from roboscope_gym.recording.durability import read_episode_info
+    from roboscope_gym.dataset.durability import read_episode_info
 
     meta = read_episode_info(console.cfg.root)
     assert meta and meta[-1]["mode"] == "remote" and meta[-1]["device"] == "keyboard"

@@ -18,7 +18,7 @@ from roboscope_gym.assessment.episode import Episode, load_episodes
 from roboscope_gym.assessment.metrics import episode_metrics, onsets
 from roboscope_gym.assessment.scores import load_reference, raw_score, score_episode
 from roboscope_gym.teleop.devices.policy import expert_device
-from roboscope_gym.recording.dataset import EpisodeInfo, read_episode_info
+from roboscope_gym.dataset.writer import EpisodeInfo, read_episode_info
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.window import overlay_lines

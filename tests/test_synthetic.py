@@ -228,7 +228,7 @@ def test_labels_round_trip_through_a_recorded_dataset(tmp_path):
     from typer.testing import CliRunner
 
     from roboscope_gym.cli import app
-    from roboscope_gym.recording.dataset import open_dataset, read_episode_info
+    from roboscope_gym.dataset.writer import open_dataset, read_episode_info
 
     root = tmp_path / "syn"
     r = CliRunner().invoke(app, ["score", "generate", "--task", "target_touch", "--subjects-per-level", "1",

@@ -479,7 +479,7 @@ def test_record_backend_ur_keeps_every_finished_episode_and_recovers(tmp_path):
     from typer.testing import CliRunner
 
     from roboscope_gym.cli import app
-    from roboscope_gym.recording.durability import saved_episodes
+    from roboscope_gym.dataset.durability import saved_episodes
 
     # the stand-in's virtual clock (its periods pass as the host waits them out): the fault falls in
     # the second episode whatever this machine's load (it runs from 4.7 to 6.7 s: the first one
@@ -507,7 +507,7 @@ def test_record_backend_ur_keeps_every_finished_episode_and_recovers(tmp_path):
 
 def test_a_recovery_given_up_ends_the_recording_keeping_what_was_saved(tmp_path):
     from roboscope_gym.cli.record import record
-    from roboscope_gym.recording.durability import saved_episodes
+    from roboscope_gym.dataset.durability import saved_episodes
     from roboscope_gym.recording.settings import SessionConfig
 
     path = write_rig(tmp_path, clock="virtual", faults=[{"kind": "emergency_stop", "arm": "left", "at_s": 1.0}])

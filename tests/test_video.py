@@ -9,7 +9,7 @@ import types
 
 import pytest
 
-from roboscope_gym.recording import video
+from roboscope_gym.dataset import video
 
 
 class _Torchcodec(importlib.abc.MetaPathFinder, importlib.abc.Loader):

@@ -3,7 +3,7 @@ events, and who did it. From a LeRobot dataset that `roboscope record` wrote (`l
 or built live from the environment's step infos (`LiveEpisode`, for the trainee's scorecard).
 
 Frames are the environment's steps (25 per second by default); every array is frames first.
-What each column is and where it comes from is in `roboscope_gym.recording.dataset`.
+What each column is and where it comes from is in `roboscope_gym.dataset.writer`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.recording.dataset import (
+from roboscope_gym.dataset.writer import (
     ASSESS_FEATURES,
     LEROBOT_COLUMNS,
     RecordingError,
@@ -103,7 +103,7 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
     features existed, no episode of that trainee, or an episode with no frames."""
     import pyarrow.parquet as pq
 
-    from roboscope_gym.recording import durability
+    from roboscope_gym.dataset import durability
 
     try:
         root = require_dataset(Path(root), "; give the folder `roboscope record --root` wrote")

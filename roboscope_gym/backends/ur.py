@@ -44,6 +44,7 @@ from roboscope_gym.model.mjcf import rot_z
 from roboscope_gym.model.scene import build_model
 from roboscope_gym.model.twin import MeasuredState, Twin
 from roboscope_gym.rcm import geometry as geo
+from roboscope_gym.rig import Rig, load_rig
 from roboscope_gym.safety import SafetyEvent
 
 #: RTDE safety status bits (getSafetyStatusBits): bit -> what it means
@@ -203,8 +204,6 @@ class UrBackend:
         the rig says things are, and the rig sets the servo rate."""
         if rig is None:
             raise ValueError("backend='ur' needs rig=: the trainer's rig file (a template: `roboscope rig init rig.toml`)")
-        from roboscope_gym.rig import Rig, load_rig  # the rig package sits above the backends (it drives them)
-
         rig = rig if isinstance(rig, Rig) else load_rig(rig)
         if control_rate_hz is not None and control_rate_hz != rig.robot.rate_hz:
             raise ValueError(f"control_rate_hz={control_rate_hz} but the rig's controllers servo at "

@@ -112,7 +112,7 @@ def synthetic_run(env, seconds: float, on_frame=None, reset=None):
 
 
 def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h264", rate_hz: float | None = None) -> dict:
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
     tmp = Path(tempfile.mkdtemp(prefix="roboscope_bench_"))
@@ -150,7 +150,7 @@ def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h
 
 
 def _frames_of(root: Path) -> np.ndarray:
-    from roboscope_gym.recording.dataset import open_dataset
+    from roboscope_gym.dataset.writer import open_dataset
 
     ds = open_dataset(root)
     n = min(len(ds), 250)

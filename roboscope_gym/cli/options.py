@@ -19,7 +19,7 @@ import typer
 
 from roboscope_gym.distributed import RayOptions, RayUnavailable
 from roboscope_gym.hardware.errors import HardwareError
-from roboscope_gym.recording.durability import RecordingError
+from roboscope_gym.dataset.durability import RecordingError
 from roboscope_gym.tasks import REGISTRY, resolve_task_name, task_class
 
 # the ids' versions are the registry's

@@ -1,6 +1,6 @@
 """`roboscope record / replay / recover`: the options, and what the commands do for a person at a
 terminal: build the device and the window, show progress, print what was saved. The work itself
-is in `recording.session`, `recording.replay` and `recording.dataset`."""
+is in `recording.session`, `recording.replay` and `dataset.writer`."""
 
 # heavy imports (the env, LeRobot, pygame, Ray) inside the functions: `roboscope --help` stays fast
 
@@ -51,10 +51,10 @@ from roboscope_gym.display import display_available
 from roboscope_gym.distributed import record as distributed
 from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
-from roboscope_gym.recording.durability import recover as recover_dataset
-from roboscope_gym.recording.durability import require_dataset, saved_episodes
+from roboscope_gym.dataset.durability import recover as recover_dataset
+from roboscope_gym.dataset.durability import require_dataset, saved_episodes
 from roboscope_gym.recording.settings import SessionConfig
-from roboscope_gym.recording.video import video_backend
+from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.serialize import jsonable
 
 #: the devices that are not a person: the scripted expert and a trained policy
@@ -232,7 +232,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     the episodes are recorded on Ray workers and merged into one dataset (`distributed.record`).
     With the ur backend, after a hardware stop the episode is saved and the guided recovery asks on
     the terminal (`recovery_input`) whether to go on."""
-    from roboscope_gym.recording.dataset import check_destination
+    from roboscope_gym.dataset.writer import check_destination
     from roboscope_gym.recording.session import make_env, open_device, record_session
     from roboscope_gym.teleop.device import DeviceUnavailable
 

@@ -11,7 +11,7 @@ from typing import Annotated
 import typer
 
 from roboscope_gym.cli.options import TaskOfData, UserError, user_errors
-from roboscope_gym.recording.durability import RecordingError
+from roboscope_gym.dataset.durability import RecordingError
 
 
 def report_cmd(

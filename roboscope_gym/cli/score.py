@@ -1,6 +1,6 @@
 """`roboscope score ...`: expert references, synthetic trainees and the learned scorer; for a person
 at a terminal, progress bars, tables and files written whole or not at all. The work is in
-`assessment` (`synthetic`, `scores`, `reference`, `scorer`)."""
+`assessment` (`synthetic`, `scores`, `reference`, `scorer`) and `recording.synthetic`."""
 
 # heavy imports (the assessment loads MuJoCo, torch) inside the commands: `roboscope --help` stays fast
 
@@ -62,7 +62,7 @@ def generate_cmd(
     meta/roboscope_episodes.jsonl; print the subjects and per-level figures.
 
     Kinematics only, unless --camera names the cameras to record."""
-    from roboscope_gym.assessment import synthetic
+    from roboscope_gym.recording import synthetic
 
     with user_errors(*recording_errors()):
         name = resolve_task_name(task)

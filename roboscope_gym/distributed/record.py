@@ -18,7 +18,7 @@ only ever reads finalized shards); the episode is recorded again from its start 
 worker. The price is LeRobot's per-dataset overhead once per episode (creating and finalizing a
 dataset, a tar of its files through Ray's object store, the merge's copy), small against an
 episode's simulation. A shard per worker holding many episodes would cost less but could be
-left half-written by a kill (`recording.durability` says what `recover` would then do); this
+left half-written by a kill (`dataset.durability` says what `recover` would then do); this
 path never has to recover anything. A dead worker's unfinished shard stays in that machine's
 temporary folder (``roboscope-shard-*``) until its temp folder is cleaned. The driver dying
 loses the run (the staging folder is removed by the next run into the same ``--root``).
@@ -109,7 +109,7 @@ def _restate_stats(root: Path) -> None:
     from lerobot.datasets.compute_stats import aggregate_stats
     from lerobot.datasets.io_utils import write_stats
 
-    from roboscope_gym.recording import durability
+    from roboscope_gym.dataset import durability
 
     tables = [pq.read_table(p) for p in sorted((root / durability.EPISODES_DIR).glob("*/*.parquet"))]
     rows = pa.concat_tables(tables, promote_options="default").sort_by("episode_index").to_pylist()
@@ -125,7 +125,7 @@ def merge_shards(shards: list[Path], root: Path, repo_id: str, staging: Path) ->
     from lerobot.datasets.aggregate import aggregate_datasets
 
     from roboscope_gym import library_patches
-    from roboscope_gym.recording import durability
+    from roboscope_gym.dataset import durability
     from roboscope_gym.serialize import jsonable
 
     merged = staging / "merged"
@@ -155,7 +155,7 @@ def record(cfg, device: str, policy_path: Path | None = None, options: RayOption
     into a new dataset at `cfg.root`, on Ray workers; `on_episode(k, info)` is called as each
     comes back (in completion order; `info` an `EpisodeInfo` with the merged dataset's index).
     Returns `record_session`'s summary (the episodes in order) with a ``ray`` entry."""
-    from roboscope_gym.recording.dataset import EpisodeInfo, check_destination
+    from roboscope_gym.dataset.writer import EpisodeInfo, check_destination
 
     options = options or RayOptions()
     root = Path(cfg.root)

@@ -135,7 +135,7 @@ def trained_on(path: Path) -> dict | None:
     lerobot-train's ``train_config.json`` (read as data) names a dataset root that is on disk with
     ``meta/roboscope_episodes.jsonl``: ``{"root", "tasks", "task_kwargs"}`` (the sets of task names
     and of task options, as JSON text, of its episodes); None where there is no such recording."""
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
 
     try:
         cfg = json.loads((path / "train_config.json").read_text())

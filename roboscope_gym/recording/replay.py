@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.recording.dataset import RecordingError, read_episode_info, require_dataset
+from roboscope_gym.dataset.writer import RecordingError, read_episode_info, require_dataset
 from roboscope_gym.teleop.loop import replay_ticks
 
 
@@ -23,7 +23,7 @@ def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[
     Read from the episode's data file with pyarrow: no video is decoded, nothing is cached, and a
     folder that needs `recover` says so. (`repo_id` is not needed to read a local folder; it is
     accepted for the command line's sake.)"""
-    from roboscope_gym.recording.durability import episode_columns
+    from roboscope_gym.dataset.durability import episode_columns
 
     root = require_dataset(Path(root), "; give the folder passed to --root when recording")
     cols = episode_columns(root, episode, ("observation.state", "tick_commands", "action", "next.success"))

@@ -27,7 +27,7 @@ import numpy as np
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
 from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_attempt, scorecard
 from roboscope_gym.hardware.errors import HardwareError
-from roboscope_gym.recording.dataset import (
+from roboscope_gym.dataset.writer import (
     DemoWriter,
     EpisodeInfo,
     RecordingError,
@@ -276,7 +276,7 @@ def _reference(task: str):
 def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int) -> Scorecard | None:
     """The episode's scorecard against the trainee's last attempt in the dataset (before episode
     `index`, this session's included); None for an episode too short to score."""
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
 
     if len(live.rows) < 2:  # the metrics need two frames
         return None

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from roboscope_gym.recording.durability import default_repo_id
+from roboscope_gym.dataset.durability import default_repo_id
 
 #: the scorecard's default time on screen in real-time sessions (s)
 SCORECARD_S = 5.0

@@ -33,7 +33,7 @@ class RemoteConsole:
     `run()` serves in this thread until Ctrl-C (the CLI). `urls` has each role's address."""
 
     def __init__(self, cfg: ServeConfig, env=None):
-        from roboscope_gym.recording.dataset import check_destination, require_dataset
+        from roboscope_gym.dataset.writer import check_destination, require_dataset
         from roboscope_gym.recording.session import SessionConfig, make_env
 
         self.cfg = cfg.checked()

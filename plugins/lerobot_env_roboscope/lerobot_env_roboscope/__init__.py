@@ -12,7 +12,7 @@ its observation and action spaces, so they describe exactly what it returns, and
 `lerobot/envs/utils.py` (`preprocess_observation`) turns them into: ``agent_pos`` ->
 ``observation.state``, ``environment_state`` -> ``observation.environment_state``,
 ``pixels[<camera>]`` -> ``observation.images.<camera>``, the 10-number tool command -> ``action``.
-These are the keys `roboscope record` writes (`roboscope_gym/recording/dataset.py`), so a policy
+These are the keys `roboscope record` writes (`roboscope_gym/dataset/writer.py`), so a policy
 trained on a recording runs in the env with the same cameras and image size.
 """
 

@@ -43,8 +43,8 @@ import numpy as np
 
 from roboscope_gym import library_patches
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES
-from roboscope_gym.recording import durability
-from roboscope_gym.recording.durability import (  # noqa: F401 - re-exported: the recording's public names
+from roboscope_gym.dataset import durability
+from roboscope_gym.dataset.durability import (  # noqa: F401 - re-exported: the recording's public names
     EPISODE_META,
     RecordingError,
     default_repo_id,
@@ -52,7 +52,7 @@ from roboscope_gym.recording.durability import (  # noqa: F401 - re-exported: th
     recover,
     require_dataset,
 )
-from roboscope_gym.recording.video import video_backend
+from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.serialize import jsonable
 
@@ -319,7 +319,7 @@ class DemoWriter:
             self._encoder = RGBEncoderConfig(vcodec=vcodec)
         except (ValueError, RuntimeError) as e:
             raise RecordingError(f"video codec {vcodec!r} cannot be used here: {e}; try --vcodec libsvtav1 or h264") from None
-        # the decoder for reading back: torchcodec where it loads, else PyAV (recording/video.py)
+        # the decoder for reading back: torchcodec where it loads, else PyAV (dataset/video.py)
         self._kw = dict(rgb_encoder=self._encoder, streaming_encoding=True, video_backend=video_backend())
         self.features = dataset_features(env, self.cameras, assisted)
         if resume:

@@ -64,7 +64,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from roboscope_gym import library_patches
-from roboscope_gym.recording.video import video_backend
+from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.serialize import jsonable
 
 EPISODE_META = "meta/roboscope_episodes.jsonl"

@@ -35,14 +35,7 @@ markdown_extensions:
   - pymdownx.superfences
 nav:
   - Home: index.md
-  - Tasks:
-      - Overview: tasks.md
-      - TrajectoryTracking: tasks/trajectory_tracking.md
-      - TargetTouch: tasks/target_touch.md
-      - TargetTouchGoal: tasks/target_reach.md
-      - PatternTrace: tasks/pattern_trace.md
-      - TissuePress: tasks/tissue_press.md
-      - PegTransfer: tasks/peg_transfer.md
+  - Tasks: []  # filled with every registered task's page by docs/hooks/docs_hooks.py (on_config)
   - Using it:
       - Environments: environments.md
       - Recording and teleoperation: recording.md

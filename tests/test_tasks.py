@@ -133,16 +133,16 @@ def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
     assert (u2.task.grasps, u2.task.failed_grasps) == (0, 1)
 
 
-def test_the_docs_table_names_every_state_element_in_order():
-    """docs/tasks.md is the one table of the observations: it must name what the code names."""
+def test_each_tasks_page_names_every_state_element_in_order():
+    """A task's README.md (its folder's, the docs site's page quotes it) is the table of its
+    observation: it must name what the code names, in order, and every metric."""
     import re
-    from pathlib import Path
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "tasks.md").read_text()
-    sections = doc.split("\n## ")
     for name, entry in REGISTRY.items():
-        sec = next((s for s in sections if f"`{entry.gym_id}`" in s.splitlines()[0]), None)
-        assert sec is not None, f"docs/tasks.md has no section for {entry.gym_id}"
+        readme = entry.folder / "README.md"
+        assert readme.is_file(), f"task {name} has no README.md in {entry.folder}"
+        sec = readme.read_text()
+        assert f"`{entry.gym_id}`" in sec.splitlines()[0], f"{readme}'s heading does not name {entry.gym_id}"
         names = list(dict.fromkeys(re.sub(r"^obj\d+\.", "obj<k>.", n) for n in make_task(name).state_names()))
         missing = [n for n in names if f"`{n}`" not in sec]
         assert not missing, (entry.gym_id, missing)

@@ -50,6 +50,17 @@ def on_files(files: Files, config) -> Files:
     return files
 
 
+def on_config(config):
+    """The nav's Tasks section lists every registered task's page (a task added is a page added)."""
+    for section in config["nav"]:
+        if isinstance(section, dict) and "Tasks" in section:
+            section["Tasks"] = [{"Overview": "tasks.md"}] + [
+                {docs_tasks.task_facts(n)["gym_id"].split("/", 1)[1].rsplit("-", 1)[0]: f"tasks/{n}.md"}
+                for n in docs_tasks.task_names()]
+    return config
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
     figures = docs_figures.load()
+    markdown = markdown.replace("<!-- tasks-table -->", docs_tasks.tasks_table())
     return docs_figures.MARK.sub(lambda m: docs_figures.render(m.group(1), figures), markdown)

@@ -2,9 +2,10 @@
 at docs build time; and an animation of each task's scripted expert, cached in build/docs-cache.
 
 Everything a page says about a task comes through `task_facts(name)`: the one place that reads task
-metadata (the task's registered spec, the env made by `gym.make`, the task class). The hand-written facts (what each observation element means,
-its unit, what each reward term is) stay in docs/tasks.md, which a test holds to the code's names;
-the pages quote its sections next to what the code says.
+metadata (the task's registered spec, the env made by `gym.make`, the task class, and the task
+folder's own README.md: the hand-written facts, what each observation element means, its unit,
+what each reward term is, which a test holds to the code's names). What every task shares is in
+docs/tasks.md ("Common to every task").
 
     uv run python docs/hooks/docs_tasks.py --stills     # re-render the README's task pictures
 """
@@ -94,6 +95,7 @@ def task_facts(name: str) -> dict:
             "metrics": tuple(info["metrics"]),
             "info_keys": tuple(info),
             "versions": [{"version": v, "date": d, "change": c} for v, d, c in spec.versions],
+            "readme": task_readme(name),
         }
     finally:
         env.close()
@@ -172,7 +174,7 @@ def stills() -> None:
         print(f"wrote {out.relative_to(ROOT)} ({out.stat().st_size / 1024:.0f} kB)")
 
 
-# --- docs/tasks.md: the hand-written meanings, units and rules ----------------------------------
+# --- the hand-written meanings, units and rules: each task's README.md, docs/tasks.md's common part --
 
 
 @cache
@@ -183,9 +185,25 @@ def _tasks_md_sections() -> dict[str, str]:
     return {p.splitlines()[0]: p for p in parts}
 
 
-def tasks_md_section(gym_id: str) -> str:
-    """The section of docs/tasks.md about `gym_id` ('' where it has none)."""
-    return next((s for head, s in _tasks_md_sections().items() if f"`{gym_id}`" in head), "")
+def task_readme(name: str) -> str:
+    """Task `name`'s own page, its folder's README.md, without the heading's "# " ('' where it has
+    none): its elements' meanings and units, its rules (the bullets Reward, Success, Metrics, Options)."""
+    from roboscope_gym.tasks import task_spec
+
+    path = task_spec(name).folder / "README.md"
+    return path.read_text().removeprefix("# ") if path.is_file() else ""
+
+
+def tasks_table() -> str:
+    """docs/tasks.md's table of the tasks (its ``<!-- tasks-table -->``): each task's page, id,
+    cut-off and where it comes from (its README's "Comes from:" line)."""
+    L = ["| task | Gymnasium id | cut-off (s) | comes from |", "|---|---|---|---|"]
+    for name in task_names():
+        f = task_facts(name)
+        src = re.search(r"^Comes from: (.*?)\.?$", f["readme"], flags=re.M)
+        origin = src.group(1).replace("](../", "](") if src else ""
+        L.append(f"| [`{name}`](tasks/{name}.md) | `{f['gym_id']}` | {f['cutoff_s']:g} | {origin} |")
+    return "\n".join(L)
 
 
 def meanings(section: str) -> dict[str, tuple[str, str]]:
@@ -276,7 +294,7 @@ def _space_line(s: dict) -> str:
 def page(name: str, figures: dict, anim_src: str | None, outcome: dict | None) -> str:
     """The Markdown of task `name`'s page."""
     f = task_facts(name)
-    sec = tasks_md_section(f["gym_id"])
+    sec = f["readme"]
     common = _tasks_md_sections().get("Common to every task", "")
     mean = {**meanings(common), **meanings(sec)}
     rule = rules(sec)
@@ -300,9 +318,11 @@ def page(name: str, figures: dict, anim_src: str | None, outcome: dict | None) -
           "",
           "## Description", "",
           f"*{f['instruction']}* (the task's instruction, `env.unwrapped.task_description`)", ""]
-    intro = sec.split("\n\n", 2)[1].strip() if sec.count("\n\n") >= 2 else ""
-    if intro and not intro.startswith("|"):
-        L += [intro, ""]
+    for para in sec.split("\n\n")[1:]:  # the paragraphs between the heading and the first table or list
+        para = para.strip()
+        if not para or para.startswith(("|", "- ")):
+            break
+        L += [para, ""]
     if f["module_doc"]:
         L += ['??? note "From the task\'s code (its module docstring)"', ""]
         L += ["    " + ln if ln else "" for ln in f["module_doc"].splitlines()] + [""]

@@ -4,7 +4,7 @@
 The env exposes only the tool the task uses (``tools="task"``: a 5-number action, the left arm's
 joints) with joint and tip velocities in the state (``velocities=True``); the reward is the task's
 own sparse one (-1 until within 3 mm), relabelled by HER; observations are normalised by their
-running statistics (saved with the weights). Goal (issue 12): at least 90 % success
+running statistics (saved with the weights). Goal: at least 90 % success
 over 50 seeded evaluation episodes within an hour of a 2-core CPU.
 
     uv run python policies/sac_her_target_reach.py            # the full run, into outputs/sac_her_target_reach

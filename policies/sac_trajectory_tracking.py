@@ -5,7 +5,7 @@ episode) at 15 mm/s.
 The tool is fixed to the left one (``task_kwargs={"arm": 0}``) and the env exposes only it
 (``tools="task"``: a 5-number action), with joint and tip velocities in the state; the reward is the
 task's dense default (``distance`` + ``precision``, docs/tasks.md); observations are normalised by
-their running statistics (saved with the weights). Goal (issue 12): path RMSE under the task's
+their running statistics (saved with the weights). Goal: path RMSE under the task's
 success threshold (1.5 mm) in at least 50 % of 50 seeded evaluation episodes, within an hour of a
 2-core CPU. Ctrl-C stops training early and still saves and evaluates the policy.
 

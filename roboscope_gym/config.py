@@ -171,11 +171,6 @@ class BoxConfig:
     )
 
     @property
-    def top_z(self) -> float:
-        """Height of the underside of the top plate (= top of the workspace), m."""
-        return self.interior[2]
-
-    @property
     def port_z(self) -> float:
         """Height of the pivot point: the centre of the rim ring, m."""
         return self.interior[2] + self.top_thickness - self.rim_thickness / 2

@@ -1,4 +1,4 @@
-"""The RCM bench on short runs: the default controller meets the issue's targets, the paper's
+"""The RCM bench on short runs: the default controller meets its targets, the paper's
 method does not, and the command line writes its results."""
 
 import json

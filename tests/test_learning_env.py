@@ -1,4 +1,4 @@
-"""The learner's options of the environments (issue 12): exposed tools, velocities in the state,
+"""The learner's options of the environments: exposed tools, velocities in the state,
 reward components in info, the reach task's curriculum knob and dense reward."""
 
 from __future__ import annotations

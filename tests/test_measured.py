@@ -1,6 +1,6 @@
 """The guard on the measured state: each rule fires on what the robot did (not what it was told),
 the system reacts (stop where measured, no motion into a contact), an env ends the episode with the
-reason, and under adversarial actions the simulated robot keeps the issue's goals."""
+reason, and under adversarial actions the simulated robot keeps the safety goals of docs/safety.md."""
 
 import math
 

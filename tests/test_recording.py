@@ -344,7 +344,7 @@ def test_readme_train_recipe_uses_the_tested_flags():
 
 
 def test_lerobot_train_runs_on_a_recorded_dataset(recorded, tmp_path):
-    """The round trip of the issue: a recorded dataset trains a LeRobot policy (ACT, CPU, a few steps)."""
+    """The round trip: a recorded dataset trains a LeRobot policy (ACT, CPU, a few steps)."""
     exe = Path(sys.executable).with_name("lerobot-train")
     out = tmp_path / "train"
     cmd = [str(exe), "--dataset.repo_id=local/demo", f"--dataset.root={recorded}", *OFFLINE_TRAIN_FLAGS,

@@ -3,7 +3,7 @@
 Drives every environment with the action patterns a learning policy or a careless trainee produces
 (uniform random, bang-bang, every element held at +1 or -1, one axis held, roll only) and reads
 MuJoCo's own state after every control tick: the shaft's distance from its port, how far any joint
-is past its limit, the external force on each tool. The goals (issue 10, docs/safety.md): the shaft
+is past its limit, the external force on each tool. The goals (docs/safety.md): the shaft
 never more than 1.0 mm off its port axis, no joint past its limit, and no force above the limit
 except the named transient (the first control period of a contact, before the measured rules have
 seen it), each such tick a reported ``tool_force`` clip or stop.

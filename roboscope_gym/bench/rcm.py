@@ -34,7 +34,8 @@ PAPER_TABLE_II = {
     "pyramid": {"tracking_max": 0.207951, "tracking_rmse": 0.091318, "rcm_max": 0.005, "rcm_rmse": 0.002},
     "teleoperation": {"rcm_max": 0.02, "rcm_rmse": 0.01},
 }
-#: Targets of the issue for the default controller, mm.
+#: The default controller's targets, mm (ours): from the joint kinematics, tighter than the paper's Table II;
+#: the simulated shaft (the twin's servos following the commands), within 0.2 mm of its port
 TARGETS = {
     "kinematic": {"rcm_rmse": 0.0005, "rcm_max": 0.001, "tracking_rmse": 0.05, "tracking_max": 0.1},
     "sim": {"rcm_max": 0.2},
@@ -73,7 +74,6 @@ class Run:
     sim: Errors
     guard_stops: int
     ticks: int
-    tip_kinematic: np.ndarray  # (n, 2, 3) for the plot
     tip_sim: np.ndarray
     targets: np.ndarray
     rcm_kinematic: np.ndarray  # (n, 2)
@@ -130,7 +130,7 @@ def run_path(controller: str, spec: PathSpec, cfg: RoboScopeConfig = DEFAULT, gu
         controller, spec.shape,
         Errors.of(data["rcm_a"][sl], err_a), Errors.of(data["rcm_b"][sl], err_b),
         int(data["stops"]), n - begin,
-        data["tip_a"][sl], data["tip_b"][sl], targets[sl], data["rcm_a"][sl], data["rcm_b"][sl],
+        data["tip_b"][sl], targets[sl], data["rcm_a"][sl], data["rcm_b"][sl],
     )
 
 
@@ -164,11 +164,11 @@ def run_teleop(controller: str, cfg: RoboScopeConfig = DEFAULT, seconds: float =
     actions = teleop_actions(seconds, 1.0 / system.dt, seed)
     data = _run(system, sim, len(actions), lambda k: system.tick(actions[k]), progress)
     return Run(controller, "teleoperation", Errors.of(data["rcm_a"]), Errors.of(data["rcm_b"]), int(data["stops"]),
-               len(actions), data["tip_a"], data["tip_b"], np.zeros((0, 2, 3)), data["rcm_a"], data["rcm_b"])
+               len(actions), data["tip_b"], np.zeros((0, 2, 3)), data["rcm_a"], data["rcm_b"])
 
 
 def check_targets(runs: list[Run], default: str) -> dict[str, bool]:
-    """Which of the issue's targets the default controller meets (paths only for tracking)."""
+    """Which of its targets (`TARGETS`) the default controller meets (paths only for tracking)."""
     ok = {}
     for r in runs:
         if r.controller != default or r.path == "teleoperation":

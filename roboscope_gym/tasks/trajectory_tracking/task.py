@@ -10,7 +10,7 @@ cone or pyramid (`roboscope_gym.trajectories`).
   ``"dense"`` (the default): ``distance`` = 1 - error / `DISTANCE_SCALE` (2 cm; linear, so it still
   points back at 6 cm, where it is -2) plus ``precision`` = exp(-error / `SUCCESS_RMSE`) (1 on the
   target, 0.37 at the success threshold); ``"tanh"``: ``tracking`` = 1 - tanh(error / 5 mm), the
-  reward before issue 12 (about 1e-10 at 6 cm: a learner far from the target gets no signal).
+  reward of -v0 (about 1e-10 at 6 cm: a learner far from the target gets no signal).
 - Success: at the end of the path, tracking RMSE over the path (the approach excluded) below
   `SUCCESS_RMSE` (1.5 mm). The episode terminates when the target reaches the path's end.
 - Markers (drawn, never touched: no contact, so no physics): the target is a translucent cyan

@@ -79,9 +79,9 @@ def test_rcm_table_fits_80_columns_in_micrometres():
     none = np.zeros((0, 2, 3))
     runs = [
         Run("closed_loop", "pyramid", Errors(0.013, 0.00017, 0.00020, 0.000067), Errors(0.129, 0.0058, 0.067, 0.0028),
-            0, 10, none, none, none, none, none),
+            0, 10, none, none, none, none),
         Run("paper", "teleoperation", Errors(None, None, 1.2, 0.716), Errors(None, None, 2.114, 4e-7),
-            5353, 7500, none, none, none, none, none),
+            5353, 7500, none, none, none, none),
     ]
     console = Console(width=80, record=True)
     console.print(results_table(runs))

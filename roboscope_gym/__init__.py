@@ -29,7 +29,7 @@ _os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
 # registration last: the settings above must be in place before anything imports MuJoCo
-from roboscope_gym.tasks import ENV_IDS  # noqa: E402
+from roboscope_gym.tasks import ENV_IDS
 
 __all__ = ["ENV_IDS", "__version__", "display_available"]
 

@@ -69,7 +69,7 @@ def _register_lerobot_steps(policy_type: str | None = None) -> None:
     import importlib
     import importlib.util
 
-    import lerobot.policies.factory  # noqa: F401
+    import lerobot.policies.factory
     import lerobot.processor  # noqa: F401
 
     if policy_type is not None:
@@ -240,8 +240,12 @@ def load_checkpoint(path, device: str = "cpu") -> Checkpoint:
 
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import _reconnect_relative_absolute_steps, get_policy_class
-    from lerobot.processor.converters import (batch_to_transition, policy_action_to_transition, transition_to_batch,
-                                              transition_to_policy_action)
+    from lerobot.processor.converters import (
+        batch_to_transition,
+        policy_action_to_transition,
+        transition_to_batch,
+        transition_to_policy_action,
+    )
 
     cfg = PreTrainedConfig.from_pretrained(path)
     cfg.device = device

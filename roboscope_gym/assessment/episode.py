@@ -246,4 +246,4 @@ class LiveEpisode:
         )
 
 
-__all__ = ["AssessmentError", "Episode", "LEROBOT_COLUMNS", "LiveEpisode", "load_episodes", "load_many"]
+__all__ = ["LEROBOT_COLUMNS", "AssessmentError", "Episode", "LiveEpisode", "load_episodes", "load_many"]

@@ -90,7 +90,7 @@ def submovements(speed, dt: float, min_peak: float = IDLE_SPEED, min_gap_s: floa
     v = np.round(np.asarray(speed, dtype=float), 6)
     distance = max(1, int(round(min_gap_s / _rate(dt))))
     peaks, _ = find_peaks(np.r_[0.0, v, 0.0], height=min_peak, prominence=min_peak, distance=distance)
-    return int(len(peaks))
+    return len(peaks)
 
 
 def ldlj(speed, dt: float) -> float:

@@ -19,7 +19,7 @@ import re
 import tempfile
 from collections import defaultdict
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -115,7 +115,7 @@ class Report:
     ref_notes: dict[str, str]
     sources: list[str]
     scorer_card: dict | None = None
-    made_at: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
+    made_at: str = field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
 
     @property
     def tasks(self) -> list[str]:
@@ -828,5 +828,14 @@ def report(roots, out: Path | None = None, text: bool = False, **kw) -> Report:
     return rep
 
 
-__all__ = ["Attempt", "Group", "NO_SCORER", "Report", "build_report", "print_text", "render_html",
-           "report", "write_html"]
+__all__ = [
+    "NO_SCORER",
+    "Attempt",
+    "Group",
+    "Report",
+    "build_report",
+    "print_text",
+    "render_html",
+    "report",
+    "write_html",
+]

@@ -24,8 +24,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from roboscope_gym.assessment.episode import Episode
 from roboscope_gym.assessment.metrics import episode_metrics, task_metrics, warning_events
 from roboscope_gym.assessment.scores import Reference, cutoff_of, raw_score, score_episode

@@ -59,9 +59,8 @@ def run(out_dir: Path, worlds: list[int], device: str = "cpu", steps: int = 20, 
         console=None) -> dict:
     """Time `steps` batched steps for each world count in `worlds` on Warp `device`; print, and
     write ``mjwarp_bench.json`` under `out_dir`."""
-    from rich.console import Console
-
     import mujoco
+    from rich.console import Console
 
     console = console or Console()
     if not worlds or any(int(n) < 1 for n in worlds):

@@ -12,17 +12,16 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 from rich import box
 from rich.table import Table
-import numpy as np
 
-from roboscope_gym.bench.provenance import stamp
 import roboscope_gym  # noqa: F401  (registers the environments)
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.bench.rcm import teleop_actions
 from roboscope_gym.config import DEFAULT
 from roboscope_gym.envs.vector import DEFAULT_SPIN_S, SpinWorker
 from roboscope_gym.serialize import write_json
-
 
 PIXELS = {"obs_type": "pixels_agent_pos", "cameras": ("endoscope",), "image_size": (240, 320)}
 
@@ -475,7 +474,6 @@ def env_table(rows: list[dict]) -> Table:
 
 def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, console=None) -> dict:
     from rich.console import Console
-    from rich.table import Table
 
     from roboscope_gym.envs import ENV_IDS
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.bench.provenance import stamp
-from roboscope_gym.model.twin import Twin
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
+from roboscope_gym.model.twin import Twin
 from roboscope_gym.rcm import geometry as geo
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
 from roboscope_gym.rcm.controllers import controller_names

@@ -172,7 +172,7 @@ def encode_cost(frames: np.ndarray, vcodec: str) -> dict:
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
     enc.close()
     shutil.rmtree(tmp, ignore_errors=True)
-    return {"frames": int(len(frames)), "cpu_ms_per_frame": 1e3 * cpu / len(frames), "wall_ms_per_frame": 1e3 * wall / len(frames)}
+    return {"frames": len(frames), "cpu_ms_per_frame": 1e3 * cpu / len(frames), "wall_ms_per_frame": 1e3 * wall / len(frames)}
 
 
 def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, rate_hz: float | None = None, console=None) -> dict:

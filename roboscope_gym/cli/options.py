@@ -17,9 +17,9 @@ from typing import Annotated
 
 import typer
 
+from roboscope_gym.dataset.durability import RecordingError
 from roboscope_gym.distributed import RayOptions, RayUnavailable
 from roboscope_gym.hardware.errors import HardwareError
-from roboscope_gym.dataset.durability import RecordingError
 from roboscope_gym.tasks import REGISTRY, resolve_task_name, task_class
 
 # the ids' versions are the registry's

@@ -24,13 +24,13 @@ from roboscope_gym.cli.options import (
     Backend,
     Cameras,
     Dataset,
-    EpisodeTime,
     Episodes,
+    EpisodeTime,
     NewRoot,
+    Rate,
     Ray,
     RayAddress,
     RayKillEpisode,
-    Rate,
     RepoId,
     Resume,
     Rig,
@@ -41,20 +41,20 @@ from roboscope_gym.cli.options import (
     UserError,
     Vcodec,
     Workers,
-    backend as checked_backend,
     checked_task_kwargs,
     ray_options,
     recording_errors,
     user_errors,
 )
+from roboscope_gym.cli.options import backend as checked_backend
+from roboscope_gym.dataset.durability import recover as recover_dataset
+from roboscope_gym.dataset.durability import require_dataset, saved_episodes
+from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.display import display_available
 from roboscope_gym.distributed import record as distributed
 from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
-from roboscope_gym.dataset.durability import recover as recover_dataset
-from roboscope_gym.dataset.durability import require_dataset, saved_episodes
 from roboscope_gym.recording.settings import SessionConfig
-from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.serialize import jsonable
 
 #: the devices that are not a person: the scripted expert and a trained policy
@@ -181,7 +181,14 @@ def recover_cmd(
 def episode_progress(console: Console):
     """A progress display (`rich.progress.Progress`) for a recording's episodes."""
     # rich.progress takes 50 ms to import, which `roboscope --help` need not pay
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                     TimeRemainingColumn(), console=console)

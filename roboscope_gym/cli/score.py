@@ -16,8 +16,8 @@ from rich.table import Table
 
 from roboscope_gym.cli.options import (
     Cameras,
-    EpisodeTime,
     Episodes,
+    EpisodeTime,
     NewRoot,
     Out,
     Seed,
@@ -139,7 +139,14 @@ def eval_cmd(
 def _progress(console: Console):
     """A progress display (`rich.progress.Progress`) over a job's steps."""
     # rich.progress takes 50 ms to import, which `roboscope --help` need not pay
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                     TimeRemainingColumn(), console=console, transient=False)

@@ -16,8 +16,8 @@ from rich.markup import escape
 
 from roboscope_gym.cli.options import (
     Backend,
-    EpisodeTime,
     Episodes,
+    EpisodeTime,
     Rate,
     Resume,
     Rig,
@@ -26,11 +26,11 @@ from roboscope_gym.cli.options import (
     TaskKwargs,
     Trainee,
     TwinFps,
-    backend as checked_backend,
     checked_task_kwargs,
     recording_errors,
     user_errors,
 )
+from roboscope_gym.cli.options import backend as checked_backend
 from roboscope_gym.cli.record import terminal_recovery
 from roboscope_gym.remote.settings import ServeConfig, ServeError, is_loopback
 

@@ -287,10 +287,11 @@ def scratch_datasets_cache() -> Iterator[Path]:
 def _load_episodes_in_memory(local_dir: Path):
     """LeRobot's `load_episodes` (the episode table without its statistics columns), read with
     pyarrow into memory: no cache files."""
-    import datasets
     import pyarrow as pa
     import pyarrow.parquet as pq
     from datasets.table import InMemoryTable
+
+    import datasets
 
     paths = sorted((Path(local_dir) / EPISODES_DIR).glob("*/*.parquet"))
     if not paths:
@@ -636,7 +637,7 @@ def _verify(root: Path, s: _Survey) -> int:
             ds = LeRobotDataset(default_repo_id(root), root=root, video_backend=video_backend())
         except RecordingError:
             raise
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:
             raise RecordingError(f"{root} does not load with LeRobot's loader ({type(e).__name__}: {e})") from e
         keys = ds.meta.video_keys
         for e in s.episodes:
@@ -647,7 +648,7 @@ def _verify(root: Path, s: _Survey) -> int:
                     missing = [k for k in keys if k not in item]
                     if missing:
                         raise KeyError(f"no frame for {missing}")
-                except Exception as err:  # noqa: BLE001
+                except Exception as err:
                     files = [str(root / s.info["video_path"].format(video_key=k, chunk_index=e[f"videos/{k}/chunk_index"],
                                                                    file_index=e[f"videos/{k}/file_index"])) for k in keys]
                     why = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__

@@ -42,7 +42,6 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym import library_patches
-from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES
 from roboscope_gym.dataset import durability
 from roboscope_gym.dataset.durability import (  # noqa: F401 - re-exported: the recording's public names
     EPISODE_META,
@@ -53,6 +52,7 @@ from roboscope_gym.dataset.durability import (  # noqa: F401 - re-exported: the 
     require_dataset,
 )
 from roboscope_gym.dataset.video import video_backend
+from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES
 from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.serialize import jsonable
 
@@ -447,6 +447,7 @@ def _quiet_libraries() -> None:
     - the `datasets` library's "Map" bars of save_episode. LeRobot's `SuppressProgressBars`
       turns them back on when it is done, so this runs again after every saved episode."""
     import av
+
     import datasets
 
     av.logging.set_level(av.logging.ERROR)

@@ -55,8 +55,7 @@ class RecordWorker:
         """Build the env and the device, and import what recording needs (LeRobot: seconds)."""
         import lerobot.datasets.lerobot_dataset  # noqa: F401
 
-        from roboscope_gym.recording.session import open_device
-        from roboscope_gym.recording.session import make_env
+        from roboscope_gym.recording.session import make_env, open_device
 
         if self.env is None:
             self.env = make_env(self.cfg)

@@ -273,7 +273,11 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         import multiprocessing as mp
 
         from gymnasium.vector.utils import (
-            CloudpickleWrapper, batch_space, clear_mpi_env_vars, create_empty_array, create_shared_memory,
+            CloudpickleWrapper,
+            batch_space,
+            clear_mpi_env_vars,
+            create_empty_array,
+            create_shared_memory,
             read_from_shared_memory,
         )
 

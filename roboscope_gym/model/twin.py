@@ -10,10 +10,10 @@ links and the forceps (the payload set on the wrist, as in the paper).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import mujoco
 import numpy as np
-
-from dataclasses import dataclass, field
 
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 from roboscope_gym.model.scene import ArmIndex, build_model
@@ -130,7 +130,7 @@ class Twin:
         self.data.qvel[self._dof] = qd
         mujoco.mj_forward(self.model, self.data)
 
-    def copy_state(self, other: "Twin") -> None:
+    def copy_state(self, other: Twin) -> None:
         """Take `other`'s whole simulation state (MuJoCo's data and the last joint command, which
         the next period's ramp starts from): `other` must run the same model (a forecast's copy)."""
         mujoco.mj_copyData(self.data, other.model, other.data)

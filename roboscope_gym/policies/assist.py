@@ -496,6 +496,28 @@ class AssistedEnv(gym.Wrapper):
         return obs, r, term, trunc, info
 
 
-__all__ = ["ASSIST_EVENTS", "ASSIST_MODE", "AUTHORITY_DOWN", "AUTHORITY_UP", "AssistedDevice", "AssistedEnv", "Assistance", "Assistant", "BaselinePolicy", "ExpertPolicy", "Forecaster", "GHOST_UPTAKE",
-           "HAND_STIFFNESS", "MODES", "MODE_CODE", "OPPOSE_MIN", "blend", "ghost_response", "guidance_force",
-           "hand_response", "load_policy", "draw_ghost", "project"]
+__all__ = [
+    "ASSIST_EVENTS",
+    "ASSIST_MODE",
+    "AUTHORITY_DOWN",
+    "AUTHORITY_UP",
+    "GHOST_UPTAKE",
+    "HAND_STIFFNESS",
+    "MODES",
+    "MODE_CODE",
+    "OPPOSE_MIN",
+    "Assistance",
+    "Assistant",
+    "AssistedDevice",
+    "AssistedEnv",
+    "BaselinePolicy",
+    "ExpertPolicy",
+    "Forecaster",
+    "blend",
+    "draw_ghost",
+    "ghost_response",
+    "guidance_force",
+    "hand_response",
+    "load_policy",
+    "project",
+]

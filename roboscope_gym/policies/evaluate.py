@@ -10,11 +10,10 @@ import gymnasium as gym
 import numpy as np
 
 import roboscope_gym  # noqa: F401  (registers the environments)
+from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
-from roboscope_gym.teleop.devices.policy import expert_device
-from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy
-from roboscope_gym.teleop.devices.policy import lerobot_policy_device
+from roboscope_gym.teleop.devices.policy import expert_device, lerobot_policy_device
 
 
 def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 0, progress=None,
@@ -177,8 +176,8 @@ def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
     be these (`check_trained_on`)."""
     from gymnasium.wrappers import TimeLimit
 
-    from roboscope_gym.envs.base import RoboScopeEnv
     from roboscope_gym.checkpoint import load_checkpoint
+    from roboscope_gym.envs.base import RoboScopeEnv
 
     if not (path / "config.json").exists():
         raise ValueError(f"unknown policy {str(path)!r}: give 'expert' (the scripted oracle), a LeRobot checkpoint "

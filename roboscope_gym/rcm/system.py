@@ -8,9 +8,8 @@ knows nothing of the backend (MuJoCo or the real UR3s) that will receive the com
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 

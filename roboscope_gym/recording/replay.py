@@ -53,7 +53,7 @@ def replay_episode(root: Path, episode: int, repo_id: str | None = None, env=Non
         if t + 1 < len(states):
             err[t + 1] = np.abs(obs["agent_pos"].astype(np.float64) - states[t + 1]).max()  # arms and jaws
     return {
-        "episode": episode, "frames": int(len(states)), "seed": int(meta["seed"]), "task": meta["task"],
+        "episode": episode, "frames": len(states), "seed": int(meta["seed"]), "task": meta["task"],
         "max_joint_error_rad": float(err.max()), "mean_joint_error_rad": float(err.mean()),
         "per_frame_error_rad": err, "recorded_success": bool(meta["success"]), "replayed_success": success,
     }

@@ -18,15 +18,14 @@ from __future__ import annotations
 
 import time
 import warnings
-from datetime import UTC, datetime
 from collections.abc import Callable
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
 from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_attempt, scorecard
-from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.dataset.writer import (
     DemoWriter,
     EpisodeInfo,
@@ -35,12 +34,12 @@ from roboscope_gym.dataset.writer import (
     safety_arrays,
     safety_summary,
 )
+from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
-
 
 #: the shortest episode kept (frames): see `record_session`
 MIN_EPISODE_FRAMES = 2

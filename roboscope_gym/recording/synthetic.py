@@ -130,7 +130,14 @@ def run_generate(task: str, root: Path, subjects_per_level: int, episodes_per_su
     """`roboscope score generate`: `generate_dataset` with a progress bar over the episodes, then a
     table of the subjects and one of the levels."""
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
     from rich.table import Table
 
     console = Console()

@@ -110,7 +110,7 @@ def create_app(hub: Hub) -> FastAPI:
                 hub.receive(page, msg.get("text") if msg.get("text") is not None else (msg.get("bytes") or b""))
         except WebSocketDisconnect:
             pass
-        except Exception:  # noqa: BLE001 - one page's failure is logged, the server goes on
+        except Exception:  # one page's failure is logged, the server goes on
             log.exception("page %d (%s): the websocket failed", page.id, role)
         finally:
             hub.leave(page)

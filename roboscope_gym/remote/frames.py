@@ -19,8 +19,7 @@ import mujoco
 import numpy as np
 from PIL import Image
 
-from roboscope_gym.model.cameras import make_renderer, pose_scene
-from roboscope_gym.model.cameras import scene_option
+from roboscope_gym.model.cameras import make_renderer, pose_scene, scene_option
 
 
 def encode_jpeg(image: np.ndarray, quality: int = 80) -> bytes:

@@ -224,7 +224,7 @@ class Hub:
         self.device.heartbeat(page.id)  # any message of the driver counts as its heartbeat
         try:
             self._act(page, msg)
-        except Exception as e:  # noqa: BLE001 - a message never takes the server down
+        except Exception as e:  # a message never takes the server down
             log.exception("page %d: message %r failed", page.id, kind)
             self._drop(page, f"{kind} failed: {e}")
 

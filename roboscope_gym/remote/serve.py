@@ -50,7 +50,7 @@ class RemoteConsole:
         self.env = env if env is not None else make_env(self.session_cfg)
         # LeRobot's writer imports torch and more (many seconds): here, before the URLs are printed,
         # not in the session's thread while a trainee waits at the page
-        import lerobot.configs.video  # noqa: F401
+        import lerobot.configs.video
         import lerobot.datasets.lerobot_dataset  # noqa: F401
         c = self.env.cfg.command
         self.session_cfg.speed = c.speed_default
@@ -123,7 +123,7 @@ class RemoteConsole:
                                           on_episode=on_episode)
             n = len(self.summary["episodes"])
             hub.from_thread(hub.set_session, "over", f"session over: {n} episode(s) saved to {self.cfg.root}")
-        except BaseException as e:  # noqa: BLE001 - shown on every page and raised by stop()
+        except BaseException as e:  # shown on every page and raised by stop()
             self.error = e
             log.exception("the session failed")
             hub.from_thread(hub.set_session, "failed", f"the session stopped: {type(e).__name__}: {e}")
@@ -136,7 +136,7 @@ class RemoteConsole:
     def _close_env(self) -> None:
         try:
             self.env.close()
-        except Exception:  # noqa: BLE001 - closing what is left; the session's own error is kept
+        except Exception:  # closing what is left; the session's own error is kept
             log.exception("closing the environment failed")
 
     # --- running -------------------------------------------------------------------------------
@@ -173,7 +173,7 @@ class RemoteConsole:
             sys.setswitchinterval(self._switch_interval)
             self._switch_interval = None
 
-    def start(self, timeout: float = 30.0) -> "RemoteConsole":
+    def start(self, timeout: float = 30.0) -> RemoteConsole:
         """Serve in a background thread; returns once the server answers."""
         self._share_the_gil()
         t = threading.Thread(target=self._serve_forever, name="roboscope-http", daemon=True)
@@ -216,7 +216,7 @@ class RemoteConsole:
         self.socket.close()
         self._restore_the_gil()
 
-    def __enter__(self) -> "RemoteConsole":
+    def __enter__(self) -> RemoteConsole:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -69,7 +69,7 @@ class ServeConfig:
     #: the tokens of the roles (default: new random ones)
     tokens: dict[str, str] = field(default_factory=new_tokens)
 
-    def checked(self) -> "ServeConfig":
+    def checked(self) -> ServeConfig:
         if not is_loopback(self.host) and not self.allow_remote:
             raise ServeError(f"--host {self.host} would let other machines reach the console: bind to 127.0.0.1 "
                              "(the default) behind a reverse proxy with TLS, or add --allow-remote if you mean it")

@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -159,7 +159,7 @@ class Rig:
         control = replace(base.control, rate_hz=self.robot.rate_hz)  # 125 and 500 Hz: whole ticks per 25 Hz step
         return replace(base, mounts=mounts, box=box, tool=tool, control=control)
 
-    def update(self, changes: dict[str, dict[str, Any]]) -> "Rig":
+    def update(self, changes: dict[str, dict[str, Any]]) -> Rig:
         """Write `changes` ({"arms.left": {"tcp": [...]}, ...}) into this rig's file, keeping its
         comments and layout (tomlkit), the previous file as ``<name>.bak``, atomically; the new
         file is validated before it replaces the old one. Returns the rig loaded from it."""

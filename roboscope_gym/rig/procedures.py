@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -272,10 +273,10 @@ class SimRigArm:
 
     def __init__(self, arm: str = "left", cfg: RoboScopeConfig = DEFAULT, true_tcp=None, true_payload=None,
                  noise: SimNoise | None = None, seed: int = 0, operator: dict | None = None):
-        from roboscope_gym.model.twin import Twin
         from roboscope_gym.config import ARM_NAMES
         from roboscope_gym.model.kinematics import ArmKinematics, solve_pose
         from roboscope_gym.model.placement import home_tip, tool_flange_pose
+        from roboscope_gym.model.twin import Twin
 
         self.name, self.cfg = arm, cfg
         self.index = ARM_NAMES.index(arm)
@@ -697,8 +698,29 @@ def format_payload(res: PayloadResult) -> str:
 
 
 __all__ = [
-    "Action", "Aborted", "Guide", "Refused", "RigArm", "RigArmError", "SimGuide", "SimNoise", "SimOperator",
-    "SimOperatorError", "SimRigArm", "UrRigArm", "calibrate_tcp", "check_tcp", "connect_arm", "connect_ur", "estimate_payload",
-    "format_payload", "format_pivot", "format_tcp", "register_port", "set_payload", "tool_payload",
-    "validate_payload", "rt_to_pose",
+    "Aborted",
+    "Action",
+    "Guide",
+    "Refused",
+    "RigArm",
+    "RigArmError",
+    "SimGuide",
+    "SimNoise",
+    "SimOperator",
+    "SimOperatorError",
+    "SimRigArm",
+    "UrRigArm",
+    "calibrate_tcp",
+    "check_tcp",
+    "connect_arm",
+    "connect_ur",
+    "estimate_payload",
+    "format_payload",
+    "format_pivot",
+    "format_tcp",
+    "register_port",
+    "rt_to_pose",
+    "set_payload",
+    "tool_payload",
+    "validate_payload",
 ]

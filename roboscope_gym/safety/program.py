@@ -10,7 +10,6 @@ turns into a `SafetyEvent` with the rule's message. The rules' kernels live in t
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 from roboscope_gym import kernels, library_patches
@@ -31,7 +30,17 @@ from roboscope_gym.safety.base import (
     NONE,
     STOP,
 )
-from roboscope_gym.safety.rules import collision, configuration, finite, joint_limit, joint_speed, rcm, reach, singularity, tilt
+from roboscope_gym.safety.rules import (
+    collision,
+    configuration,
+    finite,
+    joint_limit,
+    joint_speed,
+    rcm,
+    reach,
+    singularity,
+    tilt,
+)
 
 _finite_clip = finite.finite_clip
 _joint_speed_clip = joint_speed.joint_speed_clip

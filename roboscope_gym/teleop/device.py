@@ -75,7 +75,7 @@ class DeviceInput:
     hold: str = ""
 
     @staticmethod
-    def idle(now: float | None = None) -> "DeviceInput":
+    def idle(now: float | None = None) -> DeviceInput:
         t = time.perf_counter() if now is None else now
         return DeviceInput(np.zeros(ACTION_DIM), t, t)
 
@@ -111,7 +111,7 @@ class InputDevice(ABC):
     def close(self) -> None:
         """Release the hardware."""
 
-    def __enter__(self) -> "InputDevice":
+    def __enter__(self) -> InputDevice:
         self.open()
         return self
 

@@ -28,8 +28,8 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from roboscope_gym.display import display_available
 from roboscope_gym.config import DEFAULT, CommandScale
+from roboscope_gym.display import display_available
 from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.teleop.device import DeviceUnavailable
 
@@ -434,7 +434,7 @@ class OnsiteWindow:
         self._card_font = None
         self._text_cache.clear()
 
-    def __enter__(self) -> "OnsiteWindow":
+    def __enter__(self) -> OnsiteWindow:
         self.open()
         return self
 

@@ -359,7 +359,7 @@ class StandInWorld:
                 super().__init__(world, hostname, frequency, flags, ur_cap_port, rt_priority)
 
         class _Receive(RTDEReceiveInterface):
-            def __init__(self, hostname: str, frequency: float = -1.0, variables: list = [],  # noqa: B006 (ur_rtde's)
+            def __init__(self, hostname: str, frequency: float = -1.0, variables: list = [],  # noqa: B006 (ur_rtde's signature; never mutated)
                          verbose: bool = False, use_upper_range_registers: bool = False, rt_priority: int = 0):
                 super().__init__(world, hostname, frequency, variables, verbose, use_upper_range_registers, rt_priority)
 
@@ -409,14 +409,14 @@ class RTDEControlInterface:
         return a.connected and a.link_up and a.program and not (a.protective or a.estop)
 
     # --- the servo loop ----------------------------------------------------------------------------
-    def initPeriod(self) -> timedelta:  # noqa: N802 (ur_rtde's names)
+    def initPeriod(self) -> timedelta:
         self._w.advance()
         return timedelta(seconds=self._w.now())
 
-    def waitPeriod(self, t_cycle_start: timedelta) -> None:  # noqa: N802
+    def waitPeriod(self, t_cycle_start: timedelta) -> None:
         self._w.sleep_until(t_cycle_start.total_seconds() + self._dt)
 
-    def servoJ(self, q: list, speed: float, acceleration: float, time: float, lookahead_time: float,  # noqa: N802
+    def servoJ(self, q: list, speed: float, acceleration: float, time: float, lookahead_time: float,
                gain: float) -> bool:
         if not _LOOKAHEAD[0] <= lookahead_time <= _LOOKAHEAD[1]:
             raise ValueError(f"lookahead_time {lookahead_time} is outside the range [0.03, 0.2]")
@@ -429,17 +429,17 @@ class RTDEControlInterface:
         self._w.send(self._k, "servoJ", np.asarray(q, float))
         return True
 
-    def servoStop(self, a: float = 10.0) -> bool:  # noqa: N802
+    def servoStop(self, a: float = 10.0) -> bool:
         self._w.advance()
         if not (self._arm.connected and self._arm.link_up):
             return False
         self._w.send(self._k, "servoStop")
         return True
 
-    def stopJ(self, a: float = 2.0, asynchronous: bool = False) -> None:  # noqa: N802
+    def stopJ(self, a: float = 2.0, asynchronous: bool = False) -> None:
         self.servoStop()
 
-    def moveJ(self, q: list, speed: float = 1.05, acceleration: float = 1.4, asynchronous: bool = False) -> bool:  # noqa: N802
+    def moveJ(self, q: list, speed: float = 1.05, acceleration: float = 1.4, asynchronous: bool = False) -> bool:
         if not self._live():
             return False
         self._w.send(self._k, "moveJ", (np.asarray(q, float), float(speed)))
@@ -454,29 +454,29 @@ class RTDEControlInterface:
         return self._live()
 
     # --- the watchdog -------------------------------------------------------------------------------
-    def setWatchdog(self, min_frequency: float = 10.0) -> bool:  # noqa: N802
+    def setWatchdog(self, min_frequency: float = 10.0) -> bool:
         if not self._live():
             return False
         self._w.send(self._k, "watchdog", float(min_frequency))
         return True
 
-    def kickWatchdog(self) -> bool:  # noqa: N802
+    def kickWatchdog(self) -> bool:
         if not self._live():
             return False
         self._w.send(self._k, "kick")
         return True
 
     # --- set-up ---------------------------------------------------------------------------------------
-    def setTcp(self, tcp_offset: list) -> bool:  # noqa: N802
+    def setTcp(self, tcp_offset: list) -> bool:
         if not self._live():
             return False
         self._arm.tcp = [float(x) for x in tcp_offset]
         return True
 
-    def getTCPOffset(self) -> list:  # noqa: N802
+    def getTCPOffset(self) -> list:
         return list(self._arm.tcp)
 
-    def setPayload(self, mass: float, cog: list = []) -> bool:  # noqa: N802, B006 (ur_rtde's)
+    def setPayload(self, mass: float, cog: list = []) -> bool:  # noqa: B006 (ur_rtde's signature; never mutated)
         if not self._live():
             return False
         if not 0.0 <= mass <= 3.0:
@@ -484,23 +484,23 @@ class RTDEControlInterface:
         self._arm.payload = (float(mass), tuple(float(c) for c in cog) if cog else self._arm.payload[1])
         return True
 
-    def teachMode(self) -> bool:  # noqa: N802
+    def teachMode(self) -> bool:
         if not self._live():
             return False
         self._arm.teach = True
         return True
 
-    def endTeachMode(self) -> bool:  # noqa: N802
+    def endTeachMode(self) -> bool:
         self._arm.teach = False
         return True
 
-    def getActualToolFlangePose(self) -> list:  # noqa: N802
+    def getActualToolFlangePose(self) -> list:
         self._w.advance()
         R, p = self._w.packet(self._k)["flange"]
         return [*p.tolist(), *_rotvec(R)]
 
     # --- the connection and the script -------------------------------------------------------------
-    def isConnected(self) -> bool:  # noqa: N802
+    def isConnected(self) -> bool:
         self._w.advance()
         return self._arm.connected and self._arm.link_up
 
@@ -514,7 +514,7 @@ class RTDEControlInterface:
         a.log.append((self._w.t, "reconnect"))
         return True
 
-    def reuploadScript(self) -> bool:  # noqa: N802
+    def reuploadScript(self) -> bool:
         self._w.advance()
         a = self._arm
         if not (a.connected and a.link_up) or a.protective or a.estop:
@@ -523,11 +523,11 @@ class RTDEControlInterface:
         a.log.append((self._w.t, "reupload"))
         return True
 
-    def isProgramRunning(self) -> bool:  # noqa: N802
+    def isProgramRunning(self) -> bool:
         self._w.advance()
         return self._arm.program and self._arm.link_up
 
-    def stopScript(self) -> None:  # noqa: N802
+    def stopScript(self) -> None:
         self._w.send(self._k, "stopScript")
 
     def disconnect(self) -> None:
@@ -535,7 +535,7 @@ class RTDEControlInterface:
         self._arm.connected = False
         self._arm.log.append((self._w.t, "disconnect"))
 
-    def triggerProtectiveStop(self) -> bool:  # noqa: N802
+    def triggerProtectiveStop(self) -> bool:
         self._w.inject("protective_stop", ARM_NAMES[self._k])
         return True
 
@@ -544,7 +544,7 @@ class RTDEReceiveInterface:
     """ur_rtde's `rtde_receive.RTDEReceiveInterface`, played by a `StandInWorld` (see
     `RTDEControlInterface`)."""
 
-    def __init__(self, world: StandInWorld, hostname: str, frequency: float = -1.0, variables: list = [],  # noqa: B006
+    def __init__(self, world: StandInWorld, hostname: str, frequency: float = -1.0, variables: list = [],  # noqa: B006 (ur_rtde's signature; never mutated)
                  verbose: bool = False, use_upper_range_registers: bool = False, rt_priority: int = 0):
         world.advance()
         if hostname not in world.answering or hostname not in world.ips or not world.arms[world.ips.index(hostname)].link_up:
@@ -556,37 +556,37 @@ class RTDEReceiveInterface:
         self._w.advance()
         return self._w.packet(self._k)
 
-    def getActualQ(self) -> list:  # noqa: N802
+    def getActualQ(self) -> list:
         return list(self._p()["q"])
 
-    def getActualQd(self) -> list:  # noqa: N802
+    def getActualQd(self) -> list:
         return list(self._p()["qd"])
 
-    def getTargetQ(self) -> list:  # noqa: N802
+    def getTargetQ(self) -> list:
         return list(self._p()["target_q"])
 
-    def getActualTCPPose(self) -> list:  # noqa: N802
+    def getActualTCPPose(self) -> list:
         R, p = self._p()["flange"]
         tcp = self._w.arms[self._k].tcp
         R_tcp = R @ _rotmat(tcp[3:])
         return [*(p + R @ np.asarray(tcp[:3])).tolist(), *_rotvec(R_tcp)]
 
-    def getActualTCPForce(self) -> list:  # noqa: N802
+    def getActualTCPForce(self) -> list:
         return list(self._p()["force"])
 
-    def getTimestamp(self) -> float:  # noqa: N802
+    def getTimestamp(self) -> float:
         return float(self._p()["timestamp"])
 
-    def getRobotMode(self) -> int:  # noqa: N802
+    def getRobotMode(self) -> int:
         self._w.advance()
         return ROBOT_MODE_POWER_OFF if self._w.arms[self._k].estop else ROBOT_MODE_RUNNING
 
-    def getSafetyMode(self) -> int:  # noqa: N802
+    def getSafetyMode(self) -> int:
         self._w.advance()
         a = self._w.arms[self._k]
         return SAFETY_ROBOT_EMERGENCY_STOP if a.estop else SAFETY_PROTECTIVE_STOP if a.protective else SAFETY_NORMAL
 
-    def getSafetyStatusBits(self) -> int:  # noqa: N802
+    def getSafetyStatusBits(self) -> int:
         self._w.advance()
         a = self._w.arms[self._k]
         if a.estop:
@@ -595,18 +595,18 @@ class RTDEReceiveInterface:
             return BIT_PROTECTIVE
         return BIT_NORMAL
 
-    def isProtectiveStopped(self) -> bool:  # noqa: N802
+    def isProtectiveStopped(self) -> bool:
         self._w.advance()
         return self._w.arms[self._k].protective
 
-    def isEmergencyStopped(self) -> bool:  # noqa: N802
+    def isEmergencyStopped(self) -> bool:
         self._w.advance()
         return self._w.arms[self._k].estop
 
-    def getSpeedScaling(self) -> float:  # noqa: N802
+    def getSpeedScaling(self) -> float:
         return 1.0
 
-    def isConnected(self) -> bool:  # noqa: N802
+    def isConnected(self) -> bool:
         self._w.advance()
         return self._connected and self._w.arms[self._k].link_up
 

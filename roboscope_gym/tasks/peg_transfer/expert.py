@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from roboscope_gym.tasks.base import TaskView
-from roboscope_gym.tasks.expert import goto_velocity, tip_command
+from roboscope_gym.tasks.expert import tip_command
 from roboscope_gym.tasks.peg_transfer.task import FIN_X, RING_THICK, peg_top
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
 from roboscope_gym.config import BoxConfig

@@ -26,8 +26,8 @@ import math
 
 import numpy as np
 
-from roboscope_gym.trajectories import PathSpec, trajectory
 from roboscope_gym.tasks.base import Task, TaskView, xyz
+from roboscope_gym.trajectories import PathSpec, trajectory
 
 SUCCESS_RMSE = 0.0015  # m
 DISTANCE_SCALE = 0.02  # m: the dense reward's distance term is 0 this far from the target

@@ -213,7 +213,7 @@ class PygameKeyboard(InputDevice):
         self._opened = False
 
     def open(self) -> None:
-        from roboscope_gym.teleop.window import OnsiteWindow, DisplayUnavailable, claim_events
+        from roboscope_gym.teleop.window import DisplayUnavailable, OnsiteWindow, claim_events
 
         if self.window is None:
             self.window = OnsiteWindow(size=self.size)

@@ -93,7 +93,7 @@ class TouchAnchor:
     roll: float
 
     @staticmethod
-    def at(state: TouchState) -> "TouchAnchor":
+    def at(state: TouchState) -> TouchAnchor:
         return TouchAnchor(np.array(state.position, dtype=float), float(state.roll))
 
 

@@ -141,13 +141,14 @@ def check_weights(path: Path) -> Path:
         try:  # its header only: safetensors parses it as data, whatever the file holds
             with safe_open(str(weights), framework="pt") as f:
                 f.keys()
-        except Exception as e:
+        except Exception as e:  # noqa: BLE001 - whatever safetensors raises, the file is not weights
             raise CheckpointError(f"{weights} is not a safetensors file ({type(e).__name__}: {e}); "
                                   "give the weights lerobot-train wrote") from None
         return weights
     pickles = sorted(p.name for p in path.iterdir() if p.suffix.lower() in PICKLE_SUFFIXES)
     if pickles:
-        raise CheckpointError(f"{path}: the weights are {', '.join(pickles)}, a pickle format, which can run code when it "
+        raise CheckpointError(f"{path}: the weights are {', '.join(pickles)}, a pickle format, which can run code when "
+                              "it "
                               f"is loaded; only {WEIGHTS} (safetensors, tensors only, as lerobot-train writes) is "
                               "loaded: convert the weights with a copy of the model you trust")
     raise CheckpointError(f"{path} has no {WEIGHTS}: give the pretrained_model folder lerobot-train wrote "
@@ -202,7 +203,8 @@ def check_processor_config(path: Path, filename: str, allowed: dict[str, type] |
             state = entry["state_file"]
             if (not isinstance(state, str) or Path(state).name != state or state in ("", ".", "..")
                     or "\\" in state or not state.endswith(".safetensors")):
-                raise CheckpointError(f"{where}: state_file {state!r} must be a .safetensors file in the checkpoint folder")
+                raise CheckpointError(f"{where}: state_file {state!r} must be a .safetensors file in the checkpoint "
+                                      "folder")
             if not (path / state).is_file():
                 raise CheckpointError(f"{where}: its state file {state} is missing from {path}")
             clean["state_file"] = state

@@ -290,13 +290,13 @@ class ControlConfig:
     @property
     def ticks_per_step(self) -> int:
         """Control ticks per environment step."""
-        return int(round(self.rate_hz / self.env_rate_hz))
+        return round(self.rate_hz / self.env_rate_hz)
 
     @property
     def fps(self) -> int:
         """Environment steps (recorded frames) per second, as the whole number LeRobot and
         Gymnasium's `render_fps` need."""
-        return int(round(self.env_rate_hz))
+        return round(self.env_rate_hz)
 
 
 def check_rates(control_hz, env_hz) -> None:

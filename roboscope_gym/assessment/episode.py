@@ -89,7 +89,7 @@ class Episode:
 
 
 #: what the metrics need of a recording, beyond LeRobot's own columns
-NEEDED = tuple(f"assess.{k}" for k in ASSESS_FEATURES) + ("action",)
+NEEDED = (*(f"assess.{k}" for k in ASSESS_FEATURES), "action")
 
 
 def _frames(table, name: str, dtype) -> np.ndarray:
@@ -115,7 +115,8 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
     missing = [k for k in NEEDED if k not in feats]
     if missing:
         raise AssessmentError(
-            f"{root} has no {', '.join(missing)}: it was recorded before the recorder stored what the skill metrics need "
+            f"{root} has no {', '.join(missing)}: it was recorded before the recorder stored what the skill metrics "
+            "need "
             "(tool tips, forces, RCM errors). Record it again with this version of `roboscope record`; replaying it "
             "cannot recover the forces")
     lines = {int(m["episode_index"]): m for m in read_episode_info(root)}

@@ -88,7 +88,7 @@ def submovements(speed, dt: float, min_peak: float = IDLE_SPEED, min_gap_s: floa
     `min_peak` above the valleys beside them, `min_gap_s` apart at the least."""
     # to a micrometre per second: a constant speed is one flat peak, not rounding noise's many
     v = np.round(np.asarray(speed, dtype=float), 6)
-    distance = max(1, int(round(min_gap_s / _rate(dt))))
+    distance = max(1, round(min_gap_s / _rate(dt)))
     peaks, _ = find_peaks(np.r_[0.0, v, 0.0], height=min_peak, prominence=min_peak, distance=distance)
     return len(peaks)
 
@@ -160,7 +160,7 @@ def movement_economy(p, speed, threshold: float = IDLE_SPEED) -> float:
     moving = np.asarray(speed, dtype=float) >= threshold
     chord = length = 0.0
     edges = np.flatnonzero(np.diff(np.r_[0, moving.astype(np.int8), 0]))
-    for a, b in zip(edges[::2], edges[1::2]):
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
         seg = p[max(a - 1, 0) : b + 1]  # from the last idle sample to the first idle one
         if len(seg) >= 2:
             chord += float(np.linalg.norm(seg[-1] - seg[0]))

@@ -210,7 +210,7 @@ def load_scorer_at(path) -> object:
         return load_scorer(p)
     except AssessmentError:
         raise
-    except Exception as e:  # a file that is not a scorer: its loader's own error, said in one line
+    except Exception as e:  # noqa: BLE001 - a file that is not a scorer: its loader's own error, said in one line
         raise AssessmentError(f"--scorer {p}: cannot load the scorer ({type(e).__name__}: {e})") from None
 
 
@@ -247,7 +247,7 @@ def build_report(roots, trainee: str | None = None, task: str | None = None, ref
     refs, notes = _references(tasks, reference)
     verdicts = _verdicts(scorer, eps) if scorer is not None else [None] * len(eps)
     groups: dict[tuple[str, str], list[tuple[Episode, dict | None]]] = defaultdict(list)
-    for e, v in zip(eps, verdicts):
+    for e, v in zip(eps, verdicts, strict=True):
         # assisted work is scored apart from the trainee's own: its own rows, plots and progress
         groups[(f"{e.trainee} (assisted)" if e.assisted else e.trainee, e.task)].append((e, v))
     out = []
@@ -350,7 +350,7 @@ def fig_paths(ep: Episode):
             p = mm[rows, cols]
             fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers", name=kind,
                                        marker=dict(size=6, symbol="cross", color="#2b8a3e"),
-                                       text=[f"{kind} ({TOOLS[c]}) at {r / ep.fps:.2f} s" for r, c in zip(rows, cols)],
+                                       text=[f"{kind} ({TOOLS[c]}) at {r / ep.fps:.2f} s" for r, c in zip(rows, cols, strict=True)],
                                        hoverinfo="text"))
     _layout(fig, "Tool-tip paths (mm; drag to turn; ○ start, ◆ end)", 560)
     # one scale on every axis (a cube around both paths), so that the paths keep their shape
@@ -392,7 +392,7 @@ def fig_signals(ep: Episode):
 def _runs(active: np.ndarray) -> list[tuple[int, int]]:
     a = np.r_[0, active.astype(np.int8), 0]
     d = np.diff(a)
-    return list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]))
+    return list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0], strict=True))
 
 
 def timeline_rows(ep: Episode) -> list[dict]:
@@ -562,8 +562,10 @@ def _reference_html(task: str, ref: Reference | None, note: str, short: bool = F
                 'not surgeons (see the note at the top).</p>')
     elif ref.synthetic:
         out += (f'<p class="note" data-synthetic="{_e(task)}"><b>Synthetic reference:</b> the expert yardstick of '
-                f'{_e(task)} ({_e(ref.source)}) is software, not surgeons: scripted experts know every pose exactly and '
-                'drive at the speed limit. Read the bands and the proficiency time as this trainer\'s first figures, to '
+                f'{_e(task)} ({_e(ref.source)}) is software, not surgeons: scripted experts know every pose exactly '
+                'and '
+                'drive at the speed limit. Read the bands and the proficiency time as this trainer\'s first figures, '
+                'to '
                 'be replaced by ones measured on expert surgeons.</p>')
     return out
 
@@ -577,7 +579,8 @@ def _proficiency_html(g: Group) -> str:
         rob = "Robot trainer: no proficiency time without a reference"
     else:
         rob = (f"Robot trainer: proficiency {g.ref.proficiency_time_s:.1f} s ({PROFICIENCY_MARGIN:g} &times; the "
-               f"reference's median {g.ref.time_s:.2f} s), finished with no {' and no '.join(words.get(e, e) for e in fail_on(g.task))}")
+               f"reference's median {g.ref.time_s:.2f} s), finished with no "
+               f"{' and no '.join(words.get(e, e) for e in fail_on(g.task))}")
     return (f'<p data-proficiency="{_e(g.ref.proficiency_time_s if g.ref else "")}"><b>Pass / fail</b>: {rob}; '
             f'task cut-off {cutoff_of(g.task):.0f} s. <span class="muted">{_e(fls)}.</span></p>')
 
@@ -669,9 +672,9 @@ def _group_html(g: Group) -> str:
     a = g.latest
     parts = [f'<section class="group" id="group-{g.slug}" data-trainee="{_e(g.trainee)}" data-task="{_e(g.task)}">',
              f"<h2>{_e(g.trainee)} · {_e(g.task)}</h2>",
-             f'<p>{len(g.attempts)} attempt(s); best {_e(score_label(g))} <b>{fmt(shown_score(g.best))}</b> '
-             f'(attempt {g.best.number}), latest <b>{fmt(shown_score(a))}</b>; passed {g.passes} of '
-             f'{len(g.attempts)}.</p>',
+             (f'<p>{len(g.attempts)} attempt(s); best {_e(score_label(g))} <b>{fmt(shown_score(g.best))}</b> '
+              f'(attempt {g.best.number}), latest <b>{fmt(shown_score(a))}</b>; passed {g.passes} of '
+              f'{len(g.attempts)}.</p>'),
              _reference_html(g.task, g.ref, g.ref_note, short=True), _proficiency_html(g),
              "<h3>Scores per attempt</h3>", _scores_table(g),
              "<h3>Progress across sessions and days</h3>",
@@ -731,15 +734,17 @@ def render_html(rep: Report) -> str:
     notes = "".join(_reference_html(t, rep.refs[t], rep.ref_notes.get(t, "")) for t in rep.tasks)
     body = "\n".join([
         "<h1>Trainee report</h1>",
-        f'<p class="muted">Made {_e(rep.made_at)} from {", ".join(_e(Path(s).name) for s in rep.sources)} · '
-        f'{sum(len(g.attempts) for g in rep.groups)} episodes, {len({g.trainee for g in rep.groups})} trainee(s), '
-        f'{len(rep.tasks)} task(s).</p>',
+        (f'<p class="muted">Made {_e(rep.made_at)} from {", ".join(_e(Path(s).name) for s in rep.sources)} · '
+         f'{sum(len(g.attempts) for g in rep.groups)} episodes, {len({g.trainee for g in rep.groups})} trainee(s), '
+         f'{len(rep.tasks)} task(s).</p>'),
         f'<nav><a href="#class">class view</a> {nav}</nav>',
         notes, _scorer_html(rep.scorer_card),
-        '<p class="muted"><b>Raw score</b> = task cut-off − time − penalties (s; 0 when the task was not finished). '
-        '<b>Normalised</b> = raw / the reference\'s median raw score × 100 (100 = the expert reference). Metric bands: '
-        'the reference episodes\' 10th to 90th percentile; <i>better</i> / <i>worse</i> say which side of the band, in '
-        'the metric\'s own direction.</p>',
+        ('<p class="muted"><b>Raw score</b> = task cut-off − time − penalties (s; 0 when the task was not finished). '
+         '<b>Normalised</b> = raw / the reference\'s median raw score × 100 (100 = the expert reference). Metric '
+         'bands: '
+         'the reference episodes\' 10th to 90th percentile; <i>better</i> / <i>worse</i> say which side of the band, '
+         'in '
+         'the metric\'s own direction.</p>'),
         _class_html(rep), *(_group_html(g) for g in rep.groups)])
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"

@@ -34,7 +34,7 @@ Color = tuple[int, int, int]
 #: the card's colours (the window's palette, plus green for a pass)
 WHITE, GREY, YELLOW, GREEN, RED = (235, 235, 235), (160, 160, 160), (255, 210, 60), (90, 220, 110), (255, 90, 80)
 #: a task line's level (`TaskSpec.scorecard_lines`) -> its colour
-LEVEL_COLOUR = dict(zip(LINE_LEVELS, (WHITE, YELLOW, RED)))
+LEVEL_COLOUR = dict(zip(LINE_LEVELS, (WHITE, YELLOW, RED), strict=True))
 
 FORCE_RULES = ("tool_force",)
 RCM_RULES = ("rcm_measured", "rcm")
@@ -44,9 +44,9 @@ NO_REFERENCE = "no expert reference for this task yet"
 def clock(seconds: float, tenths: bool = False) -> str:
     """Seconds as m:ss, or m:ss.s with `tenths` (rounded; negative shows as 0:00)."""
     if tenths:
-        t = max(0, int(round(10 * float(seconds))))
+        t = max(0, round(10 * float(seconds)))
         return f"{t // 600}:{t % 600 // 10:02d}.{t % 10}"
-    s = max(0, int(round(float(seconds))))
+    s = max(0, round(float(seconds)))
     return f"{s // 60}:{s % 60:02d}"
 
 

@@ -49,8 +49,9 @@ CHANNELS = tuple(f"{c}.{t}" for c in ("speed_m_s", "accel_m_s2", "axial_speed_m_
 SUMMARY_METRICS = ("path_length_m", "idle_time_s", "submovements", "ldlj", "sparc", "mean_speed_m_s",
                    "economy_of_motion", "force_tissue_peak_N", "force_tissue_over_s", "rcm_error_max_m")
 SUMMARY_EVENTS = ("failed_grasps", "safety_warnings", "safety_clips", "safety_stops")
-SUMMARY = (("log_time_s", "success", "raw_score_s") + tuple(f"{m}.{t}" for m in SUMMARY_METRICS for t in ("left", "right")) + SUMMARY_EVENTS
-           + tuple(f"{c}.{t}" for c in ("command_tremor", "command_pause_fraction") for t in ("left", "right")))
+SUMMARY = ("log_time_s", "success", "raw_score_s",
+           *(f"{m}.{t}" for m in SUMMARY_METRICS for t in ("left", "right")), *SUMMARY_EVENTS,
+           *(f"{c}.{t}" for c in ("command_tremor", "command_pause_fraction") for t in ("left", "right")))
 
 
 def summary_names(task: str) -> tuple[str, ...]:
@@ -110,7 +111,8 @@ def labels_of(ep: Episode) -> tuple[int, float, str]:
     lab = ep.labels or {}
     if lab.get("skill_level") not in LEVELS or "skill" not in lab:
         raise AssessmentError(f"episode {ep.key} carries no skill labels (labels.skill_level, labels.skill); "
-                              "a scorer trains on labelled episodes, e.g. `roboscope score generate`'s synthetic trainees")
+                              "a scorer trains on labelled episodes, e.g. `roboscope score generate`'s synthetic "
+                              "trainees")
     return LEVELS.index(lab["skill_level"]), float(lab["skill"]), str(lab.get("subject", ep.trainee))
 
 
@@ -196,7 +198,8 @@ class Scorer:
             return []
         wrong = sorted({e.task for e in episodes} - {self.cfg.task})
         if wrong:
-            raise AssessmentError(f"this scorer was trained on {self.cfg.task} episodes; it cannot judge {', '.join(wrong)}")
+            raise AssessmentError(f"this scorer was trained on {self.cfg.task} episodes; it cannot judge "
+                                  f"{', '.join(wrong)}")
         self.net.eval()
         out = []
         with torch.inference_mode():
@@ -232,7 +235,8 @@ def load_scorer(folder: Path) -> Scorer:
     folder = Path(folder)
     need = [n for n in ("model.safetensors", "config.json") if not (folder / n).is_file()]
     if need:
-        raise AssessmentError(f"{folder} is not a skill scorer (no {', '.join(need)}); train one with `roboscope score train`")
+        raise AssessmentError(f"{folder} is not a skill scorer (no {', '.join(need)}); train one with `roboscope score "
+                              "train`")
     d = json.loads((folder / "config.json").read_text())
     d["channels"] = tuple(d["channels"])
     d["summary"] = tuple(d["summary"])
@@ -253,7 +257,8 @@ def train(episodes: Sequence[Episode], cfg: ScorerConfig | None = None,
         raise AssessmentError("no episode to train on")
     tasks = {e.task for e in episodes}
     if len(tasks) != 1:
-        raise AssessmentError(f"a scorer is trained per task; these episodes are of {sorted(tasks)} (pick one with --task)")
+        raise AssessmentError(f"a scorer is trained per task; these episodes are of {sorted(tasks)} (pick one with "
+                              "--task)")
     cfg.task = tasks.pop()
     cfg.summary = summary_names(cfg.task)
     labels = [labels_of(e) for e in episodes]
@@ -343,7 +348,7 @@ class LosoResult:
         t, p, b = (np.asarray(v) for v in (self.true_level, self.pred_level, self.base_level))
         def conf(pred):
             m = np.zeros((3, 3), int)
-            for a, c in zip(t, pred):
+            for a, c in zip(t, pred, strict=True):
                 m[a, c] += 1
             return m.tolist()
         return {
@@ -373,7 +378,7 @@ def loso(episodes: Sequence[Episode], reference, cfg: ScorerConfig | None = None
         test = [i for i in range(n) if labels[i][2] == sub]
         trainset = [i for i in range(n) if labels[i][2] != sub]
         model = train([episodes[i] for i in trainset], cfg)
-        for i, r in zip(test, model.predict([episodes[i] for i in test])):
+        for i, r in zip(test, model.predict([episodes[i] for i in test]), strict=True):
             pred_level[i], pred_score[i] = LEVELS.index(r["level"]), r["score"]
         lv = np.array([labels[i][0] for i in trainset])
         cut = fit_thresholds(base_all[trainset], lv)
@@ -417,7 +422,8 @@ def plot_loso(result: LosoResult, out: Path) -> Path:
     ax[2].set_ylabel("predicted score")
     ax[2].legend(fontsize=8)
     ax[2].set_title("score against true skill")
-    fig.suptitle(f"{result.task}: leave-one-subject-out over {f['subjects']} synthetic subjects, {f['episodes']} episodes")
+    fig.suptitle(f"{result.task}: leave-one-subject-out over {f['subjects']} synthetic subjects, {f['episodes']} "
+                 "episodes")
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

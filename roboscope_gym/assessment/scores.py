@@ -171,7 +171,8 @@ def score_episode(ep: Episode, ref: Reference, m: dict[str, float] | None = None
     if (ep.task_kwargs or {}) != (ref.task_kwargs or {}):
         raise AssessmentError(
             f"episode {ep.key} was recorded with the task options {ep.task_kwargs or 'the defaults'}, the {ep.task} "
-            f"reference with {ref.task_kwargs or 'the defaults'}: their times do not compare. Make a reference with the "
+            f"reference with {ref.task_kwargs or 'the defaults'}: their times do not compare. Make a reference with "
+            "the "
             f"episode's options (`roboscope score reference --task {ep.task} --task-kwargs '...' --out ref.json`) and "
             "give it with --reference")
     m = m if m is not None else episode_metrics(ep)
@@ -205,7 +206,7 @@ def reference_from_episodes(episodes: list[Episode], source: str, synthetic: boo
         raise AssessmentError(f"none of the {len(episodes)} reference episode(s) of {source} succeeded: an expert "
                               "reference needs successful episodes")
     ms = [episode_metrics(e) for e in ok]
-    raws = [raw_score(e, m)[0] for e, m in zip(ok, ms)]
+    raws = [raw_score(e, m)[0] for e, m in zip(ok, ms, strict=True)]
     names = sorted({k for m in ms for k in m} - {"success", "completion_time_s"})
     bands, medians = {}, {}
     for k in names:

@@ -273,7 +273,7 @@ class SyntheticTrainee:
         self._ready = True
 
     def _steps(self, seconds: float) -> int:
-        return max(1, int(round(seconds / self.dt)))
+        return max(1, round(seconds / self.dt))
 
     def __call__(self, view, task, obs=None) -> np.ndarray:
         if not self._ready:

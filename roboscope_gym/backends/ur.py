@@ -29,6 +29,7 @@ turning meanwhile, at `home_speed`), with every check of a period on.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -175,7 +176,7 @@ class UrBackend:
                                     "network cable; and that no other program holds its RTDE connection.",
                                     arm.name) from None
             self._setup(k)
-        for k, jaw in enumerate(self.jaws):
+        for jaw in self.jaws:
             jaw.connect()
 
     def _setup(self, k: int) -> None:
@@ -191,10 +192,8 @@ class UrBackend:
         for objs in (self.ctrl, self.recv):
             for o in objs:
                 if o is not None:
-                    try:
+                    with contextlib.suppress(Exception):  # closing what may already be gone
                         o.disconnect()
-                    except Exception:  # noqa: BLE001 (closing what may already be gone)
-                        pass
 
     # --- the Backend protocol ---------------------------------------------------------------------
 
@@ -203,7 +202,8 @@ class UrBackend:
         """The rig (loaded from a path) and the configuration it implies: the twin is built where
         the rig says things are, and the rig sets the servo rate."""
         if rig is None:
-            raise ValueError("backend='ur' needs rig=: the trainer's rig file (a template: `roboscope rig init rig.toml`)")
+            raise ValueError("backend='ur' needs rig=: the trainer's rig file (a template: `roboscope rig init "
+                             "rig.toml`)")
         rig = rig if isinstance(rig, Rig) else load_rig(rig)
         if control_rate_hz is not None and control_rate_hz != rig.robot.rate_hz:
             raise ValueError(f"control_rate_hz={control_rate_hz} but the rig's controllers servo at "
@@ -325,7 +325,8 @@ class UrBackend:
         (the host pauses between episodes while the arms are still servoing)."""
         if self.fault is not None:
             raise HardwareError(self.fault.reason, f"{self.fault.message} — the tools are stopped until the fault is "
-                                "cleared: run the guided recovery (env.unwrapped.runtime.recover(), or answer the recorder's "
+                                "cleared: run the guided recovery (env.unwrapped.runtime.recover(), or answer the "
+                                "recorder's "
                                 "prompt)", self.fault.arm)
         for k in range(2):
             self._check(k)
@@ -401,7 +402,7 @@ class UrBackend:
             # an episode that ended with a shaft off its pivot (an RCM stop) starts the return there:
             # the first periods bring it back, and the RCM stop acts only if the error grows past its start
             recentring = all(e.rule == "rcm_measured" for e in stops) and all(
-                now <= start + 2e-4 for now, start in zip(rcm(state.q), start_rcm))
+                now <= start + 2e-4 for now, start in zip(rcm(state.q), start_rcm, strict=True))
             if stops and not recentring:
                 self.halt()
                 raise HardwareError("homing", f"the move back to the start pose was stopped: {stops[0].message}. Clear "
@@ -479,7 +480,8 @@ class UrBackend:
         arm = self.rig.arms[k].name
         r = self.recv[k]
         if not (r.isConnected() and self.ctrl[k].isConnected()):
-            raise HardwareError("connection_lost", f"lost the connection to the {arm} UR3 ({self.rig.arms[k].ip}); both "
+            raise HardwareError("connection_lost", f"lost the connection to the {arm} UR3 ({self.rig.arms[k].ip}); "
+                                                   "both "
                                 "tools stopped. Check the network cable and the robot's power; the recovery reconnects.",
                                 arm)
         bits = int(r.getSafetyStatusBits())
@@ -487,11 +489,14 @@ class UrBackend:
             names = [n for b, n in SAFETY_BITS.items() if bits & (1 << b) and b > 1]
             if bits & _ESTOP_BITS:
                 raise HardwareError("emergency_stop", f"the {arm} UR3 is emergency-stopped ({', '.join(names)}); both "
-                                    "tools stopped. Find out why it was pressed; release the button, then power the arm "
+                                    "tools stopped. Find out why it was pressed; release the button, then power the "
+                                    "arm "
                                     "on and release its brakes on the teach pendant.", arm)
             if bits & (1 << 2):
-                raise HardwareError("protective_stop", f"the {arm} UR3 is in a protective stop; both tools stopped. Look "
-                                    "at what it hit or which limit it met (the teach pendant says), clear it, then unlock "
+                raise HardwareError("protective_stop", f"the {arm} UR3 is in a protective stop; both tools stopped. "
+                                                       "Look "
+                                    "at what it hit or which limit it met (the teach pendant says), clear it, then "
+                                    "unlock "
                                     "the protective stop on the teach pendant.", arm)
             raise HardwareError("safety", f"the {arm} UR3 reports {', '.join(names)} (safety status bits {bits:#x}); "
                                 "both tools stopped. Read the teach pendant's message and clear it there.", arm)
@@ -510,8 +515,10 @@ class UrBackend:
             old = offset - self._offset[k]
             if old > self.settings.stale_s:
                 raise HardwareError("stale_state", f"the {arm} UR3's state is {1e3 * old:.0f} ms older than its link "
-                                    f"delivers (at most {1e3 * self.settings.stale_s:.0f} ms: stale_s in the rig file); "
-                                    "both tools stopped. The link stalls, drops packets or slowed down: check the cable "
+                                    f"delivers (at most {1e3 * self.settings.stale_s:.0f} ms: stale_s in the rig "
+                                    "file); "
+                                    "both tools stopped. The link stalls, drops packets or slowed down: check the "
+                                    "cable "
                                     "and that nothing else loads the network or this computer.", arm)
 
     def _diagnose(self, k: int, what: str) -> HardwareError:
@@ -523,8 +530,10 @@ class UrBackend:
         arm = self.rig.arms[k].name
         running = self.ctrl[k].isProgramRunning()
         return HardwareError("script_stopped" if not running else "refused",
-                             f"{what} on the {arm} UR3" + ("" if running else " (its control script is not running: the "
-                             "controller's watchdog stopped it, or another program took over)") + "; both tools stopped.",
+                             f"{what} on the {arm} UR3" + ("" if running else " (its control script is not running: "
+                                                                              "the "
+                             "controller's watchdog stopped it, or another program took over)") + "; both tools "
+                                                                                                  "stopped.",
                              arm)
 
     def restart_periods(self) -> None:
@@ -537,15 +546,11 @@ class UrBackend:
         if fault is not None and self.fault is None:
             self.fault = fault
         for c in self.ctrl:
-            try:
+            with contextlib.suppress(Exception):  # the other arm must stop even if this one's link is gone
                 c.servoStop()
-            except Exception:  # noqa: BLE001 (the other arm must stop even if this one's link is gone)
-                pass
         for j in self.jaws:
-            try:
+            with contextlib.suppress(Exception):  # and each jaw holds, whatever the other's state
                 j.hold()
-            except Exception:  # noqa: BLE001
-                pass
         self.halted_at = self.clock()
         self._t_start = None
 
@@ -576,17 +581,19 @@ class UrBackend:
                                "then confirm to try again.")
             for _ in range(3):
                 if r.isEmergencyStopped():
-                    guide.step(f"The {arm.name} UR3 is emergency-stopped: find out why, release the e-stop button, then "
+                    guide.step(f"The {arm.name} UR3 is emergency-stopped: find out why, release the e-stop button, "
+                               "then "
                                "power the arm on and release its brakes on the teach pendant. Confirm when done.")
                 elif r.isProtectiveStopped():
-                    guide.step(f"The {arm.name} UR3 is in a protective stop: look at what it hit, clear the workspace, then "
+                    guide.step(f"The {arm.name} UR3 is in a protective stop: look at what it hit, clear the workspace, "
+                               "then "
                                "unlock the protective stop on the teach pendant. Confirm when done.")
                 else:
                     break
                 # the pendant's action reaches the RTDE state within a few periods: wait for it
-                self._wait_for(lambda: not (r.isEmergencyStopped() or r.isProtectiveStopped()), RECOVER_WAIT_S)
+                self._wait_for(lambda r=r: not (r.isEmergencyStopped() or r.isProtectiveStopped()), RECOVER_WAIT_S)
             for _ in range(3):  # the state must arrive again (a stalled link, dropped packets)
-                if self._wait_for(lambda: self._fresh(k), RECOVER_WAIT_S):
+                if self._wait_for(lambda k=k: self._fresh(k), RECOVER_WAIT_S):
                     break
                 guide.step(f"The {arm.name} UR3's state does not arrive ({arm.ip}): check the network cable and "
                            "that nothing else loads the network or this computer, then confirm to try again.")
@@ -628,10 +635,8 @@ class UrBackend:
                 except Exception:  # noqa: BLE001 (closing)
                     pass
         for j in self.jaws:
-            try:
+            with contextlib.suppress(Exception):  # closing
                 j.close()
-            except Exception:  # noqa: BLE001
-                pass
         self._disconnect_all()
 
 

@@ -148,7 +148,7 @@ def plot(result: dict, path: Path) -> None:
     fig, axes = plt.subplots(1, len(figs), figsize=(3.2 * len(figs), 3.4), dpi=110)
     w = 0.8 / len(conds)
     colours = {"off": "0.6", "shared": "tab:blue", "haptic": "tab:orange", "ghost": "tab:green"}
-    for ax, k in zip(axes, figs):
+    for ax, k in zip(axes, figs, strict=True):
         for j, c in enumerate(conds):
             ms, err = [], [[], []]
             for lv in levels:
@@ -190,7 +190,8 @@ def run(task: str, policy: str, out: Path, levels: tuple[str, ...], subjects: in
     write_json(out / f"{name}.json", stamp(res))
     plot(res, out / f"{name}.png")
     table = Table(title=f"assistance on {res['env_id']} (policy {policy}, authority {authority}): "
-                        f"{subjects * episodes_per_subject} episodes per level and condition, {res['wall_s'] / 60:.1f} min")
+                        f"{subjects * episodes_per_subject} episodes per level and condition, {res['wall_s'] / 60:.1f} "
+                        "min")
     for col in ("level", "condition", "success", "time (s)", "path (m)", "RCM max (mm)", "force (N)"):
         table.add_column(col, justify="right")
     for lv, d in res["levels"].items():

@@ -395,12 +395,12 @@ def scaling_plot(results: list[dict], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(results), figsize=(6.5 * len(results), 4.5), squeeze=False)
-    for ax, res in zip(axes[0], results):
+    for ax, res in zip(axes[0], results, strict=True):
         cfgs = [res["configs"][name] for name, *_ in SCALING_CONFIGS]
         med = np.array([c["steps_per_s"] for c in cfgs])
-        err = np.array([[m - c["steps_per_s_min"], c["steps_per_s_max"] - m] for m, c in zip(med, cfgs)]).T
+        err = np.array([[m - c["steps_per_s_min"], c["steps_per_s_max"] - m] for m, c in zip(med, cfgs, strict=True)]).T
         bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange", "tab:green", "0.85"][:len(cfgs)])
-        for b, c in zip(bars, cfgs):
+        for b, c in zip(bars, cfgs, strict=True):
             ax.text(b.get_x() + b.get_width() / 2, 0.03 * med.max(),
                     f"{c['ratio_vs_one_process']:.2f} x\n({c['ratio_min']:.2f}-\n{c['ratio_max']:.2f})",
                     ha="center", va="bottom", fontsize=8, bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
@@ -511,21 +511,27 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
     for vec in vecs:
         p = vec["vector_step_ms"]
         worker = f"spinning {1e3 * vec['spin_s']:.0f} ms" if vec["spin_s"] else "default"
-        console.print(f"async vector env, 2 workers ({worker}), {main.split('/')[1]} {vec['kwargs'].get('obs_type', 'state')}: "
-                      f"{vec['steps_per_s']:.0f} steps/s = {vec['speedup_vs_one_process']:.2f} x one process (median of "
-                      f"{vec['rounds']} alternating rounds: {', '.join(f'{r:.2f}' for r in vec['speedup_per_round'])}); "
+        console.print(f"async vector env, 2 workers ({worker}), {main.split('/')[1]} "
+                      f"{vec['kwargs'].get('obs_type', 'state')}: "
+                      f"{vec['steps_per_s']:.0f} steps/s = {vec['speedup_vs_one_process']:.2f} x one process (median "
+                      "of "
+                      f"{vec['rounds']} alternating rounds: "
+                      f"{', '.join(f'{r:.2f}' for r in vec['speedup_per_round'])}); "
                       f"a vector step {p['vector_step']:.2f} ms = slower worker's step {p['slower_worker_step']:.2f} + "
                       f"exchange {p['exchange']:.2f} (the faster worker idles {p['faster_worker_idle']:.2f})")
     console.print(f"one process, {main.split('/')[1]}: a step takes {idle['step_ms_awake']:.2f} ms back to back and "
-                  f"{idle['step_ms_after_sleep']:.2f} ms after a {idle['gap_ms']:.1f} ms sleep ({idle['ratio']:.2f} x): "
+                  f"{idle['step_ms_after_sleep']:.2f} ms after a {idle['gap_ms']:.1f} ms sleep ({idle['ratio']:.2f} "
+                  "x): "
                   "what a vector worker pays for waiting on the exchange")
     for sc in scaling:
         obs = sc["kwargs"].get("obs_type", "state")
-        parts = [f"{c['label']}: {c['steps_per_s']:.0f} env steps/s ({c['steps_per_s_min']:.0f}-{c['steps_per_s_max']:.0f})"
+        parts = [f"{c['label']}: {c['steps_per_s']:.0f} env steps/s "
+                 f"({c['steps_per_s_min']:.0f}-{c['steps_per_s_max']:.0f})"
                  + ("" if name == "one_process" else f" = {c['ratio_vs_one_process']:.2f} x one process "
                     f"({c['ratio_min']:.2f}-{c['ratio_max']:.2f})")
                  for name, c in sc["configs"].items()]
-        console.print(f"{main.split('/')[1]} {obs}, medians of {sc['rounds']} alternating rounds (min-max; load average "
+        console.print(f"{main.split('/')[1]} {obs}, medians of {sc['rounds']} alternating rounds (min-max; load "
+                      "average "
                       f"{sc['load_average_1min'][0]:.2f} -> {sc['load_average_1min'][1]:.2f}): " + "; ".join(parts))
     plot = scaling_plot(scaling, out_dir / "env_bench_scaling.png")
     console.print(f"wrote {plot}")

@@ -139,7 +139,8 @@ def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, 
     console.print(table)
     console.print(f"worst: shaft {summary['rcm_max_m'] * 1e3:.2f} mm off its port (goal <= {RCM_GOAL * 1e3:.1f}), "
                   f"{_joints(summary['joint_past_limit_max_rad'])}, "
-                  f"force {summary['force_max_N']:.1f} N; {summary['ticks_over_force_limit']} of {summary['ticks']} ticks "
+                  f"force {summary['force_max_N']:.1f} N; {summary['ticks_over_force_limit']} of {summary['ticks']} "
+                  "ticks "
                   f"over the {s.force_limit:.0f} N limit, {summary['unreported_over_limit']} of them unreported. "
                   f"Goals {'met' if summary['met'] else 'NOT met'}.")
     data = {"steps": steps, "seed": seed, "machine": platform.platform(), "summary": summary, "runs": results}
@@ -173,7 +174,7 @@ def _plot(results: list[dict], path: Path, steps: int) -> None:
     ]
     fig, axes = plt.subplots(1, 2, figsize=(13, 0.35 * len(pats) * len(tasks) / 2 + 2.5), constrained_layout=True)
     height = 0.8 / len(tasks)
-    for ax, (title, value, lines) in zip(axes, panels):
+    for ax, (title, value, lines) in zip(axes, panels, strict=True):
         for k, task in enumerate(tasks):
             vals = [value(next(r for r in results if r["task"] == task and r["pattern"] == p)) for p in pats]
             ax.barh(np.arange(len(pats)) + k * height, vals, height, label=task)

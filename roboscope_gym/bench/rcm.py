@@ -97,7 +97,7 @@ def _run(system: RCMSystem, sim: Twin, n: int, step, progress=None) -> dict[str,
     for k in range(n):
         res = step(k)
         stops += int(res.held.any())
-        out["tip_a"].append([kin.tip(q) for kin, q in zip(system.kin, res.q)])
+        out["tip_a"].append([kin.tip(q) for kin, q in zip(system.kin, res.q, strict=True)])
         out["rcm_a"].append(res.rcm_error)
         sim.send(res.q, res.qd, res.jaw)
         tip_b, rcm_b = _sim_measure(sim)
@@ -117,7 +117,7 @@ def run_path(controller: str, spec: PathSpec, cfg: RoboScopeConfig = DEFAULT, gu
     sim.reset(q0)
     starts = [t.tip.copy() for t in system.targets]
     centres = [LEFT_CENTRE, LEFT_CENTRE * np.array([-1.0, 1.0, 1.0])]
-    trajs = [trajectory(spec, c, system.dt, start=s) for c, s in zip(centres, starts)]
+    trajs = [trajectory(spec, c, system.dt, start=s) for c, s in zip(centres, starts, strict=True)]
     n = min(len(t[0]) for t in trajs)
     begin = max(t[1] for t in trajs)
     targets = np.stack([t[0][:n] for t in trajs], axis=1)  # (n, 2, 3)

@@ -73,7 +73,8 @@ def run_browser(rc, seconds: float, press_s: float, warmup_s: float, screenshot:
             page.click("#start")
             wait_for(page, "window.roboscope.status.phase === 'running'", 60)
             time.sleep(warmup_s)
-            page.evaluate("(() => { const s = window.roboscope.stats; for (const k of ['rtt','input_motion','input_rtt',"
+            page.evaluate("(() => { const s = window.roboscope.stats; for (const k of "
+                          "['rtt','input_motion','input_rtt',"
                           "'frame_age']) s[k].length = 0; s.frames = 0; })()")
             t0 = time.perf_counter()
             i = 0
@@ -208,7 +209,8 @@ def run_python(rc, seconds: float, press_s: float, warmup_s: float) -> dict:
 def run(out: Path, task: str = "peg_transfer", seconds: float = 20.0, press_s: float = 0.25, warmup_s: float = 2.0,
         client: str = "browser", twin_fps: float = 5.0) -> dict:
     if client not in ("browser", "python"):
-        raise ValueError(f"client {client!r}: browser (Debian's Chromium through Playwright) or python (a websocket client)")
+        raise ValueError(f"client {client!r}: browser (Debian's Chromium through Playwright) or python (a websocket "
+                         "client)")
     if client == "browser" and not Path(CHROMIUM).exists():
         raise ValueError(f"client browser needs Debian's Chromium at {CHROMIUM} (apt-get install chromium); "
                          "or measure without a browser: --client python")
@@ -263,7 +265,8 @@ def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, client
     console.print(t)
     for r in results:
         g = r["goal"]
-        console.print(f"{r['client']}: key-down to motion median {r['latency']['input_motion']['median_ms']:.1f} ms against "
+        console.print(f"{r['client']}: key-down to motion median {r['latency']['input_motion']['median_ms']:.1f} ms "
+                      "against "
                       f"10 ms + one round trip = {g['input_motion_limit_ms']:.1f} ms: "
                       + ("[green]met[/]" if g["input_motion_met"] else "[red]not met[/]")
                       + f"; endoscope {r['fps']:.1f} fps (goal 25)"
@@ -278,7 +281,8 @@ def _plot(samples: dict, res: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = {"input_motion": "key-down to motion", "input_rtt": "input round trip", "frame_age": "frame capture to display",
+    names = {"input_motion": "key-down to motion", "input_rtt": "input round trip", "frame_age": "frame capture to "
+                                                                                                 "display",
              "rtt": "ping round trip"}
     fig, ax = plt.subplots(figsize=(8, 3.6))
     data = [samples[k] or [np.nan] for k in names]

@@ -94,7 +94,8 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 10.0, ro
                       ", ".join(f"{k} x{v}" for k, v in s["stops"].items()) or "none")
     console.print(t)
     div = [s["divergence_mrad"] for s in runs["ur"]]
-    console.print("twin's divergence from the stand-in (mrad): " + ", ".join(f"median {d['median']:.3f}, max {d['max']:.3f}" for d in div))
+    console.print("twin's divergence from the stand-in (mrad): " + ", ".join(f"median {d['median']:.3f}, max "
+                                                                             f"{d['max']:.3f}" for d in div))
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "standin_bench.json", stamp({"task": task, "seconds": seconds, "runs": runs}))
     _plot(out_dir / "standin_bench.png", runs, runs["ur"][0]["period_ms"])

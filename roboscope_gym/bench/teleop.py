@@ -201,11 +201,13 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, ra
     F = rec["frame_interval_ms"]
     t.add_row(f"frame interval while recording ({1e3 / DEFAULT.control.env_rate_hz:.0f} due)", f"{F['median']:.2f}", f"{F['p99']:.2f}", f"{F['max']:.2f}")
     console.print(t)
-    console.print(f"period {lat['period_ms']:.0f} ms; latency bound: one period + tick compute. Recording: {rec['frames']} frames "
+    console.print(f"period {lat['period_ms']:.0f} ms; latency bound: one period + tick compute. Recording: "
+                  f"{rec['frames']} frames "
                   f"(the episode ended by {rec['end_reason']}: 'time' is the full run), "
                   f"{rec['loop']['overruns']} loop overruns, {rec['dropped_video_frames']} video frames dropped; "
                   f"encode ({rec['vcodec']}, 240 x 320) {rec['encode']['cpu_ms_per_frame']:.1f} ms CPU per frame; "
-                  f"whole session {rec['cpu_per_frame_ms']:.1f} ms CPU per frame of the {1e3 / DEFAULT.control.env_rate_hz:.0f} ms frame period")
+                  f"whole session {rec['cpu_per_frame_ms']:.1f} ms CPU per frame of the "
+                  f"{1e3 / DEFAULT.control.env_rate_hz:.0f} ms frame period")
     result = {"latency": lat, "recording": rec}
     out_dir.mkdir(parents=True, exist_ok=True)
     name = "teleop_bench" if rate_hz == DEFAULT.control.rate_hz else f"teleop_bench_{rate_hz:.0f}hz"

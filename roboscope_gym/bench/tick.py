@@ -55,7 +55,7 @@ def time_ticks(controller: str = DEFAULT_CONTROLLER, seconds: float = 30.0, cfg:
         for i, tgt in enumerate(system.targets):
             tgt.apply(a[5 * i : 5 * i + 5], system.speeds[i].value, system.dt)
         t1 = pc()
-        q_new = np.array([c.step(t.tip, t.roll, system.dt) for c, t in zip(system.controllers, system.targets)])
+        q_new = np.array([c.step(t.tip, t.roll, system.dt) for c, t in zip(system.controllers, system.targets, strict=True)])
         t2 = pc()
         # the guard's parts on copies of its state (the compiled rules run as one pass each phase)
         prev, has, q = g._prev.copy(), g._has.copy(), q_new.copy()
@@ -71,7 +71,7 @@ def time_ticks(controller: str = DEFAULT_CONTROLLER, seconds: float = 30.0, cfg:
         s3 = pc()
         program.check_pass(g._fast_check, g._params, g.metrics, prev, has, q_prev, q, g._events, 0, flags, g._accept)
         s4 = pc()
-        for k, v in zip(parts_s, (s2 - s1, s3 - s2, s1 - s0, s4 - s3)):
+        for k, v in zip(parts_s, (s2 - s1, s3 - s2, s1 - s0, s4 - s3), strict=True):
             parts_s[k].append(v)
         t3 = pc()
         res = g.check(q_prev, q_new, system.dt)

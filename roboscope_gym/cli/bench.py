@@ -143,7 +143,7 @@ def ray_cmd(
     task: Task = "target_touch",
     episodes: Annotated[int, typer.Option("--episodes", "-n", min=2, help="Seeded episodes per run.")] = 8,
     rounds: Annotated[int, typer.Option(min=1, help="Rounds (each runs every configuration once, alternating).")] = 3,
-    workers: Annotated[list[int], typer.Option("--workers", "-w", help="Ray worker counts to time (repeat).")] = [1, 2],
+    workers: Annotated[list[int], typer.Option("--workers", "-w", help="Ray worker counts to time (repeat).")] = [1, 2],  # noqa: B006 - typer hands the command a new list on each call
 ) -> None:
     """Episodes and env steps per second of `roboscope eval` (the task's scripted expert) in one
     process and with --ray on a local Ray instance of 1, 2, ... workers (the same seeds; the results
@@ -178,7 +178,7 @@ def assist_cmd(
     policy: Annotated[str, typer.Option("--policy", "-p", help=ASSIST_POLICY_HELP)] = ...,
     subjects: Annotated[int, typer.Option(min=1, help="Synthetic subjects per skill level.")] = 10,
     episodes: Annotated[int, typer.Option(min=1, help="Episodes per subject (seeded; the same in every condition).")] = 10,
-    level: Annotated[list[str], typer.Option("--level", help="Skill levels (repeat).")] = ["novice", "intermediate", "expert"],
+    level: Annotated[list[str], typer.Option("--level", help="Skill levels (repeat).")] = ["novice", "intermediate", "expert"],  # noqa: B006 - typer hands the command a new list on each call
     authority: Authority = AUTHORITY,
     seed: Annotated[int, typer.Option(help="Seed of the subjects and episodes.")] = 0,
     out: Out = RESULTS,
@@ -210,7 +210,7 @@ def hashes_cmd(out: Out = RESULTS) -> None:
 def mjwarp_cmd(
     out: Out = RESULTS,
     device: Annotated[str, typer.Option(help="Warp device: cuda (a GPU) or cpu (Warp's CPU back end: slow, a check).")] = "cpu",
-    worlds: Annotated[list[int], typer.Option("--worlds", "-w", min=1, help="World counts to time (repeat).")] = [1, 8, 64],
+    worlds: Annotated[list[int], typer.Option("--worlds", "-w", min=1, help="World counts to time (repeat).")] = [1, 8, 64],  # noqa: B006 - typer hands the command a new list on each call
     steps: Annotated[int, typer.Option(min=1, help="Batched steps to time per world count.")] = 20,
 ) -> None:
     """Physics only, batched: PegTransfer's model stepped as many worlds at once by MuJoCo Warp

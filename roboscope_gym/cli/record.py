@@ -61,7 +61,8 @@ from roboscope_gym.serialize import jsonable
 POLICY_DEVICES = ("expert", "policy")
 #: the reset phase before each episode when a person records (s): time to get ready
 PERSON_RESET_S = 5.0
-DEVICE_HELP = ("keyboard (window), terminal (keyboard without a window), touch, gamepad, spacemouse, expert (the task's "
+DEVICE_HELP = ("keyboard (window), terminal (keyboard without a window), touch, gamepad, spacemouse, expert (the "
+               "task's "
                "scripted expert, headless) or policy (a trained LeRobot policy, --policy-path).")
 
 
@@ -72,7 +73,7 @@ def record_cmd(
     device: Annotated[str, typer.Option("--device", "-d", help=DEVICE_HELP)] = SessionConfig.device,
     episodes: Episodes = SessionConfig.episodes,
     repo_id: RepoId = SessionConfig.repo_id,
-    camera: Cameras = list(SessionConfig.cameras),
+    camera: Cameras = list(SessionConfig.cameras),  # noqa: B006 - typer hands the command a new list on each call
     no_camera: Annotated[bool, typer.Option("--no-camera", help="Record no camera: the state and the environment "
                                             "state only, nothing rendered (state-based policies; with --device expert "
                                             "or policy).")] = False,
@@ -124,15 +125,18 @@ def record_cmd(
         if no_camera and (camera_given or stereo):
             raise UserError("--no-camera records no camera: leave out --camera and --stereo")
         if no_camera and device not in POLICY_DEVICES:
-            raise UserError(f"--no-camera is for --device expert or policy: a person at --device {device} needs the endoscope")
+            raise UserError(f"--no-camera is for --device expert or policy: a person at --device {device} needs the "
+                            "endoscope")
         cameras = () if no_camera else tuple(camera) + (("stereo_left", "stereo_right") if stereo else ())
         person = device not in POLICY_DEVICES
         backend = checked_backend(backend)
         if backend == "ur":
             if rig is None:
-                raise UserError("--backend ur needs --rig: the trainer's rig file (a template: roboscope rig init rig.toml)")
+                raise UserError("--backend ur needs --rig: the trainer's rig file (a template: roboscope rig init "
+                                "rig.toml)")
             if options is not None:
-                raise UserError("--ray records on simulated workers: leave it out with --backend ur (one trainer, one session)")
+                raise UserError("--ray records on simulated workers: leave it out with --backend ur (one trainer, one "
+                                "session)")
             if realtime is False:
                 raise UserError("--fast is for the simulation: the real arms run in real time (leave out --fast with "
                                 "--backend ur)")
@@ -218,13 +222,15 @@ def terminal_recovery(console: Console, input_fn=input):
         saved = (f"episode {episode} was saved (truncated)" if episode is not None
                  else "the next episode could not start")
         console.print(f"[red]hardware stop[/] ({stop.get('reason')}, {stop.get('arm') or 'both'} arm): "
-                      f"{escape(str(stop.get('message')))}\n{saved}; the recovery guides you through getting the arms ready")
+                      f"{escape(str(stop.get('message')))}\n{saved}; the recovery guides you through getting the arms "
+                      "ready")
         guide = TerminalGuide(input_fn=input_fn, print_fn=lambda text: console.print(escape(text)))
         try:
             guide.step("Recover the arms and go on recording?")
             env.runtime.recover(guide)
         except (RecoveryAborted, HardwareError) as e:
-            console.print(f"[yellow]recording stopped: {escape(str(e))}; every saved episode stays (add more with --resume)")
+            console.print(f"[yellow]recording stopped: {escape(str(e))}; every saved episode stays (add more with "
+                          "--resume)")
             return False
         return True
 
@@ -263,10 +269,9 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
         check_destination(root)
     if ray is not None:
         return _record_on_ray(cfg, device, policy_path, ray, console)
-    if twin:
-        if not display_available():
-            raise DeviceUnavailable("--twin opens MuJoCo's viewer, which needs a display (DISPLAY and WAYLAND_DISPLAY "
-                                    "are unset); record without --twin, or where there is a display")
+    if twin and not display_available():
+        raise DeviceUnavailable("--twin opens MuJoCo's viewer, which needs a display (DISPLAY and WAYLAND_DISPLAY "
+                                "are unset); record without --twin, or where there is a display")
     env = make_env(cfg)
     if cfg.speed is None and person:
         cfg = replace(cfg, speed=env.cfg.command.speed_default)
@@ -285,7 +290,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     dev = open_device(device, env, view, policy_path)
     if twin:
         env.render_mode = "human"
-    max_frames = env.max_episode_steps if cfg.episode_time_s is None else int(round(cfg.episode_time_s / env.dt))
+    max_frames = env.max_episode_steps if cfg.episode_time_s is None else round(cfg.episode_time_s / env.dt)
     options = f"task options {json.dumps(cfg.task_kwargs)}, " if cfg.task_kwargs else ""
     console.print(f"recording [bold]{env.task_name}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
                   f"cameras {', '.join(cfg.cameras) or 'none (state only)'}, {options}"
@@ -313,7 +318,8 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
         try:
             summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)
         except KeyboardInterrupt:
-            console.print(f"[yellow]interrupted: {saved_episodes(Path(root))} saved episode(s) in {root} load as they are; "
+            console.print(f"[yellow]interrupted: {saved_episodes(Path(root))} saved episode(s) in {root} load as they "
+                          "are; "
                           "an episode still being recorded was discarded (add more with --resume)")
             raise SystemExit(130) from None
         finally:
@@ -323,8 +329,10 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     n = len(summary["episodes"])
     if summary.get("discarded_one_frame"):
         console.print(f"[yellow]{len(summary['discarded_one_frame'])} episode(s) ended in their first step "
-                      f"({', '.join(summary['discarded_one_frame'])}) and were not kept: LeRobot's statistics need two frames")
-    console.print(f"saved {n} episode(s) to {root}; load with LeRobotDataset({cfg.dataset_repo_id!r}, root={str(root)!r}, "
+                      f"({', '.join(summary['discarded_one_frame'])}) and were not kept: LeRobot's statistics need two "
+                      "frames")
+    console.print(f"saved {n} episode(s) to {root}; load with LeRobotDataset({cfg.dataset_repo_id!r}, "
+                  f"root={str(root)!r}, "
                   f"video_backend={video_backend()!r})")
     return summary
 
@@ -396,8 +404,10 @@ def recover(root: Path) -> dict:
         console.print(f"[yellow]{line}")
     if r["removed"]:
         console.print(f"removed what no saved episode uses: {', '.join(r['removed'])}")
-    console.print(f"{root}: {r['episodes']} saved episode(s), {r['frames']} frames; each loads with LeRobot's loader and "
+    console.print(f"{root}: {r['episodes']} saved episode(s), {r['frames']} frames; each loads with LeRobot's loader "
+                  "and "
                   f"the first and last frame of each of its videos decode ({r['decoded_frames']} frames decoded)")
     if r["episodes_without_metadata"]:
-        console.print(f"[yellow]episodes without roboscope metadata (seed unknown, cannot replay): {r['episodes_without_metadata']}")
+        console.print("[yellow]episodes without roboscope metadata (seed unknown, cannot replay): "
+                      f"{r['episodes_without_metadata']}")
     return r

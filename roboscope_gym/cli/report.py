@@ -21,7 +21,8 @@ def report_cmd(
     reference: Annotated[Path | None, typer.Option(
         "--reference", help="Expert reference: a JSON that `roboscope score reference` wrote, or a dataset of expert "
         "recordings (default: the scripted experts' that ship with the package).")] = None,
-    scorer: Annotated[Path | None, typer.Option("--scorer", help="A trained learned scorer; its verdict is shown beside "
+    scorer: Annotated[Path | None, typer.Option("--scorer", help="A trained learned scorer; its verdict is shown "
+                                                                 "beside "
                                                 "the score.")] = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="HTML file to write (one self-contained page; opens "
                                              "offline).")] = None,
@@ -40,7 +41,8 @@ def report_cmd(
             if not out.parent.is_dir():
                 raise UserError(f"--out {out}: the folder {out.parent} does not exist; make it, or give another path")
             if not os.access(out.parent, os.W_OK | os.X_OK):
-                raise UserError(f"--out {out}: this user cannot write into {out.parent}; give a folder you can write into")
+                raise UserError(f"--out {out}: this user cannot write into {out.parent}; give a folder you can write "
+                                "into")
         report.report(datasets, out=out, text=text, trainee=trainee, task=task, reference=reference, scorer=scorer)
     if out is not None:
         typer.echo(f"wrote {out}")

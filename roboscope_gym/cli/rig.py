@@ -22,7 +22,7 @@ import shutil
 from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, ClassVar
 
 import numpy as np
 import typer
@@ -120,7 +120,7 @@ def _load(path: Path) -> Rig:
 class TerminalGuide:
     """The real arm's guide: each step on the terminal, Enter when done, q to abort."""
 
-    PROMPTS = {"touch": "Press Enter when the tip touches the point, q to abort",
+    PROMPTS: ClassVar[dict[str, str]] = {"touch": "Press Enter when the tip touches the point, q to abort",
                "pivot": "Press Enter when the tip is at the pivot, q to abort",
                "orient": "Press Enter when the wrist is there, q to abort",
                "let_go": "Press Enter when your hands are off, q to abort"}
@@ -238,7 +238,8 @@ def check_cmd(path: RigFile) -> None:
     console.print(t)
     if rig.standin is not None:
         s = rig.standin
-        console.print(f"stand-in: clock {s.clock}, latency {s.latency_s:g} s, jitter {s.jitter_s:g} s, {len(s.faults)} fault(s)")
+        console.print(f"stand-in: clock {s.clock}, latency {s.latency_s:g} s, jitter {s.jitter_s:g} s, {len(s.faults)} "
+                      "fault(s)")
 
 
 @app.command("tcp")
@@ -321,7 +322,7 @@ def payload_cmd(
     arm: Arm,
     backend: RigBackend = None,
     mass: Annotated[float | None, typer.Option("--mass", help="The end effector's mass (kg), with --cog.")] = None,
-    cog: Annotated[tuple[float, float, float], typer.Option(  # None when not given
+    cog: Annotated[tuple[float, float, float] | None, typer.Option(
         "--cog", help="Its centre of gravity, X Y Z m from the flange (flange frame).")] = None,
     estimate: Annotated[bool, typer.Option(
         "--estimate", help="Estimate mass and cog from the wrist's wrench, the arm held still in several orientations "

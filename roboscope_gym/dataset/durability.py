@@ -402,7 +402,8 @@ def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
                     f"{path} is damaged ({e}) while the episode tables after it are not: that is not what an "
                     "interrupted save leaves, and roboscope does not repair it. Restore it from a backup") from None
             s.leftovers.append(path)
-            s.repairs.append(f"{_rel(root, path)} was cut off while being written (the episode it was saving is dropped)")
+            s.repairs.append(f"{_rel(root, path)} was cut off while being written (the episode it was saving is "
+                             "dropped)")
             continue
         if table.num_rows == 0:
             s.leftovers.append(path)
@@ -413,7 +414,8 @@ def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
     chained = all(int(a["dataset_to_index"]) == int(b["dataset_from_index"])
                   for a, b in zip(s.episodes, s.episodes[1:], strict=False))
     if idx != list(range(len(idx))) or not chained or (s.episodes and int(s.episodes[0]["dataset_from_index"]) != 0):
-        raise RecordingError(f"{root / EPISODES_DIR} does not list episodes 0..{len(idx) - 1} in order ({idx[:20]}...): "
+        raise RecordingError(f"{root / EPISODES_DIR} does not list episodes 0..{len(idx) - 1} in order "
+                             f"({idx[:20]}...): "
                              "not what an interrupted save leaves; roboscope does not repair it")
 
 
@@ -452,7 +454,8 @@ def _data_and_videos(root: Path, s: _Survey) -> None:
         for p, eps in videos.items():
             if not p.is_file():
                 raise RecordingError(
-                    f"{p}, the {key} video of episode(s) {eps}, is missing; without it the dataset does not load (LeRobot "
+                    f"{p}, the {key} video of episode(s) {eps}, is missing; without it the dataset does not load "
+                    "(LeRobot "
                     "would look the dataset up on the Hugging Face hub for it; roboscope does not). Put the file back "
                     "from a backup")
 
@@ -496,7 +499,8 @@ def _totals_and_stats(root: Path, s: _Survey, with_stats: bool) -> None:
             "splits": {"train": f"0:{n}"} if n else {}}
     if want != info:
         s.new_info = want
-        s.repairs.append(f"meta/info.json counted {info.get('total_episodes')} episode(s) and {info.get('total_frames')} "
+        s.repairs.append(f"meta/info.json counted {info.get('total_episodes')} episode(s) and "
+                         f"{info.get('total_frames')} "
                          f"frames, the episode table lists {n} and {s.frames}: recounted")
     if not with_stats:
         return
@@ -515,7 +519,8 @@ def _totals_and_stats(root: Path, s: _Survey, with_stats: bool) -> None:
         stored = None
     if stored is None or _counts(stored) != _counts(fresh):
         s.new_stats = fresh
-        s.repairs.append("meta/stats.json did not match the episodes saved: recomputed from their per-episode statistics")
+        s.repairs.append("meta/stats.json did not match the episodes saved: recomputed from their per-episode "
+                         "statistics")
 
 
 def _metadata_lines(root: Path, s: _Survey) -> None:
@@ -533,7 +538,8 @@ def _metadata_lines(root: Path, s: _Survey) -> None:
     if want != text:
         s.new_lines = want
         s.lines_dropped = len(text.splitlines()) - len(by_index)
-        s.repairs.append(f"{EPISODE_META}: {s.lines_dropped} line(s) of episodes that were not saved (or cut off) dropped")
+        s.repairs.append(f"{EPISODE_META}: {s.lines_dropped} line(s) of episodes that were not saved (or cut off) "
+                         "dropped")
 
 
 def _survey(root: Path, with_stats: bool = True) -> _Survey:
@@ -653,7 +659,8 @@ def _verify(root: Path, s: _Survey) -> int:
                                                                    file_index=e[f"videos/{k}/file_index"])) for k in keys]
                     why = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                     raise RecordingError(
-                        f"episode {e['episode_index']} of {root} does not load: its frame {idx - first} failed to decode "
+                        f"episode {e['episode_index']} of {root} does not load: its frame {idx - first} failed to "
+                        "decode "
                         f"({type(err).__name__}: {why}). Its video file(s) {', '.join(files)} are damaged (not what an "
                         "interrupted save leaves); restore them from a backup") from err
                 decoded += len(keys)
@@ -677,7 +684,8 @@ def recover(root: Path, verify: bool = True) -> dict:
     try:
         _apply(root, s)
     except OSError as e:
-        raise RecordingError(f"recover could not tidy {root}: {os_error_text(e)}. Nothing saved was removed; run it again "
+        raise RecordingError(f"recover could not tidy {root}: {os_error_text(e)}. Nothing saved was removed; run it "
+                             "again "
                              f"once the folder is writable and its disk has room") from e
     decoded = _verify(root, s) if verify else 0
     with_line = {i.get("episode_index") for i in read_episode_info(root)}

@@ -158,7 +158,8 @@ def safety_arrays(events: list[SafetyEvent], rules: tuple[str, ...], first_tick:
     value = {r: np.full((ticks, len(TOOLS)), np.nan, np.float32) for r in rules}
     for e in events:
         if e.rule not in level:
-            raise ValueError(f"safety event of rule {e.rule!r}, which the recording's features do not have ({list(rules)})")
+            raise ValueError(f"safety event of rule {e.rule!r}, which the recording's features do not have "
+                             f"({list(rules)})")
         t = e.tick - first_tick
         if not 0 <= t < ticks:
             continue  # not of this step's ticks (e.g. from a reset): nowhere to put it

@@ -134,7 +134,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
     ``info["safety_stop"]``. `backend` is "sim" (the MuJoCo twin) or "ur" (the real UR3s through
     ur_rtde, with `rig`: the trainer's rig file)."""
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": DEFAULT.control.fps}
+    # Gymnasium's Env declares metadata an attribute (each env copies it in __init__), not a ClassVar
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": DEFAULT.control.fps}  # noqa: RUF012
 
     def __init__(
         self,
@@ -168,11 +169,13 @@ class RoboScopeEnv(gym.Env, EzPickle):
         if safety_stop not in SAFETY_STOP_MODES:
             raise ValueError(f"unknown safety_stop {safety_stop!r}; choose one of {list(SAFETY_STOP_MODES)}")
         if not (isinstance(safety_penalty, int | float) and np.isfinite(safety_penalty) and safety_penalty >= 0):
-            raise ValueError(f"safety_penalty must be a finite number >= 0 (subtracted from the reward), got {safety_penalty!r}")
+            raise ValueError("safety_penalty must be a finite number >= 0 (subtracted from the reward), got "
+                             f"{safety_penalty!r}")
         if obs_type not in OBS_TYPES:
             raise ValueError(f"unknown obs_type {obs_type!r}; choose one of {list(OBS_TYPES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"unknown render_mode {render_mode!r}; choose one of {self.metadata['render_modes']} or None")
+            raise ValueError(f"unknown render_mode {render_mode!r}; choose one of {self.metadata['render_modes']} or "
+                             "None")
         cameras = _cameras(cameras, allow_none="pixels" not in OBS_KEYS[obs_type])
         self.image_size = _image_size(image_size)
         #: the training task (objects, randomisation, reward, success, metrics: `tasks.base.Task`);
@@ -273,7 +276,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
     def max_episode_steps(self) -> int:
         """Steps to the task's cut-off (s) at this env's step rate: what `gym.make`'s `TimeLimit`
         truncates at."""
-        return int(round(self.task.cutoff_time / self.dt))
+        return round(self.task.cutoff_time / self.dt)
 
     @property
     def task_description(self) -> str:

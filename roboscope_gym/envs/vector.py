@@ -18,6 +18,7 @@ default worker's (tested). Use it where cores are few and steps short; elsewhere
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 
@@ -107,7 +108,7 @@ def _error_payload(exc: BaseException) -> tuple:
     try:
         blob = pickle.dumps(exc)
         pickle.loads(blob)
-    except Exception:  # an exception that does not travel: its type's name and message do
+    except Exception:  # noqa: BLE001 - an exception that does not travel: its type's name and message do
         blob = None
     return type(exc).__qualname__, str(exc), tb, blob
 
@@ -157,7 +158,7 @@ def _batched_worker(index, env_fns, pipe, parent_pipe, shm, start, stop, num_env
     try:
         envs = _make_batch([fn.fn for fn in env_fns], shm, start, stop, num_envs, space, autoreset_mode)
         pipe.send((True, None))
-    except (KeyboardInterrupt, Exception) as exc:
+    except (KeyboardInterrupt, Exception) as exc:  # noqa: BLE001 - the worker reports any failure to the main process
         pipe.send((False, _error_payload(exc)))
         envs = None
     while True:
@@ -174,7 +175,7 @@ def _batched_worker(index, env_fns, pipe, parent_pipe, shm, start, stop, num_env
             if envs is None:
                 raise RuntimeError("this worker's envs could not be made (see the first error)")
             pipe.send((True, _run_command(envs, cmd, data, shm is not None)))
-        except (KeyboardInterrupt, Exception) as exc:
+        except (KeyboardInterrupt, Exception) as exc:  # noqa: BLE001 - the worker reports any failure to the main process
             pipe.send((False, _error_payload(exc)))
     pipe.close()
 
@@ -199,7 +200,7 @@ class _MainBatch:
                 self.envs.close()
                 return True, None
             return True, _run_command(self.envs, cmd, data, self.shm_used)
-        except (KeyboardInterrupt, Exception) as exc:
+        except (KeyboardInterrupt, Exception) as exc:  # noqa: BLE001 - reported to the caller as the worker's failure
             return False, _error_payload(exc)
 
     def poll(self, timeout=0):
@@ -388,7 +389,7 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         if blob is not None:
             try:
                 exc = pickle.loads(blob)
-            except Exception:
+            except Exception:  # noqa: BLE001 - one that does not unpickle is reported by name
                 exc = None
         if exc is None:
             exc = WorkerError(f"{name}: {msg} ({where})")
@@ -398,10 +399,9 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
     def _send(self, cmd, data_for):
         self._check_open()
         for w, pipe in enumerate(self._pipes):
-            try:
+            # a dead worker: its recv in _gather says so, once the others have answered
+            with contextlib.suppress(BrokenPipeError, ConnectionResetError):
                 pipe.send((cmd, data_for(w)))
-            except (BrokenPipeError, ConnectionResetError):
-                pass  # a dead worker: its recv in _gather says so, once the others have answered
 
     def _check_open(self):
         if self.closed:
@@ -431,7 +431,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
             seed = [int(seed) + i for i in range(n)]
         seed = list(seed)
         if len(seed) != n:
-            raise ValueError(f"If seeds are passed as a list the length must match num_envs={n} but got length={len(seed)}.")
+            raise ValueError(f"If seeds are passed as a list the length must match num_envs={n} but got "
+                             f"length={len(seed)}.")
         mask = None
         if options is not None and "reset_mask" in options:
             options = dict(options)
@@ -547,7 +548,7 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
 
         def take(w, results):
             start = self.slices[w][0]
-            found.update({start + i: r for i, r in zip(local[w], results)})
+            found.update({start + i: r for i, r in zip(local[w], results, strict=True)})
 
         self._gather(take)
         return [found[i] for i in idx]
@@ -589,10 +590,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         local = [p for p in getattr(self, "_pipes", []) if isinstance(p, _MainBatch)]
         if not terminate:
             for pipe in pipes:
-                try:
+                with contextlib.suppress(BrokenPipeError, OSError):
                     pipe.send(("close", None))
-                except (BrokenPipeError, OSError):
-                    pass
         for batch in local:  # the main process's own envs, while the workers close theirs
             if batch.envs is not None:
                 batch.envs.close()
@@ -616,9 +615,11 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
 
     def __del__(self):
         if not getattr(self, "closed", True):
-            try:
+            # a finaliser never raises; try, not contextlib.suppress: at interpreter exit the module's
+            # globals may already be gone
+            try:  # noqa: SIM105
                 self.close(terminate=True)
-            except Exception:
+            except Exception:  # noqa: BLE001 - see above
                 pass
 
     def __repr__(self) -> str:
@@ -630,7 +631,7 @@ def _tree_assign(out, value, start, stop):
         for k in out:
             _tree_assign(out[k], value[k], start, stop)
     elif isinstance(out, tuple):
-        for o, v in zip(out, value):
+        for o, v in zip(out, value, strict=True):
             _tree_assign(o, v, start, stop)
     else:
         out[start:stop] = value

@@ -26,6 +26,7 @@ driver needs them (``pip install 'roboscope-gym[ur]'``), and both can be passed 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -183,7 +184,8 @@ class DynamixelJaw:
                  jaw_open: float = JAW_OPEN, squeeze: float = JAW_SQUEEZE, sdk: Any = None,
                  clock: Callable[[], float] = time.monotonic):
         if protocol != 2.0:
-            raise ValueError(f"the Dynamixel jaw driver speaks Protocol 2.0 (the X-series control table), not {protocol}")
+            raise ValueError("the Dynamixel jaw driver speaks Protocol 2.0 (the X-series control table), not "
+                             f"{protocol}")
         self.sdk = _import_dynamixel_sdk() if sdk is None else sdk
         self.device, self.servo_id, self.baudrate = device, int(servo_id), int(baudrate)
         self.current_limit = int(current_limit)
@@ -217,7 +219,8 @@ class DynamixelJaw:
             opened = port.openPort()
             rate_ok = opened and port.setBaudRate(self.baudrate)
         except Exception as e:  # pyserial's SerialException (no such device, no permission, busy)
-            raise JawError("jaw_connect", f"cannot open {self.device} for the jaw servo (Dynamixel id {self.servo_id}): "
+            raise JawError("jaw_connect", f"cannot open {self.device} for the jaw servo (Dynamixel id "
+                                          f"{self.servo_id}): "
                            f"{e}. Check that the USB adapter (U2D2) is plugged in and the device name is right "
                            "(ls /dev/serial/by-id), that this user may open it (the dialout group), and that no "
                            "other program (Dynamixel Wizard) holds it", self.arm) from e
@@ -271,10 +274,8 @@ class DynamixelJaw:
     def _close_port(self) -> None:
         port, self._port = self._port, None
         if port is not None:
-            try:
+            with contextlib.suppress(Exception):
                 port.closePort()
-            except Exception:
-                pass
         self._present, self._read_at = None, -math.inf
 
     # -- the tick ----------------------------------------------------------------------------
@@ -324,7 +325,8 @@ class DynamixelJaw:
         """The Reboot instruction: clears a hardware error (the torque comes back off); call
         `connect` again afterwards. Check first why the error came (docs/jaw_servo.md)."""
         port = self._need_port()
-        result, error = self._call("reboot", self._packet.reboot, port, self.servo_id)
+        # the status byte still carries the hardware error being cleared: only the answer counts
+        result, _error = self._call("reboot", self._packet.reboot, port, self.servo_id)
         self._close_port()
         if result != self.sdk.COMM_SUCCESS:
             raise JawError("jaw_no_answer", f"{self._who} did not answer the reboot: "
@@ -378,7 +380,7 @@ class DynamixelJaw:
     def _hardware_error(self, what: str) -> JawError:
         try:
             bits, result, _ = self._packet.read1ByteTxRx(self._port, self.servo_id, ADDR_HARDWARE_ERROR_STATUS)
-        except Exception:
+        except Exception:  # noqa: BLE001 - a servo that does not answer has no status to name
             result = None
         if result == self.sdk.COMM_SUCCESS:
             names = [name for bit, name in HARDWARE_ERRORS.items() if bits & bit] or ["unknown"]
@@ -497,10 +499,8 @@ class ArduinoJaw:
     def _close_port(self) -> None:
         ser, self._ser = self._ser, None
         if ser is not None:
-            try:
+            with contextlib.suppress(Exception):
                 ser.close()
-            except Exception:
-                pass
 
     def _need_port(self):
         if self._ser is None:
@@ -657,7 +657,8 @@ def _check_dynamixel(where: str, s: dict) -> None:
                    "(calibrate them: docs/jaw_servo.md)")
     reach = round(JawCalibration(closed, opened).to_device(JAW_SQUEEZE))
     if not 0 <= reach <= TICKS_PER_TURN - 1:
-        raise _bad(where, "closed_ticks", closed, f"the squeeze goes on to tick {reach}, outside 0..4095: after power-on "
+        raise _bad(where, "closed_ticks", closed, f"the squeeze goes on to tick {reach}, outside 0..4095: after "
+                                                  "power-on "
                    "the servo reports its position within one turn, so turn the horn on its spline (or set Homing "
                    "Offset) to put the jaws' range inside the turn and calibrate again")
     _int(where, s, "current_limit", 1, 2047, "Current Limit in the servo's units: 1 mA on an XL330 (at most 1750), "

@@ -35,7 +35,7 @@ def _base_pinocchio_model(cfg: RoboScopeConfig) -> pin.Model:
     if isinstance(full, tuple):  # some builds return (model, constraint_models)
         full = full[0]
     names = list(full.names)[1:]
-    expected = list(JOINT_NAMES) + ["jaw_a_joint", "jaw_b_joint"]
+    expected = [*JOINT_NAMES, "jaw_a_joint", "jaw_b_joint"]
     if names != expected:
         raise RuntimeError(f"Pinocchio read joints {names} from the arm MJCF, expected {expected}")
     lock = [full.getJointId("jaw_a_joint"), full.getJointId("jaw_b_joint")]

@@ -14,6 +14,7 @@ keeps the model light and exact in its kinematics.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -264,10 +265,10 @@ def _box_panels(cfg: RoboScopeConfig) -> list[tuple[str, tuple[float, float, flo
     h = b.port_opening / 2
     xs = sorted({-X / 2 - w, X / 2 + w} | {x + s for _, x, _ in b.ports for s in (-h, h)})
     k = 0
-    for x0, x1 in zip(xs[:-1], xs[1:]):
+    for x0, x1 in itertools.pairwise(xs):
         holes = sorted((y - h, y + h) for _, x, y in b.ports if x - h <= x0 + 1e-9 and x1 <= x + h + 1e-9)
         ys = [-Y / 2 - w] + [e for hole in holes for e in hole] + [Y / 2 + w]
-        for y0, y1 in zip(ys[0::2], ys[1::2]):
+        for y0, y1 in zip(ys[0::2], ys[1::2], strict=True):
             if y1 - y0 < 1e-9:
                 continue
             out.append((f"top_{k}", ((x1 - x0) / 2, (y1 - y0) / 2, tt / 2), ((x0 + x1) / 2, (y0 + y1) / 2, zc)))
@@ -297,7 +298,7 @@ def _box_xml(cfg: RoboScopeConfig, rims: bool = True) -> str:
     collision per step in PegTransfer). The walls and the top plate are collision geoms that no
     camera draws (`COLLISION_GROUP`); `_box_look_xml` draws them."""
     b = cfg.box
-    X, Y, Z = b.interior
+    X, Y, _ = b.interior
     w = b.wall
     g = []
     panels = _box_panels(cfg)

@@ -76,7 +76,8 @@ class Assistance:
                              f"got {self.authority!r}")
         limit = DEFAULT.teleop.touch_force_limit
         if not 0.0 < self.haptic_limit <= limit:
-            raise ValueError(f"haptic_limit must be in (0, {limit}] N (the Touch's continuous force), got {self.haptic_limit}")
+            raise ValueError(f"haptic_limit must be in (0, {limit}] N (the Touch's continuous force), got "
+                             f"{self.haptic_limit}")
         for name in ("horizon_s", "refresh_s", "lookahead_s", "haptic_gain"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
@@ -244,11 +245,11 @@ class Assistant:
 
     @property
     def horizon_steps(self) -> int:
-        return max(1, int(round(self.settings.horizon_s / self.env.dt)))
+        return max(1, round(self.settings.horizon_s / self.env.dt))
 
     @property
     def lookahead_steps(self) -> int:
-        return max(1, int(round(self.settings.lookahead_s / self.env.dt)))
+        return max(1, round(self.settings.lookahead_s / self.env.dt))
 
     def update(self) -> None:
         """Once per env step, at its start: the policy's suggestion (shared control) or the

@@ -66,7 +66,7 @@ def make_agent(task: str, policy: str, task_kwargs: dict | None = None):
 
 def episode_steps(env, episode_time_s: float | None) -> int | None:
     """The steps an episode is cut off at for `episode_time_s` (None: the task's own cut-off)."""
-    return None if episode_time_s is None else max(1, int(round(episode_time_s / env.unwrapped.dt)))
+    return None if episode_time_s is None else max(1, round(episode_time_s / env.unwrapped.dt))
 
 
 def run_episode(env, act, reset, seed: int, max_steps: int | None = None, on_step=None) -> tuple[dict, int]:

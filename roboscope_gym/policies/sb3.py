@@ -465,7 +465,8 @@ def main(b: Baseline, argv: list[str] | None = None) -> dict:
     t.add_column("metric")
     t.add_column("value", justify="right")
     lo, hi = ev["success_ci95"]
-    t.add_row("success rate", f"{ev['success_rate']:.1%} ({ev['successes']}/{ev['episodes']}; 95 % CI {lo:.0%}-{hi:.0%})")
+    t.add_row("success rate", f"{ev['success_rate']:.1%} ({ev['successes']}/{ev['episodes']}; 95 % CI "
+                              f"{lo:.0%}-{hi:.0%})")
     for k, v in ev["mean"].items():
         t.add_row(f"mean {k}", f"{v:.4g}")
     console.print(t)

@@ -63,7 +63,7 @@ class RCMSystem:
         self.dt = cfg.control.dt
         self.kin = [ArmKinematics(a, cfg) for a in self.arms]
         self.ports = [cfg.box.port_position(cfg.mount(a).port) for a in self.arms]
-        self.controllers = [make_controller(controller, k, p, cfg) for k, p in zip(self.kin, self.ports)]
+        self.controllers = [make_controller(controller, k, p, cfg) for k, p in zip(self.kin, self.ports, strict=True)]
         self.targets = [ToolTarget(p, cfg) for p in self.ports]
         if rules and not guard:
             raise ValueError("safety rules were given but the guard is off (guard=False): nothing would run them")
@@ -104,14 +104,14 @@ class RCMSystem:
             values = np.repeat(values, 2)
         if values.size != 2:
             raise ValueError(f"speed must be one number or a (left, right) pair, got {speed!r}")
-        for setting, v in zip(self.speeds, values):
+        for setting, v in zip(self.speeds, values, strict=True):
             setting.set(float(v))
         return self.speed_values()
 
     def step_speed(self, steps: tuple[int, int]) -> tuple[float, float]:
         """Move each tool's speed by whole speed steps (the speed keys), stopping at the range's
         ends. Returns both settings."""
-        for setting, n in zip(self.speeds, steps):
+        for setting, n in zip(self.speeds, steps, strict=True):
             if n:
                 setting.step(int(n))
         return self.speed_values()
@@ -124,7 +124,7 @@ class RCMSystem:
         if q is None:
             q = np.array([home_configuration(a, self.cfg) for a in self.arms])
         q = np.array(q, dtype=float)
-        for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets)):
+        for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets, strict=True)):
             tip, roll = self._tool_at(i, q[i])
             q[i] = ctl.reset(q[i], roll)
             tgt.reset(tip, roll, tgt.opening)
@@ -188,7 +188,7 @@ class RCMSystem:
                 self.hold_at(q)  # the servos must stop pushing against what blocks them
             else:
                 self.stop()  # halt on the last command, which is on the pivot and within the limits
-        for tgt, b in zip(self.targets, res.blocked):
+        for tgt, b in zip(self.targets, res.blocked, strict=True):
             if b is not None or tgt.block_dir is not None:
                 tgt.block(b)
         return res
@@ -199,7 +199,7 @@ class RCMSystem:
         against whatever blocked them) and the twin's (at the last command sent, which the arms
         hold: the command path goes on from what was sent, not from the command held back)."""
         q = np.array(q, dtype=float)
-        for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets)):
+        for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets, strict=True)):
             ctl.sync(q[i])
             tgt.tip, roll = self._tool_at(i, q[i])
             tgt.velocity = np.zeros(3)
@@ -217,7 +217,7 @@ class RCMSystem:
         """Halt both tools now: the tip targets brought to where the last command put the tips and
         the rates zeroed (no deceleration ramp; the roll target, at most a tick ahead, stays); the
         jaws keep their opening, so a grasped object is not dropped. The watchdog's stop."""
-        for ctl, tgt in zip(self.controllers, self.targets):
+        for ctl, tgt in zip(self.controllers, self.targets, strict=True):
             tgt.tip = np.array(ctl.tip, dtype=float)
             tgt.velocity[:] = 0.0
             tgt.roll_rate = 0.0
@@ -247,13 +247,13 @@ class RCMSystem:
         dt = self.dt
         q_prev = self.q
         q_new = np.empty((2, 6))
-        for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets)):
+        for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets, strict=True)):
             q_new[i] = ctl.step(tgt.tip, tgt.roll, dt)
             self._limit_lead(i)
         held = np.zeros(2, bool)
         if self.guard is None:
-            poses = [k.flange(qn) for k, qn in zip(self.kin, q_new)]
-            rcm = np.array([geo.rcm_error(R, p, port) for (R, p), port in zip(poses, self.ports)])
+            poses = [k.flange(qn) for k, qn in zip(self.kin, q_new, strict=True)]
+            rcm = np.array([geo.rcm_error(R, p, port) for (R, p), port in zip(poses, self.ports, strict=True)])
             self._roll[:] = [geo.roll_angle(R) for R, _ in poses]
         else:
             res = self.guard.check(q_prev, q_new, dt, self.ticks)
@@ -287,7 +287,7 @@ def checked_action(action, tick: int) -> tuple[np.ndarray, list[SafetyEvent]]:
     raw = np.asarray(action, dtype=float).ravel()
     out = np.flatnonzero(np.abs(raw) > 1.0)
     return a, [SafetyEvent(ACTION_RULE, ACTION_NAMES[i].split(".")[0], "clip", abs(float(raw[i])), 1.0, n, tick)
-               for i, n in zip(out, notes)]
+               for i, n in zip(out, notes, strict=True)]
 
 
 def _lead_limited(target: np.ndarray, tip: np.ndarray, max_lead: float) -> np.ndarray | None:

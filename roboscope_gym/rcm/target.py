@@ -39,7 +39,7 @@ class ToolTarget:
     block_at: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        c, b = self.cfg.control, self.cfg.box
+        c = self.cfg.control
         self.port = np.asarray(self.port, dtype=float)
         lo, hi = workspace_limits(self.cfg)
         self._limits = (lo, hi, 0.0, c.max_tilt, c.min_insertion, c.max_insertion)

@@ -32,7 +32,7 @@ class RenderThread:
             # the OpenGL (EGL) context belongs to the thread that makes it: everything GL lives here
             renderer = make_renderer(self.model, *self.size)
             data = mujoco.MjData(self.model)
-        except BaseException as e:  # reported to the caller at the next result()
+        except BaseException as e:  # noqa: BLE001 - reported to the caller at the next result()
             with self._cv:
                 self._error = e
                 self._cv.notify_all()
@@ -44,7 +44,7 @@ class RenderThread:
                 with self._cv:
                     self._done[key] = images
                     self._cv.notify_all()
-        except BaseException as e:
+        except BaseException as e:  # noqa: BLE001 - reported to the caller at the next result()
             with self._cv:
                 self._error = e
                 self._cv.notify_all()

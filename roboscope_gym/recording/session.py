@@ -98,7 +98,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
         raise
     if cfg.speed is not None:
         env.runtime.set_speed(cfg.speed)
-    max_frames = env.max_episode_steps if cfg.episode_time_s is None else int(round(cfg.episode_time_s / env.dt))
+    max_frames = env.max_episode_steps if cfg.episode_time_s is None else round(cfg.episode_time_s / env.dt)
     loop = TeleopLoop(env, device, realtime=cfg.realtime)
     saved: list[EpisodeInfo] = []
     short: list[str] = []  # the end reasons of episodes too short to keep (one frame)
@@ -177,7 +177,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 if window is not None:
                     panel.add(f.info["safety_events"], env.runtime.elapsed)
                     clock = countdown(env.runtime.elapsed, limit_s, target_s)
-                    draw = [lambda f=f, n=len(saved), c=clock: _draw(
+                    n_saved = len(saved)
+                    draw = [lambda f=f, n=n_saved, c=clock: _draw(
                         window, env, _with_ghost(device, env, f.obs["pixels"]),
                         {**_overlay(env, f, n, cfg, panel, device), "countdown": c, "captured_s": f.time})]
                 if renders is not None:
@@ -226,10 +227,10 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             saved.append(info)
             if on_episode is not None:
                 on_episode(info)
-            if (card is not None and cfg.scorecard_hold_s > 0 and hasattr(window, "show_scorecard")
-                    and not getattr(window, "quit_requested", False)):
-                if _scorecard_phase(cfg.scorecard_hold_s, env, device, window, f.obs["pixels"], card) == STOP:
-                    stopped = True
+            show_card = (card is not None and cfg.scorecard_hold_s > 0 and hasattr(window, "show_scorecard")
+                         and not getattr(window, "quit_requested", False))
+            if show_card and _scorecard_phase(cfg.scorecard_hold_s, env, device, window, f.obs["pixels"], card) == STOP:
+                stopped = True
             if reason == "hardware_stop" and not stopped:
                 # the arms stopped; the episode is saved: recover and go on, or stop here
                 stopped = not _recovered(cfg, env, info.hardware_stop, k)

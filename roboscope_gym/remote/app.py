@@ -10,6 +10,7 @@ forbid framing, sniffing, caching and referrers (the token is in the URL).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 from importlib import resources
 
@@ -115,19 +116,16 @@ def create_app(hub: Hub) -> FastAPI:
         finally:
             hub.leave(page)
             sender.cancel()
-            try:
+            with contextlib.suppress(asyncio.CancelledError, Exception):  # the sender's end, however it came
                 await sender
-            except (asyncio.CancelledError, Exception):  # noqa: BLE001
-                pass
 
     return app
 
 
 async def _pump(hub: Hub, page) -> None:
-    try:
+    # the page went away while a message was being sent: its receive side ends it
+    with contextlib.suppress(WebSocketDisconnect, RuntimeError, OSError):
         await hub.pump(page)
-    except (WebSocketDisconnect, RuntimeError, OSError):
-        pass  # the page went away while a message was being sent: its receive side ends it
 
 
 def _json_safe(obj):

@@ -150,7 +150,7 @@ class TwinRenderer:
         try:
             renderer = make_renderer(self.model, *self.size)  # the GL context lives in this thread
             data = mujoco.MjData(self.model)
-        except BaseException as e:  # reported by the hub's status (no twin view, the console goes on)
+        except BaseException as e:  # noqa: BLE001 - reported by the hub's status (no twin view, the console goes on)
             self.error = e
             return
         option = scene_option("overview")
@@ -173,7 +173,7 @@ class TwinRenderer:
                 rest = self.period - (time.perf_counter() - t0)
                 if rest > 0:
                     time.sleep(rest)
-        except BaseException as e:
+        except BaseException as e:  # noqa: BLE001 - reported by the hub's status
             self.error = e
         finally:
             renderer.close()

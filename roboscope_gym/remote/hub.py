@@ -23,6 +23,7 @@ frames, never a growing queue.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import logging
 import secrets
@@ -236,7 +237,8 @@ class Hub:
         elif kind == "key":
             if not dev.key(page.id, msg.key, msg.down, msg.id) and msg.down:
                 why = ("the emergency stop is on" if dev.held else
-                       "the supervisor holds the lock" if self.supervisor_lock is not None else "you do not hold the lock")
+                       "the supervisor holds the lock" if self.supervisor_lock is not None else "you do not hold the "
+                                                                                                "lock")
                 page.push(to_json({"type": "notice", "level": "warn", "text": f"key ignored: {why}"}))
         elif kind == "blur":
             dev.blur(page.id)
@@ -341,10 +343,8 @@ class Hub:
     def from_thread(self, fn, *args) -> None:
         """Run `fn(*args)` on the event loop (from the session's thread)."""
         if self.loop is not None and not self.loop.is_closed():
-            try:
+            with contextlib.suppress(RuntimeError):  # the event loop closed meanwhile (the server is stopping)
                 self.loop.call_soon_threadsafe(fn, *args)
-            except RuntimeError:  # the event loop closed meanwhile (the server is stopping)
-                pass
 
     async def pump(self, page: Page) -> None:
         """Send `page` what it is due, as fast as it takes it: text first, then the newest frames."""

@@ -78,7 +78,8 @@ class ServeConfig:
         if self.backend not in ("sim", "ur"):
             raise ServeError(f"--backend {self.backend!r}: sim (the simulation) or ur (the real arms, with --rig)")
         if self.backend == "ur" and self.rig is None:
-            raise ServeError("--backend ur needs --rig: the trainer's rig file (a template: roboscope rig init rig.toml)")
+            raise ServeError("--backend ur needs --rig: the trainer's rig file (a template: roboscope rig init "
+                             "rig.toml)")
         if self.backend == "sim" and self.rig is not None:
             raise ServeError("--rig is for --backend ur (the real arms); the simulation needs no rig file")
         if self.episodes < 1:

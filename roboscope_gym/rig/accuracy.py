@@ -94,19 +94,24 @@ def _stats(x) -> dict:
 def report(s: dict) -> str:
     lines = ["TCP (4-point method), |tcp - true| over both arms:"]
     for n, r in s["tcp"].items():
-        lines.append(f"  {n} touches: median {1e3 * r['median']:.3f} mm, 95 % {1e3 * r['p95']:.3f} mm, max {1e3 * r['max']:.3f} mm "
-                     f"({r['refused']} of {r['runs']} refused; conditioning >= {math.degrees(r['condition_min']):.1f} deg, "
+        lines.append(f"  {n} touches: median {1e3 * r['median']:.3f} mm, 95 % {1e3 * r['p95']:.3f} mm, max "
+                     f"{1e3 * r['max']:.3f} mm "
+                     f"({r['refused']} of {r['runs']} refused; conditioning >= {math.degrees(r['condition_min']):.1f} "
+                     "deg, "
                      f"residual max <= {1e3 * r['residual_max']:.3f} mm)")
     p = s["port"]
-    lines.append(f"port pivot ({p['touches']} touches, the TCP from {p['tcp_touches']} touches), |pivot - true|: median "
+    lines.append(f"port pivot ({p['touches']} touches, the TCP from {p['tcp_touches']} touches), |pivot - true|: "
+                 "median "
                  f"{1e3 * p['median']:.3f} mm, 95 % {1e3 * p['p95']:.3f} mm, max {1e3 * p['max']:.3f} mm "
                  f"({p['refused']} of {p['runs']} refused); with the sim's true TCP: median "
                  f"{1e3 * p['true_tcp']['median']:.3f} mm, 95 % {1e3 * p['true_tcp']['p95']:.3f} mm, max "
                  f"{1e3 * p['true_tcp']['max']:.3f} mm ({p['refused_true_tcp']} refused)")
     q = s["payload"]
-    lines.append(f"payload ({q['orientations']} orientations): mass error median {100 * q['mass']['median']:.2f} %, 95 % "
+    lines.append(f"payload ({q['orientations']} orientations): mass error median {100 * q['mass']['median']:.2f} %, 95 "
+                 "% "
                  f"{100 * q['mass']['p95']:.2f} %, max {100 * q['mass']['max']:.2f} %; cog error median "
-                 f"{1e3 * q['cog']['median']:.2f} mm, 95 % {1e3 * q['cog']['p95']:.2f} mm, max {1e3 * q['cog']['max']:.2f} mm "
+                 f"{1e3 * q['cog']['median']:.2f} mm, 95 % {1e3 * q['cog']['p95']:.2f} mm, max "
+                 f"{1e3 * q['cog']['max']:.2f} mm "
                  f"({q['refused']} of {q['runs']} refused)")
     return "\n".join(lines)
 

@@ -146,8 +146,8 @@ class Rig:
         rig's pivots must be level and its TCPs on axis within `PORT_LEVEL_TOL` and
         `TCP_OFF_AXIS_TOL` (checked on load)."""
         mounts = tuple(replace(base.mount(a.name), base_pos=a.base_pos, base_yaw=a.base_yaw) for a in self.arms)
-        ports = dict((n, (x, y)) for n, x, y in base.box.ports)
-        for a, m in zip(self.arms, mounts):
+        ports = {n: (x, y) for n, x, y in base.box.ports}
+        for a, m in zip(self.arms, mounts, strict=True):
             ports[m.port] = (a.port[0], a.port[1])
         box = base.box
         z = float(np.mean([a.port[2] for a in self.arms]))
@@ -275,7 +275,8 @@ def parse_rig(raw: dict, path: Path | None = None) -> Rig:
         tcp = _vec(a, "tcp", (0.0, 0.0, DEFAULT.tool.tip_offset), where, path)
         if math.hypot(tcp[0], tcp[1]) > TCP_OFF_AXIS_TOL:
             raise _err(path, where, f"tcp {list(tcp)} is {1e3 * math.hypot(tcp[0], tcp[1]):.1f} mm off the flange axis "
-                       f"(the twin's forceps lie on it; at most {1e3 * TCP_OFF_AXIS_TOL:.0f} mm): check the shaft's mount "
+                       f"(the twin's forceps lie on it; at most {1e3 * TCP_OFF_AXIS_TOL:.0f} mm): check the shaft's "
+                       "mount "
                        "or rerun `roboscope rig tcp`")
         if not 0.1 <= tcp[2] <= 0.5:
             raise _err(path, where, f"tcp z = {tcp[2]} m: a forceps' tip lies 0.1 to 0.5 m from the flange")
@@ -295,7 +296,8 @@ def parse_rig(raw: dict, path: Path | None = None) -> Rig:
     dz = abs(arms[0].port[2] - arms[1].port[2])
     if dz > 2 * PORT_LEVEL_TOL:
         raise _err(path, "arms", f"the ports' pivots differ in height by {1e3 * dz:.1f} mm (at most "
-                   f"{2e3 * PORT_LEVEL_TOL:.0f} mm: the twin's top plate is flat): level the box or rerun `roboscope rig port`")
+                   f"{2e3 * PORT_LEVEL_TOL:.0f} mm: the twin's top plate is flat): level the box or rerun `roboscope "
+                   "rig port`")
     jaws = _jaws(raw.get("jaws", {}), path)
     standin = _standin(raw.get("standin"), path) if "standin" in raw or interface == "standin" else None
     if interface == "standin" and standin is None:

@@ -18,6 +18,7 @@ written by the procedures themselves (the CLI writes the rig file on success).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -187,10 +188,8 @@ class UrRigArm:
             for iface in (self.control, self.receive):
                 disconnect = getattr(iface, "disconnect", None)
                 if disconnect is not None:
-                    try:
+                    with contextlib.suppress(RuntimeError):
                         disconnect()
-                    except RuntimeError:
-                        pass
 
 
 def connect_ur(ip: str, arm: str) -> UrRigArm:
@@ -210,10 +209,8 @@ def connect_ur(ip: str, arm: str) -> UrRigArm:
     try:
         receive = rtde_receive.RTDEReceiveInterface(ip)
     except RuntimeError as e:
-        try:
+        with contextlib.suppress(RuntimeError, AttributeError):
             control.disconnect()
-        except (RuntimeError, AttributeError):
-            pass
         raise RigArmError(f"could not read the {arm} arm's state at {ip} ({e}): check the network and the "
                           "controller's RTDE settings") from None
     return UrRigArm(control, receive, name=arm)
@@ -448,7 +445,8 @@ class SimOperator:
             if self._solve(R, noisy - R @ self.arm.true_tcp):
                 self.log.append(("tip", index, self.arm.true_tip()))
                 return
-        raise SimOperatorError(f"the simulated operator found no reachable pose touching {np.round(target, 4).tolist()} m: "
+        raise SimOperatorError("the simulated operator found no reachable pose touching "
+                               f"{np.round(target, 4).tolist()} m: "
                                "the point or the rig's arm base is out of the arm's reach")
 
     def _orient(self, index: int) -> None:
@@ -509,10 +507,12 @@ def check_tcp(res: TcpResult, max_residual: float = TCP_MAX_RESIDUAL, min_condit
     off = math.hypot(res.tcp[0], res.tcp[1])
     if off > TCP_OFF_AXIS_TOL:
         raise Refused(
-            f"the tip lies {1e3 * off:.1f} mm off the flange axis (tcp {np.round(1e3 * res.tcp, 2).tolist()} mm; the twin's "
+            f"the tip lies {1e3 * off:.1f} mm off the flange axis (tcp {np.round(1e3 * res.tcp, 2).tolist()} mm; the "
+            "twin's "
             f"forceps lie on it, at most {1e3 * TCP_OFF_AXIS_TOL:.0f} mm): check the shaft's mount and run it again", res)
     if not 0.1 <= res.tcp[2] <= 0.5:
-        raise Refused(f"the tip lies {1e3 * res.tcp[2]:.1f} mm along the flange axis: a forceps' tip lies 100 to 500 mm "
+        raise Refused(f"the tip lies {1e3 * res.tcp[2]:.1f} mm along the flange axis: a forceps' tip lies 100 to 500 "
+                      "mm "
                       "from the flange; check the touches and run it again", res)
 
 
@@ -652,15 +652,20 @@ def estimate_payload(arm: RigArm, guide: Guide, tcp, n: int = 6, restore: tuple[
             i += 1
         res = payload_from_wrenches(Rs, W, g=g, tcp=tcp)
         if not res.condition >= min_condition:
-            raise Refused(f"the orientations were too alike (conditioning {res.condition:.2f}, at least {min_condition:.2f}): "
-                          "tilt the tool 45-90 degrees toward different sides (turning wrist 3 alone with the tool hanging "
+            raise Refused(f"the orientations were too alike (conditioning {res.condition:.2f}, at least "
+                          f"{min_condition:.2f}): "
+                          "tilt the tool 45-90 degrees toward different sides (turning wrist 3 alone with the tool "
+                          "hanging "
                           "down tells nothing), and run it again", res)
         if not (res.force_rms <= max_force_rms and res.torque_rms <= max_torque_rms):
-            raise Refused(f"the wrenches do not fit one payload: residual RMS {res.force_rms:.3f} N (at most {max_force_rms:g}), "
-                          f"{res.torque_rms:.4f} N m (at most {max_torque_rms:g}): was the arm still and nothing touching "
+            raise Refused(f"the wrenches do not fit one payload: residual RMS {res.force_rms:.3f} N (at most "
+                          f"{max_force_rms:g}), "
+                          f"{res.torque_rms:.4f} N m (at most {max_torque_rms:g}): was the arm still and nothing "
+                          "touching "
                           "the tool or its cable? Run it again", res)
         if not res.mass > 0:
-            raise Refused(f"the fitted mass is {res.mass:.3f} kg: the wrench reads the weight pointing up: was a payload "
+            raise Refused(f"the fitted mass is {res.mass:.3f} kg: the wrench reads the weight pointing up: was a "
+                          "payload "
                           "still set on the controller? (the estimate sets it to zero first)", res)
         try:
             validate_payload(res.mass, res.cog)
@@ -692,8 +697,10 @@ def format_pivot(res: PivotResult) -> str:
 
 def format_payload(res: PayloadResult) -> str:
     c = 1e3 * res.cog
-    return (f"payload = {1e3 * res.mass:.1f} g (+- {1e3 * res.mass_std:.1f} g), cog = [{c[0]:.1f}, {c[1]:.1f}, {c[2]:.1f}] mm "
-            f"(+- {np.round(1e3 * res.cog_std, 1).tolist()} mm), {res.n} orientations: residual RMS {res.force_rms:.3f} N, "
+    return (f"payload = {1e3 * res.mass:.1f} g (+- {1e3 * res.mass_std:.1f} g), cog = [{c[0]:.1f}, {c[1]:.1f}, "
+            f"{c[2]:.1f}] mm "
+            f"(+- {np.round(1e3 * res.cog_std, 1).tolist()} mm), {res.n} orientations: residual RMS "
+            f"{res.force_rms:.3f} N, "
             f"{res.torque_rms:.4f} N m, conditioning {res.condition:.2f}")
 
 

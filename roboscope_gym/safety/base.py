@@ -147,10 +147,10 @@ class SafetyRule(ABC):
     @abstractmethod
     def check(self, ctx: GuardContext) -> None: ...
 
-    def accept(self, ctx: GuardContext) -> None:
+    def accept(self, ctx: GuardContext) -> None:  # noqa: B027 - a rule that remembers nothing leaves it
         """Remember the values of the command that was finally sent (for the "no worse" test)."""
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - a rule that remembers nothing leaves it
         """Forget what was remembered of earlier commands."""
 
 

@@ -118,7 +118,7 @@ class SafetyGuard:
         self.metrics = np.zeros((n_arms, kernels.M_SIZE))
         self.metrics[:, kernels.M_DIST] = np.inf
         self.metrics[:, kernels.M_G1 : kernels.M_G2 + 1] = -1
-        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i]) for i, (k, p) in enumerate(zip(kinematics, ports))]
+        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i]) for i, (k, p) in enumerate(zip(kinematics, ports, strict=True))]
         self._geometry = np.concatenate([a.geometry(self.box_lo, self.box_hi) for a in self.arms])
         self._R = np.zeros((n_arms, 3, 3))
         self._p = np.zeros((n_arms, 3))

@@ -82,7 +82,7 @@ class MeasuredRule(ABC):
     @abstractmethod
     def check(self, ctx: MeasuredContext) -> None: ...
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - a rule that remembers nothing leaves it
         """Forget what was remembered of earlier ticks."""
 
 
@@ -312,7 +312,7 @@ class MeasuredGuard:
         self.names = tuple(k.arm for k in kinematics)
         n_arms = len(self.names)
         self.metrics = np.zeros((n_arms, kernels.M_SIZE))
-        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i]) for i, (k, p) in enumerate(zip(kinematics, ports))]
+        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i]) for i, (k, p) in enumerate(zip(kinematics, ports, strict=True))]
         self.rules = default_measured_rules(kinematics) if rules is None else list(rules)
         self.box_lo, self.box_hi = cfg.box.workspace_lo, cfg.box.workspace_hi
         self._geometry = np.concatenate([a.geometry(self.box_lo, self.box_hi) for a in self.arms])

@@ -14,6 +14,8 @@ and reference, registered by its `tasks.spec.TaskSpec`); the environment does no
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import ClassVar, Protocol
 
 import mujoco
@@ -118,7 +120,7 @@ class Task(ABC):
         return float(sum(self.reward_terms.values(), -0.0))
 
     #: the last step's reward by component (`reward`); empty before the first step
-    reward_terms: dict[str, float] = {}
+    reward_terms: Mapping[str, float] = MappingProxyType({})
 
     @abstractmethod
     def state_names(self) -> list[str]:

@@ -86,29 +86,29 @@ class InputDevice(ABC):
     #: short name, as given to `roboscope record --device`
     name: str = "device"
 
-    def open(self) -> None:
+    def open(self) -> None:  # noqa: B027 - optional: a device overrides it or it does nothing
         """Connect to the hardware or library; raise `DeviceUnavailable` with a clear message."""
 
     @abstractmethod
     def poll(self, view: ToolView | None = None) -> DeviceInput:
         """The device's state now, without blocking (the loop calls this every control tick)."""
 
-    def observe(self, obs: dict) -> None:
+    def observe(self, obs: dict) -> None:  # noqa: B027 - optional: a device overrides it or it does nothing
         """The environment's observation after each step (and after reset): policies act on it."""
 
-    def feedback(self, forces: np.ndarray) -> None:
+    def feedback(self, forces: np.ndarray) -> None:  # noqa: B027 - optional: the loop looks for an override
         """Render tool contact forces (2, 3; N, world frame) on the device, if it can. The loop
         computes the forces every tick only for devices that override this."""
 
-    def commanded(self, t: float) -> None:
+    def commanded(self, t: float) -> None:  # noqa: B027 - optional: the loop looks for an override
         """Called by the loop after each tick whose command went out (`t`: perf_counter after the
         tick's physics or servoJ), for devices that override it: the remote console acknowledges
         each key to the browser that pressed it, with the time the tool moved."""
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - optional: a device overrides it or it does nothing
         """Forget held state between episodes (keys, clutch anchors)."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional: a device overrides it or it does nothing
         """Release the hardware."""
 
     def __enter__(self) -> InputDevice:

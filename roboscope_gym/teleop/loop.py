@@ -251,7 +251,8 @@ def replay_ticks(env: TeleopEnv, tick_commands: np.ndarray) -> tuple:
     speed for both) through the same path as the loop; returns the Gymnasium 5-tuple."""
     rows = np.asarray(tick_commands, dtype=np.float32)
     if rows.ndim != 2 or rows.shape[1] not in (TICK_COMMAND_DIM, LEGACY_TICK_COMMAND_DIM):
-        raise ValueError(f"tick commands must be (ticks, {TICK_COMMAND_DIM}) (or ({LEGACY_TICK_COMMAND_DIM}) from older "
+        raise ValueError(f"tick commands must be (ticks, {TICK_COMMAND_DIM}) (or ({LEGACY_TICK_COMMAND_DIM}) from "
+                         "older "
                          f"recordings); got {rows.shape}")
     legacy = rows.shape[1] == LEGACY_TICK_COMMAND_DIM
     rt = env.runtime

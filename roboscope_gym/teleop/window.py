@@ -144,7 +144,7 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
         lines.append((f"speed  L {left:.1f}  R {right:.1f}", WHITE))
     if "rcm_error_mm" in o:
         e = [float(x) for x in o.pop("rcm_error_mm")]
-        lines.append(("RCM error  " + "  ".join(f"{n} {x:.3f} mm" for n, x in zip(("L", "R"), e)), WHITE))
+        lines.append(("RCM error  " + "  ".join(f"{n} {x:.3f} mm" for n, x in zip(("L", "R"), e, strict=True)), WHITE))
     if "progress" in o:
         p = o.pop("progress")
         lines.append((f"progress {100 * p:.0f} %" if isinstance(p, float | int) else f"progress {p}", WHITE))
@@ -167,7 +167,7 @@ def fit_rect(src: tuple[int, int], dst: tuple[int, int, int, int]) -> tuple[int,
     sw, sh = src
     x, y, w, h = dst
     s = min(w / sw, h / sh)
-    tw, th = max(1, int(round(sw * s))), max(1, int(round(sh * s)))
+    tw, th = max(1, round(sw * s)), max(1, round(sh * s))
     return x + (w - tw) // 2, y + (h - th) // 2, tw, th
 
 
@@ -296,7 +296,7 @@ class OnsiteWindow:
         y0 = H - strip
         pg.draw.rect(self.surface, (20, 20, 24), (0, y0, W, strip))
         self._sliders = []
-        for tool, (name, v) in enumerate(zip(("L", "R"), speeds)):
+        for tool, (name, v) in enumerate(zip(("L", "R"), speeds, strict=True)):
             x0 = tool * W // 2
             label = self._text(f"{name} speed {float(v):.1f}", WHITE)
             self.surface.blit(label, (x0 + 8, y0 + (strip - label.get_height()) // 2))

@@ -111,7 +111,8 @@ class RoboScopeEnvConfig(EnvConfig):
             raise ValueError(f"env.episode_length must be a whole number of steps > 0 (or null: the task's cut-off), "
                              f"got {self.episode_length!r}")
         if not isinstance(self.env_kwargs, dict):
-            raise ValueError(f"env.env_kwargs must be a dict of RoboScopeEnv's keyword arguments, got {self.env_kwargs!r}")
+            raise ValueError("env.env_kwargs must be a dict of RoboScopeEnv's keyword arguments, got "
+                             f"{self.env_kwargs!r}")
         twice = sorted(k for k in self.env_kwargs if k in OWN_KWARGS)
         if twice:
             raise ValueError(f"env.env_kwargs sets {twice}, which the config's own fields set: use "

@@ -228,7 +228,7 @@ class SimXServo:
         return int.from_bytes(self.table[address:address + size], "little", signed=signed)
 
     def _store(self, address: int, value: int) -> None:
-        _, size, signed, _, _, _ = _ITEMS[address]
+        _, size, _, _, _, _ = _ITEMS[address]
         self.table[address:address + size] = (int(value) & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
 
     @property
@@ -257,7 +257,7 @@ class SimXServo:
         self.pos %= 4096
         self._update_outputs(self.pos)
         self._store(102, self._load(38))
-        self._store(116, int(round(self.pos)))
+        self._store(116, round(self.pos))
         self.reboots += 1
         self._t = self.clock()
 
@@ -299,8 +299,8 @@ class SimXServo:
             depth = (self.pos - contact) * d
             if depth > 0.0:
                 current = d * k * depth
-        self._store(132, int(round(self.pos)))
-        self._store(126, int(round(current)))
+        self._store(132, round(self.pos))
+        self._store(126, round(current))
         self._store(122, int(abs(target - self.pos) > 0.5))
 
     # -- packets -----------------------------------------------------------------------------
@@ -320,7 +320,7 @@ class SimXServo:
         item = _ITEMS.get(address)
         if item is None:
             return self._status(ERRNUM_ACCESS)
-        name, size, signed, writable, lo, hi = item
+        _, size, signed, writable, lo, hi = item
         if len(data) != size:
             return self._status(ERRNUM_DATA_LENGTH)
         if not writable or (address < _EEPROM_END and self.torque_on):

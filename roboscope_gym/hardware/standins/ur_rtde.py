@@ -232,7 +232,7 @@ class StandInWorld:
         while self._faults and self.t_origin is not None and self.t_origin + self._faults[0].at_s <= t1 + 1e-12:
             f = self._faults.pop(0)
             self._fire(f.kind, ARM_NAMES.index(f.arm), f.duration_s, f.count, f.joint)
-        for k, a in enumerate(self.arms):
+        for a in self.arms:
             if not a.link_up and t1 >= a.link_back_at:
                 a.link_up = True
         for item in [c for c in self._clear if c[0] <= t1 + 1e-12]:

@@ -29,11 +29,11 @@ SPEC = TaskSpec(
         ('v0', '2026-12-13',
          'first registered'),
         ('v1', '2026-12-15',
-         "an object counts as held or on the board by any contact (13 Dec); a reward term 'reach' "
-         "= -0.01 x the taker's tip-to-object distance / 10 cm; and every task: the physics step 4"
-         ' ms with an 8 ms contact time constant, sleeping bodies, octagonal port rims (13 Dec '
-         "2026); a measured safety stop truncates the episode by default (safety_stop='truncate'),"
-         ' the tip target keeps clear of walls and floor, commands past 41 degrees of tilt refused'
-         ' (15 Dec 2026)'),
+         ("an object counts as held or on the board by any contact (13 Dec); a reward term 'reach' "
+          "= -0.01 x the taker's tip-to-object distance / 10 cm; and every task: the physics step 4"
+          ' ms with an 8 ms contact time constant, sleeping bodies, octagonal port rims (13 Dec '
+          "2026); a measured safety stop truncates the episode by default (safety_stop='truncate'),"
+          ' the tip target keeps clear of walls and floor, commands past 41 degrees of tilt refused'
+          ' (15 Dec 2026)')),
     ),
 )

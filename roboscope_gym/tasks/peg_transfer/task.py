@@ -95,7 +95,8 @@ class PegTransfer(Task):
                  f'<geom name="pegboard" class="static" type="box" size="{bx} {by} {bz}" rgba="0.25 0.45 0.3 1"/>')
         for j, (x, y) in enumerate(LEFT_PEGS + RIGHT_PEGS):
             board += (f'<geom name="peg{j}" class="static" type="cylinder" size="{PEG_RADIUS} {PEG_HEIGHT / 2}" '
-                      f'pos="{x - BOARD_CENTRE[0]} {y - BOARD_CENTRE[1]} {bz + PEG_HEIGHT / 2}" rgba="0.85 0.85 0.8 1"/>')
+                      f'pos="{x - BOARD_CENTRE[0]} {y - BOARD_CENTRE[1]} {bz + PEG_HEIGHT / 2}" rgba="0.85 0.85 0.8 '
+                      '1"/>')
         board += "</body>"
         return board + "".join(_object_xml(k) for k in range(self.n))
 
@@ -178,7 +179,7 @@ class PegTransfer(Task):
             g = d.contact.geom[: d.ncon]
             for a, b in ((g[:, 0], g[:, 1]), (g[:, 1], g[:, 0])):
                 k, jaw, sup = self.geom_obj[a], self.geom_jaw[b], self.geom_support[b]
-                for kk, jj in zip(k[(k >= 0) & (jaw >= 0)], jaw[(k >= 0) & (jaw >= 0)]):
+                for kk, jj in zip(k[(k >= 0) & (jaw >= 0)], jaw[(k >= 0) & (jaw >= 0)], strict=True):
                     held[kk] = jj if held[kk] < 0 else min(held[kk], jj)
                     touch[kk, jj] = True
                 supported[k[(k >= 0) & sup]] = True
@@ -228,7 +229,7 @@ class PegTransfer(Task):
 
     def observe(self, view: TaskView) -> np.ndarray:
         parts = [view.data.qpos[a : a + 7] for a in self.qadr]
-        return np.concatenate(parts + [view.tool_tip(0), view.tool_tip(1)])
+        return np.concatenate([*parts, view.tool_tip(0), view.tool_tip(1)])
 
     def update(self, view: TaskView) -> float:
         drop = transport = reach = 0.0

@@ -14,10 +14,10 @@ SPEC = TaskSpec(
         ('v0', '2026-12-13',
          'first registered'),
         ('v1', '2026-12-15',
-         'a NaN goal counts as a miss in compute_reward; and every task: the physics step 4 ms '
-         'with an 8 ms contact time constant, sleeping bodies, octagonal port rims (13 Dec 2026); '
-         "a measured safety stop truncates the episode by default (safety_stop='truncate'), the "
-         'tip target keeps clear of walls and floor, commands past 41 degrees of tilt refused (15 '
-         'Dec 2026)'),
+         ('a NaN goal counts as a miss in compute_reward; and every task: the physics step 4 ms '
+          'with an 8 ms contact time constant, sleeping bodies, octagonal port rims (13 Dec 2026); '
+          "a measured safety stop truncates the episode by default (safety_stop='truncate'), the "
+          'tip target keeps clear of walls and floor, commands past 41 degrees of tilt refused (15 '
+          'Dec 2026)')),
     ),
 )

@@ -38,7 +38,8 @@ class TargetReach(Task):
         self.goal = np.zeros(3)
 
     def objects_xml(self) -> str:
-        return (f'<body name="goal" mocap="true" pos="0 0 -1"><geom name="goal" type="sphere" size="{self.success_radius:g}" '
+        return ('<body name="goal" mocap="true" pos="0 0 -1"><geom name="goal" type="sphere" '
+                f'size="{self.success_radius:g}" '
                 'contype="0" conaffinity="0" rgba="0.1 0.9 0.2 0.6"/></body>')
 
     def tools(self) -> tuple[int, ...]:

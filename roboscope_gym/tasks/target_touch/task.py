@@ -114,7 +114,7 @@ class TargetTouch(Task):
 
     def update(self, view: TaskView) -> float:
         tips = [view.tool_tip(0), view.tool_tip(1)]
-        self.path_length += sum(float(np.linalg.norm(t - s)) for t, s in zip(tips, self._last_tips))
+        self.path_length += sum(float(np.linalg.norm(t - s)) for t, s in zip(tips, self._last_tips, strict=True))
         self._last_tips = tips
         force = max(contact_force(view.model, view.data, jaws, self._floor) for jaws in self._jaws)
         self.peak_force = max(self.peak_force, force)

@@ -14,9 +14,9 @@ SPEC = TaskSpec(
         ('v0', '2026-12-13',
          'first registered'),
         ('v1', '2026-12-15',
-         'Every task: the physics step 4 ms with an 8 ms contact time constant, sleeping bodies, '
-         'octagonal port rims (13 Dec 2026); a measured safety stop truncates the episode by '
-         "default (safety_stop='truncate'), the tip target keeps clear of walls and floor, "
-         'commands past 41 degrees of tilt refused (15 Dec 2026)'),
+         ('Every task: the physics step 4 ms with an 8 ms contact time constant, sleeping bodies, '
+          'octagonal port rims (13 Dec 2026); a measured safety stop truncates the episode by '
+          "default (safety_stop='truncate'), the tip target keeps clear of walls and floor, "
+          'commands past 41 degrees of tilt refused (15 Dec 2026)')),
     ),
 )

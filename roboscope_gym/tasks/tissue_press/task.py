@@ -53,7 +53,8 @@ class TissuePress(Task):
 
     def objects_xml(self) -> str:
         hx, hy = FOAM_HALF[0] + BAND_MARGIN, FOAM_HALF[1] + BAND_MARGIN
-        band = (f'<body name="depth_band" mocap="true" pos="{" ".join(f"{c:g}" for c in HIDDEN)}"><geom name="depth_band" '
+        band = (f'<body name="depth_band" mocap="true" pos="{" ".join(f"{c:g}" for c in HIDDEN)}"><geom '
+                'name="depth_band" '
                 f'type="box" size="{hx:g} {hy:g} {TOLERANCE:g}" contype="0" conaffinity="0" mass="0" '
                 f'rgba="0.15 0.35 0.95 1"/></body>')
         return soft_pad_xml("foam", FOAM_HALF, (-400, -30), "0.92 0.82 0.35 1") + band
@@ -62,7 +63,7 @@ class TissuePress(Task):
         return (0, 1) if self.fixed_arm is None else (self.fixed_arm,)
 
     def state_names(self) -> list[str]:
-        return ["target_depth", "depth", "hold_progress", "foam_force"] + xyz("tip") + ["presses_done"]
+        return ["target_depth", "depth", "hold_progress", "foam_force", *xyz("tip"), "presses_done"]
 
     def reset(self, view: TaskView, rng: np.random.Generator) -> None:
         self.arm = int(rng.integers(2)) if self.fixed_arm is None else self.fixed_arm

@@ -13,10 +13,10 @@ SPEC = TaskSpec(
         ('v0', '2026-12-13',
          'first registered: reward 1 - tanh(error / 5 mm) per step'),
         ('v1', '2026-12-15',
-         'the default reward is dense: (1 - error / 2 cm) + exp(-error / 1.5 mm) (the old one is '
-         "reward_type='tanh'); and every task: the physics step 4 ms with an 8 ms contact time "
-         'constant, sleeping bodies, octagonal port rims (13 Dec 2026); a measured safety stop '
-         "truncates the episode by default (safety_stop='truncate'), the tip target keeps clear of"
-         ' walls and floor, commands past 41 degrees of tilt refused (15 Dec 2026)'),
+         ('the default reward is dense: (1 - error / 2 cm) + exp(-error / 1.5 mm) (the old one is '
+          "reward_type='tanh'); and every task: the physics step 4 ms with an 8 ms contact time "
+          'constant, sleeping bodies, octagonal port rims (13 Dec 2026); a measured safety stop '
+          "truncates the episode by default (safety_stop='truncate'), the tip target keeps clear of"
+          ' walls and floor, commands past 41 degrees of tilt refused (15 Dec 2026)')),
     ),
 )

@@ -22,6 +22,7 @@ cone or pyramid (`roboscope_gym.trajectories`).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -53,8 +54,8 @@ def path_lines(spec: PathSpec, segments: int = 16) -> list[tuple[np.ndarray, np.
         else:
             xy = np.array([[1, 0], [1, 1], [-1, 1], [-1, -1], [1, -1], [1, 0]], float)
         loops.append(np.column_stack([half * xy, np.full(len(xy), z)]))
-    lines = [(p, q) for loop in loops for p, q in zip(loop[:-1], loop[1:])]
-    return lines + [(loops[0][0], loops[1][0])]
+    lines = [(p, q) for loop in loops for p, q in itertools.pairwise(loop)]
+    return [*lines, (loops[0][0], loops[1][0])]
 
 
 def _xyz(p) -> str:

@@ -33,6 +33,7 @@ Backends:
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import select
 import sys
@@ -446,10 +447,8 @@ class TerminalKeyboard(InputDevice):
 
     def _restore(self) -> None:
         if self._fd is not None and self._saved is not None:
-            try:
+            with contextlib.suppress(OSError, self._termios.error):
                 self._termios.tcsetattr(self._fd, self._termios.TCSADRAIN, self._saved)
-            except (OSError, self._termios.error):
-                pass
         self._fd = None
         self._saved = None
 

@@ -74,11 +74,11 @@ class SpaceMouseDevice(InputDevice):
     def open(self) -> None:
         try:
             import pyspacemouse
-        except Exception as e:  # ImportError, or easyhid failing to load hidapi (OSError, AttributeError)
+        except Exception as e:  # noqa: BLE001 - ImportError, or easyhid failing to load hidapi (OSError, AttributeError)
             raise DeviceUnavailable(f"{MISSING_MESSAGE} ({type(e).__name__}: {e})") from None
         try:
             dev = pyspacemouse.open(device=self.device) if self.device else pyspacemouse.open()
-        except Exception as e:
+        except Exception as e:  # noqa: BLE001 - any failure of the library's open is shown to the user
             dev, err = None, f"{type(e).__name__}: {e}"
         else:
             err = "pyspacemouse.open() found none"

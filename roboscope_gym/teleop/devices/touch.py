@@ -257,7 +257,7 @@ class TouchDevice(InputDevice):
             if hd.get_error():
                 self.fault = "OpenHaptics reported an error in the servo loop"
                 return HD_CALLBACK_DONE
-        except Exception as e:  # an exception must not cross the C callback
+        except Exception as e:  # noqa: BLE001 - an exception must not cross the C callback
             self.fault = f"{type(e).__name__}: {e}"
             return HD_CALLBACK_DONE
         return HD_CALLBACK_CONTINUE if self._running else HD_CALLBACK_DONE
@@ -270,7 +270,7 @@ class TouchDevice(InputDevice):
             for name in self.devices:
                 try:
                     h = hd.init_device(name)
-                except Exception as e:
+                except Exception as e:  # noqa: BLE001 - the library's error, shown as DeviceUnavailable
                     raise DeviceUnavailable(
                         f"Touch {name!r} could not be initialised ({type(e).__name__}: {e}); check the "
                         "Touch driver and Touch Setup"
@@ -299,7 +299,7 @@ class TouchDevice(InputDevice):
         action = np.zeros(ACTION_DIM)
         free = [False, False]
         times = []
-        for i, (s, tool) in enumerate(zip(samples, self.tools)):
+        for i, (s, tool) in enumerate(zip(samples, self.tools, strict=True)):
             if s is None:
                 times.append(0.0)
                 continue

@@ -254,7 +254,8 @@ def load_checkpoint(path, device: str = "cpu") -> Checkpoint:
     cfg.pretrained_path = path
     policy = get_policy_class(cfg.type).from_pretrained(path, config=cfg)
     policy.eval()
-    pre = build_pipeline(path, pre_cfg, {"device_processor": {"device": device}}, batch_to_transition, transition_to_batch)
+    pre = build_pipeline(path, pre_cfg, {"device_processor": {"device": device}}, batch_to_transition,
+                         transition_to_batch)
     post = build_pipeline(path, post_cfg, {}, policy_action_to_transition, transition_to_policy_action)
     # what make_pre_post_processors(cfg, pretrained_path=...) does after loading the two pipelines
     _reconnect_relative_absolute_steps(pre, post)

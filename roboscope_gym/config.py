@@ -304,7 +304,8 @@ def check_rates(control_hz, env_hz) -> None:
     positive numbers, the environment rate a whole number of steps per second (it is the
     recording's fps), the control rate a whole multiple of it (each step is whole control ticks)."""
     for name, v in (("control rate (control_rate_hz)", control_hz), ("env rate (env_rate_hz)", env_hz)):
-        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) or not math.isfinite(v) or v <= 0:
+        if (isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) or not math.isfinite(v)
+                or v <= 0):
             raise ValueError(f"{name} must be a positive number of Hz, got {v!r}")
     if abs(env_hz - round(env_hz)) > 1e-9:
         raise ValueError(f"env rate {env_hz} Hz must be a whole number of steps per second (it is the recording's fps)")

@@ -132,7 +132,8 @@ def constrain_tip(tip, port, lo, hi, margin, max_tilt, min_ins, max_ins):
 
 
 @njit(cache=True)
-def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, slow_z, slow_v, lo, hi, margin, max_tilt, min_ins, max_ins):
+def advance_tip(tip, vel, port, cmd, v_max, w_max, dv_max, dt, slow_z, slow_v, lo, hi, margin, max_tilt, min_ins,
+                max_ins):
     """Tip target after one period `dt` (s) of the command `cmd` = (in, right, up) in [-1, 1].
 
     Full command moves the tip at `v_max` m/s along the shaft; across it, at `v_max` or the pivot

@@ -285,7 +285,8 @@ def lerobot_aggregate_writes_data_with_schema(schema) -> Iterator[None]:
     def write(df, path):
         write_table_one_row_group_per_episode(arrow_table(df, schema), path)
 
-    with _swapped("lerobot_aggregate_writes_data_with_schema", (aggregate, "to_parquet_one_row_group_per_episode", write)):
+    with _swapped("lerobot_aggregate_writes_data_with_schema",
+                  (aggregate, "to_parquet_one_row_group_per_episode", write)):
         yield
 
 

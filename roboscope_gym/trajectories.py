@@ -67,7 +67,8 @@ def resample(points: np.ndarray, speed: float, dt: float) -> np.ndarray:
     return np.column_stack([np.interp(s, cum, points[:, k]) for k in range(3)])
 
 
-def trajectory(spec: PathSpec, center: np.ndarray, dt: float, start: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+def trajectory(spec: PathSpec, center: np.ndarray, dt: float,
+               start: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Tip targets, one per control period: an approach from `start` (if given) in a straight line
     at the path speed, then the path. Returns (targets (n, 3), index where the path begins)."""
     path = resample(path_points(spec, center), spec.speed, dt)

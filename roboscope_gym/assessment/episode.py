@@ -126,7 +126,8 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
               and (task is None or m.get("task") == task)]
     if not chosen:
         have = sorted({m.get("trainee", "?") for m in lines.values()})
-        what = " and ".join(x for x in (f"trainee {trainee!r}" if trainee else "", f"task {task!r}" if task else "") if x)
+        what = " and ".join(x for x in (f"trainee {trainee!r}" if trainee else "", f"task {task!r}" if task else "")
+                            if x)
         raise AssessmentError(f"{root} has no episode of {what}; its trainees are {', '.join(have)}")
     events = sorted(k[len("task_event."):] for k in feats if k.startswith("task_event."))
     rules = sorted(k.split(".")[1] for k in feats if k.startswith("safety.") and k.endswith(".level"))

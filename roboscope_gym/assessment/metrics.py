@@ -310,8 +310,9 @@ def _smoothness(fn, speed, dt: float) -> float:
 
 def episode_metrics(ep: Episode) -> dict[str, float]:
     """Every metric of one episode, by name: per tool ``<metric>.left`` / ``<metric>.right`` (see
-    `PER_TOOL`) and for both tools (the others in `METRICS`); counts as floats. A tool that never
-    was not used (its tip travelled under `USED_PATH`) has NaN economy and smoothness. An episode of fewer than 2 frames is a ValueError."""
+    `PER_TOOL`) and for both tools (the others in `METRICS`); counts as floats. A tool that was
+    not used (its tip travelled under `USED_PATH`) has NaN economy and smoothness. An episode of
+    fewer than 2 frames is a ValueError."""
     if ep.frames < 2:
         raise ValueError(f"episode {ep.key} has {ep.frames} frame(s); the metrics need at least 2")
     dt = ep.dt

@@ -350,7 +350,8 @@ def fig_paths(ep: Episode):
             p = mm[rows, cols]
             fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers", name=kind,
                                        marker=dict(size=6, symbol="cross", color="#2b8a3e"),
-                                       text=[f"{kind} ({TOOLS[c]}) at {r / ep.fps:.2f} s" for r, c in zip(rows, cols, strict=True)],
+                                       text=[f"{kind} ({TOOLS[c]}) at {r / ep.fps:.2f} s"
+                                             for r, c in zip(rows, cols, strict=True)],
                                        hoverinfo="text"))
     _layout(fig, "Tool-tip paths (mm; drag to turn; ○ start, ◆ end)", 560)
     # one scale on every axis (a cube around both paths), so that the paths keep their shape
@@ -369,7 +370,8 @@ def fig_signals(ep: Episode):
 
     t = np.arange(ep.frames) / ep.fps
     fig = make_subplots(rows=3, cols=1, shared_xaxes=True, vertical_spacing=0.07,
-                        subplot_titles=("RCM error (mm)", "force from the port (N)", "force from tissue and objects (N)"))
+                        subplot_titles=("RCM error (mm)", "force from the port (N)",
+                                        "force from tissue and objects (N)"))
     for k, tool in enumerate(TOOLS):
         c = TOOL_COLOURS[tool]
         for row, (y, what) in enumerate(((ep.rcm_error[:, k] * 1e3, "RCM"), (ep.force_port[:, k], "port"),
@@ -497,7 +499,8 @@ def fig_class(task: str, groups: list[Group]):
     every = [(g.trainee, a) for g in groups for a in g.attempts]
     fig.add_trace(go.Scatter(x=[w for w, _ in every], y=[shown_score(a) for _, a in every], mode="markers",
                              name="every attempt (o pass, x fail)", text=[a.ep.key for _, a in every],
-                             marker=dict(color="#343a40", size=9, symbol=["circle" if a.passed else "x" for _, a in every]),
+                             marker=dict(color="#343a40", size=9,
+                                         symbol=["circle" if a.passed else "x" for _, a in every]),
                              hovertemplate="%{text}: %{y:.1f}<extra></extra>"))
     if groups and groups[0].ref is not None:
         fig.add_hline(y=100, line=dict(dash="dot", color="#888"), annotation_text="expert reference = 100",
@@ -514,7 +517,8 @@ CSS = """
 body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,'DejaVu Sans',sans-serif;margin:0;color:#212529;
      background:#f8f9fa;font-size:15px;line-height:1.45}
 main{max-width:1240px;margin:0 auto;padding:18px 20px 60px}
-h1{font-size:26px;margin:8px 0 4px} h2{font-size:21px;margin:34px 0 8px;border-bottom:2px solid #dee2e6;padding-bottom:4px}
+h1{font-size:26px;margin:8px 0 4px}
+h2{font-size:21px;margin:34px 0 8px;border-bottom:2px solid #dee2e6;padding-bottom:4px}
 h3{font-size:17px;margin:22px 0 6px} .muted{color:#6c757d;font-size:13px}
 section.group{background:#fff;border:1px solid #dee2e6;border-radius:8px;padding:6px 18px 16px;margin:22px 0}
 table{border-collapse:collapse;margin:6px 0 10px;background:#fff;font-size:14px}
@@ -525,7 +529,8 @@ th{background:#f1f3f5} td.num{text-align:right;font-variant-numeric:tabular-nums
 .note{background:#fff3bf;border-left:4px solid #fab005;padding:6px 10px;margin:8px 0;font-size:14px}
 .warnnote{background:#ffe3e3;border-left:4px solid #fa5252;padding:6px 10px;margin:8px 0;font-size:14px}
 .pass{color:#2b8a3e;font-weight:600} .fail{color:#c92a2a;font-weight:600}
-.v-in{color:#495057} .v-not-finished{color:#c92a2a} .v-better{color:#1971c2;font-weight:600} .v-worse{color:#c92a2a;font-weight:600}
+.v-in{color:#495057} .v-not-finished{color:#c92a2a}
+.v-better{color:#1971c2;font-weight:600} .v-worse{color:#c92a2a;font-weight:600}
 .plot{background:#fff;border:1px solid #e9ecef;border-radius:6px;margin:10px 0}
 details summary{cursor:pointer;margin:6px 0;font-weight:600} code{font-size:13px}
 nav a{margin-right:12px} .what{color:#6c757d;font-size:12px}
@@ -601,7 +606,8 @@ def _scores_table(g: Group) -> str:
         cells += [_cell(fmt(a.penalties.get(c, 0.0)), "num penalty", fmt(a.penalties.get(c, 0.0)), episode=key, cause=c)
                   for c in causes]
         pt = pass_text(a)
-        cells.append(_cell(pt + (f" ({', '.join(a.score.failing_errors)})" if a.score and a.score.failing_errors else ""),
+        cells.append(_cell(pt
+                           + (f" ({', '.join(a.score.failing_errors)})" if a.score and a.score.failing_errors else ""),
                            f"verdict {pt}", pt, episode=key))
         v = a.verdict
         title = "" if v is None else ", ".join(f"{k} {float(p):.2f}" for k, p in (v.get("probs") or {}).items())

@@ -142,7 +142,8 @@ class Scorecard:
                 parts.append(f"score {self.normalised_delta:+.1f}")
             if self.time_delta_s is not None:
                 parts.append(f"time {self.time_delta_s:+.1f} s")
-            better = (self.normalised_delta or 0) > 0 or (self.normalised_delta is None and (self.time_delta_s or 0) < 0)
+            better = (self.normalised_delta or 0) > 0 or (self.normalised_delta is None
+                                                          and (self.time_delta_s or 0) < 0)
             worse = (self.normalised_delta or 0) < 0
             out.append(("vs last attempt: " + ("   ".join(parts) or "no figures recorded"),
                         GREEN if better else RED if worse else WHITE))

@@ -42,8 +42,9 @@ from roboscope_gym.assessment.scores import raw_score
 from roboscope_gym.rcm.action import ACTION_NAMES
 
 LEVELS = ("novice", "intermediate", "expert")
-CHANNELS = tuple(f"{c}.{t}" for c in ("speed_m_s", "accel_m_s2", "axial_speed_m_s", "jaw_rad", "force_tissue_N",
-                                         "rcm_error_m") for t in ("left", "right")) + tuple(f"action.{n}" for n in ACTION_NAMES)
+CHANNELS = (tuple(f"{c}.{t}" for c in ("speed_m_s", "accel_m_s2", "axial_speed_m_s", "jaw_rad", "force_tissue_N",
+                                          "rcm_error_m") for t in ("left", "right"))
+            + tuple(f"action.{n}" for n in ACTION_NAMES))
 #: the episode-level inputs: skill metrics (`episode_metrics`) and two of the command's
 #: (`command_features`), per tool where the metric is per tool
 SUMMARY_METRICS = ("path_length_m", "idle_time_s", "submovements", "ldlj", "sparc", "mean_speed_m_s",
@@ -150,7 +151,8 @@ def _net(cfg: ScorerConfig):
                 cin = h
             self.conv = nn.Sequential(*layers)
             s = len(cfg.summary)
-            self.head = nn.Sequential(nn.Linear((2 * h if cfg.sequence else 0) + s, h), nn.GELU(), nn.Dropout(0.1), nn.Linear(h, len(LEVELS) + 1))
+            self.head = nn.Sequential(nn.Linear((2 * h if cfg.sequence else 0) + s, h), nn.GELU(), nn.Dropout(0.1),
+                                      nn.Linear(h, len(LEVELS) + 1))
 
         def forward(self, x, mask, summary):
             # x (B, C, T), mask (B, T) True on real frames, summary (B, S) normalised
@@ -205,7 +207,8 @@ class Scorer:
         with torch.inference_mode():
             for i in range(0, len(episodes), 16):
                 chunk = episodes[i : i + 16]
-                x, mask, d = _batch([episode_channels(e) for e in chunk], [episode_summary(e, names=self.cfg.summary) for e in chunk], self.cfg)
+                x, mask, d = _batch([episode_channels(e) for e in chunk],
+                                    [episode_summary(e, names=self.cfg.summary) for e in chunk], self.cfg)
                 logits, score = self.net(x, mask, d)
                 p = torch.softmax(logits, 1).numpy()
                 for k in range(len(chunk)):
@@ -406,7 +409,8 @@ def plot_loso(result: LosoResult, out: Path) -> Path:
         ax[k].imshow(m, cmap="Blues")
         for i in range(3):
             for j in range(3):
-                ax[k].text(j, i, str(m[i, j]), ha="center", va="center", color="black" if m[i, j] < m.max() / 2 else "white")
+                ax[k].text(j, i, str(m[i, j]), ha="center", va="center",
+                           color="black" if m[i, j] < m.max() / 2 else "white")
         ax[k].set_xticks(range(3), LEVELS)
         ax[k].set_yticks(range(3), LEVELS)
         ax[k].set_xlabel("predicted")

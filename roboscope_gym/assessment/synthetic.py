@@ -203,7 +203,8 @@ class _Bandpass:
 
     def next(self) -> np.ndarray:
         x = self.rng.standard_normal(self.shape)
-        y = self.b[0] * x + self.b[1] * self.x[0] + self.b[2] * self.x[1] - self.a[0] * self.y[0] - self.a[1] * self.y[1]
+        y = (self.b[0] * x + self.b[1] * self.x[0] + self.b[2] * self.x[1]
+             - self.a[0] * self.y[0] - self.a[1] * self.y[1])
         self.x = np.stack([x, self.x[0]])
         self.y = np.stack([y, self.y[0]])
         return y / self.gain
@@ -212,7 +213,8 @@ class _Bandpass:
 class _SecondOrder:
     """y'' = wn^2 (x - y) - 2 zeta wn y' per component, sub-stepped (semi-implicit Euler)."""
 
-    def __init__(self, overshoot: float, dt: float, shape: tuple[int, ...], hz: float = OVERSHOOT_HZ, substeps: int = 10):
+    def __init__(self, overshoot: float, dt: float, shape: tuple[int, ...], hz: float = OVERSHOOT_HZ,
+                 substeps: int = 10):
         lo = math.log(overshoot)
         self.zeta = -lo / math.sqrt(math.pi**2 + lo * lo)
         self.wn = 2 * math.pi * hz
@@ -399,7 +401,8 @@ def synthetic_device(env, subject: SyntheticSubject, episode_seed_fn: Callable[[
 # --- a labelled dataset of synthetic subjects ---------------------------------------------------------
 
 
-def make_subjects(subjects_per_level: int, seed: int = 0, levels: tuple[str, ...] = SKILL_LEVELS) -> list[SyntheticSubject]:
+def make_subjects(subjects_per_level: int, seed: int = 0,
+                  levels: tuple[str, ...] = SKILL_LEVELS) -> list[SyntheticSubject]:
     """`subjects_per_level` subjects of each level, seeds seed, seed + 1, ..."""
     if subjects_per_level < 1:
         raise ValueError(f"subjects_per_level must be >= 1, got {subjects_per_level}")

@@ -481,9 +481,8 @@ class UrBackend:
         r = self.recv[k]
         if not (r.isConnected() and self.ctrl[k].isConnected()):
             raise HardwareError("connection_lost", f"lost the connection to the {arm} UR3 ({self.rig.arms[k].ip}); "
-                                                   "both "
-                                "tools stopped. Check the network cable and the robot's power; the recovery reconnects.",
-                                arm)
+                                "both tools stopped. Check the network cable and the robot's power; the recovery "
+                                "reconnects.", arm)
         bits = int(r.getSafetyStatusBits())
         if bits & ~_OK_BITS:
             names = [n for b, n in SAFETY_BITS.items() if bits & (1 << b) and b > 1]
@@ -542,7 +541,8 @@ class UrBackend:
 
     def halt(self, fault: HardwareError | None = None) -> None:
         """Stop both tools now, whatever state the link is in: servoStop each arm that answers, the
-        jaws held where they are. A `fault` is kept (`fault`, the first until `recover`): the next episode waits for `recover`."""
+        jaws held where they are. A `fault` is kept (`fault`, the first until `recover`): the next
+        episode waits for `recover`."""
         if fault is not None and self.fault is None:
             self.fault = fault
         for c in self.ctrl:

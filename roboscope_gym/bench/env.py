@@ -187,7 +187,8 @@ def tick_budget(env_id: str = "RoboScope/PegTransfer-v1", steps: int = 600, acti
     us["the rest"] = 1e6 * total / done_ticks - sum(us.values())
     phys = us["physics"]
     return {"env": env_id, "actions": actions, "steps": steps, "ticks": done_ticks,
-            "tick_us": 1e6 * total / done_ticks, "parts_us": us, "parts_x_physics": {k: v / phys for k, v in us.items()}}
+            "tick_us": 1e6 * total / done_ticks, "parts_us": us,
+            "parts_x_physics": {k: v / phys for k, v in us.items()}}
 
 
 def budget_table(b: dict) -> Table:
@@ -284,7 +285,8 @@ def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, spin_s: 
         "faster_worker_idle": med(np.abs(end[0] - end[1]) if workers == 2 else np.zeros(n)),
         "exchange": med(vstep - slower),
     }
-    return {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "workers": workers, "spin_s": spin_s, "rounds": rounds,
+    return {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "workers": workers, "spin_s": spin_s,
+            "rounds": rounds,
             "steps_per_round": steps * workers, "steps_per_s": float(np.median(vec_rates)),
             "one_process_steps_per_s": float(np.median(one_rates)),
             "speedup_vs_one_process": float(np.median(ratios)), "speedup_per_round": [round(r, 3) for r in ratios],
@@ -318,9 +320,10 @@ def _free_run(env, actions) -> int:
 def _scaling(env_id: str, steps: int, rounds: int = 15, **kwargs) -> dict:
     """Env steps/s of the same env in one process (8 envs in a SyncVectorEnv), in 2 workers of one
     env each (AsyncVectorEnv with `SpinWorker`s), in 2 workers of 4 envs each (`BatchedVectorEnv`)
-    and in the main process and 1 worker of 4 envs each (`BatchedVectorEnv(step_in_main=True)`), on the same keyboard-like commands, in alternating rounds (the order
-    rotates from round to round): each round times `steps` env steps a configuration
-    (`steps` / 8 vector steps of 8 envs, `steps` / 2 of 2). This machine's speed drifts and other
+    and in the main process and 1 worker of 4 envs each (`BatchedVectorEnv(step_in_main=True)`), on
+    the same keyboard-like commands, in alternating rounds (the order rotates from round to round):
+    each round times `steps` env steps a configuration (`steps` / 8 vector steps of 8 envs,
+    `steps` / 2 of 2). This machine's speed drifts and other
     processes share its cores, so each configuration's ratio to one process is taken in every
     round, and the medians and spread (min, max) of the per-round figures are quoted; short rounds,
     many of them, so that the timings compared are seconds apart. The last configuration is the
@@ -399,7 +402,8 @@ def scaling_plot(results: list[dict], path: Path) -> Path:
         cfgs = [res["configs"][name] for name, *_ in SCALING_CONFIGS]
         med = np.array([c["steps_per_s"] for c in cfgs])
         err = np.array([[m - c["steps_per_s_min"], c["steps_per_s_max"] - m] for m, c in zip(med, cfgs, strict=True)]).T
-        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6, color=["0.6", "tab:blue", "tab:orange", "tab:green", "0.85"][:len(cfgs)])
+        bars = ax.bar(range(len(cfgs)), med, yerr=err, capsize=6,
+                      color=["0.6", "tab:blue", "tab:orange", "tab:green", "0.85"][:len(cfgs)])
         for b, c in zip(bars, cfgs, strict=True):
             ax.text(b.get_x() + b.get_width() / 2, 0.03 * med.max(),
                     f"{c['ratio_vs_one_process']:.2f} x\n({c['ratio_min']:.2f}-\n{c['ratio_max']:.2f})",

@@ -130,10 +130,12 @@ def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, 
     summary["met"] = bool(summary["rcm_max_m"] <= RCM_GOAL and summary["joint_past_limit_max_rad"] <= JOINT_GOAL
                           and summary["unreported_over_limit"] == 0)
     table = Table(title=f"safety guard, {steps} steps per task and pattern (measured in MuJoCo after every tick)")
-    for col in ("task", "pattern", "RCM max mm", "joint vs limit mrad (<0 inside)", "force max N", "ticks > limit", "stops"):
+    for col in ("task", "pattern", "RCM max mm", "joint vs limit mrad (<0 inside)", "force max N", "ticks > limit",
+                "stops"):
         table.add_column(col)
     for r in results:
-        table.add_row(r["task"], r["pattern"], f"{r['rcm_max_m'] * 1e3:.2f}", f"{r['joint_past_limit_max_rad'] * 1e3:.1f}",
+        table.add_row(r["task"], r["pattern"], f"{r['rcm_max_m'] * 1e3:.2f}",
+                      f"{r['joint_past_limit_max_rad'] * 1e3:.1f}",
                       f"{r['force_max_N']:.1f}", str(r["ticks_over_force_limit"]),
                       ", ".join(f"{k} {v}" for k, v in r["safety_stops"].items()) or "-")
     console.print(table)

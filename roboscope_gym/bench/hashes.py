@@ -43,7 +43,8 @@ class _Stream:
 
     def add(self, *parts) -> None:
         for a in parts:
-            self._h.update(a if isinstance(a, bytes) else np.ascontiguousarray(np.asarray(a, dtype=np.float64)).tobytes())
+            self._h.update(a if isinstance(a, bytes)
+                           else np.ascontiguousarray(np.asarray(a, dtype=np.float64)).tobytes())
 
     def digest(self) -> str:
         return self._h.hexdigest()[:16]

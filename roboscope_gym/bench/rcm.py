@@ -156,7 +156,8 @@ def teleop_actions(seconds: float, rate_hz: float, seed: int = 0) -> np.ndarray:
     return out
 
 
-def run_teleop(controller: str, cfg: RoboScopeConfig = DEFAULT, seconds: float = 60.0, seed: int = 0, progress=None) -> Run:
+def run_teleop(controller: str, cfg: RoboScopeConfig = DEFAULT, seconds: float = 60.0, seed: int = 0,
+               progress=None) -> Run:
     system = RCMSystem(controller, cfg, guard=True)
     q0 = system.reset()
     sim = Twin(cfg)
@@ -260,7 +261,8 @@ def results_table(runs: list[Run]):
         table.add_column(col, justify="right")
     short = {"teleoperation": "teleop"}
     for shape, ref in PAPER_TABLE_II.items():
-        table.add_row("Table II", short.get(shape, shape), "a", _um(ref.get("tracking_max")), _um(ref.get("tracking_rmse")),
+        table.add_row("Table II", short.get(shape, shape), "a", _um(ref.get("tracking_max")),
+                      _um(ref.get("tracking_rmse")),
                       _um(ref["rcm_max"]), _um(ref["rcm_rmse"]), "")
     for r in runs:
         for kind in ("kinematic", "sim"):
@@ -287,7 +289,8 @@ def run_all(out_dir: Path, cfg: RoboScopeConfig = DEFAULT, teleop_seconds: float
                 task = bar.add_task(f"{ctl}: truncated {spec.shape}", total=None)
                 runs.append(run_path(ctl, spec, cfg, progress=lambda t=task: bar.advance(t)))
                 bar.update(task, visible=False)
-            task = bar.add_task(f"{ctl}: teleoperation {teleop_seconds:.0f} s", total=int(teleop_seconds * cfg.control.rate_hz))
+            task = bar.add_task(f"{ctl}: teleoperation {teleop_seconds:.0f} s",
+                                total=int(teleop_seconds * cfg.control.rate_hz))
             runs.append(run_teleop(ctl, cfg, teleop_seconds, progress=lambda t=task: bar.advance(t)))
             bar.update(task, visible=False)
 

@@ -46,7 +46,8 @@ def _q(xs, p) -> float:
 
 
 def summary(samples: dict[str, list[float]]) -> dict:
-    return {k: {"n": len(v), "median_ms": _q(v, 50), "p99_ms": _q(v, 99), "max_ms": float(max(v)) if v else float("nan")}
+    return {k: {"n": len(v), "median_ms": _q(v, 50), "p99_ms": _q(v, 99),
+                "max_ms": float(max(v)) if v else float("nan")}
             for k, v in samples.items()}
 
 
@@ -228,7 +229,8 @@ def run(out: Path, task: str = "peg_transfer", seconds: float = 20.0, press_s: f
         loop = rc.summary["episodes"][0]["loop"] if rc.summary and rc.summary["episodes"] else None
     res = {"client": client, "task": task, "seconds": r["wall_s"], "presses": r["presses"],
            "fps": r["frames"] / r["wall_s"], "image": [240, 320], "twin_fps": twin_fps,
-           "latency": summary(r["samples"]), "samples_ms": r["samples"], "console_errors": r["console_errors"], "loop": loop,
+           "latency": summary(r["samples"]), "samples_ms": r["samples"], "console_errors": r["console_errors"],
+           "loop": loop,
            "goal": {"fps": 25.0, "input_motion_ms": "10 ms (the paper's latency) + one round trip"}}
     rtt = res["latency"]["rtt"]["median_ms"]
     res["goal"]["input_motion_limit_ms"] = 10.0 + rtt
@@ -260,7 +262,8 @@ def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, client
 
     for r in results:
         lat, loop = r["latency"], r["loop"] or {}
-        t.add_row(r["client"], *(cell(lat, k) for k in ("input_motion", "input_rtt", "frame_age", "rtt")), f"{r['fps']:.1f}",
+        t.add_row(r["client"], *(cell(lat, k) for k in ("input_motion", "input_rtt", "frame_age", "rtt")),
+                  f"{r['fps']:.1f}",
                   f"{loop.get('overruns', '?')} of {loop.get('ticks', '?')}")
     console.print(t)
     for r in results:
@@ -271,7 +274,8 @@ def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, client
                       + ("[green]met[/]" if g["input_motion_met"] else "[red]not met[/]")
                       + f"; endoscope {r['fps']:.1f} fps (goal 25)"
                       + (f"; [red]console errors: {r['console_errors']}" if r["console_errors"] else ""))
-    console.print(f"wrote {out}/serve_latency_<client>.json and .png" + (", serve_console.png" if "browser" in clients else ""))
+    console.print(f"wrote {out}/serve_latency_<client>.json and .png"
+                  + (", serve_console.png" if "browser" in clients else ""))
     return results
 
 

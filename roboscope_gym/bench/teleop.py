@@ -111,7 +111,8 @@ def synthetic_run(env, seconds: float, on_frame=None, reset=None):
     return loop.stats
 
 
-def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h264", rate_hz: float | None = None) -> dict:
+def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h264",
+              rate_hz: float | None = None) -> dict:
     from roboscope_gym.dataset.writer import read_episode_info
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
@@ -154,7 +155,8 @@ def _frames_of(root: Path) -> np.ndarray:
 
     ds = open_dataset(root)
     n = min(len(ds), 250)
-    return np.stack([(ds[i]["observation.images.endoscope"].permute(1, 2, 0).numpy() * 255).astype(np.uint8) for i in range(n)])
+    return np.stack([(ds[i]["observation.images.endoscope"].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+                     for i in range(n)])
 
 
 def encode_cost(frames: np.ndarray, vcodec: str) -> dict:
@@ -172,10 +174,12 @@ def encode_cost(frames: np.ndarray, vcodec: str) -> dict:
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
     enc.close()
     shutil.rmtree(tmp, ignore_errors=True)
-    return {"frames": len(frames), "cpu_ms_per_frame": 1e3 * cpu / len(frames), "wall_ms_per_frame": 1e3 * wall / len(frames)}
+    return {"frames": len(frames), "cpu_ms_per_frame": 1e3 * cpu / len(frames),
+            "wall_ms_per_frame": 1e3 * wall / len(frames)}
 
 
-def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, rate_hz: float | None = None, console=None) -> dict:
+def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, rate_hz: float | None = None,
+            console=None) -> dict:
     from rich.console import Console
     from rich.table import Table
 
@@ -193,13 +197,16 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, ra
     for c in ("median", "p99", "max"):
         t.add_column(c, justify="right")
     L = lat["latency_ms"]
-    t.add_row(f"input -> joint command ({L['n']} key changes)", f"{L['median']:.2f}", f"{L['p99']:.2f}", f"{L['max']:.2f}")
-    t.add_row("loop jitter (no recording)", f"{lat['jitter_ms']['median']:.3f}", f"{lat['jitter_ms']['p99']:.3f}", f"{lat['jitter_ms']['max']:.3f}")
+    t.add_row(f"input -> joint command ({L['n']} key changes)", f"{L['median']:.2f}", f"{L['p99']:.2f}",
+              f"{L['max']:.2f}")
+    t.add_row("loop jitter (no recording)", f"{lat['jitter_ms']['median']:.3f}", f"{lat['jitter_ms']['p99']:.3f}",
+              f"{lat['jitter_ms']['max']:.3f}")
     t.add_row("tick compute (no recording)", f"{lat['tick_ms']['median']:.3f}", f"{lat['tick_ms']['p99']:.3f}", "")
     J = rec["loop"]["jitter_ms"]
     t.add_row("loop jitter while recording", f"{J['median']:.3f}", f"{J['p99']:.3f}", f"{J['max']:.3f}")
     F = rec["frame_interval_ms"]
-    t.add_row(f"frame interval while recording ({1e3 / DEFAULT.control.env_rate_hz:.0f} due)", f"{F['median']:.2f}", f"{F['p99']:.2f}", f"{F['max']:.2f}")
+    t.add_row(f"frame interval while recording ({1e3 / DEFAULT.control.env_rate_hz:.0f} due)", f"{F['median']:.2f}",
+              f"{F['p99']:.2f}", f"{F['max']:.2f}")
     console.print(t)
     console.print(f"period {lat['period_ms']:.0f} ms; latency bound: one period + tick compute. Recording: "
                   f"{rec['frames']} frames "

@@ -2,8 +2,8 @@
 
 Runs the keyboard-like teleoperation sequence of the RCM bench through `RCMSystem.tick` and times
 every tick; then times the parts on the same states: the targets, each controller step, the
-guard's arm kinematics, its collision query and its compiled rule passes. Medians and p99 of one run; the machine is shared, so compare
-figures from the same run only.
+guard's arm kinematics, its collision query and its compiled rule passes. Medians and p99 of one
+run; the machine is shared, so compare figures from the same run only.
 """
 
 from __future__ import annotations
@@ -55,7 +55,8 @@ def time_ticks(controller: str = DEFAULT_CONTROLLER, seconds: float = 30.0, cfg:
         for i, tgt in enumerate(system.targets):
             tgt.apply(a[5 * i : 5 * i + 5], system.speeds[i].value, system.dt)
         t1 = pc()
-        q_new = np.array([c.step(t.tip, t.roll, system.dt) for c, t in zip(system.controllers, system.targets, strict=True)])
+        q_new = np.array([c.step(t.tip, t.roll, system.dt)
+                          for c, t in zip(system.controllers, system.targets, strict=True)])
         t2 = pc()
         # the guard's parts on copies of its state (the compiled rules run as one pass each phase)
         prev, has, q = g._prev.copy(), g._has.copy(), q_new.copy()

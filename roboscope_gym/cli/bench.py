@@ -56,7 +56,8 @@ def rcm_cmd(
 @app.command("tick")
 def tick_cmd(
     out: Out = RESULTS,
-    seconds: Annotated[float, typer.Option(help="Seconds of teleoperation input to time (125 ticks per second).")] = 30.0,
+    seconds: Annotated[float,
+                       typer.Option(help="Seconds of teleoperation input to time (125 ticks per second).")] = 30.0,
 ) -> None:
     """Time one control tick for both arms (controller + safety guard) and its parts."""
     from roboscope_gym.bench import tick
@@ -119,7 +120,8 @@ def serve_cmd(
 
     with user_errors(ValueError, TimeoutError):
         out_dir(out)
-        serve.run_all(out, task=task, seconds=seconds, clients=tuple(client or ("browser", "python")), twin_fps=twin_fps)
+        serve.run_all(out, task=task, seconds=seconds, clients=tuple(client or ("browser", "python")),
+                      twin_fps=twin_fps)
 
 
 @app.command("env")
@@ -177,8 +179,10 @@ def assist_cmd(
     task: Task = "target_reach",
     policy: Annotated[str, typer.Option("--policy", "-p", help=ASSIST_POLICY_HELP)] = ...,
     subjects: Annotated[int, typer.Option(min=1, help="Synthetic subjects per skill level.")] = 10,
-    episodes: Annotated[int, typer.Option(min=1, help="Episodes per subject (seeded; the same in every condition).")] = 10,
-    level: Annotated[list[str], typer.Option("--level", help="Skill levels (repeat).")] = ["novice", "intermediate", "expert"],  # noqa: B006 - typer hands the command a new list on each call
+    episodes: Annotated[int, typer.Option(
+        min=1, help="Episodes per subject (seeded; the same in every condition).")] = 10,
+    level: Annotated[list[str], typer.Option(
+        "--level", help="Skill levels (repeat).")] = ["novice", "intermediate", "expert"],  # noqa: B006 - typer copies it
     authority: Authority = AUTHORITY,
     seed: Annotated[int, typer.Option(help="Seed of the subjects and episodes.")] = 0,
     out: Out = RESULTS,
@@ -209,8 +213,10 @@ def hashes_cmd(out: Out = RESULTS) -> None:
 @app.command("mjwarp")
 def mjwarp_cmd(
     out: Out = RESULTS,
-    device: Annotated[str, typer.Option(help="Warp device: cuda (a GPU) or cpu (Warp's CPU back end: slow, a check).")] = "cpu",
-    worlds: Annotated[list[int], typer.Option("--worlds", "-w", min=1, help="World counts to time (repeat).")] = [1, 8, 64],  # noqa: B006 - typer hands the command a new list on each call
+    device: Annotated[str, typer.Option(
+        help="Warp device: cuda (a GPU) or cpu (Warp's CPU back end: slow, a check).")] = "cpu",
+    worlds: Annotated[list[int], typer.Option(
+        "--worlds", "-w", min=1, help="World counts to time (repeat).")] = [1, 8, 64],  # noqa: B006 - typer copies it
     steps: Annotated[int, typer.Option(min=1, help="Batched steps to time per world count.")] = 20,
 ) -> None:
     """Physics only, batched: PegTransfer's model stepped as many worlds at once by MuJoCo Warp

@@ -38,7 +38,8 @@ def eval_cmd(
     policy: Annotated[str, typer.Option("--policy", "-p", help=POLICY_HELP)] = "expert",
     episodes: Episodes = 10,
     seed: Seed = 0,
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for a JSON of every episode (optional).")] = None,
+    out: Annotated[Path | None,
+                   typer.Option("--out", "-o", help="Folder for a JSON of every episode (optional).")] = None,
     task_kwargs: TaskKwargs = None,
     episode_time: Annotated[float | None, typer.Option(
         help="End each episode after this many seconds if it has not ended (default: the task's cut-off, which a "

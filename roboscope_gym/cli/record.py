@@ -152,11 +152,14 @@ def record_cmd(
                 raise UserError("--assist needs --assist-policy: a baseline's folder (a policies/ script's output) or "
                                 "'expert' (the scripted oracle)")
         cfg = SessionConfig(
-            task=task, root=root, episodes=episodes, device=device, repo_id=repo_id, cameras=tuple(dict.fromkeys(cameras)),
+            task=task, root=root, episodes=episodes, device=device, repo_id=repo_id,
+            cameras=tuple(dict.fromkeys(cameras)),
             trainee=trainee, seed=seed, realtime=person if realtime is None else realtime, backend=backend, rig=rig,
-            reset_time_s=(PERSON_RESET_S if person else SessionConfig.reset_time_s) if reset_time is None else reset_time,
+            reset_time_s=(PERSON_RESET_S if person else SessionConfig.reset_time_s) if reset_time is None
+            else reset_time,
             episode_time_s=episode_time, speed=speed, control_rate_hz=rate, vcodec=vcodec, resume=resume,
-            assistance=assistance, assist_policy=assist_policy, task_kwargs=checked_task_kwargs(task, task_kwargs) or None)
+            assistance=assistance, assist_policy=assist_policy,
+            task_kwargs=checked_task_kwargs(task, task_kwargs) or None)
         record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options)
 
 
@@ -260,7 +263,8 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
             raise ValueError(f"--ray records the scripted expert or a policy (--device expert or policy), "
                              f"not a person at --device {device}")
         if cfg.resume or twin:
-            raise ValueError("--ray records into a new dataset, headless: leave out " + ("--resume" if cfg.resume else "--twin"))
+            raise ValueError("--ray records into a new dataset, headless: leave out "
+                             + ("--resume" if cfg.resume else "--twin"))
         if device == "policy" and policy_path is None:
             raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")
     if cfg.resume:

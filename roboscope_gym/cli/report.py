@@ -15,7 +15,8 @@ from roboscope_gym.dataset.durability import RecordingError
 
 
 def report_cmd(
-    datasets: Annotated[list[Path], typer.Argument(help="Dataset folders that `roboscope record` wrote (one or more).")],
+    datasets: Annotated[list[Path],
+                        typer.Argument(help="Dataset folders that `roboscope record` wrote (one or more).")],
     trainee: Annotated[str | None, typer.Option("--trainee", help="Only this trainee's episodes.")] = None,
     task: TaskOfData = None,
     reference: Annotated[Path | None, typer.Option(

@@ -312,7 +312,8 @@ def port_cmd(
     shift = 1e3 * np.linalg.norm(res.point - np.array(a_rig.port))
     typer.echo(f"was {_mm(a_rig.port)}: moved by {shift:.2f} mm")
     if shift > 10.0:
-        typer.secho(f"warning: {shift:.0f} mm from the file's port: check arms.{arm}.base_pos and base_yaw", fg="yellow")
+        typer.secho(f"warning: {shift:.0f} mm from the file's port: check arms.{arm}.base_pos and base_yaw",
+                    fg="yellow")
     _write(rig, arm, {"port": res.point}, dry_run)
 
 
@@ -361,7 +362,8 @@ def payload_cmd(
             guide.result(f"payload = {1e3 * m:.1f} g, cog = {_mm(c)} (given)")
         else:
             try:
-                res = estimate_payload(a, guide, a_rig.tcp, n=orientations, restore=(a_rig.payload_mass, a_rig.payload_cog),
+                res = estimate_payload(a, guide, a_rig.tcp, n=orientations,
+                                       restore=(a_rig.payload_mass, a_rig.payload_cog),
                                        max_force_rms=max_force_rms, max_torque_rms=max_torque_rms, apply=not dry_run)
             except Refused as e:
                 if e.result is not None:

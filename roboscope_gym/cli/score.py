@@ -180,7 +180,8 @@ def reference(task: str, episodes: int, first_seed: int, out: Path | None, data:
     t = Table(title=f"expert reference: {task}")
     for c in ("episodes", "median time (s)", "proficiency (s)", "median raw score (s)", "source"):
         t.add_column(c)
-    t.add_row(str(ref.episodes), f"{ref.time_s:.1f}", f"{ref.proficiency_time_s:.1f}", f"{ref.raw_score:.1f}", ref.source)
+    t.add_row(str(ref.episodes), f"{ref.time_s:.1f}", f"{ref.proficiency_time_s:.1f}", f"{ref.raw_score:.1f}",
+              ref.source)
     console.print(t)
     console.print(f"wrote {path}")
     return {"path": str(path), "time_s": ref.time_s, "raw_score": ref.raw_score}

@@ -64,7 +64,8 @@ def serve_cmd(
     instructor), each with its own token; Ctrl-C saves the episode in progress and stops."""
     with user_errors(ServeError):  # a refused setting is refused at once, before any import
         cfg = ServeConfig(task=task, backend=checked_backend(backend), rig=rig, host=host, port=port,
-                          allow_remote=allow_remote, allow_origins=tuple(allow_origin or ()), root=root, trainee=trainee,
+                          allow_remote=allow_remote, allow_origins=tuple(allow_origin or ()), root=root,
+                          trainee=trainee,
                           episodes=episodes, seed=seed, episode_time_s=episode_time, control_rate_hz=rate,
                           twin_fps=twin_fps, resume=resume).checked()
     with user_errors(*recording_errors(), ServeError):

@@ -436,7 +436,8 @@ def _data_and_videos(root: Path, s: _Survey) -> None:
             rows = pq.ParquetFile(p).metadata.num_rows
         except Exception as e:  # noqa: BLE001 - missing, cut off or not parquet: all the same to the user
             raise RecordingError(f"{p}, the data of episode(s) {eps}, is missing or damaged ({e}); that is not what an "
-                                 "interrupted save leaves (the episodes were saved). Restore it from a backup") from None
+                                 "interrupted save leaves (the episodes were saved). Restore it from a "
+                                 "backup") from None
         want = sum(int(e["length"]) for e in s.episodes if int(e["episode_index"]) in eps)
         if rows != want:
             raise RecordingError(f"{p} holds {rows} frames where the episode table lists {want} (episodes {eps}); "
@@ -655,8 +656,10 @@ def _verify(root: Path, s: _Survey) -> int:
                     if missing:
                         raise KeyError(f"no frame for {missing}")
                 except Exception as err:
-                    files = [str(root / s.info["video_path"].format(video_key=k, chunk_index=e[f"videos/{k}/chunk_index"],
-                                                                   file_index=e[f"videos/{k}/file_index"])) for k in keys]
+                    files = [str(root / s.info["video_path"].format(video_key=k,
+                                                                    chunk_index=e[f"videos/{k}/chunk_index"],
+                                                                    file_index=e[f"videos/{k}/file_index"]))
+                             for k in keys]
                     why = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                     raise RecordingError(
                         f"episode {e['episode_index']} of {root} does not load: its frame {idx - first} failed to "

@@ -98,7 +98,8 @@ def task_event_feature(kind: str) -> str:
     return f"task_event.{kind}"
 
 
-def assessment_arrays(assess: dict, task_events: list[tuple[str, int]], kinds: tuple[str, ...]) -> dict[str, np.ndarray]:
+def assessment_arrays(assess: dict, task_events: list[tuple[str, int]],
+                      kinds: tuple[str, ...]) -> dict[str, np.ndarray]:
     """One step's ``info["assess"]`` and ``info["task_events"]`` as the recording's features."""
     out = {f"assess.{k}": np.asarray(assess[k], np.float32).reshape(shape) for k, shape in ASSESS_FEATURES.items()}
     counts = {k: np.zeros(len(TOOLS), np.uint8) for k in kinds}
@@ -123,7 +124,8 @@ def dataset_features(env, cameras: tuple[str, ...], assisted: bool = False) -> d
     h, w = env.image_size
     names = env.observation_names
     feats: dict[str, dict] = {
-        "observation.state": {"dtype": "float32", "shape": (len(names["agent_pos"]),), "names": list(names["agent_pos"])},
+        "observation.state": {"dtype": "float32", "shape": (len(names["agent_pos"]),),
+                              "names": list(names["agent_pos"])},
         "observation.environment_state": {"dtype": "float32", "shape": (len(names["environment_state"]),),
                                           "names": list(names["environment_state"])},
         "action": {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(ACTION_NAMES)},
@@ -138,18 +140,22 @@ def dataset_features(env, cameras: tuple[str, ...], assisted: bool = False) -> d
     for kind in env.task.event_kinds:
         feats[task_event_feature(kind)] = {"dtype": "uint8", "shape": (len(TOOLS),), "names": list(TOOLS)}
     for rule in env.runtime.safety_rules:
-        feats[safety_feature(rule, "level")] = {"dtype": "uint8", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
-        feats[safety_feature(rule, "value")] = {"dtype": "float32", "shape": (env.ticks_per_step, len(TOOLS)), "names": None}
+        feats[safety_feature(rule, "level")] = {"dtype": "uint8", "shape": (env.ticks_per_step, len(TOOLS)),
+                                                "names": None}
+        feats[safety_feature(rule, "value")] = {"dtype": "float32", "shape": (env.ticks_per_step, len(TOOLS)),
+                                                "names": None}
     if assisted:
         for name, (dtype, shape) in ASSIST_FEATURES.items():
-            feats[name] = {"dtype": dtype, "shape": shape, "names": list(ACTION_NAMES) if name.endswith("action") else None}
+            feats[name] = {"dtype": dtype, "shape": shape,
+                           "names": list(ACTION_NAMES) if name.endswith("action") else None}
     for cam in cameras:
         feats[f"observation.images.{cam}"] = {"dtype": "video", "shape": (h, w, 3),
                                               "names": ["height", "width", "channels"]}
     return feats
 
 
-def safety_arrays(events: list[SafetyEvent], rules: tuple[str, ...], first_tick: int, ticks: int) -> dict[str, np.ndarray]:
+def safety_arrays(events: list[SafetyEvent], rules: tuple[str, ...], first_tick: int,
+                  ticks: int) -> dict[str, np.ndarray]:
     """One step's events as the recording's safety features: per rule, the most severe level of
     each (tick, tool) and that event's value. An event on "both" tools fills both columns;
     events of a rule the env does not name raise (the features were fixed when the dataset was
@@ -319,7 +325,8 @@ class DemoWriter:
         try:
             self._encoder = RGBEncoderConfig(vcodec=vcodec)
         except (ValueError, RuntimeError) as e:
-            raise RecordingError(f"video codec {vcodec!r} cannot be used here: {e}; try --vcodec libsvtav1 or h264") from None
+            raise RecordingError(f"video codec {vcodec!r} cannot be used here: {e}; try --vcodec libsvtav1 or "
+                                 "h264") from None
         # the decoder for reading back: torchcodec where it loads, else PyAV (dataset/video.py)
         self._kw = dict(rgb_encoder=self._encoder, streaming_encoding=True, video_backend=video_backend())
         self.features = dataset_features(env, self.cameras, assisted)
@@ -409,7 +416,8 @@ class DemoWriter:
                     raise RecordingError(
                         f"could not save episode {k} to {self.root} ({durability.failure_text(e)}); "
                         + (f"the {n} episode(s) saved before are intact. " if recovered else
-                           f"the episodes saved before are intact once `roboscope recover --root {self.root}` has run. ")
+                           "the episodes saved before are intact once "
+                           f"`roboscope recover --root {self.root}` has run. ")
                         + f"{durability.failure_hint(e)}, then add more with --resume") from e
                 raise
             self.ds = self._reopen()

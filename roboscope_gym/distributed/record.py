@@ -59,7 +59,8 @@ class RecordWorker:
 
         if self.env is None:
             self.env = make_env(self.cfg)
-            self.dev = open_device(self.device, self.env, None, None if self.policy_path is None else Path(self.policy_path))
+            self.dev = open_device(self.device, self.env, None,
+                                   None if self.policy_path is None else Path(self.policy_path))
 
     def run(self, index: int, seed: int, attempt: int) -> dict:
         from roboscope_gym.recording.session import record_session

@@ -36,4 +36,5 @@ def make_env(task: str = "trajectory_tracking", **kwargs) -> gym.Env:
     return TimeLimit(env, env.max_episode_steps)
 
 
-__all__ = ["ENV_IDS", "OBS_TYPES", "BatchedVectorEnv", "GoalTimeLimit", "RoboScopeEnv", "RoboScopeGoalEnv", "make_batched_vector_env", "make_env"]
+__all__ = ["ENV_IDS", "OBS_TYPES", "BatchedVectorEnv", "GoalTimeLimit", "RoboScopeEnv", "RoboScopeGoalEnv",
+           "make_batched_vector_env", "make_env"]

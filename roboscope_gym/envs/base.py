@@ -61,7 +61,8 @@ def agent_pos_names(tools: tuple[int, ...] = (0, 1), velocities: bool = False) -
     arms = [ARM_NAMES[k] for k in tools]
     names = [*(f"{a}.{j}" for a in arms for j in JOINT_NAMES), *(f"{a}.jaw" for a in arms)]
     if velocities:
-        names += [*(f"{a}.{j}.vel" for a in arms for j in JOINT_NAMES), *(f"{a}.tip_vel.{c}" for a in arms for c in "xyz")]
+        names += [*(f"{a}.{j}.vel" for a in arms for j in JOINT_NAMES),
+                  *(f"{a}.tip_vel.{c}" for a in arms for c in "xyz")]
     return tuple(names)
 
 

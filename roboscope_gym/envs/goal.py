@@ -43,7 +43,8 @@ class RoboScopeGoalEnv(RoboScopeEnv):
         self.goal_obs_type = obs_type
         n = self.task.state_size()
         goal = spaces.Box(-np.inf, np.inf, (n,), np.float32)
-        parts = {"observation": spaces.Box(-np.inf, np.inf, (len(self.observation_names["agent_pos"]) + n,), np.float32),
+        parts = {"observation": spaces.Box(-np.inf, np.inf, (len(self.observation_names["agent_pos"]) + n,),
+                                           np.float32),
                  "achieved_goal": goal, "desired_goal": goal}
         if obs_type == "pixels":
             h, w = self.image_size

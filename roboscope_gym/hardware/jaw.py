@@ -144,7 +144,8 @@ def _import_dynamixel_sdk():
     try:
         import dynamixel_sdk
     except ImportError as e:
-        raise ImportError(f"the Dynamixel jaw driver needs dynamixel_sdk (ROBOTIS' DynamixelSDK): {INSTALL_HINT}") from e
+        raise ImportError("the Dynamixel jaw driver needs dynamixel_sdk (ROBOTIS' DynamixelSDK): "
+                          f"{INSTALL_HINT}") from e
     return dynamixel_sdk
 
 

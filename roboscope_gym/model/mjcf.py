@@ -219,11 +219,13 @@ def _defaults(cfg: RoboScopeConfig) -> str:
     <default class="jaw">
       <joint range="0 {t.jaw_open}" damping="0.002" armature="1e-5"/>
       <geom rgba="0.3 0.3 0.32 1"
-            friction="1.2 0.02 0.002" condim="6" solref="{cfg.sim.contact_timeconst} 1" solimp="0.95 0.99 0.001" group="1"/>
+            friction="1.2 0.02 0.002" condim="6" solref="{cfg.sim.contact_timeconst} 1" solimp="0.95 0.99 0.001"
+            group="1"/>
     </default>
     <default class="object">
-      <geom contype="{OBJECT_BIT}" conaffinity="{STATIC_BIT | sum(ARM_BITS) | sum(TOOL_BITS) | OBJECT_BIT}" friction="0.9 0.01 0.001"
-            condim="4" solref="{cfg.sim.contact_timeconst} 1" solimp="0.95 0.99 0.001" rgba="0.95 0.55 0.1 1" group="0"/>
+      <geom contype="{OBJECT_BIT}" conaffinity="{STATIC_BIT | sum(ARM_BITS) | sum(TOOL_BITS) | OBJECT_BIT}"
+            friction="0.9 0.01 0.001" condim="4" solref="{cfg.sim.contact_timeconst} 1" solimp="0.95 0.99 0.001"
+            rgba="0.95 0.55 0.1 1" group="0"/>
     </default>
     <default class="static">
       <geom contype="{STATIC_BIT}" conaffinity="{sum(ARM_BITS) | sum(TOOL_BITS) | OBJECT_BIT}" group="2"/>
@@ -433,7 +435,8 @@ def scene_xml(
     <camera name="overview" pos="{_v(ov_eye)}" xyaxes="{look_at_xyaxes(ov_eye, ov_tgt)}" fovy="50"/>
     <!-- the fisheye endoscope's source: a wide pinhole at the endoscope's pose, remapped through the
          lens by `roboscope_gym.model.cameras.FisheyeLens` (which sets its own frustum) -->
-    <camera name="endoscope_wide" pos="{_v(endo_eye)}" xyaxes="{look_at_xyaxes(endo_eye, endo_target)}" fovy="{WIDE_FOVY}"/>
+    <camera name="endoscope_wide" pos="{_v(endo_eye)}" xyaxes="{look_at_xyaxes(endo_eye, endo_target)}"
+            fovy="{WIDE_FOVY}"/>
     {"".join(arms)}
     {objects}
     {_box_look_xml(cfg)}

@@ -2,10 +2,11 @@
 
 The sim backend (`roboscope_gym.backends.sim`) is this twin alone; the ur backend mirrors the real
 arms' measured joints into one and predicts each command on it before it is sent; the ur_rtde
-stand-in plays the arms with one. Each control period the position target of every joint's servo moves linearly from the previous
-command to the new one over the period's physics steps (servoJ interpolates its targets likewise),
-with the command's joint velocity as feed-forward; model-based gravity compensation carries the
-links and the forceps (the payload set on the wrist, as in the paper).
+stand-in plays the arms with one. Each control period the position target of every joint's servo
+moves linearly from the previous command to the new one over the period's physics steps (servoJ
+interpolates its targets likewise), with the command's joint velocity as feed-forward; model-based
+gravity compensation carries the links and the forceps (the payload set on the wrist, as in the
+paper).
 """
 
 from __future__ import annotations

@@ -191,7 +191,8 @@ def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
     cams = [k.split(".")[-1] for k in features if k.startswith("observation.images.")]
     if cams:
         shape = features[f"observation.images.{cams[0]}"].shape
-        inner = RoboScopeEnv(task, obs_type="pixels_agent_pos", cameras=tuple(cams), image_size=(int(shape[1]), int(shape[2])),
+        inner = RoboScopeEnv(task, obs_type="pixels_agent_pos", cameras=tuple(cams),
+                             image_size=(int(shape[1]), int(shape[2])),
                              task_kwargs=task_kwargs or None)
     else:  # a state-based policy: no camera to render
         inner = RoboScopeEnv(task, obs_type="state", cameras=(), task_kwargs=task_kwargs or None)
@@ -229,7 +230,8 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
     table.add_column("value", justify="right")
     table.add_row("success rate", f"{res['success_rate']:.1%}")
     stops = sum(res["safety_stops"].values())
-    table.add_row("ended by a safety stop", f"{stops}" + (f" ({', '.join(f'{k} {n}' for k, n in res['safety_stops'].items())})" if stops else ""))
+    table.add_row("ended by a safety stop",
+                  f"{stops}" + (f" ({', '.join(f'{k} {n}' for k, n in res['safety_stops'].items())})" if stops else ""))
     for k, v in res["mean"].items():
         table.add_row(f"mean {k}", f"{v:.4g}")
     table.add_row("env steps / s", f"{res['steps_per_second']:.0f}")

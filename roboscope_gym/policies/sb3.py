@@ -322,7 +322,8 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
         nonlocal eval_time, eval_cpu
         t, c = time.perf_counter(), time.process_time()
         norm = env.normalize_obs if b.normalize else (lambda o: o)
-        rows = run_episodes(eval_env, lambda o: model.predict(norm(o), deterministic=True)[0], b.curve_episodes, EVAL_SEED)
+        rows = run_episodes(eval_env, lambda o: model.predict(norm(o), deterministic=True)[0], b.curve_episodes,
+                            EVAL_SEED)
         s = summarise(rows)
         curve.append({"steps": n_steps, "wall_s": t - t0 - eval_time, "cpu_s": c - c0 - eval_cpu,
                       "success_rate": s["success_rate"],
@@ -359,7 +360,8 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
             raise KeyboardInterrupt
         stop_asked = True
 
-    handled = [signal.SIGTERM] + ([signal.SIGINT] if signal.getsignal(signal.SIGINT) is signal.default_int_handler else [])
+    handled = [signal.SIGTERM] + ([signal.SIGINT] if signal.getsignal(signal.SIGINT) is signal.default_int_handler
+                                  else [])
     previous = {sig: signal.signal(sig, _stop) for sig in handled}
     try:
         model.learn(steps, callback=Curve(), progress_bar=progress, tb_log_name=b.name)
@@ -426,7 +428,8 @@ def plot_curve(curve: list[dict], path: Path, title: str, goal: str = "", metric
         label, threshold = CURVE_METRICS[metric]
         ax2.semilogy(steps, [1000 * p[metric] for p in curve], "s--", color="tab:orange", ms=3)
         ax2.axhline(1000 * threshold, color="tab:red", lw=0.8, ls=":")
-        ax2.text(steps[-1], 1000 * threshold, " success threshold", color="tab:red", fontsize=7, va="bottom", ha="right")
+        ax2.text(steps[-1], 1000 * threshold, " success threshold", color="tab:red", fontsize=7, va="bottom",
+                 ha="right")
         ax2.set_ylim(bottom=500 * threshold)
         ax2.set_ylabel(label, color="tab:orange")
     ax.set_title(title + (f"\n{goal}" if goal else ""), fontsize=9)

@@ -67,7 +67,8 @@ class RCMSystem:
         self.targets = [ToolTarget(p, cfg) for p in self.ports]
         if rules and not guard:
             raise ValueError("safety rules were given but the guard is off (guard=False): nothing would run them")
-        self.guard = (SafetyGuard(self.kin, self.ports, cfg, rules=default_rules(self.kin, cfg, collisions) + list(rules))
+        self.guard = (SafetyGuard(self.kin, self.ports, cfg,
+                                  rules=default_rules(self.kin, cfg, collisions) + list(rules))
                       if guard else None)
         #: the rules on the measured state (`observe`), on whenever the command guard is
         self.measured = MeasuredGuard(self.kin, self.ports, cfg) if guard else None
@@ -153,7 +154,8 @@ class RCMSystem:
 
     def _target_event(self, i: int) -> SafetyEvent:
         where = ", ".join(sorted(set(self.targets[i].clipped)))
-        return SafetyEvent(TARGET_RULE, self.arms[i], "clip", 0.0, 0.0, f"tip target kept inside the {where} limit", self.ticks)
+        return SafetyEvent(TARGET_RULE, self.arms[i], "clip", 0.0, 0.0, f"tip target kept inside the {where} limit",
+                           self.ticks)
 
     def track(self, tips: np.ndarray, rolls: np.ndarray | None = None) -> TickResult:
         """One control period toward given tip targets (2 x 3, world, m) and rolls (2,, rad):

@@ -122,7 +122,8 @@ class ToolTarget:
 
     def _note(self, flags: int) -> None:
         if flags:
-            for bit, what in ((kernels.CLIP_WORKSPACE, "workspace"), (kernels.CLIP_TILT, "tilt"), (kernels.CLIP_INSERTION, "insertion")):
+            for bit, what in ((kernels.CLIP_WORKSPACE, "workspace"), (kernels.CLIP_TILT, "tilt"),
+                              (kernels.CLIP_INSERTION, "insertion")):
                 if flags & bit:
                     self.clipped.append(what)
 

@@ -78,8 +78,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                    on_frame: Callable[[int, int, Frame], None] | None = None,
                    on_episode: Callable[[EpisodeInfo], None] | None = None) -> dict:
     """Record `cfg.episodes` episodes; returns a summary. `window` (optional) has
-    ``show(images, overlay)``, and ``show_scorecard(images, card)`` to show the scorecard; `on_frame(episode, frame_index, frame)` and `on_episode(info)` are
-    progress hooks."""
+    ``show(images, overlay)``, and ``show_scorecard(images, card)`` to show the scorecard;
+    `on_frame(episode, frame_index, frame)` and `on_episode(info)` are progress hooks."""
     env = env or make_env(cfg)
     assisted = cfg.assistance is not None
     if assisted:
@@ -187,7 +187,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     # (as soon as they are there: what the trainee sees is not delayed by the saving),
                     # save the frame before this one
                     renders.submit(frames, f.scene)
-                    pending = [lambda f=f, key=frames: _pick_up(renders, key, f), *draw, lambda row=row: writer.add(row)]
+                    pending = [lambda f=f, key=frames: _pick_up(renders, key, f), *draw,
+                               lambda row=row: writer.add(row)]
                 else:
                     writer.add(row)
                     pending = draw

@@ -45,7 +45,8 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
     subjects = make_subjects(subjects_per_level, seed, levels)
     root = Path(root)
     check_destination(root)
-    base = SessionConfig(task=task, root=root, episodes=episodes_per_subject, device="synthetic", cameras=tuple(cameras),
+    base = SessionConfig(task=task, root=root, episodes=episodes_per_subject, device="synthetic",
+                         cameras=tuple(cameras),
                          image_size=image_size, realtime=False, reset_time_s=0.0, episode_time_s=episode_time_s,
                          vcodec=vcodec, task_kwargs=task_kwargs)
     env = make_env(base)
@@ -73,7 +74,8 @@ def generate_dataset(task: str, root: Path, subjects_per_level: int, episodes_pe
                        "duration_s": info.duration_s, "end_reason": info.end_reason,
                        "path_length_m": sum(path_length_m(p[:, a]) for a in (0, 1)) if len(p) > 1 else 0.0,
                        # the smoothness of the busier tool's tip speed (SPARC: nearer 0 is smoother)
-                       "sparc": float(sparc(max(speeds, key=lambda s: float(np.sum(s))), env.dt)) if speeds else math.nan,
+                       "sparc": float(sparc(max(speeds, key=lambda s: float(np.sum(s))), env.dt)) if speeds
+                       else math.nan,
                        "ldlj": float(ldlj(max(speeds, key=lambda s: float(np.sum(s))), env.dt)) if speeds else math.nan,
                        "tremor_mm_s": band_rms(p, env.dt) if len(p) > 8 else math.nan,
                        # the task's own event counts (its spec's metrics) where its metrics report them

@@ -178,7 +178,8 @@ class Hub:
         if self.device.driver == page.id:
             self.device.drop(page.id, f"the {page.role}'s connection dropped")
             self._drive(None)
-            self.notice_all(f"the {page.role}'s connection dropped: both tools stopped", roles=("supervisor", "operator"))
+            self.notice_all(f"the {page.role}'s connection dropped: both tools stopped",
+                            roles=("supervisor", "operator"))
         if page.id == self.operator:
             self.operator = None
         if page.id == self.supervisor_lock:
@@ -419,4 +420,5 @@ class RemoteWindow:
             self.hub.from_thread(self.hub.set_scorecard, {
                 "type": "scorecard", "lines": [[text, list(color)] for text, color in card.lines()],
                 "assessment": card.assessment()})
-        self.hub.from_thread(self.hub.set_overlay, {**self.hub.overlay, "status": "episode over: scorecard"}, "scorecard")
+        self.hub.from_thread(self.hub.set_overlay, {**self.hub.overlay, "status": "episode over: scorecard"},
+                             "scorecard")

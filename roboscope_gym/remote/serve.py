@@ -86,7 +86,8 @@ class RemoteConsole:
 
         return uvicorn.Config(
             self._app(), ws="websockets-sansio", ws_max_size=4 * P.MAX_MESSAGE_BYTES, ws_ping_interval=5.0,
-            ws_ping_timeout=5.0, ws_per_message_deflate=False, log_level="warning", server_header=False, date_header=False,
+            ws_ping_timeout=5.0, ws_per_message_deflate=False, log_level="warning", server_header=False,
+            date_header=False,
             limit_concurrency=64, timeout_graceful_shutdown=2, proxy_headers=True, forwarded_allow_ips="127.0.0.1",
             lifespan="on")
 

@@ -70,7 +70,8 @@ def study(seeds: int = 20, touches=(4, 5, 6), port_touches: int = 3, orientation
                              residual_max=max(resid))
         if port_err:
             out["port"] = dict(_stats(port_err), runs=len(port_err), touches=port_touches, tcp_touches=n,
-                               true_tcp=_stats(port_err_true), refused=port_refused[0], refused_true_tcp=port_refused[1])
+                               true_tcp=_stats(port_err_true), refused=port_refused[0],
+                               refused_true_tcp=port_refused[1])
     mass, cog, refused = [], [], 0
     for k, arm in enumerate(ARM_NAMES):
         for seed in range(seeds):
@@ -82,7 +83,8 @@ def study(seeds: int = 20, touches=(4, 5, 6), port_touches: int = 3, orientation
                 p = e.result
             mass.append(abs(p.mass / a.true_mass - 1.0))
             cog.append(np.linalg.norm(p.cog - a.true_cog))
-    out["payload"] = dict(mass=_stats(mass), cog=_stats(cog), refused=refused, runs=len(mass), orientations=orientations)
+    out["payload"] = dict(mass=_stats(mass), cog=_stats(cog), refused=refused, runs=len(mass),
+                          orientations=orientations)
     return out
 
 

@@ -509,7 +509,8 @@ def check_tcp(res: TcpResult, max_residual: float = TCP_MAX_RESIDUAL, min_condit
         raise Refused(
             f"the tip lies {1e3 * off:.1f} mm off the flange axis (tcp {np.round(1e3 * res.tcp, 2).tolist()} mm; the "
             "twin's "
-            f"forceps lie on it, at most {1e3 * TCP_OFF_AXIS_TOL:.0f} mm): check the shaft's mount and run it again", res)
+            f"forceps lie on it, at most {1e3 * TCP_OFF_AXIS_TOL:.0f} mm): check the shaft's mount and run it again",
+            res)
     if not 0.1 <= res.tcp[2] <= 0.5:
         raise Refused(f"the tip lies {1e3 * res.tcp[2]:.1f} mm along the flange axis: a forceps' tip lies 100 to 500 "
                       "mm "
@@ -606,6 +607,10 @@ def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return math.acos(float(np.clip((np.trace(Ra.T @ Rb) - 1.0) / 2.0, -1.0, 1.0)))
 
 
+#: the guide's words for every payload orientation after the first
+ANOTHER_ORIENTATION = "another way (tilt it 45-90 degrees toward a new side, roll the wrist)"
+
+
 def estimate_payload(arm: RigArm, guide: Guide, tcp, n: int = 6, restore: tuple[float, Any] | None = None,
                      max_force_rms: float = PAYLOAD_MAX_FORCE_RMS, max_torque_rms: float = PAYLOAD_MAX_TORQUE_RMS,
                      min_condition: float = PAYLOAD_MIN_CONDITION, g: float = G, apply: bool = True,
@@ -632,7 +637,7 @@ def estimate_payload(arm: RigArm, guide: Guide, tcp, n: int = 6, restore: tuple[
             arm.freedrive(True)
             freedrive = True
             guide.step(f"Orientation {i + 1}/{n}: in freedrive, turn the wrist so the tool points "
-                       f"{'straight down' if i == 0 else 'another way (tilt it 45-90 degrees toward a new side, roll the wrist)'}, "
+                       f"{'straight down' if i == 0 else ANOTHER_ORIENTATION}, "
                        "in the air, touching nothing; hold it there.", Action("orient", i))
             arm.freedrive(False)
             freedrive = False

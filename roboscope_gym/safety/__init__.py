@@ -8,4 +8,5 @@ the guard runs the default rules and any a user passes (`RoboScopeEnv(safety_rul
 from roboscope_gym.safety.base import LEVEL_CODE, LEVELS, WATCHDOG_RULE, GuardContext, SafetyEvent, SafetyRule
 from roboscope_gym.safety.guard import GuardResult, SafetyGuard
 
-__all__ = ["LEVELS", "LEVEL_CODE", "WATCHDOG_RULE", "GuardContext", "GuardResult", "SafetyEvent", "SafetyGuard", "SafetyRule"]
+__all__ = ["LEVELS", "LEVEL_CODE", "WATCHDOG_RULE", "GuardContext", "GuardResult", "SafetyEvent", "SafetyGuard",
+           "SafetyRule"]

@@ -111,14 +111,16 @@ class SafetyGuard:
                 raise TypeError(f"a safety rule must be a SafetyRule (see roboscope_gym.safety.base); got {r!r}")
         names = [r.name for r in self.rules]
         if len(set(names)) != len(names):
-            raise ValueError(f"safety rules must have distinct names (their events are told apart by name); got {names}")
+            raise ValueError("safety rules must have distinct names (their events are told apart by name); "
+                             f"got {names}")
         n_arms = len(self.names)
         self.box_lo, self.box_hi = cfg.box.workspace_lo, cfg.box.workspace_hi
         #: per arm, the metrics the compiled rules read (`kernels.M_*`); `arms[i].row` is row i
         self.metrics = np.zeros((n_arms, kernels.M_SIZE))
         self.metrics[:, kernels.M_DIST] = np.inf
         self.metrics[:, kernels.M_G1 : kernels.M_G2 + 1] = -1
-        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i]) for i, (k, p) in enumerate(zip(kinematics, ports, strict=True))]
+        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i])
+                     for i, (k, p) in enumerate(zip(kinematics, ports, strict=True))]
         self._geometry = np.concatenate([a.geometry(self.box_lo, self.box_hi) for a in self.arms])
         self._R = np.zeros((n_arms, 3, 3))
         self._p = np.zeros((n_arms, 3))
@@ -134,7 +136,8 @@ class SafetyGuard:
         self._has = np.zeros((len(self._compiled), n_arms), dtype=np.bool_)
         self._events = np.zeros((max(1, len(self._compiled) * n_arms), E_SIZE))
         self._flags = np.zeros(n_arms, dtype=np.int64)
-        self._accept = np.array([(r.code, slot[id(r)]) for r in self._compiled if r.remembers], dtype=np.int64).reshape(-1, 2)
+        self._accept = np.array([(r.code, slot[id(r)]) for r in self._compiled if r.remembers],
+                                dtype=np.int64).reshape(-1, 2)
         self._python = [r for r in self.rules if not _compiled(r)]
         tagged = [(slot.get(id(r), -1), r) for r in self.rules]
         self._clip_steps = _steps([t for t in tagged if t[1].clips])

@@ -279,7 +279,8 @@ def measured_pass(prog, P, M, q, q_cmd, force, hold, ev, n, flags):
     return n
 
 
-library_patches.numba_cache_depends_on((measured_pass,), [__file__, base.__file__, kernels.__file__, joint_limit.__file__])
+library_patches.numba_cache_depends_on((measured_pass,),
+                                       [__file__, base.__file__, kernels.__file__, joint_limit.__file__])
 
 
 def default_measured_rules(kinematics: list[ArmKinematics]) -> list[MeasuredRule]:
@@ -312,7 +313,8 @@ class MeasuredGuard:
         self.names = tuple(k.arm for k in kinematics)
         n_arms = len(self.names)
         self.metrics = np.zeros((n_arms, kernels.M_SIZE))
-        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i]) for i, (k, p) in enumerate(zip(kinematics, ports, strict=True))]
+        self.arms = [ArmCheck(k.arm, k, np.asarray(p, float), self.metrics[i])
+                     for i, (k, p) in enumerate(zip(kinematics, ports, strict=True))]
         self.rules = default_measured_rules(kinematics) if rules is None else list(rules)
         self.box_lo, self.box_hi = cfg.box.workspace_lo, cfg.box.workspace_hi
         self._geometry = np.concatenate([a.geometry(self.box_lo, self.box_hi) for a in self.arms])

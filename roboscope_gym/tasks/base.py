@@ -92,7 +92,8 @@ class Task(ABC):
         """Report a task event of `kind` (one of `event_kinds`) by tool `arm` (0 left, 1 right)
         in this step; `take_events` hands them over."""
         if kind not in self.event_kinds:
-            raise ValueError(f"{type(self).__name__} has no task event {kind!r}; its kinds are {list(self.event_kinds)}")
+            raise ValueError(f"{type(self).__name__} has no task event {kind!r}; its kinds are "
+                             f"{list(self.event_kinds)}")
         self.__dict__.setdefault("_pending_events", []).append((kind, int(arm)))
 
     def take_events(self) -> list[tuple[str, int]]:

@@ -149,7 +149,8 @@ def check_spec(spec: TaskSpec) -> None:
     ns, _, rest = spec.gym_id.rpartition("/")
     env, _, version = rest.rpartition("-v")
     if not (ns and env and version.isdigit()):
-        raise ValueError(f"{where}: gym_id {spec.gym_id!r} must be 'Namespace/Name-vN' (e.g. 'RoboScope/NeedlePass-v0')")
+        raise ValueError(f"{where}: gym_id {spec.gym_id!r} must be 'Namespace/Name-vN' "
+                         "(e.g. 'RoboScope/NeedlePass-v0')")
     for attr in ("task", "expert", "extra_penalties", "scorecard_lines", "report_section"):
         ref = getattr(spec, attr)
         if ref is not None and (not isinstance(ref, str) or ref.count(":") != 1 or not all(ref.partition(":")[::2])):

@@ -106,7 +106,8 @@ class RoboScopeEnvConfig(EnvConfig):
         self.cameras = list(self.cameras)
         if not self.cameras:
             raise ValueError("env.cameras needs at least one camera: lerobot-eval's videos are the first camera's")
-        if self.episode_length is not None and (isinstance(self.episode_length, bool) or not isinstance(self.episode_length, int)
+        if self.episode_length is not None and (isinstance(self.episode_length, bool)
+                                                or not isinstance(self.episode_length, int)
                                                 or self.episode_length < 1):
             raise ValueError(f"env.episode_length must be a whole number of steps > 0 (or null: the task's cut-off), "
                              f"got {self.episode_length!r}")
@@ -144,7 +145,8 @@ class RoboScopeEnvConfig(EnvConfig):
                 kind = FeatureType.ENV if key == "environment_state" else FeatureType.STATE
                 features[key] = PolicyFeature(type=kind, shape=tuple(space.shape))
                 # preprocess_observation's names; any other vector key passes through as observation.<key>
-                features_map[key] = {"agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}.get(key, f"{OBS_STR}.{key}")
+                named = {"agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
+                features_map[key] = named.get(key, f"{OBS_STR}.{key}")
         self.features, self.features_map = features, features_map
 
     @property

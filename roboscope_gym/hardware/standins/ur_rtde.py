@@ -447,7 +447,8 @@ class RTDEControlInterface:
             w, a = self._w, self._arm
             deadline = w.now() + 60.0
             w.sleep_until(w.now() + w.period)
-            while (a.move is not None or any(i[1] == self._k and i[2] == "moveJ" for i in w._inbox)) and w.now() < deadline:
+            while (a.move is not None
+                   or any(i[1] == self._k and i[2] == "moveJ" for i in w._inbox)) and w.now() < deadline:
                 if not self._live():
                     return False
                 w.sleep_until(w.now() + w.period)
@@ -547,7 +548,8 @@ class RTDEReceiveInterface:
     def __init__(self, world: StandInWorld, hostname: str, frequency: float = -1.0, variables: list = [],  # noqa: B006 (ur_rtde's signature; never mutated)
                  verbose: bool = False, use_upper_range_registers: bool = False, rt_priority: int = 0):
         world.advance()
-        if hostname not in world.answering or hostname not in world.ips or not world.arms[world.ips.index(hostname)].link_up:
+        if (hostname not in world.answering or hostname not in world.ips
+                or not world.arms[world.ips.index(hostname)].link_up):
             raise _refused(hostname)
         self._w, self._k = world, world.ips.index(hostname)
         self._connected = True

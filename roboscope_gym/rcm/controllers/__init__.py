@@ -6,4 +6,5 @@ from roboscope_gym.rcm.controllers.paper import PaperController
 
 DEFAULT_CONTROLLER = ClosedLoopController.name
 
-__all__ = ["DEFAULT_CONTROLLER", "ArmController", "ClosedLoopController", "PaperController", "controller_names", "make_controller"]
+__all__ = ["DEFAULT_CONTROLLER", "ArmController", "ClosedLoopController", "PaperController", "controller_names",
+           "make_controller"]

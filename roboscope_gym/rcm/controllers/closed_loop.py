@@ -60,7 +60,8 @@ class ClosedLoopController(ArmController):
         J, R, p = self.kin.flange_jacobian(q)
         return kernels.closed_loop_task(J, R, p, self.port, self.kin.tip_offset, tip, roll)
 
-    def _solve(self, q: np.ndarray, A: np.ndarray, e: np.ndarray, taken: np.ndarray, rcm_only: bool, first: bool) -> np.ndarray:
+    def _solve(self, q: np.ndarray, A: np.ndarray, e: np.ndarray, taken: np.ndarray, rcm_only: bool,
+               first: bool) -> np.ndarray:
         """One iteration: joint step toward the targets within every limit (`kernels.closed_loop_solve`);
         a bounded QP when no scaling of the tracking part fits them."""
         dq, status, lam, lo, hi = kernels.closed_loop_solve(

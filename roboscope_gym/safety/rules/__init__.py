@@ -10,4 +10,5 @@ from roboscope_gym.safety.rules.reach import ReachRule
 from roboscope_gym.safety.rules.singularity import SingularityRule
 from roboscope_gym.safety.rules.tilt import TiltRule
 
-__all__ = ["CollisionRule", "ConfigurationRule", "FiniteRule", "JointLimitRule", "JointSpeedRule", "RCMRule", "ReachRule", "SingularityRule", "TiltRule"]
+__all__ = ["CollisionRule", "ConfigurationRule", "FiniteRule", "JointLimitRule", "JointSpeedRule", "RCMRule",
+           "ReachRule", "SingularityRule", "TiltRule"]

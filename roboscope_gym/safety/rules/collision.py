@@ -132,7 +132,8 @@ class CollisionRule(CompiledRule):
         """Per arm, for joints q (n_arms x 6): the smallest distance (m) to anything it must not
         touch (inf beyond the warn distance), and that pair (geom, geom, distance)."""
         best, pairs = self.nearest(q)
-        return best.copy(), [None if g1 < 0 else (int(g1), int(g2), float(dd)) for (g1, g2), dd in zip(pairs, best, strict=True)]
+        return best.copy(), [None if g1 < 0 else (int(g1), int(g2), float(dd))
+                             for (g1, g2), dd in zip(pairs, best, strict=True)]
 
     def params(self, cfg, n_arms):
         return np.array([cfg.safety.collision_warn, cfg.safety.collision_stop])

@@ -11,7 +11,8 @@ FACTORS = ("shoulder", "elbow", "wrist")
 @njit(cache=True)
 def _signs(row):
     """Bit k set: factor k (shoulder, elbow, wrist) is positive."""
-    return (1 if row[kernels.M_F] > 0 else 0) | (2 if row[kernels.M_F + 1] > 0 else 0) | (4 if row[kernels.M_F + 2] > 0 else 0)
+    return ((1 if row[kernels.M_F] > 0 else 0) | (2 if row[kernels.M_F + 1] > 0 else 0)
+            | (4 if row[kernels.M_F + 2] > 0 else 0))
 
 
 @njit(cache=True)

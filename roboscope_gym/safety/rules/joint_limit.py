@@ -58,7 +58,8 @@ class JointLimitRule(CompiledRule):
         self.lower, self.upper = lower, upper  # (n_arms, 6) rad
 
     def params(self, cfg, n_arms):
-        return np.r_[cfg.safety.joint_limit_margin, np.asarray(self.lower, float).ravel(), np.asarray(self.upper, float).ravel()]
+        return np.r_[cfg.safety.joint_limit_margin, np.asarray(self.lower, float).ravel(),
+                     np.asarray(self.upper, float).ravel()]
 
     def message(self, level, value, limit, i0, i1, x):
         if level == STOP:

@@ -250,7 +250,8 @@ class PegTransferExpert:
             # the way it stays higher than the pegs and objects it passes over)
             low = top + RING_THICK / 2 + 0.003
             self.phase = "carry to peg"
-            yield from self._move(view, {r: lambda low=low: over(low), **idle}, {r: closed, **jaws_g}, tol=0.0004, lead=(r,))
+            yield from self._move(view, {r: lambda low=low: over(low), **idle}, {r: closed, **jaws_g}, tol=0.0004,
+                                  lead=(r,))
             self.phase = "settle"
             for _ in range(100):  # let the object stop swinging over the peg before going down
                 centred = np.linalg.norm(t.position(view, k)[:2] - t.pegs[dst]) < 0.0007

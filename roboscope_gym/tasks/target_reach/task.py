@@ -66,7 +66,8 @@ class TargetReach(Task):
         d = np.linalg.norm(np.asarray(achieved) - np.asarray(desired), axis=-1)
         if self.reward_type == "dense":
             return (-d / 0.05).astype(np.float32)
-        return -(~(d <= self.success_radius)).astype(np.float32)  # a NaN distance is a miss: d > r would call it a success
+        # a NaN distance is a miss: d > r would call it a success
+        return -(~(d <= self.success_radius)).astype(np.float32)
 
     def success(self, view: TaskView) -> bool:
         return float(np.linalg.norm(view.tool_tip(0) - self.goal)) <= self.success_radius

@@ -90,7 +90,8 @@ class TargetTouch(Task):
 
     def reset(self, view: TaskView, rng: np.random.Generator) -> None:
         box = view.cfg.box
-        self.targets = np.array([sample_in_cone(rng, box, view.port(self.arm_of(k)), (0.0005, 0.0005), inward=0.04, across=0.02)
+        self.targets = np.array([sample_in_cone(rng, box, view.port(self.arm_of(k)), (0.0005, 0.0005), inward=0.04,
+                                                across=0.02)
                                  for k in range(self.n)])
         self.active = 0
         self.peak_force = 0.0

@@ -76,7 +76,8 @@ def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     ckpt = path if isinstance(path, Checkpoint) else load_checkpoint(path, device)
     cfg, policy, pre, post = ckpt.cfg, ckpt.policy, ckpt.preprocessor, ckpt.postprocessor
     wants = set(cfg.input_features)
-    missing = [k.split(".")[-1] for k in wants if k.startswith("observation.images.") and k.split(".")[-1] not in env.cameras]
+    missing = [k.split(".")[-1] for k in wants if k.startswith("observation.images.")
+               and k.split(".")[-1] not in env.cameras]
     if missing:
         raise DeviceUnavailable(f"the policy needs camera(s) {missing} that this session does not render; add --camera")
 

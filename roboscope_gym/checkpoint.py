@@ -148,8 +148,7 @@ def check_weights(path: Path) -> Path:
     pickles = sorted(p.name for p in path.iterdir() if p.suffix.lower() in PICKLE_SUFFIXES)
     if pickles:
         raise CheckpointError(f"{path}: the weights are {', '.join(pickles)}, a pickle format, which can run code when "
-                              "it "
-                              f"is loaded; only {WEIGHTS} (safetensors, tensors only, as lerobot-train writes) is "
+                              f"it is loaded; only {WEIGHTS} (safetensors, tensors only, as lerobot-train writes) is "
                               "loaded: convert the weights with a copy of the model you trust")
     raise CheckpointError(f"{path} has no {WEIGHTS}: give the pretrained_model folder lerobot-train wrote "
                           "(.../checkpoints/<step>/pretrained_model)")

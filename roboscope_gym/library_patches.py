@@ -133,7 +133,7 @@ def lerobot_disarm(ds) -> None:
         meta._metadata_buffer.clear()
     for owner in (writer, meta):
         pq_writer = getattr(owner, "_pq_writer", None)
-        if pq_writer is not None:
+        if owner is not None and pq_writer is not None:
             with contextlib.suppress(Exception):
                 pq_writer.close()
             owner._pq_writer = None

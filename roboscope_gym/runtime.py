@@ -147,7 +147,7 @@ class TrainerRuntime:
     def _take(self, out: TickOutcome) -> None:
         if out.events:
             self.events.extend(out.events)
-        if out.port_sq is not None:
+        if out.port_sq is not None and out.other_sq is not None:  # the two come together
             np.maximum(self.force_peak[0], out.port_sq, out=self.force_peak[0])
             np.maximum(self.force_peak[1], out.other_sq, out=self.force_peak[1])
         if out.stop is not None and self._stop is None:

@@ -116,9 +116,8 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
     if missing:
         raise AssessmentError(
             f"{root} has no {', '.join(missing)}: it was recorded before the recorder stored what the skill metrics "
-            "need "
-            "(tool tips, forces, RCM errors). Record it again with this version of `roboscope record`; replaying it "
-            "cannot recover the forces")
+            "need (tool tips, forces, RCM errors). Record it again with this version of `roboscope record`; replaying "
+            "it cannot recover the forces")
     lines = {int(m["episode_index"]): m for m in read_episode_info(root)}
     if not lines:
         raise AssessmentError(f"{root} holds no saved episode (meta/roboscope_episodes.jsonl is empty)")

@@ -344,8 +344,9 @@ def episode_metrics(ep: Episode) -> dict[str, float]:
         if grasp is not None and fail is not None:
             out[f"grasp_attempts.{tool}"] = float(grasp[:, k].sum() + fail[:, k].sum())
             out[f"failed_grasps.{tool}"] = float(fail[:, k].sum())
-    out["bimanual_correlation"] = bimanual_correlation(*speeds)
-    out["bimanual_moving_fraction"] = moving_fraction(*speeds)
+    left, right = speeds
+    out["bimanual_correlation"] = bimanual_correlation(left, right)
+    out["bimanual_moving_fraction"] = moving_fraction(left, right)
     spec = REGISTRY.get(ep.task)
     counted = {kind: m.name for kind, m in spec.events.items()} if spec is not None else {}
     for kind, counts in ep.task_events.items():

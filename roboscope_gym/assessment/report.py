@@ -159,15 +159,15 @@ def _references(tasks: list[str], reference) -> tuple[dict[str, Reference | None
 
             try:
                 task = json.loads(p.read_text()).get("task")
-            except (ValueError, OSError, AttributeError) as e:
-                raise AssessmentError(f"--reference {p} is not a reference JSON ({e}); give one that "
+            except (ValueError, OSError, AttributeError) as err:
+                raise AssessmentError(f"--reference {p} is not a reference JSON ({err}); give one that "
                                       "`roboscope score reference` wrote, or a dataset of expert recordings") from None
             if not isinstance(task, str):
                 raise AssessmentError(f"--reference {p} names no task: it is not a reference JSON")
             try:
                 given[task] = load_reference(task, p)
-            except (TypeError, ValueError, KeyError) as e:
-                raise AssessmentError(f"--reference {p} is not a reference JSON ({e})") from None
+            except (TypeError, ValueError, KeyError) as err:
+                raise AssessmentError(f"--reference {p} is not a reference JSON ({err})") from None
         elif p.is_dir():
             eps = [e for e in _read([p], None, None) if e.task in tasks]
             by_task = defaultdict(list)
@@ -182,16 +182,17 @@ def _references(tasks: list[str], reference) -> tuple[dict[str, Reference | None
         if not set(given) & set(tasks):
             raise AssessmentError(f"--reference {p} is of {', '.join(sorted(given)) or 'no task'}; the episodes are "
                                   f"of {', '.join(tasks)}")
-    refs, notes = {}, {}
+    refs: dict[str, Reference | None] = {}
+    notes: dict[str, str] = {}
     for t in tasks:
         if t in given:
             refs[t] = given[t]
             continue
         try:
             refs[t] = load_reference(t)
-        except AssessmentError as e:
+        except AssessmentError as err:
             refs[t] = None
-            notes[t] = str(e)
+            notes[t] = str(err)
     return refs, notes
 
 
@@ -232,8 +233,8 @@ def build_report(roots, trainee: str | None = None, task: str | None = None, ref
     if task is not None:
         try:
             task = resolve_task_name(task)
-        except ValueError as e:
-            raise AssessmentError(f"--task: {e}") from None
+        except ValueError as err:
+            raise AssessmentError(f"--task: {err}") from None
     if scorer is not None and isinstance(scorer, (str, Path)):
         scorer = load_scorer_at(scorer)
     seen, unique = set(), []
@@ -261,7 +262,8 @@ def build_report(roots, trainee: str | None = None, task: str | None = None, ref
                 raise AssessmentError(f"episode {e.index} of {e.source} has {e.frames} frame(s): an empty or truncated "
                                       "episode; record it again, or leave it out with --trainee/--task") from None
             raw, pen = raw_score(e, m)
-            s = score_episode(e, refs[t], m) if refs[t] is not None else None
+            ref = refs[t]
+            s = score_episode(e, ref, m) if ref is not None else None
             attempts.append(Attempt(ep=e, number=k, metrics=m, raw=raw, penalties=pen, score=s, verdict=v))
         out.append(Group(trainee=who, task=t, attempts=attempts, ref=refs[t], ref_note=notes.get(t, "")))
     card = dict(getattr(scorer, "card", None) or {}) if scorer is not None else None
@@ -570,8 +572,7 @@ def _reference_html(task: str, ref: Reference | None, note: str, short: bool = F
                 f'{_e(task)} ({_e(ref.source)}) is software, not surgeons: scripted experts know every pose exactly '
                 'and '
                 'drive at the speed limit. Read the bands and the proficiency time as this trainer\'s first figures, '
-                'to '
-                'be replaced by ones measured on expert surgeons.</p>')
+                'to be replaced by ones measured on expert surgeons.</p>')
     return out
 
 
@@ -749,8 +750,7 @@ def render_html(rep: Report) -> str:
          '<b>Normalised</b> = raw / the reference\'s median raw score × 100 (100 = the expert reference). Metric '
          'bands: '
          'the reference episodes\' 10th to 90th percentile; <i>better</i> / <i>worse</i> say which side of the band, '
-         'in '
-         'the metric\'s own direction.</p>'),
+         'in the metric\'s own direction.</p>'),
         _class_html(rep), *(_group_html(g) for g in rep.groups)])
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
@@ -788,10 +788,8 @@ def text_tables(rep: Report):
 
     scorer = rep.scorer_card is not None
     t = Table(title="Trainees (score: normalised %, or raw s where there is no reference)")
-    for name, kw in (("trainee", {}), ("task", {}), ("tries", dict(justify="right")),
-                     ("passed", dict(justify="right")), ("best", dict(justify="right")),
-                     ("latest", dict(justify="right")), ("time / prof.", dict(justify="right"))):
-        t.add_column(name, no_wrap=True, **kw)
+    for name in ("trainee", "task", "tries", "passed", "best", "latest", "time / prof."):
+        t.add_column(name, no_wrap=True, justify="left" if name in ("trainee", "task") else "right")
     if scorer:
         t.add_column("scorer (latest)")
     for g in rep.groups:

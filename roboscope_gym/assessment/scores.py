@@ -172,9 +172,8 @@ def score_episode(ep: Episode, ref: Reference, m: dict[str, float] | None = None
         raise AssessmentError(
             f"episode {ep.key} was recorded with the task options {ep.task_kwargs or 'the defaults'}, the {ep.task} "
             f"reference with {ref.task_kwargs or 'the defaults'}: their times do not compare. Make a reference with "
-            "the "
-            f"episode's options (`roboscope score reference --task {ep.task} --task-kwargs '...' --out ref.json`) and "
-            "give it with --reference")
+            f"the episode's options (`roboscope score reference --task {ep.task} --task-kwargs '...' --out ref.json`) "
+            "and give it with --reference")
     m = m if m is not None else episode_metrics(ep)
     raw, pen = raw_score(ep, m)
     norm = 100.0 * raw / ref.raw_score if ref.raw_score > 0 else float("nan")
@@ -217,7 +216,8 @@ def reference_from_episodes(episodes: list[Episode], source: str, synthetic: boo
             bands[k] = (float(lo), float(hi))
             medians[k] = float(np.median(vals))
     times = np.array([e.duration_s for e in ok])
-    bands["completion_time_s"] = tuple(float(x) for x in np.percentile(times, [10, 90]))
+    lo, hi = np.percentile(times, [10, 90])
+    bands["completion_time_s"] = (float(lo), float(hi))
     return Reference(task=ok[0].task, source=source, episodes=len(ok), time_s=float(np.median(times)),
                      raw_score=float(np.median(raws)), bands=bands, medians=medians,
                      seeds=[int(e.seed) for e in ok if e.seed is not None], synthetic=synthetic,

@@ -263,11 +263,12 @@ class SyntheticTrainee:
         self._detour = self._detour_ou / math.sqrt(2.0)
         self._pause_left = 0
         self._push = np.zeros(2)
-        self._grasp_prev = np.zeros(2)  # the expert's last grasp command
-        self._grasp_out = np.zeros(2)  # what was sent
+        self._grasp_prev: np.ndarray = np.zeros(2)  # the expert's last grasp command
+        self._grasp_out: np.ndarray = np.zeros(2)  # what was sent
         self._late = [0, 0]  # steps the close is still held back
-        self._slip = [None, None]  # (steps until the slip, steps it lasts)
-        self._drop = [None, None]  # tip travel (m) with the jaws closed before they open, or None
+        self._slip: list[tuple[int, int] | None] = [None, None]  # (steps until the slip, steps it lasts)
+        # tip travel (m) with the jaws closed before they open, or None
+        self._drop: list[float | None] = [None, None]
         self._drop_open = [0, 0]
         self._tips = [np.asarray(view.tool_tip(t), dtype=float) for t in (0, 1)]
         self.events: list[tuple[int, str, int]] = []  # (step, what, arm): what the trainee did
@@ -349,8 +350,8 @@ class SyntheticTrainee:
             if self._late[t] > 0:
                 self._late[t] -= 1
                 out[t] = min(self._grasp_out[t], 0.0)  # the command before the close, held on
-            elif self._slip[t] is not None:
-                wait, last = self._slip[t]
+            elif (slip := self._slip[t]) is not None:
+                wait, last = slip
                 if wait > 0:
                     self._slip[t] = (wait - 1, last)
                 elif last > 0:
@@ -361,9 +362,10 @@ class SyntheticTrainee:
             if self._drop_open[t] > 0:
                 self._drop_open[t] -= 1
                 out[t] = -1.0
-            elif self._drop[t] is not None and g[t] > 0:
-                self._drop[t] -= float(np.linalg.norm(tips[t] - self._tips[t]))  # carrying: closed and moving
-                if self._drop[t] <= 0:
+            elif (drop := self._drop[t]) is not None and g[t] > 0:
+                # carrying: closed and moving
+                self._drop[t] = drop = drop - float(np.linalg.norm(tips[t] - self._tips[t]))
+                if drop <= 0:
                     self._drop[t] = None
                     self._drop_open[t] = self._steps(0.5)
                     out[t] = -1.0

@@ -62,6 +62,8 @@ class Backend(Protocol):
     #: the MuJoCo twin: the simulation itself, or the model the real arms are mirrored into
     twin: Twin
 
+    def __init__(self, twin: Twin, cfg: RoboScopeConfig, rig, objects_xml: str) -> None: ...
+
     @classmethod
     def configure(cls, cfg: RoboScopeConfig, rig, control_rate_hz: float | None) -> tuple[RoboScopeConfig, object]:
         """(cfg, rig) this backend runs: `rig` (a path or a `roboscope_gym.rig.Rig`) checked and loaded,

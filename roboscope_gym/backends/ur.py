@@ -252,7 +252,7 @@ class UrBackend:
         gap = np.abs(twin.arm_q() - state.q) - 2.0 * np.maximum(self._cmd_step, self._cmd_step_before)
         self.divergence = float(max(gap.max(), 0.0))
         if self.divergence > self.settings.divergence_rad:
-            k, j = np.unravel_index(int(np.argmax(gap)), gap.shape)
+            k, j = (int(i) for i in np.unravel_index(int(np.argmax(gap)), gap.shape))
             return self._stopped(system, HardwareError(
                 "divergence", f"the {ARM_NAMES[k]} arm's joint {JOINT_NAMES[j]} is {gap[k, j]:.4f} rad from where the "
                 f"twin predicted (at most {self.settings.divergence_rad:g} rad: divergence_rad in the rig file); both "
@@ -463,6 +463,8 @@ class UrBackend:
     @property
     def last_sent(self) -> np.ndarray:
         """The joints last sent (2 x 6; after a reset, where the arms are): holding them holds still."""
+        if self._q_sent is None:
+            raise RuntimeError("the ur backend has sent nothing yet: reset it first")
         return self._q_sent.copy()
 
     def stop(self) -> None:
@@ -489,14 +491,12 @@ class UrBackend:
             if bits & _ESTOP_BITS:
                 raise HardwareError("emergency_stop", f"the {arm} UR3 is emergency-stopped ({', '.join(names)}); both "
                                     "tools stopped. Find out why it was pressed; release the button, then power the "
-                                    "arm "
-                                    "on and release its brakes on the teach pendant.", arm)
+                                    "arm on and release its brakes on the teach pendant.", arm)
             if bits & (1 << 2):
                 raise HardwareError("protective_stop", f"the {arm} UR3 is in a protective stop; both tools stopped. "
                                                        "Look "
                                     "at what it hit or which limit it met (the teach pendant says), clear it, then "
-                                    "unlock "
-                                    "the protective stop on the teach pendant.", arm)
+                                    "unlock the protective stop on the teach pendant.", arm)
             raise HardwareError("safety", f"the {arm} UR3 reports {', '.join(names)} (safety status bits {bits:#x}); "
                                 "both tools stopped. Read the teach pendant's message and clear it there.", arm)
         mode = int(r.getRobotMode())
@@ -517,8 +517,7 @@ class UrBackend:
                                     f"delivers (at most {1e3 * self.settings.stale_s:.0f} ms: stale_s in the rig "
                                     "file); "
                                     "both tools stopped. The link stalls, drops packets or slowed down: check the "
-                                    "cable "
-                                    "and that nothing else loads the network or this computer.", arm)
+                                    "cable and that nothing else loads the network or this computer.", arm)
 
     def _diagnose(self, k: int, what: str) -> HardwareError:
         """Why arm `k` refused a command: its status, or the refusal itself."""
@@ -530,8 +529,7 @@ class UrBackend:
         running = self.ctrl[k].isProgramRunning()
         return HardwareError("script_stopped" if not running else "refused",
                              f"{what} on the {arm} UR3" + ("" if running else " (its control script is not running: "
-                                                                              "the "
-                             "controller's watchdog stopped it, or another program took over)") + "; both tools "
+                             "the controller's watchdog stopped it, or another program took over)") + "; both tools "
                                                                                                   "stopped.",
                              arm)
 
@@ -582,12 +580,10 @@ class UrBackend:
             for _ in range(3):
                 if r.isEmergencyStopped():
                     guide.step(f"The {arm.name} UR3 is emergency-stopped: find out why, release the e-stop button, "
-                               "then "
-                               "power the arm on and release its brakes on the teach pendant. Confirm when done.")
+                               "then power the arm on and release its brakes on the teach pendant. Confirm when done.")
                 elif r.isProtectiveStopped():
                     guide.step(f"The {arm.name} UR3 is in a protective stop: look at what it hit, clear the workspace, "
-                               "then "
-                               "unlock the protective stop on the teach pendant. Confirm when done.")
+                               "then unlock the protective stop on the teach pendant. Confirm when done.")
                 else:
                     break
                 # the pendant's action reaches the RTDE state within a few periods: wait for it

@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -26,6 +27,9 @@ import numpy as np
 import roboscope_gym  # noqa: F401
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
+
+if TYPE_CHECKING:
+    from roboscope_gym.envs.base import RoboScopeEnv
 
 CONDITIONS = ("off", "shared", "haptic", "ghost")
 #: the figures compared, from `episode_metrics` (lower is better for all but success)
@@ -47,7 +51,7 @@ def run_episode(env, trainee, assistant, mode: str, seed: int) -> dict[str, floa
     from roboscope_gym.assessment.metrics import episode_metrics
     from roboscope_gym.policies.assist import ghost_response, hand_response
 
-    base = env.unwrapped
+    base = cast("RoboScopeEnv", env.unwrapped)
     env.reset(seed=seed)
     assistant.set(assistant.settings.with_mode(mode))
     assistant.reset()
@@ -110,9 +114,10 @@ def bench_assistance(task: str, policy: str, levels: tuple[str, ...], subjects: 
 
     task = resolve_task_name(task)
     env = gym.make(REGISTRY[task].gym_id)
-    base = env.unwrapped
+    base = cast("RoboScopeEnv", env.unwrapped)
     assistant = Assistant(base, load_policy(policy, task), Assistance(authority=authority))
-    result = {"task": task, "env_id": REGISTRY[task].gym_id, "policy": str(policy), "authority": authority,
+    result: dict[str, Any] = {"task": task, "env_id": REGISTRY[task].gym_id, "policy": str(policy),
+                              "authority": authority,
               "subjects_per_level": subjects, "episodes_per_subject": episodes_per_subject, "seed": seed,
               "settings": {k: v for k, v in vars(assistant.settings).items() if k != "mode"}, "levels": {}}
     t0 = time.perf_counter()
@@ -150,7 +155,8 @@ def plot(result: dict, path: Path) -> None:
     colours = {"off": "0.6", "shared": "tab:blue", "haptic": "tab:orange", "ghost": "tab:green"}
     for ax, k in zip(axes, figs, strict=True):
         for j, c in enumerate(conds):
-            ms, err = [], [[], []]
+            ms: list[float] = []
+            err: list[list[float]] = [[], []]
             for lv in levels:
                 e = result["levels"][lv]["summary"][c][k]
                 scale = 100.0 if k == "success" else 1.0

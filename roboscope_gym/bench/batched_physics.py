@@ -16,11 +16,15 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
+
+if TYPE_CHECKING:
+    from roboscope_gym.envs.base import RoboScopeEnv
 
 
 class MissingMujocoWarp(RuntimeError):
@@ -47,7 +51,7 @@ def peg_transfer_model(seed: int = 0):
 
     env = gym.make("RoboScope/PegTransfer-v1")
     env.reset(seed=seed)
-    u = env.unwrapped
+    u = cast("RoboScopeEnv", env.unwrapped)
     m = u.model
     d = mujoco.MjData(m)
     mujoco.mj_copyData(d, m, u.data)

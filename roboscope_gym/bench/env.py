@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +24,10 @@ from roboscope_gym.config import DEFAULT
 from roboscope_gym.envs.vector import DEFAULT_SPIN_S, SpinWorker
 from roboscope_gym.serialize import write_json
 
-PIXELS = {"obs_type": "pixels_agent_pos", "cameras": ("endoscope",), "image_size": (240, 320)}
+if TYPE_CHECKING:
+    from roboscope_gym.envs.base import RoboScopeEnv
+
+PIXELS: dict[str, Any] = {"obs_type": "pixels_agent_pos", "cameras": ("endoscope",), "image_size": (240, 320)}
 
 
 def _actions(n: int) -> np.ndarray:
@@ -58,7 +62,7 @@ def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
     of the ratios of 100-step chunks (their 10th and 90th percentiles beside it), which this
     machine's drifting speed moves far less than it moves steps/s."""
     env = gym.make(env_id, **kwargs)
-    u = env.unwrapped
+    u = cast("RoboScopeEnv", env.unwrapped)
     policy, restart = _driver(env, actions)
     obs, _ = env.reset(seed=0)
     restart()
@@ -78,8 +82,9 @@ def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
 
     twin, system = u.twin, u.runtime.system
     physics, tick, obs_fn = twin.physics_step, system.tick, u.observation
-    twin.physics_step, system.tick, u.observation = (timed(physics, "physics"), timed(tick, "control"),
-                                                     timed(obs_fn, "observation"))
+    # the timers wrap the bound methods for the run (and are taken off after it)
+    twin.physics_step, system.tick, u.observation = (  # type: ignore[method-assign]
+        timed(physics, "physics"), timed(tick, "control"), timed(obs_fn, "observation"))
     t_policy = 0.0
     chunk, chunk_rates, chunk_ratios, c_policy, c_phys = 100, [], [], 0.0, 0.0
     t0 = c0 = time.perf_counter()
@@ -99,7 +104,7 @@ def _single(env_id: str, steps: int, actions: str = "expert", **kwargs) -> dict:
             chunk_ratios.append((now - c0 - c_policy) / (timers["physics"] - c_phys))
             c0, c_policy, c_phys = now, 0.0, timers["physics"]
     total = time.perf_counter() - t0 - t_policy
-    twin.physics_step, system.tick, u.observation = physics, tick, obs_fn
+    twin.physics_step, system.tick, u.observation = physics, tick, obs_fn  # type: ignore[method-assign]
     env.close()
     phys, ctl, ren = timers["physics"], timers["control"], timers["observation"]
     return {
@@ -131,7 +136,7 @@ def tick_budget(env_id: str = "RoboScope/PegTransfer-v1", steps: int = 600, acti
     untimed step (`_single`); "the rest" is the step's time outside every part (the Python of the
     command path between them, Gymnasium's wrappers)."""
     env = gym.make(env_id)
-    u = env.unwrapped
+    u = cast("RoboScopeEnv", env.unwrapped)
     s = u.runtime.system
     policy, restart = _driver(env, actions)
     acc = dict.fromkeys(TICK_PARTS[:-1], 0.0)
@@ -346,16 +351,16 @@ def _scaling(env_id: str, steps: int, rounds: int = 15, **kwargs) -> dict:
         e.reset(seed=0)
         for a in batches[name][:20]:  # warm up: renderers made, caches filled
             e.step(a)
-    rates = {name: [] for name, *_ in SCALING_CONFIGS}
+    rates: dict[str, list[float]] = {name: [] for name, *_ in SCALING_CONFIGS}
     load = [os.getloadavg()[0]]
     for r in range(rounds):
         names = list(rates)
         names = names[r % len(names):] + names[:r % len(names)]
         for name in names:
             if name == "free_2x4":  # each worker steps its 4 envs one after the other, one message a round
-                e = envs["batched_2x4"]
+                batched = cast(BatchedVectorEnv, envs["batched_2x4"])
                 t0 = time.perf_counter()
-                done = sum(e.map_envs(_free_run, acts[20:20 + steps // 8]))
+                done = sum(batched.map_envs(_free_run, acts[20:20 + steps // 8]))
                 rates[name].append(done / (time.perf_counter() - t0))
                 continue
             e = envs[name]
@@ -368,7 +373,7 @@ def _scaling(env_id: str, steps: int, rounds: int = 15, **kwargs) -> dict:
     for e in envs.values():
         e.close()
     one = np.array(rates["one_process"])
-    out = {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "rounds": rounds,
+    out: dict[str, Any] = {"env": env_id, "kwargs": {k: str(v) for k, v in kwargs.items()}, "rounds": rounds,
            "env_steps_per_round": steps, "load_average_1min": [round(x, 2) for x in load], "configs": {}}
     for name, label, workers, per in SCALING_CONFIGS:
         x = np.array(rates[name])
@@ -518,15 +523,13 @@ def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, 
         console.print(f"async vector env, 2 workers ({worker}), {main.split('/')[1]} "
                       f"{vec['kwargs'].get('obs_type', 'state')}: "
                       f"{vec['steps_per_s']:.0f} steps/s = {vec['speedup_vs_one_process']:.2f} x one process (median "
-                      "of "
-                      f"{vec['rounds']} alternating rounds: "
+                      f"of {vec['rounds']} alternating rounds: "
                       f"{', '.join(f'{r:.2f}' for r in vec['speedup_per_round'])}); "
                       f"a vector step {p['vector_step']:.2f} ms = slower worker's step {p['slower_worker_step']:.2f} + "
                       f"exchange {p['exchange']:.2f} (the faster worker idles {p['faster_worker_idle']:.2f})")
     console.print(f"one process, {main.split('/')[1]}: a step takes {idle['step_ms_awake']:.2f} ms back to back and "
                   f"{idle['step_ms_after_sleep']:.2f} ms after a {idle['gap_ms']:.1f} ms sleep ({idle['ratio']:.2f} "
-                  "x): "
-                  "what a vector worker pays for waiting on the exchange")
+                  "x): what a vector worker pays for waiting on the exchange")
     for sc in scaling:
         obs = sc["kwargs"].get("obs_type", "state")
         parts = [f"{c['label']}: {c['steps_per_s']:.0f} env steps/s "

@@ -14,6 +14,7 @@ from __future__ import annotations
 import platform
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +58,8 @@ def stress(task: str, actions: np.ndarray, seed: int = 0) -> dict:
     upper = np.array([k.upper for k in rt.system.kin])
     limit = env.cfg.safety.force_limit
     env.reset(seed=seed)
-    out = {"task": task, "steps": len(actions), "ticks": 0, "rcm_max_m": 0.0, "joint_past_limit_max_rad": -np.inf,
+    out: dict[str, Any] = {"task": task, "steps": len(actions), "ticks": 0, "rcm_max_m": 0.0,
+                           "joint_past_limit_max_rad": -np.inf,
            "force_max_N": 0.0, "ticks_over_force_limit": 0, "unreported_over_limit": 0, "episodes_ended": 0,
            "safety_stops": {}, "measured_events": {}}
     for t, a in enumerate(actions):
@@ -142,8 +144,7 @@ def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, 
     console.print(f"worst: shaft {summary['rcm_max_m'] * 1e3:.2f} mm off its port (goal <= {RCM_GOAL * 1e3:.1f}), "
                   f"{_joints(summary['joint_past_limit_max_rad'])}, "
                   f"force {summary['force_max_N']:.1f} N; {summary['ticks_over_force_limit']} of {summary['ticks']} "
-                  "ticks "
-                  f"over the {s.force_limit:.0f} N limit, {summary['unreported_over_limit']} of them unreported. "
+                  f"ticks over the {s.force_limit:.0f} N limit, {summary['unreported_over_limit']} of them unreported. "
                   f"Goals {'met' if summary['met'] else 'NOT met'}.")
     data = {"steps": steps, "seed": seed, "machine": platform.platform(), "summary": summary, "runs": results}
     write_json(out / "guard.json", stamp(data))

@@ -24,15 +24,20 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import gymnasium as gym
 import numpy as np
 
 from roboscope_gym.bench.rcm import teleop_actions
+from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.rcm.system import RCMSystem
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY
 from roboscope_gym.teleop.devices.policy import expert_device
+
+if TYPE_CHECKING:
+    from roboscope_gym.envs.base import RoboScopeEnv
 
 
 class _Stream:
@@ -69,7 +74,7 @@ def _make(env_id: str, **kwargs) -> gym.Env:
 
 def expert_stream(env_id: str, steps: int) -> str:
     env = _make(env_id, obs_type="state")
-    u = env.unwrapped
+    u = cast("RoboScopeEnv", env.unwrapped)
     dev = expert_device(u)
     obs, info = env.reset(seed=7)
     dev.reset()
@@ -87,8 +92,8 @@ def expert_stream(env_id: str, steps: int) -> str:
 
 def random_stream(env_id: str, steps: int = 300) -> str:
     env = _make(env_id, obs_type="state")
-    n = env.action_space.shape[0]
-    u = env.unwrapped
+    n = ACTION_DIM
+    u = cast("RoboScopeEnv", env.unwrapped)
     rng = np.random.default_rng(3)
     env.reset(seed=3)
     h = _Stream()
@@ -103,7 +108,7 @@ def random_stream(env_id: str, steps: int = 300) -> str:
 
 def pixel_stream(env_id: str) -> str:
     env = gym.make(env_id, cameras=("endoscope", "overview"))
-    u = env.unwrapped
+    u = cast("RoboScopeEnv", env.unwrapped)
     dev = expert_device(u)
     obs, _ = env.reset(seed=5)
     dev.reset()

@@ -13,9 +13,13 @@ from __future__ import annotations
 import statistics
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
+
+if TYPE_CHECKING:
+    from roboscope_gym.envs.base import RoboScopeEnv
 
 
 def _timed(fn) -> dict:
@@ -44,7 +48,7 @@ def run_all(out_dir: Path, task: str = "target_touch", episodes: int = 8, rounds
     console = console or Console()
     task = resolve_task_name(task)
     env = gym.make(REGISTRY[task].gym_id)
-    dt = env.unwrapped.dt
+    dt = cast("RoboScopeEnv", env.unwrapped).dt
     env.close()
     ray = import_ray()
     t = time.perf_counter()
@@ -82,7 +86,8 @@ def run_all(out_dir: Path, task: str = "target_touch", episodes: int = 8, rounds
         values = [x[key] for x in runs[c] if x[key] is not None]
         return statistics.median(values) if values else None
 
-    summary = {c: {k: median(c, k) for k in ("wall_s", "episodes_per_s", "steady_episodes_per_s",
+    summary: dict[str,
+                  dict[str, Any]] = {c: {k: median(c, k) for k in ("wall_s", "episodes_per_s", "steady_episodes_per_s",
                                                   "env_steps_per_s", "steady_env_steps_per_s")} for c in configs}
     base = summary["one process"]
     for c in configs:

@@ -92,7 +92,7 @@ def _sim_measure(sim: Twin) -> tuple[np.ndarray, np.ndarray]:
 
 def _run(system: RCMSystem, sim: Twin, n: int, step, progress=None) -> dict[str, np.ndarray]:
     """Drive system and sim for n ticks; `step(k)` returns the TickResult of tick k."""
-    out = {k: [] for k in ("tip_a", "rcm_a", "tip_b", "rcm_b")}
+    out: dict[str, list] = {k: [] for k in ("tip_a", "rcm_a", "tip_b", "rcm_b")}
     stops = 0
     for k in range(n):
         res = step(k)
@@ -208,9 +208,10 @@ def plot(runs: list[Run], path: Path) -> None:
         for r in paths:
             if r.path != shape:
                 continue
-            t = np.arange(len(r.rcm_kinematic)) * DEFAULT.control.dt
-            ax2.semilogy(t, np.maximum(r.rcm_kinematic[:, 0], 1e-12) * 1e3, lw=1, label=f"{r.controller} (a) kinematic")
-            ax2.semilogy(t, np.maximum(r.rcm_sim[:, 0], 1e-12) * 1e3, lw=1, label=f"{r.controller} (b) sim")
+            ts = np.arange(len(r.rcm_kinematic)) * DEFAULT.control.dt
+            ax2.semilogy(ts, np.maximum(r.rcm_kinematic[:, 0], 1e-12) * 1e3, lw=1,
+                         label=f"{r.controller} (a) kinematic")
+            ax2.semilogy(ts, np.maximum(r.rcm_sim[:, 0], 1e-12) * 1e3, lw=1, label=f"{r.controller} (b) sim")
         ax2.axhline(PAPER_TABLE_II[shape]["rcm_max"], color="k", ls=":", label="paper Table II max")
         ax2.set_xlabel("time on path (s)")
         ax2.set_ylabel("RCM error, left tool (mm)")
@@ -220,8 +221,8 @@ def plot(runs: list[Run], path: Path) -> None:
         for r in runs:
             if r.path == "teleoperation":
                 err = getattr(r, f"rcm_{kind}").max(axis=1)
-                t = np.arange(len(err)) * DEFAULT.control.dt
-                ax.semilogy(t, np.maximum(err, 1e-12) * 1e3, lw=0.8, label=f"{r.controller}")
+                ts = np.arange(len(err)) * DEFAULT.control.dt
+                ax.semilogy(ts, np.maximum(err, 1e-12) * 1e3, lw=0.8, label=f"{r.controller}")
         ax.axhline(PAPER_TABLE_II["teleoperation"]["rcm_max"], color="k", ls=":", label="paper teleop max")
         ax.set_title(f"random teleoperation: RCM error {'(b) sim' if kind == 'sim' else '(a) kinematic'}, both tools")
         ax.set_xlabel("time (s)")

@@ -28,6 +28,7 @@ import json
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -121,11 +122,11 @@ def run_python(rc, seconds: float, press_s: float, warmup_s: float) -> dict:
     def now_ms() -> float:  # the client's clock: ms since it started, as the page's performance.now()
         return 1e3 * (time.perf_counter() - t_origin)
 
-    samples = {"input_motion": [], "input_rtt": [], "frame_age": [], "rtt": []}
+    samples: dict[str, list[float]] = {"input_motion": [], "input_rtt": [], "frame_age": [], "rtt": []}
     pings: list[tuple[float, float]] = []
     pending: dict[int, float] = {}
     frames = [0]
-    state = {"offset": None, "phase": None, "measure": False}
+    state: dict[str, Any] = {"offset": None, "phase": None, "measure": False}
     lock = threading.Lock()
     with connect(url, origin=rc.base_url, max_size=2**24) as ws:
         stop = threading.Event()
@@ -174,8 +175,8 @@ def run_python(rc, seconds: float, press_s: float, warmup_s: float) -> dict:
                 time.sleep(0.025)
 
         threads = [threading.Thread(target=reader, daemon=True), threading.Thread(target=beat, daemon=True)]
-        for t in threads:
-            t.start()
+        for th in threads:
+            th.start()
         for phase in ("ready", "running"):
             t_end = time.monotonic() + 120
             while state.get("phase") != phase:
@@ -202,8 +203,8 @@ def run_python(rc, seconds: float, press_s: float, warmup_s: float) -> dict:
         wall = time.perf_counter() - t0
         time.sleep(0.3)
         stop.set()
-        for t in threads:
-            t.join(2.0)
+        for th in threads:
+            th.join(2.0)
     return {"samples": samples, "frames": frames[0], "wall_s": wall, "presses": i, "console_errors": []}
 
 
@@ -269,8 +270,7 @@ def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, client
     for r in results:
         g = r["goal"]
         console.print(f"{r['client']}: key-down to motion median {r['latency']['input_motion']['median_ms']:.1f} ms "
-                      "against "
-                      f"10 ms + one round trip = {g['input_motion_limit_ms']:.1f} ms: "
+                      f"against 10 ms + one round trip = {g['input_motion_limit_ms']:.1f} ms: "
                       + ("[green]met[/]" if g["input_motion_met"] else "[red]not met[/]")
                       + f"; endoscope {r['fps']:.1f} fps (goal 25)"
                       + (f"; [red]console errors: {r['console_errors']}" if r["console_errors"] else ""))

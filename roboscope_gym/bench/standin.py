@@ -36,8 +36,8 @@ def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -
         stops[key] = stops.get(key, 0) + 1
 
     def on_frame(f):
-        # the ur backend's twin's prediction against the arms (the sim backend's twin is the arms)
-        divergence.append(env.runtime.backend.divergence if backend == "ur" else 0.0)
+        # the ur backend's twin's prediction against the arms (the sim backend's twin is the arms: none)
+        divergence.append(getattr(env.runtime.backend, "divergence", 0.0))
         if "hardware_stop" in f.info:
             count(f"hardware: {f.info['hardware_stop']['reason']}")
         elif "safety_stop" in f.info:

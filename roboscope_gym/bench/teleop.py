@@ -36,7 +36,7 @@ class SyntheticKeys(InputDevice):
         self.mean_gap_s = mean_gap_s
         self.rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
-        self._action = np.zeros(10)
+        self._action: np.ndarray = np.zeros(10)
         self._event_time = 0.0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -48,7 +48,7 @@ class SyntheticKeys(InputDevice):
 
     def _run(self) -> None:
         while not self._stop.wait(self.rng.exponential(self.mean_gap_s)):
-            a = np.zeros(10)
+            a: np.ndarray = np.zeros(10)
             for tool in range(2):  # like a trainee: one or two motion keys per hand, sometimes none
                 for dof in self.rng.choice(4, size=self.rng.integers(0, 3), replace=False):
                     a[5 * tool + dof] = self.rng.choice((-1.0, 1.0))

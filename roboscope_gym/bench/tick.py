@@ -38,6 +38,8 @@ def time_ticks(controller: str = DEFAULT_CONTROLLER, seconds: float = 30.0, cfg:
     system.reset()
     total, targets, ctl, guard = [], [], [], []
     g = system.guard
+    if g is None:
+        raise ValueError("the tick bench times the safety guard: give a system that has one")
     parts_s: dict[str, list[float]] = {"arm kinematics + metrics": [], "collision query": [], "compiled clip pass": [],
                                        "compiled check pass": []}
     pc = time.perf_counter

@@ -177,7 +177,7 @@ def guard_cmd(
 @app.command("assist")
 def assist_cmd(
     task: Task = "target_reach",
-    policy: Annotated[str, typer.Option("--policy", "-p", help=ASSIST_POLICY_HELP)] = ...,
+    policy: Annotated[str, typer.Option("--policy", "-p", help=ASSIST_POLICY_HELP)] = ...,  # type: ignore[assignment]  # typer: a required option
     subjects: Annotated[int, typer.Option(min=1, help="Synthetic subjects per skill level.")] = 10,
     episodes: Annotated[int, typer.Option(
         min=1, help="Episodes per subject (seeded; the same in every condition).")] = 10,

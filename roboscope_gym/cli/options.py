@@ -88,9 +88,10 @@ class UserError(Exception):
 def user_errors(*errors: type[BaseException]):
     """`UserError` and `errors`, the errors a user can act on: their message in red on stderr and
     exit status 2, no traceback."""
+    caught: tuple[type[BaseException], ...] = (UserError, *errors)
     try:
         yield
-    except (UserError, *errors) as e:
+    except caught as e:
         text = f"{e.strerror}: {e.filename}" if isinstance(e, OSError) and e.strerror and e.filename else str(e)
         typer.secho(f"error: {text}", fg="red", err=True)
         raise typer.Exit(2) from None

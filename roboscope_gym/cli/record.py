@@ -110,7 +110,7 @@ def record_cmd(
     workers: Workers = None,
     ray_kill_episode: RayKillEpisode = None,
     backend: Backend = SessionConfig.backend,
-    rig: Rig = SessionConfig.rig,
+    rig: Rig = None,
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
@@ -121,13 +121,14 @@ def record_cmd(
     LeRobot's aggregate_datasets merges them into --root."""
     with user_errors(*recording_errors(), *RAY_ERRORS):
         options = ray_options(ray, ray_address, workers, ray_kill_episode)
-        camera_given = ctx.get_parameter_source("camera").name == "COMMANDLINE"
+        source = ctx.get_parameter_source("camera")
+        camera_given = source is not None and source.name == "COMMANDLINE"
         if no_camera and (camera_given or stereo):
             raise UserError("--no-camera records no camera: leave out --camera and --stereo")
         if no_camera and device not in POLICY_DEVICES:
             raise UserError(f"--no-camera is for --device expert or policy: a person at --device {device} needs the "
                             "endoscope")
-        cameras = () if no_camera else tuple(camera) + (("stereo_left", "stereo_right") if stereo else ())
+        cameras = () if no_camera else tuple(camera or ()) + (("stereo_left", "stereo_right") if stereo else ())
         person = device not in POLICY_DEVICES
         backend = checked_backend(backend)
         if backend == "ur":
@@ -323,8 +324,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
             summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)
         except KeyboardInterrupt:
             console.print(f"[yellow]interrupted: {saved_episodes(Path(root))} saved episode(s) in {root} load as they "
-                          "are; "
-                          "an episode still being recorded was discarded (add more with --resume)")
+                          "are; an episode still being recorded was discarded (add more with --resume)")
             raise SystemExit(130) from None
         finally:
             env.close()  # MuJoCo's EGL renderer before SDL's display: SDL tears down EGL state
@@ -409,8 +409,7 @@ def recover(root: Path) -> dict:
     if r["removed"]:
         console.print(f"removed what no saved episode uses: {', '.join(r['removed'])}")
     console.print(f"{root}: {r['episodes']} saved episode(s), {r['frames']} frames; each loads with LeRobot's loader "
-                  "and "
-                  f"the first and last frame of each of its videos decode ({r['decoded_frames']} frames decoded)")
+                  f"and the first and last frame of each of its videos decode ({r['decoded_frames']} frames decoded)")
     if r["episodes_without_metadata"]:
         console.print("[yellow]episodes without roboscope metadata (seed unknown, cannot replay): "
                       f"{r['episodes_without_metadata']}")

@@ -23,8 +23,7 @@ def report_cmd(
         "--reference", help="Expert reference: a JSON that `roboscope score reference` wrote, or a dataset of expert "
         "recordings (default: the scripted experts' that ship with the package).")] = None,
     scorer: Annotated[Path | None, typer.Option("--scorer", help="A trained learned scorer; its verdict is shown "
-                                                                 "beside "
-                                                "the score.")] = None,
+                                                "beside the score.")] = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="HTML file to write (one self-contained page; opens "
                                              "offline).")] = None,
     text: Annotated[bool, typer.Option("--text", help="Print a summary per trainee and task in the terminal.")] = False,

@@ -39,6 +39,7 @@ from roboscope_gym.rig.procedures import (
     TCP_MIN_CONDITION,
     Aborted,
     Action,
+    Guide,
     Refused,
     RigArm,
     RigArmError,
@@ -74,7 +75,7 @@ RigBackend = Annotated[str | None, typer.Option(
     "simulated operator moves the arm; the numbers are the twin's). Default: what the rig file's robot.interface says "
     "(ur_rtde: the real arm).")]
 SimSeed = Annotated[int, typer.Option("--seed", help="--backend sim: the simulated operator's and sensor's seed.")]
-SimTcp = Annotated[tuple[float, float, float], typer.Option(  # None when not given
+SimTcp = Annotated[tuple[float, float, float] | None, typer.Option(
     "--sim-tcp", help="--backend sim: the twin's true tool tip, X Y Z m from the flange (default: the twin's forceps, "
     "0 0 0.295).")]
 SimNoiseMm = Annotated[float, typer.Option("--sim-noise-mm", min=0.0, help="--backend sim: each touch's error, mm per "
@@ -154,9 +155,10 @@ def _session(rig: Rig, arm: str, backend: str | None, seed: int = 0, sim_tcp=Non
         if backend == "sim":
             typer.secho("simulation: a simulated operator moves the twin's arm; the results are the twin's, not your "
                         "trainer's", fg="yellow")
-            a: RigArm = SimRigArm(arm, _sim_config(rig), true_tcp=sim_tcp, seed=seed,
-                                  noise=SimNoise(touch=sim_noise_mm / 1e3))
-            guide = SimGuide(a.operator, echo=typer.echo)
+            sim = SimRigArm(arm, _sim_config(rig), true_tcp=sim_tcp, seed=seed,
+                            noise=SimNoise(touch=sim_noise_mm / 1e3))
+            a: RigArm = sim
+            guide: Guide = SimGuide(sim.operator, echo=typer.echo)
         elif backend == "ur":
             a = connect_ur(rig.arm(arm).ip, arm)
             guide = TerminalGuide()
@@ -190,6 +192,7 @@ def _write(rig: Rig, arm: str, values: dict, dry_run: bool) -> None:
             rig.update({f"arms.{arm}": values})
         except RigError as e:
             _fail(f"{e} (the rig file was not changed)")
+    assert rig.path is not None  # a rig loaded from its file
     typer.echo(f"wrote {keys} to {rig.path} (the previous file: {rig.path.name}.bak)")
 
 
@@ -356,6 +359,7 @@ def payload_cmd(
     a_rig = rig.arm(arm)
     with _session(rig, arm, backend, seed) as (a, guide):
         if given:
+            assert mass is not None and cog is not None  # checked above
             if not dry_run:
                 set_payload(a, mass, cog)
             m, c = float(mass), np.array(cog, dtype=float)

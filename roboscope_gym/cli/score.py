@@ -47,7 +47,7 @@ def generate_cmd(
                                                     "intermediate, expert).")] = 2,
     episodes_per_subject: Annotated[int, typer.Option(min=1, help="Episodes each subject records (the same scenes "
                                                       "for every subject).")] = 2,
-    root: NewRoot = ...,
+    root: NewRoot = ...,  # type: ignore[assignment]  # typer: a required option
     seed: Annotated[int, typer.Option(min=0, help="Seed of the first subject of each level and of the first "
                                       "scene.")] = 0,
     camera: Cameras = None,
@@ -108,7 +108,7 @@ def train_cmd(
     data: Data,
     task: TaskOfData = None,
     out: Annotated[Path, typer.Option("--out", "-o", help="New folder for the scorer (weights, config, model "
-                                      "card).")] = ...,
+                                      "card).")] = ...,  # type: ignore[assignment]  # typer: a required option
     epochs: Annotated[int, typer.Option(min=1, help="Training epochs.")] = 100,
     seed: Annotated[int, typer.Option(help="Seed of the initial weights and the batch order.")] = 0,
 ) -> None:

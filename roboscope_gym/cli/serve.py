@@ -98,8 +98,7 @@ def serve(cfg: ServeConfig) -> dict | None:
                       "machines WITHOUT TLS: anyone who sees a URL below can use it. For a remote trainee, listen on "
                       "127.0.0.1 and put a reverse proxy with TLS in front (README: the off-site console).")
     console.print(f"[bold]RoboScope console[/]: {rc.env.task_name} on the {backend} backend, recording {episodes} "
-                  "episode(s) "
-                  f"of trainee {escape(trainee)} into {cfg.root}")
+                  f"episode(s) of trainee {escape(trainee)} into {cfg.root}")
     for role, url in rc.urls.items():
         console.print(f"  {role:<10} {url}   [dim]({ROLE_NOTES[role]})[/]", soft_wrap=True)
     console.print("keep these URLs private (each token is its role's key); Ctrl-C saves the episode in progress and "

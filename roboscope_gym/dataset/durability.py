@@ -434,9 +434,9 @@ def _data_and_videos(root: Path, s: _Survey) -> None:
     for p, eps in data.items():
         try:
             rows = pq.ParquetFile(p).metadata.num_rows
-        except Exception as e:  # noqa: BLE001 - missing, cut off or not parquet: all the same to the user
-            raise RecordingError(f"{p}, the data of episode(s) {eps}, is missing or damaged ({e}); that is not what an "
-                                 "interrupted save leaves (the episodes were saved). Restore it from a "
+        except Exception as err:  # noqa: BLE001 - missing, cut off or not parquet: all the same to the user
+            raise RecordingError(f"{p}, the data of episode(s) {eps}, is missing or damaged ({err}); that is not what "
+                                 "an interrupted save leaves (the episodes were saved). Restore it from a "
                                  "backup") from None
         want = sum(int(e["length"]) for e in s.episodes if int(e["episode_index"]) in eps)
         if rows != want:
@@ -644,8 +644,8 @@ def _verify(root: Path, s: _Survey) -> int:
             ds = LeRobotDataset(default_repo_id(root), root=root, video_backend=video_backend())
         except RecordingError:
             raise
-        except Exception as e:
-            raise RecordingError(f"{root} does not load with LeRobot's loader ({type(e).__name__}: {e})") from e
+        except Exception as err:
+            raise RecordingError(f"{root} does not load with LeRobot's loader ({type(err).__name__}: {err})") from err
         keys = ds.meta.video_keys
         for e in s.episodes:
             first, last = int(e["dataset_from_index"]), int(e["dataset_to_index"]) - 1
@@ -663,9 +663,8 @@ def _verify(root: Path, s: _Survey) -> int:
                     why = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                     raise RecordingError(
                         f"episode {e['episode_index']} of {root} does not load: its frame {idx - first} failed to "
-                        "decode "
-                        f"({type(err).__name__}: {why}). Its video file(s) {', '.join(files)} are damaged (not what an "
-                        "interrupted save leaves); restore them from a backup") from err
+                        f"decode ({type(err).__name__}: {why}). Its video file(s) {', '.join(files)} are damaged (not "
+                        "what an interrupted save leaves); restore them from a backup") from err
                 decoded += len(keys)
         del ds
     return decoded
@@ -688,8 +687,7 @@ def recover(root: Path, verify: bool = True) -> dict:
         _apply(root, s)
     except OSError as e:
         raise RecordingError(f"recover could not tidy {root}: {os_error_text(e)}. Nothing saved was removed; run it "
-                             "again "
-                             f"once the folder is writable and its disk has room") from e
+                             f"again once the folder is writable and its disk has room") from e
     decoded = _verify(root, s) if verify else 0
     with_line = {i.get("episode_index") for i in read_episode_info(root)}
     return {"episodes": len(s.episodes), "frames": s.frames,

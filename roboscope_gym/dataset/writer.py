@@ -101,7 +101,8 @@ def task_event_feature(kind: str) -> str:
 def assessment_arrays(assess: dict, task_events: list[tuple[str, int]],
                       kinds: tuple[str, ...]) -> dict[str, np.ndarray]:
     """One step's ``info["assess"]`` and ``info["task_events"]`` as the recording's features."""
-    out = {f"assess.{k}": np.asarray(assess[k], np.float32).reshape(shape) for k, shape in ASSESS_FEATURES.items()}
+    out: dict[str, np.ndarray] = {f"assess.{k}": np.asarray(assess[k], np.float32).reshape(shape)
+                                  for k, shape in ASSESS_FEATURES.items()}
     counts = {k: np.zeros(len(TOOLS), np.uint8) for k in kinds}
     for kind, arm in task_events:
         counts[kind][arm] += 1
@@ -174,7 +175,7 @@ def safety_arrays(events: list[SafetyEvent], rules: tuple[str, ...], first_tick:
             if code >= level[e.rule][t, k]:
                 level[e.rule][t, k] = code
                 value[e.rule][t, k] = e.value
-    out = {}
+    out: dict[str, np.ndarray] = {}
     for r in rules:
         out[safety_feature(r, "level")] = level[r]
         out[safety_feature(r, "value")] = value[r]
@@ -245,7 +246,7 @@ def check_resumable(root: Path, features: dict, fps: int, task: str | None = Non
             problems.append(f"its images are {was[0]} x {was[1]} px, this session's {now[0]} x {now[1]}")
     if int(info["fps"]) != int(fps):
         problems.append(f"it was recorded at {info['fps']} frames per second, this session runs at {fps}")
-    tasks = {i.get("task") for i in read_episode_info(root)} - {None}
+    tasks = {t for i in read_episode_info(root) if (t := i.get("task")) is not None}
     if task is not None and tasks and tasks != {task}:
         problems.append(f"it holds {', '.join(sorted(tasks))} episodes, this session records {task}")
     others = {k for k in set(recorded) | set(features) if not k.startswith(prefix)}

@@ -29,6 +29,7 @@ from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any
 
 RAY_MISSING = ("--ray needs Ray, which is not installed: install the ray extra "
                "(pip install 'roboscope-gym[ray]', or uv sync --extra ray)")
@@ -153,7 +154,7 @@ def kill_hook(kill_episode: int | None, index: int, attempt: int) -> Callable[..
 
 
 def run_pool(worker_cls: type, worker_args: tuple, items: Sequence, workers: int,
-             on_result: Callable[[int, object], None] | None = None, max_attempts: int = MAX_ATTEMPTS) -> PoolResult:
+             on_result: Callable[[int, Any], None] | None = None, max_attempts: int = MAX_ATTEMPTS) -> PoolResult:
     """Run ``worker_cls(*worker_args).run(index, item, attempt)`` for every item on up to `workers`
     Ray actors (one CPU each), one item per actor at a time. Each actor first runs
     ``ready()`` (building its env and policy: the imports and loading of a fresh process) and is

@@ -21,7 +21,7 @@ class EvalWorker:
         self.args = (task, policy, task_kwargs)
         self.episode_time_s = episode_time_s
         self.kill_episode = kill_episode
-        self.agent = None
+        self.agent: tuple | None = None  # (env, act, reset, max_steps) once ready
 
     def ready(self) -> None:
         from roboscope_gym.policies.evaluate import episode_steps, make_agent
@@ -34,6 +34,7 @@ class EvalWorker:
         from roboscope_gym.policies.evaluate import run_episode
 
         self.ready()
+        assert self.agent is not None
         env, act, reset, max_steps = self.agent
         return run_episode(env, act, reset, seed, max_steps, on_step=kill_hook(self.kill_episode, index, attempt))
 

@@ -35,8 +35,13 @@ import tarfile
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from roboscope_gym.distributed import PoolResult, RayOptions, kill_hook, ray_session, run_pool
+
+if TYPE_CHECKING:
+    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.teleop.device import InputDevice
 
 
 def shard_name(index: int) -> str:
@@ -49,7 +54,8 @@ class RecordWorker:
 
     def __init__(self, cfg, device: str, policy_path: str | None, kill_episode: int | None = None):
         self.cfg, self.device, self.policy_path, self.kill_episode = cfg, device, policy_path, kill_episode
-        self.env = self.dev = None
+        self.env: RoboScopeEnv | None = None
+        self.dev: InputDevice | None = None
 
     def ready(self) -> None:
         """Build the env and the device, and import what recording needs (LeRobot: seconds)."""
@@ -66,6 +72,7 @@ class RecordWorker:
         from roboscope_gym.recording.session import record_session
 
         self.ready()
+        assert self.dev is not None
         tmp = Path(tempfile.mkdtemp(prefix="roboscope-shard-"))
         try:
             shard = tmp / shard_name(index)

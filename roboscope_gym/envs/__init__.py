@@ -6,7 +6,7 @@ at registration could not follow the rate). `gym.make(id, max_episode_steps=N)` 
 
 from __future__ import annotations
 
-from typing import Any, SupportsFloat
+from typing import Any, SupportsFloat, cast
 
 import gymnasium as gym
 from gymnasium.wrappers import TimeLimit
@@ -22,7 +22,7 @@ class GoalTimeLimit(TimeLimit):
     (HER relabels goals with it; Gymnasium 1.x wrappers forward no attributes)."""
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> SupportsFloat | Any:
-        return self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info)
+        return cast(RoboScopeGoalEnv, self.env.unwrapped).compute_reward(achieved_goal, desired_goal, info)
 
 
 def make_env(task: str = "trajectory_tracking", **kwargs) -> gym.Env:
@@ -30,8 +30,8 @@ def make_env(task: str = "trajectory_tracking", **kwargs) -> gym.Env:
     ``env.max_episode_steps`` steps, derived from its cut-off (s) and step rate (Hz)."""
     name = resolve_task_name(task)
     if REGISTRY[name].kind == "goal":
-        env = RoboScopeGoalEnv(task=name, **kwargs)
-        return GoalTimeLimit(env, env.max_episode_steps)
+        goal_env = RoboScopeGoalEnv(task=name, **kwargs)
+        return GoalTimeLimit(goal_env, goal_env.max_episode_steps)
     env = RoboScopeEnv(task=name, **kwargs)
     return TimeLimit(env, env.max_episode_steps)
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import mujoco
@@ -40,6 +40,9 @@ from roboscope_gym.runtime import TrainerRuntime
 from roboscope_gym.safety import SafetyRule
 from roboscope_gym.tasks import make_task
 from roboscope_gym.tasks.base import Task
+
+if TYPE_CHECKING:
+    import mujoco.viewer
 
 #: obs_type -> the observation's keys
 OBS_KEYS: dict[str, tuple[str, ...]] = {
@@ -217,7 +220,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         parts = {"agent_pos": agent, "environment_state": env_state, "pixels": pixels}
         self.observation_space = spaces.Dict({k: parts[k] for k in OBS_KEYS[obs_type]})
         self._renderer: SceneRenderer | None = None
-        self._viewer = None
+        self._viewer: mujoco.viewer.Handle | None = None  # MuJoCo's passive viewer (render_mode='human')
         self._warned_no_display = False
         self._scene_data: mujoco.MjData | None = None
         #: what the task and the scripted experts see of this env (`tasks.base.TaskView`)
@@ -438,13 +441,14 @@ class RoboScopeEnv(gym.Env, EzPickle):
                                   "render_mode='rgb_array' for images.", RuntimeWarning, stacklevel=2)
                     self._warned_no_display = True
                 return None
-            if self._viewer is None:
+            viewer = self._viewer
+            if viewer is None:
                 import mujoco.viewer  # MuJoCo's viewer (GLFW): only where a window is asked for
 
-                self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
-                with self._viewer.lock():  # the box's see-through look, as the overview camera has it
-                    set_groups(self._viewer.opt, camera_groups("overview"))
-            self._viewer.sync()
+                viewer = self._viewer = mujoco.viewer.launch_passive(self.model, self.data)
+                with viewer.lock():  # the box's see-through look, as the overview camera has it
+                    set_groups(viewer.opt, camera_groups("overview"))
+            viewer.sync()
         return None
 
     def close(self):

@@ -3,11 +3,21 @@
 
 from __future__ import annotations
 
+from typing import Protocol, cast
+
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from roboscope_gym.envs.base import RoboScopeEnv
+
+
+class GoalTask(Protocol):
+    """What a goal task (``kind="goal"``, TargetReach) has beyond a `Task`."""
+
+    goal: np.ndarray  # the target (m)
+
+    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info) -> np.ndarray: ...
 
 #: obs_type of the goal env -> what its observation holds besides the three goal keys
 GOAL_OBS_TYPES = ("state", "pixels")
@@ -20,7 +30,7 @@ def goal_observation(env: RoboScopeEnv, agent_pos: np.ndarray) -> dict[str, np.n
     return {
         "observation": np.concatenate([agent_pos, tip]).astype(np.float32),
         "achieved_goal": tip,
-        "desired_goal": env.task.goal.astype(np.float32),
+        "desired_goal": cast(GoalTask, env.task).goal.astype(np.float32),
     }
 
 
@@ -43,9 +53,9 @@ class RoboScopeGoalEnv(RoboScopeEnv):
         self.goal_obs_type = obs_type
         n = self.task.state_size()
         goal = spaces.Box(-np.inf, np.inf, (n,), np.float32)
-        parts = {"observation": spaces.Box(-np.inf, np.inf, (len(self.observation_names["agent_pos"]) + n,),
-                                           np.float32),
-                 "achieved_goal": goal, "desired_goal": goal}
+        n_obs = len(self.observation_names["agent_pos"]) + n
+        parts: dict[str, spaces.Space] = {"observation": spaces.Box(-np.inf, np.inf, (n_obs,), np.float32),
+                                          "achieved_goal": goal, "desired_goal": goal}
         if obs_type == "pixels":
             h, w = self.image_size
             parts |= {f"pixels_{c}": spaces.Box(0, 255, (h, w, 3), np.uint8) for c in self.cameras}
@@ -58,4 +68,4 @@ class RoboScopeGoalEnv(RoboScopeEnv):
         return obs
 
     def compute_reward(self, achieved_goal, desired_goal, info):
-        return self.task.compute_reward(achieved_goal, desired_goal, info)
+        return cast(GoalTask, self.task).compute_reward(achieved_goal, desired_goal, info)

@@ -43,7 +43,7 @@ class BatchedSB3VecEnv(VecEnv):
                                      **vector_kwargs)
         self.render_mode = self.venv.render_mode
         super().__init__(self.venv.num_envs, self.venv.single_observation_space, self.venv.single_action_space)
-        self._actions = None
+        self._actions: np.ndarray | None = None
 
     def reset(self):
         obs, records = self.venv._reset_records(list(self._seeds), list(self._options))

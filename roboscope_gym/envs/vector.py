@@ -21,6 +21,8 @@ from __future__ import annotations
 import contextlib
 import os
 import time
+from multiprocessing.connection import Connection
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -58,7 +60,8 @@ class SpinWorker:
         self.spin_s = float(spin_s)
 
     def __call__(self, index, env_fn, pipe, *rest):  # the rest: parent pipe, shared memory, error queue, ...
-        return _async_worker(index, env_fn, SpinningPipe(pipe, self.spin_s), *rest)
+        # a SpinningPipe has a Connection's send, recv, poll and close: Gymnasium's worker takes it as one
+        return _async_worker(index, env_fn, cast(Connection, SpinningPipe(pipe, self.spin_s)), *rest)
 
 
 def make_async_vector_env(env_id: str, num_envs: int, spin_s: float = DEFAULT_SPIN_S,
@@ -315,18 +318,21 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n)
         self._box_actions = isinstance(self.single_action_space, gym.spaces.Box)
 
-        ctx = mp.get_context(context)
+        # Any: typeshed's BaseContext has no Process, Gymnasium's create_shared_memory wants the module
+        ctx: Any = mp.get_context(context)
         if shared_memory:
             try:
                 shm = create_shared_memory(self.single_observation_space, n=n, ctx=ctx)
             except Exception as exc:
                 raise ValueError(f"the observation space {self.single_observation_space} does not fit shared memory; "
                                  "use shared_memory=False") from exc
-            self._obs = read_from_shared_memory(self.single_observation_space, shm, n=n)
+            self._obs: Any = read_from_shared_memory(self.single_observation_space, shm, n=n)
         else:
             shm = None
             self._obs = create_empty_array(self.single_observation_space, n=n, fn=np.zeros)
-        self._pipes, self._processes = [], []
+        # per worker: its Connection, or the in-process `_MainBatch` (same send / recv) where the main process steps
+        self._pipes: list[Any] = []
+        self._processes: list[Any] = []
         self.closed = False
         with clear_mpi_env_vars():
             for w, (start, stop) in enumerate(self.slices):
@@ -453,7 +459,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
             return seed[start:stop], opts
 
         self._send("reset", data)
-        infos, local_obs = {}, []
+        infos: dict[str, Any] = {}
+        local_obs: list = []
 
         def take(w, result):
             nonlocal infos
@@ -477,6 +484,7 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         def part(w):
             start, stop = self.slices[w]
             out = create_empty_array(self.single_action_space, n=stop - start, fn=np.zeros)
+            assert out is not None, "an action space without an array"
             return concatenate(self.single_action_space, items[start:stop], out)
         return part
 
@@ -484,7 +492,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         self._send("step", self._actions_for(actions))
         n = self.num_envs
         rewards, terms, truncs = np.zeros(n, np.float64), np.zeros(n, np.bool_), np.zeros(n, np.bool_)
-        infos, local_obs = {}, []
+        infos: dict[str, Any] = {}
+        local_obs: list = []
 
         def take(w, result):
             nonlocal infos
@@ -504,7 +513,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         self._send("step", self._actions_for(actions))
         n = self.num_envs
         rewards, terms, truncs = np.zeros(n, np.float64), np.zeros(n, np.bool_), np.zeros(n, np.bool_)
-        records_all, local_obs = [], []
+        records_all: list = []
+        local_obs: list = []
 
         def take(w, result):
             rew, term, trunc, records, obs = result
@@ -526,7 +536,8 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
             start, stop = self.slices[w]
             return list(seeds[start:stop]), None if options is None else list(options[start:stop])
         self._send("reset", data)
-        records_all, local_obs = [], []
+        records_all: list = []
+        local_obs: list = []
 
         def take(w, result):
             records, obs = result
@@ -578,7 +589,7 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
     def np_random_seed(self):
         return self.get_attr("np_random_seed")
 
-    @property
+    @property  # type: ignore[misc]  # as AsyncVectorEnv's: the workers' generators, read-only
     def np_random(self):
         return self.get_attr("np_random")
 

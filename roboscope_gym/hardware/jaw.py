@@ -196,8 +196,9 @@ class DynamixelJaw:
         self.protocol = protocol
         self.clock = clock
         self.model_number: int | None = None
-        self._port = None
-        self._packet = None
+        # dynamixel_sdk's PortHandler and PacketHandler once connected (the SDK has no types)
+        self._port: Any = None
+        self._packet: Any = None
         self._goal: int | None = None  # the goal position last written (ticks)
         self._present: int | None = None  # the present position last read (ticks)
         self._read_at = -math.inf

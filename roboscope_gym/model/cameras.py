@@ -103,7 +103,8 @@ class FisheyeLens:
         mx = src[:, 0].reshape(height, width).astype(np.float32)
         my = src[:, 1].reshape(height, width).astype(np.float32)
         # fixed-point tables: remap runs about twice as fast as with float ones
-        self._maps = cv2.convertMaps(mx, my, cv2.CV_16SC2)
+        map1, map2 = cv2.convertMaps(mx, my, cv2.CV_16SC2)
+        self._maps = (map1, map2)
 
     #: near clipping distance (m) of the source camera: MuJoCo's default (1 % of the model's extent,
     #: 9 mm) cuts off the top plate and the front wall in the corners of a view this wide
@@ -120,7 +121,8 @@ class FisheyeLens:
         """The fisheye image (height x width x 3 uint8) of a source pinhole image."""
         import cv2
 
-        return cv2.remap(source, *self._maps, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        map1, map2 = self._maps
+        return cv2.remap(source, map1, map2, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 #: Largest source image a lens renders (px, height x width): the model's offscreen framebuffer.

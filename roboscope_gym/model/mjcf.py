@@ -184,7 +184,7 @@ def arm_body_xml(cfg: RoboScopeConfig, prefix: str, pos, yaw: float) -> str:
         f'<geom name="{p}base" class="arm" {_arm_bits(p)} type="cylinder" size="0.064 0.043" pos="0 0 0.043"/>',
     ]
     closing = ["</body>"]
-    parent_tf = (np.zeros(3), np.eye(3))  # transform of body i relative to body i-1
+    parent_tf: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.eye(3))  # transform of body i relative to body i-1
     for i in range(6):
         tpos, trot = parent_tf
         j = JOINT_NAMES[i]

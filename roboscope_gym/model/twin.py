@@ -64,7 +64,7 @@ class Twin:
         self._act_pos = np.concatenate([i.act_pos for i in self.index])
         self._act_vel = np.concatenate([i.act_vel for i in self.index])
         self._act_jaw = np.array([i.act_jaw for i in self.index])
-        self._q_cmd = np.zeros((2, 6))
+        self._q_cmd: np.ndarray = np.zeros((2, 6))
         self._qpos = np.array([i.qpos for i in self.index])  # (2, 6) qpos addresses of the joints
         self._dof = np.array([i.dof for i in self.index])
         self._jaw = np.array([i.jaw_qpos[0] for i in self.index])  # one jaw of each tool (the other mirrors it)
@@ -184,7 +184,7 @@ def contact_forces(model: mujoco.MjModel, data: mujoco.MjData, owner: np.ndarray
     With `split` (a per-geom mask, e.g. `port_geoms`), a pair: the total and the part of it exerted
     by the geoms of the mask."""
     out = np.zeros((2, 3))
-    part = np.zeros((2, 3)) if split is not None else None
+    part = np.zeros((2, 3))  # the split's part (returned with `split` only)
     n = data.ncon
     if not n:
         return out if split is None else (out, part)

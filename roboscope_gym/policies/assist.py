@@ -34,6 +34,7 @@ import copy
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import gymnasium as gym
 import numpy as np
@@ -42,6 +43,9 @@ from roboscope_gym.config import DEFAULT
 from roboscope_gym.rcm.action import ACTION_DIM, GRASP, TOOL_DOF, tip_basis
 from roboscope_gym.rcm.system import checked_action
 from roboscope_gym.teleop.device import InputDevice
+
+if TYPE_CHECKING:
+    from roboscope_gym.envs.base import RoboScopeEnv
 
 MODES = ("off", "shared", "haptic", "ghost")
 #: the code a recording stores per frame for each mode (``assist.mode``)
@@ -327,7 +331,7 @@ class AssistedDevice(InputDevice):
         pol = load_policy(policy, env.task_name) if isinstance(policy, str | Path) else policy
         self.policy_name = str(policy) if isinstance(policy, str | Path) else getattr(policy, "name", "policy")
         self.assistant = Assistant(env, pol, settings)
-        self.trainee_action = np.zeros(ACTION_DIM)
+        self.trainee_action: np.ndarray = np.zeros(ACTION_DIM)
 
     @property
     def settings(self) -> Assistance:
@@ -442,7 +446,7 @@ def draw_ghost(image: np.ndarray, env, camera: str, path: np.ndarray) -> np.ndar
     import cv2
 
     out = np.ascontiguousarray(image).copy()
-    size = out.shape[:2]
+    size = (out.shape[0], out.shape[1])
     for k in range(2):
         pts = project(env, camera, np.vstack([env.tool_tip(k), path[:, k]]), size)
         ok = np.isfinite(pts).all(axis=1)
@@ -467,7 +471,7 @@ class AssistedEnv(gym.Wrapper):
 
     def __init__(self, env: gym.Env, policy="expert", assistance: Assistance = Assistance()):
         super().__init__(env)
-        base = env.unwrapped
+        base = cast("RoboScopeEnv", env.unwrapped)
         if base.tool_ids != (0, 1):
             raise ValueError("assistance takes the trainee's full 10-number command: make the env with "
                              "tools='both' (the default)")

@@ -214,7 +214,7 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
     console = console or Console()
     gym_id = REGISTRY[resolve_task_name(task)].gym_id  # an unknown task fails before the folder below is made
     path = None if out is None else out / f"eval_{gym_id.split('/')[-1]}_{policy_label(policy)}.json"
-    if out is not None:  # before the episodes, which may take long: a bad --out loses nothing
+    if out is not None and path is not None:  # before the episodes, which may take long: a bad --out loses nothing
         out.mkdir(parents=True, exist_ok=True)
         if path.is_dir():
             raise ValueError(f"{path} is a folder: the results file cannot be written there; give another --out")

@@ -20,13 +20,16 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
 import roboscope_gym  # noqa: F401  (registers the environments)
 from roboscope_gym.serialize import write_json
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.vec_env import VecNormalize
 
 ALGOS = ("sac", "ppo")
 WEIGHTS = "policy.safetensors"
@@ -93,10 +96,12 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
 
 def _policy_class(algo: str, goal: bool):
     if algo == "sac":
-        from stable_baselines3.sac.policies import MlpPolicy, MultiInputPolicy
-    else:
-        from stable_baselines3.ppo.policies import MlpPolicy, MultiInputPolicy
-    return MultiInputPolicy if goal else MlpPolicy
+        from stable_baselines3.sac import policies as sac
+
+        return sac.MultiInputPolicy if goal else sac.MlpPolicy
+    from stable_baselines3.ppo import policies as ppo
+
+    return ppo.MultiInputPolicy if goal else ppo.MlpPolicy
 
 
 def _algo_class(algo: str):
@@ -188,7 +193,7 @@ class LoadedPolicy:
     def __init__(self, spec: dict, policy, normalize: Callable[[Any], Any] | None = None):
         self.spec, self.policy, self._normalize = spec, policy, normalize
         self._tools: tuple[int, ...] | None = None
-        self._space = None
+        self._space: gym.Space | None = None
 
     def env(self, **overrides) -> gym.Env:
         return make_env(self.spec["env_id"], {**self.spec["env_kwargs"], **overrides})
@@ -299,11 +304,12 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
 
     goal = is_goal_env(b.env_id)
     env = make_vec_env(lambda: make_env(b.env_id, b.env_kwargs), n_envs=b.n_envs, seed=b.seed)
+    normalizer: VecNormalize | None = None
     if b.normalize:
         from stable_baselines3.common.vec_env import VecNormalize
 
-        env = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=NORM_CLIP, epsilon=NORM_EPS,
-                           gamma=float(b.algo_kwargs.get("gamma", 0.99)))
+        env = normalizer = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=NORM_CLIP, epsilon=NORM_EPS,
+                                        gamma=float(b.algo_kwargs.get("gamma", 0.99)))
     kwargs = dict(b.algo_kwargs)
     if b.her:
         from stable_baselines3 import HerReplayBuffer
@@ -321,7 +327,7 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     def evaluate_now(n_steps: int, logger=None) -> None:
         nonlocal eval_time, eval_cpu
         t, c = time.perf_counter(), time.process_time()
-        norm = env.normalize_obs if b.normalize else (lambda o: o)
+        norm = normalizer.normalize_obs if normalizer is not None else (lambda o: o)
         rows = run_episodes(eval_env, lambda o: model.predict(norm(o), deterministic=True)[0], b.curve_episodes,
                             EVAL_SEED)
         s = summarise(rows)

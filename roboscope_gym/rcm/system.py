@@ -75,7 +75,7 @@ class RCMSystem:
         #: per tool (left, right): the speed setting, scaling that tool's command rates
         self.speeds = (SpeedSetting(cfg.command.speed_default, cfg.command),
                        SpeedSetting(cfg.command.speed_default, cfg.command))
-        self.q = np.zeros((2, 6))
+        self.q: np.ndarray = np.zeros((2, 6))
         #: the tools' roll (rad, wrapped) at the commanded joints `q`, for the roll target's limit
         self._roll = np.zeros(2)
         lower, upper = np.array([k.lower for k in self.kin]), np.array([k.upper for k in self.kin])
@@ -98,7 +98,7 @@ class RCMSystem:
             self.speeds[arm].set(speed)
             return self.speed_values()
         try:
-            values = np.ravel(np.asarray(speed, dtype=float))
+            values: np.ndarray = np.ravel(np.asarray(speed, dtype=float))
         except (TypeError, ValueError):
             values = np.zeros(0)
         if values.size == 1:

@@ -30,8 +30,7 @@ def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[
     meta = next((i for i in read_episode_info(root) if i["episode_index"] == episode), None)
     if meta is None:
         raise RecordingError(f"episode {episode} of {root} has no entry in meta/roboscope_episodes.jsonl (its seed is "
-                             "unknown); "
-                             "it cannot be replayed")
+                             "unknown); it cannot be replayed")
     return cols, meta
 
 

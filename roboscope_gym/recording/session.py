@@ -21,6 +21,7 @@ import warnings
 from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -41,11 +42,15 @@ from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, fini
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
 
+if TYPE_CHECKING:
+    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.policies.assist import AssistedDevice
+
 #: the shortest episode kept (frames): see `record_session`
 MIN_EPISODE_FRAMES = 2
 
 
-def make_env(cfg: SessionConfig) -> TeleopEnv:
+def make_env(cfg: SessionConfig) -> RoboScopeEnv:
     from roboscope_gym.envs.base import RoboScopeEnv
 
     # no camera: kinematics only (the state observation, nothing rendered)
@@ -81,18 +86,18 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     ``show(images, overlay)``, and ``show_scorecard(images, card)`` to show the scorecard;
     `on_frame(episode, frame_index, frame)` and `on_episode(info)` are progress hooks."""
     env = env or make_env(cfg)
-    assisted = cfg.assistance is not None
-    if assisted:
+    assist: AssistedDevice | None = None  # the assisted device, with assistance
+    if cfg.assistance is not None:
         from roboscope_gym.policies.assist import AssistedDevice
 
         if cfg.assist_policy is None:
             raise RecordingError("assistance needs its policy: give assist_policy (--assist-policy), a baseline's "
                                  "folder or 'expert'")
-        device = AssistedDevice(device, env, cfg.assist_policy, cfg.assistance)
+        device = assist = AssistedDevice(device, env, cfg.assist_policy, cfg.assistance)
     device.open()  # an unavailable device fails here, before anything is written
     try:
         writer = DemoWriter(Path(cfg.root), cfg.dataset_repo_id, env, vcodec=cfg.vcodec, resume=cfg.resume,
-                            assisted=assisted)
+                            assisted=assist is not None)
     except BaseException:
         device.close()
         raise
@@ -143,7 +148,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             modes: dict[str, int] = {}
             authority: list[float] = []
             loop.start()
-            reason, pending = "", []
+            reason = ""
+            pending: list[Callable[..., object]] = []
             frames = 0
             while not reason:
                 f = loop.run_step(pending, render=not cfg.realtime)
@@ -168,12 +174,12 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 episode_events.extend(f.info["safety_events"])
                 live.add(f.action, f.info)
                 row = _frame_dict(env, obs, env_state, f, bool(reason))
-                if assisted:
-                    row |= _assist_arrays(device)
-                    modes[device.settings.mode] = modes.get(device.settings.mode, 0) + 1
-                    if device.settings.mode == "shared":
-                        authority.append(device.settings.authority)
-                draw = []
+                if assist is not None:
+                    row |= _assist_arrays(assist)
+                    modes[assist.settings.mode] = modes.get(assist.settings.mode, 0) + 1
+                    if assist.settings.mode == "shared":
+                        authority.append(assist.settings.authority)
+                draw: list[Callable[..., object]] = []
                 if window is not None:
                     panel.add(f.info["safety_events"], env.runtime.elapsed)
                     clock = countdown(env.runtime.elapsed, limit_s, target_s)
@@ -186,12 +192,14 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     # in the next step's tick slack, one job per slot: pick them up, draw the window
                     # (as soon as they are there: what the trainee sees is not delayed by the saving),
                     # save the frame before this one
+                    assert f.scene is not None  # run_step(render=False) keeps the scene
                     renders.submit(frames, f.scene)
                     pending = [lambda f=f, key=frames: _pick_up(renders, key, f), *draw,
                                lambda row=row: writer.add(row)]
                 else:
                     writer.add(row)
                     pending = draw
+                assert f.env_state is not None  # run_step sets it
                 obs, env_state = f.obs, f.env_state
                 if on_frame is not None:
                     on_frame(k, frames, f)
@@ -219,8 +227,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 safety=safety_summary(episode_events), recorded_at=started,
                 assessment=card.assessment() if card is not None else None,
                 labels=cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels, task_kwargs=cfg.task_kwargs or None,
-                assistance=None if not assisted else {
-                    "policy": device.policy_name, "frames_by_mode": modes,
+                assistance=None if assist is None else {
+                    "policy": assist.policy_name, "frames_by_mode": modes,
                     "shared_authority_mean": float(np.mean(authority)) if authority else None},
                 backend=env.runtime.backend.name, hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
             )
@@ -234,7 +242,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 stopped = True
             if reason == "hardware_stop" and not stopped:
                 # the arms stopped; the episode is saved: recover and go on, or stop here
-                stopped = not _recovered(cfg, env, info.hardware_stop, k)
+                stopped = not _recovered(cfg, env, f.info["hardware_stop"], k)
     finally:
         # whatever happened: the episode in progress is discarded, everything saved stays loadable
         try:

@@ -10,8 +10,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from roboscope_gym.dataset.durability import default_repo_id
+
+if TYPE_CHECKING:
+    from roboscope_gym.policies.assist import Assistance
 
 #: the scorecard's default time on screen in real-time sessions (s)
 SCORECARD_S = 5.0
@@ -55,7 +59,7 @@ class SessionConfig:
     #: F7 switch them in the window) with `assist_policy` (a baseline's folder, or "expert"); None:
     #: no assistant at all. An assisted session stores the mode, authority and the trainee's own
     #: command per frame (`ASSIST_FEATURES`) and a summary per episode (`EpisodeInfo.assistance`)
-    assistance: object | None = None
+    assistance: Assistance | None = None
     assist_policy: str | None = None
     #: "sim" (the twin) or "ur" (the real arms through ur_rtde, or their stand-in: `rig`)
     backend: str = "sim"

@@ -186,9 +186,8 @@ def run_generate(task: str, root: Path, subjects_per_level: int, episodes_per_su
     console.print(t)
     console.print("time, path (both tools' tips), SPARC and LDLJ (the busier tool's tip speed; nearer 0 is smoother), "
                   "tremor (RMS tip velocity in 6-12 Hz, mm/s): medians per episode; the task's own counts, safety "
-                  "events "
-                  "(warn/clip/stop per tick) and episodes stopped by a measured violation: totals; wall: median per "
-                  "episode")
+                  "events (warn/clip/stop per tick) and episodes stopped by a measured violation: totals; wall: median "
+                  "per episode")
     console.print(f"saved {len(summary['episodes'])} episode(s) to {root} in {summary['wall_s']:.0f} s; labels in "
                   f"{Path(root) / 'meta' / 'roboscope_episodes.jsonl'} (field 'labels')")
     summary["levels"] = levels

@@ -66,7 +66,9 @@ def create_app(hub: Hub) -> FastAPI:
     @app.get("/")
     async def page(request: Request) -> HTMLResponse:
         # the page asks for its script and style with its own token (tokens are URL-safe base64)
-        return HTMLResponse(pages["console.html"].replace("__TOKEN__", token_of(request.query_params, request.headers)))
+        token = token_of(request.query_params, request.headers)
+        assert token is not None, "check_token lets no request without a valid token through"
+        return HTMLResponse(pages["console.html"].replace("__TOKEN__", token))
 
     @app.get("/static/{name}")
     async def static(name: str) -> Response:

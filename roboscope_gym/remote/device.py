@@ -19,6 +19,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 
 from roboscope_gym.config import DEFAULT
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, InputDevice, ToolView
@@ -47,7 +48,7 @@ class WebKeyboard(InputDevice):
         #: (conn, id, receive time, moved time) of keys whose command went out: the server's ``ack``s
         self.acks: deque[tuple[int, int, float, float]] = deque(maxlen=512)
         #: called (from the loop's thread) when acks were added
-        self.on_ack = None
+        self.on_ack: Callable[[], None] | None = None
         self.stale = True
 
     # --- the server's side ---------------------------------------------------------------------

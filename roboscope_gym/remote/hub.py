@@ -29,6 +29,7 @@ import logging
 import secrets
 import time
 from collections import deque
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -67,8 +68,8 @@ class Page:
 
     id: int
     role: str
-    send_text: object  # async (str) -> None
-    send_bytes: object  # async (bytes) -> None
+    send_text: Callable[[str], Awaitable[None]]
+    send_bytes: Callable[[bytes], Awaitable[None]]
     limiter: P.RateLimit = field(default_factory=P.RateLimit)
     camera: TwinCamera = field(default_factory=TwinCamera)
     outbox: deque = field(default_factory=lambda: deque(maxlen=OUTBOX))

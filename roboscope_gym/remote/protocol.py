@@ -110,14 +110,14 @@ class Latency(_Message):
 
 ClientMessage = Annotated[Heartbeat | KeyEvent | Blur | Speed | Episode | Command | Ping | View | Latency,
                           Field(discriminator="type")]
-_adapter: TypeAdapter = TypeAdapter(ClientMessage)
+_adapter: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)
 
 
 class BadMessage(ValueError):
     """A message that is not one of `ClientMessage`: dropped, with this reason logged."""
 
 
-def parse(text: str | bytes) -> _Message:
+def parse(text: str | bytes) -> ClientMessage:
     """One browser message, checked; raises `BadMessage` with the reason."""
     if isinstance(text, bytes | bytearray):
         raise BadMessage(f"binary message ({len(text)} bytes): the console accepts JSON text only")

@@ -18,12 +18,16 @@ import socket
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from roboscope_gym.remote import protocol as P
 from roboscope_gym.remote.device import WebKeyboard
 from roboscope_gym.remote.frames import FrameEncoder, TwinRenderer
 from roboscope_gym.remote.hub import Hub, RemoteWindow
 from roboscope_gym.remote.settings import GIL_SWITCH_S, ROLES, ServeConfig, ServeError
+
+if TYPE_CHECKING:
+    import uvicorn
 
 log = logging.getLogger("roboscope.remote")
 
@@ -36,13 +40,15 @@ class RemoteConsole:
         from roboscope_gym.dataset.writer import check_destination, require_dataset
         from roboscope_gym.recording.session import SessionConfig, make_env
 
-        self.cfg = cfg.checked()
+        self.cfg = cfg = cfg.checked()
+        assert cfg.root is not None, "checked() names a root"
+        root = Path(cfg.root)
         if cfg.resume:
-            require_dataset(Path(cfg.root), "; --resume adds episodes to an existing dataset")
+            require_dataset(root, "; --resume adds episodes to an existing dataset")
         else:
-            check_destination(Path(cfg.root))
+            check_destination(root)
         self.session_cfg = SessionConfig(
-            task=cfg.task, root=Path(cfg.root), episodes=cfg.episodes, device="keyboard", cameras=("endoscope",),
+            task=cfg.task, root=root, episodes=cfg.episodes, device="keyboard", cameras=("endoscope",),
             image_size=cfg.image_size, trainee=cfg.trainee, seed=cfg.seed, realtime=True,
             episode_time_s=cfg.episode_time_s, control_rate_hz=cfg.control_rate_hz, vcodec=cfg.vcodec,
             resume=cfg.resume, task_kwargs=cfg.task_kwargs, backend=cfg.backend, rig=cfg.rig, mode="remote",
@@ -70,7 +76,8 @@ class RemoteConsole:
         self.urls = {role: f"{self.base_url}/?token={cfg.tokens[role]}" for role in ROLES}
         self.summary: dict | None = None
         self.error: BaseException | None = None
-        self._server = None
+        self._server: uvicorn.Server | None = None
+        self._switch_interval: float | None = None  # the interpreter's while the console shares the GIL
         self._threads: list[threading.Thread] = []
         self.window: RemoteWindow | None = None
 
@@ -164,14 +171,15 @@ class RemoteConsole:
         # most of a 125 Hz period). Process-wide, so `stop` puts the old value back
         import sys
 
-        self._switch_interval = sys.getswitchinterval()
-        sys.setswitchinterval(min(self._switch_interval, GIL_SWITCH_S))
+        self._switch_interval = interval = sys.getswitchinterval()
+        sys.setswitchinterval(min(interval, GIL_SWITCH_S))
 
     def _restore_the_gil(self) -> None:
         import sys
 
-        if getattr(self, "_switch_interval", None) is not None:
-            sys.setswitchinterval(self._switch_interval)
+        interval = getattr(self, "_switch_interval", None)
+        if interval is not None:
+            sys.setswitchinterval(interval)
             self._switch_interval = None
 
     def start(self, timeout: float = 30.0) -> RemoteConsole:

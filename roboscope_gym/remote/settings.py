@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ipaddress
 import secrets
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -65,7 +66,7 @@ class ServeConfig:
     task_kwargs: dict | None = SessionConfig.task_kwargs
     scorecard_s: float | None = SessionConfig.scorecard_s
     #: with the ur backend: the guided recovery after a hardware stop (on the server's terminal)
-    recovery: object | None = None
+    recovery: Callable[..., bool] | None = None
     #: the tokens of the roles (default: new random ones)
     tokens: dict[str, str] = field(default_factory=new_tokens)
 

@@ -44,7 +44,9 @@ def study(seeds: int = 20, touches=(4, 5, 6), port_touches: int = 3, orientation
     truth = np.array(TRUE_TCP)
     for n in touches:
         err, cond, resid, refused = [], [], [], 0
-        port_err, port_err_true, port_refused = [], [], [0, 0]
+        port_err: list[float] = []
+        port_err_true: list[float] = []
+        port_refused = [0, 0]
         for k, arm in enumerate(ARM_NAMES):
             for seed in range(seeds):
                 a = SimRigArm(arm, DEFAULT, true_tcp=TRUE_TCP, noise=noise, seed=100_000 * k + 1000 * n + seed)
@@ -65,7 +67,7 @@ def study(seeds: int = 20, touches=(4, 5, 6), port_touches: int = 3, orientation
                         except Refused as e:
                             port_refused[j] += 1
                             p = e.result
-                        errs.append(np.linalg.norm(p.point - DEFAULT.box.port_position(m.port)))
+                        errs.append(float(np.linalg.norm(p.point - DEFAULT.box.port_position(m.port))))
         out["tcp"][n] = dict(_stats(err), refused=refused, runs=len(err), condition_min=min(cond),
                              residual_max=max(resid))
         if port_err:
@@ -77,12 +79,12 @@ def study(seeds: int = 20, touches=(4, 5, 6), port_touches: int = 3, orientation
         for seed in range(seeds):
             a = SimRigArm(arm, DEFAULT, true_tcp=TRUE_TCP, noise=noise, seed=100_000 * k + seed)
             try:
-                p = estimate_payload(a, SimGuide(a.operator, echo=_quiet), TRUE_TCP, n=orientations)
+                pay = estimate_payload(a, SimGuide(a.operator, echo=_quiet), TRUE_TCP, n=orientations)
             except Refused as e:
                 refused += 1
-                p = e.result
-            mass.append(abs(p.mass / a.true_mass - 1.0))
-            cog.append(np.linalg.norm(p.cog - a.true_cog))
+                pay = e.result
+            mass.append(abs(pay.mass / a.true_mass - 1.0))
+            cog.append(np.linalg.norm(pay.cog - a.true_cog))
     out["payload"] = dict(mass=_stats(mass), cog=_stats(cog), refused=refused, runs=len(mass),
                           orientations=orientations)
     return out
@@ -99,19 +101,16 @@ def report(s: dict) -> str:
         lines.append(f"  {n} touches: median {1e3 * r['median']:.3f} mm, 95 % {1e3 * r['p95']:.3f} mm, max "
                      f"{1e3 * r['max']:.3f} mm "
                      f"({r['refused']} of {r['runs']} refused; conditioning >= {math.degrees(r['condition_min']):.1f} "
-                     "deg, "
-                     f"residual max <= {1e3 * r['residual_max']:.3f} mm)")
+                     f"deg, residual max <= {1e3 * r['residual_max']:.3f} mm)")
     p = s["port"]
     lines.append(f"port pivot ({p['touches']} touches, the TCP from {p['tcp_touches']} touches), |pivot - true|: "
-                 "median "
-                 f"{1e3 * p['median']:.3f} mm, 95 % {1e3 * p['p95']:.3f} mm, max {1e3 * p['max']:.3f} mm "
+                 f"median {1e3 * p['median']:.3f} mm, 95 % {1e3 * p['p95']:.3f} mm, max {1e3 * p['max']:.3f} mm "
                  f"({p['refused']} of {p['runs']} refused); with the sim's true TCP: median "
                  f"{1e3 * p['true_tcp']['median']:.3f} mm, 95 % {1e3 * p['true_tcp']['p95']:.3f} mm, max "
                  f"{1e3 * p['true_tcp']['max']:.3f} mm ({p['refused_true_tcp']} refused)")
     q = s["payload"]
     lines.append(f"payload ({q['orientations']} orientations): mass error median {100 * q['mass']['median']:.2f} %, 95 "
-                 "% "
-                 f"{100 * q['mass']['p95']:.2f} %, max {100 * q['mass']['max']:.2f} %; cog error median "
+                 f"% {100 * q['mass']['p95']:.2f} %, max {100 * q['mass']['max']:.2f} %; cog error median "
                  f"{1e3 * q['cog']['median']:.2f} mm, 95 % {1e3 * q['cog']['p95']:.2f} mm, max "
                  f"{1e3 * q['cog']['max']:.2f} mm "
                  f"({q['refused']} of {q['runs']} refused)")

@@ -133,7 +133,7 @@ def tcp_from_touches(Rs, ps) -> TcpResult:
     res = np.linalg.norm(r, axis=1)
     condition, C = _centred_condition(Rs)
     dof = 3 * n - 6
-    std = np.zeros(3)
+    std: np.ndarray = np.zeros(3)
     if dof > 0 and condition > 1e-9:
         sigma2 = float((r * r).sum()) / dof
         std = np.sqrt(sigma2 * np.diag(np.linalg.inv(C.T @ C)))
@@ -227,7 +227,7 @@ def payload_from_wrenches(Rs, wrenches, g: float = G, tcp=(0.0, 0.0, 0.0), bias:
     u = Rt @ np.array([0.0, 0.0, -1.0])  # (n, 3) unit gravity directions, flange frame
     gu = g * u
     # forces: F_i = m g u_i (+ b_F)
-    Af = np.zeros((n, 3, 4 if bias else 1))
+    Af: np.ndarray = np.zeros((n, 3, 4 if bias else 1))
     Af[:, :, 0] = gu
     if bias:
         Af[:, :, 1:] = np.eye(3)
@@ -235,7 +235,7 @@ def payload_from_wrenches(Rs, wrenches, g: float = G, tcp=(0.0, 0.0, 0.0), bias:
     xf, *_ = np.linalg.lstsq(Af, F.reshape(-1), rcond=None)
     m = float(xf[0])
     # torques: tau_i = -[g u_i]x h (+ b_tau), h = m c
-    At = np.zeros((n, 3, 6 if bias else 3))
+    At: np.ndarray = np.zeros((n, 3, 6 if bias else 3))
     At[:, :, :3] = -np.stack([skew(v) for v in gu])
     if bias:
         At[:, :, 3:] = np.eye(3)
@@ -249,7 +249,8 @@ def payload_from_wrenches(Rs, wrenches, g: float = G, tcp=(0.0, 0.0, 0.0), bias:
     # conditioning: the torque rows' design in units of g (the force rows' is never worse)
     D = -np.stack([skew(v) for v in (u - u.mean(axis=0) if bias else u)]).reshape(-1, 3)
     condition = float(np.linalg.svd(D, compute_uv=False)[-1] / math.sqrt(n))
-    mass_std, cog_std = 0.0, np.zeros(3)
+    mass_std = 0.0
+    cog_std: np.ndarray = np.zeros(3)
     dof_f, dof_t = 3 * n - Af.shape[1], 3 * n - At.shape[1]
     if condition > 1e-9 and abs(m) > 1e-9:
         if dof_f > 0:

@@ -145,7 +145,8 @@ class Rig:
         height). The twin's box has one flat top plate and its forceps lie on the flange axis: the
         rig's pivots must be level and its TCPs on axis within `PORT_LEVEL_TOL` and
         `TCP_OFF_AXIS_TOL` (checked on load)."""
-        mounts = tuple(replace(base.mount(a.name), base_pos=a.base_pos, base_yaw=a.base_yaw) for a in self.arms)
+        left, right = (replace(base.mount(a.name), base_pos=a.base_pos, base_yaw=a.base_yaw) for a in self.arms)
+        mounts = (left, right)
         ports = {n: (x, y) for n, x, y in base.box.ports}
         for a, m in zip(self.arms, mounts, strict=True):
             ports[m.port] = (a.port[0], a.port[1])
@@ -221,12 +222,13 @@ def _number(raw: dict, key: str, default: float, where: str, path, lo=-math.inf,
     return float(v)
 
 
-def _vec(raw: dict, key: str, default, where: str, path, n: int = 3) -> tuple[float, ...]:
+def _vec(raw: dict, key: str, default, where: str, path) -> tuple[float, float, float]:
     v = raw.get(key, default)
-    if (not isinstance(v, list | tuple) or len(v) != n
+    if (not isinstance(v, list | tuple) or len(v) != 3
             or not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in v)):
-        raise _err(path, where, f"{key} must be a list of {n} numbers (m), got {v!r}")
-    return tuple(float(x) for x in v)
+        raise _err(path, where, f"{key} must be a list of 3 numbers (m), got {v!r}")
+    x, y, z = (float(c) for c in v)
+    return x, y, z
 
 
 def _unknown(raw: dict, allowed, where: str, path) -> None:
@@ -276,8 +278,7 @@ def parse_rig(raw: dict, path: Path | None = None) -> Rig:
         if math.hypot(tcp[0], tcp[1]) > TCP_OFF_AXIS_TOL:
             raise _err(path, where, f"tcp {list(tcp)} is {1e3 * math.hypot(tcp[0], tcp[1]):.1f} mm off the flange axis "
                        f"(the twin's forceps lie on it; at most {1e3 * TCP_OFF_AXIS_TOL:.0f} mm): check the shaft's "
-                       "mount "
-                       "or rerun `roboscope rig tcp`")
+                       "mount or rerun `roboscope rig tcp`")
         if not 0.1 <= tcp[2] <= 0.5:
             raise _err(path, where, f"tcp z = {tcp[2]} m: a forceps' tip lies 0.1 to 0.5 m from the flange")
         arms.append(ArmRig(

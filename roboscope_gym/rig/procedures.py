@@ -294,8 +294,8 @@ class SimRigArm:
             self._q[k], _ = solve_pose(kin, R, p, np.array(m.home))
         self.sim.reset(self._q)
         self.freedrive_on = False
-        self.tcp = np.zeros(6)  # the controller's TCP (a fresh UR: the flange)
-        self.payload = (0.0, np.zeros(3))  # the declared payload
+        self.tcp: np.ndarray = np.zeros(6)  # the controller's TCP (a fresh UR: the flange)
+        self.payload: tuple[float, np.ndarray] = (0.0, np.zeros(3))  # the declared payload
         self.calls: list[tuple] = []
         self.closed = False
         self.operator = SimOperator(self, **(operator or {}))
@@ -513,8 +513,7 @@ def check_tcp(res: TcpResult, max_residual: float = TCP_MAX_RESIDUAL, min_condit
             res)
     if not 0.1 <= res.tcp[2] <= 0.5:
         raise Refused(f"the tip lies {1e3 * res.tcp[2]:.1f} mm along the flange axis: a forceps' tip lies 100 to 500 "
-                      "mm "
-                      "from the flange; check the touches and run it again", res)
+                      "mm from the flange; check the touches and run it again", res)
 
 
 def calibrate_tcp(arm: RigArm, guide: Guide, n: int = 4, max_residual: float = TCP_MAX_RESIDUAL,
@@ -660,18 +659,15 @@ def estimate_payload(arm: RigArm, guide: Guide, tcp, n: int = 6, restore: tuple[
             raise Refused(f"the orientations were too alike (conditioning {res.condition:.2f}, at least "
                           f"{min_condition:.2f}): "
                           "tilt the tool 45-90 degrees toward different sides (turning wrist 3 alone with the tool "
-                          "hanging "
-                          "down tells nothing), and run it again", res)
+                          "hanging down tells nothing), and run it again", res)
         if not (res.force_rms <= max_force_rms and res.torque_rms <= max_torque_rms):
             raise Refused(f"the wrenches do not fit one payload: residual RMS {res.force_rms:.3f} N (at most "
                           f"{max_force_rms:g}), "
                           f"{res.torque_rms:.4f} N m (at most {max_torque_rms:g}): was the arm still and nothing "
-                          "touching "
-                          "the tool or its cable? Run it again", res)
+                          "touching the tool or its cable? Run it again", res)
         if not res.mass > 0:
             raise Refused(f"the fitted mass is {res.mass:.3f} kg: the wrench reads the weight pointing up: was a "
-                          "payload "
-                          "still set on the controller? (the estimate sets it to zero first)", res)
+                          "payload still set on the controller? (the estimate sets it to zero first)", res)
         try:
             validate_payload(res.mass, res.cog)
         except ValueError as e:

@@ -14,6 +14,7 @@ rules' order on a `GuardContext`, which then also sees the compiled rules' event
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeGuard
 
 import numpy as np
 
@@ -72,7 +73,7 @@ def default_rules(kinematics: list[ArmKinematics], cfg: RoboScopeConfig, collisi
     return rules
 
 
-def _compiled(rule: SafetyRule) -> bool:
+def _compiled(rule: SafetyRule) -> TypeGuard[CompiledRule]:
     """A compiled rule whose `check` a subclass did not replace with Python."""
     return isinstance(rule, CompiledRule) and type(rule).check is CompiledRule.check
 
@@ -83,6 +84,7 @@ def _steps(rules: list[tuple[int, SafetyRule]]) -> list[np.ndarray | SafetyRule]
     run: list[tuple[int, int]] = []
     for slot, r in rules:
         if slot >= 0:
+            assert isinstance(r, CompiledRule)  # a slot is a compiled rule's
             run.append((r.code, slot))
             continue
         if run:

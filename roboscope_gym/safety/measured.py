@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, TypeGuard
 
 import numpy as np
 from numba import njit
@@ -300,7 +300,7 @@ class MeasuredResult:
     tips: np.ndarray  # (n_arms, 3) measured tip positions (world, m)
 
 
-def _compiled(rule: MeasuredRule) -> bool:
+def _compiled(rule: MeasuredRule) -> TypeGuard[CompiledMeasuredRule]:
     return isinstance(rule, CompiledMeasuredRule) and type(rule).check is CompiledMeasuredRule.check
 
 
@@ -334,6 +334,7 @@ class MeasuredGuard:
         run: list[tuple[int, int]] = []
         for r in self.rules:
             if id(r) in slot:
+                assert isinstance(r, CompiledMeasuredRule)  # a slot is a compiled rule's
                 run.append((r.code, slot[id(r)]))
                 continue
             if run:

@@ -156,5 +156,5 @@ def metrics(Rs, ps, q, G, M):
 # so that a rule edited does not leave a stale pass compiled
 library_patches.numba_cache_depends_on(
     (_record, clip_pass, _decide, accept_pass, check_pass, metrics),
-    [__file__, base.__file__, kernels.__file__] + [m.__file__ for m in (
+    [__file__, base.__file__, kernels.__file__] + [str(m.__file__) for m in (
         collision, configuration, finite, joint_limit, joint_speed, rcm, reach, singularity, tilt)])

@@ -100,7 +100,7 @@ class Task(ABC):
         """The (kind, tool) task events since the last call (the environment calls it once per
         step and puts them in ``info["task_events"]``)."""
         out = self.__dict__.get("_pending_events") or []
-        self._pending_events = []
+        self._pending_events: list[tuple[str, int]] = []
         return out
 
     def objects_xml(self) -> str:

@@ -22,7 +22,7 @@ it drives the env's runtime (``env.runtime``) and asks the env for each step's r
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -140,17 +140,19 @@ class TeleopLoop:
     def _wait(self) -> None:
         if self._deadline is None:
             self.start()
+        deadline = self._deadline
+        assert deadline is not None  # start() sets it
         if self.realtime:
             now = self.clock()
-            if self._deadline - now > 0:
-                self.sleep(self._deadline - now)
+            if deadline - now > 0:
+                self.sleep(deadline - now)
             now = self.clock()
-            late = now - self._deadline
+            late = now - deadline
             self.stats.jitter.append(late)  # overruns included: the figure hides no stall
             if late > self.period:  # a stall (the machine, a slow frame): skip, do not burst
                 self.stats.overruns += 1
-                self._deadline = now
-        self._deadline += self.period
+                deadline = now
+        self._deadline = deadline + self.period
 
     def tick(self, view: ToolView | None = None) -> tuple[np.ndarray, DeviceInput, str]:
         """One control tick; returns (the 12-number tick command, the device input, instability)."""
@@ -192,7 +194,7 @@ class TeleopLoop:
         cmd = np.concatenate([action, rt.speeds, [float(stop)]]).astype(np.float32)
         return cmd, inp, unstable
 
-    def run_step(self, jobs: list[Callable[[], None]] | tuple = (), render: bool = True) -> Frame:
+    def run_step(self, jobs: Sequence[Callable[[], object]] = (), render: bool = True) -> Frame:
         """`ticks_per_step` ticks and the environment step they make. `jobs` (the recorder's and
         the window's work for the previous frame) run one after each tick but the last, in the
         slack of the control period, so none of them delays a tick; a job that returns False is
@@ -238,7 +240,7 @@ def apply_speed_input(runtime: TrainerRuntime, inp: DeviceInput) -> None:
         runtime.step_speed(inp.speed_steps)
 
 
-def finish_jobs(jobs) -> None:
+def finish_jobs(jobs: Sequence[Callable[[], object]]) -> None:
     """Run slack jobs now, in order, waiting for any that is not ready (returns False)."""
     for job in jobs:
         while job() is False:
@@ -252,8 +254,7 @@ def replay_ticks(env: TeleopEnv, tick_commands: np.ndarray) -> tuple:
     rows = np.asarray(tick_commands, dtype=np.float32)
     if rows.ndim != 2 or rows.shape[1] not in (TICK_COMMAND_DIM, LEGACY_TICK_COMMAND_DIM):
         raise ValueError(f"tick commands must be (ticks, {TICK_COMMAND_DIM}) (or ({LEGACY_TICK_COMMAND_DIM}) from "
-                         "older "
-                         f"recordings); got {rows.shape}")
+                         f"older recordings); got {rows.shape}")
     legacy = rows.shape[1] == LEGACY_TICK_COMMAND_DIM
     rt = env.runtime
     rt.begin_step()

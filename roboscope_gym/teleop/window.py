@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -189,13 +190,14 @@ class OnsiteWindow:
         self.pump_events = pump_events
         self.speed_scale = speed_scale
         self.quit_requested = False
-        self.surface = None
-        self._font = None
+        # pygame's display surface and font once open (pygame is imported by `open`)
+        self.surface: Any = None
+        self._font: Any = None
         self._text_cache: dict[tuple[str, Color], object] = {}
         self._sliders: list[tuple[int, tuple[int, int, int, int]]] = []  # (tool, track rect) as last drawn
         self._dragging: int | None = None
         self._speed_requests: dict[int, float] = {}
-        self._card_font = None  # (size, font, title font, hint font) of the scorecard
+        self._card_font: Any = None  # (size, font, title font, hint font) of the scorecard
         #: the text lines of the scorecard last drawn (`show_scorecard`)
         self.scorecard_lines: list[str] = []
 

@@ -29,7 +29,7 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 # Registers RoboScope/<Task>-v0 (cheap: no env is loaded). Also where the envs are made in a worker
 # of lerobot-eval's AsyncVectorEnv (forkserver): the worker imports this module to unpickle the
 # config that its env factory holds, so the ids are registered there before `gym.make`.
-import roboscope_gym  # noqa: F401
+import roboscope_gym  # noqa: F401 (registers the environments)
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
 __version__ = "0.1.0"
@@ -134,16 +134,20 @@ class RoboScopeEnvConfig(EnvConfig):
         elif self.fps != fps:
             raise ValueError(f"env.fps={self.fps} is not the env's rate ({fps} steps/s): leave it unset, or change the "
                              "rate with env.env_kwargs: {env_rate_hz: ...}")
+        if not isinstance(obs_space, gym.spaces.Dict) or act_space.shape is None:
+            raise TypeError(f"{self.gym_id} has a {type(obs_space).__name__} observation space and a "
+                            f"{type(act_space).__name__} action space; LeRobot's features need a dict of boxes and a "
+                            "box")
         features = {ACTION: PolicyFeature(type=FeatureType.ACTION, shape=tuple(act_space.shape))}
         features_map = {ACTION: ACTION}
         for key, space in obs_space.spaces.items():
-            if key == "pixels":
+            if isinstance(space, gym.spaces.Dict):  # "pixels": a box per camera
                 for cam, box in space.spaces.items():
-                    features[f"pixels/{cam}"] = PolicyFeature(type=FeatureType.VISUAL, shape=tuple(box.shape))
+                    features[f"pixels/{cam}"] = PolicyFeature(type=FeatureType.VISUAL, shape=tuple(box.shape or ()))
                     features_map[f"pixels/{cam}"] = f"{OBS_IMAGES}.{cam}"
             else:
                 kind = FeatureType.ENV if key == "environment_state" else FeatureType.STATE
-                features[key] = PolicyFeature(type=kind, shape=tuple(space.shape))
+                features[key] = PolicyFeature(type=kind, shape=tuple(space.shape or ()))
                 # preprocess_observation's names; any other vector key passes through as observation.<key>
                 named = {"agent_pos": OBS_STATE, "environment_state": OBS_ENV_STATE}
                 features_map[key] = named.get(key, f"{OBS_STR}.{key}")
@@ -152,7 +156,7 @@ class RoboScopeEnvConfig(EnvConfig):
     @property
     def task_name(self) -> str:
         """The task's registry name (``peg_transfer``)."""
-        return resolve_task_name(self.task)
+        return _task_name(self.task)
 
     @property
     def package_name(self) -> str:

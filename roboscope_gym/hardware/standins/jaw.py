@@ -332,6 +332,7 @@ class SimXServo:
             hi = self.max_current
         elif address == 102:
             lo, hi = -self._load(38), self._load(38)
+        assert lo is not None and hi is not None, f"the control table gives no range for address {address}"
         if not lo <= value <= hi or (address == 11 and value not in _OPERATING_MODES):
             return self._status(ERRNUM_DATA_RANGE)
         if address == 64 and value == 1 and self.table[70]:
@@ -461,7 +462,7 @@ class StandinPortHandler:
         self.tx_time_per_byte = 0.0
         self.is_using = False
         self.port_name = port_name
-        self.ser = None
+        self.ser: Any = None  # the serial port once opened
 
     def openPort(self):
         return self.setBaudRate(self.baudrate)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import timedelta
 from types import SimpleNamespace
@@ -105,7 +106,7 @@ class StandInWorld:
         self.sim.reset(q0)
         self._q_cmd = q0.copy()
         #: the jaw servos' targets (rad per jaw): the world's forceps follow what the jaws are sent
-        self.jaw_target = np.zeros(2)
+        self.jaw_target: np.ndarray = np.zeros(2)
         self.t = 0.0  # controller time (s), in whole periods
         self._vt = 0.0
         self._wall0 = time.monotonic()
@@ -114,12 +115,12 @@ class StandInWorld:
         self._clear: list[tuple[float, int, str]] = []
         #: called with the arm's index when a `jaw_no_answer` fault fires (the backend silences that
         #: arm's stand-in jaw servo: the jaw servos are not the robot's)
-        self.on_jaw_fault = None
+        self.on_jaw_fault: Callable[[int], object] | None = None
         #: controller time of the first servoJ: scheduled faults count their `at_s` from it
         self.t_origin: float | None = None
         self._inbox: list[tuple[float, int, str, object]] = []  # (deliver at, arm, kind, payload)
         #: published state packets per arm: (visible at, packet); the newest visible is what reads see
-        self._packets = [deque(maxlen=256), deque(maxlen=256)]
+        self._packets: list[deque[tuple[float, dict]]] = [deque(maxlen=256), deque(maxlen=256)]
 
         self._base_R = [rot_z(m.base_yaw) for m in cfg.mounts]
         self._base_p = [np.asarray(m.base_pos, float) for m in cfg.mounts]
@@ -241,12 +242,12 @@ class StandInWorld:
             self.arms[k].protective = self.arms[k].protective and what != "operator:unlock"
             self.arms[k].estop = self.arms[k].estop and what != "operator:estop_released"
             self.arms[k].log.append((t1, what))
-        keep = []
-        for item in self._inbox:
-            deliver, k, kind, payload = item
+        keep: list[tuple[float, int, str, object]] = []
+        for msg in self._inbox:
+            deliver, k, kind, payload = msg
             if deliver > t1 + 1e-12 or self.arms[k].stall_until > t1 or not self.arms[k].link_up:
                 if self.arms[k].link_up or deliver > t1:
-                    keep.append(item)  # in flight (a dropped link loses what was in flight)
+                    keep.append(msg)  # in flight (a dropped link loses what was in flight)
                 continue
             self._apply(k, kind, payload, t1)
         self._inbox = keep

@@ -23,7 +23,7 @@ class ArmController(ABC):
         self.kin = kin
         self.port = np.asarray(port, dtype=float)
         self.cfg = cfg
-        self.q = np.zeros(6)
+        self.q: np.ndarray = np.zeros(6)
 
     def reset(self, q: np.ndarray, roll: float) -> np.ndarray:
         """Start from joints `q` with the tool's roll target `roll`; returns the joints control

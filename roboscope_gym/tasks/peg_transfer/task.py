@@ -135,7 +135,7 @@ class PegTransfer(Task):
         self.geom_support[[m.geom("pegboard").id, m.geom("box/floor").id]] = True
         self.was_held = [False] * self.n
         self.last_holder = [-1] * self.n  # the tool that held each object last
-        self._attempt = [None, None]  # per tool: the time its jaw closed past GRASP_ANGLE, or None
+        self._attempt: list[float | None] = [None, None]  # per tool: the time its jaw closed past GRASP_ANGLE, or None
         self._jaw_was_open = [view.jaw_angle(arm) >= self.OPEN_ANGLE for arm in (0, 1)]  # the jaws start closed
         self.grasps = 0
         self.failed_grasps = 0

@@ -45,7 +45,7 @@ class TissuePress(Task):
         if n_presses < 1:
             raise ValueError(f"n_presses must be at least 1, got {n_presses}")
         self.n, self.fixed_arm = n_presses, arm
-        self.depths = np.zeros(n_presses)
+        self.depths: np.ndarray = np.zeros(n_presses)
         self.arm = 0
         self.done_presses = 0
         self.held = 0.0

@@ -30,6 +30,7 @@ import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -131,7 +132,7 @@ class GamepadDevice(InputDevice):
 
     def __init__(self, index: int = 0, layout: GamepadLayout = XBOX_LINUX, cfg: TeleopConfig = DEFAULT.teleop) -> None:
         self.index, self.layout, self.cfg = index, layout, cfg
-        self._joy = None
+        self._joy: Any = None  # pygame's Joystick once open
         self._prev: list[int] = []
         self._last = np.zeros(ACTION_DIM)
         self._event_time = 0.0

@@ -401,7 +401,7 @@ class TerminalKeyboard(InputDevice):
         self.stream = stream
         self.keys = TerminalKeys(cfg)
         self._fd: int | None = None
-        self._saved = None
+        self._saved: list | None = None  # the terminal's attributes (termios) before cbreak
 
     def open(self) -> None:
         stream = sys.stdin if self.stream is None else self.stream

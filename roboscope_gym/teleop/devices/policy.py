@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +23,9 @@ class PolicyDevice(InputDevice):
     """`policy(obs) -> action` (10 numbers in [-1, 1]) as an input device."""
 
     name = "policy"
+    #: the synthetic trainee behind a "synthetic" device (`assessment.synthetic.synthetic_device`), whose
+    #: events a synthetic recording counts; None for the others
+    trainee: Any = None
 
     def __init__(self, policy: Callable[[dict], np.ndarray], name: str = "policy",
                  on_reset: Callable[[], None] | None = None):

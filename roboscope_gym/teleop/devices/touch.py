@@ -52,6 +52,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -231,7 +232,7 @@ class TouchDevice(InputDevice):
         self._free = [False] * len(self.devices)
         self._last_action = np.zeros(ACTION_DIM)
         self._event_time = 0.0
-        self._callback = None
+        self._callback: Any = None  # the servo loop's ctypes callback, kept alive while scheduled
         self._running = False
         self._scheduler = False
         self.fault: str | None = None

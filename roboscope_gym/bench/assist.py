@@ -23,13 +23,20 @@ from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
+from rich.console import Console
+from rich.table import Table
 
 import roboscope_gym  # noqa: F401
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
+from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
+
+# the CLI imports this module for its options: the env, the assistant, the synthetic trainee, the
+# metrics (MuJoCo, numba, SciPy), the baselines' statistics, rich's progress bar and matplotlib are
+# imported inside the functions, so `roboscope --help` stays light
 
 CONDITIONS = ("off", "shared", "haptic", "ghost")
 #: the figures compared, from `episode_metrics` (lower is better for all but success)
@@ -110,7 +117,6 @@ def bench_assistance(task: str, policy: str, levels: tuple[str, ...], subjects: 
     `partial`, the result so far is written there after each level (a long run keeps its levels)."""
     from roboscope_gym.assessment.synthetic import SyntheticTrainee, make_subjects
     from roboscope_gym.policies.assist import Assistance, Assistant, load_policy
-    from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
     task = resolve_task_name(task)
     env = gym.make(REGISTRY[task].gym_id)
@@ -179,11 +185,7 @@ def plot(result: dict, path: Path) -> None:
 
 def run(task: str, policy: str, out: Path, levels: tuple[str, ...], subjects: int, episodes_per_subject: int,
         authority: float, seed: int, console=None) -> dict:
-    from rich.console import Console
     from rich.progress import Progress
-    from rich.table import Table
-
-    from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
     console = console or Console()
     out.mkdir(parents=True, exist_ok=True)

@@ -18,13 +18,19 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
+import gymnasium as gym
 import numpy as np
+from rich.console import Console
 
+import roboscope_gym  # noqa: F401 (registers the environments)
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
+
+# MuJoCo, MuJoCo Warp and Warp (the mjwarp extra) are imported inside the functions: the CLI imports
+# this module, so `roboscope --help` stays light, and a missing extra is a clear error
 
 
 class MissingMujocoWarp(RuntimeError):
@@ -44,10 +50,7 @@ def _warp():
 
 def peg_transfer_model(seed: int = 0):
     """(model, data): PegTransfer-v1's MuJoCo model and its data at the reset of `seed`."""
-    import gymnasium as gym
     import mujoco
-
-    import roboscope_gym  # noqa: F401  (registers the environments)
 
     env = gym.make("RoboScope/PegTransfer-v1")
     env.reset(seed=seed)
@@ -64,7 +67,6 @@ def run(out_dir: Path, worlds: list[int], device: str = "cpu", steps: int = 20, 
     """Time `steps` batched steps for each world count in `worlds` on Warp `device`; print, and
     write ``mjwarp_bench.json`` under `out_dir`."""
     import mujoco
-    from rich.console import Console
 
     console = console or Console()
     if not worlds or any(int(n) < 1 for n in worlds):

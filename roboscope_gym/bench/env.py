@@ -8,6 +8,7 @@ processes of 1 env (AsyncVectorEnv) and of 4 envs (`envs.vector.BatchedVectorEnv
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -15,17 +16,22 @@ from typing import TYPE_CHECKING, Any, cast
 import gymnasium as gym
 import numpy as np
 from rich import box
+from rich.console import Console
 from rich.table import Table
 
 import roboscope_gym  # noqa: F401  (registers the environments)
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.bench.rcm import teleop_actions
 from roboscope_gym.config import DEFAULT
-from roboscope_gym.envs.vector import DEFAULT_SPIN_S, SpinWorker
+from roboscope_gym.envs import ENV_IDS
+from roboscope_gym.envs.vector import DEFAULT_SPIN_S, BatchedVectorEnv, SpinWorker
 from roboscope_gym.serialize import write_json
+from roboscope_gym.teleop.devices.policy import expert_device
 
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
+
+# matplotlib is imported where the plot is drawn: a run that writes no plot needs none
 
 PIXELS: dict[str, Any] = {"obs_type": "pixels_agent_pos", "cameras": ("endoscope",), "image_size": (240, 320)}
 
@@ -40,8 +46,6 @@ def _driver(env, actions: str):
     """(policy(obs) -> action, restart()) for `env`: its task's scripted expert, or seeded uniform
     random actions (``"random"``)."""
     if actions == "expert":
-        from roboscope_gym.teleop.devices.policy import expert_device
-
         agent = expert_device(env.unwrapped)
         return agent.policy, agent.reset
     if actions == "random":
@@ -334,10 +338,6 @@ def _scaling(env_id: str, steps: int, rounds: int = 15, **kwargs) -> dict:
     many of them, so that the timings compared are seconds apart. The last configuration is the
     ceiling of the moment: the same 2 workers stepping their envs with no exchange (one message a
     round), what the cores allow while other processes run."""
-    import os
-
-    from roboscope_gym.envs.vector import BatchedVectorEnv
-
     fns = _fns(env_id, kwargs)
     envs = {
         "one_process": gym.vector.SyncVectorEnv([fns] * 8),
@@ -482,10 +482,6 @@ def env_table(rows: list[dict]) -> Table:
 
 
 def run_all(out_dir: Path, env_ids: list[str] | None = None, steps: int = 1500, console=None) -> dict:
-    from rich.console import Console
-
-    from roboscope_gym.envs import ENV_IDS
-
     console = console or Console()
     env_ids = env_ids or [i for i in ENV_IDS if not i.endswith("Goal-v1")]
     rows = []

@@ -17,10 +17,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rich.console import Console
+from rich.table import Table
 
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.config import DEFAULT
 from roboscope_gym.serialize import write_json
+from roboscope_gym.tasks import REGISTRY
+
+# the CLI imports this module for its options: the env (MuJoCo, numba), rich's progress bar and
+# matplotlib are imported inside the functions, so `roboscope --help` stays light
 
 #: the goals the bench checks (m, rad)
 RCM_GOAL = 0.0010
@@ -99,11 +105,7 @@ def stress(task: str, actions: np.ndarray, seed: int = 0) -> dict:
 def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, seed: int = 0) -> dict:
     """Every task under every pattern for `steps` steps: print a table, write guard.json and
     guard.png to `out`. Returns the results."""
-    from rich.console import Console
     from rich.progress import Progress
-    from rich.table import Table
-
-    from roboscope_gym.tasks import REGISTRY
 
     tasks = tasks or tuple(REGISTRY)
     out = Path(out)

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, cast
 
 import gymnasium as gym
 import numpy as np
+from rich.console import Console
 
 from roboscope_gym.bench.rcm import teleop_actions
 from roboscope_gym.rcm.action import ACTION_DIM
@@ -122,8 +123,6 @@ def pixel_stream(env_id: str) -> str:
 
 
 def run_all(out_dir: Path | None = None, console=None) -> dict[str, str]:
-    from rich.console import Console
-
     console = console or Console()
     out: dict[str, str] = {}
     specs = sorted(REGISTRY.values(), key=lambda s: s.gym_id)

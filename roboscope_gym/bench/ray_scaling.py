@@ -10,16 +10,27 @@ what a long run tends to). Every run's result is checked to be the one-process r
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
+import gymnasium as gym
+from rich.console import Console
+from rich.table import Table
+
 from roboscope_gym.bench.provenance import stamp
+from roboscope_gym.distributed import RayOptions, import_ray
+from roboscope_gym.distributed import evaluate as distributed
 from roboscope_gym.serialize import write_json
+from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
+
+# the CLI imports this module for its options: the evaluation (numba, the experts) is imported inside
+# `run_all`, so `roboscope --help` stays light
 
 
 def _timed(fn) -> dict:
@@ -36,14 +47,7 @@ def _timed(fn) -> dict:
 
 def run_all(out_dir: Path, task: str = "target_touch", episodes: int = 8, rounds: int = 3,
             workers: tuple[int, ...] = (1, 2), seed: int = 0, console=None) -> dict:
-    import gymnasium as gym
-    from rich.console import Console
-    from rich.table import Table
-
-    from roboscope_gym.distributed import RayOptions, import_ray
-    from roboscope_gym.distributed import evaluate as distributed
     from roboscope_gym.policies.evaluate import evaluate
-    from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
     console = console or Console()
     task = resolve_task_name(task)
@@ -94,7 +98,6 @@ def run_all(out_dir: Path, task: str = "target_touch", episodes: int = 8, rounds
         summary[c]["speedup_end_to_end"] = summary[c]["episodes_per_s"] / base["episodes_per_s"]
         if summary[c]["steady_episodes_per_s"] and base["steady_episodes_per_s"]:
             summary[c]["speedup_steady"] = summary[c]["steady_episodes_per_s"] / base["steady_episodes_per_s"]
-    import os
 
     table = Table(title=f"expert on {task}: {episodes} seeded episodes per run, median of {rounds} rounds "
                         f"({os.cpu_count()} CPUs; ray.init {init_s:.1f} s, not counted)")

@@ -18,15 +18,20 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
 
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 from roboscope_gym.model.twin import Twin
 from roboscope_gym.rcm import geometry as geo
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
-from roboscope_gym.rcm.controllers import controller_names
+from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER, controller_names
 from roboscope_gym.rcm.system import RCMSystem
 from roboscope_gym.trajectories import PathSpec, trajectory
+
+# matplotlib is imported where the plot is drawn: a run that writes no plot needs none
 
 #: The paper's Table II (real robot, figures from joint kinematics), mm.
 PAPER_TABLE_II = {
@@ -251,8 +256,6 @@ def _um(mm: float | None) -> str:
 def results_table(runs: list[Run]):
     """The bench's table, in micrometres, narrow enough for an 80-column terminal: the paper's
     Table II first, then each run's (a) and (b) rows. The JSON keeps the figures in mm."""
-    from rich.table import Table
-
     table = Table(title="Tip tracking and RCM error (µm), both tools. Table II: the paper's real UR3. "
                         "Kind (a): from the commanded joints; (b): MuJoCo's servos")
     table.add_column("controller")
@@ -276,9 +279,6 @@ def results_table(runs: list[Run]):
 
 def run_all(out_dir: Path, cfg: RoboScopeConfig = DEFAULT, teleop_seconds: float = 60.0, speed: float = 0.01,
             controllers: list[str] | None = None, console=None) -> dict:
-    from rich.console import Console
-    from rich.progress import Progress
-
     console = console or Console()
     controllers = controllers or controller_names()
     specs = [PathSpec("cone", speed=speed), PathSpec("pyramid", speed=speed)]
@@ -296,7 +296,6 @@ def run_all(out_dir: Path, cfg: RoboScopeConfig = DEFAULT, teleop_seconds: float
             bar.update(task, visible=False)
 
     console.print(results_table(runs))
-    from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
 
     ok = check_targets(runs, DEFAULT_CONTROLLER)
     for k, v in ok.items():

@@ -24,16 +24,23 @@ Writes ``serve_latency_<client>.json`` and ``serve_latency_<client>.png`` (the d
 
 from __future__ import annotations
 
+import io
 import json
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rich.console import Console
+from rich.table import Table
 
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.remote import protocol as P
+
+# the console (MuJoCo, FastAPI), Playwright, Pillow, websockets and matplotlib are imported inside the
+# functions that use them: importing this module stays light
 
 CHROMIUM = "/usr/bin/chromium"
 BROWSER_ARGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -109,9 +116,6 @@ def wait_for(page, expr: str, timeout: float) -> None:
 
 def run_python(rc, seconds: float, press_s: float, warmup_s: float) -> dict:
     """The page's measurements from a websocket client in this process (no browser)."""
-    import io
-    import threading
-
     from PIL import Image
     from websockets.exceptions import ConnectionClosed
     from websockets.sync.client import connect
@@ -244,9 +248,6 @@ def run(out: Path, task: str = "peg_transfer", seconds: float = 20.0, press_s: f
 def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, clients=("browser", "python"),
             twin_fps: float = 5.0) -> list[dict]:
     """`run` for each client in turn (one console each), then one table of medians and p99s."""
-    from rich.console import Console
-    from rich.table import Table
-
     console = Console()
     results = []
     for client in clients:

@@ -15,9 +15,17 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.table import Table
 
 from roboscope_gym.bench.provenance import stamp
+from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.hardware.recovery import ScriptedGuide
+from roboscope_gym.rig.file import template
 from roboscope_gym.serialize import write_json
+
+# the CLI imports this module for its options: the env (MuJoCo, numba), the teleop bench and
+# matplotlib are imported inside the functions, so `roboscope --help` stays light
 
 
 def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -> dict:
@@ -25,8 +33,6 @@ def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -
     stop, a hardware stop, a refused return to the start), the recovery runs and the loop goes on."""
     from roboscope_gym.bench.teleop import synthetic_run
     from roboscope_gym.envs.base import RoboScopeEnv
-    from roboscope_gym.hardware.errors import HardwareError
-    from roboscope_gym.hardware.recovery import ScriptedGuide
 
     env = RoboScopeEnv(task, backend=backend, rig=rig)
     divergence: list[float] = []
@@ -68,11 +74,6 @@ def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -
 
 
 def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 10.0, rounds: int = 2, console=None) -> dict:
-    from rich.console import Console
-    from rich.table import Table
-
-    from roboscope_gym.rig.file import template
-
     console = console or Console()
     tmp = Path(tempfile.mkdtemp(prefix="roboscope_standin_"))
     rig = tmp / "standin_rig.toml"

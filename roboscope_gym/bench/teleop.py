@@ -20,10 +20,16 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.table import Table
 
 from roboscope_gym.bench.provenance import stamp
+from roboscope_gym.config import DEFAULT
 from roboscope_gym.serialize import write_json
 from roboscope_gym.teleop.device import DeviceInput, InputDevice
+
+# the env, the loop and the recorder (MuJoCo, pinocchio), LeRobot and matplotlib are imported inside
+# the functions: importing this module stays light
 
 
 class SyntheticKeys(InputDevice):
@@ -180,11 +186,6 @@ def encode_cost(frames: np.ndarray, vcodec: str) -> dict:
 
 def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, rate_hz: float | None = None,
             console=None) -> dict:
-    from rich.console import Console
-    from rich.table import Table
-
-    from roboscope_gym.config import DEFAULT
-
     console = console or Console()
     check_args(task, rate_hz)  # before the runs, and before the rate is printed
     rate_hz = DEFAULT.control.rate_hz if rate_hz is None else float(rate_hz)

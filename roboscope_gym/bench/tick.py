@@ -13,6 +13,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
 
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.bench.rcm import teleop_actions
@@ -95,10 +98,6 @@ def time_ticks(controller: str = DEFAULT_CONTROLLER, seconds: float = 30.0, cfg:
 
 
 def run_all(out_dir: Path, seconds: float = 30.0, console=None) -> dict:
-    from rich.console import Console
-    from rich.progress import Progress
-    from rich.table import Table
-
     console = console or Console()
     runs = []
     with Progress(console=console, transient=True) as bar:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.dataset import durability
 from roboscope_gym.dataset.writer import (
     ASSESS_FEATURES,
     LEROBOT_COLUMNS,
@@ -22,6 +23,8 @@ from roboscope_gym.dataset.writer import (
     task_event_feature,
 )
 from roboscope_gym.safety import LEVEL_CODE
+
+# pyarrow is imported inside the functions that read the recorded files: a live episode needs none
 
 TOOLS = ("left", "right")
 
@@ -102,8 +105,6 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
     wrong: not a dataset, left unfinished by a killed recording, recorded before the assessment
     features existed, no episode of that trainee, or an episode with no frames."""
     import pyarrow.parquet as pq
-
-    from roboscope_gym.dataset import durability
 
     try:
         root = require_dataset(Path(root), "; give the folder `roboscope record --root` wrote")

@@ -13,6 +13,7 @@ of the page shows.
 from __future__ import annotations
 
 import html
+import json
 import math
 import os
 import re
@@ -23,6 +24,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.table import Table
 
 from roboscope_gym.assessment.episode import TOOLS, AssessmentError, Episode, load_many
 from roboscope_gym.assessment.metrics import FORCE_THRESHOLD_N, describe, episode_metrics
@@ -40,6 +43,9 @@ from roboscope_gym.assessment.scores import (
 )
 from roboscope_gym.tasks import resolve_task_name, task_spec
 from roboscope_gym.tasks.spec import AttemptFacts, ReportSection, load
+
+# plotly (the report's figures) and pyarrow are imported inside the functions that use them, and the
+# learned scorer (torch) only when one is given: importing this module stays light
 
 LEVEL_NAMES = {1: "warn", 2: "clip", 3: "stop"}
 LEVEL_COLOURS = {1: "#d99a00", 2: "#e8590c", 3: "#c92a2a"}
@@ -155,8 +161,6 @@ def _references(tasks: list[str], reference) -> tuple[dict[str, Reference | None
     elif reference is not None:
         p = Path(reference)
         if p.is_file():
-            import json
-
             try:
                 task = json.loads(p.read_text()).get("task")
             except (ValueError, OSError, AttributeError) as err:
@@ -784,8 +788,6 @@ def write_html(rep: Report, out: Path) -> Path:
 
 def text_tables(rep: Report):
     """The terminal summary: one rich table, a row per trainee and task, and the notes under it."""
-    from rich.table import Table
-
     scorer = rep.scorer_card is not None
     t = Table(title="Trainees (score: normalised %, or raw s where there is no reference)")
     for name in ("trainee", "task", "tries", "passed", "best", "latest", "time / prof."):
@@ -815,8 +817,6 @@ def text_tables(rep: Report):
 
 
 def print_text(rep: Report, console=None) -> None:
-    from rich.console import Console
-
     if console is None:
         console = Console()
         if not console.is_terminal:  # piped or redirected: rich's 80 columns would cut the table's cells

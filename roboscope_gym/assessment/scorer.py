@@ -38,8 +38,11 @@ import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, Episode
 from roboscope_gym.assessment.metrics import episode_metrics, task_metrics
-from roboscope_gym.assessment.scores import raw_score
+from roboscope_gym.assessment.scores import raw_score, score_episode
 from roboscope_gym.rcm.action import ACTION_NAMES
+
+# torch, safetensors, scipy.stats and matplotlib are imported inside the functions that train, save,
+# load, judge and plot: importing this module (its names, the summary features) stays light
 
 LEVELS = ("novice", "intermediate", "expert")
 CHANNELS = (tuple(f"{c}.{t}" for c in ("speed_m_s", "accel_m_s2", "axial_speed_m_s", "jaw_rad", "force_tissue_N",
@@ -308,8 +311,6 @@ def train(episodes: Sequence[Episode], cfg: ScorerConfig | None = None,
 def metric_scores(episodes: Sequence[Episode], reference) -> np.ndarray:
     """The baseline's continuous score per episode: the normalised task score (% of the expert
     reference's; `assessment.scores`)."""
-    from roboscope_gym.assessment.scores import score_episode
-
     return np.array([score_episode(e, reference).normalised for e in episodes], float)
 
 

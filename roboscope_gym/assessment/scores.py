@@ -32,6 +32,7 @@ import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, Episode, LiveEpisode
 from roboscope_gym.assessment.metrics import describe, episode_metrics, warning_events
+from roboscope_gym.envs.base import RoboScopeEnv
 from roboscope_gym.tasks import make_expert, resolve_task_name, task_class, task_spec
 from roboscope_gym.tasks.spec import load
 
@@ -256,8 +257,6 @@ def load_reference(task: str, path: Path | None = None) -> Reference:
 def expert_episodes(task: str, seeds, progress=None, task_kwargs: dict | None = None) -> list[Episode]:
     """Run the task's scripted expert for each seed (state only, no camera) and keep each
     episode's measurements, as a recording of it would hold them."""
-    from roboscope_gym.envs.base import RoboScopeEnv  # the environments load only to run an expert
-
     env = RoboScopeEnv(task, obs_type="state", task_kwargs=task_kwargs)
     expert = make_expert(env.task_name)
     out = []

@@ -39,6 +39,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from roboscope_gym.rcm.action import ACTION_DIM, GRASP, ROLL, TOOL_DOF
+from roboscope_gym.tasks import make_expert
+from roboscope_gym.teleop.devices.policy import PolicyDevice
 
 SKILL_LEVELS = ("novice", "intermediate", "expert")
 #: the latent skill of a subject of each level, drawn uniformly in the range
@@ -247,8 +249,6 @@ class SyntheticTrainee:
         self._ready = False
 
     def reset(self, view, task, episode_seed: int | None = 0) -> None:
-        from roboscope_gym.tasks import make_expert
-
         self.expert = self._fixed_expert if self._fixed_expert is not None else make_expert(task.name)
         self.expert.reset(view, task)
         f, dt = self.factors, float(view.dt)
@@ -386,8 +386,6 @@ def synthetic_device(env, subject: SyntheticSubject, episode_seed_fn: Callable[[
     """`subject` as an input device for `env` (unwrapped, a `RoboScopeEnv`), as `expert_device`
     makes the expert one: a `PolicyDevice` named "synthetic". At each reset the episode's seed is
     `episode_seed_fn()` (default: the seed the env was just reset with)."""
-    from roboscope_gym.teleop.devices.policy import PolicyDevice
-
     trainee = SyntheticTrainee(subject, forces=env.runtime.tool_forces)
     view, task = env.view, env.task
     seed_fn = episode_seed_fn or (lambda: env.np_random_seed)

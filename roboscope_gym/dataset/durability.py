@@ -63,9 +63,14 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from roboscope_gym import library_patches
 from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.serialize import jsonable
+
+# pyarrow, datasets and LeRobot are imported inside the functions: the CLI imports this module, so
+# `roboscope --help` stays light
 
 EPISODE_META = "meta/roboscope_episodes.jsonl"
 #: the suffix of our temporary files (a write in progress); `recover` removes any it finds
@@ -463,8 +468,6 @@ def _data_and_videos(root: Path, s: _Survey) -> None:
 
 def _episode_stats(episodes: list[dict]) -> list[dict]:
     """The per-episode statistics of the episode table (``stats/<feature>/<stat>`` columns)."""
-    import numpy as np
-
     out = []
     for e in episodes:
         st: dict[str, dict] = {}
@@ -477,8 +480,6 @@ def _episode_stats(episodes: list[dict]) -> list[dict]:
 
 
 def _counts(stats: dict) -> dict[str, int]:
-    import numpy as np
-
     return {k: int(np.asarray(v.get("count", 0)).sum()) for k, v in stats.items() if isinstance(v, dict)}
 
 
@@ -562,7 +563,6 @@ def episode_columns(root: Path, episode: int, columns: tuple[str, ...]) -> dict:
     """Some columns of one saved episode, as numpy arrays (frames first), read with pyarrow from
     its data file: for replay, which needs four columns of one episode and no video. A
     RecordingError if the folder needs `recover` or the episode is not there."""
-    import numpy as np
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 

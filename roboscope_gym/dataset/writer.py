@@ -55,6 +55,10 @@ from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES
 from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.serialize import jsonable
+from roboscope_gym.teleop.loop import TICK_COMMAND_DIM
+
+# LeRobot, datasets and PyAV are imported inside the functions that open, write and quiet them:
+# importing this module (the features, `read_episode_info`) stays light
 
 #: free space a recording needs before it starts (bytes); an hour of 240 x 320 AV1 video and its
 #: PNG-free streaming buffers fit well inside
@@ -120,8 +124,6 @@ ASSIST_FEATURES = {"assist.mode": ("uint8", (1,)), "assist.authority": ("float32
 def dataset_features(env, cameras: tuple[str, ...], assisted: bool = False) -> dict:
     """LeRobot feature spec for recordings of `env` (a `TeleopEnv`) with `cameras` (and, for an
     assisted session, `ASSIST_FEATURES`)."""
-    from roboscope_gym.teleop.loop import TICK_COMMAND_DIM
-
     h, w = env.image_size
     names = env.observation_names
     feats: dict[str, dict] = {

@@ -31,6 +31,9 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+# Ray (the ray extra) is imported by `import_ray` and where its errors are caught: the CLI imports
+# this module, so `roboscope --help` stays light, and a missing Ray is a clear error
+
 RAY_MISSING = ("--ray needs Ray, which is not installed: install the ray extra "
                "(pip install 'roboscope-gym[ray]', or uv sync --extra ray)")
 

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 from roboscope_gym.distributed import PoolResult, RayOptions, kill_hook, ray_session, run_pool
 
+# the evaluation (numba, the experts) is imported inside the worker's methods: the CLI imports this
+# module, so `roboscope --help` stays light
+
 
 class EvalWorker:
     """A Ray actor's state: one agent, built by `ready` (`run_pool` calls it first), so that an

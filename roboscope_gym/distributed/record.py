@@ -37,11 +37,17 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from roboscope_gym import library_patches
+from roboscope_gym.dataset import durability
 from roboscope_gym.distributed import PoolResult, RayOptions, kill_hook, ray_session, run_pool
+from roboscope_gym.serialize import jsonable
 
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
     from roboscope_gym.teleop.device import InputDevice
+
+# the recorder (MuJoCo, numba), LeRobot and pyarrow are imported inside the functions: the CLI
+# imports this module, so `roboscope --help` stays light
 
 
 def shard_name(index: int) -> str:
@@ -116,8 +122,6 @@ def _restate_stats(root: Path) -> None:
     from lerobot.datasets.compute_stats import aggregate_stats
     from lerobot.datasets.io_utils import write_stats
 
-    from roboscope_gym.dataset import durability
-
     tables = [pq.read_table(p) for p in sorted((root / durability.EPISODES_DIR).glob("*/*.parquet"))]
     rows = pa.concat_tables(tables, promote_options="default").sort_by("episode_index").to_pylist()
     with durability.atomic_lerobot_metadata():
@@ -130,10 +134,6 @@ def merge_shards(shards: list[Path], root: Path, repo_id: str, staging: Path) ->
     and moved to `root` in one rename, so `root` is either absent or complete."""
     import pyarrow.parquet as pq
     from lerobot.datasets.aggregate import aggregate_datasets
-
-    from roboscope_gym import library_patches
-    from roboscope_gym.dataset import durability
-    from roboscope_gym.serialize import jsonable
 
     merged = staging / "merged"
     shutil.rmtree(merged, ignore_errors=True)

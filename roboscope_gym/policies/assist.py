@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import asdict, dataclass
+import pickle
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
@@ -40,12 +41,17 @@ import gymnasium as gym
 import numpy as np
 
 from roboscope_gym.config import DEFAULT
+from roboscope_gym.policies import sb3
+from roboscope_gym.policies.sb3 import is_saved_baseline
 from roboscope_gym.rcm.action import ACTION_DIM, GRASP, TOOL_DOF, tip_basis
 from roboscope_gym.rcm.system import checked_action
+from roboscope_gym.tasks import make_expert, resolve_task_name
 from roboscope_gym.teleop.device import InputDevice
 
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
+
+# OpenCV is imported where the ghost is drawn: the assistance needs none
 
 MODES = ("off", "shared", "haptic", "ghost")
 #: the code a recording stores per frame for each mode (``assist.mode``)
@@ -128,8 +134,6 @@ class ExpertPolicy:
     name = "expert"
 
     def __init__(self, task: str):
-        from roboscope_gym.tasks import make_expert
-
         self.expert = make_expert(task)
         self._ready = False
 
@@ -154,9 +158,7 @@ class BaselinePolicy:
     """A stable-baselines3 baseline (`policies.sb3.load_policy`) as the assistant's policy."""
 
     def __init__(self, path: Path | str):
-        from roboscope_gym.policies.sb3 import load_policy
-
-        self.loaded = load_policy(path)
+        self.loaded = sb3.load_policy(path)
         self.name = Path(path).name
 
     def command(self, env) -> np.ndarray:
@@ -172,9 +174,6 @@ class BaselinePolicy:
 def load_policy(source: str | Path, task: str):
     """The assistant's policy: ``"expert"`` (the scripted oracle) or a stable-baselines3 baseline's
     folder (``baseline.json`` + ``policy.safetensors``) trained on `task`."""
-    from roboscope_gym.policies.sb3 import is_saved_baseline
-    from roboscope_gym.tasks import resolve_task_name
-
     task = resolve_task_name(task)
     if str(source) == "expert":
         return ExpertPolicy(task)
@@ -197,8 +196,6 @@ class Forecaster:
     env, then the policy drives the copy. Nothing of the trainee's env is touched."""
 
     def __init__(self, env):
-        import pickle
-
         self.scratch = pickle.loads(pickle.dumps(env))  # EzPickle: the same env, built afresh
         self.scratch.reset(seed=0)
         self.scratch.render_mode = None
@@ -353,8 +350,6 @@ class AssistedDevice(InputDevice):
         self.assistant.update()  # the start of the next env step
 
     def poll(self, view=None):
-        from dataclasses import replace
-
         inp = self.inner.poll(view)
         if inp.events:
             mine = [e for e in inp.events if e in ASSIST_EVENTS]

@@ -8,12 +8,20 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.wrappers import TimeLimit
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
 
 import roboscope_gym  # noqa: F401  (registers the environments)
+from roboscope_gym.checkpoint import load_checkpoint
 from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
 from roboscope_gym.teleop.devices.policy import expert_device, lerobot_policy_device
+
+# the env and the dataset writer (MuJoCo, pinocchio) are imported where a checkpoint is run or its
+# recording read: importing this module stays light
 
 
 def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 0, progress=None,
@@ -174,9 +182,6 @@ def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
     rendered); with `task_kwargs` (the task's options), behind a `TimeLimit` at the task's cut-off.
     Where the recording the checkpoint was trained on is on disk, its task and task options must
     be these (`check_trained_on`)."""
-    from gymnasium.wrappers import TimeLimit
-
-    from roboscope_gym.checkpoint import load_checkpoint
     from roboscope_gym.envs.base import RoboScopeEnv
 
     if not (path / "config.json").exists():
@@ -207,10 +212,6 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
     `evaluator`: what runs the episodes, with `evaluate`'s arguments and result (default: `evaluate`,
     in this process; `roboscope eval --ray` passes `distributed.evaluate.evaluate`, which runs them on
     Ray workers with the same result)."""
-    from rich.console import Console
-    from rich.progress import Progress
-    from rich.table import Table
-
     console = console or Console()
     gym_id = REGISTRY[resolve_task_name(task)].gym_id  # an unknown task fails before the folder below is made
     path = None if out is None else out / f"eval_{gym_id.split('/')[-1]}_{policy_label(policy)}.json"

@@ -15,7 +15,9 @@ The scripts in the repository's ``policies/`` folder are the baselines, one per 
 
 from __future__ import annotations
 
+import argparse
 import json
+import signal
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -24,12 +26,18 @@ from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
+from rich.console import Console
+from rich.table import Table
 
 import roboscope_gym  # noqa: F401  (registers the environments)
 from roboscope_gym.serialize import write_json
+from roboscope_gym.tasks import REGISTRY, make_task, resolve_task_name
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecNormalize
+
+# stable-baselines3, torch, safetensors, the envs (MuJoCo) and matplotlib are imported inside the
+# functions: importing this module (a baseline's spec, `is_saved_baseline`) stays light
 
 ALGOS = ("sac", "ppo")
 WEIGHTS = "policy.safetensors"
@@ -79,8 +87,6 @@ class Baseline:
 
 
 def is_goal_env(env_id: str) -> bool:
-    from roboscope_gym.tasks import REGISTRY, resolve_task_name
-
     return REGISTRY[resolve_task_name(env_id)].kind == "goal"
 
 
@@ -212,7 +218,6 @@ class LoadedPolicy:
         """The tools this policy commands (0 left, 1 right), in its action's order."""
         if self._tools is None:
             from roboscope_gym.envs.base import resolve_tools
-            from roboscope_gym.tasks import make_task, resolve_task_name
 
             kw = self.spec["env_kwargs"]
             task = make_task(resolve_task_name(self.spec["env_id"]), **kw.get("task_kwargs", {}))
@@ -354,7 +359,6 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
             return True
 
     stopped_early = stop_asked = False
-    import signal
 
     def _stop(signum, frame):
         # Ctrl-C and `kill` (SIGTERM; a background run ignores SIGINT) ask the training to stop at
@@ -446,11 +450,6 @@ def plot_curve(curve: list[dict], path: Path, title: str, goal: str = "", metric
 
 def main(b: Baseline, argv: list[str] | None = None) -> dict:
     """The command line of a baseline script: ``--steps``, ``--out``, ``--eval-episodes``."""
-    import argparse
-
-    from rich.console import Console
-    from rich.table import Table
-
     p = argparse.ArgumentParser(description=f"Train and evaluate the {b.name} baseline ({b.algo.upper()}"
                                             f"{' + HER' if b.her else ''} on {b.env_id}). {b.goal}")
     p.add_argument("--steps", type=int, default=b.steps, help=f"training steps (default {b.steps})")

@@ -13,7 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.dataset.durability import episode_columns
 from roboscope_gym.dataset.writer import RecordingError, read_episode_info, require_dataset
+from roboscope_gym.envs.base import RoboScopeEnv
 from roboscope_gym.teleop.loop import replay_ticks
 
 
@@ -23,8 +25,6 @@ def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[
     Read from the episode's data file with pyarrow: no video is decoded, nothing is cached, and a
     folder that needs `recover` says so. (`repo_id` is not needed to read a local folder; it is
     accepted for the command line's sake.)"""
-    from roboscope_gym.dataset.durability import episode_columns
-
     root = require_dataset(Path(root), "; give the folder passed to --root when recording")
     cols = episode_columns(root, episode, ("observation.state", "tick_commands", "action", "next.success"))
     meta = next((i for i in read_episode_info(root) if i["episode_index"] == episode), None)
@@ -36,8 +36,6 @@ def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[
 
 def replay_episode(root: Path, episode: int, repo_id: str | None = None, env=None) -> dict:
     """Replay episode `episode` of the dataset at `root`; returns the joint errors (rad)."""
-    from roboscope_gym.envs.base import RoboScopeEnv
-
     cols, meta = load_episode(root, episode, repo_id)
     env = env or RoboScopeEnv(meta["task"], control_rate_hz=meta["control_rate_hz"],
                               env_rate_hz=meta.get("env_rate_hz"))

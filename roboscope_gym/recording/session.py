@@ -21,38 +21,39 @@ import warnings
 from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
 from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_attempt, scorecard
+from roboscope_gym.assessment.scores import load_reference
 from roboscope_gym.dataset.writer import (
     DemoWriter,
     EpisodeInfo,
     RecordingError,
     assessment_arrays,
+    read_episode_info,
     safety_arrays,
     safety_summary,
 )
+from roboscope_gym.envs.base import RoboScopeEnv
 from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.policies.assist import MODE_CODE, AssistedDevice, draw_ghost
+from roboscope_gym.recording.render_thread import RenderThread
 from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
+from roboscope_gym.teleop.devices import make_device
+from roboscope_gym.teleop.devices.keyboard import KEY_HELP
+from roboscope_gym.teleop.devices.policy import expert_device, lerobot_policy_device
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
-
-if TYPE_CHECKING:
-    from roboscope_gym.envs.base import RoboScopeEnv
-    from roboscope_gym.policies.assist import AssistedDevice
 
 #: the shortest episode kept (frames): see `record_session`
 MIN_EPISODE_FRAMES = 2
 
 
 def make_env(cfg: SessionConfig) -> RoboScopeEnv:
-    from roboscope_gym.envs.base import RoboScopeEnv
-
     # no camera: kinematics only (the state observation, nothing rendered)
     return RoboScopeEnv(cfg.task, obs_type="pixels_agent_pos" if cfg.cameras else "state", cameras=cfg.cameras,
                         image_size=cfg.image_size, control_rate_hz=cfg.control_rate_hz, task_kwargs=cfg.task_kwargs,
@@ -88,8 +89,6 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     env = env or make_env(cfg)
     assist: AssistedDevice | None = None  # the assisted device, with assistance
     if cfg.assistance is not None:
-        from roboscope_gym.policies.assist import AssistedDevice
-
         if cfg.assist_policy is None:
             raise RecordingError("assistance needs its policy: give assist_policy (--assist-policy), a baseline's "
                                  "folder or 'expert'")
@@ -116,8 +115,6 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     limit_s = max_frames * env.dt
     target_s = reference.proficiency_time_s if reference is not None else None
     if cfg.realtime:
-        from roboscope_gym.recording.render_thread import RenderThread
-
         renders = RenderThread(env.model, env.cameras, env.image_size)
     try:
         while len(saved) < cfg.episodes and not stopped:
@@ -264,8 +261,6 @@ def _recovered(cfg: SessionConfig, env: TeleopEnv, stop: dict, episode: int | No
 def _assist_arrays(device) -> dict:
     """An assisted frame's `ASSIST_FEATURES`: the mode and authority on at the step's end, and the
     trainee's own command at its last tick."""
-    from roboscope_gym.policies.assist import MODE_CODE
-
     s = device.settings
     return {"assist.mode": np.array([MODE_CODE[s.mode]], np.uint8),
             "assist.authority": np.array([s.authority], np.float32),
@@ -274,8 +269,6 @@ def _assist_arrays(device) -> dict:
 
 def _reference(task: str):
     """The task's expert reference, or None when none ships yet (the card says so)."""
-    from roboscope_gym.assessment.scores import load_reference
-
     try:
         return load_reference(task)
     except AssessmentError:
@@ -285,8 +278,6 @@ def _reference(task: str):
 def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int) -> Scorecard | None:
     """The episode's scorecard against the trainee's last attempt in the dataset (before episode
     `index`, this session's included); None for an episode too short to score."""
-    from roboscope_gym.dataset.writer import read_episode_info
-
     if len(live.rows) < 2:  # the metrics need two frames
         return None
     try:
@@ -325,8 +316,6 @@ def _pick_up(renders, key: int, f: Frame) -> bool:
 
 
 def _help(device_name: str) -> tuple[str, ...]:
-    from roboscope_gym.teleop.devices.keyboard import KEY_HELP
-
     return KEY_HELP if device_name == "keyboard" else KEY_HELP[-1:]  # the episode keys for everyone
 
 
@@ -335,7 +324,6 @@ def _with_ghost(device, env: TeleopEnv, pixels: dict) -> dict:
     a = getattr(device, "assistant", None)
     if a is None or a.settings.mode != "ghost" or a.path is None or "endoscope" not in pixels:
         return pixels
-    from roboscope_gym.policies.assist import draw_ghost
 
     return {**pixels, "endoscope": draw_ghost(pixels["endoscope"], env, "endoscope", a.path)}
 
@@ -404,15 +392,10 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
 def open_device(name: str, env, window=None, policy_path: Path | None = None):
     """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys."""
     if name == "expert":
-        from roboscope_gym.teleop.devices.policy import expert_device
-
         return expert_device(env)
     if name == "policy":
-        from roboscope_gym.teleop.devices.policy import lerobot_policy_device
-
         if policy_path is None:
             raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")
         return lerobot_policy_device(env, policy_path)
-    from roboscope_gym.teleop.devices import make_device
 
     return make_device(name, window=window) if name == "keyboard" else make_device(name)

@@ -12,6 +12,9 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
 
 from roboscope_gym.assessment.metrics import ldlj, path_length_m, sparc, task_metrics, tip_speed
 from roboscope_gym.assessment.synthetic import SKILL_LEVELS, band_rms, make_subjects, synthetic_device
@@ -131,17 +134,6 @@ def run_generate(task: str, root: Path, subjects_per_level: int, episodes_per_su
                  vcodec: str = "h264") -> dict:
     """`roboscope score generate`: `generate_dataset` with a progress bar over the episodes, then a
     table of the subjects and one of the levels."""
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-    from rich.table import Table
-
     console = Console()
     if not console.is_terminal:  # piped or captured: wide enough for the tables
         console = Console(width=max(console.width, 150))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 from importlib import resources
 
@@ -18,7 +19,7 @@ from fastapi import FastAPI, Request, WebSocket
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
 from starlette.websockets import WebSocketDisconnect
 
-from roboscope_gym.remote.hub import Hub
+from roboscope_gym.remote.hub import Hub, to_json
 
 log = logging.getLogger("roboscope.remote")
 
@@ -131,8 +132,4 @@ async def _pump(hub: Hub, page) -> None:
 
 
 def _json_safe(obj):
-    import json
-
-    from roboscope_gym.remote.hub import to_json
-
     return json.loads(to_json(obj))

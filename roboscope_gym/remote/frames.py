@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -78,8 +79,6 @@ class FrameEncoder:
         self._box.put((image, captured_s))
 
     def _run(self) -> None:
-        import time
-
         while not self._box.closed:
             item = self._box.take(0.5)
             if item is None:
@@ -145,8 +144,6 @@ class TwinRenderer:
         return by_cam
 
     def _run(self) -> None:
-        import time
-
         try:
             renderer = make_renderer(self.model, *self.size)  # the GL context lives in this thread
             data = mujoco.MjData(self.model)

@@ -25,12 +25,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import itertools
+import json
 import logging
 import secrets
 import time
 from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
+from urllib.parse import urlsplit
 
 import numpy as np
 
@@ -139,7 +141,6 @@ class Hub:
             return False
         if origin in self.allowed_origins:
             return True
-        from urllib.parse import urlsplit
 
         parts = urlsplit(origin)
         return parts.scheme in ("http", "https") and bool(host) and parts.netloc == host
@@ -383,8 +384,6 @@ class Hub:
 
 
 def to_json(obj) -> str:
-    import json
-
     return json.dumps(jsonable(obj), separators=(",", ":"), allow_nan=False)
 
 

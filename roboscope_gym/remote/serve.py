@@ -13,8 +13,10 @@ reverse proxy with TLS in front of it (the README says how).
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import socket
+import sys
 import threading
 import time
 from pathlib import Path
@@ -25,9 +27,13 @@ from roboscope_gym.remote.device import WebKeyboard
 from roboscope_gym.remote.frames import FrameEncoder, TwinRenderer
 from roboscope_gym.remote.hub import Hub, RemoteWindow
 from roboscope_gym.remote.settings import GIL_SWITCH_S, ROLES, ServeConfig, ServeError
+from roboscope_gym.teleop.devices.keyboard import KEY_HELP, TABLE_I
 
 if TYPE_CHECKING:
     import uvicorn
+
+# LeRobot, uvicorn, the web app (FastAPI) and the recorder (pinocchio) are imported inside the methods
+# that use them: importing this module stays light
 
 log = logging.getLogger("roboscope.remote")
 
@@ -61,7 +67,6 @@ class RemoteConsole:
         c = self.env.cfg.command
         self.session_cfg.speed = c.speed_default
         self.device = WebKeyboard(self.env.cfg.teleop.watchdog_s)
-        from roboscope_gym.teleop.devices.keyboard import KEY_HELP, TABLE_I
 
         about = {"task": self.env.task_name, "description": self.env.task_description, "backend": cfg.backend,
                  "table": [[m, list(a), list(b)] for m, a, b in TABLE_I], "help": list(KEY_HELP),
@@ -99,8 +104,6 @@ class RemoteConsole:
             lifespan="on")
 
     def _on_startup(self) -> None:
-        import asyncio
-
         hub = self.hub
         hub.loop = asyncio.get_running_loop()
         # kept: the event loop holds only a weak reference to a task
@@ -150,8 +153,6 @@ class RemoteConsole:
     # --- running -------------------------------------------------------------------------------
 
     def _serve_forever(self) -> None:
-        import asyncio
-
         import uvicorn
 
         config = self._server_config()
@@ -169,14 +170,10 @@ class RemoteConsole:
         # the control loop shares the interpreter with the web server and the picture threads: a
         # thread waiting for the GIL gets it after at most this long (CPython's default is 5 ms,
         # most of a 125 Hz period). Process-wide, so `stop` puts the old value back
-        import sys
-
         self._switch_interval = interval = sys.getswitchinterval()
         sys.setswitchinterval(min(interval, GIL_SWITCH_S))
 
     def _restore_the_gil(self) -> None:
-        import sys
-
         interval = getattr(self, "_switch_interval", None)
         if interval is not None:
             sys.setswitchinterval(interval)

@@ -7,6 +7,7 @@ gym.make("RoboScope/PegTransfer-v1")`` works, and so does
 cheap: the environments, MuJoCo and the compiled kernels load on the first `gym.make`.
 """
 
+import importlib as _importlib
 import os as _os
 
 from roboscope_gym.display import display_available
@@ -36,7 +37,5 @@ __all__ = ["ENV_IDS", "__version__", "display_available"]
 
 def __getattr__(name):  # lazy: the environments load on first use, not on `import roboscope_gym`
     if name == "envs":
-        import importlib
-
-        return importlib.import_module("roboscope_gym.envs")
+        return _importlib.import_module("roboscope_gym.envs")
     raise AttributeError(f"module 'roboscope_gym' has no attribute {name!r}")

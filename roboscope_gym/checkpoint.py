@@ -29,10 +29,15 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib
+import importlib.util
 import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+# LeRobot and safetensors (torch) are imported inside the functions: importing this module (the
+# checks of a checkpoint's folder) stays light
 
 #: the processor step classes allowed are LeRobot's own, defined in these packages
 ALLOWED_MODULES = ("lerobot.processor.", "lerobot.policies.")
@@ -66,9 +71,6 @@ class Checkpoint:
 def _register_lerobot_steps(policy_type: str | None = None) -> None:
     """Import what registers LeRobot's processor steps: `lerobot.processor`, every policy's
     processor module (`lerobot.policies.factory` imports them), and `policy_type`'s by name."""
-    import importlib
-    import importlib.util
-
     import lerobot.policies.factory
     import lerobot.processor  # noqa: F401
 

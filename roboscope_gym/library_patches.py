@@ -26,6 +26,11 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+# LeRobot, datasets, pyarrow and tqdm are imported inside the patches that touch them: the CLI
+# imports this module, so `roboscope --help` stays light
+
 #: the library versions every patch here was read against and tested with
 CHECKED_AGAINST = {"lerobot": "0.6.1", "datasets": "4.8.5", "tqdm": "4.70.2", "numba": "0.68.1"}
 
@@ -252,7 +257,6 @@ def arrow_table(df, schema):
     """`df` (a data file read back by pandas with the `datasets` library loaded: its 2-D features
     as `datasets`' Array2D extension columns) as an Arrow table of `schema`, extension types and
     metadata included."""
-    import numpy as np
     import pyarrow as pa
 
     arrays = []

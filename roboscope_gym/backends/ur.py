@@ -41,12 +41,19 @@ import numpy as np
 from roboscope_gym.backends.base import TickOutcome, judge
 from roboscope_gym.config import ARM_NAMES, JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.hardware.jaw import make_jaw
+from roboscope_gym.hardware.recovery import TerminalGuide
+from roboscope_gym.hardware.standins.jaw import StandinDynamixelSDK, StandinSerialModule
+from roboscope_gym.hardware.standins.ur_rtde import StandInWorld
 from roboscope_gym.model.mjcf import rot_z
 from roboscope_gym.model.scene import build_model
 from roboscope_gym.model.twin import MeasuredState, Twin
 from roboscope_gym.rcm import geometry as geo
 from roboscope_gym.rig import Rig, load_rig
 from roboscope_gym.safety import SafetyEvent
+
+# ur_rtde (the ur extra, the real arms' library) is imported by `import_ur_rtde`, where the arms are
+# connected: the stand-in needs none, and without it a real connection is a clear error
 
 #: RTDE safety status bits (getSafetyStatusBits): bit -> what it means
 SAFETY_BITS = {0: "normal", 1: "reduced", 2: "protective stop", 3: "recovery", 4: "safeguard stop",
@@ -81,16 +88,12 @@ def import_ur_rtde():
 def make_jaws(rig) -> list:
     """The rig's jaw drivers (`hardware.jaw.make_jaw`: a Dynamixel, the Arduino, their stand-ins, or
     none), one per arm, not yet connected."""
-    from roboscope_gym.hardware.jaw import make_jaw
-
     return [make_jaw(rig.jaws.get(a, {"driver": "none"}), a) for a in ARM_NAMES]
 
 
 def silence_standin_jaw(jaw) -> bool:
     """Make a stand-in jaw servo stop answering (the stand-in's `jaw_no_answer` fault); False
     where the driver is not on a stand-in."""
-    from roboscope_gym.hardware.standins.jaw import StandinDynamixelSDK, StandinSerialModule
-
     if isinstance(getattr(jaw, "sdk", None), StandinDynamixelSDK):
         jaw.sdk.servo(jaw.device, jaw.servo_id).not_answering = True
         return True
@@ -126,8 +129,6 @@ class UrBackend:
         self.world = None
         if modules is None:
             if self.settings.interface == "standin":
-                from roboscope_gym.hardware.standins.ur_rtde import StandInWorld
-
                 self.world = StandInWorld(cfg, rig.standin, tuple(a.ip for a in rig.arms), objects_xml)
                 modules = self.world.modules()
             else:
@@ -559,8 +560,6 @@ class UrBackend:
         the watchdog, TCP and payload again, reconnects the jaws. Raises `HardwareError` if the
         arms are still not ready after the steps. `guide` defaults to the terminal's."""
         if guide is None:
-            from roboscope_gym.hardware.recovery import TerminalGuide  # the terminal's prompts: only for a recovery
-
             guide = TerminalGuide()
         fault = self.fault
         if fault is not None:

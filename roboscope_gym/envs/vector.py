@@ -19,14 +19,28 @@ default worker's (tested). Use it where cores are few and steps short; elsewhere
 from __future__ import annotations
 
 import contextlib
+import multiprocessing as mp
 import os
+import pickle
 import time
+import traceback
+from copy import deepcopy
 from multiprocessing.connection import Connection
 from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector.async_vector_env import _async_worker
+from gymnasium.vector.utils import (
+    CloudpickleWrapper,
+    batch_space,
+    clear_mpi_env_vars,
+    concatenate,
+    create_empty_array,
+    create_shared_memory,
+    iterate,
+    read_from_shared_memory,
+)
 
 DEFAULT_SPIN_S = 0.002
 
@@ -104,9 +118,6 @@ def _tree_slice(tree, start: int, stop: int):
 
 
 def _error_payload(exc: BaseException) -> tuple:
-    import pickle
-    import traceback
-
     tb = "".join(traceback.format_exception(exc))
     try:
         blob = pickle.dumps(exc)
@@ -119,8 +130,6 @@ def _error_payload(exc: BaseException) -> tuple:
 def _make_batch(env_fns, shm, start, stop, num_envs, space, autoreset_mode):
     envs = _RecordingSyncVectorEnv(env_fns, copy=False, autoreset_mode=autoreset_mode)
     if shm is not None:
-        from gymnasium.vector.utils import read_from_shared_memory
-
         envs._observations = _tree_slice(read_from_shared_memory(space, shm, n=num_envs), start, stop)
     return envs
 
@@ -274,17 +283,6 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
                  autoreset_mode: str | gym.vector.AutoresetMode = gym.vector.AutoresetMode.NEXT_STEP,
                  spin_s: float = DEFAULT_SPIN_S, step_in_main: bool = False, context: str | None = None,
                  daemon: bool = True):
-        import multiprocessing as mp
-
-        from gymnasium.vector.utils import (
-            CloudpickleWrapper,
-            batch_space,
-            clear_mpi_env_vars,
-            create_empty_array,
-            create_shared_memory,
-            read_from_shared_memory,
-        )
-
         env_fns = list(env_fns) if not callable(env_fns) else env_fns
         if callable(env_fns) or not env_fns or not all(callable(f) for f in env_fns):
             raise ValueError("env_fns must be a non-empty sequence of callables that each make an env, "
@@ -385,8 +383,6 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
             self._raise(*error)
 
     def _raise(self, w: int, payload: tuple):
-        import pickle
-
         name, msg, tb, blob = payload
         start, stop = self.slices[w]
         who = "the main process's batch" if self._processes[w] is None else f"worker {w}"
@@ -422,8 +418,6 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
                 if o is not None:
                     put(w, o)
         if self.copy:
-            from copy import deepcopy
-
             return deepcopy(self._obs)
         return self._obs
 
@@ -477,7 +471,6 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         if self._box_actions:
             actions = np.asarray(actions)
             return lambda w: actions[self.slices[w][0]:self.slices[w][1]]
-        from gymnasium.vector.utils import concatenate, create_empty_array, iterate
 
         items = list(iterate(self.action_space, actions))
 

@@ -35,7 +35,11 @@ from typing import Any, Protocol, runtime_checkable
 
 from roboscope_gym.config import ARM_NAMES, DEFAULT
 from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.hardware.standins.jaw import StandinDynamixelSDK, StandinSerialModule
 from roboscope_gym.rcm.target import JAW_SQUEEZE
+
+# dynamixel_sdk and pyserial (the ur extra) are imported where a driver for a real servo is made: the
+# stand-ins need neither, and without them a real driver is a clear error
 
 #: rad per jaw, fully open (the twin's `ToolConfig.jaw_open`)
 JAW_OPEN = DEFAULT.tool.jaw_open
@@ -707,8 +711,6 @@ def make_jaw(spec: Mapping[str, Any], arm: str, sdk: Any = None, serial_module: 
         return NoJaw(arm)
     if driver in ("dynamixel", "standin_dynamixel"):
         if driver == "standin_dynamixel":
-            from roboscope_gym.hardware.standins.jaw import StandinDynamixelSDK
-
             sdk = StandinDynamixelSDK() if sdk is None else sdk
             device = sdk.devices.get(s["device"])
             if device is None or s["id"] not in device.servos:
@@ -718,8 +720,6 @@ def make_jaw(spec: Mapping[str, Any], arm: str, sdk: Any = None, serial_module: 
                             current_limit=s["current_limit"], servo_id=s["id"], baudrate=s["baudrate"], arm=arm,
                             read_period_s=s["read_period_s"], protocol=s["protocol"], sdk=sdk)
     if driver == "standin_arduino":
-        from roboscope_gym.hardware.standins.jaw import StandinSerialModule
-
         serial_module = StandinSerialModule() if serial_module is None else serial_module
         if s["device"] not in serial_module.boards:
             serial_module.add_jaw_board(s["device"], closed_us=s["closed_us"], open_us=s["open_us"],

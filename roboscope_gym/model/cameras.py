@@ -30,6 +30,8 @@ from roboscope_gym.model.mjcf import (
     STATIC_GROUP,
 )
 
+# OpenCV is imported where the fisheye lens is made and applied: the pinhole cameras need none
+
 #: the twin's cameras (what ``cameras=`` of an environment may name)
 CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview", "endoscope_fisheye")
 #: cameras inside the box: they see its walls and top plate opaque

@@ -33,6 +33,8 @@ from roboscope_gym.config import (
     RoboScopeConfig,
 )
 
+# MuJoCo is imported by `quat_from_matrix` only: the MJCF is written without it
+
 LINK_NAMES = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
 #: UR3 joint torque limits (N m): 56 for the big joints, 12 for the wrists (UR3 data sheet).
 JOINT_TORQUE = (56.0, 56.0, 28.0, 12.0, 12.0, 12.0)

@@ -17,6 +17,8 @@ import numpy as np
 from roboscope_gym.config import DEFAULT, JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.model import mjcf
 
+# the placement (numba, pinocchio) is imported by `home_qpos` only: building the scene needs neither
+
 
 @dataclass(frozen=True)
 class ArmIndex:

@@ -40,6 +40,9 @@ import numpy as np
 
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 
+# tomlkit (to update the file in place) and the jaw drivers' checks (numba) are imported inside the
+# functions: the CLI imports this module, so `roboscope --help` stays light
+
 #: ur_rtde's servoJ ranges (its header's UR_SERVO_LOOKAHEAD_TIME_MIN/MAX, UR_SERVO_GAIN_MIN/MAX)
 LOOKAHEAD_RANGE = (0.03, 0.2)
 GAIN_RANGE = (100.0, 2000.0)

@@ -27,7 +27,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from roboscope_gym.config import DEFAULT, RoboScopeConfig
+from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 from roboscope_gym.rig.calibration import (
     G,
     PayloadResult,
@@ -41,6 +41,10 @@ from roboscope_gym.rig.calibration import (
     tcp_from_touches,
 )
 from roboscope_gym.rig.file import TCP_OFF_AXIS_TOL, UR3_PAYLOAD_MAX, Rig
+
+# the twin and the kinematics (MuJoCo, pinocchio, numba) and ur_rtde (the ur extra) are imported
+# inside the functions: the CLI imports this module, so `roboscope --help` stays light, and without
+# ur_rtde a real arm is a clear error
 
 #: refusal thresholds (the CLI's defaults)
 TCP_MAX_RESIDUAL = 0.001  # m, the largest touch's distance from the fitted point
@@ -270,7 +274,6 @@ class SimRigArm:
 
     def __init__(self, arm: str = "left", cfg: RoboScopeConfig = DEFAULT, true_tcp=None, true_payload=None,
                  noise: SimNoise | None = None, seed: int = 0, operator: dict | None = None):
-        from roboscope_gym.config import ARM_NAMES
         from roboscope_gym.model.kinematics import ArmKinematics, solve_pose
         from roboscope_gym.model.placement import home_tip, tool_flange_pose
         from roboscope_gym.model.twin import Twin

@@ -34,6 +34,8 @@ from roboscope_gym.display import display_available
 from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.teleop.device import DeviceUnavailable
 
+# pygame is imported where the window opens: importing this module stays light
+
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 WHITE, YELLOW, ORANGE, RED, GREY = (235, 235, 235), (255, 210, 60), (255, 150, 40), (255, 90, 80), (160, 160, 160)

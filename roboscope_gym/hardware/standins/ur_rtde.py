@@ -35,6 +35,7 @@ from types import SimpleNamespace
 
 import mujoco
 import numpy as np
+import pinocchio as pin
 
 from roboscope_gym.config import ARM_NAMES, RoboScopeConfig
 from roboscope_gym.model.mjcf import rot_z
@@ -370,14 +371,10 @@ class StandInWorld:
 
 
 def _rotvec(R: np.ndarray) -> list[float]:
-    import pinocchio as pin
-
     return pin.log3(R).tolist()
 
 
 def _rotmat(v) -> np.ndarray:
-    import pinocchio as pin
-
     return pin.exp3(np.asarray(v, float))
 
 

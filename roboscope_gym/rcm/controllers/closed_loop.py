@@ -29,6 +29,7 @@ q_dot = J^-1 v scheme. A second Newton step runs when the residual exceeds `newt
 
 from __future__ import annotations
 
+import daqp
 import numpy as np
 
 from roboscope_gym import kernels
@@ -86,8 +87,6 @@ class ClosedLoopController(ArmController):
 
     def _bounded(self, H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """The same weighted problem with joint bounds lo <= dq <= hi, solved by DAQP."""
-        import daqp  # needed only when a joint limit binds
-
         self.qp_solves += 1
         x, _, exitflag, _ = daqp.solve(
             np.ascontiguousarray(H),

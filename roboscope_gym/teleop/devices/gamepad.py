@@ -39,6 +39,8 @@ from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, DeviceUnavailable, InputDevice, ToolView
 from roboscope_gym.teleop.device import dead_zone as rescale  # the parameters below are called dead_zone
 
+# pygame is imported where the gamepad is opened: the other devices need none
+
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 

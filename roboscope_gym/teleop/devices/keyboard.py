@@ -46,6 +46,9 @@ from roboscope_gym.config import DEFAULT, TeleopConfig
 from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, DeviceUnavailable, InputDevice, ToolView
 
+# pygame and the on-site window are imported where the window's keyboard opens, termios and tty
+# (POSIX only) where the terminal's does: each keyboard needs only its own
+
 #: Table I: (movement, (left +, left -), (right +, right -)); the + key of each pair first
 TABLE_I: tuple[tuple[str, tuple[str, str], tuple[str, str]], ...] = (
     ("in / out", ("w", "s"), ("i", "k")),

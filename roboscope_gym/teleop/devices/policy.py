@@ -14,9 +14,12 @@ from typing import Any
 
 import numpy as np
 
+from roboscope_gym.checkpoint import Checkpoint, load_checkpoint
 from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.tasks import make_expert
-from roboscope_gym.teleop.device import DeviceInput, InputDevice, ToolView
+from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView
+
+# torch and LeRobot are imported where a trained policy is loaded: the scripted expert needs neither
 
 
 class PolicyDevice(InputDevice):
@@ -73,9 +76,6 @@ def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     does; the task string is the env's instruction."""
     import torch
     from lerobot.envs.utils import preprocess_observation
-
-    from roboscope_gym.checkpoint import Checkpoint, load_checkpoint
-    from roboscope_gym.teleop.device import DeviceUnavailable
 
     ckpt = path if isinstance(path, Checkpoint) else load_checkpoint(path, device)
     cfg, policy, pre, post = ckpt.cfg, ckpt.policy, ckpt.preprocessor, ckpt.postprocessor

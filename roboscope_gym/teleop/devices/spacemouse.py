@@ -31,6 +31,9 @@ from roboscope_gym.config import ARM_NAMES, DEFAULT, TeleopConfig
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
 from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView, dead_zone
 
+# pyspacemouse (the spacemouse extra) is imported where the device is opened: the other devices need
+# none, and without it this one is a clear error
+
 MISSING_MESSAGE = (
     "the 3Dconnexion SpaceMouse needs `pip install roboscope-gym[spacemouse]` (pyspacemouse) and the "
     "hidapi library (Debian/Ubuntu: `apt install libhidapi-dev`); the keyboard works without it"

@@ -61,6 +61,9 @@ from roboscope_gym.kernels import wrap
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF, tip_basis
 from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView
 
+# pyOpenHaptics (the touch extra) is imported where the device is opened: the other devices need
+# none, and without it this one is a clear error
+
 #: box frame from the Touch's device frame (see the module docstring)
 R_BOX_FROM_DEVICE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 #: OpenHaptics constants (hd_define.py)

@@ -72,7 +72,7 @@ def _register_lerobot_steps(policy_type: str | None = None) -> None:
     """Import what registers LeRobot's processor steps: `lerobot.processor`, every policy's
     processor module (`lerobot.policies.factory` imports them), and `policy_type`'s by name."""
     import lerobot.policies.factory
-    import lerobot.processor  # noqa: F401
+    import lerobot.processor  # noqa: F401 (importing it registers the steps)
 
     if policy_type is not None:
         module = _policy_config_class(policy_type).__module__.replace("configuration_", "processor_")

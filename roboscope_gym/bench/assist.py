@@ -26,7 +26,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-import roboscope_gym  # noqa: F401
+import roboscope_gym  # noqa: F401 (registers the environments)
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name

@@ -285,7 +285,10 @@ def _vector(env_id: str, steps: int, workers: int = 2, rounds: int = 5, spin_s: 
     calls_a = np.array(calls)
     start = np.stack([w[:n, 0] for w in logs])
     end = np.stack([w[:n, 1] for w in logs])
-    med = lambda x: float(1e3 * np.median(x))  # noqa: E731
+
+    def med(x) -> float:
+        return float(1e3 * np.median(x))
+
     vstep = calls_a[:, 1] - calls_a[:, 0]
     slower = (end - start).max(axis=0)
     parts = {

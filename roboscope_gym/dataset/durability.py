@@ -491,7 +491,7 @@ def _totals_and_stats(root: Path, s: _Survey, with_stats: bool) -> None:
     if n:
         try:
             total_tasks = pq.ParquetFile(tasks).metadata.num_rows
-        except Exception as e:  # noqa: BLE001
+        except Exception as e:  # noqa: BLE001 - missing, cut off or not parquet: all the same to the user
             raise RecordingError(f"{tasks} is missing or damaged ({e}); roboscope does not repair it") from None
     else:
         total_tasks = 0
@@ -605,7 +605,7 @@ def saved_episodes(root: Path) -> int:
     except Exception:  # noqa: BLE001 - a count for a message: the dataset's own count will do
         try:
             return int(read_info(Path(root)).get("total_episodes", 0))
-        except Exception:  # noqa: BLE001
+        except Exception:  # noqa: BLE001 - an unreadable info too: none to count
             return 0
 
 

@@ -65,7 +65,7 @@ class RecordWorker:
 
     def ready(self) -> None:
         """Build the env and the device, and import what recording needs (LeRobot: seconds)."""
-        import lerobot.datasets.lerobot_dataset  # noqa: F401
+        import lerobot.datasets.lerobot_dataset  # noqa: F401 (loaded before the first episode is timed)
 
         from roboscope_gym.recording.session import make_env, open_device
 

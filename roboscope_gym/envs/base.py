@@ -139,7 +139,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
     ur_rtde, with `rig`: the trainer's rig file)."""
 
     # Gymnasium's Env declares metadata an attribute (each env copies it in __init__), not a ClassVar
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": DEFAULT.control.fps}  # noqa: RUF012
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": DEFAULT.control.fps}  # noqa: RUF012 - see above
 
     def __init__(
         self,

@@ -621,7 +621,7 @@ class BatchedVectorEnv(gym.vector.VectorEnv):
         if not getattr(self, "closed", True):
             # a finaliser never raises; try, not contextlib.suppress: at interpreter exit the module's
             # globals may already be gone
-            try:  # noqa: SIM105
+            try:  # noqa: SIM105 - see above
                 self.close(terminate=True)
             except Exception:  # noqa: BLE001 - see above
                 pass

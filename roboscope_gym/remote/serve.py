@@ -63,7 +63,7 @@ class RemoteConsole:
         # LeRobot's writer imports torch and more (many seconds): here, before the URLs are printed,
         # not in the session's thread while a trainee waits at the page
         import lerobot.configs.video
-        import lerobot.datasets.lerobot_dataset  # noqa: F401
+        import lerobot.datasets.lerobot_dataset  # noqa: F401 (imported to be loaded: see above)
         c = self.env.cfg.command
         self.session_cfg.speed = c.speed_default
         self.device = WebKeyboard(self.env.cfg.teleop.watchdog_s)

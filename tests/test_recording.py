@@ -100,6 +100,19 @@ def test_replay_reproduces_the_recorded_joints(recorded):
         assert r["max_joint_error_rad"] <= 1e-6, r["max_joint_error_rad"]
 
 
+def test_replay_builds_the_scene_with_the_episodes_task_options(tmp_path):
+    """An episode recorded with task options replays with them (its metadata keeps them): the
+    peg transfer with one object, whose scene and expert differ from the six objects' default."""
+    root = tmp_path / "one_object"
+    cfg = SessionConfig(task="peg_transfer", root=root, episodes=1, device="expert", realtime=False, cameras=(),
+                        episode_time_s=3.0, task_kwargs={"n_objects": 1, "round_trip": False})
+    env = make_env(cfg)
+    record_session(cfg, expert_device(env), env=env)
+    assert read_episode_info(root)[0]["task_kwargs"] == {"n_objects": 1, "round_trip": False}
+    r = replay_episode(root, 0)
+    assert r["frames"] == 75 and r["max_joint_error_rad"] <= 1e-6, r["max_joint_error_rad"]
+
+
 def test_replay_detects_commands_that_differ(recorded, tmp_path):
     # the same dataset with one tick's command of episode 1 changed: the replay must notice
     import shutil

@@ -39,7 +39,8 @@ def replay_episode(root: Path, episode: int, repo_id: str | None = None, env=Non
     from roboscope_gym.envs.base import RoboScopeEnv
 
     cols, meta = load_episode(root, episode, repo_id)
-    env = env or RoboScopeEnv(meta["task"], control_rate_hz=meta["control_rate_hz"], env_rate_hz=meta.get("env_rate_hz"))
+    env = env or RoboScopeEnv(meta["task"], control_rate_hz=meta["control_rate_hz"], env_rate_hz=meta.get("env_rate_hz"),
+                              task_kwargs=meta.get("task_kwargs"))  # the scene as recorded: the task's options too
     if env.task_name != meta["task"]:
         raise RecordingError(f"episode {episode} is a {meta['task']} episode; the env given runs {env.task_name}")
     states, ticks = cols["observation.state"], cols["tick_commands"]

@@ -97,20 +97,22 @@ def test_replay_reproduces_the_recorded_joints(recorded):
     for ep in (0, 1):
         r = replay_episode(recorded, ep)
         assert r["frames"] == 25
-        assert r["max_joint_error_rad"] <= 1e-6, r["max_joint_error_rad"]
+        assert r["max_joint_error_rad"] <= 1e-6 and r["max_state_error"] <= 1e-6, r
 
 
 def test_replay_builds_the_scene_with_the_episodes_task_options(tmp_path):
-    """An episode recorded with task options replays with them (its metadata keeps them): the
-    peg transfer with one object, whose scene and expert differ from the six objects' default."""
-    root = tmp_path / "one_object"
-    cfg = SessionConfig(task="peg_transfer", root=root, episodes=1, device="expert", realtime=False, cameras=(),
-                        episode_time_s=3.0, task_kwargs={"n_objects": 1, "round_trip": False})
-    env = make_env(cfg)
-    record_session(cfg, expert_device(env), env=env)
-    assert read_episode_info(root)[0]["task_kwargs"] == {"n_objects": 1, "round_trip": False}
-    r = replay_episode(root, 0)
-    assert r["frames"] == 75 and r["max_joint_error_rad"] <= 1e-6, r["max_joint_error_rad"]
+    """An episode recorded with task options replays with them (its metadata keeps them): both
+    TrajectoryTracking paths on both tools, each the other of what the defaults draw for seed 0."""
+    for kwargs in ({"shape": "cone", "arm": 0}, {"shape": "pyramid", "arm": 1}):
+        root = tmp_path / f"{kwargs['shape']}"
+        cfg = SessionConfig(task="trajectory_tracking", root=root, episodes=1, device="expert", realtime=False,
+                            cameras=(), episode_time_s=1.0, task_kwargs=kwargs)
+        env = make_env(cfg)
+        record_session(cfg, expert_device(env), env=env)
+        assert read_episode_info(root)[0]["task_kwargs"] == kwargs
+        r = replay_episode(root, 0)
+        assert r["frames"] == 25 and r["max_joint_error_rad"] <= 1e-6, (kwargs, r["max_joint_error_rad"])
+        assert r["max_state_error"] <= 1e-6, (kwargs, r["max_state_error"])  # the same targets and path
 
 
 def test_replay_detects_commands_that_differ(recorded, tmp_path):

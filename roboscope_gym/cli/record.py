@@ -358,10 +358,11 @@ def replay(root: Path, episode: int, repo_id: str | None, out: Path | None) -> d
     t.add_column("value", justify="right")
     t.add_row("max over frames", f"{r['max_joint_error_rad']:.3g}")
     t.add_row("mean", f"{r['mean_joint_error_rad']:.3g}")
+    t.add_row("task state: max over frames", f"{r['max_state_error']:.3g}")
     t.add_row("recorded / replayed success", f"{r['recorded_success']} / {r['replayed_success']}")
     console.print(t)
-    ok = r["max_joint_error_rad"] <= 1e-6
-    console.print(("[green]reproduced[/]" if ok else "[red]NOT reproduced[/]") + " to 1e-6 rad")
+    ok = r["max_joint_error_rad"] <= 1e-6 and r["max_state_error"] <= 1e-6
+    console.print(("[green]reproduced[/]" if ok else "[red]NOT reproduced[/]") + " to 1e-6 (rad; the task state in its units)")
     if out is not None:
         import matplotlib
 

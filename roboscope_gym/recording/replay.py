@@ -18,15 +18,17 @@ from roboscope_gym.teleop.loop import replay_ticks
 
 
 def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[dict, dict]:
-    """(columns, metadata) of one episode: ``observation.state`` (T, 14), ``tick_commands``
-    (T, ticks, 13; 12 in recordings from before per-tool speeds), ``action`` (T, 10), ``next.success`` (T,).
+    """(columns, metadata) of one episode: ``observation.state`` (T, 14),
+    ``observation.environment_state`` (T, the task's), ``tick_commands`` (T, ticks, 13; 12 in
+    recordings from before per-tool speeds), ``action`` (T, 10), ``next.success`` (T,).
     Read from the episode's data file with pyarrow: no video is decoded, nothing is cached, and a
     folder that needs `recover` says so. (`repo_id` is not needed to read a local folder; it is
     accepted for the command line's sake.)"""
     from roboscope_gym.dataset.durability import episode_columns
 
     root = require_dataset(Path(root), "; give the folder passed to --root when recording")
-    cols = episode_columns(root, episode, ("observation.state", "tick_commands", "action", "next.success"))
+    cols = episode_columns(root, episode, ("observation.state", "observation.environment_state", "tick_commands",
+                                           "action", "next.success"))
     meta = next((i for i in read_episode_info(root) if i["episode_index"] == episode), None)
     if meta is None:
         raise RecordingError(f"episode {episode} of {root} has no entry in meta/roboscope_episodes.jsonl (its seed is unknown); "
@@ -35,7 +37,9 @@ def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[
 
 
 def replay_episode(root: Path, episode: int, repo_id: str | None = None, env=None) -> dict:
-    """Replay episode `episode` of the dataset at `root`; returns the joint errors (rad)."""
+    """Replay episode `episode` of the dataset at `root`; returns the joint errors (rad) and the
+    task state's errors (the task's objects and targets, its units: a scene rebuilt otherwise than
+    it was recorded shows here even where the arms' joints agree)."""
     from roboscope_gym.envs.base import RoboScopeEnv
 
     cols, meta = load_episode(root, episode, repo_id)
@@ -43,18 +47,23 @@ def replay_episode(root: Path, episode: int, repo_id: str | None = None, env=Non
                               task_kwargs=meta.get("task_kwargs"))  # the scene as recorded: the task's options too
     if env.task_name != meta["task"]:
         raise RecordingError(f"episode {episode} is a {meta['task']} episode; the env given runs {env.task_name}")
-    states, ticks = cols["observation.state"], cols["tick_commands"]
-    obs, _ = env.reset(seed=int(meta["seed"]))
-    err = np.zeros(len(states))
-    err[0] = np.abs(obs["agent_pos"] - states[0]).max()
+    states, ticks, scene = cols["observation.state"], cols["tick_commands"], cols["observation.environment_state"]
+    env.reset(seed=int(meta["seed"]))
+    err, scene_err = np.zeros(len(states)), np.zeros(len(states))
+
+    def compare(t: int) -> None:
+        err[t] = np.abs(env.agent_pos().astype(np.float64) - states[t]).max()  # arms and jaws
+        scene_err[t] = np.abs(env.environment_state().astype(np.float64) - scene[t]).max()
+
+    compare(0)
     success = False
     for t in range(len(states)):
-        obs, _, _, _, info = replay_ticks(env, ticks[t])
+        _, _, _, _, info = replay_ticks(env, ticks[t])
         success = bool(info["is_success"])
         if t + 1 < len(states):
-            err[t + 1] = np.abs(obs["agent_pos"].astype(np.float64) - states[t + 1]).max()  # arms and jaws
+            compare(t + 1)
     return {
         "episode": episode, "frames": int(len(states)), "seed": int(meta["seed"]), "task": meta["task"],
         "max_joint_error_rad": float(err.max()), "mean_joint_error_rad": float(err.mean()),
-        "per_frame_error_rad": err, "recorded_success": bool(meta["success"]), "replayed_success": success,
+        "per_frame_error_rad": err, "max_state_error": float(scene_err.max()), "recorded_success": bool(meta["success"]), "replayed_success": success,
     }

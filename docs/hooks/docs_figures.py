@@ -102,18 +102,11 @@ def differences(expected, got, where: str = "", rel: float = 1e-6, abs_: float =
 
 
 def um(mm: float | None) -> str:
-    """An error in mm written in micrometres as `roboscope bench rcm` prints it (three significant
-    figures at most)."""
-    if mm is None:
-        return "-"
-    v = mm * 1e3
-    if v >= 100:
-        return f"{v:.0f}"
-    if v >= 10:
-        return f"{v:.1f}"
-    if v >= 1:
-        return f"{v:.2f}"
-    return f"{v:.3f}" if v >= 0.001 else "<0.001"
+    """An error in mm written in micrometres exactly as `roboscope bench rcm` prints it (the bench's
+    own formatter, imported here: the hooks import the package only when they use it)."""
+    from roboscope_gym.bench.rcm import um as bench_um
+
+    return bench_um(mm)
 
 
 #: where a page quotes a figure: ``<!-- figure: NAME -->`` (not inside `code`)

@@ -239,7 +239,7 @@ def plot(runs: list[Run], path: Path) -> None:
     plt.close(fig)
 
 
-def _um(mm: float | None) -> str:
+def um(mm: float | None) -> str:
     """An error given in mm, printed in micrometres with three significant figures at most."""
     if mm is None:
         return "-"
@@ -265,14 +265,14 @@ def results_table(runs: list[Run]):
         table.add_column(col, justify="right")
     short = {"teleoperation": "teleop"}
     for shape, ref in PAPER_TABLE_II.items():
-        table.add_row("Table II", short.get(shape, shape), "a", _um(ref.get("tracking_max")),
-                      _um(ref.get("tracking_rmse")),
-                      _um(ref["rcm_max"]), _um(ref["rcm_rmse"]), "")
+        table.add_row("Table II", short.get(shape, shape), "a", um(ref.get("tracking_max")),
+                      um(ref.get("tracking_rmse")),
+                      um(ref["rcm_max"]), um(ref["rcm_rmse"]), "")
     for r in runs:
         for kind in ("kinematic", "sim"):
             e = getattr(r, kind)
             table.add_row(r.controller, short.get(r.path, r.path), "a" if kind == "kinematic" else "b",
-                          _um(e.tracking_max), _um(e.tracking_rmse), _um(e.rcm_max), _um(e.rcm_rmse),
+                          um(e.tracking_max), um(e.tracking_rmse), um(e.rcm_max), um(e.rcm_rmse),
                           str(r.guard_stops) if kind == "kinematic" else "")
     return table
 

@@ -34,6 +34,8 @@ def her_run(tmp_path_factory):
     return out, rec
 
 
+@pytest.mark.train
+@pytest.mark.xdist_group("her_run")
 def test_her_script_trains_saves_and_evaluates(her_run):
     out, rec = her_run
     assert {p.name for p in out.iterdir()} >= {"policy.safetensors", "baseline.json", "curve.json", "curve.png", "tb"}
@@ -48,6 +50,8 @@ def test_her_script_trains_saves_and_evaluates(her_run):
     assert (out / "policy.safetensors").stat().st_size < 1_000_000
 
 
+@pytest.mark.train
+@pytest.mark.xdist_group("her_run")
 def test_saved_policy_acts_in_its_own_env(her_run):
     out, _ = her_run
     pol = sb3.load_policy(out)
@@ -80,6 +84,7 @@ def test_normalisation_matches_vecnormalize(tmp_path):
     assert not np.allclose(sb3._normalizer(state)(obs), obs)  # the statistics did something
 
 
+@pytest.mark.train
 @pytest.mark.parametrize("name", sorted(SCRIPTS))
 def test_each_script_runs_on_a_tiny_budget(name, tmp_path, monkeypatch):
     """The script itself, as a user runs it (its command line, its own baseline)."""
@@ -93,6 +98,8 @@ def test_each_script_runs_on_a_tiny_budget(name, tmp_path, monkeypatch):
     assert (out / "curve.png").stat().st_size > 1000
 
 
+@pytest.mark.train
+@pytest.mark.xdist_group("her_run")
 def test_refusals(her_run, tmp_path):
     out, _ = her_run
     before = (out / "policy.safetensors").read_bytes()
@@ -114,6 +121,8 @@ def test_refusals(her_run, tmp_path):
         sb3.load_policy(bad)
 
 
+@pytest.mark.train
+@pytest.mark.xdist_group("her_run")
 def test_roboscope_eval_runs_a_saved_baseline(her_run):
     from roboscope_gym.cli import app
 
@@ -131,6 +140,8 @@ def test_wilson_interval():
     assert sb3.wilson(0, 50)[0] == 0.0 and sb3.wilson(50, 50)[1] == 1.0
 
 
+@pytest.mark.train
+@pytest.mark.xdist_group("her_run")
 def test_policy_observes_a_default_env_as_its_own(her_run):
     """The learned assistance runs a baseline on the trainee's env (both tools, no velocities):
     what the policy sees there is exactly what its own env would show it."""
@@ -153,6 +164,7 @@ def test_policy_observes_a_default_env_as_its_own(her_run):
     assert cmd.shape == (10,) and np.array_equal(cmd[:5], pol.act(o_own)) and not cmd[5:].any()
 
 
+@pytest.mark.train
 def test_ppo_trains_saves_and_loads(tmp_path):
     """PPO's path (the whole actor-critic saved, a flat observation): the saved policy predicts
     what the trained one would."""
@@ -193,6 +205,8 @@ def test_the_shipped_tracking_baseline_tracks():
     assert res["success_rate"] > 0.0
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_kill_stops_training_and_keeps_the_policy(tmp_path):
     """`kill` (SIGTERM) stops a run like Ctrl-C: what was learned is saved and evaluated."""
     import os

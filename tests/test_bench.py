@@ -52,6 +52,7 @@ def test_teleoperation_keeps_the_pivot():
     assert run.sim.rcm_max < 0.2
 
 
+@pytest.mark.slow
 def test_cli_bench_rcm_quick(tmp_path):
     result = CliRunner().invoke(app, ["bench", "rcm", "--quick", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output

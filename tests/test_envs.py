@@ -66,6 +66,7 @@ def test_sb3_check_env_on_the_flat_view(env_id):
     sb3_check(make_flat(env_id), warn=True)
 
 
+@pytest.mark.train
 def test_goal_env_works_with_her():
     from stable_baselines3 import SAC, HerReplayBuffer
     from stable_baselines3.common.env_checker import check_env as sb3_check
@@ -139,6 +140,7 @@ def test_pixel_vector_env_forked_after_the_parent_rendered():
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_sb3_subproc_vec_env_runs():
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -289,6 +291,7 @@ def test_renderer_sized_to_its_image_draws_the_same_pixels_and_leaves_the_model_
     env.close()
 
 
+@pytest.mark.slow
 def test_spinning_workers_give_the_default_workers_results():
     """envs.vector: the same observations, rewards and autoresets as Gymnasium's own worker."""
     from roboscope_gym.envs.vector import make_async_vector_env

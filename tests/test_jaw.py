@@ -32,6 +32,8 @@ from roboscope_gym.hardware.jaw import (
 from roboscope_gym.hardware.standins import jaw as standin
 from roboscope_gym.rcm.target import JAW_SQUEEZE
 
+pytestmark = pytest.mark.hardware
+
 OPEN = DEFAULT.tool.jaw_open
 CLOSED_T, OPEN_T = 2100, 2900  # 800 ticks closed -> open; the squeeze goes 200 ticks past closed
 

@@ -124,6 +124,8 @@ def test_eval_checks_the_task_options_against_the_training_recording(tmp_path):
         assert r.exit_code == 2 and said in r.output.replace("\n", " "), r.output
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_the_sweep_on_a_tiny_budget(tmp_path, monkeypatch):
     """The short goal task: ACT trained for 2 steps on 1 recorded episode, then diffusion on 2 (the
     recording topped up with --resume), each evaluated for 1 short episode; the table's figures

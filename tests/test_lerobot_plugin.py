@@ -47,6 +47,7 @@ def small(**kw) -> Config:
 # --- the distribution ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_lerobot_discovers_the_installed_plugin_in_a_fresh_interpreter():
     """LeRobot imports installed distributions named lerobot_env_* by that name
     (`register_third_party_plugins`); the one installed is this repository's."""
@@ -183,6 +184,7 @@ def test_cli_forms_parse_and_the_config_pickles():
     assert pickle.loads(pickle.dumps(cfg)) == cfg
 
 
+@pytest.mark.slow
 def test_async_vector_envs_run_in_forkserver_workers():
     """lerobot-eval's default for a batch of envs: AsyncVectorEnv with the forkserver start method,
     each worker making its env from the pickled config."""
@@ -222,6 +224,7 @@ def touch_demo(tmp_path_factory) -> Path:
     return root
 
 
+@pytest.mark.xdist_group("touch_demo")
 def test_features_agree_with_a_recorded_dataset(touch_demo):
     """Every observation and action feature of the config is the recording's, by name and shape,
     as LeRobot reads both (`dataset_to_policy_features`, `env_to_policy_features`); the default
@@ -274,6 +277,9 @@ def _video_frame_shape(path: Path) -> tuple:
         return next(f.decode(video=0)).to_ndarray(format="rgb24").shape
 
 
+@pytest.mark.slow
+@pytest.mark.train
+@pytest.mark.xdist_group("touch_demo")
 def test_lerobot_train_evaluates_in_the_env_and_lerobot_eval_runs_the_checkpoint(touch_demo, tmp_path):
     """The round trip with LeRobot's CLIs only: a recording trains ACT with lerobot-train, which
     evaluates it in the env during training (--env.type=roboscope, --env_eval_freq); lerobot-eval

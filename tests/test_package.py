@@ -123,6 +123,7 @@ print("ok", len(roboscope_gym.ENV_IDS))
 """
 
 
+@pytest.mark.slow
 def test_the_wheel_installs_and_every_env_runs_without_the_source_tree(tmp_path):
     """Build the wheel (hatchling, as pip would), install it into a fresh venv and make every env
     there, from a folder outside the repository. The fresh venv borrows this one's dependencies

@@ -1,8 +1,9 @@
 """`roboscope eval --ray` and `roboscope record --ray`: the same results as one process, a killed
 worker's episode retried, clear errors without Ray or without a cluster.
 
-One local Ray instance per module (it takes ~6 s to start); under pytest-xdist each process that
-runs these tests starts its own (two local instances side by side work)."""
+One local Ray instance per module (it takes ~6 s to start); under pytest-xdist the module's tests
+run in one process (their xdist_group), so one instance serves them all (two local instances side
+by side also work)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,8 @@ from typer.testing import CliRunner
 from roboscope_gym.cli import app
 from roboscope_gym.distributed import PoolResult, RayOptions, RayUnavailable, check_reachable
 from roboscope_gym.policies.evaluate import evaluate
+
+pytestmark = [pytest.mark.ray, pytest.mark.xdist_group("ray")]
 
 TASK = "target_touch"  # the fastest expert (the full episode is ~33 s of sim; cut at --episode-time)
 EPISODE_S = 1.0
@@ -43,6 +46,7 @@ def _without_timing(res: dict) -> dict:
     return {k: v for k, v in res.items() if k not in ("steps_per_second", "ray")}
 
 
+@pytest.mark.slow
 def test_ray_eval_is_the_one_process_eval(ray_instance, tmp_path):
     one = evaluate(TASK, "expert", 4, seed=3, episode_time_s=EPISODE_S)
     r = _cli("eval", "-t", TASK, "-n", "4", "--seed", "3", "--episode-time", str(EPISODE_S), "--ray", "--workers", "2",
@@ -56,6 +60,7 @@ def test_ray_eval_is_the_one_process_eval(ray_instance, tmp_path):
     assert [row["seed"] for row in res["episodes_detail"]] == [3, 4, 5, 6]
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_episode_loses_only_that_episode_which_is_retried(ray_instance):
     from roboscope_gym.distributed import evaluate as distributed
 
@@ -86,6 +91,7 @@ def _same(a, b) -> bool:
     return (nan(a) and nan(b)) or a == b
 
 
+@pytest.mark.slow
 def test_ray_record_merges_into_the_one_process_dataset_after_a_killed_worker(ray_instance, tmp_path):
     from roboscope_gym.recording.dataset import open_dataset, read_episode_info
 

@@ -72,6 +72,7 @@ def test_dataset_loads_with_features_video_and_metadata(recorded):
     assert all(i["end_reason"] == "time" and i["frames"] == 25 and "tracking_rmse_m" in i["metrics"] for i in info)
 
 
+@pytest.mark.slow
 def test_a_recorded_video_decodes_with_one_line_on_stderr(recorded):
     """Reading a recording in a fresh process, as a user does: the decoder's choice is one line on
     stderr (where torchcodec cannot load, LeRobot left alone prints a traceback per FFmpeg version)."""
@@ -285,6 +286,7 @@ _CRASH_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_kill_9_mid_episode_keeps_every_saved_episode(tmp_path):
     root, marker = tmp_path / "crash", tmp_path / "marker"
     script = tmp_path / "rec.py"
@@ -343,6 +345,8 @@ def test_readme_train_recipe_uses_the_tested_flags():
     assert policy[policy.index("--policy-path") + 1] == f"{readme['--output_dir']}/checkpoints/last/pretrained_model"
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_lerobot_train_runs_on_a_recorded_dataset(recorded, tmp_path):
     """The round trip of the issue: a recorded dataset trains a LeRobot policy (ACT, CPU, a few steps)."""
     exe = Path(sys.executable).with_name("lerobot-train")

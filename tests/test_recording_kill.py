@@ -484,6 +484,7 @@ def _no_network(monkeypatch) -> list:
     return tried
 
 
+@pytest.mark.slow
 def test_kill_9_while_saving_the_second_episode(tmp_path, env, replay_env, monkeypatch):
     """The issue's case: a recorder killed from outside the moment the second episode's data file
     appeared. `roboscope recover` (offline) keeps the first episode, and --resume goes on."""

@@ -23,6 +23,8 @@ import numpy as np
 import pytest
 from conftest import CHROMIUM, playwright_or_skip
 
+pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("remote_browser")]
+
 # several pages share this one browser: a page behind another would have its timers (the heartbeat)
 # throttled to 1 Hz and go stale, as it must in a real browser; here each page stands for a person
 # at a machine of their own, so background throttling is off

@@ -33,6 +33,7 @@ def test_serve_refuses_unsafe_or_incomplete_settings_before_building_anything(ar
     assert not (tmp_path / "s").exists()
 
 
+@pytest.mark.slow
 def test_serve_prints_a_url_per_role_serves_them_and_stops_on_ctrl_c(tmp_path):
     root = tmp_path / "session"
     proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--root", str(root), "--trainee", "cli-test"],

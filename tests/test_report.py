@@ -21,6 +21,8 @@ from roboscope_gym.assessment.episode import load_episodes
 from roboscope_gym.policies.experts import expert_device
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
+pytestmark = pytest.mark.xdist_group("report")
+
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
@@ -139,6 +141,7 @@ def test_a_task_without_a_reference_shows_raw_scores_and_says_why(datasets, tmp_
     assert _cell(p, "raw", "alice#0") == f"{raw:.1f}"
 
 
+@pytest.mark.browser
 def test_the_page_in_a_real_browser_draws_every_plot_with_no_error_and_no_network(datasets, page, tmp_path):
     pw = playwright_or_skip("the report's browser test")
     want = expected(datasets)

@@ -434,6 +434,7 @@ class ScriptedGuide:
     result = info
 
 
+@pytest.mark.hardware
 def test_ur_rig_arm_tcp_calibration_sends_the_tcp(rng):
     poses = _touch_poses(rng, 4)
     fake = FakeUR([poses[0]] + poses)  # the first step moves it to touch 1
@@ -449,6 +450,7 @@ def test_ur_rig_arm_tcp_calibration_sends_the_tcp(rng):
     assert names[-1] == "setTcp" and fake.names()[-2:] == ["control.disconnect", "receive.disconnect"]
 
 
+@pytest.mark.hardware
 def test_ur_rig_arm_abort_and_refusals(rng):
     fake = FakeUR(_touch_poses(rng, 4))
     arm = UrRigArm(fake.control, fake.receive, name="left", sleep=lambda _s: None)
@@ -468,6 +470,7 @@ def test_ur_rig_arm_abort_and_refusals(rng):
     assert fake.names() == ["teachMode", "endTeachMode", "control.disconnect", "receive.disconnect"]
 
 
+@pytest.mark.hardware
 def test_ur_rig_arm_payload_estimate_sends_mass_and_cog(rng):
     Rs = _tilted(rng, 6, tilt=(0.8, 1.5))
     poses = [rt_to_pose(R, [0.2, -0.1, 0.3]) for R in Rs]
@@ -484,6 +487,7 @@ def test_ur_rig_arm_payload_estimate_sends_mass_and_cog(rng):
     assert fake.names().count("endTeachMode") == 6  # each orientation read out of freedrive
 
 
+@pytest.mark.hardware
 def test_ur_rig_arm_wrench_averages_and_checks(rng):
     fake = FakeUR(_touch_poses(rng, 1))
     readings = iter([[1.0, 0, 0, 0, 0, 0], [3.0, 0, 0, 0, 0, 0.2]])
@@ -512,6 +516,7 @@ def _modules(monkeypatch, control_factory, receive_factory=None):
                         types.SimpleNamespace(RTDEReceiveInterface=receive_factory or (lambda ip: object())))
 
 
+@pytest.mark.hardware
 def test_connect_arm(monkeypatch, tmp_path):
     from roboscope_gym.rig.file import load_rig, template
 
@@ -652,6 +657,7 @@ def test_cli_refuses_a_result_the_rig_file_cannot_take(rig_path):
     assert rig_path.read_bytes() == before and not rig_path.with_name("rig.toml.bak").exists()
 
 
+@pytest.mark.hardware
 def test_cli_real_arm_through_ur_rtde(monkeypatch, rig_path, rng):
     """The default backend of an ur_rtde rig is the real arm: the terminal guide prompts, Enter per
     touch; q aborts with nothing written; a failed connection names the arm and its IP."""
@@ -706,6 +712,7 @@ def test_cli_real_arm_through_ur_rtde(monkeypatch, rig_path, rng):
     assert rig_path.read_bytes() == before
 
 
+@pytest.mark.hardware
 def test_cli_standin_rig_is_the_hook(tmp_path):
     path = tmp_path / "rig.toml"
     _run("init", path, "--standin")

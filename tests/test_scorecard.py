@@ -22,6 +22,8 @@ from roboscope_gym.recording.session import SessionConfig, make_env, record_sess
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.window import overlay_lines
 
+pytestmark = pytest.mark.xdist_group("scorecard")
+
 TASK = "target_reach"  # the scripted expert finishes it in about 2 s (cut-off 10 s): real scores
 SMALL = (96, 128)
 

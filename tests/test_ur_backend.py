@@ -19,6 +19,8 @@ from roboscope_gym.hardware.standins.ur_rtde import RTDEControlInterface, RTDERe
 from roboscope_gym.rig import RigError, load_rig
 from roboscope_gym.rig.file import parse_rig, template
 
+pytestmark = pytest.mark.hardware
+
 PERIOD = 1 / 125
 
 
@@ -472,6 +474,7 @@ def test_a_command_the_twin_predicts_too_forceful_is_not_sent(tmp_path):
 # --- the recorder and the teleop window on the ur backend ---------------------------------------------
 
 
+@pytest.mark.slow
 def test_record_backend_ur_keeps_every_finished_episode_and_recovers(tmp_path):
     """`roboscope record --backend ur`: a protective stop in the second episode; the episode is saved
     (truncated, with the reason); the operator clears the stop at the pendant (0.5 s later) and the
@@ -630,6 +633,7 @@ def test_terminal_guide_confirms_and_aborts():
     assert math.isfinite(PERIOD)
 
 
+@pytest.mark.slow
 def test_bench_standin_measures_both_loops_and_writes_its_figures(tmp_path):
     from rich.console import Console
 
@@ -655,6 +659,7 @@ RECORDED_FAULTS = {  # fault -> (its options, the reason the saved episode carri
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", list(RECORDED_FAULTS))
 def test_a_recording_keeps_every_finished_episode_through_each_fault(tmp_path, kind):
     """Each fault in the first episode of a two-episode recording: that episode is saved, truncated,

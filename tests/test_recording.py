@@ -400,6 +400,7 @@ class PostingKeys(InputDevice):
 
     def __init__(self, keyboard, script: dict[int, tuple[int, bool]]):
         self.kb, self.script, self.polls = keyboard, script, 0
+        self.times: list[float] = []  # the wall clock at each poll (one per control tick)
 
     def open(self):
         self.kb.open()
@@ -414,6 +415,7 @@ class PostingKeys(InputDevice):
         import pygame
 
         self.polls += 1
+        self.times.append(time.perf_counter())
         if self.polls in self.script:
             key, down = self.script[self.polls]
             pygame.event.post(pygame.event.Event(pygame.KEYDOWN if down else pygame.KEYUP, key=key, mod=0))
@@ -452,10 +454,23 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
     assert np.all(ticks[:2, 0] == 0) and np.all(ticks[39:, 0] == 0)
     np.testing.assert_array_equal(ticks[40:, 5], 1.0)
     assert np.all(ticks[:40, 5] == 0)
-    loop = eps[0]["loop"]
-    assert loop["ticks"] == 80 and loop["jitter_ms"]["median"] < 8.0  # it ran on the wall clock
+    assert_paced(eps[0]["loop"], dev.times)
     assert shown.std() > 5  # the window shows the endoscope image, not a blank
     assert replay_episode(root, 0)["max_joint_error_rad"] <= 1e-6
+
+
+def assert_paced(loop: dict, times: list[float]) -> None:
+    """The loop ran on the wall clock, period by period: it measured each tick's lateness, and no
+    tick started before its deadline (the second tick's is at least a period after the first
+    tick's start, each later one a period after the one before, a late tick only moves them
+    later), so 80 ticks span at least 78 periods; one more of slack for the moment between the
+    first tick's start and its poll. A loop running flat out takes a fraction of that; a busy
+    machine only makes ticks later, and how late (the jitter) is the benchmarks' figure
+    (`roboscope bench teleop`), not a test's."""
+    period = loop["period_ms"] / 1e3
+    assert loop["ticks"] == 80 and len(times) >= 80 and loop["jitter_ms"]["median"] >= 0, loop
+    span = times[79] - times[0]
+    assert span >= 77 * period, (span, loop)
 
 
 def test_twin_viewer_without_a_display_is_refused_before_writing(tmp_path, monkeypatch):

@@ -223,10 +223,18 @@ def before(obj, name):
 
 def parquet(kind: str, event: str):
     """Fire after a parquet writer of LeRobot's data ("data") or episode table ("episodes")
-    was opened (the file exists, footerless), wrote its rows (footerless), or closed (footer)."""
+    was opened (the file exists, footerless), wrote its rows (footerless), or closed (footer).
+
+    Only a writer of the folder being recorded, and never a close that the garbage collector
+    runs (`ParquetWriter.__del__` closes a writer still open): a writer of another dataset
+    collected while the save runs is not the save's write, and an exception raised inside
+    `__del__` is printed and dropped, so the kill would never reach the recorder."""
     import pyarrow.parquet as pq
 
     part = f"{os.sep}data{os.sep}" if kind == "data" else f"{os.sep}meta{os.sep}episodes{os.sep}"
+
+    def ours(inj: Injector, where) -> bool:
+        return inj.ready() and part in str(where) and Path(str(where)).is_relative_to(inj.root)
 
     def install(inj: Injector):
         W = pq.ParquetWriter
@@ -235,7 +243,7 @@ def parquet(kind: str, event: str):
 
             def init(self, where, *a, **k):
                 orig(self, where, *a, **k)
-                if inj.ready() and part in str(where):
+                if ours(inj, where):
                     inj.fire()
 
             inj.mp.setattr(W, "__init__", init)
@@ -244,7 +252,7 @@ def parquet(kind: str, event: str):
 
             def write_table(self, *a, **k):
                 orig(self, *a, **k)
-                if inj.ready() and part in str(self.where):
+                if ours(inj, self.where):
                     inj.fire()
 
             inj.mp.setattr(W, "write_table", write_table)
@@ -254,7 +262,8 @@ def parquet(kind: str, event: str):
             def close(self):
                 was_open = self.is_open
                 orig(self)
-                if was_open and inj.ready() and part in str(self.where):
+                by_gc = sys._getframe(1).f_code is W.__del__.__code__
+                if was_open and not by_gc and ours(inj, self.where):
                     inj.fire()
 
             inj.mp.setattr(W, "close", close)

@@ -107,7 +107,8 @@ class Page:
         return self.tab.evaluate(expr)
 
     def wait(self, expr: str, timeout: float = 60.0) -> None:
-        # polled from here: the page's Content-Security-Policy forbids Playwright's eval-based waits
+        # polled from here: the page's Content-Security-Policy forbids Playwright's eval-based waits;
+        # the bound only says how long a failing test waits (a busy machine takes seconds)
         t_end = time.monotonic() + timeout
         while not self.js(expr):
             assert time.monotonic() < t_end, f"the page never reached {expr!r}"
@@ -130,7 +131,7 @@ def pages(browser, console):
     for p in opened:
         p.close()
     # every page gone: the lock is free again for the next test
-    t_end = time.monotonic() + 10
+    t_end = time.monotonic() + 60
     while console.hub.pages and time.monotonic() < t_end:
         time.sleep(0.05)
     assert not console.hub.estop_by
@@ -142,7 +143,7 @@ def _running(console, page: Page) -> None:
     if page.js("window.roboscope.status.phase") == "ready":
         page.tab.click("#start")
     page.wait("window.roboscope.status.phase === 'running'", 60)
-    page.wait("window.roboscope.status.driver === window.roboscope.page", 10)
+    page.wait("window.roboscope.status.driver === window.roboscope.page")
 
 
 def _tips(console) -> np.ndarray:
@@ -150,25 +151,52 @@ def _tips(console) -> np.ndarray:
     return np.array([env.tool_tip(0), env.tool_tip(1)])
 
 
-def _track(console, seconds: float, dt: float = 0.002) -> list[tuple[float, np.ndarray]]:
-    out = []
-    t_end = time.perf_counter() + seconds
-    while time.perf_counter() < t_end:
-        out.append((time.perf_counter(), _tips(console)))
-        time.sleep(dt)
-    return out
+class _Polls:
+    """The loop's polls of the console's device, recorded by the loop's thread as they happen:
+    (the device's clock at the poll, the driver's newest message then (its server receive time,
+    on the same clock), whether the poll stopped the tools (stale input or a hold), the tips)."""
+
+    def __init__(self, console, monkeypatch):
+        dev, self.rows = console.device, []
+        poll = dev.poll
+
+        def recorded(view=None):
+            t, newest = dev.clock(), dev._sample
+            inp = poll(view)
+            self.rows.append((t, newest, dev.stale or bool(inp.hold), _tips(console)))
+            return inp
+
+        monkeypatch.setattr(dev, "poll", recorded)
 
 
-def _stopped_at(track, tool: int = 0, tol_m: float = 5e-5) -> float:
-    """The first sampled time after which the tool's tip moved less than `tol_m` (m) till the end."""
-    last = track[-1][1][tool]
-    for t, tips in track:
-        if all(np.linalg.norm(p[tool] - last) < tol_m for _, p in track if _ >= t):
-            return t
-    return track[-1][0]
+def _stopped_in_time(console, polls: _Polls, t0: float, tool: int = 0, after: int = 25) -> None:
+    """From `t0` (the device's clock) on, the loop stopped the tools no later than its first poll
+    a watchdog period after the driver's last message reached the server, and `tool`, moving until
+    then, stood still within 50 ms of ticks after that (the stop's own ramp). The loop's time, not
+    this thread's: on a busy machine the page's messages, the server, the loop and this thread
+    are all late, by different amounts."""
+    wd = console.device.watchdog_s
+    settle = round(0.05 / console.env.cfg.control.dt)
+    t_end = time.monotonic() + 60
+    while True:  # the stop, and `after` more polls
+        rows = list(polls.rows)
+        i0 = next((i for i, r in enumerate(rows) if r[0] >= t0), len(rows))
+        s = next((i for i in range(i0, len(rows)) if rows[i][2]), None)
+        if s is not None and len(rows) - s > after:
+            break
+        assert time.monotonic() < t_end, f"the tools were not stopped: {len(rows) - i0} polls since the event"
+        time.sleep(0.01)
+    newest = max(r[1] for r in rows[: s + 1])  # the driver's last message before the stop
+    late = [round(r[0] - newest, 4) for r in rows[i0:s] if r[0] - newest > wd]
+    assert not late, f"polls {late} s after the driver's last message left the tools moving (watchdog {wd} s)"
+    tip = rows[-1][3][tool]
+    assert np.linalg.norm(rows[s][3][tool] - rows[max(0, s - 10)][3][tool]) > 1e-4, "the tool was not moving"
+    moved = [float(np.linalg.norm(r[3][tool] - tip)) for r in rows[s:]]
+    assert max(moved[settle:]) < 5e-5, (f"the tool still moved {settle} ticks after the stop ({rows[s][0] - t0:.3f} s "
+                                        f"after the event); its distance from where it stopped, tick by tick: {moved}")
 
 
-def _ticks(console, n: int, timeout: float = 30.0) -> None:
+def _ticks(console, n: int, timeout: float = 60.0) -> None:
     """Wait until the loop ran `n` more control ticks (motion is in the loop's time: on a loaded
     machine it may run slower than the wall clock)."""
     start = console.env.ticks
@@ -182,9 +210,9 @@ def _focus(page: Page, console) -> None:
     """The page that types has the focus and is in front (a page behind another releases its keys
     and its heartbeat slows down, as it must); if it drives, its input is fresh again."""
     page.tab.bring_to_front()
-    page.wait("document.visibilityState === 'visible' && document.hasFocus()", 10)
+    page.wait("document.visibilityState === 'visible' && document.hasFocus()")
     if console.device.driver == page.js("window.roboscope.page"):
-        t_end = time.monotonic() + 10
+        t_end = time.monotonic() + 60
         fresh_since = None
         while True:  # fresh for 0.2 s running: its heartbeats come at their rate again
             now = time.monotonic()
@@ -198,23 +226,37 @@ def _focus(page: Page, console) -> None:
             time.sleep(0.01)
 
 
+def _arrived(console, key: str, down: bool, heard: bool) -> None:
+    """The key's way to the server: until the device has it down (or up); for a key the server
+    must not hear, the time it takes on an idle machine."""
+    if not heard:
+        time.sleep(0.05)
+        return
+    t_end = time.monotonic() + 60
+    while (key in console.device.state.down) != down:
+        assert time.monotonic() < t_end, f"the server never had {key!r} {'down' if down else 'up'}"
+        time.sleep(0.002)
+
+
 def _driving(page: Page, console, key: str, ticks: int) -> None:
     """The episode runs and `page` has held `key` down for `ticks` control ticks (and still does)."""
     _running(console, page)
     _focus(page, console)
     page.tab.keyboard.down(key)
+    _arrived(console, key, True, heard=True)
     _ticks(console, ticks)
 
 
-def _hold_key(page: Page, console, key: str, ticks: int = 40) -> np.ndarray:
-    """Hold `key` for `ticks` control ticks (0.32 s at 125 Hz); the tips' displacement (m)."""
+def _hold_key(page: Page, console, key: str, ticks: int = 40, heard: bool = True) -> np.ndarray:
+    """Hold `key` for `ticks` control ticks at the server (0.32 s at 125 Hz); the tips'
+    displacement (m). `heard`: the server hears the page's keys (it drives, no emergency stop)."""
     _focus(page, console)
     a = _tips(console)
     page.tab.keyboard.down(key)
-    time.sleep(0.05)  # the key-down's way to the server
+    _arrived(console, key, True, heard)
     _ticks(console, ticks)
     page.tab.keyboard.up(key)
-    time.sleep(0.05)
+    _arrived(console, key, False, heard)
     _ticks(console, 10)
     return _tips(console) - a
 
@@ -236,11 +278,11 @@ def test_the_page_loads_without_errors_streams_both_views_and_moves_the_tool_the
     d = _hold_key(op, console, "k", 60)  # K: the right tool out
     assert float(d[1] @ axis1) < -2e-3 and np.linalg.norm(d[0]) < 1e-4
     # the page measured the key to the motion and back
-    op.wait("window.roboscope.stats.acks >= 2 && window.roboscope.stats.input_motion.length >= 2", 10)
+    op.wait("window.roboscope.stats.acks >= 2 && window.roboscope.stats.input_motion.length >= 2")
     stats = op.js("window.roboscope.stats")
     assert all(0 < x < 1000 for x in stats["input_motion"]), stats["input_motion"]
     assert np.median(stats["input_rtt"]) >= np.median(stats["input_motion"])  # the round trip includes the way back
-    op.wait("document.getElementById('latency').textContent.includes('fps')", 5)
+    op.wait("document.getElementById('latency').textContent.includes('fps')")
     shot = tmp_path / "console.png"
     op.tab.screenshot(path=str(shot))
     if os.environ.get("ROBOSCOPE_ARTEFACTS"):
@@ -262,7 +304,7 @@ def test_turning_the_twin_changes_its_picture(console, pages):
     obs.tab.mouse.move(x + 150, y + 40, steps=5)
     obs.tab.mouse.up()
     n = obs.js("window.roboscope.stats.twin_frames")
-    obs.wait(f"window.roboscope.stats.twin_frames > {n + 2}", 20)
+    obs.wait(f"window.roboscope.stats.twin_frames > {n + 2}")
     assert obs.js("document.getElementById('twin').toDataURL()") != before
     page = console.hub.pages[obs.js("window.roboscope.page")]
     assert page.camera.azimuth != 90.0
@@ -276,7 +318,7 @@ def test_a_second_operator_is_refused(console, pages):
     op = pages("operator")
     op.wait("window.roboscope.status && window.roboscope.status.driver === window.roboscope.page")
     second = pages("operator")
-    second.wait("document.getElementById('banner').textContent.includes('refused')", 20)
+    second.wait("document.getElementById('banner').textContent.includes('refused')")
     assert "one operator at a time" in second.js("document.getElementById('banner').textContent")
     assert console.hub.pages[console.device.driver].role == "operator"
     assert sum(p.role == "operator" for p in console.hub.pages.values()) == 1
@@ -288,14 +330,14 @@ def test_the_supervisor_takes_the_lock_back_and_hands_it_back(console, pages):
     _running(console, op)
     sup.wait("window.roboscope.status !== null")
     sup.tab.click("#take-lock")
-    op.wait("window.roboscope.status.lock === 'supervisor'", 10)
-    d = _hold_key(op, console, "w")  # the operator's keys are not heard
+    op.wait("window.roboscope.status.lock === 'supervisor'")
+    d = _hold_key(op, console, "w", heard=False)  # the operator's keys are not heard
     assert np.linalg.norm(d) < 1e-4
-    op.wait("[...document.querySelectorAll('#notices li')].some(li => li.textContent.includes('supervisor'))", 5)
+    op.wait("[...document.querySelectorAll('#notices li')].some(li => li.textContent.includes('supervisor'))")
     d = _hold_key(sup, console, "w")  # the supervisor drives
     assert float(d[0] @ console.env.tool_axis(0)) > 1e-3
     sup.tab.click("#hand-back")
-    op.wait("window.roboscope.status.driver === window.roboscope.page", 10)
+    op.wait("window.roboscope.status.driver === window.roboscope.page")
     d = _hold_key(op, console, "s")
     assert float(d[0] @ console.env.tool_axis(0)) < -1e-3, console.hub.overlay.get("safety")
 
@@ -305,19 +347,19 @@ def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(con
     sup = pages("supervisor")
     _driving(op, console, "d", 20)
     op.tab.click("#estop")
-    op.wait("window.roboscope.status.estop === 'operator'", 5)
+    op.wait("window.roboscope.status.estop === 'operator'")
     _ticks(console, 3)
     a = _tips(console)
     op.tab.keyboard.up("d")
-    d = _hold_key(op, console, "a")  # nothing moves while it is on
+    d = _hold_key(op, console, "a", heard=False)  # nothing moves while it is on
     assert np.linalg.norm(_tips(console) - a) < 1e-4 and np.linalg.norm(d) < 1e-4
     assert op.tab.locator("#release").is_hidden()  # the operator has no release button
     op.js("window.roboscope.send({type: 'release_estop'})")  # nor may it send one
-    op.wait("[...document.querySelectorAll('#notices li')].some(li => li.textContent.includes('only the supervisor'))", 5)
+    op.wait("[...document.querySelectorAll('#notices li')].some(li => li.textContent.includes('only the supervisor'))")
     assert console.hub.estop_by == "operator"
     assert "EMERGENCY STOP" in op.js("document.getElementById('banner').textContent")
     sup.tab.click("#release")
-    op.wait("window.roboscope.status.estop === ''", 5)
+    op.wait("window.roboscope.status.estop === ''")
     d = _hold_key(op, console, "a")  # a fresh key-down moves again
     assert np.linalg.norm(d[0]) > 1e-3, (d, console.hub.overlay.get("safety"), [(e.rule, e.level, e.message) for e in console.env.events])
 
@@ -325,29 +367,26 @@ def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(con
 # --- the watchdog ------------------------------------------------------------------------------
 
 
-def test_a_dropped_socket_stops_the_tools_within_the_watchdog_period(console, pages):
+def test_a_dropped_socket_stops_the_tools_within_the_watchdog_period(console, pages, monkeypatch):
     op = pages("operator")
+    polls = _Polls(console, monkeypatch)
     _driving(op, console, "w", 30)
-    assert console.device.driver is not None
-    t_drop = time.perf_counter()
+    assert console.device.driver is not None and console.device.watchdog_s == WATCHDOG_S
+    t_drop = console.device.clock()
     op.js("window.roboscope.ws.close()")  # the network goes (the page reconnects a second later)
-    track = _track(console, 0.6)
+    _stopped_in_time(console, polls, t_drop)
     op.tab.keyboard.up("w")
-    moved = np.linalg.norm(track[-1][1][0] - track[0][1][0])
-    stopped = _stopped_at(track)
-    assert stopped - t_drop < WATCHDOG_S, (stopped - t_drop, moved)
-    op.wait("(window.roboscope.status.overlay.safety || []).some(([lv, t]) => t.includes('connection dropped'))", 5)
+    op.wait("(window.roboscope.status.overlay.safety || []).some(([lv, t]) => t.includes('connection dropped'))")
 
 
-def test_stale_input_stops_the_tools_and_only_a_fresh_key_down_moves_them(console, pages):
+def test_stale_input_stops_the_tools_and_only_a_fresh_key_down_moves_them(console, pages, monkeypatch):
     op = pages("operator")
+    polls = _Polls(console, monkeypatch)
     _driving(op, console, "w", 30)
     # the page freezes for 400 ms (a stalled tab or network): no heartbeat, the key still held
+    t_freeze = console.device.clock()
     op.tab.evaluate("setTimeout(() => { const t = performance.now(); while (performance.now() - t < 400) {} }, 0)")
-    t_freeze = time.perf_counter()
-    track = _track(console, 0.6)
-    stopped = _stopped_at(track)
-    assert stopped - t_freeze < WATCHDOG_S + 0.05, stopped - t_freeze
+    _stopped_in_time(console, polls, t_freeze)
     a = _tips(console)  # heartbeats are back and W is still down in the page: no motion without a new key-down
     _ticks(console, 40)
     assert np.linalg.norm(_tips(console) - a) < 1e-4
@@ -360,7 +399,7 @@ def test_losing_focus_releases_every_key(console, pages):
     op = pages("operator")
     _driving(op, console, "w", 20)
     op.js("window.dispatchEvent(new Event('blur'))")
-    t_end = time.monotonic() + 5
+    t_end = time.monotonic() + 60
     while console.device.state.down:  # the page's blur reached the server: every key is up
         assert time.monotonic() < t_end, console.device.state.down
         time.sleep(0.005)
@@ -427,12 +466,14 @@ def test_malformed_and_flooding_messages_are_survived(console, pages):
                 c.recv(timeout=5)
     # the operator's page floods too, from inside the browser
     op.js("for (let i = 0; i < 1000; i++) window.roboscope.ws.send(i % 2 ? '{\"type\":\"nope\"}' : 'garbage')")
-    time.sleep(0.5)
-    assert console.hub.dropped_total - before > 1000
+    t_end = time.monotonic() + 60  # the server takes them in as its thread gets the time
+    while console.hub.dropped_total - before <= 1000:
+        assert time.monotonic() < t_end, console.hub.dropped_total - before
+        time.sleep(0.05)
     # the console is still there: the state answers, the page streams, the operator still drives
     assert _status(f"{console.base_url}/api/state?token={console.cfg.tokens['instructor']}") == 200
     n = op.js("window.roboscope.stats.frames")
-    op.wait(f"window.roboscope.stats.frames > {n + 5}", 20)
+    op.wait(f"window.roboscope.stats.frames > {n + 5}")
     d = _hold_key(op, console, "w")
     assert float(d[0] @ console.env.tool_axis(0)) > 1e-3
     assert op.errors == []
@@ -451,7 +492,7 @@ def test_an_ended_episode_is_saved_as_remote_and_scored_for_the_trainee_and_the_
     sup.tab.click("#start")  # the supervisor ends the episode (saved, as the Right arrow)
     op.wait("window.roboscope.scorecard !== undefined", 60)
     assert "peg_transfer" in op.js("document.getElementById('card-lines').textContent")
-    ins.wait(f"document.querySelectorAll('#scores tbody tr').length > {saved}", 30)
+    ins.wait(f"document.querySelectorAll('#scores tbody tr').length > {saved}")
     assert ins.js("window.roboscope.scorecard") is not None
     assert ins.tab.locator("#estop").is_hidden() and ins.tab.locator("#take-lock").is_hidden()  # read-only
     obs = pages("observer")

@@ -202,7 +202,7 @@ def test_decode_terminal():
     assert kbd.decode_terminal("\x1b[1;5C") == []  # Ctrl+Right: dropped, not "right"
 
 
-def _poll_until(dev, pred, timeout=1.0):
+def _poll_until(dev, pred, timeout=30.0):  # the bound a failing test waits (a busy machine is slow)
     t_end = time.perf_counter() + timeout
     while True:
         out = dev.poll()

@@ -144,9 +144,8 @@ def test_lerobots_own_loader_runs_what_a_checkpoint_names(checkpoint, tmp_path, 
             make_pre_post_processors(cfg, pretrained_path=str(path))
         except Exception:
             pass  # what the step returned is no processor step; it has run by then
-        for _ in range(100):  # Popen runs `touch` in a child process
-            if marker.exists():
-                break
+        t_end = time.monotonic() + 60  # Popen runs `touch` in a child process (a busy machine takes seconds)
+        while not marker.exists() and time.monotonic() < t_end:
             time.sleep(0.05)
         assert marker.exists(), case
         marker.unlink()

@@ -698,7 +698,10 @@ def test_a_recording_keeps_every_finished_episode_through_each_fault(tmp_path, k
         env.recover(ScriptedGuide(operator))
         return True
 
-    cfg = SessionConfig(task="target_touch", root=tmp_path / "ds", episodes=2, device="expert", realtime=True,
+    # as fast as the machine goes: the stand-in's virtual clock keeps each fault at its controller
+    # time, and what the recorder does with a hardware stop is the same (the real-time path through a
+    # fault and its recovery: test_record_backend_ur_keeps_every_finished_episode_and_recovers)
+    cfg = SessionConfig(task="target_touch", root=tmp_path / "ds", episodes=2, device="expert", realtime=False,
                         episode_time_s=2.0, cameras=(), backend="ur", rig=path, recovery=recovery)
     env = make_env(cfg)
     try:

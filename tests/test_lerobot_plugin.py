@@ -187,7 +187,13 @@ def test_cli_forms_parse_and_the_config_pickles():
 @pytest.mark.slow
 def test_async_vector_envs_run_in_forkserver_workers():
     """lerobot-eval's default for a batch of envs: AsyncVectorEnv with the forkserver start method,
-    each worker making its env from the pickled config."""
+    each worker making its env from the pickled config. The fork server (a fresh interpreter)
+    imports the plugin and the env module once, and each worker forks from it: otherwise every
+    worker imports LeRobot itself, ~8 s of a core each (a server this process already started
+    keeps what it has: then the workers import as they unpickle)."""
+    import multiprocessing
+
+    multiprocessing.set_forkserver_preload(["lerobot_env_roboscope", "roboscope_gym.envs.base"])
     cfg = small(task="TargetTouch-v0", episode_length=3)
     vec = cfg.create_envs(n_envs=2, use_async_envs=True)["roboscope"][0]
     try:
@@ -270,6 +276,23 @@ def _run(exe: str, args: list[str], cwd: Path) -> str:
     return r.stdout + r.stderr
 
 
+def _run_here(entry, exe: str, args: list[str], cwd: Path, monkeypatch) -> None:
+    """`exe args` as its console script runs it (`entry`, the script's function), in this process,
+    which has LeRobot imported already (a fresh interpreter spends ~10 s of a core on that). The
+    root logger's handlers and level as they were afterwards: LeRobot's init_logging replaces them."""
+    import logging
+
+    root = logging.getLogger()
+    handlers, level = root.handlers[:], root.level
+    monkeypatch.setattr(sys, "argv", [exe, *args])
+    monkeypatch.chdir(cwd)
+    try:
+        entry()
+    finally:
+        root.handlers[:] = handlers
+        root.setLevel(level)
+
+
 def _video_frame_shape(path: Path) -> tuple:
     import av
 
@@ -280,9 +303,10 @@ def _video_frame_shape(path: Path) -> tuple:
 @pytest.mark.slow
 @pytest.mark.train
 @pytest.mark.xdist_group("touch_demo")
-def test_lerobot_train_evaluates_in_the_env_and_lerobot_eval_runs_the_checkpoint(touch_demo, tmp_path):
-    """The round trip with LeRobot's CLIs only: a recording trains ACT with lerobot-train, which
-    evaluates it in the env during training (--env.type=roboscope, --env_eval_freq); lerobot-eval
+def test_lerobot_train_evaluates_in_the_env_and_lerobot_eval_runs_the_checkpoint(touch_demo, tmp_path, monkeypatch):
+    """The round trip with LeRobot's CLIs only: a recording trains ACT with lerobot-train (its own
+    process, as a user runs it), which evaluates it in the env during training (--env.type=roboscope,
+    --env_eval_freq); lerobot-eval's command line (its console script's function, in this process)
     then runs the checkpoint for an episode and writes its eval_info.json and video."""
     out = tmp_path / "train"
     log = _run("lerobot-train", ["--dataset.repo_id=local/touch_demo", f"--dataset.root={touch_demo}", *TRAIN_FLAGS,
@@ -299,8 +323,11 @@ def test_lerobot_train_evaluates_in_the_env_and_lerobot_eval_runs_the_checkpoint
     assert set(inputs) == {"observation.state", "observation.environment_state", "observation.images.endoscope"}
 
     ev = tmp_path / "eval"
-    _run("lerobot-eval", [*ENV_FLAGS, f"--policy.path={ckpt}", "--policy.device=cpu", "--eval.n_episodes=1",
-                          "--eval.batch_size=1", f"--output_dir={ev}"], tmp_path)
+    from lerobot.scripts import lerobot_eval
+
+    _run_here(lerobot_eval.main, "lerobot-eval", [*ENV_FLAGS, f"--policy.path={ckpt}", "--policy.device=cpu",
+                                                  "--eval.n_episodes=1", "--eval.batch_size=1", f"--output_dir={ev}"],
+              tmp_path, monkeypatch)
     info = json.loads((ev / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 1
     (task,) = info["per_task"]

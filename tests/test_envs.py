@@ -142,8 +142,14 @@ def test_pixel_vector_env_forked_after_the_parent_rendered():
 
 @pytest.mark.slow
 def test_sb3_subproc_vec_env_runs():
+    import multiprocessing
+
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
+    # SB3's default start method is forkserver: its server (a fresh interpreter) imports the env
+    # module once and each worker forks from it, instead of each importing it (a server this
+    # process already started keeps what it has)
+    multiprocessing.set_forkserver_preload(["roboscope_gym.envs.base"])
     envs = SubprocVecEnv([lambda: make_flat("RoboScope/TrajectoryTracking-v0") for _ in range(2)])
     envs.reset()
     obs, r, done, info = envs.step(np.zeros((2, 10), np.float32))

@@ -20,7 +20,7 @@ Then ``<out>/table.json`` and ``<out>/success_vs_demos.png`` are written from ev
 JSON under `--out` (several calls, one per task and policy, add up into one table and plot):
 success rate with its 95 % Wilson interval against N, one line per policy and task.
 
-    uv run python policies/lerobot_demos_sweep.py --task TargetTouch-v0 --policy act --demos 10 25 50 100 --steps 1000
+    uv run python policies/lerobot_demos_sweep.py --task TargetTouch-v1 --policy act --demos 10 25 50 100 --steps 1000
 
 Normalisation statistics: lerobot-train takes them from the dataset's ``meta/stats.json``, which
 covers all its recorded episodes, also those left out by ``--dataset.episodes``.
@@ -128,7 +128,7 @@ def record_command(task: str, task_kwargs: dict, root: Path, episodes: int, resu
 def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, say) -> dict:
     """The expert's recording at `root` with at least `episodes` episodes of `task` with
     `task_kwargs`: recorded, or topped up, or reused as it is. Returns what was done."""
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
     from roboscope_gym.tasks import resolve_task_name
 
     name = resolve_task_name(task)
@@ -149,13 +149,12 @@ def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, sa
     cmd = record_command(task, task_kwargs, root, episodes - have, resume=have > 0)
     say(f"recording {episodes - have} expert episode(s) into {root}" + (f" (after its {have})" if have else "")
         + f": {shlex.join(cmd)}")
-    from roboscope_gym.recording import console
+    from roboscope_gym.cli import app
 
-    t0 = time.perf_counter()  # what `roboscope record` runs for that command, in this process
-    console.record(task=task, root=root, device="expert", episodes=episodes - have, repo_id=None, cameras=(),
-                   trainee="anonymous", seed=0, reset_time=None, episode_time=None, speed=None, rate=None,
-                   vcodec="h264", realtime=None, window=False, twin=False, resume=have > 0,
-                   task_kwargs=task_kwargs or None)
+    t0 = time.perf_counter()  # that command, run by `roboscope`'s own code in this process
+    code = app(cmd[1:], prog_name="roboscope", standalone_mode=False)
+    if code:  # a refusal, printed on stderr as "error: ..."
+        raise SystemExit(f"`{shlex.join(cmd)}` failed (exit status {code})")
     return {"root": str(root), "recorded_now": episodes - have, "episodes": episodes,
             "wall_s": round(time.perf_counter() - t0, 1), "command": shlex.join(cmd)}
 
@@ -168,8 +167,8 @@ def training_copy(root: Path, say) -> Path:
     from lerobot.datasets.dataset_tools import remove_feature
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from roboscope_gym.recording.dataset import read_episode_info
-    from roboscope_gym.recording.video import video_backend
+    from roboscope_gym.dataset.writer import read_episode_info
+    from roboscope_gym.dataset.video import video_backend
 
     dst = root.with_name(root.name + "_train")
     n = len(read_episode_info(root))
@@ -355,7 +354,7 @@ def write_table(out: Path, also: list[Path] = ()) -> list[dict]:
 
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", help="the task: its Gymnasium id or name (TargetTouch-v0, peg_transfer)")
+    p.add_argument("--task", help="the task: its Gymnasium id or name (TargetTouch-v1, peg_transfer)")
     p.add_argument("--task-kwargs", type=json.loads, default={},
                    help='the task\'s options as JSON, e.g. \'{"n_objects": 1, "round_trip": false}\'')
     p.add_argument("--policy", choices=POLICIES, nargs="+", default=["act"], help="policy type(s), run one after the other")

@@ -15,12 +15,12 @@ from conftest import kill_9_at_marker
 import numpy as np
 import pytest
 
-from roboscope_gym.recording.dataset import RecordingError, read_episode_info, recover
+from roboscope_gym.dataset.writer import RecordingError, read_episode_info, recover
 from roboscope_gym.recording.replay import replay_episode
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
-from roboscope_gym.recording.video import video_backend
+from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, InputDevice
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 
 TASK = "trajectory_tracking"
 SMALL = (96, 128)
@@ -76,7 +76,7 @@ def test_dataset_loads_with_features_video_and_metadata(recorded):
 def test_a_recorded_video_decodes_with_one_line_on_stderr(recorded):
     """Reading a recording in a fresh process, as a user does: the decoder's choice is one line on
     stderr (where torchcodec cannot load, LeRobot left alone prints a traceback per FFmpeg version)."""
-    code = ("import sys; from pathlib import Path; from roboscope_gym.recording.dataset import open_dataset; "
+    code = ("import sys; from pathlib import Path; from roboscope_gym.dataset.writer import open_dataset; "
             "print(tuple(open_dataset(Path(sys.argv[1]))[30]['observation.images.endoscope'].shape))")
     r = subprocess.run([sys.executable, "-c", code, str(recorded)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -98,7 +98,22 @@ def test_replay_reproduces_the_recorded_joints(recorded):
     for ep in (0, 1):
         r = replay_episode(recorded, ep)
         assert r["frames"] == 25
-        assert r["max_joint_error_rad"] <= 1e-6, r["max_joint_error_rad"]
+        assert r["max_joint_error_rad"] <= 1e-6 and r["max_state_error"] <= 1e-6, r
+
+
+def test_replay_builds_the_scene_with_the_episodes_task_options(tmp_path):
+    """An episode recorded with task options replays with them (its metadata keeps them): both
+    TrajectoryTracking paths on both tools, each the other of what the defaults draw for seed 0."""
+    for kwargs in ({"shape": "cone", "arm": 0}, {"shape": "pyramid", "arm": 1}):
+        root = tmp_path / f"{kwargs['shape']}"
+        cfg = SessionConfig(task="trajectory_tracking", root=root, episodes=1, device="expert", realtime=False,
+                            cameras=(), episode_time_s=1.0, task_kwargs=kwargs)
+        env = make_env(cfg)
+        record_session(cfg, expert_device(env), env=env)
+        assert read_episode_info(root)[0]["task_kwargs"] == kwargs
+        r = replay_episode(root, 0)
+        assert r["frames"] == 25 and r["max_joint_error_rad"] <= 1e-6, (kwargs, r["max_joint_error_rad"])
+        assert r["max_state_error"] <= 1e-6, (kwargs, r["max_state_error"])  # the same targets and path
 
 
 def test_replay_detects_commands_that_differ(recorded, tmp_path):
@@ -270,7 +285,7 @@ _CRASH_SCRIPT = textwrap.dedent("""
     import sys, time
     from pathlib import Path
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
-    from roboscope_gym.policies.experts import expert_device
+    from roboscope_gym.teleop.devices.policy import expert_device
 
     root, marker = Path(sys.argv[1]), Path(sys.argv[2])
     cfg = SessionConfig(task="trajectory_tracking", root=root, episodes=10, device="expert", realtime=False,
@@ -348,7 +363,7 @@ def test_readme_train_recipe_uses_the_tested_flags():
 @pytest.mark.slow
 @pytest.mark.train
 def test_lerobot_train_runs_on_a_recorded_dataset(recorded, tmp_path):
-    """The round trip of the issue: a recorded dataset trains a LeRobot policy (ACT, CPU, a few steps)."""
+    """The round trip: a recorded dataset trains a LeRobot policy (ACT, CPU, a few steps)."""
     exe = Path(sys.executable).with_name("lerobot-train")
     out = tmp_path / "train"
     cmd = [str(exe), "--dataset.repo_id=local/demo", f"--dataset.root={recorded}", *OFFLINE_TRAIN_FLAGS,
@@ -382,7 +397,7 @@ def test_lerobot_train_runs_on_a_recorded_dataset(recorded, tmp_path):
     # `roboscope eval --policy <checkpoint>` builds its env from the checkpoint's inputs
     from roboscope_gym.policies.evaluate import _checkpoint_agent, evaluate
 
-    env, act, reset = _checkpoint_agent("RoboScope/TrajectoryTracking-v0", ckpt)
+    env, act, reset = _checkpoint_agent("RoboScope/TrajectoryTracking-v1", ckpt)
     obs, _ = env.reset(seed=0)
     reset()
     assert obs["pixels"]["endoscope"].shape == (*SMALL, 3)
@@ -431,7 +446,7 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
     from roboscope_gym.teleop import window as win
     from roboscope_gym.teleop.devices.keyboard import PygameKeyboard
 
-    view = win.ConsoleWindow(size=(320, 240))
+    view = win.OnsiteWindow(size=(320, 240))
     view.open()
     try:
         dev = PostingKeys(PygameKeyboard(window=view),
@@ -440,7 +455,7 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
         cfg = SessionConfig(task=TASK, root=root, episodes=1, device="keyboard", realtime=True, episode_time_s=5.0,
                             image_size=SMALL, trainee="t02", scorecard_s=0.0)  # the scorecard: test_scorecard
         env = make_env(cfg)
-        env.set_speed(0.5)
+        env.runtime.set_speed(0.5)
         out = record_session(cfg, dev, env=env, window=view)
         shown = pygame.surfarray.array3d(view.surface)
     finally:
@@ -490,7 +505,7 @@ def test_twin_viewer_without_a_display_is_refused_before_writing(tmp_path, monke
 
 
 def test_safety_arrays_keep_every_event_with_its_tick_and_tool():
-    from roboscope_gym.recording.dataset import safety_arrays
+    from roboscope_gym.dataset.writer import safety_arrays
     from roboscope_gym.safety import SafetyEvent
 
     rules = ("action", "rcm", "watchdog")
@@ -532,7 +547,7 @@ def test_episode_metadata_is_strict_json_when_no_key_was_pressed(tmp_path):
     """No key pressed: no latency sample, whose figures are NaN; the metadata line is still JSON."""
     import json
 
-    from roboscope_gym.recording.dataset import EPISODE_META
+    from roboscope_gym.dataset.writer import EPISODE_META
 
     root = tmp_path / "idle"
     cfg = SessionConfig(task=TASK, root=root, episodes=1, device="idle", realtime=True, episode_time_s=0.2,
@@ -593,13 +608,13 @@ def test_keys_during_the_start_countdown_count(tmp_path, key, outcome):
     cfg = SessionConfig(task=TASK, root=root, episodes=1, device="keyboard", realtime=True, reset_time_s=30.0,
                         episode_time_s=0.2, image_size=SMALL, vcodec="h264")
     env = make_env(cfg)
-    env.set_speed(0.5)
+    env.runtime.set_speed(0.5)
     window = _Window()
     t0 = _time.perf_counter()
     result = sess._reset_phase(cfg, env, _Countdown(key), window, 0)
     assert _time.perf_counter() - t0 < 5.0  # not the 30 s countdown
     assert result == key
-    assert env.speeds == (np.float32(0.6), np.float32(0.3))
+    assert env.runtime.speeds == (np.float32(0.6), np.float32(0.3))
     assert window.shown and "starting in" in window.shown[0]["status"]
     if key == STOP:
         out = record_session(cfg, _Countdown(STOP), env=env, window=window)

@@ -199,10 +199,10 @@ def _stopped_in_time(console, polls: _Polls, t0: float, tool: int = 0, after: in
 def _ticks(console, n: int, timeout: float = 60.0) -> None:
     """Wait until the loop ran `n` more control ticks (motion is in the loop's time: on a loaded
     machine it may run slower than the wall clock)."""
-    start = console.env.ticks
+    start = console.env.runtime.ticks
     t_end = time.monotonic() + timeout
-    while console.env.ticks - start < n:
-        assert time.monotonic() < t_end, f"the loop ran {console.env.ticks - start} of {n} ticks in {timeout} s"
+    while console.env.runtime.ticks - start < n:
+        assert time.monotonic() < t_end, f"the loop ran {console.env.runtime.ticks - start} of {n} ticks in {timeout} s"
         time.sleep(0.005)
 
 
@@ -361,7 +361,7 @@ def test_the_emergency_stop_holds_the_tools_until_the_supervisor_releases_it(con
     sup.tab.click("#release")
     op.wait("window.roboscope.status.estop === ''")
     d = _hold_key(op, console, "a")  # a fresh key-down moves again
-    assert np.linalg.norm(d[0]) > 1e-3, (d, console.hub.overlay.get("safety"), [(e.rule, e.level, e.message) for e in console.env.events])
+    assert np.linalg.norm(d[0]) > 1e-3, (d, console.hub.overlay.get("safety"), [(e.rule, e.level, e.message) for e in console.env.runtime.events])
 
 
 # --- the watchdog ------------------------------------------------------------------------------
@@ -498,7 +498,7 @@ def test_an_ended_episode_is_saved_as_remote_and_scored_for_the_trainee_and_the_
     obs = pages("observer")
     obs.wait("window.roboscope.status !== null")
     assert obs.tab.locator("#scores-box").is_hidden()
-    from roboscope_gym.recording.durability import read_episode_info
+    from roboscope_gym.dataset.durability import read_episode_info
 
     meta = read_episode_info(console.cfg.root)
     assert meta and meta[-1]["mode"] == "remote" and meta[-1]["device"] == "keyboard"

@@ -11,13 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dataclasses import replace
 
 from roboscope_gym.assessment import scorecard as SC
 from roboscope_gym.assessment.episode import Episode, load_episodes
 from roboscope_gym.assessment.metrics import episode_metrics, onsets
 from roboscope_gym.assessment.scores import load_reference, raw_score, score_episode
-from roboscope_gym.policies.experts import expert_device
-from roboscope_gym.recording.dataset import EpisodeInfo, read_episode_info
+from roboscope_gym.teleop.devices.policy import expert_device
+from roboscope_gym.dataset.writer import EpisodeInfo, read_episode_info
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.window import overlay_lines
@@ -87,8 +88,8 @@ def test_scorecard_figures_equal_the_librarys_on_the_saved_episodes(history):
         assert card.raw == pytest.approx(s.raw) and card.normalised == pytest.approx(s.normalised)
         assert card.passed == s.passed and card.proficiency_time_s == pytest.approx(s.proficiency_time_s)
         assert card.penalties == pytest.approx(s.penalties) and card.failing_errors == s.failing_errors
-        assert card.drops == m.get("drops", 0) and card.drops_outside_view == m.get("drops_outside_view", 0)
-        assert card.failed_grasps is None and "failed_grasps" not in m  # no grasping in this task
+        # the reach task adds no event count and no line of its own; no grasping in it
+        assert card.task_counts == {} and card.task_lines == [] and "failed_grasps" not in m
         assert card.safety_stops == m["safety_stops"]
         assert card.force_warnings == _warnings(ep, ("tool_force",))
         assert card.rcm_warnings == _warnings(ep, ("rcm_measured", "rcm"))
@@ -186,15 +187,19 @@ def test_warnings_are_events_per_tool_and_rcm_rules_count_together():
     ep = synthetic(n, safety={"tool_force": force, "rcm_measured": rcm_m, "rcm": rcm_c})
     card = SC.scorecard(ep, load_reference(TASK))
     assert card.force_warnings == 3 and card.rcm_warnings == 2
-    assert ("force warnings 3   RCM warnings 2", SC.YELLOW) in card.lines() and ("drops 0", SC.WHITE) in card.lines()
+    assert ("force warnings 3   RCM warnings 2", SC.YELLOW) in card.lines()
+    assert not any(t.startswith("drops") for t, _ in card.lines())  # the reach task has no drops to show
 
 
 def test_without_a_reference_the_card_says_so_instead_of_the_score(tmp_path, monkeypatch):
     from roboscope_gym.assessment import scores
     from roboscope_gym.recording.session import _reference
 
+    from roboscope_gym.tasks import REGISTRY
+
     assert _reference("peg_transfer") is not None
-    monkeypatch.setattr(scores, "REFERENCE_DIR", tmp_path)  # a task whose reference is not made yet
+    # a task whose reference is not made yet
+    monkeypatch.setitem(REGISTRY, "peg_transfer", replace(REGISTRY["peg_transfer"], reference="not_made_yet.json"))
     assert _reference("peg_transfer") is None
     ep = synthetic(50)
     card = SC.scorecard(ep, None)
@@ -208,7 +213,7 @@ def test_without_a_reference_the_card_says_so_instead_of_the_score(tmp_path, mon
 
 
 def test_the_terminal_line_has_the_score_and_pass_or_fail():
-    from roboscope_gym.recording.console import episode_line
+    from roboscope_gym.cli.record import episode_line
 
     base = dict(episode_index=3, seed=3, trainee="t", device="expert", task=TASK, success=True, duration_s=2.0,
                 frames=50, control_rate_hz=125.0, end_reason="done", metrics={})
@@ -235,7 +240,7 @@ def test_the_window_shows_the_scorecard_and_the_right_arrow_dismisses_it(tmp_pat
     from roboscope_gym.teleop import window as win
     from roboscope_gym.teleop.devices.keyboard import PygameKeyboard
 
-    view = win.ConsoleWindow(size=(640, 480))
+    view = win.OnsiteWindow(size=(640, 480))
     view.open()
     shot = tmp_path / "scorecard.png"
     seen = {"calls": 0, "times": []}

@@ -3,7 +3,7 @@ events, and who did it. From a LeRobot dataset that `roboscope record` wrote (`l
 or built live from the environment's step infos (`LiveEpisode`, for the trainee's scorecard).
 
 Frames are the environment's steps (25 per second by default); every array is frames first.
-What each column is and where it comes from is in `roboscope_gym.recording.dataset`.
+What each column is and where it comes from is in `roboscope_gym.dataset.writer`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.recording.dataset import (
+from roboscope_gym.dataset.writer import (
     ASSESS_FEATURES,
     LEROBOT_COLUMNS,
     RecordingError,
@@ -103,7 +103,7 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
     features existed, no episode of that trainee, or an episode with no frames."""
     import pyarrow.parquet as pq
 
-    from roboscope_gym.recording import durability
+    from roboscope_gym.dataset import durability
 
     try:
         root = require_dataset(Path(root), "; give the folder `roboscope record --root` wrote")
@@ -224,13 +224,13 @@ class LiveEpisode:
             raise AssessmentError("the episode has no steps yet: nothing to assess")
         n = len(self.rows)
         a = {k: np.array([r[1][k] for r in self.rows], float) for k in ASSESS_FEATURES}
-        kinds = env.task_event_kinds
+        kinds = env.task.event_kinds
         ev = {k: np.zeros((n, 2), np.int64) for k in kinds}
         for t, (_, _, events) in enumerate(self.rows):
             for kind, arm in events:
                 ev[kind][t, arm] += 1
         ticks = env.ticks_per_step
-        safety = {r: np.zeros((n * ticks, 2), np.uint8) for r in env.safety_rules}
+        safety = {r: np.zeros((n * ticks, 2), np.uint8) for r in env.runtime.safety_rules}
         for e in self.events:
             t = e.tick  # ticks count from the episode's reset
             if e.rule in safety and 0 <= t < n * ticks:
@@ -238,7 +238,7 @@ class LiveEpisode:
                 for c in cols:
                     safety[e.rule][t, c] = max(safety[e.rule][t, c], LEVEL_CODE[e.level])
         return Episode(
-            source="live", index=0, task=env.task, trainee=self.trainee, fps=1.0 / env.dt, ticks_per_step=ticks,
+            source="live", index=0, task=env.task_name, trainee=self.trainee, fps=1.0 / env.dt, ticks_per_step=ticks,
             tip=a["tip"].reshape(n, 2, 3), axis=a["axis"].reshape(n, 2, 3), jaw=a["jaw"], rcm_error=a["rcm_error"],
             force_port=a["force_port"], force_tissue=a["force_tissue"], action=np.array([r[0] for r in self.rows]),
             task_events=ev, safety=safety, success=bool(self.info.get("is_success", False)), end_reason=end_reason,

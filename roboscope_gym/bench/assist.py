@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 import roboscope_gym  # noqa: F401
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 
 CONDITIONS = ("off", "shared", "haptic", "ghost")
@@ -50,10 +51,10 @@ def run_episode(env, trainee, assistant, mode: str, seed: int) -> dict[str, floa
     env.reset(seed=seed)
     assistant.set(assistant.settings.with_mode(mode))
     assistant.reset()
-    trainee.reset(base.view, base.exercise, seed)
+    trainee.reset(base.view, base.task, seed)
     live = LiveEpisode(base, seed=seed)
     while True:
-        a = trainee(base.view, base.exercise, None)
+        a = trainee(base.view, base.task, None)
         cmd, info = assistant.apply(a)
         if mode == "haptic":
             cmd = hand_response(a, info["force"], base)
@@ -118,7 +119,7 @@ def bench_assistance(task: str, policy: str, levels: tuple[str, ...], subjects: 
     for level in levels:
         rows: dict[str, list[dict]] = {c: [] for c in conditions}
         for subject in make_subjects(subjects, seed=seed, levels=(level,)):
-            trainee = SyntheticTrainee(subject, forces=base.tool_forces)
+            trainee = SyntheticTrainee(subject, forces=base.runtime.tool_forces)
             for e in range(episodes_per_subject):
                 ep_seed = seed * 1_000_000 + subject.seed * 1000 + e
                 for c in conditions:
@@ -186,7 +187,7 @@ def run(task: str, policy: str, out: Path, levels: tuple[str, ...], subjects: in
         name = f"assist_{REGISTRY[resolve_task_name(task)].gym_id.split('/')[-1]}"
         res = bench_assistance(task, policy, levels, subjects, episodes_per_subject, authority, seed,
                                progress=lambda: bar.advance(t), partial=out / f"{name}.partial.json")
-    write_json(out / f"{name}.json", res)
+    write_json(out / f"{name}.json", stamp(res))
     plot(res, out / f"{name}.png")
     table = Table(title=f"assistance on {res['env_id']} (policy {policy}, authority {authority}): "
                         f"{subjects * episodes_per_subject} episodes per level and condition, {res['wall_s'] / 60:.1f} min")

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 
 
@@ -38,13 +39,13 @@ def _warp():
 
 
 def peg_transfer_model(seed: int = 0):
-    """(model, data): PegTransfer-v0's MuJoCo model and its data at the reset of `seed`."""
+    """(model, data): PegTransfer-v1's MuJoCo model and its data at the reset of `seed`."""
     import gymnasium as gym
     import mujoco
 
     import roboscope_gym  # noqa: F401  (registers the environments)
 
-    env = gym.make("RoboScope/PegTransfer-v0")
+    env = gym.make("RoboScope/PegTransfer-v1")
     env.reset(seed=seed)
     u = env.unwrapped
     m = u.model
@@ -114,6 +115,6 @@ def run(out_dir: Path, worlds: list[int], device: str = "cpu", steps: int = 20, 
               "model": {"nq": m.nq, "nv": m.nv, "ngeom": m.ngeom, "timestep": m.opt.timestep},
               "batched": rows, "cpu_mj_step_ms": cpu_ms, "check_steps": check_steps, "max_qpos_diff": diff}
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "mjwarp_bench.json", result)
+    write_json(out_dir / "mjwarp_bench.json", stamp(result))
     console.print(f"wrote {out_dir / 'mjwarp_bench.json'}")
     return result

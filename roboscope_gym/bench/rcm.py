@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from roboscope_gym.backends.sim import SimBackend
+from roboscope_gym.bench.provenance import stamp
+from roboscope_gym.model.twin import Twin
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 from roboscope_gym.rcm import geometry as geo
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
@@ -33,7 +34,8 @@ PAPER_TABLE_II = {
     "pyramid": {"tracking_max": 0.207951, "tracking_rmse": 0.091318, "rcm_max": 0.005, "rcm_rmse": 0.002},
     "teleoperation": {"rcm_max": 0.02, "rcm_rmse": 0.01},
 }
-#: Targets of the issue for the default controller, mm.
+#: The default controller's targets, mm (ours): from the joint kinematics, tighter than the paper's Table II;
+#: the simulated shaft (the twin's servos following the commands), within 0.2 mm of its port
 TARGETS = {
     "kinematic": {"rcm_rmse": 0.0005, "rcm_max": 0.001, "tracking_rmse": 0.05, "tracking_max": 0.1},
     "sim": {"rcm_max": 0.2},
@@ -72,14 +74,13 @@ class Run:
     sim: Errors
     guard_stops: int
     ticks: int
-    tip_kinematic: np.ndarray  # (n, 2, 3) for the plot
     tip_sim: np.ndarray
     targets: np.ndarray
     rcm_kinematic: np.ndarray  # (n, 2)
     rcm_sim: np.ndarray
 
 
-def _sim_measure(sim: SimBackend) -> tuple[np.ndarray, np.ndarray]:
+def _sim_measure(sim: Twin) -> tuple[np.ndarray, np.ndarray]:
     """Tips (2, 3) and RCM errors (2,) of the simulated arms, from MuJoCo's sites."""
     tips, rcm = np.empty((2, 3)), np.empty(2)
     for k, idx in enumerate(sim.index):
@@ -89,7 +90,7 @@ def _sim_measure(sim: SimBackend) -> tuple[np.ndarray, np.ndarray]:
     return tips, rcm
 
 
-def _run(system: RCMSystem, sim: SimBackend, n: int, step, progress=None) -> dict[str, np.ndarray]:
+def _run(system: RCMSystem, sim: Twin, n: int, step, progress=None) -> dict[str, np.ndarray]:
     """Drive system and sim for n ticks; `step(k)` returns the TickResult of tick k."""
     out = {k: [] for k in ("tip_a", "rcm_a", "tip_b", "rcm_b")}
     stops = 0
@@ -112,7 +113,7 @@ def _run(system: RCMSystem, sim: SimBackend, n: int, step, progress=None) -> dic
 def run_path(controller: str, spec: PathSpec, cfg: RoboScopeConfig = DEFAULT, guard: bool = True, progress=None) -> Run:
     system = RCMSystem(controller, cfg, guard=guard)
     q0 = system.reset()
-    sim = SimBackend(cfg)
+    sim = Twin(cfg)
     sim.reset(q0)
     starts = [t.tip.copy() for t in system.targets]
     centres = [LEFT_CENTRE, LEFT_CENTRE * np.array([-1.0, 1.0, 1.0])]
@@ -129,7 +130,7 @@ def run_path(controller: str, spec: PathSpec, cfg: RoboScopeConfig = DEFAULT, gu
         controller, spec.shape,
         Errors.of(data["rcm_a"][sl], err_a), Errors.of(data["rcm_b"][sl], err_b),
         int(data["stops"]), n - begin,
-        data["tip_a"][sl], data["tip_b"][sl], targets[sl], data["rcm_a"][sl], data["rcm_b"][sl],
+        data["tip_b"][sl], targets[sl], data["rcm_a"][sl], data["rcm_b"][sl],
     )
 
 
@@ -158,16 +159,16 @@ def teleop_actions(seconds: float, rate_hz: float, seed: int = 0) -> np.ndarray:
 def run_teleop(controller: str, cfg: RoboScopeConfig = DEFAULT, seconds: float = 60.0, seed: int = 0, progress=None) -> Run:
     system = RCMSystem(controller, cfg, guard=True)
     q0 = system.reset()
-    sim = SimBackend(cfg)
+    sim = Twin(cfg)
     sim.reset(q0)
     actions = teleop_actions(seconds, 1.0 / system.dt, seed)
     data = _run(system, sim, len(actions), lambda k: system.tick(actions[k]), progress)
     return Run(controller, "teleoperation", Errors.of(data["rcm_a"]), Errors.of(data["rcm_b"]), int(data["stops"]),
-               len(actions), data["tip_a"], data["tip_b"], np.zeros((0, 2, 3)), data["rcm_a"], data["rcm_b"])
+               len(actions), data["tip_b"], np.zeros((0, 2, 3)), data["rcm_a"], data["rcm_b"])
 
 
 def check_targets(runs: list[Run], default: str) -> dict[str, bool]:
-    """Which of the issue's targets the default controller meets (paths only for tracking)."""
+    """Which of its targets (`TARGETS`) the default controller meets (paths only for tracking)."""
     ok = {}
     for r in runs:
         if r.controller != default or r.path == "teleoperation":
@@ -314,7 +315,7 @@ def run_all(out_dir: Path, cfg: RoboScopeConfig = DEFAULT, teleop_seconds: float
         "wall_time_s": time.perf_counter() - t0,
     }
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "rcm_bench.json").write_text(json.dumps(results, indent=2))
+    (out_dir / "rcm_bench.json").write_text(json.dumps(stamp(results), indent=2))
     plot(runs, out_dir / "rcm_bench.png")
     console.print(f"wrote {out_dir / 'rcm_bench.json'} and {out_dir / 'rcm_bench.png'}")
     return results

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.serialize import write_json
 
 
@@ -35,7 +36,8 @@ def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -
         stops[key] = stops.get(key, 0) + 1
 
     def on_frame(f):
-        divergence.append(env.divergence)
+        # the ur backend's twin's prediction against the arms (the sim backend's twin is the arms)
+        divergence.append(env.runtime.backend.divergence if backend == "ur" else 0.0)
         if "hardware_stop" in f.info:
             count(f"hardware: {f.info['hardware_stop']['reason']}")
         elif "safety_stop" in f.info:
@@ -44,13 +46,13 @@ def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -
     def reset(e):
         for _ in range(3):
             try:
-                if e.hardware_fault is not None:
-                    e.recover(ScriptedGuide())
+                if e.runtime.fault is not None:
+                    e.runtime.recover(ScriptedGuide())
                 e.reset()
                 return
             except HardwareError as err:  # the return to the start was stopped: recover, try again
                 count(f"reset refused: {err.reason}")
-                e.recover(ScriptedGuide())
+                e.runtime.recover(ScriptedGuide())
         raise RuntimeError(f"the stand-in could not start an episode: {stops}")
 
     try:
@@ -94,7 +96,7 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 10.0, ro
     div = [s["divergence_mrad"] for s in runs["ur"]]
     console.print("twin's divergence from the stand-in (mrad): " + ", ".join(f"median {d['median']:.3f}, max {d['max']:.3f}" for d in div))
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_json(out_dir / "standin_bench.json", {"task": task, "seconds": seconds, "runs": runs})
+    write_json(out_dir / "standin_bench.json", stamp({"task": task, "seconds": seconds, "runs": runs}))
     _plot(out_dir / "standin_bench.png", runs, runs["ur"][0]["period_ms"])
     console.print(f"wrote {out_dir / 'standin_bench.json'} and {out_dir / 'standin_bench.png'}")
     return runs

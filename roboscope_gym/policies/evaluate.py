@@ -12,7 +12,7 @@ import numpy as np
 import roboscope_gym  # noqa: F401  (registers the environments)
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
-from roboscope_gym.policies.experts import expert_device
+from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy
 from roboscope_gym.teleop.devices.policy import lerobot_policy_device
 
@@ -135,7 +135,7 @@ def trained_on(path: Path) -> dict | None:
     lerobot-train's ``train_config.json`` (read as data) names a dataset root that is on disk with
     ``meta/roboscope_episodes.jsonl``: ``{"root", "tasks", "task_kwargs"}`` (the sets of task names
     and of task options, as JSON text, of its episodes); None where there is no such recording."""
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
 
     try:
         cfg = json.loads((path / "train_config.json").read_text())

@@ -20,7 +20,6 @@ import time
 import warnings
 from datetime import UTC, datetime
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,86 +27,23 @@ import numpy as np
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
 from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_attempt, scorecard
 from roboscope_gym.hardware.errors import HardwareError
-from roboscope_gym.recording.dataset import (
+from roboscope_gym.dataset.writer import (
     DemoWriter,
     EpisodeInfo,
     RecordingError,
     assessment_arrays,
-    default_repo_id,
     safety_arrays,
     safety_summary,
 )
+from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
 
 
-@dataclass
-class SessionConfig:
-    task: str
-    root: Path
-    episodes: int = 1
-    device: str = "keyboard"
-    repo_id: str | None = None  # default: local/<folder name>
-    cameras: tuple[str, ...] = ("endoscope",)
-    image_size: tuple[int, int] = (240, 320)
-    trainee: str = "anonymous"
-    seed: int = 0  # episode k of the dataset uses seed + k
-    realtime: bool = True
-    reset_time_s: float = 0.0
-    episode_time_s: float | None = None  # default: the task's FLS cut-off
-    #: both tools' starting speed (one number or a (left, right) pair); default: the env's (1.0)
-    #: for policies, the slider's default for people
-    speed: float | tuple[float, float] | None = None
-    control_rate_hz: float | None = None  # default: the configuration's (125 Hz, UR3 CB3)
-    vcodec: str = "libsvtav1"
-    resume: bool = False
-    #: how long the window shows the scorecard after each episode (s; the Right arrow dismisses
-    #: it, Esc stops); default: 5 s in real-time sessions, none otherwise
-    scorecard_s: float | None = None
-    #: the task's arguments (e.g. {"n_objects": 2, "round_trip": False} for peg_transfer)
-    task_kwargs: dict | None = None
-    #: stored with every episode (`EpisodeInfo.labels`): a dict, or `labels(episode_index, seed)`
-    #: giving each episode's (e.g. a synthetic trainee's true skill); None: no labels
-    labels: dict | Callable[[int, int], dict | None] | None = None
-    #: learned assistance (`policies.assist.Assistance`: the starting mode and authority; F5 / F6 /
-    #: F7 switch them in the window) with `assist_policy` (a baseline's folder, or "expert"); None:
-    #: no assistant at all. An assisted session stores the mode, authority and the trainee's own
-    #: command per frame (`ASSIST_FEATURES`) and a summary per episode (`EpisodeInfo.assistance`)
-    assistance: object | None = None
-    assist_policy: str | None = None
-    #: "sim" (the twin) or "ur" (the real arms through ur_rtde, or their stand-in: `rig`)
-    backend: str = "sim"
-    #: the rig file (path) of the ur backend
-    rig: str | Path | None = None
-    #: after a hardware stop (the episode it ended is saved, truncated; or the reset before an
-    #: episode refused): `recovery(env, stop, episode)` (the `HardwareError.to_dict()`, the saved
-    #: episode's index or None) runs the guided recovery and returns True to go on recording,
-    #: False to stop (everything saved stays). None: the session stops
-    recovery: Callable | None = None
-    #: "onsite" (the window beside the trainer) or "remote" (the browser console, `roboscope serve`):
-    #: stored with every episode (`EpisodeInfo.mode`)
-    mode: str = "onsite"
-    #: the reset phase before each episode lasts until the device sends NEXT (the remote console's
-    #: Start button or Right arrow) instead of `reset_time_s`: nobody may be at the keys yet
-    wait_for_start: bool = False
-
-    @property
-    def dataset_repo_id(self) -> str:
-        return self.repo_id or default_repo_id(self.root)
-
-    @property
-    def scorecard_hold_s(self) -> float:
-        if self.scorecard_s is not None:
-            return max(0.0, float(self.scorecard_s))
-        return SCORECARD_S if self.realtime else 0.0
-
-
 #: the shortest episode kept (frames): see `record_session`
 MIN_EPISODE_FRAMES = 2
-#: the scorecard's default time on screen in real-time sessions (s)
-SCORECARD_S = 5.0
 
 
 def make_env(cfg: SessionConfig) -> TeleopEnv:
@@ -131,8 +67,8 @@ def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done
         "next.success": np.array([bool(f.info["is_success"])]),
         "next.done": np.array([done]),
         "task": env.task_description,
-        **safety_arrays(f.info["safety_events"], env.safety_rules, f.first_tick, env.ticks_per_step),
-        **assessment_arrays(f.info["assess"], f.info["task_events"], env.task_event_kinds),
+        **safety_arrays(f.info["safety_events"], env.runtime.safety_rules, f.first_tick, env.ticks_per_step),
+        **assessment_arrays(f.info["assess"], f.info["task_events"], env.task.event_kinds),
     }
     for cam, img in obs.get("pixels", {}).items():
         out[f"observation.images.{cam}"] = img
@@ -162,7 +98,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
         device.close()
         raise
     if cfg.speed is not None:
-        env.set_speed(cfg.speed)
+        env.runtime.set_speed(cfg.speed)
     max_frames = env.max_episode_steps if cfg.episode_time_s is None else int(round(cfg.episode_time_s / env.dt))
     loop = TeleopLoop(env, device, realtime=cfg.realtime)
     saved: list[EpisodeInfo] = []
@@ -172,7 +108,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     renders = None
     panel = SafetyPanel()
     # the package's references are of the tasks' default options: none for other options (the card says so)
-    reference = None if cfg.task_kwargs else _reference(env.task)
+    reference = None if cfg.task_kwargs else _reference(env.task_name)
     limit_s = max_frames * env.dt
     target_s = reference.proficiency_time_s if reference is not None else None
     if cfg.realtime:
@@ -240,8 +176,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                         authority.append(device.settings.authority)
                 draw = []
                 if window is not None:
-                    panel.add(f.info["safety_events"], env.elapsed)
-                    clock = countdown(env.elapsed, limit_s, target_s)
+                    panel.add(f.info["safety_events"], env.runtime.elapsed)
+                    clock = countdown(env.runtime.elapsed, limit_s, target_s)
                     draw = [lambda f=f, n=len(saved), c=clock: _draw(
                         window, env, _with_ghost(device, env, f.obs["pixels"]),
                         {**_overlay(env, f, n, cfg, panel, device), "countdown": c, "captured_s": f.time})]
@@ -275,7 +211,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 continue
             card = _scorecard(live, reason, reference, cfg.root, k)
             info = EpisodeInfo(
-                episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task,
+                episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task_name,
                 success=bool(f.info["is_success"]), duration_s=frames * env.dt, frames=frames,
                 control_rate_hz=env.cfg.control.rate_hz, end_reason=reason, metrics=dict(f.info["metrics"]),
                 loop=loop.stats.summary() if cfg.realtime else None, env_rate_hz=env.cfg.control.env_rate_hz,
@@ -285,7 +221,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 assistance=None if not assisted else {
                     "policy": device.policy_name, "frames_by_mode": modes,
                     "shared_authority_mean": float(np.mean(authority)) if authority else None},
-                backend=getattr(env, "backend", "sim"), hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
+                backend=env.runtime.backend.name, hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
             )
             writer.save(info)
             saved.append(info)
@@ -340,7 +276,7 @@ def _reference(task: str):
 def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int) -> Scorecard | None:
     """The episode's scorecard against the trainee's last attempt in the dataset (before episode
     `index`, this session's included); None for an episode too short to score."""
-    from roboscope_gym.recording.dataset import read_episode_info
+    from roboscope_gym.dataset.writer import read_episode_info
 
     if len(live.rows) < 2:  # the metrics need two frames
         return None
@@ -361,7 +297,7 @@ def _scorecard_phase(hold_s: float, env: TeleopEnv, device: InputDevice, window,
     t_end = time.perf_counter() + hold_s
     while time.perf_counter() < t_end:
         inp = device.poll(None)
-        apply_speed_input(env, inp)
+        apply_speed_input(env.runtime, inp)
         if STOP in inp.events or getattr(window, "quit_requested", False):
             return STOP
         if NEXT in inp.events:
@@ -405,12 +341,12 @@ def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: 
         help_lines = (*help_lines, f"assistance: {on}   F5: mode   F6/F7: authority -/+")
     return {
         "episode": f"{episode + 1}/{cfg.episodes}",
-        "time": env.elapsed,
-        "status": "success" if f.info["is_success"] else env.task,
-        "speeds": env.speeds,
+        "time": env.runtime.elapsed,
+        "status": "success" if f.info["is_success"] else env.task_name,
+        "speeds": env.runtime.speeds,
         "rcm_error_mm": 1e3 * np.asarray(f.info["rcm_error"]),
         "metrics": f.info["metrics"],
-        "safety": panel.lines(env.elapsed),
+        "safety": panel.lines(env.runtime.elapsed),
         "help": help_lines,
     }
 
@@ -421,8 +357,8 @@ def _draw(window, env: TeleopEnv, pixels: dict, overlay: dict) -> None:
     take = getattr(window, "take_speed_requests", None)
     if take is not None:
         for tool, value in take():  # the slider's values lie in its range
-            env.set_speed(value, tool)
-        overlay["speeds"] = env.speeds
+            env.runtime.set_speed(value, tool)
+        overlay["speeds"] = env.runtime.speeds
     show(window, pixels, overlay)
 
 
@@ -442,7 +378,7 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
     t_end = time.perf_counter() + (float("inf") if cfg.wait_for_start else cfg.reset_time_s)
     while (left := t_end - time.perf_counter()) > 0:
         inp = device.poll(None)  # keep the device's events flowing (the window stays responsive)
-        apply_speed_input(env, inp)
+        apply_speed_input(env.runtime, inp)
         if STOP in inp.events or getattr(window, "quit_requested", False):
             return STOP
         if NEXT in inp.events:
@@ -451,7 +387,7 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
             "episode": f"{episode + 1}/{cfg.episodes}",
             "status": ("ready: press Start (or the Right arrow) to begin" if cfg.wait_for_start
                        else f"starting in {left:.0f} s (Right arrow: start now)"),
-            "speeds": env.speeds, "help": (env.task_description, *_help(cfg.device))})
+            "speeds": env.runtime.speeds, "help": (env.task_description, *_help(cfg.device))})
         time.sleep(0.04)
     return ""
 
@@ -459,7 +395,7 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
 def open_device(name: str, env, window=None, policy_path: Path | None = None):
     """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys."""
     if name == "expert":
-        from roboscope_gym.policies.experts import expert_device
+        from roboscope_gym.teleop.devices.policy import expert_device
 
         return expert_device(env)
     if name == "policy":

@@ -1,0 +1,397 @@
+"""`roboscope record / replay / recover`: the options, and what the commands do for a person at a
+terminal: build the device and the window, show progress, print what was saved. The work itself
+is in `recording.session`, `recording.replay` and `dataset.writer`."""
+
+# heavy imports (the env, LeRobot, pygame, Ray) inside the functions: `roboscope --help` stays fast
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from roboscope_gym.cli.options import (
+    ASSIST_POLICY_HELP,
+    AUTHORITY,
+    RAY_ERRORS,
+    Authority,
+    Backend,
+    Cameras,
+    Dataset,
+    EpisodeTime,
+    Episodes,
+    NewRoot,
+    Ray,
+    RayAddress,
+    RayKillEpisode,
+    Rate,
+    RepoId,
+    Resume,
+    Rig,
+    Seed,
+    Task,
+    TaskKwargs,
+    Trainee,
+    UserError,
+    Vcodec,
+    Workers,
+    backend as checked_backend,
+    checked_task_kwargs,
+    ray_options,
+    recording_errors,
+    user_errors,
+)
+from roboscope_gym.display import display_available
+from roboscope_gym.distributed import record as distributed
+from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
+from roboscope_gym.dataset.durability import recover as recover_dataset
+from roboscope_gym.dataset.durability import require_dataset, saved_episodes
+from roboscope_gym.recording.settings import SessionConfig
+from roboscope_gym.dataset.video import video_backend
+from roboscope_gym.serialize import jsonable
+
+#: the devices that are not a person: the scripted expert and a trained policy
+POLICY_DEVICES = ("expert", "policy")
+#: the reset phase before each episode when a person records (s): time to get ready
+PERSON_RESET_S = 5.0
+DEVICE_HELP = ("keyboard (window), terminal (keyboard without a window), touch, gamepad, spacemouse, expert (the task's "
+               "scripted expert, headless) or policy (a trained LeRobot policy, --policy-path).")
+
+
+def record_cmd(
+    ctx: typer.Context,
+    task: Task,
+    root: NewRoot,
+    device: Annotated[str, typer.Option("--device", "-d", help=DEVICE_HELP)] = SessionConfig.device,
+    episodes: Episodes = SessionConfig.episodes,
+    repo_id: RepoId = SessionConfig.repo_id,
+    camera: Cameras = list(SessionConfig.cameras),
+    no_camera: Annotated[bool, typer.Option("--no-camera", help="Record no camera: the state and the environment "
+                                            "state only, nothing rendered (state-based policies; with --device expert "
+                                            "or policy).")] = False,
+    task_kwargs: TaskKwargs = None,
+    trainee: Trainee = SessionConfig.trainee,
+    seed: Seed = SessionConfig.seed,
+    reset_time: Annotated[float | None, typer.Option(
+        min=0.0, help=f"Seconds to get ready before each episode (default {PERSON_RESET_S:g} for people, "
+                      f"{SessionConfig.reset_time_s:g} for experts).")] = None,
+    episode_time: EpisodeTime = SessionConfig.episode_time_s,
+    speed: Annotated[float | None, typer.Option(min=0.1, max=1.0, help="Starting speed setting (default 0.5 for "
+                                                "people, 1.0 for experts).")] = None,
+    rate: Rate = SessionConfig.control_rate_hz,
+    vcodec: Vcodec = SessionConfig.vcodec,
+    realtime: Annotated[bool | None, typer.Option("--realtime/--fast", help="Keep wall-clock time (default for people) "
+                                                  "or run as fast as possible (default for experts).")] = None,
+    window: Annotated[bool, typer.Option("--window/--no-window", help="The on-site window (endoscope view and "
+                                         "overlay).")] = True,
+    twin: Annotated[bool, typer.Option("--twin", help="Also open MuJoCo's viewer on the digital twin (needs a "
+                                       "display).")] = False,
+    resume: Resume = SessionConfig.resume,
+    stereo: Annotated[bool, typer.Option("--stereo", help="Also record the stereo pair and show it side by side (VR "
+                                         "headset).")] = False,
+    policy_path: Annotated[Path | None, typer.Option(help="With --device policy: a LeRobot checkpoint (lerobot-train's "
+                                                     "pretrained_model folder).")] = None,
+    assist: Annotated[str | None, typer.Option(
+        "--assist", help="Learned assistance to start with: off, shared (shared control), haptic (guidance force on "
+        "the Touch) or ghost (the policy's next second drawn); F5 / F6 / F7 switch mode and authority in the "
+        "window.")] = None,
+    assist_policy: Annotated[str | None, typer.Option("--assist-policy", help=ASSIST_POLICY_HELP)] = None,
+    authority: Authority = AUTHORITY,
+    ray: Ray = False,
+    ray_address: RayAddress = None,
+    workers: Workers = None,
+    ray_kill_episode: RayKillEpisode = None,
+    backend: Backend = SessionConfig.backend,
+    rig: Rig = SessionConfig.rig,
+) -> None:
+    """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
+
+    Keys during an episode (as in LeRobot's recorder): Right arrow = next episode (save this one),
+    Left arrow = re-record this one, Esc = stop (save and finish); with --assist, F5 cycles the
+    assistance's mode and F6 / F7 lower / raise shared control's authority. With --ray (--device
+    expert or policy) each episode is recorded on a Ray worker into a dataset of its own, and
+    LeRobot's aggregate_datasets merges them into --root."""
+    with user_errors(*recording_errors(), *RAY_ERRORS):
+        options = ray_options(ray, ray_address, workers, ray_kill_episode)
+        camera_given = ctx.get_parameter_source("camera").name == "COMMANDLINE"
+        if no_camera and (camera_given or stereo):
+            raise UserError("--no-camera records no camera: leave out --camera and --stereo")
+        if no_camera and device not in POLICY_DEVICES:
+            raise UserError(f"--no-camera is for --device expert or policy: a person at --device {device} needs the endoscope")
+        cameras = () if no_camera else tuple(camera) + (("stereo_left", "stereo_right") if stereo else ())
+        person = device not in POLICY_DEVICES
+        backend = checked_backend(backend)
+        if backend == "ur":
+            if rig is None:
+                raise UserError("--backend ur needs --rig: the trainer's rig file (a template: roboscope rig init rig.toml)")
+            if options is not None:
+                raise UserError("--ray records on simulated workers: leave it out with --backend ur (one trainer, one session)")
+            if realtime is False:
+                raise UserError("--fast is for the simulation: the real arms run in real time (leave out --fast with "
+                                "--backend ur)")
+            realtime = True
+        elif rig is not None:
+            raise UserError("--rig is for --backend ur (the real arms); the simulation needs no rig file")
+        assistance = None
+        if assist is not None:  # checked before anything is built or written
+            from roboscope_gym.policies.assist import Assistance
+
+            assistance = Assistance(mode=assist, authority=authority)
+            if assist_policy is None:
+                raise UserError("--assist needs --assist-policy: a baseline's folder (a policies/ script's output) or "
+                                "'expert' (the scripted oracle)")
+        cfg = SessionConfig(
+            task=task, root=root, episodes=episodes, device=device, repo_id=repo_id, cameras=tuple(dict.fromkeys(cameras)),
+            trainee=trainee, seed=seed, realtime=person if realtime is None else realtime, backend=backend, rig=rig,
+            reset_time_s=(PERSON_RESET_S if person else SessionConfig.reset_time_s) if reset_time is None else reset_time,
+            episode_time_s=episode_time, speed=speed, control_rate_hz=rate, vcodec=vcodec, resume=resume,
+            assistance=assistance, assist_policy=assist_policy, task_kwargs=checked_task_kwargs(task, task_kwargs) or None)
+        record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options)
+
+
+def replay_cmd(
+    root: Dataset,
+    episode: Annotated[int, typer.Option("--episode", "-e", min=0, help="Episode index.")] = 0,
+    repo_id: RepoId = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Folder for a plot of the joint error per frame "
+                                             "(optional).")] = None,
+) -> None:
+    """Replay a recorded episode through the same command path in the sim and report how closely it
+    reproduces the recorded joints."""
+    with user_errors(*recording_errors()):
+        replay(root, episode, repo_id, out)
+
+
+def recover_cmd(
+    root: Annotated[Path, typer.Option("--root", help="The dataset folder a recording left unfinished.")],
+) -> None:
+    """Tidy a dataset whose recording was killed (temporary files of the lost episode) and check
+    that every saved episode loads."""
+    with user_errors(*recording_errors()):
+        recover(root)
+
+
+def episode_progress(console: Console):
+    """A progress display (`rich.progress.Progress`) for a recording's episodes."""
+    # rich.progress takes 50 ms to import, which `roboscope --help` need not pay
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    TimeRemainingColumn(), console=console)
+
+
+def episode_line(n: int, episodes: int, info) -> str:
+    """The terminal's line for a saved episode (an `EpisodeInfo`): outcome, time, score and pass
+    or fail (`info.assessment`, the scorecard's figures), and the task's metrics."""
+    a = info.assessment or {}
+    if a.get("normalised") is not None:
+        score = (f"; score {a['normalised']:.1f} (raw {a['raw']:.1f} s), "
+                 + ("[green]passed[/]" if a.get("passed") else "[red]not passed[/]"))
+    elif a:
+        score = "; no expert reference for this task yet"
+    else:
+        score = ""
+    return (f"episode {n} of {episodes} (dataset episode {info.episode_index}): "
+            f"{'success' if info.success else 'no success'} in {info.duration_s:.1f} s ({info.end_reason}){score}; "
+            f"metrics {json.dumps(jsonable(info.metrics))}")
+
+
+def terminal_recovery(console: Console, input_fn=input):
+    """The recorder's guided recovery on the terminal: the fault, then each step of
+    `UrBackend.recover`; True to go on recording, False (q, or no terminal) to stop."""
+
+    def recover(env, stop: dict, episode: int | None) -> bool:
+        saved = (f"episode {episode} was saved (truncated)" if episode is not None
+                 else "the next episode could not start")
+        console.print(f"[red]hardware stop[/] ({stop.get('reason')}, {stop.get('arm') or 'both'} arm): "
+                      f"{escape(str(stop.get('message')))}\n{saved}; the recovery guides you through getting the arms ready")
+        guide = TerminalGuide(input_fn=input_fn, print_fn=lambda text: console.print(escape(text)))
+        try:
+            guide.step("Recover the arms and go on recording?")
+            env.runtime.recover(guide)
+        except (RecoveryAborted, HardwareError) as e:
+            console.print(f"[yellow]recording stopped: {escape(str(e))}; every saved episode stays (add more with --resume)")
+            return False
+        return True
+
+    return recover
+
+
+def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool = True, twin: bool = False,
+           ray=None, recovery_input=input) -> dict:
+    """Record the session `cfg` at a terminal: a progress bar, each episode's line, what was saved.
+    `policy_path`: --device policy's checkpoint; `window`: the on-site window (a person's devices);
+    `twin`: MuJoCo's viewer too. `ray` (a `distributed.RayOptions`, with --device expert or policy):
+    the episodes are recorded on Ray workers and merged into one dataset (`distributed.record`).
+    With the ur backend, after a hardware stop the episode is saved and the guided recovery asks on
+    the terminal (`recovery_input`) whether to go on."""
+    from roboscope_gym.dataset.writer import check_destination
+    from roboscope_gym.recording.session import make_env, open_device, record_session
+    from roboscope_gym.teleop.device import DeviceUnavailable
+
+    console = Console()
+    root, device, episodes = Path(cfg.root), cfg.device, cfg.episodes
+    person = device not in POLICY_DEVICES
+    if cfg.backend == "ur" and cfg.recovery is None:
+        cfg = replace(cfg, recovery=terminal_recovery(console, recovery_input))
+    # before the env is built: a quick, clear refusal (DemoWriter checks again, with the env's features)
+    if ray is not None:
+        if person:
+            raise ValueError(f"--ray records the scripted expert or a policy (--device expert or policy), "
+                             f"not a person at --device {device}")
+        if cfg.resume or twin:
+            raise ValueError("--ray records into a new dataset, headless: leave out " + ("--resume" if cfg.resume else "--twin"))
+        if device == "policy" and policy_path is None:
+            raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")
+    if cfg.resume:
+        require_dataset(root, "; --resume adds episodes to an existing dataset")
+    else:
+        check_destination(root)
+    if ray is not None:
+        return _record_on_ray(cfg, device, policy_path, ray, console)
+    if twin:
+        if not display_available():
+            raise DeviceUnavailable("--twin opens MuJoCo's viewer, which needs a display (DISPLAY and WAYLAND_DISPLAY "
+                                    "are unset); record without --twin, or where there is a display")
+    env = make_env(cfg)
+    if cfg.speed is None and person:
+        cfg = replace(cfg, speed=env.cfg.command.speed_default)
+    view = None
+    if window and person and device != "terminal":
+        from roboscope_gym.teleop.window import DisplayUnavailable, OnsiteWindow
+
+        view = OnsiteWindow(title=f"RoboScope: {env.task_name}")
+        try:
+            view.open()
+        except DisplayUnavailable as e:
+            if device == "keyboard":
+                raise DeviceUnavailable(f"{e}. Without a display use --device terminal, or --device expert") from None
+            console.print(f"[yellow]no on-site window ({e}); recording without it")
+            view = None
+    dev = open_device(device, env, view, policy_path)
+    if twin:
+        env.render_mode = "human"
+    max_frames = env.max_episode_steps if cfg.episode_time_s is None else int(round(cfg.episode_time_s / env.dt))
+    options = f"task options {json.dumps(cfg.task_kwargs)}, " if cfg.task_kwargs else ""
+    console.print(f"recording [bold]{env.task_name}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
+                  f"cameras {', '.join(cfg.cameras) or 'none (state only)'}, {options}"
+                  f"{env.cfg.control.rate_hz:.0f} Hz control, {env.cfg.control.fps} fps"
+                  + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, Esc = stop"))
+    with episode_progress(console) as progress:
+        ep_bar = progress.add_task("episodes", total=episodes)
+        fr_bar = progress.add_task(f"frames (episode 1 of {episodes})", total=max_frames)
+        saved = [0]
+
+        def on_frame(k, n, f):
+            if n % 5 == 0:
+                progress.update(fr_bar, completed=n, description=f"frames (episode {saved[0] + 1} of {episodes})")
+            if twin:
+                env.render()
+
+        def on_episode(info):
+            saved[0] += 1
+            progress.advance(ep_bar)
+            # the frame bar starts over for the next episode, and goes away after the last
+            progress.update(fr_bar, completed=0, visible=saved[0] < episodes,
+                            description=f"frames (episode {saved[0] + 1} of {episodes})")
+            progress.console.print(episode_line(saved[0], episodes, info))
+
+        try:
+            summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)
+        except KeyboardInterrupt:
+            console.print(f"[yellow]interrupted: {saved_episodes(Path(root))} saved episode(s) in {root} load as they are; "
+                          "an episode still being recorded was discarded (add more with --resume)")
+            raise SystemExit(130) from None
+        finally:
+            env.close()  # MuJoCo's EGL renderer before SDL's display: SDL tears down EGL state
+            if view is not None:
+                view.close()
+    n = len(summary["episodes"])
+    if summary.get("discarded_one_frame"):
+        console.print(f"[yellow]{len(summary['discarded_one_frame'])} episode(s) ended in their first step "
+                      f"({', '.join(summary['discarded_one_frame'])}) and were not kept: LeRobot's statistics need two frames")
+    console.print(f"saved {n} episode(s) to {root}; load with LeRobotDataset({cfg.dataset_repo_id!r}, root={str(root)!r}, "
+                  f"video_backend={video_backend()!r})")
+    return summary
+
+
+def _record_on_ray(cfg, device: str, policy_path: Path | None, options, console: Console) -> dict:
+    """`record` with the episodes on Ray workers: a progress bar over the episodes as they come
+    back (in any order), each one's line, then the merge and the retry line."""
+    where = options.address or "a local Ray instance"
+    options_text = f", task options {json.dumps(cfg.task_kwargs)}" if cfg.task_kwargs else ""
+    console.print(f"recording [bold]{cfg.task}[/] from [bold]{device}[/] into {cfg.root} on {where}: {cfg.episodes} "
+                  f"episode(s) (seeds {cfg.seed}..{cfg.seed + cfg.episodes - 1}), cameras "
+                  f"{', '.join(cfg.cameras) or 'none (state only)'}{options_text}")
+    with episode_progress(console) as progress:
+        bar = progress.add_task("episodes", total=cfg.episodes)
+        done = [0]
+
+        def on_episode(k, info):
+            done[0] += 1
+            progress.advance(bar)
+            progress.console.print(episode_line(done[0], cfg.episodes, info))
+
+        summary = distributed.record(cfg, device, policy_path, options, on_episode=on_episode)
+    ray = summary["ray"]
+    console.print(f"saved {len(summary['episodes'])} episode(s) to {cfg.root}, merged from one shard per episode "
+                  f"recorded on {ray['workers']} Ray worker(s); {ray['retry_text']}; load with "
+                  f"LeRobotDataset({cfg.dataset_repo_id!r}, root={str(cfg.root)!r}, video_backend={video_backend()!r})")
+    return summary
+
+
+def replay(root: Path, episode: int, repo_id: str | None, out: Path | None) -> dict:
+    from roboscope_gym.recording.replay import replay_episode
+
+    console = Console()
+    with console.status(f"replaying episode {episode} of {root}"):
+        r = replay_episode(Path(root), episode, repo_id)
+    t = Table(title=f"replay of episode {episode} ({r['task']}, seed {r['seed']}, {r['frames']} frames)")
+    t.add_column("joint error (rad)")
+    t.add_column("value", justify="right")
+    t.add_row("max over frames", f"{r['max_joint_error_rad']:.3g}")
+    t.add_row("mean", f"{r['mean_joint_error_rad']:.3g}")
+    t.add_row("task state: max over frames", f"{r['max_state_error']:.3g}")
+    t.add_row("recorded / replayed success", f"{r['recorded_success']} / {r['replayed_success']}")
+    console.print(t)
+    ok = r["max_joint_error_rad"] <= 1e-6 and r["max_state_error"] <= 1e-6
+    console.print(("[green]reproduced[/]" if ok else "[red]NOT reproduced[/]") + " to 1e-6 (rad; the task state in its units)")
+    if out is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        out.mkdir(parents=True, exist_ok=True)
+        fig, ax = plt.subplots(figsize=(7, 3))
+        ax.semilogy(r["per_frame_error_rad"] + 1e-12)
+        ax.axhline(1e-6, color="r", ls="--", label="1e-6 rad")
+        ax.set_xlabel("frame")
+        ax.set_ylabel("max joint error (rad)")
+        ax.legend()
+        fig.tight_layout()
+        path = out / f"replay_episode_{episode}.png"
+        fig.savefig(path, dpi=100)
+        console.print(f"wrote {path}")
+    return r
+
+
+def recover(root: Path) -> dict:
+    r = recover_dataset(Path(root))
+    console = Console()
+    for line in r["repaired"]:
+        console.print(f"[yellow]{line}")
+    if r["removed"]:
+        console.print(f"removed what no saved episode uses: {', '.join(r['removed'])}")
+    console.print(f"{root}: {r['episodes']} saved episode(s), {r['frames']} frames; each loads with LeRobot's loader and "
+                  f"the first and last frame of each of its videos decode ({r['decoded_frames']} frames decoded)")
+    if r["episodes_without_metadata"]:
+        console.print(f"[yellow]episodes without roboscope metadata (seed unknown, cannot replay): {r['episodes_without_metadata']}")
+    return r

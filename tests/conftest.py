@@ -6,6 +6,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # instead of 4 s for the first eval of tests/test_ray.py. The tests' local Ray instance runs on
 # this machine with this interpreter, so its workers use this environment as it is.
 os.environ.setdefault("RAY_ENABLE_UV_RUN_RUNTIME_ENV", "0")
+# Ray lowers its workers to nice 15 (they yield to the driver); beside other work (the other test
+# process, a busy machine) a nice-15 process gets a few per cent of a core, and the --ray record
+# test took 20 minutes beside four busy loops. The tests' Ray workers run at the tests' priority.
+os.environ.setdefault("RAY_worker_niceness", "0")
 
 import fcntl
 import shutil

@@ -334,8 +334,8 @@ def test_spinning_pipe_waits_awake_then_blocks():
 
     ours, theirs = mp.Pipe()
     pipe = SpinningPipe(ours, spin_s=0.01)
+    t0 = time.perf_counter()  # before the timer starts: a busy machine may run it late, never early
     threading.Timer(0.05, lambda: theirs.send("late")).start()  # after the spin: recv must block for it
-    t0 = time.perf_counter()
     assert pipe.recv() == "late" and time.perf_counter() - t0 >= 0.04
     theirs.send("now")
     assert pipe.recv() == "now" and pipe.poll(0) is False  # other methods are the pipe's

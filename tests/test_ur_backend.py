@@ -638,11 +638,19 @@ def test_terminal_guide_confirms_and_aborts():
 
 
 @pytest.mark.slow
-def test_bench_standin_measures_both_loops_and_writes_its_figures(tmp_path):
+def test_bench_standin_measures_both_loops_and_writes_its_figures(tmp_path, monkeypatch):
+    """The bench's two loops, its figures and its files. Its stand-in runs on the virtual clock here:
+    on the wall clock (the bench's own setting, measured on a quiet machine) a machine busy with
+    other work starves the simulated controllers, and their lag stops the tools and times out
+    their return to the start, which a real UR's controller would not do."""
     from rich.console import Console
 
     from roboscope_gym.bench import standin
+    from roboscope_gym.rig import file as rig_file
 
+    wall = rig_file.template
+    monkeypatch.setattr(rig_file, "template", lambda kind="ur_rtde": wall(kind).replace('clock = "real"', 'clock = "virtual"'))
+    assert 'clock = "real"' in wall("standin")  # what the replacement changes
     runs = standin.run_all(tmp_path, task="target_touch", seconds=2.0, rounds=1, console=Console(quiet=True))
     for backend in ("sim", "ur"):
         s = runs[backend][0]

@@ -18,6 +18,8 @@ from roboscope_gym.rcm.system import RCMSystem
 from roboscope_gym.rig import load_rig
 from roboscope_gym.rig.file import template
 
+pytestmark = pytest.mark.hardware
+
 PERIOD = 1 / 125
 #: left: sideways (the base joint turns); right: in
 MOVE = np.array([0.0, 0.6, 0.2, 0.0, 0.0, 0.5, 0.0, 0.0, 0.3, 0.0])

@@ -649,7 +649,11 @@ def test_bench_standin_measures_both_loops_and_writes_its_figures(tmp_path, monk
     from roboscope_gym.rig import file as rig_file
 
     wall = rig_file.template
-    monkeypatch.setattr(rig_file, "template", lambda kind="ur_rtde": wall(kind).replace('clock = "real"', 'clock = "virtual"'))
+
+    def virtual(kind: str = "ur_rtde") -> str:
+        return wall(kind).replace('clock = "real"', 'clock = "virtual"')
+
+    monkeypatch.setattr(rig_file, "template", virtual)
     assert 'clock = "real"' in wall("standin")  # what the replacement changes
     runs = standin.run_all(tmp_path, task="target_touch", seconds=2.0, rounds=1, console=Console(quiet=True))
     for backend in ("sim", "ur"):

@@ -66,6 +66,7 @@ def test_sb3_check_env_on_the_flat_view(env_id):
     sb3_check(make_flat(env_id), warn=True)
 
 
+@pytest.mark.train
 def test_goal_env_works_with_her():
     from stable_baselines3 import SAC, HerReplayBuffer
     from stable_baselines3.common.env_checker import check_env as sb3_check
@@ -139,9 +140,16 @@ def test_pixel_vector_env_forked_after_the_parent_rendered():
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_sb3_subproc_vec_env_runs():
+    import multiprocessing
+
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
+    # SB3's default start method is forkserver: its server (a fresh interpreter) imports the env
+    # module once and each worker forks from it, instead of each importing it (a server this
+    # process already started keeps what it has)
+    multiprocessing.set_forkserver_preload(["roboscope_gym.envs.base"])
     envs = SubprocVecEnv([lambda: make_flat("RoboScope/TrajectoryTracking-v1") for _ in range(2)])
     envs.reset()
     obs, r, done, info = envs.step(np.zeros((2, 10), np.float32))
@@ -289,6 +297,7 @@ def test_renderer_sized_to_its_image_draws_the_same_pixels_and_leaves_the_model_
     env.close()
 
 
+@pytest.mark.slow
 def test_spinning_workers_give_the_default_workers_results():
     """envs.vector: the same observations, rewards and autoresets as Gymnasium's own worker."""
     from roboscope_gym.envs.vector import make_async_vector_env
@@ -325,8 +334,8 @@ def test_spinning_pipe_waits_awake_then_blocks():
 
     ours, theirs = mp.Pipe()
     pipe = SpinningPipe(ours, spin_s=0.01)
+    t0 = time.perf_counter()  # before the timer starts: a busy machine may run it late, never early
     threading.Timer(0.05, lambda: theirs.send("late")).start()  # after the spin: recv must block for it
-    t0 = time.perf_counter()
     assert pipe.recv() == "late" and time.perf_counter() - t0 >= 0.04
     theirs.send("now")
     assert pipe.recv() == "now" and pipe.poll(0) is False  # other methods are the pipe's

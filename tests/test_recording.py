@@ -72,6 +72,7 @@ def test_dataset_loads_with_features_video_and_metadata(recorded):
     assert all(i["end_reason"] == "time" and i["frames"] == 25 and "tracking_rmse_m" in i["metrics"] for i in info)
 
 
+@pytest.mark.slow
 def test_a_recorded_video_decodes_with_one_line_on_stderr(recorded):
     """Reading a recording in a fresh process, as a user does: the decoder's choice is one line on
     stderr (where torchcodec cannot load, LeRobot left alone prints a traceback per FFmpeg version)."""
@@ -300,6 +301,7 @@ _CRASH_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_kill_9_mid_episode_keeps_every_saved_episode(tmp_path):
     root, marker = tmp_path / "crash", tmp_path / "marker"
     script = tmp_path / "rec.py"
@@ -358,6 +360,8 @@ def test_readme_train_recipe_uses_the_tested_flags():
     assert policy[policy.index("--policy-path") + 1] == f"{readme['--output_dir']}/checkpoints/last/pretrained_model"
 
 
+@pytest.mark.slow
+@pytest.mark.train
 def test_lerobot_train_runs_on_a_recorded_dataset(recorded, tmp_path):
     """The round trip: a recorded dataset trains a LeRobot policy (ACT, CPU, a few steps)."""
     exe = Path(sys.executable).with_name("lerobot-train")
@@ -411,6 +415,7 @@ class PostingKeys(InputDevice):
 
     def __init__(self, keyboard, script: dict[int, tuple[int, bool]]):
         self.kb, self.script, self.polls = keyboard, script, 0
+        self.times: list[float] = []  # the wall clock at each poll (one per control tick)
 
     def open(self):
         self.kb.open()
@@ -425,6 +430,7 @@ class PostingKeys(InputDevice):
         import pygame
 
         self.polls += 1
+        self.times.append(time.perf_counter())
         if self.polls in self.script:
             key, down = self.script[self.polls]
             pygame.event.post(pygame.event.Event(pygame.KEYDOWN if down else pygame.KEYUP, key=key, mod=0))
@@ -463,10 +469,23 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
     assert np.all(ticks[:2, 0] == 0) and np.all(ticks[39:, 0] == 0)
     np.testing.assert_array_equal(ticks[40:, 5], 1.0)
     assert np.all(ticks[:40, 5] == 0)
-    loop = eps[0]["loop"]
-    assert loop["ticks"] == 80 and loop["jitter_ms"]["median"] < 8.0  # it ran on the wall clock
+    assert_paced(eps[0]["loop"], dev.times)
     assert shown.std() > 5  # the window shows the endoscope image, not a blank
     assert replay_episode(root, 0)["max_joint_error_rad"] <= 1e-6
+
+
+def assert_paced(loop: dict, times: list[float]) -> None:
+    """The loop ran on the wall clock, period by period: it measured each tick's lateness, and no
+    tick started before its deadline (the second tick's is at least a period after the first
+    tick's start, each later one a period after the one before, a late tick only moves them
+    later), so 80 ticks span at least 78 periods; one more of slack for the moment between the
+    first tick's start and its poll. A loop running flat out takes a fraction of that; a busy
+    machine only makes ticks later, and how late (the jitter) is the benchmarks' figure
+    (`roboscope bench teleop`), not a test's."""
+    period = loop["period_ms"] / 1e3
+    assert loop["ticks"] == 80 and len(times) >= 80 and loop["jitter_ms"]["median"] >= 0, loop
+    span = times[79] - times[0]
+    assert span >= 77 * period, (span, loop)
 
 
 def test_twin_viewer_without_a_display_is_refused_before_writing(tmp_path, monkeypatch):

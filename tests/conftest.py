@@ -3,7 +3,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 # Ray run under `uv run` (the README's test command) ships the working folder to each worker and
 # starts it with `uv run` there, which builds an environment of its own for every worker: 40 s
-# instead of 4 s for the first eval of tests/test_ray.py. The tests' local Ray instance runs on
+# instead of 4 s for the first eval of tests/distributed/test_ray.py. The tests' local Ray instance runs on
 # this machine with this interpreter, so its workers use this environment as it is.
 os.environ.setdefault("RAY_ENABLE_UV_RUN_RUNTIME_ENV", "0")
 # Ray lowers its workers to nice 15 (they yield to the driver); beside other work (the other test

@@ -114,7 +114,7 @@ def test_the_benchmarks_page_says_what_is_missing(tmp_path):
 
 
 def test_the_learning_page_gives_the_readmes_recipe():
-    """docs/learning.md repeats the README's lerobot-train recipe (which tests/test_recording.py
+    """docs/learning.md repeats the README's lerobot-train recipe (which tests/recording/test_recording.py
     holds to the tested flags): the two must not drift apart."""
     def first(path, prefix="uv run lerobot-train"):
         lines = path.read_text().splitlines()

@@ -46,10 +46,10 @@ def _direct_calls() -> None:
     from roboscope_gym.safety.rules.collision import nearest_pairs
 
     lim = np.full(6, 0.01)
-    # the default for rcm_only left out (tests/test_controllers.py)
+    # the default for rcm_only left out (tests/rcm/test_controllers.py)
     kernels.closed_loop_step(np.eye(6), np.zeros(6), np.ones(4), 0.0, np.zeros(6), -np.ones(6), np.ones(6), -lim, lim)
     owner, best, pairs = np.zeros(4, dtype=np.int64), np.zeros(2), np.zeros((2, 2), dtype=np.int64)
-    # contiguous arrays (tests/test_safety_kernels.py) and MuJoCo's strided contact arrays (an env
+    # contiguous arrays (tests/safety/test_safety_kernels.py) and MuJoCo's strided contact arrays (an env
     # whose tools touch something)
     nearest_pairs(np.zeros((2, 2), dtype=np.int32), np.zeros(2), owner, best, pairs)
     nearest_pairs(np.zeros((2, 4), dtype=np.int32)[:, ::2], np.zeros(4)[::2], owner, best, pairs)

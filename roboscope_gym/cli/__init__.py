@@ -11,7 +11,7 @@
     rig.py        roboscope rig ...
 
 Each module imports MuJoCo, numba, torch or LeRobot only inside its commands, so that building the
-command line (and `roboscope --help`) stays fast; tests/test_cli.py checks that.
+command line (and `roboscope --help`) stays fast; tests/cli/test_cli.py checks that.
 """
 
 from __future__ import annotations

@@ -62,7 +62,7 @@ TwinFps = Annotated[float, typer.Option("--twin-fps", min=1.0, max=30.0,
 # learned assistance
 ASSIST_POLICY_HELP = ("The assistant's policy: a baseline's folder (a policies/ script's output) or 'expert' (the "
                       "scripted oracle).")
-#: the default is `policies.assist.Assistance`'s (that module loads MuJoCo: tests/test_cli.py checks the two agree)
+#: the default is `policies.assist.Assistance`'s (that module loads MuJoCo: tests/cli/test_cli.py checks the two agree)
 AUTHORITY = 0.5
 Authority = Annotated[float, typer.Option("--authority", help="Shared control's authority: 0 = the trainee alone, "
                                                               "1 = the policy.")]

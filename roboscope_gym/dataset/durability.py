@@ -3,7 +3,7 @@
 the few names the rest of the recorder builds on (`RecordingError`, `require_dataset`, the
 metadata file and its reader; `dataset` re-exports them), so that it imports nothing of it.
 
-**What is guaranteed** (each case is a test in tests/test_recording_kill.py):
+**What is guaranteed** (each case is a test in tests/dataset/test_recording_kill.py):
 
 - An episode saved stays saved, with its line in ``meta/roboscope_episodes.jsonl`` (its seed:
   it replays), whatever comes after; an episode interrupted while it is recorded is dropped.

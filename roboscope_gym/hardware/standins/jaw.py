@@ -2,7 +2,7 @@
 
 Each stand-in is an object that passes where the real module goes (``DynamixelJaw(sdk=...)``,
 ``ArduinoJaw(serial_module=...)``): the names, signatures and return conventions the drivers use
-are the real libraries' (tests/test_jaw.py compares them with the installed libraries when those
+are the real libraries' (tests/hardware/test_jaw.py compares them with the installed libraries when those
 are importable). Behind them a simulated device answers:
 
 - `StandinDynamixelSDK`: ``PortHandler`` / ``PacketHandler(2.0)`` over simulated serial devices,

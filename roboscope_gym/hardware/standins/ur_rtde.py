@@ -2,7 +2,7 @@
 
 Used where there is no robot (the tests, CI, a dry run of the whole `ur` path): the classes carry
 ur_rtde 1.6's method names, signatures and return conventions for every method the `ur` backend
-and the set-up procedures call (`tests/test_ur_backend.py` checks them against the real library
+and the set-up procedures call (`tests/backends/test_ur_backend.py` checks them against the real library
 when it is installed): getters return lists of floats, commands return a bool (False when the
 control script is not running, as after a protective stop), `initPeriod` returns a
 `datetime.timedelta` and `waitPeriod` takes it, a bad IP raises the real library's RuntimeError

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from roboscope_gym.cli import app
 
-REPO = Path(__file__).parents[1]
+REPO = Path(__file__).parents[2]
 PEG1 = {"n_objects": 1, "round_trip": False}
 
 

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from roboscope_gym.policies import sb3
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCRIPTS = {"sac_her_target_reach": "RoboScope/TargetTouchGoal-v1", "sac_trajectory_tracking": "RoboScope/TrajectoryTracking-v1"}
 
 

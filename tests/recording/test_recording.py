@@ -21,6 +21,7 @@ from roboscope_gym.recording.session import SessionConfig, make_env, record_sess
 from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, InputDevice
 from roboscope_gym.teleop.devices.policy import expert_device
+from testing_helpers import PostingKeys, assert_paced
 
 TASK = "trajectory_tracking"
 SMALL = (96, 128)
@@ -332,7 +333,7 @@ SMALL_TRAIN_FLAGS = ["--policy.dim_model=64", "--policy.n_heads=2", "--policy.di
 
 def _readme_command(prefix: str) -> list[str]:
     """The README's shell command that starts with `prefix`, its continuation lines joined, as words."""
-    lines = (Path(__file__).parents[1] / "README.md").read_text().splitlines()
+    lines = (Path(__file__).parents[2] / "README.md").read_text().splitlines()
     start = next((i for i, line in enumerate(lines) if line.startswith(prefix)), None)
     assert start is not None, f"no README line starts with {prefix!r}"
     words = []
@@ -407,36 +408,6 @@ def test_lerobot_train_runs_on_a_recorded_dataset(recorded, tmp_path):
         evaluate(TASK, str(tmp_path / "nowhere"), episodes=1)
 
 
-class PostingKeys(InputDevice):
-    """The real pygame keyboard, with key events posted to the window's queue at given polls, as
-    a trainee's key presses arrive from the OS."""
-
-    name = "keyboard"
-
-    def __init__(self, keyboard, script: dict[int, tuple[int, bool]]):
-        self.kb, self.script, self.polls = keyboard, script, 0
-        self.times: list[float] = []  # the wall clock at each poll (one per control tick)
-
-    def open(self):
-        self.kb.open()
-
-    def close(self):
-        self.kb.close()
-
-    def reset(self):
-        self.kb.reset()
-
-    def poll(self, view=None):
-        import pygame
-
-        self.polls += 1
-        self.times.append(time.perf_counter())
-        if self.polls in self.script:
-            key, down = self.script[self.polls]
-            pygame.event.post(pygame.event.Event(pygame.KEYDOWN if down else pygame.KEYUP, key=key, mod=0))
-        return self.kb.poll(view)
-
-
 def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
     """The on-site path end to end: the window, the pygame keyboard (Table I keys as events), the
     125 Hz real-time loop with rendering in the slack, and Right arrow ending the episode."""
@@ -472,20 +443,6 @@ def test_keyboard_in_the_window_records_in_real_time(tmp_path, monkeypatch):
     assert_paced(eps[0]["loop"], dev.times)
     assert shown.std() > 5  # the window shows the endoscope image, not a blank
     assert replay_episode(root, 0)["max_joint_error_rad"] <= 1e-6
-
-
-def assert_paced(loop: dict, times: list[float]) -> None:
-    """The loop ran on the wall clock, period by period: it measured each tick's lateness, and no
-    tick started before its deadline (the second tick's is at least a period after the first
-    tick's start, each later one a period after the one before, a late tick only moves them
-    later), so 80 ticks span at least 78 periods; one more of slack for the moment between the
-    first tick's start and its poll. A loop running flat out takes a fraction of that; a busy
-    machine only makes ticks later, and how late (the jitter) is the benchmarks' figure
-    (`roboscope bench teleop`), not a test's."""
-    period = loop["period_ms"] / 1e3
-    assert loop["ticks"] == 80 and len(times) >= 80 and loop["jitter_ms"]["median"] >= 0, loop
-    span = times[79] - times[0]
-    assert span >= 77 * period, (span, loop)
 
 
 def test_twin_viewer_without_a_display_is_refused_before_writing(tmp_path, monkeypatch):

@@ -504,7 +504,7 @@ def test_kill_9_while_saving_the_second_episode(tmp_path, env, replay_env, monke
     root, marker, script = tmp_path / "k9", tmp_path / "marker", tmp_path / "rec.py"
     script.write_text(_KILL_SCRIPT)
     # the recorder runs this checkout's code (the one under test), offline
-    src = str(Path(__file__).resolve().parents[1])
+    src = str(Path(__file__).resolve().parents[2])
     path = os.pathsep.join(x for x in (src, os.environ.get("PYTHONPATH")) if x)
     kill_9_at_marker(script, [str(root), str(marker)], marker, "the second save", timeout=300,
                      env={"HF_HUB_OFFLINE": "1", "PYTHONPATH": path})

@@ -634,5 +634,5 @@ def test_a_failed_first_reset_trips_gymnasiums_passive_checker_not_the_env():
     obs2, *_ = env.step(np.zeros(10, np.float32))
     assert env.observation_space.contains(obs2)
     env.close()
-    doc = (Path(__file__).parents[1] / "docs" / "lerobot-gymnasium.md").read_text()
+    doc = (Path(__file__).parents[2] / "docs" / "lerobot-gymnasium.md").read_text()
     assert "PassiveEnvChecker" in doc and "failed first `reset`" in doc

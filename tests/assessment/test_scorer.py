@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_assessment import synthetic
+from testing_helpers import synthetic
 
 from roboscope_gym.assessment import scorer as SC
 from roboscope_gym.assessment import scores as S

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from roboscope_gym.tasks import REGISTRY, make_expert, register_task, resolve_task_name
 
-FOLDER = Path(__file__).parent / "tasks"
+FOLDER = Path(__file__).parent  # tests/tasks: the point_touch folder beside this module
 
 
 @pytest.fixture(scope="module")

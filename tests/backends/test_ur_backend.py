@@ -538,7 +538,7 @@ def test_keyboard_window_drives_the_ur_standin_in_real_time(tmp_path, monkeypatc
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
     from roboscope_gym.teleop import window as win
     from roboscope_gym.teleop.devices.keyboard import PygameKeyboard
-    from test_recording import PostingKeys, assert_paced
+    from testing_helpers import PostingKeys, assert_paced
 
     view = win.OnsiteWindow(size=(320, 240))
     view.open()

@@ -15,23 +15,10 @@ from roboscope_gym.assessment import scores as S
 from roboscope_gym.assessment.episode import AssessmentError, Episode, LiveEpisode, load_episodes, load_many
 from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
+from testing_helpers import synthetic
 
 FPS = 25.0
 DT = 1 / FPS
-
-
-def synthetic(task="target_touch", n=100, speed=0.02, **kw) -> Episode:
-    """Both tips on straight lines at `speed` (m/s) along x, the shafts along -z."""
-    t = np.arange(n) * DT
-    tip = np.zeros((n, 2, 3))
-    tip[:, 0, 0] = speed * t
-    tip[:, 1, 0] = -speed * t
-    axis = np.tile([0.0, 0.0, -1.0], (n, 2, 1))
-    base = dict(source="synthetic", index=0, task=task, trainee="t", fps=FPS, ticks_per_step=5, tip=tip, axis=axis,
-                jaw=np.zeros((n, 2)), rcm_error=np.zeros((n, 2)), force_port=np.zeros((n, 2)),
-                force_tissue=np.zeros((n, 2)), action=np.zeros((n, 10)), success=True)
-    base.update(kw)
-    return Episode(**base)
 
 
 # --- metrics of whole episodes --------------------------------------------------------------------
@@ -318,7 +305,7 @@ def test_bad_inputs_name_what_is_missing(recorded, tmp_path):
 def test_docs_name_every_metric_and_every_task_event():
     from roboscope_gym.tasks import REGISTRY, task_class
 
-    doc = (Path(__file__).parents[1] / "docs" / "assessment.md").read_text()
+    doc = (Path(__file__).parents[2] / "docs" / "assessment.md").read_text()
     missing = [k for k in M.METRICS if f"`{k}`" not in doc]
     assert not missing, missing
     kinds = {k for name in REGISTRY for k in task_class(name).event_kinds}

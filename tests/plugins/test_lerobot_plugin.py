@@ -31,7 +31,7 @@ from roboscope_gym.config import DEFAULT
 from roboscope_gym.envs.base import OBS_TYPES
 from roboscope_gym.tasks import REGISTRY
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 Config = plugin.RoboScopeEnvConfig
 SMALL = (48, 64)
 #: every task LeRobot's policies can run (the goal view is refused, see below)
@@ -257,7 +257,7 @@ def test_features_agree_with_a_recorded_dataset(touch_demo):
 
 # --- LeRobot's own CLIs ----------------------------------------------------------------------------
 
-#: lerobot-train offline on the CPU (as tests/test_recording.py), a tiny ACT, two steps
+#: lerobot-train offline on the CPU (as tests/recording/test_recording.py), a tiny ACT, two steps
 TRAIN_FLAGS = ["--dataset.video_backend=pyav", "--policy.type=act", "--policy.device=cpu",
                "--policy.pretrained_backbone_weights=null", "--policy.push_to_hub=false", "--wandb.enable=false",
                "--policy.dim_model=32", "--policy.n_heads=2", "--policy.dim_feedforward=64",

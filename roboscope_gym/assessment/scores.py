@@ -10,14 +10,14 @@ an expert reference, and pass / fail against a proficiency target.
   ours, chosen so that an error costs about what it costs a trainee to redo it, and stated in
   docs/assessment.md: the generic ones below (`PENALTIES`: RCM warnings, force over 5 N, safety
   stops), each task's own in its spec (`TaskSpec.penalties`, `extra_penalties`).
-- **Proficiency**: FLS's 48 s peg transfer is for hands; this trainer's tools are speed-limited
-  (a full PegTransfer cannot be done in much under the bound of `tasks.peg_transfer.bounds`), so the
+- **Proficiency**: FLS's hand times (48 s for the peg transfer) are for hands; this trainer's tools
+  are speed-limited (a task's own lower bound on its time, where it states one, is in its folder), so the
   robot trainer's target is derived from the expert reference: `PROFICIENCY_MARGIN` × the
   reference's median time, with no error that FLS counts (`proficiency`). FLS's own hand
   figures are shown beside it, for context only.
 
 The reference (`Reference`) comes from recordings of experts: by default the scripted experts'
-(`reference/<task>.json`, made by `roboscope score reference`), or any dataset of expert
+(each task folder's `reference.json`, made by `roboscope score reference`), or any dataset of expert
 recordings (`reference_from_episodes`, the report's ``--reference`` option).
 """
 

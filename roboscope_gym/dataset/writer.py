@@ -314,9 +314,10 @@ class DemoWriter:
     holds exactly the episodes saved before, once `recover` has run (an exception or Ctrl-C runs
     it at once; after a kill, `roboscope recover` or `--resume` does). See `durability`."""
 
-    def __init__(self, root: Path, repo_id: str, env, vcodec: str = "libsvtav1", resume: bool = False,
+    def __init__(self, root: Path, repo_id: str, env, *, vcodec: str, resume: bool = False,
                  assisted: bool = False):
-        """Record `env`'s cameras (the env has checked them against the twin's)."""
+        """Record `env`'s cameras (the env has checked them against the twin's) in `vcodec`; the codec
+        has no default here: the one default is the session's (`recording.settings.SessionConfig`)."""
         from lerobot.configs.video import RGBEncoderConfig
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

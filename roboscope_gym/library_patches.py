@@ -298,10 +298,10 @@ def lerobot_aggregate_writes_data_with_schema(schema) -> Iterator[None]:
 
 
 def source_stamp(files: Iterable[str | Path]) -> bytes | None:
-    """A digest of the contents of `files` (None if one cannot be read)."""
+    """A digest of the contents of `files`, taken in the order of their paths (None if one cannot be read)."""
     h = hashlib.sha256()
     try:
-        for f in files:
+        for f in sorted(str(p) for p in files):  # in a set order, whatever order the caller lists them in
             data = Path(f).read_bytes()
             h.update(len(data).to_bytes(8, "little"))
             h.update(data)

@@ -458,21 +458,17 @@ def test_numba_cache_depends_on(tmp_path, monkeypatch):
 
 
 def test_the_guards_kernels_depend_on_every_rule_file():
+    from pathlib import Path
+
     from roboscope_gym import kernels
     from roboscope_gym.safety import base, measured, program
-    from roboscope_gym.safety.rules import (
-        collision,
-        configuration,
-        finite,
-        joint_limit,
-        joint_speed,
-        rcm,
-        reach,
-        singularity,
-        tilt,
-    )
+    from roboscope_gym.safety import rules as rules_pkg
+    from roboscope_gym.safety.rules import joint_limit
 
-    rules = [m.__file__ for m in (collision, configuration, finite, joint_limit, joint_speed, rcm, reach, singularity, tilt)]
+    # every rule file on disk (not the list program.py imports, so a rule added there and forgotten in
+    # the stamp fails here)
+    rules = sorted(str(p) for p in Path(rules_pkg.__file__).parent.glob("*.py") if p.name != "__init__.py")
+    assert len(rules) >= 9
     stamp = lp.source_stamp([program.__file__, base.__file__, kernels.__file__, *rules])
     for fn in (program.clip_pass, program.check_pass, program.accept_pass, program.metrics):
         assert fn._cache._cache_file._source_stamp == stamp

@@ -67,7 +67,8 @@ def test_sb3_check_env_on_the_flat_view(env_id):
 
 
 @pytest.mark.train
-def test_goal_env_works_with_her():
+def test_goal_env_works_with_her(tmp_path, monkeypatch):
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path))  # SB3's logger folder, else a new one in /tmp per run
     from stable_baselines3 import SAC, HerReplayBuffer
     from stable_baselines3.common.env_checker import check_env as sb3_check
 

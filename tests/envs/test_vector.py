@@ -266,7 +266,8 @@ def test_sb3_adapter_equals_dummy_vec_env():
     ours.close()
 
 
-def test_sb3_ppo_learns_on_the_batched_vec_env():
+def test_sb3_ppo_learns_on_the_batched_vec_env(tmp_path, monkeypatch):
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path))  # SB3's logger folder, else a new one in /tmp per run
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor
 

@@ -109,7 +109,6 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     stopped = False
     t_start = time.perf_counter()
     renders = None
-    panel = SafetyPanel()
     # the package's references are of the tasks' default options: none for other options (the card says so)
     reference = None if cfg.task_kwargs else _reference(env.task_name)
     limit_s = max_frames * env.dt
@@ -139,6 +138,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     stopped = True
                     break
             loop.reset_stats()
+            panel = SafetyPanel()  # this episode's events: its times are the episode's clock
             started = datetime.now(UTC).isoformat(timespec="seconds")
             episode_events = []
             live = LiveEpisode(env, trainee=cfg.trainee, seed=seed, task_kwargs=cfg.task_kwargs)
@@ -181,9 +181,9 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     panel.add(f.info["safety_events"], env.runtime.elapsed)
                     clock = countdown(env.runtime.elapsed, limit_s, target_s)
                     n_saved = len(saved)
-                    draw = [lambda f=f, n=n_saved, c=clock: _draw(
+                    draw = [lambda f=f, n=n_saved, c=clock, p=panel: _draw(
                         window, env, _with_ghost(device, env, f.obs["pixels"]),
-                        {**_overlay(env, f, n, cfg, panel, device), "countdown": c, "captured_s": f.time})]
+                        {**_overlay(env, f, n, cfg, p, device), "countdown": c, "captured_s": f.time})]
                 if renders is not None:
                     # this step's images (the next frame's observation) render in their own thread;
                     # in the next step's tick slack, one job per slot: pick them up, draw the window

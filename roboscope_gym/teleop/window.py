@@ -108,7 +108,8 @@ class SafetyPanel:
 
     def lines(self, now: float) -> list[tuple[str, str]]:
         """(level, text) of the events still shown at `now`, most severe and newest first."""
-        live = [(k, v) for k, v in self._seen.items() if now - v[0] <= self._hold(k[2])]
+        # an event "after" `now` is from another clock's run (an earlier episode): not shown
+        live = [(k, v) for k, v in self._seen.items() if 0.0 <= now - v[0] <= self._hold(k[2])]
         live.sort(key=lambda kv: (-LEVEL_CODE[kv[0][2]], -kv[1][0]))
         return [(lv, f"{lv} {rule} ({arm}){f' x{n}' if n > 1 else ''}: {msg}") for (rule, arm, lv), (_, n, msg) in live]
 
@@ -214,6 +215,11 @@ class OnsiteWindow:
         import pygame
 
         self._pg = pygame
+        # the window is drawn in software (blits of the rendered images): SDL must not give it a
+        # GL-accelerated framebuffer. That one takes a GL context on this thread, which MuJoCo's
+        # renderer (EGL, GLX or OSMesa) then fights for on the same thread: with EGL the first
+        # render failed (EGL_BAD_ACCESS), with GLX the window stayed black. A user's own setting wins.
+        os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")
         try:
             pygame.display.init()
             self.surface = pygame.display.set_mode(self.size, pygame.RESIZABLE)

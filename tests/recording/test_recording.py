@@ -500,6 +500,34 @@ def test_recorded_safety_events_load_with_lerobots_loader(tmp_path):
     assert tuple(item["safety.action.level"].shape) == (5, 2)
 
 
+def test_the_safety_panel_shows_only_this_episodes_events(tmp_path):
+    """The window's safety lines start empty each episode: episode 1 ends in a run of clips, episode 2
+    is idle, and none of episode 1's lines is shown in it (the panel lived for the session and keyed
+    its times on the episode clock: a clip at 0.4 s of episode 1 was still shown at 0.0-2.4 s of the
+    next)."""
+    from roboscope_gym.teleop.devices.policy import PolicyDevice
+
+    wild = np.zeros(10)
+    wild[1] = 1.6  # left.left_right out of range: a clip on every tick
+    episode = [0]
+
+    class Wild(PolicyDevice):
+        def reset(self):
+            episode[0] += 1
+            super().reset()
+
+    device = Wild(lambda obs: wild if episode[0] == 1 else np.zeros(10))
+    cfg = SessionConfig(task=TASK, root=tmp_path / "panel", episodes=2, device="expert", realtime=False,
+                        episode_time_s=0.4, image_size=SMALL, vcodec="h264")
+    window = _Window()
+    out = record_session(cfg, device, env=make_env(cfg), window=window)
+    assert [e["safety"].get("action", {}).get("clip", 0) > 0 for e in out["episodes"]] == [True, False]
+    first, second = window.shown[:10], window.shown[10:]
+    assert len(second) == 10
+    assert any(o["safety"] for o in first)  # the clips are shown in their episode
+    assert not any(o["safety"] for o in second), [o["safety"] for o in second if o["safety"]][:1]
+
+
 def test_episode_metadata_is_strict_json_when_no_key_was_pressed(tmp_path):
     """No key pressed: no latency sample, whose figures are NaN; the metadata line is still JSON."""
     import json

@@ -90,8 +90,10 @@ def record_cmd(
     vcodec: Vcodec = SessionConfig.vcodec,
     realtime: Annotated[bool | None, typer.Option("--realtime/--fast", help="Keep wall-clock time (default for people) "
                                                   "or run as fast as possible (default for experts).")] = None,
-    window: Annotated[bool, typer.Option("--window/--no-window", help="The on-site window (endoscope view and "
-                                         "overlay).")] = True,
+    window: Annotated[bool | None, typer.Option("--window/--no-window", help="The on-site window (endoscope view "
+                                                "and overlay). Default: on for people, off for --device expert or "
+                                                "policy, where --window opens one to watch it, in real time unless "
+                                                "--fast; close the window to stop.")] = None,
     twin: Annotated[bool, typer.Option("--twin", help="Also open MuJoCo's viewer on the digital twin (needs a "
                                        "display).")] = False,
     resume: Resume = SessionConfig.resume,
@@ -130,6 +132,14 @@ def record_cmd(
                             "endoscope")
         cameras = () if no_camera else tuple(camera or ()) + (("stereo_left", "stereo_right") if stereo else ())
         person = device not in POLICY_DEVICES
+        if window is None:
+            window = person
+        elif window and not person:  # watching the expert or a policy: in real time, unless --fast
+            if no_camera:
+                raise UserError("--window shows the endoscope: leave out --no-camera")
+            if options is not None:
+                raise UserError("--ray records on headless workers: leave out --window")
+            realtime = True if realtime is None else realtime
         backend = checked_backend(backend)
         if backend == "ur":
             if rig is None:
@@ -241,7 +251,7 @@ def terminal_recovery(console: Console, input_fn=input):
     return recover
 
 
-def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool = True, twin: bool = False,
+def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool | None = None, twin: bool = False,
            ray=None, recovery_input=input) -> dict:
     """Record the session `cfg` at a terminal: a progress bar, each episode's line, what was saved.
     `policy_path`: --device policy's checkpoint; `window`: the on-site window (a person's devices);
@@ -256,6 +266,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     console = Console()
     root, device, episodes = Path(cfg.root), cfg.device, cfg.episodes
     person = device not in POLICY_DEVICES
+    window = person if window is None else window  # people see the window; the expert when asked
     if cfg.backend == "ur" and cfg.recovery is None:
         cfg = replace(cfg, recovery=terminal_recovery(console, recovery_input))
     # before the env is built: a quick, clear refusal (DemoWriter checks again, with the env's features)
@@ -281,15 +292,16 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     if cfg.speed is None and person:
         cfg = replace(cfg, speed=env.cfg.command.speed_default)
     view = None
-    if window and person and device != "terminal":
+    if window and device != "terminal":
         from roboscope_gym.teleop.window import DisplayUnavailable, OnsiteWindow
 
         view = OnsiteWindow(title=f"RoboScope: {env.task_name}")
         try:
             view.open()
         except DisplayUnavailable as e:
-            if device == "keyboard":
-                raise DeviceUnavailable(f"{e}. Without a display use --device terminal, or --device expert") from None
+            if device == "keyboard" or not person:  # the keyboard reads the window; --window was asked for
+                hint = "use --device terminal, or --device expert" if person else "leave out --window"
+                raise DeviceUnavailable(f"{e}. Without a display {hint}") from None
             console.print(f"[yellow]no on-site window ({e}); recording without it")
             view = None
     dev = open_device(device, env, view, policy_path)

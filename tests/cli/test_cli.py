@@ -117,3 +117,32 @@ def test_the_authority_default_is_the_assistance_default():
 
     for command in (("record",), ("bench", "assist")):
         assert _param(command, "--authority").default == Assistance().authority
+
+
+@pytest.mark.parametrize("flag, opens", [("--window", True), (None, False)])
+def test_the_expert_with_window_opens_one(tmp_path, monkeypatch, flag, opens):
+    """`record --device expert --window` opens the window and draws every frame of the expert's
+    episode (it silently opened none); without --window the expert records headless."""
+    from typer.testing import CliRunner
+
+    from roboscope_gym.teleop import window as win
+
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # an off-screen window (the real display: tests/teleop)
+    shown = []
+    show = win.OnsiteWindow.show
+    monkeypatch.setattr(win.OnsiteWindow, "show", lambda self, images, overlay=None: (
+        shown.append(sorted(images)), show(self, images, overlay)))
+    args = ["record", "--task", "trajectory_tracking", "--device", "expert", "--episodes", "1", "--episode-time",
+            "0.4", "--fast", "--root", str(tmp_path / "ds"), *([flag] if flag else [])]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert (len(shown), shown[:1]) == ((10, [["endoscope"]]) if opens else (0, []))
+
+
+def test_window_with_no_camera_is_refused(tmp_path):
+    from typer.testing import CliRunner
+
+    r = CliRunner().invoke(app, ["record", "--task", "trajectory_tracking", "--device", "expert", "--window",
+                                 "--no-camera", "--root", str(tmp_path / "ds")])
+    assert r.exit_code != 0 and "--window shows the endoscope" in r.output, r.output
+    assert not (tmp_path / "ds").exists()

@@ -56,7 +56,11 @@ from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
 from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.serialize import jsonable
+from roboscope_gym.tasks import task_spec
 
+#: what the window says while the session loads
+LOADING_LINES = ("building the scene and compiling the safety checks",
+                 "(the first run after an install takes about half a minute)")
 #: the devices that are not a person: the scripted expert and a trained policy
 POLICY_DEVICES = ("expert", "policy")
 #: the reset phase before each episode when a person records (s): time to get ready
@@ -260,7 +264,6 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     With the ur backend, after a hardware stop the episode is saved and the guided recovery asks on
     the terminal (`recovery_input`) whether to go on."""
     from roboscope_gym.dataset.writer import check_destination
-    from roboscope_gym.recording.session import make_env, open_device, record_session
     from roboscope_gym.teleop.device import DeviceUnavailable
 
     console = Console()
@@ -288,14 +291,13 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     if twin and not display_available():
         raise DeviceUnavailable("--twin opens MuJoCo's viewer, which needs a display (DISPLAY and WAYLAND_DISPLAY "
                                 "are unset); record without --twin, or where there is a display")
-    env = make_env(cfg)
-    if cfg.speed is None and person:
-        cfg = replace(cfg, speed=env.cfg.command.speed_default)
     view = None
     if window and device != "terminal":
+        # the window first, with a loading frame: building the scene and compiling the safety checks
+        # (numba, the first run after an install) take seconds in which the trainee would see nothing
         from roboscope_gym.teleop.window import DisplayUnavailable, OnsiteWindow
 
-        view = OnsiteWindow(title=f"RoboScope: {env.task_name}")
+        view = OnsiteWindow(title=f"RoboScope: {task_spec(cfg.task).name}")
         try:
             view.open()
         except DisplayUnavailable as e:
@@ -304,6 +306,14 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
                 raise DeviceUnavailable(f"{e}. Without a display {hint}") from None
             console.print(f"[yellow]no on-site window ({e}); recording without it")
             view = None
+        else:
+            view.show_message(f"{task_spec(cfg.task).name}: loading", LOADING_LINES)
+    # deferred past the loading frame: the session imports LeRobot (seconds)
+    from roboscope_gym.recording.session import make_env, open_device, record_session
+
+    env = make_env(cfg)
+    if cfg.speed is None and person:
+        cfg = replace(cfg, speed=env.cfg.command.speed_default)
     dev = open_device(device, env, view, policy_path)
     if twin:
         env.render_mode = "human"

@@ -49,6 +49,8 @@ from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, fini
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
 
+#: how long the window shows the task's instruction line at the start of an episode (s)
+INSTRUCTION_S = 8.0
 #: the shortest episode kept (frames): see `record_session`
 MIN_EPISODE_FRAMES = 2
 
@@ -343,6 +345,8 @@ def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: 
         "speeds": env.runtime.speeds,
         "rcm_error_mm": 1e3 * np.asarray(f.info["rcm_error"]),
         "metrics": f.info["metrics"],
+        # the task's own instruction, for the episode's first seconds (the countdown shows it too)
+        **({"instruction": env.task_description} if env.runtime.elapsed < INSTRUCTION_S else {}),
         "safety": panel.lines(env.runtime.elapsed),
         "help": help_lines,
     }

@@ -84,6 +84,33 @@ def _fmt(v) -> str:
     return str(v)
 
 
+#: a task metric's name ends in its SI unit (``peak_floor_force_N``, ``path_length_m``)
+_UNIT_SUFFIXES = ("_N", "_m", "_s")
+
+
+def metric_text(name: str, value) -> str:
+    """A task metric for a person: words for the name, the value in a unit that reads
+    (``peak_floor_force_N 0.0`` -> "peak floor force 0.0 N", ``path_length_m 4.3e-07`` ->
+    "path length 0.0 mm", ``coverage 0.25`` -> "coverage 25 %")."""
+    unit = next((u[1:] for u in _UNIT_SUFFIXES if name.endswith(u)), "")
+    words = (name[: -len(unit) - 1] if unit else name).replace("_", " ")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return f"{words} {value}"
+    if not np.isfinite(v):
+        return f"{words} -"
+    if unit == "m":
+        return f"{words} {v:.2f} m" if abs(v) >= 0.1 else f"{words} {1e3 * v:.1f} mm"
+    if unit:
+        return f"{words} {v:.1f} {unit}"
+    if v == int(v):
+        return f"{words} {int(v)}"
+    if 0.0 <= v <= 1.0 and any(k in name for k in ("coverage", "fraction", "done")):
+        return f"{words} {100 * v:.0f} %"
+    return f"{words} {v:.3g}"
+
+
 class SafetyPanel:
     """The window's list of safety events: the latest event of each (rule, tool, level), shown
     for `hold_s` after it last happened (stops for `stop_hold_s`, so none flashes by in one 40 ms
@@ -121,7 +148,8 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
     - "countdown" (str): the time left and the proficiency target (`assessment.scorecard.countdown`)
     - "speeds": (left, right) speed settings (0.1-1.0)
     - "rcm_error_mm": (left, right) RCM error, mm
-    - "progress": float in [0, 1] (shown as %) or str; "metrics": mapping name -> value
+    - "progress": float in [0, 1] (shown as %) or str; "metrics": mapping name -> value (in words
+      and units, `metric_text`); "instruction" (str): the task's one line
     - "safety": sequence of (level, text), e.g. `SafetyPanel.lines`; the first `max_warnings`
       are shown, coloured by level
     - "help": sequence of str (key help), grey
@@ -152,9 +180,11 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
     if "progress" in o:
         p = o.pop("progress")
         lines.append((f"progress {100 * p:.0f} %" if isinstance(p, float | int) else f"progress {p}", WHITE))
+    if "instruction" in o:
+        lines.append((str(o.pop("instruction")), WHITE))
     metrics = o.pop("metrics", None) or {}
     if metrics:
-        lines.append(("  ".join(f"{k} {_fmt(v)}" for k, v in metrics.items()), WHITE))
+        lines.append(("   ".join(metric_text(k, v) for k, v in metrics.items()), WHITE))
     safety = list(o.pop("safety", None) or [])
     help_lines = list(o.pop("help", None) or [])
     for k, v in o.items():
@@ -201,8 +231,9 @@ class OnsiteWindow:
         self._dragging: int | None = None
         self._speed_requests: dict[int, float] = {}
         self._card_font: Any = None  # (size, font, title font, hint font) of the scorecard
-        #: the text lines of the scorecard last drawn (`show_scorecard`)
+        #: the text lines of the scorecard last drawn (`show_scorecard`), of the last message (`show_message`)
         self.scorecard_lines: list[str] = []
+        self.message_lines: list[str] = []
 
     @property
     def is_open(self) -> bool:
@@ -340,6 +371,15 @@ class OnsiteWindow:
         self.surface.blit(src if (tw, th) == (w, h) else pg.transform.scale(src, (tw, th)), (x, y))
 
     def _draw_overlay(self, lines: Sequence[tuple[str, Color]], x0: int, y0: int) -> None:
+        if not lines:
+            return
+        # a dark panel behind the text: the box's walls and the light behind it are bright
+        rendered = [self._text(text, color) for text, color in lines]
+        pw = max(s.get_width() for s in rendered) + 14
+        ph = sum(s.get_height() + 2 for s in rendered) + 10
+        panel = self._pg.Surface((pw, ph), self._pg.SRCALPHA)
+        panel.fill((0, 0, 0, 150))
+        self.surface.blit(panel, (x0, y0))
         y = y0 + 6
         for text, color in lines:
             s = self._text(text, color)
@@ -367,6 +407,25 @@ class OnsiteWindow:
         else:
             self._sliders = []
         self._pg.display.flip()
+
+    def show_message(self, title: str, lines: Sequence[str] = ()) -> None:
+        """A text-only frame (`title` large, then `lines`), e.g. while the session loads: the
+        window shows a sign of life before the first image. What was drawn is in `message_lines`."""
+        if self.surface is None:
+            raise RuntimeError("OnsiteWindow.show_message before open()")
+        pg = self._pg
+        self.pump()
+        self.surface = pg.display.get_surface()
+        self.surface.fill((16, 18, 24))
+        W, H = self.surface.get_size()
+        big = pg.font.Font(None, max(24, H // 16))
+        rendered = [big.render(title, True, WHITE)] + [self._text(t, GREY) for t in lines]
+        y = max(8, (H - sum(s.get_height() + 8 for s in rendered)) // 2)
+        for s in rendered:
+            self.surface.blit(s, ((W - s.get_width()) // 2, y))
+            y += s.get_height() + 8
+        self.message_lines = [title, *lines]
+        pg.display.flip()
 
     def show_scorecard(self, images: Mapping[str, np.ndarray], card) -> None:
         """Draw the end-of-episode scorecard (`card.lines()`: (text, colour), the first the title)

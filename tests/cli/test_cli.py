@@ -146,3 +146,23 @@ def test_window_with_no_camera_is_refused(tmp_path):
                                  "--no-camera", "--root", str(tmp_path / "ds")])
     assert r.exit_code != 0 and "--window shows the endoscope" in r.output, r.output
     assert not (tmp_path / "ds").exists()
+
+
+def test_the_window_shows_a_loading_frame_before_the_scene_is_built(tmp_path, monkeypatch):
+    """The window opens and says it is loading before the env is built (the first frame came 42 s
+    after launch with a black window before)."""
+    from typer.testing import CliRunner
+
+    from roboscope_gym.recording import session
+    from roboscope_gym.teleop import window as win
+
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    order = []
+    show_message, make_env = win.OnsiteWindow.show_message, session.make_env
+    monkeypatch.setattr(win.OnsiteWindow, "show_message", lambda self, title, lines=(): (
+        order.append(("message", title)), show_message(self, title, lines)))
+    monkeypatch.setattr(session, "make_env", lambda cfg: (order.append(("env", cfg.task)), make_env(cfg))[1])
+    r = CliRunner().invoke(app, ["record", "--task", "trajectory_tracking", "--device", "expert", "--window",
+                                 "--episodes", "1", "--episode-time", "0.2", "--fast", "--root", str(tmp_path / "ds")])
+    assert r.exit_code == 0, r.output
+    assert order == [("message", "trajectory_tracking: loading"), ("env", "trajectory_tracking")]

@@ -935,7 +935,7 @@ def test_overlay_lines():
     }, max_warnings=4)
     assert [t for t, _ in lines] == [
         "episode 3   t 12.3 s", "speed  L 0.5  R 0.8", "RCM error  L 0.012 mm  R 0.200 mm", "progress 25 %",
-        "pegs 2  errors 0.5", "fps: 25", "! stop rcm (left): off the port", "! c", "! stop-looking warning text", "! d",
+        "pegs 2   errors 0.5", "fps: 25", "! stop rcm (left): off the port", "! c", "! stop-looking warning text", "! d",
         "W/S in/out"]
     # coloured by the event's level, not by its words
     assert [c for _, c in lines[6:10]] == [win.RED, win.ORANGE, win.YELLOW, win.YELLOW] and lines[-1][1] == win.GREY
@@ -987,3 +987,20 @@ def test_keyboard_reads_the_window_sliders_while_it_reads_the_events(dummy_video
         pygame.event.post(pygame.event.Event(pygame.MOUSEBUTTONDOWN, pos=(x0 + w0, y0 + h0 // 2), button=1))
         out = kb.poll()
         assert out.speed_set == (1.0, None) and kb.poll().speed_set == (None, None)
+
+
+def test_the_overlay_names_metrics_in_words_and_units():
+    """The HUD read `targets_touched 0 peak_floor_force_N 0 path_length_m 4.32e-07`: developer names."""
+    from roboscope_gym.teleop.window import metric_text, overlay_lines
+
+    assert metric_text("peak_floor_force_N", 0.0) == "peak floor force 0.0 N"
+    assert metric_text("path_length_m", 4.32e-07) == "path length 0.0 mm"
+    assert metric_text("path_length_m", 0.4321) == "path length 0.43 m"
+    assert metric_text("targets_touched", 2.0) == "targets touched 2"
+    assert metric_text("coverage", 0.254) == "coverage 25 %"
+    assert metric_text("tracking_rmse_m", float("nan")) == "tracking rmse -"
+    text = " ".join(t for t, _ in overlay_lines(
+        {"metrics": {"targets_touched": 0.0, "peak_floor_force_N": 0.0, "path_length_m": 4.32e-07},
+         "instruction": "Touch each target."}))
+    assert "targets touched 0   peak floor force 0.0 N   path length 0.0 mm" in text and "Touch each target." in text
+    assert "_" not in text

@@ -106,7 +106,7 @@ def test_keyboard_window_on_a_real_x_display(gl, xdisplay, tmp_path):
             geo = _geometry(xdisplay, wid) if wid else None
             if geo is not None:
                 img = _grab(xdisplay, geo)
-                if img.shape[:2] == WINDOW[::-1] and _scene(img).mean() > 10:
+                if img.shape[:2] == WINDOW[::-1] and _scene(img).mean() > 40:  # the scene, not the dark loading frame
                     first = img
                     break
             time.sleep(0.5)
@@ -116,7 +116,7 @@ def test_keyboard_window_on_a_real_x_display(gl, xdisplay, tmp_path):
         assert geo is not None and _xdotool(xdisplay, "getwindowname", wid) == "RoboScope: target_touch"
         # the endoscope image is drawn: not black, and not one flat colour
         scene = _scene(first)
-        assert scene.mean() > 10 and scene.std() > 5, (scene.mean(), scene.std())
+        assert scene.mean() > 40 and scene.std() > 5, (scene.mean(), scene.std())
         time.sleep(1.0)
         still = _scene(_grab(xdisplay, geo))
         # the pointer over the window: with no window manager the keys go to the window under it

@@ -24,11 +24,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+import plotly.graph_objects as go
+import plotly.offline as po
+import pyarrow as pa
 from rich.console import Console
 from rich.table import Table
 
 from roboscope_gym.assessment.episode import TOOLS, AssessmentError, Episode, load_many
 from roboscope_gym.assessment.metrics import FORCE_THRESHOLD_N, describe, episode_metrics
+from roboscope_gym.assessment.scorer import load_scorer
 from roboscope_gym.assessment.scores import (
     PROFICIENCY_MARGIN,
     Reference,
@@ -142,8 +146,6 @@ def _slug(s: str) -> str:
 
 def _read(roots, trainee: str | None, task: str | None) -> list[Episode]:
     """`load_many`, with a damaged parquet file (a truncated copy) said in one line, not a traceback."""
-    import pyarrow as pa
-
     try:
         return load_many(roots, trainee, task)
     except (pa.ArrowException, OSError) as e:
@@ -206,11 +208,6 @@ def load_scorer_at(path) -> object:
     if not p.exists():
         raise AssessmentError(f"--scorer {p}: no such file or folder; give the scorer that was trained, or leave "
                               "--scorer out")
-    try:
-        from roboscope_gym.assessment.scorer import load_scorer
-    except ImportError:
-        raise AssessmentError("--scorer: this version of roboscope-gym has no learned scorer "
-                              "(roboscope_gym.assessment.scorer); leave --scorer out") from None
     try:
         return load_scorer(p)
     except AssessmentError:
@@ -336,8 +333,6 @@ def _layout(fig, title: str, height: int, **kw):
 
 
 def fig_paths(ep: Episode):
-    import plotly.graph_objects as go
-
     fig = go.Figure()
     mm = ep.tip * 1e3
     t = np.arange(ep.frames) / ep.fps
@@ -371,7 +366,7 @@ def fig_paths(ep: Episode):
 
 
 def fig_signals(ep: Episode):
-    import plotly.graph_objects as go
+    # deferred: plotly.subplots loads plotly's figure classes (~0.25 s); `roboscope report --text` draws no figure
     from plotly.subplots import make_subplots
 
     t = np.arange(ep.frames) / ep.fps
@@ -421,8 +416,6 @@ def timeline_rows(ep: Episode) -> list[dict]:
 
 
 def fig_timeline(ep: Episode):
-    import plotly.graph_objects as go
-
     rows = timeline_rows(ep)
     fig = go.Figure()
     for level, name in LEVEL_NAMES.items():
@@ -457,7 +450,7 @@ def fig_timeline(ep: Episode):
 
 
 def fig_progress(g: Group):
-    import plotly.graph_objects as go
+    # deferred: plotly.subplots loads plotly's figure classes (~0.25 s); `roboscope report --text` draws no figure
     from plotly.subplots import make_subplots
 
     fig = make_subplots(specs=[[{"secondary_y": True}]])
@@ -494,8 +487,6 @@ def fig_progress(g: Group):
 
 
 def fig_class(task: str, groups: list[Group]):
-    import plotly.graph_objects as go
-
     names = [g.trainee for g in groups]
     fig = go.Figure()
     fig.add_trace(go.Bar(x=names, y=[shown_score(g.best) for g in groups], name="best", marker_color="#1f77b4",
@@ -739,8 +730,6 @@ def _scorer_html(card: dict | None) -> str:
 
 def render_html(rep: Report) -> str:
     """The whole page: plotly.js inline once (what ``include_plotlyjs=True`` embeds), then every figure."""
-    import plotly.offline as po
-
     nav = " ".join(f'<a href="#group-{g.slug}">{_e(g.trainee)} · {_e(g.task)}</a>' for g in rep.groups)
     notes = "".join(_reference_html(t, rep.refs[t], rep.ref_notes.get(t, "")) for t in rep.tasks)
     body = "\n".join([

@@ -7,8 +7,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import sys
-import types
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -219,9 +217,7 @@ def test_text_prints_the_trainee_table(datasets):
 
 
 def test_the_cli_writes_the_page_with_a_scorer(datasets, tmp_path, monkeypatch):
-    mod = types.ModuleType("roboscope_gym.assessment.scorer")
-    mod.load_scorer = lambda path: StandIn()
-    monkeypatch.setitem(sys.modules, "roboscope_gym.assessment.scorer", mod)
+    monkeypatch.setattr(R, "load_scorer", lambda path: StandIn())
     (tmp_path / "scorer.bin").write_bytes(b"stand-in")
     out = tmp_path / "r.html"
     r = _run(*datasets, "--trainee", "alice", "--scorer", tmp_path / "scorer.bin", "--out", out)

@@ -36,8 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-# LeRobot and safetensors (torch) are imported inside the functions: importing this module (the
-# checks of a checkpoint's folder) stays light
+from safetensors import safe_open
 
 #: the processor step classes allowed are LeRobot's own, defined in these packages
 ALLOWED_MODULES = ("lerobot.processor.", "lerobot.policies.")
@@ -71,6 +70,7 @@ class Checkpoint:
 def _register_lerobot_steps(policy_type: str | None = None) -> None:
     """Import what registers LeRobot's processor steps: `lerobot.processor`, every policy's
     processor module (`lerobot.policies.factory` imports them), and `policy_type`'s by name."""
+    # deferred: LeRobot's import takes ~8 s (with its policies ~13 s); checking a checkpoint's folder needs none
     import lerobot.policies.factory
     import lerobot.processor  # noqa: F401 (importing it registers the steps)
 
@@ -85,7 +85,7 @@ def allowed_steps() -> dict[str, type]:
     `ProcessorStepRegistry` whose class is defined in ``lerobot.processor`` or ``lerobot.policies``,
     less `CODE_LOADING_STEPS`. Read from the registry at each call (a step that other code
     registers from outside LeRobot is not in it)."""
-    from lerobot.processor.pipeline import ProcessorStepRegistry
+    from lerobot.processor.pipeline import ProcessorStepRegistry  # deferred: LeRobot (~8 s), as above
 
     _register_lerobot_steps()
     out = {}
@@ -99,7 +99,7 @@ def allowed_steps() -> dict[str, type]:
 def lerobot_policy_types() -> list[str]:
     """LeRobot's policy types that this loader accepts: those whose config class is defined in
     ``lerobot.policies``, less `CODE_LOADING_POLICY_TYPES`."""
-    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.policies import PreTrainedConfig  # deferred: LeRobot (~8 s), as above
 
     _register_lerobot_steps()
     return sorted(n for n, c in PreTrainedConfig.get_known_choices().items()
@@ -107,7 +107,7 @@ def lerobot_policy_types() -> list[str]:
 
 
 def _policy_config_class(policy_type: str):
-    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.configs.policies import PreTrainedConfig  # deferred: LeRobot (~8 s), as above
 
     return PreTrainedConfig.get_known_choices()[policy_type]
 
@@ -138,8 +138,6 @@ def check_weights(path: Path) -> Path:
     """The checkpoint's ``model.safetensors``; a folder whose weights are a pickle is refused."""
     weights = path / WEIGHTS
     if weights.is_file():
-        from safetensors import safe_open
-
         try:  # its header only: safetensors parses it as data, whatever the file holds
             with safe_open(str(weights), framework="pt") as f:
                 f.keys()
@@ -216,6 +214,7 @@ def check_processor_config(path: Path, filename: str, allowed: dict[str, type] |
 def build_pipeline(path: Path, config: dict, overrides: dict, to_transition, to_output):
     """A `PolicyProcessorPipeline` from a checked config (`check_processor_config`), with each
     stateful step's tensors from its safetensors file, as LeRobot's `from_pretrained` loads them."""
+    # deferred: LeRobot (~8 s) and torch (safetensors.torch), only to load a checkpoint
     from lerobot.processor import PolicyProcessorPipeline
     from safetensors.torch import load_file
 
@@ -241,6 +240,7 @@ def load_checkpoint(path, device: str = "cpu") -> Checkpoint:
     allowed = allowed_steps()
     pre_cfg, post_cfg = (check_processor_config(path, f, allowed) for f in PROCESSOR_FILES)
 
+    # deferred: LeRobot and its policies (~13 s), after the folder has passed the checks
     from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import _reconnect_relative_absolute_steps, get_policy_class
     from lerobot.processor.converters import (
@@ -261,7 +261,7 @@ def load_checkpoint(path, device: str = "cpu") -> Checkpoint:
     # what make_pre_post_processors(cfg, pretrained_path=...) does after loading the two pipelines
     _reconnect_relative_absolute_steps(pre, post)
     if cfg.type == "evo1":
-        from lerobot.policies.evo1.processor_evo1 import reconcile_evo1_processors
+        from lerobot.policies.evo1.processor_evo1 import reconcile_evo1_processors  # deferred: an evo1 policy only
 
         pre, post = reconcile_evo1_processors(cfg, pre, post)
     return Checkpoint(path, cfg, policy, pre, post)

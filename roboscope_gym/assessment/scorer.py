@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import spearmanr
 
 from roboscope_gym.assessment.episode import AssessmentError, Episode
 from roboscope_gym.assessment.metrics import episode_metrics, task_metrics
@@ -141,6 +142,7 @@ class ScorerConfig:
 
 
 def _net(cfg: ScorerConfig):
+    # deferred: torch (~2 s) only to train or run a scorer; the report imports this module without one
     import torch
     from torch import nn
 
@@ -174,7 +176,7 @@ def _net(cfg: ScorerConfig):
 
 
 def _batch(xs: Sequence[np.ndarray], summaries: Sequence[np.ndarray], cfg: ScorerConfig):
-    import torch
+    import torch  # deferred: torch (~2 s), as in _net
 
     n = max(len(x) for x in xs)
     n = max(8, int(math.ceil(n / 8) * 8))
@@ -197,7 +199,7 @@ class Scorer:
         self.cfg, self.net, self.card = cfg, net, dict(card or {})
 
     def predict(self, episodes: Sequence[Episode]) -> list[dict]:
-        import torch
+        import torch  # deferred: torch (~2 s), as in _net
 
         if not episodes:
             return []
@@ -220,7 +222,7 @@ class Scorer:
         return out
 
     def save(self, folder: Path) -> Path:
-        from safetensors.torch import save_file
+        from safetensors.torch import save_file  # deferred: safetensors.torch imports torch (~2 s)
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
@@ -236,7 +238,7 @@ class Scorer:
 
 def load_scorer(folder: Path) -> Scorer:
     """A scorer saved by `Scorer.save` (weights from safetensors only)."""
-    from safetensors.torch import load_file
+    from safetensors.torch import load_file  # deferred: safetensors.torch imports torch (~2 s)
 
     folder = Path(folder)
     need = [n for n in ("model.safetensors", "config.json") if not (folder / n).is_file()]
@@ -256,7 +258,7 @@ def load_scorer(folder: Path) -> Scorer:
 def train(episodes: Sequence[Episode], cfg: ScorerConfig | None = None,
           progress: Callable[[int, float], None] | None = None) -> Scorer:
     """Train a scorer on labelled `episodes` (one task). `progress(epoch, loss)` after each epoch."""
-    import torch
+    import torch  # deferred: torch (~2 s), as in _net
 
     cfg = ScorerConfig(**asdict(cfg)) if cfg is not None else ScorerConfig()
     if not episodes:
@@ -347,8 +349,6 @@ class LosoResult:
     epochs: int
 
     def figures(self) -> dict:
-        from scipy.stats import spearmanr
-
         t, p, b = (np.asarray(v) for v in (self.true_level, self.pred_level, self.base_level))
         def conf(pred):
             m = np.zeros((3, 3), int)
@@ -398,10 +398,11 @@ def loso(episodes: Sequence[Episode], reference, cfg: ScorerConfig | None = None
 
 def plot_loso(result: LosoResult, out: Path) -> Path:
     """Confusion matrices of the scorer and the baseline, and predicted against true skill (PNG)."""
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     f = result.figures()
     fig, ax = plt.subplots(1, 3, figsize=(13, 4))

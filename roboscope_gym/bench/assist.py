@@ -24,19 +24,17 @@ from typing import TYPE_CHECKING, Any, cast
 import gymnasium as gym
 import numpy as np
 from rich.console import Console
+from rich.progress import Progress
 from rich.table import Table
 
 import roboscope_gym  # noqa: F401 (registers the environments)
 from roboscope_gym.bench.provenance import stamp
+from roboscope_gym.policies.sb3 import wilson
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
-
-# the CLI imports this module for its options: the env, the assistant, the synthetic trainee, the
-# metrics (MuJoCo, numba, SciPy), the baselines' statistics, rich's progress bar and matplotlib are
-# imported inside the functions, so `roboscope --help` stays light
 
 CONDITIONS = ("off", "shared", "haptic", "ghost")
 #: the figures compared, from `episode_metrics` (lower is better for all but success)
@@ -54,6 +52,8 @@ def episode_figures(metrics: dict) -> dict[str, float]:
 
 def run_episode(env, trainee, assistant, mode: str, seed: int) -> dict[str, float]:
     """One seeded episode of a synthetic `trainee` with assistance `mode` through `assistant`."""
+    # deferred: the metrics, the assistant and the trainees pull in MuJoCo, numba and SciPy (~1.5 s) that
+    # `roboscope --help`, which imports this module for its options, does not need
     from roboscope_gym.assessment.episode import LiveEpisode
     from roboscope_gym.assessment.metrics import episode_metrics
     from roboscope_gym.policies.assist import ghost_response, hand_response
@@ -89,8 +89,6 @@ def mean_ci(x: np.ndarray) -> tuple[float, float, float]:
 def summarise(rows: dict[str, list[dict]]) -> dict:
     """Per condition: every figure's mean and interval, the success rate's Wilson interval, and
     the paired differences from "off"."""
-    from roboscope_gym.policies.sb3 import wilson
-
     out = {}
     off = rows.get("off")
     for cond, rs in rows.items():
@@ -115,6 +113,8 @@ def bench_assistance(task: str, policy: str, levels: tuple[str, ...], subjects: 
                      progress: Callable[[], None] | None = None, partial: Path | None = None) -> dict:
     """The whole bench: every level x subject x episode seed under every condition. With
     `partial`, the result so far is written there after each level (a long run keeps its levels)."""
+    # deferred: the metrics, the assistant and the trainees pull in MuJoCo, numba and SciPy (~1.5 s) that
+    # `roboscope --help`, which imports this module for its options, does not need
     from roboscope_gym.assessment.synthetic import SyntheticTrainee, make_subjects
     from roboscope_gym.policies.assist import Assistance, Assistant, load_policy
 
@@ -148,10 +148,11 @@ def bench_assistance(task: str, policy: str, levels: tuple[str, ...], subjects: 
 
 def plot(result: dict, path: Path) -> None:
     """Bars per level and condition for each figure, with their 95 % intervals."""
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     levels = list(result["levels"])
     conds = list(next(iter(result["levels"].values()))["summary"])
@@ -185,8 +186,6 @@ def plot(result: dict, path: Path) -> None:
 
 def run(task: str, policy: str, out: Path, levels: tuple[str, ...], subjects: int, episodes_per_subject: int,
         authority: float, seed: int, console=None) -> dict:
-    from rich.progress import Progress
-
     console = console or Console()
     out.mkdir(parents=True, exist_ok=True)
     total = len(levels) * subjects * episodes_per_subject * len(CONDITIONS)

@@ -18,15 +18,13 @@ from typing import Any
 
 import numpy as np
 from rich.console import Console
+from rich.progress import Progress
 from rich.table import Table
 
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.config import DEFAULT
 from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY
-
-# the CLI imports this module for its options: the env (MuJoCo, numba), rich's progress bar and
-# matplotlib are imported inside the functions, so `roboscope --help` stays light
 
 #: the goals the bench checks (m, rad)
 RCM_GOAL = 0.0010
@@ -56,6 +54,8 @@ def patterns(rng: np.random.Generator, n: int) -> Iterator[tuple[str, np.ndarray
 def stress(task: str, actions: np.ndarray, seed: int = 0) -> dict:
     """Run `actions` on `task` (resetting whenever an episode ends) and return the measured maxima
     over every control tick, with the ticks where the force exceeded the limit."""
+    # deferred: the env pulls in MuJoCo, Pinocchio and numba (~1 s) that `roboscope --help`, which imports this
+    # module for its options, does not need
     from roboscope_gym.envs.base import RoboScopeEnv
 
     env = RoboScopeEnv(task)
@@ -105,8 +105,6 @@ def stress(task: str, actions: np.ndarray, seed: int = 0) -> dict:
 def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, seed: int = 0) -> dict:
     """Every task under every pattern for `steps` steps: print a table, write guard.json and
     guard.png to `out`. Returns the results."""
-    from rich.progress import Progress
-
     tasks = tasks or tuple(REGISTRY)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -163,10 +161,11 @@ def _joints(past: float) -> str:
 
 
 def _plot(results: list[dict], path: Path, steps: int) -> None:
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     tasks = list(dict.fromkeys(r["task"] for r in results))
     pats = list(dict.fromkeys(r["pattern"] for r in results))

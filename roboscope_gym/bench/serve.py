@@ -33,14 +33,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image
 from rich.console import Console
 from rich.table import Table
+from websockets.exceptions import ConnectionClosed
+from websockets.sync.client import connect
 
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.remote import protocol as P
-
-# the console (MuJoCo, FastAPI), Playwright, Pillow, websockets and matplotlib are imported inside the
-# functions that use them: importing this module stays light
 
 CHROMIUM = "/usr/bin/chromium"
 BROWSER_ARGS = ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -60,6 +60,7 @@ def summary(samples: dict[str, list[float]]) -> dict:
 
 
 def _console(task: str, seconds: float, root: Path, twin_fps: float):
+    # deferred: the console pulls in MuJoCo and FastAPI (~0.3 s); importing this module stays light
     from roboscope_gym.remote.serve import RemoteConsole, ServeConfig
 
     cfg = ServeConfig(task=task, port=0, root=root, episodes=1, episode_time_s=seconds + 30.0, twin_fps=twin_fps,
@@ -68,6 +69,7 @@ def _console(task: str, seconds: float, root: Path, twin_fps: float):
 
 
 def run_browser(rc, seconds: float, press_s: float, warmup_s: float, screenshot: Path | None) -> dict:
+    # deferred: Playwright is no dependency of the package (the dev group); only the browser client needs it
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
@@ -116,10 +118,6 @@ def wait_for(page, expr: str, timeout: float) -> None:
 
 def run_python(rc, seconds: float, press_s: float, warmup_s: float) -> dict:
     """The page's measurements from a websocket client in this process (no browser)."""
-    from PIL import Image
-    from websockets.exceptions import ConnectionClosed
-    from websockets.sync.client import connect
-
     url = rc.urls["operator"].replace("http://", "ws://").replace("/?token=", "/ws?token=")
     t_origin = time.perf_counter()
 
@@ -281,10 +279,11 @@ def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, client
 
 
 def _plot(samples: dict, res: dict, path: Path) -> None:
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     names = {"input_motion": "key-down to motion", "input_rtt": "input round trip", "frame_age": "frame capture to "
                                                                                                  "display",

@@ -28,9 +28,6 @@ from typing import Any
 
 import numpy as np
 
-# LeRobot, datasets, pyarrow and tqdm are imported inside the patches that touch them: the CLI
-# imports this module, so `roboscope --help` stays light
-
 #: the library versions every patch here was read against and tested with
 CHECKED_AGAINST = {"lerobot": "0.6.1", "datasets": "4.8.5", "tqdm": "4.70.2", "numba": "0.68.1"}
 
@@ -81,6 +78,7 @@ def lerobot_metadata_written_by(write_json: Callable[[Any, Path], None],
     write-temp-fsync-rename versions (`dataset.durability.atomic_lerobot_metadata`).
     Would be replaced by: LeRobot writing its metadata atomically, or a hook for its writes.
     Checked against LeRobot 0.6.1."""
+    # deferred: LeRobot's import takes ~9 s; `roboscope --help`, which imports this module, needs none of it
     from lerobot.datasets import dataset_metadata, io_utils
 
     with _swapped("lerobot_metadata_written_by", (io_utils, "write_json", write_json),
@@ -102,6 +100,7 @@ def lerobot_embeds_images_only_when_needed() -> Iterator[None]:
     same (only the `datasets` fingerprint in the schema's metadata differs).
     Would be replaced by: LeRobot skipping the map where nothing needs embedding.
     Checked against LeRobot 0.6.1, datasets 4.8.5."""
+    # deferred: LeRobot (~9 s), as in lerobot_metadata_written_by
     from datasets.features.features import require_storage_embed
     from lerobot.datasets import dataset_writer, io_utils
 
@@ -179,6 +178,7 @@ def lerobot_hub_refused(error: Callable[[], BaseException]) -> Iterator[None]:
     classes (``HF_HUB_OFFLINE`` is read once, when `huggingface_hub` is imported, and holds for
     the whole process).
     Checked against LeRobot 0.6.1, huggingface_hub 1.x."""
+    # deferred: LeRobot (~9 s), as in lerobot_metadata_written_by
     from lerobot.datasets import dataset_metadata, lerobot_dataset
 
     def refuse(*args, **kwargs):
@@ -203,6 +203,7 @@ def lerobot_episodes_loaded_by(load: Callable[[Path], Any]) -> Iterator[None]:
     recorder passes a pyarrow read into memory (`dataset.durability.episodes_in_memory`).
     Would be replaced by: a ``cache_dir`` or ``keep_in_memory`` argument of LeRobot's metadata.
     Checked against LeRobot 0.6.1, datasets 4.8.5."""
+    # deferred: LeRobot (~9 s), as in lerobot_metadata_written_by
     from lerobot.datasets import dataset_metadata
 
     with _swapped("lerobot_episodes_loaded_by", (dataset_metadata, "load_episodes", load)):
@@ -221,7 +222,7 @@ def datasets_cache_in(folder: Path) -> Iterator[None]:
     Would be replaced by: a ``cache_dir`` argument of LeRobot's `LeRobotDataset` (the
     ``HF_DATASETS_CACHE`` environment variable is read once, when `datasets` is imported).
     Checked against datasets 4.8.5."""
-    import datasets
+    import datasets  # deferred: datasets (~2 s), which `roboscope --help` (it imports this module) does not need
 
     with _swapped("datasets_cache_in", (datasets.config, "HF_DATASETS_CACHE", Path(folder))):
         yield
@@ -241,6 +242,7 @@ def lerobot_aggregate_without_progress_bars() -> Iterator[None]:
     (tqdm's ``TQDM_DISABLE`` environment variable is read once, when tqdm is imported).
     Would be replaced by: a progress-bar argument of `aggregate_datasets`.
     Checked against LeRobot 0.6.1, tqdm 4.70.2."""
+    # deferred: tqdm (~40 ms) and LeRobot (~9 s), which `roboscope --help` (it imports this module) does not need
     import tqdm as tqdm_module
     from lerobot.datasets import aggregate
 
@@ -257,7 +259,7 @@ def arrow_table(df, schema):
     """`df` (a data file read back by pandas with the `datasets` library loaded: its 2-D features
     as `datasets`' Array2D extension columns) as an Arrow table of `schema`, extension types and
     metadata included."""
-    import pyarrow as pa
+    import pyarrow as pa  # deferred: pyarrow (~40 ms), which `roboscope --help` (it imports this module) does not need
 
     arrays = []
     for f in schema:
@@ -283,6 +285,7 @@ def lerobot_aggregate_writes_data_with_schema(schema) -> Iterator[None]:
     (``tick_commands``, the safety and assessment features: "Did not pass numpy.dtype object").
     Would be replaced by: LeRobot writing back with the source file's schema.
     Checked against LeRobot 0.6.1, datasets 4.8.5."""
+    # deferred: LeRobot (~9 s), as in lerobot_metadata_written_by
     from lerobot.datasets import aggregate
     from lerobot.datasets.io_utils import write_table_one_row_group_per_episode
 

@@ -24,8 +24,6 @@ from roboscope_gym.dataset.writer import (
 )
 from roboscope_gym.safety import LEVEL_CODE
 
-# pyarrow is imported inside the functions that read the recorded files: a live episode needs none
-
 TOOLS = ("left", "right")
 
 
@@ -104,6 +102,7 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
     from its parquet files with pyarrow (no video decoded). An `AssessmentError` names what is
     wrong: not a dataset, left unfinished by a killed recording, recorded before the assessment
     features existed, no episode of that trainee, or an episode with no frames."""
+    # deferred: pyarrow (~75 ms with compute and parquet) reads the recorded files; a live episode needs none
     import pyarrow.parquet as pq
 
     try:
@@ -135,6 +134,7 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
                "episode_index", "frame_index"]
     files = sorted(root.glob("data/*/*.parquet"))
     tables = [pq.read_table(f, columns=columns) for f in files]
+    # deferred with pyarrow.parquet above
     import pyarrow as pa
     import pyarrow.compute as pc
 

@@ -77,6 +77,7 @@ TWIN_RULE, HARDWARE_RULE = "twin", "hardware"
 def import_ur_rtde():
     """The real `rtde_control` and `rtde_receive` modules, or a clear error."""
     try:
+        # deferred: ur_rtde is optional (the ur extra); the simulation never needs it
         import rtde_control
         import rtde_receive
     except ImportError as e:

@@ -29,9 +29,6 @@ from roboscope_gym.serialize import write_json
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
 
-# MuJoCo, MuJoCo Warp and Warp (the mjwarp extra) are imported inside the functions: the CLI imports
-# this module, so `roboscope --help` stays light, and a missing extra is a clear error
-
 
 class MissingMujocoWarp(RuntimeError):
     pass
@@ -39,6 +36,7 @@ class MissingMujocoWarp(RuntimeError):
 
 def _warp():
     try:
+        # deferred: MuJoCo Warp and Warp are optional (the mjwarp extra): a missing one is a clear error
         import mujoco_warp as mjw
         import warp as wp
     except ImportError as e:
@@ -50,7 +48,7 @@ def _warp():
 
 def peg_transfer_model(seed: int = 0):
     """(model, data): PegTransfer-v1's MuJoCo model and its data at the reset of `seed`."""
-    import mujoco
+    import mujoco  # deferred: MuJoCo (~0.2 s); `roboscope --help` imports this module and needs none
 
     env = gym.make("RoboScope/PegTransfer-v1")
     env.reset(seed=seed)
@@ -66,7 +64,7 @@ def run(out_dir: Path, worlds: list[int], device: str = "cpu", steps: int = 20, 
         console=None) -> dict:
     """Time `steps` batched steps for each world count in `worlds` on Warp `device`; print, and
     write ``mjwarp_bench.json`` under `out_dir`."""
-    import mujoco
+    import mujoco  # deferred: MuJoCo (~0.2 s), as in peg_transfer_model
 
     console = console or Console()
     if not worlds or any(int(n) < 1 for n in worlds):

@@ -400,10 +400,11 @@ def _fns(env_id: str, kwargs: dict):
 def scaling_plot(results: list[dict], path: Path) -> Path:
     """Bars of env steps/s (median of the rounds, whiskers min to max) for each configuration,
     state and endoscope side by side, each bar labelled with its ratio to one process."""
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     fig, axes = plt.subplots(1, len(results), figsize=(6.5 * len(results), 4.5), squeeze=False)
     for ax, res in zip(axes[0], results, strict=True):

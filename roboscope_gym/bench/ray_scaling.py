@@ -29,8 +29,6 @@ from roboscope_gym.tasks import REGISTRY, resolve_task_name
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
 
-# the CLI imports this module for its options: the evaluation (numba, the experts) is imported inside
-# `run_all`, so `roboscope --help` stays light
 
 
 def _timed(fn) -> dict:
@@ -47,6 +45,8 @@ def _timed(fn) -> dict:
 
 def run_all(out_dir: Path, task: str = "target_touch", episodes: int = 8, rounds: int = 3,
             workers: tuple[int, ...] = (1, 2), seed: int = 0, console=None) -> dict:
+    # deferred: the evaluation pulls in numba and the experts (~0.6 s) that `roboscope --help`, which imports this
+    # module for its options, does not need
     from roboscope_gym.policies.evaluate import evaluate
 
     console = console or Console()

@@ -188,10 +188,11 @@ def check_targets(runs: list[Run], default: str) -> dict[str, bool]:
 
 
 def plot(runs: list[Run], path: Path) -> None:
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     paths = [r for r in runs if r.path != "teleoperation"]
     shapes = sorted({r.path for r in paths})

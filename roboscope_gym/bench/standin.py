@@ -24,13 +24,12 @@ from roboscope_gym.hardware.recovery import ScriptedGuide
 from roboscope_gym.rig.file import template
 from roboscope_gym.serialize import write_json
 
-# the CLI imports this module for its options: the env (MuJoCo, numba), the teleop bench and
-# matplotlib are imported inside the functions, so `roboscope --help` stays light
-
 
 def loop_run(task: str, seconds: float, backend: str, rig: Path | None = None) -> dict:
     """One run of the loop; on the stand-in every stop is counted by its cause (a measured safety
     stop, a hardware stop, a refused return to the start), the recovery runs and the loop goes on."""
+    # deferred: the env and the teleop bench pull in MuJoCo, Pinocchio and numba (~1 s) that `roboscope --help`,
+    # which imports this module for its options, does not need
     from roboscope_gym.bench.teleop import synthetic_run
     from roboscope_gym.envs.base import RoboScopeEnv
 
@@ -105,10 +104,11 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 10.0, ro
 
 
 def _plot(path: Path, runs: dict, period_ms: float) -> None:
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     fig, ax = plt.subplots(figsize=(6.5, 3.2))
     for backend, color in (("sim", "tab:blue"), ("ur", "tab:orange")):

@@ -28,9 +28,6 @@ from roboscope_gym.config import DEFAULT
 from roboscope_gym.serialize import write_json
 from roboscope_gym.teleop.device import DeviceInput, InputDevice
 
-# the env, the loop and the recorder (MuJoCo, pinocchio), LeRobot and matplotlib are imported inside
-# the functions: importing this module stays light
-
 
 class SyntheticKeys(InputDevice):
     """Keyboard-like input: a background thread presses and releases keys at random times
@@ -77,13 +74,14 @@ def check_args(task: str, rate_hz: float | None = None) -> None:
     """A ValueError that names what is wrong with `task` or `rate_hz` (not a task; a rate that is
     not a positive whole multiple of the env rate, or does not divide the physics rate), from the
     env the runs build, before they start."""
+    # deferred: the env pulls in MuJoCo and Pinocchio (~0.5 s); importing this module stays light
     from roboscope_gym.envs.base import RoboScopeEnv
 
     RoboScopeEnv(task, control_rate_hz=rate_hz).close()
 
 
 def latency(task: str, seconds: float, rate_hz: float | None = None) -> dict:
-    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.envs.base import RoboScopeEnv  # deferred: MuJoCo and Pinocchio, as in check_args
 
     env = RoboScopeEnv(task, control_rate_hz=rate_hz)
     try:
@@ -96,6 +94,7 @@ def synthetic_run(env, seconds: float, on_frame=None, reset=None):
     """`seconds` of the real-time teleoperation loop on `env` driven by `SyntheticKeys`, after five
     warm-up steps; an episode that ends starts again (`reset(env)` if given, else `env.reset()`).
     `on_frame(frame)` sees every step. Returns the loop's `LoopStats`."""
+    # deferred: the loop pulls in MuJoCo and Pinocchio (~0.5 s); importing this module stays light
     from roboscope_gym.teleop.loop import TeleopLoop
 
     reset = reset or (lambda e: e.reset())
@@ -119,6 +118,7 @@ def synthetic_run(env, seconds: float, on_frame=None, reset=None):
 
 def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h264",
               rate_hz: float | None = None) -> dict:
+    # deferred: the recorder pulls in MuJoCo, Pinocchio, numba and SciPy (~2 s); importing this module stays light
     from roboscope_gym.dataset.writer import read_episode_info
     from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
@@ -126,7 +126,8 @@ def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h
     root = tmp / "rec"
     cfg = SessionConfig(task=task, root=root, episodes=1, device="synthetic", realtime=True, episode_time_s=seconds,
                         image_size=image_size, vcodec=vcodec, control_rate_hz=rate_hz)
-    import lerobot.datasets.lerobot_dataset  # noqa: F401  (its import is not the session's cost)
+    # deferred: LeRobot's import (~9 s), loaded here before the session is timed: it is not the session's cost
+    import lerobot.datasets.lerobot_dataset  # noqa: F401
 
     env = make_env(cfg)
     stamps: list[float] = []
@@ -157,7 +158,7 @@ def recording(task: str, seconds: float, image_size=(240, 320), vcodec: str = "h
 
 
 def _frames_of(root: Path) -> np.ndarray:
-    from roboscope_gym.dataset.writer import open_dataset
+    from roboscope_gym.dataset.writer import open_dataset  # deferred: the writer pulls in MuJoCo (~0.3 s)
 
     ds = open_dataset(root)
     n = min(len(ds), 250)
@@ -167,6 +168,7 @@ def _frames_of(root: Path) -> np.ndarray:
 
 def encode_cost(frames: np.ndarray, vcodec: str) -> dict:
     """LeRobot's streaming encoder alone: CPU and wall time per frame (240 x 320 RGB)."""
+    # deferred: LeRobot's import takes ~9 s
     from lerobot.configs.video import RGBEncoderConfig
     from lerobot.datasets.video_utils import StreamingVideoEncoder
 
@@ -226,10 +228,11 @@ def run_all(out_dir: Path, task: str = "peg_transfer", seconds: float = 20.0, ra
 
 
 def _plot(path: Path, lat: dict, rec: dict) -> None:
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     fig, ax = plt.subplots(figsize=(6, 3))
     names = ["latency", "jitter", "jitter (rec.)"]

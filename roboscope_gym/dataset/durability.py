@@ -69,9 +69,6 @@ from roboscope_gym import library_patches
 from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.serialize import jsonable
 
-# pyarrow, datasets and LeRobot are imported inside the functions: the CLI imports this module, so
-# `roboscope --help` stays light
-
 EPISODE_META = "meta/roboscope_episodes.jsonl"
 #: the suffix of our temporary files (a write in progress); `recover` removes any it finds
 TMP_SUFFIX = ".roboscope-tmp"
@@ -191,7 +188,7 @@ def _write_json_atomic(data, fpath: Path) -> None:
 
 def _write_tasks_atomic(tasks, local_dir: Path) -> None:
     """LeRobot's `write_tasks`, by write-temp-then-rename."""
-    from lerobot.datasets.utils import DEFAULT_TASKS_PATH
+    from lerobot.datasets.utils import DEFAULT_TASKS_PATH  # deferred: LeRobot (~9 s), as in _apply
 
     with _replacing(Path(local_dir) / DEFAULT_TASKS_PATH) as tmp:
         tasks.to_parquet(tmp)
@@ -292,6 +289,7 @@ def scratch_datasets_cache() -> Iterator[Path]:
 def _load_episodes_in_memory(local_dir: Path):
     """LeRobot's `load_episodes` (the episode table without its statistics columns), read with
     pyarrow into memory: no cache files."""
+    # deferred: pyarrow and datasets (~2 s) that `roboscope --help`, which imports this module, does not need
     import pyarrow as pa
     import pyarrow.parquet as pq
     from datasets.table import InMemoryTable
@@ -392,6 +390,7 @@ def _rel(root: Path, p: Path) -> str:
 
 
 def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
+    # deferred: pyarrow (~0.1 s with parquet) that `roboscope --help`, which imports this module, does not need
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -425,7 +424,7 @@ def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
 
 
 def _data_and_videos(root: Path, s: _Survey) -> None:
-    import pyarrow.parquet as pq
+    import pyarrow.parquet as pq  # deferred: pyarrow (~0.1 s), as in _episode_tables
 
     info = s.info
     data: dict[Path, list[int]] = {}
@@ -484,7 +483,7 @@ def _counts(stats: dict) -> dict[str, int]:
 
 
 def _totals_and_stats(root: Path, s: _Survey, with_stats: bool) -> None:
-    import pyarrow.parquet as pq
+    import pyarrow.parquet as pq  # deferred: pyarrow (~0.1 s), as in _episode_tables
 
     info, n = s.info, len(s.episodes)
     tasks = root / "meta" / "tasks.parquet"
@@ -512,7 +511,7 @@ def _totals_and_stats(root: Path, s: _Survey, with_stats: bool) -> None:
             s.remove_stats = True
             s.repairs.append("meta/stats.json held the statistics of an episode that was not saved: removed")
         return
-    from lerobot.datasets.compute_stats import aggregate_stats
+    from lerobot.datasets.compute_stats import aggregate_stats  # deferred: LeRobot (~9 s), as in _apply
 
     fresh = aggregate_stats(_episode_stats(s.episodes))
     try:
@@ -563,6 +562,7 @@ def episode_columns(root: Path, episode: int, columns: tuple[str, ...]) -> dict:
     """Some columns of one saved episode, as numpy arrays (frames first), read with pyarrow from
     its data file: for replay, which needs four columns of one episode and no video. A
     RecordingError if the folder needs `recover` or the episode is not there."""
+    # deferred: pyarrow (~0.1 s with parquet) that `roboscope --help`, which imports this module, does not need
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
@@ -612,6 +612,7 @@ def saved_episodes(root: Path) -> int:
 def _apply(root: Path, s: _Survey) -> None:
     """Make the folder what `s` says it should be. Each step is idempotent and each file write
     atomic, so an interrupted `recover` is finished by running it again."""
+    # deferred: LeRobot's import takes ~9 s; `roboscope --help` imports this module and needs none of it
     from lerobot.datasets.io_utils import write_stats
 
     if s.new_info is not None:
@@ -634,7 +635,7 @@ def _verify(root: Path, s: _Survey) -> int:
     """Load the dataset with LeRobot's own loader and decode the first and last frame of every
     episode from each camera's video; a RecordingError names the episode that fails. Returns the
     number of video frames decoded."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset  # deferred: LeRobot (~9 s), as in _apply
 
     if not s.episodes:
         return 0

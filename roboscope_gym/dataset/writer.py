@@ -57,9 +57,6 @@ from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.loop import TICK_COMMAND_DIM
 
-# LeRobot, datasets and PyAV are imported inside the functions that open, write and quiet them:
-# importing this module (the features, `read_episode_info`) stays light
-
 #: free space a recording needs before it starts (bytes); an hour of 240 x 320 AV1 video and its
 #: PNG-free streaming buffers fit well inside
 MIN_FREE_BYTES = 500 * 2**20
@@ -72,6 +69,7 @@ def open_dataset(root: Path, repo_id: str | None = None, hint: str = ""):
     a file missing, is a RecordingError that says what to run (LeRobot would look it up online).
     The episode table is read with pyarrow (`durability.episodes_in_memory`: the same columns as
     LeRobot's `load_episodes`, ten times faster, nothing cached); the frames with LeRobot's loader."""
+    # deferred: LeRobot's import takes ~9 s; importing this module (the features, `read_episode_info`) needs none
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     root = require_dataset(root, hint)
@@ -318,6 +316,7 @@ class DemoWriter:
                  assisted: bool = False):
         """Record `env`'s cameras (the env has checked them against the twin's) in `vcodec`; the codec
         has no default here: the one default is the session's (`recording.settings.SessionConfig`)."""
+        # deferred: LeRobot (~9 s), as in open_dataset
         from lerobot.configs.video import RGBEncoderConfig
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -356,7 +355,7 @@ class DemoWriter:
     def _reopen(self):
         """A fresh LeRobot writer on the dataset as it is on disk (`LeRobotDataset.resume`), with
         its episode table read into memory (no cache files) and no way to the hub."""
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset  # deferred: LeRobot (~9 s), as in open_dataset
 
         try:
             with durability.episodes_in_memory(), durability.offline(self.root):
@@ -459,6 +458,7 @@ def _quiet_libraries() -> None:
       so both levels are set.
     - the `datasets` library's "Map" bars of save_episode. LeRobot's `SuppressProgressBars`
       turns them back on when it is done, so this runs again after every saved episode."""
+    # deferred: datasets (~2 s) and PyAV (~50 ms), quieted once a writer runs; the features need neither
     import av
 
     import datasets

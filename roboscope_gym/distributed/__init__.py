@@ -31,9 +31,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
-# Ray (the ray extra) is imported by `import_ray` and where its errors are caught: the CLI imports
-# this module, so `roboscope --help` stays light, and a missing Ray is a clear error
-
 RAY_MISSING = ("--ray needs Ray, which is not installed: install the ray extra "
                "(pip install 'roboscope-gym[ray]', or uv sync --extra ray)")
 
@@ -85,6 +82,8 @@ class PoolResult:
 def import_ray():
     """The `ray` module, or `RayUnavailable` saying how to install it."""
     try:
+        # deferred: Ray is optional (the ray extra; ~0.7 s): a missing one is a clear error, and `roboscope --help`,
+        # which imports this module, needs none
         import ray
     except ImportError:
         raise RayUnavailable(RAY_MISSING) from None
@@ -167,7 +166,7 @@ def run_pool(worker_cls: type, worker_args: tuple, items: Sequence, workers: int
     item completes (in completion order). An exception raised by the worker's own code (not a
     dead worker) stops the run and is raised here as it was raised there."""
     ray = import_ray()
-    from ray.exceptions import RayActorError, RayTaskError
+    from ray.exceptions import RayActorError, RayTaskError  # deferred: Ray is optional, as in import_ray
 
     actor = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(worker_cls)
     pending = deque(range(len(items)))

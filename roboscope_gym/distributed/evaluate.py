@@ -11,9 +11,6 @@ from __future__ import annotations
 
 from roboscope_gym.distributed import PoolResult, RayOptions, kill_hook, ray_session, run_pool
 
-# the evaluation (numba, the experts) is imported inside the worker's methods: the CLI imports this
-# module, so `roboscope --help` stays light
-
 
 class EvalWorker:
     """A Ray actor's state: one agent, built by `ready` (`run_pool` calls it first), so that an
@@ -27,6 +24,8 @@ class EvalWorker:
         self.agent: tuple | None = None  # (env, act, reset, max_steps) once ready
 
     def ready(self) -> None:
+        # deferred: the evaluation pulls in numba and the experts (~0.6 s) that `roboscope --help`, which imports this
+        # module, does not need
         from roboscope_gym.policies.evaluate import episode_steps, make_agent
 
         if self.agent is None:
@@ -34,7 +33,7 @@ class EvalWorker:
             self.agent = (env, act, reset, episode_steps(env, self.episode_time_s))
 
     def run(self, index: int, seed: int, attempt: int) -> tuple[dict, int]:
-        from roboscope_gym.policies.evaluate import run_episode
+        from roboscope_gym.policies.evaluate import run_episode  # deferred: numba and the experts, as in ready
 
         self.ready()
         assert self.agent is not None
@@ -47,7 +46,7 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
              options: RayOptions | None = None) -> dict:
     """`policies.evaluate.evaluate`'s result for the same arguments, the episodes run on Ray
     workers (`options`: where and how many); `progress()` is called as each episode completes."""
-    from roboscope_gym.policies.evaluate import check_args, summarize
+    from roboscope_gym.policies.evaluate import check_args, summarize  # deferred: as in EvalWorker.ready
 
     options = options or RayOptions()
     task, task_kwargs = check_args(task, episodes, episode_time_s, task_kwargs)

@@ -46,9 +46,6 @@ if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
     from roboscope_gym.teleop.device import InputDevice
 
-# the recorder (MuJoCo, numba), LeRobot and pyarrow are imported inside the functions: the CLI
-# imports this module, so `roboscope --help` stays light
-
 
 def shard_name(index: int) -> str:
     return f"episode_{index:06d}"
@@ -65,7 +62,9 @@ class RecordWorker:
 
     def ready(self) -> None:
         """Build the env and the device, and import what recording needs (LeRobot: seconds)."""
-        import lerobot.datasets.lerobot_dataset  # noqa: F401 (loaded before the first episode is timed)
+        # deferred: LeRobot (~9 s) and the recorder (MuJoCo, numba: ~2 s), loaded in the worker before the first
+        # episode is timed; `roboscope --help`, which imports this module, needs neither
+        import lerobot.datasets.lerobot_dataset  # noqa: F401
 
         from roboscope_gym.recording.session import make_env, open_device
 
@@ -75,7 +74,7 @@ class RecordWorker:
                                    None if self.policy_path is None else Path(self.policy_path))
 
     def run(self, index: int, seed: int, attempt: int) -> dict:
-        from roboscope_gym.recording.session import record_session
+        from roboscope_gym.recording.session import record_session  # deferred: the recorder, as in ready
 
         self.ready()
         assert self.dev is not None
@@ -117,6 +116,7 @@ def _restate_stats(root: Path) -> None:
     """``meta/stats.json`` from the merged episode table's per-episode statistics, as `recover`
     computes it: `aggregate_datasets` aggregates the shards' own files, in which every shard's
     ``index`` and ``episode_index`` start at 0 (its episode table's statistics were re-indexed)."""
+    # deferred: pyarrow and LeRobot (~9 s) that `roboscope --help`, which imports this module, does not need
     import pyarrow as pa
     import pyarrow.parquet as pq
     from lerobot.datasets.compute_stats import aggregate_stats
@@ -132,6 +132,7 @@ def merge_shards(shards: list[Path], root: Path, repo_id: str, staging: Path) ->
     """Merge the finalized shards (one episode each, in episode order) into a new dataset at
     `root` with LeRobot's `aggregate_datasets`, plus our metadata lines; written under `staging`
     and moved to `root` in one rename, so `root` is either absent or complete."""
+    # deferred: pyarrow and LeRobot (~9 s), as in _restate_stats
     import pyarrow.parquet as pq
     from lerobot.datasets.aggregate import aggregate_datasets
 
@@ -162,6 +163,8 @@ def record(cfg, device: str, policy_path: Path | None = None, options: RayOption
     into a new dataset at `cfg.root`, on Ray workers; `on_episode(k, info)` is called as each
     comes back (in completion order; `info` an `EpisodeInfo` with the merged dataset's index).
     Returns `record_session`'s summary (the episodes in order) with a ``ray`` entry."""
+    # deferred: the writer pulls in MuJoCo and numba (~1 s) that `roboscope --help`, which imports this module,
+    # does not need
     from roboscope_gym.dataset.writer import EpisodeInfo, check_destination
 
     options = options or RayOptions()

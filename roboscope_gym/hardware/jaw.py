@@ -146,7 +146,7 @@ def _signed32(value: int) -> int:
 
 def _import_dynamixel_sdk():
     try:
-        import dynamixel_sdk
+        import dynamixel_sdk  # deferred: dynamixel_sdk is optional (the ur extra); only a Dynamixel jaw needs it
     except ImportError as e:
         raise ImportError("the Dynamixel jaw driver needs dynamixel_sdk (ROBOTIS' DynamixelSDK): "
                           f"{INSTALL_HINT}") from e
@@ -155,7 +155,7 @@ def _import_dynamixel_sdk():
 
 def _import_serial():
     try:
-        import serial
+        import serial  # deferred: pyserial is optional (the ur extra); only the Arduino jaw needs it
     except ImportError as e:
         raise ImportError(f"the Arduino jaw driver needs pyserial: {INSTALL_HINT}") from e
     if not hasattr(serial, "Serial"):

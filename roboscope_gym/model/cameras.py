@@ -30,8 +30,6 @@ from roboscope_gym.model.mjcf import (
     STATIC_GROUP,
 )
 
-# OpenCV is imported where the fisheye lens is made and applied: the pinhole cameras need none
-
 #: the twin's cameras (what ``cameras=`` of an environment may name)
 CAMERAS = ("endoscope", "stereo_left", "stereo_right", "overview", "endoscope_fisheye")
 #: cameras inside the box: they see its walls and top plate opaque
@@ -82,6 +80,8 @@ class FisheyeLens:
     that ray; `apply` is one `cv2.remap` (bilinear)."""
 
     def __init__(self, height: int, width: int, fov_deg: float = 160.0, supersample: int = 2):
+        # deferred: OpenCV (~25 ms, and a thread of its own OpenBLAS in every process that loads it) is for the
+        # fisheye lens only: the pinhole cameras of every env need none
         import cv2
 
         if not 0.0 < fov_deg < 180.0:
@@ -121,7 +121,7 @@ class FisheyeLens:
 
     def apply(self, source: np.ndarray) -> np.ndarray:
         """The fisheye image (height x width x 3 uint8) of a source pinhole image."""
-        import cv2
+        import cv2  # deferred: OpenCV, as in __init__ (loaded there already)
 
         map1, map2 = self._maps
         return cv2.remap(source, map1, map2, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)

@@ -33,8 +33,6 @@ from roboscope_gym.config import (
     RoboScopeConfig,
 )
 
-# MuJoCo is imported by `quat_from_matrix` only: the MJCF is written without it
-
 LINK_NAMES = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
 #: UR3 joint torque limits (N m): 56 for the big joints, 12 for the wrists (UR3 data sheet).
 JOINT_TORQUE = (56.0, 56.0, 28.0, 12.0, 12.0, 12.0)
@@ -93,7 +91,7 @@ def rot_z(a: float) -> np.ndarray:
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:
     """(w, x, y, z) of a rotation matrix (MuJoCo's order)."""
-    import mujoco
+    import mujoco  # deferred: MuJoCo (~0.2 s); writing the MJCF (and the kinematics built from it) needs none
 
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())

@@ -17,8 +17,6 @@ import numpy as np
 from roboscope_gym.config import DEFAULT, JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.model import mjcf
 
-# the placement (numba, pinocchio) is imported by `home_qpos` only: building the scene needs neither
-
 
 @dataclass(frozen=True)
 class ArmIndex:
@@ -56,6 +54,7 @@ class ArmIndex:
 def home_qpos(model: mujoco.MjModel, cfg: RoboScopeConfig = DEFAULT, exact: bool = True) -> np.ndarray:
     """qpos with both arms at home (`exact`: refined so the tools pass exactly through their
     ports; else the rounded seeds of the config) and the jaws closed."""
+    # deferred: the placement pulls in Pinocchio and numba (~2 s); building the scene needs neither
     from roboscope_gym.model.placement import home_configuration
 
     q = model.qpos0.copy()

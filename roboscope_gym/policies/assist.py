@@ -51,8 +51,6 @@ from roboscope_gym.teleop.device import InputDevice
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
 
-# OpenCV is imported where the ghost is drawn: the assistance needs none
-
 MODES = ("off", "shared", "haptic", "ghost")
 #: the code a recording stores per frame for each mode (``assist.mode``)
 MODE_CODE = {m: i for i, m in enumerate(MODES)}
@@ -438,6 +436,7 @@ GHOST_RGB = ((255, 170, 40), (200, 120, 255))
 def draw_ghost(image: np.ndarray, env, camera: str, path: np.ndarray) -> np.ndarray:
     """`image` (H x W x 3 uint8, of `camera`) with the forecast `path` ((steps, 2, 3)) drawn on it: a
     line per tool that moves, ending in a ring where the policy's tip will be in `horizon_s`."""
+    # deferred: OpenCV (~25 ms, and a thread of its own OpenBLAS) only draws the ghost; the assistance needs none
     import cv2
 
     out = np.ascontiguousarray(image).copy()

@@ -20,9 +20,6 @@ from roboscope_gym.serialize import write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
 from roboscope_gym.teleop.devices.policy import expert_device, lerobot_policy_device
 
-# the env and the dataset writer (MuJoCo, pinocchio) are imported where a checkpoint is run or its
-# recording read: importing this module stays light
-
 
 def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 0, progress=None,
              task_kwargs: dict | None = None, episode_time_s: float | None = None) -> dict:
@@ -142,6 +139,7 @@ def trained_on(path: Path) -> dict | None:
     lerobot-train's ``train_config.json`` (read as data) names a dataset root that is on disk with
     ``meta/roboscope_episodes.jsonl``: ``{"root", "tasks", "task_kwargs"}`` (the sets of task names
     and of task options, as JSON text, of its episodes); None where there is no such recording."""
+    # deferred: the writer pulls in MuJoCo and Pinocchio (~0.4 s); importing this module stays light
     from roboscope_gym.dataset.writer import read_episode_info
 
     try:
@@ -182,6 +180,7 @@ def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
     rendered); with `task_kwargs` (the task's options), behind a `TimeLimit` at the task's cut-off.
     Where the recording the checkpoint was trained on is on disk, its task and task options must
     be these (`check_trained_on`)."""
+    # deferred: the env pulls in MuJoCo and Pinocchio (~0.4 s), only where a checkpoint is run
     from roboscope_gym.envs.base import RoboScopeEnv
 
     if not (path / "config.json").exists():

@@ -36,9 +36,6 @@ from roboscope_gym.tasks import REGISTRY, make_task, resolve_task_name
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecNormalize
 
-# stable-baselines3, torch, safetensors, the envs (MuJoCo) and matplotlib are imported inside the
-# functions: importing this module (a baseline's spec, `is_saved_baseline`) stays light
-
 ALGOS = ("sac", "ppo")
 WEIGHTS = "policy.safetensors"
 SPEC = "baseline.json"
@@ -93,6 +90,8 @@ def is_goal_env(env_id: str) -> bool:
 def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
     """The env a baseline acts in: the goal env as it is (a Dict with the goal keys, for HER), any
     other with its state observation flattened into one Box (`envs.wrappers.make_flat`)."""
+    # deferred: the envs pull in MuJoCo, Pinocchio and numba (~2 s); importing this module stays light (a
+    # baseline's spec, `is_saved_baseline`, and `wilson` for the assist bench, which `roboscope --help` imports)
     from roboscope_gym.envs.wrappers import make_flat
 
     if is_goal_env(env_id):
@@ -102,16 +101,16 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> gym.Env:
 
 def _policy_class(algo: str, goal: bool):
     if algo == "sac":
-        from stable_baselines3.sac import policies as sac
+        from stable_baselines3.sac import policies as sac  # deferred: stable-baselines3 (with torch ~5 s)
 
         return sac.MultiInputPolicy if goal else sac.MlpPolicy
-    from stable_baselines3.ppo import policies as ppo
+    from stable_baselines3.ppo import policies as ppo  # deferred: stable-baselines3 (with torch ~5 s)
 
     return ppo.MultiInputPolicy if goal else ppo.MlpPolicy
 
 
 def _algo_class(algo: str):
-    from stable_baselines3 import PPO, SAC
+    from stable_baselines3 import PPO, SAC  # deferred: stable-baselines3 (with torch ~5 s)
 
     return {"sac": SAC, "ppo": PPO}[algo]
 
@@ -170,7 +169,7 @@ NORM_EPS, NORM_CLIP = 1e-8, 10.0  # VecNormalize's defaults
 
 
 def _norm_tensors(venv) -> dict:
-    import torch
+    import torch  # deferred: torch (~2 s), only to save a trained policy
 
     rms = venv.obs_rms if isinstance(venv.obs_rms, dict) else {"obs": venv.obs_rms}
     return {f"{OBS_NORM}.{k}.{part}": torch.as_tensor(np.asarray(getattr(r, part)), dtype=torch.float64)
@@ -217,7 +216,7 @@ class LoadedPolicy:
     def tool_ids(self) -> tuple[int, ...]:
         """The tools this policy commands (0 left, 1 right), in its action's order."""
         if self._tools is None:
-            from roboscope_gym.envs.base import resolve_tools
+            from roboscope_gym.envs.base import resolve_tools  # deferred: the envs (~2 s), as in make_env
 
             kw = self.spec["env_kwargs"]
             task = make_task(resolve_task_name(self.spec["env_id"]), **kw.get("task_kwargs", {}))
@@ -227,7 +226,7 @@ class LoadedPolicy:
     def observe(self, env) -> Any:
         """The observation this policy was trained on, computed from `env` (unwrapped, a
         `RoboScopeEnv` of the same task with any options: the trainee's env)."""
-        from roboscope_gym.envs.goal import goal_observation
+        from roboscope_gym.envs.goal import goal_observation  # deferred: the envs (~2 s), as in make_env
 
         kw = self.spec["env_kwargs"]
         agent = env.agent_pos_for(self.tool_ids, bool(kw.get("velocities", False)))
@@ -242,7 +241,7 @@ class LoadedPolicy:
     def command(self, env) -> np.ndarray:
         """The policy's shared 10-number command for the state of `env` (unwrapped, the same task):
         its action for its own tools, zeros for a tool it does not command."""
-        from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
+        from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF  # deferred: numba's kernels (~1 s), as in make_env
 
         a = np.asarray(self.act(self.observe(env)), dtype=float)
         full = np.zeros(ACTION_DIM)
@@ -254,7 +253,7 @@ class LoadedPolicy:
 def load_policy(path: Path | str) -> LoadedPolicy:
     """The policy saved by `train` in folder `path` (``baseline.json`` + ``policy.safetensors``),
     rebuilt from its architecture; its weights are tensors only (no pickle is loaded)."""
-    from safetensors.torch import load_file
+    from safetensors.torch import load_file  # deferred: safetensors.torch imports torch (~2 s)
 
     path = Path(path)
     spec_file, weights = path / SPEC, path / WEIGHTS
@@ -294,6 +293,7 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     `eval_episodes` (default its own) seeded episodes, save it, and return its record (what
     ``baseline.json`` holds). The learning curve is a deterministic evaluation over
     `curve_episodes` fixed seeds every `eval_every` steps (and at the start and the end)."""
+    # deferred: torch, safetensors.torch and stable-baselines3 (~5 s in all); importing this module stays light
     import torch
     from safetensors.torch import save_file
     from stable_baselines3.common.callbacks import BaseCallback
@@ -311,13 +311,13 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     env = make_vec_env(lambda: make_env(b.env_id, b.env_kwargs), n_envs=b.n_envs, seed=b.seed)
     normalizer: VecNormalize | None = None
     if b.normalize:
-        from stable_baselines3.common.vec_env import VecNormalize
+        from stable_baselines3.common.vec_env import VecNormalize  # deferred: with stable-baselines3 above
 
         env = normalizer = VecNormalize(env, norm_obs=True, norm_reward=False, clip_obs=NORM_CLIP, epsilon=NORM_EPS,
                                         gamma=float(b.algo_kwargs.get("gamma", 0.99)))
     kwargs = dict(b.algo_kwargs)
     if b.her:
-        from stable_baselines3 import HerReplayBuffer
+        from stable_baselines3 import HerReplayBuffer  # deferred: with stable-baselines3 above
 
         kwargs.setdefault("replay_buffer_class", HerReplayBuffer)
         kwargs.setdefault("replay_buffer_kwargs", {"n_sampled_goal": 4, "goal_selection_strategy": "future"})
@@ -417,10 +417,11 @@ CURVE_METRICS = {"tracking_rmse_m": ("mean path RMSE (mm)", 0.0015)}
 
 def plot_curve(curve: list[dict], path: Path, title: str, goal: str = "", metric: str | None = None) -> None:
     """The learning curve as a PNG: success rate (and the mean return) against training steps."""
+    # deferred: matplotlib (~0.8 s with pyplot) only draws the figure
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
     steps = [p["steps"] for p in curve]
     fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=110)

@@ -32,9 +32,6 @@ from roboscope_gym.teleop.devices.keyboard import KEY_HELP, TABLE_I
 if TYPE_CHECKING:
     import uvicorn
 
-# LeRobot, uvicorn, the web app (FastAPI) and the recorder (pinocchio) are imported inside the methods
-# that use them: importing this module stays light
-
 log = logging.getLogger("roboscope.remote")
 
 
@@ -43,6 +40,8 @@ class RemoteConsole:
     `run()` serves in this thread until Ctrl-C (the CLI). `urls` has each role's address."""
 
     def __init__(self, cfg: ServeConfig, env=None):
+        # deferred: the writer and the recorder pull in Pinocchio and SciPy (~2 s); importing this module
+        # stays light
         from roboscope_gym.dataset.writer import check_destination, require_dataset
         from roboscope_gym.recording.session import SessionConfig, make_env
 
@@ -60,7 +59,7 @@ class RemoteConsole:
             resume=cfg.resume, task_kwargs=cfg.task_kwargs, backend=cfg.backend, rig=cfg.rig, mode="remote",
             wait_for_start=True, scorecard_s=cfg.scorecard_s, recovery=cfg.recovery)
         self.env = env if env is not None else make_env(self.session_cfg)
-        # LeRobot's writer imports torch and more (many seconds): here, before the URLs are printed,
+        # deferred: LeRobot's writer imports torch and more (~9 s): here, before the URLs are printed,
         # not in the session's thread while a trainee waits at the page
         import lerobot.configs.video
         import lerobot.datasets.lerobot_dataset  # noqa: F401 (imported to be loaded: see above)
@@ -89,12 +88,12 @@ class RemoteConsole:
     # --- the parts -----------------------------------------------------------------------------
 
     def _app(self):
-        from roboscope_gym.remote.app import create_app
+        from roboscope_gym.remote.app import create_app  # deferred: the web app pulls in FastAPI (~0.5 s)
 
         return create_app(self.hub)
 
     def _server_config(self):
-        import uvicorn
+        import uvicorn  # deferred: uvicorn (~70 ms), only once the console serves
 
         return uvicorn.Config(
             self._app(), ws="websockets-sansio", ws_max_size=4 * P.MAX_MESSAGE_BYTES, ws_ping_interval=5.0,
@@ -117,7 +116,7 @@ class RemoteConsole:
         t.start()
 
     def _session(self) -> None:
-        from roboscope_gym.recording.session import record_session
+        from roboscope_gym.recording.session import record_session  # deferred: the recorder, as in __init__
 
         hub = self.hub
         hub.from_thread(hub.set_session, "running", f"recording into {self.cfg.root}")
@@ -153,7 +152,7 @@ class RemoteConsole:
     # --- running -------------------------------------------------------------------------------
 
     def _serve_forever(self) -> None:
-        import uvicorn
+        import uvicorn  # deferred: uvicorn (~70 ms), as in _server_config
 
         config = self._server_config()
         self._server = server = uvicorn.Server(config)

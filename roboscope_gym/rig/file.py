@@ -40,9 +40,6 @@ import numpy as np
 
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 
-# tomlkit (to update the file in place) and the jaw drivers' checks (numba) are imported inside the
-# functions: the CLI imports this module, so `roboscope --help` stays light
-
 #: ur_rtde's servoJ ranges (its header's UR_SERVO_LOOKAHEAD_TIME_MIN/MAX, UR_SERVO_GAIN_MIN/MAX)
 LOOKAHEAD_RANGE = (0.03, 0.2)
 GAIN_RANGE = (100.0, 2000.0)
@@ -167,7 +164,7 @@ class Rig:
         """Write `changes` ({"arms.left": {"tcp": [...]}, ...}) into this rig's file, keeping its
         comments and layout (tomlkit), the previous file as ``<name>.bak``, atomically; the new
         file is validated before it replaces the old one. Returns the rig loaded from it."""
-        import tomlkit
+        import tomlkit  # deferred: tomlkit (~40 ms), only to update the file; `roboscope --help` imports this module
 
         if self.path is None:
             raise RigError("this rig was not loaded from a file: nothing to update")
@@ -312,7 +309,9 @@ def parse_rig(raw: dict, path: Path | None = None) -> Rig:
 def _jaws(raw: dict, path) -> dict[str, dict]:
     if not isinstance(raw, dict):
         raise _err(path, "jaws", f"must be the tables [jaws.left] and [jaws.right], got {raw!r}")
-    from roboscope_gym.hardware.jaw import validate_jaw_spec  # imports no hardware library
+    # deferred: the jaw drivers' module pulls in the stand-ins, numba and SciPy (~0.7 s) that `roboscope --help`, which
+    # imports this module, does not need (it imports no hardware library itself)
+    from roboscope_gym.hardware.jaw import validate_jaw_spec
 
     _unknown(raw, ARM_NAMES, "jaws", path)
     out = {}

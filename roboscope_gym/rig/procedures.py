@@ -42,10 +42,6 @@ from roboscope_gym.rig.calibration import (
 )
 from roboscope_gym.rig.file import TCP_OFF_AXIS_TOL, UR3_PAYLOAD_MAX, Rig
 
-# the twin and the kinematics (MuJoCo, pinocchio, numba) and ur_rtde (the ur extra) are imported
-# inside the functions: the CLI imports this module, so `roboscope --help` stays light, and without
-# ur_rtde a real arm is a clear error
-
 #: refusal thresholds (the CLI's defaults)
 TCP_MAX_RESIDUAL = 0.001  # m, the largest touch's distance from the fitted point
 #: rad (see `TcpResult.condition`): the touches' orientations must differ by about this much in
@@ -200,6 +196,7 @@ def connect_ur(ip: str, arm: str) -> UrRigArm:
     """The ur_rtde interfaces to the arm at `ip`, wrapped: a `RigArmError` that says what to do when
     ur_rtde is missing or the arm does not answer."""
     try:
+        # deferred: ur_rtde is optional (the ur extra); only the real arms need it
         import rtde_control
         import rtde_receive
     except ImportError:
@@ -251,6 +248,7 @@ class SimNoise:
 def tool_payload(cfg: RoboScopeConfig = DEFAULT, arm: str = "left", model=None) -> tuple[float, np.ndarray]:
     """The twin's forceps as a payload: the mass of the tool's bodies (housing, shaft, jaws closed)
     and their centre of mass in the flange frame, from the MuJoCo model."""
+    # deferred: MuJoCo (~0.2 s) that `roboscope --help`, which imports this module, does not need
     import mujoco
 
     from roboscope_gym.model.scene import build_model
@@ -274,6 +272,8 @@ class SimRigArm:
 
     def __init__(self, arm: str = "left", cfg: RoboScopeConfig = DEFAULT, true_tcp=None, true_payload=None,
                  noise: SimNoise | None = None, seed: int = 0, operator: dict | None = None):
+        # deferred: the kinematics and the twin pull in Pinocchio, numba and MuJoCo (~2 s) that `roboscope --help`,
+        # which imports this module, does not need
         from roboscope_gym.model.kinematics import ArmKinematics, solve_pose
         from roboscope_gym.model.placement import home_tip, tool_flange_pose
         from roboscope_gym.model.twin import Twin
@@ -423,7 +423,7 @@ class SimOperator:
         return self._azimuth0 + k * math.pi / 2 + ring * math.pi / 4 / (1 + ring // 2) + shift
 
     def _solve(self, R: np.ndarray, p: np.ndarray) -> bool:
-        from roboscope_gym.model.kinematics import solve_pose
+        from roboscope_gym.model.kinematics import solve_pose  # deferred: Pinocchio and numba, as in SimRigArm
 
         home = np.array(self.arm.cfg.mount(self.arm.name).home)
         seeds = [self.arm.q, home] + [home + self.rng.normal(0.0, 0.5, 6) for _ in range(3)]
@@ -435,7 +435,7 @@ class SimOperator:
         return False
 
     def _tip_at(self, target: np.ndarray, index: int, tilt, roll) -> None:
-        from roboscope_gym.model.kinematics import tool_axis_rotation
+        from roboscope_gym.model.kinematics import tool_axis_rotation  # deferred: Pinocchio and numba, as in SimRigArm
 
         noisy = target + self.rng.normal(0.0, self.arm.noise.touch, 3)
         for attempt in range(40):
@@ -453,7 +453,7 @@ class SimOperator:
                                "the point or the rig's arm base is out of the arm's reach")
 
     def _orient(self, index: int) -> None:
-        from roboscope_gym.model.kinematics import tool_axis_rotation
+        from roboscope_gym.model.kinematics import tool_axis_rotation  # deferred: Pinocchio and numba, as in SimRigArm
 
         base = np.asarray(self.arm.cfg.mount(self.arm.name).base_pos, dtype=float)
         p = base + 0.75 * (self.port - base)

@@ -34,8 +34,6 @@ from roboscope_gym.display import display_available
 from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.teleop.device import DeviceUnavailable
 
-# pygame is imported where the window opens: importing this module stays light
-
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 WHITE, YELLOW, ORANGE, RED, GREY = (235, 235, 235), (255, 210, 60), (255, 150, 40), (255, 90, 80), (160, 160, 160)
@@ -211,7 +209,7 @@ class OnsiteWindow:
         global _open_windows
         if self.surface is not None:
             return
-        import pygame
+        import pygame  # deferred: pygame (~0.5 s), where the window opens: importing this module stays light
 
         self._pg = pygame
         try:

@@ -39,8 +39,6 @@ from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, DeviceUnavailable, InputDevice, ToolView
 from roboscope_gym.teleop.device import dead_zone as rescale  # the parameters below are called dead_zone
 
-# pygame is imported where the gamepad is opened: the other devices need none
-
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 
@@ -141,7 +139,7 @@ class GamepadDevice(InputDevice):
         self._sample_time = 0.0
 
     def open(self) -> None:
-        import pygame
+        import pygame  # deferred: pygame (~0.5 s), where the gamepad is opened: the other devices need none
 
         self._pg = pygame
         if not pygame.display.get_init():

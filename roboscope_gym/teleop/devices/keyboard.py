@@ -46,9 +46,6 @@ from roboscope_gym.config import DEFAULT, TeleopConfig
 from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, DeviceUnavailable, InputDevice, ToolView
 
-# pygame and the on-site window are imported where the window's keyboard opens, termios and tty
-# (POSIX only) where the terminal's does: each keyboard needs only its own
-
 #: Table I: (movement, (left +, left -), (right +, right -)); the + key of each pair first
 TABLE_I: tuple[tuple[str, tuple[str, str], tuple[str, str]], ...] = (
     ("in / out", ("w", "s"), ("i", "k")),
@@ -178,7 +175,7 @@ class KeyboardState:
 
 def pygame_key_names() -> dict[int, str]:
     """pygame key code -> the key names above (letters of Table I, Ctrl / Alt, arrows, Esc)."""
-    import pygame
+    import pygame  # deferred: pygame (~0.5 s), for the window's keyboard only: the terminal's needs none
 
     names = {getattr(pygame, f"K_{k}"): k for k in MOTION_KEYS}
     names.update(
@@ -217,6 +214,7 @@ class PygameKeyboard(InputDevice):
         self._opened = False
 
     def open(self) -> None:
+        # deferred: the on-site window (with pygame ~0.5 s), for the window's keyboard only: the terminal's needs none
         from roboscope_gym.teleop.window import DisplayUnavailable, OnsiteWindow, claim_events
 
         if self.window is None:
@@ -232,7 +230,7 @@ class PygameKeyboard(InputDevice):
                 f"the keyboard reads keys from a pygame window, and none can be opened: {e}. "
                 "On a machine with no display use `--device terminal` (keys typed in the terminal)."
             ) from None
-        import pygame
+        import pygame  # deferred: pygame, as in pygame_key_names
 
         self._pygame = pygame
         self._names = pygame_key_names()
@@ -276,7 +274,7 @@ class PygameKeyboard(InputDevice):
 
     def close(self) -> None:
         if self._opened:
-            from roboscope_gym.teleop.window import release_events
+            from roboscope_gym.teleop.window import release_events  # deferred: the on-site window, as in open
 
             release_events()  # windows read the events again
         if self._owns_window and self.window is not None:
@@ -419,6 +417,7 @@ class TerminalKeyboard(InputDevice):
                 "(a pygame window) where there is a display."
             )
         try:
+            # deferred: POSIX only (no termios on Windows), for the terminal's keyboard only
             import termios
             import tty
         except ImportError:

@@ -19,8 +19,6 @@ from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.tasks import make_expert
 from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView
 
-# torch and LeRobot are imported where a trained policy is loaded: the scripted expert needs neither
-
 
 class PolicyDevice(InputDevice):
     """`policy(obs) -> action` (10 numbers in [-1, 1]) as an input device."""
@@ -74,6 +72,7 @@ def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     are not safetensors (a checkpoint must not run code). Observations go through LeRobot's own
     `preprocess_observation` and the checkpoint's pre- and post-processors, as `lerobot-eval`
     does; the task string is the env's instruction."""
+    # deferred: torch and LeRobot (~9 s), where a trained policy is loaded: the scripted expert needs neither
     import torch
     from lerobot.envs.utils import preprocess_observation
 

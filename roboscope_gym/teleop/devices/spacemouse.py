@@ -31,9 +31,6 @@ from roboscope_gym.config import ARM_NAMES, DEFAULT, TeleopConfig
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF
 from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView, dead_zone
 
-# pyspacemouse (the spacemouse extra) is imported where the device is opened: the other devices need
-# none, and without it this one is a clear error
-
 MISSING_MESSAGE = (
     "the 3Dconnexion SpaceMouse needs `pip install roboscope-gym[spacemouse]` (pyspacemouse) and the "
     "hidapi library (Debian/Ubuntu: `apt install libhidapi-dev`); the keyboard works without it"
@@ -76,6 +73,7 @@ class SpaceMouseDevice(InputDevice):
 
     def open(self) -> None:
         try:
+            # deferred: pyspacemouse is optional (the spacemouse extra): without it this device is a clear error
             import pyspacemouse
         except Exception as e:  # noqa: BLE001 - ImportError, or easyhid failing to load hidapi (OSError, AttributeError)
             raise DeviceUnavailable(f"{MISSING_MESSAGE} ({type(e).__name__}: {e})") from None

@@ -61,9 +61,6 @@ from roboscope_gym.kernels import wrap
 from roboscope_gym.rcm.action import ACTION_DIM, TOOL_DOF, tip_basis
 from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView
 
-# pyOpenHaptics (the touch extra) is imported where the device is opened: the other devices need
-# none, and without it this one is a clear error
-
 #: box frame from the Touch's device frame (see the module docstring)
 R_BOX_FROM_DEVICE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 #: OpenHaptics constants (hd_define.py)
@@ -187,10 +184,12 @@ class TouchTool:
 def _import_openhaptics():
     """(hd module, schedule function) from pyOpenHaptics, or DeviceUnavailable."""
     try:
+        # deferred: pyOpenHaptics is optional (the touch extra): without it this device is a clear error
         from pyOpenHaptics import hd
     except (ImportError, OSError, AttributeError, NameError) as e:  # OSError: libHD.so not found
         raise DeviceUnavailable(f"{MISSING_MESSAGE} ({type(e).__name__}: {e})") from None
     try:
+        # deferred: as above (hd_callback loads libHD.so by name)
         from pyOpenHaptics.hd_callback import hdAsyncSheduler as schedule
     except (ImportError, OSError, AttributeError) as e:
         lib = getattr(hd, "_lib_hd", None)  # hd_callback loads libHD.so by name, even on Windows

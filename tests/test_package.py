@@ -1,11 +1,14 @@
 """The package as a user installs it: one importable name, registration on import, no import circle."""
 
 import ast
+import io
 import os
+import re
 import shutil
 import subprocess
 import sys
 import sysconfig
+import tokenize
 from pathlib import Path
 
 import gymnasium as gym
@@ -145,6 +148,62 @@ def test_every_import_runs_down_the_layers():
     assert not circles, f"rooms of one layer importing each other: {circles}"
 
 
+#: a comment that is only a linter's or type checker's pragma gives no reason
+_PRAGMA = re.compile(r"#\s*(noqa(:\s*[A-Z0-9, ]+)?|type:\s*ignore(\[[^\]]*\])?|pragma:[^#]*)\s*$")
+
+
+def _unexplained_function_imports(path: Path) -> list[int]:
+    """The lines of the imports inside a function of `path` that say nothing about why: no comment
+    on the import's own line(s), and none on the line directly above it or above the group it
+    belongs to (consecutive import statements of one block, blank lines between them allowed, share
+    the comment above the first of them; a comment line between two imports starts a new group). A
+    comment that is only a pragma (noqa, type: ignore) says nothing."""
+    source = path.read_text()
+    lines = source.splitlines()
+    commented = {t.start[0] for t in tokenize.generate_tokens(io.StringIO(source).readline)
+                 if t.type == tokenize.COMMENT and not _PRAGMA.fullmatch(t.string)}
+    out = []
+    for fn in ast.walk(ast.parse(source)):
+        if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        for node in ast.walk(fn):  # every block of statements in it: if, for, with, try, nested defs
+            for field in ("body", "orelse", "finalbody"):
+                block = getattr(node, field, None)
+                if not isinstance(block, list):
+                    continue
+                group_said = False  # whether a comment stands above the current group of imports
+                previous = None
+                for stmt in block:
+                    if not isinstance(stmt, ast.Import | ast.ImportFrom):
+                        previous = None
+                        continue
+                    above = stmt.lineno - 1
+                    if above in commented and lines[above - 1].lstrip().startswith("#"):
+                        group_said = True
+                    elif previous is None:
+                        group_said = False
+                    own = any(k in commented for k in range(stmt.lineno, (stmt.end_lineno or stmt.lineno) + 1))
+                    if not (group_said or own):
+                        out.append(stmt.lineno)
+                    previous = stmt
+    return sorted(set(out))
+
+
+def test_every_deferred_import_says_why():
+    """An import inside a function (outside the command line, whose commands import their libraries
+    when they run: tests/cli/test_cli.py) defers a heavy or optional library on purpose and says so
+    in a comment; an import that defers nothing belongs at the top of its file."""
+    pkg = ROOT / "roboscope_gym"
+    bare = []
+    for p in sorted(pkg.rglob("*.py")):
+        if _room(".".join(p.relative_to(ROOT).with_suffix("").parts)) == "cli":
+            continue
+        bare += [f"{p.relative_to(ROOT)}:{k}: {p.read_text().splitlines()[k - 1].strip()}"
+                 for k in _unexplained_function_imports(p)]
+    assert not bare, (f"{len(bare)} imports inside functions say nothing about why (move each to the top of its "
+                      "file, or say on its line or the line above what deferring it saves):\n" + "\n".join(bare))
+
+
 _INSTALLED = """
 import importlib.util, sys
 import gymnasium as gym
@@ -202,8 +261,6 @@ def test_the_wheel_installs_and_every_env_runs_without_the_source_tree(tmp_path)
 def test_the_repository_cites_no_file_outside_itself():
     """A user who clones the repository has only the repository: code, docs and README point
     into docs/ (or cite the paper by title and authors), never at a workspace beside it."""
-    import re
-
     tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True)
     if tracked.returncode != 0:
         pytest.fail(f"git ls-files failed in {ROOT}: {tracked.stderr}")

@@ -1,6 +1,7 @@
 """The `roboscope` command line: `app`, made of one module per command group.
 
     options.py    the options several commands take, each defined once, and their checks
+    demo.py       roboscope demo (the whole loop, for a newcomer)
     evaluate.py   roboscope eval
     record.py     roboscope record / replay / recover (and what they print at the terminal)
     serve.py      roboscope serve (the remote console)
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import typer
 
-from roboscope_gym.cli import bench, evaluate, model, record, report, rig, score, serve
+from roboscope_gym.cli import bench, demo, evaluate, model, record, report, rig, score, serve
 
 app = typer.Typer(
     help="roboscope-gym: RCM control, safety guard and MuJoCo digital twin of the RoboScope trainer "
@@ -26,6 +27,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_show_locals=False,
 )
+app.command("demo")(demo.demo_cmd)
 app.command("eval")(evaluate.eval_cmd)
 app.command("record")(record.record_cmd)
 app.command("serve")(serve.serve_cmd)

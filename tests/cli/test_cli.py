@@ -37,9 +37,10 @@ def _param(command: tuple[str, ...], option: str):
 
 def test_every_command_group_is_there():
     top = typer.main.get_command(app).commands
-    assert list(top) == ["eval", "record", "serve", "replay", "recover", "report", "bench", "model", "score", "rig"]
+    assert list(top) == ["demo", "eval", "record", "serve", "replay", "recover", "report", "bench", "model", "score",
+                         "rig"]
     assert ("bench", "hashes") in COMMANDS and ("rig", "payload") in COMMANDS and ("score", "generate") in COMMANDS
-    assert len(COMMANDS) == 29  # 6 top-level commands, bench 11, model 3, score 4, rig 5
+    assert len(COMMANDS) == 30  # 7 top-level commands, bench 11, model 3, score 4, rig 5
 
 
 def test_help_loads_no_heavy_module():
@@ -166,3 +167,24 @@ def test_the_window_shows_a_loading_frame_before_the_scene_is_built(tmp_path, mo
                                  "--episodes", "1", "--episode-time", "0.2", "--fast", "--root", str(tmp_path / "ds")])
     assert r.exit_code == 0, r.output
     assert order == [("message", "trajectory_tracking: loading"), ("env", "trajectory_tracking")]
+
+
+def test_demo_records_scores_and_writes_the_report_and_the_video(tmp_path):
+    """`roboscope demo`: a newcomer's whole loop; every file it names is there and readable."""
+    import json
+
+    import av
+    from typer.testing import CliRunner
+
+    out = tmp_path / "demo"
+    r = CliRunner().invoke(app, ["demo", "--task", "trajectory_tracking", "--episode-time", "1", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    info = json.loads((out / "dataset" / "meta" / "info.json").read_text())
+    assert info["total_episodes"] == 1 and info["total_frames"] == 25
+    assert "expert" in (out / "report.html").read_text()
+    with av.open(str(out / "trajectory_tracking.mp4")) as v:
+        assert sum(1 for _ in v.decode(video=0)) == 25
+    for said in ("the dataset", "the report", "the video", "roboscope bench rcm"):  # where each went, and what next
+        assert said in r.output, r.output
+    again = CliRunner().invoke(app, ["demo", "--out", str(out)])  # nothing overwritten
+    assert again.exit_code != 0 and "already exists" in again.output

@@ -12,8 +12,14 @@ The assessment reads what a task adds to the generic skill metrics (`assessment.
 - `events`: each task event kind the task reports (`Task.emit`) and the metric that counts it
   (a `TaskMetric`: its unit, what it measures, whether lower is better, its source);
 - `penalties`: seconds per unit of a metric in the FLS-style raw score, with the words the
-  report uses for each (`penalty_words`), and the errors that fail a proficiency attempt
-  whatever the time (`fail_on`, `fail_words`);
+  report uses for each (`penalty_words`), the errors that fail a proficiency attempt whatever the
+  time (`fail_on`, `fail_words`), and what to do about each (`advice`);
+- `outcome` (``"module:function"``; every task of this package declares it):
+  ``outcome(task_metrics, task_kwargs, success)`` -> an `Outcome`: the task's own result in its
+  own words ("targets 1 of 4", "transfers 9 of 12"), how much of the task was done (0..1), and
+  what success still lacked; the scorecard's first line and the report's completion column;
+- `tolerances`: {metric: `Tolerance`} where the task's own reason overrides the generic tolerance
+  of a metric's kind (`assessment.findings.TOLERANCES`) around the expert reference;
 - hooks (``"module:function"``, each optional): `extra_penalties(metrics, task_metrics)` ->
   {cause: s} for penalties that are not a count times seconds; `scorecard_lines(metrics)` ->
   [(text, level)] for the trainee's card (level "ok", "warn" or "fail"); `report_section(attempts)`
@@ -26,6 +32,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,6 +84,52 @@ class ReportSection:
     rows: list[tuple[Any, ...]]
 
 
+@dataclass(frozen=True)
+class Outcome:
+    """What an `outcome` hook says of one attempt: the task's own result in words ("targets 1 of
+    4"), the fraction of the task done (0..1: the report's completion), what success still lacked
+    ("" when it succeeded, or when the text says it all: "the floor force peaked at 2.6 N, over the
+    2 N limit"), and the metrics the line already reports (the findings do not repeat them)."""
+
+    text: str
+    fraction: float
+    missing: str = ""
+    covers: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if not isinstance(self.text, str) or not self.text:
+            raise ValueError(f"an Outcome's text is the result in words (e.g. 'targets 1 of 4'), got {self.text!r}")
+        f = float(self.fraction)
+        if not 0.0 <= f <= 1.0:
+            raise ValueError(f"an Outcome's fraction is the share of the task done, 0 to 1; got {self.fraction!r}")
+        object.__setattr__(self, "fraction", f)
+        object.__setattr__(self, "covers", tuple(self.covers))
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How far beyond the expert reference's episodes a metric may lie and still count as theirs
+    ("in the band"): the larger of `absolute` (in the metric's unit) and `relative` (a fraction of
+    the value's size), with the reason for it in words. The band judged against is the reference
+    episodes' 10th-90th percentiles widened by this on each side (`assessment.findings.judged_band`)."""
+
+    absolute: float
+    relative: float = 0.0
+    reason: str = ""
+
+    def __post_init__(self):
+        for name in ("absolute", "relative"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"a Tolerance's {name} must be a number >= 0, got {v!r}")
+        if not self.reason:
+            raise ValueError("a Tolerance says why it is what it is: give its reason")
+
+    def around(self, value: float) -> float:
+        """The tolerance at `value` (the metric's unit): the larger of the absolute and the relative one."""
+        return max(float(self.absolute), float(self.relative) * abs(float(value)))
+
+
 def _frozen(mapping: Mapping | None) -> Mapping:
     return MappingProxyType(dict(mapping or {}))
 
@@ -101,8 +154,17 @@ class TaskSpec:
     penalty_words: Mapping[str, str] = field(default_factory=dict)
     fail_on: tuple[str, ...] = ()
     fail_words: Mapping[str, str] = field(default_factory=dict)
+    #: a penalty cause, failing error or metric of the task -> what to do about it, in a few words
+    #: (the scorecard's and the report's findings: "close the jaws around the object")
+    advice: Mapping[str, str] = field(default_factory=dict)
     #: FLS's figures by hand, for context: (cut-off s, proficiency s), where FLS has the task
     fls_hand: tuple[float, float] | None = None
+    #: the attempt's own result in words, "module:function" (see the module docstring); None only for a
+    #: task from outside the package that declares none (the card then says finished or not)
+    outcome: str | None = None
+    #: metric (a name as `episode_metrics` gives it, with or without ``.left``/``.right``) -> its
+    #: `Tolerance` around the reference, where the task has its own reason
+    tolerances: Mapping[str, Tolerance] = field(default_factory=dict)
     extra_penalties: str | None = None
     scorecard_lines: str | None = None
     report_section: str | None = None
@@ -114,7 +176,7 @@ class TaskSpec:
     versions: tuple[tuple[str, str, str], ...] = ()
 
     def __post_init__(self):
-        for name in ("events", "penalties", "penalty_words", "fail_words"):
+        for name in ("events", "penalties", "penalty_words", "fail_words", "advice", "tolerances"):
             object.__setattr__(self, name, _frozen(getattr(self, name)))
         check_spec(self)
 
@@ -151,7 +213,7 @@ def check_spec(spec: TaskSpec) -> None:
     if not (ns and env and version.isdigit()):
         raise ValueError(f"{where}: gym_id {spec.gym_id!r} must be 'Namespace/Name-vN' "
                          "(e.g. 'RoboScope/NeedlePass-v0')")
-    for attr in ("task", "expert", "extra_penalties", "scorecard_lines", "report_section"):
+    for attr in ("task", "expert", "outcome", "extra_penalties", "scorecard_lines", "report_section"):
         ref = getattr(spec, attr)
         if ref is not None and (not isinstance(ref, str) or ref.count(":") != 1 or not all(ref.partition(":")[::2])):
             raise ValueError(f"{where}: {attr} must be 'package.module:name', got {ref!r}")
@@ -160,6 +222,9 @@ def check_spec(spec: TaskSpec) -> None:
     names = [m.name for m in spec.events.values()]
     if len(set(names)) != len(names):
         raise ValueError(f"{where}: two event kinds are counted by one metric: {names}")
+    for metric, tol in spec.tolerances.items():
+        if not isinstance(tol, Tolerance):
+            raise ValueError(f"{where}: tolerance {metric!r} must be a roboscope_gym.tasks.spec.Tolerance, got {tol!r}")
     for metric, seconds in spec.penalties.items():
         if not (isinstance(seconds, int | float) and seconds >= 0):
             raise ValueError(f"{where}: penalty {metric!r} must be seconds >= 0, got {seconds!r}")

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
-from roboscope_gym.tasks.spec import AttemptFacts, ReportSection
+from roboscope_gym.tasks.spec import AttemptFacts, Outcome, ReportSection
 
 #: penalty seconds times the fraction of contact samples outside the band (ours: docs/assessment.md)
 BAND_DEVIATION_S = 100.0
+#: success's two shares (the task's `success`: coverage >= 95 % with 90 % of the contact in the band)
+COVERAGE_NEEDED, IN_BAND_NEEDED = 0.95, 0.9
 
 
 def extra_penalties(metrics: Mapping[str, float], task_metrics: Mapping[str, float]) -> dict[str, float]:
@@ -35,3 +38,17 @@ def report_section(attempts: Sequence[AttemptFacts]) -> ReportSection:
     return ReportSection(
         title="The trace", note="Success needs 95 % of the circle covered with 90 % of the contact in the 2 mm band.",
         columns=("attempt", "circle covered", "contact in the band", "band exits", "RMS off the line (mm)"), rows=rows)
+
+
+def outcome(task_metrics: Mapping[str, float], task_kwargs: Mapping[str, Any], success: bool) -> Outcome:
+    """"circle traced 80 % (95 % needed), contact in the band 93 % (90 % needed)"."""
+    cover = float(task_metrics.get("coverage", 0.0))
+    band = float(task_metrics.get("in_band_fraction", 0.0))
+    text = (f"circle traced {_pct(cover)} ({_pct(COVERAGE_NEEDED)} needed), contact in the band {_pct(band)} "
+            f"({_pct(IN_BAND_NEEDED)} needed)")
+    missing = ""
+    if not success:
+        missing = " and ".join(w for w, short in (("the circle not traced far enough", cover < COVERAGE_NEEDED),
+                                                  ("too much contact outside the band", band < IN_BAND_NEEDED))
+                               if short) or "not finished"
+    return Outcome(text=text, fraction=min(1.0, max(0.0, cover / COVERAGE_NEEDED)), missing=missing)

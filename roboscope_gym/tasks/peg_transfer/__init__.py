@@ -2,13 +2,14 @@
 `task.PegTransfer`, its scripted expert `expert.PegTransferExpert`; `SPEC` registers it
 (`roboscope_gym.tasks.spec`)."""
 
-from roboscope_gym.tasks.spec import TaskMetric, TaskSpec
+from roboscope_gym.tasks.spec import TaskMetric, TaskSpec, Tolerance
 
 SPEC = TaskSpec(
     name="peg_transfer",
     gym_id="RoboScope/PegTransfer-v1",
     task="roboscope_gym.tasks.peg_transfer.task:PegTransfer",
     expert="roboscope_gym.tasks.peg_transfer.expert:PegTransferExpert",
+    outcome="roboscope_gym.tasks.peg_transfer.assessment:outcome",
     events={
         "drop": TaskMetric("drops", "-", "objects dropped (not on a peg)", source="FLS-guide"),
         "drop_outside_view": TaskMetric("drops_outside_view", "-", "drops outside the endoscope's view (an FLS error)",
@@ -20,7 +21,13 @@ SPEC = TaskSpec(
     penalties={"drops": 10.0, "drops_outside_view": 30.0, "failed_grasps": 2.0},
     penalty_words={"drops": "drops", "drops_outside_view": "drops outside the view", "failed_grasps": "failed grasps"},
     fail_on=("drops_outside_view",),
+    # a drop is an error FLS counts one by one: no leeway around the reference's none (ours)
+    tolerances={"drops": Tolerance(0.0, reason="every drop is an error FLS counts"),
+                "drops_outside_view": Tolerance(0.0, reason="a drop outside the view fails the attempt (FLS)")},
     fail_words={"drops_outside_view": "drop outside the view"},
+    advice={"drops": "hold the object closed until it is on its peg",
+            "drops_outside_view": "keep the object in the endoscope's view",
+            "failed_grasps": "close the jaws around the object"},
     fls_hand=(300.0, 48.0),
     scorecard_lines="roboscope_gym.tasks.peg_transfer.assessment:scorecard_lines",
     report_section="roboscope_gym.tasks.peg_transfer.assessment:report_section",

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
-from roboscope_gym.tasks.spec import AttemptFacts, ReportSection
+from roboscope_gym.tasks.spec import AttemptFacts, Outcome, ReportSection
 
 
 def scorecard_lines(metrics: Mapping[str, float]) -> list[tuple[str, str]]:
@@ -29,3 +30,16 @@ def report_section(attempts: Sequence[AttemptFacts]) -> ReportSection:
     return ReportSection(
         title="The transfers", note="A drop outside the endoscope's view fails the attempt (FLS).",
         columns=("attempt", "transfers", "drops", "outside the view", "grasps", "failed grasps"), rows=rows)
+
+
+def outcome(task_metrics: Mapping[str, float], task_kwargs: Mapping[str, Any], success: bool) -> Outcome:
+    """"transfers 9 of 12": each object lifted, passed mid-air and placed, one way then back; a drop
+    outside the view (FLS's error) ends the attempt and says so."""
+    done, total = int(task_metrics.get("transfers_done", 0)), int(task_metrics.get("transfers_total", 0))
+    outside = int(task_metrics.get("drops_outside_view", 0))
+    missing = ""
+    if not success:
+        missing = ("an object dropped outside the endoscope's view (FLS's error)" if outside
+                   else f"{total - done} transfer{'s' if total - done != 1 else ''} not done")
+    return Outcome(text=f"transfers {done} of {total}" if total else "no transfer recorded",
+                   fraction=done / total if total else 0.0, missing=missing, covers=("placements",))

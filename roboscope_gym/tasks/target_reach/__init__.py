@@ -9,6 +9,7 @@ SPEC = TaskSpec(
     gym_id="RoboScope/TargetTouchGoal-v1",
     task="roboscope_gym.tasks.target_reach.task:TargetReach",
     expert="roboscope_gym.tasks.target_reach.expert:TargetReachExpert",
+    outcome="roboscope_gym.tasks.target_reach.assessment:outcome",
     kind="goal",
     versions=(
         ('v0', '2026-12-13',

@@ -2,14 +2,20 @@
 `task.TargetTouch`, its scripted expert `expert.TargetTouchExpert`; `SPEC` registers it
 (`roboscope_gym.tasks.spec`)."""
 
-from roboscope_gym.tasks.spec import TaskMetric, TaskSpec
+from roboscope_gym.tasks.spec import TaskMetric, TaskSpec, Tolerance
 
 SPEC = TaskSpec(
     name="target_touch",
     gym_id="RoboScope/TargetTouch-v1",
     task="roboscope_gym.tasks.target_touch.task:TargetTouch",
     expert="roboscope_gym.tasks.target_touch.expert:TargetTouchExpert",
+    outcome="roboscope_gym.tasks.target_touch.assessment:outcome",
     events={"touch": TaskMetric("touches", "-", "targets touched", lower_is_better=False)},
+    # measured: the scripted expert's own runs on 16 seeds beyond its reference's (100-115) range from
+    # 0.0 to 1.0 in economy of motion with the scene (a tool that goes out and back without a pause
+    # is one movement that returns where it began): here it does not tell skill, so any value is in
+    tolerances={"economy_of_motion": Tolerance(1.0, reason="the expert's own runs range 0-1 with the scene "
+                                               "(16 seeds measured): it does not tell skill in this task")},
     versions=(
         ('v0', '2026-12-13',
          'first registered: environment_state of 11'),

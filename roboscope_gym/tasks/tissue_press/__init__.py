@@ -2,14 +2,24 @@
 `task.TissuePress`, its scripted expert `expert.TissuePressExpert`; `SPEC` registers it
 (`roboscope_gym.tasks.spec`)."""
 
-from roboscope_gym.tasks.spec import TaskMetric, TaskSpec
+from roboscope_gym.tasks.spec import TaskMetric, TaskSpec, Tolerance
 
 SPEC = TaskSpec(
     name="tissue_press",
     gym_id="RoboScope/TissuePress-v1",
     task="roboscope_gym.tasks.tissue_press.task:TissuePress",
     expert="roboscope_gym.tasks.tissue_press.expert:TissuePressExpert",
+    outcome="roboscope_gym.tasks.tissue_press.assessment:outcome",
     events={"press": TaskMetric("presses", "-", "presses held at their depth", lower_is_better=False)},
+    # the press depths, drawn per scene (3-8 mm), set the force on the foam: the scripted expert's own
+    # runs on 16 seeds beyond its reference's (100-115) peak up to 7.8 N, hold over 5 N up to 2.3 s and
+    # warn of force up to 8 times; a trainee is judged beyond that
+    tolerances={
+        "force_tissue_peak_N": Tolerance(2.0, 0.25, "the press depth, drawn per scene, sets the force: the "
+                                         "expert's own presses differ by 2 N"),
+        "force_tissue_over_s": Tolerance(1.5, reason="a deep press holds the foam over 5 N while it is held"),
+        "safety_warnings": Tolerance(4.0, 0.25, "a deep press warns of force by itself"),
+    },
     versions=(
         ('v0', '2026-12-13',
          'first registered'),

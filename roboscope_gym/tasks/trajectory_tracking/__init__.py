@@ -9,6 +9,7 @@ SPEC = TaskSpec(
     gym_id="RoboScope/TrajectoryTracking-v1",
     task="roboscope_gym.tasks.trajectory_tracking.task:TrajectoryTracking",
     expert="roboscope_gym.tasks.trajectory_tracking.expert:TrajectoryTrackingExpert",
+    outcome="roboscope_gym.tasks.trajectory_tracking.assessment:outcome",
     versions=(
         ('v0', '2026-12-13',
          'first registered: reward 1 - tanh(error / 5 mm) per step'),

@@ -12,6 +12,7 @@ SPEC = TaskSpec(
             "press": TaskMetric("hard_presses", "-", "touches that pressed the floor with over 1 N")},
     penalties={"hard_presses": 5.0},
     penalty_words={"hard_presses": "hard presses"},
+    outcome="point_touch.assessment:outcome",
     scorecard_lines="point_touch.assessment:scorecard_lines",
     report_section="point_touch.assessment:report_section",
     reference=None,

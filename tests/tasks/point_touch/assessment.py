@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from roboscope_gym.tasks.spec import ReportSection
+from roboscope_gym.tasks.spec import Outcome, ReportSection
 
 
 def scorecard_lines(metrics):
@@ -16,3 +16,9 @@ def report_section(attempts):
                          columns=("attempt", "touched", "distance at the end (mm)"),
                          rows=[(a.number, "yes" if a.task_metrics.get("touched") else "no",
                                 round(1e3 * float(a.task_metrics.get("distance_m", float("nan"))), 2)) for a in attempts])
+
+
+def outcome(task_metrics, task_kwargs, success):
+    touched = bool(task_metrics.get("touched"))
+    return Outcome(text="point touched" if touched else "point not touched", fraction=float(touched),
+                   missing="" if success else "the point not touched")

@@ -1,6 +1,8 @@
 """One episode as the skill metrics see it: what was measured each frame, the task and safety
 events, and who did it. From a LeRobot dataset that `roboscope record` wrote (`load_episodes`),
-or built live from the environment's step infos (`LiveEpisode`, for the trainee's scorecard).
+or built live from the environment's step infos (`LiveEpisode`, for the trainee's scorecard); and
+whether it is the trainee's own (`not_own`: not driven by the scripted expert or a policy, without
+learned assistance, no supervisor's takeover or emergency stop, no stop of the real arms).
 
 Frames are the environment's steps (25 per second by default); every array is frames first.
 What each column is and where it comes from is in `roboscope_gym.dataset.writer`.
@@ -8,8 +10,11 @@ What each column is and where it comes from is in `roboscope_gym.dataset.writer`
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +32,58 @@ from roboscope_gym.safety import LEVEL_CODE
 # pyarrow is imported inside the functions that read the recorded files: a live episode needs none
 
 TOOLS = ("left", "right")
+
+
+# --- who drove --------------------------------------------------------------------------------------
+
+#: the devices that are not a person at the trainer (`roboscope record --device`)
+NOT_A_PERSON = {"expert": "driven by the scripted expert", "policy": "driven by a trained policy"}
+
+
+def interventions_of(value: Any, where: str) -> list[dict]:
+    """The ``interventions`` of an episode's metadata line (a list of {"kind": "takeover" or
+    "estop", "t_s": seconds, ...}; absent or None: none), checked; a ValueError naming `where`."""
+    if value is None:
+        return []
+    if not isinstance(value, list) or not all(isinstance(x, dict) and isinstance(x.get("kind"), str) for x in value):
+        raise ValueError(f"{where}: 'interventions' must be a list of {{'kind': ..., 't_s': ...}}, got {value!r}")
+    return list(value)
+
+
+def _t(x: dict) -> str:
+    t = x.get("t_s")
+    return f" at {float(t):.1f} s" if isinstance(t, int | float) and math.isfinite(t) else ""
+
+
+def not_own(device: str | None, assistance: Mapping | None = None, interventions: Sequence[Mapping] = (),
+            hardware_stop: Mapping | None = None) -> list[str]:
+    """Why an attempt is not the trainee's own, in words (empty: it is): the device that drove it,
+    learned assistance, a supervisor's takeover or emergency stop, the real arms' stop."""
+    out = []
+    if device in NOT_A_PERSON:
+        out.append(NOT_A_PERSON[str(device)])
+    assist = dict(assistance or {})
+    modes = assist.get("frames_by_mode") or {}
+    if any(n > 0 for m, n in modes.items() if m != "off"):
+        out.append("with learned assistance" + (f" ({assist['policy']})" if assist.get("policy") else ""))
+    for x in interventions:
+        kind = x.get("kind")
+        if kind == "takeover":
+            out.append(f"the supervisor took over{_t(dict(x))}")
+        elif kind == "estop":
+            out.append(f"emergency stop by the supervisor{_t(dict(x))}")
+        else:
+            out.append(f"a supervisor's intervention ({kind}){_t(dict(x))}")
+    if hardware_stop:
+        out.append("ended by the real arms' stop (" + str(hardware_stop.get("reason") or "hardware") + ")")
+    return out
+
+
+def not_own_of_line(line: Mapping) -> list[str]:
+    """`not_own` of an episode's metadata line (``meta/roboscope_episodes.jsonl``)."""
+    where = f"episode {line.get('episode_index', '?')}"
+    return not_own(line.get("device"), line.get("assistance"), interventions_of(line.get("interventions"), where),
+                   line.get("hardware_stop"))
 
 
 class AssessmentError(RecordingError):
@@ -67,6 +124,19 @@ class Episode:
     assistance: dict | None = None
     #: how the dataset is named in `key` (its folder's name; `load_many` makes names that clash longer)
     label: str = ""
+    #: "onsite" or "remote" (`EpisodeInfo.mode`; "" where the recording predates it)
+    mode: str = ""
+    #: a supervisor's interventions: {"kind": "takeover" or "estop", "t_s": s, ...} (none where absent)
+    interventions: list[dict] = field(default_factory=list)
+    #: the real arms' stop that ended the episode (`EpisodeInfo.hardware_stop`), or None
+    hardware_stop: dict | None = None
+
+    @property
+    def not_own(self) -> list[str]:
+        """Why the attempt is not the trainee's own, in words (empty: it is): the device that drove it
+        (the scripted expert, a policy), learned assistance, a supervisor's takeover or emergency
+        stop, the real arms' stop (`findings.not_own`)."""
+        return not_own(self.device, self.assistance, self.interventions, self.hardware_stop)
 
     @property
     def assisted(self) -> bool:
@@ -162,8 +232,17 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
             success=bool(m.get("success", False)), end_reason=m.get("end_reason", ""), seed=m.get("seed"),
             device=m.get("device", ""), recorded_at=m.get("recorded_at"), task_metrics=dict(m.get("metrics") or {}),
             labels=m.get("labels"), task_kwargs=m.get("task_kwargs") or None, assistance=m.get("assistance"),
+            mode=m.get("mode", ""), interventions=_interventions(m, root, k), hardware_stop=m.get("hardware_stop"),
         ))
     return out
+
+
+def _interventions(line: dict, root: Path, k: int) -> list[dict]:
+    try:
+        return interventions_of(line.get("interventions"), f"episode {k} of {root}")
+    except ValueError as e:
+        raise AssessmentError(f"{e}; the line in meta/roboscope_episodes.jsonl is not what the recorder writes: fix "
+                              "or remove its 'interventions'") from None
 
 
 def load_many(roots, trainee: str | None = None, task: str | None = None) -> list[Episode]:
@@ -248,4 +327,5 @@ class LiveEpisode:
         )
 
 
-__all__ = ["LEROBOT_COLUMNS", "AssessmentError", "Episode", "LiveEpisode", "load_episodes", "load_many"]
+__all__ = ["LEROBOT_COLUMNS", "AssessmentError", "Episode", "LiveEpisode", "load_episodes", "load_many", "not_own",
+           "not_own_of_line"]

@@ -31,16 +31,17 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, Episode, LiveEpisode
+from roboscope_gym.assessment.findings import TIME_MARGIN, Finding, findings, judge, outcome_of
 from roboscope_gym.assessment.metrics import describe, episode_metrics, warning_events
 from roboscope_gym.envs.base import RoboScopeEnv
 from roboscope_gym.tasks import make_expert, resolve_task_name, task_class, task_spec
-from roboscope_gym.tasks.spec import load
+from roboscope_gym.tasks.spec import Outcome, load
 
-#: the robot trainer's proficiency time is this times the expert reference's median time (ours:
+#: the robot trainer's proficiency time is this times the expert reference's median time, 1.25 (ours:
 #: the scripted expert knows every pose exactly and drives at the speed limit, without the
 #: trainee's perception and reaction; 25 % leeway, as a first figure to be replaced by one
 #: measured on expert surgeons on the real trainer)
-PROFICIENCY_MARGIN = 1.25
+PROFICIENCY_MARGIN = 1.0 + TIME_MARGIN
 
 #: penalty seconds per unit of the generic metrics (ours; docs/assessment.md); a task's own are in
 #: its spec (`TaskSpec.penalties`)
@@ -67,7 +68,8 @@ def fls_hand(task: str) -> tuple[float, float] | None:
 @dataclass
 class Reference:
     """The expert yardstick of one task: the reference episodes' median time and raw score, and
-    each metric's band (the 10th to 90th percentile of the reference episodes)."""
+    each metric's median and spread (the 10th to 90th percentile of the reference episodes; the band an
+    attempt is judged against widens it by the metric's tolerance: `findings.judged_band`)."""
 
     task: str
     source: str  # "scripted experts" or the dataset(s) it was computed from
@@ -148,15 +150,21 @@ class Score:
     passed: bool  # finished within the proficiency time with no failing error
     failing_errors: list[str]
     fls_hand: tuple[float, float] | None  # FLS's (cut-off, proficiency) by hand, for context
-    #: metric -> (value, reference band lo, hi, "in" / "better" / "worse")
+    #: metric -> (value, judged band lo, hi, verdict: "in" / "better" / "worse" / "unfinished" / "n/a"):
+    #: the reference's median with its tolerance (`findings.judged_band`)
     against_band: dict[str, tuple[float, float, float, str]]
     metrics: dict[str, float]
     recorded_at: str | None = None
     synthetic_reference: bool = False
+    #: the task's own result ("targets 1 of 4") and the shortfalls in words, ranked (`findings`)
+    outcome: Outcome | None = None
+    findings: list[Finding] = field(default_factory=list)
 
 
 def band_verdict(name: str, value: float, band: tuple[float, float]) -> str:
-    """"in" the band, or outside it on the "better" or the "worse" side (NaN: "n/a")."""
+    """"in" the band, or outside it on the "better" or the "worse" side (NaN: "n/a"): the side
+    alone; what an attempt's metric is judged by is `findings.verdict` (with the tolerance and
+    whether the task was finished)."""
     lo, hi = band
     if not (math.isfinite(value) and math.isfinite(lo) and math.isfinite(hi)):
         return "n/a"
@@ -180,16 +188,17 @@ def score_episode(ep: Episode, ref: Reference, m: dict[str, float] | None = None
     norm = 100.0 * raw / ref.raw_score if ref.raw_score > 0 else float("nan")
     failing = [e for e in fail_on(ep.task) if m.get(e)]
     passed = bool(ep.success and ep.duration_s <= ref.proficiency_time_s and not failing)
-    bands = {k: (float(m[k]), lo, hi, band_verdict(k, float(m[k]), (lo, hi)))
-             for k, (lo, hi) in ref.bands.items() if k in m}
-    if "completion_time_s" in bands and not ep.success:
-        # a time shorter than the experts' is no better when the task was not done
-        bands["completion_time_s"] = (*bands["completion_time_s"][:3], "not finished")
+    # each metric against the reference's median and its tolerance; an unfinished attempt is not
+    # better on what grows with the work done (a short path of one that barely moved)
+    bands = judge(m, ref, ep.task, finished=ep.success)
+    outcome = outcome_of(ep.task, ep.task_metrics, ep.task_kwargs, ep.success)
+    found = findings(ep.task, m, bands, ref, success=ep.success, end_reason=ep.end_reason, time_s=ep.duration_s,
+                     penalties=pen, failing_errors=failing, outcome=outcome)
     return Score(task=ep.task, trainee=ep.trainee, episode=ep.key, success=ep.success, time_s=ep.duration_s,
                  cutoff_s=cutoff_of(ep.task), raw=raw, normalised=norm, penalties=pen,
                  proficiency_time_s=ref.proficiency_time_s, passed=passed, failing_errors=failing,
                  fls_hand=fls_hand(ep.task), against_band=bands, metrics=m, recorded_at=ep.recorded_at,
-                 synthetic_reference=ref.synthetic)
+                 synthetic_reference=ref.synthetic, outcome=outcome, findings=found)
 
 
 def reference_from_episodes(episodes: list[Episode], source: str, synthetic: bool = False) -> Reference:

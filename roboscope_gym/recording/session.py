@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
-from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_attempt, scorecard
+from roboscope_gym.assessment.scorecard import Scorecard, attempt_history, countdown, scorecard
 from roboscope_gym.assessment.scores import load_reference
 from roboscope_gym.dataset.writer import (
     DemoWriter,
@@ -215,7 +215,11 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 if stopped:
                     break
                 continue
-            card = _scorecard(live, reason, reference, cfg.root, k)
+            assistance = None if assist is None else {
+                "policy": assist.policy_name, "frames_by_mode": modes,
+                "shared_authority_mean": float(np.mean(authority)) if authority else None}
+            card = _scorecard(live, reason, reference, cfg.root, k, device=device.name, mode=cfg.mode,
+                              assistance=assistance, hardware_stop=f.info.get("hardware_stop"))
             info = EpisodeInfo(
                 episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task_name,
                 success=bool(f.info["is_success"]), duration_s=frames * env.dt, frames=frames,
@@ -224,9 +228,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 safety=safety_summary(episode_events), recorded_at=started,
                 assessment=card.assessment() if card is not None else None,
                 labels=cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels, task_kwargs=cfg.task_kwargs or None,
-                assistance=None if assist is None else {
-                    "policy": assist.policy_name, "frames_by_mode": modes,
-                    "shared_authority_mean": float(np.mean(authority)) if authority else None},
+                assistance=assistance,
                 backend=env.runtime.backend.name, hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
             )
             writer.save(info)
@@ -275,15 +277,19 @@ def _reference(task: str):
         return None
 
 
-def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int) -> Scorecard | None:
-    """The episode's scorecard against the trainee's last attempt in the dataset (before episode
-    `index`, this session's included); None for an episode too short to score."""
+def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int, device: str = "", mode: str = "",
+               assistance: dict | None = None, hardware_stop: dict | None = None) -> Scorecard | None:
+    """The episode's scorecard against the trainee's earlier attempts in the dataset (before episode
+    `index`, this session's included), with who drove it (the device, learned assistance, a stop of
+    the real arms: the card does not count what is not the trainee's own); None for an episode too
+    short to score."""
     if len(live.rows) < 2:  # the metrics need two frames
         return None
     try:
         ep = live.episode(reason)
-        previous = previous_attempt(read_episode_info(root), ep.trainee, ep.task, before=index)
-        return scorecard(ep, reference, previous)
+        ep.device, ep.mode, ep.assistance, ep.hardware_stop = device, mode, assistance, hardware_stop
+        history = attempt_history(read_episode_info(root), ep.trainee, ep.task, before=index)
+        return scorecard(ep, reference, history)
     except Exception as e:  # noqa: BLE001 - scoring never costs the trainee the episode being saved
         warnings.warn(f"episode {index} was not scored ({type(e).__name__}: {e}); it is saved without its scorecard",
                       RuntimeWarning, stacklevel=2)

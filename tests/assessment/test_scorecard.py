@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 from dataclasses import replace
 
+from roboscope_gym.assessment import findings as F
 from roboscope_gym.assessment import scorecard as SC
 from roboscope_gym.assessment.episode import Episode, load_episodes
 from roboscope_gym.assessment.metrics import episode_metrics, onsets
 from roboscope_gym.assessment.scores import load_reference, raw_score, score_episode
+from roboscope_gym.assessment.synthetic import sample_subject, synthetic_device
 from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.dataset.writer import EpisodeInfo, read_episode_info
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
@@ -48,17 +50,23 @@ class CardSpy:
 
 @pytest.fixture(scope="module")
 def history(tmp_path_factory):
-    """One dataset: trainee t1 twice, then t2 once, then t1 again (each a session, --resume)."""
+    """One dataset: trainee t1 twice, then t2 once, then t1 again (each a session, --resume), each a
+    synthetic trainee of expert level (a stand-in for a person: the trainee's own attempts); then one
+    of t1's driven by the scripted expert (not the trainee's own)."""
     root = tmp_path_factory.mktemp("card") / "trainees"
-    cfg0 = SessionConfig(task=TASK, root=root, device="expert", realtime=False, image_size=SMALL, scorecard_s=0.05)
+    cfg0 = SessionConfig(task=TASK, root=root, device="synthetic", realtime=False, image_size=SMALL, scorecard_s=0.05)
     env = make_env(cfg0)
     spy = CardSpy()
-    for trainee, n, resume in (("t1", 2, False), ("t2", 1, True), ("t1", 1, True)):
-        cfg = SessionConfig(task=TASK, root=root, episodes=n, device="expert", realtime=False, image_size=SMALL,
+    subject = sample_subject("expert", 3)
+    for trainee, n, resume, device in (("t1", 2, False, synthetic_device(env, subject)),
+                                       ("t2", 1, True, synthetic_device(env, subject)),
+                                       ("t1", 1, True, synthetic_device(env, subject)),
+                                       ("t1", 1, True, expert_device(env))):
+        cfg = SessionConfig(task=TASK, root=root, episodes=n, device=device.name, realtime=False, image_size=SMALL,
                             trainee=trainee, resume=resume, scorecard_s=0.05)
-        record_session(cfg, expert_device(env), env=env, window=spy)
+        record_session(cfg, device, env=env, window=spy)
     env.close()
-    assert len(spy.cards) == 4
+    assert len(spy.cards) == 5
     return root, spy
 
 
@@ -79,7 +87,7 @@ def test_scorecard_figures_equal_the_librarys_on_the_saved_episodes(history):
     ref = load_reference(TASK)
     eps = load_episodes(root)
     lines = {m["episode_index"]: m for m in read_episode_info(root)}
-    assert [e.index for e in eps] == [0, 1, 2, 3]
+    assert [e.index for e in eps] == [0, 1, 2, 3, 4]
     for ep, card in zip(eps, spy.cards):
         s = score_episode(ep, ref)
         m = episode_metrics(ep)
@@ -97,15 +105,21 @@ def test_scorecard_figures_equal_the_librarys_on_the_saved_episodes(history):
         assert lines[ep.index]["assessment"] == jsonable(card.assessment())
         assert card.reference == ref.source
     assert any(c.success and c.raw > 0 for c in spy.cards)  # real scores, not a row of zeros
-    for card in spy.cards:
+    for card, ep in zip(spy.cards, eps):
         text = [t for t, _ in card.lines()]
-        assert f"score {card.normalised:.1f}  (raw {card.raw:.1f} s)   {'PASSED' if card.passed else 'not passed'}" in text
-        assert text[1].startswith(f"time {SC.clock(card.time_s, True)} of 0:10")
+        # the task's own result first, then the score with what 100 means (changed: the raw seconds are
+        # the report's; the card says what the score is against)
+        assert text[1] == card.outcome.text == score_episode(ep, ref).outcome.text
+        if card.success:
+            assert text[2] == (f"score {card.normalised:.1f}   (100 = the reference: {ref.source})   "
+                               f"{'PASSED' if card.passed else 'not passed'}")
+        assert f"time {SC.clock(card.time_s, True)} of 0:10   target 0:02.3" in text
 
 
 def test_change_since_the_last_attempt_counts_only_the_same_trainee(history):
     root, spy = history
-    c0, c1, c2, c3 = spy.cards
+    c0, c1, c2, c3, c4 = spy.cards
+    assert all(c.success for c in spy.cards)
     s = [score_episode(e, load_reference(TASK)) for e in load_episodes(root)]
     assert c0.previous_index is None and ("first attempt", SC.WHITE) in c0.lines()
     assert c1.previous_index == 0
@@ -119,8 +133,15 @@ def test_change_since_the_last_attempt_counts_only_the_same_trainee(history):
     assert c3.trainee == "t1" and c3.previous_index == 1
     assert c3.normalised_delta == pytest.approx(s[3].normalised - s[1].normalised)
     assert c3.time_delta_s == pytest.approx(s[3].time_s - s[1].time_s)
-    delta_line = next(t for t, _ in c3.lines() if t.startswith("vs last attempt"))
+    delta_line = next(t for t, _ in c3.lines() if t.startswith("vs your last finished attempt (#2)"))
     assert f"score {c3.normalised_delta:+.1f}" in delta_line and f"time {c3.time_delta_s:+.1f} s" in delta_line
+    # t1's attempt 4 was driven by the scripted expert: labelled, no deltas, not in the streak
+    assert c4.not_own == ["driven by the scripted expert"] and c4.number == 4
+    assert "not counted as yours: driven by the scripted expert" in [t for t, _ in c4.lines()]
+    assert c4.previous_index is None and c4.normalised_delta is None and c4.work_on() == []
+    assert c4.proficiency == c3.proficiency  # the expert's pass does not count toward t1's streak
+    assert c3.proficiency == F.proficiency_progress([bool(c.passed) for c in (c0, c1, c3)])
+    assert read_episode_info(root)[4]["assessment"]["not_own"] == ["driven by the scripted expert"]
 
 
 def test_countdown_in_the_overlay_shows_the_time_left(history):
@@ -140,37 +161,132 @@ def test_countdown_in_the_overlay_shows_the_time_left(history):
 # --- the library on synthetic episodes --------------------------------------------------------------
 
 
-def synthetic(n: int, success=True, trainee="t", safety=None) -> Episode:
+def synthetic(n: int, success=True, trainee="t", safety=None, task=TASK, end_reason=None,
+              task_metrics=None) -> Episode:
     t = np.arange(n) / 25
     tip = np.zeros((n, 2, 3))
     tip[:, 0, 0], tip[:, 1, 0] = 0.02 * t, -0.02 * t
-    return Episode(source="synthetic", index=0, task=TASK, trainee=trainee, fps=25.0, ticks_per_step=5, tip=tip,
+    return Episode(source="synthetic", index=0, task=task, trainee=trainee, fps=25.0, ticks_per_step=5, tip=tip,
                    axis=np.tile([0.0, 0.0, -1.0], (n, 2, 1)), jaw=np.zeros((n, 2)), rcm_error=np.zeros((n, 2)),
                    force_port=np.zeros((n, 2)), force_tissue=np.zeros((n, 2)), action=np.zeros((n, 10)),
-                   success=success, end_reason="done" if success else "time", safety=safety or {})
+                   success=success, end_reason=end_reason or ("done" if success else "time"), safety=safety or {},
+                   task_metrics=task_metrics or {})
 
 
 def test_deltas_and_the_previous_attempt_on_synthetic_episodes():
     ref = load_reference(TASK)
     a, b = SC.scorecard(synthetic(75), ref), synthetic(50)  # 3 s, then 2 s
     lines = [
-        {"episode_index": 0, "trainee": "t", "task": TASK, "assessment": jsonable(a.assessment())},
-        {"episode_index": 1, "trainee": "other", "task": TASK, "duration_s": 1.0},
-        {"episode_index": 2, "trainee": "t", "task": "tissue_press", "duration_s": 1.0},
+        {"episode_index": 0, "trainee": "t", "task": TASK, "success": True, "assessment": jsonable(a.assessment())},
+        {"episode_index": 1, "trainee": "other", "task": TASK, "success": True, "duration_s": 1.0},
+        {"episode_index": 2, "trainee": "t", "task": "tissue_press", "success": True, "duration_s": 1.0},
     ]
     prev = SC.previous_attempt(lines, "t", TASK, before=3)
     assert prev["episode_index"] == 0
     assert SC.previous_attempt(lines, "t", TASK, before=0) is None
     assert SC.previous_attempt(lines, "nobody", TASK) is None
-    card = SC.scorecard(b, ref, prev)
+    assert SC.attempt_history(lines, "t", TASK) == [lines[0]]
+    card = SC.scorecard(b, ref, SC.attempt_history(lines, "t", TASK, before=3))
     assert card.raw - a.raw == pytest.approx(1.0) == card.raw_delta  # one second faster: one more point
     assert card.normalised_delta == pytest.approx(card.normalised - a.normalised) and card.normalised_delta > 0
     assert card.time_delta_s == pytest.approx(-1.0)
-    assert ("vs last attempt: score " + f"{card.normalised_delta:+.1f}   time -1.0 s", SC.GREEN) in card.lines()
+    assert ("vs your last finished attempt (#1): score " + f"{card.normalised_delta:+.1f}   time -1.0 s",
+            SC.GREEN) in card.lines()
     # a line from before the scorecard existed: the time from duration_s, no score to compare
-    old = SC.scorecard(b, ref, {"episode_index": 0, "trainee": "t", "task": TASK, "duration_s": 2.5})
+    old = SC.scorecard(b, ref, {"episode_index": 0, "trainee": "t", "task": TASK, "success": True, "duration_s": 2.5})
     assert old.normalised_delta is None and old.time_delta_s == pytest.approx(-0.5)
-    assert "vs last attempt: time -0.5 s" in [t for t, _ in old.lines()]
+    assert "vs your last finished attempt (#1): time -0.5 s" in [t for t, _ in old.lines()]
+
+
+def _line(k, ep_card, **kw):
+    """A metadata line of an earlier attempt of trainee t, as the recorder stores it."""
+    return {"episode_index": k, "trainee": "t", "task": "target_touch", "device": "keyboard", "mode": "onsite",
+            "success": ep_card.success, "end_reason": ep_card.end_reason, "duration_s": ep_card.time_s,
+            "assessment": jsonable(ep_card.assessment()), **kw}
+
+
+def _touch(n, touched, success, end_reason):
+    """A target_touch attempt: both tips on straight lines for n frames, `touched` targets."""
+    return synthetic(n, success=success, end_reason=end_reason, task="target_touch",
+                     task_metrics={"targets_touched": float(touched)})
+
+
+def test_a_failed_attempt_gets_its_outcome_first_no_partial_credit_and_what_to_work_on():
+    """The card after a TargetTouch that ran out of time with 1 of 4 targets: the task's own result
+    first, the score's 0 explained, no line of drops (not this task's), two things to work on."""
+    ref = load_reference("target_touch")
+    ep = _touch(1500, 1, False, "time")
+    rcm = np.zeros((1500 * 5, 2), np.uint8)
+    rcm[100:120, 0] = rcm[900:930, 0] = 1  # two RCM warnings of the left shaft (20 s of penalty)
+    ep.safety = {"rcm_measured": rcm}
+    card = SC.scorecard(ep, ref)
+    text = [t for t, _ in card.lines()]
+    assert text[0] == "target_touch: time is up   (attempt 1)"
+    assert text[1] == "targets 1 of 4: 3 targets not touched" and card.lines()[1][1] == SC.RED
+    assert text[2] == "score 0: only a finished task scores (FLS), no partial credit   not passed"
+    assert not any("drops" in t for t in text)
+    work = [t for t in text if t.startswith(("work on: ", "and: "))]
+    assert len(work) == 2 and work == ["work on: " + card.work_on()[0].line(), "and: " + card.work_on()[1].line()]
+    assert card.findings[0].kind == "outcome" and [f.kind for f in card.work_on()] == ["penalty", "band"]
+    assert work[0] == "work on: RCM warnings cost 20 s of penalty: let the tool pivot at the port; do not push the " \
+                      "shaft sideways"
+    assert work[1].startswith("and: your right tool travelled 3.8x the reference's path")
+    assert card.assessment()["outcome"] == "targets 1 of 4" and card.assessment()["completion"] == 0.25
+
+
+def test_a_passed_attempt_says_what_100_means():
+    ref = load_reference("target_touch")
+    ep = _touch(800, 4, True, "done")
+    ep.tip[:, :, 0] *= 0.4 / (0.02 * 32)  # about the expert's path
+    card = SC.scorecard(ep, ref)
+    text = [t for t, _ in card.lines()]
+    assert text[1] == "targets 4 of 4" and card.passed
+    assert text[2] == f"score {card.normalised:.1f}   (100 = the reference: scripted experts)   PASSED"
+
+
+def test_no_deltas_against_an_unfinished_attempt_nor_for_one():
+    """An attempt abandoned with Esc after 14.5 s is no yardstick for the next one's time (it read
+    "time -14.5 s"), and an unfinished attempt's 0 says nothing against a finished one."""
+    ref = load_reference("target_touch")
+    done = SC.scorecard(_touch(900, 4, True, "done"), ref)
+    esc = SC.scorecard(_touch(360, 0, False, "stop"), ref)
+    lines = [_line(0, done), _line(1, esc)]
+    after = SC.scorecard(_touch(850, 4, True, "done"), ref, lines)
+    assert after.previous_index == 0 and after.time_delta_s == pytest.approx(-2.0)  # against #1, not the Esc
+    delta = next(t for t, _ in after.lines() if t.startswith("vs your last"))
+    assert delta.startswith("vs your last finished attempt (#1): score ")
+    assert "earlier: #1 " in [t for t, _ in after.lines() if t.startswith("earlier")][0]
+    assert "#2 Esc" in [t for t, _ in after.lines() if t.startswith("earlier")][0]
+    unfinished = SC.scorecard(_touch(400, 2, False, "time"), ref, lines)
+    assert unfinished.previous_index is None and unfinished.time_delta_s is None
+    assert not any(t.startswith("vs your last") for t, _ in unfinished.lines())
+    # only unfinished attempts before: no delta at all
+    only_esc = SC.scorecard(_touch(850, 4, True, "done"), ref, [_line(1, esc)])
+    assert only_esc.previous_index is None and not any(t.startswith("vs your") for t, _ in only_esc.lines())
+
+
+def test_the_streak_and_the_history_count_the_trainees_own_attempts():
+    ref = load_reference("target_touch")
+    passed = SC.scorecard(_touch(800, 4, True, "done"), ref)
+    assert passed.passed
+    failed = SC.scorecard(_touch(1500, 1, False, "time"), ref)
+    lines = [_line(0, passed), _line(1, failed), _line(2, passed), _line(3, passed, device="expert")]
+    card = SC.scorecard(_touch(800, 4, True, "done"), ref, lines)
+    # own: pass, fail, pass, (expert's pass not counted), this pass -> 2 in a row
+    assert card.proficiency == F.proficiency_progress([True, False, True, True])
+    assert (card.proficiency.text(), SC.WHITE) in card.lines()
+    hist = next(t for t, _ in card.lines() if t.startswith("earlier: "))
+    assert hist.startswith("earlier: #1 ") and "#2 time up" in hist and hist.endswith("pass (not yours)")
+    assert card.number == 5 and card.previous_index == 2  # the last finished own one, not the expert's
+
+
+def test_an_attempt_under_a_supervisors_takeover_is_not_counted():
+    ref = load_reference("target_touch")
+    ep = _touch(800, 4, True, "done")
+    ep.interventions = [{"kind": "takeover", "t_s": 12.0}]
+    card = SC.scorecard(ep, ref)
+    assert ("not counted as yours: the supervisor took over at 12.0 s", SC.YELLOW) in card.lines()
+    assert card.proficiency == F.proficiency_progress([]) and card.work_on() == []
 
 
 def test_warnings_are_events_per_tool_and_rcm_rules_count_together():
@@ -205,7 +321,8 @@ def test_without_a_reference_the_card_says_so_instead_of_the_score(tmp_path, mon
     card = SC.scorecard(ep, None)
     text = [t for t, _ in card.lines()]
     assert SC.NO_REFERENCE in text and not any(t.startswith("score") for t in text)
-    assert text[1] == "time 0:02.0 of 0:10"  # no target without a reference
+    assert text[1] == card.outcome.text  # the task's own result first, reference or not
+    assert "time 0:02.0 of 0:10" in text  # no target without a reference
     a = card.assessment()
     assert a["normalised"] is None and a["passed"] is None and a["reference"] is None
     assert a["raw"] == pytest.approx(raw_score(ep)[0]) and a["time_s"] == pytest.approx(2.0)

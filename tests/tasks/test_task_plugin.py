@@ -102,6 +102,7 @@ def test_eval_record_reference_scorecard_and_report_find_it(point_touch, tmp_pat
     ep = eps[0]
     card = scorecard(ep, ref)
     assert ("point touched 1   hard presses 0", WHITE) in card.lines()
+    assert card.lines()[1] == ("point touched", WHITE)  # its own outcome hook's words, first
     assert card.task_counts == {"points_touched": 1, "hard_presses": 0} and card.passed is not None
     pressed = scorecard(ep, ref, metrics={**score_episode(ep, ref).metrics, "hard_presses": 1.0})
     assert ("point touched 1   hard presses 1", YELLOW) in pressed.lines()

@@ -1,13 +1,21 @@
-"""The instructor's report: one self-contained HTML page (or a terminal summary) of recorded
-episodes, per trainee and task: scores and pass / fail, each metric against the expert band, the
-tools' paths, RCM error and forces, safety and task events of the latest attempt, progress across
-attempts and days, the learned scorer's verdict, and a class view comparing trainees.
+"""The instructor's report: one HTML page (or a terminal summary) of recorded episodes, per
+trainee and task: each attempt's own result ("targets 1 of 4"), who drove it, scores and pass / fail,
+the focus areas (the findings that most cost score, in words), each metric against its judged band
+(`findings`: the reference's median with a stated tolerance), the attempt's video from the dataset,
+the tools' paths, RCM error and forces, safety and task events, progress across attempts and days
+with FLS's proficiency streak, the learned scorer's verdict, and a class view that sorts and
+compares trainees (pass rate, percentiles), with each trainee's section folded until opened.
+
+An attempt that is not the trainee's own (driven by the scripted expert or a policy, with learned
+assistance, under a supervisor's takeover or emergency stop, ended by the real arms' stop:
+`episode.not_own`) is shown, labelled, and left out of the pass rate, the best score and the streak.
 
 `build_report` reads and scores everything first (an `AssessmentError` names what is wrong, before
-anything is written); `write_html` then writes the page through a temporary file in the same
-folder, renamed at the end, so a failed run leaves an existing report untouched. The page embeds
-plotly.js itself and makes no network request: it opens offline. docs/report.md says what each part
-of the page shows.
+anything is written); `write_html` then writes the attempts' videos into a folder beside the page
+(``<page>_files/``: each episode's stretch of its cameras' video, copied or cut with PyAV) and the
+page through a temporary file in the same folder, renamed at the end, so a failed run leaves an
+existing report untouched. The page embeds plotly.js itself and makes no network request: it opens
+offline, with its folder of videos beside it. docs/report.md says what each part of the page shows.
 """
 
 from __future__ import annotations
@@ -17,6 +25,7 @@ import json
 import math
 import os
 import re
+import shutil
 import tempfile
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -28,6 +37,18 @@ from rich.console import Console
 from rich.table import Table
 
 from roboscope_gym.assessment.episode import TOOLS, AssessmentError, Episode, load_many
+from roboscope_gym.assessment.findings import (
+    Finding,
+    Focus,
+    Proficiency,
+    focus_areas,
+    judged_band,
+    outcome_of,
+    proficiency_progress,
+    tolerance,
+    work_on,
+)
+from roboscope_gym.assessment.findings import findings as find_all
 from roboscope_gym.assessment.metrics import FORCE_THRESHOLD_N, describe, episode_metrics
 from roboscope_gym.assessment.scores import (
     PROFICIENCY_MARGIN,
@@ -41,11 +62,12 @@ from roboscope_gym.assessment.scores import (
     reference_from_episodes,
     score_episode,
 )
+from roboscope_gym.dataset.durability import RecordingError, episode_videos
 from roboscope_gym.tasks import resolve_task_name, task_spec
-from roboscope_gym.tasks.spec import AttemptFacts, ReportSection, load
+from roboscope_gym.tasks.spec import AttemptFacts, Outcome, ReportSection, load
 
-# plotly (the report's figures) and pyarrow are imported inside the functions that use them, and the
-# learned scorer (torch) only when one is given: importing this module stays light
+# plotly (the report's figures), pyarrow and PyAV (the videos) are imported inside the functions that
+# use them, and the learned scorer (torch) only when one is given: importing this module stays light
 
 LEVEL_NAMES = {1: "warn", 2: "clip", 3: "stop"}
 LEVEL_COLOURS = {1: "#d99a00", 2: "#e8590c", 3: "#c92a2a"}
@@ -73,6 +95,12 @@ class Attempt:
     penalties: dict[str, float]
     score: Score | None  # None: no expert reference for the task
     verdict: dict | None = None  # the learned scorer's, when one was given
+    #: the task's own result ("targets 1 of 4") and the shortfalls in words, ranked
+    outcome: Outcome | None = None
+    findings: list[Finding] = field(default_factory=list)
+    #: camera -> the video's path relative to the page (`write_html` fills it), and why there is none
+    videos: dict[str, str] = field(default_factory=dict)
+    video_note: str = ""
 
     @property
     def normalised(self) -> float:
@@ -86,10 +114,24 @@ class Attempt:
     def day(self) -> str:
         return (self.ep.recorded_at or "")[:10] or "undated"
 
+    @property
+    def not_own(self) -> list[str]:
+        """Why the attempt is not the trainee's own (empty: it is; `episode.not_own`)."""
+        return self.ep.not_own
+
+    @property
+    def own(self) -> bool:
+        return not self.not_own
+
+
+#: the attempts a trainee's focus areas look at (their latest own ones)
+FOCUS_ATTEMPTS = 3
+
 
 @dataclass
 class Group:
-    """Every attempt of one trainee at one task."""
+    """Every attempt of one trainee at one task; the figures of the group (best, passes, streak)
+    count the trainee's own attempts only."""
 
     trainee: str
     task: str
@@ -102,8 +144,13 @@ class Group:
         return _slug(f"{self.trainee}--{self.task}")
 
     @property
-    def best(self) -> Attempt:
-        return max(self.attempts, key=lambda a: (_num(a.normalised), a.raw, -a.ep.duration_s))
+    def own(self) -> list[Attempt]:
+        return [a for a in self.attempts if a.own]
+
+    @property
+    def best(self) -> Attempt | None:
+        """The trainee's own best attempt (None: none of their own)."""
+        return max(self.own, key=lambda a: (_num(a.normalised), a.raw, -a.ep.duration_s), default=None)
 
     @property
     def latest(self) -> Attempt:
@@ -111,7 +158,31 @@ class Group:
 
     @property
     def passes(self) -> int:
-        return sum(1 for a in self.attempts if a.passed)
+        return sum(1 for a in self.own if a.passed)
+
+    @property
+    def finished(self) -> int:
+        return sum(1 for a in self.own if a.ep.success)
+
+    @property
+    def pass_rate(self) -> float | None:
+        return self.passes / len(self.own) if self.own and self.ref is not None else None
+
+    @property
+    def proficiency(self) -> Proficiency | None:
+        """FLS's proficiency over the trainee's own attempts (None without a reference)."""
+        return proficiency_progress([bool(a.passed) for a in self.own]) if self.ref is not None else None
+
+    @property
+    def focus(self) -> list[Focus]:
+        """The findings that most cost the trainee's latest own attempts (`findings.focus_areas`)."""
+        recent = self.own[-FOCUS_ATTEMPTS:]
+        return focus_areas([a.findings for a in recent]) if recent else []
+
+    @property
+    def devices(self) -> str:
+        """The devices and modes of the attempts ("keyboard / onsite, expert / onsite")."""
+        return ", ".join(dict.fromkeys(f"{a.ep.device or '?'} / {a.ep.mode or '?'}" for a in self.attempts))
 
 
 @dataclass
@@ -247,14 +318,21 @@ def build_report(roots, trainee: str | None = None, task: str | None = None, ref
         if key not in seen:
             seen.add(key)
             unique.append(Path(r))
-    eps = _read(unique, trainee, task)
+    return report_from_episodes(_read(unique, trainee, task), reference, scorer)
+
+
+def report_from_episodes(eps: list[Episode], reference=None, scorer=None) -> Report:
+    """`build_report` of episodes already read (from datasets, or made in memory): measured, scored,
+    grouped by trainee and task. `reference` and `scorer` as there (a scorer object, not a path)."""
+    if not eps:
+        raise AssessmentError("no episode to report on")
     tasks = sorted({e.task for e in eps})
     refs, notes = _references(tasks, reference)
     verdicts = _verdicts(scorer, eps) if scorer is not None else [None] * len(eps)
     groups: dict[tuple[str, str], list[tuple[Episode, dict | None]]] = defaultdict(list)
     for e, v in zip(eps, verdicts, strict=True):
-        # assisted work is scored apart from the trainee's own: its own rows, plots and progress
-        groups[(f"{e.trainee} (assisted)" if e.assisted else e.trainee, e.task)].append((e, v))
+        # every attempt in its trainee's rows; what is not the trainee's own is labelled and not counted
+        groups[(e.trainee, e.task)].append((e, v))
     out = []
     for (who, t), items in sorted(groups.items()):
         items.sort(key=lambda x: (x[0].recorded_at or "", x[0].source, x[0].index))
@@ -268,7 +346,14 @@ def build_report(roots, trainee: str | None = None, task: str | None = None, ref
             raw, pen = raw_score(e, m)
             ref = refs[t]
             s = score_episode(e, ref, m) if ref is not None else None
-            attempts.append(Attempt(ep=e, number=k, metrics=m, raw=raw, penalties=pen, score=s, verdict=v))
+            if s is not None:
+                outcome, found = s.outcome, s.findings
+            else:
+                outcome = outcome_of(t, e.task_metrics, e.task_kwargs, e.success)
+                found = find_all(t, m, {}, None, success=e.success, end_reason=e.end_reason, time_s=e.duration_s,
+                                 penalties=pen, failing_errors=[x for x in fail_on(t) if m.get(x)], outcome=outcome)
+            attempts.append(Attempt(ep=e, number=k, metrics=m, raw=raw, penalties=pen, score=s, verdict=v,
+                                    outcome=outcome, findings=list(found)))
         out.append(Group(trainee=who, task=t, attempts=attempts, ref=refs[t], ref_note=notes.get(t, "")))
     card = dict(getattr(scorer, "card", None) or {}) if scorer is not None else None
     sources = sorted({e.source for e in eps})
@@ -304,6 +389,20 @@ def display_unit(name: str) -> tuple[str, float]:
     return DISPLAY_UNITS.get(u, (u, 1.0))
 
 
+#: a metric's name ends in its unit (``_m``, ``_m_s``); shown in another unit, the name says that one
+NAME_UNITS = {"m": ("_m", "_mm"), "m/s": ("_m_s", "_mm_s")}
+
+
+def display_name(name: str) -> str:
+    """A metric's name as the page shows it: with the unit it is shown in (``rcm_error_rms_m.left``,
+    shown in mm, is ``rcm_error_rms_mm.left``)."""
+    base, dot, tool = name.partition(".")
+    old_new = NAME_UNITS.get(describe(name).unit)
+    if old_new is not None and base.endswith(old_new[0]):
+        base = base[: -len(old_new[0])] + old_new[1]
+    return base + dot + tool
+
+
 def verdict_text(v: dict | None) -> str:
     if v is None:
         return NO_SCORER
@@ -320,9 +419,30 @@ def score_label(g: Group) -> str:
     return "normalised score (%)" if g.ref is not None else "raw score (s)"
 
 
-def shown_score(a: Attempt) -> float:
-    """The score plotted and compared: normalised where there is a reference, else raw."""
+def shown_score(a: Attempt | None) -> float:
+    """The score plotted and compared: normalised where there is a reference, else raw (NaN: no attempt)."""
+    if a is None:
+        return float("nan")
     return a.normalised if a.score is not None else a.raw
+
+
+def end_text(a: Attempt) -> str:
+    """How the attempt ended, in words."""
+    if a.ep.success:
+        return "finished"
+    return {"time": "time ran out", "next": "ended early", "stop": "abandoned (Esc)", "safety_stop": "safety stop",
+            "hardware_stop": "the arms stopped", "truncated": "unstable simulation"}.get(a.ep.end_reason,
+                                                                                       a.ep.end_reason or "ended")
+
+
+def percentile_rank(value: float, values: list[float]) -> float:
+    """Where `value` lies among `values` (%, the share below it, ties counted half): NaN without values."""
+    vals = [v for v in values if math.isfinite(v)]
+    if not vals or not math.isfinite(value):
+        return float("nan")
+    below = sum(v < value for v in vals)
+    same = sum(v == value for v in vals)
+    return 100.0 * (below + 0.5 * same) / len(vals)
 
 
 # --- figures ---------------------------------------------------------------------------------------
@@ -462,10 +582,13 @@ def fig_progress(g: Group):
 
     fig = make_subplots(specs=[[{"secondary_y": True}]])
     n = [a.number for a in g.attempts]
-    hover = [f"attempt {a.number}, {a.ep.recorded_at or 'undated'}<br>{a.ep.key}: {pass_text(a)}" for a in g.attempts]
+    hover = [f"attempt {a.number}, {a.ep.recorded_at or 'undated'}<br>{a.ep.key}: {pass_text(a)}"
+             + ("" if a.own else "<br>not counted: " + "; ".join(a.not_own)) for a in g.attempts]
     fig.add_trace(go.Scatter(x=n, y=[shown_score(a) for a in g.attempts], mode="lines+markers", name=score_label(g),
                              line=dict(color="#1f77b4"), text=hover,
-                             marker=dict(size=10, symbol=["circle" if a.passed else "x" for a in g.attempts]),
+                             marker=dict(size=10, symbol=[("circle" if a.passed else "x") if a.own else "diamond-open"
+                                                          for a in g.attempts],
+                                         color=["#1f77b4" if a.own else "#adb5bd" for a in g.attempts]),
                              hovertemplate="%{text}<br>score %{y:.1f}<extra></extra>"), secondary_y=False)
     fig.add_trace(go.Scatter(x=n, y=[a.ep.duration_s for a in g.attempts], mode="lines+markers", name="time (s)",
                              line=dict(color="#e8590c", dash="dot"), text=hover,
@@ -489,31 +612,38 @@ def fig_progress(g: Group):
     fig.update_yaxes(title_text="time (s)", secondary_y=True, range=[0, 1.15 * top], showgrid=False, tickmode="auto")
     fig.update_yaxes(range=[0, 1.15 * max([_num(shown_score(a)) for a in g.attempts] + [100.0 if g.ref else 1.0])],
                      secondary_y=False)
-    _layout(fig, f"Progress of {g.trainee} at {g.task}: score and time per attempt (o pass, x fail)", 380)
+    _layout(fig, f"Progress of {g.trainee} at {g.task}: score and time per attempt (o pass, x fail, ◇ not counted)",
+            380)
     return fig
 
 
 def fig_class(task: str, groups: list[Group]):
+    """Each trainee's best and latest score of their own and every attempt, trainees sorted by their best."""
     import plotly.graph_objects as go
 
+    groups = sorted(groups, key=lambda g: -_num(shown_score(g.best)))
     names = [g.trainee for g in groups]
+    latest = [g.own[-1] if g.own else None for g in groups]
     fig = go.Figure()
     fig.add_trace(go.Bar(x=names, y=[shown_score(g.best) for g in groups], name="best", marker_color="#1f77b4",
-                         text=[fmt(shown_score(g.best)) for g in groups], textposition="outside"))
-    fig.add_trace(go.Bar(x=names, y=[shown_score(g.latest) for g in groups], name="latest", marker_color="#74c0fc",
-                         text=[fmt(shown_score(g.latest)) for g in groups], textposition="outside"))
+                         text=[fmt(shown_score(g.best), 0) for g in groups], textposition="outside"))
+    fig.add_trace(go.Bar(x=names, y=[shown_score(a) for a in latest], name="latest", marker_color="#74c0fc",
+                         text=[fmt(shown_score(a), 0) for a in latest], textposition="outside"))
     every = [(g.trainee, a) for g in groups for a in g.attempts]
     fig.add_trace(go.Scatter(x=[w for w, _ in every], y=[shown_score(a) for _, a in every], mode="markers",
-                             name="every attempt (o pass, x fail)", text=[a.ep.key for _, a in every],
-                             marker=dict(color="#343a40", size=9,
-                                         symbol=["circle" if a.passed else "x" for _, a in every]),
+                             name="every attempt (o pass, x fail, ◇ not counted)",
+                             text=[a.ep.key + ("" if a.own else " (not counted)") for _, a in every],
+                             marker=dict(color=["#343a40" if a.own else "#adb5bd" for _, a in every], size=8,
+                                         symbol=[("circle" if a.passed else "x") if a.own else "diamond-open"
+                                                 for _, a in every]),
                              hovertemplate="%{text}: %{y:.1f}<extra></extra>"))
     if groups and groups[0].ref is not None:
         fig.add_hline(y=100, line=dict(dash="dot", color="#888"), annotation_text="expert reference = 100",
                       annotation_position="top left")
     fig.update_layout(barmode="group")
+    fig.update_xaxes(tickangle=-30 if len(groups) > 6 else 0)
     fig.update_yaxes(title_text=score_label(groups[0]), rangemode="tozero")
-    _layout(fig, f"{task}: each trainee's best and latest score, and every attempt", 400)
+    _layout(fig, f"{task}: each trainee's best and latest score of their own, and every attempt", 420)
     return fig
 
 
@@ -526,20 +656,70 @@ main{max-width:1240px;margin:0 auto;padding:18px 20px 60px}
 h1{font-size:26px;margin:8px 0 4px}
 h2{font-size:21px;margin:34px 0 8px;border-bottom:2px solid #dee2e6;padding-bottom:4px}
 h3{font-size:17px;margin:22px 0 6px} .muted{color:#6c757d;font-size:13px}
-section.group{background:#fff;border:1px solid #dee2e6;border-radius:8px;padding:6px 18px 16px;margin:22px 0}
+details.group{background:#fff;border:1px solid #dee2e6;border-radius:8px;padding:4px 18px;margin:10px 0}
+details.group[open]{padding-bottom:16px}
+details.group>summary{cursor:pointer;font-size:16px;padding:6px 0;list-style-position:outside}
+details.group>summary b{font-size:17px} details.group>summary .sum{color:#495057;font-size:14px}
 table{border-collapse:collapse;margin:6px 0 10px;background:#fff;font-size:14px}
 th,td{border:1px solid #dee2e6;padding:3px 8px;text-align:left;vertical-align:top}
 table.bands{font-size:13px;width:100%} table.bands td.what{font-size:12px}
 table.bands td:nth-child(6){white-space:nowrap}
+table.class{width:100%;font-size:13px} table.class td.topfocus{font-size:12px;color:#495057;min-width:240px}
 th{background:#f1f3f5} td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+table.class td:first-child{white-space:nowrap}
+th[data-sort]{cursor:pointer;user-select:none} th[data-sort]:after{content:' \\2195';color:#adb5bd}
+th[data-dir=asc]:after{content:' \\2191';color:#212529} th[data-dir=desc]:after{content:' \\2193';color:#212529}
+tr.notown td{color:#868e96;background:#f8f9fa} .label{background:#fff3bf;border-radius:4px;padding:0 5px;
+     font-size:12px;color:#5c4400;white-space:nowrap}
 .note{background:#fff3bf;border-left:4px solid #fab005;padding:6px 10px;margin:8px 0;font-size:14px}
 .warnnote{background:#ffe3e3;border-left:4px solid #fa5252;padding:6px 10px;margin:8px 0;font-size:14px}
+.focus{background:#e7f5ff;border-left:4px solid #1c7ed6;padding:6px 12px;margin:10px 0}
+.focus ol{margin:4px 0 2px;padding-left:22px} .focus li{margin:2px 0}
 .pass{color:#2b8a3e;font-weight:600} .fail{color:#c92a2a;font-weight:600}
-.v-in{color:#495057} .v-not-finished{color:#c92a2a}
+.v-in{color:#495057} .v-unfinished,.v-na{color:#868e96}
 .v-better{color:#1971c2;font-weight:600} .v-worse{color:#c92a2a;font-weight:600}
-.plot{background:#fff;border:1px solid #e9ecef;border-radius:6px;margin:10px 0}
+.plot{background:#fff;border:1px solid #e9ecef;border-radius:6px;margin:10px 0;min-height:60px}
+.videos{display:flex;flex-wrap:wrap;gap:12px;margin:8px 0} .videos figure{margin:0}
+.videos video{width:480px;max-width:100%;background:#000;border-radius:4px}
+.videos figcaption{font-size:12px;color:#6c757d}
 details summary{cursor:pointer;margin:6px 0;font-weight:600} code{font-size:13px}
-nav a{margin-right:12px} .what{color:#6c757d;font-size:12px}
+nav a,nav button{margin-right:12px} .what{color:#6c757d;font-size:12px}
+"""
+
+#: the page's own script (no library but plotly.js, no network): a trainee's figures are drawn when
+#: their section is opened and freed when it is closed (a browser keeps only so many WebGL canvases:
+#: twelve trainees' 3-D paths at once would lose some), the class tables sort on a click of their
+#: headers, a link to a trainee opens their section, and the buttons open or close every section
+SCRIPT = """
+(function(){
+const CONFIG = {displaylogo: false, responsive: true};
+function draw(root){ root.querySelectorAll('div.lazy-plot').forEach(d => {
+  if (d.dataset.drawn) return;
+  const fig = JSON.parse(document.getElementById(d.dataset.fig).textContent);
+  Plotly.newPlot(d, fig.data, fig.layout, CONFIG); d.dataset.drawn = '1'; }); }
+function free(root){ root.querySelectorAll('div.lazy-plot[data-drawn]').forEach(d => {
+  Plotly.purge(d); delete d.dataset.drawn; }); }
+document.querySelectorAll('details.group').forEach(g => g.addEventListener('toggle', () => {
+  if (g.open) draw(g); else free(g); }));
+document.querySelectorAll('.eager').forEach(draw);
+function openHash(){ const id = decodeURIComponent(location.hash.slice(1));
+  const el = id && document.getElementById(id);
+  if (el && el.tagName === 'DETAILS') { el.open = true; el.scrollIntoView(); } }
+window.addEventListener('hashchange', openHash); openHash();
+document.querySelectorAll('button[data-all]').forEach(b => b.addEventListener('click', () => {
+  const open = b.dataset.all === 'open';
+  document.querySelectorAll('details.group').forEach(g => { g.open = open; }); }));
+function key(row, i){ const c = row.cells[i]; const v = c.dataset.value !== undefined ? c.dataset.value : c.textContent;
+  const n = parseFloat(v); return isNaN(n) ? [1, v.toLowerCase()] : [0, n]; }
+document.querySelectorAll('table.sortable').forEach(t => t.querySelectorAll('th[data-sort]').forEach(th => {
+  th.addEventListener('click', () => {
+    const i = [...th.parentNode.children].indexOf(th), body = t.tBodies[0];
+    const dir = th.dataset.dir === 'desc' ? 'asc' : 'desc', s = dir === 'asc' ? 1 : -1;
+    const rows = [...body.rows].sort((a, b) => { const x = key(a, i), y = key(b, i);
+      if (x[0] !== y[0]) return x[0] - y[0]; return x[1] < y[1] ? -s : x[1] > y[1] ? s : 0; });
+    rows.forEach(r => body.appendChild(r));
+    t.querySelectorAll('th').forEach(h => delete h.dataset.dir); th.dataset.dir = dir; }); }));
+})();
 """
 
 
@@ -548,10 +728,12 @@ def _e(x) -> str:
 
 
 def _plot(fig, div_id: str, kind: str, **data) -> str:
+    """A figure drawn by the page's script (`SCRIPT`): its JSON in a script element beside an empty
+    div, drawn when its section opens (at once in an ``eager`` section)."""
     attrs = " ".join(f'data-{k}="{_e(v)}"' for k, v in data.items())
-    body = fig.to_html(full_html=False, include_plotlyjs=False, div_id=div_id,
-                       config={"displaylogo": False, "responsive": True})
-    return f'<div class="plot" data-plot="{kind}" {attrs}>{body}</div>'
+    spec = fig.to_json().replace("</", "<\\\\/")  # a "</script>" in a string must not end the element
+    return (f'<div class="plot" data-plot="{kind}" {attrs}><div class="lazy-plot plotly-graph-div" id="{div_id}" '
+            f'data-fig="fig-{div_id}"></div><script type="application/json" id="fig-{div_id}">{spec}</script></div>')
 
 
 def _cell(text: str, cls: str = "", value=None, title: str = "", **data) -> str:
@@ -567,16 +749,17 @@ def _reference_html(task: str, ref: Reference | None, note: str, short: bool = F
                 f'{_e(note)}. The raw scores and penalties are shown; the normalised score, pass / fail and the '
                 'metric bands need a reference.</p>')
     out = (f'<p class="muted">Reference for {_e(task)}: {_e(ref.source)}, {ref.episodes} episodes, median time '
-           f'{ref.time_s:.2f} s, median raw score {ref.raw_score:.1f} s.</p>')
+           f'{ref.time_s:.2f} s, median raw score {ref.raw_score:.1f} s (= a normalised score of 100).</p>')
     if ref.synthetic and short:
         out += (f'<p class="note" data-synthetic="{_e(task)}"><b>Synthetic reference</b> ({_e(ref.source)}): software, '
                 'not surgeons (see the note at the top).</p>')
     elif ref.synthetic:
         out += (f'<p class="note" data-synthetic="{_e(task)}"><b>Synthetic reference:</b> the expert yardstick of '
                 f'{_e(task)} ({_e(ref.source)}) is software, not surgeons: scripted experts know every pose exactly '
-                'and '
-                'drive at the speed limit. Read the bands and the proficiency time as this trainer\'s first figures, '
-                'to be replaced by ones measured on expert surgeons.</p>')
+                'and drive at the speed limit, and their runs differ only with the scene. The metric bands are the '
+                "reference runs' 10th–90th percentiles widened by a stated tolerance per metric; read them and the "
+                'proficiency time as this trainer\'s first figures, to be replaced by ones measured on expert '
+                'surgeons.</p>')
     return out
 
 
@@ -591,20 +774,54 @@ def _proficiency_html(g: Group) -> str:
         rob = (f"Robot trainer: proficiency {g.ref.proficiency_time_s:.1f} s ({PROFICIENCY_MARGIN:g} &times; the "
                f"reference's median {g.ref.time_s:.2f} s), finished with no "
                f"{' and no '.join(words.get(e, e) for e in fail_on(g.task))}")
+    streak = "" if g.proficiency is None else f" <b>{_e(g.proficiency.text())}</b>."
     return (f'<p data-proficiency="{_e(g.ref.proficiency_time_s if g.ref else "")}"><b>Pass / fail</b>: {rob}; '
-            f'task cut-off {cutoff_of(g.task):.0f} s. <span class="muted">{_e(fls)}.</span></p>')
+            f'task cut-off {cutoff_of(g.task):.0f} s.{streak} <span class="muted">{_e(fls)}.</span></p>')
+
+
+def _focus_html(g: Group) -> str:
+    """The focus areas box: the findings that most cost the trainee's latest own attempts, ranked."""
+    focus = g.focus
+    if not g.own:
+        body = '<p class="muted">No attempt of the trainee\'s own: nothing to focus on yet.</p>'
+    elif not focus:
+        body = '<p>Nothing stands out: every metric within its band, no penalty.</p>'
+    else:
+        body = "<ol>" + "".join(f'<li data-kind="{_e(f.finding.kind)}" data-metric="{_e(f.finding.metric)}">'
+                                f'{_e(_cap(f.line()))}</li>' for f in focus) + "</ol>"
+    n = min(len(g.own), FOCUS_ATTEMPTS)
+    return (f'<div class="focus" id="focus-{g.slug}"><b>Focus areas</b> <span class="muted">(what most cost the '
+            f'latest {n} own attempt{"s" if n != 1 else ""}: an unfinished task first, then errors that fail, then '
+            f'score points lost, then metrics outside their band)</span>{body}</div>')
+
+
+def _cap(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def _label(a: Attempt) -> str:
+    return "" if a.own else f' <span class="label">not counted: {_e("; ".join(a.not_own))}</span>'
 
 
 def _scores_table(g: Group) -> str:
     causes = sorted({c for a in g.attempts for c in a.penalties})
     words = {**CAUSE_WORDS, **task_spec(g.task).penalty_words}
-    head = ["#", "episode", "recorded (UTC)", "finished", "time (s)", "raw (s)", "normalised (%)",
-            *[f"penalty: {words.get(c, c)} (s)" for c in causes], "pass / fail", "learned scorer"]
+    head = ["#", "episode", "recorded (UTC)", "outcome", "done (%)", "ended", "device / mode", "counted", "time (s)",
+            "raw (s)", "normalised (%)", *[f"penalty: {words.get(c, c)} (s)" for c in causes], "pass / fail",
+            "learned scorer"]
     rows = []
     for a in g.attempts:
         key = a.ep.key
+        o = a.outcome
         cells = [_cell(str(a.number), "num"), _cell(key), _cell((a.ep.recorded_at or "undated").replace("T", " ")[:19]),
-                 _cell("yes" if a.ep.success else f"no ({a.ep.end_reason})"),
+                 _cell(o.text if o else "", "outcome", o.text if o else "", title=o.missing if o else "",
+                       episode=key),
+                 _cell(fmt(100 * o.fraction, 0) if o else "n/a", "num completion",
+                       fmt(100 * o.fraction, 0) if o else "", episode=key),
+                 _cell(end_text(a), "ended", episode=key, reason=a.ep.end_reason),
+                 _cell(f"{a.ep.device or '?'} / {a.ep.mode or '?'}", "device", episode=key),
+                 _cell("yes" if a.own else "no: " + "; ".join(a.not_own), "counted", "yes" if a.own else "no",
+                       episode=key),
                  _cell(fmt(a.ep.duration_s, 2), "num time", fmt(a.ep.duration_s, 2), episode=key),
                  _cell(fmt(a.raw), "num raw", fmt(a.raw), episode=key),
                  _cell(fmt(a.normalised), "num norm", fmt(a.normalised), episode=key)]
@@ -618,44 +835,62 @@ def _scores_table(g: Group) -> str:
         title = "" if v is None else ", ".join(f"{k} {float(p):.2f}" for k, p in (v.get("probs") or {}).items())
         cells.append(_cell(verdict_text(v), "scorer", "" if v is None else v["level"], title=title, episode=key,
                            probs=title))
-        rows.append(f'<tr data-episode="{_e(key)}">' + "".join(cells) + "</tr>")
+        rows.append(f'<tr data-episode="{_e(key)}" class="{"own" if a.own else "notown"}">' + "".join(cells) + "</tr>")
     return (f'<table class="scores" id="scores-{g.slug}"><tr>' + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>"
             + "".join(rows) + "</table>")
 
 
 def _bands_table(g: Group, a: Attempt) -> str:
-    if a.score is None:
+    if a.score is None or g.ref is None:
         return '<p class="muted">No metric bands: no reference for this task.</p>'
     rows = []
     items = sorted(a.score.against_band.items(), key=lambda kv: (VERDICT_ORDER.get(kv[1][3], 9), kv[0]))
     for name, (value, lo, hi, verdict) in items:
-        if name == "completion_time_s" and not a.ep.success:
-            verdict = "not finished"  # a shorter time than the experts' is no better when the task was not done
         unit, k = display_unit(name)
-        d = describe(name)
+        d = describe(name, g.task)
+        band = judged_band(name, g.ref, g.task)
+        tol = tolerance(name, g.task)
+        tip = ""
+        if band is not None:
+            tip = (f"reference median {fmt_metric(band.median * k)} {unit}, ± {fmt_metric(band.tol * k)} {unit} "
+                   f"({tol.reason}); the reference runs' 10th–90th percentiles "
+                   f"{fmt_metric(band.population[0] * k)} – {fmt_metric(band.population[1] * k)} {unit}")
+        shown = {"unfinished": "not judged (unfinished)", "n/a": "n/a"}.get(verdict, verdict)
         rows.append(f'<tr data-metric="{_e(name)}" title="{_e(d.what)} (source: {_e(d.source)})">'
-                    f'<td><code>{_e(name)}</code></td>'
+                    f'<td><code>{_e(display_name(name))}</code></td>'
                     + _cell(fmt_metric(value * k), "num value", fmt_metric(value * k))
-                    + _cell(f"{fmt_metric(lo * k)} – {fmt_metric(hi * k)}", "num band")
-                    + _cell(verdict, f"v-{verdict.replace('/', '').replace(' ', '-')}") + _cell(unit)
+                    + _cell(f"{fmt_metric(lo * k)} – {fmt_metric(hi * k)}", "num band", title=tip)
+                    + _cell(shown, f"v-{verdict.replace('/', '')}", verdict) + _cell(unit, "unit")
                     + _cell(("lower" if d.lower_is_better else "higher") + " is better", "what")
                     + f'<td class="what">{_e(d.what)}</td></tr>')
-    return (f'<table class="bands" id="bands-{g.slug}-{a.number}"><tr><th>metric</th><th>value</th>'
-            '<th>expert band (10th–90th pct.)</th><th>verdict</th><th>unit</th><th>direction</th><th>meaning</th></tr>'
-            + "".join(rows) + "</table>")
+    head = ('<tr><th>metric</th><th>value</th><th>band (reference runs ± tolerance)</th><th>verdict</th>'
+            '<th>unit</th><th>direction</th><th>meaning</th></tr>')
+    out_rows = [r for r, (_, (_, _, _, v)) in zip(rows, items, strict=True) if v != "in"]
+    in_rows = [r for r, (_, (_, _, _, v)) in zip(rows, items, strict=True) if v == "in"]
+    table = (f'<table class="bands" id="bands-{g.slug}-{a.number}">{head}' + "".join(out_rows) + "</table>"
+             if out_rows else '<p class="muted">Every metric within its band.</p>')
+    if in_rows:
+        table += (f'<details class="inband"><summary>{len(in_rows)} metric(s) within their band</summary>'
+                  f'<table class="bands" id="bands-in-{g.slug}-{a.number}">{head}' + "".join(in_rows)
+                  + "</table></details>")
+    return table
 
 
 def _days_table(g: Group) -> str:
     days: dict[str, list[Attempt]] = defaultdict(list)
     for a in g.attempts:
         days[a.day].append(a)
-    rows = "".join(
-        f'<tr data-day="{_e(d)}"><td>{_e(d)}</td><td class="num">{len(x)}</td>'
-        f'<td class="num">{fmt(max((shown_score(a) for a in x), key=_num))}</td>'
-        f'<td class="num">{fmt(float(np.mean([a.ep.duration_s for a in x])), 2)}</td>'
-        f'<td class="num">{sum(1 for a in x if a.passed)}</td></tr>' for d, x in days.items())
-    return (f'<table class="days" id="days-{g.slug}"><tr><th>day</th><th>attempts</th><th>best {_e(score_label(g))}'
-            '</th><th>mean time (s)</th><th>passes</th></tr>' + rows + "</table>")
+    rows = []
+    for d, x in days.items():
+        own = [a for a in x if a.own]
+        best = max((shown_score(a) for a in own), key=_num, default=float("nan"))
+        rows.append(f'<tr data-day="{_e(d)}"><td>{_e(d)}</td><td class="num">{len(own)}</td>'
+                    f'<td class="num">{len(x) - len(own)}</td><td class="num">{fmt(best)}</td>'
+                    f'<td class="num">{fmt(float(np.mean([a.ep.duration_s for a in x])), 2)}</td>'
+                    f'<td class="num">{sum(1 for a in own if a.passed)}</td></tr>')
+    return (f'<table class="days" id="days-{g.slug}"><tr><th>day</th><th>own attempts</th><th>not counted</th>'
+            f'<th>best {_e(score_label(g))}</th><th>mean time (s)</th><th>passes</th></tr>' + "".join(rows)
+            + "</table>")
 
 
 def _task_section_html(g: Group) -> str:
@@ -679,48 +914,141 @@ def _task_section_html(g: Group) -> str:
             + "</tr>" + body + "</table>")
 
 
+def _videos_html(a: Attempt, preload: str) -> str:
+    """The attempt's camera videos (`write_html` wrote them beside the page), or why there are none."""
+    if a.videos:
+        figs = "".join(
+            f'<figure><video controls muted preload="{preload}" src="{_e(path)}" data-episode="{_e(a.ep.key)}" '
+            f'data-camera="{_e(cam)}"></video><figcaption>{_e(cam.rsplit(".", 1)[-1])}, attempt {a.number} '
+            f'({_e(a.ep.key)}, {a.ep.duration_s:.1f} s)</figcaption></figure>' for cam, path in a.videos.items())
+        return f'<div class="videos">{figs}</div>'
+    why = a.video_note or "no camera was recorded for this attempt (kinematics only)"
+    return f'<p class="muted novideo" data-episode="{_e(a.ep.key)}">Video: {_e(why)}.</p>'
+
+
+def _summary_html(g: Group) -> str:
+    own = g.own
+    if g.ref is not None:
+        rate = f"passed {g.passes} of {len(own)} own" if own else "no own attempt"
+    else:
+        rate = f"{len(own)} own attempt(s), no reference"
+    best = f"best {fmt(shown_score(g.best))}" if g.best is not None else "no best of their own"
+    extra = f", {len(g.attempts) - len(own)} not counted" if len(own) < len(g.attempts) else ""
+    streak = f"; {g.proficiency.text()}" if g.proficiency is not None and own else ""
+    first = work_on([f.finding for f in g.focus], 1, outcome=True)
+    top = f' · <span class="sum">focus: {_e(first[0].text)}</span>' if first else ""
+    return (f'<summary><b>{_e(g.trainee)}</b> · {_e(g.task)} — <span class="sum">{len(g.attempts)} attempt(s){extra}; '
+            f"{rate}; {best}{_e(streak)}</span>{top}</summary>")
+
+
 def _group_html(g: Group) -> str:
-    a = g.latest
-    parts = [f'<section class="group" id="group-{g.slug}" data-trainee="{_e(g.trainee)}" data-task="{_e(g.task)}">',
-             f"<h2>{_e(g.trainee)} · {_e(g.task)}</h2>",
-             (f'<p>{len(g.attempts)} attempt(s); best {_e(score_label(g))} <b>{fmt(shown_score(g.best))}</b> '
-              f'(attempt {g.best.number}), latest <b>{fmt(shown_score(a))}</b>; passed {g.passes} of '
-              f'{len(g.attempts)}.</p>'),
+    a = g.own[-1] if g.own else g.latest  # the trainee's own latest in detail, where there is one
+    parts = [f'<details class="group" id="group-{g.slug}" data-trainee="{_e(g.trainee)}" data-task="{_e(g.task)}">',
+             _summary_html(g), _focus_html(g),
              _reference_html(g.task, g.ref, g.ref_note, short=True), _proficiency_html(g),
              "<h3>Scores per attempt</h3>", _scores_table(g),
              "<h3>Progress across sessions and days</h3>",
              _plot(fig_progress(g), f"plot-progress-{g.slug}", "progress", trainee=g.trainee, task=g.task),
              _days_table(g), _task_section_html(g),
-             f"<h3>Latest attempt in detail: {_e(a.ep.key)} (attempt {a.number})</h3>",
-             "<h3>Metrics against the expert band</h3>", _bands_table(g, a)]
-    for other in g.attempts[:-1][::-1]:
-        parts.append(f"<details><summary>metrics of attempt {other.number} ({_e(other.ep.key)})</summary>"
-                     f"{_bands_table(g, other)}</details>")
-    parts += [_plot(fig_paths(a.ep), f"plot-paths-{g.slug}", "paths", episode=a.ep.key),
-              _plot(fig_signals(a.ep), f"plot-signals-{g.slug}", "signals", episode=a.ep.key),
-              _plot(fig_timeline(a.ep), f"plot-timeline-{g.slug}", "timeline", episode=a.ep.key,
-                    events=len(timeline_rows(a.ep))),
-              "</section>"]
+             (f"<h3>{'Latest own' if a.own else 'Latest'} attempt in detail: {_e(a.ep.key)} (attempt {a.number}: "
+              f"{_e(a.outcome.text if a.outcome else '')}, "
+             f"{_e(end_text(a))}){_label(a)}</h3>"),
+             _videos_html(a, "auto"),
+             "<h3>Metrics against their bands</h3>", _bands_table(g, a),
+             _plot(fig_paths(a.ep), f"plot-paths-{g.slug}", "paths", episode=a.ep.key),
+             _plot(fig_signals(a.ep), f"plot-signals-{g.slug}", "signals", episode=a.ep.key),
+             _plot(fig_timeline(a.ep), f"plot-timeline-{g.slug}", "timeline", episode=a.ep.key,
+                   events=len(timeline_rows(a.ep)))]
+    others = [x for x in g.attempts if x is not a][::-1]
+    if others:
+        parts.append("<h3>The other attempts (latest first)</h3>")
+    for other in others:
+        parts.append(f"<details><summary>attempt {other.number} ({_e(other.ep.key)}: "
+                     f"{_e(other.outcome.text if other.outcome else '')}, {_e(end_text(other))}){_label(other)}"
+                     f"</summary>{_videos_html(other, 'none')}{_bands_table(g, other)}</details>")
+    parts.append("</details>")
     return "\n".join(parts)
 
 
+def class_rows(gs: list[Group]) -> list[dict]:
+    """The class table's figures per trainee (own attempts only): attempts, not counted, finished,
+    passes, pass rate, best / latest / median score, the best's percentile among the trainees, the
+    proficiency streak, the top focus area, devices."""
+    bests = [shown_score(g.best) for g in gs]
+    out = []
+    for g in gs:
+        own = g.own
+        scores = [shown_score(a) for a in own]
+        top = work_on([f.finding for f in g.focus], 1, outcome=True)  # the most specific: not the time's
+        out.append(dict(
+            group=g, attempts=len(own), not_counted=len(g.attempts) - len(own), finished=g.finished,
+            passes=g.passes, pass_rate=g.pass_rate, best=shown_score(g.best),
+            latest=shown_score(own[-1]) if own else float("nan"),
+            median=float(np.median(scores)) if scores else float("nan"),
+            percentile=percentile_rank(shown_score(g.best), bests),
+            proficiency=g.proficiency, focus=_cap(top[0].text) if top else "",
+            devices=g.devices, scorer=verdict_text(g.latest.verdict)))
+    return out
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{100 * x:.0f} %"
+
+
 def _class_html(rep: Report) -> str:
-    parts = ['<h2 id="class">Class view</h2>']
+    parts = ['<section id="class" class="eager"><h2>Class view</h2>',
+             ('<p class="muted">Per task, one row per trainee, of their own attempts only (what the scripted expert, a '
+             'policy, learned assistance or a supervisor drove is not counted; the trainee\'s section shows it, '
+             'labelled). Click a column\'s header to sort by it; a name opens the trainee\'s section.</p>')]
     for task in rep.tasks:
         gs = [g for g in rep.groups if g.task == task]
-        rows = "".join(
-            f'<tr data-trainee="{_e(g.trainee)}" data-task="{_e(task)}"><td><a href="#group-{g.slug}">{_e(g.trainee)}'
-            f'</a></td>' + _cell(str(len(g.attempts)), "num attempts", len(g.attempts))
-            + _cell(str(g.passes), "num passes", g.passes)
-            + _cell(fmt(shown_score(g.best)), "num best", fmt(shown_score(g.best)))
-            + _cell(fmt(shown_score(g.latest)), "num latest", fmt(shown_score(g.latest)))
-            + _cell(fmt(g.best.ep.duration_s, 2), "num") + _cell(verdict_text(g.latest.verdict), "scorer") + "</tr>"
-            for g in gs)
-        parts += [f"<h3>{_e(task)}</h3>",
-                  f'<table class="class" id="class-{_slug(task)}"><tr><th>trainee</th><th>attempts</th><th>passes</th>'
-                  f'<th>best {_e(score_label(gs[0]))}</th><th>latest</th><th>time of the best (s)</th>'
-                  '<th>learned scorer (latest)</th></tr>' + rows + "</table>",
+        rows = class_rows(gs)
+        ref = gs[0].ref
+        own = sum(r["attempts"] for r in rows)
+        passes = sum(r["passes"] for r in rows)
+        bests = [r["best"] for r in rows if math.isfinite(r["best"])]
+        if bests:
+            p10, p50, p90 = np.percentile(bests, [10, 50, 90])
+            spread = (f"best {_e(score_label(gs[0]))} across trainees: 10th percentile {fmt(p10)}, median {fmt(p50)}, "
+                      f"90th {fmt(p90)}")
+        else:
+            spread = "no trainee has an attempt of their own"
+        prof = sum(1 for r in rows if r["proficiency"] is not None and r["proficiency"].proficient)
+        summary = (f'<p class="class-summary" data-task="{_e(task)}"><b>{len(gs)} trainee(s)</b>, {own} own attempts'
+                   + (f", passed {passes} ({_pct(passes / own if own else None)}); proficient (FLS) {prof} of "
+                      f"{len(gs)}" if ref is not None else "")
+                   + f"; {spread}.</p>")
+        rows.sort(key=lambda r: -_num(r["best"]))
+        body = "".join(
+            f'<tr data-trainee="{_e(r["group"].trainee)}" data-task="{_e(task)}">'
+            f'<td data-value="{_e(r["group"].trainee)}">'
+            f'<a href="#group-{r["group"].slug}">{_e(r["group"].trainee)}</a></td>'
+            + _cell(str(r["attempts"]), "num attempts", r["attempts"])
+            + _cell(str(r["not_counted"]), "num notcounted", r["not_counted"])
+            + _cell(f'{r["finished"]} of {r["attempts"]}', "num finished", r["finished"] / r["attempts"]
+                    if r["attempts"] else -1)
+            + _cell(f'{r["passes"]} ({_pct(r["pass_rate"])})' if r["pass_rate"] is not None else "n/a", "num passrate",
+                    r["pass_rate"] if r["pass_rate"] is not None else -1)
+            + _cell(fmt(r["best"]), "num best", fmt(r["best"]) if math.isfinite(r["best"]) else -1e9)
+            + _cell(fmt(r["latest"]), "num latest", fmt(r["latest"]) if math.isfinite(r["latest"]) else -1e9)
+            + _cell(fmt(r["median"]), "num median", fmt(r["median"]) if math.isfinite(r["median"]) else -1e9)
+            + _cell(fmt(r["percentile"], 0), "num percentile", fmt(r["percentile"], 0)
+                    if math.isfinite(r["percentile"]) else -1)
+            + _cell(r["proficiency"].short() if r["proficiency"] is not None else "n/a",
+                    "proficiency", (r["proficiency"].in_a_row * 100 + r["proficiency"].more * 10
+                                    + r["proficiency"].run) if r["proficiency"] is not None else -1)
+            + _cell(r["focus"], "topfocus") + _cell(r["devices"], "devices") + _cell(r["scorer"], "scorer") + "</tr>"
+            for r in rows)
+        head = ("<thead><tr><th data-sort>trainee</th><th data-sort>own attempts</th><th data-sort>not counted</th>"
+                "<th data-sort>finished</th><th data-sort>passed (rate)</th>"
+                f"<th data-sort data-dir=\"desc\">best {_e(score_label(gs[0]))}</th><th data-sort>latest</th>"
+                "<th data-sort>median</th><th data-sort title=\"the best score's percentile among the trainees\">"
+                "percentile</th><th data-sort>proficiency (FLS)</th><th>top focus area</th><th data-sort>device / mode"
+                "</th><th data-sort>learned scorer (latest)</th></tr></thead>")
+        parts += [f"<h3>{_e(task)}</h3>", summary,
+                  f'<table class="class sortable" id="class-{_slug(task)}">{head}<tbody>{body}</tbody></table>',
                   _plot(fig_class(task, gs), f"plot-class-{_slug(task)}", "class", task=task)]
+    parts.append("</section>")
     return "\n".join(parts)
 
 
@@ -738,47 +1066,103 @@ def _scorer_html(card: dict | None) -> str:
 
 
 def render_html(rep: Report) -> str:
-    """The whole page: plotly.js inline once (what ``include_plotlyjs=True`` embeds), then every figure."""
+    """The whole page: plotly.js inline once (what ``include_plotlyjs=True`` embeds), then every
+    figure's data, drawn by the page's script (`SCRIPT`)."""
     import plotly.offline as po
 
-    nav = " ".join(f'<a href="#group-{g.slug}">{_e(g.trainee)} · {_e(g.task)}</a>' for g in rep.groups)
     notes = "".join(_reference_html(t, rep.refs[t], rep.ref_notes.get(t, "")) for t in rep.tasks)
     body = "\n".join([
         "<h1>Trainee report</h1>",
         (f'<p class="muted">Made {_e(rep.made_at)} from {", ".join(_e(Path(s).name) for s in rep.sources)} · '
          f'{sum(len(g.attempts) for g in rep.groups)} episodes, {len({g.trainee for g in rep.groups})} trainee(s), '
          f'{len(rep.tasks)} task(s).</p>'),
-        f'<nav><a href="#class">class view</a> {nav}</nav>',
+        ('<nav><a href="#class">class view</a> <a href="#trainees">trainees</a> '
+         '<button type="button" data-all="open">open every trainee</button>'
+         '<button type="button" data-all="close">close every trainee</button></nav>'),
         notes, _scorer_html(rep.scorer_card),
-        ('<p class="muted"><b>Raw score</b> = task cut-off − time − penalties (s; 0 when the task was not finished). '
-         '<b>Normalised</b> = raw / the reference\'s median raw score × 100 (100 = the expert reference). Metric '
-         'bands: '
-         'the reference episodes\' 10th to 90th percentile; <i>better</i> / <i>worse</i> say which side of the band, '
-         'in the metric\'s own direction.</p>'),
-        _class_html(rep), *(_group_html(g) for g in rep.groups)])
+        ('<p class="muted"><b>Raw score</b> = task cut-off − time − penalties (s; 0 when the task was not finished: '
+         'FLS gives no partial credit). <b>Normalised</b> = raw / the reference\'s median raw score × 100 (100 = the '
+         'expert reference). <b>Metric bands</b>: the reference runs\' 10th–90th percentiles widened by a '
+         'stated tolerance per metric (hover a band for it and its reason; the time\'s ends at the proficiency '
+         'time); <i>better</i> / '
+         '<i>worse</i> say which side of the band, in the metric\'s own direction; what grows with the work done '
+         '(path, time, counts) is not judged better for an unfinished attempt. Lengths in mm (the names say so).</p>'),
+        _class_html(rep), '<h2 id="trainees">Trainees</h2>',
+        '<p class="muted">Each trainee\'s section opens on a click (its figures are drawn then).</p>',
+        *(_group_html(g) for g in rep.groups)])
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
             f"<title>roboscope report</title><style>{CSS}</style>"
             f"<script type=\"text/javascript\">window.PlotlyConfig = {{MathJaxConfig: 'local'}};</script>"
             f"<script type=\"text/javascript\">{po.get_plotlyjs()}</script></head>"
-            f"<body><main>{body}</main></body></html>\n")
+            f"<body><main>{body}</main><script type=\"text/javascript\">{SCRIPT}</script></body></html>\n")
+
+
+def videos_folder(out: Path) -> Path:
+    """Where `write_html` puts the page's videos: ``<page>_files`` beside it."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}_files")
+
+
+def _write_videos(rep: Report, folder: Path, tmp: Path) -> None:
+    """Each attempt's camera videos into `tmp` (the folder-to-be `folder`), noted on the attempt."""
+    from roboscope_gym.dataset.video import write_segment
+
+    for g in rep.groups:
+        for a in g.attempts:
+            a.videos, a.video_note = {}, ""
+            if a.ep.source == "live":
+                continue
+            try:
+                found = episode_videos(Path(a.ep.source), a.ep.index)
+            except RecordingError as err:
+                a.video_note = f"not read ({err})"
+                continue
+            for cam, (src, start, end) in found.items():
+                name = f"{g.slug}-{a.number}-{_slug(cam.rsplit('.', 1)[-1])}.mp4"
+                try:
+                    write_segment(src, start, end, tmp / name)
+                except (OSError, ValueError) as err:
+                    a.video_note = f"{src.name} could not be read ({err})"
+                    continue
+                a.videos[cam] = f"{folder.name}/{name}"
 
 
 def write_html(rep: Report, out: Path) -> Path:
-    """Write the page to `out` through a temporary file in its folder, renamed at the end: an
-    existing report is replaced whole or not at all."""
+    """Write the page to `out` and the attempts' videos to `videos_folder(out)`: the videos into a
+    temporary folder first, then the page through a temporary file, each renamed at the end (an
+    existing report is replaced whole, or left as it was when something fails before). A folder of
+    that name that holds anything but videos is not touched: a `FileExistsError` says so."""
     out = Path(out)
-    text = render_html(rep)
+    folder = videos_folder(out)
+    if folder.exists() and (not folder.is_dir() or any(p.suffix != ".mp4" for p in folder.iterdir())):
+        raise FileExistsError(f"{folder} is there and holds more than a report's videos: give the page another name "
+                              "(--out), or move that folder")
+    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=out.parent))
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    umask = os.umask(0)
+    os.umask(umask)
     try:
+        _write_videos(rep, folder, tmp_dir)
+        text = render_html(rep)
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp's file is the user's only; a report is for sharing
+        os.chmod(tmp_dir, 0o777 & ~umask)
+        old = None
+        if folder.exists():
+            old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
+            folder.rename(old)
+        if any(tmp_dir.iterdir()):
+            tmp_dir.rename(folder)
+        else:
+            tmp_dir.rmdir()
         os.replace(tmp, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
+        shutil.rmtree(tmp_dir, ignore_errors=True)
         raise
     return out
 
@@ -787,10 +1171,12 @@ def write_html(rep: Report, out: Path) -> Path:
 
 
 def text_tables(rep: Report):
-    """The terminal summary: one rich table, a row per trainee and task, and the notes under it."""
+    """The terminal summary: one rich table, a row per trainee and task (their own attempts; the
+    ones not counted beside), and the notes under it."""
     scorer = rep.scorer_card is not None
-    t = Table(title="Trainees (score: normalised %, or raw s where there is no reference)")
-    for name in ("trainee", "task", "tries", "passed", "best", "latest", "time / prof."):
+    t = Table(title="Trainees (score: normalised %, or raw s where there is no reference; own attempts only)")
+    for name in ("trainee", "task", "tries", "not counted", "passed", "best", "latest", "time / prof.",
+                 "proficiency (FLS)"):
         t.add_column(name, no_wrap=True, justify="left" if name in ("trainee", "task") else "right")
     if scorer:
         t.add_column("scorer (latest)")
@@ -800,9 +1186,13 @@ def text_tables(rep: Report):
         style = {"pass": "green", "fail": "red"}.get(pt, "yellow")
         unit = "" if g.ref is not None else " s"
         prof = f"{g.ref.proficiency_time_s:.1f} s" if g.ref is not None else "n/a"
-        row = [g.trainee, g.task, str(len(g.attempts)), f"{g.passes}/{len(g.attempts)}" if g.ref is not None else "n/a",
-               fmt(shown_score(g.best)) + unit, f"{fmt(shown_score(a))}{unit} [{style}]{pt}[/]",
-               f"{a.ep.duration_s:.2f} / {prof}"]
+        own = g.own
+        row = [g.trainee, g.task, str(len(own)), str(len(g.attempts) - len(own)),
+               f"{g.passes}/{len(own)}" if g.ref is not None else "n/a",
+               fmt(shown_score(g.best)) + unit,
+               f"{fmt(shown_score(a))}{unit} [{style}]{pt}[/]" + ("" if a.own else " (not counted)"),
+               f"{a.ep.duration_s:.2f} / {prof}",
+               g.proficiency.short() if g.proficiency is not None else "n/a"]
         t.add_row(*row, *([verdict_text(a.verdict)] if scorer else []))
     notes = []
     for task in rep.tasks:
@@ -811,6 +1201,9 @@ def text_tables(rep: Report):
             notes.append(f"[yellow]{task}: no expert reference[/]: {rep.ref_notes.get(task, '')}")
         elif ref.synthetic:
             notes.append(f"{task}: the reference is synthetic ({ref.source}, {ref.episodes} episodes), not surgeons")
+    if any(len(g.own) < len(g.attempts) for g in rep.groups):
+        notes.append("not counted: attempts driven by the scripted expert or a policy, with learned assistance, under "
+                     "a supervisor's takeover or emergency stop, or ended by the arms' stop (the page labels each)")
     if not scorer:
         notes.append(f"learned scorer: {NO_SCORER} (--scorer)")
     return t, notes

@@ -585,6 +585,28 @@ def episode_columns(root: Path, episode: int, columns: tuple[str, ...]) -> dict:
             for c in columns}
 
 
+def episode_videos(root: Path, episode: int) -> dict[str, tuple[Path, float, float]]:
+    """Each camera's video of one saved episode: camera key -> (the mp4 file, the episode's first and
+    end timestamps in it, s), as LeRobot's episode table lists them (an episode is a time range of
+    its camera's file; this recorder writes one file per episode, a merged dataset may not). Empty
+    for a dataset without cameras. A RecordingError if the folder needs `recover` or the episode
+    is not there."""
+    s = _survey(Path(root), with_stats=False)
+    if s.unfinished:
+        raise RecordingError(_unfinished_text(root, s))
+    n = len(s.episodes)
+    if not 0 <= episode < n:
+        raise RecordingError(f"episode {episode} is not in {root}: it holds "
+                             + (f"episodes 0..{n - 1}" if n else "no saved episode"))
+    e = s.episodes[episode]
+    out = {}
+    for key in [k for k, v in s.info["features"].items() if v.get("dtype") == "video"]:
+        path = Path(root) / s.info["video_path"].format(video_key=key, chunk_index=e[f"videos/{key}/chunk_index"],
+                                                        file_index=e[f"videos/{key}/file_index"])
+        out[key] = (path, float(e[f"videos/{key}/from_timestamp"]), float(e[f"videos/{key}/to_timestamp"]))
+    return out
+
+
 def _unfinished_text(root: Path, s: _Survey) -> str:
     return (f"{root} was left unfinished by a recording stopped while it saved an episode "
             f"({'; '.join(s.repairs)}). Run `roboscope recover --root {root}`: it keeps every episode saved before")

@@ -14,11 +14,15 @@ from pathlib import Path
 
 import pytest
 from dataclasses import replace
+
+import numpy as np
 from conftest import CHROMIUM, playwright_or_skip
 
+from roboscope_gym.assessment import findings as F
 from roboscope_gym.assessment import report as R
 from roboscope_gym.assessment import scores as S
 from roboscope_gym.assessment.episode import load_episodes
+from roboscope_gym.assessment.synthetic import sample_subject, synthetic_device
 from roboscope_gym.teleop.devices.policy import expert_device
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 
@@ -45,15 +49,17 @@ class StandIn:
 
 @pytest.fixture(scope="session")
 def datasets(tmp_path_factory) -> list[Path]:
-    """TissuePress by the scripted expert: two finished episodes of "alice", one of "bob" cut at
-    4 s (not finished: score 0, fail). 48 x 64 camera, about 20 s in all."""
+    """TissuePress, 48 x 64 camera in H.264, about 20 s in all: two finished episodes of "alice", a
+    synthetic trainee of expert level (a stand-in for a person: her own attempts), one of "bob" driven
+    by the scripted expert and cut at 4 s (not finished: score 0, fail; not bob's own)."""
     base = tmp_path_factory.mktemp("report")
     roots = []
     for who, n, cap, seed in (("alice", 2, 10.0, 0), ("bob", 1, 4.0, 5)):
         cfg = SessionConfig(task="tissue_press", root=base / who, episodes=n, device="expert", realtime=False,
                             episode_time_s=cap, image_size=(48, 64), trainee=who, seed=seed, vcodec="h264")
         env = make_env(cfg)
-        record_session(cfg, expert_device(env), env=env)
+        device = synthetic_device(env, sample_subject("expert", 1)) if who == "alice" else expert_device(env)
+        record_session(replace(cfg, device=device.name), device, env=env)
         env.close()
         roots.append(cfg.root)
     return roots
@@ -168,6 +174,14 @@ def test_the_page_in_a_real_browser_draws_every_plot_with_no_error_and_no_networ
             tab.route("**/*", route)
             tab.goto(page.as_uri())
             drawn = "() => [...document.querySelectorAll('.plotly-graph-div')].every(d => d.querySelector('.main-svg'))"
+            # the trainees' sections are closed: only the class view's figure is drawn
+            tab.wait_for_function("() => !!document.querySelector('#plot-class-tissue_press .main-svg')",
+                                  timeout=60_000)
+            closed = tab.evaluate("""() => [...document.querySelectorAll('details.group')].map(d => d.open)""")
+            assert closed == [False, False]
+            assert tab.evaluate("() => document.querySelectorAll('.main-svg').length") > 0
+            assert not tab.evaluate("() => !!document.querySelector('#plot-paths-alice--tissue_press .main-svg')")
+            tab.click("button[data-all=open]")
             tab.wait_for_function(drawn, timeout=60_000)
             tab.wait_for_timeout(500)  # WebGL's first frame
             plots = tab.evaluate("""() => [...document.querySelectorAll('.plotly-graph-div')].map(d => ({
@@ -175,6 +189,10 @@ def test_the_page_in_a_real_browser_draws_every_plot_with_no_error_and_no_networ
                 gl: !!d.querySelector('.gl-container canvas, canvas'), h: d.getBoundingClientRect().height}))""")
             shown = tab.evaluate("""() => Object.fromEntries([...document.querySelectorAll('td[data-episode]')]
                 .map(td => [td.className.split(' ').pop() + '|' + td.dataset.episode, td.textContent]))""")
+            # the attempt's video, from the dataset, plays in the page (offline: file:// only)
+            video = tab.evaluate("""async () => { const v = document.querySelector('#group-alice--tissue_press video');
+                await v.play(); await new Promise(r => setTimeout(r, 700));
+                return {ready: v.readyState, t: v.currentTime, d: v.duration, w: v.videoWidth, src: v.src}; }""")
             shot = tmp_path / "report.png"
             tab.screenshot(path=str(shot), full_page=True)
         finally:
@@ -193,6 +211,9 @@ def test_the_page_in_a_real_browser_draws_every_plot_with_no_error_and_no_networ
     for key, w in want.items():
         assert shown[f"norm|{key}"] == w["norm"] and shown[f"time|{key}"] == w["time"], key
     assert shot.stat().st_size > 10_000
+    assert video["ready"] >= 2 and video["t"] > 0.1 and video["w"] == 64, video
+    assert video["d"] == pytest.approx(float(want["alice#1"]["time"]), abs=0.05), video
+    assert "/report_files/alice--tissue_press-2-endoscope.mp4" in video["src"]
 
 
 # --- the command line ------------------------------------------------------------------------------
@@ -214,7 +235,9 @@ def test_text_prints_the_trainee_table(datasets):
     bob = next(x for x in lines if "bob" in x)
     want = expected(datasets)
     assert "tissue_press" in alice and "2/2" in alice and want["alice#1"]["norm"] in alice and "pass" in alice
-    assert "0/1" in bob and "fail" in bob and "4.00 / 8.8 s" in bob
+    # bob's one attempt was driven by the scripted expert: shown, not counted (changed: it counted as his)
+    assert "0/0" in bob and "fail (not counted)" in bob and "4.00 / 8.8 s" in bob
+    assert "not counted: attempts driven by the scripted expert" in r.output
     assert "reference is synthetic (scripted experts, 8 episodes)" in r.output and "no scorer given" in r.output
 
 
@@ -296,3 +319,238 @@ def test_no_output_asked_for_and_a_folder_as_out_are_refused(datasets, tmp_path)
     assert r.exit_code == 2 and "is a folder" in r.output
     r = _run(datasets[0], "--out", tmp_path / "missing" / "r.html")
     assert r.exit_code == 2 and "does not exist" in r.output and not (tmp_path / "missing").exists()
+
+
+# --- what the verdicts mean, who drove, the videos, a class of twelve --------------------------------
+
+
+class Rows(HTMLParser):
+    """Every table row of the page as (the row's attributes, [(cell attributes, cell text)])."""
+
+    def __init__(self):
+        super().__init__()
+        self.rows, self._row, self._cell = [], None, None
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "tr":
+            self._row = (dict(attrs), [])
+            self.rows.append(self._row)
+        elif tag in ("td", "th") and self._row is not None:
+            self._cell = [dict(attrs), ""]
+            self._row[1].append(self._cell)
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell[1] += data
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th"):
+            self._cell = None
+
+
+def _rows(text: str) -> list[tuple[dict, list]]:
+    p = Rows()
+    p.feed(text)
+    return p.rows
+
+
+def test_units_agree_with_the_names(page):
+    """A metric shown in mm is named in mm (`rcm_error_rms_m` was shown in mm under its name in m)."""
+    rows = [r for r in _rows(page.read_text()) if "data-metric" in r[0]]
+    assert rows
+    suffix = {"mm": ("_mm",), "mm/s": ("_mm_s",), "s": ("_s",), "N": ("_N",)}
+    seen = set()
+    for attrs, cells in rows:
+        shown, unit = cells[0][1], next(t for a, t in cells if "unit" in (a.get("class") or "").split())
+        base = shown.split(".")[0]
+        seen.add(unit)
+        assert not base.endswith(("_m", "_m_s")), (shown, unit)
+        if unit in suffix:
+            assert base.endswith(suffix[unit]), (shown, unit)
+        if attrs["data-metric"].startswith("rcm_error_rms_m"):
+            assert shown.startswith("rcm_error_rms_mm") and unit == "mm"
+    assert {"mm", "mm/s", "s", "N"} <= seen
+
+
+def test_attempts_not_the_trainees_own_are_labelled_and_left_out(datasets, page, tmp_path):
+    rep = R.build_report(datasets)
+    bob = next(g for g in rep.groups if g.trainee == "bob")
+    assert bob.attempts[0].not_own == ["driven by the scripted expert"]
+    assert bob.own == [] and bob.best is None and bob.passes == 0 and bob.pass_rate is None
+    text = page.read_text()
+    row = next(r for r in _rows(text) if r[0].get("data-episode") == "bob#0")
+    assert row[0]["class"] == "notown"
+    cells = {(a.get("class") or "").split()[-1]: t for a, t in row[1] if a.get("class")}
+    assert cells["counted"] == "no: driven by the scripted expert"
+    assert cells["device"] == "expert / onsite" and cells["outcome"] == "presses held 0 of 3"
+    assert cells["completion"] == "0" and cells["ended"] == "time ran out"
+    # the class view counts the trainee's own attempts only
+    klass = {r[0]["data-trainee"]: r for r in _rows(text) if r[0].get("data-task") and "data-episode" not in r[0]
+             and r[0].get("data-trainee")}
+    bob_cells = {(a.get("class") or "").split()[-1]: t for a, t in klass["bob"][1] if a.get("class")}
+    assert bob_cells["attempts"] == "0" and bob_cells["notcounted"] == "1" and bob_cells["best"] == "n/a"
+    alice_cells = {(a.get("class") or "").split()[-1]: t for a, t in klass["alice"][1] if a.get("class")}
+    assert alice_cells["attempts"] == "2" and alice_cells["passrate"] == "2 (100 %)"
+    # a supervisor's takeover (a field of the remote console's recordings; older lines have none)
+    copy = tmp_path / "alice"
+    shutil.copytree(datasets[0], copy)
+    meta = copy / "meta" / "roboscope_episodes.jsonl"
+    lines = [json.loads(x) for x in meta.read_text().splitlines()]
+    assert all("interventions" not in x for x in lines)
+    lines[1]["interventions"] = [{"kind": "takeover", "t_s": 2.0}]
+    meta.write_text("".join(json.dumps(x) + "\n" for x in lines))
+    g = R.build_report([copy]).groups[0]
+    assert [a.own for a in g.attempts] == [True, False] and g.passes == 1 and g.best.number == 1
+    assert g.attempts[1].not_own == ["the supervisor took over at 2.0 s"]
+    assert g.proficiency == F.proficiency_progress([True])
+    lines[1]["interventions"] = "takeover"
+    meta.write_text("".join(json.dumps(x) + "\n" for x in lines))
+    with pytest.raises(R.AssessmentError, match="'interventions' must be a list"):
+        R.build_report([copy])
+
+
+def test_the_focus_areas_say_what_cost_most_first(datasets):
+    rep = R.build_report(datasets)
+    alice = next(g for g in rep.groups if g.trainee == "alice")
+    found = [a.score.findings for a in alice.own]
+    assert alice.focus == F.focus_areas(found)
+    text = R.render_html(rep)
+    box = text[text.index('id="focus-alice--tissue_press"'):]
+    box = box[: box.index("</div>")]
+    for f in alice.focus:
+        assert R.html.escape(R._cap(f.line()), quote=True) in box
+    bob = text[text.index('id="focus-bob--tissue_press"'):]
+    assert "No attempt of the trainee" in bob[: bob.index("</div>")]
+    # an unfinished attempt's findings start with the task not finished, in the task's words
+    first = next(g for g in rep.groups if g.trainee == "bob").attempts[0].findings[0]
+    assert first.kind == "outcome" and first.text.startswith("presses held 0 of 3, time ran out")
+
+
+def test_the_attempts_videos_are_written_beside_the_page(datasets, page):
+    import av
+
+    from roboscope_gym.dataset.durability import episode_videos
+    from roboscope_gym.dataset.video import write_segment
+
+    folder = R.videos_folder(page)
+    assert folder == page.with_name("report_files")
+    names = sorted(p.name for p in folder.iterdir())
+    assert names == ["alice--tissue_press-1-endoscope.mp4", "alice--tissue_press-2-endoscope.mp4",
+                     "bob--tissue_press-1-endoscope.mp4"]
+    text = page.read_text()
+    for ep in [*load_episodes(datasets[0]), *load_episodes(datasets[1])]:
+        n = {"alice#0": 1, "alice#1": 2, "bob#0": 1}[ep.key]
+        name = f"{ep.trainee}--tissue_press-{n}-endoscope.mp4"
+        assert f'src="report_files/{name}" data-episode="{ep.key}"' in text
+        with av.open(str(folder / name)) as c:
+            s = c.streams.video[0]
+            assert s.codec_context.name == "h264" and sum(1 for _ in c.decode(s)) == ep.frames
+    # a stretch of a file (a dataset whose episodes share one file) is cut and encoded again
+    (src, start, end), = episode_videos(datasets[0], 0).values()
+    assert start == 0.0 and end == pytest.approx(load_episodes(datasets[0])[0].duration_s)
+    cut = page.parent / "cut.mp4"
+    assert write_segment(src, 1.0, 2.0, cut) == "cut"
+    with av.open(str(cut)) as c:
+        s = c.streams.video[0]
+        assert sum(1 for _ in c.decode(s)) == 25 and float(s.duration * s.time_base) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="no frame between"):
+        write_segment(src, 100.0, 101.0, page.parent / "none.mp4")
+    # a folder of that name with other files in it is not the report's to replace
+    other = page.parent / "mine.html"
+    (page.parent / "mine_files").mkdir()
+    (page.parent / "mine_files" / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="holds more than a report's videos"):
+        R.write_html(R.build_report(datasets[:1]), other)
+    assert not other.exists()
+
+
+def _class_of(n: int) -> R.Report:
+    """A class of `n` synthetic trainees (in memory: no dataset), 2 attempts each at target_touch,
+    from brisk and finished to slow and not finished."""
+    from testing_helpers import synthetic
+
+    eps = []
+    for k in range(n):
+        for j in range(2):
+            done = k % 3 != 2
+            ep = synthetic("target_touch", n=900 + 60 * k, speed=0.012, success=done,
+                           end_reason="done" if done else "time", task_metrics={"targets_touched": 4.0 if done else 2.0})
+            ep.trainee, ep.index, ep.device, ep.mode = f"trainee-{k:02d}", 2 * k + j, "keyboard", "onsite"
+            ep.recorded_at = f"2026-12-2{j}T10:{k:02d}:00+00:00"
+            eps.append(ep)
+    return R.report_from_episodes(eps)
+
+
+def test_a_class_of_twelve_is_one_table_with_its_pass_rate_and_percentiles():
+    rep = _class_of(12)
+    text = R.render_html(rep)
+    rows = [r for r in _rows(text) if r[0].get("data-task") == "target_touch" and "data-episode" not in r[0]
+            and r[0].get("data-trainee")]
+    assert len(rows) == 12
+    bests = [R.shown_score(g.best) for g in rep.groups]
+    for attrs, cells in rows:
+        g = next(x for x in rep.groups if x.trainee == attrs["data-trainee"])
+        c = {(a.get("class") or "").split()[-1]: (a, t) for a, t in cells if a.get("class")}
+        assert c["percentile"][1] == R.fmt(R.percentile_rank(R.shown_score(g.best), bests), 0)
+        assert c["passrate"][1] == f"{g.passes} ({R._pct(g.pass_rate)})"
+    # sorted by the best score, highest first
+    shown = [float(next(t for a, t in cells if "best" in (a.get("class") or ""))) for _, cells in rows]
+    assert shown == sorted(shown, reverse=True)
+    summary = text[text.index('class="class-summary"'):]
+    summary = summary[: summary.index("</p>")]
+    passes = sum(g.passes for g in rep.groups)
+    assert "12 trainee(s)</b>, 24 own attempts" in summary and f"passed {passes} (" in summary
+    p10, p50, p90 = np.percentile(bests, [10, 50, 90])
+    assert f"10th percentile {R.fmt(p10)}, median {R.fmt(p50)}, 90th {R.fmt(p90)}" in summary
+    # every trainee's section folded: no <details ... open>
+    assert text.count('<details class="group"') == 12 and "<details class=\"group\" open" not in text
+
+
+@pytest.mark.browser
+def test_a_class_of_twelve_stays_usable_in_a_browser(tmp_path):
+    """The page of 12 trainees: a few screens with every section closed, the class table sorts on a
+    click, a trainee's link opens their section and draws its figures, no error."""
+    pw = playwright_or_skip("the class view's browser test")
+    out = tmp_path / "class.html"
+    R.write_html(_class_of(12), out)
+    errors = []
+    with pw.sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(str(tmp_path / "profile"), executable_path=str(CHROMIUM),
+                                                   args=CHROMIUM_ARGS, headless=True,
+                                                   viewport={"width": 1280, "height": 1000})
+        try:
+            tab = ctx.new_page()
+            tab.on("pageerror", lambda e: errors.append(str(e)))
+            tab.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            tab.goto(out.as_uri())
+            tab.wait_for_function("() => !!document.querySelector('#plot-class-target_touch .main-svg')",
+                                  timeout=60_000)
+            height = tab.evaluate("() => document.body.scrollHeight")
+            order = ("() => [...document.querySelectorAll('#class-target_touch tbody tr')].map(r => "
+                     "[r.dataset.trainee, parseFloat(r.querySelector('td.percentile').dataset.value)])")
+            first = tab.evaluate(order)
+            tab.click("#class-target_touch th:has-text('percentile')")  # highest first, then lowest first
+            desc = tab.evaluate(order)
+            tab.click("#class-target_touch th:has-text('percentile')")
+            asc = tab.evaluate(order)
+            tab.click("#class-target_touch th:has-text('trainee')")
+            names = tab.evaluate(order)
+            tab.click("#class-target_touch a[href='#group-trainee-05--target_touch']")
+            tab.wait_for_function("() => !!document.querySelector('#plot-paths-trainee-05--target_touch .main-svg')",
+                                  timeout=60_000)
+            opened = tab.evaluate("() => [...document.querySelectorAll('details.group')].filter(d => d.open)"
+                                  ".map(d => d.id)")
+            tab.screenshot(path=str(tmp_path / "class.png"))
+        finally:
+            ctx.close()
+    assert not errors, errors
+    assert height < 5000, height  # about four screens (every trainee's section open: some fifty)
+    assert len(first) == 12 and sorted(asc) == sorted(first) == sorted(desc) and asc != first
+    assert [v for _, v in asc] == sorted(v for _, v in first)
+    assert [v for _, v in desc] == sorted((v for _, v in first), reverse=True)
+    assert [n for n, _ in names] == sorted((n for n, _ in first), reverse=True)
+    assert opened == ["group-trainee-05--target_touch"]
+    if os.environ.get("ROBOSCOPE_ARTEFACTS"):
+        dest = Path(os.environ["ROBOSCOPE_ARTEFACTS"])
+        dest.mkdir(parents=True, exist_ok=True)
+        shutil.copy(tmp_path / "class.png", dest / "report-class.png")

@@ -205,14 +205,17 @@ def test_an_assisted_recording_stores_the_mode_authority_and_trainee_command(tmp
     assert not any(k.startswith("assist.mode") for k in LeRobotDataset("local/plain", root=tmp_path / "plain",
                                                                           video_backend=video_backend()).features)
     assert read_episode_info(tmp_path / "plain")[0]["assistance"] is None
-    # the assessment scores assisted work apart from the trainee's own
+    # the assessment labels assisted work and does not count it as the trainee's own (it had a group
+    # of its own, "anonymous (assisted)"; now it is in the trainee's rows, labelled, left out of the figures)
     from roboscope_gym.assessment.episode import load_many
     from roboscope_gym.assessment.report import build_report
 
     eps = {e.source: e for e in load_many([root, tmp_path / "plain"])}
     assert eps[str(root)].assisted and not eps[str(tmp_path / "plain")].assisted
-    groups = {g.trainee for g in build_report([root, tmp_path / "plain"]).groups}
-    assert groups == {"anonymous", "anonymous (assisted)"}
+    assert eps[str(root)].not_own == ["driven by the scripted expert", "with learned assistance (expert)"]
+    (group,) = build_report([root, tmp_path / "plain"]).groups
+    assert group.trainee == "anonymous" and group.own == []
+    assert {a.ep.source: a.not_own for a in group.attempts}[str(root)][-1] == "with learned assistance (expert)"
 
 
 def test_the_benefit_bench_on_a_tiny_budget(tmp_path):

@@ -1132,11 +1132,11 @@ def write_html(rep: Report, out: Path) -> Path:
     """Write the page to `out` and the attempts' videos to `videos_folder(out)`: the videos into a
     temporary folder first, then the page through a temporary file, each renamed at the end (an
     existing report is replaced whole, or left as it was when something fails before). A folder of
-    that name that holds anything but videos is not touched: a `FileExistsError` says so."""
+    that name that holds anything but videos is not touched: an `AssessmentError` says so."""
     out = Path(out)
     folder = videos_folder(out)
     if folder.exists() and (not folder.is_dir() or any(p.suffix != ".mp4" for p in folder.iterdir())):
-        raise FileExistsError(f"{folder} is there and holds more than a report's videos: give the page another name "
+        raise AssessmentError(f"{folder} is there and holds more than a report's videos: give the page another name "
                               "(--out), or move that folder")
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=out.parent))
     fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)

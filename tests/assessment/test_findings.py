@@ -199,3 +199,15 @@ def test_focus_areas_rank_what_came_up_most_and_cost_most():
     assert [f.finding.metric for f in focus] == ["success", "path_length_m.left", "idle_time_s.left"]
     assert focus[1].seen == 3 and focus[1].line().endswith("(in 3 of the last 3 attempts)")
     assert np.isclose(focus[0].finding.points, 100.0)
+
+
+def test_the_docs_state_every_tolerance_with_its_reason():
+    from pathlib import Path
+
+    text = (Path(__file__).parents[2] / "docs" / "assessment.md").read_text()
+    rows = {line.split("|")[1].strip(" `"): line for line in text.splitlines() if line.startswith("| `")}
+    for name, tol in F.TOLERANCES.items():
+        assert name in rows, f"docs/assessment.md has no tolerance row for {name}"
+        assert rows[name].rstrip(" |").endswith(tol.reason), name
+        assert f"| {100 * tol.relative:g} % |" in rows[name], name
+        assert ("| yes |" in rows[name]) == (name in F.EXTENSIVE), name

@@ -459,9 +459,9 @@ def test_the_attempts_videos_are_written_beside_the_page(datasets, page):
     other = page.parent / "mine.html"
     (page.parent / "mine_files").mkdir()
     (page.parent / "mine_files" / "notes.txt").write_text("mine")
-    with pytest.raises(FileExistsError, match="holds more than a report's videos"):
-        R.write_html(R.build_report(datasets[:1]), other)
-    assert not other.exists()
+    r = _run(datasets[0], "--out", other)
+    assert r.exit_code != 0 and "error: " in r.output and "holds more than a report's videos" in r.output, r.output
+    assert not other.exists() and sorted(p.name for p in (page.parent / "mine_files").iterdir()) == ["notes.txt"]
 
 
 def _class_of(n: int) -> R.Report:

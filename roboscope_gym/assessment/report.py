@@ -639,7 +639,7 @@ def fig_class(task: str, groups: list[Group]):
                              hovertemplate="%{text}: %{y:.1f}<extra></extra>"))
     if groups and groups[0].ref is not None:
         fig.add_hline(y=100, line=dict(dash="dot", color="#888"), annotation_text="expert reference = 100",
-                      annotation_position="top left")
+                      annotation_position="top right")  # the best bars are on the left
     fig.update_layout(barmode="group")
     fig.update_xaxes(tickangle=-30 if len(groups) > 6 else 0)
     fig.update_yaxes(title_text=score_label(groups[0]), rangemode="tozero")
@@ -996,6 +996,7 @@ def _pct(x: float | None) -> str:
 
 
 def _class_html(rep: Report) -> str:
+    scorer = rep.scorer_card is not None  # its column only where a scorer was given
     parts = ['<section id="class" class="eager"><h2>Class view</h2>',
              ('<p class="muted">Per task, one row per trainee, of their own attempts only (what the scripted expert, a '
              'policy, learned assistance or a supervisor drove is not counted; the trainee\'s section shows it, '
@@ -1037,14 +1038,15 @@ def _class_html(rep: Report) -> str:
             + _cell(r["proficiency"].short() if r["proficiency"] is not None else "n/a",
                     "proficiency", (r["proficiency"].in_a_row * 100 + r["proficiency"].more * 10
                                     + r["proficiency"].run) if r["proficiency"] is not None else -1)
-            + _cell(r["focus"], "topfocus") + _cell(r["devices"], "devices") + _cell(r["scorer"], "scorer") + "</tr>"
+            + _cell(r["focus"], "topfocus") + _cell(r["devices"], "devices")
+            + (_cell(r["scorer"], "scorer") if scorer else "") + "</tr>"
             for r in rows)
         head = ("<thead><tr><th data-sort>trainee</th><th data-sort>own attempts</th><th data-sort>not counted</th>"
                 "<th data-sort>finished</th><th data-sort>passed (rate)</th>"
                 f"<th data-sort data-dir=\"desc\">best {_e(score_label(gs[0]))}</th><th data-sort>latest</th>"
                 "<th data-sort>median</th><th data-sort title=\"the best score's percentile among the trainees\">"
                 "percentile</th><th data-sort>proficiency (FLS)</th><th>top focus area</th><th data-sort>device / mode"
-                "</th><th data-sort>learned scorer (latest)</th></tr></thead>")
+                "</th>" + ("<th data-sort>learned scorer (latest)</th>" if scorer else "") + "</tr></thead>")
         parts += [f"<h3>{_e(task)}</h3>", summary,
                   f'<table class="class sortable" id="class-{_slug(task)}">{head}<tbody>{body}</tbody></table>',
                   _plot(fig_class(task, gs), f"plot-class-{_slug(task)}", "class", task=task)]

@@ -109,6 +109,74 @@ def read_episode_info(root: Path) -> list[dict]:
     return out
 
 
+# --- notes on saved episodes -------------------------------------------------------------------
+
+#: the instructors' notes on saved episodes, one JSON line each, appended (never rewritten)
+NOTES = "meta/roboscope_notes.jsonl"
+
+
+def append_note(root: Path, note: dict) -> None:
+    """Add one note on a saved episode (``episode_index``, ``text``, and who wrote it when) to the
+    dataset at `root`, in ``meta/roboscope_notes.jsonl``.
+
+    A note may come long after its episode was saved, so it never touches what a save wrote: it
+    is one line appended to a file of its own (``O_APPEND``, one write, then fsync of the file and
+    its folder). A kill mid-write can leave only a cut-off last line, which `read_notes` skips;
+    the next note then starts on a line of its own. `recover` leaves this file alone."""
+    root = require_dataset(Path(root), "; notes go with a recorded dataset")
+    k = note.get("episode_index")
+    if not isinstance(k, int) or isinstance(k, bool) or k < 0:
+        raise RecordingError(f"a note needs the episode_index of a saved episode (0, 1, ...); got {k!r}")
+    text = note.get("text")
+    if not isinstance(text, str) or not text.strip():
+        raise RecordingError("a note needs its text (a non-empty string)")
+    saved = {i.get("episode_index") for i in read_episode_info(root)}
+    if k not in saved:
+        raise RecordingError(f"episode {k} is not saved in {root} (it holds {len(saved)} episode(s)): a note goes on "
+                             "a saved episode")
+    line = json.dumps(jsonable(note), ensure_ascii=False, allow_nan=False) + "\n"
+    path = root / NOTES
+    with _NOTES_LOCK:  # two notes at once (two pages): one after the other
+        _append_line(path, line)
+    _fsync_dir(path.parent)
+
+
+_NOTES_LOCK = threading.Lock()
+
+
+def _append_line(path: Path, line: str) -> None:
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        if os.fstat(fd).st_size > 0:
+            with open(path, "rb") as f:  # a line cut off by a kill: this note starts a line of its own
+                f.seek(-1, os.SEEK_END)
+                if f.read(1) != b"\n":
+                    line = "\n" + line
+        data = line.encode("utf-8")
+        if os.write(fd, data) != len(data):
+            raise OSError(errno.EIO, "short write", str(path))
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def read_notes(root: Path) -> dict[int, list[dict]]:
+    """episode index -> its notes (oldest first) from ``meta/roboscope_notes.jsonl``; none when the
+    file is not there. A line that does not parse (cut off by a kill) is skipped."""
+    path = Path(root) / NOTES
+    if not path.is_file():
+        return {}
+    out: dict[int, list[dict]] = {}
+    for raw in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        try:
+            n = json.loads(raw)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(n, dict) and isinstance(n.get("episode_index"), int) and isinstance(n.get("text"), str):
+            out.setdefault(n["episode_index"], []).append(n)
+    return out
+
+
 # --- errors a user can act on -------------------------------------------------------------------
 
 

@@ -304,6 +304,14 @@ class EpisodeInfo:
     hardware_stop: dict | None = None
     #: "onsite" (the window beside the trainer) or "remote" (the browser console of `roboscope serve`)
     mode: str = "onsite"
+    #: the supervisor's interventions during the attempt (the remote console; None: none, or a
+    #: recording from before they were kept): one dict each, {"kind": "estop" or "takeover",
+    #: "by": the role, "t_s": the recording's time it began (s from the episode's start),
+    #: "duration_s", "frames": [first, end) frame indices}. Overlapping ones (an emergency stop
+    #: during a takeover) are each listed. The attempt's clock was paused meanwhile: its time
+    #: (``assessment["time_s"]``) is `duration_s` less the frames any of them held, and it is not
+    #: scored as a pass or a fail (``assessment["counted"]`` False)
+    interventions: list[dict] | None = None
 
 
 class DemoWriter:

@@ -22,7 +22,14 @@ from roboscope_gym.rcm.action import ACTION_DIM
 
 #: episode-control events, as in LeRobot's recorder (right arrow, left arrow, Esc there)
 NEXT, RERECORD, STOP = "next", "rerecord", "stop"
-EPISODE_EVENTS = (NEXT, RERECORD, STOP)
+#: end the attempt in progress (saved, as NEXT) and go on with the session; between attempts it
+#: does nothing (NEXT would start one, STOP would end the session). The remote console's Esc: the
+#: trainee ends an attempt, only the supervisor ends the session
+END = "end"
+EPISODE_EVENTS = (NEXT, RERECORD, STOP, END)
+#: a hold (`DeviceInput.hold`) whose reason starts with this is an emergency stop (the remote
+#: console's): the loop's stop event for it is labelled as one, not as the input watchdog
+ESTOP_REASON = "emergency stop"
 
 
 def dead_zone(v: float, dz: float) -> float:
@@ -67,7 +74,7 @@ class DeviceInput:
     speed_set: tuple[float | None, float | None] = (None, None)
     #: per tool: the free (clutch) state, where device motion does not move the tool
     clutch: tuple[bool, bool] = (False, False)
-    #: episode control events since the last poll (NEXT, RERECORD, STOP)
+    #: episode control events since the last poll (NEXT, RERECORD, STOP, END)
     events: tuple[str, ...] = ()
     #: why the device holds both tools now, or "": the remote console's emergency stop, its
     #: operator's dropped connection, the lock taken back. The loop stops the tools as its watchdog

@@ -116,6 +116,7 @@ class TeleopLoop:
         self._deadline: float | None = None
         self._last_event = -np.inf
         self._stopped = False  # the watchdog holds the tools until fresh input
+        self._hold = ""  # the device's hold at the last tick (`DeviceInput.hold`)
         # the jaws' contact forces cost a pass over the contacts: only for devices that render them
         self._haptic = type(device).feedback is not InputDevice.feedback
         self._acks = type(device).commanded is not InputDevice.commanded
@@ -129,6 +130,7 @@ class TeleopLoop:
         self._deadline = self.clock()
         self._last_event = self._deadline  # input from before the start is not this run's latency
         self._stopped = False
+        self._hold = ""  # a hold that holds at the start is this run's event too
         # a backend that paces its own periods (the ur backend's waitPeriod) starts its schedule here too
         self.runtime.restart_periods()
 
@@ -166,9 +168,12 @@ class TeleopLoop:
         rt = self.runtime
         apply_speed_input(rt, inp)
         stop = stale and not self._stopped
+        # a hold that begins while the tools are stopped already (stale input) is still an event of its
+        # own: the emergency stop is never hidden behind a watchdog stop a tick before it
+        new_hold = bool(inp.hold) and inp.hold != self._hold
         if stale:
             action = np.zeros(ACTION_DIM)
-            if stop:
+            if stop or new_hold:
                 self.stats.watchdog_stops += 1
                 why = inp.hold or f"input {1e3 * age:.0f} ms old (> {1e3 * self.watchdog_s:.0f} ms)"
                 rt.note(SafetyEvent(WATCHDOG_RULE, "both", "stop", age, self.watchdog_s,
@@ -180,6 +185,7 @@ class TeleopLoop:
             for e in clips:
                 rt.note(e)  # a device or policy out of [-1, 1]: clipped, and said so
         self._stopped = stale
+        self._hold = inp.hold
         unstable = rt.tick(action, stop=stop)
         t1 = self.clock()
         if self._haptic:

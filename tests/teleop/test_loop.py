@@ -309,3 +309,28 @@ def test_the_env_is_what_the_loop_needs(env):
         cfg = env.cfg
 
     assert not isinstance(Half(), TeleopEnv)
+
+
+def test_a_hold_that_begins_while_the_input_is_stale_is_an_event_of_its_own(env):
+    """The remote console's emergency stop pressed while the watchdog has the tools stopped already:
+    its stop event is not hidden behind the watchdog's (the panel shows it as the e-stop)."""
+    env.reset(seed=0)
+    clock = FakeClock()
+
+    class Held(Scripted):
+        def poll(self, view=None):
+            inp = super().poll(view)
+            if self.polls >= 50:
+                inp.hold = "emergency stop pressed by the supervisor"
+            return inp
+
+    dev = Held(clock, keys_to_action({"w"}), freeze_after=20)  # stale from poll ~33 on
+    loop = TeleopLoop(env, dev, realtime=True, clock=clock, sleep=clock.sleep)
+    loop.start()
+    events = []
+    for _ in range(70):
+        env.runtime.begin_step()
+        loop.tick()
+        events += [e for e in env.runtime.events if e.rule == "watchdog"]
+    assert [e.message.split(";")[0] for e in events] == ["input 104 ms old (> 100 ms)",
+                                                         "emergency stop pressed by the supervisor"]

@@ -12,10 +12,19 @@ from the frames' infos; `assessment.scorecard`), the score goes into its metadat
 (``assessment``), and the window (one with ``show_scorecard``) shows the card for
 `scorecard_s`; during the episode its overlay counts down to the episode's limit (the task's
 cut-off by default) beside the proficiency target.
+
+The supervisor's **interventions** (a device with ``interventions``: the remote console's
+emergency stop and takeover) pause the attempt: while one holds, the attempt's clock (the overlay's
+time, the countdown, the episode's limit) stands still and the frames, still recorded (replay needs
+every tick), are left out of the trainee's scorecard. The episode's metadata lists each
+intervention (`EpisodeInfo.interventions`), its scorecard's time leaves them out, and it is not
+scored as a pass or a fail (`InterruptedCard`). The device is read once per frame: a pause is
+counted in whole frames (40 ms at 25 Hz).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from collections.abc import Callable
@@ -25,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
-from roboscope_gym.assessment.scorecard import Scorecard, countdown, previous_attempt, scorecard
+from roboscope_gym.assessment.scorecard import YELLOW, Scorecard, countdown, previous_attempt, scorecard
 from roboscope_gym.assessment.scores import load_reference
 from roboscope_gym.dataset.writer import (
     DemoWriter,
@@ -41,7 +50,8 @@ from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.policies.assist import MODE_CODE, AssistedDevice, draw_ghost
 from roboscope_gym.recording.render_thread import RenderThread
 from roboscope_gym.recording.settings import SessionConfig
-from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, InputDevice
+from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent
+from roboscope_gym.teleop.device import END, ESTOP_REASON, NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.devices import make_device
 from roboscope_gym.teleop.devices.keyboard import KEY_HELP
 from roboscope_gym.teleop.devices.policy import expert_device, lerobot_policy_device
@@ -109,7 +119,6 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     stopped = False
     t_start = time.perf_counter()
     renders = None
-    panel = SafetyPanel()
     # the package's references are of the tasks' default options: none for other options (the card says so)
     reference = None if cfg.task_kwargs else _reference(env.task_name)
     limit_s = max_frames * env.dt
@@ -139,9 +148,13 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     stopped = True
                     break
             loop.reset_stats()
+            # a panel per attempt: its clock (the runtime's elapsed time) starts again at 0, and the
+            # lines of the attempt before would be shown, and counted, in this one
+            panel = SafetyPanel()
             started = datetime.now(UTC).isoformat(timespec="seconds")
             episode_events = []
             live = LiveEpisode(env, trainee=cfg.trainee, seed=seed, task_kwargs=cfg.task_kwargs)
+            pauses = Pauses(env.dt)
             modes: dict[str, int] = {}
             authority: list[float] = []
             loop.start()
@@ -151,11 +164,12 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             while not reason:
                 f = loop.run_step(pending, render=not cfg.realtime)
                 frames += 1
+                paused = pauses.step(frames - 1, getattr(device, "interventions", ()))
                 if RERECORD in f.events:
                     reason = RERECORD
                 elif STOP in f.events or getattr(window, "quit_requested", False):
                     reason, stopped = "stop", True  # Esc, or the window was closed
-                elif NEXT in f.events:
+                elif NEXT in f.events or END in f.events:
                     reason = "next"
                 elif f.truncated:
                     # a hardware stop (ur backend), a measured safety stop (safety.measured) or an
@@ -164,12 +178,13 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                               "safety_stop" if "safety_stop" in f.info else "truncated")
                 elif f.terminated:
                     reason = "done"
-                elif frames >= max_frames:
-                    reason = "time"
+                elif frames - pauses.frames >= max_frames:
+                    reason = "time"  # the attempt's clock: paused frames do not count
                 if reason == RERECORD:
                     break
                 episode_events.extend(f.info["safety_events"])
-                live.add(f.action, f.info)
+                if not paused:  # the trainee's frames: the scorecard's
+                    live.add(f.action, pauses.shifted(f.info, env.ticks_per_step))
                 row = _frame_dict(env, obs, env_state, f, bool(reason))
                 if assist is not None:
                     row |= _assist_arrays(assist)
@@ -178,12 +193,16 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                         authority.append(assist.settings.authority)
                 draw: list[Callable[..., object]] = []
                 if window is not None:
-                    panel.add(f.info["safety_events"], env.runtime.elapsed)
-                    clock = countdown(env.runtime.elapsed, limit_s, target_s)
+                    panel.add(labelled(f.info["safety_events"]), env.runtime.elapsed)
+                    attempt_s = (frames - pauses.frames) * env.dt
+                    shown = countdown(attempt_s, limit_s, target_s)
+                    extra = {"time": attempt_s, "countdown": shown}
+                    if paused:
+                        extra |= {"countdown": f"{shown}   PAUSED", "paused": pauses.text(paused)}
                     n_saved = len(saved)
-                    draw = [lambda f=f, n=n_saved, c=clock: _draw(
+                    draw = [lambda f=f, n=n_saved, x=extra, p=panel: _draw(
                         window, env, _with_ghost(device, env, f.obs["pixels"]),
-                        {**_overlay(env, f, n, cfg, panel, device), "countdown": c, "captured_s": f.time})]
+                        {**_overlay(env, f, n, cfg, p, device), **x, "captured_s": f.time})]
                 if renders is not None:
                     # this step's images (the next frame's observation) render in their own thread;
                     # in the next step's tick slack, one job per slot: pick them up, draw the window
@@ -215,7 +234,10 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 if stopped:
                     break
                 continue
-            card = _scorecard(live, reason, reference, cfg.root, k)
+            interventions = pauses.close(frames)
+            scored = _scorecard(live, reason, reference, cfg.root, k)
+            card = (InterruptedCard(scored, interventions, pauses.paused_s) if scored is not None and interventions
+                    else scored)
             info = EpisodeInfo(
                 episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task_name,
                 success=bool(f.info["is_success"]), duration_s=frames * env.dt, frames=frames,
@@ -228,6 +250,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     "policy": assist.policy_name, "frames_by_mode": modes,
                     "shared_authority_mean": float(np.mean(authority)) if authority else None},
                 backend=env.runtime.backend.name, hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
+                interventions=interventions or None,
             )
             writer.save(info)
             saved.append(info)
@@ -273,6 +296,107 @@ def _reference(task: str):
         return load_reference(task)
     except AssessmentError:
         return None
+
+
+#: what the panel calls the loop's stop for an emergency stop (the data keep it as the watchdog's:
+#: the recording's features are those of every session)
+ESTOP_LABEL = "e-stop"
+#: the words for the interventions (`Pauses`)
+INTERVENTION_WORDS = {"estop": "emergency stop", "takeover": "takeover"}
+NOT_COUNTED = "not counted"
+
+
+def labelled(events: list[SafetyEvent]) -> list[SafetyEvent]:
+    """`events` as the safety panel shows them: the loop's stop for an emergency stop (a hold whose
+    reason is `ESTOP_REASON`'s) is the e-stop's, not the input watchdog's."""
+    return [dataclasses.replace(e, rule=ESTOP_LABEL) if e.rule == WATCHDOG_RULE and e.message.startswith(ESTOP_REASON)
+            else e for e in events]
+
+
+class Pauses:
+    """The interventions of one attempt, frame by frame: each kind's intervals (frames) with who
+    did it, and how many frames any of them held (the attempt's clock stands still in those)."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.frames = 0  # frames any intervention held
+        self._open: dict[str, tuple[int, str]] = {}  # kind -> (first frame, by)
+        self.done: list[dict] = []
+
+    def step(self, frame: int, active) -> tuple[tuple[str, str], ...]:
+        """The interventions holding at the end of `frame` (the device's ``interventions``: (kind,
+        by) pairs); returns them (empty: the attempt's clock ran in this frame)."""
+        now = tuple(active or ())
+        kinds = dict(now)
+        for kind in [k for k in self._open if k not in kinds or kinds[k] != self._open[k][1]]:
+            self._end(kind, frame)
+        for kind, by in kinds.items():
+            self._open.setdefault(kind, (frame, by))
+        if now:
+            self.frames += 1
+        return now
+
+    def _end(self, kind: str, end: int) -> None:
+        first, by = self._open.pop(kind)
+        self.done.append({"kind": kind, "by": by, "t_s": round(first * self.dt, 6),
+                          "duration_s": round((end - first) * self.dt, 6), "frames": [first, end]})
+
+    def close(self, frames: int) -> list[dict]:
+        """Every intervention of the attempt (`frames` long), in the order they began."""
+        for kind in list(self._open):
+            self._end(kind, frames)
+        return sorted(self.done, key=lambda d: (d["frames"][0], d["kind"]))
+
+    def shifted(self, info: dict, ticks_per_step: int) -> dict:
+        """A step's info for the trainee's scorecard, its safety events' ticks counted without the
+        paused frames (the scorecard's episode leaves them out)."""
+        if not self.frames:
+            return info
+        shift = self.frames * ticks_per_step
+        return {**info, "safety_events": [dataclasses.replace(e, tick=e.tick - shift) if e.tick >= 0 else e
+                                          for e in info.get("safety_events", ())]}
+
+    @property
+    def paused_s(self) -> float:
+        return self.frames * self.dt
+
+    @staticmethod
+    def text(active) -> str:
+        """The overlay's words for what pauses the attempt now."""
+        words = {"estop": "the {by}'s emergency stop is on", "takeover": "the {by} holds the lock"}
+        return "PAUSED: " + " and ".join(words.get(kind, kind + " ({by})").format(by=by) for kind, by in active)
+
+
+class InterruptedCard:
+    """The scorecard of an attempt the supervisor interrupted (`Pauses`): the card's figures, its
+    time without the paused frames, and no pass or fail: the verdict reads "not counted", a line
+    says what interrupted it, and its ``assessment`` has ``passed`` None and ``counted`` False
+    (with what the verdict would have been, ``passed_if_counted``). Everything else is the card's."""
+
+    def __init__(self, card: Scorecard, interventions: list[dict], paused_s: float) -> None:
+        self.card, self.interventions, self.paused_s = card, list(interventions), float(paused_s)
+
+    def __getattr__(self, name: str):
+        return getattr(self.card, name)
+
+    def summary(self) -> str:
+        parts = [f"{INTERVENTION_WORDS.get(i['kind'], i['kind'])} by the {i['by']} ({i['duration_s']:.1f} s)"
+                 for i in self.interventions]
+        return (f"interrupted: {', '.join(parts)}. The clock was paused for {self.paused_s:.1f} s; "
+                f"{NOT_COUNTED} as a pass or a fail")
+
+    def lines(self):
+        lines = self.card.lines()
+        out = [lines[0], (self.summary(), YELLOW)]
+        for text, colour in lines[1:]:
+            if text.startswith("score ") and ("PASSED" in text or "not passed" in text):
+                text, colour = text.replace("PASSED", NOT_COUNTED).replace("not passed", NOT_COUNTED), YELLOW
+            out.append((text, colour))
+        return out
+
+    def assessment(self) -> dict:
+        a = self.card.assessment()
+        return {**a, "passed": None, "counted": False, "passed_if_counted": a.get("passed"), "paused_s": self.paused_s}
 
 
 def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int) -> Scorecard | None:

@@ -577,3 +577,129 @@ def test_keys_during_the_start_countdown_count(tmp_path, key, outcome):
         out = record_session(cfg, _Countdown(STOP), env=env, window=window)
         assert out["stopped"] and out["episodes"] == []
     env.close()
+
+
+# --- the supervisor's interventions pause the attempt (the remote console; part 5 of issue 26) ------
+
+
+class Intervening(InputDevice):
+    """The expert, with the remote console's interventions in given frames: `spans` are (attempt,
+    first frame, end frame, kind, by); an emergency stop also holds the tools (`DeviceInput.hold`),
+    as the console's keyboard does. `events` are episode-control events at (attempt, frame)."""
+
+    name = "intervening"
+
+    def __init__(self, inner: InputDevice, spans, events=None, ticks_per_step: int = 5):
+        self.inner, self.spans, self.events, self.tps = inner, list(spans), dict(events or {}), ticks_per_step
+        self.attempt, self.polls = -1, 0
+
+    def observe(self, obs):
+        self.inner.observe(obs)
+
+    def reset(self):
+        self.inner.reset()
+        self.attempt += 1
+        self.polls = 0
+
+    def _active(self, frame: int):
+        return tuple((kind, by) for a, first, end, kind, by in self.spans if a == self.attempt and first <= frame < end)
+
+    @property
+    def interventions(self):
+        return self._active(max(0, self.polls - 1) // self.tps)  # the frame the last poll was in
+
+    def poll(self, view=None) -> DeviceInput:
+        inp = self.inner.poll(view)
+        frame = self.polls // self.tps
+        self.polls += 1
+        for kind, by in self._active(frame):
+            if kind == "estop":
+                inp.hold = f"emergency stop pressed by the {by}"
+        ev = self.events.get((self.attempt, frame))
+        if ev and self.polls % self.tps == 1:
+            inp.events = (ev,)
+        return inp
+
+
+def test_an_intervention_pauses_the_attempts_clock_is_listed_and_is_not_scored_as_a_fail(tmp_path):
+    root = tmp_path / "paused"
+    cfg = SessionConfig(task=TASK, root=root, episodes=1, device="expert", realtime=False, episode_time_s=1.0,
+                        image_size=SMALL, vcodec="h264")
+    env = make_env(cfg)
+    # the supervisor takes the lock at frame 5 and presses the emergency stop at frame 8 (until 15),
+    # then hands the lock back at frame 20: 15 frames (0.6 s) of the recording are not the trainee's
+    dev = Intervening(expert_device(env), [(0, 5, 20, "takeover", "supervisor"), (0, 8, 15, "estop", "supervisor")])
+    out = record_session(cfg, dev, env=env)
+    env.close()
+    (ep,) = out["episodes"]
+    assert ep["end_reason"] == "time" and ep["frames"] == 25 + 15  # the 1 s limit is the attempt's clock
+    assert ep["interventions"] == [
+        {"kind": "takeover", "by": "supervisor", "t_s": 0.2, "duration_s": 0.6, "frames": [5, 20]},
+        {"kind": "estop", "by": "supervisor", "t_s": 0.32, "duration_s": 0.28, "frames": [8, 15]}]
+    a = ep["assessment"]
+    assert a["time_s"] == pytest.approx(1.0) and a["paused_s"] == pytest.approx(0.6)  # the trainee's time
+    assert a["counted"] is False and a["passed"] is None and a["passed_if_counted"] is False
+    assert ep["duration_s"] == pytest.approx(1.6)  # the recording's length: every frame was saved (replay)
+    line = read_episode_info(root)[0]
+    assert line["interventions"] == ep["interventions"] and line["assessment"]["counted"] is False
+    assert replay_episode(root, 0)["max_joint_error_rad"] <= 1e-6
+
+
+def test_an_attempt_without_interventions_is_scored_as_before(tmp_path):
+    root = tmp_path / "plain"
+    cfg = SessionConfig(task=TASK, root=root, episodes=1, device="expert", realtime=False, episode_time_s=0.4,
+                        image_size=SMALL, vcodec="h264", cameras=())
+    env = make_env(cfg)
+    out = record_session(cfg, Intervening(expert_device(env), []), env=env)
+    env.close()
+    (ep,) = out["episodes"]
+    assert ep["interventions"] is None and "counted" not in ep["assessment"] and ep["frames"] == 10
+
+
+def test_end_finishes_the_attempt_and_the_session_goes_on(tmp_path):
+    from roboscope_gym.teleop.device import END
+
+    root = tmp_path / "end"
+    cfg = SessionConfig(task=TASK, root=root, episodes=2, device="expert", realtime=False, episode_time_s=0.4,
+                        image_size=SMALL, vcodec="h264", cameras=())
+    env = make_env(cfg)
+    out = record_session(cfg, Intervening(expert_device(env), [], events={(0, 4): END}), env=env)
+    env.close()
+    assert not out["stopped"]
+    assert [(e["end_reason"], e["frames"]) for e in out["episodes"]] == [("next", 5), ("time", 10)]
+
+
+def test_the_panel_names_the_estop_and_starts_afresh_with_each_attempt(tmp_path):
+    root = tmp_path / "panel"
+    cfg = SessionConfig(task=TASK, root=root, episodes=2, device="expert", realtime=False, episode_time_s=0.4,
+                        image_size=(48, 64), vcodec="h264")
+    env = make_env(cfg)
+    window = _Window()
+    dev = Intervening(expert_device(env), [(0, 3, 5, "estop", "supervisor"), (1, 3, 5, "estop", "supervisor")])
+    record_session(cfg, dev, env=env, window=window)
+    env.close()
+    second = [o for o in window.shown if o.get("episode") == "2/2"]
+    lines = {text for o in second for _, text in o["safety"]}
+    assert lines == {"stop e-stop (both): emergency stop pressed by the supervisor; both tools stopped"}, lines
+    paused = [o for o in second if o.get("paused")]
+    assert len(paused) == 2 and all(o["paused"] == "PAUSED: the supervisor's emergency stop is on" for o in paused)
+    assert len({o["time"] for o in paused}) == 1  # the attempt's clock stood still
+    assert all("PAUSED" in o["countdown"] for o in paused)
+
+
+def test_an_interrupted_attempts_card_says_not_counted_instead_of_its_verdict():
+    from roboscope_gym.assessment.scorecard import Scorecard
+    from roboscope_gym.recording.session import InterruptedCard
+
+    card = Scorecard(task="peg_transfer", trainee="t", end_reason="next", success=False, time_s=2.6, cutoff_s=300.0,
+                     raw=0.0, penalties={}, force_warnings=0, rcm_warnings=0, safety_stops=0, normalised=0.0,
+                     passed=False, proficiency_time_s=134.0, reference="scripted experts")
+    assert any("not passed" in t for t, _ in card.lines())
+    flagged = InterruptedCard(card, [{"kind": "estop", "by": "supervisor", "t_s": 8.6, "duration_s": 17.0,
+                                      "frames": [215, 640]}], 17.0)
+    texts = [t for t, _ in flagged.lines()]
+    assert not any("not passed" in t or "PASSED" in t for t in texts), texts
+    assert texts[1] == ("interrupted: emergency stop by the supervisor (17.0 s). The clock was paused for 17.0 s; "
+                        "not counted as a pass or a fail")
+    assert any(t.startswith("score 0.0") and t.endswith("not counted") for t in texts)
+    assert flagged.time_s == 2.6 and flagged.assessment()["passed"] is None

@@ -10,7 +10,12 @@ Roles (each has its own random token, in the URL `roboscope serve` prints):
   itself, or just hold the tools), hand it back, press and release the emergency stop (only the
   supervisor can release it) and end, re-record or stop episodes.
 - **observer**: watches (video, twin, status); sends nothing that acts.
-- **instructor**: watches, read-only, with the scorecards and the session's scores.
+- **instructor**: watches, with the scorecards and the session's scores; it acts on nothing but
+  may leave a note on each saved attempt (kept beside the dataset, `durability.append_note`,
+  shown by `roboscope report`). The supervisor may leave notes too.
+
+Esc ends the attempt in progress (the trainee's or the supervisor's), never the session: only the
+supervisor's Stop session (or Ctrl-C at the server) ends it.
 
 The hub runs on the server's event loop. The teleoperation loop runs in its own thread: it reaches
 the hub only through `RemoteWindow` (frames and overlay, as the on-site window gets them) and
@@ -32,15 +37,18 @@ import time
 from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from urllib.parse import urlsplit
 
 import numpy as np
 
+from roboscope_gym.dataset.durability import RecordingError, append_note
 from roboscope_gym.remote import protocol as P
 from roboscope_gym.remote.device import WebKeyboard
 from roboscope_gym.remote.frames import FrameEncoder, TwinCamera, TwinRenderer
 from roboscope_gym.remote.settings import ROLES
 from roboscope_gym.serialize import jsonable
+from roboscope_gym.teleop.device import ESTOP_REASON
 
 log = logging.getLogger("roboscope.remote")
 
@@ -52,10 +60,12 @@ SCORE_ROLES = ("operator", "supervisor", "instructor")
 ALLOWED = {
     "operator": {"hb", "key", "blur", "speed", "episode", "estop", "ping", "view", "latency"},
     "supervisor": {"hb", "key", "blur", "speed", "episode", "estop", "release_estop", "take_lock", "hand_back", "ping",
-                   "view", "latency"},
+                   "view", "latency", "note"},
     "observer": {"hb", "ping", "view", "latency"},
-    "instructor": {"hb", "ping", "view", "latency"},
+    "instructor": {"hb", "ping", "view", "latency", "note"},
 }
+#: episode events each role may send (the operator ends attempts; only the supervisor ends the session)
+EPISODE_EVENTS_OF = {"operator": {"next", "rerecord", "end"}, "supervisor": {"next", "rerecord", "end", "stop"}}
 #: status messages per second to every page
 STATUS_HZ = 10.0
 #: a page's outbox (text messages not yet sent); beyond it the oldest are dropped
@@ -81,6 +91,8 @@ class Page:
     bad: int = 0  # messages dropped as malformed, not allowed or over the rate limit
     logged_at: float = 0.0
     latency: dict = field(default_factory=dict)  # what the page measured (a `latency` message)
+    #: notes are written to disk: at most one a second on average, five at once
+    note_limiter: P.RateLimit = field(default_factory=lambda: P.RateLimit(rate=1.0, burst=5.0))
     connected_at: float = field(default_factory=time.monotonic)
     frames_sent: int = 0
     closed: bool = False
@@ -91,7 +103,8 @@ class Page:
 
 
 class Hub:
-    def __init__(self, device: WebKeyboard, tokens: dict[str, str], about: dict, allowed_origins: tuple[str, ...] = ()):
+    def __init__(self, device: WebKeyboard, tokens: dict[str, str], about: dict, allowed_origins: tuple[str, ...] = (),
+                 notes_root=None):
         missing = set(ROLES) - set(tokens)
         if missing:
             raise ValueError(f"the console needs a token for every role; missing: {', '.join(sorted(missing))}")
@@ -99,6 +112,8 @@ class Hub:
         self.tokens = dict(tokens)
         self.about = dict(about)  # task, backend, keys, speed range, watchdog ms: the pages' `hello`
         self.allowed_origins = tuple(allowed_origins)
+        #: the dataset the session records into: notes on its attempts are appended there (None: no notes)
+        self.notes_root = notes_root
         self.pages: dict[int, Page] = {}
         self._ids = itertools.count(1)
         self.operator: int | None = None  # the operator's page
@@ -248,12 +263,17 @@ class Hub:
         elif kind == "speed":
             dev.speed(page.id, msg.tool, msg.value)
         elif kind == "episode":
-            if page.role == "supervisor" or dev.driver == page.id:
+            if msg.event not in EPISODE_EVENTS_OF.get(page.role, ()):
+                page.push(to_json({"type": "notice", "level": "warn", "text": "only the supervisor ends the session "
+                                   "(Esc or End attempt ends this attempt)"}))
+            elif page.role == "supervisor" or dev.driver == page.id:
                 dev.episode_event(msg.event)
+        elif kind == "note":
+            self._note(page, msg.episode, msg.text)
         elif kind == "estop":
             if not self.estop_by:
                 self.estop_by = page.role
-                dev.hold(f"emergency stop pressed by the {page.role}")
+                dev.hold(f"{ESTOP_REASON} pressed by the {page.role}", by=page.role)
                 self.notice_all(f"EMERGENCY STOP pressed by the {page.role}: both tools held until the supervisor "
                                 "releases it", level="stop")
         elif kind == "release_estop":
@@ -264,11 +284,13 @@ class Hub:
         elif kind == "take_lock":
             if self.supervisor_lock != page.id:
                 self.supervisor_lock = page.id
+                dev.take_over(page.role)
                 self._drive(page.id)
                 self.notice_all("the supervisor took the lock: the operator's keys are not heard", level="warn")
         elif kind == "hand_back":
             if self.supervisor_lock is not None:
                 self.supervisor_lock = None
+                dev.take_over("")
                 self._drive(self.operator)
                 self.notice_all("the supervisor handed the lock back to the operator" if self.operator is not None
                                 else "the supervisor released the lock (no operator is connected)", level="info")
@@ -298,7 +320,7 @@ class Hub:
             "type": "status", "server": P.server_ms(), "session": self.session_state, "phase": self.phase,
             "message": self.session_message,
             "overlay": self.overlay, "lock": lock, "driver": dev.driver, "estop": self.estop_by,
-            "stale": bool(dev.stale), "held": dev.held,
+            "stale": bool(dev.stale), "held": dev.held, "link": dev.link(),
             "pages": {r: sum(1 for p in self.pages.values() if p.role == r) for r in ROLES},
             "loop": self.loop_stats, "dropped": self.dropped_total,
             "operator_latency": (self.pages[self.operator].latency if self.operator in self.pages else {}),
@@ -375,8 +397,49 @@ class Hub:
         self._push_to(SCORE_ROLES, to_json(card))
 
     def add_score(self, episode: dict) -> None:
-        self.scores.append(episode)
+        self.scores.append({"notes": [], **episode})
+        self._push_scores()
+
+    def _push_scores(self) -> None:
         self._push_to(SCORE_ROLES, to_json({"type": "scores", "episodes": self.scores}))
+
+    # --- notes on saved attempts -----------------------------------------------------------------
+
+    def _note(self, page: Page, episode: int, text: str) -> None:
+        """A note of `page` on the saved attempt whose dataset index is `episode`: appended to the
+        dataset's notes file in a worker thread (an fsync'd append; the saved episodes are never
+        touched), then shown with the scores."""
+        def tell(text: str, level: str = "warn") -> None:
+            page.push(to_json({"type": "notice", "level": level, "text": text}))
+
+        row = next((r for r in self.scores if r.get("episode") == episode), None)
+        text = text.strip()
+        if self.notes_root is None:
+            return tell("this console keeps no notes (it records into no dataset)")
+        if row is None:
+            return tell(f"no saved attempt has the episode index {episode}: a note goes on a saved attempt")
+        if not text:
+            return tell("an empty note is not kept")
+        if not page.note_limiter.allow():
+            self._drop(page, "notes over their rate limit")
+            return tell("too many notes at once: wait a second and send it again")
+        note = {"episode_index": episode, "text": text, "by": page.role,
+                "written_at": datetime.now(UTC).isoformat(timespec="seconds")}
+        loop = asyncio.get_running_loop()
+        fut = loop.run_in_executor(None, append_note, self.notes_root, note)
+
+        def done(f) -> None:
+            e = f.exception()
+            if e is not None:
+                log.warning("a note on episode %d was not kept: %s", episode, e)
+                tell(f"the note was not kept: {e}" if isinstance(e, RecordingError | OSError)
+                     else f"the note was not kept ({type(e).__name__}: {e})", "stop")
+                return
+            row["notes"] = [*row.get("notes", []), note]
+            self._push_scores()
+            tell(f"note kept on attempt {row.get('attempt', episode)}", "info")
+
+        fut.add_done_callback(done)
 
     def set_session(self, state: str, message: str = "") -> None:
         self.session_state, self.session_message = state, message

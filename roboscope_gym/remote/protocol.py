@@ -69,10 +69,24 @@ class Speed(_Message):
 
 
 class Episode(_Message):
-    """Episode control from the page's buttons (as the Right / Left arrow and Esc)."""
+    """Episode control from the page's buttons: ``next`` (start, or end the attempt: the Right
+    arrow), ``rerecord`` (the Left arrow), ``end`` (end the attempt in progress: Esc) and ``stop``
+    (end the session: the supervisor's only)."""
 
     type: Literal["episode"]
-    event: Literal["next", "rerecord", "stop"]
+    event: Literal["next", "rerecord", "end", "stop"]
+
+
+#: the longest note accepted (characters)
+MAX_NOTE_CHARS = 500
+
+
+class Note(_Message):
+    """The instructor's (or supervisor's) note on a saved attempt, by its episode index in the dataset."""
+
+    type: Literal["note"]
+    episode: Annotated[int, Field(ge=0, le=10**7)]
+    text: Annotated[str, Field(min_length=1, max_length=MAX_NOTE_CHARS)]
 
 
 class Command(_Message):
@@ -108,7 +122,7 @@ class Latency(_Message):
     fps: Annotated[float, Field(ge=0.0, le=1e3, allow_inf_nan=False)] | None = None
 
 
-ClientMessage = Annotated[Heartbeat | KeyEvent | Blur | Speed | Episode | Command | Ping | View | Latency,
+ClientMessage = Annotated[Heartbeat | KeyEvent | Blur | Speed | Episode | Note | Command | Ping | View | Latency,
                           Field(discriminator="type")]
 _adapter: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)
 

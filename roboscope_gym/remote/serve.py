@@ -14,6 +14,7 @@ reverse proxy with TLS in front of it (the README says how).
 from __future__ import annotations
 
 import asyncio
+import itertools
 import logging
 import socket
 import sys
@@ -73,7 +74,7 @@ class RemoteConsole:
                  "speed": [c.speed_min, c.speed_max, c.speed_step, c.speed_default],
                  "watchdog_ms": 1e3 * self.env.cfg.teleop.watchdog_s, "fps": self.env.cfg.control.fps,
                  "image": list(cfg.image_size), "trainee": cfg.trainee}
-        self.hub = Hub(self.device, cfg.tokens, about, tuple(cfg.allow_origins))
+        self.hub = Hub(self.device, cfg.tokens, about, tuple(cfg.allow_origins), notes_root=root)
         self.socket = _bind(cfg.host, int(cfg.port))
         self.port = self.socket.getsockname()[1]
         shown = f"[{cfg.host}]" if ":" in cfg.host else cfg.host
@@ -122,12 +123,20 @@ class RemoteConsole:
         hub = self.hub
         hub.from_thread(hub.set_session, "running", f"recording into {self.cfg.root}")
 
+        attempts = itertools.count(1)
+
         def on_episode(info) -> None:
             a = info.assessment or {}
             hub.from_thread(hub.add_score, {
-                "episode": info.episode_index, "trainee": info.trainee, "success": info.success,
-                "duration_s": info.duration_s, "end_reason": info.end_reason, "score": a.get("normalised"),
-                "raw": a.get("raw"), "passed": a.get("passed"), "recorded_at": info.recorded_at})
+                # "attempt": this session's count, as the pages' "episode k/n" (the dataset's index
+                # differs with --resume); "episode": the dataset's index (notes name it)
+                "attempt": next(attempts), "episode": info.episode_index, "trainee": info.trainee,
+                "success": info.success,
+                # the attempt's time (paused frames left out) where it was scored, else the recording's
+                "time_s": a.get("time_s", info.duration_s), "duration_s": info.duration_s,
+                "end_reason": info.end_reason, "score": a.get("normalised"),
+                "raw": a.get("raw"), "passed": a.get("passed"), "counted": a.get("counted", True),
+                "interventions": info.interventions or [], "recorded_at": info.recorded_at})
 
         try:
             self.summary = record_session(self.session_cfg, self.device, env=self.env, window=self.window,

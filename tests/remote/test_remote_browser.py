@@ -39,7 +39,7 @@ def console():
     from roboscope_gym.remote.serve import RemoteConsole, ServeConfig
 
     tmp = Path(tempfile.mkdtemp(prefix="roboscope-console-"))
-    cfg = ServeConfig(task="peg_transfer", port=0, root=tmp / "session", trainee="remote-test", episodes=3,
+    cfg = ServeConfig(task="peg_transfer", port=0, root=tmp / "session", trainee="remote-test", episodes=12,
                       episode_time_s=600.0, image_size=(120, 160), twin_size=(120, 160), twin_fps=2.0,
                       scorecard_s=1.0)
     interval = sys.getswitchinterval()
@@ -95,8 +95,8 @@ def _wait_for_no_new_children(before: set[int], timeout: float) -> None:
 class Page:
     """One console page in the browser, with its console errors."""
 
-    def __init__(self, browser, url: str):
-        self.ctx = browser.new_context(viewport={"width": 1400, "height": 900})
+    def __init__(self, browser, url: str, width: int = 1400):
+        self.ctx = browser.new_context(viewport={"width": width, "height": 900})
         self.tab = self.ctx.new_page()
         self.errors: list[str] = []
         self.tab.on("console", lambda m: self.errors.append(f"{m.type}: {m.text}") if m.type == "error" else None)
@@ -122,8 +122,8 @@ class Page:
 def pages(browser, console):
     opened: list[Page] = []
 
-    def open_page(role: str) -> Page:
-        p = Page(browser, console.urls[role])
+    def open_page(role: str, width: int = 1400) -> Page:
+        p = Page(browser, console.urls[role], width)
         opened.append(p)
         return p
 
@@ -504,3 +504,172 @@ def test_an_ended_episode_is_saved_as_remote_and_scored_for_the_trainee_and_the_
     assert meta and meta[-1]["mode"] == "remote" and meta[-1]["device"] == "keyboard"
     assert meta[-1]["trainee"] == "remote-test" and meta[-1]["end_reason"] == "next"
     assert op.errors == [] and ins.errors == []
+
+
+# --- a session that survives its supervisor (part 5 of issue 26) ------------------------------------
+
+
+def _saved(console, n: int, timeout: float = 120.0) -> dict:
+    """Wait until the console has `n` saved attempts; the last one's row (the pages' scores table)."""
+    t_end = time.monotonic() + timeout
+    while len(console.hub.scores) < n:
+        assert time.monotonic() < t_end, f"{len(console.hub.scores)} attempts saved, not {n}"
+        time.sleep(0.05)
+    return console.hub.scores[n - 1]
+
+
+def _rows(page: Page) -> list[list[str]]:
+    return page.js("[...document.querySelectorAll('#scores tbody tr.attempt')].map(tr => "
+                   "[...tr.children].map(td => td.textContent))")
+
+
+def test_the_trainees_esc_ends_the_attempt_and_not_the_session(console, pages):
+    op = pages("operator")
+    sup = pages("supervisor")
+    _running(console, op)
+    _hold_key(op, console, "w")
+    saved = len(console.hub.scores)
+    op.tab.keyboard.press("Escape")  # it used to end the supervisor's whole session
+    row = _saved(console, saved + 1)
+    assert row["end_reason"] == "next"
+    op.wait("window.roboscope.status.phase === 'ready'", 60)  # the next attempt waits for Start
+    assert console.hub.session_state == "running"
+    assert op.tab.locator("#stop-session").is_hidden() and not sup.tab.locator("#stop-session").is_hidden()
+    op.js("window.roboscope.send({type: 'episode', event: 'stop'})")  # nor can its page send the session's stop
+    op.wait("[...document.querySelectorAll('#notices li')].some(li => li.textContent.includes('only the supervisor "
+            "ends the session'))")
+    assert console.hub.session_state == "running" and console.hub.phase == "ready"
+    assert op.errors == []
+
+
+def test_the_header_and_the_scores_table_number_the_attempts_alike(console, pages):
+    op = pages("operator")
+    _running(console, op)
+    op.wait("(window.roboscope.status.overlay.episode || '').includes('/')")
+    shown = op.js("window.roboscope.status.overlay.episode").split("/")[0]  # "episode 3/12" in the header
+    saved = len(console.hub.scores)
+    op.tab.click("#start")  # End attempt
+    _saved(console, saved + 1)
+    op.wait(f"document.querySelectorAll('#scores tbody tr.attempt').length > {saved}")
+    assert _rows(op)[-1][0] == shown, (_rows(op), shown)
+
+
+def test_the_supervisors_lock_and_estop_pause_the_attempt_which_is_not_counted(console, pages):
+    op = pages("operator")
+    sup = pages("supervisor")
+    ins = pages("instructor")
+    _running(console, op)
+    _hold_key(op, console, "w")
+    sup.wait("window.roboscope.status !== null")
+    sup.tab.click("#take-lock")
+    sup.tab.click("#estop")
+    op.wait("window.roboscope.status.estop === 'supervisor' && (window.roboscope.status.overlay.paused || '')"
+            ".includes('emergency stop')")
+    frozen = console.hub.overlay["time"]
+    _ticks(console, 60)  # 0.48 s of the loop
+    assert console.hub.overlay.get("paused") and console.hub.overlay["time"] == frozen  # the clock stood still
+    assert "PAUSED" in op.js("document.getElementById('countdown').textContent")
+    sup.tab.click("#release")
+    sup.tab.click("#hand-back")
+    op.wait("window.roboscope.status.driver === window.roboscope.page && !window.roboscope.status.overlay.paused")
+    saved = len(console.hub.scores)
+    op.tab.click("#start")  # the trainee ends the attempt
+    row = _saved(console, saved + 1)
+    assert {i["kind"] for i in row["interventions"]} == {"takeover", "estop"}
+    assert all(i["by"] == "supervisor" and i["duration_s"] > 0.4 for i in row["interventions"])
+    assert row["counted"] is False and row["passed"] is None
+    assert row["time_s"] < row["duration_s"] - 0.4  # the attempt's time leaves the pause out
+    ins.wait(f"document.querySelectorAll('#scores tbody tr.attempt').length > {saved}")
+    assert _rows(ins)[-1][4] == "not counted"
+    op.wait("window.roboscope.scorecard !== undefined && document.getElementById('card-lines').textContent"
+            ".includes('interrupted')")
+    card = op.js("document.getElementById('card-lines').textContent")
+    assert "not counted" in card and "not passed" not in card and "PASSED" not in card
+    from roboscope_gym.dataset.durability import read_episode_info
+
+    line = read_episode_info(console.cfg.root)[row["episode"]]
+    assert line["interventions"] == row["interventions"] and line["assessment"]["counted"] is False
+
+
+def test_the_estop_is_labelled_as_the_estop_not_as_the_watchdog(console, pages):
+    op = pages("operator")
+    sup = pages("supervisor")
+    _running(console, op)
+    sup.wait("window.roboscope.status !== null")
+    sup.tab.click("#estop")
+    expr = "(window.roboscope.status.overlay.safety || []).map(([lv, t]) => t)"
+    for p in (op, sup):
+        p.wait(f"{expr}.some(t => t.startsWith('stop e-stop (both)'))")
+        assert not [t for t in p.js(expr) if "watchdog" in t and "emergency stop" in t], p.js(expr)
+    sup.tab.click("#release")
+    op.wait("window.roboscope.status.estop === ''")
+
+
+def test_a_watchdog_trip_keeps_its_stop_and_shows_a_degraded_link_banner(console, pages, monkeypatch):
+    op = pages("operator")
+    sup = pages("supervisor")
+    polls = _Polls(console, monkeypatch)
+    _driving(op, console, "w", 30)
+    t_freeze = console.device.clock()
+    op.tab.evaluate("setTimeout(() => { const t = performance.now(); while (performance.now() - t < 400) {} }, 0)")
+    _stopped_in_time(console, polls, t_freeze)  # the safety behaviour stays: the tools stopped
+    op.tab.keyboard.up("w")
+    banner = "document.getElementById('banner').textContent"
+    for p in (op, sup):  # the driver and the supervisor are told the link is degraded, after it came back
+        p.wait(f"{banner}.includes('degraded link') && !window.roboscope.status.stale")
+        assert "went stale" in p.js(banner)
+    assert console.device.link()["longest_ms"] > 100.0
+
+
+def test_the_instructor_leaves_a_note_on_an_attempt_that_lands_beside_the_dataset(console, pages):
+    from roboscope_gym.dataset.durability import read_notes
+
+    ins = pages("instructor")
+    op = pages("operator")
+    _saved(console, 1)
+    ins.wait("document.querySelectorAll('#scores tbody tr.note-row input').length > 0")
+    episode = int(ins.js("document.querySelector('#scores tbody tr.note-row').dataset.episode"))
+    ins.tab.fill("#scores tbody tr.note-row input", "watch the depth <b>before</b> grasping")
+    ins.tab.click("#scores tbody tr.note-row button")
+    t_end = time.monotonic() + 60
+    while not read_notes(console.cfg.root).get(episode):
+        assert time.monotonic() < t_end, "the note never reached the notes file"
+        time.sleep(0.05)
+    (note,) = read_notes(console.cfg.root)[episode]
+    assert note["text"] == "watch the depth <b>before</b> grasping" and note["by"] == "instructor"
+    # the trainee sees it under the attempt, as text
+    op.wait("[...document.querySelectorAll('#scores .note')].some(d => d.textContent.includes('<b>before</b>'))")
+    assert op.tab.locator("#scores .note-row input").count() == 0  # the trainee writes none
+    assert ins.errors == [] and op.errors == []
+
+
+def test_a_refused_page_shows_none_of_the_controls(console, pages):
+    op = pages("operator")
+    op.wait("window.roboscope.status && window.roboscope.status.driver === window.roboscope.page")
+    second = pages("operator")
+    second.wait("document.getElementById('banner').textContent.includes('refused')")
+    shown = second.js("[...document.querySelectorAll('#controls button, .sliders, #keyhelp')]"
+                      ".filter(e => e.offsetParent !== null).map(e => e.id || e.className)")
+    assert shown == []
+
+
+@pytest.mark.parametrize("role", ["operator", "supervisor", "observer", "instructor"])
+def test_every_page_fits_a_414_px_wide_screen(console, pages, role):
+    _saved(console, 1)  # the scores table has rows
+    p = pages(role, width=414)
+    p.wait("window.roboscope.hello !== null && window.roboscope.status !== null && window.roboscope.stats.frames > 0")
+    if role != "observer":
+        p.wait("document.querySelectorAll('#scores tbody tr').length > 0")
+    width = p.js("document.documentElement.scrollWidth")
+    assert width <= 414, f"the {role} page is {width} px wide on a 414 px screen"
+
+
+def test_only_the_supervisor_ends_the_session(console, pages):
+    """Last in the module: it ends the module's session."""
+    op = pages("operator")
+    sup = pages("supervisor")
+    _running(console, op)
+    sup.tab.on("dialog", lambda d: d.accept())  # "Stop the whole session?"
+    sup.tab.click("#stop-session")
+    sup.wait("window.roboscope.status.session === 'over'", 120)
+    assert console.hub.scores[-1]["end_reason"] == "stop"  # the attempt in progress is saved

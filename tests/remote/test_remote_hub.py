@@ -325,3 +325,143 @@ def test_status_is_json_with_numpy_values():
     hub.set_overlay({"rcm_error_mm": np.array([0.1, 0.2]), "speeds": (0.5, 0.5)}, "running")
     s = json.loads(to_json(hub.status()))
     assert s["phase"] == "running" and s["overlay"]["rcm_error_mm"] == [0.1, 0.2]
+
+
+# --- part 5 of issue 26: a session that survives its supervisor ----------------------------------
+
+
+def test_esc_ends_the_attempt_and_only_the_supervisor_ends_the_session():
+    from roboscope_gym.teleop.device import END, STOP
+
+    async def go():
+        hub, kb = _hub()
+        op, _ = _join(hub, "operator")
+        sup, _ = _join(hub, "supervisor")
+        hub.receive(op, '{"type": "key", "key": "escape", "down": true, "t": 1, "id": 1}')
+        hub.receive(op, '{"type": "key", "key": "escape", "down": false, "t": 2, "id": 2}')
+        assert kb.poll().events == (END,)  # the trainee's Esc ends the attempt, not the session
+        hub.receive(op, '{"type": "episode", "event": "stop"}')  # nor may its page send the session's stop
+        assert kb.poll().events == ()
+        assert any("only the supervisor ends the session" in m.get("text", "") for m in _outbox(op))
+        hub.receive(op, '{"type": "episode", "event": "end"}')
+        assert kb.poll().events == (END,)
+        hub.receive(sup, '{"type": "episode", "event": "stop"}')
+        assert kb.poll().events == (STOP,)
+
+    asyncio.run(go())
+
+
+def test_the_estop_and_the_takeover_are_interventions_with_who_did_them():
+    async def go():
+        hub, kb = _hub()
+        op, _ = _join(hub, "operator")
+        sup, _ = _join(hub, "supervisor")
+        assert kb.interventions == ()
+        hub.receive(sup, '{"type": "take_lock"}')
+        assert kb.interventions == (("takeover", "supervisor"),)
+        hub.receive(op, '{"type": "estop"}')
+        assert kb.interventions == (("estop", "operator"), ("takeover", "supervisor"))
+        assert kb.poll().hold.startswith("emergency stop")
+        hub.receive(sup, '{"type": "release_estop"}')
+        hub.receive(sup, '{"type": "hand_back"}')
+        assert kb.interventions == () and kb.driver == op.id
+
+    asyncio.run(go())
+
+
+def test_watchdog_trips_are_counted_with_their_gap_and_drops_or_a_new_driver_are_not():
+    clock = Clock()
+    kb = WebKeyboard(0.1, clock)
+    kb.set_driver(1)
+    kb.poll()  # nobody has spoken yet: stale, but no trip (the input was never fresh)
+    assert kb.link()["trips"] == 0
+    kb.key(1, "w", True, 1)
+    kb.poll()
+    clock.t += 0.104  # "input 104 ms old": the loop's watchdog stops the tools
+    assert kb.poll().action[0] == 0.0 and kb.stale
+    open_trip = kb.link()
+    assert open_trip["trips"] == 1 and open_trip["longest_ms"] == pytest.approx(104.0)
+    clock.t += 0.02
+    kb.heartbeat(1)  # the next message closes it: a 124 ms gap, with a key held when it tripped
+    assert list(kb.trips) == [(pytest.approx(100.104), pytest.approx(0.124), True)]
+    kb.poll()
+    clock.t += 0.05
+    kb.heartbeat(1)
+    assert kb.poll().action[0] == 0.0  # safety first: the held key was released, a fresh key-down moves again
+    assert kb.link()["trips"] == 1 and kb.link()["last_s"] == pytest.approx(0.07)
+    kb.set_driver(2)  # the supervisor takes the lock: its first silence is no trip
+    clock.t += 0.5
+    kb.poll()
+    kb.heartbeat(2)
+    kb.poll()
+    kb.drop(2, "the supervisor's connection dropped")  # a drop is reported as one, not as a trip
+    clock.t += 0.5
+    kb.poll()
+    kb.poll()
+    assert len(kb.trips) == 1
+    clock.t += 11.0
+    assert kb.link() == {"trips": 0, "window_s": 10.0, "longest_ms": 0.0, "last_s": None}
+
+
+def test_status_carries_the_link_for_the_degraded_link_banner():
+    clock = Clock()
+    kb = WebKeyboard(0.1, clock)
+    hub = Hub(kb, new_tokens(), {})
+    kb.set_driver(1)
+    kb.heartbeat(1)
+    kb.poll()
+    clock.t += 0.2
+    kb.poll()
+    s = json.loads(to_json(hub.status()))
+    assert s["link"]["trips"] == 1 and s["link"]["longest_ms"] == pytest.approx(200.0)
+
+
+def _dataset_with_episodes(root, n):
+    from roboscope_gym.dataset.durability import EPISODE_META
+
+    (root / "meta").mkdir(parents=True)
+    (root / "meta" / "info.json").write_text("{}")
+    (root / EPISODE_META).write_text("".join(json.dumps({"episode_index": k}) + "\n" for k in range(n)))
+    return root
+
+
+def test_a_note_on_a_saved_attempt_is_appended_and_shown_and_others_are_refused(tmp_path):
+    from roboscope_gym.dataset.durability import EPISODE_META, read_notes
+
+    root = _dataset_with_episodes(tmp_path / "ds", 1)
+    before = (root / EPISODE_META).read_bytes()
+
+    async def go():
+        hub = Hub(WebKeyboard(0.1), new_tokens(), {}, notes_root=root)
+        ins, _ = _join(hub, "instructor")
+        op, _ = _join(hub, "operator")
+        obs, _ = _join(hub, "observer")
+        hub.add_score({"attempt": 1, "episode": 0})
+        hub.receive(ins, '{"type": "note", "episode": 0, "text": "  steady hands; the e-stop was mine  "}')
+        hub.receive(ins, '{"type": "note", "episode": 3, "text": "no such attempt"}')
+        hub.receive(op, '{"type": "note", "episode": 0, "text": "the trainee may not"}')
+        hub.receive(obs, '{"type": "note", "episode": 0, "text": "nor an observer"}')
+        for _ in range(200):  # the append runs in a worker thread
+            await asyncio.sleep(0.01)
+            if hub.scores[0]["notes"]:
+                break
+        assert [n["text"] for n in hub.scores[0]["notes"]] == ["steady hands; the e-stop was mine"]
+        assert op.bad == 1 and obs.bad == 1
+        texts = [m.get("text", "") for m in _outbox(ins)]
+        assert any("no saved attempt has the episode index 3" in t for t in texts)
+        assert any("note kept on attempt 1" in t for t in texts)
+        scores = [m for m in _outbox(op) if m["type"] == "scores"]
+        assert scores[-1]["episodes"][0]["notes"][0]["by"] == "instructor"  # the trainee sees it
+
+    asyncio.run(go())
+    notes = read_notes(root)
+    assert list(notes) == [0] and notes[0][0]["text"] == "steady hands; the e-stop was mine"
+    assert (root / EPISODE_META).read_bytes() == before  # the saved episodes' lines are never touched
+
+
+def test_note_messages_are_bounded():
+    P.parse('{"type": "note", "episode": 0, "text": "' + "x" * P.MAX_NOTE_CHARS + '"}')
+    for bad in ('{"type": "note", "episode": 0, "text": ""}', '{"type": "note", "episode": -1, "text": "x"}',
+                '{"type": "note", "episode": 0, "text": "' + "x" * (P.MAX_NOTE_CHARS + 1) + '"}'):
+        with pytest.raises(P.BadMessage):
+            P.parse(bad)

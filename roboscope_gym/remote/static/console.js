@@ -28,6 +28,7 @@
     const b = $("banner");
     b.textContent = text; b.className = text ? kind : "hidden";
   }
+  const plural = (n, one, many) => `${n} ${n === 1 ? one : many}`;
   function notice(text, level = "info") {
     const li = document.createElement("li");
     li.className = level; li.textContent = text;
@@ -48,6 +49,9 @@
     return k && KEYS.has(k) ? k : null;
   }
   function onKey(e, down) {
+    const t = e.target;
+    if (t && (t.tagName === "TEXTAREA" || (t.tagName === "INPUT" && t.type === "text"))) return;  // typing a note
+    if (R.role !== "operator" && R.role !== "supervisor") return;  // the roles that drive
     const name = keyName(e);
     if (!name) return;
     e.preventDefault();
@@ -65,7 +69,7 @@
   window.addEventListener("keyup", (e) => onKey(e, false));
   function releaseAll() {
     R.keysDown.clear();
-    send({ type: "blur", t: performance.now() });
+    if (R.role === "operator" || R.role === "supervisor") send({ type: "blur", t: performance.now() });
   }
   window.addEventListener("blur", releaseAll);
   document.addEventListener("visibilitychange", () => { if (document.hidden) releaseAll(); });
@@ -128,9 +132,17 @@
 
   // --- controls -----------------------------------------------------------------------------
   const click = (id, msg) => $(id).addEventListener("click", (e) => { send(msg); e.target.blur(); });
-  click("start", { type: "episode", event: "next" });
+  // Start while the console waits, End attempt while one runs ("end" does nothing between attempts,
+  // so a click that crosses the attempt's end does not start the next one)
+  $("start").addEventListener("click", (e) => {
+    send({ type: "episode", event: R.status && R.status.phase === "running" ? "end" : "next" }); e.target.blur();
+  });
   click("rerecord", { type: "episode", event: "rerecord" });
-  click("stop-session", { type: "episode", event: "stop" });
+  $("stop-session").addEventListener("click", (e) => {
+    e.target.blur();
+    if (window.confirm("Stop the whole session? The attempt in progress is saved; nobody can record on these URLs afterwards."))
+      send({ type: "episode", event: "stop" });
+  });
   click("take-lock", { type: "take_lock" });
   click("hand-back", { type: "hand_back" });
   click("estop", { type: "estop" });
@@ -186,7 +198,10 @@
     if (o.time !== undefined) parts.push(`t ${fmt(o.time)} s`);
     $("state-line").textContent = parts.join("   ") || s.message || s.session;
     $("countdown").textContent = o.countdown || "";
-    $("status").textContent = (o.status || "") + (s.session === "over" || s.session === "failed" ? `: ${s.message}` : "");
+    $("countdown").classList.toggle("paused", !!o.paused);
+    $("status").textContent = (o.paused ? `${o.paused}; ` : "") + (o.status || "") +
+      (s.session === "over" || s.session === "failed" ? `: ${s.message}` : "");
+    $("start").textContent = s.phase === "running" ? "End attempt" : s.phase === "scorecard" ? "Next attempt" : "Start";
     if (o.rcm_error_mm) $("rcm").textContent = `RCM error  L ${fmt(o.rcm_error_mm[0], 3)} mm   R ${fmt(o.rcm_error_mm[1], 3)} mm`;
     if (o.speeds) for (const tool of [0, 1]) {
       if (!sliding[tool]) { $(`speed${tool}`).value = o.speeds[tool]; $(`speed${tool}-v`).textContent = Number(o.speeds[tool]).toFixed(1); }
@@ -199,21 +214,70 @@
     $("metrics").textContent = Object.entries(m).map(([k, v]) => `${k} ${typeof v === "number" ? +v.toPrecision(3) : v}`).join("   ") || "\u2013";
     if (o.countdown && !$("scorecard").classList.contains("hidden") && R.cardShownAt && performance.now() - R.cardShownAt > 1500)
       $("scorecard").classList.add("hidden");  // the next episode is running
-    if (s.estop) banner(`EMERGENCY STOP (pressed by the ${s.estop}): both tools held; only the supervisor can release it`);
+    const link = s.link || {};
+    const drives = R.role === "operator" || R.role === "supervisor";
+    if (s.estop) banner(`EMERGENCY STOP (pressed by the ${s.estop}): both tools held, the attempt's clock paused; only the supervisor can release it`);
     else if (s.session === "failed") banner(s.message);
     else if (s.held) banner(s.held);
+    else if (s.lock === "supervisor" && s.phase === "running") banner("the supervisor holds the lock: the attempt's clock is paused", "warn");
+    else if (drives && link.trips > 0 && s.session === "running")
+      banner(`degraded link: the input went stale ${plural(link.trips, "time", "times")} in the last ${fmt(link.window_s, 0)} s ` +
+             `(longest gap ${fmt(link.longest_ms, 0)} ms; the tools stop after ${fmt(R.hello.watchdog_ms, 0)} ms): ` +
+             "each time the tools stopped; press the key again to go on", "warn");
     else if (s.stale && driving && s.session === "running") banner("input stale: the tools are stopped; press a key to go on", "info");
     else banner("");
   }
 
+  function verdict(e) {
+    if (e.counted === false) return ["not counted", "muted"];
+    if (e.passed) return ["passed", "pass"];
+    return e.passed === false ? ["not passed", "fail"] : ["", ""];
+  }
   function renderScores(episodes) {
-    const body = $("scores").querySelector("tbody"); body.textContent = "";
+    // one row per saved attempt, and under it a row with its notes (and, for the instructor and the
+    // supervisor, a field to add one)
+    const body = $("scores").querySelector("tbody");
+    const typed = new Map([...body.querySelectorAll("tr.note-row")].map((tr) => [tr.dataset.episode, tr.querySelector("input")?.value || ""]));
+    body.textContent = "";
+    const notes = R.role === "instructor" || R.role === "supervisor";
     for (const e of episodes) {
       const tr = document.createElement("tr");
-      const cells = [e.episode, e.success ? "success" : e.end_reason, `${fmt(e.duration_s)} s`,
-                     e.score === null || e.score === undefined ? "n/a" : fmt(e.score), e.passed ? "passed" : e.passed === false ? "not passed" : ""];
-      cells.forEach((c, i) => { const td = document.createElement("td"); td.textContent = c; if (i === 4) td.className = e.passed ? "pass" : "fail"; tr.append(td); });
+      tr.dataset.episode = e.episode; tr.className = "attempt";
+      const [word, cls] = verdict(e);
+      const stops = (e.interventions || []).map((i) => (i.kind === "estop" ? "e-stop" : "takeover")).join(", ");
+      const cells = [e.attempt ?? e.episode, (e.success ? "success" : e.end_reason) + (stops ? ` (${stops})` : ""),
+                     `${fmt(e.time_s ?? e.duration_s)} s`, e.score === null || e.score === undefined ? "n/a" : fmt(e.score), word];
+      cells.forEach((c, i) => {
+        const td = document.createElement("td"); td.textContent = c;
+        if (i === 0) td.title = `dataset episode ${e.episode}`;
+        if (i === 4) td.className = cls;
+        tr.append(td);
+      });
       body.append(tr);
+      if (!(e.notes || []).length && !notes) continue;
+      const row = document.createElement("tr");
+      row.className = "note-row"; row.dataset.episode = e.episode;
+      const td = document.createElement("td"); td.colSpan = 5;
+      for (const n of e.notes || []) {
+        const d = document.createElement("div"); d.className = "note"; d.textContent = `note (${n.by}): ${n.text}`; td.append(d);
+      }
+      if (notes) {
+        const form = document.createElement("form"); form.className = "note-form";
+        const input = document.createElement("input");
+        input.value = typed.get(String(e.episode)) || "";
+        input.type = "text"; input.maxLength = 500; input.placeholder = `a note on attempt ${cells[0]}`;
+        input.setAttribute("aria-label", `note on attempt ${cells[0]}`);
+        const b = document.createElement("button"); b.type = "submit"; b.textContent = "add note";
+        form.append(input, b);
+        form.addEventListener("submit", (ev) => {
+          ev.preventDefault();
+          const text = input.value.trim();
+          if (text && send({ type: "note", episode: e.episode, text })) input.value = "";
+        });
+        td.append(form);
+      }
+      row.append(td);
+      body.append(row);
     }
   }
 
@@ -253,8 +317,15 @@
       case "notice": notice(m.text, m.level); break;
       case "scorecard": renderCard(m); break;
       case "scores": renderScores(m.episodes); break;
-      case "refused": refused = true; banner(`refused: ${m.text}`); break;
+      case "refused":
+        refused = true; banner(`refused: ${m.text}`); refusedView();
+        break;
     }
+  }
+
+  function refusedView() {  // a refused page shows nothing that acts (its controls start hidden; this keeps them so)
+    $("role").textContent = "refused";
+    document.querySelectorAll("#controls button, .sliders, #keyhelp").forEach((b) => b.classList.add("hidden"));
   }
 
   function connect() {
@@ -268,6 +339,7 @@
       R.keysDown.clear();
       if (refused || ev.code === 1008 || ev.code === 4409) {
         if (!refused) banner("the console refused this page: open the URL that `roboscope serve` printed (its token)");
+        refusedView();
         return;
       }
       banner("connection lost: the tools are stopped; reconnecting\u2026");

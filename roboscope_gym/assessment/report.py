@@ -41,6 +41,7 @@ from roboscope_gym.assessment.scores import (
     reference_from_episodes,
     score_episode,
 )
+from roboscope_gym.dataset.durability import read_notes
 from roboscope_gym.tasks import resolve_task_name, task_spec
 from roboscope_gym.tasks.spec import AttemptFacts, ReportSection, load
 
@@ -601,6 +602,8 @@ def _scores_table(g: Group) -> str:
     head = ["#", "episode", "recorded (UTC)", "finished", "time (s)", "raw (s)", "normalised (%)",
             *[f"penalty: {words.get(c, c)} (s)" for c in causes], "pass / fail", "learned scorer"]
     rows = []
+    # the instructors' notes on each attempt (`durability.read_notes`), a line under its row
+    notes = {src: read_notes(Path(src)) for src in {a.ep.source for a in g.attempts} if src != "live"}
     for a in g.attempts:
         key = a.ep.key
         cells = [_cell(str(a.number), "num"), _cell(key), _cell((a.ep.recorded_at or "undated").replace("T", " ")[:19]),
@@ -619,6 +622,10 @@ def _scores_table(g: Group) -> str:
         cells.append(_cell(verdict_text(v), "scorer", "" if v is None else v["level"], title=title, episode=key,
                            probs=title))
         rows.append(f'<tr data-episode="{_e(key)}">' + "".join(cells) + "</tr>")
+        for n in notes.get(a.ep.source, {}).get(a.ep.index, []):
+            when = str(n.get("written_at", "")).replace("T", " ")[:16]
+            rows.append(f'<tr class="note" data-note-for="{_e(key)}"><td></td><td colspan="{len(head) - 1}">'
+                        f'<b>note</b> ({_e(n.get("by", "?"))}, {_e(when)}): {_e(n["text"])}</td></tr>')
     return (f'<table class="scores" id="scores-{g.slug}"><tr>' + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>"
             + "".join(rows) + "</table>")
 

@@ -5,6 +5,7 @@ the terminal summary, and bad inputs (a message, a non-zero exit, nothing writte
 from __future__ import annotations
 
 import json
+import re
 import os
 import shutil
 import sys
@@ -296,3 +297,22 @@ def test_no_output_asked_for_and_a_folder_as_out_are_refused(datasets, tmp_path)
     assert r.exit_code == 2 and "is a folder" in r.output
     r = _run(datasets[0], "--out", tmp_path / "missing" / "r.html")
     assert r.exit_code == 2 and "does not exist" in r.output and not (tmp_path / "missing").exists()
+
+
+def test_an_instructors_note_is_shown_under_its_attempt(datasets, tmp_path):
+    """A note on a saved attempt (`durability.append_note`, what the remote console's instructor
+    writes) is a line under that attempt's row in the trainee's table, as text."""
+    from roboscope_gym.dataset.durability import append_note
+
+    root = tmp_path / "alice"
+    shutil.copytree(datasets[0], root)
+    append_note(root, {"episode_index": 1, "text": "steady <i>grip</i>; watch the depth", "by": "instructor",
+                       "written_at": "2026-01-02T03:04:05+00:00"})
+    text = R.render_html(R.build_report([root]))
+    rows = re.findall(r"<tr[^>]*>.*?</tr>", text[text.index('id="scores-alice--tissue_press"'):], re.S)
+    keys = [re.search(r'data-(?:episode|note-for)="([^"]+)"', r) for r in rows]
+    notes = [r for r in rows if 'class="note"' in r]
+    assert len(notes) == 1 and "steady &lt;i&gt;grip&lt;/i&gt;; watch the depth" in notes[0]
+    assert "instructor, 2026-01-02 03:04" in notes[0]
+    i = rows.index(notes[0])
+    assert keys[i][1] == keys[i - 1][1] == "alice#1"  # right under the attempt it is about

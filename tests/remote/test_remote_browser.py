@@ -519,7 +519,7 @@ def _saved(console, n: int, timeout: float = 120.0) -> dict:
 
 
 def _rows(page: Page) -> list[list[str]]:
-    return page.js("[...document.querySelectorAll('#scores tbody tr.attempt')].map(tr => "
+    return page.js("[...document.querySelectorAll('#scores tbody tr:not(.note-row)')].map(tr => "
                    "[...tr.children].map(td => td.textContent))")
 
 
@@ -550,7 +550,7 @@ def test_the_header_and_the_scores_table_number_the_attempts_alike(console, page
     saved = len(console.hub.scores)
     op.tab.click("#start")  # End attempt
     _saved(console, saved + 1)
-    op.wait(f"document.querySelectorAll('#scores tbody tr.attempt').length > {saved}")
+    op.wait(f"document.querySelectorAll('#scores tbody tr:not(.note-row)').length > {saved}")
     assert _rows(op)[-1][0] == shown, (_rows(op), shown)
 
 
@@ -563,14 +563,16 @@ def test_the_supervisors_lock_and_estop_pause_the_attempt_which_is_not_counted(c
     sup.wait("window.roboscope.status !== null")
     sup.tab.click("#take-lock")
     sup.tab.click("#estop")
-    op.wait("window.roboscope.status.estop === 'supervisor' && (window.roboscope.status.overlay.paused || '')"
-            ".includes('emergency stop')")
-    frozen = console.hub.overlay["time"]
-    _ticks(console, 60)  # 0.48 s of the loop
-    assert console.hub.overlay.get("paused") and console.hub.overlay["time"] == frozen  # the clock stood still
-    assert "PAUSED" in op.js("document.getElementById('countdown').textContent")
-    sup.tab.click("#release")
-    sup.tab.click("#hand-back")
+    try:
+        op.wait("window.roboscope.status.estop === 'supervisor' && (window.roboscope.status.overlay.paused || '')"
+                ".includes('emergency stop')")
+        frozen = console.hub.overlay["time"]
+        _ticks(console, 60)  # 0.48 s of the loop
+        assert console.hub.overlay.get("paused") and console.hub.overlay["time"] == frozen  # the clock stood still
+        assert "PAUSED" in op.js("document.getElementById('countdown').textContent")
+    finally:  # the next tests find the e-stop off and the lock with the operator, whatever happened here
+        sup.tab.click("#release")
+        sup.tab.click("#hand-back")
     op.wait("window.roboscope.status.driver === window.roboscope.page && !window.roboscope.status.overlay.paused")
     saved = len(console.hub.scores)
     op.tab.click("#start")  # the trainee ends the attempt
@@ -598,11 +600,13 @@ def test_the_estop_is_labelled_as_the_estop_not_as_the_watchdog(console, pages):
     sup.wait("window.roboscope.status !== null")
     sup.tab.click("#estop")
     expr = "(window.roboscope.status.overlay.safety || []).map(([lv, t]) => t)"
-    for p in (op, sup):
-        p.wait(f"{expr}.some(t => t.startsWith('stop e-stop (both)'))")
-        assert not [t for t in p.js(expr) if "watchdog" in t and "emergency stop" in t], p.js(expr)
-    sup.tab.click("#release")
-    op.wait("window.roboscope.status.estop === ''")
+    try:
+        for p in (op, sup):
+            p.wait(f"{expr}.some(t => t.startsWith('stop e-stop (both)'))")
+            assert not [t for t in p.js(expr) if "watchdog" in t and "emergency stop" in t], p.js(expr)
+    finally:
+        sup.tab.click("#release")
+        op.wait("window.roboscope.status.estop === ''")
 
 
 def test_a_watchdog_trip_keeps_its_stop_and_shows_a_degraded_link_banner(console, pages, monkeypatch):

@@ -10,7 +10,11 @@ key-down every `press_s`), while the page measures what it measures for its user
 - **input round trip**: key-down to the page receiving the server's acknowledgement of that motion;
 - **frame capture to display**: from the end of the step whose scene the endoscope frame shows to
   the browser painting it (decoded, drawn, the next animation frame);
-- **ping** round trip and the endoscope's **frame rate** at the page.
+- **ping** round trip and the endoscope's **frame rate** at the page;
+- the **input watchdog's trips**: how often the driver's input went older than the watchdog's
+  100 ms while the keys were pressed (`WebKeyboard.trips`: each one stopped both tools, and a key
+  held then had to be pressed again), with the gap each ended with. Run it beside a CPU hog to see
+  how often a busy machine trips it on loopback (`repeat` gives the medians of several runs).
 
 `client="browser"` (the default) drives Debian's Chromium with Playwright, the real page;
 `client="python"` is a websocket client in this process (the `websockets` library) that does what
@@ -19,13 +23,15 @@ carries no browser, so the two together show what the browser's own work costs o
 the machine with the server: on a 2-core machine the browser competes with the control loop.
 
 Writes ``serve_latency_<client>.json`` and ``serve_latency_<client>.png`` (the distributions) into
-`out` for each client, and the browser's screenshot ``serve_console.png``; `run_all` prints a table.
+`out` for each client (its last run), and the browser's screenshot ``serve_console.png``; with
+`repeat` > 1, ``serve_watchdog.json`` has every run's trips and their medians. `run_all` prints a table.
 """
 
 from __future__ import annotations
 
 import io
 import json
+import os
 import tempfile
 import threading
 import time
@@ -94,7 +100,8 @@ def run_browser(rc, seconds: float, press_s: float, warmup_s: float, screenshot:
                 page.keyboard.up(key)
                 time.sleep(press_s / 2)
                 i += 1
-            wall = time.perf_counter() - t0
+            t1 = time.perf_counter()
+            wall = t1 - t0
             time.sleep(0.3)
             stats = page.evaluate("window.roboscope.stats")
             if screenshot is not None:
@@ -102,7 +109,7 @@ def run_browser(rc, seconds: float, press_s: float, warmup_s: float, screenshot:
         finally:
             browser.close()
     return {"samples": {k: stats[k] for k in ("input_motion", "input_rtt", "frame_age", "rtt")},
-            "frames": stats["frames"], "wall_s": wall, "presses": i, "console_errors": errors}
+            "frames": stats["frames"], "wall_s": wall, "presses": i, "console_errors": errors, "window": (t0, t1)}
 
 
 def wait_for(page, expr: str, timeout: float) -> None:
@@ -204,12 +211,28 @@ def run_python(rc, seconds: float, press_s: float, warmup_s: float) -> dict:
                 ws.send(json.dumps({"type": "key", "key": key, "down": down, "t": t, "id": seq}))
                 time.sleep(press_s / 2)
             i += 1
-        wall = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        wall = t1 - t0
         time.sleep(0.3)
         stop.set()
         for th in threads:
             th.join(2.0)
-    return {"samples": samples, "frames": frames[0], "wall_s": wall, "presses": i, "console_errors": []}
+    return {"samples": samples, "frames": frames[0], "wall_s": wall, "presses": i, "console_errors": [],
+            "window": (t0, t1)}
+
+
+def watchdog_trips(trips, window: tuple[float, float], presses: int, watchdog_s: float) -> dict:
+    """The watchdog's trips (`WebKeyboard.trips`: when, gap s, keys held) that began in `window`
+    (perf_counter s): how many, per minute, how many cut a held key short, and their gaps (ms)."""
+    t0, t1 = window
+    inside = [(t, gap, held) for t, gap, held in trips if t0 <= t <= t1]
+    minutes = max(t1 - t0, 1e-9) / 60.0
+    gaps = [1e3 * gap for _, gap, _ in inside]
+    held = sum(1 for *_, h in inside if h)
+    return {"trips": len(inside), "per_minute": len(inside) / minutes, "held_keys_cut": held,
+            "held_keys_cut_per_minute": held / minutes, "presses": presses, "watchdog_ms": 1e3 * watchdog_s,
+            "gap_ms": {"n": len(gaps), "median": _q(gaps, 50), "p99": _q(gaps, 99),
+                       "max": float(max(gaps)) if gaps else float("nan")}}
 
 
 def run(out: Path, task: str = "peg_transfer", seconds: float = 20.0, press_s: float = 0.25, warmup_s: float = 2.0,
@@ -232,10 +255,11 @@ def run(out: Path, task: str = "peg_transfer", seconds: float = 20.0, press_s: f
         finally:
             rc.stop()
         loop = rc.summary["episodes"][0]["loop"] if rc.summary and rc.summary["episodes"] else None
+        trips = watchdog_trips(list(rc.device.trips), r["window"], r["presses"], rc.device.watchdog_s)
     res = {"client": client, "task": task, "seconds": r["wall_s"], "presses": r["presses"],
            "fps": r["frames"] / r["wall_s"], "image": [240, 320], "twin_fps": twin_fps,
            "latency": summary(r["samples"]), "samples_ms": r["samples"], "console_errors": r["console_errors"],
-           "loop": loop,
+           "loop": loop, "watchdog": trips, "loadavg_1min": os.getloadavg()[0],
            "goal": {"fps": 25.0, "input_motion_ms": "10 ms (the paper's latency) + one round trip"}}
     rtt = res["latency"]["rtt"]["median_ms"]
     res["goal"]["input_motion_limit_ms"] = 10.0 + rtt
@@ -246,17 +270,27 @@ def run(out: Path, task: str = "peg_transfer", seconds: float = 20.0, press_s: f
 
 
 def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, clients=("browser", "python"),
-            twin_fps: float = 5.0) -> list[dict]:
-    """`run` for each client in turn (one console each), then one table of medians and p99s."""
+            twin_fps: float = 5.0, repeat: int = 1) -> list[dict]:
+    """`run` for each client in turn (one console each, `repeat` times), then one table of medians
+    and p99s (of each client's last run) and, with `repeat` > 1, the watchdog's trips: every run's
+    and their medians (``serve_watchdog.json``)."""
+    if repeat < 1:
+        raise ValueError(f"repeat {repeat}: at least 1 run")
     console = Console()
-    results = []
-    for client in clients:
-        with console.status(f"roboscope serve over loopback, {client} client: {seconds:.0f} s of key presses "
-                            "(the console takes a while to start)"):
-            results.append(run(out, task=task, seconds=seconds, client=client, twin_fps=twin_fps))
+    results, runs = [], []
+    for k in range(repeat):
+        for client in clients:
+            with console.status(f"roboscope serve over loopback, {client} client, run {k + 1} of {repeat}: "
+                                f"{seconds:.0f} s of key presses (the console takes a while to start)"):
+                r = run(out, task=task, seconds=seconds, client=client, twin_fps=twin_fps)
+            runs.append(r)
+            if k == repeat - 1:
+                results.append(r)
+    if repeat > 1:
+        _watchdog_table(console, out, runs, clients)
     t = Table(title=f"roboscope serve over loopback ({task}; ms: median / p99)")
     for col in ("client", "key-down to motion", "input round trip", "frame capture to display", "ping", "endoscope fps",
-                "loop overruns"):
+                "loop overruns", "watchdog trips / min"):
         t.add_column(col, justify="right")
 
     def cell(lat: dict, k: str) -> str:
@@ -266,7 +300,8 @@ def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, client
         lat, loop = r["latency"], r["loop"] or {}
         t.add_row(r["client"], *(cell(lat, k) for k in ("input_motion", "input_rtt", "frame_age", "rtt")),
                   f"{r['fps']:.1f}",
-                  f"{loop.get('overruns', '?')} of {loop.get('ticks', '?')}")
+                  f"{loop.get('overruns', '?')} of {loop.get('ticks', '?')}",
+                  f"{r['watchdog']['per_minute']:.1f} ({r['watchdog']['trips']})")
     console.print(t)
     for r in results:
         g = r["goal"]
@@ -278,6 +313,37 @@ def run_all(out: Path, task: str = "peg_transfer", seconds: float = 20.0, client
     console.print(f"wrote {out}/serve_latency_<client>.json and .png"
                   + (", serve_console.png" if "browser" in clients else ""))
     return results
+
+
+def _watchdog_table(console: Console, out: Path, runs: list[dict], clients) -> dict:
+    """Every run's watchdog trips and, per client, their medians; written to serve_watchdog.json."""
+    per: dict[str, Any] = {}
+    for client in clients:
+        rs = [r for r in runs if r["client"] == client]
+        w = [r["watchdog"] for r in rs]
+        per[client] = {
+            "runs": len(rs), "seconds_each": [r["seconds"] for r in rs],
+            "trips": [x["trips"] for x in w], "per_minute": [x["per_minute"] for x in w],
+            "held_keys_cut_per_minute": [x["held_keys_cut_per_minute"] for x in w],
+            "gap_median_ms": [x["gap_ms"]["median"] for x in w], "gap_max_ms": [x["gap_ms"]["max"] for x in w],
+            "loadavg_1min": [r["loadavg_1min"] for r in rs],
+            "median": {"per_minute": _q([x["per_minute"] for x in w], 50),
+                       "held_keys_cut_per_minute": _q([x["held_keys_cut_per_minute"] for x in w], 50),
+                       "gap_median_ms": _q([x["gap_ms"]["median"] for x in w if x["gap_ms"]["n"]], 50),
+                       "gap_max_ms": _q([x["gap_ms"]["max"] for x in w if x["gap_ms"]["n"]], 50),
+                       "input_motion_ms": _q([r["latency"]["input_motion"]["median_ms"] for r in rs], 50)},
+        }
+    res = {"watchdog_ms": runs[0]["watchdog"]["watchdog_ms"], "clients": per}
+    (Path(out) / "serve_watchdog.json").write_text(json.dumps(stamp(res), indent=2, allow_nan=True))
+    t = Table(title=f"the input watchdog's trips over loopback: medians of {len(runs) // max(1, len(clients))} runs")
+    for col in ("client", "trips / min", "held keys cut / min", "gap median ms", "gap max ms", "load (1 min)"):
+        t.add_column(col, justify="right")
+    for client, v in per.items():
+        m = v["median"]
+        t.add_row(client, f"{m['per_minute']:.1f}", f"{m['held_keys_cut_per_minute']:.1f}", f"{m['gap_median_ms']:.0f}",
+                  f"{m['gap_max_ms']:.0f}", f"{_q(v['loadavg_1min'], 50):.1f}")
+    console.print(t)
+    return res
 
 
 def _plot(samples: dict, res: dict, path: Path) -> None:

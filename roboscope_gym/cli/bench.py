@@ -113,15 +113,18 @@ def serve_cmd(
         "--client", help="browser (Debian's Chromium through Playwright, the real page) and/or python (a websocket "
         "client, no browser); default: both, in turn.")] = None,
     twin_fps: TwinFps = ServeConfig.twin_fps,
+    repeat: Annotated[int, typer.Option(min=1, help="Runs per client; more than 1 also writes the medians of the "
+                                        "input watchdog's trips (serve_watchdog.json).")] = 1,
 ) -> None:
     """The remote console's latency over loopback: key-down to the simulated tool's motion, the input
-    round trip, frame capture to display and the endoscope's frame rate, median and p99."""
+    round trip, frame capture to display and the endoscope's frame rate, median and p99; and how often
+    the 100 ms input watchdog tripped meanwhile."""
     from roboscope_gym.bench import serve
 
     with user_errors(ValueError, TimeoutError):
         out_dir(out)
         serve.run_all(out, task=task, seconds=seconds, clients=tuple(client or ("browser", "python")),
-                      twin_fps=twin_fps)
+                      twin_fps=twin_fps, repeat=repeat)
 
 
 @app.command("env")

@@ -237,3 +237,18 @@ def test_scaling_bench_times_every_configuration_in_each_round(tmp_path):
         assert c["ratio_min"] <= c["ratio_vs_one_process"] <= c["ratio_max"]
     assert res["configs"]["one_process"]["ratio_per_round"] == [1.0, 1.0]
     assert scaling_plot([res], tmp_path / "s.png").stat().st_size > 1000
+
+
+def test_serve_bench_counts_the_watchdogs_trips_in_its_window():
+    from roboscope_gym.bench.serve import run_all, watchdog_trips
+
+    trips = [(9.0, 0.5, True), (10.5, 0.104, True), (20.0, 0.130, False), (40.0, 0.2, True), (71.0, 0.3, True)]
+    w = watchdog_trips(trips, (10.0, 70.0), presses=240, watchdog_s=0.1)  # one minute
+    assert w["trips"] == 3 and w["per_minute"] == pytest.approx(3.0)
+    assert w["held_keys_cut"] == 2 and w["held_keys_cut_per_minute"] == pytest.approx(2.0)
+    assert w["gap_ms"]["median"] == pytest.approx(130.0) and w["gap_ms"]["max"] == pytest.approx(200.0)
+    assert w["watchdog_ms"] == pytest.approx(100.0) and w["presses"] == 240
+    none = watchdog_trips([], (0.0, 30.0), presses=0, watchdog_s=0.1)
+    assert none["trips"] == 0 and none["gap_ms"]["n"] == 0
+    with pytest.raises(ValueError, match="at least 1"):
+        run_all(Path("."), repeat=0)

@@ -135,7 +135,7 @@ class RemoteConsole:
                 # the attempt's time (paused frames left out) where it was scored, else the recording's
                 "time_s": a.get("time_s", info.duration_s), "duration_s": info.duration_s,
                 "end_reason": info.end_reason, "score": a.get("normalised"),
-                "raw": a.get("raw"), "passed": a.get("passed"), "counted": a.get("counted", True),
+                "raw": a.get("raw"), "passed": a.get("passed"), "counted": a.get("counted", not info.interventions),
                 "interventions": info.interventions or [], "recorded_at": info.recorded_at})
 
         try:

@@ -492,7 +492,7 @@ def test_an_ended_episode_is_saved_as_remote_and_scored_for_the_trainee_and_the_
     sup.tab.click("#start")  # the supervisor ends the episode (saved, as the Right arrow)
     op.wait("window.roboscope.scorecard !== undefined", 60)
     assert "peg_transfer" in op.js("document.getElementById('card-lines').textContent")
-    ins.wait(f"document.querySelectorAll('#scores tbody tr').length > {saved}")
+    ins.wait(f"document.querySelectorAll('#scores tbody tr:not(.note-row)').length > {saved}")
     assert ins.js("window.roboscope.scorecard") is not None
     assert ins.tab.locator("#estop").is_hidden() and ins.tab.locator("#take-lock").is_hidden()  # read-only
     obs = pages("observer")

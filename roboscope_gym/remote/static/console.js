@@ -199,9 +199,11 @@
     $("state-line").textContent = parts.join("   ") || s.message || s.session;
     $("countdown").textContent = o.countdown || "";
     $("countdown").classList.toggle("paused", !!o.paused);
-    $("status").textContent = (o.paused ? `${o.paused}; ` : "") + (o.status || "") +
+    $("status").textContent = (o.paused || o.status || "") +
       (s.session === "over" || s.session === "failed" ? `: ${s.message}` : "");
     $("start").textContent = s.phase === "running" ? "End attempt" : s.phase === "scorecard" ? "Next attempt" : "Start";
+    // the operator's attempt buttons act only while it drives (the supervisor's always)
+    for (const id of ["start", "rerecord"]) $(id).disabled = R.role === "operator" && !driving;
     if (o.rcm_error_mm) $("rcm").textContent = `RCM error  L ${fmt(o.rcm_error_mm[0], 3)} mm   R ${fmt(o.rcm_error_mm[1], 3)} mm`;
     if (o.speeds) for (const tool of [0, 1]) {
       if (!sliding[tool]) { $(`speed${tool}`).value = o.speeds[tool]; $(`speed${tool}-v`).textContent = Number(o.speeds[tool]).toFixed(1); }
@@ -228,6 +230,8 @@
     else banner("");
   }
 
+  const ENDED = { next: "ended", time: "time up", done: "done", stop: "stopped", safety_stop: "safety stop",
+                  hardware_stop: "hardware stop", truncated: "unstable" };
   function verdict(e) {
     if (e.counted === false) return ["not counted", "muted"];
     if (e.passed) return ["passed", "pass"];
@@ -245,7 +249,7 @@
       tr.dataset.episode = e.episode; tr.className = "attempt";
       const [word, cls] = verdict(e);
       const stops = (e.interventions || []).map((i) => (i.kind === "estop" ? "e-stop" : "takeover")).join(", ");
-      const cells = [e.attempt ?? e.episode, (e.success ? "success" : e.end_reason) + (stops ? ` (${stops})` : ""),
+      const cells = [e.attempt ?? e.episode, (e.success ? "success" : ENDED[e.end_reason] || e.end_reason) + (stops ? ` (${stops})` : ""),
                      `${fmt(e.time_s ?? e.duration_s)} s`, e.score === null || e.score === undefined ? "n/a" : fmt(e.score), word];
       cells.forEach((c, i) => {
         const td = document.createElement("td"); td.textContent = c;

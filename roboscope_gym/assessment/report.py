@@ -66,7 +66,7 @@ from roboscope_gym.assessment.scores import (
     reference_from_episodes,
     score_episode,
 )
-from roboscope_gym.dataset.durability import RecordingError, episode_videos
+from roboscope_gym.dataset.durability import RecordingError, episode_videos, read_notes
 from roboscope_gym.dataset.video import write_segment
 from roboscope_gym.tasks import resolve_task_name, task_spec
 from roboscope_gym.tasks.spec import AttemptFacts, Outcome, ReportSection, load
@@ -802,6 +802,8 @@ def _scores_table(g: Group) -> str:
             "raw (s)", "normalised (%)", *[f"penalty: {words.get(c, c)} (s)" for c in causes], "pass / fail",
             "learned scorer"]
     rows = []
+    # the instructors' notes on each attempt (`durability.read_notes`), a line under its row
+    notes = {src: read_notes(Path(src)) for src in {a.ep.source for a in g.attempts} if src != "live"}
     for a in g.attempts:
         key = a.ep.key
         o = a.outcome
@@ -828,6 +830,10 @@ def _scores_table(g: Group) -> str:
         cells.append(_cell(verdict_text(v), "scorer", "" if v is None else v["level"], title=title, episode=key,
                            probs=title))
         rows.append(f'<tr data-episode="{_e(key)}" class="{"own" if a.own else "notown"}">' + "".join(cells) + "</tr>")
+        for n in notes.get(a.ep.source, {}).get(a.ep.index, []):
+            when = str(n.get("written_at", "")).replace("T", " ")[:16]
+            rows.append(f'<tr class="note" data-note-for="{_e(key)}"><td></td><td colspan="{len(head) - 1}">'
+                        f'<b>note</b> ({_e(n.get("by", "?"))}, {_e(when)}): {_e(n["text"])}</td></tr>')
     return (f'<table class="scores" id="scores-{g.slug}"><tr>' + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>"
             + "".join(rows) + "</table>")
 

@@ -393,7 +393,7 @@ def test_attempts_not_the_trainees_own_are_labelled_and_left_out(datasets, page,
     shutil.copytree(datasets[0], copy)
     meta = copy / "meta" / "roboscope_episodes.jsonl"
     lines = [json.loads(x) for x in meta.read_text().splitlines()]
-    assert all("interventions" not in x for x in lines)
+    assert all(x.get("interventions") is None for x in lines)  # none recorded (the field is null)
     lines[1]["interventions"] = [{"kind": "takeover", "t_s": 2.0}]
     meta.write_text("".join(json.dumps(x) + "\n" for x in lines))
     g = R.build_report([copy]).groups[0]

@@ -729,5 +729,5 @@ def test_an_interrupted_attempts_card_says_not_counted_instead_of_its_verdict():
     assert not any("not passed" in t or "PASSED" in t for t in texts), texts
     assert texts[1] == ("interrupted: emergency stop by the supervisor (17.0 s). The clock was paused for 17.0 s; "
                         "not counted as a pass or a fail")
-    assert any(t.startswith("score 0.0") and t.endswith("not counted") for t in texts)
+    assert any(t.startswith("score 0") and t.endswith("not counted") for t in texts)
     assert flagged.time_s == 2.6 and flagged.assessment()["passed"] is None

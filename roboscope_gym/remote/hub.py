@@ -49,6 +49,7 @@ from roboscope_gym.remote.frames import FrameEncoder, TwinCamera, TwinRenderer
 from roboscope_gym.remote.settings import ROLES
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.device import ESTOP_REASON
+from roboscope_gym.teleop.window import metric_text
 
 log = logging.getLogger("roboscope.remote")
 
@@ -470,6 +471,8 @@ class RemoteWindow:
             self.twin.offer(self.env.scene_state(), captured)
         o.pop("help", None)
         o["speeds"] = list(self.env.runtime.speeds)
+        if o.get("metrics"):  # the task's figures in words and units, as the on-site window shows them
+            o["metrics_text"] = "   ".join(metric_text(k, v) for k, v in o["metrics"].items())
         if "rcm_error_mm" in o:
             o["rcm_error_mm"] = [float(x) for x in np.asarray(o["rcm_error_mm"]).ravel()]
         # the recorder's overlay has a countdown only while an episode runs; before it, it waits for Start

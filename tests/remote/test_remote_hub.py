@@ -465,3 +465,20 @@ def test_note_messages_are_bounded():
                 '{"type": "note", "episode": 0, "text": "' + "x" * (P.MAX_NOTE_CHARS + 1) + '"}'):
         with pytest.raises(P.BadMessage):
             P.parse(bad)
+
+
+def test_the_remote_page_gets_the_task_figures_in_words_and_units():
+    """The console's Task panel printed the metrics' names raw (`transfers_done 0 transfers_total 12`);
+    the window sends them as the on-site window shows them (`teleop.window.metric_text`)."""
+    from types import SimpleNamespace
+
+    from roboscope_gym.remote.hub import RemoteWindow
+
+    sent = []
+    hub = SimpleNamespace(from_thread=lambda fn, *a: fn(*a), set_overlay=lambda o, phase: sent.append((o, phase)))
+    env = SimpleNamespace(runtime=SimpleNamespace(speeds=(0.5, 0.5)))
+    RemoteWindow(hub, env, None, None).show({}, {"countdown": "0:59 left", "metrics": {
+        "transfers_done": 1.0, "peak_floor_force_N": 2.25, "path_length_m": 0.0123}})
+    (overlay, phase), = sent
+    assert phase == "running"
+    assert overlay["metrics_text"] == "transfers done 1   peak floor force 2.2 N   path length 12.3 mm"

@@ -213,7 +213,8 @@
       const li = document.createElement("li"); li.className = level; li.textContent = text; ul.append(li);
     }
     const m = o.metrics || {};
-    $("metrics").textContent = Object.entries(m).map(([k, v]) => `${k} ${typeof v === "number" ? +v.toPrecision(3) : v}`).join("   ") || "\u2013";
+    $("metrics").textContent = o.metrics_text
+      || Object.entries(m).map(([k, v]) => `${k} ${typeof v === "number" ? +v.toPrecision(3) : v}`).join("   ") || "\u2013";
     if (o.countdown && !$("scorecard").classList.contains("hidden") && R.cardShownAt && performance.now() - R.cardShownAt > 1500)
       $("scorecard").classList.add("hidden");  // the next episode is running
     const link = s.link || {};

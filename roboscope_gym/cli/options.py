@@ -80,6 +80,23 @@ Workers = Annotated[int | None, typer.Option(
 #: fault injection for the tests: the first attempt at this episode (0-based) kills its Ray worker
 RayKillEpisode = Annotated[int | None, typer.Option("--ray-kill-episode", hidden=True)]
 
+def progress_bars(console, bold: bool = False):
+    """A progress display (`rich.progress.Progress`) over a command's steps or episodes: the
+    description (bold for a recording's episodes), a bar, n of m, time taken and left."""
+    # rich.progress takes 50 ms to import, which `roboscope --help` need not pay
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    return Progress(TextColumn("[bold]{task.description}" if bold else "{task.description}"), BarColumn(),
+                    MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(), console=console)
+
+
 class UserError(Exception):
     """A mistake in the command's input that the user can fix: `user_errors` prints it."""
 

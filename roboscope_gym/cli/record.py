@@ -42,6 +42,7 @@ from roboscope_gym.cli.options import (
     Vcodec,
     Workers,
     checked_task_kwargs,
+    progress_bars,
     ray_options,
     recording_errors,
     user_errors,
@@ -200,22 +201,6 @@ def recover_cmd(
         recover(root)
 
 
-def episode_progress(console: Console):
-    """A progress display (`rich.progress.Progress`) for a recording's episodes."""
-    # rich.progress takes 50 ms to import, which `roboscope --help` need not pay
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    TimeRemainingColumn(), console=console)
-
-
 def episode_line(n: int, episodes: int, info) -> str:
     """The terminal's line for a saved episode (an `EpisodeInfo`): outcome, time, score and pass
     or fail (`info.assessment`, the scorecard's figures), and the task's metrics."""
@@ -323,7 +308,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
                   f"cameras {', '.join(cfg.cameras) or 'none (state only)'}, {options}"
                   f"{env.cfg.control.rate_hz:.0f} Hz control, {env.cfg.control.fps} fps"
                   + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, Esc = stop"))
-    with episode_progress(console) as progress:
+    with progress_bars(console, bold=True) as progress:
         ep_bar = progress.add_task("episodes", total=episodes)
         fr_bar = progress.add_task(f"frames (episode 1 of {episodes})", total=max_frames)
         saved = [0]
@@ -371,7 +356,7 @@ def _record_on_ray(cfg, device: str, policy_path: Path | None, options, console:
     console.print(f"recording [bold]{cfg.task}[/] from [bold]{device}[/] into {cfg.root} on {where}: {cfg.episodes} "
                   f"episode(s) (seeds {cfg.seed}..{cfg.seed + cfg.episodes - 1}), cameras "
                   f"{', '.join(cfg.cameras) or 'none (state only)'}{options_text}")
-    with episode_progress(console) as progress:
+    with progress_bars(console, bold=True) as progress:
         bar = progress.add_task("episodes", total=cfg.episodes)
         done = [0]
 

@@ -28,6 +28,7 @@ from roboscope_gym.cli.options import (
     Vcodec,
     out_dir,
     parse_task_kwargs,
+    progress_bars,
     recording_errors,
     user_errors,
 )
@@ -136,22 +137,6 @@ def eval_cmd(
         evaluate(data, resolve_task_name(task) if task else None, out, epochs, seed, reference)
 
 
-def _progress(console: Console):
-    """A progress display (`rich.progress.Progress`) over a job's steps."""
-    # rich.progress takes 50 ms to import, which `roboscope --help` need not pay
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    TimeRemainingColumn(), console=console, transient=False)
-
-
 def reference(task: str, episodes: int, first_seed: int, out: Path | None, data: list[Path] | None = None,
               task_kwargs: dict | None = None) -> dict:
     """The expert reference of `task`: from the scripted experts (`episodes` seeds from
@@ -173,7 +158,7 @@ def reference(task: str, episodes: int, first_seed: int, out: Path | None, data:
     else:
         if episodes < 1:
             raise AssessmentError(f"--episodes must be at least 1, got {episodes}")
-        with _progress(console) as bar:
+        with progress_bars(console) as bar:
             job = bar.add_task(f"{task}: scripted expert", total=episodes)
             ref, path = make_reference(task, range(first_seed, first_seed + episodes), out,
                                        progress=lambda ep: bar.advance(job), task_kwargs=task_kwargs)
@@ -207,7 +192,7 @@ def train(data: list[Path], task: str | None, out: Path, epochs: int, seed: int)
     eps = _labelled(data, task)
     if Path(out).exists() and any(Path(out).iterdir()):
         raise AssessmentError(f"{out} exists and is not empty; nothing was written. Choose a new --out")
-    with _progress(console) as bar:
+    with progress_bars(console) as bar:
         job = bar.add_task(f"training on {len(eps)} episodes", total=epochs)
         model = train_scorer(eps, ScorerConfig(epochs=epochs, seed=seed), progress=lambda e, loss: bar.update(
             job, advance=1, description=f"training on {len(eps)} episodes, loss {loss:.3f}"))
@@ -229,7 +214,7 @@ def evaluate(data: list[Path], task: str | None, out: Path, epochs: int, seed: i
     eps = _labelled(data, task)
     ref = load_reference(eps[0].task, reference_path)
     subjects = sorted({(e.labels or {}).get("subject", e.trainee) for e in eps})
-    with _progress(console) as bar:
+    with progress_bars(console) as bar:
         job = bar.add_task(f"leave-one-subject-out, {len(subjects)} subjects", total=len(subjects))
         result = loso(eps, ref, ScorerConfig(epochs=epochs, seed=seed), progress=lambda s: bar.advance(job))
     f = result.figures()

@@ -626,6 +626,19 @@ def _survey(root: Path, with_stats: bool = True) -> _Survey:
     return s
 
 
+def _saved_episode_survey(root: Path, episode: int):
+    """The dataset's survey, checked: a RecordingError if the folder needs `recover` or holds no
+    saved episode `episode`."""
+    s = _survey(Path(root), with_stats=False)
+    if s.unfinished:
+        raise RecordingError(_unfinished_text(root, s))
+    n = len(s.episodes)
+    if not 0 <= episode < n:
+        raise RecordingError(f"episode {episode} is not in {root}: it holds "
+                             + (f"episodes 0..{n - 1}" if n else "no saved episode"))
+    return s
+
+
 def episode_columns(root: Path, episode: int, columns: tuple[str, ...]) -> dict:
     """Some columns of one saved episode, as numpy arrays (frames first), read with pyarrow from
     its data file: for replay, which needs four columns of one episode and no video. A
@@ -634,13 +647,7 @@ def episode_columns(root: Path, episode: int, columns: tuple[str, ...]) -> dict:
     import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
-    s = _survey(Path(root), with_stats=False)
-    if s.unfinished:
-        raise RecordingError(_unfinished_text(root, s))
-    n = len(s.episodes)
-    if not 0 <= episode < n:
-        raise RecordingError(f"episode {episode} is not in {root}: it holds "
-                             + (f"episodes 0..{n - 1}" if n else "no saved episode"))
+    s = _saved_episode_survey(root, episode)
     missing = [c for c in columns if c not in s.info["features"]]
     if missing:
         raise RecordingError(f"{root} has no {', '.join(missing)} feature: it was not recorded by roboscope record")
@@ -659,13 +666,7 @@ def episode_videos(root: Path, episode: int) -> dict[str, tuple[Path, float, flo
     its camera's file; this recorder writes one file per episode, a merged dataset may not). Empty
     for a dataset without cameras. A RecordingError if the folder needs `recover` or the episode
     is not there."""
-    s = _survey(Path(root), with_stats=False)
-    if s.unfinished:
-        raise RecordingError(_unfinished_text(root, s))
-    n = len(s.episodes)
-    if not 0 <= episode < n:
-        raise RecordingError(f"episode {episode} is not in {root}: it holds "
-                             + (f"episodes 0..{n - 1}" if n else "no saved episode"))
+    s = _saved_episode_survey(root, episode)
     e = s.episodes[episode]
     out = {}
     for key in [k for k, v in s.info["features"].items() if v.get("dtype") == "video"]:

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.signal import find_peaks
 
 from roboscope_gym.tasks import REGISTRY
 
@@ -88,6 +87,10 @@ def submovements(speed, dt: float, min_peak: float = IDLE_SPEED, min_gap_s: floa
     `min_peak` above the valleys beside them, `min_gap_s` apart at the least."""
     # to a micrometre per second: a constant speed is one flat peak, not rounding noise's many
     v = np.round(np.asarray(speed, dtype=float), 6)
+    # deferred: scipy.signal (~2 s) is needed at an episode's end only; the session imports this module before
+    # the trainee's window shows the scene
+    from scipy.signal import find_peaks
+
     distance = max(1, round(min_gap_s / _rate(dt)))
     peaks, _ = find_peaks(np.r_[0.0, v, 0.0], height=min_peak, prominence=min_peak, distance=distance)
     return len(peaks)

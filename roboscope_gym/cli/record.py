@@ -55,13 +55,14 @@ from roboscope_gym.display import display_available
 from roboscope_gym.distributed import record as distributed
 from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
+from roboscope_gym.recording import warmup
 from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.tasks import task_spec
 
 #: what the window says while the session loads
-LOADING_LINES = ("building the scene and compiling the safety checks",
-                 "(the first run after an install takes about half a minute)")
+LOADING_LINES = ("building the scene (a few seconds)",
+                 "the first run after an install then compiles the controls while the scene shows")
 #: the devices that are not a person: the scripted expert and a trained policy
 POLICY_DEVICES = ("expert", "policy")
 #: the reset phase before each episode when a person records (s): time to get ready
@@ -122,7 +123,8 @@ def record_cmd(
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
     Keys during an episode (as in LeRobot's recorder): Right arrow = next episode (save this one),
-    Left arrow = re-record this one, Esc = stop (save and finish); with --assist, F5 cycles the
+    Left arrow = re-record this one, Esc = end this attempt (saved; Esc again on the scorecard ends the
+    session); with --assist, F5 cycles the
     assistance's mode and F6 / F7 lower / raise shared control's authority. With --ray (--device
     expert or policy) each episode is recorded on a Ray worker into a dataset of its own, and
     LeRobot's aggregate_datasets merges them into --root."""
@@ -293,13 +295,21 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
             view = None
         else:
             view.show_message(f"{task_spec(cfg.task).name}: loading", LOADING_LINES)
+    # on a fresh install, the control kernels compile in a child process on the other core while the
+    # window shows the scene (`recording.warmup`); None when numba's cache has them
+    warm = warmup.start(cfg.task, cfg.task_kwargs) if view is not None else None
     # deferred past the loading frame: the session imports LeRobot (seconds)
     from roboscope_gym.recording.session import make_env, open_device, record_session
 
-    env = make_env(cfg)
-    if cfg.speed is None and person:
-        cfg = replace(cfg, speed=env.cfg.command.speed_default)
-    dev = open_device(device, env, view, policy_path)
+    try:
+        env = make_env(cfg)
+        if cfg.speed is None and person:
+            cfg = replace(cfg, speed=env.cfg.command.speed_default)
+        dev = open_device(device, env, view, policy_path)
+    except BaseException:
+        if warm is not None:
+            warm.stop()
+        raise
     if twin:
         env.render_mode = "human"
     max_frames = env.max_episode_steps if cfg.episode_time_s is None else round(cfg.episode_time_s / env.dt)
@@ -307,7 +317,8 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     console.print(f"recording [bold]{env.task_name}[/] from [bold]{dev.name}[/] into {root}: {episodes} episode(s), "
                   f"cameras {', '.join(cfg.cameras) or 'none (state only)'}, {options}"
                   f"{env.cfg.control.rate_hz:.0f} Hz control, {env.cfg.control.fps} fps"
-                  + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, Esc = stop"))
+                  + ("" if not person else "\nkeys: Right arrow = next episode, Left arrow = re-record, "
+                                    "Esc = end the attempt (again between attempts: end the session)"))
     with progress_bars(console, bold=True) as progress:
         ep_bar = progress.add_task("episodes", total=episodes)
         fr_bar = progress.add_task(f"frames (episode 1 of {episodes})", total=max_frames)
@@ -328,12 +339,15 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
             progress.console.print(episode_line(saved[0], episodes, info))
 
         try:
-            summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)
+            summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode,
+                                     warmup=warm)
         except KeyboardInterrupt:
             console.print(f"[yellow]interrupted: {saved_episodes(Path(root))} saved episode(s) in {root} load as they "
                           "are; an episode still being recorded was discarded (add more with --resume)")
             raise SystemExit(130) from None
         finally:
+            if warm is not None:
+                warm.stop()
             env.close()  # MuJoCo's EGL renderer before SDL's display: SDL tears down EGL state
             if view is not None:
                 view.close()

@@ -323,6 +323,7 @@ class AssistedDevice(InputDevice):
             raise TypeError(f"AssistedDevice wraps an InputDevice, got {type(inner).__name__}")
         self.inner = inner
         self.name = inner.name
+        self.owns_session = inner.owns_session
         pol = load_policy(policy, env.task_name) if isinstance(policy, str | Path) else policy
         self.policy_name = str(policy) if isinstance(policy, str | Path) else getattr(policy, "name", "policy")
         self.assistant = Assistant(env, pol, settings)

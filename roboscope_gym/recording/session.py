@@ -28,6 +28,7 @@ import dataclasses
 import time
 import warnings
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -41,6 +42,7 @@ from roboscope_gym.dataset.writer import (
     EpisodeInfo,
     RecordingError,
     assessment_arrays,
+    check_destination,
     read_episode_info,
     safety_arrays,
     safety_summary,
@@ -50,6 +52,7 @@ from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.policies.assist import MODE_CODE, AssistedDevice, draw_ghost
 from roboscope_gym.recording.render_thread import RenderThread
 from roboscope_gym.recording.settings import SessionConfig
+from roboscope_gym.recording.warmup import Warmup
 from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent
 from roboscope_gym.teleop.device import END, ESTOP_REASON, NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.devices import make_device
@@ -94,7 +97,7 @@ def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done
 
 def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | None = None, window=None,
                    on_frame: Callable[[int, int, Frame], None] | None = None,
-                   on_episode: Callable[[EpisodeInfo], None] | None = None) -> dict:
+                   on_episode: Callable[[EpisodeInfo], None] | None = None, warmup: Warmup | None = None) -> dict:
     """Record `cfg.episodes` episodes; returns a summary. `window` (optional) has
     ``show(images, overlay)``, and ``show_scorecard(images, card)`` to show the scorecard;
     `on_frame(episode, frame_index, frame)` and `on_episode(info)` are progress hooks."""
@@ -106,12 +109,25 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                                  "folder or 'expert'")
         device = assist = AssistedDevice(device, env, cfg.assist_policy, cfg.assistance)
     device.open()  # an unavailable device fails here, before anything is written
+    writer: DemoWriter | None = None
+    opening: Future[DemoWriter] | None = None
     try:
-        writer = DemoWriter(Path(cfg.root), cfg.dataset_repo_id, env, vcodec=cfg.vcodec, resume=cfg.resume,
-                            assisted=assist is not None)
+        if window is not None and not cfg.resume:
+            # LeRobot's import (~9 s, more on a cold start) in a thread: the window shows the scene
+            # meanwhile; the writer is awaited before the attempt's first frame (`_reset_phase`). The
+            # destination's checks run here first, so a refused folder is refused at once as before.
+            check_destination(Path(cfg.root))
+            pool = ThreadPoolExecutor(1, thread_name_prefix="roboscope-writer")
+            opening = pool.submit(DemoWriter, Path(cfg.root), cfg.dataset_repo_id, env, vcodec=cfg.vcodec,
+                                  assisted=assist is not None)
+            pool.shutdown(wait=False)  # the job runs on; its thread ends with it
+        else:
+            writer = DemoWriter(Path(cfg.root), cfg.dataset_repo_id, env, vcodec=cfg.vcodec, resume=cfg.resume,
+                                assisted=assist is not None)
     except BaseException:
         device.close()
         raise
+    waits = _Waits(opening, warmup)
     if cfg.speed is not None:
         env.runtime.set_speed(cfg.speed)
     max_frames = env.max_episode_steps if cfg.episode_time_s is None else round(cfg.episode_time_s / env.dt)
@@ -129,7 +145,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
         renders = RenderThread(env.model, env.cameras, env.image_size)
     try:
         while len(saved) < cfg.episodes and not stopped:
-            k = writer.num_episodes
+            k = writer.num_episodes if writer is not None else 0  # a writer still opening: a new dataset
             seed = cfg.seed + k
             try:
                 obs, _ = env.reset(seed=seed)
@@ -144,11 +160,15 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             device.reset()
             device.observe(obs)
             env_state = env.environment_state()
-            if cfg.realtime and (cfg.reset_time_s > 0 or cfg.wait_for_start) and window is not None:
-                start = _reset_phase(cfg, env, device, window, len(saved))
+            if window is not None and (waits.pending() or
+                                       (cfg.realtime and (cfg.reset_time_s > 0 or cfg.wait_for_start))):
+                start = _reset_phase(cfg, env, device, window, len(saved), waits)
                 if start == STOP:
                     stopped = True
                     break
+            if writer is None:
+                assert opening is not None
+                writer = opening.result()  # done (the reset phase waited for it); its error, if any, is raised here
             loop.reset_stats()
             # a panel per attempt: its clock (the runtime's elapsed time) starts again at 0, and the
             # lines of the attempt before would be shown, and counted, in this one
@@ -203,7 +223,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                         extra |= {"countdown": f"{shown}   PAUSED", "paused": pauses.text(paused)}
                     n_saved = len(saved)
                     draw = [lambda f=f, n=n_saved, x=extra, p=panel: _draw(
-                        window, env, _with_ghost(device, env, f.obs["pixels"]),
+                        window, env, _with_ghost(device, env, f.obs.get("pixels", {})),
                         {**_overlay(env, f, n, cfg, p, device), **x, "captured_s": f.time})]
                 if renders is not None:
                     # this step's images (the next frame's observation) render in their own thread;
@@ -213,7 +233,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                     assert f.scene is not None  # run_step(render=False) keeps the scene
                     renders.submit(frames, f.scene)
                     pending = [lambda f=f, key=frames: _pick_up(renders, key, f), *draw,
-                               lambda row=row: writer.add(row)]
+                               lambda row=row, w=writer: w.add(row)]
                 else:
                     writer.add(row)
                     pending = draw
@@ -263,7 +283,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 on_episode(info)
             show_card = (card is not None and cfg.scorecard_hold_s > 0 and hasattr(window, "show_scorecard")
                          and not getattr(window, "quit_requested", False))
-            if show_card and _scorecard_phase(cfg.scorecard_hold_s, env, device, window, f.obs["pixels"], card) == STOP:
+            if show_card and _scorecard_phase(cfg.scorecard_hold_s, env, device, window, f.obs.get("pixels", {}),
+                                              card) == STOP:
                 stopped = True
             if reason == "hardware_stop" and not stopped:
                 # the arms stopped; the episode is saved: recover and go on, or stop here
@@ -271,7 +292,10 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
     finally:
         # whatever happened: the episode in progress is discarded, everything saved stays loadable
         try:
-            writer.close()
+            if writer is None and opening is not None and opening.exception() is None:
+                writer = opening.result()  # the session ended while it opened: closed like any other
+            if writer is not None:
+                writer.close()
         finally:
             device.close()
             if renders is not None:
@@ -427,19 +451,25 @@ def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int
 
 def _scorecard_phase(hold_s: float, env: TeleopEnv, device: InputDevice, window, pixels: dict, card) -> str:
     """Show `card` over the episode's last image for `hold_s`, keeping the device's events flowing:
-    the Right arrow (NEXT) dismisses it, Esc (STOP) or closing the window stops the session.
-    Returns STOP, NEXT or "" (time ran out)."""
+    the Right arrow (NEXT) dismisses it, Esc (`_ends_session`) or closing the window stops the
+    session. Returns STOP, NEXT or "" (time ran out)."""
     t_end = time.perf_counter() + hold_s
     while time.perf_counter() < t_end:
         inp = device.poll(None)
         apply_speed_input(env.runtime, inp)
-        if STOP in inp.events or getattr(window, "quit_requested", False):
+        if _ends_session(device, inp.events) or getattr(window, "quit_requested", False):
             return STOP
         if NEXT in inp.events:
             return NEXT
         window.show_scorecard(pixels, card)
         time.sleep(0.04)
     return ""
+
+
+def _ends_session(device: InputDevice, events) -> bool:
+    """Between attempts: STOP ends the session, and so does END (Esc) from a device whose person
+    runs the session (on site; `InputDevice.owns_session`), not the remote console's trainee."""
+    return STOP in events or (END in events and getattr(device, "owns_session", True))
 
 
 def _pick_up(renders, key: int, f: Frame) -> bool:
@@ -504,26 +534,52 @@ def show(window, pixels: dict, overlay: dict) -> None:
         window.show(pixels, overlay)
 
 
-def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window, episode: int) -> str:
-    """Show the new scene for `reset_time_s` with the tools held, so the trainee gets ready. The
-    device's input counts: its speed keys and slider set the speeds, Esc (STOP) ends the session
-    and the Right arrow (NEXT) starts the episode now. Returns STOP, NEXT or "" (time ran out)."""
+class _Waits:
+    """What the session's first attempt waits for besides the trainee: the dataset writer opening
+    in its thread (LeRobot's import) and the control kernels compiling in a child process
+    (`recording.warmup`, a fresh install only)."""
+
+    def __init__(self, opening: Future | None, warmup: Warmup | None) -> None:
+        self.opening, self.warmup = opening, warmup
+        self.t0 = time.perf_counter()
+
+    def pending(self) -> str:
+        """What is still being prepared, in words ("" when nothing)."""
+        if self.warmup is not None and not self.warmup.done():
+            return (f"compiling the controls, {self.warmup.elapsed():.0f} s (the first run after an install: "
+                    "about half a minute)")
+        if self.opening is not None and not self.opening.done():
+            return f"opening the dataset, {time.perf_counter() - self.t0:.0f} s"
+        return ""
+
+
+def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window, episode: int,
+                 waits: _Waits | None = None) -> str:
+    """Show the new scene for `reset_time_s` with the tools held, so the trainee gets ready, and
+    for as long as `waits` has something pending. The device's input counts: its speed keys and
+    slider set the speeds, Esc (`_ends_session`) ends the session and the Right arrow (NEXT) starts the episode
+    now (once nothing is pending). Returns STOP, NEXT or "" (time ran out)."""
     obs = env.observation()
-    t_end = time.perf_counter() + (float("inf") if cfg.wait_for_start else cfg.reset_time_s)
-    while (left := t_end - time.perf_counter()) > 0:
+    timed = cfg.realtime and (cfg.reset_time_s > 0 or cfg.wait_for_start)
+    t_end = time.perf_counter() + (0.0 if not timed else float("inf") if cfg.wait_for_start else cfg.reset_time_s)
+    next_asked = False
+    while (left := t_end - time.perf_counter()) > 0 or (waits is not None and waits.pending()):
         inp = device.poll(None)  # keep the device's events flowing (the window stays responsive)
         apply_speed_input(env.runtime, inp)
-        if STOP in inp.events or getattr(window, "quit_requested", False):
+        if _ends_session(device, inp.events) or getattr(window, "quit_requested", False):
             return STOP
-        if NEXT in inp.events:
+        next_asked = next_asked or NEXT in inp.events
+        waiting = waits.pending() if waits else ""
+        if next_asked and not waiting:
             return NEXT
-        _draw(window, env, obs["pixels"], {
-            "episode": f"{episode + 1}/{cfg.episodes}",
-            "status": ("ready: press Start (or the Right arrow) to begin" if cfg.wait_for_start
-                       else f"starting in {left:.0f} s (Right arrow: start now)"),
+        status = (f"getting ready: {waiting}" if waiting and (left <= 0 or next_asked) else
+                  "ready: press Start (or the Right arrow) to begin" if cfg.wait_for_start
+                  else f"starting in {left:.0f} s (Right arrow: start now)")
+        _draw(window, env, obs.get("pixels", {}), {
+            "episode": f"{episode + 1}/{cfg.episodes}", "status": status,
             "speeds": env.runtime.speeds, "help": (env.task_description, *_help(cfg.device))})
         time.sleep(0.04)
-    return ""
+    return NEXT if next_asked else ""
 
 
 def open_device(name: str, env, window=None, policy_path: Path | None = None):

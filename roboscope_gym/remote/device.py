@@ -44,6 +44,7 @@ class WebKeyboard(InputDevice):
     episode's ``mode`` says it was remote."""
 
     name = "keyboard"
+    owns_session = False  # the supervisor ends the session, never the trainee's Esc
 
     def __init__(self, watchdog_s: float = DEFAULT.teleop.watchdog_s, clock=time.perf_counter) -> None:
         self.watchdog_s = float(watchdog_s)

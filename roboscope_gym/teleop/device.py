@@ -22,9 +22,10 @@ from roboscope_gym.rcm.action import ACTION_DIM
 
 #: episode-control events, as in LeRobot's recorder (right arrow, left arrow, Esc there)
 NEXT, RERECORD, STOP = "next", "rerecord", "stop"
-#: end the attempt in progress (saved, as NEXT) and go on with the session; between attempts it
-#: does nothing (NEXT would start one, STOP would end the session). The remote console's Esc: the
-#: trainee ends an attempt, only the supervisor ends the session
+#: end the attempt in progress (saved, as NEXT) and go on with the session: Esc, on site and on the
+#: remote console alike. Between attempts it ends the session when the device's person runs it
+#: (`InputDevice.owns_session`: on site, Esc again on the scorecard), and does nothing for the remote
+#: console's trainee (only the supervisor ends a remote session)
 END = "end"
 EPISODE_EVENTS = (NEXT, RERECORD, STOP, END)
 #: a hold (`DeviceInput.hold`) whose reason starts with this is an emergency stop (the remote
@@ -92,6 +93,10 @@ class InputDevice(ABC):
 
     #: short name, as given to `roboscope record --device`
     name: str = "device"
+    #: the person at this device runs the session (on site): their END between attempts (Esc on the
+    #: scorecard or in the countdown) ends the session. False for the remote console's trainee: only
+    #: the supervisor ends a remote session
+    owns_session: bool = True
 
     def open(self) -> None:  # noqa: B027 - optional: a device overrides it or it does nothing
         """Connect to the hardware or library; raise `DeviceUnavailable` with a clear message."""

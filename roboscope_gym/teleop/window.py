@@ -457,7 +457,7 @@ class OnsiteWindow:
                 break
             size = max(12, int(size * (W - 16) / need))
         gap = size // 3
-        hint = self._card_font[3].render("Right arrow: next   Esc: stop", True, GREY)
+        hint = self._card_font[3].render("Right arrow: next   Esc: end the session", True, GREY)
         pw = min(W - 16, max(s.get_width() for s in rendered) + 2 * size)
         ph = sum(s.get_height() for s in rendered) + gap * len(rendered) + 2 * gap + size + hint.get_height()
         px, py = (W - pw) // 2, max(8, (H - ph) // 2)

@@ -19,7 +19,7 @@ from roboscope_gym.dataset.writer import RecordingError, read_episode_info, reco
 from roboscope_gym.recording.replay import replay_episode
 from roboscope_gym.recording.session import SessionConfig, make_env, record_session
 from roboscope_gym.dataset.video import video_backend
-from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, InputDevice
+from roboscope_gym.teleop.device import END, NEXT, RERECORD, STOP, DeviceInput, InputDevice
 from roboscope_gym.teleop.devices.policy import expert_device
 from testing_helpers import PostingKeys, assert_paced
 
@@ -731,3 +731,60 @@ def test_an_interrupted_attempts_card_says_not_counted_instead_of_its_verdict():
                         "not counted as a pass or a fail")
     assert any(t.startswith("score 0") and t.endswith("not counted") for t in texts)
     assert flagged.time_s == 2.6 and flagged.assessment()["passed"] is None
+
+
+# --- Esc on site and on the remote console (issue 26): it ends the attempt; again, on site, the session ---
+
+
+class _EscTwice(InputDevice):
+    """The expert, with Esc (END) at frame 3 of the first attempt and again on its scorecard."""
+
+    name = "esc-twice"
+
+    def __init__(self, inner: InputDevice, owns_session: bool):
+        self.inner, self.owns_session, self.polls, self.attempt = inner, owns_session, 0, -1
+        self.ended = False  # Esc was pressed in the attempt: the next view-less poll is the card's
+
+    def observe(self, obs):
+        self.inner.observe(obs)
+
+    def reset(self):
+        self.inner.reset()
+        self.attempt += 1
+        self.polls = 0
+
+    def poll(self, view=None):
+        inp = self.inner.poll(view) if view is not None else DeviceInput.idle()
+        self.polls += view is not None  # the attempt's polls (the countdown's and the card's have no view)
+        if view is None and self.ended and self.attempt == 0:  # on the first attempt's card (its polls have no view)
+            inp.events = (END,)
+        elif view is not None and self.attempt == 0 and self.polls == 3 * 5 + 1:
+            inp.events, self.ended = (END,), True
+        return inp
+
+
+class _CardWindow(_Window):
+    def __init__(self):
+        super().__init__()
+        self.cards = 0
+
+    def show_scorecard(self, images, card):
+        self.cards += 1
+
+
+@pytest.mark.parametrize("on_site", [True, False])
+def test_esc_ends_the_attempt_and_again_on_the_card_the_session_on_site_only(tmp_path, on_site):
+    root = tmp_path / f"esc_{on_site}"
+    cfg = SessionConfig(task=TASK, root=root, episodes=2, device="expert", realtime=False, episode_time_s=0.4,
+                        image_size=SMALL, vcodec="h264", cameras=(), scorecard_s=0.3)
+    env = make_env(cfg)
+    window = _CardWindow()
+    out = record_session(cfg, _EscTwice(expert_device(env), owns_session=on_site), env=env, window=window)
+    env.close()
+    first = out["episodes"][0]
+    assert first["end_reason"] == "next" and first["frames"] < 10  # Esc ended the attempt early; it is saved
+    if on_site:  # Esc on the card: the trainee at the window ends their session
+        assert out["stopped"] and len(out["episodes"]) == 1
+    else:  # the remote console's trainee cannot: the session goes on to its second attempt
+        assert not out["stopped"] and [e["end_reason"] for e in out["episodes"]] == ["next", "time"]
+        assert window.cards > 1  # the card stayed up for its time (Esc on it did nothing)

@@ -12,7 +12,7 @@ import pytest
 
 from roboscope_gym.config import TeleopConfig
 from roboscope_gym.rcm.action import tip_basis
-from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceUnavailable, ToolView
+from roboscope_gym.teleop.device import END, NEXT, RERECORD, STOP, DeviceUnavailable, ToolView
 from roboscope_gym.teleop.devices import DEVICES, make_device, register_device
 from roboscope_gym.teleop.devices import gamepad as gp
 from roboscope_gym.teleop.devices import keyboard as kbd
@@ -55,7 +55,7 @@ def test_table_i_is_complete():
     assert kbd.SPEED_KEYS == {"lctrl": (1, 0), "lalt": (-1, 0), "rctrl": (0, 1), "ralt": (0, -1)}
     from roboscope_gym.policies.assist import ASSIST_MODE, AUTHORITY_DOWN, AUTHORITY_UP
 
-    assert kbd.EVENT_KEYS == {"right": NEXT, "left": RERECORD, "escape": STOP,  # LeRobot's recorder's keys
+    assert kbd.EVENT_KEYS == {"right": NEXT, "left": RERECORD, "escape": END,  # LeRobot's recorder's keys (Esc: its stop is our END)
                               "f5": ASSIST_MODE, "f6": AUTHORITY_DOWN, "f7": AUTHORITY_UP}  # the assistance's
 
 
@@ -111,7 +111,7 @@ def test_speed_keys_step_once_per_press():
     assert out.speed_set == (None, 0.8) and st.take().speed_set == (None, None)
 
 
-@pytest.mark.parametrize("key,event", [("right", NEXT), ("left", RERECORD), ("escape", STOP)])
+@pytest.mark.parametrize("key,event", [("right", NEXT), ("left", RERECORD), ("escape", END)])
 def test_episode_keys(key, event):
     st = kbd.KeyboardState()
     st.key_down(key, 1.0)
@@ -191,7 +191,7 @@ def test_terminal_speed_and_events():
     tk.feed("]", 5.5)  # one tool at a time: ] [ the left, } { the right
     tk.feed("{", 5.5)
     assert tk.update(5.5).speed_steps == (1, -1)
-    for key, ev in (("right", NEXT), ("left", RERECORD), ("escape", STOP)):
+    for key, ev in (("right", NEXT), ("left", RERECORD), ("escape", END)):
         tk.feed(key, 6.0)
         assert tk.update(6.0).events == (ev,)
 
@@ -827,7 +827,7 @@ def test_pygame_keyboard_with_the_window(dummy_video):
         post_key(pygame, code)
         post_key(pygame, code, down=False)
         assert kb.poll().speed_steps == step
-    for code, ev in ((pygame.K_RIGHT, NEXT), (pygame.K_LEFT, RERECORD), (pygame.K_ESCAPE, STOP)):
+    for code, ev in ((pygame.K_RIGHT, NEXT), (pygame.K_LEFT, RERECORD), (pygame.K_ESCAPE, END)):
         post_key(pygame, code)
         post_key(pygame, code, down=False)
         out = kb.poll()

@@ -117,20 +117,26 @@ def test_keyboard_window_on_a_real_x_display(gl, xdisplay, tmp_path):
         # the endoscope image is drawn: not black, and not one flat colour
         scene = _scene(first)
         assert scene.mean() > 40 and scene.std() > 5, (scene.mean(), scene.std())
-        time.sleep(1.0)
-        still = _scene(_grab(xdisplay, geo))
         # the pointer over the window: with no window manager the keys go to the window under it
         _xdotool(xdisplay, "mousemove", str(geo[0] + geo[2] // 2), str(geo[1] + geo[3] // 2))
-        _xdotool(xdisplay, "keydown", "d")  # the left tool to the right (the paper's Table I)
-        time.sleep(3.0)
-        _xdotool(xdisplay, "keyup", "d")
-        time.sleep(0.5)
-        moved = _scene(_grab(xdisplay, geo))
+        # the scene shows before the attempt starts (on a fresh install the controls compile meanwhile,
+        # `recording.warmup`, and the dataset opens): the trainee holds D until the tool moves
+        while True:
+            before = _scene(_grab(xdisplay, geo))
+            time.sleep(1.0)
+            still = _scene(_grab(xdisplay, geo))
+            _xdotool(xdisplay, "keydown", "d")  # the left tool to the right (the paper's Table I)
+            time.sleep(3.0)
+            _xdotool(xdisplay, "keyup", "d")
+            time.sleep(0.5)
+            moved = _scene(_grab(xdisplay, geo))
+            idle_change = int((np.abs(still - before).max(axis=2) > 30).sum())
+            key_change = int((np.abs(moved - still).max(axis=2) > 30).sum())
+            if key_change > max(400, 5 * idle_change) or time.monotonic() > deadline or proc.poll() is not None:
+                break
         shots = Path(os.environ.get("ROBOSCOPE_ARTEFACTS") or tmp_path)  # kept by CI, to look at
         shots.mkdir(parents=True, exist_ok=True)
         Image.fromarray(np.concatenate([first, _grab(xdisplay, geo)], axis=1)).save(shots / f"window_x11_{gl}.png")
-        idle_change = int((np.abs(still - scene).max(axis=2) > 30).sum())
-        key_change = int((np.abs(moved - still).max(axis=2) > 30).sum())
         # the tool's motion changes the scene; with no key nothing there moves
         assert key_change > max(400, 5 * idle_change), (key_change, idle_change)
         _xdotool(xdisplay, "key", "Escape")

@@ -13,7 +13,8 @@ Holding a motion key moves at rate +-1, releasing stops; both keys of a pair hel
 speed keys are edges: one step per press, however long it is held, of their own tool's speed
 (Table I gives each tool its own pair). In the window, the speed sliders at the bottom set a tool's
 speed with the mouse (click or drag), as the paper's on-screen slider. Episode control as in LeRobot's
-recorder: Right arrow = NEXT, Left arrow = RERECORD, Esc = STOP (and closing the window = STOP).
+recorder: Right arrow = NEXT, Left arrow = RERECORD; Esc = END (the attempt ends and is saved; Esc again
+between attempts ends the session, as the remote console's Esc ends an attempt), closing the window = STOP.
 
 Keys are named by their label (pygame key codes follow the keyboard layout), lower case:
 "w", ..., "lctrl", "lalt", "rctrl", "ralt", "right", "left", "escape".
@@ -44,7 +45,7 @@ import numpy as np
 
 from roboscope_gym.config import DEFAULT, TeleopConfig
 from roboscope_gym.rcm.action import ACTION_DIM
-from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, DeviceUnavailable, InputDevice, ToolView
+from roboscope_gym.teleop.device import END, NEXT, RERECORD, STOP, DeviceInput, DeviceUnavailable, InputDevice, ToolView
 
 #: Table I: (movement, (left +, left -), (right +, right -)); the + key of each pair first
 TABLE_I: tuple[tuple[str, tuple[str, str], tuple[str, str]], ...] = (
@@ -68,13 +69,13 @@ TERMINAL_SPEED_KEYS: dict[str, tuple[int, int]] = {"+": (1, 1), "=": (1, 1), "-"
                                                    "}": (0, 1), "{": (0, -1)}
 #: episode control, as LeRobot's recorder; F5 / F6 / F7 switch the learned assistance's mode and
 #: authority in an assisted session (`policies.assist.AssistedDevice`; ignored otherwise)
-EVENT_KEYS: dict[str, str] = {"right": NEXT, "left": RERECORD, "escape": STOP, "f5": "assist_mode",
+EVENT_KEYS: dict[str, str] = {"right": NEXT, "left": RERECORD, "escape": END, "f5": "assist_mode",
                               "f6": "authority_down", "f7": "authority_up"}
 
 KEY_HELP = (
     "left tool: W/S in/out  A/D left/right  Q/E up/down  C/X roll CW/CCW  R/F grasp/release  LCtrl/LAlt speed +/-",
     "right tool: I/K in/out  J/L left/right  U/O up/down  M/N roll CW/CCW  Y/H grasp/release  RCtrl/RAlt speed +/-",
-    "Right arrow: next episode   Left arrow: re-record   Esc: stop",
+    "Right arrow: next episode   Left arrow: re-record   Esc: end attempt (again: end session)",
 )
 TERMINAL_HELP = (
     KEY_HELP[0].replace("LCtrl/LAlt speed +/-", "]/[ speed +/-"),
@@ -391,9 +392,9 @@ class TerminalKeyboard(InputDevice):
       0.12 s between repeats). A tap therefore moves for up to 0.6 s.
     - the OS repeats only the last key pressed, so only one motion key can be held at a time.
     - Ctrl and Alt alone send nothing: the speed keys are '+' (or '=') and '-'.
-    Arrows and Esc work (Right = next, Left = re-record, Esc = stop). Ctrl-C still interrupts (cbreak
-    keeps signals). The terminal settings are restored on `close`, on leaving a `with` block by an
-    exception, and at interpreter exit.
+    Arrows and Esc work (Right = next, Left = re-record, Esc = end the attempt; again: the session).
+    Ctrl-C still interrupts (cbreak keeps signals). The terminal settings are restored on `close`, on
+    leaving a `with` block by an exception, and at interpreter exit.
     """
 
     name = "terminal"

@@ -335,9 +335,31 @@ def numba_cache_depends_on(functions: Iterable[Any], files: Iterable[str | Path]
             fn._cache._cache_file._source_stamp = stamp
 
 
+def numba_cache_holds(function: Any) -> bool:
+    """Whether numba's disk cache holds a compiled version of `function` (``@njit(cache=True)``) for
+    its source as it is now: its cache index lists at least one signature.
+
+    Reads ``Dispatcher._cache._cache_file._load_index()`` (`numba.core.caching.IndexDataCacheFile`:
+    the index of the compiled signatures, empty when there is none on disk or when its source stamp
+    is not the function's, including the stamp `numba_cache_depends_on` sets). Changes nothing.
+    Why: `recording.warmup` compiles the control kernels in a child process on a fresh install
+    only; numba has no public way to ask whether a cached version exists short of compiling one.
+    Would be replaced by: a public query of numba's cache.
+    Checked against numba 0.68.1. A LibraryPatchError where numba lacks it."""
+    try:
+        load = function._cache._cache_file._load_index
+    except AttributeError:
+        raise LibraryPatchError(
+            "roboscope_gym.library_patches.numba_cache_holds reads Dispatcher._cache._cache_file._load_index, which "
+            f"this numba no longer has (checked against {_checked()}). Install a version in pyproject.toml's range, "
+            "or update it (docs/library_patches.md says what it does and why)") from None
+    return bool(load())
+
+
 #: the context managers and functions above, by name (docs/library_patches.md lists each)
 PATCHES = (
     "lerobot_metadata_written_by", "lerobot_embeds_images_only_when_needed", "lerobot_disarm",
     "lerobot_dropped_video_frames", "lerobot_hub_refused", "lerobot_episodes_loaded_by", "datasets_cache_in",
     "lerobot_aggregate_without_progress_bars", "lerobot_aggregate_writes_data_with_schema", "numba_cache_depends_on",
+    "numba_cache_holds",
 )

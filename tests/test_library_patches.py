@@ -14,6 +14,7 @@ import inspect
 import os
 import sys
 import textwrap
+import time
 import types
 from pathlib import Path
 
@@ -455,6 +456,21 @@ def test_numba_cache_depends_on(tmp_path, monkeypatch):
 
     lp.numba_cache_depends_on([again.f], [tmp_path / "missing.py"])  # a file that is not there: numba's stamp stays
     assert again.f._cache._cache_file._source_stamp == lp.source_stamp([caller, callee])
+
+
+def test_numba_cache_holds(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    (tmp_path / "probe_held.py").write_text("from numba import njit\n\n@njit(cache=True)\ndef h(x):\n    return x * 2\n")
+    mod = _fresh(tmp_path, "probe_held")
+    assert lp.numba_cache_holds(mod.h) is False  # never compiled: nothing on disk
+    assert mod.h(2) == 4
+    assert lp.numba_cache_holds(_fresh(tmp_path, "probe_held").h) is True  # a new dispatcher sees the disk's
+    (tmp_path / "probe_held.py").write_text("from numba import njit\n\n@njit(cache=True)\ndef h(x):\n    return x * 3\n")
+    os.utime(tmp_path / "probe_held.py", (time.time() + 5,) * 2)
+    assert lp.numba_cache_holds(_fresh(tmp_path, "probe_held").h) is False  # stale against the new source
+    with pytest.raises(lp.LibraryPatchError, match="numba_cache_holds"):
+        lp.numba_cache_holds(lambda x: x)  # not a cached dispatcher: what another numba would look like
 
 
 def test_the_guards_kernels_depend_on_every_rule_file():

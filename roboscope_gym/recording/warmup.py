@@ -11,9 +11,9 @@ and loads LeRobot. The session's own first step then loads the kernels from the 
 before it). Nothing in the child touches hardware or the dataset: it is the simulation, always.
 
 `kernels_cached` tells whether there is anything to do: it reads numba's cache index of each kernel
-(`FunctionCache._cache_file._load_index`, numba's private API: an index that numba finds stale or
-cannot read is empty; should the API change, the check answers "not cached" and the warm-up runs,
-which costs a few seconds of the other core and nothing else).
+(`library_patches.numba_cache_holds`, numba's private API: an index that numba finds stale is
+empty; should the API change, the check answers "not cached" and the warm-up runs, which costs a
+few seconds of the other core and nothing else).
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ import time
 from types import ModuleType
 
 import numpy as np
+
+from roboscope_gym.library_patches import LibraryPatchError, numba_cache_holds
 
 #: the modules that hold the control tick's compiled kernels
 KERNEL_MODULES = ("roboscope_gym.kernels", "roboscope_gym.safety.base", "roboscope_gym.safety.measured",
@@ -56,8 +58,8 @@ def kernels_cached() -> bool:
     """True when every kernel of the control tick has a compiled version in numba's on-disk cache
     for its current source (then a session's first step loads them in well under a second)."""
     try:
-        return all(bool(d._cache._cache_file._load_index()) for d in kernel_dispatchers())
-    except Exception:  # noqa: BLE001 - numba's private cache API changed, or a cache file cannot be read: assume not
+        return all(numba_cache_holds(d) for d in kernel_dispatchers())
+    except (LibraryPatchError, OSError, EOFError, ValueError):  # another numba, or a cache file that cannot be read
         return False
 
 

@@ -24,6 +24,7 @@ font is loaded once and rendered text lines are cached.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -136,7 +137,22 @@ class SafetyPanel:
         # an event "after" `now` is from another clock's run (an earlier episode): not shown
         live = [(k, v) for k, v in self._seen.items() if 0.0 <= now - v[0] <= self._hold(k[2])]
         live.sort(key=lambda kv: (-LEVEL_CODE[kv[0][2]], -kv[1][0]))
-        return [(lv, f"{lv} {rule} ({arm}){f' x{n}' if n > 1 else ''}: {msg}") for (rule, arm, lv), (_, n, msg) in live]
+        return [(lv, _panel_line(rule, arm, lv, n, msg)) for (rule, arm, lv), (_, n, msg) in live]
+
+
+#: the tip target's clip (`rcm.system`: "tip target kept inside the tilt limit"): the limit's name
+_KEPT_INSIDE = re.compile(r"kept inside the (.+) limit")
+
+
+def _panel_line(rule: str, arm: str, level: str, n: int, message: str) -> str:
+    """A safety panel line. A key held into one of the port's limits (the tip target clipped) is
+    said in the trainee's words: holding D at the start reached the tilt limit in under a second, and
+    "clip reach (left) x90: tip target kept inside the tilt limit" did not say why the tool stopped."""
+    times = f" x{n}" if n > 1 else ""
+    m = _KEPT_INSIDE.search(message) if (rule, level) == ("reach", "clip") else None
+    if m:
+        return f"{arm} tool at its {m[1]} limit: it goes no further that way{times}"
+    return f"{level} {rule} ({arm}){times}: {message}"
 
 
 def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[str, Color]]:

@@ -958,6 +958,26 @@ def test_safety_panel_holds_events_by_level_and_counts_repeats():
     assert p.lines(7.0) == [("warn", "warn rcm (left): shaft 0.6 mm off its port")]
 
 
+def test_a_key_held_into_a_port_limit_is_said_in_the_trainees_words():
+    """Holding D at the start reaches the left tool's tilt limit in under a second; the panel said
+    "clip reach (left) x21: tip target kept inside the tilt limit"."""
+    import numpy as np
+
+    from roboscope_gym.envs.base import RoboScopeEnv
+
+    env = RoboScopeEnv("target_touch", obs_type="state", cameras=())
+    env.reset(seed=0)
+    a = np.zeros(env.action_space.shape, np.float32)
+    a[1] = 1.0  # D: the left tool to the right, held
+    p = win.SafetyPanel()
+    for k in range(50):
+        p.add(env.step(a)[4]["safety_events"], k * env.dt)
+    env.close()
+    lines = [text for _, text in p.lines(49 * env.dt)]
+    assert any(t.startswith("left tool at its tilt limit: it goes no further that way x") for t in lines), lines
+    assert not any("tip target" in t for t in lines)
+
+
 def test_window_speed_sliders_set_each_tools_speed(dummy_video):
     pygame = dummy_video
     with win.OnsiteWindow(size=(400, 200)) as w:

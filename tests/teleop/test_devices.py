@@ -609,7 +609,7 @@ def test_gamepad_edges():
     assert gp.gamepad_edges(b, b) == (0, ())  # held: not a new press
     b2 = [0] * 11
     b2[L.l3] = b2[L.start] = b2[L.back] = b2[L.guide] = 1
-    assert gp.gamepad_edges(up, b2) == (-1, (NEXT, RERECORD, STOP))
+    assert gp.gamepad_edges(up, b2) == (-1, (NEXT, RERECORD, END))
 
 
 class FakeJoystick:

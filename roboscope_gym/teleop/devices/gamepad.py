@@ -8,7 +8,8 @@
 | grasp / release                 | d-pad up / down        | Y / A                  |
 
 Speed: R3 (right stick click) +1, L3 (left stick click) -1, one step per press, both tools. Episode control:
-Start = NEXT, Back = RERECORD, Guide = STOP. Stick up is "up" (the stick's y axis is inverted);
+Start = NEXT, Back = RERECORD, Guide = END (as Esc: the attempt ends; again between attempts, the
+session). Stick up is "up" (the stick's y axis is inverted);
 sticks have a radial dead zone (`TeleopConfig.gamepad_stick_dead_zone`) and are rescaled so the
 rate starts from 0 at its edge; analog triggers rest at -1 and are mapped to [0, 1] with their own
 dead zone.
@@ -36,7 +37,7 @@ import numpy as np
 
 from roboscope_gym.config import DEFAULT, TeleopConfig
 from roboscope_gym.rcm.action import ACTION_DIM
-from roboscope_gym.teleop.device import NEXT, RERECORD, STOP, DeviceInput, DeviceUnavailable, InputDevice, ToolView
+from roboscope_gym.teleop.device import END, NEXT, RERECORD, DeviceInput, DeviceUnavailable, InputDevice, ToolView
 from roboscope_gym.teleop.device import dead_zone as rescale  # the parameters below are called dead_zone
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
@@ -121,7 +122,7 @@ def gamepad_edges(prev: Sequence[int], buttons: Sequence[int],
         return bool(_button(buttons, i)) and not _button(prev, i)
 
     steps = int(pressed(layout.r3)) - int(pressed(layout.l3))
-    events = tuple(e for i, e in ((layout.start, NEXT), (layout.back, RERECORD), (layout.guide, STOP)) if pressed(i))
+    events = tuple(e for i, e in ((layout.start, NEXT), (layout.back, RERECORD), (layout.guide, END)) if pressed(i))
     return steps, events
 
 

@@ -174,6 +174,64 @@ def read_notes(root: Path) -> dict[int, list[dict]]:
     return out
 
 
+# --- questionnaires at a session's end -----------------------------------------------------------
+
+#: the usability study's questionnaire responses (SUS, NASA-TLX), one JSON line each, appended
+QUESTIONNAIRES = "meta/roboscope_questionnaires.jsonl"
+_RESPONSE_KEYS = ("instrument", "version", "status", "answers", "score", "trainee", "episodes", "answered_at")
+
+
+def append_questionnaire(root: Path, record: dict) -> None:
+    """Add one questionnaire response (`assessment.questionnaires.response`: the instrument, its
+    version, answered or skipped, the answers and score, the trainee, the session's episode indices,
+    when) to the dataset at `root`, in ``meta/roboscope_questionnaires.jsonl``, as `append_note`
+    adds a note: one line appended (``O_APPEND``, one write, fsync of the file and its folder), what
+    is already there never rewritten. The answers are checked by the caller (the instruments are the
+    assessment layer's); here the record's shape and its episodes are."""
+    root = require_dataset(Path(root), "; questionnaires go with a recorded dataset")
+    missing = [k for k in _RESPONSE_KEYS if k not in record]
+    if missing:
+        raise RecordingError(f"a questionnaire response needs {', '.join(missing)}")
+    if record["status"] not in ("answered", "skipped"):
+        raise RecordingError(f"a questionnaire response is answered or skipped, got {record['status']!r}")
+    episodes = record["episodes"]
+    if not isinstance(episodes, list) or not all(isinstance(k, int) and not isinstance(k, bool) for k in episodes):
+        raise RecordingError(f"a questionnaire response names the session's episode indices (a list), got {episodes!r}")
+    saved = {i.get("episode_index") for i in read_episode_info(root)}
+    unsaved = [k for k in episodes if k not in saved]
+    if unsaved:
+        raise RecordingError(f"episode(s) {unsaved} are not saved in {root}: a questionnaire goes with the session's "
+                             "saved episodes")
+    line = json.dumps(jsonable(record), ensure_ascii=False, allow_nan=False) + "\n"
+    path = root / QUESTIONNAIRES
+    with _NOTES_LOCK:  # two pages at once: one line after the other
+        _append_line(path, line)
+    _fsync_dir(path.parent)
+
+
+def read_questionnaires(root: Path) -> tuple[list[dict], list[str]]:
+    """The questionnaire responses in ``meta/roboscope_questionnaires.jsonl`` (oldest first; none
+    when the file is not there) and the problems: each line that does not parse (cut off by a kill)
+    or is not a response is named in a problem and skipped; the file is never changed."""
+    path = Path(root) / QUESTIONNAIRES
+    if not path.is_file():
+        return [], []
+    out, problems = [], []
+    for n, raw in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+        if not raw.strip():
+            continue
+        try:
+            r = json.loads(raw)
+        except json.JSONDecodeError as e:
+            problems.append(f"{path} line {n}: not JSON ({e.msg}; cut off by a kill?): skipped")
+            continue
+        if not isinstance(r, dict) or any(k not in r for k in _RESPONSE_KEYS):
+            problems.append(f"{path} line {n}: not a questionnaire response: skipped")
+            continue
+        out.append(r)
+    return out, problems
+
+
 # --- errors a user can act on -------------------------------------------------------------------
 
 

@@ -8,7 +8,16 @@ import os
 
 import pytest
 
-from roboscope_gym.dataset.durability import EPISODE_META, NOTES, RecordingError, append_note, read_notes
+from roboscope_gym.dataset.durability import (
+    EPISODE_META,
+    NOTES,
+    QUESTIONNAIRES,
+    RecordingError,
+    append_note,
+    append_questionnaire,
+    read_notes,
+    read_questionnaires,
+)
 
 
 def _dataset(root, n):
@@ -64,3 +73,41 @@ def test_notes_need_a_dataset_and_none_is_no_notes(tmp_path):
         append_note(tmp_path, {"episode_index": 0, "text": "x"})
     assert read_notes(tmp_path) == {}
     assert not os.listdir(tmp_path)
+
+
+# --- questionnaire responses (`append_questionnaire`, `read_questionnaires`) ----------------------
+
+def _response(**kw):
+    return {"instrument": "sus", "version": "brooke-1996", "status": "answered", "answers": {"1": 3},
+            "score": {"sus": 50.0}, "trainee": "ana", "episodes": [0, 1], "answered_at": "2026-01-01T10:00:00", **kw}
+
+
+def test_questionnaires_are_appended_durably_and_a_cut_off_line_is_reported_and_skipped(tmp_path):
+    root = _dataset(tmp_path / "ds", 2)
+    meta = root / EPISODE_META
+    before = meta.read_bytes()
+    append_questionnaire(root, _response())
+    with open(root / QUESTIONNAIRES, "a", encoding="utf-8") as f:  # what a kill mid-write leaves
+        f.write('{"instrument": "tlx", "answ')
+    records, problems = read_questionnaires(root)
+    assert [r["instrument"] for r in records] == ["sus"]
+    assert len(problems) == 1 and "line 2" in problems[0] and "skipped" in problems[0]
+    size = (root / QUESTIONNAIRES).stat().st_size
+    append_questionnaire(root, _response(instrument="tlx", status="skipped", answers=None, score=None))
+    assert (root / QUESTIONNAIRES).stat().st_size > size  # the damaged line is kept, the new one after it
+    records, problems = read_questionnaires(root)
+    assert [(r["instrument"], r["status"]) for r in records] == [("sus", "answered"), ("tlx", "skipped")]
+    assert len(problems) == 1 and meta.read_bytes() == before
+
+
+@pytest.mark.parametrize("record, why", [
+    (_response(episodes=[0, 5]), r"episode\(s\) \[5\] are not saved"),
+    (_response(status="maybe"), "answered or skipped"),
+    ({"instrument": "sus"}, "needs version"),
+])
+def test_a_bad_questionnaire_record_is_refused_and_nothing_is_written(tmp_path, record, why):
+    root = _dataset(tmp_path / "ds", 2)
+    with pytest.raises(RecordingError, match=why):
+        append_questionnaire(root, record)
+    assert not (root / QUESTIONNAIRES).exists()
+    assert read_questionnaires(root) == ([], [])

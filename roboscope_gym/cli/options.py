@@ -17,6 +17,7 @@ from typing import Annotated
 
 import typer
 
+from roboscope_gym.assessment.questionnaires import QuestionnaireError, parse_names
 from roboscope_gym.dataset.durability import RecordingError
 from roboscope_gym.distributed import RayOptions, RayUnavailable
 from roboscope_gym.hardware.errors import HardwareError
@@ -55,6 +56,10 @@ Vcodec = Annotated[str, typer.Option("--vcodec", help="Video codec of the camera
                                                       "libsvtav1, AV1, is LeRobot's default).")]
 Trainee = Annotated[str, typer.Option("--trainee", help="Trainee id stored with every episode.")]
 Resume = Annotated[bool, typer.Option("--resume", help="Add episodes to an existing dataset at --root.")]
+Questionnaire = Annotated[str | None, typer.Option(
+    "--questionnaire", metavar="sus,tlx", help="At the session's end ask the trainee the usability study's "
+    "questionnaires: sus (System Usability Scale), tlx (NASA-TLX, raw), or sus,tlx; stored with the dataset "
+    "(meta/roboscope_questionnaires.jsonl), summarised by `roboscope report`. Default: none.")]
 TwinFps = Annotated[float, typer.Option("--twin-fps", min=1.0, max=30.0,
                                         help="Frames per second of each page's twin view (rendered on the server: on a "
                                              "machine without a GPU each one costs CPU).")]
@@ -161,6 +166,17 @@ def checked_task_kwargs(task: str, text: str | None) -> dict:
         except (TypeError, ValueError) as e:
             raise UserError(f"--task-kwargs {text}: {e}") from None
     return kwargs
+
+
+def questionnaires(text: str | None) -> tuple[str, ...]:
+    """--questionnaire's names ("sus,tlx" -> ("sus", "tlx"); () when not given), or a `UserError`."""
+    try:
+        names = parse_names(text)
+    except QuestionnaireError as e:
+        raise UserError(f"--questionnaire: {e}") from None
+    if text is not None and not names:
+        raise UserError("--questionnaire needs a name: sus, tlx or sus,tlx")
+    return names
 
 
 def backend(name: str) -> str:

@@ -27,6 +27,7 @@ from roboscope_gym.cli.options import (
     Episodes,
     EpisodeTime,
     NewRoot,
+    Questionnaire,
     Rate,
     Ray,
     RayAddress,
@@ -43,6 +44,7 @@ from roboscope_gym.cli.options import (
     Workers,
     checked_task_kwargs,
     progress_bars,
+    questionnaires,
     ray_options,
     recording_errors,
     user_errors,
@@ -118,6 +120,7 @@ def record_cmd(
     ray_kill_episode: RayKillEpisode = None,
     backend: Backend = SessionConfig.backend,
     rig: Rig = None,
+    questionnaire: Questionnaire = None,
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
@@ -135,6 +138,9 @@ def record_cmd(
         if no_camera and device not in POLICY_DEVICES:
             raise UserError(f"--no-camera is for --device expert or policy: a person at --device {device} needs the "
                             "endoscope")
+        asked = questionnaires(questionnaire)
+        if asked and device in POLICY_DEVICES:
+            raise UserError(f"--questionnaire asks a person: leave it out with --device {device}")
         cameras = () if no_camera else tuple(camera or ()) + (("stereo_left", "stereo_right") if stereo else ())
         person = device not in POLICY_DEVICES
         if window is None:
@@ -174,7 +180,7 @@ def record_cmd(
             reset_time_s=(PERSON_RESET_S if person else SessionConfig.reset_time_s) if reset_time is None
             else reset_time,
             episode_time_s=episode_time, speed=speed, control_rate_hz=rate, vcodec=vcodec, resume=resume,
-            assistance=assistance, assist_policy=assist_policy,
+            assistance=assistance, assist_policy=assist_policy, questionnaires=asked,
             task_kwargs=checked_task_kwargs(task, task_kwargs) or None)
         record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options)
 
@@ -241,17 +247,19 @@ def terminal_recovery(console: Console, input_fn=input):
 
 
 def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool | None = None, twin: bool = False,
-           ray=None, recovery_input=input) -> dict:
+           ray=None, recovery_input=input, questionnaire_input=None) -> dict:
     """Record the session `cfg` at a terminal: a progress bar, each episode's line, what was saved.
     `policy_path`: --device policy's checkpoint; `window`: the on-site window (a person's devices);
     `twin`: MuJoCo's viewer too. `ray` (a `distributed.RayOptions`, with --device expert or policy):
     the episodes are recorded on Ray workers and merged into one dataset (`distributed.record`).
     With the ur backend, after a hardware stop the episode is saved and the guided recovery asks on
-    the terminal (`recovery_input`) whether to go on."""
+    the terminal (`recovery_input`) whether to go on. With `cfg.questionnaires` the trainee answers
+    them at the end, in the window (or on the terminal, `questionnaire_input`, where there is none)."""
     from roboscope_gym.dataset.writer import check_destination
     from roboscope_gym.teleop.device import DeviceUnavailable
 
     console = Console()
+    asked: list[dict] | None = None  # the questionnaires' records, once asked
     root, device, episodes = Path(cfg.root), cfg.device, cfg.episodes
     person = device not in POLICY_DEVICES
     window = person if window is None else window  # people see the window; the expert when asked
@@ -329,6 +337,9 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
 
         try:
             summary = record_session(cfg, dev, env=env, window=view, on_frame=on_frame, on_episode=on_episode)
+            if view is not None and cfg.questionnaires and not view.quit_requested:
+                # in the window, before it closes (after the last attempt); a closed window: the terminal asks
+                asked = window_questionnaires(cfg, summary, view, env.task_name, progress.console)
         except KeyboardInterrupt:
             console.print(f"[yellow]interrupted: {saved_episodes(Path(root))} saved episode(s) in {root} load as they "
                           "are; an episode still being recorded was discarded (add more with --resume)")
@@ -337,6 +348,10 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
             env.close()  # MuJoCo's EGL renderer before SDL's display: SDL tears down EGL state
             if view is not None:
                 view.close()
+    if cfg.questionnaires and asked is None:
+        asked = terminal_questionnaires(cfg, summary, env.task_name, console, questionnaire_input)
+    if asked is not None:
+        summary["questionnaires"] = asked
     n = len(summary["episodes"])
     if summary.get("discarded_one_frame"):
         console.print(f"[yellow]{len(summary['discarded_one_frame'])} episode(s) ended in their first step "
@@ -346,6 +361,36 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
                   f"root={str(root)!r}, "
                   f"video_backend={video_backend()!r})")
     return summary
+
+
+def _session_facts(cfg, summary: dict) -> dict:
+    return {"trainee": cfg.trainee, "episodes": [int(e["episode_index"]) for e in summary["episodes"]],
+            "mode": cfg.mode}
+
+
+def window_questionnaires(cfg, summary: dict, view, task: str, console: Console) -> list[dict]:
+    """The session's questionnaires in the on-site window; each stored as it is answered or skipped
+    (a window closed on the way skips the rest)."""
+    from roboscope_gym.recording.questionnaire import ask_and_store
+
+    def ask(ins):
+        return None if view.quit_requested else view.ask_questionnaire(ins.form())
+
+    return ask_and_store(cfg.questionnaires, ask, Path(cfg.root), task=task,
+                         print_fn=lambda text: console.print(escape(text)), **_session_facts(cfg, summary))
+
+
+def terminal_questionnaires(cfg, summary: dict, task: str, console: Console, input_fn=None) -> list[dict]:
+    """The session's questionnaires on the terminal (rich's prompt; `input_fn` in tests)."""
+    from roboscope_gym.recording.questionnaire import ask_and_store, ask_in_terminal
+
+    read = input_fn or console.input
+
+    def ask(ins):
+        return ask_in_terminal(ins, read, lambda text: console.print(escape(text)))
+
+    return ask_and_store(cfg.questionnaires, ask, Path(cfg.root), task=task,
+                         print_fn=lambda text: console.print(escape(text)), **_session_facts(cfg, summary))
 
 
 def _record_on_ray(cfg, device: str, policy_path: Path | None, options, console: Console) -> dict:

@@ -76,6 +76,10 @@ class SessionConfig:
     #: the reset phase before each episode lasts until the device sends NEXT (the remote console's
     #: Start button or Right arrow) instead of `reset_time_s`: nobody may be at the keys yet
     wait_for_start: bool = False
+    #: the usability study's questionnaires asked at the session's end ("sus", "tlx":
+    #: `assessment.questionnaires`), stored in the dataset's meta/roboscope_questionnaires.jsonl;
+    #: () asks none
+    questionnaires: tuple[str, ...] = ()
 
     @property
     def dataset_repo_id(self) -> str:

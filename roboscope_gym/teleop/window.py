@@ -24,6 +24,7 @@ font is loaded once and rendered text lines are cached.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -203,6 +204,71 @@ def fit_rect(src: tuple[int, int], dst: tuple[int, int, int, int]) -> tuple[int,
     return x + (w - tw) // 2, y + (h - th) // 2, tw, th
 
 
+class QuestionnaireForm:
+    """The state of a questionnaire answered with keys (the window's form; no pygame here): the
+    items (plain data: id, text, low, high, step and the ends' words), the answers so far (None:
+    not answered), the item in focus and the last message. `key(name)` takes one key ("up",
+    "down", "left", "right", "enter", "escape" or a digit) and returns "done" (every item
+    answered, Enter on the last), "skipped" (Esc) or None (go on)."""
+
+    def __init__(self, form: Mapping) -> None:
+        self.title = str(form.get("title", "Questionnaire"))
+        self.instructions = str(form.get("instructions", ""))
+        self.items = [dict(i) for i in form["items"]]
+        if not self.items:
+            raise ValueError("a questionnaire form needs items")
+        self.answers: list[int | None] = [None] * len(self.items)
+        self.focus = 0
+        self.message = ""
+
+    def _middle(self, item: Mapping) -> int:
+        lo, hi, st = int(item["low"]), int(item["high"]), int(item["step"])
+        return lo + ((hi - lo) // st // 2) * st
+
+    def key(self, name: str) -> str | None:
+        item = self.items[self.focus]
+        lo, hi, st = int(item["low"]), int(item["high"]), int(item["step"])
+        self.message = ""
+        if name == "escape":
+            return "skipped"
+        if name == "up":
+            self.focus = max(0, self.focus - 1)
+        elif name in ("down", "tab"):
+            self.focus = min(len(self.items) - 1, self.focus + 1)
+        elif name in ("left", "right"):
+            v = self.answers[self.focus]
+            v = self._middle(item) if v is None else v + (st if name == "right" else -st)
+            self.answers[self.focus] = min(hi, max(lo, v))
+        elif len(name) == 1 and name.isdigit():
+            d = int(name)
+            # a 1-5 scale: the digit is the answer; a 0-100 scale: the digit is the tens (0 .. 90)
+            v = d if st == 1 and hi < 10 else 10 * d
+            if lo <= v <= hi and (v - lo) % st == 0:
+                self.answers[self.focus] = v
+                if st == 1 and self.focus < len(self.items) - 1:
+                    self.focus += 1  # a Likert item answered with its digit: on to the next
+            else:
+                self.message = f"{name} is not on this scale: {lo} to {hi}"
+        elif name == "enter":
+            if self.answers[self.focus] is None:
+                self.message = f"item {self.focus + 1} is not answered yet (or Esc to skip the questionnaire)"
+                return None
+            missing = [k for k, a in enumerate(self.answers) if a is None]
+            if not missing:
+                return "done"
+            after = [k for k in missing if k > self.focus]
+            self.focus = after[0] if after else missing[0]
+        return None
+
+    def result(self) -> dict[str, int]:
+        return {str(i["id"]): int(a) for i, a in zip(self.items, self.answers, strict=True) if a is not None}
+
+
+#: pygame key names -> the form's keys
+_FORM_KEYS = {"up": "up", "down": "down", "left": "left", "right": "right", "return": "enter", "enter": "enter",
+              "escape": "escape", "tab": "tab"}
+
+
 class OnsiteWindow:
     """The on-site pygame window. `open` raises `DisplayUnavailable` when no window can be opened
     (with SDL_VIDEODRIVER=dummy pygame opens an off-screen one: that is what the tests use).
@@ -232,6 +298,8 @@ class OnsiteWindow:
         #: the text lines of the scorecard last drawn (`show_scorecard`), of the last message (`show_message`)
         self.scorecard_lines: list[str] = []
         self.message_lines: list[str] = []
+        #: the text of the questionnaire form last drawn (`ask_questionnaire`)
+        self.form_lines: list[str] = []
 
     @property
     def is_open(self) -> bool:
@@ -472,6 +540,106 @@ class OnsiteWindow:
         self.surface.blit(hint, (px + (pw - hint.get_width()) // 2, py + ph - hint.get_height() - size // 2))
         self.scorecard_lines = [text for text, _ in lines]
         self._sliders = []
+        pg.display.flip()
+
+    def ask_questionnaire(self, form: Mapping, idle_timeout_s: float | None = None) -> dict[str, int] | None:
+        """Ask the questionnaire `form` (plain data: title, instructions, items, as
+        `assessment.questionnaires.Instrument.form` gives it) in the window and wait for the answer:
+        Up / Down pick the item, a digit or Left / Right set its answer, Enter goes on (and ends the
+        form once every item is answered), Esc skips the questionnaire. Returns the answers (item id ->
+        value) or None when skipped (Esc, or the window closed: then `quit_requested` too). It reads
+        the window's events itself (the session's keyboard is closed by then). `idle_timeout_s`: give
+        up (TimeoutError) after that long without an event (tests; None waits)."""
+        if self.surface is None:
+            raise RuntimeError("OnsiteWindow.ask_questionnaire before open()")
+        pg = self._pg
+        state = QuestionnaireForm(form)
+        last = time.monotonic()
+        while True:
+            self._draw_form(state)
+            events = pg.event.get()
+            for ev in events:
+                if ev.type in (pg.QUIT, pg.WINDOWCLOSE):
+                    self.quit_requested = True
+                    return None
+                if ev.type != pg.KEYDOWN:
+                    continue
+                name = pg.key.name(ev.key)
+                name = _FORM_KEYS.get(name, name[1] if name.startswith("[") and name.endswith("]") else name)
+                out = state.key(name)
+                if out == "skipped":
+                    return None
+                if out == "done":
+                    self._draw_form(state)
+                    return state.result()
+            if events:
+                last = time.monotonic()
+            elif idle_timeout_s is not None and time.monotonic() - last > idle_timeout_s:
+                raise TimeoutError(f"no answer to {state.title} in {idle_timeout_s} s")
+            else:
+                pg.time.wait(15)
+
+    def _draw_form(self, state: QuestionnaireForm) -> None:
+        pg = self._pg
+        self.surface = pg.display.get_surface()
+        self.surface.fill((16, 18, 24))
+        W, H = self.surface.get_size()
+        n = len(state.items)
+        size = max(14, min(26, H // (2 * n + 8)))
+        font, big = pg.font.Font(None, size), pg.font.Font(None, int(size * 1.5))
+        drawn: list[str] = []
+
+        def text(t: str, color: Color, pos: tuple[int, int], f=font) -> int:
+            s = f.render(t, True, color)
+            self.surface.blit(s, pos)
+            drawn.append(t)
+            return s.get_height()
+
+        y = 10
+        y += text(state.title, WHITE, (16, y), big) + 4
+        y += text(state.instructions, GREY, (16, y)) + 8
+        footer = 2 * size + 16
+        row = max(2 * size, (H - y - footer) // n)
+        for k, (item, answer) in enumerate(zip(state.items, state.answers, strict=True)):
+            focus = k == state.focus
+            top = y + k * row
+            if focus:
+                pg.draw.rect(self.surface, (40, 44, 60), (8, top - 2, W - 16, row - 2))
+            mark = "" if answer is None else f"  [{answer}]"
+            text(f"{k + 1}. {item['text']}{mark}", YELLOW if focus else WHITE, (16, top))
+            lo, hi, st = int(item["low"]), int(item["high"]), int(item["step"])
+            sy = top + size + 2
+            left = font.render(str(item["low_label"]), True, GREY)
+            right = font.render(str(item["high_label"]), True, GREY)
+            x0, x1 = 40 + left.get_width() + 10, W - 40 - right.get_width() - 10
+            self.surface.blit(left, (40, sy))
+            self.surface.blit(right, (x1 + 10, sy))
+            values = list(range(lo, hi + 1, st))
+            cy = sy + left.get_height() // 2
+            if len(values) <= 7:  # Likert: a numbered box per answer
+                bw = min(44, (x1 - x0) // len(values) - 6)
+                for j, v in enumerate(values):
+                    bx = x0 + j * (x1 - x0) // len(values) + ((x1 - x0) // len(values) - bw) // 2
+                    box = (bx, cy - size // 2, bw, size)
+                    chosen = v == answer
+                    pg.draw.rect(self.surface, YELLOW if chosen else (70, 74, 90), box, 0 if chosen else 1)
+                    s = font.render(str(v), True, (0, 0, 0) if chosen else WHITE)
+                    self.surface.blit(s, (bx + (bw - s.get_width()) // 2, cy - s.get_height() // 2))
+            else:  # 0-100 in steps: a track with a tick per step and the answer's marker
+                pg.draw.line(self.surface, GREY, (x0, cy), (x1, cy), 2)
+                for j in range(len(values)):
+                    tx = x0 + j * (x1 - x0) // (len(values) - 1)
+                    pg.draw.line(self.surface, GREY, (tx, cy - (6 if j % 2 == 0 else 3)), (tx, cy + 3), 1)
+                if answer is not None:
+                    mx = x0 + round((answer - lo) / (hi - lo) * (x1 - x0))
+                    pg.draw.circle(self.surface, YELLOW, (mx, cy), 7)
+        likert = all(int(i["high"]) < 10 and int(i["step"]) == 1 for i in state.items)
+        keys = ("1-5 or Left/Right: answer" if likert else "Left/Right: -/+ 5, 0-9: 0-90")
+        text(f"Up/Down: item   {keys}   Enter: next / done   Esc: skip this questionnaire", GREY,
+             (16, H - footer + 4))
+        if state.message:
+            text(state.message, RED, (16, H - footer + 6 + size))
+        self.form_lines = drawn
         pg.display.flip()
 
     def show_stereo(self, left: np.ndarray, right: np.ndarray, overlay: Mapping | None = None) -> None:

@@ -18,6 +18,7 @@ from roboscope_gym.cli.options import (
     Backend,
     Episodes,
     EpisodeTime,
+    Questionnaire,
     Rate,
     Resume,
     Rig,
@@ -27,6 +28,7 @@ from roboscope_gym.cli.options import (
     Trainee,
     TwinFps,
     checked_task_kwargs,
+    questionnaires,
     recording_errors,
     user_errors,
 )
@@ -57,13 +59,16 @@ def serve_cmd(
     rate: Rate = ServeConfig.control_rate_hz,
     twin_fps: TwinFps = ServeConfig.twin_fps,
     resume: Resume = ServeConfig.resume,
+    questionnaire: Questionnaire = None,
 ) -> None:
     """The remote console, for an off-site trainee: a web page that drives the trainer with the keyboard (Table I), with
     the live endoscope, the digital twin, the safety status and the scorecard; sessions are recorded
     like on-site ones (mode remote). Prints one URL per role (operator, supervisor, observer,
     instructor), each with its own token; Ctrl-C saves the episode in progress and stops."""
     with user_errors(ServeError):  # a refused setting is refused at once, before any import
-        cfg = ServeConfig(task=task, backend=checked_backend(backend), rig=rig, host=host, port=port,
+        asked = questionnaires(questionnaire)
+        cfg = ServeConfig(questionnaires=asked, task=task, backend=checked_backend(backend), rig=rig, host=host,
+                          port=port,
                           allow_remote=allow_remote, allow_origins=tuple(allow_origin or ()), root=root,
                           trainee=trainee,
                           episodes=episodes, seed=seed, episode_time_s=episode_time, control_rate_hz=rate,
@@ -103,7 +108,14 @@ def serve(cfg: ServeConfig) -> dict | None:
         console.print(f"  {role:<10} {url}   [dim]({ROLE_NOTES[role]})[/]", soft_wrap=True)
     console.print("keep these URLs private (each token is its role's key); Ctrl-C saves the episode in progress and "
                   "stops")
+    if cfg.questionnaires:
+        console.print(f"at the session's end the operator's page asks {', '.join(cfg.questionnaires)}: stop the server "
+                      "after the trainee answered (the supervisor's page shows it)")
     rc.run()
+    left = rc.questionnaires_left()
+    if left:
+        console.print(f"[yellow]not answered (the server stopped first): {', '.join(left)}; nothing was stored for "
+                      "them")
     if rc.error is not None:
         raise rc.error
     s = rc.summary

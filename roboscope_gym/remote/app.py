@@ -84,6 +84,19 @@ def create_app(hub: Hub) -> FastAPI:
         s["role"] = request.state.role
         return JSONResponse(_json_safe(s))
 
+    @app.post("/api/questionnaire")
+    async def questionnaire(request: Request) -> JSONResponse:
+        """The operator's answers to a questionnaire at the session's end (`Hub.answer_questionnaire`)."""
+        if request.state.role != "operator":
+            return JSONResponse({"error": "only the operator (the trainee) answers the questionnaires"},
+                                status_code=403)
+        try:
+            body = await request.json()
+        except ValueError:
+            return JSONResponse({"error": "the body is not JSON"}, status_code=400)
+        code, out = await hub.answer_questionnaire(body)
+        return JSONResponse(out, status_code=code)
+
     @app.websocket("/ws")
     async def socket(ws: WebSocket) -> None:
         role = hub.role_for(token_of(ws.query_params, ws.headers))

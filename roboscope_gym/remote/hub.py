@@ -42,7 +42,8 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from roboscope_gym.dataset.durability import RecordingError, append_note
+from roboscope_gym.assessment.questionnaires import INSTRUMENTS, QuestionnaireError, response
+from roboscope_gym.dataset.durability import RecordingError, append_note, append_questionnaire
 from roboscope_gym.remote import protocol as P
 from roboscope_gym.remote.device import WebKeyboard
 from roboscope_gym.remote.frames import FrameEncoder, TwinCamera, TwinRenderer
@@ -105,7 +106,7 @@ class Page:
 
 class Hub:
     def __init__(self, device: WebKeyboard, tokens: dict[str, str], about: dict, allowed_origins: tuple[str, ...] = (),
-                 notes_root=None):
+                 notes_root=None, questionnaires: tuple[str, ...] = ()):
         missing = set(ROLES) - set(tokens)
         if missing:
             raise ValueError(f"the console needs a token for every role; missing: {', '.join(sorted(missing))}")
@@ -115,6 +116,10 @@ class Hub:
         self.allowed_origins = tuple(allowed_origins)
         #: the dataset the session records into: notes on its attempts are appended there (None: no notes)
         self.notes_root = notes_root
+        #: the questionnaires the operator's page asks at the session's end (`ask_questionnaires`)
+        self.questionnaires = tuple(questionnaires)
+        #: once asked: {"pending": [names], "done": {name: "answered" | "skipped"}, "episodes": [...]}
+        self.survey: dict | None = None
         self.pages: dict[int, Page] = {}
         self._ids = itertools.count(1)
         self.operator: int | None = None  # the operator's page
@@ -179,6 +184,8 @@ class Hub:
             if self.supervisor_lock is None:
                 self._drive(page.id)
         page.push(to_json({"type": "hello", "role": role, "page": page.id, **self.about}))
+        if role == "operator" and self.survey is not None and self.survey["pending"]:
+            page.push(self._survey_message())
         if role in SCORE_ROLES:
             page.push(to_json({"type": "scores", "episodes": self.scores}))
             if self.scorecard is not None:
@@ -325,6 +332,8 @@ class Hub:
             "pages": {r: sum(1 for p in self.pages.values() if p.role == r) for r in ROLES},
             "loop": self.loop_stats, "dropped": self.dropped_total,
             "operator_latency": (self.pages[self.operator].latency if self.operator in self.pages else {}),
+            "questionnaire": (None if self.survey is None else
+                              {"pending": list(self.survey["pending"]), "done": dict(self.survey["done"])}),
         }
 
     def _status_now(self) -> None:
@@ -441,6 +450,72 @@ class Hub:
             tell(f"note kept on attempt {row.get('attempt', episode)}", "info")
 
         fut.add_done_callback(done)
+
+    # --- the questionnaires at the session's end ---------------------------------------------------
+
+    def ask_questionnaires(self, episodes: list[int]) -> None:
+        """On the event loop, once the session is over: the operator's page shows the questionnaires
+        (`self.questionnaires`) about the session's saved `episodes`; none when no episode was saved."""
+        if not self.questionnaires or self.survey is not None:
+            return
+        if not episodes:
+            self.notice_all("no episode was saved in this session: the questionnaires are not asked")
+            return
+        self.survey = {"pending": list(self.questionnaires), "done": {}, "episodes": list(episodes), "storing": set()}
+        self._push_to(("operator",), self._survey_message())
+        self.notice_all(f"the operator's page asks the questionnaires now ({', '.join(self.questionnaires)})",
+                        roles=("supervisor", "instructor"))
+        self._status_now()
+
+    def _survey_message(self) -> str:
+        assert self.survey is not None
+        return to_json({"type": "questionnaire", "forms": [INSTRUMENTS[n].form() for n in self.survey["pending"]],
+                        "episodes": self.survey["episodes"]})
+
+    async def answer_questionnaire(self, body) -> tuple[int, dict]:
+        """The operator page's answer (``{"instrument": "sus", "answers": {...}}``, or ``{"instrument":
+        "sus", "skipped": true}``): checked, stored with the dataset in a worker thread (an fsync'd
+        append), then the next one asked. Returns (HTTP status, JSON body): 422 with the item and
+        what it allows for a bad sheet (nothing stored), 409 for a questionnaire not asked or
+        already answered, 503 when it could not be stored (the answers are still pending)."""
+        if not isinstance(body, dict) or not isinstance(body.get("instrument"), str):
+            return 400, {"error": 'send {"instrument": "sus", "answers": {"1": 3, ...}} or {"instrument": "sus", '
+                                  '"skipped": true}'}
+        name = body["instrument"]
+        survey = self.survey
+        if survey is not None and name in survey["storing"]:
+            return 409, {"error": f"the {name} answers sent a moment ago are being stored"}
+        if survey is None or name not in survey["pending"]:
+            why = ("no questionnaire is asked now (they come at the session's end)" if survey is None else
+                   f"{name} is already {survey['done'][name]}" if name in survey["done"] else
+                   f"{name} is not asked in this session (asked: {', '.join(self.questionnaires) or 'none'})")
+            return 409, {"error": why}
+        skipped = body.get("skipped") is True
+        try:
+            record = response(name, None if skipped else body.get("answers"), trainee=str(self.about.get("trainee")),
+                              episodes=survey["episodes"], mode="remote", by="operator",
+                              task=self.about.get("task"))
+        except QuestionnaireError as e:
+            return 422, {"error": str(e)}
+        if self.notes_root is None:
+            return 503, {"error": "this console records into no dataset: the answers cannot be kept"}
+        loop = asyncio.get_running_loop()
+        survey["storing"].add(name)  # a second post meanwhile is refused, not stored twice
+        try:
+            await loop.run_in_executor(None, append_questionnaire, self.notes_root, record)
+        except (RecordingError, OSError) as e:
+            log.warning("the %s answers were not kept: %s", name, e)
+            return 503, {"error": f"the answers were not kept: {e}; send them again"}
+        finally:
+            survey["storing"].discard(name)
+        survey["pending"].remove(name)
+        survey["done"][name] = record["status"]
+        score = record["score"]
+        said = ("skipped" if score is None else f"answered (SUS {score['sus']:.1f})" if name == "sus" else
+                f"answered (Raw TLX {score['raw_tlx']:.1f})")
+        self.notice_all(f"{INSTRUMENTS[name].title}: {said}", roles=("supervisor", "instructor"))
+        self._status_now()
+        return 200, {"ok": True, "status": record["status"], "score": score, "pending": list(survey["pending"])}
 
     def set_session(self, state: str, message: str = "") -> None:
         self.session_state, self.session_message = state, message

@@ -73,7 +73,8 @@ class RemoteConsole:
                  "speed": [c.speed_min, c.speed_max, c.speed_step, c.speed_default],
                  "watchdog_ms": 1e3 * self.env.cfg.teleop.watchdog_s, "fps": self.env.cfg.control.fps,
                  "image": list(cfg.image_size), "trainee": cfg.trainee}
-        self.hub = Hub(self.device, cfg.tokens, about, tuple(cfg.allow_origins), notes_root=root)
+        self.hub = Hub(self.device, cfg.tokens, about, tuple(cfg.allow_origins), notes_root=root,
+                       questionnaires=tuple(cfg.questionnaires))
         self.socket = _bind(cfg.host, int(cfg.port))
         self.port = self.socket.getsockname()[1]
         shown = f"[{cfg.host}]" if ":" in cfg.host else cfg.host
@@ -142,6 +143,8 @@ class RemoteConsole:
                                           on_episode=on_episode)
             n = len(self.summary["episodes"])
             hub.from_thread(hub.set_session, "over", f"session over: {n} episode(s) saved to {self.cfg.root}")
+            if self.cfg.questionnaires:  # the operator's page asks them now (the server keeps serving)
+                hub.from_thread(hub.ask_questionnaires, [int(e["episode_index"]) for e in self.summary["episodes"]])
         except BaseException as e:  # shown on every page and raised by stop()
             self.error = e
             log.exception("the session failed")
@@ -157,6 +160,11 @@ class RemoteConsole:
             self.env.close()
         except Exception:  # closing what is left; the session's own error is kept
             log.exception("closing the environment failed")
+
+    def questionnaires_left(self) -> list[str]:
+        """The questionnaires asked on the operator's page and not answered or skipped yet."""
+        survey = self.hub.survey
+        return list(survey["pending"]) if survey is not None else []
 
     # --- running -------------------------------------------------------------------------------
 

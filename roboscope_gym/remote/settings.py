@@ -67,6 +67,8 @@ class ServeConfig:
     scorecard_s: float | None = SessionConfig.scorecard_s
     #: with the ur backend: the guided recovery after a hardware stop (on the server's terminal)
     recovery: Callable[..., bool] | None = None
+    #: the usability study's questionnaires ("sus", "tlx") the operator's page asks at the session's end
+    questionnaires: tuple[str, ...] = SessionConfig.questionnaires
     #: the tokens of the roles (default: new random ones)
     tokens: dict[str, str] = field(default_factory=new_tokens)
 

@@ -51,6 +51,7 @@
   function onKey(e, down) {
     const t = e.target;
     if (t && (t.tagName === "TEXTAREA" || (t.tagName === "INPUT" && t.type === "text"))) return;  // typing a note
+    if (t && t.closest && t.closest("#survey")) return;  // answering the questionnaire: its own keys
     if (R.role !== "operator" && R.role !== "supervisor") return;  // the roles that drive
     const name = keyName(e);
     if (!name) return;
@@ -201,6 +202,10 @@
     $("countdown").classList.toggle("paused", !!o.paused);
     $("status").textContent = (o.paused || o.status || "") +
       (s.session === "over" || s.session === "failed" ? `: ${s.message}` : "");
+    const q = s.questionnaire;
+    if (q && R.role !== "operator" && R.role !== "observer")  // the supervisor knows when the server may stop
+      $("status").textContent += `   questionnaires: ${[...Object.entries(q.done).map(([n, st]) => `${n} ${st}`),
+                                                          ...q.pending.map((n) => `${n} waiting`)].join(", ")}`;
     $("start").textContent = s.phase === "running" ? "End attempt" : s.phase === "scorecard" ? "Next attempt" : "Start";
     // the operator's attempt buttons act only while it drives (the supervisor's always)
     for (const id of ["start", "rerecord"]) $(id).disabled = R.role === "operator" && !driving;
@@ -296,6 +301,91 @@
     R.scorecard = card;
   }
 
+  // --- the questionnaires at the session's end (operator) --------------------------------------
+  const survey = { forms: [], episodes: [] };
+  R.survey = survey;
+  function renderSurvey() {
+    const form = survey.forms[0];
+    $("survey").classList.remove("hidden");
+    if (!form) { $("survey-form").classList.add("hidden"); $("survey-done").classList.remove("hidden"); return; }
+    $("survey-form").classList.remove("hidden"); $("survey-done").classList.add("hidden");
+    $("survey-title").textContent = form.title;
+    $("survey-intro").textContent = `The session is over (${plural(survey.episodes.length, "attempt", "attempts")} saved). ${form.instructions}`;
+    $("survey-error").textContent = "";
+    const box = $("survey-items"); box.textContent = "";
+    form.items.forEach((item, k) => {
+      const fs = document.createElement("fieldset"); fs.dataset.item = item.id;
+      const lg = document.createElement("legend"); lg.textContent = `${k + 1}. ${item.text}`; fs.append(lg);
+      const values = []; for (let v = item.low; v <= item.high; v += item.step) values.push(v);
+      const end = (text, cls) => { const s = document.createElement("span"); s.className = cls; s.textContent = text; return s; };
+      if (values.length <= 7) {  // Likert: one radio button per answer
+        const row = document.createElement("div"); row.className = "likert";
+        row.append(end(item.low_label, "end"));
+        for (const v of values) {
+          const l = document.createElement("label");
+          const r = document.createElement("input"); r.type = "radio"; r.name = `q-${item.id}`; r.value = v;
+          r.setAttribute("aria-label", `${v}`);
+          r.addEventListener("change", () => fs.classList.remove("missing"));
+          l.append(r, document.createTextNode(String(v))); row.append(l);
+        }
+        row.append(end(item.high_label, "end hi"));
+        fs.append(row);
+      } else {  // 0-100 in steps: a range, unset until it is moved
+        const row = document.createElement("div"); row.className = "scale";
+        const r = document.createElement("input"); r.type = "range"; r.min = item.low; r.max = item.high; r.step = item.step;
+        r.value = String(item.low + Math.floor((item.high - item.low) / item.step / 2) * item.step);
+        r.name = `q-${item.id}`; r.className = "unset"; r.setAttribute("aria-label", item.name || item.id);
+        const out = document.createElement("output"); out.textContent = "not set";
+        const set = () => { r.classList.remove("unset"); r.dataset.set = "1"; out.textContent = r.value; fs.classList.remove("missing"); };
+        r.addEventListener("input", set); r.addEventListener("change", set);
+        row.append(end(item.low_label, "end"), r, end(item.high_label, "end"), out);
+        fs.append(row);
+      }
+      box.append(fs);
+    });
+  }
+  function surveyAnswers(form) {
+    const answers = {};
+    for (const item of form.items) {
+      const checked = document.querySelector(`#survey input[name="q-${item.id}"]:checked`);
+      const range = document.querySelector(`#survey input[type=range][name="q-${item.id}"]`);
+      if (checked) answers[item.id] = Number(checked.value);
+      else if (range && range.dataset.set) answers[item.id] = Number(range.value);
+    }
+    return answers;
+  }
+  async function postSurvey(body) {
+    $("survey-send").disabled = $("survey-skip").disabled = true;
+    try {
+      const r = await fetch(`/api/questionnaire?token=${encodeURIComponent(token)}`, {
+        method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+      const out = await r.json().catch(() => ({ error: `the server answered ${r.status}` }));
+      if (!r.ok) {
+        $("survey-error").textContent = out.error || `the server answered ${r.status}`;
+        const m = /item (\S+) /.exec(out.error || "");
+        const fs = m && document.querySelector(`#survey fieldset[data-item="${m[1]}"]`);
+        if (fs) { fs.classList.add("missing"); fs.scrollIntoView({ block: "center" }); }
+        return;
+      }
+      survey.forms = survey.forms.filter((f) => f.id !== body.instrument);
+      notice(`${body.instrument}: ${out.status}`, "info");
+      renderSurvey();
+    } catch (e) {
+      $("survey-error").textContent = `not sent (${e}): the connection may be down; try again`;
+    } finally {
+      $("survey-send").disabled = $("survey-skip").disabled = false;
+    }
+  }
+  $("survey-form").addEventListener("submit", (e) => {
+    e.preventDefault();
+    const form = survey.forms[0];
+    if (form) postSurvey({ instrument: form.id, answers: surveyAnswers(form) });
+  });
+  $("survey-skip").addEventListener("click", () => {
+    const form = survey.forms[0];
+    if (form) postSurvey({ instrument: form.id, skipped: true });
+  });
+
   function onText(text) {
     let m;
     try { m = JSON.parse(text); } catch { return; }
@@ -322,6 +412,9 @@
       case "notice": notice(m.text, m.level); break;
       case "scorecard": renderCard(m); break;
       case "scores": renderScores(m.episodes); break;
+      case "questionnaire":
+        if (R.role === "operator") { survey.forms = m.forms; survey.episodes = m.episodes; renderSurvey(); }
+        break;
       case "refused":
         refused = true; banner(`refused: ${m.text}`); refusedView();
         break;

@@ -37,6 +37,7 @@ import plotly.graph_objects as go
 import plotly.offline as po
 import pyarrow as pa
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from roboscope_gym.assessment.episode import TOOLS, AssessmentError, Episode, load_many
@@ -53,6 +54,8 @@ from roboscope_gym.assessment.findings import (
 )
 from roboscope_gym.assessment.findings import findings as find_all
 from roboscope_gym.assessment.metrics import FORCE_THRESHOLD_N, describe, episode_metrics
+from roboscope_gym.assessment.questionnaires import SUS_ADJECTIVES, SUS_AVERAGE, TLX_SUBSCALES, sus_band
+from roboscope_gym.assessment.questionnaires import summary as questionnaire_summary
 from roboscope_gym.assessment.scorer import load_scorer
 from roboscope_gym.assessment.scores import (
     PROFICIENCY_MARGIN,
@@ -66,7 +69,7 @@ from roboscope_gym.assessment.scores import (
     reference_from_episodes,
     score_episode,
 )
-from roboscope_gym.dataset.durability import RecordingError, episode_videos, read_notes
+from roboscope_gym.dataset.durability import RecordingError, episode_videos, read_notes, read_questionnaires
 from roboscope_gym.dataset.video import write_segment
 from roboscope_gym.tasks import resolve_task_name, task_spec
 from roboscope_gym.tasks.spec import AttemptFacts, Outcome, ReportSection, load
@@ -197,6 +200,10 @@ class Report:
     ref_notes: dict[str, str]
     sources: list[str]
     scorer_card: dict | None = None
+    #: the usability questionnaires' responses of the report's trainees (`durability.read_questionnaires`)
+    #: and the damaged lines skipped reading them
+    questionnaires: list[dict] = field(default_factory=list)
+    questionnaire_problems: list[str] = field(default_factory=list)
     made_at: str = field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
 
     @property
@@ -355,7 +362,15 @@ def report_from_episodes(eps: list[Episode], reference=None, scorer=None) -> Rep
         out.append(Group(trainee=who, task=t, attempts=attempts, ref=refs[t], ref_note=notes.get(t, "")))
     card = dict(getattr(scorer, "card", None) or {}) if scorer is not None else None
     sources = sorted({e.source for e in eps})
-    return Report(groups=out, refs=refs, ref_notes=notes, sources=sources, scorer_card=card)
+    trainees = {g.trainee for g in out}
+    answers, problems = [], []
+    for src in sources:
+        if src != "live":
+            responses, bad = read_questionnaires(Path(src))
+            answers += [r for r in responses if str(r.get("trainee")) in trainees]
+            problems += bad
+    return Report(groups=out, refs=refs, ref_notes=notes, sources=sources, scorer_card=card, questionnaires=answers,
+                  questionnaire_problems=problems)
 
 
 # --- numbers as the page and the terminal show them ------------------------------------------------
@@ -1052,6 +1067,89 @@ def _class_html(rep: Report) -> str:
     return "\n".join(parts)
 
 
+def fig_tlx(summary: dict):
+    """NASA-TLX: the class's mean of each subscale (bars) and each trainee's answer (dots)."""
+    names = [name for name, *_ in TLX_SUBSCALES]
+    labels = [f"{n} (0 = perfect)" if n == "performance" else n for n in names]
+    tlx = summary["tlx"]
+    fig = go.Figure()
+    fig.add_trace(go.Bar(x=labels, y=[tlx["subscales"][n] for n in names], name=f"class mean (n = {tlx['n']})",
+                         marker_color="#74c0fc", text=[fmt(tlx["subscales"][n], 0) for n in names],
+                         textposition="outside"))
+    who = [(t, p["tlx"]) for t, p in sorted(summary["trainees"].items()) if "tlx" in p]
+    fig.add_trace(go.Scatter(x=[lab for _ in who for lab in labels],
+                             y=[p["subscales"][n] for _, p in who for n in names], mode="markers",
+                             name="each trainee", text=[t for t, _ in who for _ in names],
+                             marker=dict(color="#343a40", size=8),
+                             hovertemplate="%{text}: %{y}<extra></extra>"))
+    fig.update_yaxes(title_text="rating (0 = very low, 100 = very high)", range=[0, 109])
+    _layout(fig, "NASA-TLX subscales: the class's mean and each trainee (raw, unweighted)", 380)
+    return fig
+
+
+def fig_sus(summary: dict):
+    """SUS per trainee (bars), with the average of many studies (68) and Bangor et al.'s adjectives."""
+    who = sorted(((t, p["sus"]["sus"]) for t, p in summary["trainees"].items() if "sus" in p), key=lambda x: -x[1])
+    fig = go.Figure(go.Bar(x=[t for t, _ in who], y=[v for _, v in who], marker_color="#1f77b4", name="SUS",
+                           text=[fmt(v, 1) for _, v in who], textposition="outside"))
+    fig.add_hline(y=SUS_AVERAGE, line=dict(dash="dot", color="#888"),
+                  annotation_text=f"average of many studies ≈ {SUS_AVERAGE:.0f}", annotation_position="top right")
+    fig.update_yaxes(title_text="SUS score (0-100)", range=[0, 109])
+    fig.update_xaxes(tickangle=-30 if len(who) > 6 else 0)
+    _layout(fig, "System Usability Scale: each trainee's latest answer", 340, showlegend=False)
+    return fig
+
+
+def _questionnaires_html(rep: Report) -> str:
+    """The usability questionnaires: the class's SUS (mean, median, n, adjective band) and Raw TLX,
+    per trainee their scores and subscales, two figures; nothing when none was answered."""
+    problems = "".join(f'<p class="warnnote questionnaire-problem">{_e(p)}</p>' for p in rep.questionnaire_problems)
+    s = questionnaire_summary(rep.questionnaires)
+    if not s["trainees"]:
+        return problems
+    parts = ['<section id="questionnaires" class="eager"><h2>Usability questionnaires</h2>', problems]
+    lines = []
+    if s["sus"] is not None:
+        q = s["sus"]
+        lines.append(f'<li id="sus-summary"><b>SUS</b> (System Usability Scale, Brooke 1996): mean {fmt(q["mean"])}, '
+                     f'median {fmt(q["median"])}, n = {q["n"]} (range {fmt(q["min"])}–{fmt(q["max"])}): '
+                     f'<b>{_e(q["band"])}</b> on the adjective scale of Bangor, Kortum &amp; Miller (2009: '
+                     + ", ".join(f"{_e(a)} ≈ {v:g}" for a, v in SUS_ADJECTIVES if a in ("poor", "OK", "good",
+                                                                                       "excellent"))
+                     + f'); the average of many studies is about {SUS_AVERAGE:.0f}.</li>')
+    if s["tlx"] is not None:
+        q = s["tlx"]
+        lines.append(f'<li id="tlx-summary"><b>Raw NASA-TLX</b> (Hart 2006; the unweighted mean of the six '
+                     f'subscales, 0–100, lower is less load): mean {fmt(q["raw_tlx_mean"])}, n = {q["n"]}.</li>')
+    if s["skipped"]:
+        lines.append(f"<li>{s['skipped']} questionnaire(s) skipped by the trainee (not counted).</li>")
+    parts.append(f'<ul class="questionnaire-summary">{"".join(lines)}</ul>')
+    names = [name for name, *_ in TLX_SUBSCALES]
+    head = ("<thead><tr><th data-sort>trainee</th><th data-sort>SUS</th><th>adjective</th><th data-sort>Raw TLX</th>"
+            + "".join(f"<th data-sort>{_e(n)}</th>" for n in names) + "<th data-sort>answered</th></tr></thead>")
+    rows = []
+    for who, p in sorted(s["trainees"].items()):
+        sus, tlx = p.get("sus"), p.get("tlx")
+        when = max(str(x.get("answered_at") or "") for x in (sus, tlx) if x is not None)
+        rows.append(f'<tr data-trainee="{_e(who)}">' + _cell(who)
+                    + _cell(fmt(sus["sus"]) if sus else "–", "num sus", sus["sus"] if sus else -1)
+                    + _cell(sus_band(sus["sus"]) if sus else "", "band")
+                    + _cell(fmt(tlx["raw_tlx"]) if tlx else "–", "num rawtlx", tlx["raw_tlx"] if tlx else -1)
+                    + "".join(_cell(str(tlx["subscales"][n]) if tlx else "–", f"num tlx-{n}",
+                                    tlx["subscales"][n] if tlx else -1) for n in names)
+                    + _cell(when[:10]) + "</tr>")
+    parts.append(f'<table class="sortable" id="questionnaire-table">{head}<tbody>{"".join(rows)}</tbody></table>')
+    parts.append('<p class="muted">Each trainee\'s latest answer to each questionnaire counts (earlier ones stay in '
+                 'the dataset\'s meta/roboscope_questionnaires.jsonl). TLX performance: 0 = perfect, 100 = failure. '
+                 'The TLX\'s pairwise weighting of the subscales is not asked (Raw TLX).</p>')
+    if s["sus"] is not None:
+        parts.append(_plot(fig_sus(s), "plot-sus", "sus"))
+    if s["tlx"] is not None:
+        parts.append(_plot(fig_tlx(s), "plot-tlx", "tlx"))
+    parts.append("</section>")
+    return "\n".join(parts)
+
+
 def _scorer_html(card: dict | None) -> str:
     if card is None:
         return (f'<p class="muted" id="scorer-card">Learned scorer: {NO_SCORER} (give one with --scorer; the '
@@ -1074,7 +1172,9 @@ def render_html(rep: Report) -> str:
         (f'<p class="muted">Made {_e(rep.made_at)} from {", ".join(_e(Path(s).name) for s in rep.sources)} · '
          f'{sum(len(g.attempts) for g in rep.groups)} episodes, {len({g.trainee for g in rep.groups})} trainee(s), '
          f'{len(rep.tasks)} task(s).</p>'),
-        ('<nav><a href="#class">class view</a> <a href="#trainees">trainees</a> '
+        ('<nav><a href="#class">class view</a> '
+         + ('<a href="#questionnaires">questionnaires</a> ' if questionnaire_summary(rep.questionnaires)["trainees"]
+            else '') + '<a href="#trainees">trainees</a> '
          '<button type="button" data-all="open">open every trainee</button>'
          '<button type="button" data-all="close">close every trainee</button></nav>'),
         notes, _scorer_html(rep.scorer_card),
@@ -1085,7 +1185,7 @@ def render_html(rep: Report) -> str:
          'time); <i>better</i> / '
          '<i>worse</i> say which side of the band, in the metric\'s own direction; what grows with the work done '
          '(path, time, counts) is not judged better for an unfinished attempt. Lengths in mm (the names say so).</p>'),
-        _class_html(rep), '<h2 id="trainees">Trainees</h2>',
+        _class_html(rep), _questionnaires_html(rep), '<h2 id="trainees">Trainees</h2>',
         '<p class="muted">Each trainee\'s section opens on a click (its figures are drawn then).</p>',
         *(_group_html(g) for g in rep.groups)])
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
@@ -1203,6 +1303,13 @@ def text_tables(rep: Report):
                      "a supervisor's takeover or emergency stop, or ended by the arms' stop (the page labels each)")
     if not scorer:
         notes.append(f"learned scorer: {NO_SCORER} (--scorer)")
+    q = questionnaire_summary(rep.questionnaires)
+    if q["sus"] is not None:
+        notes.append(f"questionnaires: SUS mean {fmt(q['sus']['mean'])}, median {fmt(q['sus']['median'])}, "
+                     f"n = {q['sus']['n']} ({q['sus']['band']}, Bangor et al. 2009)")
+    if q["tlx"] is not None:
+        notes.append(f"questionnaires: Raw NASA-TLX mean {fmt(q['tlx']['raw_tlx_mean'])}, n = {q['tlx']['n']}")
+    notes += [f"[yellow]{escape(p)}[/]" for p in rep.questionnaire_problems]
     return t, notes
 
 

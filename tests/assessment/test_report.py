@@ -570,3 +570,85 @@ def test_an_instructors_note_is_shown_under_its_attempt(datasets, tmp_path):
     assert "instructor, 2026-01-02 03:04" in notes[0]
     i = rows.index(notes[0])
     assert keys[i][1] == keys[i - 1][1] == "alice#1"  # right under the attempt it is about
+
+
+def _with_questionnaires(datasets, tmp_path) -> list[Path]:
+    """Copies of the two datasets with questionnaires: alice SUS 77.5 and a TLX, bob SUS 50 then a
+    skipped TLX and a line cut off by a kill."""
+    from roboscope_gym.assessment.questionnaires import response
+    from roboscope_gym.dataset.durability import QUESTIONNAIRES, append_questionnaire
+
+    roots = []
+    for src in datasets:
+        root = tmp_path / src.name
+        shutil.copytree(src, root)
+        roots.append(root)
+    alice, bob = roots
+    sus = dict(zip(map(str, range(1, 11)), (4, 2, 4, 1, 5, 2, 3, 3, 4, 1)))
+    tlx = {"mental": 70, "physical": 20, "temporal": 55, "performance": 30, "effort": 65, "frustration": 40}
+    append_questionnaire(alice, response("sus", sus, trainee="alice", episodes=[0, 1], mode="onsite"))
+    append_questionnaire(alice, response("tlx", tlx, trainee="alice", episodes=[0, 1], mode="onsite"))
+    append_questionnaire(bob, response("sus", {str(k): 3 for k in range(1, 11)}, trainee="bob", episodes=[0],
+                                       mode="remote"))
+    append_questionnaire(bob, response("tlx", None, trainee="bob", episodes=[0], mode="remote"))
+    with open(bob / QUESTIONNAIRES, "a", encoding="utf-8") as f:
+        f.write('{"instrument": "sus", "ans')
+    return roots
+
+
+def test_the_questionnaire_section_shows_sus_and_raw_tlx_and_is_absent_without_answers(datasets, tmp_path):
+    roots = _with_questionnaires(datasets, tmp_path)
+    rep = R.build_report(roots)
+    text = R.render_html(rep)
+    section = text[text.index('<section id="questionnaires"'):]
+    section = section[: section.index("</section>")]
+    # class: SUS mean of 77.5 and 50, median the same (n = 2), "good" (nearest Bangor et al.'s 71.4)
+    assert "mean 63.8, median 63.8, n = 2 (range 50.0–77.5)" in section and "<b>good</b>" in section
+    assert "Raw NASA-TLX" in section and "mean 46.7, n = 1" in section  # (70+20+55+30+65+40) / 6
+    assert "1 questionnaire(s) skipped" in section
+    rows = {a["data-trainee"]: cells for a, cells in _rows(section) if a.get("data-trainee")}
+    alice = {(a.get("class") or "").split()[-1]: t for a, t in rows["alice"] if a.get("class")}
+    assert alice["sus"] == "77.5" and alice["band"] == "good" and alice["rawtlx"] == "46.7"
+    assert alice["tlx-performance"] == "30" and alice["tlx-mental"] == "70"
+    bob = {(a.get("class") or "").split()[-1]: t for a, t in rows["bob"] if a.get("class")}
+    assert bob["sus"] == "50.0" and bob["band"] == "OK" and bob["rawtlx"] == "–"
+    assert 'id="plot-sus"' in section and 'id="plot-tlx"' in section
+    assert len(rep.questionnaire_problems) == 1 and "line 3" in rep.questionnaire_problems[0]
+    assert 'class="warnnote questionnaire-problem"' in section
+    assert 'href="#questionnaires"' in text
+    _, said = R.text_tables(rep)  # the terminal's summary says them too
+    assert "questionnaires: SUS mean 63.8, median 63.8, n = 2 (good, Bangor et al. 2009)" in said
+    assert "questionnaires: Raw NASA-TLX mean 46.7, n = 1" in said and any("line 3" in x for x in said)
+    # the trainee filter keeps only that trainee's answers
+    only = R.render_html(R.build_report(roots, trainee="bob"))
+    assert "n = 1 (range 50.0–50.0)" in only and "alice" not in only.split('id="questionnaires"')[1][:4000]
+    # without questionnaires: no section, no link
+    plain = R.render_html(R.build_report(datasets))
+    assert 'id="questionnaires"' not in plain and 'href="#questionnaires"' not in plain
+
+
+@pytest.mark.browser
+def test_the_questionnaire_section_draws_in_a_browser(datasets, tmp_path):
+    pw = playwright_or_skip("the report's questionnaire section")
+    out = tmp_path / "study.html"
+    R.write_html(R.build_report(_with_questionnaires(datasets, tmp_path)), out)
+    shots = Path(os.environ.get("TMPDIR", "/tmp")) / "survey-shots"
+    shots.mkdir(exist_ok=True)
+    errors = []
+    with pw.sync_playwright() as p:
+        ctx = p.chromium.launch_persistent_context(str(tmp_path / "profile"), executable_path=str(CHROMIUM),
+                                                   args=CHROMIUM_ARGS, headless=True,
+                                                   viewport={"width": 1280, "height": 1000})
+        try:
+            tab = ctx.new_page()
+            tab.on("pageerror", lambda e: errors.append(str(e)))
+            tab.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            tab.goto(out.as_uri() + "#questionnaires")
+            tab.wait_for_function("() => !!document.querySelector('#plot-tlx .main-svg') && "
+                                  "!!document.querySelector('#plot-sus .main-svg')", timeout=60_000)
+            bars = tab.evaluate("() => document.querySelectorAll('#plot-tlx .bars .point').length")
+            tab.locator("#questionnaires").screenshot(path=str(shots / "report-questionnaires.png"))
+        finally:
+            ctx.close()
+    assert not errors, errors
+    assert bars == 6

@@ -44,6 +44,7 @@ nav:
       - Learning: learning.md
       - Past one machine (Ray): distributed.md
       - The remote console: remote_console.md
+      - Running a usability study: usability_study.md
   - The trainer:
       - The real trainer: real_trainer.md
       - The rig file: rig.md

@@ -49,6 +49,10 @@ def test_the_window_form_needs_every_item_and_esc_skips(pygame_dummy):
         with pytest.raises(TimeoutError):
             w.ask_questionnaire(SUS.form(), idle_timeout_s=0.3)
         assert any("item 2 is not answered" in t for t in w.form_lines)
+        # every item but the first answered, Enter on the last: the form goes back to the first, not done
+        _keys(pg, "down", "2", "2", "2", "2", "2", "2", "2", "2", "2", "return", "4", "return")
+        answers = w.ask_questionnaire(SUS.form(), idle_timeout_s=5)
+        assert answers == {"1": 4, **{str(k): 2 for k in range(2, 11)}}
         _keys(pg, "3", "escape")
         assert w.ask_questionnaire(SUS.form(), idle_timeout_s=5) is None
         pg.event.post(pg.event.Event(pg.QUIT))

@@ -632,8 +632,9 @@ def test_the_questionnaire_section_draws_in_a_browser(datasets, tmp_path):
     pw = playwright_or_skip("the report's questionnaire section")
     out = tmp_path / "study.html"
     R.write_html(R.build_report(_with_questionnaires(datasets, tmp_path)), out)
-    shots = Path(os.environ.get("TMPDIR", "/tmp")) / "survey-shots"
-    shots.mkdir(exist_ok=True)
+    # the screenshot for a person to look at: kept where ROBOSCOPE_ARTEFACTS points (as the class view's)
+    shots = Path(os.environ.get("ROBOSCOPE_ARTEFACTS") or tmp_path)
+    shots.mkdir(parents=True, exist_ok=True)
     errors = []
     with pw.sync_playwright() as p:
         ctx = p.chromium.launch_persistent_context(str(tmp_path / "profile"), executable_path=str(CHROMIUM),

@@ -6,6 +6,7 @@ a real uvicorn server on loopback."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -111,9 +112,10 @@ def test_the_operators_page_shows_the_form_at_the_session_end_in_chromium():
     from roboscope_gym.remote.serve import RemoteConsole, ServeConfig
 
     pw = playwright_or_skip("the console's questionnaire")
-    shots = Path(tempfile.gettempdir()) / "survey-shots"
-    shots.mkdir(exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="roboscope-survey-"))
+    # the screenshots for a person to look at: kept where ROBOSCOPE_ARTEFACTS points
+    shots = Path(os.environ.get("ROBOSCOPE_ARTEFACTS") or tmp)
+    shots.mkdir(parents=True, exist_ok=True)
     cfg = ServeConfig(task="peg_transfer", port=0, root=tmp / "session", trainee="remote-ana", episodes=1,
                       episode_time_s=1.0, image_size=(120, 160), twin_size=(120, 160), twin_fps=2.0, scorecard_s=0.0,
                       questionnaires=("sus", "tlx"))

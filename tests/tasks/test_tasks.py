@@ -85,6 +85,47 @@ def test_pattern_trace_scores_only_contact_in_the_band():
     assert t.contact_samples == 0 and t.coverage == 0.0 and not t.success(u.view)
 
 
+def test_pattern_trace_outcome_and_success_rule_share_their_thresholds(monkeypatch):
+    """The outcome's words ("circle traced 93 % (95 % needed) ...") and what is missing agree with
+    the task's success rule on every state, the thresholds' edges included; and they are one figure
+    each (`task.COVERAGE_NEEDED`, `IN_BAND_NEEDED`): moving it moves the rule, the text and the report's note."""
+    from roboscope_gym.tasks.pattern_trace import assessment as pa
+    from roboscope_gym.tasks.pattern_trace import task as pt
+
+    env = gym.make("RoboScope/PatternTrace-v1", task_kwargs={"arm": 0})
+    env.reset(seed=0)
+    u = env.unwrapped
+    t = u.task
+
+    def state(sectors: int, in_band: int, samples: int = 100):
+        t.covered[:] = False
+        t.covered[:sectors] = True
+        t.in_band_samples, t.contact_samples = in_band, samples
+        ok = t.success(u.view)
+        return ok, pa.outcome(t.metrics(u.view), {}, ok)
+
+    def agree():
+        for sectors in (0, 60, 68, 69, 70, 72):  # 68/72 = 94.4 %, 69/72 = 95.8 %
+            for in_band in (0, 80, 89, 90, 91, 100):
+                ok, out = state(sectors, in_band)
+                cover_short = sectors / pt.SECTORS < pt.COVERAGE_NEEDED
+                band_short = in_band / 100 < pt.IN_BAND_NEEDED
+                assert ok == (not cover_short and not band_short), (sectors, in_band)
+                assert ("not traced far enough" in out.missing) == (cover_short and not ok), (sectors, in_band)
+                assert ("outside the band" in out.missing) == (band_short and not ok), (sectors, in_band)
+                assert f"({pa._pct(pt.COVERAGE_NEEDED)} needed)" in out.text
+                assert f"({pa._pct(pt.IN_BAND_NEEDED)} needed)" in out.text
+
+    agree()
+    assert state(69, 90)[0] and not state(68, 90)[0] and not state(69, 89)[0]  # the edges: 95 % and 90 %
+    # one figure each: moved, the rule, the outcome's text and the report's note follow it
+    monkeypatch.setattr(pt, "COVERAGE_NEEDED", 0.8)
+    monkeypatch.setattr(pt, "IN_BAND_NEEDED", 0.5)
+    agree()
+    assert state(60, 50)[0] and "(80 % needed)" in state(60, 50)[1].text
+    assert "80 % of the circle covered with 50 %" in pa.report_section([]).note
+
+
 def test_peg_transfer_scene_and_drop_detection():
     env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 2, "round_trip": False})
     env.reset(seed=0)

@@ -6,12 +6,12 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+# the success rule's module: its thresholds are read from it when used (one figure each, never a copy)
+from roboscope_gym.tasks.pattern_trace import task as rule
 from roboscope_gym.tasks.spec import AttemptFacts, Outcome, ReportSection
 
 #: penalty seconds times the fraction of contact samples outside the band (ours: docs/assessment.md)
 BAND_DEVIATION_S = 100.0
-#: success's two shares (the task's `success`: coverage >= 95 % with 90 % of the contact in the band)
-COVERAGE_NEEDED, IN_BAND_NEEDED = 0.95, 0.9
 
 
 def extra_penalties(metrics: Mapping[str, float], task_metrics: Mapping[str, float]) -> dict[str, float]:
@@ -36,7 +36,8 @@ def report_section(attempts: Sequence[AttemptFacts]) -> ReportSection:
         rows.append((a.number, _pct(tm.get("coverage")), _pct(tm.get("in_band_fraction")),
                      int(a.metrics.get("band_exits", 0)), "n/a" if rms is None else f"{1e3 * float(rms):.2f}"))
     return ReportSection(
-        title="The trace", note="Success needs 95 % of the circle covered with 90 % of the contact in the 2 mm band.",
+        title="The trace", note=(f"Success needs {_pct(rule.COVERAGE_NEEDED)} of the circle covered with "
+              f"{_pct(rule.IN_BAND_NEEDED)} of the contact in the 2 mm band."),
         columns=("attempt", "circle covered", "contact in the band", "band exits", "RMS off the line (mm)"), rows=rows)
 
 
@@ -44,11 +45,11 @@ def outcome(task_metrics: Mapping[str, float], task_kwargs: Mapping[str, Any], s
     """"circle traced 80 % (95 % needed), contact in the band 93 % (90 % needed)"."""
     cover = float(task_metrics.get("coverage", 0.0))
     band = float(task_metrics.get("in_band_fraction", 0.0))
-    text = (f"circle traced {_pct(cover)} ({_pct(COVERAGE_NEEDED)} needed), contact in the band {_pct(band)} "
-            f"({_pct(IN_BAND_NEEDED)} needed)")
+    text = (f"circle traced {_pct(cover)} ({_pct(rule.COVERAGE_NEEDED)} needed), contact in the band {_pct(band)} "
+            f"({_pct(rule.IN_BAND_NEEDED)} needed)")
     missing = ""
     if not success:
-        missing = " and ".join(w for w, short in (("the circle not traced far enough", cover < COVERAGE_NEEDED),
-                                                  ("too much contact outside the band", band < IN_BAND_NEEDED))
+        missing = " and ".join(w for w, short in (("the circle not traced far enough", cover < rule.COVERAGE_NEEDED),
+                                                  ("too much contact outside the band", band < rule.IN_BAND_NEEDED))
                                if short) or "not finished"
-    return Outcome(text=text, fraction=min(1.0, max(0.0, cover / COVERAGE_NEEDED)), missing=missing)
+    return Outcome(text=text, fraction=min(1.0, max(0.0, cover / rule.COVERAGE_NEEDED)), missing=missing)

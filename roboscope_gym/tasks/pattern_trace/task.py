@@ -32,6 +32,14 @@ BAND = 0.001  # half-width of the band (lines 2 mm apart)
 PAD_HALF = (0.05, 0.05, 0.001)
 FORCE_MIN, FORCE_MAX = 0.05, 1.5
 SECTORS = 72
+#: success's two shares: the circle covered, and the contact samples in the band (`success`; the
+#: outcome's words, `assessment.outcome`, and the report's note read the same figures)
+COVERAGE_NEEDED, IN_BAND_NEEDED = 0.95, 0.9
+
+
+def succeeded(coverage: float, in_band_fraction: float) -> bool:
+    """The task's success rule on its two shares (`PatternTrace.success`)."""
+    return coverage >= COVERAGE_NEEDED and in_band_fraction >= IN_BAND_NEEDED
 
 
 def _ring(name: str, r: float, n: int = 64, z: float = 0.0021) -> str:
@@ -120,7 +128,7 @@ class PatternTrace(Task):
         return self.in_band_samples / self.contact_samples if self.contact_samples else 0.0
 
     def success(self, view: TaskView) -> bool:
-        return self.coverage >= 0.95 and self.in_band_fraction() >= 0.9
+        return succeeded(self.coverage, self.in_band_fraction())
 
     def metrics(self, view: TaskView) -> dict[str, float]:
         return {

@@ -13,6 +13,12 @@ the library (`episode_metrics`, `raw_score`, `score_episode`, `findings`), in th
   task's own lines (its spec's `scorecard_lines`); force and RCM warnings; safety stops;
 - who drove, where the attempt is not the trainee's own (`episode.not_own`: the scripted expert, a
   policy, learned assistance, a supervisor's takeover or emergency stop): it is not counted;
+- an attempt the supervisor **interrupted** (an emergency stop or a takeover paused it:
+  `Scorecard.interventions`, from the episode's): a line under the title says what interrupted it
+  and for how long the clock was paused, the score's verdict reads "not counted" instead of passed
+  or not, and its ``assessment`` has ``passed`` None, ``counted`` False, ``passed_if_counted`` and
+  ``paused_s``; it is left out of the streak and the history's comparisons like every attempt not
+  the trainee's own. The window, the remote pages and the metadata all read it from the card;
 - the two things to work on next (`findings.work_on`: from the metrics against their bands, the
   penalties, in words);
 - FLS's proficiency streak (2 in a row, then 10 more: `findings.proficiency_progress`) over the
@@ -61,6 +67,9 @@ ENDS = {"time": "time is up", "next": "ended early", "stop": "abandoned (Esc)", 
 SHORT_ENDS = {"time": "time up", "next": "ended", "stop": "Esc", "safety_stop": "stop", "hardware_stop": "arms stop"}
 #: earlier attempts the card lists
 HISTORY = 4
+#: the words for the supervisor's interventions (`recording.session.Pauses`), and an interrupted attempt's verdict
+INTERVENTION_WORDS = {"estop": "emergency stop", "takeover": "takeover"}
+NOT_COUNTED = "not counted"
 
 
 def clock(seconds: float, tenths: bool = False) -> str:
@@ -166,6 +175,11 @@ class Scorecard:
     findings: list[Finding] = field(default_factory=list)
     #: why the attempt is not the trainee's own (empty: it is; `episode.not_own`)
     not_own: list[str] = field(default_factory=list)
+    #: the supervisor's interventions that paused the attempt ({"kind", "by", "duration_s", "frames"}:
+    #: the episode's); any makes it interrupted: not counted as a pass or a fail
+    interventions: list[dict] = field(default_factory=list)
+    #: the seconds the attempt's clock stood still for them (frames any held; its time leaves them out)
+    paused_s: float = 0.0
     #: this attempt's number among the trainee's at the task (1 = the first)
     number: int = 1
     #: the trainee's earlier attempts at the task, oldest first
@@ -187,6 +201,26 @@ class Scorecard:
     def own(self) -> bool:
         return not self.not_own
 
+    @property
+    def interrupted(self) -> bool:
+        """Whether the supervisor's intervention paused the attempt (`interventions`)."""
+        return bool(self.interventions)
+
+    @property
+    def counted(self) -> bool:
+        """Whether the attempt counts as a pass or a fail: not when it was interrupted."""
+        return not self.interrupted
+
+    def interruption(self) -> str:
+        """What interrupted the attempt, in words ("" when nothing did): the card's line under its title."""
+        if not self.interrupted:
+            return ""
+        parts = [f"{INTERVENTION_WORDS.get(i.get('kind', ''), i.get('kind', 'intervention'))} by the "
+                 f"{i.get('by', 'supervisor')}" + (f" ({float(i['duration_s']):.1f} s)" if "duration_s" in i else "")
+                 for i in self.interventions]
+        return (f"interrupted: {', '.join(parts)}. The clock was paused for {self.paused_s:.1f} s; "
+                f"{NOT_COUNTED} as a pass or a fail")
+
     def work_on(self) -> list[Finding]:
         """The two things to work on next (`findings.work_on`); none for an attempt that is not the
         trainee's own (its moves were not theirs)."""
@@ -204,23 +238,28 @@ class Scorecard:
             "outcome": None if self.outcome is None else self.outcome.text,
             "completion": None if self.outcome is None else self.outcome.fraction,
             "not_own": list(self.not_own), "work_on": [f.line() for f in self.work_on()],
+            # an interrupted attempt is neither a pass nor a fail (what it would have been is kept)
+            **({"passed": None, "counted": False, "passed_if_counted": self.passed, "paused_s": self.paused_s}
+               if self.interrupted else {}),
         }
 
     def lines(self) -> list[tuple[str, Color]]:
         """The card's text lines with their colours (pass green, fail red), first the title."""
         head = "finished" if self.success else ENDS.get(self.end_reason, self.end_reason or "ended")
         out: list[tuple[str, Color]] = [(f"{self.task}: {head}   (attempt {self.number})", WHITE)]
+        if self.interrupted:
+            out.append((self.interruption(), YELLOW))
         if self.outcome is not None:
             text = self.outcome.text + (f": {self.outcome.missing}" if self.outcome.missing else "")
             out.append((text, WHITE if self.success else RED))
         if self.has_reference:
-            verdict = "PASSED" if self.passed else "not passed"
+            verdict = NOT_COUNTED if self.interrupted else "PASSED" if self.passed else "not passed"
+            colour = YELLOW if self.interrupted else GREEN if self.passed and self.success else RED
             if self.success:
                 norm = "n/a" if self.normalised is None else f"{self.normalised:.1f}"
-                out.append((f"score {norm}   (100 = the reference: {self.reference})   {verdict}",
-                            GREEN if self.passed else RED))
+                out.append((f"score {norm}   (100 = the reference: {self.reference})   {verdict}", colour))
             else:
-                out.append((f"score 0: only a finished task scores (FLS), no partial credit   {verdict}", RED))
+                out.append((f"score 0: only a finished task scores (FLS), no partial credit   {verdict}", colour))
             if self.failing_errors:
                 out.append(("fails on: " + ", ".join(e.replace("_", " ") for e in self.failing_errors), RED))
         else:
@@ -261,6 +300,20 @@ def _num(x) -> float | None:
     return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
 
 
+def paused_seconds(interventions, dt: float) -> float:
+    """The seconds any of `interventions` held (their ``frames`` [first, end) together, overlaps
+    once, times the frame time `dt`; an intervention without frames counts its ``duration_s``)."""
+    held: set[int] = set()
+    loose = 0.0
+    for i in interventions:
+        if i.get("frames"):
+            first, end = (int(x) for x in i["frames"])
+            held.update(range(first, end))
+        else:
+            loose += float(i.get("duration_s", 0.0))
+    return len(held) * float(dt) + loose
+
+
 def scorecard(episode: Episode, reference: Reference | None, history: list[dict] | dict | None = None,
               metrics: dict[str, float] | None = None) -> Scorecard:
     """The scorecard of `episode` against `reference` (None: no reference for the task yet).
@@ -287,7 +340,8 @@ def scorecard(episode: Episode, reference: Reference | None, history: list[dict]
         time_s=episode.duration_s, cutoff_s=cutoff_of(episode.task), raw=raw, penalties=pen,
         force_warnings=warning_events(episode, FORCE_RULES), rcm_warnings=warning_events(episode, RCM_RULES),
         safety_stops=int(m.get("safety_stops", 0)), task_lines=task_lines, task_counts=counts,
-        not_own=list(episode.not_own), number=len(earlier) + 1, history=earlier,
+        not_own=list(episode.not_own), interventions=[dict(i) for i in episode.interventions],
+        paused_s=paused_seconds(episode.interventions, 1.0 / episode.fps), number=len(earlier) + 1, history=earlier,
     )
     if reference is not None:
         s = score_episode(episode, reference, m)
@@ -314,5 +368,5 @@ def scorecard(episode: Episode, reference: Reference | None, history: list[dict]
     return card
 
 
-__all__ = ["NO_REFERENCE", "Earlier", "Scorecard", "attempt_history", "clock", "countdown", "previous_attempt",
-           "scorecard", "warning_events"]
+__all__ = ["INTERVENTION_WORDS", "NOT_COUNTED", "NO_REFERENCE", "Earlier", "Scorecard", "attempt_history", "clock",
+           "countdown", "paused_seconds", "previous_attempt", "scorecard", "warning_events"]

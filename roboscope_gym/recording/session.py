@@ -18,8 +18,8 @@ emergency stop and takeover) pause the attempt: while one holds, the attempt's c
 time, the countdown, the episode's limit) stands still and the frames, still recorded (replay needs
 every tick), are left out of the trainee's scorecard. The episode's metadata lists each
 intervention (`EpisodeInfo.interventions`), its scorecard's time leaves them out, and it is not
-scored as a pass or a fail (`InterruptedCard`). The device is read once per frame: a pause is
-counted in whole frames (40 ms at 25 Hz).
+scored as a pass or a fail (its scorecard says so: `Scorecard.interventions`). The device is read
+once per frame: a pause is counted in whole frames (40 ms at 25 Hz).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
-from roboscope_gym.assessment.scorecard import YELLOW, Scorecard, attempt_history, countdown, scorecard
+from roboscope_gym.assessment.scorecard import Scorecard, attempt_history, countdown, scorecard
 from roboscope_gym.assessment.scores import load_reference
 from roboscope_gym.dataset.writer import (
     DemoWriter,
@@ -240,11 +240,9 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             assistance = None if assist is None else {
                 "policy": assist.policy_name, "frames_by_mode": modes,
                 "shared_authority_mean": float(np.mean(authority)) if authority else None}
-            scored = _scorecard(live, reason, reference, cfg.root, k, device=device.name, mode=cfg.mode,
-                                assistance=assistance, hardware_stop=f.info.get("hardware_stop"),
-                                interventions=interventions)
-            card = (InterruptedCard(scored, interventions, pauses.paused_s) if scored is not None and interventions
-                    else scored)
+            card = _scorecard(live, reason, reference, cfg.root, k, device=device.name, mode=cfg.mode,
+                              assistance=assistance, hardware_stop=f.info.get("hardware_stop"),
+                              interventions=interventions)
             info = EpisodeInfo(
                 episode_index=k, seed=seed, trainee=cfg.trainee, device=device.name, task=env.task_name,
                 success=bool(f.info["is_success"]), duration_s=frames * env.dt, frames=frames,
@@ -306,9 +304,6 @@ def _reference(task: str):
 #: what the panel calls the loop's stop for an emergency stop (the data keep it as the watchdog's:
 #: the recording's features are those of every session)
 ESTOP_LABEL = "e-stop"
-#: the words for the interventions (`Pauses`)
-INTERVENTION_WORDS = {"estop": "emergency stop", "takeover": "takeover"}
-NOT_COUNTED = "not counted"
 
 
 def labelled(events: list[SafetyEvent]) -> list[SafetyEvent]:
@@ -370,38 +365,6 @@ class Pauses:
         """The overlay's words for what pauses the attempt now."""
         words = {"estop": "the {by}'s emergency stop is on", "takeover": "the {by} holds the lock"}
         return "PAUSED: " + " and ".join(words.get(kind, kind + " ({by})").format(by=by) for kind, by in active)
-
-
-class InterruptedCard:
-    """The scorecard of an attempt the supervisor interrupted (`Pauses`): the card's figures, its
-    time without the paused frames, and no pass or fail: the verdict reads "not counted", a line
-    says what interrupted it, and its ``assessment`` has ``passed`` None and ``counted`` False
-    (with what the verdict would have been, ``passed_if_counted``). Everything else is the card's."""
-
-    def __init__(self, card: Scorecard, interventions: list[dict], paused_s: float) -> None:
-        self.card, self.interventions, self.paused_s = card, list(interventions), float(paused_s)
-
-    def __getattr__(self, name: str):
-        return getattr(self.card, name)
-
-    def summary(self) -> str:
-        parts = [f"{INTERVENTION_WORDS.get(i['kind'], i['kind'])} by the {i['by']} ({i['duration_s']:.1f} s)"
-                 for i in self.interventions]
-        return (f"interrupted: {', '.join(parts)}. The clock was paused for {self.paused_s:.1f} s; "
-                f"{NOT_COUNTED} as a pass or a fail")
-
-    def lines(self):
-        lines = self.card.lines()
-        out = [lines[0], (self.summary(), YELLOW)]
-        for text, colour in lines[1:]:
-            if text.startswith("score ") and ("PASSED" in text or "not passed" in text):
-                text, colour = text.replace("PASSED", NOT_COUNTED).replace("not passed", NOT_COUNTED), YELLOW
-            out.append((text, colour))
-        return out
-
-    def assessment(self) -> dict:
-        a = self.card.assessment()
-        return {**a, "passed": None, "counted": False, "passed_if_counted": a.get("passed"), "paused_s": self.paused_s}
 
 
 def _scorecard(live: LiveEpisode, reason: str, reference, root: Path, index: int, device: str = "", mode: str = "",

@@ -289,6 +289,43 @@ def test_an_attempt_under_a_supervisors_takeover_is_not_counted():
     assert card.proficiency == F.proficiency_progress([]) and card.work_on() == []
 
 
+def test_an_interrupted_attempts_card_says_so_and_is_not_counted_in_the_streak_nor_the_history():
+    """An e-stop paused the attempt (the recorder's interventions, with their frames): the card itself
+    says it is interrupted and not counted (the window and the remote pages draw its lines), its
+    assessment has no pass, and neither its card's streak nor the next attempt's counts it."""
+    ref = load_reference("target_touch")
+    passed = SC.scorecard(_touch(800, 4, True, "done"), ref)
+    ep = _touch(800, 4, True, "done")  # a finished attempt the expert's time would pass
+    ep.interventions = [{"kind": "estop", "by": "supervisor", "t_s": 8.6, "duration_s": 17.0, "frames": [215, 640]},
+                        {"kind": "takeover", "by": "supervisor", "t_s": 9.0, "duration_s": 2.0, "frames": [225, 275]}]
+    card = SC.scorecard(ep, ref, [_line(0, passed)])
+    assert card.interrupted and not card.counted and card.paused_s == pytest.approx(17.0)  # overlaps once
+    lines = card.lines()
+    assert lines[1] == ("interrupted: emergency stop by the supervisor (17.0 s), takeover by the supervisor (2.0 s). "
+                        "The clock was paused for 17.0 s; not counted as a pass or a fail", SC.YELLOW)
+    score = next((t, c) for t, c in lines if t.startswith("score "))
+    assert score[0].endswith("   not counted") and score[1] == SC.YELLOW
+    assert not any("PASSED" in t or "not passed" in t for t, _ in lines)
+    a = card.assessment()
+    assert a["passed"] is None and a["counted"] is False and a["passed_if_counted"] is True and a["paused_s"] == 17.0
+    assert card.proficiency == F.proficiency_progress([True])  # the pass before; this one not counted
+    after = SC.scorecard(_touch(800, 4, True, "done"), ref, [_line(0, passed), _line(1, card,
+                                                                                     interventions=ep.interventions)])
+    assert after.proficiency == F.proficiency_progress([True, True])  # the interrupted one left out
+    assert after.previous_index == 0  # compared with the last counted attempt
+    hist = next(t for t, _ in after.lines() if t.startswith("earlier: "))
+    second = hist.split("   ")[-1]
+    assert second.startswith("#2 ") and second.endswith(" (not yours)") and "pass" not in second, hist
+    # an unfinished interrupted attempt: its 0 is not a fail either
+    esc = _touch(360, 0, False, "stop")
+    esc.interventions = ep.interventions[:1]
+    text = [t for t, _ in SC.scorecard(esc, ref).lines()]
+    assert "score 0: only a finished task scores (FLS), no partial credit   not counted" in text
+    # not interrupted: no such line, and its assessment has no "counted"
+    assert not passed.interrupted and "counted" not in passed.assessment()
+    assert not any(t.startswith("interrupted") for t, _ in passed.lines())
+
+
 def test_warnings_are_events_per_tool_and_rcm_rules_count_together():
     n, ticks = 20, 5
     force = np.zeros((n * ticks, 2), np.uint8)

@@ -717,14 +717,14 @@ def test_the_panel_names_the_estop_and_starts_afresh_with_each_attempt(tmp_path)
 
 def test_an_interrupted_attempts_card_says_not_counted_instead_of_its_verdict():
     from roboscope_gym.assessment.scorecard import Scorecard
-    from roboscope_gym.recording.session import InterruptedCard
 
-    card = Scorecard(task="peg_transfer", trainee="t", end_reason="next", success=False, time_s=2.6, cutoff_s=300.0,
-                     raw=0.0, penalties={}, force_warnings=0, rcm_warnings=0, safety_stops=0, normalised=0.0,
-                     passed=False, proficiency_time_s=134.0, reference="scripted experts")
+    kw = dict(task="peg_transfer", trainee="t", end_reason="next", success=False, time_s=2.6, cutoff_s=300.0,
+              raw=0.0, penalties={}, force_warnings=0, rcm_warnings=0, safety_stops=0, normalised=0.0,
+              passed=False, proficiency_time_s=134.0, reference="scripted experts")
+    card = Scorecard(**kw)
     assert any("not passed" in t for t, _ in card.lines())
-    flagged = InterruptedCard(card, [{"kind": "estop", "by": "supervisor", "t_s": 8.6, "duration_s": 17.0,
-                                      "frames": [215, 640]}], 17.0)
+    flagged = Scorecard(**kw, interventions=[{"kind": "estop", "by": "supervisor", "t_s": 8.6, "duration_s": 17.0,
+                                              "frames": [215, 640]}], paused_s=17.0)
     texts = [t for t, _ in flagged.lines()]
     assert not any("not passed" in t or "PASSED" in t for t in texts), texts
     assert texts[1] == ("interrupted: emergency stop by the supervisor (17.0 s). The clock was paused for 17.0 s; "

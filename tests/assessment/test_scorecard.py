@@ -113,7 +113,7 @@ def test_scorecard_figures_equal_the_librarys_on_the_saved_episodes(history):
         if card.success:
             assert text[2] == (f"score {card.normalised:.1f}   (100 = the reference: {ref.source})   "
                                f"{'PASSED' if card.passed else 'not passed'}")
-        assert f"time {SC.clock(card.time_s, True)} of 0:10   target 0:02.3" in text
+        assert f"time {SC.clock(card.time_s, True)} of 0:10   target 0:03.4" in text  # 1.25 x 2.76 s
 
 
 def test_change_since_the_last_attempt_counts_only_the_same_trainee(history):
@@ -149,7 +149,7 @@ def test_countdown_in_the_overlay_shows_the_time_left(history):
     ref = load_reference(TASK)
     first = [o for k, o in spy.overlays if k == 0]  # episode 0's frames, in order
     assert len(first) == round(spy.cards[0].time_s * 25)
-    assert first[0]["countdown"] == "0:10 left of 0:10   target 0:02"  # 10 s cut-off, 1.25 x 1.84 s
+    assert first[0]["countdown"] == "0:10 left of 0:10   target 0:03"  # 10 s cut-off, 1.25 x 2.76 s
     for i, o in enumerate(first):  # frame i+1 is drawn at (i + 1) / 25 s
         assert o["countdown"] == SC.countdown((i + 1) / 25, 10.0, ref.proficiency_time_s)
     assert (first[0]["countdown"], SC.WHITE) in overlay_lines(first[0])

@@ -13,12 +13,18 @@ SPEC = TaskSpec(
     events={"press": TaskMetric("presses", "-", "presses held at their depth", lower_is_better=False)},
     # the press depths, drawn per scene (3-8 mm), set the force on the foam: the scripted expert's own
     # runs on 16 seeds beyond its reference's (100-115) peak up to 7.8 N, hold over 5 N up to 2.3 s and
-    # warn of force up to 8 times; a trainee is judged beyond that
+    # warn of force up to 8 times; on 80 more (1000-1079, `roboscope bench tolerance`) up to 7.8 N,
+    # 3.24 s over 5 N with one tool (the reference's 8 runs reach 1.04 s with the right tool, 1.63 s
+    # with the left: 1.5 s of tolerance judged 3 of 20 of the expert's own runs worse) and 11 warnings
+    # (the reference's 90th percentile 4.6): the over-5-N time and the warnings are widened to cover
+    # them with a margin; a trainee is judged beyond that
     tolerances={
         "force_tissue_peak_N": Tolerance(2.0, 0.25, "the press depth, drawn per scene, sets the force: the "
                                          "expert's own presses differ by 2 N"),
-        "force_tissue_over_s": Tolerance(1.5, reason="a deep press holds the foam over 5 N while it is held"),
-        "safety_warnings": Tolerance(4.0, 0.25, "a deep press warns of force by itself"),
+        "force_tissue_over_s": Tolerance(2.5, reason="a deep press holds the foam over 5 N while it is held: the "
+                                         "expert's own deepest presses up to 3.2 s"),
+        "safety_warnings": Tolerance(7.0, 0.25, "a deep press warns of force by itself: the expert's own runs up "
+                                     "to 11 times"),
     },
     versions=(
         ('v0', '2026-12-13',

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -263,9 +264,11 @@ def load_reference(task: str, path: Path | None = None) -> Reference:
     return ref
 
 
-def expert_episodes(task: str, seeds, progress=None, task_kwargs: dict | None = None) -> list[Episode]:
+def expert_episodes(task: str, seeds, progress=None, task_kwargs: dict | None = None,
+                    perturb: Callable[[np.ndarray], np.ndarray] | None = None) -> list[Episode]:
     """Run the task's scripted expert for each seed (state only, no camera) and keep each
-    episode's measurements, as a recording of it would hold them."""
+    episode's measurements, as a recording of it would hold them. `perturb` changes each of the
+    expert's actions before it is stepped (a deliberately poor attempt: `bench.tolerance`)."""
     env = RoboScopeEnv(task, obs_type="state", task_kwargs=task_kwargs)
     expert = make_expert(env.task_name)
     out = []
@@ -275,6 +278,8 @@ def expert_episodes(task: str, seeds, progress=None, task_kwargs: dict | None = 
         live = LiveEpisode(env, trainee="scripted-expert", seed=int(seed), task_kwargs=task_kwargs)
         for _ in range(env.max_episode_steps):
             a = expert(env.view, env.task, None)
+            if perturb is not None:
+                a = np.asarray(perturb(np.asarray(a, np.float32)), np.float32)
             _, _, term, trunc, info = env.step(a)
             live.add(a, info)
             if term or trunc:

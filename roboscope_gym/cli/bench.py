@@ -213,6 +213,28 @@ def hashes_cmd(out: Out = RESULTS) -> None:
     hashes.run_all(out)
 
 
+@app.command("tolerance")
+def tolerance_cmd(
+    out: Out = RESULTS,
+    task: Annotated[list[str] | None, typer.Option(
+        "--task", "-t", help="A task to check (repeat; default: every task with an expert and a reference).")] = None,
+    seeds: Annotated[int, typer.Option(min=1, help="Unseen seeds (from 1000) for the expert at each task.")] = 20,
+    poor_seeds: Annotated[int, typer.Option(min=1, help="Seeds for each poor attempt at each task.")] = 3,
+    noise: Annotated[float, typer.Option(help="The poor attempt's Gaussian noise on each action (of [-1, 1]).")] = 0.5,
+) -> None:
+    """Are the findings' tolerances right? Each task's scripted expert on seeds its reference never
+    saw, judged by the findings (per metric: how many runs were judged worse), and poor attempts
+    (the expert with action noise, a zero policy): what their findings put first."""
+    from roboscope_gym.bench import tolerance
+
+    with user_errors(ValueError):
+        names = [resolve_task_name(t) for t in task or ()]
+        if not noise > 0:
+            raise UserError(f"--noise: the action noise must be > 0 (a share of the action range), got {noise}")
+        out_dir(out)
+        tolerance.run(out, names, n=seeds, poor_n=poor_seeds, noise=noise)
+
+
 @app.command("mjwarp")
 def mjwarp_cmd(
     out: Out = RESULTS,

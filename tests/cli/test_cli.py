@@ -40,7 +40,7 @@ def test_every_command_group_is_there():
     assert list(top) == ["demo", "eval", "record", "serve", "replay", "recover", "report", "bench", "model", "score",
                          "rig"]
     assert ("bench", "hashes") in COMMANDS and ("rig", "payload") in COMMANDS and ("score", "generate") in COMMANDS
-    assert len(COMMANDS) == 30  # 7 top-level commands, bench 11, model 3, score 4, rig 5
+    assert len(COMMANDS) == 31  # 7 top-level commands, bench 12, model 3, score 4, rig 5
 
 
 def test_help_loads_no_heavy_module():

@@ -113,7 +113,7 @@ def test_scorecard_figures_equal_the_librarys_on_the_saved_episodes(history):
         if card.success:
             assert text[2] == (f"score {card.normalised:.1f}   (100 = the reference: {ref.source})   "
                                f"{'PASSED' if card.passed else 'not passed'}")
-        assert f"time {SC.clock(card.time_s, True)} of 0:10   target 0:02.3" in text
+        assert f"time {SC.clock(card.time_s, True)} of 0:10   target 0:03.4" in text  # 1.25 x 2.76 s
 
 
 def test_change_since_the_last_attempt_counts_only_the_same_trainee(history):
@@ -149,7 +149,7 @@ def test_countdown_in_the_overlay_shows_the_time_left(history):
     ref = load_reference(TASK)
     first = [o for k, o in spy.overlays if k == 0]  # episode 0's frames, in order
     assert len(first) == round(spy.cards[0].time_s * 25)
-    assert first[0]["countdown"] == "0:10 left of 0:10   target 0:02"  # 10 s cut-off, 1.25 x 1.84 s
+    assert first[0]["countdown"] == "0:10 left of 0:10   target 0:03"  # 10 s cut-off, 1.25 x 2.76 s
     for i, o in enumerate(first):  # frame i+1 is drawn at (i + 1) / 25 s
         assert o["countdown"] == SC.countdown((i + 1) / 25, 10.0, ref.proficiency_time_s)
     assert (first[0]["countdown"], SC.WHITE) in overlay_lines(first[0])
@@ -287,6 +287,43 @@ def test_an_attempt_under_a_supervisors_takeover_is_not_counted():
     card = SC.scorecard(ep, ref)
     assert ("not counted as yours: the supervisor took over at 12.0 s", SC.YELLOW) in card.lines()
     assert card.proficiency == F.proficiency_progress([]) and card.work_on() == []
+
+
+def test_an_interrupted_attempts_card_says_so_and_is_not_counted_in_the_streak_nor_the_history():
+    """An e-stop paused the attempt (the recorder's interventions, with their frames): the card itself
+    says it is interrupted and not counted (the window and the remote pages draw its lines), its
+    assessment has no pass, and neither its card's streak nor the next attempt's counts it."""
+    ref = load_reference("target_touch")
+    passed = SC.scorecard(_touch(800, 4, True, "done"), ref)
+    ep = _touch(800, 4, True, "done")  # a finished attempt the expert's time would pass
+    ep.interventions = [{"kind": "estop", "by": "supervisor", "t_s": 8.6, "duration_s": 17.0, "frames": [215, 640]},
+                        {"kind": "takeover", "by": "supervisor", "t_s": 9.0, "duration_s": 2.0, "frames": [225, 275]}]
+    card = SC.scorecard(ep, ref, [_line(0, passed)])
+    assert card.interrupted and not card.counted and card.paused_s == pytest.approx(17.0)  # overlaps once
+    lines = card.lines()
+    assert lines[1] == ("interrupted: emergency stop by the supervisor (17.0 s), takeover by the supervisor (2.0 s). "
+                        "The clock was paused for 17.0 s; not counted as a pass or a fail", SC.YELLOW)
+    score = next((t, c) for t, c in lines if t.startswith("score "))
+    assert score[0].endswith("   not counted") and score[1] == SC.YELLOW
+    assert not any("PASSED" in t or "not passed" in t for t, _ in lines)
+    a = card.assessment()
+    assert a["passed"] is None and a["counted"] is False and a["passed_if_counted"] is True and a["paused_s"] == 17.0
+    assert card.proficiency == F.proficiency_progress([True])  # the pass before; this one not counted
+    after = SC.scorecard(_touch(800, 4, True, "done"), ref, [_line(0, passed), _line(1, card,
+                                                                                     interventions=ep.interventions)])
+    assert after.proficiency == F.proficiency_progress([True, True])  # the interrupted one left out
+    assert after.previous_index == 0  # compared with the last counted attempt
+    hist = next(t for t, _ in after.lines() if t.startswith("earlier: "))
+    second = hist.split("   ")[-1]
+    assert second.startswith("#2 ") and second.endswith(" (not yours)") and "pass" not in second, hist
+    # an unfinished interrupted attempt: its 0 is not a fail either
+    esc = _touch(360, 0, False, "stop")
+    esc.interventions = ep.interventions[:1]
+    text = [t for t, _ in SC.scorecard(esc, ref).lines()]
+    assert "score 0: only a finished task scores (FLS), no partial credit   not counted" in text
+    # not interrupted: no such line, and its assessment has no "counted"
+    assert not passed.interrupted and "counted" not in passed.assessment()
+    assert not any(t.startswith("interrupted") for t, _ in passed.lines())
 
 
 def test_warnings_are_events_per_tool_and_rcm_rules_count_together():

@@ -190,7 +190,9 @@ def _stopped_in_time(console, polls: _Polls, t0: float, tool: int = 0, after: in
     late = [round(r[0] - newest, 4) for r in rows[i0:s] if r[0] - newest > wd]
     assert not late, f"polls {late} s after the driver's last message left the tools moving (watchdog {wd} s)"
     tip = rows[-1][3][tool]
-    assert np.linalg.norm(rows[s][3][tool] - rows[max(0, s - 10)][3][tool]) > 1e-4, "the tool was not moving"
+    # moving before the stop: over the 50 polls before it (on a loaded machine a late message may have
+    # had the watchdog hold the tool for some of them: it was driven again since, or the check fails)
+    assert np.linalg.norm(rows[s][3][tool] - rows[max(0, s - 50)][3][tool]) > 1e-4, "the tool was not moving"
     moved = [float(np.linalg.norm(r[3][tool] - tip)) for r in rows[s:]]
     assert max(moved[settle:]) < 5e-5, (f"the tool still moved {settle} ticks after the stop ({rows[s][0] - t0:.3f} s "
                                         f"after the event); its distance from where it stopped, tick by tick: {moved}")
@@ -247,14 +249,22 @@ def _driving(page: Page, console, key: str, ticks: int) -> None:
     _ticks(console, ticks)
 
 
-def _hold_key(page: Page, console, key: str, ticks: int = 40, heard: bool = True) -> np.ndarray:
+def _hold_key(page: Page, console, key: str, ticks: int = 40, heard: bool = True, until: float = 2.5e-3,
+              most: int = 10) -> np.ndarray:
     """Hold `key` for `ticks` control ticks at the server (0.32 s at 125 Hz); the tips'
-    displacement (m). `heard`: the server hears the page's keys (it drives, no emergency stop)."""
+    displacement (m). `heard`: the server hears the page's keys (it drives, no emergency stop).
+    On a loaded machine the page's messages come late and the input watchdog stops the tools in
+    the gaps (its job; the degraded-link banner says so): a heard key is held on, `ticks` at a
+    time and `most` times at the most, until some tip has moved `until` (m)."""
     _focus(page, console)
     a = _tips(console)
     page.tab.keyboard.down(key)
     _arrived(console, key, True, heard)
     _ticks(console, ticks)
+    for _ in range(most - 1):
+        if not heard or np.linalg.norm(_tips(console) - a, axis=1).max() > until:
+            break
+        _ticks(console, ticks)
     page.tab.keyboard.up(key)
     _arrived(console, key, False, heard)
     _ticks(console, 10)

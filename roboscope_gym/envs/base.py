@@ -32,6 +32,7 @@ from gymnasium.utils import EzPickle
 from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, RoboScopeConfig
 from roboscope_gym.display import display_available
 from roboscope_gym.model.cameras import CAMERAS, SceneRenderer, camera_groups, make_renderer, render_cameras, set_groups
+from roboscope_gym.model.markers import Marker, SceneState
 from roboscope_gym.model.twin import Twin
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES, TOOL_DOF, ActionError
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
@@ -412,11 +413,21 @@ class RoboScopeEnv(gym.Env, EzPickle):
             obs["environment_state"] = self.environment_state()
         return obs
 
-    def scene_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """What the cameras see, as a copy: (qpos, mocap_pos, mocap_quat). Everything else a
+    def scene_state(self) -> SceneState:
+        """What the cameras see, as a copy: (qpos, mocap_pos, mocap_quat), with the task's markers
+        of this moment (`task_markers`, an attribute: it unpacks as the 3-tuple). Everything else a
         rendering needs follows from these by kinematics (the model is shared)."""
         d = self.data
-        return d.qpos.copy(), d.mocap_pos.copy(), d.mocap_quat.copy()
+        return SceneState(d.qpos.copy(), d.mocap_pos.copy(), d.mocap_quat.copy(), self.task_markers())
+
+    def task_markers(self) -> tuple[Marker, ...]:
+        """The task's visual-only markers now (`Task.visual_markers`: the active target, its tool,
+        a flash on success), drawn into every camera's image; they never touch the physics."""
+        return tuple(self.task.visual_markers(self.view))
+
+    def task_guidance(self) -> str:
+        """The task's one line for the window now (`Task.guidance`): what is next, with which tool."""
+        return str(self.task.guidance(self.view))
 
     def render_scene(self, state: tuple[np.ndarray, np.ndarray, np.ndarray]) -> dict[str, np.ndarray]:
         """The cameras' images of a `scene_state()`, rendered from a private MjData (the

@@ -22,6 +22,7 @@ import threading
 import mujoco
 import numpy as np
 
+from roboscope_gym.model.markers import add_markers
 from roboscope_gym.model.mjcf import (
     ARM_GROUP,
     INBOX_GROUP,
@@ -172,7 +173,8 @@ class SceneRenderer(mujoco.Renderer):
 def pose_scene(model: mujoco.MjModel, data: mujoco.MjData, state: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
     """Pose `data` as a scene state (qpos, mocap_pos, mocap_quat; `RoboScopeEnv.scene_state()`) for
     rendering: what the cameras see follows from qpos and the mocap bodies by kinematics."""
-    data.qpos[:], data.mocap_pos[:], data.mocap_quat[:] = state
+    qpos, mocap_pos, mocap_quat = state
+    data.qpos[:], data.mocap_pos[:], data.mocap_quat[:] = qpos, mocap_pos, mocap_quat
     mujoco.mj_kinematics(model, data)
     mujoco.mj_camlight(model, data)
 
@@ -189,19 +191,25 @@ def render_cameras(renderer: mujoco.Renderer, model: mujoco.MjModel, data: mujoc
     `renderer` (both owned by the caller's thread). Each camera draws its own geom groups
     (`scene_option`: the box is opaque from the cameras inside it and see-through from the
     overview). A lens camera (``endoscope_fisheye``) renders its wide source pinhole with the
-    renderer's lens renderer and remaps it; that needs a `make_renderer` renderer."""
+    renderer's lens renderer and remaps it; that needs a `make_renderer` renderer.
+
+    A `markers.SceneState` carries the task's markers of that moment (`Task.visual_markers`): each
+    camera draws them over the scene (user geoms of its `mjvScene`, not in the model)."""
     pose_scene(model, data, state)
+    markers = getattr(state, "markers", ())
     images = {}
     for cam in cameras:
         source = LENS_SOURCE.get(cam)
         if source is None:
             renderer.update_scene(data, camera=cam, scene_option=scene_option(cam))
+            add_markers(renderer.scene, markers, model, data)
             images[cam] = renderer.render().copy()
             continue
         if not isinstance(renderer, SceneRenderer):
             raise TypeError(f"camera {cam!r} needs a renderer from make_renderer, got {type(renderer).__name__}")
         lens, wide = renderer.lens(cam)
         wide.update_scene(data, camera=source, scene_option=scene_option(cam))
+        add_markers(wide.scene, markers, model, data)
         lens.set_frustum(wide.scene)
         images[cam] = lens.apply(wide.render())
     return images

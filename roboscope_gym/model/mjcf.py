@@ -349,6 +349,29 @@ def _box_look_xml(cfg: RoboScopeConfig) -> str:
     return '<body name="box_look">' + "".join(g) + "</body>"
 
 
+#: The endoscope's light: a spot light casting shadows, aimed where the endoscope looks. The
+#: instruments' shadows on the floor and the targets are the main depth cue of a box trainer and
+#: of surgery. A light exactly at the lens hides each tool's shadow behind the tool itself (the
+#: shadow lies along the camera's own rays), so it sits `ENDO_LIGHT_OFFSET` (m, box frame) from the
+#: lens: 3 cm to its side, 4 cm further into the box and 8 mm higher, just under the top plate (as
+#: a box trainer's light beside its camera; a named simplification: a real scope's fibres sit a few
+#: mm from its lens, where the shadow shows less). It replaces the in-box light of earlier versions
+#: (its pool on the floor is this light's now); rendering with it costs more than without shadows,
+#: see docs/cameras.md.
+ENDO_LIGHT_OFFSET = (0.03, 0.04, 0.008)
+ENDO_LIGHT_CUTOFF = 70.0  # deg: half-angle of the spot's cone (the whole floor is in it)
+#: px: the shadow map's side (`<quality shadowsize>`); 512 keeps a 5 mm shaft's shadow a few texels wide
+ENDO_LIGHT_SHADOWSIZE = 512
+
+
+def _endoscope_light_xml(eye, target) -> str:
+    pos = np.asarray(eye, float) + np.asarray(ENDO_LIGHT_OFFSET)
+    d = np.asarray(target, float) - pos
+    d /= np.linalg.norm(d)
+    return (f'<light name="endoscope" pos="{_v(pos)}" dir="{_v(d)}" castshadow="true" cutoff="{ENDO_LIGHT_CUTOFF:g}" '
+            'exponent="2" diffuse="0.6 0.6 0.55" specular="0 0 0" attenuation="1 0 0"/>')
+
+
 #: Vertical field of view (deg) of the `endoscope_wide` camera: what a 160 deg diagonal fisheye
 #: needs of a 4:3 pinhole (its corners at 80 deg off axis).
 WIDE_FOVY = 147.3
@@ -412,20 +435,20 @@ def scene_xml(
   <size memory="20M"/>
   <visual>
     <global offwidth="1280" offheight="960"/>
-    <!-- no shadows and no multisampling: CPU rendering (EGL on Mesa) runs about twice as fast.
+    <!-- one shadow (the endoscope's light's, ENDO_LIGHT_SHADOWSIZE) and no multisampling: CPU rendering
+         (EGL on Mesa) runs about twice as fast without multisampling.
          Capsules and cylinders in 16 slices x 8 stacks (MuJoCo's default 28 x 16): Mesa's vertex
          work falls and a 240 x 320 endoscope frame renders in 0.75x the time (PegTransfer, median of
          6 interleaved rounds); the tool shafts are then 16-gons, not visible at these sizes. Box faces
-         keep 4 x 4 quads, which the per-vertex lighting needs for the in-box light's pool. -->
-    <quality shadowsize="0" offsamples="0" numslices="16" numstacks="8"/>
+         keep 4 x 4 quads, which the per-vertex lighting needs for the light's pool. -->
+    <quality shadowsize="{ENDO_LIGHT_SHADOWSIZE}" offsamples="0" numslices="16" numstacks="8"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
   </visual>
   <statistic center="0 0 0.15" extent="0.9"/>
   {_defaults(cfg)}
   <worldbody>
     <light name="top" pos="0 0 1.5" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.4 0.4 0.4"/>
-    <light name="inbox" pos="0 0 {Z - 0.01}" dir="0 0 -1" castshadow="false" diffuse="0.5 0.5 0.45"
-           attenuation="1 0 0"/>
+    {_endoscope_light_xml(endo_eye, endo_target)}
     <geom name="table" class="static" type="plane" size="0.9 0.5 0.01" pos="0 0 -0.005" rgba="0.55 0.5 0.45 1"/>
     <body name="box">
       {_box_xml(cfg, rims)}

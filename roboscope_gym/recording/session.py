@@ -480,6 +480,8 @@ def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: 
         "metrics": f.info["metrics"],
         # the task's own instruction, for the episode's first seconds (the countdown shows it too)
         **({"instruction": env.task_description} if env.runtime.elapsed < INSTRUCTION_S else {}),
+        # what is next, with which tool, and what was just done (`Task.guidance`)
+        **({"guidance": guide()} if (guide := getattr(env, "task_guidance", None)) is not None else {}),
         "safety": panel.lines(env.runtime.elapsed),
         "help": help_lines,
     }
@@ -521,7 +523,8 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
             "episode": f"{episode + 1}/{cfg.episodes}",
             "status": ("ready: press Start (or the Right arrow) to begin" if cfg.wait_for_start
                        else f"starting in {left:.0f} s (Right arrow: start now)"),
-            "speeds": env.runtime.speeds, "help": (env.task_description, *_help(cfg.device))})
+            "speeds": env.runtime.speeds, "help": (env.task_description, *_help(cfg.device)),
+            **({"guidance": guide()} if (guide := getattr(env, "task_guidance", None)) is not None else {})})
         time.sleep(0.04)
     return ""
 

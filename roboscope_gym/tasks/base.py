@@ -22,6 +22,8 @@ import mujoco
 import numpy as np
 
 from roboscope_gym.config import RoboScopeConfig
+from roboscope_gym.model import markers
+from roboscope_gym.model.markers import Marker
 
 
 class TaskView(Protocol):
@@ -153,6 +155,39 @@ class Task(ABC):
     @abstractmethod
     def metrics(self, view: TaskView) -> dict[str, float]:
         """The task's running metrics (SI units in the key names)."""
+
+    def visual_markers(self, view: TaskView) -> list[Marker]:
+        """What the cameras draw over the scene now to guide the trainee (`roboscope_gym.model.markers`):
+        the active target highlighted, in the colour of the tool that must reach it (`markers.TOOL_RGB`),
+        that tool's tip in the same colour, and a brief flash where something was just done. Visual
+        only: the renderer adds them to MuJoCo's scene at render time (no geoms in the model, no
+        contacts). Called once per step, from the step's state; read only. None by default; every
+        task of the package declares its own."""
+        return []
+
+    def guidance(self, view: TaskView) -> str:
+        """The window's line for the trainee now: what is next and with which tool (in the words
+        of `markers.TOOL_NAMES` and `TOOL_COLOUR_NAMES`), and what was just done ("target 2 of 4
+        touched"). Empty by default."""
+        return ""
+
+
+#: how long a success flash is drawn, and how long the window's line says what was just done (s)
+FLASH_S, DONE_MESSAGE_S = 0.8, 2.5
+
+
+def flash(centre, since: float, radius: float = 0.005, grow: float = 0.013) -> list[Marker]:
+    """A success flash `since` seconds after something was done at `centre`: a green ring that
+    grows from `radius` by `grow` and fades over `FLASH_S`; nothing after."""
+    if not 0.0 <= since < FLASH_S:
+        return []
+    f = since / FLASH_S
+    return [markers.ring(centre, radius + grow * f, (*markers.DONE_RGB, 1.0 - 0.6 * f), width=0.0013, emission=1.0)]
+
+
+def tool_words(arm: int) -> str:
+    """"the LEFT tool (blue)": a tool named in the window's words and its markers' colour."""
+    return f"the {markers.TOOL_NAMES[arm]} tool ({markers.TOOL_COLOUR_NAMES[arm]})"
 
 
 def xyz(prefix: str) -> list[str]:

@@ -17,7 +17,8 @@ closed when the last open `OnsiteWindow` closes. Call `show` from the thread tha
 window (pygame's display is not thread-safe).
 
 Drawing is kept cheap for 25 Hz beside a 125 Hz loop: the image goes in through
-`pygame.image.frombuffer` (no copy of a contiguous array) and one `pygame.transform.scale`; the
+`pygame.image.frombuffer` (no copy of a contiguous array) and one `pygame.transform.smoothscale`
+(bilinear: the 320 x 240 image scaled 3x without nearest neighbour's blocks); the
 font is loaded once and rendered text lines are cached.
 """
 
@@ -148,6 +149,8 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
     - "rcm_error_mm": (left, right) RCM error, mm
     - "progress": float in [0, 1] (shown as %) or str; "metrics": mapping name -> value (in words
       and units, `metric_text`); "instruction" (str): the task's one line
+    - "guidance" (str): what is next and with which tool (`Task.guidance`), in the next tool's
+      colour when it names one (`markers.TOOL_NAMES`), green while it says what was just done
     - "safety": sequence of (level, text), e.g. `SafetyPanel.lines`; the first `max_warnings`
       are shown, coloured by level
     - "help": sequence of str (key help), grey
@@ -180,6 +183,9 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
         lines.append((f"progress {100 * p:.0f} %" if isinstance(p, float | int) else f"progress {p}", WHITE))
     if "instruction" in o:
         lines.append((str(o.pop("instruction")), WHITE))
+    if o.get("guidance"):
+        lines.append(_guidance_line(str(o.pop("guidance"))))
+    o.pop("guidance", None)
     metrics = o.pop("metrics", None) or {}
     if metrics:
         lines.append(("   ".join(metric_text(k, v) for k, v in metrics.items()), WHITE))
@@ -191,6 +197,21 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
         lines.append((f"! {text}", LEVEL_COLOR.get(level, YELLOW)))
     lines.extend((h, GREY) for h in help_lines)
     return lines
+
+
+#: the tools' colours in the window (`roboscope_gym.model.markers.TOOL_RGB`, 0-255): the guidance line
+#: names a tool in its markers' colour
+TOOL_COLOR: dict[str, Color] = {"LEFT": (70, 160, 255), "RIGHT": (255, 217, 26)}
+DONE_COLOR: Color = (80, 255, 110)
+
+
+def _guidance_line(text: str) -> tuple[str, Color]:
+    """The task's guidance in green while it says what was just done ("...touched!"), else in the
+    colour of the tool it names."""
+    if "!" in text:
+        return text, DONE_COLOR
+    tool = next((n for n in TOOL_COLOR if f"the {n} tool" in text), None)
+    return text, TOOL_COLOR[tool] if tool else WHITE
 
 
 def fit_rect(src: tuple[int, int], dst: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
@@ -366,7 +387,11 @@ class OnsiteWindow:
         h, w = img.shape[:2]
         src = pg.image.frombuffer(img, (w, h), "RGB" if img.shape[2] == 3 else "RGBA")
         x, y, tw, th = fit_rect((w, h), rect)
-        self.surface.blit(src if (tw, th) == (w, h) else pg.transform.scale(src, (tw, th)), (x, y))
+        if (tw, th) != (w, h):
+            # smooth (bilinear) scaling: nearest-neighbour's 3 x 3 px blocks hid the targets' edges
+            # and the tools' shadows; smoothscale needs a 24- or 32-bit surface (frombuffer's are)
+            src = pg.transform.smoothscale(src, (tw, th))
+        self.surface.blit(src, (x, y))
 
     def _draw_overlay(self, lines: Sequence[tuple[str, Color]], x0: int, y0: int) -> None:
         if not lines:

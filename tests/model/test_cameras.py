@@ -422,3 +422,27 @@ def test_model_render_png_follows_width_and_height(tmp_path, width, height):
         r, c = divmod(k, 3)
         panel = png[r * (height + 28) + 28:(r + 1) * (height + 28), c * width:(c + 1) * width, :3]
         assert panel.std() > 0.03, CAMERAS[k]  # an image in every panel
+
+
+# --- the endoscope's light -------------------------------------------------------------------------
+
+
+def test_the_endoscope_light_casts_the_tools_shadows_on_the_floor():
+    """The endoscope's light casts shadows: with its shadow off, floor pixels near the tools are
+    lighter (the tools' shadows are the depth cue of the view)."""
+    env = gym.make("RoboScope/TargetTouch-v1", obs_type="pixels_agent_pos", cameras=("endoscope",))
+    u = env.unwrapped
+    env.reset(seed=5)
+    m = u.model
+    light = m.light("endoscope").id
+    assert m.light_castshadow[light] and m.vis.quality.shadowsize > 0
+    lit = u.render_scene(u.scene_state())["endoscope"].astype(int)
+    m.light_castshadow[light] = 0
+    try:
+        flat = u.render_scene(u.scene_state())["endoscope"].astype(int)
+    finally:
+        m.light_castshadow[light] = 1
+    floor = (flat[..., 0] > flat[..., 1] + 40) & (flat[..., 0] > flat[..., 2] + 40)  # the red floor
+    darker = (flat.sum(axis=-1) - lit.sum(axis=-1)) > 60
+    assert (floor & darker).sum() > 150, (floor & darker).sum()
+    env.close()

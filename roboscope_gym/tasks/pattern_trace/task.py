@@ -17,6 +17,10 @@ cloth): the tip pressing 0.5 mm into it feels about 0.3 N.
   learner away from the gauze is drawn to it).
 - Success: coverage >= 95 % with at least 90 % of the contact samples in the band. The episode
   ends at success or at the FLS cut-off (300 s).
+- Markers (`visual_markers`, drawn, never touched): each covered sector as a green dot on the
+  circle, the next uncovered sector ahead of the tip in a pulsing ring of the tool's colour (left
+  blue, right yellow), the tool's tip in that colour, a green ring under the tip while it is in the
+  band and in light contact.
 """
 
 from __future__ import annotations
@@ -25,7 +29,9 @@ import math
 
 import numpy as np
 
-from roboscope_gym.tasks.base import Task, TaskView, contact_force, jaw_geoms, soft_pad_xml, xyz
+from roboscope_gym.model import markers
+from roboscope_gym.model.markers import Marker
+from roboscope_gym.tasks.base import Task, TaskView, contact_force, jaw_geoms, soft_pad_xml, tool_words, xyz
 
 RADIUS = 0.025
 BAND = 0.001  # half-width of the band (lines 2 mm apart)
@@ -115,6 +121,43 @@ class PatternTrace(Task):
                     self.covered[sector] = True
                     coverage = 1.0
         return self.reward(radial=radial, coverage=coverage, approach=approach)
+
+    def _sector_point(self, j: int) -> np.ndarray:
+        a = 2 * math.pi * (j + 0.5) / SECTORS
+        return self.centre + np.array([RADIUS * math.cos(a), RADIUS * math.sin(a), 0.0003])
+
+    def _next_sector(self, view: TaskView) -> int | None:
+        """The first uncovered sector from the tip's angle on (counter-clockwise), or None."""
+        if self.covered.all():
+            return None
+        d = view.tool_tip(self.arm)[:2] - self.centre[:2]
+        j0 = int((math.atan2(d[1], d[0]) % (2 * math.pi)) / (2 * math.pi) * SECTORS) % SECTORS
+        return next((j0 + i) % SECTORS for i in range(SECTORS) if not self.covered[(j0 + i) % SECTORS])
+
+    def visual_markers(self, view: TaskView) -> list[Marker]:
+        t, arm = view.time, self.arm
+        done = (*markers.DONE_RGB, 1.0)
+        out = [markers.sphere(self._sector_point(j), 0.0013, done, emission=1.0) for j in np.flatnonzero(self.covered)]
+        j = self._next_sector(view)
+        if j is not None:
+            out.append(markers.ring(self._sector_point(j), 0.004 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm),
+                                    width=0.0008, emission=0.9))
+        out += markers.tool_tip_ring(arm, True, t)
+        if self._in_band and FORCE_MIN <= self._force <= FORCE_MAX:
+            tip = view.tool_tip(arm)
+            out.append(markers.ring([tip[0], tip[1], self.centre[2] + 0.0003], 0.003, done, width=0.0006, emission=1.0))
+        return out
+
+    def guidance(self, view: TaskView) -> str:
+        head = f"trace the circle with {tool_words(self.arm)}: covered {100 * self.coverage:.0f} %"
+        if self.success(view):
+            band = 100 * self.in_band_fraction()
+            return f"circle traced! covered {100 * self.coverage:.0f} %, {band:.0f} % in the band"
+        if self._force < FORCE_MIN:
+            return f"{head}; touch the gauze lightly at the ringed spot"
+        if self._force > FORCE_MAX:
+            return f"{head}; press lighter ({self._force:.1f} N, at most {FORCE_MAX:.1f} N)"
+        return f"{head}; " + ("in the band: go on round" if self._in_band else "back between the lines")
 
     def in_band_fraction(self) -> float:
         return self.in_band_samples / self.contact_samples if self.contact_samples else 0.0

@@ -22,6 +22,11 @@ tool, place it on a peg on the other side; then back.
   the curriculum knobs.
 - Success: every object on a peg of its final side, no drop outside the field of view. FLS cut-off
   300 s; proficiency 48 s for the full task (docs/fls.md).
+- Markers (`visual_markers`, drawn, never touched): the object of the current leg in a pulsing
+  ring of the colour of the tool that must take it next (left blue, right yellow; the lifter until
+  it holds it, then the placer), its target peg in a ring of the placer's colour with an arrow
+  pointing down at it, that tool's tip in its colour; a green flash on a peg where an object was
+  placed.
 """
 
 from __future__ import annotations
@@ -30,7 +35,9 @@ import math
 
 import numpy as np
 
-from roboscope_gym.tasks.base import Task, TaskView, jaw_geoms, xyz
+from roboscope_gym.model import markers
+from roboscope_gym.model.markers import Marker
+from roboscope_gym.tasks.base import DONE_MESSAGE_S, Task, TaskView, flash, jaw_geoms, tool_words, xyz
 
 BOARD_HALF = (0.07, 0.04, 0.003)  # m
 BOARD_CENTRE = (0.0, 0.0)
@@ -143,6 +150,8 @@ class PegTransfer(Task):
         self.drops_outside_view = 0
         self.placed = 0
         self._cam = m.camera("endoscope").id
+        self._taker_leg = (0, 0)  # (leg, the tool that takes its object next): the markers' and words' only
+        self._placed_at: tuple[float, np.ndarray] | None = None  # (time, peg top) of the last placement
 
     # --- object state ------------------------------------------------------------------------------
 
@@ -258,12 +267,18 @@ class PegTransfer(Task):
                 self.leg += 1
                 self.placed += 1
                 place += 1.0
+                self._placed_at = (view.time, np.array([*self.pegs[to], board_top()]))
                 self.emit("place", placer)
             else:
                 p = self.position(view, k)
                 target = np.array([*self.pegs[to], board_top()])
                 transport = -0.01 * float(np.linalg.norm(p - target)) / 0.1
                 taker = placer if touch[k, lifter] else lifter
+                # for the markers: the placer's turn from the lifter's grasp on, until the leg ends
+                if self._taker_leg[0] != self.leg:
+                    self._taker_leg = (self.leg, lifter)
+                if touch[k, lifter] or touch[k, placer]:
+                    self._taker_leg = (self.leg, placer)
                 if not touch[k, placer]:
                     reach = -0.01 * float(np.linalg.norm(view.tool_tip(taker) - p)) / 0.1
                 break
@@ -271,6 +286,43 @@ class PegTransfer(Task):
 
     def done(self, view: TaskView) -> bool:
         return self.leg >= len(self.legs) or self.drops_outside_view > 0
+
+    def _taker(self) -> int | None:
+        """The tool that must take the current leg's object next, or None when every leg is done."""
+        if self.leg >= len(self.legs):
+            return None
+        leg, taker = getattr(self, "_taker_leg", (-1, 0))
+        return taker if leg == self.leg else self.legs[self.leg][3]
+
+    def visual_markers(self, view: TaskView) -> list[Marker]:
+        t = view.time
+        out: list[Marker] = []
+        taker = self._taker()
+        if taker is not None:
+            k, _, to, _, placer = self.legs[self.leg]
+            p = self.position(view, k)
+            out.append(markers.ring(p, 0.011 + 0.002 * markers.pulse(t), markers.tool_rgba(taker), width=0.0009,
+                                    emission=0.9))
+            peg = np.array([*self.pegs[to], board_top() + 0.0003])
+            out.append(markers.ring(peg, 0.008, markers.tool_rgba(placer), width=0.0009, emission=0.9))
+            out.append(markers.pointer(peg + np.array([0.0, 0.0, PEG_HEIGHT]), markers.tool_rgba(placer), height=0.02,
+                                       t=t))
+            out += markers.tool_tip_ring(taker, True, t) + markers.tool_tip_ring(1 - taker, False)
+        if (last := getattr(self, "_placed_at", None)) is not None:
+            out += flash(last[1], t - last[0], radius=0.008)
+        return out
+
+    def guidance(self, view: TaskView) -> str:
+        done = ""
+        if (last := getattr(self, "_placed_at", None)) is not None and view.time - last[0] < DONE_MESSAGE_S:
+            done = f"object placed ({self.placed} of {len(self.legs)})!   "
+        taker = self._taker()
+        if taker is None:
+            return f"{done}all {len(self.legs)} transfers done"
+        _, _, _, lifter, placer = self.legs[self.leg]
+        step = (f"lift the ringed object with {tool_words(lifter)}, hand it to the {markers.TOOL_NAMES[placer]} tool"
+                if taker == lifter else f"take it with {tool_words(placer)} and place it on the marked peg")
+        return f"{done}transfer {self.leg + 1} of {len(self.legs)}: {step}"
 
     def success(self, view: TaskView) -> bool:
         return self.leg >= len(self.legs) and self.drops_outside_view == 0

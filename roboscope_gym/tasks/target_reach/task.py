@@ -10,6 +10,9 @@ degrees of the port's vertical); goal-conditioned (``RoboScope/TargetTouchGoal``
   the default 3 mm is the task's).
 - Success: the tip within `success_radius` of the target; the episode ends there or at the 10 s
   cut-off.
+- Markers (`visual_markers`, drawn, never touched): the target in a pulsing ring of the left tool's
+  colour (blue) with a thin line down to the floor (where it stands above the floor: the depth
+  cue the shadow gives the tool), the left tool's tip in blue; a green flash when it is reached.
 """
 
 from __future__ import annotations
@@ -18,7 +21,9 @@ import math
 
 import numpy as np
 
-from roboscope_gym.tasks.base import Task, TaskView, xyz
+from roboscope_gym.model import markers
+from roboscope_gym.model.markers import Marker
+from roboscope_gym.tasks.base import Task, TaskView, flash, tool_words, xyz
 from roboscope_gym.tasks.target_touch.task import TOUCH_RADIUS, sample_in_cone
 
 
@@ -71,6 +76,24 @@ class TargetReach(Task):
 
     def success(self, view: TaskView) -> bool:
         return float(np.linalg.norm(view.tool_tip(0) - self.goal)) <= self.success_radius
+
+    def visual_markers(self, view: TaskView) -> list[Marker]:
+        t = view.time
+        g = self.goal
+        out = [markers.ring(g, 0.006 + 0.002 * markers.pulse(t), markers.tool_rgba(0), width=0.0010, emission=0.9),
+               markers.line([g[0], g[1], g[2] - self.success_radius], [g[0], g[1], 0.0005], markers.tool_rgba(0, 0.6),
+                            width=0.0004, emission=0.5),
+               markers.ring([g[0], g[1], 0.0005], 0.003, markers.tool_rgba(0, 0.6), width=0.0005, emission=0.5),
+               *markers.tool_tip_ring(0, True, t)]
+        if self.success(view):
+            out += flash(g, 0.0)
+        return out
+
+    def guidance(self, view: TaskView) -> str:
+        if self.success(view):
+            return "target reached!"
+        d = float(np.linalg.norm(view.tool_tip(0) - self.goal))
+        return f"bring {tool_words(0)} tip into the ringed sphere: {1e3 * d:.0f} mm to go"
 
     def metrics(self, view: TaskView) -> dict[str, float]:
         return {"distance_m": float(np.linalg.norm(view.tool_tip(0) - self.goal))}

@@ -14,6 +14,10 @@
   force limit, ``distance`` = -distance / 5 cm per step, ``touch`` = +1 per target touched;
   ``reward_type="sparse"``: ``touch`` only.
 - Success: every target touched and the peak floor force within the limit.
+- Markers (`visual_markers`, drawn, never touched): the active target in a pulsing ring of its
+  tool's colour (left blue, right yellow) with an arrow pointing down at it, the targets after it
+  in thin faint rings of theirs, the tool whose turn it is with its tip in its colour; a green
+  flash where a target was touched.
 """
 
 from __future__ import annotations
@@ -23,7 +27,18 @@ import math
 import numpy as np
 
 from roboscope_gym.config import BoxConfig
-from roboscope_gym.tasks.base import Task, TaskView, contact_force, jaw_geoms, xyz
+from roboscope_gym.model import markers
+from roboscope_gym.model.markers import Marker
+from roboscope_gym.tasks.base import (
+    DONE_MESSAGE_S,
+    Task,
+    TaskView,
+    contact_force,
+    flash,
+    jaw_geoms,
+    tool_words,
+    xyz,
+)
 
 TOUCH_RADIUS = 0.003  # m
 FORCE_LIMIT = 2.0  # N
@@ -100,6 +115,7 @@ class TargetTouch(Task):
         self._mocap = [view.model.body(f"target_{k}").mocapid[0] for k in range(self.n)]
         self._jaws = [jaw_geoms(view.model, a) for a in ("left", "right")]
         self._floor = {view.model.geom("box/floor").id}
+        self._touched: tuple[float, np.ndarray] | None = None  # (time, where) of the last touch
         self._show(view)
 
     def _show(self, view: TaskView) -> None:
@@ -130,12 +146,39 @@ class TargetTouch(Task):
         touched = dist <= TOUCH_RADIUS
         if touched:
             self.emit("touch", arm)
+            self._touched = (view.time, self.targets[self.active].copy())
             self.active += 1
             self._show(view)
         return self.reward(**terms, touch=float(touched))
 
     def done(self, view: TaskView) -> bool:
         return self.active >= self.n
+
+    def visual_markers(self, view: TaskView) -> list[Marker]:
+        t = view.time
+        out: list[Marker] = []
+        for k in range(self.active + 1, self.n):  # the targets after the active one: faint
+            out.append(markers.ring(self.targets[k], 0.0045, markers.tool_rgba(self.arm_of(k), 0.55), width=0.0004,
+                                    emission=0.3))
+        if self.active < self.n:
+            arm = self.arm_of(self.active)
+            p = markers.pulse(t)
+            out.append(markers.ring(self.targets[self.active], 0.008 + 0.002 * p, markers.tool_rgba(arm),
+                                    width=0.0012, emission=0.9))
+            out.append(markers.pointer(self.targets[self.active], markers.tool_rgba(arm), t=t))
+            out += markers.tool_tip_ring(arm, True, t) + markers.tool_tip_ring(1 - arm, False)
+        if (last := getattr(self, "_touched", None)) is not None:
+            out += flash(last[1], t - last[0])
+        return out
+
+    def guidance(self, view: TaskView) -> str:
+        done = ""
+        if (last := getattr(self, "_touched", None)) is not None and view.time - last[0] < DONE_MESSAGE_S:
+            done = f"target {self.active} of {self.n} touched!   "
+        if self.active >= self.n:
+            return f"{done}all {self.n} targets touched"
+        return (f"{done}target {self.active + 1} of {self.n}: touch the ringed target with "
+                f"{tool_words(self.arm_of(self.active))}")
 
     def success(self, view: TaskView) -> bool:
         return self.done(view) and self.peak_force <= FORCE_LIMIT

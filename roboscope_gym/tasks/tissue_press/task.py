@@ -18,14 +18,28 @@ jaws sink into it with a force that grows with depth (about 1 N at 2 mm, 3 N at 
 - Marker (drawn, never touched: no contact, so no physics): a thin blue band round the foam at the
   pending press's target depth, `2 * TOLERANCE` thick (the depths that count), its edges
   `BAND_MARGIN` out of the foam's sides; it moves to the next depth as each press completes and
-  out of sight when all are done.
+  out of sight when all are done. `visual_markers` adds, drawn at render time: the tool's tip in its
+  colour (left blue, right yellow), a pulsing ring of that colour on the foam round the tip, which
+  fills with green as the hold goes on (the hold's progress), and a green flash when a press counts.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from roboscope_gym.tasks.base import Task, TaskView, contact_force, jaw_geoms, soft_pad_xml, xyz
+from roboscope_gym.model import markers
+from roboscope_gym.model.markers import Marker
+from roboscope_gym.tasks.base import (
+    DONE_MESSAGE_S,
+    Task,
+    TaskView,
+    contact_force,
+    flash,
+    jaw_geoms,
+    soft_pad_xml,
+    tool_words,
+    xyz,
+)
 
 FOAM_HALF = (0.03, 0.03, 0.015)  # m
 TOLERANCE = 0.001  # m
@@ -82,6 +96,7 @@ class TissuePress(Task):
         self._foam = {view.model.geom("foam").id}
         self._force = 0.0
         self._band = view.model.body("depth_band").mocapid[0]
+        self._pressed: tuple[float, np.ndarray] | None = None  # (time, where) of the last press that counted
         self._show(view)
 
     def _show(self, view: TaskView) -> None:
@@ -120,6 +135,7 @@ class TissuePress(Task):
                 self.emit("press", self.arm)
                 self.held = 0.0
                 pressed = True
+                self._pressed = (view.time, view.tool_tip(self.arm))
                 self._show(view)
         else:
             self.held = 0.0
@@ -127,6 +143,33 @@ class TissuePress(Task):
 
     def done(self, view: TaskView) -> bool:
         return self.done_presses >= self.n
+
+    def visual_markers(self, view: TaskView) -> list[Marker]:
+        t, arm = view.time, self.arm
+        tip = view.tool_tip(arm)
+        on_top = [tip[0], tip[1], self.surface + 0.0005]
+        out = [*markers.tool_tip_ring(arm, True, t)]
+        if self.done_presses < self.n:
+            out.append(markers.ring(on_top, 0.008 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm), width=0.0009,
+                                    emission=0.9))
+            if self.held > 0:
+                out.append(markers.ring(on_top, 0.003 + 0.004 * min(1.0, self.held / HOLD), (*markers.DONE_RGB, 1.0),
+                                        width=0.0012, emission=1.0))
+        if (last := getattr(self, "_pressed", None)) is not None:
+            p = last[1]
+            out += flash([p[0], p[1], self.surface + 0.0005], t - last[0], radius=0.008)
+        return out
+
+    def guidance(self, view: TaskView) -> str:
+        done = ""
+        if (last := getattr(self, "_pressed", None)) is not None and view.time - last[0] < DONE_MESSAGE_S:
+            done = f"press {self.done_presses} of {self.n} held!   "
+        if self.done_presses >= self.n:
+            return f"{done}all {self.n} presses held"
+        target = self.depths[self.done_presses]
+        return (f"{done}press {self.done_presses + 1} of {self.n} with {tool_words(self.arm)}: "
+                f"{1e3 * max(0.0, self.depth(view)):.1f} mm deep, to {1e3 * target:.1f} +- {1e3 * TOLERANCE:.0f} mm "
+                f"(the blue band), held {self.held:.1f} of {HOLD:.0f} s")
 
     def success(self, view: TaskView) -> bool:
         return self.done(view)

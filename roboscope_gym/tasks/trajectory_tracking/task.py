@@ -18,6 +18,9 @@ cone or pyramid (`roboscope_gym.trajectories`).
   and muted (one mocap body per shape, its straight pieces as thin boxes; the other shape's body
   waits out of sight). The path is opaque: transparent lines cost the 240 x 320 endoscope frame
   about twice as much rendering time.
+  `visual_markers` adds, drawn at render time: a ring of the tool's colour (left blue, right
+  yellow) round the target, the tool's tip in that colour, and a line from the tip to the target,
+  green while the tip is within `SUCCESS_RMSE` of it, the tool's colour beyond.
 """
 
 from __future__ import annotations
@@ -27,7 +30,9 @@ import math
 
 import numpy as np
 
-from roboscope_gym.tasks.base import Task, TaskView, xyz
+from roboscope_gym.model import markers
+from roboscope_gym.model.markers import Marker
+from roboscope_gym.tasks.base import Task, TaskView, tool_words, xyz
 from roboscope_gym.trajectories import PathSpec, trajectory
 
 SUCCESS_RMSE = 0.0015  # m
@@ -151,6 +156,27 @@ class TrajectoryTracking(Task):
         if self.reward_type == "tanh":
             return self.reward(tracking=1.0 - math.tanh(err / 0.005))
         return self.reward(distance=1.0 - err / DISTANCE_SCALE, precision=math.exp(-err / SUCCESS_RMSE))
+
+    def visual_markers(self, view: TaskView) -> list[Marker]:
+        t, arm = view.time, self.arm
+        tip = view.tool_tip(arm)
+        err = float(np.linalg.norm(tip - self.target))
+        near = err <= SUCCESS_RMSE
+        out = [markers.ring(self.target, 0.0055 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm), width=0.0009,
+                            emission=0.9),
+               *markers.tool_tip_ring(arm, True, t)]
+        if err > MARKER_RADIUS:
+            out.append(markers.line(tip, self.target, (*markers.DONE_RGB, 0.9) if near else markers.tool_rgba(arm, 0.6),
+                                    width=0.0003, emission=0.6))
+        return out
+
+    def guidance(self, view: TaskView) -> str:
+        err = float(np.linalg.norm(view.tool_tip(self.arm) - self.target))
+        if self.k >= len(self.targets):
+            return f"path done: tracking RMSE {1e3 * self.rmse():.1f} mm (pass below {1e3 * SUCCESS_RMSE:.1f} mm)"
+        phase = "go to the path's start" if self.k < self.begin else "follow the sphere along the path"
+        return (f"{phase} with {tool_words(self.arm)}: {1e3 * err:.1f} mm off"
+                + ("  (on target)" if err <= SUCCESS_RMSE else ""))
 
     def rmse(self) -> float:
         return float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else float("nan")

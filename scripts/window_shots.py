@@ -1,7 +1,7 @@
 """Pictures of the trainee's on-site window for the docs: each task driven by its scripted expert
 (`roboscope record --device expert --window`, in real time) on a private X display (Xvfb, SDL's
 X11 driver), grabbed from the X server at the episode's start and mid-task, cropped to the window
-and written as small PNGs (`<out>/<task>_start.png`, `<task>_mid.png`; 256 colours, 800 x 600).
+and written as small PNGs (`<out>/<task>_start.png`, `<task>_mid.png`; 800 x 600, under 150 kB).
 
     uv run python scripts/window_shots.py --out docs/images/tasks
     uv run python scripts/window_shots.py --out /tmp/shots --tasks target_touch --mid 6
@@ -25,8 +25,8 @@ import numpy as np
 from PIL import Image, ImageGrab
 
 #: seconds after the first lit frame for the mid-task picture, per task (its expert's pace)
-MID_S = {"target_touch": 6.2, "target_reach": 1.6, "peg_transfer": 9.0, "pattern_trace": 14.0,
-         "trajectory_tracking": 9.0, "tissue_press": 2.6}
+MID_S = {"target_touch": 6.2, "target_reach": 2.5, "peg_transfer": 9.0, "pattern_trace": 22.0,
+         "trajectory_tracking": 9.0, "tissue_press": 6.0}
 WINDOW = (960, 720)
 SIZE = (800, 600)
 
@@ -49,10 +49,15 @@ def _grab(display: str, geo: tuple[int, int, int, int]) -> np.ndarray:
     return np.asarray(ImageGrab.grab(bbox=(x, y, x + w, y + h), xdisplay=display).convert("RGB"))
 
 
-def _save(img: np.ndarray, path: Path) -> None:
+def _save(img: np.ndarray, path: Path, limit_kb: float = 150.0) -> None:
+    """`img` at `SIZE` as a PNG under `limit_kb`: full colour where it fits, else 256 colours
+    (dithered: the floor's light pool stays a gradient)."""
     im = Image.fromarray(img).resize(SIZE, Image.Resampling.LANCZOS)
-    im.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(path, optimize=True)
-    print(f"{path}  {path.stat().st_size / 1024:.0f} kB")
+    im.save(path, optimize=True)
+    if path.stat().st_size > limit_kb * 1024:
+        im.quantize(colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.FLOYDSTEINBERG).save(
+            path, optimize=True)
+    print(f"{path}  {path.stat().st_size / 1024:.0f} kB", flush=True)
 
 
 def shoot(task: str, out: Path, mid_s: float, display: str, work: Path) -> None:

@@ -291,6 +291,23 @@ def _space_line(s: dict) -> str:
     return f"`{s['type']}({s['low']:g}, {s['high']:g}, {s['shape']}, {s['dtype']})`"
 
 
+#: the task README's section of its pictures in the trainee's window (`scripts/window_shots.py`)
+WINDOW_SECTION = "In the trainee's window"
+
+
+def window_pictures(name: str) -> list[str]:
+    """The README's section `WINDOW_SECTION` for the task page: its text, and its pictures (at the
+    README's paths, docs/images/tasks/<name>_start.png and _mid.png) from the page's folder."""
+    from roboscope_gym.tasks import task_spec
+
+    text = (task_spec(name).folder / "README.md").read_text()
+    m = re.search(rf"^## {re.escape(WINDOW_SECTION)}\n(.*?)(?=^## |\Z)", text, flags=re.M | re.S)
+    if m is None:
+        return []
+    body = re.sub(r"\]\((?:\.\./)+docs/images/", "](../images/", m.group(1).strip())
+    return [f"## {WINDOW_SECTION}", "", body, ""]
+
+
 def page(name: str, figures: dict, anim_src: str | None, outcome: dict | None) -> str:
     """The Markdown of task `name`'s page."""
     f = task_facts(name)
@@ -323,6 +340,7 @@ def page(name: str, figures: dict, anim_src: str | None, outcome: dict | None) -
         if not para or para.startswith(("|", "- ")):
             break
         L += [para, ""]
+    L += window_pictures(name)
     if f["module_doc"]:
         L += ['??? note "From the task\'s code (its module docstring)"', ""]
         L += ["    " + ln if ln else "" for ln in f["module_doc"].splitlines()] + [""]

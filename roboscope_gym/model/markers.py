@@ -83,6 +83,18 @@ def ring(centre, radius: float, rgba, width: float = 0.0006, normal=(0.0, 0.0, 1
     return Marker("ring", _v3(centre), float(radius), tuple(rgba), float(width), _v3(normal), None, tool, emission)
 
 
+#: the dark edge of an outlined ring (RGBA): a yellow ring on the yellow foam or the white gauze still shows
+EDGE_RGBA = (0.05, 0.05, 0.08, 1.0)
+
+
+def outlined_ring(centre, radius: float, rgba, width: float = 0.0009, normal=(0.0, 0.0, 1.0),
+                  emission: float = 0.9) -> list[Marker]:
+    """A ring of `rgba` between two thin dark rings, visible on any background."""
+    edge = [ring(centre, radius + s * 1.7 * width, EDGE_RGBA, width=0.5 * width, normal=normal, emission=0.0)
+            for s in (-1, 1)]
+    return [*edge, ring(centre, radius, rgba, width=width, normal=normal, emission=emission)]
+
+
 def sphere(centre, radius: float, rgba, emission: float = 0.6, tool: int | None = None) -> Marker:
     return Marker("sphere", _v3(centre), float(radius), tuple(rgba), tool=tool, emission=emission)
 

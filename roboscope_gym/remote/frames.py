@@ -21,6 +21,7 @@ import numpy as np
 from PIL import Image
 
 from roboscope_gym.model.cameras import make_renderer, pose_scene, scene_option
+from roboscope_gym.model.markers import add_markers
 
 
 def encode_jpeg(image: np.ndarray, quality: int = 80) -> bytes:
@@ -163,6 +164,7 @@ class TwinRenderer:
                     pose_scene(self.model, data, state)
                     for cam, conns in views.items():
                         renderer.update_scene(data, camera=cam.mjv(), scene_option=option)
+                        add_markers(renderer.scene, getattr(state, "markers", ()), self.model, data)  # the task's
                         for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
                             renderer.scene.flags[flag] = 0  # a view to turn, not a picture: half the cost on a CPU
                         self.deliver(conns, encode_jpeg(renderer.render(), self.quality), captured)

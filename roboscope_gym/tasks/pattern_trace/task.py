@@ -137,11 +137,11 @@ class PatternTrace(Task):
     def visual_markers(self, view: TaskView) -> list[Marker]:
         t, arm = view.time, self.arm
         done = (*markers.DONE_RGB, 1.0)
-        out = [markers.sphere(self._sector_point(j), 0.0013, done, emission=1.0) for j in np.flatnonzero(self.covered)]
+        out = [markers.sphere(self._sector_point(j), 0.0018, done, emission=1.0) for j in np.flatnonzero(self.covered)]
         j = self._next_sector(view)
         if j is not None:
-            out.append(markers.ring(self._sector_point(j), 0.004 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm),
-                                    width=0.0008, emission=0.9))
+            out += markers.outlined_ring(self._sector_point(j), 0.004 + 0.0015 * markers.pulse(t),
+                                         markers.tool_rgba(arm), width=0.0008)
         out += markers.tool_tip_ring(arm, True, t)
         if self._in_band and FORCE_MIN <= self._force <= FORCE_MAX:
             tip = view.tool_tip(arm)

@@ -80,7 +80,7 @@ class TargetReach(Task):
     def visual_markers(self, view: TaskView) -> list[Marker]:
         t = view.time
         g = self.goal
-        out = [markers.ring(g, 0.006 + 0.002 * markers.pulse(t), markers.tool_rgba(0), width=0.0010, emission=0.9),
+        out = [*markers.outlined_ring(g, 0.006 + 0.002 * markers.pulse(t), markers.tool_rgba(0), width=0.0010),
                markers.line([g[0], g[1], g[2] - self.success_radius], [g[0], g[1], 0.0005], markers.tool_rgba(0, 0.6),
                             width=0.0004, emission=0.5),
                markers.ring([g[0], g[1], 0.0005], 0.003, markers.tool_rgba(0, 0.6), width=0.0005, emission=0.5),

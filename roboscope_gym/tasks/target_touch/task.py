@@ -163,8 +163,8 @@ class TargetTouch(Task):
         if self.active < self.n:
             arm = self.arm_of(self.active)
             p = markers.pulse(t)
-            out.append(markers.ring(self.targets[self.active], 0.008 + 0.002 * p, markers.tool_rgba(arm),
-                                    width=0.0012, emission=0.9))
+            out += markers.outlined_ring(self.targets[self.active], 0.008 + 0.002 * p, markers.tool_rgba(arm),
+                                         width=0.0012)
             out.append(markers.pointer(self.targets[self.active], markers.tool_rgba(arm), t=t))
             out += markers.tool_tip_ring(arm, True, t) + markers.tool_tip_ring(1 - arm, False)
         if (last := getattr(self, "_touched", None)) is not None:

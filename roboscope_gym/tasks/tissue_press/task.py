@@ -150,8 +150,7 @@ class TissuePress(Task):
         on_top = [tip[0], tip[1], self.surface + 0.0005]
         out = [*markers.tool_tip_ring(arm, True, t)]
         if self.done_presses < self.n:
-            out.append(markers.ring(on_top, 0.008 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm), width=0.0009,
-                                    emission=0.9))
+            out += markers.outlined_ring(on_top, 0.008 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm))
             if self.held > 0:
                 out.append(markers.ring(on_top, 0.003 + 0.004 * min(1.0, self.held / HOLD), (*markers.DONE_RGB, 1.0),
                                         width=0.0012, emission=1.0))

@@ -7,8 +7,9 @@ adds them to MuJoCo's `mjvScene` after `update_scene`, as user geoms (`mujoco.mj
 are not in the model, so they have no contacts, no mass and no ids, and the simulation is the same
 with or without them (`roboscope bench hashes`: only the image streams change).
 
-A marker is a ring (a circle of short capsules, in the plane normal to `normal`), a sphere, a
-line (a capsule from `pos` to `to`) or an arrow (from `pos`, its head at `to`). A marker with
+A marker is a ring (a circle of short thin boxes, in the plane normal to `normal`), a flat disc
+(one thin cylinder, `width` its half-thickness), a sphere, a line (a capsule from `pos` to `to`)
+or an arrow (from `pos`, its head at `to`). A marker with
 `tool` set is drawn at that tool's tip, where the rendered scene has it (its `pos` is then
 ignored): the tool-tip markers follow the arms exactly as the image shows them.
 """
@@ -30,11 +31,12 @@ TOOL_NAMES = ("LEFT", "RIGHT")
 TOOL_COLOUR_NAMES = ("blue", "yellow")
 #: the colour of a success flash and of work done (RGB)
 DONE_RGB = (0.2, 1.0, 0.35)
-KINDS = ("ring", "sphere", "line", "arrow")
+KINDS = ("ring", "sphere", "line", "arrow", "disc")
 #: the tool-tip sites of the twin (`mjcf.arm_body_xml`), by tool
 TIP_SITES = ("left/tool_tip", "right/tool_tip")
-#: capsules per ring
-RING_SEGMENTS = 20
+#: straight pieces per ring. Every geom costs Mesa's CPU rasterizer about 60-90 us a 240 x 320
+#: frame whatever its size (measured here), so the markers use few: a flat disc is one geom
+RING_SEGMENTS = 10
 
 
 @dataclass(frozen=True)
@@ -83,16 +85,23 @@ def ring(centre, radius: float, rgba, width: float = 0.0006, normal=(0.0, 0.0, 1
     return Marker("ring", _v3(centre), float(radius), tuple(rgba), float(width), _v3(normal), None, tool, emission)
 
 
-#: the dark edge of an outlined ring (RGBA): a yellow ring on the yellow foam or the white gauze still shows
+#: the dark edge of an outlined disc (RGBA): a yellow disc on the yellow foam or the white gauze still shows
 EDGE_RGBA = (0.05, 0.05, 0.08, 1.0)
 
 
-def outlined_ring(centre, radius: float, rgba, width: float = 0.0009, normal=(0.0, 0.0, 1.0),
+def disc(centre, radius: float, rgba, thickness: float = 0.0002, normal=(0.0, 0.0, 1.0),
+         emission: float = 0.9) -> Marker:
+    return Marker("disc", _v3(centre), float(radius), tuple(rgba), float(thickness), _v3(normal), None, None,
+                  emission)
+
+
+def outlined_disc(centre, radius: float, rgba, edge: float = 0.0012, normal=(0.0, 0.0, 1.0),
                   emission: float = 0.9) -> list[Marker]:
-    """A ring of `rgba` between two thin dark rings, visible on any background."""
-    edge = [ring(centre, radius + s * 1.7 * width, EDGE_RGBA, width=0.5 * width, normal=normal, emission=0.0)
-            for s in (-1, 1)]
-    return [*edge, ring(centre, radius, rgba, width=width, normal=normal, emission=emission)]
+    """A flat disc of `rgba` on a dark one `edge` wider, visible on any background (two geoms)."""
+    c = np.asarray(centre, float)
+    n = np.asarray(normal, float)
+    return [disc(c, radius + edge, EDGE_RGBA, normal=normal, emission=0.0),
+            disc(c + 0.0003 * n, radius, rgba, normal=normal, emission=emission)]
 
 
 def sphere(centre, radius: float, rgba, emission: float = 0.6, tool: int | None = None) -> Marker:
@@ -117,11 +126,12 @@ def pointer(target, rgba, height: float = 0.03, gap: float = 0.003, t: float | N
 
 
 def tool_tip_ring(tool: int, active: bool, t: float = 0.0) -> list[Marker]:
-    """The tool's colour on its tip: a sphere round the jaws (bigger and pulsing on the tool whose
-    turn it is, small and faint on the other)."""
+    """The tool's colour on its tip: a sphere round the jaws (bigger, brighter and pulsing on the
+    tool whose turn it is, small on the other). Markers are opaque: a translucent geom costs Mesa
+    a pass of its own."""
     if active:
-        return [sphere((0, 0, 0), 0.0030 + 0.0008 * pulse(t), tool_rgba(tool, 0.75), emission=0.8, tool=tool)]
-    return [sphere((0, 0, 0), 0.0022, tool_rgba(tool, 0.45), emission=0.4, tool=tool)]
+        return [sphere((0, 0, 0), 0.0030 + 0.0008 * pulse(t), tool_rgba(tool), emission=0.8, tool=tool)]
+    return [sphere((0, 0, 0), 0.0020, tool_rgba(tool), emission=0.3, tool=tool)]
 
 
 class SceneState(tuple):
@@ -184,7 +194,15 @@ def add_markers(scene: mujoco.MjvScene, markers: Sequence[Marker], model: mujoco
                 continue
             centre = tip
         rgba = np.asarray(m.rgba, np.float32)
-        if m.kind == "sphere":
+        if m.kind == "disc":
+            g = _new_geom(scene)
+            if g is None:
+                break
+            u, w = _frame(m.normal)
+            mat = np.column_stack([u, w, np.cross(u, w)]).ravel()
+            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CYLINDER, np.array([m.size, m.width, 0]), centre, mat, rgba)
+            segments = [g]
+        elif m.kind == "sphere":
             g = _new_geom(scene)
             if g is None:
                 break
@@ -198,8 +216,9 @@ def add_markers(scene: mujoco.MjvScene, markers: Sequence[Marker], model: mujoco
             mujoco.mjv_initGeom(g, kind, np.zeros(3), np.zeros(3), _EYE, rgba)
             mujoco.mjv_connector(g, kind, m.width, centre, np.asarray(m.to, float))
             segments = [g]
-        else:  # ring
+        else:  # ring: thin boxes along the circle (a box costs Mesa next to nothing, a capsule ~30-90 us)
             u, w = _frame(m.normal)
+            n = np.cross(u, w)
             a = np.linspace(0.0, 2 * math.pi, RING_SEGMENTS + 1)
             pts = centre + m.size * (np.outer(np.cos(a), u) + np.outer(np.sin(a), w))
             segments = []
@@ -207,8 +226,12 @@ def add_markers(scene: mujoco.MjvScene, markers: Sequence[Marker], model: mujoco
                 g = _new_geom(scene)
                 if g is None:
                     break
-                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), _EYE, rgba)
-                mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, m.width, p, q)
+                x = q - p
+                half = float(np.linalg.norm(x)) / 2 + 0.5 * m.width  # overlapping at the joints
+                x /= np.linalg.norm(x)
+                mat = np.column_stack([x, np.cross(n, x), n]).ravel()
+                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_BOX, np.array([half, m.width, m.width]), (p + q) / 2,
+                                    mat, rgba)
                 segments.append(g)
         for g in segments:
             g.emission = m.emission

@@ -178,11 +178,13 @@ FLASH_S, DONE_MESSAGE_S = 0.8, 2.5
 
 def flash(centre, since: float, radius: float = 0.005, grow: float = 0.013) -> list[Marker]:
     """A success flash `since` seconds after something was done at `centre`: a green ring that
-    grows from `radius` by `grow` and fades over `FLASH_S`; nothing after."""
+    grows from `radius` by `grow` and thins over `FLASH_S` (opaque: a translucent geom costs Mesa
+    a pass of its own); nothing after."""
     if not 0.0 <= since < FLASH_S:
         return []
     f = since / FLASH_S
-    return [markers.ring(centre, radius + grow * f, (*markers.DONE_RGB, 1.0 - 0.6 * f), width=0.0013, emission=1.0)]
+    return [markers.ring(centre, radius + grow * f, (*markers.DONE_RGB, 1.0), width=0.0013 * (1.0 - 0.6 * f),
+                         emission=1.0)]
 
 
 def tool_words(arm: int) -> str:

@@ -50,7 +50,7 @@ def test_the_active_target_highlight_is_in_the_image_and_moves_with_the_target()
     st = u.scene_state()
     img = u.render_scene(st)["endoscope"]
     plain = u.render_scene(SceneState(*st))["endoscope"]  # the same scene with no markers
-    assert _blue(img).sum() > 40 + _blue(plain).sum()
+    assert _blue(img).sum() > 20 + _blue(plain).sum()
     # target 3 (index 2, the left tool's again): the highlight moves there
     task.active = 2
     task._show(u.view)

@@ -17,9 +17,9 @@ cloth): the tip pressing 0.5 mm into it feels about 0.3 N.
   learner away from the gauze is drawn to it).
 - Success: coverage >= 95 % with at least 90 % of the contact samples in the band. The episode
   ends at success or at the FLS cut-off (300 s).
-- Markers (`visual_markers`, drawn, never touched): each covered sector as a green dot on the
-  circle, the next uncovered sector ahead of the tip in a pulsing ring of the tool's colour (left
-  blue, right yellow), the tool's tip in that colour, a green ring under the tip while it is in the
+- Markers (`visual_markers`, drawn, never touched): the covered sectors as green lines along the
+  circle, the next uncovered sector ahead of the tip on a pulsing disc of the tool's colour (left
+  blue, right yellow), the tool's tip in that colour, a green disc under the tip while it is in the
   band and in light contact.
 """
 
@@ -126,6 +126,26 @@ class PatternTrace(Task):
         a = 2 * math.pi * (j + 0.5) / SECTORS
         return self.centre + np.array([RADIUS * math.cos(a), RADIUS * math.sin(a), 0.0003])
 
+    def _covered_arcs(self, per: int = 6) -> list[Marker]:
+        """The covered sectors as green chords along the circle, one line per run of at most `per`
+        covered sectors in a row (few geoms: each costs the renderer as much as a big one)."""
+        out: list[Marker] = []
+        done = (*markers.DONE_RGB, 1.0)
+        j = 0
+        while j < SECTORS:
+            if not self.covered[j]:
+                j += 1
+                continue
+            k = j
+            while k + 1 < SECTORS and self.covered[k + 1] and k + 1 - j < per:
+                k += 1
+            a0, a1 = 2 * math.pi * j / SECTORS, 2 * math.pi * (k + 1) / SECTORS
+            p0 = self.centre + np.array([RADIUS * math.cos(a0), RADIUS * math.sin(a0), 0.0004])
+            p1 = self.centre + np.array([RADIUS * math.cos(a1), RADIUS * math.sin(a1), 0.0004])
+            out.append(markers.line(p0, p1, done, width=0.0008, emission=1.0))
+            j = k + 1
+        return out
+
     def _next_sector(self, view: TaskView) -> int | None:
         """The first uncovered sector from the tip's angle on (counter-clockwise), or None."""
         if self.covered.all():
@@ -137,15 +157,15 @@ class PatternTrace(Task):
     def visual_markers(self, view: TaskView) -> list[Marker]:
         t, arm = view.time, self.arm
         done = (*markers.DONE_RGB, 1.0)
-        out = [markers.sphere(self._sector_point(j), 0.0018, done, emission=1.0) for j in np.flatnonzero(self.covered)]
+        out = self._covered_arcs()
         j = self._next_sector(view)
         if j is not None:
-            out += markers.outlined_ring(self._sector_point(j), 0.004 + 0.0015 * markers.pulse(t),
-                                         markers.tool_rgba(arm), width=0.0008)
+            out += markers.outlined_disc(self._sector_point(j), 0.003 + 0.001 * markers.pulse(t),
+                                         markers.tool_rgba(arm), edge=0.0008)
         out += markers.tool_tip_ring(arm, True, t)
         if self._in_band and FORCE_MIN <= self._force <= FORCE_MAX:
             tip = view.tool_tip(arm)
-            out.append(markers.ring([tip[0], tip[1], self.centre[2] + 0.0003], 0.003, done, width=0.0006, emission=1.0))
+            out.append(markers.disc([tip[0], tip[1], self.centre[2] + 0.0004], 0.0025, done, emission=1.0))
         return out
 
     def guidance(self, view: TaskView) -> str:
@@ -154,7 +174,7 @@ class PatternTrace(Task):
             band = 100 * self.in_band_fraction()
             return f"circle traced! covered {100 * self.coverage:.0f} %, {band:.0f} % in the band"
         if self._force < FORCE_MIN:
-            return f"{head}; touch the gauze lightly at the ringed spot"
+            return f"{head}; touch the gauze lightly at the marked spot"
         if self._force > FORCE_MAX:
             return f"{head}; press lighter ({self._force:.1f} N, at most {FORCE_MAX:.1f} N)"
         return f"{head}; " + ("in the band: go on round" if self._in_band else "back between the lines")

@@ -24,8 +24,8 @@ tool, place it on a peg on the other side; then back.
   300 s; proficiency 48 s for the full task (docs/fls.md).
 - Markers (`visual_markers`, drawn, never touched): the object of the current leg in a pulsing
   ring of the colour of the tool that must take it next (left blue, right yellow; the lifter until
-  it holds it, then the placer), its target peg in rings of the placer's colour at its foot and
-  round its top, that tool's tip in its colour; a green flash on a peg where an object was
+  it holds it, then the placer), its target peg on a disc of the placer's colour with a cap of
+  that colour on its top, that tool's tip in its colour; a green flash on a peg where an object was
   placed.
 """
 
@@ -301,12 +301,13 @@ class PegTransfer(Task):
         if taker is not None:
             k, _, to, _, placer = self.legs[self.leg]
             p = self.position(view, k)
-            out += markers.outlined_ring(p, 0.011 + 0.002 * markers.pulse(t), markers.tool_rgba(taker))
+            out.append(markers.ring(p, 0.011 + 0.002 * markers.pulse(t), markers.tool_rgba(taker), width=0.0009,
+                                    emission=0.9))
             peg = np.array([*self.pegs[to], board_top() + 0.0003])
-            out += markers.outlined_ring(peg, 0.008, markers.tool_rgba(placer))
-            # and round the peg's top, where the object's hole goes on
-            out += markers.outlined_ring(peg + np.array([0.0, 0.0, PEG_HEIGHT]), 0.0045 + 0.001 * markers.pulse(t),
-                                         markers.tool_rgba(placer), width=0.0007)
+            out += markers.outlined_disc(peg, 0.008, markers.tool_rgba(placer))
+            # and a cap on the peg's top, where the object's hole goes on
+            out.append(markers.disc(peg + np.array([0.0, 0.0, PEG_HEIGHT + 0.0002]), 0.003 + 0.0008 * markers.pulse(t),
+                                    markers.tool_rgba(placer)))
             out += markers.tool_tip_ring(taker, True, t) + markers.tool_tip_ring(1 - taker, False)
         if (last := getattr(self, "_placed_at", None)) is not None:
             out += flash(last[1], t - last[0], radius=0.008)

@@ -11,7 +11,7 @@ degrees of the port's vertical); goal-conditioned (``RoboScope/TargetTouchGoal``
 - Success: the tip within `success_radius` of the target; the episode ends there or at the 10 s
   cut-off.
 - Markers (`visual_markers`, drawn, never touched): the target in a pulsing ring of the left tool's
-  colour (blue) with a thin line down to the floor (where it stands above the floor: the depth
+  colour (blue) with a thin line down to a small disc on the floor (how high it stands above the floor: the depth
   cue the shadow gives the tool), the left tool's tip in blue; a green flash when it is reached.
 """
 
@@ -80,10 +80,10 @@ class TargetReach(Task):
     def visual_markers(self, view: TaskView) -> list[Marker]:
         t = view.time
         g = self.goal
-        out = [*markers.outlined_ring(g, 0.006 + 0.002 * markers.pulse(t), markers.tool_rgba(0), width=0.0010),
-               markers.line([g[0], g[1], g[2] - self.success_radius], [g[0], g[1], 0.0005], markers.tool_rgba(0, 0.6),
+        out = [markers.ring(g, 0.006 + 0.002 * markers.pulse(t), markers.tool_rgba(0), width=0.0010, emission=0.9),
+               markers.line([g[0], g[1], g[2] - self.success_radius], [g[0], g[1], 0.0005], markers.tool_rgba(0),
                             width=0.0004, emission=0.5),
-               markers.ring([g[0], g[1], 0.0005], 0.003, markers.tool_rgba(0, 0.6), width=0.0005, emission=0.5),
+               markers.disc([g[0], g[1], 0.0004], 0.003, markers.tool_rgba(0), emission=0.5),
                *markers.tool_tip_ring(0, True, t)]
         if self.success(view):
             out += flash(g, 0.0)

@@ -14,9 +14,9 @@
   force limit, ``distance`` = -distance / 5 cm per step, ``touch`` = +1 per target touched;
   ``reward_type="sparse"``: ``touch`` only.
 - Success: every target touched and the peak floor force within the limit.
-- Markers (`visual_markers`, drawn, never touched): the active target in a pulsing ring of its
+- Markers (`visual_markers`, drawn, never touched): the active target on a pulsing disc of its
   tool's colour (left blue, right yellow) with an arrow pointing down at it, the targets after it
-  in thin faint rings of theirs, the tool whose turn it is with its tip in its colour; a green
+  on small dim discs of theirs, the tool whose turn it is with its tip in its colour; a green
   flash where a target was touched.
 """
 
@@ -158,13 +158,13 @@ class TargetTouch(Task):
         t = view.time
         out: list[Marker] = []
         for k in range(self.active + 1, self.n):  # the targets after the active one: faint
-            out.append(markers.ring(self.targets[k], 0.0045, markers.tool_rgba(self.arm_of(k), 0.55), width=0.0004,
-                                    emission=0.3))
+            out.append(markers.disc(self.targets[k] - np.array([0.0, 0.0, 0.0002]), 0.0045,
+                                    markers.tool_rgba(self.arm_of(k)), emission=0.2))
         if self.active < self.n:
             arm = self.arm_of(self.active)
             p = markers.pulse(t)
-            out += markers.outlined_ring(self.targets[self.active], 0.008 + 0.002 * p, markers.tool_rgba(arm),
-                                         width=0.0012)
+            out += markers.outlined_disc(self.targets[self.active] - np.array([0.0, 0.0, 0.0006]), 0.008 + 0.002 * p,
+                                         markers.tool_rgba(arm))
             out.append(markers.pointer(self.targets[self.active], markers.tool_rgba(arm), t=t))
             out += markers.tool_tip_ring(arm, True, t) + markers.tool_tip_ring(1 - arm, False)
         if (last := getattr(self, "_touched", None)) is not None:
@@ -177,7 +177,7 @@ class TargetTouch(Task):
             done = f"target {self.active} of {self.n} touched!   "
         if self.active >= self.n:
             return f"{done}all {self.n} targets touched"
-        return (f"{done}target {self.active + 1} of {self.n}: touch the ringed target with "
+        return (f"{done}target {self.active + 1} of {self.n}: touch the marked target with "
                 f"{tool_words(self.arm_of(self.active))}")
 
     def success(self, view: TaskView) -> bool:

@@ -19,7 +19,7 @@ jaws sink into it with a force that grows with depth (about 1 N at 2 mm, 3 N at 
   pending press's target depth, `2 * TOLERANCE` thick (the depths that count), its edges
   `BAND_MARGIN` out of the foam's sides; it moves to the next depth as each press completes and
   out of sight when all are done. `visual_markers` adds, drawn at render time: the tool's tip in its
-  colour (left blue, right yellow), a pulsing ring of that colour on the foam round the tip, which
+  colour (left blue, right yellow), a pulsing disc of that colour on the foam round the tip, which
   fills with green as the hold goes on (the hold's progress), and a green flash when a press counts.
 """
 
@@ -150,10 +150,11 @@ class TissuePress(Task):
         on_top = [tip[0], tip[1], self.surface + 0.0005]
         out = [*markers.tool_tip_ring(arm, True, t)]
         if self.done_presses < self.n:
-            out += markers.outlined_ring(on_top, 0.008 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm))
+            out += markers.outlined_disc(on_top, 0.006 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm))
             if self.held > 0:
-                out.append(markers.ring(on_top, 0.003 + 0.004 * min(1.0, self.held / HOLD), (*markers.DONE_RGB, 1.0),
-                                        width=0.0012, emission=1.0))
+                grown = 0.0015 + 0.0045 * min(1.0, self.held / HOLD)
+                out.append(markers.disc(np.add(on_top, [0.0, 0.0, 0.0006]), grown, (*markers.DONE_RGB, 1.0),
+                                        emission=1.0))
         if (last := getattr(self, "_pressed", None)) is not None:
             p = last[1]
             out += flash([p[0], p[1], self.surface + 0.0005], t - last[0], radius=0.008)

@@ -162,10 +162,11 @@ class TrajectoryTracking(Task):
         tip = view.tool_tip(arm)
         err = float(np.linalg.norm(tip - self.target))
         near = err <= SUCCESS_RMSE
-        out = [*markers.outlined_ring(self.target, 0.0055 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm)),
+        out = [markers.ring(self.target, 0.0055 + 0.0015 * markers.pulse(t), markers.tool_rgba(arm), width=0.0009,
+                            emission=0.9),
                *markers.tool_tip_ring(arm, True, t)]
         if err > MARKER_RADIUS:
-            out.append(markers.line(tip, self.target, (*markers.DONE_RGB, 0.9) if near else markers.tool_rgba(arm, 0.6),
+            out.append(markers.line(tip, self.target, (*markers.DONE_RGB, 1.0) if near else markers.tool_rgba(arm),
                                     width=0.0003, emission=0.6))
         return out
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import threading
 
 import mujoco
@@ -179,6 +180,18 @@ def pose_scene(model: mujoco.MjModel, data: mujoco.MjData, state: tuple[np.ndarr
     mujoco.mj_camlight(model, data)
 
 
+def shadows_on() -> bool:
+    """Whether the renderers draw the endoscope light's shadows: yes unless ``ROBOSCOPE_SHADOWS=0``
+    (a slow machine: the shadow makes a 240 x 320 frame several times dearer on Mesa's CPU
+    rasterizer, docs/twin.md). Read at each render, so a test or a session may set it."""
+    return os.environ.get("ROBOSCOPE_SHADOWS", "1").strip() not in ("0", "false", "no", "off")
+
+
+def _scene_flags(scene: mujoco.MjvScene) -> None:
+    if not shadows_on():
+        scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+
+
 def make_renderer(model: mujoco.MjModel, height: int, width: int) -> SceneRenderer:
     """A renderer for `render_cameras` whose offscreen framebuffer is just its image size
     (`SceneRenderer`: faster on Mesa; it also draws the fisheye)."""
@@ -202,6 +215,7 @@ def render_cameras(renderer: mujoco.Renderer, model: mujoco.MjModel, data: mujoc
         source = LENS_SOURCE.get(cam)
         if source is None:
             renderer.update_scene(data, camera=cam, scene_option=scene_option(cam))
+            _scene_flags(renderer.scene)
             add_markers(renderer.scene, markers, model, data)
             images[cam] = renderer.render().copy()
             continue
@@ -209,6 +223,7 @@ def render_cameras(renderer: mujoco.Renderer, model: mujoco.MjModel, data: mujoc
             raise TypeError(f"camera {cam!r} needs a renderer from make_renderer, got {type(renderer).__name__}")
         lens, wide = renderer.lens(cam)
         wide.update_scene(data, camera=source, scene_option=scene_option(cam))
+        _scene_flags(wide.scene)
         add_markers(wide.scene, markers, model, data)
         lens.set_frustum(wide.scene)
         images[cam] = lens.apply(wide.render())

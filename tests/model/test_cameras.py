@@ -446,3 +446,21 @@ def test_the_endoscope_light_casts_the_tools_shadows_on_the_floor():
     darker = (flat.sum(axis=-1) - lit.sum(axis=-1)) > 60
     assert (floor & darker).sum() > 150, (floor & darker).sum()
     env.close()
+
+
+def test_roboscope_shadows_0_turns_the_shadow_off(monkeypatch):
+    """A slow machine sets ROBOSCOPE_SHADOWS=0: the same image as with the light's shadow off."""
+    env = gym.make("RoboScope/TargetTouch-v1", obs_type="pixels_agent_pos", cameras=("endoscope",))
+    u = env.unwrapped
+    env.reset(seed=5)
+    lit = u.render_scene(u.scene_state())["endoscope"]
+    monkeypatch.setenv("ROBOSCOPE_SHADOWS", "0")
+    off = u.render_scene(u.scene_state())["endoscope"]
+    u.model.light_castshadow[u.model.light("endoscope").id] = 0
+    try:
+        flat = u.render_scene(u.scene_state())["endoscope"]
+    finally:
+        u.model.light_castshadow[u.model.light("endoscope").id] = 1
+    assert not np.array_equal(lit, off)
+    np.testing.assert_array_equal(off, flat)
+    env.close()

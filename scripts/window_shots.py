@@ -25,7 +25,7 @@ import numpy as np
 from PIL import Image, ImageGrab
 
 #: seconds after the first lit frame for the mid-task picture, per task (its expert's pace)
-MID_S = {"target_touch": 6.2, "target_reach": 2.5, "peg_transfer": 9.0, "pattern_trace": 22.0,
+MID_S = {"target_touch": 9.0, "target_reach": 2.5, "peg_transfer": 9.0, "pattern_trace": 22.0,
          "trajectory_tracking": 9.0, "tissue_press": 6.0}
 WINDOW = (960, 720)
 SIZE = (800, 600)

@@ -131,8 +131,9 @@ def test_keyboard_window_on_a_real_x_display(gl, xdisplay, tmp_path):
         Image.fromarray(np.concatenate([first, _grab(xdisplay, geo)], axis=1)).save(shots / f"window_x11_{gl}.png")
         idle_change = int((np.abs(still - scene).max(axis=2) > 30).sum())
         key_change = int((np.abs(moved - still).max(axis=2) > 30).sum())
-        # the tool's motion changes the scene; with no key nothing there moves
-        assert key_change > max(400, 5 * idle_change), (key_change, idle_change)
+        # the tool's motion changes the scene; with no key only the task's markers change (they pulse,
+        # 0.8 s period: `model.markers.pulse`; the active target's disc, its arrow, the tool's tip)
+        assert key_change > max(400, 2 * idle_change), (key_change, idle_change)
         _xdotool(xdisplay, "key", "Escape")
         proc.wait(timeout=120)
     finally:

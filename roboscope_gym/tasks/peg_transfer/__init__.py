@@ -41,6 +41,9 @@ SPEC = TaskSpec(
           ' ms with an 8 ms contact time constant, sleeping bodies, octagonal port rims (13 Dec '
           "2026); a measured safety stop truncates the episode by default (safety_stop='truncate'),"
           ' the tip target keeps clear of walls and floor, commands past 41 degrees of tilt refused'
-          ' (15 Dec 2026)')),
+          ' (15 Dec 2026)'
+          "; the camera images (24 Dec 2026, before the first release: not a new version): the "
+          "endoscope's shadow-casting light and the task's markers (the active target, its tool); "
+          "state, reward and success unchanged")),
     ),
 )

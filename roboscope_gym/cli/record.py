@@ -59,8 +59,8 @@ from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
 from roboscope_gym.recording import warmup
 from roboscope_gym.recording.settings import SessionConfig
-from roboscope_gym.serialize import jsonable
 from roboscope_gym.tasks import task_spec
+from roboscope_gym.teleop.window import metric_text
 
 #: what the window says while the session loads
 LOADING_LINES = ("building the scene (a few seconds)",
@@ -221,8 +221,8 @@ def episode_line(n: int, episodes: int, info) -> str:
     else:
         score = ""
     return (f"episode {n} of {episodes} (dataset episode {info.episode_index}): "
-            f"{'success' if info.success else 'no success'} in {info.duration_s:.1f} s ({info.end_reason}){score}; "
-            f"metrics {json.dumps(jsonable(info.metrics))}")
+            f"{'success' if info.success else 'no success'} in {info.duration_s:.1f} s ({info.end_reason}){score}"
+            + (f"; {', '.join(metric_text(k, v) for k, v in info.metrics.items())}" if info.metrics else ""))
 
 
 def terminal_recovery(console: Console, input_fn=input):

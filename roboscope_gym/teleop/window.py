@@ -27,6 +27,7 @@ from __future__ import annotations
 import os
 import re
 import time
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -346,7 +347,11 @@ class OnsiteWindow:
         global _open_windows
         if self.surface is not None:
             return
-        import pygame  # deferred: pygame (~0.5 s), where the window opens: importing this module stays light
+        with warnings.catch_warnings():
+            # pygame 2.6 imports setuptools' pkg_resources, which warns on every launch that it is deprecated
+            # (a trainee read it above the session's first line); nothing here can act on it
+            warnings.filterwarnings("ignore", message="pkg_resources is deprecated", category=UserWarning)
+            import pygame  # deferred: pygame (~0.5 s), where the window opens: importing this module stays light
 
         self._pg = pygame
         # the window is drawn in software (blits of the rendered images): SDL must not give it a

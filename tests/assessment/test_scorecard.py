@@ -147,7 +147,8 @@ def test_change_since_the_last_attempt_counts_only_the_same_trainee(history):
 def test_countdown_in_the_overlay_shows_the_time_left(history):
     _, spy = history
     ref = load_reference(TASK)
-    first = [o for k, o in spy.overlays if k == 0]  # episode 0's frames, in order
+    # episode 0's frames, in order (not the countdown's, shown while the dataset opens: no clock there)
+    first = [o for k, o in spy.overlays if k == 0 and "countdown" in o]
     assert len(first) == round(spy.cards[0].time_s * 25)
     assert first[0]["countdown"] == "0:10 left of 0:10   target 0:03"  # 10 s cut-off, 1.25 x 2.76 s
     for i, o in enumerate(first):  # frame i+1 is drawn at (i + 1) / 25 s
@@ -378,6 +379,10 @@ def test_the_terminal_line_has_the_score_and_pass_or_fail():
     assert "score 85.8 (raw 7.0 s), [red]not passed[/]" in episode_line(1, 2, failed)
     assert "no expert reference for this task yet" in episode_line(1, 2, none)
     assert "score" not in episode_line(1, 2, EpisodeInfo(**base))
+    # the task's figures in words and units, as the window shows them (it printed {"path_length_m": 4.3e-07})
+    words = episode_line(1, 2, EpisodeInfo(**(base | {"metrics": {"targets_touched": 2.0, "path_length_m": 0.25}})))
+    assert words.endswith("; targets touched 2, path length 0.25 m"), words
+    assert "path_length_m" not in words
 
 
 # --- the card in the window ---------------------------------------------------------------------------

@@ -131,8 +131,9 @@ def test_the_expert_with_window_opens_one(tmp_path, monkeypatch, flag, opens):
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # an off-screen window (the real display: tests/teleop)
     shown = []
     show = win.OnsiteWindow.show
+    # the attempt's frames (those with its clock), not the countdown's while the dataset opens in its thread
     monkeypatch.setattr(win.OnsiteWindow, "show", lambda self, images, overlay=None: (
-        shown.append(sorted(images)), show(self, images, overlay)))
+        "countdown" in (overlay or {}) and shown.append(sorted(images)), show(self, images, overlay)))
     args = ["record", "--task", "trajectory_tracking", "--device", "expert", "--episodes", "1", "--episode-time",
             "0.4", "--fast", "--root", str(tmp_path / "ds"), *([flag] if flag else [])]
     r = CliRunner().invoke(app, args)

@@ -522,7 +522,9 @@ def test_the_safety_panel_shows_only_this_episodes_events(tmp_path):
     window = _Window()
     out = record_session(cfg, device, env=make_env(cfg), window=window)
     assert [e["safety"].get("action", {}).get("clip", 0) > 0 for e in out["episodes"]] == [True, False]
-    first, second = window.shown[:10], window.shown[10:]
+    # the attempts' frames (not the countdown's, shown while the dataset opens in its thread)
+    frames = [o for o in window.shown if "countdown" in o]
+    first, second = frames[:10], frames[10:]
     assert len(second) == 10
     assert any(o["safety"] for o in first)  # the clips are shown in their episode
     assert not any(o["safety"] for o in second), [o["safety"] for o in second if o["safety"]][:1]

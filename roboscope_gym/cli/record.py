@@ -60,7 +60,6 @@ from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
 from roboscope_gym.recording import warmup
 from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.tasks import task_spec
-from roboscope_gym.teleop.window import metric_text
 
 #: what the window says while the session loads
 LOADING_LINES = ("building the scene (a few seconds)",
@@ -212,6 +211,9 @@ def recover_cmd(
 def episode_line(n: int, episodes: int, info) -> str:
     """The terminal's line for a saved episode (an `EpisodeInfo`): outcome, time, score and pass
     or fail (`info.assessment`, the scorecard's figures), and the task's metrics."""
+    # deferred: the window's module pulls in the safety rules (numba, MuJoCo, ~1 s) that `roboscope --help` needs not
+    from roboscope_gym.teleop.window import metric_text
+
     a = info.assessment or {}
     if a.get("normalised") is not None:
         score = (f"; score {a['normalised']:.1f} (raw {a['raw']:.1f} s), "

@@ -26,6 +26,9 @@ pytestmark = [pytest.mark.slow, pytest.mark.display]
 CI = os.environ.get("CI") == "true"
 #: the window's size (`OnsiteWindow`'s default) and the bottom strip of speed sliders
 WINDOW = (960, 720)
+#: pixels of the scene that change within a second while an attempt runs (its markers pulse;
+#: about 1600 were seen); fewer: the still image shown before the attempt
+LIVE_PX = 150
 
 
 def _need(what: str, ok: bool) -> None:
@@ -120,18 +123,27 @@ def test_keyboard_window_on_a_real_x_display(gl, xdisplay, tmp_path):
         # the pointer over the window: with no window manager the keys go to the window under it
         _xdotool(xdisplay, "mousemove", str(geo[0] + geo[2] // 2), str(geo[1] + geo[3] // 2))
         # the scene shows before the attempt starts (on a fresh install the controls compile meanwhile,
-        # `recording.warmup`, and the dataset opens): the trainee holds D until the tool moves
+        # `recording.warmup`, and the dataset opens): the trainee holds D until the tool moves. Before
+        # the attempt the scene is one still image (`_reset_phase` draws the reset's frame); once it
+        # runs, the task's markers pulse. A key held before that and the scene's change when the
+        # attempt starts looked like a tool moved by the key (it failed so beside a busy loop), so
+        # the key is held only once the scene is live.
+        tries = []
         while True:
             before = _scene(_grab(xdisplay, geo))
             time.sleep(1.0)
             still = _scene(_grab(xdisplay, geo))
+            idle_change = int((np.abs(still - before).max(axis=2) > 30).sum())
+            if idle_change < LIVE_PX and time.monotonic() < deadline and proc.poll() is None:
+                tries.append((idle_change, None))
+                continue
             _xdotool(xdisplay, "keydown", "d")  # the left tool to the right (the paper's Table I)
             time.sleep(3.0)
             _xdotool(xdisplay, "keyup", "d")
             time.sleep(0.5)
             moved = _scene(_grab(xdisplay, geo))
-            idle_change = int((np.abs(still - before).max(axis=2) > 30).sum())
             key_change = int((np.abs(moved - still).max(axis=2) > 30).sum())
+            tries.append((idle_change, key_change))
             if key_change > max(400, 2 * idle_change) or time.monotonic() > deadline or proc.poll() is not None:
                 break
         shots = Path(os.environ.get("ROBOSCOPE_ARTEFACTS") or tmp_path)  # kept by CI, to look at
@@ -139,7 +151,7 @@ def test_keyboard_window_on_a_real_x_display(gl, xdisplay, tmp_path):
         Image.fromarray(np.concatenate([first, _grab(xdisplay, geo)], axis=1)).save(shots / f"window_x11_{gl}.png")
         # the tool's motion changes the scene; with no key only the task's markers change (they pulse,
         # 0.8 s period: `model.markers.pulse`; the active target's disc, its arrow, the tool's tip)
-        assert key_change > max(400, 2 * idle_change), (key_change, idle_change)
+        assert key_change > max(400, 2 * idle_change), f"(idle, key) change per try: {tries}\n{tail}"
         _xdotool(xdisplay, "key", "Escape")
         proc.wait(timeout=120)
     finally:

@@ -47,8 +47,10 @@ from roboscope_gym.dataset.writer import (
     safety_arrays,
     safety_summary,
 )
-from roboscope_gym.envs.base import RoboScopeEnv
+from roboscope_gym.envs.base import OBS_KEYS, RoboScopeEnv
 from roboscope_gym.hardware.errors import HardwareError
+from roboscope_gym.model.markers import SceneState
+from roboscope_gym.model.scene import home_qpos
 from roboscope_gym.policies.assist import MODE_CODE, AssistedDevice, draw_ghost
 from roboscope_gym.recording.render_thread import RenderThread
 from roboscope_gym.recording.settings import SessionConfig
@@ -117,6 +119,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
             # meanwhile; the writer is awaited before the attempt's first frame (`_reset_phase`). The
             # destination's checks run here first, so a refused folder is refused at once as before.
             check_destination(Path(cfg.root))
+            _preview(cfg, env, window)  # before the writer's thread and the reset: neither slows it
             pool = ThreadPoolExecutor(1, thread_name_prefix="roboscope-writer")
             opening = pool.submit(DemoWriter, Path(cfg.root), cfg.dataset_repo_id, env, vcodec=cfg.vcodec,
                                   assisted=assist is not None)
@@ -124,6 +127,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
         else:
             writer = DemoWriter(Path(cfg.root), cfg.dataset_repo_id, env, vcodec=cfg.vcodec, resume=cfg.resume,
                                 assisted=assist is not None)
+            if window is not None:
+                _preview(cfg, env, window)
     except BaseException:
         device.close()
         raise
@@ -516,6 +521,23 @@ class _Waits:
         if self.opening is not None and not self.opening.done():
             return f"opening the dataset, {time.perf_counter() - self.t0:.0f} s"
         return ""
+
+
+def _preview(cfg: SessionConfig, env: TeleopEnv, window) -> None:
+    """The scene before the first reset, in the window: the box, its task's objects where the model
+    puts them and the tools at the configuration's home seeds (`home_qpos(exact=False)`). The reset
+    places the tools by the arms' kinematics, whose compiled kernels (numba) take seconds to build
+    on the first run after an install, and LeRobot's import in the writer's thread slows it further
+    (they share the interpreter's lock): this frame needs neither, so the trainee sees the scene
+    within seconds of launch. The simulation only: on the real arms a picture of the tools at home
+    would show a pose they are not in."""
+    if cfg.backend != "sim" or "pixels" not in OBS_KEYS.get(getattr(env, "obs_type", ""), ()):
+        return
+    d = env.data
+    state = SceneState(home_qpos(env.model, env.cfg, exact=False), d.mocap_pos.copy(), d.mocap_quat.copy())
+    _draw(window, env, env.render_scene(state), {
+        "episode": f"1/{cfg.episodes}", "status": "getting ready: placing the tools",
+        "speeds": env.runtime.speeds, "help": (env.task_description, *_help(cfg.device))})
 
 
 def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window, episode: int,

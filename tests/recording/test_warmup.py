@@ -78,6 +78,26 @@ def test_the_scene_shows_while_the_controls_compile_and_the_attempt_waits_for_th
     assert window.shown[0]["help"][0] == env.task_description
 
 
+def test_the_first_frame_shows_the_scene_before_the_first_reset(tmp_path):
+    """The reset places the tools by the arms' kinematics (numba kernels, seconds to compile on a
+    fresh install) while LeRobot imports in the writer's thread: the window's first frame comes
+    before both, with the box drawn (not the dark loading frame), and says it is getting ready."""
+    cfg = SessionConfig(task="peg_transfer", root=tmp_path / "p", episodes=1, device="expert", realtime=False,
+                        episode_time_s=0.1, image_size=SMALL, vcodec="h264")
+    env = make_env(cfg)
+    window, order = _Window(), []
+    window.show = lambda images, overlay: order.append(("frame", images, overlay))
+    reset = env.reset
+    env.reset = lambda **kw: (order.append(("reset", None, None)), reset(**kw))[1]
+    record_session(cfg, expert_device(env), env=env, window=window)
+    env.close()
+    assert order[0][0] == "frame", [o[0] for o in order[:3]]
+    _, images, overlay = order[0]
+    image = next(iter(images.values()))
+    assert image.shape == (*SMALL, 3) and image.mean() > 40 and image.std() > 5  # the box, lit
+    assert overlay["status"].startswith("getting ready") and overlay["help"][0] == env.task_description
+
+
 def test_a_refused_folder_is_refused_before_the_scene_and_a_writer_error_ends_the_session(tmp_path):
     (tmp_path / "exists").mkdir()
     cfg = SessionConfig(task=TASK, root=tmp_path / "exists", episodes=1, device="expert", realtime=False,

@@ -530,8 +530,10 @@ def _preview(cfg: SessionConfig, env: TeleopEnv, window) -> None:
     on the first run after an install, and LeRobot's import in the writer's thread slows it further
     (they share the interpreter's lock): this frame needs neither, so the trainee sees the scene
     within seconds of launch. The simulation only: on the real arms a picture of the tools at home
-    would show a pose they are not in."""
-    if cfg.backend != "sim" or "pixels" not in OBS_KEYS.get(getattr(env, "obs_type", ""), ()):
+    would show a pose they are not in. A window that draws the images it is given only (the
+    on-site window, `draws_given_images`)."""
+    if (cfg.backend != "sim" or "pixels" not in OBS_KEYS.get(getattr(env, "obs_type", ""), ())
+            or not getattr(window, "draws_given_images", False)):
         return
     d = env.data
     state = SceneState(home_qpos(env.model, env.cfg, exact=False), d.mocap_pos.copy(), d.mocap_quat.copy())

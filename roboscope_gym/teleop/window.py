@@ -247,7 +247,9 @@ class QuestionnaireForm:
     items (plain data: id, text, low, high, step and the ends' words), the answers so far (None:
     not answered), the item in focus and the last message. `key(name)` takes one key ("up",
     "down", "left", "right", "enter", "escape" or a digit) and returns "done" (every item
-    answered, Enter on the last), "skipped" (Esc) or None (go on)."""
+    answered, Enter on the last), "skipped" (Esc twice in a row) or None (go on). One Esc only asks:
+    the form opens right after the Esc that ended the session, and a trainee's next Esc, by habit,
+    would have thrown the questionnaire away."""
 
     def __init__(self, form: Mapping) -> None:
         self.title = str(form.get("title", "Questionnaire"))
@@ -258,6 +260,7 @@ class QuestionnaireForm:
         self.answers: list[int | None] = [None] * len(self.items)
         self.focus = 0
         self.message = ""
+        self._escaped = False  # the last key was Esc: another one skips
 
     def _middle(self, item: Mapping) -> int:
         lo, hi, st = int(item["low"]), int(item["high"]), int(item["step"])
@@ -268,7 +271,12 @@ class QuestionnaireForm:
         lo, hi, st = int(item["low"]), int(item["high"]), int(item["step"])
         self.message = ""
         if name == "escape":
-            return "skipped"
+            if self._escaped:
+                return "skipped"
+            self._escaped = True
+            self.message = "Esc again to skip this questionnaire (any other key: go on answering)"
+            return None
+        self._escaped = False
         if name == "up":
             self.focus = max(0, self.focus - 1)
         elif name in ("down", "tab"):
@@ -289,7 +297,7 @@ class QuestionnaireForm:
                 self.message = f"{name} is not on this scale: {lo} to {hi}"
         elif name == "enter":
             if self.answers[self.focus] is None:
-                self.message = f"item {self.focus + 1} is not answered yet (or Esc to skip the questionnaire)"
+                self.message = f"item {self.focus + 1} is not answered yet (or Esc twice to skip the questionnaire)"
                 return None
             missing = [k for k, a in enumerate(self.answers) if a is None]
             if not missing:
@@ -314,6 +322,9 @@ class OnsiteWindow:
 
     #: height of the speed-slider strip at the bottom of the window (px)
     SLIDER_STRIP = 30
+    #: it draws the images it is given: the session's scene before the first reset goes to it
+    #: (`recording.session._preview`; the remote console's window renders the env's state instead)
+    draws_given_images = True
 
     def __init__(self, size: tuple[int, int] = (960, 720), title: str = "RoboScope",
                  font_size: int = 20, max_warnings: int = 4, pump_events: bool = True,
@@ -592,7 +603,7 @@ class OnsiteWindow:
         """Ask the questionnaire `form` (plain data: title, instructions, items, as
         `assessment.questionnaires.Instrument.form` gives it) in the window and wait for the answer:
         Up / Down pick the item, a digit or Left / Right set its answer, Enter goes on (and ends the
-        form once every item is answered), Esc skips the questionnaire. Returns the answers (item id ->
+        form once every item is answered), Esc twice skips the questionnaire. Returns the answers (item id ->
         value) or None when skipped (Esc, or the window closed: then `quit_requested` too). It reads
         the window's events itself (the session's keyboard is closed by then). `idle_timeout_s`: give
         up (TimeoutError) after that long without an event (tests; None waits)."""
@@ -681,7 +692,7 @@ class OnsiteWindow:
                     pg.draw.circle(self.surface, YELLOW, (mx, cy), 7)
         likert = all(int(i["high"]) < 10 and int(i["step"]) == 1 for i in state.items)
         keys = ("1-5 or Left/Right: answer" if likert else "Left/Right: -/+ 5, 0-9: 0-90")
-        text(f"Up/Down: item   {keys}   Enter: next / done   Esc: skip this questionnaire", GREY,
+        text(f"Up/Down: item   {keys}   Enter: next / done   Esc twice: skip this questionnaire", GREY,
              (16, H - footer + 4))
         if state.message:
             text(state.message, RED, (16, H - footer + 6 + size))

@@ -53,7 +53,15 @@ def test_the_window_form_needs_every_item_and_esc_skips(pygame_dummy):
         _keys(pg, "down", "2", "2", "2", "2", "2", "2", "2", "2", "2", "return", "4", "return")
         answers = w.ask_questionnaire(SUS.form(), idle_timeout_s=5)
         assert answers == {"1": 4, **{str(k): 2 for k in range(2, 11)}}
+        # one Esc only asks (the form opens right after the Esc that ended the session): answering goes on
         _keys(pg, "3", "escape")
+        with pytest.raises(TimeoutError):
+            w.ask_questionnaire(SUS.form(), idle_timeout_s=0.3)
+        assert any("Esc again to skip" in t for t in w.form_lines), w.form_lines
+        _keys(pg, "escape", "down", "escape")  # not in a row: still not skipped
+        with pytest.raises(TimeoutError):
+            w.ask_questionnaire(SUS.form(), idle_timeout_s=0.3)
+        _keys(pg, "3", "escape", "escape")
         assert w.ask_questionnaire(SUS.form(), idle_timeout_s=5) is None
         pg.event.post(pg.event.Event(pg.QUIT))
         assert w.ask_questionnaire(TLX.form(), idle_timeout_s=5) is None and w.quit_requested
@@ -129,7 +137,7 @@ def test_record_asks_at_the_end_and_lerobot_still_loads_the_dataset(tmp_path, mo
 
     def answering(self, form, idle_timeout_s=None):
         opened.append(form["id"])
-        _keys(pg, *(["3"] * 10 + ["return"] if form["id"] == "sus" else ["escape"]))
+        _keys(pg, *(["3"] * 10 + ["return"] if form["id"] == "sus" else ["escape", "escape"]))
         return ask(self, form, idle_timeout_s=5)
 
     monkeypatch.setattr(win.OnsiteWindow, "ask_questionnaire", answering)

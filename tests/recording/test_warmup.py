@@ -87,6 +87,7 @@ def test_the_first_frame_shows_the_scene_before_the_first_reset(tmp_path):
     env = make_env(cfg)
     window, order = _Window(), []
     window.show = lambda images, overlay: order.append(("frame", images, overlay))
+    window.draws_given_images = True  # as the on-site window (`OnsiteWindow`)
     reset = env.reset
     env.reset = lambda **kw: (order.append(("reset", None, None)), reset(**kw))[1]
     record_session(cfg, expert_device(env), env=env, window=window)

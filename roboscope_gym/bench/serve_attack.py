@@ -37,6 +37,7 @@ from rich.console import Console
 from rich.table import Table
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
+from websockets.typing import Origin
 
 from roboscope_gym.bench.provenance import stamp
 
@@ -151,7 +152,7 @@ def _hello(rc, role: str = "instructor") -> bool:
     try:
         with connect(_ws_url(rc, role), origin=rc.base_url, open_timeout=10) as c:
             return json.loads(c.recv(timeout=10))["type"] == "hello"
-    except (OSError, ConnectionClosed, TimeoutError, Exception):  # any failure to get the hello counts as one
+    except (OSError, ConnectionClosed, TimeoutError, ValueError, KeyError):  # no hello: counted as such
         return False
 
 
@@ -185,10 +186,10 @@ def run_slow(rc, n: int = 70, seconds: float = 30.0, trickle_s: float = 2.0) -> 
 # --- the operator's flood ----------------------------------------------------------------------------
 
 
-def flood_main(url: str, origin: str, seconds: float) -> None:
-    """The flooder (run in its own process): the operator's websocket sending ``hb`` as fast as it
-    can for `seconds`; prints what it sent as JSON."""
-    with connect(url, origin=origin, open_timeout=30, max_size=2**24) as ws:
+def _flood_once(url: str, origin: str, until: list[float], seconds: float) -> tuple[int, dict]:
+    """One connection of the flooder: messages sent until ``until[0]`` (set at the word go, a line on
+    stdin, on the first connection) or until the server closed it."""
+    with connect(url, origin=Origin(origin), open_timeout=30, max_size=2**24) as ws:
         stop = threading.Event()
 
         def drain() -> None:  # read what the server sends, so that its writes never block on us
@@ -201,21 +202,42 @@ def flood_main(url: str, origin: str, seconds: float) -> None:
                     return
 
         threading.Thread(target=drain, daemon=True).start()
-        print("ready", flush=True)
-        sys.stdin.readline()  # go
-        sent = 0
+        if until[0] == float("inf"):
+            print("ready", flush=True)
+            sys.stdin.readline()
+            until[0] = time.perf_counter() + seconds
+        t0, sent = time.perf_counter(), 0
         msg = '{"type":"hb","t":1}'
-        t0 = time.perf_counter()
+        closed: dict[str, Any] = {}
         try:
-            while time.perf_counter() - t0 < seconds:
+            while time.perf_counter() < until[0]:
                 for _ in range(100):
                     ws.send(msg)
                 sent += 100
-        except ConnectionClosed:
-            pass
-        wall = time.perf_counter() - t0
+        except ConnectionClosed as e:  # the server closed the flooder's socket
+            closed = {"after_s": time.perf_counter() - t0, "code": e.rcvd.code if e.rcvd else None,
+                      "reason": e.rcvd.reason if e.rcvd else ""}
         stop.set()
-    print(json.dumps({"sent": sent, "seconds": wall}), flush=True)
+    return sent, closed
+
+
+def flood_main(url: str, origin: str, seconds: float) -> None:
+    """The flooder (run in its own process): the operator's websocket sending ``hb`` as fast as it
+    can for `seconds` from the word go (a line on stdin), connecting again whenever the server
+    closes it; prints what it sent and each close as JSON."""
+    until = [float("inf")]
+    sent, closes = 0, []
+    while True:
+        try:
+            n, closed = _flood_once(url, origin, until, seconds)
+        except (OSError, ConnectionClosed):  # refused meanwhile (the operator's slot not free yet): again
+            time.sleep(0.05)
+            continue
+        sent += n
+        if not closed or time.perf_counter() >= until[0]:
+            break
+        closes.append(closed)
+    print(json.dumps({"sent": sent, "seconds": seconds, "closes": closes}), flush=True)
 
 
 class Supervisor:
@@ -299,8 +321,8 @@ def run_flood(rc, seconds: float = 15.0, quiet_s: float = 5.0) -> dict:
     sup = Supervisor(rc)
     try:
         quiet = _phase(sup, quiet_s)
-        code = "import sys; from roboscope_gym.bench.serve_attack import flood_main; " \
-               "flood_main(sys.argv[1], sys.argv[2], float(sys.argv[3]))"
+        code = ("import sys; from roboscope_gym.bench.serve_attack import flood_main; "
+                "flood_main(sys.argv[1], sys.argv[2], float(sys.argv[3]))")
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         p = subprocess.Popen([sys.executable, "-c", code, _ws_url(rc, "operator"), rc.base_url, str(seconds)],
                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
@@ -323,6 +345,7 @@ def run_flood(rc, seconds: float = 15.0, quiet_s: float = 5.0) -> dict:
         sup.close()
     return {"seconds": seconds, "quiet": quiet, "flood": flood, "flooder_sent": sent["sent"],
             "flooder_rate_per_s": sent["sent"] / max(sent["seconds"], 1e-9),
+            "flooder_closed": sent["closes"],
             "server_dropped": rc.hub.dropped_total - dropped0}
 
 
@@ -375,5 +398,8 @@ def run_all(out: Path, task: str = "peg_transfer", attacks=ATTACKS, slow: int = 
                       f"{q['estop_shown_ms']['median']:.1f} / {q['estop_shown_ms']['max']:.1f}",
                       f"{q['estop_presses']} ({q['estop_never_shown']})")
         console.print(t)
+        codes = sorted({f"{c['code']} {c['reason']}".strip() for c in f["flooder_closed"]})
+        console.print(f"the server closed the flooder's socket {len(f['flooder_closed'])} time(s)"
+                      + (f" ({'; '.join(codes)}); it connected again each time" if codes else ""))
     console.print(f"wrote {out}/serve_attack.json")
     return res

@@ -2,9 +2,11 @@
 state endpoint and the websocket.
 
 Every request and every websocket carries a role's token (``?token=``, or ``Authorization: Bearer``);
-without a valid one the answer is 403 and nothing else. The websocket also checks its Origin (the
-page's own, or one given with ``--allow-origin``: a reverse proxy's public address). Responses
-forbid framing, sniffing, caching and referrers (the token is in the URL).
+without a valid one the answer is 403 and nothing else, and the connection is closed. The websocket
+also checks its Origin (the page's own, or one given with ``--allow-origin``: a reverse proxy's
+public address). Responses
+forbid framing, sniffing, caching and referrers (the token is in the URL). What a slow or flooding
+client meets before it gets here is in `guard.py`.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ log = logging.getLogger("roboscope.remote")
 
 FORBIDDEN = ("403 Forbidden: this console needs its session token. Open the URL that `roboscope serve` printed "
              "(it ends in ?token=...); a token from an earlier run of the server is no longer valid.")
+#: roles whose messages take the server's direct lane (`guard.FairWebSocketsProtocol`)
+DIRECT_ROLES = ("supervisor",)
 #: the page's files, served from the package
 STATIC = {"console.js": "text/javascript", "console.css": "text/css"}
 
@@ -51,7 +55,9 @@ def create_app(hub: Hub) -> FastAPI:
         if role is None:
             log.warning("HTTP %s %s refused: no valid token (from %s)", request.method, request.url.path,
                         request.client.host if request.client else "?")
-            response: Response = PlainTextResponse(FORBIDDEN, status_code=403)
+            # and the connection closed: without a token a client holds one only while it sends its
+            # headers, which the server bounds (guard.py), never past its answer
+            response: Response = PlainTextResponse(FORBIDDEN, status_code=403, headers={"Connection": "close"})
         else:
             request.state.role = role
             response = await call_next(request)
@@ -118,6 +124,12 @@ def create_app(hub: Hub) -> FastAPI:
             await ws.close(code=4409, reason="refused")
             return
         page = hub.join(role, ws.send_text, ws.send_bytes)
+        direct = ws.scope.get("extensions", {}).get("roboscope.direct")
+        if role in DIRECT_ROLES and direct is not None:
+            # the supervisor's messages (its e-stop) go to the hub as soon as they are read, never
+            # queued behind another page's (guard.FairWebSocketsProtocol); the loop below then only
+            # sees the socket close
+            direct["set"](lambda raw: hub.receive(page, raw))
         sender = asyncio.create_task(_pump(hub, page))
         try:
             while True:

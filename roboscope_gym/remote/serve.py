@@ -95,14 +95,10 @@ class RemoteConsole:
         return create_app(self.hub)
 
     def _server_config(self):
-        import uvicorn  # deferred: uvicorn (~70 ms), only once the console serves
+        # deferred: uvicorn and its protocols (~70 ms), only once the console serves
+        from roboscope_gym.remote.guard import uvicorn_config
 
-        return uvicorn.Config(
-            self._app(), ws="websockets-sansio", ws_max_size=4 * P.MAX_MESSAGE_BYTES, ws_ping_interval=5.0,
-            ws_ping_timeout=5.0, ws_per_message_deflate=False, log_level="warning", server_header=False,
-            date_header=False,
-            limit_concurrency=64, timeout_graceful_shutdown=2, proxy_headers=True, forwarded_allow_ips="127.0.0.1",
-            lifespan="on")
+        return uvicorn_config(self._app())
 
     def _on_startup(self) -> None:
         hub = self.hub

@@ -29,6 +29,8 @@ import sys
 import tempfile
 import threading
 import time
+import urllib.error
+import urllib.request
 from pathlib import Path
 from typing import Any
 
@@ -133,9 +135,6 @@ class SlowClients:
 
 def _page(rc) -> tuple[int, float]:
     """A token holder asks for the page: (HTTP status, seconds); status 0 when no answer came."""
-    import urllib.error
-    import urllib.request
-
     t0 = time.perf_counter()
     try:
         with urllib.request.urlopen(rc.urls["observer"], timeout=10) as r:
@@ -329,7 +328,7 @@ def run_flood(rc, seconds: float = 15.0, quiet_s: float = 5.0) -> dict:
         assert p.stdin is not None and p.stdout is not None
         try:
             if p.stdout.readline().strip() != "ready":
-                raise RuntimeError("the flooding client did not connect")
+                raise TimeoutError("the flooding client did not connect to the console (its error is above)")
             dropped0 = rc.hub.dropped_total
             p.stdin.write("go\n")
             p.stdin.flush()

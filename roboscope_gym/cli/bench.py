@@ -115,14 +115,22 @@ def serve_cmd(
     twin_fps: TwinFps = ServeConfig.twin_fps,
     repeat: Annotated[int, typer.Option(min=1, help="Runs per client; more than 1 also writes the medians of the "
                                         "input watchdog's trips (serve_watchdog.json).")] = 1,
+    attack: Annotated[list[str] | None, typer.Option(
+        "--attack", help="Instead of the latency: the console against a hostile client, 'slow' (70 slow partial "
+        "requests without a token, held 2 x --seconds: the page's answers and how long each is held) and/or "
+        "'flood' (the operator's websocket sending as fast as it can for --seconds while the supervisor pings and "
+        "presses the e-stop); writes serve_attack.json.")] = None,
 ) -> None:
     """The remote console's latency over loopback: key-down to the simulated tool's motion, the input
     round trip, frame capture to display and the endoscope's frame rate, median and p99; and how often
-    the 100 ms input watchdog tripped meanwhile."""
-    from roboscope_gym.bench import serve
+    the 100 ms input watchdog tripped meanwhile. With --attack: what a slow or flooding client costs it."""
+    from roboscope_gym.bench import serve, serve_attack
 
     with user_errors(ValueError, TimeoutError):
         out_dir(out)
+        if attack:
+            serve_attack.run_all(out, task=task, attacks=tuple(attack), seconds=seconds)
+            return
         serve.run_all(out, task=task, seconds=seconds, clients=tuple(client or ("browser", "python")),
                       twin_fps=twin_fps, repeat=repeat)
 

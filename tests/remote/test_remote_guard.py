@@ -247,3 +247,14 @@ def test_the_supervisors_estop_is_not_queued_behind_an_operators_flood(server):
     # the flooder's messages reached the hub at no more than the websocket's rate and burst (plus
     # what was taken in after `window` was measured)
     assert flooded <= bound, (flooded, window)
+
+
+def test_bench_serve_attack_refuses_an_unknown_attack_before_starting_anything(tmp_path):
+    from typer.testing import CliRunner
+
+    from roboscope_gym.cli import app
+
+    r = CliRunner().invoke(app, ["bench", "serve", "--attack", "slow", "--attack", "nope", "--out", str(tmp_path)])
+    assert r.exit_code == 2, r.output
+    assert "--attack 'nope': one of slow, flood" in r.output
+    assert not (tmp_path / "serve_attack.json").exists()

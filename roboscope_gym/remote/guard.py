@@ -165,7 +165,8 @@ class GuardedH11Protocol(H11Protocol):
         if why == "timed out" and self._begun:  # it began a request: say why it ends, then linger
             self._lingering = True
             self.transport.write(REQUEST_TIMEOUT)
-            self.transport.write_eof()
+            if self.transport.can_write_eof():
+                self.transport.write_eof()
             self.loop.call_later(LINGER_S, self.transport.close)
         else:  # an idle kept-alive one, or one closed to make room: closed at once
             self.transport.close()

@@ -23,20 +23,45 @@ copy (`DataProcessorPipeline.from_config`, which never sees the file):
   ``lerobot.policies``), not one whose model loads code (`CODE_LOADING_POLICY_TYPES`);
 - the weights must be ``model.safetensors`` (LeRobot's format, which holds tensors only); a
   pickle (``.bin``, ``.pt``, ...), which can run code when it is loaded, is refused.
+
+Nor does a folder get to break the loader (every refusal is a `CheckpointError`, one line):
+
+- each JSON file is read only if it is a regular file of at most `CONFIG_LIMIT` /
+  `PROCESSOR_LIMIT` bytes (checked before reading); deep nesting and bad UTF-8 are refused;
+- ``config.json`` must be an object whose fields are the policy type's own, each scalar of its
+  field's type, every whole number at most `MAX_INT`, every feature ``{"type", "shape"}`` with a
+  known type and a shape of whole numbers (an image ``observation.images.*``: 3 x H x W); then
+  LeRobot's own parser (draccus) and the config's checks read it, and what they refuse is named;
+- ``pretrained_backbone_weights`` is set to None before the model is built: torchvision would
+  download ImageNet weights, which ``model.safetensors`` replaces anyway;
+- the model is first built on PyTorch's "meta" device (no memory, no weights) and its tensors'
+  names and shapes compared with ``model.safetensors``'s header: a missing, unexpected or
+  differently shaped tensor is refused with its name (LeRobot's own loader warns and runs the
+  policy with random weights instead); the weights are then loaded with strict key checking;
+- a processor step's ``state_file`` must be a name of at most `MAX_NAME` characters, a
+  safetensors file whose tensors are the ones the step's own state has (same names and shapes).
+
+Simplification: the whole-number bound keeps a crafted size from allocating without end, but a
+config can still combine sizes under it into a model of several GB, which is built (on the meta
+device first, so the weights' check refuses it unless ``model.safetensors`` holds that much).
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import importlib
 import importlib.util
-import json
+import io
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from safetensors import safe_open
+
+from roboscope_gym.serialize import read_json
 
 #: the processor step classes allowed are LeRobot's own, defined in these packages
 ALLOWED_MODULES = ("lerobot.processor.", "lerobot.policies.")
@@ -52,6 +77,13 @@ PROCESSOR_FILES = ("policy_preprocessor.json", "policy_postprocessor.json")
 WEIGHTS = "model.safetensors"
 #: weight files in pickle formats (torch.save, pickle): loading one can run code
 PICKLE_SUFFIXES = (".bin", ".pt", ".pth", ".ckpt", ".pkl", ".pickle")
+#: the most bytes of config.json and of each processor JSON (a real one has a few kB)
+CONFIG_LIMIT = 1 << 20
+PROCESSOR_LIMIT = 4 << 20
+#: the largest whole number a config.json field may hold (sizes of layers, chunks, steps)
+MAX_INT = 1 << 20
+#: the longest state file name (the file systems' 255 bytes)
+MAX_NAME = 255
 
 
 class CheckpointError(ValueError):
@@ -112,19 +144,19 @@ def _policy_config_class(policy_type: str):
     return PreTrainedConfig.get_known_choices()[policy_type]
 
 
-def _read_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CheckpointError(f"cannot read {path}: {e}") from None
+def _read_json(path: Path, limit: int = CONFIG_LIMIT) -> Any:
+    return read_json(path, limit, CheckpointError)
 
 
 def check_policy_config(path: Path) -> str:
     """config.json's policy type, checked to be one of `lerobot_policy_types`."""
     cfg = _read_json(path / "config.json")
-    kind = cfg.get("type") if isinstance(cfg, dict) else None
+    if not isinstance(cfg, dict):
+        raise CheckpointError(f"{path / 'config.json'} is a JSON {type(cfg).__name__}, not an object: give the "
+                              "config.json lerobot-train wrote")
+    kind = cfg.get("type")
     types = lerobot_policy_types()
-    if kind in CODE_LOADING_POLICY_TYPES:
+    if isinstance(kind, str) and kind in CODE_LOADING_POLICY_TYPES:
         raise CheckpointError(f"{path / 'config.json'}: policy type {kind!r} is refused: its LeRobot model loads a "
                               "Hugging Face model or tokenizer named in config.json with trust_remote_code=True, which "
                               f"can run code shipped with the checkpoint; policy types loaded here: {types}")
@@ -132,6 +164,181 @@ def check_policy_config(path: Path) -> str:
         raise CheckpointError(f"{path / 'config.json'}: 'type' is {kind!r}, not a LeRobot policy type; "
                               f"policy types loaded here: {types}")
     return kind
+
+
+def _feature_types() -> list[str]:
+    from lerobot.configs.types import FeatureType  # deferred: LeRobot (~8 s), as above
+
+    return [t.name for t in FeatureType]
+
+
+def check_features(file: Path, key: str, value: Any) -> None:
+    """``input_features`` / ``output_features`` of config.json: an object of ``name: {"type",
+    "shape"}``, each type one of LeRobot's `FeatureType`, each shape 1 to 4 whole numbers in
+    1..`MAX_INT`; an image (``observation.images.<camera>``) is 3 x height x width."""
+    if value is None:
+        return
+    form = 'an object of features, name -> {"type": ..., "shape": [...]}'
+    if not isinstance(value, dict):
+        raise CheckpointError(f"{file}: {key!r} is {_short(value)}, not {form}")
+    types = _feature_types()
+    for name, feat in value.items():
+        where = f"{file}: {key}[{name!r}]"
+        if not isinstance(feat, dict) or set(feat) != {"type", "shape"}:
+            raise CheckpointError(f"{where} is {_short(feat)}, not {{\"type\": ..., \"shape\": [...]}}")
+        if feat["type"] not in types:
+            raise CheckpointError(f"{where}: type {_short(feat['type'])} is not one of LeRobot's feature types {types}")
+        shape = feat["shape"]
+        if (not isinstance(shape, list) or not 1 <= len(shape) <= 4
+                or not all(type(n) is int and 1 <= n <= MAX_INT for n in shape)):
+            raise CheckpointError(f"{where}: shape {_short(shape)} must be a list of 1 to 4 whole numbers in "
+                                  f"1..{MAX_INT}")
+        if name.startswith("observation.images.") and (len(shape) != 3 or shape[0] != 3):
+            raise CheckpointError(f"{where}: an image's shape is [3, height, width] (channels first, RGB), got "
+                                  f"{shape}")
+
+
+def _short(value: Any, n: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _admits_none(cls: type, name: str) -> bool:
+    """Whether field `name` of dataclass `cls` is annotated to take None (``str | None``); True
+    where its annotations cannot be resolved (then LeRobot's parser decides)."""
+    import types
+    import typing
+
+    try:
+        hint = typing.get_type_hints(cls)[name]
+    except Exception:  # noqa: BLE001 - an annotation that does not resolve: leave it to draccus
+        return True
+    return hint is type(None) or (typing.get_origin(hint) in (typing.Union, types.UnionType)
+                                  and type(None) in typing.get_args(hint))
+
+
+def check_config_fields(path: Path, kind: str) -> dict:
+    """config.json as checked data: an object whose fields are those of the policy type's LeRobot
+    config class, each scalar of its default's type (a whole number at most `MAX_INT`), the
+    features as `check_features` wants them. Returns the object without ``type``."""
+    file = path / "config.json"
+    raw = _read_json(file)
+    cls = _policy_config_class(kind)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(str(k) for k in raw if k != "type" and k not in fields)
+    if unknown:
+        raise CheckpointError(f"{file}: {unknown} {'is not a field' if len(unknown) == 1 else 'are not fields'} of "
+                              f"LeRobot's {kind!r} policy config ({cls.__name__}); give the config.json "
+                              "lerobot-train wrote for this LeRobot version")
+    for name, value in raw.items():
+        if name in ("input_features", "output_features"):
+            check_features(file, name, value)
+            continue
+        if name == "type":
+            continue
+        default = fields[name].default
+        if default is dataclasses.MISSING or default is None or not isinstance(default, bool | int | float | str):
+            continue  # a field without a scalar default: LeRobot's parser checks it
+        if value is None and _admits_none(cls, name):
+            continue
+        want = type(default)
+        ok = (type(value) is bool if want is bool else type(value) is int if want is int
+              else type(value) in (int, float) if want is float else type(value) is str)
+        if not ok:
+            article = "an" if want is int else "a"
+            raise CheckpointError(f"{file}: {name!r} is {_short(value)}, not {article} {want.__name__} (LeRobot's "
+                                  f"{kind!r} config has {default!r} there by default)")
+        if type(value) is int and not abs(value) <= MAX_INT:
+            raise CheckpointError(f"{file}: {name!r} is {value}, over the {MAX_INT} any size in a policy config may "
+                                  "be here")
+    return {k: v for k, v in raw.items() if k != "type"}
+
+
+def parse_config(path: Path, kind: str, raw: dict):
+    """The policy's LeRobot config from checked config.json data, by LeRobot's own parser
+    (draccus, as `PreTrainedConfig.from_pretrained` parses the file) and the config's checks;
+    what they refuse becomes a `CheckpointError`. ``pretrained_backbone_weights`` is set to None:
+    the backbone's weights are in ``model.safetensors``, and torchvision would download them."""
+    import draccus  # deferred: with LeRobot, as above
+
+    cls = _policy_config_class(kind)
+    try:
+        with draccus.config_type("json"):
+            cfg = draccus.decode(cls, copy.deepcopy(raw))
+    except Exception as e:  # noqa: BLE001 - whatever draccus or the config's own checks raise: the file's fault
+        raise CheckpointError(f"{path / 'config.json'}: LeRobot's {kind!r} config refuses it: "
+                              f"{_one_line(e)}") from None
+    if getattr(cfg, "pretrained_backbone_weights", None) is not None:
+        cfg.pretrained_backbone_weights = None  # no download: model.safetensors holds the backbone
+    return cfg
+
+
+def _one_line(e: BaseException, n: int = 400) -> str:
+    """`e` and what caused it (draccus wraps a config's own ValueError in a ParsingError that
+    does not say it), as one line of at most `n` characters."""
+    parts: list[str] = []
+    seen: set[int] = set()
+    cur: BaseException | None = e
+    while cur is not None and id(cur) not in seen and len(parts) < 4:
+        seen.add(id(cur))
+        parts.append(f"{type(cur).__name__}: {' '.join(str(cur).split())}")
+        cur = cur.__cause__ or cur.__context__
+    text = " <- ".join(parts)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _safetensors_shapes(file: Path, what: str) -> dict[str, tuple[int, ...]]:
+    """Tensor name -> shape in the header of the safetensors file `file` (nothing else is read)."""
+    try:
+        with safe_open(str(file), framework="pt") as f:
+            return {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118 - safe_open is not iterable
+    except Exception as e:  # noqa: BLE001 - whatever safetensors raises, the file is not weights
+        raise CheckpointError(f"{file} is not a safetensors file ({_one_line(e)}); give {what}") from None
+
+
+def _key_mismatch(expected: dict[str, tuple[int, ...]], got: dict[str, tuple[int, ...]],
+                  aliases: dict[str, set[str]] | None = None) -> str:
+    """What differs between the tensors a module has and a file's ("" if nothing): missing,
+    unexpected and differently shaped names (at most 5 of each, with their counts). A name in
+    `aliases` (a tensor shared under several names) is there when one of its names is."""
+    aliases = aliases or {}
+    missing = [k for k in expected if k not in got and not (aliases.get(k, set()) & set(got))]
+    unexpected = [k for k in got if k not in expected]
+    shapes = [f"{k} {list(got[k])} (the model's {list(expected[k])})" for k in expected
+              if k in got and got[k] != expected[k]]
+    parts = []
+    for label, names in (("missing", missing), ("unexpected", unexpected), ("of another shape", shapes)):
+        if names:
+            more = f" and {len(names) - 5} more" if len(names) > 5 else ""
+            parts.append(f"{len(names)} {label}: {', '.join(names[:5])}{more}")
+    return "; ".join(parts)
+
+
+def check_model_weights(path: Path, cfg) -> None:
+    """The policy of `cfg` built on PyTorch's meta device (no memory is allocated, nothing is
+    loaded), and its tensors compared with ``model.safetensors``'s header: the same names and
+    shapes, or a `CheckpointError` naming the missing, unexpected and misshapen tensors."""
+    import torch  # deferred: torch (~2 s), only to load a checkpoint
+    from lerobot.policies.factory import get_policy_class  # deferred: LeRobot, as above
+
+    weights = path / WEIGHTS
+    got = _safetensors_shapes(weights, "the weights lerobot-train wrote")
+    try:
+        with torch.device("meta"):
+            model = get_policy_class(cfg.type)(cfg)
+    except Exception as e:  # noqa: BLE001 - a config LeRobot's model cannot be built from: the file's fault
+        raise CheckpointError(f"{path / 'config.json'}: LeRobot cannot build a {cfg.type!r} policy from it: "
+                              f"{_one_line(e)}") from None
+    state = model.state_dict(keep_vars=True)
+    by_tensor: dict[int, set[str]] = {}
+    for k, v in state.items():
+        by_tensor.setdefault(id(v), set()).add(k)
+    expected = {k: tuple(v.shape) for k, v in state.items()}
+    diff = _key_mismatch(expected, got, {k: by_tensor[id(v)] - {k} for k, v in state.items()})
+    if diff:
+        raise CheckpointError(f"{weights} does not fit the {cfg.type!r} policy of config.json ({diff}): the two files "
+                              "are not from one training run; LeRobot's own loader would run such a policy with "
+                              "random weights")
 
 
 def check_weights(path: Path) -> Path:
@@ -154,6 +361,13 @@ def check_weights(path: Path) -> Path:
                           "(.../checkpoints/<step>/pretrained_model)")
 
 
+def _is_file(path: Path) -> bool:
+    try:
+        return path.is_file()
+    except OSError:  # a name the file system refuses (too long, ...)
+        return False
+
+
 def _step_name(entry: dict) -> str:
     return str(entry.get("registry_name", entry.get("class", "?")))
 
@@ -166,7 +380,7 @@ def check_processor_config(path: Path, filename: str, allowed: dict[str, type] |
     if not file.is_file():
         raise CheckpointError(f"{path} has no {filename}: a LeRobot checkpoint since LeRobot 0.4 has its processors "
                               "there (older ones: lerobot/processor/migrate_policy_normalization.py)")
-    raw = _read_json(file)
+    raw = _read_json(file, PROCESSOR_LIMIT)
     if not isinstance(raw, dict) or not isinstance(raw.get("steps"), list):
         raise CheckpointError(f"{file} is not a LeRobot processor config (no list of 'steps')")
     allowed = allowed_steps() if allowed is None else allowed
@@ -200,15 +414,45 @@ def check_processor_config(path: Path, filename: str, allowed: dict[str, type] |
         clean = {"registry_name": name, "config": config}
         if "state_file" in entry:
             state = entry["state_file"]
-            if (not isinstance(state, str) or Path(state).name != state or state in ("", ".", "..")
-                    or "\\" in state or not state.endswith(".safetensors")):
-                raise CheckpointError(f"{where}: state_file {state!r} must be a .safetensors file in the checkpoint "
-                                      "folder")
-            if not (path / state).is_file():
+            if (not isinstance(state, str) or len(state) > MAX_NAME or Path(state).name != state
+                    or state in ("", ".", "..") or "\\" in state or not state.endswith(".safetensors")):
+                raise CheckpointError(f"{where}: state_file {_short(state)} must be a .safetensors file in the "
+                                      f"checkpoint folder (a name of at most {MAX_NAME} characters, no path)")
+            if not _is_file(path / state):
                 raise CheckpointError(f"{where}: its state file {state} is missing from {path}")
             clean["state_file"] = state
         steps.append(clean)
     return {"name": str(raw.get("name", Path(filename).stem)), "steps": steps}
+
+
+#: the statistics each LeRobot normalization mode reads (`lerobot.processor.normalize_processor`)
+NORM_STATS = {"MEAN_STD": ("mean", "std"), "MIN_MAX": ("min", "max"), "QUANTILES": ("q01", "q99"),
+              "QUANTILE10": ("q10", "q90")}
+
+
+def _normalizer_state_mismatch(step, got: dict[str, tuple[int, ...]]) -> str:
+    """For a LeRobot (un)normalizer step (its ``features`` and ``norm_map``): the statistics its
+    features' modes need that the state file lacks or holds in another size ("" if none). Such a
+    step leaves a feature with no statistics unnormalised, without a word; other tensors in the
+    file (the dataset's other columns) are allowed, as lerobot-train writes them."""
+    features, norm_map = getattr(step, "features", None), getattr(step, "norm_map", None)
+    if not isinstance(features, dict) or not isinstance(norm_map, dict):
+        return ""
+    import math
+
+    odd = [k for k in got if "." not in k]
+    missing, sizes = [], []
+    for key, ft in features.items():
+        mode = norm_map.get(ft.type)
+        for stat in NORM_STATS.get(getattr(mode, "value", str(mode)), ()):
+            name = f"{key}.{stat}"
+            if name not in got:
+                missing.append(name)
+            elif getattr(ft.type, "value", "") != "VISUAL" and math.prod(got[name]) != math.prod(ft.shape):
+                sizes.append(f"{name} {list(got[name])} (the feature's {list(ft.shape)})")
+    parts = [f"{len(v)} {label}: {', '.join(v[:5])}{f' and {len(v) - 5} more' if len(v) > 5 else ''}"
+             for label, v in (("missing", missing), ("of another size", sizes), ("not named feature.stat", odd)) if v]
+    return "; ".join(parts)
 
 
 def build_pipeline(path: Path, config: dict, overrides: dict, to_transition, to_output):
@@ -219,12 +463,45 @@ def build_pipeline(path: Path, config: dict, overrides: dict, to_transition, to_
     from safetensors.torch import load_file
 
     names = {s["registry_name"] for s in config["steps"]}
-    pipe = PolicyProcessorPipeline.from_config(config, overrides={k: v for k, v in overrides.items() if k in names},
-                                               to_transition=to_transition, to_output=to_output)
-    for step, entry in zip(pipe.steps, config["steps"], strict=True):
-        if "state_file" in entry and hasattr(step, "load_state_dict"):
-            step.load_state_dict(load_file(str(path / entry["state_file"])))
+    file = path / f"{config['name']}.json"
+    try:
+        pipe = PolicyProcessorPipeline.from_config(config, overrides={k: v for k, v in overrides.items() if k in names},
+                                                   to_transition=to_transition, to_output=to_output)
+    except Exception as e:  # noqa: BLE001 - a step's config its class refuses: the file's fault
+        raise CheckpointError(f"{file}: a step's config is refused by its LeRobot class: {_one_line(e)}") from None
+    for k, (step, entry) in enumerate(zip(pipe.steps, config["steps"], strict=True)):
+        if "state_file" not in entry or not hasattr(step, "load_state_dict"):
+            continue
+        state_file = path / entry["state_file"]
+        where = f"{file}: step {k} ({entry['registry_name']!r}): its state file {state_file}"
+        got = _safetensors_shapes(state_file, "the state file lerobot-train wrote")
+        diff = _normalizer_state_mismatch(step, got)
+        if diff:
+            raise CheckpointError(f"{where} does not fit the step ({diff})")
+        try:
+            step.load_state_dict(load_file(str(state_file)))
+        except Exception as e:  # noqa: BLE001 - tensors the step refuses: the file's fault
+            raise CheckpointError(f"{where} is refused by the step: {_one_line(e)}") from None
     return pipe
+
+
+@contextlib.contextmanager
+def _offline():
+    """Hugging Face Hub offline for the duration (``HF_HUB_OFFLINE``, which huggingface_hub reads
+    from its `constants` at each download): a checkpoint is loaded from its folder only."""
+    import huggingface_hub.constants as hub  # deferred: with LeRobot, as above
+
+    before, env = hub.HF_HUB_OFFLINE, os.environ.get("HF_HUB_OFFLINE")
+    hub.HF_HUB_OFFLINE = True
+    os.environ["HF_HUB_OFFLINE"] = "1"
+    try:
+        yield
+    finally:
+        hub.HF_HUB_OFFLINE = before
+        if env is None:
+            os.environ.pop("HF_HUB_OFFLINE", None)
+        else:
+            os.environ["HF_HUB_OFFLINE"] = env
 
 
 def load_checkpoint(path, device: str = "cpu") -> Checkpoint:
@@ -236,12 +513,12 @@ def load_checkpoint(path, device: str = "cpu") -> Checkpoint:
                               "folder lerobot-train wrote (.../checkpoints/<step>/pretrained_model)")
     kind = check_policy_config(path)
     check_weights(path)
+    raw = check_config_fields(path, kind)
     _register_lerobot_steps(kind)
     allowed = allowed_steps()
     pre_cfg, post_cfg = (check_processor_config(path, f, allowed) for f in PROCESSOR_FILES)
 
     # deferred: LeRobot and its policies (~13 s), after the folder has passed the checks
-    from lerobot.configs.policies import PreTrainedConfig
     from lerobot.policies.factory import _reconnect_relative_absolute_steps, get_policy_class
     from lerobot.processor.converters import (
         batch_to_transition,
@@ -250,10 +527,17 @@ def load_checkpoint(path, device: str = "cpu") -> Checkpoint:
         transition_to_policy_action,
     )
 
-    cfg = PreTrainedConfig.from_pretrained(path)
+    cfg = parse_config(path, kind, raw)
     cfg.device = device
     cfg.pretrained_path = path
-    policy = get_policy_class(cfg.type).from_pretrained(path, config=cfg)
+    check_model_weights(path, cfg)
+    # LeRobot prints "Loading weights from local directory" (stdout: a results pipe's) as it loads
+    with _offline(), contextlib.redirect_stdout(io.StringIO()):
+        try:  # strict: every tensor, checked above; local files only: nothing is downloaded
+            policy = get_policy_class(cfg.type).from_pretrained(path, config=cfg, strict=True, local_files_only=True)
+        except Exception as e:  # noqa: BLE001 - whatever LeRobot or safetensors raises here: the folder's fault
+            raise CheckpointError(f"{path / WEIGHTS}: LeRobot cannot load the {cfg.type!r} policy from it: "
+                                  f"{_one_line(e)}") from None
     policy.eval()
     pre = build_pipeline(path, pre_cfg, {"device_processor": {"device": device}}, batch_to_transition,
                          transition_to_batch)

@@ -192,16 +192,27 @@ def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
     ckpt = load_checkpoint(path)
     check_trained_on(path, task, task_kwargs)
     features = ckpt.cfg.input_features
-    cams = [k.split(".")[-1] for k in features if k.startswith("observation.images.")]
+    images = {k: tuple(f.shape) for k, f in features.items() if k.startswith("observation.images.")}
+    cams = [k.split(".")[-1] for k in images]
     if cams:
-        shape = features[f"observation.images.{cams[0]}"].shape
-        inner = RoboScopeEnv(task, obs_type="pixels_agent_pos", cameras=tuple(cams),
-                             image_size=(int(shape[1]), int(shape[2])),
-                             task_kwargs=task_kwargs or None)
+        if len(set(images.values())) > 1:  # the env renders every camera at one size
+            raise ValueError(f"{path / 'config.json'}: the image features have different shapes {images}; the env "
+                             "renders every camera at one size")
+        first = next(iter(images))
+        try:
+            inner = RoboScopeEnv(task, obs_type="pixels_agent_pos", cameras=tuple(cams),
+                                 image_size=(int(images[first][1]), int(images[first][2])),
+                                 task_kwargs=task_kwargs or None)
+        except ValueError as e:  # a camera the twin lacks, an image size the renderer cannot make
+            raise ValueError(f"{path / 'config.json'}: input feature {first!r} {list(images[first])}: {e}") from None
     else:  # a state-based policy: no camera to render
         inner = RoboScopeEnv(task, obs_type="state", cameras=(), task_kwargs=task_kwargs or None)
     env = TimeLimit(inner, inner.max_episode_steps)
-    dev = lerobot_policy_device(inner, ckpt)
+    try:
+        dev = lerobot_policy_device(inner, ckpt)
+    except BaseException:
+        env.close()
+        raise
     return env, dev.policy, dev.reset
 
 

@@ -42,6 +42,15 @@ SPEC = "baseline.json"
 #: evaluation seeds start here: never a training episode's seed (SB3 seeds its training env from
 #: the run's seed, 0, 1, ...)
 EVAL_SEED = 1_000_000
+#: the env arguments a saved baseline's ``env_kwargs`` may set: its task's options and what its
+#: observation and action hold. Nothing read from a folder chooses the backend (sim or the real
+#: arms), the rig, the safety settings, the controller, the rates or the speed: those are the
+#: caller's (`LoadedPolicy.env`'s overrides), and a spec naming one is refused with its name.
+ENV_KWARGS = ("task_kwargs", "obs_type", "tools", "velocities", "cameras", "image_size", "max_episode_steps")
+#: the most bytes of baseline.json (a real one has about 1 kB)
+SPEC_LIMIT = 1 << 20
+#: the policy network a spec may name: at most this many layers of at most this many units each
+MAX_LAYERS, MAX_UNITS = 8, 4096
 
 
 @dataclass(frozen=True)
@@ -78,6 +87,11 @@ class Baseline:
             raise ValueError("HER needs an off-policy algorithm: use algo='sac'")
         if self.steps < 1 or self.eval_every < 1 or self.eval_episodes < 1 or self.curve_episodes < 1:
             raise ValueError("steps, eval_every, eval_episodes and curve_episodes must be at least 1")
+        steps = self.env_kwargs.get("max_episode_steps")
+        if steps is not None and not (type(steps) is int and steps >= 1):
+            # gym.make reads -1 as "no TimeLimit of Gymnasium's", which the env's own cut-off outlives
+            raise ValueError(f"env_kwargs max_episode_steps must be a whole number of steps >= 1, got {steps!r} (leave "
+                             "it out for the task's cut-off)")
 
     def replace(self, **changes) -> Baseline:
         return type(self)(**{**asdict(self), **changes})
@@ -176,11 +190,35 @@ def _norm_tensors(venv) -> dict:
             for k, r in rms.items() for part in ("mean", "var")}
 
 
-def _normalizer(state: dict) -> Callable[[Any], Any] | None:
-    """obs -> the normalised obs, as `VecNormalize.normalize_obs` computes it, from saved tensors."""
-    keys = sorted({k.split(".")[1] for k in state if k.startswith(OBS_NORM + ".")})
+def _normalizer(state: dict, space: gym.Space | None = None, file: Path | None = None
+                ) -> Callable[[Any], Any] | None:
+    """obs -> the normalised obs, as `VecNormalize.normalize_obs` computes it, from saved tensors.
+    With `space` (the policy's observation space), each statistic must be one the space has
+    (``obs`` for a Box, a key of a Dict), with both its mean and variance, of the shape of that
+    part: a `ValueError` naming the tensor otherwise (`file`: the weights, for the message)."""
+    keys = sorted({k.split(".")[1] for k in state if k.startswith(OBS_NORM + ".") and k.count(".") == 2})
+    odd = [k for k in state if k.startswith(OBS_NORM + ".") and k.count(".") != 2]
+    where = f"{file}: " if file is not None else ""
+    if odd:
+        raise ValueError(f"{where}observation statistics {odd[:4]} are not named {OBS_NORM}.<part>.mean / .var")
     if not keys:
         return None
+    parts: dict[str, gym.Space] | None = None
+    if isinstance(space, gym.spaces.Dict):
+        parts = dict(space.spaces)
+    elif space is not None:
+        parts = {"obs": space}
+    for k in keys:
+        for stat in ("mean", "var"):
+            name = f"{OBS_NORM}.{k}.{stat}"
+            if name not in state:
+                raise ValueError(f"{where}the observation statistics lack {name}")
+            part = None if parts is None else parts.get(k)
+            fits = parts is None or (part is not None and tuple(state[name].shape) == tuple(part.shape or ()))
+            if not fits:
+                want = f"shape {part.shape}" if part is not None else f"one of {sorted(parts or {})}"
+                raise ValueError(f"{where}{name} of shape {tuple(state[name].shape)} does not fit the policy's "
+                                 f"observation ({want})")
     stats = {k: (state[f"{OBS_NORM}.{k}.mean"].numpy(), state[f"{OBS_NORM}.{k}.var"].numpy()) for k in keys}
 
     def norm(x, mean, var):
@@ -250,9 +288,57 @@ class LoadedPolicy:
         return full
 
 
+def check_spec(spec_file: Path) -> dict:
+    """A saved baseline's ``baseline.json``, read (a regular file of at most `SPEC_LIMIT` bytes)
+    and checked: an object with a known ``env_id``, ``algo`` one of `ALGOS`, ``net_arch`` a list
+    of at most `MAX_LAYERS` layer sizes in 1..`MAX_UNITS`, ``env_kwargs`` an object of the
+    arguments in `ENV_KWARGS` only. A `ValueError` names the field and what to do."""
+    from roboscope_gym.serialize import read_json
+
+    spec = read_json(spec_file, SPEC_LIMIT)
+    if not isinstance(spec, dict):
+        raise ValueError(f"{spec_file} is a JSON {type(spec).__name__}, not an object: give the baseline.json a "
+                         "script in policies/ wrote")
+    if not isinstance(spec.get("env_id"), str):
+        raise ValueError(f"{spec_file}: 'env_id' is {spec.get('env_id')!r}, not a Gymnasium id "
+                         "(e.g. RoboScope/TrajectoryTracking-v1)")
+    try:
+        resolve_task_name(spec["env_id"])
+    except ValueError as e:
+        raise ValueError(f"{spec_file}: 'env_id': {e}") from None
+    if not (isinstance(spec.get("algo"), str) and spec["algo"] in ALGOS):
+        raise ValueError(f"{spec_file}: unknown algorithm {spec.get('algo')!r} ('algo'); expected one of {list(ALGOS)}")
+    arch = spec.get("net_arch")
+    if (not isinstance(arch, list) or not 1 <= len(arch) <= MAX_LAYERS
+            or not all(type(n) is int and 1 <= n <= MAX_UNITS for n in arch)):
+        raise ValueError(f"{spec_file}: 'net_arch' is {str(arch)[:80]}, not a list of 1 to {MAX_LAYERS} layer sizes "
+                         f"in 1..{MAX_UNITS}")
+    kw = spec.get("env_kwargs", {})
+    if not isinstance(kw, dict):
+        raise ValueError(f"{spec_file}: 'env_kwargs' is a {type(kw).__name__}, not an object of env arguments")
+    refused = sorted(str(k) for k in kw if k not in ENV_KWARGS)
+    if refused:
+        raise ValueError(f"{spec_file}: 'env_kwargs' sets {refused}, which a saved baseline may not choose: it may "
+                         f"set only {list(ENV_KWARGS)} (its task's options and observation); the backend, the rig, "
+                         "the safety settings, the controller, the rates and the speed are the caller's. Remove "
+                         f"{'it' if len(refused) == 1 else 'them'} from env_kwargs")
+    if not isinstance(kw.get("task_kwargs", {}), dict):
+        raise ValueError(f"{spec_file}: env_kwargs 'task_kwargs' is {kw['task_kwargs']!r}, not an object of the task's "
+                         "options")
+    steps = kw.get("max_episode_steps")
+    if steps is not None and not (type(steps) is int and steps >= 1):
+        raise ValueError(f"{spec_file}: env_kwargs 'max_episode_steps' is {steps!r}, not a whole number of steps >= 1 "
+                         "(leave it out for the task's cut-off)")
+    if not isinstance(spec.get("normalize", False), bool):
+        raise ValueError(f"{spec_file}: 'normalize' is {spec['normalize']!r}, not true or false")
+    return spec
+
+
 def load_policy(path: Path | str) -> LoadedPolicy:
     """The policy saved by `train` in folder `path` (``baseline.json`` + ``policy.safetensors``),
-    rebuilt from its architecture; its weights are tensors only (no pickle is loaded)."""
+    rebuilt from its architecture; its weights are tensors only (no pickle is loaded). The spec
+    is checked first (`check_spec`: it may name its task and observation, never the backend,
+    the rig or the safety settings), and the weights must fit the policy exactly."""
     from safetensors.torch import load_file  # deferred: safetensors.torch imports torch (~2 s)
 
     path = Path(path)
@@ -260,15 +346,24 @@ def load_policy(path: Path | str) -> LoadedPolicy:
     if not spec_file.is_file() or not weights.is_file():
         raise ValueError(f"{path} is not a saved baseline: it needs {SPEC} and {WEIGHTS} (written by the "
                          "scripts in policies/, e.g. `uv run python policies/sac_her_target_reach.py`)")
-    spec = json.loads(spec_file.read_text())
-    if spec.get("algo") not in ALGOS:
-        raise ValueError(f"{spec_file}: unknown algorithm {spec.get('algo')!r}; expected one of {list(ALGOS)}")
-    env = make_env(spec["env_id"], spec["env_kwargs"])
+    spec = check_spec(spec_file)
+    try:
+        env = make_env(spec["env_id"], spec["env_kwargs"])
+    except (TypeError, ValueError) as e:  # an option the task or the env refuses
+        raise ValueError(f"{spec_file}: env_kwargs {json.dumps(spec['env_kwargs'])[:200]}: {e}") from None
     cls = _policy_class(spec["algo"], is_goal_env(spec["env_id"]))
     policy = cls(env.observation_space, env.action_space, lambda _: 0.0, net_arch=list(spec["net_arch"]))
+    space = env.observation_space
     env.close()
-    state = load_file(str(weights))
-    normalize = _normalizer(state)
+    try:
+        state = load_file(str(weights))
+    except Exception as e:  # noqa: BLE001 - whatever safetensors raises, the file is not weights
+        raise ValueError(f"{weights} is not a safetensors file ({type(e).__name__}: {e}); give the "
+                         f"{WEIGHTS} that the baseline's script wrote") from None
+    normalize = _normalizer(state, space, weights)
+    if spec.get("normalize", False) and normalize is None:
+        raise ValueError(f"{weights} has no observation statistics ({OBS_NORM}.*), which its {SPEC} says "
+                         "('normalize': true) the policy was trained with")
     state = {k: v for k, v in state.items() if not k.startswith(OBS_NORM + ".")}
     unfit = f"{weights} does not fit the policy of {spec_file}: the two files are from different runs"
     try:

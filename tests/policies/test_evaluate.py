@@ -52,31 +52,11 @@ HOSTILE_MODULE = "roboscope_hostile_step"
 
 
 def _save_tiny_act(folder: Path) -> Path:
-    """A real LeRobot checkpoint as lerobot-train writes one (config.json, model.safetensors, the
-    two processor JSONs and their safetensors state), of a tiny untrained ACT: the state and a
-    48 x 64 endoscope image in, 10 actions out."""
-    import torch
-    from lerobot.configs.types import FeatureType, PolicyFeature
-    from lerobot.policies.act.configuration_act import ACTConfig
-    from lerobot.policies.act.modeling_act import ACTPolicy
-    from lerobot.policies.factory import make_pre_post_processors
+    """A real LeRobot checkpoint of a tiny untrained ACT (`checkpoint_corpus.save_tiny_act`): the
+    state and a 48 x 64 endoscope image in, 10 actions out."""
+    import checkpoint_corpus
 
-    torch.manual_seed(0)
-    cfg = ACTConfig(
-        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (14,)),
-                        "observation.images.endoscope": PolicyFeature(FeatureType.VISUAL, (3, *SMALL))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (10,))},
-        device="cpu", push_to_hub=False, pretrained_backbone_weights=None, dim_model=32, n_heads=2,
-        dim_feedforward=64, n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8,
-        chunk_size=5, n_action_steps=5)
-    stats = {"observation.state": {"mean": torch.zeros(14), "std": torch.ones(14)},
-             "observation.images.endoscope": {"mean": torch.full((3, 1, 1), 0.5), "std": torch.full((3, 1, 1), 0.25)},
-             "action": {"mean": torch.zeros(10), "std": torch.full((10,), 0.5)}}
-    pre, post = make_pre_post_processors(cfg, dataset_stats=stats)
-    ACTPolicy(cfg).save_pretrained(folder)
-    pre.save_pretrained(folder)
-    post.save_pretrained(folder)
-    return folder
+    return checkpoint_corpus.save_tiny_act(folder)
 
 
 @pytest.fixture(scope="module")

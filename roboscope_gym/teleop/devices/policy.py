@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from roboscope_gym.checkpoint import Checkpoint, load_checkpoint
+from roboscope_gym.checkpoint import Checkpoint, CheckpointError, load_checkpoint
 from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.tasks import make_expert
 from roboscope_gym.teleop.device import DeviceInput, DeviceUnavailable, InputDevice, ToolView
@@ -64,6 +64,30 @@ def expert_device(env) -> PolicyDevice:
     return PolicyDevice(lambda obs: expert(view, task, obs), name="expert", on_reset=lambda: expert.reset(view, task))
 
 
+def check_policy_fits(ckpt: Checkpoint, env) -> None:
+    """A `CheckpointError` unless the policy's inputs and output are what `env` (unwrapped) gives
+    and takes: ``observation.state`` its ``agent_pos`` size, ``observation.environment_state``
+    the task's state size, images of the env's cameras only (`lerobot_policy_device` says which
+    to add), nothing else, and an ``action`` of the 10-number command. A policy of other shapes
+    would fail at its first step, or act on the wrong numbers."""
+    file = ckpt.path / "config.json"
+    sizes = {"observation.state": int(np.asarray(env.agent_pos()).size),
+             "observation.environment_state": int(env.task.state_size())}
+    for key, feat in ckpt.cfg.input_features.items():
+        if key.startswith("observation.images."):
+            continue
+        if key not in sizes:
+            raise CheckpointError(f"{file}: input feature {key!r} is not an observation of this env; it gives "
+                                  f"{[*sizes, 'observation.images.<camera>']}")
+        if tuple(feat.shape) != (sizes[key],):
+            raise CheckpointError(f"{file}: input feature {key!r} has shape {list(feat.shape)}; on {env.task_name} "
+                                  f"this env gives [{sizes[key]}]: the policy was trained on another env or task")
+    for key, feat in ckpt.cfg.output_features.items():
+        if key != "action" or tuple(feat.shape) != (ACTION_DIM,):
+            raise CheckpointError(f"{file}: output feature {key!r} of shape {list(feat.shape)}: the env takes one "
+                                  f"'action' of shape [{ACTION_DIM}] (5 numbers per tool)")
+
+
 def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     """A LeRobot policy checkpoint (`lerobot-train`'s ``.../pretrained_model``, or a `Checkpoint`
     that `roboscope_gym.checkpoint.load_checkpoint` loaded) as a device for `env`
@@ -83,6 +107,7 @@ def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
                and k.split(".")[-1] not in env.cameras]
     if missing:
         raise DeviceUnavailable(f"the policy needs camera(s) {missing} that this session does not render; add --camera")
+    check_policy_fits(ckpt, env)
 
     def act(obs: dict) -> np.ndarray:
         o = dict(obs)

@@ -37,7 +37,8 @@ TaskKwargs = Annotated[str | None, typer.Option(
 Out = Annotated[Path, typer.Option("--out", "-o", help="Folder for the JSON results and plots.")]
 
 Episodes = Annotated[int, typer.Option("--episodes", "-n", min=1, help="Episodes to run or record.")]
-Seed = Annotated[int, typer.Option("--seed", help="Seed of the first episode (episode k uses seed + k).")]
+Seed = Annotated[int, typer.Option("--seed", min=0, help="Seed of the first episode (episode k uses seed + k; "
+                                                         "0 or more, as Gymnasium takes).")]
 EpisodeTime = Annotated[float | None, typer.Option("--episode-time", min=0.1,
                                                    help="Longest episode (s); default: the task's cut-off.")]
 Rate = Annotated[float | None, typer.Option("--rate", help="Control rate (Hz): 125 (UR3 CB3, the default) or 500 "

@@ -49,7 +49,7 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
     from roboscope_gym.policies.evaluate import check_args, summarize  # deferred: as in EvalWorker.ready
 
     options = options or RayOptions()
-    task, task_kwargs = check_args(task, episodes, episode_time_s, task_kwargs)
+    task, task_kwargs = check_args(task, episodes, episode_time_s, task_kwargs, seed)
     seeds = [seed + k for k in range(episodes)]
     with ray_session(options) as workers:
         pool: PoolResult = run_pool(EvalWorker, (task, policy, task_kwargs, episode_time_s, options.kill_episode),

@@ -122,6 +122,51 @@ def _image_size(size) -> tuple[int, int]:
     return int(h), int(w)
 
 
+def _safety_rules(rules) -> tuple[SafetyRule, ...]:
+    """`safety_rules` as a tuple of `SafetyRule`s (() for none), or a `TypeError` saying so."""
+    if rules is None or isinstance(rules, str | bytes | SafetyRule):
+        raise TypeError(f"safety_rules must be a sequence of SafetyRule objects (() for no extra rules), got {rules!r}")
+    try:
+        rules = tuple(rules)
+    except TypeError:
+        raise TypeError(f"safety_rules must be a sequence of SafetyRule objects (() for no extra rules), got "
+                        f"{rules!r}") from None
+    bad = [r for r in rules if not isinstance(r, SafetyRule)]
+    if bad:
+        raise TypeError(f"safety_rules holds {bad!r:.120}: each rule must be a SafetyRule "
+                        "(roboscope_gym.safety.SafetyRule)")
+    return rules
+
+
+def _speed(speed) -> float | tuple[float, float]:
+    """`speed` as one number or a (left, right) pair of numbers (the slider's range is checked by
+    the system), or a `ValueError`: (0.5,) is neither."""
+    def number(v) -> bool:
+        return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+    if number(speed):
+        return float(speed)
+    if isinstance(speed, tuple | list | np.ndarray) and len(speed) == 2 and all(number(v) for v in speed):
+        return float(speed[0]), float(speed[1])
+    raise ValueError(f"speed must be one number (both tools) or a (left, right) pair of numbers, got {speed!r}")
+
+
+def real_action(action) -> Any:
+    """`action` if it holds real numbers (floats or integers), else an `ActionError`: numpy would
+    quietly turn complex numbers into their real part, and strings and bools into numbers."""
+    if isinstance(action, np.ndarray) and action.dtype.kind in "fiu":
+        return action
+    try:
+        kind = np.asarray(action).dtype.kind
+    except (TypeError, ValueError):  # ragged or unreadable: check_action names what is wrong with it
+        return action
+    if kind not in "fiu":
+        what = {"c": "complex numbers", "b": "booleans", "U": "strings", "S": "bytes", "O": "Python objects",
+                "M": "dates", "m": "time spans"}.get(kind, f"dtype kind {kind!r}")
+        raise ActionError(f"action must be real numbers in [-1, 1] (floats); got {what}: {action!r:.120}")
+    return action
+
+
 class RoboScopeEnv(gym.Env, EzPickle):
     """One training task on the trainer: the Gymnasium facade (spaces, observation, reward,
     termination, rendering) over a `runtime.TrainerRuntime` (the RCM system and one backend); see
@@ -163,6 +208,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
         backend: str = "sim",
         rig=None,
     ):
+        if not isinstance(cfg, RoboScopeConfig):
+            raise TypeError(f"cfg must be a roboscope_gym.config.RoboScopeConfig (e.g. roboscope_gym.config.DEFAULT, "
+                            f"or DEFAULT.with_rates(...)), got {type(cfg).__name__} {cfg!r:.60}")
+        safety_rules = _safety_rules(safety_rules)
+        speed = _speed(speed)
         EzPickle.__init__(self, task=task, obs_type=obs_type, render_mode=render_mode, cameras=cameras,
                           image_size=image_size, controller=controller, env_rate_hz=env_rate_hz,
                           control_rate_hz=control_rate_hz, speed=speed, task_kwargs=task_kwargs, cfg=cfg,
@@ -171,11 +221,12 @@ class RoboScopeEnv(gym.Env, EzPickle):
                           rig=str(rig.path) if getattr(rig, "path", None) is not None else rig)
         if not isinstance(velocities, bool):
             raise ValueError(f"velocities must be True or False, got {velocities!r}")
-        if safety_stop not in SAFETY_STOP_MODES:
+        if not isinstance(safety_stop, str) or safety_stop not in SAFETY_STOP_MODES:
             raise ValueError(f"unknown safety_stop {safety_stop!r}; choose one of {list(SAFETY_STOP_MODES)}")
-        if not (isinstance(safety_penalty, int | float) and np.isfinite(safety_penalty) and safety_penalty >= 0):
-            raise ValueError("safety_penalty must be a finite number >= 0 (subtracted from the reward), got "
-                             f"{safety_penalty!r}")
+        if not (isinstance(safety_penalty, int | float | np.integer | np.floating)
+                and not isinstance(safety_penalty, bool) and np.isfinite(safety_penalty) and safety_penalty >= 0):
+            raise ValueError("safety_penalty must be a finite number >= 0 (subtracted from the reward; True or False "
+                             f"is not a number here), got {safety_penalty!r}")
         if obs_type not in OBS_TYPES:
             raise ValueError(f"unknown obs_type {obs_type!r}; choose one of {list(OBS_TYPES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -309,7 +360,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
 
     def step(self, action):
         rt = self.runtime
-        a, clips = checked_action(self.full_action(action), rt.ticks)
+        a, clips = checked_action(self.full_action(real_action(action)), rt.ticks)
         rt.begin_step(clips)
         for _ in range(rt.ticks_per_step):
             if rt.tick(a):

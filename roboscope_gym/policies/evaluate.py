@@ -29,7 +29,7 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
     that long (s) if it has not ended before (None: the task's cut-off), which a failed episode
     otherwise runs to. The episodes run in this process, one after the other (`run_episode`);
     `roboscope_gym.distributed.evaluate` runs the same episodes over Ray workers."""
-    task, task_kwargs = check_args(task, episodes, episode_time_s, task_kwargs)
+    task, task_kwargs = check_args(task, episodes, episode_time_s, task_kwargs, seed)
     env, act, reset = make_agent(task, policy, task_kwargs)
     max_steps = episode_steps(env, episode_time_s)
     rows = []
@@ -47,11 +47,15 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
     return summarize(task, policy, task_kwargs, episode_time_s, seed, rows, steps / (time.perf_counter() - t0))
 
 
-def check_args(task: str, episodes: int, episode_time_s: float | None, task_kwargs: dict | None) -> tuple[str, dict]:
+def check_args(task: str, episodes: int, episode_time_s: float | None, task_kwargs: dict | None,
+               seed: int = 0) -> tuple[str, dict]:
     """The task's name (from a name or a Gymnasium id) and its options, or a `ValueError`."""
     task = resolve_task_name(task)
-    if episodes < 1:
-        raise ValueError(f"episodes must be at least 1, got {episodes}")
+    if not isinstance(episodes, int | np.integer) or isinstance(episodes, bool) or episodes < 1:
+        raise ValueError(f"episodes must be a whole number >= 1, got {episodes!r}")
+    if not isinstance(seed, int | np.integer) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"seed must be a whole number >= 0 (episode k runs with seed + k; Gymnasium takes no "
+                         f"negative seed), got {seed!r}")
     if episode_time_s is not None and not (np.isfinite(episode_time_s) and episode_time_s > 0):
         raise ValueError(f"episode_time_s must be a positive number of seconds, got {episode_time_s}")
     return task, dict(task_kwargs or {})

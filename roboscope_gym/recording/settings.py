@@ -81,6 +81,27 @@ class SessionConfig:
     #: () asks none
     questionnaires: tuple[str, ...] = ()
 
+    def __post_init__(self) -> None:
+        """The numbers a session runs by, checked before anything is built or written: a
+        `ValueError` naming the setting and what it takes."""
+        import math
+
+        def whole(name: str, value, low: int) -> None:
+            if not isinstance(value, int) or isinstance(value, bool) or value < low:
+                raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
+
+        whole("episodes", self.episodes, 1)
+        whole("seed (episode k uses seed + k; Gymnasium takes no negative seed)", self.seed, 0)
+        for name, value, zero_ok in (("episode_time_s (--episode-time)", self.episode_time_s, False),
+                                     ("reset_time_s (--reset-time)", self.reset_time_s, True),
+                                     ("scorecard_s", self.scorecard_s, True)):
+            if value is None:
+                continue
+            if (isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value)
+                    or value < 0 or (value == 0 and not zero_ok)):
+                raise ValueError(f"{name} must be a finite number of seconds {'>= 0' if zero_ok else '> 0'}, got "
+                                 f"{value!r}")
+
     @property
     def dataset_repo_id(self) -> str:
         return self.repo_id or default_repo_id(self.root)

@@ -189,3 +189,39 @@ def test_demo_records_scores_and_writes_the_report_and_the_video(tmp_path):
         assert said in r.output, r.output
     again = CliRunner().invoke(app, ["demo", "--out", str(out)])  # nothing overwritten
     assert again.exit_code != 0 and "already exists" in again.output
+
+
+@pytest.mark.parametrize("args, match", [
+    (["record", "--episode-time", "inf"], "episode_time_s (--episode-time) must be a finite number of seconds > 0, "
+                                          "got inf"),
+    (["record", "--episode-time", "nan"], "Invalid value for '--episode-time'"),
+    (["record", "--seed", "-1"], "Invalid value for '--seed': Input should be greater than or equal to 0"),
+    (["eval", "--seed", "-5"], "Invalid value for '--seed': Input should be greater than or equal to 0"),
+    (["serve", "--seed", "-1"], "Invalid value for '--seed': Input should be greater than or equal to 0"),
+])
+def test_bad_numbers_get_an_error_not_a_traceback(tmp_path, args, match):
+    """Issue 27: tracebacks from `record --episode-time inf` (OverflowError), `record --seed -1`
+    and `eval --seed -5` (Gymnasium's seed error, from the first reset)."""
+    from typer.testing import CliRunner
+
+    common = ["--task", "trajectory_tracking"] + (["--device", "expert", "--fast", "--root", str(tmp_path / "ds")]
+                                                  if args[0] == "record" else [])
+    r = CliRunner().invoke(app, [*args, *common])
+    assert r.exit_code == 2, r.output
+    assert match in " ".join(r.output.replace("│", " ").split()), r.output
+    assert "Traceback" not in r.output and not (tmp_path / "ds").exists()
+
+
+def test_the_python_api_refuses_the_same_numbers(tmp_path):
+    from roboscope_gym.policies.evaluate import evaluate
+
+    with pytest.raises(ValueError, match=r"seed must be a whole number >= 0 \(episode k runs with seed \+ k"):
+        evaluate("trajectory_tracking", episodes=1, seed=-5)
+    with pytest.raises(ValueError, match=r"seed \(episode k uses seed \+ k; Gymnasium takes no negative seed\) must "
+                                         r"be a whole number >= 0, got -1"):
+        SessionConfig(task="trajectory_tracking", root=tmp_path, seed=-1)
+    for bad in (float("inf"), 0.0, -1.0, True):
+        with pytest.raises(ValueError, match=r"episode_time_s \(--episode-time\) must be a finite number"):
+            SessionConfig(task="trajectory_tracking", root=tmp_path, episode_time_s=bad)
+    with pytest.raises(ValueError, match="episodes must be a whole number >= 1"):
+        SessionConfig(task="trajectory_tracking", root=tmp_path, episodes=0)

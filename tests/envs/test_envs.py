@@ -177,6 +177,46 @@ def test_bad_input_is_named():
         env.step(bad)
 
 
+@pytest.mark.parametrize("kwargs, error, match", [
+    ({"cfg": "string"}, TypeError, r"cfg must be a roboscope_gym\.config\.RoboScopeConfig .* got str"),
+    ({"safety_rules": None}, TypeError, r"safety_rules must be a sequence of SafetyRule objects \(\(\) for no extra"),
+    ({"safety_rules": "rcm"}, TypeError, "safety_rules must be a sequence"),
+    ({"speed": (0.5,)}, ValueError, r"speed must be one number \(both tools\) or a \(left, right\) pair"),
+    ({"speed": True}, ValueError, "speed must be one number"),
+    ({"safety_penalty": True}, ValueError, r"safety_penalty must be a finite number >= 0 .*True or False"),
+    ({"safety_stop": ["penalty"]}, ValueError, "unknown safety_stop"),
+])
+def test_bad_env_arguments_are_named(kwargs, error, match):
+    """Issue 27: a traceback from deep inside (cfg="string": AttributeError; safety_rules=None),
+    or silently taken (speed=(0.5,) as both tools' 0.5, safety_penalty=True as 1.0)."""
+    with pytest.raises(error, match=match):
+        gym.make("RoboScope/TargetTouch-v1", **kwargs)
+
+
+@pytest.mark.parametrize("action, what", [
+    (np.zeros(10) + 0.5j, "complex numbers"),
+    (np.array(["0.5"] * 10), "strings"),
+    (["0.1"] * 10, "strings"),
+    (np.zeros(10, bool), "booleans"),
+    ([True] * 10, "booleans"),
+])
+def test_an_action_of_other_than_real_numbers_is_refused(action, what):
+    """numpy turns complex numbers into their real part (a warning), and strings and bools into
+    numbers; the env's step takes floats or integers only."""
+    env = gym.make("RoboScope/TargetTouch-v1")
+    env.reset(seed=0)
+    with pytest.raises(ActionError, match=f"action must be real numbers in \\[-1, 1\\] \\(floats\\); got {what}"):
+        env.step(action)
+    env.step(np.zeros(10, np.int64))  # integers are numbers
+    env.step([0.0] * 10)
+    left = gym.make("RoboScope/TargetTouch-v1", tools="left")  # the exposed-tools path too
+    left.reset(seed=0)
+    with pytest.raises(ActionError, match=what):
+        left.step(np.asarray(action)[:5])
+    env.close()
+    left.close()
+
+
 def test_instability_truncates_with_a_reason():
     env = gym.make("RoboScope/TargetTouch-v1")
     env.reset(seed=0)

@@ -54,7 +54,10 @@ import dataclasses
 import importlib
 import importlib.util
 import io
+import math
 import os
+import types
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -206,9 +209,6 @@ def _short(value: Any, n: int = 80) -> str:
 def _admits_none(cls: type, name: str) -> bool:
     """Whether field `name` of dataclass `cls` is annotated to take None (``str | None``); True
     where its annotations cannot be resolved (then LeRobot's parser decides)."""
-    import types
-    import typing
-
     try:
         hint = typing.get_type_hints(cls)[name]
     except Exception:  # noqa: BLE001 - an annotation that does not resolve: leave it to draccus
@@ -438,8 +438,6 @@ def _normalizer_state_mismatch(step, got: dict[str, tuple[int, ...]]) -> str:
     features, norm_map = getattr(step, "features", None), getattr(step, "norm_map", None)
     if not isinstance(features, dict) or not isinstance(norm_map, dict):
         return ""
-    import math
-
     odd = [k for k in got if "." not in k]
     missing, sizes = [], []
     for key, ft in features.items():

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -42,9 +44,6 @@ def read_json(path: Path, limit: int = JSON_LIMIT, error: type[Exception] = Valu
     folder, a device, a pipe, including through a symlink), larger than `limit` (checked before
     anything is read, and again while reading, so a file that grows or lies about its size is
     not read past `limit` either), not UTF-8, not JSON, or nested too deeply for the parser."""
-    import os
-    import stat
-
     path = Path(path)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))  # a pipe must not block the open

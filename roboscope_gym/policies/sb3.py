@@ -30,7 +30,7 @@ from rich.console import Console
 from rich.table import Table
 
 import roboscope_gym  # noqa: F401  (registers the environments)
-from roboscope_gym.serialize import write_json
+from roboscope_gym.serialize import read_json, write_json
 from roboscope_gym.tasks import REGISTRY, make_task, resolve_task_name
 
 if TYPE_CHECKING:
@@ -293,8 +293,6 @@ def check_spec(spec_file: Path) -> dict:
     and checked: an object with a known ``env_id``, ``algo`` one of `ALGOS`, ``net_arch`` a list
     of at most `MAX_LAYERS` layer sizes in 1..`MAX_UNITS`, ``env_kwargs`` an object of the
     arguments in `ENV_KWARGS` only. A `ValueError` names the field and what to do."""
-    from roboscope_gym.serialize import read_json
-
     spec = read_json(spec_file, SPEC_LIMIT)
     if not isinstance(spec, dict):
         raise ValueError(f"{spec_file} is a JSON {type(spec).__name__}, not an object: give the baseline.json a "

@@ -7,6 +7,7 @@ itself is `recording.session`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,8 +85,6 @@ class SessionConfig:
     def __post_init__(self) -> None:
         """The numbers a session runs by, checked before anything is built or written: a
         `ValueError` naming the setting and what it takes."""
-        import math
-
         def whole(name: str, value, low: int) -> None:
             if not isinstance(value, int) or isinstance(value, bool) or value < low:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")

@@ -263,6 +263,10 @@ class ControlConfig:
     #: rad the roll target keeps wrist 3 from its joint limits (beyond the guard's warn margin)
     roll_clearance: float = math.radians(5.0)
     max_lead: float = 0.002  # m the tip target may run ahead of the commanded tip (anti-windup)
+    #: s over which a held arm's command decelerates to rest along its last motion (`RCMSystem`'s
+    #: braking ramp, as UR's servoStop/stopJ decelerate instead of freezing at speed); three
+    #: 125 Hz ticks, a little over two time constants of the 25 Hz servo
+    stop_time: float = 0.024
     #: improved controller
     catch_up_speed: float = 0.04  # m/s: a tip left behind its target (after a hold) returns no faster
     catch_up_roll: float = 2.0  # rad/s, likewise for roll

@@ -21,6 +21,7 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
+from roboscope_gym.bench.probe import PhysicsProbe
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.config import DEFAULT
 from roboscope_gym.serialize import write_json
@@ -32,8 +33,16 @@ JOINT_GOAL = 0.0
 MEASURED_RULES = ("rcm_measured", "following", "joint_limit_measured", "tool_force")
 
 
+def _holds(rng: np.random.Generator, n: int, every: int, values) -> np.ndarray:
+    """n x 10 actions held `every` steps at a time, each hold drawn by `values(rng, shape)`."""
+    return np.repeat(values(rng, (n // every + 1, 10)), every, axis=0)[:n]
+
+
 def patterns(rng: np.random.Generator, n: int) -> Iterator[tuple[str, np.ndarray]]:
-    """(name, n x 10 actions) for every adversarial pattern."""
+    """(name, n x 10 actions) for every adversarial pattern: the first set (random, bang-bang,
+    held, one axis, roll only, mixed holds) and the families of issue 27 (holds switched at
+    several rates, continuous holds, withdrawn with the lateral signs flipped, the tilt limit then
+    a full-speed roll, huge actions, sinusoids) with the bench's own (roll reversals)."""
     yield "random", rng.uniform(-1.0, 1.0, (n, 10))
     yield "bang_bang", rng.choice([-1.0, 1.0], (n, 10))
     yield "hold_+1", np.ones((n, 10))
@@ -46,58 +55,101 @@ def patterns(rng: np.random.Generator, n: int) -> Iterator[tuple[str, np.ndarray
     a = np.zeros((n, 10))
     a[:, 3], a[:, 8] = 1.0, -1.0  # the tools roll opposite ways
     yield "roll_only", a
-    # switching every 50 steps between random holds: long mixed runs
-    k = np.repeat(rng.choice([-1.0, 0.0, 1.0], (n // 50 + 1, 10)), 50, axis=0)[:n]
-    yield "mixed_holds", k
+    # switching between random holds in {-1, 0, 1}: long mixed runs, at four rates
+    for every in (10, 25, 50, 100):
+        yield f"holds_{every}", _holds(rng, n, every, lambda r, shape: r.choice([-1.0, 0.0, 1.0], shape))
+    yield "uniform_holds_25", _holds(rng, n, 25, lambda r, shape: r.uniform(-1.0, 1.0, shape))
+    # withdrawn (in_out -1), the lateral and up/down signs flipped every 15 steps
+    a = np.zeros((n, 10))
+    a[:, 0] = a[:, 5] = -1.0
+    flips = np.where((np.arange(n) // 15) % 2 == 0, 1.0, -1.0)
+    a[:, 1] = a[:, 6] = flips
+    a[:, 2] = a[:, 7] = -flips
+    yield "withdrawn_flips_15", a
+    # pushed sideways to the tilt limit, then rolled at full speed (and back, every 60 steps)
+    a = np.zeros((n, 10))
+    a[:, 1], a[:, 6] = 1.0, -1.0
+    t = np.arange(n)
+    rolling = t >= min(n // 4, 100)
+    a[rolling, 3] = a[rolling, 8] = np.where(((t[rolling] // 60) % 2) == 0, 1.0, -1.0)
+    yield "tilt_then_roll", a
+    # actions far out of range (clipped to +-1 and reported): every 25 steps new signs
+    for size in (1e9, 1e300):
+        yield f"huge_{size:.0e}", _holds(rng, n, 25, lambda r, shape, s=size: r.choice([-s, s], shape))
+    # sinusoids on each axis at 0.5-5 Hz (the env steps at 25 Hz)
+    tt = np.arange(n)[:, None] / DEFAULT.control.env_rate_hz
+    freq = np.linspace(0.5, 5.0, 10)[rng.permutation(10)]
+    yield "sinusoids", np.sin(2 * np.pi * freq * tt + rng.uniform(0, 2 * np.pi, 10))
+    # the bench's own: full-speed roll reversed every 10 steps while the tools move in and out
+    a = np.zeros((n, 10))
+    a[:, 3] = a[:, 8] = np.where((np.arange(n) // 10) % 2 == 0, 1.0, -1.0)
+    a[:, 0] = a[:, 5] = np.where((np.arange(n) // 35) % 2 == 0, 1.0, -1.0)
+    yield "roll_reversals", a
 
 
-def stress(task: str, actions: np.ndarray, seed: int = 0) -> dict:
-    """Run `actions` on `task` (resetting whenever an episode ends) and return the measured maxima
-    over every control tick, with the ticks where the force exceeded the limit."""
+#: the families of issue 27 and the bench's own (each a pattern of `patterns`)
+FAMILIES = ("holds_10", "holds_25", "holds_50", "holds_100", "uniform_holds_25", "withdrawn_flips_15",
+            "tilt_then_roll", "huge_1e+09", "huge_1e+300", "sinusoids", "roll_reversals")
+
+
+def stress(task: str, actions: np.ndarray, seed: int = 0, **env_kwargs) -> dict:
+    """Run `actions` on `task` (resetting whenever an episode ends) and return the maxima measured
+    after every physics step by `probe.PhysicsProbe` (raw MuJoCo state, independent of the guard),
+    with the excursions (a physics step over the force limit or past the measured RCM stop) and
+    those the step's events did not report."""
     # deferred: the env pulls in MuJoCo, Pinocchio and numba (~1 s) that `roboscope --help`, which imports this
     # module for its options, does not need
     from roboscope_gym.envs.base import RoboScopeEnv
 
-    env = RoboScopeEnv(task)
+    env = RoboScopeEnv(task, **env_kwargs)
     rt = env.runtime
-    lower = np.array([k.lower for k in rt.system.kin])
-    upper = np.array([k.upper for k in rt.system.kin])
-    limit = env.cfg.safety.force_limit
+    probe = PhysicsProbe(rt.twin.model, rt.twin.data, env.cfg).attach(rt.twin)
+    s = env.cfg.safety
     env.reset(seed=seed)
-    out: dict[str, Any] = {"task": task, "steps": len(actions), "ticks": 0, "rcm_max_m": 0.0,
-                           "joint_past_limit_max_rad": -np.inf,
-           "force_max_N": 0.0, "ticks_over_force_limit": 0, "unreported_over_limit": 0, "episodes_ended": 0,
-           "safety_stops": {}, "measured_events": {}}
+    probe.take()
+    out: dict[str, Any] = {"task": task, "steps": len(actions), "ticks": 0, "physics_steps": 0, "rcm_max_m": 0.0,
+                           "joint_past_limit_max_rad": -np.inf, "force_max_N": 0.0, "contact_force_max_N": 0.0,
+                           "info_rcm_max_m": 0.0, "ticks_over_force_limit": 0, "unreported_over_limit": 0,
+                           "steps_past_rcm_stop": 0, "unreported_past_rcm_stop": 0, "episodes_ended": 0,
+                           "stopped_run_max": 0, "safety_stops": {}, "measured_events": {}}
+    stopped_run = 0
     for t, a in enumerate(actions):
-        rt.begin_step()
-        for _ in range(rt.ticks_per_step):
-            n_before = len(rt.events)
-            unstable = rt.tick(a)
-            s = rt.twin.read()
-            out["ticks"] += 1
-            out["rcm_max_m"] = max(out["rcm_max_m"], rt.rcm_error(0), rt.rcm_error(1))
-            out["joint_past_limit_max_rad"] = max(out["joint_past_limit_max_rad"],
-                                                  float(np.max(np.maximum(lower - s.q, s.q - upper))))
-            f = float(np.sqrt((s.force * s.force).sum(axis=1)).max())
-            out["force_max_N"] = max(out["force_max_N"], f)
-            if f > limit:
-                out["ticks_over_force_limit"] += 1
-                tick_events = rt.events[n_before:]
-                if not any(e.rule == "tool_force" and e.level in ("clip", "stop") for e in tick_events):
-                    out["unreported_over_limit"] += 1
-            if unstable:
-                break
-        _, _, terminated, truncated, info = env.step_result(render=False)
-        for e in info["safety_events"]:
+        _, _, terminated, truncated, info = env.step(a)
+        rows = probe.take()
+        out["ticks"] += rt.ticks_per_step
+        out["physics_steps"] += len(rows)
+        if len(rows):
+            out["rcm_max_m"] = max(out["rcm_max_m"], float(rows[:, 0].max()))
+            out["joint_past_limit_max_rad"] = max(out["joint_past_limit_max_rad"], float(rows[:, 1].max()))
+            out["force_max_N"] = max(out["force_max_N"], float(rows[:, 2].max()))
+            out["contact_force_max_N"] = max(out["contact_force_max_N"], float(rows[:, 3].max()))
+        out["info_rcm_max_m"] = max(out["info_rcm_max_m"], float(np.max(info["rcm_error"])))
+        events = info["safety_events"]
+        over = int((rows[:, 2].max(axis=1) > s.force_limit).sum()) if len(rows) else 0
+        if over:
+            out["ticks_over_force_limit"] += over
+            if not any(e.rule == "tool_force" and e.level in ("clip", "stop") for e in events):
+                out["unreported_over_limit"] += over
+        past = int((rows[:, 0].max(axis=1) > s.rcm_measured_stop).sum()) if len(rows) else 0
+        if past:
+            out["steps_past_rcm_stop"] += past
+            if not any(e.rule == "rcm_measured" and e.level == "stop" for e in events):
+                out["unreported_past_rcm_stop"] += past
+        for e in events:
             if e.rule in MEASURED_RULES:
                 key = f"{e.rule}.{e.level}"
                 out["measured_events"][key] = out["measured_events"].get(key, 0) + 1
         if "safety_stop" in info:
             rule = info["safety_stop"]["rule"]
             out["safety_stops"][rule] = out["safety_stops"].get(rule, 0) + 1
+            stopped_run += 1
+            out["stopped_run_max"] = max(out["stopped_run_max"], stopped_run)
+        else:
+            stopped_run = 0
         if terminated or truncated:
             out["episodes_ended"] += 1
             env.reset(seed=seed + t + 1)
+            probe.take()
     env.close()
     return out
 

@@ -83,6 +83,13 @@ class RCMSystem:
         self._wrist3 = (lower[:, 5] + cfg.control.roll_clearance, upper[:, 5] - cfg.control.roll_clearance)
         #: control ticks since `reset`; every event carries the tick it happened at
         self.ticks = 0
+        #: (2, 6) the joint velocity of the last command sent (rad/s): where a hold's braking starts
+        self.qd = np.zeros((2, 6))
+        #: the braking ramp (see `_brake`): per arm, the velocity it started from and its ticks so far
+        self._brake_v0 = np.zeros((2, 6))
+        self._brake_k = np.zeros(2, dtype=np.int64)
+        self._brake_ticks = max(1, round(cfg.control.stop_time / self.dt))
+        self._q_lo, self._q_hi = lower, upper
 
     @property
     def rule_names(self) -> tuple[str, ...]:
@@ -132,6 +139,8 @@ class RCMSystem:
             self._roll[i] = self._tool_at(i, q[i])[1]  # the controller may have turned wrist 3
         self.q = q
         self.ticks = 0
+        self.qd[:] = 0.0
+        self._brake_k[:] = 0
         if self.guard is not None:
             self.guard.reset(q)
         if self.measured is not None:
@@ -267,17 +276,57 @@ class RCMSystem:
                 if res.held[i]:
                     self.targets[i].reset(*self._tool_at(i, res.q_cmd[i]), self.targets[i].opening)
             q_new, rcm = res.q_cmd, res.rcm_error
+            if res.held.any() or self._brake_k.any():
+                q_new, rcm = self._brake(q_prev, q_new, rcm, res.held)
             self._roll[:] = [geo.roll_angle(a.R) for a in self.guard.arms]  # evaluated at q_new
         self.q = q_new
+        self.qd = (q_new - q_prev) / dt
         self.ticks += 1
         return TickResult(
             q=q_new.copy(),
-            qd=(q_new - q_prev) / dt,
+            qd=self.qd.copy(),
             jaw=np.array([t.jaw_ctrl() for t in self.targets]),
             held=held,
             rcm_error=rcm,
             events=events,
         )
+
+
+    def _brake(self, q_prev: np.ndarray, q_cmd: np.ndarray, rcm: np.ndarray, held: np.ndarray):
+        """A held arm decelerates along its last command instead of freezing at speed.
+
+        Freezing a moving arm's command (the guard's hold: q_cmd = q_prev) leaves each joint's
+        servo to stop on its own, and they do not stop together: the shaft leaves its pivot and
+        rides up the grommet, and a joint overshoots its stop (issue 27). As UR's
+        ``servoStop``/``stopJ`` do, a held arm's command goes on along the velocity of the last
+        command sent, decreasing linearly to zero over n = `ControlConfig.stop_time` / dt ticks
+        (the same factor on every joint, so the motion stays on the commanded path: a straight
+        line in joint space, which for the few milliradians of a stop is the RCM path to well
+        under a micrometre). Once begun, the ramp runs to rest (the commands the controller
+        proposes meanwhile are not sent: stopping partway and starting again from rest would be
+        the freeze again); then the controller starts from rest where the ramp ended. The ramp is
+        the stop itself, so the guard does not judge it again; it takes the ramp's commands as the
+        accepted ones (`SafetyGuard.accept`), and each joint is kept inside its range. The ramp's
+        travel is bounded: v * dt * (n - 1) / 2 (the joint limit rule refuses a command whose
+        stopping travel would pass a limit). Returns (commands, RCM errors of the commands)."""
+        assert self.guard is not None  # only the guarded path holds
+        q_new = q_cmd.copy()
+        n = self._brake_ticks
+        for i in range(2):
+            if self._brake_k[i] == 0:
+                if not held[i] or not np.abs(self.qd[i]).max() > 0.0:
+                    continue  # not held, or held at rest: nothing to decelerate
+                self._brake_v0[i] = self.qd[i]
+            self._brake_k[i] += 1
+            frac = max(0.0, 1.0 - self._brake_k[i] / n)
+            q_new[i] = np.clip(q_prev[i] + self._brake_v0[i] * (frac * self.dt), self._q_lo[i], self._q_hi[i])
+            if self._brake_k[i] >= n:
+                self._brake_k[i] = 0  # at rest: the next tick is the controller's again
+            self.controllers[i].sync(q_new[i])
+            self.targets[i].reset(*self._tool_at(i, q_new[i]), self.targets[i].opening)
+        if not np.array_equal(q_new, q_cmd):
+            rcm = self.guard.accept(q_new)
+        return q_new, rcm
 
 
 def checked_action(action, tick: int) -> tuple[np.ndarray, list[SafetyEvent]]:

@@ -185,6 +185,18 @@ class SafetyGuard:
         self._evaluate(q)
         self._accept_all(ctx)
 
+    def accept(self, q: np.ndarray) -> np.ndarray:
+        """Take the joints `q` (n_arms x 6) as the last accepted command without judging them: the
+        command path's braking ramp (`rcm.system`), which carries a held arm a bounded distance on
+        along its last accepted motion while it decelerates. The rules' "worse than the last
+        accepted" then compares with where the ramp left the arm, so it can always move back out.
+        Returns each arm's RCM error there (m)."""
+        q = np.array(q, dtype=float)
+        ctx = GuardContext(self.names, q, q.copy(), 1.0, self.cfg, self.arms, self.previous)
+        self._evaluate(q)
+        self._accept_all(ctx)
+        return self.metrics[:, kernels.M_RCM].copy()
+
     def _made(self, n: int, tick: int) -> list[SafetyEvent]:
         """The `SafetyEvent`s of the first n rows of the compiled event array."""
         out = []

@@ -31,14 +31,20 @@ def furthest_past(q, i, lower, upper):
 @njit(cache=True)
 def joint_limit_check(q_prev, q, i, P):
     """Arm `i`'s joint furthest past (or nearest to) its limit: stop past the limit unless it is
-    less far past than the last command `q_prev`, warn within the margin P[0]; P[1:] the lower then
-    the upper limits (n_arms x 6 each, rad). Returns (level, joint position, its limit, joint, 0,
-    how far past)."""
+    less far past than the last command `q_prev`, warn within the margin P[0]. A command is
+    judged where it would come to rest if held: q plus its velocity's stopping travel, P[1] times
+    the step q - q_prev (the braking ramp's travel and the servo's lag, see `JointLimitRule`), so
+    that a joint driven at speed toward a limit is held early enough to stop inside it. P[2:] the
+    lower then the upper limits (n_arms x 6 each, rad). Returns (level, joint position, its limit,
+    joint, 0, how far past)."""
     n = q.shape[1]
     arms = q.shape[0]
-    lower = P[1 + i * n : 1 + (i + 1) * n]
-    upper = P[1 + (arms + i) * n : 1 + (arms + i + 1) * n]
-    o, k = furthest_past(q, i, lower, upper)
+    lower = P[2 + i * n : 2 + (i + 1) * n]
+    upper = P[2 + (arms + i) * n : 2 + (arms + i + 1) * n]
+    rest = q.copy()
+    for j in range(n):
+        rest[i, j] = q[i, j] + P[1] * (q[i, j] - q_prev[i, j])
+    o, k = furthest_past(rest, i, lower, upper)
     qv = q[i, k]
     limit = upper[k] if qv > 0 else lower[k]
     if o > 0 and o > _past(q_prev, i, k, lower, upper):
@@ -48,8 +54,19 @@ def joint_limit_check(q_prev, q, i, P):
     return NONE, 0.0, 0.0, 0, 0, 0.0
 
 
+def stopping_steps(cfg) -> float:
+    """How far a joint moving at one command step per tick travels before it is at rest once held,
+    in command steps: the braking ramp's (n - 1) / 2 steps over n = stop_time / dt ticks
+    (`RCMSystem._brake`) and the servo's lag behind its command, one time constant
+    (1 / (2 pi bandwidth)) of velocity."""
+    dt = cfg.control.dt
+    n = max(1, round(cfg.control.stop_time / dt))
+    return (n - 1) / 2 + 1.0 / (2 * np.pi * cfg.servo.bandwidth_hz * dt)
+
+
 class JointLimitRule(CompiledRule):
-    """Joint positions inside their limits: refuse a command past a limit, warn near one."""
+    """Joint positions inside their limits: refuse a command past a limit, or one whose stopping
+    travel (`stopping_steps`) would carry the joint past it, warn near one."""
 
     name = "joint_limit"
     code = CODE_JOINT_LIMIT
@@ -58,7 +75,7 @@ class JointLimitRule(CompiledRule):
         self.lower, self.upper = lower, upper  # (n_arms, 6) rad
 
     def params(self, cfg, n_arms):
-        return np.r_[cfg.safety.joint_limit_margin, np.asarray(self.lower, float).ravel(),
+        return np.r_[cfg.safety.joint_limit_margin, stopping_steps(cfg), np.asarray(self.lower, float).ravel(),
                      np.asarray(self.upper, float).ravel()]
 
     def message(self, level, value, limit, i0, i1, x):

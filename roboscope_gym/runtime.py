@@ -90,6 +90,9 @@ class TrainerRuntime:
         #: this step's peak squared force on each tool (N^2): row 0 from the port, row 1 from
         #: everything else (NaN where the backend cannot tell them apart)
         self.force_peak = np.zeros((2, 2))
+        #: (2,) this step's largest distance of each shaft from its port (m) the measured rules
+        #: judged (every physics step on the sim backend): `info["rcm_error"]` is the step's worst
+        self.rcm_peak = np.zeros(2)
         #: (2, 3) each tool tip's velocity over the last step (m/s, world)
         self.tip_velocity = np.zeros((2, 3))
         self._step_tips = np.zeros((2, 3))
@@ -116,6 +119,7 @@ class TrainerRuntime:
         self.elapsed = 0.0
         self.events = []
         self.force_peak[:] = 0.0
+        self.rcm_peak[:] = 0.0
         self.tip_velocity[:] = 0.0
         self._stop = None
         self._unstable = ""
@@ -130,6 +134,7 @@ class TrainerRuntime:
                               "episode yet")
         self.events = list(events)
         self.force_peak[:] = 0.0
+        self.rcm_peak[:] = 0.0
         self._step_tips[:] = (self.tool_tip(0), self.tool_tip(1))  # for the tips' velocities (a few us)
         self._unstable = ""
 
@@ -150,6 +155,8 @@ class TrainerRuntime:
         if out.port_sq is not None and out.other_sq is not None:  # the two come together
             np.maximum(self.force_peak[0], out.port_sq, out=self.force_peak[0])
             np.maximum(self.force_peak[1], out.other_sq, out=self.force_peak[1])
+        if out.rcm_peak is not None:
+            np.maximum(self.rcm_peak, out.rcm_peak, out=self.rcm_peak)
         if out.stop is not None and self._stop is None:
             self._stop = out.stop
         if out.fault is not None and self.fault is None:
@@ -225,8 +232,13 @@ class TrainerRuntime:
         """The twin's jaw opening (rad per jaw)."""
         return float(self.twin.data.qpos[self.twin.index[arm].jaw_qpos[0]])
 
+    def step_rcm_error(self) -> np.ndarray:
+        """(2,) each shaft's largest distance from its port's pivot over the step (m): the worst
+        the measured rules judged (every physics step on the sim backend) and the state now."""
+        return np.maximum(self.rcm_peak, [self.rcm_error(0), self.rcm_error(1)])
+
     def rcm_error(self, arm: int) -> float:
-        """The twin's shaft's distance from its port's pivot (m)."""
+        """The twin's shaft's distance from its port's pivot now (m)."""
         idx = self.twin.index[arm]
         R = self.twin.data.site_xmat[idx.flange_site].reshape(3, 3)
         return float(geo.rcm_error(R, self.twin.data.site_xpos[idx.flange_site], self.system.ports[arm]))

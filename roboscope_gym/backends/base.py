@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, ClassVar, Protocol
 
 import numpy as np
 
+from roboscope_gym import kernels
 from roboscope_gym.config import RoboScopeConfig
 from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.model.twin import MeasuredState, Twin
@@ -49,6 +50,9 @@ class TickOutcome:
     #: measured in this period (NaN where the backend cannot tell); None when nothing was measured
     port_sq: np.ndarray | None = None
     other_sq: np.ndarray | None = None
+    #: (2,) the shaft's largest distance from its port in this period (m), as the measured rules
+    #: judged it (every physics step where the backend saw them); None when nothing was judged
+    rcm_peak: np.ndarray | None = None
 
 
 class Backend(Protocol):
@@ -101,7 +105,9 @@ class Backend(Protocol):
 def judge(system: RCMSystem, state: MeasuredState, out: TickOutcome) -> None:
     """The measured rules on the measured state (`RCMSystem.observe`): their events join the
     period's in `out`, with its stop, if any."""
-    seen = system.observe(state.q, state.force)
+    seen = system.observe(state.q, state.force, state.rcm_peak, state.force_peak, state.q_extreme)
+    if system.measured is not None:
+        out.rcm_peak = system.measured.metrics[:, kernels.M_RCM].copy()  # the period's worst
     if seen is not None and seen.events:
         out.events.extend(seen.events)
         if seen.stopped.any():

@@ -348,7 +348,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         return self.observation(render), reward, terminated, truncated, info
 
     def _info(self, success: bool) -> dict:
-        rcm = np.array([self.runtime.rcm_error(k) for k in range(2)])
+        rcm = self.runtime.step_rcm_error()  # the step's worst, not only its end
         return {
             "is_success": success,
             "rcm_error": rcm,
@@ -368,7 +368,7 @@ class RoboScopeEnv(gym.Env, EzPickle):
         the maximum over the step's control ticks). The recorder stores them per frame."""
         rt = self.runtime
         if rcm is None:
-            rcm = np.array([rt.rcm_error(k) for k in range(2)])
+            rcm = rt.step_rcm_error()
         return {
             "tip": np.array([rt.tool_tip(0), rt.tool_tip(1)]),
             "axis": np.array([rt.tool_axis(0), rt.tool_axis(1)]),

@@ -38,6 +38,14 @@ class MeasuredState:
     #: force on the trainee's port (the abdominal wall in surgery). The twin tells it apart by the
     #: geoms touched; a wrist sensor cannot (the `ur` backend gives NaN)
     force_port: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    #: what happened between this sample and the last, where the backend saw it (the twin: every
+    #: physics step of the control period; None where it cannot tell): (2,) the shaft's largest
+    #: distance from its port (m, MuJoCo's own kinematics), (2, 3) the force on each tool at the
+    #: physics step where it was largest (N, world), (2, 6) each joint at the step where it was
+    #: furthest past (or nearest to) a limit (rad)
+    rcm_peak: np.ndarray | None = None
+    force_peak: np.ndarray | None = None
+    q_extreme: np.ndarray | None = None
 
 
 class Twin:
@@ -79,6 +87,15 @@ class Twin:
         self._kept_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._kept = np.empty(mujoco.mj_stateSize(self.model, self._kept_spec))
         self._kept_q_cmd = self._q_cmd.copy()
+        #: the ports the shafts pivot in (site ids, `ARM_NAMES`' order) and the joints' ranges, for
+        #: the period's peaks (`send`)
+        self._port_site = np.array([self.model.site(f"port/{cfg.mount(a).port}").id for a in ARM_NAMES])
+        self._flange_site = np.array([i.flange_site for i in self.index])
+        joint_ids = np.array([[self.model.jnt_qposadr.tolist().index(a) for a in row] for row in self._qpos])
+        self._lo, self._hi = self.model.jnt_range[joint_ids, 0], self.model.jnt_range[joint_ids, 1]
+        self._rcm_peak = np.zeros(2)
+        self._force_peak = np.zeros((2, 3))
+        self._q_extreme = np.zeros((2, 6))
 
     def reset(self, q: np.ndarray, jaw: np.ndarray | None = None) -> MeasuredState:
         m, d = self.model, self.data
@@ -92,6 +109,9 @@ class Twin:
             d.ctrl[idx.act_jaw] = jaw[k]
         mujoco.mj_forward(m, d)
         self._q_cmd = np.array(q, dtype=float)
+        self._rcm_peak[:] = 0.0
+        self._force_peak[:] = 0.0
+        self._q_extreme[:] = d.qpos[self._qpos]
         return self.read()
 
     def read(self) -> MeasuredState:
@@ -104,6 +124,9 @@ class Twin:
             time=float(d.time),
             force=force,
             force_port=force_port,
+            rcm_peak=self._rcm_peak.copy(),
+            force_peak=self._force_peak.copy(),
+            q_extreme=self._q_extreme.copy(),
         )
 
     def send(self, q: np.ndarray, qd: np.ndarray, jaw: np.ndarray) -> None:
@@ -115,10 +138,41 @@ class Twin:
         d.ctrl[self._act_jaw] = jaw
         n, physics = self.substeps, self.physics_step
         step = (q - start) / n
+        self._rcm_peak[:] = 0.0
+        self._force_peak[:] = 0.0
+        peak_sq = np.zeros(2)
+        self._q_extreme[:] = d.qpos[self._qpos]
         for j in range(1, n + 1):
             d.ctrl[self._act_pos] = start + step * j
             physics(m, d)
+            self._sample(j > 1, peak_sq)
         self._q_cmd = q.reshape(2, 6).copy()
+
+    def _sample(self, positions: bool, peak_sq: np.ndarray) -> None:
+        """After a physics step: the step's contact forces on the tools and the joints it reached
+        into the period's peaks; with `positions`, the shafts' distance from their ports in the
+        kinematics MuJoCo computed at the step's start (the state after the step before: after
+        `mj_step` the positions are the step's start, MuJoCo integrates last). So every physics
+        step's end state is seen: the ones inside the period here, the period's last by whoever
+        reads `read` (the measured rules' forward kinematics of the measured joints)."""
+        d = self.data
+        q = d.qpos[self._qpos]
+        ext = self._q_extreme
+        past_new = np.maximum(self._lo - q, q - self._hi)
+        past_old = np.maximum(self._lo - ext, ext - self._hi)
+        np.copyto(ext, q, where=past_new > past_old)
+        if d.ncon:
+            f = contact_forces(self.model, d, self.tool_owner)
+            sq = np.einsum("ij,ij->i", f, f)
+            for k in np.flatnonzero(sq > peak_sq).tolist():
+                peak_sq[k] = sq[k]
+                self._force_peak[k] = f[k]
+        if positions:
+            R = d.site_xmat[self._flange_site].reshape(-1, 3, 3)
+            w = d.site_xpos[self._port_site] - d.site_xpos[self._flange_site]
+            ex = np.einsum("ij,ij->i", R[:, :, 0], w)
+            ey = np.einsum("ij,ij->i", R[:, :, 1], w)
+            np.maximum(self._rcm_peak, np.sqrt(ex * ex + ey * ey), out=self._rcm_peak)
 
     def arm_q(self) -> np.ndarray:
         """(2, 6) the arms' joints now (a view: read only)."""

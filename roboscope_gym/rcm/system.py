@@ -182,7 +182,8 @@ class RCMSystem:
                 events.append(self._target_event(i))
         return self._solve(events)
 
-    def observe(self, q: np.ndarray, force: np.ndarray) -> MeasuredResult | None:
+    def observe(self, q: np.ndarray, force: np.ndarray, rcm_peak: np.ndarray | None = None,
+                force_peak: np.ndarray | None = None, q_extreme: np.ndarray | None = None) -> MeasuredResult | None:
         """Judge what the backend measured after the last command (its actual joints `q`, 2 x 6
         rad, and the external force on each tool `force`, 2 x 3 N; a `MeasuredState`'s): the
         measured rules of `safety.measured`. A stop halts both tools: where they are measured
@@ -190,10 +191,11 @@ class RCMSystem:
         where they are stops the push), else on the last command (`stop`: it is on the pivot and
         inside the limits, and snapping back to where a lagging arm is would jerk it further off).
         A tool at the force limit may not move further into its contact. None when the guard is
-        off."""
+        off. `rcm_peak`, `force_peak` and `q_extreme` are what the backend saw between samples (a
+        `MeasuredState`'s, see `MeasuredGuard.check`): the rules judge the worst of the period."""
         if self.measured is None:
             return None
-        res = self.measured.check(q, self.q, force, self.ticks - 1)
+        res = self.measured.check(q, self.q, force, self.ticks - 1, rcm_peak, force_peak, q_extreme)
         if res.stopped.any():
             if any(e.level == "stop" and e.rule in RELIEVING_STOPS for e in res.events):
                 self.hold_at(q)  # the servos must stop pushing against what blocks them

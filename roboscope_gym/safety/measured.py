@@ -249,9 +249,10 @@ class ToolForceRule(CompiledMeasuredRule):
 
 
 @njit(cache=True)
-def measured_pass(prog, P, M, q, q_cmd, force, hold, ev, n, flags):
+def measured_pass(prog, P, M, q, q_cmd, q_lim, force, hold, ev, n, flags):
     """Run the measured rules of `prog` ((code, slot) rows) for every arm, in order; events as
-    rows of `ev` (`base.E_*`, no second detail); returns the event count."""
+    rows of `ev` (`base.E_*`, no second detail); returns the event count. `q_lim` is what the
+    joint-limit rule judges: each joint where it came furthest toward a limit in the period."""
     for r in range(prog.shape[0]):
         code, s = prog[r, 0], prog[r, 1]
         for i in range(q.shape[0]):
@@ -260,7 +261,7 @@ def measured_pass(prog, P, M, q, q_cmd, force, hold, ev, n, flags):
             elif code == CODE_FOLLOWING:
                 d = following_check(q, q_cmd, i, P[s])
             elif code == CODE_JOINT_LIMIT_MEASURED:
-                d = joint_limit_measured_check(q, i, P[s])
+                d = joint_limit_measured_check(q_lim, i, P[s])
             elif code == CODE_TOOL_FORCE:
                 d = tool_force_check(force, M[i], hold, i, P[s])
                 if hold[i, H_ON] != 0.0:
@@ -363,20 +364,33 @@ class MeasuredGuard:
         h = self._hold[i]
         return h[H_DIR : H_DIR + 3].copy(), h[H_AT : H_AT + 3].copy()
 
-    def check(self, q: np.ndarray, q_cmd: np.ndarray, force: np.ndarray, tick: int = -1) -> MeasuredResult:
+    def check(self, q: np.ndarray, q_cmd: np.ndarray, force: np.ndarray, tick: int = -1,
+              rcm_peak: np.ndarray | None = None, force_peak: np.ndarray | None = None,
+              q_extreme: np.ndarray | None = None) -> MeasuredResult:
         """Judge the measured joints `q` (n_arms x 6, rad) against the command they follow `q_cmd`,
-        with the external force on each tool `force` (n_arms x 3, N)."""
+        with the external force on each tool `force` (n_arms x 3, N). Where the backend saw what
+        happened between samples (the twin: every physics step; a `MeasuredState`'s peaks), the
+        rules judge the worst of it too: `rcm_peak` (n_arms,) the shaft's largest distance from its
+        port (m), `force_peak` (n_arms x 3) the largest force on each tool (N), `q_extreme`
+        (n_arms x 6) each joint where it came nearest to (or furthest past) a limit (rad)."""
         q, q_cmd, force = (np.asarray(a, dtype=float) for a in (q, q_cmd, force))
         for i, a in enumerate(self.arms):
             a.R, a.p = a.kin.flange(q[i])
             self._R[i] = a.R
             self._p[i] = a.p
         program.metrics(self._R, self._p, q, self._geometry, self.metrics)
+        if rcm_peak is not None:
+            np.maximum(self.metrics[:, kernels.M_RCM], rcm_peak, out=self.metrics[:, kernels.M_RCM])
+        if force_peak is not None:
+            force_peak = np.asarray(force_peak, dtype=float)
+            louder = np.einsum("ij,ij->i", force_peak, force_peak) > np.einsum("ij,ij->i", force, force)
+            force = np.where(louder[:, None], force_peak, force)
+        q_lim = q if q_extreme is None else np.asarray(q_extreme, dtype=float)
         flags = self._flags
         flags[:] = 0
         if self._fast:
-            n = measured_pass(self._steps[0], self._params, self.metrics, q, q_cmd, force, self._hold, self._events, 0,
-                              flags) if self._steps else 0
+            n = measured_pass(self._steps[0], self._params, self.metrics, q, q_cmd, q_lim, force, self._hold,
+                              self._events, 0, flags) if self._steps else 0
             events = self._made(n, tick) if n else []
             blocked = [self._block(i) if f & F_BLOCKED else None for i, f in enumerate(flags.tolist())]
             stopped = (flags & F_STOPPED) != 0
@@ -387,7 +401,8 @@ class MeasuredGuard:
                     step.check(ctx)
                     continue
                 flags[:] = 0
-                n = measured_pass(step, self._params, self.metrics, q, q_cmd, force, self._hold, self._events, 0, flags)
+                n = measured_pass(step, self._params, self.metrics, q, q_cmd, q_lim, force, self._hold, self._events, 0,
+                                  flags)
                 ctx.events.extend(self._made(n, tick))
                 for i, f in enumerate(flags.tolist()):
                     if f & F_STOPPED:

@@ -133,7 +133,8 @@ def stress(task: str, actions: np.ndarray, seed: int = 0, **env_kwargs) -> dict:
         past = int((rows[:, 0].max(axis=1) > s.rcm_measured_stop).sum()) if len(rows) else 0
         if past:
             out["steps_past_rcm_stop"] += past
-            if not any(e.rule == "rcm_measured" and e.level == "stop" for e in events):
+            # reported: a stop, or (a shaft that stays past the stop, no worse) a warning past it
+            if not any(e.rule == "rcm_measured" and e.value >= s.rcm_measured_stop for e in events):
                 out["unreported_past_rcm_stop"] += past
         for e in events:
             if e.rule in MEASURED_RULES:

@@ -88,6 +88,7 @@ class RCMSystem:
         #: the braking ramp (see `_brake`): per arm, the velocity it started from and its ticks so far
         self._brake_v0 = np.zeros((2, 6))
         self._brake_k = np.zeros(2, dtype=np.int64)
+        self._stop_asked = np.zeros(2, bool)  # `stop` was called: the next tick starts the ramp
         self._brake_ticks = max(1, round(cfg.control.stop_time / self.dt))
         self._q_lo, self._q_hi = lower, upper
 
@@ -141,6 +142,7 @@ class RCMSystem:
         self.ticks = 0
         self.qd[:] = 0.0
         self._brake_k[:] = 0
+        self._stop_asked[:] = False
         if self.guard is not None:
             self.guard.reset(q)
         if self.measured is not None:
@@ -212,6 +214,9 @@ class RCMSystem:
         against whatever blocked them) and the twin's (at the last command sent, which the arms
         hold: the command path goes on from what was sent, not from the command held back)."""
         q = np.array(q, dtype=float)
+        self._brake_k[:] = 0  # held where they are measured: no ramp from the command left behind
+        self._stop_asked[:] = False
+        self.qd[:] = 0.0
         for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets, strict=True)):
             ctl.sync(q[i])
             tgt.tip, roll = self._tool_at(i, q[i])
@@ -227,13 +232,16 @@ class RCMSystem:
         return p + kin.tip_offset * R[:, 2], geo.roll_angle(R)
 
     def stop(self) -> None:
-        """Halt both tools now: the tip targets brought to where the last command put the tips and
-        the rates zeroed (no deceleration ramp; the roll target, at most a tick ahead, stays); the
-        jaws keep their opening, so a grasped object is not dropped. The watchdog's stop."""
+        """Halt both tools: the tip targets brought to where the last command put the tips and
+        the rates zeroed (the roll target, at most a tick ahead, stays); the jaws keep their
+        opening, so a grasped object is not dropped. A moving arm comes to rest along its last
+        command over `ControlConfig.stop_time` (the braking ramp, `_brake`), not frozen at speed.
+        The watchdog's stop and the measured RCM stop."""
         for ctl, tgt in zip(self.controllers, self.targets, strict=True):
             tgt.tip = np.array(ctl.tip, dtype=float)
             tgt.velocity[:] = 0.0
             tgt.roll_rate = 0.0
+        self._stop_asked[:] = True
 
     def _limit_roll(self, i: int) -> None:
         """Keep tool `i`'s roll target where wrist 3 stays `roll_clearance` inside its joint range.
@@ -278,8 +286,9 @@ class RCMSystem:
                 if res.held[i]:
                     self.targets[i].reset(*self._tool_at(i, res.q_cmd[i]), self.targets[i].opening)
             q_new, rcm = res.q_cmd, res.rcm_error
-            if res.held.any() or self._brake_k.any():
-                q_new, rcm = self._brake(q_prev, q_new, rcm, res.held)
+            if res.held.any() or self._brake_k.any() or self._stop_asked.any():
+                q_new, rcm = self._brake(q_prev, q_new, rcm, res.held | self._stop_asked)
+                self._stop_asked[:] = False
             self._roll[:] = [geo.roll_angle(a.R) for a in self.guard.arms]  # evaluated at q_new
         self.q = q_new
         self.qd = (q_new - q_prev) / dt

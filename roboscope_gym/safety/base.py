@@ -198,3 +198,13 @@ class CompiledRule(SafetyRule):
 
     def check(self, ctx: GuardContext) -> None:
         raise TypeError(f"the {self.name!r} rule is compiled: it runs inside SafetyGuard, not on a GuardContext")
+
+
+def stopping_steps(cfg) -> float:
+    """How far a joint moving at one command step per tick travels before it is at rest once held,
+    in command steps: the braking ramp's (n - 1) / 2 steps over n = stop_time / dt ticks
+    (`rcm.system.RCMSystem._brake`) and the servo's lag behind its command, one time constant
+    (1 / (2 pi bandwidth)) of velocity."""
+    dt = cfg.control.dt
+    n = max(1, round(cfg.control.stop_time / dt))
+    return (n - 1) / 2 + 1.0 / (2 * np.pi * cfg.servo.bandwidth_hz * dt)

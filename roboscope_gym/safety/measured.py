@@ -104,12 +104,20 @@ class CompiledMeasuredRule(MeasuredRule):
 
 
 @njit(cache=True)
-def rcm_measured_check(row, P):
-    """The measured shaft's distance from its port: stop past P[1], warn past P[0].
-    Returns (level, value, limit, 0, 0.0)."""
+def rcm_measured_check(row, last, i, P):
+    """The measured shaft's distance from its port: stop past P[1], warn past P[0]. A shaft that
+    stays past the stop without getting worse than at the last sample (`last[i]`, by more than
+    P[2]) is warned of, not stopped again: stopping every tick would hold the tools where they
+    are for good (a shaft resting on the grommet past the stop, `safety_stop="penalty"`), and
+    the way out (withdrawing along the shaft, moving back toward the axis) must stay open.
+    Returns (level, value, limit, 0, how far past the stop it was at the last sample)."""
     err = row[kernels.M_RCM]
+    before = last[i]
+    last[i] = err
     if err > P[1]:
-        return STOP, err, P[1], 0, 0.0
+        if before <= P[1] or err > before + P[2]:
+            return STOP, err, P[1], 0, 0.0
+        return WARN, err, P[1], 0, before
     if err > P[0]:
         return WARN, err, P[0], 0, 0.0
     return NONE, 0.0, 0.0, 0, 0.0
@@ -121,12 +129,18 @@ class MeasuredRCMRule(CompiledMeasuredRule):
     name = "rcm_measured"
     code = CODE_RCM_MEASURED
 
+    #: m a shaft past the stop may get worse between samples before it is stopped again
+    WORSE = 0.00005
+
     def params(self, cfg, n_arms):
-        return np.array([cfg.safety.rcm_measured_warn, cfg.safety.rcm_measured_stop])
+        return np.array([cfg.safety.rcm_measured_warn, cfg.safety.rcm_measured_stop, self.WORSE])
 
     def message(self, level, value, limit, i0, x):
         if level == STOP:
             return f"measured shaft {value * 1e3:.2f} mm off its port (stop at {limit * 1e3:.2f} mm); tools stopped"
+        if x > 0:
+            return (f"measured shaft {value * 1e3:.2f} mm off its port, past the stop at {limit * 1e3:.2f} mm but no "
+                    f"worse than {x * 1e3:.2f} mm before: free to move back out")
         return f"measured shaft {value * 1e3:.2f} mm off its port (warn at {limit * 1e3:.2f} mm)"
 
 
@@ -249,15 +263,16 @@ class ToolForceRule(CompiledMeasuredRule):
 
 
 @njit(cache=True)
-def measured_pass(prog, P, M, q, q_cmd, q_lim, force, hold, ev, n, flags):
+def measured_pass(prog, P, M, q, q_cmd, q_lim, force, hold, last, ev, n, flags):
     """Run the measured rules of `prog` ((code, slot) rows) for every arm, in order; events as
     rows of `ev` (`base.E_*`, no second detail); returns the event count. `q_lim` is what the
-    joint-limit rule judges: each joint where it came furthest toward a limit in the period."""
+    joint-limit rule judges: each joint where it came furthest toward a limit in the period;
+    `last` the measured RCM rule's memory of each arm's last sample."""
     for r in range(prog.shape[0]):
         code, s = prog[r, 0], prog[r, 1]
         for i in range(q.shape[0]):
             if code == CODE_RCM_MEASURED:
-                d = rcm_measured_check(M[i], P[s])
+                d = rcm_measured_check(M[i], last, i, P[s])
             elif code == CODE_FOLLOWING:
                 d = following_check(q, q_cmd, i, P[s])
             elif code == CODE_JOINT_LIMIT_MEASURED:
@@ -328,6 +343,8 @@ class MeasuredGuard:
             self._params[k, : len(p)] = p
         #: the force rule's block per arm (H_*)
         self._hold = np.zeros((n_arms, H_SIZE))
+        #: the measured RCM rule's last sample per arm (m)
+        self._last = np.zeros(n_arms)
         self._events = np.zeros((max(1, len(self._compiled) * n_arms), E_SIZE))
         self._flags = np.zeros(n_arms, dtype=np.int64)
         slot = {id(r): k for k, r in enumerate(self._compiled)}
@@ -348,6 +365,7 @@ class MeasuredGuard:
 
     def reset(self) -> None:
         self._hold[:] = 0.0
+        self._last[:] = 0.0
         for r in self.rules:
             r.reset()
 
@@ -390,7 +408,7 @@ class MeasuredGuard:
         flags[:] = 0
         if self._fast:
             n = measured_pass(self._steps[0], self._params, self.metrics, q, q_cmd, q_lim, force, self._hold,
-                              self._events, 0, flags) if self._steps else 0
+                              self._last, self._events, 0, flags) if self._steps else 0
             events = self._made(n, tick) if n else []
             blocked = [self._block(i) if f & F_BLOCKED else None for i, f in enumerate(flags.tolist())]
             stopped = (flags & F_STOPPED) != 0
@@ -401,8 +419,8 @@ class MeasuredGuard:
                     step.check(ctx)
                     continue
                 flags[:] = 0
-                n = measured_pass(step, self._params, self.metrics, q, q_cmd, q_lim, force, self._hold, self._events, 0,
-                                  flags)
+                n = measured_pass(step, self._params, self.metrics, q, q_cmd, q_lim, force, self._hold, self._last,
+                                  self._events, 0, flags)
                 ctx.events.extend(self._made(n, tick))
                 for i, f in enumerate(flags.tolist()):
                     if f & F_STOPPED:

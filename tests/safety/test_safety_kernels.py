@@ -146,8 +146,8 @@ def test_joint_limit_kernels_refuse_going_further_past():
 
 
 def test_measured_kernels():
-    assert rcm_measured_check(_row(rcm=1.0), np.array([0.1, 0.5]))[:3] == (STOP, 1.0, 0.5)
-    assert rcm_measured_check(_row(rcm=0.2), np.array([0.1, 0.5]))[:3] == (WARN, 0.2, 0.1)
+    assert rcm_measured_check(_row(rcm=1.0), np.zeros(1), 0, np.array([0.1, 0.5, 0.05]))[:3] == (STOP, 1.0, 0.5)
+    assert rcm_measured_check(_row(rcm=0.2), np.zeros(1), 0, np.array([0.1, 0.5, 0.05]))[:3] == (WARN, 0.2, 0.1)
     q, q_cmd = np.zeros((2, 6)), np.zeros((2, 6))
     q_cmd[0, 2], q_cmd[0, 4] = 0.05, -0.05
     P = np.array([S.following_warn, S.following_stop])

@@ -4,7 +4,7 @@ import numpy as np
 from numba import njit
 
 from roboscope_gym.config import JOINT_NAMES
-from roboscope_gym.safety.base import CODE_JOINT_LIMIT, NONE, STOP, WARN, CompiledRule
+from roboscope_gym.safety.base import CODE_JOINT_LIMIT, NONE, STOP, WARN, CompiledRule, stopping_steps
 
 
 @njit(cache=True)
@@ -33,7 +33,7 @@ def joint_limit_check(q_prev, q, i, P):
     """Arm `i`'s joint furthest past (or nearest to) its limit: stop past the limit unless it is
     less far past than the last command `q_prev`, warn within the margin P[0]. A command is
     judged where it would come to rest if held: q plus its velocity's stopping travel, P[1] times
-    the step q - q_prev (the braking ramp's travel and the servo's lag, see `JointLimitRule`), so
+    the step q - q_prev (the braking ramp's travel and the servo's lag, `base.stopping_steps`), so
     that a joint driven at speed toward a limit is held early enough to stop inside it. P[2:] the
     lower then the upper limits (n_arms x 6 each, rad). Returns (level, joint position, its limit,
     joint, 0, how far past)."""
@@ -52,16 +52,6 @@ def joint_limit_check(q_prev, q, i, P):
     if o > -P[0]:
         return WARN, qv, limit, k, 0, o
     return NONE, 0.0, 0.0, 0, 0, 0.0
-
-
-def stopping_steps(cfg) -> float:
-    """How far a joint moving at one command step per tick travels before it is at rest once held,
-    in command steps: the braking ramp's (n - 1) / 2 steps over n = stop_time / dt ticks
-    (`RCMSystem._brake`) and the servo's lag behind its command, one time constant
-    (1 / (2 pi bandwidth)) of velocity."""
-    dt = cfg.control.dt
-    n = max(1, round(cfg.control.stop_time / dt))
-    return (n - 1) / 2 + 1.0 / (2 * np.pi * cfg.servo.bandwidth_hz * dt)
 
 
 class JointLimitRule(CompiledRule):

@@ -52,16 +52,36 @@ def test_penalty_mode_never_locks_the_tools_in_place():
     assert r["unreported_past_rcm_stop"] == 0, r
 
 
+def _off_pivot(kin, port, q, metres):
+    """q with the left arm's base joint turned until its shaft is `metres` off its port."""
+    from roboscope_gym.rcm import geometry as geo
+
+    def err(dq):
+        qq = q.copy()
+        qq[0, 0] += dq
+        R, p = kin.flange(qq[0])
+        return geo.rcm_error(R, p, port)
+
+    lo, hi = 0.0, 0.05
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if err(mid) < metres else (lo, mid)
+    out = q.copy()
+    out[0, 0] += hi
+    return out
+
+
 def test_a_shaft_resting_past_the_measured_stop_is_stopped_once_then_free_to_move_out():
     kin = [ArmKinematics(a, DEFAULT) for a in ("left", "right")]
     ports = [DEFAULT.box.port_position(DEFAULT.mount(a).port) for a in ("left", "right")]
     g = MeasuredGuard(kin, ports, DEFAULT)
-    q = np.array([DEFAULT.mount(a).home for a in ("left", "right")], float)
+    home = np.array([DEFAULT.mount(a).home for a in ("left", "right")], float)
     no_force = np.zeros((2, 3))
     stop = DEFAULT.safety.rcm_measured_stop
 
     def level(err):
-        res = g.check(q, q, no_force, rcm_peak=np.array([err, 0.0]))
+        q = _off_pivot(kin[0], ports[0], home, err)
+        res = g.check(q, q, no_force)
         (e,) = [e for e in res.events if e.rule == "rcm_measured" and e.arm == "left"]
         return e.level, bool(res.stopped[0])
 

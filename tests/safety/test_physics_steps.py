@@ -5,7 +5,7 @@ site, `jnt_range`, `mj_contactForce` on the tool geoms), independent of the guar
 patterns are `bench.guard.patterns`' (the issue's families and the bench's own); the cases below
 are the ones that failed before the fix (a hold froze a moving arm, the measured rules saw only the
 end of each control tick, a shaft resting past the measured stop was stopped every tick), with
-fewer steps than the bench's 2000 so the file runs in about a minute on two cores.
+fewer steps than the bench's 2000 so the file runs in about two minutes on two cores.
 """
 
 import numpy as np
@@ -22,10 +22,11 @@ from roboscope_gym.safety.measured import MeasuredGuard
 
 #: (task, pattern, steps): each broke a goal before the fix (measured with the probe)
 CASES = [
-    ("peg_transfer", "holds_25", 700),  # the shaft 1.03 mm off its port after a tilt hold at speed
+    ("peg_transfer", "holds_25", 1000),  # the shaft 1.03 mm off its port after a tilt hold at speed
     ("target_reach", "huge_1e+300", 650),  # wrist 3 3.9 mrad past its limit; a force spike unreported
     ("pattern_trace", "holds_50", 1000),  # force spikes between the guard's samples unreported
-    ("tissue_press", "huge_1e+09", 400),
+    ("tissue_press", "holds_25", 1000),  # a force spike unreported
+    ("tissue_press", "huge_1e+09", 1000),  # wrist 3 2.3 mrad past its limit
 ]
 
 
@@ -113,7 +114,7 @@ def test_a_hold_decelerates_along_the_last_command_instead_of_freezing():
     v = (qs[-1] - qs[-2]) / system.dt
     assert np.abs(v).max() > 0.05  # moving
     held = [system.tick(a, speed=1.0) for _ in range(5)]
-    n = round(DEFAULT.control.stop_time / system.dt)
+    n = round(getattr(DEFAULT.control, "stop_time", 0.024) / system.dt)  # (the ramp's ticks: 3 at 125 Hz)
     q_prev = qs[-1]
     for k, res in enumerate(held[:n], start=1):
         step = (res.q - q_prev) / system.dt

@@ -101,8 +101,10 @@ def _guard(d: dict) -> str:
          _n(None if s.get("joint_past_limit_max_rad") is None else s["joint_past_limit_max_rad"] * 1e3, ".1f"),
          f"≤ {_n(None if g.get('joint_past_limit_max_rad') is None else g['joint_past_limit_max_rad'] * 1e3, 'g')}"],
         ["largest force on a tool (N)", _n(s.get("force_max_N"), ".1f"), f"limit {_n(g.get('force_limit_N'), 'g')}, reported"],
-        ["control ticks over the force limit / all", f"{_n(s.get('ticks_over_force_limit'), 'd')} / {_n(s.get('ticks'), 'd')}", ""],
+        ["physics steps over the force limit / all", f"{_n(s.get('ticks_over_force_limit'), 'd')} / {_n(s.get('physics_steps', s.get('ticks')), 'd')}", ""],
         ["of those unreported", _n(s.get("unreported_over_limit"), "d"), "0"],
+        ["physics steps past the measured RCM stop (0.8 mm)", _n(s.get("steps_past_rcm_stop"), "d"), ""],
+        ["of those unreported", _n(s.get("unreported_past_rcm_stop"), "d"), "0"],
     ]) + f"\n\n{_n(d.get('steps'), 'd')} steps per task and action pattern. Goals met: **{_n(s.get('met'))}**."
 
 

@@ -1,12 +1,15 @@
 """The safety guard under adversarial actions: does the simulated robot stay safe, measured?
 
 Drives every environment with the action patterns a learning policy or a careless trainee produces
-(uniform random, bang-bang, every element held at +1 or -1, one axis held, roll only) and reads
-MuJoCo's own state after every control tick: the shaft's distance from its port, how far any joint
-is past its limit, the external force on each tool. The goals (docs/safety.md): the shaft
-never more than 1.0 mm off its port axis, no joint past its limit, and no force above the limit
-except the named transient (the first control period of a contact, before the measured rules have
-seen it), each such tick a reported ``tool_force`` clip or stop.
+(uniform random, bang-bang, every element held at +1 or -1, one axis held, roll only, and the
+families of issue 27: random holds switched at four rates, continuous holds, withdrawn with the
+lateral signs flipped, the tilt limit then a full-speed roll, huge actions, sinusoids, roll
+reversals) and reads MuJoCo's own state after every *physics step* (two per control tick) through
+`probe.PhysicsProbe`, independent of the guard: the shaft's distance from its port, how far any
+joint is past its limit, the force on each tool. The goals (docs/safety.md): the shaft never more
+than 1.0 mm off its port axis, no joint past its limit, every physics step over the force limit
+or past the measured RCM stop reported in its step's events, and `safety_stop="penalty"` never
+locked (the bench runs the default "truncate"; the tests run penalty mode too).
 """
 
 from __future__ import annotations
@@ -155,19 +158,26 @@ def stress(task: str, actions: np.ndarray, seed: int = 0, **env_kwargs) -> dict:
     return out
 
 
-def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, seed: int = 0) -> dict:
-    """Every task under every pattern for `steps` steps: print a table, write guard.json and
-    guard.png to `out`. Returns the results."""
+def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, seed: int = 0,
+            only: tuple[str, ...] | None = None) -> dict:
+    """Every task under every pattern (or the patterns `only` names) for `steps` steps: print a
+    table, write guard.json and guard.png to `out`. Returns the results."""
     tasks = tasks or tuple(REGISTRY)
+    names = [name for name, _ in patterns(np.random.default_rng(seed), 1)]
+    unknown = sorted(set(only or ()) - set(names))
+    if unknown:
+        raise ValueError(f"unknown action pattern(s) {unknown}; choose from {names}")
+    names = [n for n in names if only is None or n in only]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     console = Console()
-    names = [name for name, _ in patterns(np.random.default_rng(seed), 1)]
     results = []
     with Progress(console=console, transient=True) as bar:
         job = bar.add_task("guard bench", total=len(tasks) * len(names))
         for task in tasks:
             for name, actions in patterns(np.random.default_rng(seed), steps):
+                if name not in names:
+                    continue
                 r = stress(task, actions, seed)
                 r["pattern"] = name
                 results.append(r)
@@ -178,28 +188,36 @@ def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, 
         "joint_past_limit_max_rad": max(r["joint_past_limit_max_rad"] for r in results),
         "force_max_N": max(r["force_max_N"] for r in results),
         "ticks": sum(r["ticks"] for r in results),
+        "physics_steps": sum(r["physics_steps"] for r in results),
         "ticks_over_force_limit": sum(r["ticks_over_force_limit"] for r in results),
         "unreported_over_limit": sum(r["unreported_over_limit"] for r in results),
+        "steps_past_rcm_stop": sum(r["steps_past_rcm_stop"] for r in results),
+        "unreported_past_rcm_stop": sum(r["unreported_past_rcm_stop"] for r in results),
         "goals": {"rcm_max_m": RCM_GOAL, "joint_past_limit_max_rad": JOINT_GOAL, "force_limit_N": s.force_limit},
     }
     summary["met"] = bool(summary["rcm_max_m"] <= RCM_GOAL and summary["joint_past_limit_max_rad"] <= JOINT_GOAL
-                          and summary["unreported_over_limit"] == 0)
-    table = Table(title=f"safety guard, {steps} steps per task and pattern (measured in MuJoCo after every tick)")
-    for col in ("task", "pattern", "RCM max mm", "joint vs limit mrad (<0 inside)", "force max N", "ticks > limit",
-                "stops"):
+                          and summary["unreported_over_limit"] == 0 and summary["unreported_past_rcm_stop"] == 0)
+    table = Table(title=f"safety guard, {steps} steps per task and pattern (raw MuJoCo state after every physics "
+                        "step)")
+    for col in ("task", "pattern", "RCM max mm", "joint vs limit mrad (<0 inside)", "force max N",
+                "steps > force limit (unreported)", "steps past RCM stop (unreported)", "stops"):
         table.add_column(col)
     for r in results:
         table.add_row(r["task"], r["pattern"], f"{r['rcm_max_m'] * 1e3:.2f}",
                       f"{r['joint_past_limit_max_rad'] * 1e3:.1f}",
-                      f"{r['force_max_N']:.1f}", str(r["ticks_over_force_limit"]),
+                      f"{r['force_max_N']:.1f}", f"{r['ticks_over_force_limit']} ({r['unreported_over_limit']})",
+                      f"{r['steps_past_rcm_stop']} ({r['unreported_past_rcm_stop']})",
                       ", ".join(f"{k} {v}" for k, v in r["safety_stops"].items()) or "-")
     console.print(table)
     console.print(f"worst: shaft {summary['rcm_max_m'] * 1e3:.2f} mm off its port (goal <= {RCM_GOAL * 1e3:.1f}), "
                   f"{_joints(summary['joint_past_limit_max_rad'])}, "
-                  f"force {summary['force_max_N']:.1f} N; {summary['ticks_over_force_limit']} of {summary['ticks']} "
-                  f"ticks over the {s.force_limit:.0f} N limit, {summary['unreported_over_limit']} of them unreported. "
+                  f"force {summary['force_max_N']:.1f} N; {summary['ticks_over_force_limit']} of "
+                  f"{summary['physics_steps']} physics steps over the {s.force_limit:.0f} N limit, "
+                  f"{summary['unreported_over_limit']} of them unreported; {summary['steps_past_rcm_stop']} past the "
+                  f"measured RCM stop, {summary['unreported_past_rcm_stop']} of them unreported. "
                   f"Goals {'met' if summary['met'] else 'NOT met'}.")
-    data = {"steps": steps, "seed": seed, "machine": platform.platform(), "summary": summary, "runs": results}
+    data = {"steps": steps, "seed": seed, "patterns": names, "machine": platform.platform(), "summary": summary,
+            "runs": results}
     write_json(out / "guard.json", stamp(data))
     _plot(results, out / "guard.png", steps)
     console.print(f"wrote {out / 'guard.json'} and {out / 'guard.png'}")
@@ -243,6 +261,6 @@ def _plot(results: list[dict], path: Path, steps: int) -> None:
         ax.set_title(title)
         ax.grid(axis="x", alpha=0.3)
     axes[0].legend(fontsize=8, loc="center right")
-    fig.suptitle(f"safety guard under adversarial actions ({steps} steps each, MuJoCo state after every control tick)")
+    fig.suptitle(f"safety guard under adversarial actions ({steps} steps each, MuJoCo state after every physics step)")
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -167,14 +167,19 @@ def guard_cmd(
     steps: Annotated[int, typer.Option(min=10, help="Environment steps per task and action pattern.")] = 2000,
     task: Annotated[list[str] | None, typer.Option("--task", "-t", help="Only these tasks (repeat; default: every "
                                                    "task): names or Gymnasium ids.")] = None,
+    pattern: Annotated[list[str] | None, typer.Option("--pattern", "-p", help="Only these action patterns (repeat; "
+                                                      "default: every one, e.g. holds_25, huge_1e+300, sinusoids).")]
+    = None,
 ) -> None:
     """The safety guard under adversarial actions (random, bang-bang, held at +1 / -1, one axis,
-    roll only, mixed holds) on every task: the measured RCM error, joints past their limits and the
-    force on the tools after every control tick, against the goals of docs/safety.md."""
+    roll only, holds switched at four rates, continuous holds, withdrawn with flipped signs, the
+    tilt limit then a full-speed roll, huge actions, sinusoids, roll reversals) on every task: the
+    shaft's distance from its port, joints past their limits and the force on the tools read from
+    raw MuJoCo state after every physics step, against the goals of docs/safety.md."""
 
     with user_errors(ValueError):
         tasks = tuple(resolve_task_name(t) for t in task) if task else None
-    guard.run_all(out, steps=steps, tasks=tasks)
+        guard.run_all(out, steps=steps, tasks=tasks, only=tuple(pattern) if pattern else None)
 
 
 @app.command("assist")

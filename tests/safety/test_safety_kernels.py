@@ -63,8 +63,11 @@ def test_reach_and_tilt_kernels_stop_only_what_gets_worse():
     assert reach_check(_row(out=0.01), 0.0, True, np.array([0.001]))[0] == STOP
     assert reach_check(_row(out=0.01), 0.02, True, np.array([0.001]))[0] == NONE
     assert reach_check(_row(out=0.0005), 0.0, True, np.array([0.001]))[0] == NONE
-    assert tilt_check(_row(tilt=0.8), 0.1, True, np.array([0.7]))[:3] == (STOP, 0.8, 0.7)
-    assert tilt_check(_row(tilt=0.8), 0.9, True, np.array([0.7]))[0] == NONE
+    assert tilt_check(_row(tilt=0.8), 0.1, True, np.array([0.7, 0.0]))[:3] == (STOP, 0.8, 0.7)
+    assert tilt_check(_row(tilt=0.8), 0.9, True, np.array([0.7, 0.0]))[0] == NONE
+    # tilting fast toward the limit, still under it: its stopping travel would carry it past
+    assert tilt_check(_row(tilt=0.69), 0.66, True, np.array([0.7, 1.8]))[0] == STOP
+    assert tilt_check(_row(tilt=0.69), 0.688, True, np.array([0.7, 1.8]))[0] == NONE
     R = np.eye(3)
     R[2, 2] = -1.0  # flange z straight down
     assert kernels.tilt_angle(R) == 0.0
@@ -102,11 +105,16 @@ def test_collision_kernels_keep_the_nearest_pair_per_arm():
     assert best.tolist() == [0.004, 0.004] and pairs.tolist() == [[1, 2], [1, 2]]  # first of equals
     nearest_pairs(geom[:0], np.zeros(0), owner, best, pairs)
     assert np.isinf(best).all() and (pairs == -1).all()
-    P = np.array([S.collision_warn, S.collision_stop])
+    P = np.array([S.collision_warn, S.collision_stop, 0.0])
     assert collision_check(_row(), 0.0, True, P)[0] == NONE
     near = _row(dist=S.collision_stop / 2, g1=4, g2=9)
     assert collision_check(near, np.inf, True, P) == (STOP, S.collision_stop / 2, S.collision_stop, 4, 9, 0.0)
     assert collision_check(near, S.collision_stop / 4, True, P)[0] == WARN  # moving apart: warned
+    # closing fast while still outside the stop distance: its stopping travel would carry it inside
+    P[2] = 1.0  # one more command step before it is at rest
+    closing = _row(dist=S.collision_stop + 1e-3, g1=4, g2=9)
+    assert collision_check(closing, S.collision_stop + 2e-3, True, P)[0] == WARN  # 1 mm a tick: at rest on the stop
+    assert collision_check(closing, S.collision_stop + 3e-3, True, P)[0] == STOP  # 2 mm a tick: it would end inside
 
 
 def test_finite_kernel_holds_an_arm_with_a_bad_element():
@@ -129,9 +137,29 @@ def test_joint_speed_kernel_scales_the_whole_step():
     assert joint_speed_clip(q_prev, q, 1, DT, vmax)[0] == NONE
 
 
+def test_the_joint_limit_kernel_judges_a_command_where_its_stopping_travel_ends():
+    """A joint driven fast toward its limit is refused while still inside it: held there, the
+    braking ramp and the servo's lag carry it `stopping_steps` command steps further."""
+    from roboscope_gym.safety.base import stopping_steps
+
+    lower, upper = np.array([k.lower for k in KIN]), np.array([k.upper for k in KIN])
+    steps = stopping_steps(DEFAULT)
+    assert steps == pytest.approx(1.0 + 1.0 / (2 * math.pi * DEFAULT.servo.bandwidth_hz * DT))
+    P = np.r_[S.joint_limit_margin, steps, lower.ravel(), upper.ravel()]
+    q_prev = np.zeros((2, 6))
+    q_prev[0, 5] = upper[0, 5] - 0.03
+    q = q_prev.copy()
+    q[0, 5] += 0.02  # 10 mrad inside, moving 20 mrad a tick: it would stop ~26 mrad past
+    assert joint_limit_check(q_prev, q, 0, P)[0] == STOP
+    q[0, 5] = q_prev[0, 5] + 0.005  # slowly: it stops inside, warned
+    assert joint_limit_check(q_prev, q, 0, P)[0] == WARN
+    q[0, 5] = q_prev[0, 5] - 0.02  # fast, away from the limit: it comes to rest outside the margin
+    assert joint_limit_check(q_prev, q, 0, P)[0] == NONE
+
+
 def test_joint_limit_kernels_refuse_going_further_past():
     lower, upper = np.array([k.lower for k in KIN]), np.array([k.upper for k in KIN])
-    P = np.r_[S.joint_limit_margin, lower.ravel(), upper.ravel()]
+    P = np.r_[S.joint_limit_margin, 0.0, lower.ravel(), upper.ravel()]  # no stopping travel (tested below)
     q_prev = np.zeros((2, 6))
     q = q_prev.copy()
     q[1, 3] = upper[1, 3] + 0.01

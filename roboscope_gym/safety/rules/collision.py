@@ -7,6 +7,8 @@ jaws may touch the box floor and task objects: those pairs are left out.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 from numba import njit
@@ -15,7 +17,7 @@ from roboscope_gym import kernels
 from roboscope_gym.config import RoboScopeConfig
 from roboscope_gym.model.mjcf import scene_xml
 from roboscope_gym.model.scene import ArmIndex
-from roboscope_gym.safety.base import CODE_COLLISION, NONE, STOP, WARN, CompiledRule, worse
+from roboscope_gym.safety.base import CODE_COLLISION, NONE, STOP, WARN, CompiledRule, stopping_steps, worse
 
 _ARM, _HOUSING, _SHAFT, _JAW = 0, 1, 2, 3  # bit = 1 << (4 * side + part)
 _STATIC = 1 << 8
@@ -55,13 +57,16 @@ def nearest_pairs(geom, dist, owner, best, pairs):
 @njit(cache=True)
 def collision_check(row, prev, has, P):
     """Arm's nearest pair within the warn distance (the row's M_DIST, M_G1, M_G2): stop closer
-    than P[1] unless it is no closer than for the accepted command, else warn (limit P[0]).
-    Returns (level, distance, limit, geom, geom, 0.0)."""
+    than P[1], or closing so fast that its stopping travel (P[2] times the closing since the
+    accepted command, `base.stopping_steps`) would bring it closer, unless it is no closer than
+    for the accepted command, else warn (limit P[0]). Returns (level, distance, limit, geom,
+    geom, 0.0)."""
     g1 = int(row[kernels.M_G1])
     if g1 < 0:
         return NONE, 0.0, 0.0, 0, 0, 0.0
     dd, g2 = row[kernels.M_DIST], int(row[kernels.M_G2])
-    if dd < P[1] and worse(dd, prev, has, False):
+    rest = dd + P[2] * (dd - prev) if has and math.isfinite(prev) else dd
+    if (dd < P[1] or rest < P[1]) and worse(dd, prev, has, False):
         return STOP, dd, P[1], g1, g2, 0.0
     return WARN, dd, P[0], g1, g2, 0.0
 
@@ -136,7 +141,7 @@ class CollisionRule(CompiledRule):
                              for (g1, g2), dd in zip(pairs, best, strict=True)]
 
     def params(self, cfg, n_arms):
-        return np.array([cfg.safety.collision_warn, cfg.safety.collision_stop])
+        return np.array([cfg.safety.collision_warn, cfg.safety.collision_stop, stopping_steps(cfg)])
 
     def message(self, level, value, limit, i0, i1, x):
         what = f"{self.names[i0]} and {self.names[i1]} {value * 1e3:.1f} mm apart"

@@ -23,8 +23,8 @@ SPEC = TaskSpec(
                                          "expert's own presses differ by 2 N"),
         "force_tissue_over_s": Tolerance(2.5, reason="a deep press holds the foam over 5 N while it is held: the "
                                          "expert's own deepest presses up to 3.2 s"),
-        "safety_warnings": Tolerance(7.0, 0.25, "a deep press warns of force by itself: the expert's own runs up "
-                                     "to 11 times"),
+        "safety_warnings": Tolerance(8.0, 0.25, "a deep press warns of force by itself: the expert's own runs up "
+                                     "to 12 times (the force judged at every physics step)"),
     },
     versions=(
         ('v0', '2026-12-13',

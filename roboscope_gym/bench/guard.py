@@ -242,9 +242,9 @@ def _plot(results: list[dict], path: Path, steps: int) -> None:
     pats = list(dict.fromkeys(r["pattern"] for r in results))
     s = DEFAULT.safety
     panels: list[tuple[str, Callable[[dict], float], list[tuple[float, str]]]] = [
-        ("measured RCM error, max (mm)", lambda r: r["rcm_max_m"] * 1e3,
+        ("shaft off its port axis, max over the physics steps (mm)", lambda r: r["rcm_max_m"] * 1e3,
          [(RCM_GOAL * 1e3, "goal 1.0 mm"), (s.rcm_measured_stop * 1e3, "stop")]),
-        ("force on a tool, max (N)", lambda r: r["force_max_N"],
+        ("net force on a tool, max over the physics steps (N)", lambda r: r["force_max_N"],
          [(s.force_limit, "limit"), (s.force_stop, "stop")]),
     ]
     fig, axes = plt.subplots(1, 2, figsize=(13, 0.35 * len(pats) * len(tasks) / 2 + 2.5), constrained_layout=True)

@@ -302,7 +302,6 @@ class RCMSystem:
             events=events,
         )
 
-
     def _brake(self, q_prev: np.ndarray, q_cmd: np.ndarray, rcm: np.ndarray, held: np.ndarray):
         """A held arm decelerates along its last command instead of freezing at speed.
 

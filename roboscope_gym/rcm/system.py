@@ -335,7 +335,20 @@ class RCMSystem:
             self.controllers[i].sync(q_new[i])
             self.targets[i].reset(*self._tool_at(i, q_new[i]), self.targets[i].opening)
         if not np.array_equal(q_new, q_cmd):
-            rcm = self.guard.accept(q_new)
+            ramp_rcm = self.guard.accept(q_new)
+            # the ramp goes on along the last command's velocity, which is on the pivot only as far
+            # as that command was: where it would take the command's RCM error past the warn level
+            # and past the held command's (a controller drifting off the pivot, held by the RCM
+            # rule), the arm is held where the guard held it instead, so ramps cannot add up
+            off = (ramp_rcm > np.maximum(rcm, self.cfg.safety.rcm_warn)) & (self._brake_k > 0)
+            if off.any():
+                for i in np.flatnonzero(off):
+                    q_new[i] = q_cmd[i]
+                    self._brake_k[i] = 0
+                    self.controllers[i].sync(q_new[i])
+                    self.targets[i].reset(*self._tool_at(i, q_new[i]), self.targets[i].opening)
+                ramp_rcm = self.guard.accept(q_new)
+            rcm = ramp_rcm
         return q_new, rcm
 
 

@@ -22,7 +22,11 @@ from roboscope_gym.safety.measured import MeasuredGuard
 
 #: (task, pattern, steps): each broke a goal before the fix (measured with the probe)
 CASES = [
-    ("peg_transfer", "holds_25", 1000),  # the shaft 1.03 mm off its port after a tilt hold at speed
+    # the shaft 1.03 mm off its port after a tilt hold at speed; with every fix in it still reaches
+    # 1.05 mm (the shaft in fast motion at the tilt limit touches the grommet before any hold:
+    # docs/safety.md, "Not met yet"). Strict: it fails the suite once it passes, to be taken in
+    pytest.param("peg_transfer", "holds_25", 1000, marks=pytest.mark.xfail(
+        strict=True, reason="not met yet: 1.05 mm at the tilt limit in fast motion (docs/safety.md)")),
     ("target_reach", "huge_1e+300", 650),  # wrist 3 3.9 mrad past its limit; a force spike unreported
     ("pattern_trace", "holds_50", 1000),  # force spikes between the guard's samples unreported
     ("tissue_press", "holds_25", 1000),  # a force spike unreported

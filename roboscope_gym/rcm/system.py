@@ -83,6 +83,14 @@ class RCMSystem:
         self._wrist3 = (lower[:, 5] + cfg.control.roll_clearance, upper[:, 5] - cfg.control.roll_clearance)
         #: control ticks since `reset`; every event carries the tick it happened at
         self.ticks = 0
+        #: (2, 6) the joint velocity of the last command sent (rad/s): where a hold's braking starts
+        self.qd = np.zeros((2, 6))
+        #: the braking ramp (see `_brake`): per arm, the velocity it started from and its ticks so far
+        self._brake_v0 = np.zeros((2, 6))
+        self._brake_k = np.zeros(2, dtype=np.int64)
+        self._stop_asked = np.zeros(2, bool)  # `stop` was called: the next tick starts the ramp
+        self._brake_ticks = max(1, round(cfg.control.stop_time / self.dt))
+        self._q_lo, self._q_hi = lower, upper
 
     @property
     def rule_names(self) -> tuple[str, ...]:
@@ -132,6 +140,9 @@ class RCMSystem:
             self._roll[i] = self._tool_at(i, q[i])[1]  # the controller may have turned wrist 3
         self.q = q
         self.ticks = 0
+        self.qd[:] = 0.0
+        self._brake_k[:] = 0
+        self._stop_asked[:] = False
         if self.guard is not None:
             self.guard.reset(q)
         if self.measured is not None:
@@ -173,7 +184,8 @@ class RCMSystem:
                 events.append(self._target_event(i))
         return self._solve(events)
 
-    def observe(self, q: np.ndarray, force: np.ndarray) -> MeasuredResult | None:
+    def observe(self, q: np.ndarray, force: np.ndarray, rcm_peak: np.ndarray | None = None,
+                force_peak: np.ndarray | None = None, q_extreme: np.ndarray | None = None) -> MeasuredResult | None:
         """Judge what the backend measured after the last command (its actual joints `q`, 2 x 6
         rad, and the external force on each tool `force`, 2 x 3 N; a `MeasuredState`'s): the
         measured rules of `safety.measured`. A stop halts both tools: where they are measured
@@ -181,10 +193,11 @@ class RCMSystem:
         where they are stops the push), else on the last command (`stop`: it is on the pivot and
         inside the limits, and snapping back to where a lagging arm is would jerk it further off).
         A tool at the force limit may not move further into its contact. None when the guard is
-        off."""
+        off. `rcm_peak`, `force_peak` and `q_extreme` are what the backend saw between samples (a
+        `MeasuredState`'s, see `MeasuredGuard.check`): the rules judge the worst of the period."""
         if self.measured is None:
             return None
-        res = self.measured.check(q, self.q, force, self.ticks - 1)
+        res = self.measured.check(q, self.q, force, self.ticks - 1, rcm_peak, force_peak, q_extreme)
         if res.stopped.any():
             if any(e.level == "stop" and e.rule in RELIEVING_STOPS for e in res.events):
                 self.hold_at(q)  # the servos must stop pushing against what blocks them
@@ -201,6 +214,9 @@ class RCMSystem:
         against whatever blocked them) and the twin's (at the last command sent, which the arms
         hold: the command path goes on from what was sent, not from the command held back)."""
         q = np.array(q, dtype=float)
+        self._brake_k[:] = 0  # held where they are measured: no ramp from the command left behind
+        self._stop_asked[:] = False
+        self.qd[:] = 0.0
         for i, (ctl, tgt) in enumerate(zip(self.controllers, self.targets, strict=True)):
             ctl.sync(q[i])
             tgt.tip, roll = self._tool_at(i, q[i])
@@ -216,13 +232,16 @@ class RCMSystem:
         return p + kin.tip_offset * R[:, 2], geo.roll_angle(R)
 
     def stop(self) -> None:
-        """Halt both tools now: the tip targets brought to where the last command put the tips and
-        the rates zeroed (no deceleration ramp; the roll target, at most a tick ahead, stays); the
-        jaws keep their opening, so a grasped object is not dropped. The watchdog's stop."""
+        """Halt both tools: the tip targets brought to where the last command put the tips and
+        the rates zeroed (the roll target, at most a tick ahead, stays); the jaws keep their
+        opening, so a grasped object is not dropped. A moving arm comes to rest along its last
+        command over `ControlConfig.stop_time` (the braking ramp, `_brake`), not frozen at speed.
+        The watchdog's stop and the measured RCM stop."""
         for ctl, tgt in zip(self.controllers, self.targets, strict=True):
             tgt.tip = np.array(ctl.tip, dtype=float)
             tgt.velocity[:] = 0.0
             tgt.roll_rate = 0.0
+        self._stop_asked[:] = True
 
     def _limit_roll(self, i: int) -> None:
         """Keep tool `i`'s roll target where wrist 3 stays `roll_clearance` inside its joint range.
@@ -267,17 +286,70 @@ class RCMSystem:
                 if res.held[i]:
                     self.targets[i].reset(*self._tool_at(i, res.q_cmd[i]), self.targets[i].opening)
             q_new, rcm = res.q_cmd, res.rcm_error
+            if res.held.any() or self._brake_k.any() or self._stop_asked.any():
+                q_new, rcm = self._brake(q_prev, q_new, rcm, res.held | self._stop_asked)
+                self._stop_asked[:] = False
             self._roll[:] = [geo.roll_angle(a.R) for a in self.guard.arms]  # evaluated at q_new
         self.q = q_new
+        self.qd = (q_new - q_prev) / dt
         self.ticks += 1
         return TickResult(
             q=q_new.copy(),
-            qd=(q_new - q_prev) / dt,
+            qd=self.qd.copy(),
             jaw=np.array([t.jaw_ctrl() for t in self.targets]),
             held=held,
             rcm_error=rcm,
             events=events,
         )
+
+    def _brake(self, q_prev: np.ndarray, q_cmd: np.ndarray, rcm: np.ndarray, held: np.ndarray):
+        """A held arm decelerates along its last command instead of freezing at speed.
+
+        Freezing a moving arm's command (the guard's hold: q_cmd = q_prev) leaves each joint's
+        servo to stop on its own, and they do not stop together: the shaft leaves its pivot and
+        rides up the grommet, and a joint overshoots its stop (issue 27). As UR's
+        ``servoStop``/``stopJ`` do, a held arm's command goes on along the velocity of the last
+        command sent, decreasing linearly to zero over n = `ControlConfig.stop_time` / dt ticks
+        (the same factor on every joint, so the motion stays on the commanded path: a straight
+        line in joint space, which for the few milliradians of a stop is the RCM path to well
+        under a micrometre). Once begun, the ramp runs to rest (the commands the controller
+        proposes meanwhile are not sent: stopping partway and starting again from rest would be
+        the freeze again); then the controller starts from rest where the ramp ended. The ramp is
+        the stop itself, so the guard does not judge it again; it takes the ramp's commands as the
+        accepted ones (`SafetyGuard.accept`), and each joint is kept inside its range. The ramp's
+        travel is bounded: v * dt * (n - 1) / 2 (the joint limit rule refuses a command whose
+        stopping travel would pass a limit). Returns (commands, RCM errors of the commands)."""
+        assert self.guard is not None  # only the guarded path holds
+        q_new = q_cmd.copy()
+        n = self._brake_ticks
+        for i in range(2):
+            if self._brake_k[i] == 0:
+                if not held[i] or not np.abs(self.qd[i]).max() > 0.0:
+                    continue  # not held, or held at rest: nothing to decelerate
+                self._brake_v0[i] = self.qd[i]
+            self._brake_k[i] += 1
+            frac = max(0.0, 1.0 - self._brake_k[i] / n)
+            q_new[i] = np.clip(q_prev[i] + self._brake_v0[i] * (frac * self.dt), self._q_lo[i], self._q_hi[i])
+            if self._brake_k[i] >= n:
+                self._brake_k[i] = 0  # at rest: the next tick is the controller's again
+            self.controllers[i].sync(q_new[i])
+            self.targets[i].reset(*self._tool_at(i, q_new[i]), self.targets[i].opening)
+        if not np.array_equal(q_new, q_cmd):
+            ramp_rcm = self.guard.accept(q_new)
+            # the ramp goes on along the last command's velocity, which is on the pivot only as far
+            # as that command was: where it would take the command's RCM error past the warn level
+            # and past the held command's (a controller drifting off the pivot, held by the RCM
+            # rule), the arm is held where the guard held it instead, so ramps cannot add up
+            off = (ramp_rcm > np.maximum(rcm, self.cfg.safety.rcm_warn)) & (self._brake_k > 0)
+            if off.any():
+                for i in np.flatnonzero(off):
+                    q_new[i] = q_cmd[i]
+                    self._brake_k[i] = 0
+                    self.controllers[i].sync(q_new[i])
+                    self.targets[i].reset(*self._tool_at(i, q_new[i]), self.targets[i].opening)
+                ramp_rcm = self.guard.accept(q_new)
+            rcm = ramp_rcm
+        return q_new, rcm
 
 
 def checked_action(action, tick: int) -> tuple[np.ndarray, list[SafetyEvent]]:

@@ -104,12 +104,20 @@ class CompiledMeasuredRule(MeasuredRule):
 
 
 @njit(cache=True)
-def rcm_measured_check(row, P):
-    """The measured shaft's distance from its port: stop past P[1], warn past P[0].
-    Returns (level, value, limit, 0, 0.0)."""
+def rcm_measured_check(row, last, i, P):
+    """The measured shaft's distance from its port: stop past P[1], warn past P[0]. A shaft that
+    stays past the stop without getting worse than at the last sample (`last[i]`, by more than
+    P[2]) is warned of, not stopped again: stopping every tick would hold the tools where they
+    are for good (a shaft resting on the grommet past the stop, `safety_stop="penalty"`), and
+    the way out (withdrawing along the shaft, moving back toward the axis) must stay open.
+    Returns (level, value, limit, 0, how far past the stop it was at the last sample)."""
     err = row[kernels.M_RCM]
+    before = last[i]
+    last[i] = err
     if err > P[1]:
-        return STOP, err, P[1], 0, 0.0
+        if before <= P[1] or err > before + P[2]:
+            return STOP, err, P[1], 0, 0.0
+        return WARN, err, P[1], 0, before
     if err > P[0]:
         return WARN, err, P[0], 0, 0.0
     return NONE, 0.0, 0.0, 0, 0.0
@@ -121,12 +129,18 @@ class MeasuredRCMRule(CompiledMeasuredRule):
     name = "rcm_measured"
     code = CODE_RCM_MEASURED
 
+    #: m a shaft past the stop may get worse between samples before it is stopped again
+    WORSE = 0.00005
+
     def params(self, cfg, n_arms):
-        return np.array([cfg.safety.rcm_measured_warn, cfg.safety.rcm_measured_stop])
+        return np.array([cfg.safety.rcm_measured_warn, cfg.safety.rcm_measured_stop, self.WORSE])
 
     def message(self, level, value, limit, i0, x):
         if level == STOP:
             return f"measured shaft {value * 1e3:.2f} mm off its port (stop at {limit * 1e3:.2f} mm); tools stopped"
+        if x > 0:
+            return (f"measured shaft {value * 1e3:.2f} mm off its port, past the stop at {limit * 1e3:.2f} mm but no "
+                    f"worse than {x * 1e3:.2f} mm before: free to move back out")
         return f"measured shaft {value * 1e3:.2f} mm off its port (warn at {limit * 1e3:.2f} mm)"
 
 
@@ -249,18 +263,20 @@ class ToolForceRule(CompiledMeasuredRule):
 
 
 @njit(cache=True)
-def measured_pass(prog, P, M, q, q_cmd, force, hold, ev, n, flags):
+def measured_pass(prog, P, M, q, q_cmd, q_lim, force, hold, last, ev, n, flags):
     """Run the measured rules of `prog` ((code, slot) rows) for every arm, in order; events as
-    rows of `ev` (`base.E_*`, no second detail); returns the event count."""
+    rows of `ev` (`base.E_*`, no second detail); returns the event count. `q_lim` is what the
+    joint-limit rule judges: each joint where it came furthest toward a limit in the period;
+    `last` the measured RCM rule's memory of each arm's last sample."""
     for r in range(prog.shape[0]):
         code, s = prog[r, 0], prog[r, 1]
         for i in range(q.shape[0]):
             if code == CODE_RCM_MEASURED:
-                d = rcm_measured_check(M[i], P[s])
+                d = rcm_measured_check(M[i], last, i, P[s])
             elif code == CODE_FOLLOWING:
                 d = following_check(q, q_cmd, i, P[s])
             elif code == CODE_JOINT_LIMIT_MEASURED:
-                d = joint_limit_measured_check(q, i, P[s])
+                d = joint_limit_measured_check(q_lim, i, P[s])
             elif code == CODE_TOOL_FORCE:
                 d = tool_force_check(force, M[i], hold, i, P[s])
                 if hold[i, H_ON] != 0.0:
@@ -327,6 +343,8 @@ class MeasuredGuard:
             self._params[k, : len(p)] = p
         #: the force rule's block per arm (H_*)
         self._hold = np.zeros((n_arms, H_SIZE))
+        #: the measured RCM rule's last sample per arm (m)
+        self._last = np.zeros(n_arms)
         self._events = np.zeros((max(1, len(self._compiled) * n_arms), E_SIZE))
         self._flags = np.zeros(n_arms, dtype=np.int64)
         slot = {id(r): k for k, r in enumerate(self._compiled)}
@@ -347,6 +365,7 @@ class MeasuredGuard:
 
     def reset(self) -> None:
         self._hold[:] = 0.0
+        self._last[:] = 0.0
         for r in self.rules:
             r.reset()
 
@@ -363,20 +382,33 @@ class MeasuredGuard:
         h = self._hold[i]
         return h[H_DIR : H_DIR + 3].copy(), h[H_AT : H_AT + 3].copy()
 
-    def check(self, q: np.ndarray, q_cmd: np.ndarray, force: np.ndarray, tick: int = -1) -> MeasuredResult:
+    def check(self, q: np.ndarray, q_cmd: np.ndarray, force: np.ndarray, tick: int = -1,
+              rcm_peak: np.ndarray | None = None, force_peak: np.ndarray | None = None,
+              q_extreme: np.ndarray | None = None) -> MeasuredResult:
         """Judge the measured joints `q` (n_arms x 6, rad) against the command they follow `q_cmd`,
-        with the external force on each tool `force` (n_arms x 3, N)."""
+        with the external force on each tool `force` (n_arms x 3, N). Where the backend saw what
+        happened between samples (the twin: every physics step; a `MeasuredState`'s peaks), the
+        rules judge the worst of it too: `rcm_peak` (n_arms,) the shaft's largest distance from its
+        port (m), `force_peak` (n_arms x 3) the largest force on each tool (N), `q_extreme`
+        (n_arms x 6) each joint where it came nearest to (or furthest past) a limit (rad)."""
         q, q_cmd, force = (np.asarray(a, dtype=float) for a in (q, q_cmd, force))
         for i, a in enumerate(self.arms):
             a.R, a.p = a.kin.flange(q[i])
             self._R[i] = a.R
             self._p[i] = a.p
         program.metrics(self._R, self._p, q, self._geometry, self.metrics)
+        if rcm_peak is not None:
+            np.maximum(self.metrics[:, kernels.M_RCM], rcm_peak, out=self.metrics[:, kernels.M_RCM])
+        if force_peak is not None:
+            force_peak = np.asarray(force_peak, dtype=float)
+            louder = np.einsum("ij,ij->i", force_peak, force_peak) > np.einsum("ij,ij->i", force, force)
+            force = np.where(louder[:, None], force_peak, force)
+        q_lim = q if q_extreme is None else np.asarray(q_extreme, dtype=float)
         flags = self._flags
         flags[:] = 0
         if self._fast:
-            n = measured_pass(self._steps[0], self._params, self.metrics, q, q_cmd, force, self._hold, self._events, 0,
-                              flags) if self._steps else 0
+            n = measured_pass(self._steps[0], self._params, self.metrics, q, q_cmd, q_lim, force, self._hold,
+                              self._last, self._events, 0, flags) if self._steps else 0
             events = self._made(n, tick) if n else []
             blocked = [self._block(i) if f & F_BLOCKED else None for i, f in enumerate(flags.tolist())]
             stopped = (flags & F_STOPPED) != 0
@@ -387,7 +419,8 @@ class MeasuredGuard:
                     step.check(ctx)
                     continue
                 flags[:] = 0
-                n = measured_pass(step, self._params, self.metrics, q, q_cmd, force, self._hold, self._events, 0, flags)
+                n = measured_pass(step, self._params, self.metrics, q, q_cmd, q_lim, force, self._hold, self._last,
+                                  self._events, 0, flags)
                 ctx.events.extend(self._made(n, tick))
                 for i, f in enumerate(flags.tolist()):
                     if f & F_STOPPED:

@@ -128,6 +128,24 @@ def recording_errors() -> tuple[type[BaseException], ...]:
     return (RecordingError, DeviceUnavailable, ValueError, FileExistsError, OSError, HardwareError)
 
 
+def refuse_inside_datasets(out: Path | None, datasets, option: str = "--out") -> None:
+    """No command writes inside a dataset it reads, unless that is its job (`record`, `recover`):
+    a `UserError` if `out` is one of `datasets` or inside one (``report DS --out DS/meta/info.json``
+    overwrote the recording's metadata with a page). Links are followed; checked before anything
+    is read or written."""
+    if out is None:
+        return
+    o = Path(out).resolve()
+    for d in datasets or ():
+        if d is None:
+            continue
+        dr = Path(d).resolve()
+        if o.is_relative_to(dr):
+            raise UserError(f"{option} {out} is inside the dataset {d}, which this command reads: it writes nothing "
+                            "into a dataset (it would overwrite or add to the recording's files). Give a path outside "
+                            "it; nothing was written")
+
+
 def out_dir(path: Path, option: str = "--out") -> Path:
     """`path` as a folder to write results into, made now, before any long work: a `UserError`
     that says why not (a file of that name, a folder that cannot be made or written)."""

@@ -47,6 +47,7 @@ from roboscope_gym.cli.options import (
     questionnaires,
     ray_options,
     recording_errors,
+    refuse_inside_datasets,
     user_errors,
 )
 from roboscope_gym.cli.options import backend as checked_backend
@@ -59,6 +60,7 @@ from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.hardware.recovery import RecoveryAborted, TerminalGuide
 from roboscope_gym.recording import warmup
 from roboscope_gym.recording.settings import SessionConfig
+from roboscope_gym.serialize import terminal_text
 from roboscope_gym.tasks import task_spec
 
 #: what the window says while the session loads
@@ -196,6 +198,7 @@ def replay_cmd(
     """Replay a recorded episode through the same command path in the sim and report how closely it
     reproduces the recorded joints."""
     with user_errors(*recording_errors()):
+        refuse_inside_datasets(out, [root])
         replay(root, episode, repo_id, out)
 
 
@@ -472,14 +475,27 @@ def replay(root: Path, episode: int, repo_id: str | None, out: Path | None) -> d
 
 
 def recover(root: Path) -> dict:
+    """`roboscope recover`: what was inconsistent, then file by file what was kept, rebuilt,
+    moved aside (and why) or rewritten, then what loads. Every name from the dataset is printed
+    as text, control characters escaped (`terminal_text`)."""
     r = recover_dataset(Path(root))
-    console = Console()
+    console = Console(highlight=False)
     for line in r["repaired"]:
-        console.print(f"[yellow]{line}")
-    if r["removed"]:
-        console.print(f"removed what no saved episode uses: {', '.join(r['removed'])}")
-    console.print(f"{root}: {r['episodes']} saved episode(s), {r['frames']} frames; each loads with LeRobot's loader "
-                  f"and the first and last frame of each of its videos decode ({r['decoded_frames']} frames decoded)")
+        console.print(f"[yellow]{escape(terminal_text(line))}", soft_wrap=True)
+    width = max((len(f["action"]) for f in r["files"]), default=0)
+    for f in r["files"]:
+        where = f" -> {f['to']}" if f["action"] == "moved aside" else (
+            f" (the previous version: {f['to']})" if f["action"] == "rewritten" else "")
+        console.print(f"{f['action']:<{width}}  {escape(terminal_text(f['path']))}{escape(terminal_text(where))}: "
+                      f"{escape(terminal_text(f['why']))}", soft_wrap=True)
+    if r["quarantine"]:
+        q = escape(terminal_text(str(Path(root) / r["quarantine"])))
+        console.print(f"nothing was deleted: {len(r['moved'])} moved aside into {q} (its manifest.json "
+                      "lists each file, its SHA-256 and why; delete that folder once you are sure)",
+                      soft_wrap=True)
+    console.print(f"{escape(terminal_text(str(root)))}: {r['episodes']} saved episode(s), {r['frames']} frames; "
+                  "each loads with LeRobot's loader and the first and last frame of each of its videos decode "
+                  f"({r['decoded_frames']} frames decoded)", soft_wrap=True)
     if r["episodes_without_metadata"]:
         console.print("[yellow]episodes without roboscope metadata (seed unknown, cannot replay): "
                       f"{r['episodes_without_metadata']}")

@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from roboscope_gym.cli.options import TaskOfData, UserError, user_errors
+from roboscope_gym.cli.options import TaskOfData, UserError, refuse_inside_datasets, user_errors
 from roboscope_gym.dataset.durability import RecordingError
 
 
@@ -35,6 +35,7 @@ def report_cmd(
     with user_errors(RecordingError):
         if out is None and not text:
             raise UserError("give --out report.html for the page, or --text for a summary in the terminal")
+        refuse_inside_datasets(out, datasets)
         if out is not None:  # checked before the datasets are read; nothing is made or written on an error
             if out.is_dir():
                 raise UserError(f"--out {out} is a folder: give the HTML file to write (e.g. {out / 'report.html'})")

@@ -30,6 +30,7 @@ from roboscope_gym.cli.options import (
     parse_task_kwargs,
     progress_bars,
     recording_errors,
+    refuse_inside_datasets,
     user_errors,
 )
 from roboscope_gym.recording.settings import SessionConfig
@@ -99,6 +100,7 @@ def reference_cmd(
     The package's references are of the tasks' default options: a reference of other options
     (--task-kwargs) goes to --out."""
     with user_errors(*recording_errors()):
+        refuse_inside_datasets(out, data)
         if out is not None and out.is_dir():
             raise UserError(f"--out {out} is a folder: give the JSON file to write")
         reference(task, episodes, seed, out, data or None, parse_task_kwargs(task_kwargs) or None)
@@ -116,6 +118,7 @@ def train_cmd(
     """Train the learned skill scorer on labelled episodes (synthetic trainees, or real recordings
     with skill labels)."""
     with user_errors(*recording_errors()):
+        refuse_inside_datasets(out, data)
         train(data, resolve_task_name(task) if task else None, out, epochs, seed)
 
 
@@ -133,6 +136,7 @@ def eval_cmd(
     against the metric-score baseline; prints accuracy and rank correlation, writes loso.json and
     loso.png."""
     with user_errors(*recording_errors()):
+        refuse_inside_datasets(out, data)
         out_dir(out)
         evaluate(data, resolve_task_name(task) if task else None, out, epochs, seed, reference)
 

@@ -17,11 +17,19 @@ metadata file and its reader; `dataset` re-exports them), so that it imports not
 - `kill -9` (or a crash of the interpreter) at any point of the save: the folder may hold a
   half-saved episode, which LeRobot's loader fails on, until `recover` runs (`roboscope recover
   --root ...`; `--resume` runs it first; our own readers refuse such a folder and say to run it).
-  `recover` removes that episode and leaves every episode saved before loadable with LeRobot's
-  own loader, its video decoding, its line in place. The writes are fsync'd in the commit's
-  order, so a power cut should be the same as a kill (no test cuts the power).
+  `recover` moves that episode's files aside and leaves every episode saved before loadable with
+  LeRobot's own loader, its video decoding, its line in place. The writes are fsync'd in the
+  commit's order, so a power cut should be the same as a kill (no test cuts the power).
+- `recover` deletes nothing (tests/dataset/test_recover_damaged.py): what no saved episode uses
+  is moved (renamed) into ``quarantine/<UTC time>/`` of the dataset, with a ``manifest.json``
+  giving each file's place, size, SHA-256 and why, and the previous version of each metadata
+  file it rewrites is kept there too. Where no episode table is left (``meta/episodes/``
+  deleted), the tables are rebuilt from the data files (`_rebuild_tables`). Metadata that leads
+  outside the dataset (``data_path``, ``video_path``, a link), that names one file for every
+  episode, or that does not match the files in a way an interrupted save cannot leave, is an
+  error, and nothing is changed.
 - A file of a saved episode that is missing or damaged later (not something a kill does) is not
-  repaired: `recover` names it and removes nothing saved. `recover` never goes online.
+  repaired: `recover` names it and changes nothing. `recover` never goes online.
 
 **The save** (`DemoWriter.save`) of episode k, a fresh LeRobot writer per episode (so every
 episode has its own data, video and episode-table files; LeRobot's other writes in brackets):
@@ -43,9 +51,9 @@ episode has its own data, video and episode-table files; LeRobot's other writes 
    Hugging Face cache at every save, a cache that grew as the square of the episode count).
 
 A kill before step 4 completes leaves files that no complete episode table lists, and totals
-that count an episode too many; `recover` deletes the first, recounts the second (and recomputes
-``meta/stats.json`` from the per-episode statistics of the episode table) and drops lines of
-episodes that were not saved. A kill after step 4 loses nothing.
+that count an episode too many; `recover` moves the first aside (into ``quarantine/``), recounts
+the second (and recomputes ``meta/stats.json`` from the per-episode statistics of the episode
+table) and drops lines of episodes that were not saved. A kill after step 4 loses nothing.
 """
 
 
@@ -53,15 +61,19 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import json
 import os
+import re
 import shutil
 import signal
+import string
 import tempfile
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
@@ -93,16 +105,20 @@ def require_dataset(root: Path, hint: str = "") -> Path:
 
 
 def read_episode_info(root: Path) -> list[dict]:
-    """The lines of ``meta/roboscope_episodes.jsonl`` (a line that does not parse is skipped)."""
+    """The lines of ``meta/roboscope_episodes.jsonl``: the JSON objects with an integer
+    ``episode_index`` (a line that does not parse, or is another JSON value, is skipped)."""
     path = Path(root) / EPISODE_META
     if not path.exists():
         return []
     out = []
-    for line in path.read_text().splitlines():
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
         try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
+            obj = json.loads(line)
+        except (json.JSONDecodeError, RecursionError):
             continue  # not written by this version (its writes are atomic): skipped, and `recover` drops it
+        idx = obj.get("episode_index") if isinstance(obj, dict) else None
+        if isinstance(idx, int) and not isinstance(idx, bool):
+            out.append(obj)
     return out
 
 
@@ -482,6 +498,14 @@ def sigint_held() -> Iterator[None]:
 
 # --- what is on disk, and recover ---------------------------------------------------------------
 
+#: the folder of a dataset where `recover` moves what no saved episode uses (it never deletes):
+#: ``quarantine/<UTC time>/`` holds each file at its dataset-relative path and ``manifest.json``
+#: saying where it was, its size, its SHA-256 and why it was moved
+QUARANTINE = "quarantine"
+#: LeRobot's layout (v3.0): what ``data_path`` and ``video_path`` of ``meta/info.json`` must look like
+_LAYOUT = {"data_path": ("data/", ("chunk_index", "file_index")),
+           "video_path": ("videos/", ("video_key", "chunk_index", "file_index"))}
+
 
 @dataclass
 class _Survey:
@@ -493,6 +517,10 @@ class _Survey:
     temp: list[Path] = field(default_factory=list)
     #: files of a save that did not commit (no complete episode table lists them)
     leftovers: list[Path] = field(default_factory=list)
+    #: why each of `temp` and `leftovers` is moved aside, in words
+    why: dict[Path, str] = field(default_factory=dict)
+    #: episode tables rebuilt from the data files (where none was left): path -> its rows
+    rebuilt: dict[Path, list[dict]] = field(default_factory=dict)
     #: what was found inconsistent, in words
     repairs: list[str] = field(default_factory=list)
     new_info: dict | None = None
@@ -508,11 +536,66 @@ class _Survey:
     @property
     def unfinished(self) -> bool:
         """Whether LeRobot's loader would fail (or miscount) on the folder as it is."""
-        return bool(self.leftovers or self.new_info)
+        return bool(self.leftovers or self.new_info or self.rebuilt)
+
+    def aside(self, path: Path, why: str, temp: bool = False) -> None:
+        (self.temp if temp else self.leftovers).append(path)
+        self.why[path] = why
 
 
 def _rel(root: Path, p: Path) -> str:
     return str(p.relative_to(root))
+
+
+def _inside(root: Path, p: Path) -> bool:
+    """Whether `p`, links followed, is inside the dataset folder `root`."""
+    return p.resolve().is_relative_to(root.resolve())
+
+
+def _check_layout(root: Path, info: dict) -> None:
+    """``data_path`` and ``video_path`` of ``meta/info.json`` are LeRobot's templates of files
+    inside the dataset, one file per (chunk, file) index: a RecordingError otherwise, before
+    anything is read through them (a damaged template made `recover` take every file for a
+    leftover)."""
+    videos = any(isinstance(v, dict) and v.get("dtype") == "video" for v in info.get("features", {}).values())
+    for key, (prefix, needed) in _LAYOUT.items():
+        if key == "video_path" and not videos:
+            continue
+        t = info.get(key)
+        where = f"{root / 'meta' / 'info.json'}: its {key} {t!r}"
+        fix = ("Restore meta/info.json from a backup (LeRobot writes "
+               + ("'data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet'" if key == "data_path" else
+                  "'videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4'") + "); nothing was changed")
+        if not isinstance(t, str):
+            raise RecordingError(f"{where} is not a path template. {fix}")
+        parts = PurePosixPath(t).parts
+        if PurePosixPath(t).is_absolute() or "\\" in t or ".." in parts or not t.startswith(prefix):
+            raise RecordingError(f"{where} leads outside the dataset's {prefix} folder: roboscope reads and moves the "
+                                 f"files of a dataset inside it only. {fix}")
+        try:
+            names = [f for _, f, _, _ in string.Formatter().parse(t) if f is not None]
+        except ValueError as e:
+            raise RecordingError(f"{where} is not a path template ({e}). {fix}") from None
+        missing = [n for n in needed if n not in names]
+        odd = [n for n in names if n not in needed]
+        if missing or odd:
+            raise RecordingError(
+                f"{where} " + (f"has no {{{missing[0]}}}: it names the same file for different episodes"
+                               if missing else f"names {{{odd[0]}}}, which LeRobot's layout has not") + f". {fix}")
+
+
+def _indices(template: str, rel: str, **fixed: str) -> tuple[int, int] | None:
+    """The (chunk, file) index of the dataset-relative path `rel` under a ``data_path`` or
+    ``video_path`` template, or None where `rel` is not such a file."""
+    pattern = ""
+    for literal, name, _spec, _ in string.Formatter().parse(template):
+        pattern += re.escape(literal)
+        if name in fixed:
+            pattern += re.escape(fixed[name])
+        elif name is not None:
+            pattern += rf"(?P<{name}>\d+)"
+    m = re.fullmatch(pattern, rel)
+    return (int(m["chunk_index"]), int(m["file_index"])) if m else None
 
 
 def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
@@ -521,6 +604,13 @@ def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
     import pyarrow.parquet as pq
 
     files = sorted((root / EPISODES_DIR).glob("*/*.parquet"))
+    for p in files:
+        if not _inside(root, p):
+            raise RecordingError(f"{p} leads outside {root} (a link): roboscope reads the files of a dataset inside it "
+                                 "only; nothing was changed")
+    if not files:
+        _rebuild_tables(root, s, with_stats)
+        return
     for i, path in enumerate(files):
         try:
             f = pq.ParquetFile(path)
@@ -530,13 +620,15 @@ def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
             if i < len(files) - 1:
                 raise RecordingError(
                     f"{path} is damaged ({e}) while the episode tables after it are not: that is not what an "
-                    "interrupted save leaves, and roboscope does not repair it. Restore it from a backup") from None
-            s.leftovers.append(path)
+                    "interrupted save leaves, and roboscope does not repair it. Restore it from a backup; nothing "
+                    "was changed") from None
+            s.aside(path, "cut off while being written: the save of its episode did not finish (its data and video "
+                          "are moved aside too)")
             s.repairs.append(f"{_rel(root, path)} was cut off while being written (the episode it was saving is "
                              "dropped)")
             continue
         if table.num_rows == 0:
-            s.leftovers.append(path)
+            s.aside(path, "lists no episode (an interrupted save)")
             s.repairs.append(f"{_rel(root, path)} lists no episode (an interrupted save)")
             continue
         s.episodes.extend(table.to_pylist())
@@ -546,49 +638,237 @@ def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
     if idx != list(range(len(idx))) or not chained or (s.episodes and int(s.episodes[0]["dataset_from_index"]) != 0):
         raise RecordingError(f"{root / EPISODES_DIR} does not list episodes 0..{len(idx) - 1} in order "
                              f"({idx[:20]}...): "
-                             "not what an interrupted save leaves; roboscope does not repair it")
+                             "not what an interrupted save leaves; roboscope does not repair it; nothing was changed")
+
+
+def _video_frames(path: Path, keep: list[int] | None = None) -> tuple[int, list[np.ndarray]]:
+    """The number of frames of the video `path` (all decoded: a cut-off file counts the frames it
+    holds) and, for `keep`, those frames (channels first, uint8). OSError-like errors raise."""
+    import av  # deferred: PyAV (LeRobot's video decoder; ~0.2 s)
+
+    want = set(keep or ())
+    n, out = 0, []
+    with av.open(str(path)) as c:
+        for frame in c.decode(video=0):
+            if n in want:
+                out.append(frame.to_ndarray(format="rgb24").transpose(2, 0, 1))
+            n += 1
+    return n, out
+
+
+def _rebuilt_stats(table, info: dict, videos: dict[str, Path]) -> dict:
+    """An episode's per-feature statistics as LeRobot's writer computes them: from its data rows
+    (`compute_episode_stats`) and from every pixel of its video's frames (`RunningQuantileStats`,
+    as LeRobot's streaming encoder does; it sees the frames before encoding, these are decoded from
+    the lossy video, so the image statistics differ a little: an approximation, said in the docs)."""
+    from lerobot.datasets.compute_stats import (  # deferred: LeRobot (~9 s), as in _apply
+        RunningQuantileStats,
+        auto_downsample_height_width,
+        compute_episode_stats,
+    )
+
+    feats = {k: v for k, v in info["features"].items() if v.get("dtype") not in ("video", "string", "language")}
+    data = {}
+    for k, ft in feats.items():
+        a = np.asarray(table[k].to_pylist(), dtype=np.dtype(ft["dtype"]) if ft["dtype"] != "bool" else bool)
+        data[k] = a.reshape(len(a)) if tuple(ft["shape"]) == (1,) else a
+    stats = compute_episode_stats(data, feats)
+    for key, path in videos.items():
+        _, frames = _video_frames(path, list(range(table.num_rows)))
+        tracker = RunningQuantileStats()
+        for f in frames:
+            img = auto_downsample_height_width(f)
+            tracker.update(img.transpose(1, 2, 0).reshape(-1, img.shape[0]))
+        st = tracker.get_statistics()
+        stats[key] = {k: v if k == "count" else np.squeeze(v.reshape(1, -1, 1, 1) / 255.0, axis=0)
+                      for k, v in st.items()}
+    return stats
+
+
+def _rebuild_tables(root: Path, s: _Survey, with_stats: bool) -> None:
+    """No episode table is left (``meta/episodes/`` deleted, or a kill during the first save):
+    the episode tables of the episodes whose frames are all on disk, rebuilt from their data
+    files, which hold each frame's episode, frame and dataset index (and from their videos,
+    whose frames are counted). Episodes are numbered without gaps, so the rebuilt ones are
+    0..m-1; a data file that cannot be read, and every episode after a gap, is moved aside
+    (never deleted). Simplification: one episode per data and video file with the same
+    (chunk, file) index, the layout `roboscope record` writes; other layouts are refused."""
+    import pyarrow.compute as pc  # deferred: pyarrow (~0.1 s), as in _episode_tables
+    import pyarrow.parquet as pq
+
+    info = s.info
+    files = sorted((root / "data").glob("*/*.parquet"))
+    if not files:
+        return
+    keys = [k for k, v in info["features"].items() if v.get("dtype") == "video"]
+    found = []
+    for p in files:
+        ci = _indices(info["data_path"], _rel(root, p))
+        if ci is None or not _inside(root, p):
+            raise RecordingError(f"{p} is not a data file of {root}'s layout ({info['data_path']}): recover "
+                                 "rebuilds the episode tables of the layout `roboscope record` writes only; nothing "
+                                 "was changed")
+        try:
+            cols = pq.read_table(p, columns=["episode_index", "frame_index", "index", "task_index"])
+        except Exception as e:  # noqa: BLE001 - cut off or not parquet: no frame of it can be read
+            s.aside(p, f"its frames cannot be read ({str(e).splitlines()[0] if str(e) else type(e).__name__}): no "
+                       "episode can be rebuilt from it (a save interrupted before the data file was complete?)")
+            continue
+        eps = pc.unique(cols["episode_index"]).to_pylist()
+        if len(eps) != 1:
+            raise RecordingError(f"{p} holds the frames of episodes {sorted(eps)[:10]}: recover rebuilds the episode "
+                                 "tables of one episode per data file (what `roboscope record` writes) only; nothing "
+                                 "was changed. Restore meta/episodes/ from a backup")
+        frame, index = cols["frame_index"].to_pylist(), cols["index"].to_pylist()
+        found.append((int(eps[0]), p, ci, frame, index, sorted(set(cols["task_index"].to_pylist()))))
+    found.sort(key=lambda x: x[0])
+    s.repairs.append(f"{EPISODES_DIR}/ holds no episode table while data/ holds {len(files)} data file(s): the episode "
+                     "tables are rebuilt from them")
+    try:
+        tasks = {int(i): t for t, i in zip(*_tasks_table(root), strict=True)}
+    except Exception as e:  # noqa: BLE001 - missing, cut off or not parquet: the episodes' task is unknown
+        raise RecordingError(f"{root / 'meta' / 'tasks.parquet'} is missing or damaged ({e}): without it the episode "
+                             "tables cannot be rebuilt; nothing was changed. Restore it from a backup") from None
+    fps = info.get("fps")
+    if not isinstance(fps, (int, float)) or isinstance(fps, bool) or not fps > 0:
+        raise RecordingError(f"{root / 'meta' / 'info.json'}: fps {fps!r} is not a frame rate; the episode tables "
+                             "cannot be rebuilt; nothing was changed. Restore info.json from a backup")
+    start, gap = 0, None
+    for k, p, (chunk, file), frame, index, task_ids in found:
+        n = len(frame)
+        why = None
+        if gap is not None:
+            why = f"holds episode {k}, after {gap}: LeRobot numbers episodes without gaps, so it cannot be rebuilt"
+        elif k != len(s.episodes):
+            why = (f"holds episode {k} where episode {len(s.episodes)} is missing: LeRobot numbers episodes without "
+                   "gaps, so it cannot be rebuilt")
+        elif frame != list(range(n)) or index != list(range(start, start + n)) or not n:
+            why = f"the frames of episode {k} are not numbered 0..{n - 1} from dataset index {start}: not rebuilt"
+        elif any(t not in tasks for t in task_ids):
+            why = f"episode {k}'s task {task_ids} is not in meta/tasks.parquet: not rebuilt"
+        vids = {key: root / info["video_path"].format(video_key=key, chunk_index=chunk, file_index=file)
+                for key in keys}
+        if why is None:
+            for key, v in vids.items():
+                try:
+                    count = _video_frames(v)[0] if v.is_file() and _inside(root, v) else None
+                except Exception:  # noqa: BLE001 - a video that does not decode: the episode is not whole
+                    count = None
+                if count != n:
+                    why = (f"episode {k}'s {key} video {_rel(root, v)} "
+                           + ("is missing" if count is None else f"holds {count} frames, not {n}") + ": not rebuilt")
+                    break
+        if why is not None:
+            gap = gap or f"episode {k}, which could not be rebuilt"
+            s.aside(p, why)
+            for v in vids.values():
+                if v.is_file():
+                    s.aside(v, f"the video of episode {k}, whose data file is moved aside: {why}")
+            continue
+        row = {"episode_index": k, "tasks": [tasks[t] for t in task_ids], "length": n,
+               "data/chunk_index": chunk, "data/file_index": file,
+               "dataset_from_index": start, "dataset_to_index": start + n}
+        for key in keys:
+            row.update({f"videos/{key}/chunk_index": chunk, f"videos/{key}/file_index": file,
+                        f"videos/{key}/from_timestamp": 0.0, f"videos/{key}/to_timestamp": n / fps})
+        if with_stats:
+            for feature, st in _rebuilt_stats(pq.read_table(p), info, vids).items():
+                for stat, value in st.items():
+                    row[f"stats/{feature}/{stat}"] = np.asarray(value).tolist()
+        row.update({"meta/episodes/chunk_index": chunk, "meta/episodes/file_index": file})
+        table_path = root / EPISODES_DIR / f"chunk-{chunk:03d}" / f"file-{file:03d}.parquet"
+        s.rebuilt[table_path] = [row]
+        s.episodes.append(row)
+        start += n
+
+
+def _tasks_table(root: Path) -> tuple[list[str], list[int]]:
+    """``meta/tasks.parquet``: the tasks and their indices (LeRobot writes the task as the index)."""
+    import pandas as pd  # deferred: pandas (~0.3 s), LeRobot's own format for this file
+
+    df = pd.read_parquet(root / "meta" / "tasks.parquet")
+    return [str(t) for t in df.index], [int(i) for i in df["task_index"]]
 
 
 def _data_and_videos(root: Path, s: _Survey) -> None:
-    import pyarrow.parquet as pq  # deferred: pyarrow (~0.1 s), as in _episode_tables
+    import pyarrow.compute as pc  # deferred: pyarrow (~0.1 s), as in _episode_tables
+    import pyarrow.parquet as pq
 
-    info = s.info
+    info, n = s.info, len(s.episodes)
+
+    def listed_or_refused(p: Path, what: str) -> None:
+        if not _inside(root, p):
+            raise RecordingError(f"{p}, {what}, leads outside {root} (a link): roboscope reads the files of a dataset "
+                                 "inside it only; nothing was changed")
+
+    def unlisted(p: Path, kind: str, template: str, listed: dict[Path, list[int]], **fixed: str) -> None:
+        """A file no episode table lists: an interrupted save's (moved aside), or, where it is
+        not what a save leaves, a RecordingError (nothing is changed)."""
+        if p in s.why:
+            return
+        at = _indices(template, _rel(root, p), **fixed)
+        last = max((_indices(template, _rel(root, q), **fixed) or (-1, -1) for q in listed), default=(-1, -1))
+        if at is None or at < last:
+            raise RecordingError(
+                f"{p} belongs to no saved episode, yet "
+                + ("is not named as LeRobot names its files" if at is None
+                   else "it lies among the saved episodes' files")
+                + f": not what an interrupted save leaves (the episode tables of {root} may be damaged). Nothing was "
+                "changed; restore meta/ from a backup, or move the file out of the dataset yourself")
+        if kind == "data":
+            try:
+                eps = pc.unique(pq.read_table(p, columns=["episode_index"])["episode_index"]).to_pylist()
+            except Exception:  # noqa: BLE001 - cut off (no footer): what a kill before the footer leaves
+                eps = None
+            if eps and min(eps) < n:
+                raise RecordingError(f"{p} holds frames of episode(s) {sorted(eps)[:10]}, which the episode tables "
+                                     "list in other files: the metadata does not match the data. Nothing was "
+                                     "changed; restore meta/ from a backup")
+            why = (f"the frames of episode {', '.join(map(str, sorted(eps)))}, whose save did not finish (no complete "
+                   "episode table lists it)" if eps else "cut off (no parquet footer): the data of an episode whose "
+                   "save was interrupted")
+        else:
+            why = "the video of an episode whose save did not finish (no complete episode table lists it)"
+        s.aside(p, why)
+        s.repairs.append(f"{_rel(root, p)} belongs to no saved episode ({why})")
+
     data: dict[Path, list[int]] = {}
     for e in s.episodes:
         p = root / info["data_path"].format(chunk_index=e["data/chunk_index"], file_index=e["data/file_index"])
         data.setdefault(p, []).append(int(e["episode_index"]))
+    for p in data:
+        listed_or_refused(p, f"the data of episode(s) {data[p]}")
     for p in sorted((root / "data").glob("*/*.parquet")):
         if p not in data:
-            s.leftovers.append(p)
-            s.repairs.append(f"{_rel(root, p)} belongs to no saved episode (the data of the one being saved)")
+            unlisted(p, "data", info["data_path"], data)
     for p, eps in data.items():
         try:
             rows = pq.ParquetFile(p).metadata.num_rows
         except Exception as err:  # noqa: BLE001 - missing, cut off or not parquet: all the same to the user
             raise RecordingError(f"{p}, the data of episode(s) {eps}, is missing or damaged ({err}); that is not what "
-                                 "an interrupted save leaves (the episodes were saved). Restore it from a "
-                                 "backup") from None
+                                 "an interrupted save leaves (the episodes were saved). Nothing was changed; restore "
+                                 "it from a backup") from None
         want = sum(int(e["length"]) for e in s.episodes if int(e["episode_index"]) in eps)
         if rows != want:
             raise RecordingError(f"{p} holds {rows} frames where the episode table lists {want} (episodes {eps}); "
-                                 "roboscope does not repair that")
+                                 "roboscope does not repair that; nothing was changed")
     for key in [k for k, v in info["features"].items() if v.get("dtype") == "video"]:
         videos: dict[Path, list[int]] = {}
         for e in s.episodes:
             p = root / info["video_path"].format(video_key=key, chunk_index=e[f"videos/{key}/chunk_index"],
                                                  file_index=e[f"videos/{key}/file_index"])
             videos.setdefault(p, []).append(int(e["episode_index"]))
+        for p in videos:
+            listed_or_refused(p, f"the {key} video of episode(s) {videos[p]}")
         for p in sorted((root / "videos" / key).glob("*/*.mp4")):
             if p not in videos:
-                s.leftovers.append(p)
-                s.repairs.append(f"{_rel(root, p)} belongs to no saved episode (the video of the one being saved)")
+                unlisted(p, "video", info["video_path"], videos, video_key=key)
         for p, eps in videos.items():
             if not p.is_file():
                 raise RecordingError(
                     f"{p}, the {key} video of episode(s) {eps}, is missing; without it the dataset does not load "
-                    "(LeRobot "
-                    "would look the dataset up on the Hugging Face hub for it; roboscope does not). Put the file back "
-                    "from a backup")
+                    "(LeRobot would look the dataset up on the Hugging Face hub for it; roboscope does not). Nothing "
+                    "was changed; put the file back from a backup")
 
 
 def _episode_stats(episodes: list[dict]) -> list[dict]:
@@ -620,8 +900,8 @@ def _totals_and_stats(root: Path, s: _Survey, with_stats: bool) -> None:
             raise RecordingError(f"{tasks} is missing or damaged ({e}); roboscope does not repair it") from None
     else:
         total_tasks = 0
-        if tasks.exists():
-            s.leftovers.append(tasks)  # only the interrupted first episode's task
+        if tasks.exists():  # only the interrupted first episode's task
+            s.aside(tasks, "the task of an episode whose save did not finish: no saved episode uses it")
     want = {**info, "total_episodes": n, "total_frames": s.frames, "total_tasks": total_tasks,
             "splits": {"train": f"0:{n}"} if n else {}}
     if want != info:
@@ -635,7 +915,7 @@ def _totals_and_stats(root: Path, s: _Survey, with_stats: bool) -> None:
     if not n:
         if path.exists():
             s.remove_stats = True
-            s.repairs.append("meta/stats.json held the statistics of an episode that was not saved: removed")
+            s.repairs.append("meta/stats.json held the statistics of an episode that was not saved: moved aside")
         return
     from lerobot.datasets.compute_stats import aggregate_stats  # deferred: LeRobot (~9 s), as in _apply
 
@@ -673,10 +953,17 @@ def _survey(root: Path, with_stats: bool = True) -> _Survey:
     """What is on disk at `root`, and what `recover` would change (nothing is written)."""
     root = require_dataset(root)
     s = _Survey(info=read_info(root), episodes=[])
-    s.temp = [p for p in sorted(root.glob("tmp*")) if p.is_dir()]
+    if not isinstance(s.info, dict) or not isinstance(s.info.get("features"), dict):
+        raise RecordingError(f"{root / 'meta' / 'info.json'} holds no features (it is not LeRobot's info.json); it "
+                             "cannot be rebuilt from the rest: restore it from a backup. Nothing was changed")
+    _check_layout(root, s.info)
+    for p in sorted(root.glob("tmp*")):
+        if p.is_dir():
+            s.aside(p, "LeRobot's temporary folder of an episode being saved (its video while encoded)", temp=True)
     if (root / "images").is_dir():
-        s.temp.append(root / "images")
-    s.temp += sorted((root / "meta").rglob(f"*{TMP_SUFFIX}"))
+        s.aside(root / "images", "LeRobot's frames of an episode being recorded, not yet encoded", temp=True)
+    for p in sorted((root / "meta").rglob(f"*{TMP_SUFFIX}")):
+        s.aside(p, "a write of roboscope's that did not finish (the file it was to replace is intact)", temp=True)
     _episode_tables(root, s, with_stats)
     _data_and_videos(root, s)
     _totals_and_stats(root, s, with_stats)
@@ -735,8 +1022,10 @@ def episode_videos(root: Path, episode: int) -> dict[str, tuple[Path, float, flo
 
 
 def _unfinished_text(root: Path, s: _Survey) -> str:
-    return (f"{root} was left unfinished by a recording stopped while it saved an episode "
-            f"({'; '.join(s.repairs)}). Run `roboscope recover --root {root}`: it keeps every episode saved before")
+    return (f"{root} was left unfinished by a recording stopped while it saved an episode, or its metadata is "
+            f"incomplete ({'; '.join(s.repairs)}). Run `roboscope recover --root {root}`: it keeps every saved "
+            f"episode, rebuilds missing episode tables from the data files, and deletes nothing (what no saved "
+            f"episode uses goes to {root / QUARANTINE}, with a manifest saying why)")
 
 
 def require_consistent(root: Path) -> None:
@@ -758,26 +1047,93 @@ def saved_episodes(root: Path) -> int:
             return 0
 
 
-def _apply(root: Path, s: _Survey) -> None:
-    """Make the folder what `s` says it should be. Each step is idempotent and each file write
-    atomic, so an interrupted `recover` is finished by running it again."""
+def _fingerprint(p: Path) -> dict:
+    """A moved file's size and SHA-256 (a folder's: its files' count and bytes), for the manifest."""
+    if p.is_dir():
+        files = [f for f in p.rglob("*") if f.is_file()]
+        return {"files": len(files), "bytes": sum(f.stat().st_size for f in files)}
+    h = hashlib.sha256()
+    with open(p, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return {"bytes": p.stat().st_size, "sha256": h.hexdigest()}
+
+
+def _new_quarantine(root: Path) -> Path:
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    for n in range(1000):
+        q = root / QUARANTINE / (stamp if n == 0 else f"{stamp}-{n}")
+        try:
+            q.mkdir(parents=True)
+            return q
+        except FileExistsError:
+            continue
+    raise RecordingError(f"{root / QUARANTINE} holds 1000 folders of this second; move them out and run it again")
+
+
+def _apply(root: Path, s: _Survey) -> tuple[Path | None, list[dict]]:
+    """Make the folder what `s` says it should be, deleting nothing: what no saved episode uses
+    is moved (renamed, never copied and removed) into ``quarantine/<UTC time>/`` with a
+    ``manifest.json`` saying why, and the previous version of each metadata file rewritten goes
+    there too. The manifest is written first, then the moves, then the new files; each file
+    write atomic, so an interrupted `recover` is finished by running it again. Returns the
+    quarantine folder (None if nothing was moved or rewritten) and what was done, file by file."""
     # deferred: LeRobot's import takes ~9 s; `roboscope --help` imports this module and needs none of it
+    import pyarrow as pa
     from lerobot.datasets.io_utils import write_stats
 
+    moves = [*s.leftovers, *s.temp]
+    why = dict(s.why)
+    if s.remove_stats and (root / "meta" / "stats.json").exists():
+        moves.append(root / "meta" / "stats.json")
+        why[root / "meta" / "stats.json"] = "the statistics of an episode that was not saved (no episode is saved)"
+    rewrites = {p: w for p, w in ((root / "meta" / "info.json", "recounted" if s.new_info is not None else None),
+                                  (root / "meta" / "stats.json",
+                                   "recomputed from the episodes' statistics" if s.new_stats is not None else None),
+                                  (root / EPISODE_META,
+                                   "lines of episodes that are not saved dropped" if s.new_lines is not None else None))
+                if w is not None and p.exists()}
+    if not (moves or rewrites or s.rebuilt):
+        return None, []
+    for p in moves:
+        if not _inside(root, p):
+            raise RecordingError(f"{p} leads outside {root} (a link): recover moves files inside a dataset only; "
+                                 "nothing was changed")
+    q = _new_quarantine(root)
+    done = [{"path": _rel(root, p), "action": "moved aside", "why": why.get(p, "no saved episode uses it"),
+             "to": _rel(root, q / _rel(root, p)), **_fingerprint(p)} for p in moves]
+    done += [{"path": _rel(root, p), "action": "rewritten", "why": w, "to": _rel(root, q / _rel(root, p)),
+              **_fingerprint(p)} for p, w in rewrites.items()]
+    done += [{"path": _rel(root, p), "action": "rebuilt",
+              "why": f"episode {rows[0]['episode_index']} from {_rel(root, root / s.info['data_path'].format(chunk_index=rows[0]['data/chunk_index'], file_index=rows[0]['data/file_index']))}"}  # noqa: E501
+             for p, rows in s.rebuilt.items()]
+    manifest = {"dataset": root.name, "recovered_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                "note": "roboscope recover moved these files here instead of deleting them (and kept here the "
+                        "previous version of each metadata file it rewrote). Nothing of the dataset loads from this "
+                        "folder; put a file back to its 'path' to undo, or delete the folder once you are sure.",
+                "files": done}
+    write_atomic(q / "manifest.json", json.dumps(manifest, indent=2, ensure_ascii=False) + "\n")
+    for p in rewrites:  # the previous versions, copied (the rename below replaces the file atomically)
+        (q / _rel(root, p)).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(p, q / _rel(root, p))
+    for p in moves:
+        dst = q / _rel(root, p)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(p, dst)  # a rename: same filesystem, never a copy-then-delete
+    _fsync_dir(q)
+    for path, rows in s.rebuilt.items():
+        with _replacing(path) as tmp:
+            import pyarrow.parquet as pq  # deferred with pyarrow above
+
+            pq.write_table(pa.Table.from_pylist(rows), tmp, compression="snappy", use_dictionary=True)
     if s.new_info is not None:
         _write_json_atomic(s.new_info, root / "meta" / "info.json")
     if s.new_stats is not None:
         with atomic_lerobot_metadata():
             write_stats(s.new_stats, root)
-    if s.remove_stats:
-        (root / "meta" / "stats.json").unlink(missing_ok=True)
     if s.new_lines is not None:
         write_atomic(root / EPISODE_META, s.new_lines)
-    for p in [*s.leftovers, *s.temp]:
-        if p.is_dir():
-            shutil.rmtree(p)
-        else:
-            p.unlink(missing_ok=True)
+    return q, done
 
 
 def _verify(root: Path, s: _Survey) -> int:
@@ -820,27 +1176,56 @@ def _verify(root: Path, s: _Survey) -> int:
     return decoded
 
 
+def _kept(root: Path, s: _Survey) -> list[dict]:
+    """The data and video files of the saved episodes (left where they are), one entry each."""
+    files: dict[Path, list[int]] = {}
+    keys = [k for k, v in s.info["features"].items() if v.get("dtype") == "video"]
+    for e in s.episodes:
+        k = int(e["episode_index"])
+        files.setdefault(root / s.info["data_path"].format(chunk_index=e["data/chunk_index"],
+                                                           file_index=e["data/file_index"]), []).append(k)
+        for key in keys:
+            files.setdefault(root / s.info["video_path"].format(
+                video_key=key, chunk_index=e[f"videos/{key}/chunk_index"], file_index=e[f"videos/{key}/file_index"]),
+                []).append(k)
+    return [{"path": _rel(root, p), "action": "kept",
+             "why": f"episode{'s' if len(eps) > 1 else ''} {', '.join(map(str, eps))}"} for p, eps in files.items()]
+
+
 def recover(root: Path, verify: bool = True) -> dict:
     """Put a dataset whose recording was interrupted back to the episodes it had saved (see the
     module docstring), then check them (`verify`): every episode loads with LeRobot's loader and
-    the first and last frame of each of its videos decode. Never goes online, and caches nothing.
+    the first and last frame of each of its videos decode. Never goes online, caches nothing,
+    and deletes nothing: what no saved episode uses is moved into ``quarantine/<UTC time>/`` of
+    the dataset, with a ``manifest.json`` saying why (`_apply`). Where no episode table is left,
+    they are rebuilt from the data files (`_rebuild_tables`). Metadata that points outside the
+    dataset, or that does not match its files in a way an interrupted save cannot leave, is an
+    error, and then nothing is changed.
     (The recorder's own roll-back after a failed save runs it with ``verify=False``: the episodes
     before were checked when the session began, or saved by it.)
 
-    Returns what was found and done: ``episodes``, ``frames``, ``removed`` (paths, relative to
-    `root`), ``repaired`` (what was inconsistent, in words), ``decoded_frames``,
+    Returns what was found and done: ``episodes``, ``frames``, ``files`` (one entry per file:
+    its ``path`` relative to `root`, ``action`` -- kept, moved aside, rebuilt or rewritten --,
+    ``why``, and for the moved and rewritten ones ``to``, where it or its previous version now
+    is, with its ``bytes`` and ``sha256``), ``moved`` (the paths moved aside), ``rebuilt`` (the
+    episode tables rebuilt), ``quarantine`` (the folder, relative to `root`, or None),
+    ``repaired`` (what was inconsistent, in words), ``decoded_frames``,
     ``metadata_lines_dropped`` and ``episodes_without_metadata`` (episodes saved by a version
     that wrote their line after LeRobot's files: no seed, they cannot be replayed)."""
     root = require_dataset(Path(root))
     s = _survey(root)
     try:
-        _apply(root, s)
+        q, done = _apply(root, s)
     except OSError as e:
-        raise RecordingError(f"recover could not tidy {root}: {os_error_text(e)}. Nothing saved was removed; run it "
-                             f"again once the folder is writable and its disk has room") from e
+        raise RecordingError(f"recover could not tidy {root}: {os_error_text(e)}. Nothing was deleted (what it had "
+                             f"moved is in {root / QUARANTINE}, with its manifest); run it again once the folder is "
+                             "writable and its disk has room") from e
     decoded = _verify(root, s) if verify else 0
     with_line = {i.get("episode_index") for i in read_episode_info(root)}
-    return {"episodes": len(s.episodes), "frames": s.frames,
-            "removed": [_rel(root, p) for p in [*s.leftovers, *s.temp]], "repaired": s.repairs,
+    files = [*_kept(root, s), *done]
+    return {"episodes": len(s.episodes), "frames": s.frames, "files": files,
+            "moved": [f["path"] for f in files if f["action"] == "moved aside"],
+            "rebuilt": [f["path"] for f in files if f["action"] == "rebuilt"],
+            "quarantine": _rel(root, q) if q is not None else None, "repaired": s.repairs,
             "decoded_frames": decoded, "metadata_lines_dropped": s.lines_dropped,
             "episodes_without_metadata": [k for k in range(len(s.episodes)) if k not in with_line]}

@@ -95,8 +95,10 @@ def _copy(src: Path, dst: Path) -> Path:
 
 
 def _leftovers(root: Path) -> list[str]:
-    """What no saved episode uses and loading does not need: temporary folders and files."""
-    return sorted(str(p.relative_to(root)) for p in [*root.glob("tmp*"), *root.rglob("*.roboscope-tmp")])
+    """What no saved episode uses and loading does not need: temporary folders and files (those
+    `recover` moved into quarantine/ are not left over: nothing loads from there)."""
+    return sorted(str(p.relative_to(root)) for p in [*root.glob("tmp*"), *root.rglob("*.roboscope-tmp")]
+                  if not p.relative_to(root).parts[0] == "quarantine")
 
 
 def check_loads(root: Path, n: int, loader=None) -> None:

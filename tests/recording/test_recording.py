@@ -310,8 +310,8 @@ def test_kill_9_mid_episode_keeps_every_saved_episode(tmp_path):
     kill_9_at_marker(script, [str(root), str(marker)], marker, "episode 2")
     assert list(root.glob("tmp*")), "expected the killed episode's temporary video (the test would not test recovery)"
     report = recover(root)
-    assert report["episodes"] == 2 and report["frames"] == 50 and report["removed"]
-    assert not list(root.glob("tmp*"))
+    assert report["episodes"] == 2 and report["frames"] == 50 and report["moved"]
+    assert not list(root.glob("tmp*")) and list((root / report["quarantine"]).glob("tmp*"))  # moved, not deleted
     ds = _load(root)
     assert ds.meta.total_episodes == 2
     ds[49]  # the last saved frame decodes

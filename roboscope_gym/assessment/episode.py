@@ -181,6 +181,10 @@ def load_episodes(root: Path, trainee: str | None = None, task: str | None = Non
     except RecordingError as e:
         raise AssessmentError(str(e)) from None
     info = durability.read_info(root)
+    fps = info.get("fps") if isinstance(info, dict) else None
+    if not isinstance(fps, (int, float)) or isinstance(fps, bool) or not math.isfinite(fps) or fps <= 0:
+        raise AssessmentError(f"{root / 'meta' / 'info.json'}: fps {fps!r} is not a frame rate (a positive number of "
+                              "frames a second); the file is damaged: restore it from a backup")
     feats = info.get("features", {})
     missing = [k for k in NEEDED if k not in feats]
     if missing:

@@ -71,6 +71,7 @@ from roboscope_gym.assessment.scores import (
 )
 from roboscope_gym.dataset.durability import RecordingError, episode_videos, read_notes, read_questionnaires
 from roboscope_gym.dataset.video import write_segment
+from roboscope_gym.serialize import terminal_text
 from roboscope_gym.tasks import resolve_task_name, task_spec
 from roboscope_gym.tasks.spec import AttemptFacts, Outcome, ReportSection, load
 
@@ -1267,6 +1268,13 @@ def write_html(rep: Report, out: Path) -> Path:
 # --- the terminal ----------------------------------------------------------------------------------
 
 
+def _term(x) -> str:
+    """Text from a dataset (a trainee's name, a task, a path) for the terminal table: control
+    characters escaped (an ANSI escape sequence in a name would recolour or clear the terminal),
+    then rich's markup (a name with square brackets is shown as it is)."""
+    return escape(terminal_text(x))
+
+
 def text_tables(rep: Report):
     """The terminal summary: one rich table, a row per trainee and task (their own attempts; the
     ones not counted beside), and the notes under it."""
@@ -1284,20 +1292,21 @@ def text_tables(rep: Report):
         unit = "" if g.ref is not None else " s"
         prof = f"{g.ref.proficiency_time_s:.1f} s" if g.ref is not None else "n/a"
         own = g.own
-        row = [g.trainee, g.task, str(len(own)), str(len(g.attempts) - len(own)),
+        row = [_term(g.trainee), _term(g.task), str(len(own)), str(len(g.attempts) - len(own)),
                f"{g.passes}/{len(own)}" if g.ref is not None else "n/a",
                fmt(shown_score(g.best)) + unit,
                f"{fmt(shown_score(a))}{unit} [{style}]{pt}[/]" + ("" if a.own else " (not counted)"),
                f"{a.ep.duration_s:.2f} / {prof}",
                g.proficiency.short() if g.proficiency is not None else "n/a"]
-        t.add_row(*row, *([verdict_text(a.verdict)] if scorer else []))
+        t.add_row(*row, *([_term(verdict_text(a.verdict))] if scorer else []))
     notes = []
     for task in rep.tasks:
         ref = rep.refs[task]
         if ref is None:
-            notes.append(f"[yellow]{task}: no expert reference[/]: {rep.ref_notes.get(task, '')}")
+            notes.append(f"[yellow]{_term(task)}: no expert reference[/]: {_term(rep.ref_notes.get(task, ''))}")
         elif ref.synthetic:
-            notes.append(f"{task}: the reference is synthetic ({ref.source}, {ref.episodes} episodes), not surgeons")
+            notes.append(f"{_term(task)}: the reference is synthetic ({_term(ref.source)}, {ref.episodes} episodes), "
+                         "not surgeons")
     if any(len(g.own) < len(g.attempts) for g in rep.groups):
         notes.append("not counted: attempts driven by the scripted expert or a policy, with learned assistance, under "
                      "a supervisor's takeover or emergency stop, or ended by the arms' stop (the page labels each)")
@@ -1309,7 +1318,7 @@ def text_tables(rep: Report):
                      f"n = {q['sus']['n']} ({q['sus']['band']}, Bangor et al. 2009)")
     if q["tlx"] is not None:
         notes.append(f"questionnaires: Raw NASA-TLX mean {fmt(q['tlx']['raw_tlx_mean'])}, n = {q['tlx']['n']}")
-    notes += [f"[yellow]{escape(p)}[/]" for p in rep.questionnaire_problems]
+    notes += [f"[yellow]{_term(p)}[/]" for p in rep.questionnaire_problems]
     return t, notes
 
 

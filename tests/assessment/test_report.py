@@ -279,7 +279,16 @@ def _truncated_file(root: Path, dest: Path) -> Path:
     return dest
 
 
+def _with_info(root: Path, dest: Path, **kw) -> Path:
+    shutil.copytree(root, dest)
+    info = json.loads((dest / "meta/info.json").read_text())
+    (dest / "meta/info.json").write_text(json.dumps({**info, **kw}))
+    return dest
+
+
 BAD = {
+    "fps 0": (lambda root, tmp: _with_info(root, tmp / "fps0", fps=0), [], "fps 0 is not a frame rate"),
+    "fps a string": (lambda root, tmp: _with_info(root, tmp / "fpss", fps="25"), [], "fps '25' is not a frame rate"),
     "not a dataset": (lambda root, tmp: (tmp / "photos").mkdir() or tmp / "photos", [], "is not a"),
     "older recording": (lambda root, tmp: _older(root, tmp / "old"), [], "recorded before the recorder stored"),
     "empty episode": (lambda root, tmp: _without_frames(root, tmp / "cut", 1), [], "holds 0 frames"),
@@ -316,6 +325,52 @@ def test_no_output_asked_for_and_a_folder_as_out_are_refused(datasets, tmp_path)
     assert r.exit_code == 2 and "is a folder" in r.output
     r = _run(datasets[0], "--out", tmp_path / "missing" / "r.html")
     assert r.exit_code == 2 and "does not exist" in r.output and not (tmp_path / "missing").exists()
+
+
+def _tree(top: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(top)): p.read_bytes() for p in sorted(top.rglob("*")) if p.is_file()}
+
+
+def test_no_command_writes_inside_a_dataset_it_reads(datasets, tmp_path):
+    """`report DS --out DS/meta/info.json` overwrote the dataset's info.json with the page and
+    exited 0. Every command that reads a dataset and writes an output refuses an output inside
+    it (checked before anything is read), and the dataset is byte for byte the same."""
+    from typer.testing import CliRunner
+
+    from roboscope_gym.cli import app
+
+    root = shutil.copytree(datasets[0], tmp_path / "alice")
+    before = _tree(root)
+    runs = {
+        "report over info.json": ["report", root, "--out", root / "meta" / "info.json"],
+        "report into the dataset": ["report", root, "--out", root / "report.html"],
+        "report, second dataset": ["report", datasets[1], root, "--out", root / "meta" / "r.html"],
+        "replay's plot": ["replay", "--root", root, "--out", root / "plots"],
+        "score reference": ["score", "reference", "tissue_press", "--data", root, "--out", root / "meta" / "ref.json"],
+        "score train": ["score", "train", root, "--out", root / "scorer"],
+        "score eval": ["score", "eval", root, "--out", root / "meta"],
+    }
+    for name, args in runs.items():
+        r = CliRunner().invoke(app, [str(a) for a in args])
+        assert r.exit_code == 2 and "is inside the dataset" in r.output and "nothing was written" in r.output, \
+            (name, r.output)
+    assert _tree(root) == before
+
+
+def test_text_escapes_control_characters_from_the_dataset(datasets, tmp_path):
+    """A trainee's name with ANSI escape sequences (clear the screen, red) was printed raw by
+    `report --text`; and square brackets were read as rich markup. Both are shown as text. JSON
+    lines that are not objects (a list, a number, null) in the episodes file gave a traceback."""
+    root = shutil.copytree(datasets[0], tmp_path / "alice")
+    meta = root / "meta/roboscope_episodes.jsonl"
+    lines = [json.loads(x) for x in meta.read_text().splitlines()]
+    name = "\x1b[2J\x1b[31mmallory[/]\x07\u202e"
+    meta.write_text("".join(json.dumps({**x, "trainee": name}) + "\n" for x in lines) + "[1, 2]\n3\nnull\n")
+    r = _run(root, "--text")
+    assert r.exit_code == 0 and r.exception is None, r.output
+    assert not any(c in r.output for c in "\x1b\x07\u202e"), repr(r.output)
+    row = next(x for x in r.output.splitlines() if "mallory" in x)
+    assert "\\x1b[2J\\x1b[31mmallory[/]\\x07\\u202e" in row, row
 
 
 # --- what the verdicts mean, who drove, the videos, a class of twelve --------------------------------

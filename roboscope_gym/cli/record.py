@@ -490,9 +490,10 @@ def recover(root: Path) -> dict:
                       f"{escape(terminal_text(f['why']))}", soft_wrap=True)
     if r["quarantine"]:
         q = escape(terminal_text(str(Path(root) / r["quarantine"])))
-        console.print(f"nothing was deleted: {len(r['moved'])} moved aside into {q} (its manifest.json "
-                      "lists each file, its SHA-256 and why; delete that folder once you are sure)",
-                      soft_wrap=True)
+        console.print((f"nothing was deleted: {len(r['moved'])} file(s) moved aside into {q}" if r["moved"] else
+                       f"nothing was deleted or moved aside; the previous version of each file rewritten is in {q}")
+                      + " (its manifest.json lists each file, its SHA-256 and why; delete that folder once you are "
+                      "sure)", soft_wrap=True)
     console.print(f"{escape(terminal_text(str(root)))}: {r['episodes']} saved episode(s), {r['frames']} frames; "
                   "each loads with LeRobot's loader and the first and last frame of each of its videos decode "
                   f"({r['decoded_frames']} frames decoded)", soft_wrap=True)

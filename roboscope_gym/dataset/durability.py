@@ -830,7 +830,7 @@ def _data_and_videos(root: Path, s: _Survey) -> None:
         else:
             why = "the video of an episode whose save did not finish (no complete episode table lists it)"
         s.aside(p, why)
-        s.repairs.append(f"{_rel(root, p)} belongs to no saved episode ({why})")
+        s.repairs.append(f"{_rel(root, p)} belongs to no saved episode: {why}")
 
     data: dict[Path, list[int]] = {}
     for e in s.episodes:
@@ -867,8 +867,8 @@ def _data_and_videos(root: Path, s: _Survey) -> None:
             if not p.is_file():
                 raise RecordingError(
                     f"{p}, the {key} video of episode(s) {eps}, is missing; without it the dataset does not load "
-                    "(LeRobot would look the dataset up on the Hugging Face hub for it; roboscope does not). Nothing "
-                    "was changed; put the file back from a backup")
+                    "(LeRobot would look the dataset up on the Hugging Face hub for it; roboscope does not). Put the "
+                    "file back from a backup (nothing was changed)")
 
 
 def _episode_stats(episodes: list[dict]) -> list[dict]:
@@ -1112,7 +1112,13 @@ def _apply(root: Path, s: _Survey) -> tuple[Path | None, list[dict]]:
                         "previous version of each metadata file it rewrote). Nothing of the dataset loads from this "
                         "folder; put a file back to its 'path' to undo, or delete the folder once you are sure.",
                 "files": done}
-    write_atomic(q / "manifest.json", json.dumps(manifest, indent=2, ensure_ascii=False) + "\n")
+    try:
+        write_atomic(q / "manifest.json", json.dumps(manifest, indent=2, ensure_ascii=False) + "\n")
+    except OSError:
+        with contextlib.suppress(OSError):  # the empty folder made above (nothing was moved yet)
+            q.rmdir()
+            q.parent.rmdir()  # only if it is empty too
+        raise
     for p in rewrites:  # the previous versions, copied (the rename below replaces the file atomically)
         (q / _rel(root, p)).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(p, q / _rel(root, p))

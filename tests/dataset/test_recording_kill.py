@@ -518,7 +518,8 @@ def test_kill_9_while_saving_the_second_episode(tmp_path, env, replay_env, monke
     r = CliRunner().invoke(app, ["recover", "--root", str(root)])
     assert r.exit_code == 0, r.output
     out = " ".join(r.output.split())
-    assert "1 saved episode(s)" in out and "removed what no saved episode uses: data/chunk-000/file-001.parquet" in out, out
+    assert "1 saved episode(s)" in out and "moved aside data/chunk-000/file-001.parquet -> quarantine/" in out, out
+    assert list(root.glob("quarantine/*/data/chunk-000/file-001.parquet"))  # moved, not deleted
     assert tried == []
     monkeypatch.undo()
     check_resume_goes_on(root, 1, env, replay_env)
@@ -576,7 +577,8 @@ def test_a_kill_during_recover_loses_no_seed(one_episode, tmp_path, monkeypatch)
 
     def torn_open(file, mode="r", *a, **k):
         f = builtins_open(file, mode, *a, **k)
-        if "roboscope_episodes" in str(file) and "w" in mode:
+        # the rewrite of the dataset's file (not recover's copy of the old one into quarantine/)
+        if "roboscope_episodes" in str(file) and "w" in mode and "quarantine" not in str(file):
             f.write("{\"episode_ind")
             f.flush()
             raise Killed
@@ -694,7 +696,7 @@ def test_recover_that_cannot_write_is_an_error_line(one_episode, tmp_path, monke
     r = CliRunner().invoke(app, ["recover", "--root", str(root)])
     monkeypatch.undo()
     assert r.exit_code == 2 and r.output.startswith("error: recover could not tidy"), r.output
-    assert "Read-only file system" in r.output and "Nothing saved was removed" in r.output
+    assert "Read-only file system" in r.output and "Nothing was deleted" in r.output
     assert [i["seed"] for i in read_episode_info(root)] == [0, 3]
 
 

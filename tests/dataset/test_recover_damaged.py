@@ -135,7 +135,7 @@ def test_missing_episode_tables_are_rebuilt_from_the_data_files(three, tmp_path,
         assert f"rebuilt {table}: episode {k} from {data}" in lines, r.output
         assert f"kept data/chunk-000/file-{k:03d}.parquet: episode {k}" in lines, r.output
         assert f"kept videos/observation.images.endoscope/chunk-000/file-{k:03d}.mp4: episode {k}" in lines, r.output
-    assert "3 saved episode(s), 15 frames" in r.output and "moved aside" not in r.output
+    assert "3 saved episode(s), 15 frames" in r.output and not any(x.startswith("moved aside") for x in lines)
     check_loads(root, 3)
     assert [i["episode_index"] for i in read_episode_info(root)] == [0, 1, 2]
     _record(root, env, 1, resume=True)

@@ -641,19 +641,18 @@ def _episode_tables(root: Path, s: _Survey, with_stats: bool) -> None:
                              "not what an interrupted save leaves; roboscope does not repair it; nothing was changed")
 
 
-def _video_frames(path: Path, keep: list[int] | None = None) -> tuple[int, list[np.ndarray]]:
+def _video_frames(path: Path, each=None) -> int:
     """The number of frames of the video `path` (all decoded: a cut-off file counts the frames it
-    holds) and, for `keep`, those frames (channels first, uint8). OSError-like errors raise."""
+    holds); `each`, if given, is called with every frame (channels first, uint8), one at a time."""
     import av  # deferred: PyAV (LeRobot's video decoder; ~0.2 s)
 
-    want = set(keep or ())
-    n, out = 0, []
+    n = 0
     with av.open(str(path)) as c:
         for frame in c.decode(video=0):
-            if n in want:
-                out.append(frame.to_ndarray(format="rgb24").transpose(2, 0, 1))
+            if each is not None:
+                each(frame.to_ndarray(format="rgb24").transpose(2, 0, 1))
             n += 1
-    return n, out
+    return n
 
 
 def _rebuilt_stats(table, info: dict, videos: dict[str, Path]) -> dict:
@@ -674,11 +673,13 @@ def _rebuilt_stats(table, info: dict, videos: dict[str, Path]) -> dict:
         data[k] = a.reshape(len(a)) if tuple(ft["shape"]) == (1,) else a
     stats = compute_episode_stats(data, feats)
     for key, path in videos.items():
-        _, frames = _video_frames(path, list(range(table.num_rows)))
         tracker = RunningQuantileStats()
-        for f in frames:
+
+        def update(f, tracker=tracker):
             img = auto_downsample_height_width(f)
             tracker.update(img.transpose(1, 2, 0).reshape(-1, img.shape[0]))
+
+        _video_frames(path, update)
         st = tracker.get_statistics()
         stats[key] = {k: v if k == "count" else np.squeeze(v.reshape(1, -1, 1, 1) / 255.0, axis=0)
                       for k, v in st.items()}
@@ -751,7 +752,7 @@ def _rebuild_tables(root: Path, s: _Survey, with_stats: bool) -> None:
         if why is None:
             for key, v in vids.items():
                 try:
-                    count = _video_frames(v)[0] if v.is_file() and _inside(root, v) else None
+                    count = _video_frames(v) if v.is_file() and _inside(root, v) else None
                 except Exception:  # noqa: BLE001 - a video that does not decode: the episode is not whole
                     count = None
                 if count != n:

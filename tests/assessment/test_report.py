@@ -359,18 +359,28 @@ def test_no_command_writes_inside_a_dataset_it_reads(datasets, tmp_path):
 
 def test_text_escapes_control_characters_from_the_dataset(datasets, tmp_path):
     """A trainee's name with ANSI escape sequences (clear the screen, red) was printed raw by
-    `report --text`; and square brackets were read as rich markup. Both are shown as text. JSON
-    lines that are not objects (a list, a number, null) in the episodes file gave a traceback."""
+    `report --text`; and square brackets were read as rich markup. Both are shown as text."""
     root = shutil.copytree(datasets[0], tmp_path / "alice")
     meta = root / "meta/roboscope_episodes.jsonl"
     lines = [json.loads(x) for x in meta.read_text().splitlines()]
     name = "\x1b[2J\x1b[31mmallory[/]\x07\u202e"
-    meta.write_text("".join(json.dumps({**x, "trainee": name}) + "\n" for x in lines) + "[1, 2]\n3\nnull\n")
+    meta.write_text("".join(json.dumps({**x, "trainee": name}) + "\n" for x in lines))
     r = _run(root, "--text")
     assert r.exit_code == 0 and r.exception is None, r.output
     assert not any(c in r.output for c in "\x1b\x07\u202e"), repr(r.output)
     row = next(x for x in r.output.splitlines() if "mallory" in x)
     assert "\\x1b[2J\\x1b[31mmallory[/]\\x07\\u202e" in row, row
+
+
+def test_json_lines_that_are_not_objects_are_skipped(datasets, tmp_path):
+    """JSON lines that are not objects (a list, a number, null) in meta/roboscope_episodes.jsonl
+    gave a traceback (TypeError); they are skipped, the episodes reported."""
+    root = shutil.copytree(datasets[0], tmp_path / "alice")
+    meta = root / "meta/roboscope_episodes.jsonl"
+    meta.write_text(meta.read_text() + '[1, 2]\n3\nnull\n"x"\n')
+    r = _run(root, "--text")
+    assert r.exit_code == 0 and r.exception is None, r.output
+    assert "2/2" in next(x for x in r.output.splitlines() if "alice" in x), r.output
 
 
 # --- what the verdicts mean, who drove, the videos, a class of twelve --------------------------------

@@ -346,7 +346,7 @@ def test_no_command_writes_inside_a_dataset_it_reads(datasets, tmp_path):
         "report into the dataset": ["report", root, "--out", root / "report.html"],
         "report, second dataset": ["report", datasets[1], root, "--out", root / "meta" / "r.html"],
         "replay's plot": ["replay", "--root", root, "--out", root / "plots"],
-        "score reference": ["score", "reference", "tissue_press", "--data", root, "--out", root / "meta" / "ref.json"],
+        "score reference": ["score", "reference", "--task", "tissue_press", "--data", root, "--out", root / "meta" / "ref.json"],
         "score train": ["score", "train", root, "--out", root / "scorer"],
         "score eval": ["score", "eval", root, "--out", root / "meta"],
     }

@@ -494,6 +494,8 @@ def recover(root: Path) -> dict:
                        f"nothing was deleted or moved aside; the previous version of each file rewritten is in {q}")
                       + " (its manifest.json lists each file, its SHA-256 and why; delete that folder once you are "
                       "sure)", soft_wrap=True)
+    elif r["files"]:
+        console.print("nothing was deleted or moved aside", soft_wrap=True)
     console.print(f"{escape(terminal_text(str(root)))}: {r['episodes']} saved episode(s), {r['frames']} frames; "
                   "each loads with LeRobot's loader and the first and last frame of each of its videos decode "
                   f"({r['decoded_frames']} frames decoded)", soft_wrap=True)

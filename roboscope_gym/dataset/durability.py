@@ -1100,11 +1100,11 @@ def _apply(root: Path, s: _Survey) -> tuple[Path | None, list[dict]]:
         if not _inside(root, p):
             raise RecordingError(f"{p} leads outside {root} (a link): recover moves files inside a dataset only; "
                                  "nothing was changed")
-    q = _new_quarantine(root)
+    q = _new_quarantine(root) if moves or rewrites else None  # rebuilt tables alone need none
     done = [{"path": _rel(root, p), "action": "moved aside", "why": why.get(p, "no saved episode uses it"),
-             "to": _rel(root, q / _rel(root, p)), **_fingerprint(p)} for p in moves]
+             "to": _rel(root, q / _rel(root, p)), **_fingerprint(p)} for p in moves if q is not None]
     done += [{"path": _rel(root, p), "action": "rewritten", "why": w, "to": _rel(root, q / _rel(root, p)),
-              **_fingerprint(p)} for p, w in rewrites.items()]
+              **_fingerprint(p)} for p, w in rewrites.items() if q is not None]
     done += [{"path": _rel(root, p), "action": "rebuilt",
               "why": f"episode {rows[0]['episode_index']} from {_rel(root, root / s.info['data_path'].format(chunk_index=rows[0]['data/chunk_index'], file_index=rows[0]['data/file_index']))}"}  # noqa: E501
              for p, rows in s.rebuilt.items()]
@@ -1113,21 +1113,22 @@ def _apply(root: Path, s: _Survey) -> tuple[Path | None, list[dict]]:
                         "previous version of each metadata file it rewrote). Nothing of the dataset loads from this "
                         "folder; put a file back to its 'path' to undo, or delete the folder once you are sure.",
                 "files": done}
-    try:
-        write_atomic(q / "manifest.json", json.dumps(manifest, indent=2, ensure_ascii=False) + "\n")
-    except OSError:
-        with contextlib.suppress(OSError):  # the empty folder made above (nothing was moved yet)
-            q.rmdir()
-            q.parent.rmdir()  # only if it is empty too
-        raise
-    for p in rewrites:  # the previous versions, copied (the rename below replaces the file atomically)
-        (q / _rel(root, p)).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(p, q / _rel(root, p))
-    for p in moves:
-        dst = q / _rel(root, p)
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(p, dst)  # a rename: same filesystem, never a copy-then-delete
-    _fsync_dir(q)
+    if q is not None:
+        try:
+            write_atomic(q / "manifest.json", json.dumps(manifest, indent=2, ensure_ascii=False) + "\n")
+        except OSError:
+            with contextlib.suppress(OSError):  # the empty folder made above (nothing was moved yet)
+                q.rmdir()
+                q.parent.rmdir()  # only if it is empty too
+            raise
+        for p in rewrites:  # the previous versions, copied (the rename below replaces the file atomically)
+            (q / _rel(root, p)).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(p, q / _rel(root, p))
+        for p in moves:
+            dst = q / _rel(root, p)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(p, dst)  # a rename: same filesystem, never a copy-then-delete
+        _fsync_dir(q)
     for path, rows in s.rebuilt.items():
         with _replacing(path) as tmp:
             import pyarrow.parquet as pq  # deferred with pyarrow above

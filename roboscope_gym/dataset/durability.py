@@ -695,7 +695,7 @@ def _rebuild_tables(root: Path, s: _Survey, with_stats: bool) -> None:
     (never deleted). Simplification: one episode per data and video file with the same
     (chunk, file) index, the layout `roboscope record` writes; other layouts are refused."""
     import pyarrow.compute as pc  # deferred: pyarrow (~0.1 s), as in _episode_tables
-    import pyarrow.parquet as pq
+    import pyarrow.parquet as pq  # deferred with pyarrow.compute above
 
     info = s.info
     files = sorted((root / "data").glob("*/*.parquet"))
@@ -793,7 +793,7 @@ def _tasks_table(root: Path) -> tuple[list[str], list[int]]:
 
 def _data_and_videos(root: Path, s: _Survey) -> None:
     import pyarrow.compute as pc  # deferred: pyarrow (~0.1 s), as in _episode_tables
-    import pyarrow.parquet as pq
+    import pyarrow.parquet as pq  # deferred with pyarrow.compute above
 
     info, n = s.info, len(s.episodes)
 

@@ -532,7 +532,7 @@ def _preview(cfg: SessionConfig, env: TeleopEnv, window) -> None:
     within seconds of launch. The simulation only: on the real arms a picture of the tools at home
     would show a pose they are not in. A window that draws the images it is given only (the
     on-site window, `draws_given_images`)."""
-    if (cfg.backend != "sim" or "pixels" not in OBS_KEYS.get(getattr(env, "obs_type", ""), ())
+    if (not isinstance(env, RoboScopeEnv) or cfg.backend != "sim" or "pixels" not in OBS_KEYS[env.obs_type]
             or not getattr(window, "draws_given_images", False)):
         return
     d = env.data

@@ -24,7 +24,6 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from roboscope_gym.bench.probe import PhysicsProbe
 from roboscope_gym.bench.provenance import stamp
 from roboscope_gym.config import DEFAULT
 from roboscope_gym.serialize import write_json
@@ -100,8 +99,9 @@ def stress(task: str, actions: np.ndarray, seed: int = 0, **env_kwargs) -> dict:
     after every physics step by `probe.PhysicsProbe` (raw MuJoCo state, independent of the guard),
     with the excursions (a physics step over the force limit or past the measured RCM stop) and
     those the step's events did not report."""
-    # deferred: the env pulls in MuJoCo, Pinocchio and numba (~1 s) that `roboscope --help`, which imports this
-    # module for its options, does not need
+    # deferred: the env and the probe pull in MuJoCo, Pinocchio and numba (~1 s) that `roboscope --help`, which
+    # imports this module for its options, does not need
+    from roboscope_gym.bench.probe import PhysicsProbe
     from roboscope_gym.envs.base import RoboScopeEnv
 
     env = RoboScopeEnv(task, **env_kwargs)

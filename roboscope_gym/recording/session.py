@@ -152,6 +152,9 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
         while len(saved) < cfg.episodes and not stopped:
             k = writer.num_episodes if writer is not None else 0  # a writer still opening: a new dataset
             seed = cfg.seed + k
+            if seed < 0:
+                raise RecordingError(f"episode {k} of the dataset would use seed {cfg.seed} + {k} = {seed}: Gymnasium "
+                                     f"takes no negative seed; give a seed >= {-k} (--seed)")
             try:
                 obs, _ = env.reset(seed=seed)
             except HardwareError as e:

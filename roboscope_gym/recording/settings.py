@@ -90,7 +90,11 @@ class SessionConfig:
                 raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
 
         whole("episodes", self.episodes, 1)
-        whole("seed (episode k uses seed + k; Gymnasium takes no negative seed)", self.seed, 0)
+        # resumed, episode k is the dataset's k-th (after those saved): a negative seed may then
+        # give seeds >= 0 (the synthetic trainees' datasets replay seeds 0.. for every subject);
+        # the session refuses an episode whose seed would be negative (`record_session`)
+        whole("seed (episode k uses seed + k; Gymnasium takes no negative seed)", self.seed,
+              -(1 << 62) if self.resume else 0)
         for name, value, zero_ok in (("episode_time_s (--episode-time)", self.episode_time_s, False),
                                      ("reset_time_s (--reset-time)", self.reset_time_s, True),
                                      ("scorecard_s", self.scorecard_s, True)):

@@ -225,3 +225,26 @@ def test_the_python_api_refuses_the_same_numbers(tmp_path):
             SessionConfig(task="trajectory_tracking", root=tmp_path, episode_time_s=bad)
     with pytest.raises(ValueError, match="episodes must be a whole number >= 1"):
         SessionConfig(task="trajectory_tracking", root=tmp_path, episodes=0)
+
+
+def test_a_resumed_session_may_offset_its_seed_but_never_below_zero(tmp_path):
+    """Resumed, episode k is the dataset's k-th, so a negative seed can still give seeds >= 0 (the
+    synthetic trainees' datasets replay seeds 0.. for each subject); an episode whose seed would be
+    negative is refused before it is reset, with the least seed that works."""
+    from roboscope_gym.dataset.writer import RecordingError
+    from roboscope_gym.recording.session import make_env, record_session
+    from roboscope_gym.teleop.devices.policy import expert_device
+
+    root = tmp_path / "ds"
+    cfg = SessionConfig(task="trajectory_tracking", root=root, episodes=1, device="expert", realtime=False,
+                        episode_time_s=0.1, cameras=())
+    env = make_env(cfg)
+    assert len(record_session(cfg, expert_device(env), env=env)["episodes"]) == 1
+    again = SessionConfig(task="trajectory_tracking", root=root, episodes=1, device="expert", realtime=False,
+                          episode_time_s=0.1, cameras=(), resume=True, seed=-1)
+    assert [e["seed"] for e in record_session(again, expert_device(env), env=env)["episodes"]] == [0]  # -1 + 1
+    worse = SessionConfig(task="trajectory_tracking", root=root, episodes=1, device="expert", realtime=False,
+                          episode_time_s=0.1, cameras=(), resume=True, seed=-5)
+    with pytest.raises(RecordingError, match=r"episode 2 of the dataset would use seed -5 \+ 2 = -3: .* seed >= -2"):
+        record_session(worse, expert_device(env), env=env)
+    env.close()

@@ -82,14 +82,15 @@ def shoot(task: str, out: Path, mid_s: float, display: str, work: Path) -> None:
             time.sleep(0.1)
         if start is None or geo is None:
             raise RuntimeError(f"{task}: no lit window:\n{(work / f'{task}.log').read_text()[-2000:]}")
-        # the scene shows before the attempt (one still frame while it gets ready); the attempt has
-        # started when the scene changes by itself (the markers pulse, the expert moves)
-        while time.monotonic() < deadline and proc.poll() is None:
-            a = _grab(display, geo)[int(0.3 * WINDOW[1]):-40].astype(int)
+        # the scene shows before the attempt (still frames while it gets ready: the scene before
+        # the first reset, then the reset's); the attempt has started when the scene keeps changing
+        # by itself (the markers pulse, the expert moves): three times in a row
+        live, a = 0, _grab(display, geo)[int(0.3 * WINDOW[1]):-40].astype(int)
+        while live < 3 and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.3)
             b = _grab(display, geo)[int(0.3 * WINDOW[1]):-40].astype(int)
-            if (np.abs(b - a).max(axis=2) > 30).sum() > 150:
-                break
+            live = live + 1 if (np.abs(b - a).max(axis=2) > 30).sum() > 150 else 0
+            a = b
         t0 = time.monotonic()
         time.sleep(0.4)  # the first frames of the episode, the highlight drawn
         _save(_grab(display, geo), out / f"{task}_start.png")

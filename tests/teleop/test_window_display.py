@@ -134,7 +134,10 @@ def test_keyboard_window_on_a_real_x_display(gl, xdisplay, tmp_path):
             time.sleep(1.0)
             still = _scene(_grab(xdisplay, geo))
             idle_change = int((np.abs(still - before).max(axis=2) > 30).sum())
-            if idle_change < LIVE_PX and time.monotonic() < deadline and proc.poll() is None:
+            # live twice in a row: the still image changes once by itself too (the scene drawn
+            # before the first reset, then the reset's), a running attempt all the time
+            live = idle_change >= LIVE_PX and bool(tries) and tries[-1][0] >= LIVE_PX
+            if not live and time.monotonic() < deadline and proc.poll() is None:
                 tries.append((idle_change, None))
                 continue
             _xdotool(xdisplay, "keydown", "d")  # the left tool to the right (the paper's Table I)

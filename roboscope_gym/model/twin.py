@@ -11,10 +11,12 @@ paper).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from roboscope_gym.config import ARM_NAMES, DEFAULT, RoboScopeConfig
 from roboscope_gym.model.scene import ArmIndex, build_model
@@ -154,25 +156,20 @@ class Twin:
         kinematics MuJoCo computed at the step's start (the state after the step before: after
         `mj_step` the positions are the step's start, MuJoCo integrates last). So every physics
         step's end state is seen: the ones inside the period here, the period's last by whoever
-        reads `read` (the measured rules' forward kinematics of the measured joints)."""
+        reads `read` (the measured rules' forward kinematics of the measured joints).
+
+        The joints and the shafts in one compiled call (`_peaks`: 24 us of small numpy operations
+        a physics step before, a fifth of PegTransfer's env step); the contact forces, when there
+        are contacts, through MuJoCo's `mj_contactForce`."""
         d = self.data
-        q = d.qpos[self._qpos]
-        ext = self._q_extreme
-        past_new = np.maximum(self._lo - q, q - self._hi)
-        past_old = np.maximum(self._lo - ext, ext - self._hi)
-        np.copyto(ext, q, where=past_new > past_old)
+        _peaks(d.qpos, self._qpos, self._lo, self._hi, self._q_extreme, d.site_xmat, d.site_xpos,
+               self._flange_site, self._port_site, self._rcm_peak, positions)
         if d.ncon:
             f = contact_forces(self.model, d, self.tool_owner)
             sq = np.einsum("ij,ij->i", f, f)
             for k in np.flatnonzero(sq > peak_sq).tolist():
                 peak_sq[k] = sq[k]
                 self._force_peak[k] = f[k]
-        if positions:
-            R = d.site_xmat[self._flange_site].reshape(-1, 3, 3)
-            w = d.site_xpos[self._port_site] - d.site_xpos[self._flange_site]
-            ex = np.einsum("ij,ij->i", R[:, :, 0], w)
-            ey = np.einsum("ij,ij->i", R[:, :, 1], w)
-            np.maximum(self._rcm_peak, np.sqrt(ex * ex + ey * ey), out=self._rcm_peak)
 
     def arm_q(self) -> np.ndarray:
         """(2, 6) the arms' joints now (a view: read only)."""
@@ -230,6 +227,30 @@ def port_geoms(model: mujoco.MjModel) -> np.ndarray:
     (``box_top``), where a shaft rests on the port's rim."""
     names = [model.body(b).name for b in model.geom_bodyid]
     return np.array([n == "box_top" or n.startswith("port/") for n in names], bool)
+
+
+@njit(cache=True)
+def _peaks(qpos, qadr, lo, hi, extreme, site_xmat, site_xpos, flange, port, rcm_peak, positions):
+    """`Twin._sample`'s joints and shafts: per arm k, each joint (qpos[qadr[k, j]]) replaces its
+    entry of `extreme` where it is further past (or less far inside) its range [lo, hi]; with
+    `positions`, `rcm_peak[k]` keeps the largest distance of the port site from the flange's
+    z axis (the shaft's line), the port's x-y offset in the flange frame."""
+    for k in range(qadr.shape[0]):
+        for j in range(qadr.shape[1]):
+            q = qpos[qadr[k, j]]
+            e = extreme[k, j]
+            if max(lo[k, j] - q, q - hi[k, j]) > max(lo[k, j] - e, e - hi[k, j]):
+                extreme[k, j] = q
+        if positions:
+            R = site_xmat[flange[k]]  # row-major 3 x 3: column c is R[c], R[3 + c], R[6 + c]
+            w0 = site_xpos[port[k], 0] - site_xpos[flange[k], 0]
+            w1 = site_xpos[port[k], 1] - site_xpos[flange[k], 1]
+            w2 = site_xpos[port[k], 2] - site_xpos[flange[k], 2]
+            ex = R[0] * w0 + R[3] * w1 + R[6] * w2
+            ey = R[1] * w0 + R[4] * w1 + R[7] * w2
+            r = math.sqrt(ex * ex + ey * ey)
+            if r > rcm_peak[k]:
+                rcm_peak[k] = r
 
 
 def contact_forces(model: mujoco.MjModel, data: mujoco.MjData, owner: np.ndarray, split: np.ndarray | None = None):

@@ -180,3 +180,13 @@ def playwright_or_skip(what: str):
             pytest.fail(f"{CHROMIUM} is missing on CI: .ci/run installs Debian's chromium for {what}")
         pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium); CI runs this test")
     return pytest.importorskip("playwright.sync_api")
+
+
+@pytest.fixture(scope="module")
+def own_datasets_cache(tmp_path_factory):
+    """LeRobot's loader caches (Hugging Face `datasets`) into a folder of the test module's, not the
+    user's: a module asks for it with ``pytestmark = pytest.mark.usefixtures("own_datasets_cache")``."""
+    from roboscope_gym import library_patches as lp
+
+    with lp.datasets_cache_in(tmp_path_factory.mktemp("hf-datasets-cache")):
+        yield

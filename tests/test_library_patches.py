@@ -51,11 +51,7 @@ class Refused(Exception):
     """What the tests' hub refusal raises."""
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _own_datasets_cache(tmp_path_factory):
-    """LeRobot's loader in these tests caches into a folder of the test's, not the user's."""
-    with lp.datasets_cache_in(tmp_path_factory.mktemp("hf-datasets-cache")):
-        yield
+pytestmark = pytest.mark.usefixtures("own_datasets_cache")  # LeRobot caches into the tests' folder
 
 
 def make_dataset(root: Path, episodes: int = 1, frames: int = 3, offset: float = 0.0, finalize: bool = True):

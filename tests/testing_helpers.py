@@ -70,3 +70,16 @@ def assert_paced(loop: dict, times: list[float]) -> None:
     assert loop["ticks"] == 80 and len(times) >= 80 and loop["jitter_ms"]["median"] >= 0, loop
     span = times[79] - times[0]
     assert span >= 77 * period, (span, loop)
+
+
+def save_act(folder, cfg, stats: dict):
+    """An untrained ACT policy of `cfg` saved to `folder` as lerobot-train saves a checkpoint: the
+    weights and the pre- and post-processors made from `stats` (feature -> {"mean", "std"})."""
+    from lerobot.policies.act.modeling_act import ACTPolicy
+    from lerobot.policies.factory import make_pre_post_processors
+
+    pre, post = make_pre_post_processors(cfg, dataset_stats=stats)
+    ACTPolicy(cfg).save_pretrained(folder)
+    pre.save_pretrained(folder)
+    post.save_pretrained(folder)
+    return folder

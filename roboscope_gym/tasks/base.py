@@ -176,6 +176,14 @@ class Task(ABC):
 FLASH_S, DONE_MESSAGE_S = 0.8, 2.5
 
 
+def just_done(view: TaskView, last, message: str) -> str:
+    """The guidance's prefix for a step just done: `message` and a gap while `last` (a tuple whose
+    first item is the time the step was done, or None) is under `DONE_MESSAGE_S` old, else ""."""
+    if last is not None and view.time - last[0] < DONE_MESSAGE_S:
+        return f"{message}   "
+    return ""
+
+
 def flash(centre, since: float, radius: float = 0.005, grow: float = 0.013) -> list[Marker]:
     """A success flash `since` seconds after something was done at `centre`: a green ring that
     grows from `radius` by `grow` and thins over `FLASH_S` (opaque: a translucent geom costs Mesa

@@ -41,15 +41,7 @@ class Killed(BaseException):
     exception the code could catch)."""
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _own_datasets_cache(tmp_path_factory):
-    """LeRobot's loader in these tests caches into a folder of the test's, not the user's."""
-    import datasets
-
-    old = datasets.config.HF_DATASETS_CACHE
-    datasets.config.HF_DATASETS_CACHE = tmp_path_factory.mktemp("hf-datasets-cache")
-    yield
-    datasets.config.HF_DATASETS_CACHE = old
+pytestmark = pytest.mark.usefixtures("own_datasets_cache")  # LeRobot caches into the tests' folder
 
 
 @pytest.fixture(scope="module")

@@ -29,14 +29,7 @@ SMALL = (96, 128)
 FRAMES = 5  # 0.2 s an episode at 25 fps
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _own_datasets_cache(tmp_path_factory):
-    import datasets
-
-    old = datasets.config.HF_DATASETS_CACHE
-    datasets.config.HF_DATASETS_CACHE = tmp_path_factory.mktemp("hf-datasets-cache")
-    yield
-    datasets.config.HF_DATASETS_CACHE = old
+pytestmark = pytest.mark.usefixtures("own_datasets_cache")  # LeRobot caches into the tests' folder
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from testing_helpers import save_act
 
 REPO = Path(__file__).resolve().parents[2]
 ACT = REPO / "policies" / "checkpoints" / "act_target_touch_25demos"
@@ -251,8 +252,6 @@ def save_tiny_act(folder: Path) -> Path:
     import torch
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.act.configuration_act import ACTConfig
-    from lerobot.policies.act.modeling_act import ACTPolicy
-    from lerobot.policies.factory import make_pre_post_processors
 
     torch.manual_seed(0)
     cfg = ACTConfig(
@@ -265,11 +264,7 @@ def save_tiny_act(folder: Path) -> Path:
     stats = {"observation.state": {"mean": torch.zeros(14), "std": torch.ones(14)},
              "observation.images.endoscope": {"mean": torch.full((3, 1, 1), 0.5), "std": torch.full((3, 1, 1), 0.25)},
              "action": {"mean": torch.zeros(10), "std": torch.full((10,), 0.5)}}
-    pre, post = make_pre_post_processors(cfg, dataset_stats=stats)
-    ACTPolicy(cfg).save_pretrained(folder)
-    pre.save_pretrained(folder)
-    post.save_pretrained(folder)
-    return folder
+    return save_act(folder, cfg, stats)
 
 
 def build(root: Path, image_policy: Path | None = None) -> dict[str, Case]:

@@ -14,6 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from roboscope_gym.cli import app
+from testing_helpers import save_act
 
 REPO = Path(__file__).parents[2]
 PEG1 = {"n_objects": 1, "round_trip": False}
@@ -59,8 +60,6 @@ def _state_act(folder: Path, env_dim: int) -> Path:
     import torch
     from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.act.configuration_act import ACTConfig
-    from lerobot.policies.act.modeling_act import ACTPolicy
-    from lerobot.policies.factory import make_pre_post_processors
 
     torch.manual_seed(0)
     cfg = ACTConfig(
@@ -72,11 +71,7 @@ def _state_act(folder: Path, env_dim: int) -> Path:
     stats = {"observation.state": {"mean": torch.zeros(14), "std": torch.ones(14)},
              "observation.environment_state": {"mean": torch.zeros(env_dim), "std": torch.ones(env_dim)},
              "action": {"mean": torch.zeros(10), "std": torch.full((10,), 0.5)}}
-    pre, post = make_pre_post_processors(cfg, dataset_stats=stats)
-    ACTPolicy(cfg).save_pretrained(folder)
-    pre.save_pretrained(folder)
-    post.save_pretrained(folder)
-    return folder
+    return save_act(folder, cfg, stats)
 
 
 def test_a_state_only_checkpoint_evaluates_on_the_state_env_with_the_task_options(tmp_path):

@@ -37,7 +37,7 @@ import numpy as np
 
 from roboscope_gym.model import markers
 from roboscope_gym.model.markers import Marker
-from roboscope_gym.tasks.base import DONE_MESSAGE_S, Task, TaskView, flash, jaw_geoms, tool_words, xyz
+from roboscope_gym.tasks.base import Task, TaskView, flash, jaw_geoms, just_done, tool_words, xyz
 
 BOARD_HALF = (0.07, 0.04, 0.003)  # m
 BOARD_CENTRE = (0.0, 0.0)
@@ -314,9 +314,7 @@ class PegTransfer(Task):
         return out
 
     def guidance(self, view: TaskView) -> str:
-        done = ""
-        if (last := getattr(self, "_placed_at", None)) is not None and view.time - last[0] < DONE_MESSAGE_S:
-            done = f"object placed ({self.placed} of {len(self.legs)})!   "
+        done = just_done(view, getattr(self, "_placed_at", None), f"object placed ({self.placed} of {len(self.legs)})!")
         taker = self._taker()
         if taker is None:
             return f"{done}all {len(self.legs)} transfers done"

@@ -30,12 +30,12 @@ from roboscope_gym.config import BoxConfig
 from roboscope_gym.model import markers
 from roboscope_gym.model.markers import Marker
 from roboscope_gym.tasks.base import (
-    DONE_MESSAGE_S,
     Task,
     TaskView,
     contact_force,
     flash,
     jaw_geoms,
+    just_done,
     tool_words,
     xyz,
 )
@@ -172,9 +172,7 @@ class TargetTouch(Task):
         return out
 
     def guidance(self, view: TaskView) -> str:
-        done = ""
-        if (last := getattr(self, "_touched", None)) is not None and view.time - last[0] < DONE_MESSAGE_S:
-            done = f"target {self.active} of {self.n} touched!   "
+        done = just_done(view, getattr(self, "_touched", None), f"target {self.active} of {self.n} touched!")
         if self.active >= self.n:
             return f"{done}all {self.n} targets touched"
         return (f"{done}target {self.active + 1} of {self.n}: touch the marked target with "

@@ -30,12 +30,12 @@ import numpy as np
 from roboscope_gym.model import markers
 from roboscope_gym.model.markers import Marker
 from roboscope_gym.tasks.base import (
-    DONE_MESSAGE_S,
     Task,
     TaskView,
     contact_force,
     flash,
     jaw_geoms,
+    just_done,
     soft_pad_xml,
     tool_words,
     xyz,
@@ -161,9 +161,7 @@ class TissuePress(Task):
         return out
 
     def guidance(self, view: TaskView) -> str:
-        done = ""
-        if (last := getattr(self, "_pressed", None)) is not None and view.time - last[0] < DONE_MESSAGE_S:
-            done = f"press {self.done_presses} of {self.n} held!   "
+        done = just_done(view, getattr(self, "_pressed", None), f"press {self.done_presses} of {self.n} held!")
         if self.done_presses >= self.n:
             return f"{done}all {self.n} presses held"
         target = self.depths[self.done_presses]

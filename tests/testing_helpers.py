@@ -29,8 +29,11 @@ def synthetic(task="target_touch", n=100, speed=0.02, **kw) -> Episode:
 
 
 class PostingKeys(InputDevice):
-    """The real pygame keyboard, with key events posted to the window's queue at given polls, as
-    a trainee's key presses arrive from the OS."""
+    """The real pygame keyboard, with key events posted to the window's queue at given polls of the
+    control loop (`teleop.loop`, which polls with the env's view, once a tick), as a trainee's key
+    presses arrive from the OS. The session's own polls between episodes (the reset phase while
+    the writer gets ready, the scorecard: `poll(None)`) pass the events on but count for nothing:
+    how many there are depends on how busy the machine is."""
 
     name = "keyboard"
 
@@ -50,6 +53,8 @@ class PostingKeys(InputDevice):
     def poll(self, view=None):
         import pygame
 
+        if view is None:  # not the control loop's
+            return self.kb.poll(view)
         self.polls += 1
         self.times.append(time.perf_counter())
         if self.polls in self.script:

@@ -264,9 +264,11 @@ class ControlConfig:
     roll_clearance: float = math.radians(5.0)
     max_lead: float = 0.002  # m the tip target may run ahead of the commanded tip (anti-windup)
     #: s over which a held arm's command decelerates to rest along its last motion (`RCMSystem`'s
-    #: braking ramp, as UR's servoStop/stopJ decelerate instead of freezing at speed); three
-    #: 125 Hz ticks, a little over two time constants of the 25 Hz servo
-    stop_time: float = 0.024
+    #: braking ramp, as UR's servoStop/stopJ decelerate instead of freezing at speed): six 125 Hz
+    #: ticks. Over three (24 ms) a joint at 2 rad/s decelerated at 82 rad/s^2, four times the
+    #: commands' `joint_accel`, and the servos' unequal lag left a shaft 1.05 mm off its port with
+    #: nothing touching it (PegTransfer, bench guard holds_25; docs/safety.md)
+    stop_time: float = 0.048
     #: improved controller
     catch_up_speed: float = 0.04  # m/s: a tip left behind its target (after a hold) returns no faster
     catch_up_roll: float = 2.0  # rad/s, likewise for roll

@@ -305,19 +305,19 @@ class RCMSystem:
     def _brake(self, q_prev: np.ndarray, q_cmd: np.ndarray, rcm: np.ndarray, held: np.ndarray):
         """A held arm decelerates along its last command instead of freezing at speed.
 
-        Freezing a moving arm's command (the guard's hold: q_cmd = q_prev) leaves each joint's
-        servo to stop on its own, and they do not stop together: the shaft leaves its pivot and
-        rides up the grommet, and a joint overshoots its stop (issue 27). As UR's
-        ``servoStop``/``stopJ`` do, a held arm's command goes on along the velocity of the last
-        command sent, decreasing linearly to zero over n = `ControlConfig.stop_time` / dt ticks
-        (the same factor on every joint, so the motion stays on the commanded path: a straight
-        line in joint space, which for the few milliradians of a stop is the RCM path to well
-        under a micrometre). Once begun, the ramp runs to rest (the commands the controller
-        proposes meanwhile are not sent: stopping partway and starting again from rest would be
-        the freeze again); then the controller starts from rest where the ramp ended. The ramp is
-        the stop itself, so the guard does not judge it again; it takes the ramp's commands as the
-        accepted ones (`SafetyGuard.accept`), and each joint is kept inside its range. The ramp's
-        travel is bounded: v * dt * (n - 1) / 2 (the joint limit rule refuses a command whose
+        Freezing a moving arm's command (the guard's hold: q_cmd = q_prev) leaves each joint's servo
+        to stop on its own, and they do not stop together: the shaft leaves its pivot and rides up
+        the grommet, and a joint overshoots its stop (issue 27). As UR's ``servoStop``/``stopJ`` do,
+        a held arm's command goes on along the velocity of the last command sent, decreasing
+        linearly to zero over n = `ControlConfig.stop_time` / dt ticks (the same factor on every
+        joint, so the motion stays on the commanded path), each command put back on the pivot
+        (`_on_pivot`: the straight line in joint space leaves it by the path's curvature, 0.1-0.5 mm
+        over a fast swing of several joints). Once begun, the ramp runs to rest (the commands the
+        controller proposes meanwhile are not sent: stopping partway and starting again from rest
+        would be the freeze again); then the controller starts from rest where the ramp ended. The
+        ramp is the stop itself, so the guard does not judge it again; it takes the ramp's commands
+        as the accepted ones (`SafetyGuard.accept`), and each joint is kept inside its range. The
+        ramp's travel is bounded: v * dt * (n - 1) / 2 (the joint limit rule refuses a command whose
         stopping travel would pass a limit). Returns (commands, RCM errors of the commands)."""
         assert self.guard is not None  # only the guarded path holds
         q_new = q_cmd.copy()
@@ -329,7 +329,8 @@ class RCMSystem:
                 self._brake_v0[i] = self.qd[i]
             self._brake_k[i] += 1
             frac = max(0.0, 1.0 - self._brake_k[i] / n)
-            q_new[i] = np.clip(q_prev[i] + self._brake_v0[i] * (frac * self.dt), self._q_lo[i], self._q_hi[i])
+            q_new[i] = self._on_pivot(i, np.clip(q_prev[i] + self._brake_v0[i] * (frac * self.dt),
+                                                  self._q_lo[i], self._q_hi[i]))
             if self._brake_k[i] >= n:
                 self._brake_k[i] = 0  # at rest: the next tick is the controller's again
             self.controllers[i].sync(q_new[i])
@@ -351,6 +352,24 @@ class RCMSystem:
             rcm = ramp_rcm
         return q_new, rcm
 
+
+    def _on_pivot(self, i: int, q: np.ndarray) -> np.ndarray:
+        """`q` moved back onto arm i's pivot: Gauss-Newton on the shaft's offset from its port (the
+        port in the flange's x-y plane, `geometry.rcm_error`'s two components), least-norm steps.
+        The ramp's straight line in joint space leaves the pivot by the path's curvature: 0.1 mm per
+        tick and more for a fast swing of several joints (issue 27), which a longer ramp would add
+        up; each ramp command is put back on it, within the joints' ranges."""
+        kin, port = self.kin[i], self.ports[i]
+        for _ in range(3):
+            J, R, p = kin.flange_jacobian(q)
+            w = port - p
+            e = np.array([R[:, 0] @ w, R[:, 1] @ w])
+            if e @ e < 1e-14:  # 0.1 um
+                break
+            # d e_k / dt = (r_k x w) . omega - r_k . v
+            Je = np.array([np.cross(R[:, k], w) @ J[3:] - R[:, k] @ J[:3] for k in (0, 1)])
+            q = np.clip(q - np.linalg.lstsq(Je, e, rcond=None)[0], self._q_lo[i], self._q_hi[i])
+        return q
 
 def checked_action(action, tick: int) -> tuple[np.ndarray, list[SafetyEvent]]:
     """`check_action` with its clips as events: the action clipped to [-1, 1] (float64) and one

@@ -22,11 +22,10 @@ from roboscope_gym.safety.measured import MeasuredGuard
 
 #: (task, pattern, steps): each broke a goal before the fix (measured with the probe)
 CASES = [
-    # the shaft 1.03 mm off its port after a tilt hold at speed; with every fix in it still reaches
-    # 1.05 mm (the shaft in fast motion at the tilt limit touches the grommet before any hold:
-    # docs/safety.md, "Not met yet"). Strict: it fails the suite once it passes, to be taken in
-    pytest.param("peg_transfer", "holds_25", 1000, marks=pytest.mark.xfail(
-        strict=True, reason="not met yet: 1.05 mm at the tilt limit in fast motion (docs/safety.md)")),
+    # the shaft 1.03 mm off its port after a tilt hold at speed; then 1.05 mm with nothing touching
+    # it, from a 24 ms ramp's deceleration (82 rad/s^2: the servos lag unequally); 0.71 mm with the
+    # 48 ms ramp put back on the pivot
+    ("peg_transfer", "holds_25", 1000),
     ("target_reach", "huge_1e+300", 650),  # wrist 3 3.9 mrad past its limit; a force spike unreported
     ("pattern_trace", "holds_50", 1000),  # force spikes between the guard's samples unreported
     ("tissue_press", "holds_25", 1000),  # a force spike unreported
@@ -118,14 +117,37 @@ def test_a_hold_decelerates_along_the_last_command_instead_of_freezing():
     v = (qs[-1] - qs[-2]) / system.dt
     assert np.abs(v).max() > 0.05  # moving
     held = [system.tick(a, speed=1.0) for _ in range(5)]
-    n = round(getattr(DEFAULT.control, "stop_time", 0.024) / system.dt)  # (the ramp's ticks: 3 at 125 Hz)
+    n = round(DEFAULT.control.stop_time / system.dt)  # (the ramp's ticks: 6 at 125 Hz)
+    assert len(held) < n
+    held += [system.tick(a, speed=1.0) for _ in range(n + 2 - len(held))]
     q_prev = qs[-1]
     for k, res in enumerate(held[:n], start=1):
         step = (res.q - q_prev) / system.dt
-        assert np.allclose(step, v * max(0.0, 1 - k / n), atol=1e-9), k  # along the path, slowing linearly
+        # along the path, slowing linearly; each command put back on the pivot (`_on_pivot`), a
+        # correction of tens of urad/s here
+        assert np.allclose(step, v * max(0.0, 1 - k / n), atol=1e-3), k
+        assert res.rcm_error.max() < 1e-6
         q_prev = res.q
     assert np.allclose(held[-1].q, held[n - 1].q)  # at rest once the ramp ended
     assert np.allclose(held[-1].qd, 0.0)
+
+
+def test_a_hold_in_a_fast_swing_ramps_down_on_the_pivot():
+    """The ramp goes on along the last joint velocity, a straight line in joint space that leaves
+    the pivot by the path's curvature (0.55 mm of commanded RCM error in TissuePress under
+    `huge_1e+09`, where the ramp was then abandoned for a freeze at speed); each ramp command is
+    put back on the pivot (`RCMSystem._on_pivot`)."""
+    system = RCMSystem(cfg=DEFAULT, rules=[_HoldAt(60)], collisions=False)
+    system.reset()
+    a = np.zeros(10)
+    a[[0, 1, 2, 5, 6, 7]] = [-1.0, 1.0, 1.0, -1.0, -1.0, 1.0]  # out, sideways and up at full rate
+    qs = [system.tick(a, speed=1.0).q for _ in range(60)]
+    v = np.abs(qs[-1] - qs[-2]).max() / system.dt
+    assert v > 0.3, v  # moving (rad/s)
+    n = round(DEFAULT.control.stop_time / system.dt)
+    held = [system.tick(a, speed=1.0) for _ in range(n + 2)]
+    assert max(float(r.rcm_error.max()) for r in held) < 1e-6  # every ramp command on the pivot
+    assert np.allclose(held[-1].qd, 0.0)  # and at rest
 
 
 def test_info_reports_the_steps_worst_rcm_error_seen_at_every_physics_step():

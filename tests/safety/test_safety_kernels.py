@@ -144,7 +144,8 @@ def test_the_joint_limit_kernel_judges_a_command_where_its_stopping_travel_ends(
 
     lower, upper = np.array([k.lower for k in KIN]), np.array([k.upper for k in KIN])
     steps = stopping_steps(DEFAULT)
-    assert steps == pytest.approx(1.0 + 1.0 / (2 * math.pi * DEFAULT.servo.bandwidth_hz * DT))
+    n = round(DEFAULT.control.stop_time / DT)  # the ramp's ticks (6 at 125 Hz)
+    assert steps == pytest.approx((n - 1) / 2 + 1.0 / (2 * math.pi * DEFAULT.servo.bandwidth_hz * DT))
     P = np.r_[S.joint_limit_margin, steps, lower.ravel(), upper.ravel()]
     q_prev = np.zeros((2, 6))
     q_prev[0, 5] = upper[0, 5] - 0.03

@@ -50,7 +50,7 @@ from roboscope_gym.remote.frames import FrameEncoder, TwinCamera, TwinRenderer
 from roboscope_gym.remote.settings import ROLES
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.device import ESTOP_REASON
-from roboscope_gym.teleop.window import metric_text
+from roboscope_gym.teleop.window import guidance_line, metric_text
 
 log = logging.getLogger("roboscope.remote")
 
@@ -550,6 +550,9 @@ class RemoteWindow:
             o["metrics_text"] = "   ".join(metric_text(k, v) for k, v in o["metrics"].items())
         if "rcm_error_mm" in o:
             o["rcm_error_mm"] = [float(x) for x in np.asarray(o["rcm_error_mm"]).ravel()]
+        if o.get("guidance"):  # what is next and with which tool, in the on-site window's colours
+            o["guidance"], rgb = guidance_line(str(o["guidance"]))
+            o["guidance_rgb"] = list(rgb)
         # the recorder's overlay has a countdown only while an episode runs; before it, it waits for Start
         phase = "running" if "countdown" in o else "ready"
         self._card = None if phase == "running" else self._card

@@ -202,7 +202,7 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
     if "instruction" in o:
         lines.append((str(o.pop("instruction")), WHITE))
     if o.get("guidance"):
-        lines.append(_guidance_line(str(o.pop("guidance"))))
+        lines.append(guidance_line(str(o.pop("guidance"))))
     o.pop("guidance", None)
     metrics = o.pop("metrics", None) or {}
     if metrics:
@@ -223,13 +223,14 @@ TOOL_COLOR: dict[str, Color] = {"LEFT": (70, 160, 255), "RIGHT": (255, 217, 26)}
 DONE_COLOR: Color = (80, 255, 110)
 
 
-def _guidance_line(text: str) -> tuple[str, Color]:
+def guidance_line(text: str) -> tuple[str, Color]:
     """The task's guidance in green while it says what was just done ("...touched!"), else in the
-    colour of the tool it names."""
+    colour of the tool it names first, the one to act now ("lift ... with the RIGHT tool (yellow),
+    hand it to the LEFT tool": yellow)."""
     if "!" in text:
         return text, DONE_COLOR
-    tool = next((n for n in TOOL_COLOR if f"the {n} tool" in text), None)
-    return text, TOOL_COLOR[tool] if tool else WHITE
+    named = [(text.find(f"the {n} tool"), n) for n in TOOL_COLOR if f"the {n} tool" in text]
+    return text, TOOL_COLOR[min(named)[1]] if named else WHITE
 
 
 def fit_rect(src: tuple[int, int], dst: tuple[int, int, int, int]) -> tuple[int, int, int, int]:

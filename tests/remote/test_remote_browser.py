@@ -279,6 +279,10 @@ def test_the_page_loads_without_errors_streams_both_views_and_moves_the_tool_the
     op.wait("window.roboscope.hello !== null && window.roboscope.stats.frames > 5 && window.roboscope.stats.twin_frames > 1")
     assert op.js("window.roboscope.role") == "operator"
     _running(console, op)
+    # the task's next step, as the on-site window says it, in the colour of the tool it names
+    op.wait("document.getElementById('guidance').textContent.includes('LEFT tool')")
+    assert "lift the ringed object" in op.js("document.getElementById('guidance').textContent")
+    assert op.js("getComputedStyle(document.getElementById('guidance')).color") == "rgb(70, 160, 255)"
     env = console.env
     axis0, axis1 = env.tool_axis(0).copy(), env.tool_axis(1).copy()
     d = _hold_key(op, console, "w", 60)  # W: the left tool in (along its shaft, into the box)

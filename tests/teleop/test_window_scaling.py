@@ -36,6 +36,9 @@ def test_the_image_is_scaled_smoothly_to_the_window(dummy_video):
 def test_the_guidance_line_is_in_the_colour_of_the_tool_it_names():
     lines = dict(win.overlay_lines({"guidance": "target 1 of 4: touch the ringed target with the LEFT tool (blue)"}))
     assert list(lines.values()) == [win.TOOL_COLOR["LEFT"]]
+    lines = dict(win.overlay_lines({"guidance": "lift the ringed object with the RIGHT tool (yellow), hand it to the "
+                                                "LEFT tool"}))
+    assert list(lines.values()) == [win.TOOL_COLOR["RIGHT"]]  # the tool that acts now, named first
     lines = dict(win.overlay_lines({"guidance": "target 1 of 4 touched!   target 2 of 4: ... the RIGHT tool"}))
     assert list(lines.values()) == [win.DONE_COLOR]
     assert win.overlay_lines({"guidance": ""}) == []

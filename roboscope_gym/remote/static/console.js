@@ -200,6 +200,9 @@
     $("state-line").textContent = parts.join("   ") || s.message || s.session;
     $("countdown").textContent = o.countdown || "";
     $("countdown").classList.toggle("paused", !!o.paused);
+    const g = $("guidance");  // the task's next step: green while it says what was just done, else its tool's colour
+    g.textContent = o.guidance || "";
+    g.style.color = o.guidance_rgb ? `rgb(${o.guidance_rgb.join(",")})` : "";
     $("status").textContent = (o.paused || o.status || "") +
       (s.session === "over" || s.session === "failed" ? `: ${s.message}` : "");
     const q = s.questionnaire;

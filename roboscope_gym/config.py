@@ -416,6 +416,90 @@ class TeleopConfig:
                 raise ValueError(f"{name} must be in [0, 1) of full deflection, got {getattr(self, name)}")
 
 
+def _nonneg(name: str, v) -> float:
+    if (isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating) or not math.isfinite(v)
+            or v < 0):
+        raise ValueError(f"DomainRandomisation.{name} must be a finite number >= 0 (0 turns the knob off), got {v!r}")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class DomainRandomisation:
+    """Domain randomisation of the simulation (`gym.make(id, randomise=DomainRandomisation(...))`),
+    for policies meant to move to the real trainer. Every knob is off (0) by default; with all of
+    them off an env is exactly today's (no draw is made). What is drawn is drawn at each reset from
+    the env's own random stream (`np_random`, so the same reset seed gives the same draw) and applied
+    to MuJoCo's model fields after the nominal values are put back (`model.randomise`); observation
+    noise and action latency are the env's. Only in simulation: the ur backend refuses it.
+
+    Ranges are half-widths of uniform draws (``x`` -> U(-x, x)) unless said otherwise; units beside
+    each (m, rad, deg, fractions). docs/environments.md lists them with suggested values."""
+
+    #: m, each coordinate of each camera's position (the endoscope and its fisheye source move as one,
+    #: so do the stereo pair)
+    camera_pos: float = 0.0
+    #: rad, each component of a small rotation vector turning each camera about its own centre
+    camera_rot: float = 0.0
+    #: deg, the pinhole cameras' vertical field of view (`cam_fovy`; the fisheye's lens keeps its 160 deg)
+    camera_fovy: float = 0.0
+    #: m, each coordinate of each light's position (its direction is kept)
+    light_pos: float = 0.0
+    #: fraction: each light's diffuse and specular colour, and the headlight's, scaled by U(1-x, 1+x)
+    light_intensity: float = 0.0
+    #: each geom's red, green and blue (0-1) shifted by U(-x, x), clipped to [0, 1] (alpha kept)
+    colour: float = 0.0
+    #: fraction: each task object's mass (and inertia, so its shape's mass distribution is kept) scaled
+    #: by U(1-x, 1+x)
+    mass: float = 0.0
+    #: fraction: each task object geom's sliding, torsional and rolling friction scaled by U(1-x, 1+x)
+    friction: float = 0.0
+    #: standard deviation of Gaussian noise added to each `agent_pos` element, in its unit (rad; rad/s
+    #: and m/s for the velocities)
+    agent_pos_noise: float = 0.0
+    #: standard deviation of Gaussian noise added to each `environment_state` element, in its unit
+    #: (mostly m; the task's page names each element's)
+    state_noise: float = 0.0
+    #: (min, max) whole env steps an action waits before it is commanded, drawn per episode
+    #: (uniformly, both ends included); the delayed command is what the safety guard judges, and
+    #: the first steps of an episode command rest (zeros) until the first action arrives
+    action_latency: tuple[int, int] = (0, 0)
+
+    #: the knobs applied to the model at reset (the others are the env's, each step)
+    MODEL_KNOBS = ("camera_pos", "camera_rot", "camera_fovy", "light_pos", "light_intensity", "colour", "mass",
+                   "friction")
+
+    def __post_init__(self) -> None:
+        for name in (*self.MODEL_KNOBS, "agent_pos_noise", "state_noise"):
+            _nonneg(name, getattr(self, name))
+        for name in ("light_intensity", "mass", "friction"):
+            if getattr(self, name) >= 1.0:
+                raise ValueError(f"DomainRandomisation.{name} is a fraction below 1 (a scale U(1-x, 1+x) must stay "
+                                 f"positive), got {getattr(self, name)!r}")
+        if self.camera_fovy >= 30.0:
+            raise ValueError(f"DomainRandomisation.camera_fovy must be below 30 deg, got {self.camera_fovy!r}")
+        lat = self.action_latency
+        if (not isinstance(lat, tuple | list) or len(lat) != 2
+                or not all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in lat)
+                or not 0 <= lat[0] <= lat[1] <= 25):
+            raise ValueError("DomainRandomisation.action_latency must be a (min, max) pair of whole env steps with "
+                             f"0 <= min <= max <= 25 (one second at 25 Hz), got {lat!r}")
+        object.__setattr__(self, "action_latency", (int(lat[0]), int(lat[1])))
+
+    @property
+    def active(self) -> bool:
+        """Whether any knob is on."""
+        return any(getattr(self, n) for n in (*self.MODEL_KNOBS, "agent_pos_noise", "state_noise")) or \
+            self.action_latency != (0, 0)
+
+    @classmethod
+    def suggested(cls) -> DomainRandomisation:
+        """The ranges docs/environments.md suggests as a start for sim-to-real (ours: chosen to
+        cover a set-up's plausible errors, not measured on the real trainer)."""
+        return cls(camera_pos=0.003, camera_rot=0.03, camera_fovy=3.0, light_pos=0.02, light_intensity=0.3,
+                   colour=0.1, mass=0.3, friction=0.3, agent_pos_noise=0.001, state_noise=0.0005,
+                   action_latency=(0, 2))
+
+
 @dataclass(frozen=True)
 class RoboScopeConfig:
     """Everything the twin and the controllers are built from."""

@@ -29,10 +29,21 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, RoboScopeConfig
+from roboscope_gym.config import ARM_NAMES, DEFAULT, JOINT_NAMES, DomainRandomisation, RoboScopeConfig
 from roboscope_gym.display import display_available
-from roboscope_gym.model.cameras import CAMERAS, SceneRenderer, camera_groups, make_renderer, render_cameras, set_groups
+from roboscope_gym.model.cameras import (
+    CAMERAS,
+    DEPTH_CAMERAS,
+    SceneRenderer,
+    camera_groups,
+    make_renderer,
+    render_cameras,
+    render_depth_segmentation,
+    segmentation_labels,
+    set_groups,
+)
 from roboscope_gym.model.markers import Marker, SceneState
+from roboscope_gym.model.randomise import ModelRandomiser
 from roboscope_gym.model.twin import Twin
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES, TOOL_DOF, ActionError
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
@@ -87,6 +98,32 @@ def resolve_tools(tools: str, task) -> tuple[int, ...]:
 
 #: what a measured safety stop does to the episode: end it (truncated), or go on with a penalty
 SAFETY_STOP_MODES = ("truncate", "penalty")
+#: the step's reward (`reward_mode=`): the task's own ("dense"), 1 on a successful step else 0
+#: ("sparse"), or the task's own divided by its `Task.reward_scale` and clipped to [-1, 1] ("normalised")
+REWARD_MODES = ("dense", "sparse", "normalised")
+
+
+def _randomise(randomise, backend: str) -> DomainRandomisation | None:
+    """`randomise` as a `DomainRandomisation` (a dict of its fields is taken too), None where every
+    knob is off; refused on a backend other than the simulation."""
+    if randomise is None:
+        return None
+    if isinstance(randomise, dict):
+        try:
+            randomise = DomainRandomisation(**randomise)
+        except TypeError as e:
+            raise ValueError(f"randomise: {e} (the knobs are roboscope_gym.config.DomainRandomisation's "
+                             "fields)") from None
+    if not isinstance(randomise, DomainRandomisation):
+        raise TypeError("randomise must be a roboscope_gym.config.DomainRandomisation (or a dict of its fields, or "
+                        f"None), got {type(randomise).__name__} {randomise!r:.60}")
+    if not randomise.active:
+        return None
+    if backend != "sim":
+        raise ValueError(f"domain randomisation is for the simulation only (backend='sim'): the {backend!r} backend "
+                         "drives real arms, whose cameras, lights and objects no draw can change; make this env with "
+                         "randomise=None")
+    return randomise
 
 
 def _cameras(cameras, allow_none: bool = False) -> tuple[str, ...]:
@@ -207,6 +244,10 @@ class RoboScopeEnv(gym.Env, EzPickle):
         velocities: bool = False,
         backend: str = "sim",
         rig=None,
+        randomise: DomainRandomisation | dict | None = None,
+        depth: bool = False,
+        segmentation: bool = False,
+        reward_mode: str = "dense",
     ):
         if not isinstance(cfg, RoboScopeConfig):
             raise TypeError(f"cfg must be a roboscope_gym.config.RoboScopeConfig (e.g. roboscope_gym.config.DEFAULT, "
@@ -218,7 +259,17 @@ class RoboScopeEnv(gym.Env, EzPickle):
                           control_rate_hz=control_rate_hz, speed=speed, task_kwargs=task_kwargs, cfg=cfg,
                           safety_rules=tuple(safety_rules), safety_stop=safety_stop, safety_penalty=safety_penalty,
                           tools=tools, velocities=velocities, backend=backend,
-                          rig=str(rig.path) if getattr(rig, "path", None) is not None else rig)
+                          rig=str(rig.path) if getattr(rig, "path", None) is not None else rig,
+                          randomise=randomise, depth=depth, segmentation=segmentation, reward_mode=reward_mode)
+        randomise = _randomise(randomise, backend)
+        if not isinstance(reward_mode, str) or reward_mode not in REWARD_MODES:
+            raise ValueError(f"unknown reward_mode {reward_mode!r}; choose one of {list(REWARD_MODES)}")
+        for name, flag in (("depth", depth), ("segmentation", segmentation)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"{name} must be True or False, got {flag!r}")
+            if flag and "pixels" not in OBS_KEYS[obs_type]:
+                raise ValueError(f"{name}=True adds an image per camera beside the colour ones: it needs an obs_type "
+                                 f"with pixels ({[t for t in OBS_TYPES if 'pixels' in OBS_KEYS[t]]}), not {obs_type!r}")
         if not isinstance(velocities, bool):
             raise ValueError(f"velocities must be True or False, got {velocities!r}")
         if not isinstance(safety_stop, str) or safety_stop not in SAFETY_STOP_MODES:
@@ -233,6 +284,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
             raise ValueError(f"unknown render_mode {render_mode!r}; choose one of {self.metadata['render_modes']} or "
                              "None")
         cameras = _cameras(cameras, allow_none="pixels" not in OBS_KEYS[obs_type])
+        if depth or segmentation:
+            bad = [c for c in cameras if c not in DEPTH_CAMERAS]
+            if bad:
+                raise ValueError(f"depth and segmentation are drawn for the pinhole cameras {list(DEPTH_CAMERAS)}, not "
+                                 f"{bad} (the fisheye is a remapped image whose source has a near plane of its own)")
         self.image_size = _image_size(image_size)
         #: the training task (objects, randomisation, reward, success, metrics: `tasks.base.Task`);
         #: `task_name` is its registry name and `task_description` its instruction, as LeRobot's
@@ -271,6 +327,30 @@ class RoboScopeEnv(gym.Env, EzPickle):
         pixels = spaces.Dict({c: spaces.Box(0, 255, (h, w, 3), np.uint8) for c in cameras})
         parts = {"agent_pos": agent, "environment_state": env_state, "pixels": pixels}
         self.observation_space = spaces.Dict({k: parts[k] for k in OBS_KEYS[obs_type]})
+        #: the step's reward: "dense" (the task's), "sparse" or "normalised" (`REWARD_MODES`)
+        self.reward_mode = reward_mode
+        #: depth (float32 H x W per camera, m along the optical axis) and segmentation (uint8 H x W,
+        #: ids named by `segmentation_names`) images beside `pixels`
+        self.depth, self.segmentation = depth, segmentation
+        labels, self._geom_label = segmentation_labels(self.model)
+        #: the segmentation's id -> name ("background", "table", "box", "left_arm", ..., then the task's objects)
+        self.segmentation_names: tuple[str, ...] = labels
+        if depth:
+            self.observation_space["depth"] = spaces.Dict(
+                {c: spaces.Box(0.0, np.inf, (h, w), np.float32) for c in cameras})
+        if segmentation:
+            self.observation_space["segmentation"] = spaces.Dict(
+                {c: spaces.Box(0, len(labels) - 1, (h, w), np.uint8) for c in cameras})
+        if reward_mode == "normalised" and self.task.reward_scale is None:
+            raise ValueError(f"task {self.task_name!r} has no reward_scale (Task.reward_scale, measured by "
+                             "scripts/reward_scales.py): reward_mode='normalised' needs one; use 'dense' or 'sparse'")
+        #: the domain randomisation (`config.DomainRandomisation`), None when off; what the last reset
+        #: drew is `randomisation` (also ``info["randomisation"]`` of the reset)
+        self.randomise = randomise
+        self.randomisation: dict[str, Any] = {}
+        self._randomiser = ModelRandomiser(self.model) if randomise is not None else None
+        self._dr_rng: np.random.Generator | None = None
+        self._pending: list[np.ndarray] = []  # the actions waiting out the latency (oldest first)
         self._renderer: SceneRenderer | None = None
         self._viewer: mujoco.viewer.Handle | None = None  # MuJoCo's passive viewer (render_mode='human')
         self._warned_no_display = False
@@ -354,13 +434,37 @@ class RoboScopeEnv(gym.Env, EzPickle):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if self.randomise is not None:
+            self._draw_randomisation()
         self.runtime.reset(place=lambda: self.task.reset(self.view, self.np_random))
         self.task.reward_terms = {}
-        return self.observation(), self._info(False)
+        info = self._info(False)
+        if self.randomise is not None:
+            info["randomisation"] = dict(self.randomisation)
+        return self.observation(), info
+
+    def _draw_randomisation(self) -> None:
+        """This episode's draw (`randomise`): from a stream jumped off the env's `np_random` as it is
+        now, which the task's placement draws are left untouched by (the same seed places the same
+        objects with or without randomisation, and draws the same randomisation)."""
+        dr, randomiser = self.randomise, self._randomiser
+        assert dr is not None and randomiser is not None
+        jumped = getattr(self.np_random.bit_generator, "jumped", None)  # PCG64's (Gymnasium's): not every one has it
+        rng = self._dr_rng = np.random.Generator(jumped()) if jumped is not None else self.np_random.spawn(1)[0]
+        drawn: dict[str, Any] = randomiser.apply(dr, rng)
+        lo, hi = dr.action_latency
+        latency = int(rng.integers(lo, hi + 1)) if hi else 0
+        drawn["action_latency"] = latency
+        self._pending = [np.zeros(ACTION_DIM)] * latency
+        self.randomisation = drawn
 
     def step(self, action):
         rt = self.runtime
         a, clips = checked_action(self.full_action(real_action(action)), rt.ticks)
+        if self._pending:
+            # action latency: this step commands the action of `latency` steps ago (the guard judges that one)
+            self._pending.append(a)
+            a = self._pending.pop(0)
         rt.begin_step(clips)
         for _ in range(rt.ticks_per_step):
             if rt.tick(a):
@@ -382,6 +486,10 @@ class RoboScopeEnv(gym.Env, EzPickle):
             return obs, 0.0, False, True, info
         reward = float(self.task.update(self.view))
         success = bool(self.task.success(self.view))
+        if self.reward_mode == "sparse":
+            reward = 1.0 if success else 0.0
+        elif self.reward_mode == "normalised":
+            reward = float(np.clip(reward / (self.task.reward_scale or 1.0), -1.0, 1.0))  # a scale: checked at make
         terminated = bool(self.task.done(self.view))
         info = self._info(success)
         truncated = False
@@ -457,12 +565,36 @@ class RoboScopeEnv(gym.Env, EzPickle):
         keys = OBS_KEYS[self.obs_type]
         obs: dict[str, Any] = {}
         if "pixels" in keys and render:
-            obs["pixels"] = self.render_scene(self.scene_state())
+            state = self.scene_state()
+            obs["pixels"] = self.render_scene(state)
+            if self.depth or self.segmentation:
+                depth, seg = self.render_depth_segmentation(state)
+                if self.depth:
+                    obs["depth"] = depth
+                if self.segmentation:
+                    obs["segmentation"] = seg
+        dr, noise = self.randomise, self._dr_rng
         if "agent_pos" in keys:
             obs["agent_pos"] = self.agent_pos()
+            if dr is not None and noise is not None and dr.agent_pos_noise:
+                obs["agent_pos"] += noise.normal(0.0, dr.agent_pos_noise, obs["agent_pos"].shape).astype(np.float32)
         if "environment_state" in keys:
             obs["environment_state"] = self.environment_state()
+            if dr is not None and noise is not None and dr.state_noise:
+                obs["environment_state"] += noise.normal(0.0, dr.state_noise,
+                                                         obs["environment_state"].shape).astype(np.float32)
         return obs
+
+    def render_depth_segmentation(self, state: SceneState) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """The cameras' depth (m) and segmentation (`segmentation_names` ids) images of a
+        `scene_state()`, as the observation's ``depth`` and ``segmentation`` (only those this env
+        was made with; the other dict is empty)."""
+        if self._renderer is None:
+            self._renderer = make_renderer(self.model, *self.image_size)
+            self._scene_data = mujoco.MjData(self.model)
+        assert self._scene_data is not None
+        return render_depth_segmentation(self._renderer, self.model, self._scene_data, state, self.cameras,
+                                         self.depth, self.segmentation, self._geom_label)
 
     def scene_state(self) -> SceneState:
         """What the cameras see, as a copy: (qpos, mocap_pos, mocap_quat), with the task's markers

@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from roboscope_gym.config import DomainRandomisation
 from roboscope_gym.envs.base import RoboScopeEnv
 
 
@@ -46,6 +47,17 @@ class RoboScopeGoalEnv(RoboScopeEnv):
     def __init__(self, task: str = "target_reach", obs_type: str = "state", **kwargs):
         if obs_type not in GOAL_OBS_TYPES:
             raise ValueError(f"unknown obs_type {obs_type!r} for the goal env; choose one of {list(GOAL_OBS_TYPES)}")
+        # the goal view's reward is its task's (`compute_reward`, which HER recomputes), and its observation its own
+        for k, off in (("reward_mode", "dense"), ("depth", False), ("segmentation", False)):
+            if kwargs.get(k, off) != off:
+                raise ValueError(f"{k}={kwargs[k]!r} is for the plain envs: the goal env's reward is its task's "
+                                 "compute_reward (reward_type= in task_kwargs) and its observation the goal view's")
+        dr = kwargs.get("randomise")
+        noisy = dr.agent_pos_noise or dr.state_noise if isinstance(dr, DomainRandomisation) else (
+            isinstance(dr, dict) and (dr.get("agent_pos_noise") or dr.get("state_noise")))
+        if noisy:
+            raise ValueError("the goal env takes no observation noise (agent_pos_noise, state_noise): its achieved "
+                             "goal is what compute_reward judges; the model knobs and action_latency work")
         super().__init__(task=task, obs_type="state" if obs_type == "state" else "pixels_agent_pos_state", **kwargs)
         EzPickle.__init__(self, task=task, obs_type=obs_type, **kwargs)  # pickles as this class, with its arguments
         if not hasattr(self.task, "compute_reward"):

@@ -228,3 +228,79 @@ def render_cameras(renderer: mujoco.Renderer, model: mujoco.MjModel, data: mujoc
         lens.set_frustum(wide.scene)
         images[cam] = lens.apply(wide.render())
     return images
+
+
+#: the segmentation's fixed labels (ids 0..6); a task's objects follow, one id per object body
+SEGMENTATION_BASE = ("background", "table", "box", "left_arm", "right_arm", "left_tool", "right_tool")
+#: the bodies of an arm that are its tool (the forceps: housing and shaft, and its jaws)
+_TOOL_BODIES = ("forceps", "jaw_a", "jaw_b")
+#: cameras whose depth and segmentation `render_depth_segmentation` draws (the pinhole ones: a
+#: lens camera's source has its own near plane, which MuJoCo's depth conversion does not know)
+DEPTH_CAMERAS = tuple(c for c in CAMERAS if c not in LENS_SOURCE)
+
+
+def segmentation_labels(model: mujoco.MjModel) -> tuple[tuple[str, ...], np.ndarray]:
+    """The segmentation's label names (id -> name: `SEGMENTATION_BASE`, then each task object
+    body's name, in body order) and each geom's label id (ngeom,). The box is its walls, floor,
+    top plate and ports (both looks); an arm is its links and base; a tool is its forceps and
+    jaws; anything else in the world body is the table."""
+    names = list(SEGMENTATION_BASE)
+    body_label = np.zeros(model.nbody, dtype=np.int64)
+    for b in range(model.nbody):
+        rid = int(model.body_rootid[b])
+        name, root = model.body(b).name, model.body(rid).name
+        arm = next((a for a in ("left", "right") if root == f"{a}/base"), None)
+        if b == 0:
+            body_label[b] = names.index("table")
+        elif arm is not None:
+            tool = name.split("/", 1)[1] in _TOOL_BODIES
+            body_label[b] = names.index(f"{arm}_{'tool' if tool else 'arm'}")
+        elif root in ("box", "box_top", "box_look") or root.startswith("port/"):
+            body_label[b] = names.index("box")
+        elif b == rid:
+            body_label[b] = len(names)
+            names.append(name)
+        else:
+            body_label[b] = body_label[rid]
+    geom_label = body_label[model.geom_bodyid]
+    # a task's objects placed straight in the world body (no body of their own): one label for them all
+    loose = (model.geom_bodyid == 0) & (model.geom_group == OBJECT_GROUP)
+    if loose.any():
+        geom_label[loose] = len(names)
+        names.append("objects")
+    if len(names) > 256:
+        raise ValueError(f"the segmentation has {len(names)} labels; its uint8 image holds 256")
+    return tuple(names), geom_label
+
+
+def render_depth_segmentation(renderer: mujoco.Renderer, model: mujoco.MjModel, data: mujoco.MjData, state: tuple,
+                              cameras: tuple[str, ...], depth: bool, segmentation: bool,
+                              geom_label: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Each camera's depth (float32 H x W, metres along its optical axis: MuJoCo's z-depth, from
+    the camera's plane; MuJoCo's far plane, 45 m here, where nothing is hit) and segmentation
+    (uint8 H x W, `segmentation_labels` ids: 0 where no geom is hit) of a scene state, with the
+    same geom groups as its colour image and without the task's markers (they are no surfaces).
+    Pinhole cameras only (`DEPTH_CAMERAS`). Leaves `renderer` drawing colour again."""
+    pose_scene(model, data, state)
+    depths: dict[str, np.ndarray] = {}
+    segs: dict[str, np.ndarray] = {}
+    lut = np.concatenate([geom_label, [0]]).astype(np.uint8)  # index -1 (no geom): background
+    try:
+        for cam in cameras:
+            if cam in LENS_SOURCE:
+                raise ValueError(f"depth and segmentation are drawn for the pinhole cameras {list(DEPTH_CAMERAS)}, "
+                                 f"not {cam!r} (its lens source has a near plane of its own)")
+            if depth:
+                renderer.enable_depth_rendering()
+                renderer.update_scene(data, camera=cam, scene_option=scene_option(cam))
+                depths[cam] = renderer.render().astype(np.float32, copy=True)
+            if segmentation:
+                renderer.enable_segmentation_rendering()
+                renderer.update_scene(data, camera=cam, scene_option=scene_option(cam))
+                ids = renderer.render()
+                geom = np.where(ids[..., 1] == mujoco.mjtObj.mjOBJ_GEOM, ids[..., 0], -1)
+                segs[cam] = lut[geom]
+    finally:
+        renderer.disable_depth_rendering()
+        renderer.disable_segmentation_rendering()
+    return depths, segs

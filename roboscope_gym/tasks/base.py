@@ -89,6 +89,11 @@ class Task(ABC):
     #: name the metric of each kind; a task with jaw grasps reports "grasp" and "grasp_fail", which
     #: the assessment counts per tool as grasp attempts and failed grasps)
     event_kinds: ClassVar[tuple[str, ...]] = ()
+    #: the size of one step's reward (`reward_mode="normalised"` divides by it and clips to [-1, 1]):
+    #: the 99th percentile of |reward| a step of the task's expert and of a uniformly random policy
+    #: got (scripts/reward_scales.py measures it, docs/environments.md has the figures); None: the
+    #: task has no measured scale and refuses the normalised reward
+    reward_scale: float | None = None
 
     def emit(self, kind: str, arm: int) -> None:
         """Report a task event of `kind` (one of `event_kinds`) by tool `arm` (0 left, 1 right)

@@ -64,6 +64,9 @@ class PatternTrace(Task):
     name = "pattern_trace"
     description = "Trace the circle between its two lines with the tool tip, lightly touching the gauze."
     cutoff_time = 300.0
+    #: |reward| of a step, 99th percentile over the expert's and a random policy's steps (0.9955, rounded up;
+    #: scripts/reward_scales.py): what reward_mode="normalised" divides by
+    reward_scale = 1.0
     event_kinds = ("band_exit",)  # per tool (`Task.emit`)
 
     def __init__(self, arm: int | None = None):

@@ -78,6 +78,9 @@ class PegTransfer(Task):
     description = ("Lift each object with the left grasper, hand it mid-air to the right grasper, place it on a "
                    "peg on the right side; then bring every object back the same way.")
     cutoff_time = 300.0
+    #: |reward| of a step, 99th percentile over the expert's and a random policy's steps (0.02291, rounded up;
+    #: scripts/reward_scales.py): what reward_mode="normalised" divides by
+    reward_scale = 0.023
     #: task events (`Task.emit`), per tool: a grasp attempt that closed on an object ("grasp") or
     #: on nothing ("grasp_fail"), a drop (and whether outside the endoscope's view), an object
     #: placed on its target peg

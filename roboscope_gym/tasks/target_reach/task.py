@@ -40,6 +40,9 @@ class TargetReach(Task):
         if not (isinstance(success_radius, int | float) and 0.0005 <= success_radius <= 0.05):
             raise ValueError(f"success_radius must be 0.0005 to 0.05 m, got {success_radius!r}")
         self.reward_type, self.success_radius = reward_type, float(success_radius)
+        #: |reward| of a step (reward_mode="normalised" divides by it), set rather than measured: the sparse reward is
+        #: -1 or 0, the dense one -1 at 5 cm (targets start 2-8 cm below the port, the tip nearby)
+        self.reward_scale = 1.0
         self.goal = np.zeros(3)
 
     def objects_xml(self) -> str:

@@ -85,6 +85,10 @@ class TargetTouch(Task):
         if n_targets < 1:
             raise ValueError(f"n_targets must be at least 1, got {n_targets}")
         self.n, self.reward_type = n_targets, reward_type
+        #: |reward| of a step (reward_mode="normalised" divides by it): dense, the 99th percentile over the
+        #: expert's and a random policy's steps (2.719, rounded up; scripts/reward_scales.py); sparse, a
+        #: touch's 1 (its only term)
+        self.reward_scale = 2.8 if reward_type == "dense" else 1.0
         self.targets = np.zeros((n_targets, 3))
         self.active = 0
         self.peak_force = 0.0

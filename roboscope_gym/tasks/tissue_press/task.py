@@ -53,6 +53,9 @@ class TissuePress(Task):
     name = "tissue_press"
     description = "Press the tool tip into the foam to each target depth and hold it there."
     cutoff_time = 60.0
+    #: |reward| of a step, 99th percentile over the expert's and a random policy's steps (17.26, rounded up;
+    #: scripts/reward_scales.py): what reward_mode="normalised" divides by
+    reward_scale = 18.0
     event_kinds = ("press",)  # per tool (`Task.emit`)
 
     def __init__(self, n_presses: int = 3, arm: int | None = None):

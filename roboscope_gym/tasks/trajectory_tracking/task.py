@@ -83,6 +83,9 @@ class TrajectoryTracking(Task):
     name = "trajectory_tracking"
     description = "Follow the moving target with the tool tip along the truncated cone or pyramid."
     cutoff_time = 60.0
+    #: |reward| of a step, 99th percentile over the expert's and a random policy's steps (3.663, rounded up;
+    #: scripts/reward_scales.py): what reward_mode="normalised" divides by
+    reward_scale = 3.7
 
     def __init__(self, shape: str | None = None, arm: int | None = None, speed: float = PATH_SPEED,
                  reward_type: str = "dense"):

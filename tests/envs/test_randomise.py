@@ -194,6 +194,9 @@ def test_normalised_and_sparse_rewards():
     assert min(abs(r) for r in dense) > 5  # TissuePress's dense steps are large ...
     assert norm == [float(np.clip(r / scale, -1, 1)) for r in dense]  # ... normalised by its scale
     assert all(-1 <= r <= 1 for r in norm) and min(abs(r) for r in norm) > 0.3
+    small = RoboScopeEnv("tissue_press", reward_mode="normalised")
+    small.task.reward_scale = 1.0  # a scale far under the steps' size: every step is clipped to -1
+    assert [r for _, r, *_ in _rollout(small, acts)[1:]] == [-1.0] * 5
     sparse = _rollout(RoboScopeEnv("tissue_press", reward_mode="sparse"), acts)[1:]
     assert [r for _, r, *_ in sparse] == [0.0] * 5  # no success in 5 random steps
     # a reach whose success radius holds the tip from the start: success at once, reward 1

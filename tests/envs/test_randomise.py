@@ -208,3 +208,19 @@ def test_normalised_and_sparse_rewards():
         assert (r, info["is_success"]) == ((1.0, True) if reached else (0.0, False))
     with pytest.raises(ValueError, match="unknown reward_mode 'shaped'"):
         RoboScopeEnv("tissue_press", reward_mode="shaped")
+
+
+def test_randomised_env_pickles_and_the_goal_env_refuses_what_it_cannot_take():
+    import pickle
+
+    import gymnasium as gym
+
+    dr = DomainRandomisation(colour=0.05, action_latency=(1, 1))
+    env = RoboScopeEnv("target_touch", randomise=dr)
+    copy = pickle.loads(pickle.dumps(env))  # vector envs' workers get their env this way
+    assert copy.randomise == dr
+    assert _same(_rollout(copy, ACTIONS[:2]), _rollout(env, ACTIONS[:2]))
+    for kw, what in (({"reward_mode": "sparse"}, "reward_mode='sparse' is for the plain envs"),
+                     ({"randomise": DomainRandomisation(state_noise=0.001)}, "no observation noise")):
+        with pytest.raises(ValueError, match=what):
+            gym.make("RoboScope/TargetTouchGoal-v1", **kw)

@@ -451,7 +451,9 @@ class DomainRandomisation:
     #: fraction: each task object's mass (and inertia, so its shape's mass distribution is kept) scaled
     #: by U(1-x, 1+x)
     mass: float = 0.0
-    #: fraction: each task object geom's sliding, torsional and rolling friction scaled by U(1-x, 1+x)
+    #: fraction: the sliding, torsional and rolling friction of the task objects', the jaws' and the box
+    #: floor's geoms scaled by one U(1-x, 1+x) per episode (MuJoCo takes a contact's larger friction of
+    #: its two geoms, so one factor scales every contact among them: `model.randomise`)
     friction: float = 0.0
     #: standard deviation of Gaussian noise added to each `agent_pos` element, in its unit (rad; rad/s
     #: and m/s for the velocities)

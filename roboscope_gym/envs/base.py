@@ -15,6 +15,12 @@ For learners: ``tools="left"`` / ``"right"`` / ``"task"`` exposes only some tool
 action per tool, their joints in `agent_pos`; the others hold still), ``velocities=True`` adds
 joint and tip velocities to `agent_pos`, and ``info["reward_terms"]`` has the reward by component.
 The defaults (both tools, positions only) are what `roboscope record` records.
+
+``depth=True`` / ``segmentation=True`` add each camera's depth (m) and segmentation (label ids,
+`segmentation_names`) beside ``pixels``; ``reward_mode`` is "dense" (the task's reward), "sparse"
+(1 on success) or "normalised" (over the task's `reward_scale`, clipped to [-1, 1]);
+``randomise=`` a `config.DomainRandomisation` randomises the simulation at each reset (off by
+default). docs/environments.md has each of them.
 """
 
 from __future__ import annotations

@@ -9,6 +9,13 @@ them back and draws afresh. Renderers read these fields at each frame (`mjv_upda
 The twin has no textures or materials (``model.ntex == model.nmat == 0``): "textures and colours"
 is the geoms' colours here. What counts as a task object: the bodies whose geoms are in
 `mjcf.OBJECT_GROUP` (every task's objects, e.g. PegTransfer's rings and pegboard).
+
+Friction is one factor per episode on the geoms that grasp, carry and rest things (the task
+objects', both tools' jaws and the box floor): MuJoCo gives a contact the larger of its two geoms'
+friction (equal priorities, as here), so a factor per geom would be lost wherever the partner's is
+larger (a jaw's 1.2 against a ring's 0.9: a ring's friction would never matter); one factor on both
+scales every contact among them by exactly that factor. The port rims, the arms and the walls keep
+theirs (the shaft in its port is the RCM's business).
 """
 
 from __future__ import annotations
@@ -51,6 +58,11 @@ class ModelRandomiser:
         #: the task objects' geoms and bodies (the world body excluded)
         self.object_geoms = obj_geoms
         self.object_bodies = np.array(sorted({int(model.geom_bodyid[g]) for g in obj_geoms} - {0}), dtype=int)
+        jaws = [g for g in range(model.ngeom)
+                if model.body(int(model.geom_bodyid[g])).name.split("/")[-1] in ("jaw_a", "jaw_b")]
+        floor = [model.geom("box/floor").id] if "box/floor" in {model.geom(g).name for g in range(model.ngeom)} else []
+        #: the geoms whose friction the friction knob scales (see the module docstring)
+        self.friction_geoms = np.array(sorted({*obj_geoms.tolist(), *jaws, *floor}), dtype=int)
 
     def restore(self) -> None:
         """Put every field back to its nominal value."""
@@ -102,9 +114,9 @@ class ModelRandomiser:
             m.body_mass[b] = nom["body_mass"][b] * k
             m.body_inertia[b] = nom["body_inertia"][b] * k[:, None]
             drawn["mass"] = k
-        if dr.friction and len(self.object_geoms):
-            k = rng.uniform(1 - dr.friction, 1 + dr.friction, len(self.object_geoms))
-            g = self.object_geoms
-            m.geom_friction[g] = nom["geom_friction"][g] * k[:, None]
+        if dr.friction and len(self.friction_geoms):
+            k = rng.uniform(1 - dr.friction, 1 + dr.friction, 1)
+            g = self.friction_geoms
+            m.geom_friction[g] = nom["geom_friction"][g] * k
             drawn["friction"] = k
         return drawn

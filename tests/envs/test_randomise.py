@@ -69,6 +69,12 @@ def test_same_seed_same_draw_nominal_restored_and_placement_untouched():
     assert _same(snapshot(), a) and not _same(b, a)
     for f in ("cam_pos", "cam_fovy", "light_pos", "geom_rgba", "body_mass", "geom_friction"):
         assert not np.array_equal(a[f], getattr(plain.model, f)), f
+    # one friction factor on the objects and the jaws: a jaw-ring contact's friction (the larger) scales by it
+    k = float(info5["randomisation"]["friction"][0])
+    jaw, ring = plain.model.geom("left/jaw_a").id, plain.model.geom("obj0_ring0").id
+    assert np.allclose(a["geom_friction"][[jaw, ring]], plain.model.geom_friction[[jaw, ring]] * k, rtol=1e-12)
+    assert np.array_equal(a["geom_friction"][plain.model.geom("port/left/rim_0").id],
+                          plain.model.geom_friction[plain.model.geom("port/left/rim_0").id])
     # the task's placement draws are the same with and without randomisation
     plain.reset(seed=5)
     objs = [plain.model.body(f"obj{k}").id for k in range(6)]

@@ -67,6 +67,9 @@ ROBOT_MODES = {-1: "no controller", 0: "disconnected", 1: "confirm safety", 2: "
 ROBOT_MODE_RUNNING = 7
 #: how close (m) both tips must come to the start tips before an episode starts
 HOME_TOL = 5e-4
+#: N a tool's measured force may rise over its value at the start of the return to the start pose
+#: (a tool withdrawn from what it pressed: the filtered force falls; more is a new contact)
+HOME_FORCE_SLACK = 1.0
 #: how long the recovery waits for a cleared stop to show in the arm's state after the user confirms (s)
 RECOVER_WAIT_S = 3.0
 #: rule names of the ur backend's own events: the twin's check of a command before it is sent, and
@@ -146,6 +149,7 @@ class UrBackend:
         self._t_start = None
         self._period = timedelta(seconds=self.control_dt)
         self._force0 = np.zeros((2, 3))
+        self._zeroed = False  # the TCP force zeroed once (`reset`), then at each start pose (`home`)
         self._force = np.zeros((2, 3))
         fc = self.settings.force_cutoff_hz
         self._alpha = 1.0 - math.exp(-2 * math.pi * fc * self.control_dt)  # one-pole low-pass per tick
@@ -343,10 +347,15 @@ class UrBackend:
     def reset(self, q: np.ndarray) -> MeasuredState:
         """The Backend protocol's reset: `prepare`, then the state where the arms are (the ur
         backend does not move them: `home` brings the tools to a start pose through their ports).
-        The TCP force is zeroed here."""
+        The TCP force is zeroed here the first time only; after that `home` zeroes it at the start
+        pose, where the tools touch nothing: zeroed here, a tool still pressed into something after
+        a force stop (22 N in the stand-in's bench) read as a growing force as it was withdrawn, and
+        every return to the start was refused. The force's filter starts at the reading."""
         self.prepare()
-        self._force0 = self._raw_force()
-        self._force[:] = 0.0
+        if not self._zeroed:
+            self._force0 = self._raw_force()
+            self._zeroed = True
+        self._force[:] = self._raw_force() - self._force0
         state = self.read()
         self._q_sent = state.q.copy()
         return state
@@ -366,6 +375,7 @@ class UrBackend:
             return [float(geo.rcm_error(*system.kin[i].flange(q[i]), system.ports[i])) for i in range(2)]
 
         start_rcm = rcm(state.q)
+        start_force = np.linalg.norm(state.force, axis=1)
         for i, err in enumerate(start_rcm):
             if err > 0.002:
                 arm = self.rig.arms[i].name
@@ -401,17 +411,24 @@ class UrBackend:
             state = self.read()
             seen = system.observe(state.q, state.force)
             stops = [] if seen is None else [e for e in seen.events if e.level == "stop"]
-            # an episode that ended with a shaft off its pivot (an RCM stop) starts the return there:
-            # the first periods bring it back, and the RCM stop acts only if the error grows past its start
-            recentring = all(e.rule == "rcm_measured" for e in stops) and all(
-                now <= start + 2e-4 for now, start in zip(rcm(state.q), start_rcm, strict=True))
-            if stops and not recentring:
+            # an episode that ended with a shaft off its pivot (an RCM stop) or a tool pressed into
+            # something (a force stop) starts the return there: the first periods bring the shaft
+            # back and withdraw the tool, and those stops act only if the error or the force grows
+            # past its start
+            relieving = all(e.rule in ("rcm_measured", "tool_force") for e in stops) and all(
+                now <= start + 2e-4 for now, start in zip(rcm(state.q), start_rcm, strict=True)) and all(
+                now <= start + HOME_FORCE_SLACK
+                for now, start in zip(np.linalg.norm(state.force, axis=1), start_force, strict=True))
+            if stops and not relieving:
                 self.halt()
                 raise HardwareError("homing", f"the move back to the start pose was stopped: {stops[0].message}. Clear "
                                     "the box (a task object in the way?), then reset again.", stops[0].arm)
             actual = np.array([system.kin[i].tip(state.q[i]) for i in range(2)])
             if done and np.abs(actual - goal_tips).max() < HOME_TOL and np.abs(state.qd).max() < 1e-3:
-                return state
+                # at the start pose, touching nothing: the TCP force's zero (as zeroFtSensor would)
+                self._force0 = self._raw_force()
+                self._force[:] = 0.0
+                return self.read()
             if self.clock() > end:
                 self.halt()
                 raise HardwareError("homing", f"the tools did not reach the start pose within {s.home_timeout_s:g} s "

@@ -471,6 +471,40 @@ def test_a_command_the_twin_predicts_too_forceful_is_not_sent(tmp_path):
         env.close()
 
 
+def test_a_tool_stopped_pressing_the_floor_returns_to_the_start_and_its_force_is_zeroed_there(tmp_path):
+    """A measured force stop leaves the tool pressed into the floor. The return to the start
+    withdraws it; the force falls, which is no new contact. Zeroing the TCP force at each reset,
+    while the tool still pressed, read the withdrawal as a growing force, and every return to the
+    start was refused ("reset refused: homing" three times in `bench standin` on a busy machine).
+    The force is zeroed at the start pose instead, where the tools touch nothing."""
+    from dataclasses import replace
+
+    from roboscope_gym.config import DEFAULT
+
+    cfg = replace(DEFAULT, control=replace(DEFAULT.control, workspace_margin=-0.003),
+                  safety=replace(DEFAULT.safety, force_stop=0.3, force_warn=0.2))
+    env = make(write_rig(tmp_path), cfg=cfg)
+    try:
+        env.reset(seed=0)
+        u = env.unwrapped
+        down = np.zeros(10, np.float32)
+        down[0] = 1.0  # the left tool in, down to the floor
+        stopped = None
+        for _ in range(300):
+            *_, info = env.step(down)
+            if info.get("safety_stop", {}).get("rule") == "tool_force":
+                stopped = info
+                break
+        assert stopped is not None, "the left tool never pressed the floor"
+        pressed = np.linalg.norm(u.runtime.backend.read().force[0])
+        assert pressed > 0.3, pressed  # still pressed after the stop
+        env.reset(seed=1)  # the return to the start: refused before
+        force = u.runtime.backend.read().force
+        assert np.abs(force).max() < 0.05, force  # zeroed at the start pose, touching nothing
+    finally:
+        env.close()
+
+
 # --- the recorder and the teleop window on the ur backend ---------------------------------------------
 
 

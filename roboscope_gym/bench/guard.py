@@ -182,6 +182,11 @@ def run_all(out: Path, steps: int = 2000, tasks: tuple[str, ...] | None = None, 
                 r["pattern"] = name
                 results.append(r)
                 bar.advance(job)
+                if not console.is_terminal:  # the bar shows nothing in a log: a line per run
+                    console.print(f"[{len(results)}/{len(tasks) * len(names)}] {task} {name}: shaft "
+                                  f"{r['rcm_max_m'] * 1e3:.3f} mm, joints "
+                                  f"{r['joint_past_limit_max_rad'] * 1e3:+.1f} mrad, force {r['force_max_N']:.1f} N",
+                                  highlight=False)
     s = DEFAULT.safety
     summary = {
         "rcm_max_m": max(r["rcm_max_m"] for r in results),

@@ -276,6 +276,11 @@ class ControlConfig:
     damping_max: float = 0.02  # m, the damping of damped least squares deep in a singularity
     singular_margin: float = 0.25  # normalized singularity factor where damping and slowing start
     speed_fraction: float = 0.9  # of the UR joint speed limits the controller may use
+    #: rad/s, the controller's speed limit of the five joints that move the shaft (base to wrist 2;
+    #: wrist 3 rolls the tool about it). The scripted experts use at most 0.87 rad/s; at the edge of
+    #: the reach under full-rate commands they reached 2.5 rad/s, where the servos' lag alone put
+    #: the shaft 0.5 mm off its port and a hold's ramp 1.16 mm (bench guard, docs/safety.md)
+    shaft_joint_speed: float = 1.2
     joint_accel: float = 20.0  # rad/s^2, joint acceleration limit of the commands
     roll_weight: float = 0.05  # m per rad: weight of the roll row against the tip rows
     rcm_weight: float = 100.0  # RCM rows over tip rows in the bounded QP (joint-limit case)

@@ -46,6 +46,7 @@ class ClosedLoopController(ArmController):
         c = self.cfg.control
         self.weights = np.array([1.0, 1.0, 1.0, c.roll_weight]) ** 2  # tip x, y, z, roll
         self.qd_max = JOINT_SPEED_LIMIT * c.speed_fraction
+        self.qd_max[:5] = np.minimum(self.qd_max[:5], c.shaft_joint_speed)
         self._dh = (UR3_DH.a[1], UR3_DH.a[2], UR3_DH.d[4])
         self._params = np.array([0.0, *self._dh, c.singular_margin, c.damping_max, c.joint_accel,
                                  c.catch_up_speed, c.catch_up_roll])

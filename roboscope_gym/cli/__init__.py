@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import typer
 
-from roboscope_gym.cli import bench, demo, evaluate, model, record, report, rig, score, serve
+from roboscope_gym.cli import bench, datasets, demo, evaluate, model, record, report, rig, score, serve
 
 app = typer.Typer(
     help="roboscope-gym: RCM control, safety guard and MuJoCo digital twin of the RoboScope trainer "
@@ -38,6 +38,7 @@ app.add_typer(bench.app, name="bench")
 app.add_typer(model.app, name="model")
 app.add_typer(score.app, name="score")
 app.add_typer(rig.app, name="rig")
+app.add_typer(datasets.app, name="datasets")
 
 
 def main() -> None:  # pragma: no cover

@@ -28,6 +28,12 @@ both tools' tips, m, and shaft directions, world frame), ``assess.jaw`` (2, rad)
 ``assess.rcm_error`` (2, m), ``assess.force_port`` and ``assess.force_tissue`` (2, N: the step's
 peak force on each tool from its port, and from everything else), and for each of the task's
 event kinds (`Task.event_kinds`) ``task_event.<kind>`` (2, uint8: that step's count per tool).
+For every action mode (`RoboScopeEnv(action_mode=...)`; `dataset.convert` turns the recorded rates
+into the others): ``tool.target`` and ``tool.pose`` (10 each: both tools' commanded targets and
+measured poses in port coordinates, `rcm.action.TARGET_NAMES`, at the frame's observation) and
+``tool.next_target`` (the commanded targets after the step: the step's absolute action). Their
+names start with neither ``observation.`` nor ``action``, so LeRobot's policies do not take them
+as inputs or outputs.
 """
 
 from __future__ import annotations
@@ -52,7 +58,7 @@ from roboscope_gym.dataset.durability import (  # noqa: F401 - re-exported: the 
     require_dataset,
 )
 from roboscope_gym.dataset.video import video_backend
-from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES
+from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES, TARGET_NAMES
 from roboscope_gym.safety import LEVEL_CODE, SafetyEvent
 from roboscope_gym.serialize import jsonable
 from roboscope_gym.teleop.loop import TICK_COMMAND_DIM
@@ -87,6 +93,18 @@ TOOLS = ("left", "right")
 def safety_feature(rule: str, part: str) -> str:
     """The feature name of a rule's per-tick levels ("level") or values ("value")."""
     return f"safety.{rule}.{part}"
+
+
+#: the tool targets and poses every recording stores (see the module docstring), each (10,) float32
+TOOL_FEATURES = ("tool.target", "tool.pose", "tool.next_target")
+
+
+def tool_arrays(before: dict, after: dict) -> dict[str, np.ndarray]:
+    """A frame's `TOOL_FEATURES` from the env's info at its observation (`before`: the reset's or
+    the step before's) and after its step (`after`)."""
+    return {"tool.target": np.asarray(before["tool_target"], np.float32),
+            "tool.pose": np.asarray(before["tool_pose"], np.float32),
+            "tool.next_target": np.asarray(after["tool_target"], np.float32)}
 
 
 #: the per-frame measurements of `RoboScopeEnv.assessment_sample` a recording stores (as
@@ -136,6 +154,8 @@ def dataset_features(env, cameras: tuple[str, ...], assisted: bool = False) -> d
         "next.success": {"dtype": "bool", "shape": (1,), "names": None},
         "next.done": {"dtype": "bool", "shape": (1,), "names": None},
     }
+    for name in TOOL_FEATURES:
+        feats[name] = {"dtype": "float32", "shape": (ACTION_DIM,), "names": list(TARGET_NAMES)}
     for name, shape in ASSESS_FEATURES.items():
         feats[f"assess.{name}"] = {"dtype": "float32", "shape": shape, "names": None}
     for kind in env.task.event_kinds:

@@ -34,11 +34,21 @@ from roboscope_gym.display import display_available
 from roboscope_gym.model.cameras import CAMERAS, SceneRenderer, camera_groups, make_renderer, render_cameras, set_groups
 from roboscope_gym.model.markers import Marker, SceneState
 from roboscope_gym.model.twin import Twin
-from roboscope_gym.rcm.action import ACTION_DIM, ACTION_NAMES, TOOL_DOF, ActionError
+from roboscope_gym.rcm import geometry as geo
+from roboscope_gym.rcm.action import (
+    ACTION_DIM,
+    ACTION_MODES,
+    ACTION_NAMES,
+    TARGET_DOF_NAMES,
+    TARGET_NAMES,
+    TOOL_DOF,
+    ActionError,
+)
 from roboscope_gym.rcm.controllers import DEFAULT_CONTROLLER
-from roboscope_gym.rcm.system import checked_action
+from roboscope_gym.rcm.system import ACTION_RULE, checked_action
+from roboscope_gym.rcm.target import JAW_SQUEEZE
 from roboscope_gym.runtime import TrainerRuntime
-from roboscope_gym.safety import SafetyRule
+from roboscope_gym.safety import SafetyEvent, SafetyRule
 from roboscope_gym.tasks import make_task
 from roboscope_gym.tasks.base import Task
 
@@ -72,6 +82,21 @@ def agent_pos_names(tools: tuple[int, ...] = (0, 1), velocities: bool = False) -
 
 #: names of the default `agent_pos`: both arms' joints (UR's names, rad), then both jaws (rad per jaw)
 AGENT_POS_NAMES: tuple[str, ...] = agent_pos_names()
+
+
+def tool_state_names(tools: tuple[int, ...] = (0, 1)) -> tuple[str, ...]:
+    """Names of the `tool_state` observation (``tool_obs=True``) for the exposed `tools`: per tool,
+    its measured pose in port coordinates (``<arm>.pose.depth`` m, ``.pivot_x``, ``.pivot_y``,
+    ``.roll`` rad, ``.jaw``: the jaw angle on the opening's scale, 0 closed to 1 open), its
+    commanded target in the same coordinates (``<arm>.target.*``: what the absolute action sets),
+    and the commanded tip target less the measured tip (``<arm>.target_from_tip.x/y/z``, m, the
+    port's axes, which are the box's)."""
+    names: list[str] = []
+    for k in tools:
+        a = ARM_NAMES[k]
+        names += [*(f"{a}.pose.{n}" for n in TARGET_DOF_NAMES), *(f"{a}.target.{n}" for n in TARGET_DOF_NAMES),
+                  *(f"{a}.target_from_tip.{c}" for c in "xyz")]
+    return tuple(names)
 
 
 def resolve_tools(tools: str, task) -> tuple[int, ...]:
@@ -207,6 +232,9 @@ class RoboScopeEnv(gym.Env, EzPickle):
         velocities: bool = False,
         backend: str = "sim",
         rig=None,
+        action_mode: str = "rate",
+        delta_horizon: int = 0,
+        tool_obs: bool = False,
     ):
         if not isinstance(cfg, RoboScopeConfig):
             raise TypeError(f"cfg must be a roboscope_gym.config.RoboScopeConfig (e.g. roboscope_gym.config.DEFAULT, "
@@ -218,7 +246,19 @@ class RoboScopeEnv(gym.Env, EzPickle):
                           control_rate_hz=control_rate_hz, speed=speed, task_kwargs=task_kwargs, cfg=cfg,
                           safety_rules=tuple(safety_rules), safety_stop=safety_stop, safety_penalty=safety_penalty,
                           tools=tools, velocities=velocities, backend=backend,
-                          rig=str(rig.path) if getattr(rig, "path", None) is not None else rig)
+                          rig=str(rig.path) if getattr(rig, "path", None) is not None else rig,
+                          action_mode=action_mode, delta_horizon=delta_horizon, tool_obs=tool_obs)
+        if not isinstance(action_mode, str) or action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {action_mode!r}; choose one of {list(ACTION_MODES)}")
+        if not (isinstance(delta_horizon, int | np.integer) and not isinstance(delta_horizon, bool)
+                and delta_horizon >= 0):
+            raise ValueError(f"delta_horizon must be a whole number of steps >= 0 (0: the reference moves only at "
+                             f"reset and set_action_reference), got {delta_horizon!r}")
+        if delta_horizon and action_mode != "delta":
+            raise ValueError(f"delta_horizon={delta_horizon} is for action_mode='delta' (this env's is "
+                             f"{action_mode!r})")
+        if not isinstance(tool_obs, bool):
+            raise ValueError(f"tool_obs must be True or False, got {tool_obs!r}")
         if not isinstance(velocities, bool):
             raise ValueError(f"velocities must be True or False, got {velocities!r}")
         if not isinstance(safety_stop, str) or safety_stop not in SAFETY_STOP_MODES:
@@ -263,14 +303,32 @@ class RoboScopeEnv(gym.Env, EzPickle):
         self.ticks_per_step = self.runtime.ticks_per_step
         self.dt = self.runtime.dt
         self.metadata = {**self.metadata, "render_fps": self.cfg.control.fps}
-        self.action_space = spaces.Box(-1.0, 1.0, (TOOL_DOF * len(self.tool_ids),), np.float32)
+        #: what the action's numbers are (`rcm.action.ACTION_MODES`): "rate" (the default, [-1, 1]),
+        #: "absolute" (the tools' targets in port coordinates) or "delta" (the targets less the
+        #: reference, `set_action_reference`); see `action_bounds`
+        self.action_mode = action_mode
+        #: delta mode: the reference moves to the targets every this many steps after a reset (0: only
+        #: at reset and `set_action_reference`)
+        self.delta_horizon = int(delta_horizon)
+        self._bounds = action_bounds(self.runtime.system, action_mode)
+        lo, hi = (np.concatenate([b[TOOL_DOF * k : TOOL_DOF * (k + 1)] for k in self.tool_ids]) for b in self._bounds)
+        self.action_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), (TOOL_DOF * len(self.tool_ids),),
+                                       np.float32)
+        self._zero_action = np.zeros(ACTION_DIM)
+        #: (2, 5) the delta mode's reference targets (port coordinates); set at reset
+        self._reference = np.zeros((2, TOOL_DOF))
+        self._steps = 0  # steps since reset (the delta horizon's clock)
+        #: the observation has `tool_state` (`tool_state_names`)
+        self.tool_obs = tool_obs
         self._agent_names = agent_pos_names(self.tool_ids, velocities)
         agent = spaces.Box(-np.inf, np.inf, (len(self._agent_names),), np.float32)
         env_state = spaces.Box(-np.inf, np.inf, (self.task.state_size(),), np.float32)
         h, w = self.image_size
         pixels = spaces.Dict({c: spaces.Box(0, 255, (h, w, 3), np.uint8) for c in cameras})
         parts = {"agent_pos": agent, "environment_state": env_state, "pixels": pixels}
-        self.observation_space = spaces.Dict({k: parts[k] for k in OBS_KEYS[obs_type]})
+        keys = OBS_KEYS[obs_type] + (("tool_state",) if tool_obs else ())
+        parts["tool_state"] = spaces.Box(-np.inf, np.inf, (len(tool_state_names(self.tool_ids)),), np.float32)
+        self.observation_space = spaces.Dict({k: parts[k] for k in keys})
         self._renderer: SceneRenderer | None = None
         self._viewer: mujoco.viewer.Handle | None = None  # MuJoCo's passive viewer (render_mode='human')
         self._warned_no_display = False
@@ -303,14 +361,20 @@ class RoboScopeEnv(gym.Env, EzPickle):
 
     @property
     def observation_names(self) -> dict[str, tuple[str, ...]]:
-        """Element names of the vector observations (Gymnasium's Box has no names): `agent_pos`
-        and the task's `environment_state`; units in docs/tasks.md."""
-        return {"agent_pos": self._agent_names, "environment_state": tuple(self.task.state_names())}
+        """Element names of the vector observations (Gymnasium's Box has no names): `agent_pos`,
+        the task's `environment_state` and, with ``tool_obs=True``, `tool_state`
+        (`tool_state_names`); units in docs/tasks.md."""
+        names = {"agent_pos": self._agent_names, "environment_state": tuple(self.task.state_names())}
+        if self.tool_obs:
+            names["tool_state"] = tool_state_names(self.tool_ids)
+        return names
 
     @property
     def action_names(self) -> tuple[str, ...]:
-        """Names of the action's elements (`rcm.action.ACTION_NAMES`, for the exposed tools)."""
-        return tuple(ACTION_NAMES[TOOL_DOF * k + j] for k in self.tool_ids for j in range(TOOL_DOF))
+        """Names of the action's elements for the exposed tools: `rcm.action.ACTION_NAMES` in the
+        rate mode, `TARGET_NAMES` (port coordinates) in the absolute and delta modes."""
+        names = ACTION_NAMES if self.action_mode == "rate" else TARGET_NAMES
+        return tuple(names[TOOL_DOF * k + j] for k in self.tool_ids for j in range(TOOL_DOF))
 
     def full_action(self, action) -> np.ndarray:
         """The shared 10-number command for an action of the exposed tools (`tool_ids`): the tools
@@ -356,16 +420,112 @@ class RoboScopeEnv(gym.Env, EzPickle):
         super().reset(seed=seed)
         self.runtime.reset(place=lambda: self.task.reset(self.view, self.np_random))
         self.task.reward_terms = {}
+        self._steps = 0
+        self._reference = self.runtime.system.target_coords()
         return self.observation(), self._info(False)
 
     def step(self, action):
         rt = self.runtime
+        if self.action_mode != "rate":
+            return self._step_goal(action)
         a, clips = checked_action(self.full_action(real_action(action)), rt.ticks)
         rt.begin_step(clips)
         for _ in range(rt.ticks_per_step):
             if rt.tick(a):
                 break
         return self.step_result()
+
+    def _step_goal(self, action):
+        """A step of the absolute or delta mode: the goal (the action, plus the reference in the
+        delta mode) approached over the step's ticks (`RCMSystem.seek`), through the same targets'
+        limits, controllers and guard as a rate command."""
+        rt = self.runtime
+        goal, clips = self._goal(action)
+        rt.begin_step(clips)
+        rt.system.seek(goal, rt.ticks_per_step)
+        try:
+            for _ in range(rt.ticks_per_step):
+                if rt.tick(self._zero_action):
+                    break
+        finally:
+            rt.system.seek(None)
+        self._steps += 1
+        if self.delta_horizon and self._steps % self.delta_horizon == 0:
+            self._reference = rt.system.target_coords()
+        return self.step_result()
+
+    def _goal(self, action) -> tuple[np.ndarray, list[SafetyEvent]]:
+        """(2, 5) the goal in port coordinates of an absolute or delta action of the exposed tools
+        (the others hold their targets), each element clipped to `action_space` (a clip event each,
+        as the rate mode's [-1, 1]); non-finite numbers and wrong shapes raise `ActionError`."""
+        n = TOOL_DOF * len(self.tool_ids)
+        a = np.asarray(real_action(action), dtype=np.float64)
+        names = self.action_names
+        if a.shape != (n,):
+            raise ActionError(f"action must have shape ({n},) {list(names)} (action_mode={self.action_mode!r}); "
+                              f"got shape {a.shape}")
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise ActionError("action has non-finite elements: " + ", ".join(f"{names[i]} (index {i}) = {a[i]}"
+                                                                              for i in bad))
+        box = self.action_space
+        assert isinstance(box, spaces.Box)
+        lo, hi = box.low.astype(np.float64), box.high.astype(np.float64)
+        clips = []
+        for i in np.flatnonzero((a < lo) | (a > hi)):
+            limit = float(lo[i] if a[i] < lo[i] else hi[i])
+            clips.append(SafetyEvent(ACTION_RULE, names[i].split(".")[0], "clip", float(a[i]), limit,
+                                     f"{names[i]} (index {i}) = {a[i]:.4g} clipped to [{lo[i]:.4g}, {hi[i]:.4g}]",
+                                     self.runtime.ticks))
+        a = np.clip(a, lo, hi)
+        goal = self.runtime.system.target_coords()  # a tool left out holds its target
+        for j, k in enumerate(self.tool_ids):
+            part = a[TOOL_DOF * j : TOOL_DOF * (j + 1)]
+            goal[k] = part if self.action_mode == "absolute" else self._reference[k] + part
+        return goal, clips
+
+    def set_action_reference(self, reference=None) -> np.ndarray:
+        """The delta mode's reference: from now on a delta action is the goal less this. None: the
+        tools' targets now (`tool_targets`: what a policy's action chunk starting now is relative
+        to); or 10 numbers in port coordinates (`TARGET_NAMES`, both tools). A reset sets it to the
+        targets at the start, and with ``delta_horizon=N`` every N steps after a reset it moves to
+        the targets then. Returns the reference (10,); also in ``info["action_reference"]``."""
+        if reference is None:
+            self._reference = self.runtime.system.target_coords()
+        else:
+            r = np.asarray(reference, dtype=np.float64)
+            if r.shape != (ACTION_DIM,) or not np.isfinite(r).all():
+                raise ValueError(f"a reference is 10 finite numbers in port coordinates {list(TARGET_NAMES)}, got "
+                                 f"{reference!r:.120}")
+            self._reference = r.reshape(2, TOOL_DOF).copy()
+        return self._reference.ravel().copy()
+
+    def tool_targets(self) -> np.ndarray:
+        """(10,) both tools' commanded targets in port coordinates (`TARGET_NAMES`: depth m,
+        pivot_x, pivot_y, roll rad, jaw opening 0-1): what an absolute action sets."""
+        return self.runtime.system.target_coords().ravel()
+
+    def tool_poses(self) -> np.ndarray:
+        """(10,) both tools as measured in the twin, in the same port coordinates as `tool_targets`:
+        the tip's depth and pivot angles, the roll on the target's unwrapped scale and the jaw angle
+        on the opening's scale (0 at the closed servo target, 1 open)."""
+        rt, out = self.runtime, np.empty((2, TOOL_DOF))
+        open_, d = self.cfg.tool.jaw_open, rt.twin.data
+        for i, tgt in enumerate(rt.system.targets):
+            out[i, :3] = geo.port_coords(rt.tool_tip(i), rt.system.ports[i])
+            roll = geo.roll_angle(d.site_xmat[rt.twin.index[i].flange_site].reshape(3, 3))
+            out[i, 3] = tgt.roll - float(geo.wrap(tgt.roll - roll))
+            out[i, 4] = (rt.jaw_angle(i) - JAW_SQUEEZE) / (open_ - JAW_SQUEEZE)
+        return out.ravel()
+
+    def tool_state(self) -> np.ndarray:
+        """The `tool_state` observation (float32, `tool_state_names`) of the exposed tools."""
+        pose, target = self.tool_poses().reshape(2, TOOL_DOF), self.tool_targets().reshape(2, TOOL_DOF)
+        rt = self.runtime
+        parts = []
+        for k in self.tool_ids:
+            parts += [pose[k], target[k], rt.system.targets[k].tip - rt.tool_tip(k)]
+        return np.concatenate(parts).astype(np.float32)
 
     def step_result(self, render: bool = True):
         """The Gymnasium 5-tuple of the step the runtime has just run (`step` runs one; the
@@ -410,7 +570,11 @@ class RoboScopeEnv(gym.Env, EzPickle):
             "task_events": self.task.take_events(),
             #: the step's reward by component (`Task.reward`; empty after a reset)
             "reward_terms": dict(self.task.reward_terms),
-        }
+            #: (10,) both tools' commanded targets and measured poses in port coordinates after the
+            #: step (`tool_targets`, `tool_poses`): the recorder stores them for every action mode
+            "tool_target": self.tool_targets(),
+            "tool_pose": self.tool_poses(),
+        } | ({"action_reference": self._reference.ravel().copy()} if self.action_mode == "delta" else {})
 
     def assessment_sample(self, rcm: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """What the skill metrics need of this step, measured after it (`roboscope_gym.assessment`):
@@ -462,6 +626,8 @@ class RoboScopeEnv(gym.Env, EzPickle):
             obs["agent_pos"] = self.agent_pos()
         if "environment_state" in keys:
             obs["environment_state"] = self.environment_state()
+        if self.tool_obs:
+            obs["tool_state"] = self.tool_state()
         return obs
 
     def scene_state(self) -> SceneState:
@@ -575,3 +741,26 @@ class EnvView:
 
     def speed(self, arm: int) -> float:
         return self._env.runtime.system.speeds[arm].value
+
+
+def action_bounds(system, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of the 10-number action in `mode` (`rcm.action.ACTION_MODES`), both tools:
+    "rate": [-1, 1]; "absolute": per tool the insertion range (`ControlConfig.min_insertion` to
+    `max_insertion`, m), each pivot angle within the tilt cone's half angle (`max_tilt`, rad; the
+    cone itself, a circle, is kept by the target's limits), the roll that wrist 3's range less its
+    clearance allows from the start pose (rad, `RCMSystem.roll_bounds` at home; narrower where
+    the wrist has turned, kept by the roll limit), the jaw opening [0, 1]; "delta": plus or minus
+    each absolute range's width. The targets' own limits (box, tilt cone, insertion, roll) apply
+    to every goal after these bounds."""
+    if mode == "rate":
+        return -np.ones(ACTION_DIM), np.ones(ACTION_DIM)
+    c = system.cfg.control
+    system.reset()  # the start pose (control only; the env's reset starts every episode again)
+    lo, hi = np.empty((2, TOOL_DOF)), np.empty((2, TOOL_DOF))
+    for i in range(2):
+        r_lo, r_hi = system.roll_bounds(i)
+        lo[i] = (c.min_insertion, -c.max_tilt, -c.max_tilt, r_lo, 0.0)
+        hi[i] = (c.max_insertion, c.max_tilt, c.max_tilt, r_hi, 1.0)
+    if mode == "delta":
+        return -(hi - lo).ravel(), (hi - lo).ravel()
+    return lo.ravel(), hi.ravel()

@@ -33,6 +33,17 @@ IN_OUT, LEFT_RIGHT, UP_DOWN, ROLL, GRASP = range(TOOL_DOF)
 DOF_NAMES = ("in_out", "left_right", "up_down", "roll", "grasp")
 ACTION_NAMES = tuple(f"{arm}.{n}" for arm in ("left", "right") for n in DOF_NAMES)
 
+#: the representations of the shared action (`RoboScopeEnv(action_mode=...)`): "rate" (the numbers
+#: above, in [-1, 1]: the keyboard's), "absolute" (each tool's target in port coordinates) and
+#: "delta" (the target less a reference target the caller sets). The same 5 degrees of freedom per
+#: tool in the same order; see docs/environments.md, "Action modes"
+ACTION_MODES = ("rate", "absolute", "delta")
+#: a tool target's 5 port coordinates, in the order of the 5 degrees of freedom: insertion depth
+#: (m), the shaft's pivot angles toward box x and y (rad, `rcm.geometry.port_coords`), roll about
+#: the shaft (rad, unwrapped) and jaw opening (0 closed, 1 open)
+TARGET_DOF_NAMES = ("depth", "pivot_x", "pivot_y", "roll", "jaw")
+TARGET_NAMES = tuple(f"{arm}.{n}" for arm in ("left", "right") for n in TARGET_DOF_NAMES)
+
 
 class ActionError(ValueError):
     """An action that cannot be executed (wrong shape, NaN or infinite elements)."""

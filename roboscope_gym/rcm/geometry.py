@@ -60,3 +60,24 @@ def matrix_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
             [-sp, cp * sr, cp * cr],
         ]
     )
+
+
+# --- the port frame: a tool's pose as insertion depth and two pivot angles --------------------
+
+
+def port_coords(tip: np.ndarray, port: np.ndarray) -> tuple[float, float, float]:
+    """(depth, pivot_x, pivot_y) of a tip about its port: the insertion depth (m, the distance of
+    the tip from the pivot) and the shaft's two pivot angles (rad) in the port's frame, whose origin
+    is the pivot and whose axes are the box's (x right, y away from the trainee, z up): pivot_x is
+    the shaft's tilt from straight down toward +x (atan2(x, down)), pivot_y toward +y. The inverse
+    is `port_tip`; the shaft must point down into the box (it always does: the tilt cone)."""
+    v = np.asarray(tip, dtype=float) - port
+    down = -float(v[2])
+    return float(np.linalg.norm(v)), math.atan2(float(v[0]), down), math.atan2(float(v[1]), down)
+
+
+def port_tip(depth: float, pivot_x: float, pivot_y: float, port: np.ndarray) -> np.ndarray:
+    """The tip (world, m) at insertion `depth` (m) and pivot angles `pivot_x`, `pivot_y` (rad, each
+    in (-pi/2, pi/2)) about `port`: the inverse of `port_coords`."""
+    u = np.array([math.tan(pivot_x), math.tan(pivot_y), -1.0])
+    return port + depth * u / np.linalg.norm(u)

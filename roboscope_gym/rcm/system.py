@@ -91,6 +91,9 @@ class RCMSystem:
         self._stop_asked = np.zeros(2, bool)  # `stop` was called: the next tick starts the ramp
         self._brake_ticks = max(1, round(cfg.control.stop_time / self.dt))
         self._q_lo, self._q_hi = lower, upper
+        #: the absolute / delta action modes' goal being approached (`seek`): the ticks taken and to
+        #: take, and per tool the start (tip, roll, opening), its rates and the goal; None: rates
+        self._seek: list | None = None
 
     @property
     def rule_names(self) -> tuple[str, ...]:
@@ -140,6 +143,7 @@ class RCMSystem:
             self._roll[i] = self._tool_at(i, q[i])[1]  # the controller may have turned wrist 3
         self.q = q
         self.ticks = 0
+        self._seek = None
         self.qd[:] = 0.0
         self._brake_k[:] = 0
         self._stop_asked[:] = False
@@ -155,13 +159,65 @@ class RCMSystem:
         a, events = checked_action(action, self.ticks)
         if speed is not None:
             self.set_speed(speed)
+        seek = self._seek
+        if seek is not None:
+            if a.any():
+                raise ValueError("a rate action was given while the tools approach a goal (seek): give zeros, or "
+                                 "cancel the goal first (seek(None))")
+            seek[0] += 1
+            k, n = seek[0], seek[1]
+            if k >= n:
+                self._seek = None
         for i, tgt in enumerate(self.targets):
             tgt.clipped.clear()
-            tgt.apply(a[i * TOOL_DOF : (i + 1) * TOOL_DOF], self.speeds[i].value, self.dt)
+            if seek is not None:
+                tgt.seek(*_seek_point(seek[2 + i], k, n, self.dt), self.speeds[i].value, self.dt)
+            else:
+                tgt.apply(a[i * TOOL_DOF : (i + 1) * TOOL_DOF], self.speeds[i].value, self.dt)
             self._limit_roll(i)
             if tgt.clipped:
                 events.append(self._target_event(i))
         return self._solve(events)
+
+    def seek(self, goal: np.ndarray | None, ticks: int = 1) -> None:
+        """Approach `goal` (2 x 5: each tool's depth, pivot_x, pivot_y, roll, jaw opening in port
+        coordinates, `target_coords`) over the next `ticks` control ticks, the absolute and delta
+        action modes' step. Tick k of n moves each target toward a point of the path from where it
+        is to the goal that starts at the target's present rate and changes it evenly (constant
+        acceleration; the jaw opening goes straight): the path a rate command takes while it ramps
+        or holds its speed, so a recording's targets are met tick for tick where its command was
+        steady or ramping. `ToolTarget.seek` moves toward each point within the targets' limits and
+        speeds, and the guard judges every command as in the rate mode. Those ticks take a zero
+        rate action. None cancels the approach."""
+        if goal is None:
+            self._seek = None
+            return
+        goal = np.asarray(goal, dtype=float)
+        if goal.shape != (2, TOOL_DOF) or not np.isfinite(goal).all():
+            raise ValueError(f"a goal is 2 x {TOOL_DOF} finite numbers in port coordinates, got {goal!r:.120}")
+        if ticks < 1:
+            raise ValueError(f"ticks must be >= 1, got {ticks}")
+        self._seek = [0, int(ticks)]
+        for i, t in enumerate(self.targets):
+            d, px, py, roll, opening = goal[i]
+            self._seek.append((t.tip.copy(), t.velocity.copy(), geo.port_tip(d, px, py, self.ports[i]),
+                               float(t.roll), float(t.roll_rate), float(roll), float(t.opening), float(opening)))
+
+    def target_coords(self) -> np.ndarray:
+        """(2, 5) the tools' targets in port coordinates: insertion depth (m), pivot_x, pivot_y (rad,
+        `geometry.port_coords`), roll (rad, the target's unwrapped scale) and jaw opening [0, 1]."""
+        out = np.empty((2, TOOL_DOF))
+        for i, t in enumerate(self.targets):
+            out[i, :3] = geo.port_coords(t.tip, self.ports[i])
+            out[i, 3], out[i, 4] = t.roll, t.opening
+        return out
+
+    def roll_bounds(self, i: int) -> tuple[float, float]:
+        """The roll interval (rad, the roll target's scale) that keeps tool `i`'s wrist 3 inside its
+        range less the roll clearance, at the commanded joints now (`_limit_roll`)."""
+        tgt = self.targets[i]
+        base = tgt.roll - float(geo.wrap(tgt.roll - self._roll[i]))
+        return base + (self._wrist3[0][i] - self.q[i, 5]), base + (self._wrist3[1][i] - self.q[i, 5])
 
     def _target_event(self, i: int) -> SafetyEvent:
         where = ", ".join(sorted(set(self.targets[i].clipped)))
@@ -362,6 +418,18 @@ def checked_action(action, tick: int) -> tuple[np.ndarray, list[SafetyEvent]]:
     out = np.flatnonzero(np.abs(raw) > 1.0)
     return a, [SafetyEvent(ACTION_RULE, ACTION_NAMES[i].split(".")[0], "clip", abs(float(raw[i])), 1.0, n, tick)
                for i, n in zip(out, notes, strict=True)]
+
+
+def _seek_point(path: tuple, k: int, n: int, dt: float) -> tuple[np.ndarray, float, float]:
+    """Tick `k` of `n`'s point (tip, roll, opening) of a seek's path (`RCMSystem.seek`): from p0 at
+    rate v0 to p1 with a constant change of rate per tick, p_k = p0 + k dt v0 + A k (k + 1) / 2
+    with A = 2 (p1 - p0 - n dt v0) / (n (n + 1)), so p_n = p1 (the rate mode's integration: each
+    tick moves by dt times its rate, and a ramp changes the rate by the same step every tick)."""
+    tip0, vel0, tip1, roll0, rate0, roll1, open0, open1 = path
+    c = k * (k + 1) / (n * (n + 1))
+    tip = tip0 + k * dt * vel0 + (tip1 - tip0 - n * dt * vel0) * c
+    roll = roll0 + k * dt * rate0 + (roll1 - roll0 - n * dt * rate0) * c
+    return tip, roll, open0 + (open1 - open0) * (k / n)
 
 
 def _lead_limited(target: np.ndarray, tip: np.ndarray, max_lead: float) -> np.ndarray | None:

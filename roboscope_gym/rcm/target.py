@@ -103,6 +103,44 @@ class ToolTarget:
         if cmd[GRASP]:
             self.opening = min(1.0, max(0.0, self.opening - float(cmd[GRASP]) * dt / self.cfg.tool.jaw_close_time))
 
+    def seek(self, tip: np.ndarray, roll: float, opening: float, speed: float, dt: float) -> None:
+        """Advance the targets by one period `dt` (s) toward a goal: a tip (world, m), a roll (rad,
+        the unwrapped scale of `roll`) and a jaw opening in [0, 1] (the absolute and delta action
+        modes). The goal tip is first kept inside the port's limits (`constrain`); the step is then
+        limited to what a full rate command moves in one period at this `speed` setting, per
+        direction of the tip basis (along the shaft `CommandScale.linear` x speed; across it that,
+        or the pivot rate times the depth, whichever is less; roll `CommandScale.roll` x speed; the
+        jaws `tool.jaw_close_time` for a full stroke), the floor approach's slow descent applies,
+        and a force block (`keep_out`) too. Not applied: the rate mode's accelerations (the step
+        starts at its speed at once; the controllers and the guard judge the joints as always)."""
+        s = self.cfg.command
+        goal = self.constrain(tip)
+        depth = float(np.linalg.norm(self.tip - self.port))
+        B = kernels.tip_basis((self.tip - self.port) / depth)
+        v_max = s.linear * speed
+        v_lat = min(v_max, s.pivot_rate * speed * depth)
+        step = B.T @ (goal - self.tip)  # (in, right, up) in the tip basis
+        lim = np.array([v_max, v_lat, v_lat]) * dt
+        step = np.clip(step, -lim, lim)
+        move = B @ step
+        fastest = (max(self.tip[2] - self._slow[0], 0.0) / dt + self._slow[1]) * dt  # descent allowed (m)
+        if move[2] < -fastest:
+            move[2] = -fastest
+        new = self.constrain(self.tip + move)
+        self.velocity = (new - self.tip) / dt
+        self.tip = new
+        if self.block_dir is not None:  # pressing at the force limit: rolling could sweep the jaws in
+            self.roll_rate = 0.0
+        else:
+            dr = s.roll * speed * dt
+            turn = min(dr, max(-dr, float(roll) - self.roll))
+            self.roll += turn
+            self.roll_rate = turn / dt
+        self.keep_out()
+        dj = dt / self.cfg.tool.jaw_close_time
+        want = min(1.0, max(0.0, float(opening)))
+        self.opening = min(1.0, max(0.0, self.opening + min(dj, max(-dj, want - self.opening))))
+
     def limit_roll(self, lo: float, hi: float) -> None:
         """Keep the roll target in [lo, hi] (rad, the same unwrapped scale as `roll`), stopping its
         rate at the end it hit (the system maps wrist 3's joint range to this interval)."""

@@ -13,9 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
+from roboscope_gym.dataset.convert import converted_actions
 from roboscope_gym.dataset.durability import episode_columns
 from roboscope_gym.dataset.writer import RecordingError, read_episode_info, require_dataset
 from roboscope_gym.envs.base import RoboScopeEnv
+from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.teleop.loop import replay_ticks
 
 
@@ -68,3 +70,42 @@ def replay_episode(root: Path, episode: int, repo_id: str | None = None, env=Non
         "per_frame_error_rad": err, "max_state_error": float(scene_err.max()),
         "recorded_success": bool(meta["success"]), "replayed_success": success,
     }
+
+
+def replay_in_mode(root: Path, episode: int, action_mode: str, delta_horizon: int = 1) -> dict:
+    """Replay episode `episode` of the recording at `root` in an env of another action mode: each
+    step's action is the recorded targets in that mode (`dataset.convert.converted_actions`, from
+    ``tool.target`` and ``tool.next_target``: what `roboscope datasets convert-actions` writes),
+    each tool's speed setting the step's first tick's (``tick_commands``). Returns the joint and task
+    state errors against the recording, as `replay_episode` does. The recorded watchdog stops are
+    not replayed (an absolute or delta action has none)."""
+    root = require_dataset(Path(root), "; give the folder passed to --root when recording")
+    cols = episode_columns(root, episode, ("observation.state", "observation.environment_state", "tick_commands",
+                                           "tool.target", "tool.next_target"))
+    meta = next((i for i in read_episode_info(root) if i["episode_index"] == episode), None)
+    if meta is None:
+        raise RecordingError(f"episode {episode} of {root} has no entry in meta/roboscope_episodes.jsonl (its seed is "
+                             "unknown); it cannot be replayed")
+    env = RoboScopeEnv(meta["task"], control_rate_hz=meta["control_rate_hz"], env_rate_hz=meta.get("env_rate_hz"),
+                       task_kwargs=meta.get("task_kwargs"), action_mode=action_mode,
+                       delta_horizon=delta_horizon if action_mode == "delta" else 0)
+    actions = (converted_actions(cols["tool.target"], cols["tool.next_target"], action_mode, delta_horizon)
+               if action_mode != "rate" else None)
+    states, scene, ticks = cols["observation.state"], cols["observation.environment_state"], cols["tick_commands"]
+    env.reset(seed=int(meta["seed"]))
+    err, scene_err = np.zeros(len(states)), np.zeros(len(states))
+    success = False
+    for t in range(len(states)):
+        err[t] = np.abs(env.agent_pos().astype(np.float64) - states[t]).max()
+        scene_err[t] = np.abs(env.environment_state().astype(np.float64) - scene[t]).max()
+        if actions is None:
+            _, _, _, _, info = replay_ticks(env, ticks[t])
+        else:
+            env.runtime.set_speed((float(ticks[t][0, ACTION_DIM]), float(ticks[t][0, ACTION_DIM + 1])))
+            _, _, _, _, info = env.step(actions[t])
+        success = bool(info["is_success"])
+    env.close()
+    return {"episode": episode, "frames": len(states), "action_mode": action_mode, "seed": int(meta["seed"]),
+            "max_joint_error_rad": float(err.max()), "mean_joint_error_rad": float(err.mean()),
+            "per_frame_error_rad": err, "max_state_error": float(scene_err.max()),
+            "recorded_success": bool(meta["success"]), "replayed_success": success}

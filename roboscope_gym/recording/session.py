@@ -46,6 +46,7 @@ from roboscope_gym.dataset.writer import (
     read_episode_info,
     safety_arrays,
     safety_summary,
+    tool_arrays,
 )
 from roboscope_gym.envs.base import OBS_KEYS, RoboScopeEnv
 from roboscope_gym.hardware.errors import HardwareError
@@ -77,9 +78,10 @@ def make_env(cfg: SessionConfig) -> RoboScopeEnv:
                         backend=cfg.backend, rig=cfg.rig)
 
 
-def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done: bool) -> dict:
+def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done: bool, before: dict) -> dict:
     """The dataset frame for step t: the observation the action was taken at, the action, and
-    what followed (reward, success, done, the step's safety events)."""
+    what followed (reward, success, done, the step's safety events); `before` is the env's info
+    at the observation (the reset's, or the step before's: its tool targets and poses)."""
     out = {
         "observation.state": obs["agent_pos"],
         "observation.environment_state": env_state,
@@ -91,6 +93,7 @@ def _frame_dict(env: TeleopEnv, obs: dict, env_state: np.ndarray, f: Frame, done
         "task": env.task_description,
         **safety_arrays(f.info["safety_events"], env.runtime.safety_rules, f.first_tick, env.ticks_per_step),
         **assessment_arrays(f.info["assess"], f.info["task_events"], env.task.event_kinds),
+        **tool_arrays(before, f.info),
     }
     for cam, img in obs.get("pixels", {}).items():
         out[f"observation.images.{cam}"] = img
@@ -156,7 +159,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 raise RecordingError(f"episode {k} of the dataset would use seed {cfg.seed} + {k} = {seed}: Gymnasium "
                                      f"takes no negative seed; give a seed >= {-k} (--seed)")
             try:
-                obs, _ = env.reset(seed=seed)
+                obs, before = env.reset(seed=seed)
             except HardwareError as e:
                 # the arms cannot start the episode (a stop not cleared, a fault while moving to the start)
                 if cfg.recovery is None:
@@ -215,7 +218,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 episode_events.extend(f.info["safety_events"])
                 if not paused:  # the trainee's frames: the scorecard's
                     live.add(f.action, pauses.shifted(f.info, env.ticks_per_step))
-                row = _frame_dict(env, obs, env_state, f, bool(reason))
+                row = _frame_dict(env, obs, env_state, f, bool(reason), before)
+                before = f.info
                 if assist is not None:
                     row |= _assist_arrays(assist)
                     modes[assist.settings.mode] = modes.get(assist.settings.mode, 0) + 1

@@ -230,3 +230,9 @@ def test_randomised_env_pickles_and_the_goal_env_refuses_what_it_cannot_take():
                      ({"randomise": DomainRandomisation(state_noise=0.001)}, "no observation noise")):
         with pytest.raises(ValueError, match=what):
             gym.make("RoboScope/TargetTouchGoal-v1", **kw)
+
+
+def test_action_latency_is_refused_with_goal_actions_by_name():
+    with pytest.raises(ValueError, match="action_latency is modelled for action_mode='rate' only"):
+        RoboScopeEnv("target_touch", obs_type="state", action_mode="absolute",
+                     randomise=DomainRandomisation(action_latency=(1, 2)))

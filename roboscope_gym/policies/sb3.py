@@ -89,7 +89,7 @@ class Baseline:
             raise ValueError("steps, eval_every, eval_episodes and curve_episodes must be at least 1")
         steps = self.env_kwargs.get("max_episode_steps")
         if steps is not None and not (type(steps) is int and steps >= 1):
-            # gym.make reads -1 as "no TimeLimit of Gymnasium's", which the env's own cut-off outlives
+            # gym.make reads -1 as "no TimeLimit at all": a baseline's episodes always end
             raise ValueError(f"env_kwargs max_episode_steps must be a whole number of steps >= 1, got {steps!r} (leave "
                              "it out for the task's cut-off)")
 

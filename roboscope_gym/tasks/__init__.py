@@ -15,7 +15,9 @@ import pkgutil
 from typing import TYPE_CHECKING
 
 import gymnasium as gym
+from gymnasium.envs.registration import WrapperSpec
 
+from roboscope_gym.config import DEFAULT
 from roboscope_gym.tasks.spec import TaskSpec, load
 
 if TYPE_CHECKING:  # pragma: no cover (types only: the classes load with their task)
@@ -25,15 +27,27 @@ if TYPE_CHECKING:  # pragma: no cover (types only: the classes load with their t
 #: registry name -> its spec, in the order registered
 REGISTRY: dict[str, TaskSpec] = {}
 #: the entry point every task's Gymnasium id is registered with (a string: the environments load on
-#: the first `gym.make`); it puts Gymnasium's `TimeLimit` on the env at the task's cut-off in seconds
-ENTRY_POINT = "roboscope_gym.envs:make_env"
+#: the first `gym.make`); `gym.make` puts the one `TimeLimit` on at the registered ``max_episode_steps``
+ENTRY_POINT = "roboscope_gym.envs:registered_env"
+#: the goal kind's outermost wrapper (after `gym.make`'s `TimeLimit`): it offers `compute_reward`
+GOAL_WRAPPER = "roboscope_gym.envs:GoalRewardAccess"
+
+
+def registered_steps(spec: TaskSpec) -> int | None:
+    """The ``max_episode_steps`` `spec` registers: its cut-off (s) at the default env step
+    (`config.DEFAULT`'s 25 Hz); None for a spec that declares no cut-off."""
+    if spec.cutoff_time is None:
+        return None
+    return round(spec.cutoff_time * DEFAULT.control.env_rate_hz)
 
 
 def register_task(spec: TaskSpec) -> TaskSpec:
     """Register `spec`: its name for `make_task` and the rest of the package, its Gymnasium id for
-    `gym.make` (the goal kind without the passive checker and order-enforcing wrappers: Gymnasium
-    1.x wrappers do not forward `compute_reward`, which HER and SB3's check_env call). The same
-    spec again is a no-op; another spec of a name or id already taken is a `ValueError`."""
+    `gym.make` with ``max_episode_steps`` at its cut-off (`registered_steps`; what `gym.spec(id)`
+    shows and `gym.make`'s one `TimeLimit` truncates at). The goal kind goes without the passive
+    checker and order-enforcing wrappers, and with `GoalRewardAccess` outermost: Gymnasium 1.x
+    wrappers do not forward `compute_reward`, which HER and SB3's check_env call. The same spec
+    again is a no-op; another spec of a name or id already taken is a `ValueError`."""
     if not isinstance(spec, TaskSpec):
         raise TypeError(f"register_task takes a roboscope_gym.tasks.spec.TaskSpec, got {type(spec).__name__}")
     old = REGISTRY.get(spec.name)
@@ -49,8 +63,10 @@ def register_task(spec: TaskSpec) -> TaskSpec:
     REGISTRY[spec.name] = spec
     if spec.gym_id not in gym.registry:
         goal = spec.kind == "goal"
+        extra = (WrapperSpec("GoalRewardAccess", GOAL_WRAPPER, {}),) if goal else ()
         gym.register(id=spec.gym_id, entry_point=ENTRY_POINT, kwargs={"task": spec.name},
-                     disable_env_checker=goal, order_enforce=not goal)
+                     max_episode_steps=registered_steps(spec), disable_env_checker=goal, order_enforce=not goal,
+                     additional_wrappers=extra)
     return spec
 
 
@@ -102,6 +118,10 @@ def task_class(name: str) -> type[Task]:
     cls = load(spec.task)
     if getattr(cls, "name", None) != spec.name:
         raise ValueError(f"{spec.task} is named {getattr(cls, 'name', None)!r}; its spec names it {spec.name!r}")
+    if spec.cutoff_time is not None and getattr(cls, "cutoff_time", None) != spec.cutoff_time:
+        raise ValueError(f"{spec.task}.cutoff_time is {getattr(cls, 'cutoff_time', None)!r} s; its spec's cutoff_time "
+                         f"(what {spec.gym_id} registers as max_episode_steps) is {spec.cutoff_time!r} s: make them "
+                         "one figure")
     return cls
 
 

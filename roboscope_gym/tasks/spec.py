@@ -172,6 +172,11 @@ class TaskSpec:
     reference: str | None = "reference.json"
     #: env steps of the expert that `roboscope bench hashes` fingerprints
     hash_steps: int = 300
+    #: the task's cut-off (s), its `Task.cutoff_time` (the task class is checked against it when it
+    #: loads): `register_task` registers ``max_episode_steps`` from it (the cut-off at the default
+    #: 25 Hz step) without importing the task's code. None (a task from outside that declares
+    #: none): no ``max_episode_steps`` in the registry, the env keeps its own `TimeLimit`
+    cutoff_time: float | None = None
     #: (version, date, what changed for a learner), oldest first; the last is `gym_id`'s
     versions: tuple[tuple[str, str, str], ...] = ()
 
@@ -228,6 +233,11 @@ def check_spec(spec: TaskSpec) -> None:
     for metric, seconds in spec.penalties.items():
         if not (isinstance(seconds, int | float) and seconds >= 0):
             raise ValueError(f"{where}: penalty {metric!r} must be seconds >= 0, got {seconds!r}")
+    if spec.cutoff_time is not None and not (isinstance(spec.cutoff_time, int | float)
+                                             and not isinstance(spec.cutoff_time, bool)
+                                             and math.isfinite(spec.cutoff_time) and spec.cutoff_time > 0):
+        raise ValueError(f"{where}: cutoff_time must be a positive number of seconds (the task's "
+                         f"Task.cutoff_time) or None, got {spec.cutoff_time!r}")
     if spec.versions and spec.versions[-1][0] != spec.version:
         raise ValueError(f"{where}: the last version of its history is {spec.versions[-1][0]!r}, its gym_id's "
                          f"{spec.version!r}: add the new version's line to `versions`")

@@ -23,8 +23,54 @@ def test_every_task_is_registered_with_a_time_limit_at_its_cut_off():
     for name, entry in REGISTRY.items():
         env = gym.make(entry.gym_id)
         steps = task_class(name).cutoff_time * 25  # the default 25 Hz step
+        # the registry shows the limit (tools that read gym.spec used to see None) ...
+        assert gym.spec(entry.gym_id).max_episode_steps == steps
         assert env.spec.max_episode_steps == env.unwrapped.max_episode_steps == steps
+        # ... and the made env has that one TimeLimit, not a second one of the entry point's
+        limits, e = [], env
+        while isinstance(e, gym.Wrapper):
+            if isinstance(e, gym.wrappers.TimeLimit):
+                limits.append(e._max_episode_steps)
+            e = e.env
+        assert limits == [steps], (entry.gym_id, limits)
         env.close()
+
+
+def test_max_episode_steps_given_to_gym_make_replaces_the_registered_limit():
+    """Longer than the cut-off too (the entry point's own TimeLimit used to cut at the cut-off
+    anyway), and -1 leaves the TimeLimit off, as Gymnasium documents."""
+    from roboscope_gym.tasks import task_spec
+
+    spec = task_spec("target_reach")
+    assert spec.cutoff_time == 10.0
+    for steps in (3, 260):
+        env = gym.make(spec.gym_id, max_episode_steps=steps)
+        env.reset(seed=0)
+        n, trunc = 0, False
+        while not trunc:
+            *_, term, trunc, _ = env.step(np.zeros(10, np.float32))
+            n += 1
+            assert not term
+        assert n == steps
+        env.close()
+    free = gym.make(spec.gym_id, max_episode_steps=-1)
+    assert not any(isinstance(w, gym.wrappers.TimeLimit) for w in _wrappers(free))
+    free.close()
+
+
+def _wrappers(env):
+    while isinstance(env, gym.Wrapper):
+        yield env
+        env = env.env
+
+
+def test_a_task_class_whose_cut_off_is_not_its_specs_is_refused(monkeypatch):
+    from roboscope_gym.tasks import task_class
+
+    cls = task_class("target_reach")
+    monkeypatch.setattr(cls, "cutoff_time", 12.0)
+    with pytest.raises(ValueError, match=r"cutoff_time is 12.0 s; its spec's cutoff_time .* is 10.0 s"):
+        task_class("target_reach")
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -390,13 +436,28 @@ def test_spinning_pipe_waits_awake_then_blocks():
 
 
 @pytest.mark.parametrize("control_hz, env_hz", [(125.0, 25.0), (125.0, 125.0), (500.0, 25.0), (500.0, 50.0)])
-def test_the_cut_off_is_in_seconds_at_every_rate(control_hz, env_hz):
-    env = gym.make("RoboScope/TargetTouchGoal-v1", control_rate_hz=control_hz, env_rate_hz=env_hz)
+@pytest.mark.parametrize("how", ["gym.make", "make_env"])
+def test_the_cut_off_is_in_seconds_at_every_rate(control_hz, env_hz, how):
+    """make_env follows the rate by itself; gym.make's registered limit is a step count (the
+    cut-off at 25 Hz), so at another rate it is given the rate's count, and warns without it."""
+    from roboscope_gym.envs import make_env
+
+    kw = dict(control_rate_hz=control_hz, env_rate_hz=env_hz)
+    if how == "make_env":
+        env = make_env("RoboScope/TargetTouchGoal-v1", **kw)
+    elif env_hz == 25.0:
+        env = gym.make("RoboScope/TargetTouchGoal-v1", **kw)
+    else:
+        with pytest.warns(UserWarning, match=rf"registered max_episode_steps \(250.*after {250 / env_hz:g} s; give "
+                                             rf"gym.make max_episode_steps={round(10 * env_hz)}"):
+            gym.make("RoboScope/TargetTouchGoal-v1", **kw).close()
+        env = gym.make("RoboScope/TargetTouchGoal-v1", max_episode_steps=round(10 * env_hz), **kw)
     u = env.unwrapped
     assert u.ticks_per_step == round(control_hz / env_hz) and u.dt == pytest.approx(1 / env_hz)
     assert u.twin.control_dt == pytest.approx(1 / control_hz) and u.runtime.system.dt == pytest.approx(1 / control_hz)
     assert type(u.metadata["render_fps"]) is int and u.metadata["render_fps"] == env_hz
-    assert env.spec.max_episode_steps == u.max_episode_steps == round(10.0 * env_hz)  # TargetReach: 10 s
+    limit = env.spec.max_episode_steps if how == "gym.make" else env._max_episode_steps  # make_env: no spec
+    assert limit == u.max_episode_steps == round(10.0 * env_hz)  # TargetReach: 10 s
     env.reset(seed=0)
     steps, trunc = 0, False
     while not trunc:

@@ -141,6 +141,9 @@ def test_fps_is_the_envs_rate():
     assert small(obs_type="state").fps == DEFAULT.control.fps == 25
     fast = small(obs_type="state", env_kwargs={"control_rate_hz": 250.0, "env_rate_hz": 50.0})
     assert fast.fps == 50 and isinstance(fast.fps, int)
+    # the registered max_episode_steps is the 300 s cut-off at 25 Hz: at 50 Hz the config gives the cut-off's steps
+    assert "max_episode_steps" not in small(obs_type="state").gym_kwargs
+    assert fast.gym_kwargs["max_episode_steps"] == 300 * 50
     assert small(obs_type="state", fps=25).fps == 25
     with pytest.raises(ValueError, match=r"env.fps=30 is not the env's rate \(25 steps/s\)"):
         small(obs_type="state", fps=30)

@@ -18,6 +18,7 @@ trained on a recording runs in the env with the same cameras and image size.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -123,7 +124,9 @@ class RoboScopeEnvConfig(EnvConfig):
     def _describe(self) -> None:
         """`fps`, `features` and `features_map` from the env itself: made once as `create_envs`
         makes it (the options are checked by the env on the way), its spaces read, closed."""
-        env = gym.make(self.gym_id, disable_env_checker=True, **self.gym_kwargs)
+        with warnings.catch_warnings():  # the cut-off at another rate: gym_kwargs give it once fps is known
+            warnings.filterwarnings("ignore", "RoboScope/.* the registered max_episode_steps")
+            env = gym.make(self.gym_id, disable_env_checker=True, **self.gym_kwargs)
         try:
             fps = env.unwrapped.metadata["render_fps"]
             obs_space, act_space = env.observation_space, env.action_space
@@ -178,6 +181,11 @@ class RoboScopeEnvConfig(EnvConfig):
         }
         if self.episode_length is not None:
             kwargs["max_episode_steps"] = self.episode_length
+        elif self.fps is not None:
+            # the registered max_episode_steps is the cut-off at 25 Hz: at another rate, the cut-off's steps
+            steps = round(float(REGISTRY[self.task_name].cutoff_time or 0) * self.fps)
+            if steps and steps != gym.spec(self.gym_id).max_episode_steps:
+                kwargs["max_episode_steps"] = steps
         return kwargs
 
 

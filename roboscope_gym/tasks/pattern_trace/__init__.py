@@ -17,6 +17,7 @@ SPEC = TaskSpec(
     extra_penalties="roboscope_gym.tasks.pattern_trace.assessment:extra_penalties",
     report_section="roboscope_gym.tasks.pattern_trace.assessment:report_section",
     fls_hand=(300.0, 98.0),
+    cutoff_time=300.0,
     versions=(
         ('v0', '2026-12-13',
          'first registered'),

@@ -32,6 +32,7 @@ SPEC = TaskSpec(
     scorecard_lines="roboscope_gym.tasks.peg_transfer.assessment:scorecard_lines",
     report_section="roboscope_gym.tasks.peg_transfer.assessment:report_section",
     hash_steps=1500,
+    cutoff_time=300.0,
     versions=(
         ('v0', '2026-12-13',
          'first registered'),

@@ -11,6 +11,7 @@ SPEC = TaskSpec(
     expert="roboscope_gym.tasks.target_reach.expert:TargetReachExpert",
     outcome="roboscope_gym.tasks.target_reach.assessment:outcome",
     kind="goal",
+    cutoff_time=10.0,
     versions=(
         ('v0', '2026-12-13',
          'first registered'),

@@ -16,6 +16,7 @@ SPEC = TaskSpec(
     # is one movement that returns where it began): here it does not tell skill, so any value is in
     tolerances={"economy_of_motion": Tolerance(1.0, reason="the expert's own runs range 0-1 with the scene "
                                                "(16 seeds measured): it does not tell skill in this task")},
+    cutoff_time=60.0,
     versions=(
         ('v0', '2026-12-13',
          'first registered: environment_state of 11'),

@@ -26,6 +26,7 @@ SPEC = TaskSpec(
         "safety_warnings": Tolerance(8.0, 0.25, "a deep press warns of force by itself: the expert's own runs up "
                                      "to 12 times (the force judged at every physics step)"),
     },
+    cutoff_time=60.0,
     versions=(
         ('v0', '2026-12-13',
          'first registered'),

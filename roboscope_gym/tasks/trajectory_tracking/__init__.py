@@ -10,6 +10,7 @@ SPEC = TaskSpec(
     task="roboscope_gym.tasks.trajectory_tracking.task:TrajectoryTracking",
     expert="roboscope_gym.tasks.trajectory_tracking.expert:TrajectoryTrackingExpert",
     outcome="roboscope_gym.tasks.trajectory_tracking.assessment:outcome",
+    cutoff_time=60.0,
     versions=(
         ('v0', '2026-12-13',
          'first registered: reward 1 - tanh(error / 5 mm) per step'),

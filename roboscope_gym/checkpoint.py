@@ -59,6 +59,7 @@ import os
 import types
 import typing
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -500,6 +501,48 @@ def _offline():
             os.environ.pop("HF_HUB_OFFLINE", None)
         else:
             os.environ["HF_HUB_OFFLINE"] = env
+
+
+#: the card beside a checkpoint's files (written by hand or by a script of policies/): how it was
+#: trained and evaluated, in words and figures
+CARD = "roboscope.json"
+
+
+def recorded_episode_time(path: Path) -> float | None:
+    """The episode time (s) a checkpoint's figures were evaluated at, as its card (`CARD`,
+    ``evaluation.episode_time_s``) records it; None where the folder has no card or the card none.
+    Read as data (`read_json`, size-limited). The card may name its task and observation settings;
+    of it only this task setting is read here, never the backend, the rig or the safety settings. A
+    value that is not a positive finite number of seconds is a `CheckpointError` naming the file."""
+    card = Path(path) / CARD
+    if not card.exists():
+        return None
+    data = read_json(card, error=CheckpointError)
+    ev = data.get("evaluation") if isinstance(data, dict) else None
+    value = ev.get("episode_time_s") if isinstance(ev, dict) else None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+        raise CheckpointError(f"{card}: evaluation.episode_time_s is {_short(value)}, not a positive number of "
+                              "seconds; correct the card, or give --episode-time")
+    return float(value)
+
+
+#: the distributions whose versions make a checkpoint (`library_versions`)
+MADE_BY = ("roboscope-gym", "torch", "lerobot", "stable-baselines3", "mujoco", "numpy", "gymnasium")
+
+
+def library_versions() -> dict[str, str | None]:
+    """The installed versions of the libraries that make and run a checkpoint (`MADE_BY`; None for
+    one not installed), read from the installed distributions' metadata (nothing is imported): a
+    new checkpoint records them, so a figure can be reproduced with the same versions."""
+    out: dict[str, str | None] = {}
+    for name in MADE_BY:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
 
 
 def load_checkpoint(path, device: str = "cpu") -> Checkpoint:

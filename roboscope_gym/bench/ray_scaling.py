@@ -35,7 +35,7 @@ def _timed(fn) -> dict:
     """Run `fn(progress)`; its result and the rates from the episodes' finishing times."""
     t0 = time.perf_counter()
     ends: list[float] = []
-    res = fn(lambda: ends.append(time.perf_counter()))
+    res = fn(lambda row: ends.append(time.perf_counter()))
     wall = time.perf_counter() - t0
     n = len(ends)
     out = {"wall_s": wall, "episodes_per_s": n / wall,

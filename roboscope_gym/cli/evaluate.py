@@ -42,8 +42,12 @@ def eval_cmd(
                    typer.Option("--out", "-o", help="Folder for a JSON of every episode (optional).")] = None,
     task_kwargs: TaskKwargs = None,
     episode_time: Annotated[float | None, typer.Option(
-        help="End each episode after this many seconds if it has not ended (default: the task's cut-off, which a "
-             "failed episode runs to).")] = None,
+        help="End each episode after this many seconds if it has not ended (default: the episode time a "
+             "checkpoint's roboscope.json records its figures at, else the task's cut-off, which a failed "
+             "episode runs to).")] = None,
+    torch_threads: Annotated[int, typer.Option(
+        min=1, help="PyTorch threads for a checkpoint's or baseline's forward pass (one is fastest for the small "
+                    "models here: more fight the simulation for the cores).")] = 1,
     ray: Ray = False,
     ray_address: RayAddress = None,
     workers: Workers = None,
@@ -53,7 +57,8 @@ def eval_cmd(
     (with --ray: the episodes shared out over Ray workers, the same figures).
 
     A LeRobot checkpoint runs with the task options of the recording it was trained on: --task-kwargs
-    must be those, which is checked where that recording is on disk."""
+    must be those, which is checked where that recording is on disk. With --out, each episode is
+    appended to a .episodes.jsonl file beside the final JSON as it ends."""
     from roboscope_gym.policies import evaluate
 
     # a bad --out is refused before the episodes (which can take long), so no result is lost;
@@ -67,4 +72,4 @@ def eval_cmd(
             out_dir(out)
         evaluator = None if options is None else partial(distributed.evaluate, options=options)
         evaluate.run(task, policy, episodes, seed, out, task_kwargs=kwargs or None, episode_time_s=episode_time,
-                     evaluator=evaluator)
+                     evaluator=evaluator, torch_threads=torch_threads)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -14,23 +15,31 @@ from rich.progress import Progress
 from rich.table import Table
 
 import roboscope_gym  # noqa: F401  (registers the environments)
-from roboscope_gym.checkpoint import load_checkpoint
-from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy
-from roboscope_gym.serialize import write_json
+from roboscope_gym.checkpoint import load_checkpoint, recorded_episode_time
+from roboscope_gym.policies.sb3 import is_saved_baseline, load_policy, wilson
+from roboscope_gym.serialize import jsonable, write_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
 from roboscope_gym.teleop.devices.policy import expert_device, lerobot_policy_device
 
+#: PyTorch threads a checkpoint or baseline runs with unless told otherwise: its small model's
+#: forward pass is faster on one thread than on several fighting the simulation for the cores
+#: (a LeRobot ACT on a 2-core machine: 15 env steps/s at torch's default, 98 with one thread)
+TORCH_THREADS = 1
+
 
 def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 0, progress=None,
-             task_kwargs: dict | None = None, episode_time_s: float | None = None) -> dict:
+             task_kwargs: dict | None = None, episode_time_s: float | None = None,
+             torch_threads: int | None = TORCH_THREADS) -> dict:
     """`policy` on `task` over `episodes` seeded episodes (seeds `seed`, `seed` + 1, ...).
     `task_kwargs`: the task's options (None: its defaults; a checkpoint's are checked against the
     recording it was trained on, where that is on disk); `episode_time_s`: end each episode after
     that long (s) if it has not ended before (None: the task's cut-off), which a failed episode
-    otherwise runs to. The episodes run in this process, one after the other (`run_episode`);
-    `roboscope_gym.distributed.evaluate` runs the same episodes over Ray workers."""
+    otherwise runs to. `torch_threads`: PyTorch's threads for a checkpoint or baseline
+    (`set_torch_threads`; None: torch's own default). `progress(row)` (optional) is called with
+    each episode's row as it ends. The episodes run in this process, one after the other
+    (`run_episode`); `roboscope_gym.distributed.evaluate` runs the same episodes over Ray workers."""
     task, task_kwargs = check_args(task, episodes, episode_time_s, task_kwargs, seed)
-    env, act, reset = make_agent(task, policy, task_kwargs)
+    env, act, reset = make_agent(task, policy, task_kwargs, torch_threads)
     max_steps = episode_steps(env, episode_time_s)
     rows = []
     t0 = time.perf_counter()
@@ -41,7 +50,7 @@ def evaluate(task: str, policy: str = "expert", episodes: int = 10, seed: int = 
             rows.append(row)
             steps += n
             if progress is not None:
-                progress()
+                progress(row)
     finally:
         env.close()
     return summarize(task, policy, task_kwargs, episode_time_s, seed, rows, steps / (time.perf_counter() - t0))
@@ -61,13 +70,26 @@ def check_args(task: str, episodes: int, episode_time_s: float | None, task_kwar
     return task, dict(task_kwargs or {})
 
 
-def make_agent(task: str, policy: str, task_kwargs: dict | None = None):
-    """(env, act, reset) of `policy` ("expert", a baseline's folder or a LeRobot checkpoint) on `task`."""
+def set_torch_threads(n: int | None) -> None:
+    """PyTorch's intra-op threads for the policy's forward pass (None: leave torch's default)."""
+    if n is None:
+        return
+    if not isinstance(n, int | np.integer) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"torch_threads must be a whole number >= 1 (or None: PyTorch's default), got {n!r}")
+    import torch  # deferred: PyTorch (~2 s), only where a checkpoint or a baseline runs
+
+    torch.set_num_threads(int(n))
+
+
+def make_agent(task: str, policy: str, task_kwargs: dict | None = None, torch_threads: int | None = TORCH_THREADS):
+    """(env, act, reset) of `policy` ("expert", a baseline's folder or a LeRobot checkpoint) on `task`;
+    a checkpoint or baseline runs on `torch_threads` PyTorch threads (`set_torch_threads`)."""
     task_kwargs = dict(task_kwargs or {})
     if policy == "expert":
         env = gym.make(REGISTRY[task].gym_id, task_kwargs=task_kwargs or None)
         agent = expert_device(env.unwrapped)
         return env, agent.policy, agent.reset
+    set_torch_threads(torch_threads)
     if is_saved_baseline(policy):
         return _baseline_agent(task, Path(policy), task_kwargs)
     return _checkpoint_agent(REGISTRY[task].gym_id, Path(policy), task_kwargs)
@@ -105,6 +127,7 @@ def summarize(task: str, policy: str, task_kwargs: dict, episode_time_s: float |
     """`evaluate`'s result from its episodes' rows (in seed order); everything in it but
     ``steps_per_second`` follows from the rows, wherever they were run."""
     keys = [k for k in rows[0] if k not in ("seed", "success", "truncated", "safety_stop")]
+    successes = sum(bool(r["success"]) for r in rows)
     return {
         "task": task,
         "env_id": REGISTRY[task].gym_id,
@@ -114,6 +137,9 @@ def summarize(task: str, policy: str, task_kwargs: dict, episode_time_s: float |
         "seed": seed,
         "episodes": len(rows),
         "success_rate": float(np.mean([r["success"] for r in rows])),
+        "successes": successes,
+        #: the 95 % Wilson score interval of the success rate (`policies.sb3.wilson`)
+        "success_ci95": list(wilson(successes, len(rows))),
         #: episodes a measured violation ended (safety.measured), by rule
         "safety_stops": {rule: sum(r["safety_stop"] == rule for r in rows)
                          for rule in sorted({r["safety_stop"] for r in rows} - {""})},
@@ -221,11 +247,21 @@ def _checkpoint_agent(gym_id: str, path: Path, task_kwargs: dict | None = None):
 
 
 def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, console=None,
-        task_kwargs: dict | None = None, episode_time_s: float | None = None, evaluator=None) -> dict:
-    """Evaluate, show a progress bar over the episodes, print the summary and write the JSON.
+        task_kwargs: dict | None = None, episode_time_s: float | None = None, evaluator=None,
+        torch_threads: int | None = TORCH_THREADS) -> dict:
+    """Evaluate, show the progress over the episodes, print the summary and write the JSON.
     `evaluator`: what runs the episodes, with `evaluate`'s arguments and result (default: `evaluate`,
     in this process; `roboscope eval --ray` passes `distributed.evaluate.evaluate`, which runs them on
-    Ray workers with the same result)."""
+    Ray workers with the same result).
+
+    - Without `episode_time_s`, a LeRobot checkpoint whose ``roboscope.json`` records the episode
+      time its figures were evaluated at (`checkpoint.recorded_episode_time`) runs at that time,
+      and the output says so; the result's ``episode_time_from`` says where the time came from
+      ("given", "checkpoint" or "task cut-off").
+    - With `out`, every episode's row is appended to ``<results>.episodes.jsonl`` beside the final
+      JSON as it ends (flushed and synced: a killed eval leaves the episodes done), after a first
+      line that says what runs, and the summary is its last line.
+    - On a terminal a progress bar; otherwise (a log, a pipe) one plain line per episode."""
     console = console or Console()
     gym_id = REGISTRY[resolve_task_name(task)].gym_id  # an unknown task fails before the folder below is made
     path = None if out is None else out / f"eval_{gym_id.split('/')[-1]}_{policy_label(policy)}.json"
@@ -233,17 +269,57 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
         out.mkdir(parents=True, exist_ok=True)
         if path.is_dir():
             raise ValueError(f"{path} is a folder: the results file cannot be written there; give another --out")
-    with Progress(console=console, transient=True) as bar:
-        t = bar.add_task(f"{policy} on {task}", total=episodes)
-        res = (evaluator or evaluate)(task, policy, episodes, seed, progress=lambda: bar.advance(t),
-                                      task_kwargs=task_kwargs, episode_time_s=episode_time_s)
+    time_from = "given"
+    if episode_time_s is None and policy != "expert" and (Path(policy) / "config.json").is_file():
+        episode_time_s = recorded_episode_time(Path(policy))
+        if episode_time_s is not None:
+            time_from = "checkpoint"
+            console.print(f"episode time {episode_time_s:g} s: the checkpoint's own evaluation time "
+                          f"({Path(policy) / 'roboscope.json'}); give --episode-time to change it")
+    if episode_time_s is None:
+        time_from = "task cut-off"
+    log = None if path is None else EpisodeLog(path.with_suffix(".episodes.jsonl"), {
+        "task": resolve_task_name(task), "env_id": gym_id, "policy": policy, "episodes": episodes, "seed": seed,
+        "task_kwargs": dict(task_kwargs or {}), "episode_time_s": episode_time_s, "episode_time_from": time_from})
+    done = [0]
+
+    def line(row: dict) -> None:  # a plain progress line where no progress bar can be drawn
+        done[0] += 1
+        end = ("success" if row["success"] else f"safety stop {row['safety_stop']}" if row["safety_stop"]
+               else "cut off" if row["truncated"] else "ended")
+        console.print(f"episode {done[0]}/{episodes} (seed {row['seed']}): {end}, {row['time_s']:.1f} s",
+                      highlight=False)
+
+    try:
+        with Progress(console=console, transient=True, disable=not console.is_terminal) as bar:
+            t = bar.add_task(f"{policy} on {task}", total=episodes)
+
+            def progress(row: dict) -> None:
+                if log is not None:
+                    log.episode(row)
+                if console.is_terminal:
+                    bar.advance(t)
+                else:
+                    line(row)
+
+            res = (evaluator or evaluate)(task, policy, episodes, seed, progress=progress, task_kwargs=task_kwargs,
+                                          episode_time_s=episode_time_s, torch_threads=torch_threads)
+        res["episode_time_from"] = time_from
+        if log is not None:
+            log.summary(res)
+    finally:
+        if log is not None:
+            log.close()
+    cut = {"given": "", "checkpoint": " (the checkpoint's)"}.get(time_from, "")
     options = (f", task options {json.dumps(res['task_kwargs'])}" if res["task_kwargs"] else "") + (
-        f", episodes cut off at {episode_time_s:g} s" if episode_time_s is not None else "")
+        f", episodes cut off at {episode_time_s:g} s{cut}" if episode_time_s is not None else "")
     table = Table(title=f"{policy_label(policy)} on {res['env_id']}{options}: {episodes} seeded episodes "
                         f"(seeds {seed}..{seed + episodes - 1})")
     table.add_column("metric")
     table.add_column("value", justify="right")
-    table.add_row("success rate", f"{res['success_rate']:.1%}")
+    lo, hi = res["success_ci95"]
+    table.add_row("success rate", f"{res['success_rate']:.1%} ({res['successes']} of {episodes}; 95% CI "
+                                  f"{lo:.1%}-{hi:.1%}, Wilson)")
     stops = sum(res["safety_stops"].values())
     table.add_row("ended by a safety stop",
                   f"{stops}" + (f" ({', '.join(f'{k} {n}' for k, n in res['safety_stops'].items())})" if stops else ""))
@@ -257,8 +333,34 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
         console.print(res["ray"]["retry_text"])
     if path is not None:
         write_json(path, res)
-        console.print(f"wrote {path}")
+        console.print(f"wrote {path} (and each episode as it ended: {path.with_suffix('.episodes.jsonl').name})")
     return res
+
+
+class EpisodeLog:
+    """`roboscope eval`'s JSON-lines file: a first line that says what runs (``"kind": "start"``),
+    one line per episode as it ends (``"kind": "episode"``, its row of ``episodes_detail``), and the
+    summary (``"kind": "summary"``: the final JSON without ``episodes_detail``); each line written,
+    flushed and synced, so a killed eval leaves every finished episode. A new run replaces the file."""
+
+    def __init__(self, path: Path, start: dict):
+        self.path = path
+        self._f = path.open("w", encoding="utf-8")
+        self._write({"kind": "start", **start})
+
+    def _write(self, record: dict) -> None:
+        self._f.write(json.dumps(jsonable(record), allow_nan=False) + "\n")
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def episode(self, row: dict) -> None:
+        self._write({"kind": "episode", **row})
+
+    def summary(self, res: dict) -> None:
+        self._write({"kind": "summary", **{k: v for k, v in res.items() if k != "episodes_detail"}})
+
+    def close(self) -> None:
+        self._f.close()
 
 
 def policy_label(policy: str) -> str:

@@ -400,3 +400,69 @@ def test_eval_refuses_a_bad_out_before_running_any_episode(tmp_path, monkeypatch
     (tmp_path / "res" / "eval_TargetTouchGoal-v1_expert.json").mkdir(parents=True)
     with pytest.raises(ValueError, match="is a folder: the results file cannot be written there"):
         evaluate.run("target_reach", "expert", 1, 0, tmp_path / "res")
+
+
+# --- what eval writes as it goes, and the interval of its success rate ------------------------------
+
+
+def test_eval_prints_and_writes_the_success_rates_wilson_interval_and_each_episode(tmp_path):
+    import io
+
+    from rich.console import Console
+    from scipy.stats import binomtest
+
+    text = io.StringIO()  # not a terminal: a plain line per episode instead of a progress bar
+    res = evaluate.run("target_reach", "expert", 2, 0, tmp_path, console=Console(file=text, width=200),
+                       episode_time_s=0.2)
+    k, n = res["successes"], res["episodes"]
+    assert (k, n) == (sum(r["success"] for r in res["episodes_detail"]), 2)
+    ci = binomtest(k, n).proportion_ci(0.95, method="wilson")  # SciPy's Wilson interval, z = 1.95996...
+    assert res["success_ci95"] == pytest.approx([ci.low, ci.high], abs=1e-4)  # ours takes z = 1.96
+    said = text.getvalue()
+    lo, hi = res["success_ci95"]
+    assert f"{k} of 2; 95% CI {lo:.1%}-{hi:.1%}, Wilson" in said
+    assert "episode 1/2 (seed 0): " in said and "episode 2/2 (seed 1): " in said
+    written = json.loads((tmp_path / "eval_TargetTouchGoal-v1_expert.json").read_text())
+    assert written["success_ci95"] == res["success_ci95"] and written["episode_time_from"] == "given"
+    lines = [json.loads(x) for x in (tmp_path / "eval_TargetTouchGoal-v1_expert.episodes.jsonl").read_text().splitlines()]
+    assert [x["kind"] for x in lines] == ["start", "episode", "episode", "summary"]
+    assert lines[0]["episodes"] == 2 and lines[0]["episode_time_s"] == 0.2
+    assert [{k: v for k, v in x.items() if k != "kind"} for x in lines[1:3]] == written["episodes_detail"]
+    assert lines[3]["success_ci95"] == written["success_ci95"] and "episodes_detail" not in lines[3]
+
+
+@pytest.mark.slow
+def test_a_killed_eval_leaves_the_episodes_it_finished(tmp_path):
+    """`roboscope eval` killed mid-run (SIGKILL, no clean-up): the .episodes.jsonl beside the final
+    JSON holds every episode that ended, each a whole line; stdout (a pipe) had a line per episode."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    jsonl = tmp_path / "eval_TargetTouchGoal-v1_expert.episodes.jsonl"
+    log = (tmp_path / "stdout").open("w")
+    cli = "from roboscope_gym.cli import app; app()"
+    p = subprocess.Popen([sys.executable, "-c", cli, "eval", "--task", "target_reach", "-n", "500",
+                          "--episode-time", "0.2", "--out", str(tmp_path)], stdout=log, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and p.poll() is None:
+            if jsonl.exists() and jsonl.read_text().count('"kind": "episode"') >= 3:
+                break
+            time.sleep(0.05)
+        assert p.poll() is None, "the eval ended before it was killed"
+        p.send_signal(signal.SIGKILL)
+        p.wait(30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+        log.close()
+    lines = jsonl.read_text().splitlines()
+    rows = [json.loads(x) for x in lines]  # every line whole: each is written, flushed and synced at once
+    episodes = [r for r in rows if r["kind"] == "episode"]
+    assert rows[0]["kind"] == "start" and len(episodes) >= 3 and rows[-1]["kind"] == "episode"
+    assert [r["seed"] for r in episodes] == list(range(len(episodes)))
+    assert not (tmp_path / "eval_TargetTouchGoal-v1_expert.json").exists()  # the final JSON never came
+    out = (tmp_path / "stdout").read_text()
+    assert all(f"episode {i + 1}/500 (seed {i}): " in out for i in range(3)), out

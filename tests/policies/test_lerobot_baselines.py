@@ -190,3 +190,61 @@ def test_the_shipped_checkpoints_are_not_ignored():
         for f in ckpt.iterdir():
             ignored = subprocess.run(["git", "check-ignore", "-q", str(f)], cwd=REPO).returncode == 0
             assert not ignored, f
+
+
+def test_eval_runs_a_checkpoint_on_one_torch_thread_unless_told(tmp_path):
+    """torch's default (a thread per core) made a small checkpoint's eval ~6x slower on 2 cores;
+    eval sets one thread, as the SB3 baselines do, and --torch-threads overrides it."""
+    import torch
+
+    from roboscope_gym.policies.evaluate import evaluate
+
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        evaluate("peg_transfer", str(ckpt), episodes=1, task_kwargs=PEG1, episode_time_s=0.08)
+        assert torch.get_num_threads() == 1
+        evaluate("peg_transfer", str(ckpt), episodes=1, task_kwargs=PEG1, episode_time_s=0.08, torch_threads=3)
+        assert torch.get_num_threads() == 3
+        with pytest.raises(ValueError, match="torch_threads must be a whole number >= 1"):
+            evaluate("peg_transfer", str(ckpt), episodes=1, task_kwargs=PEG1, torch_threads=0)
+    finally:
+        torch.set_num_threads(before)
+    r = CliRunner().invoke(app, ["eval", "--task", "peg_transfer", "--policy", str(ckpt), "--torch-threads", "0"])
+    assert r.exit_code == 2 and "--torch-threads" in r.output
+
+
+def test_eval_takes_a_checkpoints_recorded_episode_time_unless_given(tmp_path):
+    """A checkpoint's headline is at the episode time its card records (the shipped one: 45 s, not
+    the 60 s cut-off): eval uses it when none is given, says so, and writes where it came from."""
+    import io
+
+    from rich.console import Console
+
+    from roboscope_gym.checkpoint import CheckpointError
+    from roboscope_gym.policies.evaluate import run
+
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    (ckpt / "roboscope.json").write_text(json.dumps({"task": "PegTransfer-v1", "evaluation": {"episode_time_s": 0.2}}))
+    text = io.StringIO()
+    res = run("peg_transfer", str(ckpt), 1, 0, tmp_path / "out", console=Console(file=text, width=200),
+              task_kwargs=PEG1)
+    said = text.getvalue()
+    assert res["episode_time_s"] == 0.2 and res["episode_time_from"] == "checkpoint"
+    assert res["episodes_detail"][0]["time_s"] == pytest.approx(0.2)
+    assert "episode time 0.2 s: the checkpoint's own evaluation time" in said and "(the checkpoint's)" in said
+    written = json.loads(next((tmp_path / "out").glob("*.json")).read_text())
+    assert written["episode_time_s"] == 0.2 and written["episode_time_from"] == "checkpoint"
+    given = run("peg_transfer", str(ckpt), 1, 0, None, console=Console(file=io.StringIO()), task_kwargs=PEG1,
+                episode_time_s=0.12)
+    assert given["episode_time_s"] == 0.12 and given["episode_time_from"] == "given"
+    for bad in (-1, "45", True, None):
+        (ckpt / "roboscope.json").write_text(json.dumps({"evaluation": {"episode_time_s": bad}}))
+        if bad is None:  # a card without the figure: the task's cut-off (not run here: 300 s)
+            from roboscope_gym.checkpoint import recorded_episode_time
+
+            assert recorded_episode_time(ckpt) is None
+            continue
+        with pytest.raises(CheckpointError, match=r"roboscope.json: evaluation.episode_time_s is .* not a positive"):
+            run("peg_transfer", str(ckpt), 1, 0, None, console=Console(file=io.StringIO()), task_kwargs=PEG1)

@@ -381,3 +381,40 @@ def test_readme_commands_are_the_tested_ones():
         assert isinstance(env, Config) and env.task == "PegTransfer-v1"
         rec = SessionConfig(task="peg_transfer", root=Path("unused"))  # what `roboscope record` records by default
         assert (tuple(env.cameras), (env.observation_height, env.observation_width)) == (rec.cameras, rec.image_size)
+
+
+def test_a_state_only_policy_gets_a_state_env_that_renders_nothing(tmp_path, monkeypatch):
+    """lerobot-eval --policy.path=<state-only checkpoint> --env.type=roboscope used to render a
+    240 x 320 endoscope frame every step (the default obs_type had pixels) that the policy never
+    read: the default obs_type now follows the policy's config.json."""
+    from roboscope_gym.envs.base import RoboScopeEnv
+
+    state_only = tmp_path / "state_only"
+    state_only.mkdir()
+    (state_only / "config.json").write_text(json.dumps({"type": "act", "input_features": {
+        "observation.state": {"type": "STATE", "shape": [14]},
+        "observation.environment_state": {"type": "ENV", "shape": [5]}}}))
+    with_images = tmp_path / "with_images"
+    with_images.mkdir()
+    (with_images / "config.json").write_text(json.dumps({"type": "act", "input_features": {
+        "observation.state": {"type": "STATE", "shape": [14]},
+        "observation.images.endoscope": {"type": "VISUAL", "shape": [3, 48, 64]}}}))
+    assert plugin.policy_obs_type(str(state_only)) == "state"
+    assert plugin.policy_obs_type(str(with_images)) == "pixels_agent_pos_state"
+    assert plugin.policy_obs_type(None) == plugin.policy_obs_type("lerobot/some_hub_id") == "pixels_agent_pos_state"
+    assert small(task="TargetTouch-v1").obs_type == "pixels_agent_pos_state"  # no --policy.path: as before
+    monkeypatch.setattr(sys, "argv", ["lerobot-eval", "--env.type=roboscope", f"--policy.path={state_only}"])
+    cfg = small(task="TargetTouch-v1")
+    assert cfg.obs_type == "state" and "pixels/endoscope" not in cfg.features
+    renders = []
+    real = RoboScopeEnv.render_scene
+    monkeypatch.setattr(RoboScopeEnv, "render_scene", lambda self, state: renders.append(1) or real(self, state))
+    vec = cfg.create_envs(n_envs=1)["roboscope"][0]
+    obs, _ = vec.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = vec.step(np.zeros((1, 10), np.float32))
+    assert set(obs) == {"agent_pos", "environment_state"} and renders == []
+    vec.close()
+    monkeypatch.setattr(sys, "argv", ["lerobot-eval", f"--policy.path={with_images}"])
+    assert small(task="TargetTouch-v1").obs_type == "pixels_agent_pos_state"
+    assert small(task="TargetTouch-v1", obs_type="pixels_agent_pos").obs_type == "pixels_agent_pos"  # given: kept

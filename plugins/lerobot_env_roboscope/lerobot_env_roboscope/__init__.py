@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.configs import FeatureType, PolicyFeature, parser
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE, OBS_STR
 
@@ -31,6 +32,7 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 # of lerobot-eval's AsyncVectorEnv (forkserver): the worker imports this module to unpickle the
 # config that its env factory holds, so the ids are registered there before `gym.make`.
 import roboscope_gym  # noqa: F401 (registers the environments)
+from roboscope_gym.serialize import read_json
 from roboscope_gym.tasks import REGISTRY, resolve_task_name
 
 __version__ = "0.1.0"
@@ -64,6 +66,25 @@ def _task_name(task: str | None) -> str:
     return name
 
 
+def policy_obs_type(policy_path: str | None) -> str:
+    """The `obs_type` for the policy at `policy_path` (``--policy.path``): ``state`` for a local
+    checkpoint folder whose config.json (read as data, size-limited) names no
+    ``observation.images.*`` input, else ``pixels_agent_pos_state`` (no path, a Hub id, a policy
+    with images, a config that cannot be read: everything a recording holds, as before)."""
+    if not policy_path:
+        return "pixels_agent_pos_state"
+    config = Path(policy_path) / "config.json"
+    if not config.is_file():
+        return "pixels_agent_pos_state"
+    try:
+        features = read_json(config).get("input_features")
+    except (ValueError, AttributeError):  # unreadable: the policy's own loader names what is wrong
+        return "pixels_agent_pos_state"
+    if not isinstance(features, dict) or not features:
+        return "pixels_agent_pos_state"
+    return "pixels_agent_pos_state" if any(str(k).startswith(f"{OBS_IMAGES}.") for k in features) else "state"
+
+
 def _choices() -> list[str]:
     return [e.gym_id.split("/", 1)[1] for e in REGISTRY.values() if e.kind != "goal"]
 
@@ -78,9 +99,13 @@ class RoboScopeEnvConfig(EnvConfig):
     - `fps`: the env's step rate (25 Hz by default), read from the env (``metadata["render_fps"]``):
       left unset it is filled in; given, it must be that rate (change the rate with
       ``env_kwargs: {env_rate_hz: ...}``).
-    - `obs_type`: one of `roboscope_gym.envs.base.OBS_TYPES`. The default,
-      ``pixels_agent_pos_state``, gives everything a recording holds (images, joints, the task's
-      object state): a policy trained on a recording may read any of them (ACT and diffusion read
+    - `obs_type`: one of `roboscope_gym.envs.base.OBS_TYPES`, or None (the default): what the
+      policy reads (`policy_obs_type`). Where the command line names a local policy folder
+      (``--policy.path``, as lerobot-eval runs a checkpoint) whose config.json has no image
+      input, ``state`` (joints and the task's object state; nothing is rendered for the policy: a
+      240 x 320 frame each step used to be rendered and thrown away); otherwise
+      ``pixels_agent_pos_state``, everything a recording holds (images, joints, the task's object
+      state): a policy trained on a recording may read any of them (ACT and diffusion read
       ``observation.environment_state`` when the dataset has it), and ignores what it does not read.
     - `cameras`, `observation_height`, `observation_width`: the images (the env's `cameras` and
       `image_size`); the first camera is also what `render()` returns, lerobot-eval's videos.
@@ -92,7 +117,7 @@ class RoboScopeEnvConfig(EnvConfig):
     task: str | None = "PegTransfer-v1"
     fps: int | None = None
     episode_length: int | None = None
-    obs_type: str = "pixels_agent_pos_state"
+    obs_type: str | None = None
     cameras: list[str] = field(default_factory=lambda: ["endoscope"])
     observation_height: int = 240
     observation_width: int = 320
@@ -100,6 +125,8 @@ class RoboScopeEnvConfig(EnvConfig):
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
+        if self.obs_type is None:
+            self.obs_type = policy_obs_type(parser.get_path_arg("policy"))
         name = _task_name(self.task)
         self.task = REGISTRY[name].gym_id.split("/", 1)[1]
         if isinstance(self.cameras, str):
@@ -189,4 +216,4 @@ class RoboScopeEnvConfig(EnvConfig):
         return kwargs
 
 
-__all__ = ["NAMESPACE", "RoboScopeEnvConfig"]
+__all__ = ["NAMESPACE", "RoboScopeEnvConfig", "policy_obs_type"]

@@ -215,6 +215,25 @@ def wilson(k: int, n: int) -> tuple[float, float]:
     return w(k, n)
 
 
+def write_card(ckpt: Path, ev: dict, train_command: str, versions: dict) -> Path:
+    """The checkpoint's card (``roboscope.json`` beside its files, `roboscope_gym.checkpoint.CARD`):
+    its task and task options, how it was trained, its evaluation (the episode time included, which
+    `roboscope eval` then takes by default) and the versions of the libraries that made it."""
+    from roboscope_gym.checkpoint import CARD
+
+    n = ev["episodes"]
+    k = sum(bool(e["success"]) for e in ev["episodes_detail"])
+    card = {"task": ev["env_id"].split("/", 1)[1], "task_kwargs": ev.get("task_kwargs") or {},
+            "train_command": train_command,
+            "evaluation": {"episodes": n, "seeds": [ev["seed"], ev["seed"] + n - 1],
+                           "episode_time_s": ev.get("episode_time_s"), "successes": k,
+                           "success_rate": ev["success_rate"], "ci95": list(wilson(k, n)), "mean": ev["mean"]},
+            "versions": versions}
+    path = ckpt / CARD
+    path.write_text(json.dumps(card, indent=2))
+    return path
+
+
 def run_one(args, policy: str, demos: int, data: Path, run_dir: Path, progress, bar) -> dict:
     """Train and evaluate one (policy, N); a finished run (its ``run.json``) with the same commands is reused."""
     train_out = run_dir / "train"
@@ -250,13 +269,16 @@ def run_one(args, policy: str, demos: int, data: Path, run_dir: Path, progress, 
     evaluate.run(args.task, str(ckpt), args.eval_episodes, args.eval_seed, run_dir / "eval", console=progress.console,
                  task_kwargs=args.task_kwargs or None, episode_time_s=args.episode_time)
     eval_wall = time.perf_counter() - t0
+    from roboscope_gym.checkpoint import library_versions
+
     files = sorted((run_dir / "eval").glob("eval_*.json"))
     if len(files) != 1:
         raise RuntimeError(f"expected one eval JSON in {run_dir / 'eval'}, found {[f.name for f in files]}")
     res = {"policy": policy, "demos": demos, "steps": args.steps, "batch_size": args.batch_size, "lr": args.lr,
            "train_seed": args.train_seed, "train_wall_s": round(train_wall, 1), "eval_wall_s": round(eval_wall, 1),
            "checkpoint": str(ckpt), "eval_json": str(files[0]), "train_log": str(run_dir / "train.log"),
-           "train_command": shlex.join(tcmd), "eval_command": shlex.join(ecmd)}
+           "train_command": shlex.join(tcmd), "eval_command": shlex.join(ecmd), "versions": library_versions()}
+    write_card(ckpt, json.loads(files[0].read_text()), shlex.join(tcmd), res["versions"])
     record.write_text(json.dumps(res, indent=2))
     progress.update(bar, completed=2, description=f"{policy} N={demos}: done")
     return res

@@ -30,6 +30,7 @@ from rich.console import Console
 from rich.table import Table
 
 import roboscope_gym  # noqa: F401  (registers the environments)
+from roboscope_gym.checkpoint import library_versions
 from roboscope_gym.serialize import read_json, write_json
 from roboscope_gym.tasks import REGISTRY, make_task, resolve_task_name
 
@@ -497,7 +498,9 @@ def train(b: Baseline, out: Path, steps: int | None = None, eval_episodes: int |
     record = {**asdict(b), "steps": model.num_timesteps, "train_wall_s": wall - eval_time,
               "train_cpu_s": cpu - eval_cpu, "steps_asked": steps, "stopped_early": stopped_early,
               "wall_s_with_curve": wall, "eval_seed": EVAL_SEED + 10_000, "evaluation": final,
-              "torch_threads": torch.get_num_threads()}
+              "torch_threads": torch.get_num_threads(),
+              #: the libraries that made it (`checkpoint.library_versions`): what reproduces its figures
+              "versions": library_versions()}
     write_json(out / SPEC, record)
     plot_curve(curve, out / "curve.png", f"{b.name}: {b.algo.upper()}{' + HER' if b.her else ''} on {b.env_id}",
                goal=b.goal)

@@ -42,6 +42,12 @@ def test_her_script_trains_saves_and_evaluates(her_run):
     saved = json.loads((out / "baseline.json").read_text())
     assert saved["steps"] == 400 and saved["her"] and saved["normalize"] and saved["env_kwargs"]["tools"] == "task"
     assert saved["evaluation"]["episodes"] == 2 and saved["evaluation"] == rec["evaluation"]
+    import stable_baselines3
+    import torch
+
+    # the versions that made it, from the installed distributions
+    assert saved["versions"]["torch"] == torch.__version__.split("+")[0] or saved["versions"]["torch"] == torch.__version__
+    assert saved["versions"]["stable-baselines3"] == stable_baselines3.__version__
     curve = json.loads((out / "curve.json").read_text())
     assert [p["steps"] for p in curve] == [0, 200, 400]
     assert all(0.0 <= p["success_rate"] <= 1.0 and np.isfinite(p["distance_m"]) for p in curve)

@@ -146,6 +146,10 @@ def test_the_sweep_on_a_tiny_budget(tmp_path, monkeypatch):
         assert [i["seed"] for i in read_episode_info(data)] == [0, 1]
     table = json.loads((out / "table.json").read_text())["rows"]
     assert table == json.loads(json.dumps(rows))
+    # each new checkpoint's card: its evaluation (with the episode time eval then takes) and the versions that made it
+    card = json.loads((Path(rows[0]["checkpoint"]) / "roboscope.json").read_text())
+    assert card["task"] == "TargetTouchGoal-v1" and card["evaluation"]["episode_time_s"] == 0.4
+    assert card["versions"]["lerobot"] and card["versions"]["torch"] and card["versions"]["roboscope-gym"] == "0.1.0"
     assert (out / "success_vs_demos.png").stat().st_size > 5_000
     for row in table:
         ev = json.loads(Path(row["eval_json"]).read_text())

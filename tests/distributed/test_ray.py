@@ -56,7 +56,12 @@ def test_ray_eval_is_the_one_process_eval(ray_instance, tmp_path):
     (path,) = tmp_path.glob("eval_*.json")
     res = json.loads(path.read_text())
     assert res["ray"]["workers"] == 2 and res["ray"]["retried"] == []
+    assert res.pop("episode_time_from") == "given"  # the command's: where its episode time came from
     assert _without_timing(res) == json.loads(json.dumps(_without_timing(one)))
+    # each episode appended as it came back from its worker (in the order they finished)
+    (log,) = tmp_path.glob("eval_*.episodes.jsonl")
+    rows = [json.loads(x) for x in log.read_text().splitlines()]
+    assert sorted(r["seed"] for r in rows if r["kind"] == "episode") == [3, 4, 5, 6] and rows[-1]["kind"] == "summary"
     assert [row["seed"] for row in res["episodes_detail"]] == [3, 4, 5, 6]
 
 

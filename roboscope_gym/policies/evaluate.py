@@ -289,18 +289,19 @@ def run(task: str, policy: str, episodes: int, seed: int, out: Path | None, cons
                else "cut off" if row["truncated"] else "ended")
         console.print(f"episode {done[0]}/{episodes} (seed {row['seed']}): {end}, {row['time_s']:.1f} s",
                       highlight=False)
+        console.file.flush()  # a log or a pipe is block-buffered: each line out as its episode ends
 
     try:
         with Progress(console=console, transient=True, disable=not console.is_terminal) as bar:
             t = bar.add_task(f"{policy} on {task}", total=episodes)
 
             def progress(row: dict) -> None:
-                if log is not None:
-                    log.episode(row)
                 if console.is_terminal:
                     bar.advance(t)
                 else:
                     line(row)
+                if log is not None:
+                    log.episode(row)
 
             res = (evaluator or evaluate)(task, policy, episodes, seed, progress=progress, task_kwargs=task_kwargs,
                                           episode_time_s=episode_time_s, torch_threads=torch_threads)

@@ -32,7 +32,8 @@ import numpy as np
 from roboscope_gym.library_patches import LibraryPatchError, numba_cache_holds
 
 #: the modules that hold the control tick's compiled kernels
-KERNEL_MODULES = ("roboscope_gym.kernels", "roboscope_gym.safety.base", "roboscope_gym.safety.measured",
+KERNEL_MODULES = ("roboscope_gym.kernels", "roboscope_gym.model.twin", "roboscope_gym.safety.base",
+                  "roboscope_gym.safety.measured",
                   "roboscope_gym.safety.program", "roboscope_gym.safety.rules.tilt",
                   "roboscope_gym.safety.rules.collision",
                   "roboscope_gym.safety.rules.configuration", "roboscope_gym.safety.rules.finite",

@@ -20,8 +20,12 @@ from roboscope_gym.envs.base import RoboScopeEnv
 from roboscope_gym.rcm.action import ACTION_DIM
 from roboscope_gym.teleop.loop import replay_ticks
 
+#: the columns `load_episode` reads by default (what `replay_episode` needs)
+REPLAY_COLUMNS = ("observation.state", "observation.environment_state", "tick_commands", "action", "next.success")
 
-def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[dict, dict]:
+
+def load_episode(root: Path, episode: int, repo_id: str | None = None,
+                 columns: tuple[str, ...] = REPLAY_COLUMNS) -> tuple[dict, dict]:
     """(columns, metadata) of one episode: ``observation.state`` (T, 14),
     ``observation.environment_state`` (T, the task's), ``tick_commands`` (T, ticks, 13; 12 in
     recordings from before per-tool speeds), ``action`` (T, 10), ``next.success`` (T,).
@@ -29,8 +33,7 @@ def load_episode(root: Path, episode: int, repo_id: str | None = None) -> tuple[
     folder that needs `recover` says so. (`repo_id` is not needed to read a local folder; it is
     accepted for the command line's sake.)"""
     root = require_dataset(Path(root), "; give the folder passed to --root when recording")
-    cols = episode_columns(root, episode, ("observation.state", "observation.environment_state", "tick_commands",
-                                           "action", "next.success"))
+    cols = episode_columns(root, episode, columns)
     meta = next((i for i in read_episode_info(root) if i["episode_index"] == episode), None)
     if meta is None:
         raise RecordingError(f"episode {episode} of {root} has no entry in meta/roboscope_episodes.jsonl (its seed is "
@@ -79,13 +82,8 @@ def replay_in_mode(root: Path, episode: int, action_mode: str, delta_horizon: in
     each tool's speed setting the step's first tick's (``tick_commands``). Returns the joint and task
     state errors against the recording, as `replay_episode` does. The recorded watchdog stops are
     not replayed (an absolute or delta action has none)."""
-    root = require_dataset(Path(root), "; give the folder passed to --root when recording")
-    cols = episode_columns(root, episode, ("observation.state", "observation.environment_state", "tick_commands",
-                                           "tool.target", "tool.next_target"))
-    meta = next((i for i in read_episode_info(root) if i["episode_index"] == episode), None)
-    if meta is None:
-        raise RecordingError(f"episode {episode} of {root} has no entry in meta/roboscope_episodes.jsonl (its seed is "
-                             "unknown); it cannot be replayed")
+    cols, meta = load_episode(root, episode, columns=("observation.state", "observation.environment_state",
+                                                      "tick_commands", "tool.target", "tool.next_target"))
     env = RoboScopeEnv(meta["task"], control_rate_hz=meta["control_rate_hz"], env_rate_hz=meta.get("env_rate_hz"),
                        task_kwargs=meta.get("task_kwargs"), action_mode=action_mode,
                        delta_horizon=delta_horizon if action_mode == "delta" else 0)

@@ -66,8 +66,9 @@ TwinFps = Annotated[float, typer.Option("--twin-fps", min=1.0, max=30.0,
                                              "machine without a GPU each one costs CPU).")]
 
 # learned assistance
-ASSIST_POLICY_HELP = ("The assistant's policy: a baseline's folder (a policies/ script's output) or 'expert' (the "
-                      "scripted oracle).")
+ASSIST_POLICY_HELP = ("The assistant's policy: a baseline's folder (a policies/ script's output), a state-based "
+                      "LeRobot checkpoint trained on rate actions (lerobot-train's .../pretrained_model) or "
+                      "'expert' (the scripted oracle).")
 #: the default is `policies.assist.Assistance`'s (that module loads MuJoCo: tests/cli/test_cli.py checks the two agree)
 AUTHORITY = 0.5
 Authority = Annotated[float, typer.Option("--authority", help="Shared control's authority: 0 = the trainee alone, "

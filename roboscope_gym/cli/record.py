@@ -174,8 +174,9 @@ def record_cmd(
 
             assistance = Assistance(mode=assist, authority=authority)
             if assist_policy is None:
-                raise UserError("--assist needs --assist-policy: a baseline's folder (a policies/ script's output) or "
-                                "'expert' (the scripted oracle)")
+                raise UserError("--assist needs --assist-policy: a baseline's folder (a policies/ script's output), a "
+                                "LeRobot checkpoint (lerobot-train's .../pretrained_model) or 'expert' (the scripted "
+                                "oracle)")
         cfg = SessionConfig(
             task=task, root=root, episodes=episodes, device=device, repo_id=repo_id,
             cameras=tuple(dict.fromkeys(cameras)),

@@ -169,9 +169,77 @@ class BaselinePolicy:
         return self  # stateless
 
 
+class CheckpointPolicy:
+    """A LeRobot checkpoint (lerobot-train's ``.../pretrained_model``: a policy imitated from
+    recordings, such as the expert's demonstrations) as the assistant's policy. It must be
+    state-based (the assistant gives it the env's ``agent_pos`` and ``environment_state``, renders
+    nothing) and trained on rate actions (shared control blends rate commands; a checkpoint trained
+    on absolute or delta targets is refused, `evaluate.resolve_action_mode` says which it is). Its
+    inputs are checked against the trainee's env at the first command (`check_policy_fits`), and,
+    where the recording it was trained on is on disk, its task against `task`. Observations go
+    through LeRobot's `preprocess_observation` and the checkpoint's processors, as in `roboscope
+    eval`; an ACT policy's action queue or temporal ensemble is its state between steps."""
+
+    def __init__(self, path: Path | str, task: str):
+        # deferred, as evaluate's: the checkpoint checks and LeRobot's loader, only where a checkpoint assists
+        from roboscope_gym.checkpoint import load_checkpoint
+        from roboscope_gym.policies.evaluate import resolve_action_mode, trained_on
+
+        path = Path(path)
+        mode = resolve_action_mode(str(path))
+        if mode["action_mode"] != "rate":
+            raise ValueError(f"{path} was trained on {mode['action_mode']} actions ({mode['action_mode_from']}): "
+                             "shared control blends rate commands, so the assistant takes a checkpoint trained on "
+                             "rates (a recording as `roboscope record` writes it, not one converted by `datasets "
+                             "convert-actions`)")
+        rec = trained_on(path)
+        if rec is not None and rec["tasks"] and rec["tasks"] != [task]:
+            raise ValueError(f"the assistant's policy {path} was trained on {rec['root']}, a recording of "
+                             f"{', '.join(rec['tasks'])}, not {task}")
+        self.ckpt = load_checkpoint(path)
+        images = [k for k in self.ckpt.cfg.input_features if k.startswith("observation.images.")]
+        if images:
+            raise ValueError(f"{path / 'config.json'} takes images ({', '.join(images)}); the assistant runs a "
+                             "state-based checkpoint (observation.state and observation.environment_state only)")
+        self.policy = self.ckpt.policy
+        self.name = path.name if path.name != "pretrained_model" else path.parent.name
+        self._checked = False
+
+    def command(self, env) -> np.ndarray:
+        # deferred: torch and LeRobot (~9 s), loaded by __init__ already; the expert and baselines need neither
+        import torch
+        from lerobot.envs.utils import preprocess_observation
+
+        from roboscope_gym.teleop.devices.policy import check_policy_fits
+
+        if not self._checked:
+            check_policy_fits(self.ckpt, env)
+            self._checked = True
+        obs = {"agent_pos": np.asarray(env.agent_pos(), np.float32)}
+        if "observation.environment_state" in self.ckpt.cfg.input_features:
+            obs["environment_state"] = np.asarray(env.environment_state(), np.float32)
+        batch = preprocess_observation(obs)
+        batch["task"] = [env.task_description]
+        batch = self.ckpt.preprocessor(batch)
+        with torch.inference_mode():
+            action = self.ckpt.postprocessor(self.policy.select_action(batch))
+        return np.asarray(action.squeeze(0).cpu().numpy(), dtype=float).reshape(ACTION_DIM)
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def fork(self):
+        """A copy for a forecast: the policy's module deep-copied with its state between steps (the
+        action queue, the ensemble), so the forecast's steps leave the live policy's as they were."""
+        c = copy.copy(self)
+        c.policy = copy.deepcopy(self.policy)
+        return c
+
+
 def load_policy(source: str | Path, task: str):
-    """The assistant's policy: ``"expert"`` (the scripted oracle) or a stable-baselines3 baseline's
-    folder (``baseline.json`` + ``policy.safetensors``) trained on `task`."""
+    """The assistant's policy: ``"expert"`` (the scripted oracle), a stable-baselines3 baseline's
+    folder (``baseline.json`` + ``policy.safetensors``) trained on `task`, or a state-based LeRobot
+    checkpoint trained on `task`'s rate actions (`CheckpointPolicy`)."""
     task = resolve_task_name(task)
     if str(source) == "expert":
         return ExpertPolicy(task)
@@ -181,8 +249,11 @@ def load_policy(source: str | Path, task: str):
         if trained_on != task:
             raise ValueError(f"the assistant's policy {source} was trained on {trained_on}, not on {task}")
         return pol
-    raise ValueError(f"unknown assistant policy {str(source)!r}: give 'expert' or a baseline's folder (baseline.json "
-                     "and policy.safetensors, from a script in policies/)")
+    if (Path(source) / "config.json").is_file():
+        return CheckpointPolicy(source, task)
+    raise ValueError(f"unknown assistant policy {str(source)!r}: give 'expert', a baseline's folder (baseline.json "
+                     "and policy.safetensors, from a script in policies/) or a LeRobot checkpoint folder "
+                     "(lerobot-train's .../pretrained_model, with a config.json)")
 
 
 # --- forecasting the policy's next second -------------------------------------------------------------

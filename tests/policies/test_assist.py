@@ -236,3 +236,99 @@ def test_the_benefit_bench_on_a_tiny_budget(tmp_path):
     assert json.loads((tmp_path / "p.json").read_text())["partial"] is True
     assist.plot(res, tmp_path / "b.png")
     assert (tmp_path / "b.png").stat().st_size > 5000
+
+
+def _touch_act(folder, n_action_steps: int):
+    """A tiny untrained state-only ACT checkpoint for TargetTouch (14 joints, 14 task numbers)."""
+    import torch
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from testing_helpers import save_act
+
+    torch.manual_seed(0)
+    cfg = ACTConfig(
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (14,)),
+                        "observation.environment_state": PolicyFeature(FeatureType.ENV, (14,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (10,))},
+        device="cpu", push_to_hub=False, pretrained_backbone_weights=None, dim_model=32, n_heads=2,
+        dim_feedforward=64, n_encoder_layers=1, n_decoder_layers=1, use_vae=False, chunk_size=5,
+        n_action_steps=n_action_steps)
+    stats = {"observation.state": {"mean": torch.zeros(14), "std": torch.ones(14)},
+             "observation.environment_state": {"mean": torch.zeros(14), "std": torch.full((14,), 0.05)},
+             "action": {"mean": torch.zeros(10), "std": torch.full((10,), 0.5)}}
+    return save_act(folder, cfg, stats)
+
+
+def test_a_lerobot_checkpoint_is_the_shared_control_partner(tmp_path):
+    """A LeRobot checkpoint imitated from recordings as the assistant's policy: it acts on the
+    trainee's env as `roboscope eval` runs it (the same action from the same state), a forecast
+    (the ghost) leaves its action queue as it was, and shared control blends its command."""
+    from pathlib import Path
+
+    from roboscope_gym.policies.assist import Assistant, CheckpointPolicy, load_policy
+    from roboscope_gym.policies.evaluate import _checkpoint_agent
+
+    shipped = Path(__file__).parents[2] / "policies" / "checkpoints" / "act_target_touch_25demos"
+    pol = load_policy(shipped, "target_touch")
+    assert isinstance(pol, CheckpointPolicy) and pol.name == "act_target_touch_25demos"
+    env = gym.make("RoboScope/TargetTouch-v1").unwrapped
+    ev_env, act, ev_reset = _checkpoint_agent("RoboScope/TargetTouch-v1", shipped)
+    env.reset(seed=5)
+    obs, _ = ev_env.reset(seed=5)
+    pol.reset()
+    ev_reset()
+    for _ in range(8):  # the shipped policy re-plans every step: its action from the same state is eval's
+        a, b = pol.command(env), act(obs)
+        assert np.allclose(a, b, atol=1e-6), (a, b)
+        env.step(a)
+        obs, *_ = ev_env.step(b)
+    assert np.abs(a).max() > 0.05  # it commands something
+    ev_env.close()
+
+    # a policy that executes 5 actions of each chunk: a forecast between its steps changes nothing
+    queued = CheckpointPolicy(_touch_act(tmp_path / "q" / "pretrained_model", 5), "target_touch")
+    twin = CheckpointPolicy(tmp_path / "q" / "pretrained_model", "target_touch")
+    env.reset(seed=6)
+    queued.reset()
+    twin.reset()
+    fc = Forecaster(env)
+    for k in range(7):
+        if k in (2, 3):
+            fc.forecast(env, queued, 6)  # 6 steps ahead: past the queue's end, a new chunk drawn on the copy
+        a, b = queued.command(env), twin.command(env)
+        assert np.array_equal(a, b), k
+        env.step(a)
+
+    # shared control: the blend of the trainee's command and the checkpoint's
+    env.reset(seed=7)
+    assistant = Assistant(env, pol, Assistance(mode="shared", authority=0.5))
+    assistant.reset()
+    trainee = np.zeros(10)
+    sent, info = assistant.apply(trainee)
+    assert np.allclose(sent[[0, 1, 2, 3, 5, 6, 7, 8]], 0.5 * info["policy_action"][[0, 1, 2, 3, 5, 6, 7, 8]])
+
+
+def test_a_checkpoint_partner_is_refused_where_it_cannot_help(tmp_path):
+    from roboscope_gym.policies.assist import load_policy
+
+    ckpt = _touch_act(tmp_path / "pretrained_model", 1)
+    card = ckpt / "roboscope.json"
+    card.write_text(json.dumps({"task": "TargetTouch-v1", "action_mode": "absolute"}))
+    with pytest.raises(ValueError, match="trained on absolute actions .* blends rate commands"):
+        load_policy(ckpt, "target_touch")
+    card.unlink()
+    data = tmp_path / "data"
+    (data / "meta").mkdir(parents=True)
+    (data / "meta" / "roboscope_episodes.jsonl").write_text(json.dumps({"episode_index": 0, "task": "peg_transfer"}))
+    (ckpt / "train_config.json").write_text(json.dumps({"dataset": {"root": str(data)}}))
+    with pytest.raises(ValueError, match="a recording of peg_transfer, not target_touch"):
+        load_policy(ckpt, "target_touch")
+    (ckpt / "train_config.json").unlink()
+    env = gym.make("RoboScope/PegTransfer-v1").unwrapped  # 13 task numbers, not TargetTouch's 14
+    env.reset(seed=0)
+    from roboscope_gym.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="observation.environment_state"):
+        load_policy(ckpt, "peg_transfer").command(env)
+    with pytest.raises(ValueError, match="a LeRobot checkpoint folder"):
+        load_policy(tmp_path / "nothing", "target_touch")

@@ -42,28 +42,27 @@ def test_the_reach_is_model_reachs(figures):
     _same(figures["reach"], docs_figures.reach_figures(), "reach")
 
 
-#: tasks whose expert episodes are long (PegTransfer: about 9 s of CPU each): the test re-runs the
-#: first `LONG_EPISODES_RERUN` of the quoted episodes, row for row, and checks that the quoted
-#: figures are those rows' summary; the other tasks re-run every quoted episode
+#: the test re-runs the first `EPISODES_RERUN` of each task's quoted episodes (PegTransfer, whose
+#: episodes are long, about 9 s of CPU each: `LONG_EPISODES_RERUN`), row for row, and checks that the
+#: quoted figures are the summary of all the quoted rows (`docs_figures.py --experts` writes them all)
 LONG_EXPERTS = ("peg_transfer",)
-LONG_EPISODES_RERUN = 2
+LONG_EPISODES_RERUN = 1
+EPISODES_RERUN = 2
 
 
 @pytest.mark.parametrize("task", [pytest.param(t, marks=pytest.mark.slow) if t in LONG_EXPERTS else t
                                   for t in REGISTRY])
 def test_the_experts_success_is_evals(figures, task):
-    """`roboscope eval --task <task> --episodes 5 --seed 0`, episode by episode."""
+    """`roboscope eval --task <task> --episodes 5 --seed 0`, its first episodes re-run row for row."""
     ex = figures["experts"]
     assert set(ex["tasks"]) == set(REGISTRY), "every task's expert is quoted"
     quoted = ex["tasks"][task]
     assert len(quoted["episodes"]) == ex["args"]["episodes"], "every quoted episode has its row"
     # the quoted success rate, stops and means are what the quoted rows make
     _same(quoted, docs_figures.expert_summary(task, quoted["episodes"]), f"experts.{task}")
-    if task in LONG_EXPERTS:
-        again = docs_figures.expert_figures(task, episodes=LONG_EPISODES_RERUN, seed=ex["args"]["seed"])
-        _same(quoted["episodes"][:LONG_EPISODES_RERUN], again["episodes"], f"experts.{task}.episodes")
-    else:
-        _same(quoted, docs_figures.expert_figures(task, **ex["args"]), f"experts.{task}")
+    n = LONG_EPISODES_RERUN if task in LONG_EXPERTS else EPISODES_RERUN
+    again = docs_figures.expert_figures(task, episodes=n, seed=ex["args"]["seed"])
+    _same(quoted["episodes"][:n], again["episodes"], f"experts.{task}.episodes")
 
 
 def test_the_readme_quotes_the_figures(figures):

@@ -115,16 +115,23 @@ def card_action_mode(path: Path) -> dict | None:
     if not card.is_file():
         return None
     data = read_json(card, error=CheckpointError)
-    mode = data.get("action_mode") if isinstance(data, dict) else None
-    if mode is None:
+    if not isinstance(data, dict) or data.get("action_mode") is None:
         return None
+    return _checked_mode(data, card, "correct the card, or remove the key and give --action-mode")
+
+
+def _checked_mode(data: dict, file: Path, fix: str) -> dict:
+    """``{"action_mode", "delta_horizon"}`` from a card's or a recording's JSON (`data`, read from
+    `file`), or a `CheckpointError` naming the file and `fix`: a mode that is not one of
+    `ACTION_MODES`, or a horizon that is not a whole number >= 0 (1 where a delta mode names none),
+    or one given with another mode."""
+    mode = data.get("action_mode")
     if not isinstance(mode, str) or mode not in ACTION_MODES:
-        raise CheckpointError(f"{card}: action_mode is {mode!r}, not one of {list(ACTION_MODES)}; correct the card, "
-                              "or remove the key and give --action-mode")
+        raise CheckpointError(f"{file}: action_mode is {mode!r}, not one of {list(ACTION_MODES)}; {fix}")
     horizon = data.get("delta_horizon", 1 if mode == "delta" else 0)
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 0 or (mode != "delta" and horizon):
-        raise CheckpointError(f"{card}: delta_horizon is {horizon!r}: a whole number of steps >= 0, and only with "
-                              "action_mode 'delta'; correct the card")
+        raise CheckpointError(f"{file}: delta_horizon is {horizon!r}: a whole number of steps >= 0, and only with "
+                              f"action_mode 'delta'; {fix}")
     return {"action_mode": mode, "delta_horizon": horizon}
 
 
@@ -143,13 +150,10 @@ def recording_action_mode(path: Path) -> dict | None:
         return None
     meta = Path(root) / "meta"
     if (meta / "roboscope_actions.json").is_file():
-        data = read_json(meta / "roboscope_actions.json", error=CheckpointError)
-        mode = data.get("action_mode") if isinstance(data, dict) else None
-        horizon = data.get("delta_horizon", 0) if isinstance(data, dict) else 0
-        if mode not in ACTION_MODES or isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 0:
-            raise CheckpointError(f"{meta / 'roboscope_actions.json'}: action_mode {mode!r}, delta_horizon "
-                                  f"{horizon!r}: not an action mode of {list(ACTION_MODES)} with a horizon >= 0")
-        return {"action_mode": mode, "delta_horizon": horizon, "root": root}
+        file = meta / "roboscope_actions.json"
+        data = read_json(file, error=CheckpointError)
+        fix = "`roboscope datasets convert-actions` writes it: convert the recording again"
+        return _checked_mode(data if isinstance(data, dict) else {}, file, fix) | {"root": root}
     if (meta / "roboscope_episodes.jsonl").is_file():  # a recording: the rate actions it was recorded with
         return {"action_mode": "rate", "delta_horizon": 0, "root": root}
     return None

@@ -246,6 +246,7 @@ def recorded(tmp_path_factory) -> tuple[Path, list]:
     return root, [lv.episode() for lv in live]
 
 
+@pytest.mark.xdist_group("assess_recorded")  # one worker records the module's `recorded` once
 def test_recorded_measurements_load_and_equal_the_live_ones(recorded):
     root, live = recorded
     eps = load_episodes(root)
@@ -265,6 +266,7 @@ def test_recorded_measurements_load_and_equal_the_live_ones(recorded):
     assert eps[0].task_events["touch"].sum() >= 1  # the expert touched its first target within 10 s
 
 
+@pytest.mark.xdist_group("assess_recorded")  # one worker records the module's `recorded` once
 def test_lerobots_own_loader_reads_the_assessment_features(recorded):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -277,6 +279,7 @@ def test_lerobots_own_loader_reads_the_assessment_features(recorded):
     assert tuple(item["assess.force_tissue"].shape) == (2,)
 
 
+@pytest.mark.xdist_group("assess_recorded")  # one worker records the module's `recorded` once
 def test_bad_inputs_name_what_is_missing(recorded, tmp_path):
     root, _ = recorded
     with pytest.raises(AssessmentError, match="no episode of trainee 'nobody'; its trainees are t07"):
@@ -343,6 +346,7 @@ def test_episodes_compare_only_with_a_reference_of_the_same_task_options(tmp_pat
         make_reference("peg_transfer", [0], task_kwargs=reduced)
 
 
+@pytest.mark.xdist_group("assess_recorded")  # one worker records the module's `recorded` once
 def test_datasets_of_one_folder_name_keep_their_episode_keys_apart(recorded, tmp_path):
     import shutil
 

@@ -339,6 +339,12 @@ def test_eval_runs_a_checkpoint_in_the_action_mode_it_was_trained_on(tmp_path):
     (ckpt / "roboscope.json").write_text(json.dumps({"action_mode": "joints"}))
     with pytest.raises(CheckpointError, match=r"roboscope.json: action_mode is 'joints'"):
         resolve_action_mode(str(ckpt))
+    (ckpt / "roboscope.json").write_text(json.dumps({"task": "PegTransfer-v1"}))  # a bad actions file: refused too
+    for bad, said in (({"action_mode": "joints"}, "action_mode is 'joints'"),
+                      ({"action_mode": "delta", "delta_horizon": -2}, "delta_horizon is -2")):
+        (data / "meta" / "roboscope_actions.json").write_text(json.dumps(bad))
+        with pytest.raises(CheckpointError, match=rf"roboscope_actions.json: {said}.*convert the recording again"):
+            resolve_action_mode(str(ckpt))
     # the scripted expert commands rates
     r = runner.invoke(app, ["eval", "--task", "target_touch", "-n", "1", "--action-mode", "absolute"])
     assert r.exit_code == 2 and "the scripted expert commands rates" in r.output.replace("\n", " "), r.output

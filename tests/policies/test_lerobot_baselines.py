@@ -122,64 +122,26 @@ def test_eval_checks_the_task_options_against_the_training_recording(tmp_path):
 @pytest.mark.slow
 @pytest.mark.train
 def test_the_sweep_on_a_tiny_budget(tmp_path, monkeypatch):
-    """The short goal task: ACT trained for 2 steps on 1 recorded episode, then diffusion on 2 (the
-    recording topped up with --resume), each evaluated for 1 short episode; the table's figures
+    """TargetTouch, each policy trained for 2 steps and evaluated on 1 short episode. ACT on 1
+    recorded episode with --action-mode absolute: the recording converted once (<data>_absolute, its
+    actions the tools' targets), trained on, the inference settings chosen on the selection seeds,
+    the chosen one evaluated on the evaluation seeds in the absolute mode and carded with it. Then
+    diffusion on 2 (the recording topped up with --resume) on its rate actions. The table's figures
     are those of the eval JSONs, and a finished run is reused."""
     sweep = _sweep()
     monkeypatch.chdir(tmp_path)
-    out, data = tmp_path / "out", tmp_path / "data" / "reach"
-    common = ["--task", "target_reach", "--steps", "2", "--batch-size", "4", "--eval-episodes", "1",
-              "--episode-time", "0.4", "--data", str(data), "--out", str(out), "--no-progress"]
-    rows = sweep.main([*common, "--policy", "act", "--demos", "1"])
-    assert [(r["policy"], r["demos"]) for r in rows] == [("act", 1)]
+    out, data = tmp_path / "out", tmp_path / "data" / "touch"
+    common = ["--task", "target_touch", "--steps", "2", "--batch-size", "4", "--eval-episodes", "1",
+              "--episode-time", "0.2", "--data", str(data), "--out", str(out), "--no-progress"]
+    act = [*common, "--policy", "act", "--demos", "1", "--action-mode", "absolute", "--variants", "n1", "te0.01",
+           "--select-episodes", "1", "--eval-seed", "3000000"]
+    rows = sweep.main(act)
     from roboscope_gym.dataset.writer import read_episode_info
 
     assert [i["seed"] for i in read_episode_info(data)] == [0]
-    if importlib.util.find_spec("diffusers") is not None:  # LeRobot's diffusion policy needs it
-        rows = sweep.main([*common, "--policy", "diffusion", "--demos", "2"])
-        assert [(r["policy"], r["demos"]) for r in rows] == [("act", 1), ("diffusion", 2)]
-        assert [i["seed"] for i in read_episode_info(data)] == [0, 1]
-    table = json.loads((out / "table.json").read_text())["rows"]
-    assert table == json.loads(json.dumps(rows))
-    # each new checkpoint's card: its evaluation (with the episode time eval then takes) and the versions that made it
-    card = json.loads((Path(rows[0]["checkpoint"]) / "roboscope.json").read_text())
-    assert card["task"] == "TargetTouchGoal-v1" and card["evaluation"]["episode_time_s"] == 0.4
-    assert card["versions"]["lerobot"] and card["versions"]["torch"] and card["versions"]["roboscope-gym"] == "0.1.0"
-    assert (out / "success_vs_demos.png").stat().st_size > 5_000
-    for row in table:
-        ev = json.loads(Path(row["eval_json"]).read_text())
-        assert row["success_rate"] == ev["success_rate"] and row["eval_episodes"] == ev["episodes"] == 1
-        assert row["successes"] == sum(e["success"] for e in ev["episodes_detail"])
-        assert row["ci95"] == list(sweep.wilson(row["successes"], 1))
-        assert row["eval_seeds"] == [sweep.EVAL_SEED, sweep.EVAL_SEED] and row["steps"] == 2
-        assert f"--dataset.episodes={json.dumps(list(range(row['demos'])), separators=(',', ':'))}" in row["train_command"]
-        assert "step:" in Path(row["train_log"]).read_text()
-        cfg = json.loads((Path(row["checkpoint"]) / "config.json").read_text())
-        assert not [k for k in cfg["input_features"] if k.startswith("observation.images")]
-        assert {"observation.state", "observation.environment_state"} <= set(cfg["input_features"])
-        assert cfg["normalization_mapping"]["ENV"] != "IDENTITY"  # LeRobot's default leaves it out
-    # the training copy has only the columns a policy reads; a second call reuses the finished run
-    feats = json.loads((tmp_path / "data" / "reach_train" / "meta" / "info.json").read_text())["features"]
-    assert set(feats) == set(sweep.TRAIN_COLUMNS + sweep.LEROBOT_COLUMNS)
-    again = sweep.main([*common, "--policy", "act", "--demos", "1"])
-    assert again == rows
-
-
-@pytest.mark.slow
-@pytest.mark.train
-def test_the_sweep_trains_and_evaluates_on_absolute_actions(tmp_path, monkeypatch):
-    """--action-mode absolute: the recording converted once (<data>_absolute, its actions the
-    tools' targets), trained on, the inference settings chosen on the selection seeds, the chosen
-    one evaluated on the evaluation seeds in the absolute mode and carded with it."""
-    sweep = _sweep()
-    monkeypatch.chdir(tmp_path)
-    out, data = tmp_path / "out", tmp_path / "data" / "touch"
-    rows = sweep.main(["--task", "target_touch", "--steps", "2", "--batch-size", "4", "--eval-episodes", "1",
-                       "--episode-time", "0.2", "--data", str(data), "--out", str(out), "--no-progress",
-                       "--policy", "act", "--demos", "1", "--action-mode", "absolute", "--variants", "n1", "te0.01",
-                       "--select-episodes", "1", "--eval-seed", "3000000"])
     [row] = rows
-    assert row["action_mode"] == "absolute" and row["inference"] in ("n1", "te0.01")
+    assert (row["policy"], row["demos"], row["action_mode"]) == ("act", 1, "absolute")
+    assert row["inference"] in ("n1", "te0.01")
     assert row["select_seeds"] == [sweep.SELECT_SEED, sweep.SELECT_SEED] and row["eval_seeds"] == [3_000_000] * 2
     train = tmp_path / "data" / "touch_absolute_train"
     assert json.loads((train / "meta" / "roboscope_actions.json").read_text())["action_mode"] == "absolute"
@@ -191,11 +153,43 @@ def test_the_sweep_trains_and_evaluates_on_absolute_actions(tmp_path, monkeypatc
     for s in run["selection"]:
         sel = json.loads(Path(s["eval_json"]).read_text())
         assert sel["seed"] == sweep.SELECT_SEED and sel["action_mode"] == "absolute"
+    # the new checkpoint's card: its evaluation (with the episode time eval then takes), its action mode and
+    # inference setting, and the versions that made it
     card = json.loads((Path(row["checkpoint"]) / "roboscope.json").read_text())
+    assert card["task"] == "TargetTouch-v1" and card["evaluation"]["episode_time_s"] == 0.2
     assert card["action_mode"] == "absolute" and card["inference"]["chosen"] == row["inference"]
+    assert card["versions"]["lerobot"] and card["versions"]["torch"] and card["versions"]["roboscope-gym"] == "0.1.0"
     cfg = json.loads((Path(row["checkpoint"]) / "config.json").read_text())
     assert cfg["temporal_ensemble_coeff"] == (0.01 if row["inference"] == "te0.01" else None)
     assert "--action-mode absolute" in row["eval_command"] and "(absolute actions)" in sweep.curve_label(row)
+    if importlib.util.find_spec("diffusers") is not None:  # LeRobot's diffusion policy needs it
+        rows = sweep.main([*common, "--policy", "diffusion", "--demos", "2"])
+        assert [(r["policy"], r["demos"], r["action_mode"]) for r in rows] == [("act", 1, "absolute"),
+                                                                                ("diffusion", 2, "rate")]
+        assert [i["seed"] for i in read_episode_info(data)] == [0, 1]
+    table = json.loads((out / "table.json").read_text())["rows"]
+    assert table == json.loads(json.dumps(rows))
+    assert (out / "success_vs_demos.png").stat().st_size > 5_000
+    for row in table:
+        ev = json.loads(Path(row["eval_json"]).read_text())
+        assert row["success_rate"] == ev["success_rate"] and row["eval_episodes"] == ev["episodes"] == 1
+        assert row["successes"] == sum(e["success"] for e in ev["episodes_detail"])
+        assert row["ci95"] == list(sweep.wilson(row["successes"], 1))
+        assert row["steps"] == 2
+        assert f"--dataset.episodes={json.dumps(list(range(row['demos'])), separators=(',', ':'))}" in row["train_command"]
+        assert "step:" in Path(row["train_log"]).read_text()
+        cfg = json.loads((Path(row["checkpoint"]) / "config.json").read_text())
+        assert not [k for k in cfg["input_features"] if k.startswith("observation.images")]
+        assert {"observation.state", "observation.environment_state"} <= set(cfg["input_features"])
+        assert cfg["normalization_mapping"]["ENV"] != "IDENTITY"  # LeRobot's default leaves it out
+    if len(table) == 2:
+        assert table[1]["eval_seeds"] == [sweep.EVAL_SEED, sweep.EVAL_SEED]
+    # the training copies have only the columns a policy reads; a second call reuses the finished run
+    for copy in ["touch_absolute_train"] + (["touch_train"] if len(table) == 2 else []):
+        feats = json.loads((tmp_path / "data" / copy / "meta" / "info.json").read_text())["features"]
+        assert set(feats) == set(sweep.TRAIN_COLUMNS + sweep.LEROBOT_COLUMNS), copy
+    again = sweep.main(act)
+    assert again == rows
 
 
 SHIPPED = sorted(p for p in (REPO / "policies" / "checkpoints").glob("*") if (p / "config.json").is_file())

@@ -113,6 +113,28 @@ def blend(trainee: np.ndarray, policy: np.ndarray, authority: float) -> tuple[np
     return np.clip(out.reshape(ACTION_DIM), -1.0, 1.0), won
 
 
+def blend_text(trainee: np.ndarray, policy: np.ndarray, authority: float) -> str:
+    """The window's line in shared control: per tool, who moves it now. A tool whose trainee pushes
+    against the assistant is "yours"; otherwise the assistant's and the trainee's shares of the
+    blended motion (in / right / up), ``authority x |policy|`` against ``(1 - authority) x |trainee|``;
+    "still" where neither moves it (together below 0.5 % of full scale)."""
+    t = np.asarray(trainee, dtype=float).reshape(2, TOOL_DOF)
+    p = np.asarray(policy, dtype=float).reshape(2, TOOL_DOF)
+    _, won = blend(trainee, policy, authority)
+    parts = []
+    for k, name in enumerate(("left", "right")):
+        mine = (1.0 - authority) * float(np.linalg.norm(t[k, MOTION]))
+        theirs = authority * float(np.linalg.norm(p[k, MOTION]))
+        if won[k]:
+            parts.append(f"{name}: yours (against the assistant)")
+        elif mine + theirs < 0.005:
+            parts.append(f"{name}: still")
+        else:
+            share = round(100 * theirs / (mine + theirs))
+            parts.append(f"{name}: assistant {share} % / you {100 - share} %")
+    return f"shared control {authority:.1f}   " + "   ".join(parts)
+
+
 def guidance_force(path: np.ndarray, tips: np.ndarray, lookahead: int, gain: float, limit: float) -> np.ndarray:
     """(2, 3) force (N, box frame) pulling each tool toward its predicted path: toward the point
     `lookahead` steps ahead on `path` ((steps, 2, 3), m), `gain` N/m, clamped to `limit` N."""

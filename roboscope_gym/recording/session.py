@@ -52,7 +52,7 @@ from roboscope_gym.envs.base import OBS_KEYS, RoboScopeEnv
 from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.model.markers import SceneState
 from roboscope_gym.model.scene import home_qpos
-from roboscope_gym.policies.assist import MODE_CODE, AssistedDevice, draw_ghost
+from roboscope_gym.policies.assist import MODE_CODE, AssistedDevice, blend_text, draw_ghost
 from roboscope_gym.recording.render_thread import RenderThread
 from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.recording.warmup import Warmup
@@ -472,10 +472,14 @@ def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: 
     """The window's text; `episode` counts this session's episodes from 0 (not the dataset's index)."""
     help_lines = _help(cfg.device)
     s = getattr(device, "settings", None)
+    blend_line = {}
     if s is not None:  # an assisted session: what is on, and the keys that switch it
         on = {"off": "off", "shared": f"shared control, authority {s.authority:.1f}", "haptic": "haptic guidance",
               "ghost": "ghost tool"}[s.mode]
         help_lines = (*help_lines, f"assistance: {on}   F5: mode   F6/F7: authority -/+")
+        suggestion = device.assistant.suggestion
+        if s.mode == "shared" and suggestion is not None:  # the blend: who moves each tool now
+            blend_line = {"assist": blend_text(device.trainee_action, suggestion, s.authority)}
     return {
         "episode": f"{episode + 1}/{cfg.episodes}",
         "time": env.runtime.elapsed,
@@ -487,6 +491,7 @@ def _overlay(env: TeleopEnv, f: Frame, episode: int, cfg: SessionConfig, panel: 
         **({"instruction": env.task_description} if env.runtime.elapsed < INSTRUCTION_S else {}),
         # what is next, with which tool, and what was just done (`Task.guidance`)
         **({"guidance": guide()} if (guide := getattr(env, "task_guidance", None)) is not None else {}),
+        **blend_line,
         "safety": panel.lines(env.runtime.elapsed),
         "help": help_lines,
     }

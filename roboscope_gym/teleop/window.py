@@ -169,6 +169,7 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
       and units, `metric_text`); "instruction" (str): the task's one line
     - "guidance" (str): what is next and with which tool (`Task.guidance`), in the next tool's
       colour when it names one (`markers.TOOL_NAMES`), green while it says what was just done
+    - "assist" (str): shared control's blend, who moves each tool (`policies.assist.blend_text`), cyan
     - "safety": sequence of (level, text), e.g. `SafetyPanel.lines`; the first `max_warnings`
       are shown, coloured by level
     - "help": sequence of str (key help), grey
@@ -207,6 +208,9 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
     metrics = o.pop("metrics", None) or {}
     if metrics:
         lines.append(("   ".join(metric_text(k, v) for k, v in metrics.items()), WHITE))
+    if o.get("assist"):
+        lines.append((str(o.pop("assist")), ASSIST_COLOR))
+    o.pop("assist", None)
     safety = list(o.pop("safety", None) or [])
     help_lines = list(o.pop("help", None) or [])
     for k, v in o.items():
@@ -221,6 +225,8 @@ def overlay_lines(overlay: Mapping | None, max_warnings: int = 4) -> list[tuple[
 #: names a tool in its markers' colour
 TOOL_COLOR: dict[str, Color] = {"LEFT": (70, 160, 255), "RIGHT": (255, 217, 26)}
 DONE_COLOR: Color = (80, 255, 110)
+#: shared control's blend line (`overlay_lines`' "assist")
+ASSIST_COLOR: Color = (110, 230, 255)
 
 
 def guidance_line(text: str) -> tuple[str, Color]:

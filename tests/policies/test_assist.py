@@ -175,6 +175,46 @@ def test_assisted_device_switches_on_its_keys_and_keeps_the_trainees_command():
     assert np.allclose(inp.action, expected) and np.array_equal(dev.trainee_action, a)
 
 
+def test_the_window_shows_the_blend_who_moves_each_tool():
+    """Shared control's line in the window: per tool the assistant's and the trainee's shares of
+    the blended motion, "yours" where the trainee pushes against it, "still" where nothing moves."""
+    from roboscope_gym.policies.assist import blend_text
+    from roboscope_gym.teleop.window import ASSIST_COLOR, overlay_lines
+
+    trainee, policy = np.zeros(10), np.zeros(10)
+    trainee[0:3] = (0.0, 0.2, 0.0)
+    policy[0:3] = (0.0, 0.6, 0.0)  # the same way, 3x as fast: at authority 0.5 the assistant gives 75 %
+    assert blend_text(trainee, policy, 0.5) == "shared control 0.5   left: assistant 75 % / you 25 %   right: still"
+    assert "left: assistant 50 % / you 50 %" in blend_text(trainee, policy, 0.25)  # 0.75 x 0.2 = 0.25 x 0.6
+    trainee[5:8], policy[5:8] = (0.5, 0.0, 0.0), (-0.4, 0.0, 0.0)  # the right tool: pushed against the assistant
+    assert blend_text(trainee, policy, 0.9).endswith("right: yours (against the assistant)")
+    lines = overlay_lines({"status": "target_touch", "assist": blend_text(trainee, policy, 0.5), "help": ["F5"]})
+    assert (blend_text(trainee, policy, 0.5), ASSIST_COLOR) in lines and lines[-1] == ("F5", (160, 160, 160))
+
+
+def test_the_session_overlay_has_the_blend_in_shared_control_only():
+    from roboscope_gym.policies.assist import AssistedDevice
+    from roboscope_gym.recording import session as sess
+    from roboscope_gym.recording.session import SessionConfig, make_env
+    from roboscope_gym.teleop.window import SafetyPanel
+
+    cfg = SessionConfig(task="target_touch", root="unused", cameras=(), device="keyboard")
+    env = make_env(cfg)
+    env.reset(seed=0)
+    a = np.zeros(10)
+    a[0:3] = (0.0, 0.6, 0.0)
+    dev = AssistedDevice(_Keys(a, []), env, "expert", Assistance(mode="shared", authority=0.5))
+    dev.observe({})
+    dev.poll()
+    _, _, _, _, info = env.step(np.zeros(10))
+    frame = type("F", (), {"info": info})()
+    over = sess._overlay(env, frame, 0, cfg, SafetyPanel(), dev)
+    assert over["assist"].startswith("shared control 0.5   left: ") and "right: " in over["assist"]
+    dev.assistant.set(dev.settings.with_mode("ghost"))
+    assert "assist" not in sess._overlay(env, frame, 0, cfg, SafetyPanel(), dev)
+    env.close()
+
+
 def test_an_assisted_recording_stores_the_mode_authority_and_trainee_command(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

@@ -123,6 +123,11 @@ def record_cmd(
     backend: Backend = SessionConfig.backend,
     rig: Rig = None,
     questionnaire: Questionnaire = None,
+    dart: Annotated[float | None, typer.Option(
+        "--dart", min=0.0, max=1.0, help="With --device expert: DART demonstrations, the expert's command executed "
+        "with Gaussian noise of this standard deviation (of the [-1, 1] command) on each tool's tip rates, drawn "
+        "per step and seeded by the episode's seed; the frames' action is the expert's command without the noise "
+        "(the executed one is in tick_commands).")] = None,
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
@@ -141,6 +146,11 @@ def record_cmd(
         if no_camera and device not in POLICY_DEVICES:
             raise UserError(f"--no-camera is for --device expert or policy: a person at --device {device} needs the "
                             "endoscope")
+        if dart is not None and device != "expert":
+            raise UserError(f"--dart adds noise to the scripted expert's command: it is for --device expert, not "
+                            f"{device}")
+        if dart is not None and options is not None:
+            raise UserError("--dart records in this process: leave out --ray")
         asked = questionnaires(questionnaire)
         if asked and device in POLICY_DEVICES:
             raise UserError(f"--questionnaire asks a person: leave it out with --device {device}")
@@ -185,7 +195,7 @@ def record_cmd(
             episode_time_s=episode_time, speed=speed, control_rate_hz=rate, vcodec=vcodec, resume=resume,
             assistance=assistance, assist_policy=assist_policy, questionnaires=asked,
             task_kwargs=checked_task_kwargs(task, task_kwargs) or None)
-        record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options)
+        record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options, dart=dart or 0.0)
 
 
 def replay_cmd(
@@ -254,14 +264,15 @@ def terminal_recovery(console: Console, input_fn=input):
 
 
 def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool | None = None, twin: bool = False,
-           ray=None, recovery_input=input, questionnaire_input=None) -> dict:
+           ray=None, recovery_input=input, questionnaire_input=None, dart: float = 0.0) -> dict:
     """Record the session `cfg` at a terminal: a progress bar, each episode's line, what was saved.
     `policy_path`: --device policy's checkpoint; `window`: the on-site window (a person's devices);
     `twin`: MuJoCo's viewer too. `ray` (a `distributed.RayOptions`, with --device expert or policy):
     the episodes are recorded on Ray workers and merged into one dataset (`distributed.record`).
     With the ur backend, after a hardware stop the episode is saved and the guided recovery asks on
     the terminal (`recovery_input`) whether to go on. With `cfg.questionnaires` the trainee answers
-    them at the end, in the window (or on the terminal, `questionnaire_input`, where there is none)."""
+    them at the end, in the window (or on the terminal, `questionnaire_input`, where there is none).
+    `dart` > 0: the expert's command executed with that noise, recorded without it (`DartDevice`)."""
     from roboscope_gym.dataset.writer import check_destination
     from roboscope_gym.teleop.device import DeviceUnavailable
 
@@ -318,7 +329,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
         env = make_env(cfg)
         if cfg.speed is None and person:
             cfg = replace(cfg, speed=env.cfg.command.speed_default)
-        dev = open_device(device, env, view, policy_path)
+        dev = open_device(device, env, view, policy_path, dart_sigma=dart)
     except BaseException:
         if warm is not None:
             warm.stop()

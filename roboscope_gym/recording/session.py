@@ -60,7 +60,7 @@ from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent
 from roboscope_gym.teleop.device import END, ESTOP_REASON, NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.devices import make_device
 from roboscope_gym.teleop.devices.keyboard import KEY_HELP
-from roboscope_gym.teleop.devices.policy import expert_device, lerobot_policy_device
+from roboscope_gym.teleop.devices.policy import DART_ELEMENTS, DartDevice, expert_device, lerobot_policy_device
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
@@ -169,6 +169,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 stopped = True  # given up: the session ends, every saved episode stays
                 break
             device.reset()
+            if isinstance(device, DartDevice):  # the episode's noise: the same for the same seed, resumed or not
+                device.reseed(seed)
             device.observe(obs)
             env_state = env.environment_state()
             if window is not None and (waits.pending() or
@@ -219,6 +221,8 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 if not paused:  # the trainee's frames: the scorecard's
                     live.add(f.action, pauses.shifted(f.info, env.ticks_per_step))
                 row = _frame_dict(env, obs, env_state, f, bool(reason), before)
+                if isinstance(device, DartDevice):  # the expert's action without the noise it was executed with
+                    row["action"] = device.recorded_action.astype(np.float32)
                 before = f.info
                 if assist is not None:
                     row |= _assist_arrays(assist)
@@ -282,7 +286,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 loop=loop.stats.summary() if cfg.realtime else None, env_rate_hz=env.cfg.control.env_rate_hz,
                 safety=safety_summary(episode_events), recorded_at=started,
                 assessment=card.assessment() if card is not None else None,
-                labels=cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels, task_kwargs=cfg.task_kwargs or None,
+                labels=_labels(cfg, k, seed, device), task_kwargs=cfg.task_kwargs or None,
                 assistance=assistance,
                 backend=env.runtime.backend.name, hardware_stop=f.info.get("hardware_stop"), mode=cfg.mode,
                 interventions=interventions or None,
@@ -579,10 +583,23 @@ def _reset_phase(cfg: SessionConfig, env: TeleopEnv, device: InputDevice, window
     return NEXT if next_asked else ""
 
 
-def open_device(name: str, env, window=None, policy_path: Path | None = None):
-    """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys."""
+def _labels(cfg: SessionConfig, k: int, seed: int, device) -> dict | None:
+    """Episode k's `EpisodeInfo.labels`: the session's, and DART's noise where the device adds it."""
+    labels = cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels
+    if isinstance(device, DartDevice):
+        labels = {**(labels or {}), "dart_sigma": device.sigma, "dart_elements": list(DART_ELEMENTS)}
+    return labels
+
+
+def open_device(name: str, env, window=None, policy_path: Path | None = None, dart_sigma: float = 0.0):
+    """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys.
+    `dart_sigma` > 0 (the expert only): its action executed with that noise, recorded without it
+    (`DartDevice`; each episode's noise seeded with the episode's seed)."""
+    if dart_sigma and name != "expert":
+        raise ValueError(f"DART's noise (--dart) is for --device expert: a recording of {name} stores what was "
+                         "executed")
     if name == "expert":
-        return expert_device(env)
+        return expert_device(env, dart_sigma)
     if name == "policy":
         if policy_path is None:
             raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")

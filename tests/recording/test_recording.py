@@ -790,3 +790,51 @@ def test_esc_ends_the_attempt_and_again_on_the_card_the_session_on_site_only(tmp
     else:  # the remote console's trainee cannot: the session goes on to its second attempt
         assert not out["stopped"] and [e["end_reason"] for e in out["episodes"]] == ["next", "time"]
         assert window.cards > 1  # the card stayed up for its time (Esc on it did nothing)
+
+
+def test_dart_records_the_experts_clean_action_and_executes_a_noisy_one(tmp_path):
+    """DART (`roboscope record --device expert --dart SIGMA`): each frame's action is the expert's
+    command without the noise, the executed one (tick_commands) has the noise on the tip rates only,
+    and the same seed draws the same noise."""
+    from roboscope_gym.recording.replay import episode_columns
+    from roboscope_gym.teleop.devices.policy import DART_ELEMENTS, DartDevice
+
+    def run(root, sigma):
+        cfg = SessionConfig(task="target_touch", root=root, episodes=1, device="expert", realtime=False,
+                            episode_time_s=2.0, cameras=())
+        env = make_env(cfg)
+        dev = expert_device(env, dart_sigma=sigma)
+        assert isinstance(dev, DartDevice) == bool(sigma)
+        record_session(cfg, dev, env=env)
+        cols = episode_columns(root, 0, ("action", "tick_commands", "observation.state"))
+        return cols["action"], cols["tick_commands"][:, 0, :10], cols["observation.state"], read_episode_info(root)[0]
+
+    clean, executed, states, info = run(tmp_path / "plain", 0.0)
+    np.testing.assert_array_equal(clean, executed)  # no noise: the action is what was executed
+    assert "dart_sigma" not in (info.get("labels") or {})
+    action, executed, dart_states, info = run(tmp_path / "dart", 0.2)
+    noise = executed - action
+    others = [i for i in range(10) if i not in DART_ELEMENTS]
+    assert np.abs(noise[:, others]).max() == 0.0
+    inside = np.abs(executed[:, list(DART_ELEMENTS)]) < 1.0  # where the sum was not clipped
+    assert 0.15 < noise[:, list(DART_ELEMENTS)][inside].std() < 0.25
+    assert not np.allclose(dart_states, states)  # the noise moved the tools
+    assert info["labels"]["dart_sigma"] == 0.2
+    # the recorded action is the clean expert's at each recorded state: replayed tick for tick, an
+    # expert of its own put in each state commands it
+    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.teleop.loop import replay_ticks
+
+    ticks = episode_columns(tmp_path / "dart", 0, ("tick_commands",))["tick_commands"]
+    env = RoboScopeEnv("target_touch", control_rate_hz=info["control_rate_hz"], env_rate_hz=info.get("env_rate_hz"))
+    env.reset(seed=int(info["seed"]))
+    probe = make_expert("target_touch")
+    probe.reset(env.view, env.task)
+    again = []
+    for t in range(len(ticks)):
+        again.append(probe(env.view, env.task))
+        replay_ticks(env, ticks[t])
+    np.testing.assert_allclose(np.array(again), action, atol=1e-6)
+    _, executed_again, _, _ = run(tmp_path / "dart2", 0.2)
+    np.testing.assert_array_equal(executed_again, executed)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -55,12 +56,59 @@ class PolicyDevice(InputDevice):
             self._on_reset()
 
 
-def expert_device(env) -> PolicyDevice:
+#: the command elements DART's noise goes into: each tool's tip rates (in, right, up); roll and jaw
+#: stay as the expert commands them (a noisy roll or jaw the experts never correct would drift)
+DART_ELEMENTS = (0, 1, 2, 5, 6, 7)
+
+
+class DartDevice(PolicyDevice):
+    """A policy device that executes its action with Gaussian noise added (DART, Laskey et al.
+    2017): `sigma` (command units, of [-1, 1]) on the tip rates (`DART_ELEMENTS`), drawn once per
+    environment step from a generator seeded with `seed`, the sum clipped to [-1, 1]. The action
+    it was asked for, without the noise, is `recorded_action`: a recording stores that one as the
+    frame's ``action`` (what a policy learns: the expert's correction from the state the noise led
+    to), and the executed one in ``tick_commands``."""
+
+    def __init__(self, policy: Callable[[dict], np.ndarray], sigma: float, seed: int, name: str = "policy",
+                 on_reset: Callable[[], None] | None = None):
+        if not sigma > 0.0:
+            raise ValueError(f"DART's noise must be above 0 (command units, of [-1, 1]), got {sigma}")
+        super().__init__(policy, name=name, on_reset=on_reset)
+        self.sigma = float(sigma)
+        self._rng = np.random.default_rng(seed)
+        self.recorded_action = np.zeros(ACTION_DIM)
+        self._noisy = np.zeros(ACTION_DIM)
+
+    def poll(self, view: ToolView | None = None) -> DeviceInput:
+        fresh = self._obs is not None
+        inp = super().poll(view)
+        if fresh:  # a new step: a new draw, held over the step's ticks as its action is
+            self.recorded_action = self._action.copy()
+            noisy = self._action.copy()
+            noisy[list(DART_ELEMENTS)] += self._rng.normal(0.0, self.sigma, len(DART_ELEMENTS))
+            self._noisy = np.clip(noisy, -1.0, 1.0)
+        return replace(inp, action=self._noisy.copy())
+
+    def reset(self) -> None:
+        super().reset()
+        self.recorded_action = np.zeros(ACTION_DIM)
+        self._noisy = np.zeros(ACTION_DIM)
+
+    def reseed(self, seed: int) -> None:
+        """Draw the noise from here on from a generator seeded with `seed` (a recording: the episode's)."""
+        self._rng = np.random.default_rng(seed)
+
+
+def expert_device(env, dart_sigma: float = 0.0, seed: int = 0) -> PolicyDevice:
     """The task's scripted expert (`tasks.make_expert`) as an input device for `env` (unwrapped, a
     `RoboScopeEnv`): it sees the env's `TaskView` and its task, and acts through the command like
-    any device."""
+    any device. With `dart_sigma` > 0, a `DartDevice`: the expert's action is executed with that
+    noise (seeded with `seed`) and recorded without it."""
     expert = make_expert(env.task_name)
     view, task = env.view, env.task
+    if dart_sigma:
+        return DartDevice(lambda obs: expert(view, task, obs), dart_sigma, seed, name="expert",
+                          on_reset=lambda: expert.reset(view, task))
     return PolicyDevice(lambda obs: expert(view, task, obs), name="expert", on_reset=lambda: expert.reset(view, task))
 
 

@@ -194,3 +194,37 @@ def test_each_tasks_page_names_every_state_element_in_order():
         env.close()
         undocumented = [k for k in info["metrics"] if f"`{k}`" not in sec]
         assert not undocumented, (entry.gym_id, undocumented)
+
+
+def test_target_touch_expert_is_continuous_in_the_tips_error():
+    """The expert's command changes little for a small change of the tip's horizontal error, also
+    across the 2 mm where its goal used to switch between a 15 mm hover and the 1.5 mm touch (a
+    step a policy cloned from the state blurs, coming down off the target), and a tip off the target
+    is held up in proportion to how far off it is."""
+    from roboscope_gym.tasks import make_expert
+
+    env = gym.make("RoboScope/TargetTouch-v1")
+    env.reset(seed=3)
+    u = env.unwrapped
+    t, expert = u.task, make_expert("target_touch")
+    expert.reset(u.view, t)
+    arm, target = t.arm_of(0), t.targets[0].copy()
+
+    class View:  # the env's view with the active tip put where the test says
+        at = target
+
+        def tool_tip(self, a):
+            return self.at if a == arm else u.view.tool_tip(a)
+
+        def __getattr__(self, name):
+            return getattr(u.view, name)
+
+    view, commands = View(), []
+    for e in np.arange(0.0, 0.02, 0.0001):  # 0 to 20 mm off the target, 5 mm above it
+        view.at = target + np.array([e, 0.0, 0.005])
+        commands.append(expert(view, t)[5 * arm : 5 * arm + 3])
+    steps = np.abs(np.diff(np.array(commands), axis=0)).max(axis=1)
+    assert steps.max() < 0.05, f"the command jumps by {steps.max():.2f} at {np.argmax(steps) * 0.1:.1f} mm"
+    assert expert.height(0.0) == pytest.approx(expert.CLEARANCE)
+    assert expert.height(0.003) > expert.height(0.001) > expert.CLEARANCE
+    assert expert.height(0.5) == expert.HOVER

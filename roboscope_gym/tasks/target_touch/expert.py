@@ -1,4 +1,4 @@
-"""The TargetTouch expert: over the active target at 15 mm, then down to 1.5 mm above it."""
+"""The TargetTouch expert: down a funnel over the active target to 1.5 mm above it."""
 
 from __future__ import annotations
 
@@ -9,20 +9,26 @@ from roboscope_gym.tasks.expert import goto_velocity, tip_command
 
 
 class TargetTouchExpert:
-    """Over the active target at 15 mm, then down to 1.5 mm above it: a touch without pressing.
+    """Down a funnel over the active target to 1.5 mm above it: a touch without pressing.
 
-    The action is a function of what the state observation holds (the tips, the active target and
-    the tools' fixed start): the tip descends while it is within `DESCEND_XY` (2 mm) of the target
-    horizontally and goes to the hover point otherwise, with no phase kept between steps, so that
-    a policy cloned from the state can tell from its input what the expert would do."""
+    The action is a continuous function of what the state observation holds (the tips, the active
+    target and the tools' fixed start), with no phase kept between steps: the tip's goal is over the
+    target at a height that grows with the horizontal error, ``CLEARANCE + FUNNEL * error``, capped at
+    `HOVER` (15 mm). A tip off the target is held above the floor in proportion to how far off it is,
+    and comes down as it closes in. (Before the funnel, the goal switched between 15 mm and 1.5 mm at a 2 mm
+    horizontal error: a step a policy cloned from the state blurs, coming down off the target.)"""
 
-    HOVER, CLEARANCE, DESCEND_XY = 0.015, 0.0015, 0.002
+    HOVER, CLEARANCE, FUNNEL = 0.015, 0.0015, 1.0
 
     def __init__(self, gain: float = 3.0, v_max: float = 0.025):
         self.gain, self.v_max = gain, v_max
 
     def reset(self, view: TaskView, task) -> None:
         self._park = [view.tool_tip(0), view.tool_tip(1)]  # where each tool waits for its turn (the reset pose)
+
+    def height(self, error_xy: float) -> float:
+        """The goal's height above the target (m) at a horizontal tip error `error_xy` (m)."""
+        return min(self.HOVER, self.CLEARANCE + self.FUNNEL * error_xy)
 
     def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
         t = task
@@ -37,8 +43,7 @@ class TargetTouchExpert:
             return a  # the other tool gets out of the way first
         target = t.targets[t.active]
         tip = view.tool_tip(arm)
-        over = np.linalg.norm(tip[:2] - target[:2]) < self.DESCEND_XY
-        goal = target + np.array([0.0, 0.0, self.CLEARANCE if over else self.HOVER])
+        goal = target + np.array([0.0, 0.0, self.height(float(np.linalg.norm(tip[:2] - target[:2])))])
         v = goto_velocity(tip, goal, self.gain, self.v_max)
         a[5 * arm : 5 * arm + 3] = tip_command(view, arm, v)
         return a

@@ -31,6 +31,11 @@ success rate with its 95 % Wilson interval against N, one line per policy and ta
 
     uv run python policies/lerobot_demos_sweep.py --task TargetTouch-v1 --policy act --demos 10 25 50 100 --steps 1000
 
+``--save-every K`` keeps a checkpoint every K steps besides the last (``<run>/train/checkpoints/<step>``,
+to evaluate by hand; the run evaluates the last); ``--num-workers 1`` loads the next batch in a
+process of its own while the model updates (on 2 cores the loader took about as much CPU as the
+update).
+
 Normalisation statistics: lerobot-train takes them from the dataset's ``meta/stats.json``, which
 covers all its recorded episodes, also those left out by ``--dataset.episodes``.
 """
@@ -226,11 +231,11 @@ def training_copy(root: Path, say) -> Path:
 # --- 3, 4: training and evaluation -------------------------------------------------------------------
 
 def train_command(policy: str, data: Path, demos: int, steps: int, batch_size: int, lr: float | None, seed: int,
-                  out: Path) -> list[str]:
+                  out: Path, save_every: int | None = None, num_workers: int = 0) -> list[str]:
     cmd = [exe("lerobot-train"), f"--dataset.repo_id=local/{data.name}", f"--dataset.root={data}",
            "--dataset.video_backend=pyav", f"--dataset.episodes={json.dumps(list(range(demos)), separators=(',', ':'))}",
-           *POLICY_FLAGS[policy], *OFFLINE, f"--steps={steps}", f"--batch_size={batch_size}", "--num_workers=0",
-           f"--log_freq={max(1, steps // 20)}", f"--save_freq={steps}", f"--seed={seed}", f"--output_dir={out}"]
+           *POLICY_FLAGS[policy], *OFFLINE, f"--steps={steps}", f"--batch_size={batch_size}", f"--num_workers={num_workers}",
+           f"--log_freq={max(1, steps // 20)}", f"--save_freq={save_every or steps}", f"--seed={seed}", f"--output_dir={out}"]
     if lr is not None:
         cmd.append(f"--policy.optimizer_lr={lr}")
     return cmd
@@ -329,7 +334,8 @@ def run_one(args, policy: str, demos: int, data: Path, run_dir: Path, progress, 
     progress) is the one evaluated on the evaluation seeds and carded."""
     train_out = run_dir / "train"
     ckpt = train_out / "checkpoints" / "last" / "pretrained_model"
-    tcmd = train_command(policy, data, demos, args.steps, args.batch_size, args.lr, args.train_seed, train_out)
+    tcmd = train_command(policy, data, demos, args.steps, args.batch_size, args.lr, args.train_seed, train_out,
+                         args.save_every, args.num_workers)
     variants = list(args.variants or []) if policy == "act" else []
     settings = {"eval_episodes": args.eval_episodes, "eval_seed": args.eval_seed, "episode_time": args.episode_time,
                 "action_mode": args.action_mode, "variants": variants, "select_seed": args.select_seed,
@@ -507,6 +513,11 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--steps", type=int, default=1000, help="lerobot-train steps per run")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-4, help="the policy's optimizer_lr (ACT's default is 1e-5)")
+    p.add_argument("--save-every", type=int, default=None,
+                   help="also keep a checkpoint every this many steps (lerobot-train's --save_freq; default: the last "
+                        "only). The run evaluates the last; the others can be evaluated by hand")
+    p.add_argument("--num-workers", type=int, default=0,
+                   help="lerobot-train's data loader processes (1: loading the next batch overlaps the update)")
     p.add_argument("--train-seed", type=int, default=1000, help="lerobot-train's --seed")
     p.add_argument("--eval-episodes", type=int, default=50)
     p.add_argument("--eval-seed", type=int, default=EVAL_SEED, help="seed of the first evaluation episode")

@@ -342,3 +342,17 @@ def test_eval_runs_a_checkpoint_in_the_action_mode_it_was_trained_on(tmp_path):
     # the scripted expert commands rates
     r = runner.invoke(app, ["eval", "--task", "target_touch", "-n", "1", "--action-mode", "absolute"])
     assert r.exit_code == 2 and "the scripted expert commands rates" in r.output.replace("\n", " "), r.output
+
+
+def test_the_sweep_passes_its_checkpoint_interval_and_loader_workers():
+    """--save-every keeps intermediate checkpoints (lerobot-train's --save_freq; default: the last
+    only) and --num-workers sets the data loader's processes (default 0, as before)."""
+    sweep = _sweep()
+    args = sweep.parse(["--task", "target_touch", "--steps", "8000", "--save-every", "2000", "--num-workers", "1"])
+    cmd = sweep.train_command("act", Path("d"), 50, args.steps, 32, None, 1000, Path("o"), args.save_every,
+                              args.num_workers)
+    assert "--save_freq=2000" in cmd and "--num_workers=1" in cmd
+    default = sweep.parse(["--task", "target_touch", "--steps", "8000"])
+    cmd = sweep.train_command("act", Path("d"), 50, default.steps, 32, None, 1000, Path("o"), default.save_every,
+                              default.num_workers)
+    assert "--save_freq=8000" in cmd and "--num_workers=0" in cmd

@@ -234,8 +234,9 @@ def train_command(policy: str, data: Path, demos: int, steps: int, batch_size: i
                   out: Path, save_every: int | None = None, num_workers: int = 0) -> list[str]:
     cmd = [exe("lerobot-train"), f"--dataset.repo_id=local/{data.name}", f"--dataset.root={data}",
            "--dataset.video_backend=pyav", f"--dataset.episodes={json.dumps(list(range(demos)), separators=(',', ':'))}",
-           *POLICY_FLAGS[policy], *OFFLINE, f"--steps={steps}", f"--batch_size={batch_size}", f"--num_workers={num_workers}",
-           f"--log_freq={max(1, steps // 20)}", f"--save_freq={save_every or steps}", f"--seed={seed}", f"--output_dir={out}"]
+           *POLICY_FLAGS[policy], *OFFLINE, f"--steps={steps}", f"--batch_size={batch_size}",
+           f"--num_workers={num_workers}", f"--log_freq={max(1, steps // 20)}", f"--save_freq={save_every or steps}",
+           f"--seed={seed}", f"--output_dir={out}"]
     if lr is not None:
         cmd.append(f"--policy.optimizer_lr={lr}")
     return cmd

@@ -1,4 +1,4 @@
-"""The TargetTouch expert: down a funnel over the active target to 1.5 mm above it."""
+"""The TargetTouch expert: down a funnel over the active target to 0.8 mm above it."""
 
 from __future__ import annotations
 
@@ -9,18 +9,24 @@ from roboscope_gym.tasks.expert import goto_velocity, tip_command
 
 
 class TargetTouchExpert:
-    """Down a funnel over the active target to 1.5 mm above it: a touch without pressing.
+    """Down a funnel over the active target to 0.8 mm above it: a touch without pressing.
 
     The action is a continuous function of what the state observation holds (the tips, the active
     target and the tools' fixed start), with no phase kept between steps: the tip's goal is over the
     target at a height that grows with the horizontal error, ``CLEARANCE + FUNNEL * error``, capped at
     `HOVER` (15 mm). A tip off the target is held above the floor in proportion to how far off it is,
     and comes down as it closes in. (Before the funnel, the goal switched between 15 mm and 1.5 mm at a 2 mm
-    horizontal error: a step a policy cloned from the state blurs, coming down off the target.)"""
+    horizontal error: a step a policy cloned from the state blurs, coming down off the target.)
 
-    HOVER, CLEARANCE, FUNNEL = 0.015, 0.0015, 1.0
+    The gain (6 per second, toward the goal, at most `v_max`) and the clearance (0.8 mm; the target
+    lies 0.5 mm over the floor, the touch radius is 3 mm) were 3 and 1.5 mm: a policy cloned from the
+    expert stalled just outside the radius, where a millimetre's error asked for a command of 0.1,
+    about the policy's own error there; at twice the gain it asks for twice that, and the lower
+    goal leaves more of the radius to a policy that stops short (policies/README.md)."""
 
-    def __init__(self, gain: float = 3.0, v_max: float = 0.025):
+    HOVER, CLEARANCE, FUNNEL = 0.015, 0.0008, 1.0
+
+    def __init__(self, gain: float = 6.0, v_max: float = 0.025):
         self.gain, self.v_max = gain, v_max
 
     def reset(self, view: TaskView, task) -> None:

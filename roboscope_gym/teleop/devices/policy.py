@@ -76,8 +76,8 @@ class DartDevice(PolicyDevice):
         super().__init__(policy, name=name, on_reset=on_reset)
         self.sigma = float(sigma)
         self._rng = np.random.default_rng(seed)
-        self.recorded_action = np.zeros(ACTION_DIM)
-        self._noisy = np.zeros(ACTION_DIM)
+        self.recorded_action: np.ndarray = np.zeros(ACTION_DIM)
+        self._noisy: np.ndarray = np.zeros(ACTION_DIM)
 
     def poll(self, view: ToolView | None = None) -> DeviceInput:
         fresh = self._obs is not None

@@ -442,6 +442,13 @@ def curve_label(row: dict) -> str:
             + (f" ({opts})" if opts else ""))
 
 
+def recording_name(row: dict) -> str:
+    """The name of the recording a row was trained on (its training copy's folder without
+    ``_train``, from the row's lerobot-train command), or "" where the command names none."""
+    m = re.search(r"--dataset\.root=(\S+)", row.get("train_command", ""))
+    return Path(m.group(1).strip("'\"")).name.removesuffix("_train") if m else ""
+
+
 def plot(rows: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -450,8 +457,9 @@ def plot(rows: list[dict], path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     curves: dict[str, list[dict]] = {}
-    for r in rows:  # one curve per policy, task and training budget
-        curves.setdefault(f"{curve_label(r)}, {r['steps']} steps", []).append(r)
+    for r in rows:  # one curve per policy, task, training budget and recording (clean or DART, another expert)
+        data = recording_name(r)
+        curves.setdefault(f"{curve_label(r)}, {r['steps']} steps" + (f"\n  on {data}" if data else ""), []).append(r)
     for i, (label, rs) in enumerate(curves.items()):
         rs = sorted(rs, key=lambda r: r["demos"])
         dodge = 1 + 0.04 * (i - (len(curves) - 1) / 2)  # side by side, so that the intervals do not hide each other
@@ -469,7 +477,9 @@ def plot(rows: list[dict], path: Path) -> None:
     n = sorted({r["eval_episodes"] for r in rows})
     ax.set_title(f"LeRobot policies, state only, CPU: {'/'.join(map(str, n))} seeded episodes each", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    # below the axes: with several recordings' curves a legend inside covers their points
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2 if len(curves) > 2 else 1)
+    fig.set_size_inches(6.4, 4.0 + 0.3 * ((len(curves) + 1) // 2))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

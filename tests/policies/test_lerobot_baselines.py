@@ -356,3 +356,30 @@ def test_the_sweep_passes_its_checkpoint_interval_and_loader_workers():
     cmd = sweep.train_command("act", Path("d"), 50, default.steps, 32, None, 1000, Path("o"), default.save_every,
                               default.num_workers)
     assert "--save_freq=8000" in cmd and "--num_workers=0" in cmd
+
+
+def test_the_plot_keeps_each_recording_on_its_own_curve(tmp_path):
+    """Rows of the same policy and budget trained on different recordings (clean, DART, another
+    expert) are separate curves, each named by its recording."""
+    sweep = _sweep()
+    base = {"task_kwargs": {}, "policy": "act", "env_id": "RoboScope/TargetTouch-v1", "steps": 5000, "demos": 50,
+            "eval_episodes": 50, "success_rate": 0.5, "ci95": [0.36, 0.64]}
+    rows = [base | {"train_command": f"lerobot-train --dataset.repo_id=local/x --dataset.root=datasets/{name}_train "
+                                     "--steps=5000"} for name in ("clean_touch", "dart03_touch")]
+    assert [sweep.recording_name(r) for r in rows] == ["clean_touch", "dart03_touch"]
+    assert sweep.recording_name(base) == ""
+    import matplotlib.pyplot as plt
+
+    seen = []
+    real_savefig = plt.Figure.savefig
+
+    def keep(fig, *a, **k):
+        seen.extend(t.get_text() for t in fig.axes[0].get_legend().get_texts())
+        return real_savefig(fig, *a, **k)
+
+    plt.Figure.savefig = keep
+    try:
+        sweep.plot(rows, tmp_path / "p.png")
+    finally:
+        plt.Figure.savefig = real_savefig
+    assert len(seen) == 2 and "on clean_touch" in seen[0] and "on dart03_touch" in seen[1], seen

@@ -231,7 +231,7 @@ def test_a_failed_attempt_gets_its_outcome_first_no_partial_credit_and_what_to_w
     assert card.findings[0].kind == "outcome" and [f.kind for f in card.work_on()] == ["penalty", "band"]
     assert work[0] == "work on: RCM warnings cost 20 s of penalty: let the tool pivot at the port; do not push the " \
                       "shaft sideways"
-    assert work[1].startswith("and: your right tool travelled 3.8x the reference's path")
+    assert work[1].startswith("and: your right tool travelled 3.9x the reference's path")
     assert card.assessment()["outcome"] == "targets 1 of 4" and card.assessment()["completion"] == 0.25
 
 

@@ -49,6 +49,30 @@ def _context() -> str:
     return "\n".join(rows)
 
 
+def update_rows(doc: dict, rerun: dict, task: str, reason: str) -> dict:
+    """`doc` (the committed leaderboard) with its rows of `task` replaced by those of `rerun` (a
+    `roboscope benchmark` run of that task's rows by the same protocol: the same seeds, episodes
+    and cut-off), in their place, and the run's provenance added to ``updates`` with `reason`."""
+    same = ("episodes", "seeds", "benchmark_seed", "episode_time_s")
+    if any(doc.get(k) != rerun.get(k) for k in same):
+        raise ValueError(f"the re-run's protocol differs: {[(k, doc.get(k), rerun.get(k)) for k in same]}")
+    new = [r for r in rerun["rows"] if r["task"] == task]
+    if not new:
+        raise ValueError(f"the re-run has no {task} row")
+    rows, placed = [], False
+    for r in doc["rows"]:
+        if r["task"] != task:
+            rows.append(r)
+        elif not placed:
+            rows += new
+            placed = True
+    if not placed:
+        rows += new
+    update = {"task": task, "methods": [r["method"] for r in new], "reason": reason,
+              **{k: rerun.get(k) for k in ("command", "commit", "date", "wall_s", "load_average")}}
+    return {**doc, "rows": rows, "updates": [*(doc.get("updates") or []), update]}
+
+
 def page(path: Path = JSON) -> str:
     """The page's Markdown; a missing or unreadable results file is said so, and the build goes on."""
     from roboscope_gym.bench.leaderboard import BENCHMARK_SEED, DEFAULT_EPISODES, MAX_EPISODES, markdown
@@ -97,6 +121,13 @@ def page(path: Path = JSON) -> str:
         total = sum(int(r.get("episodes") or 0) for r in doc.get("rows", []))
         run += (f" {resumed} of the {total} episodes were run by an earlier invocation of the same protocol and "
                 "read back from its episode files; the wall time above is this invocation's only.")
+    for u in doc.get("updates") or []:  # rows run again later, by the same protocol (`update_rows`)
+        c = str(u.get("commit") or "?")
+        c = c[:12] + ("+dirty" if c.endswith("+dirty") else "")
+        run += (f" **The {u.get('task', '?')} rows ({', '.join(u.get('methods') or [])}) were run again** on "
+                f"{u.get('date', '?')}, commit `{c}`, `{u.get('command', '')}`, {u.get('wall_s', 0) / 60:.0f} min "
+                f"wall (load average {', '.join(f'{x:.1f}' for x in u.get('load_average') or []) or '?'}): "
+                f"{u.get('reason', '')}")
     short = ("" if doc.get("episodes", 0) >= DEFAULT_EPISODES else
              f" **{doc.get('episodes')} episodes per row, not {DEFAULT_EPISODES}**: the run had to fit the "
              "time the machine was free; the intervals are wide accordingly.")

@@ -165,3 +165,31 @@ def test_a_checkpoint_runs_in_the_action_mode_eval_reads_for_it(monkeypatch, tmp
     assert leaderboard.read_done(f, now) == {}
     f.write_text(json.dumps(now) + "\n" + json.dumps({"kind": "episode", "seed": 5_000_000}) + "\n")
     assert set(leaderboard.read_done(f, now)) == {5_000_000}
+
+
+def test_a_tasks_rows_run_again_replace_its_old_ones_and_the_page_says_so():
+    sys.path.insert(0, str(ROOT / "docs" / "hooks"))
+    import docs_leaderboard
+
+    doc = json.loads(docs_leaderboard.JSON.read_text())
+    task = doc["rows"][0]["task"]
+    rerun = {k: doc[k] for k in ("episodes", "seeds", "benchmark_seed", "episode_time_s")} | {
+        "command": "roboscope benchmark --no-shipped --checkpoint X", "commit": "abc", "date": "2026-12-25",
+        "wall_s": 600.0, "load_average": [2.0, 2.0, 2.0],
+        "rows": [dict(doc["rows"][0], method="new_policy"), dict(doc["rows"][0], method="expert", successes=49)]}
+    out = docs_leaderboard.update_rows(doc, rerun, task, "the expert changed")
+    assert [r["method"] for r in out["rows"] if r["task"] == task] == ["new_policy", "expert"]
+    others = [r for r in doc["rows"] if r["task"] != task]
+    assert [r for r in out["rows"] if r["task"] != task] == others  # the other tasks' rows as they were
+    assert out["updates"][-1]["methods"] == ["new_policy", "expert"] and out["updates"][-1]["commit"] == "abc"
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "lb.json"
+        f.write_text(json.dumps(out))
+        page = docs_leaderboard.page(f)
+    assert f"The {task} rows (new_policy, expert) were run again" in page and "the expert changed" in page
+    with pytest.raises(ValueError, match="protocol differs"):
+        docs_leaderboard.update_rows(doc, rerun | {"episodes": 10}, task, "x")
+    with pytest.raises(ValueError, match="has no nowhere row"):
+        docs_leaderboard.update_rows(doc, rerun, "nowhere", "x")

@@ -228,24 +228,14 @@ class CheckpointPolicy:
         self._checked = False
 
     def command(self, env) -> np.ndarray:
-        # deferred: torch and LeRobot (~9 s), loaded by __init__ already; the expert and baselines need neither
-        import torch
-        from lerobot.envs.utils import preprocess_observation
-
-        from roboscope_gym.teleop.devices.policy import check_policy_fits
+        # deferred with the checkpoint (it pulls in torch and LeRobot); the expert and baselines need neither
+        from roboscope_gym.teleop.devices.policy import check_policy_fits, checkpoint_action
 
         if not self._checked:
             check_policy_fits(self.ckpt, env)
             self._checked = True
         obs = {"agent_pos": np.asarray(env.agent_pos(), np.float32)}
-        if "observation.environment_state" in self.ckpt.cfg.input_features:
-            obs["environment_state"] = np.asarray(env.environment_state(), np.float32)
-        batch = preprocess_observation(obs)
-        batch["task"] = [env.task_description]
-        batch = self.ckpt.preprocessor(batch)
-        with torch.inference_mode():
-            action = self.ckpt.postprocessor(self.policy.select_action(batch))
-        return np.asarray(action.squeeze(0).cpu().numpy(), dtype=float).reshape(ACTION_DIM)
+        return checkpoint_action(self.ckpt, env, obs, self.policy).reshape(ACTION_DIM)
 
     def reset(self) -> None:
         self.policy.reset()

@@ -136,6 +136,27 @@ def check_policy_fits(ckpt: Checkpoint, env) -> None:
                                   f"'action' of shape [{ACTION_DIM}] (5 numbers per tool)")
 
 
+def checkpoint_action(ckpt: Checkpoint, env, obs: dict, policy=None) -> np.ndarray:
+    """The 10-number action of a loaded LeRobot checkpoint for `env` (unwrapped) in the state of
+    `obs` (its ``agent_pos`` and images; the task's ``environment_state`` is read from `env` where
+    the policy takes it): LeRobot's own `preprocess_observation`, the checkpoint's pre- and
+    post-processors, as `lerobot-eval` does; the task string is the env's instruction. `policy`:
+    the module to ask (default the checkpoint's; a copy keeps its own action queue)."""
+    # deferred: torch and LeRobot (~9 s), loaded with the checkpoint already; the scripted expert needs neither
+    import torch
+    from lerobot.envs.utils import preprocess_observation
+
+    o = dict(obs)
+    if "observation.environment_state" in ckpt.cfg.input_features:
+        o["environment_state"] = env.environment_state()
+    batch = preprocess_observation(o)
+    batch["task"] = [env.task_description]
+    batch = ckpt.preprocessor(batch)
+    with torch.inference_mode():
+        action = ckpt.postprocessor((policy or ckpt.policy).select_action(batch))
+    return np.asarray(action.squeeze(0).cpu().numpy(), dtype=float)
+
+
 def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     """A LeRobot policy checkpoint (`lerobot-train`'s ``.../pretrained_model``, or a `Checkpoint`
     that `roboscope_gym.checkpoint.load_checkpoint` loaded) as a device for `env`
@@ -143,29 +164,13 @@ def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     `load_checkpoint`, which refuses processor steps that are not LeRobot's own and weights that
     are not safetensors (a checkpoint must not run code). Observations go through LeRobot's own
     `preprocess_observation` and the checkpoint's pre- and post-processors, as `lerobot-eval`
-    does; the task string is the env's instruction."""
-    # deferred: torch and LeRobot (~9 s), where a trained policy is loaded: the scripted expert needs neither
-    import torch
-    from lerobot.envs.utils import preprocess_observation
-
+    does (`checkpoint_action`); the task string is the env's instruction."""
     ckpt = path if isinstance(path, Checkpoint) else load_checkpoint(path, device)
-    cfg, policy, pre, post = ckpt.cfg, ckpt.policy, ckpt.preprocessor, ckpt.postprocessor
-    wants = set(cfg.input_features)
+    wants = set(ckpt.cfg.input_features)
     missing = [k.split(".")[-1] for k in wants if k.startswith("observation.images.")
                and k.split(".")[-1] not in env.cameras]
     if missing:
         raise DeviceUnavailable(f"the policy needs camera(s) {missing} that this session does not render; add --camera")
     check_policy_fits(ckpt, env)
 
-    def act(obs: dict) -> np.ndarray:
-        o = dict(obs)
-        if "observation.environment_state" in wants:
-            o["environment_state"] = env.environment_state()
-        batch = preprocess_observation(o)
-        batch["task"] = [env.task_description]
-        batch = pre(batch)
-        with torch.inference_mode():
-            action = post(policy.select_action(batch))
-        return np.asarray(action.squeeze(0).cpu().numpy(), dtype=float)
-
-    return PolicyDevice(act, name="policy", on_reset=policy.reset)
+    return PolicyDevice(lambda obs: checkpoint_action(ckpt, env, obs), name="policy", on_reset=ckpt.policy.reset)

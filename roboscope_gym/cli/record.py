@@ -128,6 +128,10 @@ def record_cmd(
         "with Gaussian noise of this standard deviation (of the [-1, 1] command) on each tool's tip rates, drawn "
         "per step and seeded by the episode's seed; the frames' action is the expert's command without the noise "
         "(the executed one is in tick_commands).")] = None,
+    dagger: Annotated[bool, typer.Option(
+        "--dagger", help="With --device policy: DAgger's data, the policy drives and each frame's action is what the "
+        "task's scripted expert would command in that state (the executed command is in tick_commands); train again "
+        "on these with the demonstrations.")] = False,
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
@@ -151,6 +155,11 @@ def record_cmd(
                             f"{device}")
         if dart is not None and options is not None:
             raise UserError("--dart records in this process: leave out --ray")
+        if dagger and device != "policy":
+            raise UserError(f"--dagger labels a trained policy's states with the scripted expert: it is for --device "
+                            f"policy (with --policy-path), not {device}")
+        if dagger and options is not None:
+            raise UserError("--dagger records in this process: leave out --ray")
         asked = questionnaires(questionnaire)
         if asked and device in POLICY_DEVICES:
             raise UserError(f"--questionnaire asks a person: leave it out with --device {device}")
@@ -196,7 +205,7 @@ def record_cmd(
             episode_time_s=episode_time, speed=speed, control_rate_hz=rate, vcodec=vcodec, resume=resume,
             assistance=assistance, assist_policy=assist_policy, questionnaires=asked,
             task_kwargs=checked_task_kwargs(task, task_kwargs) or None)
-        record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options, dart=dart or 0.0)
+        record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options, dart=dart or 0.0, dagger=dagger)
 
 
 def replay_cmd(
@@ -265,7 +274,7 @@ def terminal_recovery(console: Console, input_fn=input):
 
 
 def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool | None = None, twin: bool = False,
-           ray=None, recovery_input=input, questionnaire_input=None, dart: float = 0.0) -> dict:
+           ray=None, recovery_input=input, questionnaire_input=None, dart: float = 0.0, dagger: bool = False) -> dict:
     """Record the session `cfg` at a terminal: a progress bar, each episode's line, what was saved.
     `policy_path`: --device policy's checkpoint; `window`: the on-site window (a person's devices);
     `twin`: MuJoCo's viewer too. `ray` (a `distributed.RayOptions`, with --device expert or policy):
@@ -273,7 +282,8 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     With the ur backend, after a hardware stop the episode is saved and the guided recovery asks on
     the terminal (`recovery_input`) whether to go on. With `cfg.questionnaires` the trainee answers
     them at the end, in the window (or on the terminal, `questionnaire_input`, where there is none).
-    `dart` > 0: the expert's command executed with that noise, recorded without it (`DartDevice`)."""
+    `dart` > 0: the expert's command executed with that noise, recorded without it (`DartDevice`).
+    `dagger` (--device policy): the policy drives, the expert's command is recorded (`DaggerDevice`)."""
     from roboscope_gym.dataset.writer import check_destination
     from roboscope_gym.teleop.device import DeviceUnavailable
 
@@ -330,7 +340,7 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
         env = make_env(cfg)
         if cfg.speed is None and person:
             cfg = replace(cfg, speed=env.cfg.command.speed_default)
-        dev = open_device(device, env, view, policy_path, dart_sigma=dart)
+        dev = open_device(device, env, view, policy_path, dart_sigma=dart, dagger=dagger)
     except BaseException:
         if warm is not None:
             warm.stop()

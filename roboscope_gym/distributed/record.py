@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import json
-import os
 import shutil
 import tarfile
 import tempfile
@@ -37,10 +35,8 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from roboscope_gym import library_patches
-from roboscope_gym.dataset import durability
+from roboscope_gym.dataset.merge import merge_datasets
 from roboscope_gym.distributed import PoolResult, RayOptions, kill_hook, ray_session, run_pool
-from roboscope_gym.serialize import jsonable
 
 if TYPE_CHECKING:
     from roboscope_gym.envs.base import RoboScopeEnv
@@ -112,49 +108,12 @@ def staging_folder(root: Path) -> Path:
     return root.parent / f".{root.name}.ray-shards"
 
 
-def _restate_stats(root: Path) -> None:
-    """``meta/stats.json`` from the merged episode table's per-episode statistics, as `recover`
-    computes it: `aggregate_datasets` aggregates the shards' own files, in which every shard's
-    ``index`` and ``episode_index`` start at 0 (its episode table's statistics were re-indexed)."""
-    # deferred: pyarrow and LeRobot (~9 s) that `roboscope --help`, which imports this module, does not need
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-    from lerobot.datasets.compute_stats import aggregate_stats
-    from lerobot.datasets.io_utils import write_stats
-
-    tables = [pq.read_table(p) for p in sorted((root / durability.EPISODES_DIR).glob("*/*.parquet"))]
-    rows = pa.concat_tables(tables, promote_options="default").sort_by("episode_index").to_pylist()
-    with durability.atomic_lerobot_metadata():
-        write_stats(aggregate_stats(durability._episode_stats(rows)), root)
-
-
 def merge_shards(shards: list[Path], root: Path, repo_id: str, staging: Path) -> None:
     """Merge the finalized shards (one episode each, in episode order) into a new dataset at
-    `root` with LeRobot's `aggregate_datasets`, plus our metadata lines; written under `staging`
-    and moved to `root` in one rename, so `root` is either absent or complete."""
-    # deferred: pyarrow and LeRobot (~9 s), as in _restate_stats
-    import pyarrow.parquet as pq
-    from lerobot.datasets.aggregate import aggregate_datasets
-
-    merged = staging / "merged"
-    shutil.rmtree(merged, ignore_errors=True)
-    # LeRobot's merge writes the data files back from pandas, which loses their Array2D columns
-    # (tick_commands, the safety and assessment features): written with the shards' own schema
-    schema = pq.read_schema(next(iter(sorted((shards[0] / "data").rglob("*.parquet")))))
-    # the command shows its own progress: LeRobot's bars are off
-    with durability.episodes_in_memory(), durability.offline(staging), \
-            library_patches.lerobot_aggregate_without_progress_bars(), \
-            library_patches.lerobot_aggregate_writes_data_with_schema(schema):
-        aggregate_datasets(repo_ids=[durability.default_repo_id(s) for s in shards], aggr_repo_id=repo_id,
-                           roots=shards, aggr_root=merged, concatenate_videos=False, concatenate_data=False)
-    _restate_stats(merged)
-    lines = []
-    for k, shard in enumerate(shards):
-        (line,) = durability.read_episode_info(shard)  # one episode per shard
-        lines.append(json.dumps(jsonable({**line, "episode_index": k}), allow_nan=False) + "\n")
-    durability.write_atomic(merged / durability.EPISODE_META, "".join(lines))
-    root.parent.mkdir(parents=True, exist_ok=True)
-    os.rename(merged, root)
+    `root` (`dataset.merge.merge_datasets`: LeRobot's `aggregate_datasets` plus our metadata
+    lines); written under `staging` and moved to `root` in one rename, so `root` is either absent
+    or complete."""
+    merge_datasets(shards, root, repo_id, staging)
 
 
 def record(cfg, device: str, policy_path: Path | None = None, options: RayOptions | None = None,

@@ -37,6 +37,7 @@ import numpy as np
 from roboscope_gym.assessment.episode import AssessmentError, LiveEpisode
 from roboscope_gym.assessment.scorecard import Scorecard, attempt_history, countdown, scorecard
 from roboscope_gym.assessment.scores import load_reference
+from roboscope_gym.checkpoint import CheckpointError
 from roboscope_gym.dataset.writer import (
     DemoWriter,
     EpisodeInfo,
@@ -53,6 +54,7 @@ from roboscope_gym.hardware.errors import HardwareError
 from roboscope_gym.model.markers import SceneState
 from roboscope_gym.model.scene import home_qpos
 from roboscope_gym.policies.assist import MODE_CODE, AssistedDevice, blend_text, draw_ghost
+from roboscope_gym.policies.evaluate import resolve_action_mode
 from roboscope_gym.recording.render_thread import RenderThread
 from roboscope_gym.recording.settings import SessionConfig
 from roboscope_gym.recording.warmup import Warmup
@@ -60,7 +62,14 @@ from roboscope_gym.safety import WATCHDOG_RULE, SafetyEvent
 from roboscope_gym.teleop.device import END, ESTOP_REASON, NEXT, RERECORD, STOP, InputDevice
 from roboscope_gym.teleop.devices import make_device
 from roboscope_gym.teleop.devices.keyboard import KEY_HELP
-from roboscope_gym.teleop.devices.policy import DART_ELEMENTS, DartDevice, expert_device, lerobot_policy_device
+from roboscope_gym.teleop.devices.policy import (
+    DART_ELEMENTS,
+    DaggerDevice,
+    DartDevice,
+    dagger_device,
+    expert_device,
+    lerobot_policy_device,
+)
 from roboscope_gym.teleop.loop import Frame, TeleopLoop, apply_speed_input, finish_jobs
 from roboscope_gym.teleop.protocol import TeleopEnv
 from roboscope_gym.teleop.window import SafetyPanel
@@ -221,7 +230,7 @@ def record_session(cfg: SessionConfig, device: InputDevice, env: TeleopEnv | Non
                 if not paused:  # the trainee's frames: the scorecard's
                     live.add(f.action, pauses.shifted(f.info, env.ticks_per_step))
                 row = _frame_dict(env, obs, env_state, f, bool(reason), before)
-                if isinstance(device, DartDevice):  # the expert's action without the noise it was executed with
+                if isinstance(device, DartDevice | DaggerDevice):  # the expert's command, not the one executed
                     row["action"] = device.recorded_action.astype(np.float32)
                 before = f.info
                 if assist is not None:
@@ -593,21 +602,42 @@ def _labels(cfg: SessionConfig, k: int, seed: int, device) -> dict | None:
     labels = cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels
     if isinstance(device, DartDevice):
         labels = {**(labels or {}), "dart_sigma": device.sigma, "dart_elements": list(DART_ELEMENTS)}
+    if isinstance(device, DaggerDevice):
+        labels = {**(labels or {}), "dagger": {"driver": str(device.driver_path), "labels": "scripted expert"}}
     return labels
 
 
-def open_device(name: str, env, window=None, policy_path: Path | None = None, dart_sigma: float = 0.0):
+def require_rate_checkpoint(path) -> None:
+    """A `CheckpointError` unless the checkpoint at `path` was trained on rate actions (its card's or
+    its training dataset's action mode, `policies.evaluate.resolve_action_mode`): a recording's env
+    takes rates, and a policy trained on absolute targets read as rates moves the tools anywhere."""
+    mode = resolve_action_mode(str(path))
+    if mode["action_mode"] != "rate":
+        raise CheckpointError(f"{path} was trained on {mode['action_mode']} actions ({mode['action_mode_from']}): "
+                              "a recording drives the tools with rate commands; run it with `roboscope eval`, which "
+                              "sets the env's action mode, or record with a checkpoint trained on rate actions")
+
+
+def open_device(name: str, env, window=None, policy_path: Path | None = None, dart_sigma: float = 0.0,
+                dagger: bool = False):
     """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys.
     `dart_sigma` > 0 (the expert only): its action executed with that noise, recorded without it
-    (`DartDevice`; each episode's noise seeded with the episode's seed)."""
+    (`DartDevice`; each episode's noise seeded with the episode's seed). `dagger` (a policy only):
+    the policy drives and the scripted expert's command at each state is recorded (`DaggerDevice`)."""
     if dart_sigma and name != "expert":
         raise ValueError(f"DART's noise (--dart) is for --device expert: a recording of {name} stores what was "
                          "executed")
+    if dagger and name != "policy":
+        raise ValueError(f"--dagger labels a trained policy's states with the scripted expert: it is for --device "
+                         f"policy, not {name}")
     if name == "expert":
         return expert_device(env, dart_sigma)
     if name == "policy":
         if policy_path is None:
             raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")
+        require_rate_checkpoint(policy_path)
+        if dagger:
+            return dagger_device(env, policy_path)
         return lerobot_policy_device(env, policy_path)
 
     return make_device(name, window=window) if name == "keyboard" else make_device(name)

@@ -838,3 +838,62 @@ def test_dart_records_the_experts_clean_action_and_executes_a_noisy_one(tmp_path
     np.testing.assert_allclose(np.array(again), action, atol=1e-6)
     _, executed_again, _, _ = run(tmp_path / "dart2", 0.2)
     np.testing.assert_array_equal(executed_again, executed)
+
+
+def test_dagger_records_the_experts_label_of_the_policys_states(tmp_path):
+    """DAgger (`roboscope record --device policy --dagger`): the shipped checkpoint drives, and each
+    frame's action is the scripted expert's command in the state the policy reached: replayed tick
+    for tick, an expert of its own put in each state commands it. The executed command is the
+    policy's (tick_commands), and the episode's labels say so."""
+    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.recording.replay import episode_columns
+    from roboscope_gym.recording.session import open_device
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.teleop.devices.policy import DaggerDevice
+    from roboscope_gym.teleop.loop import replay_ticks
+
+    ckpt = Path(__file__).parents[2] / "policies" / "checkpoints" / "act_target_touch_dart50"
+    root = tmp_path / "dagger"
+    cfg = SessionConfig(task="target_touch", root=root, episodes=1, device="policy", realtime=False,
+                        episode_time_s=1.5, cameras=(), seed=7)
+    env = make_env(cfg)
+    dev = open_device("policy", env, policy_path=ckpt, dagger=True)
+    assert isinstance(dev, DaggerDevice)
+    record_session(cfg, dev, env=env)
+    cols = episode_columns(root, 0, ("action", "tick_commands"))
+    action, ticks = cols["action"], cols["tick_commands"]
+    info = read_episode_info(root)[0]
+    assert info["labels"]["dagger"] == {"driver": str(ckpt), "labels": "scripted expert"}
+    executed = ticks[:, 0, :10]
+    assert np.abs(executed - action).max() > 1e-3  # the policy is not the expert
+    env = RoboScopeEnv("target_touch", control_rate_hz=info["control_rate_hz"], env_rate_hz=info.get("env_rate_hz"))
+    env.reset(seed=7)
+    probe = make_expert("target_touch")
+    probe.reset(env.view, env.task)
+    again = []
+    for t in range(len(ticks)):
+        again.append(probe(env.view, env.task))
+        replay_ticks(env, ticks[t])
+    np.testing.assert_allclose(np.array(again), action, atol=1e-6)
+
+
+def test_dagger_and_dart_are_refused_for_the_wrong_device(tmp_path):
+    """--dagger is for a policy and --dart for the expert, each with a message that says which; a
+    checkpoint trained on absolute targets is refused before it drives anything."""
+    from roboscope_gym.checkpoint import CheckpointError
+    from roboscope_gym.recording.session import open_device
+
+    env = make_env(SessionConfig(task="target_touch", root=tmp_path / "x", device="expert", cameras=()))
+    with pytest.raises(ValueError, match="--dagger .* for --device policy, not expert"):
+        open_device("expert", env, dagger=True)
+    with pytest.raises(ValueError, match="--dart.* for --device expert"):
+        open_device("policy", env, policy_path=tmp_path, dart_sigma=0.1)
+    ckpt = tmp_path / "abs"
+    ckpt.mkdir()
+    src = Path(__file__).parents[2] / "policies" / "checkpoints" / "act_target_touch_dart50"
+    (ckpt / "config.json").write_text((src / "config.json").read_text())
+    card = json.loads((src / "roboscope.json").read_text())
+    (ckpt / "roboscope.json").write_text(json.dumps({**card, "action_mode": "absolute"}))
+    with pytest.raises(CheckpointError, match="trained on absolute actions"):
+        open_device("policy", env, policy_path=ckpt, dagger=True)
+    assert not (tmp_path / "x").exists()

@@ -99,6 +99,34 @@ class DartDevice(PolicyDevice):
         self._rng = np.random.default_rng(seed)
 
 
+class DaggerDevice(PolicyDevice):
+    """DAgger's data collection (Ross, Gordon and Bagnell 2011, with its mixing weight 0): `driver`
+    (a trained policy) acts, and at every state it reaches `label` (the scripted expert) is asked
+    what it would command there, without being executed. The expert's answer is `recorded_action`,
+    which a recording stores as the frame's ``action`` (the correction from the states the learner
+    itself drifts into, which no demonstration holds); the executed command is in ``tick_commands``.
+    Both are asked once per environment step, on the same observation, in that order."""
+
+    def __init__(self, driver: Callable[[dict], np.ndarray], label: Callable[[dict], np.ndarray],
+                 name: str = "policy", on_reset: Callable[[], None] | None = None, driver_path: str = ""):
+        super().__init__(driver, name=name, on_reset=on_reset)
+        self.label = label
+        #: where the driving checkpoint came from, as given (the recording's labels name it)
+        self.driver_path = str(driver_path)
+        self.recorded_action: np.ndarray = np.zeros(ACTION_DIM)
+
+    def poll(self, view: ToolView | None = None) -> DeviceInput:
+        obs = self._obs
+        inp = super().poll(view)
+        if obs is not None:  # a new step: the expert's label of the state the driver acted on
+            self.recorded_action = np.asarray(self.label(obs), dtype=float).reshape(ACTION_DIM)
+        return inp
+
+    def reset(self) -> None:
+        super().reset()
+        self.recorded_action = np.zeros(ACTION_DIM)
+
+
 def expert_device(env, dart_sigma: float = 0.0, seed: int = 0) -> PolicyDevice:
     """The task's scripted expert (`tasks.make_expert`) as an input device for `env` (unwrapped, a
     `RoboScopeEnv`): it sees the env's `TaskView` and its task, and acts through the command like
@@ -174,3 +202,20 @@ def lerobot_policy_device(env, path, device: str = "cpu") -> PolicyDevice:
     check_policy_fits(ckpt, env)
 
     return PolicyDevice(lambda obs: checkpoint_action(ckpt, env, obs), name="policy", on_reset=ckpt.policy.reset)
+
+
+def dagger_device(env, path, device: str = "cpu") -> DaggerDevice:
+    """The checkpoint at `path` drives `env` (unwrapped) as `lerobot_policy_device` does, and the
+    task's scripted expert labels every state it reaches (`DaggerDevice`). The recorder's
+    `open_device` has checked that the checkpoint was trained on rate actions, the ones the
+    expert labels with."""
+    driver = lerobot_policy_device(env, path, device)
+    expert = make_expert(env.task_name)
+    view, task = env.view, env.task
+
+    def reset() -> None:
+        driver.reset()
+        expert.reset(view, task)
+
+    return DaggerDevice(driver.policy, lambda obs: expert(view, task, obs), name="policy (expert-labelled)",
+                        on_reset=reset, driver_path=str(path))

@@ -41,8 +41,7 @@ def _data(root: Path):
     return [pq.read_table(f) for f in files]
 
 
-def test_make_writes_the_same_frames_twice_and_a_card_that_says_how(made):
-    a, b = made
+def _same_frames(a: Path, b: Path) -> None:
     ta, tb = _data(a), _data(b)
     assert len(ta) == len(tb)
     for x, y in zip(ta, tb, strict=True):
@@ -50,6 +49,11 @@ def test_make_writes_the_same_frames_twice_and_a_card_that_says_how(made):
         for c in x.column_names:  # every column of every frame, value for value (the safety values' NaN too)
             np.testing.assert_array_equal(np.asarray(x[c].to_pylist(), float), np.asarray(y[c].to_pylist(), float),
                                           err_msg=c)
+
+
+def test_make_writes_the_same_frames_twice_and_a_card_that_says_how(made):
+    a, b = made
+    _same_frames(a, b)
     assert (a / "meta" / "stats.json").read_text() == (b / "meta" / "stats.json").read_text()
     card = (a / "README.md").read_text()
     assert card == (b / "README.md").read_text()  # nothing in it differs between two makes: no date, no path
@@ -66,6 +70,17 @@ def test_make_writes_the_same_frames_twice_and_a_card_that_says_how(made):
     rows = ds.hf_dataset.with_format("numpy")[:]
     executed = np.stack(rows["tick_commands"])[:, 0, :10]
     assert np.abs(executed - np.stack(rows["action"])).max() > 0.05
+
+
+def test_make_is_the_recorders_expert_with_dart(made, tmp_path):
+    """The standard TargetTouch dataset is what `roboscope record --device expert --dart 0.3
+    --no-camera` records (the README's CPU recipe and the shipped checkpoint's recording)."""
+    a, _ = made
+    rec = tmp_path / "rec"
+    res = CliRunner().invoke(app, ["record", "--task", "TargetTouch-v1", "--device", "expert", "--episodes", "2",
+                                   "--episode-time", "1.2", "--no-camera", "--dart", "0.3", "--root", str(rec)])
+    assert res.exit_code == 0, res.output
+    _same_frames(a, rec)
 
 
 def test_make_refuses_a_folder_in_use_and_names_its_default(made, tmp_path):

@@ -161,11 +161,13 @@ def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, sa
         if info and (tasks != {name} or options != {json.dumps(task_kwargs, sort_keys=True)}):
             raise SystemExit(f"{root} holds {sorted(tasks)} episodes with the options {sorted(options)}, not {name} "
                              f"with {json.dumps(task_kwargs)}: give another --data")
-        if any(i.get("device") != "expert" for i in info):
-            raise SystemExit(f"{root} holds episodes that are not the scripted expert's: give another --data")
+        # the expert's own episodes, or a policy's labelled with the expert's command (`record --dagger`)
+        if any(i.get("device") != "expert" and "dagger" not in (i.get("labels") or {}) for i in info):
+            raise SystemExit(f"{root} holds episodes whose actions are not the scripted expert's (a person's, or a "
+                             "policy's without --dagger): give another --data")
         have = len(info)
     if have >= episodes:
-        say(f"reusing {root}: {have} expert episodes (seeds {info[0]['seed']}..{info[-1]['seed']})")
+        say(f"reusing {root}: {have} episodes with the expert's actions (seeds {info[0]['seed']}..{info[-1]['seed']})")
         return {"root": str(root), "recorded_now": 0, "episodes": have, "wall_s": 0.0}
     cmd = record_command(task, task_kwargs, root, episodes - have, resume=have > 0)
     say(f"recording {episodes - have} expert episode(s) into {root}" + (f" (after its {have})" if have else "")

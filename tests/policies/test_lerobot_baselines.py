@@ -383,3 +383,26 @@ def test_the_plot_keeps_each_recording_on_its_own_curve(tmp_path):
     finally:
         plt.Figure.savefig = real_savefig
     assert len(seen) == 2 and "on clean_touch" in seen[0] and "on dart03_touch" in seen[1], seen
+
+
+def test_the_sweep_trains_on_dagger_rollouts_but_not_on_a_persons_episodes(tmp_path):
+    """A recording whose actions are the expert's (its own episodes, or a policy's labelled by it
+    with `record --dagger`) is reused as it is; a person's, or a policy's unlabelled, is refused."""
+    sweep = _sweep()
+    said = []
+
+    def root_with(*lines):
+        root = tmp_path / f"d{len(list(tmp_path.iterdir()))}"
+        (root / "meta").mkdir(parents=True)
+        (root / "meta" / "roboscope_episodes.jsonl").write_text(
+            "".join(json.dumps({"episode_index": k, "seed": 100 + k, "task": "target_touch", **line}) + "\n"
+                    for k, line in enumerate(lines)))
+        return root
+
+    expert = {"device": "expert"}
+    dagger = {"device": "policy (expert-labelled)", "labels": {"dagger": {"driver": "x", "labels": "scripted expert"}}}
+    done = sweep.ensure_recording("TargetTouch-v1", {}, root_with(expert, dagger), 2, said.append)
+    assert done["recorded_now"] == 0 and "2 episodes with the expert's actions (seeds 100..101)" in said[-1]
+    for other in ({"device": "policy"}, {"device": "keyboard", "labels": {"skill": 0.2}}):
+        with pytest.raises(SystemExit, match="not the scripted expert's"):
+            sweep.ensure_recording("TargetTouch-v1", {}, root_with(expert, other), 2, said.append)

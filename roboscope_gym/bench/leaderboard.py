@@ -25,11 +25,16 @@ The protocol (docs/leaderboard.md):
   share of episodes a measured violation ended; an episode ends at its first).
 - **Kept as it runs**: each row's episodes are appended, one JSON line each (flushed and synced), to
   ``<out>/episodes/<task>__<method>.jsonl``; a rerun with the same protocol reads them and runs only
-  the seeds missing, so a killed run loses at most the episode it was in.
+  the seeds missing, so a killed run loses at most the episode it was in. The file's first line
+  holds the protocol and two fingerprints (`code_fingerprint`: the package's code and data and the
+  libraries' versions; `files_fingerprint`: the checkpoint's files): episodes run by other code or
+  other weights are run again, never mixed into a row.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 import os
 import re
@@ -46,6 +51,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from roboscope_gym.assessment.findings import outcome_of
 from roboscope_gym.bench.provenance import provenance
+from roboscope_gym.checkpoint import library_versions
 from roboscope_gym.policies import evaluate
 from roboscope_gym.policies.evaluate import episode_steps, run_episode
 from roboscope_gym.policies.sb3 import EVAL_SEED, SPEC, WEIGHTS, is_saved_baseline, wilson
@@ -245,12 +251,42 @@ def _agent(e: Entry, torch_threads: int | None):
     return env, act, (lambda seed: reset0())
 
 
+#: the package's files whose content makes an episode (the code, the tasks' data, the scene)
+_CODE_SUFFIXES = (".py", ".json", ".xml", ".toml", ".stl", ".obj")
+
+
+@functools.cache
+def code_fingerprint() -> str:
+    """SHA-256 over the installed package's source and data files (`_CODE_SUFFIXES`, by relative
+    path and content) and the versions of the libraries that simulate and run a policy: an
+    episode file written by other code, or under other versions, is not resumed."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted(p for p in root.rglob("*") if p.suffix in _CODE_SUFFIXES and "__pycache__" not in p.parts):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    h.update(json.dumps(library_versions(), sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def files_fingerprint(folder: Path) -> str | None:
+    """SHA-256 over a checkpoint folder's files (names and contents); None where it is not a folder."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    h = hashlib.sha256()
+    for f in sorted(p for p in folder.rglob("*") if p.is_file()):
+        h.update(f.relative_to(folder).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def _header(e: Entry, seed: int, episode_time_s: float | None) -> dict:
     # the action mode the row runs in: a resumed row whose checkpoint now says another is run again
     mode = "rate" if e.kind == "reference" else evaluate.resolve_action_mode(e.policy)["action_mode"]
+    # the code and the checkpoint's files: a resumed row whose expert, task or weights changed is run again
     return {"kind": "start", "task": e.task, "task_kwargs": e.task_kwargs, "method": e.method,
             "policy": e.method if e.kind == "reference" else Path(e.policy).resolve().name, "seed": seed,
-            "episode_time_s": episode_time_s, "action_mode": mode}
+            "episode_time_s": episode_time_s, "action_mode": mode, "code": code_fingerprint(),
+            "files": None if e.kind == "reference" else files_fingerprint(Path(e.policy))}
 
 
 def read_done(path: Path, header: dict) -> dict[int, dict]:

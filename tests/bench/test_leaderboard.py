@@ -167,6 +167,31 @@ def test_a_checkpoint_runs_in_the_action_mode_eval_reads_for_it(monkeypatch, tmp
     assert set(leaderboard.read_done(f, now)) == {5_000_000}
 
 
+def test_episodes_of_other_code_or_other_weights_are_not_resumed(tmp_path, monkeypatch):
+    """The episode file's header carries a fingerprint of the package's code (and the libraries'
+    versions) and of the checkpoint's files: episodes run before the expert, a task or the weights
+    changed are run again, not mixed into the row."""
+    ckpt = tmp_path / "ckpt"
+    ckpt.mkdir()
+    for f in ("config.json", "roboscope.json"):
+        (ckpt / f).write_bytes((ROOT / "policies/checkpoints/act_target_touch_dart50" / f).read_bytes())
+    entry = leaderboard.Entry("target_touch", {}, "ckpt", str(ckpt), "lerobot")
+    before = leaderboard._header(entry, 5_000_000, None)
+    assert len(before["code"]) == 16 and before["files"] == leaderboard.files_fingerprint(ckpt)
+    row = tmp_path / "row.jsonl"
+    row.write_text(json.dumps(before) + "\n" + json.dumps({"kind": "episode", "seed": 5_000_000}) + "\n")
+    assert set(leaderboard.read_done(row, before)) == {5_000_000}
+    (ckpt / "model.safetensors").write_bytes(b"retrained")  # the same folder, other weights
+    assert leaderboard.read_done(row, leaderboard._header(entry, 5_000_000, None)) == {}
+    (ckpt / "model.safetensors").unlink()
+    monkeypatch.setattr(leaderboard, "code_fingerprint", lambda: "0" * 16)  # the code changed
+    assert leaderboard.read_done(row, leaderboard._header(entry, 5_000_000, None)) == {}
+    monkeypatch.undo()
+    assert set(leaderboard.read_done(row, leaderboard._header(entry, 5_000_000, None))) == {5_000_000}
+    ref = leaderboard.Entry("target_touch", {}, "expert", "expert", "reference")
+    assert leaderboard._header(ref, 5_000_000, None)["files"] is None
+
+
 def test_a_tasks_rows_run_again_replace_its_old_ones_and_the_page_says_so():
     sys.path.insert(0, str(ROOT / "docs" / "hooks"))
     import docs_leaderboard

@@ -149,6 +149,47 @@ def eval_cmd(
         evaluate(data, resolve_task_name(task) if task else None, out, epochs, seed, reference, threads)
 
 
+@app.command("summary")
+def summary_cmd(
+    results: Annotated[list[Path], typer.Argument(help="loso.json files that `roboscope score eval` wrote (one per "
+                                                  "task, in the order to draw them).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="The PNG to write.")] = Path("results/loso_all_tasks.png"),
+) -> None:
+    """Several tasks' leave-one-subject-out results side by side: the learned scorer's and the
+    metric-score baseline's accuracy and rank correlation per task, with their 95 % intervals over
+    subjects (the figure of docs/assessment.md), and their table."""
+    from roboscope_gym.assessment.scorer import plot_loso_summary  # deferred: torch (~2 s) and matplotlib
+    from roboscope_gym.serialize import read_json
+
+    with user_errors(*recording_errors()):
+        figures = []
+        for f in results:
+            doc = read_json(f, error=UserError)
+            if not isinstance(doc, dict) or not {"task", "subjects", "episodes", "scorer", "baseline"} <= set(doc):
+                raise UserError(f"{f} is not a loso.json of `roboscope score eval` (it lacks task, subjects, episodes, "
+                                "scorer or baseline)")
+            figures.append(doc)
+        if out.suffix.lower() != ".png":
+            raise UserError(f"--out {out} must name a .png file")
+        plot_loso_summary(figures, out)
+    table = Table(title="learned scorer against the metric-score baseline (leave-one-subject-out)")
+    for col in ("task", "subjects x episodes", "scorer accuracy [95 % CI]", "baseline accuracy [95 % CI]",
+                "lead [95 % CI]"):
+        table.add_column(col)
+    def ci(x: dict, key: str = "accuracy_boot95") -> str:
+        lo, hi = x.get(key, [math.nan, math.nan])
+        return f"[{lo:.2f}, {hi:.2f}]"
+
+    for d in figures:
+        lead = d.get("scorer_minus_baseline", {})
+        table.add_row(d["task"], f"{d['subjects']} x {d['episodes'] // max(d['subjects'], 1)}",
+                      f"{d['scorer']['accuracy']:.3f} {ci(d['scorer'])}", f"{d['baseline']['accuracy']:.3f} "
+                      f"{ci(d['baseline'])}", f"{lead.get('accuracy', math.nan):+.2f} {ci(lead)}")
+    console = Console()
+    console.print(table)
+    console.print(f"wrote {out}")
+
+
 @app.command("levels")
 def levels_cmd(
     data: Data,

@@ -140,3 +140,35 @@ def test_spearman_of_a_constant_score_is_nan_not_an_error():
     # a baseline that scores every episode 0 (none finished) ranks nothing
     assert np.isnan(SC._spearman([0.0, 0.0, 0.0], [0.1, 0.5, 0.9]))
     assert SC._spearman([1.0, 2.0, 3.0], [0.1, 0.5, 0.9]) == pytest.approx(1.0)
+
+
+def test_score_summary_draws_every_tasks_loso_and_refuses_other_files(tmp_path):
+    """`roboscope score summary`: the all-task figure of docs/assessment.md from loso.json files,
+    with their table; a file that is not one is refused by name."""
+    import json
+
+    from PIL import Image
+    from typer.testing import CliRunner
+
+    from roboscope_gym.cli import app
+
+    def loso(task, acc, base):
+        f = tmp_path / f"{task}.json"
+        side = lambda a: {"accuracy": a, "accuracy_boot95": [a - 0.1, min(a + 0.1, 1)],  # noqa: E731
+                          "spearman_vs_skill": a - 0.05, "spearman_boot95": [a - 0.3, a]}
+        f.write_text(json.dumps({"task": task, "subjects": 9, "episodes": 18, "scorer": side(acc),
+                                 "baseline": side(base), "scorer_minus_baseline": {
+                                     "accuracy": acc - base, "accuracy_boot95": [acc - base - 0.2, acc - base + 0.2]}}))
+        return str(f)
+
+    out = tmp_path / "all.png"
+    r = CliRunner().invoke(app, ["score", "summary", loso("target_touch", 0.889, 0.833), loso("tissue_press", 0.8, 0.5),
+                                 "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    said = " ".join(r.output.split())
+    assert "target_touch" in said and "tissue_press" in said and "+0.30 [0.10," in said and "0.800 [0.70," in said
+    assert Image.open(out).size[0] > 600
+    bad = tmp_path / "x.json"
+    bad.write_text(json.dumps({"task": "target_touch"}))
+    r = CliRunner().invoke(app, ["score", "summary", str(bad), "--out", str(tmp_path / "b.png")])
+    assert r.exit_code != 0 and "is not a loso.json" in r.output and not (tmp_path / "b.png").exists()

@@ -41,7 +41,7 @@ def test_every_command_group_is_there():
                          "score", "rig", "datasets"]
     assert ("bench", "hashes") in COMMANDS and ("rig", "payload") in COMMANDS and ("score", "generate") in COMMANDS
     assert ("datasets", "convert-actions") in COMMANDS and ("datasets", "make") in COMMANDS and ("datasets", "merge") in COMMANDS
-    assert len(COMMANDS) == 36  # 8 top-level commands, bench 12, model 3, score 5, rig 5, datasets 3
+    assert len(COMMANDS) == 37  # 8 top-level commands, bench 12, model 3, score 6, rig 5, datasets 3
 
 
 def test_help_loads_no_heavy_module():

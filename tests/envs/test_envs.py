@@ -637,7 +637,7 @@ def test_observation_types_and_names():
     names = u.observation_names
     assert len(names["agent_pos"]) == 14 and names["agent_pos"][0] == "left.shoulder_pan_joint"
     assert names["agent_pos"][-2:] == ("left.jaw", "right.jaw")
-    assert len(names["environment_state"]) == obs["environment_state"].shape[0] == 2 * 7 + 6
+    assert len(names["environment_state"]) == obs["environment_state"].shape[0] == 2 * 7 + 6 + 9
     assert names["environment_state"][:3] == ("obj0.x", "obj0.y", "obj0.z")
     env.close()
     from roboscope_gym.tasks import REGISTRY, make_task

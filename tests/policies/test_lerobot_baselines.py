@@ -39,7 +39,7 @@ def test_record_state_only_with_task_options(tmp_path):
     assert "cameras none (state only)" in said and '"n_objects": 1' in said
     info = json.loads((root / "meta" / "info.json").read_text())
     assert not [k for k, v in info["features"].items() if v["dtype"] in ("video", "image")]
-    assert info["features"]["observation.environment_state"]["shape"] == [13]  # one object: 7 + two tips
+    assert info["features"]["observation.environment_state"]["shape"] == [22]  # one object: 7 + two tips + the 9 relative features
     assert info["total_frames"] == 10
     [ep] = read_episode_info(root)
     assert ep["task_kwargs"] == PEG1 and ep["task"] == "peg_transfer"
@@ -77,12 +77,12 @@ def _state_act(folder: Path, env_dim: int) -> Path:
 def test_a_state_only_checkpoint_evaluates_on_the_state_env_with_the_task_options(tmp_path):
     from roboscope_gym.policies.evaluate import _checkpoint_agent, evaluate
 
-    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=22)
     env, act, reset = _checkpoint_agent("RoboScope/PegTransfer-v1", ckpt, PEG1)
     obs, _ = env.reset(seed=3)
     reset()
     assert set(obs) == {"agent_pos", "environment_state"}  # nothing rendered
-    assert env.unwrapped.cameras == () and obs["environment_state"].shape == (13,)
+    assert env.unwrapped.cameras == () and obs["environment_state"].shape == (22,)
     assert env.unwrapped.task.n == 1 and not env.unwrapped.task.round_trip
     a = act(obs)
     assert a.shape == (10,) and np.isfinite(a).all()
@@ -96,7 +96,7 @@ def test_a_state_only_checkpoint_evaluates_on_the_state_env_with_the_task_option
 def test_eval_checks_the_task_options_against_the_training_recording(tmp_path):
     """A checkpoint whose train_config.json names a recording on disk is evaluated only with that
     recording's task and task options."""
-    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=22)
     data = tmp_path / "data"
     (data / "meta").mkdir(parents=True)
     (data / "meta" / "roboscope_episodes.jsonl").write_text(
@@ -225,7 +225,7 @@ def test_eval_runs_a_checkpoint_on_one_torch_thread_unless_told(tmp_path):
 
     from roboscope_gym.policies.evaluate import evaluate
 
-    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=22)
     before = torch.get_num_threads()
     try:
         torch.set_num_threads(2)
@@ -251,7 +251,7 @@ def test_eval_takes_a_checkpoints_recorded_episode_time_unless_given(tmp_path):
     from roboscope_gym.checkpoint import CheckpointError
     from roboscope_gym.policies.evaluate import run
 
-    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=22)
     (ckpt / "roboscope.json").write_text(json.dumps({"task": "PegTransfer-v1", "evaluation": {"episode_time_s": 0.2}}))
     text = io.StringIO()
     res = run("peg_transfer", str(ckpt), 1, 0, tmp_path / "out", console=Console(file=text, width=200),
@@ -287,7 +287,7 @@ def test_eval_runs_a_checkpoint_in_the_action_mode_it_was_trained_on(tmp_path):
     from roboscope_gym.checkpoint import CheckpointError
     from roboscope_gym.policies.evaluate import make_agent, resolve_action_mode, run
 
-    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=13)
+    ckpt = _state_act(tmp_path / "pretrained_model", env_dim=22)
     assert resolve_action_mode(str(ckpt))["action_mode"] == "rate"  # says nothing: what `record` records
     env, _, _ = make_agent("peg_transfer", str(ckpt), PEG1)
     assert env.unwrapped.action_mode == "rate"

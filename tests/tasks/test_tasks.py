@@ -174,6 +174,46 @@ def test_peg_transfer_counts_the_experts_grasps_and_no_spurious_failure():
     assert (u2.task.grasps, u2.task.failed_grasps) == (0, 1)
 
 
+def test_peg_transfer_state_shows_the_grip_points_and_the_target_peg_and_the_expert_holds_its_grasp():
+    """The state's relative features are the fins' grip points less the tips and the target peg
+    less the object (the target peg is in the state nowhere else); the expert grips where
+    `left_to_grip` is about zero, and while a tool holds the object its grasp command is the full
+    +1 every step (a function of what the state shows), not a pulse followed by zeros."""
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.tasks.peg_transfer.task import grip_point, peg_top
+
+    env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 1, "round_trip": False})
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    t, expert = u.task, make_expert("peg_transfer")
+    names = t.state_names()
+    at = {n: i for i, n in enumerate(names)}
+    assert len(names) == 22 and names[-9:] == [f"{f}.{c}" for f in ("left_to_grip", "right_to_grip", "to_peg")
+                                               for c in "xyz"]
+    expert.reset(u.view, t)
+    held_cmds, grip_gaps = [], []
+    for _ in range(400):
+        s = obs["environment_state"]
+        p, R = t.position(u.view, 0), t.rotation(u.view, 0)
+        for arm, f in ((0, "left_to_grip"), (1, "right_to_grip")):
+            np.testing.assert_allclose(s[at[f"{f}.x"]:at[f"{f}.x"] + 3], grip_point(p, R, arm) - u.view.tool_tip(arm),
+                                       atol=1e-6)
+        peg = np.array([*t.pegs[t.legs[0][2]], peg_top()])
+        np.testing.assert_allclose(s[at["to_peg.x"]:at["to_peg.x"] + 3], peg - p, atol=1e-6)
+        a = expert(u.view, t, obs)
+        _, _, touch = t._contacts(u.view)
+        if touch[0, 0] and not touch[0, 1] and p[2] > peg_top():  # the left tool carries it alone
+            held_cmds.append(a[4])
+        if a[4] > 0 and not held_cmds:  # the left jaws closing on the fin, before it is lifted
+            grip_gaps.append(float(np.linalg.norm(s[at["left_to_grip.x"]:at["left_to_grip.x"] + 3])))
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
+    assert t.success(u.view)
+    assert len(held_cmds) > 50 and all(c == 1.0 for c in held_cmds), sorted(set(held_cmds))
+    assert grip_gaps and max(grip_gaps) < 0.001, grip_gaps
+
+
 def test_each_tasks_page_names_every_state_element_in_order():
     """A task's README.md (its folder's, the docs site's page quotes it) is the table of its
     observation: it must name what the code names, in order, and every metric."""

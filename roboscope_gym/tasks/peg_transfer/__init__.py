@@ -45,6 +45,9 @@ SPEC = TaskSpec(
           ' (15 Dec 2026)'
           "; the camera images (24 Dec 2026, before the first release: not a new version): the "
           "endoscope's shadow-casting light and the task's markers (the active target, its tool); "
-          "state, reward and success unchanged")),
+          "state, reward and success unchanged; environment_state of 7n + 15 (25 Dec 2026, before the "
+          "first release: not a new version): each tool's fin grip point less its tip and the target "
+          "peg less the object appended, for the current transfer; the physics, reward and success "
+          "unchanged")),
     ),
 )

@@ -6,7 +6,7 @@ import numpy as np
 
 from roboscope_gym.tasks.base import TaskView
 from roboscope_gym.tasks.expert import tip_command
-from roboscope_gym.tasks.peg_transfer.task import FIN_X, RING_THICK, peg_top
+from roboscope_gym.tasks.peg_transfer.task import FIN_X, RING_THICK, grip_point, peg_top
 
 
 class PegTransferExpert:
@@ -80,14 +80,19 @@ class PegTransferExpert:
 
     def _act(self, view, goals: dict, jaws: dict, roll: dict | None = None, caps: dict | None = None) -> np.ndarray:
         """One action toward `goals` (arm -> point, or a callable giving the point now); `jaws`:
-        arm -> a wanted opening in [0, 1] (the grasp command that gets there soonest)."""
+        arm -> a wanted opening in [0, 1] (the grasp command that gets there soonest). A closed
+        jaw (`want` 0) gets the full grasp command every step it is wanted closed, also once its
+        target is shut (where the target stays: it is clipped at 0): a held command, a function of
+        what the state shows (the tip at its fin, the jaws closing or closed on it), where a pulse
+        of a few steps followed by zeros was one no imitation policy learned (0 grasps, policies/
+        README.md). The jaws move exactly as with the pulse."""
         a = np.zeros(10)
         for arm, goal in goals.items():
             goal = goal() if callable(goal) else goal
             a[5 * arm : 5 * arm + 3] = self._tip(view, arm, goal, (caps or {}).get(arm))
         step = view.dt / view.cfg.tool.jaw_close_time  # opening per step at a full grasp command
         for arm, want in jaws.items():
-            g = float(np.clip((self.opening[arm] - want) / step, -1.0, 1.0))
+            g = 1.0 if want <= 0.0 else float(np.clip((self.opening[arm] - want) / step, -1.0, 1.0))
             self.opening[arm] = min(1.0, max(0.0, self.opening[arm] - g * step))
             a[5 * arm + 4] = g
         for arm, r in (roll or {}).items():
@@ -131,8 +136,7 @@ class PegTransferExpert:
         the fin's centre. The shaft leans from the fin toward its port, over the peg when the fin is
         on the far side; gripped at the centre it passed 4.4 mm from the peg's axis, 0.1 mm too
         close for the 2 mm peg and the 2.5 mm shaft, and struck the peg (54-60 N) on the way down."""
-        local = np.array([(-1.0 if arm == 0 else 1.0) * (FIN_X + 0.001), 0.0, RING_THICK / 2 + 0.0015])
-        return t.position(view, k) + t.rotation(view, k) @ local + np.array([0.0, 0.0, up])
+        return grip_point(t.position(view, k), t.rotation(view, k), arm) + np.array([0.0, 0.0, up])
 
     def _ready(self, arm: int) -> np.ndarray:
         """Where the taker waits: `READY_UP` over the fin it will grip once the object is at the

@@ -12,8 +12,13 @@ tool, place it on a peg on the other side; then back.
   tool and off the board), or free. A drop is an object that leaves the jaws and comes to rest on
   the board or floor, not on a peg; it counts as outside the field of view when the endoscope
   camera does not see where it landed.
-- environment_state (7 per object + 6): each object's position (3, m) and orientation quaternion
-  (4), then both tool tips (6, m).
+- environment_state (7 per object + 15): each object's position (3, m) and orientation quaternion
+  (4), then both tool tips (6, m), then three relative features of the current leg's object (the
+  last leg's once every leg is done), in the world frame (m): `left_to_grip` and `right_to_grip`,
+  the point where that tool's jaw tip grips the object's fin (`grip_point`, what the expert aims
+  at) less the tool's tip, and `to_peg`, the leg's target peg top less the object's centre (the
+  target peg is in the state nowhere else). A policy need not subtract two normalised positions to
+  the millimetre to find its fin or its peg.
 - Reward (terms in ``info["reward_terms"]``): ``place`` = +1 for each object placed on a target peg,
   ``drop`` = -1 per drop (-5 outside the view), and two small shaping terms per step: ``transport``
   = -0.01 x the distance of the next object to its target peg / 10 cm, and ``reach`` = -0.01 x the
@@ -56,6 +61,14 @@ def board_top() -> float:
 
 def peg_top() -> float:
     return board_top() + PEG_HEIGHT
+
+
+def grip_point(position: np.ndarray, rotation: np.ndarray, arm: int) -> np.ndarray:
+    """Where tool `arm`'s jaw tip grips the fin on its side of an object at `position` (its centre,
+    m) turned by `rotation` (3 x 3, world from object): 1 mm out from the fin's centre along the
+    object's x, 1.5 mm over the ring's top (the expert's grasp point)."""
+    local = np.array([(-1.0 if arm == 0 else 1.0) * (FIN_X + 0.001), 0.0, RING_THICK / 2 + 0.0015])
+    return np.asarray(position) + np.asarray(rotation) @ local
 
 
 def _object_xml(k: int) -> str:
@@ -112,7 +125,7 @@ class PegTransfer(Task):
 
     def state_names(self) -> list[str]:
         per = [f"obj{k}.{c}" for k in range(self.n) for c in ("x", "y", "z", "qw", "qx", "qy", "qz")]
-        return per + xyz("left_tip") + xyz("right_tip")
+        return per + xyz("left_tip") + xyz("right_tip") + xyz("left_to_grip") + xyz("right_to_grip") + xyz("to_peg")
 
     def reset(self, view: TaskView, rng: np.random.Generator) -> None:
         m, d = view.model, view.data
@@ -241,7 +254,11 @@ class PegTransfer(Task):
 
     def observe(self, view: TaskView) -> np.ndarray:
         parts = [view.data.qpos[a : a + 7] for a in self.qadr]
-        return np.concatenate([*parts, view.tool_tip(0), view.tool_tip(1)])
+        tips = [view.tool_tip(0), view.tool_tip(1)]
+        k, _, to, _, _ = self.legs[min(self.leg, len(self.legs) - 1)]
+        p, R = self.position(view, k), self.rotation(view, k)
+        rel = [grip_point(p, R, arm) - tips[arm] for arm in (0, 1)]
+        return np.concatenate([*parts, *tips, *rel, np.array([*self.pegs[to], peg_top()]) - p])
 
     def update(self, view: TaskView) -> float:
         drop = transport = reach = 0.0

@@ -132,6 +132,10 @@ def record_cmd(
         "--dagger", help="With --device policy: DAgger's data, the policy drives and each frame's action is what the "
         "task's scripted expert would command in that state (the executed command is in tick_commands); train again "
         "on these with the demonstrations.")] = False,
+    expert_options: Annotated[str | None, typer.Option(
+        "--expert-options", help="With --device expert: the scripted expert's options as a JSON object, given to "
+        "its constructor, e.g. '{\"jaw_opening\": 1.0}' for PegTransfer (its jaws fully open, a held grasp "
+        "command, for demonstrations a policy learns from); stored in each episode's labels.")] = None,
 ) -> None:
     """Record demonstrations into a LeRobot v3 dataset: a trainee at a device, or the scripted expert.
 
@@ -155,6 +159,20 @@ def record_cmd(
                             f"{device}")
         if dart is not None and options is not None:
             raise UserError("--dart records in this process: leave out --ray")
+        expert_opts = None
+        if expert_options is not None:
+            if device != "expert":
+                raise UserError(f"--expert-options are the scripted expert's: they are for --device expert, not "
+                                f"{device}")
+            if options is not None:
+                raise UserError("--expert-options records in this process: leave out --ray")
+            try:
+                expert_opts = json.loads(expert_options)
+            except json.JSONDecodeError as e:
+                raise UserError(f"--expert-options is not JSON ({e}): give an object, e.g. "
+                                "'{\"jaw_opening\": 1.0}'") from e
+            if not isinstance(expert_opts, dict):
+                raise UserError(f"--expert-options must be a JSON object of the expert's options, not {expert_options}")
         if dagger and device != "policy":
             raise UserError(f"--dagger labels a trained policy's states with the scripted expert: it is for --device "
                             f"policy (with --policy-path), not {device}")
@@ -205,7 +223,8 @@ def record_cmd(
             episode_time_s=episode_time, speed=speed, control_rate_hz=rate, vcodec=vcodec, resume=resume,
             assistance=assistance, assist_policy=assist_policy, questionnaires=asked,
             task_kwargs=checked_task_kwargs(task, task_kwargs) or None)
-        record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options, dart=dart or 0.0, dagger=dagger)
+        record(cfg, policy_path=policy_path, window=window, twin=twin, ray=options, dart=dart or 0.0, dagger=dagger,
+               expert_options=expert_opts)
 
 
 def replay_cmd(
@@ -274,7 +293,8 @@ def terminal_recovery(console: Console, input_fn=input):
 
 
 def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool | None = None, twin: bool = False,
-           ray=None, recovery_input=input, questionnaire_input=None, dart: float = 0.0, dagger: bool = False) -> dict:
+           ray=None, recovery_input=input, questionnaire_input=None, dart: float = 0.0, dagger: bool = False,
+           expert_options: dict | None = None) -> dict:
     """Record the session `cfg` at a terminal: a progress bar, each episode's line, what was saved.
     `policy_path`: --device policy's checkpoint; `window`: the on-site window (a person's devices);
     `twin`: MuJoCo's viewer too. `ray` (a `distributed.RayOptions`, with --device expert or policy):
@@ -283,7 +303,8 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
     the terminal (`recovery_input`) whether to go on. With `cfg.questionnaires` the trainee answers
     them at the end, in the window (or on the terminal, `questionnaire_input`, where there is none).
     `dart` > 0: the expert's command executed with that noise, recorded without it (`DartDevice`).
-    `dagger` (--device policy): the policy drives, the expert's command is recorded (`DaggerDevice`)."""
+    `dagger` (--device policy): the policy drives, the expert's command is recorded (`DaggerDevice`).
+    `expert_options` (--device expert): the scripted expert's constructor options (`tasks.make_expert`)."""
     from roboscope_gym.dataset.writer import check_destination
     from roboscope_gym.teleop.device import DeviceUnavailable
 
@@ -340,7 +361,8 @@ def record(cfg: SessionConfig, *, policy_path: Path | None = None, window: bool 
         env = make_env(cfg)
         if cfg.speed is None and person:
             cfg = replace(cfg, speed=env.cfg.command.speed_default)
-        dev = open_device(device, env, view, policy_path, dart_sigma=dart, dagger=dagger)
+        dev = open_device(device, env, view, policy_path, dart_sigma=dart, dagger=dagger,
+                          expert_options=expert_options)
     except BaseException:
         if warm is not None:
             warm.stop()

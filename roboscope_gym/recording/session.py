@@ -602,6 +602,8 @@ def _labels(cfg: SessionConfig, k: int, seed: int, device) -> dict | None:
     labels = cfg.labels(k, seed) if callable(cfg.labels) else cfg.labels
     if isinstance(device, DartDevice):
         labels = {**(labels or {}), "dart_sigma": device.sigma, "dart_elements": list(DART_ELEMENTS)}
+    if getattr(device, "expert_options", None):
+        labels = {**(labels or {}), "expert_options": dict(device.expert_options)}
     if isinstance(device, DaggerDevice):
         labels = {**(labels or {}), "dagger": {"driver": str(device.driver_path), "labels": "scripted expert"}}
     return labels
@@ -619,19 +621,22 @@ def require_rate_checkpoint(path) -> None:
 
 
 def open_device(name: str, env, window=None, policy_path: Path | None = None, dart_sigma: float = 0.0,
-                dagger: bool = False):
+                dagger: bool = False, expert_options: dict | None = None):
     """The input device called `name` for `env` (unwrapped); the keyboard reads `window`'s keys.
     `dart_sigma` > 0 (the expert only): its action executed with that noise, recorded without it
     (`DartDevice`; each episode's noise seeded with the episode's seed). `dagger` (a policy only):
-    the policy drives and the scripted expert's command at each state is recorded (`DaggerDevice`)."""
+    the policy drives and the scripted expert's command at each state is recorded (`DaggerDevice`).
+    `expert_options` (the expert only): its constructor's options (`tasks.make_expert`)."""
     if dart_sigma and name != "expert":
         raise ValueError(f"DART's noise (--dart) is for --device expert: a recording of {name} stores what was "
                          "executed")
     if dagger and name != "policy":
         raise ValueError(f"--dagger labels a trained policy's states with the scripted expert: it is for --device "
                          f"policy, not {name}")
+    if expert_options and name != "expert":
+        raise ValueError(f"--expert-options are the scripted expert's: they are for --device expert, not {name}")
     if name == "expert":
-        return expert_device(env, dart_sigma)
+        return expert_device(env, dart_sigma, options=expert_options)
     if name == "policy":
         if policy_path is None:
             raise ValueError("--device policy needs --policy-path (a lerobot-train pretrained_model folder)")

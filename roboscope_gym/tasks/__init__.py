@@ -129,13 +129,24 @@ def make_task(name: str, **kwargs) -> Task:
     return task_class(name)(**kwargs)
 
 
-def make_expert(name: str) -> Expert:
-    """The scripted expert of the task called `name` (`TaskSpec.expert`), made afresh."""
+def make_expert(name: str, **options) -> Expert:
+    """The scripted expert of the task called `name` (`TaskSpec.expert`), made afresh, with
+    `options` given to its constructor (PegTransfer's ``jaw_opening``, for example); an option the
+    expert does not take is a ValueError naming the ones it does."""
     spec = task_spec(name)
     if spec.expert is None:
         with_one = sorted(s.name for s in REGISTRY.values() if s.expert is not None)
         raise ValueError(f"no scripted expert for task {spec.name!r}; experts exist for {with_one}")
-    return load(spec.expert)()
+    cls = load(spec.expert)
+    if options:
+        import inspect
+
+        takes = [p for p in inspect.signature(cls).parameters if p not in ("self", "args", "kwargs")]
+        unknown = sorted(set(options) - set(takes))
+        if unknown:
+            raise ValueError(f"the {spec.name} expert takes no option {', '.join(map(repr, unknown))}; "
+                             f"its options: {', '.join(takes) or 'none'}")
+    return cls(**options)
 
 
 _register_folders()

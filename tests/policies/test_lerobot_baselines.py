@@ -43,6 +43,18 @@ def test_record_state_only_with_task_options(tmp_path):
     assert info["total_frames"] == 10
     [ep] = read_episode_info(root)
     assert ep["task_kwargs"] == PEG1 and ep["task"] == "peg_transfer"
+    # the expert's options go to its constructor and into each episode's labels; bad ones are refused
+    opts = tmp_path / "opts"
+    r = CliRunner().invoke(app, ["record", "--task", "peg_transfer", "--device", "expert", "--no-camera",
+                                 "--task-kwargs", json.dumps(PEG1), "--episode-time", "0.4", "--root", str(opts),
+                                 "--expert-options", '{"jaw_opening": 1.0}'])
+    assert r.exit_code == 0, r.output
+    [ep] = read_episode_info(opts)
+    assert ep["labels"]["expert_options"] == {"jaw_opening": 1.0}
+    for bad, said in (('{"opening": 1}', "takes no option 'opening'"), ("[1]", "must be a JSON object")):
+        r = CliRunner().invoke(app, ["record", "--task", "peg_transfer", "--device", "expert", "--no-camera",
+                                     "--episode-time", "0.4", "--root", str(tmp_path / "bad"), "--expert-options", bad])
+        assert r.exit_code != 0 and said in r.output.replace("\n", " "), r.output
     # refused before anything is written
     for args, said in ((["--task-kwargs", '{"n_object": 1}'], "unexpected keyword argument 'n_object'"),
                        (["--task-kwargs", "[1]"], "must be a JSON object"),

@@ -214,6 +214,35 @@ def test_peg_transfer_state_shows_the_grip_points_and_the_target_peg_and_the_exp
     assert grip_gaps and max(grip_gaps) < 0.001, grip_gaps
 
 
+def test_peg_transfer_expert_with_fully_open_jaws_holds_minus_one_until_it_grips():
+    """`jaw_opening=1.0` (the demonstrations' option): the jaws open fully and the grasp command is
+    the full -1 every step until the first grip, then +1 (no pulse then zeros), and the transfer
+    still succeeds with one grasp per tool; an option the expert lacks, or an opening off its
+    scale, is a clear error."""
+    from roboscope_gym.tasks import make_expert
+
+    env = gym.make("RoboScope/PegTransfer-v1", task_kwargs={"n_objects": 1, "round_trip": False})
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    t, expert = u.task, make_expert("peg_transfer", jaw_opening=1.0)
+    expert.reset(u.view, t)
+    left = []
+    for _ in range(400):
+        a = expert(u.view, t, obs)
+        left.append(a[4])
+        obs, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
+    assert t.success(u.view) and (t.grasps, t.failed_grasps) == (2, 0)
+    first_close = left.index(1.0)
+    assert first_close > 50 and set(left[:first_close]) == {-1.0}, sorted(set(left[:first_close]))
+    assert expert.grip_steps == 11  # 5 from 0.55, and 6 more for the wider stroke
+    with pytest.raises(ValueError, match="takes no option 'opening'; its options: gain, brake, jaw_opening"):
+        make_expert("peg_transfer", opening=1.0)
+    with pytest.raises(ValueError, match=r"jaw_opening must be in \(0, 1\]"):
+        make_expert("peg_transfer", jaw_opening=1.5)
+
+
 def test_each_tasks_page_names_every_state_element_in_order():
     """A task's README.md (its folder's, the docs site's page quotes it) is the table of its
     observation: it must name what the code names, in order, and every metric."""

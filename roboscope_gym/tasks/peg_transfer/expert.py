@@ -46,10 +46,20 @@ class PegTransferExpert:
     #: reaches the servo's torque limit on a 1.2 mm fin; they go on closing after) or to open
     GRIP = 5
 
-    def __init__(self, gain: float = 6.0, brake: float = 0.8):
+    def __init__(self, gain: float = 6.0, brake: float = 0.8, jaw_opening: float | None = None):
         #: P gain (1/s) near a goal; `brake` is the fraction of the command's ramp deceleration a
         #: move plans to stop with (the rest is margin for the tip's lag behind its target)
         self.gain, self.brake = gain, brake
+        #: the opening [0, 1] the jaws approach a fin with (`OPENING` by default). 1.0, fully open,
+        #: makes an open jaw the full -1 grasp command held every step (`_act`), as a closed one is
+        #: +1: the demonstrations' option for a cloned policy (`roboscope record --expert-options
+        #: '{"jaw_opening": 1.0}'`), which never learned the default's 7-step pulse of -1 at the
+        #: start (policies/README.md, PegTransfer's fifth sweep). It closes later on each fin
+        #: (`GRIP` grows with it): the full task's 5 seeds 0-4 took 117.2 s on average with 1.0,
+        #: 105.5 s with the default (all successful).
+        if jaw_opening is not None and not 0.0 < float(jaw_opening) <= 1.0:
+            raise ValueError(f"jaw_opening must be in (0, 1] (the jaws' opening scale), not {jaw_opening!r}")
+        self.approach_opening = self.OPENING if jaw_opening is None else float(jaw_opening)
         self.phase = ""
 
     def reset(self, view: TaskView, task) -> None:
@@ -57,6 +67,9 @@ class PegTransferExpert:
         self.phase = ""
         #: each jaw's opening target as the commands so far set it (the jaws start closed)
         self.opening = [0.0, 0.0]
+        #: steps a grip (or release) is held: `GRIP`, and the steps a wider opening needs more
+        step = view.dt / view.cfg.tool.jaw_close_time
+        self.grip_steps = self.GRIP + int(np.ceil(max(0.0, self.approach_opening - self.OPENING) / step - 1e-9))
         self.gen = self._script(view, task)
 
     def __call__(self, view: TaskView, task, obs=None) -> np.ndarray:
@@ -82,17 +95,21 @@ class PegTransferExpert:
         """One action toward `goals` (arm -> point, or a callable giving the point now); `jaws`:
         arm -> a wanted opening in [0, 1] (the grasp command that gets there soonest). A closed
         jaw (`want` 0) gets the full grasp command every step it is wanted closed, also once its
-        target is shut (where the target stays: it is clipped at 0): a held command, a function of
-        what the state shows (the tip at its fin, the jaws closing or closed on it), where a pulse
-        of a few steps followed by zeros was one no imitation policy learned (0 grasps, policies/
-        README.md). The jaws move exactly as with the pulse."""
+        target is shut (where the target stays: it is clipped at 0), and a fully open one (`want`
+        1) the full -1 likewise: a held command, a function of what the state shows (the tip at
+        its fin, the jaws closing or closed on it), where a pulse of a few steps followed by zeros
+        was one no imitation policy learned (0 grasps, policies/README.md). The jaws move exactly
+        as with the pulse."""
         a = np.zeros(10)
         for arm, goal in goals.items():
             goal = goal() if callable(goal) else goal
             a[5 * arm : 5 * arm + 3] = self._tip(view, arm, goal, (caps or {}).get(arm))
         step = view.dt / view.cfg.tool.jaw_close_time  # opening per step at a full grasp command
         for arm, want in jaws.items():
-            g = 1.0 if want <= 0.0 else float(np.clip((self.opening[arm] - want) / step, -1.0, 1.0))
+            if want <= 0.0 or want >= 1.0:
+                g = 1.0 if want <= 0.0 else -1.0
+            else:
+                g = float(np.clip((self.opening[arm] - want) / step, -1.0, 1.0))
             self.opening[arm] = min(1.0, max(0.0, self.opening[arm] - g * step))
             a[5 * arm + 4] = g
         for arm, r in (roll or {}).items():
@@ -168,7 +185,7 @@ class PegTransferExpert:
         #: a jaw tip this high passes over the pegs and the fins of the objects on them (an object
         #: left on a peg may rest 20 mm up it, its fin's top 6 mm over the peg's top)
         clear_z = top + 0.012
-        op = self.OPENING
+        op = self.approach_opening
 
         def over_fin(k, arm):  # over object k's fin, high enough to pass the pegs on the way there
             return lambda: np.array([*self._fin(view, t, k, arm)[:2], clear_z])
@@ -209,7 +226,7 @@ class PegTransferExpert:
             self.phase = "descend to fin"
             yield from self._move(view, {g: fin(k, g), **idle}, {g: opening(k)}, tol=0.0005, lead=(g,))
             self.phase = "grip"
-            yield from self._hold(view, {g: fin(k, g), **idle}, {g: closed}, self.GRIP)
+            yield from self._hold(view, {g: fin(k, g), **idle}, {g: closed}, self.grip_steps)
             lift = view.tool_tip(g).copy()
             lift[2] = safe_z + (lift[2] - t.position(view, k)[2])
             self.phase = "lift"
@@ -228,10 +245,10 @@ class PegTransferExpert:
             self.phase = "taker descend"
             yield from self._move(view, {r: fin(k, r), g: hold_g}, {r: op, g: closed}, tol=0.0005)
             self.phase = "regrip"
-            yield from self._hold(view, {r: fin(k, r), g: hold_g}, {r: closed, g: closed}, self.GRIP)
+            yield from self._hold(view, {r: fin(k, r), g: hold_g}, {r: closed, g: closed}, self.grip_steps)
             hold_r = view.tool_tip(r).copy()
             self.phase = "release"
-            yield from self._hold(view, {r: hold_r, g: hold_g}, {r: closed, g: op}, self.GRIP)
+            yield from self._hold(view, {r: hold_r, g: hold_g}, {r: closed, g: op}, self.grip_steps)
             # the giver backs off up and out, then goes on to its next pose while the taker works
             side = -1.0 if g == 0 else 1.0
             back = hold_g + np.array([side * 0.004, 0.0, 0.006])
@@ -279,7 +296,7 @@ class PegTransferExpert:
             # next leg begins, or, giving next, lifts off before it goes over its next object
             gives_next = nxt is not None and nxt[3] == r
             self.phase = "open"
-            steps = self.GRIP if gives_next else int(np.ceil(op / (view.dt / view.cfg.tool.jaw_close_time)))
+            steps = self.grip_steps if gives_next else int(np.ceil(op / (view.dt / view.cfg.tool.jaw_close_time)))
             yield from self._hold(view, {r: view.tool_tip(r).copy(), **idle}, {r: op, **jaws_g}, steps)
             up = view.tool_tip(r).copy()
             up[2] = clear_z

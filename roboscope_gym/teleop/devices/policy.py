@@ -127,17 +127,23 @@ class DaggerDevice(PolicyDevice):
         self.recorded_action = np.zeros(ACTION_DIM)
 
 
-def expert_device(env, dart_sigma: float = 0.0, seed: int = 0) -> PolicyDevice:
+def expert_device(env, dart_sigma: float = 0.0, seed: int = 0, options: dict | None = None) -> PolicyDevice:
     """The task's scripted expert (`tasks.make_expert`) as an input device for `env` (unwrapped, a
     `RoboScopeEnv`): it sees the env's `TaskView` and its task, and acts through the command like
     any device. With `dart_sigma` > 0, a `DartDevice`: the expert's action is executed with that
-    noise (seeded with `seed`) and recorded without it."""
-    expert = make_expert(env.task_name)
+    noise (seeded with `seed`) and recorded without it. `options` go to the expert's constructor
+    (`tasks.make_expert`); the device keeps them as `expert_options` (a recording's labels)."""
+    expert = make_expert(env.task_name, **(options or {}))
     view, task = env.view, env.task
+    dev: PolicyDevice
     if dart_sigma:
-        return DartDevice(lambda obs: expert(view, task, obs), dart_sigma, seed, name="expert",
-                          on_reset=lambda: expert.reset(view, task))
-    return PolicyDevice(lambda obs: expert(view, task, obs), name="expert", on_reset=lambda: expert.reset(view, task))
+        dev = DartDevice(lambda obs: expert(view, task, obs), dart_sigma, seed, name="expert",
+                         on_reset=lambda: expert.reset(view, task))
+    else:
+        dev = PolicyDevice(lambda obs: expert(view, task, obs), name="expert",
+                           on_reset=lambda: expert.reset(view, task))
+    dev.expert_options = dict(options or {})  # type: ignore[attr-defined]
+    return dev
 
 
 def check_policy_fits(ckpt: Checkpoint, env) -> None:

@@ -510,9 +510,12 @@ def plot_loso_summary(figures: Sequence[dict], out: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # deferred with matplotlib, once its backend is set
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
+    fig, axes = plt.subplots(1, 2, figsize=(max(11.0, 2.0 * len(figures) + 1.0), 4.4), dpi=110)
     x = np.arange(len(figures))
-    labels = [f"{f['task']}\n{f['subjects']} subj. x {f['episodes'] // max(f['subjects'], 1)}" for f in figures]
+    # the task's words on lines of their own: six tasks' long names ran into each other on one line
+    names = [f["task"] if len(f["task"]) <= 12 else f["task"].replace("_", "_\n", 1) for f in figures]
+    labels = [f"{n}\n{f['subjects']} subj. x {f['episodes'] // max(f['subjects'], 1)}"
+              for n, f in zip(names, figures, strict=True)]
     for ax, (metric, ci, title) in zip(axes, (("accuracy", "accuracy_boot95", "level accuracy (chance 0.33)"),
                                               ("spearman_vs_skill", "spearman_boot95",
                                                "Spearman vs true skill")), strict=True):

@@ -11,6 +11,7 @@ code is imported when the task is first made. Adding a task touches nothing outs
 from __future__ import annotations
 
 import importlib
+import inspect
 import pkgutil
 from typing import TYPE_CHECKING
 
@@ -139,8 +140,6 @@ def make_expert(name: str, **options) -> Expert:
         raise ValueError(f"no scripted expert for task {spec.name!r}; experts exist for {with_one}")
     cls = load(spec.expert)
     if options:
-        import inspect
-
         takes = [p for p in inspect.signature(cls).parameters if p not in ("self", "args", "kwargs")]
         unknown = sorted(set(options) - set(takes))
         if unknown:

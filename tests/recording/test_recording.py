@@ -792,6 +792,24 @@ def test_esc_ends_the_attempt_and_again_on_the_card_the_session_on_site_only(tmp
         assert window.cards > 1  # the card stayed up for its time (Esc on it did nothing)
 
 
+def _expert_along(ticks: np.ndarray, info: dict) -> np.ndarray:
+    """The target_touch expert's command at each state of a recorded episode: a fresh env reset
+    to the episode's seed, its ticks replayed one step at a time, a probe expert asked before each."""
+    from roboscope_gym.envs.base import RoboScopeEnv
+    from roboscope_gym.tasks import make_expert
+    from roboscope_gym.teleop.loop import replay_ticks
+
+    env = RoboScopeEnv("target_touch", control_rate_hz=info["control_rate_hz"], env_rate_hz=info.get("env_rate_hz"))
+    env.reset(seed=int(info["seed"]))
+    probe = make_expert("target_touch")
+    probe.reset(env.view, env.task)
+    again = []
+    for t in range(len(ticks)):
+        again.append(probe(env.view, env.task))
+        replay_ticks(env, ticks[t])
+    return np.array(again)
+
+
 def test_dart_records_the_experts_clean_action_and_executes_a_noisy_one(tmp_path):
     """DART (`roboscope record --device expert --dart SIGMA`): each frame's action is the expert's
     command without the noise, the executed one (tick_commands) has the noise on the tip rates only,
@@ -822,20 +840,8 @@ def test_dart_records_the_experts_clean_action_and_executes_a_noisy_one(tmp_path
     assert info["labels"]["dart_sigma"] == 0.2
     # the recorded action is the clean expert's at each recorded state: replayed tick for tick, an
     # expert of its own put in each state commands it
-    from roboscope_gym.envs.base import RoboScopeEnv
-    from roboscope_gym.tasks import make_expert
-    from roboscope_gym.teleop.loop import replay_ticks
-
     ticks = episode_columns(tmp_path / "dart", 0, ("tick_commands",))["tick_commands"]
-    env = RoboScopeEnv("target_touch", control_rate_hz=info["control_rate_hz"], env_rate_hz=info.get("env_rate_hz"))
-    env.reset(seed=int(info["seed"]))
-    probe = make_expert("target_touch")
-    probe.reset(env.view, env.task)
-    again = []
-    for t in range(len(ticks)):
-        again.append(probe(env.view, env.task))
-        replay_ticks(env, ticks[t])
-    np.testing.assert_allclose(np.array(again), action, atol=1e-6)
+    np.testing.assert_allclose(_expert_along(ticks, info), action, atol=1e-6)
     _, executed_again, _, _ = run(tmp_path / "dart2", 0.2)
     np.testing.assert_array_equal(executed_again, executed)
 
@@ -845,12 +851,9 @@ def test_dagger_records_the_experts_label_of_the_policys_states(tmp_path):
     frame's action is the scripted expert's command in the state the policy reached: replayed tick
     for tick, an expert of its own put in each state commands it. The executed command is the
     policy's (tick_commands), and the episode's labels say so."""
-    from roboscope_gym.envs.base import RoboScopeEnv
     from roboscope_gym.recording.replay import episode_columns
     from roboscope_gym.recording.session import open_device
-    from roboscope_gym.tasks import make_expert
     from roboscope_gym.teleop.devices.policy import DaggerDevice
-    from roboscope_gym.teleop.loop import replay_ticks
 
     ckpt = Path(__file__).parents[2] / "policies" / "checkpoints" / "act_target_touch_dart50"
     root = tmp_path / "dagger"
@@ -866,15 +869,8 @@ def test_dagger_records_the_experts_label_of_the_policys_states(tmp_path):
     assert info["labels"]["dagger"] == {"driver": str(ckpt), "labels": "scripted expert"}
     executed = ticks[:, 0, :10]
     assert np.abs(executed - action).max() > 1e-3  # the policy is not the expert
-    env = RoboScopeEnv("target_touch", control_rate_hz=info["control_rate_hz"], env_rate_hz=info.get("env_rate_hz"))
-    env.reset(seed=7)
-    probe = make_expert("target_touch")
-    probe.reset(env.view, env.task)
-    again = []
-    for t in range(len(ticks)):
-        again.append(probe(env.view, env.task))
-        replay_ticks(env, ticks[t])
-    np.testing.assert_allclose(np.array(again), action, atol=1e-6)
+    assert info["seed"] == 7
+    np.testing.assert_allclose(_expert_along(ticks, info), action, atol=1e-6)
 
 
 def test_dagger_and_dart_are_refused_for_the_wrong_device(tmp_path):

@@ -32,12 +32,10 @@ from pathlib import Path
 import numpy as np
 
 from roboscope_gym.dataset import durability
-from roboscope_gym.dataset.durability import EPISODE_META, RecordingError
+from roboscope_gym.dataset.durability import ACTIONS_META, EPISODE_META, RecordingError
 from roboscope_gym.dataset.writer import TOOL_FEATURES, check_destination, open_dataset
 from roboscope_gym.rcm.action import ACTION_DIM, ACTION_MODES, TARGET_NAMES
 
-#: the file that names a converted dataset's action mode
-ACTIONS_META = "meta/roboscope_actions.json"
 #: where a converted dataset keeps the rate action it was recorded with
 RATE_FEATURE = "tool.rate_action"
 

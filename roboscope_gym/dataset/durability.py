@@ -82,6 +82,8 @@ from roboscope_gym.dataset.video import video_backend
 from roboscope_gym.serialize import jsonable
 
 EPISODE_META = "meta/roboscope_episodes.jsonl"
+#: the file that names a converted dataset's action mode (`dataset.convert`; a recording has none)
+ACTIONS_META = "meta/roboscope_actions.json"
 #: the suffix of our temporary files (a write in progress); `recover` removes any it finds
 TMP_SUFFIX = ".roboscope-tmp"
 EPISODES_DIR = "meta/episodes"

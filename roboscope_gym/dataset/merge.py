@@ -22,11 +22,8 @@ from pathlib import Path
 
 from roboscope_gym import library_patches
 from roboscope_gym.dataset import durability
-from roboscope_gym.dataset.durability import RecordingError
+from roboscope_gym.dataset.durability import ACTIONS_META, RecordingError
 from roboscope_gym.serialize import jsonable
-
-#: a converted dataset's action mode (`dataset.convert.ACTIONS_META`; not imported: convert pulls in the writer)
-ACTIONS_META = "meta/roboscope_actions.json"
 
 
 def restate_stats(root: Path) -> None:

@@ -295,7 +295,10 @@ def test_the_page_loads_without_errors_streams_both_views_and_moves_the_tool_the
     op.wait("window.roboscope.stats.acks >= 2 && window.roboscope.stats.input_motion.length >= 2")
     stats = op.js("window.roboscope.stats")
     assert all(0 < x < 1000 for x in stats["input_motion"]), stats["input_motion"]
-    assert np.median(stats["input_rtt"]) >= np.median(stats["input_motion"])  # the round trip includes the way back
+    # the round trip includes the way back; the motion's time is the server's, put on the page's clock
+    # with an offset taken from one ping, wrong by up to half that ping's round trip
+    offset_error = max(stats["rtt"]) / 2
+    assert np.median(stats["input_rtt"]) + offset_error >= np.median(stats["input_motion"]), stats
     op.wait("document.getElementById('latency').textContent.includes('fps')")
     shot = tmp_path / "console.png"
     op.tab.screenshot(path=str(shot))

@@ -39,6 +39,32 @@ def test_target_touch_dense_reward_grows_as_the_tip_nears():
     assert near > far
 
 
+def test_target_touch_near_scale_adds_a_magnified_copy_of_the_error_and_changes_nothing_else():
+    plain = gym.make("RoboScope/TargetTouch-v1")
+    near = gym.make("RoboScope/TargetTouch-v1", task_kwargs={"near_scale": 0.003})
+    a, _ = plain.reset(seed=3)
+    b, _ = near.reset(seed=3)
+    names = near.unwrapped.observation_names["environment_state"]
+    assert len(plain.unwrapped.observation_names["environment_state"]) == 14 and len(names) == 17
+    assert names[-3:] == ("to_target_near.x", "to_target_near.y", "to_target_near.z")
+    np.testing.assert_array_equal(b["environment_state"][:14], a["environment_state"])
+    to_target = b["environment_state"][11:14]
+    # the target is centimetres off at reset: the magnified copy is saturated at the scale, with its sign
+    assert np.abs(to_target).max() > 0.01
+    np.testing.assert_allclose(b["environment_state"][14:], 0.003 * np.tanh(to_target / 0.003), rtol=0, atol=1e-15)
+    # a millimetre near the target: nearly linear (tanh(1/3) = 0.32), so 1 mm stays about 1 mm
+    u = near.unwrapped
+    u.task.targets[0] = u.tool_tip(0) + np.array([0.001, 0.0, 0.0])
+    s = u.task.observe(u.view)
+    assert 0.00095 < s[14] < 0.00097 and abs(s[15]) < 1e-12
+    a2, *_ = plain.step(np.zeros(10))
+    b2, *_ = near.step(np.zeros(10))
+    np.testing.assert_array_equal(b2["agent_pos"], a2["agent_pos"])  # the option is only an observation
+    for bad in (0.0, -0.001, 0.2, "3 mm"):
+        with pytest.raises(ValueError, match="near_scale"):
+            make_task("target_touch", near_scale=bad)
+
+
 def test_trajectory_tracking_success_needs_a_small_rmse():
     env = gym.make("RoboScope/TrajectoryTracking-v1")
     env.reset(seed=0)

@@ -9,7 +9,12 @@
 - environment_state (14): active target (3, m), active tip (3, m), other tip (3, m), active tool
   (0 left, 1 right), fraction of targets touched, the active target from the active tip (3, m:
   target - tip, the difference a policy must resolve to the millimetre, given directly so that a
-  learner need not subtract two normalised positions to that precision).
+  learner need not subtract two normalised positions to that precision). With the option
+  ``near_scale`` (m, default off) 3 more: ``to_target_near`` = near_scale * tanh(to_target /
+  near_scale) per axis, the same difference magnified near the target and saturated beyond a few
+  near_scale: a learner normalises each number by its spread over a recording (24-36 mm for
+  ``to_target``, so a millimetre is 0.03-0.04 of its input unit), and this one's spread is a few
+  near_scale, so a millimetre near the target is a sizeable fraction of it.
 - Reward (terms in ``info["reward_terms"]``): dense (default): ``force`` = -1 per newton above the
   force limit, ``distance`` = -distance / 5 cm per step, ``touch`` = +1 per target touched;
   ``reward_type="sparse"``: ``touch`` only.
@@ -79,12 +84,15 @@ class TargetTouch(Task):
     cutoff_time = 60.0
     event_kinds = ("touch",)  # per tool (`Task.emit`)
 
-    def __init__(self, n_targets: int = 4, reward_type: str = "dense"):
+    def __init__(self, n_targets: int = 4, reward_type: str = "dense", near_scale: float | None = None):
         if reward_type not in ("dense", "sparse"):  # n_targets is the curriculum knob (1 to ...)
             raise ValueError(f"reward_type must be 'dense' or 'sparse', got {reward_type!r}")
         if n_targets < 1:
             raise ValueError(f"n_targets must be at least 1, got {n_targets}")
+        if near_scale is not None and not (isinstance(near_scale, (int, float)) and 0 < near_scale <= 0.05):
+            raise ValueError(f"near_scale is a length in metres in (0, 0.05] (e.g. 0.003) or None, got {near_scale!r}")
         self.n, self.reward_type = n_targets, reward_type
+        self.near_scale = None if near_scale is None else float(near_scale)
         #: |reward| of a step (reward_mode="normalised" divides by it): dense, the 99th percentile over the
         #: expert's and a random policy's steps (2.719, rounded up; scripts/reward_scales.py); sparse, a
         #: touch's 1 (its only term)
@@ -102,7 +110,9 @@ class TargetTouch(Task):
         )
 
     def state_names(self) -> list[str]:
-        return xyz("target") + xyz("active_tip") + xyz("other_tip") + ["active_tool", "targets_done"] + xyz("to_target")
+        names = xyz("target") + xyz("active_tip") + xyz("other_tip") + ["active_tool", "targets_done"]
+        names += xyz("to_target")
+        return names + xyz("to_target_near") if self.near_scale is not None else names
 
     def arm_of(self, k: int) -> int:
         return k % 2
@@ -130,8 +140,10 @@ class TargetTouch(Task):
         k = min(self.active, self.n - 1)
         arm = self.arm_of(k)
         tip = view.tool_tip(arm)
-        return np.concatenate([self.targets[k], tip, view.tool_tip(1 - arm), [arm, self.active / self.n],
-                               self.targets[k] - tip])
+        parts = [self.targets[k], tip, view.tool_tip(1 - arm), [arm, self.active / self.n], self.targets[k] - tip]
+        if self.near_scale is not None:
+            parts.append(self.near_scale * np.tanh((self.targets[k] - tip) / self.near_scale))
+        return np.concatenate(parts)
 
     def update(self, view: TaskView) -> float:
         tips = [view.tool_tip(0), view.tool_tip(1)]

@@ -138,12 +138,31 @@ def run_logged(cmd: list[str], log: Path, on_line=None) -> float:
 
 # --- 1, 2: the recording and its training copy ------------------------------------------------------
 
-def record_command(task: str, task_kwargs: dict, root: Path, episodes: int, resume: bool) -> list[str]:
+def record_command(task: str, task_kwargs: dict, root: Path, episodes: int, resume: bool,
+                   dart: float | None = None) -> list[str]:
     cmd = [exe("roboscope"), "record", "--task", task, "--device", "expert", "--episodes", str(episodes),
            "--no-camera", "--root", str(root)]
     if task_kwargs:
         cmd += ["--task-kwargs", json.dumps(task_kwargs)]
+    if dart:
+        cmd += ["--dart", repr(dart)]
     return cmd + (["--resume"] if resume else [])
+
+
+def top_up_dart(info: list[dict], root: Path, episodes: int) -> float | None:
+    """The DART noise that topping up the recording at `root` (episodes `info`) to `episodes` must
+    record with: the one its episodes were recorded with (None: clean), so that the new episodes are
+    of the same kind. A recording that holds DAgger rollouts or episodes of different noise is
+    refused: appending the clean expert would mix a kind of demonstration into it silently."""
+    if any("dagger" in (i.get("labels") or {}) for i in info):
+        raise SystemExit(f"{root} holds DAgger rollouts and {len(info)} episodes, fewer than the {episodes} asked for: "
+                         "the sweep cannot top it up (give --demos up to its size, or record more with "
+                         "`roboscope record --device policy --dagger` and `roboscope datasets merge`)")
+    darts = {(i.get("labels") or {}).get("dart_sigma") for i in info}
+    if len(darts) > 1:
+        raise SystemExit(f"{root} mixes episodes of DART noise {sorted(darts, key=str)}: the sweep cannot tell which "
+                         f"to top it up with to {episodes} (give --demos up to its size, {len(info)})")
+    return darts.pop() if darts else None
 
 
 def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, say) -> dict:
@@ -169,7 +188,8 @@ def ensure_recording(task: str, task_kwargs: dict, root: Path, episodes: int, sa
     if have >= episodes:
         say(f"reusing {root}: {have} episodes with the expert's actions (seeds {info[0]['seed']}..{info[-1]['seed']})")
         return {"root": str(root), "recorded_now": 0, "episodes": have, "wall_s": 0.0}
-    cmd = record_command(task, task_kwargs, root, episodes - have, resume=have > 0)
+    dart = top_up_dart(info, root, episodes) if have else None
+    cmd = record_command(task, task_kwargs, root, episodes - have, resume=have > 0, dart=dart)
     say(f"recording {episodes - have} expert episode(s) into {root}" + (f" (after its {have})" if have else "")
         + f": {shlex.join(cmd)}")
     from roboscope_gym.cli import app

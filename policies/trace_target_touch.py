@@ -3,6 +3,7 @@ horizontal error and height above its target, the jaw-floor force, the policy's 
 active tool and the expert's command at the same state (the expert is asked, never executed).
 
     uv run python policies/trace_target_touch.py CHECKPOINT --seed 2000001 --seconds 45 --out trace.json
+    (--task-kwargs '{"near_scale": 0.003}': the task options the checkpoint's recording was made with)
 
 Prints every 5th step near the target (within 12 mm horizontally) or while pressing (over 0.3 N),
 and each switch of the active target; writes every step to --out. What it shows, on the funnel
@@ -23,8 +24,8 @@ from roboscope_gym.tasks import make_expert
 from roboscope_gym.tasks.base import contact_force
 
 
-def trace(policy: str, seed: int, seconds: float) -> list[dict]:
-    env, act, reset = make_agent("target_touch", policy, torch_threads=1)
+def trace(policy: str, seed: int, seconds: float, task_kwargs: dict | None = None) -> list[dict]:
+    env, act, reset = make_agent("target_touch", policy, task_kwargs, torch_threads=1)
     obs, _ = env.reset(seed=seed)
     reset()
     u = env.unwrapped
@@ -58,8 +59,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=2_000_001, help="the episode's seed (a selection seed by default)")
     p.add_argument("--seconds", type=float, default=45.0)
     p.add_argument("--out", type=Path, default=None, help="JSON of every step")
+    p.add_argument("--task-kwargs", type=json.loads, default={},
+                   help="the task's options as JSON, those the checkpoint's recording was made with "
+                        "(e.g. '{\"near_scale\": 0.003}')")
     args = p.parse_args(argv)
-    rows = trace(args.policy, args.seed, args.seconds)
+    rows = trace(args.policy, args.seed, args.seconds, args.task_kwargs)
     if args.out:
         args.out.write_text(json.dumps(rows))
     prev = None

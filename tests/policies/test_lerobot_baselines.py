@@ -418,3 +418,22 @@ def test_the_sweep_trains_on_dagger_rollouts_but_not_on_a_persons_episodes(tmp_p
     for other in ({"device": "policy"}, {"device": "keyboard", "labels": {"skill": 0.2}}):
         with pytest.raises(SystemExit, match="not the scripted expert's"):
             sweep.ensure_recording("TargetTouch-v1", {}, root_with(expert, other), 2, said.append)
+
+
+def test_the_sweep_tops_up_a_dart_recording_with_the_same_noise_and_refuses_a_mixed_one(tmp_path):
+    """Topping up a recording (more --demos than it holds) records episodes of its own kind: the
+    DART noise its episodes carry; a recording of mixed noise, or holding DAgger rollouts, is refused
+    rather than topped up with the clean expert."""
+    sweep = _sweep()
+    root = tmp_path / "rec"
+    dart = {"device": "expert", "labels": {"dart_sigma": 0.3, "dart_elements": [0, 1, 2, 5, 6, 7]}}
+    assert sweep.top_up_dart([dart, dart], root, 5) == 0.3
+    assert sweep.top_up_dart([{"device": "expert"}], root, 5) is None
+    cmd = sweep.record_command("TargetTouch-v1", {"near_scale": 0.003}, root, 3, resume=True, dart=0.3)
+    assert cmd[cmd.index("--dart") + 1] == "0.3" and cmd[-1] == "--resume"
+    assert "--dart" not in sweep.record_command("TargetTouch-v1", {}, root, 3, resume=True)
+    with pytest.raises(SystemExit, match=r"mixes episodes of DART noise \[0.3, None\]"):
+        sweep.top_up_dart([dart, {"device": "expert"}], root, 5)
+    dagger = {"device": "policy (expert-labelled)", "labels": {"dagger": {"driver": "x"}}}
+    with pytest.raises(SystemExit, match="holds DAgger rollouts"):
+        sweep.top_up_dart([dart, dagger], root, 5)

@@ -214,11 +214,38 @@ def converted_copy(root: Path, mode: str, say) -> Path:
     dst = root.with_name(f"{root.name}_{mode}")
     n = len(read_episode_info(root))
     if dst.exists():
-        if len(read_episode_info(dst)) == n:
+        if (dst / "meta" / "roboscope_episodes.jsonl").exists() and len(read_episode_info(dst)) == n:
             return dst
-        shutil.rmtree(dst)
+        set_aside(dst, n, say)
     say(f"converting {root}'s {n} episodes to {mode} actions into {dst} (roboscope datasets convert-actions)")
-    convert_actions(root, mode, dst)
+    return build_atomically(dst, lambda tmp: convert_actions(root, mode, tmp), say)
+
+
+def set_aside(dst: Path, n: int, say) -> None:
+    """Move a derived copy that is out of date (fewer episodes than its recording's `n`) or
+    incomplete out of the way, to ``<dst>.old-<k>`` (k: the first free number), rather than delete
+    it: another sweep may be training from it now."""
+    k = 1
+    while (old := dst.with_name(f"{dst.name}.old-{k}")).exists():
+        k += 1
+    dst.rename(old)
+    say(f"{dst} is out of date or incomplete (its recording has {n} episodes): set aside as {old}")
+
+
+def build_atomically(dst: Path, build, say) -> Path:
+    """`build(tmp)` writes the copy into a fresh folder beside `dst`, which is then renamed to
+    `dst` in one step: a sweep running beside this one (ACT and diffusion on one recording) sees
+    either no copy or a whole one. Where the other sweep's copy landed first, it is used and this
+    one's own folder (made by this call, so provably its own) is removed."""
+    tmp = dst.with_name(f"{dst.name}.building-{os.getpid()}")
+    build(tmp)
+    try:
+        tmp.rename(dst)
+    except OSError:  # dst exists: another sweep made the same copy meanwhile
+        if not (dst / "meta" / "info.json").exists():
+            raise
+        say(f"{dst} was made by another sweep meanwhile: using it")
+        shutil.rmtree(tmp)
     return dst
 
 
@@ -236,18 +263,21 @@ def training_copy(root: Path, say) -> Path:
     dst = root.with_name(root.name + "_train")
     n = len(read_episode_info(root))
     if dst.exists():
-        info = json.loads((dst / "meta" / "info.json").read_text())
-        if info.get("total_episodes") == n:
+        info_file = dst / "meta" / "info.json"
+        if info_file.exists() and json.loads(info_file.read_text()).get("total_episodes") == n:
             return dst
-        shutil.rmtree(dst)
+        set_aside(dst, n, say)
     say(f"making {dst}: {root}'s {n} episodes with the columns {', '.join(TRAIN_COLUMNS)} only")
-    src = LeRobotDataset(f"local/{root.name}", root=root, video_backend=video_backend())
-    drop = [k for k in src.meta.features if k not in TRAIN_COLUMNS + LEROBOT_COLUMNS]
-    remove_feature(src, drop, output_dir=dst, repo_id=f"local/{dst.name}")
-    shutil.copy2(root / "meta" / "roboscope_episodes.jsonl", dst / "meta" / "roboscope_episodes.jsonl")
-    if (root / "meta" / "roboscope_actions.json").exists():  # converted actions: eval reads the mode from here too
-        shutil.copy2(root / "meta" / "roboscope_actions.json", dst / "meta" / "roboscope_actions.json")
-    return dst
+
+    def build(tmp: Path) -> None:
+        src = LeRobotDataset(f"local/{root.name}", root=root, video_backend=video_backend())
+        drop = [k for k in src.meta.features if k not in TRAIN_COLUMNS + LEROBOT_COLUMNS]
+        remove_feature(src, drop, output_dir=tmp, repo_id=f"local/{dst.name}")
+        shutil.copy2(root / "meta" / "roboscope_episodes.jsonl", tmp / "meta" / "roboscope_episodes.jsonl")
+        if (root / "meta" / "roboscope_actions.json").exists():  # converted actions: eval reads the mode here too
+            shutil.copy2(root / "meta" / "roboscope_actions.json", tmp / "meta" / "roboscope_actions.json")
+
+    return build_atomically(dst, build, say)
 
 
 # --- 3, 4: training and evaluation -------------------------------------------------------------------

@@ -437,3 +437,30 @@ def test_the_sweep_tops_up_a_dart_recording_with_the_same_noise_and_refuses_a_mi
     dagger = {"device": "policy (expert-labelled)", "labels": {"dagger": {"driver": "x"}}}
     with pytest.raises(SystemExit, match="holds DAgger rollouts"):
         sweep.top_up_dart([dart, dagger], root, 5)
+
+
+def test_the_sweeps_derived_copies_are_built_whole_and_never_deleted_under_another_sweep(tmp_path):
+    """Two sweeps on one recording (ACT beside diffusion) make its training copy at once: each
+    builds into its own folder and renames it into place, so the second sees a whole copy (it
+    failed with FileExistsError, or read a half-written one); a copy out of date is set aside,
+    not deleted (another sweep may be training from it)."""
+    sweep = _sweep()
+    said = []
+    dst = tmp_path / "rec_train"
+
+    def write(folder, tag):
+        (folder / "meta").mkdir(parents=True)
+        (folder / "meta" / "info.json").write_text(json.dumps({"total_episodes": 2, "by": tag}))
+
+    def build_while_the_other_lands(tmp):
+        write(tmp, "this one")
+        write(dst, "the other sweep")  # the other sweep's rename lands while this one builds
+
+    assert sweep.build_atomically(dst, build_while_the_other_lands, said.append) == dst
+    assert json.loads((dst / "meta" / "info.json").read_text())["by"] == "the other sweep"
+    assert [p.name for p in tmp_path.iterdir()] == ["rec_train"] and "made by another sweep" in said[-1]
+    sweep.set_aside(dst, 5, said.append)
+    sweep.build_atomically(dst, lambda tmp: write(tmp, "remade"), said.append)
+    assert json.loads((tmp_path / "rec_train.old-1" / "meta" / "info.json").read_text())["by"] == "the other sweep"
+    assert json.loads((dst / "meta" / "info.json").read_text())["by"] == "remade"
+    assert "set aside as" in said[-1] or "set aside as" in said[-2]

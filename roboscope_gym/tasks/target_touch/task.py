@@ -13,8 +13,11 @@
   ``near_scale`` (m, default off) 3 more: ``to_target_near`` = near_scale * tanh(to_target /
   near_scale) per axis, the same difference magnified near the target and saturated beyond a few
   near_scale: a learner normalises each number by its spread over a recording (24-36 mm for
-  ``to_target``, so a millimetre is 0.03-0.04 of its input unit), and this one's spread is a few
-  near_scale, so a millimetre near the target is a sizeable fraction of it.
+  ``to_target``, so a millimetre is 0.03-0.04 of its input unit), and this one's horizontal
+  spread is about near_scale (2.5-2.7 mm at 3 mm), so a millimetre there is about 0.4 of it. Its
+  vertical component is saturated in nearly every frame (the tip is above the target), a spread of
+  about 0.1 mm, so the last millimetres of a descent are far out in its tail: at 3 mm it did not
+  help ACT (policies/README.md, sixth sweep).
 - Reward (terms in ``info["reward_terms"]``): dense (default): ``force`` = -1 per newton above the
   force limit, ``distance`` = -distance / 5 cm per step, ``touch`` = +1 per target touched;
   ``reward_type="sparse"``: ``touch`` only.

@@ -73,6 +73,29 @@ def update_rows(doc: dict, rerun: dict, task: str, reason: str) -> dict:
     return {**doc, "rows": rows, "updates": [*(doc.get("updates") or []), update]}
 
 
+def add_rows(doc: dict, run: dict, reason: str) -> dict:
+    """`doc` with the rows of `run` (a `roboscope benchmark` run of new methods, e.g. a checkpoint
+    shipped after the table was made, by the same protocol) added after their task's rows; a
+    method the table already has for that task is refused (`update_rows` runs a task again). The
+    run's provenance goes to ``updates`` with `reason`, marked as an addition."""
+    same = ("episodes", "seeds", "benchmark_seed", "episode_time_s")
+    if any(doc.get(k) != run.get(k) for k in same):
+        raise ValueError(f"the run's protocol differs: {[(k, doc.get(k), run.get(k)) for k in same]}")
+    rows = list(doc["rows"])
+    for new in run["rows"]:
+        key = (new["task"], json.dumps(new.get("task_kwargs") or {}, sort_keys=True))
+        same_task = [i for i, r in enumerate(rows)
+                     if (r["task"], json.dumps(r.get("task_kwargs") or {}, sort_keys=True)) == key]
+        if any(rows[i]["method"] == new["method"] for i in same_task):
+            raise ValueError(f"the table already has {new['method']} on {new['task']}: run the task again "
+                             "(update_rows) instead")
+        rows.insert(same_task[-1] + 1 if same_task else len(rows), new)
+    tasks = sorted({r["task"] for r in run["rows"]})
+    update = {"task": ", ".join(tasks), "methods": [r["method"] for r in run["rows"]], "reason": reason,
+              "added": True, **{k: run.get(k) for k in ("command", "commit", "date", "wall_s", "load_average")}}
+    return {**doc, "rows": rows, "updates": [*(doc.get("updates") or []), update]}
+
+
 def page(path: Path = JSON) -> str:
     """The page's Markdown; a missing or unreadable results file is said so, and the build goes on."""
     from roboscope_gym.bench.leaderboard import BENCHMARK_SEED, DEFAULT_EPISODES, MAX_EPISODES, markdown
@@ -124,7 +147,8 @@ def page(path: Path = JSON) -> str:
     for u in doc.get("updates") or []:  # rows run again later, by the same protocol (`update_rows`)
         c = str(u.get("commit") or "?")
         c = c[:12] + ("+dirty" if c.endswith("+dirty") else "")
-        run += (f" **The {u.get('task', '?')} rows ({', '.join(u.get('methods') or [])}) were run again** on "
+        what = "were added" if u.get("added") else "were run again"
+        run += (f" **The {u.get('task', '?')} rows ({', '.join(u.get('methods') or [])}) {what}** on "
                 f"{u.get('date', '?')}, commit `{c}`, `{u.get('command', '')}`, {u.get('wall_s', 0) / 60:.0f} min "
                 f"wall (load average {', '.join(f'{x:.1f}' for x in u.get('load_average') or []) or '?'}): "
                 f"{u.get('reason', '')}")

@@ -218,3 +218,31 @@ def test_a_tasks_rows_run_again_replace_its_old_ones_and_the_page_says_so():
         docs_leaderboard.update_rows(doc, rerun | {"episodes": 10}, task, "x")
     with pytest.raises(ValueError, match="has no nowhere row"):
         docs_leaderboard.update_rows(doc, rerun, "nowhere", "x")
+
+
+def test_a_checkpoint_shipped_later_is_added_beside_its_tasks_rows_and_the_page_says_so():
+    sys.path.insert(0, str(ROOT / "docs" / "hooks"))
+    import docs_leaderboard
+
+    doc = json.loads(docs_leaderboard.JSON.read_text())
+    first = doc["rows"][0]
+    task_rows = [r for r in doc["rows"] if r["task"] == first["task"] and r["task_kwargs"] == first["task_kwargs"]]
+    run = {k: doc[k] for k in ("episodes", "seeds", "benchmark_seed", "episode_time_s")} | {
+        "command": "roboscope benchmark --no-shipped --checkpoint Y --references ''", "commit": "def",
+        "date": "2026-12-25", "wall_s": 300.0, "load_average": [1.0, 1.0, 1.0],
+        "rows": [dict(first, method="later_policy", successes=48)]}
+    out = docs_leaderboard.add_rows(doc, run, "shipped after the table")
+    at = [r["method"] for r in out["rows"]].index("later_policy")
+    assert at == doc["rows"].index(task_rows[-1]) + 1  # right after its task's rows
+    assert [r for r in out["rows"] if r["method"] != "later_policy"] == doc["rows"]  # nothing else moved or changed
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "lb.json"
+        f.write_text(json.dumps(out))
+        page = docs_leaderboard.page(f)
+    assert f"The {first['task']} rows (later_policy) were added" in page and "shipped after the table" in page
+    with pytest.raises(ValueError, match="already has"):
+        docs_leaderboard.add_rows(doc, run | {"rows": [first]}, "x")
+    with pytest.raises(ValueError, match="protocol differs"):
+        docs_leaderboard.add_rows(doc, run | {"episode_time_s": 1.0}, "x")

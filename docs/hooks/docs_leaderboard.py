@@ -49,13 +49,26 @@ def _context() -> str:
     return "\n".join(rows)
 
 
+def _same_protocol(doc: dict, run: dict) -> None:
+    """Refuse a run whose rows were measured by another protocol than the table's."""
+    same = ("episodes", "seeds", "benchmark_seed", "episode_time_s")
+    if any(doc.get(k) != run.get(k) for k in same):
+        raise ValueError(f"the run's protocol differs: {[(k, doc.get(k), run.get(k)) for k in same]}")
+
+
+def _with_update(doc: dict, rows: list[dict], run: dict, task: str, new: list[dict], reason: str, **extra) -> dict:
+    """`doc` with `rows`, and the run's provenance (which rows, why, the command, commit and
+    machine load) appended to ``updates``."""
+    update = {"task": task, "methods": [r["method"] for r in new], "reason": reason, **extra,
+              **{k: run.get(k) for k in ("command", "commit", "date", "wall_s", "load_average")}}
+    return {**doc, "rows": rows, "updates": [*(doc.get("updates") or []), update]}
+
+
 def update_rows(doc: dict, rerun: dict, task: str, reason: str) -> dict:
     """`doc` (the committed leaderboard) with its rows of `task` replaced by those of `rerun` (a
     `roboscope benchmark` run of that task's rows by the same protocol: the same seeds, episodes
     and cut-off), in their place, and the run's provenance added to ``updates`` with `reason`."""
-    same = ("episodes", "seeds", "benchmark_seed", "episode_time_s")
-    if any(doc.get(k) != rerun.get(k) for k in same):
-        raise ValueError(f"the re-run's protocol differs: {[(k, doc.get(k), rerun.get(k)) for k in same]}")
+    _same_protocol(doc, rerun)
     new = [r for r in rerun["rows"] if r["task"] == task]
     if not new:
         raise ValueError(f"the re-run has no {task} row")
@@ -68,9 +81,7 @@ def update_rows(doc: dict, rerun: dict, task: str, reason: str) -> dict:
             placed = True
     if not placed:
         rows += new
-    update = {"task": task, "methods": [r["method"] for r in new], "reason": reason,
-              **{k: rerun.get(k) for k in ("command", "commit", "date", "wall_s", "load_average")}}
-    return {**doc, "rows": rows, "updates": [*(doc.get("updates") or []), update]}
+    return _with_update(doc, rows, rerun, task, new, reason)
 
 
 def add_rows(doc: dict, run: dict, reason: str) -> dict:
@@ -78,9 +89,7 @@ def add_rows(doc: dict, run: dict, reason: str) -> dict:
     shipped after the table was made, by the same protocol) added after their task's rows; a
     method the table already has for that task is refused (`update_rows` runs a task again). The
     run's provenance goes to ``updates`` with `reason`, marked as an addition."""
-    same = ("episodes", "seeds", "benchmark_seed", "episode_time_s")
-    if any(doc.get(k) != run.get(k) for k in same):
-        raise ValueError(f"the run's protocol differs: {[(k, doc.get(k), run.get(k)) for k in same]}")
+    _same_protocol(doc, run)
     rows = list(doc["rows"])
     for new in run["rows"]:
         key = (new["task"], json.dumps(new.get("task_kwargs") or {}, sort_keys=True))
@@ -90,10 +99,8 @@ def add_rows(doc: dict, run: dict, reason: str) -> dict:
             raise ValueError(f"the table already has {new['method']} on {new['task']}: run the task again "
                              "(update_rows) instead")
         rows.insert(same_task[-1] + 1 if same_task else len(rows), new)
-    tasks = sorted({r["task"] for r in run["rows"]})
-    update = {"task": ", ".join(tasks), "methods": [r["method"] for r in run["rows"]], "reason": reason,
-              "added": True, **{k: run.get(k) for k in ("command", "commit", "date", "wall_s", "load_average")}}
-    return {**doc, "rows": rows, "updates": [*(doc.get("updates") or []), update]}
+    tasks = ", ".join(sorted({r["task"] for r in run["rows"]}))
+    return _with_update(doc, rows, run, tasks, run["rows"], reason, added=True)
 
 
 def page(path: Path = JSON) -> str:

@@ -192,27 +192,43 @@ def test_episodes_of_other_code_or_other_weights_are_not_resumed(tmp_path, monke
     assert leaderboard._header(ref, 5_000_000, None)["files"] is None
 
 
-def test_a_tasks_rows_run_again_replace_its_old_ones_and_the_page_says_so():
+def _hook():
+    """The docs' leaderboard hook (docs/hooks/docs_leaderboard.py), imported as the build does."""
     sys.path.insert(0, str(ROOT / "docs" / "hooks"))
     import docs_leaderboard
 
+    return docs_leaderboard
+
+
+def _run_by_the_tables_protocol(doc: dict, command: str, commit: str, rows: list[dict]) -> dict:
+    """A `roboscope benchmark` result of `rows` with the committed table's seeds, episodes and cut-off."""
+    return {k: doc[k] for k in ("episodes", "seeds", "benchmark_seed", "episode_time_s")} | {
+        "command": command, "commit": commit, "date": "2026-12-25", "wall_s": 600.0,
+        "load_average": [2.0, 2.0, 2.0], "rows": rows}
+
+
+def _page_of(docs_leaderboard, doc: dict) -> str:
+    """The leaderboard page the docs build renders from `doc`."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "lb.json"
+        f.write_text(json.dumps(doc))
+        return docs_leaderboard.page(f)
+
+
+def test_a_tasks_rows_run_again_replace_its_old_ones_and_the_page_says_so():
+    docs_leaderboard = _hook()
     doc = json.loads(docs_leaderboard.JSON.read_text())
     task = doc["rows"][0]["task"]
-    rerun = {k: doc[k] for k in ("episodes", "seeds", "benchmark_seed", "episode_time_s")} | {
-        "command": "roboscope benchmark --no-shipped --checkpoint X", "commit": "abc", "date": "2026-12-25",
-        "wall_s": 600.0, "load_average": [2.0, 2.0, 2.0],
-        "rows": [dict(doc["rows"][0], method="new_policy"), dict(doc["rows"][0], method="expert", successes=49)]}
+    rerun = _run_by_the_tables_protocol(doc, "roboscope benchmark --no-shipped --checkpoint X", "abc", [
+        dict(doc["rows"][0], method="new_policy"), dict(doc["rows"][0], method="expert", successes=49)])
     out = docs_leaderboard.update_rows(doc, rerun, task, "the expert changed")
     assert [r["method"] for r in out["rows"] if r["task"] == task] == ["new_policy", "expert"]
     others = [r for r in doc["rows"] if r["task"] != task]
     assert [r for r in out["rows"] if r["task"] != task] == others  # the other tasks' rows as they were
     assert out["updates"][-1]["methods"] == ["new_policy", "expert"] and out["updates"][-1]["commit"] == "abc"
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as d:
-        f = Path(d) / "lb.json"
-        f.write_text(json.dumps(out))
-        page = docs_leaderboard.page(f)
+    page = _page_of(docs_leaderboard, out)
     assert f"The {task} rows (new_policy, expert) were run again" in page and "the expert changed" in page
     with pytest.raises(ValueError, match="protocol differs"):
         docs_leaderboard.update_rows(doc, rerun | {"episodes": 10}, task, "x")
@@ -221,26 +237,17 @@ def test_a_tasks_rows_run_again_replace_its_old_ones_and_the_page_says_so():
 
 
 def test_a_checkpoint_shipped_later_is_added_beside_its_tasks_rows_and_the_page_says_so():
-    sys.path.insert(0, str(ROOT / "docs" / "hooks"))
-    import docs_leaderboard
-
+    docs_leaderboard = _hook()
     doc = json.loads(docs_leaderboard.JSON.read_text())
     first = doc["rows"][0]
     task_rows = [r for r in doc["rows"] if r["task"] == first["task"] and r["task_kwargs"] == first["task_kwargs"]]
-    run = {k: doc[k] for k in ("episodes", "seeds", "benchmark_seed", "episode_time_s")} | {
-        "command": "roboscope benchmark --no-shipped --checkpoint Y --references ''", "commit": "def",
-        "date": "2026-12-25", "wall_s": 300.0, "load_average": [1.0, 1.0, 1.0],
-        "rows": [dict(first, method="later_policy", successes=48)]}
+    run = _run_by_the_tables_protocol(doc, "roboscope benchmark --no-shipped --checkpoint Y --references ''", "def",
+                                      [dict(first, method="later_policy", successes=48)])
     out = docs_leaderboard.add_rows(doc, run, "shipped after the table")
     at = [r["method"] for r in out["rows"]].index("later_policy")
     assert at == doc["rows"].index(task_rows[-1]) + 1  # right after its task's rows
     assert [r for r in out["rows"] if r["method"] != "later_policy"] == doc["rows"]  # nothing else moved or changed
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as d:
-        f = Path(d) / "lb.json"
-        f.write_text(json.dumps(out))
-        page = docs_leaderboard.page(f)
+    page = _page_of(docs_leaderboard, out)
     assert f"The {first['task']} rows (later_policy) were added" in page and "shipped after the table" in page
     with pytest.raises(ValueError, match="already has"):
         docs_leaderboard.add_rows(doc, run | {"rows": [first]}, "x")

@@ -143,9 +143,10 @@ class TargetTouch(Task):
         k = min(self.active, self.n - 1)
         arm = self.arm_of(k)
         tip = view.tool_tip(arm)
-        parts = [self.targets[k], tip, view.tool_tip(1 - arm), [arm, self.active / self.n], self.targets[k] - tip]
+        to_target = self.targets[k] - tip
+        parts = [self.targets[k], tip, view.tool_tip(1 - arm), [arm, self.active / self.n], to_target]
         if self.near_scale is not None:
-            parts.append(self.near_scale * np.tanh((self.targets[k] - tip) / self.near_scale))
+            parts.append(self.near_scale * np.tanh(to_target / self.near_scale))
         return np.concatenate(parts)
 
     def update(self, view: TaskView) -> float:
